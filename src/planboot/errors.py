@@ -1,0 +1,46 @@
+"""The project's exception hierarchy.
+
+Every error that a user can cause (bad task file, bad CLI argument, an unreachable object) is a
+:class:`PlanbootError`. The CLI prints such an error as one line and exits with status 2; anything
+else is a bug and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+
+class PlanbootError(Exception):
+    """Base class of every error planboot raises on purpose."""
+
+
+class ConfigError(PlanbootError):
+    """A configuration value is wrong: names the field, the value and what is accepted."""
+
+    def __init__(self, field: str, value: object, accepted: str):
+        self.field = field
+        self.value = value
+        self.accepted = accepted
+        super().__init__(f"{field}: got {value!r}; expected {accepted}")
+
+
+class TaskError(PlanbootError):
+    """A task file or its assets are invalid."""
+
+
+class PlanningError(PlanbootError):
+    """A stage of Algorithm 2 failed.
+
+    Parameters
+    ----------
+    stage:
+        One of ``"object_plan"``, ``"estimate_grasp"``, ``"grasp_path"``, ``"robot_path"``.
+    message:
+        What went wrong, in words a user can act on.
+    """
+
+    def __init__(self, stage: str, message: str):
+        self.stage = stage
+        super().__init__(f"planning stage {stage!r} failed: {message}")
+
+
+class RunDirectoryError(PlanbootError):
+    """A run directory cannot be used (different configuration, locked, corrupt)."""

@@ -1,0 +1,109 @@
+"""The planner's kinematic model of the object: what the robot *believes* about it.
+
+Built from the object's URDF and its placement in the task, it reduces the object to what Algorithm 2
+needs: the configuration space C_O of the task joint (type, limits) and the forward kinematics f_O of
+the grasp frame,
+
+    T_world_grasp(q) = T_world_joint · M(q) · T_joint_grasp,
+
+where T_world_joint is the placement of the base times the fixed transforms down to the task joint's
+frame, M(q) is the joint motion (rotation about / translation along ``axis`` by q) and T_joint_grasp
+collects the fixed transforms from the joint's child link to the grasp link. The simulator keeps the
+truth; this model can be perturbed (noise on the axis, origin, grasp point, limits) without touching
+the simulation, which is what makes estimated-kinematics experiments possible.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from planboot.errors import TaskError
+from planboot.kinematics.urdf import parse_urdf
+from planboot.tasks.spec import TaskSpec
+
+
+def transform(xyz, rpy=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Homogeneous transform of a URDF origin (rpy = fixed-axis roll, pitch, yaw)."""
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
+    T[:3, 3] = xyz
+    return T
+
+
+def pose_of(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(position, quaternion xyzw) of homogeneous transform(s) ``T`` (..., 4, 4)."""
+    return T[..., :3, 3].copy(), Rotation.from_matrix(T[..., :3, :3]).as_quat()
+
+
+@dataclass(frozen=True)
+class ObjectModel:
+    """Estimated kinematics of a one-joint articulated object (see module docstring)."""
+
+    joint_type: str  # "revolute" or "prismatic"
+    axis: np.ndarray  # unit vector in the joint frame
+    T_world_joint: np.ndarray  # (4, 4)
+    T_joint_grasp: np.ndarray  # (4, 4), from the joint's child link frame to the grasp frame
+    lower: float
+    upper: float
+    start: float
+    goal: float
+
+    @classmethod
+    def from_task(cls, task: TaskSpec) -> "ObjectModel":
+        o = task.object
+        urdf = parse_urdf(task.resolve(o.urdf))
+        chain = urdf.chain_joints(o.grasp_link, movable_only=False)
+        if o.joint not in chain:
+            raise TaskError(f"object.grasp_link: {o.grasp_link!r} is not moved by joint {o.joint!r}")
+        T = transform(o.base_position, o.base_rpy)
+        T_after = np.eye(4)
+        seen = False
+        for name in chain:
+            j = urdf.joints[name]
+            if name == o.joint:
+                T = T @ transform(j.xyz, j.rpy)
+                seen = True
+                continue
+            # other joints on the chain are held at 0 (their origin only)
+            if seen:
+                T_after = T_after @ transform(j.xyz, j.rpy)
+            else:
+                T = T @ transform(j.xyz, j.rpy)
+        joint = urdf.joints[o.joint]
+        return cls(
+            joint_type=joint.type,
+            axis=joint.axis.copy(),
+            T_world_joint=T,
+            T_joint_grasp=T_after,
+            lower=joint.lower,
+            upper=joint.upper,
+            start=o.start,
+            goal=o.goal,
+        )
+
+    def motion(self, q: np.ndarray) -> np.ndarray:
+        """M(q), (n, 4, 4), for joint values q (n,)."""
+        q = np.atleast_1d(np.asarray(q, dtype=float))
+        M = np.tile(np.eye(4), (len(q), 1, 1))
+        if self.joint_type == "prismatic":
+            M[:, :3, 3] = q[:, None] * self.axis
+        else:
+            M[:, :3, :3] = Rotation.from_rotvec(q[:, None] * self.axis).as_matrix()
+        return M
+
+    def grasp_transforms(self, q) -> np.ndarray:
+        """f_O: world transforms of the grasp frame, (n, 4, 4), for joint values q (n,)."""
+        return self.T_world_joint @ self.motion(q) @ self.T_joint_grasp
+
+    def fk(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Grasp-frame positions (n, 3) and quaternions xyzw (n, 4) for joint values q (n,)."""
+        return pose_of(self.grasp_transforms(q))
+
+    def in_limits(self, q: float) -> bool:
+        return self.lower - 1e-12 <= q <= self.upper + 1e-12
+
+    def with_(self, **changes) -> "ObjectModel":
+        return replace(self, **changes)

@@ -1,0 +1,140 @@
+"""A small URDF reader: the kinematic tree (links, joints, origins, axes, limits) and nothing else.
+
+It is what the planner's kinematic model is built from. Geometry and inertia stay with PyBullet.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from planboot.errors import TaskError
+
+
+class UrdfError(TaskError):
+    """A URDF file is missing, malformed or inconsistent."""
+
+
+@dataclass(frozen=True)
+class Joint:
+    name: str
+    type: str  # revolute, continuous, prismatic, fixed, floating, planar
+    parent: str
+    child: str
+    xyz: np.ndarray
+    rpy: np.ndarray
+    axis: np.ndarray
+    lower: float
+    upper: float
+    damping: float = 0.0
+    friction: float = 0.0
+
+    @property
+    def movable(self) -> bool:
+        return self.type in ("revolute", "continuous", "prismatic")
+
+
+@dataclass
+class Urdf:
+    path: Path
+    name: str
+    links: list[str]
+    joints: dict[str, Joint] = field(default_factory=dict)
+
+    @property
+    def root(self) -> str:
+        children = {j.child for j in self.joints.values()}
+        roots = [l for l in self.links if l not in children]
+        return roots[0]
+
+    def parent_joint(self, link: str) -> Joint | None:
+        for j in self.joints.values():
+            if j.child == link:
+                return j
+        return None
+
+    def chain_joints(self, link: str, movable_only: bool = True) -> list[str]:
+        """Names of the joints from the root to ``link``, root first."""
+        chain = []
+        j = self.parent_joint(link)
+        while j is not None:
+            if j.movable or not movable_only:
+                chain.append(j.name)
+            j = self.parent_joint(j.parent)
+        return chain[::-1]
+
+
+def _floats(text: str | None, n: int, default: float, where: str) -> np.ndarray:
+    if text is None:
+        return np.full(n, default)
+    try:
+        v = np.array([float(x) for x in text.split()])
+    except ValueError:
+        raise UrdfError(f"{where}: got {text!r}; expected {n} numbers") from None
+    if v.shape != (n,) or not np.all(np.isfinite(v)):
+        raise UrdfError(f"{where}: got {text!r}; expected {n} finite numbers")
+    return v
+
+
+def parse_urdf(path: str | Path) -> Urdf:
+    path = Path(path)
+    if not path.is_file():
+        raise UrdfError(f"URDF {str(path)!r} not found")
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as e:
+        raise UrdfError(f"URDF {str(path)!r}: malformed XML: {e}") from None
+    if root.tag != "robot":
+        raise UrdfError(f"URDF {str(path)!r}: root element is <{root.tag}>; expected <robot>")
+    links = [l.get("name") for l in root.findall("link")]
+    if not links or any(l is None for l in links):
+        raise UrdfError(f"URDF {str(path)!r}: expected named <link> elements")
+    urdf = Urdf(path=path, name=root.get("name", path.stem), links=links)
+    for j in root.findall("joint"):
+        name = j.get("name")
+        where = f"URDF {path.name} joint {name!r}"
+        jtype = j.get("type")
+        parent, child = j.find("parent"), j.find("child")
+        if name is None or jtype is None or parent is None or child is None:
+            raise UrdfError(f"{where}: expected name, type, <parent> and <child>")
+        origin = j.find("origin")
+        axis = j.find("axis")
+        limit = j.find("limit")
+        dyn = j.find("dynamics")
+        ax = _floats(axis.get("xyz") if axis is not None else None, 3, 0.0, f"{where} axis")
+        if axis is None:
+            ax = np.array([1.0, 0.0, 0.0])
+        if jtype in ("revolute", "continuous", "prismatic"):
+            n = np.linalg.norm(ax)
+            if n < 1e-9:
+                raise UrdfError(f"{where} axis: got zero vector; expected a direction")
+            ax = ax / n
+        lo, hi = -np.inf, np.inf
+        if jtype in ("revolute", "prismatic"):
+            if limit is None:
+                raise UrdfError(f"{where}: {jtype} joint needs a <limit>")
+            lo = float(_floats(limit.get("lower", "0"), 1, 0.0, f"{where} lower")[0])
+            hi = float(_floats(limit.get("upper", "0"), 1, 0.0, f"{where} upper")[0])
+            if lo > hi:
+                raise UrdfError(f"{where}: lower limit {lo} > upper limit {hi}")
+        urdf.joints[name] = Joint(
+            name=name,
+            type=jtype,
+            parent=parent.get("link"),
+            child=child.get("link"),
+            xyz=_floats(origin.get("xyz") if origin is not None else None, 3, 0.0, f"{where} xyz"),
+            rpy=_floats(origin.get("rpy") if origin is not None else None, 3, 0.0, f"{where} rpy"),
+            axis=ax,
+            lower=lo,
+            upper=hi,
+            damping=float(dyn.get("damping", 0.0)) if dyn is not None else 0.0,
+            friction=float(dyn.get("friction", 0.0)) if dyn is not None else 0.0,
+        )
+    for j in urdf.joints.values():
+        for l in (j.parent, j.child):
+            if l not in urdf.links:
+                raise UrdfError(f"URDF {path.name} joint {j.name!r}: link {l!r} is not defined")
+    return urdf

@@ -1,0 +1,90 @@
+"""Gymnasium environment over a :class:`~planboot.sim.world.World`.
+
+Observation ``s_t = [q_R, q_O]`` (arm joint positions, object joint value); action: commanded arm
+joint velocities, clipped to the task's velocity limits. Reward (paper, eq. 2)::
+
+    r_t = -c ||q_O* - q_O||^2 - a_t^T R a_t,   R = action_weight * I
+
+with ``q_O`` read after the step and ``a_t`` the clipped action. Every episode has the same fixed
+number of control steps (``task.horizon`` seconds at ``task.sim.control_hz``); each control step
+runs ``physics_hz / control_hz`` physics steps. The start state is fixed (robot home, object start),
+so ``reset(seed=...)`` is deterministic; the seed only seeds ``self.np_random`` for API compliance.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from planboot.sim.world import World
+from planboot.tasks.spec import TaskSpec, load_task
+
+
+def task_reward(q_object: float | np.ndarray, action: np.ndarray, goal: float, c: float, action_weight: float):
+    """The paper's reward; vectorised over leading axes of ``q_object`` / ``action``."""
+    err = np.asarray(goal) - np.asarray(q_object)
+    return -c * err**2 - action_weight * np.sum(np.square(action), axis=-1)
+
+
+class PlanbootEnv(gym.Env):
+    """The task's MDP. ``task`` is a :class:`TaskSpec` or the name/path of a task file."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(self, task: TaskSpec | str = "drawer", gui: bool = False, render_mode: str | None = None):
+        self.task = task if isinstance(task, TaskSpec) else load_task(task)
+        self.world = World(self.task, gui=gui)
+        self.render_mode = render_mode
+        n = len(self.world.arm_joints)
+        self.n_joints = n
+        self.velocity_limits = np.asarray(self.task.robot.velocity_limits, dtype=float)
+        self.action_space = gym.spaces.Box(-self.velocity_limits, self.velocity_limits, dtype=np.float64)
+        lo = np.full(n + 1, -np.inf)
+        hi = np.full(n + 1, np.inf)
+        self.observation_space = gym.spaces.Box(lo, hi, dtype=np.float64)
+        self.goal = float(self.task.object.goal)
+        self.c = float(self.task.reward.c)
+        self.action_weight = float(self.task.reward.action_weight)
+        self.substeps = self.task.substeps
+        self.dt = self.task.control_dt
+        self.max_steps = self.task.n_steps
+        self._t = 0
+        self._obs = np.zeros(n + 1)
+
+    def _observe(self) -> np.ndarray:
+        self._obs[: self.n_joints] = self.world.robot_q()
+        self._obs[self.n_joints] = self.world.object_q()
+        return self._obs.copy()
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self.world.reset()
+        self._t = 0
+        return self._observe(), {"q_object": self.task.object.start}
+
+    def step(self, action):
+        a = np.clip(np.asarray(action, dtype=float), -self.velocity_limits, self.velocity_limits)
+        self.world.command_velocity(a)
+        self.world.step(self.substeps)
+        obs = self._observe()
+        q_o = obs[self.n_joints]
+        reward = float(task_reward(q_o, a, self.goal, self.c, self.action_weight))
+        self._t += 1
+        truncated = self._t >= self.max_steps
+        return obs, reward, False, truncated, {"q_object": q_o, "action": a}
+
+    def render(self):
+        return self.world.camera_image()
+
+    def close(self):
+        self.world.close()
+
+
+def register_envs() -> None:
+    """Register the shipped tasks with gymnasium (idempotent)."""
+    ids = {"planboot/DrawerOpen-v0": "drawer"}
+    for env_id, task in ids.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point="planboot.sim.env:PlanbootEnv", kwargs={"task": task})

@@ -1,0 +1,200 @@
+"""The simulated world: one PyBullet client holding the ground truth of a task.
+
+``World`` is the only place that talks to PyBullet for simulation. It owns its client (never the
+default global one), loads the floor, the robot (fixed base) and the object, and offers the few
+operations an environment needs: reset to a state, command joint velocities, step, read the state,
+render an image. The planner never sees this client: it works on its own kinematic model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+import pybullet_data
+
+from planboot.kinematics.urdf import parse_urdf
+from planboot.tasks.spec import TaskSpec
+
+
+@dataclass(frozen=True)
+class WorldState:
+    q_robot: np.ndarray
+    qd_robot: np.ndarray
+    q_object: float
+    qd_object: float
+
+
+def joint_index_map(client: int, body: int) -> tuple[dict[str, int], dict[str, int]]:
+    """Joint name -> index and link name -> index (the base link is -1) of a loaded body."""
+    joints, links = {}, {}
+    base = p.getBodyInfo(body, physicsClientId=client)[0].decode()
+    links[base] = -1
+    for j in range(p.getNumJoints(body, physicsClientId=client)):
+        info = p.getJointInfo(body, j, physicsClientId=client)
+        joints[info[1].decode()] = j
+        links[info[12].decode()] = j
+    return joints, links
+
+
+def rpy_to_quat(rpy) -> np.ndarray:
+    return np.array(p.getQuaternionFromEuler(list(rpy)))
+
+
+class World:
+    """Ground-truth simulation of a task.
+
+    Parameters
+    ----------
+    task:
+        The task specification.
+    gui:
+        Open a PyBullet GUI window instead of the headless DIRECT client.
+    """
+
+    def __init__(self, task: TaskSpec, gui: bool = False):
+        self.task = task
+        self.client = p.connect(p.GUI if gui else p.DIRECT)
+        c = self.client
+        p.resetSimulation(physicsClientId=c)
+        p.setGravity(0, 0, -9.81, physicsClientId=c)
+        p.setTimeStep(1.0 / task.sim.physics_hz, physicsClientId=c)
+        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=c)
+        self.floor = p.loadURDF(
+            str(pybullet_data.getDataPath() + "/plane.urdf"), physicsClientId=c
+        )
+        r = task.robot
+        self.robot = p.loadURDF(
+            str(task.resolve(r.urdf)),
+            list(r.base_position),
+            list(rpy_to_quat(r.base_rpy)),
+            useFixedBase=True,
+            physicsClientId=c,
+        )
+        o = task.object
+        self.object = p.loadURDF(
+            str(task.resolve(o.urdf)),
+            list(o.base_position),
+            list(rpy_to_quat(o.base_rpy)),
+            useFixedBase=o.fixed_base,
+            physicsClientId=c,
+        )
+        rj, rl = joint_index_map(c, self.robot)
+        robot_urdf = parse_urdf(task.resolve(r.urdf))
+        self.arm_joints = [rj[name] for name in robot_urdf.chain_joints(r.ee_link)]
+        self.ee_link = rl[r.ee_link]
+        self.robot_links = rl
+        self.effort = np.array(
+            [p.getJointInfo(self.robot, j, physicsClientId=c)[10] for j in self.arm_joints]
+        )
+        # Other movable robot joints (e.g. fingers) are held where they are by stiff position motors.
+        self.held_joints = [
+            j
+            for j in range(p.getNumJoints(self.robot, physicsClientId=c))
+            if j not in self.arm_joints
+            and p.getJointInfo(self.robot, j, physicsClientId=c)[2] != p.JOINT_FIXED
+        ]
+
+        oj, ol = joint_index_map(c, self.object)
+        obj_urdf = parse_urdf(task.resolve(o.urdf))
+        self.object_joint = oj[o.joint]
+        self.object_links = ol
+        self.grasp_link = ol[o.grasp_link]
+        joint = obj_urdf.joints[o.joint]
+        # PyBullet reads the URDF's damping but ignores its friction: model Coulomb friction with a
+        # zero-velocity motor whose force limit is the friction force (the usual PyBullet idiom).
+        p.changeDynamics(self.object, self.object_joint, jointDamping=joint.damping, physicsClientId=c)
+        for j in range(p.getNumJoints(self.object, physicsClientId=c)):
+            p.setJointMotorControl2(
+                self.object, j, p.VELOCITY_CONTROL, targetVelocity=0.0,
+                force=joint.friction if j == self.object_joint else 0.0, physicsClientId=c,
+            )
+            p.changeDynamics(self.object, j, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+        self.home = np.asarray(r.home, dtype=float)
+        self._zeros = [0.0] * len(self.arm_joints)
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self, q_robot=None, q_object: float | None = None) -> None:
+        """Put the robot and object at rest in the given configuration (defaults: home, start)."""
+        c = self.client
+        q_robot = self.home if q_robot is None else np.asarray(q_robot, dtype=float)
+        q_object = self.task.object.start if q_object is None else float(q_object)
+        for j, q in zip(self.arm_joints, q_robot):
+            p.resetJointState(self.robot, j, float(q), 0.0, physicsClientId=c)
+        p.resetJointState(self.object, self.object_joint, q_object, 0.0, physicsClientId=c)
+        for j in self.held_joints:
+            p.setJointMotorControl2(self.robot, j, p.POSITION_CONTROL,
+                                    targetPosition=p.getJointState(self.robot, j, physicsClientId=c)[0],
+                                    physicsClientId=c)
+        self.command_velocity(np.zeros(len(self.arm_joints)))
+
+    def command_velocity(self, qd: np.ndarray) -> None:
+        """Joint-velocity command for the arm, tracked by PyBullet's velocity motors at their effort limit."""
+        p.setJointMotorControlArray(
+            self.robot, self.arm_joints, p.VELOCITY_CONTROL,
+            targetVelocities=qd.tolist(), forces=self.effort.tolist(), physicsClientId=self.client,
+        )
+
+    def step(self, n: int = 1) -> None:
+        for _ in range(n):
+            p.stepSimulation(physicsClientId=self.client)
+
+    def state(self) -> WorldState:
+        c = self.client
+        js = p.getJointStates(self.robot, self.arm_joints, physicsClientId=c)
+        q = np.fromiter((s[0] for s in js), float, len(js))
+        qd = np.fromiter((s[1] for s in js), float, len(js))
+        o = p.getJointState(self.object, self.object_joint, physicsClientId=c)
+        return WorldState(q, qd, o[0], o[1])
+
+    def robot_q(self) -> np.ndarray:
+        js = p.getJointStates(self.robot, self.arm_joints, physicsClientId=self.client)
+        return np.fromiter((s[0] for s in js), float, len(js))
+
+    def object_q(self) -> float:
+        return p.getJointState(self.object, self.object_joint, physicsClientId=self.client)[0]
+
+    def link_pose(self, body: int, link: int) -> tuple[np.ndarray, np.ndarray]:
+        """World pose (position, quaternion xyzw) of a link frame (the URDF frame, not the inertial one)."""
+        if link == -1:
+            pos, quat = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
+        else:
+            s = p.getLinkState(body, link, computeForwardKinematics=True, physicsClientId=self.client)
+            pos, quat = s[4], s[5]
+        return np.array(pos), np.array(quat)
+
+    def contact_points(self):
+        """Contacts between the robot and the object."""
+        return p.getContactPoints(self.robot, self.object, physicsClientId=self.client)
+
+    # ------------------------------------------------------------------ images
+    def camera_image(self, width: int = 480, height: int = 360, target=None, distance: float = 1.6,
+                     yaw: float = 50.0, pitch: float = -30.0) -> np.ndarray:
+        """An RGB image (H, W, 3) from TinyRenderer (works headless)."""
+        target = list(self.task.object.base_position) if target is None else list(target)
+        target[2] = max(target[2], 0.3)
+        view = p.computeViewMatrixFromYawPitchRoll(target, distance, yaw, pitch, 0, 2,
+                                                   physicsClientId=self.client)
+        proj = p.computeProjectionMatrixFOV(60, width / height, 0.05, 10.0, physicsClientId=self.client)
+        img = p.getCameraImage(width, height, view, proj, renderer=p.ER_TINY_RENDERER,
+                               physicsClientId=self.client)
+        return np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))[:, :, :3]
+
+    def close(self) -> None:
+        if self.client is not None and p.isConnected(self.client):
+            p.disconnect(self.client)
+        self.client = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:
+            pass

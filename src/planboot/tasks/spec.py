@@ -1,0 +1,334 @@
+"""Task specifications: plain data loaded from TOML task files, validated at load time.
+
+A task file describes the robot, the articulated object, the object's start and goal configuration,
+the reward constants, the simulation rates and the budgets of planning and learning. The three tasks
+of the paper are task files shipped with the package (``planboot/tasks/*.toml``); a user's own task
+is a TOML file with the same schema, given by path.
+
+Every table maps onto a frozen dataclass below. Unknown keys, wrong types, non-finite numbers and
+missing files are errors (:class:`planboot.errors.TaskError`) naming the key; nothing is ignored.
+Lengths are metres, angles radians, times seconds. Paths are absolute, relative to the task file,
+or relative to ``pybullet_data``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, get_args, get_origin, get_type_hints
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from planboot.errors import TaskError
+
+TASK_DIR = Path(__file__).resolve().parent
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """The arm: a fixed-base serial-arm URDF.
+
+    ``tool_offset`` is the tool point (e.g. the flange face) in the ``ee_link`` frame; grasp poses
+    are reached with that point. ``velocity_limits`` bound the commanded joint velocities (the env
+    clips actions to them) and, scaled by ``planning.velocity_scale``, the retimed demo.
+    """
+
+    urdf: str = "kuka_iiwa/model.urdf"
+    ee_link: str = "lbr_iiwa_link_7"
+    base_position: tuple[float, ...] = (0.0, 0.0, 0.0)
+    base_rpy: tuple[float, ...] = (0.0, 0.0, 0.0)
+    tool_offset: tuple[float, ...] = (0.0, 0.0, 0.0)
+    home: tuple[float, ...] = ()
+    velocity_limits: tuple[float, ...] = ()
+    acceleration_limits: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """The articulated object and the task on it: move ``joint`` from ``start`` to ``goal``.
+
+    ``grasp_link``'s frame origin is the grasp point; its +z axis is the approach direction of the
+    tool (the tool's z axis is aligned with it at the grasp).
+    """
+
+    urdf: str = ""
+    joint: str = ""
+    grasp_link: str = ""
+    start: float = 0.0
+    goal: float = 0.0
+    base_position: tuple[float, ...] = (0.0, 0.0, 0.0)
+    base_rpy: tuple[float, ...] = (0.0, 0.0, 0.0)
+    fixed_base: bool = True
+
+
+@dataclass(frozen=True)
+class RewardSpec:
+    """r_t = -c ||q_O* - q_O||^2 - a_t^T R a_t with R = action_weight * I (paper, eq. 2)."""
+
+    c: float = 60.0
+    action_weight: float = 0.001
+
+
+@dataclass(frozen=True)
+class SimSpec:
+    """Physics at ``physics_hz``; one action every ``physics_hz / control_hz`` physics steps."""
+
+    physics_hz: float = 240.0
+    control_hz: float = 60.0
+    tracking_gain: float = 10.0
+
+
+@dataclass(frozen=True)
+class PlanningSpec:
+    """Budgets and tolerances of Algorithm 2."""
+
+    seed: int = 0
+    object_resolution: float = 0.005
+    approach_distance: float = 0.10
+    collision_margin: float = 0.01
+    time_limit: float = 10.0
+    velocity_scale: float = 0.5
+    ik_restarts: int = 10
+
+
+@dataclass(frozen=True)
+class DMPSpec:
+    """DMP policy: ``n_basis`` basis functions per joint, fitted by LWR; random init settings."""
+
+    n_basis: int = 32
+    random_weight_std: float = 50.0
+    random_goal_std: float = 0.2
+    random_tau: float = 3.0
+
+
+@dataclass(frozen=True)
+class SearchSpec:
+    """PI²-CMA budgets and initial exploration (see ``planboot.search.pi2cma``).
+
+    ``weight_std`` is relative to the forcing scale alpha_z*beta_z; it is divided by the basis
+    functions' mean phase-weighted activation so that late basis functions explore as much as early
+    ones (NOTES: the phase multiplies f).
+    """
+
+    iterations: int = 30
+    rollouts: int = 10
+    eliteness: float = 10.0
+    weight_std: float = 0.02
+    goal_std: float = 0.05
+    tau_std: float = 0.1
+    covariance_floor: float = 0.05
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """A whole task; see the module docstring for the file format."""
+
+    name: str
+    path: Path
+    description: str = ""
+    env_id: str = ""
+    policy: str = "dmp"
+    horizon: float = 5.0
+    robot: RobotSpec = field(default_factory=RobotSpec)
+    object: ObjectSpec = field(default_factory=ObjectSpec)
+    reward: RewardSpec = field(default_factory=RewardSpec)
+    sim: SimSpec = field(default_factory=SimSpec)
+    planning: PlanningSpec = field(default_factory=PlanningSpec)
+    dmp: DMPSpec = field(default_factory=DMPSpec)
+    search: SearchSpec = field(default_factory=SearchSpec)
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.sim.physics_hz / self.sim.control_hz))
+
+    @property
+    def control_dt(self) -> float:
+        return self.substeps / self.sim.physics_hz
+
+    @property
+    def n_steps(self) -> int:
+        """Control steps per episode (the horizon is fixed in seconds)."""
+        return int(round(self.horizon / self.control_dt))
+
+    def resolve(self, relpath: str) -> Path:
+        """A path from the task file: absolute, relative to the task file, or to ``pybullet_data``."""
+        p = Path(relpath)
+        if p.is_absolute():
+            return p
+        local = (self.path.parent / p).resolve()
+        if local.exists():
+            return local
+        import pybullet_data
+
+        return Path(pybullet_data.getDataPath()) / p
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["path"] = str(self.path)
+        return d
+
+
+# --------------------------------------------------------------------------------------------
+# Loading and validation
+# --------------------------------------------------------------------------------------------
+
+_POSITIVE = {
+    "horizon", "sim.physics_hz", "sim.control_hz", "planning.object_resolution",
+    "planning.time_limit", "planning.velocity_scale", "dmp.n_basis", "dmp.random_tau",
+    "search.iterations", "search.rollouts", "search.eliteness",
+}
+_NON_NEGATIVE = {
+    "reward.c", "reward.action_weight", "sim.tracking_gain", "planning.approach_distance",
+    "planning.collision_margin", "planning.seed", "planning.ik_restarts",
+    "dmp.random_weight_std", "dmp.random_goal_std", "search.weight_std", "search.goal_std",
+    "search.tau_std", "search.covariance_floor",
+}
+_LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3}
+
+
+def _convert(key: str, value: Any, hint: Any) -> Any:
+    origin = get_origin(hint)
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise TaskError(f"{key}: got {value!r}; expected true or false")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise TaskError(f"{key}: got {value!r}; expected an integer")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise TaskError(f"{key}: got {value!r}; expected a number")
+        if not math.isfinite(value):
+            raise TaskError(f"{key}: got {value!r}; expected a finite number")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise TaskError(f"{key}: got {value!r}; expected a string")
+        return value
+    if origin is tuple:
+        if not isinstance(value, list):
+            raise TaskError(f"{key}: got {value!r}; expected a list of numbers")
+        return tuple(_convert(f"{key}[{i}]", v, get_args(hint)[0]) for i, v in enumerate(value))
+    raise TypeError(f"unsupported field type {hint!r}")  # a bug in this module
+
+
+def _build(cls: type, data: Any, prefix: str) -> Any:
+    if not isinstance(data, dict):
+        raise TaskError(f"{prefix}: got {data!r}; expected a table")
+    kwargs = {}
+    if cls is TaskSpec:
+        data = dict(data)
+        kwargs["path"] = data.pop("path")
+    hints = get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls) if f.name != "path"}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        key = f"{prefix}.{unknown[0]}" if prefix else unknown[0]
+        raise TaskError(f"{key}: unknown key; accepted keys are {', '.join(sorted(names))}")
+    for name, value in data.items():
+        key = f"{prefix}.{name}" if prefix else name
+        hint = hints[name]
+        if dataclasses.is_dataclass(hint):
+            kwargs[name] = _build(hint, value, key)
+            continue
+        v = _convert(key, value, hint)
+        if key in _POSITIVE and not v > 0:
+            raise TaskError(f"{key}: got {v!r}; expected a positive number")
+        if key in _NON_NEGATIVE and v < 0:
+            raise TaskError(f"{key}: got {v!r}; expected a number >= 0")
+        if name in _LENGTHS and len(v) != _LENGTHS[name]:
+            raise TaskError(f"{key}: got {list(v)!r}; expected {_LENGTHS[name]} numbers")
+        kwargs[name] = v
+    return cls(**kwargs)
+
+
+def builtin_tasks() -> dict[str, Path]:
+    """Names of the shipped tasks and their files."""
+    return {p.stem: p for p in sorted(TASK_DIR.glob("*.toml"))}
+
+
+def load_task(name_or_path: str | Path) -> TaskSpec:
+    """Load and validate a task by built-in name (``"drawer"``) or by path to a TOML file."""
+    tasks = builtin_tasks()
+    if str(name_or_path) in tasks:
+        path = tasks[str(name_or_path)]
+    else:
+        path = Path(name_or_path)
+        if path.suffix != ".toml":
+            raise TaskError(
+                f"task: got {str(name_or_path)!r}; expected one of {', '.join(tasks)} or a path to a .toml file"
+            )
+        if not path.is_file():
+            raise TaskError(f"task: file {str(path)!r} does not exist")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise TaskError(f"task file {str(path)!r}: malformed TOML: {e}") from None
+    data.setdefault("name", path.stem)
+    if "path" in data:
+        raise TaskError("path: unknown key; the task's path is where its file is")
+    data["path"] = path.resolve()
+    spec = _build(TaskSpec, data, "")
+    validate_task(spec)
+    return spec
+
+
+def validate_task(spec: TaskSpec) -> None:
+    """Cross-field checks that need the assets: files exist, joints and links exist, limits hold."""
+    from planboot.kinematics.urdf import UrdfError, parse_urdf
+
+    if spec.policy not in ("dmp", "mlp"):
+        raise TaskError(f"policy: got {spec.policy!r}; expected 'dmp' or 'mlp'")
+    ratio = spec.sim.physics_hz / spec.sim.control_hz
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise TaskError(
+            f"sim.control_hz: got {spec.sim.control_hz!r}; expected physics_hz / control_hz to be a whole number >= 1"
+        )
+    for key, rel in (("robot.urdf", spec.robot.urdf), ("object.urdf", spec.object.urdf)):
+        if not rel:
+            raise TaskError(f"{key}: missing; expected a path to a URDF file")
+        if not spec.resolve(rel).is_file():
+            raise TaskError(f"{key}: file {rel!r} not found (relative to the task file or pybullet_data)")
+    try:
+        robot = parse_urdf(spec.resolve(spec.robot.urdf))
+        obj = parse_urdf(spec.resolve(spec.object.urdf))
+    except UrdfError as e:
+        raise TaskError(str(e)) from None
+    if spec.robot.ee_link not in robot.links:
+        raise TaskError(f"robot.ee_link: got {spec.robot.ee_link!r}; expected a link of {spec.robot.urdf}: {', '.join(robot.links)}")
+    arm = robot.chain_joints(spec.robot.ee_link, movable_only=True)
+    if not 6 <= len(arm) <= 7:
+        raise TaskError(f"robot.ee_link: got {spec.robot.ee_link!r} with {len(arm)} movable joints on its chain; expected 6 or 7")
+    n = len(arm)
+    for key in ("home", "velocity_limits", "acceleration_limits"):
+        v = getattr(spec.robot, key)
+        if len(v) != n:
+            raise TaskError(f"robot.{key}: got {len(v)} values; expected {n} (one per arm joint)")
+        if key != "home" and min(v) <= 0:
+            raise TaskError(f"robot.{key}: got {list(v)!r}; expected positive numbers")
+    for j, q in zip(arm, spec.robot.home):
+        jt = robot.joints[j]
+        if not jt.lower - 1e-9 <= q <= jt.upper + 1e-9:
+            raise TaskError(f"robot.home: {j} = {q!r} is outside its limits [{jt.lower}, {jt.upper}]")
+    if spec.object.joint not in obj.joints:
+        raise TaskError(f"object.joint: got {spec.object.joint!r}; expected a joint of {spec.object.urdf}: {', '.join(obj.joints)}")
+    joint = obj.joints[spec.object.joint]
+    if joint.type not in ("revolute", "prismatic"):
+        raise TaskError(f"object.joint: {spec.object.joint!r} is {joint.type}; expected a revolute or prismatic joint")
+    if spec.object.grasp_link not in obj.links:
+        raise TaskError(f"object.grasp_link: got {spec.object.grasp_link!r}; expected a link of {spec.object.urdf}: {', '.join(obj.links)}")
+    if spec.object.joint not in obj.chain_joints(spec.object.grasp_link, movable_only=False):
+        raise TaskError(f"object.grasp_link: {spec.object.grasp_link!r} is not moved by joint {spec.object.joint!r}")
+    for key in ("start", "goal"):
+        v = getattr(spec.object, key)
+        if not joint.lower - 1e-9 <= v <= joint.upper + 1e-9:
+            raise TaskError(f"object.{key}: got {v!r}; expected a value within the joint limits [{joint.lower}, {joint.upper}]")
+    if spec.object.start == spec.object.goal:
+        raise TaskError(f"object.goal: got {spec.object.goal!r}, equal to object.start; expected a different configuration")
