@@ -1,0 +1,123 @@
+"""Algorithm 2 of the paper, ``InitialMPDemos``: a demonstration planned from kinematics alone.
+
+    T_O    <- MotionPlanner(C_O, q_O*)          object_plan.object_plan
+    g      <- EstimateGrasp(C_O, f_O)           grasp.estimate_grasp
+    eepath <- GraspPath(T_O, C_O, f_O, g)       ee_path.grasp_path
+    T_R    <- MotionPlanner(C_R, eepath, f_R⁻¹) robot_path.robot_path (approach + IK follower + retiming)
+
+Each stage is timed and reported. The result is a :class:`Demo`: plain data (time stamps, joint
+positions and velocities, the object path it was planned for, and the per-stage report), saved as an
+``.npz`` of arrays plus a ``.json`` report.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from planboot.experiments.store import atomic_write_json, load_npz, save_npz
+from planboot.kinematics.object_model import ObjectModel
+from planboot.planning.ee_path import grasp_path
+from planboot.planning.grasp import estimate_grasp
+from planboot.planning.object_plan import object_plan
+from planboot.planning.robot_path import robot_path
+from planboot.planning.scene import PlanningScene
+from planboot.tasks.spec import TaskSpec
+
+
+@dataclass
+class Demo:
+    """A demonstration: joint trajectory sampled at ``t`` plus what it was planned for.
+
+    Attributes
+    ----------
+    t:
+        (m,) time stamps, s, from 0.
+    q, qd:
+        (m, d) joint positions (rad) and velocities (rad/s).
+    object_q:
+        (m,) object joint value the plan expects at each time stamp (start during the approach).
+    object_plan:
+        (n,) the object path T_O from stage 1.
+    report:
+        Per-stage report: seconds, sizes, how far the robot got and why it stopped.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    object_q: np.ndarray
+    object_plan: np.ndarray
+    report: dict = field(default_factory=dict)
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint positions and velocities at ``times`` (linear interpolation; held at the ends)."""
+        q = np.stack([np.interp(times, self.t, self.q[:, j]) for j in range(self.q.shape[1])], axis=1)
+        qd = np.stack([np.interp(times, self.t, self.qd[:, j], left=0.0, right=0.0) for j in range(self.q.shape[1])], axis=1)
+        return q, qd
+
+    def save(self, stem: str | Path) -> None:
+        stem = Path(stem)
+        save_npz(stem.with_suffix(".npz"), {"t": self.t, "q": self.q, "qd": self.qd,
+                                              "object_q": self.object_q, "object_plan": self.object_plan})
+        atomic_write_json(stem.with_suffix(".json"), self.report)
+
+    @classmethod
+    def load(cls, stem: str | Path) -> "Demo":
+        stem = Path(stem)
+        a = load_npz(stem.with_suffix(".npz"))
+        report = json.loads(stem.with_suffix(".json").read_text()) if stem.with_suffix(".json").exists() else {}
+        return cls(a["t"], a["q"], a["qd"], a["object_q"], a["object_plan"], report)
+
+
+def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel | None = None) -> Demo:
+    """Algorithm 2 for ``task`` with the planner's object ``model`` (default: from the task's URDF).
+
+    ``seed`` (default ``task.planning.seed``) drives OMPL and the IK restarts.
+
+    Raises
+    ------
+    PlanningError
+        with the failing stage, when a stage cannot produce anything usable.
+    """
+    seed = task.planning.seed if seed is None else int(seed)
+    rng = np.random.default_rng([seed, 2])
+    model = ObjectModel.from_task(task) if model is None else model
+    report: dict = {"seed": seed, "stages": {}}
+    stages = report["stages"]
+
+    t0 = time.perf_counter()
+    T_O = object_plan(model, resolution=task.planning.object_resolution, seed=seed,
+                      time_limit=task.planning.time_limit)
+    stages["object_plan"] = {"seconds": time.perf_counter() - t0, "waypoints": len(T_O),
+                             "start": float(T_O[0]), "end": float(T_O[-1])}
+
+    t0 = time.perf_counter()
+    g = estimate_grasp(model, task.planning.approach_distance)
+    stages["estimate_grasp"] = {"seconds": time.perf_counter() - t0,
+                                "grasp_in_link": g.T_local[:3, 3].tolist(),
+                                "approach": g.approach.tolist()}
+
+    t0 = time.perf_counter()
+    eepath = grasp_path(T_O, model, g, task.robot.tool_offset)
+    stages["grasp_path"] = {"seconds": time.perf_counter() - t0, "poses": len(eepath),
+                            "start_position": eepath.positions[0].tolist(),
+                            "end_position": eepath.positions[-1].tolist()}
+
+    t0 = time.perf_counter()
+    with PlanningScene(task) as scene:
+        rp = robot_path(scene, task, model, g, T_O, eepath, rng=rng, seed=seed)
+    stages["robot_path"] = {"seconds": time.perf_counter() - t0, **rp.report}
+    report["seconds"] = sum(s["seconds"] for s in stages.values())
+    report["reached_fraction"] = rp.report["reached_fraction"]
+    report["stop_reason"] = rp.report["stop_reason"]
+    report["object_reached"] = float(rp.object_q[-1])
+    return Demo(rp.t, rp.q, rp.qd, rp.object_q, T_O, report)

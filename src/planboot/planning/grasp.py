@@ -1,0 +1,48 @@
+"""Stage 2 of Algorithm 2: ``EstimateGrasp(C_O, f_O)``.
+
+The grasp is chosen semantically: the frame of the task's grasp link (a handle) is the grasp point,
+and its +z axis is the approach direction of the tool. The result ``g`` is a *local* pose, fixed to
+the moving link, so the grasp path follows it through the object's motion.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planboot.kinematics.object_model import ObjectModel
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """A grasp ``g``: pose of the tool in the frame of the joint's moving link, plus the approach.
+
+    Attributes
+    ----------
+    T_local:
+        (4, 4) grasp pose in the joint's child-link frame (the tool frame at contact).
+    approach:
+        Unit approach direction in the grasp frame (the tool moves along it into the grasp).
+    approach_distance:
+        Stand-off of the pre-grasp pose along ``-approach``, metres.
+    """
+
+    T_local: np.ndarray
+    approach: np.ndarray
+    approach_distance: float
+
+    def pregrasp_offset(self) -> np.ndarray:
+        """(4, 4) transform from the grasp frame to the pre-grasp frame."""
+        T = np.eye(4)
+        T[:3, 3] = -self.approach_distance * self.approach
+        return T
+
+
+def estimate_grasp(model: ObjectModel, approach_distance: float) -> Grasp:
+    """The handle's frame as the grasp, approached along its +z axis."""
+    return Grasp(
+        T_local=model.T_joint_grasp.copy(),
+        approach=np.array([0.0, 0.0, 1.0]),
+        approach_distance=float(approach_distance),
+    )

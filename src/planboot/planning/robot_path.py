@@ -1,0 +1,788 @@
+"""Robot joint paths: OMPL planning in joint space, an IK follower for end-effector pose paths, retiming.
+
+Three building blocks of Algorithm 2's last stage (``robot_path``):
+
+* :func:`plan_joint_path` -- collision-free joint path from a start to any of several goal
+  configurations (OMPL RRTConnect or RRT*), simplified, interpolated and re-checked densely.
+* :func:`follow_pose_path` -- warm-started IK along a path of end-effector poses, stopping (without
+  raising) at the first pose it cannot follow.
+* :func:`retime` -- time parameterisation of a piecewise-linear joint path under per-joint velocity and
+  acceleration limits, starting and ending at rest.
+
+Determinism of OMPL (measured with ompl 2.0.1 from PyPI)
+--------------------------------------------------------
+OMPL seeds every random generator it creates from one global seed generator. :func:`plan_joint_path`
+calls ``ompl.util.RNG.setSeed`` before it builds the setup (planner, samplers, path simplifier), and
+in this OMPL build re-seeding resets that generator even after random numbers were drawn (OMPL still
+logs "Random number generation already started", which we silence for that one call). Hence:
+
+* Same ``seed`` + same problem + same validity function => the same path, both within one process
+  (any number of calls in between) and across fresh processes -- for RRTConnect, as long as a
+  solution is found before ``time_limit`` (the planner stops at its first solution; the simplifier
+  runs to convergence, not for a duration). Tested in ``tests/planning/test_robot_path.py``.
+* NOT deterministic: anything that stops on wall-clock time. RRT* keeps improving until its budget
+  runs out, so with only ``time_limit`` its path depends on machine speed and load; pass
+  ``max_planner_iterations`` to stop it after a fixed number of iterations (deterministic, tested)
+  instead. (An RRTConnect run that hits ``time_limit`` raises, so it never returns a
+  time-dependent path.) Other code that creates OMPL generators between ``setSeed`` and the plan
+  (e.g. another thread planning concurrently) breaks the guarantee; planning is single-threaded
+  because PyBullet is not thread-safe.
+* The straight-line shortcut (``try_straight_line``) uses no randomness at all.
+
+OMPL prints "Info:" lines to stdout while planning; this module leaves OMPL's global log level alone
+(applications may call ``ompl.util.setLogLevel(ompl.util.LOG_WARN)``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+from planboot.errors import ConfigError, PlanningError
+from planboot.kinematics.ik import solve_ik
+from planboot.kinematics.robot import RobotModel
+from planboot.planning.collision import check_path
+
+__all__ = ["plan_joint_path", "densify", "FollowResult", "follow_pose_path", "retime", "RobotPath", "robot_path"]
+
+_PLANNERS = ("rrtconnect", "rrtstar")
+
+
+def densify(path, max_segment: float) -> np.ndarray:
+    """Insert evenly spaced states so that no joint moves more than ``max_segment`` between rows.
+
+    The original waypoints are kept exactly.
+    """
+    if max_segment <= 0.0:
+        raise ConfigError("max_segment", max_segment, "a positive joint step in radians")
+    path = np.atleast_2d(np.asarray(path, dtype=float))
+    if path.shape[0] < 2:
+        return path.copy()
+    out = [path[:1]]
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(1, int(math.ceil(float(np.max(np.abs(b - a))) / max_segment - 1e-9)))
+        f = (np.arange(1, n + 1) / n)[:, None]
+        seg = a + (b - a) * f
+        seg[-1] = b
+        out.append(seg)
+    return np.vstack(out)
+
+
+# ------------------------------------------------------------------------------------------------
+# OMPL joint-space planning
+# ------------------------------------------------------------------------------------------------
+def _ompl():
+    try:
+        from ompl import base as ob
+        from ompl import geometric as og
+        from ompl import util as ou
+    except ImportError as exc:  # pragma: no cover - ompl is a hard requirement of planning
+        raise PlanningError("robot_path", f"OMPL is not installed ({exc}); pip install ompl") from exc
+    return ob, og, ou
+
+
+def _set_ompl_seed(ou, seed: int) -> int:
+    """Seed OMPL's global generator (OMPL rejects 0: map any int to [1, 2**31 - 1])."""
+    ompl_seed = int(seed) % (2**31 - 1) + 1
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_NONE)  # silence "Random number generation already started" (re-seeding works)
+    try:
+        ou.RNG.setSeed(ompl_seed)
+    finally:
+        ou.setLogLevel(level)
+    return ompl_seed
+
+
+def plan_joint_path(
+    is_valid: Callable[[np.ndarray], bool],
+    q_start,
+    q_goals: Sequence[np.ndarray],
+    lower,
+    upper,
+    *,
+    seed: int,
+    time_limit: float = 5.0,
+    planner: str = "rrtconnect",
+    max_segment: float = 0.05,
+    stage: str = "robot_path",
+    motion_resolution: float = 0.02,
+    check_resolution: float = 0.01,
+    max_planner_iterations: int | None = None,
+    planner_range: float | None = None,
+    try_straight_line: bool = True,
+    info: dict | None = None,
+) -> np.ndarray:
+    """Plan a collision-free joint path from ``q_start`` to any of ``q_goals``.
+
+    Parameters
+    ----------
+    is_valid:
+        ``q -> bool`` (e.g. from :func:`planboot.planning.collision.make_validity_fn`). Called from
+        OMPL's planning thread, which is this thread (no multi-threaded planners are used).
+    q_start, q_goals:
+        Start configuration (d,) and one or more goal configurations (e.g. several IK solutions of a
+        grasp pose); the path ends at whichever goal is reached first.
+    lower, upper:
+        Joint bounds of the state space.
+    seed:
+        Seeds OMPL's global generator before the setup is built (see the module docstring for what is
+        and is not deterministic).
+    time_limit:
+        Wall-clock budget of the planner (s). RRTConnect stops at its first solution and raises
+        :class:`PlanningError` if it reaches the limit first. RRT* always uses the whole budget (or
+        ``max_planner_iterations``) to improve its path and raises only if it found no exact solution.
+    planner:
+        ``"rrtconnect"`` (default) or ``"rrtstar"`` (path-length objective).
+    max_segment:
+        Largest joint change (rad, per joint) between consecutive rows of the returned path.
+    stage:
+        Name put in raised :class:`PlanningError`.
+    motion_resolution:
+        Joint-space (Euclidean, rad) spacing at which OMPL checks motions while planning.
+    check_resolution:
+        Per-joint spacing (rad) of the final dense re-check with :func:`check_path`.
+    max_planner_iterations:
+        Optional cap on evaluations of the termination condition (once per iteration for RRT*, once
+        per outer loop for RRTConnect): a deterministic budget, which makes RRT* reproducible.
+    planner_range:
+        Maximum extension length (rad, Euclidean) of the tree planners; ``None`` keeps OMPL's default
+        (20 % of the space's extent, ~2.7 rad for the KUKA). Short ranges (0.3-1 rad) make RRT*
+        iterations much cheaper with a Python collision checker.
+    try_straight_line:
+        First try the straight line to each goal (nearest first); if it passes the dense check it is
+        returned without calling OMPL.
+    info:
+        Optional dict filled with statistics: ``goal_index``, ``straight_line``, ``planning_time``,
+        ``simplification_time``, ``validity_checks``, ``raw_states``, ``simplified_states``,
+        ``ompl_seed``, ``path_length``.
+
+    Returns
+    -------
+    np.ndarray (m, d)
+        Starts exactly at ``q_start`` and ends exactly at the reached goal.
+
+    Raises
+    ------
+    PlanningError
+        start invalid, all goals invalid, time limit reached without an exact solution, or the dense
+        re-check of the final path failed.
+    """
+    if planner not in _PLANNERS:
+        raise ConfigError("planner", planner, f"one of {list(_PLANNERS)}")
+    if time_limit <= 0.0:
+        raise ConfigError("time_limit", time_limit, "a positive number of seconds")
+    if motion_resolution <= 0.0:
+        raise ConfigError("motion_resolution", motion_resolution, "a positive joint step in radians")
+    lower = np.asarray(lower, dtype=float).ravel()
+    upper = np.asarray(upper, dtype=float).ravel()
+    d = lower.size
+    if upper.size != d or np.any(upper <= lower):
+        raise ConfigError("upper", upper.tolist(), "upper bounds of the same size as lower, each > lower")
+    q_start = np.asarray(q_start, dtype=float).ravel()
+    if q_start.size != d:
+        raise ConfigError("q_start", q_start.tolist(), f"a configuration of {d} joints")
+    goals = [np.asarray(g, dtype=float).ravel() for g in q_goals]
+    if not goals:
+        raise ConfigError("q_goals", q_goals, "at least one goal configuration")
+    for g in goals:
+        if g.size != d:
+            raise ConfigError("q_goals", g.tolist(), f"configurations of {d} joints")
+    stats = info if info is not None else {}
+    stats.update(straight_line=False, planning_time=0.0, simplification_time=0.0, validity_checks=0)
+
+    if not is_valid(q_start):
+        raise PlanningError(stage, f"start configuration is invalid (out of limits or in collision): {q_start.round(4).tolist()}")
+    valid_goals = [i for i, g in enumerate(goals) if is_valid(g)]
+    if not valid_goals:
+        raise PlanningError(stage, f"all {len(goals)} goal configuration(s) are invalid (out of limits or in collision)")
+
+    def finish(path: np.ndarray, goal_index: int) -> np.ndarray:
+        path = densify(path, max_segment)
+        path[0] = q_start
+        path[-1] = goals[goal_index]
+        ok, bad = check_path(is_valid, path, check_resolution)
+        if not ok:
+            raise PlanningError(
+                stage,
+                f"path re-check failed: state near waypoint {bad} of {len(path)} is in collision at "
+                f"resolution {check_resolution} rad (plan with a larger collision margin or finer motion_resolution)",
+            )
+        stats["goal_index"] = goal_index
+        stats["path_length"] = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+        return path
+
+    if try_straight_line:
+        order = sorted(valid_goals, key=lambda i: float(np.max(np.abs(goals[i] - q_start))))
+        for i in order:
+            line = np.vstack([q_start, goals[i]])
+            if check_path(is_valid, line, check_resolution)[0]:
+                stats["straight_line"] = True
+                return finish(line, i)
+
+    ob, og, ou = _ompl()
+    stats["ompl_seed"] = _set_ompl_seed(ou, seed)
+
+    space = ob.RealVectorStateSpace(d)
+    bounds = ob.RealVectorBounds(d)
+    for j in range(d):
+        bounds.setLow(j, float(lower[j]))
+        bounds.setHigh(j, float(upper[j]))
+    space.setBounds(bounds)
+    ss = og.SimpleSetup(space)
+    counter = [0]
+    failure: list[BaseException] = []
+
+    def _checker(state) -> bool:
+        # An exception must not unwind through OMPL's C++ frames: remember it, report the state as
+        # invalid, and stop the planner (see _stop); it is re-raised after solve() returns.
+        if failure:
+            return False
+        counter[0] += 1
+        try:
+            return bool(is_valid(np.fromiter((state[j] for j in range(d)), dtype=float, count=d)))
+        except BaseException as exc:  # noqa: BLE001 - re-raised below, after OMPL returned
+            failure.append(exc)
+            return False
+
+    ss.setStateValidityChecker(_checker)
+    si = ss.getSpaceInformation()
+    si.setStateValidityCheckingResolution(min(1.0, motion_resolution / space.getMaximumExtent()))
+
+    start = space.allocState()
+    start[0:d] = q_start.tolist()
+    ss.setStartState(start)
+    goal = ob.GoalStates(si)
+    goal_states = []
+    for i in valid_goals:
+        s = space.allocState()
+        s[0:d] = goals[i].tolist()
+        goal.addState(s)
+        goal_states.append(s)
+    ss.setGoal(goal)
+    if planner == "rrtconnect":
+        plan = og.RRTConnect(si)
+    else:
+        plan = og.RRTstar(si)
+        ss.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
+    if planner_range is not None:
+        if planner_range <= 0.0:
+            raise ConfigError("planner_range", planner_range, "a positive distance in radians or None")
+        plan.setRange(float(planner_range))
+    ss.setPlanner(plan)
+    ss.setup()
+
+    t0 = time.perf_counter()
+    n_calls = [0]
+    cap = max_planner_iterations
+
+    def _stop() -> bool:
+        if failure:
+            return True
+        n_calls[0] += 1
+        if cap is not None and n_calls[0] > cap:
+            return True
+        return time.perf_counter() - t0 > time_limit
+
+    ptc = ob.PlannerTerminationCondition(_stop)
+    status = ss.solve(ptc)
+    if failure:
+        raise failure.pop()  # pop: no reference cycle exception -> frame -> list
+    stats["planning_time"] = time.perf_counter() - t0
+    stats["planner_iterations"] = n_calls[0]
+    exact = status.getStatus() == ob.PlannerStatus.EXACT_SOLUTION and ss.haveExactSolutionPath()
+    if not exact:
+        stats["validity_checks"] = counter[0]
+        reason = (
+            f"time limit reached ({time_limit:.3g} s)"
+            if cap is None or n_calls[0] <= cap
+            else f"iteration budget reached ({cap} iterations)"
+        )
+        raise PlanningError(
+            stage,
+            f"{reason} without an exact solution ({planner}, status {status.asString()}, "
+            f"{counter[0]} validity checks); the goal may be unreachable",
+        )
+    raw = ss.getSolutionPath()
+    stats["raw_states"] = raw.getStateCount()
+    t1 = time.perf_counter()
+    ss.simplifySolution()  # duration 0 => simplify until no further improvement (deterministic)
+    if failure:
+        raise failure.pop()  # pop: no reference cycle exception -> frame -> list
+    stats["simplification_time"] = time.perf_counter() - t1
+    sol = ss.getSolutionPath()
+    states = sol.getStates()
+    path = np.array([[s[j] for j in range(d)] for s in states], dtype=float)
+    stats["simplified_states"] = len(path)
+    stats["validity_checks"] = counter[0]
+    end = path[-1]
+    goal_index = min(valid_goals, key=lambda i: float(np.max(np.abs(goals[i] - end))))
+    if float(np.max(np.abs(goals[goal_index] - end))) > 1e-9:  # pragma: no cover - OMPL ends on a goal state
+        path = np.vstack([path, goals[goal_index]])
+    return finish(path, goal_index)
+
+
+# ------------------------------------------------------------------------------------------------
+# IK follower for end-effector pose paths
+# ------------------------------------------------------------------------------------------------
+@dataclass
+class FollowResult:
+    """Outcome of :func:`follow_pose_path`.
+
+    ``q[i]`` reaches pose ``i`` for ``i < n_reached`` (so ``q`` has ``n_reached`` rows);
+    ``reached_fraction = n_reached / n_poses``; ``stop_reason`` is ``"complete"`` or why pose
+    ``n_reached`` could not be followed: ``"ik_failed"`` (no IK solution within tolerance),
+    ``"joint_jump"`` (solutions exist but only with a joint step above ``max_joint_jump``) or
+    ``"collision"`` (a close-enough solution is invalid). ``position_errors``/``rotation_errors``
+    hold the IK residuals of the reached poses.
+    """
+
+    q: np.ndarray
+    n_reached: int
+    reached_fraction: float
+    stop_reason: str
+    position_errors: np.ndarray | None = None
+    rotation_errors: np.ndarray | None = None
+
+
+_REASON_RANK = {"ik_failed": 0, "joint_jump": 1, "collision": 2}
+
+
+def follow_pose_path(
+    robot: RobotModel,
+    positions,
+    orientations_xyzw,
+    q_init,
+    *,
+    rng: np.random.Generator,
+    is_valid: Callable[[np.ndarray], bool] | None = None,
+    max_joint_jump: float = 0.25,
+    perturbation_retries: int = 5,
+    perturbation_scale: float = 0.05,
+    stage: str = "robot_path",
+    **ik_kwargs,
+) -> FollowResult:
+    """Follow a path of end-effector poses with warm-started IK.
+
+    Each pose is solved from the previous solution (the first from ``q_init``). A solution is accepted
+    when IK succeeds, no joint moves more than ``max_joint_jump`` (rad) from the previous solution
+    (not checked for the first pose, whose reference ``q_init`` is only a seed -- get there with
+    :func:`plan_joint_path`) and ``is_valid`` (if given) accepts it. Otherwise up to
+    ``perturbation_retries`` more attempts start from the previous solution plus Gaussian noise of
+    std ``perturbation_scale`` rad drawn from ``rng``. The follower stops at the first pose that
+    cannot be followed and reports how far it got; only the motion *between* waypoints is not
+    collision-checked (use :func:`check_path` on ``result.q`` if the poses are far apart).
+
+    ``ik_kwargs`` go to :func:`solve_ik` (e.g. ``position_tolerance``, ``max_iterations``). Its
+    ``restarts`` defaults to 0 here after the first pose (random restarts would jump), and to 10 for
+    the first pose.
+
+    Raises
+    ------
+    PlanningError
+        Only if the very first pose cannot be reached.
+    """
+    positions = np.atleast_2d(np.asarray(positions, dtype=float))
+    orientations = np.atleast_2d(np.asarray(orientations_xyzw, dtype=float))
+    n = positions.shape[0]
+    if positions.shape != (n, 3) or orientations.shape != (n, 4) or n == 0:
+        raise ConfigError(
+            "positions/orientations_xyzw", (positions.shape, orientations.shape), "arrays of shape (n, 3) and (n, 4), n >= 1"
+        )
+    if max_joint_jump <= 0.0:
+        raise ConfigError("max_joint_jump", max_joint_jump, "a positive joint step in radians")
+    unknown = set(ik_kwargs) - {
+        "max_iterations",
+        "restarts",
+        "position_tolerance",
+        "rotation_tolerance",
+        "damping",
+        "max_step",
+    }
+    if unknown:
+        raise ConfigError("ik_kwargs", sorted(unknown), "keyword arguments of solve_ik")
+    first_restarts = ik_kwargs.pop("restarts", None)
+    later_restarts = 0 if first_restarts is None else first_restarts
+    first_restarts = 10 if first_restarts is None else first_restarts
+
+    q_prev = np.asarray(q_init, dtype=float).ravel()
+    qs, pes, res_ = [], [], []
+    stop_reason = "complete"
+    for i in range(n):
+        first = i == 0
+        reason = "ik_failed"
+        accepted = None
+        for attempt in range(perturbation_retries + 1):
+            if attempt == 0:
+                seed_q = q_prev
+            else:
+                seed_q = np.clip(q_prev + rng.normal(0.0, perturbation_scale, q_prev.shape), robot.lower, robot.upper)
+            res = solve_ik(
+                robot,
+                positions[i],
+                orientations[i],
+                seed_q,
+                rng=rng,
+                restarts=first_restarts if first else later_restarts,
+                **ik_kwargs,
+            )
+            if not res.success:
+                continue
+            if not first and float(np.max(np.abs(res.q - q_prev))) > max_joint_jump:
+                if _REASON_RANK["joint_jump"] > _REASON_RANK[reason]:
+                    reason = "joint_jump"
+                continue
+            if is_valid is not None and not is_valid(res.q):
+                reason = "collision"
+                continue
+            accepted = res
+            break
+        if accepted is None:
+            if first:
+                raise PlanningError(
+                    stage, f"the first pose of the path cannot be followed ({reason.replace('_', ' ')})"
+                )
+            stop_reason = reason
+            break
+        qs.append(accepted.q)
+        pes.append(accepted.position_error)
+        res_.append(accepted.rotation_error)
+        q_prev = accepted.q
+    m = len(qs)
+    return FollowResult(
+        q=np.array(qs).reshape(m, robot.n_joints),
+        n_reached=m,
+        reached_fraction=m / n,
+        stop_reason=stop_reason,
+        position_errors=np.array(pes),
+        rotation_errors=np.array(res_),
+    )
+
+
+# ------------------------------------------------------------------------------------------------
+# Retiming
+# ------------------------------------------------------------------------------------------------
+def _accel_mvc(a: np.ndarray, b: np.ndarray, A: np.ndarray, eps: float) -> np.ndarray:
+    """Largest x = sdot^2 per grid point for which some sddot satisfies |a u + b x| <= A (all joints)."""
+    K, d = a.shape
+    absa = np.abs(a)
+    active = absa > eps
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # joints with a ~ 0: |b| x <= A
+        xm = np.where(~active & (np.abs(b) > eps), A / np.abs(b), np.inf).min(axis=1)
+        r = np.where(active, A / absa, np.inf)  # half-width of each joint's u-interval
+        c = np.where(active, b / np.where(active, a, 1.0), 0.0)  # centre moves as -c x
+        # u-interval of joint j: [-r_j - c_j x, r_j - c_j x]. All intervals intersect iff for every
+        # ordered pair lo_i(x) <= hi_j(x), i.e. x (c_j - c_i) <= r_i + r_j.
+        k = c[:, :, None] - c[:, None, :]
+        rr = r[:, :, None] + r[:, None, :]
+        pair_ok = active[:, :, None] & active[:, None, :] & (k > eps)
+        bound = np.where(pair_ok, rr / np.where(pair_ok, k, 1.0), np.inf).reshape(K, -1).min(axis=1)
+    return np.minimum(xm, bound)
+
+
+def _speed_profile(a: np.ndarray, b: np.ndarray, A: np.ndarray, h: float, x_max: np.ndarray) -> np.ndarray:
+    """Fastest profile x_k = sdot^2 on a uniform s-grid, from rest to rest (reachability analysis).
+
+    Cell k (between grid points k and k+1) has constant sddot u = (x_{k+1} - x_k) / (2 h). The joint
+    acceleration ``qdd = q'(s) u + q''(s) x`` must satisfy ``|qdd_j| <= A_j`` at BOTH ends of each
+    cell; with p = x_k, r = x_{k+1} these are linear inequalities ``c_p p + c_r r <= A``. A backward
+    pass computes the controllable bound X_k (largest p from which some r <= X_{k+1} is admissible,
+    by Fourier-Motzkin elimination of r); a forward pass from x_0 = 0 then takes the largest admissible
+    r <= X_{k+1} in every cell. (p, r) = (0, 0) is always admissible, so neither pass can get stuck.
+    """
+    K = a.shape[0] - 1
+    inv2h = 0.5 / h
+    ak, bk, an, bn = a[:-1], b[:-1], a[1:], b[1:]
+    cp1 = bk - ak * inv2h  # start of cell:  q'_k (r - p)/2h + q''_k p
+    cr1 = ak * inv2h
+    cp2 = -an * inv2h  # end of cell:  q'_{k+1} (r - p)/2h + q''_{k+1} r
+    cr2 = an * inv2h + bn
+    cp = np.concatenate([cp1, -cp1, cp2, -cp2], axis=1)
+    cr = np.concatenate([cr1, -cr1, cr2, -cr2], axis=1)
+    g = np.broadcast_to(np.concatenate([A, A, A, A]), cp.shape)
+    tiny = 1e-12
+    up, lo = cr > tiny, cr < -tiny
+    flat = ~(up | lo)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gamma = np.where(up, -cp / np.where(up, cr, 1.0), 0.0)  # up rows: r <= delta + gamma p
+        delta = np.where(up, g / np.where(up, cr, 1.0), np.inf)
+        alpha = np.where(lo, -cp / np.where(lo, cr, 1.0), 0.0)  # lo rows: r >= beta + alpha p
+        beta = np.where(lo, g / np.where(lo, cr, 1.0), -np.inf)
+        static = x_max[:-1].copy()
+        static = np.minimum(static, np.where(flat & (cp > tiny), g / np.where(cp > tiny, cp, 1.0), np.inf).min(axis=1))
+        # (r >= 0) against up rows: -gamma p <= delta
+        static = np.minimum(static, np.where(up & (gamma < -tiny), delta / np.where(gamma < -tiny, -gamma, 1.0), np.inf).min(axis=1))
+        # lo rows against up rows, in chunks to bound memory
+        for c0 in range(0, K, 512):
+            c1 = min(K, c0 + 512)
+            D = alpha[c0:c1, :, None] - gamma[c0:c1, None, :]
+            N = delta[c0:c1, None, :] - beta[c0:c1, :, None]
+            ok = lo[c0:c1, :, None] & up[c0:c1, None, :] & (D > tiny)
+            static[c0:c1] = np.minimum(static[c0:c1], np.where(ok, N / np.where(ok, D, 1.0), np.inf).min(axis=(1, 2)))
+    static = np.maximum(static, 0.0)
+    # lo rows against the dynamic row r <= X_{k+1}: alpha p <= X_{k+1} - beta (only alpha > 0 bounds p)
+    dyn = lo & (alpha > tiny)
+    X = np.empty(K + 1)
+    X[K] = 0.0
+    for k in range(K - 1, -1, -1):
+        m = dyn[k]
+        bound = static[k]
+        if m.any():
+            bound = min(bound, float(np.min((X[k + 1] - beta[k, m]) / alpha[k, m])))
+        X[k] = max(0.0, bound)
+    x = np.empty(K + 1)
+    x[0] = 0.0
+    for k in range(K):
+        p = x[k]
+        r_hi = min(X[k + 1], float(np.min(delta[k] + gamma[k] * p)))
+        r_lo = max(0.0, float(np.max(beta[k] + alpha[k] * p)))
+        x[k + 1] = max(0.0, r_hi if r_hi >= r_lo else min(r_lo, X[k + 1]))
+    x[K] = 0.0
+    return x
+
+
+def retime(
+    path,
+    velocity_limits,
+    acceleration_limits,
+    dt: float,
+    *,
+    resample_step: float = 0.02,
+    grid_step: float | None = None,
+    max_refinements: int = 8,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Time-parameterise a piecewise-linear joint path under velocity and acceleration limits.
+
+    Method
+    ------
+    1. Consecutive duplicate waypoints are dropped and the polyline is resampled so that no joint
+       moves more than ``resample_step`` between knots (original waypoints kept).
+    2. A natural cubic spline ``q(s)`` through all knots, ``s`` the cumulative chord length, is the
+       geometric path: C2, through every knot, and close to the polyline in between. Its deviation
+       from the polyline grows with corner sharpness and is at most ~0.2 ``resample_step``
+       (measured: <= 0.0042 rad at the default 0.02 on random 7-joint paths; 0 on straight lines).
+       Re-check the result with :func:`check_path` when clearance is tight.
+    3. On a uniform grid in ``s`` (step ``grid_step``, default ``resample_step / 4``) the speed profile
+       ``x = sdot^2`` is computed by reachability analysis (time-optimal path parameterisation in the
+       manner of TOPP-RA): per grid point ``x <= min_j (v_j / |q'_j|)^2``; per cell a constant
+       ``sddot`` with ``|q'_j sddot + q''_j x| <= a_j`` at both ends of the cell; a backward pass
+       computes the largest controllable ``x`` from rest at the end, a forward pass from rest at the
+       start takes the largest admissible ``x`` (see :func:`_speed_profile`).
+    4. Time follows from constant ``sddot`` per cell; the duration is rounded up to a multiple of
+       ``dt`` (uniformly slowing the profile by < dt / T). The samples are then checked -- ``|qd|``
+       analytically and ``|qdd|`` by differences of ``qd`` and second differences of ``q`` -- and the
+       profile is uniformly slowed (``T -> c T``) until they meet the limits; this only corrects the
+       grid's discretisation error (usually no correction is needed).
+
+    Straight segments get the time-optimal trapezoidal/triangular profile; reversals come to rest.
+    Measured on random paths: limits met to within 0.2 % at the samples (velocity ratio <= 0.999,
+    acceleration ratio <= 0.9995); a 1 rad out-and-back path at v = 1, a = 2 takes 3.2 s (optimum 3.0 s).
+
+    Parameters
+    ----------
+    path:
+        Waypoints (n, d).
+    velocity_limits, acceleration_limits:
+        Positive per-joint limits (d,) in rad/s and rad/s^2.
+    dt:
+        Sampling period of the output (s).
+
+    Returns
+    -------
+    (t, q, qd)
+        ``t = dt * arange(m)``; ``q[0]`` and ``q[-1]`` are the path's endpoints exactly; ``qd[0]`` and
+        ``qd[-1]`` are zero. A path with a single distinct waypoint gives ``m = 1``.
+    """
+    from scipy.interpolate import CubicSpline
+
+    path = np.atleast_2d(np.asarray(path, dtype=float))
+    n, d = path.shape
+    V = np.asarray(velocity_limits, dtype=float).ravel()
+    A = np.asarray(acceleration_limits, dtype=float).ravel()
+    if V.size != d or np.any(~np.isfinite(V)) or np.any(V <= 0):
+        raise ConfigError("velocity_limits", V.tolist(), f"{d} positive finite values")
+    if A.size != d or np.any(~np.isfinite(A)) or np.any(A <= 0):
+        raise ConfigError("acceleration_limits", A.tolist(), f"{d} positive finite values")
+    if not dt > 0:
+        raise ConfigError("dt", dt, "a positive time step in seconds")
+    if n == 0:
+        raise ConfigError("path", path.shape, "at least one waypoint")
+    keep = np.concatenate([[True], np.max(np.abs(np.diff(path, axis=0)), axis=1) > 1e-12])
+    pts = path[keep]
+    if len(pts) == 1:
+        return np.zeros(1), path[:1].copy(), np.zeros((1, d))
+
+    knots = densify(pts, resample_step)
+    seg = np.linalg.norm(np.diff(knots, axis=0), axis=1)
+    s_knots = np.concatenate([[0.0], np.cumsum(seg)])
+    L = float(s_knots[-1])
+    spline = CubicSpline(s_knots, knots, bc_type="natural", axis=0)
+    d1, d2 = spline.derivative(1), spline.derivative(2)
+
+    h_target = resample_step / 4.0 if grid_step is None else float(grid_step)
+    K = max(20, int(math.ceil(L / h_target)))
+    s = np.linspace(0.0, L, K + 1)
+    h = L / K
+    a = d1(s)
+    b = d2(s)
+    eps = 1e-9
+    absa = np.abs(a)
+    with np.errstate(divide="ignore"):
+        x_vel = np.where(absa > eps, (V / np.maximum(absa, eps)) ** 2, np.inf).min(axis=1)
+    x_max = np.minimum(x_vel, _accel_mvc(a, b, A, eps))
+    x_max = np.where(np.isfinite(x_max), x_max, 1e12)
+
+    x = _speed_profile(a, b, A, h, x_max)
+    x[0] = 0.0
+    sd = np.sqrt(np.maximum(x, 0.0))
+    cell_dt = 2.0 * h / np.maximum(sd[:-1] + sd[1:], 1e-12)
+    t_grid = np.concatenate([[0.0], np.cumsum(cell_dt)])
+    sdd = (x[1:] - x[:-1]) / (2.0 * h)  # constant in each cell
+    T0 = float(t_grid[-1])
+
+    def sample(T: float):
+        m = max(1, int(math.ceil(T / dt - 1e-9)))
+        T_out = m * dt
+        c = T_out / T0  # time stretch >= 1
+        t = np.arange(m + 1) * dt
+        tau = t / c
+        k = np.clip(np.searchsorted(t_grid, tau, side="right") - 1, 0, K - 1)
+        r = tau - t_grid[k]
+        s_t = np.clip(s[k] + sd[k] * r + 0.5 * sdd[k] * r * r, 0.0, L)
+        sd_t = np.maximum(sd[k] + sdd[k] * r, 0.0) / c
+        q = spline(s_t)
+        qd = d1(s_t) * sd_t[:, None]
+        q[0], q[-1] = path[0], path[-1]
+        qd[0], qd[-1] = 0.0, 0.0
+        return t, q, qd
+
+    T = T0
+    for _ in range(max_refinements):
+        t, q, qd = sample(T)
+        rv = float(np.max(np.abs(qd) / V))
+        ra = 0.0
+        if len(t) > 2:
+            ra = max(
+                float(np.max(np.abs(np.diff(qd, axis=0)) / dt / A)),
+                float(np.max(np.abs(q[2:] - 2.0 * q[1:-1] + q[:-2]) / dt**2 / A)),
+            )
+        scale = max(rv, math.sqrt(ra) if ra > 0 else 0.0)
+        if scale <= 1.0 + 1e-9:
+            break
+        T = T * max(scale, 1.0 + 1e-6) * 1.001
+    return t, q, qd
+
+
+# ------------------------------------------------------------------------------------------------
+# Algorithm 2, stage 4: T_R <- MotionPlanner(C_R, eepath, f_R^-1)
+# ------------------------------------------------------------------------------------------------
+@dataclass
+class RobotPath:
+    """The robot's joint trajectory for a demo, retimed, with the object value it expects."""
+
+    t: np.ndarray  # (m,)
+    q: np.ndarray  # (m, d)
+    qd: np.ndarray  # (m, d)
+    object_q: np.ndarray  # (m,)
+    report: dict
+
+
+def _pregrasp_candidates(robot, position, orientation, home, is_valid, *, rng, restarts, n_candidates=4):
+    """Collision-free IK solutions for the pre-grasp pose: the one nearest home first, then others."""
+    out = []
+    starts = [home] + [rng.uniform(robot.lower, robot.upper) for _ in range(3 * n_candidates)]
+    for q0 in starts:
+        res = solve_ik(robot, position, orientation, q0, rng=rng, restarts=restarts)
+        if not res.success or not is_valid(res.q):
+            continue
+        if all(np.max(np.abs(res.q - c)) > 0.1 for c in out):
+            out.append(res.q)
+        if len(out) >= n_candidates:
+            break
+    out.sort(key=lambda q: float(np.sum((q - home) ** 2)))
+    return out
+
+
+def robot_path(scene, task, model, grasp, object_path, eepath, *, rng: np.random.Generator, seed: int) -> RobotPath:
+    """Stage 4 of Algorithm 2: a joint path that reaches the grasp and follows the grasp path.
+
+    1. *Pre-grasp*: IK (damped least squares, restarts) for the grasp pose at the object's start,
+       backed off by ``approach_distance`` along the approach axis; several collision-free solutions.
+    2. *Descend and follow*: for each pre-grasp solution, the IK follower moves the tool straight in to
+       the grasp (the handle counts as an obstacle) and then along the grasp path (contact between the
+       robot and the object's moving links is allowed: that is how it pushes). The candidate that gets
+       furthest along the grasp path wins; a partial reach is kept and reported, not an error.
+    3. *Approach*: OMPL (RRTConnect) from home to the winning pre-grasp configuration, collision
+       checked with a margin against the floor and the whole object, re-checked densely.
+    4. *Retime* the whole path to the velocity limits × ``planning.velocity_scale`` and the
+       acceleration limits, at the physics rate.
+
+    Raises PlanningError(stage="robot_path") if home is in collision, no pre-grasp configuration
+    exists, the tool cannot move in to the grasp, or OMPL finds no approach.
+    """
+    from planboot.planning.collision import ANY_LINK, make_validity_fn
+    from planboot.planning.ee_path import approach_path
+
+    robot = scene.robot
+    pl = task.planning
+    home = np.asarray(task.robot.home, dtype=float)
+    obstacles = [scene.floor, scene.object]
+    scene.set_object(model.start)
+    strict = make_validity_fn(scene.client, robot, obstacles, margin=pl.collision_margin, reference_q=home)
+    pushing = make_validity_fn(
+        scene.client, robot, obstacles, margin=pl.collision_margin, reference_q=home,
+        allowed=[(ANY_LINK, scene.object, link) for link in scene.moving_object_links()],
+    )
+    report: dict = {}
+    if not strict(home):
+        raise PlanningError("robot_path", f"the home configuration {home.round(3).tolist()} is in collision "
+                            f"(margin {pl.collision_margin} m): {strict.collisions(home)}")
+    appr = approach_path(model.start, model, grasp, task.robot.tool_offset, step=0.005)
+    t0 = time.perf_counter()
+    candidates = _pregrasp_candidates(robot, appr.positions[0], appr.orientations[0], home, strict,
+                                      rng=rng, restarts=pl.ik_restarts)
+    report["pregrasp_candidates"] = len(candidates)
+    report["ik_seconds"] = time.perf_counter() - t0
+    if not candidates:
+        raise PlanningError("robot_path", f"no collision-free IK solution for the pre-grasp pose at "
+                            f"{np.round(appr.positions[0], 3).tolist()} (unreachable or blocked)")
+    best = None
+    t0 = time.perf_counter()
+    for q_pre in candidates:
+        desc = follow_pose_path(robot, appr.positions, appr.orientations, q_pre, rng=rng, is_valid=strict)
+        if desc.stop_reason != "complete":
+            continue
+        fol = follow_pose_path(robot, eepath.positions, eepath.orientations, desc.q[-1], rng=rng, is_valid=pushing)
+        if best is None or fol.n_reached > best[2].n_reached:
+            best = (q_pre, desc, fol)
+        if fol.stop_reason == "complete":
+            break
+    report["follow_seconds"] = time.perf_counter() - t0
+    if best is None:
+        raise PlanningError("robot_path", "the tool cannot move from the pre-grasp in to the grasp at "
+                            f"{np.round(appr.positions[-1], 3).tolist()} without collision")
+    q_pre, desc, fol = best
+    n = fol.n_reached
+    report["reached_fraction"] = float(fol.reached_fraction)
+    report["stop_reason"] = fol.stop_reason
+    report["reached_waypoints"] = int(n)
+    report["object_reached"] = float(object_path[max(n - 1, 0)])
+    t0 = time.perf_counter()
+    approach = plan_joint_path(strict, home, [q_pre], robot.lower, robot.upper, seed=seed,
+                               time_limit=pl.time_limit, stage="robot_path", try_straight_line=False)
+    report["approach_seconds"] = time.perf_counter() - t0
+    report["approach_waypoints"] = len(approach)
+    path = np.vstack([approach, desc.q[1:], fol.q[1:]])
+    obj = np.concatenate([np.full(len(approach) + len(desc.q) - 1, model.start), object_path[1:n]])
+    # Retime robot and object together: the object column (scaled down, unconstrained) is carried
+    # along the same time law, so the demo knows where the object should be at each instant.
+    scale = 1e-3
+    v = np.asarray(task.robot.velocity_limits) * pl.velocity_scale
+    a = np.asarray(task.robot.acceleration_limits)
+    t, qa, qda = retime(np.c_[path, scale * obj], np.r_[v, 1e6], np.r_[a, 1e6], 1.0 / task.sim.physics_hz)
+    report["duration"] = float(t[-1])
+    return RobotPath(t, qa[:, :-1], qda[:, :-1], qa[:, -1] / scale, report)
