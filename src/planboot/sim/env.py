@@ -75,6 +75,10 @@ class PlanbootEnv(gym.Env):
         truncated = self._t >= self.max_steps
         return obs, reward, False, truncated, {"q_object": q_o, "action": a}
 
+    def world_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Position limits of the arm joints (from the simulated robot)."""
+        return self.world.joint_limits()
+
     def render(self):
         return self.world.camera_image()
 

@@ -115,6 +115,10 @@ class World:
         self._zeros = [0.0] * len(self.arm_joints)
         self.reset()
 
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        info = [p.getJointInfo(self.robot, j, physicsClientId=self.client) for j in self.arm_joints]
+        return np.array([i[8] for i in info]), np.array([i[9] for i in info])
+
     # ------------------------------------------------------------------ state
     def reset(self, q_robot=None, q_object: float | None = None) -> None:
         """Put the robot and object at rest in the given configuration (defaults: home, start)."""
@@ -159,7 +163,11 @@ class World:
     def link_pose(self, body: int, link: int) -> tuple[np.ndarray, np.ndarray]:
         """World pose (position, quaternion xyzw) of a link frame (the URDF frame, not the inertial one)."""
         if link == -1:
-            pos, quat = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
+            # PyBullet reports the base's inertial frame; undo the URDF's <inertial><origin>.
+            com_pos, com_quat = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
+            dyn = p.getDynamicsInfo(body, -1, physicsClientId=self.client)
+            inv_pos, inv_quat = p.invertTransform(dyn[3], dyn[4])
+            pos, quat = p.multiplyTransforms(com_pos, com_quat, inv_pos, inv_quat)
         else:
             s = p.getLinkState(body, link, computeForwardKinematics=True, physicsClientId=self.client)
             pos, quat = s[4], s[5]

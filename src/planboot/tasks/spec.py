@@ -296,11 +296,13 @@ def validate_task(spec: TaskSpec) -> None:
             raise TaskError(f"{key}: missing; expected a path to a URDF file")
         if not spec.resolve(rel).is_file():
             raise TaskError(f"{key}: file {rel!r} not found (relative to the task file or pybullet_data)")
-    try:
-        robot = parse_urdf(spec.resolve(spec.robot.urdf))
-        obj = parse_urdf(spec.resolve(spec.object.urdf))
-    except UrdfError as e:
-        raise TaskError(str(e)) from None
+    parsed = {}
+    for key, rel in (("robot.urdf", spec.robot.urdf), ("object.urdf", spec.object.urdf)):
+        try:
+            parsed[key] = parse_urdf(spec.resolve(rel))
+        except UrdfError as e:
+            raise TaskError(f"{key}: {e}") from None
+    robot, obj = parsed["robot.urdf"], parsed["object.urdf"]
     if spec.robot.ee_link not in robot.links:
         raise TaskError(f"robot.ee_link: got {spec.robot.ee_link!r}; expected a link of {spec.robot.urdf}: {', '.join(robot.links)}")
     arm = robot.chain_joints(spec.robot.ee_link, movable_only=True)

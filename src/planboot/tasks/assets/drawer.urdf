@@ -94,7 +94,7 @@
   <joint name="grasp_mount" type="fixed">
     <parent link="handle"/>
     <child link="handle_grasp"/>
-    <origin xyz="-0.095 0 0.32" rpy="3.141592653589793 0 0"/>
+    <origin xyz="-0.095 0 0.32" rpy="0 3.141592653589793 0"/>
   </joint>
 
   <link name="handle_grasp">
