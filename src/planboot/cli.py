@@ -1,0 +1,173 @@
+"""The ``planboot`` command.
+
+    planboot tasks                       list the tasks
+    planboot plan TASK [--out DIR]       Algorithm 2 only: plan, save and replay the demonstration
+    planboot run TASK [...]              Algorithm 1: planner vs random init over seeds
+    planboot plot DIR                    redraw DIR/curves.png from DIR/results.csv
+
+A user error (bad argument, bad task file, a planning failure) prints one line and exits with
+status 2; an interrupted run (Ctrl-C) exits with status 130 and keeps every completed iteration.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from planboot.errors import PlanbootError
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, status 2, no usage dump
+        sys.stderr.write(f"planboot: error: {message} (see planboot {self.prog.split()[-1]} --help)\n"
+                         if " " in self.prog else f"planboot: error: {message} (see planboot --help)\n")
+        sys.exit(2)
+
+
+def _positive_int(name: str):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: got {text!r}; expected a whole number >= 1") from None
+        if v < 1:
+            raise argparse.ArgumentTypeError(f"{name}: got {v}; expected a whole number >= 1")
+        return v
+
+    return parse
+
+
+def _inits(text: str) -> list[str]:
+    from planboot.experiments.ppb import INITS
+
+    vals = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [v for v in vals if v not in INITS]
+    if bad or not vals:
+        raise argparse.ArgumentTypeError(f"--init: got {text!r}; expected a comma-separated list of {', '.join(INITS)}")
+    if len(set(vals)) != len(vals):
+        raise argparse.ArgumentTypeError(f"--init: got {text!r}; expected each initialisation once")
+    return vals
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="planboot", description="Bootstrapping motor skill learning with motion planning.")
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    sub.add_parser("tasks", help="list the built-in tasks")
+
+    pl = sub.add_parser("plan", help="run Algorithm 2, save the demo and replay it in the simulator")
+    pl.add_argument("task", help="a built-in task name or a path to a task .toml file")
+    pl.add_argument("--out", type=Path, default=None, help="directory for the demo (default runs/plan_TASK)")
+    pl.add_argument("--seed", type=int, default=None, help="planning seed (default: the task file's)")
+    pl.add_argument("--gui", action="store_true", help="watch the replay in a PyBullet window")
+
+    rn = sub.add_parser("run", help="plan, fit and improve policies; planner vs random init")
+    rn.add_argument("task", help="a built-in task name or a path to a task .toml file")
+    rn.add_argument("--init", type=_inits, default=None, help="comma-separated: planner,random (default both)")
+    rn.add_argument("--seeds", type=_positive_int("--seeds"), default=3, help="number of seeds, 0..N-1 (default 3)")
+    rn.add_argument("--iterations", type=_positive_int("--iterations"), default=None,
+                    help="policy updates E (default: the task file's, 30 for drawer)")
+    rn.add_argument("--rollouts", type=_positive_int("--rollouts"), default=None,
+                    help="exploration rollouts K per update (default: the task file's, 10)")
+    rn.add_argument("--workers", type=_positive_int("--workers"), default=None,
+                    help="worker processes (default: number of cores)")
+    rn.add_argument("--out", type=Path, default=None, help="run directory (default under runs/)")
+    rn.add_argument("--gui", action="store_true", help="watch in a PyBullet window (runs serially)")
+
+    pt = sub.add_parser("plot", help="redraw DIR/curves.png from DIR/results.csv")
+    pt.add_argument("dir", type=Path)
+    return ap
+
+
+def cmd_tasks(args) -> int:
+    from planboot.tasks.spec import builtin_tasks, load_task
+
+    for name in builtin_tasks():
+        t = load_task(name)
+        print(f"{name:<10} {t.env_id:<26} {t.policy:<4} {t.description}")
+    return 0
+
+
+def cmd_plan(args) -> int:
+    import numpy as np
+
+    from planboot.experiments.ppb import replay_demo
+    from planboot.planning.demos import initial_mp_demo
+    from planboot.tasks.spec import load_task
+
+    task = load_task(args.task)
+    out = args.out if args.out is not None else Path("runs") / f"plan_{task.name}"
+    demo = initial_mp_demo(task, seed=args.seed)
+    demo.save(out / "demo_0")
+    for name, st in demo.report["stages"].items():
+        print(f"{name:<15} {st['seconds']:7.3f} s")
+    r = demo.report
+    print(f"robot path: reached {100 * r['reached_fraction']:.0f}% of the object path ({r['stop_reason']}); "
+          f"demo {demo.duration:.2f} s, {len(demo.t)} samples")
+    rep = replay_demo(task, demo, gui=args.gui)
+    o = task.object
+    print(f"replay: object moved {rep['object_final'] - o.start:+.3f} (goal {o.goal - o.start:+.3f}, "
+          f"{100 * rep['fraction_of_goal']:.0f}% of the way; max {rep['object_max_fraction'] * 100:.0f}%), "
+          f"normalised return {rep['normalized_return']:.3f}")
+    print(f"saved {out / 'demo_0.npz'} and {out / 'demo_0.json'}")
+    del np
+    return 0
+
+
+def cmd_run(args) -> int:
+    import os
+
+    from planboot.experiments.runner import format_summary, make_experiment, run_experiment
+    from planboot.tasks.spec import load_task
+
+    task = load_task(args.task)
+    exp = make_experiment(task, args.init, args.seeds, args.iterations, args.rollouts)
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    res = run_experiment(exp, args.out, workers=workers, gui=args.gui)
+    print(format_summary(res["summary"]))
+    print(f"run directory: {res['out']} (results.csv, curves.png, summary.json, config.json, demos/, checkpoints/)")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from planboot.experiments.plots import curves
+    from planboot.experiments.store import RunStore
+
+    store = RunStore(args.dir)
+    if not store.results.exists():
+        raise PlanbootError(f"dir: {str(args.dir)!r} has no results.csv; expected a run directory")
+    rows = store.rows()
+    if not rows:
+        raise PlanbootError(f"dir: {str(args.dir / 'results.csv')!r} has no rows yet")
+    path = curves(rows, Path(args.dir) / "curves.png")
+    print(f"wrote {path}")
+    return 0
+
+
+def _quiet_ompl() -> None:
+    """OMPL prints Info/Debug lines on stdout; the CLI keeps its warnings and errors only."""
+    try:
+        from ompl import util as ou
+    except ImportError:  # pragma: no cover
+        return
+    ou.setLogLevel(ou.LOG_WARN)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    _quiet_ompl()
+    handlers = {"tasks": cmd_tasks, "plan": cmd_plan, "run": cmd_run, "plot": cmd_plot}
+    try:
+        return handlers[args.command](args)
+    except PlanbootError as e:
+        sys.stderr.write(f"planboot: error: {e}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("planboot: interrupted; completed iterations are kept, rerun the same command to resume\n")
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

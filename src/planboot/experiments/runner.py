@@ -1,0 +1,264 @@
+"""Run an experiment: every (init, seed) of one task, serially or on local worker processes.
+
+The unit of work is one (init, seed) run of Algorithm 1. Each run derives all its randomness from its
+own seed, writes its rows and checkpoints itself, and resumes from its last completed iteration, so
+the results are the same whatever the number of workers and however often the run was interrupted.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing as mp
+import platform
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from planboot import __version__
+from planboot.errors import ConfigError, PlanbootError
+from planboot.experiments.ppb import INITS, run_ppb
+from planboot.experiments.store import RunStore, atomic_write_json, summarise
+from planboot.tasks.spec import TaskSpec
+
+
+@dataclass(frozen=True)
+class Experiment:
+    task: TaskSpec
+    inits: tuple[str, ...]
+    seeds: tuple[int, ...]
+    iterations: int
+    rollouts: int
+
+    def resolved_task(self) -> TaskSpec:
+        search = dataclasses.replace(self.task.search, iterations=self.iterations, rollouts=self.rollouts)
+        return dataclasses.replace(self.task, search=search)
+
+    def to_dict(self) -> dict:
+        return {
+            "task": self.resolved_task().to_dict(),
+            "inits": list(self.inits),
+            "seeds": list(self.seeds),
+            "iterations": self.iterations,
+            "rollouts": self.rollouts,
+        }
+
+
+def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int = 3,
+                    iterations: int | None = None, rollouts: int | None = None) -> Experiment:
+    inits = list(INITS) if inits is None else list(inits)
+    for i in inits:
+        if i not in INITS:
+            raise ConfigError("--init", i, f"a comma-separated list of {', '.join(INITS)}")
+    if len(set(inits)) != len(inits) or not inits:
+        raise ConfigError("--init", ",".join(inits), "distinct initialisations, at least one")
+    for name, v in (("--seeds", seeds), ("--iterations", iterations), ("--rollouts", rollouts)):
+        if v is not None and v < 1:
+            raise ConfigError(name, v, "an integer >= 1")
+    if rollouts is not None and rollouts < 2:
+        raise ConfigError("--rollouts", rollouts, "an integer >= 2 (PI²-CMA needs two rollouts to compare)")
+    return Experiment(
+        task=task,
+        inits=tuple(inits),
+        seeds=tuple(range(seeds)),
+        iterations=task.search.iterations if iterations is None else iterations,
+        rollouts=task.search.rollouts if rollouts is None else rollouts,
+    )
+
+
+def versions() -> dict:
+    import gymnasium
+    import ompl  # noqa: F401
+    import pybullet  # noqa: F401
+    import scipy
+    from importlib.metadata import version
+
+    return {
+        "planboot": __version__,
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "gymnasium": gymnasium.__version__,
+        "pybullet": version("pybullet"),
+        "ompl": version("ompl"),
+    }
+
+
+def default_out(exp: Experiment) -> Path:
+    return Path("runs") / f"{exp.task.name}_{'-'.join(exp.inits)}_s{len(exp.seeds)}_i{exp.iterations}_k{exp.rollouts}"
+
+
+# ------------------------------------------------------------------------------------------------
+# One (init, seed) run, in whatever process
+# ------------------------------------------------------------------------------------------------
+
+
+def run_one(task: TaskSpec, init: str, seed: int, iterations: int, out: str, gui: bool = False) -> int:
+    """Run or resume one (init, seed); returns the number of iterations evaluated in this call."""
+    from planboot.planning.demos import Demo
+    from planboot.sim.env import PlanbootEnv
+
+    store = RunStore(out)
+    done = store.completed(task.name, init, seed)
+    if done and done[-1]["iteration"] >= iterations:
+        return 0
+    demos = [Demo.load(Path(out) / "demos" / "demo_0")] if init == "planner" else None
+
+    def resume():
+        if not done:
+            return None
+        last = done[-1]["iteration"]
+        ckpt = store.load_checkpoint(init, seed, last)
+        if ckpt is None:
+            raise PlanbootError(f"run directory {out}: results for {init} seed {seed} reach iteration {last} "
+                                "but its checkpoint is missing")
+        return last, ckpt
+
+    count = 0
+
+    def on_iteration(res, ckpt):
+        nonlocal count
+        store.save_checkpoint(init, seed, res.iteration, ckpt)
+        store.append({
+            "task": task.name, "init": init, "seed": seed, "iteration": res.iteration,
+            "episodes": res.episodes, "return": res.ret, "normalized_return": res.normalized_return,
+            "success": res.success, "object_final": res.object_final,
+        })
+        count += 1
+
+    env = PlanbootEnv(task, gui=gui) if gui else None
+    try:
+        run_ppb(task, init, seed, iterations, demos, env=env, resume=resume, on_iteration=on_iteration)
+    finally:
+        if env is not None:
+            env.close()
+    return count
+
+
+# ------------------------------------------------------------------------------------------------
+# The whole experiment
+# ------------------------------------------------------------------------------------------------
+
+
+class Progress:
+    """A one-line progress display on stderr (rewritten in place on a terminal)."""
+
+    def __init__(self, total: int, label: str, stream=sys.stderr):
+        self.total = total
+        self.label = label
+        self.stream = stream
+        self.t0 = time.monotonic()
+        self.tty = stream.isatty()
+        self._last_print = -1.0
+        self._last_n = -1
+
+    def update(self, n: int, extra: str = "") -> None:
+        now = time.monotonic() - self.t0
+        if n == self._last_n:
+            return
+        if not self.tty and n < self.total and now - self._last_print < 10.0:
+            return
+        self._last_print, self._last_n = now, n
+        frac = n / self.total if self.total else 1.0
+        eta = (now / n * (self.total - n)) if n else float("nan")
+        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
+        line = f"{self.label} [{bar}] {n}/{self.total} iterations  {now:6.0f}s elapsed"
+        if n and n < self.total:
+            line += f"  ~{eta:.0f}s left"
+        if extra:
+            line += f"  {extra}"
+        self.stream.write(("\r" + line) if self.tty else (line + "\n"))
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def prepare_demos(exp: Experiment, out: Path, log=print) -> None:
+    """Plan the demonstration once (Algorithm 2) and keep it in the run directory."""
+    from planboot.planning.demos import initial_mp_demo
+
+    stem = out / "demos" / "demo_0"
+    if stem.with_suffix(".npz").exists():
+        return
+    log(f"planning a demonstration for {exp.task.name} (Algorithm 2) ...")
+    demo = initial_mp_demo(exp.resolved_task())
+    demo.save(stem)
+    st = demo.report["stages"]
+    log("  " + ", ".join(f"{k} {v['seconds']:.2f}s" for k, v in st.items())
+        + f"; reached {100 * demo.report['reached_fraction']:.0f}% of the object path"
+        f" ({demo.report['stop_reason']}), demo {demo.duration:.2f}s long")
+
+
+def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, gui: bool = False,
+                   log=print) -> dict:
+    """Run (or resume) every (init, seed) of ``exp`` into ``out``; returns the summary."""
+    if workers < 1:
+        raise ConfigError("--workers", workers, "an integer >= 1")
+    out = Path(out) if out is not None else default_out(exp)
+    store = RunStore(out)
+    config = {"experiment": exp.to_dict(), "versions": versions()}
+    resumed = store.init(config)
+    task = exp.resolved_task()
+    if resumed:
+        log(f"resuming {out}")
+    if "planner" in exp.inits:
+        prepare_demos(exp, out, log)
+    jobs = [(init, seed) for init in exp.inits for seed in exp.seeds]
+    total = len(jobs) * (exp.iterations + 1)
+    progress = Progress(total, f"{task.name}")
+    failures = []
+
+    def count_rows():
+        return sum(1 for r in store.rows() if r["task"] == task.name and r["init"] in exp.inits
+                   and r["seed"] in exp.seeds and r["iteration"] <= exp.iterations)
+
+    progress.update(count_rows())
+    if gui or workers == 1:
+        for init, seed in jobs:
+            run_one(task, init, seed, exp.iterations, str(out), gui=gui)
+            progress.update(count_rows())
+    else:
+        ctx = mp.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
+            futures = {pool.submit(run_one, task, init, seed, exp.iterations, str(out)): (init, seed)
+                       for init, seed in jobs}
+            pending = set(futures)
+            while pending:
+                finished, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    if f.exception() is not None:
+                        init, seed = futures[f]
+                        failures.append((init, seed, f.exception()))
+                progress.update(count_rows())
+    progress.close()
+    for init, seed, e in failures:
+        log(f"run {task.name}/{init}/seed {seed} failed: {e}")
+    if failures and isinstance(failures[0][2], Exception):
+        first = failures[0][2]
+        if not isinstance(first, PlanbootError):
+            raise first
+    rows = [r for r in store.rows() if r["task"] == task.name]
+    summary = summarise(rows, iteration_final=exp.iterations)
+    atomic_write_json(out / "summary.json", summary)
+    from planboot.experiments.plots import curves
+
+    curves(rows, out / "curves.png", title=f"{task.name}: {task.description}")
+    return {"out": str(out), "summary": summary}
+
+
+def format_summary(summary: dict) -> str:
+    lines = [f"{'task':<10} {'init':<8} {'seeds':>5}  {'iteration 0':>17}  {'final':>17}  (normalised return, mean ± s.e.)"]
+    for s in summary.values():
+        lines.append(
+            f"{s['task']:<10} {s['init']:<8} {s['seeds']:>5}  "
+            f"{s['iteration0_mean']:>8.3f} ± {s['iteration0_se']:<6.3f}  "
+            f"{s['final_mean']:>8.3f} ± {s['final_se']:<6.3f}  (iteration {s['final_iteration']})"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,210 @@
+"""The run directory: everything a run produces, written so that nothing is lost.
+
+Layout::
+
+    DIR/
+      config.json          resolved configuration, versions, seeds and inits (self-describing)
+      results.csv          one row per (task, init, seed, iteration), appended as the run goes
+      demos/demo_0.npz     the planner's demonstration(s) (arrays) ...
+      demos/demo_0.json    ... and their per-stage reports
+      checkpoints/<init>_seed<k>/iter_<i>.npz   search state after evaluating iteration i
+      curves.png           normalised return vs iteration, mean ± s.e. per init
+      summary.json         the summary table
+
+Rows are appended with one ``write`` under an exclusive ``flock`` and then ``fsync``-ed, so parallel
+workers never interleave and a crash loses at most the row being written. Checkpoints and other
+files are written to a temporary name and renamed (atomic on POSIX). Checkpoints are ``.npz``
+archives of plain arrays (no pickles: loaded with ``allow_pickle=False``).
+"""
+
+from __future__ import annotations
+
+import csv
+import fcntl
+import io
+import json
+import os
+import tempfile
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from planboot.errors import RunDirectoryError
+
+COLUMNS = ["task", "init", "seed", "iteration", "episodes", "return", "normalized_return", "success", "object_final"]
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_json(path: Path, obj) -> None:
+    atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True, default=_jsonable) + "\n").encode())
+
+
+def _jsonable(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    buf = io.BytesIO()
+    np.savez(buf, **{k: np.asarray(v) for k, v in arrays.items()})
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def load_npz(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def format_row(row: dict) -> str:
+    out = io.StringIO()
+    csv.writer(out, lineterminator="\n").writerow([_fmt(row[c]) for c in COLUMNS])
+    return out.getvalue()
+
+
+def _fmt(v) -> str:
+    if isinstance(v, (bool, np.bool_)):
+        return "1" if v else "0"
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v))
+    return str(v)
+
+
+class RunStore:
+    """Read and write one run directory (see module docstring)."""
+
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+        self.results = self.root / "results.csv"
+
+    # -------------------------------------------------------------- config
+    def init(self, config: dict) -> bool:
+        """Create the directory for ``config``, or check it matches an existing one.
+
+        Returns True if the directory already held this configuration (a resume).
+        """
+        cfg_path = self.root / "config.json"
+        if cfg_path.exists():
+            old = json.loads(cfg_path.read_text())
+            if old.get("experiment") != _normalise(config.get("experiment")):
+                raise RunDirectoryError(
+                    f"--out: {str(self.root)!r} holds a run with a different configuration; "
+                    "expected a new directory or the same command that created it"
+                )
+            return True
+        self.root.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(cfg_path, config)
+        if not self.results.exists():
+            atomic_write_bytes(self.results, (",".join(COLUMNS) + "\n").encode())
+        return False
+
+    def config(self) -> dict:
+        return json.loads((self.root / "config.json").read_text())
+
+    # -------------------------------------------------------------- results
+    def append(self, row: dict) -> None:
+        line = format_row(row).encode()
+        fd = os.open(self.results, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            os.write(fd, line)
+            os.fsync(fd)
+        finally:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+            os.close(fd)
+
+    def rows(self) -> list[dict]:
+        """All complete rows (a truncated last line, e.g. after a power cut, is ignored)."""
+        if not self.results.exists():
+            return []
+        text = self.results.read_text()
+        lines = text.splitlines(keepends=True)
+        out = []
+        for line in lines[1:]:
+            if not line.endswith("\n"):
+                break
+            vals = next(csv.reader([line]))
+            if len(vals) != len(COLUMNS):
+                continue
+            r = dict(zip(COLUMNS, vals))
+            for k in ("seed", "iteration", "episodes"):
+                r[k] = int(r[k])
+            for k in ("return", "normalized_return", "object_final"):
+                r[k] = float(r[k])
+            r["success"] = r["success"] == "1"
+            out.append(r)
+        return out
+
+    def completed(self, task: str, init: str, seed: int) -> list[dict]:
+        return sorted(
+            (r for r in self.rows() if r["task"] == task and r["init"] == init and r["seed"] == seed),
+            key=lambda r: r["iteration"],
+        )
+
+    # -------------------------------------------------------------- checkpoints
+    def checkpoint_path(self, init: str, seed: int, iteration: int) -> Path:
+        return self.root / "checkpoints" / f"{init}_seed{seed}" / f"iter_{iteration:04d}.npz"
+
+    def save_checkpoint(self, init: str, seed: int, iteration: int, arrays: dict) -> None:
+        save_npz(self.checkpoint_path(init, seed, iteration), arrays)
+
+    def load_checkpoint(self, init: str, seed: int, iteration: int) -> dict | None:
+        path = self.checkpoint_path(init, seed, iteration)
+        return load_npz(path) if path.exists() else None
+
+
+def _normalise(obj):
+    """JSON round trip, so that a config compares equal to its stored copy."""
+    return json.loads(json.dumps(obj, sort_keys=True, default=_jsonable))
+
+
+def summarise(rows: Iterable[dict], iteration_final: int | None = None) -> dict:
+    """Per (task, init): iteration-0 and final normalised return, mean ± standard error over seeds."""
+    by: dict[tuple[str, str], dict[int, dict[int, float]]] = {}
+    for r in rows:
+        by.setdefault((r["task"], r["init"]), {}).setdefault(r["seed"], {})[r["iteration"]] = r["normalized_return"]
+    out = {}
+    for (task, init), seeds in sorted(by.items()):
+        last = iteration_final if iteration_final is not None else max(max(s) for s in seeds.values())
+        first = [s[0] for s in seeds.values() if 0 in s]
+        final = [s[last] for s in seeds.values() if last in s]
+        out[f"{task}/{init}"] = {
+            "task": task,
+            "init": init,
+            "seeds": len(seeds),
+            "final_iteration": last,
+            "iteration0_mean": _mean(first),
+            "iteration0_se": _se(first),
+            "final_mean": _mean(final),
+            "final_se": _se(final),
+            "n_final": len(final),
+        }
+    return out
+
+
+def _mean(x):
+    return float(np.mean(x)) if len(x) else float("nan")
+
+
+def _se(x):
+    return float(np.std(x, ddof=1) / np.sqrt(len(x))) if len(x) > 1 else 0.0
