@@ -9,7 +9,7 @@ __version__ = "0.1.0"
 
 def _register() -> None:
     try:
-        from planboot.sim.env import register_envs
+        from planboot.envs import register_envs
     except ImportError:  # pragma: no cover - gymnasium missing
         return
     register_envs()

@@ -20,6 +20,11 @@ from planboot.errors import PlanbootError
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, status 2, no usage dump
+        # argparse prefixes "argument --x: "; our type checks already name the field
+        if message.startswith("argument ") and ": " in message:
+            head, rest = message.split(": ", 1)
+            if rest.startswith(head.split()[-1].split("/")[0]):
+                message = rest
         sys.stderr.write(f"planboot: error: {message} (see planboot {self.prog.split()[-1]} --help)\n"
                          if " " in self.prog else f"planboot: error: {message} (see planboot --help)\n")
         sys.exit(2)

@@ -71,8 +71,6 @@ def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int =
 
 def versions() -> dict:
     import gymnasium
-    import ompl  # noqa: F401
-    import pybullet  # noqa: F401
     import scipy
     from importlib.metadata import version
 
@@ -249,7 +247,7 @@ def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, g
     atomic_write_json(out / "summary.json", summary)
     from planboot.experiments.plots import curves
 
-    curves(rows, out / "curves.png", title=f"{task.name}: {task.description}")
+    curves(rows, out / "curves.png", title=f"{task.name}: normalised return, mean ± s.e. over seeds")
     return {"out": str(out), "summary": summary}
 
 

@@ -67,7 +67,7 @@ def _jsonable(o):
 
 def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     buf = io.BytesIO()
-    np.savez(buf, **{k: np.asarray(v) for k, v in arrays.items()})
+    np.savez(buf, allow_pickle=False, **{k: np.asarray(v) for k, v in arrays.items()})
     atomic_write_bytes(path, buf.getvalue())
 
 
@@ -111,12 +111,35 @@ class RunStore:
                     f"--out: {str(self.root)!r} holds a run with a different configuration; "
                     "expected a new directory or the same command that created it"
                 )
+            self.repair()
             return True
         self.root.mkdir(parents=True, exist_ok=True)
         atomic_write_json(cfg_path, config)
         if not self.results.exists():
             atomic_write_bytes(self.results, (",".join(COLUMNS) + "\n").encode())
         return False
+
+    def repair(self) -> int:
+        """Cut a torn last line (a crash mid-write) off ``results.csv``; returns the bytes removed.
+
+        The row it held is recomputed on resume, since runs restart after their last complete row.
+        """
+        if not self.results.exists():
+            atomic_write_bytes(self.results, (",".join(COLUMNS) + "\n").encode())
+            return 0
+        fd = os.open(self.results, os.O_RDWR)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            size = os.fstat(fd).st_size
+            data = os.pread(fd, size, 0)
+            keep = data.rfind(b"\n") + 1
+            if keep < size:
+                os.ftruncate(fd, keep)
+                os.fsync(fd)
+            return size - keep
+        finally:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+            os.close(fd)
 
     def config(self) -> dict:
         return json.loads((self.root / "config.json").read_text())

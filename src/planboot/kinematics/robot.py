@@ -18,7 +18,7 @@ import os
 from typing import Sequence
 
 import numpy as np
-import pybullet as pb
+from planboot._bullet import pybullet as pb
 
 from planboot.errors import ConfigError
 

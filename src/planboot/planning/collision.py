@@ -12,7 +12,7 @@ import math
 from typing import Callable, Iterable, Sequence
 
 import numpy as np
-import pybullet as pb
+from planboot._bullet import pybullet as pb
 
 from planboot.errors import ConfigError
 from planboot.kinematics.robot import RobotModel

@@ -8,7 +8,7 @@ placement. Only kinematics and distance queries are made here.
 from __future__ import annotations
 
 import numpy as np
-import pybullet as p
+from planboot._bullet import pybullet as p
 import pybullet_data
 
 from planboot.kinematics.robot import RobotModel

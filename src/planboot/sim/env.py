@@ -84,11 +84,3 @@ class PlanbootEnv(gym.Env):
 
     def close(self):
         self.world.close()
-
-
-def register_envs() -> None:
-    """Register the shipped tasks with gymnasium (idempotent)."""
-    ids = {"planboot/DrawerOpen-v0": "drawer"}
-    for env_id, task in ids.items():
-        if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point="planboot.sim.env:PlanbootEnv", kwargs={"task": task})

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
+from planboot._bullet import pybullet as p
 import pybullet_data
 
 from planboot.kinematics.urdf import parse_urdf

@@ -1,0 +1,78 @@
+"""Algorithm 1 end to end with tiny budgets: the planner init is ahead, search improves it, and the
+numbers do not depend on interruption or worker count."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from planboot.experiments.ppb import DMPLearner, idle_return, normalized_return, run_ppb
+from planboot.experiments.runner import make_experiment, run_experiment
+from planboot.experiments.store import RunStore
+from planboot.planning.demos import initial_mp_demo
+from planboot.sim.env import PlanbootEnv
+from planboot.tasks.spec import load_task
+
+
+@pytest.fixture(scope="module")
+def task():
+    t = load_task("drawer")
+    return dataclasses.replace(t, search=dataclasses.replace(t.search, rollouts=4))
+
+
+@pytest.fixture(scope="module")
+def demos(task):
+    return [initial_mp_demo(task)]
+
+
+def test_idle_return_is_the_formula(task):
+    with PlanbootEnv(task) as env:
+        r = idle_return(env)
+    o = task.object
+    assert r == pytest.approx(-task.reward.c * (o.goal - o.start) ** 2 * task.n_steps, rel=1e-4)
+    assert normalized_return(r, r) == 0.0
+    assert normalized_return(0.0, r) == 1.0
+
+
+def test_fitted_dmp_reproduces_demo(task, demos):
+    with PlanbootEnv(task) as env:
+        dmp = DMPLearner(task, env).fit_policy(demos)
+    d = demos[0]
+    y, _, _ = dmp.rollout(1.0 / task.sim.physics_hz, len(d.t))
+    rmse = np.sqrt(np.mean((y[0] - d.q) ** 2))
+    assert rmse < 5e-3
+
+
+def test_planner_ahead_of_random_and_search_improves(task, demos):
+    planner = run_ppb(task, "planner", 0, 2, demos)
+    random = run_ppb(task, "random", 0, 2, None)
+    assert planner[0].normalized_return > 0.5
+    assert abs(random[0].normalized_return) < 0.05
+    assert planner[0].normalized_return > random[0].normalized_return + 0.4
+    assert planner[0].object_final > 0.5 * task.object.goal
+    # episodes count exploration + evaluation rollouts
+    assert [r.episodes for r in planner] == [1, 6, 11]
+    # two PI²-CMA updates (4 rollouts each) already improve on the fitted policy
+    assert max(r.normalized_return for r in planner[1:]) > planner[0].normalized_return
+
+
+def test_resume_equals_uninterrupted_and_workers_do_not_matter(task, tmp_path):
+    exp = make_experiment(task, ["planner", "random"], seeds=2, iterations=2, rollouts=3)
+    full = tmp_path / "full"
+    run_experiment(exp, full, workers=1, log=lambda *a: None)
+    rows_full = RunStore(full).rows()
+    assert len(rows_full) == 2 * 2 * 3
+
+    # interrupted: keep only the rows up to iteration 0 of every run (as if killed after it)
+    part = tmp_path / "part"
+    exp1 = make_experiment(task, ["planner", "random"], seeds=2, iterations=2, rollouts=3)
+    run_experiment(exp1, part, workers=1, log=lambda *a: None)
+    store = RunStore(part)
+    lines = store.results.read_text().splitlines(keepends=True)
+    kept = [lines[0]] + [l for l in lines[1:] if l.split(",")[3] == "0"]
+    store.results.write_text("".join(kept) + "planner,0,1,")  # and a torn last line
+    run_experiment(exp1, part, workers=2, log=lambda *a: None)
+    rows_part = sorted(store.rows(), key=lambda r: (r["init"], r["seed"], r["iteration"]))
+    rows_full = sorted(rows_full, key=lambda r: (r["init"], r["seed"], r["iteration"]))
+    assert rows_part == rows_full
+    assert (part / "curves.png").stat().st_size > 10_000

@@ -1,0 +1,321 @@
+"""The run directory: config check on resume, crash-safe CSV rows, npz checkpoints, the summary."""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing as mp
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planboot.errors import PlanbootError, RunDirectoryError
+from planboot.experiments.store import COLUMNS, RunStore, format_row, summarise
+
+HEADER = "task,init,seed,iteration,episodes,return,normalized_return,success,object_final\n"
+
+
+def _config(**experiment):
+    exp = {"task": "drawer", "inits": ["demo", "random"], "seeds": 3, "iterations": 30}
+    exp.update(experiment)
+    return {"experiment": exp, "versions": {"planboot": "0.1.0", "numpy": np.__version__}}
+
+
+def _row(i: int, init: str = "demo", seed: int = 0, task: str = "drawer") -> dict:
+    return {
+        "task": task, "init": init, "seed": seed, "iteration": i, "episodes": 10 * (i + 1),
+        "return": -1000.0 + i / 3, "normalized_return": i / 7, "success": i % 2 == 0,
+        "object_final": 0.25 * i / 200,
+    }
+
+
+# ------------------------------------------------------------------ init
+
+
+def test_init_creates_config_and_header(tmp_path):
+    root = tmp_path / "runs" / "a"
+    store = RunStore(root)
+    cfg = _config()
+    assert store.init(cfg) is False
+    assert json.loads((root / "config.json").read_text()) == cfg
+    assert store.config() == cfg
+    assert (root / "results.csv").read_text() == HEADER
+    assert HEADER == ",".join(COLUMNS) + "\n"
+    assert store.rows() == []
+    assert sorted(p.name for p in root.iterdir()) == ["config.json", "results.csv"]  # no temp files left
+
+
+def test_second_init_same_config_resumes(tmp_path):
+    store = RunStore(tmp_path)
+    cfg = _config()
+    store.init(cfg)
+    store.append(_row(0))
+    assert RunStore(tmp_path).init(_config()) is True
+    assert len(store.rows()) == 1  # resuming keeps the results
+    assert store.config() == cfg
+
+
+def test_resume_ignores_versions_but_not_experiment(tmp_path):
+    store = RunStore(tmp_path)
+    store.init(_config())
+    newer = _config()
+    newer["versions"]["planboot"] = "0.2.0"
+    assert store.init(newer) is True
+
+
+@pytest.mark.parametrize("change", [{"seeds": 4}, {"inits": ["demo"]}, {"task": "door"}, {"extra": None}])
+def test_init_different_config_raises(tmp_path, change):
+    store = RunStore(tmp_path)
+    cfg = _config()
+    store.init(cfg)
+    with pytest.raises(RunDirectoryError) as err:
+        RunStore(tmp_path).init(_config(**change))
+    assert str(tmp_path) in str(err.value)
+    assert "different configuration" in str(err.value)
+    assert isinstance(err.value, PlanbootError)
+    assert store.config() == cfg  # untouched
+
+
+def test_init_compares_after_json_round_trip(tmp_path):
+    # tuples, numpy arrays and scalars, paths: stored as JSON, compared as JSON
+    cfg = _config(seeds=(0, 1, 2), weights=np.array([0.5, 1.5]), n=np.int64(3), out=Path("/x/y"))
+    store = RunStore(tmp_path)
+    assert store.init(cfg) is False
+    stored = store.config()["experiment"]
+    assert stored["seeds"] == [0, 1, 2] and stored["weights"] == [0.5, 1.5]
+    assert stored["n"] == 3 and stored["out"] == "/x/y"
+    assert store.init(_config(seeds=(0, 1, 2), weights=np.array([0.5, 1.5]), n=np.int64(3), out=Path("/x/y"))) is True
+    with pytest.raises(RunDirectoryError):
+        store.init(_config(seeds=(0, 1, 2), weights=np.array([0.5, 1.25]), n=np.int64(3), out=Path("/x/y")))
+
+
+# ------------------------------------------------------------------ rows
+
+
+def test_append_rows_round_trip_with_types(tmp_path):
+    store = RunStore(tmp_path)
+    store.init(_config())
+    rows = [_row(i) for i in range(5)]
+    rows.append({"task": "drawer", "init": "a,b \"q\"", "seed": np.int64(7), "iteration": 0, "episodes": 1,
+                 "return": np.float32(0.1), "normalized_return": float("nan"), "success": np.bool_(True),
+                 "object_final": float("-inf")})
+    for r in rows:
+        store.append(r)
+    got = store.rows()
+    assert len(got) == 6
+    for r, g in zip(rows[:5], got[:5]):
+        assert g == r  # exact: floats are written with repr
+    for g in got:
+        assert set(g) == set(COLUMNS)
+        assert all(isinstance(g[k], int) for k in ("seed", "iteration", "episodes"))
+        assert all(isinstance(g[k], float) for k in ("return", "normalized_return", "object_final"))
+        assert isinstance(g["success"], bool) and isinstance(g["task"], str)
+    last = got[5]
+    assert last["init"] == 'a,b "q"'
+    assert last["seed"] == 7 and last["success"] is True
+    assert last["return"] == float(np.float32(0.1))
+    assert math.isnan(last["normalized_return"]) and last["object_final"] == -math.inf
+    assert [g["success"] for g in got[:5]] == [True, False, True, False, True]
+
+
+def test_format_row():
+    assert format_row(_row(3)) == "drawer,demo,0,3,40,-999.0,0.42857142857142855,0,0.00375\n"
+
+
+def test_completed_filters_and_sorts(tmp_path):
+    store = RunStore(tmp_path)
+    store.init(_config())
+    for i in (2, 0, 1):
+        store.append(_row(i, seed=1))
+    store.append(_row(0, seed=0))
+    store.append(_row(0, init="random", seed=1))
+    got = store.completed("drawer", "demo", 1)
+    assert [r["iteration"] for r in got] == [0, 1, 2]
+    assert all(r["seed"] == 1 and r["init"] == "demo" for r in got)
+    assert store.completed("door", "demo", 1) == []
+
+
+def test_truncated_last_line_is_ignored(tmp_path):
+    store = RunStore(tmp_path)
+    store.init(_config())
+    store.append(_row(0))
+    store.append(_row(1))
+    with open(store.results, "a") as f:
+        f.write(format_row(_row(2))[:-12])  # power cut mid-write: no newline
+    got = store.rows()
+    assert [r["iteration"] for r in got] == [0, 1]
+
+
+def test_malformed_line_is_skipped(tmp_path):
+    store = RunStore(tmp_path)
+    store.init(_config())
+    store.append(_row(0))
+    with open(store.results, "a") as f:
+        f.write("drawer,demo,0\n")
+    store.append(_row(1))
+    assert [r["iteration"] for r in store.rows()] == [0, 1]
+
+
+def test_row_appended_after_truncated_line_survives(tmp_path):
+    store = RunStore(tmp_path)
+    store.init(_config())
+    store.append(_row(0))
+    with open(store.results, "a") as f:
+        f.write(format_row(_row(1))[:-12])
+    RunStore(tmp_path).init(_config())  # resume
+    store.append(_row(1))
+    assert [r["iteration"] for r in store.rows()] == [0, 1]
+
+
+def test_rows_of_missing_file(tmp_path):
+    assert RunStore(tmp_path / "nothing").rows() == []
+
+
+def _append_worker(root: str, init: str, n: int, barrier) -> None:
+    store = RunStore(root)
+    barrier.wait()
+    for i in range(n):
+        store.append(_row(i, init=init))
+
+
+def test_concurrent_appends_from_two_processes(tmp_path):
+    store = RunStore(tmp_path)
+    store.init(_config())
+    ctx = mp.get_context("fork")
+    barrier = ctx.Barrier(2)
+    procs = [ctx.Process(target=_append_worker, args=(str(tmp_path), f"w{k}", 200, barrier)) for k in range(2)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(timeout=60)
+    assert [p.exitcode for p in procs] == [0, 0]
+    lines = store.results.read_text().splitlines(keepends=True)
+    assert len(lines) == 401 and lines[0] == HEADER
+    assert all(line.endswith("\n") and line.count(",") == 8 for line in lines)
+    rows = store.rows()
+    assert len(rows) == 400
+    for k in range(2):
+        mine = [r for r in rows if r["init"] == f"w{k}"]
+        assert mine == [_row(i, init=f"w{k}") for i in range(200)]  # intact and in each writer's order
+
+
+# ------------------------------------------------------------------ checkpoints
+
+
+def test_checkpoint_round_trip_exact(tmp_path):
+    store = RunStore(tmp_path)
+    rng = np.random.default_rng(0)
+    arrays = {
+        "mean": rng.normal(size=(5, 3)),
+        "cov": np.array([[1e-300, -0.0], [np.nan, np.inf]]),
+        "iteration": np.int64(7),
+        "mask": np.array([True, False, True]),
+        "name": np.array("demo"),
+        "f32": rng.normal(size=4).astype(np.float32),
+        "empty": np.zeros((0, 4)),
+        "from_list": [1.5, 2.5],
+    }
+    store.save_checkpoint("demo", 2, 7, arrays)
+    path = tmp_path / "checkpoints" / "demo_seed2" / "iter_0007.npz"
+    assert store.checkpoint_path("demo", 2, 7) == path and path.is_file()
+    assert [p.name for p in path.parent.iterdir()] == ["iter_0007.npz"]  # no temp file left
+    got = store.load_checkpoint("demo", 2, 7)
+    assert set(got) == set(arrays)
+    for k, v in arrays.items():
+        v = np.asarray(v)
+        assert got[k].dtype == v.dtype and got[k].shape == v.shape, k
+        assert got[k].tobytes() == v.tobytes(), k  # bit for bit (NaN, -0.0, denormals)
+    assert got["name"] == "demo" and got["iteration"] == 7
+
+
+def test_checkpoint_overwrite_and_missing(tmp_path):
+    store = RunStore(tmp_path)
+    assert store.load_checkpoint("demo", 0, 1) is None
+    store.save_checkpoint("demo", 0, 1, {"x": np.arange(3)})
+    store.save_checkpoint("demo", 0, 1, {"y": np.ones(2)})
+    got = store.load_checkpoint("demo", 0, 1)
+    assert list(got) == ["y"]
+    np.testing.assert_array_equal(got["y"], [1.0, 1.0])
+    assert store.load_checkpoint("demo", 1, 1) is None
+
+
+def test_pickled_checkpoint_is_refused(tmp_path):
+    # a checkpoint holding a pickle (object array) is never unpickled
+    store = RunStore(tmp_path)
+    path = store.checkpoint_path("demo", 0, 3)
+    path.parent.mkdir(parents=True)
+    with open(path, "wb") as f:
+        np.savez(f, ok=np.arange(3), bad=np.array([{"a": 1}, None], dtype=object))
+    with pytest.raises(ValueError, match="allow_pickle"):
+        store.load_checkpoint("demo", 0, 3)
+
+
+def test_ragged_checkpoint_is_refused_at_save(tmp_path):
+    store = RunStore(tmp_path)
+    with pytest.raises(ValueError):
+        store.save_checkpoint("demo", 0, 4, {"w": [1.0, [2.0, 3.0]]})
+    assert not store.checkpoint_path("demo", 0, 4).exists()
+
+
+def test_object_array_checkpoint_is_refused_at_save(tmp_path):
+    store = RunStore(tmp_path)
+    try:
+        with pytest.raises(ValueError):
+            store.save_checkpoint("demo", 0, 5, {"bad": np.array([{"a": 1}, None], dtype=object)})
+    finally:
+        saved = store.checkpoint_path("demo", 0, 5).exists()
+    assert not saved
+
+
+# ------------------------------------------------------------------ summary
+
+
+def _summary_rows():
+    rows = []
+    final = {0: 0.5, 1: 0.7, 2: 0.9}
+    first = {0: 0.1, 1: 0.2, 2: 0.6}
+    for seed in range(3):
+        for it in range(3):
+            r = _row(it, seed=seed)
+            r["normalized_return"] = first[seed] if it == 0 else (final[seed] if it == 2 else -5.0)
+            rows.append(r)
+    rows.append(dict(_row(0, init="random", seed=0), normalized_return=-0.4))
+    rows.append(dict(_row(2, init="random", seed=0), normalized_return=0.3))
+    return rows
+
+
+def test_summarise_mean_and_standard_error():
+    s = summarise(_summary_rows())
+    assert sorted(s) == ["drawer/demo", "drawer/random"]
+    d = s["drawer/demo"]
+    assert (d["task"], d["init"], d["seeds"], d["final_iteration"], d["n_final"]) == ("drawer", "demo", 3, 2, 3)
+    assert d["iteration0_mean"] == pytest.approx(0.3, abs=1e-12)
+    assert d["iteration0_se"] == pytest.approx(math.sqrt(0.07 / 3), abs=1e-12)  # sample sd sqrt(0.14/2)
+    assert d["final_mean"] == pytest.approx(0.7, abs=1e-12)
+    assert d["final_se"] == pytest.approx(0.2 / math.sqrt(3), abs=1e-12)
+    r = s["drawer/random"]
+    assert (r["seeds"], r["n_final"], r["final_iteration"]) == (1, 1, 2)
+    assert r["iteration0_mean"] == -0.4 and r["final_mean"] == 0.3
+    assert r["iteration0_se"] == 0.0 and r["final_se"] == 0.0  # one seed: no spread
+
+
+def test_summarise_with_explicit_final_iteration():
+    rows = [r for r in _summary_rows() if not (r["seed"] == 2 and r["iteration"] == 2)]  # seed 2 unfinished
+    d = summarise(rows)["drawer/demo"]
+    assert d["n_final"] == 2 and d["seeds"] == 3
+    assert d["final_mean"] == pytest.approx(0.6, abs=1e-12)
+    assert d["final_se"] == pytest.approx(math.sqrt(0.02) / math.sqrt(2), abs=1e-12)
+    d1 = summarise(rows, iteration_final=1)["drawer/demo"]
+    assert d1["final_iteration"] == 1 and d1["n_final"] == 3
+    assert d1["final_mean"] == pytest.approx(-5.0, abs=1e-12) and d1["final_se"] == pytest.approx(0.0, abs=1e-12)
+    d9 = summarise(rows, iteration_final=9)["drawer/demo"]
+    assert d9["n_final"] == 0 and math.isnan(d9["final_mean"]) and d9["final_se"] == 0.0
+
+
+def test_summarise_round_trips_through_store(tmp_path):
+    store = RunStore(tmp_path)
+    store.init(_config())
+    for r in _summary_rows():
+        store.append(r)
+    assert summarise(store.rows()) == summarise(_summary_rows())

@@ -1,0 +1,273 @@
+"""Task files: the shipped drawer task and load-time validation of bad task files."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from planboot.errors import PlanbootError, TaskError
+from planboot.tasks.spec import TASK_DIR, TaskSpec, builtin_tasks, load_task
+
+DRAWER_TOML = TASK_DIR / "drawer.toml"
+DRAWER_URDF = TASK_DIR / "assets" / "drawer.urdf"
+DRAWER_TEXT = DRAWER_TOML.read_text()
+
+
+def _edit(text: str, old: str, new: str) -> str:
+    """Replace exactly one occurrence (a no-op edit would make a test vacuous)."""
+    assert text.count(old) == 1, f"{old!r} occurs {text.count(old)} times in the task text"
+    return text.replace(old, new)
+
+
+def task_text(*edits: tuple[str, str]) -> str:
+    """drawer.toml with the object URDF made absolute, then ``edits`` applied."""
+    text = _edit(DRAWER_TEXT, 'urdf = "assets/drawer.urdf"', f'urdf = "{DRAWER_URDF.as_posix()}"')
+    for old, new in edits:
+        text = _edit(text, old, new)
+    return text
+
+
+def write_task(tmp_path: Path, text: str, name: str = "mytask.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def load_error(tmp_path: Path, text: str) -> str:
+    path = write_task(tmp_path, text)
+    with pytest.raises(TaskError) as err:
+        load_task(path)
+    return str(err.value)
+
+
+# ------------------------------------------------------------------ the shipped task
+
+
+def test_builtin_drawer_is_listed():
+    tasks = builtin_tasks()
+    assert "drawer" in tasks
+    assert tasks["drawer"] == DRAWER_TOML
+
+
+def test_drawer_loads_with_file_values():
+    t = load_task("drawer")
+    assert isinstance(t, TaskSpec)
+    assert t.name == "drawer"
+    assert t.env_id == "planboot/DrawerOpen-v0"
+    assert t.policy == "dmp"
+    assert t.path == DRAWER_TOML.resolve()
+    assert t.horizon == 5.0
+    assert t.sim.physics_hz == 240.0 and t.sim.control_hz == 60.0
+    assert t.robot.home == (0.0, 0.496, 0.0, -1.083, 0.0, 1.563, 0.0)
+    assert t.robot.velocity_limits == (1.71, 1.71, 1.75, 2.27, 2.44, 3.14, 3.14)
+    assert t.robot.tool_offset == (0.0, 0.0, 0.045)
+    assert t.object.joint == "drawer_slide"
+    assert t.object.grasp_link == "handle_grasp"
+    assert t.object.start == 0.0 and t.object.goal == 0.25
+    assert t.object.base_position == (0.85, 0.0, 0.0)
+    assert t.reward.c == 60.0 and t.reward.action_weight == 0.001
+    assert t.dmp.n_basis == 32
+    assert t.search.iterations == 30 and t.search.rollouts == 10
+    # defaults for keys the file leaves out
+    assert t.search.eliteness == 10.0
+    assert t.object.fixed_base is True
+
+
+def test_drawer_timing():
+    t = load_task("drawer")
+    assert t.substeps == 4  # 240 Hz / 60 Hz
+    assert t.control_dt == pytest.approx(1 / 60, abs=1e-15)
+    assert t.n_steps == 300  # 5 s at 60 Hz
+    assert isinstance(t.n_steps, int) and isinstance(t.substeps, int)
+
+
+def test_drawer_resolves_relative_asset_next_to_task_file():
+    t = load_task("drawer")
+    assert t.resolve(t.object.urdf) == DRAWER_URDF.resolve()
+    assert t.resolve(t.robot.urdf).name == "model.urdf"
+    assert t.resolve(t.robot.urdf).is_file()  # from pybullet_data
+
+
+def test_load_by_path_equals_load_by_name():
+    assert load_task(DRAWER_TOML) == load_task("drawer")
+    assert load_task(str(DRAWER_TOML)) == load_task("drawer")
+
+
+def test_tmp_copy_loads_and_name_defaults_to_file_stem(tmp_path):
+    text = task_text(('name = "drawer"\n', ""))
+    t = load_task(write_task(tmp_path, text, "my_drawer.toml"))
+    assert t.name == "my_drawer"
+    assert t.path == (tmp_path / "my_drawer.toml").resolve()
+    assert t.object.urdf == DRAWER_URDF.as_posix()
+
+
+def test_integer_for_float_is_accepted(tmp_path):
+    t = load_task(write_task(tmp_path, task_text(("horizon = 5.0", "horizon = 2"))))
+    assert t.horizon == 2.0 and isinstance(t.horizon, float)
+    assert t.n_steps == 120
+
+
+def test_to_dict_is_json_serialisable():
+    t = load_task("drawer")
+    d = json.loads(json.dumps(t.to_dict()))
+    assert d["path"] == str(DRAWER_TOML.resolve())
+    assert d["name"] == "drawer"
+    assert d["horizon"] == 5.0
+    assert d["robot"]["home"] == [0.0, 0.496, 0.0, -1.083, 0.0, 1.563, 0.0]
+    assert d["object"]["goal"] == 0.25
+    assert d["sim"] == {"physics_hz": 240.0, "control_hz": 60.0, "tracking_gain": 10.0}
+    assert set(d) == {"name", "path", "description", "env_id", "policy", "horizon", "robot", "object",
+                      "reward", "sim", "planning", "dmp", "search"}
+
+
+def test_task_error_is_a_planboot_error():
+    assert issubclass(TaskError, PlanbootError)
+
+
+# ------------------------------------------------------------------ bad task files
+
+BAD_VALUES = {
+    "unknown_top_level": (("policy = \"dmp\"", "policy = \"dmp\"\ncolour = \"red\""), ["colour", "unknown key"]),
+    "unknown_in_robot": (("[robot]\n", "[robot]\ncolour = \"red\"\n"), ["robot.colour", "unknown key"]),
+    "unknown_in_sim": (("[sim]\n", "[sim]\nphysics = 240.0\n"), ["sim.physics"]),
+    "string_horizon": (("horizon = 5.0", 'horizon = "5.0"'), ["horizon", "expected a number"]),
+    "bool_horizon": (("horizon = 5.0", "horizon = true"), ["horizon", "expected a number"]),
+    "nan_horizon": (("horizon = 5.0", "horizon = nan"), ["horizon", "finite"]),
+    "inf_horizon": (("horizon = 5.0", "horizon = inf"), ["horizon", "finite"]),
+    "nan_reward": (("c = 60.0", "c = nan"), ["reward.c", "finite"]),
+    "inf_in_list": (("home = [0.0, 0.496,", "home = [0.0, -inf,"), ["robot.home[1]", "finite"]),
+    "negative_horizon": (("horizon = 5.0", "horizon = -1.0"), ["horizon", "positive"]),
+    "zero_horizon": (("horizon = 5.0", "horizon = 0.0"), ["horizon", "positive"]),
+    "negative_reward_c": (("c = 60.0", "c = -1.0"), ["reward.c", ">= 0"]),
+    "float_for_int": (("n_basis = 32", "n_basis = 32.5"), ["dmp.n_basis", "integer"]),
+    "string_for_bool": (("base_rpy = [0.0, 0.0, 0.0]\njoint", 'base_rpy = [0.0, 0.0, 0.0]\nfixed_base = "yes"\njoint'),
+                        ["object.fixed_base"]),
+    "short_base_position": (("base_position = [0.85, 0.0, 0.0]", "base_position = [0.85, 0.0]"),
+                            ["object.base_position", "3 numbers"]),
+    "path_key": (("policy = \"dmp\"", "policy = \"dmp\"\npath = \"/tmp/x.toml\""), ["path"]),
+    "bad_policy": (("policy = \"dmp\"", "policy = \"rnn\""), ["policy", "'rnn'"]),
+    "goal_outside_limits": (("goal = 0.25", "goal = 0.5"), ["object.goal", "0.5", "0.3"]),
+    "start_outside_limits": (("start = 0.0", "start = -0.1"), ["object.start"]),
+    "start_equals_goal": (("goal = 0.25", "goal = 0.0"), ["object.goal", "object.start"]),
+    "missing_joint": (('joint = "drawer_slide"', 'joint = "no_such_joint"'), ["object.joint", "no_such_joint"]),
+    "fixed_task_joint": (('joint = "drawer_slide"', 'joint = "handle_mount"'), ["object.joint", "handle_mount", "fixed"]),
+    "missing_grasp_link": (('grasp_link = "handle_grasp"', 'grasp_link = "no_such_link"'),
+                           ["object.grasp_link", "no_such_link"]),
+    "grasp_link_not_moved": (('grasp_link = "handle_grasp"', 'grasp_link = "cabinet"'),
+                             ["object.grasp_link", "cabinet", "drawer_slide"]),
+    "missing_ee_link": (('ee_link = "lbr_iiwa_link_7"', 'ee_link = "no_such_link"'), ["robot.ee_link", "no_such_link"]),
+    "short_ee_chain": (('ee_link = "lbr_iiwa_link_7"', 'ee_link = "lbr_iiwa_link_3"'), ["robot.ee_link", "3 movable"]),
+    "home_too_short": (("home = [0.0, 0.496, 0.0, -1.083, 0.0, 1.563, 0.0]", "home = [0.0, 0.496, 0.0, -1.083, 0.0, 1.563]"),
+                       ["robot.home", "6 values", "expected 7"]),
+    "home_outside_limits": (("home = [0.0, 0.496,", "home = [0.0, 3.0,"), ["robot.home", "lbr_iiwa_joint_2", "3.0"]),
+    "velocity_limits_too_long": (("velocity_limits = [1.71,", "velocity_limits = [1.0, 1.71,"),
+                                 ["robot.velocity_limits", "8 values"]),
+    "zero_velocity_limit": (("velocity_limits = [1.71,", "velocity_limits = [0.0,"), ["robot.velocity_limits", "positive"]),
+    "control_hz_not_dividing": (("control_hz = 60.0", "control_hz = 70.0"), ["sim.control_hz", "70.0"]),
+    "control_hz_above_physics": (("control_hz = 60.0", "control_hz = 480.0"), ["sim.control_hz"]),
+    "missing_robot_urdf": (('urdf = "kuka_iiwa/model.urdf"', 'urdf = "kuka_iiwa/no_such_model.urdf"'),
+                           ["robot.urdf", "no_such_model.urdf", "not found"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_VALUES))
+def test_bad_value_raises_task_error_naming_key(tmp_path, case):
+    edit, expected = BAD_VALUES[case]
+    msg = load_error(tmp_path, task_text(edit))
+    for part in expected:
+        assert part in msg, f"{part!r} not in {msg!r}"
+
+
+def test_missing_object_urdf(tmp_path):
+    missing = tmp_path / "nope" / "drawer.urdf"
+    text = task_text((f'urdf = "{DRAWER_URDF.as_posix()}"', f'urdf = "{missing.as_posix()}"'))
+    msg = load_error(tmp_path, text)
+    assert "object.urdf" in msg and "not found" in msg and str(missing) in msg
+
+
+def test_missing_relative_object_urdf(tmp_path):
+    # the shipped text, copied elsewhere: "assets/drawer.urdf" does not exist next to the copy
+    msg = load_error(tmp_path, DRAWER_TEXT)
+    assert "object.urdf" in msg and "assets/drawer.urdf" in msg
+
+
+def test_malformed_toml(tmp_path):
+    path = write_task(tmp_path, task_text(("horizon = 5.0", "horizon = = 5.0")))
+    with pytest.raises(TaskError) as err:
+        load_task(path)
+    assert "malformed TOML" in str(err.value)
+    assert str(path) in str(err.value)
+
+
+def test_non_utf8_toml(tmp_path):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(b'description = "caf\xe9"\n')
+    with pytest.raises(TaskError, match="malformed TOML"):
+        load_task(path)
+
+
+def _broken_urdf(tmp_path: Path) -> Path:
+    broken = tmp_path / "broken.urdf"
+    broken.write_text(DRAWER_URDF.read_text()[:2500] + "\n  <link name=\"x\">\n</robot>\n")
+    return broken
+
+
+def test_malformed_urdf_xml(tmp_path):
+    broken = _broken_urdf(tmp_path)
+    text = task_text((f'urdf = "{DRAWER_URDF.as_posix()}"', f'urdf = "{broken.as_posix()}"'))
+    msg = load_error(tmp_path, text)
+    assert "malformed XML" in msg
+    assert str(broken) in msg
+
+
+def test_malformed_urdf_message_names_key(tmp_path):
+    broken = _broken_urdf(tmp_path)
+    text = task_text((f'urdf = "{DRAWER_URDF.as_posix()}"', f'urdf = "{broken.as_posix()}"'))
+    msg = load_error(tmp_path, text)
+    assert msg.startswith("object.urdf: ")
+    assert "malformed XML" in msg
+
+
+def test_malformed_robot_urdf_message_names_key(tmp_path):
+    broken = _broken_urdf(tmp_path)
+    text = task_text(('urdf = "kuka_iiwa/model.urdf"', f'urdf = "{broken.as_posix()}"'))
+    msg = load_error(tmp_path, text)
+    assert msg.startswith("robot.urdf: ")
+    assert str(broken) in msg
+
+
+def test_urdf_with_wrong_root_element(tmp_path):
+    bad = tmp_path / "notrobot.urdf"
+    bad.write_text('<?xml version="1.0"?>\n<sdf><link name="a"/></sdf>\n')
+    text = task_text((f'urdf = "{DRAWER_URDF.as_posix()}"', f'urdf = "{bad.as_posix()}"'))
+    msg = load_error(tmp_path, text)
+    assert "<sdf>" in msg and "<robot>" in msg
+
+
+@pytest.mark.parametrize("name", ["drawer.yaml", "drawer", "no_such_builtin", "task.toml.bak"])
+def test_not_a_toml_path(tmp_path, name):
+    path = tmp_path / name
+    path.write_text(task_text())
+    with pytest.raises(TaskError) as err:
+        load_task(path)
+    msg = str(err.value)
+    assert msg.startswith("task: ")
+    assert ".toml" in msg and "drawer" in msg  # lists the built-in tasks
+
+
+def test_missing_toml_file(tmp_path):
+    path = tmp_path / "absent.toml"
+    with pytest.raises(TaskError) as err:
+        load_task(path)
+    assert str(err.value).startswith("task: ")
+    assert "does not exist" in str(err.value) and str(path) in str(err.value)
+
+
+def test_task_is_frozen():
+    t = load_task("drawer")
+    with pytest.raises(AttributeError):
+        t.horizon = 1.0  # type: ignore[misc]
+    assert math.isclose(t.horizon, 5.0)
