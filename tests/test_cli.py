@@ -67,7 +67,7 @@ def test_plan_saves_and_replays(tmp_path):
     assert "Info:" not in r.stdout  # OMPL's chatter is silenced
     line = next(l for l in r.stdout.splitlines() if l.startswith("replay:"))
     moved = float(line.split("moved ")[1].split()[0])
-    assert moved > 0.125  # at least half way to the 0.25 m goal, by contact alone
+    assert moved > 0.15  # at least half way to the 0.30 m goal, by contact alone
     assert (tmp_path / "p" / "demo_0.npz").exists() and (tmp_path / "p" / "demo_0.json").exists()
 
 

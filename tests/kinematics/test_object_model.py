@@ -86,7 +86,7 @@ def door_task(tmp_path_factory):
         ("base_position = [0.85, 0.0, 0.0]", "base_position = [1.2, -0.3, 0.15]"),
         ("base_rpy = [0.0, 0.0, 0.0]\njoint", "base_rpy = [0.05, -0.1, 0.7]\njoint"),
         ('joint = "drawer_slide"', 'joint = "hinge"'),
-        ("goal = 0.25", "goal = 1.0"),
+        ("goal = 0.30", "goal = 1.0"),
     ]:
         text = _edit(text, old, new)
     path = d / "door.toml"
@@ -120,7 +120,7 @@ def test_drawer_model_fields(drawer_task):
     m = ObjectModel.from_task(drawer_task)
     assert m.joint_type == "prismatic"
     np.testing.assert_array_equal(m.axis, [-1.0, 0.0, 0.0])
-    assert (m.lower, m.upper, m.start, m.goal) == (0.0, 0.30, 0.0, 0.25)
+    assert (m.lower, m.upper, m.start, m.goal) == (0.0, 0.30, 0.0, 0.30)
     np.testing.assert_allclose(m.T_world_joint, transform([0.85, 0.0, 0.0]), atol=1e-15)
     # handle_mount (identity) then grasp_mount: 0.095 m out, 0.32 m up, flipped about y
     np.testing.assert_allclose(m.T_joint_grasp, transform([-0.095, 0.0, 0.32], [0.0, np.pi, 0.0]), atol=1e-15)

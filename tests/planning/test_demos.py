@@ -104,7 +104,7 @@ def test_save_load_round_trip(demo, tmp_path):
 
 def test_replay_opens_drawer_by_contact(task, demo):
     """The paper's premise: the kinematic plan, executed in physics, moves the object (here by
-    hooking the handle; nothing is attached). Measured: 95 % of the way (0.237 of 0.25 m)."""
+    hooking the handle; nothing is attached). Measured: 96 % of the way (0.288 of 0.30 m)."""
     rep = replay_demo(task, demo)
     assert rep["fraction_of_goal"] >= 0.5
     assert rep["fraction_of_goal"] >= 0.9

@@ -32,7 +32,7 @@ def drawer_world():
     w.close()
 
 
-def _reward(q_o, a, c=60.0, w=0.001, goal=0.25):
+def _reward(q_o, a, c=60.0, w=0.001, goal=0.30):
     return -c * (goal - q_o) ** 2 - w * float(np.sum(np.square(a)))
 
 
@@ -71,7 +71,7 @@ def test_gym_make_spaces_and_first_observation():
         assert info["q_object"] == 0.0
         obs, r, term, trunc, info = e.step(np.zeros(7))
         assert obs.shape == (8,) and not term and not trunc
-        assert r == pytest.approx(-60 * 0.25**2, abs=1e-9)
+        assert r == pytest.approx(-60 * 0.30**2, abs=1e-9)
     finally:
         e.close()
 
@@ -142,8 +142,8 @@ def test_custom_reward_constants(tmp_path):
         obs, r, *_ = custom.step(np.zeros(7))
         od, rd, *_ = default.step(np.zeros(7))
         assert obs[7] == 0.0
-        assert r == pytest.approx(-2.0 * 0.25**2, abs=1e-12)
-        assert rd == pytest.approx(-60.0 * 0.25**2, abs=1e-12)
+        assert r == pytest.approx(-2.0 * 0.30**2, abs=1e-12)
+        assert rd == pytest.approx(-60.0 * 0.30**2, abs=1e-12)
         for a in _random_actions(10, seed=7):
             oc, rc, *_ = custom.step(a)
             od, rd, *_ = default.step(a)
@@ -171,7 +171,7 @@ def test_zero_action_episode(env):
             break
         assert steps < 300
     assert steps == 300
-    assert total == pytest.approx(-60 * 0.25**2 * 300, rel=1e-3)
+    assert total == pytest.approx(-60 * 0.30**2 * 300, rel=1e-3)
     assert abs(obs[7]) < 1e-6  # the drawer stayed shut
     np.testing.assert_allclose(obs[:7], HOME, atol=5e-3)  # the arm held its pose
     # reset starts a new, full-length episode
@@ -254,7 +254,7 @@ def test_drawer_rests_where_put(env):
         obs, r, *_ = env.step(np.zeros(7))
     assert abs(obs[7] - 0.1) < 1e-4
     assert abs(r - _reward(obs[7], np.zeros(7))) < 1e-12
-    assert r == pytest.approx(-60 * 0.15**2, abs=1e-2)
+    assert r == pytest.approx(-60 * (0.30 - 0.1) ** 2, abs=1e-2)
     assert env.world.contact_points() == ()
 
 

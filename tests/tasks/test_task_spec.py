@@ -66,7 +66,7 @@ def test_drawer_loads_with_file_values():
     assert t.robot.tool_offset == (0.0, 0.0, 0.045)
     assert t.object.joint == "drawer_slide"
     assert t.object.grasp_link == "handle_grasp"
-    assert t.object.start == 0.0 and t.object.goal == 0.25
+    assert t.object.start == 0.0 and t.object.goal == 0.30
     assert t.object.base_position == (0.85, 0.0, 0.0)
     assert t.reward.c == 60.0 and t.reward.action_weight == 0.001
     assert t.dmp.n_basis == 32
@@ -117,7 +117,7 @@ def test_to_dict_is_json_serialisable():
     assert d["name"] == "drawer"
     assert d["horizon"] == 5.0
     assert d["robot"]["home"] == [0.0, 0.496, 0.0, -1.083, 0.0, 1.563, 0.0]
-    assert d["object"]["goal"] == 0.25
+    assert d["object"]["goal"] == 0.30
     assert d["sim"] == {"physics_hz": 240.0, "control_hz": 60.0, "tracking_gain": 10.0}
     assert set(d) == {"name", "path", "description", "env_id", "policy", "horizon", "robot", "object",
                       "reward", "sim", "planning", "dmp", "search"}
@@ -149,9 +149,9 @@ BAD_VALUES = {
                             ["object.base_position", "3 numbers"]),
     "path_key": (("policy = \"dmp\"", "policy = \"dmp\"\npath = \"/tmp/x.toml\""), ["path"]),
     "bad_policy": (("policy = \"dmp\"", "policy = \"rnn\""), ["policy", "'rnn'"]),
-    "goal_outside_limits": (("goal = 0.25", "goal = 0.5"), ["object.goal", "0.5", "0.3"]),
+    "goal_outside_limits": (("goal = 0.30", "goal = 0.5"), ["object.goal", "0.5", "0.3"]),
     "start_outside_limits": (("start = 0.0", "start = -0.1"), ["object.start"]),
-    "start_equals_goal": (("goal = 0.25", "goal = 0.0"), ["object.goal", "object.start"]),
+    "start_equals_goal": (("goal = 0.30", "goal = 0.0"), ["object.goal", "object.start"]),
     "missing_joint": (('joint = "drawer_slide"', 'joint = "no_such_joint"'), ["object.joint", "no_such_joint"]),
     "fixed_task_joint": (('joint = "drawer_slide"', 'joint = "handle_mount"'), ["object.joint", "handle_mount", "fixed"]),
     "missing_grasp_link": (('grasp_link = "handle_grasp"', 'grasp_link = "no_such_link"'),
