@@ -1,6 +1,9 @@
 """Gymnasium registration of the shipped tasks (no simulator is imported until an env is made)."""
 
-ENV_IDS = {"planboot/DrawerOpen-v0": "drawer"}
+ENV_IDS = {
+    "planboot/DrawerOpen-v0": "drawer",
+    "planboot/MicrowaveClose-v0": "microwave",
+}
 
 
 def register_envs() -> None:

@@ -50,20 +50,51 @@ class Rollouts:
     object_final: np.ndarray  # (K,)
 
 
-def execute(env: PlanbootEnv, y: np.ndarray, yd: np.ndarray, gain: float) -> tuple[np.ndarray, np.ndarray]:
+@dataclass
+class Trajectory:
+    """What one episode recorded: obs[i] is seen before actions[i]; rewards[i], q_object[i] after."""
+
+    obs: np.ndarray  # (N, n_obs)
+    actions: np.ndarray  # (N, d), the clipped actions the robot was sent
+    rewards: np.ndarray  # (N,)
+    q_object: np.ndarray  # (N,)
+
+
+def track(env: PlanbootEnv, y: np.ndarray, yd: np.ndarray, gain: float, start: dict | None = None) -> Trajectory:
     """Track one desired joint trajectory (N, d) in ``env``: a_t = ẏ(t) + k (y(t) − q_R(t)).
 
-    Returns the per-step rewards (N,) and the object's joint value after each step (N,).
+    ``start`` are reset options (``q_robot``, ``q_object``) for an episode that does not begin at
+    the task's start state (a demo planned from a perturbed start).
     """
-    obs, _ = env.reset()
+    obs, _ = env.reset(options=start)
     d = env.n_joints
     n = len(y)
-    rewards = np.empty(n)
-    q_object = np.empty(n)
+    out = Trajectory(np.empty((n, len(obs))), np.empty((n, d)), np.empty(n), np.empty(n))
+    lim = env.velocity_limits
     for i in range(n):
-        obs, rewards[i], _, _, _ = env.step(yd[i] + gain * (y[i] - obs[:d]))
-        q_object[i] = obs[d]
-    return rewards, q_object
+        out.obs[i] = obs
+        a = np.clip(yd[i] + gain * (y[i] - obs[:d]), -lim, lim)
+        obs, out.rewards[i], _, _, _ = env.step(a)
+        out.actions[i] = a
+        out.q_object[i] = obs[d]
+    return out
+
+
+def execute(env: PlanbootEnv, y: np.ndarray, yd: np.ndarray, gain: float) -> tuple[np.ndarray, np.ndarray]:
+    """Track ``y`` from the task's start; per-step rewards (N,) and object values (N,)."""
+    tr = track(env, y, yd, gain)
+    return tr.rewards, tr.q_object
+
+
+def demo_transitions(env: PlanbootEnv, demo: "Demo", gain: float) -> Trajectory:
+    """Execute a demo in the simulator from its own start state and record (state, action) pairs.
+
+    The demo is sampled at the control rate over the env's horizon and tracked with the same
+    controller the DMP policies use; what the robot was actually sent is the demo's action.
+    """
+    times = np.arange(env.max_steps) * env.dt
+    y, yd = demo.sample(times)
+    return track(env, y, yd, gain, start={"q_robot": demo.q[0]})
 
 
 def idle_return(env: PlanbootEnv) -> float:

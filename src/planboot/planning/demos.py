@@ -12,6 +12,7 @@ positions and velocities, the object path it was planned for, and the per-stage 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from dataclasses import dataclass, field
@@ -19,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from planboot.errors import PlanningError
 from planboot.experiments.store import atomic_write_json, load_npz, save_npz
 from planboot.kinematics.object_model import ObjectModel
 from planboot.planning.ee_path import grasp_path
@@ -121,3 +123,53 @@ def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel 
     report["stop_reason"] = rp.report["stop_reason"]
     report["object_reached"] = float(rp.object_q[-1])
     return Demo(rp.t, rp.q, rp.qd, rp.object_q, T_O, report)
+
+
+def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
+    """Algorithm 1, lines 2-4: D <- InitialMPDemos(...) ∪ D, ``task.demos.n`` times.
+
+    Demo 0 is the noise-free plan. Demo k > 0 perturbs the start state (robot home + N(0,
+    start_std²) per joint, clipped to the joint limits) and the kinematic plan (the grasp point in
+    the moving link's frame + N(0, grasp_std²) per axis; planning seed + k). The noise is drawn from
+    a generator keyed by (planning seed, k), so the set of demos is a function of the task alone.
+
+    Returns the demos that could be planned and a report for each one that could not (a planning
+    failure of a perturbed problem is reported and dropped, not fatal, unless no demo is left).
+    """
+    spec = task.demos
+    base_model = ObjectModel.from_task(task)
+    demos, failures = [], []
+    home = np.asarray(task.robot.home, dtype=float)
+    for k in range(spec.n):
+        rng = np.random.default_rng([task.planning.seed, 3, k])
+        t_k, model = task, base_model
+        noise = {"start": [0.0] * len(home), "grasp": [0.0, 0.0, 0.0]}
+        if k > 0:
+            from planboot.kinematics.urdf import parse_urdf
+
+            urdf = parse_urdf(task.resolve(task.robot.urdf))
+            names = urdf.chain_joints(task.robot.ee_link)
+            lo = np.array([urdf.joints[n].lower for n in names])
+            hi = np.array([urdf.joints[n].upper for n in names])
+            d_start = rng.normal(0.0, spec.start_std, len(home))
+            d_grasp = rng.normal(0.0, spec.grasp_std, 3)
+            start = np.clip(home + d_start, lo, hi)
+            t_k = dataclasses.replace(task, robot=dataclasses.replace(task.robot, home=tuple(start.tolist())))
+            T = base_model.T_joint_grasp.copy()
+            T[:3, 3] += d_grasp
+            model = base_model.with_(T_joint_grasp=T)
+            noise = {"start": (start - home).tolist(), "grasp": d_grasp.tolist()}
+        try:
+            demo = initial_mp_demo(t_k, seed=task.planning.seed + k, model=model)
+        except PlanningError as e:
+            failures.append({"demo": k, "stage": e.stage, "error": str(e), "noise": noise})
+            if log is not None:
+                log(f"  demo {k}: dropped ({e})")
+            continue
+        demo.report["index"] = k
+        demo.report["noise"] = noise
+        demos.append(demo)
+    if not demos:
+        first = failures[0]
+        raise PlanningError(first["stage"], f"no demonstration could be planned: {first['error']}")
+    return demos, failures

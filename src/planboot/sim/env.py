@@ -59,10 +59,20 @@ class PlanbootEnv(gym.Env):
         return self._obs.copy()
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start an episode at the task's fixed start state.
+
+        ``options={"q_robot": q, "q_object": v}`` starts elsewhere instead (used to execute demos
+        planned from perturbed start states); learning always uses the fixed start.
+        """
         super().reset(seed=seed)
-        self.world.reset()
+        options = options or {}
+        unknown = set(options) - {"q_robot", "q_object"}
+        if unknown:
+            raise ValueError(f"reset options: unknown keys {sorted(unknown)}; accepted: q_robot, q_object")
+        self.world.reset(options.get("q_robot"), options.get("q_object"))
         self._t = 0
-        return self._observe(), {"q_object": self.task.object.start}
+        obs = self._observe()
+        return obs, {"q_object": obs[self.n_joints]}
 
     def step(self, action):
         a = np.clip(np.asarray(action, dtype=float), -self.velocity_limits, self.velocity_limits)

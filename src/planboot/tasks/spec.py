@@ -98,6 +98,23 @@ class PlanningSpec:
 
 
 @dataclass(frozen=True)
+class DemoSpec:
+    """How many planner demos Algorithm 1 starts from, and the noise that makes them differ.
+
+    Demo 0 is always the noise-free plan. Demos 1..n-1 each perturb the start state (the robot's home
+    configuration, ``start_std`` rad per joint) and the kinematic plan (the grasp point in the
+    object's link frame, ``grasp_std`` m per axis, and the planning seed), as in the paper's
+    microwave experiment. A demo whose execution in the simulator moves the object less than
+    ``min_progress`` of what its plan expected is reported and dropped.
+    """
+
+    n: int = 1
+    start_std: float = 0.0
+    grasp_std: float = 0.0
+    min_progress: float = 0.5
+
+
+@dataclass(frozen=True)
 class DMPSpec:
     """DMP policy: ``n_basis`` basis functions per joint, fitted by LWR; random init settings."""
 
@@ -140,6 +157,7 @@ class TaskSpec:
     reward: RewardSpec = field(default_factory=RewardSpec)
     sim: SimSpec = field(default_factory=SimSpec)
     planning: PlanningSpec = field(default_factory=PlanningSpec)
+    demos: DemoSpec = field(default_factory=DemoSpec)
     dmp: DMPSpec = field(default_factory=DMPSpec)
     search: SearchSpec = field(default_factory=SearchSpec)
 
@@ -181,13 +199,14 @@ class TaskSpec:
 _POSITIVE = {
     "horizon", "sim.physics_hz", "sim.control_hz", "planning.object_resolution",
     "planning.time_limit", "planning.velocity_scale", "dmp.n_basis", "dmp.random_tau",
-    "search.iterations", "search.rollouts", "search.eliteness",
+    "search.iterations", "search.rollouts", "search.eliteness", "demos.n",
 }
 _NON_NEGATIVE = {
     "reward.c", "reward.action_weight", "sim.tracking_gain", "planning.approach_distance",
     "planning.collision_margin", "planning.seed", "planning.ik_restarts",
     "dmp.random_weight_std", "dmp.random_goal_std", "search.weight_std", "search.goal_std",
-    "search.tau_std", "search.covariance_floor",
+    "search.tau_std", "search.covariance_floor", "demos.start_std", "demos.grasp_std",
+    "demos.min_progress",
 }
 _LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3}
 
