@@ -80,10 +80,12 @@ class Demo:
         return cls(a["t"], a["q"], a["qd"], a["object_q"], a["object_plan"], report)
 
 
-def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel | None = None) -> Demo:
+def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel | None = None,
+                    ik_reference: np.ndarray | None = None) -> Demo:
     """Algorithm 2 for ``task`` with the planner's object ``model`` (default: from the task's URDF).
 
-    ``seed`` (default ``task.planning.seed``) drives OMPL and the IK restarts.
+    ``seed`` (default ``task.planning.seed``) drives OMPL and the IK restarts. ``ik_reference``
+    (default: home) seeds the pre-grasp IK (see ``robot_path.robot_path``).
 
     Raises
     ------
@@ -116,7 +118,7 @@ def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel 
 
     t0 = time.perf_counter()
     with PlanningScene(task) as scene:
-        rp = robot_path(scene, task, model, g, T_O, eepath, rng=rng, seed=seed)
+        rp = robot_path(scene, task, model, g, T_O, eepath, rng=rng, seed=seed, ik_reference=ik_reference)
     stages["robot_path"] = {"seconds": time.perf_counter() - t0, **rp.report}
     report["seconds"] = sum(s["seconds"] for s in stages.values())
     report["reached_fraction"] = rp.report["reached_fraction"]
@@ -132,6 +134,8 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
     start_std²) per joint, clipped to the joint limits) and the kinematic plan (the grasp point in
     the moving link's frame + N(0, grasp_std²) per axis; planning seed + k). The noise is drawn from
     a generator keyed by (planning seed, k), so the set of demos is a function of the task alone.
+    Demos k > 0 seed their pre-grasp IK with demo 0's pre-grasp configuration, so that all demos use
+    the same arm configuration (elbow, wrist) and behaviour cloning gets consistent labels.
 
     Returns the demos that could be planned and a report for each one that could not (a planning
     failure of a perturbed problem is reported and dropped, not fatal, unless no demo is left).
@@ -140,6 +144,7 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
     base_model = ObjectModel.from_task(task)
     demos, failures = [], []
     home = np.asarray(task.robot.home, dtype=float)
+    reference = None
     for k in range(spec.n):
         rng = np.random.default_rng([task.planning.seed, 3, k])
         t_k, model = task, base_model
@@ -160,7 +165,7 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
             model = base_model.with_(T_joint_grasp=T)
             noise = {"start": (start - home).tolist(), "grasp": d_grasp.tolist()}
         try:
-            demo = initial_mp_demo(t_k, seed=task.planning.seed + k, model=model)
+            demo = initial_mp_demo(t_k, seed=task.planning.seed + k, model=model, ik_reference=reference)
         except PlanningError as e:
             failures.append({"demo": k, "stage": e.stage, "error": str(e), "noise": noise})
             if log is not None:
@@ -168,8 +173,53 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
             continue
         demo.report["index"] = k
         demo.report["noise"] = noise
+        if reference is None:
+            reference = np.asarray(demo.report["stages"]["robot_path"]["pregrasp_q"])
         demos.append(demo)
     if not demos:
         first = failures[0]
         raise PlanningError(first["stage"], f"no demonstration could be planned: {first['error']}")
     return demos, failures
+
+
+@dataclass
+class DemoSet:
+    """The demonstrations an experiment starts from, and what executing them in the simulator gave.
+
+    Attributes
+    ----------
+    demos:
+        The kept demonstrations (a demo whose execution fell short is dropped, see ``report``).
+    obs, actions:
+        (M, n_obs) and (M, d) state-action pairs of all kept demos, recorded by executing each in
+        the simulator with the env's tracking controller over the task's horizon.
+    episode:
+        (M,) index into ``demos`` of each pair.
+    report:
+        ``planned``, ``kept``, ``dropped`` (with reasons) and per-demo execution results.
+    """
+
+    demos: list[Demo]
+    obs: np.ndarray
+    actions: np.ndarray
+    episode: np.ndarray
+    report: dict
+
+    def save(self, root: str | Path) -> None:
+        root = Path(root)
+        for i, d in enumerate(self.demos):
+            d.save(root / f"demo_{i}")
+        save_npz(root / "transitions.npz", {"obs": self.obs, "actions": self.actions, "episode": self.episode})
+        atomic_write_json(root / "report.json", self.report)  # written last: marks the set complete
+
+    @classmethod
+    def load(cls, root: str | Path) -> "DemoSet":
+        root = Path(root)
+        report = json.loads((root / "report.json").read_text())
+        demos = [Demo.load(root / f"demo_{i}") for i in range(len(report["kept"]))]
+        tr = load_npz(root / "transitions.npz")
+        return cls(demos, tr["obs"], tr["actions"], tr["episode"], report)
+
+    @staticmethod
+    def exists(root: str | Path) -> bool:
+        return (Path(root) / "report.json").exists()

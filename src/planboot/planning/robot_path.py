@@ -691,8 +691,12 @@ class RobotPath:
     report: dict
 
 
+REACH_SLACK = 0.1  # fraction of the grasp path a nearer-home pre-grasp may fall short of the best
+
+
 def _pregrasp_candidates(robot, position, orientation, home, is_valid, *, rng, restarts, n_candidates=4):
-    """Collision-free IK solutions for the pre-grasp pose: the one nearest home first, then others."""
+    """Collision-free IK solutions for the pre-grasp pose: the one nearest ``home`` (the IK's first
+    seed) first, then others."""
     out = []
     starts = [home] + [rng.uniform(robot.lower, robot.upper) for _ in range(3 * n_candidates)]
     for q0 in starts:
@@ -707,7 +711,8 @@ def _pregrasp_candidates(robot, position, orientation, home, is_valid, *, rng, r
     return out
 
 
-def robot_path(scene, task, model, grasp, object_path, eepath, *, rng: np.random.Generator, seed: int) -> RobotPath:
+def robot_path(scene, task, model, grasp, object_path, eepath, *, rng: np.random.Generator, seed: int,
+               ik_reference: np.ndarray | None = None) -> RobotPath:
     """Stage 4 of Algorithm 2: a joint path that reaches the grasp and follows the grasp path.
 
     1. *Pre-grasp*: IK (damped least squares, restarts) for the grasp pose at the object's start,
@@ -720,6 +725,10 @@ def robot_path(scene, task, model, grasp, object_path, eepath, *, rng: np.random
        checked with a margin against the floor and the whole object, re-checked densely.
     4. *Retime* the whole path to the velocity limits × ``planning.velocity_scale`` and the
        acceleration limits, at the physics rate.
+
+    ``ik_reference`` (default: home) is the configuration the pre-grasp IK starts from and ranks its
+    solutions by; pass another demo's pre-grasp configuration (``report["pregrasp_q"]``) to plan a
+    perturbed demo in the same arm configuration.
 
     Raises PlanningError(stage="robot_path") if home is in collision, no pre-grasp configuration
     exists, the tool cannot move in to the grasp, or OMPL finds no approach.
@@ -743,29 +752,36 @@ def robot_path(scene, task, model, grasp, object_path, eepath, *, rng: np.random
                             f"(margin {pl.collision_margin} m): {strict.collisions(home)}")
     appr = approach_path(model.start, model, grasp, task.robot.tool_offset, step=0.005)
     t0 = time.perf_counter()
-    candidates = _pregrasp_candidates(robot, appr.positions[0], appr.orientations[0], home, strict,
+    reference = home if ik_reference is None else np.asarray(ik_reference, dtype=float)
+    candidates = _pregrasp_candidates(robot, appr.positions[0], appr.orientations[0], reference, strict,
                                       rng=rng, restarts=pl.ik_restarts)
     report["pregrasp_candidates"] = len(candidates)
     report["ik_seconds"] = time.perf_counter() - t0
     if not candidates:
         raise PlanningError("robot_path", f"no collision-free IK solution for the pre-grasp pose at "
                             f"{np.round(appr.positions[0], 3).tolist()} (unreachable or blocked)")
-    best = None
+    tried = []
     t0 = time.perf_counter()
-    for q_pre in candidates:
+    for q_pre in candidates:  # nearest the reference first
         desc = follow_pose_path(robot, appr.positions, appr.orientations, q_pre, rng=rng, is_valid=strict)
         if desc.stop_reason != "complete":
             continue
         fol = follow_pose_path(robot, eepath.positions, eepath.orientations, desc.q[-1], rng=rng, is_valid=pushing)
-        if best is None or fol.n_reached > best[2].n_reached:
-            best = (q_pre, desc, fol)
+        tried.append((q_pre, desc, fol))
         if fol.stop_reason == "complete":
             break
     report["follow_seconds"] = time.perf_counter() - t0
-    if best is None:
+    if not tried:
         raise PlanningError("robot_path", "the tool cannot move from the pre-grasp in to the grasp at "
                             f"{np.round(appr.positions[-1], 3).tolist()} without collision")
-    q_pre, desc, fol = best
+    # The arm is redundant: several pre-grasp configurations (elbow up/down, wrist flipped) may each
+    # follow most of the grasp path. Of those within REACH_SLACK of the furthest reach, take the one
+    # nearest the reference, so that demos planned from nearby starts use the same arm configuration
+    # (demos that switch between configurations give behaviour cloning contradictory labels).
+    best_n = max(f.n_reached for _, _, f in tried)
+    slack = int(np.ceil(REACH_SLACK * len(eepath.positions)))
+    q_pre, desc, fol = next(c for c in tried if c[2].n_reached >= best_n - slack)
+    report["pregrasp_q"] = q_pre.tolist()
     n = fol.n_reached
     report["reached_fraction"] = float(fol.reached_fraction)
     report["stop_reason"] = fol.stop_reason
