@@ -44,7 +44,7 @@ def _positive_int(name: str):
 
 
 def _inits(text: str) -> list[str]:
-    from planboot.experiments.ppb import INITS
+    from planboot.experiments.rollouts import INITS
 
     vals = [t.strip() for t in text.split(",") if t.strip()]
     bad = [v for v in vals if v not in INITS]
@@ -98,7 +98,7 @@ def cmd_tasks(args) -> int:
 def cmd_plan(args) -> int:
     import numpy as np
 
-    from planboot.experiments.ppb import replay_demo
+    from planboot.experiments.rollouts import replay_demo
     from planboot.planning.demos import initial_mp_demo
     from planboot.tasks.spec import load_task
 
@@ -146,7 +146,17 @@ def cmd_plot(args) -> int:
     rows = store.rows()
     if not rows:
         raise PlanbootError(f"dir: {str(args.dir / 'results.csv')!r} has no rows yet")
-    path = curves(rows, Path(args.dir) / "curves.png")
+    labels = None
+    try:  # name the arms by method when the run's config says which policy class it used
+        import json
+
+        from planboot.experiments.learners import METHODS
+
+        policy = json.loads((Path(args.dir) / "config.json").read_text())["experiment"]["task"]["policy"]
+        labels = METHODS.get(policy)
+    except (OSError, KeyError, TypeError, ValueError):
+        pass
+    path = curves(rows, Path(args.dir) / "curves.png", labels=labels)
     print(f"wrote {path}")
     return 0
 

@@ -6,10 +6,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from planboot.experiments.ppb import DMPLearner, idle_return, normalized_return, run_ppb
+from planboot.experiments.learners import DMPLearner
+from planboot.experiments.ppb import collect_demos, run_ppb
+from planboot.experiments.rollouts import idle_return, normalized_return
 from planboot.experiments.runner import make_experiment, run_experiment
 from planboot.experiments.store import RunStore
-from planboot.planning.demos import initial_mp_demo
 from planboot.sim.env import PlanbootEnv
 from planboot.tasks.spec import load_task
 
@@ -22,7 +23,7 @@ def task():
 
 @pytest.fixture(scope="module")
 def demos(task):
-    return [initial_mp_demo(task)]
+    return collect_demos(task, log=lambda *a: None)
 
 
 def test_idle_return_is_the_formula(task):
@@ -37,7 +38,7 @@ def test_idle_return_is_the_formula(task):
 def test_fitted_dmp_reproduces_demo(task, demos):
     with PlanbootEnv(task) as env:
         dmp = DMPLearner(task, env).fit_policy(demos)
-    d = demos[0]
+    d = demos.demos[0]
     y, _, _ = dmp.rollout(1.0 / task.sim.physics_hz, len(d.t))
     rmse = np.sqrt(np.mean((y[0] - d.q) ** 2))
     assert rmse < 5e-3

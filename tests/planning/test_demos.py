@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from planboot.experiments.ppb import replay_demo
+from planboot.experiments.rollouts import replay_demo
 from planboot.kinematics.object_model import ObjectModel
 from planboot.planning.collision import ANY_LINK, check_path, make_validity_fn
 from planboot.planning.demos import Demo, initial_mp_demo

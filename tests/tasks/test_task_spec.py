@@ -120,7 +120,7 @@ def test_to_dict_is_json_serialisable():
     assert d["object"]["goal"] == 0.30
     assert d["sim"] == {"physics_hz": 240.0, "control_hz": 60.0, "tracking_gain": 10.0}
     assert set(d) == {"name", "path", "description", "env_id", "policy", "horizon", "robot", "object",
-                      "reward", "sim", "planning", "dmp", "search"}
+                      "reward", "sim", "planning", "dmp", "search", "demos", "mlp", "npg"}
 
 
 def test_task_error_is_a_planboot_error():
@@ -168,6 +168,16 @@ BAD_VALUES = {
     "zero_velocity_limit": (("velocity_limits = [1.71,", "velocity_limits = [0.0,"), ["robot.velocity_limits", "positive"]),
     "control_hz_not_dividing": (("control_hz = 60.0", "control_hz = 70.0"), ["sim.control_hz", "70.0"]),
     "control_hz_above_physics": (("control_hz = 60.0", "control_hz = 480.0"), ["sim.control_hz"]),
+    "bad_bc_loss": (("rollouts = 10", 'rollouts = 10\n[mlp]\nbc_loss = "l1"'), ["mlp.bc_loss", "'l1'", "'mle'"]),
+    "empty_hidden": (("rollouts = 10", "rollouts = 10\n[mlp]\nhidden = []"), ["mlp.hidden"]),
+    "zero_bc_epochs": (("rollouts = 10", "rollouts = 10\n[mlp]\nbc_epochs = 0"), ["mlp.bc_epochs"]),
+    "bad_weighting": (("rollouts = 10", 'rollouts = 10\n[npg]\ndapg_weighting = "max"'),
+                      ["npg.dapg_weighting", "'max'", "'paper'"]),
+    "gamma_above_one": (("rollouts = 10", "rollouts = 10\n[npg]\ngamma = 1.5"), ["npg.gamma", "1.5", "<= 1"]),
+    "gae_lambda_above_one": (("rollouts = 10", "rollouts = 10\n[npg]\ngae_lambda = 2.0"), ["npg.gae_lambda", "2.0"]),
+    "negative_step_size": (("rollouts = 10", "rollouts = 10\n[npg]\nstep_size = -0.1"), ["npg.step_size"]),
+    "unknown_in_npg": (("rollouts = 10", "rollouts = 10\n[npg]\ndelta = 0.1"), ["npg.delta", "unknown key"]),
+    "bad_demo_count": (("rollouts = 10", "rollouts = 10\n[demos]\nn = 0"), ["demos.n"]),
     "missing_robot_urdf": (('urdf = "kuka_iiwa/model.urdf"', 'urdf = "kuka_iiwa/no_such_model.urdf"'),
                            ["robot.urdf", "no_such_model.urdf", "not found"]),
 }

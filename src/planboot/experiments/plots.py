@@ -8,8 +8,10 @@ from pathlib import Path
 import numpy as np
 
 
-def curves(rows: Iterable[dict], path: str | Path, title: str | None = None) -> Path:
-    """Normalised return vs iteration, mean ± standard error over seeds, one line per init."""
+def curves(rows: Iterable[dict], path: str | Path, title: str | None = None,
+           labels: dict[str, str] | None = None) -> Path:
+    """Normalised return vs iteration, mean ± standard error over seeds, one line per init
+    (``labels`` names each init in the legend, e.g. ``{"planner": "planner → BC → DAPG"}``)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -29,7 +31,7 @@ def curves(rows: Iterable[dict], path: str | Path, title: str | None = None) -> 
         sd = np.array([np.std(list(data[init][i].values()), ddof=1) if len(data[init][i]) > 1 else 0.0 for i in its])
         se = sd / np.sqrt(n)
         c = colors.get(init)
-        ax.plot(its, mean, label=f"{init} (n={n.max()})", color=c)
+        ax.plot(its, mean, label=f"{(labels or {}).get(init, init)} (n={n.max()})", color=c)
         ax.fill_between(its, mean - se, mean + se, alpha=0.25, color=c)
     ax.set_xlabel("iteration (policy updates)")
     ax.set_ylabel("normalised return  1 - R / R_idle")

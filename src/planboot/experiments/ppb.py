@@ -1,14 +1,15 @@
-"""Algorithm 1 of the paper, PPB (Planning for Policy Bootstrapping), for DMP policies and PI²-CMA.
+"""Algorithm 1 of the paper, PPB (Planning for Policy Bootstrapping).
 
-    D <- InitialMPDemos(C_R, f_R⁻¹, C_O, f_O, q_O*)        (planning.demos, done once per task)
-    θ <- FitPolicy(D)                                     (LWR fit of a DMP; or a random DMP)
+    D <- InitialMPDemos(C_R, f_R⁻¹, C_O, f_O, q_O*), N times    collect_demos (planning.demos)
+    θ <- FitPolicy(D)                                          learner.init_policy
     for e in 0..E:
-        T_1..T_K <- Rollout(π, θ + ε_k)                   (K exploration rollouts in the env)
-        θ <- UpdatePolicy(T_1..T_K, θ)                    (PI²-CMA)
+        T_1..T_n <- Rollout(π, θ)                              learner.update (exploration episodes)
+        θ <- UpdatePolicy(T_1..T_n, θ)                         learner.update (PI²-CMA / DAPG / NPG)
 
-This module wires a policy class that knows nothing of PyBullet (``policies.dmp``) to a search that
-knows nothing of robots (``search.pi2cma``) through the env. A DMP sample is executed as joint
-velocity commands with a tracking term on the DMP's position: a_t = ẏ_dmp(t) + k (y_dmp(t) − q_R(t)).
+The policy class and its search are a *learner* (``experiments.learners``): a DMP with PI²-CMA, or a
+Gaussian MLP with DAPG (planner init) / NPG (random init). The loop below evaluates the current
+policy with one noise-free episode before every update (iteration 0 is the initial policy), hands
+the result and a checkpoint to the caller, and can resume after the last stored iteration.
 
 Every random draw comes from a generator derived from (run seed, init, purpose, iteration), so a run
 resumed from a checkpoint at iteration i continues exactly as an uninterrupted one would, whatever
@@ -21,176 +22,54 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from planboot.errors import ConfigError
-from planboot.policies.dmp import DMP, DMPConfig
-from planboot.search.pi2cma import PI2CMA, Block, PI2CMAConfig
+from planboot.experiments.learners import make_learner
+from planboot.experiments.rollouts import INITS, idle_return, is_success, normalized_return
 from planboot.sim.env import PlanbootEnv
 from planboot.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
-    from planboot.planning.demos import Demo
-
-INITS = ("planner", "random")
-_INIT_IDS = {"planner": 0, "random": 1}
+    from planboot.planning.demos import DemoSet
 
 
-def generator(seed: int, init: str, purpose: int, iteration: int = 0) -> np.random.Generator:
-    """The one way this module makes randomness: a Generator keyed by what it is for."""
-    return np.random.default_rng([int(seed), _INIT_IDS[init], purpose, int(iteration)])
-
-
-@dataclass
-class Rollouts:
-    """Results of executing K parameter vectors."""
-
-    costs: np.ndarray  # (K, N) per-step costs = -r_t
-    returns: np.ndarray  # (K,)
-    object_final: np.ndarray  # (K,)
-
-
-@dataclass
-class Trajectory:
-    """What one episode recorded: obs[i] is seen before actions[i]; rewards[i], q_object[i] after."""
-
-    obs: np.ndarray  # (N, n_obs)
-    actions: np.ndarray  # (N, d), the clipped actions the robot was sent
-    rewards: np.ndarray  # (N,)
-    q_object: np.ndarray  # (N,)
-
-
-def track(env: PlanbootEnv, y: np.ndarray, yd: np.ndarray, gain: float, start: dict | None = None) -> Trajectory:
-    """Track one desired joint trajectory (N, d) in ``env``: a_t = ẏ(t) + k (y(t) − q_R(t)).
-
-    ``start`` are reset options (``q_robot``, ``q_object``) for an episode that does not begin at
-    the task's start state (a demo planned from a perturbed start).
+def collect_demos(task: TaskSpec, log=print) -> "DemoSet":
+    """Algorithm 1, lines 2-4, plus execution: plan ``task.demos.n`` demos, execute each in the
+    simulator, keep those that move the object at least ``min_progress`` of what their plan expected.
     """
-    obs, _ = env.reset(options=start)
-    d = env.n_joints
-    n = len(y)
-    out = Trajectory(np.empty((n, len(obs))), np.empty((n, d)), np.empty(n), np.empty(n))
-    lim = env.velocity_limits
-    for i in range(n):
-        out.obs[i] = obs
-        a = np.clip(yd[i] + gain * (y[i] - obs[:d]), -lim, lim)
-        obs, out.rewards[i], _, _, _ = env.step(a)
-        out.actions[i] = a
-        out.q_object[i] = obs[d]
-    return out
+    import numpy as np
 
+    from planboot.errors import PlanningError
+    from planboot.experiments.rollouts import demo_transitions, progress
+    from planboot.planning.demos import DemoSet, initial_mp_demos
+    from planboot.sim.env import PlanbootEnv
 
-def execute(env: PlanbootEnv, y: np.ndarray, yd: np.ndarray, gain: float) -> tuple[np.ndarray, np.ndarray]:
-    """Track ``y`` from the task's start; per-step rewards (N,) and object values (N,)."""
-    tr = track(env, y, yd, gain)
-    return tr.rewards, tr.q_object
+    demos, failures = initial_mp_demos(task, log=log)
+    kept, obs, acts, episode, executed = [], [], [], [], []
+    dropped = [{"demo": f["demo"], "reason": f["error"]} for f in failures]
+    with PlanbootEnv(task) as env:
+        for demo in demos:
+            tr = demo_transitions(env, demo, task.sim.tracking_gain)
+            planned = progress(demo.report["object_reached"], task)
+            got = progress(float(tr.q_object[-1]), task)
+            row = {"demo": demo.report["index"], "planned_progress": planned, "executed_progress": got,
+                   "return": float(tr.rewards.sum())}
+            executed.append(row)
+            if planned <= 0 or got < task.demos.min_progress * planned:
+                reason = (f"executed, it moved the object {100 * got:.0f}% of the way; its plan expected "
+                          f"{100 * planned:.0f}% (min_progress {task.demos.min_progress})")
+                dropped.append({"demo": demo.report["index"], "reason": reason})
+                log(f"  demo {demo.report['index']}: dropped ({reason})")
+                continue
+            obs.append(tr.obs)
+            acts.append(tr.actions)
+            episode.append(np.full(len(tr.obs), len(kept)))
+            kept.append(demo)
+    if not kept:
+        raise PlanningError("robot_path", f"no demonstration survived execution: {dropped[0]['reason']}")
+    report = {"planned": task.demos.n, "kept": [d.report["index"] for d in kept], "dropped": dropped,
+              "executed": executed}
+    return DemoSet(kept, np.concatenate(obs), np.concatenate(acts), np.concatenate(episode), report)
 
-
-def demo_transitions(env: PlanbootEnv, demo: "Demo", gain: float) -> Trajectory:
-    """Execute a demo in the simulator from its own start state and record (state, action) pairs.
-
-    The demo is sampled at the control rate over the env's horizon and tracked with the same
-    controller the DMP policies use; what the robot was actually sent is the demo's action.
-    """
-    times = np.arange(env.max_steps) * env.dt
-    y, yd = demo.sample(times)
-    return track(env, y, yd, gain, start={"q_robot": demo.q[0]})
-
-
-def idle_return(env: PlanbootEnv) -> float:
-    """R_idle: return of the zero-velocity policy from the start (the normaliser)."""
-    env.reset()
-    zero = np.zeros(env.n_joints)
-    total = 0.0
-    for _ in range(env.max_steps):
-        total += env.step(zero)[1]
-    return total
-
-
-def normalized_return(ret: float, r_idle: float) -> float:
-    """1 − R / R_idle: 0 = no better than standing still, 1 = at the goal at once with no effort."""
-    return 1.0 - ret / r_idle
-
-
-def is_success(q_final: float, task: TaskSpec) -> bool:
-    """The object ended within 10 % of the start-to-goal distance of its goal."""
-    o = task.object
-    return abs(o.goal - q_final) <= 0.1 * abs(o.goal - o.start)
-
-
-class DMPLearner:
-    """A DMP policy improved by PI²-CMA over its weights, goals and duration τ."""
-
-    def __init__(self, task: TaskSpec, env: PlanbootEnv):
-        self.task = task
-        self.env = env
-        self.config = DMPConfig(n_basis=task.dmp.n_basis)
-        self.dt = task.control_dt
-        self.n_steps = task.n_steps
-        self.gain = task.sim.tracking_gain
-
-    # ---------------------------------------------------------------- FitPolicy
-    def fit_policy(self, demos: list[Demo]) -> DMP:
-        """LWR fit of one DMP per joint to the (first) demonstration (paper: a single demo)."""
-        if not demos:
-            raise ConfigError("demos", demos, "at least one demonstration")
-        demo = demos[0]
-        return DMP.fit(demo.t - demo.t[0], demo.q, self.config)
-
-    def random_policy(self, rng: np.random.Generator) -> DMP:
-        """A random DMP: start at home, goal = home + N(0, σ_g²), weights ~ N(0, σ_w²), unit amplitude."""
-        s = self.task.dmp
-        home = np.asarray(self.task.robot.home, dtype=float)
-        d = len(home)
-        lo, hi = self.env.world_limits()
-        goal = np.clip(home + rng.normal(0.0, s.random_goal_std, d), lo, hi)
-        dmp = DMP.zeros(home, goal, s.random_tau, self.config)
-        w = rng.normal(0.0, s.random_weight_std, (d, self.config.n_basis))
-        theta = dmp.get_params()
-        theta[: w.size] = w.ravel()
-        return dmp.with_params(theta)
-
-    # ---------------------------------------------------------------- search
-    def make_search(self, dmp: DMP) -> PI2CMA:
-        """PI²-CMA with block-diagonal initial exploration (weights per joint, goal, τ).
-
-        Weight noise is ``weight_std · α_z β_z`` divided by each kernel's mean phase-weighted
-        activation over the movement (normalised to 1 for the most active kernel), so that every
-        kernel moves the trajectory by a similar amount.
-        """
-        s = self.task.search
-        blocks = []
-        covs = []
-        n_move = max(2, int(round(dmp.tau / self.dt)))
-        act = dmp.basis_activation_over_time(self.dt, n_move).mean(axis=0)
-        scale = act.max() / np.maximum(act, 1e-6 * act.max())
-        sig_w = s.weight_std * self.config.alpha_z * self.config.beta_z * scale
-        for name, sl in dmp.param_blocks().items():
-            if name.startswith("weights"):
-                blocks.append(Block(name, sl, per_step=True))
-                covs.append(np.diag(sig_w**2))
-            elif name == "goal":
-                blocks.append(Block(name, sl, per_step=False))
-                covs.append(np.eye(sl.stop - sl.start) * s.goal_std**2)
-            elif name == "tau":
-                blocks.append(Block(name, sl, per_step=False))
-                covs.append(np.eye(1) * (s.tau_std * dmp.tau) ** 2)
-        cfg = PI2CMAConfig(n_rollouts=s.rollouts, eliteness=s.eliteness, covariance_floor=s.covariance_floor)
-        return PI2CMA(dmp.get_params(), covs, blocks, cfg)
-
-    # ---------------------------------------------------------------- Rollout
-    def rollout(self, dmp: DMP, thetas: np.ndarray) -> Rollouts:
-        """Execute K parameter vectors (K, P) in the env, one after the other."""
-        thetas = np.atleast_2d(thetas)
-        y, yd, _ = dmp.rollout_params(thetas, self.dt, self.n_steps)
-        k = len(thetas)
-        costs = np.empty((k, self.n_steps))
-        finals = np.empty(k)
-        for i in range(k):
-            rewards, q_object = execute(self.env, y[i], yd[i], self.gain)
-            costs[i] = -rewards
-            finals[i] = q_object[-1]
-        return Rollouts(costs, -costs.sum(axis=1), finals)
 
 
 @dataclass
@@ -208,7 +87,7 @@ def run_ppb(
     init: str,
     seed: int,
     iterations: int,
-    demos: list[Demo] | None,
+    demos: "DemoSet | None",
     *,
     env: PlanbootEnv | None = None,
     resume: Callable[[], tuple[int, dict] | None] | None = None,
@@ -216,85 +95,42 @@ def run_ppb(
 ) -> list[IterationResult]:
     """Algorithm 1 for one (init, seed): evaluate, then update, ``iterations`` times.
 
-    ``on_iteration(result, checkpoint)`` is called after each evaluation with the search state to
-    store. ``resume()`` may return ``(iteration, checkpoint)`` of the last stored iteration: the run
-    then continues after it without redoing anything.
+    ``on_iteration(result, checkpoint)`` is called after each evaluation with the learner's state
+    (the state *before* the update that follows). ``resume()`` may return ``(iteration,
+    checkpoint)`` of the last stored iteration: the run then redoes that iteration's update from the
+    checkpoint and continues, without re-evaluating anything stored.
     """
     if init not in INITS:
         raise ConfigError("init", init, f"one of {', '.join(INITS)}")
+    if init == "planner" and demos is None:
+        raise ConfigError("demos", None, "the planner's demonstrations for init 'planner'")
     own_env = env is None
     env = PlanbootEnv(task) if env is None else env
     try:
-        learner = DMPLearner(task, env)
+        learner = make_learner(task, env)
         r_idle = idle_return(env)
-        if init == "planner":
-            if not demos:
-                raise ConfigError("demos", demos, "a planner demonstration for init 'planner'")
-            dmp = learner.fit_policy(demos)
-        else:
-            dmp = learner.random_policy(generator(seed, init, purpose=0))
-        search = learner.make_search(dmp)
-        k = task.search.rollouts
+        learner.init_policy(init, demos, seed)
+        per_update = learner.rollouts_per_update + 1  # exploration + one evaluation
         start = 0
-        results: list[IterationResult] = []
         state = resume() if resume is not None else None
         if state is not None:
             last, ckpt = state
-            search.load_state_dict({k_[7:]: v for k_, v in ckpt.items() if k_.startswith("search_")})
+            learner.load_state_dict(ckpt)
+            learner.update(seed, init, last)
             start = last + 1
-            # replay the update that followed the stored evaluation
-            _update(learner, dmp, search, seed, init, last)
+        results: list[IterationResult] = []
         for it in range(start, iterations + 1):
-            ev = learner.rollout(dmp, search.mean[None, :])
-            res = IterationResult(
-                iteration=it,
-                episodes=it * (k + 1) + 1,
-                ret=float(ev.returns[0]),
-                normalized_return=normalized_return(float(ev.returns[0]), r_idle),
-                success=is_success(float(ev.object_final[0]), task),
-                object_final=float(ev.object_final[0]),
-            )
+            ev = learner.evaluate()
+            ret, q_final = float(ev.returns[0]), float(ev.object_final[0])
+            res = IterationResult(it, it * per_update + 1, ret, normalized_return(ret, r_idle),
+                                  is_success(q_final, task), q_final)
             results.append(res)
             if on_iteration is not None:
-                on_iteration(res, {f"search_{k_}": v for k_, v in search.state_dict().items()})
+                on_iteration(res, learner.state_dict())
             if it == iterations:
                 break
-            _update(learner, dmp, search, seed, init, it)
+            learner.update(seed, init, it)
         return results
     finally:
         if own_env:
             env.close()
-
-
-def _update(learner: DMPLearner, dmp: DMP, search: PI2CMA, seed: int, init: str, iteration: int) -> dict:
-    """UpdatePolicy: K exploration rollouts around the mean, then the PI²-CMA update."""
-    thetas = search.ask(generator(seed, init, purpose=1, iteration=iteration))
-    ro = learner.rollout(dmp, thetas)
-    return search.tell(thetas, ro.costs)
-
-
-def replay_demo(task: TaskSpec, demo: "Demo", gui: bool = False) -> dict:
-    """Execute a demo in the simulator with the env's tracking controller, by contact alone.
-
-    The demo is sampled at the control rate and tracked as a_t = q̇_demo(t) + k (q_demo(t) − q_R(t))
-    for the whole horizon (the robot holds the demo's last configuration afterwards).
-    """
-    env = PlanbootEnv(task, gui=gui)
-    try:
-        r_idle = idle_return(env)
-        times = np.arange(task.n_steps) * task.control_dt
-        y, yd = demo.sample(times)
-        rewards, q_obj = execute(env, y, yd, task.sim.tracking_gain)
-        total = float(rewards.sum())
-        o = task.object
-        span = o.goal - o.start
-        return {
-            "object_final": float(q_obj[-1]),
-            "fraction_of_goal": float((q_obj[-1] - o.start) / span),
-            "object_max_fraction": float(np.max((q_obj - o.start) / span)),
-            "return": total,
-            "normalized_return": normalized_return(total, r_idle),
-            "object_trajectory": q_obj,
-        }
-    finally:
-        env.close()

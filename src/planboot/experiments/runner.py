@@ -20,7 +20,9 @@ import numpy as np
 
 from planboot import __version__
 from planboot.errors import ConfigError, PlanbootError
-from planboot.experiments.ppb import INITS, run_ppb
+from planboot.experiments.learners import method_label
+from planboot.experiments.ppb import run_ppb
+from planboot.experiments.rollouts import INITS
 from planboot.experiments.store import RunStore, atomic_write_json, summarise
 from planboot.tasks.spec import TaskSpec
 
@@ -97,14 +99,14 @@ def default_out(exp: Experiment) -> Path:
 
 def run_one(task: TaskSpec, init: str, seed: int, iterations: int, out: str, gui: bool = False) -> int:
     """Run or resume one (init, seed); returns the number of iterations evaluated in this call."""
-    from planboot.planning.demos import Demo
+    from planboot.planning.demos import DemoSet
     from planboot.sim.env import PlanbootEnv
 
     store = RunStore(out)
     done = store.completed(task.name, init, seed)
     if done and done[-1]["iteration"] >= iterations:
         return 0
-    demos = [Demo.load(Path(out) / "demos" / "demo_0")] if init == "planner" else None
+    demos = DemoSet.load(Path(out) / "demos") if init == "planner" else None
 
     def resume():
         if not done:
@@ -179,19 +181,25 @@ class Progress:
 
 
 def prepare_demos(exp: Experiment, out: Path, log=print) -> None:
-    """Plan the demonstration once (Algorithm 2) and keep it in the run directory."""
-    from planboot.planning.demos import initial_mp_demo
+    """Plan and execute the demonstrations once (Algorithm 2) and keep them in the run directory."""
+    from planboot.experiments.ppb import collect_demos
+    from planboot.planning.demos import DemoSet
 
-    stem = out / "demos" / "demo_0"
-    if stem.with_suffix(".npz").exists():
+    root = out / "demos"
+    if DemoSet.exists(root):
         return
-    log(f"planning a demonstration for {exp.task.name} (Algorithm 2) ...")
-    demo = initial_mp_demo(exp.resolved_task())
-    demo.save(stem)
-    st = demo.report["stages"]
-    log("  " + ", ".join(f"{k} {v['seconds']:.2f}s" for k, v in st.items())
-        + f"; reached {100 * demo.report['reached_fraction']:.0f}% of the object path"
-        f" ({demo.report['stop_reason']}), demo {demo.duration:.2f}s long")
+    task = exp.resolved_task()
+    log(f"planning {task.demos.n} demonstration{'s' if task.demos.n > 1 else ''} for {task.name} (Algorithm 2) ...")
+    ds = collect_demos(task, log=log)
+    ds.save(root)
+    for demo, ex in zip(ds.demos, (e for e in ds.report["executed"] if e["demo"] in ds.report["kept"])):
+        st = demo.report["stages"]
+        log(f"  demo {demo.report['index']}: " + ", ".join(f"{k} {v['seconds']:.2f}s" for k, v in st.items())
+            + f"; reached {100 * demo.report['reached_fraction']:.0f}% of the object path"
+            f" ({demo.report['stop_reason']}), {demo.duration:.2f}s long;"
+            f" executed: object {100 * ex['executed_progress']:.0f}% of the way")
+    if ds.report["dropped"]:
+        log(f"  kept {len(ds.demos)} of {task.demos.n} demonstrations")
 
 
 def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, gui: bool = False,
@@ -243,20 +251,28 @@ def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, g
         if not isinstance(first, PlanbootError):
             raise first
     rows = [r for r in store.rows() if r["task"] == task.name]
-    summary = summarise(rows, iteration_final=exp.iterations)
+    methods = {init: method_label(task.policy, init) for init in INITS}
+    summary = summarise(rows, iteration_final=exp.iterations, methods=methods)
     atomic_write_json(out / "summary.json", summary)
     from planboot.experiments.plots import curves
 
-    curves(rows, out / "curves.png", title=f"{task.name}: normalised return, mean ± s.e. over seeds")
+    curves(rows, out / "curves.png", title=f"{task.name}: normalised return, mean ± s.e. over seeds",
+           labels=methods)
     return {"out": str(out), "summary": summary}
 
 
 def format_summary(summary: dict) -> str:
-    lines = [f"{'task':<10} {'init':<8} {'seeds':>5}  {'iteration 0':>17}  {'final':>17}  (normalised return, mean ± s.e.)"]
+    """The table ``planboot run`` prints: normalised return at iteration 0 and at the end, mean ±
+    s.e. over seeds, and where the object ended (mean over seeds) with the success rate."""
+    w = max([len(s.get("method", s["init"])) for s in summary.values()] + [6])
+    lines = [f"{'task':<10} {'method':<{w}} {'seeds':>5}  {'iteration 0':>17}  {'final':>17}  "
+             f"{'object':>7} {'success':>7}   (normalised return, mean ± s.e.)"]
     for s in summary.values():
         lines.append(
-            f"{s['task']:<10} {s['init']:<8} {s['seeds']:>5}  "
+            f"{s['task']:<10} {s.get('method', s['init']):<{w}} {s['seeds']:>5}  "
             f"{s['iteration0_mean']:>8.3f} ± {s['iteration0_se']:<6.3f}  "
-            f"{s['final_mean']:>8.3f} ± {s['final_se']:<6.3f}  (iteration {s['final_iteration']})"
+            f"{s['final_mean']:>8.3f} ± {s['final_se']:<6.3f}  "
+            f"{s.get('final_object_mean', float('nan')):>7.3f} {s.get('final_success_rate', float('nan')):>7.0%}"
+            f"   (iteration {s['final_iteration']})"
         )
     return "\n".join(lines)

@@ -201,19 +201,24 @@ def _normalise(obj):
     return json.loads(json.dumps(obj, sort_keys=True, default=_jsonable))
 
 
-def summarise(rows: Iterable[dict], iteration_final: int | None = None) -> dict:
-    """Per (task, init): iteration-0 and final normalised return, mean ± standard error over seeds."""
-    by: dict[tuple[str, str], dict[int, dict[int, float]]] = {}
+def summarise(rows: Iterable[dict], iteration_final: int | None = None,
+              methods: dict[str, str] | None = None) -> dict:
+    """Per (task, init): iteration-0 and final normalised return, mean ± standard error over seeds,
+    and where the object ended at the final iteration (mean over seeds). ``methods`` maps an init
+    to what the arm is (``"planner → BC → DAPG"``)."""
+    by: dict[tuple[str, str], dict[int, dict[int, dict]]] = {}
     for r in rows:
-        by.setdefault((r["task"], r["init"]), {}).setdefault(r["seed"], {})[r["iteration"]] = r["normalized_return"]
+        by.setdefault((r["task"], r["init"]), {}).setdefault(r["seed"], {})[r["iteration"]] = r
     out = {}
     for (task, init), seeds in sorted(by.items()):
         last = iteration_final if iteration_final is not None else max(max(s) for s in seeds.values())
-        first = [s[0] for s in seeds.values() if 0 in s]
-        final = [s[last] for s in seeds.values() if last in s]
+        first = [s[0]["normalized_return"] for s in seeds.values() if 0 in s]
+        final = [s[last]["normalized_return"] for s in seeds.values() if last in s]
+        obj = [s[last]["object_final"] for s in seeds.values() if last in s]
         out[f"{task}/{init}"] = {
             "task": task,
             "init": init,
+            "method": (methods or {}).get(init, init),
             "seeds": len(seeds),
             "final_iteration": last,
             "iteration0_mean": _mean(first),
@@ -221,6 +226,8 @@ def summarise(rows: Iterable[dict], iteration_final: int | None = None) -> dict:
             "final_mean": _mean(final),
             "final_se": _se(final),
             "n_final": len(final),
+            "final_object_mean": _mean(obj),
+            "final_success_rate": _mean([float(s[last]["success"]) for s in seeds.values() if last in s]),
         }
     return out
 

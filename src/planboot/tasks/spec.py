@@ -125,6 +125,39 @@ class DMPSpec:
 
 
 @dataclass(frozen=True)
+class MLPSpec:
+    """Gaussian MLP policy and its behaviour cloning (``policies.mlp``).
+
+    ``bc_loss`` is ``"mle"`` (the paper: maximise the demo actions' likelihood, log-std trained) or
+    ``"mse"`` (the authors' code: MSE on normalised actions, log-std set to the demo actions' std).
+    A random policy normalises observations around the start state (unit scale) and actions by
+    ``random_action_scale`` × the velocity limits, with log-std ``init_log_std``.
+    """
+
+    hidden: tuple[int, ...] = (32, 32)
+    bc_loss: str = "mle"
+    bc_epochs: int = 10
+    bc_lr: float = 1e-3
+    bc_batch_size: int = 64
+    init_log_std: float = 0.0
+    min_log_std: float = -3.0
+    random_action_scale: float = 0.25
+
+
+@dataclass(frozen=True)
+class NPGSpec:
+    """NPG / DAPG settings (``search.npg``, ``search.dapg``); rollouts per update are
+    ``search.rollouts``. ``dapg_weighting``: ``"paper"`` (w_k = λ0 λ1^k max A) or ``"mjrl"``."""
+
+    step_size: float = 0.05
+    gamma: float = 0.995
+    gae_lambda: float = 0.97
+    dapg_lambda0: float = 0.1
+    dapg_lambda1: float = 0.95
+    dapg_weighting: str = "paper"
+
+
+@dataclass(frozen=True)
 class SearchSpec:
     """PI²-CMA budgets and initial exploration (see ``planboot.search.pi2cma``).
 
@@ -159,6 +192,8 @@ class TaskSpec:
     planning: PlanningSpec = field(default_factory=PlanningSpec)
     demos: DemoSpec = field(default_factory=DemoSpec)
     dmp: DMPSpec = field(default_factory=DMPSpec)
+    mlp: MLPSpec = field(default_factory=MLPSpec)
+    npg: NPGSpec = field(default_factory=NPGSpec)
     search: SearchSpec = field(default_factory=SearchSpec)
 
     @property
@@ -200,13 +235,15 @@ _POSITIVE = {
     "horizon", "sim.physics_hz", "sim.control_hz", "planning.object_resolution",
     "planning.time_limit", "planning.velocity_scale", "dmp.n_basis", "dmp.random_tau",
     "search.iterations", "search.rollouts", "search.eliteness", "demos.n",
+    "mlp.bc_epochs", "mlp.bc_lr", "mlp.bc_batch_size", "mlp.random_action_scale", "npg.step_size",
+    "npg.gamma", "npg.dapg_lambda1",
 }
 _NON_NEGATIVE = {
     "reward.c", "reward.action_weight", "sim.tracking_gain", "planning.approach_distance",
     "planning.collision_margin", "planning.seed", "planning.ik_restarts",
     "dmp.random_weight_std", "dmp.random_goal_std", "search.weight_std", "search.goal_std",
     "search.tau_std", "search.covariance_floor", "demos.start_std", "demos.grasp_std",
-    "demos.min_progress",
+    "demos.min_progress", "npg.gae_lambda", "npg.dapg_lambda0",
 }
 _LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3}
 
@@ -305,6 +342,17 @@ def validate_task(spec: TaskSpec) -> None:
 
     if spec.policy not in ("dmp", "mlp"):
         raise TaskError(f"policy: got {spec.policy!r}; expected 'dmp' or 'mlp'")
+    choices = (("mlp.bc_loss", spec.mlp.bc_loss, ("mle", "mse")),
+               ("npg.dapg_weighting", spec.npg.dapg_weighting, ("paper", "mjrl")))
+    for key, value, accepted in choices:
+        if value not in accepted:
+            raise TaskError(f"{key}: got {value!r}; expected one of {', '.join(map(repr, accepted))}")
+    if not spec.mlp.hidden or min(spec.mlp.hidden) < 1:
+        raise TaskError(f"mlp.hidden: got {list(spec.mlp.hidden)!r}; expected positive layer sizes")
+    for key, value in (("npg.gamma", spec.npg.gamma), ("npg.gae_lambda", spec.npg.gae_lambda),
+                       ("npg.dapg_lambda1", spec.npg.dapg_lambda1)):
+        if value > 1:
+            raise TaskError(f"{key}: got {value!r}; expected a value <= 1")
     ratio = spec.sim.physics_hz / spec.sim.control_hz
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise TaskError(

@@ -1,0 +1,223 @@
+"""Policy classes wired to their search algorithms, behind one small interface.
+
+A learner owns a policy and the search that improves it; ``experiments.ppb.run_ppb`` drives it
+through Algorithm 1 without knowing which it is:
+
+``init_policy(init, demos, seed)``
+    FitPolicy (``init="planner"``: from the planner's demos) or a random policy (``"random"``).
+``evaluate()``
+    One noise-free episode of the current policy (:class:`~planboot.experiments.rollouts.Rollouts`).
+``update(seed, init, iteration)``
+    Rollout + UpdatePolicy: exploration episodes, then one step of the search.
+``state_dict()`` / ``load_state_dict()``
+    Everything the next update depends on, as plain numpy arrays (npz checkpoints).
+
+``DMPLearner``: one DMP per joint (LWR fit), PI²-CMA over weights, goals and τ; the same search from
+a random DMP. ``MLPLearner``: a Gaussian MLP, behaviour-cloned on the demos' (state, action) pairs and
+improved by DAPG; NPG from a random MLP.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from planboot.errors import ConfigError
+from planboot.experiments.rollouts import (
+    EXPLORATION, POLICY_INIT, TORCH_INIT, Rollouts, generator, run_policy, track,
+)
+from planboot.policies.dmp import DMP, DMPConfig
+from planboot.search.pi2cma import PI2CMA, Block, PI2CMAConfig
+from planboot.sim.env import PlanbootEnv
+from planboot.tasks.spec import TaskSpec
+
+if TYPE_CHECKING:
+    from planboot.planning.demos import DemoSet
+
+
+# What each arm of an experiment is, by policy class and initialisation (plot legends, summaries).
+METHODS = {
+    "dmp": {"planner": "planner → LWR → PI²-CMA", "random": "random → PI²-CMA"},
+    "mlp": {"planner": "planner → BC → DAPG", "random": "random → NPG"},
+}
+
+
+def method_label(policy: str, init: str) -> str:
+    """``"planner → BC → DAPG"`` etc.; the init itself for an unknown combination."""
+    return METHODS.get(policy, {}).get(init, init)
+
+
+class DMPLearner:
+    """A DMP policy improved by PI²-CMA over its weights, goals and duration τ."""
+
+    def __init__(self, task: TaskSpec, env: PlanbootEnv):
+        self.task = task
+        self.env = env
+        self.config = DMPConfig(n_basis=task.dmp.n_basis)
+        self.dt = task.control_dt
+        self.n_steps = task.n_steps
+        self.gain = task.sim.tracking_gain
+        self.rollouts_per_update = task.search.rollouts
+        self.dmp: DMP | None = None
+        self.search: PI2CMA | None = None
+
+    # ---------------------------------------------------------------- FitPolicy
+    def fit_policy(self, demos: "DemoSet") -> DMP:
+        """LWR fit of one DMP per joint to the first demonstration (the paper: a single demo)."""
+        if not demos.demos:
+            raise ConfigError("demos", 0, "at least one demonstration")
+        demo = demos.demos[0]
+        return DMP.fit(demo.t - demo.t[0], demo.q, self.config)
+
+    def random_policy(self, rng: np.random.Generator) -> DMP:
+        """A random DMP: start at home, goal = home + N(0, σ_g²), weights ~ N(0, σ_w²), unit amplitude."""
+        s = self.task.dmp
+        home = np.asarray(self.task.robot.home, dtype=float)
+        d = len(home)
+        lo, hi = self.env.world_limits()
+        goal = np.clip(home + rng.normal(0.0, s.random_goal_std, d), lo, hi)
+        dmp = DMP.zeros(home, goal, s.random_tau, self.config)
+        w = rng.normal(0.0, s.random_weight_std, (d, self.config.n_basis))
+        theta = dmp.get_params()
+        theta[: w.size] = w.ravel()
+        return dmp.with_params(theta)
+
+    def init_policy(self, init: str, demos: "DemoSet | None", seed: int) -> None:
+        if init == "planner":
+            self.dmp = self.fit_policy(demos)
+        else:
+            self.dmp = self.random_policy(generator(seed, init, POLICY_INIT))
+        self.search = self.make_search(self.dmp)
+
+    def make_search(self, dmp: DMP) -> PI2CMA:
+        """PI²-CMA with block-diagonal initial exploration (weights per joint, goal, τ).
+
+        Weight noise is ``weight_std · α_z β_z`` divided by each kernel's mean phase-weighted
+        activation over the movement (normalised to 1 for the most active kernel), so that every
+        kernel moves the trajectory by a similar amount.
+        """
+        s = self.task.search
+        blocks, covs = [], []
+        n_move = max(2, int(round(dmp.tau / self.dt)))
+        act = dmp.basis_activation_over_time(self.dt, n_move).mean(axis=0)
+        scale = act.max() / np.maximum(act, 1e-6 * act.max())
+        sig_w = s.weight_std * self.config.alpha_z * self.config.beta_z * scale
+        for name, sl in dmp.param_blocks().items():
+            if name.startswith("weights"):
+                blocks.append(Block(name, sl, per_step=True))
+                covs.append(np.diag(sig_w**2))
+            elif name == "goal":
+                blocks.append(Block(name, sl, per_step=False))
+                covs.append(np.eye(sl.stop - sl.start) * s.goal_std**2)
+            elif name == "tau":
+                blocks.append(Block(name, sl, per_step=False))
+                covs.append(np.eye(1) * (s.tau_std * dmp.tau) ** 2)
+        cfg = PI2CMAConfig(n_rollouts=s.rollouts, eliteness=s.eliteness, covariance_floor=s.covariance_floor)
+        return PI2CMA(dmp.get_params(), covs, blocks, cfg)
+
+    # ---------------------------------------------------------------- Rollout / UpdatePolicy
+    def rollout(self, thetas: np.ndarray) -> Rollouts:
+        """Execute K parameter vectors (K, P) in the env, one after the other."""
+        thetas = np.atleast_2d(thetas)
+        y, yd, _ = self.dmp.rollout_params(thetas, self.dt, self.n_steps)
+        k = len(thetas)
+        costs = np.empty((k, self.n_steps))
+        finals = np.empty(k)
+        for i in range(k):
+            tr = track(self.env, y[i], yd[i], self.gain)
+            costs[i] = -tr.rewards
+            finals[i] = tr.q_object[-1]
+        return Rollouts(costs, -costs.sum(axis=1), finals)
+
+    def evaluate(self) -> Rollouts:
+        return self.rollout(self.search.mean[None, :])
+
+    def update(self, seed: int, init: str, iteration: int) -> dict:
+        thetas = self.search.ask(generator(seed, init, EXPLORATION, iteration))
+        ro = self.rollout(thetas)
+        return self.search.tell(thetas, ro.costs)
+
+    # ---------------------------------------------------------------- checkpoints
+    def state_dict(self) -> dict[str, np.ndarray]:
+        return dict(self.search.state_dict())
+
+    def load_state_dict(self, d: dict[str, np.ndarray]) -> None:
+        self.search.load_state_dict(d)
+
+
+class MLPLearner:
+    """A Gaussian MLP: BC on the demos then DAPG (planner init), or NPG from random (random init)."""
+
+    def __init__(self, task: TaskSpec, env: PlanbootEnv):
+        self.task = task
+        self.env = env
+        self.rollouts_per_update = task.search.rollouts
+        self.policy = None
+        self.search = None
+        self.bc_report: dict = {}
+
+    def _torch_generator(self, seed: int, init: str, which: int):
+        import torch
+
+        g = torch.Generator()
+        g.manual_seed(int(generator(seed, init, TORCH_INIT, which).integers(2**62)))
+        return g
+
+    def init_policy(self, init: str, demos: "DemoSet | None", seed: int) -> None:
+        from planboot.policies.mlp import GaussianMLP, behaviour_clone
+        from planboot.search.dapg import DAPG, DAPGConfig
+        from planboot.search.npg import NPG, NPGConfig
+
+        import torch
+
+        # The networks are tiny: one thread is faster than several, and it keeps every reduction in
+        # one order, so the numbers do not depend on how many cores the machine (or worker) has.
+        torch.set_num_threads(1)
+        m, n = self.task.mlp, self.task.npg
+        obs_dim = self.env.n_joints + 1
+        self.policy = GaussianMLP(obs_dim, self.env.n_joints, m.hidden, init_log_std=m.init_log_std,
+                                  min_log_std=m.min_log_std, generator=self._torch_generator(seed, init, 0))
+        common = dict(step_size=n.step_size, gamma=n.gamma, gae_lambda=n.gae_lambda, min_log_std=m.min_log_std)
+        value_gen = self._torch_generator(seed, init, 1)
+        if init == "planner":
+            if demos is None or len(demos.obs) == 0:
+                raise ConfigError("demos", 0, "demonstration (state, action) pairs for init 'planner'")
+            self.bc_report = behaviour_clone(
+                self.policy, demos.obs, demos.actions, epochs=m.bc_epochs, batch_size=m.bc_batch_size,
+                lr=m.bc_lr, loss=m.bc_loss, generator=self._torch_generator(seed, init, 2),
+            )
+            cfg = DAPGConfig(**common, lam0=n.dapg_lambda0, lam1=n.dapg_lambda1, weighting=n.dapg_weighting)
+            self.search = DAPG(self.policy, demos.obs, demos.actions, cfg, value_generator=value_gen)
+        else:
+            start = np.r_[np.asarray(self.task.robot.home, dtype=float), self.task.object.start]
+            act_std = m.random_action_scale * self.env.velocity_limits
+            self.policy.set_normalization(start, np.ones(obs_dim), np.zeros(self.env.n_joints), act_std)
+            self.search = NPG(self.policy, NPGConfig(**common), value_generator=value_gen)
+
+    def evaluate(self) -> Rollouts:
+        tr = run_policy(self.env, lambda obs, i: self.policy.mean_action(obs))
+        return Rollouts(-tr.rewards[None, :], np.array([tr.rewards.sum()]), np.array([tr.q_object[-1]]))
+
+    def update(self, seed: int, init: str, iteration: int) -> dict:
+        rng = generator(seed, init, EXPLORATION, iteration)
+        n = self.env.max_steps
+        t_frac = np.arange(n) / n
+        paths = []
+        for _ in range(self.rollouts_per_update):
+            tr = run_policy(self.env, lambda obs, i: self.policy.sample(obs, rng))
+            paths.append({"observations": tr.obs, "actions": tr.actions, "rewards": tr.rewards, "t_frac": t_frac})
+        return self.search.update(paths)
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        return {k: v.detach().cpu().numpy() for k, v in self.search.state_dict().items()}
+
+    def load_state_dict(self, d: dict[str, np.ndarray]) -> None:
+        import torch
+
+        self.search.load_state_dict({k: torch.as_tensor(v) for k, v in d.items()})
+
+
+def make_learner(task: TaskSpec, env: PlanbootEnv):
+    """The learner for the task's policy class."""
+    return {"dmp": DMPLearner, "mlp": MLPLearner}[task.policy](task, env)

@@ -1,0 +1,153 @@
+"""Executing trajectories and policies in the env, and the quantities every experiment reports.
+
+A desired joint trajectory (a DMP sample, a planner demo) is executed as joint-velocity commands
+with a tracking term on its position, a_t = ẏ(t) + k (y(t) − q_R(t)), clipped to the velocity limits.
+The same controller turns demos into (state, action) pairs for behaviour cloning.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from planboot.sim.env import PlanbootEnv
+from planboot.tasks.spec import TaskSpec
+
+if TYPE_CHECKING:
+    from planboot.planning.demos import Demo
+
+INITS = ("planner", "random")
+_INIT_IDS = {"planner": 0, "random": 1}
+# what a generator is for (the third element of its key)
+POLICY_INIT, EXPLORATION, TORCH_INIT = 0, 1, 2
+
+
+def generator(seed: int, init: str, purpose: int, iteration: int = 0) -> np.random.Generator:
+    """The one way experiments make randomness: a Generator keyed by what it is for.
+
+    Keys are (run seed, init, purpose, iteration): a run resumed at iteration i draws exactly what
+    an uninterrupted run draws there, whatever process it runs in.
+    """
+    return np.random.default_rng([int(seed), _INIT_IDS[init], purpose, int(iteration)])
+
+
+@dataclass
+class Rollouts:
+    """Results of K episodes."""
+
+    costs: np.ndarray  # (K, N) per-step costs = -r_t
+    returns: np.ndarray  # (K,)
+    object_final: np.ndarray  # (K,)
+
+
+@dataclass
+class Trajectory:
+    """What one episode recorded: obs[i] is seen before actions[i]; rewards[i], q_object[i] after."""
+
+    obs: np.ndarray  # (N, n_obs)
+    actions: np.ndarray  # (N, d), the clipped actions the robot was sent
+    rewards: np.ndarray  # (N,)
+    q_object: np.ndarray  # (N,)
+
+
+def track(env: PlanbootEnv, y: np.ndarray, yd: np.ndarray, gain: float, start: dict | None = None) -> Trajectory:
+    """Track one desired joint trajectory (N, d) in ``env``: a_t = ẏ(t) + k (y(t) − q_R(t)).
+
+    ``start`` are reset options (``q_robot``, ``q_object``) for an episode that does not begin at
+    the task's start state (a demo planned from a perturbed start).
+    """
+    obs, _ = env.reset(options=start)
+    d = env.n_joints
+    n = len(y)
+    out = Trajectory(np.empty((n, len(obs))), np.empty((n, d)), np.empty(n), np.empty(n))
+    lim = env.velocity_limits
+    for i in range(n):
+        out.obs[i] = obs
+        a = np.clip(yd[i] + gain * (y[i] - obs[:d]), -lim, lim)
+        obs, out.rewards[i], _, _, _ = env.step(a)
+        out.actions[i] = a
+        out.q_object[i] = obs[d]
+    return out
+
+
+def run_policy(env: PlanbootEnv, act) -> Trajectory:
+    """One episode of a feedback policy ``act(obs, step) -> action`` from the task's start.
+
+    The actions recorded are the policy's own (the env clips what it applies): a policy gradient
+    needs the log-likelihood of what was sampled.
+    """
+    obs, _ = env.reset()
+    n = env.max_steps
+    d = env.n_joints
+    out = Trajectory(np.empty((n, len(obs))), np.empty((n, d)), np.empty(n), np.empty(n))
+    for i in range(n):
+        out.obs[i] = obs
+        a = act(obs, i)
+        obs, out.rewards[i], _, _, _ = env.step(a)
+        out.actions[i] = a
+        out.q_object[i] = obs[d]
+    return out
+
+
+def demo_transitions(env: PlanbootEnv, demo: "Demo", gain: float) -> Trajectory:
+    """Execute a demo in the simulator from its own start state and record (state, action) pairs.
+
+    The demo is sampled at the control rate over the env's horizon and tracked with the same
+    controller the DMP policies use; what the robot was actually sent is the demo's action.
+    """
+    times = np.arange(env.max_steps) * env.dt
+    y, yd = demo.sample(times)
+    return track(env, y, yd, gain, start={"q_robot": demo.q[0]})
+
+
+def idle_return(env: PlanbootEnv) -> float:
+    """R_idle: return of the zero-velocity policy from the start (the normaliser)."""
+    env.reset()
+    zero = np.zeros(env.n_joints)
+    total = 0.0
+    for _ in range(env.max_steps):
+        total += env.step(zero)[1]
+    return total
+
+
+def normalized_return(ret: float, r_idle: float) -> float:
+    """1 − R / R_idle: 0 = no better than standing still, 1 = at the goal at once with no effort."""
+    return 1.0 - ret / r_idle
+
+
+def is_success(q_final: float, task: TaskSpec) -> bool:
+    """The object ended within 10 % of the start-to-goal distance of its goal."""
+    o = task.object
+    return abs(o.goal - q_final) <= 0.1 * abs(o.goal - o.start)
+
+
+def progress(q_object: float, task: TaskSpec) -> float:
+    """Fraction of the way from the object's start to its goal."""
+    o = task.object
+    return (q_object - o.start) / (o.goal - o.start)
+
+
+def replay_demo(task: TaskSpec, demo: "Demo", gui: bool = False) -> dict:
+    """Execute a demo in the simulator with the env's tracking controller, by contact alone.
+
+    The demo is sampled at the control rate and tracked from its own start state for the whole
+    horizon (the robot holds the demo's last configuration afterwards).
+    """
+    env = PlanbootEnv(task, gui=gui)
+    try:
+        r_idle = idle_return(env)
+        tr = demo_transitions(env, demo, task.sim.tracking_gain)
+        total = float(tr.rewards.sum())
+        q_obj = tr.q_object
+        return {
+            "object_final": float(q_obj[-1]),
+            "fraction_of_goal": float(progress(q_obj[-1], task)),
+            "object_max_fraction": float(np.max(progress(q_obj, task))),
+            "return": total,
+            "normalized_return": normalized_return(total, r_idle),
+            "object_trajectory": q_obj,
+        }
+    finally:
+        env.close()
