@@ -14,15 +14,6 @@ from planboot.policies.mlp import DTYPE, GaussianMLP, behaviour_clone, guard_std
 OBS, ACT = 4, 2
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    """Tiny float64 networks: intra-op threads only add overhead (and contention on 2 cores)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def tg(seed):
     """A seeded torch.Generator."""
     return torch.Generator().manual_seed(seed)

@@ -118,7 +118,7 @@ def test_to_dict_is_json_serialisable():
     assert d["horizon"] == 5.0
     assert d["robot"]["home"] == [0.0, 0.496, 0.0, -1.083, 0.0, 1.563, 0.0]
     assert d["object"]["goal"] == 0.30
-    assert d["sim"] == {"physics_hz": 240.0, "control_hz": 60.0, "tracking_gain": 10.0}
+    assert d["sim"] == {"physics_hz": 240.0, "control_hz": 60.0, "tracking_gain": 10.0, "joint_erp": 0.2}
     assert set(d) == {"name", "path", "description", "env_id", "policy", "horizon", "robot", "object",
                       "reward", "sim", "planning", "dmp", "search", "demos", "mlp", "npg"}
 
@@ -168,6 +168,7 @@ BAD_VALUES = {
     "zero_velocity_limit": (("velocity_limits = [1.71,", "velocity_limits = [0.0,"), ["robot.velocity_limits", "positive"]),
     "control_hz_not_dividing": (("control_hz = 60.0", "control_hz = 70.0"), ["sim.control_hz", "70.0"]),
     "control_hz_above_physics": (("control_hz = 60.0", "control_hz = 480.0"), ["sim.control_hz"]),
+    "zero_joint_erp": (("tracking_gain = 10.0", "tracking_gain = 10.0\njoint_erp = 0.0"), ["sim.joint_erp", "0.0", "(0, 1]"]),
     "bad_bc_loss": (("rollouts = 10", 'rollouts = 10\n[mlp]\nbc_loss = "l1"'), ["mlp.bc_loss", "'l1'", "'mle'"]),
     "empty_hidden": (("rollouts = 10", "rollouts = 10\n[mlp]\nhidden = []"), ["mlp.hidden"]),
     "zero_bc_epochs": (("rollouts = 10", "rollouts = 10\n[mlp]\nbc_epochs = 0"), ["mlp.bc_epochs"]),

@@ -20,29 +20,23 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
-from planboot.errors import ConfigError
+import numpy as np
+
+from planboot.errors import ConfigError, PlanningError
 from planboot.experiments.learners import make_learner
-from planboot.experiments.rollouts import INITS, idle_return, is_success, normalized_return
+from planboot.experiments.rollouts import (
+    INITS, demo_transitions, idle_return, is_success, normalized_return, progress,
+)
+from planboot.planning.demos import DemoSet, initial_mp_demos
 from planboot.sim.env import PlanbootEnv
 from planboot.tasks.spec import TaskSpec
 
-if TYPE_CHECKING:
-    from planboot.planning.demos import DemoSet
 
-
-def collect_demos(task: TaskSpec, log=print) -> "DemoSet":
+def collect_demos(task: TaskSpec, log=print) -> DemoSet:
     """Algorithm 1, lines 2-4, plus execution: plan ``task.demos.n`` demos, execute each in the
     simulator, keep those that move the object at least ``min_progress`` of what their plan expected.
     """
-    import numpy as np
-
-    from planboot.errors import PlanningError
-    from planboot.experiments.rollouts import demo_transitions, progress
-    from planboot.planning.demos import DemoSet, initial_mp_demos
-    from planboot.sim.env import PlanbootEnv
-
     demos, failures = initial_mp_demos(task, log=log)
     kept, obs, acts, episode, executed = [], [], [], [], []
     dropped = [{"demo": f["demo"], "reason": f["error"]} for f in failures]
@@ -71,7 +65,6 @@ def collect_demos(task: TaskSpec, log=print) -> "DemoSet":
     return DemoSet(kept, np.concatenate(obs), np.concatenate(acts), np.concatenate(episode), report)
 
 
-
 @dataclass
 class IterationResult:
     iteration: int
@@ -87,7 +80,7 @@ def run_ppb(
     init: str,
     seed: int,
     iterations: int,
-    demos: "DemoSet | None",
+    demos: DemoSet | None,
     *,
     env: PlanbootEnv | None = None,
     resume: Callable[[], tuple[int, dict] | None] | None = None,

@@ -60,7 +60,7 @@ class World:
         p.resetSimulation(physicsClientId=c)
         p.setGravity(0, 0, -9.81, physicsClientId=c)
         p.setTimeStep(1.0 / task.sim.physics_hz, physicsClientId=c)
-        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=c)
+        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, erp=task.sim.joint_erp, physicsClientId=c)
         self.floor = p.loadURDF(
             str(pybullet_data.getDataPath() + "/plane.urdf"), physicsClientId=c
         )

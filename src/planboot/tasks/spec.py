@@ -77,11 +77,18 @@ class RewardSpec:
 
 @dataclass(frozen=True)
 class SimSpec:
-    """Physics at ``physics_hz``; one action every ``physics_hz / control_hz`` physics steps."""
+    """Physics at ``physics_hz``; one action every ``physics_hz / control_hz`` physics steps.
+
+    ``joint_erp`` is Bullet's error-reduction parameter for joint limits and other non-contact
+    constraints (PyBullet's ``erp``, default 0.2). At the default a joint that hits its limit fast
+    is pushed back out with more energy than it came in with: a door slammed at 5 rad/s rebounds
+    1 rad. A small value (0.01) lets it stop dead against the limit, as a door against its frame.
+    """
 
     physics_hz: float = 240.0
     control_hz: float = 60.0
     tracking_gain: float = 10.0
+    joint_erp: float = 0.2
 
 
 @dataclass(frozen=True)
@@ -353,6 +360,8 @@ def validate_task(spec: TaskSpec) -> None:
                        ("npg.dapg_lambda1", spec.npg.dapg_lambda1)):
         if value > 1:
             raise TaskError(f"{key}: got {value!r}; expected a value <= 1")
+    if not 0 < spec.sim.joint_erp <= 1:
+        raise TaskError(f"sim.joint_erp: got {spec.sim.joint_erp!r}; expected a value in (0, 1]")
     ratio = spec.sim.physics_hz / spec.sim.control_hz
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise TaskError(
