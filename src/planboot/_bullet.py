@@ -23,3 +23,27 @@ def _import_quietly():
 
 
 pybullet = _import_quietly()
+
+
+class BulletClient:
+    """Owns one PyBullet physics client (``self.client``): ``close()`` disconnects it once; usable as
+    a context manager, and closed when garbage-collected."""
+
+    client: int | None = None
+
+    def close(self) -> None:
+        if self.client is not None and pybullet.isConnected(self.client):
+            pybullet.disconnect(self.client)
+        self.client = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:
+            pass

@@ -8,7 +8,7 @@ placement. Only kinematics and distance queries are made here.
 from __future__ import annotations
 
 import numpy as np
-from planboot._bullet import pybullet as p
+from planboot._bullet import BulletClient, pybullet as p
 import pybullet_data
 
 from planboot.kinematics.robot import RobotModel
@@ -16,7 +16,7 @@ from planboot.sim.world import joint_index_map, rpy_to_quat
 from planboot.tasks.spec import TaskSpec
 
 
-class PlanningScene:
+class PlanningScene(BulletClient):
     def __init__(self, task: TaskSpec):
         self.task = task
         self.client = p.connect(p.DIRECT)
@@ -52,14 +52,3 @@ class PlanningScene:
 
     def set_object(self, q: float) -> None:
         p.resetJointState(self.object, self.object_joint, float(q), 0.0, physicsClientId=self.client)
-
-    def close(self) -> None:
-        if self.client is not None and p.isConnected(self.client):
-            p.disconnect(self.client)
-        self.client = None
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from planboot._bullet import pybullet as p
+from planboot._bullet import BulletClient, pybullet as p
 import pybullet_data
 
 from planboot.kinematics.urdf import parse_urdf
@@ -42,7 +42,7 @@ def rpy_to_quat(rpy) -> np.ndarray:
     return np.array(p.getQuaternionFromEuler(list(rpy)))
 
 
-class World:
+class World(BulletClient):
     """Ground-truth simulation of a task.
 
     Parameters
@@ -189,20 +189,3 @@ class World:
         img = p.getCameraImage(width, height, view, proj, renderer=p.ER_TINY_RENDERER,
                                physicsClientId=self.client)
         return np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))[:, :, :3]
-
-    def close(self) -> None:
-        if self.client is not None and p.isConnected(self.client):
-            p.disconnect(self.client)
-        self.client = None
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-    def __del__(self):  # pragma: no cover - best effort
-        try:
-            self.close()
-        except Exception:
-            pass
