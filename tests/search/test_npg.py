@@ -565,5 +565,5 @@ def test_dapg_demo_term_relative_size():
     assert 1.5 < m["max_adv"] < 3.5, m
     # the log_std bound: |g_D| in the Fisher norm ~ (N_D/N_rl) sqrt(act_dim / 2) = 0.061
     assert m["demo"] == pytest.approx(0.05 * math.sqrt(SYS_ACT / 2), rel=0.15), m
-    assert stats["demo_weight"] == pytest.approx(0.1 * m["max_adv"], rel=1e-12)
+    assert stats["demo_weight"] == pytest.approx(DAPGConfig().lam0 * m["max_adv"], rel=1e-12)
     assert not stats["skipped"]

@@ -16,6 +16,7 @@ def curves(rows: Iterable[dict], path: str | Path, title: str | None = None,
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     data: dict[str, dict[int, dict[int, float]]] = {}
     tasks = set()
@@ -35,9 +36,10 @@ def curves(rows: Iterable[dict], path: str | Path, title: str | None = None,
         ax.fill_between(its, mean - se, mean + se, alpha=0.25, color=c)
     ax.set_xlabel("iteration (policy updates)")
     ax.set_ylabel("normalised return  1 - R / R_idle")
-    ax.set_title(title or ", ".join(sorted(tasks)))
+    ax.set_title(title or f"{', '.join(sorted(tasks))}: normalised return, mean ± s.e. over seeds")
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.legend(loc="best")
     fig.tight_layout()
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp.png")

@@ -256,8 +256,7 @@ def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, g
     atomic_write_json(out / "summary.json", summary)
     from planboot.experiments.plots import curves
 
-    curves(rows, out / "curves.png", title=f"{task.name}: normalised return, mean ± s.e. over seeds",
-           labels=methods)
+    curves(rows, out / "curves.png", labels=methods)
     return {"out": str(out), "summary": summary}
 
 

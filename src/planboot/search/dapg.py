@@ -28,18 +28,19 @@ Weightings (``DAPGConfig.weighting``)
     term would). For whitened advantages :math:`\max_i \hat A_i \ge 0`, typically 2–4.
     ``"mjrl"``: :math:`w_k = \lambda_0 \lambda_1^k`, constant on whitened advantages (current mjrl).
 
-Default :math:`\lambda_0 = 0.1`, :math:`\lambda_1 = 0.95`
-    mjrl's hand-task configurations use :math:`\lambda_0 = 10^{-2}`. How large the demo term is
-    next to the RL term depends on the task, the demos and how well BC fitted them, so measure it:
-    every update reports ``demo_weight`` and ``demo_grad_norm`` next to ``rl_grad_norm``. On the
-    synthetic linear system of ``tests/search/test_npg.py::test_dapg_demo_term_relative_size``
-    (obs 8, act 3, (32, 32) policy, BC for 10 epochs on 10 demos of 100 steps, 200 rollouts of 100
-    steps, so :math:`N_D/N_{rl} = 0.05`) the natural-gradient norm of the demo term per unit of
-    :math:`w`, relative to the RL term, is ≈ 0.3 (seeds 0–4: 0.31–0.33), and :math:`\max\hat A
-    \approx 2.3`; so :math:`\lambda_0 = 0.1` with the paper weighting gives a demo term ≈ 0.07 of
-    the RL term at ``k = 0``. The term is then almost all in ``log_std`` (BC left the std well above
-    the demos' spread, and the demo likelihood pulls it down). On the microwave task, with 40
-    rollouts per update (:math:`N_D/N_{rl} = 0.25`), the demo term is larger; see the task file.
+Default :math:`\lambda_0 = 10^{-2}`, :math:`\lambda_1 = 0.95` (mjrl's hand-task values)
+    How large the demo term is next to the RL term depends on the task, the demos and how well BC
+    fitted them, so measure it: every update reports ``demo_weight`` and ``demo_grad_norm`` next to
+    ``rl_grad_norm``. On the synthetic linear system of
+    ``tests/search/test_npg.py::test_dapg_demo_term_relative_size`` (obs 8, act 3, (32, 32) policy,
+    BC for 10 epochs on 10 demos of 100 steps, 200 rollouts of 100 steps, so
+    :math:`N_D/N_{rl} = 0.05`) the natural-gradient norm of the demo term per unit of :math:`w`,
+    relative to the RL term, is ≈ 0.3 (seeds 0–4: 0.31–0.33), and :math:`\max\hat A \approx 2.3`.
+    The term is then almost all in ``log_std`` (BC left the std well above the demos' spread, and
+    the demo likelihood pulls it down). On the microwave task (10 demos, 40 rollouts per update,
+    seeds 0 and 1, 20 updates) the final normalised return was 0.871 with :math:`\lambda_0 = 0`
+    (BC + NPG), 0.867 with :math:`10^{-2}`, 0.822 with 0.1 and ≈ 0.55 with 0.5: the planner's demos
+    are slower than what policy search finds, and a strong demo term holds the policy near them.
     The paper weighting is the default because it is the paper's formula.
 """
 
@@ -66,7 +67,7 @@ WEIGHTINGS = ("paper", "mjrl")
 class DAPGConfig(NPGConfig):
     """:class:`NPGConfig` plus the demo-term schedule ``w_k`` (see the module docstring)."""
 
-    lam0: float = 0.1
+    lam0: float = 0.01
     lam1: float = 0.95
     weighting: str = "paper"
 

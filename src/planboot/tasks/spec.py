@@ -159,7 +159,7 @@ class NPGSpec:
     step_size: float = 0.05
     gamma: float = 0.995
     gae_lambda: float = 0.97
-    dapg_lambda0: float = 0.1
+    dapg_lambda0: float = 0.01
     dapg_lambda1: float = 0.95
     dapg_weighting: str = "paper"
 
