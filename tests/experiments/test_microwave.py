@@ -116,3 +116,12 @@ def test_mlp_results_do_not_depend_on_the_worker_count(task, demos, tmp_path):
         assert res["summary"]["microwave/random"]["method"] == "random → NPG"
     assert len(rows[1]) == 2 * 2 * 2
     assert rows[1] == rows[2]
+    # every update's statistics are logged, identical whatever the worker count
+    delta = task.npg.step_size
+    for init in ("planner", "random"):
+        for seed in (0, 1):
+            ups = [RunStore(tmp_path / f"w{w}").updates(init, seed) for w in (1, 2)]
+            assert ups[0] == ups[1] and [u["iteration"] for u in ups[0]] == [0]
+            u = ups[0][0]
+            assert not u["skipped"] and delta / 4 < u["kl"] < delta
+            assert (u.get("demo_weight", 0.0) > 0) == (init == "planner")  # NPG has no demo term

@@ -76,4 +76,11 @@ def test_resume_equals_uninterrupted_and_workers_do_not_matter(task, tmp_path):
     rows_part = sorted(store.rows(), key=lambda r: (r["init"], r["seed"], r["iteration"]))
     rows_full = sorted(rows_full, key=lambda r: (r["init"], r["seed"], r["iteration"]))
     assert rows_part == rows_full
+    # the search's statistics: one record per update, the resumed ones equal to the uninterrupted
+    for init in ("planner", "random"):
+        for seed in (0, 1):
+            ups = RunStore(full).updates(init, seed)
+            assert [u["iteration"] for u in ups] == [0, 1]
+            assert all(u["updated"] and np.isfinite(u["cost_mean"]) for u in ups)
+            assert RunStore(part).updates(init, seed) == ups
     assert (part / "curves.png").stat().st_size > 10_000

@@ -85,6 +85,7 @@ def run_ppb(
     env: PlanbootEnv | None = None,
     resume: Callable[[], tuple[int, dict] | None] | None = None,
     on_iteration: Callable[[IterationResult, dict], None] | None = None,
+    on_update: Callable[[int, dict], None] | None = None,
 ) -> list[IterationResult]:
     """Algorithm 1 for one (init, seed): evaluate, then update, ``iterations`` times.
 
@@ -109,7 +110,9 @@ def run_ppb(
         if state is not None:
             last, ckpt = state
             learner.load_state_dict(ckpt)
-            learner.update(seed, init, last)
+            stats = learner.update(seed, init, last)
+            if on_update is not None:
+                on_update(last, stats)
             start = last + 1
         results: list[IterationResult] = []
         for it in range(start, iterations + 1):
@@ -122,7 +125,9 @@ def run_ppb(
                 on_iteration(res, learner.state_dict())
             if it == iterations:
                 break
-            learner.update(seed, init, it)
+            stats = learner.update(seed, init, it)
+            if on_update is not None:
+                on_update(it, stats)
         return results
     finally:
         if own_env:

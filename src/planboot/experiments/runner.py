@@ -132,7 +132,8 @@ def run_one(task: TaskSpec, init: str, seed: int, iterations: int, out: str, gui
 
     env = PlanbootEnv(task, gui=gui) if gui else None
     try:
-        run_ppb(task, init, seed, iterations, demos, env=env, resume=resume, on_iteration=on_iteration)
+        run_ppb(task, init, seed, iterations, demos, env=env, resume=resume, on_iteration=on_iteration,
+                on_update=lambda it, stats: store.append_update(init, seed, it, stats))
     finally:
         if env is not None:
             env.close()

@@ -184,6 +184,39 @@ class RunStore:
             key=lambda r: r["iteration"],
         )
 
+    # -------------------------------------------------------------- search statistics
+    def updates_path(self, init: str, seed: int) -> Path:
+        return self.root / "updates" / f"{init}_seed{seed}.jsonl"
+
+    def append_update(self, init: str, seed: int, iteration: int, stats: dict) -> None:
+        """Append what the search reported for its update after iteration ``iteration`` (one JSON
+        line: the scalar statistics, e.g. KL, step size, demo weight, cost mean, effective samples)."""
+        rec = {"iteration": int(iteration), **_scalars(stats)}
+        line = (json.dumps(rec, sort_keys=True, allow_nan=False) + "\n").encode()
+        path = self.updates_path(init, seed)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        try:
+            os.write(fd, line)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    def updates(self, init: str, seed: int) -> list[dict]:
+        """The update records of one (init, seed) by iteration; a torn last line is ignored, and an
+        update redone on resume (bit-identical) is counted once."""
+        path = self.updates_path(init, seed)
+        if not path.exists():
+            return []
+        by: dict[int, dict] = {}
+        for line in path.read_text().splitlines():
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            by[int(rec["iteration"])] = rec
+        return [by[i] for i in sorted(by)]
+
     # -------------------------------------------------------------- checkpoints
     def checkpoint_path(self, init: str, seed: int, iteration: int) -> Path:
         return self.root / "checkpoints" / f"{init}_seed{seed}" / f"iter_{iteration:04d}.npz"
@@ -229,6 +262,37 @@ def summarise(rows: Iterable[dict], iteration_final: int | None = None,
             "final_object_mean": _mean(obj),
             "final_success_rate": _mean([float(s[last]["success"]) for s in seeds.values() if last in s]),
         }
+    return out
+
+
+def _scalar(v):
+    """A JSON scalar for ``v`` (non-finite floats become None), or ``_SKIP``."""
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v) if np.isfinite(v) else None
+    if v is None or isinstance(v, str):
+        return v
+    return _SKIP
+
+
+_SKIP = object()
+
+
+def _scalars(stats: dict) -> dict:
+    """The scalar entries of a statistics dict, and dicts of scalars one level down."""
+    out = {}
+    for k, v in stats.items():
+        if isinstance(v, dict):
+            sub = {str(kk): _scalar(vv) for kk, vv in v.items()}
+            if all(x is not _SKIP for x in sub.values()):
+                out[str(k)] = sub
+            continue
+        x = _scalar(v)
+        if x is not _SKIP:
+            out[str(k)] = x
     return out
 
 
