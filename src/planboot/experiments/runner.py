@@ -61,7 +61,7 @@ def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int =
         if v is not None and v < 1:
             raise ConfigError(name, v, "an integer >= 1")
     if rollouts is not None and rollouts < 2:
-        raise ConfigError("--rollouts", rollouts, "an integer >= 2 (PI²-CMA needs two rollouts to compare)")
+        raise ConfigError("--rollouts", rollouts, "an integer >= 2 (a search update compares at least two rollouts)")
     return Experiment(
         task=task,
         inits=tuple(inits),
