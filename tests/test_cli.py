@@ -86,3 +86,46 @@ def test_run_refuses_a_directory_of_another_configuration(tmp_path):
     assert r.returncode == 2
     assert "different configuration" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert (out / "results.csv").read_text() == before
+
+
+def test_sigterm_stops_workers_keeps_rows_and_the_directory_is_held_meanwhile(tmp_path):
+    """A stopped run (SIGTERM, as Ctrl-C) exits 130 at once, keeps what it computed, and resumes to
+    exactly one row per iteration; while it runs, a second run on the same directory is refused."""
+    import signal
+    import time
+
+    from planboot.errors import RunDirectoryError
+    from planboot.experiments.runner import make_experiment, run_experiment
+    from planboot.experiments.store import RunStore
+    from planboot.tasks.spec import load_task
+
+    out = tmp_path / "run"
+    args = ["run", "drawer", "--init", "planner,random", "--seeds", "1", "--iterations", "40",
+            "--rollouts", "3", "--workers", "2", "--out", str(out)]
+    proc = subprocess.Popen([sys.executable, "-m", "planboot.cli", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    exp = make_experiment(load_task("drawer"), ["planner", "random"], seeds=1, iterations=40, rollouts=3)
+    try:
+        deadline = time.monotonic() + 120
+        while len(RunStore(out).rows()) < 4:
+            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read() if proc.poll() else ""
+            time.sleep(0.2)
+        with pytest.raises(RunDirectoryError, match="in use by another planboot run"):
+            run_experiment(exp, out, workers=1, log=lambda *a: None)
+        proc.send_signal(signal.SIGTERM)
+        t0 = time.monotonic()
+        _, err = proc.communicate(timeout=60)
+        stopped_in = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "interrupted" in err.splitlines()[-1]
+    assert stopped_in < 15  # the workers were stopped, not waited for (a whole run takes longer)
+    kept = RunStore(out).rows()
+    assert 4 <= len(kept) < 2 * 41
+    run_experiment(exp, out, workers=2, log=lambda *a: None)
+    rows = RunStore(out).rows()
+    keys = [(r["init"], r["seed"], r["iteration"]) for r in rows]
+    assert len(keys) == len(set(keys)) == 2 * 41
+    assert all(r in rows for r in kept)

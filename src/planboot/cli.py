@@ -170,9 +170,23 @@ def _quiet_ompl() -> None:
     ou.setLogLevel(ou.LOG_WARN)
 
 
+def _interrupt_on_sigterm() -> None:
+    """SIGTERM (a scheduler's or ``kill``'s stop) ends a run as Ctrl-C does: status 130, nothing lost."""
+    import signal
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # pragma: no cover - not the main thread
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     _quiet_ompl()
+    _interrupt_on_sigterm()
     handlers = {"tasks": cmd_tasks, "plan": cmd_plan, "run": cmd_run, "plot": cmd_plot}
     try:
         return handlers[args.command](args)

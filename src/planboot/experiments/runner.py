@@ -211,6 +211,12 @@ def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, g
     out = Path(out) if out is not None else default_out(exp)
     store = RunStore(out)
     config = {"experiment": exp.to_dict(), "versions": versions()}
+    with store.lock():
+        return _run_locked(exp, store, out, config, workers, gui, log)
+
+
+def _run_locked(exp: Experiment, store: RunStore, out: Path, config: dict, workers: int, gui: bool,
+                log) -> dict:
     resumed = store.init(config)
     task = exp.resolved_task()
     if resumed:
@@ -233,7 +239,8 @@ def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, g
             progress.update(count_rows())
     else:
         ctx = mp.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
+        pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx)
+        try:
             futures = {pool.submit(run_one, task, init, seed, exp.iterations, str(out)): (init, seed)
                        for init, seed in jobs}
             pending = set(futures)
@@ -244,6 +251,13 @@ def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, g
                         init, seed = futures[f]
                         failures.append((init, seed, f.exception()))
                 progress.update(count_rows())
+        except BaseException:
+            # Interrupted (Ctrl-C, SIGTERM): stop the workers now rather than waiting for their runs
+            # to finish. What they wrote is safe: rows are appended whole and checkpoints renamed
+            # into place, and a torn last row is cut off on resume.
+            _stop_workers(pool)
+            raise
+        pool.shutdown(wait=True)
     progress.close()
     for init, seed, e in failures:
         log(f"run {task.name}/{init}/seed {seed} failed: {e}")
@@ -259,6 +273,17 @@ def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, g
 
     curves(rows, out / "curves.png", labels=methods)
     return {"out": str(out), "summary": summary}
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    # the executor forgets its processes on shutdown: take them first (no public API lists them)
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        proc.join(timeout=10)
 
 
 def format_summary(summary: dict) -> str:

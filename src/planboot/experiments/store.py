@@ -19,6 +19,7 @@ archives of plain arrays (no pickles: loaded with ``allow_pickle=False``).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import fcntl
 import io
@@ -96,6 +97,30 @@ class RunStore:
     def __init__(self, root: str | Path):
         self.root = Path(root)
         self.results = self.root / "results.csv"
+
+    # -------------------------------------------------------------- one run at a time
+    @contextlib.contextmanager
+    def lock(self):
+        """Hold the run directory for one process: a second ``planboot run`` on the same directory
+        would compute every row twice and interleave them. Released when the process ends, however
+        it ends (an flock, not a stale lock file)."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        path = self.root / ".lock"
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                other = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+                raise RunDirectoryError(
+                    f"--out: {str(self.root)!r} is in use by another planboot run (pid {other}); "
+                    "expected a directory no running process is using"
+                ) from None
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+            yield
+        finally:
+            os.close(fd)
 
     # -------------------------------------------------------------- config
     def init(self, config: dict) -> bool:
