@@ -52,34 +52,15 @@ class Trajectory:
     q_object: np.ndarray  # (N,)
 
 
-def track(env: PlanbootEnv, y: np.ndarray, yd: np.ndarray, gain: float, start: dict | None = None) -> Trajectory:
-    """Track one desired joint trajectory (N, d) in ``env``: a_t = ẏ(t) + k (y(t) − q_R(t)).
-
-    ``start`` are reset options (``q_robot``, ``q_object``) for an episode that does not begin at
-    the task's start state (a demo planned from a perturbed start).
-    """
-    obs, _ = env.reset(options=start)
-    d = env.n_joints
-    n = len(y)
-    out = Trajectory(np.empty((n, len(obs))), np.empty((n, d)), np.empty(n), np.empty(n))
-    lim = env.velocity_limits
-    for i in range(n):
-        out.obs[i] = obs
-        a = np.clip(yd[i] + gain * (y[i] - obs[:d]), -lim, lim)
-        obs, out.rewards[i], _, _, _ = env.step(a)
-        out.actions[i] = a
-        out.q_object[i] = obs[d]
-    return out
-
-
-def run_policy(env: PlanbootEnv, act) -> Trajectory:
-    """One episode of a feedback policy ``act(obs, step) -> action`` from the task's start.
+def run_policy(env: PlanbootEnv, act, start: dict | None = None, n: int | None = None) -> Trajectory:
+    """One episode of a feedback policy ``act(obs, step) -> action``, ``n`` steps (default: the
+    horizon) from the task's start, or from ``start`` (reset options ``q_robot``, ``q_object``).
 
     The actions recorded are the policy's own (the env clips what it applies): a policy gradient
     needs the log-likelihood of what was sampled.
     """
-    obs, _ = env.reset()
-    n = env.max_steps
+    obs, _ = env.reset(options=start)
+    n = env.max_steps if n is None else n
     d = env.n_joints
     out = Trajectory(np.empty((n, len(obs))), np.empty((n, d)), np.empty(n), np.empty(n))
     for i in range(n):
@@ -89,6 +70,17 @@ def run_policy(env: PlanbootEnv, act) -> Trajectory:
         out.actions[i] = a
         out.q_object[i] = obs[d]
     return out
+
+
+def track(env: PlanbootEnv, y: np.ndarray, yd: np.ndarray, gain: float, start: dict | None = None) -> Trajectory:
+    """Track one desired joint trajectory (N, d) in ``env``: a_t = clip(ẏ(t) + k (y(t) − q_R(t))).
+
+    The controller clips to the velocity limits itself, so the recorded actions are what the robot
+    was sent. ``start``: see :func:`run_policy`.
+    """
+    lim = env.velocity_limits
+    d = env.n_joints
+    return run_policy(env, lambda obs, i: np.clip(yd[i] + gain * (y[i] - obs[:d]), -lim, lim), start, len(y))
 
 
 def demo_transitions(env: PlanbootEnv, demo: "Demo", gain: float) -> Trajectory:
