@@ -319,3 +319,34 @@ def test_summarise_round_trips_through_store(tmp_path):
     for r in _summary_rows():
         store.append(r)
     assert summarise(store.rows()) == summarise(_summary_rows())
+
+
+def test_summarise_reports_the_final_object_success_rate_and_method():
+    rows = _summary_rows()
+    for r in rows:
+        if r["init"] == "demo" and r["iteration"] == 2:
+            r["object_final"] = {0: 0.1, 1: 0.2, 2: 0.6}[r["seed"]]
+            r["success"] = r["seed"] != 2
+    s = summarise(rows, methods={"demo": "demo → PI²-CMA"})
+    d = s["drawer/demo"]
+    assert d["final_object_mean"] == pytest.approx(0.3, abs=1e-12)
+    assert d["final_success_rate"] == pytest.approx(2 / 3, abs=1e-12)
+    assert d["method"] == "demo → PI²-CMA"
+    assert s["drawer/random"]["method"] == "random"  # no label given: the init itself
+
+
+def test_update_records_keep_scalars_drop_arrays_and_count_a_redone_update_once(tmp_path):
+    store = RunStore(tmp_path)
+    stats = {"kl": np.float64(0.024), "skipped": np.bool_(False), "n": np.int64(3), "gx": float("nan"),
+             "weights": np.ones(10), "sigma": {"goal": 0.1, "tau": np.float32(0.5)}, "reason": None}
+    store.append_update("planner", 0, 0, stats)
+    store.append_update("planner", 0, 1, dict(stats, kl=0.03))
+    store.append_update("planner", 0, 1, dict(stats, kl=0.03))  # redone on resume
+    with open(store.updates_path("planner", 0), "a") as f:
+        f.write('{"iteration": 2, "kl"')  # torn last line
+    ups = store.updates("planner", 0)
+    assert [u["iteration"] for u in ups] == [0, 1]
+    assert ups[0] == {"iteration": 0, "kl": 0.024, "skipped": False, "n": 3, "gx": None,
+                      "sigma": {"goal": 0.1, "tau": 0.5}, "reason": None}
+    assert ups[1]["kl"] == 0.03
+    assert store.updates("random", 0) == []

@@ -171,15 +171,7 @@ class RunStore:
 
     # -------------------------------------------------------------- results
     def append(self, row: dict) -> None:
-        line = format_row(row).encode()
-        fd = os.open(self.results, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX)
-            os.write(fd, line)
-            os.fsync(fd)
-        finally:
-            fcntl.flock(fd, fcntl.LOCK_UN)
-            os.close(fd)
+        append_line(self.results, format_row(row).encode())
 
     def rows(self) -> list[dict]:
         """All complete rows (a truncated last line, e.g. after a power cut, is ignored)."""
@@ -220,12 +212,7 @@ class RunStore:
         line = (json.dumps(rec, sort_keys=True, allow_nan=False) + "\n").encode()
         path = self.updates_path(init, seed)
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-        try:
-            os.write(fd, line)
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        append_line(path, line)
 
     def updates(self, init: str, seed: int) -> list[dict]:
         """The update records of one (init, seed) by iteration; a torn last line is ignored, and an
@@ -252,6 +239,18 @@ class RunStore:
     def load_checkpoint(self, init: str, seed: int, iteration: int) -> dict | None:
         path = self.checkpoint_path(init, seed, iteration)
         return load_npz(path) if path.exists() else None
+
+
+def append_line(path: Path, line: bytes) -> None:
+    """Append one whole line under an exclusive flock (workers append to the same file) and fsync."""
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        os.write(fd, line)
+        os.fsync(fd)
+    finally:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        os.close(fd)
 
 
 def _normalise(obj):
