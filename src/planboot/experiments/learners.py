@@ -175,7 +175,7 @@ class MLPLearner:
         # one order, so the numbers do not depend on how many cores the machine (or worker) has.
         torch.set_num_threads(1)
         m, n = self.task.mlp, self.task.npg
-        obs_dim = self.env.n_joints + 1
+        obs_dim = self.env.observation_space.shape[0]
         self.policy = GaussianMLP(obs_dim, self.env.n_joints, m.hidden, init_log_std=m.init_log_std,
                                   min_log_std=m.min_log_std, generator=self._torch_generator(seed, init, 0))
         common = dict(step_size=n.step_size, gamma=n.gamma, gae_lambda=n.gae_lambda, min_log_std=m.min_log_std)
@@ -201,12 +201,11 @@ class MLPLearner:
 
     def update(self, seed: int, init: str, iteration: int) -> dict:
         rng = generator(seed, init, EXPLORATION, iteration)
-        n = self.env.max_steps
-        t_frac = np.arange(n) / n
         paths = []
         for _ in range(self.rollouts_per_update):
+            # every episode runs the whole horizon, so NPG's default time feature t / T is exact
             tr = run_policy(self.env, lambda obs, i: self.policy.sample(obs, rng))
-            paths.append({"observations": tr.obs, "actions": tr.actions, "rewards": tr.rewards, "t_frac": t_frac})
+            paths.append({"observations": tr.obs, "actions": tr.actions, "rewards": tr.rewards})
         return self.search.update(paths)
 
     def state_dict(self) -> dict[str, np.ndarray]:

@@ -134,8 +134,9 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
     start_std²) per joint, clipped to the joint limits) and the kinematic plan (the grasp point in
     the moving link's frame + N(0, grasp_std²) per axis; planning seed + k). The noise is drawn from
     a generator keyed by (planning seed, k), so the set of demos is a function of the task alone.
-    Demos k > 0 seed their pre-grasp IK with demo 0's pre-grasp configuration, so that all demos use
-    the same arm configuration (elbow, wrist) and behaviour cloning gets consistent labels.
+    Later demos seed their pre-grasp IK with the first planned demo's pre-grasp configuration (demo
+    0's unless it failed), so that all demos use the same arm configuration (elbow, wrist) and
+    behaviour cloning gets consistent labels.
 
     Returns the demos that could be planned and a report for each one that could not (a planning
     failure of a perturbed problem is reported and dropped, not fatal, unless no demo is left).
@@ -144,18 +145,19 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
     base_model = ObjectModel.from_task(task)
     demos, failures = [], []
     home = np.asarray(task.robot.home, dtype=float)
+    if spec.n > 1:
+        from planboot.kinematics.urdf import parse_urdf
+
+        urdf = parse_urdf(task.resolve(task.robot.urdf))
+        names = urdf.chain_joints(task.robot.ee_link)
+        lo = np.array([urdf.joints[n].lower for n in names])
+        hi = np.array([urdf.joints[n].upper for n in names])
     reference = None
     for k in range(spec.n):
         rng = np.random.default_rng([task.planning.seed, 3, k])
         t_k, model = task, base_model
         noise = {"start": [0.0] * len(home), "grasp": [0.0, 0.0, 0.0]}
         if k > 0:
-            from planboot.kinematics.urdf import parse_urdf
-
-            urdf = parse_urdf(task.resolve(task.robot.urdf))
-            names = urdf.chain_joints(task.robot.ee_link)
-            lo = np.array([urdf.joints[n].lower for n in names])
-            hi = np.array([urdf.joints[n].upper for n in names])
             d_start = rng.normal(0.0, spec.start_std, len(home))
             d_grasp = rng.normal(0.0, spec.grasp_std, 3)
             start = np.clip(home + d_start, lo, hi)
