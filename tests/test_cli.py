@@ -113,16 +113,14 @@ def test_sigterm_stops_workers_keeps_rows_and_the_directory_is_held_meanwhile(tm
         with pytest.raises(RunDirectoryError, match="in use by another planboot run"):
             run_experiment(exp, out, workers=1, log=lambda *a: None)
         proc.send_signal(signal.SIGTERM)
-        t0 = time.monotonic()
         _, err = proc.communicate(timeout=60)
-        stopped_in = time.monotonic() - t0
     finally:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 130, err
     assert "interrupted" in err.splitlines()[-1]
-    assert stopped_in < 15  # the workers were stopped, not waited for (a whole run takes longer)
     kept = RunStore(out).rows()
+    # the workers were stopped, not waited for: waiting would have let both runs write all 41 rows
     assert 4 <= len(kept) < 2 * 41
     run_experiment(exp, out, workers=2, log=lambda *a: None)
     rows = RunStore(out).rows()

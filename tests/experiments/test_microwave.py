@@ -46,12 +46,22 @@ def test_ten_demos_are_distinct_and_each_closes_the_door_partway(task, demos):
     assert np.max(pre.max(axis=0) - pre.min(axis=0)) < 0.3
 
 
-def test_replay_agrees_with_the_recorded_execution(task, demos):
-    d = demos.demos[3]
-    rep = replay_demo(task, d)
-    ex = demos.report["executed"][3]
-    assert rep["fraction_of_goal"] == pytest.approx(ex["executed_progress"], abs=1e-9)
-    assert 0.0 < rep["normalized_return"] < 0.6
+def test_recorded_pairs_are_what_the_robot_was_sent(task, demos):
+    """Sending a demo's recorded actions open loop from its start reproduces its recorded states:
+    the (state, action) pairs are the env's own, not a re-derivation of the plan."""
+    k = 3
+    obs, acts = demos.obs[demos.episode == k], demos.actions[demos.episode == k]
+    with PlanbootEnv(task) as env:
+        o, _ = env.reset(options={"q_robot": demos.demos[k].q[0]})
+        seen = []
+        for a in acts:
+            seen.append(o)
+            o, *_ = env.step(a)
+    assert np.array_equal(np.array(seen), obs)
+    # and replaying the plan itself closes the door as far as the recording says
+    rep = replay_demo(task, demos.demos[k])
+    assert rep["fraction_of_goal"] == pytest.approx(demos.report["executed"][k]["executed_progress"], abs=1e-9)
+    assert 0.5 < rep["fraction_of_goal"] < 0.95 and 0.0 < rep["normalized_return"] < 0.6
 
 
 def test_demo_pairs_are_env_actions_from_each_demos_start(task, demos):
