@@ -78,7 +78,7 @@ def test_run_refuses_a_directory_of_another_configuration(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "random" in r.stdout and (out / "curves.png").exists()
     rows = (out / "results.csv").read_text().splitlines()
-    assert rows[0] == "task,init,seed,iteration,episodes,return,normalized_return,success,object_final"
+    assert rows[0] == "task,init,seed,iteration,episodes,return,normalized_return,success,object_final,left_tee"
     assert len(rows) == 3
     before = (out / "results.csv").read_text()
     r = run_cli("run", "drawer", "--init", "random", "--seeds", "1", "--iterations", "2", "--rollouts", "2",

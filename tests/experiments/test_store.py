@@ -13,7 +13,7 @@ import pytest
 from planboot.errors import PlanbootError, RunDirectoryError
 from planboot.experiments.store import COLUMNS, RunStore, format_row, summarise
 
-HEADER = "task,init,seed,iteration,episodes,return,normalized_return,success,object_final\n"
+HEADER = "task,init,seed,iteration,episodes,return,normalized_return,success,object_final,left_tee\n"
 
 
 def _config(**experiment):
@@ -27,6 +27,7 @@ def _row(i: int, init: str = "demo", seed: int = 0, task: str = "drawer") -> dic
         "task": task, "init": init, "seed": seed, "iteration": i, "episodes": 10 * (i + 1),
         "return": -1000.0 + i / 3, "normalized_return": i / 7, "success": i % 2 == 0,
         "object_final": 0.25 * i / 200,
+        "left_tee": (i % 3 == 0) if task == "tball" else None,
     }
 
 
@@ -99,12 +100,13 @@ def test_append_rows_round_trip_with_types(tmp_path):
     rows = [_row(i) for i in range(5)]
     rows.append({"task": "drawer", "init": "a,b \"q\"", "seed": np.int64(7), "iteration": 0, "episodes": 1,
                  "return": np.float32(0.1), "normalized_return": float("nan"), "success": np.bool_(True),
-                 "object_final": float("-inf")})
+                 "object_final": float("-inf"), "left_tee": np.bool_(True)})
+    rows += [_row(i, task="tball") for i in range(3)]
     for r in rows:
         store.append(r)
     got = store.rows()
-    assert len(got) == 6
-    for r, g in zip(rows[:5], got[:5]):
+    assert len(got) == 9
+    for r, g in zip(rows[:5] + rows[6:], got[:5] + got[6:]):
         assert g == r  # exact: floats are written with repr
     for g in got:
         assert set(g) == set(COLUMNS)
@@ -117,10 +119,15 @@ def test_append_rows_round_trip_with_types(tmp_path):
     assert last["return"] == float(np.float32(0.1))
     assert math.isnan(last["normalized_return"]) and last["object_final"] == -math.inf
     assert [g["success"] for g in got[:5]] == [True, False, True, False, True]
+    # left_tee: blank for an articulated object (None), 0/1 for a free one
+    assert [g["left_tee"] for g in got[:5]] == [None] * 5 and last["left_tee"] is True
+    assert [g["left_tee"] for g in got[6:]] == [True, False, False]
+    assert store.results.read_text().splitlines()[1].endswith(",")
 
 
 def test_format_row():
-    assert format_row(_row(3)) == "drawer,demo,0,3,40,-999.0,0.42857142857142855,0,0.00375\n"
+    assert format_row(_row(3)) == "drawer,demo,0,3,40,-999.0,0.42857142857142855,0,0.00375,\n"
+    assert format_row(_row(3, task="tball")) == "tball,demo,0,3,40,-999.0,0.42857142857142855,0,0.00375,1\n"
 
 
 def test_completed_filters_and_sorts(tmp_path):
@@ -192,7 +199,7 @@ def test_concurrent_appends_from_two_processes(tmp_path):
     assert [p.exitcode for p in procs] == [0, 0]
     lines = store.results.read_text().splitlines(keepends=True)
     assert len(lines) == 401 and lines[0] == HEADER
-    assert all(line.endswith("\n") and line.count(",") == 8 for line in lines)
+    assert all(line.endswith("\n") and line.count(",") == len(COLUMNS) - 1 for line in lines)
     rows = store.rows()
     assert len(rows) == 400
     for k in range(2):
@@ -333,6 +340,20 @@ def test_summarise_reports_the_final_object_success_rate_and_method():
     assert d["final_success_rate"] == pytest.approx(2 / 3, abs=1e-12)
     assert d["method"] == "demo → PI²-CMA"
     assert s["drawer/random"]["method"] == "random"  # no label given: the init itself
+    assert d["iteration0_object_mean"] == pytest.approx(0.0, abs=1e-12)
+    assert d["iteration0_left_tee_rate"] is None and d["final_left_tee_rate"] is None
+
+
+def test_summarise_reports_left_tee_rates_and_iteration0_object_of_a_free_object():
+    rows = []
+    for seed, (d0, d_end, left0) in enumerate([(0.2, 1.0, True), (0.3, 1.4, True), (0.0, 0.9, False)]):
+        for it, (d, left) in enumerate([(d0, left0), (0.5, True), (d_end, True)]):
+            rows.append({**_row(it, init="planner", seed=seed, task="tball"), "object_final": d, "left_tee": left})
+    s = summarise(rows)["tball/planner"]
+    assert s["iteration0_object_mean"] == pytest.approx(0.5 / 3, abs=1e-12)
+    assert s["final_object_mean"] == pytest.approx(1.1, abs=1e-12)
+    assert s["iteration0_left_tee_rate"] == pytest.approx(2 / 3, abs=1e-12)
+    assert s["final_left_tee_rate"] == 1.0
 
 
 def test_update_records_keep_scalars_drop_arrays_and_count_a_redone_update_once(tmp_path):

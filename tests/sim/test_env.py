@@ -239,7 +239,7 @@ def test_reset_is_deterministic_with_contacts(env):
 
 def test_object_joint_damping_from_urdf(env):
     w = env.world
-    info = pb.getJointInfo(w.object, w.object_joint, physicsClientId=w.client)
+    info = pb.getJointInfo(w.object, w.obj.joint, physicsClientId=w.client)
     assert info[1].decode() == "drawer_slide"
     assert info[2] == pb.JOINT_PRISMATIC
     assert info[6] == 4.0  # jointDamping

@@ -14,7 +14,7 @@ def slam(task, speed):
     """Start the door at 0.6 rad moving shut at ``speed`` rad/s; return its angle over 2 s."""
     with World(task) as w:
         w.reset(q_robot=np.zeros(7), q_object=0.6)
-        p.resetJointState(w.object, w.object_joint, 0.6, -speed, physicsClientId=w.client)
+        p.resetJointState(w.object, w.obj.joint, 0.6, -speed, physicsClientId=w.client)
         q = []
         for _ in range(int(2 * task.sim.physics_hz)):
             w.step(1)

@@ -73,7 +73,8 @@ def test_drawer_loads_with_file_values():
     assert t.search.iterations == 30 and t.search.rollouts == 10
     # defaults for keys the file leaves out
     assert t.search.eliteness == 10.0
-    assert t.object.fixed_base is True
+    assert t.object.kind == "articulated" and t.fixtures == () and t.robot.tool == ""
+    assert t.robot_urdf() == t.resolve("kuka_iiwa/model.urdf")
 
 
 def test_drawer_timing():
@@ -120,7 +121,7 @@ def test_to_dict_is_json_serialisable():
     assert d["object"]["goal"] == 0.30
     assert d["sim"] == {"physics_hz": 240.0, "control_hz": 60.0, "tracking_gain": 10.0, "joint_erp": 0.2}
     assert set(d) == {"name", "path", "description", "env_id", "policy", "horizon", "robot", "object",
-                      "reward", "sim", "planning", "dmp", "search", "demos", "mlp", "npg"}
+                      "fixtures", "reward", "sim", "planning", "dmp", "search", "demos", "mlp", "npg"}
 
 
 def test_task_error_is_a_planboot_error():
@@ -143,8 +144,19 @@ BAD_VALUES = {
     "zero_horizon": (("horizon = 5.0", "horizon = 0.0"), ["horizon", "positive"]),
     "negative_reward_c": (("c = 60.0", "c = -1.0"), ["reward.c", ">= 0"]),
     "float_for_int": (("n_basis = 32", "n_basis = 32.5"), ["dmp.n_basis", "integer"]),
-    "string_for_bool": (("base_rpy = [0.0, 0.0, 0.0]\njoint", 'base_rpy = [0.0, 0.0, 0.0]\nfixed_base = "yes"\njoint'),
-                        ["object.fixed_base"]),
+    "bad_object_kind": (("base_rpy = [0.0, 0.0, 0.0]\njoint", 'base_rpy = [0.0, 0.0, 0.0]\nkind = "floating"\njoint'),
+                        ["object.kind", "'floating'", "'free'"]),
+    "free_object_with_joint": (("base_rpy = [0.0, 0.0, 0.0]\njoint", 'base_rpy = [0.0, 0.0, 0.0]\nkind = "free"\njoint'),
+                               ["object.joint", "free object"]),
+    "missing_fixture": (("[reward]", '[[fixtures]]\nurdf = "no_such_tee.urdf"\n\n[reward]'),
+                        ["fixtures[0].urdf", "no_such_tee.urdf"]),
+    "fixture_not_a_table": (("[reward]", 'fixtures = ["tee.urdf"]\n\n[reward]'), ["fixtures"]),
+    "unknown_fixture_key": (("[reward]", '[[fixtures]]\nurdf = "plane.urdf"\nmass = 1.0\n\n[reward]'),
+                            ["fixtures[0].mass", "unknown key"]),
+    "tool_parent_without_tool": (('ee_link = "lbr_iiwa_link_7"', 'ee_link = "lbr_iiwa_link_7"\ntool_parent = "lbr_iiwa_link_7"'),
+                                 ["robot.tool_parent", "robot.tool"]),
+    "missing_tool": (('ee_link = "lbr_iiwa_link_7"', 'ee_link = "lbr_iiwa_link_7"\ntool = "no_bat.urdf"'),
+                     ["robot.tool", "no_bat.urdf"]),
     "short_base_position": (("base_position = [0.85, 0.0, 0.0]", "base_position = [0.85, 0.0]"),
                             ["object.base_position", "3 numbers"]),
     "path_key": (("policy = \"dmp\"", "policy = \"dmp\"\npath = \"/tmp/x.toml\""), ["path"]),

@@ -124,11 +124,13 @@ class DMPLearner:
         k = len(thetas)
         costs = np.empty((k, self.n_steps))
         finals = np.empty(k)
+        left = []
         for i in range(k):
             tr = track(self.env, y[i], yd[i], self.gain)
             costs[i] = -tr.rewards
             finals[i] = tr.q_object[-1]
-        return Rollouts(costs, -costs.sum(axis=1), finals)
+            left.append(tr.left_rest)
+        return Rollouts(costs, -costs.sum(axis=1), finals, left)
 
     def evaluate(self) -> Rollouts:
         return self.rollout(self.search.mean[None, :])
@@ -197,7 +199,8 @@ class MLPLearner:
 
     def evaluate(self) -> Rollouts:
         tr = run_policy(self.env, lambda obs, i: self.policy.mean_action(obs))
-        return Rollouts(-tr.rewards[None, :], np.array([tr.rewards.sum()]), np.array([tr.q_object[-1]]))
+        return Rollouts(-tr.rewards[None, :], np.array([tr.rewards.sum()]), np.array([tr.q_object[-1]]),
+                        [tr.left_rest])
 
     def update(self, seed: int, init: str, iteration: int) -> dict:
         rng = generator(seed, init, EXPLORATION, iteration)

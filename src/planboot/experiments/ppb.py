@@ -73,6 +73,7 @@ class IterationResult:
     normalized_return: float
     success: bool
     object_final: float
+    left_tee: bool | None = None  # a free object left its rest support (t-ball); None: articulated
 
 
 def run_ppb(
@@ -119,7 +120,7 @@ def run_ppb(
             ev = learner.evaluate()
             ret, q_final = float(ev.returns[0]), float(ev.object_final[0])
             res = IterationResult(it, it * per_update + 1, ret, normalized_return(ret, r_idle),
-                                  is_success(q_final, task), q_final)
+                                  is_success(q_final, task), q_final, ev.left_rest[0])
             results.append(res)
             if on_iteration is not None:
                 on_iteration(res, learner.state_dict())

@@ -40,6 +40,7 @@ class Rollouts:
     costs: np.ndarray  # (K, N) per-step costs = -r_t
     returns: np.ndarray  # (K,)
     object_final: np.ndarray  # (K,)
+    left_rest: list  # (K,) a free object left its rest support (the ball the tee); None if articulated
 
 
 @dataclass
@@ -50,6 +51,7 @@ class Trajectory:
     actions: np.ndarray  # (N, d), the clipped actions the robot was sent
     rewards: np.ndarray  # (N,)
     q_object: np.ndarray  # (N,)
+    left_rest: bool | None = None  # at the end: a free object off its support (None: articulated)
 
 
 def run_policy(env: PlanbootEnv, act, start: dict | None = None, n: int | None = None) -> Trajectory:
@@ -69,6 +71,7 @@ def run_policy(env: PlanbootEnv, act, start: dict | None = None, n: int | None =
         obs, out.rewards[i], _, _, _ = env.step(a)
         out.actions[i] = a
         out.q_object[i] = obs[d]
+    out.left_rest = env.world.object_left_rest()
     return out
 
 
@@ -135,6 +138,7 @@ def replay_demo(task: TaskSpec, demo: "Demo", gui: bool = False) -> dict:
         q_obj = tr.q_object
         return {
             "object_final": float(q_obj[-1]),
+            "left_rest": tr.left_rest,
             "fraction_of_goal": float(progress(q_obj[-1], task)),
             "object_max_fraction": float(np.max(progress(q_obj, task))),
             "return": total,

@@ -126,7 +126,7 @@ def run_one(task: TaskSpec, init: str, seed: int, iterations: int, out: str, gui
         store.append({
             "task": task.name, "init": init, "seed": seed, "iteration": res.iteration,
             "episodes": res.episodes, "return": res.ret, "normalized_return": res.normalized_return,
-            "success": res.success, "object_final": res.object_final,
+            "success": res.success, "object_final": res.object_final, "left_tee": res.left_tee,
         })
         count += 1
 
@@ -290,14 +290,19 @@ def format_summary(summary: dict) -> str:
     """The table ``planboot run`` prints: normalised return at iteration 0 and at the end, mean ±
     s.e. over seeds, and where the object ended (mean over seeds) with the success rate."""
     w = max([len(s.get("method", s["init"])) for s in summary.values()] + [6])
+    free = any(s.get("final_left_tee_rate") is not None for s in summary.values())
     lines = [f"{'task':<10} {'method':<{w}} {'seeds':>5}  {'iteration 0':>17}  {'final':>17}  "
-             f"{'object':>7} {'success':>7}   (normalised return, mean ± s.e.)"]
+             f"{'object 0 → final':>16} {'success':>7}" + (f" {'left tee 0 → final':>18}" if free else "")
+             + "   (normalised return, mean ± s.e.; object q_O at the end of the episode, mean)"]
     for s in summary.values():
-        lines.append(
+        line = (
             f"{s['task']:<10} {s.get('method', s['init']):<{w}} {s['seeds']:>5}  "
             f"{s['iteration0_mean']:>8.3f} ± {s['iteration0_se']:<6.3f}  "
             f"{s['final_mean']:>8.3f} ± {s['final_se']:<6.3f}  "
-            f"{s.get('final_object_mean', float('nan')):>7.3f} {s.get('final_success_rate', float('nan')):>7.0%}"
-            f"   (iteration {s['final_iteration']})"
+            f"{s['iteration0_object_mean']:>7.3f} → {s['final_object_mean']:<6.3f} {s['final_success_rate']:>7.0%}"
         )
+        if free:
+            a, b = s.get("iteration0_left_tee_rate"), s.get("final_left_tee_rate")
+            line += f" {'' if a is None else f'{a:.0%}':>9} → {'' if b is None else f'{b:.0%}':<6}"
+        lines.append(line + f"   (iteration {s['final_iteration']})")
     return "\n".join(lines)

@@ -33,7 +33,8 @@ import numpy as np
 
 from planboot.errors import RunDirectoryError
 
-COLUMNS = ["task", "init", "seed", "iteration", "episodes", "return", "normalized_return", "success", "object_final"]
+COLUMNS = ["task", "init", "seed", "iteration", "episodes", "return", "normalized_return", "success", "object_final",
+           "left_tee"]
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -84,6 +85,8 @@ def format_row(row: dict) -> str:
 
 
 def _fmt(v) -> str:
+    if v is None:
+        return ""
     if isinstance(v, (bool, np.bool_)):
         return "1" if v else "0"
     if isinstance(v, (float, np.floating)):
@@ -192,6 +195,7 @@ class RunStore:
             for k in ("return", "normalized_return", "object_final"):
                 r[k] = float(r[k])
             r["success"] = r["success"] == "1"
+            r["left_tee"] = None if r["left_tee"] == "" else r["left_tee"] == "1"
             out.append(r)
         return out
 
@@ -272,6 +276,9 @@ def summarise(rows: Iterable[dict], iteration_final: int | None = None,
         first = [s[0]["normalized_return"] for s in seeds.values() if 0 in s]
         final = [s[last]["normalized_return"] for s in seeds.values() if last in s]
         obj = [s[last]["object_final"] for s in seeds.values() if last in s]
+        obj0 = [s[0]["object_final"] for s in seeds.values() if 0 in s]
+        tee0 = [s[0]["left_tee"] for s in seeds.values() if 0 in s and s[0].get("left_tee") is not None]
+        tee = [s[last]["left_tee"] for s in seeds.values() if last in s and s[last].get("left_tee") is not None]
         out[f"{task}/{init}"] = {
             "task": task,
             "init": init,
@@ -283,7 +290,10 @@ def summarise(rows: Iterable[dict], iteration_final: int | None = None,
             "final_mean": _mean(final),
             "final_se": _se(final),
             "n_final": len(final),
+            "iteration0_object_mean": _mean(obj0),
             "final_object_mean": _mean(obj),
+            "iteration0_left_tee_rate": _mean([float(v) for v in tee0]) if tee0 else None,
+            "final_left_tee_rate": _mean([float(v) for v in tee]) if tee else None,
             "final_success_rate": _mean([float(s[last]["success"]) for s in seeds.values() if last in s]),
         }
     return out

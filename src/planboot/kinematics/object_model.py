@@ -11,6 +11,12 @@ frame, M(q) is the joint motion (rotation about / translation along ``axis`` by 
 collects the fixed transforms from the joint's child link to the grasp link. The simulator keeps the
 truth; this model can be perturbed (noise on the axis, origin, grasp point, limits) without touching
 the simulation, which is what makes estimated-kinematics experiments possible.
+
+A *free* object (``object.kind = "free"``, the t-ball's ball) has no joint. The planner still sees
+one: a virtual prismatic joint along ``object.axis`` at the body's rest pose, so q_O is the body's
+displacement along the axis and every stage of Algorithm 2 works unchanged. Its "grasp link" is the
+contact frame on the body's collision sphere: at ``-radius · axis`` from the centre, with +z along
+the axis (the tool strikes along it) and +x horizontal (see :func:`contact_frame`).
 """
 
 from __future__ import annotations
@@ -38,6 +44,20 @@ def pose_of(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return T[..., :3, 3].copy(), Rotation.from_matrix(T[..., :3, :3]).as_quat()
 
 
+def contact_frame(axis: np.ndarray, radius: float, up: np.ndarray) -> np.ndarray:
+    """(4, 4) frame on a sphere of ``radius`` at the origin: at ``-radius · axis``, +z = ``axis``,
+    +x = z × ``up`` (horizontal when ``up`` is the world's vertical), +y completing the frame."""
+    z = axis / np.linalg.norm(axis)
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-6:  # striking straight up or down: any horizontal x will do
+        x = np.cross(z, [1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.cross(z, [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    T[:3, 3] = -radius * z
+    return T
+
+
 @dataclass(frozen=True)
 class ObjectModel:
     """Estimated kinematics of a one-joint articulated object (see module docstring)."""
@@ -50,11 +70,29 @@ class ObjectModel:
     upper: float
     start: float
     goal: float
+    surface_grasp: bool = False  # the grasp frame is on the object's surface: the tool touches it there
 
     @classmethod
     def from_task(cls, task: TaskSpec) -> "ObjectModel":
         o = task.object
         urdf = parse_urdf(task.resolve(o.urdf))
+        if o.free:
+            if urdf.root not in urdf.sphere_radius:
+                raise TaskError(f"object.urdf: a free object needs a <sphere> collision on link {urdf.root!r}")
+            T = transform(o.base_position, o.base_rpy)
+            axis = np.asarray(o.axis, dtype=float) / np.linalg.norm(o.axis)
+            up = T[:3, :3].T @ np.array([0.0, 0.0, 1.0])  # world +z in the joint frame
+            return cls(
+                joint_type="prismatic",
+                axis=axis,
+                T_world_joint=T,
+                T_joint_grasp=contact_frame(axis, urdf.sphere_radius[urdf.root], up),
+                lower=min(o.start, o.goal),
+                upper=max(o.start, o.goal),
+                start=o.start,
+                goal=o.goal,
+                surface_grasp=True,
+            )
         chain = urdf.chain_joints(o.grasp_link, movable_only=False)
         if o.joint not in chain:
             raise TaskError(f"object.grasp_link: {o.grasp_link!r} is not moved by joint {o.joint!r}")

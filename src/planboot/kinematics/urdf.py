@@ -1,10 +1,15 @@
 """A small URDF reader: the kinematic tree (links, joints, origins, axes, limits) and nothing else.
 
-It is what the planner's kinematic model is built from. Geometry and inertia stay with PyBullet.
+It is what the planner's kinematic model is built from. Geometry and inertia stay with PyBullet,
+except for collision spheres (a free object's contact point is on its sphere). :func:`compose_tool`
+fixes a tool's URDF to a link of an arm's URDF, so that arm and tool load as one robot.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
+import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +48,10 @@ class Urdf:
     name: str
     links: list[str]
     joints: dict[str, Joint] = field(default_factory=dict)
+    sphere_radius: dict[str, float] = field(default_factory=dict)  # link -> its first collision sphere
+
+    def movable_joints(self) -> list[str]:
+        return [n for n, j in self.joints.items() if j.movable]
 
     @property
     def root(self) -> str:
@@ -93,6 +102,14 @@ def parse_urdf(path: str | Path) -> Urdf:
     if not links or any(l is None for l in links):
         raise UrdfError(f"URDF {str(path)!r}: expected named <link> elements")
     urdf = Urdf(path=path, name=root.get("name", path.stem), links=links)
+    for link in root.findall("link"):
+        sphere = link.find("collision/geometry/sphere")
+        if sphere is not None:
+            where = f"URDF {path.name} link {link.get('name')!r} sphere radius"
+            r = float(_floats(sphere.get("radius"), 1, 0.0, where)[0])
+            if not r > 0:
+                raise UrdfError(f"{where}: got {r!r}; expected a positive radius")
+            urdf.sphere_radius[link.get("name")] = r
     for j in root.findall("joint"):
         name = j.get("name")
         where = f"URDF {path.name} joint {name!r}"
@@ -138,3 +155,55 @@ def parse_urdf(path: str | Path) -> Urdf:
             if l not in urdf.links:
                 raise UrdfError(f"URDF {path.name} joint {j.name!r}: link {l!r} is not defined")
     return urdf
+
+
+def _absolute_meshes(root: ET.Element, base: Path) -> None:
+    """Make relative mesh file names absolute (the composed file lives elsewhere)."""
+    for mesh in root.iter("mesh"):
+        name = mesh.get("filename", "")
+        if name and "://" not in name and not os.path.isabs(name):
+            mesh.set("filename", str((base / name).resolve()))
+
+
+def compose_tool(arm: str | Path, tool: str | Path, parent_link: str, xyz=(0.0, 0.0, 0.0),
+                 rpy=(0.0, 0.0, 0.0), cache_dir: str | Path | None = None) -> Path:
+    """One URDF of ``arm`` with ``tool``'s links fixed to ``parent_link`` at (xyz, rpy).
+
+    The tool's root link becomes the child of a fixed joint ``<tool name>_mount``. Mesh paths are
+    made absolute. The file is written atomically to ``cache_dir`` (default: ``$PLANBOOT_CACHE`` or
+    the system temp directory) under a name that hashes its content, so every process of a run finds
+    the same file and concurrent writers cannot clash.
+
+    Raises :class:`UrdfError` if ``parent_link`` is not a link of the arm or a tool link or joint
+    name is already used by the arm.
+    """
+    arm, tool = Path(arm), Path(tool)
+    arm_urdf, tool_urdf = parse_urdf(arm), parse_urdf(tool)
+    if parent_link not in arm_urdf.links:
+        raise UrdfError(f"tool parent link {parent_link!r} is not a link of {arm.name}: {', '.join(arm_urdf.links)}")
+    clash = sorted((set(arm_urdf.links) & set(tool_urdf.links)) | (set(arm_urdf.joints) & set(tool_urdf.joints)))
+    if clash:
+        raise UrdfError(f"tool {tool.name}: names {clash} are already used by {arm.name}")
+    a = ET.parse(arm).getroot()
+    t = ET.parse(tool).getroot()
+    _absolute_meshes(a, arm.parent)
+    _absolute_meshes(t, tool.parent)
+    for el in t:
+        if el.tag in ("link", "joint", "material"):
+            a.append(el)
+    mount = ET.SubElement(a, "joint", name=f"{tool_urdf.name}_mount", type="fixed")
+    ET.SubElement(mount, "parent", link=parent_link)
+    ET.SubElement(mount, "child", link=tool_urdf.root)
+    ET.SubElement(mount, "origin", xyz=" ".join(repr(float(v)) for v in xyz),
+                  rpy=" ".join(repr(float(v)) for v in rpy))
+    data = ET.tostring(a, encoding="unicode").encode()
+    digest = hashlib.sha256(data).hexdigest()[:16]
+    root_dir = Path(cache_dir or os.environ.get("PLANBOOT_CACHE") or Path(tempfile.gettempdir()) / "planboot")
+    out = root_dir / f"{arm.stem}+{tool.stem}_{digest}.urdf"
+    if not out.exists():
+        root_dir.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=root_dir, prefix=f".{out.name}.", suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, out)
+    return out

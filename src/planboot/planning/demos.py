@@ -148,7 +148,7 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
     if spec.n > 1:
         from planboot.kinematics.urdf import parse_urdf
 
-        urdf = parse_urdf(task.resolve(task.robot.urdf))
+        urdf = parse_urdf(task.robot_urdf())
         names = urdf.chain_joints(task.robot.ee_link)
         lo = np.array([urdf.joints[n].lower for n in names])
         hi = np.array([urdf.joints[n].upper for n in names])

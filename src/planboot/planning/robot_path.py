@@ -718,7 +718,8 @@ def robot_path(scene, task, model, grasp, object_path, eepath, *, rng: np.random
     1. *Pre-grasp*: IK (damped least squares, restarts) for the grasp pose at the object's start,
        backed off by ``approach_distance`` along the approach axis; several collision-free solutions.
     2. *Descend and follow*: for each pre-grasp solution, the IK follower moves the tool straight in to
-       the grasp (the handle counts as an obstacle) and then along the grasp path (contact between the
+       the grasp (the handle counts as an obstacle, unless the grasp is a contact point on the
+       object's surface, ``grasp.contact``) and then along the grasp path (contact between the
        robot and the object's moving links is allowed: that is how it pushes). The candidate that gets
        furthest along the grasp path wins; a partial reach is kept and reported, not an error.
     3. *Approach*: OMPL (RRTConnect) from home to the winning pre-grasp configuration, collision
@@ -739,7 +740,7 @@ def robot_path(scene, task, model, grasp, object_path, eepath, *, rng: np.random
     robot = scene.robot
     pl = task.planning
     home = np.asarray(task.robot.home, dtype=float)
-    obstacles = [scene.floor, scene.object]
+    obstacles = scene.obstacles
     scene.set_object(model.start)
     strict = make_validity_fn(scene.client, robot, obstacles, margin=pl.collision_margin, reference_q=home)
     pushing = make_validity_fn(
@@ -763,7 +764,8 @@ def robot_path(scene, task, model, grasp, object_path, eepath, *, rng: np.random
     tried = []
     t0 = time.perf_counter()
     for q_pre in candidates:  # nearest the reference first
-        desc = follow_pose_path(robot, appr.positions, appr.orientations, q_pre, rng=rng, is_valid=strict)
+        desc = follow_pose_path(robot, appr.positions, appr.orientations, q_pre, rng=rng,
+                                is_valid=pushing if grasp.contact else strict)
         if desc.stop_reason != "complete":
             continue
         fol = follow_pose_path(robot, eepath.positions, eepath.orientations, desc.q[-1], rng=rng, is_valid=pushing)

@@ -1,7 +1,8 @@
 """The simulated world: one PyBullet client holding the ground truth of a task.
 
 ``World`` is the only place that talks to PyBullet for simulation. It owns its client (never the
-default global one), loads the floor, the robot (fixed base) and the object, and offers the few
+default global one), loads the floor, the robot (fixed base, with its tool), the fixtures and the
+object (through :mod:`planboot.sim.objects`), and offers the few
 operations an environment needs: reset to a state, command joint velocities, step, read the state,
 render an image. The planner never sees this client: it works on its own kinematic model.
 """
@@ -54,6 +55,8 @@ class World(BulletClient):
     """
 
     def __init__(self, task: TaskSpec, gui: bool = False):
+        from planboot.sim.objects import load_fixtures, load_object
+
         self.task = task
         self.client = p.connect(p.GUI if gui else p.DIRECT)
         c = self.client
@@ -65,24 +68,18 @@ class World(BulletClient):
             str(pybullet_data.getDataPath() + "/plane.urdf"), physicsClientId=c
         )
         r = task.robot
+        robot_urdf = task.robot_urdf()
         self.robot = p.loadURDF(
-            str(task.resolve(r.urdf)),
+            str(robot_urdf),
             list(r.base_position),
             list(rpy_to_quat(r.base_rpy)),
             useFixedBase=True,
             physicsClientId=c,
         )
-        o = task.object
-        self.object = p.loadURDF(
-            str(task.resolve(o.urdf)),
-            list(o.base_position),
-            list(rpy_to_quat(o.base_rpy)),
-            useFixedBase=o.fixed_base,
-            physicsClientId=c,
-        )
+        self.fixtures = load_fixtures(c, task)
+        self.object, self.obj = load_object(c, task, simulate=True)
         rj, rl = joint_index_map(c, self.robot)
-        robot_urdf = parse_urdf(task.resolve(r.urdf))
-        self.arm_joints = [rj[name] for name in robot_urdf.chain_joints(r.ee_link)]
+        self.arm_joints = [rj[name] for name in parse_urdf(robot_urdf).chain_joints(r.ee_link)]
         self.ee_link = rl[r.ee_link]
         self.robot_links = rl
         self.effort = np.array(
@@ -95,22 +92,24 @@ class World(BulletClient):
             if j not in self.arm_joints
             and p.getJointInfo(self.robot, j, physicsClientId=c)[2] != p.JOINT_FIXED
         ]
-
-        oj, ol = joint_index_map(c, self.object)
-        obj_urdf = parse_urdf(task.resolve(o.urdf))
-        self.object_joint = oj[o.joint]
-        self.object_links = ol
-        self.grasp_link = ol[o.grasp_link]
-        joint = obj_urdf.joints[o.joint]
-        # PyBullet reads the URDF's damping but ignores its friction: model Coulomb friction with a
-        # zero-velocity motor whose force limit is the friction force (the usual PyBullet idiom).
-        p.changeDynamics(self.object, self.object_joint, jointDamping=joint.damping, physicsClientId=c)
-        for j in range(p.getNumJoints(self.object, physicsClientId=c)):
-            p.setJointMotorControl2(
-                self.object, j, p.VELOCITY_CONTROL, targetVelocity=0.0,
-                force=joint.friction if j == self.object_joint else 0.0, physicsClientId=c,
-            )
-            p.changeDynamics(self.object, j, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+        o = task.object
+        if not o.free:
+            _, self.object_links = joint_index_map(c, self.object)
+            self.grasp_link = self.object_links[o.grasp_link]
+            joint = parse_urdf(task.resolve(o.urdf)).joints[o.joint]
+            # PyBullet reads the URDF's damping but ignores its friction: model Coulomb friction with a
+            # zero-velocity motor whose force limit is the friction force (the usual PyBullet idiom).
+            p.changeDynamics(self.object, self.obj.joint, jointDamping=joint.damping, physicsClientId=c)
+            for j in range(p.getNumJoints(self.object, physicsClientId=c)):
+                p.setJointMotorControl2(
+                    self.object, j, p.VELOCITY_CONTROL, targetVelocity=0.0,
+                    force=joint.friction if j == self.obj.joint else 0.0, physicsClientId=c,
+                )
+                p.changeDynamics(self.object, j, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+        else:
+            # no air drag model: Bullet's default linear/angular damping (0.04) would slow a ball in
+            # flight; rolling resistance comes from the URDF's rolling friction
+            p.changeDynamics(self.object, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
         self.home = np.asarray(r.home, dtype=float)
         self._zeros = [0.0] * len(self.arm_joints)
         self.reset()
@@ -127,7 +126,7 @@ class World(BulletClient):
         q_object = self.task.object.start if q_object is None else float(q_object)
         for j, q in zip(self.arm_joints, q_robot):
             p.resetJointState(self.robot, j, float(q), 0.0, physicsClientId=c)
-        p.resetJointState(self.object, self.object_joint, q_object, 0.0, physicsClientId=c)
+        self.obj.set(q_object)
         for j in self.held_joints:
             p.setJointMotorControl2(self.robot, j, p.POSITION_CONTROL,
                                     targetPosition=p.getJointState(self.robot, j, physicsClientId=c)[0],
@@ -150,15 +149,18 @@ class World(BulletClient):
         js = p.getJointStates(self.robot, self.arm_joints, physicsClientId=c)
         q = np.fromiter((s[0] for s in js), float, len(js))
         qd = np.fromiter((s[1] for s in js), float, len(js))
-        o = p.getJointState(self.object, self.object_joint, physicsClientId=c)
-        return WorldState(q, qd, o[0], o[1])
+        return WorldState(q, qd, self.obj.q(), self.obj.qd())
 
     def robot_q(self) -> np.ndarray:
         js = p.getJointStates(self.robot, self.arm_joints, physicsClientId=self.client)
         return np.fromiter((s[0] for s in js), float, len(js))
 
     def object_q(self) -> float:
-        return p.getJointState(self.object, self.object_joint, physicsClientId=self.client)[0]
+        return self.obj.q()
+
+    def object_left_rest(self) -> bool | None:
+        """A free object: has it left its rest support (the ball the tee)? None for articulated ones."""
+        return self.obj.left_rest()
 
     def link_pose(self, body: int, link: int) -> tuple[np.ndarray, np.ndarray]:
         """World pose (position, quaternion xyzw) of a link frame (the URDF frame, not the inertial one)."""

@@ -37,6 +37,12 @@ class RobotSpec:
     ``tool_offset`` is the tool point (e.g. the flange face) in the ``ee_link`` frame; grasp poses
     are reached with that point. ``velocity_limits`` bound the commanded joint velocities (the env
     clips actions to them) and, scaled by ``planning.velocity_scale``, the retimed demo.
+
+    ``tool`` (optional) is the URDF of a rigid tool (a bat, a paddle, a hook) fixed to the arm's
+    ``tool_parent`` link at ``tool_xyz`` / ``tool_rpy`` in that link's frame. The tool becomes part of
+    the robot: the simulator, the planner's scene and its kinematic model all load the arm and tool
+    composed into one URDF (``planboot.kinematics.urdf.compose_tool``), and ``ee_link`` may be a link
+    of the tool (e.g. the bat's striking face).
     """
 
     urdf: str = "kuka_iiwa/model.urdf"
@@ -44,6 +50,10 @@ class RobotSpec:
     base_position: tuple[float, ...] = (0.0, 0.0, 0.0)
     base_rpy: tuple[float, ...] = (0.0, 0.0, 0.0)
     tool_offset: tuple[float, ...] = (0.0, 0.0, 0.0)
+    tool: str = ""
+    tool_parent: str = ""
+    tool_xyz: tuple[float, ...] = (0.0, 0.0, 0.0)
+    tool_rpy: tuple[float, ...] = (0.0, 0.0, 0.0)
     home: tuple[float, ...] = ()
     velocity_limits: tuple[float, ...] = ()
     acceleration_limits: tuple[float, ...] = ()
@@ -51,20 +61,42 @@ class RobotSpec:
 
 @dataclass(frozen=True)
 class ObjectSpec:
-    """The articulated object and the task on it: move ``joint`` from ``start`` to ``goal``.
+    """The object and the task on it: move its configuration q_O from ``start`` to ``goal``.
 
-    ``grasp_link``'s frame origin is the grasp point; its +z axis is the approach direction of the
-    tool (the tool's z axis is aligned with it at the grasp).
+    ``kind = "articulated"`` (default): a fixed-base URDF; q_O is the value of ``joint`` (revolute or
+    prismatic), and ``grasp_link``'s frame origin is the grasp point, its +z axis the approach
+    direction of the tool (the tool's z axis is aligned with it at the grasp).
+
+    ``kind = "free"``: a free rigid body (a ball) resting at ``base_position``. q_O is its
+    displacement along ``axis`` (a unit vector in the ``base_rpy`` frame) from that rest pose; the
+    planner models it as a *virtual prismatic joint* along ``axis`` with limits [start, goal]. The
+    contact point is on the body's collision sphere at ``-axis`` from its centre, approached along
+    ``+axis``; ``joint`` and ``grasp_link`` must be empty.
     """
 
     urdf: str = ""
+    kind: str = "articulated"
     joint: str = ""
     grasp_link: str = ""
+    axis: tuple[float, ...] = (0.0, 1.0, 0.0)
     start: float = 0.0
     goal: float = 0.0
     base_position: tuple[float, ...] = (0.0, 0.0, 0.0)
     base_rpy: tuple[float, ...] = (0.0, 0.0, 0.0)
-    fixed_base: bool = True
+
+    @property
+    def free(self) -> bool:
+        return self.kind == "free"
+
+
+@dataclass(frozen=True)
+class FixtureSpec:
+    """A static body of the scene (a table, a tee): fixed base, in the simulator and, as an
+    obstacle, in the planner's scene."""
+
+    urdf: str = ""
+    base_position: tuple[float, ...] = (0.0, 0.0, 0.0)
+    base_rpy: tuple[float, ...] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -194,6 +226,7 @@ class TaskSpec:
     horizon: float = 5.0
     robot: RobotSpec = field(default_factory=RobotSpec)
     object: ObjectSpec = field(default_factory=ObjectSpec)
+    fixtures: tuple[FixtureSpec, ...] = ()
     reward: RewardSpec = field(default_factory=RewardSpec)
     sim: SimSpec = field(default_factory=SimSpec)
     planning: PlanningSpec = field(default_factory=PlanningSpec)
@@ -228,6 +261,16 @@ class TaskSpec:
 
         return Path(pybullet_data.getDataPath()) / p
 
+    def robot_urdf(self) -> Path:
+        """The robot's URDF as the simulator and the planner load it: the arm's file, or the arm and
+        its ``tool`` composed into one file (cached; see ``kinematics.urdf.compose_tool``)."""
+        r = self.robot
+        if not r.tool:
+            return self.resolve(r.urdf)
+        from planboot.kinematics.urdf import compose_tool
+
+        return compose_tool(self.resolve(r.urdf), self.resolve(r.tool), r.tool_parent, r.tool_xyz, r.tool_rpy)
+
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["path"] = str(self.path)
@@ -252,7 +295,7 @@ _NON_NEGATIVE = {
     "search.tau_std", "search.covariance_floor", "demos.start_std", "demos.grasp_std",
     "demos.min_progress", "npg.gae_lambda", "npg.dapg_lambda0",
 }
-_LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3}
+_LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3, "tool_xyz": 3, "tool_rpy": 3, "axis": 3}
 
 
 def _convert(key: str, value: Any, hint: Any) -> Any:
@@ -275,6 +318,10 @@ def _convert(key: str, value: Any, hint: Any) -> Any:
         if not isinstance(value, str):
             raise TaskError(f"{key}: got {value!r}; expected a string")
         return value
+    if origin is tuple and dataclasses.is_dataclass(get_args(hint)[0]):
+        if not isinstance(value, list):
+            raise TaskError(f"{key}: got {value!r}; expected an array of tables ([[{key}]])")
+        return tuple(_build(get_args(hint)[0], v, f"{key}[{i}]") for i, v in enumerate(value))
     if origin is tuple:
         if not isinstance(value, list):
             raise TaskError(f"{key}: got {value!r}; expected a list of numbers")
@@ -367,18 +414,31 @@ def validate_task(spec: TaskSpec) -> None:
         raise TaskError(
             f"sim.control_hz: got {spec.sim.control_hz!r}; expected physics_hz / control_hz to be a whole number >= 1"
         )
-    for key, rel in (("robot.urdf", spec.robot.urdf), ("object.urdf", spec.object.urdf)):
+    files = [("robot.urdf", spec.robot.urdf), ("object.urdf", spec.object.urdf)]
+    if spec.robot.tool:
+        files.append(("robot.tool", spec.robot.tool))
+    files += [(f"fixtures[{i}].urdf", f.urdf) for i, f in enumerate(spec.fixtures)]
+    parsed = {}
+    for key, rel in files:
         if not rel:
             raise TaskError(f"{key}: missing; expected a path to a URDF file")
         if not spec.resolve(rel).is_file():
             raise TaskError(f"{key}: file {rel!r} not found (relative to the task file or pybullet_data)")
-    parsed = {}
-    for key, rel in (("robot.urdf", spec.robot.urdf), ("object.urdf", spec.object.urdf)):
         try:
             parsed[key] = parse_urdf(spec.resolve(rel))
         except UrdfError as e:
             raise TaskError(f"{key}: {e}") from None
     robot, obj = parsed["robot.urdf"], parsed["object.urdf"]
+    if spec.robot.tool:
+        if spec.robot.tool_parent not in robot.links:
+            raise TaskError(f"robot.tool_parent: got {spec.robot.tool_parent!r}; expected a link of "
+                            f"{spec.robot.urdf}: {', '.join(robot.links)}")
+        try:
+            robot = parse_urdf(spec.robot_urdf())
+        except UrdfError as e:
+            raise TaskError(f"robot.tool: {e}") from None
+    elif spec.robot.tool_parent:
+        raise TaskError(f"robot.tool_parent: got {spec.robot.tool_parent!r} but robot.tool is not set")
     if spec.robot.ee_link not in robot.links:
         raise TaskError(f"robot.ee_link: got {spec.robot.ee_link!r}; expected a link of {spec.robot.urdf}: {', '.join(robot.links)}")
     arm = robot.chain_joints(spec.robot.ee_link, movable_only=True)
@@ -395,15 +455,34 @@ def validate_task(spec: TaskSpec) -> None:
         jt = robot.joints[j]
         if not jt.lower - 1e-9 <= q <= jt.upper + 1e-9:
             raise TaskError(f"robot.home: {j} = {q!r} is outside its limits [{jt.lower}, {jt.upper}]")
-    if spec.object.joint not in obj.joints:
-        raise TaskError(f"object.joint: got {spec.object.joint!r}; expected a joint of {spec.object.urdf}: {', '.join(obj.joints)}")
-    joint = obj.joints[spec.object.joint]
+    o = spec.object
+    if o.kind not in ("articulated", "free"):
+        raise TaskError(f"object.kind: got {o.kind!r}; expected 'articulated' or 'free'")
+    if o.free:
+        for key in ("joint", "grasp_link"):
+            if getattr(o, key):
+                raise TaskError(f"object.{key}: got {getattr(o, key)!r}; a free object has none (its "
+                                "virtual joint is object.axis), leave it out")
+        if not obj.movable_joints() == []:
+            raise TaskError(f"object.urdf: {o.urdf!r} has movable joints; a free object is one rigid body")
+        if obj.root not in obj.sphere_radius:
+            raise TaskError(f"object.urdf: {o.urdf!r}: a free object needs a <sphere> collision on its "
+                            f"base link {obj.root!r} (the contact point is on it)")
+        if not math.isclose(sum(a * a for a in o.axis), 1.0, rel_tol=1e-6):
+            raise TaskError(f"object.axis: got {list(o.axis)!r}; expected a unit vector")
+        if not o.goal > o.start:
+            raise TaskError(f"object.goal: got {o.goal!r}; expected a displacement > object.start ({o.start!r}) "
+                            "along object.axis")
+        return
+    if o.joint not in obj.joints:
+        raise TaskError(f"object.joint: got {o.joint!r}; expected a joint of {o.urdf}: {', '.join(obj.joints)}")
+    joint = obj.joints[o.joint]
     if joint.type not in ("revolute", "prismatic"):
-        raise TaskError(f"object.joint: {spec.object.joint!r} is {joint.type}; expected a revolute or prismatic joint")
-    if spec.object.grasp_link not in obj.links:
-        raise TaskError(f"object.grasp_link: got {spec.object.grasp_link!r}; expected a link of {spec.object.urdf}: {', '.join(obj.links)}")
-    if spec.object.joint not in obj.chain_joints(spec.object.grasp_link, movable_only=False):
-        raise TaskError(f"object.grasp_link: {spec.object.grasp_link!r} is not moved by joint {spec.object.joint!r}")
+        raise TaskError(f"object.joint: {o.joint!r} is {joint.type}; expected a revolute or prismatic joint")
+    if o.grasp_link not in obj.links:
+        raise TaskError(f"object.grasp_link: got {o.grasp_link!r}; expected a link of {o.urdf}: {', '.join(obj.links)}")
+    if o.joint not in obj.chain_joints(o.grasp_link, movable_only=False):
+        raise TaskError(f"object.grasp_link: {o.grasp_link!r} is not moved by joint {o.joint!r}")
     for key in ("start", "goal"):
         v = getattr(spec.object, key)
         if not joint.lower - 1e-9 <= v <= joint.upper + 1e-9:

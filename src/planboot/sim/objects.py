@@ -1,0 +1,117 @@
+"""The task object as a loaded PyBullet body, whatever its kind: one interface for q_O.
+
+:class:`JointObject` is an articulated object whose q_O is one joint's value (the drawer's slide,
+the microwave's hinge). :class:`FreeObject` is a free rigid body whose q_O is its displacement along
+an axis from its rest pose (the t-ball's ball, whose q_O is how far it went along +y). The simulator
+and the planner's scene both hold their object through these, so nothing else branches on the kind.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planboot._bullet import pybullet as p
+
+
+class JointObject:
+    """q_O is the value of joint ``joint`` of ``body``."""
+
+    def __init__(self, client: int, body: int, joint: int):
+        self.client, self.body, self.joint = client, body, joint
+
+    def set(self, q: float) -> None:
+        p.resetJointState(self.body, self.joint, float(q), 0.0, physicsClientId=self.client)
+
+    def q(self) -> float:
+        return p.getJointState(self.body, self.joint, physicsClientId=self.client)[0]
+
+    def qd(self) -> float:
+        return p.getJointState(self.body, self.joint, physicsClientId=self.client)[1]
+
+    def moving_links(self) -> list[int]:
+        """Links moved by the joint (its child and the child's descendants)."""
+        c = self.client
+        parents = {j: p.getJointInfo(self.body, j, physicsClientId=c)[16]
+                   for j in range(p.getNumJoints(self.body, physicsClientId=c))}
+        out = []
+        for link in parents:
+            l = link
+            while l >= 0:
+                if l == self.joint:
+                    out.append(link)
+                    break
+                l = parents[l]
+        return out
+
+    def left_rest(self) -> bool | None:
+        """Not defined for an articulated object (it cannot leave its support)."""
+        return None
+
+
+class FreeObject:
+    """q_O is the displacement of the body's centre of mass along ``axis`` (world frame) from ``rest``.
+
+    ``radius`` is the body's size for :meth:`left_rest`: the body has left its rest support (the ball
+    has left the tee) once its centre is more than one radius from the rest position.
+    """
+
+    def __init__(self, client: int, body: int, rest_position, rest_orientation, axis, radius: float):
+        self.client, self.body = client, body
+        self.rest = np.asarray(rest_position, dtype=float)
+        self.rest_orientation = list(rest_orientation)
+        self.axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+        self.radius = float(radius)
+        self._zero = [0.0, 0.0, 0.0]
+
+    def position(self) -> np.ndarray:
+        return np.asarray(p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)[0])
+
+    def set(self, q: float) -> None:
+        """At rest, displaced by ``q`` along the axis (q = 0: the rest pose of the task file)."""
+        pos = (self.rest + float(q) * self.axis).tolist()
+        p.resetBasePositionAndOrientation(self.body, pos, self.rest_orientation, physicsClientId=self.client)
+        p.resetBaseVelocity(self.body, self._zero, self._zero, physicsClientId=self.client)
+
+    def q(self) -> float:
+        return float((self.position() - self.rest) @ self.axis)
+
+    def qd(self) -> float:
+        return float(np.asarray(p.getBaseVelocity(self.body, physicsClientId=self.client)[0]) @ self.axis)
+
+    def moving_links(self) -> list[int]:
+        return [-1]
+
+    def left_rest(self) -> bool:
+        return bool(np.linalg.norm(self.position() - self.rest) > self.radius)
+
+
+def load_object(client: int, task, *, simulate: bool):
+    """Load the task's object into ``client``; returns (body id, handle).
+
+    ``simulate=False`` (the planner's scene) loads every object with a fixed base: it is only
+    placed, never stepped.
+    """
+    from planboot.kinematics.urdf import parse_urdf
+    from planboot.sim.world import joint_index_map, rpy_to_quat
+
+    o = task.object
+    quat = rpy_to_quat(o.base_rpy)
+    body = p.loadURDF(str(task.resolve(o.urdf)), list(o.base_position), list(quat),
+                      useFixedBase=not (o.free and simulate), physicsClientId=client)
+    urdf = parse_urdf(task.resolve(o.urdf))
+    if o.free:
+        R = np.asarray(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+        handle = FreeObject(client, body, o.base_position, quat, R @ np.asarray(o.axis, dtype=float),
+                            urdf.sphere_radius[urdf.root])
+    else:
+        joints, _ = joint_index_map(client, body)
+        handle = JointObject(client, body, joints[o.joint])
+    return body, handle
+
+
+def load_fixtures(client: int, task) -> list[int]:
+    """The task's static bodies (fixed base)."""
+    from planboot.sim.world import rpy_to_quat
+
+    return [p.loadURDF(str(task.resolve(f.urdf)), list(f.base_position), list(rpy_to_quat(f.base_rpy)),
+                       useFixedBase=True, physicsClientId=client) for f in task.fixtures]
