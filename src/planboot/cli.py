@@ -146,17 +146,19 @@ def cmd_plot(args) -> int:
     rows = store.rows()
     if not rows:
         raise PlanbootError(f"dir: {str(args.dir / 'results.csv')!r} has no rows yet")
-    labels = None
-    try:  # name the arms by method when the run's config says which policy class it used
+    labels, label, goal = None, None, None
+    try:  # name the arms by method, and the object panel, from the run's config
         import json
 
         from planboot.experiments.learners import METHODS
+        from planboot.experiments.plots import object_axis
 
-        policy = json.loads((Path(args.dir) / "config.json").read_text())["experiment"]["task"]["policy"]
-        labels = METHODS.get(policy)
+        task = json.loads((Path(args.dir) / "config.json").read_text())["experiment"]["task"]
+        labels = METHODS.get(task["policy"])
+        label, goal = object_axis(task)
     except (OSError, KeyError, TypeError, ValueError):
         pass
-    path = curves(rows, Path(args.dir) / "curves.png", labels=labels)
+    path = curves(rows, Path(args.dir) / "curves.png", labels=labels, object_label=label, goal=goal)
     print(f"wrote {path}")
     return 0
 

@@ -269,9 +269,10 @@ def _run_locked(exp: Experiment, store: RunStore, out: Path, config: dict, worke
     methods = {init: method_label(task.policy, init) for init in INITS}
     summary = summarise(rows, iteration_final=exp.iterations, methods=methods)
     atomic_write_json(out / "summary.json", summary)
-    from planboot.experiments.plots import curves
+    from planboot.experiments.plots import curves, object_axis
 
-    curves(rows, out / "curves.png", labels=methods)
+    label, goal = object_axis(task.to_dict())
+    curves(rows, out / "curves.png", labels=methods, object_label=label, goal=goal)
     return {"out": str(out), "summary": summary}
 
 
