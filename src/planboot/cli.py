@@ -3,6 +3,8 @@
     planboot tasks                       list the tasks
     planboot plan TASK [--out DIR]       Algorithm 2 only: plan, save and replay the demonstration
     planboot run TASK [...]              Algorithm 1: planner vs random init over seeds
+    planboot reproduce [--quick] [...]   the paper's Figure 3: every task, both inits, many seeds
+    planboot render DIR --seed S [...]   a video of a planner demo or a learned policy
     planboot plot DIR                    redraw DIR/curves.png from DIR/results.csv
 
 A user error (bad argument, bad task file, a planning failure) prints one line and exits with
@@ -55,6 +57,32 @@ def _inits(text: str) -> list[str]:
     return vals
 
 
+def _tasks(text: str) -> list[str]:
+    vals = [t.strip() for t in text.split(",") if t.strip()]
+    if not vals:
+        raise argparse.ArgumentTypeError(f"--tasks: got {text!r}; expected a comma-separated list of task names")
+    return vals
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--size: got {text!r}; expected WIDTHxHEIGHT, e.g. 480x360") from None
+    if not (16 <= w <= 4096 and 16 <= h <= 4096):
+        raise argparse.ArgumentTypeError(f"--size: got {text!r}; expected each side in 16..4096 pixels")
+    return w, h
+
+
+def _executor_args(p) -> None:
+    from planboot.experiments.executors import EXECUTORS
+
+    p.add_argument("--executor", choices=EXECUTORS, default=None,
+                   help="where runs execute: serial, process (local pool, the default) or ray")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster address (with --executor ray; default: start a local Ray instance)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="planboot", description="Bootstrapping motor skill learning with motion planning.")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -79,7 +107,33 @@ def build_parser() -> argparse.ArgumentParser:
     rn.add_argument("--workers", type=_positive_int("--workers"), default=None,
                     help="worker processes (default: number of cores)")
     rn.add_argument("--out", type=Path, default=None, help="run directory (default under runs/)")
+    _executor_args(rn)
     rn.add_argument("--gui", action="store_true", help="watch in a PyBullet window (runs serially)")
+
+    rp = sub.add_parser("reproduce", help="the paper's Figure 3: every task, planner vs random, many seeds")
+    rp.add_argument("--quick", action="store_true",
+                    help="3 seeds and shorter searches (about 10 minutes on 2 cores) instead of 20 seeds")
+    rp.add_argument("--seeds", type=_positive_int("--seeds"), default=None,
+                    help="number of seeds, 0..N-1 (default 20; 3 with --quick)")
+    rp.add_argument("--tasks", type=_tasks, default=None, help="comma-separated (default microwave,drawer,tball)")
+    rp.add_argument("--iterations", type=_positive_int("--iterations"), default=None,
+                    help="policy updates per run, for every task (default: each task file's; less with --quick)")
+    rp.add_argument("--rollouts", type=_positive_int("--rollouts"), default=None,
+                    help="exploration rollouts per update, for every task (default: each task file's)")
+    rp.add_argument("--workers", type=_positive_int("--workers"), default=None,
+                    help="worker processes or Ray tasks at once (default: number of cores)")
+    rp.add_argument("--out", type=Path, default=Path("runs/reproduce"), help="output directory (default runs/reproduce)")
+    _executor_args(rp)
+
+    rd = sub.add_parser("render", help="write a video of a planner demo or of a learned policy")
+    rd.add_argument("dir", type=Path, help="a run directory (planboot run, or a task's under planboot reproduce)")
+    rd.add_argument("--seed", type=int, default=0, help="the run's seed (default 0)")
+    rd.add_argument("--init", choices=("planner", "random"), default="planner", help="which arm (default planner)")
+    rd.add_argument("--iteration", type=int, default=None, help="the policy after this iteration (default: the last stored)")
+    rd.add_argument("--demo", action="store_true", help="render the planner's demonstration instead of a policy")
+    rd.add_argument("--out", type=Path, default=None, help="video file, .mp4 or .gif (default in DIR/videos/)")
+    rd.add_argument("--fps", type=_positive_int("--fps"), default=30, help="frames per second (default 30)")
+    rd.add_argument("--size", type=_size, default=(480, 360), help="WIDTHxHEIGHT (default 480x360)")
 
     pt = sub.add_parser("plot", help="redraw DIR/curves.png from DIR/results.csv")
     pt.add_argument("dir", type=Path)
@@ -130,9 +184,38 @@ def cmd_run(args) -> int:
     task = load_task(args.task)
     exp = make_experiment(task, args.init, args.seeds, args.iterations, args.rollouts)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    res = run_experiment(exp, args.out, workers=workers, gui=args.gui)
+    _check_address(args)
+    res = run_experiment(exp, args.out, workers=workers, gui=args.gui, executor=args.executor, address=args.address)
     print(format_summary(res["summary"]))
     print(f"run directory: {res['out']} (results.csv, curves.png, summary.json, config.json, demos/, checkpoints/)")
+    return 1 if res["failures"] else 0
+
+
+def _check_address(args) -> None:
+    if args.address is not None and args.executor != "ray":
+        raise PlanbootError(f"--address: got {args.address!r}; expected it only with --executor ray")
+
+
+def cmd_reproduce(args) -> int:
+    import os
+
+    from planboot.experiments.reproduce import plan_reproduction, reproduce, summary_markdown
+
+    _check_address(args)
+    plan = plan_reproduction(args.tasks or None, args.seeds, args.quick, args.iterations, args.rollouts, args.out)
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    summary = reproduce(plan, executor=args.executor or "process", workers=workers, address=args.address)
+    print(summary_markdown(summary), end="")
+    print(f"wrote {plan.out}/figure3.png (.pdf), summary.md, summary.json and a run directory per task")
+    return 1 if summary["failed"] else 0
+
+
+def cmd_render(args) -> int:
+    from planboot.experiments.render import render_run
+
+    path, info = render_run(args.dir, seed=args.seed, init=args.init, iteration=args.iteration,
+                            demo=args.demo, out=args.out, fps=args.fps, size=args.size)
+    print(f"wrote {path} ({info})")
     return 0
 
 
@@ -189,7 +272,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     _quiet_ompl()
     _interrupt_on_sigterm()
-    handlers = {"tasks": cmd_tasks, "plan": cmd_plan, "run": cmd_run, "plot": cmd_plot}
+    handlers = {"tasks": cmd_tasks, "plan": cmd_plan, "run": cmd_run, "reproduce": cmd_reproduce,
+                "render": cmd_render, "plot": cmd_plot}
     try:
         return handlers[args.command](args)
     except PlanbootError as e:

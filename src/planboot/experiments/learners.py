@@ -117,7 +117,7 @@ class DMPLearner:
         return PI2CMA(dmp.get_params(), covs, blocks, cfg)
 
     # ---------------------------------------------------------------- Rollout / UpdatePolicy
-    def rollout(self, thetas: np.ndarray) -> Rollouts:
+    def rollout(self, thetas: np.ndarray, on_step=None) -> Rollouts:
         """Execute K parameter vectors (K, P) in the env, one after the other."""
         thetas = np.atleast_2d(thetas)
         y, yd, _ = self.dmp.rollout_params(thetas, self.dt, self.n_steps)
@@ -126,14 +126,15 @@ class DMPLearner:
         finals = np.empty(k)
         left = []
         for i in range(k):
-            tr = track(self.env, y[i], yd[i], self.gain)
+            tr = track(self.env, y[i], yd[i], self.gain, on_step=on_step)
             costs[i] = -tr.rewards
             finals[i] = tr.q_object[-1]
             left.append(tr.left_rest)
         return Rollouts(costs, -costs.sum(axis=1), finals, left)
 
-    def evaluate(self) -> Rollouts:
-        return self.rollout(self.search.mean[None, :])
+    def evaluate(self, on_step=None) -> Rollouts:
+        """One noise-free episode of the search mean; ``on_step(step)`` after each step."""
+        return self.rollout(self.search.mean[None, :], on_step)
 
     def update(self, seed: int, init: str, iteration: int) -> dict:
         thetas = self.search.ask(generator(seed, init, EXPLORATION, iteration))
@@ -197,8 +198,9 @@ class MLPLearner:
             self.policy.set_normalization(start, np.ones(obs_dim), np.zeros(self.env.n_joints), act_std)
             self.search = NPG(self.policy, NPGConfig(**common), value_generator=value_gen)
 
-    def evaluate(self) -> Rollouts:
-        tr = run_policy(self.env, lambda obs, i: self.policy.mean_action(obs))
+    def evaluate(self, on_step=None) -> Rollouts:
+        """One episode of the policy's mean action; ``on_step(step)`` after each step."""
+        tr = run_policy(self.env, lambda obs, i: self.policy.mean_action(obs), on_step=on_step)
         return Rollouts(-tr.rewards[None, :], np.array([tr.rewards.sum()]), np.array([tr.q_object[-1]]),
                         [tr.left_rest])
 

@@ -18,7 +18,10 @@ def object_axis(task: dict) -> tuple[str, float]:
     return f"{o['joint']} at the end of the episode", float(o["goal"])
 
 
-def _mean_se(per_iteration: dict[int, dict[int, float]]):
+COLORS = {"planner": "tab:blue", "random": "tab:red", "demo": "tab:green"}
+
+
+def mean_se(per_iteration: dict[int, dict[int, float]]):
     its = sorted(per_iteration)
     vals = [list(per_iteration[i].values()) for i in its]
     mean = np.array([np.mean(v) for v in vals])
@@ -54,11 +57,10 @@ def curves(rows: Iterable[dict], path: str | Path, title: str | None = None,
         panels.append((obj, object_label))
     fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 4 + 0.4 * (len(panels) - 1)),
                              dpi=120, squeeze=False)
-    colors = {"planner": "tab:blue", "random": "tab:red", "demo": "tab:green"}
     for ax, (values, ylabel) in zip(axes[0], panels):
         for init in sorted(values):
-            its, mean, se, n = _mean_se(values[init])
-            c = colors.get(init)
+            its, mean, se, n = mean_se(values[init])
+            c = COLORS.get(init)
             ax.plot(its, mean, label=f"{(labels or {}).get(init, init)} (n={n.max()})", color=c)
             ax.fill_between(its, mean - se, mean + se, alpha=0.25, color=c)
         ax.set_xlabel("iteration (policy updates)")

@@ -54,9 +54,11 @@ class Trajectory:
     left_rest: bool | None = None  # at the end: a free object off its support (None: articulated)
 
 
-def run_policy(env: PlanbootEnv, act, start: dict | None = None, n: int | None = None) -> Trajectory:
+def run_policy(env: PlanbootEnv, act, start: dict | None = None, n: int | None = None,
+               on_step=None) -> Trajectory:
     """One episode of a feedback policy ``act(obs, step) -> action``, ``n`` steps (default: the
     horizon) from the task's start, or from ``start`` (reset options ``q_robot``, ``q_object``).
+    ``on_step(step)`` is called after each step (rendering uses it).
 
     The actions recorded are the policy's own (the env clips what it applies): a policy gradient
     needs the log-likelihood of what was sampled.
@@ -71,11 +73,14 @@ def run_policy(env: PlanbootEnv, act, start: dict | None = None, n: int | None =
         obs, out.rewards[i], _, _, _ = env.step(a)
         out.actions[i] = a
         out.q_object[i] = obs[d]
+        if on_step is not None:
+            on_step(i)
     out.left_rest = env.world.object_left_rest()
     return out
 
 
-def track(env: PlanbootEnv, y: np.ndarray, yd: np.ndarray, gain: float, start: dict | None = None) -> Trajectory:
+def track(env: PlanbootEnv, y: np.ndarray, yd: np.ndarray, gain: float, start: dict | None = None,
+          on_step=None) -> Trajectory:
     """Track one desired joint trajectory (N, d) in ``env``: a_t = clip(ẏ(t) + k (y(t) − q_R(t))).
 
     The controller clips to the velocity limits itself, so the recorded actions are what the robot
@@ -83,10 +88,11 @@ def track(env: PlanbootEnv, y: np.ndarray, yd: np.ndarray, gain: float, start: d
     """
     lim = env.velocity_limits
     d = env.n_joints
-    return run_policy(env, lambda obs, i: np.clip(yd[i] + gain * (y[i] - obs[:d]), -lim, lim), start, len(y))
+    return run_policy(env, lambda obs, i: np.clip(yd[i] + gain * (y[i] - obs[:d]), -lim, lim), start, len(y),
+                      on_step)
 
 
-def demo_transitions(env: PlanbootEnv, demo: "Demo", gain: float) -> Trajectory:
+def demo_transitions(env: PlanbootEnv, demo: "Demo", gain: float, on_step=None) -> Trajectory:
     """Execute a demo in the simulator from its own start state and record (state, action) pairs.
 
     The demo is sampled at the control rate over the env's horizon and tracked with the same
@@ -94,7 +100,7 @@ def demo_transitions(env: PlanbootEnv, demo: "Demo", gain: float) -> Trajectory:
     """
     times = np.arange(env.max_steps) * env.dt
     y, yd = demo.sample(times)
-    return track(env, y, yd, gain, start={"q_robot": demo.q[0]})
+    return track(env, y, yd, gain, start={"q_robot": demo.q[0]}, on_step=on_step)
 
 
 def idle_return(env: PlanbootEnv) -> float:

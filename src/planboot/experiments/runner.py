@@ -1,4 +1,4 @@
-"""Run an experiment: every (init, seed) of one task, serially or on local worker processes.
+"""Run an experiment: every (init, seed) of one task, on an executor (``experiments.executors``).
 
 The unit of work is one (init, seed) run of Algorithm 1. Each run derives all its randomness from its
 own seed, writes its rows and checkpoints itself, and resumes from its last completed iteration, so
@@ -8,11 +8,9 @@ the results are the same whatever the number of workers and however often the ru
 from __future__ import annotations
 
 import dataclasses
-import multiprocessing as mp
 import platform
 import sys
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,6 +18,7 @@ import numpy as np
 
 from planboot import __version__
 from planboot.errors import ConfigError, PlanbootError
+from planboot.experiments.executors import Job, execute
 from planboot.experiments.learners import method_label
 from planboot.experiments.ppb import run_ppb
 from planboot.experiments.rollouts import INITS
@@ -97,12 +96,21 @@ def default_out(exp: Experiment) -> Path:
 # ------------------------------------------------------------------------------------------------
 
 
-def run_one(task: TaskSpec, init: str, seed: int, iterations: int, out: str, gui: bool = False) -> int:
-    """Run or resume one (init, seed); returns the number of iterations evaluated in this call."""
+def run_one(task: TaskSpec, init: str, seed: int, iterations: int, out: str, gui: bool = False,
+            on_row=None) -> int:
+    """Run or resume one (init, seed); returns the number of iterations evaluated in this call.
+
+    ``on_row()`` is called after each stored iteration (the serial executor refreshes its progress
+    display with it)."""
+    store = RunStore(out)
+    with store.job_lock(init, seed):
+        return _run_one_locked(task, init, seed, iterations, out, store, gui, on_row)
+
+
+def _run_one_locked(task, init, seed, iterations, out, store, gui, on_row) -> int:
     from planboot.planning.demos import DemoSet
     from planboot.sim.env import PlanbootEnv
 
-    store = RunStore(out)
     done = store.completed(task.name, init, seed)
     if done and done[-1]["iteration"] >= iterations:
         return 0
@@ -129,6 +137,8 @@ def run_one(task: TaskSpec, init: str, seed: int, iterations: int, out: str, gui
             "success": res.success, "object_final": res.object_final, "left_tee": res.left_tee,
         })
         count += 1
+        if on_row is not None:
+            on_row()
 
     env = PlanbootEnv(task, gui=gui) if gui else None
     try:
@@ -204,87 +214,76 @@ def prepare_demos(exp: Experiment, out: Path, log=print) -> None:
 
 
 def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, gui: bool = False,
-                   log=print) -> dict:
-    """Run (or resume) every (init, seed) of ``exp`` into ``out``; returns the summary."""
+                   log=print, executor: str | None = None, address: str | None = None) -> dict:
+    """Run (or resume) every (init, seed) of ``exp`` into ``out``; returns the summary.
+
+    ``executor`` (see ``experiments.executors``): default ``"process"`` with more than one worker,
+    else ``"serial"``; ``gui`` runs serially in a PyBullet window.
+    """
     if workers < 1:
         raise ConfigError("--workers", workers, "an integer >= 1")
+    executor = executor or ("process" if workers > 1 and not gui else "serial")
     out = Path(out) if out is not None else default_out(exp)
     store = RunStore(out)
-    config = {"experiment": exp.to_dict(), "versions": versions()}
     with store.lock():
-        return _run_locked(exp, store, out, config, workers, gui, log)
+        start_run(exp, store, log)
+        jobs = jobs_of(exp, out)
+        progress = Progress(len(jobs) * (exp.iterations + 1), exp.task.name)
+        poll = lambda: progress.update(count_rows([(exp, store)]))  # noqa: E731
+        poll()
+        if gui:
+            failures = []
+            for job in jobs:
+                run_one(job.task, job.init, job.seed, job.iterations, job.out, gui=True, on_row=poll)
+        else:
+            failures = execute(jobs, executor, workers=workers, address=address, poll=poll, log=log)
+        progress.close()
+        return finish_run(exp, store, failures)
 
 
-def _run_locked(exp: Experiment, store: RunStore, out: Path, config: dict, workers: int, gui: bool,
-                log) -> dict:
+def start_run(exp: Experiment, store: RunStore, log=print) -> bool:
+    """Create or check the run directory and plan the demos once; True if it is a resume."""
+    config = {"experiment": exp.to_dict(), "versions": versions()}
     resumed = store.init(config)
-    task = exp.resolved_task()
     if resumed:
-        log(f"resuming {out}")
+        log(f"resuming {store.root}")
     if "planner" in exp.inits:
-        prepare_demos(exp, out, log)
-    jobs = [(init, seed) for init in exp.inits for seed in exp.seeds]
-    total = len(jobs) * (exp.iterations + 1)
-    progress = Progress(total, f"{task.name}")
-    failures = []
+        prepare_demos(exp, store.root, log)
+    return resumed
 
-    def count_rows():
-        return sum(1 for r in store.rows() if r["task"] == task.name and r["init"] in exp.inits
-                   and r["seed"] in exp.seeds and r["iteration"] <= exp.iterations)
 
-    progress.update(count_rows())
-    if gui or workers == 1:
-        for init, seed in jobs:
-            run_one(task, init, seed, exp.iterations, str(out), gui=gui)
-            progress.update(count_rows())
-    else:
-        ctx = mp.get_context("spawn")
-        pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx)
-        try:
-            futures = {pool.submit(run_one, task, init, seed, exp.iterations, str(out)): (init, seed)
-                       for init, seed in jobs}
-            pending = set(futures)
-            while pending:
-                finished, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
-                for f in finished:
-                    if f.exception() is not None:
-                        init, seed = futures[f]
-                        failures.append((init, seed, f.exception()))
-                progress.update(count_rows())
-        except BaseException:
-            # Interrupted (Ctrl-C, SIGTERM): stop the workers now rather than waiting for their runs
-            # to finish. What they wrote is safe: rows are appended whole and checkpoints renamed
-            # into place, and a torn last row is cut off on resume.
-            _stop_workers(pool)
-            raise
-        pool.shutdown(wait=True)
-    progress.close()
-    for init, seed, e in failures:
-        log(f"run {task.name}/{init}/seed {seed} failed: {e}")
-    if failures and isinstance(failures[0][2], Exception):
-        first = failures[0][2]
-        if not isinstance(first, PlanbootError):
-            raise first
+def jobs_of(exp: Experiment, out: Path) -> list[Job]:
+    task = exp.resolved_task()
+    return [Job(task, init, seed, exp.iterations, str(out)) for init in exp.inits for seed in exp.seeds]
+
+
+def count_rows(runs) -> int:
+    """Stored iterations of the given (experiment, store) pairs (what a progress display counts)."""
+    n = 0
+    for exp, store in runs:
+        n += sum(1 for r in store.rows() if r["task"] == exp.task.name and r["init"] in exp.inits
+                 and r["seed"] in exp.seeds and r["iteration"] <= exp.iterations)
+    return n
+
+
+def finish_run(exp: Experiment, store: RunStore, failures=()) -> dict:
+    """Write the run's summary.json (failed runs included) and curves.png; returns both."""
+    from planboot.experiments.plots import curves, object_axis
+
+    task = exp.resolved_task()
     rows = [r for r in store.rows() if r["task"] == task.name]
     methods = {init: method_label(task.policy, init) for init in INITS}
     summary = summarise(rows, iteration_final=exp.iterations, methods=methods)
-    atomic_write_json(out / "summary.json", summary)
-    from planboot.experiments.plots import curves, object_axis
-
-    label, goal = object_axis(task.to_dict())
-    curves(rows, out / "curves.png", labels=methods, object_label=label, goal=goal)
-    return {"out": str(out), "summary": summary}
-
-
-def _stop_workers(pool: ProcessPoolExecutor) -> None:
-    # the executor forgets its processes on shutdown: take them first (no public API lists them)
-    procs = list((getattr(pool, "_processes", None) or {}).values())
-    for proc in procs:
-        if proc.is_alive():
-            proc.terminate()
-    pool.shutdown(wait=False, cancel_futures=True)
-    for proc in procs:
-        proc.join(timeout=10)
+    failed = [f.to_dict() for f in failures if f.job.task.name == task.name]
+    for f in failed:  # listed with its arm: which seeds failed, and why
+        arm = summary.setdefault(f"{task.name}/{f['init']}", {
+            "task": task.name, "init": f["init"], "method": methods.get(f["init"], f["init"]), "seeds": 0})
+        arm.setdefault("failed", []).append({"seed": f["seed"], "error": f["error"], "attempts": f["attempts"]})
+    atomic_write_json(store.root / "summary.json", summary)
+    if rows:
+        label, goal = object_axis(task.to_dict())
+        curves(rows, store.root / "curves.png", labels=methods, object_label=label, goal=goal)
+    return {"out": str(store.root), "summary": summary, "failures": failed}
 
 
 def format_summary(summary: dict) -> str:
@@ -296,6 +295,9 @@ def format_summary(summary: dict) -> str:
              f"{'object 0 → final':>16} {'success':>7}" + (f" {'left tee 0 → final':>18}" if free else "")
              + "   (normalised return, mean ± s.e.; object q_O at the end of the episode, mean)"]
     for s in summary.values():
+        if "final_mean" not in s:  # every seed of this arm failed
+            lines.append(f"{s['task']:<10} {s.get('method', s['init']):<{w}} {0:>5}  (no completed run)")
+            continue
         line = (
             f"{s['task']:<10} {s.get('method', s['init']):<{w}} {s['seeds']:>5}  "
             f"{s['iteration0_mean']:>8.3f} ± {s['iteration0_se']:<6.3f}  "
@@ -306,4 +308,7 @@ def format_summary(summary: dict) -> str:
             a, b = s.get("iteration0_left_tee_rate"), s.get("final_left_tee_rate")
             line += f" {'' if a is None else f'{a:.0%}':>9} → {'' if b is None else f'{b:.0%}':<6}"
         lines.append(line + f"   (iteration {s['final_iteration']})")
+    for s in summary.values():
+        for f in s.get("failed", []):
+            lines.append(f"FAILED {s['task']}/{s['init']}/seed {f['seed']}: {f['error']}")
     return "\n".join(lines)

@@ -125,6 +125,19 @@ class RunStore:
         finally:
             os.close(fd)
 
+    @contextlib.contextmanager
+    def job_lock(self, init: str, seed: int):
+        """Hold one (init, seed) run: a worker of an earlier, killed invocation that is still finishing
+        the same run would otherwise append its rows twice. Blocks until the other holder is gone."""
+        path = self.root / "locks" / f"{init}_seed{seed}.lock"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            yield
+        finally:
+            os.close(fd)
+
     # -------------------------------------------------------------- config
     def init(self, config: dict) -> bool:
         """Create the directory for ``config``, or check it matches an existing one.
@@ -246,10 +259,22 @@ class RunStore:
 
 
 def append_line(path: Path, line: bytes) -> None:
-    """Append one whole line under an exclusive flock (workers append to the same file) and fsync."""
-    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    """Append one whole line under an exclusive flock (workers append to the same file) and fsync.
+
+    A torn last line (a writer killed mid-write, e.g. a worker process that died) is cut off first,
+    so that this line is not glued to it: the torn row is recomputed when its run resumes.
+    """
+    fd = os.open(path, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o644)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)
+        size = os.fstat(fd).st_size
+        if size and os.pread(fd, 1, size - 1) != b"\n":
+            tail = os.pread(fd, min(size, 1 << 16), max(0, size - (1 << 16)))
+            cut = tail.rfind(b"\n")
+            if cut >= 0:
+                os.ftruncate(fd, size - len(tail) + cut + 1)
+            else:  # no line end in 64 KiB: not a torn row; end it rather than lose it
+                line = b"\n" + line
         os.write(fd, line)
         os.fsync(fd)
     finally:

@@ -390,6 +390,13 @@ def load_task(name_or_path: str | Path) -> TaskSpec:
     return spec
 
 
+def task_from_dict(d: dict[str, Any]) -> TaskSpec:
+    """The spec of ``TaskSpec.to_dict()`` (e.g. a run directory's config.json), validated again."""
+    spec = _build(TaskSpec, {**d, "path": Path(d["path"])}, "")
+    validate_task(spec)
+    return spec
+
+
 def validate_task(spec: TaskSpec) -> None:
     """Cross-field checks that need the assets: files exist, joints and links exist, limits hold."""
     from planboot.kinematics.urdf import UrdfError, parse_urdf

@@ -1,0 +1,120 @@
+"""Videos of what a run did: the planner's demonstration or a learned policy, headless.
+
+Frames come from PyBullet's TinyRenderer (``World.camera_image``: no screen, no GPU) at the video's
+frame rate, and imageio writes them as .mp4 (ffmpeg, from the imageio-ffmpeg wheel) or .gif.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from planboot.errors import ConfigError, RunDirectoryError
+
+
+def _writer_args(path: Path, fps: int) -> dict:
+    if path.suffix == ".gif":
+        return {"duration": 1000.0 / fps, "loop": 0}
+    return {"fps": fps, "codec": "libx264", "macro_block_size": 8}
+
+
+def write_video(frames: list[np.ndarray], path: str | Path, fps: int) -> Path:
+    """Write RGB frames (H, W, 3) to ``path`` (.mp4 or .gif) atomically."""
+    import imageio.v2 as imageio
+
+    path = Path(path)
+    if path.suffix not in (".mp4", ".gif"):
+        raise ConfigError("--out", str(path), "a file name ending in .mp4 or .gif")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    try:
+        imageio.mimwrite(tmp, frames, **_writer_args(path, fps))
+        tmp.replace(path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", iteration: int | None = None,
+               demo: bool = False, out: str | Path | None = None, fps: int = 30,
+               size: tuple[int, int] = (480, 360)) -> tuple[Path, str]:
+    """Render one evaluation episode of (init, seed) after ``iteration`` (default: the last stored),
+    or with ``demo`` the planner's first demonstration, from run directory ``run_dir``."""
+    from planboot.experiments.learners import make_learner
+    from planboot.experiments.rollouts import demo_transitions
+    from planboot.experiments.store import RunStore
+    from planboot.planning.demos import DemoSet
+    from planboot.sim.env import PlanbootEnv
+    from planboot.tasks.spec import task_from_dict
+
+    run_dir = Path(run_dir)
+    cfg_path = run_dir / "config.json"
+    if not cfg_path.is_file():
+        raise RunDirectoryError(f"dir: {str(run_dir)!r} has no config.json; expected a run directory")
+    exp = json.loads(cfg_path.read_text())["experiment"]
+    task = task_from_dict(exp["task"])
+    store = RunStore(run_dir)
+    if demo:
+        if not DemoSet.exists(run_dir / "demos"):
+            raise RunDirectoryError(f"--demo: {str(run_dir)!r} holds no planner demonstrations")
+        what = "planner demo 0"
+        default = run_dir / "videos" / "demo_0.mp4"
+    else:
+        if init not in exp["inits"] or seed not in exp["seeds"]:
+            raise ConfigError("--init/--seed", f"{init}/{seed}",
+                              f"an init of {exp['inits']} and a seed of {exp['seeds']} (the run's)")
+        done = store.completed(task.name, init, seed)
+        if not done:
+            raise RunDirectoryError(f"--seed: {init} seed {seed} has no stored iteration in {str(run_dir)!r}")
+        last = done[-1]["iteration"]
+        iteration = last if iteration is None else iteration
+        if not 0 <= iteration <= last:
+            raise ConfigError("--iteration", iteration, f"an iteration in 0..{last} (stored for {init} seed {seed})")
+        ckpt = store.load_checkpoint(init, seed, iteration)
+        if ckpt is None:
+            raise RunDirectoryError(f"--iteration: the checkpoint of {init} seed {seed} iteration {iteration} is missing")
+        what = f"{init} seed {seed}, policy after iteration {iteration}"
+        default = run_dir / "videos" / f"{init}_seed{seed}_iter{iteration}.mp4"
+    out = Path(out) if out is not None else default
+    if out.suffix not in (".mp4", ".gif"):
+        raise ConfigError("--out", str(out), "a file name ending in .mp4 or .gif")
+    w, h = size
+    frames: list[np.ndarray] = []
+    with PlanbootEnv(task) as env:
+        every = max(1, int(round(task.sim.control_hz / fps)))
+        target = _target(task)
+        reach = np.linalg.norm(np.subtract(task.object.base_position, task.robot.base_position))
+        distance = max(1.6, 1.0 + 1.2 * float(reach))
+        fps_video = int(round(task.sim.control_hz / every))
+
+        def grab(step: int) -> None:
+            if step % every == 0:
+                frames.append(env.world.camera_image(w, h, target=target, distance=distance))
+
+        if demo:
+            ds = DemoSet.load(run_dir / "demos")
+            tr = demo_transitions(env, ds.demos[0], task.sim.tracking_gain, on_step=grab)
+        else:
+            learner = make_learner(task, env)
+            demos = DemoSet.load(run_dir / "demos") if init == "planner" else None
+            learner.init_policy(init, demos, seed)
+            learner.load_state_dict(ckpt)
+            ev = learner.evaluate(on_step=grab)
+            tr = None
+            q_final = float(ev.object_final[0])
+        if tr is not None:
+            q_final = float(tr.q_object[-1])
+    write_video(frames, out, fps_video)
+    return out, f"{what}; {len(frames)} frames at {fps_video} fps; object ended at {q_final:.3f}"
+
+
+def _target(task) -> list[float]:
+    """Look between the robot's base and the object."""
+    a = np.asarray(task.robot.base_position, dtype=float)
+    b = np.asarray(task.object.base_position, dtype=float)
+    t = 0.4 * a + 0.6 * b
+    t[2] = max(float(b[2]), 0.3)
+    return t.tolist()

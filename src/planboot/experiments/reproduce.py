@@ -1,0 +1,284 @@
+"""The paper's Figure 3 in one command: every task, planner vs random initialisation, over many seeds.
+
+``reproduce`` runs, for each task, the same experiment ``planboot run`` runs (planner and random
+init, ``seeds`` seeds, the task file's budgets, or the smaller ``QUICK`` ones), with all
+(task, init, seed) runs of all tasks in one queue on one executor, so that the cores stay busy to the
+end. It writes::
+
+    OUT/<task>/          a run directory per task, in ``planboot run``'s format (resumable)
+    OUT/figure3.png/.pdf three panels: normalised return vs iteration, mean ± s.e. over seeds per
+                         init (microwave: environment samples on the top axis)
+    OUT/summary.json/.md per task and init: iteration-0 and final means ± s.e., seeds, and a two-sided
+                         Welch t-test and Mann-Whitney U test between the inits at the final iteration
+
+Rerunning the same command on the same OUT resumes every unfinished run after its last stored
+iteration; the results equal an uninterrupted run's, whatever the executor and worker count.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from planboot.errors import ConfigError
+from planboot.experiments.executors import execute
+from planboot.experiments.learners import method_label
+from planboot.experiments.runner import (
+    Experiment, Progress, count_rows, finish_run, jobs_of, make_experiment, start_run,
+)
+from planboot.experiments.store import RunStore, atomic_write_bytes, atomic_write_json
+from planboot.tasks.spec import load_task
+
+TASKS = ("microwave", "drawer", "tball")  # Figure 3's panels a, b, c
+PAPER_SEEDS = 20
+
+# --quick: 3 seeds and shorter searches, about 10 minutes on 2 cores (measured: README).
+QUICK_SEEDS = 3
+QUICK_ITERATIONS = {"drawer": 20, "microwave": 15, "tball": 20}
+
+# Wall seconds per iteration of one run on one core of the development machine (2-core, shared),
+# measured from full `planboot run` runs: (run time × cores) / (runs × (iterations + 1)). Used only
+# to print the expected time before a reproduction starts; the progress display measures its own.
+SECONDS_PER_ITERATION = {"drawer": 2.0, "microwave": 6.0, "tball": 1.1}
+DEFAULT_SECONDS_PER_ITERATION = 3.0
+
+
+@dataclass(frozen=True)
+class Plan:
+    experiments: tuple[Experiment, ...]
+    out: Path
+
+    def run_dir(self, exp: Experiment) -> Path:
+        return self.out / exp.task.name
+
+
+def plan_reproduction(tasks=TASKS, seeds: int | None = None, quick: bool = False,
+                      iterations: int | None = None, rollouts: int | None = None,
+                      out: str | Path = "runs/reproduce") -> Plan:
+    """The experiments of a reproduction (validated; nothing is run or written)."""
+    tasks = list(TASKS if tasks is None else tasks)
+    if not tasks:
+        raise ConfigError("--tasks", "", "a comma-separated list of tasks")
+    if len(set(tasks)) != len(tasks):
+        raise ConfigError("--tasks", ",".join(tasks), "each task once")
+    seeds = seeds if seeds is not None else (QUICK_SEEDS if quick else PAPER_SEEDS)
+    exps = []
+    for name in tasks:
+        task = load_task(name)
+        its = iterations if iterations is not None else (QUICK_ITERATIONS.get(task.name) if quick else None)
+        exps.append(make_experiment(task, ["planner", "random"], seeds, its, rollouts))
+    names = [e.task.name for e in exps]
+    if len(set(names)) != len(names):
+        raise ConfigError("--tasks", ",".join(tasks), "tasks with distinct names")
+    return Plan(tuple(exps), Path(out))
+
+
+def expected_seconds(plan: Plan, workers: int, done: int = 0) -> float:
+    """Expected wall time from the measured per-iteration costs, spread over ``workers``."""
+    work, longest = 0.0, 0.0
+    for e in plan.experiments:
+        per = SECONDS_PER_ITERATION.get(e.task.name, DEFAULT_SECONDS_PER_ITERATION)
+        per *= e.rollouts / max(e.task.search.rollouts, 1)
+        one = per * (e.iterations + 1)
+        work += one * len(e.inits) * len(e.seeds)
+        longest = max(longest, one)
+    total_its = sum(len(e.inits) * len(e.seeds) * (e.iterations + 1) for e in plan.experiments)
+    work *= 1.0 - done / max(total_its, 1)
+    return max(work / workers, longest if done == 0 else 0.0)
+
+
+def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: str | None = None,
+              log=print) -> dict:
+    """Run (or resume) every run of ``plan``; write the figure and the summaries; return the summary."""
+    out = plan.out
+    out.mkdir(parents=True, exist_ok=True)
+    stores = [(e, RunStore(plan.run_dir(e))) for e in plan.experiments]
+    with contextlib.ExitStack() as stack:
+        for _, store in stores:
+            stack.enter_context(store.lock())
+        for e, store in stores:
+            start_run(e, store, log)
+        jobs = [job for e, store in stores for job in jobs_of(e, store.root)]
+        # longest runs first, so that no core idles at the end waiting for one long run
+        cost = {e.task.name: SECONDS_PER_ITERATION.get(e.task.name, DEFAULT_SECONDS_PER_ITERATION)
+                * (e.iterations + 1) for e in plan.experiments}
+        jobs.sort(key=lambda j: -cost[j.task.name])
+        total = sum(len(e.inits) * len(e.seeds) * (e.iterations + 1) for e in plan.experiments)
+        done = count_rows(stores)
+        n_workers = workers if executor != "serial" else 1
+        log(f"reproducing {', '.join(e.task.name for e in plan.experiments)}: {len(jobs)} runs "
+            f"({', '.join(f'{e.task.name} {len(e.seeds)} seeds x {e.iterations} iterations' for e in plan.experiments)}), "
+            f"{total - done} of {total} iterations to go on {n_workers} {executor} worker"
+            f"{'s' if n_workers > 1 else ''}; expected about "
+            f"{expected_seconds(plan, n_workers, done) / 60:.0f} min (from measured per-iteration costs)")
+        progress = Progress(total, "reproduce")
+        finals = {(e.task.name, i, s): e.iterations for e in plan.experiments for i in e.inits for s in e.seeds}
+
+        def poll():
+            rows = [r for _, store in stores for r in store.rows()]
+            finished = {(r["task"], r["init"], r["seed"]) for r in rows
+                        if finals.get((r["task"], r["init"], r["seed"])) == r["iteration"]}
+            n = sum(1 for r in rows if (r["task"], r["init"], r["seed"]) in finals
+                    and r["iteration"] <= finals[(r["task"], r["init"], r["seed"])])
+            progress.update(n, f"runs {len(finished)}/{len(jobs)} done")
+
+        poll()
+        failures = execute(jobs, executor, workers=workers, address=address, poll=poll, log=log)
+        progress.close()
+        per_task = {e.task.name: finish_run(e, store, failures) for e, store in stores}
+        rows = {e.task.name: [r for r in store.rows() if r["task"] == e.task.name] for e, store in stores}
+        summary = {
+            "tasks": {
+                e.task.name: {
+                    "policy": e.task.policy,
+                    "seeds": len(e.seeds),
+                    "iterations": e.iterations,
+                    "rollouts": e.rollouts,
+                    "arms": per_task[e.task.name]["summary"],
+                    "final_test": compare_inits(rows[e.task.name], e.iterations),
+                }
+                for e in plan.experiments
+            },
+            "failed": [f.to_dict() for f in failures],
+            "executor": executor,
+            "workers": n_workers,
+        }
+        atomic_write_json(out / "summary.json", summary)
+        atomic_write_bytes(out / "summary.md", summary_markdown(summary).encode())
+        figure3(plan, rows, out / "figure3.png")
+        return summary
+
+
+# ------------------------------------------------------------------------------------------------
+# Statistics
+# ------------------------------------------------------------------------------------------------
+
+
+def compare_inits(rows, iteration: int, a: str = "planner", b: str = "random") -> dict:
+    """Two-sided Welch t-test and Mann-Whitney U test of the normalised return at ``iteration``,
+    init ``a`` against init ``b`` (one value per seed). A test that is undefined (fewer than two
+    seeds per arm, or no variance in either) is reported with ``None`` and the reason."""
+    from scipy import stats
+
+    x = np.array([r["normalized_return"] for r in rows if r["init"] == a and r["iteration"] == iteration])
+    y = np.array([r["normalized_return"] for r in rows if r["init"] == b and r["iteration"] == iteration])
+    out = {"iteration": iteration, "a": a, "b": b, "n_a": int(len(x)), "n_b": int(len(y)),
+           "mean_a": _f(np.mean(x)) if len(x) else None, "mean_b": _f(np.mean(y)) if len(y) else None}
+    if len(x) < 2 or len(y) < 2:
+        out.update(welch_t=None, welch_df=None, welch_p=None, mannwhitney_u=None, mannwhitney_p=None,
+                   note="fewer than two seeds in an arm")
+        return out
+    va, vb = np.var(x, ddof=1), np.var(y, ddof=1)
+    if va + vb > 0:
+        t = stats.ttest_ind(x, y, equal_var=False)
+        se2 = va / len(x) + vb / len(y)
+        df = se2**2 / ((va / len(x)) ** 2 / (len(x) - 1) + (vb / len(y)) ** 2 / (len(y) - 1))
+        out.update(welch_t=_f(t.statistic), welch_df=_f(df), welch_p=_f(t.pvalue))
+    else:
+        out.update(welch_t=None, welch_df=None, welch_p=None, note="no variance in either arm")
+    u = stats.mannwhitneyu(x, y, alternative="two-sided")
+    out.update(mannwhitney_u=_f(u.statistic), mannwhitney_p=_f(u.pvalue))
+    return out
+
+
+def _f(v) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def summary_markdown(summary: dict) -> str:
+    lines = ["# planboot reproduction: planner vs random initialisation", "",
+             "Normalised return 1 − R/R_idle, mean ± s.e. over seeds; object q_O at the end of the "
+             "evaluation episode (mean); tests at the final iteration, two-sided.", "",
+             "| task | method | seeds | iteration 0 | final | object 0 → final | Welch t (df), p | Mann-Whitney U, p |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, t in summary["tasks"].items():
+        test = t["final_test"]
+        for init in ("planner", "random"):
+            s = t["arms"].get(f"{name}/{init}")
+            if s is None or "final_mean" not in s:
+                lines.append(f"| {name} | {method_label(t['policy'], init)} | 0 | – | – | – | – | – |")
+                continue
+            if init == "planner":
+                welch = ("–" if test["welch_t"] is None else
+                         f"{test['welch_t']:.2f} ({test['welch_df']:.1f}), p = {test['welch_p']:.2g}")
+                mwu = ("–" if test["mannwhitney_u"] is None else
+                       f"{test['mannwhitney_u']:.1f}, p = {test['mannwhitney_p']:.2g}")
+            else:
+                welch = mwu = ""
+            lines.append(
+                f"| {name} | {s['method']} | {s['seeds']} | {s['iteration0_mean']:.3f} ± {s['iteration0_se']:.3f} "
+                f"| {s['final_mean']:.3f} ± {s['final_se']:.3f} (it {s['final_iteration']}) "
+                f"| {s['iteration0_object_mean']:.3f} → {s['final_object_mean']:.3f} | {welch} | {mwu} |")
+    if summary["failed"]:
+        lines += ["", "Failed runs:", ""]
+        lines += [f"- {f['task']}/{f['init']}/seed {f['seed']}: {f['error']}" for f in summary["failed"]]
+    return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------------------------------------------
+# Figure 3
+# ------------------------------------------------------------------------------------------------
+
+PANEL_TITLES = {"microwave": "a) microwave closing (MLP)", "drawer": "b) drawer opening (DMP)",
+                "tball": "c) t-ball (DMP)"}
+
+
+def make_figure3(plan: Plan, rows: dict[str, list[dict]]):
+    """The figure (one panel per task), not yet saved; see :func:`figure3`."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
+
+    from planboot.experiments.plots import COLORS, mean_se
+
+    exps = plan.experiments
+    fig, axes = plt.subplots(1, len(exps), figsize=(5 * len(exps), 4.2), dpi=120, squeeze=False)
+    for ax, e in zip(axes[0], exps):
+        name = e.task.name
+        for init in e.inits:
+            per_it: dict[int, dict[int, float]] = {}
+            for r in rows.get(name, []):
+                if r["init"] == init:
+                    per_it.setdefault(r["iteration"], {})[r["seed"]] = r["normalized_return"]
+            if not per_it:
+                continue
+            its, mean, se, n = mean_se(per_it)
+            c = COLORS.get(init)
+            ax.plot(its, mean, color=c, label=f"{method_label(e.task.policy, init)} (n={n.max()})")
+            ax.fill_between(its, mean - se, mean + se, color=c, alpha=0.25)
+        ax.set_title(PANEL_TITLES.get(name, name))
+        ax.set_xlabel("iteration (policy updates)")
+        ax.set_ylabel("normalised return  1 - R / R_idle")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+        if e.task.policy == "mlp":  # the paper plots the MLP task against samples as well
+            per = (e.rollouts + 1) * e.task.n_steps  # environment steps per iteration (exploration + evaluation)
+            sec = ax.secondary_xaxis("top", functions=(lambda i, per=per: i * per / 1e3,
+                                                       lambda s, per=per: s * 1e3 / per))
+            sec.set_xlabel("environment samples (thousands)")
+    fig.tight_layout()
+    return fig
+
+
+def figure3(plan: Plan, rows: dict[str, list[dict]], path: str | Path) -> list[Path]:
+    """Write ``path`` (.png) and the same figure as .pdf, atomically; returns both paths."""
+    import matplotlib.pyplot as plt
+
+    fig = make_figure3(plan, rows)
+    path = Path(path)
+    written = []
+    for p in (path, path.with_suffix(".pdf")):
+        tmp = p.with_name(f".{p.name}.tmp{p.suffix}")
+        fig.savefig(tmp)
+        tmp.replace(p)
+        written.append(p)
+    plt.close(fig)
+    return written

@@ -1,0 +1,247 @@
+"""planboot reproduce: executors give identical numbers, a kill -9 loses nothing, a failing run is
+isolated, the statistics are the textbook ones and the figure has the paper's three panels."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planboot.experiments.reproduce import (
+    QUICK_ITERATIONS, compare_inits, figure3, make_figure3, plan_reproduction, reproduce,
+)
+from planboot.experiments.runner import start_run
+from planboot.experiments.store import RunStore, format_row
+
+TINY = dict(tasks=["tball"], seeds=2, iterations=3, rollouts=2)
+KEY = lambda r: (r["task"], r["init"], r["seed"], r["iteration"])  # noqa: E731
+
+
+def _rows(out: Path) -> list[dict]:
+    return sorted(RunStore(out / "tball").rows(), key=KEY)
+
+
+def _final_checkpoints(out: Path) -> dict:
+    store = RunStore(out / "tball")
+    return {(i, s): store.load_checkpoint(i, s, TINY["iterations"]) for i in ("planner", "random") for s in (0, 1)}
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("serial")
+    summary = reproduce(plan_reproduction(out=out, **TINY), executor="serial", log=lambda *a: None)
+    return out, summary
+
+
+def _same_checkpoints(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for k in a:
+        assert a[k].keys() == b[k].keys()
+        for name in a[k]:
+            assert np.array_equal(a[k][name], b[k][name]), (k, name)
+
+
+def test_serial_run_is_complete_and_planner_ahead(reference):
+    out, summary = reference
+    rows = _rows(out)
+    assert len(rows) == 2 * 2 * 4 and len({KEY(r) for r in rows}) == len(rows)
+    arms = summary["tasks"]["tball"]["arms"]
+    assert arms["tball/planner"]["iteration0_mean"] > arms["tball/random"]["iteration0_mean"] + 0.05
+    assert summary["failed"] == [] and summary["executor"] == "serial"
+    for name in ("figure3.png", "figure3.pdf", "summary.md", "summary.json", "tball/curves.png", "tball/summary.json"):
+        assert (out / name).stat().st_size > 500, name
+    assert json.loads((out / "summary.json").read_text()) == json.loads(json.dumps(summary))
+    md = (out / "summary.md").read_text()
+    assert "| tball | planner → LWR → PI²-CMA | 2 |" in md and "Welch" in md
+
+
+@pytest.mark.parametrize("executor", ["process", "ray"])
+def test_process_and_ray_give_the_serial_numbers(reference, tmp_path, executor, monkeypatch):
+    if executor == "ray":
+        pytest.importorskip("ray")
+        monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
+    out = tmp_path / executor
+    summary = reproduce(plan_reproduction(out=out, **TINY), executor=executor, workers=2, log=lambda *a: None)
+    ref_out, ref_summary = reference
+    assert _rows(out) == _rows(ref_out)
+    _same_checkpoints(_final_checkpoints(out), _final_checkpoints(ref_out))
+    assert summary["tasks"] == ref_summary["tasks"] and summary["workers"] == 2
+
+
+def _cli(*args, **kw):
+    return subprocess.Popen([sys.executable, "-m", "planboot.cli", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **kw)
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                    out.append(int(d.name))
+            except (OSError, IndexError, ValueError):
+                pass
+    return out
+
+
+def _data_rows(path: Path) -> int:
+    try:
+        return max(0, len(path.read_text().splitlines()) - 1)
+    except OSError:
+        return 0
+
+
+def _wait_for_rows(path: Path, n: int, proc, timeout=120.0) -> None:
+    t0 = time.monotonic()
+    while _data_rows(path) < n:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() - t0 < timeout
+        time.sleep(0.05)
+
+
+ARGS = ["reproduce", "--tasks", "tball", "--seeds", "2", "--iterations", "3", "--rollouts", "2", "--workers", "2"]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_sigkill_mid_run_then_rerun_equals_uninterrupted(reference, tmp_path):
+    out = tmp_path / "killed"
+    proc = _cli(*ARGS, "--out", str(out))
+    _wait_for_rows(out / "tball" / "results.csv", 3, proc)
+    workers = _children(proc.pid)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate()
+    # the kernel takes the workers down with the parent (PR_SET_PDEATHSIG): no orphan keeps writing
+    t0 = time.monotonic()
+    while any(Path(f"/proc/{w}").exists() and "Z" not in Path(f"/proc/{w}/stat").read_text().split()[2]
+              for w in workers) and time.monotonic() - t0 < 10:
+        time.sleep(0.05)
+    partial = _data_rows(out / "tball" / "results.csv")
+    assert 3 <= partial < 16
+    again = _cli(*ARGS, "--out", str(out))
+    stdout, stderr = again.communicate(timeout=300)
+    assert again.returncode == 0, stderr
+    rows = _rows(out)
+    assert len(rows) == 16 and len({KEY(r) for r in rows}) == 16  # none missing, none twice
+    assert rows == _rows(reference[0])
+    _same_checkpoints(_final_checkpoints(out), _final_checkpoints(reference[0]))
+    assert "resuming" in stdout
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_worker_that_dies_is_reported_and_its_run_restarted(reference, tmp_path):
+    out = tmp_path / "worker_died"
+    proc = _cli(*ARGS, "--out", str(out))
+    _wait_for_rows(out / "tball" / "results.csv", 2, proc)
+    pool = [c for c in _children(proc.pid) if "resource_tracker" not in Path(f"/proc/{c}/cmdline").read_text()]
+    assert pool
+    os.kill(pool[0], signal.SIGKILL)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr
+    assert "its worker process died; restarting it" in stdout
+    assert _rows(out) == _rows(reference[0])
+
+
+def test_a_failing_run_is_isolated_and_listed(reference, tmp_path):
+    out = tmp_path / "failing"
+    plan = plan_reproduction(out=out, **TINY)
+    exp = plan.experiments[0]
+    store = RunStore(plan.run_dir(exp))
+    start_run(exp, store, log=lambda *a: None)
+    # random seed 1 claims a stored iteration whose checkpoint does not exist: resuming it must fail
+    with open(store.results, "a") as f:
+        f.write(format_row({"task": "tball", "init": "random", "seed": 1, "iteration": 0, "episodes": 1,
+                            "return": -1.0, "normalized_return": 0.0, "success": False, "object_final": 0.0,
+                            "left_tee": False}))
+    logs = []
+    summary = reproduce(plan, executor="process", workers=2, log=logs.append)
+    assert [(f["task"], f["init"], f["seed"]) for f in summary["failed"]] == [("tball", "random", 1)]
+    assert "checkpoint is missing" in summary["failed"][0]["error"]
+    assert any("run tball/random/seed 1 failed" in line for line in logs)
+    # every other run completed, with the numbers of the uninterrupted reference
+    ok = [r for r in _rows(out) if (r["init"], r["seed"]) != ("random", 1)]
+    ref = [r for r in _rows(reference[0]) if (r["init"], r["seed"]) != ("random", 1)]
+    assert ok == ref and len(ok) == 12
+    arm = summary["tasks"]["tball"]["arms"]["tball/random"]
+    assert arm["failed"][0]["seed"] == 1
+    assert "tball/random/seed 1" in (out / "summary.md").read_text()
+
+
+def test_statistics_match_a_hand_computation():
+    a = [0.8, 0.9, 0.7, 0.85]
+    b = [0.1, 0.0, 0.2]
+    rows = [{"init": "planner", "iteration": 5, "seed": i, "normalized_return": v} for i, v in enumerate(a)]
+    rows += [{"init": "random", "iteration": 5, "seed": i, "normalized_return": v} for i, v in enumerate(b)]
+    rows += [{"init": "random", "iteration": 4, "seed": 0, "normalized_return": 99.0}]  # another iteration
+    t = compare_inits(rows, 5)
+    ma, mb = sum(a) / 4, sum(b) / 3
+    va = sum((x - ma) ** 2 for x in a) / 3
+    vb = sum((x - mb) ** 2 for x in b) / 2
+    se = math.sqrt(va / 4 + vb / 3)
+    df = (va / 4 + vb / 3) ** 2 / ((va / 4) ** 2 / 3 + (vb / 3) ** 2 / 2)
+    assert t["welch_t"] == pytest.approx((ma - mb) / se, rel=1e-12)
+    assert t["welch_df"] == pytest.approx(df, rel=1e-12)
+    from scipy.stats import t as student
+
+    assert t["welch_p"] == pytest.approx(2 * student.sf((ma - mb) / se, df), rel=1e-9)
+    # every planner seed above every random seed: U = 4 * 3 = 12, exact two-sided p = 2 / C(7, 3)
+    assert t["mannwhitney_u"] == 12.0
+    assert t["mannwhitney_p"] == pytest.approx(2 / 35, rel=1e-12)
+    assert (t["n_a"], t["n_b"], t["mean_a"], t["mean_b"]) == (4, 3, pytest.approx(ma), pytest.approx(mb))
+    # undefined tests say why instead of returning NaN
+    flat = [{"init": i, "iteration": 0, "seed": s, "normalized_return": 0.5} for i in ("planner", "random") for s in (0, 1)]
+    z = compare_inits(flat, 0)
+    assert z["welch_t"] is None and z["note"] == "no variance in either arm" and z["mannwhitney_p"] == 1.0
+    one = compare_inits(rows[:1] + rows[4:5], 5)
+    assert one["welch_p"] is None and one["mannwhitney_p"] is None and "fewer than two" in one["note"]
+
+
+def test_figure_has_the_three_panels_of_figure_3(tmp_path):
+    plan = plan_reproduction(seeds=2, iterations=3, out=tmp_path)
+    rows = {}
+    for e in plan.experiments:
+        rows[e.task.name] = [{"task": e.task.name, "init": init, "seed": s, "iteration": i,
+                              "normalized_return": (0.5 + 0.1 * i if init == "planner" else 0.01 * i) + 0.01 * s}
+                             for init in ("planner", "random") for s in (0, 1) for i in range(4)]
+    fig = make_figure3(plan, rows)
+    assert len(fig.axes) == 3
+    assert [a.get_title() for a in fig.axes] == ["a) microwave closing (MLP)", "b) drawer opening (DMP)", "c) t-ball (DMP)"]
+    assert all(len(a.get_lines()) == 2 for a in fig.axes)
+    paths = figure3(plan, rows, tmp_path / "figure3.png")
+    assert [p.name for p in paths] == ["figure3.png", "figure3.pdf"]
+    assert paths[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and paths[1].read_bytes()[:5] == b"%PDF-"
+
+
+def test_quick_and_full_budgets():
+    quick = plan_reproduction(quick=True)
+    assert [e.task.name for e in quick.experiments] == ["microwave", "drawer", "tball"]
+    assert all(len(e.seeds) == 3 and e.inits == ("planner", "random") for e in quick.experiments)
+    assert {e.task.name: e.iterations for e in quick.experiments} == QUICK_ITERATIONS
+    full = plan_reproduction()
+    assert all(len(e.seeds) == 20 for e in full.experiments)
+    assert {e.task.name: (e.iterations, e.rollouts) for e in full.experiments} == {
+        "microwave": (20, 40), "drawer": (30, 10), "tball": (30, 10)}
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--tasks", "drawer,drawer"], ["--tasks", "each task once"]),
+    (["--tasks", "nosuch"], ["task", "nosuch"]),
+    (["--seeds", "0"], ["--seeds", "0"]),
+    (["--executor", "slurm"], ["--executor", "slurm"]),
+    (["--address", "ray://x:1"], ["--address", "--executor ray"]),
+])
+def test_bad_reproduce_arguments_get_one_line(tmp_path, args, words):
+    r = subprocess.run([sys.executable, "-m", "planboot.cli", "reproduce", *args, "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stdout == ""
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    for w in words:
+        assert w in lines[0]
+    assert not (tmp_path / "o").exists()
