@@ -17,9 +17,12 @@ them to a Ray cluster: ``address=None`` starts a local Ray instance for the dura
 ``address="ray://host:10001"`` (or ``"auto"``) connects to a running cluster; every node must see the
 run directory at the same path (a shared filesystem).
 
-Rollouts inside an update are not spread over workers: a DMP rollout is 5-20 ms of simulation and an
-update's 10 rollouts fill less than a second, so sending them to other processes costs about what it
-saves, while whole runs keep every core busy for minutes (see ``bench/``).
+Rollouts inside an update are not spread over workers. Measured on the 2-core development machine,
+one drawer update's 10 rollouts take 0.83 s in one process and 0.63 s split over two persistent
+worker processes (1.3×: the simulation of a rollout is short next to the messaging and the
+straggler), while a reproduction's 18 runs on 2 process workers keep both cores busy (1.9× CPU time
+over wall time in ``planboot reproduce --quick``). Rollout-level workers would only help when there
+are fewer runs than cores.
 """
 
 from __future__ import annotations

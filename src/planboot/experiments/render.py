@@ -17,7 +17,7 @@ from planboot.errors import ConfigError, RunDirectoryError
 def _writer_args(path: Path, fps: int) -> dict:
     if path.suffix == ".gif":
         return {"duration": 1000.0 / fps, "loop": 0}
-    return {"fps": fps, "codec": "libx264", "macro_block_size": 8}
+    return {"fps": fps, "codec": "libx264", "macro_block_size": 2}  # frames are padded to even sizes
 
 
 def write_video(frames: list[np.ndarray], path: str | Path, fps: int) -> Path:
@@ -28,6 +28,9 @@ def write_video(frames: list[np.ndarray], path: str | Path, fps: int) -> Path:
     if path.suffix not in (".mp4", ".gif"):
         raise ConfigError("--out", str(path), "a file name ending in .mp4 or .gif")
     path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix == ".mp4":  # H.264 in yuv420p needs even sides: pad by one edge pixel if odd
+        h, w = frames[0].shape[:2]
+        frames = [np.pad(f, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge") for f in frames]
     tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
     try:
         imageio.mimwrite(tmp, frames, **_writer_args(path, fps))

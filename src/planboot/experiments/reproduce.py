@@ -36,14 +36,14 @@ from planboot.tasks.spec import load_task
 TASKS = ("microwave", "drawer", "tball")  # Figure 3's panels a, b, c
 PAPER_SEEDS = 20
 
-# --quick: 3 seeds and shorter searches, about 10 minutes on 2 cores (measured: README).
+# --quick: 3 seeds and shorter searches, 7-9 minutes on 2 cores (measured: README).
 QUICK_SEEDS = 3
-QUICK_ITERATIONS = {"drawer": 20, "microwave": 15, "tball": 20}
+QUICK_ITERATIONS = {"drawer": 20, "microwave": 15, "tball": 30}
 
 # Wall seconds per iteration of one run on one core of the development machine (2-core, shared),
 # measured from full `planboot run` runs: (run time × cores) / (runs × (iterations + 1)). Used only
 # to print the expected time before a reproduction starts; the progress display measures its own.
-SECONDS_PER_ITERATION = {"drawer": 2.0, "microwave": 6.0, "tball": 1.1}
+SECONDS_PER_ITERATION = {"drawer": 2.0, "microwave": 6.3, "tball": 1.1}
 DEFAULT_SECONDS_PER_ITERATION = 3.0
 
 
@@ -110,21 +110,27 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
         total = sum(len(e.inits) * len(e.seeds) * (e.iterations + 1) for e in plan.experiments)
         done = count_rows(stores)
         n_workers = workers if executor != "serial" else 1
-        log(f"reproducing {', '.join(e.task.name for e in plan.experiments)}: {len(jobs)} runs "
-            f"({', '.join(f'{e.task.name} {len(e.seeds)} seeds x {e.iterations} iterations' for e in plan.experiments)}), "
-            f"{total - done} of {total} iterations to go on {n_workers} {executor} worker"
-            f"{'s' if n_workers > 1 else ''}; expected about "
-            f"{expected_seconds(plan, n_workers, done) / 60:.0f} min (from measured per-iteration costs)")
+        eta = expected_seconds(plan, n_workers, done)
+        eta_text = f"{eta / 60:.0f} min" if eta >= 90 else f"{eta:.0f} s"
+        budgets = ", ".join(f"{e.task.name} {_n(len(e.seeds), 'seed')} x {_n(e.iterations, 'iteration')}"
+                            for e in plan.experiments)
+        log(f"reproducing {', '.join(e.task.name for e in plan.experiments)}: {len(jobs)} runs ({budgets}), "
+            f"{total - done} of {total} iterations to go on {_n(n_workers, executor + ' worker')}; "
+            f"expected about {eta_text} (from measured per-iteration costs)")
         progress = Progress(total, "reproduce")
         finals = {(e.task.name, i, s): e.iterations for e in plan.experiments for i in e.inits for s in e.seeds}
 
+        per_it = {e.task.name: cost[e.task.name] / (e.iterations + 1) for e in plan.experiments}
+        work = sum(per_it[e.task.name] * len(e.inits) * len(e.seeds) * (e.iterations + 1) for e in plan.experiments)
+
         def poll():
             rows = [r for _, store in stores for r in store.rows()]
-            finished = {(r["task"], r["init"], r["seed"]) for r in rows
-                        if finals.get((r["task"], r["init"], r["seed"])) == r["iteration"]}
-            n = sum(1 for r in rows if (r["task"], r["init"], r["seed"]) in finals
-                    and r["iteration"] <= finals[(r["task"], r["init"], r["seed"])])
-            progress.update(n, f"runs {len(finished)}/{len(jobs)} done")
+            mine = [r for r in rows if (r["task"], r["init"], r["seed"]) in finals
+                    and r["iteration"] <= finals[(r["task"], r["init"], r["seed"])]]
+            finished = {(r["task"], r["init"], r["seed"]) for r in mine
+                        if finals[(r["task"], r["init"], r["seed"])] == r["iteration"]}
+            done_work = sum(per_it[r["task"]] for r in mine) / work
+            progress.update(len(mine), f"runs {len(finished)}/{len(jobs)} done", work_done=done_work)
 
         poll()
         failures = execute(jobs, executor, workers=workers, address=address, poll=poll, log=log)
@@ -151,6 +157,10 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
         atomic_write_bytes(out / "summary.md", summary_markdown(summary).encode())
         figure3(plan, rows, out / "figure3.png")
         return summary
+
+
+def _n(k: int, word: str) -> str:
+    return f"{k} {word}{'' if k == 1 else 's'}"
 
 
 # ------------------------------------------------------------------------------------------------

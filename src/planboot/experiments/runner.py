@@ -8,6 +8,7 @@ the results are the same whatever the number of workers and however often the ru
 from __future__ import annotations
 
 import dataclasses
+import math
 import platform
 import sys
 import time
@@ -166,19 +167,26 @@ class Progress:
         self.tty = stream.isatty()
         self._last_print = -1.0
         self._last_n = -1
+        self._w0: float | None = None
 
-    def update(self, n: int, extra: str = "") -> None:
+    def update(self, n: int, extra: str = "", work_done: float | None = None) -> None:
+        """``n`` of ``total`` iterations stored. ``work_done`` (0..1, default n / total) is the
+        fraction of the expected work done, for the ETA when iterations differ in cost; it counts
+        from where this display started, so a resumed run's ETA is not skewed by earlier work."""
         now = time.monotonic() - self.t0
+        frac = n / self.total if self.total else 1.0
+        w = frac if work_done is None else work_done
+        if self._w0 is None:
+            self._w0 = w
         if n == self._last_n:
             return
         if not self.tty and n < self.total and now - self._last_print < 10.0:
             return
         self._last_print, self._last_n = now, n
-        frac = n / self.total if self.total else 1.0
-        eta = (now / n * (self.total - n)) if n else float("nan")
+        eta = (now / (w - self._w0) * (1.0 - w)) if w > self._w0 else float("nan")
         bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
         line = f"{self.label} [{bar}] {n}/{self.total} iterations  {now:6.0f}s elapsed"
-        if n and n < self.total:
+        if n < self.total and math.isfinite(eta):
             line += f"  ~{eta:.0f}s left"
         if extra:
             line += f"  {extra}"
