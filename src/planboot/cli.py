@@ -46,12 +46,11 @@ def _positive_int(name: str):
 
 
 def _inits(text: str) -> list[str]:
-    from planboot.experiments.rollouts import INITS
-
     vals = [t.strip() for t in text.split(",") if t.strip()]
-    bad = [v for v in vals if v not in INITS]
+    bad = [v for v in vals if v not in ("planner", "random") and not (v.startswith("demo:") and len(v) > 5)]
     if bad or not vals:
-        raise argparse.ArgumentTypeError(f"--init: got {text!r}; expected a comma-separated list of {', '.join(INITS)}")
+        raise argparse.ArgumentTypeError(f"--init: got {text!r}; expected a comma-separated list of planner, "
+                                         "random and demo:FILE")
     if len(set(vals)) != len(vals):
         raise argparse.ArgumentTypeError(f"--init: got {text!r}; expected each initialisation once")
     return vals
@@ -95,10 +94,13 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--out", type=Path, default=None, help="directory for the demo (default runs/plan_TASK)")
     pl.add_argument("--seed", type=int, default=None, help="planning seed (default: the task file's)")
     pl.add_argument("--gui", action="store_true", help="watch the replay in a PyBullet window")
+    pl.add_argument("--export", type=Path, default=None,
+                    help="also write the task's planner demos as a demo file (.csv or .npz) for --init demo:FILE")
 
     rn = sub.add_parser("run", help="plan, fit and improve policies; planner vs random init")
     rn.add_argument("task", help="a built-in task name or a path to a task .toml file")
-    rn.add_argument("--init", type=_inits, default=None, help="comma-separated: planner,random (default both)")
+    rn.add_argument("--init", type=_inits, default=None,
+                    help="comma-separated: planner, random, demo:FILE (recorded demonstrations; default planner,random)")
     rn.add_argument("--seeds", type=_positive_int("--seeds"), default=3, help="number of seeds, 0..N-1 (default 3)")
     rn.add_argument("--iterations", type=_positive_int("--iterations"), default=None,
                     help="policy updates E (default: the task file's, 30 for drawer)")
@@ -157,6 +159,8 @@ def cmd_plan(args) -> int:
     from planboot.tasks.spec import load_task
 
     task = load_task(args.task)
+    if args.export is not None and args.export.suffix not in (".csv", ".npz"):
+        raise PlanbootError(f"--export: got {str(args.export)!r}; expected a file name ending in .csv or .npz")
     out = args.out if args.out is not None else Path("runs") / f"plan_{task.name}"
     demo = initial_mp_demo(task, seed=args.seed)
     demo.save(out / "demo_0")
@@ -171,6 +175,14 @@ def cmd_plan(args) -> int:
           f"{100 * rep['fraction_of_goal']:.0f}% of the way; max {rep['object_max_fraction'] * 100:.0f}%), "
           f"normalised return {rep['normalized_return']:.3f}")
     print(f"saved {out / 'demo_0.npz'} and {out / 'demo_0.json'}")
+    if args.export is not None:
+        from planboot.experiments.ppb import collect_demos
+        from planboot.planning.demo_file import write_demo_file
+
+        # the demos a run's planner arm starts from: all task.demos.n of them, as kept after execution
+        demos = [demo] if task.demos.n == 1 or args.seed is not None else collect_demos(task, log=print).demos
+        write_demo_file(args.export, demos)
+        print(f"exported {len(demos)} demonstration{'s' if len(demos) > 1 else ''} to {args.export}")
     del np
     return 0
 

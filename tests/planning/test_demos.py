@@ -8,17 +8,6 @@ from planboot.kinematics.object_model import ObjectModel
 from planboot.planning.collision import ANY_LINK, check_path, make_validity_fn
 from planboot.planning.demos import Demo, initial_mp_demo
 from planboot.planning.scene import PlanningScene
-from planboot.tasks.spec import load_task
-
-
-@pytest.fixture(scope="module")
-def task():
-    return load_task("drawer")
-
-
-@pytest.fixture(scope="module")
-def demo(task):
-    return initial_mp_demo(task)
 
 
 def test_every_stage_reports(demo, task):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -294,3 +295,24 @@ def test_task_is_frozen():
     with pytest.raises(AttributeError):
         t.horizon = 1.0  # type: ignore[misc]
     assert math.isclose(t.horizon, 5.0)
+
+
+def test_optional_robot_keys_default_from_the_urdf(tmp_path):
+    text = task_text(("home = [0.0, 0.496, 0.0, -1.083, 0.0, 1.563, 0.0]   # flange 0.6 m up, pointing down, 0.6 m out\n", ""),
+                     ("velocity_limits = [1.71, 1.71, 1.75, 2.27, 2.44, 3.14, 3.14]\n", ""),
+                     ("acceleration_limits = [5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0]\n", ""))
+    t = load_task(write_task(tmp_path, text))
+    assert t.robot.home == (0.0,) * 7  # zero is inside every KUKA joint's limits
+    assert t.robot.velocity_limits == (10.0,) * 7  # the URDF's <limit velocity="10">
+    assert t.robot.acceleration_limits == (5.0,) * 7
+
+
+def test_velocity_limits_required_when_the_urdf_has_none(tmp_path):
+    src = Path(load_task("drawer").resolve("kuka_iiwa/model.urdf"))
+    robot = tmp_path / "kuka_noveloc.urdf"
+    robot.write_text(re.sub(r' velocity="[0-9.]+"', "", src.read_text()).replace(
+        'filename="meshes/', f'filename="{src.parent.as_posix()}/meshes/'))
+    text = task_text(('urdf = "kuka_iiwa/model.urdf"', f'urdf = "{robot.as_posix()}"'),
+                     ("velocity_limits = [1.71, 1.71, 1.75, 2.27, 2.44, 3.14, 3.14]\n", ""))
+    msg = load_error(tmp_path, text)
+    assert "robot.velocity_limits" in msg and "lbr_iiwa_joint_1" in msg and "expected 7 values" in msg

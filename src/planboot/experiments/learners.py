@@ -25,7 +25,7 @@ import numpy as np
 
 from planboot.errors import ConfigError
 from planboot.experiments.rollouts import (
-    EXPLORATION, POLICY_INIT, TORCH_INIT, Rollouts, generator, run_policy, track,
+    EXPLORATION, FITTED, POLICY_INIT, TORCH_INIT, Rollouts, generator, run_policy, track,
 )
 from planboot.policies.dmp import DMP, DMPConfig
 from planboot.search.pi2cma import PI2CMA, Block, PI2CMAConfig
@@ -38,8 +38,8 @@ if TYPE_CHECKING:
 
 # What each arm of an experiment is, by policy class and initialisation (plot legends, summaries).
 METHODS = {
-    "dmp": {"planner": "planner → LWR → PI²-CMA", "random": "random → PI²-CMA"},
-    "mlp": {"planner": "planner → BC → DAPG", "random": "random → NPG"},
+    "dmp": {"planner": "planner → LWR → PI²-CMA", "random": "random → PI²-CMA", "demo": "demo → LWR → PI²-CMA"},
+    "mlp": {"planner": "planner → BC → DAPG", "random": "random → NPG", "demo": "demo → BC → DAPG"},
 }
 
 
@@ -84,7 +84,7 @@ class DMPLearner:
         return dmp.with_params(theta)
 
     def init_policy(self, init: str, demos: "DemoSet | None", seed: int) -> None:
-        if init == "planner":
+        if init in FITTED:
             self.dmp = self.fit_policy(demos)
         else:
             self.dmp = self.random_policy(generator(seed, init, POLICY_INIT))
@@ -183,9 +183,9 @@ class MLPLearner:
                                   min_log_std=m.min_log_std, generator=self._torch_generator(seed, init, 0))
         common = dict(step_size=n.step_size, gamma=n.gamma, gae_lambda=n.gae_lambda, min_log_std=m.min_log_std)
         value_gen = self._torch_generator(seed, init, 1)
-        if init == "planner":
+        if init in FITTED:
             if demos is None or len(demos.obs) == 0:
-                raise ConfigError("demos", 0, "demonstration (state, action) pairs for init 'planner'")
+                raise ConfigError("demos", 0, f"demonstration (state, action) pairs for init {init!r}")
             self.bc_report = behaviour_clone(
                 self.policy, demos.obs, demos.actions, epochs=m.bc_epochs, batch_size=m.bc_batch_size,
                 lr=m.bc_lr, loss=m.bc_loss, generator=self._torch_generator(seed, init, 2),

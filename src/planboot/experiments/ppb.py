@@ -26,7 +26,7 @@ import numpy as np
 from planboot.errors import ConfigError, PlanningError
 from planboot.experiments.learners import make_learner
 from planboot.experiments.rollouts import (
-    INITS, demo_transitions, idle_return, is_success, normalized_return, progress,
+    FITTED, INITS, demo_transitions, idle_return, is_success, normalized_return, progress,
 )
 from planboot.planning.demos import DemoSet, initial_mp_demos
 from planboot.sim.env import PlanbootEnv
@@ -65,6 +65,25 @@ def collect_demos(task: TaskSpec, log=print) -> DemoSet:
     return DemoSet(kept, np.concatenate(obs), np.concatenate(acts), np.concatenate(episode), report)
 
 
+def recorded_demos(task: TaskSpec, demos: list, log=print) -> DemoSet:
+    """A DemoSet of recorded demonstrations (``--init demo:FILE``): each executed in the simulator
+    from its own first configuration, as the planner's are, and all kept (a recording is what it is;
+    how far each moved the object is reported)."""
+    obs, acts, episode, executed = [], [], [], []
+    with PlanbootEnv(task) as env:
+        for k, demo in enumerate(demos):
+            tr = demo_transitions(env, demo, task.sim.tracking_gain)
+            got = progress(float(tr.q_object[-1]), task)
+            executed.append({"demo": k, "executed_progress": got, "return": float(tr.rewards.sum())})
+            log(f"  recorded demo {k}: {demo.duration:.2f}s long; executed: object {100 * got:.0f}% of the way")
+            obs.append(tr.obs)
+            acts.append(tr.actions)
+            episode.append(np.full(len(tr.obs), k))
+    report = {"source": demos[0].report.get("source"), "planned": 0, "kept": list(range(len(demos))),
+              "dropped": [], "executed": executed}
+    return DemoSet(list(demos), np.concatenate(obs), np.concatenate(acts), np.concatenate(episode), report)
+
+
 @dataclass
 class IterationResult:
     iteration: int
@@ -97,8 +116,8 @@ def run_ppb(
     """
     if init not in INITS:
         raise ConfigError("init", init, f"one of {', '.join(INITS)}")
-    if init == "planner" and demos is None:
-        raise ConfigError("demos", None, "the planner's demonstrations for init 'planner'")
+    if init in FITTED and demos is None:
+        raise ConfigError("demos", None, f"demonstrations for init {init!r}")
     own_env = env is None
     env = PlanbootEnv(task) if env is None else env
     try:

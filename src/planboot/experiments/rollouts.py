@@ -18,8 +18,12 @@ from planboot.tasks.spec import TaskSpec
 if TYPE_CHECKING:
     from planboot.planning.demos import Demo
 
-INITS = ("planner", "random")
-_INIT_IDS = {"planner": 0, "random": 1}
+INITS = ("planner", "random", "demo")
+# An arm fitted to recorded demonstrations ("demo", from --init demo:FILE) draws the planner arm's
+# random numbers: the two differ only in their demonstrations (common random numbers), so a demo
+# file exported by `planboot plan` and fed back reproduces the planner arm exactly.
+_INIT_IDS = {"planner": 0, "random": 1, "demo": 0}
+FITTED = ("planner", "demo")  # inits whose policy is fitted to demonstrations
 # what a generator is for (the third element of its key)
 POLICY_INIT, EXPLORATION, TORCH_INIT = 0, 1, 2
 

@@ -34,6 +34,7 @@ class Experiment:
     seeds: tuple[int, ...]
     iterations: int
     rollouts: int
+    demo_file: str | None = None  # the recorded demonstrations of init "demo" (absolute path)
 
     def resolved_task(self) -> TaskSpec:
         search = dataclasses.replace(self.task.search, iterations=self.iterations, rollouts=self.rollouts)
@@ -46,15 +47,35 @@ class Experiment:
             "seeds": list(self.seeds),
             "iterations": self.iterations,
             "rollouts": self.rollouts,
+            **({"demo_file": self.demo_file, "demo_file_sha256": _sha256(self.demo_file)} if self.demo_file else {}),
         }
+
+
+def _sha256(path: str) -> str:
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int = 3,
                     iterations: int | None = None, rollouts: int | None = None) -> Experiment:
-    inits = list(INITS) if inits is None else list(inits)
-    for i in inits:
-        if i not in INITS:
-            raise ConfigError("--init", i, f"a comma-separated list of {', '.join(INITS)}")
+    """``inits``: "planner", "random" and "demo:FILE" (recorded demonstrations, see
+    ``planning.demo_file``); default planner and random."""
+    inits = ["planner", "random"] if inits is None else list(inits)
+    demo_file = None
+    for k, i in enumerate(inits):
+        if i.startswith("demo:"):
+            if demo_file is not None:
+                raise ConfigError("--init", ",".join(inits), "at most one demo:FILE")
+            demo_file = str(Path(i[5:]).resolve())
+            if not Path(demo_file).is_file():
+                raise ConfigError("--init", i, "demo:FILE with an existing .csv or .npz demo file")
+            inits[k] = "demo"
+            from planboot.planning.demo_file import read_demo_file
+
+            read_demo_file(demo_file, task)  # validated now, before anything is written
+        elif i not in INITS or i == "demo":
+            raise ConfigError("--init", i, "a comma-separated list of planner, random and demo:FILE")
     if len(set(inits)) != len(inits) or not inits:
         raise ConfigError("--init", ",".join(inits), "distinct initialisations, at least one")
     for name, v in (("--seeds", seeds), ("--iterations", iterations), ("--rollouts", rollouts)):
@@ -68,6 +89,7 @@ def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int =
         seeds=tuple(range(seeds)),
         iterations=task.search.iterations if iterations is None else iterations,
         rollouts=task.search.rollouts if rollouts is None else rollouts,
+        demo_file=demo_file,
     )
 
 
@@ -115,7 +137,7 @@ def _run_one_locked(task, init, seed, iterations, out, store, gui, on_row) -> in
     done = store.completed(task.name, init, seed)
     if done and done[-1]["iteration"] >= iterations:
         return 0
-    demos = DemoSet.load(Path(out) / "demos") if init == "planner" else None
+    demos = DemoSet.load(Path(out) / DEMO_DIRS[init]) if init in DEMO_DIRS else None
 
     def resume():
         if not done:
@@ -221,6 +243,24 @@ def prepare_demos(exp: Experiment, out: Path, log=print) -> None:
         log(f"  kept {len(ds.demos)} of {task.demos.n} demonstrations")
 
 
+DEMO_DIRS = {"planner": "demos", "demo": "demos_recorded"}  # where each fitted arm's DemoSet lives
+
+
+def prepare_recorded_demos(exp: Experiment, out: Path, log=print) -> None:
+    """Read, validate and execute the recorded demonstrations once (``--init demo:FILE``)."""
+    from planboot.experiments.ppb import recorded_demos
+    from planboot.planning.demo_file import read_demo_file
+    from planboot.planning.demos import DemoSet
+
+    root = out / DEMO_DIRS["demo"]
+    if DemoSet.exists(root):
+        return
+    task = exp.resolved_task()
+    demos = read_demo_file(exp.demo_file, task)
+    log(f"recorded demonstrations for {task.name}: {len(demos)} from {exp.demo_file}")
+    recorded_demos(task, demos, log).save(root)
+
+
 def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, gui: bool = False,
                    log=print, executor: str | None = None, address: str | None = None) -> dict:
     """Run (or resume) every (init, seed) of ``exp`` into ``out``; returns the summary.
@@ -257,6 +297,8 @@ def start_run(exp: Experiment, store: RunStore, log=print) -> bool:
         log(f"resuming {store.root}")
     if "planner" in exp.inits:
         prepare_demos(exp, store.root, log)
+    if "demo" in exp.inits:
+        prepare_recorded_demos(exp, store.root, log)
     return resumed
 
 
@@ -280,7 +322,7 @@ def finish_run(exp: Experiment, store: RunStore, failures=()) -> dict:
 
     task = exp.resolved_task()
     rows = [r for r in store.rows() if r["task"] == task.name]
-    methods = {init: method_label(task.policy, init) for init in INITS}
+    methods = {init: method_label(task.policy, init) for init in INITS}  # noqa: the arms of any run
     summary = summarise(rows, iteration_final=exp.iterations, methods=methods)
     failed = [f.to_dict() for f in failures if f.job.task.name == task.name]
     for f in failed:  # listed with its arm: which seeds failed, and why

@@ -36,6 +36,7 @@ class Joint:
     upper: float
     damping: float = 0.0
     friction: float = 0.0
+    velocity: float = 0.0  # the <limit velocity> (0 when not given)
 
     @property
     def movable(self) -> bool:
@@ -130,6 +131,9 @@ def parse_urdf(path: str | Path) -> Urdf:
                 raise UrdfError(f"{where} axis: got zero vector; expected a direction")
             ax = ax / n
         lo, hi = -np.inf, np.inf
+        vel = 0.0
+        if limit is not None and limit.get("velocity") is not None:
+            vel = float(_floats(limit.get("velocity"), 1, 0.0, f"{where} velocity")[0])
         if jtype in ("revolute", "prismatic"):
             if limit is None:
                 raise UrdfError(f"{where}: {jtype} joint needs a <limit>")
@@ -149,6 +153,7 @@ def parse_urdf(path: str | Path) -> Urdf:
             upper=hi,
             damping=float(dyn.get("damping", 0.0)) if dyn is not None else 0.0,
             friction=float(dyn.get("friction", 0.0)) if dyn is not None else 0.0,
+            velocity=vel,
         )
     for j in urdf.joints.values():
         for l in (j.parent, j.child):

@@ -387,14 +387,34 @@ def load_task(name_or_path: str | Path) -> TaskSpec:
     data["path"] = path.resolve()
     spec = _build(TaskSpec, data, "")
     validate_task(spec)
-    return spec
+    return with_robot_defaults(spec)
+
+
+DEFAULT_ACCELERATION = 5.0  # rad/s² per joint when the task file gives none
+
+
+def with_robot_defaults(spec: TaskSpec) -> TaskSpec:
+    """Fill the optional robot keys from the URDF: ``home`` = zero clipped to each joint's limits,
+    ``velocity_limits`` = the URDF's ``<limit velocity>``, ``acceleration_limits`` = 5 rad/s²."""
+    from planboot.kinematics.urdf import parse_urdf
+
+    r = spec.robot
+    if r.home and r.velocity_limits and r.acceleration_limits:
+        return spec
+    urdf = parse_urdf(spec.robot_urdf())
+    joints = [urdf.joints[j] for j in urdf.chain_joints(r.ee_link)]
+    home = r.home or tuple(float(min(max(0.0, j.lower), j.upper)) for j in joints)
+    vel = r.velocity_limits or tuple(float(j.velocity) for j in joints)
+    acc = r.acceleration_limits or (DEFAULT_ACCELERATION,) * len(joints)
+    return dataclasses.replace(spec, robot=dataclasses.replace(r, home=home, velocity_limits=vel,
+                                                                 acceleration_limits=acc))
 
 
 def task_from_dict(d: dict[str, Any]) -> TaskSpec:
     """The spec of ``TaskSpec.to_dict()`` (e.g. a run directory's config.json), validated again."""
     spec = _build(TaskSpec, {**d, "path": Path(d["path"])}, "")
     validate_task(spec)
-    return spec
+    return with_robot_defaults(spec)
 
 
 def validate_task(spec: TaskSpec) -> None:
@@ -454,10 +474,17 @@ def validate_task(spec: TaskSpec) -> None:
     n = len(arm)
     for key in ("home", "velocity_limits", "acceleration_limits"):
         v = getattr(spec.robot, key)
+        if len(v) == 0:
+            continue  # optional: filled in by with_robot_defaults
         if len(v) != n:
             raise TaskError(f"robot.{key}: got {len(v)} values; expected {n} (one per arm joint)")
         if key != "home" and min(v) <= 0:
             raise TaskError(f"robot.{key}: got {list(v)!r}; expected positive numbers")
+    if not spec.robot.velocity_limits:
+        missing = [j for j in arm if not robot.joints[j].velocity > 0]
+        if missing:
+            raise TaskError(f"robot.velocity_limits: missing, and {spec.robot.urdf} gives no <limit velocity> for "
+                            f"{', '.join(missing)}; expected {n} values (rad/s)")
     for j, q in zip(arm, spec.robot.home):
         jt = robot.joints[j]
         if not jt.lower - 1e-9 <= q <= jt.upper + 1e-9:
