@@ -63,6 +63,18 @@ def _tasks(text: str) -> list[str]:
     return vals
 
 
+def _levels(text: str) -> list[float]:
+    import math
+
+    try:
+        vals = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--levels: got {text!r}; expected comma-separated numbers >= 0 (metres)") from None
+    if not vals or any(not math.isfinite(v) or v < 0 for v in vals) or len(set(vals)) != len(vals):
+        raise argparse.ArgumentTypeError(f"--levels: got {text!r}; expected distinct numbers >= 0 (metres)")
+    return vals
+
+
 def _size(text: str) -> tuple[int, int]:
     try:
         w, h = (int(v) for v in text.lower().split("x"))
@@ -126,6 +138,20 @@ def build_parser() -> argparse.ArgumentParser:
                     help="worker processes or Ray tasks at once (default: number of cores)")
     rp.add_argument("--out", type=Path, default=Path("runs/reproduce"), help="output directory (default runs/reproduce)")
     _executor_args(rp)
+
+    ab = sub.add_parser("ablate", help="the planner init against the error of the kinematic estimate")
+    ab.add_argument("what", choices=("noise",), help="what to ablate (noise: Gaussian errors of the object model)")
+    ab.add_argument("task", help="a built-in task name or a path to a task .toml file")
+    ab.add_argument("--levels", type=_levels, default=[0.0, 0.01, 0.02, 0.05],
+                    help="comma-separated noise σ in metres (angles 2σ rad; default 0,0.01,0.02,0.05)")
+    ab.add_argument("--seeds", type=_positive_int("--seeds"), default=3, help="seeds (model draws) per level (default 3)")
+    ab.add_argument("--iterations", type=_positive_int("--iterations"), default=None,
+                    help="policy updates per run (default: the task file's)")
+    ab.add_argument("--rollouts", type=_positive_int("--rollouts"), default=None,
+                    help="exploration rollouts per update (default: the task file's)")
+    ab.add_argument("--workers", type=_positive_int("--workers"), default=None, help="workers (default: all cores)")
+    ab.add_argument("--out", type=Path, default=None, help="output directory (default runs/ablate_noise_TASK)")
+    _executor_args(ab)
 
     rd = sub.add_parser("render", help="write a video of a planner demo or of a learned policy")
     rd.add_argument("dir", type=Path, help="a run directory (planboot run, or a task's under planboot reproduce)")
@@ -222,6 +248,27 @@ def cmd_reproduce(args) -> int:
     return 1 if summary["failed"] else 0
 
 
+def cmd_ablate(args) -> int:
+    import os
+
+    from planboot.experiments.ablation import ablate_noise
+    from planboot.tasks.spec import load_task
+
+    _check_address(args)
+    task = load_task(args.task)
+    out = args.out if args.out is not None else Path("runs") / f"ablate_noise_{task.name}"
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    summary = ablate_noise(task, args.levels, args.seeds, args.iterations, args.rollouts, out,
+                           executor=args.executor or "process", workers=workers, address=args.address)
+    print(f"{'noise σ (m)':>11} {'planned':>8} {'iteration 0':>17} {'final':>17}   (normalised return, mean ± s.e.)")
+    for e in summary["levels"]:
+        f = lambda m, se: "nan" if m is None else f"{m:8.3f} ± {se:<6.3f}"  # noqa: E731
+        print(f"{e['level']:>11g} {e['planned']:>4}/{e['seeds']:<3} {f(e['iteration0_mean'], e['iteration0_se']):>17} "
+              f"{f(e['final_mean'], e['final_se']):>17}")
+    print(f"wrote {out}/ablation.png, ablation.csv, summary.json and a run directory per level and seed")
+    return 1 if summary["failed_runs"] else 0
+
+
 def cmd_render(args) -> int:
     from planboot.experiments.render import render_run
 
@@ -285,7 +332,7 @@ def main(argv: list[str] | None = None) -> int:
     _quiet_ompl()
     _interrupt_on_sigterm()
     handlers = {"tasks": cmd_tasks, "plan": cmd_plan, "run": cmd_run, "reproduce": cmd_reproduce,
-                "render": cmd_render, "plot": cmd_plot}
+                "ablate": cmd_ablate, "render": cmd_render, "plot": cmd_plot}
     try:
         return handlers[args.command](args)
     except PlanbootError as e:

@@ -122,7 +122,7 @@ def test_to_dict_is_json_serialisable():
     assert d["object"]["goal"] == 0.30
     assert d["sim"] == {"physics_hz": 240.0, "control_hz": 60.0, "tracking_gain": 10.0, "joint_erp": 0.2}
     assert set(d) == {"name", "path", "description", "env_id", "policy", "horizon", "robot", "object",
-                      "fixtures", "reward", "sim", "planning", "dmp", "search", "demos", "mlp", "npg"}
+                      "fixtures", "reward", "sim", "planning", "dmp", "search", "demos", "noise", "mlp", "npg"}
 
 
 def test_task_error_is_a_planboot_error():

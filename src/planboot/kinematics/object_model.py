@@ -140,6 +140,39 @@ class ObjectModel:
         """Grasp-frame positions (n, 3) and quaternions xyzw (n, 4) for joint values q (n,)."""
         return pose_of(self.grasp_transforms(q))
 
+    def perturbed(self, rng: np.random.Generator, *, axis_std: float = 0.0, origin_std: float = 0.0,
+                  grasp_std: float = 0.0, limits_std: float = 0.0) -> "ObjectModel":
+        """This model with Gaussian errors (see ``tasks.spec.NoiseSpec`` for each term's meaning).
+
+        The draws are made in a fixed order (axis, origin, grasp, limits) whatever the stds, so a
+        zero std leaves its term alone without shifting the others' noise.
+        """
+        d_axis = rng.normal(0.0, 1.0, 3) * axis_std
+        d_origin = rng.normal(0.0, 1.0, 3) * origin_std
+        d_grasp = rng.normal(0.0, 1.0, 3) * grasp_std
+        d_limits = rng.normal(0.0, 1.0, 2) * limits_std
+        axis = Rotation.from_rotvec(d_axis).apply(self.axis)
+        T_joint = self.T_world_joint.copy()
+        T_joint[:3, 3] += d_origin
+        T_grasp = self.T_joint_grasp.copy()
+        T_grasp[:3, 3] += d_grasp
+        lower, upper = self.lower + d_limits[0], self.upper + d_limits[1]
+        if not lower < upper:
+            lower, upper = sorted((lower, upper))
+        return replace(self, axis=axis / np.linalg.norm(axis), T_world_joint=T_joint, T_joint_grasp=T_grasp,
+                       lower=float(lower), upper=float(upper),
+                       start=float(np.clip(self.start, lower, upper)), goal=float(np.clip(self.goal, lower, upper)))
+
+    @classmethod
+    def estimated(cls, task: TaskSpec) -> "ObjectModel":
+        """What the planner believes: the task's model with the task's ``[noise]`` (none by default)."""
+        model = cls.from_task(task)
+        n = task.noise
+        if not (n.axis_std or n.origin_std or n.grasp_std or n.limits_std):
+            return model
+        return model.perturbed(np.random.default_rng([n.seed, 4]), axis_std=n.axis_std, origin_std=n.origin_std,
+                               grasp_std=n.grasp_std, limits_std=n.limits_std)
+
     def in_limits(self, q: float) -> bool:
         return self.lower - 1e-12 <= q <= self.upper + 1e-12
 

@@ -94,7 +94,7 @@ def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel 
     """
     seed = task.planning.seed if seed is None else int(seed)
     rng = np.random.default_rng([seed, 2])
-    model = ObjectModel.from_task(task) if model is None else model
+    model = ObjectModel.estimated(task) if model is None else model
     report: dict = {"seed": seed, "stages": {}}
     stages = report["stages"]
 
@@ -117,7 +117,7 @@ def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel 
                             "end_position": eepath.positions[-1].tolist()}
 
     t0 = time.perf_counter()
-    with PlanningScene(task) as scene:
+    with PlanningScene(task, model) as scene:
         rp = robot_path(scene, task, model, g, T_O, eepath, rng=rng, seed=seed, ik_reference=ik_reference)
     stages["robot_path"] = {"seconds": time.perf_counter() - t0, **rp.report}
     report["seconds"] = sum(s["seconds"] for s in stages.values())
@@ -142,7 +142,7 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
     failure of a perturbed problem is reported and dropped, not fatal, unless no demo is left).
     """
     spec = task.demos
-    base_model = ObjectModel.from_task(task)
+    base_model = ObjectModel.estimated(task)
     demos, failures = [], []
     home = np.asarray(task.robot.home, dtype=float)
     if spec.n > 1:

@@ -17,7 +17,12 @@ from planboot.tasks.spec import TaskSpec
 
 
 class PlanningScene(BulletClient):
-    def __init__(self, task: TaskSpec):
+    """``model`` (default: the task's exact model) is the planner's estimate of the object: the
+    object's geometry is placed so that its joint frame is where the estimate puts it (an error in
+    the joint origin moves the whole object the planner collision-checks against)."""
+
+    def __init__(self, task: TaskSpec, model=None):
+        from planboot.kinematics.object_model import ObjectModel, pose_of
         from planboot.sim.objects import load_fixtures, load_object
 
         self.task = task
@@ -29,7 +34,16 @@ class PlanningScene(BulletClient):
             c, str(task.robot_urdf()), r.base_position, rpy_to_quat(r.base_rpy), r.ee_link
         )
         self.fixtures = load_fixtures(c, task)
-        self.object, self.obj = load_object(c, task, simulate=False)
+        base_pose = None
+        truth = ObjectModel.from_task(task) if model is not None else None
+        if truth is not None and not np.array_equal(model.T_world_joint, truth.T_world_joint):
+            o = task.object
+            T_base = np.eye(4)
+            T_base[:3, :3] = np.asarray(p.getMatrixFromQuaternion(list(rpy_to_quat(o.base_rpy)))).reshape(3, 3)
+            T_base[:3, 3] = o.base_position
+            pos, quat = pose_of(model.T_world_joint @ np.linalg.inv(truth.T_world_joint) @ T_base)
+            base_pose = (pos.tolist(), quat.tolist())
+        self.object, self.obj = load_object(c, task, simulate=False, base_pose=base_pose)
         self.set_object(task.object.start)
 
     @property

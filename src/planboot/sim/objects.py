@@ -85,23 +85,24 @@ class FreeObject:
         return bool(np.linalg.norm(self.position() - self.rest) > self.radius)
 
 
-def load_object(client: int, task, *, simulate: bool):
+def load_object(client: int, task, *, simulate: bool, base_pose=None):
     """Load the task's object into ``client``; returns (body id, handle).
 
     ``simulate=False`` (the planner's scene) loads every object with a fixed base: it is only
-    placed, never stepped.
+    placed, never stepped. ``base_pose`` (position, quaternion xyzw) overrides the task's placement
+    (the planner's scene puts the object where its estimated model says it is).
     """
     from planboot.kinematics.urdf import parse_urdf
     from planboot.sim.world import joint_index_map, rpy_to_quat
 
     o = task.object
-    quat = rpy_to_quat(o.base_rpy)
-    body = p.loadURDF(str(task.resolve(o.urdf)), list(o.base_position), list(quat),
+    position, quat = (list(o.base_position), rpy_to_quat(o.base_rpy)) if base_pose is None else base_pose
+    body = p.loadURDF(str(task.resolve(o.urdf)), list(position), list(quat),
                       useFixedBase=not (o.free and simulate), physicsClientId=client)
     urdf = parse_urdf(task.resolve(o.urdf))
     if o.free:
         R = np.asarray(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
-        handle = FreeObject(client, body, o.base_position, quat, R @ np.asarray(o.axis, dtype=float),
+        handle = FreeObject(client, body, position, quat, R @ np.asarray(o.axis, dtype=float),
                             urdf.sphere_radius[urdf.root])
     else:
         joints, _ = joint_index_map(client, body)

@@ -154,6 +154,26 @@ class DemoSpec:
 
 
 @dataclass(frozen=True)
+class NoiseSpec:
+    """Gaussian noise on the planner's *estimated* kinematic model of the object (the simulator keeps
+    the truth), drawn once per task from a generator keyed by ``seed``:
+
+    ``axis_std`` (rad): the joint axis is turned by a rotation whose rotation vector has this std per
+    component (an angular error of about ``axis_std``·√2 for small values);
+    ``origin_std`` (m): added to each coordinate of the joint frame's origin;
+    ``grasp_std`` (m): added to each coordinate of the grasp point, in the moving link's frame;
+    ``limits_std`` (the joint's units): added to each joint limit. The object's start and goal are
+    clipped into the estimated limits (the planner cannot plan past what it believes possible).
+    """
+
+    axis_std: float = 0.0
+    origin_std: float = 0.0
+    grasp_std: float = 0.0
+    limits_std: float = 0.0
+    seed: int = 0
+
+
+@dataclass(frozen=True)
 class DMPSpec:
     """DMP policy: ``n_basis`` basis functions per joint, fitted by LWR; random init settings."""
 
@@ -231,6 +251,7 @@ class TaskSpec:
     sim: SimSpec = field(default_factory=SimSpec)
     planning: PlanningSpec = field(default_factory=PlanningSpec)
     demos: DemoSpec = field(default_factory=DemoSpec)
+    noise: NoiseSpec = field(default_factory=NoiseSpec)
     dmp: DMPSpec = field(default_factory=DMPSpec)
     mlp: MLPSpec = field(default_factory=MLPSpec)
     npg: NPGSpec = field(default_factory=NPGSpec)
@@ -294,6 +315,7 @@ _NON_NEGATIVE = {
     "dmp.random_weight_std", "dmp.random_goal_std", "search.weight_std", "search.goal_std",
     "search.tau_std", "search.covariance_floor", "demos.start_std", "demos.grasp_std",
     "demos.min_progress", "npg.gae_lambda", "npg.dapg_lambda0",
+    "noise.axis_std", "noise.origin_std", "noise.grasp_std", "noise.limits_std", "noise.seed",
 }
 _LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3, "tool_xyz": 3, "tool_rpy": 3, "axis": 3}
 
