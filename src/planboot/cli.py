@@ -85,6 +85,16 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def _budget_args(p, scope: str = "") -> None:
+    """--iterations, --rollouts and --workers, the same for every command that runs experiments."""
+    p.add_argument("--iterations", type=_positive_int("--iterations"), default=None,
+                   help=f"policy updates E per run (default: the task file's{scope})")
+    p.add_argument("--rollouts", type=_positive_int("--rollouts"), default=None,
+                   help=f"exploration rollouts K per update (default: the task file's{scope})")
+    p.add_argument("--workers", type=_positive_int("--workers"), default=None,
+                   help="worker processes, or Ray tasks at once (default: number of cores)")
+
+
 def _executor_args(p) -> None:
     from planboot.experiments.executors import EXECUTORS
 
@@ -114,12 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
     rn.add_argument("--init", type=_inits, default=None,
                     help="comma-separated: planner, random, demo:FILE (recorded demonstrations; default planner,random)")
     rn.add_argument("--seeds", type=_positive_int("--seeds"), default=3, help="number of seeds, 0..N-1 (default 3)")
-    rn.add_argument("--iterations", type=_positive_int("--iterations"), default=None,
-                    help="policy updates E (default: the task file's, 30 for drawer)")
-    rn.add_argument("--rollouts", type=_positive_int("--rollouts"), default=None,
-                    help="exploration rollouts K per update (default: the task file's, 10)")
-    rn.add_argument("--workers", type=_positive_int("--workers"), default=None,
-                    help="worker processes (default: number of cores)")
+    _budget_args(rn)
     rn.add_argument("--out", type=Path, default=None, help="run directory (default under runs/)")
     _executor_args(rn)
     rn.add_argument("--gui", action="store_true", help="watch in a PyBullet window (runs serially)")
@@ -130,12 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--seeds", type=_positive_int("--seeds"), default=None,
                     help="number of seeds, 0..N-1 (default 20; 3 with --quick)")
     rp.add_argument("--tasks", type=_tasks, default=None, help="comma-separated (default microwave,drawer,tball)")
-    rp.add_argument("--iterations", type=_positive_int("--iterations"), default=None,
-                    help="policy updates per run, for every task (default: each task file's; less with --quick)")
-    rp.add_argument("--rollouts", type=_positive_int("--rollouts"), default=None,
-                    help="exploration rollouts per update, for every task (default: each task file's)")
-    rp.add_argument("--workers", type=_positive_int("--workers"), default=None,
-                    help="worker processes or Ray tasks at once (default: number of cores)")
+    _budget_args(rp, " of every task; fewer with --quick")
     rp.add_argument("--out", type=Path, default=Path("runs/reproduce"), help="output directory (default runs/reproduce)")
     _executor_args(rp)
 
@@ -145,11 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     ab.add_argument("--levels", type=_levels, default=[0.0, 0.01, 0.02, 0.05],
                     help="comma-separated noise σ in metres (angles 2σ rad; default 0,0.01,0.02,0.05)")
     ab.add_argument("--seeds", type=_positive_int("--seeds"), default=3, help="seeds (model draws) per level (default 3)")
-    ab.add_argument("--iterations", type=_positive_int("--iterations"), default=None,
-                    help="policy updates per run (default: the task file's)")
-    ab.add_argument("--rollouts", type=_positive_int("--rollouts"), default=None,
-                    help="exploration rollouts per update (default: the task file's)")
-    ab.add_argument("--workers", type=_positive_int("--workers"), default=None, help="workers (default: all cores)")
+    _budget_args(ab)
     ab.add_argument("--out", type=Path, default=None, help="output directory (default runs/ablate_noise_TASK)")
     _executor_args(ab)
 
