@@ -1,0 +1,70 @@
+"""Another robot from a task file alone: the Franka Panda (7 arm joints and two held fingers)
+closing the microwave door with a DMP, planned and learned like the KUKA's tasks."""
+
+import numpy as np
+import pytest
+
+from planboot.experiments.rollouts import replay_demo
+from planboot.experiments.runner import make_experiment, run_experiment
+from planboot.experiments.store import RunStore
+from planboot.planning.demos import initial_mp_demo
+from planboot.sim.world import World
+from planboot.tasks.spec import TASK_DIR, load_task
+
+PANDA_TASK = f"""
+name = "panda-door"
+policy = "dmp"
+horizon = 5.0
+
+[robot]
+urdf = "franka_panda/panda.urdf"
+ee_link = "panda_hand"
+tool_offset = [0.0, 0.0, 0.11]     # 1 cm behind the fingertips
+home = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
+
+[object]
+urdf = "{(TASK_DIR / 'assets' / 'microwave.urdf').as_posix()}"
+base_position = [0.95, -0.45, 0.0]
+joint = "door_hinge"
+grasp_link = "handle_grasp"
+start = 1.5708
+goal = 0.0
+
+[sim]
+joint_erp = 0.01
+"""
+
+
+@pytest.fixture(scope="module")
+def task(tmp_path_factory):
+    path = tmp_path_factory.mktemp("panda") / "panda_door.toml"
+    path.write_text(PANDA_TASK)
+    return load_task(path)
+
+
+def test_the_arm_is_the_chain_to_ee_link_and_fingers_are_held(task):
+    assert len(task.robot.home) == 7
+    assert task.robot.velocity_limits == (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)  # from the URDF
+    assert task.robot.acceleration_limits == (5.0,) * 7
+    with World(task) as w:
+        assert len(w.arm_joints) == 7 and len(w.held_joints) == 2
+        w.reset()
+        np.testing.assert_allclose(w.robot_q(), task.robot.home, atol=1e-12)
+
+
+def test_planner_closes_the_door_partway_with_the_panda(task):
+    demo = initial_mp_demo(task)
+    assert demo.report["reached_fraction"] > 0.3
+    rep = replay_demo(task, demo)
+    assert rep["fraction_of_goal"] > 0.5  # executed by contact: the door swings most of the way shut
+
+
+def test_panda_learns_and_the_planner_init_is_ahead(task, tmp_path):
+    exp = make_experiment(task, ["planner", "random"], seeds=2, iterations=2, rollouts=4)
+    run_experiment(exp, tmp_path / "run", workers=1, log=lambda *a: None)
+    rows = RunStore(tmp_path / "run").rows()
+    p0 = [r["normalized_return"] for r in rows if r["init"] == "planner" and r["iteration"] == 0]
+    r0 = [r["normalized_return"] for r in rows if r["init"] == "random" and r["iteration"] == 0]
+    assert min(p0) > max(r0) + 0.3
+    later = [r["normalized_return"] for r in rows if r["init"] == "planner" and r["iteration"] > 0]
+    assert max(later) > max(p0)  # two PI²-CMA updates already improve on the cloned plan
