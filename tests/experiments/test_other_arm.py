@@ -1,5 +1,5 @@
-"""Another robot from a task file alone: the Franka Panda (7 arm joints and two held fingers)
-closing the microwave door with a DMP, planned and learned like the KUKA's tasks."""
+"""Other robots from a task file alone: the Franka Panda (7 arm joints and two held fingers) and the
+6-joint xArm6 closing the microwave door with a DMP, planned and learned like the KUKA's tasks."""
 
 import numpy as np
 import pytest
@@ -11,7 +11,7 @@ from planboot.planning.demos import initial_mp_demo
 from planboot.sim.world import World
 from planboot.tasks.spec import TASK_DIR, load_task
 
-PANDA_TASK = f"""
+PANDA = f"""
 name = "panda-door"
 policy = "dmp"
 horizon = 5.0
@@ -35,19 +35,35 @@ joint_erp = 0.01
 """
 
 
+XARM6 = (PANDA.replace('urdf = "franka_panda/panda.urdf"', 'urdf = "xarm/xarm6_robot.urdf"')
+         .replace('ee_link = "panda_hand"', 'ee_link = "link6"')
+         .replace("tool_offset = [0.0, 0.0, 0.11]     # 1 cm behind the fingertips", "tool_offset = [0.0, 0.0, 0.02]")
+         .replace("home = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]", "home = [0.0, -0.5, -0.5, 0.0, 1.0, 0.0]")
+         .replace("base_position = [0.95, -0.45, 0.0]", "base_position = [0.85, -0.45, 0.0]"))
+ARMS = {"panda": (PANDA, 7, 2), "xarm6": (XARM6, 6, 0)}
+
+
+@pytest.fixture(scope="module", params=sorted(ARMS))
+def arm(request, tmp_path_factory):
+    text, n_arm, n_held = ARMS[request.param]
+    assert text.count("urdf =") == 2
+    path = tmp_path_factory.mktemp(request.param) / f"{request.param}_door.toml"
+    path.write_text(text)
+    return load_task(path), n_arm, n_held
+
+
 @pytest.fixture(scope="module")
-def task(tmp_path_factory):
-    path = tmp_path_factory.mktemp("panda") / "panda_door.toml"
-    path.write_text(PANDA_TASK)
-    return load_task(path)
+def task(arm):
+    return arm[0]
 
 
-def test_the_arm_is_the_chain_to_ee_link_and_fingers_are_held(task):
-    assert len(task.robot.home) == 7
-    assert task.robot.velocity_limits == (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)  # from the URDF
-    assert task.robot.acceleration_limits == (5.0,) * 7
+def test_the_arm_is_the_chain_to_ee_link_and_other_joints_are_held(arm):
+    task, n_arm, n_held = arm
+    assert len(task.robot.home) == n_arm and task.robot.acceleration_limits == (5.0,) * n_arm
+    if n_arm == 7:  # the Panda's URDF velocity limits
+        assert task.robot.velocity_limits == (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)
     with World(task) as w:
-        assert len(w.arm_joints) == 7 and len(w.held_joints) == 2
+        assert len(w.arm_joints) == n_arm and len(w.held_joints) == n_held
         w.reset()
         np.testing.assert_allclose(w.robot_q(), task.robot.home, atol=1e-12)
 
