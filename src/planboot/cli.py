@@ -149,6 +149,10 @@ def build_parser() -> argparse.ArgumentParser:
     ab.add_argument("--out", type=Path, default=None, help="output directory (default runs/ablate_noise_TASK)")
     _executor_args(ab)
 
+    bn = sub.add_parser("bench", help="measure where the time goes (ratios measured side by side)")
+    bn.add_argument("--json", type=Path, default=None, help="also write the figures to this JSON file")
+    bn.add_argument("--quick", action="store_true", help="fewer repeats and rollouts (about a minute)")
+
     rd = sub.add_parser("render", help="write a video of a planner demo or of a learned policy")
     rd.add_argument("dir", type=Path, help="a run directory (planboot run, or a task's under planboot reproduce)")
     rd.add_argument("--seed", type=int, default=0, help="the run's seed (default 0)")
@@ -265,6 +269,19 @@ def cmd_ablate(args) -> int:
     return 1 if summary["failed_runs"] else 0
 
 
+def cmd_bench(args) -> int:
+    from planboot import benchmarks
+
+    if args.json is not None and args.json.suffix != ".json":
+        raise PlanbootError(f"--json: got {str(args.json)!r}; expected a file name ending in .json")
+    r = benchmarks.run(quick=args.quick, log=lambda m: print(m, file=sys.stderr))
+    print(benchmarks.format_table(r))
+    if args.json is not None:
+        benchmarks.write_json(r, args.json)
+        print(f"wrote {args.json}")
+    return 0
+
+
 def cmd_render(args) -> int:
     from planboot.experiments.render import render_run
 
@@ -328,7 +345,7 @@ def main(argv: list[str] | None = None) -> int:
     _quiet_ompl()
     _interrupt_on_sigterm()
     handlers = {"tasks": cmd_tasks, "plan": cmd_plan, "run": cmd_run, "reproduce": cmd_reproduce,
-                "ablate": cmd_ablate, "render": cmd_render, "plot": cmd_plot}
+                "ablate": cmd_ablate, "bench": cmd_bench, "render": cmd_render, "plot": cmd_plot}
     try:
         return handlers[args.command](args)
     except PlanbootError as e:

@@ -91,9 +91,11 @@ def track(env: PlanbootEnv, y: np.ndarray, yd: np.ndarray, gain: float, start: d
     was sent. ``start``: see :func:`run_policy`.
     """
     lim = env.velocity_limits
+    neg = -lim
     d = env.n_joints
-    return run_policy(env, lambda obs, i: np.clip(yd[i] + gain * (y[i] - obs[:d]), -lim, lim), start, len(y),
-                      on_step)
+    # np.minimum(np.maximum()) is np.clip without its dispatch overhead (the same numbers)
+    return run_policy(env, lambda obs, i: np.minimum(np.maximum(yd[i] + gain * (y[i] - obs[:d]), neg), lim),
+                      start, len(y), on_step)
 
 
 def demo_transitions(env: PlanbootEnv, demo: "Demo", gain: float, on_step=None) -> Trajectory:

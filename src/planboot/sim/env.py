@@ -41,6 +41,7 @@ class PlanbootEnv(gym.Env):
         self.n_joints = n
         self.velocity_limits = np.asarray(self.task.robot.velocity_limits, dtype=float)
         self.action_space = gym.spaces.Box(-self.velocity_limits, self.velocity_limits, dtype=np.float64)
+        self._neg_limits = -self.velocity_limits
         lo = np.full(n + 1, -np.inf)
         hi = np.full(n + 1, np.inf)
         self.observation_space = gym.spaces.Box(lo, hi, dtype=np.float64)
@@ -75,12 +76,15 @@ class PlanbootEnv(gym.Env):
         return obs, {"q_object": obs[self.n_joints]}
 
     def step(self, action):
-        a = np.clip(np.asarray(action, dtype=float), -self.velocity_limits, self.velocity_limits)
+        # np.minimum(np.maximum()) is np.clip without its dispatch overhead (same numbers); the reward
+        # is task_reward's formula on scalars, operation for operation (bench: env_ratio)
+        a = np.minimum(np.maximum(np.asarray(action, dtype=float), self._neg_limits), self.velocity_limits)
         self.world.command_velocity(a)
         self.world.step(self.substeps)
         obs = self._observe()
         q_o = obs[self.n_joints]
-        reward = float(task_reward(q_o, a, self.goal, self.c, self.action_weight))
+        err = self.goal - q_o
+        reward = float(-self.c * err**2 - self.action_weight * np.add.reduce(a * a))
         self._t += 1
         truncated = self._t >= self.max_steps
         return obs, reward, False, truncated, {"q_object": q_o, "action": a}
