@@ -22,7 +22,7 @@ class PlanningScene(BulletClient):
     the joint origin moves the whole object the planner collision-checks against)."""
 
     def __init__(self, task: TaskSpec, model=None):
-        from planboot.kinematics.object_model import ObjectModel, pose_of
+        from planboot.kinematics.object_model import ObjectModel, pose_of, transform
         from planboot.sim.objects import load_fixtures, load_object
 
         self.task = task
@@ -37,10 +37,7 @@ class PlanningScene(BulletClient):
         base_pose = None
         truth = ObjectModel.from_task(task) if model is not None else None
         if truth is not None and not np.array_equal(model.T_world_joint, truth.T_world_joint):
-            o = task.object
-            T_base = np.eye(4)
-            T_base[:3, :3] = np.asarray(p.getMatrixFromQuaternion(list(rpy_to_quat(o.base_rpy)))).reshape(3, 3)
-            T_base[:3, 3] = o.base_position
+            T_base = transform(task.object.base_position, task.object.base_rpy)
             pos, quat = pose_of(model.T_world_joint @ np.linalg.inv(truth.T_world_joint) @ T_base)
             base_pose = (pos.tolist(), quat.tolist())
         self.object, self.obj = load_object(c, task, simulate=False, base_pose=base_pose)
