@@ -145,11 +145,9 @@ def plot_ablation(summary: dict, path: Path, name: str) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(loc="best")
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    from planboot.experiments.plots import save_figure
+
+    return save_figure(fig, path)[0]
 
 
 def load_summary(out: str | Path) -> dict:

@@ -18,6 +18,20 @@ def object_axis(task: dict) -> tuple[str, float]:
     return f"{o['joint']} at the end of the episode", float(o["goal"])
 
 
+def save_figure(fig, *paths: str | Path) -> list[Path]:
+    """Save ``fig`` to each path (the format from its suffix) atomically, then close it."""
+    import matplotlib.pyplot as plt
+
+    written = []
+    for path in map(Path, paths):
+        tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+        fig.savefig(tmp)
+        tmp.replace(path)
+        written.append(path)
+    plt.close(fig)
+    return written
+
+
 COLORS = {"planner": "tab:blue", "random": "tab:red", "demo": "tab:green"}
 
 
@@ -81,9 +95,4 @@ def curves(rows: Iterable[dict], path: str | Path, title: str | None = None,
     else:
         axes[0][0].legend(loc="best")
         fig.tight_layout()
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return save_figure(fig, path)[0]

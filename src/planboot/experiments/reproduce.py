@@ -280,15 +280,7 @@ def make_figure3(plan: Plan, rows: dict[str, list[dict]]):
 
 def figure3(plan: Plan, rows: dict[str, list[dict]], path: str | Path) -> list[Path]:
     """Write ``path`` (.png) and the same figure as .pdf, atomically; returns both paths."""
-    import matplotlib.pyplot as plt
+    from planboot.experiments.plots import save_figure
 
-    fig = make_figure3(plan, rows)
     path = Path(path)
-    written = []
-    for p in (path, path.with_suffix(".pdf")):
-        tmp = p.with_name(f".{p.name}.tmp{p.suffix}")
-        fig.savefig(tmp)
-        tmp.replace(p)
-        written.append(p)
-    plt.close(fig)
-    return written
+    return save_figure(make_figure3(plan, rows), path, path.with_suffix(".pdf"))
