@@ -48,6 +48,20 @@ def _timed(fn, repeats: int) -> float:
     return statistics.median(out)
 
 
+class StepTimer:
+    """Wraps ``world.step`` so that the seconds spent inside it add up in ``self.seconds``."""
+
+    def __init__(self, world):
+        self.seconds = 0.0
+        self._step = world.step
+        world.step = self
+
+    def __call__(self, n: int = 1) -> None:
+        t = time.perf_counter()
+        self._step(n)
+        self.seconds += time.perf_counter() - t
+
+
 def engine_and_env(quick: bool) -> dict:
     """DMP rollouts in the drawer env, with the time inside ``stepSimulation`` measured in the same
     rollouts: the engine's limit for exactly these states (the arm moving, the hook in contact)."""
@@ -66,29 +80,20 @@ def engine_and_env(quick: bool) -> dict:
     thetas = learner.search.ask(generator(0, "planner", EXPLORATION, 0))[: 3 if quick else 10]
     n_phys = len(thetas) * task.n_steps * task.substeps
     c = env.world.client
-    inside = [0.0]
-    step_sim = p.stepSimulation
-
-    def timed_step(n: int = 1) -> None:
-        t = time.perf_counter()
-        for _ in range(n):
-            step_sim(physicsClientId=c)
-        inside[0] += time.perf_counter() - t
-
-    env.world.step = timed_step
+    timer = StepTimer(env.world)
     learner.rollout(thetas[:1])  # warm-up
     totals, insides = [], []
     for _ in range(3 if quick else 5):
-        inside[0] = 0.0
+        timer.seconds = 0.0
         t = time.perf_counter()
         learner.rollout(thetas)
         totals.append(time.perf_counter() - t)
-        insides.append(inside[0])
+        insides.append(timer.seconds)
     # context: the same scene idle (no motion, no contact) is cheaper to step
     env.world.reset()
     t = time.perf_counter()
     for _ in range(n_phys):
-        step_sim(physicsClientId=c)
+        p.stepSimulation(physicsClientId=c)
     idle = n_phys / (time.perf_counter() - t)
     env.close()
     total, engine = statistics.median(totals), statistics.median(insides)
@@ -160,21 +165,13 @@ def learning_overhead(quick: bool) -> dict:
         env = PlanbootEnv(task)
         learner = make_learner(task, env)
         learner.init_policy("planner", demos, 0)
-        step = env.world.step
-        inside = [0.0]
-
-        def timed_step(n=1, _step=step):
-            t = time.perf_counter()
-            _step(n)
-            inside[0] += time.perf_counter() - t
-
-        env.world.step = timed_step
+        timer = StepTimer(env.world)
         learner.update(0, "planner", 0)  # warm-up (first-call costs)
-        inside[0] = 0.0
+        timer.seconds = 0.0
         t = time.perf_counter()
         learner.update(0, "planner", 1)
         total = time.perf_counter() - t
-        out[name] = 1.0 - inside[0] / total
+        out[name] = 1.0 - timer.seconds / total
         env.close()
     return {"learning_overhead_fraction": out}
 
