@@ -2,27 +2,17 @@
 partway, a behaviour-cloned MLP ahead of a random one, DAPG steps of the size asked for, and runs
 that resume bit for bit."""
 
-import dataclasses
 
 import numpy as np
 import pytest
 
 from planboot.experiments.learners import MLPLearner
-from planboot.experiments.ppb import collect_demos, run_ppb
+from planboot.experiments.ppb import run_ppb
 from planboot.experiments.rollouts import progress, replay_demo
 from planboot.sim.env import PlanbootEnv
-from planboot.tasks.spec import load_task
 
 
-@pytest.fixture(scope="module")
-def task():
-    t = load_task("microwave")
-    return dataclasses.replace(t, search=dataclasses.replace(t.search, rollouts=4))
-
-
-@pytest.fixture(scope="module")
-def demos(task):
-    return collect_demos(task, log=lambda *a: None)
+TASK = "microwave"  # the conftest fixture `task` loads it with 4 rollouts per update
 
 
 def test_ten_demos_are_distinct_and_each_closes_the_door_partway(task, demos):

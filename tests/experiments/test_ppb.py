@@ -1,29 +1,19 @@
 """Algorithm 1 end to end with tiny budgets: the planner init is ahead, search improves it, and the
 numbers do not depend on interruption or worker count."""
 
-import dataclasses
 
 import numpy as np
 import pytest
 
 from planboot.experiments.learners import DMPLearner
-from planboot.experiments.ppb import collect_demos, run_ppb
+from planboot.experiments.ppb import run_ppb
 from planboot.experiments.rollouts import idle_return, normalized_return
 from planboot.experiments.runner import make_experiment, run_experiment
 from planboot.experiments.store import RunStore
 from planboot.sim.env import PlanbootEnv
-from planboot.tasks.spec import load_task
 
 
-@pytest.fixture(scope="module")
-def task():
-    t = load_task("drawer")
-    return dataclasses.replace(t, search=dataclasses.replace(t.search, rollouts=4))
-
-
-@pytest.fixture(scope="module")
-def demos(task):
-    return collect_demos(task, log=lambda *a: None)
+TASK = "drawer"  # the conftest fixture `task` loads it with 4 rollouts per update
 
 
 def test_idle_return_is_the_formula(task):

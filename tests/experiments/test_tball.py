@@ -2,7 +2,6 @@
 planner's model, the static kinematic plan knocks the ball off the tee, and a tiny run shows the
 planner-initialised DMP ahead of a random one."""
 
-import dataclasses
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -10,7 +9,7 @@ import pytest
 
 from planboot._bullet import pybullet as pb
 from planboot.errors import TaskError
-from planboot.experiments.ppb import collect_demos, run_ppb
+from planboot.experiments.ppb import run_ppb
 from planboot.experiments.rollouts import replay_demo
 from planboot.kinematics.object_model import ObjectModel
 from planboot.kinematics.robot import RobotModel
@@ -24,10 +23,7 @@ ASSETS = TASK_DIR / "assets"
 RADIUS = 0.045  # ball.urdf
 
 
-@pytest.fixture(scope="module")
-def task():
-    t = load_task("tball")
-    return dataclasses.replace(t, search=dataclasses.replace(t.search, rollouts=4))
+TASK = "tball"  # the conftest fixture `task` loads it with 4 rollouts per update
 
 
 @pytest.fixture(scope="module")
@@ -180,8 +176,7 @@ def test_replayed_plan_knocks_the_ball_off_the_tee(task, demo):
 # ------------------------------------------------------------------ learning
 
 
-def test_tiny_run_planner_ahead_of_random_and_search_improves_on_it(task):
-    demos = collect_demos(task, log=lambda *a: None)
+def test_tiny_run_planner_ahead_of_random_and_search_improves_on_it(task, demos):
     assert len(demos.demos) == 1
     out = {}
     with PlanbootEnv(task) as env:
