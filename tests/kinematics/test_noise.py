@@ -8,7 +8,10 @@ import pytest
 
 from planboot.experiments.rollouts import replay_demo
 from planboot.kinematics.object_model import ObjectModel
+from planboot._bullet import pybullet as pb
 from planboot.planning.demos import initial_mp_demo
+from planboot.planning.scene import PlanningScene
+from planboot.sim.world import World
 from planboot.tasks.spec import NoiseSpec, load_task
 
 
@@ -67,6 +70,13 @@ def test_planner_plans_on_the_estimate_and_the_simulator_keeps_the_truth(task):
                       clean.report["stages"]["grasp_path"]["start_position"])
     np.testing.assert_allclose(got, offset, atol=1e-12)
     assert np.linalg.norm(offset) > 0.005
+    # the planner's collision scene puts the handle where the estimate says; the simulator does not
+    with PlanningScene(noisy, est) as scene, World(noisy) as world:
+        got_scene = np.asarray(pb.getLinkState(scene.object, world.grasp_link, computeForwardKinematics=True,
+                                               physicsClientId=scene.client)[4])
+        truth = world.link_pose(world.object, world.grasp_link)[0]
+        np.testing.assert_allclose(got_scene - truth, offset, atol=1e-6)
+        np.testing.assert_allclose(truth, ObjectModel.from_task(task).fk(task.object.start)[0][0], atol=1e-5)
     # executed in the true simulator, the hook's slack absorbs a 1 cm error: it still opens the drawer
     r_noisy, r_clean = replay_demo(noisy, demo), replay_demo(task, clean)
     assert r_clean["fraction_of_goal"] > 0.9 and r_noisy["fraction_of_goal"] > 0.5
