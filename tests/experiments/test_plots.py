@@ -2,6 +2,8 @@
 
 import struct
 
+import numpy as np
+
 from planboot.experiments.plots import curves, object_axis
 from planboot.tasks.spec import load_task
 
@@ -27,4 +29,12 @@ def test_object_panel_doubles_the_figure_and_names_the_axis(tmp_path):
     assert h1 == 480 and w1 == 720 and w2 == 1440 and h2 == 528  # two panels side by side, legend below
     assert not list(tmp_path.glob(".*"))  # written atomically, no temporary left behind
     assert (label, goal) == ("distance along (0, 1, 0) at the end, m", 3.0)
+    # the second panel draws the object curves: it has the lines' colours, as many as the first
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(two)[:, :, :3]
+    left, right = img[:, : w2 // 2], img[:, w2 // 2:]
+    blue = lambda a: int(np.sum((a[:, :, 2] > 0.6) & (a[:, :, 0] < 0.3) & (a[:, :, 1] < 0.55)))  # noqa: E731
+    red = lambda a: int(np.sum((a[:, :, 0] > 0.7) & (a[:, :, 1] < 0.3) & (a[:, :, 2] < 0.3)))  # noqa: E731
+    assert blue(right) > 0.5 * blue(left) > 100 and red(right) > 0.5 * red(left) > 100
     assert object_axis(load_task("drawer").to_dict()) == ("drawer_slide at the end of the episode", 0.30)

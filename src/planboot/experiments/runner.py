@@ -322,7 +322,7 @@ def finish_run(exp: Experiment, store: RunStore, failures=()) -> dict:
 
     task = exp.resolved_task()
     rows = [r for r in store.rows() if r["task"] == task.name]
-    methods = {init: method_label(task.policy, init) for init in INITS}  # noqa: the arms of any run
+    methods = {init: method_label(task.policy, init) for init in INITS}
     summary = summarise(rows, iteration_final=exp.iterations, methods=methods)
     failed = [f.to_dict() for f in failures if f.job.task.name == task.name]
     for f in failed:  # listed with its arm: which seeds failed, and why

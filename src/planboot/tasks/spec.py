@@ -519,7 +519,7 @@ def validate_task(spec: TaskSpec) -> None:
             if getattr(o, key):
                 raise TaskError(f"object.{key}: got {getattr(o, key)!r}; a free object has none (its "
                                 "virtual joint is object.axis), leave it out")
-        if not obj.movable_joints() == []:
+        if obj.movable_joints():
             raise TaskError(f"object.urdf: {o.urdf!r} has movable joints; a free object is one rigid body")
         if obj.root not in obj.sphere_radius:
             raise TaskError(f"object.urdf: {o.urdf!r}: a free object needs a <sphere> collision on its "
