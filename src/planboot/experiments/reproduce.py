@@ -28,7 +28,7 @@ from planboot.errors import ConfigError
 from planboot.experiments.executors import execute
 from planboot.experiments.learners import method_label
 from planboot.experiments.runner import (
-    Experiment, Progress, count_rows, finish_run, jobs_of, make_experiment, start_run,
+    Experiment, Progress, count_rows, finish_run, jobs_of, make_experiment, start_run, stored_rows,
 )
 from planboot.experiments.store import RunStore, atomic_write_bytes, atomic_write_json
 from planboot.tasks.spec import load_task
@@ -124,9 +124,7 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
         work = sum(per_it[e.task.name] * len(e.inits) * len(e.seeds) * (e.iterations + 1) for e in plan.experiments)
 
         def poll():
-            rows = [r for _, store in stores for r in store.rows()]
-            mine = [r for r in rows if (r["task"], r["init"], r["seed"]) in finals
-                    and r["iteration"] <= finals[(r["task"], r["init"], r["seed"])]]
+            mine = stored_rows(stores)
             finished = {(r["task"], r["init"], r["seed"]) for r in mine
                         if finals[(r["task"], r["init"], r["seed"])] == r["iteration"]}
             done_work = sum(per_it[r["task"]] for r in mine) / work

@@ -307,13 +307,14 @@ def jobs_of(exp: Experiment, out: Path) -> list[Job]:
     return [Job(task, init, seed, exp.iterations, str(out)) for init in exp.inits for seed in exp.seeds]
 
 
+def stored_rows(runs) -> list[dict]:
+    """The stored rows that belong to the given (experiment, store) pairs (what progress counts)."""
+    return [r for exp, store in runs for r in store.rows() if r["task"] == exp.task.name
+            and r["init"] in exp.inits and r["seed"] in exp.seeds and r["iteration"] <= exp.iterations]
+
+
 def count_rows(runs) -> int:
-    """Stored iterations of the given (experiment, store) pairs (what a progress display counts)."""
-    n = 0
-    for exp, store in runs:
-        n += sum(1 for r in store.rows() if r["task"] == exp.task.name and r["init"] in exp.inits
-                 and r["seed"] in exp.seeds and r["iteration"] <= exp.iterations)
-    return n
+    return len(stored_rows(runs))
 
 
 def finish_run(exp: Experiment, store: RunStore, failures=()) -> dict:
