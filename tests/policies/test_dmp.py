@@ -16,6 +16,7 @@ from planboot.policies.dmp import (
     kernel_widths,
     normalized_basis,
 )
+from planboot.policies.dmp import _rk4_step, forcing_term
 
 
 # ------------------------------------------------------------------------------------------------
@@ -277,6 +278,49 @@ def test_basis_normalised_and_peaks_at_centres():
     np.testing.assert_allclose(tail[:, -1], 1.0, atol=1e-12)
     # a lone kernel is identically 1
     np.testing.assert_allclose(normalized_basis(np.linspace(0, 1, 5), np.ones(1), np.ones(1)), 1.0)
+
+
+def test_basis_where_every_kernel_underflows_is_still_normalised():
+    centres = kernel_centres(32, 4.6)
+    widths = kernel_widths(centres, 0.05)
+    # far beyond the first centre every exp(-h (x - c)^2) underflows to 0 in double precision
+    assert np.all(np.exp(-widths * (50.0 - centres) ** 2) == 0.0)
+    phi = normalized_basis(np.array([[0.5, 50.0], [1.0, 80.0]]), centres, widths)
+    assert np.all(np.isfinite(phi))
+    np.testing.assert_allclose(phi.sum(axis=-1), 1.0, rtol=1e-12)
+    assert phi[0, 1, 0] == pytest.approx(1.0) and phi[1, 1, 0] == pytest.approx(1.0)
+
+
+def test_integrate_equals_plain_rk4_stepping():
+    """The linear-map integrator is RK4 reordered: it must agree with stepping RK4 stage by stage."""
+    t, demo = seven_joint_demo(2.0, 60.0)
+    dmp = DMP.fit(t, demo)
+    rng = np.random.default_rng(3)
+    K, dt, n, substeps = 3, 1.0 / 60.0, 150, 4
+    w = dmp.weights + rng.normal(scale=50.0, size=(K,) + dmp.weights.shape)
+    tau = np.array([1.5, 2.0, 3.1])
+    goal = dmp.goal + rng.normal(scale=0.1, size=(K, dmp.n_dims))
+    y, yd, ydd = dmp.rollout(dt, n, weights=w, tau=tau, goal=goal, substeps=substeps)
+
+    c, h = dmp.config, dt / substeps
+    inv_tau = (1.0 / tau)[:, None]
+
+    def u(time):
+        x = np.exp(-c.alpha_x * time / tau)
+        f = forcing_term(x, w, dmp.amplitude, dmp.centres, dmp.widths)
+        return c.alpha_z * c.beta_z * goal + f
+
+    ref_y = np.empty((n, K, dmp.n_dims))
+    yy, zz = np.broadcast_to(dmp.y0, (K, dmp.n_dims)).copy(), np.zeros((K, dmp.n_dims))
+    for i in range(n):
+        ref_y[i] = yy
+        if i == 0:
+            np.testing.assert_allclose(ydd[:, 0], (u(0.0) - c.alpha_z * c.beta_z * yy) * inv_tau**2)
+        for sub in range(substeps):
+            t0 = i * dt + sub * h
+            yy, zz = _rk4_step(yy, zz, (u(t0), u(t0 + h / 2), u(t0 + h)), inv_tau, h,
+                               c.alpha_z, c.beta_z)
+    assert np.max(np.abs(y - ref_y.transpose(1, 0, 2))) < 1e-12 * max(1.0, np.abs(ref_y).max())
 
 
 def test_basis_activation_over_time():

@@ -65,6 +65,8 @@ _FIT_METHODS = ("ridge", "lwr")
 _DERIVATIVE_METHODS = ("spline", "gradient")
 _DICT_FORMAT = "planboot.dmp"
 _DICT_VERSION = 1
+# normalized_basis: a kernel sum below this is recomputed shifted by its largest log-activation
+_TINY_SUM = 1e-250
 
 
 # --------------------------------------------------------------------------------------------------
@@ -223,10 +225,21 @@ def normalized_basis(x: np.ndarray, centres: np.ndarray, widths: np.ndarray) -> 
         Shape ``S + (B,)``; sums to 1 over the last axis.
     """
     x = np.asarray(x, dtype=float)[..., None]
-    log_psi = -widths * (x - centres) ** 2
-    log_psi -= log_psi.max(axis=-1, keepdims=True)
-    psi = np.exp(log_psi)
-    return psi / psi.sum(axis=-1, keepdims=True)
+    # in place on one buffer: this runs on (time x samples x kernels) arrays in every rollout
+    psi = np.subtract(x, centres)
+    np.square(psi, out=psi)
+    psi *= -widths
+    np.exp(psi, out=psi)
+    total = psi.sum(axis=-1, keepdims=True)
+    bad = ~(total > _TINY_SUM)
+    if bad.any():  # every kernel (nearly) underflowed: redo those points shifted by their maximum
+        rows = np.nonzero(bad[..., 0])
+        lp = -widths * (x[rows] - centres) ** 2
+        lp -= lp.max(axis=-1, keepdims=True)
+        psi[rows] = np.exp(lp)
+        total[rows] = psi[rows].sum(axis=-1, keepdims=True)
+    psi /= total
+    return psi
 
 
 def forcing_term(
@@ -384,6 +397,58 @@ def auto_substeps(dt: float, max_step: float) -> int:
     return max(1, int(math.ceil(dt / max_step - 1e-9)))
 
 
+def _rk4_step(
+    y: np.ndarray, z: np.ndarray, u: tuple, inv_tau: np.ndarray, h: float, alpha_z: float,
+    beta_z: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""One classic RK4 step of :math:`\dot y = z/\tau`, :math:`\dot z = (u - \alpha_z\beta_z y -
+    \alpha_z z)/\tau` with the input ``u = (u(t), u(t + h/2), u(t + h))``."""
+
+    def zdot(y_: np.ndarray, z_: np.ndarray, u_: np.ndarray) -> np.ndarray:
+        return (u_ - alpha_z * beta_z * y_ - alpha_z * z_) * inv_tau
+
+    k1y, k1z = z * inv_tau, zdot(y, z, u[0])
+    y2, z2 = y + 0.5 * h * k1y, z + 0.5 * h * k1z
+    k2y, k2z = z2 * inv_tau, zdot(y2, z2, u[1])
+    y3, z3 = y + 0.5 * h * k2y, z + 0.5 * h * k2z
+    k3y, k3z = z3 * inv_tau, zdot(y3, z3, u[1])
+    y4, z4 = y + h * k3y, z + h * k3z
+    k4y, k4z = z4 * inv_tau, zdot(y4, z4, u[2])
+    return (
+        y + (h / 6.0) * (k1y + 2.0 * k2y + 2.0 * k3y + k4y),
+        z + (h / 6.0) * (k1z + 2.0 * k2z + 2.0 * k3z + k4z),
+    )
+
+
+def _rk4_linear_map(
+    inv_tau: np.ndarray, h: float, alpha_z: float, beta_z: float
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""The RK4 step as the linear map it is: ``(y', z') = M (y, z) + G u``.
+
+    The DMP's transformation system is linear in its state and in the input :math:`u = \alpha_z
+    \beta_z g + f`, so one RK4 step is exactly :math:`s' = M s + G_0 u(t) + G_{1/2} u(t+h/2) + G_1
+    u(t+h)`. ``M`` and ``G`` are read off by stepping the unit vectors with :func:`_rk4_step`.
+
+    Returns
+    -------
+    (M, G):
+        ``M`` of shape ``(2, 2, K)`` (``M[i, j]`` is state ``i``'s coefficient on state ``j``,
+        states ``(y, z)``) and ``G`` of shape ``(2, 3, K)`` (state ``i``'s coefficient on input
+        stage ``j``).
+    """
+    one, zero = np.ones_like(inv_tau), np.zeros_like(inv_tau)
+    no_input = (zero, zero, zero)
+    columns = [_rk4_step(one, zero, no_input, inv_tau, h, alpha_z, beta_z),
+               _rk4_step(zero, one, no_input, inv_tau, h, alpha_z, beta_z)]
+    M = np.array([[columns[0][0], columns[1][0]], [columns[0][1], columns[1][1]]])
+    stages = []
+    for j in range(3):
+        u = tuple(one if i == j else zero for i in range(3))
+        stages.append(_rk4_step(zero, zero, u, inv_tau, h, alpha_z, beta_z))
+    G = np.array([[stages[j][0] for j in range(3)], [stages[j][1] for j in range(3)]])
+    return M, G
+
+
 def integrate(
     y0: np.ndarray,
     goal: np.ndarray,
@@ -409,8 +474,15 @@ def integrate(
         \dot z = (\alpha_z(\beta_z(g - y) - z) + f(x(t))) / \tau.
 
     The phase is evaluated in closed form at every RK4 stage time. Each output interval ``dt`` is
-    split into ``substeps`` equal RK4 steps. The forcing term is precomputed in time chunks, so the
-    only Python loop is over time steps.
+    split into ``substeps`` equal RK4 steps.
+
+    How it is fast: the system is linear in ``(y, z)`` and in :math:`u = \alpha_z\beta_z g + f`, so
+    an RK4 step is a fixed 2 × 2 map plus a weighted sum of ``u`` at the stage times
+    (:func:`_rk4_linear_map`), and ``substeps`` steps compose into one map per output interval.
+    Everything that depends on the forcing term is computed for all time steps at once (in chunks
+    that bound memory); the only Python loop left is the two-term recurrence over output steps. This
+    is the same RK4 arithmetic reordered: it agrees with stepping :func:`_rk4_step` to round-off
+    (``tests/policies/test_dmp.py`` checks 1e-12).
 
     Parameters
     ----------
@@ -434,63 +506,59 @@ def integrate(
     n_samples, n_dims = y0.shape
     n_basis = centres.size
     h = dt / substeps
-    inv_tau = (1.0 / tau)[:, None]  # (K, 1)
+    inv_tau = 1.0 / np.asarray(tau, dtype=float)  # (K,)
+
+    # one substep: s' = M s + G u; `substeps` of them: s' = Ms s + sum_j M^(S-1-j) G u_j
+    M, G = _rk4_linear_map(inv_tau, h, alpha_z, beta_z)
+    Ms = np.broadcast_to(np.eye(2)[:, :, None], M.shape).copy()
+    for _ in range(substeps):
+        Ms = np.einsum("ijk,jlk->ilk", M, Ms)
+    m_yy, m_yz, m_zy, m_zz = (Ms[i, j][:, None] for i in range(2) for j in range(2))
+    G = G[:, :, :, None]  # (2, 3, K, 1), broadcast over joints
 
     y_out = np.empty((n_steps, n_samples, n_dims))
-    yd_out = np.empty_like(y_out)
-    ydd_out = np.empty_like(y_out)
-
+    z_out = np.empty_like(y_out)
+    u_out = np.empty_like(y_out)  # u at the output samples, for ydd
     y = np.array(y0, dtype=float, copy=True)
     z = np.zeros_like(y)
+    spring = alpha_z * beta_z * goal  # (K, D)
 
-    def accel(y_: np.ndarray, z_: np.ndarray, f_: np.ndarray) -> np.ndarray:
-        # tau * zdot
-        return alpha_z * (beta_z * (goal - y_) - z_) + f_
-
-    # forcing at the half-step grid t_j = j*h/2, computed in chunks of output steps
     half_per_step = 2 * substeps
     chunk_steps = max(1, int(2_000_000 // max(1, half_per_step * n_samples * (n_basis + n_dims))))
-
     i = 0
     while i < n_steps:
         i_end = min(n_steps, i + chunk_steps)
-        # half-step indices from i*half_per_step to i_end*half_per_step inclusive: the last step
-        # of a chunk integrates up to the first sample of the next chunk
-        j0 = i * half_per_step
-        j1 = i_end * half_per_step
+        # the input on the half-step grid t_j = j*h/2, from this chunk's first sample up to the
+        # first sample of the next chunk (the last step of a chunk integrates up to it)
+        j0, j1 = i * half_per_step, i_end * half_per_step
         t_half = np.arange(j0, j1 + 1) * (0.5 * h)  # (J,)
-        x = np.exp(-alpha_x * t_half[:, None] * inv_tau[:, 0])  # (J, K)
+        x = np.exp(-alpha_x * t_half[:, None] * inv_tau)  # (J, K)
         phi = normalized_basis(x, centres, widths)  # (J, K, B)
-        forces = np.einsum("jkb,kdb->jkd", phi, weights) * (x[..., None] * amplitude)  # (J, K, D)
-        for step in range(i, i_end):
-            base = (step - i) * half_per_step
-            f_now = forces[base]
-            y_out[step] = y
-            yd_out[step] = z * inv_tau
-            ydd_out[step] = accel(y, z, f_now) * inv_tau**2
-            if step == n_steps - 1:
-                break
-            for sub in range(substeps):
-                b = base + 2 * sub
-                f0, f1, f2 = forces[b], forces[b + 1], forces[b + 2]
-                k1y = z * inv_tau
-                k1z = accel(y, z, f0) * inv_tau
-                y2 = y + 0.5 * h * k1y
-                z2 = z + 0.5 * h * k1z
-                k2y = z2 * inv_tau
-                k2z = accel(y2, z2, f1) * inv_tau
-                y3 = y + 0.5 * h * k2y
-                z3 = z + 0.5 * h * k2z
-                k3y = z3 * inv_tau
-                k3z = accel(y3, z3, f1) * inv_tau
-                y4 = y + h * k3y
-                z4 = z + h * k3z
-                k4y = z4 * inv_tau
-                k4z = accel(y4, z4, f2) * inv_tau
-                y = y + (h / 6.0) * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
-                z = z + (h / 6.0) * (k1z + 2.0 * k2z + 2.0 * k3z + k4z)
+        u = np.matmul(phi.transpose(1, 0, 2), weights.transpose(0, 2, 1)).transpose(1, 0, 2)
+        u *= x[..., None] * amplitude
+        u += spring
+        u_out[i:i_end] = u[:-1:half_per_step]
+
+        # the summed input of each output interval, for all of this chunk's intervals at once
+        n = i_end - i
+        p_y = np.zeros((n, n_samples, n_dims))
+        p_z = np.zeros_like(p_y)
+        for sub in range(substeps):
+            stage = [u[2 * sub + k: 2 * sub + k + n * half_per_step: half_per_step] for k in range(3)]
+            q_y = G[0, 0] * stage[0] + G[0, 1] * stage[1] + G[0, 2] * stage[2]
+            q_z = G[1, 0] * stage[0] + G[1, 1] * stage[1] + G[1, 2] * stage[2]
+            p_y, p_z = M[0, 0][:, None] * p_y + M[0, 1][:, None] * p_z + q_y, \
+                M[1, 0][:, None] * p_y + M[1, 1][:, None] * p_z + q_z
+
+        for k in range(n):
+            y_out[i + k] = y
+            z_out[i + k] = z
+            y, z = m_yy * y + m_yz * z + p_y[k], m_zy * y + m_zz * z + p_z[k]
         i = i_end
 
+    inv = inv_tau[None, :, None]
+    yd_out = z_out * inv
+    ydd_out = (u_out - alpha_z * beta_z * y_out - alpha_z * z_out) * inv**2
     return (
         np.ascontiguousarray(y_out.transpose(1, 0, 2)),
         np.ascontiguousarray(yd_out.transpose(1, 0, 2)),
