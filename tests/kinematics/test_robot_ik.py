@@ -165,3 +165,25 @@ def test_other_arm_with_extra_movable_joints(client):
     qs = rng.uniform(panda.lower, panda.upper, (10, 7))
     ok = [solve_ik(panda, *panda.fk(qt), panda.home, rng=rng).success for qt in qs]
     assert np.mean(ok) >= 0.9  # measured 100 % on 50 targets
+
+
+def test_ik_gives_up_early_on_unreachable_targets_only(robot, monkeypatch):
+    import planboot.kinematics.ik as ik
+
+    _, o = robot.fk(np.zeros(7))
+    far = solve_ik(robot, [1.6, 0.0, 0.5], o, np.zeros(7), rng=np.random.default_rng(0), restarts=0)
+    assert not far.success
+    assert far.iterations <= 120  # stalls at the reach residual (measured 100); the budget is 200
+    # the cut changes nothing on reachable targets: same answers as running every attempt out
+    qs, targets = _targets(robot, 40, seed=99)
+
+    def solve_all():
+        rng = np.random.default_rng(4)
+        return [solve_ik(robot, p, q_o, np.zeros(7), rng=rng, restarts=10) for p, q_o in targets]
+
+    with_cut = solve_all()
+    monkeypatch.setattr(ik, "STALL_WINDOW", 10_000)
+    without = solve_all()
+    assert sum(r.success for r in with_cut) == sum(r.success for r in without) >= 38
+    for a, b in zip(with_cut, without):
+        np.testing.assert_array_equal(a.q, b.q)

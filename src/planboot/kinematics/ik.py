@@ -60,11 +60,21 @@ def rotation_error_vector(R_target: np.ndarray, R: np.ndarray) -> np.ndarray:
     return angle / (2.0 * np.sin(angle)) * v
 
 
+# An attempt gives up early when its best tolerance-weighted error has not fallen by STALL_PROGRESS
+# (relative) over the last STALL_WINDOW iterations. DLS converges linearly towards a reachable target
+# and stalls at the least-squares residual of an unreachable one, so this only shortens the attempts
+# that would fail anyway: most of the planner's IK time was spent on the 200 iterations of attempts at
+# poses beyond the arm's reach (where a grasp path runs past it).
+STALL_WINDOW = 20
+STALL_PROGRESS = 0.01
+
+
 def _dls_attempt(robot, p_target, R_target, q0, max_iterations, pos_tol, rot_tol, damping, max_step):
     lower, upper = robot.lower, robot.upper
     q = np.clip(np.asarray(q0, dtype=float), lower, upper)
     lam2 = damping * damping
     best = None
+    checkpoint = np.inf
     it = 0
     for it in range(1, max_iterations + 1):
         p, R = robot.fk_matrix(q)
@@ -78,6 +88,10 @@ def _dls_attempt(robot, p_target, R_target, q0, max_iterations, pos_tol, rot_tol
             return best, it, True
         if it == max_iterations:
             break
+        if it % STALL_WINDOW == 0:  # no 1 % progress over a window: the target is out of reach
+            if best[0] > (1.0 - STALL_PROGRESS) * checkpoint:
+                break
+            checkpoint = best[0]
         J = robot.jacobian(q)
         err = np.concatenate([e_pos, e_rot])
         dq = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(6), err)
