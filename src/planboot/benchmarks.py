@@ -110,6 +110,9 @@ def _init_worker(task_name: str) -> None:
     from planboot.sim.env import PlanbootEnv
     from planboot.tasks.spec import load_task
 
+    from planboot.cli import _quiet_ompl
+
+    _quiet_ompl()  # a spawned worker starts with OMPL's default log level
     task = load_task(task_name)
     env = PlanbootEnv(task)
     learner = DMPLearner(task, env)
@@ -198,7 +201,8 @@ def dmp_vs_movement_primitives(quick: bool) -> dict:
 
     def loop_mp():
         for th in thetas:
-            # the same integration as planboot's (explicit Euler at the control period)
+            # their explicit Euler at the control period: one step per sample where planboot takes
+            # four RK4 steps (max_step 1/240 s), so this favours them
             m = MPDMP(n_dims=d, execution_time=float(th[blocks["tau"]][0]), dt=dt, n_weights_per_dim=32, int_dt=dt)
             m.configure(start_y=y[0], goal_y=th[blocks["goal"]])
             m.set_weights(th[: d * 32])

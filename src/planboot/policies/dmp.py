@@ -54,6 +54,7 @@ __all__ = [
     "kernel_centres",
     "kernel_widths",
     "normalized_basis",
+    "kernel_activations",
     "forcing_term",
     "demo_derivatives",
     "fit_weights",
@@ -206,11 +207,35 @@ def kernel_widths(centres: np.ndarray, overlap: float) -> np.ndarray:
     return -math.log(overlap) / gaps**2
 
 
+def kernel_activations(x: np.ndarray, centres: np.ndarray, widths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    r"""Kernel activations :math:`\psi_b(x) = \exp(-h_b (x - c_b)^2)` and their sum over ``b``.
+
+    Where every kernel underflows (the sum falls below ``_TINY_SUM``), that point's activations
+    are scaled by :math:`1/\max_b \psi_b` (computed in log space), so that ``psi / total`` is still
+    the normalised basis. Shapes ``S + (B,)`` and ``S + (1,)``.
+    """
+    x = np.asarray(x, dtype=float)[..., None]
+    # in place on one buffer: this runs on (samples x time x kernels) arrays in every rollout
+    psi = np.subtract(x, centres)
+    np.square(psi, out=psi)
+    psi *= -widths
+    np.exp(psi, out=psi)
+    total = psi.sum(axis=-1, keepdims=True)
+    bad = ~(total > _TINY_SUM)
+    if bad.any():
+        rows = np.nonzero(bad[..., 0])
+        lp = -widths * (x[rows] - centres) ** 2
+        lp -= lp.max(axis=-1, keepdims=True)
+        psi[rows] = np.exp(lp)
+        total[rows] = psi[rows].sum(axis=-1, keepdims=True)
+    return psi, total
+
+
 def normalized_basis(x: np.ndarray, centres: np.ndarray, widths: np.ndarray) -> np.ndarray:
     r"""Normalised kernel activations :math:`\psi_b(x) / \sum_j \psi_j(x)`.
 
-    :math:`\psi_b(x) = \exp(-h_b (x - c_b)^2)`. Computed as a soft-max of the log-activations, so it
-    stays finite (and sums to one) even where every raw kernel underflows.
+    :math:`\psi_b(x) = \exp(-h_b (x - c_b)^2)`. It stays finite (and sums to one) even where every
+    raw kernel underflows (see :func:`kernel_activations`).
 
     Parameters
     ----------
@@ -224,20 +249,7 @@ def normalized_basis(x: np.ndarray, centres: np.ndarray, widths: np.ndarray) -> 
     numpy.ndarray
         Shape ``S + (B,)``; sums to 1 over the last axis.
     """
-    x = np.asarray(x, dtype=float)[..., None]
-    # in place on one buffer: this runs on (time x samples x kernels) arrays in every rollout
-    psi = np.subtract(x, centres)
-    np.square(psi, out=psi)
-    psi *= -widths
-    np.exp(psi, out=psi)
-    total = psi.sum(axis=-1, keepdims=True)
-    bad = ~(total > _TINY_SUM)
-    if bad.any():  # every kernel (nearly) underflowed: redo those points shifted by their maximum
-        rows = np.nonzero(bad[..., 0])
-        lp = -widths * (x[rows] - centres) ** 2
-        lp -= lp.max(axis=-1, keepdims=True)
-        psi[rows] = np.exp(lp)
-        total[rows] = psi[rows].sum(axis=-1, keepdims=True)
+    psi, total = kernel_activations(x, centres, widths)
     psi /= total
     return psi
 
@@ -508,20 +520,26 @@ def integrate(
     h = dt / substeps
     inv_tau = 1.0 / np.asarray(tau, dtype=float)  # (K,)
 
-    # one substep: s' = M s + G u; `substeps` of them: s' = Ms s + sum_j M^(S-1-j) G u_j
+    # One substep: s' = M s + G u. An output interval of S substeps: s' = M^S s + sum_j C_j u_j over
+    # its 2S + 1 half-step grid points u_j, with C_j the coefficients of u_j summed over the substeps
+    # that use it (substep m reads grid points 2m, 2m+1, 2m+2 through G, then M^(S-1-m) carries it on).
     M, G = _rk4_linear_map(inv_tau, h, alpha_z, beta_z)
-    Ms = np.broadcast_to(np.eye(2)[:, :, None], M.shape).copy()
-    for _ in range(substeps):
-        Ms = np.einsum("ijk,jlk->ilk", M, Ms)
-    m_yy, m_yz, m_zy, m_zz = (Ms[i, j][:, None] for i in range(2) for j in range(2))
-    G = G[:, :, :, None]  # (2, 3, K, 1), broadcast over joints
+    C = np.zeros((2, 2 * substeps + 1, n_samples))
+    carry = np.broadcast_to(np.eye(2)[:, :, None], M.shape)
+    for m in reversed(range(substeps)):  # carry = M^(S-1-m)
+        C[:, 2 * m: 2 * m + 3] += np.einsum("ijk,jlk->ilk", carry, G)
+        carry = np.einsum("ijk,jlk->ilk", carry, M)
+    m_yy, m_yz, m_zy, m_zz = (carry[i, j][:, None] for i in range(2) for j in range(2))  # M^S, (K, 1)
+    C = C[:, :, :, None, None]  # (2, 2S + 1, K, 1, 1): broadcast over time and joints
 
-    y_out = np.empty((n_steps, n_samples, n_dims))
+    # (samples, time, joints) throughout, the layout of the result
+    y_out = np.empty((n_samples, n_steps, n_dims))
     z_out = np.empty_like(y_out)
     u_out = np.empty_like(y_out)  # u at the output samples, for ydd
     y = np.array(y0, dtype=float, copy=True)
     z = np.zeros_like(y)
-    spring = alpha_z * beta_z * goal  # (K, D)
+    spring = (alpha_z * beta_z * goal)[:, None, :]  # (K, 1, D)
+    weights_t = np.swapaxes(weights, 1, 2)  # (K, B, D)
 
     half_per_step = 2 * substeps
     chunk_steps = max(1, int(2_000_000 // max(1, half_per_step * n_samples * (n_basis + n_dims))))
@@ -532,38 +550,30 @@ def integrate(
         # first sample of the next chunk (the last step of a chunk integrates up to it)
         j0, j1 = i * half_per_step, i_end * half_per_step
         t_half = np.arange(j0, j1 + 1) * (0.5 * h)  # (J,)
-        x = np.exp(-alpha_x * t_half[:, None] * inv_tau)  # (J, K)
-        phi = normalized_basis(x, centres, widths)  # (J, K, B)
-        u = np.matmul(phi.transpose(1, 0, 2), weights.transpose(0, 2, 1)).transpose(1, 0, 2)
-        u *= x[..., None] * amplitude
+        x = np.exp(-alpha_x * inv_tau[:, None] * t_half)  # (K, J)
+        psi, total = kernel_activations(x, centres, widths)  # (K, J, B), (K, J, 1)
+        u = np.matmul(psi, weights_t)  # (K, J, D): sum_b psi_b w_b, normalised next
+        u *= (x[..., None] / total) * amplitude
         u += spring
-        u_out[i:i_end] = u[:-1:half_per_step]
+        u_out[:, i:i_end] = u[:, :-1:half_per_step]
 
         # the summed input of each output interval, for all of this chunk's intervals at once
         n = i_end - i
-        p_y = np.zeros((n, n_samples, n_dims))
+        p_y = np.zeros((n_samples, n, n_dims))
         p_z = np.zeros_like(p_y)
-        for sub in range(substeps):
-            stage = [u[2 * sub + k: 2 * sub + k + n * half_per_step: half_per_step] for k in range(3)]
-            q_y = G[0, 0] * stage[0] + G[0, 1] * stage[1] + G[0, 2] * stage[2]
-            q_z = G[1, 0] * stage[0] + G[1, 1] * stage[1] + G[1, 2] * stage[2]
-            p_y, p_z = M[0, 0][:, None] * p_y + M[0, 1][:, None] * p_z + q_y, \
-                M[1, 0][:, None] * p_y + M[1, 1][:, None] * p_z + q_z
+        for j in range(2 * substeps + 1):
+            u_j = u[:, j: j + n * half_per_step: half_per_step]
+            p_y += C[0, j] * u_j
+            p_z += C[1, j] * u_j
 
         for k in range(n):
-            y_out[i + k] = y
-            z_out[i + k] = z
-            y, z = m_yy * y + m_yz * z + p_y[k], m_zy * y + m_zz * z + p_z[k]
+            y_out[:, i + k] = y
+            z_out[:, i + k] = z
+            y, z = m_yy * y + m_yz * z + p_y[:, k], m_zy * y + m_zz * z + p_z[:, k]
         i = i_end
 
-    inv = inv_tau[None, :, None]
-    yd_out = z_out * inv
-    ydd_out = (u_out - alpha_z * beta_z * y_out - alpha_z * z_out) * inv**2
-    return (
-        np.ascontiguousarray(y_out.transpose(1, 0, 2)),
-        np.ascontiguousarray(yd_out.transpose(1, 0, 2)),
-        np.ascontiguousarray(ydd_out.transpose(1, 0, 2)),
-    )
+    inv = inv_tau[:, None, None]
+    return y_out, z_out * inv, (u_out - alpha_z * beta_z * y_out - alpha_z * z_out) * inv**2
 
 
 # --------------------------------------------------------------------------------------------------
