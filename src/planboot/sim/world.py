@@ -85,6 +85,7 @@ class World(BulletClient):
         self.effort = np.array(
             [p.getJointInfo(self.robot, j, physicsClientId=c)[10] for j in self.arm_joints]
         )
+        self._effort = self.effort.tolist()  # what every velocity command sends
         # Other movable robot joints (e.g. fingers) are held where they are by stiff position motors.
         self.held_joints = [
             j
@@ -137,7 +138,7 @@ class World(BulletClient):
         """Joint-velocity command for the arm, tracked by PyBullet's velocity motors at their effort limit."""
         p.setJointMotorControlArray(
             self.robot, self.arm_joints, p.VELOCITY_CONTROL,
-            targetVelocities=qd.tolist(), forces=self.effort.tolist(), physicsClientId=self.client,
+            targetVelocities=qd.tolist(), forces=self._effort, physicsClientId=self.client,
         )
 
     def step(self, n: int = 1) -> None:
