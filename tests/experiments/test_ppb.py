@@ -62,6 +62,9 @@ def test_resume_equals_uninterrupted_and_workers_do_not_matter(task, tmp_path):
     lines = store.results.read_text().splitlines(keepends=True)
     kept = [lines[0]] + [l for l in lines[1:] if l.split(",")[3] == "0"]
     store.results.write_text("".join(kept) + "planner,0,1,")  # and a torn last line
+    for ckpt in (part / "checkpoints").rglob("*.npz"):  # killed before iteration 1's checkpoint
+        if ckpt.name != "iter_0000.npz":
+            ckpt.unlink()
     run_experiment(exp1, part, workers=2, log=lambda *a: None)
     rows_part = sorted(store.rows(), key=lambda r: (r["init"], r["seed"], r["iteration"]))
     rows_full = sorted(rows_full, key=lambda r: (r["init"], r["seed"], r["iteration"]))
@@ -74,3 +77,24 @@ def test_resume_equals_uninterrupted_and_workers_do_not_matter(task, tmp_path):
             assert all(u["updated"] and np.isfinite(u["cost_mean"]) for u in ups)
             assert RunStore(part).updates(init, seed) == ups
     assert (part / "curves.png").stat().st_size > 10_000
+
+
+def test_torn_row_is_restored_from_its_checkpoint(task, tmp_path):
+    """A power cut mid-row: the row comes back from the checkpoint written just before it, and
+    nothing is recomputed; earlier rows are untouched."""
+    from planboot.experiments.runner import run_one
+
+    exp = make_experiment(task, ["planner"], seeds=1, iterations=2, rollouts=3)
+    run_experiment(exp, tmp_path, workers=1, log=lambda *a: None)
+    store = RunStore(tmp_path)
+    text = store.results.read_text()
+    lines = text.splitlines(keepends=True)
+    assert len(lines) == 4
+    store.results.write_text("".join(lines[:-1]) + lines[-1][: len(lines[-1]) // 2])  # torn
+    assert [r["iteration"] for r in store.rows()] == [0, 1]
+    assert run_one(exp.resolved_task(), "planner", 0, 2, str(tmp_path)) == 0  # nothing recomputed
+    assert store.results.read_text() == text
+    # a row never written at all (killed between checkpoint and row) comes back the same way
+    store.results.write_text("".join(lines[:-1]))
+    assert run_one(exp.resolved_task(), "planner", 0, 2, str(tmp_path)) == 0
+    assert store.results.read_text() == text

@@ -135,6 +135,9 @@ def _run_one_locked(task, init, seed, iterations, out, store, gui, on_row) -> in
     from planboot.sim.env import PlanbootEnv
 
     done = store.completed(task.name, init, seed)
+    # a row lost or torn after its checkpoint was written (killed, power cut) comes back from it
+    if store.restore_row(init, seed, done[-1]["iteration"] + 1 if done else 0):
+        done = store.completed(task.name, init, seed)
     if done and done[-1]["iteration"] >= iterations:
         return 0
     demos = DemoSet.load(Path(out) / DEMO_DIRS[init]) if init in DEMO_DIRS else None
@@ -153,12 +156,13 @@ def _run_one_locked(task, init, seed, iterations, out, store, gui, on_row) -> in
 
     def on_iteration(res, ckpt):
         nonlocal count
-        store.save_checkpoint(init, seed, res.iteration, ckpt)
-        store.append({
+        row = {
             "task": task.name, "init": init, "seed": seed, "iteration": res.iteration,
             "episodes": res.episodes, "return": res.ret, "normalized_return": res.normalized_return,
             "success": res.success, "object_final": res.object_final, "left_tee": res.left_tee,
-        })
+        }
+        store.save_checkpoint(init, seed, res.iteration, ckpt, row=row)
+        store.append(row)
         count += 1
         if on_row is not None:
             on_row()

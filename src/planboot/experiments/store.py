@@ -26,6 +26,7 @@ import io
 import json
 import os
 import tempfile
+import zipfile
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -65,6 +66,9 @@ def _jsonable(o):
     if isinstance(o, Path):
         return str(o)
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+_ROW_KEY = "_results_row"  # a checkpoint's copy of its results.csv row
 
 
 def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
@@ -250,12 +254,37 @@ class RunStore:
     def checkpoint_path(self, init: str, seed: int, iteration: int) -> Path:
         return self.root / "checkpoints" / f"{init}_seed{seed}" / f"iter_{iteration:04d}.npz"
 
-    def save_checkpoint(self, init: str, seed: int, iteration: int, arrays: dict) -> None:
+    def save_checkpoint(self, init: str, seed: int, iteration: int, arrays: dict, row: dict | None = None) -> None:
+        """Write an iteration's checkpoint; ``row`` (its results.csv row) goes in it too, so that a
+        row lost or torn after its checkpoint was written is restored from it (:meth:`restore_row`)."""
+        if row is not None:
+            arrays = {**arrays, _ROW_KEY: np.array(format_row(row))}
         save_npz(self.checkpoint_path(init, seed, iteration), arrays)
 
     def load_checkpoint(self, init: str, seed: int, iteration: int) -> dict | None:
         path = self.checkpoint_path(init, seed, iteration)
-        return load_npz(path) if path.exists() else None
+        if not path.exists():
+            return None
+        arrays = load_npz(path)
+        arrays.pop(_ROW_KEY, None)
+        return arrays
+
+    def restore_row(self, init: str, seed: int, iteration: int) -> bool:
+        """Append iteration ``iteration``'s row from its checkpoint if the checkpoint exists and holds
+        one (the process died between writing the checkpoint and the row, or mid-row: a power cut).
+        Returns whether a row was restored."""
+        path = self.checkpoint_path(init, seed, iteration)
+        if not path.exists():
+            return False
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if _ROW_KEY not in z.files:
+                    return False
+                line = str(z[_ROW_KEY])
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile):  # a damaged checkpoint: recompute
+            return False
+        append_line(self.results, line.encode())
+        return True
 
 
 def append_line(path: Path, line: bytes) -> None:
