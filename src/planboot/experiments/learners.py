@@ -124,13 +124,14 @@ class DMPLearner:
         k = len(thetas)
         costs = np.empty((k, self.n_steps))
         finals = np.empty(k)
-        left = []
+        left, faults = [], 0
         for i in range(k):
             tr = track(self.env, y[i], yd[i], self.gain, on_step=on_step)
             costs[i] = -tr.rewards
             finals[i] = tr.q_object[-1]
             left.append(tr.left_rest)
-        return Rollouts(costs, -costs.sum(axis=1), finals, left)
+            faults += tr.fault is not None
+        return Rollouts(costs, -costs.sum(axis=1), finals, left, faults)
 
     def evaluate(self, on_step=None) -> Rollouts:
         """One noise-free episode of the search mean; ``on_step(step)`` after each step."""
@@ -139,7 +140,9 @@ class DMPLearner:
     def update(self, seed: int, init: str, iteration: int) -> dict:
         thetas = self.search.ask(generator(seed, init, EXPLORATION, iteration))
         ro = self.rollout(thetas)
-        return self.search.tell(thetas, ro.costs)
+        stats = self.search.tell(thetas, ro.costs)
+        stats["faults"] = ro.faults
+        return stats
 
     # ---------------------------------------------------------------- checkpoints
     def state_dict(self) -> dict[str, np.ndarray]:
@@ -206,12 +209,22 @@ class MLPLearner:
 
     def update(self, seed: int, init: str, iteration: int) -> dict:
         rng = generator(seed, init, EXPLORATION, iteration)
-        paths = []
+        paths, faults = [], 0
         for _ in range(self.rollouts_per_update):
             # every episode runs the whole horizon, so NPG's default time feature t / T is exact
             tr = run_policy(self.env, lambda obs, i: self.policy.sample(obs, rng))
-            paths.append({"observations": tr.obs, "actions": tr.actions, "rewards": tr.rewards})
-        return self.search.update(paths)
+            m = tr.n_valid
+            if m == len(tr.rewards):
+                paths.append({"observations": tr.obs, "actions": tr.actions, "rewards": tr.rewards})
+            else:  # a failed simulation: the path ends there, its last reward carrying the penalty
+                rewards = tr.rewards[:m].copy()
+                rewards[-1] += tr.rewards[m:].sum()
+                paths.append({"observations": tr.obs[:m], "actions": tr.actions[:m], "rewards": rewards,
+                              "t_frac": np.arange(m) / len(tr.rewards)})
+            faults += tr.fault is not None
+        stats = self.search.update(paths)
+        stats["faults"] = faults
+        return stats
 
     def state_dict(self) -> dict[str, np.ndarray]:
         return {k: v.detach().cpu().numpy() for k, v in self.search.state_dict().items()}

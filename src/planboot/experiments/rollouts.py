@@ -7,6 +7,7 @@ The same controller turns demos into (state, action) pairs for behaviour cloning
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -17,6 +18,8 @@ from planboot.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
     from planboot.planning.demos import Demo
+
+log = logging.getLogger("planboot")
 
 INITS = ("planner", "random", "demo")
 # An arm fitted to recorded demonstrations ("demo", from --init demo:FILE) draws the planner arm's
@@ -45,6 +48,7 @@ class Rollouts:
     returns: np.ndarray  # (K,)
     object_final: np.ndarray  # (K,)
     left_rest: list  # (K,) a free object left its rest support (the ball the tee); None if articulated
+    faults: int = 0  # episodes whose simulation failed (scored with the penalty, see run_policy)
 
 
 @dataclass
@@ -56,6 +60,8 @@ class Trajectory:
     rewards: np.ndarray  # (N,)
     q_object: np.ndarray  # (N,)
     left_rest: bool | None = None  # at the end: a free object off its support (None: articulated)
+    fault: str | None = None  # the simulation failed (see PlanbootEnv): what, and at which step
+    n_valid: int | None = None  # steps actually simulated (N unless there was a fault)
 
 
 def run_policy(env: PlanbootEnv, act, start: dict | None = None, n: int | None = None,
@@ -66,19 +72,30 @@ def run_policy(env: PlanbootEnv, act, start: dict | None = None, n: int | None =
 
     The actions recorded are the policy's own (the env clips what it applies): a policy gradient
     needs the log-likelihood of what was sampled.
+
+    If the simulation fails at step ``i`` (the env terminates, see :class:`PlanbootEnv`), the episode
+    ends there: ``n_valid = i + 1``, ``fault`` says what failed, a warning is logged, and the steps
+    after it get the penalty: the idle reward each (no action, the object where it last was sane).
     """
     obs, _ = env.reset(options=start)
     n = env.max_steps if n is None else n
     d = env.n_joints
-    out = Trajectory(np.empty((n, len(obs))), np.empty((n, d)), np.empty(n), np.empty(n))
+    out = Trajectory(np.empty((n, len(obs))), np.empty((n, d)), np.empty(n), np.empty(n), n_valid=n)
     for i in range(n):
         out.obs[i] = obs
         a = act(obs, i)
-        obs, out.rewards[i], _, _, _ = env.step(a)
+        obs, out.rewards[i], terminated, _, info = env.step(a)
         out.actions[i] = a
         out.q_object[i] = obs[d]
         if on_step is not None:
             on_step(i)
+        if terminated:
+            out.fault, out.n_valid = info["fault"], i + 1
+            out.obs[i + 1:], out.actions[i + 1:] = obs, 0.0
+            out.rewards[i + 1:], out.q_object[i + 1:] = env.idle_reward, obs[d]
+            log.warning("planboot: simulation failed at %s; the episode is scored with the idle "
+                        "reward from there on", out.fault)
+            break
     out.left_rest = env.world.object_left_rest()
     return out
 

@@ -9,10 +9,20 @@ with ``q_O`` read after the step and ``a_t`` the clipped action. Every episode h
 number of control steps (``task.horizon`` seconds at ``task.sim.control_hz``); each control step
 runs ``physics_hz / control_hz`` physics steps. The start state is fixed (robot home, object start),
 so ``reset(seed=...)`` is deterministic; the seed only seeds ``self.np_random`` for API compliance.
+
+**A failed simulation step** (NaN or infinite state, an arm joint more than ``JOINT_MARGIN`` beyond
+its limit, the object's value outside :meth:`sane_range` of its handle, or a free object ejected or
+fallen through the floor) ends the episode: ``step`` returns ``terminated=True``, the last sane
+observation, ``info["fault"]`` saying what failed, and the idle reward ``-c (q_O* - q_O,start)^2``
+for the step. :func:`planboot.experiments.rollouts.run_policy` scores every remaining step of the
+horizon with that same idle reward (the documented penalty: the rest of the episode counts as doing
+nothing, normalised return 0 from the fault on) and logs a warning. The next ``reset`` rebuilds
+the simulator, so no state of the failed step survives into the next episode.
 """
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 import gymnasium as gym
@@ -20,6 +30,9 @@ import numpy as np
 
 from planboot.sim.world import World
 from planboot.tasks.spec import TaskSpec, load_task
+
+log = logging.getLogger("planboot")
+JOINT_MARGIN = 0.5  # rad (m for a prismatic arm joint) beyond a joint limit: the simulation failed
 
 
 def task_reward(q_object: float | np.ndarray, action: np.ndarray, goal: float, c: float, action_weight: float):
@@ -53,6 +66,29 @@ class PlanbootEnv(gym.Env):
         self.max_steps = self.task.n_steps
         self._t = 0
         self._obs = np.zeros(n + 1)
+        self._gui = gui
+        self._set_sane_bounds()
+        self._last_obs = self._observe()
+        self._faulted = False
+        self.idle_reward = -self.c * (self.goal - float(self.task.object.start)) ** 2
+
+    def _set_sane_bounds(self) -> None:
+        lower, upper = self.world.joint_limits()
+        o_lo, o_hi = self.world.obj.sane_range()
+        self._sane_lo = np.r_[np.where(lower < upper, lower - JOINT_MARGIN, -np.inf), o_lo]
+        self._sane_hi = np.r_[np.where(lower < upper, upper + JOINT_MARGIN, np.inf), o_hi]
+
+    def _fault(self, obs: np.ndarray) -> str | None:
+        """None if ``obs`` (just observed) is a sane state, else what failed."""
+        if (self._sane_lo <= obs).all() and (obs <= self._sane_hi).all():
+            return self.world.obj.escaped()
+        if not np.all(np.isfinite(obs)):
+            return "the simulation returned a non-finite state"
+        n = self.n_joints
+        bad = int(np.flatnonzero(~((self._sane_lo <= obs) & (obs <= self._sane_hi)))[0])
+        if bad == n:
+            return self.world.obj.escaped() or f"the object's joint value {obs[n]:.4g} is far outside its range"
+        return f"arm joint {bad} is at {obs[bad]:.4g}, beyond its limit by more than {JOINT_MARGIN}"
 
     def _observe(self) -> np.ndarray:
         self._obs[: self.n_joints] = self.world.robot_q()
@@ -70,9 +106,14 @@ class PlanbootEnv(gym.Env):
         unknown = set(options) - {"q_robot", "q_object"}
         if unknown:
             raise ValueError(f"reset options: unknown keys {sorted(unknown)}; accepted: q_robot, q_object")
+        if self._faulted:  # nothing of a failed simulation step may leak into this episode
+            self.world.close()
+            self.world = World(self.task, gui=self._gui)
+            self._faulted = False
         self.world.reset(options.get("q_robot"), options.get("q_object"))
         self._t = 0
         obs = self._observe()
+        self._last_obs = obs
         return obs, {"q_object": obs[self.n_joints]}
 
     def step(self, action):
@@ -82,11 +123,18 @@ class PlanbootEnv(gym.Env):
         self.world.command_velocity(a)
         self.world.step(self.substeps)
         obs = self._observe()
+        self._t += 1
+        truncated = self._t >= self.max_steps
+        fault = self._fault(obs)
+        if fault is not None:
+            self._faulted = True
+            obs = self._last_obs
+            return obs, self.idle_reward, True, truncated, {"q_object": obs[self.n_joints], "action": a,
+                                                            "fault": f"step {self._t - 1}: {fault}"}
+        self._last_obs = obs
         q_o = obs[self.n_joints]
         err = self.goal - q_o
         reward = float(-self.c * err**2 - self.action_weight * np.add.reduce(a * a))
-        self._t += 1
-        truncated = self._t >= self.max_steps
         return obs, reward, False, truncated, {"q_object": q_o, "action": a}
 
     def world_limits(self) -> tuple[np.ndarray, np.ndarray]:

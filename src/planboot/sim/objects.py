@@ -12,6 +12,12 @@ import numpy as np
 
 from planboot._bullet import pybullet as p
 
+# A free body this far from its rest position (m), in any direction, has been ejected by a failed
+# simulation step: no task throws anything that far. Below the floor by more than its own size plus
+# FLOOR_TOLERANCE (m), it has fallen through.
+ESCAPE_DISTANCE = 50.0
+FLOOR_TOLERANCE = 0.05
+
 
 class JointObject:
     """q_O is the value of joint ``joint`` of ``body``."""
@@ -47,6 +53,20 @@ class JointObject:
         """Not defined for an articulated object (it cannot leave its support)."""
         return None
 
+    def sane_range(self) -> tuple[float, float]:
+        """The q_O beyond which the simulation has failed: the joint's range widened by its length
+        (at least 0.1) on each side; a joint without limits has none."""
+        info = p.getJointInfo(self.body, self.joint, physicsClientId=self.client)
+        lower, upper = float(info[8]), float(info[9])
+        if not lower < upper:
+            return -np.inf, np.inf
+        margin = max(upper - lower, 0.1)
+        return lower - margin, upper + margin
+
+    def escaped(self) -> str | None:
+        """A joint's value is all there is to check (see :meth:`sane_range`)."""
+        return None
+
 
 class FreeObject:
     """q_O is the displacement of the body's centre of mass along ``axis`` (world frame) from ``rest``.
@@ -62,6 +82,7 @@ class FreeObject:
         self.axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
         self.radius = float(radius)
         self._zero = [0.0, 0.0, 0.0]
+        self._last = self.rest
 
     def position(self) -> np.ndarray:
         return np.asarray(p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)[0])
@@ -73,7 +94,8 @@ class FreeObject:
         p.resetBaseVelocity(self.body, self._zero, self._zero, physicsClientId=self.client)
 
     def q(self) -> float:
-        return float((self.position() - self.rest) @ self.axis)
+        self._last = self.position()  # kept for escaped(), which runs right after in every env step
+        return float((self._last - self.rest) @ self.axis)
 
     def qd(self) -> float:
         return float(np.asarray(p.getBaseVelocity(self.body, physicsClientId=self.client)[0]) @ self.axis)
@@ -83,6 +105,20 @@ class FreeObject:
 
     def left_rest(self) -> bool:
         return bool(np.linalg.norm(self.position() - self.rest) > self.radius)
+
+    def sane_range(self) -> tuple[float, float]:
+        return -ESCAPE_DISTANCE, ESCAPE_DISTANCE
+
+    def escaped(self) -> str | None:
+        """Why the body's last read position (:meth:`q`) is a failed simulation, or None: more than
+        ``ESCAPE_DISTANCE`` from rest in any direction, or below the floor by more than its size
+        plus ``FLOOR_TOLERANCE`` (it fell through)."""
+        d = self._last - self.rest
+        if d @ d > ESCAPE_DISTANCE**2:
+            return f"the object was ejected ({float(np.linalg.norm(d)):.3g} m from its rest position)"
+        if self._last[2] < -(self.radius + FLOOR_TOLERANCE):
+            return f"the object fell through the floor (z = {float(self._last[2]):.3g} m)"
+        return None
 
 
 def load_object(client: int, task, *, simulate: bool, base_pose=None):
