@@ -567,3 +567,36 @@ def test_dapg_demo_term_relative_size():
     assert m["demo"] == pytest.approx(0.05 * math.sqrt(SYS_ACT / 2), rel=0.15), m
     assert stats["demo_weight"] == pytest.approx(DAPGConfig().lam0 * m["max_adv"], rel=1e-12)
     assert not stats["skipped"]
+
+
+# ------------------------------------------------------------------------- degenerate batches
+
+
+@pytest.mark.parametrize("T", [1, 2])
+def test_one_short_trajectory_leaves_every_parameter_finite(T):
+    """One path of one or two steps: the value baseline is fit on it, advantages have no spread, and
+    neither NPG nor DAPG (with a single demonstration pair) may put NaN into the parameters."""
+    for make in ("npg", "dapg"):
+        pol = make_policy(1)
+        paths = synthetic_paths(pol, n_paths=1, T=T, seed=3)
+        if make == "npg":
+            search = NPG(pol, small_config(), value_generator=tg(0))
+        else:
+            demo_obs, demo_act = batch(synthetic_paths(pol, n_paths=1, T=1, seed=4))
+            search = DAPG(pol, demo_obs, demo_act, small_config(DAPGConfig), value_generator=tg(0))
+        for _ in range(3):
+            stats = search.update(paths)
+            assert math.isfinite(stats["kl"]) and math.isfinite(stats["alpha"])
+        assert torch.all(torch.isfinite(pol.get_flat_params())), make
+        assert all(torch.all(torch.isfinite(t)) for t in search.state_dict().values()
+                   if t.is_floating_point()), make
+        # and the policy still acts
+        assert np.all(np.isfinite(pol.mean_action(np.zeros(OBS))))
+
+
+def test_value_baseline_fit_on_a_single_sample_is_finite():
+    vb = ValueBaseline(OBS, (16,), epochs=3, batch_size=32, generator=tg(0))
+    vb.fit(np.ones((1, OBS)), np.zeros(1), np.array([2.5]))  # no spread in obs or returns
+    pred = vb.predict(np.ones((1, OBS)), np.zeros(1))
+    assert np.all(np.isfinite(pred)) and vb.fitted
+    assert all(torch.all(torch.isfinite(t)) for t in vb.state_dict().values() if t.is_floating_point())
