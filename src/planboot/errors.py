@@ -39,6 +39,7 @@ class PlanningError(PlanbootError):
 
     def __init__(self, stage: str, message: str):
         self.stage = stage
+        self.reason = message
         super().__init__(f"planning stage {stage!r} failed: {message}")
 
 

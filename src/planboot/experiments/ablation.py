@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planboot.errors import ConfigError, PlanningError
+from planboot.errors import ConfigError
 from planboot.experiments.executors import execute
 from planboot.experiments.runner import Experiment, Progress, count_rows, finish_run, jobs_of, start_run
 from planboot.experiments.store import RunStore, atomic_write_bytes, atomic_write_json
@@ -64,15 +64,14 @@ def ablate_noise(task: TaskSpec, levels, seeds: int = 3, iterations: int | None 
                 exp = Experiment(t, ("planner",), (k,), iterations, rollouts)
                 store = RunStore(out / f"level_{level:g}" / f"seed_{k}")
                 stack.enter_context(store.lock())
-                try:
-                    start_run(exp, store, log=lambda *a: None)
-                except PlanningError as e:
-                    failed_plans[(level, k)] = f"{e.stage}: {e}"
-                    log(f"noise {level:g} m, seed {k}: no demonstration ({e})")
+                unplanned = start_run(exp, store, log=lambda *a: None)
+                if unplanned:
+                    failed_plans[(level, k)] = unplanned["planner"].removeprefix("PlanningError: ")
+                    log(f"noise {level:g} m, seed {k}: no demonstration ({failed_plans[(level, k)]})")
                     continue
                 cells.append((level, k, exp, store))
                 stores.append((exp, store))
-        jobs = [j for _, _, exp, store in cells for j in jobs_of(exp, store.root)]
+        jobs = [j for _, _, exp, store in cells for j in jobs_of(exp, store.root)[0]]
         total = len(jobs) * (iterations + 1)
         log(f"noise ablation of {task.name}: levels {', '.join(f'{v:g}' for v in levels)} m x {seeds} seeds, "
             f"{len(jobs)} runs of {iterations} updates ({len(failed_plans)} could not be planned)")

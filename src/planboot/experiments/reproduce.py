@@ -100,9 +100,11 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
     with contextlib.ExitStack() as stack:
         for _, store in stores:
             stack.enter_context(store.lock())
+        jobs, unplanned = [], []
         for e, store in stores:
-            start_run(e, store, log)
-        jobs = [job for e, store in stores for job in jobs_of(e, store.root)]
+            ready, failed = jobs_of(e, store.root, start_run(e, store, log))
+            jobs += ready
+            unplanned += failed
         # longest runs first, so that no core idles at the end waiting for one long run
         cost = {e.task.name: SECONDS_PER_ITERATION.get(e.task.name, DEFAULT_SECONDS_PER_ITERATION)
                 * (e.iterations + 1) for e in plan.experiments}
@@ -131,7 +133,7 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
             progress.update(len(mine), f"runs {len(finished)}/{len(jobs)} done", work_done=done_work)
 
         poll()
-        failures = execute(jobs, executor, workers=workers, address=address, poll=poll, log=log)
+        failures = unplanned + execute(jobs, executor, workers=workers, address=address, poll=poll, log=log)
         progress.close()
         per_task = {e.task.name: finish_run(e, store, failures) for e, store in stores}
         rows = {e.task.name: [r for r in store.rows() if r["task"] == e.task.name] for e, store in stores}

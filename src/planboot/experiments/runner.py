@@ -19,7 +19,7 @@ import numpy as np
 
 from planboot import __version__
 from planboot.errors import ConfigError, PlanbootError
-from planboot.experiments.executors import Job, execute
+from planboot.experiments.executors import Failure, Job, execute
 from planboot.experiments.learners import method_label
 from planboot.experiments.ppb import run_ppb
 from planboot.experiments.rollouts import INITS
@@ -278,8 +278,7 @@ def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, g
     out = Path(out) if out is not None else default_out(exp)
     store = RunStore(out)
     with store.lock():
-        start_run(exp, store, log)
-        jobs = jobs_of(exp, out)
+        jobs, unplanned = jobs_of(exp, out, start_run(exp, store, log))
         progress = Progress(len(jobs) * (exp.iterations + 1), exp.task.name)
         poll = lambda: progress.update(count_rows([(exp, store)]))  # noqa: E731
         poll()
@@ -290,25 +289,41 @@ def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, g
         else:
             failures = execute(jobs, executor, workers=workers, address=address, poll=poll, log=log)
         progress.close()
-        return finish_run(exp, store, failures)
+        return finish_run(exp, store, unplanned + failures)
 
 
-def start_run(exp: Experiment, store: RunStore, log=print) -> bool:
-    """Create or check the run directory and plan the demos once; True if it is a resume."""
+def start_run(exp: Experiment, store: RunStore, log=print) -> dict[str, str]:
+    """Create or check the run directory and plan the demos once.
+
+    Returns the arms that cannot run, with why: the planner arm when Algorithm 2 failed (a
+    :class:`PlanningError`: its stage and what went wrong, e.g. the planner's time limit). The
+    other arms go on; :func:`jobs_of` turns the failed arm's seeds into reported failures.
+    """
+    from planboot.errors import PlanningError
+
     config = {"experiment": exp.to_dict(), "versions": versions()}
-    resumed = store.init(config)
-    if resumed:
+    if store.init(config):
         log(f"resuming {store.root}")
+    unplanned = {}
     if "planner" in exp.inits:
-        prepare_demos(exp, store.root, log)
+        try:
+            prepare_demos(exp, store.root, log)
+        except PlanningError as e:
+            unplanned["planner"] = f"PlanningError: {e}"
+            log(f"{exp.task.name}: no planner demonstration, its {len(exp.seeds)} seed(s) fail: {e}")
     if "demo" in exp.inits:
         prepare_recorded_demos(exp, store.root, log)
-    return resumed
+    return unplanned
 
 
-def jobs_of(exp: Experiment, out: Path) -> list[Job]:
+def jobs_of(exp: Experiment, out: Path, unplanned: dict[str, str] | None = None) -> tuple[list[Job], list[Failure]]:
+    """The experiment's (init, seed) runs, and the failures of the arms in ``unplanned`` (from
+    :func:`start_run`), which do not run."""
     task = exp.resolved_task()
-    return [Job(task, init, seed, exp.iterations, str(out)) for init in exp.inits for seed in exp.seeds]
+    unplanned = unplanned or {}
+    jobs = [Job(task, init, seed, exp.iterations, str(out)) for init in exp.inits for seed in exp.seeds]
+    return ([j for j in jobs if j.init not in unplanned],
+            [Failure(j, unplanned[j.init], 0) for j in jobs if j.init in unplanned])
 
 
 def stored_rows(runs) -> list[dict]:

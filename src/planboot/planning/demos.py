@@ -169,7 +169,7 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
         try:
             demo = initial_mp_demo(t_k, seed=task.planning.seed + k, model=model, ik_reference=reference)
         except PlanningError as e:
-            failures.append({"demo": k, "stage": e.stage, "error": str(e), "noise": noise})
+            failures.append({"demo": k, "stage": e.stage, "error": str(e), "reason": e.reason, "noise": noise})
             if log is not None:
                 log(f"  demo {k}: dropped ({e})")
             continue
@@ -180,7 +180,9 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
         demos.append(demo)
     if not demos:
         first = failures[0]
-        raise PlanningError(first["stage"], f"no demonstration could be planned: {first['error']}")
+        n = len(failures)
+        raise PlanningError(first["stage"], first["reason"] if n == 1 else
+                            f"{first['reason']} (the other {n - 1} demonstrations failed too)")
     return demos, failures
 
 
