@@ -9,8 +9,11 @@ from planboot.cli import main
 
 
 def run_cli(*args, cwd=None):
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}  # headless
     return subprocess.run([sys.executable, "-m", "planboot.cli", *args], capture_output=True, text=True,
-                          cwd=cwd, timeout=300)
+                          cwd=cwd, timeout=300, env=env)
 
 
 def test_tasks_lists_drawer(capsys):
@@ -33,6 +36,28 @@ def test_tasks_lists_drawer(capsys):
         (["frobnicate"], "invalid choice"),
         (["plan", "missing.toml"], "does not exist"),
         ([], "COMMAND"),
+        # numbers: non-numeric, negative, absurdly large (a typo caught before anything is allocated)
+        (["run", "drawer", "--seeds", "1e3"], "--seeds: got '1e3'"),
+        (["run", "drawer", "--rollouts", "99999999999999999999"], "expected a whole number in 1..10000"),
+        (["run", "drawer", "--iterations", "1000001"], "--iterations: got 1000001"),
+        (["plan", "drawer", "--seed", "-5"], "--seed: got -5; expected a whole number in 0.."),
+        (["plan", "drawer", "--seed", "abc"], "--seed"),
+        (["render", ".", "--seed", "-1"], "--seed: got -1"),
+        (["render", ".", "--fps", "0"], "--fps: got 0"),
+        (["render", ".", "--size", "10x10"], "--size: got '10x10'"),
+        # conflicting options, and what this machine cannot do
+        (["run", "drawer", "--gui", "--executor", "ray"], "--gui: got it with --executor ray"),
+        (["run", "drawer", "--gui"], "--gui: no display"),
+        (["run", "drawer", "--address", "1.2.3.4:6379"], "--address"),
+        (["run", "drawer", "--executor", "bogus"], "invalid choice: 'bogus'"),
+        (["run", "drawer", "--init", "demo:nofile.csv"], "--init: got 'demo:nofile.csv'"),
+        (["plan", "drawer", "--export", "x.txt"], "--export: got 'x.txt'"),
+        (["bench", "--json", "x.txt"], "--json: got 'x.txt'"),
+        (["reproduce", "--tasks", "drawer,nosuch"], "task: got 'nosuch'"),
+        (["ablate", "noise", "drawer", "--levels", "nan"], "--levels: got 'nan'"),
+        (["ablate", "noise", "drawer", "--levels", "0,a"], "--levels: got '0,a'"),
+        (["run", "drawer", "--out", "/proc/no/such/dir"], "'/proc/no': No such file or directory"),
+        (["run", "drawer", "extra"], "unrecognized arguments: extra"),
     ],
 )
 def test_bad_input_one_line_exit_2(args, needle, tmp_path):
@@ -127,3 +152,41 @@ def test_sigterm_stops_workers_keeps_rows_and_the_directory_is_held_meanwhile(tm
     keys = [(r["init"], r["seed"], r["iteration"]) for r in rows]
     assert len(keys) == len(set(keys)) == 2 * 41
     assert all(r in rows for r in kept)
+
+
+def test_a_run_directory_with_a_damaged_config_is_refused(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "config.json").write_text('{"experiment": ')
+    r = run_cli("run", "drawer", "--init", "random", "--seeds", "1", "--out", str(out))
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "is not a readable run configuration" in r.stderr
+    assert sorted(p.name for p in out.iterdir()) == [".lock", "config.json"]
+
+
+def test_planner_time_limit_fails_its_seeds_and_the_other_arm_goes_on(tmp_path):
+    """Algorithm 2 out of time: a PlanningError naming the stage, reported for each planner seed;
+    the random arm's runs complete; the exit status says some runs failed."""
+    import json
+    from pathlib import Path
+
+    import planboot.tasks as tasks
+
+    src = (Path(tasks.__file__).parent / "drawer.toml").read_text()
+    assets = Path(tasks.__file__).parent / "assets"
+    text = src.replace('"assets/', f'"{assets}/').replace("time_limit = 10.0", "time_limit = 1e-9")
+    assert "time_limit = 1e-9" in text
+    task = tmp_path / "hurried.toml"
+    task.write_text(text)
+    out = tmp_path / "run"
+    r = run_cli("run", str(task), "--seeds", "2", "--iterations", "1", "--rollouts", "2", "--executor", "serial",
+                "--out", str(out))
+    assert r.returncode == 1, r.stderr
+    assert "planning stage 'object_plan' failed: time limit reached" in r.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    failed = summary["drawer/planner"]["failed"]
+    assert [f["seed"] for f in failed] == [0, 1]
+    assert all("PlanningError: planning stage 'object_plan' failed: time limit" in f["error"] for f in failed)
+    assert summary["drawer/random"]["seeds"] == 2  # the other arm ran to the end
+    rows = (out / "results.csv").read_text().splitlines()[1:]
+    assert len(rows) == 2 * 2 and all(",random," in row for row in rows)

@@ -32,17 +32,33 @@ class _Parser(argparse.ArgumentParser):
         sys.exit(2)
 
 
-def _positive_int(name: str):
+# Upper bounds of the counts: far above any sensible experiment, low enough that a typo (an extra
+# digit or three) is caught before anything is allocated or written.
+MAX_COUNT = {"--seeds": 10_000, "--iterations": 100_000, "--rollouts": 10_000, "--workers": 1024,
+             "--fps": 240, "--seed": 2**31 - 1, "--iteration": 100_000}
+
+
+def _int_in(name: str, low: int):
+    high = MAX_COUNT[name]
+
     def parse(text: str) -> int:
         try:
             v = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}: got {text!r}; expected a whole number >= 1") from None
-        if v < 1:
-            raise argparse.ArgumentTypeError(f"{name}: got {v}; expected a whole number >= 1")
+            raise argparse.ArgumentTypeError(f"{name}: got {text!r}; expected a whole number in {low}..{high}") from None
+        if not low <= v <= high:
+            raise argparse.ArgumentTypeError(f"{name}: got {v}; expected a whole number in {low}..{high}")
         return v
 
     return parse
+
+
+def _positive_int(name: str):
+    return _int_in(name, 1)
+
+
+def _seed_int(name: str):
+    return _int_in(name, 0)
 
 
 def _inits(text: str) -> list[str]:
@@ -114,7 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plan", help="run Algorithm 2, save the demo and replay it in the simulator")
     pl.add_argument("task", help="a built-in task name or a path to a task .toml file")
     pl.add_argument("--out", type=Path, default=None, help="directory for the demo (default runs/plan_TASK)")
-    pl.add_argument("--seed", type=int, default=None, help="planning seed (default: the task file's)")
+    pl.add_argument("--seed", type=_seed_int("--seed"), default=None, help="planning seed (default: the task file's)")
     pl.add_argument("--gui", action="store_true", help="watch the replay in a PyBullet window")
     pl.add_argument("--export", type=Path, default=None,
                     help="also write the task's planner demos as a demo file (.csv or .npz) for --init demo:FILE")
@@ -155,9 +171,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     rd = sub.add_parser("render", help="write a video of a planner demo or of a learned policy")
     rd.add_argument("dir", type=Path, help="a run directory (planboot run, or a task's under planboot reproduce)")
-    rd.add_argument("--seed", type=int, default=0, help="the run's seed (default 0)")
+    rd.add_argument("--seed", type=_seed_int("--seed"), default=0, help="the run's seed (default 0)")
     rd.add_argument("--init", choices=("planner", "random"), default="planner", help="which arm (default planner)")
-    rd.add_argument("--iteration", type=int, default=None, help="the policy after this iteration (default: the last stored)")
+    rd.add_argument("--iteration", type=_seed_int("--iteration"), default=None,
+                    help="the policy after this iteration (default: the last stored)")
     rd.add_argument("--demo", action="store_true", help="render the planner's demonstration instead of a policy")
     rd.add_argument("--out", type=Path, default=None, help="video file, .mp4 or .gif (default in DIR/videos/)")
     rd.add_argument("--fps", type=_positive_int("--fps"), default=30, help="frames per second (default 30)")
@@ -184,6 +201,7 @@ def cmd_plan(args) -> int:
     from planboot.planning.demos import initial_mp_demo
     from planboot.tasks.spec import load_task
 
+    _check_gui(args)
     task = load_task(args.task)
     if args.export is not None and args.export.suffix not in (".csv", ".npz"):
         raise PlanbootError(f"--export: got {str(args.export)!r}; expected a file name ending in .csv or .npz")
@@ -213,16 +231,31 @@ def cmd_plan(args) -> int:
     return 0
 
 
+def _check_gui(args) -> None:
+    """--gui opens a PyBullet window in this process: it needs a display and the serial executor."""
+    import os
+
+    if not args.gui:
+        return
+    if getattr(args, "executor", None) not in (None, "serial"):
+        raise PlanbootError(f"--gui: got it with --executor {args.executor}; expected --gui alone (it runs "
+                            "serially in this process) or no --gui")
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise PlanbootError("--gui: no display (DISPLAY is not set); expected a desktop session, or no --gui "
+                            "(planboot render writes a video headless)")
+
+
 def cmd_run(args) -> int:
     import os
 
     from planboot.experiments.runner import format_summary, make_experiment, run_experiment
     from planboot.tasks.spec import load_task
 
+    _check_gui(args)
+    _check_address(args)
     task = load_task(args.task)
     exp = make_experiment(task, args.init, args.seeds, args.iterations, args.rollouts)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    _check_address(args)
     res = run_experiment(exp, args.out, workers=workers, gui=args.gui, executor=args.executor, address=args.address)
     print(format_summary(res["summary"]))
     print(f"run directory: {res['out']} (results.csv, curves.png, summary.json, config.json, demos/, checkpoints/)")
@@ -350,6 +383,10 @@ def main(argv: list[str] | None = None) -> int:
         return handlers[args.command](args)
     except PlanbootError as e:
         sys.stderr.write(f"planboot: error: {e}\n")
+        return 2
+    except OSError as e:  # the file system refused (permissions, a missing parent, a full disk)
+        what = f"{e.filename!r}: " if e.filename else ""
+        sys.stderr.write(f"planboot: error: {what}{e.strerror or e}; expected a path planboot can write\n")
         return 2
     except KeyboardInterrupt:
         sys.stderr.write("planboot: interrupted; completed iterations are kept, rerun the same command to resume\n")

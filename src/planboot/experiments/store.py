@@ -150,11 +150,17 @@ class RunStore:
         """
         cfg_path = self.root / "config.json"
         if cfg_path.exists():
-            old = json.loads(cfg_path.read_text())
-            if old.get("experiment") != _normalise(config.get("experiment")):
+            try:
+                old = json.loads(cfg_path.read_text())
+            except (OSError, ValueError):
+                raise RunDirectoryError(f"--out: {str(cfg_path)!r} is not a readable run configuration; "
+                                        "expected a new directory or an intact run directory") from None
+            new = _normalise(config.get("experiment"))
+            if not isinstance(old, dict) or old.get("experiment") != new:
+                where = _first_difference(old.get("experiment") if isinstance(old, dict) else old, new)
                 raise RunDirectoryError(
-                    f"--out: {str(self.root)!r} holds a run with a different configuration; "
-                    "expected a new directory or the same command that created it"
+                    f"--out: {str(self.root)!r} holds a run with a different configuration ({where}); "
+                    "expected a new --out directory, or the command that created it (which resumes it)"
                 )
             self.repair()
             return True
@@ -309,6 +315,16 @@ def append_line(path: Path, line: bytes) -> None:
     finally:
         fcntl.flock(fd, fcntl.LOCK_UN)
         os.close(fd)
+
+
+def _first_difference(old, new, path: str = "") -> str:
+    """Where two JSON values first differ, as ``key.path: stored -> requested``."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        for k in sorted(set(old) | set(new), key=str):
+            if old.get(k) != new.get(k):
+                return _first_difference(old.get(k), new.get(k), f"{path}.{k}" if path else str(k))
+    short = lambda v: (s if len(s := json.dumps(v)) <= 40 else s[:37] + "...")  # noqa: E731
+    return f"{path or 'configuration'}: stored {short(old)}, requested {short(new)}"
 
 
 def _normalise(obj):
