@@ -190,3 +190,36 @@ def test_planner_time_limit_fails_its_seeds_and_the_other_arm_goes_on(tmp_path):
     assert summary["drawer/random"]["seeds"] == 2  # the other arm ran to the end
     rows = (out / "results.csv").read_text().splitlines()[1:]
     assert len(rows) == 2 * 2 and all(",random," in row for row in rows)
+
+
+def _drawer_variant(tmp_path, robot_base=None, object_base=None):
+    """The drawer task file with absolute asset paths and the robot's or the object's base moved."""
+    import re
+    from pathlib import Path
+
+    import planboot.tasks as tasks
+
+    root = Path(tasks.__file__).parent
+    text = (root / "drawer.toml").read_text().replace('"assets/', f'"{root / "assets"}/')
+    sections = re.split(r"(?m)^(?=\[)", text)
+    for i, sec in enumerate(sections):
+        new = robot_base if sec.startswith("[robot]") else object_base if sec.startswith("[object]") else None
+        if new is not None:
+            sections[i] = re.sub(r"(?m)^base_position = \[.*?\]", f"base_position = {new}", sec)
+    path = tmp_path / "variant.toml"
+    path.write_text("".join(sections))
+    return path
+
+
+@pytest.mark.parametrize("where, needle", [
+    ({"robot_base": [3.0, 0.0, 0.0]}, "no collision-free IK solution for the pre-grasp pose at [0.755, 0.0, 0.465], "
+                                      "2.29 m from the robot's base"),
+    ({"object_base": [0.1, 0.0, 0.0]}, "the home configuration [0.0, 0.496, 0.0, -1.083, 0.0, 1.563, 0.0] is in "
+                                       "collision (margin 0.01 m): 'lbr_iiwa_link_2' penetrates 'drawer_cabinet'"),
+])
+def test_an_object_out_of_reach_or_in_the_way_is_named_by_the_planner(tmp_path, where, needle):
+    task = _drawer_variant(tmp_path, **where)
+    r = run_cli("plan", str(task), "--out", str(tmp_path / "out"), cwd=tmp_path)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "planning stage 'robot_path' failed: " in r.stderr and needle in r.stderr
+    assert not (tmp_path / "out").exists()

@@ -195,11 +195,31 @@ def make_validity_fn(
                 out.append((a, body, c, min(pt[8] for pt in pts)))
         return out
 
+    def describe(q, limit: int = 3) -> str:
+        """The contacts at ``q`` in words: ``robot link 'a' within 2.6 cm of 'drawer' link 'b'``."""
+        hits = sorted(collisions(q), key=lambda h: h[3])
+        words = [f"{_link_name(cid, body, a)!r} {'penetrates' if d < 0 else 'is within'} "
+                 f"{_body_name(cid, b)!r} link {_link_name(cid, b, c)!r} ({100 * abs(d):.1f} cm)"
+                 for a, b, c, d in hits[:limit]]
+        more = f" and {len(hits) - limit} more" if len(hits) > limit else ""
+        return "; ".join(words) + more if words else "no contact"
+
     is_valid.self_pairs = list(pairs)
     is_valid.obstacles = list(obstacles)
     is_valid.margin = margin
     is_valid.collisions = collisions
+    is_valid.describe = describe
     return is_valid
+
+
+def _body_name(client: int, body: int) -> str:
+    return pb.getBodyInfo(body, physicsClientId=client)[1].decode()
+
+
+def _link_name(client: int, body: int, link: int) -> str:
+    if link == -1:
+        return pb.getBodyInfo(body, physicsClientId=client)[0].decode()
+    return pb.getJointInfo(body, link, physicsClientId=client)[12].decode()
 
 
 def check_path(

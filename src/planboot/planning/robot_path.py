@@ -750,7 +750,7 @@ def robot_path(scene, task, model, grasp, object_path, eepath, *, rng: np.random
     report: dict = {}
     if not strict(home):
         raise PlanningError("robot_path", f"the home configuration {home.round(3).tolist()} is in collision "
-                            f"(margin {pl.collision_margin} m): {strict.collisions(home)}")
+                            f"(margin {pl.collision_margin} m): {strict.describe(home)}")
     appr = approach_path(model.start, model, grasp, task.robot.tool_offset, step=0.005)
     t0 = time.perf_counter()
     reference = home if ik_reference is None else np.asarray(ik_reference, dtype=float)
@@ -759,8 +759,10 @@ def robot_path(scene, task, model, grasp, object_path, eepath, *, rng: np.random
     report["pregrasp_candidates"] = len(candidates)
     report["ik_seconds"] = time.perf_counter() - t0
     if not candidates:
+        reach = float(np.linalg.norm(appr.positions[0] - np.asarray(task.robot.base_position, dtype=float)))
         raise PlanningError("robot_path", f"no collision-free IK solution for the pre-grasp pose at "
-                            f"{np.round(appr.positions[0], 3).tolist()} (unreachable or blocked)")
+                            f"{np.round(appr.positions[0], 3).tolist()}, {reach:.2f} m from the robot's base "
+                            "(unreachable or blocked)")
     tried = []
     t0 = time.perf_counter()
     for q_pre in candidates:  # nearest the reference first
