@@ -223,3 +223,40 @@ def test_an_object_out_of_reach_or_in_the_way_is_named_by_the_planner(tmp_path, 
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "planning stage 'robot_path' failed: " in r.stderr and needle in r.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_ctrl_c_to_the_whole_process_group_is_one_line_and_leaves_no_worker(tmp_path):
+    """A terminal's Ctrl-C sends SIGINT to planboot and its pool workers at once: exit 130, one
+    line, no traceback from any worker, completed rows kept, and no process of the group left."""
+    import os
+    import signal
+    import time
+
+    from planboot.experiments.store import RunStore
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "planboot.cli", "run", "drawer", "--seeds", "2", "--iterations",
+                             "30", "--rollouts", "3", "--workers", "2", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while len(RunStore(out).rows()) < 4:
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.2)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130
+    assert err.strip().splitlines() == [
+        "planboot: interrupted; completed iterations are kept, rerun the same command to resume"], err
+    assert len(RunStore(out).rows()) >= 4
+    for _ in range(50):  # the workers are gone too
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        pytest.fail("a process of the run's group survived Ctrl-C")
