@@ -58,6 +58,10 @@ def test_tasks_lists_drawer(capsys):
         (["ablate", "noise", "drawer", "--levels", "0,a"], "--levels: got '0,a'"),
         (["run", "drawer", "--out", "/proc/no/such/dir"], "'/proc/no': No such file or directory"),
         (["run", "drawer", "extra"], "unrecognized arguments: extra"),
+        (["run", "drawer", "--out", ""], "--out: got ''; expected a path"),
+        (["plot", ""], "dir: got ''"),
+        (["run", "drawer", "--init", "demo:"], "--init: got 'demo:'"),
+        (["reproduce", "--tasks", "drawer,drawer"], "expected each task once"),
     ],
 )
 def test_bad_input_one_line_exit_2(args, needle, tmp_path):

@@ -61,6 +61,15 @@ def _seed_int(name: str):
     return _int_in(name, 0)
 
 
+def _path(name: str):
+    def parse(text: str) -> Path:
+        if not text.strip():
+            raise argparse.ArgumentTypeError(f"{name}: got {text!r}; expected a path")
+        return Path(text)
+
+    return parse
+
+
 def _inits(text: str) -> list[str]:
     vals = [t.strip() for t in text.split(",") if t.strip()]
     bad = [v for v in vals if v not in ("planner", "random") and not (v.startswith("demo:") and len(v) > 5)]
@@ -129,10 +138,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     pl = sub.add_parser("plan", help="run Algorithm 2, save the demo and replay it in the simulator")
     pl.add_argument("task", help="a built-in task name or a path to a task .toml file")
-    pl.add_argument("--out", type=Path, default=None, help="directory for the demo (default runs/plan_TASK)")
+    pl.add_argument("--out", type=_path("--out"), default=None, help="directory for the demo (default runs/plan_TASK)")
     pl.add_argument("--seed", type=_seed_int("--seed"), default=None, help="planning seed (default: the task file's)")
     pl.add_argument("--gui", action="store_true", help="watch the replay in a PyBullet window")
-    pl.add_argument("--export", type=Path, default=None,
+    pl.add_argument("--export", type=_path("--export"), default=None,
                     help="also write the task's planner demos as a demo file (.csv or .npz) for --init demo:FILE")
 
     rn = sub.add_parser("run", help="plan, fit and improve policies; planner vs random init")
@@ -141,7 +150,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="comma-separated: planner, random, demo:FILE (recorded demonstrations; default planner,random)")
     rn.add_argument("--seeds", type=_positive_int("--seeds"), default=3, help="number of seeds, 0..N-1 (default 3)")
     _budget_args(rn)
-    rn.add_argument("--out", type=Path, default=None, help="run directory (default under runs/)")
+    rn.add_argument("--out", type=_path("--out"), default=None, help="run directory (default under runs/)")
     _executor_args(rn)
     rn.add_argument("--gui", action="store_true", help="watch in a PyBullet window (runs serially)")
 
@@ -152,7 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="number of seeds, 0..N-1 (default 20; 3 with --quick)")
     rp.add_argument("--tasks", type=_tasks, default=None, help="comma-separated (default microwave,drawer,tball)")
     _budget_args(rp, " of every task; fewer with --quick")
-    rp.add_argument("--out", type=Path, default=Path("runs/reproduce"), help="output directory (default runs/reproduce)")
+    rp.add_argument("--out", type=_path("--out"), default=Path("runs/reproduce"), help="output directory (default runs/reproduce)")
     _executor_args(rp)
 
     ab = sub.add_parser("ablate", help="the planner init against the error of the kinematic estimate")
@@ -162,26 +171,26 @@ def build_parser() -> argparse.ArgumentParser:
                     help="comma-separated noise σ in metres (angles 2σ rad; default 0,0.01,0.02,0.05)")
     ab.add_argument("--seeds", type=_positive_int("--seeds"), default=3, help="seeds (model draws) per level (default 3)")
     _budget_args(ab)
-    ab.add_argument("--out", type=Path, default=None, help="output directory (default runs/ablate_noise_TASK)")
+    ab.add_argument("--out", type=_path("--out"), default=None, help="output directory (default runs/ablate_noise_TASK)")
     _executor_args(ab)
 
     bn = sub.add_parser("bench", help="measure where the time goes (ratios measured side by side)")
-    bn.add_argument("--json", type=Path, default=None, help="also write the figures to this JSON file")
+    bn.add_argument("--json", type=_path("--json"), default=None, help="also write the figures to this JSON file")
     bn.add_argument("--quick", action="store_true", help="fewer repeats and rollouts (about a minute)")
 
     rd = sub.add_parser("render", help="write a video of a planner demo or of a learned policy")
-    rd.add_argument("dir", type=Path, help="a run directory (planboot run, or a task's under planboot reproduce)")
+    rd.add_argument("dir", type=_path("dir"), help="a run directory (planboot run, or a task's under planboot reproduce)")
     rd.add_argument("--seed", type=_seed_int("--seed"), default=0, help="the run's seed (default 0)")
     rd.add_argument("--init", choices=("planner", "random"), default="planner", help="which arm (default planner)")
     rd.add_argument("--iteration", type=_seed_int("--iteration"), default=None,
                     help="the policy after this iteration (default: the last stored)")
     rd.add_argument("--demo", action="store_true", help="render the planner's demonstration instead of a policy")
-    rd.add_argument("--out", type=Path, default=None, help="video file, .mp4 or .gif (default in DIR/videos/)")
+    rd.add_argument("--out", type=_path("--out"), default=None, help="video file, .mp4 or .gif (default in DIR/videos/)")
     rd.add_argument("--fps", type=_positive_int("--fps"), default=30, help="frames per second (default 30)")
     rd.add_argument("--size", type=_size, default=(480, 360), help="WIDTHxHEIGHT (default 480x360)")
 
     pt = sub.add_parser("plot", help="redraw DIR/curves.png from DIR/results.csv")
-    pt.add_argument("dir", type=Path)
+    pt.add_argument("dir", type=_path("dir"))
     return ap
 
 
