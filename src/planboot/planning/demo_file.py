@@ -75,7 +75,8 @@ def _read(path: Path) -> dict[str, np.ndarray]:
             with np.load(path, allow_pickle=False) as z:
                 arrays = {k: np.asarray(z[k]) for k in z.files}
         except Exception as e:  # a corrupt archive: zipfile, pickle refusal, bad header ...
-            raise DemoFileError(f"{where}: not a readable .npz archive ({type(e).__name__}: {e})") from None
+            msg = " ".join(str(e).split())  # one line (numpy's header-size error has three)
+            raise DemoFileError(f"{where}: not a readable .npz archive ({type(e).__name__}: {msg})") from None
         unknown = sorted(set(arrays) - {"t", "q", "qd", "q_object", "demo"})
         if unknown:
             raise DemoFileError(f"{where}: unknown array {unknown[0]!r}; expected t, q and optionally qd, q_object, demo")
@@ -109,8 +110,9 @@ def _read(path: Path) -> dict[str, np.ndarray]:
         raise DemoFileError(f"{where}: no samples; expected at least two rows after the header")
     m = np.array(data)
     cols = {h: m[:, j] for j, h in enumerate(header)}
-    qs = sorted((h for h in header if h.startswith("q") and h[1:].isdigit()), key=lambda h: int(h[1:]))
-    qds = sorted((h for h in header if h.startswith("qd") and h[2:].isdigit()), key=lambda h: int(h[2:]))
+    # ASCII digits only: str.isdigit() also accepts "²", which int() refuses
+    qs = sorted((h for h in header if h.startswith("q") and _digits(h[1:])), key=lambda h: int(h[1:]))
+    qds = sorted((h for h in header if h.startswith("qd") and _digits(h[2:])), key=lambda h: int(h[2:]))
     unknown = [h for h in header if h not in ("t", "demo", "q_object") and h not in qs and h not in qds]
     if unknown:
         raise DemoFileError(f"{where}: unknown column {unknown[0]!r}; expected t, q0..q(n-1) and optionally "
@@ -123,11 +125,17 @@ def _read(path: Path) -> dict[str, np.ndarray]:
             raise DemoFileError(f"{where}: joint columns {qs}; expected q0..q{len(qs) - 1} without gaps")
         out["q"] = np.stack([cols[h] for h in qs], axis=1)
     if qds:
+        if [int(h[2:]) for h in qds] != list(range(len(qds))):
+            raise DemoFileError(f"{where}: velocity columns {qds}; expected qd0..qd{len(qds) - 1} without gaps")
         out["qd"] = np.stack([cols[h] for h in qds], axis=1)
     for k in ("q_object", "demo"):
         if k in cols:
             out[k] = cols[k]
     return out
+
+
+def _digits(s: str) -> bool:
+    return s.isascii() and s.isdigit()
 
 
 def _is_float(v: str) -> bool:
@@ -158,6 +166,11 @@ def read_demo_file(path: str | Path, task):
     t, q = a["t"], a["q"]
     if t.ndim != 1 or q.ndim != 2 or len(q) != len(t):
         raise DemoFileError(f"{where}: t has shape {t.shape} and q {q.shape}; expected (m,) and (m, n)")
+    if len(t) == 0:
+        raise DemoFileError(f"{where}: no samples; expected at least two")
+    for k in ("q_object", "demo"):
+        if k in a and a[k].shape != t.shape:
+            raise DemoFileError(f"{where}: {k} has shape {a[k].shape}; expected {t.shape}, one value per sample")
     urdf = parse_urdf(task.robot_urdf())
     names = urdf.chain_joints(task.robot.ee_link)
     n = len(names)
@@ -191,14 +204,22 @@ def read_demo_file(path: str | Path, task):
         tk = t[s:e]
         if len(tk) < 2:
             raise DemoFileError(f"{where}: demo {int(ids[s])} has {len(tk)} sample; expected at least 2")
-        steps = np.diff(tk)
+        with np.errstate(over="ignore"):  # t = [-1e308, 1e308]: an infinite step, refused below
+            steps = np.diff(tk)
         if np.any(steps <= 0):
             i = int(np.flatnonzero(steps <= 0)[0])
             raise DemoFileError(f"{where}: time is not increasing at sample {s + i + 1} (t = {tk[i + 1]!r} after "
                                 f"{tk[i]!r}); expected strictly increasing time stamps")
         qk = q[s:e]
-        qdk = qd[s:e] if qd is not None else np.gradient(qk, tk, axis=0)
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            qdk = qd[s:e] if qd is not None else np.gradient(qk, tk, axis=0)
+            t0 = tk - tk[0]  # times of extreme scale overflow, or round to equal values, here
+            sane = np.all(np.isfinite(t0)) and np.all(np.diff(t0) > 0) and np.all(np.isfinite(qdk))
+        if not sane:
+            raise DemoFileError(f"{where}: demo {int(ids[s])}: time stamps {float(tk[0])!r} .. {float(tk[-1])!r} "
+                                f"(smallest step {float(steps.min())!r} s) give non-finite or non-increasing times "
+                                "from 0 or non-finite velocities; expected time stamps of an ordinary scale (s)")
         qo = a["q_object"][s:e] if "q_object" in a else np.full(len(tk), task.object.start)
-        demos.append(Demo(tk - tk[0], qk, qdk, qo, np.array([]),
+        demos.append(Demo(t0, qk, qdk, qo, np.array([]),
                           {"source": str(path.resolve()), "index": int(ids[s]), "recorded": True}))
     return demos

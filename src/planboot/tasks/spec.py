@@ -333,9 +333,13 @@ def _convert(key: str, value: Any, hint: Any) -> Any:
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise TaskError(f"{key}: got {value!r}; expected a number")
-        if not math.isfinite(value):
+        try:
+            v = float(value)
+        except OverflowError:  # an integer beyond the float range (TOML integers are unbounded here)
+            v = math.inf
+        if not math.isfinite(v):
             raise TaskError(f"{key}: got {value!r}; expected a finite number")
-        return float(value)
+        return v
     if hint is str:
         if not isinstance(value, str):
             raise TaskError(f"{key}: got {value!r}; expected a string")
@@ -362,7 +366,8 @@ def _build(cls: type, data: Any, prefix: str) -> Any:
     names = {f.name for f in dataclasses.fields(cls) if f.name != "path"}
     unknown = sorted(set(data) - names)
     if unknown:
-        key = f"{prefix}.{unknown[0]}" if prefix else unknown[0]
+        name = unknown[0] if unknown[0].isprintable() else repr(unknown[0])  # a quoted key may hold a newline
+        key = f"{prefix}.{name}" if prefix else name
         raise TaskError(f"{key}: unknown key; accepted keys are {', '.join(sorted(names))}")
     for name, value in data.items():
         key = f"{prefix}.{name}" if prefix else name
@@ -401,7 +406,8 @@ def load_task(name_or_path: str | Path) -> TaskSpec:
             raise TaskError(f"task: file {str(path)!r} does not exist")
     try:
         data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+    except (ValueError, RecursionError) as e:  # TOMLDecodeError, UnicodeDecodeError, an integer of > 4300
+        # digits (int's conversion limit), arrays or inline tables nested too deeply for the parser
         raise TaskError(f"task file {str(path)!r}: malformed TOML: {e}") from None
     data.setdefault("name", path.stem)
     if "path" in data:
@@ -459,10 +465,14 @@ def validate_task(spec: TaskSpec) -> None:
     if not 0 < spec.sim.joint_erp <= 1:
         raise TaskError(f"sim.joint_erp: got {spec.sim.joint_erp!r}; expected a value in (0, 1]")
     ratio = spec.sim.physics_hz / spec.sim.control_hz
-    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+    if not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise TaskError(
             f"sim.control_hz: got {spec.sim.control_hz!r}; expected physics_hz / control_hz to be a whole number >= 1"
         )
+    steps = spec.horizon / spec.control_dt
+    if not math.isfinite(steps) or round(steps) < 1:
+        raise TaskError(f"horizon: got {spec.horizon!r}; expected a finite number of control steps, at least one "
+                        f"(control_dt = {spec.control_dt!r} s)")
     files = [("robot.urdf", spec.robot.urdf), ("object.urdf", spec.object.urdf)]
     if spec.robot.tool:
         files.append(("robot.tool", spec.robot.tool))
@@ -471,7 +481,11 @@ def validate_task(spec: TaskSpec) -> None:
     for key, rel in files:
         if not rel:
             raise TaskError(f"{key}: missing; expected a path to a URDF file")
-        if not spec.resolve(rel).is_file():
+        try:
+            found = spec.resolve(rel).is_file()
+        except (OSError, ValueError):  # a name too long for the file system, a NUL character
+            found = False
+        if not found:
             raise TaskError(f"{key}: file {rel!r} not found (relative to the task file or pybullet_data)")
         try:
             parsed[key] = parse_urdf(spec.resolve(rel))
