@@ -25,6 +25,19 @@ def _import_quietly():
 pybullet = _import_quietly()
 
 
+def load_urdf(path, *args, key: str = "urdf", **kwargs) -> int:
+    """``pybullet.loadURDF``, with its refusal as a :class:`TaskError` naming the task-file ``key``.
+
+    ``kinematics.urdf.parse_urdf`` checks what PyBullet needs at load time, so this is the second
+    line: a URDF PyBullet still refuses gets one line instead of a traceback."""
+    from planboot.errors import TaskError
+
+    try:
+        return pybullet.loadURDF(str(path), *args, **kwargs)
+    except pybullet.error as e:
+        raise TaskError(f"{key}: PyBullet cannot load {str(path)!r} ({e}); expected a URDF it can read") from None
+
+
 class BulletClient:
     """Owns one PyBullet physics client (``self.client``): ``close()`` disconnects it once; usable as
     a context manager, and closed when garbage-collected."""

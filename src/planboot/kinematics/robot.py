@@ -18,7 +18,7 @@ import os
 from typing import Sequence
 
 import numpy as np
-from planboot._bullet import pybullet as pb
+from planboot._bullet import load_urdf, pybullet as pb
 
 from planboot.errors import ConfigError
 
@@ -182,8 +182,9 @@ class RobotModel:
         no link has that name.
         """
         path = _resolve_urdf(urdf_path)
-        body = pb.loadURDF(
+        body = load_urdf(
             path,
+            key="robot.urdf",
             basePosition=list(base_position),
             baseOrientation=list(base_orientation_xyzw),
             useFixedBase=True,

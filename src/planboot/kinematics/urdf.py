@@ -23,6 +23,9 @@ class UrdfError(TaskError):
     """A URDF file is missing, malformed or inconsistent."""
 
 
+JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar", "spherical")  # spherical: PyBullet's
+
+
 @dataclass(frozen=True)
 class Joint:
     name: str
@@ -77,8 +80,11 @@ class Urdf:
         return chain[::-1]
 
 
-def _floats(text: str | None, n: int, default: float, where: str) -> np.ndarray:
+def _floats(text: str | None, n: int, default: float | None, where: str) -> np.ndarray:
+    """``n`` finite numbers from an attribute; ``default`` when it is absent (None: required)."""
     if text is None:
+        if default is None:
+            raise UrdfError(f"{where}: missing; expected {n} number{'s' if n > 1 else ''}")
         return np.full(n, default)
     try:
         v = np.array([float(x) for x in text.split()])
@@ -89,21 +95,82 @@ def _floats(text: str | None, n: int, default: float, where: str) -> np.ndarray:
     return v
 
 
+# The shapes PyBullet's URDF loader knows, with their required attributes (positive numbers; box: 3)
+_SHAPES = {"box": ("size",), "cylinder": ("radius", "length"), "capsule": ("radius", "length"),
+           "sphere": ("radius",), "mesh": (), "plane": ()}
+
+
+def _check_link_body(path: Path, link) -> None:
+    """What PyBullet needs of a link's shapes and inertia, checked here so that a bad URDF gets a
+    one-line message at load time instead of ``pybullet.error: Cannot load URDF file`` (or worse)
+    when the simulator starts."""
+    name = link.get("name")
+    for kind in ("visual", "collision"):
+        for el in link.findall(kind):
+            where = f"URDF {path.name} link {name!r} <{kind}>"
+            geometry = el.find("geometry")
+            if geometry is None:
+                raise UrdfError(f"{where}: no <geometry>; expected one")
+            shapes = [c for c in geometry if c.tag in _SHAPES]  # PyBullet ignores other elements there
+            if len(shapes) != 1:
+                got = [c.tag for c in geometry if isinstance(c.tag, str)]
+                raise UrdfError(f"{where}: <geometry> holds {got}; expected exactly one of {', '.join(_SHAPES)}")
+            shape = shapes[0]
+            for attr in _SHAPES[shape.tag]:
+                n = 3 if attr == "size" else 1
+                v = _floats(shape.get(attr), n, None, f"{where} {shape.tag} {attr}")
+                if not np.all(v >= 0):
+                    raise UrdfError(f"{where} {shape.tag} {attr}: got {shape.get(attr)!r}; expected numbers >= 0")
+            if shape.tag == "mesh":
+                mesh = shape.get("filename")
+                if not mesh:
+                    raise UrdfError(f"{where} mesh: no filename; expected a mesh file")
+                # PyBullet fails on a missing mesh file ("Could not parse ... element"); package:// and
+                # file:// names are resolved by its search path
+                if "://" not in mesh:
+                    file = Path(mesh) if Path(mesh).is_absolute() else path.parent / mesh
+                    if not file.is_file():
+                        raise UrdfError(f"{where} mesh: file {mesh!r} not found (relative to {str(path.parent)!r})")
+    inertial = link.find("inertial")
+    if inertial is not None:
+        where = f"URDF {path.name} link {name!r} <inertial>"
+        mass = inertial.find("mass")
+        if mass is None:
+            raise UrdfError(f"{where}: no <mass>; expected <mass value=\"...\"/>")
+        if not float(_floats(mass.get("value"), 1, None, f"{where} mass")[0]) >= 0:
+            raise UrdfError(f"{where} mass: got {mass.get('value')!r}; expected a number >= 0")
+        inertia = inertial.find("inertia")
+        if inertia is None:
+            raise UrdfError(f"{where}: no <inertia>; expected <inertia ixx=... iyy=... izz=.../>")
+        for attr in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz"):
+            default = None if attr in ("ixx", "iyy", "izz") else 0.0
+            _floats(inertia.get(attr), 1, default, f"{where} inertia {attr}")
+
+
 def parse_urdf(path: str | Path) -> Urdf:
     path = Path(path)
     if not path.is_file():
         raise UrdfError(f"URDF {str(path)!r} not found")
     try:
         root = ET.parse(path).getroot()
-    except ET.ParseError as e:
+    except (ET.ParseError, LookupError, ValueError) as e:  # LookupError, ValueError: the declared encoding
         raise UrdfError(f"URDF {str(path)!r}: malformed XML: {e}") from None
     if root.tag != "robot":
         raise UrdfError(f"URDF {str(path)!r}: root element is <{root.tag}>; expected <robot>")
+    if root.get("name") is None:
+        raise UrdfError(f"URDF {str(path)!r}: <robot> has no name; expected <robot name=\"...\">")
     links = [l.get("name") for l in root.findall("link")]
     if not links or any(l is None for l in links):
         raise UrdfError(f"URDF {str(path)!r}: expected named <link> elements")
-    urdf = Urdf(path=path, name=root.get("name", path.stem), links=links)
+    for i, l in enumerate(links):
+        # PyBullet fails on an empty name and crashes on a repeated one; names go into one-line messages
+        if not l or not l.isprintable():
+            raise UrdfError(f"URDF {path.name}: link name {l!r}; expected a non-empty printable name")
+        if l in links[:i]:
+            raise UrdfError(f"URDF {path.name}: link name {l!r} is used twice; expected unique link names")
+    urdf = Urdf(path=path, name=root.get("name"), links=links)
     for link in root.findall("link"):
+        _check_link_body(path, link)
         sphere = link.find("collision/geometry/sphere")
         if sphere is not None:
             where = f"URDF {path.name} link {link.get('name')!r} sphere radius"
@@ -118,6 +185,12 @@ def parse_urdf(path: str | Path) -> Urdf:
         parent, child = j.find("parent"), j.find("child")
         if name is None or jtype is None or parent is None or child is None:
             raise UrdfError(f"{where}: expected name, type, <parent> and <child>")
+        if not name or not name.isprintable():
+            raise UrdfError(f"{where}: expected a non-empty printable joint name")
+        if name in urdf.joints:
+            raise UrdfError(f"{where}: the name is used twice; expected unique joint names")
+        if jtype not in JOINT_TYPES:
+            raise UrdfError(f"{where}: type {jtype!r}; expected one of {', '.join(JOINT_TYPES)}")
         origin = j.find("origin")
         axis = j.find("axis")
         limit = j.find("limit")
@@ -151,14 +224,40 @@ def parse_urdf(path: str | Path) -> Urdf:
             axis=ax,
             lower=lo,
             upper=hi,
-            damping=float(dyn.get("damping", 0.0)) if dyn is not None else 0.0,
-            friction=float(dyn.get("friction", 0.0)) if dyn is not None else 0.0,
+            damping=float(_floats(dyn.get("damping") if dyn is not None else None, 1, 0.0, f"{where} damping")[0]),
+            friction=float(_floats(dyn.get("friction") if dyn is not None else None, 1, 0.0, f"{where} friction")[0]),
             velocity=vel,
         )
     for j in urdf.joints.values():
         for l in (j.parent, j.child):
             if l not in urdf.links:
                 raise UrdfError(f"URDF {path.name} joint {j.name!r}: link {l!r} is not defined")
+    # a tree: one root, one parent joint per other link, every link reachable from the root (PyBullet
+    # crashes on two roots or two parents; a cycle would make chain_joints loop forever)
+    parent_of: dict[str, str] = {}
+    for j in urdf.joints.values():
+        if j.child in parent_of:
+            raise UrdfError(f"URDF {path.name}: link {j.child!r} is the child of joints {parent_of[j.child]!r} "
+                            f"and {j.name!r}; expected a tree (one parent joint per link)")
+        parent_of[j.child] = j.name
+    roots = [l for l in links if l not in parent_of]
+    if not roots:
+        raise UrdfError(f"URDF {path.name}: no root link, every link is the child of a joint (the joints form "
+                        "a cycle); expected a tree")
+    if len(roots) > 1:
+        raise UrdfError(f"URDF {path.name}: {len(roots)} root links {roots}; expected one, the other links "
+                        "children of joints (a tree)")
+    reached, todo = set(roots), list(roots)
+    while todo:
+        l = todo.pop()
+        for j in urdf.joints.values():
+            if j.parent == l and j.child not in reached:
+                reached.add(j.child)
+                todo.append(j.child)
+    if len(reached) != len(links):
+        loop = next(l for l in links if l not in reached)
+        raise UrdfError(f"URDF {path.name}: link {loop!r} is not connected to the root link {roots[0]!r} "
+                        "(its joints form a cycle); expected a tree")
     return urdf
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planboot._bullet import pybullet as p
+from planboot._bullet import load_urdf, pybullet as p
 
 # A free body this far from its rest position (m), in any direction, has been ejected by a failed
 # simulation step: no task throws anything that far. Below the floor by more than its own size plus
@@ -133,8 +133,8 @@ def load_object(client: int, task, *, simulate: bool, base_pose=None):
 
     o = task.object
     position, quat = (list(o.base_position), rpy_to_quat(o.base_rpy)) if base_pose is None else base_pose
-    body = p.loadURDF(str(task.resolve(o.urdf)), list(position), list(quat),
-                      useFixedBase=not (o.free and simulate), physicsClientId=client)
+    body = load_urdf(task.resolve(o.urdf), list(position), list(quat), key="object.urdf",
+                     useFixedBase=not (o.free and simulate), physicsClientId=client)
     urdf = parse_urdf(task.resolve(o.urdf))
     if o.free:
         R = np.asarray(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
@@ -150,5 +150,5 @@ def load_fixtures(client: int, task) -> list[int]:
     """The task's static bodies (fixed base)."""
     from planboot.sim.world import rpy_to_quat
 
-    return [p.loadURDF(str(task.resolve(f.urdf)), list(f.base_position), list(rpy_to_quat(f.base_rpy)),
-                       useFixedBase=True, physicsClientId=client) for f in task.fixtures]
+    return [load_urdf(task.resolve(f.urdf), list(f.base_position), list(rpy_to_quat(f.base_rpy)),
+                      key="fixtures.urdf", useFixedBase=True, physicsClientId=client) for f in task.fixtures]

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from planboot._bullet import BulletClient, pybullet as p
+from planboot._bullet import BulletClient, load_urdf, pybullet as p
 import pybullet_data
 
 from planboot.kinematics.urdf import parse_urdf
@@ -69,13 +69,8 @@ class World(BulletClient):
         )
         r = task.robot
         robot_urdf = task.robot_urdf()
-        self.robot = p.loadURDF(
-            str(robot_urdf),
-            list(r.base_position),
-            list(rpy_to_quat(r.base_rpy)),
-            useFixedBase=True,
-            physicsClientId=c,
-        )
+        self.robot = load_urdf(robot_urdf, list(r.base_position), list(rpy_to_quat(r.base_rpy)),
+                               key="robot.urdf", useFixedBase=True, physicsClientId=c)
         self.fixtures = load_fixtures(c, task)
         self.object, self.obj = load_object(c, task, simulate=True)
         rj, rl = joint_index_map(c, self.robot)
