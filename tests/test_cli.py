@@ -35,6 +35,7 @@ def test_tasks_lists_drawer(capsys):
         (["run", "drawer", "--init", "random,random"], "--init"),
         (["frobnicate"], "invalid choice"),
         (["plan", "missing.toml"], "does not exist"),
+        (["plan", "."], "task: got '.'"),
         ([], "COMMAND"),
         # numbers: non-numeric, negative, absurdly large (a typo caught before anything is allocated)
         (["run", "drawer", "--seeds", "1e3"], "--seeds: got '1e3'"),

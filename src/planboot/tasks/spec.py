@@ -403,7 +403,8 @@ def load_task(name_or_path: str | Path) -> TaskSpec:
                 f"task: got {str(name_or_path)!r}; expected one of {', '.join(tasks)} or a path to a .toml file"
             )
         if not path.is_file():
-            raise TaskError(f"task: file {str(path)!r} does not exist")
+            what = "is not a file" if path.exists() else "does not exist"
+            raise TaskError(f"task: {str(path)!r} {what}; expected a task .toml file")
     try:
         data = tomllib.loads(path.read_text())
     except (ValueError, RecursionError) as e:  # TOMLDecodeError, UnicodeDecodeError, an integer of > 4300
