@@ -77,10 +77,16 @@ class PlanbootEnv(gym.Env):
         o_lo, o_hi = self.world.obj.sane_range()
         self._sane_lo = np.r_[np.where(lower < upper, lower - JOINT_MARGIN, -np.inf), o_lo]
         self._sane_hi = np.r_[np.where(lower < upper, upper + JOINT_MARGIN, np.inf), o_hi]
+        self._sane = list(zip(self._sane_lo.tolist(), self._sane_hi.tolist()))
 
     def _fault(self, obs: np.ndarray) -> str | None:
         """None if ``obs`` (just observed) is a sane state, else what failed."""
-        if (self._sane_lo <= obs).all() and (obs <= self._sane_hi).all():
+        # on Python floats: for 8 numbers, 3x cheaper than numpy's comparisons and reductions (bench:
+        # env_ratio); a NaN fails both comparisons
+        for v, (lo, hi) in zip(obs.tolist(), self._sane):
+            if not lo <= v <= hi:
+                break
+        else:
             return self.world.obj.escaped()
         if not np.all(np.isfinite(obs)):
             return "the simulation returned a non-finite state"

@@ -82,7 +82,8 @@ class FreeObject:
         self.axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
         self.radius = float(radius)
         self._zero = [0.0, 0.0, 0.0]
-        self._last = self.rest
+        self._rest = tuple(self.rest.tolist())
+        self._last = self._rest
 
     def position(self) -> np.ndarray:
         return np.asarray(p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)[0])
@@ -94,8 +95,9 @@ class FreeObject:
         p.resetBaseVelocity(self.body, self._zero, self._zero, physicsClientId=self.client)
 
     def q(self) -> float:
-        self._last = self.position()  # kept for escaped(), which runs right after in every env step
-        return float((self._last - self.rest) @ self.axis)
+        # the position is kept for escaped(), which runs right after it in every env step
+        self._last = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)[0]
+        return float((np.asarray(self._last) - self.rest) @ self.axis)
 
     def qd(self) -> float:
         return float(np.asarray(p.getBaseVelocity(self.body, physicsClientId=self.client)[0]) @ self.axis)
@@ -113,11 +115,13 @@ class FreeObject:
         """Why the body's last read position (:meth:`q`) is a failed simulation, or None: more than
         ``ESCAPE_DISTANCE`` from rest in any direction, or below the floor by more than its size
         plus ``FLOOR_TOLERANCE`` (it fell through)."""
-        d = self._last - self.rest
-        if d @ d > ESCAPE_DISTANCE**2:
-            return f"the object was ejected ({float(np.linalg.norm(d)):.3g} m from its rest position)"
-        if self._last[2] < -(self.radius + FLOOR_TOLERANCE):
-            return f"the object fell through the floor (z = {float(self._last[2]):.3g} m)"
+        x, y, z = self._last  # Python floats: this runs every env step
+        rx, ry, rz = self._rest
+        d2 = (x - rx) ** 2 + (y - ry) ** 2 + (z - rz) ** 2
+        if not d2 <= ESCAPE_DISTANCE**2:  # NaN too
+            return f"the object was ejected ({d2 ** 0.5:.3g} m from its rest position)"
+        if z < -(self.radius + FLOOR_TOLERANCE):
+            return f"the object fell through the floor (z = {z:.3g} m)"
         return None
 
 
