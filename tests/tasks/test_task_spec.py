@@ -192,6 +192,8 @@ BAD_VALUES = {
     "negative_step_size": (("rollouts = 10", "rollouts = 10\n[npg]\nstep_size = -0.1"), ["npg.step_size"]),
     "unknown_in_npg": (("rollouts = 10", "rollouts = 10\n[npg]\ndelta = 0.1"), ["npg.delta", "unknown key"]),
     "bad_demo_count": (("rollouts = 10", "rollouts = 10\n[demos]\nn = 0"), ["demos.n"]),
+    "absurd_demo_count": (("rollouts = 10", "rollouts = 10\n[demos]\nn = 100000"), ["demos.n", "at most 1000"]),
+    "absurd_rollouts": (("rollouts = 10", "rollouts = 1000000"), ["search.rollouts", "at most 10000"]),
     "missing_robot_urdf": (('urdf = "kuka_iiwa/model.urdf"', 'urdf = "kuka_iiwa/no_such_model.urdf"'),
                            ["robot.urdf", "no_such_model.urdf", "not found"]),
 }
