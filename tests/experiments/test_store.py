@@ -254,7 +254,9 @@ def test_pickled_checkpoint_is_refused(tmp_path):
     path.parent.mkdir(parents=True)
     with open(path, "wb") as f:
         np.savez(f, ok=np.arange(3), bad=np.array([{"a": 1}, None], dtype=object))
-    with pytest.raises(ValueError, match="allow_pickle"):
+    from planboot.errors import RunDirectoryError
+
+    with pytest.raises(RunDirectoryError, match="allow_pickle"):  # named, in one line, never unpickled
         store.load_checkpoint("demo", 0, 3)
 
 
@@ -371,3 +373,17 @@ def test_update_records_keep_scalars_drop_arrays_and_count_a_redone_update_once(
                       "sigma": {"goal": 0.1, "tau": 0.5}, "reason": None}
     assert ups[1]["kl"] == 0.03
     assert store.updates("random", 0) == []
+
+
+def test_a_damaged_checkpoint_is_named_in_one_line(tmp_path):
+    from planboot.errors import RunDirectoryError
+
+    store = RunStore(tmp_path)
+    store.save_checkpoint("planner", 0, 3, {"mean": np.arange(4.0)})
+    path = store.checkpoint_path("planner", 0, 3)
+    path.write_bytes(path.read_bytes()[:40])  # damaged after it was written
+    with pytest.raises(RunDirectoryError) as err:
+        store.load_checkpoint("planner", 0, 3)
+    msg = str(err.value)
+    assert "\n" not in msg and "is damaged" in msg and str(path) in msg
+    assert store.restore_row("planner", 0, 3) is False  # nothing restored from it either

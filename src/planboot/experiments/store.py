@@ -271,7 +271,12 @@ class RunStore:
         path = self.checkpoint_path(init, seed, iteration)
         if not path.exists():
             return None
-        arrays = load_npz(path)
+        try:
+            arrays = load_npz(path)
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:  # written atomically: damaged later
+            msg = " ".join(str(e).split())
+            raise RunDirectoryError(f"checkpoint {str(path)!r} is damaged ({type(e).__name__}: {msg}); expected "
+                                    "the file planboot wrote (restore it, or start a new --out directory)") from None
         arrays.pop(_ROW_KEY, None)
         return arrays
 
