@@ -66,7 +66,7 @@ def ablate_noise(task: TaskSpec, levels, seeds: int = 3, iterations: int | None 
                 stack.enter_context(store.lock())
                 unplanned = start_run(exp, store, log=lambda *a: None)
                 if unplanned:
-                    failed_plans[(level, k)] = unplanned["planner"].removeprefix("PlanningError: ")
+                    failed_plans[(level, k)] = str(unplanned["planner"])
                     log(f"noise {level:g} m, seed {k}: no demonstration ({failed_plans[(level, k)]})")
                     continue
                 cells.append((level, k, exp, store))

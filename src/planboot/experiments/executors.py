@@ -98,7 +98,8 @@ def execute(jobs: Sequence[Job], executor: str = "process", *, workers: int = 1,
     return _ray(jobs, workers, address, poll, retries, log)
 
 
-def _error_text(e: BaseException) -> str:
+def error_text(e: BaseException) -> str:
+    """How a failed run's error is reported (summary.json, the printed table)."""
     return f"{type(e).__name__}: {e}"
 
 
@@ -108,8 +109,8 @@ def _serial(jobs, poll, log) -> list[Failure]:
         try:
             run_job(job, on_row=poll)
         except Exception as e:  # isolate the run: report it and go on with the others
-            failures.append(Failure(job, _error_text(e), 1))
-            log(f"run {job.name} failed: {_error_text(e)}")
+            failures.append(Failure(job, error_text(e), 1))
+            log(f"run {job.name} failed: {error_text(e)}")
         poll()
     return failures
 
@@ -153,8 +154,8 @@ def _process(jobs, workers, poll, retries, log) -> list[Failure]:
                     if isinstance(e, BrokenProcessPool):
                         broken.append(job)
                     else:
-                        failures.append(Failure(job, _error_text(e), attempts[job]))
-                        log(f"run {job.name} failed: {_error_text(e)}")
+                        failures.append(Failure(job, error_text(e), attempts[job]))
+                        log(f"run {job.name} failed: {error_text(e)}")
                 poll()
         except BaseException:
             # Interrupted (Ctrl-C, SIGTERM): stop the workers now rather than waiting for their runs
@@ -214,12 +215,12 @@ def _ray(jobs, workers, address, poll, retries, log) -> list[Failure]:
                 except ray.exceptions.RayTaskError as e:
                     job = refs[ref]
                     cause = e.cause if getattr(e, "cause", None) is not None else e
-                    failures.append(Failure(job, _error_text(cause), 1))
-                    log(f"run {job.name} failed: {_error_text(cause)}")
+                    failures.append(Failure(job, error_text(cause), 1))
+                    log(f"run {job.name} failed: {error_text(cause)}")
                 except ray.exceptions.RayError as e:  # worker or node died, retries exhausted
                     job = refs[ref]
-                    failures.append(Failure(job, _error_text(e).splitlines()[0], retries + 1))
-                    log(f"run {job.name} failed: {_error_text(e).splitlines()[0]}")
+                    failures.append(Failure(job, error_text(e).splitlines()[0], retries + 1))
+                    log(f"run {job.name} failed: {error_text(e).splitlines()[0]}")
             poll()
     except BaseException:
         for ref in refs:

@@ -19,7 +19,7 @@ import numpy as np
 
 from planboot import __version__
 from planboot.errors import ConfigError, PlanbootError
-from planboot.experiments.executors import Failure, Job, execute
+from planboot.experiments.executors import Failure, Job, error_text, execute
 from planboot.experiments.learners import method_label
 from planboot.experiments.ppb import run_ppb
 from planboot.experiments.rollouts import INITS
@@ -292,7 +292,7 @@ def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, g
         return finish_run(exp, store, unplanned + failures)
 
 
-def start_run(exp: Experiment, store: RunStore, log=print) -> dict[str, str]:
+def start_run(exp: Experiment, store: RunStore, log=print) -> dict[str, Exception]:
     """Create or check the run directory and plan the demos once.
 
     Returns the arms that cannot run, with why: the planner arm when Algorithm 2 failed (a
@@ -309,21 +309,21 @@ def start_run(exp: Experiment, store: RunStore, log=print) -> dict[str, str]:
         try:
             prepare_demos(exp, store.root, log)
         except PlanningError as e:
-            unplanned["planner"] = f"PlanningError: {e}"
+            unplanned["planner"] = e
             log(f"{exp.task.name}: no planner demonstration, its {len(exp.seeds)} seed(s) fail: {e}")
     if "demo" in exp.inits:
         prepare_recorded_demos(exp, store.root, log)
     return unplanned
 
 
-def jobs_of(exp: Experiment, out: Path, unplanned: dict[str, str] | None = None) -> tuple[list[Job], list[Failure]]:
+def jobs_of(exp: Experiment, out: Path, unplanned: dict[str, Exception] | None = None) -> tuple[list[Job], list[Failure]]:
     """The experiment's (init, seed) runs, and the failures of the arms in ``unplanned`` (from
     :func:`start_run`), which do not run."""
     task = exp.resolved_task()
     unplanned = unplanned or {}
     jobs = [Job(task, init, seed, exp.iterations, str(out)) for init in exp.inits for seed in exp.seeds]
     return ([j for j in jobs if j.init not in unplanned],
-            [Failure(j, unplanned[j.init], 0) for j in jobs if j.init in unplanned])
+            [Failure(j, error_text(unplanned[j.init]), 0) for j in jobs if j.init in unplanned])
 
 
 def stored_rows(runs) -> list[dict]:
