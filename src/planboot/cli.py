@@ -34,12 +34,15 @@ class _Parser(argparse.ArgumentParser):
 
 # Upper bounds of the counts: far above any sensible experiment, low enough that a typo (an extra
 # digit or three) is caught before anything is allocated or written.
-MAX_COUNT = {"--seeds": 10_000, "--iterations": 100_000, "--rollouts": 10_000, "--workers": 1024,
-             "--fps": 240, "--seed": 2**31 - 1, "--iteration": 100_000}
+def _max_count() -> dict[str, int]:
+    from planboot.tasks.spec import AT_MOST  # a task file's own bounds, for the options that override it
+
+    return {"--seeds": 10_000, "--iterations": AT_MOST["search.iterations"], "--rollouts": AT_MOST["search.rollouts"],
+            "--workers": 1024, "--fps": 240, "--seed": 2**31 - 1, "--iteration": AT_MOST["search.iterations"]}
 
 
 def _int_in(name: str, low: int):
-    high = MAX_COUNT[name]
+    high = _max_count()[name]
 
     def parse(text: str) -> int:
         try:

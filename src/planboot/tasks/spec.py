@@ -317,9 +317,9 @@ _NON_NEGATIVE = {
     "demos.min_progress", "npg.gae_lambda", "npg.dapg_lambda0",
     "noise.axis_std", "noise.origin_std", "noise.grasp_std", "noise.limits_std", "noise.seed",
 }
-# Counts far above any sensible experiment (the CLI's are the same): a typo with extra digits is
-# caught at load time, not after hours of planning or rollouts.
-_AT_MOST = {"search.iterations": 100_000, "search.rollouts": 10_000, "demos.n": 1_000, "dmp.n_basis": 1_000,
+# Counts far above any sensible experiment: a typo with extra digits is caught at load time, not
+# after hours of planning or rollouts. The CLI's --iterations and --rollouts use the same bounds.
+AT_MOST = {"search.iterations": 100_000, "search.rollouts": 10_000, "demos.n": 1_000, "dmp.n_basis": 1_000,
             "planning.ik_restarts": 1_000, "mlp.bc_epochs": 100_000}
 _LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3, "tool_xyz": 3, "tool_rpy": 3, "axis": 3}
 
@@ -384,8 +384,8 @@ def _build(cls: type, data: Any, prefix: str) -> Any:
             raise TaskError(f"{key}: got {v!r}; expected a positive number")
         if key in _NON_NEGATIVE and v < 0:
             raise TaskError(f"{key}: got {v!r}; expected a number >= 0")
-        if key in _AT_MOST and v > _AT_MOST[key]:
-            raise TaskError(f"{key}: got {v!r}; expected at most {_AT_MOST[key]}")
+        if key in AT_MOST and v > AT_MOST[key]:
+            raise TaskError(f"{key}: got {v!r}; expected at most {AT_MOST[key]}")
         if name in _LENGTHS and len(v) != _LENGTHS[name]:
             raise TaskError(f"{key}: got {list(v)!r}; expected {_LENGTHS[name]} numbers")
         kwargs[name] = v
