@@ -69,6 +69,7 @@ def _jsonable(o):
 
 
 _ROW_KEY = "_results_row"  # a checkpoint's copy of its results.csv row
+_DAMAGED = (OSError, ValueError, EOFError, zipfile.BadZipFile)  # what np.load raises on a damaged .npz
 
 
 def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
@@ -273,7 +274,7 @@ class RunStore:
             return None
         try:
             arrays = load_npz(path)
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:  # written atomically: damaged later
+        except _DAMAGED as e:  # written atomically: damaged later
             msg = " ".join(str(e).split())
             raise RunDirectoryError(f"checkpoint {str(path)!r} is damaged ({type(e).__name__}: {msg}); expected "
                                     "the file planboot wrote (restore it, or start a new --out directory)") from None
@@ -288,13 +289,12 @@ class RunStore:
         if not path.exists():
             return False
         try:
-            with np.load(path, allow_pickle=False) as z:
-                if _ROW_KEY not in z.files:
-                    return False
-                line = str(z[_ROW_KEY])
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile):  # a damaged checkpoint: recompute
+            arrays = load_npz(path)
+        except _DAMAGED:  # the run's resume then names the damaged file
             return False
-        append_line(self.results, line.encode())
+        if _ROW_KEY not in arrays:
+            return False
+        append_line(self.results, str(arrays[_ROW_KEY]).encode())
         return True
 
 
