@@ -73,28 +73,26 @@ class PlanbootEnv(gym.Env):
         self.idle_reward = -self.c * (self.goal - float(self.task.object.start)) ** 2
 
     def _set_sane_bounds(self) -> None:
+        """(low, high) per observation entry beyond which the simulation has failed, as floats."""
         lower, upper = self.world.joint_limits()
-        o_lo, o_hi = self.world.obj.sane_range()
-        self._sane_lo = np.r_[np.where(lower < upper, lower - JOINT_MARGIN, -np.inf), o_lo]
-        self._sane_hi = np.r_[np.where(lower < upper, upper + JOINT_MARGIN, np.inf), o_hi]
-        self._sane = list(zip(self._sane_lo.tolist(), self._sane_hi.tolist()))
+        arm = [(lo - JOINT_MARGIN, hi + JOINT_MARGIN) if lo < hi else (-np.inf, np.inf)
+               for lo, hi in zip(lower.tolist(), upper.tolist())]
+        self._sane = arm + [self.world.obj.sane_range()]
 
     def _fault(self, obs: np.ndarray) -> str | None:
         """None if ``obs`` (just observed) is a sane state, else what failed."""
         # on Python floats: for 8 numbers, 3x cheaper than numpy's comparisons and reductions (bench:
         # env_ratio); a NaN fails both comparisons
-        for v, (lo, hi) in zip(obs.tolist(), self._sane):
+        for i, (v, (lo, hi)) in enumerate(zip(obs.tolist(), self._sane)):
             if not lo <= v <= hi:
                 break
         else:
             return self.world.obj.escaped()
         if not np.all(np.isfinite(obs)):
             return "the simulation returned a non-finite state"
-        n = self.n_joints
-        bad = int(np.flatnonzero(~((self._sane_lo <= obs) & (obs <= self._sane_hi)))[0])
-        if bad == n:
-            return self.world.obj.escaped() or f"the object's joint value {obs[n]:.4g} is far outside its range"
-        return f"arm joint {bad} is at {obs[bad]:.4g}, beyond its limit by more than {JOINT_MARGIN}"
+        if i == self.n_joints:
+            return self.world.obj.escaped() or f"the object's joint value {v:.4g} is far outside its range"
+        return f"arm joint {i} is at {v:.4g}, beyond its limit by more than {JOINT_MARGIN}"
 
     def _observe(self) -> np.ndarray:
         self._obs[: self.n_joints] = self.world.robot_q()
