@@ -126,8 +126,17 @@ def test_npg_update_survives_an_exploded_rollout(monkeypatch):
         learner = make_learner(task, env)
         learner.init_policy("random", None, 0)
         _explode_on_call(monkeypatch, 30)  # the first path ends at step 29
+        seen = []
+        real_update = learner.search.update
+        monkeypatch.setattr(learner.search, "update", lambda paths: seen.append(paths) or real_update(paths))
         stats = learner.update(0, "random", 0)
         assert stats["faults"] == 1
+        cut, whole = seen[0]
+        # the failed path ends at the fault, its last reward carrying the rest of the horizon's penalty
+        assert len(cut["rewards"]) == len(cut["observations"]) == len(cut["actions"]) == 30
+        np.testing.assert_allclose(cut["t_frac"], np.arange(30) / env.max_steps)
+        assert cut["rewards"][-1] == pytest.approx(env.idle_reward * (env.max_steps - 29))
+        assert len(whole["rewards"]) == env.max_steps and "t_frac" not in whole
         for v in learner.state_dict().values():
             assert v.dtype.kind != "f" or np.all(np.isfinite(v))
         assert all(np.all(np.isfinite(t.detach().numpy())) for t in learner.policy.parameters())
