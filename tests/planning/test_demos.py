@@ -98,3 +98,21 @@ def test_replay_opens_drawer_by_contact(task, demo):
     assert rep["fraction_of_goal"] >= 0.5
     assert rep["fraction_of_goal"] >= 0.9
     assert rep["normalized_return"] > 0.5
+
+
+def test_when_every_demo_fails_the_error_is_the_first_ones_in_one_line(task):
+    """Three demos out of planning time: one PlanningError, the first failure's stage and reason, the
+    count of the others, no doubled "planning stage ... failed" prefix."""
+    import dataclasses
+
+    from planboot.errors import PlanningError
+    from planboot.planning.demos import initial_mp_demos
+
+    t = dataclasses.replace(task, planning=dataclasses.replace(task.planning, time_limit=1e-9),
+                            demos=dataclasses.replace(task.demos, n=3))
+    with pytest.raises(PlanningError) as err:
+        initial_mp_demos(t)
+    msg = str(err.value)
+    assert err.value.stage == "object_plan"
+    assert msg.startswith("planning stage 'object_plan' failed: time limit reached")
+    assert msg.count("planning stage") == 1 and msg.endswith("(the other 2 demonstrations failed too)")

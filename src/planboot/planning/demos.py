@@ -144,6 +144,7 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
     spec = task.demos
     base_model = ObjectModel.estimated(task)
     demos, failures = [], []
+    first_error: PlanningError | None = None
     home = np.asarray(task.robot.home, dtype=float)
     if spec.n > 1:
         from planboot.kinematics.urdf import parse_urdf
@@ -169,7 +170,8 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
         try:
             demo = initial_mp_demo(t_k, seed=task.planning.seed + k, model=model, ik_reference=reference)
         except PlanningError as e:
-            failures.append({"demo": k, "stage": e.stage, "error": str(e), "reason": e.reason, "noise": noise})
+            first_error = first_error or e
+            failures.append({"demo": k, "stage": e.stage, "error": str(e), "noise": noise})
             if log is not None:
                 log(f"  demo {k}: dropped ({e})")
             continue
@@ -179,10 +181,9 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
             reference = np.asarray(demo.report["stages"]["robot_path"]["pregrasp_q"])
         demos.append(demo)
     if not demos:
-        first = failures[0]
         n = len(failures)
-        raise PlanningError(first["stage"], first["reason"] if n == 1 else
-                            f"{first['reason']} (the other {n - 1} demonstrations failed too)")
+        raise PlanningError(first_error.stage, first_error.reason if n == 1 else
+                            f"{first_error.reason} (the other {n - 1} demonstrations failed too)")
     return demos, failures
 
 
