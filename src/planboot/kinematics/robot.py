@@ -215,10 +215,6 @@ class RobotModel:
         """Zero configuration clipped to the joint limits (a convenient default start)."""
         return np.clip(np.zeros(self.n_joints), self.lower, self.upper)
 
-    def within_limits(self, q, tol: float = 0.0) -> bool:
-        q = np.asarray(q, dtype=float)
-        return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol))
-
     def set_q(self, q) -> None:
         """Reset the arm joints to ``q`` (no physics, zero velocity)."""
         q = np.asarray(q, dtype=float).reshape(self.n_joints)

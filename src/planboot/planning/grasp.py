@@ -38,12 +38,6 @@ class Grasp:
     approach_distance: float
     contact: bool = False
 
-    def pregrasp_offset(self) -> np.ndarray:
-        """(4, 4) transform from the grasp frame to the pre-grasp frame."""
-        T = np.eye(4)
-        T[:3, 3] = -self.approach_distance * self.approach
-        return T
-
 
 def estimate_grasp(model: ObjectModel, approach_distance: float) -> Grasp:
     """The model's grasp frame (a handle, or a contact point on a free body) as the grasp,

@@ -767,10 +767,6 @@ class DMP:
         x = phase(np.arange(int(n_steps)) * dt, self.tau, self.config.alpha_x)
         return x[:, None] * self.basis(x)
 
-    def forcing(self, x: np.ndarray) -> np.ndarray:
-        """Forcing term ``f(x)`` of this DMP, shape ``x.shape + (D,)``."""
-        return forcing_term(x, self.weights, self.amplitude, self._centres, self._widths)
-
     # ---------------------------------------------------------------- rollouts
     def rollout(
         self,
