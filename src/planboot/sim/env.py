@@ -35,10 +35,11 @@ log = logging.getLogger("planboot")
 JOINT_MARGIN = 0.5  # rad (m for a prismatic arm joint) beyond a joint limit: the simulation failed
 
 
-def task_reward(q_object: float | np.ndarray, action: np.ndarray, goal: float, c: float, action_weight: float):
-    """The paper's reward; vectorised over leading axes of ``q_object`` / ``action``."""
-    err = np.asarray(goal) - np.asarray(q_object)
-    return -c * err**2 - action_weight * np.sum(np.square(action), axis=-1)
+def task_reward(q_object, action: np.ndarray, goal: float, c: float, action_weight: float):
+    """The paper's reward, -c (q_O* - q_O)² - w ‖a‖²; vectorised over leading axes of ``q_object`` /
+    ``action`` (a float for a scalar ``q_object`` and one action: what ``PlanbootEnv.step`` returns)."""
+    err = goal - q_object
+    return -c * err * err - action_weight * np.add.reduce(action * action, axis=-1)
 
 
 class PlanbootEnv(gym.Env):
@@ -121,8 +122,7 @@ class PlanbootEnv(gym.Env):
         return obs, {"q_object": obs[self.n_joints]}
 
     def step(self, action):
-        # np.minimum(np.maximum()) is np.clip without its dispatch overhead (same numbers); the reward
-        # is task_reward's formula on scalars, operation for operation (bench: env_ratio)
+        # np.minimum(np.maximum()) is np.clip without its dispatch overhead (same numbers; bench: env_ratio)
         a = np.minimum(np.maximum(np.asarray(action, dtype=float), self._neg_limits), self.velocity_limits)
         self.world.command_velocity(a)
         self.world.step(self.substeps)
@@ -137,8 +137,7 @@ class PlanbootEnv(gym.Env):
                                                             "fault": f"step {self._t - 1}: {fault}"}
         self._last_obs = obs
         q_o = obs[self.n_joints]
-        err = self.goal - q_o
-        reward = float(-self.c * err**2 - self.action_weight * np.add.reduce(a * a))
+        reward = float(task_reward(q_o, a, self.goal, self.c, self.action_weight))
         return obs, reward, False, truncated, {"q_object": q_o, "action": a}
 
     def world_limits(self) -> tuple[np.ndarray, np.ndarray]:
