@@ -110,9 +110,9 @@ def _init_worker(task_name: str) -> None:
     from planboot.sim.env import PlanbootEnv
     from planboot.tasks.spec import load_task
 
-    from ompl import util as ou
+    from planboot.planning.robot_path import quiet_ompl
 
-    ou.setLogLevel(ou.LOG_WARN)  # a spawned worker starts with OMPL's chatty default, as the CLI does
+    quiet_ompl()  # a spawned worker starts with OMPL's chatty default, as the CLI does
     task = load_task(task_name)
     env = PlanbootEnv(task)
     learner = DMPLearner(task, env)

@@ -350,26 +350,17 @@ def cmd_plot(args) -> int:
     try:  # name the arms by method, and the object panel, from the run's config
         import json
 
-        from planboot.experiments.learners import METHODS
+        from planboot.experiments.learners import method_labels
         from planboot.experiments.plots import object_axis
 
         task = json.loads((Path(args.dir) / "config.json").read_text())["experiment"]["task"]
-        labels = METHODS.get(task["policy"])
+        labels = method_labels(task)
         label, goal = object_axis(task)
     except (OSError, KeyError, TypeError, ValueError):
         pass
     path = curves(rows, Path(args.dir) / "curves.png", labels=labels, object_label=label, goal=goal)
     print(f"wrote {path}")
     return 0
-
-
-def _quiet_ompl() -> None:
-    """OMPL prints Info/Debug lines on stdout; the CLI keeps its warnings and errors only."""
-    try:
-        from ompl import util as ou
-    except ImportError:  # pragma: no cover
-        return
-    ou.setLogLevel(ou.LOG_WARN)
 
 
 def _interrupt_on_sigterm() -> None:
@@ -387,7 +378,9 @@ def _interrupt_on_sigterm() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    _quiet_ompl()
+    from planboot.planning.robot_path import quiet_ompl
+
+    quiet_ompl()
     _interrupt_on_sigterm()
     handlers = {"tasks": cmd_tasks, "plan": cmd_plan, "run": cmd_run, "reproduce": cmd_reproduce,
                 "ablate": cmd_ablate, "bench": cmd_bench, "render": cmd_render, "plot": cmd_plot}

@@ -3,6 +3,7 @@
 ENV_IDS = {
     "planboot/DrawerOpen-v0": "drawer",
     "planboot/MicrowaveClose-v0": "microwave",
+    "planboot/MicrowaveCloseNear-v0": "microwave-near",
     "planboot/TBall-v0": "tball",
 }
 

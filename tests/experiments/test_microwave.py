@@ -105,11 +105,15 @@ def test_mlp_results_do_not_depend_on_the_worker_count(task, demos, tmp_path):
     from planboot.experiments.runner import make_experiment, run_experiment
     from planboot.experiments.store import RunStore
 
-    exp = make_experiment(task, ["planner", "random"], seeds=2, iterations=1, rollouts=2)
+    import dataclasses
+
+    # one set of demos for both seeds, planned once (demos.shared): this test is about learning
+    shared = dataclasses.replace(task, demos=dataclasses.replace(task.demos, shared=True))
+    exp = make_experiment(shared, ["planner", "random"], seeds=2, iterations=1, rollouts=2)
     rows = {}
     for workers in (1, 2):
         out = tmp_path / f"w{workers}"
-        demos.save(out / "demos")  # the same demos: this test is about learning, not planning
+        demos.save(out / "demos")
         res = run_experiment(exp, out, workers=workers, log=lambda *a: None)
         rows[workers] = sorted(RunStore(out).rows(), key=lambda r: (r["init"], r["seed"], r["iteration"]))
         assert res["summary"]["microwave/planner"]["method"] == "planner → BC → DAPG"

@@ -41,8 +41,10 @@ def test_planner_ahead_of_random_and_search_improves(task, demos):
     assert abs(random[0].normalized_return) < 0.05
     assert planner[0].normalized_return > random[0].normalized_return + 0.4
     assert planner[0].object_final > 0.5 * task.object.goal
-    # episodes count exploration + evaluation rollouts
-    assert [r.episodes for r in planner] == [1, 6, 11]
+    # episodes count exploration + evaluation rollouts, and for the planner arm the demo executions
+    assert len(demos.report["executed"]) == 1
+    assert [r.episodes for r in planner] == [2, 7, 12]
+    assert [r.episodes for r in random] == [1, 6, 11]
     # two PI²-CMA updates (4 rollouts each) already improve on the fitted policy
     assert max(r.normalized_return for r in planner[1:]) > planner[0].normalized_return
 

@@ -36,11 +36,11 @@ def test_policy_video_replays_the_stored_evaluation(run_dir, tmp_path):
 
 def test_demo_gif_and_default_path(run_dir):
     path, info = render_run(run_dir, demo=True, fps=15, size=(96, 64))
-    assert path == run_dir / "videos" / "demo_0.mp4" and path.stat().st_size > 1000
+    assert path == run_dir / "videos" / "demo_0_seed0.mp4" and path.stat().st_size > 1000  # seed 0's own demo
     gif, _ = render_run(run_dir, demo=True, fps=15, size=(96, 64), out=run_dir / "videos" / "demo.gif")
     frames = iio.imread(gif)
     assert frames.shape[0] == load_task("tball").n_steps // 4 and frames.shape[1:3] == (64, 96)
-    assert "planner demo 0" in info and not list((run_dir / "videos").glob(".*"))
+    assert "planner demo 0 of seed 0" in info and not list((run_dir / "videos").glob(".*"))
 
 
 @pytest.mark.parametrize("args, words", [

@@ -71,7 +71,16 @@ def test_process_and_ray_give_the_serial_numbers(reference, tmp_path, executor, 
     ref_out, ref_summary = reference
     assert _rows(out) == _rows(ref_out)
     _same_checkpoints(_final_checkpoints(out), _final_checkpoints(ref_out))
-    assert summary["tasks"] == ref_summary["tasks"] and summary["workers"] == 2
+    # the same numbers; only the planning wall times in the bootstrap summaries are clocks
+    assert _without_clocks(summary["tasks"]) == _without_clocks(ref_summary["tasks"]) and summary["workers"] == 2
+
+
+def _without_clocks(d):
+    if isinstance(d, dict):
+        return {k: _without_clocks(v) for k, v in d.items() if not k.startswith("planning_seconds")}
+    if isinstance(d, list):
+        return [_without_clocks(v) for v in d]
+    return d
 
 
 def _cli(*args, **kw):
@@ -202,7 +211,7 @@ def test_statistics_match_a_hand_computation():
     assert one["welch_p"] is None and one["mannwhitney_p"] is None and "fewer than two" in one["note"]
 
 
-def test_figure_has_the_three_panels_of_figure_3(tmp_path):
+def test_figure_has_the_panels_of_figure_3_and_the_near_microwave(tmp_path):
     plan = plan_reproduction(seeds=2, iterations=3, out=tmp_path)
     rows = {}
     for e in plan.experiments:
@@ -210,8 +219,10 @@ def test_figure_has_the_three_panels_of_figure_3(tmp_path):
                               "normalized_return": (0.5 + 0.1 * i if init == "planner" else 0.01 * i) + 0.01 * s}
                              for init in ("planner", "random") for s in (0, 1) for i in range(4)]
     fig = make_figure3(plan, rows)
-    assert len(fig.axes) == 3
-    assert [a.get_title() for a in fig.axes] == ["a) microwave closing (MLP)", "b) drawer opening (DMP)", "c) t-ball (DMP)"]
+    assert len(fig.axes) == 4
+    assert [a.get_title() for a in fig.axes] == ["a) microwave closing (MLP)",
+                                                 "a') microwave closing, arm 10 cm from the handle (MLP)",
+                                                 "b) drawer opening (DMP)", "c) t-ball (DMP)"]
     assert all(len(a.get_lines()) == 2 for a in fig.axes)
     paths = figure3(plan, rows, tmp_path / "figure3.png")
     assert [p.name for p in paths] == ["figure3.png", "figure3.pdf"]
@@ -220,13 +231,13 @@ def test_figure_has_the_three_panels_of_figure_3(tmp_path):
 
 def test_quick_and_full_budgets():
     quick = plan_reproduction(quick=True)
-    assert [e.task.name for e in quick.experiments] == ["microwave", "drawer", "tball"]
+    assert [e.task.name for e in quick.experiments] == ["microwave", "microwave-near", "drawer", "tball"]
     assert all(len(e.seeds) == 3 and e.inits == ("planner", "random") for e in quick.experiments)
     assert {e.task.name: e.iterations for e in quick.experiments} == QUICK_ITERATIONS
     full = plan_reproduction()
     assert all(len(e.seeds) == 20 for e in full.experiments)
     assert {e.task.name: (e.iterations, e.rollouts) for e in full.experiments} == {
-        "microwave": (20, 40), "drawer": (30, 10), "tball": (30, 10)}
+        "microwave": (20, 40), "microwave-near": (20, 40), "drawer": (30, 10), "tball": (30, 10)}
 
 
 @pytest.mark.parametrize("args, words", [

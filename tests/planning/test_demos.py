@@ -116,3 +116,22 @@ def test_when_every_demo_fails_the_error_is_the_first_ones_in_one_line(task):
     assert err.value.stage == "object_plan"
     assert msg.startswith("planning stage 'object_plan' failed: time limit reached")
     assert msg.count("planning stage") == 1 and msg.endswith("(the other 2 demonstrations failed too)")
+
+
+@pytest.mark.parametrize("planner, ompl_name", [("rrtconnect", "RRTConnect"), ("rrtstar", "RRTstar")])
+def test_the_task_files_planner_plans_the_approach(task, planner, ompl_name):
+    """``[planning] planner`` picks OMPL's planner for the approach (the paper used RRT*); RRT* runs
+    its whole iteration budget (``rrtstar_iterations``: reproducible), RRTConnect stops at its first
+    solution."""
+    import dataclasses
+
+    t = dataclasses.replace(task, planning=dataclasses.replace(task.planning, planner=planner, rrtstar_iterations=25))
+    demo = initial_mp_demo(t)
+    rp = demo.report["stages"]["robot_path"]
+    assert rp["approach_planner"] == ompl_name
+    if planner == "rrtstar":
+        assert rp["approach_planner_iterations"] == 26  # the cap, then the check that stops it
+        np.testing.assert_array_equal(initial_mp_demo(t).q, demo.q)  # same seed, same path
+    else:
+        assert rp["approach_planner_iterations"] < 25
+    assert demo.report["reached_fraction"] == 1.0 and rp["approach_length"] > 0.1

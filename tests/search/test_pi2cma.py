@@ -190,7 +190,12 @@ def test_ask_uses_only_the_given_generator():
 
 
 def test_covariance_shrinks_on_quadratic_but_not_below_floor():
-    cfg = PI2CMAConfig()
+    opt, _, hist = quadratic_run(0, PI2CMAConfig(), record=True)
+    ratio = np.trace(opt.covariance()) / P
+    assert ratio < 0.1, ratio  # near the optimum it shrinks, with no ceiling too
+    assert min(h.min() for h in hist) >= 0.01 * (1 - 1e-9)
+
+    cfg = PI2CMAConfig(covariance_ceiling=1.0)  # the optional ceiling: never above the initial
     opt, _, hist = quadratic_run(0, cfg, record=True)
     ratio = np.trace(opt.covariance()) / P
     assert ratio < 0.1, ratio  # measured 0.013-0.026 over 20 seeds
@@ -203,7 +208,7 @@ def test_covariance_shrinks_on_quadratic_but_not_below_floor():
     # blocks with very different initial scales are each floored relative to their own start
     scales = np.array([1e-6] * 5 + [1e2] * 5)
     blocks = [Block("small", slice(0, 5), True), Block("big", slice(5, 10), False)]
-    o = PI2CMA(np.ones(P), np.diag(scales), blocks, PI2CMAConfig(covariance_floor=0.2))
+    o = PI2CMA(np.ones(P), np.diag(scales), blocks, PI2CMAConfig(covariance_floor=0.2, covariance_ceiling=1.0))
     rng = np.random.default_rng(0)
     for _ in range(30):
         x = o.ask(rng)
@@ -213,6 +218,33 @@ def test_covariance_shrinks_on_quadratic_but_not_below_floor():
         for b, sc in (("small", 1e-6), ("big", 1e2)):
             lam = np.linalg.eigvalsh(o.block_covariance(b))
             assert lam.min() >= 0.2 * sc * (1 - 1e-9) and lam.max() <= sc * (1 + 1e-9)
+
+
+def test_covariance_grows_where_the_landscape_needs_it():
+    """Far from the optimum with a tiny initial exploration (a random policy far from anything that
+    pays), PI²-CMA's update widens the search: the weighted samples lie further out than Σ says.
+    Capped at its initial size, the same search crawls."""
+    sigma0 = 0.01
+
+    def run(seed, ceiling):
+        o = PI2CMA(np.zeros(P), np.eye(P) * sigma0**2, one_block(),
+                   PI2CMAConfig(n_rollouts=K, covariance_ceiling=ceiling))
+        rng = np.random.default_rng(seed)
+        grown = 0.0
+        for _ in range(30):
+            x = o.ask(rng)
+            c = np.zeros((K, 3))
+            c[:, -1] = np.sum((x - 5.0) ** 2, axis=1)
+            o.tell(x, c)
+            grown = max(grown, np.trace(o.covariance()) / P / sigma0**2)
+        return np.linalg.norm(np.full(P, 5.0)) - np.linalg.norm(o.mean - 5.0), grown
+
+    free = [run(s, np.inf) for s in range(8)]
+    capped = [run(s, 1.0) for s in range(8)]
+    # measured: the variance grew 490-11000x in every seed; travel 0.28-4.2 against 0.18-0.23 capped
+    assert min(g for _, g in free) > 100
+    assert max(g for _, g in capped) <= 1.0 + 1e-9
+    assert np.mean([t for t, _ in free]) > 3 * np.mean([t for t, _ in capped])
 
 
 def test_fixed_exploration_keeps_covariance():

@@ -318,3 +318,44 @@ def test_link_pose_of_shifted_rotated_robot_base(tmp_path):
         assert np.linalg.norm(np.subtract(com, pos)) > 0.05  # the COM frame is elsewhere: a real check
     finally:
         w.close()
+
+
+def _applied_torques(world) -> np.ndarray:
+    return np.array([s[3] for s in pb.getJointStates(world.robot, world.arm_joints, physicsClientId=world.client)])
+
+
+def test_velocity_motors_apply_at_most_the_effort_limits():
+    """The simulator's motors are the task's ``robot.effort_limits`` (the iiwa 7 R800 datasheet in the
+    built-in tasks, not the URDF's 300 N·m): a command far beyond what the arm can follow saturates
+    them at exactly those torques, and an arm too weak for its own weight sags."""
+    task = load_task("drawer")
+    iiwa = np.array([176.0, 176.0, 110.0, 110.0, 110.0, 40.0, 40.0])
+    w = World(task)
+    try:
+        np.testing.assert_array_equal(w.effort, iiwa)
+        peak = np.zeros(7)
+        for _ in range(60):  # 0.25 s of a hard acceleration on joints 2, 4 and 6
+            w.command_velocity(np.array([0.0, 1.7, 0.0, -2.2, 0.0, 3.0, 0.0]))
+            w.step(1)
+            peak = np.maximum(peak, np.abs(_applied_torques(w)))
+        assert np.all(peak <= iiwa * (1 + 1e-9)), peak
+        np.testing.assert_allclose(peak[[1, 3, 5]], iiwa[[1, 3, 5]], rtol=1e-6)  # saturated at the limit
+        w.reset()
+        for _ in range(120):  # held still for 0.5 s: it holds its own weight
+            w.command_velocity(np.zeros(7))
+            w.step(1)
+        assert np.max(np.abs(w.robot_q() - HOME)) < 2e-3
+    finally:
+        w.close()
+    import dataclasses
+
+    weak = dataclasses.replace(task, robot=dataclasses.replace(task.robot, effort_limits=(5.0,) * 7))
+    w = World(weak)
+    try:
+        for _ in range(120):
+            w.command_velocity(np.zeros(7))
+            w.step(1)
+        assert np.all(np.abs(_applied_torques(w)) <= 5.0 * (1 + 1e-9))
+        assert np.max(np.abs(w.robot_q() - HOME)) > 0.2  # measured 0.66 rad in 0.5 s
+    finally:
+        w.close()

@@ -194,6 +194,22 @@ BAD_VALUES = {
     "bad_demo_count": (("rollouts = 10", "rollouts = 10\n[demos]\nn = 0"), ["demos.n"]),
     "absurd_demo_count": (("rollouts = 10", "rollouts = 10\n[demos]\nn = 100000"), ["demos.n", "at most 1000"]),
     "absurd_rollouts": (("rollouts = 10", "rollouts = 1000000"), ["search.rollouts", "at most 10000"]),
+    "bad_dmp_fit": (('fit = "lwr"', 'fit = "gmr"'), ["dmp.fit", "'gmr'", "'lwr'", "'ridge'"]),
+    "bad_planner": (("ik_restarts = 10", 'ik_restarts = 10\nplanner = "prm"'),
+                    ["planning.planner", "'prm'", "'rrtconnect'", "'rrtstar'"]),
+    "zero_rrtstar_iterations": (("ik_restarts = 10", "ik_restarts = 10\nrrtstar_iterations = 0"),
+                                ["planning.rrtstar_iterations", "positive"]),
+    "negative_ceiling": (("rollouts = 10", "rollouts = 10\ncovariance_ceiling = -1.0"),
+                         ["search.covariance_ceiling", ">= 0"]),
+    "ceiling_below_floor": (("rollouts = 10", "rollouts = 10\ncovariance_ceiling = 0.01"),
+                            ["search.covariance_ceiling", "0.01", "covariance_floor (0.05)"]),
+    "inf_ceiling": (("rollouts = 10", "rollouts = 10\ncovariance_ceiling = inf"),
+                    ["search.covariance_ceiling", "finite"]),
+    "negative_random_exploration": (("rollouts = 10", "rollouts = 10\nrandom_weight_std = -0.1"),
+                                    ["search.random_weight_std", ">= 0"]),
+    "shared_not_bool": (("rollouts = 10", "rollouts = 10\n[demos]\nshared = 1"), ["demos.shared", "true or false"]),
+    "effort_limits_too_short": (("effort_limits = [176.0,", "effort_limits = ["), ["robot.effort_limits", "6 values"]),
+    "zero_effort_limit": (("effort_limits = [176.0,", "effort_limits = [0.0,"), ["robot.effort_limits", "positive"]),
     "missing_robot_urdf": (('urdf = "kuka_iiwa/model.urdf"', 'urdf = "kuka_iiwa/no_such_model.urdf"'),
                            ["robot.urdf", "no_such_model.urdf", "not found"]),
 }
@@ -307,6 +323,25 @@ def test_optional_robot_keys_default_from_the_urdf(tmp_path):
     assert t.robot.home == (0.0,) * 7  # zero is inside every KUKA joint's limits
     assert t.robot.velocity_limits == (10.0,) * 7  # the URDF's <limit velocity="10">
     assert t.robot.acceleration_limits == (5.0,) * 7
+
+
+def test_effort_limits_default_to_the_urdfs_and_the_builtin_tasks_set_the_datasheets():
+    iiwa = (176.0, 176.0, 110.0, 110.0, 110.0, 40.0, 40.0)  # KUKA LBR iiwa 7 R800, N·m
+    for name in ("drawer", "microwave", "microwave-near", "tball"):
+        assert load_task(name).robot.effort_limits == iiwa, name
+
+
+def test_effort_limits_default_from_the_urdf(tmp_path):
+    text = task_text(("effort_limits = [176.0, 176.0, 110.0, 110.0, 110.0, 40.0, 40.0]\n", ""))
+    assert "effort_limits" not in text
+    t = load_task(write_task(tmp_path, text))
+    assert t.robot.effort_limits == (300.0,) * 7  # pybullet_data's KUKA: <limit effort="300">
+
+
+def test_new_keys_default_to_the_papers_choices():
+    t = load_task("drawer")
+    assert t.dmp.fit == "lwr" and t.planning.planner == "rrtconnect" and not t.demos.shared
+    assert t.search.covariance_ceiling == 0.0  # none: the exploration may grow
 
 
 def test_velocity_limits_required_when_the_urdf_has_none(tmp_path):

@@ -20,12 +20,11 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
-import json
 from pathlib import Path
 
 import numpy as np
 
-from planboot.errors import ConfigError
+from planboot.errors import ConfigError, PlanningError
 from planboot.experiments.executors import execute
 from planboot.experiments.runner import Experiment, Progress, count_rows, finish_run, jobs_of, start_run
 from planboot.experiments.store import RunStore, atomic_write_bytes, atomic_write_json
@@ -65,7 +64,7 @@ def ablate_noise(task: TaskSpec, levels, seeds: int = 3, iterations: int | None 
                 store = RunStore(out / f"level_{level:g}" / f"seed_{k}")
                 stack.enter_context(store.lock())
                 unplanned = start_run(exp, store, log=lambda *a: None)
-                if unplanned:
+                if unplanned:  # demos.shared: planned here, before the runs
                     failed_plans[(level, k)] = str(unplanned["planner"])
                     log(f"noise {level:g} m, seed {k}: no demonstration ({failed_plans[(level, k)]})")
                     continue
@@ -74,11 +73,22 @@ def ablate_noise(task: TaskSpec, levels, seeds: int = 3, iterations: int | None 
         jobs = [j for _, _, exp, store in cells for j in jobs_of(exp, store.root)[0]]
         total = len(jobs) * (iterations + 1)
         log(f"noise ablation of {task.name}: levels {', '.join(f'{v:g}' for v in levels)} m x {seeds} seeds, "
-            f"{len(jobs)} runs of {iterations} updates ({len(failed_plans)} could not be planned)")
+            f"{len(jobs)} runs of {iterations} updates")
         progress = Progress(total, "ablate")
         poll = lambda: progress.update(count_rows(stores))  # noqa: E731
-        failures = execute(jobs, executor, workers=workers, address=address, poll=poll, log=log)
+        failures = execute(jobs, executor, workers=workers, address=address, poll=poll, log=lambda *a: None)
         progress.close()
+        # a run whose own planning failed (each seed plans its demos in its run): no demonstration
+        by_dir = {f.job.out: f for f in failures}
+        for level, k, exp, store in list(cells):
+            f = by_dir.get(str(store.root))
+            if f is not None and f.error.startswith(f"{PlanningError.__name__}:"):
+                failed_plans[(level, k)] = f.error.split(": ", 1)[1]
+                log(f"noise {level:g} m, seed {k}: no demonstration ({failed_plans[(level, k)]})")
+                cells.remove((level, k, exp, store))
+        failures = [f for f in failures if not f.error.startswith(f"{PlanningError.__name__}:")]
+        for f in failures:
+            log(f"run {f.job.name} failed: {f.error}")
         rows = []
         for level, k, exp, store in cells:
             finish_run(exp, store, failures)
@@ -147,7 +157,3 @@ def plot_ablation(summary: dict, path: Path, name: str) -> Path:
     from planboot.experiments.plots import save_figure
 
     return save_figure(fig, path)[0]
-
-
-def load_summary(out: str | Path) -> dict:
-    return json.loads((Path(out) / "summary.json").read_text())

@@ -71,7 +71,9 @@ class Failure:
 def run_job(job: Job, on_row: Callable[[], None] | None = None) -> int:
     """Run or resume one job (in whatever process); returns the iterations evaluated."""
     from planboot.experiments.runner import run_one
+    from planboot.planning.robot_path import quiet_ompl
 
+    quiet_ompl()  # a worker plans its seed's demos: OMPL's Info lines must not reach the terminal
     return run_one(job.task, job.init, job.seed, job.iterations, job.out, on_row=on_row)
 
 

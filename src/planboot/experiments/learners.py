@@ -12,13 +12,14 @@ through Algorithm 1 without knowing which it is:
 ``state_dict()`` / ``load_state_dict()``
     Everything the next update depends on, as plain numpy arrays (npz checkpoints).
 
-``DMPLearner``: one DMP per joint (LWR fit), PI²-CMA over weights, goals and τ; the same search from
-a random DMP. ``MLPLearner``: a Gaussian MLP, behaviour-cloned on the demos' (state, action) pairs and
+``DMPLearner``: one DMP per joint (fitted by the task's ``dmp.fit``, LWR by default), PI²-CMA over
+weights, goals and τ; the same search from a random DMP, with its own initial exploration. ``MLPLearner``: a Gaussian MLP, behaviour-cloned on the demos' (state, action) pairs and
 improved by DAPG; NPG from a random MLP.
 """
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -36,16 +37,31 @@ if TYPE_CHECKING:
     from planboot.planning.demos import DemoSet
 
 
-# What each arm of an experiment is, by policy class and initialisation (plot legends, summaries).
-METHODS = {
-    "dmp": {"planner": "planner → LWR → PI²-CMA", "random": "random → PI²-CMA", "demo": "demo → LWR → PI²-CMA"},
-    "mlp": {"planner": "planner → BC → DAPG", "random": "random → NPG", "demo": "demo → BC → DAPG"},
-}
+# What each arm of an experiment is, by policy class and initialisation (plot legends, summaries):
+# the fit (FitPolicy) and the search (UpdatePolicy) that actually ran. A DMP's fit is the task's
+# ``dmp.fit``; the MLP is behaviour-cloned (BC), then DAPG from demonstrations or NPG from random.
+FIT_LABELS = {"lwr": "LWR", "ridge": "ridge"}
 
 
-def method_label(policy: str, init: str) -> str:
-    """``"planner → BC → DAPG"`` etc.; the init itself for an unknown combination."""
-    return METHODS.get(policy, {}).get(init, init)
+def method_label(task, init: str) -> str:
+    """``"planner → LWR → PI²-CMA"``, ``"random → NPG"`` etc. for a :class:`TaskSpec` (or its
+    ``to_dict()``, as a run directory's config.json holds it); the init itself for an unknown one."""
+    d = task.to_dict() if hasattr(task, "to_dict") else task
+    policy = d.get("policy")
+    if policy == "dmp":
+        fit = FIT_LABELS.get(d.get("dmp", {}).get("fit", "lwr"), d.get("dmp", {}).get("fit"))
+        return {"planner": f"planner → {fit} → PI²-CMA", "random": "random → PI²-CMA",
+                "demo": f"demo → {fit} → PI²-CMA"}.get(init, init)
+    if policy == "mlp":
+        return {"planner": "planner → BC → DAPG", "random": "random → NPG", "demo": "demo → BC → DAPG"}.get(init, init)
+    return init
+
+
+def method_labels(task) -> dict[str, str]:
+    """The label of every init of ``task`` (see :func:`method_label`)."""
+    from planboot.experiments.rollouts import INITS
+
+    return {init: method_label(task, init) for init in INITS}
 
 
 class DMPLearner:
@@ -54,7 +70,7 @@ class DMPLearner:
     def __init__(self, task: TaskSpec, env: PlanbootEnv):
         self.task = task
         self.env = env
-        self.config = DMPConfig(n_basis=task.dmp.n_basis)
+        self.config = DMPConfig(n_basis=task.dmp.n_basis, fit_method=task.dmp.fit)
         self.dt = task.control_dt
         self.n_steps = task.n_steps
         self.gain = task.sim.tracking_gain
@@ -64,7 +80,7 @@ class DMPLearner:
 
     # ---------------------------------------------------------------- FitPolicy
     def fit_policy(self, demos: "DemoSet") -> DMP:
-        """LWR fit of one DMP per joint to the first demonstration (the paper: a single demo)."""
+        """One DMP per joint fitted to the first demonstration (the paper: LWR, a single demo)."""
         if not demos.demos:
             raise ConfigError("demos", 0, "at least one demonstration")
         demo = demos.demos[0]
@@ -88,9 +104,10 @@ class DMPLearner:
             self.dmp = self.fit_policy(demos)
         else:
             self.dmp = self.random_policy(generator(seed, init, POLICY_INIT))
-        self.search = self.make_search(self.dmp)
+        s = self.task.search
+        self.search = self.make_search(self.dmp, s.weight_std if init in FITTED else s.random_weight_std)
 
-    def make_search(self, dmp: DMP) -> PI2CMA:
+    def make_search(self, dmp: DMP, weight_std: float) -> PI2CMA:
         """PI²-CMA with block-diagonal initial exploration (weights per joint, goal, τ).
 
         Weight noise is ``weight_std · α_z β_z`` divided by each kernel's mean phase-weighted
@@ -102,7 +119,7 @@ class DMPLearner:
         n_move = max(2, int(round(dmp.tau / self.dt)))
         act = dmp.basis_activation_over_time(self.dt, n_move).mean(axis=0)
         scale = act.max() / np.maximum(act, 1e-6 * act.max())
-        sig_w = s.weight_std * self.config.alpha_z * self.config.beta_z * scale
+        sig_w = weight_std * self.config.alpha_z * self.config.beta_z * scale
         for name, sl in dmp.param_blocks().items():
             if name.startswith("weights"):
                 blocks.append(Block(name, sl, per_step=True))
@@ -113,7 +130,8 @@ class DMPLearner:
             elif name == "tau":
                 blocks.append(Block(name, sl, per_step=False))
                 covs.append(np.eye(1) * (s.tau_std * dmp.tau) ** 2)
-        cfg = PI2CMAConfig(n_rollouts=s.rollouts, eliteness=s.eliteness, covariance_floor=s.covariance_floor)
+        cfg = PI2CMAConfig(n_rollouts=s.rollouts, eliteness=s.eliteness, covariance_floor=s.covariance_floor,
+                           covariance_ceiling=s.covariance_ceiling or math.inf)  # 0: no ceiling
         return PI2CMA(dmp.get_params(), covs, blocks, cfg)
 
     # ---------------------------------------------------------------- Rollout / UpdatePolicy
@@ -182,7 +200,8 @@ class MLPLearner:
         torch.set_num_threads(1)
         m, n = self.task.mlp, self.task.npg
         obs_dim = self.env.observation_space.shape[0]
-        self.policy = GaussianMLP(obs_dim, self.env.n_joints, m.hidden, init_log_std=m.init_log_std,
+        log_std = m.init_log_std if init in FITTED else m.random_init_log_std
+        self.policy = GaussianMLP(obs_dim, self.env.n_joints, m.hidden, init_log_std=log_std,
                                   min_log_std=m.min_log_std, generator=self._torch_generator(seed, init, 0))
         common = dict(step_size=n.step_size, gamma=n.gamma, gae_lambda=n.gae_lambda, min_log_std=m.min_log_std)
         value_gen = self._torch_generator(seed, init, 1)

@@ -19,6 +19,7 @@ the executor or worker count.
 from __future__ import annotations
 
 from collections.abc import Callable
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,7 +38,9 @@ def collect_demos(task: TaskSpec, log=print) -> DemoSet:
     """Algorithm 1, lines 2-4, plus execution: plan ``task.demos.n`` demos, execute each in the
     simulator, keep those that move the object at least ``min_progress`` of what their plan expected.
     """
+    t0 = time.perf_counter()
     demos, failures = initial_mp_demos(task, log=log)
+    planning_seconds = time.perf_counter() - t0
     kept, obs, acts, episode, executed = [], [], [], [], []
     dropped = [{"demo": f["demo"], "reason": f["error"]} for f in failures]
     with PlanbootEnv(task) as env:
@@ -61,7 +64,7 @@ def collect_demos(task: TaskSpec, log=print) -> DemoSet:
     if not kept:
         raise PlanningError("robot_path", f"no demonstration survived execution: {dropped[0]['reason']}")
     report = {"planned": task.demos.n, "kept": [d.report["index"] for d in kept], "dropped": dropped,
-              "executed": executed}
+              "executed": executed, "planning_seconds": planning_seconds, "planning_seed": task.planning.seed}
     return DemoSet(kept, np.concatenate(obs), np.concatenate(acts), np.concatenate(episode), report)
 
 
@@ -82,6 +85,12 @@ def recorded_demos(task: TaskSpec, demos: list, log=print) -> DemoSet:
     report = {"source": demos[0].report.get("source"), "planned": 0, "kept": list(range(len(demos))),
               "dropped": [], "executed": executed}
     return DemoSet(list(demos), np.concatenate(obs), np.concatenate(acts), np.concatenate(episode), report)
+
+
+def bootstrap_episodes(demos: DemoSet | None) -> int:
+    """Simulator episodes spent executing the demonstrations (kept or dropped): counted in the
+    ``episodes`` column of the arms fitted to them, from iteration 0 on."""
+    return 0 if demos is None else len(demos.report.get("executed", []))
 
 
 @dataclass
@@ -125,6 +134,8 @@ def run_ppb(
         r_idle = idle_return(env)
         learner.init_policy(init, demos, seed)
         per_update = learner.rollouts_per_update + 1  # exploration + one evaluation
+        # the bootstrap's own simulator work: every demo executed to record it (kept or dropped)
+        bootstrap = bootstrap_episodes(demos) if init in FITTED else 0
         start = 0
         state = resume() if resume is not None else None
         if state is not None:
@@ -138,7 +149,7 @@ def run_ppb(
         for it in range(start, iterations + 1):
             ev = learner.evaluate()
             ret, q_final = float(ev.returns[0]), float(ev.object_final[0])
-            res = IterationResult(it, it * per_update + 1, ret, normalized_return(ret, r_idle),
+            res = IterationResult(it, bootstrap + it * per_update + 1, ret, normalized_return(ret, r_idle),
                                   is_success(q_final, task), q_final, ev.left_rest[0])
             results.append(res)
             if on_iteration is not None:

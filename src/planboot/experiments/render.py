@@ -45,9 +45,11 @@ def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", ite
                demo: bool = False, out: str | Path | None = None, fps: int = 30,
                size: tuple[int, int] = (480, 360)) -> tuple[Path, str]:
     """Render one evaluation episode of (init, seed) after ``iteration`` (default: the last stored),
-    or with ``demo`` the planner's first demonstration, from run directory ``run_dir``."""
+    or with ``demo`` the planner's first demonstration (of ``seed``, unless the demos are shared),
+    from run directory ``run_dir``."""
     from planboot.experiments.learners import make_learner
     from planboot.experiments.rollouts import demo_transitions
+    from planboot.experiments.runner import demo_dir
     from planboot.experiments.store import RunStore
     from planboot.planning.demos import DemoSet
     from planboot.sim.env import PlanbootEnv
@@ -61,10 +63,12 @@ def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", ite
     task = task_from_dict(exp["task"])
     store = RunStore(run_dir)
     if demo:
-        if not DemoSet.exists(run_dir / "demos"):
-            raise RunDirectoryError(f"--demo: {str(run_dir)!r} holds no planner demonstrations")
-        what = "planner demo 0"
-        default = run_dir / "videos" / "demo_0.mp4"
+        demos_root = demo_dir(run_dir, task, "planner", seed)
+        if not DemoSet.exists(demos_root):
+            raise RunDirectoryError(f"--demo: {str(run_dir)!r} holds no planner demonstrations"
+                                    + ("" if task.demos.shared else f" for seed {seed}"))
+        what = f"planner demo 0 of seed {seed}" if not task.demos.shared else "planner demo 0"
+        default = run_dir / "videos" / (f"demo_0_seed{seed}.mp4" if not task.demos.shared else "demo_0.mp4")
     else:
         if init not in exp["inits"] or seed not in exp["seeds"]:
             raise ConfigError("--init/--seed", f"{init}/{seed}",
@@ -98,11 +102,12 @@ def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", ite
                 frames.append(env.world.camera_image(w, h, target=target, distance=distance))
 
         if demo:
-            ds = DemoSet.load(run_dir / "demos")
+            ds = DemoSet.load(demos_root)
             tr = demo_transitions(env, ds.demos[0], task.sim.tracking_gain, on_step=grab)
         else:
             learner = make_learner(task, env)
-            demos = DemoSet.load(run_dir / "demos") if init == "planner" else None
+            root = demo_dir(run_dir, task, init, seed)
+            demos = DemoSet.load(root) if root is not None else None
             learner.init_policy(init, demos, seed)
             learner.load_state_dict(ckpt)
             ev = learner.evaluate(on_step=grab)

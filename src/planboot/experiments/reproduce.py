@@ -6,7 +6,7 @@ init, ``seeds`` seeds, the task file's budgets, or the smaller ``QUICK`` ones), 
 end. It writes::
 
     OUT/<task>/          a run directory per task, in ``planboot run``'s format (resumable)
-    OUT/figure3.png/.pdf three panels: normalised return vs iteration, mean ± s.e. over seeds per
+    OUT/figure3.png/.pdf one panel per task: normalised return vs iteration, mean ± s.e. over seeds per
                          init (microwave: environment samples on the top axis)
     OUT/summary.json/.md per task and init: iteration-0 and final means ± s.e., seeds, and a two-sided
                          Welch t-test and Mann-Whitney U test between the inits at the final iteration
@@ -26,24 +26,25 @@ import numpy as np
 
 from planboot.errors import ConfigError
 from planboot.experiments.executors import execute
-from planboot.experiments.learners import method_label
+from planboot.experiments.learners import method_label, method_labels
 from planboot.experiments.runner import (
     Experiment, Progress, count_rows, finish_run, jobs_of, make_experiment, start_run, stored_rows,
 )
 from planboot.experiments.store import RunStore, atomic_write_bytes, atomic_write_json
 from planboot.tasks.spec import load_task
 
-TASKS = ("microwave", "drawer", "tball")  # Figure 3's panels a, b, c
+# Figure 3's panels a, b, c, and the microwave from its first placement (the arm 10 cm from the handle)
+TASKS = ("microwave", "microwave-near", "drawer", "tball")
 PAPER_SEEDS = 20
 
 # --quick: 3 seeds and shorter searches, 7-9 minutes on 2 cores (measured: README).
 QUICK_SEEDS = 3
-QUICK_ITERATIONS = {"drawer": 20, "microwave": 15, "tball": 30}
+QUICK_ITERATIONS = {"drawer": 20, "microwave": 15, "microwave-near": 15, "tball": 30}
 
 # Wall seconds per iteration of one run on one core of the development machine (2-core, shared),
 # measured from full `planboot run` runs: (run time × cores) / (runs × (iterations + 1)). Used only
 # to print the expected time before a reproduction starts; the progress display measures its own.
-SECONDS_PER_ITERATION = {"drawer": 2.0, "microwave": 6.3, "tball": 1.1}
+SECONDS_PER_ITERATION = {"drawer": 2.0, "microwave": 6.3, "microwave-near": 6.3, "tball": 1.1}
 DEFAULT_SECONDS_PER_ITERATION = 3.0
 
 
@@ -141,6 +142,7 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
             "tasks": {
                 e.task.name: {
                     "policy": e.task.policy,
+                    "methods": method_labels(e.task),
                     "seeds": len(e.seeds),
                     "iterations": e.iterations,
                     "rollouts": e.rollouts,
@@ -211,7 +213,7 @@ def summary_markdown(summary: dict) -> str:
         for init in ("planner", "random"):
             s = t["arms"].get(f"{name}/{init}")
             if s is None or "final_mean" not in s:
-                lines.append(f"| {name} | {method_label(t['policy'], init)} | 0 | – | – | – | – | – |")
+                lines.append(f"| {name} | {t['methods'][init]} | 0 | – | – | – | – | – |")
                 continue
             if init == "planner":
                 welch = ("–" if test["welch_t"] is None else
@@ -235,7 +237,7 @@ def summary_markdown(summary: dict) -> str:
 # ------------------------------------------------------------------------------------------------
 
 PANEL_TITLES = {"microwave": "a) microwave closing (MLP)", "drawer": "b) drawer opening (DMP)",
-                "tball": "c) t-ball (DMP)"}
+                "tball": "c) t-ball (DMP)", "microwave-near": "a') microwave closing, arm 10 cm from the handle (MLP)"}
 
 
 def make_figure3(plan: Plan, rows: dict[str, list[dict]]):
@@ -261,7 +263,7 @@ def make_figure3(plan: Plan, rows: dict[str, list[dict]]):
                 continue
             its, mean, se, n = mean_se(per_it)
             c = COLORS.get(init)
-            ax.plot(its, mean, color=c, label=f"{method_label(e.task.policy, init)} (n={n.max()})")
+            ax.plot(its, mean, color=c, label=f"{method_label(e.task, init)} (n={n.max()})")
             ax.fill_between(its, mean - se, mean + se, color=c, alpha=0.25)
         ax.set_title(PANEL_TITLES.get(name, name))
         ax.set_xlabel("iteration (policy updates)")

@@ -8,6 +8,7 @@ the results are the same whatever the number of workers and however often the ru
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import platform
 import sys
@@ -20,7 +21,7 @@ import numpy as np
 from planboot import __version__
 from planboot.errors import ConfigError, PlanbootError
 from planboot.experiments.executors import Failure, Job, error_text, execute
-from planboot.experiments.learners import method_label
+from planboot.experiments.learners import method_labels
 from planboot.experiments.ppb import run_ppb
 from planboot.experiments.rollouts import INITS
 from planboot.experiments.store import RunStore, atomic_write_json, summarise
@@ -140,7 +141,10 @@ def _run_one_locked(task, init, seed, iterations, out, store, gui, on_row) -> in
         done = store.completed(task.name, init, seed)
     if done and done[-1]["iteration"] >= iterations:
         return 0
-    demos = DemoSet.load(Path(out) / DEMO_DIRS[init]) if init in DEMO_DIRS else None
+    root = demo_dir(out, task, init, seed)
+    if init == "planner" and not task.demos.shared and not DemoSet.exists(root):
+        plan_demos(task_for_seed(task, seed), root, log=lambda *a: None)  # this seed's own (Algorithm 2)
+    demos = DemoSet.load(root) if root is not None else None
 
     def resume():
         if not done:
@@ -225,29 +229,66 @@ class Progress:
             self.stream.flush()
 
 
-def prepare_demos(exp: Experiment, out: Path, log=print) -> None:
-    """Plan and execute the demonstrations once (Algorithm 2) and keep them in the run directory."""
-    from planboot.experiments.ppb import collect_demos
-    from planboot.planning.demos import DemoSet
+DEMO_DIRS = {"planner": "demos", "demo": "demos_recorded"}  # where each fitted arm's DemoSet lives
+SEED_STRIDE = 1000  # planning seeds of run seed s: planning.seed + SEED_STRIDE s + k (k < demos.n <= 1000)
 
-    root = out / "demos"
-    if DemoSet.exists(root):
-        return
-    task = exp.resolved_task()
-    log(f"planning {task.demos.n} demonstration{'s' if task.demos.n > 1 else ''} for {task.name} (Algorithm 2) ...")
+
+def demo_dir(out: str | Path, task: TaskSpec, init: str, seed: int) -> Path | None:
+    """Where the demonstrations of (init, seed) live in run directory ``out``: ``demos/seed_<s>/``
+    for the planner arm (each seed plans its own), ``demos/`` when ``demos.shared`` is set,
+    ``demos_recorded/`` for recorded ones (``--init demo:FILE``); None for an arm without demos."""
+    if init not in DEMO_DIRS:
+        return None
+    root = Path(out) / DEMO_DIRS[init]
+    return root / f"seed_{seed}" if init == "planner" and not task.demos.shared else root
+
+
+def task_for_seed(task: TaskSpec, seed: int) -> TaskSpec:
+    """The task as run seed ``seed``'s planner sees it: planning seed ``planning.seed + 1000 seed``
+    (unchanged for seed 0, and for every seed when ``demos.shared`` is set)."""
+    if task.demos.shared or seed == 0:
+        return task
+    return dataclasses.replace(task, planning=dataclasses.replace(
+        task.planning, seed=task.planning.seed + SEED_STRIDE * int(seed)))
+
+
+def plan_demos(task: TaskSpec, root: Path, log=print) -> "DemoSet":
+    """Algorithm 2, ``task.demos.n`` times, each demo executed in the simulator (``ppb.collect_demos``);
+    saved into ``root`` (its ``report.json``, written last, marks the set complete)."""
+    from planboot.experiments.ppb import collect_demos
+
     ds = collect_demos(task, log=log)
     ds.save(root)
+    return ds
+
+
+def demo_lines(ds: "DemoSet", label: str = "") -> list[str]:
+    """What planning and executing a DemoSet gave, one line per kept demo (``plan`` and ``run`` print it)."""
+    lines = []
     for demo, ex in zip(ds.demos, (e for e in ds.report["executed"] if e["demo"] in ds.report["kept"])):
         st = demo.report["stages"]
-        log(f"  demo {demo.report['index']}: " + ", ".join(f"{k} {v['seconds']:.2f}s" for k, v in st.items())
-            + f"; reached {100 * demo.report['reached_fraction']:.0f}% of the object path"
-            f" ({demo.report['stop_reason']}), {demo.duration:.2f}s long;"
-            f" executed: object {100 * ex['executed_progress']:.0f}% of the way")
+        lines.append(f"  {label}demo {demo.report['index']}: " + ", ".join(f"{k} {v['seconds']:.2f}s" for k, v in st.items())
+                     + f"; reached {100 * demo.report['reached_fraction']:.0f}% of the object path"
+                     f" ({demo.report['stop_reason']}), {demo.duration:.2f}s long;"
+                     f" executed: object {100 * ex['executed_progress']:.0f}% of the way")
     if ds.report["dropped"]:
-        log(f"  kept {len(ds.demos)} of {task.demos.n} demonstrations")
+        lines.append(f"  {label}kept {len(ds.demos)} of {ds.report['planned']} demonstrations")
+    return lines
 
 
-DEMO_DIRS = {"planner": "demos", "demo": "demos_recorded"}  # where each fitted arm's DemoSet lives
+def prepare_demos(exp: Experiment, out: Path, log=print) -> None:
+    """With ``demos.shared``: plan and execute the demonstrations once, for every seed, and keep them
+    in the run directory. (Otherwise each seed's run plans its own: :func:`run_one`.)"""
+    from planboot.planning.demos import DemoSet
+
+    task = exp.resolved_task()
+    root = demo_dir(out, task, "planner", 0)
+    if DemoSet.exists(root):
+        return
+    log(f"planning {task.demos.n} demonstration{'s' if task.demos.n > 1 else ''} for {task.name}, shared by "
+        "every seed (Algorithm 2) ...")
+    for line in demo_lines(plan_demos(task, root, log=log)):
+        log(line)
 
 
 def prepare_recorded_demos(exp: Experiment, out: Path, log=print) -> None:
@@ -305,7 +346,10 @@ def start_run(exp: Experiment, store: RunStore, log=print) -> dict[str, Exceptio
     if store.init(config):
         log(f"resuming {store.root}")
     unplanned = {}
-    if "planner" in exp.inits:
+    if "planner" in exp.inits and not exp.task.demos.shared:
+        log(f"{exp.task.name}: each seed plans its own {_plural(exp.task.demos.n, 'demonstration')} "
+            "(Algorithm 2) in its run")
+    elif "planner" in exp.inits:
         try:
             prepare_demos(exp, store.root, log)
         except PlanningError as e:
@@ -314,6 +358,10 @@ def start_run(exp: Experiment, store: RunStore, log=print) -> dict[str, Exceptio
     if "demo" in exp.inits:
         prepare_recorded_demos(exp, store.root, log)
     return unplanned
+
+
+def _plural(k: int, word: str) -> str:
+    return f"{k} {word}{'' if k == 1 else 's'}"
 
 
 def jobs_of(exp: Experiment, out: Path, unplanned: dict[str, Exception] | None = None) -> tuple[list[Job], list[Failure]]:
@@ -342,18 +390,47 @@ def finish_run(exp: Experiment, store: RunStore, failures=()) -> dict:
 
     task = exp.resolved_task()
     rows = [r for r in store.rows() if r["task"] == task.name]
-    methods = {init: method_label(task.policy, init) for init in INITS}
+    methods = method_labels(task)
     summary = summarise(rows, iteration_final=exp.iterations, methods=methods)
     failed = [f.to_dict() for f in failures if f.job.task.name == task.name]
     for f in failed:  # listed with its arm: which seeds failed, and why
         arm = summary.setdefault(f"{task.name}/{f['init']}", {
             "task": task.name, "init": f["init"], "method": methods.get(f["init"], f["init"]), "seeds": 0})
         arm.setdefault("failed", []).append({"seed": f["seed"], "error": f["error"], "attempts": f["attempts"]})
+    for init in ("planner", "demo"):
+        arm = summary.get(f"{task.name}/{init}")
+        if arm is not None and init in exp.inits:
+            arm["bootstrap"] = bootstrap_summary(store.root, task, init, exp.seeds)
     atomic_write_json(store.root / "summary.json", summary)
     if rows:
         label, goal = object_axis(task.to_dict())
         curves(rows, store.root / "curves.png", labels=methods, object_label=label, goal=goal)
     return {"out": str(store.root), "summary": summary, "failures": failed}
+
+
+def bootstrap_summary(out: Path, task: TaskSpec, init: str, seeds) -> dict:
+    """What the bootstrap of an arm fitted to demonstrations cost, per seed and on average: the
+    planning wall time (Algorithm 2, all ``demos.n`` attempts; 0 for recorded demos) and the
+    simulator episodes spent executing the demos (already in the ``episodes`` column), with how many
+    demos were kept and how far they moved the object when executed."""
+    from planboot.planning.demos import DemoSet
+
+    per_seed = []
+    for seed in seeds:
+        root = demo_dir(out, task, init, seed)
+        if not DemoSet.exists(root):
+            continue
+        rep = json.loads((root / "report.json").read_text())
+        moved = [e["executed_progress"] for e in rep["executed"] if e["demo"] in rep["kept"]]
+        per_seed.append({"seed": int(seed), "planning_seed": rep.get("planning_seed"),
+                         "planning_seconds": float(rep.get("planning_seconds", 0.0)),
+                         "episodes": len(rep["executed"]), "planned": rep["planned"] or len(rep["executed"]), "kept": len(rep["kept"]),
+                         "executed_progress_min": min(moved), "executed_progress_max": max(moved)})
+    out_d = {"shared": bool(task.demos.shared) if init == "planner" else True, "per_seed": per_seed}
+    if per_seed:
+        out_d["planning_seconds_mean"] = float(np.mean([p["planning_seconds"] for p in per_seed]))
+        out_d["episodes_mean"] = float(np.mean([p["episodes"] for p in per_seed]))
+    return out_d
 
 
 def format_summary(summary: dict) -> str:
@@ -378,6 +455,15 @@ def format_summary(summary: dict) -> str:
             a, b = s.get("iteration0_left_tee_rate"), s.get("final_left_tee_rate")
             line += f" {'' if a is None else f'{a:.0%}':>9} → {'' if b is None else f'{b:.0%}':<6}"
         lines.append(line + f"   (iteration {s['final_iteration']})")
+    for s in summary.values():
+        b = s.get("bootstrap")
+        if b and b["per_seed"]:
+            where = "one set shared by every seed" if b["shared"] else "each seed its own"
+            lines.append(f"{s['task']}/{s['init']} demonstrations ({where}): planning {b['planning_seconds_mean']:.1f} s "
+                         f"and {b['episodes_mean']:.0f} executed episodes per seed (counted in `episodes`)")
+            for p in (b["per_seed"] if not b["shared"] else b["per_seed"][:1]):
+                lines.append(f"  seed {p['seed']}: kept {p['kept']} of {p['planned']}, executed: object "
+                             f"{100 * p['executed_progress_min']:.0f}-{100 * p['executed_progress_max']:.0f}% of the way")
     for s in summary.values():
         for f in s.get("failed", []):
             lines.append(f"FAILED {s['task']}/{s['init']}/seed {f['seed']}: {f['error']}")

@@ -40,6 +40,7 @@ class Joint:
     damping: float = 0.0
     friction: float = 0.0
     velocity: float = 0.0  # the <limit velocity> (0 when not given)
+    effort: float = 0.0  # the <limit effort> (0 when not given)
 
     @property
     def movable(self) -> bool:
@@ -204,9 +205,11 @@ def parse_urdf(path: str | Path) -> Urdf:
                 raise UrdfError(f"{where} axis: got zero vector; expected a direction")
             ax = ax / n
         lo, hi = -np.inf, np.inf
-        vel = 0.0
+        vel = effort = 0.0
         if limit is not None and limit.get("velocity") is not None:
             vel = float(_floats(limit.get("velocity"), 1, 0.0, f"{where} velocity")[0])
+        if limit is not None and limit.get("effort") is not None:
+            effort = float(_floats(limit.get("effort"), 1, 0.0, f"{where} effort")[0])
         if jtype in ("revolute", "prismatic"):
             if limit is None:
                 raise UrdfError(f"{where}: {jtype} joint needs a <limit>")
@@ -227,6 +230,7 @@ def parse_urdf(path: str | Path) -> Urdf:
             damping=float(_floats(dyn.get("damping") if dyn is not None else None, 1, 0.0, f"{where} damping")[0]),
             friction=float(_floats(dyn.get("friction") if dyn is not None else None, 1, 0.0, f"{where} friction")[0]),
             velocity=vel,
+            effort=effort,
         )
     for j in urdf.joints.values():
         for l in (j.parent, j.child):

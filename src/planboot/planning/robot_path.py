@@ -30,7 +30,7 @@ logs "Random number generation already started", which we silence for that one c
 * The straight-line shortcut (``try_straight_line``) uses no randomness at all.
 
 OMPL prints "Info:" lines to stdout while planning; this module leaves OMPL's global log level alone
-(applications may call ``ompl.util.setLogLevel(ompl.util.LOG_WARN)``).
+(applications may call :func:`quiet_ompl`, as the CLI and the executors' workers do).
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ from planboot.kinematics.ik import solve_ik
 from planboot.kinematics.robot import RobotModel
 from planboot.planning.collision import check_path
 
-__all__ = ["plan_joint_path", "densify", "FollowResult", "follow_pose_path", "retime", "RobotPath", "robot_path"]
+__all__ = ["quiet_ompl", "plan_joint_path", "densify", "FollowResult", "follow_pose_path", "retime", "RobotPath", "robot_path"]
 
 _PLANNERS = ("rrtconnect", "rrtstar")
 
@@ -83,6 +83,13 @@ def _ompl():
     except ImportError as exc:  # pragma: no cover - ompl is a hard requirement of planning
         raise PlanningError("robot_path", f"OMPL is not installed ({exc}); pip install ompl") from exc
     return ob, og, ou
+
+
+def quiet_ompl() -> None:
+    """Keep OMPL's warnings and errors only: it prints Info/Debug lines on stdout by default. For
+    applications (the CLI, and every worker process an executor starts); the library never calls it."""
+    _, _, ou = _ompl()
+    ou.setLogLevel(ou.LOG_WARN)
 
 
 def _set_ompl_seed(ou, seed: int) -> int:
@@ -158,7 +165,9 @@ def plan_joint_path(
     info:
         Optional dict filled with statistics: ``goal_index``, ``straight_line``, ``planning_time``,
         ``simplification_time``, ``validity_checks``, ``raw_states``, ``simplified_states``,
-        ``ompl_seed``, ``path_length``.
+        ``ompl_seed``, ``path_length``, ``planner`` (OMPL's name of the planner that ran, e.g.
+        ``"RRTConnect"``, ``"RRTstar"``; ``"straight line"`` when no planner was needed),
+        ``planner_iterations``.
 
     Returns
     -------
@@ -192,7 +201,8 @@ def plan_joint_path(
         if g.size != d:
             raise ConfigError("q_goals", g.tolist(), f"configurations of {d} joints")
     stats = info if info is not None else {}
-    stats.update(straight_line=False, planning_time=0.0, simplification_time=0.0, validity_checks=0)
+    stats.update(straight_line=False, planning_time=0.0, simplification_time=0.0, validity_checks=0,
+                 planner="straight line", planner_iterations=0)
 
     if not is_valid(q_start):
         raise PlanningError(stage, f"start configuration is invalid (out of limits or in collision): {q_start.round(4).tolist()}")
@@ -274,6 +284,7 @@ def plan_joint_path(
         plan.setRange(float(planner_range))
     ss.setPlanner(plan)
     ss.setup()
+    stats["planner"] = plan.getName()
 
     t0 = time.perf_counter()
     n_calls = [0]
@@ -792,10 +803,16 @@ def robot_path(scene, task, model, grasp, object_path, eepath, *, rng: np.random
     report["reached_waypoints"] = int(n)
     report["object_reached"] = float(object_path[max(n - 1, 0)])
     t0 = time.perf_counter()
+    info: dict = {}
     approach = plan_joint_path(strict, home, [q_pre], robot.lower, robot.upper, seed=seed,
-                               time_limit=pl.time_limit, stage="robot_path", try_straight_line=False)
+                               time_limit=pl.time_limit, planner=pl.planner, stage="robot_path",
+                               max_planner_iterations=pl.rrtstar_iterations if pl.planner == "rrtstar" else None,
+                               try_straight_line=False, info=info)
     report["approach_seconds"] = time.perf_counter() - t0
     report["approach_waypoints"] = len(approach)
+    report["approach_planner"] = info["planner"]
+    report["approach_planner_iterations"] = info["planner_iterations"]
+    report["approach_length"] = info["path_length"]
     path = np.vstack([approach, desc.q[1:], fol.q[1:]])
     obj = np.concatenate([np.full(len(approach) + len(desc.q) - 1, model.start), object_path[1:n]])
     # Retime robot and object together: the object column (scaled down, unconstrained) is carried

@@ -43,10 +43,11 @@ Bounds on the covariance
     means exactly ``floor * Σ0 <= Σ <= ceiling * Σ0`` (in the Loewner order), and parameters or
     blocks whose initial exploration differs by orders of magnitude (the DMP weights of early and
     late basis functions, goals in radians, τ in seconds) are each bounded relative to their own
-    start. The default ceiling of 1 means the exploration can never grow beyond its initial size;
-    this keeps the covariance estimate from blowing up when a few rollouts dominate. For a
-    *correlated* initial covariance the bounds are still relative to its diagonal (so a ceiling of 1
-    also caps the initial correlations).
+    start. The default ceiling is ``inf``: the exploration may grow beyond its initial size, as
+    PI²-CMA's covariance estimate does on a slope (the weighted samples lie further out than Σ
+    predicts). A finite ceiling (1: never beyond the initial size) guards against a blow-up when a few
+    rollouts dominate. For a *correlated* initial covariance the bounds are still relative to its
+    diagonal (so a ceiling of 1 also caps the initial correlations).
 
 Frozen parameters
     A parameter whose initial variance is 0 (for instance a whole goal or τ block that is not to be
@@ -108,8 +109,9 @@ class PI2CMAConfig:
         fraction of the initial covariance (>= 0). Without a positive floor the exploration
         collapses.
     covariance_ceiling:
-        Upper bound, same convention (> 0, >= ``covariance_floor``). 1 means "never explore more
-        than at the start".
+        Upper bound, same convention (> 0, >= ``covariance_floor``; ``inf``, the default, for none:
+        Stulp & Sigaud's update, free to widen the search where the cost landscape rewards it).
+        1 means "never explore more than at the start".
     adapt_covariance:
         ``True``: PI²-CMA. ``False``: plain PI² with the initial exploration kept fixed.
     covariance_learning_rate:
@@ -123,7 +125,7 @@ class PI2CMAConfig:
     n_rollouts: int = 10
     eliteness: float = 10.0
     covariance_floor: float = 0.01
-    covariance_ceiling: float = 1.0
+    covariance_ceiling: float = math.inf
     adapt_covariance: bool = True
     covariance_learning_rate: float = 1.0
 
@@ -140,9 +142,9 @@ class PI2CMAConfig:
                 "covariance_floor", lo, "a finite number >= 0 (fraction of the initial)"
             )
         hi = self.covariance_ceiling
-        if not _is_real(hi) or not math.isfinite(hi) or hi <= 0:
+        if not _is_real(hi) or math.isnan(hi) or hi <= 0:
             raise ConfigError(
-                "covariance_ceiling", hi, "a finite number > 0 (fraction of the initial)"
+                "covariance_ceiling", hi, "a number > 0 or inf (fraction of the initial)"
             )
         if lo > hi:
             raise ConfigError("covariance_floor", lo, f"a value <= covariance_ceiling ({hi!r})")

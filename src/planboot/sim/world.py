@@ -77,9 +77,11 @@ class World(BulletClient):
         self.arm_joints = [rj[name] for name in parse_urdf(robot_urdf).chain_joints(r.ee_link)]
         self.ee_link = rl[r.ee_link]
         self.robot_links = rl
-        self.effort = np.array(
-            [p.getJointInfo(self.robot, j, physicsClientId=c)[10] for j in self.arm_joints]
-        )
+        # the largest torque each velocity motor may apply: the task's effort limits (the URDF's
+        # <limit effort> unless the task file sets them; with_robot_defaults fills them in)
+        self.effort = np.asarray(r.effort_limits, dtype=float)
+        if self.effort.shape != (len(self.arm_joints),):  # pragma: no cover - validate_task checks this
+            raise ValueError(f"robot.effort_limits: {len(self.effort)} values for {len(self.arm_joints)} arm joints")
         self._effort = self.effort.tolist()  # what every velocity command sends
         # Other movable robot joints (e.g. fingers) are held where they are by stiff position motors.
         self.held_joints = [
@@ -130,7 +132,8 @@ class World(BulletClient):
         self.command_velocity(np.zeros(len(self.arm_joints)))
 
     def command_velocity(self, qd: np.ndarray) -> None:
-        """Joint-velocity command for the arm, tracked by PyBullet's velocity motors at their effort limit."""
+        """Joint-velocity command for the arm, tracked by PyBullet's velocity motors, each applying at
+        most its joint's ``robot.effort_limits`` torque."""
         p.setJointMotorControlArray(
             self.robot, self.arm_joints, p.VELOCITY_CONTROL,
             targetVelocities=qd.tolist(), forces=self._effort, physicsClientId=self.client,

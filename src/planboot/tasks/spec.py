@@ -37,6 +37,10 @@ class RobotSpec:
     ``tool_offset`` is the tool point (e.g. the flange face) in the ``ee_link`` frame; grasp poses
     are reached with that point. ``velocity_limits`` bound the commanded joint velocities (the env
     clips actions to them) and, scaled by ``planning.velocity_scale``, the retimed demo.
+    ``effort_limits`` (N·m, or N for a prismatic joint) are the largest torques the simulated
+    velocity motors may apply, one per arm joint; they default to the URDF's ``<limit effort>``
+    (pybullet_data's KUKA says 300 N·m on every joint, far above the real iiwa 7 R800's 176, 176,
+    110, 110, 110, 40, 40 N·m, which the built-in tasks set).
 
     ``tool`` (optional) is the URDF of a rigid tool (a bat, a paddle, a hook) fixed to the arm's
     ``tool_parent`` link at ``tool_xyz`` / ``tool_rpy`` in that link's frame. The tool becomes part of
@@ -57,6 +61,7 @@ class RobotSpec:
     home: tuple[float, ...] = ()
     velocity_limits: tuple[float, ...] = ()
     acceleration_limits: tuple[float, ...] = ()
+    effort_limits: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -125,7 +130,18 @@ class SimSpec:
 
 @dataclass(frozen=True)
 class PlanningSpec:
-    """Budgets and tolerances of Algorithm 2."""
+    """Budgets and tolerances of Algorithm 2.
+
+    ``planner`` is the OMPL planner of the robot's approach: ``"rrtconnect"`` (default: stops at its
+    first solution) or ``"rrtstar"`` (the paper's RRT*, through MoveIt on its hardware: keeps
+    shortening its path until ``rrtstar_iterations`` iterations, or ``time_limit`` seconds, whichever
+    comes first; the iteration cap makes it reproducible, the time limit does not).
+
+    ``seed`` is the planning seed of run seed 0. Unless ``demos.shared`` is set, run seed s plans its
+    own demonstrations with planning seed ``seed + 1000 s`` (demo k of it uses that + k), so the
+    planner's own randomness (OMPL's sampling, IK restarts, the demo perturbations) is part of the
+    spread over seeds.
+    """
 
     seed: int = 0
     object_resolution: float = 0.005
@@ -134,6 +150,8 @@ class PlanningSpec:
     time_limit: float = 10.0
     velocity_scale: float = 0.5
     ik_restarts: int = 10
+    planner: str = "rrtconnect"
+    rrtstar_iterations: int = 500
 
 
 @dataclass(frozen=True)
@@ -145,12 +163,17 @@ class DemoSpec:
     object's link frame, ``grasp_std`` m per axis, and the planning seed), as in the paper's
     microwave experiment. A demo whose execution in the simulator moves the object less than
     ``min_progress`` of what its plan expected is reported and dropped.
+
+    ``shared = false`` (default): every run seed plans its own set (see ``PlanningSpec``), so the
+    planner's randomness shows in the error bars. ``shared = true``: one set, planned once with
+    ``planning.seed``, for every seed (only the search's randomness differs between seeds).
     """
 
     n: int = 1
     start_std: float = 0.0
     grasp_std: float = 0.0
     min_progress: float = 0.5
+    shared: bool = False
 
 
 @dataclass(frozen=True)
@@ -175,9 +198,18 @@ class NoiseSpec:
 
 @dataclass(frozen=True)
 class DMPSpec:
-    """DMP policy: ``n_basis`` basis functions per joint, fitted by LWR; random init settings."""
+    """DMP policy: ``n_basis`` basis functions per joint, fitted to the first demo by ``fit``.
+
+    ``fit = "lwr"`` (default, the paper's): locally weighted regression (Schaal & Atkeson), one
+    weighted least-squares problem per kernel. ``fit = "ridge"``: one regularised least-squares
+    problem per joint over all kernels together (reproduces the demo more closely; not the paper's).
+
+    The random arm's DMP starts at home with goal home + N(0, ``random_goal_std``²) per joint,
+    duration ``random_tau`` and weights N(0, ``random_weight_std``²).
+    """
 
     n_basis: int = 32
+    fit: str = "lwr"
     random_weight_std: float = 50.0
     random_goal_std: float = 0.2
     random_tau: float = 3.0
@@ -190,7 +222,8 @@ class MLPSpec:
     ``bc_loss`` is ``"mle"`` (the paper: maximise the demo actions' likelihood, log-std trained) or
     ``"mse"`` (the authors' code: MSE on normalised actions, log-std set to the demo actions' std).
     A random policy normalises observations around the start state (unit scale) and actions by
-    ``random_action_scale`` × the velocity limits, with log-std ``init_log_std``.
+    ``random_action_scale`` × the velocity limits, with log-std ``random_init_log_std`` (the random
+    NPG arm's initial exploration, tuned separately: README, "the random baselines").
     """
 
     hidden: tuple[int, ...] = (32, 32)
@@ -201,6 +234,7 @@ class MLPSpec:
     init_log_std: float = 0.0
     min_log_std: float = -3.0
     random_action_scale: float = 0.25
+    random_init_log_std: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -222,7 +256,12 @@ class SearchSpec:
 
     ``weight_std`` is relative to the forcing scale alpha_z*beta_z; it is divided by the basis
     functions' mean phase-weighted activation so that late basis functions explore as much as early
-    ones (NOTES: the phase multiplies f).
+    ones (NOTES: the phase multiplies f). ``random_weight_std`` is the same for the random arm's
+    search (tuned separately: README, "the random baselines").
+
+    The covariance follows PI²-CMA's update, bounded in the initially whitened coordinates by
+    ``covariance_floor`` and ``covariance_ceiling`` (fractions of the initial covariance). The
+    ceiling's default, 0, means none: exploration may grow without bound, as in Stulp & Sigaud.
     """
 
     iterations: int = 30
@@ -232,6 +271,8 @@ class SearchSpec:
     goal_std: float = 0.05
     tau_std: float = 0.1
     covariance_floor: float = 0.05
+    covariance_ceiling: float = 0.0
+    random_weight_std: float = 0.02
 
 
 @dataclass(frozen=True)
@@ -307,20 +348,20 @@ _POSITIVE = {
     "planning.time_limit", "planning.velocity_scale", "dmp.n_basis", "dmp.random_tau",
     "search.iterations", "search.rollouts", "search.eliteness", "demos.n",
     "mlp.bc_epochs", "mlp.bc_lr", "mlp.bc_batch_size", "mlp.random_action_scale", "npg.step_size",
-    "npg.gamma", "npg.dapg_lambda1",
+    "npg.gamma", "npg.dapg_lambda1", "planning.rrtstar_iterations",
 }
 _NON_NEGATIVE = {
     "reward.c", "reward.action_weight", "sim.tracking_gain", "planning.approach_distance",
     "planning.collision_margin", "planning.seed", "planning.ik_restarts",
     "dmp.random_weight_std", "dmp.random_goal_std", "search.weight_std", "search.goal_std",
-    "search.tau_std", "search.covariance_floor", "demos.start_std", "demos.grasp_std",
+    "search.tau_std", "search.covariance_floor", "search.covariance_ceiling", "search.random_weight_std", "demos.start_std", "demos.grasp_std",
     "demos.min_progress", "npg.gae_lambda", "npg.dapg_lambda0",
     "noise.axis_std", "noise.origin_std", "noise.grasp_std", "noise.limits_std", "noise.seed",
 }
 # Counts far above any sensible experiment: a typo with extra digits is caught at load time, not
 # after hours of planning or rollouts. The CLI's --iterations and --rollouts use the same bounds.
 AT_MOST = {"search.iterations": 100_000, "search.rollouts": 10_000, "demos.n": 1_000, "dmp.n_basis": 1_000,
-            "planning.ik_restarts": 1_000, "mlp.bc_epochs": 100_000}
+            "planning.ik_restarts": 1_000, "planning.rrtstar_iterations": 10_000_000, "mlp.bc_epochs": 100_000}
 _LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3, "tool_xyz": 3, "tool_rpy": 3, "axis": 3}
 
 
@@ -430,19 +471,21 @@ DEFAULT_ACCELERATION = 5.0  # rad/s² per joint when the task file gives none
 
 def with_robot_defaults(spec: TaskSpec) -> TaskSpec:
     """Fill the optional robot keys from the URDF: ``home`` = zero clipped to each joint's limits,
-    ``velocity_limits`` = the URDF's ``<limit velocity>``, ``acceleration_limits`` = 5 rad/s²."""
+    ``velocity_limits`` = the URDF's ``<limit velocity>``, ``acceleration_limits`` = 5 rad/s²,
+    ``effort_limits`` = the URDF's ``<limit effort>``."""
     from planboot.kinematics.urdf import parse_urdf
 
     r = spec.robot
-    if r.home and r.velocity_limits and r.acceleration_limits:
+    if r.home and r.velocity_limits and r.acceleration_limits and r.effort_limits:
         return spec
     urdf = parse_urdf(spec.robot_urdf())
     joints = [urdf.joints[j] for j in urdf.chain_joints(r.ee_link)]
     home = r.home or tuple(float(min(max(0.0, j.lower), j.upper)) for j in joints)
     vel = r.velocity_limits or tuple(float(j.velocity) for j in joints)
     acc = r.acceleration_limits or (DEFAULT_ACCELERATION,) * len(joints)
+    effort = r.effort_limits or tuple(float(j.effort) for j in joints)
     return dataclasses.replace(spec, robot=dataclasses.replace(r, home=home, velocity_limits=vel,
-                                                                 acceleration_limits=acc))
+                                                                 acceleration_limits=acc, effort_limits=effort))
 
 
 def task_from_dict(d: dict[str, Any]) -> TaskSpec:
@@ -459,7 +502,9 @@ def validate_task(spec: TaskSpec) -> None:
     if spec.policy not in ("dmp", "mlp"):
         raise TaskError(f"policy: got {spec.policy!r}; expected 'dmp' or 'mlp'")
     choices = (("mlp.bc_loss", spec.mlp.bc_loss, ("mle", "mse")),
-               ("npg.dapg_weighting", spec.npg.dapg_weighting, ("paper", "mjrl")))
+               ("npg.dapg_weighting", spec.npg.dapg_weighting, ("paper", "mjrl")),
+               ("dmp.fit", spec.dmp.fit, ("lwr", "ridge")),
+               ("planning.planner", spec.planning.planner, ("rrtconnect", "rrtstar")))
     for key, value, accepted in choices:
         if value not in accepted:
             raise TaskError(f"{key}: got {value!r}; expected one of {', '.join(map(repr, accepted))}")
@@ -469,6 +514,9 @@ def validate_task(spec: TaskSpec) -> None:
                        ("npg.dapg_lambda1", spec.npg.dapg_lambda1)):
         if value > 1:
             raise TaskError(f"{key}: got {value!r}; expected a value <= 1")
+    if 0 < spec.search.covariance_ceiling < spec.search.covariance_floor:
+        raise TaskError(f"search.covariance_ceiling: got {spec.search.covariance_ceiling!r}; expected 0 (none) or "
+                        f"a value >= search.covariance_floor ({spec.search.covariance_floor!r})")
     if not 0 < spec.sim.joint_erp <= 1:
         raise TaskError(f"sim.joint_erp: got {spec.sim.joint_erp!r}; expected a value in (0, 1]")
     ratio = spec.sim.physics_hz / spec.sim.control_hz
@@ -515,7 +563,7 @@ def validate_task(spec: TaskSpec) -> None:
     if not 6 <= len(arm) <= 7:
         raise TaskError(f"robot.ee_link: got {spec.robot.ee_link!r} with {len(arm)} movable joints on its chain; expected 6 or 7")
     n = len(arm)
-    for key in ("home", "velocity_limits", "acceleration_limits"):
+    for key in ("home", "velocity_limits", "acceleration_limits", "effort_limits"):
         v = getattr(spec.robot, key)
         if len(v) == 0:
             continue  # optional: filled in by with_robot_defaults
@@ -523,11 +571,12 @@ def validate_task(spec: TaskSpec) -> None:
             raise TaskError(f"robot.{key}: got {len(v)} values; expected {n} (one per arm joint)")
         if key != "home" and min(v) <= 0:
             raise TaskError(f"robot.{key}: got {list(v)!r}; expected positive numbers")
-    if not spec.robot.velocity_limits:
-        missing = [j for j in arm if not robot.joints[j].velocity > 0]
-        if missing:
-            raise TaskError(f"robot.velocity_limits: missing, and {spec.robot.urdf} gives no <limit velocity> for "
-                            f"{', '.join(missing)}; expected {n} values (rad/s)")
+    for key, attr, unit in (("velocity_limits", "velocity", "rad/s"), ("effort_limits", "effort", "N·m")):
+        if not getattr(spec.robot, key):
+            missing = [j for j in arm if not getattr(robot.joints[j], attr) > 0]
+            if missing:
+                raise TaskError(f"robot.{key}: missing, and {spec.robot.urdf} gives no <limit {attr}> for "
+                                f"{', '.join(missing)}; expected {n} values ({unit})")
     for j, q in zip(arm, spec.robot.home):
         jt = robot.joints[j]
         if not jt.lower - 1e-9 <= q <= jt.upper + 1e-9:
