@@ -42,7 +42,7 @@ from hypothesis.extra import numpy as hnp
 from planboot.errors import PlanbootError, TaskError
 from planboot.kinematics.urdf import parse_urdf
 from planboot.planning.demo_file import DemoFileError, read_demo_file
-from planboot.tasks.spec import TASK_DIR, TaskSpec, load_task, task_from_dict
+from planboot.tasks.spec import TASK_DIR, TaskSpec, builtin_tasks, load_task, task_from_dict
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -69,7 +69,7 @@ def fuzz(n: int):
 
 
 ASSETS = TASK_DIR / "assets"
-TASKS = ("drawer", "microwave", "tball")
+TASKS = tuple(builtin_tasks())  # every shipped task file
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar", "spherical")  # PyBullet's
 
 
