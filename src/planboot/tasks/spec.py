@@ -205,13 +205,14 @@ class DMPSpec:
     problem per joint over all kernels together (reproduces the demo more closely; not the paper's).
 
     The random arm's DMP starts at home with goal home + N(0, ``random_goal_std``²) per joint,
-    duration ``random_tau`` and weights N(0, ``random_weight_std``²).
+    duration ``random_tau`` and weights N(0, ``random_weight_std``²). The defaults are the best of a
+    sweep on the drawer (README, "The random baselines"; on the t-ball no setting touched the ball).
     """
 
     n_basis: int = 32
     fit: str = "lwr"
-    random_weight_std: float = 50.0
-    random_goal_std: float = 0.2
+    random_weight_std: float = 400.0
+    random_goal_std: float = 0.5
     random_tau: float = 3.0
 
 
@@ -234,7 +235,7 @@ class MLPSpec:
     init_log_std: float = 0.0
     min_log_std: float = -3.0
     random_action_scale: float = 0.25
-    random_init_log_std: float = 0.0
+    random_init_log_std: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -272,7 +273,7 @@ class SearchSpec:
     tau_std: float = 0.1
     covariance_floor: float = 0.05
     covariance_ceiling: float = 0.0
-    random_weight_std: float = 0.02
+    random_weight_std: float = 0.2
 
 
 @dataclass(frozen=True)
