@@ -129,3 +129,31 @@ def test_mlp_results_do_not_depend_on_the_worker_count(task, demos, tmp_path):
             u = ups[0][0]
             assert not u["skipped"] and delta / 4 < u["kl"] < delta
             assert (u.get("demo_weight", 0.0) > 0) == (init == "planner")  # NPG has no demo term
+
+
+def test_the_near_placement_is_a_builtin_task_that_plans():
+    """microwave-near: the task's first placement, the arm 10 cm from the pre-grasp (README: the random
+    arm's noise finds the door from there). Its demo needs almost no approach and closes the door
+    partway when executed, like the far placement's."""
+    import dataclasses
+
+    import gymnasium as gym
+
+    from planboot.experiments.ppb import collect_demos
+    from planboot.tasks.spec import builtin_tasks, load_task
+
+    assert "microwave-near" in builtin_tasks()
+    near, far = load_task("microwave-near"), load_task("microwave")
+    assert near.robot.home != far.robot.home and near.object == far.object and near.npg == far.npg
+    one = dataclasses.replace(near, demos=dataclasses.replace(near.demos, n=1))
+    ds = collect_demos(one, log=lambda *a: None)
+    rp = ds.demos[0].report["stages"]["robot_path"]
+    # joint-space length of the approach: measured 0.77 rad here, 3.34 from the far placement's upright start
+    assert rp["approach_length"] < 1.0
+    assert 0.5 < ds.report["executed"][0]["executed_progress"] < 1.0
+    env = gym.make("planboot/MicrowaveCloseNear-v0")
+    try:
+        obs, _ = env.reset()
+        np.testing.assert_allclose(obs[:7], near.robot.home)
+    finally:
+        env.close()
