@@ -169,9 +169,12 @@ def test_a_run_directory_with_a_damaged_config_is_refused(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == [".lock", "config.json"]
 
 
-def test_planner_time_limit_fails_its_seeds_and_the_other_arm_goes_on(tmp_path):
+@pytest.mark.parametrize("executor", ["serial", "process"])
+def test_planner_time_limit_fails_its_seeds_and_the_other_arm_goes_on(tmp_path, executor):
     """Algorithm 2 out of time: a PlanningError naming the stage, reported for each planner seed;
-    the random arm's runs complete; the exit status says some runs failed."""
+    the random arm's runs complete; the exit status says some runs failed. Each seed plans in its own
+    run, so with a process pool the error crosses from the worker whole (it did not: an unpicklable
+    exception broke the pool and read as a dead worker)."""
     import json
     from pathlib import Path
 
@@ -184,7 +187,7 @@ def test_planner_time_limit_fails_its_seeds_and_the_other_arm_goes_on(tmp_path):
     task = tmp_path / "hurried.toml"
     task.write_text(text)
     out = tmp_path / "run"
-    r = run_cli("run", str(task), "--seeds", "2", "--iterations", "1", "--rollouts", "2", "--executor", "serial",
+    r = run_cli("run", str(task), "--seeds", "2", "--iterations", "1", "--rollouts", "2", "--executor", executor,
                 "--out", str(out))
     assert r.returncode == 1, r.stderr
     assert "planning stage 'object_plan' failed: time limit reached" in r.stdout

@@ -21,6 +21,9 @@ class ConfigError(PlanbootError):
         self.accepted = accepted
         super().__init__(f"{field}: got {value!r}; expected {accepted}")
 
+    def __reduce__(self):  # picklable: a worker process hands it back to the parent whole
+        return type(self), (self.field, self.value, self.accepted)
+
 
 class TaskError(PlanbootError):
     """A task file or its assets are invalid."""
@@ -41,6 +44,9 @@ class PlanningError(PlanbootError):
         self.stage = stage
         self.reason = message
         super().__init__(f"planning stage {stage!r} failed: {message}")
+
+    def __reduce__(self):  # picklable: a seed's run plans in a worker process and may raise it there
+        return type(self), (self.stage, self.reason)
 
 
 class RunDirectoryError(PlanbootError):

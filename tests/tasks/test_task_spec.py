@@ -125,6 +125,17 @@ def test_to_dict_is_json_serialisable():
                       "fixtures", "reward", "sim", "planning", "dmp", "search", "demos", "noise", "mlp", "npg"}
 
 
+def test_errors_survive_pickling_across_processes():
+    import pickle
+
+    from planboot.errors import ConfigError, PlanningError, RunDirectoryError
+
+    for e in (PlanningError("robot_path", "no IK"), ConfigError("--seeds", 0, "an integer >= 1"),
+              TaskError("horizon: bad"), RunDirectoryError("locked")):
+        back = pickle.loads(pickle.dumps(e))
+        assert type(back) is type(e) and str(back) == str(e) and vars(back) == vars(e)
+
+
 def test_task_error_is_a_planboot_error():
     assert issubclass(TaskError, PlanbootError)
 
