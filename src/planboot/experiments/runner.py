@@ -460,7 +460,7 @@ def format_summary(summary: dict) -> str:
         if b and b["per_seed"]:
             where = "one set shared by every seed" if b["shared"] else "each seed its own"
             lines.append(f"{s['task']}/{s['init']} demonstrations ({where}): planning {b['planning_seconds_mean']:.1f} s "
-                         f"and {b['episodes_mean']:.0f} executed episodes per seed (counted in `episodes`)")
+                         f"and {b['episodes_mean']:.3g} executed episodes per seed (counted in `episodes`)")
             for p in (b["per_seed"] if not b["shared"] else b["per_seed"][:1]):
                 lines.append(f"  seed {p['seed']}: kept {p['kept']} of {p['planned']}, executed: object "
                              f"{100 * p['executed_progress_min']:.0f}-{100 * p['executed_progress_max']:.0f}% of the way")
