@@ -4,8 +4,14 @@ The banner would otherwise precede every one-line CLI error. Import pybullet fro
 ``from planboot._bullet import pybullet as p``.
 """
 
+import contextlib
+import logging
 import os
+import re
 import sys
+import tempfile
+import xml.etree.ElementTree as ET
+from pathlib import Path
 
 
 def _import_quietly():
@@ -25,17 +31,96 @@ def _import_quietly():
 pybullet = _import_quietly()
 
 
+log = logging.getLogger("planboot")
+
+# What this process already said about a URDF: each warning is given once, not once per load (the
+# simulator and the planner's scene load the same files many times).
+_WARNED: set[str] = set()
+
+_MESSAGE = re.compile(r"b3(?:Warning|Error)\[[^\]]*\]:\s*|b3Printf:\s*")
+
+
+@contextlib.contextmanager
+def c_output():
+    """Capture what C code writes to file descriptors 1 and 2 (PyBullet's ``b3Warning`` and
+    ``b3Printf`` lines, which Python's ``sys.stdout``/``sys.stderr`` never see) into a temporary file;
+    yields a list that holds the captured text once the block has ended."""
+    import ctypes
+
+    libc = ctypes.CDLL(None)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    libc.fflush(None)
+    out: list[str] = []
+    with tempfile.TemporaryFile() as tmp:
+        saved = [os.dup(1), os.dup(2)]
+        try:
+            os.dup2(tmp.fileno(), 1)
+            os.dup2(tmp.fileno(), 2)
+            yield out
+        finally:
+            libc.fflush(None)  # C's stdio buffers what it prints into a file: flush it before restoring
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+            tmp.seek(0)
+            out.append(tmp.read().decode(errors="replace"))
+
+
+def bullet_messages(text: str, urdf: str) -> list[str]:
+    """PyBullet's captured output while loading ``urdf``, as planboot's one-line warnings.
+
+    PyBullet writes ``b3Warning[file,line]:\n<message>`` without line ends, and says which link a
+    warning is about in the next message: "No inertial data for link ..." followed by the link name."""
+    parts = [p.strip() for p in _MESSAGE.split(text)]
+    parts = [" ".join(p.split()) for p in parts if p.strip()]
+    name = Path(urdf).name
+    out, i = [], 0
+    while i < len(parts):
+        msg = parts[i]
+        if msg.startswith("No inertial data for link") and i + 1 < len(parts):
+            out.append(f"URDF {name} link {parts[i + 1]!r} has no <inertial> and is not on a fixed joint: PyBullet "
+                       "gives it a mass of 1 kg (add an <inertial> with its real mass to the link)")
+            i += 2
+            continue
+        out.append(f"URDF {name}: PyBullet says: {msg}")
+        i += 1
+    return out
+
+
 def load_urdf(path, *args, key: str = "urdf", **kwargs) -> int:
     """``pybullet.loadURDF``, with its refusal as a :class:`TaskError` naming the task-file ``key``.
 
     ``kinematics.urdf.parse_urdf`` checks what PyBullet needs at load time, so this is the second
-    line: a URDF PyBullet still refuses gets one line instead of a traceback."""
-    from planboot.errors import TaskError
+    line: a URDF PyBullet still refuses gets one line instead of a traceback.
 
+    Links without ``<inertial>`` on fixed joints are loaded as massless frames
+    (``kinematics.urdf.with_massless_frames``), as the URDF specification has them, instead of
+    PyBullet's 1 kg. PyBullet's C-level output during the load never reaches the terminal: each of its
+    messages becomes one ``logging`` warning of the ``planboot`` logger naming the URDF (and the link),
+    given once per process."""
+    from planboot.errors import TaskError
+    from planboot.kinematics.urdf import UrdfError, with_massless_frames
+
+    fixed = bool(kwargs.get("useFixedBase", False))
     try:
-        return pybullet.loadURDF(str(path), *args, **kwargs)
-    except pybullet.error as e:
-        raise TaskError(f"{key}: PyBullet cannot load {str(path)!r} ({e}); expected a URDF it can read") from None
+        load = with_massless_frames(path, fixed_base=fixed).path
+    except (UrdfError, ET.ParseError, OSError):
+        load = Path(path)  # let PyBullet refuse it in its own words
+    error = None
+    with c_output() as captured:
+        try:
+            body = pybullet.loadURDF(str(load), *args, **kwargs)
+        except pybullet.error as e:
+            error = e
+    for line in bullet_messages(captured[0], str(path)):
+        if line not in _WARNED:
+            _WARNED.add(line)
+            log.warning("planboot: %s", line)
+    if error is not None:
+        raise TaskError(f"{key}: PyBullet cannot load {str(path)!r} ({error}); expected a URDF it can read")
+    return body
 
 
 class BulletClient:

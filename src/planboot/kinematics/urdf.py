@@ -266,11 +266,77 @@ def parse_urdf(path: str | Path) -> Urdf:
 
 
 def _absolute_meshes(root: ET.Element, base: Path) -> None:
-    """Make relative mesh file names absolute (the composed file lives elsewhere)."""
-    for mesh in root.iter("mesh"):
-        name = mesh.get("filename", "")
+    """Make relative file names (meshes, textures) absolute: the rewritten file lives elsewhere."""
+    for el in root.iter():
+        name = el.get("filename", "") if el.tag in ("mesh", "texture") else ""
         if name and "://" not in name and not os.path.isabs(name):
-            mesh.set("filename", str((base / name).resolve()))
+            el.set("filename", str((base / name).resolve()))
+
+
+def _cache_file(data: bytes, stem: str, cache_dir: str | Path | None = None) -> Path:
+    """Write ``data`` atomically to the cache (``cache_dir``, ``$PLANBOOT_CACHE`` or the system temp
+    directory) under a name that hashes it, so every process finds the same file and concurrent
+    writers cannot clash."""
+    digest = hashlib.sha256(data).hexdigest()[:16]
+    root_dir = Path(cache_dir or os.environ.get("PLANBOOT_CACHE") or Path(tempfile.gettempdir()) / "planboot")
+    out = root_dir / f"{stem}_{digest}.urdf"
+    if not out.exists():
+        root_dir.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=root_dir, prefix=f".{out.name}.", suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, out)
+    return out
+
+
+@dataclass(frozen=True)
+class MassFix:
+    """What :func:`with_massless_frames` did to a URDF: the file to load, the links it made massless
+    frames, and the links without ``<inertial>`` that it left alone (PyBullet gives each 1 kg)."""
+
+    path: Path
+    massless: tuple[str, ...] = ()
+    unmassed: tuple[str, ...] = ()
+
+
+def with_massless_frames(path: str | Path, fixed_base: bool = True, cache_dir: str | Path | None = None) -> MassFix:
+    """The URDF as PyBullet should load it: every link without ``<inertial>`` that hangs on a fixed
+    joint (a frame: a grasp point, a tool centre point) gets an explicit zero mass and inertia, and so
+    does a root link without one when the body has a fixed base.
+
+    The URDF specification makes a link without ``<inertial>`` massless; PyBullet instead gives it
+    1 kg and a small inertia (and prints a ``b3Warning`` from C). Zero mass on a fixed joint is the
+    same body as the frame merged into its parent (measured: a door swings identically with such a
+    frame and without it), and the link keeps its name and index, so the planner and the simulator
+    still find it. A link without ``<inertial>`` on a movable joint (or the root of a free body) cannot
+    be massless in PyBullet; it is left alone and listed in ``unmassed``.
+
+    Returns the original path when nothing needs changing, else a rewritten copy in the cache
+    (relative mesh paths made absolute).
+    """
+    path = Path(path)
+    root = ET.parse(path).getroot()
+    on_fixed = {j.find("child").get("link") for j in root.findall("joint")
+                if j.get("type") == "fixed" and j.find("child") is not None}
+    children = {j.find("child").get("link") for j in root.findall("joint") if j.find("child") is not None}
+    massless, unmassed = [], []
+    for link in root.findall("link"):
+        if link.find("inertial") is not None:
+            continue
+        name = link.get("name")
+        is_root = name not in children
+        if name in on_fixed or (is_root and fixed_base):
+            inertial = ET.SubElement(link, "inertial")
+            ET.SubElement(inertial, "mass", value="0")
+            ET.SubElement(inertial, "inertia", ixx="0", ixy="0", ixz="0", iyy="0", iyz="0", izz="0")
+            massless.append(name)
+        else:
+            unmassed.append(name)
+    if not massless:
+        return MassFix(path, (), tuple(unmassed))
+    _absolute_meshes(root, path.parent)
+    out = _cache_file(ET.tostring(root, encoding="unicode").encode(), f"{path.stem}+frames", cache_dir)
+    return MassFix(out, tuple(massless), tuple(unmassed))
 
 
 def compose_tool(arm: str | Path, tool: str | Path, parent_link: str, xyz=(0.0, 0.0, 0.0),
@@ -304,14 +370,4 @@ def compose_tool(arm: str | Path, tool: str | Path, parent_link: str, xyz=(0.0, 
     ET.SubElement(mount, "child", link=tool_urdf.root)
     ET.SubElement(mount, "origin", xyz=" ".join(repr(float(v)) for v in xyz),
                   rpy=" ".join(repr(float(v)) for v in rpy))
-    data = ET.tostring(a, encoding="unicode").encode()
-    digest = hashlib.sha256(data).hexdigest()[:16]
-    root_dir = Path(cache_dir or os.environ.get("PLANBOOT_CACHE") or Path(tempfile.gettempdir()) / "planboot")
-    out = root_dir / f"{arm.stem}+{tool.stem}_{digest}.urdf"
-    if not out.exists():
-        root_dir.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=root_dir, prefix=f".{out.name}.", suffix=".tmp")
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, out)
-    return out
+    return _cache_file(ET.tostring(a, encoding="unicode").encode(), f"{arm.stem}+{tool.stem}", cache_dir)

@@ -8,7 +8,7 @@ the object at its believed placement. Only kinematics and distance queries are m
 from __future__ import annotations
 
 import numpy as np
-from planboot._bullet import BulletClient, pybullet as p
+from planboot._bullet import BulletClient, load_urdf, pybullet as p
 import pybullet_data
 
 from planboot.kinematics.robot import RobotModel
@@ -28,7 +28,7 @@ class PlanningScene(BulletClient):
         self.task = task
         self.client = p.connect(p.DIRECT)
         c = self.client
-        self.floor = p.loadURDF(pybullet_data.getDataPath() + "/plane.urdf", physicsClientId=c)
+        self.floor = load_urdf(pybullet_data.getDataPath() + "/plane.urdf", key="plane.urdf", physicsClientId=c)
         r = task.robot
         self.robot = RobotModel.load(
             c, str(task.robot_urdf()), r.base_position, rpy_to_quat(r.base_rpy), r.ee_link

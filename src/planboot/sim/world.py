@@ -64,9 +64,7 @@ class World(BulletClient):
         p.setGravity(0, 0, -9.81, physicsClientId=c)
         p.setTimeStep(1.0 / task.sim.physics_hz, physicsClientId=c)
         p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, erp=task.sim.joint_erp, physicsClientId=c)
-        self.floor = p.loadURDF(
-            str(pybullet_data.getDataPath() + "/plane.urdf"), physicsClientId=c
-        )
+        self.floor = load_urdf(pybullet_data.getDataPath() + "/plane.urdf", key="plane.urdf", physicsClientId=c)
         r = task.robot
         robot_urdf = task.robot_urdf()
         self.robot = load_urdf(robot_urdf, list(r.base_position), list(rpy_to_quat(r.base_rpy)),
