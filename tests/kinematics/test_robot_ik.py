@@ -187,3 +187,45 @@ def test_ik_gives_up_early_on_unreachable_targets_only(robot, monkeypatch):
     assert sum(r.success for r in with_cut) == sum(r.success for r in without) >= 38
     for a, b in zip(with_cut, without):
         np.testing.assert_array_equal(a.q, b.q)
+
+
+def test_free_roll_ik_meets_the_axis_and_the_tool_point_and_leaves_the_roll_free(robot):
+    """5-D IK: the tool point on target and the link's z axis along the target's, whatever the roll.
+    A target whose orientation is rolled about z by any angle is the same 5-D task."""
+    from planboot.kinematics.ik import axis_error_vector
+    from scipy.spatial.transform import Rotation
+
+    tool = np.array([0.0, 0.03, 0.045])  # off the axis: the link origin's target depends on the roll
+    qs, targets = _targets(robot, 30, seed=5)
+    rng = np.random.default_rng(3)
+    rolled_apart = []
+    for q, (p, o) in zip(qs, targets):
+        R = quat_to_matrix(o)
+        point = p + R @ tool
+        # the same axis, rolled by a random angle about it: the 6-D task differs, the 5-D one does not
+        o_rolled = matrix_to_quat(R @ Rotation.from_rotvec([0, 0, rng.uniform(-np.pi, np.pi)]).as_matrix())
+        q0 = np.clip(q + rng.normal(0.0, 0.3, 7), robot.lower, robot.upper)
+        res = solve_ik(robot, point, o_rolled, q0, rng=rng, restarts=5, free_axis=[0, 0, 1], point=tool)
+        assert res.success
+        p_got, R_got = robot.fk_matrix(res.q)
+        assert np.linalg.norm(p_got + R_got @ tool - point) <= 1e-3
+        assert np.degrees(np.linalg.norm(axis_error_vector(R[:, 2], R_got[:, 2]))) <= 0.5
+        assert abs(res.rotation_error - np.linalg.norm(axis_error_vector(R[:, 2], R_got[:, 2]))) < 1e-9
+        roll = np.degrees(np.linalg.norm(rotation_error_vector(quat_to_matrix(o_rolled), R_got)))
+        rolled_apart.append(roll)
+    # the solver did not turn the wrist to the requested roll: it stayed near where it started
+    assert np.median(rolled_apart) > 20.0
+
+
+def test_axis_error_vector_is_the_smallest_rotation():
+    from planboot.kinematics.ik import axis_error_vector
+    from scipy.spatial.transform import Rotation
+
+    a, b = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    w = axis_error_vector(b, a)
+    np.testing.assert_allclose(w, [0.0, 0.0, np.pi / 2], atol=1e-12)
+    np.testing.assert_allclose(Rotation.from_rotvec(w).apply(a), b, atol=1e-12)
+    w = axis_error_vector(-a, a)  # opposite: pi about some axis perpendicular to a
+    assert abs(np.linalg.norm(w) - np.pi) < 1e-12 and abs(np.dot(w, a)) < 1e-12
+    np.testing.assert_allclose(Rotation.from_rotvec(w).apply(a), -a, atol=1e-12)
+    assert np.linalg.norm(axis_error_vector(a, a)) == 0.0

@@ -5,12 +5,19 @@ centimetres cold-started) and may return out-of-limit configurations. Instead :f
 
 .. math::  \\Delta q = J^T (J J^T + \\lambda^2 I)^{-1} e, \\qquad e = [p^* - p;\\ \\log(R^* R^T)^\\vee]
 
-on :meth:`RobotModel.jacobian` (world-frame geometric Jacobian at the link-frame origin), scales the
+on :meth:`RobotModel.jacobian` (world-frame geometric Jacobian at the link-frame origin, or at a tool
+point fixed to the link), scales the
 step so that no joint moves more than ``max_step`` and clamps to the joint limits. A joint pinned at a
 limit whose update points out of the range is removed from the next step's Jacobian (so the remaining
 joints absorb the error instead of fighting the clamp). If the warm start does not converge, the solver
 restarts from configurations drawn uniformly within the limits from the given ``rng`` only, so a given
 generator state reproduces the same answer.
+
+With ``free_axis`` the task is 5-D: the point on target and one link axis (the tool's approach axis)
+along the target's, the roll about it free. The rotation error is then the smallest rotation taking
+the link's axis to the target axis, and the angular rows of the Jacobian are projected on the two
+directions perpendicular to the axis: a flat tool pushing a door does not care how it is rolled,
+and the solver then does not spend joint motion on a roll nobody asked for.
 """
 
 from __future__ import annotations
@@ -22,7 +29,7 @@ import numpy as np
 from planboot.errors import ConfigError
 from planboot.kinematics.robot import RobotModel, quat_to_matrix
 
-__all__ = ["IKResult", "solve_ik", "rotation_error_vector"]
+__all__ = ["IKResult", "solve_ik", "rotation_error_vector", "axis_error_vector"]
 
 
 @dataclass
@@ -69,17 +76,50 @@ STALL_WINDOW = 20
 STALL_PROGRESS = 0.01
 
 
-def _dls_attempt(robot, p_target, R_target, q0, max_iterations, pos_tol, rot_tol, damping, max_step):
+def axis_error_vector(a_target: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Rotation vector (world frame) of the smallest rotation taking unit vector ``a`` to ``a_target``;
+    its norm is the angle between them."""
+    c = np.cross(a, a_target)
+    s, d = float(np.linalg.norm(c)), float(np.dot(a, a_target))
+    angle = float(np.arctan2(s, d))
+    if s < 1e-12:
+        if d > 0.0:
+            return np.zeros(3)
+        # opposite: turn about any axis perpendicular to a
+        p = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        return angle * p / np.linalg.norm(p)
+    return angle * c / s
+
+
+def _perpendicular_basis(axis: np.ndarray) -> np.ndarray:
+    """(3, 2): two unit vectors completing ``axis`` to an orthonormal frame."""
+    u = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    return np.column_stack([u, np.cross(axis, u)])
+
+
+def _dls_attempt(robot, p_target, R_target, q0, max_iterations, pos_tol, rot_tol, damping, max_step,
+                 free_axis=None, point=None):
     lower, upper = robot.lower, robot.upper
     q = np.clip(np.asarray(q0, dtype=float), lower, upper)
     lam2 = damping * damping
     best = None
     checkpoint = np.inf
     it = 0
+    if free_axis is not None:
+        a_target = R_target @ free_axis  # the direction the link's free_axis must point in (world)
+        perp = _perpendicular_basis(free_axis)  # link-frame directions whose rotation matters
+    rows = 6 if free_axis is None else 5
     for it in range(1, max_iterations + 1):
         p, R = robot.fk_matrix(q)
+        if point is not None:
+            arm = R @ point
+            p = p + arm
         e_pos = p_target - p
-        e_rot = rotation_error_vector(R_target, R)
+        if free_axis is None:
+            e_rot = rotation_error_vector(R_target, R)
+        else:
+            e_rot = axis_error_vector(a_target, R @ free_axis)
         pe, re = float(np.linalg.norm(e_pos)), float(np.linalg.norm(e_rot))
         score = pe / pos_tol + re / rot_tol
         if best is None or score < best[0]:
@@ -93,19 +133,30 @@ def _dls_attempt(robot, p_target, R_target, q0, max_iterations, pos_tol, rot_tol
                 break
             checkpoint = best[0]
         J = robot.jacobian(q)
-        err = np.concatenate([e_pos, e_rot])
-        dq = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(6), err)
+        if point is not None:  # velocity of the point: v + w x arm = v - [arm]x w
+            J = np.vstack([J[:3] - _skew(arm) @ J[3:], J[3:]])
+        if free_axis is None:
+            err = np.concatenate([e_pos, e_rot])
+        else:  # 5-D: the rotation about the free axis is left out of the task
+            B = R @ perp
+            J = np.vstack([J[:3], B.T @ J[3:]])
+            err = np.concatenate([e_pos, B.T @ e_rot])
+        dq = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(rows), err)
         # Joints pinned at a limit and pushed outwards: drop them and re-solve with the others.
         pinned = ((q <= lower + 1e-12) & (dq < 0.0)) | ((q >= upper - 1e-12) & (dq > 0.0))
         if pinned.any() and not pinned.all():
             Jf = J[:, ~pinned]
             dq = np.zeros_like(q)
-            dq[~pinned] = Jf.T @ np.linalg.solve(Jf @ Jf.T + lam2 * np.eye(6), err)
+            dq[~pinned] = Jf.T @ np.linalg.solve(Jf @ Jf.T + lam2 * np.eye(rows), err)
         m = float(np.max(np.abs(dq)))
         if m > max_step:
             dq *= max_step / m
         q = np.clip(q + dq, lower, upper)
     return best, it, False
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def solve_ik(
@@ -121,6 +172,8 @@ def solve_ik(
     rotation_tolerance: float = float(np.deg2rad(0.5)),
     damping: float = 1e-2,
     max_step: float = 0.3,
+    free_axis=None,
+    point=None,
 ) -> IKResult:
     """Damped-least-squares IK of ``robot``'s end-effector link frame.
 
@@ -143,6 +196,16 @@ def solve_ik(
         are steadier near singularities).
     max_step:
         Largest joint change (rad) of one iteration; larger steps are scaled down as a whole.
+    free_axis:
+        ``None`` (default): a 6-D task, the whole orientation. A unit vector in the ee link frame: a
+        5-D task, in which that link axis must point along the target orientation's same axis and the
+        rotation about it (the roll) is free; ``rotation_error`` is then the angle between the two
+        axes. The Jacobian's angular rows are projected on the two directions perpendicular to the
+        axis, so the solver never fights for a roll nobody asked for.
+    point:
+        ``None`` (default): ``target_position`` is the link frame's origin. A point (3,) in the link
+        frame (a tool point): ``target_position`` is where that point must be (with a free roll the
+        link origin's place depends on the roll unless the point is on the free axis).
 
     Returns
     -------
@@ -157,13 +220,22 @@ def solve_ik(
         raise ConfigError("restarts", restarts, "an integer >= 0")
     p_target = np.asarray(target_position, dtype=float).reshape(3)
     R_target = quat_to_matrix(np.asarray(target_orientation_xyzw, dtype=float).reshape(4))
+    if free_axis is not None:
+        free_axis = np.asarray(free_axis, dtype=float).reshape(3)
+        n = float(np.linalg.norm(free_axis))
+        if not n > 1e-9:
+            raise ConfigError("free_axis", free_axis.tolist(), "a non-zero direction in the link frame, or None")
+        free_axis = free_axis / n
+    if point is not None:
+        point = np.asarray(point, dtype=float).reshape(3)
     total = 0
     best = None
     starts = [np.asarray(q_init, dtype=float).reshape(robot.n_joints)]
     for attempt in range(restarts + 1):
         q0 = starts[0] if attempt == 0 else rng.uniform(robot.lower, robot.upper)
         res, its, ok = _dls_attempt(
-            robot, p_target, R_target, q0, max_iterations, position_tolerance, rotation_tolerance, damping, max_step
+            robot, p_target, R_target, q0, max_iterations, position_tolerance, rotation_tolerance, damping, max_step,
+            free_axis, point,
         )
         total += its
         if best is None or res[0] < best[0]:
