@@ -212,6 +212,14 @@ BAD_VALUES = {
     "zero_effort_limit": (("effort_limits = [176.0,", "effort_limits = [0.0,"), ["robot.effort_limits", "positive"]),
     "missing_robot_urdf": (('urdf = "kuka_iiwa/model.urdf"', 'urdf = "kuka_iiwa/no_such_model.urdf"'),
                            ["robot.urdf", "no_such_model.urdf", "not found"]),
+    "bad_grasp_roll": (('grasp_roll = "fixed"', 'grasp_roll = "loose"'), ["object.grasp_roll", "'loose'", "'free'", "'fixed'"]),
+    "grasp_roll_not_a_string": (('grasp_roll = "fixed"', "grasp_roll = true"), ["object.grasp_roll", "a string"]),
+    "bad_approach_word": (('grasp_roll = "fixed"', 'approach = "sideways"'), ["object.approach", "'sideways'", '"auto"']),
+    "zero_approach": (('grasp_roll = "fixed"', "approach = [0.0, 0.0, 0.0]"), ["object.approach", "[0.0, 0.0, 0.0]", "non-zero"]),
+    "short_approach": (('grasp_roll = "fixed"', "approach = [1.0, 0.0]"), ["object.approach", "[1.0, 0.0]", "[x, y, z]"]),
+    "approach_a_number": (('grasp_roll = "fixed"', "approach = 3"), ["object.approach", "3", "a string or a list"]),
+    "nan_approach": (('grasp_roll = "fixed"', "approach = [nan, 0.0, 1.0]"), ["object.approach[0]", "finite"]),
+    "approach_of_strings": (('grasp_roll = "fixed"', 'approach = ["x", "y", "z"]'), ["object.approach[0]", "a number"]),
 }
 
 
@@ -353,3 +361,23 @@ def test_velocity_limits_required_when_the_urdf_has_none(tmp_path):
                      ("velocity_limits = [1.71, 1.71, 1.75, 2.27, 2.44, 3.14, 3.14]\n", ""))
     msg = load_error(tmp_path, text)
     assert "robot.velocity_limits" in msg and "lbr_iiwa_joint_1" in msg and "expected 7 values" in msg
+
+
+def test_approach_and_grasp_roll_load_with_their_defaults(tmp_path):
+    t = load_task(write_task(tmp_path, task_text(('grasp_roll = "fixed"', 'approach = "auto"'))))
+    assert t.object.approach == "auto" and t.object.grasp_roll == "free"  # "free" is the default
+    t = load_task(write_task(tmp_path, task_text(('grasp_roll = "fixed"', "approach = [1, 0, -1]")), "vec.toml"))
+    assert t.object.approach == (1.0, 0.0, -1.0) and t.object.grasp_roll == "free"
+    assert load_task("drawer").object.approach == () and load_task("drawer").object.grasp_roll == "fixed"
+    # through a run directory's config.json and back
+    from planboot.tasks.spec import task_from_dict
+
+    assert task_from_dict(json.loads(json.dumps(t.to_dict()))).object.approach == (1.0, 0.0, -1.0)
+
+
+def test_a_free_object_takes_no_approach(tmp_path):
+    tball = (TASK_DIR / "tball.toml").read_text()
+    for asset in ("paddle", "ball", "tee"):
+        tball = _edit(tball, f'"assets/{asset}.urdf"', f'"{(TASK_DIR / "assets" / f"{asset}.urdf").as_posix()}"')
+    msg = load_error(tmp_path, _edit(tball, 'grasp_roll = "fixed"', 'approach = "auto"'))
+    assert "object.approach" in msg and "object.axis" in msg

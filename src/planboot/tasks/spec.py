@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
+import types
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, get_args, get_origin, get_type_hints
@@ -69,14 +70,27 @@ class ObjectSpec:
     """The object and the task on it: move its configuration q_O from ``start`` to ``goal``.
 
     ``kind = "articulated"`` (default): a fixed-base URDF; q_O is the value of ``joint`` (revolute or
-    prismatic), and ``grasp_link``'s frame origin is the grasp point, its +z axis the approach
-    direction of the tool (the tool's z axis is aligned with it at the grasp).
+    prismatic), and ``grasp_link``'s frame origin is the grasp point. The tool's z axis is aligned
+    with the approach direction at the grasp, and the tool moves along it into the grasp:
+
+    * ``approach`` left out (or ``[]``): the grasp link's +z;
+    * ``approach = [x, y, z]``: that direction in the grasp link's frame (normalised); the grasp frame
+      is turned by the smallest rotation that takes its +z there;
+    * ``approach = "auto"``: EstimateGrasp tries the grasp link's ±x, ±y and ±z and the horizontal
+      direction from the robot's base to the grasp point, and keeps the one whose pre-grasp is
+      reachable and collision-free and whose follow gets furthest along the grasp path (the demo's
+      report lists every candidate and why it lost).
+
+    ``grasp_roll`` is how the tool may turn about that approach axis: ``"free"`` (default) solves the
+    pre-grasp IK and the follower as a 5-D task (tool point plus approach axis; the roll is whatever
+    the arm reaches best, and stays continuous along the path because every solve starts from the
+    previous one); ``"fixed"`` holds the grasp frame's x axis, a 6-D task.
 
     ``kind = "free"``: a free rigid body (a ball) resting at ``base_position``. q_O is its
     displacement along ``axis`` (a unit vector in the ``base_rpy`` frame) from that rest pose; the
     planner models it as a *virtual prismatic joint* along ``axis`` with limits [start, goal]. The
     contact point is on the body's collision sphere at ``-axis`` from its centre, approached along
-    ``+axis``; ``joint`` and ``grasp_link`` must be empty.
+    ``+axis``; ``joint``, ``grasp_link`` and ``approach`` must be empty.
     """
 
     urdf: str = ""
@@ -88,6 +102,8 @@ class ObjectSpec:
     goal: float = 0.0
     base_position: tuple[float, ...] = (0.0, 0.0, 0.0)
     base_rpy: tuple[float, ...] = (0.0, 0.0, 0.0)
+    approach: str | tuple[float, ...] = ()
+    grasp_roll: str = "free"
 
     @property
     def free(self) -> bool:
@@ -385,6 +401,12 @@ def _convert(key: str, value: Any, hint: Any) -> Any:
         if not math.isfinite(v):
             raise TaskError(f"{key}: got {value!r}; expected a finite number")
         return v
+    if isinstance(hint, types.UnionType):  # a string or a list of numbers (object.approach)
+        if isinstance(value, str) and str in get_args(hint):
+            return value
+        if isinstance(value, list):
+            return _convert(key, value, next(h for h in get_args(hint) if get_origin(h) is tuple))
+        raise TaskError(f"{key}: got {value!r}; expected a string or a list of numbers")
     if hint is str:
         if not isinstance(value, str):
             raise TaskError(f"{key}: got {value!r}; expected a string")
@@ -431,6 +453,10 @@ def _build(cls: type, data: Any, prefix: str) -> Any:
             raise TaskError(f"{key}: got {list(v)!r}; expected {_LENGTHS[name]} numbers")
         kwargs[name] = v
     return cls(**kwargs)
+
+
+def _show(v) -> str:
+    return repr(list(v)) if isinstance(v, tuple) else repr(v)
 
 
 def builtin_tasks() -> dict[str, Path]:
@@ -582,6 +608,9 @@ def validate_task(spec: TaskSpec) -> None:
         if not jt.lower - 1e-9 <= q <= jt.upper + 1e-9:
             raise TaskError(f"robot.home: {j} = {q!r} is outside its limits [{jt.lower}, {jt.upper}]")
     o = spec.object
+    if o.grasp_roll not in ("free", "fixed"):
+        raise TaskError(f"object.grasp_roll: got {o.grasp_roll!r}; expected 'free' (the roll about the approach "
+                        "axis is left to the arm) or 'fixed' (the grasp frame's x axis is held)")
     if o.kind not in ("articulated", "free"):
         raise TaskError(f"object.kind: got {o.kind!r}; expected 'articulated' or 'free'")
     if o.free:
@@ -599,7 +628,18 @@ def validate_task(spec: TaskSpec) -> None:
         if not o.goal > o.start:
             raise TaskError(f"object.goal: got {o.goal!r}; expected a displacement > object.start ({o.start!r}) "
                             "along object.axis")
+        if o.approach != ():
+            raise TaskError(f"object.approach: got {_show(o.approach)}; a free object is approached along "
+                            "object.axis, leave it out")
         return
+    if isinstance(o.approach, str):
+        if o.approach != "auto":
+            raise TaskError(f"object.approach: got {o.approach!r}; expected \"auto\" or a direction [x, y, z] "
+                            "in the grasp link's frame")
+    elif o.approach != ():
+        if len(o.approach) != 3 or not math.sqrt(sum(a * a for a in o.approach)) > 1e-9:
+            raise TaskError(f"object.approach: got {list(o.approach)!r}; expected \"auto\" or a non-zero "
+                            "direction [x, y, z] in the grasp link's frame")
     if o.joint not in obj.joints:
         raise TaskError(f"object.joint: got {o.joint!r}; expected a joint of {o.urdf}: {', '.join(obj.joints)}")
     joint = obj.joints[o.joint]
