@@ -266,10 +266,19 @@ def parse_urdf(path: str | Path) -> Urdf:
 
 
 def _absolute_meshes(root: ET.Element, base: Path) -> None:
-    """Make relative file names (meshes, textures) absolute: the rewritten file lives elsewhere."""
+    """Make relative file names (meshes, textures) absolute: the rewritten file lives elsewhere. A
+    ``package://pkg/...`` name is looked up as PyBullet does, relative to the URDF's directory (and
+    its parents); found, it becomes an absolute path."""
     for el in root.iter():
         name = el.get("filename", "") if el.tag in ("mesh", "texture") else ""
-        if name and "://" not in name and not os.path.isabs(name):
+        if not name or os.path.isabs(name):
+            continue
+        if name.startswith("package://"):
+            rest = name[len("package://"):]
+            found = next((d / rest for d in (base, *base.parents) if (d / rest).is_file()), None)
+            if found is not None:
+                el.set("filename", str(found.resolve()))
+        elif "://" not in name:
             el.set("filename", str((base / name).resolve()))
 
 
