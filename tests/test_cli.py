@@ -217,8 +217,10 @@ def _drawer_variant(tmp_path, robot_base=None, object_base=None):
 
 
 @pytest.mark.parametrize("where, needle", [
-    ({"robot_base": [3.0, 0.0, 0.0]}, "no collision-free IK solution for the pre-grasp pose at [0.755, 0.0, 0.465], "
-                                      "2.29 m from the robot's base"),
+    ({"robot_base": [3.0, 0.0, 0.0]}, "unreachable: no IK solution within the joint limits for the pre-grasp (tool point "
+                                      "at [0.755, 0.0, 0.42]) (closest: 142.4 cm and 7.1° off), 2.28 m from the robot's "
+                                      "base and 2.25 m from its shoulder 'lbr_iiwa_joint_2', which reaches 0.95 m at most: "
+                                      "move the object (or robot.base_position) nearer the robot"),
     ({"object_base": [0.1, 0.0, 0.0]}, "the home configuration [0.0, 0.496, 0.0, -1.083, 0.0, 1.563, 0.0] is in "
                                        "collision (margin 0.01 m): 'lbr_iiwa_link_2' penetrates 'drawer_cabinet'"),
 ])

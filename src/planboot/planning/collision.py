@@ -17,7 +17,7 @@ from planboot._bullet import pybullet as pb
 from planboot.errors import ConfigError
 from planboot.kinematics.robot import RobotModel
 
-__all__ = ["ANY_LINK", "make_validity_fn", "check_path", "self_collision_pairs"]
+__all__ = ["ANY_LINK", "make_validity_fn", "check_path", "self_collision_pairs", "contact_words"]
 
 #: Wildcard link index in ``allowed`` triples: "any link" of the robot or of the obstacle.
 ANY_LINK = -2
@@ -198,9 +198,7 @@ def make_validity_fn(
     def describe(q, limit: int = 3) -> str:
         """The contacts at ``q`` in words: ``robot link 'a' within 2.6 cm of 'drawer' link 'b'``."""
         hits = sorted(collisions(q), key=lambda h: h[3])
-        words = [f"{_link_name(cid, body, a)!r} {'penetrates' if d < 0 else 'is within'} "
-                 f"{_body_name(cid, b)!r} link {_link_name(cid, b, c)!r} ({100 * abs(d):.1f} cm)"
-                 for a, b, c, d in hits[:limit]]
+        words = [contact_words(cid, body, hit) for hit in hits[:limit]]
         more = f" and {len(hits) - limit} more" if len(hits) > limit else ""
         return "; ".join(words) + more if words else "no contact"
 
@@ -210,6 +208,17 @@ def make_validity_fn(
     is_valid.collisions = collisions
     is_valid.describe = describe
     return is_valid
+
+
+def contact_words(client: int, robot_body: int, hit) -> str:
+    """One contact ``(robot_link, body, link, distance)`` of ``collisions(q)`` in words:
+    ``'lbr_iiwa_link_7' penetrates 'microwave' link 'door' by 1.2 cm`` (a negative distance) or
+    ``'lbr_iiwa_link_5' is 0.4 cm from 'plane' link 'planeLink'`` (inside the clearance margin)."""
+    a, b, c, d = hit
+    verb = f"penetrates {{}} by {100 * -d:.1f} cm" if d < 0 else f"is {100 * d:.1f} cm from {{}}"
+    other = f"{_body_name(client, b)!r} link {_link_name(client, b, c)!r}" if b != robot_body else \
+        f"its own link {_link_name(client, b, c)!r}"
+    return f"{_link_name(client, robot_body, a)!r} " + verb.format(other)
 
 
 def _body_name(client: int, body: int) -> str:

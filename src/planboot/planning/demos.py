@@ -24,7 +24,7 @@ from planboot.errors import PlanningError
 from planboot.experiments.store import atomic_write_json, load_npz, save_npz
 from planboot.kinematics.object_model import ObjectModel
 from planboot.planning.ee_path import grasp_path
-from planboot.planning.grasp import estimate_grasp
+from planboot.planning.grasp import choose_approach, estimate_grasp
 from planboot.planning.object_plan import object_plan
 from planboot.planning.robot_path import robot_path
 from planboot.planning.scene import PlanningScene
@@ -81,11 +81,17 @@ class Demo:
 
 
 def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel | None = None,
-                    ik_reference: np.ndarray | None = None) -> Demo:
+                    ik_reference: np.ndarray | None = None, approach=None) -> Demo:
     """Algorithm 2 for ``task`` with the planner's object ``model`` (default: from the task's URDF).
 
     ``seed`` (default ``task.planning.seed``) drives OMPL and the IK restarts. ``ik_reference``
-    (default: home) seeds the pre-grasp IK (see ``robot_path.robot_path``).
+    (default: home) seeds the pre-grasp IK (see ``robot_path.robot_path``). ``approach`` (default:
+    the task's ``object.approach``) overrides it with a ``(label, direction)`` another demo chose, or
+    ``"auto"``.
+
+    With ``approach = "auto"`` the estimate_grasp stage plans each candidate direction up to the
+    follow (``grasp.choose_approach``) and its report lists them (``candidates``: how far each got,
+    or why it failed, and why it lost).
 
     Raises
     ------
@@ -97,6 +103,7 @@ def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel 
     model = ObjectModel.estimated(task) if model is None else model
     report: dict = {"seed": seed, "stages": {}}
     stages = report["stages"]
+    approach = task.object.approach if approach is None else approach
 
     t0 = time.perf_counter()
     T_O = object_plan(model, resolution=task.planning.object_resolution, seed=seed,
@@ -104,27 +111,55 @@ def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel 
     stages["object_plan"] = {"seconds": time.perf_counter() - t0, "waypoints": len(T_O),
                              "start": float(T_O[0]), "end": float(T_O[-1])}
 
-    t0 = time.perf_counter()
-    g = estimate_grasp(model, task.planning.approach_distance)
-    stages["estimate_grasp"] = {"seconds": time.perf_counter() - t0,
-                                "grasp_in_link": g.T_local[:3, 3].tolist(),
-                                "approach": g.approach.tolist()}
+    scene = PlanningScene(task, model) if approach == "auto" else None
+    try:
+        t0 = time.perf_counter()
+        reach, choice = None, None
+        if approach == "auto":
+            choice = choose_approach(scene, task, model, T_O,
+                                     lambda g: grasp_path(T_O, model, g, task.robot.tool_offset),
+                                     seed=seed, ik_reference=ik_reference)
+            g, reach = choice.grasp, choice.reach
+        elif isinstance(approach, tuple) and len(approach) == 2 and isinstance(approach[0], str):
+            g = estimate_grasp(model, task.planning.approach_distance, approach=approach[1], label=approach[0])
+        else:
+            g = estimate_grasp(model, task.planning.approach_distance, approach=approach or None)
+        stages["estimate_grasp"] = {"seconds": time.perf_counter() - t0,
+                                    "grasp_in_link": g.T_local[:3, 3].tolist(),
+                                    "approach": g.approach.tolist(), "approach_label": g.label}
+        if choice is not None:
+            stages["estimate_grasp"]["candidates"] = choice.candidates
 
-    t0 = time.perf_counter()
-    eepath = grasp_path(T_O, model, g, task.robot.tool_offset)
-    stages["grasp_path"] = {"seconds": time.perf_counter() - t0, "poses": len(eepath),
-                            "start_position": eepath.positions[0].tolist(),
-                            "end_position": eepath.positions[-1].tolist()}
+        t0 = time.perf_counter()
+        eepath = grasp_path(T_O, model, g, task.robot.tool_offset)
+        stages["grasp_path"] = {"seconds": time.perf_counter() - t0, "poses": len(eepath),
+                                "start_position": eepath.positions[0].tolist(),
+                                "end_position": eepath.positions[-1].tolist()}
 
-    t0 = time.perf_counter()
-    with PlanningScene(task, model) as scene:
-        rp = robot_path(scene, task, model, g, T_O, eepath, rng=rng, seed=seed, ik_reference=ik_reference)
-    stages["robot_path"] = {"seconds": time.perf_counter() - t0, **rp.report}
+        t0 = time.perf_counter()
+        if scene is None:
+            with PlanningScene(task, model) as own:
+                rp = robot_path(own, task, model, g, T_O, eepath, rng=rng, seed=seed, ik_reference=ik_reference)
+        else:
+            rp = robot_path(scene, task, model, g, T_O, eepath, rng=rng, seed=seed, ik_reference=ik_reference,
+                            reach=reach)
+        stages["robot_path"] = {"seconds": time.perf_counter() - t0, **rp.report}
+    finally:
+        if scene is not None:
+            scene.close()
     report["seconds"] = sum(s["seconds"] for s in stages.values())
     report["reached_fraction"] = rp.report["reached_fraction"]
     report["stop_reason"] = rp.report["stop_reason"]
+    if "diagnosis" in rp.report:
+        report["diagnosis"] = rp.report["diagnosis"]
     report["object_reached"] = float(rp.object_q[-1])
     return Demo(rp.t, rp.q, rp.qd, rp.object_q, T_O, report)
+
+
+def chosen_approach(demo: Demo) -> tuple[str, list[float]]:
+    """The approach a demo was planned with, as ``initial_mp_demo``'s ``approach`` takes it."""
+    st = demo.report["stages"]["estimate_grasp"]
+    return st["approach_label"], st["approach"]
 
 
 def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
@@ -136,7 +171,8 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
     a generator keyed by (planning seed, k), so the set of demos is a function of the task alone.
     Later demos seed their pre-grasp IK with the first planned demo's pre-grasp configuration (demo
     0's unless it failed), so that all demos use the same arm configuration (elbow, wrist) and
-    behaviour cloning gets consistent labels.
+    behaviour cloning gets consistent labels; with ``approach = "auto"`` they also reuse its
+    approach direction instead of choosing again.
 
     Returns the demos that could be planned and a report for each one that could not (a planning
     failure of a perturbed problem is reported and dropped, not fatal, unless no demo is left).
@@ -153,7 +189,7 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
         names = urdf.chain_joints(task.robot.ee_link)
         lo = np.array([urdf.joints[n].lower for n in names])
         hi = np.array([urdf.joints[n].upper for n in names])
-    reference = None
+    reference, approach = None, None
     for k in range(spec.n):
         rng = np.random.default_rng([task.planning.seed, 3, k])
         t_k, model = task, base_model
@@ -168,7 +204,8 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
             model = base_model.with_(T_joint_grasp=T)
             noise = {"start": (start - home).tolist(), "grasp": d_grasp.tolist()}
         try:
-            demo = initial_mp_demo(t_k, seed=task.planning.seed + k, model=model, ik_reference=reference)
+            demo = initial_mp_demo(t_k, seed=task.planning.seed + k, model=model, ik_reference=reference,
+                                   approach=approach)
         except PlanningError as e:
             first_error = first_error or e
             failures.append({"demo": k, "stage": e.stage, "error": str(e), "noise": noise})
@@ -179,6 +216,8 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
         demo.report["noise"] = noise
         if reference is None:
             reference = np.asarray(demo.report["stages"]["robot_path"]["pregrasp_q"])
+            if task.object.approach == "auto":
+                approach = chosen_approach(demo)
         demos.append(demo)
     if not demos:
         n = len(failures)

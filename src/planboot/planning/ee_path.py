@@ -44,11 +44,12 @@ def grasp_path(object_path: np.ndarray, model: ObjectModel, grasp: Grasp, tool_o
 
 
 def approach_path(object_start: float, model: ObjectModel, grasp: Grasp, tool_offset, step: float) -> PosePath:
-    """Straight-line link poses from the pre-grasp to the grasp at the object's start (``step`` m apart)."""
+    """Straight-line link poses from the pre-grasp to the grasp at the object's start (``step`` m apart),
+    along the approach: the +z axis of the grasp's tool frame ``grasp.T_local``."""
     T_grasp = grasp_transforms(np.array([object_start]), model, grasp)[0]
     n = max(2, int(np.ceil(grasp.approach_distance / step)) + 1)
     s = np.linspace(1.0, 0.0, n)  # 1 = pre-grasp, 0 = grasp
     offsets = np.tile(np.eye(4), (n, 1, 1))
-    offsets[:, :3, 3] = -(s[:, None] * grasp.approach_distance) * grasp.approach
+    offsets[:, :3, 3] = -(s[:, None] * grasp.approach_distance) * np.array([0.0, 0.0, 1.0])  # the tool frame's +z
     T = T_grasp @ offsets @ np.linalg.inv(tool_transform(tool_offset))
     return PosePath(*pose_of(T))

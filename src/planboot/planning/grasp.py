@@ -2,17 +2,32 @@
 
 The grasp is chosen semantically: the kinematic model's grasp frame -- the task's grasp link (a
 handle), or for a free object the contact point on its surface (the ball's -y side) -- is the grasp
-point, and its +z axis is the approach direction of the tool. The result ``g`` is a *local* pose,
-fixed to the moving link, so the grasp path follows it through the object's motion.
+point. The tool moves into it along the *approach* direction, and its z axis is aligned with that
+direction at the grasp:
+
+* by default the grasp link's +z;
+* ``object.approach = [x, y, z]``: that direction in the grasp link's frame;
+* ``object.approach = "auto"``: :func:`choose_approach` tries the grasp link's ±x, ±y and ±z and the
+  horizontal direction from the robot's base to the grasp point, and keeps the one whose pre-grasp
+  is reachable and collision-free and whose follow gets furthest along the grasp path. This is the
+  paper's "choosing a part semantically" without a hand-made frame: the part (the grasp point) is
+  given, the direction is found.
+
+The result ``g`` is a *local* pose, fixed to the moving link, so the grasp path follows it through
+the object's motion.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
+from planboot.errors import PlanningError
 from planboot.kinematics.object_model import ObjectModel
+
+Z = np.array([0.0, 0.0, 1.0])
 
 
 @dataclass(frozen=True)
@@ -22,29 +37,155 @@ class Grasp:
     Attributes
     ----------
     T_local:
-        (4, 4) grasp pose in the joint's child-link frame (the tool frame at contact).
+        (4, 4) the tool frame at contact, in the joint's child-link frame: its origin is the grasp
+        point and its +z the approach direction (the tool moves along +z into the grasp).
     approach:
-        Unit approach direction in the grasp frame (the tool moves along it into the grasp).
+        The unit approach direction in the *grasp link's* frame (the task file's ``object.approach``;
+        +z by default), for reports.
     approach_distance:
         Stand-off of the pre-grasp pose along ``-approach``, metres.
     contact:
         The tool touches the object at the grasp (a point on its surface to push or strike from),
         rather than reaching in around a handle without touching it: the move in from the pre-grasp
         may then touch the object's moving links.
+    label:
+        How the approach was chosen: ``"+z"`` (the grasp link's own), another axis (``"-x"``, ...),
+        ``"base"`` (horizontal from the robot's base) or the given direction.
     """
 
     T_local: np.ndarray
     approach: np.ndarray
     approach_distance: float
     contact: bool = False
+    label: str = "+z"
 
 
-def estimate_grasp(model: ObjectModel, approach_distance: float) -> Grasp:
-    """The model's grasp frame (a handle, or a contact point on a free body) as the grasp,
-    approached along its +z axis."""
-    return Grasp(
-        T_local=model.T_joint_grasp.copy(),
-        approach=np.array([0.0, 0.0, 1.0]),
-        approach_distance=float(approach_distance),
-        contact=model.surface_grasp,
-    )
+def align_z(direction) -> np.ndarray:
+    """(3, 3): the smallest rotation that takes +z to the unit vector ``direction`` (the identity
+    for +z itself, a half turn about x for -z)."""
+    a = np.asarray(direction, dtype=float)
+    a = a / np.linalg.norm(a)
+    c = float(np.dot(Z, a))
+    if c > 1.0 - 1e-12:
+        return np.eye(3)
+    if c < -1.0 + 1e-12:
+        return np.diag([1.0, -1.0, -1.0])
+    v = np.cross(Z, a)
+    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return np.eye(3) + K + K @ K / (1.0 + c)  # Rodrigues' formula for the rotation taking Z to a
+
+
+def estimate_grasp(model: ObjectModel, approach_distance: float, approach=None, label: str | None = None) -> Grasp:
+    """The model's grasp frame (a handle, or a contact point on a free body) as the grasp, approached
+    along ``approach`` (a direction in the grasp frame; default its +z). The tool frame is the grasp
+    frame turned by the smallest rotation that takes its +z to ``approach``."""
+    a = Z.copy() if approach is None or len(approach) == 0 else np.asarray(approach, dtype=float)
+    a = a / np.linalg.norm(a) + 0.0  # + 0.0: no -0.0 in reports
+    T = model.T_joint_grasp.copy()
+    if not np.array_equal(a, Z):
+        T[:3, :3] = T[:3, :3] @ align_z(a)
+    if label is None:
+        label = "+z" if np.array_equal(a, Z) else _vector_label(a)
+    return Grasp(T_local=T, approach=a, approach_distance=float(approach_distance),
+                 contact=model.surface_grasp, label=label)
+
+
+def _vector_label(a: np.ndarray) -> str:
+    return "[" + ", ".join(f"{v:.3g}" for v in a) + "]"
+
+
+def approach_candidates(model: ObjectModel, robot_base) -> list[tuple[str, np.ndarray]]:
+    """The directions ``approach = "auto"`` tries, in the grasp link's frame, in the order that breaks
+    the last ties: the grasp link's +z (its own), the horizontal direction from the robot's base to
+    the grasp point at the object's start (dropped when within 10° of an axis), then +x, -x, +y,
+    -y, -z."""
+    T = model.grasp_transforms(np.array([model.start]))[0]
+    out = [("+z", Z.copy())]
+    d = T[:3, 3] - np.asarray(robot_base, dtype=float)
+    d[2] = 0.0
+    axes = [("+x", np.array([1.0, 0.0, 0.0])), ("-x", np.array([-1.0, 0.0, 0.0])),
+            ("+y", np.array([0.0, 1.0, 0.0])), ("-y", np.array([0.0, -1.0, 0.0])), ("-z", -Z)]
+    if np.linalg.norm(d) > 1e-6:
+        local = T[:3, :3].T @ (d / np.linalg.norm(d))
+        if all(float(np.dot(local, a)) < np.cos(np.deg2rad(10.0)) for _, a in out + axes):
+            out.append(("base", local))
+    return out + axes
+
+
+@dataclass
+class ApproachChoice:
+    """What :func:`choose_approach` found: the winning grasp, its reach (to be reused by
+    ``robot_path``) and one record per candidate."""
+
+    grasp: Grasp
+    reach: object
+    candidates: list[dict]
+    seconds: float
+
+
+def choose_approach(scene, task, model: ObjectModel, object_path, eepath_of, *, seed: int,
+                    ik_reference=None) -> ApproachChoice:
+    """``approach = "auto"``: EstimateGrasp's choice among :func:`approach_candidates`.
+
+    Each candidate is planned as far as ``robot_path`` goes before the approach motion (pre-grasp IK,
+    the move in, the follow along the grasp path), with the generator a fixed approach would get, so
+    the winner's demo is exactly the one its direction written into the task file gives. The winner
+    is the candidate with a reachable, collision-free pre-grasp whose follow gets furthest along the
+    grasp path; among those within ``REACH_SLACK`` of the furthest, the one whose pre-grasp is
+    nearest the start (``ik_reference``, default home) in joint space, and then the earlier
+    candidate. Every candidate's record says how far it got, or why it failed, and why it lost.
+
+    Raises PlanningError(stage="estimate_grasp") when no candidate reaches its grasp, with the
+    reason of each.
+    """
+    from planboot.planning.robot_path import REACH_SLACK, reach_grasp, validity_fns
+
+    t0 = time.perf_counter()
+    fns = validity_fns(scene, task)
+    reference = np.asarray(task.robot.home if ik_reference is None else ik_reference, dtype=float)
+    records, reached = [], []
+    for label, direction in approach_candidates(model, task.robot.base_position):
+        g = estimate_grasp(model, task.planning.approach_distance, approach=direction, label=label)
+        rec = {"approach": label, "direction": [float(v) for v in direction]}
+        try:
+            reach = reach_grasp(scene, task, model, g, object_path, eepath_of(g), rng=np.random.default_rng([seed, 2]),
+                                ik_reference=ik_reference, validity=fns)
+        except PlanningError as e:
+            rec.update(reached_fraction=0.0, error=e.reason, short=getattr(e, "short", e.reason),
+                       far=bool(getattr(e, "far", False)))
+            records.append(rec)
+            continue
+        rec.update(reached_fraction=float(reach.follow.reached_fraction), stop_reason=reach.follow.stop_reason,
+                   reached_waypoints=int(reach.follow.n_reached),
+                   pregrasp_distance=float(np.linalg.norm(reach.q_pre - reference)))
+        records.append(rec)
+        reached.append((g, reach, rec))
+    if not reached:
+        from planboot.planning.robot_path import fix_hint
+
+        why = "; ".join(f"{r['approach']}: {r['short']}" for r in records)
+        hint = fix_hint(task, far=any(r["far"] for r in records)).replace(' or change object.approach (or "auto")', "")
+        raise PlanningError("estimate_grasp", f'approach = "auto": none of the {len(records)} directions reaches '
+                            f"the grasp: {why}: {hint}")
+    # Furthest along the grasp path wins. Within REACH_SLACK of the furthest, as among one direction's
+    # pre-grasp configurations, the nearer pre-grasp (joint space, from the reference) wins: less
+    # motion to get there (e.g. a hook entered from above by an arm that starts pointing down, not
+    # from below, when both follow the whole path).
+    best_n = max(rec["reached_waypoints"] for _, _, rec in reached)
+    slack = int(np.ceil(REACH_SLACK * len(eepath_of(reached[0][0]).positions)))
+    near = [c for c in reached if c[2]["reached_waypoints"] >= best_n - slack]
+    g, reach, winner = min(near, key=lambda c: c[2]["pregrasp_distance"])
+    for r in records:
+        if r is winner:
+            r["chosen"] = True
+        elif "error" in r:
+            r["lost"] = r["short"]  # unreachable, blocked, the move in ended early: and the main reason
+        elif r["reached_waypoints"] < best_n - slack:
+            r["lost"] = (f"followed {100 * r['reached_fraction']:.0f}% of the grasp path ({r['stop_reason']}), "
+                         f"{winner['approach']} {100 * winner['reached_fraction']:.0f}%")
+        else:
+            r["lost"] = (f"followed {100 * r['reached_fraction']:.0f}% of the grasp path, within "
+                         f"{100 * REACH_SLACK:.0f}% of the furthest, but its pre-grasp is {r['pregrasp_distance']:.2f} "
+                         f"rad from the start, {winner['approach']}'s {winner['pregrasp_distance']:.2f}")
+    return ApproachChoice(g, reach, records, time.perf_counter() - t0)
+

@@ -47,7 +47,8 @@ from planboot.kinematics.ik import solve_ik
 from planboot.kinematics.robot import RobotModel
 from planboot.planning.collision import check_path
 
-__all__ = ["quiet_ompl", "plan_joint_path", "densify", "FollowResult", "follow_pose_path", "retime", "RobotPath", "robot_path"]
+__all__ = ["quiet_ompl", "plan_joint_path", "densify", "FollowResult", "follow_pose_path", "retime", "RobotPath",
+           "Reach", "reach_grasp", "robot_path", "ArmReach", "arm_reach"]
 
 _PLANNERS = ("rrtconnect", "rrtstar")
 
@@ -348,7 +349,11 @@ class FollowResult:
     ``n_reached`` could not be followed: ``"ik_failed"`` (no IK solution within tolerance),
     ``"joint_jump"`` (solutions exist but only with a joint step above ``max_joint_jump``) or
     ``"collision"`` (a close-enough solution is invalid). ``position_errors``/``rotation_errors``
-    hold the IK residuals of the reached poses.
+    hold the IK residuals of the reached poses. ``stop_detail`` says more about the pose where it
+    stopped: ``pose`` (its index), for ``"ik_failed"`` the closest IK residuals ``position_error`` (m)
+    and ``rotation_error`` (rad), for ``"joint_jump"`` the largest joint step ``jump`` (rad) and which
+    ``joint`` (its index in q), for ``"collision"`` the contacts of the nearest solution,
+    ``collisions`` = [(robot link, body, link, distance), ...] (when ``is_valid`` can list them).
     """
 
     q: np.ndarray
@@ -357,6 +362,7 @@ class FollowResult:
     stop_reason: str
     position_errors: np.ndarray | None = None
     rotation_errors: np.ndarray | None = None
+    stop_detail: dict | None = None
 
 
 _REASON_RANK = {"ik_failed": 0, "joint_jump": 1, "collision": 2}
@@ -387,9 +393,11 @@ def follow_pose_path(
     cannot be followed and reports how far it got; only the motion *between* waypoints is not
     collision-checked (use :func:`check_path` on ``result.q`` if the poses are far apart).
 
-    ``ik_kwargs`` go to :func:`solve_ik` (e.g. ``position_tolerance``, ``max_iterations``). Its
-    ``restarts`` defaults to 0 here after the first pose (random restarts would jump), and to 10 for
-    the first pose.
+    ``ik_kwargs`` go to :func:`solve_ik` (e.g. ``position_tolerance``, ``max_iterations``, and
+    ``free_axis``/``point`` for a 5-D task with a free roll: ``positions`` are then where ``point``
+    must be). Its ``restarts`` defaults to 0 here after the first pose (random restarts would jump),
+    and to 10 for the first pose. With a free roll every pose is solved from the previous solution,
+    so the roll stays continuous along the path (and ``max_joint_jump`` holds it so).
 
     Raises
     ------
@@ -412,6 +420,8 @@ def follow_pose_path(
         "rotation_tolerance",
         "damping",
         "max_step",
+        "free_axis",
+        "point",
     }
     if unknown:
         raise ConfigError("ik_kwargs", sorted(unknown), "keyword arguments of solve_ik")
@@ -422,10 +432,14 @@ def follow_pose_path(
     q_prev = np.asarray(q_init, dtype=float).ravel()
     qs, pes, res_ = [], [], []
     stop_reason = "complete"
+    detail = None
     for i in range(n):
         first = i == 0
         reason = "ik_failed"
         accepted = None
+        closest = None  # the failed attempt nearest the pose (ik_failed)
+        jump = None  # the smallest too-large step (joint_jump)
+        blocked = None  # a solution in collision (collision)
         for attempt in range(perturbation_retries + 1):
             if attempt == 0:
                 seed_q = q_prev
@@ -441,17 +455,31 @@ def follow_pose_path(
                 **ik_kwargs,
             )
             if not res.success:
+                if closest is None or (res.position_error / 1e-3 + res.rotation_error / 0.01
+                                       < closest.position_error / 1e-3 + closest.rotation_error / 0.01):
+                    closest = res
                 continue
-            if not first and float(np.max(np.abs(res.q - q_prev))) > max_joint_jump:
+            step = np.abs(res.q - q_prev)
+            if not first and float(np.max(step)) > max_joint_jump:
+                if jump is None or float(np.max(step)) < jump[0]:
+                    jump = (float(np.max(step)), int(np.argmax(step)))
                 if _REASON_RANK["joint_jump"] > _REASON_RANK[reason]:
                     reason = "joint_jump"
                 continue
             if is_valid is not None and not is_valid(res.q):
                 reason = "collision"
+                blocked = blocked if blocked is not None else res.q.copy()
                 continue
             accepted = res
             break
         if accepted is None:
+            detail = {"pose": i}
+            if reason == "ik_failed" and closest is not None:
+                detail.update(position_error=closest.position_error, rotation_error=closest.rotation_error)
+            elif reason == "joint_jump":
+                detail.update(jump=jump[0], joint=jump[1])
+            elif reason == "collision" and hasattr(is_valid, "collisions"):
+                detail["collisions"] = [tuple(c) for c in is_valid.collisions(blocked)]
             if first:
                 raise PlanningError(
                     stage, f"the first pose of the path cannot be followed ({reason.replace('_', ' ')})"
@@ -470,6 +498,7 @@ def follow_pose_path(
         stop_reason=stop_reason,
         position_errors=np.array(pes),
         rotation_errors=np.array(res_),
+        stop_detail=detail,
     )
 
 
@@ -705,90 +734,275 @@ class RobotPath:
 REACH_SLACK = 0.1  # fraction of the grasp path a nearer-home pre-grasp may fall short of the best
 
 
-def _pregrasp_candidates(robot, position, orientation, home, is_valid, *, rng, restarts, n_candidates=4):
+@dataclass(frozen=True)
+class ArmReach:
+    """Where the arm's reach is measured from and how far it goes (:func:`arm_reach`)."""
+
+    shoulder: np.ndarray  # world position of the shoulder joint's origin
+    joint: str  # the shoulder joint's name
+    reach: float  # m: the tool point is never farther than this from the shoulder
+
+
+def arm_reach(task) -> ArmReach:
+    """The arm's reach: the *shoulder* is the origin of the last movable joint on the chain whose
+    origin lies on the axes of every movable joint before it (so it stays put whatever those do: the
+    KUKA's, the Panda's and the xArm6's second joint). The reach is how far the tool point can be from
+    it at most, the arm stretched straight: the offsets between successive joint origins after it,
+    the travel of any prismatic joint, and the tool offset."""
+    from planboot.kinematics.object_model import transform
+    from planboot.kinematics.urdf import parse_urdf
+
+    urdf = parse_urdf(task.robot_urdf())
+    chain = [urdf.joints[n] for n in urdf.chain_joints(task.robot.ee_link, movable_only=False)]
+    T = transform(task.robot.base_position, task.robot.base_rpy)
+    axes, shoulder, k_sh = [], None, -1
+    for k, j in enumerate(chain):  # joint frames at the zero configuration
+        T = T @ transform(j.xyz, j.rpy)
+        if not j.movable:
+            continue
+        o = T[:3, 3]
+        on_axes = all(np.linalg.norm(np.cross(o - p, a)) < 1e-6 for p, a in axes)
+        if shoulder is not None and not on_axes:
+            break
+        if j.type == "prismatic":
+            if shoulder is None:
+                shoulder, k_sh = (o.copy(), j.name), k
+            break
+        shoulder, k_sh = (o.copy(), j.name), k
+        axes.append((o.copy(), T[:3, :3] @ j.axis))
+    reach = sum(float(np.linalg.norm(j.xyz)) + (max(abs(j.lower), abs(j.upper)) if j.type == "prismatic" else 0.0)
+                for j in chain[k_sh + 1:])
+    if chain[k_sh].type == "prismatic":
+        reach += max(abs(chain[k_sh].lower), abs(chain[k_sh].upper))
+    return ArmReach(shoulder[0], shoulder[1], reach + float(np.linalg.norm(task.robot.tool_offset)))
+
+
+def ik_task(task) -> dict:
+    """The IK's task for ``object.grasp_roll``: ``{}`` (6-D, "fixed") or the 5-D task of a free roll,
+    the tool point on the grasp point and the tool's z axis along the approach (``solve_ik``'s
+    ``free_axis`` and ``point``)."""
+    if task.object.grasp_roll == "free":
+        return {"free_axis": np.array([0.0, 0.0, 1.0]), "point": np.asarray(task.robot.tool_offset, dtype=float)}
+    return {}
+
+
+def ik_targets(poses, ik: dict) -> np.ndarray:
+    """Where the IK puts its point for each link pose of ``poses`` (a ``PosePath``): the link origin
+    (6-D), or the tool point (5-D: origin + R · tool offset)."""
+    if "point" not in ik:
+        return poses.positions
+    from scipy.spatial.transform import Rotation
+
+    return poses.positions + Rotation.from_quat(poses.orientations).apply(ik["point"])
+
+
+@dataclass
+class PregraspSearch:
+    """What the pre-grasp IK found: collision-free ``candidates`` (nearest the reference first), how
+    many IK ``solutions`` within the joint limits it reached in all, those rejected for collision
+    (``blocked``), and the failed attempt nearest the pose (``closest``, when no attempt succeeded)."""
+
+    candidates: list
+    solutions: int
+    blocked: list
+    closest: object | None
+
+
+def _pregrasp_candidates(robot, position, orientation, home, is_valid, *, rng, restarts, n_candidates=4,
+                         ik: dict | None = None) -> PregraspSearch:
     """Collision-free IK solutions for the pre-grasp pose: the one nearest ``home`` (the IK's first
     seed) first, then others."""
-    out = []
+    out, blocked, closest, solutions = [], [], None, 0
     starts = [home] + [rng.uniform(robot.lower, robot.upper) for _ in range(3 * n_candidates)]
     for q0 in starts:
-        res = solve_ik(robot, position, orientation, q0, rng=rng, restarts=restarts)
-        if not res.success or not is_valid(res.q):
+        res = solve_ik(robot, position, orientation, q0, rng=rng, restarts=restarts, **(ik or {}))
+        if not res.success:
+            if closest is None or (res.position_error / 1e-3 + res.rotation_error / 0.01
+                                   < closest.position_error / 1e-3 + closest.rotation_error / 0.01):
+                closest = res
+            continue
+        solutions += 1
+        if not is_valid(res.q):
+            blocked.append(res.q)
             continue
         if all(np.max(np.abs(res.q - c)) > 0.1 for c in out):
             out.append(res.q)
         if len(out) >= n_candidates:
             break
     out.sort(key=lambda q: float(np.sum((q - home) ** 2)))
-    return out
+    return PregraspSearch(out, solutions, blocked, closest)
 
 
-def robot_path(scene, task, model, grasp, object_path, eepath, *, rng: np.random.Generator, seed: int,
-               ik_reference: np.ndarray | None = None) -> RobotPath:
-    """Stage 4 of Algorithm 2: a joint path that reaches the grasp and follows the grasp path.
+def fix_hint(task, *, far: bool, angle_only: bool = False) -> str:
+    """The change most likely to help, in the task file's words."""
+    roll = ' or set object.grasp_roll = "free"' if task.object.grasp_roll == "fixed" else ""
+    if far:
+        return "move the object (or robot.base_position) nearer the robot"
+    if angle_only:
+        return f'the point is within reach but not along this approach: change object.approach (or "auto"){roll}'
+    return f'move the object, or change object.approach (or "auto") or robot.tool_offset{roll}'
 
-    1. *Pre-grasp*: IK (damped least squares, restarts) for the grasp pose at the object's start,
-       backed off by ``approach_distance`` along the approach axis; several collision-free solutions.
-    2. *Descend and follow*: for each pre-grasp solution, the IK follower moves the tool straight in to
-       the grasp (the handle counts as an obstacle, unless the grasp is a contact point on the
-       object's surface, ``grasp.contact``) and then along the grasp path (contact between the
-       robot and the object's moving links is allowed: that is how it pushes). The candidate that gets
-       furthest along the grasp path wins; a partial reach is kept and reported, not an error.
-    3. *Approach*: OMPL (RRTConnect) from home to the winning pre-grasp configuration, collision
-       checked with a margin against the floor and the whole object, re-checked densely.
-    4. *Retime* the whole path to the velocity limits × ``planning.velocity_scale`` and the
-       acceleration limits, at the physics rate.
 
-    ``ik_reference`` (default: home) is the configuration the pre-grasp IK starts from and ranks its
-    solutions by; pass another demo's pre-grasp configuration (``report["pregrasp_q"]``) to plan a
-    perturbed demo in the same arm configuration.
+def _where(task, point) -> tuple[str, bool]:
+    """'1.12 m from the robot's base, 0.99 m from its shoulder 'j2' (the arm reaches 0.95 m from
+    there)', and whether the point is beyond (or at the very edge of) that reach."""
+    base = float(np.linalg.norm(np.asarray(point) - np.asarray(task.robot.base_position, dtype=float)))
+    r = arm_reach(task)
+    dist = float(np.linalg.norm(np.asarray(point) - r.shoulder))
+    return (f"{base:.2f} m from the robot's base and {dist:.2f} m from its shoulder {r.joint!r}, which reaches "
+            f"{r.reach:.2f} m at most"), dist > 0.97 * r.reach
 
-    Raises PlanningError(stage="robot_path") if home is in collision, no pre-grasp configuration
-    exists, the tool cannot move in to the grasp, or OMPL finds no approach.
-    """
+
+def _contacts(scene, validity, qs, limit: int = 3) -> str:
+    """The contacts of colliding configurations ``qs``, aggregated: each touching pair, how close
+    (the worst over ``qs``) and in how many of them."""
+    from planboot.planning.collision import contact_words
+
+    pairs: dict[tuple, list] = {}
+    for q in qs:
+        seen = {}
+        for a, b, c, d in validity.collisions(q):
+            seen[(a, b, c)] = min(d, seen.get((a, b, c), np.inf))
+        for key, d in seen.items():
+            pairs.setdefault(key, []).append(d)
+    ranked = sorted(pairs.items(), key=lambda kv: (-len(kv[1]), min(kv[1])))
+    words = [contact_words(scene.client, scene.robot.body, (*key, min(ds)))
+             + (f" (in {len(ds)} of {len(qs)})" if len(qs) > 1 else "") for key, ds in ranked[:limit]]
+    more = f" and {len(ranked) - limit} more" if len(ranked) > limit else ""
+    return "; ".join(words) + more if words else "no contact"
+
+
+def unreachable_or_blocked(scene, task, search: PregraspSearch, position, validity) -> tuple[str, str, bool]:
+    """Why no pre-grasp configuration was found: one line that names the likely fix, a short form
+    (``approach = "auto"`` lists it for each direction it rejects), and whether it is out of reach."""
+    at = np.round(np.asarray(position), 3).tolist()
+    where, far = _where(task, position)
+    if search.solutions == 0:
+        c = search.closest
+        close = (f" (closest: {100 * c.position_error:.1f} cm and {np.degrees(c.rotation_error):.1f}° off)"
+                 if c is not None else "")
+        angle_only = c is not None and c.position_error < 0.01 and c.rotation_error > np.deg2rad(1.0) and not far
+        return (f"unreachable: no IK solution within the joint limits for the pre-grasp (tool point at {at}){close}, "
+                f"{where}: " + fix_hint(task, far=far, angle_only=angle_only), f"unreachable{close}", far)
+    return (f"blocked: {search.solutions} IK solution{'s' if search.solutions > 1 else ''} reach the pre-grasp (tool "
+            f"point at {at}) but every one collides: {_contacts(scene, validity, search.blocked)}: "
+            + fix_hint(task, far=False), f"blocked ({_contacts(scene, validity, search.blocked, limit=1)})", False)
+
+
+def follow_words(scene, task, fol, targets, what: str, total: str = "") -> tuple[str, str]:
+    """Why a follow stopped early (``fol.stop_detail``): one line that names the likely fix, and a
+    short form."""
+    from planboot.planning.collision import contact_words
+
+    d = fol.stop_detail or {}
+    head = f"{what} ended at {100 * fol.reached_fraction:.0f}%{total} ({fol.stop_reason})"
+    short = f"{what} ended at {100 * fol.reached_fraction:.0f}% ({fol.stop_reason})"
+    i = d.get("pose", fol.n_reached)
+    where, far = _where(task, targets[min(i, len(targets) - 1)])
+    if fol.stop_reason == "ik_failed":
+        close = (f" (closest: {100 * d['position_error']:.1f} cm and {np.degrees(d['rotation_error']):.1f}° off)"
+                 if "position_error" in d else "")
+        angle_only = ("position_error" in d and d["position_error"] < 0.01 and d["rotation_error"] > np.deg2rad(1.0)
+                      and not far)
+        return (f"{head}: no IK solution within the joint limits for the next pose{close}, its tool point {where}: "
+                + fix_hint(task, far=far, angle_only=angle_only), short)
+    if fol.stop_reason == "joint_jump":
+        name = scene.robot.joint_names[d["joint"]] if "joint" in d else "a joint"
+        roll = ' or set object.grasp_roll = "free"' if task.object.grasp_roll == "fixed" else ""
+        return (f"{head}: the next pose needs {name!r} to turn {d.get('jump', float('nan')):.2f} rad at once (a joint "
+                f"limit or a singularity is in the way): change object.approach (or \"auto\"){roll}, or move the object",
+                short)
+    if fol.stop_reason == "collision":
+        hits = sorted(d.get("collisions", []), key=lambda h: h[3])[:3]
+        words = "; ".join(contact_words(scene.client, scene.robot.body, h) for h in hits) or "a contact"
+        return f"{head}: at the next pose {words}: " + fix_hint(task, far=False), short
+    return head, short
+
+
+def _failure(message: str, short: str, far: bool = False) -> PlanningError:
+    err = PlanningError("robot_path", message)
+    err.short = short  # what approach = "auto" says of a direction it rejects
+    err.far = far  # the point is beyond the arm's reach
+    return err
+
+
+def validity_fns(scene, task):
+    """The two collision checks of ``robot_path``: ``strict`` (nothing may be touched, with the
+    planning margin) and ``pushing`` (the robot may touch the object's moving links)."""
     from planboot.planning.collision import ANY_LINK, make_validity_fn
+
+    home = np.asarray(task.robot.home, dtype=float)
+    pl = task.planning
+    strict = make_validity_fn(scene.client, scene.robot, scene.obstacles, margin=pl.collision_margin, reference_q=home)
+    pushing = make_validity_fn(
+        scene.client, scene.robot, scene.obstacles, margin=pl.collision_margin, reference_q=home,
+        allowed=[(ANY_LINK, scene.object, link) for link in scene.moving_object_links()],
+    )
+    return strict, pushing
+
+
+@dataclass
+class Reach:
+    """How the robot reaches the grasp and follows the grasp path (``reach_grasp``): the pre-grasp
+    configuration, the move in (``descend``) and the follow along the grasp path, with a report."""
+
+    q_pre: np.ndarray
+    descend: FollowResult
+    follow: FollowResult
+    report: dict
+
+
+def reach_grasp(scene, task, model, grasp, object_path, eepath, *, rng: np.random.Generator,
+                ik_reference: np.ndarray | None = None, validity=None) -> Reach:
+    """Steps 1-2 of :func:`robot_path`: pre-grasp IK, the move in, the follow along the grasp path.
+
+    Raises PlanningError(stage="robot_path") that says which problem it is: *unreachable* (no IK
+    solution within the joint limits: the closest errors, the distance from the base against the
+    arm's reach), *blocked* (solutions exist but collide: which links touch which, by how much) or
+    *the move in ended early* (at what fraction, and why), each with the likely change.
+    """
     from planboot.planning.ee_path import approach_path
 
     robot = scene.robot
     pl = task.planning
     home = np.asarray(task.robot.home, dtype=float)
-    obstacles = scene.obstacles
     scene.set_object(model.start)
-    strict = make_validity_fn(scene.client, robot, obstacles, margin=pl.collision_margin, reference_q=home)
-    pushing = make_validity_fn(
-        scene.client, robot, obstacles, margin=pl.collision_margin, reference_q=home,
-        allowed=[(ANY_LINK, scene.object, link) for link in scene.moving_object_links()],
-    )
-    report: dict = {}
-    if not strict(home):
-        raise PlanningError("robot_path", f"the home configuration {home.round(3).tolist()} is in collision "
-                            f"(margin {pl.collision_margin} m): {strict.describe(home)}")
+    strict, pushing = validity if validity is not None else validity_fns(scene, task)
+    ik = ik_task(task)
+    report: dict = {"grasp_roll": task.object.grasp_roll}
     appr = approach_path(model.start, model, grasp, task.robot.tool_offset, step=0.005)
+    appr_targets = ik_targets(appr, ik)
     t0 = time.perf_counter()
     reference = home if ik_reference is None else np.asarray(ik_reference, dtype=float)
-    candidates = _pregrasp_candidates(robot, appr.positions[0], appr.orientations[0], reference, strict,
-                                      rng=rng, restarts=pl.ik_restarts)
+    search = _pregrasp_candidates(robot, appr_targets[0], appr.orientations[0], reference, strict,
+                                  rng=rng, restarts=pl.ik_restarts, ik=ik)
+    candidates = search.candidates
     report["pregrasp_candidates"] = len(candidates)
     report["ik_seconds"] = time.perf_counter() - t0
+    tool = {"point": np.asarray(task.robot.tool_offset, dtype=float)}  # messages say where the tool point is
     if not candidates:
-        reach = float(np.linalg.norm(appr.positions[0] - np.asarray(task.robot.base_position, dtype=float)))
-        raise PlanningError("robot_path", f"no collision-free IK solution for the pre-grasp pose at "
-                            f"{np.round(appr.positions[0], 3).tolist()}, {reach:.2f} m from the robot's base "
-                            "(unreachable or blocked)")
-    tried = []
+        raise _failure(*unreachable_or_blocked(scene, task, search, ik_targets(appr, tool)[0], strict))
+    tried, stuck = [], []
     t0 = time.perf_counter()
+    path_targets = ik_targets(eepath, ik)
     for q_pre in candidates:  # nearest the reference first
-        desc = follow_pose_path(robot, appr.positions, appr.orientations, q_pre, rng=rng,
-                                is_valid=pushing if grasp.contact else strict)
+        desc = follow_pose_path(robot, appr_targets, appr.orientations, q_pre, rng=rng,
+                                is_valid=pushing if grasp.contact else strict, **ik)
         if desc.stop_reason != "complete":
+            stuck.append(desc)
             continue
-        fol = follow_pose_path(robot, eepath.positions, eepath.orientations, desc.q[-1], rng=rng, is_valid=pushing)
+        fol = follow_pose_path(robot, path_targets, eepath.orientations, desc.q[-1], rng=rng, is_valid=pushing, **ik)
         tried.append((q_pre, desc, fol))
         if fol.stop_reason == "complete":
             break
     report["follow_seconds"] = time.perf_counter() - t0
     if not tried:
-        raise PlanningError("robot_path", "the tool cannot move from the pre-grasp in to the grasp at "
-                            f"{np.round(appr.positions[-1], 3).tolist()} without collision")
+        worst = max(stuck, key=lambda f: f.n_reached)
+        tool_at = ik_targets(appr, tool)
+        raise _failure(*follow_words(
+            scene, task, worst, tool_at, "the move in",
+            f" of the straight {100 * grasp.approach_distance:.0f} cm from the pre-grasp in to the grasp at "
+            f"{np.round(tool_at[-1], 3).tolist()}"))
     # The arm is redundant: several pre-grasp configurations (elbow up/down, wrist flipped) may each
     # follow most of the grasp path. Of those within REACH_SLACK of the furthest reach, take the one
     # nearest the reference, so that demos planned from nearby starts use the same arm configuration
@@ -802,6 +1016,56 @@ def robot_path(scene, task, model, grasp, object_path, eepath, *, rng: np.random
     report["stop_reason"] = fol.stop_reason
     report["reached_waypoints"] = int(n)
     report["object_reached"] = float(object_path[max(n - 1, 0)])
+    if fol.stop_reason != "complete":
+        report["stop_detail"] = {k: (v if not isinstance(v, list) else [list(map(float, c)) for c in v])
+                                 for k, v in (fol.stop_detail or {}).items()}
+        report["diagnosis"] = follow_words(scene, task, fol, ik_targets(eepath, tool), "the follow",
+                                           f" of the grasp path, at q_O = {object_path[max(n - 1, 0)]:.3g}")[0]
+    return Reach(q_pre, desc, fol, report)
+
+
+def robot_path(scene, task, model, grasp, object_path, eepath, *, rng: np.random.Generator, seed: int,
+               ik_reference: np.ndarray | None = None, reach: Reach | None = None) -> RobotPath:
+    """Stage 4 of Algorithm 2: a joint path that reaches the grasp and follows the grasp path.
+
+    1. *Pre-grasp*: IK (damped least squares, restarts) for the grasp pose at the object's start,
+       backed off by ``approach_distance`` along the approach axis; several collision-free solutions.
+       With ``object.grasp_roll = "free"`` the IK (here and below) is a 5-D task: the tool point and
+       the tool's z axis along the approach, the roll about it free.
+    2. *Descend and follow*: for each pre-grasp solution, the IK follower moves the tool straight in to
+       the grasp (the handle counts as an obstacle, unless the grasp is a contact point on the
+       object's surface, ``grasp.contact``) and then along the grasp path (contact between the
+       robot and the object's moving links is allowed: that is how it pushes). The candidate that gets
+       furthest along the grasp path wins; a partial reach is kept and reported (``diagnosis`` says
+       why it stopped and what to change), not an error.
+    3. *Approach*: OMPL (RRTConnect) from home to the winning pre-grasp configuration, collision
+       checked with a margin against the floor and the whole object, re-checked densely.
+    4. *Retime* the whole path to the velocity limits × ``planning.velocity_scale`` and the
+       acceleration limits, at the physics rate.
+
+    Steps 1-2 are :func:`reach_grasp`; pass its result as ``reach`` (``approach = "auto"`` has already
+    computed it for the chosen direction). ``ik_reference`` (default: home) is the configuration the
+    pre-grasp IK starts from and ranks its solutions by; pass another demo's pre-grasp configuration
+    (``report["pregrasp_q"]``) to plan a perturbed demo in the same arm configuration.
+
+    Raises PlanningError(stage="robot_path") if home is in collision, no pre-grasp configuration
+    exists (unreachable or blocked, see :func:`reach_grasp`), the tool cannot move in to the grasp,
+    or OMPL finds no approach.
+    """
+    robot = scene.robot
+    pl = task.planning
+    home = np.asarray(task.robot.home, dtype=float)
+    scene.set_object(model.start)
+    strict, pushing = validity_fns(scene, task)
+    if not strict(home):
+        raise PlanningError("robot_path", f"the home configuration {home.round(3).tolist()} is in collision "
+                            f"(margin {pl.collision_margin} m): {strict.describe(home)}")
+    if reach is None:
+        reach = reach_grasp(scene, task, model, grasp, object_path, eepath, rng=rng, ik_reference=ik_reference,
+                            validity=(strict, pushing))
+    report = dict(reach.report)
+    q_pre, desc, fol = reach.q_pre, reach.descend, reach.follow
+    n = fol.n_reached
     t0 = time.perf_counter()
     info: dict = {}
     approach = plan_joint_path(strict, home, [q_pre], robot.lower, robot.upper, seed=seed,
