@@ -225,6 +225,17 @@ def cmd_plan(args) -> int:
     r = demo.report
     print(f"robot path: reached {100 * r['reached_fraction']:.0f}% of the object path ({r['stop_reason']}); "
           f"demo {demo.duration:.2f} s, {len(demo.t)} samples")
+    grasp = r["stages"]["estimate_grasp"]
+    if "candidates" in grasp:  # approach = "auto": what was tried, and why each lost
+        print(f"approach (auto): {grasp['approach_label']} = {[round(v, 3) for v in grasp['approach']]} in the grasp "
+              "link's frame; " + "; ".join(f"{c['approach']} {c['lost']}" for c in grasp["candidates"] if "lost" in c))
+    if r.get("diagnosis"):
+        print(f"robot path: {r['diagnosis']}")
+    from planboot.experiments.ppb import horizon_line, longer_than_horizon
+
+    warn = horizon_line(longer_than_horizon([demo], task.horizon), task.horizon)
+    if warn:
+        print(warn)
     rep = replay_demo(task, demo, gui=args.gui)
     o = task.object
     print(f"replay: object moved {rep['object_final'] - o.start:+.3f} (goal {o.goal - o.start:+.3f}, "

@@ -273,6 +273,15 @@ def demo_lines(ds: "DemoSet", label: str = "") -> list[str]:
                      f" executed: object {100 * ex['executed_progress']:.0f}% of the way")
     if ds.report["dropped"]:
         lines.append(f"  {label}kept {len(ds.demos)} of {ds.report['planned']} demonstrations")
+    diagnosed = [d for d in ds.demos if d.report.get("diagnosis")]
+    if diagnosed:  # why the first of them stopped short, and what to change (the others stop alike)
+        d = diagnosed[0]
+        lines.append(f"  {label}demo {d.report['index']}: {d.report['diagnosis']}")
+    from planboot.experiments.ppb import horizon_line
+
+    warn = horizon_line(ds.report.get("longer_than_horizon", []), ds.report.get("horizon", 0.0), label)
+    if warn:
+        lines.append(f"  {warn}")
     return lines
 
 
@@ -415,18 +424,20 @@ def bootstrap_summary(out: Path, task: TaskSpec, init: str, seeds) -> dict:
     demos were kept and how far they moved the object when executed."""
     from planboot.planning.demos import DemoSet
 
-    per_seed = []
+    per_seed, long = [], []
     for seed in seeds:
         root = demo_dir(out, task, init, seed)
         if not DemoSet.exists(root):
             continue
         rep = json.loads((root / "report.json").read_text())
         moved = [e["executed_progress"] for e in rep["executed"] if e["demo"] in rep["kept"]]
+        long += [{**e, "demo": f"{e['demo']} of seed {seed}"} for e in rep.get("longer_than_horizon", [])]
         per_seed.append({"seed": int(seed), "planning_seed": rep.get("planning_seed"),
                          "planning_seconds": float(rep.get("planning_seconds", 0.0)),
                          "episodes": len(rep["executed"]), "planned": rep["planned"] or len(rep["executed"]), "kept": len(rep["kept"]),
                          "executed_progress_min": min(moved), "executed_progress_max": max(moved)})
-    out_d = {"shared": bool(task.demos.shared) if init == "planner" else True, "per_seed": per_seed}
+    out_d = {"shared": bool(task.demos.shared) if init == "planner" else True, "per_seed": per_seed,
+             "horizon": task.horizon, "longer_than_horizon": long}
     if per_seed:
         out_d["planning_seconds_mean"] = float(np.mean([p["planning_seconds"] for p in per_seed]))
         out_d["episodes_mean"] = float(np.mean([p["episodes"] for p in per_seed]))
@@ -464,6 +475,13 @@ def format_summary(summary: dict) -> str:
             for p in (b["per_seed"] if not b["shared"] else b["per_seed"][:1]):
                 lines.append(f"  seed {p['seed']}: kept {p['kept']} of {p['planned']}, executed: object "
                              f"{100 * p['executed_progress_min']:.0f}-{100 * p['executed_progress_max']:.0f}% of the way")
+            long = b.get("longer_than_horizon", [])
+            if long:
+                from planboot.experiments.ppb import horizon_line
+
+                shown = long if not b["shared"] else [{**e, "demo": e["demo"].split(" of seed")[0]} for e in long
+                                                      if e["demo"].endswith(" of seed 0")]
+                lines.append(f"  {horizon_line(shown, b['horizon'])}")
     for s in summary.values():
         for f in s.get("failed", []):
             lines.append(f"FAILED {s['task']}/{s['init']}/seed {f['seed']}: {f['error']}")
