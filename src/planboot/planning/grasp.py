@@ -164,7 +164,8 @@ def choose_approach(scene, task, model: ObjectModel, object_path, eepath_of, *, 
         from planboot.planning.robot_path import fix_hint
 
         why = "; ".join(f"{r['approach']}: {r['short']}" for r in records)
-        hint = fix_hint(task, far=any(r["far"] for r in records)).replace(' or change object.approach (or "auto")', "")
+        hint = fix_hint(task, far=any(r["far"] for r in records)).replace("object.approach (to a direction other than "
+                                                                           "auto's) or ", "")
         raise PlanningError("estimate_grasp", f'approach = "auto": none of the {len(records)} directions reaches '
                             f"the grasp: {why}: {hint}")
     # Furthest along the grasp path wins. Within REACH_SLACK of the furthest, as among one direction's

@@ -834,13 +834,18 @@ def _pregrasp_candidates(robot, position, orientation, home, is_valid, *, rng, r
 
 
 def fix_hint(task, *, far: bool, angle_only: bool = False) -> str:
-    """The change most likely to help, in the task file's words."""
-    roll = ' or set object.grasp_roll = "free"' if task.object.grasp_roll == "fixed" else ""
+    """The change most likely to help, in the task file's words (a free object has no
+    ``object.approach``: it is approached along its axis)."""
+    roll = ', or set object.grasp_roll = "free"' if task.object.grasp_roll == "fixed" else ""
+    approach = ("" if task.object.free else 'object.approach (or "auto")' if task.object.approach != "auto"
+                else "object.approach (to a direction other than auto's)")
     if far:
         return "move the object (or robot.base_position) nearer the robot"
+    if angle_only and approach:
+        return f"the point is within reach but not along this approach: change {approach}{roll}"
     if angle_only:
-        return f'the point is within reach but not along this approach: change object.approach (or "auto"){roll}'
-    return f'move the object, or change object.approach (or "auto") or robot.tool_offset{roll}'
+        return f"the point is within reach but not with the tool along object.axis{roll}"
+    return f"move the object, or change {approach + ' or ' if approach else ''}robot.tool_offset{roll}"
 
 
 def _where(task, point) -> tuple[str, bool]:
@@ -908,10 +913,12 @@ def follow_words(scene, task, fol, targets, what: str, total: str = "") -> tuple
                 + fix_hint(task, far=far, angle_only=angle_only), short)
     if fol.stop_reason == "joint_jump":
         name = scene.robot.joint_names[d["joint"]] if "joint" in d else "a joint"
-        roll = ' or set object.grasp_roll = "free"' if task.object.grasp_roll == "fixed" else ""
+        roll = ', or set object.grasp_roll = "free"' if task.object.grasp_roll == "fixed" else ""
+        change = "move the object" if task.object.free else 'change object.approach (or "auto") or move the object'
+        if task.object.approach == "auto":
+            change = "move the object, or write another object.approach than auto's"
         return (f"{head}: the next pose needs {name!r} to turn {d.get('jump', float('nan')):.2f} rad at once (a joint "
-                f"limit or a singularity is in the way): change object.approach (or \"auto\"){roll}, or move the object",
-                short)
+                f"limit or a singularity is in the way): {change}{roll}", short)
     if fol.stop_reason == "collision":
         hits = sorted(d.get("collisions", []), key=lambda h: h[3])[:3]
         words = "; ".join(contact_words(scene.client, scene.robot.body, h) for h in hits) or "a contact"
