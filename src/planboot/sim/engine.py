@@ -1,0 +1,76 @@
+"""The engine seam: what the env, the rollouts and rendering need from a physics engine.
+
+An *engine* holds the ground truth of one task: the robot (fixed base, with its tool), the
+fixtures and the object, stepped at ``task.sim.physics_hz``. :class:`Engine` is the whole interface;
+:func:`make_engine` builds the task's (``[sim] engine``, default ``"bullet"``). Nothing above this
+seam (``sim.env``, ``experiments``) imports an engine's package; the planner never sees an engine
+(it has its own model of the scene, ``planning.scene``).
+
+Units: radians (metres for a prismatic joint), rad/s, seconds; q_O in the object joint's own units
+(or, for a free object, metres along its axis from its rest pose).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from planboot.tasks.spec import TaskSpec
+
+ENGINES = ("bullet",)  # names accepted by [sim] engine; each is a package under planboot.sim
+
+
+@runtime_checkable
+class Engine(Protocol):
+    """The ground-truth simulation of a task, as the env uses it."""
+
+    task: "TaskSpec"
+    n_joints: int  # arm joints: the chain from the base to robot.ee_link
+
+    def reset(self, q_robot: np.ndarray | None = None, q_object: float | None = None) -> None:
+        """Robot and object at rest in the given configuration (defaults: robot.home, object.start),
+        and a zero velocity command."""
+
+    def command_velocity(self, qd: np.ndarray) -> None:
+        """Joint-velocity command for the arm (already clipped by the caller), followed by force-limited
+        motors applying at most ``robot.effort_limits``; held until the next command."""
+
+    def step(self, n: int = 1) -> None:
+        """``n`` physics steps of ``1 / physics_hz`` s."""
+
+    def robot_q(self) -> np.ndarray:
+        """(n_joints,) arm joint positions."""
+
+    def object_q(self) -> float:
+        """q_O."""
+
+    def object_left_rest(self) -> bool | None:
+        """A free object: has it left its rest support (the ball the tee)? None for an articulated one."""
+
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) position limits of the arm joints, as the engine enforces them."""
+
+    def object_sane_range(self) -> tuple[float, float]:
+        """The q_O interval outside which the simulation has failed (see ``sim.env``)."""
+
+    def object_escaped(self) -> str | None:
+        """What went wrong if a free object was ejected or fell through the floor, else None."""
+
+    def camera_image(self, width: int = 480, height: int = 360, target=None, distance: float = 1.6,
+                     yaw: float = 50.0, pitch: float = -30.0) -> np.ndarray:
+        """An RGB image (height, width, 3) uint8, rendered headless."""
+
+    def close(self) -> None:
+        """Release the engine's resources; the object is unusable afterwards."""
+
+
+def make_engine(task: "TaskSpec", *, gui: bool = False) -> Engine:
+    """The engine ``task.sim.engine`` names, holding the task's scene at its start state."""
+    name = getattr(task.sim, "engine", "bullet")
+    if name == "bullet":
+        from planboot.sim.world import World
+
+        return World(task, gui=gui)
+    raise ValueError(f"sim.engine: got {name!r}; expected one of {', '.join(ENGINES)}")  # validate_task checks it
