@@ -216,7 +216,7 @@ BAD_VALUES = {
                             ["search.covariance_ceiling", "0.01", "covariance_floor (0.05)"]),
     "inf_ceiling": (("rollouts = 10", "rollouts = 10\ncovariance_ceiling = inf"),
                     ["search.covariance_ceiling", "finite"]),
-    "negative_random_exploration": (("rollouts = 10", "rollouts = 10\nrandom_weight_std = -0.1"),
+    "negative_random_exploration": (("random_weight_std = 0.2 ", "random_weight_std = -0.1 "),
                                     ["search.random_weight_std", ">= 0"]),
     "shared_not_bool": (("rollouts = 10", "rollouts = 10\n[demos]\nshared = 1"), ["demos.shared", "true or false"]),
     "effort_limits_too_short": (("effort_limits = [176.0,", "effort_limits = ["), ["robot.effort_limits", "6 values"]),
