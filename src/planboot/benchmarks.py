@@ -258,7 +258,7 @@ def format_table(r: dict) -> str:
 
 
 def write_json(r: dict, path: str | Path) -> None:
-    from planboot.experiments.store import atomic_write_json
+    from planboot.io import atomic_write_json
 
     atomic_write_json(Path(path), r)
     json.loads(Path(path).read_text())

@@ -361,7 +361,7 @@ def cmd_plot(args) -> int:
     try:  # name the arms by method, and the object panel, from the run's config
         import json
 
-        from planboot.experiments.learners import method_labels
+        from planboot.registry import method_labels
         from planboot.experiments.plots import object_axis
 
         task = json.loads((Path(args.dir) / "config.json").read_text())["experiment"]["task"]

@@ -27,7 +27,8 @@ import numpy as np
 from planboot.errors import ConfigError, PlanningError
 from planboot.experiments.executors import execute
 from planboot.experiments.runner import Experiment, Progress, count_rows, finish_run, jobs_of, start_run
-from planboot.experiments.store import RunStore, atomic_write_bytes, atomic_write_json
+from planboot.experiments.store import RunStore
+from planboot.io import atomic_write_bytes, atomic_write_json
 from planboot.kinematics.object_model import ObjectModel
 from planboot.tasks.spec import NoiseSpec, TaskSpec
 

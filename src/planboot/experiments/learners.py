@@ -12,6 +12,8 @@ through Algorithm 1 without knowing which it is:
 ``state_dict()`` / ``load_state_dict()``
     Everything the next update depends on, as plain numpy arrays (npz checkpoints).
 
+Which learner a task's ``policy`` names, and the labels of each arm, are in ``planboot.registry``.
+
 ``DMPLearner``: one DMP per joint (fitted by the task's ``dmp.fit``, LWR by default), PI²-CMA over
 weights, goals and τ; the same search from a random DMP, with its own initial exploration. ``MLPLearner``: a Gaussian MLP, behaviour-cloned on the demos' (state, action) pairs and
 improved by DAPG; NPG from a random MLP.
@@ -26,42 +28,16 @@ import numpy as np
 
 from planboot.errors import ConfigError
 from planboot.experiments.rollouts import (
-    EXPLORATION, FITTED, POLICY_INIT, TORCH_INIT, Rollouts, generator, run_policy, track,
+    EXPLORATION, POLICY_INIT, TORCH_INIT, Rollouts, generator, run_policy, track,
 )
 from planboot.policies.dmp import DMP, DMPConfig
+from planboot.registry import FITTED, learner_class, method_label, method_labels  # noqa: F401 (labels: re-exported)
 from planboot.search.pi2cma import PI2CMA, Block, PI2CMAConfig
 from planboot.sim.env import PlanbootEnv
 from planboot.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
     from planboot.planning.demos import DemoSet
-
-
-# What each arm of an experiment is, by policy class and initialisation (plot legends, summaries):
-# the fit (FitPolicy) and the search (UpdatePolicy) that actually ran. A DMP's fit is the task's
-# ``dmp.fit``; the MLP is behaviour-cloned (BC), then DAPG from demonstrations or NPG from random.
-FIT_LABELS = {"lwr": "LWR", "ridge": "ridge"}
-
-
-def method_label(task, init: str) -> str:
-    """``"planner → LWR → PI²-CMA"``, ``"random → NPG"`` etc. for a :class:`TaskSpec` (or its
-    ``to_dict()``, as a run directory's config.json holds it); the init itself for an unknown one."""
-    d = task.to_dict() if hasattr(task, "to_dict") else task
-    policy = d.get("policy")
-    if policy == "dmp":
-        fit = FIT_LABELS.get(d.get("dmp", {}).get("fit", "lwr"), d.get("dmp", {}).get("fit"))
-        return {"planner": f"planner → {fit} → PI²-CMA", "random": "random → PI²-CMA",
-                "demo": f"demo → {fit} → PI²-CMA"}.get(init, init)
-    if policy == "mlp":
-        return {"planner": "planner → BC → DAPG", "random": "random → NPG", "demo": "demo → BC → DAPG"}.get(init, init)
-    return init
-
-
-def method_labels(task) -> dict[str, str]:
-    """The label of every init of ``task`` (see :func:`method_label`)."""
-    from planboot.experiments.rollouts import INITS
-
-    return {init: method_label(task, init) for init in INITS}
 
 
 class DMPLearner:
@@ -255,5 +231,5 @@ class MLPLearner:
 
 
 def make_learner(task: TaskSpec, env: PlanbootEnv):
-    """The learner for the task's policy class."""
-    return {"dmp": DMPLearner, "mlp": MLPLearner}[task.policy](task, env)
+    """The learner of the task's policy class (``registry.POLICIES``)."""
+    return learner_class(task.policy)(task, env)

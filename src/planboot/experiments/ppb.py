@@ -26,10 +26,9 @@ import numpy as np
 
 from planboot.errors import ConfigError, PlanningError
 from planboot.experiments.learners import make_learner
-from planboot.experiments.rollouts import (
-    FITTED, INITS, demo_transitions, idle_return, is_success, normalized_return, progress,
-)
+from planboot.experiments.rollouts import demo_transitions, idle_return, is_success, normalized_return, progress
 from planboot.planning.demos import DemoSet, initial_mp_demos
+from planboot.registry import FITTED, INITS
 from planboot.sim.env import PlanbootEnv
 from planboot.tasks.spec import TaskSpec
 

@@ -26,11 +26,12 @@ import numpy as np
 
 from planboot.errors import ConfigError
 from planboot.experiments.executors import execute
-from planboot.experiments.learners import method_label, method_labels
 from planboot.experiments.runner import (
     Experiment, Progress, count_rows, finish_run, jobs_of, make_experiment, start_run, stored_rows,
 )
-from planboot.experiments.store import RunStore, atomic_write_bytes, atomic_write_json
+from planboot.experiments.store import RunStore
+from planboot.io import atomic_write_bytes, atomic_write_json
+from planboot.registry import method_label, method_labels
 from planboot.tasks.spec import load_task
 
 # Figure 3's panels a, b, c, and the microwave from its first placement (the arm 10 cm from the handle)

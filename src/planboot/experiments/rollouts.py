@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from planboot.registry import FITTED, INIT_STREAMS, INITS  # noqa: F401 (FITTED, INITS: re-exported)
 from planboot.sim.env import PlanbootEnv
 from planboot.tasks.spec import TaskSpec
 
@@ -21,12 +22,10 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("planboot")
 
-INITS = ("planner", "random", "demo")
-# An arm fitted to recorded demonstrations ("demo", from --init demo:FILE) draws the planner arm's
-# random numbers: the two differ only in their demonstrations (common random numbers), so a demo
-# file exported by `planboot plan` and fed back reproduces the planner arm exactly.
-_INIT_IDS = {"planner": 0, "random": 1, "demo": 0}
-FITTED = ("planner", "demo")  # inits whose policy is fitted to demonstrations
+# The inits, which are fitted to demonstrations, and each one's random-number stream are in
+# planboot.registry. An arm fitted to recorded demonstrations ("demo", from --init demo:FILE) draws
+# the planner arm's random numbers: the two differ only in their demonstrations (common random
+# numbers), so a demo file exported by `planboot plan` and fed back reproduces the planner arm exactly.
 # what a generator is for (the third element of its key)
 POLICY_INIT, EXPLORATION, TORCH_INIT = 0, 1, 2
 
@@ -37,7 +36,7 @@ def generator(seed: int, init: str, purpose: int, iteration: int = 0) -> np.rand
     Keys are (run seed, init, purpose, iteration): a run resumed at iteration i draws exactly what
     an uninterrupted run draws there, whatever process it runs in.
     """
-    return np.random.default_rng([int(seed), _INIT_IDS[init], purpose, int(iteration)])
+    return np.random.default_rng([int(seed), INIT_STREAMS[init], purpose, int(iteration)])
 
 
 @dataclass

@@ -21,10 +21,10 @@ import numpy as np
 from planboot import __version__
 from planboot.errors import ConfigError, PlanbootError
 from planboot.experiments.executors import Failure, Job, error_text, execute
-from planboot.experiments.learners import method_labels
 from planboot.experiments.ppb import run_ppb
-from planboot.experiments.rollouts import INITS
-from planboot.experiments.store import RunStore, atomic_write_json, summarise
+from planboot.experiments.store import RunStore, summarise
+from planboot.io import atomic_write_json
+from planboot.registry import INITS, RECORDED, method_labels
 from planboot.tasks.spec import TaskSpec
 
 
@@ -75,7 +75,7 @@ def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int =
             from planboot.planning.demo_file import read_demo_file
 
             read_demo_file(demo_file, task)  # validated now, before anything is written
-        elif i not in INITS or i == "demo":
+        elif i not in INITS or i == RECORDED:
             raise ConfigError("--init", i, "a comma-separated list of planner, random and demo:FILE")
     if len(set(inits)) != len(inits) or not inits:
         raise ConfigError("--init", ",".join(inits), "distinct initialisations, at least one")

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from planboot.errors import TaskError
+from planboot.io import atomic_write_bytes
 
 
 class UrdfError(TaskError):
@@ -290,11 +291,7 @@ def _cache_file(data: bytes, stem: str, cache_dir: str | Path | None = None) -> 
     root_dir = Path(cache_dir or os.environ.get("PLANBOOT_CACHE") or Path(tempfile.gettempdir()) / "planboot")
     out = root_dir / f"{stem}_{digest}.urdf"
     if not out.exists():
-        root_dir.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=root_dir, prefix=f".{out.name}.", suffix=".tmp")
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, out)
+        atomic_write_bytes(out, data)
     return out
 
 

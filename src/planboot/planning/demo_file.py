@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from planboot.errors import PlanbootError
+from planboot.io import atomic_write_bytes, save_npz
 
 
 class DemoFileError(PlanbootError):
@@ -42,8 +43,6 @@ class DemoFileError(PlanbootError):
 
 def write_demo_file(path: str | Path, demos, joint_names: list[str] | None = None) -> Path:
     """Write demos (``planning.demos.Demo``: t, q, qd, object_q) to ``path`` (.csv or .npz), atomically."""
-    from planboot.experiments.store import atomic_write_bytes, save_npz
-
     path = Path(path)
     if path.suffix not in (".csv", ".npz"):
         raise DemoFileError(f"--export: got {str(path)!r}; expected a file name ending in .csv or .npz")

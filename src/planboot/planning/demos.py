@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from planboot.errors import PlanningError
-from planboot.experiments.store import atomic_write_json, load_npz, save_npz
+from planboot.io import atomic_write_json, load_npz, save_npz
 from planboot.kinematics.object_model import ObjectModel
 from planboot.planning.ee_path import grasp_path
 from planboot.planning.grasp import choose_approach, estimate_grasp

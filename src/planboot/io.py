@@ -1,0 +1,67 @@
+"""File I/O at the bottom of the house: atomic writes, JSON and plain-array ``.npz`` files.
+
+Every module that writes a file (the run directory's store, the planner's demos, demo files, the
+composed-URDF cache, the benchmarks) writes it through these, so a crash leaves either the old file
+or the new one, never half of one. Imports nothing of planboot, so anything may import it.
+
+Files are written to a temporary name in the same directory, flushed, ``fsync``-ed and renamed
+(atomic on POSIX). ``.npz`` archives hold plain arrays only: saved and loaded without pickles.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["atomic_write_bytes", "atomic_write_json", "jsonable", "save_npz", "load_npz"]
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (the parent directory is created if needed)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_json(path: str | Path, obj) -> None:
+    """``obj`` as indented, key-sorted JSON (numpy arrays and scalars, paths allowed), atomically."""
+    atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True, default=jsonable) + "\n").encode())
+
+
+def jsonable(o):
+    """``json.dumps``'s ``default``: numpy arrays and scalars as lists and numbers, paths as strings."""
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def save_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
+    """The arrays as an uncompressed ``.npz`` of plain arrays (no pickles), atomically."""
+    buf = io.BytesIO()
+    np.savez(buf, allow_pickle=False, **{k: np.asarray(v) for k, v in arrays.items()})
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def load_npz(path: str | Path) -> dict[str, np.ndarray]:
+    """Every array of an ``.npz`` (refusing pickled objects)."""
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
