@@ -124,7 +124,7 @@ approach = {approach}
 start = {start}
 goal = {goal}
 {extra_object}
-[sim]
+[sim.bullet]
 joint_erp = 0.01
 {extra}"""
 

@@ -3,8 +3,11 @@
 Absolute times are noise on a shared machine; each figure below is a ratio of two things measured
 one right after the other in this process, or a median of repeats.
 
+Every figure is of one engine (``--engine``, default each task's ``[sim] engine``: PyBullet), named
+in the output's ``engine``.
+
 ``engine_steps_per_s``
-    The drawer scene advanced by ``stepSimulation`` alone: the time inside those calls during the
+    The drawer scene advanced by the engine's ``step`` alone: the time inside those calls during the
     env's DMP rollouts below, so the engine steps exactly the states the env steps (the arm moving,
     the hook in contact). The idle scene's rate (``engine_idle_scene_steps_per_s``) is given for
     context; stepping an idle scene is cheaper.
@@ -16,7 +19,7 @@ one right after the other in this process, or a median of repeats.
 ``plan_seconds``
     Per task, the median wall time of Algorithm 2 for one demo.
 ``learning_overhead_fraction``
-    Per task, the fraction of an update's wall time spent outside ``World.step`` (policy
+    Per task, the fraction of an update's wall time spent outside the engine's ``step`` (policy
     integration, the search's update, observation and reward, bookkeeping).
 ``dmp_vs_movement_primitives``
     Rolling out 20 samples of a 7-joint, 32-basis DMP (each with its own weights, goal and τ): a
@@ -49,12 +52,12 @@ def _timed(fn, repeats: int) -> float:
 
 
 class StepTimer:
-    """Wraps ``world.step`` so that the seconds spent inside it add up in ``self.seconds``."""
+    """Wraps an engine's ``step`` so that the seconds spent inside it add up in ``self.seconds``."""
 
-    def __init__(self, world):
+    def __init__(self, engine):
         self.seconds = 0.0
-        self._step = world.step
-        world.step = self
+        self._step = engine.step
+        engine.step = self
 
     def __call__(self, n: int = 1) -> None:
         t = time.perf_counter()
@@ -62,25 +65,28 @@ class StepTimer:
         self.seconds += time.perf_counter() - t
 
 
-def engine_and_env(quick: bool) -> dict:
-    """DMP rollouts in the drawer env, with the time inside ``stepSimulation`` measured in the same
+def _task(name: str, engine: str | None):
+    from planboot.tasks.spec import load_task, with_engine
+
+    return with_engine(load_task(name), engine)
+
+
+def engine_and_env(quick: bool, engine: str | None = None) -> dict:
+    """DMP rollouts in the drawer env, with the time inside the engine's ``step`` measured in the same
     rollouts: the engine's limit for exactly these states (the arm moving, the hook in contact)."""
-    from planboot._bullet import pybullet as p
     from planboot.experiments.learners import DMPLearner
     from planboot.experiments.ppb import collect_demos
     from planboot.experiments.rollouts import EXPLORATION, generator
     from planboot.sim.env import PlanbootEnv
-    from planboot.tasks.spec import load_task
 
-    task = load_task("drawer")
+    task = _task("drawer", engine)
     demos = collect_demos(task, log=lambda *a: None)
     env = PlanbootEnv(task)
     learner = DMPLearner(task, env)
     learner.init_policy("planner", demos, 0)
     thetas = learner.search.ask(generator(0, "planner", EXPLORATION, 0))[: 3 if quick else 10]
     n_phys = len(thetas) * task.n_steps * task.substeps
-    c = env.world.client
-    timer = StepTimer(env.world)
+    timer = StepTimer(env.engine)
     learner.rollout(thetas[:1])  # warm-up
     totals, insides = [], []
     for _ in range(3 if quick else 5):
@@ -90,10 +96,9 @@ def engine_and_env(quick: bool) -> dict:
         totals.append(time.perf_counter() - t)
         insides.append(timer.seconds)
     # context: the same scene idle (no motion, no contact) is cheaper to step
-    env.world.reset()
+    env.engine.reset()
     t = time.perf_counter()
-    for _ in range(n_phys):
-        p.stepSimulation(physicsClientId=c)
+    timer._step(n_phys)  # the engine's own step, unwrapped
     idle = n_phys / (time.perf_counter() - t)
     env.close()
     total, engine = statistics.median(totals), statistics.median(insides)
@@ -104,16 +109,14 @@ def engine_and_env(quick: bool) -> dict:
 _WORKER = {}
 
 
-def _init_worker(task_name: str) -> None:
+def _init_worker(task_name: str, engine: str | None = None) -> None:
     from planboot.experiments.learners import DMPLearner
     from planboot.experiments.ppb import collect_demos
-    from planboot.sim.env import PlanbootEnv
-    from planboot.tasks.spec import load_task
-
     from planboot.planning.robot_path import quiet_ompl
+    from planboot.sim.env import PlanbootEnv
 
     quiet_ompl()  # a spawned worker starts with OMPL's chatty default, as the CLI does
-    task = load_task(task_name)
+    task = _task(task_name, engine)
     env = PlanbootEnv(task)
     learner = DMPLearner(task, env)
     learner.init_policy("planner", collect_demos(task, log=lambda *a: None), 0)
@@ -124,23 +127,24 @@ def _rollout_costs(thetas):
     return _WORKER["learner"].rollout(thetas).costs
 
 
-def rollout_speedup(quick: bool) -> dict:
+def rollout_speedup(quick: bool, engine: str | None = None) -> dict:
     from planboot.experiments.rollouts import EXPLORATION, generator
 
-    _init_worker("drawer")
+    _init_worker("drawer", engine)
     learner = _WORKER["learner"]
     thetas = learner.search.ask(generator(0, "planner", EXPLORATION, 0))
     reps = 2 if quick else 5
     serial = _timed(lambda: _rollout_costs(thetas), reps)
     ctx = mp.get_context("spawn")
-    with ctx.Pool(2, initializer=_init_worker, initargs=("drawer",)) as pool:
+    with ctx.Pool(2, initializer=_init_worker, initargs=("drawer", engine)) as pool:
         half = len(thetas) // 2
         pool.map(_rollout_costs, [thetas[:1], thetas[1:2]])  # warm both workers
         parallel = _timed(lambda: pool.map(_rollout_costs, [thetas[:half], thetas[half:]]), reps)
     return {"rollout_speedup_2_workers": serial / parallel, "rollout_serial_s": serial, "rollout_2_workers_s": parallel}
 
 
-def plan_seconds(quick: bool) -> dict:
+def plan_seconds(quick: bool, engine: str | None = None) -> dict:
+    """(The planner's model does not depend on the engine.)"""
     from planboot.planning.demos import initial_mp_demo
     from planboot.tasks.spec import load_task
 
@@ -151,24 +155,24 @@ def plan_seconds(quick: bool) -> dict:
     return {"plan_seconds": out}
 
 
-def learning_overhead(quick: bool) -> dict:
-    """Fraction of one update's wall time spent outside the simulator's step, per task."""
+def learning_overhead(quick: bool, engine: str | None = None) -> dict:
+    """Fraction of one update's wall time spent outside the engine's step, per task."""
+    import dataclasses
+
     from planboot.experiments.learners import make_learner
     from planboot.experiments.ppb import collect_demos
     from planboot.sim.env import PlanbootEnv
-    from planboot.tasks.spec import load_task
-    import dataclasses
 
     out = {}
     for name in TASKS:
-        task = load_task(name)
+        task = _task(name, engine)
         if quick:
             task = dataclasses.replace(task, search=dataclasses.replace(task.search, rollouts=4))
         demos = collect_demos(task, log=lambda *a: None)
         env = PlanbootEnv(task)
         learner = make_learner(task, env)
         learner.init_policy("planner", demos, 0)
-        timer = StepTimer(env.world)
+        timer = StepTimer(env.engine)
         learner.update(0, "planner", 0)  # warm-up (first-call costs)
         timer.seconds = 0.0
         t = time.perf_counter()
@@ -221,14 +225,18 @@ TARGETS = {"env_ratio": 0.7, "rollout_speedup_2_workers": 1.7, "plan_seconds": 1
            "learning_overhead_fraction": 0.10, "dmp_vs_movement_primitives": 5.0}
 
 
-def run(quick: bool = False, log=print) -> dict:
+def run(quick: bool = False, log=print, engine: str | None = None) -> dict:
+    """Every figure; ``engine`` overrides each task's ``[sim] engine``."""
     import os
 
     out = {"machine": {"python": platform.python_version(), "platform": platform.platform(),
-                       "cpus": os.cpu_count(), "processor": platform.processor()}, "quick": quick}
-    for fn in (engine_and_env, rollout_speedup, plan_seconds, learning_overhead, dmp_vs_movement_primitives):
+                       "cpus": os.cpu_count(), "processor": platform.processor()}, "quick": quick,
+           "engine": engine or _task("drawer", None).sim.engine}
+    for fn in (engine_and_env, rollout_speedup, plan_seconds, learning_overhead):
         log(f"bench: {fn.__name__} ...")
-        out.update(fn(quick))
+        out.update(fn(quick, engine))
+    log("bench: dmp_vs_movement_primitives ...")
+    out.update(dmp_vs_movement_primitives(quick))
     return out
 
 

@@ -8,7 +8,7 @@ from planboot.experiments.rollouts import replay_demo
 from planboot.experiments.runner import make_experiment, run_experiment
 from planboot.experiments.store import RunStore
 from planboot.planning.demos import initial_mp_demo
-from planboot.sim.world import World
+from planboot.sim.bullet import World
 from planboot.tasks.spec import TASK_DIR, load_task
 
 PANDA = f"""
@@ -30,7 +30,7 @@ grasp_link = "handle_grasp"
 start = 1.5708
 goal = 0.0
 
-[sim]
+[sim.bullet]
 joint_erp = 0.01
 """
 

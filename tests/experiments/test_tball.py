@@ -16,7 +16,8 @@ from planboot.kinematics.robot import RobotModel
 from planboot.kinematics.urdf import UrdfError, compose_tool, parse_urdf
 from planboot.planning.demos import initial_mp_demo
 from planboot.sim.env import PlanbootEnv
-from planboot.sim.world import World, rpy_to_quat
+from planboot._bullet import rpy_to_quat
+from planboot.sim.bullet import World
 from planboot.tasks.spec import TASK_DIR, load_task
 
 ASSETS = TASK_DIR / "assets"
@@ -65,10 +66,10 @@ def test_ball_rests_on_the_tee_and_the_idle_return_is_the_goal_error_throughout(
         for _ in range(env.max_steps):
             obs, r, *_ = env.step(np.zeros(7))
             total += r
-        pos = env.world.obj.position()
+        pos = env.engine.obj.position()
         # it settles into contact (< 2 mm) and stays on the tee
         assert np.linalg.norm(pos - np.array([0.75, -0.2, 0.45])) < 2e-3
-        assert abs(obs[-1]) < 1e-4 and env.world.object_left_rest() is False
+        assert abs(obs[-1]) < 1e-4 and env.engine.object_left_rest() is False
         assert total == pytest.approx(-60.0 * 3.0**2 * env.max_steps, rel=1e-5)
 
 

@@ -11,7 +11,7 @@ from planboot.kinematics.object_model import ObjectModel
 from planboot._bullet import pybullet as pb
 from planboot.planning.demos import initial_mp_demo
 from planboot.planning.scene import PlanningScene
-from planboot.sim.world import World
+from planboot.sim.bullet import World
 from planboot.tasks.spec import NoiseSpec, load_task
 
 

@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from planboot.errors import TaskError
 from planboot.kinematics.object_model import ObjectModel, pose_of, transform
-from planboot.sim.world import World
+from planboot.sim.bullet import World
 from planboot.tasks.spec import TASK_DIR, load_task
 
 DRAWER_TOML = TASK_DIR / "drawer.toml"

@@ -9,7 +9,7 @@ import pytest
 
 import planboot  # noqa: F401  (registers the envs)
 from planboot.sim.env import PlanbootEnv, task_reward
-from planboot.sim.world import World
+from planboot.sim.bullet import World
 from planboot.tasks.spec import TASK_DIR, load_task
 
 DRAWER_TOML = TASK_DIR / "drawer.toml"
@@ -219,7 +219,7 @@ def test_reset_is_deterministic_with_contacts(env):
         out, contacts = [obs], 0
         for x in actions:
             out.append(e.step(x)[0])
-            contacts += len(e.world.contact_points())
+            contacts += len(e.engine.contact_points())
         return np.array(out), contacts
 
     o1, c1 = run(env)
@@ -238,7 +238,7 @@ def test_reset_is_deterministic_with_contacts(env):
 
 
 def test_object_joint_damping_from_urdf(env):
-    w = env.world
+    w = env.engine
     info = pb.getJointInfo(w.object, w.obj.joint, physicsClientId=w.client)
     assert info[1].decode() == "drawer_slide"
     assert info[2] == pb.JOINT_PRISMATIC
@@ -248,14 +248,14 @@ def test_object_joint_damping_from_urdf(env):
 
 def test_drawer_rests_where_put(env):
     env.reset(seed=0)
-    env.world.reset(q_object=0.1)
-    assert env.world.object_q() == 0.1
+    env.engine.reset(q_object=0.1)
+    assert env.engine.object_q() == 0.1
     for _ in range(60):
         obs, r, *_ = env.step(np.zeros(7))
     assert abs(obs[7] - 0.1) < 1e-4
     assert abs(r - _reward(obs[7], np.zeros(7))) < 1e-12
     assert r == pytest.approx(-60 * (0.30 - 0.1) ** 2, abs=1e-2)
-    assert env.world.contact_points() == ()
+    assert env.engine.contact_points() == ()
 
 
 def _push(w: World, force_x: float, steps: int) -> float:

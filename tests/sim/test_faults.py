@@ -11,25 +11,25 @@ from planboot._bullet import pybullet as p
 from planboot.experiments.learners import make_learner
 from planboot.experiments.rollouts import generator, run_policy, EXPLORATION
 from planboot.sim.env import PlanbootEnv
-from planboot.sim.world import World
+from planboot.sim.bullet import World
 from planboot.tasks.spec import load_task
 
 
 def _corrupt_robot(env, value):
-    w = env.world
+    w = env.engine
     p.resetJointState(w.robot, w.arm_joints[2], value, 0.0, physicsClientId=w.client)
 
 
 def _place_ball(env, position):
-    w = env.world
+    w = env.engine
     p.resetBasePositionAndOrientation(w.object, position, [0, 0, 0, 1], physicsClientId=w.client)
 
 
 @pytest.mark.parametrize("task_name, corrupt, says", [
     ("drawer", lambda env: _corrupt_robot(env, float("nan")), "non-finite"),
-    ("drawer", lambda env: _corrupt_robot(env, env.world.joint_limits()[1][2] + 1.0), "arm joint 2"),
-    ("drawer", lambda env: p.resetJointState(env.world.object, env.world.obj.joint, 5.0, 0.0,
-                                             physicsClientId=env.world.client), "far outside its range"),
+    ("drawer", lambda env: _corrupt_robot(env, env.engine.joint_limits()[1][2] + 1.0), "arm joint 2"),
+    ("drawer", lambda env: p.resetJointState(env.engine.object, env.engine.obj.joint, 5.0, 0.0,
+                                             physicsClientId=env.engine.client), "far outside its range"),
     ("tball", lambda env: _place_ball(env, [0.0, 80.0, 1.0]), "ejected"),
     ("tball", lambda env: _place_ball(env, [0.75, 0.0, -2.0]), "fell through the floor"),
 ])
@@ -39,7 +39,7 @@ def test_a_failed_step_ends_the_episode_with_the_idle_reward(task_name, corrupt,
         for _ in range(3):
             sane, r, term, _, _ = env.step(np.zeros(env.n_joints))
             assert not term
-        old_world = env.world
+        old_world = env.engine
         corrupt(env)
         obs, reward, terminated, _, info = env.step(np.zeros(env.n_joints))
         assert terminated and says in info["fault"] and info["fault"].startswith("step 3:")
@@ -48,7 +48,7 @@ def test_a_failed_step_ends_the_episode_with_the_idle_reward(task_name, corrupt,
         assert reward == pytest.approx(-env.task.reward.c * (o.goal - o.start) ** 2)
         # the next episode starts in a rebuilt simulator, exactly where the first one started
         again, _ = env.reset()
-        assert env.world is not old_world
+        assert env.engine is not old_world
         np.testing.assert_allclose(again, start, atol=1e-12)
         assert not env.step(np.zeros(env.n_joints))[2]
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from planboot._bullet import pybullet as p
-from planboot.sim.world import World
+from planboot.sim.bullet import World
 from planboot.tasks.spec import load_task
 
 
@@ -32,6 +32,6 @@ def test_slammed_door_stays_shut(speed):
 
 def test_default_joint_erp_rebounds_which_is_why_the_microwave_lowers_it():
     t = load_task("microwave")
-    t = dataclasses.replace(t, sim=dataclasses.replace(t.sim, joint_erp=0.2))
+    t = dataclasses.replace(t, sim=dataclasses.replace(t.sim, bullet=dataclasses.replace(t.sim.bullet, joint_erp=0.2)))
     q = slam(t, 5.0)
     assert q[-1] > 0.5

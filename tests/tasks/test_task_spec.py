@@ -15,6 +15,8 @@ from planboot.tasks.spec import TASK_DIR, TaskSpec, builtin_tasks, load_task
 DRAWER_TOML = TASK_DIR / "drawer.toml"
 DRAWER_URDF = TASK_DIR / "assets" / "drawer.urdf"
 DRAWER_TEXT = DRAWER_TOML.read_text()
+# the end of drawer.toml's last table ([search]): where an edit may start a table of its own
+SEARCH_END = "(planner arm: weight_std 0.02)"
 
 
 def _edit(text: str, old: str, new: str) -> str:
@@ -120,7 +122,10 @@ def test_to_dict_is_json_serialisable():
     assert d["horizon"] == 5.0
     assert d["robot"]["home"] == [0.0, 0.496, 0.0, -1.083, 0.0, 1.563, 0.0]
     assert d["object"]["goal"] == 0.30
-    assert d["sim"] == {"physics_hz": 240.0, "control_hz": 60.0, "tracking_gain": 10.0, "joint_erp": 0.2}
+    assert d["sim"] == {"physics_hz": 240.0, "control_hz": 60.0, "tracking_gain": 10.0, "engine": "bullet",
+                        "bullet": {"joint_erp": 0.2},
+                        "mujoco": {"integrator": "implicitfast", "solver_iterations": 100, "cone": "pyramidal",
+                                   "impratio": 1.0, "collision": "mesh", "limit_solref": [0.02, 1.0]}}
     assert set(d) == {"name", "path", "description", "env_id", "policy", "horizon", "robot", "object",
                       "fixtures", "reward", "sim", "planning", "dmp", "search", "demos", "noise", "mlp", "npg"}
 
@@ -192,18 +197,38 @@ BAD_VALUES = {
     "zero_velocity_limit": (("velocity_limits = [1.71,", "velocity_limits = [0.0,"), ["robot.velocity_limits", "positive"]),
     "control_hz_not_dividing": (("control_hz = 60.0", "control_hz = 70.0"), ["sim.control_hz", "70.0"]),
     "control_hz_above_physics": (("control_hz = 60.0", "control_hz = 480.0"), ["sim.control_hz"]),
-    "zero_joint_erp": (("tracking_gain = 10.0", "tracking_gain = 10.0\njoint_erp = 0.0"), ["sim.joint_erp", "0.0", "(0, 1]"]),
-    "bad_bc_loss": (("rollouts = 10", 'rollouts = 10\n[mlp]\nbc_loss = "l1"'), ["mlp.bc_loss", "'l1'", "'mle'"]),
-    "empty_hidden": (("rollouts = 10", "rollouts = 10\n[mlp]\nhidden = []"), ["mlp.hidden"]),
-    "zero_bc_epochs": (("rollouts = 10", "rollouts = 10\n[mlp]\nbc_epochs = 0"), ["mlp.bc_epochs"]),
-    "bad_weighting": (("rollouts = 10", 'rollouts = 10\n[npg]\ndapg_weighting = "max"'),
+    "zero_joint_erp": ((SEARCH_END, SEARCH_END + "\n[sim.bullet]\njoint_erp = 0.0"),
+                       ["sim.bullet.joint_erp", "0.0", "(0, 1]"]),
+    "bad_engine": (('engine = "bullet"', 'engine = "ode"'), ["sim.engine", "'ode'", "'bullet'", "'mujoco'"]),
+    "unknown_in_sim_bullet": ((SEARCH_END, SEARCH_END + "\n[sim.bullet]\nerp = 0.1"),
+                              ["sim.bullet.erp", "unknown key", "joint_erp"]),
+    "bad_mujoco_integrator": ((SEARCH_END, SEARCH_END + '\n[sim.mujoco]\nintegrator = "rk45"'),
+                              ["sim.mujoco.integrator", "'rk45'", "'implicitfast'"]),
+    "bad_mujoco_cone": ((SEARCH_END, SEARCH_END + '\n[sim.mujoco]\ncone = "round"'),
+                        ["sim.mujoco.cone", "'pyramidal'", "'elliptic'"]),
+    "bad_mujoco_collision": ((SEARCH_END, SEARCH_END + '\n[sim.mujoco]\ncollision = "voxel"'),
+                             ["sim.mujoco.collision", "'mesh'", "'primitive'"]),
+    "zero_mujoco_iterations": ((SEARCH_END, SEARCH_END + "\n[sim.mujoco]\nsolver_iterations = 0"),
+                               ["sim.mujoco.solver_iterations", "positive"]),
+    "low_mujoco_impratio": ((SEARCH_END, SEARCH_END + "\n[sim.mujoco]\nimpratio = 0.5"),
+                            ["sim.mujoco.impratio", ">= 1"]),
+    "bad_mujoco_solref": ((SEARCH_END, SEARCH_END + "\n[sim.mujoco]\nlimit_solref = [0.02, 0.0]"),
+                          ["sim.mujoco.limit_solref", "positive"]),
+    "short_mujoco_solref": ((SEARCH_END, SEARCH_END + "\n[sim.mujoco]\nlimit_solref = [0.02]"),
+                            ["sim.mujoco.limit_solref", "2 numbers"]),
+    "erp_in_both_places": (('engine = "bullet"', 'engine = "bullet"\njoint_erp = 0.1\n[sim.bullet]\njoint_erp = 0.1'),
+                           ["sim.joint_erp", "sim.bullet.joint_erp"]),
+    "bad_bc_loss": ((SEARCH_END, SEARCH_END + '\n[mlp]\nbc_loss = "l1"'), ["mlp.bc_loss", "'l1'", "'mle'"]),
+    "empty_hidden": ((SEARCH_END, SEARCH_END + "\n[mlp]\nhidden = []"), ["mlp.hidden"]),
+    "zero_bc_epochs": ((SEARCH_END, SEARCH_END + "\n[mlp]\nbc_epochs = 0"), ["mlp.bc_epochs"]),
+    "bad_weighting": ((SEARCH_END, SEARCH_END + '\n[npg]\ndapg_weighting = "max"'),
                       ["npg.dapg_weighting", "'max'", "'paper'"]),
-    "gamma_above_one": (("rollouts = 10", "rollouts = 10\n[npg]\ngamma = 1.5"), ["npg.gamma", "1.5", "<= 1"]),
-    "gae_lambda_above_one": (("rollouts = 10", "rollouts = 10\n[npg]\ngae_lambda = 2.0"), ["npg.gae_lambda", "2.0"]),
-    "negative_step_size": (("rollouts = 10", "rollouts = 10\n[npg]\nstep_size = -0.1"), ["npg.step_size"]),
-    "unknown_in_npg": (("rollouts = 10", "rollouts = 10\n[npg]\ndelta = 0.1"), ["npg.delta", "unknown key"]),
-    "bad_demo_count": (("rollouts = 10", "rollouts = 10\n[demos]\nn = 0"), ["demos.n"]),
-    "absurd_demo_count": (("rollouts = 10", "rollouts = 10\n[demos]\nn = 100000"), ["demos.n", "at most 1000"]),
+    "gamma_above_one": ((SEARCH_END, SEARCH_END + "\n[npg]\ngamma = 1.5"), ["npg.gamma", "1.5", "<= 1"]),
+    "gae_lambda_above_one": ((SEARCH_END, SEARCH_END + "\n[npg]\ngae_lambda = 2.0"), ["npg.gae_lambda", "2.0"]),
+    "negative_step_size": ((SEARCH_END, SEARCH_END + "\n[npg]\nstep_size = -0.1"), ["npg.step_size"]),
+    "unknown_in_npg": ((SEARCH_END, SEARCH_END + "\n[npg]\ndelta = 0.1"), ["npg.delta", "unknown key"]),
+    "bad_demo_count": ((SEARCH_END, SEARCH_END + "\n[demos]\nn = 0"), ["demos.n"]),
+    "absurd_demo_count": ((SEARCH_END, SEARCH_END + "\n[demos]\nn = 100000"), ["demos.n", "at most 1000"]),
     "absurd_rollouts": (("rollouts = 10", "rollouts = 1000000"), ["search.rollouts", "at most 10000"]),
     "bad_dmp_fit": (('fit = "lwr"', 'fit = "gmr"'), ["dmp.fit", "'gmr'", "'lwr'", "'ridge'"]),
     "bad_planner": (("ik_restarts = 10", 'ik_restarts = 10\nplanner = "prm"'),
@@ -216,9 +241,9 @@ BAD_VALUES = {
                             ["search.covariance_ceiling", "0.01", "covariance_floor (0.05)"]),
     "inf_ceiling": (("rollouts = 10", "rollouts = 10\ncovariance_ceiling = inf"),
                     ["search.covariance_ceiling", "finite"]),
-    "negative_random_exploration": (("rollouts = 10", "rollouts = 10\nrandom_weight_std = -0.1"),
+    "negative_random_exploration": (("random_weight_std = 0.2 ", "random_weight_std = -0.1 "),
                                     ["search.random_weight_std", ">= 0"]),
-    "shared_not_bool": (("rollouts = 10", "rollouts = 10\n[demos]\nshared = 1"), ["demos.shared", "true or false"]),
+    "shared_not_bool": ((SEARCH_END, SEARCH_END + "\n[demos]\nshared = 1"), ["demos.shared", "true or false"]),
     "effort_limits_too_short": (("effort_limits = [176.0,", "effort_limits = ["), ["robot.effort_limits", "6 values"]),
     "zero_effort_limit": (("effort_limits = [176.0,", "effort_limits = [0.0,"), ["robot.effort_limits", "positive"]),
     "missing_robot_urdf": (('urdf = "kuka_iiwa/model.urdf"', 'urdf = "kuka_iiwa/no_such_model.urdf"'),

@@ -99,7 +99,7 @@ def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", ite
 
         def grab(step: int) -> None:
             if step % every == 0:
-                frames.append(env.world.camera_image(w, h, target=target, distance=distance))
+                frames.append(env.engine.camera_image(w, h, target=target, distance=distance))
 
         if demo:
             ds = DemoSet.load(demos_root)

@@ -95,7 +95,7 @@ def run_policy(env: PlanbootEnv, act, start: dict | None = None, n: int | None =
             log.warning("planboot: simulation failed at %s; the episode is scored with the idle "
                         "reward from there on", out.fault)
             break
-    out.left_rest = env.world.object_left_rest()
+    out.left_rest = env.engine.object_left_rest()
     return out
 
 

@@ -8,11 +8,12 @@ the object at its believed placement. Only kinematics and distance queries are m
 from __future__ import annotations
 
 import numpy as np
-from planboot._bullet import BulletClient, load_urdf, pybullet as p
 import pybullet_data
 
+from planboot._bullet import BulletClient, load_urdf, pybullet as p, rpy_to_quat
+from planboot._bullet.objects import load_fixtures, load_object
+from planboot.kinematics.object_model import ObjectModel, pose_of, transform
 from planboot.kinematics.robot import RobotModel
-from planboot.sim.world import rpy_to_quat
 from planboot.tasks.spec import TaskSpec
 
 
@@ -22,9 +23,6 @@ class PlanningScene(BulletClient):
     the joint origin moves the whole object the planner collision-checks against)."""
 
     def __init__(self, task: TaskSpec, model=None):
-        from planboot.kinematics.object_model import ObjectModel, pose_of, transform
-        from planboot.sim.objects import load_fixtures, load_object
-
         self.task = task
         self.client = p.connect(p.DIRECT)
         c = self.client

@@ -12,14 +12,18 @@ Units: radians (metres for a prismatic joint), rad/s, seconds; q_O in the object
 
 from __future__ import annotations
 
+import importlib
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
+from planboot import registry
+from planboot.errors import TaskError
+
 if TYPE_CHECKING:
     from planboot.tasks.spec import TaskSpec
 
-ENGINES = ("bullet",)  # names accepted by [sim] engine; each is a package under planboot.sim
+ENGINES = tuple(registry.ENGINES)  # names accepted by [sim] engine; each is a package under planboot.sim
 
 
 @runtime_checkable
@@ -66,11 +70,28 @@ class Engine(Protocol):
         """Release the engine's resources; the object is unusable afterwards."""
 
 
-def make_engine(task: "TaskSpec", *, gui: bool = False) -> Engine:
-    """The engine ``task.sim.engine`` names, holding the task's scene at its start state."""
-    name = getattr(task.sim, "engine", "bullet")
-    if name == "bullet":
-        from planboot.sim.world import World
+def engine_class(name: str) -> type:
+    """The class of engine ``name`` (imports its package, not its simulator's scene).
 
-        return World(task, gui=gui)
-    raise ValueError(f"sim.engine: got {name!r}; expected one of {', '.join(ENGINES)}")  # validate_task checks it
+    Raises :class:`TaskError` for an unknown name, and for an engine whose package or simulator is
+    not installed, with the command that installs it."""
+    if name not in registry.ENGINES:
+        raise TaskError(f"sim.engine: got {name!r}; expected one of {', '.join(ENGINES)}")
+    module, _, attr = registry.ENGINES[name].partition(":")
+    try:
+        mod = importlib.import_module(module)
+    except ModuleNotFoundError as e:
+        missing = e.name or ""
+        ours = missing.startswith("planboot.") and not module.startswith(missing)
+        if ours:  # a module of planboot itself is missing: a bug, not an install
+            raise
+        extra = registry.ENGINE_EXTRAS.get(name)
+        how = f'pip install -c constraints.txt -e ".[{extra}]"' if extra else "reinstall planboot"
+        raise TaskError(f"sim.engine: {name!r} is not installed (no module {missing!r}); {how}") from None
+    return getattr(mod, attr)
+
+
+def make_engine(task: "TaskSpec", *, gui: bool = False) -> Engine:
+    """The engine ``task.sim.engine`` names (``registry.ENGINES``), holding the task's scene at its
+    start state."""
+    return engine_class(task.sim.engine)(task, gui=gui)

@@ -1,4 +1,6 @@
-"""Gymnasium environment over a :class:`~planboot.sim.world.World`.
+"""Gymnasium environment over an :class:`~planboot.sim.engine.Engine` (whichever ``[sim] engine``
+names: PyBullet by default; ``PlanbootEnv(task, engine="mujoco")`` or
+``gymnasium.make("planboot/DrawerOpen-v0", engine="mujoco")`` picks another).
 
 Observation ``s_t = [q_R, q_O]`` (arm joint positions, object joint value); action: commanded arm
 joint velocities, clipped to the task's velocity limits. Reward (paper, eq. 2)::
@@ -11,13 +13,13 @@ runs ``physics_hz / control_hz`` physics steps. The start state is fixed (robot 
 so ``reset(seed=...)`` is deterministic; the seed only seeds ``self.np_random`` for API compliance.
 
 **A failed simulation step** (NaN or infinite state, an arm joint more than ``JOINT_MARGIN`` beyond
-its limit, the object's value outside :meth:`sane_range` of its handle, or a free object ejected or
-fallen through the floor) ends the episode: ``step`` returns ``terminated=True``, the last sane
+its limit, the object's value outside the engine's ``object_sane_range()``, or a free object ejected
+or fallen through the floor: ``object_escaped()``) ends the episode: ``step`` returns ``terminated=True``, the last sane
 observation, ``info["fault"]`` saying what failed, and the idle reward ``-c (q_O* - q_O,start)^2``
 for the step. :func:`planboot.experiments.rollouts.run_policy` scores every remaining step of the
 horizon with that same idle reward (the documented penalty: the rest of the episode counts as doing
 nothing, normalised return 0 from the fault on) and logs a warning. The next ``reset`` rebuilds
-the simulator, so no state of the failed step survives into the next episode.
+the engine, so no state of the failed step survives into the next episode.
 """
 
 from __future__ import annotations
@@ -28,8 +30,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from planboot.sim.world import World
-from planboot.tasks.spec import TaskSpec, load_task
+from planboot.sim.engine import Engine, make_engine
+from planboot.tasks.spec import TaskSpec, load_task, with_engine
 
 log = logging.getLogger("planboot")
 JOINT_MARGIN = 0.5  # rad (m for a prismatic arm joint) beyond a joint limit: the simulation failed
@@ -43,15 +45,19 @@ def task_reward(q_object, action: np.ndarray, goal: float, c: float, action_weig
 
 
 class PlanbootEnv(gym.Env):
-    """The task's MDP. ``task`` is a :class:`TaskSpec` or the name/path of a task file."""
+    """The task's MDP. ``task`` is a :class:`TaskSpec` or the name/path of a task file; ``engine``
+    (``"bullet"``, ``"mujoco"``) overrides its ``[sim] engine``. ``self.engine`` is the
+    :class:`~planboot.sim.engine.Engine` (``make_engine``); nothing here knows which one it is."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
-    def __init__(self, task: TaskSpec | str = "drawer", gui: bool = False, render_mode: str | None = None):
-        self.task = task if isinstance(task, TaskSpec) else load_task(task)
-        self.world = World(self.task, gui=gui)
+    def __init__(self, task: TaskSpec | str = "drawer", gui: bool = False, render_mode: str | None = None,
+                 engine: str | None = None):
+        task = task if isinstance(task, TaskSpec) else load_task(task)
+        self.task = with_engine(task, engine)
+        self.engine: Engine = make_engine(self.task, gui=gui)
         self.render_mode = render_mode
-        n = len(self.world.arm_joints)
+        n = self.engine.n_joints
         self.n_joints = n
         self.velocity_limits = np.asarray(self.task.robot.velocity_limits, dtype=float)
         self.action_space = gym.spaces.Box(-self.velocity_limits, self.velocity_limits, dtype=np.float64)
@@ -75,10 +81,10 @@ class PlanbootEnv(gym.Env):
 
     def _set_sane_bounds(self) -> None:
         """(low, high) per observation entry beyond which the simulation has failed, as floats."""
-        lower, upper = self.world.joint_limits()
+        lower, upper = self.engine.joint_limits()
         arm = [(lo - JOINT_MARGIN, hi + JOINT_MARGIN) if lo < hi else (-np.inf, np.inf)
                for lo, hi in zip(lower.tolist(), upper.tolist())]
-        self._sane = arm + [self.world.obj.sane_range()]
+        self._sane = arm + [self.engine.object_sane_range()]
 
     def _fault(self, obs: np.ndarray) -> str | None:
         """None if ``obs`` (just observed) is a sane state, else what failed."""
@@ -88,16 +94,16 @@ class PlanbootEnv(gym.Env):
             if not lo <= v <= hi:
                 break
         else:
-            return self.world.obj.escaped()
+            return self.engine.object_escaped()
         if not np.all(np.isfinite(obs)):
             return "the simulation returned a non-finite state"
         if i == self.n_joints:
-            return self.world.obj.escaped() or f"the object's joint value {v:.4g} is far outside its range"
+            return self.engine.object_escaped() or f"the object's joint value {v:.4g} is far outside its range"
         return f"arm joint {i} is at {v:.4g}, beyond its limit by more than {JOINT_MARGIN}"
 
     def _observe(self) -> np.ndarray:
-        self._obs[: self.n_joints] = self.world.robot_q()
-        self._obs[self.n_joints] = self.world.object_q()
+        self._obs[: self.n_joints] = self.engine.robot_q()
+        self._obs[self.n_joints] = self.engine.object_q()
         return self._obs.copy()
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -112,10 +118,10 @@ class PlanbootEnv(gym.Env):
         if unknown:
             raise ValueError(f"reset options: unknown keys {sorted(unknown)}; accepted: q_robot, q_object")
         if self._faulted:  # nothing of a failed simulation step may leak into this episode
-            self.world.close()
-            self.world = World(self.task, gui=self._gui)
+            self.engine.close()
+            self.engine = make_engine(self.task, gui=self._gui)
             self._faulted = False
-        self.world.reset(options.get("q_robot"), options.get("q_object"))
+        self.engine.reset(options.get("q_robot"), options.get("q_object"))
         self._t = 0
         obs = self._observe()
         self._last_obs = obs
@@ -124,8 +130,8 @@ class PlanbootEnv(gym.Env):
     def step(self, action):
         # np.minimum(np.maximum()) is np.clip without its dispatch overhead (same numbers; bench: env_ratio)
         a = np.minimum(np.maximum(np.asarray(action, dtype=float), self._neg_limits), self.velocity_limits)
-        self.world.command_velocity(a)
-        self.world.step(self.substeps)
+        self.engine.command_velocity(a)
+        self.engine.step(self.substeps)
         obs = self._observe()
         self._t += 1
         truncated = self._t >= self.max_steps
@@ -140,12 +146,17 @@ class PlanbootEnv(gym.Env):
         reward = float(task_reward(q_o, a, self.goal, self.c, self.action_weight))
         return obs, reward, False, truncated, {"q_object": q_o, "action": a}
 
+    @property
+    def world(self) -> Engine:
+        """The engine (its name before the engine seam)."""
+        return self.engine
+
     def world_limits(self) -> tuple[np.ndarray, np.ndarray]:
-        """Position limits of the arm joints (from the simulated robot)."""
-        return self.world.joint_limits()
+        """Position limits of the arm joints (as the engine enforces them)."""
+        return self.engine.joint_limits()
 
     def render(self):
-        return self.world.camera_image()
+        return self.engine.camera_image()
 
     def close(self):
-        self.world.close()
+        self.engine.close()

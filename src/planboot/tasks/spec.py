@@ -14,6 +14,7 @@ or relative to ``pybullet_data``.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import sys
 import types
@@ -27,6 +28,9 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from planboot.errors import TaskError
+from planboot.registry import DMP_FITS, ENGINES, POLICIES
+
+log = logging.getLogger("planboot")
 
 TASK_DIR = Path(__file__).resolve().parent
 
@@ -129,8 +133,8 @@ class RewardSpec:
 
 
 @dataclass(frozen=True)
-class SimSpec:
-    """Physics at ``physics_hz``; one action every ``physics_hz / control_hz`` physics steps.
+class BulletSimSpec:
+    """``[sim.bullet]``: settings of the PyBullet engine only.
 
     ``joint_erp`` is Bullet's error-reduction parameter for joint limits and other non-contact
     constraints (PyBullet's ``erp``, default 0.2). At the default a joint that hits its limit fast
@@ -138,10 +142,48 @@ class SimSpec:
     1 rad. A small value (0.01) lets it stop dead against the limit, as a door against its frame.
     """
 
+    joint_erp: float = 0.2
+
+
+@dataclass(frozen=True)
+class MujocoSimSpec:
+    """``[sim.mujoco]``: settings of the MuJoCo engine only (its time step is ``1 / sim.physics_hz``).
+
+    ``integrator``: MuJoCo's ``"implicitfast"`` (default), ``"implicit"``, ``"Euler"`` or ``"RK4"``.
+    ``solver_iterations``: the constraint solver's iteration cap (MuJoCo's ``iterations``).
+    ``cone``: the friction cone, ``"pyramidal"`` (MuJoCo's default) or ``"elliptic"``; ``impratio``
+    (>= 1 stiffens frictional against normal contact forces; used with the elliptic cone).
+    ``collision``: the arm's collision geometry, ``"mesh"`` (the URDF's meshes, convex hulls) or
+    ``"primitive"`` (capsules and boxes fitted to them: faster, coarser).
+    ``limit_solref``: (time constant s, damping ratio) of the joint-limit constraints, MuJoCo's
+    ``solref`` (default 0.02, 1): how hard a joint stops at its limit; the counterpart of
+    ``[sim.bullet] joint_erp`` (a larger damping ratio makes a slammed door rebound less).
+    """
+
+    integrator: str = "implicitfast"
+    solver_iterations: int = 100
+    cone: str = "pyramidal"
+    impratio: float = 1.0
+    collision: str = "mesh"
+    limit_solref: tuple[float, ...] = (0.02, 1.0)
+
+
+@dataclass(frozen=True)
+class SimSpec:
+    """Physics at ``physics_hz``; one action every ``physics_hz / control_hz`` physics steps.
+
+    ``engine`` is the physics engine holding the ground truth: ``"bullet"`` (PyBullet, default) or
+    ``"mujoco"`` (``pip install -c constraints.txt -e ".[mujoco]"``); ``planboot.registry.ENGINES``.
+    Each engine's own settings are in its table, ``[sim.bullet]`` and ``[sim.mujoco]``; the other
+    engine's table is allowed (one task file serves both) and unused.
+    """
+
     physics_hz: float = 240.0
     control_hz: float = 60.0
     tracking_gain: float = 10.0
-    joint_erp: float = 0.2
+    engine: str = "bullet"
+    bullet: BulletSimSpec = field(default_factory=BulletSimSpec)
+    mujoco: MujocoSimSpec = field(default_factory=MujocoSimSpec)
 
 
 @dataclass(frozen=True)
@@ -366,6 +408,7 @@ _POSITIVE = {
     "search.iterations", "search.rollouts", "search.eliteness", "demos.n",
     "mlp.bc_epochs", "mlp.bc_lr", "mlp.bc_batch_size", "mlp.random_action_scale", "npg.step_size",
     "npg.gamma", "npg.dapg_lambda1", "planning.rrtstar_iterations",
+    "sim.mujoco.solver_iterations", "sim.mujoco.impratio",
 }
 _NON_NEGATIVE = {
     "reward.c", "reward.action_weight", "sim.tracking_gain", "planning.approach_distance",
@@ -378,8 +421,13 @@ _NON_NEGATIVE = {
 # Counts far above any sensible experiment: a typo with extra digits is caught at load time, not
 # after hours of planning or rollouts. The CLI's --iterations and --rollouts use the same bounds.
 AT_MOST = {"search.iterations": 100_000, "search.rollouts": 10_000, "demos.n": 1_000, "dmp.n_basis": 1_000,
-            "planning.ik_restarts": 1_000, "planning.rrtstar_iterations": 10_000_000, "mlp.bc_epochs": 100_000}
-_LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3, "tool_xyz": 3, "tool_rpy": 3, "axis": 3}
+            "planning.ik_restarts": 1_000, "planning.rrtstar_iterations": 10_000_000, "mlp.bc_epochs": 100_000,
+            "sim.mujoco.solver_iterations": 100_000}
+_LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3, "tool_xyz": 3, "tool_rpy": 3, "axis": 3,
+            "limit_solref": 2}
+# Keys that moved; the old spelling is read as the new one, with a warning (old task files and the
+# config.json of old run directories still load). Both spellings at once is an error.
+_MOVED = {("sim", "joint_erp"): ("bullet", "joint_erp")}
 
 
 def _convert(key: str, value: Any, hint: Any) -> Any:
@@ -423,9 +471,27 @@ def _convert(key: str, value: Any, hint: Any) -> Any:
     raise TypeError(f"unsupported field type {hint!r}")  # a bug in this module
 
 
+def _moved_keys(data: dict, prefix: str) -> dict:
+    """``data`` with the keys of ``_MOVED`` under ``prefix`` put where they live now."""
+    for (table, old), (sub, new) in _MOVED.items():
+        if table != prefix or old not in data:
+            continue
+        data = dict(data)
+        value = data.pop(old)
+        inner = data.get(sub, {})
+        if isinstance(inner, dict):
+            if new in inner:
+                raise TaskError(f"{prefix}.{old}: given with {prefix}.{sub}.{new}; expected only "
+                                f"[{prefix}.{sub}] {new} (the key's place since the engine seam)")
+            data[sub] = {**inner, new: value}
+        log.warning("planboot: task key %s.%s is deprecated: write it as [%s.%s] %s", prefix, old, prefix, sub, new)
+    return data
+
+
 def _build(cls: type, data: Any, prefix: str) -> Any:
     if not isinstance(data, dict):
         raise TaskError(f"{prefix}: got {data!r}; expected a table")
+    data = _moved_keys(data, prefix)
     kwargs = {}
     if cls is TaskSpec:
         data = dict(data)
@@ -522,19 +588,43 @@ def task_from_dict(d: dict[str, Any]) -> TaskSpec:
     return with_robot_defaults(spec)
 
 
+MUJOCO_INTEGRATORS = ("implicitfast", "implicit", "Euler", "RK4")
+
+
+def with_engine(spec: TaskSpec, engine: str | None) -> TaskSpec:
+    """``spec`` simulated by ``engine`` (``--engine``, a gymnasium kwarg) instead of its ``[sim]
+    engine``; ``None`` leaves it. A different engine is a different configuration (the run
+    directory's config.json records it)."""
+    if engine is None or engine == spec.sim.engine:
+        return spec
+    if engine not in ENGINES:
+        raise TaskError(f"engine: got {engine!r}; expected one of {', '.join(ENGINES)}")
+    return dataclasses.replace(spec, sim=dataclasses.replace(spec.sim, engine=engine))
+
+
 def validate_task(spec: TaskSpec) -> None:
     """Cross-field checks that need the assets: files exist, joints and links exist, limits hold."""
     from planboot.kinematics.urdf import UrdfError, parse_urdf
 
-    if spec.policy not in ("dmp", "mlp"):
-        raise TaskError(f"policy: got {spec.policy!r}; expected 'dmp' or 'mlp'")
+    if spec.policy not in POLICIES:
+        raise TaskError(f"policy: got {spec.policy!r}; expected one of {', '.join(map(repr, POLICIES))}")
+    mj = spec.sim.mujoco
     choices = (("mlp.bc_loss", spec.mlp.bc_loss, ("mle", "mse")),
                ("npg.dapg_weighting", spec.npg.dapg_weighting, ("paper", "mjrl")),
-               ("dmp.fit", spec.dmp.fit, ("lwr", "ridge")),
-               ("planning.planner", spec.planning.planner, ("rrtconnect", "rrtstar")))
+               ("dmp.fit", spec.dmp.fit, tuple(DMP_FITS)),
+               ("planning.planner", spec.planning.planner, ("rrtconnect", "rrtstar")),
+               ("sim.engine", spec.sim.engine, tuple(ENGINES)),
+               ("sim.mujoco.integrator", mj.integrator, MUJOCO_INTEGRATORS),
+               ("sim.mujoco.cone", mj.cone, ("pyramidal", "elliptic")),
+               ("sim.mujoco.collision", mj.collision, ("mesh", "primitive")))
     for key, value, accepted in choices:
         if value not in accepted:
             raise TaskError(f"{key}: got {value!r}; expected one of {', '.join(map(repr, accepted))}")
+    if mj.impratio < 1:
+        raise TaskError(f"sim.mujoco.impratio: got {mj.impratio!r}; expected a value >= 1")
+    if not min(mj.limit_solref) > 0:
+        raise TaskError(f"sim.mujoco.limit_solref: got {list(mj.limit_solref)!r}; expected a positive time "
+                        "constant (s) and a positive damping ratio")
     if not spec.mlp.hidden or min(spec.mlp.hidden) < 1:
         raise TaskError(f"mlp.hidden: got {list(spec.mlp.hidden)!r}; expected positive layer sizes")
     for key, value in (("npg.gamma", spec.npg.gamma), ("npg.gae_lambda", spec.npg.gae_lambda),
@@ -544,8 +634,8 @@ def validate_task(spec: TaskSpec) -> None:
     if 0 < spec.search.covariance_ceiling < spec.search.covariance_floor:
         raise TaskError(f"search.covariance_ceiling: got {spec.search.covariance_ceiling!r}; expected 0 (none) or "
                         f"a value >= search.covariance_floor ({spec.search.covariance_floor!r})")
-    if not 0 < spec.sim.joint_erp <= 1:
-        raise TaskError(f"sim.joint_erp: got {spec.sim.joint_erp!r}; expected a value in (0, 1]")
+    if not 0 < spec.sim.bullet.joint_erp <= 1:
+        raise TaskError(f"sim.bullet.joint_erp: got {spec.sim.bullet.joint_erp!r}; expected a value in (0, 1]")
     ratio = spec.sim.physics_hz / spec.sim.control_hz
     if not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise TaskError(

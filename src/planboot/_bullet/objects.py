@@ -2,15 +2,18 @@
 
 :class:`JointObject` is an articulated object whose q_O is one joint's value (the drawer's slide,
 the microwave's hinge). :class:`FreeObject` is a free rigid body whose q_O is its displacement along
-an axis from its rest pose (the t-ball's ball, whose q_O is how far it went along +y). The simulator
-and the planner's scene both hold their object through these, so nothing else branches on the kind.
+an axis from its rest pose (the t-ball's ball, whose q_O is how far it went along +y). The PyBullet
+engine (``sim.bullet``) and the planner's PyBullet scene (``planning.scene``) both load and hold
+their object through these, so nothing else branches on the kind; the engine alone asks
+:meth:`~JointObject.sane_range` and :meth:`~JointObject.escaped` (whether a step failed).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from planboot._bullet import load_urdf, pybullet as p
+from planboot._bullet import joint_index_map, load_urdf, pybullet as p, rpy_to_quat
+from planboot.kinematics.urdf import parse_urdf
 
 # A free body this far from its rest position (m), in any direction, has been ejected by a failed
 # simulation step: no task throws anything that far. Below the floor by more than its own size plus
@@ -132,9 +135,6 @@ def load_object(client: int, task, *, simulate: bool, base_pose=None):
     placed, never stepped. ``base_pose`` (position, quaternion xyzw) overrides the task's placement
     (the planner's scene puts the object where its estimated model says it is).
     """
-    from planboot.kinematics.urdf import parse_urdf
-    from planboot.sim.world import joint_index_map, rpy_to_quat
-
     o = task.object
     position, quat = (list(o.base_position), rpy_to_quat(o.base_rpy)) if base_pose is None else base_pose
     body = load_urdf(task.resolve(o.urdf), list(position), list(quat), key="object.urdf",
@@ -152,7 +152,5 @@ def load_object(client: int, task, *, simulate: bool, base_pose=None):
 
 def load_fixtures(client: int, task) -> list[int]:
     """The task's static bodies (fixed base)."""
-    from planboot.sim.world import rpy_to_quat
-
     return [load_urdf(task.resolve(f.urdf), list(f.base_position), list(rpy_to_quat(f.base_rpy)),
                       key="fixtures.urdf", useFixedBase=True, physicsClientId=client) for f in task.fixtures]

@@ -1,10 +1,14 @@
-"""The simulated world: one PyBullet client holding the ground truth of a task.
+"""The PyBullet engine: one PyBullet client holding the ground truth of a task.
 
-``World`` is the only place that talks to PyBullet for simulation. It owns its client (never the
-default global one), loads the floor, the robot (fixed base, with its tool), the fixtures and the
-object (through :mod:`planboot.sim.objects`), and offers the few
-operations an environment needs: reset to a state, command joint velocities, step, read the state,
-render an image. The planner never sees this client: it works on its own kinematic model.
+:class:`BulletEngine` (also ``World``, its name before the engine seam) implements
+:class:`planboot.sim.engine.Engine` and is the only place that talks to PyBullet for simulation. It
+owns its client (never the default global one), loads the floor, the robot (fixed base, with its
+tool), the fixtures and the object (through :mod:`planboot._bullet.objects`, which the planner's
+PyBullet scene shares), and offers the few operations an environment needs: reset to a state,
+command joint velocities, step, read the state, render an image. The planner never sees this
+client: it works on its own kinematic model.
+
+Engine-specific settings: ``[sim.bullet]`` (``joint_erp``).
 """
 
 from __future__ import annotations
@@ -12,11 +16,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from planboot._bullet import BulletClient, load_urdf, pybullet as p
 import pybullet_data
 
+from planboot._bullet import BulletClient, joint_index_map, load_urdf, pybullet as p, rpy_to_quat
+from planboot._bullet.objects import load_fixtures, load_object
 from planboot.kinematics.urdf import parse_urdf
 from planboot.tasks.spec import TaskSpec
+
+__all__ = ["BulletEngine", "World", "WorldState", "joint_index_map", "rpy_to_quat"]
 
 
 @dataclass(frozen=True)
@@ -27,24 +34,8 @@ class WorldState:
     qd_object: float
 
 
-def joint_index_map(client: int, body: int) -> tuple[dict[str, int], dict[str, int]]:
-    """Joint name -> index and link name -> index (the base link is -1) of a loaded body."""
-    joints, links = {}, {}
-    base = p.getBodyInfo(body, physicsClientId=client)[0].decode()
-    links[base] = -1
-    for j in range(p.getNumJoints(body, physicsClientId=client)):
-        info = p.getJointInfo(body, j, physicsClientId=client)
-        joints[info[1].decode()] = j
-        links[info[12].decode()] = j
-    return joints, links
-
-
-def rpy_to_quat(rpy) -> np.ndarray:
-    return np.array(p.getQuaternionFromEuler(list(rpy)))
-
-
-class World(BulletClient):
-    """Ground-truth simulation of a task.
+class BulletEngine(BulletClient):
+    """Ground-truth simulation of a task in PyBullet (an :class:`~planboot.sim.engine.Engine`).
 
     Parameters
     ----------
@@ -55,15 +46,14 @@ class World(BulletClient):
     """
 
     def __init__(self, task: TaskSpec, gui: bool = False):
-        from planboot.sim.objects import load_fixtures, load_object
-
         self.task = task
         self.client = p.connect(p.GUI if gui else p.DIRECT)
         c = self.client
         p.resetSimulation(physicsClientId=c)
         p.setGravity(0, 0, -9.81, physicsClientId=c)
         p.setTimeStep(1.0 / task.sim.physics_hz, physicsClientId=c)
-        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, erp=task.sim.joint_erp, physicsClientId=c)
+        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, erp=task.sim.bullet.joint_erp,
+                                   physicsClientId=c)
         self.floor = load_urdf(pybullet_data.getDataPath() + "/plane.urdf", key="plane.urdf", physicsClientId=c)
         r = task.robot
         robot_urdf = task.robot_urdf()
@@ -73,6 +63,7 @@ class World(BulletClient):
         self.object, self.obj = load_object(c, task, simulate=True)
         rj, rl = joint_index_map(c, self.robot)
         self.arm_joints = [rj[name] for name in parse_urdf(robot_urdf).chain_joints(r.ee_link)]
+        self.n_joints = len(self.arm_joints)
         self.ee_link = rl[r.ee_link]
         self.robot_links = rl
         # the largest torque each velocity motor may apply: the task's effort limits (the URDF's
@@ -159,6 +150,16 @@ class World(BulletClient):
         """A free object: has it left its rest support (the ball the tee)? None for articulated ones."""
         return self.obj.left_rest()
 
+    def object_sane_range(self) -> tuple[float, float]:
+        """The q_O interval outside which the simulation has failed (``_bullet.objects``: a joint's
+        range widened by its length, a free body's ``ESCAPE_DISTANCE``)."""
+        return self.obj.sane_range()
+
+    def object_escaped(self) -> str | None:
+        """What went wrong if a free object was ejected or fell through the floor (at the position
+        the last :meth:`object_q` read), else None."""
+        return self.obj.escaped()
+
     def link_pose(self, body: int, link: int) -> tuple[np.ndarray, np.ndarray]:
         """World pose (position, quaternion xyzw) of a link frame (the URDF frame, not the inertial one)."""
         if link == -1:
@@ -188,3 +189,6 @@ class World(BulletClient):
         img = p.getCameraImage(width, height, view, proj, renderer=p.ER_TINY_RENDERER,
                                physicsClientId=self.client)
         return np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))[:, :, :3]
+
+
+World = BulletEngine  # the name before the engine seam (issue 15)

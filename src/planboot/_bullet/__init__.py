@@ -1,7 +1,12 @@
-"""PyBullet, imported once without the build-time banner its C extension prints on stderr.
+"""The low PyBullet helpers, shared by the PyBullet engine (``sim.bullet``) and the planner's
+PyBullet scene (``planning.scene``), so that neither imports the other.
 
-The banner would otherwise precede every one-line CLI error. Import pybullet from here:
-``from planboot._bullet import pybullet as p``.
+PyBullet is imported once here, without the build-time banner its C extension prints on stderr
+(the banner would otherwise precede every one-line CLI error): ``from planboot._bullet import
+pybullet as p``. :func:`load_urdf` loads a URDF with PyBullet's refusals and warnings as planboot's
+own; :class:`BulletClient` owns a client; :func:`rpy_to_quat` and :func:`joint_index_map` are the
+frame and name helpers both sides need. :mod:`planboot._bullet.objects` loads the task's object
+and fixtures.
 """
 
 import contextlib
@@ -12,6 +17,11 @@ import sys
 import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
+
+import numpy as np
+
+from planboot.errors import TaskError
+from planboot.kinematics.urdf import UrdfError, with_massless_frames
 
 
 def _import_quietly():
@@ -100,9 +110,6 @@ def load_urdf(path, *args, key: str = "urdf", **kwargs) -> int:
     PyBullet's 1 kg. PyBullet's C-level output during the load never reaches the terminal: each of its
     messages becomes one ``logging`` warning of the ``planboot`` logger naming the URDF (and the link),
     given once per process."""
-    from planboot.errors import TaskError
-    from planboot.kinematics.urdf import UrdfError, with_massless_frames
-
     fixed = bool(kwargs.get("useFixedBase", False))
     try:
         load = with_massless_frames(path, fixed_base=fixed).path
@@ -145,3 +152,20 @@ class BulletClient:
             self.close()
         except Exception:
             pass
+
+
+def rpy_to_quat(rpy) -> np.ndarray:
+    """Quaternion (x, y, z, w) of roll-pitch-yaw angles, as PyBullet composes them."""
+    return np.array(pybullet.getQuaternionFromEuler(list(rpy)))
+
+
+def joint_index_map(client: int, body: int) -> tuple[dict[str, int], dict[str, int]]:
+    """Joint name -> index and link name -> index (the base link is -1) of a loaded body."""
+    joints, links = {}, {}
+    base = pybullet.getBodyInfo(body, physicsClientId=client)[0].decode()
+    links[base] = -1
+    for j in range(pybullet.getNumJoints(body, physicsClientId=client)):
+        info = pybullet.getJointInfo(body, j, physicsClientId=client)
+        joints[info[1].decode()] = j
+        links[info[12].decode()] = j
+    return joints, links
