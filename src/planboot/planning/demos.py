@@ -27,7 +27,7 @@ from planboot.planning.ee_path import grasp_path
 from planboot.planning.grasp import choose_approach, estimate_grasp
 from planboot.planning.object_plan import object_plan
 from planboot.planning.robot_path import robot_path
-from planboot.planning.scene import PlanningScene
+from planboot.planning.model import make_planner_model
 from planboot.tasks.spec import TaskSpec
 
 
@@ -111,7 +111,7 @@ def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel 
     stages["object_plan"] = {"seconds": time.perf_counter() - t0, "waypoints": len(T_O),
                              "start": float(T_O[0]), "end": float(T_O[-1])}
 
-    scene = PlanningScene(task, model) if approach == "auto" else None
+    scene = make_planner_model(task, model) if approach == "auto" else None
     try:
         t0 = time.perf_counter()
         reach, choice = None, None
@@ -138,8 +138,11 @@ def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel 
 
         t0 = time.perf_counter()
         if scene is None:
-            with PlanningScene(task, model) as own:
+            own = make_planner_model(task, model)
+            try:
                 rp = robot_path(own, task, model, g, T_O, eepath, rng=rng, seed=seed, ik_reference=ik_reference)
+            finally:
+                own.close()
         else:
             rp = robot_path(scene, task, model, g, T_O, eepath, rng=rng, seed=seed, ik_reference=ik_reference,
                             reach=reach)

@@ -46,6 +46,7 @@ from planboot.errors import ConfigError, PlanningError
 from planboot.kinematics.ik import solve_ik
 from planboot.kinematics.robot import RobotModel
 from planboot.planning.collision import check_path
+from planboot.planning.model import PlannerModel
 
 __all__ = ["quiet_ompl", "plan_joint_path", "densify", "FollowResult", "follow_pose_path", "retime", "RobotPath",
            "Reach", "reach_grasp", "robot_path", "ArmReach", "arm_reach"]
@@ -861,8 +862,6 @@ def _where(task, point) -> tuple[str, bool]:
 def _contacts(scene, validity, qs, limit: int = 3) -> str:
     """The contacts of colliding configurations ``qs``, aggregated: each touching pair, how close
     (the worst over ``qs``) and in how many of them."""
-    from planboot.planning.collision import contact_words
-
     pairs: dict[tuple, list] = {}
     for q in qs:
         seen = {}
@@ -871,7 +870,7 @@ def _contacts(scene, validity, qs, limit: int = 3) -> str:
         for key, d in seen.items():
             pairs.setdefault(key, []).append(d)
     ranked = sorted(pairs.items(), key=lambda kv: (-len(kv[1]), min(kv[1])))
-    words = [contact_words(scene.client, scene.robot.body, (*key, min(ds)))
+    words = [scene.contact_words((*key, min(ds)))
              + (f" (in {len(ds)} of {len(qs)})" if len(qs) > 1 else "") for key, ds in ranked[:limit]]
     more = f" and {len(ranked) - limit} more" if len(ranked) > limit else ""
     return "; ".join(words) + more if words else "no contact"
@@ -897,8 +896,6 @@ def unreachable_or_blocked(scene, task, search: PregraspSearch, position, validi
 def follow_words(scene, task, fol, targets, what: str, total: str = "") -> tuple[str, str]:
     """Why a follow stopped early (``fol.stop_detail``): one line that names the likely fix, and a
     short form."""
-    from planboot.planning.collision import contact_words
-
     d = fol.stop_detail or {}
     head = f"{what} ended at {100 * fol.reached_fraction:.0f}%{total} ({fol.stop_reason})"
     short = f"{what} ended at {100 * fol.reached_fraction:.0f}% ({fol.stop_reason})"
@@ -921,7 +918,7 @@ def follow_words(scene, task, fol, targets, what: str, total: str = "") -> tuple
                 f"limit or a singularity is in the way): {change}{roll}", short)
     if fol.stop_reason == "collision":
         hits = sorted(d.get("collisions", []), key=lambda h: h[3])[:3]
-        words = "; ".join(contact_words(scene.client, scene.robot.body, h) for h in hits) or "a contact"
+        words = "; ".join(scene.contact_words(h) for h in hits) or "a contact"
         return f"{head}: at the next pose {words}: " + fix_hint(task, far=False), short
     return head, short
 
@@ -933,19 +930,13 @@ def _failure(message: str, short: str, far: bool = False) -> PlanningError:
     return err
 
 
-def validity_fns(scene, task):
+def validity_fns(scene: PlannerModel, task):
     """The two collision checks of ``robot_path``: ``strict`` (nothing may be touched, with the
     planning margin) and ``pushing`` (the robot may touch the object's moving links)."""
-    from planboot.planning.collision import ANY_LINK, make_validity_fn
-
     home = np.asarray(task.robot.home, dtype=float)
-    pl = task.planning
-    strict = make_validity_fn(scene.client, scene.robot, scene.obstacles, margin=pl.collision_margin, reference_q=home)
-    pushing = make_validity_fn(
-        scene.client, scene.robot, scene.obstacles, margin=pl.collision_margin, reference_q=home,
-        allowed=[(ANY_LINK, scene.object, link) for link in scene.moving_object_links()],
-    )
-    return strict, pushing
+    margin = task.planning.collision_margin
+    return (scene.validity_fn(margin=margin, reference_q=home),
+            scene.validity_fn(margin=margin, reference_q=home, touch_object=True))
 
 
 @dataclass

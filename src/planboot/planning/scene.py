@@ -1,8 +1,10 @@
-"""The planner's scene: the robot's kinematic model and the estimated object, for collision checks.
+"""The planner's scene in PyBullet: the implementation of ``planning.model.PlannerModel``.
 
-It is a PyBullet client of its own (DIRECT, never stepped), separate from the simulation's: the
-robot is loaded from its URDF (the robot knows itself, tool included), the floor, the fixtures and
-the object at its believed placement. Only kinematics and distance queries are made here.
+It is a PyBullet client of its own (DIRECT, never stepped), separate from any engine's: the robot
+is loaded from its URDF (the robot knows itself, tool included; ``kinematics.robot.RobotModel`` is
+its FK and Jacobian), the floor, the fixtures and the object at its believed placement (loaded by
+``_bullet.objects``, as the PyBullet engine loads them). Only kinematics and distance queries are
+made here (``planning.collision``).
 """
 
 from __future__ import annotations
@@ -14,11 +16,14 @@ from planboot._bullet import BulletClient, load_urdf, pybullet as p, rpy_to_quat
 from planboot._bullet.objects import load_fixtures, load_object
 from planboot.kinematics.object_model import ObjectModel, pose_of, transform
 from planboot.kinematics.robot import RobotModel
+from planboot.planning.collision import ANY_LINK, contact_words, make_validity_fn
 from planboot.tasks.spec import TaskSpec
 
 
 class PlanningScene(BulletClient):
-    """``model`` (default: the task's exact model) is the planner's estimate of the object: the
+    """The planner's model in PyBullet (a :class:`~planboot.planning.model.PlannerModel`).
+
+    ``model`` (default: the task's exact model) is the planner's estimate of the object: the
     object's geometry is placed so that its joint frame is where the estimate puts it (an error in
     the joint origin moves the whole object the planner collision-checks against)."""
 
@@ -52,3 +57,13 @@ class PlanningScene(BulletClient):
 
     def set_object(self, q: float) -> None:
         self.obj.set(q)
+
+    def validity_fn(self, *, margin: float, reference_q=None, touch_object: bool = False):
+        """``planning.collision.make_validity_fn`` over this scene's obstacles (see
+        :meth:`PlannerModel.validity_fn <planboot.planning.model.PlannerModel.validity_fn>`)."""
+        allowed = [(ANY_LINK, self.object, link) for link in self.moving_object_links()] if touch_object else ()
+        return make_validity_fn(self.client, self.robot, self.obstacles, margin=margin, reference_q=reference_q,
+                                allowed=allowed)
+
+    def contact_words(self, contact) -> str:
+        return contact_words(self.client, self.robot.body, contact)

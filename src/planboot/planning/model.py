@@ -1,0 +1,105 @@
+"""The planner's model seam: what Algorithm 2 asks of the robot and the scene it believes in.
+
+The planner never sees the engine (the ground truth, ``sim``). It plans on its own model: the
+robot's kinematics (the robot knows itself) and the fixtures and object at their *estimated*
+placement, for forward kinematics, Jacobians and collision queries. :class:`PlannerModel` is the
+whole of that interface as ``planning.robot_path``, ``planning.grasp`` and ``kinematics.ik`` use
+it; :func:`make_planner_model` builds the task's. Its one implementation today is PyBullet's
+(``planning.scene.PlanningScene``: a DIRECT client of its own, never stepped); a MuJoCo model would
+be another.
+
+Units: radians (metres for a prismatic joint), metres; quaternions (x, y, z, w).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from planboot.kinematics.object_model import ObjectModel
+    from planboot.tasks.spec import TaskSpec
+
+# One contact of a collision query: (robot link, other body, its link, signed distance in m; < 0 is
+# penetration). The ids are the model's own; only the model turns them into words (contact_words).
+Contact = tuple[int, int, int, float]
+
+
+@runtime_checkable
+class ArmKinematics(Protocol):
+    """The arm as the IK and the path planner use it: the chain from the base to ``robot.ee_link``.
+
+    Every call that takes ``q`` sets the model's joints to it (the model is stateful: collision
+    queries see the configuration last set)."""
+
+    n_joints: int
+    lower: np.ndarray  # (n_joints,) position limits
+    upper: np.ndarray
+    joint_names: list[str]
+
+    def set_q(self, q) -> None:
+        """Put the arm at ``q``."""
+
+    def get_q(self) -> np.ndarray:
+        """The configuration last set."""
+
+    def fk(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Position (3,) and quaternion xyzw (4,, w >= 0) of the ee link frame at ``q``."""
+
+    def fk_matrix(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Position (3,) and rotation matrix (3, 3) of the ee link frame at ``q``."""
+
+    def jacobian(self, q) -> np.ndarray:
+        """Geometric Jacobian (6, n_joints) at the ee link frame origin: [linear; angular], world frame."""
+
+
+class CollisionCheck(Protocol):
+    """``is_valid(q) -> bool``: within the joint limits and clear of everything by the margin."""
+
+    margin: float
+
+    def __call__(self, q) -> bool: ...
+
+    def collisions(self, q) -> list[Contact]:
+        """The offending contacts at ``q``."""
+
+    def describe(self, q, limit: int = 3) -> str:
+        """The contacts at ``q`` in words."""
+
+
+@runtime_checkable
+class PlannerModel(Protocol):
+    """What the planner believes: the robot's kinematics, and the scene (floor, fixtures, the object
+    at its estimated placement, with its joint) for collision queries."""
+
+    robot: ArmKinematics
+
+    def set_object(self, q: float) -> None:
+        """Put the (estimated) object at configuration ``q``."""
+
+    def validity_fn(self, *, margin: float, reference_q: np.ndarray | None = None,
+                    touch_object: bool = False) -> CollisionCheck:
+        """A collision check built once (self-collision pairs, obstacles, margin) for any planner.
+
+        ``touch_object``: the robot may touch the object's moving links (pushing it along the grasp
+        path); otherwise nothing may be touched. ``reference_q`` is where always-touching link pairs
+        of the robot's own mesh are found (and ignored)."""
+
+    def contact_words(self, contact: Contact) -> str:
+        """One contact in words: ``'lbr_iiwa_link_7' penetrates 'microwave' link 'door' by 1.2 cm``."""
+
+    def close(self) -> None:
+        """Release the model's resources."""
+
+
+def make_planner_model(task: "TaskSpec", estimate: "ObjectModel | None" = None) -> PlannerModel:
+    """The planner's model of ``task``, with the object where ``estimate`` (default: the task's
+    exact model) puts it. PyBullet's, whichever engine simulates the task: the planner's model
+    does not depend on the engine."""
+    from planboot.planning.scene import PlanningScene  # the implementation, only when one is made
+
+    return PlanningScene(task, estimate)
+
+
+__all__ = ["ArmKinematics", "CollisionCheck", "Contact", "PlannerModel", "make_planner_model"]
