@@ -26,7 +26,7 @@ import numpy as np
 
 from planboot.errors import ConfigError, PlanningError
 from planboot.experiments.executors import execute
-from planboot.experiments.runner import Experiment, Progress, count_rows, finish_run, jobs_of, start_run
+from planboot.experiments.runner import Experiment, Progress, count_rows, finish_run, jobs_of, run_job, start_run
 from planboot.experiments.store import RunStore
 from planboot.io import atomic_write_bytes, atomic_write_json
 from planboot.kinematics.object_model import ObjectModel
@@ -77,7 +77,7 @@ def ablate_noise(task: TaskSpec, levels, seeds: int = 3, iterations: int | None 
             f"{len(jobs)} runs of {iterations} updates")
         progress = Progress(total, "ablate")
         poll = lambda: progress.update(count_rows(stores))  # noqa: E731
-        failures = execute(jobs, executor, workers=workers, address=address, poll=poll, log=lambda *a: None)
+        failures = execute(jobs, executor, run=run_job, workers=workers, address=address, poll=poll, log=lambda *a: None)
         progress.close()
         # a run whose own planning failed (each seed plans its demos in its run): no demonstration
         by_dir = {f.job.out: f for f in failures}

@@ -1,7 +1,7 @@
 """Where the runs of an experiment execute: in this process, on a local process pool, or on Ray.
 
-The unit of work is a :class:`Job`, one (task, init, seed) run of Algorithm 1 (``runner.run_one``).
-A job derives all its randomness from its own seed, writes its own rows and checkpoints into its run
+The unit of work is a :class:`Job`, one (task, init, seed) run of Algorithm 1, and ``execute`` is
+told what runs it (``run``: ``runner.run_job``; this module imports nothing of the runner). A job derives all its randomness from its own seed, writes its own rows and checkpoints into its run
 directory and resumes after its last stored iteration, so
 
 * the results are the same number for number whichever executor runs it, on however many workers;
@@ -68,18 +68,17 @@ class Failure:
                 "error": self.error, "attempts": self.attempts}
 
 
-def run_job(job: Job, on_row: Callable[[], None] | None = None) -> int:
-    """Run or resume one job (in whatever process); returns the iterations evaluated."""
-    from planboot.experiments.runner import run_one
-    from planboot.planning.robot_path import quiet_ompl
-
-    quiet_ompl()  # a worker plans its seed's demos: OMPL's Info lines must not reach the terminal
-    return run_one(job.task, job.init, job.seed, job.iterations, job.out, on_row=on_row)
+# What runs a job, in whatever process: ``run(job, on_row=None)`` runs or resumes it and returns the
+# iterations it evaluated, calling ``on_row()`` after each stored one. A module-level function, so
+# that a process pool and Ray can send it to their workers (by reference).
+RunJob = Callable[..., int]
 
 
-def execute(jobs: Sequence[Job], executor: str = "process", *, workers: int = 1, address: str | None = None,
-            poll: Callable[[], None] = lambda: None, retries: int = 1, log=print) -> list[Failure]:
-    """Run every job; returns the jobs that failed (empty when all completed).
+def execute(jobs: Sequence[Job], executor: str = "process", *, run: RunJob, workers: int = 1,
+            address: str | None = None, poll: Callable[[], None] = lambda: None, retries: int = 1,
+            log=print) -> list[Failure]:
+    """Run every job with ``run`` (see :data:`RunJob`); returns the jobs that failed (empty when
+    all completed).
 
     ``poll()`` is called about once a second while jobs run (and after each stored iteration in the
     serial executor), for a progress display. ``retries`` is how often a job whose worker died is
@@ -94,10 +93,10 @@ def execute(jobs: Sequence[Job], executor: str = "process", *, workers: int = 1,
     if not jobs:
         return []
     if executor == "serial":
-        return _serial(jobs, poll, log)
+        return _serial(run, jobs, poll, log)
     if executor == "process":
-        return _process(jobs, workers, poll, retries, log)
-    return _ray(jobs, workers, address, poll, retries, log)
+        return _process(run, jobs, workers, poll, retries, log)
+    return _ray(run, jobs, workers, address, poll, retries, log)
 
 
 def error_text(e: BaseException) -> str:
@@ -105,11 +104,11 @@ def error_text(e: BaseException) -> str:
     return f"{type(e).__name__}: {e}"
 
 
-def _serial(jobs, poll, log) -> list[Failure]:
+def _serial(run, jobs, poll, log) -> list[Failure]:
     failures = []
     for job in jobs:
         try:
-            run_job(job, on_row=poll)
+            run(job, on_row=poll)
         except Exception as e:  # isolate the run: report it and go on with the others
             failures.append(Failure(job, error_text(e), 1))
             log(f"run {job.name} failed: {error_text(e)}")
@@ -132,7 +131,7 @@ def _die_with_parent() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _process(jobs, workers, poll, retries, log) -> list[Failure]:
+def _process(run, jobs, workers, poll, retries, log) -> list[Failure]:
     ctx = mp.get_context("spawn")
     attempts = {job: 0 for job in jobs}
     todo = list(jobs)
@@ -144,7 +143,7 @@ def _process(jobs, workers, poll, retries, log) -> list[Failure]:
             futures = {}
             for job in todo:
                 attempts[job] += 1
-                futures[pool.submit(run_job, job)] = job
+                futures[pool.submit(run, job)] = job
             pending = set(futures)
             while pending:
                 finished, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
@@ -189,7 +188,7 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
         proc.join(timeout=10)
 
 
-def _ray(jobs, workers, address, poll, retries, log) -> list[Failure]:
+def _ray(run, jobs, workers, address, poll, retries, log) -> list[Failure]:
     try:
         import ray
     except ImportError:
@@ -204,7 +203,7 @@ def _ray(jobs, workers, address, poll, retries, log) -> list[Failure]:
             ray.init(address=address, log_to_driver=False, configure_logging=False)
         started = True
     # max_retries restarts a job whose worker process died; an exception the job raises is final
-    remote = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=False)(run_job)
+    remote = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=False)(run)
     refs = {remote.remote(job): job for job in jobs}
     failures = []
     try:

@@ -27,12 +27,12 @@ import numpy as np
 from planboot.errors import ConfigError
 from planboot.experiments.executors import execute
 from planboot.experiments.runner import (
-    Experiment, Progress, count_rows, finish_run, jobs_of, make_experiment, start_run, stored_rows,
+    Experiment, Progress, count_rows, finish_run, jobs_of, make_experiment, run_job, start_run, stored_rows,
 )
 from planboot.experiments.store import RunStore
 from planboot.io import atomic_write_bytes, atomic_write_json
 from planboot.registry import method_label, method_labels
-from planboot.tasks.spec import load_task
+from planboot.tasks.spec import load_task, with_engine
 
 # Figure 3's panels a, b, c, and the microwave from its first placement (the arm 10 cm from the handle)
 TASKS = ("microwave", "microwave-near", "drawer", "tball")
@@ -60,8 +60,9 @@ class Plan:
 
 def plan_reproduction(tasks=TASKS, seeds: int | None = None, quick: bool = False,
                       iterations: int | None = None, rollouts: int | None = None,
-                      out: str | Path = "runs/reproduce") -> Plan:
-    """The experiments of a reproduction (validated; nothing is run or written)."""
+                      out: str | Path = "runs/reproduce", engine: str | None = None) -> Plan:
+    """The experiments of a reproduction (validated; nothing is run or written); ``engine``
+    overrides every task's ``[sim] engine``."""
     tasks = list(TASKS if tasks is None else tasks)
     if not tasks:
         raise ConfigError("--tasks", "", "a comma-separated list of tasks")
@@ -70,7 +71,7 @@ def plan_reproduction(tasks=TASKS, seeds: int | None = None, quick: bool = False
     seeds = seeds if seeds is not None else (QUICK_SEEDS if quick else PAPER_SEEDS)
     exps = []
     for name in tasks:
-        task = load_task(name)
+        task = with_engine(load_task(name), engine)
         its = iterations if iterations is not None else (QUICK_ITERATIONS.get(task.name) if quick else None)
         exps.append(make_experiment(task, ["planner", "random"], seeds, its, rollouts))
     names = [e.task.name for e in exps]
@@ -135,7 +136,7 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
             progress.update(len(mine), f"runs {len(finished)}/{len(jobs)} done", work_done=done_work)
 
         poll()
-        failures = unplanned + execute(jobs, executor, workers=workers, address=address, poll=poll, log=log)
+        failures = unplanned + execute(jobs, executor, run=run_job, workers=workers, address=address, poll=poll, log=log)
         progress.close()
         per_task = {e.task.name: finish_run(e, store, failures) for e, store in stores}
         rows = {e.task.name: [r for r in store.rows() if r["task"] == e.task.name] for e, store in stores}

@@ -24,7 +24,7 @@ from planboot.experiments.executors import Failure, Job, error_text, execute
 from planboot.experiments.ppb import run_ppb
 from planboot.experiments.store import RunStore, summarise
 from planboot.io import atomic_write_json
-from planboot.registry import INITS, RECORDED, method_labels
+from planboot.registry import DEFAULT_ENGINE, INITS, RECORDED, method_labels
 from planboot.tasks.spec import TaskSpec
 
 
@@ -112,12 +112,23 @@ def versions() -> dict:
 
 
 def default_out(exp: Experiment) -> Path:
-    return Path("runs") / f"{exp.task.name}_{'-'.join(exp.inits)}_s{len(exp.seeds)}_i{exp.iterations}_k{exp.rollouts}"
+    """``runs/TASK_INITS_sN_iE_kK``, with ``_ENGINE`` after it for an engine other than the default."""
+    engine = exp.task.sim.engine
+    suffix = f"_{engine}" if engine != DEFAULT_ENGINE else ""
+    return Path("runs") / f"{exp.task.name}_{'-'.join(exp.inits)}_s{len(exp.seeds)}_i{exp.iterations}_k{exp.rollouts}{suffix}"
 
 
 # ------------------------------------------------------------------------------------------------
 # One (init, seed) run, in whatever process
 # ------------------------------------------------------------------------------------------------
+
+
+def run_job(job: Job, on_row=None) -> int:
+    """Run or resume one job of the executors (in whatever process); returns the iterations evaluated."""
+    from planboot.planning.robot_path import quiet_ompl
+
+    quiet_ompl()  # a worker plans its seed's demos: OMPL's Info lines must not reach the terminal
+    return run_one(job.task, job.init, job.seed, job.iterations, job.out, on_row=on_row)
 
 
 def run_one(task: TaskSpec, init: str, seed: int, iterations: int, out: str, gui: bool = False,
@@ -337,7 +348,7 @@ def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, g
             for job in jobs:
                 run_one(job.task, job.init, job.seed, job.iterations, job.out, gui=True, on_row=poll)
         else:
-            failures = execute(jobs, executor, workers=workers, address=address, poll=poll, log=log)
+            failures = execute(jobs, executor, run=run_job, workers=workers, address=address, poll=poll, log=log)
         progress.close()
         return finish_run(exp, store, unplanned + failures)
 
