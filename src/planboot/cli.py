@@ -5,6 +5,9 @@
     planboot run TASK [...]              Algorithm 1: planner vs random init over seeds
     planboot reproduce [--quick] [...]   the paper's Figure 3: every task, both inits, many seeds
     planboot render DIR --seed S [...]   a video of a planner demo or a learned policy
+
+``--engine bullet|mujoco`` (plan, run, reproduce, ablate, render, bench) overrides the task file's
+``[sim] engine``.
     planboot plot DIR                    redraw DIR/curves.png from DIR/results.csv
 
 A user error (bad argument, bad task file, a planning failure) prints one line and exits with
@@ -74,14 +77,46 @@ def _path(name: str):
 
 
 def _inits(text: str) -> list[str]:
+    from planboot.registry import INITS, RECORDED
+
     vals = [t.strip() for t in text.split(",") if t.strip()]
-    bad = [v for v in vals if v not in ("planner", "random") and not (v.startswith("demo:") and len(v) > 5)]
+    bad = [v for v in vals if (v not in INITS or v == RECORDED) and not (v.startswith(f"{RECORDED}:") and len(v) > 5)]
     if bad or not vals:
         raise argparse.ArgumentTypeError(f"--init: got {text!r}; expected a comma-separated list of planner, "
                                          "random and demo:FILE")
     if len(set(vals)) != len(vals):
         raise argparse.ArgumentTypeError(f"--init: got {text!r}; expected each initialisation once")
     return vals
+
+
+def _engine(text: str) -> str:
+    from planboot.registry import ENGINES
+
+    if text not in ENGINES:
+        raise argparse.ArgumentTypeError(f"--engine: got {text!r}; expected one of {', '.join(ENGINES)}")
+    return text
+
+
+def _engine_arg(p, what: str = "the task file's [sim] engine") -> None:
+    p.add_argument("--engine", type=_engine, default=None,
+                   help=f"physics engine: bullet or mujoco (default: {what})")
+
+
+def _task(args):
+    """The task of ``args.task`` on ``args.engine`` (if given), its engine checked to be installed."""
+    from planboot.sim.engine import engine_class
+    from planboot.tasks.spec import load_task, with_engine
+
+    task = with_engine(load_task(args.task), getattr(args, "engine", None))
+    engine_class(task.sim.engine)  # one line now, not a failure in every worker
+    return task
+
+
+def _engine_suffix(engine: str | None) -> str:
+    """What a default output directory adds for an engine other than the default one."""
+    from planboot.registry import DEFAULT_ENGINE
+
+    return f"_{engine}" if engine not in (None, DEFAULT_ENGINE) else ""
 
 
 def _tasks(text: str) -> list[str]:
@@ -133,6 +168,8 @@ def _executor_args(p) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from planboot.registry import INITS
+
     ap = _Parser(prog="planboot", description="Bootstrapping motor skill learning with motion planning.")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
@@ -144,6 +181,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--out", type=_path("--out"), default=None, help="directory for the demo (default runs/plan_TASK)")
     pl.add_argument("--seed", type=_seed_int("--seed"), default=None, help="planning seed (default: the task file's)")
     pl.add_argument("--gui", action="store_true", help="watch the replay in a PyBullet window")
+    _engine_arg(pl)
     pl.add_argument("--export", type=_path("--export"), default=None,
                     help="also write the task's planner demos as a demo file (.csv or .npz) for --init demo:FILE")
 
@@ -156,6 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
     rn.add_argument("--out", type=_path("--out"), default=None, help="run directory (default under runs/)")
     _executor_args(rn)
     rn.add_argument("--gui", action="store_true", help="watch in a PyBullet window (runs serially)")
+    _engine_arg(rn)
 
     rp = sub.add_parser("reproduce", help="the paper's Figure 3: every task, planner vs random, many seeds")
     rp.add_argument("--quick", action="store_true",
@@ -164,8 +203,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="number of seeds, 0..N-1 (default 20; 3 with --quick)")
     rp.add_argument("--tasks", type=_tasks, default=None, help="comma-separated (default microwave,drawer,tball)")
     _budget_args(rp, " of every task; fewer with --quick")
-    rp.add_argument("--out", type=_path("--out"), default=Path("runs/reproduce"), help="output directory (default runs/reproduce)")
+    rp.add_argument("--out", type=_path("--out"), default=None,
+                    help="output directory (default runs/reproduce, runs/reproduce_ENGINE with --engine)")
     _executor_args(rp)
+    _engine_arg(rp, "each task file's [sim] engine")
 
     ab = sub.add_parser("ablate", help="the planner init against the error of the kinematic estimate")
     ab.add_argument("what", choices=("noise",), help="what to ablate (noise: Gaussian errors of the object model)")
@@ -176,21 +217,24 @@ def build_parser() -> argparse.ArgumentParser:
     _budget_args(ab)
     ab.add_argument("--out", type=_path("--out"), default=None, help="output directory (default runs/ablate_noise_TASK)")
     _executor_args(ab)
+    _engine_arg(ab)
 
     bn = sub.add_parser("bench", help="measure where the time goes (ratios measured side by side)")
     bn.add_argument("--json", type=_path("--json"), default=None, help="also write the figures to this JSON file")
     bn.add_argument("--quick", action="store_true", help="fewer repeats and rollouts (about a minute)")
+    _engine_arg(bn, "each task file's [sim] engine")
 
     rd = sub.add_parser("render", help="write a video of a planner demo or of a learned policy")
     rd.add_argument("dir", type=_path("dir"), help="a run directory (planboot run, or a task's under planboot reproduce)")
     rd.add_argument("--seed", type=_seed_int("--seed"), default=0, help="the run's seed (default 0)")
-    rd.add_argument("--init", choices=("planner", "random"), default="planner", help="which arm (default planner)")
+    rd.add_argument("--init", choices=INITS, default="planner", help="which arm (default planner)")
     rd.add_argument("--iteration", type=_seed_int("--iteration"), default=None,
                     help="the policy after this iteration (default: the last stored)")
     rd.add_argument("--demo", action="store_true", help="render the planner's demonstration instead of a policy")
     rd.add_argument("--out", type=_path("--out"), default=None, help="video file, .mp4 or .gif (default in DIR/videos/)")
     rd.add_argument("--fps", type=_positive_int("--fps"), default=30, help="frames per second (default 30)")
     rd.add_argument("--size", type=_size, default=(480, 360), help="WIDTHxHEIGHT (default 480x360)")
+    _engine_arg(rd, "the run's; another evaluates the stored policy on that engine")
 
     pt = sub.add_parser("plot", help="redraw DIR/curves.png from DIR/results.csv")
     pt.add_argument("dir", type=_path("dir"))
@@ -211,10 +255,9 @@ def cmd_plan(args) -> int:
 
     from planboot.experiments.rollouts import replay_demo
     from planboot.planning.demos import initial_mp_demo
-    from planboot.tasks.spec import load_task
 
     _check_gui(args)
-    task = load_task(args.task)
+    task = _task(args)
     if args.export is not None and args.export.suffix not in (".csv", ".npz"):
         raise PlanbootError(f"--export: got {str(args.export)!r}; expected a file name ending in .csv or .npz")
     out = args.out if args.out is not None else Path("runs") / f"plan_{task.name}"
@@ -272,11 +315,10 @@ def cmd_run(args) -> int:
     import os
 
     from planboot.experiments.runner import format_summary, make_experiment, run_experiment
-    from planboot.tasks.spec import load_task
 
     _check_gui(args)
     _check_address(args)
-    task = load_task(args.task)
+    task = _task(args)
     exp = make_experiment(task, args.init, args.seeds, args.iterations, args.rollouts)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     res = run_experiment(exp, args.out, workers=workers, gui=args.gui, executor=args.executor, address=args.address)
@@ -295,8 +337,14 @@ def cmd_reproduce(args) -> int:
 
     from planboot.experiments.reproduce import plan_reproduction, reproduce, summary_markdown
 
+    from planboot.sim.engine import engine_class
+
     _check_address(args)
-    plan = plan_reproduction(args.tasks or None, args.seeds, args.quick, args.iterations, args.rollouts, args.out)
+    out = args.out if args.out is not None else Path("runs") / ("reproduce" + _engine_suffix(args.engine))
+    plan = plan_reproduction(args.tasks or None, args.seeds, args.quick, args.iterations, args.rollouts, out,
+                             engine=args.engine)
+    for name in sorted({e.task.sim.engine for e in plan.experiments}):
+        engine_class(name)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     summary = reproduce(plan, executor=args.executor or "process", workers=workers, address=args.address)
     print(summary_markdown(summary), end="")
@@ -308,11 +356,10 @@ def cmd_ablate(args) -> int:
     import os
 
     from planboot.experiments.ablation import ablate_noise
-    from planboot.tasks.spec import load_task
 
     _check_address(args)
-    task = load_task(args.task)
-    out = args.out if args.out is not None else Path("runs") / f"ablate_noise_{task.name}"
+    task = _task(args)
+    out = args.out if args.out is not None else Path("runs") / f"ablate_noise_{task.name}{_engine_suffix(task.sim.engine)}"
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     summary = ablate_noise(task, args.levels, args.seeds, args.iterations, args.rollouts, out,
                            executor=args.executor or "process", workers=workers, address=args.address)
@@ -330,7 +377,11 @@ def cmd_bench(args) -> int:
 
     if args.json is not None and args.json.suffix != ".json":
         raise PlanbootError(f"--json: got {str(args.json)!r}; expected a file name ending in .json")
-    r = benchmarks.run(quick=args.quick, log=lambda m: print(m, file=sys.stderr))
+    if args.engine is not None:
+        from planboot.sim.engine import engine_class
+
+        engine_class(args.engine)
+    r = benchmarks.run(quick=args.quick, log=lambda m: print(m, file=sys.stderr), engine=args.engine)
     print(benchmarks.format_table(r))
     if args.json is not None:
         benchmarks.write_json(r, args.json)
@@ -342,7 +393,7 @@ def cmd_render(args) -> int:
     from planboot.experiments.render import render_run
 
     path, info = render_run(args.dir, seed=args.seed, init=args.init, iteration=args.iteration,
-                            demo=args.demo, out=args.out, fps=args.fps, size=args.size)
+                            demo=args.demo, out=args.out, fps=args.fps, size=args.size, engine=args.engine)
     print(f"wrote {path} ({info})")
     return 0
 

@@ -61,6 +61,7 @@ POLICIES = MappingProxyType({
     "mlp": PolicyEntry("planboot.experiments.learners:MLPLearner", lambda d: "BC", "DAPG", "NPG"),
 })
 
+DEFAULT_ENGINE = "bullet"  # [sim] engine when a task file says none
 ENGINES = MappingProxyType({
     "bullet": "planboot.sim.bullet:BulletEngine",
     "mujoco": "planboot.sim.mujoco:MujocoEngine",

@@ -1,7 +1,9 @@
 """Videos of what a run did: the planner's demonstration or a learned policy, headless.
 
-Frames come from PyBullet's TinyRenderer (``World.camera_image``: no screen, no GPU) at the video's
-frame rate, and imageio writes them as .mp4 (ffmpeg, from the imageio-ffmpeg wheel) or .gif.
+Frames come from the engine's ``camera_image`` (PyBullet: TinyRenderer, no screen, no GPU) at the
+video's frame rate, and imageio writes them as .mp4 (ffmpeg, from the imageio-ffmpeg wheel) or .gif.
+The run's task (its config.json) is simulated by the run's engine, or by another one (``engine``):
+a policy learned on one engine, evaluated on another.
 """
 
 from __future__ import annotations
@@ -43,24 +45,27 @@ def write_video(frames: list[np.ndarray], path: str | Path, fps: int) -> Path:
 
 def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", iteration: int | None = None,
                demo: bool = False, out: str | Path | None = None, fps: int = 30,
-               size: tuple[int, int] = (480, 360)) -> tuple[Path, str]:
+               size: tuple[int, int] = (480, 360), engine: str | None = None) -> tuple[Path, str]:
     """Render one evaluation episode of (init, seed) after ``iteration`` (default: the last stored),
     or with ``demo`` the planner's first demonstration (of ``seed``, unless the demos are shared),
-    from run directory ``run_dir``."""
+    from run directory ``run_dir``, on the run's engine or on ``engine`` (the default file name
+    then ends in ``_ENGINE``)."""
     from planboot.experiments.learners import make_learner
     from planboot.experiments.rollouts import demo_transitions
     from planboot.experiments.runner import demo_dir
     from planboot.experiments.store import RunStore
     from planboot.planning.demos import DemoSet
     from planboot.sim.env import PlanbootEnv
-    from planboot.tasks.spec import task_from_dict
+    from planboot.tasks.spec import task_from_dict, with_engine
 
     run_dir = Path(run_dir)
     cfg_path = run_dir / "config.json"
     if not cfg_path.is_file():
         raise RunDirectoryError(f"dir: {str(run_dir)!r} has no config.json; expected a run directory")
     exp = json.loads(cfg_path.read_text())["experiment"]
-    task = task_from_dict(exp["task"])
+    run_task = task_from_dict(exp["task"])
+    task = with_engine(run_task, engine)  # the run's files are found under its own spec (same name, same dirs)
+    other = f"_{task.sim.engine}" if task.sim.engine != run_task.sim.engine else ""
     store = RunStore(run_dir)
     if demo:
         demos_root = demo_dir(run_dir, task, "planner", seed)
@@ -68,7 +73,7 @@ def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", ite
             raise RunDirectoryError(f"--demo: {str(run_dir)!r} holds no planner demonstrations"
                                     + ("" if task.demos.shared else f" for seed {seed}"))
         what = f"planner demo 0 of seed {seed}" if not task.demos.shared else "planner demo 0"
-        default = run_dir / "videos" / (f"demo_0_seed{seed}.mp4" if not task.demos.shared else "demo_0.mp4")
+        default = run_dir / "videos" / (f"demo_0_seed{seed}{other}.mp4" if not task.demos.shared else f"demo_0{other}.mp4")
     else:
         if init not in exp["inits"] or seed not in exp["seeds"]:
             raise ConfigError("--init/--seed", f"{init}/{seed}",
@@ -84,7 +89,9 @@ def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", ite
         if ckpt is None:
             raise RunDirectoryError(f"--iteration: the checkpoint of {init} seed {seed} iteration {iteration} is missing")
         what = f"{init} seed {seed}, policy after iteration {iteration}"
-        default = run_dir / "videos" / f"{init}_seed{seed}_iter{iteration}.mp4"
+        default = run_dir / "videos" / f"{init}_seed{seed}_iter{iteration}{other}.mp4"
+    if other:
+        what += f", on {task.sim.engine} (the run's engine: {run_task.sim.engine})"
     out = Path(out) if out is not None else default
     if out.suffix not in (".mp4", ".gif"):
         raise ConfigError("--out", str(out), "a file name ending in .mp4 or .gif")

@@ -28,7 +28,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from planboot.errors import TaskError
-from planboot.registry import DMP_FITS, ENGINES, POLICIES
+from planboot.registry import DEFAULT_ENGINE, DMP_FITS, ENGINES, POLICIES
 
 log = logging.getLogger("planboot")
 
@@ -181,7 +181,7 @@ class SimSpec:
     physics_hz: float = 240.0
     control_hz: float = 60.0
     tracking_gain: float = 10.0
-    engine: str = "bullet"
+    engine: str = DEFAULT_ENGINE
     bullet: BulletSimSpec = field(default_factory=BulletSimSpec)
     mujoco: MujocoSimSpec = field(default_factory=MujocoSimSpec)
 
