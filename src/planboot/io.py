@@ -10,15 +10,17 @@ Files are written to a temporary name in the same directory, flushed, ``fsync``-
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_write_bytes", "atomic_write_json", "jsonable", "save_npz", "load_npz"]
+__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_json", "jsonable", "save_npz", "load_npz"]
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
@@ -36,6 +38,23 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary path next to ``path`` (same suffix) for a writer that wants a file name (a plot,
+    a video); renamed to ``path`` when the block ends normally, removed otherwise."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
 
 
 def atomic_write_json(path: str | Path, obj) -> None:

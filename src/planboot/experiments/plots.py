@@ -22,11 +22,12 @@ def save_figure(fig, *paths: str | Path) -> list[Path]:
     """Save ``fig`` to each path (the format from its suffix) atomically, then close it."""
     import matplotlib.pyplot as plt
 
+    from planboot.io import atomic_path
+
     written = []
     for path in map(Path, paths):
-        tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-        fig.savefig(tmp)
-        tmp.replace(path)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp)
         written.append(path)
     plt.close(fig)
     return written

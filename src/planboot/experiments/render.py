@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from planboot.errors import ConfigError, RunDirectoryError
+from planboot.io import atomic_path
 
 
 def _writer_args(path: Path, fps: int) -> dict:
@@ -33,13 +34,8 @@ def write_video(frames: list[np.ndarray], path: str | Path, fps: int) -> Path:
     if path.suffix == ".mp4":  # H.264 in yuv420p needs even sides: pad by one edge pixel if odd
         h, w = frames[0].shape[:2]
         frames = [np.pad(f, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge") for f in frames]
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    try:
+    with atomic_path(path) as tmp:
         imageio.mimwrite(tmp, frames, **_writer_args(path, fps))
-        tmp.replace(path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 
