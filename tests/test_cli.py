@@ -63,6 +63,14 @@ def test_tasks_lists_drawer(capsys):
         (["plot", ""], "dir: got ''"),
         (["run", "drawer", "--init", "demo:"], "--init: got 'demo:'"),
         (["reproduce", "--tasks", "drawer,drawer"], "expected each task once"),
+        # --engine: an unknown name, on every command that takes it
+        (["run", "drawer", "--engine", "ode"], "--engine: got 'ode'; expected one of bullet, mujoco"),
+        (["plan", "drawer", "--engine", "ode"], "--engine: got 'ode'"),
+        (["reproduce", "--engine", "ode"], "--engine: got 'ode'"),
+        (["ablate", "noise", "drawer", "--engine", "ode"], "--engine: got 'ode'"),
+        (["render", "nodir", "--engine", "ode"], "--engine: got 'ode'"),
+        (["bench", "--engine", "ode"], "--engine: got 'ode'"),
+        (["run", "drawer", "--engine", ""], "--engine: got ''"),
     ],
 )
 def test_bad_input_one_line_exit_2(args, needle, tmp_path):
@@ -270,3 +278,34 @@ def test_ctrl_c_to_the_whole_process_group_is_one_line_and_leaves_no_worker(tmp_
         time.sleep(0.1)
     else:
         pytest.fail("a process of the run's group survived Ctrl-C")
+
+
+def test_engine_of_the_task_file_and_its_override(tmp_path):
+    """[sim] engine is read from the task file and --engine overrides it; a run directory's config
+    records the engine, so another engine is another configuration."""
+    import json
+
+    from planboot.sim.engine import engine_class
+    from planboot.tasks.spec import TASK_DIR
+
+    text = (TASK_DIR / "drawer.toml").read_text().replace('"assets/', f'"{(TASK_DIR / "assets").as_posix()}/')
+    text = text.replace('engine = "bullet"', 'engine = "mujoco"')
+    (tmp_path / "mj.toml").write_text(text)
+    try:
+        engine_class("mujoco")
+        mujoco = True
+    except Exception:
+        mujoco = False
+    if not mujoco:  # the file's engine is not installed: one line, exit 2, before anything is written
+        r = run_cli("run", str(tmp_path / "mj.toml"), "--out", str(tmp_path / "run"), cwd=tmp_path)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and ".[mujoco]" in r.stderr
+        assert not (tmp_path / "run").exists()
+    out = tmp_path / "run_bullet"
+    r = run_cli("run", str(tmp_path / "mj.toml"), "--engine", "bullet", "--init", "random", "--seeds", "1",
+                "--iterations", "1", "--rollouts", "2", "--out", str(out), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((out / "config.json").read_text())["experiment"]["task"]["sim"]["engine"] == "bullet"
+    if mujoco:
+        r = run_cli("run", str(tmp_path / "mj.toml"), "--init", "random", "--seeds", "1", "--iterations", "1",
+                    "--rollouts", "2", "--out", str(out), cwd=tmp_path)
+        assert r.returncode == 2 and "different configuration (task.sim.engine" in r.stderr, r.stderr

@@ -61,3 +61,23 @@ def test_render_of_a_directory_that_is_not_a_run(tmp_path):
     r = subprocess.run([sys.executable, "-m", "planboot.cli", "render", str(tmp_path)], capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 2 and "no config.json" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_a_stored_policy_evaluated_on_another_engine_than_the_run_s(run_dir, tmp_path):
+    """``render --engine``: the run's task on the engine asked for. (With one engine installed, the
+    run's config is made to say another; the policy is then evaluated on bullet, named as such.)"""
+    import json
+    import shutil
+
+    other = tmp_path / "run"
+    shutil.copytree(run_dir, other)
+    cfg = json.loads((other / "config.json").read_text())
+    cfg["experiment"]["task"]["sim"]["engine"] = "mujoco"
+    (other / "config.json").write_text(json.dumps(cfg))
+    path, info = render_run(other, seed=0, iteration=1, size=(64, 48), engine="bullet")
+    assert path == other / "videos" / "planner_seed0_iter1_bullet.mp4"
+    assert "on bullet (the run's engine: mujoco)" in info
+    row = RunStore(run_dir).completed("tball", "planner", 0)[1]
+    assert f"object ended at {row['object_final']:.3f}" in info  # the same numbers: it is the same engine
+    same, info = render_run(run_dir, seed=0, iteration=1, size=(64, 48), engine="bullet")
+    assert same == run_dir / "videos" / "planner_seed0_iter1.mp4" and "the run's engine" not in info
