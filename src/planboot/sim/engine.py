@@ -4,7 +4,9 @@ An *engine* holds the ground truth of one task: the robot (fixed base, with its 
 fixtures and the object, stepped at ``task.sim.physics_hz``. :class:`Engine` is the whole interface;
 :func:`make_engine` builds the task's (``[sim] engine``, default ``"bullet"``). Nothing above this
 seam (``sim.env``, ``experiments``) imports an engine's package; the planner never sees an engine
-(it has its own model of the scene, ``planning.scene``).
+(it has its own model of the scene, ``planning.model``). The engines are named in
+``planboot.registry.ENGINES`` (name -> class, imported when one is made); an engine's own settings
+are its table of the task file (``[sim.bullet]``, ``[sim.mujoco]``).
 
 Units: radians (metres for a prismatic joint), rad/s, seconds; q_O in the object joint's own units
 (or, for a free object, metres along its axis from its rest pose).
