@@ -21,10 +21,10 @@ import numpy as np
 from planboot import __version__
 from planboot.errors import ConfigError, PlanbootError
 from planboot.experiments.executors import Failure, Job, error_text, execute
-from planboot.experiments.learners import method_labels
 from planboot.experiments.ppb import run_ppb
-from planboot.experiments.rollouts import INITS
-from planboot.experiments.store import RunStore, atomic_write_json, summarise
+from planboot.experiments.store import RunStore, summarise
+from planboot.io import atomic_write_json
+from planboot.registry import DEFAULT_ENGINE, INITS, RECORDED, method_labels
 from planboot.tasks.spec import TaskSpec
 
 
@@ -75,7 +75,7 @@ def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int =
             from planboot.planning.demo_file import read_demo_file
 
             read_demo_file(demo_file, task)  # validated now, before anything is written
-        elif i not in INITS or i == "demo":
+        elif i not in INITS or i == RECORDED:
             raise ConfigError("--init", i, "a comma-separated list of planner, random and demo:FILE")
     if len(set(inits)) != len(inits) or not inits:
         raise ConfigError("--init", ",".join(inits), "distinct initialisations, at least one")
@@ -112,12 +112,23 @@ def versions() -> dict:
 
 
 def default_out(exp: Experiment) -> Path:
-    return Path("runs") / f"{exp.task.name}_{'-'.join(exp.inits)}_s{len(exp.seeds)}_i{exp.iterations}_k{exp.rollouts}"
+    """``runs/TASK_INITS_sN_iE_kK``, with ``_ENGINE`` after it for an engine other than the default."""
+    engine = exp.task.sim.engine
+    suffix = f"_{engine}" if engine != DEFAULT_ENGINE else ""
+    return Path("runs") / f"{exp.task.name}_{'-'.join(exp.inits)}_s{len(exp.seeds)}_i{exp.iterations}_k{exp.rollouts}{suffix}"
 
 
 # ------------------------------------------------------------------------------------------------
 # One (init, seed) run, in whatever process
 # ------------------------------------------------------------------------------------------------
+
+
+def run_job(job: Job, on_row=None) -> int:
+    """Run or resume one job of the executors (in whatever process); returns the iterations evaluated."""
+    from planboot.planning.robot_path import quiet_ompl
+
+    quiet_ompl()  # a worker plans its seed's demos: OMPL's Info lines must not reach the terminal
+    return run_one(job.task, job.init, job.seed, job.iterations, job.out, on_row=on_row)
 
 
 def run_one(task: TaskSpec, init: str, seed: int, iterations: int, out: str, gui: bool = False,
@@ -337,7 +348,7 @@ def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, g
             for job in jobs:
                 run_one(job.task, job.init, job.seed, job.iterations, job.out, gui=True, on_row=poll)
         else:
-            failures = execute(jobs, executor, workers=workers, address=address, poll=poll, log=log)
+            failures = execute(jobs, executor, run=run_job, workers=workers, address=address, poll=poll, log=log)
         progress.close()
         return finish_run(exp, store, unplanned + failures)
 
