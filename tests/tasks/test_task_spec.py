@@ -16,7 +16,7 @@ DRAWER_TOML = TASK_DIR / "drawer.toml"
 DRAWER_URDF = TASK_DIR / "assets" / "drawer.urdf"
 DRAWER_TEXT = DRAWER_TOML.read_text()
 # the end of drawer.toml's last table ([search]): where an edit may start a table of its own
-SEARCH_END = "(planner arm: weight_std 0.02)"
+SEARCH_END = "rollouts = 10"
 
 
 def _edit(text: str, old: str, new: str) -> str:
