@@ -120,7 +120,8 @@ def test_to_dict_is_json_serialisable():
     assert d["horizon"] == 5.0
     assert d["robot"]["home"] == [0.0, 0.496, 0.0, -1.083, 0.0, 1.563, 0.0]
     assert d["object"]["goal"] == 0.30
-    assert d["sim"] == {"physics_hz": 240.0, "control_hz": 60.0, "tracking_gain": 10.0, "joint_erp": 0.2}
+    assert d["sim"] == {"physics_hz": 240.0, "control_hz": 60.0, "tracking_gain": 10.0, "joint_erp": 0.2,
+                        "mujoco": {"collision": "mesh", "contact_timeconst": 0.02}}
     assert set(d) == {"name", "path", "description", "env_id", "policy", "horizon", "robot", "object",
                       "fixtures", "reward", "sim", "planning", "dmp", "search", "demos", "noise", "mlp", "npg"}
 

@@ -129,6 +129,27 @@ class RewardSpec:
 
 
 @dataclass(frozen=True)
+class MujocoSimSpec:
+    """``[sim.mujoco]``: what the MuJoCo engine (``planboot.sim.mujoco``) needs beyond the URDFs and
+    ``[sim]``. The PyBullet engine ignores this table.
+
+    ``collision``: the arm's collision geometry. ``"mesh"`` (default): the URDF's collision meshes
+    (MuJoCo collides their convex hulls, as PyBullet does). ``"primitive"``: one capsule (or, for a
+    squat link such as the flange, a cylinder) fitted to each mesh's bounding box; the meshes are still
+    rendered. Cheaper contacts, a slightly fatter arm.
+
+    ``contact_timeconst`` (s): the time constant of the object's contacts (MuJoCo's ``solref``; at
+    least two physics steps, MuJoCo's lower bound; default MuJoCo's own 0.02). MuJoCo has no
+    restitution coefficient: a contact whose Bullet-combined restitution is e > 0 gets the damping
+    ratio ζ = −ln e / √(π² + ln² e) of a spring-damper that rebounds at e times its impact speed
+    (ζ = 1, critically damped, for e = 0).
+    """
+
+    collision: str = "mesh"
+    contact_timeconst: float = 0.02
+
+
+@dataclass(frozen=True)
 class SimSpec:
     """Physics at ``physics_hz``; one action every ``physics_hz / control_hz`` physics steps.
 
@@ -142,6 +163,7 @@ class SimSpec:
     control_hz: float = 60.0
     tracking_gain: float = 10.0
     joint_erp: float = 0.2
+    mujoco: MujocoSimSpec = field(default_factory=MujocoSimSpec)
 
 
 @dataclass(frozen=True)
@@ -375,6 +397,7 @@ _NON_NEGATIVE = {
     "demos.min_progress", "npg.gae_lambda", "npg.dapg_lambda0",
     "noise.axis_std", "noise.origin_std", "noise.grasp_std", "noise.limits_std", "noise.seed",
 }
+_POSITIVE |= {"sim.mujoco.contact_timeconst"}  # [sim.mujoco]
 # Counts far above any sensible experiment: a typo with extra digits is caught at load time, not
 # after hours of planning or rollouts. The CLI's --iterations and --rollouts use the same bounds.
 AT_MOST = {"search.iterations": 100_000, "search.rollouts": 10_000, "demos.n": 1_000, "dmp.n_basis": 1_000,
@@ -546,6 +569,12 @@ def validate_task(spec: TaskSpec) -> None:
                         f"a value >= search.covariance_floor ({spec.search.covariance_floor!r})")
     if not 0 < spec.sim.joint_erp <= 1:
         raise TaskError(f"sim.joint_erp: got {spec.sim.joint_erp!r}; expected a value in (0, 1]")
+    if spec.sim.mujoco.collision not in ("mesh", "primitive"):
+        raise TaskError(f"sim.mujoco.collision: got {spec.sim.mujoco.collision!r}; expected 'mesh' (the URDF's "
+                        "collision meshes) or 'primitive' (capsules fitted to them)")
+    if spec.sim.mujoco.contact_timeconst < 2 / spec.sim.physics_hz:
+        raise TaskError(f"sim.mujoco.contact_timeconst: got {spec.sim.mujoco.contact_timeconst!r}; expected at "
+                        f"least two physics steps ({2 / spec.sim.physics_hz:.4g} s), MuJoCo's lower bound")
     ratio = spec.sim.physics_hz / spec.sim.control_hz
     if not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise TaskError(

@@ -1,0 +1,243 @@
+"""``MujocoEngine``: the :class:`planboot.sim.engine.Engine` protocol on MuJoCo.
+
+The scene is built once (``scene.build_scene``); the engine then only writes ``data.ctrl`` and
+``data.qpos``/``qvel`` at reset, calls ``mj_step``, and reads the state through views of
+``data.qpos`` made at construction (nothing is allocated per physics step).
+
+q_O is the object joint's ``qpos`` or, for a free object, its centre of mass's displacement along
+``object.axis`` from its rest position, with ``left_rest`` and ``escaped`` as the PyBullet engine
+defines them (``sim.objects``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planboot.sim.mujoco.gl import INSTALL_HINT, MujocoUnavailable, import_mujoco
+from planboot.sim.mujoco.scene import build_scene, quat_wxyz
+from planboot.tasks.spec import TaskSpec
+
+mujoco = import_mujoco()
+
+# as in sim/objects.py (the PyBullet engine): a free body this far from rest (m) was ejected; this far
+# below the floor plus its radius, it fell through
+ESCAPE_DISTANCE = 50.0
+FLOOR_TOLERANCE = 0.05
+
+
+def _slice_or_index(addresses: list[int]):
+    """A slice when the addresses are consecutive (numpy then returns a view), else an index array."""
+    if addresses == list(range(addresses[0], addresses[0] + len(addresses))):
+        return slice(addresses[0], addresses[0] + len(addresses))
+    return np.asarray(addresses)
+
+
+class MujocoEngine:
+    """Ground-truth simulation of a task on MuJoCo.
+
+    Parameters
+    ----------
+    task:
+        The task specification; ``task.sim.mujoco`` (``[sim.mujoco]``) holds this engine's settings.
+    gui:
+        Not supported (MuJoCo's viewer needs a display and its own loop); ``True`` is an error.
+    """
+
+    def __init__(self, task: TaskSpec, gui: bool = False):
+        if gui:
+            raise MujocoUnavailable("the MuJoCo engine has no GUI here; run headless (gui=False) and use "
+                                    "camera_image or planboot's rendering")
+        self.task = task
+        self.scene = build_scene(task)
+        m = self.model = self.scene.model
+        self.data = mujoco.MjData(m)
+        d = self.data
+        arm = [m.joint(name).id for name in self.scene.arm_joints]
+        self.n_joints = len(arm)
+        self._arm_jnt = np.asarray(arm)
+        self._q = _slice_or_index([int(m.jnt_qposadr[j]) for j in arm])
+        # the motors' drivers: their velocity is the command (see scene: the motors are constraints)
+        self._cmd = _slice_or_index([int(m.jnt_dofadr[m.joint(n).id]) for n in self.scene.motor_joints])
+        self._held = [(int(m.jnt_qposadr[m.joint(n).id]), k) for k, n in enumerate(self.scene.held_joints)]
+        o = task.object
+        self._free = o.free
+        if o.free:
+            body = m.body(self.scene.object_body)
+            j = int(m.body_jntadr[body.id])
+            self._obj_qadr = int(m.jnt_qposadr[j])
+            self._obj_vadr = int(m.jnt_dofadr[j])
+            self._pos = d.qpos[self._obj_qadr:self._obj_qadr + 3]  # views: the body frame's position
+            self._quat = d.qpos[self._obj_qadr + 3:self._obj_qadr + 7]
+            ipos = np.asarray(m.body_ipos[body.id], dtype=float)
+            self._ipos = ipos if np.any(ipos) else None  # the centre of mass in the body frame
+            rest_quat = quat_wxyz(o.base_rpy)
+            R = np.empty(9)
+            mujoco.mju_quat2Mat(R, rest_quat)
+            R = R.reshape(3, 3)
+            frame = np.asarray(o.base_position, dtype=float)
+            self._rest_frame, self._rest_quat = frame, rest_quat
+            self.rest = frame + (R @ ipos if self._ipos is not None else 0.0)  # the centre of mass at rest
+            self.axis = R @ np.asarray(o.axis, dtype=float)
+            self.axis /= np.linalg.norm(self.axis)
+            from planboot.kinematics.urdf import parse_urdf
+
+            urdf = parse_urdf(task.resolve(o.urdf))
+            self.radius = float(urdf.sphere_radius[urdf.root])
+            self._last = tuple(self.rest.tolist())
+            self._rest_t = self._last
+            self._obj_range = (-ESCAPE_DISTANCE, ESCAPE_DISTANCE)
+        else:
+            j = m.joint(self.scene.object_joint).id
+            self._obj_qadr = int(m.jnt_qposadr[j])
+            self._obj_vadr = int(m.jnt_dofadr[j])
+            lower, upper = (float(v) for v in m.jnt_range[j]) if m.jnt_limited[j] else (0.0, 0.0)
+            if lower < upper:
+                margin = max(upper - lower, 0.1)
+                self._obj_range = (lower - margin, upper + margin)
+            else:
+                self._obj_range = (-np.inf, np.inf)
+        self.home = np.asarray(task.robot.home, dtype=float)
+        self._renderers: dict[tuple[int, int], object] = {}
+        self._camera = None
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self, q_robot=None, q_object: float | None = None) -> None:
+        """Robot and object at rest in the given configuration (defaults: home, start), every other
+        state of the simulation (time, contacts, solver warm start) as after construction."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[self._q] = self.home if q_robot is None else np.asarray(q_robot, dtype=float)
+        q_object = self.task.object.start if q_object is None else float(q_object)
+        if self._free:
+            com = self.rest + q_object * self.axis
+            self._quat[:] = self._rest_quat
+            if self._ipos is None:
+                self._pos[:] = com
+            else:
+                R = np.empty(9)
+                mujoco.mju_quat2Mat(R, self._rest_quat)
+                self._pos[:] = com - R.reshape(3, 3) @ self._ipos
+            self._last = tuple(com.tolist())
+        else:
+            d.qpos[self._obj_qadr] = q_object
+        for qadr, act in self._held:
+            d.ctrl[act] = d.qpos[qadr]
+        d.qvel[self._cmd] = 0.0
+        mujoco.mj_forward(m, d)
+
+    def command_velocity(self, qd: np.ndarray) -> None:
+        """Velocity command of the arm's motors (each applies at most its ``robot.effort_limits``):
+        the velocity of their drivers, which their inertia keeps until the next command."""
+        self.data.qvel[self._cmd] = qd
+
+    def step(self, n: int = 1) -> None:
+        mujoco.mj_step(self.model, self.data, n)
+
+    def robot_q(self) -> np.ndarray:
+        return self.data.qpos[self._q].copy()
+
+    def robot_qd(self) -> np.ndarray:
+        """(n_joints,) arm joint velocities (not part of the protocol; tests and benchmarks use it)."""
+        m = self.model
+        return self.data.qvel[[int(m.jnt_dofadr[j]) for j in self._arm_jnt]]
+
+    def object_q(self) -> float:
+        if not self._free:
+            return float(self.data.qpos[self._obj_qadr])
+        p = self._pos
+        if self._ipos is None:
+            x, y, z = p.tolist()
+        else:
+            R = np.empty(9)
+            mujoco.mju_quat2Mat(R, self._quat)
+            x, y, z = (p + R.reshape(3, 3) @ self._ipos).tolist()
+        self._last = (x, y, z)  # kept for object_escaped, which runs right after this in every env step
+        rx, ry, rz = self._rest_t
+        ax, ay, az = self.axis.tolist()
+        return (x - rx) * ax + (y - ry) * ay + (z - rz) * az
+
+    def object_qd(self) -> float:
+        """q̇_O (not part of the protocol)."""
+        if not self._free:
+            return float(self.data.qvel[self._obj_vadr])
+        return float(self.data.qvel[self._obj_vadr:self._obj_vadr + 3] @ self.axis)
+
+    def object_left_rest(self) -> bool | None:
+        if not self._free:
+            return None
+        self.object_q()
+        return bool(np.linalg.norm(np.asarray(self._last) - self.rest) > self.radius)
+
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        m = self.model
+        lower = np.where(m.jnt_limited[self._arm_jnt], m.jnt_range[self._arm_jnt, 0], -np.inf)
+        upper = np.where(m.jnt_limited[self._arm_jnt], m.jnt_range[self._arm_jnt, 1], np.inf)
+        return lower.astype(float), upper.astype(float)
+
+    def object_sane_range(self) -> tuple[float, float]:
+        return self._obj_range
+
+    def object_escaped(self) -> str | None:
+        """As the PyBullet engine: more than ``ESCAPE_DISTANCE`` from rest, or through the floor; from
+        the position :meth:`object_q` last read."""
+        if not self._free:
+            return None
+        x, y, z = self._last
+        rx, ry, rz = self._rest_t
+        d2 = (x - rx) ** 2 + (y - ry) ** 2 + (z - rz) ** 2
+        if not d2 <= ESCAPE_DISTANCE**2:  # NaN too
+            return f"the object was ejected ({d2 ** 0.5:.3g} m from its rest position)"
+        if z < -(self.radius + FLOOR_TOLERANCE):
+            return f"the object fell through the floor (z = {z:.3g} m)"
+        return None
+
+    # ------------------------------------------------------------------ images
+    def camera_image(self, width: int = 480, height: int = 360, target=None, distance: float = 1.6,
+                     yaw: float = 50.0, pitch: float = -30.0) -> np.ndarray:
+        """An RGB image (height, width, 3) uint8 from MuJoCo's renderer, headless (OSMesa or EGL),
+        seen as PyBullet's ``computeViewMatrixFromYawPitchRoll(target, distance, yaw, pitch)`` sees
+        the scene (MuJoCo's azimuth is PyBullet's yaw + 90°), with PyBullet's 60° field of view."""
+        import os
+
+        if os.environ.get("MUJOCO_GL", "") in ("disable", "disabled", "off", "false", "0") \
+                or not hasattr(mujoco, "GLContext"):
+            raise MujocoUnavailable(f"MuJoCo cannot render: no OSMesa or EGL library was found; {INSTALL_HINT}")
+        target = list(self.task.object.base_position) if target is None else list(target)
+        target[2] = max(target[2], 0.3)
+        key = (int(width), int(height))
+        renderer = self._renderers.get(key)
+        if renderer is None:
+            if width > self.model.vis.global_.offwidth or height > self.model.vis.global_.offheight:
+                raise ValueError(f"camera_image: {width}x{height} is larger than the offscreen buffer "
+                                 f"({self.model.vis.global_.offwidth}x{self.model.vis.global_.offheight})")
+            try:
+                renderer = mujoco.Renderer(self.model, height=int(height), width=int(width))
+            except Exception as e:  # the GL context: a missing or broken OSMesa/EGL
+                raise MujocoUnavailable(f"MuJoCo cannot render ({type(e).__name__}: {e}); {INSTALL_HINT}") from None
+            self._renderers[key] = renderer
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.lookat[:] = target
+        cam.distance = float(distance)
+        cam.azimuth = float(yaw) + 90.0
+        cam.elevation = float(pitch)
+        renderer.update_scene(self.data, camera=cam)
+        return renderer.render().copy()
+
+    def close(self) -> None:
+        """Close the renderers (their GL contexts) and drop the model and data."""
+        for r in self._renderers.values():
+            try:
+                r.close()
+            except Exception:  # pragma: no cover - best effort at teardown
+                pass
+        self._renderers = {}
+        self.data = None
+        self.model = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

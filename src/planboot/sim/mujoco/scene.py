@@ -1,0 +1,343 @@
+"""The task's scene as one MuJoCo model, assembled with ``mujoco.MjSpec`` from the task's URDFs.
+
+The same files the PyBullet engine loads: pybullet_data's ``plane.urdf`` (its friction; the floor
+itself is a MuJoCo plane at z = 0), the robot with its composed tool (``task.robot_urdf()``), the
+fixtures and the object. Each URDF goes through MuJoCo's own URDF compiler (masses, inertias, joint
+axes, limits, damping, and the URDF's joint ``friction`` as ``frictionloss``: the Coulomb friction
+PyBullet's engine models with a zero-velocity motor), with mesh paths made absolute and
+``strippath`` off (MuJoCo's URDF compiler otherwise drops the mesh directories), visual elements
+discarded (the collision geometry is rendered in the visual's colour instead), no inertia from
+geometry (a URDF link without ``<inertial>`` is massless, as the URDF specification and planboot's
+PyBullet loading have it).
+
+**Contacts follow PyBullet's rules**, which MuJoCo's defaults do not:
+
+* no self-collision inside a body's own links (PyBullet's default without ``URDF_USE_SELF_COLLISION``):
+  collision bits, robot = ``ROBOT``, static things (floor, fixtures) = ``STATIC``; the robot touches
+  static things only. Static geometry (the floor, the robot's fixed base, fixtures, an object's
+  fixed base) never collides with other static geometry (MuJoCo skips pairs of bodies welded to the
+  world).
+* friction and restitution combine as Bullet combines them (``btManifoldResult``): friction
+  μ = μ_a μ_b, rolling and spinning friction r = r_a μ_b + r_b μ_a, restitution e = e_a e_b, from each
+  URDF link's ``<contact>`` (Bullet's defaults: lateral 0.5, others 0). MuJoCo combines geom
+  parameters by their maximum instead, so every contact with the *object* is an explicit ``<pair>``
+  carrying the combined values (its geoms take no part in MuJoCo's automatic collisions); the
+  robot's contacts with the floor and fixtures use the geoms' own friction (MuJoCo's maximum).
+* MuJoCo has no restitution coefficient. A pair's restitution e becomes the damping ratio ζ of its
+  contact's spring-damper (``solref = (sim.mujoco.contact_timeconst, ζ)``), the ζ at which a linear
+  spring-damper's rebound velocity is e times its impact velocity: ζ = −ln e / √(π² + ln² e);
+  e = 0 is MuJoCo's default, critically damped (ζ = 1).
+
+**The arm's velocity motors are constraints, as PyBullet's are.** PyBullet's ``VELOCITY_CONTROL``
+motor is a row of its constraint solver: the impulse that brings the joint to the commanded velocity
+within the step, bounded by the effort limit. A MuJoCo velocity actuator is a force computed from the
+current velocity: stiff enough to track, it overshoots whenever its force is clamped (bang-bang
+between ±effort on the light wrist joints, measured: 50 rad/s oscillations at the t-ball's home).
+MuJoCo's constraint with that shape is dry friction (``frictionloss``: drives a velocity to zero with
+a bounded force). So each arm joint gets a *driver*: a hidden hinge of huge inertia whose velocity is
+the command (``command_velocity`` writes it), and a fixed tendon ``q_arm − q_driver`` whose
+frictionloss is the joint's effort limit: the solver drives ``q̇_arm − q̇_cmd`` to zero with at most
+±effort, together with the contacts and joint limits, as Bullet does. Other movable robot joints
+(fingers) get stiff position actuators holding them where a reset leaves them.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from planboot.errors import TaskError
+from planboot.kinematics.urdf import _absolute_meshes, parse_urdf
+from planboot.sim.mujoco.gl import import_mujoco
+
+mujoco = import_mujoco()
+
+# collision bits: contype / conaffinity
+STATIC = 1  # the floor, fixtures, fixed bases
+ROBOT = 2
+# Bullet's defaults for a link without <contact> (btCollisionObject)
+BULLET_FRICTION = 0.5
+# held (non-arm) robot joints: position servos this stiff, at most this strong when the URDF gives no effort
+HOLD_KP = 1e4
+HOLD_KV = 1e2
+HOLD_FORCE = 500.0  # PyBullet's default force of a POSITION_CONTROL motor
+# the arm's velocity motors (see the module docstring): the driver joint's inertia (its velocity is
+# the command, unmoved by the motor's reaction), the constraint's impedance and time constant (in
+# physics steps: two is the stiffest MuJoCo allows)
+MOTOR_ARMATURE = 1e6
+MOTOR_IMPEDANCE = 0.9999
+MOTOR_STEPS = 2.0
+SOLVER_TOLERANCE = 1e-10
+
+
+@dataclass(frozen=True)
+class Contact:
+    """A URDF link's ``<contact>`` values, Bullet's defaults for those it leaves out."""
+
+    lateral: float = BULLET_FRICTION
+    rolling: float = 0.0
+    spinning: float = 0.0
+    restitution: float = 0.0
+
+
+def combine(a: Contact, b: Contact) -> Contact:
+    """Bullet's combination of two colliders' parameters (``btManifoldResult::calculateCombined*``)."""
+    clamp = lambda v: min(max(v, -10.0), 10.0)  # noqa: E731 - Bullet's MAX_FRICTION
+    return Contact(lateral=clamp(a.lateral * b.lateral),
+                   rolling=clamp(a.rolling * b.lateral + b.rolling * a.lateral),
+                   spinning=clamp(a.spinning * b.lateral + b.spinning * a.lateral),
+                   restitution=a.restitution * b.restitution)
+
+
+def restitution_dampratio(e: float) -> float:
+    """The damping ratio ζ of a linear spring-damper whose rebound speed is ``e`` times its impact
+    speed (e in (0, 1)); 1 (critical damping, no rebound) for e <= 0."""
+    if e <= 0:
+        return 1.0
+    if e >= 1:
+        return 0.0
+    ln = math.log(e)
+    return -ln / math.sqrt(math.pi**2 + ln * ln)
+
+
+@dataclass
+class UrdfInfo:
+    """What MuJoCo's URDF compiler drops and the scene needs: per link, its ``<contact>`` and the
+    colour of its first visual."""
+
+    contact: dict[str, Contact] = field(default_factory=dict)
+    rgba: dict[str, tuple[float, float, float, float]] = field(default_factory=dict)
+
+
+def _float(el, attr="value", default=0.0) -> float:
+    try:
+        return float(el.get(attr, default))
+    except (TypeError, ValueError):
+        return default
+
+
+def read_urdf(path: Path) -> tuple[ET.Element, UrdfInfo]:
+    """The URDF's XML (mesh paths made absolute) and what MuJoCo's compiler does not read."""
+    root = ET.parse(path).getroot()
+    _absolute_meshes(root, path.parent)
+    colours = {}
+    for m in root.findall("material"):
+        c = m.find("color")
+        if m.get("name") and c is not None and c.get("rgba"):
+            colours[m.get("name")] = tuple(float(v) for v in c.get("rgba").split())
+    info = UrdfInfo()
+    for link in root.findall("link"):
+        name = link.get("name")
+        c = link.find("contact")
+        if c is not None:
+            get = lambda tag, d: _float(c.find(tag), default=d) if c.find(tag) is not None else d  # noqa: E731
+            info.contact[name] = Contact(get("lateral_friction", BULLET_FRICTION), get("rolling_friction", 0.0),
+                                         get("spinning_friction", 0.0), get("restitution", 0.0))
+        mat = link.find("visual/material")
+        if mat is not None:
+            col = mat.find("color")
+            rgba = tuple(float(v) for v in col.get("rgba").split()) if col is not None else colours.get(mat.get("name"))
+            if rgba is not None and len(rgba) == 4:
+                info.rgba[name] = rgba
+    return root, info
+
+
+def urdf_spec(path: Path) -> tuple[mujoco.MjSpec, UrdfInfo]:
+    """One URDF as an MjSpec, through MuJoCo's URDF compiler, with every geom named
+    ``<link>/<k>`` (pairs need names) and coloured like the link's visual."""
+    root, info = read_urdf(path)
+    for el in root.findall("mujoco"):
+        root.remove(el)
+    mj = ET.SubElement(root, "mujoco")
+    ET.SubElement(mj, "compiler", strippath="false", discardvisual="true", fusestatic="false",
+                  inertiafromgeom="false")
+    try:
+        spec = mujoco.MjSpec.from_string(ET.tostring(root, encoding="unicode"))
+    except ValueError as e:
+        raise TaskError(f"MuJoCo cannot read {str(path)!r}: {e}") from None
+    for body in spec.bodies:
+        if body.name == "world":
+            continue
+        for k, g in enumerate(body.geoms):
+            g.name = f"{body.name}/{k}"
+            if body.name in info.rgba:
+                g.rgba = info.rgba[body.name]
+    return spec, info
+
+
+def quat_wxyz(rpy) -> np.ndarray:
+    """URDF / PyBullet roll-pitch-yaw (fixed axes x, y, z) as MuJoCo's (w, x, y, z) quaternion."""
+    x, y, z, w = Rotation.from_euler("xyz", list(rpy)).as_quat()
+    return np.array([w, x, y, z])
+
+
+@dataclass
+class Part:
+    """One URDF placed in the scene: the names its elements got (with ``prefix``)."""
+
+    prefix: str
+    info: UrdfInfo
+    geoms: list[str]  # every geom, prefixed
+    geom_link: dict[str, str]  # prefixed geom -> its URDF link
+    root_body: str  # prefixed name of the URDF's root link's body
+    static: set[str]  # prefixed geoms welded to the world (every joint from the root fixed, fixed base)
+
+
+def _attach(spec: mujoco.MjSpec, path: Path, prefix: str, position, rpy, *, free: bool = False) -> Part:
+    child, info = urdf_spec(path)
+    body = child.worldbody.first_body()
+    frame = spec.worldbody.add_frame(pos=list(position), quat=list(quat_wxyz(rpy)))
+    geom_link = {}
+    for b in child.bodies:
+        if b.name != "world":
+            for g in b.geoms:
+                geom_link[prefix + g.name] = b.name
+    static_links = set()
+    if not free:
+        urdf = parse_urdf(path)
+        static_links = {link for link in urdf.links
+                        if all(urdf.joints[j].type == "fixed" for j in urdf.chain_joints(link, movable_only=False))}
+    if free:
+        body.add_freejoint()
+    attached = frame.attach_body(body, prefix, "")
+    return Part(prefix, info, list(geom_link), geom_link, attached.name,
+                {g for g, link in geom_link.items() if link in static_links})
+
+
+@dataclass
+class Scene:
+    """The compiled model and what the engine needs to find in it."""
+
+    model: mujoco.MjModel
+    arm_joints: list[str]
+    motor_joints: list[str]  # one per arm joint: its motor's driver (command_velocity sets its velocity)
+    held_joints: list[str]
+    object_joint: str | None  # None: a free object
+    object_body: str
+    n_object_pairs: int
+
+
+def build_scene(task) -> Scene:
+    """The task's scene (see the module docstring) compiled at ``task.sim.physics_hz``."""
+    import pybullet_data
+
+    mjs = task.sim.mujoco
+    spec = mujoco.MjSpec()
+    spec.modelname = task.name
+    spec.compiler.degree = False
+    # no fusestatic: with attached URDFs, MuJoCo 3.3.7 crashes freeing such a spec (mjCBody's destructor)
+    spec.compiler.fusestatic = False
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    spec.compiler.fitaabb = True  # "primitive" collision: capsules fitted to each mesh's bounding box
+    spec.option.timestep = 1.0 / task.sim.physics_hz
+    spec.option.gravity = [0.0, 0.0, -9.81]
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    # MuJoCo's default (1e-8) lets the solver stop while the motors still slip (a held arm crept
+    # 0.04 rad in 5 s, measured); at 1e-10 it creeps 5e-4 rad, less than PyBullet's 2e-3
+    spec.option.tolerance = SOLVER_TOLERANCE
+    spec.visual.global_.fovy = 60.0  # PyBullet's camera
+    spec.visual.global_.offwidth = 1280
+    spec.visual.global_.offheight = 960
+    spec.visual.headlight.ambient = [0.4, 0.4, 0.4]
+    spec.visual.headlight.diffuse = [0.6, 0.6, 0.6]
+
+    # the floor: pybullet_data's plane.urdf is a 200 m box under z = 0; here the plane z = 0 itself
+    plane = Path(pybullet_data.getDataPath()) / "plane.urdf"
+    _, plane_info = read_urdf(plane)
+    floor_contact = next(iter(plane_info.contact.values()), Contact())
+    floor = spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
+                                    rgba=[0.85, 0.85, 0.82, 1.0], contype=STATIC, conaffinity=0)
+    floor.friction = [floor_contact.lateral, max(floor_contact.spinning, 0.0), max(floor_contact.rolling, 0.0)]
+    statics = [("floor", floor_contact)]  # (geom, its contact parameters): all welded to the world
+
+    # the robot (fixed base: the URDF's root link has no joint, so it is welded to the world)
+    r = task.robot
+    robot_path = Path(task.robot_urdf())
+    robot = _attach(spec, robot_path, "robot/", r.base_position, r.base_rpy)
+    urdf = parse_urdf(robot_path)
+    arm = urdf.chain_joints(r.ee_link)
+    held = [j for j in urdf.movable_joints() if j not in arm]
+    primitive = mjs.collision == "primitive"
+    for name in list(robot.geoms):
+        g = spec.geom(name)
+        g.contype, g.conaffinity = ROBOT, STATIC
+        c = robot.info.contact.get(robot.geom_link[name], Contact())
+        g.friction = [c.lateral, c.spinning, c.rolling]
+        if primitive and g.type == mujoco.mjtGeom.mjGEOM_MESH:
+            # the mesh stays as a visual (no contact); a capsule fitted to it collides instead
+            body = g.parent
+            cap = body.add_geom(name=name + "/capsule", type=mujoco.mjtGeom.mjGEOM_CAPSULE, meshname=g.meshname,
+                                pos=g.pos, quat=g.quat, contype=ROBOT, conaffinity=STATIC, group=3,
+                                friction=g.friction)
+            robot.geoms.append(cap.name)
+            robot.geom_link[cap.name] = robot.geom_link[name]
+            robot.geoms.remove(name)
+            g.contype = g.conaffinity = 0
+            g.group = 1
+
+    # fixtures: static
+    for i, f in enumerate(task.fixtures):
+        part = _attach(spec, Path(task.resolve(f.urdf)), f"fixture{i}/", f.base_position, f.base_rpy)
+        for name in part.geoms:
+            g = spec.geom(name)
+            g.contype, g.conaffinity = STATIC, 0
+            c = part.info.contact.get(part.geom_link[name], Contact())
+            g.friction = [c.lateral, c.spinning, c.rolling]
+            statics.append((name, c))
+
+    # the object: contacts only through explicit pairs with Bullet's combined parameters
+    o = task.object
+    obj = _attach(spec, Path(task.resolve(o.urdf)), "object/", o.base_position, o.base_rpy, free=o.free)
+    for name in obj.geoms:
+        g = spec.geom(name)
+        g.contype = g.conaffinity = 0
+    others = [(name, c, True) for name, c in statics]
+    others += [(name, robot.info.contact.get(robot.geom_link[name], Contact()), name in robot.static)
+               for name in robot.geoms]
+    n_pairs = 0
+    for name in obj.geoms:
+        a = obj.info.contact.get(obj.geom_link[name], Contact())
+        for other, b, other_static in others:
+            if other_static and name in obj.static:
+                continue  # both welded to the world (the cabinet on the floor): MuJoCo's own rule
+            c = combine(a, b)
+            condim = 6 if c.rolling > 0 else 4 if c.spinning > 0 else 3
+            spec.add_pair(name=f"{name}~{other}", geomname1=name, geomname2=other, condim=condim,
+                          friction=[c.lateral, c.lateral, c.spinning, c.rolling, c.rolling],
+                          solref=[mjs.contact_timeconst, restitution_dampratio(c.restitution)])
+            n_pairs += 1
+
+    # the arm's velocity motors: constraints, as PyBullet's (see motor_joints); holds on other joints
+    effort = np.asarray(r.effort_limits, dtype=float)
+    timeconst = MOTOR_STEPS / task.sim.physics_hz
+    for name, e in zip(arm, effort):
+        drv = spec.worldbody.add_body(name=f"motor/{name}", mass=1.0, inertia=[1.0, 1.0, 1.0], explicitinertial=True)
+        drv.add_joint(name=f"motor/{name}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], armature=MOTOR_ARMATURE)
+        t = spec.add_tendon(name=f"motor/{name}", frictionloss=float(e), solref_friction=[timeconst, 1.0],
+                            solimp_friction=[MOTOR_IMPEDANCE, MOTOR_IMPEDANCE, 0.001, 0.5, 2.0])
+        t.wrap_joint("robot/" + name, 1.0)
+        t.wrap_joint(f"motor/{name}", -1.0)
+    for name in held:
+        act = spec.add_actuator(name=f"hold/{name}", target="robot/" + name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_position(kp=HOLD_KP, kv=HOLD_KV)
+        force = urdf.joints[name].effort or HOLD_FORCE
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.forcerange = [-force, force]
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    try:
+        model = spec.compile()
+    except ValueError as e:
+        raise TaskError(f"MuJoCo cannot compile the task's scene: {e}") from None
+    # The solver's tolerance is relative to the mean diagonal inertia (stat.meaninertia, at qpos0):
+    # the drivers' would make it 1e7 times too large and stop the solver before it starts.
+    n_drv = len(arm)
+    if model.nv > n_drv:
+        driver_diag = MOTOR_ARMATURE + 1.0  # armature + the driver body's unit inertia about its axis
+        model.stat.meaninertia = (model.stat.meaninertia * model.nv - n_drv * driver_diag) / (model.nv - n_drv)
+    return Scene(model, ["robot/" + j for j in arm], [f"motor/{j}" for j in arm], ["robot/" + j for j in held],
+                 None if o.free else "object/" + o.joint, obj.root_body, n_pairs)
