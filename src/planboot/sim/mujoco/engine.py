@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planboot.sim.mujoco.gl import INSTALL_HINT, MujocoUnavailable, import_mujoco
+from planboot.sim.mujoco.gl import MujocoUnavailable, import_mujoco, render_hint
 from planboot.sim.mujoco.scene import build_scene, quat_wxyz
 from planboot.tasks.spec import TaskSpec
 
@@ -59,6 +59,7 @@ class MujocoEngine:
         # the motors' drivers: their velocity is the command (see scene: the motors are constraints)
         self._cmd = _slice_or_index([int(m.jnt_dofadr[m.joint(n).id]) for n in self.scene.motor_joints])
         self._held = [(int(m.jnt_qposadr[m.joint(n).id]), k) for k, n in enumerate(self.scene.held_joints)]
+        self._motor_tendons = {m.tendon(n).id: k for k, n in enumerate(self.scene.motor_joints)}
         o = task.object
         self._free = o.free
         if o.free:
@@ -142,6 +143,19 @@ class MujocoEngine:
         m = self.model
         return self.data.qvel[[int(m.jnt_dofadr[j]) for j in self._arm_jnt]]
 
+    def motor_torques(self) -> np.ndarray:
+        """(n_joints,) the torque each arm motor applied in the last step (not part of the protocol;
+        tests use it): its tendon's friction-constraint force, at most the joint's effort limit."""
+        d = self.data
+        out = np.zeros(self.n_joints)
+        n = d.nefc
+        rows = np.flatnonzero(d.efc_type[:n] == mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON)
+        for r in rows:
+            k = self._motor_tendons.get(int(d.efc_id[r]))
+            if k is not None:
+                out[k] = d.efc_force[r]
+        return out
+
     def object_q(self) -> float:
         if not self._free:
             return float(self.data.qpos[self._obj_qadr])
@@ -202,7 +216,7 @@ class MujocoEngine:
 
         if os.environ.get("MUJOCO_GL", "") in ("disable", "disabled", "off", "false", "0") \
                 or not hasattr(mujoco, "GLContext"):
-            raise MujocoUnavailable(f"MuJoCo cannot render: no OSMesa or EGL library was found; {INSTALL_HINT}")
+            raise MujocoUnavailable(f"MuJoCo cannot render: no OSMesa or EGL library was found; {render_hint()}")
         target = list(self.task.object.base_position) if target is None else list(target)
         target[2] = max(target[2], 0.3)
         key = (int(width), int(height))
@@ -214,7 +228,8 @@ class MujocoEngine:
             try:
                 renderer = mujoco.Renderer(self.model, height=int(height), width=int(width))
             except Exception as e:  # the GL context: a missing or broken OSMesa/EGL
-                raise MujocoUnavailable(f"MuJoCo cannot render ({type(e).__name__}: {e}); {INSTALL_HINT}") from None
+                msg = " ".join(str(e).split())
+                raise MujocoUnavailable(f"MuJoCo cannot render ({type(e).__name__}: {msg}); {render_hint()}") from None
             self._renderers[key] = renderer
         cam = mujoco.MjvCamera()
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE

@@ -27,12 +27,20 @@ def _library(name: str) -> bool:
     return ctypes.util.find_library(name) is not None
 
 
+# set by configure_gl: mujoco was imported before planboot could choose its back end
+IMPORTED_FIRST = False
+
+
 def configure_gl() -> str:
     """Choose the headless back end if the user has not: ``osmesa`` when libOSMesa is installed,
     else ``egl`` when libEGL is, else ``disable`` (no rendering; physics still works). Returns the
     back end in force. Does nothing once ``mujoco`` is imported (its choice is made then)."""
-    if "mujoco" in sys.modules or os.environ.get("MUJOCO_GL"):
-        return os.environ.get("MUJOCO_GL", "")
+    global IMPORTED_FIRST
+    if os.environ.get("MUJOCO_GL"):
+        return os.environ["MUJOCO_GL"]
+    if "mujoco" in sys.modules:
+        IMPORTED_FIRST = True
+        return ""
     if _library("OSMesa"):
         gl = "osmesa"
     elif _library("EGL"):
@@ -43,6 +51,15 @@ def configure_gl() -> str:
     if gl in ("osmesa", "egl"):
         os.environ.setdefault("PYOPENGL_PLATFORM", gl)
     return gl
+
+
+def render_hint() -> str:
+    """What to do when MuJoCo cannot render."""
+    if IMPORTED_FIRST:
+        return ("mujoco was imported before planboot.sim.mujoco with MUJOCO_GL unset, so it chose a "
+                "windowed back end: set MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa, or import "
+                "planboot.sim.mujoco first; " + INSTALL_HINT)
+    return INSTALL_HINT
 
 
 def import_mujoco():

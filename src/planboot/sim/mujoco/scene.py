@@ -108,10 +108,10 @@ def restitution_dampratio(e: float) -> float:
 @dataclass
 class UrdfInfo:
     """What MuJoCo's URDF compiler drops and the scene needs: per link, its ``<contact>`` and the
-    colour of its first visual."""
+    colour of each collision element (from the visuals)."""
 
     contact: dict[str, Contact] = field(default_factory=dict)
-    rgba: dict[str, tuple[float, float, float, float]] = field(default_factory=dict)
+    rgba: dict[str, list[tuple[float, float, float, float]]] = field(default_factory=dict)  # per collision
 
 
 def _float(el, attr="value", default=0.0) -> float:
@@ -138,12 +138,21 @@ def read_urdf(path: Path) -> tuple[ET.Element, UrdfInfo]:
             get = lambda tag, d: _float(c.find(tag), default=d) if c.find(tag) is not None else d  # noqa: E731
             info.contact[name] = Contact(get("lateral_friction", BULLET_FRICTION), get("rolling_friction", 0.0),
                                          get("spinning_friction", 0.0), get("restitution", 0.0))
-        mat = link.find("visual/material")
-        if mat is not None:
-            col = mat.find("color")
-            rgba = tuple(float(v) for v in col.get("rgba").split()) if col is not None else colours.get(mat.get("name"))
-            if rgba is not None and len(rgba) == 4:
-                info.rgba[name] = rgba
+        # a collision element takes the colour of the visual at its place when the link has as many
+        # of each (boxes drawn as they collide), else the first visual's
+        visuals = link.findall("visual")
+        rgbas = []
+        for vis in visuals:
+            mat = vis.find("material")
+            rgba = None
+            if mat is not None:
+                col = mat.find("color")
+                rgba = tuple(float(v) for v in col.get("rgba").split()) if col is not None else colours.get(mat.get("name"))
+            rgbas.append(rgba if rgba is not None and len(rgba) == 4 else None)
+        n = len(link.findall("collision"))
+        if rgbas and any(r is not None for r in rgbas):
+            first = next(r for r in rgbas if r is not None)
+            info.rgba[name] = [(rgbas[k] or first) if len(rgbas) == n else first for k in range(n)]
     return root, info
 
 
@@ -165,8 +174,8 @@ def urdf_spec(path: Path) -> tuple[mujoco.MjSpec, UrdfInfo]:
             continue
         for k, g in enumerate(body.geoms):
             g.name = f"{body.name}/{k}"
-            if body.name in info.rgba:
-                g.rgba = info.rgba[body.name]
+            if body.name in info.rgba and k < len(info.rgba[body.name]):
+                g.rgba = info.rgba[body.name][k]
     return spec, info
 
 
@@ -174,6 +183,46 @@ def quat_wxyz(rpy) -> np.ndarray:
     """URDF / PyBullet roll-pitch-yaw (fixed axes x, y, z) as MuJoCo's (w, x, y, z) quaternion."""
     x, y, z, w = Rotation.from_euler("xyz", list(rpy)).as_quat()
     return np.array([w, x, y, z])
+
+
+def fit_primitives(path: Path) -> dict[str, tuple]:
+    """For each mesh geom of the URDF (named as :func:`urdf_spec` names them): the primitive that
+    replaces it in ``collision = "primitive"``, as (type, size, pos, quat) in its body's frame.
+
+    The mesh's bounding box in its own (principal) frame, as MuJoCo's compiler places it, gets the
+    smaller of two shapes: a capsule along its longest side (radius: the larger of the other two
+    half-sides) and a cylinder along its shortest (the flange, a disc, is a cylinder)."""
+    spec, _ = urdf_spec(path)
+    model = spec.compile()
+    out = {}
+    turn = {0: np.array([math.sqrt(0.5), 0.0, math.sqrt(0.5), 0.0]),  # z onto x (about y)
+            1: np.array([math.sqrt(0.5), -math.sqrt(0.5), 0.0, 0.0]),  # z onto y (about x)
+            2: np.array([1.0, 0.0, 0.0, 0.0])}
+    for g in range(model.ngeom):
+        if model.geom_type[g] != mujoco.mjtGeom.mjGEOM_MESH:
+            continue
+        mesh = model.geom_dataid[g]
+        start = model.mesh_vertadr[mesh]
+        v = model.mesh_vert[start:start + model.mesh_vertnum[mesh]]
+        lo, hi = v.min(axis=0), v.max(axis=0)
+        centre, half = (lo + hi) / 2, (hi - lo) / 2
+        order = np.argsort(half)  # shortest, middle, longest
+        r_cap = half[order[1]]
+        cap_half = half[order[2]] - r_cap
+        r_cyl, cyl_half = half[order[2]], half[order[0]]
+        v_cap = math.pi * r_cap**2 * 2 * cap_half + 4 / 3 * math.pi * r_cap**3
+        v_cyl = math.pi * r_cyl**2 * 2 * cyl_half
+        if cap_half > 1e-4 and v_cap <= v_cyl:
+            kind, size, axis = mujoco.mjtGeom.mjGEOM_CAPSULE, [r_cap, cap_half, 0.0], int(order[2])
+        else:
+            kind, size, axis = mujoco.mjtGeom.mjGEOM_CYLINDER, [r_cyl, cyl_half, 0.0], int(order[0])
+        R = np.empty(9)
+        mujoco.mju_quat2Mat(R, model.geom_quat[g])
+        pos = model.geom_pos[g] + R.reshape(3, 3) @ centre
+        quat = np.empty(4)
+        mujoco.mju_mulQuat(quat, model.geom_quat[g], turn[axis])
+        out[model.geom(g).name] = (kind, size, pos, quat)
+    return out
 
 
 @dataclass
@@ -250,8 +299,18 @@ def build_scene(task) -> Scene:
     plane = Path(pybullet_data.getDataPath()) / "plane.urdf"
     _, plane_info = read_urdf(plane)
     floor_contact = next(iter(plane_info.contact.values()), Contact())
-    floor = spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
-                                    rgba=[0.85, 0.85, 0.82, 1.0], contype=STATIC, conaffinity=0)
+    # rendered as PyBullet's: a checkered floor (1 m squares) under a light sky; the plane collides
+    # everywhere, its size is only what is drawn
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                     rgb1=[0.95, 0.95, 0.97], rgb2=[0.75, 0.8, 0.9], width=64, height=64)
+    spec.add_texture(name="checker", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+                     rgb1=[0.94, 0.94, 0.94], rgb2=[0.63, 0.73, 0.89], width=512, height=512)
+    floor_material = spec.add_material(name="floor", texrepeat=[0.5, 0.5], texuniform=True)
+    textures = list(floor_material.textures)  # a copy: assigned back whole
+    textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "checker"
+    floor_material.textures = textures
+    floor = spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[30, 30, 0.05],
+                                    material="floor", contype=STATIC, conaffinity=0)
     floor.friction = [floor_contact.lateral, max(floor_contact.spinning, 0.0), max(floor_contact.rolling, 0.0)]
     statics = [("floor", floor_contact)]  # (geom, its contact parameters): all welded to the world
 
@@ -262,21 +321,23 @@ def build_scene(task) -> Scene:
     urdf = parse_urdf(robot_path)
     arm = urdf.chain_joints(r.ee_link)
     held = [j for j in urdf.movable_joints() if j not in arm]
-    primitive = mjs.collision == "primitive"
+    primitives = fit_primitives(robot_path) if mjs.collision == "primitive" else {}
     for name in list(robot.geoms):
         g = spec.geom(name)
         g.contype, g.conaffinity = ROBOT, STATIC
         c = robot.info.contact.get(robot.geom_link[name], Contact())
         g.friction = [c.lateral, c.spinning, c.rolling]
-        if primitive and g.type == mujoco.mjtGeom.mjGEOM_MESH:
-            # the mesh stays as a visual (no contact); a capsule fitted to it collides instead
-            body = g.parent
-            cap = body.add_geom(name=name + "/capsule", type=mujoco.mjtGeom.mjGEOM_CAPSULE, meshname=g.meshname,
-                                pos=g.pos, quat=g.quat, contype=ROBOT, conaffinity=STATIC, group=3,
-                                friction=g.friction)
-            robot.geoms.append(cap.name)
-            robot.geom_link[cap.name] = robot.geom_link[name]
-            robot.geoms.remove(name)
+        fit = primitives.get(name[len(robot.prefix):])
+        if fit is not None:
+            # the mesh stays, to be rendered (no contact); the primitive collides instead (not rendered)
+            kind, size, pos, quat = fit
+            prim = g.parent.add_geom(name=name + "/primitive", type=kind, size=size, pos=pos, quat=quat,
+                                     contype=ROBOT, conaffinity=STATIC, group=3, friction=g.friction,
+                                     rgba=g.rgba)
+            robot.geoms[robot.geoms.index(name)] = prim.name
+            robot.geom_link[prim.name] = robot.geom_link[name]
+            if name in robot.static:
+                robot.static.add(prim.name)
             g.contype = g.conaffinity = 0
             g.group = 1
 
@@ -329,6 +390,12 @@ def build_scene(task) -> Scene:
         act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         act.forcerange = [-force, force]
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    # joint limits as hard as MuJoCo allows (PyBullet holds them exactly; MuJoCo's default solref let a
+    # motor push joint 1 0.07 rad past its limit, measured), critically damped: no rebound
+    for j in spec.joints:
+        if j.type in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE) and not j.name.startswith("motor/"):
+            j.solref_limit = [MOTOR_STEPS / task.sim.physics_hz, 1.0]
+            j.solimp_limit = [MOTOR_IMPEDANCE, MOTOR_IMPEDANCE, 0.001, 0.5, 2.0]
     try:
         model = spec.compile()
     except ValueError as e:

@@ -1,0 +1,252 @@
+"""The MuJoCo engine (planboot.sim.mujoco): the engine protocol, the arm's motors, the tasks' contacts
+executed from planner demos, rendering, determinism."""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import planboot.sim.mujoco  # noqa: F401  (chooses MuJoCo's headless GL back end before mujoco is imported)
+
+pytest.importorskip("mujoco")
+
+from planboot.planning.demos import initial_mp_demos  # noqa: E402
+from planboot.sim.engine import Engine  # noqa: E402
+from planboot.sim.mujoco import MujocoEngine  # noqa: E402
+from planboot.tasks.spec import load_task  # noqa: E402
+from planboot.errors import TaskError  # noqa: E402
+
+HOME = np.array([0.0, 0.496, 0.0, -1.083, 0.0, 1.563, 0.0])  # drawer.toml: the arm out, flange down
+
+
+def with_sim(task, **mujoco):
+    return dataclasses.replace(task, sim=dataclasses.replace(task.sim, mujoco=dataclasses.replace(task.sim.mujoco, **mujoco)))
+
+
+def with_effort(task, effort):
+    return dataclasses.replace(task, robot=dataclasses.replace(task.robot, effort_limits=tuple(effort)))
+
+
+@pytest.fixture(scope="module")
+def drawer():
+    return load_task("drawer")
+
+
+@pytest.fixture(scope="module")
+def engine(drawer):
+    e = MujocoEngine(drawer)
+    yield e
+    e.close()
+
+
+def execute(engine, task, demo) -> np.ndarray:
+    """The demo tracked as the env tracks it (a = clip(ẏ + k (y − q)) at the control rate, physics
+    substeps in between), from its own start; q_O after each control step."""
+    times = np.arange(task.n_steps) * task.control_dt
+    y, yd = demo.sample(times)
+    lim = np.asarray(task.robot.velocity_limits)
+    engine.reset(q_robot=demo.q[0])
+    q_o = np.empty(len(y))
+    for i in range(len(y)):
+        engine.command_velocity(np.clip(yd[i] + task.sim.tracking_gain * (y[i] - engine.robot_q()), -lim, lim))
+        engine.step(task.substeps)
+        q_o[i] = engine.object_q()
+    return q_o
+
+
+def planned_demo(name):
+    task = load_task(name)
+    task = dataclasses.replace(task, demos=dataclasses.replace(task.demos, n=1))
+    demos, failures = initial_mp_demos(task)
+    assert demos, failures
+    return task, demos[0]
+
+
+# ------------------------------------------------------------------ the protocol
+
+
+def test_engine_satisfies_the_protocol(engine, drawer):
+    assert isinstance(engine, Engine)
+    assert engine.task is drawer and engine.n_joints == 7
+    lower, upper = engine.joint_limits()
+    np.testing.assert_allclose(upper, [2.96705972839, 2.09439510239, 2.96705972839, 2.09439510239,
+                                       2.96705972839, 2.09439510239, 3.05432619099])
+    np.testing.assert_allclose(lower, -upper)
+    assert engine.object_sane_range() == pytest.approx((-0.3, 0.6))  # [0, 0.3] widened by its length
+    assert engine.object_left_rest() is None and engine.object_escaped() is None
+
+
+def test_reset_puts_robot_and_object_where_asked(engine):
+    q = HOME + 0.1
+    engine.reset(q, 0.12)
+    np.testing.assert_allclose(engine.robot_q(), q)
+    assert engine.object_q() == pytest.approx(0.12)
+    engine.reset()
+    np.testing.assert_allclose(engine.robot_q(), HOME)
+    assert engine.object_q() == 0.0
+
+
+def test_reset_places_a_free_object_along_its_axis():
+    e = MujocoEngine(load_task("tball"))
+    try:
+        assert e.object_q() == pytest.approx(0.0) and e.object_left_rest() is False
+        e.reset(q_object=0.3)
+        assert e.object_q() == pytest.approx(0.3)
+        assert e.object_left_rest() is True and e.object_escaped() is None
+        assert e.object_sane_range() == (-50.0, 50.0)
+    finally:
+        e.close()
+
+
+# ------------------------------------------------------------------ the motors
+
+
+def test_zero_command_holds_the_arm_against_gravity(engine):
+    engine.reset()
+    engine.step(480)  # 2 s, the arm reaching out (datasheet torques)
+    assert np.abs(engine.robot_q() - HOME).max() < 2e-3
+    assert np.abs(engine.motor_torques()[1]) > 10  # joint 2 carries the arm
+
+
+def test_a_weak_arm_sags(drawer):
+    e = MujocoEngine(with_effort(drawer, [5.0] * 7))
+    try:
+        e.step(60)  # 0.25 s, falling (later the arm lands on the floor)
+        assert e.robot_q()[1] - HOME[1] > 0.25  # the shoulder gives way (PyBullet: 0.34 rad, MuJoCo 0.34)
+        assert abs(e.motor_torques()[1]) == pytest.approx(5.0, rel=1e-6)  # saturated
+    finally:
+        e.close()
+
+
+def test_a_velocity_command_is_tracked(engine):
+    engine.reset()
+    qd = np.array([0.5, -0.5, 0.5, 0.5, 0.5, 1.0, 1.0])
+    engine.command_velocity(qd)
+    engine.step(24)  # 0.1 s
+    np.testing.assert_allclose(engine.robot_qd(), qd, rtol=0.03)
+
+
+def test_a_motor_saturates_at_its_effort_limit(drawer):
+    effort = [5.0, 176.0, 110.0, 110.0, 110.0, 40.0, 40.0]
+    e = MujocoEngine(with_effort(drawer, effort))
+    try:
+        import mujoco
+
+        M = np.zeros((e.model.nv, e.model.nv))
+        mujoco.mj_fullM(e.model, M, e.data.qM) if hasattr(e.data, "qM") else mujoco.mj_fullM(e.model, e.data, M)
+        inertia = M[0, 0]  # about the vertical axis, the other joints held rigid by their motors
+        e.command_velocity(np.array([10.0, 0, 0, 0, 0, 0, 0]))
+        e.step(24)
+        assert abs(e.motor_torques()[0]) == pytest.approx(5.0, rel=1e-6)
+        # 5 N·m less the URDF's damping (0.5 N·m s/rad) for 0.1 s, far from the commanded 10 rad/s
+        expected = 5.0 / inertia * 0.1
+        assert e.robot_qd()[0] == pytest.approx(expected, rel=0.05)
+    finally:
+        e.close()
+
+
+def test_joint_limits_are_enforced(engine):
+    lower, upper = engine.joint_limits()
+    q = HOME.copy()
+    q[0] = upper[0] - 0.05
+    engine.reset(q)
+    engine.command_velocity(np.array([1.0, 0, 0, 0, 0, 0, 0]))
+    engine.step(240)
+    assert upper[0] - 1e-3 < engine.robot_q()[0] < upper[0] + 1e-3  # PyBullet: within 1e-7
+
+
+# ------------------------------------------------------------------ the tasks, by contact
+
+
+def test_the_drawer_is_pulled_open_by_the_planners_demo():
+    task, demo = planned_demo("drawer")
+    e = MujocoEngine(task)
+    try:
+        q_o = execute(e, task, demo)
+    finally:
+        e.close()
+    assert q_o[-1] > 0.2  # PyBullet: 0.287 of the planned 0.30
+
+
+def test_the_microwave_door_closes_partway_by_the_planners_demo():
+    task, demo = planned_demo("microwave")
+    e = MujocoEngine(task)
+    try:
+        q_o = execute(e, task, demo)
+    finally:
+        e.close()
+    assert q_o[-1] < task.object.start - 0.5  # from 1.57 rad open; PyBullet ends at 0.31
+
+
+def test_the_ball_leaves_the_tee_when_hit():
+    task, demo = planned_demo("tball")
+    e = MujocoEngine(task)
+    try:
+        q_o = execute(e, task, demo)
+        assert e.object_left_rest() is True
+        assert e.object_escaped() is None
+    finally:
+        e.close()
+    assert q_o[-1] > 0.1  # along +y; PyBullet: 0.23
+
+
+def test_primitive_collision_builds_and_pulls_the_drawer_too():
+    import mujoco
+
+    task, demo = planned_demo("drawer")
+    e = MujocoEngine(with_sim(task, collision="primitive"))
+    try:
+        colliding = {int(e.model.geom_type[g]) for g in range(e.model.ngeom) if e.model.geom_contype[g] == 2}
+        assert colliding <= {int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_CYLINDER)}
+        q_o = execute(e, task, demo)
+    finally:
+        e.close()
+    assert q_o[-1] > 0.2
+
+
+def test_unknown_collision_kind_is_a_task_error(tmp_path):
+    text = (load_task("drawer").path.read_text() + '\n[sim.mujoco]\ncollision = "hull"\n').replace(
+        'urdf = "assets/drawer.urdf"', f'urdf = "{load_task("drawer").path.parent / "assets/drawer.urdf"}"')
+    path = tmp_path / "t.toml"
+    path.write_text(text)
+    with pytest.raises(TaskError, match="sim.mujoco.collision"):
+        load_task(path)
+
+
+# ------------------------------------------------------------------ rendering, determinism
+
+
+def test_camera_image_is_a_non_blank_rgb_image(engine):
+    img = engine.camera_image(width=160, height=120)
+    assert img.shape == (120, 160, 3) and img.dtype == np.uint8
+    assert img.std() > 10 and len(np.unique(img.reshape(-1, 3), axis=0)) > 50
+
+
+def test_no_renderer_is_one_line_naming_the_fix():
+    code = ("import os; os.environ['MUJOCO_GL'] = 'disable'\n"
+            "from planboot.sim.mujoco import MujocoEngine\n"
+            "from planboot.tasks.spec import load_task\n"
+            "e = MujocoEngine(load_task('drawer'))\n"
+            "try:\n    e.camera_image()\nexcept Exception as x:\n    print(type(x).__name__, '|', x)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120).stdout
+    assert out.startswith("MujocoUnavailable |") and "libosmesa6" in out and len(out.strip().splitlines()) == 1
+
+
+def test_same_commands_give_bit_identical_states(drawer):
+    rng = np.random.default_rng(0)
+    commands = rng.uniform(-1, 1, size=(60, 7))
+    states = []
+    for _ in range(2):
+        e = MujocoEngine(drawer)
+        for c in commands:
+            e.command_velocity(c)
+            e.step(4)
+        states.append((e.data.qpos.copy(), e.data.qvel.copy(), e.object_q()))
+        e.close()
+    np.testing.assert_array_equal(states[0][0], states[1][0])
+    np.testing.assert_array_equal(states[0][1], states[1][1])
+    assert states[0][2] == states[1][2]
