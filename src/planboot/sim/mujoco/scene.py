@@ -20,9 +20,12 @@ PyBullet loading have it).
 * friction and restitution combine as Bullet combines them (``btManifoldResult``): friction
   μ = μ_a μ_b, rolling and spinning friction r = r_a μ_b + r_b μ_a, restitution e = e_a e_b, from each
   URDF link's ``<contact>`` (Bullet's defaults: lateral 0.5, others 0). MuJoCo combines geom
-  parameters by their maximum instead, so every contact with the *object* is an explicit ``<pair>``
-  carrying the combined values (its geoms take no part in MuJoCo's automatic collisions); the
-  robot's contacts with the floor and fixtures use the geoms' own friction (MuJoCo's maximum).
+  parameters by their maximum instead. So the object's contacts with static geometry are explicit
+  ``<pair>`` s carrying the combined values; its contacts with the robot are MuJoCo's own (dynamic)
+  ones with the object's geoms given precedence (``priority``) and the values combined with the
+  robot's, when every robot link has the same ``<contact>`` (the KUKA), else pairs too (the t-ball's
+  paddle has its own friction). The robot's contacts with the floor and fixtures use the geoms' own
+  friction (MuJoCo's maximum).
 * MuJoCo has no restitution coefficient. A pair's restitution e becomes the damping ratio ζ of its
   contact's spring-damper (``solref = (sim.mujoco.contact_timeconst, ζ)``), the ζ at which a linear
   spring-damper's rebound velocity is e times its impact velocity: ζ = −ln e / √(π² + ln² e);
@@ -60,6 +63,7 @@ mujoco = import_mujoco()
 # collision bits: contype / conaffinity
 STATIC = 1  # the floor, fixtures, fixed bases
 ROBOT = 2
+OBJECT = 4
 # Bullet's defaults for a link without <contact> (btCollisionObject)
 BULLET_FRICTION = 0.5
 # held (non-arm) robot joints: position servos this stiff, at most this strong when the URDF gives no effort
@@ -92,6 +96,11 @@ def combine(a: Contact, b: Contact) -> Contact:
                    rolling=clamp(a.rolling * b.lateral + b.rolling * a.lateral),
                    spinning=clamp(a.spinning * b.lateral + b.spinning * a.lateral),
                    restitution=a.restitution * b.restitution)
+
+
+def _condim(c: Contact) -> int:
+    """MuJoCo's contact dimension for these parameters: 3 (sliding), 4 (+ spinning), 6 (+ rolling)."""
+    return 6 if c.rolling > 0 else 4 if c.spinning > 0 else 3
 
 
 def restitution_dampratio(e: float) -> float:
@@ -351,24 +360,35 @@ def build_scene(task) -> Scene:
             g.friction = [c.lateral, c.spinning, c.rolling]
             statics.append((name, c))
 
-    # the object: contacts only through explicit pairs with Bullet's combined parameters
+    # the object: every contact with Bullet's combined parameters (see the module docstring)
     o = task.object
     obj = _attach(spec, Path(task.resolve(o.urdf)), "object/", o.base_position, o.base_rpy, free=o.free)
-    for name in obj.geoms:
-        g = spec.geom(name)
-        g.contype = g.conaffinity = 0
-    others = [(name, c, True) for name, c in statics]
-    others += [(name, robot.info.contact.get(robot.geom_link[name], Contact()), name in robot.static)
-               for name in robot.geoms]
+    robot_contacts = {robot.info.contact.get(robot.geom_link[name], Contact()) for name in robot.geoms}
+    robot_contact = robot_contacts.pop() if len(robot_contacts) == 1 else None  # one for every link
+    partners = [(name, c, True) for name, c in statics]
+    if robot_contact is None:
+        partners += [(name, robot.info.contact.get(robot.geom_link[name], Contact()), name in robot.static)
+                     for name in robot.geoms]
     n_pairs = 0
     for name in obj.geoms:
         a = obj.info.contact.get(obj.geom_link[name], Contact())
-        for other, b, other_static in others:
+        g = spec.geom(name)
+        if robot_contact is None:
+            g.contype = g.conaffinity = 0  # explicit pairs only
+        else:
+            # against the robot through MuJoCo's own collision detection (its broadphase: 25 % faster
+            # than a pair per geom, measured): the object's geoms outrank the robot's (priority), so
+            # their parameters, combined with the robot's, are the contact's
+            c = combine(a, robot_contact)
+            g.contype, g.conaffinity, g.priority = OBJECT, ROBOT, 1
+            g.condim = _condim(c)
+            g.friction = [c.lateral, c.spinning, c.rolling]
+            g.solref = [mjs.contact_timeconst, restitution_dampratio(c.restitution)]
+        for other, b, other_static in partners:
             if other_static and name in obj.static:
                 continue  # both welded to the world (the cabinet on the floor): MuJoCo's own rule
             c = combine(a, b)
-            condim = 6 if c.rolling > 0 else 4 if c.spinning > 0 else 3
-            spec.add_pair(name=f"{name}~{other}", geomname1=name, geomname2=other, condim=condim,
+            spec.add_pair(name=f"{name}~{other}", geomname1=name, geomname2=other, condim=_condim(c),
                           friction=[c.lateral, c.lateral, c.spinning, c.rolling, c.rolling],
                           solref=[mjs.contact_timeconst, restitution_dampratio(c.restitution)])
             n_pairs += 1
