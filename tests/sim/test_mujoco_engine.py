@@ -159,6 +159,28 @@ def test_joint_limits_are_enforced(engine):
     assert upper[0] - 1e-3 < engine.robot_q()[0] < upper[0] + 1e-3  # PyBullet: within 1e-7
 
 
+def test_a_slammed_door_stops_dead_at_its_frame():
+    e = MujocoEngine(load_task("microwave"))
+    try:
+        e.reset(q_object=0.5)
+        e.data.qvel[e.model.jnt_dofadr[e.model.joint("object/door_hinge").id]] = -5.0  # shut, hard
+        q = []
+        for _ in range(120):
+            e.step(1)
+            q.append(e.object_q())
+    finally:
+        e.close()
+    assert -0.03 < min(q) and max(q[40:]) < 0.02  # PyBullet (joint_erp 0.01): -0.016, then -0.006
+
+
+def test_restitution_is_calibrated_on_a_simulated_impact():
+    from planboot.sim.mujoco.scene import rebound, restitution_dampratio
+
+    for e in (0.14, 0.49):  # the ball on the tee, on the paddle
+        assert rebound(restitution_dampratio(e, 0.02, 1 / 240), 0.02, 1 / 240) == pytest.approx(e, abs=0.01)
+    assert rebound(restitution_dampratio(0.0, 0.02, 1 / 240), 0.02, 1 / 240) < 0.015  # Bullet's default: none
+
+
 # ------------------------------------------------------------------ the tasks, by contact
 
 
@@ -240,13 +262,16 @@ def test_same_commands_give_bit_identical_states(drawer):
     rng = np.random.default_rng(0)
     commands = rng.uniform(-1, 1, size=(60, 7))
     states = []
-    for _ in range(2):
-        e = MujocoEngine(drawer)
+    engines = [MujocoEngine(drawer), MujocoEngine(drawer)]
+    for e in engines + engines[:1]:  # two instances, then the first again after a reset
+        e.reset()
         for c in commands:
             e.command_velocity(c)
             e.step(4)
         states.append((e.data.qpos.copy(), e.data.qvel.copy(), e.object_q()))
+    for e in engines:
         e.close()
-    np.testing.assert_array_equal(states[0][0], states[1][0])
-    np.testing.assert_array_equal(states[0][1], states[1][1])
-    assert states[0][2] == states[1][2]
+    for other in states[1:]:
+        np.testing.assert_array_equal(states[0][0], other[0])
+        np.testing.assert_array_equal(states[0][1], other[1])
+        assert states[0][2] == other[2]

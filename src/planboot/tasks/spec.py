@@ -140,9 +140,10 @@ class MujocoSimSpec:
 
     ``contact_timeconst`` (s): the time constant of the object's contacts (MuJoCo's ``solref``; at
     least two physics steps, MuJoCo's lower bound; default MuJoCo's own 0.02). MuJoCo has no
-    restitution coefficient: a contact whose Bullet-combined restitution is e > 0 gets the damping
-    ratio ζ = −ln e / √(π² + ln² e) of a spring-damper that rebounds at e times its impact speed
-    (ζ = 1, critically damped, for e = 0).
+    restitution coefficient: each contact gets the damping ratio at which MuJoCo rebounds a simulated
+    impact at the URDFs' combined restitution (Bullet's product; 0 aims at a rebound of 0.01). A
+    shorter time constant is a stiffer contact and narrows the restitutions MuJoCo can give (about
+    0 to 0.6 at the default and 240 Hz).
     """
 
     collision: str = "mesh"

@@ -26,10 +26,12 @@ PyBullet loading have it).
   robot's, when every robot link has the same ``<contact>`` (the KUKA), else pairs too (the t-ball's
   paddle has its own friction). The robot's contacts with the floor and fixtures use the geoms' own
   friction (MuJoCo's maximum).
-* MuJoCo has no restitution coefficient. A pair's restitution e becomes the damping ratio ζ of its
-  contact's spring-damper (``solref = (sim.mujoco.contact_timeconst, ζ)``), the ζ at which a linear
-  spring-damper's rebound velocity is e times its impact velocity: ζ = −ln e / √(π² + ln² e);
-  e = 0 is MuJoCo's default, critically damped (ζ = 1).
+* MuJoCo has no restitution coefficient. The object's contacts get ``solref =
+  (sim.mujoco.contact_timeconst, ζ)`` with the damping ratio ζ at which MuJoCo, at this time step,
+  rebounds a simulated impact at the combined restitution e (:func:`restitution_dampratio`,
+  calibrated by bisection; e = 0, Bullet's default, aims at a rebound of 0.01). The rebound varies
+  by about ±8 % with the impact speed (measured from 0.5 to 8 m/s); above about 0.6 (at 0.02 s and
+  240 Hz) MuJoCo cannot rebound, and the contact gets that maximum.
 
 **The arm's velocity motors are constraints, as PyBullet's are.** PyBullet's ``VELOCITY_CONTROL``
 motor is a row of its constraint solver: the impulse that brings the joint to the commanded velocity
@@ -46,6 +48,7 @@ frictionloss is the joint's effort limit: the solver drives ``q̇_arm − q̇_cm
 
 from __future__ import annotations
 
+import functools
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -77,6 +80,7 @@ MOTOR_ARMATURE = 1e6
 MOTOR_IMPEDANCE = 0.9999
 MOTOR_STEPS = 2.0
 SOLVER_TOLERANCE = 1e-10
+LIMIT_DAMPRATIO = 4.0
 
 
 @dataclass(frozen=True)
@@ -103,15 +107,51 @@ def _condim(c: Contact) -> int:
     return 6 if c.rolling > 0 else 4 if c.spinning > 0 else 3
 
 
-def restitution_dampratio(e: float) -> float:
-    """The damping ratio ζ of a linear spring-damper whose rebound speed is ``e`` times its impact
-    speed (e in (0, 1)); 1 (critical damping, no rebound) for e <= 0."""
-    if e <= 0:
-        return 1.0
-    if e >= 1:
-        return 0.0
-    ln = math.log(e)
-    return -ln / math.sqrt(math.pi**2 + ln * ln)
+# MuJoCo's contact impedance (its default solimp): the calibration below holds for this one
+CONTACT_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
+NO_BOUNCE = 0.01  # the rebound aimed at for Bullet's restitution 0 (MuJoCo's damping ratio 1 rebounds 0.12)
+IMPACT_SPEED = 2.0  # m/s, of the calibration's impact
+
+
+def rebound(dampratio: float, timeconst: float, timestep: float) -> float:
+    """The restitution MuJoCo gives a contact of ``solref = (timeconst, dampratio)``: a sphere's
+    rebound speed over its impact speed (``IMPACT_SPEED``) against a fixed box, no gravity."""
+    xml = f"""<mujoco><option timestep="{timestep!r}" gravity="0 0 0" integrator="implicitfast"/>
+      <worldbody><geom name="wall" type="box" size="0.2 0.2 0.05" contype="0" conaffinity="0"/>
+        <body pos="0 0 0.1"><freejoint/>
+          <geom name="ball" type="sphere" size="0.045" mass="0.17" contype="0" conaffinity="0"/></body>
+      </worldbody>
+      <contact><pair geom1="ball" geom2="wall" condim="1" solref="{timeconst!r} {dampratio!r}"
+        solimp="{' '.join(map(repr, CONTACT_SOLIMP))}"/></contact></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    d.qvel[2] = -IMPACT_SPEED
+    for _ in range(int(1.0 / timestep)):
+        mujoco.mj_step(m, d)
+        if d.qpos[2] > 0.1:
+            break
+    return max(float(d.qvel[2]), 0.0) / IMPACT_SPEED
+
+
+@functools.lru_cache(maxsize=256)
+def restitution_dampratio(e: float, timeconst: float, timestep: float) -> float:
+    """The damping ratio ζ of ``solref = (timeconst, ζ)`` at which MuJoCo rebounds a contact at
+    ``e`` times its impact speed, calibrated on a simulated impact (:func:`rebound`: bisection on
+    log ζ). A linear spring-damper's formula, ζ = −ln e / √(π² + ln² e), is wrong here: measured at
+    240 Hz, ζ = 1 rebounds 0.12 (not 0) and ζ = 0.11 gains energy (1.3). ``e <= 0`` (Bullet's
+    default) aims at ``NO_BOUNCE``; an ``e`` above what MuJoCo can give at this time constant and step
+    (about 0.6 at 0.02 s and 240 Hz, at ζ = 0.2, below which it is not monotone) gets that maximum."""
+    target = max(float(e), NO_BOUNCE)
+    lo, hi = 0.2, 64.0  # rebound decreases from lo to hi
+    if target >= rebound(lo, timeconst, timestep):
+        return lo
+    for _ in range(14):
+        mid = math.sqrt(lo * hi)
+        if rebound(mid, timeconst, timestep) > target:
+            lo = mid
+        else:
+            hi = mid
+    return math.sqrt(lo * hi)
 
 
 @dataclass
@@ -369,6 +409,7 @@ def build_scene(task) -> Scene:
     if robot_contact is None:
         partners += [(name, robot.info.contact.get(robot.geom_link[name], Contact()), name in robot.static)
                      for name in robot.geoms]
+    dampratio = lambda e: restitution_dampratio(e, mjs.contact_timeconst, spec.option.timestep)  # noqa: E731
     n_pairs = 0
     for name in obj.geoms:
         a = obj.info.contact.get(obj.geom_link[name], Contact())
@@ -383,14 +424,14 @@ def build_scene(task) -> Scene:
             g.contype, g.conaffinity, g.priority = OBJECT, ROBOT, 1
             g.condim = _condim(c)
             g.friction = [c.lateral, c.spinning, c.rolling]
-            g.solref = [mjs.contact_timeconst, restitution_dampratio(c.restitution)]
+            g.solref = [mjs.contact_timeconst, dampratio(c.restitution)]
         for other, b, other_static in partners:
             if other_static and name in obj.static:
                 continue  # both welded to the world (the cabinet on the floor): MuJoCo's own rule
             c = combine(a, b)
             spec.add_pair(name=f"{name}~{other}", geomname1=name, geomname2=other, condim=_condim(c),
                           friction=[c.lateral, c.lateral, c.spinning, c.rolling, c.rolling],
-                          solref=[mjs.contact_timeconst, restitution_dampratio(c.restitution)])
+                          solref=[mjs.contact_timeconst, dampratio(c.restitution)])
             n_pairs += 1
 
     # the arm's velocity motors: constraints, as PyBullet's (see motor_joints); holds on other joints
@@ -410,11 +451,13 @@ def build_scene(task) -> Scene:
         act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         act.forcerange = [-force, force]
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
-    # joint limits as hard as MuJoCo allows (PyBullet holds them exactly; MuJoCo's default solref let a
-    # motor push joint 1 0.07 rad past its limit, measured), critically damped: no rebound
+    # Joint limits as PyBullet's: held (MuJoCo's default impedance let a motor push joint 1 0.07 rad
+    # past its limit where PyBullet holds it within 1e-7; at 0.9999, 2e-5) and dead (a door slammed
+    # shut at 5 rad/s rebounded 0.34 rad at damping ratio 1, the discrete step overshooting; none at
+    # LIMIT_DAMPRATIO, as PyBullet with the microwave's joint_erp = 0.01)
     for j in spec.joints:
         if j.type in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE) and not j.name.startswith("motor/"):
-            j.solref_limit = [MOTOR_STEPS / task.sim.physics_hz, 1.0]
+            j.solref_limit = [MOTOR_STEPS / task.sim.physics_hz, LIMIT_DAMPRATIO]
             j.solimp_limit = [MOTOR_IMPEDANCE, MOTOR_IMPEDANCE, 0.001, 0.5, 2.0]
     try:
         model = spec.compile()
