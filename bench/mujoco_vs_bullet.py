@@ -16,9 +16,9 @@ executes them.
 ``mujoco_vs_bullet_env[task, collision]``
     The env's whole step (command, physics, observation, fault check, reward) in those rollouts,
     on the drawer and the t-ball. Target >= 2.5.
-``mujoco_breakdown``
-    Where MuJoCo's time goes in the drawer rollouts: steps/s as built, with the object's contact
-    pairs removed, and with contact detection off.
+``mujoco_breakdown[task]``
+    Where MuJoCo's time goes in those rollouts: its stage timers, the solver's iterations and
+    constraint rows, and the steps/s with contact detection off.
 ``demo_execution``
     Per built-in task, its noise-free planner demo executed on each engine: q_O at the end.
 """
@@ -176,29 +176,63 @@ def side_by_side(task_name: str, collision: str, k: int, repeats: int, y=None, y
     }
 
 
-def breakdown(k: int, y, yd) -> dict:
-    """MuJoCo's drawer rollouts: as built, without the object's pairs, without contact at all."""
+def breakdown(task_name: str, y, yd) -> dict:
+    """Where MuJoCo's time goes in these rollouts: its own stage timers (fractions of ``mj_step``;
+    the Python timer callback adds a little to every stage) and, for context, the steps/s with
+    contact detection off (the arm then moves through everything)."""
     import mujoco
 
     from planboot.sim.mujoco import MujocoEngine
 
-    task = load_task("drawer")
+    task = load_task(task_name)
     n_phys = len(y) * task.n_steps * task.substeps
-    out = {}
-    for collision in ("mesh", "primitive"):
-        for label in ("as built", "no object pairs", "contact off"):
-            e = MujocoEngine(with_collision(task, collision))
-            if label == "no object pairs":
-                e.model.pair_margin[:] = -1e9  # never in contact: each pair costs its bounding-sphere test only
-            if label == "contact off":
-                e.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-            _, inside, final = env_rollouts(e, task, y, yd)
-            out[f"{collision}: {label}"] = {"steps_per_s": n_phys / inside, "final_q_object": final}
-            e.close()
     e = MujocoEngine(task)
-    out["pairs"] = {"explicit (object)": int(e.model.npair), "geoms": int(e.model.ngeom)}
+    stats = {"iterations": 0, "nefc": 0, "ncon": 0, "steps": 0}
+    step = e.step
+
+    def counted(n: int = 1) -> None:
+        for _ in range(n):
+            step(1)
+            stats["iterations"] += int(e.data.solver_niter[0])
+            stats["nefc"] += int(e.data.nefc)
+            stats["ncon"] += int(e.data.ncon)
+            stats["steps"] += 1
+
+    e.step = counted
+    env_rollouts(e, task, y[:1], yd[:1])
+    e.step = step
+    mujoco.set_mjcb_time(time.perf_counter)
+    try:
+        e.reset()
+        env_rollouts(e, task, y[-1:], yd[-1:])  # the timers count from the last reset: one rollout
+        t = e.data.timer
+        total = t[mujoco.mjtTimer.mjTIMER_STEP].duration
+        stages = {"collision: broadphase": mujoco.mjtTimer.mjTIMER_COL_BROAD,
+                  "collision: narrowphase": mujoco.mjtTimer.mjTIMER_COL_NARROW,
+                  "constraint solver": mujoco.mjtTimer.mjTIMER_CONSTRAINT,
+                  "kinematics": mujoco.mjtTimer.mjTIMER_POS_KINEMATICS,
+                  "inertia": mujoco.mjtTimer.mjTIMER_POS_INERTIA,
+                  "making constraints": mujoco.mjtTimer.mjTIMER_POS_MAKE,
+                  "velocity": mujoco.mjtTimer.mjTIMER_VELOCITY,
+                  "integration": mujoco.mjtTimer.mjTIMER_ADVANCE}
+        fractions = {name: t[timer].duration / total for name, timer in stages.items()}
+    finally:
+        mujoco.set_mjcb_time(None)
     e.close()
-    return out
+    e = MujocoEngine(task)
+    e.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    _, inside_off, _ = env_rollouts(e, task, y, yd)
+    e.close()
+    e = MujocoEngine(task)
+    _, inside, _ = env_rollouts(e, task, y, yd)
+    m = e.model
+    e.close()
+    n = max(stats["steps"], 1)
+    return {"fractions_of_mj_step": fractions, "steps_per_s": n_phys / inside,
+            "steps_per_s_contact_off": n_phys / inside_off,
+            "mean_solver_iterations": stats["iterations"] / n, "mean_constraint_rows": stats["nefc"] / n,
+            "mean_contacts": stats["ncon"] / n,
+            "model": {"nv": int(m.nv), "nbody": int(m.nbody), "ngeom": int(m.ngeom), "explicit_pairs": int(m.npair)}}
 
 
 def demo_execution() -> dict:
@@ -256,9 +290,12 @@ def main(argv=None) -> dict:
         print(f"tball  {collision:9s}: engine {s['engine_ratio']:.2f}x, env {s['env_ratio']:.2f}x; steps/s "
               f"{_fmt(s['steps_per_s'])}; env physics steps/s {_fmt(s['env_physics_steps_per_s'])}; "
               f"final q_O {_fmt(s['final_q_object'], '.3f')}", flush=True)
-    r["mujoco_breakdown"] = breakdown(k, y, yd)
-    for label, v in r["mujoco_breakdown"].items():
-        print(f"breakdown {label}: {v}", flush=True)
+    for name, (by, byd) in (("drawer", (y, yd)), ("tball", (ty, tyd))):
+        b = r[f"mujoco_breakdown[{name}]"] = breakdown(name, by, byd)
+        print(f"breakdown {name}: " + ", ".join(f"{k} {100 * v:.0f}%" for k, v in b["fractions_of_mj_step"].items())
+              + f"; {b['steps_per_s']:.0f} steps/s, contact off {b['steps_per_s_contact_off']:.0f}; solver "
+              f"iterations {b['mean_solver_iterations']:.1f}, rows {b['mean_constraint_rows']:.1f}, contacts "
+              f"{b['mean_contacts']:.2f}; {b['model']}", flush=True)
     r["demo_execution"] = demo_execution()
     for name, row in r["demo_execution"].items():
         print(f"demo {name}: " + ", ".join(f"{key} {_val(v)}" for key, v in row.items()), flush=True)

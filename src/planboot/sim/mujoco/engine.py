@@ -222,9 +222,8 @@ class MujocoEngine:
         key = (int(width), int(height))
         renderer = self._renderers.get(key)
         if renderer is None:
-            if width > self.model.vis.global_.offwidth or height > self.model.vis.global_.offheight:
-                raise ValueError(f"camera_image: {width}x{height} is larger than the offscreen buffer "
-                                 f"({self.model.vis.global_.offwidth}x{self.model.vis.global_.offheight})")
+            vis = self.model.vis.global_  # the offscreen buffer, allocated with the renderer: large enough
+            vis.offwidth, vis.offheight = max(vis.offwidth, int(width)), max(vis.offheight, int(height))
             try:
                 renderer = mujoco.Renderer(self.model, height=int(height), width=int(width))
             except Exception as e:  # the GL context: a missing or broken OSMesa/EGL
@@ -253,6 +252,12 @@ class MujocoEngine:
 
     def __enter__(self):
         return self
+
+    def __del__(self):  # pragma: no cover - best effort: a renderer left open complains at exit
+        try:
+            self.close()
+        except Exception:
+            pass
 
     def __exit__(self, *exc):
         self.close()
