@@ -11,6 +11,9 @@ defines them (``sim.objects``).
 
 from __future__ import annotations
 
+import atexit
+import weakref
+
 import numpy as np
 
 from planboot.sim.mujoco.gl import MujocoUnavailable, import_mujoco, render_hint
@@ -23,6 +26,17 @@ mujoco = import_mujoco()
 # below the floor plus its radius, it fell through
 ESCAPE_DISTANCE = 50.0
 FLOOR_TOLERANCE = 0.05
+
+
+# Engines holding a renderer: closed at interpreter exit, before the GL modules are torn down (a
+# renderer collected after that prints ignored AttributeErrors from MuJoCo's destructors)
+_RENDERING: "weakref.WeakSet[MujocoEngine]" = weakref.WeakSet()
+
+
+@atexit.register
+def _close_renderers() -> None:
+    for engine in list(_RENDERING):
+        engine._close_renderers()
 
 
 def _slice_or_index(addresses: list[int]):
@@ -216,7 +230,11 @@ class MujocoEngine:
 
         if os.environ.get("MUJOCO_GL", "") in ("disable", "disabled", "off", "false", "0") \
                 or not hasattr(mujoco, "GLContext"):
-            raise MujocoUnavailable(f"MuJoCo cannot render: no OSMesa or EGL library was found; {render_hint()}")
+            from planboot.sim.mujoco import gl
+
+            why = "no OSMesa or EGL library was found" if gl.CHOSE_DISABLE else \
+                f"MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} disables it"
+            raise MujocoUnavailable(f"MuJoCo cannot render: {why}; {render_hint()}")
         target = list(self.task.object.base_position) if target is None else list(target)
         target[2] = max(target[2], 0.3)
         key = (int(width), int(height))
@@ -230,6 +248,7 @@ class MujocoEngine:
                 msg = " ".join(str(e).split())
                 raise MujocoUnavailable(f"MuJoCo cannot render ({type(e).__name__}: {msg}); {render_hint()}") from None
             self._renderers[key] = renderer
+            _RENDERING.add(self)
         cam = mujoco.MjvCamera()
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         cam.lookat[:] = target
@@ -239,14 +258,18 @@ class MujocoEngine:
         renderer.update_scene(self.data, camera=cam)
         return renderer.render().copy()
 
-    def close(self) -> None:
-        """Close the renderers (their GL contexts) and drop the model and data."""
+    def _close_renderers(self) -> None:
         for r in self._renderers.values():
             try:
                 r.close()
             except Exception:  # pragma: no cover - best effort at teardown
                 pass
         self._renderers = {}
+        _RENDERING.discard(self)
+
+    def close(self) -> None:
+        """Close the renderers (their GL contexts) and drop the model and data."""
+        self._close_renderers()
         self.data = None
         self.model = None
 

@@ -27,15 +27,17 @@ def _library(name: str) -> bool:
     return ctypes.util.find_library(name) is not None
 
 
-# set by configure_gl: mujoco was imported before planboot could choose its back end
+# set by configure_gl: mujoco was imported before planboot could choose its back end; planboot found
+# no GL library and disabled rendering itself
 IMPORTED_FIRST = False
+CHOSE_DISABLE = False
 
 
 def configure_gl() -> str:
     """Choose the headless back end if the user has not: ``osmesa`` when libOSMesa is installed,
     else ``egl`` when libEGL is, else ``disable`` (no rendering; physics still works). Returns the
     back end in force. Does nothing once ``mujoco`` is imported (its choice is made then)."""
-    global IMPORTED_FIRST
+    global IMPORTED_FIRST, CHOSE_DISABLE
     if os.environ.get("MUJOCO_GL"):
         return os.environ["MUJOCO_GL"]
     if "mujoco" in sys.modules:
@@ -47,6 +49,7 @@ def configure_gl() -> str:
         gl = "egl"
     else:
         gl = "disable"
+        CHOSE_DISABLE = True
     os.environ["MUJOCO_GL"] = gl
     if gl in ("osmesa", "egl"):
         os.environ.setdefault("PYOPENGL_PLATFORM", gl)
