@@ -230,6 +230,44 @@ def test_primitive_collision_builds_and_pulls_the_drawer_too():
     assert q_o[-1] > 0.2
 
 
+OTHER_ARM = """
+name = "other-arm"
+[robot]
+urdf = "{urdf}"
+ee_link = "{ee}"
+[object]
+urdf = "{door}"
+base_position = [0.95, -0.45, 0.0]
+joint = "door_hinge"
+grasp_link = "handle_grasp"
+start = 1.5708
+goal = 0.0
+"""
+
+
+@pytest.mark.parametrize("urdf, ee, n, held", [("franka_panda/panda.urdf", "panda_hand", 7, 2),
+                                                ("xarm/xarm6_robot.urdf", "link6", 6, 0)])
+def test_other_arms_from_a_task_file(tmp_path, urdf, ee, n, held):
+    """The Panda's fingers are held where they are; the xArm6's URDF inertia, which MuJoCo refuses as
+    it is, is balanced."""
+    from planboot.kinematics.urdf import parse_urdf
+
+    door = (load_task("microwave").path.parent / "assets" / "microwave.urdf").as_posix()
+    path = tmp_path / "arm.toml"
+    path.write_text(OTHER_ARM.format(urdf=urdf, ee=ee, door=door))
+    task = load_task(path)
+    e = MujocoEngine(task)
+    try:
+        assert e.n_joints == n and len(e.scene.held_joints) == held
+        joints = parse_urdf(task.robot_urdf())
+        np.testing.assert_allclose(e.joint_limits()[1], [joints.joints[j].upper for j in joints.chain_joints(ee)])
+        q0 = e.robot_q()
+        e.step(240)
+        assert np.abs(e.robot_q() - q0).max() < 2e-3
+    finally:
+        e.close()
+
+
 def test_unknown_collision_kind_is_a_task_error(tmp_path):
     text = (load_task("drawer").path.read_text() + '\n[sim.mujoco]\ncollision = "hull"\n').replace(
         'urdf = "assets/drawer.urdf"', f'urdf = "{load_task("drawer").path.parent / "assets/drawer.urdf"}"')

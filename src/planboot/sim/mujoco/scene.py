@@ -213,7 +213,7 @@ def urdf_spec(path: Path) -> tuple[mujoco.MjSpec, UrdfInfo]:
         root.remove(el)
     mj = ET.SubElement(root, "mujoco")
     ET.SubElement(mj, "compiler", strippath="false", discardvisual="true", fusestatic="false",
-                  inertiafromgeom="false")
+                  inertiafromgeom="false", balanceinertia="true")
     try:
         spec = mujoco.MjSpec.from_string(ET.tostring(root, encoding="unicode"))
     except ValueError as e:
@@ -331,7 +331,10 @@ def build_scene(task) -> Scene:
     # no fusestatic: with attached URDFs, MuJoCo 3.3.7 crashes freeing such a spec (mjCBody's destructor)
     spec.compiler.fusestatic = False
     spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
-    spec.compiler.fitaabb = True  # "primitive" collision: capsules fitted to each mesh's bounding box
+    spec.compiler.fitaabb = True
+    # a URDF inertia that violates the triangle inequality (pybullet_data's xArm6), which PyBullet takes
+    # as it is and MuJoCo refuses, is balanced (MuJoCo raises its two smaller moments to the largest)
+    spec.compiler.balanceinertia = True  # "primitive" collision: capsules fitted to each mesh's bounding box
     spec.option.timestep = 1.0 / task.sim.physics_hz
     spec.option.gravity = [0.0, 0.0, -9.81]
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
