@@ -42,8 +42,11 @@ MuJoCo's constraint with that shape is dry friction (``frictionloss``: drives a 
 a bounded force). So each arm joint gets a *driver*: a hidden hinge of huge inertia whose velocity is
 the command (``command_velocity`` writes it), and a fixed tendon ``q_arm − q_driver`` whose
 frictionloss is the joint's effort limit: the solver drives ``q̇_arm − q̇_cmd`` to zero with at most
-±effort, together with the contacts and joint limits, as Bullet does. Other movable robot joints
-(fingers) get stiff position actuators holding them where a reset leaves them.
+±effort, together with the contacts and joint limits, as Bullet does. The drivers' inertia (1e6) is
+left out of the solver's scale (``stat.meaninertia``) and its tolerance is 1e-10: otherwise it stops
+while the motors slip (a held arm crept 0.04 rad in 5 s). Other movable robot joints (fingers) get
+stiff position actuators holding them where a reset leaves them, integrated implicitly
+(``implicitfast``).
 """
 
 from __future__ import annotations
