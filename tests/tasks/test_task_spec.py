@@ -123,9 +123,7 @@ def test_to_dict_is_json_serialisable():
     assert d["robot"]["home"] == [0.0, 0.496, 0.0, -1.083, 0.0, 1.563, 0.0]
     assert d["object"]["goal"] == 0.30
     assert d["sim"] == {"physics_hz": 240.0, "control_hz": 60.0, "tracking_gain": 10.0, "engine": "bullet",
-                        "bullet": {"joint_erp": 0.2},
-                        "mujoco": {"integrator": "implicitfast", "solver_iterations": 100, "cone": "pyramidal",
-                                   "impratio": 1.0, "collision": "mesh", "limit_solref": [0.02, 1.0]}}
+                        "bullet": {"joint_erp": 0.2}, "mujoco": {"collision": "mesh", "contact_timeconst": 0.02}}
     assert set(d) == {"name", "path", "description", "env_id", "policy", "horizon", "robot", "object",
                       "fixtures", "reward", "sim", "planning", "dmp", "search", "demos", "noise", "mlp", "npg"}
 
@@ -202,20 +200,14 @@ BAD_VALUES = {
     "bad_engine": (('engine = "bullet"', 'engine = "ode"'), ["sim.engine", "'ode'", "'bullet'", "'mujoco'"]),
     "unknown_in_sim_bullet": ((SEARCH_END, SEARCH_END + "\n[sim.bullet]\nerp = 0.1"),
                               ["sim.bullet.erp", "unknown key", "joint_erp"]),
-    "bad_mujoco_integrator": ((SEARCH_END, SEARCH_END + '\n[sim.mujoco]\nintegrator = "rk45"'),
-                              ["sim.mujoco.integrator", "'rk45'", "'implicitfast'"]),
-    "bad_mujoco_cone": ((SEARCH_END, SEARCH_END + '\n[sim.mujoco]\ncone = "round"'),
-                        ["sim.mujoco.cone", "'pyramidal'", "'elliptic'"]),
     "bad_mujoco_collision": ((SEARCH_END, SEARCH_END + '\n[sim.mujoco]\ncollision = "voxel"'),
                              ["sim.mujoco.collision", "'mesh'", "'primitive'"]),
-    "zero_mujoco_iterations": ((SEARCH_END, SEARCH_END + "\n[sim.mujoco]\nsolver_iterations = 0"),
-                               ["sim.mujoco.solver_iterations", "positive"]),
-    "low_mujoco_impratio": ((SEARCH_END, SEARCH_END + "\n[sim.mujoco]\nimpratio = 0.5"),
-                            ["sim.mujoco.impratio", ">= 1"]),
-    "bad_mujoco_solref": ((SEARCH_END, SEARCH_END + "\n[sim.mujoco]\nlimit_solref = [0.02, 0.0]"),
-                          ["sim.mujoco.limit_solref", "positive"]),
-    "short_mujoco_solref": ((SEARCH_END, SEARCH_END + "\n[sim.mujoco]\nlimit_solref = [0.02]"),
-                            ["sim.mujoco.limit_solref", "2 numbers"]),
+    "short_contact_timeconst": ((SEARCH_END, SEARCH_END + "\n[sim.mujoco]\ncontact_timeconst = 0.001"),
+                                ["sim.mujoco.contact_timeconst", "0.001", "two physics steps"]),
+    "zero_contact_timeconst": ((SEARCH_END, SEARCH_END + "\n[sim.mujoco]\ncontact_timeconst = 0.0"),
+                               ["sim.mujoco.contact_timeconst", "positive"]),
+    "unknown_in_sim_mujoco": ((SEARCH_END, SEARCH_END + "\n[sim.mujoco]\nintegrator = \"RK4\""),
+                              ["sim.mujoco.integrator", "unknown key"]),
     "erp_in_both_places": (('engine = "bullet"', 'engine = "bullet"\njoint_erp = 0.1\n[sim.bullet]\njoint_erp = 0.1'),
                            ["sim.joint_erp", "sim.bullet.joint_erp"]),
     "bad_bc_loss": ((SEARCH_END, SEARCH_END + '\n[mlp]\nbc_loss = "l1"'), ["mlp.bc_loss", "'l1'", "'mle'"]),

@@ -412,7 +412,9 @@ def finish_run(exp: Experiment, store: RunStore, failures=()) -> dict:
     rows = [r for r in store.rows() if r["task"] == task.name]
     methods = method_labels(task)
     summary = summarise(rows, iteration_final=exp.iterations, methods=methods)
-    failed = [f.to_dict() for f in failures if f.job.task.name == task.name]
+    # in (init, seed) order, whatever order the workers finished in: the same summary from any executor
+    failed = sorted((f.to_dict() for f in failures if f.job.task.name == task.name),
+                    key=lambda f: (f["init"], f["seed"]))
     for f in failed:  # listed with its arm: which seeds failed, and why
         arm = summary.setdefault(f"{task.name}/{f['init']}", {
             "task": task.name, "init": f["init"], "method": methods.get(f["init"], f["init"]), "seeds": 0})

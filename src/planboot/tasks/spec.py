@@ -147,25 +147,24 @@ class BulletSimSpec:
 
 @dataclass(frozen=True)
 class MujocoSimSpec:
-    """``[sim.mujoco]``: settings of the MuJoCo engine only (its time step is ``1 / sim.physics_hz``).
+    """``[sim.mujoco]``: what the MuJoCo engine (``planboot.sim.mujoco``) needs beyond the URDFs and
+    ``[sim]``. The PyBullet engine ignores this table.
 
-    ``integrator``: MuJoCo's ``"implicitfast"`` (default), ``"implicit"``, ``"Euler"`` or ``"RK4"``.
-    ``solver_iterations``: the constraint solver's iteration cap (MuJoCo's ``iterations``).
-    ``cone``: the friction cone, ``"pyramidal"`` (MuJoCo's default) or ``"elliptic"``; ``impratio``
-    (>= 1 stiffens frictional against normal contact forces; used with the elliptic cone).
-    ``collision``: the arm's collision geometry, ``"mesh"`` (the URDF's meshes, convex hulls) or
-    ``"primitive"`` (capsules and boxes fitted to them: faster, coarser).
-    ``limit_solref``: (time constant s, damping ratio) of the joint-limit constraints, MuJoCo's
-    ``solref`` (default 0.02, 1): how hard a joint stops at its limit; the counterpart of
-    ``[sim.bullet] joint_erp`` (a larger damping ratio makes a slammed door rebound less).
+    ``collision``: the arm's collision geometry. ``"mesh"`` (default): the URDF's collision meshes
+    (MuJoCo collides their convex hulls, as PyBullet does). ``"primitive"``: one capsule (or, for a
+    squat link such as the flange, a cylinder) fitted to each mesh's bounding box; the meshes are still
+    rendered. Cheaper contacts, a slightly fatter arm.
+
+    ``contact_timeconst`` (s): the time constant of the object's contacts (MuJoCo's ``solref``; at
+    least two physics steps, MuJoCo's lower bound; default MuJoCo's own 0.02). MuJoCo has no
+    restitution coefficient: each contact gets the damping ratio at which MuJoCo rebounds a simulated
+    impact at the URDFs' combined restitution (Bullet's product; 0 aims at a rebound of 0.01). A
+    shorter time constant is a stiffer contact and narrows the restitutions MuJoCo can give (about
+    0 to 0.6 at the default and 240 Hz).
     """
 
-    integrator: str = "implicitfast"
-    solver_iterations: int = 100
-    cone: str = "pyramidal"
-    impratio: float = 1.0
     collision: str = "mesh"
-    limit_solref: tuple[float, ...] = (0.02, 1.0)
+    contact_timeconst: float = 0.02
 
 
 @dataclass(frozen=True)
@@ -407,8 +406,7 @@ _POSITIVE = {
     "planning.time_limit", "planning.velocity_scale", "dmp.n_basis", "dmp.random_tau",
     "search.iterations", "search.rollouts", "search.eliteness", "demos.n",
     "mlp.bc_epochs", "mlp.bc_lr", "mlp.bc_batch_size", "mlp.random_action_scale", "npg.step_size",
-    "npg.gamma", "npg.dapg_lambda1", "planning.rrtstar_iterations",
-    "sim.mujoco.solver_iterations", "sim.mujoco.impratio",
+    "npg.gamma", "npg.dapg_lambda1", "planning.rrtstar_iterations", "sim.mujoco.contact_timeconst",
 }
 _NON_NEGATIVE = {
     "reward.c", "reward.action_weight", "sim.tracking_gain", "planning.approach_distance",
@@ -421,10 +419,8 @@ _NON_NEGATIVE = {
 # Counts far above any sensible experiment: a typo with extra digits is caught at load time, not
 # after hours of planning or rollouts. The CLI's --iterations and --rollouts use the same bounds.
 AT_MOST = {"search.iterations": 100_000, "search.rollouts": 10_000, "demos.n": 1_000, "dmp.n_basis": 1_000,
-            "planning.ik_restarts": 1_000, "planning.rrtstar_iterations": 10_000_000, "mlp.bc_epochs": 100_000,
-            "sim.mujoco.solver_iterations": 100_000}
-_LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3, "tool_xyz": 3, "tool_rpy": 3, "axis": 3,
-            "limit_solref": 2}
+            "planning.ik_restarts": 1_000, "planning.rrtstar_iterations": 10_000_000, "mlp.bc_epochs": 100_000}
+_LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3, "tool_xyz": 3, "tool_rpy": 3, "axis": 3}
 # Keys that moved; the old spelling is read as the new one, with a warning (old task files and the
 # config.json of old run directories still load). Both spellings at once is an error.
 _MOVED = {("sim", "joint_erp"): ("bullet", "joint_erp")}
@@ -588,7 +584,6 @@ def task_from_dict(d: dict[str, Any]) -> TaskSpec:
     return with_robot_defaults(spec)
 
 
-MUJOCO_INTEGRATORS = ("implicitfast", "implicit", "Euler", "RK4")
 
 
 def with_engine(spec: TaskSpec, engine: str | None) -> TaskSpec:
@@ -608,23 +603,14 @@ def validate_task(spec: TaskSpec) -> None:
 
     if spec.policy not in POLICIES:
         raise TaskError(f"policy: got {spec.policy!r}; expected one of {', '.join(map(repr, POLICIES))}")
-    mj = spec.sim.mujoco
     choices = (("mlp.bc_loss", spec.mlp.bc_loss, ("mle", "mse")),
                ("npg.dapg_weighting", spec.npg.dapg_weighting, ("paper", "mjrl")),
                ("dmp.fit", spec.dmp.fit, tuple(DMP_FITS)),
                ("planning.planner", spec.planning.planner, ("rrtconnect", "rrtstar")),
-               ("sim.engine", spec.sim.engine, tuple(ENGINES)),
-               ("sim.mujoco.integrator", mj.integrator, MUJOCO_INTEGRATORS),
-               ("sim.mujoco.cone", mj.cone, ("pyramidal", "elliptic")),
-               ("sim.mujoco.collision", mj.collision, ("mesh", "primitive")))
+               ("sim.engine", spec.sim.engine, tuple(ENGINES)))
     for key, value, accepted in choices:
         if value not in accepted:
             raise TaskError(f"{key}: got {value!r}; expected one of {', '.join(map(repr, accepted))}")
-    if mj.impratio < 1:
-        raise TaskError(f"sim.mujoco.impratio: got {mj.impratio!r}; expected a value >= 1")
-    if not min(mj.limit_solref) > 0:
-        raise TaskError(f"sim.mujoco.limit_solref: got {list(mj.limit_solref)!r}; expected a positive time "
-                        "constant (s) and a positive damping ratio")
     if not spec.mlp.hidden or min(spec.mlp.hidden) < 1:
         raise TaskError(f"mlp.hidden: got {list(spec.mlp.hidden)!r}; expected positive layer sizes")
     for key, value in (("npg.gamma", spec.npg.gamma), ("npg.gae_lambda", spec.npg.gae_lambda),
@@ -636,6 +622,12 @@ def validate_task(spec: TaskSpec) -> None:
                         f"a value >= search.covariance_floor ({spec.search.covariance_floor!r})")
     if not 0 < spec.sim.bullet.joint_erp <= 1:
         raise TaskError(f"sim.bullet.joint_erp: got {spec.sim.bullet.joint_erp!r}; expected a value in (0, 1]")
+    if spec.sim.mujoco.collision not in ("mesh", "primitive"):
+        raise TaskError(f"sim.mujoco.collision: got {spec.sim.mujoco.collision!r}; expected 'mesh' (the URDF's "
+                        "collision meshes) or 'primitive' (capsules fitted to them)")
+    if spec.sim.mujoco.contact_timeconst < 2 / spec.sim.physics_hz:
+        raise TaskError(f"sim.mujoco.contact_timeconst: got {spec.sim.mujoco.contact_timeconst!r}; expected at "
+                        f"least two physics steps ({2 / spec.sim.physics_hz:.4g} s), MuJoCo's lower bound")
     ratio = spec.sim.physics_hz / spec.sim.control_hz
     if not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise TaskError(
