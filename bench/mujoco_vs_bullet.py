@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 import planboot.sim.mujoco  # noqa: F401  (headless GL before mujoco is imported)
+from planboot.benchmarks import StepTimer
 from planboot.sim.env import JOINT_MARGIN, task_reward
 from planboot.tasks.spec import load_task
 
@@ -47,18 +48,10 @@ def with_collision(task, collision: str):
 
 
 def make(engine: str, task):
-    if engine == "bullet":
-        from planboot.sim.world import World
+    """The task's engine of that name, through the seam (``sim.engine.make_engine``)."""
+    from planboot.sim.engine import make_engine
 
-        w = World(task)
-        if not hasattr(w, "object_sane_range"):  # the World before issue 15's move behind the protocol
-            w.n_joints = len(w.arm_joints)
-            w.object_sane_range = w.obj.sane_range
-            w.object_escaped = w.obj.escaped
-        return w
-    from planboot.sim.mujoco import MujocoEngine
-
-    return MujocoEngine(task)
+    return make_engine(dataclasses.replace(task, sim=dataclasses.replace(task.sim, engine=engine)))
 
 
 def planner_demo(task):
@@ -86,25 +79,11 @@ def dmp_rollouts(task, demo, k: int):
     return y, yd
 
 
-class Timed:
-    """``engine.step`` wrapped so that the time inside it adds up in ``seconds``."""
-
-    def __init__(self, engine):
-        self.seconds = 0.0
-        self._step = engine.step
-        engine.step = self
-
-    def __call__(self, n: int = 1) -> None:
-        t = time.perf_counter()
-        self._step(n)
-        self.seconds += time.perf_counter() - t
-
-
 def env_rollouts(engine, task, y, yd) -> tuple[float, float, float]:
     """The env's loop over every rollout, on the engine protocol alone: command, ``substeps``
     physics steps, observation, the fault check and the reward, as ``PlanbootEnv.step`` does them.
     Returns (total seconds, seconds inside step, mean final q_O)."""
-    timer = Timed(engine)
+    timer = StepTimer(engine)
     lim = np.asarray(task.robot.velocity_limits, dtype=float)
     neg = -lim
     d = engine.n_joints

@@ -52,7 +52,7 @@ def test_the_planner_imports_nothing_of_the_simulator():
     assert _offending(planning, ["planboot.sim", "planboot.experiments"]) == {}
 
 
-LOW = ["planboot.errors", "planboot.io", "planboot.registry", "planboot._bullet", "planboot.tasks",
+LOW = ["planboot.errors", "planboot.io", "planboot.registry", "planboot.faults", "planboot._bullet", "planboot.tasks",
        "planboot.kinematics", "planboot.policies", "planboot.search"]
 
 
@@ -60,7 +60,7 @@ def test_low_modules_never_import_high_ones():
     high = ["planboot.sim", "planboot.planning", "planboot.experiments", "planboot.cli", "planboot.benchmarks"]
     assert _offending(_files_under(*LOW), high) == {}
     # the bottom: errors, io and the registry import nothing of planboot but errors
-    assert _offending(["planboot.io", "planboot.registry", "planboot.errors"], ["planboot"]) == {}
+    assert _offending(["planboot.io", "planboot.registry", "planboot.errors", "planboot.faults"], ["planboot"]) == {}
     # the task spec reads the registry's names, never the learners, torch or an engine
     assert "planboot.registry" in _imports(FILES["planboot.tasks.spec"])
     assert _offending(["planboot.tasks.spec"], ["torch", "pybullet", "planboot._bullet", "mujoco"]) == {}

@@ -12,14 +12,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from planboot.faults import ESCAPE_DISTANCE, free_body_escape
 from planboot._bullet import joint_index_map, load_urdf, pybullet as p, rpy_to_quat
 from planboot.kinematics.urdf import parse_urdf
 
-# A free body this far from its rest position (m), in any direction, has been ejected by a failed
-# simulation step: no task throws anything that far. Below the floor by more than its own size plus
-# FLOOR_TOLERANCE (m), it has fallen through.
-ESCAPE_DISTANCE = 50.0
-FLOOR_TOLERANCE = 0.05
+
 
 
 class JointObject:
@@ -118,14 +115,7 @@ class FreeObject:
         """Why the body's last read position (:meth:`q`) is a failed simulation, or None: more than
         ``ESCAPE_DISTANCE`` from rest in any direction, or below the floor by more than its size
         plus ``FLOOR_TOLERANCE`` (it fell through)."""
-        x, y, z = self._last  # Python floats: this runs every env step
-        rx, ry, rz = self._rest
-        d2 = (x - rx) ** 2 + (y - ry) ** 2 + (z - rz) ** 2
-        if not d2 <= ESCAPE_DISTANCE**2:  # NaN too
-            return f"the object was ejected ({d2 ** 0.5:.3g} m from its rest position)"
-        if z < -(self.radius + FLOOR_TOLERANCE):
-            return f"the object fell through the floor (z = {z:.3g} m)"
-        return None
+        return free_body_escape(self._last, self._rest, self.radius)
 
 
 def load_object(client: int, task, *, simulate: bool, base_pose=None):

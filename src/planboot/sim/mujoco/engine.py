@@ -16,6 +16,7 @@ import weakref
 
 import numpy as np
 
+from planboot.faults import ESCAPE_DISTANCE, free_body_escape
 from planboot.sim.mujoco.gl import MujocoUnavailable, import_mujoco, render_hint
 from planboot.sim.mujoco.scene import build_scene, quat_wxyz
 from planboot.tasks.spec import TaskSpec
@@ -24,8 +25,6 @@ mujoco = import_mujoco()
 
 # as in sim/objects.py (the PyBullet engine): a free body this far from rest (m) was ejected; this far
 # below the floor plus its radius, it fell through
-ESCAPE_DISTANCE = 50.0
-FLOOR_TOLERANCE = 0.05
 
 
 # Engines holding a renderer: closed at interpreter exit, before the GL modules are torn down (a
@@ -211,14 +210,7 @@ class MujocoEngine:
         the position :meth:`object_q` last read."""
         if not self._free:
             return None
-        x, y, z = self._last
-        rx, ry, rz = self._rest_t
-        d2 = (x - rx) ** 2 + (y - ry) ** 2 + (z - rz) ** 2
-        if not d2 <= ESCAPE_DISTANCE**2:  # NaN too
-            return f"the object was ejected ({d2 ** 0.5:.3g} m from its rest position)"
-        if z < -(self.radius + FLOOR_TOLERANCE):
-            return f"the object fell through the floor (z = {z:.3g} m)"
-        return None
+        return free_body_escape(self._last, self._rest_t, self.radius)
 
     # ------------------------------------------------------------------ images
     def camera_image(self, width: int = 480, height: int = 360, target=None, distance: float = 1.6,
