@@ -313,3 +313,23 @@ def test_same_commands_give_bit_identical_states(drawer):
         np.testing.assert_array_equal(states[0][0], other[0])
         np.testing.assert_array_equal(states[0][1], other[1])
         assert states[0][2] == other[2]
+
+
+def test_same_seed_same_rows_on_mujoco_whatever_the_executor(tmp_path):
+    """Algorithm 1 on the MuJoCo engine gives the same rows in one process and on a pool of two."""
+    import dataclasses
+
+    from planboot.experiments.runner import make_experiment, run_experiment
+    from planboot.experiments.store import RunStore
+
+    t = load_task("drawer")
+    t = dataclasses.replace(t, sim=dataclasses.replace(t.sim, engine="mujoco"))
+    exp = make_experiment(t, ["planner", "random"], seeds=2, iterations=1, rollouts=2)
+    rows = {}
+    for workers in (1, 2):
+        out = tmp_path / f"w{workers}"
+        run_experiment(exp, out, workers=workers, log=lambda *a: None)
+        rows[workers] = sorted(RunStore(out).rows(), key=lambda r: (r["init"], r["seed"], r["iteration"]))
+    assert len(rows[1]) == 2 * 2 * 2 and rows[1] == rows[2]
+    by = {(r["init"], r["seed"], r["iteration"]): r for r in rows[1]}
+    assert by[("planner", 0, 0)]["normalized_return"] > 0.5  # the cloned plan opens the drawer on MuJoCo too
