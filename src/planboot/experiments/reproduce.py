@@ -27,7 +27,7 @@ import numpy as np
 from planboot.errors import ConfigError
 from planboot.experiments.executors import execute
 from planboot.experiments.runner import (
-    Experiment, Progress, count_rows, finish_run, jobs_of, make_experiment, run_job, start_run, stored_rows,
+    Experiment, Progress, count_rows, finish_run, jobs_of, make_experiment, plural, run_job, start_run, stored_rows,
 )
 from planboot.experiments.store import RunStore
 from planboot.io import atomic_write_bytes, atomic_write_json
@@ -117,10 +117,10 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
         n_workers = workers if executor != "serial" else 1
         eta = expected_seconds(plan, n_workers, done)
         eta_text = f"{eta / 60:.0f} min" if eta >= 90 else f"{eta:.0f} s"
-        budgets = ", ".join(f"{e.task.name} {_n(len(e.seeds), 'seed')} x {_n(e.iterations, 'iteration')}"
+        budgets = ", ".join(f"{e.task.name} {plural(len(e.seeds), 'seed')} x {plural(e.iterations, 'iteration')}"
                             for e in plan.experiments)
         log(f"reproducing {', '.join(e.task.name for e in plan.experiments)}: {len(jobs)} runs ({budgets}), "
-            f"{total - done} of {total} iterations to go on {_n(n_workers, executor + ' worker')}; "
+            f"{total - done} of {total} iterations to go on {plural(n_workers, executor + ' worker')}; "
             f"expected about {eta_text} (from measured per-iteration costs)")
         progress = Progress(total, "reproduce")
         finals = {(e.task.name, i, s): e.iterations for e in plan.experiments for i in e.inits for s in e.seeds}
@@ -161,10 +161,6 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
         atomic_write_bytes(out / "summary.md", summary_markdown(summary).encode())
         figure3(plan, rows, out / "figure3.png")
         return summary
-
-
-def _n(k: int, word: str) -> str:
-    return f"{k} {word}{'' if k == 1 else 's'}"
 
 
 # ------------------------------------------------------------------------------------------------

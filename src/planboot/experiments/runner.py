@@ -367,7 +367,7 @@ def start_run(exp: Experiment, store: RunStore, log=print) -> dict[str, Exceptio
         log(f"resuming {store.root}")
     unplanned = {}
     if "planner" in exp.inits and not exp.task.demos.shared:
-        log(f"{exp.task.name}: each seed plans its own {_plural(exp.task.demos.n, 'demonstration')} "
+        log(f"{exp.task.name}: each seed plans its own {plural(exp.task.demos.n, 'demonstration')} "
             "(Algorithm 2) in its run")
     elif "planner" in exp.inits:
         try:
@@ -380,7 +380,8 @@ def start_run(exp: Experiment, store: RunStore, log=print) -> dict[str, Exceptio
     return unplanned
 
 
-def _plural(k: int, word: str) -> str:
+def plural(k: int, word: str) -> str:
+    """``'1 seed'``, ``'3 seeds'``: a count and its word, for progress and log lines."""
     return f"{k} {word}{'' if k == 1 else 's'}"
 
 
