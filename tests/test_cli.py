@@ -203,6 +203,7 @@ def test_planner_time_limit_fails_its_seeds_and_the_other_arm_goes_on(tmp_path, 
     failed = summary["drawer/planner"]["failed"]
     assert [f["seed"] for f in failed] == [0, 1]
     assert all("PlanningError: planning stage 'object_plan' failed: time limit" in f["error"] for f in failed)
+    assert [f["kind"] for f in failed] == ["PlanningError"] * 2  # what the ablation counts as "not planned"
     assert summary["drawer/random"]["seeds"] == 2  # the other arm ran to the end
     rows = (out / "results.csv").read_text().splitlines()[1:]
     assert len(rows) == 2 * 2 and all(",random," in row for row in rows)

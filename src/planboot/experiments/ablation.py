@@ -83,11 +83,11 @@ def ablate_noise(task: TaskSpec, levels, seeds: int = 3, iterations: int | None 
         by_dir = {f.job.out: f for f in failures}
         for level, k, exp, store in list(cells):
             f = by_dir.get(str(store.root))
-            if f is not None and f.error.startswith(f"{PlanningError.__name__}:"):
+            if f is not None and f.kind == PlanningError.__name__:
                 failed_plans[(level, k)] = f.error.split(": ", 1)[1]
                 log(f"noise {level:g} m, seed {k}: no demonstration ({failed_plans[(level, k)]})")
                 cells.remove((level, k, exp, store))
-        failures = [f for f in failures if not f.error.startswith(f"{PlanningError.__name__}:")]
+        failures = [f for f in failures if f.kind != PlanningError.__name__]
         for f in failures:
             log(f"run {f.job.name} failed: {f.error}")
         rows = []

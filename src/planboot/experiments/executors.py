@@ -62,10 +62,11 @@ class Failure:
     job: Job
     error: str
     attempts: int
+    kind: str = ""  # the class name of what the run raised ("PlanningError", ...); "" if its worker died
 
     def to_dict(self) -> dict:
         return {"task": self.job.task.name, "init": self.job.init, "seed": self.job.seed,
-                "error": self.error, "attempts": self.attempts}
+                "error": self.error, "kind": self.kind, "attempts": self.attempts}
 
 
 # What runs a job, in whatever process: ``run(job, on_row=None)`` runs or resumes it and returns the
@@ -110,7 +111,7 @@ def _serial(run, jobs, poll, log) -> list[Failure]:
         try:
             run(job, on_row=poll)
         except Exception as e:  # isolate the run: report it and go on with the others
-            failures.append(Failure(job, error_text(e), 1))
+            failures.append(Failure(job, error_text(e), 1, type(e).__name__))
             log(f"run {job.name} failed: {error_text(e)}")
         poll()
     return failures
@@ -155,7 +156,7 @@ def _process(run, jobs, workers, poll, retries, log) -> list[Failure]:
                     if isinstance(e, BrokenProcessPool):
                         broken.append(job)
                     else:
-                        failures.append(Failure(job, error_text(e), attempts[job]))
+                        failures.append(Failure(job, error_text(e), attempts[job], type(e).__name__))
                         log(f"run {job.name} failed: {error_text(e)}")
                 poll()
         except BaseException:
@@ -216,7 +217,7 @@ def _ray(run, jobs, workers, address, poll, retries, log) -> list[Failure]:
                 except ray.exceptions.RayTaskError as e:
                     job = refs[ref]
                     cause = e.cause if getattr(e, "cause", None) is not None else e
-                    failures.append(Failure(job, error_text(cause), 1))
+                    failures.append(Failure(job, error_text(cause), 1, type(cause).__name__))
                     log(f"run {job.name} failed: {error_text(cause)}")
                 except ray.exceptions.RayError as e:  # worker or node died, retries exhausted
                     job = refs[ref]

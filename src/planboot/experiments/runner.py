@@ -392,7 +392,8 @@ def jobs_of(exp: Experiment, out: Path, unplanned: dict[str, Exception] | None =
     unplanned = unplanned or {}
     jobs = [Job(task, init, seed, exp.iterations, str(out)) for init in exp.inits for seed in exp.seeds]
     return ([j for j in jobs if j.init not in unplanned],
-            [Failure(j, error_text(unplanned[j.init]), 0) for j in jobs if j.init in unplanned])
+            [Failure(j, error_text(unplanned[j.init]), 0, type(unplanned[j.init]).__name__) for j in jobs
+             if j.init in unplanned])
 
 
 def stored_rows(runs) -> list[dict]:
@@ -419,7 +420,8 @@ def finish_run(exp: Experiment, store: RunStore, failures=()) -> dict:
     for f in failed:  # listed with its arm: which seeds failed, and why
         arm = summary.setdefault(f"{task.name}/{f['init']}", {
             "task": task.name, "init": f["init"], "method": methods.get(f["init"], f["init"]), "seeds": 0})
-        arm.setdefault("failed", []).append({"seed": f["seed"], "error": f["error"], "attempts": f["attempts"]})
+        arm.setdefault("failed", []).append({"seed": f["seed"], "error": f["error"], "kind": f["kind"],
+                                             "attempts": f["attempts"]})
     for init in ("planner", "demo"):
         arm = summary.get(f"{task.name}/{init}")
         if arm is not None and init in exp.inits:
