@@ -18,6 +18,8 @@ physics engine.
     random numbers: the two differ only in their demonstrations).
 ``ENGINES``
     ``[sim] engine`` -> the engine class (``sim.engine.make_engine`` builds it).
+``SUITES``
+    ``[suite] name`` -> the suite's adapter module (``planboot.suites``) and its pip extra.
 """
 
 from __future__ import annotations
@@ -68,6 +70,8 @@ ENGINES = MappingProxyType({
 })
 # what to install for an engine that is not a core dependency: pip's extra of planboot
 ENGINE_EXTRAS = MappingProxyType({"mujoco": "mujoco"})
+# [suite] name -> (its adapter module, the pip extra that installs the suite); see planboot.suites
+SUITES = MappingProxyType({"kitchen": ("planboot.suites.kitchen", "kitchen")})
 
 
 def load(path: str) -> Any:

@@ -187,7 +187,10 @@ def check_valid_spec(spec, round_trip: bool = True) -> None:
     assert 6 <= len(r.home) <= 7 and len(r.velocity_limits) == len(r.home) == len(r.acceleration_limits)
     assert min(r.velocity_limits) > 0 and min(r.acceleration_limits) > 0
     assert spec.object.kind in ("articulated", "free") and spec.object.start != spec.object.goal
-    assert spec.robot_urdf().is_file() and spec.resolve(spec.object.urdf).is_file()
+    if spec.suite.name:  # a suite's task: its scene is the suite's model, no URDF
+        assert spec.robot.urdf == spec.object.urdf == ""
+    else:
+        assert spec.robot_urdf().is_file() and spec.resolve(spec.object.urdf).is_file()
     if round_trip:  # the run directory's config.json round trip (task_from_dict) gives the same task
         assert task_from_dict(json.loads(json.dumps(d))) == spec
 

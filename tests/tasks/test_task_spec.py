@@ -125,7 +125,7 @@ def test_to_dict_is_json_serialisable():
     assert d["sim"] == {"physics_hz": 240.0, "control_hz": 60.0, "tracking_gain": 10.0, "engine": "bullet",
                         "bullet": {"joint_erp": 0.2}, "mujoco": {"collision": "mesh", "contact_timeconst": 0.02}}
     assert set(d) == {"name", "path", "description", "env_id", "policy", "horizon", "robot", "object",
-                      "fixtures", "reward", "sim", "planning", "dmp", "search", "demos", "noise", "mlp", "npg"}
+                      "fixtures", "reward", "sim", "planning", "dmp", "search", "demos", "noise", "mlp", "npg", "suite"}
 
 
 def test_errors_survive_pickling_across_processes():

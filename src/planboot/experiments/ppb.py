@@ -115,6 +115,21 @@ def bootstrap_episodes(demos: DemoSet | None) -> int:
     return 0 if demos is None else len(demos.report.get("executed", []))
 
 
+def success_of(env: PlanbootEnv, task: TaskSpec, q_final: float) -> bool:
+    """Whether the episode just run in ``env`` succeeded: a suite's own criterion where the task is a
+    suite's (its engine's ``success()``, e.g. FrankaKitchen's ``episode_task_completions``), else
+    planboot's (``rollouts.is_success``: within 10 % of the goal at the end)."""
+    suite = getattr(env.engine, "success", None)
+    return bool(suite()) if suite is not None else is_success(q_final, task)
+
+
+def success_criterion(task: TaskSpec) -> str:
+    """What the ``success`` column means for ``task``, in words (summary.json, the printed table)."""
+    if task.suite.name:
+        return f"suite: {task.suite.env}'s own, {task.suite.task!r} in info['episode_task_completions']"
+    return "planboot: q_O within 10 % of the start-to-goal distance of the goal at the end"
+
+
 @dataclass
 class IterationResult:
     iteration: int
@@ -172,7 +187,7 @@ def run_ppb(
             ev = learner.evaluate()
             ret, q_final = float(ev.returns[0]), float(ev.object_final[0])
             res = IterationResult(it, bootstrap + it * per_update + 1, ret, normalized_return(ret, r_idle),
-                                  is_success(q_final, task), q_final, ev.left_rest[0])
+                                  success_of(env, task, q_final), q_final, ev.left_rest[0])
             results.append(res)
             if on_iteration is not None:
                 on_iteration(res, learner.state_dict())

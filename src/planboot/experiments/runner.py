@@ -21,7 +21,7 @@ import numpy as np
 from planboot import __version__
 from planboot.errors import ConfigError, PlanbootError
 from planboot.experiments.executors import Failure, Job, error_text, execute
-from planboot.experiments.ppb import run_ppb
+from planboot.experiments.ppb import run_ppb, success_criterion
 from planboot.experiments.store import RunStore, summarise
 from planboot.io import atomic_write_json
 from planboot.registry import DEFAULT_ENGINE, INITS, RECORDED, method_labels
@@ -414,6 +414,8 @@ def finish_run(exp: Experiment, store: RunStore, failures=()) -> dict:
     rows = [r for r in store.rows() if r["task"] == task.name]
     methods = method_labels(task)
     summary = summarise(rows, iteration_final=exp.iterations, methods=methods)
+    for arm in summary.values():
+        arm["success_criterion"] = success_criterion(task)
     # in (init, seed) order, whatever order the workers finished in: the same summary from any executor
     failed = sorted((f.to_dict() for f in failures if f.job.task.name == task.name),
                     key=lambda f: (f["init"], f["seed"]))
@@ -465,8 +467,10 @@ def format_summary(summary: dict) -> str:
     s.e. over seeds, and where the object ended (mean over seeds) with the success rate."""
     w = max([len(s.get("method", s["init"])) for s in summary.values()] + [6])
     free = any(s.get("final_left_tee_rate") is not None for s in summary.values())
+    suite = any(str(s.get("success_criterion", "")).startswith("suite") for s in summary.values())
+    head = "suite success" if suite else "success"
     lines = [f"{'task':<10} {'method':<{w}} {'seeds':>5}  {'iteration 0':>17}  {'final':>17}  "
-             f"{'object 0 → final':>16} {'success':>7}" + (f" {'left tee 0 → final':>18}" if free else "")
+             f"{'object 0 → final':>16} {head:>7}" + (f" {'left tee 0 → final':>18}" if free else "")
              + "   (normalised return, mean ± s.e.; object q_O at the end of the episode, mean)"]
     for s in summary.values():
         if "final_mean" not in s:  # every seed of this arm failed
@@ -476,7 +480,7 @@ def format_summary(summary: dict) -> str:
             f"{s['task']:<10} {s.get('method', s['init']):<{w}} {s['seeds']:>5}  "
             f"{s['iteration0_mean']:>8.3f} ± {s['iteration0_se']:<6.3f}  "
             f"{s['final_mean']:>8.3f} ± {s['final_se']:<6.3f}  "
-            f"{s['iteration0_object_mean']:>7.3f} → {s['final_object_mean']:<6.3f} {s['final_success_rate']:>7.0%}"
+            f"{s['iteration0_object_mean']:>7.3f} → {s['final_object_mean']:<6.3f} {s['final_success_rate']:>{len(head)}.0%}"
         )
         if free:
             a, b = s.get("iteration0_left_tee_rate"), s.get("final_left_tee_rate")

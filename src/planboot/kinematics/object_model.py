@@ -74,6 +74,10 @@ class ObjectModel:
 
     @classmethod
     def from_task(cls, task: TaskSpec) -> "ObjectModel":
+        if task.suite.name:  # a suite's object: its kinematics come from the suite's loaded model
+            from planboot import suites
+
+            return suites.of(task).object_model(task)
         o = task.object
         urdf = parse_urdf(task.resolve(o.urdf))
         if o.free:

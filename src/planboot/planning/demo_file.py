@@ -152,8 +152,8 @@ def read_demo_file(path: str | Path, task):
     file, where and what is wrong, and what is accepted) for a wrong joint count, non-monotonic time,
     NaN or infinite values, positions outside the joint limits, or a malformed file.
     """
-    from planboot.kinematics.urdf import parse_urdf
     from planboot.planning.demos import Demo
+    from planboot.planning.model import arm_joints
 
     path = Path(path)
     where = f"demo file {str(path)!r}"
@@ -170,12 +170,11 @@ def read_demo_file(path: str | Path, task):
     for k in ("q_object", "demo"):
         if k in a and a[k].shape != t.shape:
             raise DemoFileError(f"{where}: {k} has shape {a[k].shape}; expected {t.shape}, one value per sample")
-    urdf = parse_urdf(task.robot_urdf())
-    names = urdf.chain_joints(task.robot.ee_link)
+    names, lo, hi = arm_joints(task)
     n = len(names)
     if q.shape[1] != n:
         raise DemoFileError(f"{where}: {q.shape[1]} joint columns; expected {n}, the arm joints of "
-                            f"{task.robot.urdf} ({', '.join(names)})")
+                            f"{task.robot.urdf or task.suite.env} ({', '.join(names)})")
     qd = a.get("qd")
     if qd is not None and qd.shape != q.shape:
         raise DemoFileError(f"{where}: {qd.shape[-1] if qd.ndim == 2 else qd.shape} velocity columns; expected {n}")
@@ -187,8 +186,6 @@ def read_demo_file(path: str | Path, task):
     ids = a.get("demo", np.zeros(len(t)))
     if np.any(ids != np.round(ids)):
         raise DemoFileError(f"{where}: demo ids must be whole numbers")
-    lo = np.array([urdf.joints[j].lower for j in names])
-    hi = np.array([urdf.joints[j].upper for j in names])
     out_of = np.argwhere((q < lo - 1e-6) | (q > hi + 1e-6))
     if len(out_of):
         s, j = (int(v) for v in out_of[0])

@@ -27,7 +27,7 @@ from planboot.planning.ee_path import grasp_path
 from planboot.planning.grasp import choose_approach, estimate_grasp
 from planboot.planning.object_plan import object_plan
 from planboot.planning.robot_path import robot_path
-from planboot.planning.model import make_planner_model
+from planboot.planning.model import arm_joints, make_planner_model
 from planboot.tasks.spec import TaskSpec
 
 
@@ -186,12 +186,7 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
     first_error: PlanningError | None = None
     home = np.asarray(task.robot.home, dtype=float)
     if spec.n > 1:
-        from planboot.kinematics.urdf import parse_urdf
-
-        urdf = parse_urdf(task.robot_urdf())
-        names = urdf.chain_joints(task.robot.ee_link)
-        lo = np.array([urdf.joints[n].lower for n in names])
-        hi = np.array([urdf.joints[n].upper for n in names])
+        _, lo, hi = arm_joints(task)
     reference, approach = None, None
     for k in range(spec.n):
         rng = np.random.default_rng([task.planning.seed, 3, k])

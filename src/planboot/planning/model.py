@@ -4,9 +4,9 @@ The planner never sees the engine (the ground truth, ``sim``). It plans on its o
 robot's kinematics (the robot knows itself) and the fixtures and object at their *estimated*
 placement, for forward kinematics, Jacobians and collision queries. :class:`PlannerModel` is the
 whole of that interface as ``planning.robot_path``, ``planning.grasp`` and ``kinematics.ik`` use
-it; :func:`make_planner_model` builds the task's. Its one implementation today is PyBullet's
-(``planning.scene.PlanningScene``: a DIRECT client of its own, never stepped); a MuJoCo model would
-be another.
+it; :func:`make_planner_model` builds the task's. Its one implementation for URDF tasks is PyBullet's
+(``planning.scene.PlanningScene``: a DIRECT client of its own, never stepped); a suite's task is
+planned on MuJoCo's (``planning.mujoco_scene.MujocoScene``, on a copy of the suite's model).
 
 Units: radians (metres for a prismatic joint), metres; quaternions (x, y, z, w).
 """
@@ -96,10 +96,31 @@ class PlannerModel(Protocol):
 def make_planner_model(task: "TaskSpec", estimate: "ObjectModel | None" = None) -> PlannerModel:
     """The planner's model of ``task``, with the object where ``estimate`` (default: the task's
     exact model) puts it. PyBullet's, whichever engine simulates the task: the planner's model
-    does not depend on the engine."""
+    does not depend on the engine. A suite's task (``[suite]``) is planned on a copy of the suite's
+    own MuJoCo model (``planning.mujoco_scene``, built by its adapter, ``planboot.suites``)."""
+    if task.suite.name:
+        from planboot import suites
+
+        return suites.of(task).planner_model(task, estimate)
     from planboot.planning.scene import PlanningScene  # the implementation, only when one is made
 
     return PlanningScene(task, estimate)
 
 
-__all__ = ["ArmKinematics", "CollisionCheck", "Contact", "PlannerModel", "make_planner_model"]
+def arm_joints(task: "TaskSpec") -> tuple[list[str], np.ndarray, np.ndarray]:
+    """The arm joints' names and (lower, upper) position limits, from the robot's URDF (or, for a
+    suite's task, the suite's model), without building a model."""
+    if task.suite.name:
+        from planboot import suites
+
+        a = suites.of(task)
+        return a.arm_joint_names(task), *a.arm_limits(task)
+    from planboot.kinematics.urdf import parse_urdf
+
+    urdf = parse_urdf(task.robot_urdf())
+    names = urdf.chain_joints(task.robot.ee_link)
+    return (names, np.array([urdf.joints[n].lower for n in names]),
+            np.array([urdf.joints[n].upper for n in names]))
+
+
+__all__ = ["ArmKinematics", "CollisionCheck", "Contact", "PlannerModel", "arm_joints", "make_planner_model"]

@@ -750,6 +750,10 @@ def arm_reach(task) -> ArmReach:
     KUKA's, the Panda's and the xArm6's second joint). The reach is how far the tool point can be from
     it at most, the arm stretched straight: the offsets between successive joint origins after it,
     the travel of any prismatic joint, and the tool offset."""
+    if task.suite.name:  # a suite's robot: measured on the suite's model
+        from planboot import suites
+
+        return suites.of(task).arm_reach(task)
     from planboot.kinematics.object_model import transform
     from planboot.kinematics.urdf import parse_urdf
 

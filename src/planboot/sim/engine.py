@@ -95,5 +95,10 @@ def engine_class(name: str) -> type:
 
 def make_engine(task: "TaskSpec", *, gui: bool = False) -> Engine:
     """The engine ``task.sim.engine`` names (``registry.ENGINES``), holding the task's scene at its
-    start state."""
+    start state. A suite's task (``[suite]``) is stepped in the suite's own env, behind this
+    protocol (its adapter's engine, ``planboot.suites``)."""
+    if task.suite.name:
+        from planboot import suites
+
+        return suites.of(task).make_engine(task, gui=gui)
     return engine_class(task.sim.engine)(task, gui=gui)

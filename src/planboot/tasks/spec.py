@@ -334,6 +334,26 @@ class SearchSpec:
 
 
 @dataclass(frozen=True)
+class SuiteSpec:
+    """``[suite]``: the task is another benchmark suite's (``planboot.suites``), run in the suite's own
+    env and scored by its own success. ``name`` is the suite (``"kitchen"``: gymnasium-robotics'
+    FrankaKitchen; empty: a planboot task of URDFs), ``env`` its gymnasium id, ``task`` the suite's
+    name of the task (its ``tasks_to_complete`` entry). The object is a joint of the suite's model
+    (``object.joint``) and its grasp point a site (``object.grasp_link``); the grasp frame is that
+    site's frame turned by ``grasp_rpy`` (the approach is its +z unless ``object.approach`` says
+    otherwise, and a ``"fixed"`` roll holds its x axis). ``gripper``: what the fingers do, ``"open"``
+    (held open, so a handle between them is hooked) or ``"closed"``. ``seed`` seeds the suite env's
+    reset (its observation noise), the same every episode."""
+
+    name: str = ""
+    env: str = ""
+    task: str = ""
+    grasp_rpy: tuple[float, ...] = (0.0, 0.0, 0.0)
+    gripper: str = "open"
+    seed: int = 0
+
+
+@dataclass(frozen=True)
 class TaskSpec:
     """A whole task; see the module docstring for the file format."""
 
@@ -355,6 +375,7 @@ class TaskSpec:
     mlp: MLPSpec = field(default_factory=MLPSpec)
     npg: NPGSpec = field(default_factory=NPGSpec)
     search: SearchSpec = field(default_factory=SearchSpec)
+    suite: SuiteSpec = field(default_factory=SuiteSpec)
 
     @property
     def substeps(self) -> int:
@@ -420,7 +441,8 @@ _NON_NEGATIVE = {
 # after hours of planning or rollouts. The CLI's --iterations and --rollouts use the same bounds.
 AT_MOST = {"search.iterations": 100_000, "search.rollouts": 10_000, "demos.n": 1_000, "dmp.n_basis": 1_000,
             "planning.ik_restarts": 1_000, "planning.rrtstar_iterations": 10_000_000, "mlp.bc_epochs": 100_000}
-_LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3, "tool_xyz": 3, "tool_rpy": 3, "axis": 3}
+_LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3, "tool_xyz": 3, "tool_rpy": 3, "axis": 3,
+            "grasp_rpy": 3}
 # Keys that moved; the old spelling is read as the new one, with a warning (old task files and the
 # config.json of old run directories still load). Both spellings at once is an error.
 _MOVED = {("sim", "joint_erp"): ("bullet", "joint_erp")}
@@ -550,9 +572,29 @@ def load_task(name_or_path: str | Path) -> TaskSpec:
     if "path" in data:
         raise TaskError("path: unknown key; the task's path is where its file is")
     data["path"] = path.resolve()
+    suite = _suite_of(data)
+    if suite is not None:  # the suite decides the robot, the scene and the rates (planboot.suites)
+        data = suite.fill(data)
     spec = _build(TaskSpec, data, "")
     validate_task(spec)
     return with_robot_defaults(spec)
+
+
+def _suite_of(data: dict):
+    """The adapter of a task file's ``[suite]`` table (``planboot.suites``), None without one."""
+    table = data.get("suite")
+    if table is None:
+        return None
+    if not isinstance(table, dict):
+        raise TaskError(f"suite: got {table!r}; expected a table")
+    name = table.get("name", "")
+    if not isinstance(name, str):
+        raise TaskError(f"suite.name: got {name!r}; expected a string")
+    if not name:
+        return None
+    from planboot import suites
+
+    return suites.adapter(name)
 
 
 DEFAULT_ACCELERATION = 5.0  # rad/s² per joint when the task file gives none
@@ -565,8 +607,8 @@ def with_robot_defaults(spec: TaskSpec) -> TaskSpec:
     from planboot.kinematics.urdf import parse_urdf
 
     r = spec.robot
-    if r.home and r.velocity_limits and r.acceleration_limits and r.effort_limits:
-        return spec
+    if spec.suite.name or (r.home and r.velocity_limits and r.acceleration_limits and r.effort_limits):
+        return spec  # (a suite task's are the suite's, filled in when it was loaded)
     urdf = parse_urdf(spec.robot_urdf())
     joints = [urdf.joints[j] for j in urdf.chain_joints(r.ee_link)]
     home = r.home or tuple(float(min(max(0.0, j.lower), j.upper)) for j in joints)
@@ -594,7 +636,17 @@ def with_engine(spec: TaskSpec, engine: str | None) -> TaskSpec:
         return spec
     if engine not in ENGINES:
         raise TaskError(f"engine: got {engine!r}; expected one of {', '.join(ENGINES)}")
+    if spec.suite.name:
+        raise TaskError(f"engine: got {engine!r}; task {spec.name!r} runs in its suite's own env "
+                        f"({spec.suite.env}, on {spec.sim.engine})")
     return dataclasses.replace(spec, sim=dataclasses.replace(spec.sim, engine=engine))
+
+
+def _validate_horizon(spec: TaskSpec) -> None:
+    steps = spec.horizon / spec.control_dt
+    if not math.isfinite(steps) or round(steps) < 1:
+        raise TaskError(f"horizon: got {spec.horizon!r}; expected a finite number of control steps, at least one "
+                        f"(control_dt = {spec.control_dt!r} s)")
 
 
 def validate_task(spec: TaskSpec) -> None:
@@ -620,6 +672,12 @@ def validate_task(spec: TaskSpec) -> None:
     if 0 < spec.search.covariance_ceiling < spec.search.covariance_floor:
         raise TaskError(f"search.covariance_ceiling: got {spec.search.covariance_ceiling!r}; expected 0 (none) or "
                         f"a value >= search.covariance_floor ({spec.search.covariance_floor!r})")
+    if spec.suite.name:
+        _validate_horizon(spec)
+        from planboot import suites
+
+        suites.adapter(spec.suite.name).validate(spec)
+        return
     if not 0 < spec.sim.bullet.joint_erp <= 1:
         raise TaskError(f"sim.bullet.joint_erp: got {spec.sim.bullet.joint_erp!r}; expected a value in (0, 1]")
     if spec.sim.mujoco.collision not in ("mesh", "primitive"):
@@ -633,10 +691,7 @@ def validate_task(spec: TaskSpec) -> None:
         raise TaskError(
             f"sim.control_hz: got {spec.sim.control_hz!r}; expected physics_hz / control_hz to be a whole number >= 1"
         )
-    steps = spec.horizon / spec.control_dt
-    if not math.isfinite(steps) or round(steps) < 1:
-        raise TaskError(f"horizon: got {spec.horizon!r}; expected a finite number of control steps, at least one "
-                        f"(control_dt = {spec.control_dt!r} s)")
+    _validate_horizon(spec)
     files = [("robot.urdf", spec.robot.urdf), ("object.urdf", spec.object.urdf)]
     if spec.robot.tool:
         files.append(("robot.tool", spec.robot.tool))
