@@ -201,7 +201,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="3 seeds and shorter searches (7-9 minutes on 2 cores) instead of 20 seeds")
     rp.add_argument("--seeds", type=_positive_int("--seeds"), default=None,
                     help="number of seeds, 0..N-1 (default 20; 3 with --quick)")
-    rp.add_argument("--tasks", type=_tasks, default=None, help="comma-separated (default microwave,drawer,tball)")
+    rp.add_argument("--tasks", type=_tasks, default=None,
+                    help="comma-separated (default microwave,microwave-near,drawer,tball, or the --suite's)")
+    rp.add_argument("--suite", choices=("kitchen",), default=None,
+                    help="a benchmark suite's tasks instead: kitchen (FrankaKitchen's microwave, slide cabinet, "
+                         "hinge cabinet, light switch)")
     _budget_args(rp, " of every task; fewer with --quick")
     rp.add_argument("--out", type=_path("--out"), default=None,
                     help="output directory (default runs/reproduce, runs/reproduce_ENGINE with --engine)")
@@ -244,9 +248,11 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_tasks(args) -> int:
     from planboot.tasks.spec import builtin_tasks, load_task
 
-    for name in builtin_tasks():
-        t = load_task(name)
-        print(f"{name:<10} {t.env_id:<26} {t.policy:<4} {t.description}")
+    tasks = {name: load_task(name) for name in builtin_tasks()}
+    w = max(len(n) for n in tasks)
+    for name, t in tasks.items():
+        where = t.env_id or (f"{t.suite.env}: {t.suite.task!r}" if t.suite.name else "")
+        print(f"{name:<{w}} {where:<33} {t.policy:<4} {t.description}")
     return 0
 
 
@@ -340,9 +346,10 @@ def cmd_reproduce(args) -> int:
     from planboot.sim.engine import engine_class
 
     _check_address(args)
-    out = args.out if args.out is not None else Path("runs") / ("reproduce" + _engine_suffix(args.engine))
+    name = "reproduce" + (f"_{args.suite}" if args.suite else "") + _engine_suffix(args.engine)
+    out = args.out if args.out is not None else Path("runs") / name
     plan = plan_reproduction(args.tasks or None, args.seeds, args.quick, args.iterations, args.rollouts, out,
-                             engine=args.engine)
+                             engine=args.engine, suite=args.suite)
     for name in sorted({e.task.sim.engine for e in plan.experiments}):
         engine_class(name)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)

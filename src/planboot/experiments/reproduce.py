@@ -37,10 +37,14 @@ from planboot.tasks.spec import load_task, with_engine
 # Figure 3's panels a, b, c, and the microwave from its first placement (the arm 10 cm from the handle)
 TASKS = ("microwave", "microwave-near", "drawer", "tball")
 PAPER_SEEDS = 20
+# --suite NAME: a benchmark suite's tasks instead (planboot.suites; README, "Suite tasks")
+SUITE_TASKS = {"kitchen": ("kitchen-microwave", "kitchen-slide-cabinet", "kitchen-hinge-cabinet",
+                           "kitchen-light-switch")}
 
 # --quick: 3 seeds and shorter searches, 7-9 minutes on 2 cores (measured: README).
 QUICK_SEEDS = 3
-QUICK_ITERATIONS = {"drawer": 20, "microwave": 15, "microwave-near": 15, "tball": 30}
+QUICK_ITERATIONS = {"drawer": 20, "microwave": 15, "microwave-near": 15, "tball": 30,
+                    **{name: 10 for name in SUITE_TASKS["kitchen"]}}
 
 # Wall seconds per iteration of one run on one core of the development machine (2-core, shared),
 # measured from full `planboot run` runs: (run time × cores) / (runs × (iterations + 1)). Used only
@@ -60,10 +64,14 @@ class Plan:
 
 def plan_reproduction(tasks=TASKS, seeds: int | None = None, quick: bool = False,
                       iterations: int | None = None, rollouts: int | None = None,
-                      out: str | Path = "runs/reproduce", engine: str | None = None) -> Plan:
+                      out: str | Path = "runs/reproduce", engine: str | None = None,
+                      suite: str | None = None) -> Plan:
     """The experiments of a reproduction (validated; nothing is run or written); ``engine``
-    overrides every task's ``[sim] engine``."""
-    tasks = list(TASKS if tasks is None else tasks)
+    overrides every task's ``[sim] engine``; ``suite`` (``SUITE_TASKS``) picks a suite's tasks
+    when ``tasks`` is None."""
+    if suite is not None and suite not in SUITE_TASKS:
+        raise ConfigError("--suite", suite, f"one of {', '.join(SUITE_TASKS)}")
+    tasks = list((SUITE_TASKS[suite] if suite else TASKS) if tasks is None else tasks)
     if not tasks:
         raise ConfigError("--tasks", "", "a comma-separated list of tasks")
     if len(set(tasks)) != len(tasks):
