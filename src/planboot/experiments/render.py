@@ -96,7 +96,7 @@ def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", ite
     with PlanbootEnv(task) as env:
         every = max(1, int(round(task.sim.control_hz / fps)))
         target = _target(task)
-        reach = np.linalg.norm(np.subtract(task.object.base_position, task.robot.base_position))
+        reach = np.linalg.norm(np.subtract(_object_position(task), task.robot.base_position))
         distance = max(1.6, 1.0 + 1.2 * float(reach))
         fps_video = int(round(task.sim.control_hz / every))
 
@@ -122,10 +122,20 @@ def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", ite
     return out, f"{what}; {len(frames)} frames at {fps_video} fps; object ended at {q_final:.3f}"
 
 
+def _object_position(task) -> np.ndarray:
+    """Where the object is: its base, or for a suite's task (whose object is a joint of the suite's
+    scene) its grasp point at the start."""
+    if task.suite.name:
+        from planboot.kinematics.object_model import ObjectModel
+
+        return ObjectModel.from_task(task).fk([task.object.start])[0][0]
+    return np.asarray(task.object.base_position, dtype=float)
+
+
 def _target(task) -> list[float]:
     """Look between the robot's base and the object."""
     a = np.asarray(task.robot.base_position, dtype=float)
-    b = np.asarray(task.object.base_position, dtype=float)
+    b = _object_position(task)
     t = 0.4 * a + 0.6 * b
     t[2] = max(float(b[2]), 0.3)
     return t.tolist()
