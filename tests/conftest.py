@@ -16,3 +16,19 @@ def _one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(n)
+
+
+ENGINES = ("bullet", "mujoco")
+
+
+@pytest.fixture(scope="module", params=ENGINES)
+def engine(request):
+    """The physics engine of a test whose claim holds on either one: ``bullet`` and ``mujoco`` (the
+    test id shows which, ``[mujoco]``). Module-scoped, so module fixtures (a task, its demos, a
+    reference run) can depend on it; pytest then runs a module's tests engine by engine. Without
+    MuJoCo installed the ``mujoco`` half is skipped."""
+    if request.param == "mujoco":
+        import planboot.sim.mujoco  # noqa: F401  (the headless GL back end, chosen before mujoco is imported)
+
+        pytest.importorskip("mujoco")
+    return request.param
