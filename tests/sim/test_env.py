@@ -1,4 +1,8 @@
-"""The gymnasium environment and the World under it: spaces, reward, horizon, determinism, physics."""
+"""The gymnasium environment and the World under it: spaces, reward, horizon, determinism, physics.
+
+The env's own claims (spaces, reward, clipping, horizon, determinism of reset, an object at rest)
+are tested on each engine (the ``engine`` fixture: ids ``[bullet]``, ``[mujoco]``); the World's
+(PyBullet's joint damping, friction, motors) on PyBullet."""
 
 from __future__ import annotations
 
@@ -19,10 +23,19 @@ HOME = np.array([0.0, 0.496, 0.0, -1.083, 0.0, 1.563, 0.0])
 
 
 @pytest.fixture(scope="module")
-def env():
-    e = PlanbootEnv("drawer")
+def env(engine):
+    e = PlanbootEnv("drawer", engine=engine)
     yield e
     e.close()
+
+
+def robot_object_contacts(e) -> int:
+    """Contacts between the robot and the object, on either engine."""
+    if hasattr(e, "contact_points"):  # PyBullet
+        return len(e.contact_points())
+    m, d = e.model, e.data  # MuJoCo: its scene names the robot's bodies robot/..., the object's object/...
+    owner = lambda g: m.body(int(m.geom_bodyid[g])).name.split("/", 1)[0]  # noqa: E731
+    return sum(1 for c in d.contact[: d.ncon] if {owner(c.geom1), owner(c.geom2)} == {"robot", "object"})
 
 
 @pytest.fixture(scope="module")
@@ -56,9 +69,10 @@ def _tmp_task(tmp_path, *edits):
 # ------------------------------------------------------------------ registration and spaces
 
 
-def test_gym_make_spaces_and_first_observation():
-    e = gym.make("planboot/DrawerOpen-v0")
+def test_gym_make_spaces_and_first_observation(engine):
+    e = gym.make("planboot/DrawerOpen-v0", engine=engine)
     try:
+        assert e.unwrapped.task.sim.engine == engine
         assert e.observation_space.shape == (8,)
         assert e.action_space.shape == (7,)
         np.testing.assert_array_equal(e.action_space.high, LIMITS)
@@ -114,9 +128,9 @@ def test_action_is_clipped_before_penalty(env):
     assert abs(r - _reward(obs[7], big)) > 1.0  # the unclipped penalty would be 100x larger
 
 
-def test_clipped_action_moves_like_the_limit(tmp_path):
+def test_clipped_action_moves_like_the_limit(engine):
     # the simulator, too, receives the clipped action: same trajectory as commanding the limit
-    e1, e2 = PlanbootEnv("drawer"), PlanbootEnv("drawer")
+    e1, e2 = PlanbootEnv("drawer", engine=engine), PlanbootEnv("drawer", engine=engine)
     try:
         e1.reset(seed=0)
         e2.reset(seed=0)
@@ -132,9 +146,9 @@ def test_clipped_action_moves_like_the_limit(tmp_path):
         e2.close()
 
 
-def test_custom_reward_constants(tmp_path):
+def test_custom_reward_constants(tmp_path, engine):
     path = _tmp_task(tmp_path, ("c = 60.0", "c = 2.0"), ("action_weight = 0.001", "action_weight = 0.5"))
-    custom, default = PlanbootEnv(str(path)), PlanbootEnv("drawer")
+    custom, default = PlanbootEnv(str(path), engine=engine), PlanbootEnv("drawer", engine=engine)
     try:
         assert custom.c == 2.0 and custom.action_weight == 0.5
         custom.reset(seed=0)
@@ -192,11 +206,11 @@ def _rollout(e, actions, seed):
     return np.array(out), np.array(rewards)
 
 
-def test_reset_is_deterministic_random_actions(env):
+def test_reset_is_deterministic_random_actions(env, engine):
     actions = _random_actions(40, seed=11)
     o1, r1 = _rollout(env, actions, seed=5)
     o2, r2 = _rollout(env, actions, seed=5)
-    other = PlanbootEnv("drawer")
+    other = PlanbootEnv("drawer", engine=engine)
     try:
         o3, r3 = _rollout(other, actions, seed=123)
     finally:
@@ -208,7 +222,7 @@ def test_reset_is_deterministic_random_actions(env):
     assert np.abs(o1[-1, :7] - HOME).max() > 0.1  # the arm really moved
 
 
-def test_reset_is_deterministic_with_contacts(env):
+def test_reset_is_deterministic_with_contacts(env, engine):
     # lean into the cabinet and back out: contacts (and their solver caches) must not leak across resets
     a = np.zeros(7)
     a[1], a[3] = 0.8, 0.5
@@ -219,12 +233,12 @@ def test_reset_is_deterministic_with_contacts(env):
         out, contacts = [obs], 0
         for x in actions:
             out.append(e.step(x)[0])
-            contacts += len(e.engine.contact_points())
+            contacts += robot_object_contacts(e.engine)
         return np.array(out), contacts
 
     o1, c1 = run(env)
     o2, c2 = run(env)
-    fresh = PlanbootEnv("drawer")
+    fresh = PlanbootEnv("drawer", engine=engine)
     try:
         o3, _ = run(fresh)
     finally:
@@ -237,8 +251,8 @@ def test_reset_is_deterministic_with_contacts(env):
 # ------------------------------------------------------------------ the object in the world
 
 
-def test_object_joint_damping_from_urdf(env):
-    w = env.engine
+def test_object_joint_damping_from_urdf(drawer_world):
+    w = drawer_world
     info = pb.getJointInfo(w.object, w.obj.joint, physicsClientId=w.client)
     assert info[1].decode() == "drawer_slide"
     assert info[2] == pb.JOINT_PRISMATIC
@@ -255,7 +269,7 @@ def test_drawer_rests_where_put(env):
     assert abs(obs[7] - 0.1) < 1e-4
     assert abs(r - _reward(obs[7], np.zeros(7))) < 1e-12
     assert r == pytest.approx(-60 * (0.30 - 0.1) ** 2, abs=1e-2)
-    assert env.engine.contact_points() == ()
+    assert robot_object_contacts(env.engine) == 0
 
 
 def _push(w: World, force_x: float, steps: int) -> float:
