@@ -66,7 +66,8 @@ def test_demo_pairs_are_env_actions_from_each_demos_start(task, demos):
         assert first[7] == pytest.approx(task.object.start, abs=1e-6)
 
 
-def test_cloned_policy_is_ahead_of_random_at_iteration_0(task, demos):
+def test_cloned_policy_is_ahead_of_random_at_iteration_0(engine_task, engine_demos):
+    task, demos = engine_task, engine_demos
     planner = run_ppb(task, "planner", 0, 0, demos)
     random = run_ppb(task, "random", 0, 0, None)
     assert planner[0].normalized_return > 0.3
@@ -92,7 +93,8 @@ def test_dapg_update_takes_a_trust_region_step_with_the_demo_term(task, demos):
 
 
 @pytest.mark.parametrize("init", ["planner", "random"])
-def test_mlp_run_resumes_bit_identically(task, demos, init):
+def test_mlp_run_resumes_bit_identically(engine_task, engine_demos, init):
+    task, demos = engine_task, engine_demos
     d = demos if init == "planner" else None
     ckpts = {}
     full = run_ppb(task, init, 1, 2, d, on_iteration=lambda r, c: ckpts.__setitem__(r.iteration, c))
@@ -101,7 +103,8 @@ def test_mlp_run_resumes_bit_identically(task, demos, init):
     assert resumed[0] == full[2]
 
 
-def test_mlp_results_do_not_depend_on_the_worker_count(task, demos, tmp_path):
+def test_mlp_results_do_not_depend_on_the_worker_count(engine_task, engine_demos, tmp_path):
+    task, demos = engine_task, engine_demos
     from planboot.experiments.runner import make_experiment, run_experiment
     from planboot.experiments.store import RunStore
 

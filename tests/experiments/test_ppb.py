@@ -16,7 +16,8 @@ from planboot.sim.env import PlanbootEnv
 TASK = "drawer"  # the conftest fixture `task` loads it with 4 rollouts per update
 
 
-def test_idle_return_is_the_formula(task):
+def test_idle_return_is_the_formula(engine_task):
+    task = engine_task
     with PlanbootEnv(task) as env:
         r = idle_return(env)
     o = task.object
@@ -34,7 +35,8 @@ def test_fitted_dmp_reproduces_demo(task, demos):
     assert rmse < 5e-3
 
 
-def test_planner_ahead_of_random_and_search_improves(task, demos):
+def test_planner_ahead_of_random_and_search_improves(engine_task, engine_demos):
+    task, demos = engine_task, engine_demos
     planner = run_ppb(task, "planner", 0, 2, demos)
     random = run_ppb(task, "random", 0, 2, None)
     assert planner[0].normalized_return > 0.5
@@ -49,7 +51,8 @@ def test_planner_ahead_of_random_and_search_improves(task, demos):
     assert max(r.normalized_return for r in planner[1:]) > planner[0].normalized_return
 
 
-def test_resume_equals_uninterrupted_and_workers_do_not_matter(task, tmp_path):
+def test_resume_equals_uninterrupted_and_workers_do_not_matter(engine_task, tmp_path):
+    task = engine_task
     exp = make_experiment(task, ["planner", "random"], seeds=2, iterations=2, rollouts=3)
     full = tmp_path / "full"
     run_experiment(exp, full, workers=1, log=lambda *a: None)

@@ -177,7 +177,8 @@ def test_replayed_plan_knocks_the_ball_off_the_tee(task, demo):
 # ------------------------------------------------------------------ learning
 
 
-def test_tiny_run_planner_ahead_of_random_and_search_improves_on_it(task, demos):
+def test_tiny_run_planner_ahead_of_random_and_search_improves_on_it(engine_task, engine_demos):
+    task, demos = engine_task, engine_demos
     assert len(demos.demos) == 1
     out = {}
     with PlanbootEnv(task) as env:
