@@ -9,7 +9,7 @@ from planboot.experiments.runner import make_experiment, run_experiment
 from planboot.experiments.store import RunStore
 from planboot.planning.demos import initial_mp_demo
 from planboot.sim.bullet import World
-from planboot.tasks.spec import TASK_DIR, load_task
+from planboot.tasks.spec import TASK_DIR, load_task, with_engine
 
 PANDA = f"""
 name = "panda-door"
@@ -68,15 +68,19 @@ def test_the_arm_is_the_chain_to_ee_link_and_other_joints_are_held(arm):
         np.testing.assert_allclose(w.robot_q(), task.robot.home, atol=1e-12)
 
 
-def test_planner_closes_the_door_partway_with_the_panda(task):
-    demo = initial_mp_demo(task)
+@pytest.fixture(scope="module")
+def demo(task):
+    return initial_mp_demo(task)  # the planner plans on its own PyBullet model, whatever the engine
+
+
+def test_planner_closes_the_door_partway_with_the_panda(task, demo, engine):
     assert demo.report["reached_fraction"] > 0.3
-    rep = replay_demo(task, demo)
+    rep = replay_demo(with_engine(task, engine), demo)
     assert rep["fraction_of_goal"] > 0.5  # executed by contact: the door swings most of the way shut
 
 
-def test_panda_learns_and_the_planner_init_is_ahead(task, tmp_path):
-    exp = make_experiment(task, ["planner", "random"], seeds=2, iterations=2, rollouts=4)
+def test_panda_learns_and_the_planner_init_is_ahead(task, engine, tmp_path):
+    exp = make_experiment(with_engine(task, engine), ["planner", "random"], seeds=2, iterations=2, rollouts=4)
     run_experiment(exp, tmp_path / "run", workers=1, log=lambda *a: None)
     rows = RunStore(tmp_path / "run").rows()
     p0 = [r["normalized_return"] for r in rows if r["init"] == "planner" and r["iteration"] == 0]

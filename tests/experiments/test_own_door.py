@@ -10,7 +10,7 @@ import own_objects as oo
 from planboot.experiments.ppb import collect_demos
 from planboot.experiments.runner import demo_lines, format_summary, make_experiment, run_experiment
 from planboot.experiments.store import RunStore
-from planboot.tasks.spec import load_task
+from planboot.tasks.spec import load_task, with_engine
 
 
 @pytest.fixture(scope="module")
@@ -70,8 +70,8 @@ def test_plan_and_run_say_so(short, tmp_path):
 # Three arms
 # ------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("arm", sorted(oo.ARMS))
-def test_three_arms_plan_the_door_with_auto_and_free_roll_and_the_planner_is_ahead(door, arm, tmp_path):
-    task = load_task(oo.write(tmp_path, f"{arm}.toml", oo.task_text(door, arm=arm, horizon=6.0)))
+def test_three_arms_plan_the_door_with_auto_and_free_roll_and_the_planner_is_ahead(door, arm, engine, tmp_path):
+    task = with_engine(load_task(oo.write(tmp_path, f"{arm}.toml", oo.task_text(door, arm=arm, horizon=6.0))), engine)
     assert task.object.approach == "auto" and task.object.grasp_roll == "free"
     exp = make_experiment(task, ["planner", "random"], seeds=1, iterations=2, rollouts=4)
     run_experiment(exp, tmp_path / "run", workers=1, log=lambda *a: None)
