@@ -39,6 +39,16 @@ def reference(tmp_path_factory):
     return out, summary
 
 
+@pytest.fixture(scope="module")
+def engine_reference(request, engine, tmp_path_factory):
+    """The serial reference on ``engine``: the module's ``reference`` on the task's own engine."""
+    if engine == "bullet":
+        return request.getfixturevalue("reference")
+    out = tmp_path_factory.mktemp(f"serial_{engine}")
+    summary = reproduce(plan_reproduction(out=out, engine=engine, **TINY), executor="serial", log=lambda *a: None)
+    return out, summary
+
+
 def _same_checkpoints(a: dict, b: dict) -> None:
     assert a.keys() == b.keys()
     for k in a:
@@ -62,13 +72,16 @@ def test_serial_run_is_complete_and_planner_ahead(reference):
 
 
 @pytest.mark.parametrize("executor", ["process", "ray"])
-def test_process_and_ray_give_the_serial_numbers(reference, tmp_path, executor, monkeypatch):
+def test_process_and_ray_give_the_serial_numbers(engine_reference, engine, tmp_path, executor, monkeypatch):
     if executor == "ray":
         pytest.importorskip("ray")
         monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
     out = tmp_path / executor
-    summary = reproduce(plan_reproduction(out=out, **TINY), executor=executor, workers=2, log=lambda *a: None)
-    ref_out, ref_summary = reference
+    summary = reproduce(plan_reproduction(out=out, engine=engine, **TINY), executor=executor, workers=2,
+                        log=lambda *a: None)
+    ref_out, ref_summary = engine_reference
+    for d in (out, ref_out):  # both ran on the engine asked for
+        assert RunStore(d / "tball").config()["experiment"]["task"]["sim"]["engine"] == engine
     assert _rows(out) == _rows(ref_out)
     _same_checkpoints(_final_checkpoints(out), _final_checkpoints(ref_out))
     # the same numbers; only the planning wall times in the bootstrap summaries are clocks
