@@ -82,5 +82,6 @@ def test_three_arms_plan_the_door_with_auto_and_free_roll_and_the_planner_is_ahe
     rows = RunStore(tmp_path / "run").rows()
     p = {r["iteration"]: r["normalized_return"] for r in rows if r["init"] == "planner"}
     q = {r["iteration"]: r["normalized_return"] for r in rows if r["init"] == "random"}
-    # measured (planner / random at iteration 0, seed 0): KUKA 0.350 / 0.000, Panda 0.490 / 0.000, xArm6 0.513 / 0.000
+    # measured (planner / random at iteration 0, seed 0): PyBullet KUKA 0.350 / 0.000, Panda 0.490 / 0.000,
+    # xArm6 0.513 / 0.000; MuJoCo 0.350 / 0.000, 0.485 / 0.000, 0.507 / 0.000
     assert p[0] > q[0] + 0.2
