@@ -10,7 +10,7 @@ import own_objects as oo
 from planboot.experiments.ppb import collect_demos
 from planboot.experiments.runner import demo_lines, format_summary, make_experiment, run_experiment
 from planboot.experiments.store import RunStore
-from planboot.tasks.spec import load_task
+from planboot.tasks.spec import load_task, with_engine
 
 
 @pytest.fixture(scope="module")
@@ -70,8 +70,8 @@ def test_plan_and_run_say_so(short, tmp_path):
 # Three arms
 # ------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("arm", sorted(oo.ARMS))
-def test_three_arms_plan_the_door_with_auto_and_free_roll_and_the_planner_is_ahead(door, arm, tmp_path):
-    task = load_task(oo.write(tmp_path, f"{arm}.toml", oo.task_text(door, arm=arm, horizon=6.0)))
+def test_three_arms_plan_the_door_with_auto_and_free_roll_and_the_planner_is_ahead(door, arm, engine, tmp_path):
+    task = with_engine(load_task(oo.write(tmp_path, f"{arm}.toml", oo.task_text(door, arm=arm, horizon=6.0))), engine)
     assert task.object.approach == "auto" and task.object.grasp_roll == "free"
     exp = make_experiment(task, ["planner", "random"], seeds=1, iterations=2, rollouts=4)
     run_experiment(exp, tmp_path / "run", workers=1, log=lambda *a: None)
@@ -82,5 +82,6 @@ def test_three_arms_plan_the_door_with_auto_and_free_roll_and_the_planner_is_ahe
     rows = RunStore(tmp_path / "run").rows()
     p = {r["iteration"]: r["normalized_return"] for r in rows if r["init"] == "planner"}
     q = {r["iteration"]: r["normalized_return"] for r in rows if r["init"] == "random"}
-    # measured (planner / random at iteration 0, seed 0): KUKA 0.350 / 0.000, Panda 0.490 / 0.000, xArm6 0.513 / 0.000
+    # measured (planner / random at iteration 0, seed 0): PyBullet KUKA 0.350 / 0.000, Panda 0.490 / 0.000,
+    # xArm6 0.513 / 0.000; MuJoCo 0.350 / 0.000, 0.485 / 0.000, 0.507 / 0.000
     assert p[0] > q[0] + 0.2
