@@ -198,7 +198,8 @@ class MLPLearner:
 
     def evaluate(self, on_step=None) -> Rollouts:
         """One episode of the policy's mean action; ``on_step(step)`` after each step."""
-        tr = run_policy(self.env, lambda obs, i: self.policy.mean_action(obs), on_step=on_step)
+        actor = self.policy.rollout_actor()
+        tr = run_policy(self.env, lambda obs, i: actor.mean_action(obs), on_step=on_step)
         return Rollouts(-tr.rewards[None, :], np.array([tr.rewards.sum()]), np.array([tr.q_object[-1]]),
                         [tr.left_rest])
 
@@ -206,8 +207,12 @@ class MLPLearner:
         rng = generator(seed, init, EXPLORATION, iteration)
         paths, faults = [], 0
         for _ in range(self.rollouts_per_update):
-            # every episode runs the whole horizon, so NPG's default time feature t / T is exact
-            tr = run_policy(self.env, lambda obs, i: self.policy.sample(obs, rng))
+            # every episode runs the whole horizon, so NPG's default time feature t / T is exact.
+            # The actor is the policy's forward pass for one observation without the module's
+            # per-call overhead (the same numbers); asked for per episode, it is the cached one
+            # while the parameters are unchanged and a fresh one after they changed.
+            sample = self.policy.rollout_actor().sample
+            tr = run_policy(self.env, lambda obs, i: sample(obs, rng))
             m = tr.n_valid
             if m == len(tr.rewards):
                 paths.append({"observations": tr.obs, "actions": tr.actions, "rewards": tr.rewards})

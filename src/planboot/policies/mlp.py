@@ -42,6 +42,17 @@ Initialisation
     scaled by 0.01 so the initial mean is :math:`\approx m_a` everywhere; all drawn from the
     ``torch.Generator`` passed to the constructor (the global torch RNG is never touched).
 
+Rollouts
+    One control step needs one forward pass of one observation, where the module's own machinery
+    (``ParameterList`` indexing, tensor conversion, ``no_grad``, a fresh tensor per operation) costs
+    several times the arithmetic. :meth:`GaussianMLP.rollout_actor` returns a
+    :class:`RolloutActor`: a snapshot of the parameters and normalisation, taken once, that acts on
+    one observation with preallocated buffers. It is bit-identical to :meth:`~GaussianMLP.forward`,
+    because it runs the same kernels on the same numbers (see :class:`RolloutActor`), and
+    :meth:`~GaussianMLP.sample` / :meth:`~GaussianMLP.mean_action` use it for a single observation.
+    The policy keeps its last actor and makes a new one whenever a parameter or buffer has changed
+    since (an optimiser step, :meth:`~GaussianMLP.set_flat_params`, ``load_state_dict``, ...).
+
 Randomness
     :meth:`~GaussianMLP.sample` takes its noise from an explicit ``numpy.random.Generator``;
     :func:`behaviour_clone` shuffles with an explicit ``torch.Generator``. Same generators ⇒
@@ -61,6 +72,7 @@ from planboot.errors import ConfigError
 
 __all__ = [
     "GaussianMLP",
+    "RolloutActor",
     "behaviour_clone",
     "guard_std",
     "DTYPE",
@@ -100,6 +112,69 @@ def _to_tensor(x: Any) -> torch.Tensor:
     if isinstance(x, torch.Tensor):
         return x.to(dtype=DTYPE)
     return torch.as_tensor(np.asarray(x, dtype=np.float64), dtype=DTYPE)
+
+
+class RolloutActor:
+    r"""The policy's action for one observation at a time, on a snapshot of its parameters.
+
+    Made by :meth:`GaussianMLP.rollout_actor` (use that: it makes a new actor only when the
+    parameters changed). The actor copies the weights, biases, normalisation and
+    :math:`\sigma = \exp(\max(\ell, \ell_{min}))` when it is made; later changes to the policy do
+    not reach it (it is the policy *as it was*), so take a fresh one from the policy after every update.
+
+    Bit-identical to :meth:`GaussianMLP.forward`: each layer is ``torch.addmm(b, h, W.t())``, which
+    is what ``torch.nn.functional.linear`` runs for a 2-D input with a bias (the same MKL ``dgemm``
+    with the same transposes on a row of the same memory layout), and ``torch.tanh`` (SLEEF's tanh,
+    which differs from ``numpy.tanh`` in last bits); only the element-wise steps, which IEEE
+    arithmetic rounds identically everywhere (``(s - m_s) / c_s``, ``m_a + c_a * y``, the noise
+    ``mean + std * z``), are done in numpy. A numpy matrix product would not do: OpenBLAS and MKL
+    add the products of a row in different orders (and MKL fuses multiply-adds), so numpy's
+    ``W @ h`` differs from torch's in the last bits of most entries. The buffers are preallocated
+    torch tensors (the allocator's 64-byte alignment, as in ``forward``) that the numpy side reads
+    and writes through views, so a step makes no tensor and converts nothing.
+
+    Not thread-safe (the buffers are shared between calls): one actor per thread.
+    """
+
+    def __init__(self, policy: "GaussianMLP", key: tuple = ()):
+        self.key = key
+        self.obs_dim, self.act_dim = policy.obs_dim, policy.act_dim
+        with torch.no_grad():
+            # clone keeps each weight's strides, so W.t() is the view forward() multiplies by
+            layers = [(b.detach().clone(), w.detach().clone().t()) for w, b in zip(policy.weights, policy.biases)]
+            self._obs_mean = policy.obs_mean.detach().clone().numpy()
+            self._obs_std = policy.obs_std.detach().clone().numpy()
+            self._act_mean = policy.act_mean.detach().clone().numpy()
+            self._act_scale = policy.act_scale.detach().clone().numpy()
+            # forward() clamps in torch and sample() exponentiates in numpy: the same here
+            self.std = np.exp(policy.clamped_log_std().detach().clone().numpy())
+        self._x = torch.empty((1, self.obs_dim), dtype=DTYPE)
+        self._x_np = self._x.numpy()[0]
+        outs = [torch.empty((1, b.shape[0]), dtype=DTYPE) for b, _ in layers]
+        self._out_np = outs[-1].numpy()[0]
+        n = len(layers)
+        # (bias, W.t(), output buffer, tanh after it?) per layer
+        self._steps = [(b, wt, out, i < n - 1) for i, ((b, wt), out) in enumerate(zip(layers, outs))]
+
+    def mean_action(self, obs: np.ndarray) -> np.ndarray:
+        """The mean action ``(act_dim,)`` (action units) for one observation ``(obs_dim,)``; a new array."""
+        x = self._x_np
+        if np.shape(obs) != x.shape:
+            raise ValueError(f"one observation must be ({self.obs_dim},), got {np.shape(obs)}")
+        np.subtract(obs, self._obs_mean, out=x)
+        np.divide(x, self._obs_std, out=x)
+        h = self._x
+        for b, wt, out, hidden in self._steps:
+            torch.addmm(b, h, wt, out=out)
+            if hidden:
+                torch.tanh(out, out=out)
+            h = out
+        return self._act_mean + self._act_scale * self._out_np
+
+    def sample(self, obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """``mean + std * rng.standard_normal(act_dim)`` for one observation: what
+        :meth:`GaussianMLP.sample` draws from the same generator."""
+        return self.mean_action(obs) + self.std * rng.standard_normal(self.act_dim)
 
 
 class GaussianMLP(torch.nn.Module):
@@ -167,6 +242,7 @@ class GaussianMLP(torch.nn.Module):
         self.register_buffer("obs_std", torch.ones(self.obs_dim, dtype=DTYPE))
         self.register_buffer("act_mean", torch.zeros(self.act_dim, dtype=DTYPE))
         self.register_buffer("act_scale", torch.ones(self.act_dim, dtype=DTYPE))
+        self._actor: RolloutActor | None = None  # the last rollout_actor(); its key says of which state
 
     # -------------------------------------------------------------------------------------------
     # normalisation
@@ -243,23 +319,49 @@ class GaussianMLP(torch.nn.Module):
     # numpy interface for rollouts
     # -------------------------------------------------------------------------------------------
 
+    def _state_key(self) -> tuple:
+        """Every parameter and buffer with its version counter and storage: equal keys, same numbers.
+
+        Every in-place change of a tensor (an optimiser step, ``copy_`` in ``load_state_dict`` or
+        :meth:`set_flat_params`, ``clamp_``) bumps its ``_version``; replacing a tensor changes the
+        object; a ``.data`` swap the storage. (An in-place change made through ``.data`` is invisible
+        to torch's version counter: call :meth:`invalidate_rollout_actor` after one.)
+        """
+        tensors = (*self.weights._parameters.values(), *self.biases._parameters.values(),
+                   self._parameters["log_std"], *self._buffers.values())
+        return tuple((t, t._version, t.data_ptr()) for t in tensors)
+
+    def rollout_actor(self) -> RolloutActor:
+        """A :class:`RolloutActor` for the current parameters (the cached one while they are unchanged)."""
+        key = self._state_key()
+        actor = self._actor
+        if actor is None or len(actor.key) != len(key) or any(
+            old[0] is not new[0] or old[1:] != new[1:] for old, new in zip(actor.key, key)
+        ):
+            actor = self._actor = RolloutActor(self, key)
+        return actor
+
+    def invalidate_rollout_actor(self) -> None:
+        """Forget the cached actor (needed only after changing a tensor in place through ``.data``)."""
+        self._actor = None
+
     def mean_action(self, obs: np.ndarray) -> np.ndarray:
         """Deterministic action (the mean), ``(act_dim,)`` for one observation or ``(N, act_dim)``."""
-        single = np.ndim(obs) == 1
+        if np.ndim(obs) == 1:
+            return self.rollout_actor().mean_action(obs)
         with torch.no_grad():
             mean, _ = self.forward(obs)
-        out = mean.numpy().copy()
-        return out[0] if single else out
+        return mean.numpy().copy()
 
     def sample(self, obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Stochastic action ``mean + std * rng.standard_normal(...)`` (noise from ``rng``)."""
-        single = np.ndim(obs) == 1
+        if np.ndim(obs) == 1:
+            return self.rollout_actor().sample(obs, rng)
         with torch.no_grad():
             mean, log_std = self.forward(obs)
         m = mean.numpy()
         s = np.exp(log_std.numpy())
-        out = m + s * rng.standard_normal(m.shape)
-        return out[0] if single else out
+        return m + s * rng.standard_normal(m.shape)
 
     # -------------------------------------------------------------------------------------------
     # flat parameter access
