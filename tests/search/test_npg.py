@@ -268,6 +268,59 @@ def test_value_baseline_predicts_zero_before_fit_and_fit_lowers_loss():
     assert sc["ok"] and np.all(np.isfinite(vc.predict(np.ones((5, OBS)), np.zeros(5))))
 
 
+@pytest.mark.parametrize("weight_decay", [0.0, 1e-3, 0.5])
+def test_the_fits_adam_is_torchs_adam_bit_for_bit(weight_decay):
+    """npg._Adam (the value fit's optimiser) gives the parameters torch.optim.Adam gives, to the
+    last bit, over many steps of a real fit's losses (first steps and late ones: the bias
+    corrections change with the step)."""
+    from planboot.search.npg import _Adam, _TanhMLP
+
+    ref, ours = _TanhMLP((6, 16, 16, 1), tg(3)), _TanhMLP((6, 16, 16, 1), tg(3))
+    torch_opt = torch.optim.Adam(ref.parameters(), lr=3e-3, weight_decay=weight_decay)
+    our_opt = _Adam(list(ours.parameters()), lr=3e-3, weight_decay=weight_decay)
+    rng = np.random.default_rng(0)
+    for k in range(300):
+        x = torch.as_tensor(rng.normal(size=(32, 6)), dtype=DTYPE)
+        y = torch.as_tensor(np.sin(rng.normal(size=32)) * 5, dtype=DTYPE)
+        loss = ((ref(x) - y) ** 2).mean()
+        torch_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch_opt.step()
+        loss = ((_TanhMLP.apply(ours.layers(), x) - y) ** 2).mean()
+        our_opt.step(torch.autograd.grad(loss, list(ours.parameters())))
+        for a, b in zip(ref.parameters(), ours.parameters()):
+            assert torch.equal(a, b), k
+
+
+def test_value_fit_is_the_module_and_optimiser_loop_bit_for_bit():
+    """ValueBaseline.fit: the same weights as the plain loop it replaced (torch.optim.Adam, the
+    module's forward, zero_grad / backward / step), and the same generator state after."""
+    rng = np.random.default_rng(1)
+    obs, t = rng.normal(size=(700, OBS)), rng.uniform(size=700)
+    ret = 20.0 * np.sin(obs[:, 0]) - 30.0 * t + rng.normal(size=700)
+    vb = ValueBaseline(OBS, (32, 32), epochs=3, batch_size=64, generator=tg(5))
+    vb.fit(obs, t, ret)  # the first fit fixes the normalisation; compare the second
+    ref = ValueBaseline(OBS, (32, 32), epochs=3, batch_size=64, generator=tg(99))
+    ref.load_state_dict(vb.state_dict())
+    vb.fit(obs, t, ret)
+
+    feats = ref.features(obs, t)
+    target = (torch.as_tensor(ret, dtype=DTYPE) - ref.ret_mean) / ref.ret_std
+    opt = torch.optim.Adam(ref.net.parameters(), lr=ref.lr, weight_decay=ref.weight_decay)
+    for _ in range(ref.epochs):
+        perm = torch.randperm(700, generator=ref.generator)
+        for start in range(0, 700, 64):
+            idx = perm[start : start + 64]
+            diff = ref.net(feats[idx]) - target[idx]
+            loss = (diff * diff).mean()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+    for a, b in zip(ref.net.parameters(), vb.net.parameters()):
+        assert torch.equal(a, b)
+    assert torch.equal(ref.generator.get_state(), vb.generator.get_state())
+
+
 # --------------------------------------------------------------------------------------- config
 
 

@@ -275,13 +275,66 @@ class _TanhMLP(torch.nn.Module):
             self.weights.append(torch.nn.Parameter(w))
             self.biases.append(torch.nn.Parameter(torch.zeros(n_out, dtype=DTYPE)))
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        n = len(self.weights)
-        for i in range(n):
-            x = torch.nn.functional.linear(x, self.weights[i], self.biases[i])
-            if i < n - 1:
+    def layers(self) -> list[tuple[torch.nn.Parameter, torch.nn.Parameter]]:
+        """``[(W0, b0), (W1, b1), ...]``, the parameters as they are now (``ParameterList``
+        indexing costs microseconds a call: a fit asks once and reuses the list)."""
+        return list(zip(self.weights._parameters.values(), self.biases._parameters.values()))
+
+    @staticmethod
+    def apply(layers: Sequence[tuple[torch.Tensor, torch.Tensor]], x: torch.Tensor) -> torch.Tensor:
+        """The network on ``x`` with the given ``layers`` (what :meth:`forward` computes)."""
+        last = len(layers) - 1
+        for i, (w, b) in enumerate(layers):
+            x = torch.nn.functional.linear(x, w, b)
+            if i < last:
                 x = torch.tanh(x)
         return x.squeeze(-1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.apply(self.layers(), x)
+
+
+class _Adam:
+    r"""``torch.optim.Adam(params, lr, weight_decay=...)`` with the default betas, eps and
+    algorithm, step for step the same numbers, without the optimiser's per-step bookkeeping.
+
+    torch's Adam on CPU tensors takes its single-tensor path (``_single_tensor_adam``: not fused,
+    not foreach, not capturable, not differentiable). For each parameter, with gradient ``g``
+    (``g + weight_decay * p`` if ``weight_decay != 0``) and step ``t``:
+
+    ``m.lerp_(g, 1 - beta1)``; ``v.mul_(beta2).addcmul_(g, g, value=1 - beta2)``;
+    ``p.addcdiv_(m, (v.sqrt() / (1 - beta2**t) ** 0.5).add_(eps), value=-lr / (1 - beta1**t))``
+
+    which is what this class does, in the same operations on the same values; its wrapper
+    (profiler ranges, hooks, state dicts, the device and dtype checks, reading ``p.grad``) costs
+    more than that arithmetic on the value baseline's small tensors, hundreds of steps a fit.
+    ``tests/search/test_npg.py`` checks that both give the same parameters bit for bit.
+    """
+
+    def __init__(self, params: Sequence[torch.Tensor], lr: float, weight_decay: float = 0.0,
+                 betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8):
+        self.params = list(params)
+        self.lr, self.weight_decay, self.eps = float(lr), float(weight_decay), float(eps)
+        self.beta1, self.beta2 = float(betas[0]), float(betas[1])
+        self.exp_avg = [torch.zeros_like(p, memory_format=torch.preserve_format) for p in self.params]
+        self.exp_avg_sq = [torch.zeros_like(p, memory_format=torch.preserve_format) for p in self.params]
+        self.t = 0
+
+    @torch.no_grad()
+    def step(self, grads: Sequence[torch.Tensor]) -> None:
+        """One step with the gradients ``grads`` (one per parameter, in order)."""
+        self.t += 1
+        step = float(self.t)  # torch counts in a float32 tensor and reads it back: an exact integer
+        b1, b2, wd = self.beta1, self.beta2, self.weight_decay
+        step_size = self.lr / (1 - b1**step)
+        bias_correction2_sqrt = (1 - b2**step) ** 0.5
+        for p, g, m, v in zip(self.params, grads, self.exp_avg, self.exp_avg_sq):
+            if wd != 0:
+                g = g.add(p, alpha=wd)
+            m.lerp_(g, 1 - b1)
+            v.mul_(b2).addcmul_(g, g, value=1 - b2)
+            denom = (v.sqrt() / bias_correction2_sqrt).add_(self.eps)
+            p.addcdiv_(m, denom, value=-step_size)
 
 
 class ValueBaseline:
@@ -299,7 +352,8 @@ class ValueBaseline:
     like the policy's (:func:`planboot.policies.mlp.guard_std`), so a fit on a single, possibly
     constant, trajectory is finite. Before the first fit :meth:`predict` returns zeros.
 
-    Fitting: ``epochs`` passes of Adam (``lr``, ``weight_decay`` as L2 on all weights) over
+    Fitting: ``epochs`` passes of Adam (``lr``, ``weight_decay`` as L2 on all weights; torch's
+    algorithm, see :class:`_Adam`) over
     mini-batches of ``batch_size`` samples, shuffled with the baseline's own ``torch.Generator``
     (which also initialised the weights). A **fresh Adam is created for every fit**, so the only
     state to checkpoint is weights, normalisation and the generator state (:meth:`state_dict`). If a
@@ -387,17 +441,19 @@ class ValueBaseline:
         feats = self.features(o, t)
         target = (torch.as_tensor(g, dtype=DTYPE) - self.ret_mean) / self.ret_std
         backup = [p.detach().clone() for p in self.net.parameters()]
-        opt = torch.optim.Adam(self.net.parameters(), lr=self.lr, weight_decay=self.weight_decay)
+        # the loop below is Adam over mini-batches as torch.optim.Adam and module calls would do it
+        # (the same numbers, see _Adam), with the per-step overhead of neither
+        layers = self.net.layers()
+        params = list(self.net.parameters())
+        opt = _Adam(params, lr=self.lr, weight_decay=self.weight_decay)
         bs = max(1, min(self.batch_size, n))
         for _ in range(self.epochs):
             perm = torch.randperm(n, generator=self.generator)
             for start in range(0, n, bs):
                 idx = perm[start : start + bs]
-                diff = self.net(feats[idx]) - target[idx]
+                diff = _TanhMLP.apply(layers, feats[idx]) - target[idx]
                 loss = (diff * diff).mean()
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
+                opt.step(torch.autograd.grad(loss, params))
         ok = all(bool(torch.isfinite(p).all()) for p in self.net.parameters())
         if not ok:
             with torch.no_grad():
