@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from planboot._threads import one_blas_thread
 from planboot.errors import ConfigError
 from planboot.experiments.rollouts import (
     EXPLORATION, POLICY_INIT, TORCH_INIT, Rollouts, generator, run_policy, track,
@@ -76,6 +77,7 @@ class DMPLearner:
         return dmp.with_params(theta)
 
     def init_policy(self, init: str, demos: "DemoSet | None", seed: int) -> None:
+        one_blas_thread()  # PI²-CMA's matrices are 32 x 32: a second BLAS thread only waits (planboot._threads)
         if init in FITTED:
             self.dmp = self.fit_policy(demos)
         else:
@@ -174,6 +176,7 @@ class MLPLearner:
         # The networks are tiny: one thread is faster than several, and it keeps every reduction in
         # one order, so the numbers do not depend on how many cores the machine (or worker) has.
         torch.set_num_threads(1)
+        one_blas_thread()  # numpy's too (planboot._threads)
         m, n = self.task.mlp, self.task.npg
         obs_dim = self.env.observation_space.shape[0]
         log_std = m.init_log_std if init in FITTED else m.random_init_log_std
