@@ -167,7 +167,7 @@ class RolloutActor:
         for b, wt, out, hidden in self._steps:
             torch.addmm(b, h, wt, out=out)
             if hidden:
-                torch.tanh(out, out=out)
+                out.tanh_()
             h = out
         return self._act_mean + self._act_scale * self._out_np
 
