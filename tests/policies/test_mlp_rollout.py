@@ -258,3 +258,20 @@ def test_each_update_rolls_out_the_policy_the_previous_update_left():
     learner.evaluate()
     obs, _ = env.reset()
     assert np.array_equal(env.sent[0], torch_mean(learner.policy, obs))
+
+
+def test_copies_and_pickles_act_like_the_original():
+    """A deep copy or pickle of the policy (its cache is dropped) or of an actor (its numpy views of
+    the buffers are rebuilt, not copied into arrays of their own) acts like the original."""
+    import copy
+    import pickle
+
+    pol = trained_like()
+    actor = pol.rollout_actor()
+    for clone in (copy.deepcopy(pol), pickle.loads(pickle.dumps(pol))):
+        assert clone.__dict__["_actor"] is None
+        assert_acts_like(clone.rollout_actor(), pol)
+        assert_acts_like(clone.rollout_actor(), clone)
+    for twin in (copy.deepcopy(actor), pickle.loads(pickle.dumps(actor))):
+        assert_acts_like(twin, pol)
+        assert np.shares_memory(twin._x_np, twin._x.numpy())

@@ -149,12 +149,26 @@ class RolloutActor:
             # forward() clamps in torch and sample() exponentiates in numpy: the same here
             self.std = np.exp(policy.clamped_log_std().detach().clone().numpy())
         self._x = torch.empty((1, self.obs_dim), dtype=DTYPE)
-        self._x_np = self._x.numpy()[0]
         outs = [torch.empty((1, b.shape[0]), dtype=DTYPE) for b, _ in layers]
-        self._out_np = outs[-1].numpy()[0]
         n = len(layers)
         # (bias, W.t(), output buffer, tanh after it?) per layer
         self._steps = [(b, wt, out, i < n - 1) for i, ((b, wt), out) in enumerate(zip(layers, outs))]
+        self._bind()
+
+    def _bind(self) -> None:
+        """The numpy views of the input and output buffers (they must share the tensors' memory)."""
+        self._x_np = self._x.numpy()[0]
+        self._out_np = self._steps[-1][2].numpy()[0]
+
+    def __getstate__(self) -> dict:
+        # a copy or pickle of a numpy view is an array of its own: rebuild the views instead
+        state = dict(self.__dict__)
+        del state["_x_np"], state["_out_np"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind()
 
     def mean_action(self, obs: np.ndarray) -> np.ndarray:
         """The mean action ``(act_dim,)`` (action units) for one observation ``(obs_dim,)``; a new array."""
@@ -334,12 +348,18 @@ class GaussianMLP(torch.nn.Module):
     def rollout_actor(self) -> RolloutActor:
         """A :class:`RolloutActor` for the current parameters (the cached one while they are unchanged)."""
         key = self._state_key()
-        actor = self._actor
+        actor = self.__dict__.get("_actor")  # (absent in a policy pickled before the actor existed)
         if actor is None or len(actor.key) != len(key) or any(
             old[0] is not new[0] or old[1:] != new[1:] for old, new in zip(actor.key, key)
         ):
             actor = self._actor = RolloutActor(self, key)
         return actor
+
+    def __getstate__(self) -> dict:
+        state = super().__getstate__() if hasattr(super(), "__getstate__") else self.__dict__
+        state = dict(state)
+        state["_actor"] = None  # a cache: not part of what the policy is
+        return state
 
     def invalidate_rollout_actor(self) -> None:
         """Forget the cached actor (needed only after changing a tensor in place through ``.data``)."""
