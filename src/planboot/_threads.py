@@ -6,9 +6,11 @@ baseline's numpy side adds vectors. On matrices that small a second OpenBLAS thr
 (waking it and handing it work), and on a machine whose cores are busy (two experiment workers, or
 anything else) it costs far more: a 32 x 32 ``numpy.linalg.eigh`` measured 0.18 ms on one thread and
 32 ms with OpenBLAS's default two threads on a loaded two-core machine, which was most of a t-ball
-update's time outside the simulator. OpenBLAS runs operations this small on one thread whatever its
-setting, so the results do not change (the stored reference rows and recorded runs of every task
-are reproduced bit for bit); only the waiting goes.
+update's time outside the simulator. The results do not change, only the waiting goes: for problems
+this small one thread and two give the same bits (``tests/test_threads.py`` checks ``eigh``,
+``eigvalsh``, ``slogdet`` and products up to 64 x 64; 1500 random cases of the operations PI²-CMA
+runs were all equal, and the stored reference rows and recorded updates of every task on both
+engines are reproduced bit for bit).
 
 Best effort: numpy's wheels bundle OpenBLAS with its ``set_num_threads`` exported under a prefixed
 name, which :func:`one_blas_thread` looks up next to numpy; a numpy built on another BLAS (MKL,
