@@ -286,7 +286,7 @@ def test_the_fits_adam_is_torchs_adam_bit_for_bit(weight_decay):
         torch_opt.zero_grad(set_to_none=True)
         loss.backward()
         torch_opt.step()
-        loss = ((_TanhMLP.apply(ours.layers(), x) - y) ** 2).mean()
+        loss = ((_TanhMLP.run(ours.layers(), x) - y) ** 2).mean()
         our_opt.step(torch.autograd.grad(loss, list(ours.parameters())))
         for a, b in zip(ref.parameters(), ours.parameters()):
             assert torch.equal(a, b), k

@@ -281,7 +281,7 @@ class _TanhMLP(torch.nn.Module):
         return list(zip(self.weights._parameters.values(), self.biases._parameters.values()))
 
     @staticmethod
-    def apply(layers: Sequence[tuple[torch.Tensor, torch.Tensor]], x: torch.Tensor) -> torch.Tensor:
+    def run(layers: Sequence[tuple[torch.Tensor, torch.Tensor]], x: torch.Tensor) -> torch.Tensor:
         """The network on ``x`` with the given ``layers`` (what :meth:`forward` computes)."""
         last = len(layers) - 1
         for i, (w, b) in enumerate(layers):
@@ -291,7 +291,7 @@ class _TanhMLP(torch.nn.Module):
         return x.squeeze(-1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.apply(self.layers(), x)
+        return self.run(self.layers(), x)
 
 
 class _Adam:
@@ -324,7 +324,7 @@ class _Adam:
     def step(self, grads: Sequence[torch.Tensor]) -> None:
         """One step with the gradients ``grads`` (one per parameter, in order)."""
         self.t += 1
-        step = float(self.t)  # torch counts in a float32 tensor and reads it back: an exact integer
+        step = float(self.t)  # torch counts in a float tensor and reads it back: an exact integer
         b1, b2, wd = self.beta1, self.beta2, self.weight_decay
         step_size = self.lr / (1 - b1**step)
         bias_correction2_sqrt = (1 - b2**step) ** 0.5
@@ -451,7 +451,7 @@ class ValueBaseline:
             perm = torch.randperm(n, generator=self.generator)
             for start in range(0, n, bs):
                 idx = perm[start : start + bs]
-                diff = _TanhMLP.apply(layers, feats[idx]) - target[idx]
+                diff = _TanhMLP.run(layers, feats[idx]) - target[idx]
                 loss = (diff * diff).mean()
                 opt.step(torch.autograd.grad(loss, params))
         ok = all(bool(torch.isfinite(p).all()) for p in self.net.parameters())
