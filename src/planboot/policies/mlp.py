@@ -123,13 +123,14 @@ class RolloutActor:
     not reach it (it is the policy *as it was*), so take a fresh one from the policy after every update.
 
     Bit-identical to :meth:`GaussianMLP.forward`: each layer is ``torch.addmm(b, h, W.t())``, which
-    is what ``torch.nn.functional.linear`` runs for a 2-D input with a bias (the same MKL ``dgemm``
-    with the same transposes on a row of the same memory layout), and ``torch.tanh`` (SLEEF's tanh,
-    which differs from ``numpy.tanh`` in last bits); only the element-wise steps, which IEEE
-    arithmetic rounds identically everywhere (``(s - m_s) / c_s``, ``m_a + c_a * y``, the noise
-    ``mean + std * z``), are done in numpy. A numpy matrix product would not do: OpenBLAS and MKL
-    add the products of a row in different orders (and MKL fuses multiply-adds), so numpy's
-    ``W @ h`` differs from torch's in the last bits of most entries. The buffers are preallocated
+    is what ``torch.nn.functional.linear`` runs for a 2-D input with a bias (the same BLAS call,
+    MKL's ``dgemm`` in the CPU wheels, with the same transposes on a row of the same memory layout),
+    and ``torch.tanh`` (torch's vectorised tanh, which differs from ``numpy.tanh`` in last bits);
+    only the element-wise steps, which IEEE arithmetic rounds identically everywhere
+    (``(s - m_s) / c_s``, ``m_a + c_a * y``, the noise ``mean + std * z``), are done in numpy. A
+    numpy matrix product would not do: numpy's OpenBLAS and torch's MKL accumulate a row's products
+    differently (neither a plain nor a fused-multiply-add sum in any simple order reproduces MKL's),
+    so numpy's ``W @ h`` differs from torch's in the last bits of about half the entries. The buffers are preallocated
     torch tensors (the allocator's 64-byte alignment, as in ``forward``) that the numpy side reads
     and writes through views, so a step makes no tensor and converts nothing.
 
