@@ -130,9 +130,10 @@ class RolloutActor:
     (``(s - m_s) / c_s``, ``m_a + c_a * y``, the noise ``mean + std * z``), are done in numpy. A
     numpy matrix product would not do: numpy's OpenBLAS and torch's MKL accumulate a row's products
     differently (neither a plain nor a fused-multiply-add sum in any simple order reproduces MKL's),
-    so numpy's ``W @ h`` differs from torch's in the last bits of about half the entries. The buffers are preallocated
-    torch tensors (the allocator's 64-byte alignment, as in ``forward``) that the numpy side reads
-    and writes through views, so a step makes no tensor and converts nothing.
+    so numpy's ``W @ h`` differs from torch's in the last bits of about half the entries. The
+    buffers are preallocated torch tensors (the allocator's 64-byte alignment, as in ``forward``)
+    that the numpy side reads and writes through views, so a step makes no tensor and converts
+    nothing.
 
     Not thread-safe (the buffers are shared between calls): one actor per thread.
     """
