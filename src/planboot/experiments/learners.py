@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from planboot._threads import one_blas_thread
 from planboot.errors import ConfigError
 from planboot.experiments.rollouts import (
     EXPLORATION, POLICY_INIT, TORCH_INIT, Rollouts, generator, run_policy, track,
@@ -76,6 +77,7 @@ class DMPLearner:
         return dmp.with_params(theta)
 
     def init_policy(self, init: str, demos: "DemoSet | None", seed: int) -> None:
+        one_blas_thread()  # PI²-CMA's matrices are 32 x 32: a second BLAS thread only waits (planboot._threads)
         if init in FITTED:
             self.dmp = self.fit_policy(demos)
         else:
@@ -174,6 +176,7 @@ class MLPLearner:
         # The networks are tiny: one thread is faster than several, and it keeps every reduction in
         # one order, so the numbers do not depend on how many cores the machine (or worker) has.
         torch.set_num_threads(1)
+        one_blas_thread()  # numpy's too (planboot._threads)
         m, n = self.task.mlp, self.task.npg
         obs_dim = self.env.observation_space.shape[0]
         log_std = m.init_log_std if init in FITTED else m.random_init_log_std
@@ -198,7 +201,8 @@ class MLPLearner:
 
     def evaluate(self, on_step=None) -> Rollouts:
         """One episode of the policy's mean action; ``on_step(step)`` after each step."""
-        tr = run_policy(self.env, lambda obs, i: self.policy.mean_action(obs), on_step=on_step)
+        actor = self.policy.rollout_actor()
+        tr = run_policy(self.env, lambda obs, i: actor.mean_action(obs), on_step=on_step)
         return Rollouts(-tr.rewards[None, :], np.array([tr.rewards.sum()]), np.array([tr.q_object[-1]]),
                         [tr.left_rest])
 
@@ -206,8 +210,12 @@ class MLPLearner:
         rng = generator(seed, init, EXPLORATION, iteration)
         paths, faults = [], 0
         for _ in range(self.rollouts_per_update):
-            # every episode runs the whole horizon, so NPG's default time feature t / T is exact
-            tr = run_policy(self.env, lambda obs, i: self.policy.sample(obs, rng))
+            # every episode runs the whole horizon, so NPG's default time feature t / T is exact.
+            # The actor is the policy's forward pass for one observation without the module's
+            # per-call overhead (the same numbers); asked for per episode, it is the cached one
+            # while the parameters are unchanged and a fresh one after they changed.
+            sample = self.policy.rollout_actor().sample
+            tr = run_policy(self.env, lambda obs, i: sample(obs, rng))
             m = tr.n_valid
             if m == len(tr.rewards):
                 paths.append({"observations": tr.obs, "actions": tr.actions, "rewards": tr.rewards})
