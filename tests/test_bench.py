@@ -1,15 +1,23 @@
 """planboot bench: the table it prints and its argument checks (speed itself is measured by the
 benchmark job, never asserted by a test)."""
 
+import math
 import subprocess
 import sys
 
+import pytest
+
+from planboot import benchmarks
 from planboot.benchmarks import format_table
 
 FIGURES = {"engine_steps_per_s": 16699.4, "env_physics_steps_per_s": 13211.4, "env_ratio": 0.7911,
            "rollout_speedup_2_workers": 1.66, "plan_seconds": {"drawer": 0.44, "microwave": 1.17, "tball": 1.43},
            "learning_overhead_fraction": {"drawer": 0.173, "microwave": 0.578, "tball": 0.266},
-           "dmp_vs_movement_primitives": None}
+           "dmp_vs_movement_primitives": None,
+           "mujoco_engine_steps_per_s": {"mesh": 69026.0, "primitive": 68569.0},
+           "mujoco_vs_bullet_engine": {"mesh": 2.43, "primitive": 2.43},
+           "mujoco_vs_bullet_env": {"drawer": {"mesh": 2.39, "primitive": 2.51}, "tball": {"mesh": 1.79, "primitive": 1.72}},
+           "mujoco_env_ratio": {"drawer": {"mesh": 0.88, "primitive": 0.69}, "tball": {"mesh": 0.9, "primitive": 0.9}}}
 
 
 def test_table_compares_each_figure_with_its_target():
@@ -20,6 +28,48 @@ def test_table_compares_each_figure_with_its_target():
     assert row["plan_seconds[drawer]"][-1] == "meets" and row["plan_seconds[tball]"][-1] == "misses"
     assert row["learning_overhead_fraction[microwave]"] == ["0.578", "(MLP)"]
     assert row["dmp_vs_movement_primitives"] == ["n/a", ">=", "5", "n/a"]
+    assert row["mujoco_engine_steps_per_s[mesh]"] == ["69026"]
+    assert row["mujoco_vs_bullet_engine[primitive]"] == ["2.43"]
+    assert row["mujoco_vs_bullet_env[drawer,mesh]"] == ["2.39", ">=", "2.5", "misses"]
+    assert row["mujoco_vs_bullet_env[drawer,primitive]"] == ["2.51", ">=", "2.5", "meets"]
+    assert row["mujoco_env_ratio[drawer,primitive]"] == ["0.69", ">=", "0.7", "misses"]
+    assert row["mujoco_env_ratio[tball,mesh]"] == ["0.90", ">=", "0.7", "meets"]
+
+
+def test_table_says_n_a_without_mujoco():
+    r = dict(FIGURES, **{key: None for key in benchmarks.MUJOCO_KEYS})
+    row = {line.split()[0]: line.split()[1:] for line in format_table(r).splitlines()}
+    assert row["mujoco_vs_bullet_env"] == ["n/a", ">=", "2.5", "n/a"]
+    assert row["mujoco_engine_steps_per_s"] == ["n/a"]
+
+
+def test_mujoco_keys_are_none_with_a_note_without_mujoco(monkeypatch):
+    monkeypatch.setattr(benchmarks, "mujoco_unavailable", lambda: "sim.engine: 'mujoco' is not installed")
+    r = benchmarks.mujoco_vs_bullet(quick=True)
+    assert all(r[key] is None for key in benchmarks.MUJOCO_KEYS)
+    assert "not installed" in r["mujoco_note"]
+
+
+def _numbers(v):
+    return [x for per in v.values() for x in _numbers(per)] if isinstance(v, dict) else [v]
+
+
+def test_mujoco_keys_measured_side_by_side():
+    """The MuJoCo keys of ``planboot bench --quick`` (the part that measures them): each one there,
+    per collision kind (and task), a positive finite number (their size is the benchmark's business)."""
+    pytest.importorskip("mujoco")
+    r = benchmarks.mujoco_vs_bullet(quick=True)
+    for key in benchmarks.MUJOCO_KEYS:
+        v = r[key]
+        per = v if key in ("mujoco_engine_steps_per_s", "mujoco_vs_bullet_engine") else v["drawer"]
+        assert set(per) == set(benchmarks.COLLISIONS), key
+        if key in ("mujoco_vs_bullet_env", "mujoco_env_ratio"):
+            assert set(v) == set(benchmarks.MUJOCO_TASKS), key
+        assert all(math.isfinite(x) and x > 0 for x in _numbers(v)), (key, v)
+    assert 0 < r["mujoco_env_ratio"]["drawer"]["mesh"] <= 1
+    b = r["mujoco_breakdown"]["tball"]
+    assert b["constraint_rows_per_step"] > 0 and b["solver_iterations_per_step"] > 0
+    assert abs(sum(b["fractions_of_mj_step"].values()) - 1) < 0.3  # the stages cover most of mj_step
 
 
 def test_bench_json_must_be_a_json_file(tmp_path):

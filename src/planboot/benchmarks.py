@@ -25,6 +25,26 @@ in the output's ``engine``.
     Rolling out 20 samples of a 7-joint, 32-basis DMP (each with its own weights, goal and τ): a
     loop over ``movement_primitives`` DMPs over planboot's batched DMP, wall-time ratio (needs the
     ``bench`` extra).
+
+**MuJoCo against PyBullet** (whatever ``--engine`` says; ``None`` with ``mujoco_note`` when the
+``mujoco`` extra is not installed), per ``[sim.mujoco] collision`` (``"mesh"``, ``"primitive"``):
+the same DMP rollouts (the planner demo, planned and executed on PyBullet, fitted by the DMP, and
+PI²-CMA's first samples around it) in one env per engine, run interleaved (the order rotating from
+repeat to repeat), medians of the repeats; a ratio is the median of the ratios of each repeat's
+two measurements, taken one right after the other.
+
+``mujoco_engine_steps_per_s``, ``mujoco_vs_bullet_engine``
+    Bare stepping: physics steps per second inside MuJoCo's ``step()`` alone during the drawer's
+    rollouts (the arm moving, the hook pulling the drawer), and MuJoCo's rate over PyBullet's.
+``mujoco_vs_bullet_env``
+    Per task (drawer, t-ball): the env's physics steps per second during the rollouts (as
+    ``env_physics_steps_per_s``: everything an update's rollouts do), MuJoCo's over PyBullet's.
+``mujoco_env_ratio``
+    Per task: MuJoCo's ``env_ratio`` (time inside its ``step()`` over the rollouts' wall time).
+``mujoco_breakdown`` (JSON only)
+    Per task, where MuJoCo's time goes in one of those rollouts: its stage timers (fractions of
+    ``mj_step``), the solver's iterations and line-search evaluations, constraint rows, islands
+    and contacts per physics step (by geom pair).
 """
 
 from __future__ import annotations
@@ -52,17 +72,20 @@ def _timed(fn, repeats: int) -> float:
 
 
 class StepTimer:
-    """Wraps an engine's ``step`` so that the seconds spent inside it add up in ``self.seconds``."""
+    """Wraps an engine's ``step`` so that the seconds spent inside it add up in ``self.seconds``
+    (by ``clock``: wall time by default)."""
 
-    def __init__(self, engine):
+    def __init__(self, engine, clock=time.perf_counter):
         self.seconds = 0.0
         self._step = engine.step
+        self._clock = clock
         engine.step = self
 
     def __call__(self, n: int = 1) -> None:
-        t = time.perf_counter()
+        clock = self._clock
+        t = clock()
         self._step(n)
-        self.seconds += time.perf_counter() - t
+        self.seconds += clock() - t
 
 
 def _task(name: str, engine: str | None):
@@ -221,8 +244,230 @@ def dmp_vs_movement_primitives(quick: bool) -> dict:
             "dmp_planboot_s": statistics.median(a), "dmp_movement_primitives_s": statistics.median(b)}
 
 
+# ---------------------------------------------------------------------------- MuJoCo and PyBullet
+
+MUJOCO_TASKS = ("drawer", "tball")
+COLLISIONS = ("mesh", "primitive")
+MUJOCO_KEYS = ("mujoco_engine_steps_per_s", "mujoco_vs_bullet_engine", "mujoco_vs_bullet_env", "mujoco_env_ratio")
+# The side by side counts this thread's CPU time: on a shared machine the time the process waits for a
+# core is not its own, and it falls on either engine at random. Measured, three runs of each at a load
+# of 4 on 2 cores: mujoco_vs_bullet_env[drawer, mesh] 1.47-1.99 by wall time, 2.01-2.06 by CPU time;
+# [tball, mesh] 1.57-2.11 and 1.73-1.80. Both engines step in this thread; what is left out is the
+# work of BLAS threads in the DMP integration (the same for both engines). A reading costs 0.3 µs,
+# against 60-150 µs of physics per control step.
+CLOCK = time.thread_time
+
+
+def with_collision(task, collision: str):
+    """``task`` on MuJoCo with ``[sim.mujoco] collision = collision``."""
+    import dataclasses
+
+    from planboot.tasks.spec import with_engine
+
+    task = with_engine(task, "mujoco")
+    return dataclasses.replace(task, sim=dataclasses.replace(
+        task.sim, mujoco=dataclasses.replace(task.sim.mujoco, collision=collision)))
+
+
+def mujoco_unavailable() -> str | None:
+    """Why the MuJoCo engine cannot be built here (its one-line install hint), or None."""
+    from planboot.errors import TaskError
+    from planboot.sim.engine import engine_class
+
+    try:
+        engine_class("mujoco")
+    except TaskError as e:
+        return str(e)
+    return None
+
+
+def side_by_side(task_name: str, rollouts: int, repeats: int) -> dict:
+    """The task's DMP rollouts on PyBullet and on MuJoCo (each collision kind), interleaved.
+
+    Every env runs the same ``rollouts`` parameter vectors (PI²-CMA's first samples around the DMP
+    fitted to the planner demo, which is planned and executed on PyBullet, so that every engine
+    gets the same demo) through ``DMPLearner.rollout``, as an update does. Per config: the medians
+    of the repeats' wall time and time inside ``step()``, and per MuJoCo config the median of the
+    repeats' PyBullet-over-MuJoCo ratios of each (measured one right after the other)."""
+    from planboot.experiments.learners import DMPLearner
+    from planboot.experiments.ppb import collect_demos
+    from planboot.experiments.rollouts import EXPLORATION, generator
+    from planboot.sim.env import PlanbootEnv
+
+    task = _task(task_name, "bullet")
+    demos = collect_demos(task, log=lambda *a: None)
+    configs = {"bullet": task, **{c: with_collision(task, c) for c in COLLISIONS}}
+    runs = {}
+    try:
+        for label, t in configs.items():
+            env = PlanbootEnv(t)
+            learner = DMPLearner(t, env)
+            learner.init_policy("planner", demos, 0)
+            runs[label] = (learner, StepTimer(env.engine, CLOCK), env)
+        thetas = runs["bullet"][0].search.ask(generator(0, "planner", EXPLORATION, 0))[:rollouts]
+        n_phys = len(thetas) * task.n_steps * task.substeps
+        for learner, _, _ in runs.values():
+            learner.rollout(thetas[:1])  # warm-up
+        total = {label: [] for label in runs}
+        inside = {label: [] for label in runs}
+        finals = {}
+        labels = list(runs)
+        for r in range(repeats):
+            for label in labels[r % len(labels):] + labels[:r % len(labels)]:
+                learner, timer, _ = runs[label]
+                timer.seconds = 0.0
+                t0 = CLOCK()
+                ro = learner.rollout(thetas)
+                total[label].append(CLOCK() - t0)
+                inside[label].append(timer.seconds)
+                finals[label] = float(np.mean(ro.object_final))
+    finally:
+        for _, _, env in runs.values():
+            env.close()
+
+    def paired(times, label):
+        return statistics.median(b / m for b, m in zip(times["bullet"], times[label]))
+
+    out = {"rollouts": len(thetas), "repeats": repeats, "physics_steps": n_phys}
+    for label in runs:
+        med_total, med_inside = statistics.median(total[label]), statistics.median(inside[label])
+        row = {"engine_steps_per_s": n_phys / med_inside, "env_physics_steps_per_s": n_phys / med_total,
+               "env_ratio": med_inside / med_total, "mean_final_q_object": finals[label]}
+        if label != "bullet":
+            row["vs_bullet_engine"] = paired(inside, label)
+            row["vs_bullet_env"] = paired(total, label)
+        out[label] = row
+    return out
+
+
+def mujoco_breakdown(task_name: str, collision: str = "mesh") -> dict:
+    """Where MuJoCo's time goes in one of the task's DMP rollouts (the first PI²-CMA sample), from
+    inside the engine: MuJoCo's own stage timers as fractions of ``mj_step`` (a Python clock
+    callback, which adds a little to every stage), and per physics step the solver's iterations and
+    line-search evaluations (summed over the constraint islands), constraint rows, islands and
+    contacts, and the contacts by geom pair."""
+    import mujoco
+
+    from planboot.experiments.learners import DMPLearner
+    from planboot.experiments.ppb import collect_demos
+    from planboot.experiments.rollouts import EXPLORATION, generator
+    from planboot.sim.env import PlanbootEnv
+
+    task = _task(task_name, "bullet")
+    demos = collect_demos(task, log=lambda *a: None)
+    t = with_collision(task, collision)
+    env = PlanbootEnv(t)
+    learner = DMPLearner(t, env)
+    learner.init_policy("planner", demos, 0)
+    theta = learner.search.ask(generator(0, "planner", EXPLORATION, 0))[:1]
+    engine = env.engine
+    m, d = engine.model, engine.data
+    counts = {"solver_iterations": 0, "line_search_evaluations": 0, "constraint_rows": 0, "islands": 0,
+              "contacts": 0}
+    pairs: dict[str, int] = {}
+    steps = 0
+    step = engine.step
+    max_iter = m.opt.iterations
+
+    def counted(n: int = 1) -> None:
+        nonlocal steps
+        for _ in range(n):
+            step(1)
+            steps += 1
+            for island in range(max(int(d.nisland), 1)):
+                k = min(int(d.solver_niter[island]), max_iter)
+                counts["solver_iterations"] += k
+                counts["line_search_evaluations"] += sum(int(d.solver[island * max_iter + j].neval) for j in range(k))
+            counts["constraint_rows"] += int(d.nefc)
+            counts["islands"] += int(d.nisland)
+            counts["contacts"] += int(d.ncon)
+            for c in d.contact[:d.ncon] if d.ncon else ():
+                key = f"{m.geom(int(c.geom1)).name} ~ {m.geom(int(c.geom2)).name}"
+                pairs[key] = pairs.get(key, 0) + 1
+
+    engine.step = counted
+    learner.rollout(theta)
+    engine.step = step
+    stages = {"collision: broadphase": mujoco.mjtTimer.mjTIMER_COL_BROAD,
+              "collision: narrowphase": mujoco.mjtTimer.mjTIMER_COL_NARROW,
+              "kinematics": mujoco.mjtTimer.mjTIMER_POS_KINEMATICS,
+              "inertia": mujoco.mjtTimer.mjTIMER_POS_INERTIA,
+              "making constraints": mujoco.mjtTimer.mjTIMER_POS_MAKE,
+              "velocity": mujoco.mjtTimer.mjTIMER_VELOCITY,
+              "actuation": mujoco.mjtTimer.mjTIMER_ACTUATION,
+              "constraint solver": mujoco.mjtTimer.mjTIMER_CONSTRAINT,
+              "integration": mujoco.mjtTimer.mjTIMER_ADVANCE}
+    mujoco.set_mjcb_time(time.perf_counter)
+    try:
+        learner.rollout(theta)  # the timers count from the rollout's reset
+    finally:
+        mujoco.set_mjcb_time(None)
+    total = d.timer[mujoco.mjtTimer.mjTIMER_STEP].duration
+    fractions = {name: d.timer[timer].duration / total for name, timer in stages.items()}
+    out = {"collision": collision, "fractions_of_mj_step": fractions,
+           **{f"{key}_per_step": v / steps for key, v in counts.items()},
+           "contacts_per_step_by_pair": {k: v / steps for k, v in sorted(pairs.items(), key=lambda kv: -kv[1])},
+           "model": {"nv": int(m.nv), "nbody": int(m.nbody), "ngeom": int(m.ngeom), "explicit_pairs": int(m.npair)}}
+    env.close()
+    return out
+
+
+def demo_outcomes(tasks=TASKS) -> dict:
+    """Each task's noise-free planner demo tracked on PyBullet and on MuJoCo (each collision kind):
+    q_O at the end (README, "Two engines"), and for a free object whether it left its rest."""
+    import dataclasses
+
+    from planboot.planning.demos import initial_mp_demos
+    from planboot.sim.engine import make_engine
+
+    out = {}
+    for name in tasks:
+        task = _task(name, "bullet")
+        one = dataclasses.replace(task, demos=dataclasses.replace(task.demos, n=1))
+        demos, failures = initial_mp_demos(one, log=None)
+        if not demos:
+            raise RuntimeError(f"{name}: no demo ({failures})")
+        demo = demos[0]
+        y, yd = demo.sample(np.arange(task.n_steps) * task.control_dt)
+        lim = np.asarray(task.robot.velocity_limits, dtype=float)
+        row = {"planned": float(demo.report["object_reached"])}
+        for label, t in (("bullet", task), *((f"mujoco {c}", with_collision(task, c)) for c in COLLISIONS)):
+            e = make_engine(t)
+            try:
+                e.reset(q_robot=demo.q[0])
+                for i in range(len(y)):
+                    e.command_velocity(np.clip(yd[i] + task.sim.tracking_gain * (y[i] - e.robot_q()), -lim, lim))
+                    e.step(task.substeps)
+                row[label] = float(e.object_q())
+                if task.object.free:
+                    row[label + " left_rest"] = e.object_left_rest()
+            finally:
+                e.close()
+        out[name] = row
+    return out
+
+
+def mujoco_vs_bullet(quick: bool, engine: str | None = None) -> dict:
+    """The MuJoCo keys (module docstring), whatever ``engine`` is: both engines are measured."""
+    why = mujoco_unavailable()
+    if why is not None:
+        return {**{key: None for key in MUJOCO_KEYS}, "mujoco_note": why}
+    rollouts, repeats = (3, 3) if quick else (10, 5)
+    detail = {name: side_by_side(name, rollouts, repeats) for name in MUJOCO_TASKS}
+    drawer = detail["drawer"]
+    return {
+        "mujoco_engine_steps_per_s": {c: drawer[c]["engine_steps_per_s"] for c in COLLISIONS},
+        "mujoco_vs_bullet_engine": {c: drawer[c]["vs_bullet_engine"] for c in COLLISIONS},
+        "mujoco_vs_bullet_env": {name: {c: d[c]["vs_bullet_env"] for c in COLLISIONS} for name, d in detail.items()},
+        "mujoco_env_ratio": {name: {c: d[c]["env_ratio"] for c in COLLISIONS} for name, d in detail.items()},
+        "mujoco_side_by_side": detail,
+        "mujoco_breakdown": {name: mujoco_breakdown(name) for name in MUJOCO_TASKS},
+    }
+
+
 TARGETS = {"env_ratio": 0.7, "rollout_speedup_2_workers": 1.7, "plan_seconds": 1.0,
-           "learning_overhead_fraction": 0.10, "dmp_vs_movement_primitives": 5.0}
+           "learning_overhead_fraction": 0.10, "dmp_vs_movement_primitives": 5.0,
+           "mujoco_vs_bullet_env": 2.5, "mujoco_env_ratio": 0.7}
 
 
 def run(quick: bool = False, log=print, engine: str | None = None) -> dict:
@@ -232,7 +477,7 @@ def run(quick: bool = False, log=print, engine: str | None = None) -> dict:
     out = {"machine": {"python": platform.python_version(), "platform": platform.platform(),
                        "cpus": os.cpu_count(), "processor": platform.processor()}, "quick": quick,
            "engine": engine or _task("drawer", None).sim.engine}
-    for fn in (engine_and_env, rollout_speedup, plan_seconds, learning_overhead):
+    for fn in (engine_and_env, mujoco_vs_bullet, rollout_speedup, plan_seconds, learning_overhead):
         log(f"bench: {fn.__name__} ...")
         out.update(fn(quick, engine))
     log("bench: dmp_vs_movement_primitives ...")
@@ -240,12 +485,15 @@ def run(quick: bool = False, log=print, engine: str | None = None) -> dict:
     return out
 
 
-def format_table(r: dict) -> str:
-    def ok(v, target, smaller=False):
-        if v is None:
-            return "n/a"
-        return "meets" if (v <= target if smaller else v >= target) else "misses"
+def meets(v, target: float, smaller: bool = False) -> str:
+    """``meets`` or ``misses`` the target (at most it when ``smaller``), ``n/a`` for no figure."""
+    if v is None:
+        return "n/a"
+    return "meets" if (v <= target if smaller else v >= target) else "misses"
 
+
+def format_table(r: dict) -> str:
+    ok = meets
     rows = [
         ("engine_steps_per_s", f"{r['engine_steps_per_s']:.0f}", "", ""),
         ("env_physics_steps_per_s", f"{r['env_physics_steps_per_s']:.0f}", "", ""),
@@ -261,8 +509,28 @@ def format_table(r: dict) -> str:
                      ok(v, 0.10, smaller=True) if name != "microwave" else ""))
     v = r["dmp_vs_movement_primitives"]
     rows.append(("dmp_vs_movement_primitives", "n/a" if v is None else f"{v:.1f}", ">= 5", ok(v, 5.0)))
+    rows += mujoco_rows(r)
     w = max(len(a) for a, *_ in rows)
     return "\n".join(f"{a:<{w}}  {b:>10}  {c:>8}  {d}" for a, b, c, d in rows)
+
+
+def mujoco_rows(r: dict) -> list[tuple[str, str, str, str]]:
+    """The MuJoCo keys' rows: one per collision kind (and task), ``n/a`` when MuJoCo is missing."""
+    rows = []
+    specs = (("mujoco_engine_steps_per_s", "{:.0f}", None), ("mujoco_vs_bullet_engine", "{:.2f}", None),
+             ("mujoco_vs_bullet_env", "{:.2f}", TARGETS["mujoco_vs_bullet_env"]),
+             ("mujoco_env_ratio", "{:.2f}", TARGETS["mujoco_env_ratio"]))
+    for key, fmt, target in specs:
+        v = r.get(key)
+        if v is None:
+            rows.append((key, "n/a", "" if target is None else f">= {target}", "n/a" if target else ""))
+            continue
+        per_task = isinstance(next(iter(v.values())), dict)  # {task: {collision: x}} or {collision: x}
+        flat = {f"{task},{c}": x for task, per in v.items() for c, x in per.items()} if per_task else v
+        for label, x in flat.items():
+            rows.append((f"{key}[{label}]", fmt.format(x), "" if target is None else f">= {target}",
+                         "" if target is None else meets(x, target)))
+    return rows
 
 
 def write_json(r: dict, path: str | Path) -> None:
