@@ -85,26 +85,31 @@ class PlanbootEnv(gym.Env):
         arm = [(lo - JOINT_MARGIN, hi + JOINT_MARGIN) if lo < hi else (-np.inf, np.inf)
                for lo, hi in zip(lower.tolist(), upper.tolist())]
         self._sane = arm + [self.engine.object_sane_range()]
+        self._sane_low, self._sane_high = [lo for lo, _ in self._sane], [hi for _, hi in self._sane]
 
     def _fault(self, obs: np.ndarray) -> str | None:
         """None if ``obs`` (just observed) is a sane state, else what failed."""
         # on Python floats: for 8 numbers, 3x cheaper than numpy's comparisons and reductions (bench:
         # env_ratio); a NaN fails both comparisons
-        for i, (v, (lo, hi)) in enumerate(zip(obs.tolist(), self._sane)):
+        for v, lo, hi in zip(obs.tolist(), self._sane_low, self._sane_high):
             if not lo <= v <= hi:
                 break
         else:
             return self.engine.object_escaped()
         if not np.all(np.isfinite(obs)):
             return "the simulation returned a non-finite state"
+        i = next(i for i, (v, (lo, hi)) in enumerate(zip(obs.tolist(), self._sane)) if not lo <= v <= hi)
         if i == self.n_joints:
             return self.engine.object_escaped() or f"the object's joint value {v:.4g} is far outside its range"
         return f"arm joint {i} is at {v:.4g}, beyond its limit by more than {JOINT_MARGIN}"
 
     def _observe(self) -> np.ndarray:
-        self._obs[: self.n_joints] = self.engine.robot_q()
-        self._obs[self.n_joints] = self.engine.object_q()
-        return self._obs.copy()
+        """The observation (a new array); q_O also as a Python float in ``self._q_object``."""
+        obs = self._obs
+        obs[: self.n_joints] = self.engine.robot_q()
+        self._q_object = q_o = self.engine.object_q()
+        obs[self.n_joints] = q_o
+        return obs.copy()
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode at the task's fixed start state.
@@ -128,10 +133,13 @@ class PlanbootEnv(gym.Env):
         return obs, {"q_object": obs[self.n_joints]}
 
     def step(self, action):
-        # np.minimum(np.maximum()) is np.clip without its dispatch overhead (same numbers; bench: env_ratio)
-        a = np.minimum(np.maximum(np.asarray(action, dtype=float), self._neg_limits), self.velocity_limits)
-        self.engine.command_velocity(a)
-        self.engine.step(self.substeps)
+        # np.minimum(np.maximum()) is np.clip without its dispatch overhead (same numbers; bench: env_ratio),
+        # the second in place in the first's new array
+        a = np.maximum(np.asarray(action, dtype=float), self._neg_limits)
+        np.minimum(a, self.velocity_limits, out=a)
+        engine = self.engine
+        engine.command_velocity(a)
+        engine.step(self.substeps)
         obs = self._observe()
         self._t += 1
         truncated = self._t >= self.max_steps
@@ -142,9 +150,9 @@ class PlanbootEnv(gym.Env):
             return obs, self.idle_reward, True, truncated, {"q_object": obs[self.n_joints], "action": a,
                                                             "fault": f"step {self._t - 1}: {fault}"}
         self._last_obs = obs
-        q_o = obs[self.n_joints]
-        reward = float(task_reward(q_o, a, self.goal, self.c, self.action_weight))
-        return obs, reward, False, truncated, {"q_object": q_o, "action": a}
+        # on q_O as a Python float: the same IEEE operations as on numpy's scalar, without its overhead
+        reward = float(task_reward(self._q_object, a, self.goal, self.c, self.action_weight))
+        return obs, reward, False, truncated, {"q_object": obs[self.n_joints], "action": a}
 
     @property
     def world(self) -> Engine:

@@ -73,6 +73,12 @@ class MujocoEngine:
         self._cmd = _slice_or_index([int(m.jnt_dofadr[m.joint(n).id]) for n in self.scene.motor_joints])
         self._held = [(int(m.jnt_qposadr[m.joint(n).id]), k) for k, n in enumerate(self.scene.held_joints)]
         self._motor_tendons = {m.tendon(n).id: k for k, n in enumerate(self.scene.motor_joints)}
+        # views of MjData's buffers, made once: the per-step calls read and write through them (MjData's
+        # own attributes make a new array object at every access); an index array where the addresses
+        # are not consecutive (then indexing copies)
+        self._qpos, self._qvel = d.qpos, d.qvel
+        self._q_view = d.qpos[self._q] if isinstance(self._q, slice) else None
+        self._cmd_view = d.qvel[self._cmd] if isinstance(self._cmd, slice) else None
         o = task.object
         self._free = o.free
         if o.free:
@@ -143,13 +149,16 @@ class MujocoEngine:
     def command_velocity(self, qd: np.ndarray) -> None:
         """Velocity command of the arm's motors (each applies at most its ``robot.effort_limits``):
         the velocity of their drivers, which their inertia keeps until the next command."""
-        self.data.qvel[self._cmd] = qd
+        if self._cmd_view is not None:
+            self._cmd_view[:] = qd
+        else:
+            self._qvel[self._cmd] = qd
 
     def step(self, n: int = 1) -> None:
         mujoco.mj_step(self.model, self.data, n)
 
     def robot_q(self) -> np.ndarray:
-        return self.data.qpos[self._q].copy()
+        return self._q_view.copy() if self._q_view is not None else self._qpos[self._q]
 
     def robot_qd(self) -> np.ndarray:
         """(n_joints,) arm joint velocities (not part of the protocol; tests and benchmarks use it)."""
@@ -171,7 +180,7 @@ class MujocoEngine:
 
     def object_q(self) -> float:
         if not self._free:
-            return float(self.data.qpos[self._obj_qadr])
+            return self._qpos.item(self._obj_qadr)
         p = self._pos
         if self._ipos is None:
             x, y, z = p.tolist()
@@ -264,6 +273,7 @@ class MujocoEngine:
         self._close_renderers()
         self.data = None
         self.model = None
+        self._qpos = self._qvel = self._q_view = self._cmd_view = self._pos = self._quat = None
 
     def __enter__(self):
         return self
