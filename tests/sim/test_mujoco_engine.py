@@ -112,6 +112,20 @@ def test_zero_command_holds_the_arm_against_gravity(engine):
     assert np.abs(engine.motor_torques()[1]) > 10  # joint 2 carries the arm
 
 
+def test_motor_impedance_is_how_stiff_the_motors_hold(drawer):
+    creep = {}
+    for impedance in (0.999, 0.9999):
+        e = MujocoEngine(with_sim(drawer, motor_impedance=impedance))
+        try:
+            assert np.all(e.model.tendon_solimp_fri[:, :2] == impedance)
+            assert np.all(e.model.jnt_solimp[e._arm_jnt, :2] == 0.9999)  # the limits stay MuJoCo's stiffest
+            e.step(1200)  # 5 s
+            creep[impedance] = np.abs(e.robot_q() - HOME).max()
+        finally:
+            e.close()
+    assert creep[0.9999] < 1e-3 < creep[0.999] < 4e-3  # measured 5e-4 and 2.5e-3; PyBullet 2.3e-3
+
+
 def test_a_weak_arm_sags(drawer):
     e = MujocoEngine(with_effort(drawer, [5.0] * 7))
     try:

@@ -123,7 +123,8 @@ def test_to_dict_is_json_serialisable():
     assert d["robot"]["home"] == [0.0, 0.496, 0.0, -1.083, 0.0, 1.563, 0.0]
     assert d["object"]["goal"] == 0.30
     assert d["sim"] == {"physics_hz": 240.0, "control_hz": 60.0, "tracking_gain": 10.0, "engine": "bullet",
-                        "bullet": {"joint_erp": 0.2}, "mujoco": {"collision": "mesh", "contact_timeconst": 0.02}}
+                        "bullet": {"joint_erp": 0.2}, "mujoco": {"collision": "mesh", "contact_timeconst": 0.02,
+                                                                  "motor_impedance": 0.999}}
     assert set(d) == {"name", "path", "description", "env_id", "policy", "horizon", "robot", "object",
                       "fixtures", "reward", "sim", "planning", "dmp", "search", "demos", "noise", "mlp", "npg"}
 
@@ -206,6 +207,10 @@ BAD_VALUES = {
                                 ["sim.mujoco.contact_timeconst", "0.001", "two physics steps"]),
     "zero_contact_timeconst": ((SEARCH_END, SEARCH_END + "\n[sim.mujoco]\ncontact_timeconst = 0.0"),
                                ["sim.mujoco.contact_timeconst", "positive"]),
+    "motor_impedance_one": ((SEARCH_END, SEARCH_END + "\n[sim.mujoco]\nmotor_impedance = 1.0"),
+                            ["sim.mujoco.motor_impedance", "1.0", "[0.0001, 0.9999]"]),
+    "negative_motor_impedance": ((SEARCH_END, SEARCH_END + "\n[sim.mujoco]\nmotor_impedance = -0.5"),
+                                 ["sim.mujoco.motor_impedance", "-0.5", "[0.0001, 0.9999]"]),
     "unknown_in_sim_mujoco": ((SEARCH_END, SEARCH_END + "\n[sim.mujoco]\nintegrator = \"RK4\""),
                               ["sim.mujoco.integrator", "unknown key"]),
     "erp_in_both_places": (('engine = "bullet"', 'engine = "bullet"\njoint_erp = 0.1\n[sim.bullet]\njoint_erp = 0.1'),

@@ -161,10 +161,17 @@ class MujocoSimSpec:
     impact at the URDFs' combined restitution (Bullet's product; 0 aims at a rebound of 0.01). A
     shorter time constant is a stiffer contact and narrows the restitutions MuJoCo can give (about
     0 to 0.6 at the default and 240 Hz).
+
+    ``motor_impedance``: how stiff the arm's velocity motors are (MuJoCo's ``solimp`` of their
+    constraints, in [0.0001, 0.9999]; ``sim.mujoco.scene``). Each step a motor leaves about
+    (1 − d) of the velocity error the load would cause, so a held arm creeps: at the default 0.999,
+    2.5e-3 rad in 5 s, as PyBullet's motors (2.3e-3); at 0.9999 (MuJoCo's stiffest) 5e-4, and MuJoCo
+    steps the t-ball 1.27× slower (the drawer 1.1×; ``planboot bench``).
     """
 
     collision: str = "mesh"
     contact_timeconst: float = 0.02
+    motor_impedance: float = 0.999
 
 
 @dataclass(frozen=True)
@@ -628,6 +635,9 @@ def validate_task(spec: TaskSpec) -> None:
     if spec.sim.mujoco.contact_timeconst < 2 / spec.sim.physics_hz:
         raise TaskError(f"sim.mujoco.contact_timeconst: got {spec.sim.mujoco.contact_timeconst!r}; expected at "
                         f"least two physics steps ({2 / spec.sim.physics_hz:.4g} s), MuJoCo's lower bound")
+    if not 0.0001 <= spec.sim.mujoco.motor_impedance <= 0.9999:
+        raise TaskError(f"sim.mujoco.motor_impedance: got {spec.sim.mujoco.motor_impedance!r}; expected a value in "
+                        "[0.0001, 0.9999], MuJoCo's range of constraint impedance")
     ratio = spec.sim.physics_hz / spec.sim.control_hz
     if not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise TaskError(

@@ -44,9 +44,14 @@ the command (``command_velocity`` writes it), and a fixed tendon ``q_arm − q_d
 frictionloss is the joint's effort limit: the solver drives ``q̇_arm − q̇_cmd`` to zero with at most
 ±effort, together with the contacts and joint limits, as Bullet does. The drivers' inertia (1e6) is
 left out of the solver's scale (``stat.meaninertia``) and its tolerance is 1e-10: otherwise it stops
-while the motors slip (a held arm crept 0.04 rad in 5 s). Other movable robot joints (fingers) get
-stiff position actuators holding them where a reset leaves them, integrated implicitly
-(``implicitfast``).
+while the motors slip (a held arm crept 0.04 rad in 5 s). How stiff a motor is, is its constraint's
+impedance d (``[sim.mujoco] motor_impedance``): each step a motor leaves a velocity error of about
+(1 − d) h a₀ (a₀: the joint's acceleration without it, h the step), so a held arm creeps by that,
+while the solver works harder the closer d is to 1 (the friction row's regularisation is ∝ 1 − d,
+and Newton's line search crosses its kinks more often). At the default 0.999 a held arm creeps
+2.5e-3 rad in 5 s, as PyBullet's (2.3e-3); at MuJoCo's stiffest, 0.9999, 5e-4 rad, and the t-ball
+steps 1.27× slower (the drawer 1.1×). Other movable robot joints (fingers) get stiff position
+actuators holding them where a reset leaves them, integrated implicitly (``implicitfast``).
 """
 
 from __future__ import annotations
@@ -77,11 +82,11 @@ HOLD_KP = 1e4
 HOLD_KV = 1e2
 HOLD_FORCE = 500.0  # PyBullet's default force of a POSITION_CONTROL motor
 # the arm's velocity motors (see the module docstring): the driver joint's inertia (its velocity is
-# the command, unmoved by the motor's reaction), the constraint's impedance and time constant (in
-# physics steps: two is the stiffest MuJoCo allows)
+# the command, unmoved by the motor's reaction) and the constraint's time constant (in physics
+# steps: two is the stiffest MuJoCo allows); its impedance is [sim.mujoco] motor_impedance
 MOTOR_ARMATURE = 1e6
-MOTOR_IMPEDANCE = 0.9999
 MOTOR_STEPS = 2.0
+LIMIT_IMPEDANCE = 0.9999  # of the joint limits: MuJoCo's stiffest
 SOLVER_TOLERANCE = 1e-10
 LIMIT_DAMPRATIO = 4.0
 
@@ -342,7 +347,8 @@ def build_scene(task) -> Scene:
     spec.option.gravity = [0.0, 0.0, -9.81]
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     # MuJoCo's default (1e-8) lets the solver stop while the motors still slip (a held arm crept
-    # 0.04 rad in 5 s, measured); at 1e-10 it creeps 5e-4 rad, less than PyBullet's 2e-3
+    # 0.04 rad in 5 s, measured; at motor_impedance 0.999, 0.06 rad); at 1e-10 it creeps 5e-4 rad
+    # (0.9999) or 2.5e-3 (0.999, the default), against PyBullet's 2.3e-3
     spec.option.tolerance = SOLVER_TOLERANCE
     spec.visual.global_.fovy = 60.0  # PyBullet's camera
     spec.visual.global_.offwidth = 1280
@@ -447,7 +453,7 @@ def build_scene(task) -> Scene:
         drv = spec.worldbody.add_body(name=f"motor/{name}", mass=1.0, inertia=[1.0, 1.0, 1.0], explicitinertial=True)
         drv.add_joint(name=f"motor/{name}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], armature=MOTOR_ARMATURE)
         t = spec.add_tendon(name=f"motor/{name}", frictionloss=float(e), solref_friction=[timeconst, 1.0],
-                            solimp_friction=[MOTOR_IMPEDANCE, MOTOR_IMPEDANCE, 0.001, 0.5, 2.0])
+                            solimp_friction=[mjs.motor_impedance, mjs.motor_impedance, 0.001, 0.5, 2.0])
         t.wrap_joint("robot/" + name, 1.0)
         t.wrap_joint(f"motor/{name}", -1.0)
     for name in held:
@@ -464,7 +470,7 @@ def build_scene(task) -> Scene:
     for j in spec.joints:
         if j.type in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE) and not j.name.startswith("motor/"):
             j.solref_limit = [MOTOR_STEPS / task.sim.physics_hz, LIMIT_DAMPRATIO]
-            j.solimp_limit = [MOTOR_IMPEDANCE, MOTOR_IMPEDANCE, 0.001, 0.5, 2.0]
+            j.solimp_limit = [LIMIT_IMPEDANCE, LIMIT_IMPEDANCE, 0.001, 0.5, 2.0]
     try:
         model = spec.compile()
     except ValueError as e:
