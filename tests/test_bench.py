@@ -69,7 +69,8 @@ def test_mujoco_keys_measured_side_by_side():
     assert 0 < r["mujoco_env_ratio"]["drawer"]["mesh"] <= 1
     b = r["mujoco_breakdown"]["tball"]
     assert b["constraint_rows_per_step"] > 0 and b["solver_iterations_per_step"] > 0
-    assert abs(sum(b["fractions_of_mj_step"].values()) - 1) < 0.3  # the stages cover most of mj_step
+    assert b["us_per_step"]["mj_step"] > 0 and b["us_per_step"]["constraint solver"] > 0
+    assert set(r["mujoco_side_by_side"]["drawer"]["mesh"]) >= {"vs_bullet_rollout", "rollout_ratio"}
 
 
 def test_bench_json_must_be_a_json_file(tmp_path):

@@ -29,27 +29,32 @@ in the output's ``engine``.
 **MuJoCo against PyBullet** (whatever ``--engine`` says; ``None`` with ``mujoco_note`` when the
 ``mujoco`` extra is not installed), per ``[sim.mujoco] collision`` (``"mesh"``, ``"primitive"``):
 the same DMP rollouts (the planner demo, planned and executed on PyBullet, fitted by the DMP, and
-PI²-CMA's first samples around it) in one env per engine, run interleaved (the order rotating from
-repeat to repeat), medians of the repeats; a ratio is the median of the ratios of each repeat's
-two measurements, taken one right after the other.
+PI²-CMA's first samples around it, run by ``DMPLearner.rollout``) in one env per engine, run
+interleaved (the order rotating from repeat to repeat), timed in this thread's CPU time
+(``CLOCK``), medians of the repeats; a ratio is the median of the repeats' ratios of two
+measurements taken one right after the other.
 
 ``mujoco_engine_steps_per_s``, ``mujoco_vs_bullet_engine``
     Bare stepping: physics steps per second inside MuJoCo's ``step()`` alone during the drawer's
     rollouts (the arm moving, the hook pulling the drawer), and MuJoCo's rate over PyBullet's.
 ``mujoco_vs_bullet_env``
-    Per task (drawer, t-ball): the env's physics steps per second during the rollouts (as
-    ``env_physics_steps_per_s``: everything an update's rollouts do), MuJoCo's over PyBullet's.
+    Per task (drawer, t-ball): physics steps per second of the env (the time inside its ``step()``
+    and ``reset()``: command, physics, observation, fault check, reward) during the rollouts,
+    MuJoCo's over PyBullet's. Target >= 2.5.
 ``mujoco_env_ratio``
-    Per task: MuJoCo's ``env_ratio`` (time inside its ``step()`` over the rollouts' wall time).
+    Per task: MuJoCo's time inside its engine's ``step()`` over the time inside the env. Target
+    >= 0.7. (``mujoco_side_by_side`` also has both over the whole rollout, DMP integration and
+    tracking controller included, as ``env_ratio`` counts it: ``rollout_ratio``, ``vs_bullet_rollout``.)
 ``mujoco_breakdown`` (JSON only)
-    Per task, where MuJoCo's time goes in one of those rollouts: its stage timers (fractions of
-    ``mj_step``), the solver's iterations and line-search evaluations, constraint rows, islands
-    and contacts per physics step (by geom pair).
+    Per task, where MuJoCo's time goes in one of those rollouts (:func:`mujoco_breakdown`): the
+    cost of each stage of ``mj_step``, the solver's iterations and line-search evaluations,
+    constraint rows, islands and contacts per physics step.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import multiprocessing as mp
 import platform
 import statistics
@@ -281,14 +286,35 @@ def mujoco_unavailable() -> str | None:
     return None
 
 
+class CallTimer:
+    """Wraps ``obj.<name>`` (a method) so that the seconds spent inside its calls add up in
+    ``self.seconds``, by ``clock``."""
+
+    def __init__(self, obj, name: str, clock=time.perf_counter):
+        self.seconds = 0.0
+        self._fn = getattr(obj, name)
+        self._clock = clock
+        setattr(obj, name, self)
+
+    def __call__(self, *args, **kwargs):
+        clock = self._clock
+        t = clock()
+        out = self._fn(*args, **kwargs)
+        self.seconds += clock() - t
+        return out
+
+
 def side_by_side(task_name: str, rollouts: int, repeats: int) -> dict:
     """The task's DMP rollouts on PyBullet and on MuJoCo (each collision kind), interleaved.
 
     Every env runs the same ``rollouts`` parameter vectors (PI²-CMA's first samples around the DMP
     fitted to the planner demo, which is planned and executed on PyBullet, so that every engine
-    gets the same demo) through ``DMPLearner.rollout``, as an update does. Per config: the medians
-    of the repeats' wall time and time inside ``step()``, and per MuJoCo config the median of the
-    repeats' PyBullet-over-MuJoCo ratios of each (measured one right after the other)."""
+    gets the same demo) through ``DMPLearner.rollout``, as an update does. Three times are taken in
+    each: inside the engine's ``step()``, inside the env's ``step()`` and ``reset()`` (the command,
+    physics, observation, fault check and reward: the env's own work), and the whole rollout (with
+    the DMP integration and the tracking controller, as ``env_ratio`` counts it). Per config the
+    medians of the repeats, and per MuJoCo config the median of the repeats' PyBullet-over-MuJoCo
+    ratios of each (two measurements taken one right after the other)."""
     from planboot.experiments.learners import DMPLearner
     from planboot.experiments.ppb import collect_demos
     from planboot.experiments.rollouts import EXPLORATION, generator
@@ -303,49 +329,53 @@ def side_by_side(task_name: str, rollouts: int, repeats: int) -> dict:
             env = PlanbootEnv(t)
             learner = DMPLearner(t, env)
             learner.init_policy("planner", demos, 0)
-            runs[label] = (learner, StepTimer(env.engine, CLOCK), env)
+            # the engine's step inside the env's: the env's timers include the engine's
+            timers = (StepTimer(env.engine, CLOCK), CallTimer(env, "step", CLOCK), CallTimer(env, "reset", CLOCK))
+            runs[label] = (learner, timers, env)
         thetas = runs["bullet"][0].search.ask(generator(0, "planner", EXPLORATION, 0))[:rollouts]
         n_phys = len(thetas) * task.n_steps * task.substeps
         for learner, _, _ in runs.values():
             learner.rollout(thetas[:1])  # warm-up
-        total = {label: [] for label in runs}
-        inside = {label: [] for label in runs}
+        times = {label: {"engine": [], "env": [], "rollout": []} for label in runs}
         finals = {}
         labels = list(runs)
         for r in range(repeats):
             for label in labels[r % len(labels):] + labels[:r % len(labels)]:
-                learner, timer, _ = runs[label]
-                timer.seconds = 0.0
+                learner, (engine, step, reset), _ = runs[label]
+                engine.seconds = step.seconds = reset.seconds = 0.0
                 t0 = CLOCK()
                 ro = learner.rollout(thetas)
-                total[label].append(CLOCK() - t0)
-                inside[label].append(timer.seconds)
+                times[label]["rollout"].append(CLOCK() - t0)
+                times[label]["engine"].append(engine.seconds)
+                times[label]["env"].append(step.seconds + reset.seconds)
                 finals[label] = float(np.mean(ro.object_final))
     finally:
         for _, _, env in runs.values():
             env.close()
 
-    def paired(times, label):
-        return statistics.median(b / m for b, m in zip(times["bullet"], times[label]))
-
     out = {"rollouts": len(thetas), "repeats": repeats, "physics_steps": n_phys}
-    for label in runs:
-        med_total, med_inside = statistics.median(total[label]), statistics.median(inside[label])
-        row = {"engine_steps_per_s": n_phys / med_inside, "env_physics_steps_per_s": n_phys / med_total,
-               "env_ratio": med_inside / med_total, "mean_final_q_object": finals[label]}
+    for label, t in times.items():
+        med = {key: statistics.median(v) for key, v in t.items()}
+        row = {"engine_steps_per_s": n_phys / med["engine"], "env_physics_steps_per_s": n_phys / med["env"],
+               "rollout_physics_steps_per_s": n_phys / med["rollout"], "env_ratio": med["engine"] / med["env"],
+               "rollout_ratio": med["engine"] / med["rollout"], "mean_final_q_object": finals[label]}
         if label != "bullet":
-            row["vs_bullet_engine"] = paired(inside, label)
-            row["vs_bullet_env"] = paired(total, label)
+            for key in ("engine", "env", "rollout"):
+                row[f"vs_bullet_{key}"] = statistics.median(b / m for b, m in zip(times["bullet"][key], t[key]))
         out[label] = row
     return out
 
 
-def mujoco_breakdown(task_name: str, collision: str = "mesh") -> dict:
-    """Where MuJoCo's time goes in one of the task's DMP rollouts (the first PI²-CMA sample), from
-    inside the engine: MuJoCo's own stage timers as fractions of ``mj_step`` (a Python clock
-    callback, which adds a little to every stage), and per physics step the solver's iterations and
-    line-search evaluations (summed over the constraint islands), constraint rows, islands and
-    contacts, and the contacts by geom pair."""
+def mujoco_breakdown(task_name: str, collision: str = "mesh", every: int = 7) -> dict:
+    """Where MuJoCo's time goes in one of the task's DMP rollouts (the first PI²-CMA sample).
+
+    Per physics step, summed over the constraint islands: the solver's iterations and line-search
+    evaluations, constraint rows, islands and contacts, and the contacts by geom pair. And the cost
+    of each stage of ``mj_step`` (µs): every ``every``-th state of the rollout is restored and each
+    stage run on it again (``mj_forwardSkip`` skipping the position or the velocity stage,
+    ``mj_collision``, ``mj_fwdConstraint``), the least of three runs of five kept. (MuJoCo's own
+    stage timers need a clock callback; a Python one costs as much as a small stage and, on a
+    loaded machine, charges a preemption to whichever stage it falls in.)"""
     import mujoco
 
     from planboot.experiments.learners import DMPLearner
@@ -365,6 +395,7 @@ def mujoco_breakdown(task_name: str, collision: str = "mesh") -> dict:
     counts = {"solver_iterations": 0, "line_search_evaluations": 0, "constraint_rows": 0, "islands": 0,
               "contacts": 0}
     pairs: dict[str, int] = {}
+    states = []
     steps = 0
     step = engine.step
     max_iter = m.opt.iterations
@@ -372,6 +403,8 @@ def mujoco_breakdown(task_name: str, collision: str = "mesh") -> dict:
     def counted(n: int = 1) -> None:
         nonlocal steps
         for _ in range(n):
+            if steps % every == 0:
+                states.append((d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy(), d.qacc_warmstart.copy(), d.time))
             step(1)
             steps += 1
             for island in range(max(int(d.nisland), 1)):
@@ -388,23 +421,30 @@ def mujoco_breakdown(task_name: str, collision: str = "mesh") -> dict:
     engine.step = counted
     learner.rollout(theta)
     engine.step = step
-    stages = {"collision: broadphase": mujoco.mjtTimer.mjTIMER_COL_BROAD,
-              "collision: narrowphase": mujoco.mjtTimer.mjTIMER_COL_NARROW,
-              "kinematics": mujoco.mjtTimer.mjTIMER_POS_KINEMATICS,
-              "inertia": mujoco.mjtTimer.mjTIMER_POS_INERTIA,
-              "making constraints": mujoco.mjtTimer.mjTIMER_POS_MAKE,
-              "velocity": mujoco.mjtTimer.mjTIMER_VELOCITY,
-              "actuation": mujoco.mjtTimer.mjTIMER_ACTUATION,
-              "constraint solver": mujoco.mjtTimer.mjTIMER_CONSTRAINT,
-              "integration": mujoco.mjtTimer.mjTIMER_ADVANCE}
-    mujoco.set_mjcb_time(time.perf_counter)
-    try:
-        learner.rollout(theta)  # the timers count from the rollout's reset
-    finally:
-        mujoco.set_mjcb_time(None)
-    total = d.timer[mujoco.mjtTimer.mjTIMER_STEP].duration
-    fractions = {name: d.timer[timer].duration / total for name, timer in stages.items()}
-    out = {"collision": collision, "fractions_of_mj_step": fractions,
+    skip = mujoco.mjtStage
+    calls = {"step": lambda: mujoco.mj_step(m, d), "forward": lambda: mujoco.mj_forward(m, d),
+             "skip_position": lambda: mujoco.mj_forwardSkip(m, d, skip.mjSTAGE_POS, 0),
+             "skip_velocity": lambda: mujoco.mj_forwardSkip(m, d, skip.mjSTAGE_VEL, 0),
+             "collision": lambda: mujoco.mj_collision(m, d), "solver": lambda: mujoco.mj_fwdConstraint(m, d),
+             "nothing": lambda: None}
+    cost = dict.fromkeys(calls, 0.0)
+    for qpos, qvel, act, ctrl, warm, when in states:
+        for key, fn in calls.items():
+            best = math.inf
+            for _ in range(3):
+                d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:], d.qacc_warmstart[:], d.time = qpos, qvel, act, ctrl, warm, when
+                mujoco.mj_forward(m, d)
+                t0 = time.perf_counter()
+                for _ in range(5):
+                    fn()
+                best = min(best, (time.perf_counter() - t0) / 5)
+            cost[key] += best
+    us = {key: 1e6 * (v - cost["nothing"]) / len(states) for key, v in cost.items()}
+    stages = {"position": us["forward"] - us["skip_position"], "of which collision": us["collision"],
+              "velocity": us["skip_position"] - us["skip_velocity"],
+              "actuation and acceleration": us["skip_velocity"] - us["solver"], "constraint solver": us["solver"],
+              "integration": us["step"] - us["forward"]}
+    out = {"collision": collision, "us_per_step": {"mj_step": us["step"], **stages},
            **{f"{key}_per_step": v / steps for key, v in counts.items()},
            "contacts_per_step_by_pair": {k: v / steps for k, v in sorted(pairs.items(), key=lambda kv: -kv[1])},
            "model": {"nv": int(m.nv), "nbody": int(m.nbody), "ngeom": int(m.ngeom), "explicit_pairs": int(m.npair)}}
