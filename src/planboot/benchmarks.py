@@ -373,7 +373,8 @@ def mujoco_breakdown(task_name: str, collision: str = "mesh", every: int = 7) ->
     evaluations, constraint rows, islands and contacts, and the contacts by geom pair. And the cost
     of each stage of ``mj_step`` (µs): every ``every``-th state of the rollout is restored and each
     stage run on it again (``mj_forwardSkip`` skipping the position or the velocity stage,
-    ``mj_collision``, ``mj_fwdConstraint``), the least of three runs of five kept. (MuJoCo's own
+    ``mj_collision``, ``mj_fwdConstraint``), the least of five runs kept (a run preempted by the
+    machine's other work is not the least). (MuJoCo's own
     stage timers need a clock callback; a Python one costs as much as a small stage and, on a
     loaded machine, charges a preemption to whichever stage it falls in.)"""
     import mujoco
@@ -428,16 +429,16 @@ def mujoco_breakdown(task_name: str, collision: str = "mesh", every: int = 7) ->
              "collision": lambda: mujoco.mj_collision(m, d), "solver": lambda: mujoco.mj_fwdConstraint(m, d),
              "nothing": lambda: None}
     cost = dict.fromkeys(calls, 0.0)
+    clock = time.perf_counter
     for qpos, qvel, act, ctrl, warm, when in states:
         for key, fn in calls.items():
             best = math.inf
-            for _ in range(3):
+            for _ in range(5):
                 d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:], d.qacc_warmstart[:], d.time = qpos, qvel, act, ctrl, warm, when
                 mujoco.mj_forward(m, d)
-                t0 = time.perf_counter()
-                for _ in range(5):
-                    fn()
-                best = min(best, (time.perf_counter() - t0) / 5)
+                t0 = clock()
+                fn()
+                best = min(best, clock() - t0)
             cost[key] += best
     us = {key: 1e6 * (v - cost["nothing"]) / len(states) for key, v in cost.items()}
     stages = {"position": us["forward"] - us["skip_position"], "of which collision": us["collision"],
