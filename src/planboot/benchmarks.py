@@ -30,9 +30,8 @@ in the output's ``engine``.
 ``mujoco`` extra is not installed), per ``[sim.mujoco] collision`` (``"mesh"``, ``"primitive"``):
 the same DMP rollouts (the planner demo, planned and executed on PyBullet, fitted by the DMP, and
 PI²-CMA's first samples around it, run by ``DMPLearner.rollout``) in one env per engine, run
-interleaved (the order rotating from repeat to repeat), timed in this thread's CPU time
-(``CLOCK``), medians of the repeats; a ratio is the median of the repeats' ratios of two
-measurements taken one right after the other.
+interleaved rollout by rollout (the order rotating), timed in this thread's CPU time (``CLOCK``),
+medians of the repeats; a ratio is the median of the repeats' ratios (:func:`side_by_side`).
 
 ``mujoco_engine_steps_per_s``, ``mujoco_vs_bullet_engine``
     Bare stepping: physics steps per second inside MuJoCo's ``step()`` alone during the drawer's
@@ -309,12 +308,13 @@ def side_by_side(task_name: str, rollouts: int, repeats: int) -> dict:
 
     Every env runs the same ``rollouts`` parameter vectors (PI²-CMA's first samples around the DMP
     fitted to the planner demo, which is planned and executed on PyBullet, so that every engine
-    gets the same demo) through ``DMPLearner.rollout``, as an update does. Three times are taken in
-    each: inside the engine's ``step()``, inside the env's ``step()`` and ``reset()`` (the command,
-    physics, observation, fault check and reward: the env's own work), and the whole rollout (with
-    the DMP integration and the tracking controller, as ``env_ratio`` counts it). Per config the
-    medians of the repeats, and per MuJoCo config the median of the repeats' PyBullet-over-MuJoCo
-    ratios of each (two measurements taken one right after the other)."""
+    gets the same demo) through ``DMPLearner.rollout``, one rollout per call, each rollout on every
+    config before the next (the order rotating). Three times are taken in each: inside the engine's
+    ``step()``, inside the env's ``step()`` and ``reset()`` (the command, physics, observation,
+    fault check and reward: the env's own work), and the whole rollout (with the DMP integration and
+    the tracking controller, as ``env_ratio`` counts it). A repeat sums them over the rollouts. Per
+    config the medians of the repeats, and per MuJoCo config the median of the repeats'
+    PyBullet-over-MuJoCo ratios of each."""
     from planboot.experiments.learners import DMPLearner
     from planboot.experiments.ppb import collect_demos
     from planboot.experiments.rollouts import EXPLORATION, generator
@@ -337,18 +337,24 @@ def side_by_side(task_name: str, rollouts: int, repeats: int) -> dict:
         for learner, _, _ in runs.values():
             learner.rollout(thetas[:1])  # warm-up
         times = {label: {"engine": [], "env": [], "rollout": []} for label in runs}
-        finals = {}
+        finals = {label: [] for label in runs}
         labels = list(runs)
         for r in range(repeats):
-            for label in labels[r % len(labels):] + labels[:r % len(labels)]:
-                learner, (engine, step, reset), _ = runs[label]
+            rollout = dict.fromkeys(labels, 0.0)
+            for _, (engine, step, reset), _ in runs.values():
                 engine.seconds = step.seconds = reset.seconds = 0.0
-                t0 = CLOCK()
-                ro = learner.rollout(thetas)
-                times[label]["rollout"].append(CLOCK() - t0)
+            for i in range(len(thetas)):  # rollout by rollout, so that a slow spell hits every config alike
+                k = (r * len(thetas) + i) % len(labels)
+                for label in labels[k:] + labels[:k]:
+                    t0 = CLOCK()
+                    ro = runs[label][0].rollout(thetas[i:i + 1])
+                    rollout[label] += CLOCK() - t0
+                    if r == 0:
+                        finals[label].append(float(ro.object_final[0]))
+            for label, (_, (engine, step, reset), _) in runs.items():
+                times[label]["rollout"].append(rollout[label])
                 times[label]["engine"].append(engine.seconds)
                 times[label]["env"].append(step.seconds + reset.seconds)
-                finals[label] = float(np.mean(ro.object_final))
     finally:
         for _, _, env in runs.values():
             env.close()
@@ -358,7 +364,7 @@ def side_by_side(task_name: str, rollouts: int, repeats: int) -> dict:
         med = {key: statistics.median(v) for key, v in t.items()}
         row = {"engine_steps_per_s": n_phys / med["engine"], "env_physics_steps_per_s": n_phys / med["env"],
                "rollout_physics_steps_per_s": n_phys / med["rollout"], "env_ratio": med["engine"] / med["env"],
-               "rollout_ratio": med["engine"] / med["rollout"], "mean_final_q_object": finals[label]}
+               "rollout_ratio": med["engine"] / med["rollout"], "mean_final_q_object": float(np.mean(finals[label]))}
         if label != "bullet":
             for key in ("engine", "env", "rollout"):
                 row[f"vs_bullet_{key}"] = statistics.median(b / m for b, m in zip(times["bullet"][key], t[key]))
