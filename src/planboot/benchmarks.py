@@ -53,7 +53,6 @@ medians of the repeats; a ratio is the median of the repeats' ratios (:func:`sid
 from __future__ import annotations
 
 import json
-import math
 import multiprocessing as mp
 import platform
 import statistics
@@ -372,19 +371,9 @@ def side_by_side(task_name: str, rollouts: int, repeats: int) -> dict:
     return out
 
 
-def mujoco_breakdown(task_name: str, collision: str = "mesh", every: int = 7) -> dict:
-    """Where MuJoCo's time goes in one of the task's DMP rollouts (the first PI²-CMA sample).
-
-    Per physics step, summed over the constraint islands: the solver's iterations and line-search
-    evaluations, constraint rows, islands and contacts, and the contacts by geom pair. And the cost
-    of each stage of ``mj_step`` (µs): every ``every``-th state of the rollout is restored and each
-    stage run on it again (``mj_forwardSkip`` skipping the position or the velocity stage,
-    ``mj_collision``, ``mj_fwdConstraint``), the least of five runs kept (a run preempted by the
-    machine's other work is not the least). (MuJoCo's own
-    stage timers need a clock callback; a Python one costs as much as a small stage and, on a
-    loaded machine, charges a preemption to whichever stage it falls in.)"""
-    import mujoco
-
+def mujoco_breakdown(task_name: str, collision: str = "mesh") -> dict:
+    """Where MuJoCo's time goes in one of the task's DMP rollouts (the first PI²-CMA sample): the
+    MuJoCo engine's own breakdown (``MujocoEngine.breakdown``, ``planboot.sim.mujoco.profile``)."""
     from planboot.experiments.learners import DMPLearner
     from planboot.experiments.ppb import collect_demos
     from planboot.experiments.rollouts import EXPLORATION, generator
@@ -394,68 +383,13 @@ def mujoco_breakdown(task_name: str, collision: str = "mesh", every: int = 7) ->
     demos = collect_demos(task, log=lambda *a: None)
     t = with_collision(task, collision)
     env = PlanbootEnv(t)
-    learner = DMPLearner(t, env)
-    learner.init_policy("planner", demos, 0)
-    theta = learner.search.ask(generator(0, "planner", EXPLORATION, 0))[:1]
-    engine = env.engine
-    m, d = engine.model, engine.data
-    counts = {"solver_iterations": 0, "line_search_evaluations": 0, "constraint_rows": 0, "islands": 0,
-              "contacts": 0}
-    pairs: dict[str, int] = {}
-    states = []
-    steps = 0
-    step = engine.step
-    max_iter = m.opt.iterations
-
-    def counted(n: int = 1) -> None:
-        nonlocal steps
-        for _ in range(n):
-            if steps % every == 0:
-                states.append((d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy(), d.qacc_warmstart.copy(), d.time))
-            step(1)
-            steps += 1
-            for island in range(max(int(d.nisland), 1)):
-                k = min(int(d.solver_niter[island]), max_iter)
-                counts["solver_iterations"] += k
-                counts["line_search_evaluations"] += sum(int(d.solver[island * max_iter + j].neval) for j in range(k))
-            counts["constraint_rows"] += int(d.nefc)
-            counts["islands"] += int(d.nisland)
-            counts["contacts"] += int(d.ncon)
-            for c in d.contact[:d.ncon] if d.ncon else ():
-                key = f"{m.geom(int(c.geom1)).name} ~ {m.geom(int(c.geom2)).name}"
-                pairs[key] = pairs.get(key, 0) + 1
-
-    engine.step = counted
-    learner.rollout(theta)
-    engine.step = step
-    skip = mujoco.mjtStage
-    calls = {"step": lambda: mujoco.mj_step(m, d), "forward": lambda: mujoco.mj_forward(m, d),
-             "skip_position": lambda: mujoco.mj_forwardSkip(m, d, skip.mjSTAGE_POS, 0),
-             "skip_velocity": lambda: mujoco.mj_forwardSkip(m, d, skip.mjSTAGE_VEL, 0),
-             "collision": lambda: mujoco.mj_collision(m, d), "solver": lambda: mujoco.mj_fwdConstraint(m, d),
-             "nothing": lambda: None}
-    cost = dict.fromkeys(calls, 0.0)
-    clock = time.perf_counter
-    for qpos, qvel, act, ctrl, warm, when in states:
-        for key, fn in calls.items():
-            best = math.inf
-            for _ in range(5):
-                d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:], d.qacc_warmstart[:], d.time = qpos, qvel, act, ctrl, warm, when
-                mujoco.mj_forward(m, d)
-                t0 = clock()
-                fn()
-                best = min(best, clock() - t0)
-            cost[key] += best
-    us = {key: 1e6 * (v - cost["nothing"]) / len(states) for key, v in cost.items()}
-    stages = {"position": us["forward"] - us["skip_position"], "of which collision": us["collision"],
-              "velocity": us["skip_position"] - us["skip_velocity"],
-              "actuation and acceleration": us["skip_velocity"] - us["solver"], "constraint solver": us["solver"],
-              "integration": us["step"] - us["forward"]}
-    out = {"collision": collision, "us_per_step": {"mj_step": us["step"], **stages},
-           **{f"{key}_per_step": v / steps for key, v in counts.items()},
-           "contacts_per_step_by_pair": {k: v / steps for k, v in sorted(pairs.items(), key=lambda kv: -kv[1])},
-           "model": {"nv": int(m.nv), "nbody": int(m.nbody), "ngeom": int(m.ngeom), "explicit_pairs": int(m.npair)}}
-    env.close()
+    try:
+        learner = DMPLearner(t, env)
+        learner.init_policy("planner", demos, 0)
+        theta = learner.search.ask(generator(0, "planner", EXPLORATION, 0))[:1]
+        out = {"collision": collision, **env.engine.breakdown(lambda: learner.rollout(theta))}
+    finally:
+        env.close()
     return out
 
 

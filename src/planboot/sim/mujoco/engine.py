@@ -205,6 +205,13 @@ class MujocoEngine:
         self.object_q()
         return bool(np.linalg.norm(np.asarray(self._last) - self.rest) > self.radius)
 
+    def breakdown(self, run, every: int = 7) -> dict:
+        """Where MuJoCo's time goes while ``run()`` steps this engine (not part of the protocol;
+        ``planboot bench`` uses it): ``planboot.sim.mujoco.profile.breakdown``. Resets the engine."""
+        from planboot.sim.mujoco.profile import breakdown
+
+        return breakdown(self, run, every)
+
     def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
         m = self.model
         lower = np.where(m.jnt_limited[self._arm_jnt], m.jnt_range[self._arm_jnt, 0], -np.inf)
