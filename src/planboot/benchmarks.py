@@ -3,8 +3,8 @@
 Absolute times are noise on a shared machine; each figure below is a ratio of two things measured
 one right after the other in this process, or a median of repeats.
 
-Every figure is of one engine (``--engine``, default each task's ``[sim] engine``: PyBullet), named
-in the output's ``engine``.
+Every figure but the MuJoCo ones (below) is of one engine (``--engine``, default each task's
+``[sim] engine``: PyBullet), named in the output's ``engine``.
 
 ``engine_steps_per_s``
     The drawer scene advanced by the engine's ``step`` alone: the time inside those calls during the
@@ -253,11 +253,11 @@ MUJOCO_TASKS = ("drawer", "tball")
 COLLISIONS = ("mesh", "primitive")
 MUJOCO_KEYS = ("mujoco_engine_steps_per_s", "mujoco_vs_bullet_engine", "mujoco_vs_bullet_env", "mujoco_env_ratio")
 # The side by side counts this thread's CPU time: on a shared machine the time the process waits for a
-# core is not its own, and it falls on either engine at random. Measured, three runs of each at a load
-# of 4 on 2 cores: mujoco_vs_bullet_env[drawer, mesh] 1.47-1.99 by wall time, 2.01-2.06 by CPU time;
-# [tball, mesh] 1.57-2.11 and 1.73-1.80. Both engines step in this thread; what is left out is the
-# work of BLAS threads in the DMP integration (the same for both engines). A reading costs 0.3 µs,
-# against 60-150 µs of physics per control step.
+# core is not its own, and it falls on either engine at random. Measured (three runs of each at a load
+# of 4 on 2 cores, MuJoCo over PyBullet over whole batched rollouts): drawer 1.47-1.99 by wall time,
+# 2.01-2.06 by CPU time; t-ball 1.57-2.11 and 1.73-1.80. Both engines step in this thread; what is
+# left out is the work of BLAS threads in the DMP integration (the same for both engines). A reading
+# costs 0.3 µs, against 50-150 µs of physics per control step.
 CLOCK = time.thread_time
 
 
