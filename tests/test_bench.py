@@ -78,3 +78,14 @@ def test_bench_json_must_be_a_json_file(tmp_path):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "--json" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "b.txt").exists()
+
+
+def test_kitchen_wrapper_measured_against_the_bare_suite_env():
+    from planboot.benchmarks import kitchen_env
+
+    r = kitchen_env(quick=True)
+    # both rates positive and finite; the wrapper does the suite's step and more, so it is not
+    # faster than the bare env by more than the noise of a shared machine
+    assert math.isfinite(r["kitchen_env_steps_per_s"]) and r["kitchen_env_steps_per_s"] > 0
+    assert math.isfinite(r["kitchen_suite_steps_per_s"]) and r["kitchen_suite_steps_per_s"] > 0
+    assert 0 < r["kitchen_env_ratio"] < 1.5

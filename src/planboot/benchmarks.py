@@ -44,6 +44,11 @@ medians of the repeats; a ratio is the median of the repeats' ratios (:func:`sid
     Per task: MuJoCo's time inside its engine's ``step()`` over the time inside the env. Target
     >= 0.7. (``mujoco_side_by_side`` also has both over the whole rollout, DMP integration and
     tracking controller included, as ``env_ratio`` counts it: ``rollout_ratio``, ``vs_bullet_rollout``.)
+``kitchen_env_ratio``
+    The FrankaKitchen wrapper (``suites.kitchen``: planboot's env over the suite's own env,
+    ``kitchen-microwave``) against the suite's env stepped bare with a zero action, env steps per
+    second, interleaved, CPU time; and both rates (``kitchen_env_steps_per_s``,
+    ``kitchen_suite_steps_per_s``). ``None`` with a note without gymnasium-robotics.
 ``mujoco_breakdown`` (JSON only)
     Per task, where MuJoCo's time goes in one of those rollouts (:func:`mujoco_breakdown`): the
     cost of each stage of ``mj_step``, the solver's iterations and line-search evaluations,
@@ -446,6 +451,42 @@ def mujoco_vs_bullet(quick: bool, engine: str | None = None) -> dict:
     }
 
 
+def kitchen_env(quick: bool, engine: str | None = None) -> dict:
+    """The kitchen wrapper's env steps per second against the suite's env stepped bare (zero
+    action), episode by episode in turn, in CPU time (``CLOCK``)."""
+    try:
+        from planboot.suites import kitchen
+        from planboot.tasks.spec import load_task
+
+        task = load_task("kitchen-microwave")
+    except Exception as e:  # gymnasium-robotics (or mujoco) missing: the key says so
+        return {"kitchen_env_ratio": None, "kitchen_note": f"{type(e).__name__}: {e}"}
+    from planboot.sim.env import PlanbootEnv
+
+    env = PlanbootEnv(task)
+    bare = kitchen.make_suite_env(task.suite, task.n_steps + 1)
+    zero7, zero9 = np.zeros(7), np.zeros(9)
+    n = task.n_steps
+    ours, theirs = [], []
+    try:
+        for _ in range(2 if quick else 5):
+            t = CLOCK()
+            env.reset()
+            for _ in range(n):
+                env.step(zero7)
+            ours.append(n / (CLOCK() - t))
+            t = CLOCK()
+            bare.reset(seed=0)
+            for _ in range(n):
+                bare.step(zero9)
+            theirs.append(n / (CLOCK() - t))
+    finally:
+        env.close()
+        bare.close()
+    a, b = statistics.median(ours), statistics.median(theirs)
+    return {"kitchen_env_ratio": a / b, "kitchen_env_steps_per_s": a, "kitchen_suite_steps_per_s": b}
+
+
 TARGETS = {"env_ratio": 0.7, "rollout_speedup_2_workers": 1.7, "plan_seconds": 1.0,
            "learning_overhead_fraction": 0.10, "dmp_vs_movement_primitives": 5.0,
            "mujoco_vs_bullet_env": 2.5, "mujoco_env_ratio": 0.7}
@@ -458,7 +499,7 @@ def run(quick: bool = False, log=print, engine: str | None = None) -> dict:
     out = {"machine": {"python": platform.python_version(), "platform": platform.platform(),
                        "cpus": os.cpu_count(), "processor": platform.processor()}, "quick": quick,
            "engine": engine or _task("drawer", None).sim.engine}
-    for fn in (engine_and_env, mujoco_vs_bullet, rollout_speedup, plan_seconds, learning_overhead):
+    for fn in (engine_and_env, mujoco_vs_bullet, rollout_speedup, plan_seconds, learning_overhead, kitchen_env):
         log(f"bench: {fn.__name__} ...")
         out.update(fn(quick, engine))
     log("bench: dmp_vs_movement_primitives ...")
@@ -491,6 +532,8 @@ def format_table(r: dict) -> str:
     v = r["dmp_vs_movement_primitives"]
     rows.append(("dmp_vs_movement_primitives", "n/a" if v is None else f"{v:.1f}", ">= 5", ok(v, 5.0)))
     rows += mujoco_rows(r)
+    v = r.get("kitchen_env_ratio")
+    rows.append(("kitchen_env_ratio", "n/a" if v is None else f"{v:.2f}", "", ""))
     w = max(len(a) for a, *_ in rows)
     return "\n".join(f"{a:<{w}}  {b:>10}  {c:>8}  {d}" for a, b, c, d in rows)
 
