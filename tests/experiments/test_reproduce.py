@@ -246,7 +246,12 @@ def test_quick_and_full_budgets():
     quick = plan_reproduction(quick=True)
     assert [e.task.name for e in quick.experiments] == ["microwave", "microwave-near", "drawer", "tball"]
     assert all(len(e.seeds) == 3 and e.inits == ("planner", "random") for e in quick.experiments)
-    assert {e.task.name: e.iterations for e in quick.experiments} == QUICK_ITERATIONS
+    assert {e.task.name: e.iterations for e in quick.experiments} == {
+        k: v for k, v in QUICK_ITERATIONS.items() if not k.startswith("kitchen-")}
+    kitchen = plan_reproduction(quick=True, suite="kitchen")
+    assert [e.task.name for e in kitchen.experiments] == ["kitchen-microwave", "kitchen-slide-cabinet",
+                                                          "kitchen-hinge-cabinet", "kitchen-light-switch"]
+    assert all(e.iterations == 10 and len(e.seeds) == 3 for e in kitchen.experiments)
     full = plan_reproduction()
     assert all(len(e.seeds) == 20 for e in full.experiments)
     assert {e.task.name: (e.iterations, e.rollouts) for e in full.experiments} == {
@@ -256,6 +261,7 @@ def test_quick_and_full_budgets():
 @pytest.mark.parametrize("args, words", [
     (["--tasks", "drawer,drawer"], ["--tasks", "each task once"]),
     (["--tasks", "nosuch"], ["task", "nosuch"]),
+    (["--suite", "kitchen", "--engine", "bullet"], ["engine", "'bullet'", "suite's own env"]),
     (["--seeds", "0"], ["--seeds", "0"]),
     (["--executor", "slurm"], ["--executor", "slurm"]),
     (["--address", "ray://x:1"], ["--address", "--executor ray"]),

@@ -62,7 +62,7 @@ class Plan:
         return self.out / exp.task.name
 
 
-def plan_reproduction(tasks=TASKS, seeds: int | None = None, quick: bool = False,
+def plan_reproduction(tasks=None, seeds: int | None = None, quick: bool = False,
                       iterations: int | None = None, rollouts: int | None = None,
                       out: str | Path = "runs/reproduce", engine: str | None = None,
                       suite: str | None = None) -> Plan:
