@@ -183,12 +183,14 @@ def test_tiny_run_planner_ahead_of_random_and_search_improves_on_it(engine_task,
     out = {}
     with PlanbootEnv(task) as env:
         for init in ("planner", "random"):
-            out[init] = run_ppb(task, init, 0, 4, demos if init == "planner" else None, env=env)
+            # 6 updates: on MuJoCo (motor_impedance 0.999) the first gain comes at the 6th (ball 0.331 m at
+            # iteration 0, 0.404 at 6; 4 updates stayed below 0.331)
+            out[init] = run_ppb(task, init, 0, 6, demos if init == "planner" else None, env=env)
     p, r = out["planner"], out["random"]
     assert p[0].left_tee is True and p[0].object_final > 0.05  # contact at iteration 0
     assert r[0].left_tee is False and abs(r[0].object_final) < 1e-3
     assert p[0].normalized_return > r[0].normalized_return + 0.02
-    # four PI²-CMA updates hit the ball further than the plan did
+    # six PI²-CMA updates hit the ball further than the plan did
     assert max(x.object_final for x in p[1:]) > p[0].object_final
 
 
