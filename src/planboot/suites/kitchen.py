@@ -87,8 +87,14 @@ class Facts:
     threshold: float
 
 
-@functools.lru_cache(maxsize=4)
 def facts(env_id: str = ENV_ID) -> Facts:
+    """What the suite's loaded model says (its env is made once per process: ``_loaded``)."""
+    return _loaded(env_id)[0]
+
+
+@functools.lru_cache(maxsize=2)
+def _loaded(env_id: str):
+    """(``Facts``, a copy of the suite env's ``MjModel``), from one env made and closed here."""
     import mujoco
 
     if env_id != ENV_ID:
@@ -118,7 +124,7 @@ def facts(env_id: str = ENV_ID) -> Facts:
             goals={k: np.asarray(v, dtype=float) for k, v in ke.OBS_ELEMENT_GOALS.items()},
             task_indices={k: np.asarray(v) for k, v in ke.OBS_ELEMENT_INDICES.items()},
             threshold=float(ke.BONUS_THRESH),
-        )
+        ), copy.deepcopy(m)
     finally:
         env.close()
 
@@ -235,19 +241,9 @@ def validate(spec) -> None:
 # The planner's side: the object's kinematic estimate, the robot and the scene
 # --------------------------------------------------------------------------------------------
 
-@functools.lru_cache(maxsize=2)
-def _suite_model(env_id: str):
-    """The suite env's ``MjModel`` (loaded once per process; never stepped: only copied)."""
-    env = make_suite_env(_Suite(env_id, "microwave"), 1)
-    try:
-        return copy.deepcopy(env.unwrapped.model)
-    finally:
-        env.close()
-
-
 def planner_mjmodel(env_id: str = ENV_ID):
-    """A fresh copy of the suite's model, the planner's own."""
-    return copy.deepcopy(_suite_model(env_id))
+    """A fresh copy of the suite's model, the planner's own (never the env's)."""
+    return copy.deepcopy(_loaded(env_id)[1])
 
 
 def object_model(task):
