@@ -181,3 +181,14 @@ def test_a_tiny_run_learns_from_the_plan_and_random_does_not_move_the_door(tmp_p
     assert p["iteration0_object_mean"] > 0.37 / 4  # the planner's demo, cloned, slides the door (0.27 measured)
     assert p["final_mean"] > p["iteration0_mean"]  # and the search improves on it
     assert r["final_object_mean"] < 0.05 and p["final_mean"] > r["final_mean"] + 0.2
+
+
+def test_the_mlp_examples_are_the_kitchen_tasks_with_the_other_policy_class():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2] / "examples" / "kitchen"
+    for name in KITCHEN:
+        mlp = load_task(root / f"{name}-mlp.toml")
+        dmp = load_task(name)
+        assert mlp.policy == "mlp" and mlp.demos.n == 10 and mlp.demos.start_std > 0
+        assert (mlp.suite, mlp.object, mlp.robot) == (dmp.suite, dmp.object, dmp.robot)
