@@ -198,7 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser("reproduce", help="the paper's Figure 3: every task, planner vs random, many seeds")
     rp.add_argument("--quick", action="store_true",
-                    help="3 seeds and shorter searches (7-9 minutes on 2 cores) instead of 20 seeds")
+                    help="3 seeds and shorter searches (about 6.5 minutes on 2 cores, 4.5 on MuJoCo) instead of 20 seeds")
     rp.add_argument("--seeds", type=_positive_int("--seeds"), default=None,
                     help="number of seeds, 0..N-1 (default 20; 3 with --quick)")
     rp.add_argument("--tasks", type=_tasks, default=None,

@@ -41,7 +41,7 @@ PAPER_SEEDS = 20
 SUITE_TASKS = {"kitchen": ("kitchen-microwave", "kitchen-slide-cabinet", "kitchen-hinge-cabinet",
                            "kitchen-light-switch")}
 
-# --quick: 3 seeds and shorter searches, 7-9 minutes on 2 cores (measured: README).
+# --quick: 3 seeds and shorter searches, about 6.5 minutes on 2 cores, 4.5 on MuJoCo (measured: README).
 QUICK_SEEDS = 3
 QUICK_ITERATIONS = {"drawer": 20, "microwave": 15, "microwave-near": 15, "tball": 30,
                     **{name: 10 for name in SUITE_TASKS["kitchen"]}}
