@@ -211,15 +211,17 @@ def _f(v) -> float | None:
 def summary_markdown(summary: dict) -> str:
     lines = ["# planboot reproduction: planner vs random initialisation", "",
              "Normalised return 1 − R/R_idle, mean ± s.e. over seeds; object q_O at the end of the "
-             "evaluation episode (mean); tests at the final iteration, two-sided.", "",
-             "| task | method | seeds | iteration 0 | final | object 0 → final | Welch t (df), p | Mann-Whitney U, p |",
-             "|---|---|---|---|---|---|---|---|"]
+             "evaluation episode (mean); success at the final iteration (a suite's task: the suite's own "
+             "criterion, e.g. FrankaKitchen's episode_task_completions; else q_O within 10 % of the goal); "
+             "tests at the final iteration, two-sided.", "",
+             "| task | method | seeds | iteration 0 | final | object 0 → final | success | Welch t (df), p | Mann-Whitney U, p |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for name, t in summary["tasks"].items():
         test = t["final_test"]
         for init in ("planner", "random"):
             s = t["arms"].get(f"{name}/{init}")
             if s is None or "final_mean" not in s:
-                lines.append(f"| {name} | {t['methods'][init]} | 0 | – | – | – | – | – |")
+                lines.append(f"| {name} | {t['methods'][init]} | 0 | – | – | – | – | – | – |")
                 continue
             if init == "planner":
                 welch = ("–" if test["welch_t"] is None else
@@ -231,7 +233,8 @@ def summary_markdown(summary: dict) -> str:
             lines.append(
                 f"| {name} | {s['method']} | {s['seeds']} | {s['iteration0_mean']:.3f} ± {s['iteration0_se']:.3f} "
                 f"| {s['final_mean']:.3f} ± {s['final_se']:.3f} (it {s['final_iteration']}) "
-                f"| {s['iteration0_object_mean']:.3f} → {s['final_object_mean']:.3f} | {welch} | {mwu} |")
+                f"| {s['iteration0_object_mean']:.3f} → {s['final_object_mean']:.3f} "
+                f"| {s['final_success_rate']:.0%} | {welch} | {mwu} |")
     if summary["failed"]:
         lines += ["", "Failed runs:", ""]
         lines += [f"- {f['task']}/{f['init']}/seed {f['seed']}: {f['error']}" for f in summary["failed"]]
