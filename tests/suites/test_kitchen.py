@@ -4,6 +4,8 @@ the suite's scene, the demos executed in the suite's env, and its own success bo
 import dataclasses
 import json
 
+import planboot.sim.mujoco  # noqa: F401  (headless GL back end, before mujoco is imported)
+
 import mujoco
 import numpy as np
 import pytest
@@ -192,3 +194,13 @@ def test_the_mlp_examples_are_the_kitchen_tasks_with_the_other_policy_class():
         dmp = load_task(name)
         assert mlp.policy == "mlp" and mlp.demos.n == 10 and mlp.demos.start_std > 0
         assert (mlp.suite, mlp.object, mlp.robot) == (dmp.suite, dmp.object, dmp.robot)
+
+
+def test_a_camera_image_of_the_suites_scene(microwave):
+    env = PlanbootEnv(microwave)
+    try:
+        img = env.engine.camera_image(64, 48)
+        assert img.shape == (48, 64, 3) and img.dtype == np.uint8
+        assert img.std() > 10  # a scene, not a blank frame
+    finally:
+        env.close()

@@ -52,8 +52,11 @@ OBS_ROBOT = 18  # the observation's robot part: 9 joint positions, 9 velocities;
 
 def _gym():
     """gymnasium with gymnasium-robotics' envs registered (its import prints a notice about Adroit
-    envs on stdout: kept off the user's terminal)."""
+    envs on stdout: kept off the user's terminal). MuJoCo's headless GL back end is chosen first
+    (``planboot.sim.mujoco``), before gymnasium-robotics imports mujoco."""
     import gymnasium
+
+    import planboot.sim.mujoco  # noqa: F401  (configure_gl)
 
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         import gymnasium_robotics
@@ -358,7 +361,9 @@ class KitchenEngine:
         self.closed_at: int | None = None  # the step at which the reflex closed the fingers
         self._obs = None
         self._done: list = []
-        self._renderers: dict = {}
+        from planboot.sim.mujoco.render import Renderers
+
+        self._renderers = Renderers(u.model)
         self.reset()
 
     # -- the protocol --
@@ -420,28 +425,12 @@ class KitchenEngine:
 
     def camera_image(self, width: int = 480, height: int = 360, target=None, distance: float = 2.2,
                      yaw: float = -20.0, pitch: float = -30.0) -> np.ndarray:
-        """An RGB image of the suite's scene, headless (MuJoCo's renderer on the env's model)."""
-        import mujoco
-
-        u = self.env.unwrapped
-        key = (int(width), int(height))
-        if key not in self._renderers:
-            vis = u.model.vis.global_
-            vis.offwidth, vis.offheight = max(vis.offwidth, key[0]), max(vis.offheight, key[1])
-            self._renderers[key] = mujoco.Renderer(u.model, height=key[1], width=key[0])
-        cam = mujoco.MjvCamera()
-        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        cam.lookat[:] = [-0.3, 0.5, 2.1] if target is None else list(target)
-        cam.distance, cam.azimuth, cam.elevation = float(distance), float(yaw) + 90.0, float(pitch)
-        r = self._renderers[key]
-        r.update_scene(u.data, camera=cam)
-        return r.render().copy()
+        """An RGB image of the suite's scene, headless (``sim.mujoco.render`` on the env's model)."""
+        target = [-0.3, 0.5, 2.1] if target is None else list(target)
+        return self._renderers.image(self.env.unwrapped.data, width, height, target, distance, yaw, pitch)
 
     def close(self) -> None:
-        for r in self._renderers.values():
-            with contextlib.suppress(Exception):
-                r.close()
-        self._renderers.clear()
+        self._renderers.close()
         with contextlib.suppress(Exception):
             self.env.close()
 

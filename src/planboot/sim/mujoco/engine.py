@@ -11,13 +11,11 @@ defines them (``sim.objects``).
 
 from __future__ import annotations
 
-import atexit
-import weakref
-
 import numpy as np
 
 from planboot.faults import ESCAPE_DISTANCE, free_body_escape
-from planboot.sim.mujoco.gl import MujocoUnavailable, import_mujoco, render_hint
+from planboot.sim.mujoco.gl import MujocoUnavailable, import_mujoco
+from planboot.sim.mujoco.render import Renderers
 from planboot.sim.mujoco.scene import build_scene, quat_wxyz
 from planboot.tasks.spec import TaskSpec
 
@@ -25,17 +23,6 @@ mujoco = import_mujoco()
 
 # as in sim/objects.py (the PyBullet engine): a free body this far from rest (m) was ejected; this far
 # below the floor plus its radius, it fell through
-
-
-# Engines holding a renderer: closed at interpreter exit, before the GL modules are torn down (a
-# renderer collected after that prints ignored AttributeErrors from MuJoCo's destructors)
-_RENDERING: "weakref.WeakSet[MujocoEngine]" = weakref.WeakSet()
-
-
-@atexit.register
-def _close_renderers() -> None:
-    for engine in list(_RENDERING):
-        engine._close_renderers()
 
 
 def _slice_or_index(addresses: list[int]):
@@ -117,7 +104,7 @@ class MujocoEngine:
             else:
                 self._obj_range = (-np.inf, np.inf)
         self.home = np.asarray(task.robot.home, dtype=float)
-        self._renderers: dict[tuple[int, int], object] = {}
+        self._renderers = Renderers(self.model)
         self._camera = None
         self.reset()
 
@@ -234,50 +221,13 @@ class MujocoEngine:
         """An RGB image (height, width, 3) uint8 from MuJoCo's renderer, headless (OSMesa or EGL),
         seen as PyBullet's ``computeViewMatrixFromYawPitchRoll(target, distance, yaw, pitch)`` sees
         the scene (MuJoCo's azimuth is PyBullet's yaw + 90°), with PyBullet's 60° field of view."""
-        import os
-
-        if os.environ.get("MUJOCO_GL", "") in ("disable", "disabled", "off", "false", "0") \
-                or not hasattr(mujoco, "GLContext"):
-            from planboot.sim.mujoco import gl
-
-            why = "no OSMesa or EGL library was found" if gl.CHOSE_DISABLE else \
-                f"MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} disables it"
-            raise MujocoUnavailable(f"MuJoCo cannot render: {why}; {render_hint()}")
         target = list(self.task.object.base_position) if target is None else list(target)
         target[2] = max(target[2], 0.3)
-        key = (int(width), int(height))
-        renderer = self._renderers.get(key)
-        if renderer is None:
-            vis = self.model.vis.global_  # the offscreen buffer, allocated with the renderer: large enough
-            vis.offwidth, vis.offheight = max(vis.offwidth, int(width)), max(vis.offheight, int(height))
-            try:
-                renderer = mujoco.Renderer(self.model, height=int(height), width=int(width))
-            except Exception as e:  # the GL context: a missing or broken OSMesa/EGL
-                msg = " ".join(str(e).split())
-                raise MujocoUnavailable(f"MuJoCo cannot render ({type(e).__name__}: {msg}); {render_hint()}") from None
-            self._renderers[key] = renderer
-            _RENDERING.add(self)
-        cam = mujoco.MjvCamera()
-        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        cam.lookat[:] = target
-        cam.distance = float(distance)
-        cam.azimuth = float(yaw) + 90.0
-        cam.elevation = float(pitch)
-        renderer.update_scene(self.data, camera=cam)
-        return renderer.render().copy()
-
-    def _close_renderers(self) -> None:
-        for r in self._renderers.values():
-            try:
-                r.close()
-            except Exception:  # pragma: no cover - best effort at teardown
-                pass
-        self._renderers = {}
-        _RENDERING.discard(self)
+        return self._renderers.image(self.data, width, height, target, distance, yaw, pitch)
 
     def close(self) -> None:
         """Close the renderers (their GL contexts) and drop the model and data."""
-        self._close_renderers()
+        self._renderers.close()
         self.data = None
         self.model = None
         self._qpos = self._qvel = self._q_view = self._cmd_view = self._pos = self._quat = None
