@@ -59,6 +59,8 @@ def test_the_kitchen_tasks_are_built_in_and_take_the_suites_robot_and_rates():
     (lambda s: s.replace('goal = -0.75', 'goal = -3.0'), "object.goal: got -3.0; expected a value within"),
     (lambda s: s.replace('env = "FrankaKitchen-v1"', 'env = "FrankaKitchen-v0"'), "suite.env: got 'FrankaKitchen-v0'"),
     (lambda s: s.replace('grasp_rpy = [-1.5708, -1.5708, 0.0]', 'grasp_rpy = [0.0]'), "suite.grasp_rpy: got [0.0]"),
+    (lambda s: s.replace('[robot]', '[robot]\nhome = [9.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0]'),
+     "robot.home: robot:panda0_joint1 = 9.0 is outside its limits"),
 ])
 def test_bad_kitchen_keys_are_named(tmp_path, edit, words):
     text = builtin_tasks()["kitchen-microwave"].read_text()

@@ -230,12 +230,7 @@ def validate(spec) -> None:
     for key in ("home", "velocity_limits", "acceleration_limits", "effort_limits"):
         if len(getattr(r, key)) != len(ARM_JOINTS):
             raise TaskError(f"robot.{key}: got {len(getattr(r, key))} values; expected {len(ARM_JOINTS)} (one per arm joint)")
-    m = planner_mjmodel(s.env)
-    import mujoco
-
-    for name, q in zip(ARM_JOINTS, r.home):
-        j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
-        a, b = m.jnt_range[j]
+    for name, q, a, b in zip(ARM_JOINTS, r.home, *arm_limits_of(f)):
         if not a - 1e-9 <= q <= b + 1e-9:
             raise TaskError(f"robot.home: {name} = {q!r} is outside its limits [{a}, {b}]")
 
