@@ -194,6 +194,9 @@ def build_parser() -> argparse.ArgumentParser:
     rn.add_argument("--out", type=_path("--out"), default=None, help="run directory (default under runs/)")
     _executor_args(rn)
     rn.add_argument("--gui", action="store_true", help="watch in a PyBullet window (runs serially)")
+    rn.add_argument("--checkpoints", choices=("all", "last"), default=None,
+                    help="keep every iteration's checkpoint (default for a new --out: any iteration's policy can be "
+                         "rendered) or only each run's newest (what resume needs)")
     _engine_arg(rn)
 
     rp = sub.add_parser("reproduce", help="the paper's Figure 3: every task, planner vs random, many seeds")
@@ -209,6 +212,8 @@ def build_parser() -> argparse.ArgumentParser:
     _budget_args(rp, " of every task; fewer with --quick")
     rp.add_argument("--out", type=_path("--out"), default=None,
                     help="output directory (default runs/reproduce, runs/reproduce_ENGINE with --engine)")
+    rp.add_argument("--checkpoints", choices=("all", "last"), default="last",
+                    help="keep every iteration's checkpoint or only each run's newest (default last: what resume needs)")
     _executor_args(rp)
     _engine_arg(rp, "each task file's [sim] engine")
 
@@ -327,7 +332,8 @@ def cmd_run(args) -> int:
     task = _task(args)
     exp = make_experiment(task, args.init, args.seeds, args.iterations, args.rollouts)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    res = run_experiment(exp, args.out, workers=workers, gui=args.gui, executor=args.executor, address=args.address)
+    res = run_experiment(exp, args.out, workers=workers, gui=args.gui, executor=args.executor, address=args.address,
+                         checkpoints=args.checkpoints)
     print(format_summary(res["summary"]))
     print(f"run directory: {res['out']} (results.csv, curves.png, summary.json, config.json, demos/, checkpoints/)")
     return 1 if res["failures"] else 0
@@ -353,7 +359,8 @@ def cmd_reproduce(args) -> int:
     for name in sorted({e.task.sim.engine for e in plan.experiments}):
         engine_class(name)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    summary = reproduce(plan, executor=args.executor or "process", workers=workers, address=args.address)
+    summary = reproduce(plan, executor=args.executor or "process", workers=workers, address=args.address,
+                        checkpoints=args.checkpoints)
     print(summary_markdown(summary), end="")
     print(f"wrote {plan.out}/figure3.png (.pdf), summary.md, summary.json and a run directory per task")
     return 1 if summary["failed"] else 0

@@ -247,6 +247,30 @@ def test_checkpoint_overwrite_and_missing(tmp_path):
     assert store.load_checkpoint("demo", 1, 1) is None
 
 
+def test_keep_last_checkpoint_only(tmp_path):
+    # config.json's "checkpoints": "last" keeps each (init, seed)'s newest checkpoint, and its row
+    store = RunStore(tmp_path)
+    store.init({**_config(), "checkpoints": "last"})
+    for i in range(4):
+        store.save_checkpoint("demo", 0, i, {"x": np.full(2, i)}, row=_row(i))
+    store.save_checkpoint("random", 1, 0, {"x": np.zeros(1)})
+    assert sorted(p.name for p in (tmp_path / "checkpoints" / "demo_seed0").iterdir()) == ["iter_0003.npz"]
+    assert store.load_checkpoint("demo", 0, 2) is None
+    np.testing.assert_array_equal(store.load_checkpoint("demo", 0, 3)["x"], [3, 3])
+    assert store.load_checkpoint("random", 1, 0) is not None  # other runs untouched
+    assert store.restore_row("demo", 0, 3) and [r["iteration"] for r in store.rows()] == [3]
+    # the default, and a directory that says nothing (written before the choice): every one kept
+    other = RunStore(tmp_path / "b")
+    other.init(_config())
+    for i in range(3):
+        other.save_checkpoint("demo", 0, i, {"x": np.zeros(1)})
+    assert len(list((tmp_path / "b" / "checkpoints" / "demo_seed0").iterdir())) == 3
+    # a later command's choice replaces the directory's (it is not part of the experiment)
+    assert RunStore(tmp_path / "b").init({**_config(), "checkpoints": "last"}) is True
+    assert json.loads((tmp_path / "b" / "config.json").read_text())["checkpoints"] == "last"
+    assert RunStore(tmp_path / "b").keep == "last"
+
+
 def test_pickled_checkpoint_is_refused(tmp_path):
     # a checkpoint holding a pickle (object array) is never unpickled
     store = RunStore(tmp_path)

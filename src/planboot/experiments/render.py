@@ -83,7 +83,9 @@ def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", ite
             raise ConfigError("--iteration", iteration, f"an iteration in 0..{last} (stored for {init} seed {seed})")
         ckpt = store.load_checkpoint(init, seed, iteration)
         if ckpt is None:
-            raise RunDirectoryError(f"--iteration: the checkpoint of {init} seed {seed} iteration {iteration} is missing")
+            why = (f"; the run keeps only each run's newest checkpoint (--checkpoints last): --iteration {last}"
+                   if store.keep == "last" else "")
+            raise RunDirectoryError(f"--iteration: the checkpoint of {init} seed {seed} iteration {iteration} is missing{why}")
         what = f"{init} seed {seed}, policy after iteration {iteration}"
         default = run_dir / "videos" / f"{init}_seed{seed}_iter{iteration}{other}.mp4"
     if other:

@@ -327,11 +327,13 @@ def prepare_recorded_demos(exp: Experiment, out: Path, log=print) -> None:
 
 
 def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, gui: bool = False,
-                   log=print, executor: str | None = None, address: str | None = None) -> dict:
+                   log=print, executor: str | None = None, address: str | None = None,
+                   checkpoints: str | None = None) -> dict:
     """Run (or resume) every (init, seed) of ``exp`` into ``out``; returns the summary.
 
     ``executor`` (see ``experiments.executors``): default ``"process"`` with more than one worker,
-    else ``"serial"``; ``gui`` runs serially in a PyBullet window.
+    else ``"serial"``; ``gui`` runs serially in a PyBullet window. ``checkpoints`` (``store.CHECKPOINTS``):
+    keep every iteration's or only the newest (default: "all" for a new directory, else its own choice).
     """
     if workers < 1:
         raise ConfigError("--workers", workers, "an integer >= 1")
@@ -339,7 +341,7 @@ def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, g
     out = Path(out) if out is not None else default_out(exp)
     store = RunStore(out)
     with store.lock():
-        jobs, unplanned = jobs_of(exp, out, start_run(exp, store, log))
+        jobs, unplanned = jobs_of(exp, out, start_run(exp, store, log, checkpoints))
         progress = Progress(len(jobs) * (exp.iterations + 1), exp.task.name)
         poll = lambda: progress.update(count_rows([(exp, store)]))  # noqa: E731
         poll()
@@ -353,8 +355,9 @@ def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, g
         return finish_run(exp, store, unplanned + failures)
 
 
-def start_run(exp: Experiment, store: RunStore, log=print) -> dict[str, Exception]:
-    """Create or check the run directory and plan the demos once.
+def start_run(exp: Experiment, store: RunStore, log=print, checkpoints: str | None = None) -> dict[str, Exception]:
+    """Create or check the run directory and plan the demos once; ``checkpoints`` ("all", "last" or
+    None: the directory's own choice, "all" for a new one) is what it keeps of each run's checkpoints.
 
     Returns the arms that cannot run, with why: the planner arm when Algorithm 2 failed (a
     :class:`PlanningError`: its stage and what went wrong, e.g. the planner's time limit). The
@@ -362,7 +365,12 @@ def start_run(exp: Experiment, store: RunStore, log=print) -> dict[str, Exceptio
     """
     from planboot.errors import PlanningError
 
-    config = {"experiment": exp.to_dict(), "versions": versions()}
+    from planboot.experiments.store import CHECKPOINTS
+
+    if checkpoints is not None and checkpoints not in CHECKPOINTS:
+        raise ConfigError("--checkpoints", checkpoints, f"one of {', '.join(CHECKPOINTS)}")
+    config = {"experiment": exp.to_dict(), "versions": versions(),
+              **({"checkpoints": checkpoints} if checkpoints is not None else {})}
     if store.init(config):
         log(f"resuming {store.root}")
     unplanned = {}

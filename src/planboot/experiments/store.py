@@ -7,7 +7,9 @@ Layout::
       results.csv          one row per (task, init, seed, iteration), appended as the run goes
       demos/demo_0.npz     the planner's demonstration(s) (arrays) ...
       demos/demo_0.json    ... and their per-stage reports
-      checkpoints/<init>_seed<k>/iter_<i>.npz   search state after evaluating iteration i
+      checkpoints/<init>_seed<k>/iter_<i>.npz   search state after evaluating iteration i (every
+                           iteration's, or only the newest: config.json's ``"checkpoints"``, see
+                           :data:`CHECKPOINTS`)
       curves.png           normalised return vs iteration, mean ± s.e. per init
       summary.json         the summary table
 
@@ -38,6 +40,11 @@ COLUMNS = ["task", "init", "seed", "iteration", "episodes", "return", "normalize
            "left_tee"]
 
 
+# config.json's "checkpoints": which to keep of each (init, seed). "all": every iteration's (any stored
+# policy can be rendered or exported); "last": only the newest (what resume needs: a 20-seed
+# reproduction keeps a few MB instead of hundreds). It changes what stays on disk, never a number.
+CHECKPOINTS = ("all", "last")
+
 _ROW_KEY = "_results_row"  # a checkpoint's copy of its results.csv row
 _DAMAGED = (OSError, ValueError, EOFError, zipfile.BadZipFile)  # what np.load raises on a damaged .npz
 
@@ -64,6 +71,18 @@ class RunStore:
     def __init__(self, root: str | Path):
         self.root = Path(root)
         self.results = self.root / "results.csv"
+        self._keep: str | None = None
+
+    @property
+    def keep(self) -> str:
+        """Which checkpoints this run directory keeps (config.json's ``"checkpoints"``; "all" when
+        it says none: directories written before the choice existed)."""
+        if self._keep is None:
+            try:
+                self._keep = json.loads((self.root / "config.json").read_text()).get("checkpoints", "all")
+            except (OSError, ValueError, AttributeError):
+                self._keep = "all"
+        return self._keep
 
     # -------------------------------------------------------------- one run at a time
     @contextlib.contextmanager
@@ -122,6 +141,10 @@ class RunStore:
                     f"--out: {str(self.root)!r} holds a run with a different configuration ({where}); "
                     "expected a new --out directory, or the command that created it (which resumes it)"
                 )
+            keep = config.get("checkpoints")
+            if keep is not None and old.get("checkpoints", "all") != keep:  # the newest command's choice holds
+                atomic_write_json(cfg_path, {**old, "checkpoints": keep})
+            self._keep = None
             self.repair()
             return True
         self.root.mkdir(parents=True, exist_ok=True)
@@ -225,7 +248,12 @@ class RunStore:
         row lost or torn after its checkpoint was written is restored from it (:meth:`restore_row`)."""
         if row is not None:
             arrays = {**arrays, _ROW_KEY: np.array(format_row(row))}
-        save_npz(self.checkpoint_path(init, seed, iteration), arrays)
+        path = self.checkpoint_path(init, seed, iteration)
+        save_npz(path, arrays)
+        if self.keep == "last":  # the new one is on disk (renamed into place): the older ones may go
+            for old in path.parent.glob("iter_*.npz"):
+                if old.name < path.name:
+                    old.unlink(missing_ok=True)
 
     def load_checkpoint(self, init: str, seed: int, iteration: int) -> dict | None:
         path = self.checkpoint_path(init, seed, iteration)
