@@ -51,6 +51,7 @@ def test_bullet_engine_implements_the_protocol(name):
         assert low < task.object.start < high
         assert e.object_escaped() is None
         assert (e.object_left_rest() is None) == (name == "drawer")
+        assert e.success() is None  # no criterion of its own: planboot's applies
         assert e.camera_image(32, 24).shape == (24, 32, 3)
     assert e.client is None  # closed
 
@@ -100,6 +101,9 @@ class KinematicEngine:
         return self.q0 + 0.1 * (self.q[0] - self.task.robot.home[0])
 
     def object_left_rest(self):
+        return None
+
+    def success(self):
         return None
 
     def joint_limits(self):

@@ -78,6 +78,7 @@ def test_engine_satisfies_the_protocol(engine, drawer):
     np.testing.assert_allclose(lower, -upper)
     assert engine.object_sane_range() == pytest.approx((-0.3, 0.6))  # [0, 0.3] widened by its length
     assert engine.object_left_rest() is None and engine.object_escaped() is None
+    assert engine.success() is None  # no criterion of its own: planboot's applies
 
 
 def test_reset_puts_robot_and_object_where_asked(engine):

@@ -26,10 +26,10 @@ import numpy as np
 
 from planboot.errors import ConfigError, PlanningError
 from planboot.experiments.learners import make_learner
-from planboot.experiments.rollouts import demo_transitions, idle_return, is_success, normalized_return, progress
+from planboot.experiments.rollouts import demo_transitions, idle_return, normalized_return, progress
 from planboot.planning.demos import DemoSet, initial_mp_demos
 from planboot.registry import FITTED, INITS
-from planboot.sim.env import PlanbootEnv
+from planboot.sim.env import PlanbootEnv, task_success
 from planboot.tasks.spec import TaskSpec
 
 
@@ -118,9 +118,8 @@ def bootstrap_episodes(demos: DemoSet | None) -> int:
 def success_of(env: PlanbootEnv, task: TaskSpec, q_final: float) -> bool:
     """Whether the episode just run in ``env`` succeeded: a suite's own criterion where the task is a
     suite's (its engine's ``success()``, e.g. FrankaKitchen's ``episode_task_completions``), else
-    planboot's (``rollouts.is_success``: within 10 % of the goal at the end)."""
-    suite = getattr(env.engine, "success", None)
-    return bool(suite()) if suite is not None else is_success(q_final, task)
+    planboot's (``sim.env.is_success``: within 10 % of the goal at the end), as ``sim.env.task_success``."""
+    return task_success(env.engine, task, q_final)
 
 
 def success_criterion(task: TaskSpec) -> str:

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from planboot.registry import FITTED, INIT_STREAMS, INITS  # noqa: F401 (FITTED, INITS: re-exported)
-from planboot.sim.env import PlanbootEnv
+from planboot.sim.env import PlanbootEnv, is_success  # noqa: F401 (is_success: re-exported)
 from planboot.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
@@ -138,12 +138,6 @@ def idle_return(env: PlanbootEnv) -> float:
 def normalized_return(ret: float, r_idle: float) -> float:
     """1 − R / R_idle: 0 = no better than standing still, 1 = at the goal at once with no effort."""
     return 1.0 - ret / r_idle
-
-
-def is_success(q_final: float, task: TaskSpec) -> bool:
-    """The object ended within 10 % of the start-to-goal distance of its goal."""
-    o = task.object
-    return abs(o.goal - q_final) <= 0.1 * abs(o.goal - o.start)
 
 
 def progress(q_object: float, task: TaskSpec) -> float:

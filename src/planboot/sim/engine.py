@@ -55,6 +55,10 @@ class Engine(Protocol):
     def object_left_rest(self) -> bool | None:
         """A free object: has it left its rest support (the ball the tee)? None for an articulated one."""
 
+    def success(self) -> bool | None:
+        """The engine's own success criterion for the episode so far (a suite's bookkeeping), or None:
+        no criterion of its own, planboot's applies (``sim.env.is_success`` on q_O)."""
+
     def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
         """(lower, upper) position limits of the arm joints, as the engine enforces them."""
 

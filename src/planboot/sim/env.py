@@ -44,6 +44,21 @@ def task_reward(q_object, action: np.ndarray, goal: float, c: float, action_weig
     return -c * err * err - action_weight * np.add.reduce(action * action, axis=-1)
 
 
+def is_success(q_final: float, task: TaskSpec) -> bool:
+    """planboot's success criterion: the object ended within 10 % of the start-to-goal distance of its
+    goal, ``|q_O* - q_O| <= 0.1 |q_O* - q_O,start|``."""
+    o = task.object
+    return abs(o.goal - q_final) <= 0.1 * abs(o.goal - o.start)
+
+
+def task_success(engine: Engine, task: TaskSpec, q_object: float) -> bool:
+    """Whether the episode run so far in ``engine`` succeeded, were it to end with the object at
+    ``q_object``: the engine's own criterion where it has one (``Engine.success()``, e.g. a suite's
+    bookkeeping), else planboot's (:func:`is_success`)."""
+    own = engine.success()
+    return bool(is_success(q_object, task)) if own is None else bool(own)
+
+
 class PlanbootEnv(gym.Env):
     """The task's MDP. ``task`` is a :class:`TaskSpec` or the name/path of a task file; ``engine``
     (``"bullet"``, ``"mujoco"``) overrides its ``[sim] engine``. ``self.engine`` is the

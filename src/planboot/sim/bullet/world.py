@@ -150,6 +150,10 @@ class BulletEngine(BulletClient):
         """A free object: has it left its rest support (the ball the tee)? None for articulated ones."""
         return self.obj.left_rest()
 
+    def success(self) -> None:
+        """No criterion of its own: planboot's applies (``sim.env.is_success``)."""
+        return None
+
     def object_sane_range(self) -> tuple[float, float]:
         """The q_O interval outside which the simulation has failed (``_bullet.objects``: a joint's
         range widened by its length, a free body's ``ESCAPE_DISTANCE``)."""

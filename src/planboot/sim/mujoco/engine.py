@@ -192,6 +192,10 @@ class MujocoEngine:
         self.object_q()
         return bool(np.linalg.norm(np.asarray(self._last) - self.rest) > self.radius)
 
+    def success(self) -> None:
+        """No criterion of its own: planboot's applies (``sim.env.is_success``)."""
+        return None
+
     def breakdown(self, run, every: int = 7) -> dict:
         """Where MuJoCo's time goes while ``run()`` steps this engine (not part of the protocol;
         ``planboot bench`` uses it): ``planboot.sim.mujoco.profile.breakdown``. Resets the engine."""
