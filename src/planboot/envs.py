@@ -1,10 +1,36 @@
-"""Gymnasium registration of the shipped tasks (no simulator is imported until an env is made)."""
+"""Gymnasium registration of the shipped tasks (no simulator is imported until an env is made).
+
+Every id builds ``sim.env.make_standard_env(task=...)``: a :class:`~planboot.sim.env.StandardEnv`
+(actions in [-1, 1], float32 observations in finite bounds, ``info["is_success"]``) around the
+task's :class:`~planboot.sim.env.PlanbootEnv`. ``engine="bullet" | "mujoco"`` chooses the engine of
+planboot's own tasks; the kitchen ids step FrankaKitchen-v1 itself (extra ``kitchen``: gymnasium-
+robotics, imported only when one is made).
+"""
 
 ENV_IDS = {
     "planboot/DrawerOpen-v0": "drawer",
     "planboot/MicrowaveClose-v0": "microwave",
     "planboot/MicrowaveCloseNear-v0": "microwave-near",
     "planboot/TBall-v0": "tball",
+    "planboot/KitchenMicrowave-v0": "kitchen-microwave",
+    "planboot/KitchenSlideCabinet-v0": "kitchen-slide-cabinet",
+    "planboot/KitchenHingeCabinet-v0": "kitchen-hinge-cabinet",
+    "planboot/KitchenLightSwitch-v0": "kitchen-light-switch",
+}
+
+# Each task's n_steps (horizon x control_hz), gymnasium's max_episode_steps: written here because
+# registering loads no task file (a kitchen task's would import gymnasium-robotics); tests check
+# them against load_task. An env made with another ``task=`` should be given its own
+# ``max_episode_steps``; its PlanbootEnv truncates at that task's n_steps whatever gymnasium's is.
+EPISODE_STEPS = {
+    "drawer": 300,
+    "microwave": 300,
+    "microwave-near": 300,
+    "tball": 240,
+    "kitchen-microwave": 50,
+    "kitchen-slide-cabinet": 62,
+    "kitchen-hinge-cabinet": 100,
+    "kitchen-light-switch": 50,
 }
 
 
@@ -14,4 +40,5 @@ def register_envs() -> None:
 
     for env_id, task in ENV_IDS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point="planboot.sim.env:PlanbootEnv", kwargs={"task": task})
+            gym.register(id=env_id, entry_point="planboot.sim.env:make_standard_env", kwargs={"task": task},
+                         max_episode_steps=EPISODE_STEPS[task])

@@ -70,14 +70,16 @@ def _tmp_task(tmp_path, *edits):
 
 
 def test_gym_make_spaces_and_first_observation(engine):
-    e = gym.make("planboot/DrawerOpen-v0", engine=engine)
+    # gym.make's env is StandardEnv (normalised actions, float32; tests/sim/test_gym_api.py) around
+    # this PlanbootEnv, in the paper's units
+    e = gym.make("planboot/DrawerOpen-v0", engine=engine).unwrapped
     try:
-        assert e.unwrapped.task.sim.engine == engine
+        assert isinstance(e, PlanbootEnv) and e.task.sim.engine == engine
         assert e.observation_space.shape == (8,)
         assert e.action_space.shape == (7,)
         np.testing.assert_array_equal(e.action_space.high, LIMITS)
         np.testing.assert_array_equal(e.action_space.low, -LIMITS)
-        np.testing.assert_array_equal(e.action_space.high, np.array(e.unwrapped.task.robot.velocity_limits))
+        np.testing.assert_array_equal(e.action_space.high, np.array(e.task.robot.velocity_limits))
         obs, info = e.reset(seed=0)
         assert obs.shape == (8,) and obs.dtype == np.float64
         np.testing.assert_allclose(obs[:7], HOME, atol=1e-12)  # q_R

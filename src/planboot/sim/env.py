@@ -2,6 +2,14 @@
 names: PyBullet by default; ``PlanbootEnv(task, engine="mujoco")`` or
 ``gymnasium.make("planboot/DrawerOpen-v0", engine="mujoco")`` picks another).
 
+Two faces of the same MDP:
+
+* :class:`PlanbootEnv`, in the paper's units (actions in rad/s, float64 observations without
+  bounds): what planboot's learners and rollouts step;
+* :class:`StandardEnv`, a wrapper of it following gymnasium's conventions (actions in [-1, 1],
+  float32 observations in finite bounds, ``info["is_success"]``): what the registered ids build
+  (:func:`make_standard_env`, ``planboot.envs``), for any other client (SB3, vector envs).
+
 Observation ``s_t = [q_R, q_O]`` (arm joint positions, object joint value); action: commanded arm
 joint velocities, clipped to the task's velocity limits. Reward (paper, eq. 2)::
 
@@ -30,11 +38,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from planboot.errors import ConfigError
 from planboot.sim.engine import Engine, make_engine
 from planboot.tasks.spec import TaskSpec, load_task, with_engine
 
 log = logging.getLogger("planboot")
 JOINT_MARGIN = 0.5  # rad (m for a prismatic arm joint) beyond a joint limit: the simulation failed
+UNBOUNDED = 1.0e4  # rad or m: StandardEnv's observation bound for an entry without a sane range
+ACTION_DTYPES = ("float32", "float64")  # StandardEnv's action_dtype
 
 
 def task_reward(q_object, action: np.ndarray, goal: float, c: float, action_weight: float):
@@ -183,3 +194,101 @@ class PlanbootEnv(gym.Env):
 
     def close(self):
         self.engine.close()
+
+
+def observation_bounds(env: PlanbootEnv) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high), float64: the interval of each observation entry that ``env`` can return.
+
+    ``step`` returns only observations inside its sane bounds (a failed step returns the last sane
+    one): an arm joint's limits widened by ``JOINT_MARGIN``, the object's
+    ``engine.object_sane_range()`` (a limited joint's range widened by its length, a free object's
+    ``±ESCAPE_DISTANCE``). An entry without them (a continuous arm joint, an object joint without
+    limits) gets ``±UNBOUNDED``.
+    """
+    low, high = np.array(env._sane_low, dtype=float), np.array(env._sane_high, dtype=float)
+    return np.where(np.isinf(low), -UNBOUNDED, low), np.where(np.isinf(high), UNBOUNDED, high)
+
+
+def _action_dtype(value) -> np.dtype:
+    """``value`` as one of ``ACTION_DTYPES`` (a name or a numpy dtype); ConfigError otherwise."""
+    try:
+        dtype = None if value is None else np.dtype(value)
+    except TypeError:
+        dtype = None
+    if dtype is None or dtype.name not in ACTION_DTYPES:
+        raise ConfigError("action_dtype", value, " or ".join(ACTION_DTYPES))
+    return dtype
+
+
+class StandardEnv(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """A :class:`PlanbootEnv` under gymnasium's conventions; its numbers are the wrapped env's.
+
+    * **Action**: ``Box(-1, 1, (n_joints,), action_dtype)`` (float32 by default); the wrapped env is
+      sent ``clip(a, -1, 1) * velocity_limits`` rad/s, so +1 is exactly a joint's velocity limit.
+    * **Observation**: ``[q_R, q_O]`` cast to float32, in ``Box(low, high, float32)`` with
+      :func:`observation_bounds` (the sane bounds: arm limits ± ``JOINT_MARGIN``, the object's sane
+      range; ``±UNBOUNDED`` where there are none). Each observation is clipped into the box: a
+      no-op for every value ``step`` can return, except an entry bounded by ``UNBOUNDED`` beyond
+      it, or a start state put outside by ``reset(options=...)``.
+    * **Reward**: the wrapped env's, in the paper's units, ``-c (q_O* - q_O)^2 - w ||a||^2`` with
+      ``a`` in rad/s (the penalty is on the velocity sent, not on the normalised action).
+    * **Info**: the wrapped env's (``q_object``; ``action``, the rad/s sent; ``fault``) plus
+      ``success`` and ``is_success`` (the same bool) on every ``reset`` and ``step``:
+      :func:`task_success` (a suite's own criterion, else planboot's :func:`is_success` on the
+      current q_O: what the episode would score if it ended now).
+    * **Episodes** end ``truncated`` at ``task.n_steps`` (the wrapped env's own horizon; the
+      registered ids also set ``max_episode_steps`` to it) or ``terminated`` by a failed step.
+
+    ``velocity_limits`` (rad/s, read-only) and ``task`` are the wrapped env's; ``.env`` and
+    ``.unwrapped`` are the :class:`PlanbootEnv`. ``close`` may be called more than once.
+    """
+
+    def __init__(self, env: PlanbootEnv, action_dtype="float32"):
+        dtype = _action_dtype(action_dtype)
+        gym.utils.RecordConstructorArgs.__init__(self, action_dtype=dtype.name)
+        gym.Wrapper.__init__(self, env)
+        self.task = env.task
+        self.velocity_limits = env.velocity_limits.copy()
+        self.velocity_limits.flags.writeable = False
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (env.n_joints,), dtype=dtype)
+        low, high = observation_bounds(env)
+        self.observation_space = gym.spaces.Box(low.astype(np.float32), high.astype(np.float32),
+                                                dtype=np.float32)
+        self._low, self._high = self.observation_space.low.copy(), self.observation_space.high.copy()
+        self._closed = False
+
+    def _observation(self, obs: np.ndarray) -> np.ndarray:
+        """``obs`` as a new float32 array, clipped into the observation space."""
+        out = obs.astype(np.float32)
+        np.maximum(out, self._low, out=out)
+        return np.minimum(out, self._high, out=out)
+
+    def _with_success(self, info: dict) -> dict:
+        info["success"] = info["is_success"] = task_success(self.env.engine, self.task, float(info["q_object"]))
+        return info
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """The wrapped env's reset (same ``options``), its observation as float32."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        return self._observation(obs), self._with_success(info)
+
+    def step(self, action):
+        """One control step with ``clip(action, -1, 1) * velocity_limits`` rad/s."""
+        qd = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        qd *= self.velocity_limits
+        obs, reward, terminated, truncated, info = self.env.step(qd)
+        return self._observation(obs), reward, terminated, truncated, self._with_success(info)
+
+    def close(self):
+        if not self._closed:
+            self._closed = True
+            self.env.close()
+
+
+def make_standard_env(task: TaskSpec | str = "drawer", engine: str | None = None,
+                      render_mode: str | None = None, action_dtype="float32", **kw) -> StandardEnv:
+    """``StandardEnv(PlanbootEnv(task, engine=engine, render_mode=render_mode, **kw), action_dtype)``:
+    the entry point of every registered id (``planboot.envs``). ``action_dtype`` is checked before
+    the engine is built (:class:`~planboot.errors.ConfigError` for one not in ``ACTION_DTYPES``)."""
+    _action_dtype(action_dtype)
+    return StandardEnv(PlanbootEnv(task, engine=engine, render_mode=render_mode, **kw), action_dtype)
