@@ -47,9 +47,10 @@ def test_every_shipped_task_is_registered_with_its_horizon():
         spec = gym.spec(env_id)
         assert spec.entry_point == "planboot.sim.env:make_standard_env" and spec.kwargs == {"task": task}
         assert spec.max_episode_steps == EPISODE_STEPS[task]
-    for env_id in OWN:
-        t = load_task(ENV_IDS[env_id])
-        assert t.env_id == env_id and t.n_steps == EPISODE_STEPS[t.name]
+    for env_id, task in ENV_IDS.items():
+        t = load_task(task)
+        assert t.n_steps == EPISODE_STEPS[task]
+        assert t.env_id == (env_id if env_id in OWN else "")  # a kitchen task file names no id (yet)
 
 
 def test_registering_imports_no_simulator():
