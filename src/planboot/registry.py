@@ -9,9 +9,14 @@ physics engine.
     ``policy`` of a task file -> :class:`PolicyEntry`: the learner class (a policy class wired to
     its search, ``experiments.learners``) and the words the labels are made of.
 ``INITS`` / ``FITTED`` / ``RECORDED``
-    the initialisations of an arm (``--init``): planner demonstrations, a random policy, recorded
-    demonstrations (``--init demo:FILE``); ``FITTED`` are those whose policy is fitted to
-    demonstrations.
+    the arms of an experiment (``--init``): planner demonstrations, a random policy, recorded
+    demonstrations (``--init demo:FILE``), and the Stable-Baselines3 baselines; ``FITTED`` are the
+    arms of the task's own policy class that are fitted to demonstrations.
+``SB3_INITS``
+    the Stable-Baselines3 arms (``experiments.sb3``): init -> (algorithm, whether it starts from the
+    planner's demonstrations).
+``DEMO_SOURCE``
+    the arms that use demonstrations -> whose (``bc-ppo`` clones the planner arm's own).
 ``INIT_STREAMS``
     the random-number stream of each init (the second element of a generator key,
     ``experiments.rollouts.generator``). A recorded-demo arm draws the planner arm's numbers (common
@@ -30,10 +35,15 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any
 
-INITS = ("planner", "random", "demo")
+SB3_INITS = MappingProxyType({"ppo": ("PPO", False), "sac": ("SAC", False), "bc-ppo": ("PPO", True)})
+INITS = ("planner", "random", "demo", *SB3_INITS)
 FITTED = ("planner", "demo")
 RECORDED = "demo"
-INIT_STREAMS = MappingProxyType({"planner": 0, "random": 1, "demo": 0})
+DEMO_SOURCE = MappingProxyType({"planner": "planner", "demo": "demo", "bc-ppo": "planner"})
+INIT_STREAMS = MappingProxyType({"planner": 0, "random": 1, "demo": 0, "ppo": 2, "sac": 3, "bc-ppo": 4})
+# the SB3 arms' labels: what ran, whatever the task's policy class
+SB3_LABELS = MappingProxyType({"ppo": "SB3 PPO (from scratch)", "sac": "SB3 SAC (from scratch)",
+                               "bc-ppo": "planner → BC → SB3 PPO"})
 
 # [dmp] fit -> its name in labels ("planner → LWR → PI²-CMA")
 DMP_FITS = MappingProxyType({"lwr": "LWR", "ridge": "ridge"})
@@ -85,10 +95,15 @@ def learner_class(policy: str) -> type:
     return load(POLICIES[policy].learner)
 
 
+SB3_LEARNER = "planboot.experiments.sb3:SB3Learner"
+
+
 def method_label(task, init: str) -> str:
     """What an arm is, by policy class and initialisation: ``"planner → LWR → PI²-CMA"``,
     ``"random → NPG"`` etc., for a ``TaskSpec`` or its ``to_dict()`` (as a run directory's
     config.json holds it); the init itself for an unknown init or policy."""
+    if init in SB3_LABELS:
+        return SB3_LABELS[init]
     d = task.to_dict() if hasattr(task, "to_dict") else task
     entry = POLICIES.get(d.get("policy"))
     if entry is None or init not in INITS:

@@ -238,6 +238,12 @@ class MLPLearner:
         self.search.load_state_dict({k: torch.as_tensor(v) for k, v in d.items()})
 
 
-def make_learner(task: TaskSpec, env: PlanbootEnv):
-    """The learner of the task's policy class (``registry.POLICIES``)."""
+def make_learner(task: TaskSpec, env: PlanbootEnv, init: str | None = None, settings: dict | None = None):
+    """The learner of arm ``init``: an SB3 baseline's (``registry.SB3_INITS``; ``settings``: its
+    hyperparameters as the run's config.json records them), else the task's policy class's
+    (``registry.POLICIES``)."""
+    from planboot.registry import SB3_INITS, SB3_LEARNER, load
+
+    if init in SB3_INITS:
+        return load(SB3_LEARNER)(task, env, init, settings)
     return learner_class(task.policy)(task, env)

@@ -28,7 +28,7 @@ from planboot.errors import ConfigError, PlanningError
 from planboot.experiments.learners import make_learner
 from planboot.experiments.rollouts import demo_transitions, idle_return, normalized_return, progress
 from planboot.planning.demos import DemoSet, initial_mp_demos
-from planboot.registry import FITTED, INITS
+from planboot.registry import DEMO_SOURCE, FITTED, INITS
 from planboot.sim.env import PlanbootEnv, task_success
 from planboot.tasks.spec import TaskSpec
 
@@ -151,27 +151,31 @@ def run_ppb(
     resume: Callable[[], tuple[int, dict] | None] | None = None,
     on_iteration: Callable[[IterationResult, dict], None] | None = None,
     on_update: Callable[[int, dict], None] | None = None,
+    settings: dict | None = None,
 ) -> list[IterationResult]:
     """Algorithm 1 for one (init, seed): evaluate, then update, ``iterations`` times.
 
     ``on_iteration(result, checkpoint)`` is called after each evaluation with the learner's state
     (the state *before* the update that follows). ``resume()`` may return ``(iteration,
     checkpoint)`` of the last stored iteration: the run then redoes that iteration's update from the
-    checkpoint and continues, without re-evaluating anything stored.
+    checkpoint and continues, without re-evaluating anything stored. ``settings``: an SB3 arm's
+    hyperparameters (``experiments.sb3``; default its current defaults).
     """
     if init not in INITS:
         raise ConfigError("init", init, f"one of {', '.join(INITS)}")
-    if init in FITTED and demos is None:
+    if init in DEMO_SOURCE and demos is None:
         raise ConfigError("demos", None, f"demonstrations for init {init!r}")
     own_env = env is None
     env = PlanbootEnv(task) if env is None else env
     try:
-        learner = make_learner(task, env)
+        learner = make_learner(task, env, init, settings)
         r_idle = idle_return(env)
         learner.init_policy(init, demos, seed)
         per_update = learner.rollouts_per_update + 1  # exploration + one evaluation
-        # the bootstrap's own simulator work: every demo executed to record it (kept or dropped)
-        bootstrap = bootstrap_episodes(demos) if init in FITTED else 0
+        # the bootstrap's own simulator work: every demo executed to record it (kept or dropped); an
+        # SB3 baseline counts the planner arm's (its budget grid: experiments.sb3)
+        counted = getattr(learner, "bootstrap_episodes", None)
+        bootstrap = counted(demos) if counted is not None else (bootstrap_episodes(demos) if init in FITTED else 0)
         start = 0
         state = resume() if resume is not None else None
         if state is not None:

@@ -95,9 +95,9 @@ def expected_seconds(plan: Plan, workers: int, done: int = 0) -> float:
         per = SECONDS_PER_ITERATION.get(e.task.name, DEFAULT_SECONDS_PER_ITERATION)
         per *= e.rollouts / max(e.task.search.rollouts, 1)
         one = per * (e.iterations + 1)
-        work += one * len(e.inits) * len(e.seeds)
+        work += one * len(e.runs())
         longest = max(longest, one)
-    total_its = sum(len(e.inits) * len(e.seeds) * (e.iterations + 1) for e in plan.experiments)
+    total_its = sum(len(e.runs()) * (e.iterations + 1) for e in plan.experiments)
     work *= 1.0 - done / max(total_its, 1)
     return max(work / workers, longest if done == 0 else 0.0)
 
@@ -123,7 +123,7 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
         cost = {e.task.name: SECONDS_PER_ITERATION.get(e.task.name, DEFAULT_SECONDS_PER_ITERATION)
                 * (e.iterations + 1) for e in plan.experiments}
         jobs.sort(key=lambda j: -cost[j.task.name])
-        total = sum(len(e.inits) * len(e.seeds) * (e.iterations + 1) for e in plan.experiments)
+        total = sum(len(e.runs()) * (e.iterations + 1) for e in plan.experiments)
         done = count_rows(stores)
         n_workers = workers if executor != "serial" else 1
         eta = expected_seconds(plan, n_workers, done)
@@ -134,10 +134,10 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
             f"{total - done} of {total} iterations to go on {plural(n_workers, executor + ' worker')}; "
             f"expected about {eta_text} (from measured per-iteration costs)")
         progress = Progress(total, "reproduce")
-        finals = {(e.task.name, i, s): e.iterations for e in plan.experiments for i in e.inits for s in e.seeds}
+        finals = {(e.task.name, i, s): e.iterations for e in plan.experiments for i, s in e.runs()}
 
         per_it = {e.task.name: cost[e.task.name] / (e.iterations + 1) for e in plan.experiments}
-        work = sum(per_it[e.task.name] * len(e.inits) * len(e.seeds) * (e.iterations + 1) for e in plan.experiments)
+        work = sum(per_it[e.task.name] * len(e.runs()) * (e.iterations + 1) for e in plan.experiments)
 
         def poll():
             mine = stored_rows(stores)

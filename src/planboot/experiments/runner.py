@@ -24,7 +24,7 @@ from planboot.experiments.executors import Failure, Job, error_text, execute
 from planboot.experiments.ppb import run_ppb, success_criterion
 from planboot.experiments.store import RunStore, summarise
 from planboot.io import atomic_write_json
-from planboot.registry import DEFAULT_ENGINE, INITS, RECORDED, method_labels
+from planboot.registry import DEFAULT_ENGINE, DEMO_SOURCE, INITS, RECORDED, SB3_INITS, method_labels
 from planboot.tasks.spec import TaskSpec
 
 
@@ -36,6 +36,15 @@ class Experiment:
     iterations: int
     rollouts: int
     demo_file: str | None = None  # the recorded demonstrations of init "demo" (absolute path)
+    arm_seeds: tuple[tuple[str, tuple[int, ...]], ...] = ()  # arms run on other seeds than ``seeds``
+
+    def seeds_of(self, init: str) -> tuple[int, ...]:
+        """The seeds arm ``init`` runs (``seeds`` unless ``arm_seeds`` says otherwise)."""
+        return dict(self.arm_seeds).get(init, self.seeds)
+
+    def runs(self) -> list[tuple[str, int]]:
+        """Every (init, seed) run of the experiment."""
+        return [(i, s) for i in self.inits for s in self.seeds_of(i)]
 
     def resolved_task(self) -> TaskSpec:
         search = dataclasses.replace(self.task.search, iterations=self.iterations, rollouts=self.rollouts)
@@ -49,7 +58,20 @@ class Experiment:
             "iterations": self.iterations,
             "rollouts": self.rollouts,
             **({"demo_file": self.demo_file, "demo_file_sha256": _sha256(self.demo_file)} if self.demo_file else {}),
+            **({"arm_seeds": {i: list(s) for i, s in self.arm_seeds}} if self.arm_seeds else {}),
+            **({"sb3": sb3_settings(self.resolved_task(), sb3)} if (sb3 := [i for i in self.inits if i in SB3_INITS])
+               else {}),
         }
+
+
+def sb3_settings(task: TaskSpec, inits) -> dict:
+    """What each SB3 arm runs with (config.json): its hyperparameters and the library's version."""
+    from importlib.metadata import version
+
+    from planboot.experiments.sb3 import hyperparameters
+
+    return {i: {"algorithm": SB3_INITS[i][0], "stable_baselines3": version("stable-baselines3"),
+                **hyperparameters(task, i)} for i in inits}
 
 
 def _sha256(path: str) -> str:
@@ -59,9 +81,11 @@ def _sha256(path: str) -> str:
 
 
 def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int = 3,
-                    iterations: int | None = None, rollouts: int | None = None) -> Experiment:
-    """``inits``: "planner", "random" and "demo:FILE" (recorded demonstrations, see
-    ``planning.demo_file``); default planner and random."""
+                    iterations: int | None = None, rollouts: int | None = None,
+                    arm_seeds: dict[str, int] | None = None) -> Experiment:
+    """``inits``: "planner", "random", "demo:FILE" (recorded demonstrations, see
+    ``planning.demo_file``) and the SB3 baselines "ppo", "sac", "bc-ppo" (``experiments.sb3``);
+    default planner and random. ``arm_seeds``: init -> a number of seeds other than ``seeds``."""
     inits = ["planner", "random"] if inits is None else list(inits)
     demo_file = None
     for k, i in enumerate(inits):
@@ -76,7 +100,12 @@ def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int =
 
             read_demo_file(demo_file, task)  # validated now, before anything is written
         elif i not in INITS or i == RECORDED:
-            raise ConfigError("--init", i, "a comma-separated list of planner, random and demo:FILE")
+            raise ConfigError("--init", i, f"a comma-separated list of {', '.join(x for x in INITS if x != RECORDED)} "
+                              "and demo:FILE")
+        elif i in SB3_INITS:
+            from planboot.experiments.sb3 import require_sb3
+
+            require_sb3(i)
     if len(set(inits)) != len(inits) or not inits:
         raise ConfigError("--init", ",".join(inits), "distinct initialisations, at least one")
     for name, v in (("--seeds", seeds), ("--iterations", iterations), ("--rollouts", rollouts)):
@@ -84,9 +113,16 @@ def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int =
             raise ConfigError(name, v, "an integer >= 1")
     if rollouts is not None and rollouts < 2:
         raise ConfigError("--rollouts", rollouts, "an integer >= 2 (a search update compares at least two rollouts)")
+    arm_seeds = dict(arm_seeds or {})
+    for i, n in arm_seeds.items():
+        if i not in inits:
+            raise ConfigError("arm_seeds", i, f"an arm of the experiment ({', '.join(inits)})")
+        if not isinstance(n, int) or n < 1:
+            raise ConfigError(f"arm_seeds.{i}", n, "an integer >= 1")
     return Experiment(
         task=task,
         inits=tuple(inits),
+        arm_seeds=tuple((i, tuple(range(n))) for i, n in arm_seeds.items() if n != seeds),
         seeds=tuple(range(seeds)),
         iterations=task.search.iterations if iterations is None else iterations,
         rollouts=task.search.rollouts if rollouts is None else rollouts,
@@ -153,8 +189,10 @@ def _run_one_locked(task, init, seed, iterations, out, store, gui, on_row) -> in
     if done and done[-1]["iteration"] >= iterations:
         return 0
     root = demo_dir(out, task, init, seed)
-    if init == "planner" and not task.demos.shared and not DemoSet.exists(root):
-        plan_demos(task_for_seed(task, seed), root, log=lambda *a: None)  # this seed's own (Algorithm 2)
+    if DEMO_SOURCE.get(init) == "planner" and not task.demos.shared:
+        with store.job_lock("demos", seed):  # the planner arm and bc-ppo share the seed's demos: planned once
+            if not DemoSet.exists(root):
+                plan_demos(task_for_seed(task, seed), root, log=lambda *a: None)  # this seed's own (Algorithm 2)
     demos = DemoSet.load(root) if root is not None else None
 
     def resume():
@@ -184,8 +222,10 @@ def _run_one_locked(task, init, seed, iterations, out, store, gui, on_row) -> in
 
     env = PlanbootEnv(task, gui=gui) if gui else None
     try:
+        # an SB3 arm runs with what config.json records for it (whatever this process's defaults are)
+        settings = (store.config().get("experiment", {}).get("sb3", {}).get(init) if init in SB3_INITS else None)
         run_ppb(task, init, seed, iterations, demos, env=env, resume=resume, on_iteration=on_iteration,
-                on_update=lambda it, stats: store.append_update(init, seed, it, stats))
+                on_update=lambda it, stats: store.append_update(init, seed, it, stats), settings=settings)
     finally:
         if env is not None:
             env.close()
@@ -248,10 +288,11 @@ def demo_dir(out: str | Path, task: TaskSpec, init: str, seed: int) -> Path | No
     """Where the demonstrations of (init, seed) live in run directory ``out``: ``demos/seed_<s>/``
     for the planner arm (each seed plans its own), ``demos/`` when ``demos.shared`` is set,
     ``demos_recorded/`` for recorded ones (``--init demo:FILE``); None for an arm without demos."""
-    if init not in DEMO_DIRS:
+    source = DEMO_SOURCE.get(init)  # bc-ppo clones the planner arm's demos
+    if source is None:
         return None
-    root = Path(out) / DEMO_DIRS[init]
-    return root / f"seed_{seed}" if init == "planner" and not task.demos.shared else root
+    root = Path(out) / DEMO_DIRS[source]
+    return root / f"seed_{seed}" if source == "planner" and not task.demos.shared else root
 
 
 def task_for_seed(task: TaskSpec, seed: int) -> TaskSpec:
@@ -374,14 +415,15 @@ def start_run(exp: Experiment, store: RunStore, log=print, checkpoints: str | No
     if store.init(config):
         log(f"resuming {store.root}")
     unplanned = {}
-    if "planner" in exp.inits and not exp.task.demos.shared:
+    planned = [i for i in exp.inits if DEMO_SOURCE.get(i) == "planner"]
+    if planned and not exp.task.demos.shared:
         log(f"{exp.task.name}: each seed plans its own {plural(exp.task.demos.n, 'demonstration')} "
             "(Algorithm 2) in its run")
-    elif "planner" in exp.inits:
+    elif planned:
         try:
             prepare_demos(exp, store.root, log)
         except PlanningError as e:
-            unplanned["planner"] = e
+            unplanned.update({i: e for i in planned})
             log(f"{exp.task.name}: no planner demonstration, its {len(exp.seeds)} seed(s) fail: {e}")
     if "demo" in exp.inits:
         prepare_recorded_demos(exp, store.root, log)
@@ -398,7 +440,7 @@ def jobs_of(exp: Experiment, out: Path, unplanned: dict[str, Exception] | None =
     :func:`start_run`), which do not run."""
     task = exp.resolved_task()
     unplanned = unplanned or {}
-    jobs = [Job(task, init, seed, exp.iterations, str(out)) for init in exp.inits for seed in exp.seeds]
+    jobs = [Job(task, init, seed, exp.iterations, str(out)) for init in exp.inits for seed in exp.seeds_of(init)]
     return ([j for j in jobs if j.init not in unplanned],
             [Failure(j, error_text(unplanned[j.init]), 0, type(unplanned[j.init]).__name__) for j in jobs
              if j.init in unplanned])
@@ -407,7 +449,7 @@ def jobs_of(exp: Experiment, out: Path, unplanned: dict[str, Exception] | None =
 def stored_rows(runs) -> list[dict]:
     """The stored rows that belong to the given (experiment, store) pairs (what progress counts)."""
     return [r for exp, store in runs for r in store.rows() if r["task"] == exp.task.name
-            and r["init"] in exp.inits and r["seed"] in exp.seeds and r["iteration"] <= exp.iterations]
+            and r["init"] in exp.inits and r["seed"] in exp.seeds_of(r["init"]) and r["iteration"] <= exp.iterations]
 
 
 def count_rows(runs) -> int:

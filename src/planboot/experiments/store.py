@@ -135,6 +135,10 @@ class RunStore:
                 raise RunDirectoryError(f"--out: {str(cfg_path)!r} is not a readable run configuration; "
                                         "expected a new directory or an intact run directory") from None
             new = _normalise(config.get("experiment"))
+            added = adds_arms(old.get("experiment") if isinstance(old, dict) else None, new)
+            if added:  # the same experiment with more arms: theirs are added, the stored rows kept
+                old = {**old, "experiment": new}
+                atomic_write_json(cfg_path, old)
             if not isinstance(old, dict) or old.get("experiment") != new:
                 where = _first_difference(old.get("experiment") if isinstance(old, dict) else old, new)
                 raise RunDirectoryError(
@@ -307,6 +311,32 @@ def append_line(path: Path, line: bytes) -> None:
     finally:
         fcntl.flock(fd, fcntl.LOCK_UN)
         os.close(fd)
+
+
+# the experiment keys that say which arms ran: a configuration that differs from a stored one only by
+# arms added to these (every stored arm unchanged) extends the run directory (RunStore.init)
+ARM_KEYS = ("inits", "arm_seeds", "sb3")
+
+
+def adds_arms(old, new) -> list[str]:
+    """The arms ``new`` (an experiment's ``to_dict()``, normalised) adds to the stored ``old``, if it
+    is otherwise the same experiment with every stored arm as it was (its seeds, its settings);
+    else ``[]``."""
+    if not isinstance(old, dict) or not isinstance(new, dict):
+        return []
+    strip = lambda d: {k: v for k, v in d.items() if k not in ARM_KEYS}  # noqa: E731
+    if strip(old) != strip(new):
+        return []
+    old_inits, new_inits = list(old.get("inits", [])), list(new.get("inits", []))
+    if not old_inits or any(i not in new_inits for i in old_inits):
+        return []
+    for key in ("arm_seeds", "sb3"):
+        o, n = old.get(key) or {}, new.get(key) or {}
+        if any(n.get(i) != v for i, v in o.items()):
+            return []
+        if any(i in old_inits and i not in o for i in n):  # a stored arm's settings may not change
+            return []
+    return [i for i in new_inits if i not in old_inits]
 
 
 def _first_difference(old, new, path: str = "") -> str:
