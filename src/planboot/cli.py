@@ -40,7 +40,7 @@ class _Parser(argparse.ArgumentParser):
 def _max_count() -> dict[str, int]:
     from planboot.tasks.spec import AT_MOST  # a task file's own bounds, for the options that override it
 
-    return {"--seeds": 10_000, "--iterations": AT_MOST["search.iterations"], "--rollouts": AT_MOST["search.rollouts"],
+    return {"--seeds": 10_000, "--baseline-seeds": 10_000, "--iterations": AT_MOST["search.iterations"], "--rollouts": AT_MOST["search.rollouts"],
             "--workers": 1024, "--fps": 240, "--seed": 2**31 - 1, "--iteration": AT_MOST["search.iterations"]}
 
 
@@ -126,6 +126,17 @@ def _tasks(text: str) -> list[str]:
     return vals
 
 
+def _baselines(text: str) -> tuple[str, ...]:
+    from planboot.registry import SB3_INITS
+
+    vals = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [v for v in vals if v not in SB3_INITS]
+    if not vals or bad or len(set(vals)) != len(vals):
+        raise argparse.ArgumentTypeError(f"--baselines: got {text!r}; expected a comma-separated list of distinct "
+                                         f"{', '.join(SB3_INITS)}")
+    return tuple(vals)
+
+
 def _levels(text: str) -> list[float]:
     import math
 
@@ -206,6 +217,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="number of seeds, 0..N-1 (default 20; 3 with --quick)")
     rp.add_argument("--tasks", type=_tasks, default=None,
                     help="comma-separated (default microwave,microwave-near,drawer,tball, or the --suite's)")
+    rp.add_argument("--baselines", type=_baselines, default=(),
+                    help="SB3 arms to add beside planner and random: a comma-separated list of ppo, sac, bc-ppo "
+                         "(the sb3 extra)")
+    rp.add_argument("--baseline-seeds", type=_positive_int("--baseline-seeds"), default=None,
+                    help="seeds of each --baselines arm (default 5, at most --seeds)")
     rp.add_argument("--suite", choices=("kitchen",), default=None,
                     help="a benchmark suite's tasks instead: kitchen (FrankaKitchen's microwave, slide cabinet, "
                          "hinge cabinet, light switch)")
@@ -355,7 +371,8 @@ def cmd_reproduce(args) -> int:
     name = "reproduce" + (f"_{args.suite}" if args.suite else "") + _engine_suffix(args.engine)
     out = args.out if args.out is not None else Path("runs") / name
     plan = plan_reproduction(args.tasks or None, args.seeds, args.quick, args.iterations, args.rollouts, out,
-                             engine=args.engine, suite=args.suite)
+                             engine=args.engine, suite=args.suite, baselines=args.baselines,
+                             baseline_seeds=args.baseline_seeds)
     for name in sorted({e.task.sim.engine for e in plan.experiments}):
         engine_class(name)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)

@@ -51,6 +51,19 @@ QUICK_ITERATIONS = {"drawer": 20, "microwave": 15, "microwave-near": 15, "tball"
 # to print the expected time before a reproduction starts; the progress display measures its own.
 SECONDS_PER_ITERATION = {"drawer": 2.0, "microwave": 6.3, "microwave-near": 6.3, "tball": 1.1}
 DEFAULT_SECONDS_PER_ITERATION = 3.0
+# an SB3 arm's cost is per environment step it trains on (one core, MuJoCo engine; SAC's 256 x 256
+# networks with one gradient step per environment step are by far the costliest)
+SB3_SECONDS_PER_STEP = {"ppo": 0.0012, "bc-ppo": 0.0012, "sac": 0.012}
+# --baselines: the SB3 arms a reproduction adds, each on BASELINE_SEEDS seeds (the issue: >= 5)
+BASELINE_SEEDS = 5
+
+
+def iteration_seconds(e: "Experiment", init: str) -> float:
+    """Expected seconds of one iteration of one (init, seed) run of ``e`` on one core."""
+    if init in SB3_SECONDS_PER_STEP:
+        return SB3_SECONDS_PER_STEP[init] * (e.rollouts + 1) * e.task.n_steps
+    per = SECONDS_PER_ITERATION.get(e.task.name, DEFAULT_SECONDS_PER_ITERATION)
+    return per * e.rollouts / max(e.task.search.rollouts, 1)
 
 
 @dataclass(frozen=True)
@@ -65,10 +78,11 @@ class Plan:
 def plan_reproduction(tasks=None, seeds: int | None = None, quick: bool = False,
                       iterations: int | None = None, rollouts: int | None = None,
                       out: str | Path = "runs/reproduce", engine: str | None = None,
-                      suite: str | None = None) -> Plan:
+                      suite: str | None = None, baselines=(), baseline_seeds: int | None = None) -> Plan:
     """The experiments of a reproduction (validated; nothing is run or written); ``engine``
     overrides every task's ``[sim] engine``; ``suite`` (``SUITE_TASKS``) picks a suite's tasks
-    when ``tasks`` is None."""
+    when ``tasks`` is None; ``baselines`` (SB3 arms: ppo, sac, bc-ppo) are added to planner and
+    random, each on ``baseline_seeds`` seeds (default ``BASELINE_SEEDS``, at most ``seeds``)."""
     if suite is not None and suite not in SUITE_TASKS:
         raise ConfigError("--suite", suite, f"one of {', '.join(SUITE_TASKS)}")
     tasks = list((SUITE_TASKS[suite] if suite else TASKS) if tasks is None else tasks)
@@ -81,7 +95,9 @@ def plan_reproduction(tasks=None, seeds: int | None = None, quick: bool = False,
     for name in tasks:
         task = with_engine(load_task(name), engine)
         its = iterations if iterations is not None else (QUICK_ITERATIONS.get(task.name) if quick else None)
-        exps.append(make_experiment(task, ["planner", "random"], seeds, its, rollouts))
+        base = baseline_seeds if baseline_seeds is not None else min(BASELINE_SEEDS, seeds)
+        exps.append(make_experiment(task, ["planner", "random", *baselines], seeds, its, rollouts,
+                                    arm_seeds={b: base for b in baselines}))
     names = [e.task.name for e in exps]
     if len(set(names)) != len(names):
         raise ConfigError("--tasks", ",".join(tasks), "tasks with distinct names")
@@ -92,11 +108,10 @@ def expected_seconds(plan: Plan, workers: int, done: int = 0) -> float:
     """Expected wall time from the measured per-iteration costs, spread over ``workers``."""
     work, longest = 0.0, 0.0
     for e in plan.experiments:
-        per = SECONDS_PER_ITERATION.get(e.task.name, DEFAULT_SECONDS_PER_ITERATION)
-        per *= e.rollouts / max(e.task.search.rollouts, 1)
-        one = per * (e.iterations + 1)
-        work += one * len(e.runs())
-        longest = max(longest, one)
+        for init, _ in e.runs():
+            one = iteration_seconds(e, init) * (e.iterations + 1)
+            work += one
+            longest = max(longest, one)
     total_its = sum(len(e.runs()) * (e.iterations + 1) for e in plan.experiments)
     work *= 1.0 - done / max(total_its, 1)
     return max(work / workers, longest if done == 0 else 0.0)
@@ -120,30 +135,28 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
             jobs += ready
             unplanned += failed
         # longest runs first, so that no core idles at the end waiting for one long run
-        cost = {e.task.name: SECONDS_PER_ITERATION.get(e.task.name, DEFAULT_SECONDS_PER_ITERATION)
-                * (e.iterations + 1) for e in plan.experiments}
-        jobs.sort(key=lambda j: -cost[j.task.name])
+        per_it = {(e.task.name, init): iteration_seconds(e, init) for e in plan.experiments for init in e.inits}
+        jobs.sort(key=lambda j: -per_it[(j.task.name, j.init)] * (j.iterations + 1))
         total = sum(len(e.runs()) * (e.iterations + 1) for e in plan.experiments)
         done = count_rows(stores)
         n_workers = workers if executor != "serial" else 1
         eta = expected_seconds(plan, n_workers, done)
         eta_text = f"{eta / 60:.0f} min" if eta >= 90 else f"{eta:.0f} s"
         budgets = ", ".join(f"{e.task.name} {plural(len(e.seeds), 'seed')} x {plural(e.iterations, 'iteration')}"
-                            for e in plan.experiments)
+                            + "".join(f", {i} {len(s)}" for i, s in e.arm_seeds) for e in plan.experiments)
         log(f"reproducing {', '.join(e.task.name for e in plan.experiments)}: {len(jobs)} runs ({budgets}), "
             f"{total - done} of {total} iterations to go on {plural(n_workers, executor + ' worker')}; "
             f"expected about {eta_text} (from measured per-iteration costs)")
         progress = Progress(total, "reproduce")
         finals = {(e.task.name, i, s): e.iterations for e in plan.experiments for i, s in e.runs()}
 
-        per_it = {e.task.name: cost[e.task.name] / (e.iterations + 1) for e in plan.experiments}
-        work = sum(per_it[e.task.name] * len(e.runs()) * (e.iterations + 1) for e in plan.experiments)
+        work = sum(per_it[(e.task.name, i)] * (e.iterations + 1) for e in plan.experiments for i, _ in e.runs())
 
         def poll():
             mine = stored_rows(stores)
             finished = {(r["task"], r["init"], r["seed"]) for r in mine
                         if finals[(r["task"], r["init"], r["seed"])] == r["iteration"]}
-            done_work = sum(per_it[r["task"]] for r in mine) / work
+            done_work = sum(per_it[(r["task"], r["init"])] for r in mine) / work
             progress.update(len(mine), f"runs {len(finished)}/{len(jobs)} done", work_done=done_work)
 
         poll()
