@@ -247,6 +247,28 @@ def test_checkpoint_overwrite_and_missing(tmp_path):
     assert store.load_checkpoint("demo", 1, 1) is None
 
 
+def test_added_arms_extend_the_run_directory(tmp_path):
+    # the same experiment with more arms: accepted, config.json updated, the stored rows kept
+    store = RunStore(tmp_path)
+    store.init(_config())
+    store.append(_row(0))
+    more = _config(inits=["demo", "random", "ppo"], arm_seeds={"ppo": [0, 1]}, sb3={"ppo": {"n_steps": 2100}})
+    assert RunStore(tmp_path).init(more) is True
+    assert json.loads((tmp_path / "config.json").read_text())["experiment"]["inits"] == ["demo", "random", "ppo"]
+    assert len(store.rows()) == 1
+    # ... but a stored arm's settings, its seeds, or anything else may not change
+    for bad in (_config(inits=["demo", "random", "ppo"], arm_seeds={"ppo": [0]}, sb3={"ppo": {"n_steps": 2100}}),
+                _config(inits=["demo", "random", "ppo"], arm_seeds={"ppo": [0, 1]}, sb3={"ppo": {"n_steps": 64}}),
+                _config(inits=["demo", "random", "ppo", "sac"], arm_seeds={"ppo": [0, 1], "random": [0]},
+                        sb3={"ppo": {"n_steps": 2100}}),
+                _config(inits=["demo", "random", "ppo", "sac"], iterations=31, arm_seeds={"ppo": [0, 1]},
+                        sb3={"ppo": {"n_steps": 2100}}),
+                _config(inits=["demo"], arm_seeds={"ppo": [0, 1]}, sb3={"ppo": {"n_steps": 2100}})):
+        with pytest.raises(RunDirectoryError, match="different configuration"):
+            RunStore(tmp_path).init(bad)
+    assert json.loads((tmp_path / "config.json").read_text())["experiment"] == json.loads(json.dumps(more["experiment"]))
+
+
 def test_keep_last_checkpoint_only(tmp_path):
     # config.json's "checkpoints": "last" keeps each (init, seed)'s newest checkpoint, and its row
     store = RunStore(tmp_path)
