@@ -346,6 +346,13 @@ def test_summarise_with_explicit_final_iteration():
     assert d9["n_final"] == 0 and math.isnan(d9["final_mean"]) and d9["final_se"] == 0.0
 
 
+def test_summarise_does_not_depend_on_the_order_of_the_rows():
+    # workers append rows in any order; sums over seeds in that order differ in the last bit
+    rows = [dict(_row(i, seed=s), normalized_return=v * i / 2) for s, v in enumerate([0.9, 0.85, 0.95, 0.7]) for i in (0, 2)]
+    forward, backward = summarise(rows), summarise(rows[::-1])
+    assert forward == backward and forward["drawer/demo"]["final_mean"] == np.mean([0.9, 0.85, 0.95, 0.7])
+
+
 def test_summarise_round_trips_through_store(tmp_path):
     store = RunStore(tmp_path)
     store.init(_config())

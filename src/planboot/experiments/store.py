@@ -334,6 +334,8 @@ def summarise(rows: Iterable[dict], iteration_final: int | None = None,
         by.setdefault((r["task"], r["init"]), {}).setdefault(r["seed"], {})[r["iteration"]] = r
     out = {}
     for (task, init), seeds in sorted(by.items()):
+        # in seed order, whatever order the rows came in (workers append in any order): the same sums
+        seeds = {k: seeds[k] for k in sorted(seeds)}
         last = iteration_final if iteration_final is not None else max(max(s) for s in seeds.values())
         first = [s[0]["normalized_return"] for s in seeds.values() if 0 in s]
         final = [s[last]["normalized_return"] for s in seeds.values() if last in s]
