@@ -2,7 +2,6 @@
 isolated, the statistics are the textbook ones and the figure has the paper's three panels."""
 
 import json
-import math
 import os
 import signal
 import subprocess
@@ -13,9 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planboot.experiments.reproduce import (
-    QUICK_ITERATIONS, compare_inits, figure3, make_figure3, plan_reproduction, reproduce,
-)
+from planboot.experiments.reproduce import QUICK_ITERATIONS, figure3, make_figure3, plan_reproduction, reproduce
 from planboot.experiments.runner import start_run
 from planboot.experiments.store import RunStore, format_row
 
@@ -193,35 +190,6 @@ def test_a_failing_run_is_isolated_and_listed(reference, tmp_path):
     arm = summary["tasks"]["tball"]["arms"]["tball/random"]
     assert arm["failed"][0]["seed"] == 1
     assert "tball/random/seed 1" in (out / "summary.md").read_text()
-
-
-def test_statistics_match_a_hand_computation():
-    a = [0.8, 0.9, 0.7, 0.85]
-    b = [0.1, 0.0, 0.2]
-    rows = [{"init": "planner", "iteration": 5, "seed": i, "normalized_return": v} for i, v in enumerate(a)]
-    rows += [{"init": "random", "iteration": 5, "seed": i, "normalized_return": v} for i, v in enumerate(b)]
-    rows += [{"init": "random", "iteration": 4, "seed": 0, "normalized_return": 99.0}]  # another iteration
-    t = compare_inits(rows, 5)
-    ma, mb = sum(a) / 4, sum(b) / 3
-    va = sum((x - ma) ** 2 for x in a) / 3
-    vb = sum((x - mb) ** 2 for x in b) / 2
-    se = math.sqrt(va / 4 + vb / 3)
-    df = (va / 4 + vb / 3) ** 2 / ((va / 4) ** 2 / 3 + (vb / 3) ** 2 / 2)
-    assert t["welch_t"] == pytest.approx((ma - mb) / se, rel=1e-12)
-    assert t["welch_df"] == pytest.approx(df, rel=1e-12)
-    from scipy.stats import t as student
-
-    assert t["welch_p"] == pytest.approx(2 * student.sf((ma - mb) / se, df), rel=1e-9)
-    # every planner seed above every random seed: U = 4 * 3 = 12, exact two-sided p = 2 / C(7, 3)
-    assert t["mannwhitney_u"] == 12.0
-    assert t["mannwhitney_p"] == pytest.approx(2 / 35, rel=1e-12)
-    assert (t["n_a"], t["n_b"], t["mean_a"], t["mean_b"]) == (4, 3, pytest.approx(ma), pytest.approx(mb))
-    # undefined tests say why instead of returning NaN
-    flat = [{"init": i, "iteration": 0, "seed": s, "normalized_return": 0.5} for i in ("planner", "random") for s in (0, 1)]
-    z = compare_inits(flat, 0)
-    assert z["welch_t"] is None and z["note"] == "no variance in either arm" and z["mannwhitney_p"] == 1.0
-    one = compare_inits(rows[:1] + rows[4:5], 5)
-    assert one["welch_p"] is None and one["mannwhitney_p"] is None and "fewer than two" in one["note"]
 
 
 def test_figure_has_the_panels_of_figure_3_and_the_near_microwave(tmp_path):

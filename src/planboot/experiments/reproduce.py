@@ -18,17 +18,15 @@ iteration; the results equal an uninterrupted run's, whatever the executor and w
 from __future__ import annotations
 
 import contextlib
-import math
 from dataclasses import dataclass
 from pathlib import Path
-
-import numpy as np
 
 from planboot.errors import ConfigError
 from planboot.experiments.executors import execute
 from planboot.experiments.runner import (
     Experiment, Progress, count_rows, finish_run, jobs_of, make_experiment, plural, run_job, start_run, stored_rows,
 )
+from planboot.experiments.stats import compare_inits
 from planboot.experiments.store import RunStore
 from planboot.io import atomic_write_bytes, atomic_write_json
 from planboot.registry import method_label, method_labels
@@ -177,38 +175,6 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
 # ------------------------------------------------------------------------------------------------
 # Statistics
 # ------------------------------------------------------------------------------------------------
-
-
-def compare_inits(rows, iteration: int, a: str = "planner", b: str = "random") -> dict:
-    """Two-sided Welch t-test and Mann-Whitney U test of the normalised return at ``iteration``,
-    init ``a`` against init ``b`` (one value per seed). A test that is undefined (fewer than two
-    seeds per arm, or no variance in either) is reported with ``None`` and the reason."""
-    from scipy import stats
-
-    x = np.array([r["normalized_return"] for r in rows if r["init"] == a and r["iteration"] == iteration])
-    y = np.array([r["normalized_return"] for r in rows if r["init"] == b and r["iteration"] == iteration])
-    out = {"iteration": iteration, "a": a, "b": b, "n_a": int(len(x)), "n_b": int(len(y)),
-           "mean_a": _f(np.mean(x)) if len(x) else None, "mean_b": _f(np.mean(y)) if len(y) else None}
-    if len(x) < 2 or len(y) < 2:
-        out.update(welch_t=None, welch_df=None, welch_p=None, mannwhitney_u=None, mannwhitney_p=None,
-                   note="fewer than two seeds in an arm")
-        return out
-    va, vb = np.var(x, ddof=1), np.var(y, ddof=1)
-    if va + vb > 0:
-        t = stats.ttest_ind(x, y, equal_var=False)
-        se2 = va / len(x) + vb / len(y)
-        df = se2**2 / ((va / len(x)) ** 2 / (len(x) - 1) + (vb / len(y)) ** 2 / (len(y) - 1))
-        out.update(welch_t=_f(t.statistic), welch_df=_f(df), welch_p=_f(t.pvalue))
-    else:
-        out.update(welch_t=None, welch_df=None, welch_p=None, note="no variance in either arm")
-    u = stats.mannwhitneyu(x, y, alternative="two-sided")
-    out.update(mannwhitney_u=_f(u.statistic), mannwhitney_p=_f(u.pvalue))
-    return out
-
-
-def _f(v) -> float | None:
-    v = float(v)
-    return v if math.isfinite(v) else None
 
 
 def summary_markdown(summary: dict) -> str:

@@ -1,0 +1,191 @@
+"""The statistics of the summaries (experiments.stats): IQM with stratified-bootstrap CIs and the
+probability of improvement from rliable, Welch and Mann-Whitney from scipy, samples to a normalised
+return of 0.8, the success rate; and the tables that show them for any set of arms."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.stats import t as student, trim_mean
+
+from planboot.experiments import stats
+
+
+def _row(init: str, seed: int, iteration: int, value: float, episodes: int | None = None,
+         success: bool = False, task: str = "drawer") -> dict:
+    return {"task": task, "init": init, "seed": seed, "iteration": iteration,
+            "episodes": 11 * iteration + 1 if episodes is None else episodes, "return": -100.0 * (1 - value),
+            "normalized_return": value, "success": success, "object_final": 0.1 * value, "left_tee": None}
+
+
+# three arms, 4 seeds, iterations 0..2; the planner's final scores all above the others'
+FINAL = {"planner": [0.9, 0.85, 0.95, 0.7], "random": [0.1, 0.3, 0.0, 0.2], "ppo": [0.5, 0.6, 0.4, 0.8]}
+
+
+def _three_arms() -> list[dict]:
+    rows = []
+    for init, finals in FINAL.items():
+        for seed, v in enumerate(finals):
+            for it in range(3):
+                value = v * it / 2
+                rows.append(_row(init, seed, it, value, success=value > 0.75))
+    return rows
+
+
+# ------------------------------------------------------------------ IQM and its CI
+
+
+def test_iqm_is_the_25_percent_trimmed_mean():
+    x = np.array([0.3, 0.9, 0.1, 0.5, 0.7, 0.2, 0.8, 0.6])  # n = 8: the middle four are 0.3, 0.5, 0.6, 0.7
+    assert stats.iqm(x) == pytest.approx(trim_mean(x, 0.25), rel=1e-12)
+    assert stats.iqm(x) == pytest.approx((0.3 + 0.5 + 0.6 + 0.7) / 4, rel=1e-12)
+    assert stats.iqm([]) is None
+
+
+def test_iqm_ci_contains_the_estimate_is_deterministic_and_leaves_numpys_global_rng_alone():
+    x = np.array([0.3, 0.9, 0.1, 0.5, 0.7, 0.2, 0.8, 0.6])
+    np.random.seed(123)
+    expected_next = np.random.random(3)
+    np.random.seed(123)
+    first = stats.iqm_ci(x)
+    assert np.array_equal(np.random.random(3), expected_next)  # the caller's global stream is untouched
+    second = stats.iqm_ci(x)
+    assert first == second  # same scores, same interval, whatever ran before
+    point, lo, hi = first
+    assert point == pytest.approx(0.525, rel=1e-12)
+    assert x.min() <= lo < point < hi <= x.max()
+    assert hi - lo > 0.2  # eight spread seeds: a wide interval, not a degenerate one
+    # another bootstrap seed draws other resamples (the interval moves a little, the point does not)
+    other = stats.iqm_ci(x, seed=1)
+    assert other[0] == point and other != first
+    # one seed, or no spread: every resample is the same array, so the interval is the point
+    assert stats.iqm_ci([0.4]) == (0.4, 0.4, 0.4) and stats.iqm_ci([0.2, 0.2]) == (0.2, 0.2, 0.2)
+    assert stats.iqm_ci([]) is None
+
+
+# ------------------------------------------------------------------ probability of improvement
+
+
+def test_probability_of_improvement():
+    a, b = np.array([0.8, 0.9, 0.85, 0.95]), np.array([0.1, 0.2, 0.0, 0.3])
+    assert stats.probability_of_improvement(a, b) == (1.0, 1.0, 1.0)  # every resample fully separated too
+    assert stats.probability_of_improvement(b, a) == (0.0, 0.0, 0.0)
+    p, lo, hi = stats.probability_of_improvement(a, a)
+    assert p == 0.5 and lo < 0.5 < hi  # identical arms; resampled independently they differ either way
+    # ties count half: x = 2 ties y = 2; pairs above: (2, 2) ½, (3, ·) 2, (4, ·) 2 → 4.5 of 8
+    p, lo, hi = stats.probability_of_improvement([1.0, 2.0, 3.0, 4.0], [2.0, 2.5])
+    assert p == pytest.approx(4.5 / 8, rel=1e-12) and 0.0 <= lo <= p <= hi <= 1.0
+    assert stats.probability_of_improvement([1.0, 2.0, 3.0, 4.0], [2.0, 2.5]) == (p, lo, hi)
+    assert stats.probability_of_improvement([], b) is None
+
+
+def test_the_resamples_are_scored_with_rliables_probability_of_improvement():
+    """The bootstrap scores its resamples with stats.improvement_fraction (rliable's metric without
+    scipy's per-call cost): the same number as rliable's, so the same interval as rliable's own."""
+    _, metrics = stats._rliable()
+    rng = np.random.default_rng(7)
+    for n_x, n_y in [(3, 3), (4, 7), (20, 20)]:
+        for _ in range(20):
+            x = rng.integers(0, 4, (n_x, 1)).astype(float) / 4  # many ties
+            y = rng.integers(0, 4, (n_y, 1)).astype(float) / 4
+            assert stats.improvement_fraction(x, y) == metrics.probability_of_improvement(x, y)
+            x, y = rng.random((n_x, 1)), rng.random((n_y, 1))
+            assert stats.improvement_fraction(x, y) == metrics.probability_of_improvement(x, y)
+    library, _ = stats._rliable()
+    x, y = np.array([[0.3], [0.5], [0.5], [0.9]]), np.array([[0.2], [0.5], [0.6]])
+    with stats._global_numpy_seed(stats.BOOTSTRAP_SEED):
+        _, ci = library.get_interval_estimates({"p": [x, y]}, metrics.probability_of_improvement, reps=200)
+    assert stats.probability_of_improvement(x, y, reps=200)[1:] == tuple(ci["p"].ravel())
+
+
+# ------------------------------------------------------------------ Welch and Mann-Whitney
+
+
+def test_welch_and_mann_whitney_match_a_hand_computation():
+    a = [0.8, 0.9, 0.7, 0.85]
+    b = [0.1, 0.0, 0.2]
+    rows = [_row("planner", i, 5, v) for i, v in enumerate(a)] + [_row("random", i, 5, v) for i, v in enumerate(b)]
+    rows += [_row("random", 0, 4, 99.0)]  # another iteration
+    t = stats.compare_inits(rows, 5)
+    ma, mb = sum(a) / 4, sum(b) / 3
+    va = sum((x - ma) ** 2 for x in a) / 3
+    vb = sum((x - mb) ** 2 for x in b) / 2
+    se = math.sqrt(va / 4 + vb / 3)
+    df = (va / 4 + vb / 3) ** 2 / ((va / 4) ** 2 / 3 + (vb / 3) ** 2 / 2)  # Welch-Satterthwaite
+    assert t["welch_t"] == pytest.approx((ma - mb) / se, rel=1e-12)
+    assert t["welch_df"] == pytest.approx(df, rel=1e-12)
+    assert t["welch_p"] == pytest.approx(2 * student.sf((ma - mb) / se, df), rel=1e-9)
+    # every planner seed above every random seed: U = 4 * 3 = 12, exact two-sided p = 2 / C(7, 3)
+    assert t["mannwhitney_u"] == 12.0
+    assert t["mannwhitney_p"] == pytest.approx(2 / 35, rel=1e-12)
+    assert (t["n_a"], t["n_b"], t["mean_a"], t["mean_b"]) == (4, 3, pytest.approx(ma), pytest.approx(mb))
+    assert t["p_improvement"] == 1.0 and t["p_improvement_ci"] == [1.0, 1.0]
+    # undefined tests say why instead of returning NaN
+    flat = [_row(i, s, 0, 0.5) for i in ("planner", "random") for s in (0, 1)]
+    z = stats.compare_inits(flat, 0)
+    assert z["welch_t"] is None and z["note"] == "no variance in either arm" and z["mannwhitney_p"] == 1.0
+    assert z["p_improvement"] == 0.5
+    one = stats.compare_inits(rows[:1] + rows[4:5], 5)
+    assert one["welch_p"] is None and one["mannwhitney_p"] is None and "fewer than two" in one["note"]
+    from planboot.experiments import reproduce
+
+    assert reproduce.compare_inits is stats.compare_inits  # its old home still works
+
+
+def test_compare_arms_compares_the_planner_with_every_other_arm():
+    c = stats.compare_arms(_three_arms(), 2)
+    assert sorted(c) == ["ppo", "random"]
+    assert c["random"]["p_improvement"] == 1.0  # every planner seed above every random seed
+    # planner 0.7, 0.85, 0.9, 0.95 against ppo 0.4, 0.5, 0.6, 0.8: 15 of 16 pairs above
+    assert c["ppo"]["p_improvement"] == pytest.approx(15 / 16, rel=1e-12) and c["ppo"]["n_b"] == 4
+    lo, hi = c["ppo"]["p_improvement_ci"]
+    assert lo < 15 / 16 <= hi <= 1.0
+
+
+# ------------------------------------------------------------------ samples to 0.8, success
+
+
+def test_samples_to_threshold_counts_the_first_episodes_at_or_above_it():
+    rows = []
+    # seed 0 reaches 0.8 at iteration 2 (25 episodes); seed 1 at iteration 1 (15) and then drops back
+    # below (the first time counts); seed 2 never does
+    for seed, values in enumerate([(0.1, 0.5, 0.8, 0.9), (0.2, 0.85, 0.7, 0.9), (0.0, 0.1, 0.2, 0.79)]):
+        rows += [_row("planner", seed, it, v, episodes=5 + 10 * it) for it, v in enumerate(values)]
+    rows += [_row("random", s, it, 0.1 * it, episodes=1 + 11 * it) for s in (0, 1) for it in range(4)]
+    s = stats.samples_to_threshold(rows, steps_per_episode=100)
+    p = s["planner"]
+    assert p["per_seed_episodes"] == {"0": 25, "1": 15, "2": None}
+    assert (p["seeds"], p["reached"], p["median_episodes"], p["median_env_steps"]) == (3, 2, 20.0, 2000.0)
+    assert s["random"]["reached"] == 0 and s["random"]["median_episodes"] is None  # not reached: said so
+    assert s["random"]["median_env_steps"] is None
+    # only up to iteration 1: seed 0 has not reached it yet
+    early = stats.samples_to_threshold(rows, iteration=1)["planner"]
+    assert early["per_seed_episodes"] == {"0": None, "1": 15, "2": None} and early["median_episodes"] == 15.0
+    assert "median_env_steps" not in early
+    assert stats.samples_to_threshold(rows, threshold=0.95)["planner"]["reached"] == 0
+
+
+def test_success_rate_is_the_fraction_of_seeds():
+    rows = [_row("planner", s, 3, 0.9, success=s != 1) for s in range(3)] + [_row("sac", 0, 3, 0.1)]
+    rows += [_row("planner", s, 2, 0.9, success=False) for s in range(3)]
+    assert stats.success_rate(rows, 3) == {"planner": pytest.approx(2 / 3, rel=1e-12), "sac": 0.0}
+
+
+def _loaded_after(imports: str) -> list[str]:
+    code = (f"import sys, json, {imports}; "
+            "print(json.dumps(sorted(m for m in ('scipy', 'rliable', 'arch', 'matplotlib') if m in sys.modules)))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def test_importing_the_statistics_stays_light():
+    assert _loaded_after("planboot.experiments.stats") == []  # numpy only: scipy and rliable on first use
+    # nor do the store, the runner and the reproduction pull in rliable or matplotlib
+    loaded = _loaded_after("planboot.experiments.store, planboot.experiments.runner, planboot.experiments.reproduce")
+    assert "rliable" not in loaded and "arch" not in loaded and "matplotlib" not in loaded
