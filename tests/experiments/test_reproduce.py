@@ -1,5 +1,6 @@
 """planboot reproduce: executors give identical numbers, a kill -9 loses nothing, a failing run is
-isolated, the statistics are the textbook ones and the figure has the paper's three panels."""
+isolated, the summaries carry the statistics of every arm (the statistics themselves:
+test_stats.py) and the figure has the paper's three panels."""
 
 import json
 import os
@@ -66,6 +67,18 @@ def test_serial_run_is_complete_and_planner_ahead(reference):
     assert json.loads((out / "summary.json").read_text()) == json.loads(json.dumps(summary))
     md = (out / "summary.md").read_text()
     assert "| tball | planner → LWR → PI²-CMA | 2 |" in md and "Welch" in md
+    assert "| tball | random → PI²-CMA | 2 |" in md and "2000 resamples" in md
+    # the statistics of every arm at the final iteration, the planner against the others
+    for init in ("planner", "random"):
+        arm = arms[f"tball/{init}"]
+        lo, hi = arm["final_iqm_ci"]
+        assert lo <= arm["final_iqm"] <= hi and arm["samples_to_threshold"]["seeds"] == 2
+        assert arm["statistics"]["bootstrap_reps"] == 2000
+    vs = arms["tball/random"]["vs_planner"]
+    assert (vs["a"], vs["b"], vs["iteration"]) == ("planner", "random", 3) and 0.0 <= vs["p_improvement"] <= 1.0
+    assert "vs_planner" not in arms["tball/planner"]
+    assert summary["tasks"]["tball"]["final_test"]["p_improvement"] == vs["p_improvement"]
+    assert summary["statistics"]["ci_level"] == 0.95 and summary["tasks"]["tball"]["inits"] == ["planner", "random"]
 
 
 @pytest.mark.parametrize("executor", ["process", "ray"])

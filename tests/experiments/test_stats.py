@@ -14,6 +14,9 @@ import pytest
 from scipy.stats import t as student, trim_mean
 
 from planboot.experiments import stats
+from planboot.experiments.reproduce import summary_markdown
+from planboot.experiments.runner import format_summary
+from planboot.experiments.store import summarise
 
 
 def _row(init: str, seed: int, iteration: int, value: float, episodes: int | None = None,
@@ -174,6 +177,70 @@ def test_success_rate_is_the_fraction_of_seeds():
     rows = [_row("planner", s, 3, 0.9, success=s != 1) for s in range(3)] + [_row("sac", 0, 3, 0.1)]
     rows += [_row("planner", s, 2, 0.9, success=False) for s in range(3)]
     assert stats.success_rate(rows, 3) == {"planner": pytest.approx(2 / 3, rel=1e-12), "sac": 0.0}
+
+
+# ------------------------------------------------------------------ the summaries
+
+
+def test_summarise_adds_the_statistics_to_every_arm_deterministically():
+    rows = _three_arms()
+    s = summarise(rows, iteration_final=2, steps_per_episode=50)
+    assert sorted(s) == ["drawer/planner", "drawer/ppo", "drawer/random"]
+    for init, finals in FINAL.items():
+        arm = s[f"drawer/{init}"]
+        assert arm["final_iqm"] == pytest.approx(trim_mean(finals, 0.25), rel=1e-12)
+        lo, hi = arm["final_iqm_ci"]
+        assert min(finals) <= lo <= arm["final_iqm"] <= hi <= max(finals)
+        assert arm["statistics"] == {"ci_level": 0.95, "bootstrap_reps": 2000, "bootstrap_seed": 0,
+                                     "interval": "percentile, rliable stratified bootstrap over seeds"}
+    assert "vs_planner" not in s["drawer/planner"]
+    assert s["drawer/random"]["vs_planner"]["p_improvement"] == 1.0
+    assert s["drawer/ppo"]["vs_planner"]["p_improvement"] == pytest.approx(15 / 16, rel=1e-12)
+    assert s["drawer/ppo"]["vs_planner"]["welch_df"] > 0
+    # samples to 0.8: planner seeds 0, 1 and 2 reach it at iteration 2 (23 episodes), ppo only seed 3 (0.8)
+    st = s["drawer/planner"]["samples_to_threshold"]
+    assert (st["reached"], st["median_episodes"], st["median_env_steps"]) == (3, 23.0, 1150.0)
+    assert s["drawer/ppo"]["samples_to_threshold"]["reached"] == 1
+    assert s["drawer/random"]["samples_to_threshold"]["median_episodes"] is None
+    assert s["drawer/planner"]["final_success_rate"] == 0.75  # 0.9, 0.85, 0.95 above 0.75; 0.7 not
+    # the same rows give the same summary.json bytes
+    a = json.dumps(s, sort_keys=True, allow_nan=False)
+    assert a == json.dumps(summarise(list(reversed(rows)), iteration_final=2, steps_per_episode=50),
+                           sort_keys=True, allow_nan=False)
+
+
+def test_summary_markdown_lists_every_arm_and_says_what_the_columns_are():
+    rows = _three_arms()
+    arms = summarise(rows, iteration_final=2, methods={"planner": "planner → LWR → PI²-CMA"}, steps_per_episode=50)
+    summary = {"tasks": {"drawer": {"methods": {"planner": "planner → LWR → PI²-CMA", "random": "random → PI²-CMA"},
+                                    "inits": ["planner", "random", "ppo"], "arms": arms,
+                                    "final_test": stats.compare_inits(rows, 2)}},
+               "statistics": {**stats.bootstrap_settings(), "threshold": 0.8, "reference": "planner"},
+               "failed": []}
+    md = summary_markdown(summary)
+    table = [line for line in md.splitlines() if line.startswith("| drawer |")]
+    assert [line.split(" | ")[1] for line in table] == ["planner → LWR → PI²-CMA", "random", "ppo"]
+    assert "2000 resamples" in md and "95%" in md and "P(planner > arm) [95% CI]" in md and "samples to 0.8" in md
+    ppo = table[2].split(" | ")
+    assert ppo[2] == "4" and ppo[8] == "1/4: 23 episodes (1.15k steps)"
+    vs = arms["drawer/ppo"]["vs_planner"]
+    assert ppo[9] == f"0.94 [{vs['p_improvement_ci'][0]:.2f}, {vs['p_improvement_ci'][1]:.2f}]"
+    assert ppo[10] == f"{vs['welch_t']:.2f} ({vs['welch_df']:.1f}), p = {vs['welch_p']:.2g}"
+    assert ppo[11] == f"{vs['mannwhitney_u']:.1f}, p = {vs['mannwhitney_p']:.2g} |"
+    assert table[1].split(" | ")[8] == "0/4: not reached" and table[1].split(" | ")[9].startswith("1.00 [1.00, 1.00]")
+    assert table[0].split(" | ")[9] == ""  # the planner is not compared with itself
+    iqm = ppo[5]
+    assert iqm.startswith(f"{arms['drawer/ppo']['final_iqm']:.3f} [")
+
+
+def test_format_summary_has_an_iqm_column():
+    s = summarise(_three_arms(), iteration_final=2)
+    text = format_summary(s)
+    head, *lines = text.splitlines()
+    assert "IQM [95% CI]" in head
+    lo, hi = s["drawer/ppo"]["final_iqm_ci"]
+    ppo = next(line for line in lines if line.startswith("drawer     ppo"))
+    assert f"{s['drawer/ppo']['final_iqm']:.3f} [{lo:.3f}, {hi:.3f}]" in ppo
 
 
 def _loaded_after(imports: str) -> list[str]:

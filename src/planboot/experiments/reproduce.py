@@ -8,8 +8,11 @@ end. It writes::
     OUT/<task>/          a run directory per task, in ``planboot run``'s format (resumable)
     OUT/figure3.png/.pdf one panel per task: normalised return vs iteration, mean ± s.e. over seeds per
                          init (microwave: environment samples on the top axis)
-    OUT/summary.json/.md per task and init: iteration-0 and final means ± s.e., seeds, and a two-sided
-                         Welch t-test and Mann-Whitney U test between the inits at the final iteration
+    OUT/summary.json/.md per task and init: iteration-0 and final means ± s.e., seeds, the final IQM
+                         with its 95 % bootstrap CI, success rate, episodes to a normalised return of
+                         0.8, and the planner against each other arm at the final iteration:
+                         P(planner > arm) with its CI, two-sided Welch t-test and Mann-Whitney U test
+                         (``experiments.stats``)
 
 Rerunning the same command on the same OUT resumes every unfinished run after its last stored
 iteration; the results equal an uninterrupted run's, whatever the executor and worker count.
@@ -26,7 +29,7 @@ from planboot.experiments.executors import execute
 from planboot.experiments.runner import (
     Experiment, Progress, count_rows, finish_run, jobs_of, make_experiment, plural, run_job, start_run, stored_rows,
 )
-from planboot.experiments.stats import compare_inits
+from planboot.experiments.stats import REFERENCE, THRESHOLD, bootstrap_settings, compare_inits
 from planboot.experiments.store import RunStore
 from planboot.io import atomic_write_bytes, atomic_write_json
 from planboot.registry import method_label, method_labels
@@ -153,15 +156,19 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
             "tasks": {
                 e.task.name: {
                     "policy": e.task.policy,
-                    "methods": method_labels(e.task),
+                    "methods": {**method_labels(e.task), **{i: method_label(e.task, i) for i in e.inits}},
+                    "inits": list(e.inits),
                     "seeds": len(e.seeds),
                     "iterations": e.iterations,
                     "rollouts": e.rollouts,
+                    "steps_per_episode": e.task.n_steps,
                     "arms": per_task[e.task.name]["summary"],
+                    # planner vs random (the paper's comparison); every other arm's is its arm's "vs_planner"
                     "final_test": compare_inits(rows[e.task.name], e.iterations),
                 }
                 for e in plan.experiments
             },
+            "statistics": {**bootstrap_settings(), "threshold": THRESHOLD, "reference": REFERENCE},
             "failed": [f.to_dict() for f in failures],
             "executor": executor,
             "workers": n_workers,
@@ -178,36 +185,88 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
 
 
 def summary_markdown(summary: dict) -> str:
-    lines = ["# planboot reproduction: planner vs random initialisation", "",
-             "Normalised return 1 − R/R_idle, mean ± s.e. over seeds; object q_O at the end of the "
-             "evaluation episode (mean); success at the final iteration (a suite's task: the suite's own "
-             "criterion, e.g. FrankaKitchen's episode_task_completions; else q_O within 10 % of the goal); "
-             "tests at the final iteration, two-sided.", "",
-             "| task | method | seeds | iteration 0 | final | object 0 → final | success | Welch t (df), p | Mann-Whitney U, p |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    """summary.md: one row per arm of every task (the experiment's inits, in its order), with
+    what each column is in the text above the table."""
+    st = summary.get("statistics") or {**bootstrap_settings(), "threshold": THRESHOLD, "reference": REFERENCE}
+    level, reps, seed, thr = st["ci_level"], st["bootstrap_reps"], st["bootstrap_seed"], st["threshold"]
+    ref = st.get("reference", REFERENCE)
+    lines = [f"# planboot reproduction: {ref} against every other initialisation", "",
+             "Columns: **seeds**; **iteration 0** and **final**: normalised return 1 − R/R_idle, mean ± s.e. "
+             f"over seeds; **IQM [{level:.0%} CI]**: interquartile mean of the final normalised return over seeds "
+             f"(rliable `aggregate_iqm`) with its {level:.0%} percentile interval from rliable's stratified "
+             f"bootstrap over seeds ({reps} resamples, NumPy seed {seed}); **object 0 → final**: q_O at the end "
+             "of the evaluation episode (mean); **success**: fraction of seeds successful at the final "
+             "iteration (a suite's task: the suite's own criterion, e.g. FrankaKitchen's "
+             f"episode_task_completions; else q_O within 10 % of the goal); **samples to {thr:g}**: seeds whose "
+             f"evaluation reached a normalised return of {thr:g}, and the median over them of the simulator "
+             "episodes spent by then (the `episodes` column: the planner's demo executions included; env "
+             f"steps = episodes × the task's steps per episode); **P({ref} > arm) [{level:.0%} CI]**: "
+             "probability of improvement (rliable `probability_of_improvement`, each arm resampled "
+             f"independently, same bootstrap); **Welch t (df), p** and **Mann-Whitney U, p**: two-sided "
+             f"tests of {ref} against the arm at the final iteration (scipy `ttest_ind(equal_var=False)`, "
+             "`mannwhitneyu`; U is the planner's). \"–\": undefined (fewer than two seeds, or no variance).", "",
+             f"| task | method | seeds | iteration 0 | final | IQM [{level:.0%} CI] | object 0 → final | success "
+             f"| samples to {thr:g} | P({ref} > arm) [{level:.0%} CI] | Welch t (df), p | Mann-Whitney U, p |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, t in summary["tasks"].items():
-        test = t["final_test"]
-        for init in ("planner", "random"):
-            s = t["arms"].get(f"{name}/{init}")
+        arms = t["arms"]
+        inits = list(t.get("inits") or [])
+        inits += sorted({a.get("init", k.split("/", 1)[-1]) for k, a in arms.items()} - set(inits))
+        inits.sort(key=lambda i: i != ref)  # the reference arm first, the others in the experiment's order
+        for init in inits:
+            s = arms.get(f"{name}/{init}")
+            label = (s or {}).get("method") or t["methods"].get(init, init)
             if s is None or "final_mean" not in s:
-                lines.append(f"| {name} | {t['methods'][init]} | 0 | – | – | – | – | – | – |")
+                lines.append(f"| {name} | {label} | 0 | – | – | – | – | – | – | – | – | – |")
                 continue
-            if init == "planner":
-                welch = ("–" if test["welch_t"] is None else
-                         f"{test['welch_t']:.2f} ({test['welch_df']:.1f}), p = {test['welch_p']:.2g}")
-                mwu = ("–" if test["mannwhitney_u"] is None else
-                       f"{test['mannwhitney_u']:.1f}, p = {test['mannwhitney_p']:.2g}")
-            else:
-                welch = mwu = ""
+            vs = s.get("vs_planner")
             lines.append(
-                f"| {name} | {s['method']} | {s['seeds']} | {s['iteration0_mean']:.3f} ± {s['iteration0_se']:.3f} "
-                f"| {s['final_mean']:.3f} ± {s['final_se']:.3f} (it {s['final_iteration']}) "
+                f"| {name} | {label} | {s['seeds']} | {s['iteration0_mean']:.3f} ± {s['iteration0_se']:.3f} "
+                f"| {s['final_mean']:.3f} ± {s['final_se']:.3f} (it {s['final_iteration']}) | {_iqm_cell(s)} "
                 f"| {s['iteration0_object_mean']:.3f} → {s['final_object_mean']:.3f} "
-                f"| {s['final_success_rate']:.0%} | {welch} | {mwu} |")
+                f"| {s['final_success_rate']:.0%} | {_samples_cell(s.get('samples_to_threshold'))} "
+                f"| {_poi_cell(vs)} | {_welch_cell(vs)} | {_mwu_cell(vs)} |")
     if summary["failed"]:
         lines += ["", "Failed runs:", ""]
         lines += [f"- {f['task']}/{f['init']}/seed {f['seed']}: {f['error']}" for f in summary["failed"]]
     return "\n".join(lines) + "\n"
+
+
+def _iqm_cell(arm: dict) -> str:
+    v, ci = arm.get("final_iqm"), arm.get("final_iqm_ci")
+    return "–" if v is None or ci is None else f"{v:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]"
+
+
+def _samples_cell(s: dict | None) -> str:
+    """``"3/3: 41 episodes (16.4k steps)"``, or ``"0/3: not reached"``."""
+    if not s:
+        return "–"
+    head = f"{s['reached']}/{s['seeds']}"
+    if s.get("median_episodes") is None:
+        return f"{head}: not reached"
+    steps = s.get("median_env_steps")
+    return f"{head}: {s['median_episodes']:g} episodes" + ("" if steps is None else f" ({steps / 1e3:.3g}k steps)")
+
+
+def _poi_cell(vs: dict | None) -> str:
+    if not vs:
+        return ""
+    if vs.get("p_improvement") is None:
+        return "–"
+    lo, hi = vs["p_improvement_ci"]
+    return f"{vs['p_improvement']:.2f} [{lo:.2f}, {hi:.2f}]"
+
+
+def _welch_cell(vs: dict | None) -> str:
+    if not vs:
+        return ""
+    return "–" if vs["welch_t"] is None else f"{vs['welch_t']:.2f} ({vs['welch_df']:.1f}), p = {vs['welch_p']:.2g}"
+
+
+def _mwu_cell(vs: dict | None) -> str:
+    if not vs:
+        return ""
+    return "–" if vs["mannwhitney_u"] is None else f"{vs['mannwhitney_u']:.1f}, p = {vs['mannwhitney_p']:.2g}"
 
 
 # ------------------------------------------------------------------------------------------------

@@ -24,7 +24,7 @@ from planboot.experiments.executors import Failure, Job, error_text, execute
 from planboot.experiments.ppb import run_ppb, success_criterion
 from planboot.experiments.store import RunStore, summarise
 from planboot.io import atomic_write_json
-from planboot.registry import DEFAULT_ENGINE, INITS, RECORDED, method_labels
+from planboot.registry import DEFAULT_ENGINE, INITS, RECORDED, method_label, method_labels
 from planboot.tasks.spec import TaskSpec
 
 
@@ -420,8 +420,9 @@ def finish_run(exp: Experiment, store: RunStore, failures=()) -> dict:
 
     task = exp.resolved_task()
     rows = [r for r in store.rows() if r["task"] == task.name]
-    methods = method_labels(task)
-    summary = summarise(rows, iteration_final=exp.iterations, methods=methods)
+    # every arm named, whatever arms exist (method_label gives an unknown init back as itself)
+    methods = {**method_labels(task), **{i: method_label(task, i) for i in sorted({*exp.inits, *(r["init"] for r in rows)})}}
+    summary = summarise(rows, iteration_final=exp.iterations, methods=methods, steps_per_episode=task.n_steps)
     for arm in summary.values():
         arm["success_criterion"] = success_criterion(task)
     # in (init, seed) order, whatever order the workers finished in: the same summary from any executor
@@ -472,14 +473,16 @@ def bootstrap_summary(out: Path, task: TaskSpec, init: str, seeds) -> dict:
 
 def format_summary(summary: dict) -> str:
     """The table ``planboot run`` prints: normalised return at iteration 0 and at the end, mean ±
-    s.e. over seeds, and where the object ended (mean over seeds) with the success rate."""
+    s.e. over seeds, the final interquartile mean with its 95 % stratified-bootstrap CI over seeds
+    (``experiments.stats.iqm_ci``), and where the object ended (mean over seeds) with the success rate."""
     w = max([len(s.get("method", s["init"])) for s in summary.values()] + [6])
     free = any(s.get("final_left_tee_rate") is not None for s in summary.values())
     suite = any(str(s.get("success_criterion", "")).startswith("suite") for s in summary.values())
     head = "suite success" if suite else "success"
-    lines = [f"{'task':<10} {'method':<{w}} {'seeds':>5}  {'iteration 0':>17}  {'final':>17}  "
+    lines = [f"{'task':<10} {'method':<{w}} {'seeds':>5}  {'iteration 0':>17}  {'final':>17}  {'IQM [95% CI]':<24}  "
              f"{'object 0 → final':>16} {head:>7}" + (f" {'left tee 0 → final':>18}" if free else "")
-             + "   (normalised return, mean ± s.e.; object q_O at the end of the episode, mean)"]
+             + "   (normalised return, mean ± s.e., final IQM [95 % bootstrap CI over seeds]; "
+             "object q_O at the end of the episode, mean)"]
     for s in summary.values():
         if "final_mean" not in s:  # every seed of this arm failed
             lines.append(f"{s['task']:<10} {s.get('method', s['init']):<{w}} {0:>5}  (no completed run)")
@@ -487,7 +490,7 @@ def format_summary(summary: dict) -> str:
         line = (
             f"{s['task']:<10} {s.get('method', s['init']):<{w}} {s['seeds']:>5}  "
             f"{s['iteration0_mean']:>8.3f} ± {s['iteration0_se']:<6.3f}  "
-            f"{s['final_mean']:>8.3f} ± {s['final_se']:<6.3f}  "
+            f"{s['final_mean']:>8.3f} ± {s['final_se']:<6.3f}  {_iqm_text(s):<24}  "
             f"{s['iteration0_object_mean']:>7.3f} → {s['final_object_mean']:<6.3f} {s['final_success_rate']:>{len(head)}.0%}"
         )
         if free:
@@ -514,3 +517,10 @@ def format_summary(summary: dict) -> str:
         for f in s.get("failed", []):
             lines.append(f"FAILED {s['task']}/{s['init']}/seed {f['seed']}: {f['error']}")
     return "\n".join(lines)
+
+
+def _iqm_text(arm: dict) -> str:
+    """``"0.812 [0.790, 0.840]"``: an arm's final IQM and its CI (summary keys ``final_iqm``,
+    ``final_iqm_ci``), "–" without them."""
+    v, ci = arm.get("final_iqm"), arm.get("final_iqm_ci")
+    return "–" if v is None or ci is None else f"{v:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]"

@@ -325,13 +325,23 @@ def _normalise(obj):
 
 
 def summarise(rows: Iterable[dict], iteration_final: int | None = None,
-              methods: dict[str, str] | None = None) -> dict:
+              methods: dict[str, str] | None = None, steps_per_episode: dict[str, int] | int | None = None) -> dict:
     """Per (task, init): iteration-0 and final normalised return, mean ± standard error over seeds,
-    and where the object ended at the final iteration (mean over seeds). ``methods`` maps an init
-    to what the arm is (``"planner → BC → DAPG"``)."""
+    where the object ended at the final iteration (mean over seeds) and the success rate there;
+    and the statistics of ``experiments.stats.arm_statistics`` at the final iteration: the IQM
+    with its bootstrap CI, the planner against this arm (P(planner > arm) with its CI, Welch t,
+    Mann-Whitney U) and the episodes each seed took to a normalised return of 0.8.
+    ``methods`` maps an init to what the arm is (``"planner → BC → DAPG"``); ``steps_per_episode``
+    (a task's fixed horizon in control steps, or a dict of them by task) adds env steps to the
+    samples-to-0.8 counts."""
+    from planboot.experiments.stats import arm_statistics
+
+    rows = list(rows)
     by: dict[tuple[str, str], dict[int, dict[int, dict]]] = {}
+    per_task: dict[str, list[dict]] = {}
     for r in rows:
         by.setdefault((r["task"], r["init"]), {}).setdefault(r["seed"], {})[r["iteration"]] = r
+        per_task.setdefault(r["task"], []).append(r)
     out = {}
     for (task, init), seeds in sorted(by.items()):
         # in seed order, whatever order the rows came in (workers append in any order): the same sums
@@ -360,6 +370,8 @@ def summarise(rows: Iterable[dict], iteration_final: int | None = None,
             "final_left_tee_rate": _mean([float(v) for v in tee]) if tee else None,
             "final_success_rate": _mean([float(s[last]["success"]) for s in seeds.values() if last in s]),
         }
+        steps = steps_per_episode.get(task) if isinstance(steps_per_episode, dict) else steps_per_episode
+        out[f"{task}/{init}"].update(arm_statistics(per_task[task], init, last, steps_per_episode=steps))
     return out
 
 
