@@ -422,19 +422,22 @@ def cmd_plot(args) -> int:
     rows = store.rows()
     if not rows:
         raise PlanbootError(f"dir: {str(args.dir / 'results.csv')!r} has no rows yet")
-    labels, label, goal = None, None, None
-    try:  # name the arms by method, and the object panel, from the run's config
+    labels, label, goal, steps = None, None, None, None
+    try:  # name the arms by method, the object panel and the steps per episode, from the run's config
         import json
 
-        from planboot.registry import method_labels
+        from planboot.registry import method_label
         from planboot.experiments.plots import object_axis
+        from planboot.tasks.spec import task_from_dict
 
         task = json.loads((Path(args.dir) / "config.json").read_text())["experiment"]["task"]
-        labels = method_labels(task)
+        labels = {r["init"]: method_label(task, r["init"]) for r in rows}
         label, goal = object_axis(task)
-    except (OSError, KeyError, TypeError, ValueError):
+        steps = task_from_dict(task).n_steps
+    except (OSError, KeyError, TypeError, ValueError, PlanbootError):
         pass
-    path = curves(rows, Path(args.dir) / "curves.png", labels=labels, object_label=label, goal=goal)
+    path = curves(rows, Path(args.dir) / "curves.png", labels=labels, object_label=label, goal=goal,
+                  steps_per_episode=steps)
     print(f"wrote {path}")
     return 0
 

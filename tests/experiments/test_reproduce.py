@@ -208,16 +208,26 @@ def test_a_failing_run_is_isolated_and_listed(reference, tmp_path):
 def test_figure_has_the_panels_of_figure_3_and_the_near_microwave(tmp_path):
     plan = plan_reproduction(seeds=2, iterations=3, out=tmp_path)
     rows = {}
-    for e in plan.experiments:
+    for e in plan.experiments:  # the planner starts after 5 + seed demo episodes; both spend 3 per iteration
         rows[e.task.name] = [{"task": e.task.name, "init": init, "seed": s, "iteration": i,
+                              "episodes": (5 + s if init == "planner" else 1) + 3 * i,
+                              "success": init == "planner" and i >= 2 + s,
                               "normalized_return": (0.5 + 0.1 * i if init == "planner" else 0.01 * i) + 0.01 * s}
                              for init in ("planner", "random") for s in (0, 1) for i in range(4)]
     fig = make_figure3(plan, rows)
-    assert len(fig.axes) == 4
-    assert [a.get_title() for a in fig.axes] == ["a) microwave closing (MLP)",
-                                                 "a') microwave closing, arm 10 cm from the handle (MLP)",
-                                                 "b) drawer opening (DMP)", "c) t-ball (DMP)"]
-    assert all(len(a.get_lines()) == 2 for a in fig.axes)
+    assert len(fig.axes) == 8  # a return panel per task, its success rate under it
+    assert [a.get_title() for a in fig.axes[:4]] == ["a) microwave closing (MLP)",
+                                                     "a') microwave closing, arm 10 cm from the handle (MLP)",
+                                                     "b) drawer opening (DMP)", "c) t-ball (DMP)"]
+    # per arm: two seed traces and the mean, against the arm's own mean episodes
+    assert all(len(a.get_lines()) == 2 * 3 for a in fig.axes[:4])
+    means = {line.get_label(): line for line in fig.axes[3].get_lines() if not line.get_label().startswith("_")}
+    assert sorted(means) == ["planner → LWR → PI²-CMA (n=2)", "random → PI²-CMA (n=2)"]
+    assert np.allclose(means["planner → LWR → PI²-CMA (n=2)"].get_xdata(), [5.5, 8.5, 11.5, 14.5])
+    assert np.allclose(means["random → PI²-CMA (n=2)"].get_xdata(), [1, 4, 7, 10])
+    success = [line.get_ydata() for line in fig.axes[7].get_lines()]
+    assert np.allclose(success[0], [0, 0, 0.5, 1]) and np.allclose(success[1], 0)
+    assert fig.axes[3].child_axes[0].get_xlabel() == "environment steps (thousands; 240 per episode)"
     paths = figure3(plan, rows, tmp_path / "figure3.png")
     assert [p.name for p in paths] == ["figure3.png", "figure3.pdf"]
     assert paths[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and paths[1].read_bytes()[:5] == b"%PDF-"

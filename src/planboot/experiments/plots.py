@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -33,10 +34,23 @@ def save_figure(fig, *paths: str | Path) -> list[Path]:
     return written
 
 
-COLORS = {"planner": "tab:blue", "random": "tab:red", "demo": "tab:green"}
+# one colour per arm, the same in every figure; an arm not listed gets the next of SPARE_COLORS
+COLORS = {"planner": "tab:blue", "random": "tab:red", "demo": "tab:green",
+          "ppo": "tab:orange", "sac": "tab:purple", "bc-ppo": "tab:brown"}
+SPARE_COLORS = ("tab:olive", "tab:cyan", "tab:pink", "tab:gray")
+SEED_ALPHA = 0.25  # the per-seed traces under each arm's mean ± s.e.
+
+
+def colors_of(inits: Iterable[str]) -> dict[str, str]:
+    """Each init's colour: :data:`COLORS`, then :data:`SPARE_COLORS` in the order the others come."""
+    out, spare = {}, iter(SPARE_COLORS * 4)
+    for init in inits:
+        out[init] = COLORS.get(init) or next(spare, "black")
+    return out
 
 
 def mean_se(per_iteration: dict[int, dict[int, float]]):
+    """``(iterations, mean, s.e., n)`` over seeds of ``{iteration: {seed: value}}``."""
     its = sorted(per_iteration)
     vals = [list(per_iteration[i].values()) for i in its]
     mean = np.array([np.mean(v) for v in vals])
@@ -45,55 +59,137 @@ def mean_se(per_iteration: dict[int, dict[int, float]]):
     return its, mean, se, n
 
 
-def curves(rows: Iterable[dict], path: str | Path, title: str | None = None,
-           labels: dict[str, str] | None = None, object_label: str | None = None,
-           goal: float | None = None) -> Path:
-    """Normalised return vs iteration, mean ± standard error over seeds, one line per init
-    (``labels`` names each init in the legend, e.g. ``{"planner": "planner → BC → DAPG"}``).
+@dataclass(frozen=True)
+class ArmSeries:
+    """One arm's curves over iterations, for plotting against environment samples.
 
-    With ``object_label`` (e.g. ``"ball's distance along +y (m)"``) a second panel shows where the
-    object ended in each evaluation episode (``object_final``), mean ± s.e., with the ``goal`` line.
+    ``episodes`` is the mean over seeds of the ``episodes`` column (cumulative simulator episodes)
+    at each iteration: arms spend different numbers of episodes per iteration, so each arm is drawn
+    against its own. ``success`` is the fraction of seeds whose evaluation succeeded. ``seeds``
+    holds each seed's own trace: ``{seed: (episodes, values)}``.
     """
+
+    iterations: np.ndarray
+    episodes: np.ndarray
+    mean: np.ndarray
+    se: np.ndarray
+    n: np.ndarray
+    success: np.ndarray
+    seeds: dict[int, tuple[np.ndarray, np.ndarray]]
+
+
+def arm_series(rows: Iterable[dict], value: str = "normalized_return") -> dict[str, ArmSeries]:
+    """Per init (sorted), :class:`ArmSeries` of ``value`` (a results.csv column)."""
+    by: dict[str, dict[int, dict[int, dict]]] = {}
+    for r in rows:
+        by.setdefault(r["init"], {}).setdefault(r["iteration"], {})[r["seed"]] = r
+    out = {}
+    for init, per_it in sorted(by.items()):
+        its, mean, se, n = mean_se({i: {s: r[value] for s, r in v.items()} for i, v in per_it.items()})
+        eps = np.array([np.mean([r["episodes"] for r in per_it[i].values()]) for i in its], dtype=float)
+        ok = np.array([np.mean([float(r.get("success", False)) for r in per_it[i].values()]) for i in its])
+        seeds: dict[int, tuple[list, list]] = {}
+        for i in its:
+            for seed, r in sorted(per_it[i].items()):
+                seeds.setdefault(seed, ([], []))
+                seeds[seed][0].append(float(r["episodes"]))
+                seeds[seed][1].append(float(r[value]))
+        out[init] = ArmSeries(np.array(its), eps, mean, se, n, ok,
+                              {s: (np.array(x), np.array(y)) for s, (x, y) in sorted(seeds.items())})
+    return out
+
+
+def draw_arm(ax, s: ArmSeries, color, label: str) -> None:
+    """One arm on ``ax`` against environment samples: each seed's trace thin and faint
+    (alpha :data:`SEED_ALPHA`), the mean over seeds with a ± s.e. band; the legend entry is
+    ``"label (n=N)"``."""
+    for x, y in s.seeds.values():
+        ax.plot(x, y, color=color, lw=0.7, alpha=SEED_ALPHA)
+    ax.plot(s.episodes, s.mean, color=color, lw=1.8, label=f"{label} (n={int(s.n.max())})")
+    ax.fill_between(s.episodes, s.mean - s.se, s.mean + s.se, color=color, alpha=0.25, lw=0)
+
+
+def draw_success(ax, s: ArmSeries, color) -> None:
+    """The fraction of seeds whose evaluation succeeded, per iteration, against the arm's samples."""
+    ax.plot(s.episodes, s.success, color=color, lw=1.5, marker=".", ms=4)
+
+
+SAMPLES_LABEL = "environment samples (simulator episodes, mean over seeds)"
+
+
+def samples_axes(ax, ax_success, steps_per_episode: int | None = None) -> None:
+    """Label a return panel and the success panel under it (sharing its x-axis); with
+    ``steps_per_episode`` (the task's fixed horizon) a top axis in thousands of env steps."""
+    ax_success.set_xlabel(SAMPLES_LABEL)
+    ax_success.set_ylabel("success rate")
+    ax_success.set_ylim(-0.05, 1.05)
+    ax_success.grid(alpha=0.3)
+    ax.grid(alpha=0.3)
+    ax.tick_params(labelbottom=False)
+    if steps_per_episode:
+        per = float(steps_per_episode)
+        sec = ax.secondary_xaxis("top", functions=(lambda e, per=per: e * per / 1e3, lambda k, per=per: k * 1e3 / per))
+        sec.set_xlabel(f"environment steps (thousands; {steps_per_episode} per episode)")
+
+
+def make_curves(rows: Iterable[dict], title: str | None = None, labels: dict[str, str] | None = None,
+                object_label: str | None = None, goal: float | None = None,
+                steps_per_episode: int | None = None):
+    """The figure of :func:`curves`, not yet saved."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.ticker import MaxNLocator
 
-    data: dict[str, dict[int, dict[int, float]]] = {}
-    obj: dict[str, dict[int, dict[int, float]]] = {}
-    tasks = set()
-    for r in rows:
-        tasks.add(r["task"])
-        data.setdefault(r["init"], {}).setdefault(r["iteration"], {})[r["seed"]] = r["normalized_return"]
-        obj.setdefault(r["init"], {}).setdefault(r["iteration"], {})[r["seed"]] = r["object_final"]
-    panels = [(data, "normalised return  1 - R / R_idle")]
+    rows = list(rows)
+    tasks = sorted({r["task"] for r in rows})
+    ret = arm_series(rows)
+    colors = colors_of(ret)
+    ncols = 2 if object_label else 1
+    fig, axes = plt.subplots(2, ncols, figsize=(6 * ncols, 6), dpi=120, squeeze=False, sharex="col",
+                             gridspec_kw={"height_ratios": (3, 1.2)})
+    name = lambda init: (labels or {}).get(init, init)  # noqa: E731
+    for init, s in ret.items():
+        draw_arm(axes[0][0], s, colors[init], name(init))
+        draw_success(axes[1][0], s, colors[init])
+    axes[0][0].set_ylabel("normalised return  1 - R / R_idle")
+    axes[0][0].set_title(title or f"{', '.join(tasks)}: normalised return, mean ± s.e. over seeds (thin: each seed)",
+                         fontsize=10)
+    samples_axes(axes[0][0], axes[1][0], steps_per_episode)
     if object_label:
-        panels.append((obj, object_label))
-    fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 4 + 0.4 * (len(panels) - 1)),
-                             dpi=120, squeeze=False)
-    for ax, (values, ylabel) in zip(axes[0], panels):
-        for init in sorted(values):
-            its, mean, se, n = mean_se(values[init])
-            c = COLORS.get(init)
-            ax.plot(its, mean, label=f"{(labels or {}).get(init, init)} (n={n.max()})", color=c)
-            ax.fill_between(its, mean - se, mean + se, alpha=0.25, color=c)
-        ax.set_xlabel("iteration (policy updates)")
-        ax.set_ylabel(ylabel)
-        ax.grid(alpha=0.3)
-        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    if object_label and goal is not None:
-        axes[0][1].axhline(goal, color="0.4", ls="--", lw=1, label=f"goal q_O* = {goal:g}")
-        axes[0][1].set_title("where the object ended, mean ± s.e.")
-    axes[0][0].set_title(title or f"{', '.join(sorted(tasks))}: normalised return, mean ± s.e. over seeds")
-    if object_label:  # one legend for both panels, below them, so that it hides no curve
+        for init, s in arm_series(rows, "object_final").items():
+            draw_arm(axes[0][1], s, colors[init], name(init))
+        if goal is not None:
+            axes[0][1].axhline(goal, color="0.4", ls="--", lw=1, label=f"goal q_O* = {goal:g}")
+        axes[0][1].set_ylabel(object_label)
+        axes[0][1].set_title("where the object ended, mean ± s.e.", fontsize=10)
+        axes[0][1].grid(alpha=0.3)
+        axes[0][1].set_xlabel(SAMPLES_LABEL)
+        axes[0][1].tick_params(labelbottom=True)
+        # the slot under the object panel holds the legend of both panels, so that it hides no curve
         handles, names = axes[0][0].get_legend_handles_labels()
         h2, n2 = axes[0][1].get_legend_handles_labels()
         handles += [h for h, n in zip(h2, n2) if n not in names]
         names += [n for n in n2 if n not in names]
-        fig.legend(handles, names, loc="lower center", ncol=len(names), frameon=False)
-        fig.tight_layout(rect=(0, 0.07, 1, 1))
+        axes[1][1].axis("off")
+        axes[1][1].legend(handles, names, loc="center", frameon=False, fontsize=8)
     else:
-        axes[0][0].legend(loc="best")
-        fig.tight_layout()
-    return save_figure(fig, path)[0]
+        axes[0][0].legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def curves(rows: Iterable[dict], path: str | Path, title: str | None = None,
+           labels: dict[str, str] | None = None, object_label: str | None = None,
+           goal: float | None = None, steps_per_episode: int | None = None) -> Path:
+    """A run's curves.png: normalised return against environment samples (each arm against its
+    own mean ``episodes`` per iteration), mean ± standard error over seeds with each seed's trace
+    thin beneath, one colour per init (``labels`` names each init in the legend, e.g.
+    ``{"planner": "planner → BC → DAPG"}``, with its number of seeds n); under it the success rate
+    (fraction of seeds whose evaluation succeeded) per iteration. ``steps_per_episode`` adds a
+    top axis in environment steps.
+
+    With ``object_label`` (e.g. ``"ball's distance along +y (m)"``) a second panel shows where the
+    object ended in each evaluation episode (``object_final``), mean ± s.e., with the ``goal`` line.
+    """
+    return save_figure(make_curves(rows, title, labels, object_label, goal, steps_per_episode), path)[0]

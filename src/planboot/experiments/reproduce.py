@@ -6,8 +6,8 @@ init, ``seeds`` seeds, the task file's budgets, or the smaller ``QUICK`` ones), 
 end. It writes::
 
     OUT/<task>/          a run directory per task, in ``planboot run``'s format (resumable)
-    OUT/figure3.png/.pdf one panel per task: normalised return vs iteration, mean ± s.e. over seeds per
-                         init (microwave: environment samples on the top axis)
+    OUT/figure3.png/.pdf one column per task: normalised return against environment samples, mean ±
+                         s.e. over seeds per init with each seed's trace, and the success rate under it
     OUT/summary.json/.md per task and init: iteration-0 and final means ± s.e., seeds, the final IQM
                          with its 95 % bootstrap CI, success rate, episodes to a normalised return of
                          0.8, and the planner against each other arm at the final iteration:
@@ -278,41 +278,36 @@ PANEL_TITLES = {"microwave": "a) microwave closing (MLP)", "drawer": "b) drawer 
 
 
 def make_figure3(plan: Plan, rows: dict[str, list[dict]]):
-    """The figure (one panel per task), not yet saved; see :func:`figure3`."""
+    """The figure (one column per task), not yet saved; see :func:`figure3`.
+
+    Top row: normalised return against environment samples (each arm against its own mean
+    ``episodes`` per iteration: the planner arm's include its demo executions), mean ± s.e. over
+    seeds with each seed's trace thin beneath, and a top axis in environment steps; bottom row,
+    under each: the success rate (fraction of seeds whose evaluation succeeded) per iteration.
+    The legend names each arm (``method_label``) and its number of seeds."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.ticker import MaxNLocator
 
-    from planboot.experiments.plots import COLORS, mean_se
+    from planboot.experiments.plots import arm_series, colors_of, draw_arm, draw_success, samples_axes
 
     exps = plan.experiments
-    fig, axes = plt.subplots(1, len(exps), figsize=(5 * len(exps), 4.2), dpi=120, squeeze=False)
-    for ax, e in zip(axes[0], exps):
+    fig, axes = plt.subplots(2, len(exps), figsize=(5 * len(exps), 5.8), dpi=120, squeeze=False, sharex="col",
+                             gridspec_kw={"height_ratios": (3, 1.2)})
+    for k, e in enumerate(exps):
         name = e.task.name
+        ax, ax_ok = axes[0][k], axes[1][k]
+        series = arm_series(r for r in rows.get(name, []) if r["init"] in e.inits)
+        colors = colors_of(e.inits)
         for init in e.inits:
-            per_it: dict[int, dict[int, float]] = {}
-            for r in rows.get(name, []):
-                if r["init"] == init:
-                    per_it.setdefault(r["iteration"], {})[r["seed"]] = r["normalized_return"]
-            if not per_it:
-                continue
-            its, mean, se, n = mean_se(per_it)
-            c = COLORS.get(init)
-            ax.plot(its, mean, color=c, label=f"{method_label(e.task, init)} (n={n.max()})")
-            ax.fill_between(its, mean - se, mean + se, color=c, alpha=0.25)
+            if init in series:
+                draw_arm(ax, series[init], colors[init], method_label(e.task, init))
+                draw_success(ax_ok, series[init], colors[init])
         ax.set_title(PANEL_TITLES.get(name, name))
-        ax.set_xlabel("iteration (policy updates)")
         ax.set_ylabel("normalised return  1 - R / R_idle")
-        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-        ax.grid(alpha=0.3)
+        samples_axes(ax, ax_ok, e.task.n_steps)
         ax.legend(loc="best", fontsize=8)
-        if e.task.policy == "mlp":  # the paper plots the MLP task against samples as well
-            per = (e.rollouts + 1) * e.task.n_steps  # environment steps per iteration (exploration + evaluation)
-            sec = ax.secondary_xaxis("top", functions=(lambda i, per=per: i * per / 1e3,
-                                                       lambda s, per=per: s * 1e3 / per))
-            sec.set_xlabel("environment samples (thousands)")
     fig.tight_layout()
     return fig
 

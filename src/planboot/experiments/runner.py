@@ -440,7 +440,8 @@ def finish_run(exp: Experiment, store: RunStore, failures=()) -> dict:
     atomic_write_json(store.root / "summary.json", summary)
     if rows:
         label, goal = object_axis(task.to_dict())
-        curves(rows, store.root / "curves.png", labels=methods, object_label=label, goal=goal)
+        curves(rows, store.root / "curves.png", labels=methods, object_label=label, goal=goal,
+               steps_per_episode=task.n_steps)
     return {"out": str(store.root), "summary": summary, "failures": failed}
 
 
