@@ -307,7 +307,7 @@ def arm_statistics(rows: Iterable[dict], init: str, iteration: int, reference: s
 
     (The success rate is the summary's ``final_success_rate``, :func:`success_rate`.)
     """
-    rows = [r for r in rows]
+    rows = list(rows)
     scores = final_scores(rows, iteration).get(init, np.empty(0))
     est = iqm_ci(scores, reps, seed, level)
     out = {"final_iqm": None if est is None else est[0], "final_iqm_ci": None if est is None else list(est[1:])}
