@@ -1,8 +1,8 @@
 """planboot reproduce: executors give identical numbers, a kill -9 loses nothing, a failing run is
-isolated, the statistics are the textbook ones and the figure has the paper's three panels."""
+isolated, the summaries carry the statistics of every arm (the statistics themselves:
+test_stats.py) and the figure has the paper's three panels."""
 
 import json
-import math
 import os
 import signal
 import subprocess
@@ -13,9 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planboot.experiments.reproduce import (
-    QUICK_ITERATIONS, compare_inits, figure3, make_figure3, plan_reproduction, reproduce,
-)
+from planboot.experiments.reproduce import QUICK_ITERATIONS, figure3, make_figure3, plan_reproduction, reproduce
 from planboot.experiments.runner import start_run
 from planboot.experiments.store import RunStore, format_row
 
@@ -69,6 +67,18 @@ def test_serial_run_is_complete_and_planner_ahead(reference):
     assert json.loads((out / "summary.json").read_text()) == json.loads(json.dumps(summary))
     md = (out / "summary.md").read_text()
     assert "| tball | planner → LWR → PI²-CMA | 2 |" in md and "Welch" in md
+    assert "| tball | random → PI²-CMA | 2 |" in md and "2000 resamples" in md
+    # the statistics of every arm at the final iteration, the planner against the others
+    for init in ("planner", "random"):
+        arm = arms[f"tball/{init}"]
+        lo, hi = arm["final_iqm_ci"]
+        assert lo <= arm["final_iqm"] <= hi and arm["samples_to_threshold"]["seeds"] == 2
+        assert arm["statistics"]["bootstrap_reps"] == 2000
+    vs = arms["tball/random"]["vs_planner"]
+    assert (vs["a"], vs["b"], vs["iteration"]) == ("planner", "random", 3) and 0.0 <= vs["p_improvement"] <= 1.0
+    assert "vs_planner" not in arms["tball/planner"]
+    assert summary["tasks"]["tball"]["final_test"]["p_improvement"] == vs["p_improvement"]
+    assert summary["statistics"]["ci_level"] == 0.95 and summary["tasks"]["tball"]["inits"] == ["planner", "random"]
 
 
 @pytest.mark.parametrize("executor", ["process", "ray"])
@@ -195,48 +205,29 @@ def test_a_failing_run_is_isolated_and_listed(reference, tmp_path):
     assert "tball/random/seed 1" in (out / "summary.md").read_text()
 
 
-def test_statistics_match_a_hand_computation():
-    a = [0.8, 0.9, 0.7, 0.85]
-    b = [0.1, 0.0, 0.2]
-    rows = [{"init": "planner", "iteration": 5, "seed": i, "normalized_return": v} for i, v in enumerate(a)]
-    rows += [{"init": "random", "iteration": 5, "seed": i, "normalized_return": v} for i, v in enumerate(b)]
-    rows += [{"init": "random", "iteration": 4, "seed": 0, "normalized_return": 99.0}]  # another iteration
-    t = compare_inits(rows, 5)
-    ma, mb = sum(a) / 4, sum(b) / 3
-    va = sum((x - ma) ** 2 for x in a) / 3
-    vb = sum((x - mb) ** 2 for x in b) / 2
-    se = math.sqrt(va / 4 + vb / 3)
-    df = (va / 4 + vb / 3) ** 2 / ((va / 4) ** 2 / 3 + (vb / 3) ** 2 / 2)
-    assert t["welch_t"] == pytest.approx((ma - mb) / se, rel=1e-12)
-    assert t["welch_df"] == pytest.approx(df, rel=1e-12)
-    from scipy.stats import t as student
-
-    assert t["welch_p"] == pytest.approx(2 * student.sf((ma - mb) / se, df), rel=1e-9)
-    # every planner seed above every random seed: U = 4 * 3 = 12, exact two-sided p = 2 / C(7, 3)
-    assert t["mannwhitney_u"] == 12.0
-    assert t["mannwhitney_p"] == pytest.approx(2 / 35, rel=1e-12)
-    assert (t["n_a"], t["n_b"], t["mean_a"], t["mean_b"]) == (4, 3, pytest.approx(ma), pytest.approx(mb))
-    # undefined tests say why instead of returning NaN
-    flat = [{"init": i, "iteration": 0, "seed": s, "normalized_return": 0.5} for i in ("planner", "random") for s in (0, 1)]
-    z = compare_inits(flat, 0)
-    assert z["welch_t"] is None and z["note"] == "no variance in either arm" and z["mannwhitney_p"] == 1.0
-    one = compare_inits(rows[:1] + rows[4:5], 5)
-    assert one["welch_p"] is None and one["mannwhitney_p"] is None and "fewer than two" in one["note"]
-
-
 def test_figure_has_the_panels_of_figure_3_and_the_near_microwave(tmp_path):
     plan = plan_reproduction(seeds=2, iterations=3, out=tmp_path)
     rows = {}
-    for e in plan.experiments:
+    for e in plan.experiments:  # the planner starts after 5 + seed demo episodes; both spend 3 per iteration
         rows[e.task.name] = [{"task": e.task.name, "init": init, "seed": s, "iteration": i,
+                              "episodes": (5 + s if init == "planner" else 1) + 3 * i,
+                              "success": init == "planner" and i >= 2 + s,
                               "normalized_return": (0.5 + 0.1 * i if init == "planner" else 0.01 * i) + 0.01 * s}
                              for init in ("planner", "random") for s in (0, 1) for i in range(4)]
     fig = make_figure3(plan, rows)
-    assert len(fig.axes) == 4
-    assert [a.get_title() for a in fig.axes] == ["a) microwave closing (MLP)",
-                                                 "a') microwave closing, arm 10 cm from the handle (MLP)",
-                                                 "b) drawer opening (DMP)", "c) t-ball (DMP)"]
-    assert all(len(a.get_lines()) == 2 for a in fig.axes)
+    assert len(fig.axes) == 8  # a return panel per task, its success rate under it
+    assert [a.get_title() for a in fig.axes[:4]] == ["a) microwave closing (MLP)",
+                                                     "a') microwave closing, arm 10 cm from the handle (MLP)",
+                                                     "b) drawer opening (DMP)", "c) t-ball (DMP)"]
+    # per arm: two seed traces and the mean, against the arm's own mean episodes
+    assert all(len(a.get_lines()) == 2 * 3 for a in fig.axes[:4])
+    means = {line.get_label(): line for line in fig.axes[3].get_lines() if not line.get_label().startswith("_")}
+    assert sorted(means) == ["planner → LWR → PI²-CMA (n=2)", "random → PI²-CMA (n=2)"]
+    assert np.allclose(means["planner → LWR → PI²-CMA (n=2)"].get_xdata(), [5.5, 8.5, 11.5, 14.5])
+    assert np.allclose(means["random → PI²-CMA (n=2)"].get_xdata(), [1, 4, 7, 10])
+    success = [line.get_ydata() for line in fig.axes[7].get_lines()]
+    assert np.allclose(success[0], [0, 0, 0.5, 1]) and np.allclose(success[1], 0)
+    assert fig.axes[3].child_axes[0].get_xlabel() == "environment steps (thousands; 240 per episode)"
     paths = figure3(plan, rows, tmp_path / "figure3.png")
     assert [p.name for p in paths] == ["figure3.png", "figure3.pdf"]
     assert paths[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and paths[1].read_bytes()[:5] == b"%PDF-"

@@ -6,10 +6,13 @@ init, ``seeds`` seeds, the task file's budgets, or the smaller ``QUICK`` ones), 
 end. It writes::
 
     OUT/<task>/          a run directory per task, in ``planboot run``'s format (resumable)
-    OUT/figure3.png/.pdf one panel per task: normalised return vs iteration, mean ± s.e. over seeds per
-                         init (microwave: environment samples on the top axis)
-    OUT/summary.json/.md per task and init: iteration-0 and final means ± s.e., seeds, and a two-sided
-                         Welch t-test and Mann-Whitney U test between the inits at the final iteration
+    OUT/figure3.png/.pdf one column per task: normalised return against environment samples, mean ±
+                         s.e. over seeds per init with each seed's trace, and the success rate under it
+    OUT/summary.json/.md per task and init: iteration-0 and final means ± s.e., seeds, the final IQM
+                         with its 95 % bootstrap CI, success rate, episodes to a normalised return of
+                         0.8, and the planner against each other arm at the final iteration:
+                         P(planner > arm) with its CI, two-sided Welch t-test and Mann-Whitney U test
+                         (``experiments.stats``)
 
 Rerunning the same command on the same OUT resumes every unfinished run after its last stored
 iteration; the results equal an uninterrupted run's, whatever the executor and worker count.
@@ -18,17 +21,15 @@ iteration; the results equal an uninterrupted run's, whatever the executor and w
 from __future__ import annotations
 
 import contextlib
-import math
 from dataclasses import dataclass
 from pathlib import Path
-
-import numpy as np
 
 from planboot.errors import ConfigError
 from planboot.experiments.executors import execute
 from planboot.experiments.runner import (
     Experiment, Progress, count_rows, finish_run, jobs_of, make_experiment, plural, run_job, start_run, stored_rows,
 )
+from planboot.experiments.stats import REFERENCE, THRESHOLD, bootstrap_settings, compare_inits
 from planboot.experiments.store import RunStore
 from planboot.io import atomic_write_bytes, atomic_write_json
 from planboot.registry import method_label, method_labels
@@ -168,15 +169,19 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
             "tasks": {
                 e.task.name: {
                     "policy": e.task.policy,
-                    "methods": method_labels(e.task),
+                    "methods": {**method_labels(e.task), **{i: method_label(e.task, i) for i in e.inits}},
+                    "inits": list(e.inits),
                     "seeds": len(e.seeds),
                     "iterations": e.iterations,
                     "rollouts": e.rollouts,
+                    "steps_per_episode": e.task.n_steps,
                     "arms": per_task[e.task.name]["summary"],
+                    # planner vs random (the paper's comparison); every other arm's is its arm's "vs_planner"
                     "final_test": compare_inits(rows[e.task.name], e.iterations),
                 }
                 for e in plan.experiments
             },
+            "statistics": {**bootstrap_settings(), "threshold": THRESHOLD, "reference": REFERENCE},
             "failed": [f.to_dict() for f in failures],
             "executor": executor,
             "workers": n_workers,
@@ -192,69 +197,89 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
 # ------------------------------------------------------------------------------------------------
 
 
-def compare_inits(rows, iteration: int, a: str = "planner", b: str = "random") -> dict:
-    """Two-sided Welch t-test and Mann-Whitney U test of the normalised return at ``iteration``,
-    init ``a`` against init ``b`` (one value per seed). A test that is undefined (fewer than two
-    seeds per arm, or no variance in either) is reported with ``None`` and the reason."""
-    from scipy import stats
-
-    x = np.array([r["normalized_return"] for r in rows if r["init"] == a and r["iteration"] == iteration])
-    y = np.array([r["normalized_return"] for r in rows if r["init"] == b and r["iteration"] == iteration])
-    out = {"iteration": iteration, "a": a, "b": b, "n_a": int(len(x)), "n_b": int(len(y)),
-           "mean_a": _f(np.mean(x)) if len(x) else None, "mean_b": _f(np.mean(y)) if len(y) else None}
-    if len(x) < 2 or len(y) < 2:
-        out.update(welch_t=None, welch_df=None, welch_p=None, mannwhitney_u=None, mannwhitney_p=None,
-                   note="fewer than two seeds in an arm")
-        return out
-    va, vb = np.var(x, ddof=1), np.var(y, ddof=1)
-    if va + vb > 0:
-        t = stats.ttest_ind(x, y, equal_var=False)
-        se2 = va / len(x) + vb / len(y)
-        df = se2**2 / ((va / len(x)) ** 2 / (len(x) - 1) + (vb / len(y)) ** 2 / (len(y) - 1))
-        out.update(welch_t=_f(t.statistic), welch_df=_f(df), welch_p=_f(t.pvalue))
-    else:
-        out.update(welch_t=None, welch_df=None, welch_p=None, note="no variance in either arm")
-    u = stats.mannwhitneyu(x, y, alternative="two-sided")
-    out.update(mannwhitney_u=_f(u.statistic), mannwhitney_p=_f(u.pvalue))
-    return out
-
-
-def _f(v) -> float | None:
-    v = float(v)
-    return v if math.isfinite(v) else None
-
-
 def summary_markdown(summary: dict) -> str:
-    lines = ["# planboot reproduction: planner vs random initialisation", "",
-             "Normalised return 1 − R/R_idle, mean ± s.e. over seeds; object q_O at the end of the "
-             "evaluation episode (mean); success at the final iteration (a suite's task: the suite's own "
-             "criterion, e.g. FrankaKitchen's episode_task_completions; else q_O within 10 % of the goal); "
-             "tests at the final iteration, two-sided.", "",
-             "| task | method | seeds | iteration 0 | final | object 0 → final | success | Welch t (df), p | Mann-Whitney U, p |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    """summary.md: one row per arm of every task (the experiment's inits, in its order), with
+    what each column is in the text above the table."""
+    st = summary.get("statistics") or {**bootstrap_settings(), "threshold": THRESHOLD, "reference": REFERENCE}
+    level, reps, seed, thr = st["ci_level"], st["bootstrap_reps"], st["bootstrap_seed"], st["threshold"]
+    ref = st.get("reference", REFERENCE)
+    lines = [f"# planboot reproduction: {ref} against every other initialisation", "",
+             "Columns: **seeds**; **iteration 0** and **final**: normalised return 1 − R/R_idle, mean ± s.e. "
+             f"over seeds; **IQM [{level:.0%} CI]**: interquartile mean of the final normalised return over seeds "
+             f"(rliable `aggregate_iqm`) with its {level:.0%} percentile interval from rliable's stratified "
+             f"bootstrap over seeds ({reps} resamples, NumPy seed {seed}); **object 0 → final**: q_O at the end "
+             "of the evaluation episode (mean); **success**: fraction of seeds successful at the final "
+             "iteration (a suite's task: the suite's own criterion, e.g. FrankaKitchen's "
+             f"episode_task_completions; else q_O within 10 % of the goal); **samples to {thr:g}**: seeds whose "
+             f"evaluation reached a normalised return of {thr:g}, and the median over them of the simulator "
+             "episodes spent by then (the `episodes` column: the planner's demo executions included; env "
+             f"steps = episodes × the task's steps per episode); **P({ref} > arm) [{level:.0%} CI]**: "
+             "probability of improvement (rliable `probability_of_improvement`, each arm resampled "
+             f"independently, same bootstrap); **Welch t (df), p** and **Mann-Whitney U, p**: two-sided "
+             f"tests of {ref} against the arm at the final iteration (scipy `ttest_ind(equal_var=False)`, "
+             "`mannwhitneyu`; U is the planner's). \"–\": undefined (fewer than two seeds, or no variance).", "",
+             f"| task | method | seeds | iteration 0 | final | IQM [{level:.0%} CI] | object 0 → final | success "
+             f"| samples to {thr:g} | P({ref} > arm) [{level:.0%} CI] | Welch t (df), p | Mann-Whitney U, p |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, t in summary["tasks"].items():
-        test = t["final_test"]
-        for init in ("planner", "random"):
-            s = t["arms"].get(f"{name}/{init}")
+        arms = t["arms"]
+        inits = list(t.get("inits") or [])
+        inits += sorted({a.get("init", k.split("/", 1)[-1]) for k, a in arms.items()} - set(inits))
+        inits.sort(key=lambda i: i != ref)  # the reference arm first, the others in the experiment's order
+        for init in inits:
+            s = arms.get(f"{name}/{init}")
+            label = (s or {}).get("method") or t["methods"].get(init, init)
             if s is None or "final_mean" not in s:
-                lines.append(f"| {name} | {t['methods'][init]} | 0 | – | – | – | – | – | – |")
+                lines.append(f"| {name} | {label} | 0 | – | – | – | – | – | – | – | – | – |")
                 continue
-            if init == "planner":
-                welch = ("–" if test["welch_t"] is None else
-                         f"{test['welch_t']:.2f} ({test['welch_df']:.1f}), p = {test['welch_p']:.2g}")
-                mwu = ("–" if test["mannwhitney_u"] is None else
-                       f"{test['mannwhitney_u']:.1f}, p = {test['mannwhitney_p']:.2g}")
-            else:
-                welch = mwu = ""
+            vs = s.get("vs_planner")
             lines.append(
-                f"| {name} | {s['method']} | {s['seeds']} | {s['iteration0_mean']:.3f} ± {s['iteration0_se']:.3f} "
-                f"| {s['final_mean']:.3f} ± {s['final_se']:.3f} (it {s['final_iteration']}) "
+                f"| {name} | {label} | {s['seeds']} | {s['iteration0_mean']:.3f} ± {s['iteration0_se']:.3f} "
+                f"| {s['final_mean']:.3f} ± {s['final_se']:.3f} (it {s['final_iteration']}) | {_iqm_cell(s)} "
                 f"| {s['iteration0_object_mean']:.3f} → {s['final_object_mean']:.3f} "
-                f"| {s['final_success_rate']:.0%} | {welch} | {mwu} |")
+                f"| {s['final_success_rate']:.0%} | {_samples_cell(s.get('samples_to_threshold'))} "
+                f"| {_poi_cell(vs)} | {_welch_cell(vs)} | {_mwu_cell(vs)} |")
     if summary["failed"]:
         lines += ["", "Failed runs:", ""]
         lines += [f"- {f['task']}/{f['init']}/seed {f['seed']}: {f['error']}" for f in summary["failed"]]
     return "\n".join(lines) + "\n"
+
+
+def _iqm_cell(arm: dict) -> str:
+    v, ci = arm.get("final_iqm"), arm.get("final_iqm_ci")
+    return "–" if v is None or ci is None else f"{v:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]"
+
+
+def _samples_cell(s: dict | None) -> str:
+    """``"3/3: 41 episodes (16.4k steps)"``, or ``"0/3: not reached"``."""
+    if not s:
+        return "–"
+    head = f"{s['reached']}/{s['seeds']}"
+    if s.get("median_episodes") is None:
+        return f"{head}: not reached"
+    steps = s.get("median_env_steps")
+    return f"{head}: {s['median_episodes']:g} episodes" + ("" if steps is None else f" ({steps / 1e3:.3g}k steps)")
+
+
+def _poi_cell(vs: dict | None) -> str:
+    if not vs:
+        return ""
+    if vs.get("p_improvement") is None:
+        return "–"
+    lo, hi = vs["p_improvement_ci"]
+    return f"{vs['p_improvement']:.2f} [{lo:.2f}, {hi:.2f}]"
+
+
+def _welch_cell(vs: dict | None) -> str:
+    if not vs:
+        return ""
+    return "–" if vs["welch_t"] is None else f"{vs['welch_t']:.2f} ({vs['welch_df']:.1f}), p = {vs['welch_p']:.2g}"
+
+
+def _mwu_cell(vs: dict | None) -> str:
+    if not vs:
+        return ""
+    return "–" if vs["mannwhitney_u"] is None else f"{vs['mannwhitney_u']:.1f}, p = {vs['mannwhitney_p']:.2g}"
 
 
 # ------------------------------------------------------------------------------------------------
@@ -266,41 +291,36 @@ PANEL_TITLES = {"microwave": "a) microwave closing (MLP)", "drawer": "b) drawer 
 
 
 def make_figure3(plan: Plan, rows: dict[str, list[dict]]):
-    """The figure (one panel per task), not yet saved; see :func:`figure3`."""
+    """The figure (one column per task), not yet saved; see :func:`figure3`.
+
+    Top row: normalised return against environment samples (each arm against its own mean
+    ``episodes`` per iteration: the planner arm's include its demo executions), mean ± s.e. over
+    seeds with each seed's trace thin beneath, and a top axis in environment steps; bottom row,
+    under each: the success rate (fraction of seeds whose evaluation succeeded) per iteration.
+    The legend names each arm (``method_label``) and its number of seeds."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.ticker import MaxNLocator
 
-    from planboot.experiments.plots import COLORS, mean_se
+    from planboot.experiments.plots import arm_series, colors_of, draw_arm, draw_success, samples_axes
 
     exps = plan.experiments
-    fig, axes = plt.subplots(1, len(exps), figsize=(5 * len(exps), 4.2), dpi=120, squeeze=False)
-    for ax, e in zip(axes[0], exps):
+    fig, axes = plt.subplots(2, len(exps), figsize=(5 * len(exps), 5.8), dpi=120, squeeze=False, sharex="col",
+                             gridspec_kw={"height_ratios": (3, 1.2)})
+    for k, e in enumerate(exps):
         name = e.task.name
+        ax, ax_ok = axes[0][k], axes[1][k]
+        series = arm_series(r for r in rows.get(name, []) if r["init"] in e.inits)
+        colors = colors_of(e.inits)
         for init in e.inits:
-            per_it: dict[int, dict[int, float]] = {}
-            for r in rows.get(name, []):
-                if r["init"] == init:
-                    per_it.setdefault(r["iteration"], {})[r["seed"]] = r["normalized_return"]
-            if not per_it:
-                continue
-            its, mean, se, n = mean_se(per_it)
-            c = COLORS.get(init)
-            ax.plot(its, mean, color=c, label=f"{method_label(e.task, init)} (n={n.max()})")
-            ax.fill_between(its, mean - se, mean + se, color=c, alpha=0.25)
+            if init in series:
+                draw_arm(ax, series[init], colors[init], method_label(e.task, init))
+                draw_success(ax_ok, series[init], colors[init])
         ax.set_title(PANEL_TITLES.get(name, name))
-        ax.set_xlabel("iteration (policy updates)")
         ax.set_ylabel("normalised return  1 - R / R_idle")
-        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-        ax.grid(alpha=0.3)
+        samples_axes(ax, ax_ok, e.task.n_steps)
         ax.legend(loc="best", fontsize=8)
-        if e.task.policy == "mlp":  # the paper plots the MLP task against samples as well
-            per = (e.rollouts + 1) * e.task.n_steps  # environment steps per iteration (exploration + evaluation)
-            sec = ax.secondary_xaxis("top", functions=(lambda i, per=per: i * per / 1e3,
-                                                       lambda s, per=per: s * 1e3 / per))
-            sec.set_xlabel("environment samples (thousands)")
     fig.tight_layout()
     return fig
 
