@@ -126,34 +126,11 @@ def _global_numpy_seed(seed: int):
 
 
 def _rliable():
-    """rliable's ``library`` and ``metrics`` modules.
+    """rliable's ``library`` and ``metrics`` modules (imported when first needed: they pull in arch,
+    scipy and pandas). rliable 1.2 wants arch < 8, and arch 7.x does not import under pandas 3:
+    constraints.txt pins pandas 2.3."""
+    from rliable import library, metrics
 
-    rliable imports arch's bootstrap; arch 7.x fails to import under pandas 3 (it calls pandas'
-    private ``deprecate_kwarg`` decorator with the pre-3.0 signature, on a plotting method of its
-    ARCH models). Only when that exact failure happens is arch imported once more with a
-    compatible decorator in place, which is put back right after; the bootstrap code is arch's own
-    either way. (The lasting fix is an arch release that vendors the decorator.)
-    """
-    try:
-        from rliable import library, metrics
-    except TypeError as e:
-        if "deprecate_kwarg" not in str(e) and "new_arg_name" not in str(e):
-            raise
-        import pandas.util._decorators as decorators
-
-        original = decorators.deprecate_kwarg
-
-        def old_signature(*args, **kwargs):  # arch 7.x: deprecate_kwarg(old_arg_name, new_arg_name)
-            if args and isinstance(args[0], str):
-                return original(FutureWarning, *args, **kwargs)
-            return original(*args, **kwargs)
-
-        decorators.deprecate_kwarg = old_signature
-        try:
-            import arch.bootstrap  # noqa: F401
-        finally:
-            decorators.deprecate_kwarg = original
-        from rliable import library, metrics
     return library, metrics
 
 
