@@ -72,7 +72,7 @@ def _tmp_task(tmp_path, *edits):
 def test_gym_make_spaces_and_first_observation(engine):
     # gym.make's env is StandardEnv (normalised actions, float32; tests/sim/test_gym_api.py) around
     # this PlanbootEnv, in the paper's units
-    e = gym.make("planboot/DrawerOpen-v0", engine=engine).unwrapped
+    e = gym.make("planboot/DrawerOpen-v0", engine=engine).unwrapped.env
     try:
         assert isinstance(e, PlanbootEnv) and e.task.sim.engine == engine
         assert e.observation_space.shape == (8,)

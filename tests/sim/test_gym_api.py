@@ -22,19 +22,16 @@ from planboot.tasks.spec import load_task
 
 OWN = [i for i, t in ENV_IDS.items() if not t.startswith("kitchen-")]
 KITCHEN = [i for i, t in ENV_IDS.items() if t.startswith("kitchen-")]
-# gym.make always wraps (TimeLimit, OrderEnforcing, PassiveEnvChecker), and gymnasium's check_env
-# warns about any wrapper: that one warning says nothing about the env, every other one fails
-WRAPPED = r".*is different from the unwrapped version"
-
-
 def _checked(env_id: str, full: bool = True, **kw) -> None:
-    """gym.make, then gymnasium's and SB3's env checkers on what it returned, warnings as errors."""
+    """gym.make, then gymnasium's env checker on its unwrapped env (the one it is meant for: gym.make
+    adds TimeLimit, OrderEnforcing and PassiveEnvChecker) and SB3's on what gym.make returned, every
+    warning an error."""
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        warnings.filterwarnings("ignore", message=WRAPPED)
         env = gym.make(env_id, **kw)
         try:
-            gym_check_env(env, skip_render_check=not full, skip_close_check=not full)
+            assert isinstance(env.unwrapped, StandardEnv)
+            gym_check_env(env.unwrapped, skip_render_check=not full, skip_close_check=not full)
             sb3_check_env(env, warn=True)
             assert env.action_space.dtype == np.float32 and env.observation_space.dtype == np.float32
             assert np.all(np.isfinite(env.observation_space.low)) and np.all(np.isfinite(env.observation_space.high))
@@ -167,7 +164,7 @@ def test_observation_bounds_are_the_sane_bounds_and_finite_without_them():
         env = StandardEnv(raw)
         np.testing.assert_array_equal(env.observation_space.low, np.r_[lo - JOINT_MARGIN, -0.3].astype(np.float32))
         np.testing.assert_array_equal(env.observation_space.high, np.r_[hi + JOINT_MARGIN, 0.6].astype(np.float32))
-        assert env.unwrapped is raw and env.env is raw
+        assert env.env is raw and env.unwrapped is env
         # an object joint without limits (no sane range) gets ±UNBOUNDED, and an observation is clipped to it
         raw.engine.object_sane_range = lambda: (-np.inf, np.inf)
         raw._set_sane_bounds()

@@ -6,7 +6,7 @@ Two faces of the same MDP:
 
 * :class:`PlanbootEnv`, in the paper's units (actions in rad/s, float64 observations without
   bounds): what planboot's learners and rollouts step;
-* :class:`StandardEnv`, a wrapper of it following gymnasium's conventions (actions in [-1, 1],
+* :class:`StandardEnv`, an env around it following gymnasium's conventions (actions in [-1, 1],
   float32 observations in finite bounds, ``info["is_success"]``): what the registered ids build
   (:func:`make_standard_env`, ``planboot.envs``), for any other client (SB3, vector envs).
 
@@ -220,7 +220,7 @@ def _action_dtype(value) -> np.dtype:
     return dtype
 
 
-class StandardEnv(gym.Wrapper, gym.utils.RecordConstructorArgs):
+class StandardEnv(gym.Env):
     """A :class:`PlanbootEnv` under gymnasium's conventions; its numbers are the wrapped env's.
 
     * **Action**: ``Box(-1, 1, (n_joints,), action_dtype)`` (float32 by default); the wrapped env is
@@ -239,14 +239,18 @@ class StandardEnv(gym.Wrapper, gym.utils.RecordConstructorArgs):
     * **Episodes** end ``truncated`` at ``task.n_steps`` (the wrapped env's own horizon; the
       registered ids also set ``max_episode_steps`` to it) or ``terminated`` by a failed step.
 
-    ``velocity_limits`` (rad/s, read-only) and ``task`` are the wrapped env's; ``.env`` and
-    ``.unwrapped`` are the :class:`PlanbootEnv`. ``close`` may be called more than once.
+    ``velocity_limits`` (rad/s, read-only) and ``task`` are the wrapped env's; ``.env`` is the
+    :class:`PlanbootEnv` (paper units). It is an env of its own, not a ``gym.Wrapper``: what
+    ``gym.make(id).unwrapped`` gives, the env gymnasium's ``check_env`` is meant to check, follows the
+    conventions. ``close`` may be called more than once.
     """
+
+    metadata = PlanbootEnv.metadata
 
     def __init__(self, env: PlanbootEnv, action_dtype="float32"):
         dtype = _action_dtype(action_dtype)
-        gym.utils.RecordConstructorArgs.__init__(self, action_dtype=dtype.name)
-        gym.Wrapper.__init__(self, env)
+        self.env = env
+        self.render_mode = env.render_mode
         self.task = env.task
         self.velocity_limits = env.velocity_limits.copy()
         self.velocity_limits.flags.writeable = False
@@ -269,6 +273,7 @@ class StandardEnv(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """The wrapped env's reset (same ``options``), its observation as float32."""
+        super().reset(seed=seed)
         obs, info = self.env.reset(seed=seed, options=options)
         return self._observation(obs), self._with_success(info)
 
@@ -278,6 +283,9 @@ class StandardEnv(gym.Wrapper, gym.utils.RecordConstructorArgs):
         qd *= self.velocity_limits
         obs, reward, terminated, truncated, info = self.env.step(qd)
         return self._observation(obs), reward, terminated, truncated, self._with_success(info)
+
+    def render(self):
+        return self.env.render()
 
     def close(self):
         if not self._closed:
