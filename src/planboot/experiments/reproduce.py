@@ -51,6 +51,8 @@ QUICK_ITERATIONS = {"drawer": 20, "microwave": 15, "microwave-near": 15, "tball"
 # measured from full `planboot run` runs: (run time × cores) / (runs × (iterations + 1)). Used only
 # to print the expected time before a reproduction starts; the progress display measures its own.
 SECONDS_PER_ITERATION = {"drawer": 2.0, "microwave": 6.3, "microwave-near": 6.3, "tball": 1.1}
+# the same on MuJoCo, from the 20-seed reproduction (docs/reproduction: its stretches without other work)
+SECONDS_PER_ITERATION_MUJOCO = {"drawer": 0.5, "microwave": 2.2, "microwave-near": 2.2, "tball": 0.4}
 DEFAULT_SECONDS_PER_ITERATION = 3.0
 # an SB3 arm's cost is per environment step it trains on (one core, MuJoCo engine; SAC's 256 x 256
 # networks with one gradient step per environment step are by far the costliest)
@@ -63,7 +65,8 @@ def iteration_seconds(e: "Experiment", init: str) -> float:
     """Expected seconds of one iteration of one (init, seed) run of ``e`` on one core."""
     if init in SB3_SECONDS_PER_STEP:
         return SB3_SECONDS_PER_STEP[init] * (e.rollouts + 1) * e.task.n_steps
-    per = SECONDS_PER_ITERATION.get(e.task.name, DEFAULT_SECONDS_PER_ITERATION)
+    table = SECONDS_PER_ITERATION_MUJOCO if e.task.sim.engine == "mujoco" else SECONDS_PER_ITERATION
+    per = table.get(e.task.name, DEFAULT_SECONDS_PER_ITERATION)
     return per * e.rollouts / max(e.task.search.rollouts, 1)
 
 
