@@ -156,13 +156,13 @@ def test_the_env_runs_on_any_engine_of_the_protocol(monkeypatch):
 def test_gym_make_passes_the_engine_through():
     e = gym.make("planboot/DrawerOpen-v0", engine="bullet")
     try:
-        assert e.unwrapped.task.sim.engine == "bullet" and isinstance(e.unwrapped.engine, BulletEngine)
+        assert e.unwrapped.task.sim.engine == "bullet" and isinstance(e.unwrapped.env.engine, BulletEngine)
         e.reset()
     finally:
         e.close()
     if _mujoco_installed():
         e = gym.make("planboot/DrawerOpen-v0", engine="mujoco")
-        assert e.unwrapped.task.sim.engine == "mujoco" and isinstance(e.unwrapped.engine, Engine)
+        assert e.unwrapped.task.sim.engine == "mujoco" and isinstance(e.unwrapped.env.engine, Engine)
         e.close()
     else:
         with pytest.raises(TaskError, match=r"\.\[mujoco\]"):

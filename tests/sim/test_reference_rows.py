@@ -4,9 +4,16 @@ The reference files (``tests/data/reference_rows/*.csv``) are the ``results.csv`
 ``planboot run TASK --init planner,random --seeds 1 --iterations 2 --rollouts 3 --executor serial``
 written at the branch point of issue 15, when the env still built PyBullet's ``World`` itself.
 Here the same experiment runs through ``make_engine`` (``[sim] engine = "bullet"``) and the rows
-must be the same text, every digit of every float.
+must be the same text, every digit of every float: on the DMP tasks (numpy). The microwave's MLP runs
+on torch, whose MKL picks its kernels by the CPU (AVX-512 on this machine's AMD EPYC, not on the one
+that wrote the reference; ``MKL_CBWR`` does not bring them together): its floats differ in the 12th
+digit at iteration 0, which the random arm's updates amplify to 1e-6 by iteration 2. There the
+rows are compared to those bounds (the integers and booleans exactly); on one machine they are
+bit for bit (``test_ppb``, ``test_microwave``: resume, executors and worker counts).
 """
 
+import csv
+import io
 from pathlib import Path
 
 import pytest
@@ -23,4 +30,14 @@ def test_rows_equal_the_branch_point_rows(name, tmp_path):
     assert task.sim.engine == "bullet"
     exp = make_experiment(task, ["planner", "random"], seeds=1, iterations=2, rollouts=3)
     run_experiment(exp, tmp_path, workers=1, executor="serial", log=lambda *a: None)
-    assert (tmp_path / "results.csv").read_text() == (REFERENCE / f"{name}.csv").read_text()
+    got, ref = (tmp_path / "results.csv").read_text(), (REFERENCE / f"{name}.csv").read_text()
+    if task.policy == "dmp":
+        assert got == ref
+        return
+    rows, refs = [list(csv.DictReader(io.StringIO(t))) for t in (got, ref)]
+    assert [(r["init"], r["seed"], r["iteration"], r["episodes"], r["success"]) for r in rows] == \
+           [(r["init"], r["seed"], r["iteration"], r["episodes"], r["success"]) for r in refs]
+    for r, q in zip(rows, refs):
+        assert float(r["return"]) == pytest.approx(float(q["return"]), rel=1e-6)
+        assert float(r["normalized_return"]) == pytest.approx(float(q["normalized_return"]), abs=1e-5)
+        assert float(r["object_final"]) == pytest.approx(float(q["object_final"]), abs=1e-8)
