@@ -257,9 +257,13 @@ def test_ctrl_c_to_the_whole_process_group_is_one_line_and_leaves_no_worker(tmp_
     from planboot.experiments.store import RunStore
 
     out = tmp_path / "run"
+    # started as a terminal starts it, with SIGINT's default action: an ignored SIGINT is inherited
+    # across exec, and something earlier in a full test session leaves it ignored in pytest's process
+    # (then the run ignores Ctrl-C, as any Unix program started that way does, and finishes with 0)
     proc = subprocess.Popen([sys.executable, "-m", "planboot.cli", "run", "drawer", "--seeds", "2", "--iterations",
                              "30", "--rollouts", "3", "--workers", "2", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 120
         while len(RunStore(out).rows()) < 4:
