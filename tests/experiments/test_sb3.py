@@ -71,7 +71,8 @@ def test_four_arms_compare_at_equal_episodes_and_resume_exactly(tmp_path, monkey
     ppo_ups = RunStore(full).updates("ppo", 0)
     assert [u["timesteps"] for u in ppo_ups] == [2100, 4200]  # whole rollouts of 2100 within 2700, 4800
     assert [u["sb3_updates"] for u in ppo_ups] == [10, 20]  # n_epochs 10 per rollout
-    # every row is a real evaluation: finite, in [.., 1], and the SB3 policies moved off the start
+    # every row is a real evaluation, finite and at most 1 (in a budget of 16 episodes neither SB3
+    # arm is expected to move the drawer: what they learn is measured by the reproduction, not here)
     assert all(np.isfinite(r["normalized_return"]) and r["normalized_return"] <= 1.0 for r in rows)
     assert "SB3 SAC (from scratch)" in {s["method"] for s in res["summary"].values()}
 
@@ -99,8 +100,9 @@ def test_bc_ppo_starts_from_the_planner_arms_clone(tmp_path):
     rows = {r["init"]: r for r in RunStore(tmp_path).rows() if r["iteration"] == 0}
     assert rows["bc-ppo"]["episodes"] == rows["planner"]["episodes"]
     assert rows["planner"]["normalized_return"] > 0.2  # the clone closes the door part of the way
-    assert rows["bc-ppo"]["normalized_return"] == pytest.approx(rows["planner"]["normalized_return"], abs=0.02)
-    assert rows["bc-ppo"]["object_final"] == pytest.approx(rows["planner"]["object_final"], abs=0.02)
+    # float32 weights in PPO's actor against the clone's float64: equal to far below any learning effect
+    assert rows["bc-ppo"]["normalized_return"] == pytest.approx(rows["planner"]["normalized_return"], abs=1e-4)
+    assert rows["bc-ppo"]["object_final"] == pytest.approx(rows["planner"]["object_final"], abs=1e-4)
     assert not (tmp_path / "demos_recorded").exists()
     assert len(list((tmp_path / "demos" / "seed_0").glob("demo_*.npz"))) >= 1  # planned once, shared
 

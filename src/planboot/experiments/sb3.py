@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import io
 import json
-import math
 import random
 import warnings
 from typing import TYPE_CHECKING
@@ -389,6 +388,4 @@ class SB3Learner:
                 rms.count = float(flat[-1])
             if "last_original_obs" in d:
                 m._last_original_obs = np.asarray(d["last_original_obs"]).copy()
-        if not math.isfinite(float(m.num_timesteps)):
-            raise ConfigError("checkpoint", "num_timesteps", "a finite step count")
 
