@@ -317,3 +317,80 @@ def test_engine_of_the_task_file_and_its_override(tmp_path):
         r = run_cli("run", str(tmp_path / "mj.toml"), "--init", "random", "--seeds", "1", "--iterations", "1",
                     "--rollouts", "2", "--out", str(out), cwd=tmp_path)
         assert r.returncode == 2 and "different configuration (task.sim.engine" in r.stderr, r.stderr
+
+
+def test_set_is_recorded_and_other_overrides_are_another_configuration(tmp_path):
+    """--set changes the task as the file would; config.json records the resolved task and the
+    overrides as given; a run directory of other (or no) overrides is refused, the same ones resume."""
+    import json
+
+    out = tmp_path / "run"
+    given = ["--set", "search.rollouts=3", "--set", "npg.dapg_lambda0=0.1"]
+    base = ["run", "drawer", "--init", "random", "--seeds", "1", "--iterations", "1", "--workers", "1",
+            "--out", str(out)]
+    r = run_cli(*base, *given)
+    assert r.returncode == 0, r.stderr
+    exp = json.loads((out / "config.json").read_text())["experiment"]
+    assert exp["rollouts"] == 3 and exp["task"]["search"]["rollouts"] == 3
+    assert exp["task"]["npg"]["dapg_lambda0"] == 0.1 and exp["task"]["npg"]["dapg_lambda1"] == 0.95  # the rest: defaults
+    assert exp["overrides"] == ["search.rollouts=3", "npg.dapg_lambda0=0.1"]
+    before = (out / "results.csv").read_text()
+    assert len(before.splitlines()) == 3  # header, iterations 0 and 1
+    for other in (["--set", "search.rollouts=4", "--set", "npg.dapg_lambda0=0.1"],
+                  # the same resolved task without that --set, or in another order: another configuration
+                  ["--rollouts", "3", "--set", "npg.dapg_lambda0=0.1"],
+                  ["--set", "npg.dapg_lambda0=0.1", "--set", "search.rollouts=3"]):
+        r = run_cli(*base, *other)
+        assert r.returncode == 2, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1 and "different configuration (overrides: stored" in r.stderr
+    r = run_cli(*base, *given)  # the command that created it: resumes (nothing left to do)
+    assert r.returncode == 0 and "resuming" in r.stdout + r.stderr, r.stderr
+    assert (out / "results.csv").read_text() == before
+
+
+def test_default_run_directories_differ_by_overrides():
+    from planboot.experiments.runner import default_out, make_experiment, overrides_suffix
+    from planboot.tasks.spec import load_task
+
+    t = load_task("drawer")
+    plain = default_out(make_experiment(t, ["random"], 1))
+    assert plain.name == "drawer_random_s1_i30_k10"
+    a = default_out(make_experiment(load_task("drawer", ["search.rollouts=3"]), ["random"], 1,
+                                    overrides=["search.rollouts=3"]))
+    b = default_out(make_experiment(load_task("drawer", ["search.rollouts=3", "reward.c=50"]), ["random"], 1,
+                                    overrides=["search.rollouts=3", "reward.c=50"]))
+    assert a.name == f"drawer_random_s1_i30_k3{overrides_suffix(['search.rollouts=3'])}"
+    assert len({plain, a, b}) == 3 and a.name.startswith("drawer_random_s1_i30_k3_set-")
+    assert len(overrides_suffix(["x=1"])) == len("_set-") + 8 and overrides_suffix([]) == ""
+    assert overrides_suffix(["search.rollouts=3"]) == overrides_suffix(("search.rollouts=3",))  # stable
+
+
+@pytest.mark.parametrize("args, line", [
+    (["run", "drawer", "--set", "search.rolouts=3"],
+     "planboot: error: search.rolouts: unknown key; accepted keys are covariance_ceiling, covariance_floor, eliteness, "
+     "goal_std, iterations, random_weight_std, rollouts, tau_std, weight_std (from --set search.rolouts=3)"),
+    (["run", "drawer", "--set", "search.rollouts=many"],
+     "planboot: error: search.rollouts: got 'many'; expected an integer (from --set search.rollouts=many)"),
+    (["plan", "drawer", "--set", "sim.mujoco.collision=boxes"],
+     "planboot: error: sim.mujoco.collision: got 'boxes'; expected 'mesh' (the URDF's collision meshes) or "
+     "'primitive' (capsules fitted to them) (from --set sim.mujoco.collision=boxes)"),
+    (["run", "drawer", "--set", "rollouts"],
+     "planboot: error: --set: got 'rollouts'; expected SECTION.KEY=VALUE, e.g. search.rollouts=3 or "
+     "sim.mujoco.collision=primitive (see planboot run --help)"),
+    (["reproduce", "--tasks", "drawer", "--set", "=3"],
+     "planboot: error: --set: got '=3'; expected SECTION.KEY=VALUE, e.g. search.rollouts=3 or "
+     "sim.mujoco.collision=primitive (see planboot reproduce --help)"),
+    (["reproduce", "--tasks", "drawer,tball", "--set", "serch.rollouts=3"],
+     "planboot: error: serch: unknown key; accepted keys are demos, description, dmp, env_id, fixtures, horizon, "
+     "mlp, name, noise, npg, object, planning, policy, reward, robot, search, sim, suite (from --set serch.rollouts=3)"),
+    (["ablate", "noise", "drawer", "--set", "noise.seed=2"],
+     "planboot: error: --set: got 'noise.seed=2'; expected no noise.* key with ablate noise (the ablation sets "
+     "[noise] itself)"),
+    (["plan", "drawer", "--set", "fixtures.urdf=t.urdf"],
+     "planboot: error: --set: got 'fixtures.urdf=t.urdf'; fixtures is an array of tables ([[fixtures]]), which "
+     "--set cannot change (edit the task file)"),
+])
+def test_bad_set_one_line_exit_2(args, line, tmp_path):
+    r = run_cli(*args, cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.strip() == line, r.stderr
+    assert list(tmp_path.iterdir()) == []  # nothing written

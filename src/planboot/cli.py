@@ -6,9 +6,12 @@
     planboot reproduce [--quick] [...]   the paper's Figure 3: every task, both inits, many seeds
     planboot render DIR --seed S [...]   a video of a planner demo or a learned policy
 
-``--engine bullet|mujoco`` (plan, run, reproduce, ablate, render, bench) overrides the task file's
-``[sim] engine``.
     planboot plot DIR                    redraw DIR/curves.png from DIR/results.csv
+
+``--engine bullet|mujoco`` (plan, run, reproduce, ablate, render, bench) overrides the task file's
+``[sim] engine``. ``--set SECTION.KEY=VALUE`` (plan, run, reproduce, ablate, render; repeatable)
+sets any key of the task file, as if the file said so (``tasks.spec.apply_overrides``): reproduce
+sets it in every task, render in the run's task; ``--engine`` goes after it.
 
 A user error (bad argument, bad task file, a planning failure) prints one line and exits with
 status 2; an interrupted run (Ctrl-C) exits with status 130 and keeps every completed iteration.
@@ -102,12 +105,31 @@ def _engine_arg(p, what: str = "the task file's [sim] engine") -> None:
                    help=f"physics engine: bullet or mujoco (default: {what})")
 
 
+def _override(text: str) -> str:
+    """A ``--set`` value of the form SECTION.KEY=VALUE (its key and value are checked with the task)."""
+    from planboot.errors import TaskError
+    from planboot.tasks.spec import parse_override
+
+    try:
+        parse_override(text)
+    except TaskError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return text
+
+
+def _set_arg(p, where: str = "the task file") -> None:
+    p.add_argument("--set", type=_override, action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help=f"set a key of {where} (repeatable; a TOML value, or a bare word: --set search.rollouts=3 "
+                        "--set sim.mujoco.collision=primitive --set mlp.hidden=[64,64])")
+
+
 def _task(args):
-    """The task of ``args.task`` on ``args.engine`` (if given), its engine checked to be installed."""
+    """The task of ``args.task`` with ``args.set``'s overrides, on ``args.engine`` (if given), its
+    engine checked to be installed."""
     from planboot.sim.engine import engine_class
     from planboot.tasks.spec import load_task, with_engine
 
-    task = with_engine(load_task(args.task), getattr(args, "engine", None))
+    task = with_engine(load_task(args.task, getattr(args, "set", ())), getattr(args, "engine", None))
     engine_class(task.sim.engine)  # one line now, not a failure in every worker
     return task
 
@@ -193,6 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--seed", type=_seed_int("--seed"), default=None, help="planning seed (default: the task file's)")
     pl.add_argument("--gui", action="store_true", help="watch the replay in a PyBullet window")
     _engine_arg(pl)
+    _set_arg(pl)
     pl.add_argument("--export", type=_path("--export"), default=None,
                     help="also write the task's planner demos as a demo file (.csv or .npz) for --init demo:FILE")
 
@@ -209,6 +232,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="keep every iteration's checkpoint (default for a new --out: any iteration's policy can be "
                          "rendered) or only each run's newest (what resume needs)")
     _engine_arg(rn)
+    _set_arg(rn)
 
     rp = sub.add_parser("reproduce", help="the paper's Figure 3: every task, planner vs random, many seeds")
     rp.add_argument("--quick", action="store_true",
@@ -232,6 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="keep every iteration's checkpoint or only each run's newest (default last: what resume needs)")
     _executor_args(rp)
     _engine_arg(rp, "each task file's [sim] engine")
+    _set_arg(rp, "every task")
 
     ab = sub.add_parser("ablate", help="the planner init against the error of the kinematic estimate")
     ab.add_argument("what", choices=("noise",), help="what to ablate (noise: Gaussian errors of the object model)")
@@ -243,6 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
     ab.add_argument("--out", type=_path("--out"), default=None, help="output directory (default runs/ablate_noise_TASK)")
     _executor_args(ab)
     _engine_arg(ab)
+    _set_arg(ab, "the task file (not noise.*: the ablation sets it)")
 
     bn = sub.add_parser("bench", help="measure where the time goes (ratios measured side by side)")
     bn.add_argument("--json", type=_path("--json"), default=None, help="also write the figures to this JSON file")
@@ -260,6 +286,8 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--fps", type=_positive_int("--fps"), default=30, help="frames per second (default 30)")
     rd.add_argument("--size", type=_size, default=(480, 360), help="WIDTHxHEIGHT (default 480x360)")
     _engine_arg(rd, "the run's; another evaluates the stored policy on that engine")
+    _set_arg(rd, "the run's task, to evaluate the stored policy in another world (not policy, dmp, mlp, demos, "
+                 "planning, noise, name)")
 
     pt = sub.add_parser("plot", help="redraw DIR/curves.png from DIR/results.csv")
     pt.add_argument("dir", type=_path("dir"))
@@ -287,7 +315,9 @@ def cmd_plan(args) -> int:
     task = _task(args)
     if args.export is not None and args.export.suffix not in (".csv", ".npz"):
         raise PlanbootError(f"--export: got {str(args.export)!r}; expected a file name ending in .csv or .npz")
-    out = args.out if args.out is not None else Path("runs") / f"plan_{task.name}"
+    from planboot.experiments.runner import overrides_suffix
+
+    out = args.out if args.out is not None else Path("runs") / f"plan_{task.name}{overrides_suffix(args.set)}"
     demo = initial_mp_demo(task, seed=args.seed)
     demo.save(out / "demo_0")
     for name, st in demo.report["stages"].items():
@@ -346,7 +376,7 @@ def cmd_run(args) -> int:
     _check_gui(args)
     _check_address(args)
     task = _task(args)
-    exp = make_experiment(task, args.init, args.seeds, args.iterations, args.rollouts)
+    exp = make_experiment(task, args.init, args.seeds, args.iterations, args.rollouts, overrides=args.set)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     res = run_experiment(exp, args.out, workers=workers, gui=args.gui, executor=args.executor, address=args.address,
                          checkpoints=args.checkpoints)
@@ -364,15 +394,16 @@ def cmd_reproduce(args) -> int:
     import os
 
     from planboot.experiments.reproduce import plan_reproduction, reproduce, summary_markdown
+    from planboot.experiments.runner import overrides_suffix
 
     from planboot.sim.engine import engine_class
 
     _check_address(args)
-    name = "reproduce" + (f"_{args.suite}" if args.suite else "") + _engine_suffix(args.engine)
+    name = "reproduce" + (f"_{args.suite}" if args.suite else "") + _engine_suffix(args.engine) + overrides_suffix(args.set)
     out = args.out if args.out is not None else Path("runs") / name
     plan = plan_reproduction(args.tasks or None, args.seeds, args.quick, args.iterations, args.rollouts, out,
                              engine=args.engine, suite=args.suite, baselines=args.baselines,
-                             baseline_seeds=args.baseline_seeds)
+                             baseline_seeds=args.baseline_seeds, overrides=args.set)
     for name in sorted({e.task.sim.engine for e in plan.experiments}):
         engine_class(name)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
@@ -387,13 +418,16 @@ def cmd_ablate(args) -> int:
     import os
 
     from planboot.experiments.ablation import ablate_noise
+    from planboot.experiments.runner import overrides_suffix
 
     _check_address(args)
     task = _task(args)
-    out = args.out if args.out is not None else Path("runs") / f"ablate_noise_{task.name}{_engine_suffix(task.sim.engine)}"
+    out = args.out if args.out is not None else (
+        Path("runs") / f"ablate_noise_{task.name}{_engine_suffix(task.sim.engine)}{overrides_suffix(args.set)}")
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     summary = ablate_noise(task, args.levels, args.seeds, args.iterations, args.rollouts, out,
-                           executor=args.executor or "process", workers=workers, address=args.address)
+                           executor=args.executor or "process", workers=workers, address=args.address,
+                           overrides=args.set)
     print(f"{'noise σ (m)':>11} {'planned':>8} {'iteration 0':>17} {'final':>17}   (normalised return, mean ± s.e.)")
     for e in summary["levels"]:
         f = lambda m, se: "nan" if m is None else f"{m:8.3f} ± {se:<6.3f}"  # noqa: E731
@@ -424,7 +458,8 @@ def cmd_render(args) -> int:
     from planboot.experiments.render import render_run
 
     path, info = render_run(args.dir, seed=args.seed, init=args.init, iteration=args.iteration,
-                            demo=args.demo, out=args.out, fps=args.fps, size=args.size, engine=args.engine)
+                            demo=args.demo, out=args.out, fps=args.fps, size=args.size, engine=args.engine,
+                            overrides=args.set)
     print(f"wrote {path} ({info})")
     return 0
 

@@ -81,3 +81,19 @@ def test_a_stored_policy_evaluated_on_another_engine_than_the_run_s(run_dir, tmp
     assert f"object ended at {row['object_final']:.3f}" in info  # the same numbers: it is the same engine
     same, info = render_run(run_dir, seed=0, iteration=1, size=(64, 48), engine="bullet")
     assert same == run_dir / "videos" / "planner_seed0_iter1.mp4" and "the run's engine" not in info
+
+
+def test_a_stored_policy_evaluated_with_overrides(run_dir, tmp_path):
+    """``render --set``: the run's stored task with the overrides (here a horizon half as long: half
+    the frames); keys that made the stored policy or its demos are refused."""
+    from planboot.errors import ConfigError, TaskError
+    from planboot.experiments.runner import overrides_suffix
+
+    path, info = render_run(run_dir, seed=0, iteration=1, size=(64, 48), overrides=["horizon=2.5"])
+    assert path == run_dir / "videos" / f"planner_seed0_iter1{overrides_suffix(['horizon=2.5'])}.mp4"
+    assert "with --set horizon=2.5" in info
+    assert iio.imread(path).shape[0] == round(2.5 * 60) // 2  # 150 control steps, every 2nd (tball: 4 s, 120)
+    with pytest.raises(ConfigError, match=r"^--set: got 'dmp\.n_basis=8'; expected a key of the world"):
+        render_run(run_dir, seed=0, iteration=1, size=(64, 48), overrides=["dmp.n_basis=8"])
+    with pytest.raises(TaskError, match=r"^horizon: got -1\.0; expected a positive number \(from --set horizon=-1\)$"):
+        render_run(run_dir, seed=0, iteration=1, size=(64, 48), overrides=["horizon=-1"])

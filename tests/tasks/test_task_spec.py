@@ -414,3 +414,108 @@ def test_a_free_object_takes_no_approach(tmp_path):
         tball = _edit(tball, f'"assets/{asset}.urdf"', f'"{(TASK_DIR / "assets" / f"{asset}.urdf").as_posix()}"')
     msg = load_error(tmp_path, _edit(tball, 'grasp_roll = "fixed"', 'approach = "auto"'))
     assert "object.approach" in msg and "object.axis" in msg
+
+
+# ------------------------------------------------------------------ overrides (--set)
+
+
+def test_overrides_are_read_as_toml_values_or_bare_words():
+    t = load_task("drawer", ["search.rollouts=3", "npg.dapg_lambda0=0.1", "demos.shared=true",
+                             "mlp.hidden=[64, 48]", "policy=mlp", "sim.engine=mujoco",
+                             "sim.mujoco.collision=primitive", 'description="a  quoted one"', "robot.home=[0,0,0,0,0,0,0]"])
+    assert t.search.rollouts == 3 and isinstance(t.search.rollouts, int)
+    assert t.npg.dapg_lambda0 == 0.1  # a table drawer.toml does not have: created
+    assert t.demos.shared is True
+    assert t.mlp.hidden == (64, 48)
+    assert t.policy == "mlp" and t.sim.engine == "mujoco" and t.sim.mujoco.collision == "primitive"
+    assert t.description == "a  quoted one"
+    assert t.robot.home == (0.0,) * 7
+    base = load_task("drawer")  # the rest is the file's, and the file's own load is untouched
+    assert t.search.iterations == base.search.iterations == 30 and t.robot.urdf == base.robot.urdf
+    assert base.search.rollouts == 10 and base.policy == "dmp" and base.sim.mujoco.collision == "mesh"
+
+
+def test_overrides_in_order_and_as_a_mapping():
+    assert load_task("drawer", ["search.rollouts=3", "search.rollouts=7"]).search.rollouts == 7
+    t = load_task("drawer", {"search.rollouts": 4, "search.goal_std": "0.25", "demos.shared": True,
+                             "mlp.hidden": [8], "planning.planner": "rrtstar"})
+    assert (t.search.rollouts, t.search.goal_std, t.demos.shared, t.mlp.hidden, t.planning.planner) == \
+        (4, 0.25, True, (8,), "rrtstar")
+    from planboot.tasks.spec import apply_overrides
+
+    data = {"search": {"rollouts": 10}}
+    assert apply_overrides(data, ["search.rollouts=2", "sim.mujoco.collision=primitive"]) == \
+        {"search": {"rollouts": 2}, "sim": {"mujoco": {"collision": "primitive"}}}
+    assert data == {"search": {"rollouts": 10}}  # not changed in place
+
+
+@pytest.mark.parametrize("edit, override", [
+    (("rollouts = 10", "rollouts = 0"), "search.rollouts=0"),
+    (("rollouts = 10", "rollouts = 2.5"), "search.rollouts=2.5"),
+    (("rollouts = 10", 'rollouts = "3"'), 'search.rollouts="3"'),
+    (("rollouts = 10", "rollouts = 10\nrolouts = 3"), "search.rolouts=3"),
+    (("rollouts = 10", "rollouts = 10\n[serch]\nrollouts = 3"), "serch.rollouts=3"),
+    (('engine = "bullet"', 'engine = "ode"'), "sim.engine=ode"),
+    (("rollouts = 10", "rollouts = 10\n[mlp]\nhidden = [0]"), "mlp.hidden=[0]"),
+    (("rollouts = 10", "rollouts = 10\n[mlp]\nhidden = [4, 4.5]"), "mlp.hidden=[4,4.5]"),
+    (("rollouts = 10", "rollouts = 10\n[sim.mujoco]\ncollision = \"boxes\""), "sim.mujoco.collision=boxes"),
+])
+def test_a_bad_override_gives_the_task_files_message_and_where_it_came_from(tmp_path, edit, override):
+    in_file = load_error(tmp_path, task_text(edit))
+    with pytest.raises(TaskError) as err:
+        load_task(write_task(tmp_path, task_text(), "plain.toml"), [override])
+    assert str(err.value) == f"{in_file} (from --set {override})"
+
+
+def test_an_override_breaking_a_cross_field_check_is_named():
+    with pytest.raises(TaskError) as err:
+        load_task("drawer", ["search.rollouts=3", "sim.physics_hz=100"])
+    assert str(err.value) == ("sim.control_hz: got 60.0; expected physics_hz / control_hz to be a whole number "
+                              ">= 1 (with --set search.rollouts=3, sim.physics_hz=100)")
+    # the task file's own error stays the file's: an unrelated override is not blamed for it
+    with pytest.raises(TaskError) as err:
+        load_task("drawer", ["search.rollouts=3", "search.rollouts=0", "search.rollouts=5", "horizon=-1"])
+    assert str(err.value) == "horizon: got -1.0; expected a positive number (from --set horizon=-1)"
+
+
+def test_a_task_files_own_error_is_not_blamed_on_an_override(tmp_path):
+    path = write_task(tmp_path, task_text(("rollouts = 10", "rollouts = 10\n[sim.mujoco]\ncollision = \"boxes\"")))
+    with pytest.raises(TaskError) as err:
+        load_task(path, ["search.rollouts=3"])
+    assert str(err.value) == load_error(tmp_path, task_text(("rollouts = 10", "rollouts = 10\n[sim.mujoco]\n"
+                                                                               "collision = \"boxes\"")))
+
+
+@pytest.mark.parametrize("override, message", [
+    ("search.rollouts", "--set: got 'search.rollouts'; expected SECTION.KEY=VALUE, e.g. search.rollouts=3 or "
+                        "sim.mujoco.collision=primitive"),
+    ("=3", "--set: got '=3'; expected SECTION.KEY=VALUE"),
+    ("search..rollouts=3", "--set: got 'search..rollouts=3'; expected SECTION.KEY=VALUE"),
+    ("search.=3", "--set: got 'search.=3'; expected SECTION.KEY=VALUE"),
+    ("search={rollouts = 3}", "--set: got 'search={rollouts = 3}'; expected a value, not a table (set its keys one "
+                              "at a time, search.KEY=VALUE)"),
+    ("fixtures.urdf=table.urdf", "--set: got 'fixtures.urdf=table.urdf'; fixtures is an array of tables "
+                                 "([[fixtures]]), which --set cannot change (edit the task file)"),
+    ("fixtures=[]", "--set: got 'fixtures=[]'; fixtures is an array of tables"),
+    ("horizon.seconds=3", "--set: got 'horizon.seconds=3'; horizon is a value, not a table (expected horizon=VALUE)"),
+    ("sim.engine.name=bullet", "--set: got 'sim.engine.name=bullet'; sim.engine is a value, not a table"),
+    ("path=/tmp/x.toml", "path: unknown key; the task's path is where its file is (from --set path=/tmp/x.toml)"),
+    # the value is one TOML value or else text: a newline cannot smuggle in another key
+    ("search.rollouts=3\nhorizon = 1", "search.rollouts: got '3\\nhorizon = 1'; expected an integer"),
+])
+def test_malformed_overrides(override, message):
+    with pytest.raises(TaskError) as err:
+        load_task("drawer", [override])
+    assert str(err.value).startswith(message), str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_overrides_of_a_stored_task():
+    from planboot.tasks.spec import task_from_dict
+
+    d = json.loads(json.dumps(load_task("drawer").to_dict()))
+    t = task_from_dict(d, ["horizon=8", "sim.mujoco.contact_timeconst=0.05"])
+    assert t.horizon == 8.0 and t.sim.mujoco.contact_timeconst == 0.05 and t.name == "drawer"
+    assert d["horizon"] == 5.0  # the stored dict is left as it was
+    with pytest.raises(TaskError, match=r"^reward\.c: got -1\.0; expected a number >= 0 \(from --set reward\.c=-1\)$"):
+        task_from_dict(d, ["reward.c=-1"])

@@ -30,7 +30,7 @@ from planboot.experiments.runner import Experiment, Progress, count_rows, finish
 from planboot.experiments.store import RunStore
 from planboot.io import atomic_write_bytes, atomic_write_json
 from planboot.kinematics.object_model import ObjectModel
-from planboot.tasks.spec import NoiseSpec, TaskSpec
+from planboot.tasks.spec import NoiseSpec, TaskSpec, override_texts
 
 ANGLE_PER_METRE = 2.0  # rad of angular σ per metre of positional σ
 
@@ -43,7 +43,13 @@ def noise_at(task: TaskSpec, level: float, seed: int) -> NoiseSpec:
 
 def ablate_noise(task: TaskSpec, levels, seeds: int = 3, iterations: int | None = None, rollouts: int | None = None,
                  out: str | Path = "runs/ablate_noise", executor: str = "process", workers: int = 1,
-                 address: str | None = None, log=print) -> dict:
+                 address: str | None = None, log=print, overrides=()) -> dict:
+    """The planner arm of ``task`` at each noise level in ``levels`` (m; angles ``ANGLE_PER_METRE``
+    times that), ``seeds`` model draws each; ``overrides``: the ``--set`` texts ``task`` was loaded
+    with (recorded in each run's config.json; they may not set ``noise``, which the ablation sets)."""
+    bad = [o for o in override_texts(overrides) if o.split("=", 1)[0].strip().split(".")[0].strip() == "noise"]
+    if bad:
+        raise ConfigError("--set", bad[0], "no noise.* key with ablate noise (the ablation sets [noise] itself)")
     levels = [float(v) for v in levels]
     if not levels or any(not np.isfinite(v) or v < 0 for v in levels) or len(set(levels)) != len(levels):
         raise ConfigError("--levels", ",".join(map(str, levels)), "distinct noise levels >= 0 (metres)")
@@ -61,7 +67,7 @@ def ablate_noise(task: TaskSpec, levels, seeds: int = 3, iterations: int | None 
             for k in range(seeds):
                 t = dataclasses.replace(task, noise=noise_at(task, level, k),
                                         search=dataclasses.replace(task.search, iterations=iterations, rollouts=rollouts))
-                exp = Experiment(t, ("planner",), (k,), iterations, rollouts)
+                exp = Experiment(t, ("planner",), (k,), iterations, rollouts, overrides=override_texts(overrides))
                 store = RunStore(out / f"level_{level:g}" / f"seed_{k}")
                 stack.enter_context(store.lock())
                 unplanned = start_run(exp, store, log=lambda *a: None)

@@ -39,32 +39,48 @@ def write_video(frames: list[np.ndarray], path: str | Path, fps: int) -> Path:
     return path
 
 
+# What --set may not change in render: the keys that decide the stored policy's shape and its demos.
+RENDER_FIXED = ("name", "policy", "dmp", "mlp", "demos", "planning", "noise")
+
+
 def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", iteration: int | None = None,
                demo: bool = False, out: str | Path | None = None, fps: int = 30,
-               size: tuple[int, int] = (480, 360), engine: str | None = None) -> tuple[Path, str]:
+               size: tuple[int, int] = (480, 360), engine: str | None = None,
+               overrides=()) -> tuple[Path, str]:
     """Render one evaluation episode of (init, seed) after ``iteration`` (default: the last stored),
     or with ``demo`` the planner's first demonstration (of ``seed``, unless the demos are shared),
     from run directory ``run_dir``, on the run's engine or on ``engine`` (the default file name
-    then ends in ``_ENGINE``)."""
+    then ends in ``_ENGINE``). ``overrides`` (``--set KEY=VALUE``) are set in the run's task before
+    ``engine`` (the default file name then ends in ``_set-HASH``): the stored policy evaluated in
+    another world (a longer horizon, another contact model). They may not change what the stored
+    policy and demonstrations are (``RENDER_FIXED``)."""
     from planboot.experiments.learners import make_learner
     from planboot.experiments.rollouts import demo_transitions
     from planboot.experiments.runner import demo_dir
     from planboot.experiments.store import RunStore
     from planboot.planning.demos import DemoSet
     from planboot.sim.env import PlanbootEnv
-    from planboot.tasks.spec import task_from_dict, with_engine
+    from planboot.experiments.runner import overrides_suffix
+    from planboot.tasks.spec import override_texts, task_from_dict, with_engine
 
     run_dir = Path(run_dir)
     cfg_path = run_dir / "config.json"
     if not cfg_path.is_file():
         raise RunDirectoryError(f"dir: {str(run_dir)!r} has no config.json; expected a run directory")
     exp = json.loads(cfg_path.read_text())["experiment"]
+    given = override_texts(overrides)
+    for text in given:
+        top = text.split("=", 1)[0].split(".")[0].strip()
+        if top in RENDER_FIXED:
+            raise ConfigError("--set", text, f"a key of the world the policy is evaluated in, not of "
+                              f"{', '.join(RENDER_FIXED)} (those are the stored policy's and demonstrations')")
     run_task = task_from_dict(exp["task"])
-    task = with_engine(run_task, engine)  # the run's files are found under its own spec (same name, same dirs)
-    other = f"_{task.sim.engine}" if task.sim.engine != run_task.sim.engine else ""
+    # the run's files are found under its own spec (same name, same dirs): only the simulated world changes
+    task = with_engine(task_from_dict(exp["task"], given) if given else run_task, engine)
+    other = (f"_{task.sim.engine}" if task.sim.engine != run_task.sim.engine else "") + overrides_suffix(given)
     store = RunStore(run_dir)
     if demo:
-        demos_root = demo_dir(run_dir, task, "planner", seed)
+        demos_root = demo_dir(run_dir, run_task, "planner", seed)
         if not DemoSet.exists(demos_root):
             raise RunDirectoryError(f"--demo: {str(run_dir)!r} holds no planner demonstrations"
                                     + ("" if task.demos.shared else f" for seed {seed}"))
@@ -74,7 +90,7 @@ def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", ite
         if init not in exp["inits"] or seed not in exp["seeds"]:
             raise ConfigError("--init/--seed", f"{init}/{seed}",
                               f"an init of {exp['inits']} and a seed of {exp['seeds']} (the run's)")
-        done = store.completed(task.name, init, seed)
+        done = store.completed(run_task.name, init, seed)
         if not done:
             raise RunDirectoryError(f"--seed: {init} seed {seed} has no stored iteration in {str(run_dir)!r}")
         last = done[-1]["iteration"]
@@ -88,8 +104,10 @@ def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", ite
             raise RunDirectoryError(f"--iteration: the checkpoint of {init} seed {seed} iteration {iteration} is missing{why}")
         what = f"{init} seed {seed}, policy after iteration {iteration}"
         default = run_dir / "videos" / f"{init}_seed{seed}_iter{iteration}{other}.mp4"
-    if other:
+    if task.sim.engine != run_task.sim.engine:
         what += f", on {task.sim.engine} (the run's engine: {run_task.sim.engine})"
+    if given:
+        what += f", with --set {', '.join(given)}"
     out = Path(out) if out is not None else default
     if out.suffix not in (".mp4", ".gif"):
         raise ConfigError("--out", str(out), "a file name ending in .mp4 or .gif")
@@ -111,7 +129,7 @@ def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", ite
             tr = demo_transitions(env, ds.demos[0], task.sim.tracking_gain, on_step=grab)
         else:
             learner = make_learner(task, env)
-            root = demo_dir(run_dir, task, init, seed)
+            root = demo_dir(run_dir, run_task, init, seed)
             demos = DemoSet.load(root) if root is not None else None
             learner.init_policy(init, demos, seed)
             learner.load_state_dict(ckpt)

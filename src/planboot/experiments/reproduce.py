@@ -82,11 +82,13 @@ class Plan:
 def plan_reproduction(tasks=None, seeds: int | None = None, quick: bool = False,
                       iterations: int | None = None, rollouts: int | None = None,
                       out: str | Path = "runs/reproduce", engine: str | None = None,
-                      suite: str | None = None, baselines=(), baseline_seeds: int | None = None) -> Plan:
+                      suite: str | None = None, baselines=(), baseline_seeds: int | None = None,
+                      overrides=()) -> Plan:
     """The experiments of a reproduction (validated; nothing is run or written); ``engine``
     overrides every task's ``[sim] engine``; ``suite`` (``SUITE_TASKS``) picks a suite's tasks
     when ``tasks`` is None; ``baselines`` (SB3 arms: ppo, sac, bc-ppo) are added to planner and
-    random, each on ``baseline_seeds`` seeds (default ``BASELINE_SEEDS``, at most ``seeds``)."""
+    random, each on ``baseline_seeds`` seeds (default ``BASELINE_SEEDS``, at most ``seeds``).
+    ``overrides`` (``--set KEY=VALUE``) are set in every task (``load_task``), before ``engine``."""
     if suite is not None and suite not in SUITE_TASKS:
         raise ConfigError("--suite", suite, f"one of {', '.join(SUITE_TASKS)}")
     tasks = list((SUITE_TASKS[suite] if suite else TASKS) if tasks is None else tasks)
@@ -97,11 +99,11 @@ def plan_reproduction(tasks=None, seeds: int | None = None, quick: bool = False,
     seeds = seeds if seeds is not None else (QUICK_SEEDS if quick else PAPER_SEEDS)
     exps = []
     for name in tasks:
-        task = with_engine(load_task(name), engine)
+        task = with_engine(load_task(name, overrides), engine)
         its = iterations if iterations is not None else (QUICK_ITERATIONS.get(task.name) if quick else None)
         base = baseline_seeds if baseline_seeds is not None else min(BASELINE_SEEDS, seeds)
         exps.append(make_experiment(task, ["planner", "random", *baselines], seeds, its, rollouts,
-                                    arm_seeds={b: base for b in baselines}))
+                                    arm_seeds={b: base for b in baselines}, overrides=overrides))
     names = [e.task.name for e in exps]
     if len(set(names)) != len(names):
         raise ConfigError("--tasks", ",".join(tasks), "tasks with distinct names")

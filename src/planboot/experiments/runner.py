@@ -25,7 +25,7 @@ from planboot.experiments.ppb import run_ppb, success_criterion
 from planboot.experiments.store import RunStore, summarise
 from planboot.io import atomic_write_json
 from planboot.registry import DEFAULT_ENGINE, DEMO_SOURCE, INITS, RECORDED, SB3_INITS, method_label, method_labels
-from planboot.tasks.spec import TaskSpec
+from planboot.tasks.spec import TaskSpec, override_texts
 
 
 @dataclass(frozen=True)
@@ -37,6 +37,7 @@ class Experiment:
     rollouts: int
     demo_file: str | None = None  # the recorded demonstrations of init "demo" (absolute path)
     arm_seeds: tuple[tuple[str, tuple[int, ...]], ...] = ()  # arms run on other seeds than ``seeds``
+    overrides: tuple[str, ...] = ()  # the --set KEY=VALUE the task was loaded with, as given (already in ``task``)
 
     def seeds_of(self, init: str) -> tuple[int, ...]:
         """The seeds arm ``init`` runs (``seeds`` unless ``arm_seeds`` says otherwise)."""
@@ -59,6 +60,8 @@ class Experiment:
             "rollouts": self.rollouts,
             **({"demo_file": self.demo_file, "demo_file_sha256": _sha256(self.demo_file)} if self.demo_file else {}),
             **({"arm_seeds": {i: list(s) for i, s in self.arm_seeds}} if self.arm_seeds else {}),
+            # only when given: a run directory of before --set (no key) is the same configuration
+            **({"overrides": list(self.overrides)} if self.overrides else {}),
             **({"sb3": sb3_settings(self.resolved_task(), sb3)} if (sb3 := [i for i in self.inits if i in SB3_INITS])
                else {}),
         }
@@ -82,10 +85,12 @@ def _sha256(path: str) -> str:
 
 def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int = 3,
                     iterations: int | None = None, rollouts: int | None = None,
-                    arm_seeds: dict[str, int] | None = None) -> Experiment:
+                    arm_seeds: dict[str, int] | None = None, overrides=()) -> Experiment:
     """``inits``: "planner", "random", "demo:FILE" (recorded demonstrations, see
     ``planning.demo_file``) and the SB3 baselines "ppo", "sac", "bc-ppo" (``experiments.sb3``);
-    default planner and random. ``arm_seeds``: init -> a number of seeds other than ``seeds``."""
+    default planner and random. ``arm_seeds``: init -> a number of seeds other than ``seeds``.
+    ``overrides``: the ``--set`` texts ``task`` was loaded with (``load_task``), recorded in
+    config.json and in the default run directory's name."""
     inits = ["planner", "random"] if inits is None else list(inits)
     demo_file = None
     for k, i in enumerate(inits):
@@ -127,6 +132,7 @@ def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int =
         iterations=task.search.iterations if iterations is None else iterations,
         rollouts=task.search.rollouts if rollouts is None else rollouts,
         demo_file=demo_file,
+        overrides=override_texts(overrides),
     )
 
 
@@ -147,10 +153,20 @@ def versions() -> dict:
     }
 
 
+def overrides_suffix(overrides) -> str:
+    """What a default output directory adds for ``--set`` overrides: ``_set-`` and 8 hex digits of
+    their SHA-256 (in order, as given; ``""`` for none), so other overrides are another directory."""
+    import hashlib
+
+    texts = override_texts(overrides)
+    return f"_set-{hashlib.sha256(chr(10).join(texts).encode()).hexdigest()[:8]}" if texts else ""
+
+
 def default_out(exp: Experiment) -> Path:
-    """``runs/TASK_INITS_sN_iE_kK``, with ``_ENGINE`` after it for an engine other than the default."""
+    """``runs/TASK_INITS_sN_iE_kK``, with ``_ENGINE`` after it for an engine other than the default
+    and ``_set-HASH`` for ``--set`` overrides (``overrides_suffix``)."""
     engine = exp.task.sim.engine
-    suffix = f"_{engine}" if engine != DEFAULT_ENGINE else ""
+    suffix = (f"_{engine}" if engine != DEFAULT_ENGINE else "") + overrides_suffix(exp.overrides)
     return Path("runs") / f"{exp.task.name}_{'-'.join(exp.inits)}_s{len(exp.seeds)}_i{exp.iterations}_k{exp.rollouts}{suffix}"
 
 

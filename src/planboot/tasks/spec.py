@@ -13,13 +13,16 @@ or relative to ``pybullet_data``.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import json
 import logging
 import math
 import sys
 import types
 from dataclasses import dataclass, field
 from pathlib import Path
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, get_args, get_origin, get_type_hints
 
 if sys.version_info >= (3, 11):
@@ -556,8 +559,12 @@ def builtin_tasks() -> dict[str, Path]:
     return {p.stem: p for p in sorted(TASK_DIR.glob("*.toml"))}
 
 
-def load_task(name_or_path: str | Path) -> TaskSpec:
-    """Load and validate a task by built-in name (``"drawer"``) or by path to a TOML file."""
+def load_task(name_or_path: str | Path, overrides: Mapping[str, Any] | Sequence[str] = ()) -> TaskSpec:
+    """Load and validate a task by built-in name (``"drawer"``) or by path to a TOML file.
+
+    ``overrides`` (``--set``): ``"section.key=value"`` strings (or a mapping key -> value) set in the
+    file's tables before they are validated, as if the file said so (``apply_overrides``); an error
+    they cause is the file's message with ``(from --set ...)`` after it."""
     tasks = builtin_tasks()
     if str(name_or_path) in tasks:
         path = tasks[str(name_or_path)]
@@ -578,13 +585,16 @@ def load_task(name_or_path: str | Path) -> TaskSpec:
     data.setdefault("name", path.stem)
     if "path" in data:
         raise TaskError("path: unknown key; the task's path is where its file is")
+    given = override_texts(overrides)
+    data = apply_overrides(data, given)
     data["path"] = path.resolve()
-    suite = _suite_of(data)
-    if suite is not None:  # the suite decides the robot, the scene and the rates (planboot.suites)
-        data = suite.fill(data)
-    spec = _build(TaskSpec, data, "")
-    validate_task(spec)
-    return with_robot_defaults(spec)
+    with blamed_on_overrides(given, lambda: load_task(name_or_path)):
+        suite = _suite_of(data)
+        if suite is not None:  # the suite decides the robot, the scene and the rates (planboot.suites)
+            data = suite.fill(data)
+        spec = _build(TaskSpec, data, "")
+        validate_task(spec)
+        return with_robot_defaults(spec)
 
 
 def _suite_of(data: dict):
@@ -626,11 +636,14 @@ def with_robot_defaults(spec: TaskSpec) -> TaskSpec:
                                                                  acceleration_limits=acc, effort_limits=effort))
 
 
-def task_from_dict(d: dict[str, Any]) -> TaskSpec:
-    """The spec of ``TaskSpec.to_dict()`` (e.g. a run directory's config.json), validated again."""
-    spec = _build(TaskSpec, {**d, "path": Path(d["path"])}, "")
-    validate_task(spec)
-    return with_robot_defaults(spec)
+def task_from_dict(d: dict[str, Any], overrides: Mapping[str, Any] | Sequence[str] = ()) -> TaskSpec:
+    """The spec of ``TaskSpec.to_dict()`` (e.g. a run directory's config.json), validated again, with
+    ``overrides`` (as in ``load_task``) set in it."""
+    given = override_texts(overrides)
+    with blamed_on_overrides(given, lambda: task_from_dict(d)):
+        spec = _build(TaskSpec, {**apply_overrides(d, given), "path": Path(d["path"])}, "")
+        validate_task(spec)
+        return with_robot_defaults(spec)
 
 
 
@@ -803,3 +816,104 @@ def validate_task(spec: TaskSpec) -> None:
             raise TaskError(f"object.{key}: got {v!r}; expected a value within the joint limits [{joint.lower}, {joint.upper}]")
     if spec.object.start == spec.object.goal:
         raise TaskError(f"object.goal: got {spec.object.goal!r}, equal to object.start; expected a different configuration")
+
+
+# --------------------------------------------------------------------------------------------
+# Overrides: ``planboot run TASK --set section.key=value``
+# --------------------------------------------------------------------------------------------
+
+OVERRIDE_FORM = "SECTION.KEY=VALUE, e.g. search.rollouts=3 or sim.mujoco.collision=primitive"
+
+
+def override_texts(overrides: Mapping[str, Any] | Sequence[str] | str = ()) -> tuple[str, ...]:
+    """The overrides as ``"key=value"`` strings, in order: a sequence of them as given, or a mapping
+    key -> value (a string value is read as on the command line, any other as its JSON text)."""
+    if isinstance(overrides, str):
+        return (overrides,)
+    if isinstance(overrides, Mapping):
+        return tuple(f"{k}={v if isinstance(v, str) else json.dumps(v)}" for k, v in overrides.items())
+    return tuple(overrides)
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``"section.key=value"`` -> ``("section.key", value)``.
+
+    The value is read as a TOML value (``3``, ``0.1``, ``true``, ``[64, 64]``, ``"a string"``), and
+    as the bare string when it is none (``mujoco``, ``mlp``), so words need no quotes. Raises
+    :class:`TaskError` naming ``--set`` for text of another form, and for a table as the value.
+    """
+    if not isinstance(text, str) or "=" not in text:
+        raise TaskError(f"--set: got {text!r}; expected {OVERRIDE_FORM}")
+    key, raw = text.split("=", 1)
+    parts = [p.strip() for p in key.split(".")]
+    if not all(parts) or not all(p.isprintable() for p in parts):
+        raise TaskError(f"--set: got {text!r}; expected {OVERRIDE_FORM}")
+    try:
+        parsed = tomllib.loads(f"v = {raw}")
+    except (ValueError, RecursionError):
+        parsed = {}
+    # one TOML value, or else the text itself ("1\nname = x" is not one value but two keys)
+    value = parsed["v"] if set(parsed) == {"v"} else raw.strip()
+    if isinstance(value, dict):
+        raise TaskError(f"--set: got {text!r}; expected a value, not a table (set its keys one at a time, "
+                        f"{'.'.join(parts)}.KEY=VALUE)")
+    return ".".join(parts), value
+
+
+def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any] | Sequence[str] = ()) -> dict[str, Any]:
+    """``data`` (a task file's tables, as TOML reads them) with each override set in it, in order
+    (a later one of the same key wins); ``data`` itself is not changed. A key may name a key of any
+    table, nested ones too (``sim.mujoco.collision``); whether it exists and its value is right is
+    checked afterwards, as the task file's keys are (``load_task``). An array of tables
+    (``[[fixtures]]``) cannot be set: its entries have no names to set them by."""
+    for text in override_texts(overrides):
+        key, value = parse_override(text)
+        parts = key.split(".")
+        if parts[0] == "path":
+            raise TaskError(f"path: unknown key; the task's path is where its file is (from --set {_shown(text)})")
+        cls: Any = TaskSpec
+        for depth, part in enumerate(parts):
+            hint = get_type_hints(cls).get(part) if cls is not None else None
+            where = ".".join(parts[:depth + 1])
+            if get_origin(hint) is tuple and dataclasses.is_dataclass(get_args(hint)[0]):
+                raise TaskError(f"--set: got {text!r}; {where} is an array of tables ([[{where}]]), which --set "
+                                "cannot change (edit the task file)")
+            if hint is not None and not dataclasses.is_dataclass(hint) and depth < len(parts) - 1:
+                raise TaskError(f"--set: got {text!r}; {where} is a value, not a table (expected {where}=VALUE)")
+            cls = hint if dataclasses.is_dataclass(hint) else None  # unknown keys: _build names them
+        data = _set_nested(data, parts, value)
+    return data
+
+
+def _set_nested(table: Any, parts: list[str], value: Any) -> dict:
+    table = dict(table) if isinstance(table, dict) else {}  # a non-table in the way: the override's table wins
+    table[parts[0]] = value if len(parts) == 1 else _set_nested(table.get(parts[0]), parts[1:], value)
+    return table
+
+
+@contextlib.contextmanager
+def blamed_on_overrides(overrides: tuple[str, ...], without: Callable[[], Any]):
+    """Re-raise a :class:`TaskError` of the block with the override that caused it: the same line,
+    then ``(from --set KEY=VALUE)``. An error of another key than the overrides' (a cross-field
+    check such as ``physics_hz / control_hz``) names them all when ``without()``, the same load
+    without overrides, succeeds; otherwise the error is the task's own and is left as it is."""
+    try:
+        yield
+    except TaskError as e:
+        if not overrides:
+            raise
+        msg = str(e)
+        field = msg.split(":", 1)[0]
+        for text in reversed(overrides):  # the last override of a key is the one that holds
+            key = text.split("=", 1)[0].replace(" ", "")
+            if field == key or field.startswith((key + ".", key + "[")) or key.startswith(field + "."):
+                raise TaskError(f"{msg} (from --set {_shown(text)})") from None
+        try:
+            without()
+        except TaskError:
+            raise e from None
+        raise TaskError(f"{msg} (with --set {', '.join(map(_shown, overrides))})") from None
+
+
+def _shown(text: str) -> str:
+    return text if text.isprintable() else repr(text)  # one line, whatever the override held
