@@ -251,9 +251,11 @@ def _check_retimed(path, t, q, qd, V, A, dt):
     np.testing.assert_array_equal(qd[0], 0.0)
     np.testing.assert_array_equal(qd[-1], 0.0)
     v_ratio = max(np.max(np.abs(qd) / V), np.max(np.abs(np.diff(q, axis=0)) / dt / V))
-    a_ratio = np.max(np.abs(q[2:] - 2 * q[1:-1] + q[:-2]) / dt**2 / A)
-    assert v_ratio <= 1.01
-    assert a_ratio <= 1.02
+    a_ratio = max(np.max(np.abs(q[2:] - 2 * q[1:-1] + q[:-2]) / dt**2 / A), np.max(np.abs(np.diff(qd, axis=0)) / dt / A))
+    # the limits hold at the samples (TOPP-RA enforces them at its grid points, retime's last check at
+    # the samples); measured <= 0.999 of the limits
+    assert v_ratio <= 1.0 + 1e-6
+    assert a_ratio <= 1.0 + 1e-6
     return v_ratio, a_ratio
 
 
@@ -263,8 +265,8 @@ def test_retime_straight_line_is_trapezoidal():
     t, q, qd = retime(path, V, A, dt)
     v_ratio, a_ratio = _check_retimed(path, t, q, qd, V, A, dt)
     # optimum for 2 rad on the leading joint: 2/1 + 1/2 = 2.5 s; measured 2.50-2.51 s
-    assert 2.5 <= t[-1] <= 2.55
-    assert v_ratio > 0.98  # reaches the velocity limit
+    assert 2.5 <= t[-1] <= 2.5 + 2 * dt  # measured 2.5042 s: the optimum rounded up to the samples
+    assert v_ratio > 0.99 and a_ratio > 0.99  # reaches both limits
     assert _polyline_deviation(q, path) < 1e-9
 
 
@@ -292,12 +294,52 @@ def test_retime_reversal_comes_to_rest_and_edge_cases():
     turn = np.argmax(q[:, 0])
     assert abs(q[turn, 0] - 1.0) < 1e-3
     assert np.abs(qd[turn]).max() < 0.05
-    assert 3.0 <= t[-1] < 3.5  # optimum 3.0 s (stop at the far end); measured 3.2 s
+    # the optimum: 1.5 s out (0.5 s accelerating at 2, 0.5 s at 1 rad/s, 0.5 s braking) and 1.5 s back,
+    # rounded up to the samples (measured 3.01 s at 100 Hz, 3.0042 s at 240 Hz; the old retime: 3.2 s)
+    assert 3.0 <= t[-1] <= 3.0 + 2 * dt
+    t240 = retime(path, V, A, 1 / 240)[0]
+    assert 3.0 <= t240[-1] <= 3.0 + 2 / 240
+    assert np.max(q[:, 1]) == 0.0 and np.min(q[:, 0]) >= 0.0 and np.max(q[:, 0]) <= 1.0  # no overshoot
     # single distinct waypoint
     t1, q1, qd1 = retime(np.array([[0.5, 0.5], [0.5, 0.5]]), V, A, dt)
     assert t1.shape == (1,) and np.array_equal(q1[0], [0.5, 0.5]) and np.all(qd1 == 0)
     with pytest.raises(ConfigError):
         retime(path, [1.0, 0.0], A, dt)
+
+
+
+def test_retime_is_deterministic_and_quiet(caplog):
+    """The same path gives the same samples, bit for bit; toppra's DEBUG/INFO chatter (every grid
+    point of its passes) is silenced, and its logger's level is left as it was."""
+    import logging
+
+    rng = np.random.default_rng(7)
+    path = densify(np.cumsum(rng.normal(0.0, 0.5, (4, 7)), axis=0), 0.05)
+    V, A, dt = np.full(7, 1.5), np.full(7, 5.0), 1 / 240
+    logging.getLogger("toppra").setLevel(logging.NOTSET)
+    with caplog.at_level(logging.DEBUG):
+        first = retime(path, V, A, dt)
+    assert not [r for r in caplog.records if r.name.startswith("toppra")]
+    assert logging.getLogger("toppra").level == logging.NOTSET
+    second = retime(path, V, A, dt)
+    for x, y in zip(first, second):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_retime_stops_at_sharp_corners_only():
+    """A turn of more than 90 degrees is a stop (the corner is reached exactly, at rest); a gentle
+    one is passed at speed on the spline."""
+    V, A, dt = np.full(2, 1.0), np.full(2, 2.0), 1 / 240
+    sharp = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.3]])  # turns by 163 degrees
+    t, q, qd = retime(sharp, V, A, dt)
+    _check_retimed(sharp, t, q, qd, V, A, dt)
+    k = np.argmin(np.linalg.norm(q - sharp[1], axis=1))
+    assert np.linalg.norm(q[k] - sharp[1]) < 1e-3 and np.abs(qd[k]).max() < 0.02
+    gentle = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.5]])  # turns by 27 degrees
+    t, q, qd = retime(gentle, V, A, dt)
+    _check_retimed(gentle, t, q, qd, V, A, dt)
+    k = np.argmin(np.linalg.norm(q - gentle[1], axis=1))
+    assert np.abs(qd[k]).max() > 0.15  # measured 0.23 rad/s (the spline's curvature limits it); a stop: < 0.02
 
 
 if __name__ == "__main__":

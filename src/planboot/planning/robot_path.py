@@ -6,8 +6,8 @@ Three building blocks of Algorithm 2's last stage (``robot_path``):
   configurations (OMPL RRTConnect or RRT*), simplified, interpolated and re-checked densely.
 * :func:`follow_pose_path` -- warm-started IK along a path of end-effector poses, stopping (without
   raising) at the first pose it cannot follow.
-* :func:`retime` -- time parameterisation of a piecewise-linear joint path under per-joint velocity and
-  acceleration limits, starting and ending at rest.
+* :func:`retime` -- time-optimal parameterisation (TOPP-RA, ``toppra``) of a piecewise-linear joint path
+  under per-joint velocity and acceleration limits, starting and ending at rest.
 
 Determinism of OMPL (measured with ompl 2.0.1 from PyPI)
 --------------------------------------------------------
@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -506,84 +507,50 @@ def follow_pose_path(
 # ------------------------------------------------------------------------------------------------
 # Retiming
 # ------------------------------------------------------------------------------------------------
-def _accel_mvc(a: np.ndarray, b: np.ndarray, A: np.ndarray, eps: float) -> np.ndarray:
-    """Largest x = sdot^2 per grid point for which some sddot satisfies |a u + b x| <= A (all joints)."""
-    K, d = a.shape
-    absa = np.abs(a)
-    active = absa > eps
-    with np.errstate(divide="ignore", invalid="ignore"):
-        # joints with a ~ 0: |b| x <= A
-        xm = np.where(~active & (np.abs(b) > eps), A / np.abs(b), np.inf).min(axis=1)
-        r = np.where(active, A / absa, np.inf)  # half-width of each joint's u-interval
-        c = np.where(active, b / np.where(active, a, 1.0), 0.0)  # centre moves as -c x
-        # u-interval of joint j: [-r_j - c_j x, r_j - c_j x]. All intervals intersect iff for every
-        # ordered pair lo_i(x) <= hi_j(x), i.e. x (c_j - c_i) <= r_i + r_j.
-        k = c[:, :, None] - c[:, None, :]
-        rr = r[:, :, None] + r[:, None, :]
-        pair_ok = active[:, :, None] & active[:, None, :] & (k > eps)
-        bound = np.where(pair_ok, rr / np.where(pair_ok, k, 1.0), np.inf).reshape(K, -1).min(axis=1)
-    return np.minimum(xm, bound)
+# A waypoint where the path turns by more than 90 degrees is a stop (cos of the turn < this): the spline
+# must nearly stop in such a corner anyway, and stopping exactly at it is mostly faster. Measured on five
+# random 7-joint paths (tests' test_retime_planned_like_path...): 18.58 s in all when stopping at turns
+# > 90 degrees, 18.66 s at turns > 120 degrees, 18.84 s never stopping (one path of the five is slower,
+# 4.11 s against 4.04 s); on the built-in tasks' demos, 5 of 8 shorter and one longer (commit message).
+REVERSAL_COS = 0.0
 
 
-def _speed_profile(a: np.ndarray, b: np.ndarray, A: np.ndarray, h: float, x_max: np.ndarray) -> np.ndarray:
-    """Fastest profile x_k = sdot^2 on a uniform s-grid, from rest to rest (reachability analysis).
+@contextmanager
+def _quiet_toppra():
+    """toppra logs every grid point of its passes at DEBUG and each solve at INFO (and a failure at
+    WARNING, which :func:`retime` reports itself): silence its logger for one call, then restore it."""
+    import logging
 
-    Cell k (between grid points k and k+1) has constant sddot u = (x_{k+1} - x_k) / (2 h). The joint
-    acceleration ``qdd = q'(s) u + q''(s) x`` must satisfy ``|qdd_j| <= A_j`` at BOTH ends of each
-    cell; with p = x_k, r = x_{k+1} these are linear inequalities ``c_p p + c_r r <= A``. A backward
-    pass computes the controllable bound X_k (largest p from which some r <= X_{k+1} is admissible,
-    by Fourier-Motzkin elimination of r); a forward pass from x_0 = 0 then takes the largest admissible
-    r <= X_{k+1} in every cell. (p, r) = (0, 0) is always admissible, so neither pass can get stuck.
-    """
-    K = a.shape[0] - 1
-    inv2h = 0.5 / h
-    ak, bk, an, bn = a[:-1], b[:-1], a[1:], b[1:]
-    cp1 = bk - ak * inv2h  # start of cell:  q'_k (r - p)/2h + q''_k p
-    cr1 = ak * inv2h
-    cp2 = -an * inv2h  # end of cell:  q'_{k+1} (r - p)/2h + q''_{k+1} r
-    cr2 = an * inv2h + bn
-    cp = np.concatenate([cp1, -cp1, cp2, -cp2], axis=1)
-    cr = np.concatenate([cr1, -cr1, cr2, -cr2], axis=1)
-    g = np.broadcast_to(np.concatenate([A, A, A, A]), cp.shape)
-    tiny = 1e-12
-    up, lo = cr > tiny, cr < -tiny
-    flat = ~(up | lo)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        gamma = np.where(up, -cp / np.where(up, cr, 1.0), 0.0)  # up rows: r <= delta + gamma p
-        delta = np.where(up, g / np.where(up, cr, 1.0), np.inf)
-        alpha = np.where(lo, -cp / np.where(lo, cr, 1.0), 0.0)  # lo rows: r >= beta + alpha p
-        beta = np.where(lo, g / np.where(lo, cr, 1.0), -np.inf)
-        static = x_max[:-1].copy()
-        static = np.minimum(static, np.where(flat & (cp > tiny), g / np.where(cp > tiny, cp, 1.0), np.inf).min(axis=1))
-        # (r >= 0) against up rows: -gamma p <= delta
-        static = np.minimum(static, np.where(up & (gamma < -tiny), delta / np.where(gamma < -tiny, -gamma, 1.0), np.inf).min(axis=1))
-        # lo rows against up rows, in chunks to bound memory
-        for c0 in range(0, K, 512):
-            c1 = min(K, c0 + 512)
-            D = alpha[c0:c1, :, None] - gamma[c0:c1, None, :]
-            N = delta[c0:c1, None, :] - beta[c0:c1, :, None]
-            ok = lo[c0:c1, :, None] & up[c0:c1, None, :] & (D > tiny)
-            static[c0:c1] = np.minimum(static[c0:c1], np.where(ok, N / np.where(ok, D, 1.0), np.inf).min(axis=(1, 2)))
-    static = np.maximum(static, 0.0)
-    # lo rows against the dynamic row r <= X_{k+1}: alpha p <= X_{k+1} - beta (only alpha > 0 bounds p)
-    dyn = lo & (alpha > tiny)
-    X = np.empty(K + 1)
-    X[K] = 0.0
-    for k in range(K - 1, -1, -1):
-        m = dyn[k]
-        bound = static[k]
-        if m.any():
-            bound = min(bound, float(np.min((X[k + 1] - beta[k, m]) / alpha[k, m])))
-        X[k] = max(0.0, bound)
-    x = np.empty(K + 1)
-    x[0] = 0.0
-    for k in range(K):
-        p = x[k]
-        r_hi = min(X[k + 1], float(np.min(delta[k] + gamma[k] * p)))
-        r_lo = max(0.0, float(np.max(beta[k] + alpha[k] * p)))
-        x[k + 1] = max(0.0, r_hi if r_hi >= r_lo else min(r_lo, X[k + 1]))
-    x[K] = 0.0
-    return x
+    logger = logging.getLogger("toppra")
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
+
+
+def _toppra_piece(knots: np.ndarray, V: np.ndarray, A: np.ndarray, grid_step: float):
+    """The time-optimal trajectory along the natural cubic spline through ``knots`` (chord-length
+    parameter), from rest to rest, under |qd| <= V and |qdd| <= A (TOPP-RA, toppra's seidel LP
+    solver: deterministic), with constant sddot between grid points (``ParametrizeConstAccel``)."""
+    import toppra
+    import toppra.algorithm
+    import toppra.constraint
+
+    s_knots = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(knots, axis=0), axis=1))])
+    L = float(s_knots[-1])
+    path = toppra.SplineInterpolator(s_knots, knots, bc_type="natural")
+    grid = np.linspace(0.0, L, max(20, int(math.ceil(L / grid_step))) + 1)
+    constraints = [toppra.constraint.JointVelocityConstraint(np.c_[-V, V]),
+                   toppra.constraint.JointAccelerationConstraint(np.c_[-A, A])]
+    algo = toppra.algorithm.TOPPRA(constraints, path, gridpoints=grid, solver_wrapper="seidel",
+                                   parametrizer="ParametrizeConstAccel")
+    traj = algo.compute_trajectory(0.0, 0.0)
+    if traj is None:
+        raise PlanningError("robot_path", f"toppra found no time parameterisation of the joint path "
+                                          f"({algo.problem_data.return_code}); the path may be degenerate")
+    return traj
 
 
 def retime(
@@ -600,28 +567,26 @@ def retime(
 
     Method
     ------
-    1. Consecutive duplicate waypoints are dropped and the polyline is resampled so that no joint
-       moves more than ``resample_step`` between knots (original waypoints kept).
-    2. A natural cubic spline ``q(s)`` through all knots, ``s`` the cumulative chord length, is the
-       geometric path: C2, through every knot, and close to the polyline in between. Its deviation
-       from the polyline grows with corner sharpness and is at most ~0.2 ``resample_step``
-       (measured: <= 0.0042 rad at the default 0.02 on random 7-joint paths; 0 on straight lines).
-       Re-check the result with :func:`check_path` when clearance is tight.
-    3. On a uniform grid in ``s`` (step ``grid_step``, default ``resample_step / 4``) the speed profile
-       ``x = sdot^2`` is computed by reachability analysis (time-optimal path parameterisation in the
-       manner of TOPP-RA): per grid point ``x <= min_j (v_j / |q'_j|)^2``; per cell a constant
-       ``sddot`` with ``|q'_j sddot + q''_j x| <= a_j`` at both ends of the cell; a backward pass
-       computes the largest controllable ``x`` from rest at the end, a forward pass from rest at the
-       start takes the largest admissible ``x`` (see :func:`_speed_profile`).
-    4. Time follows from constant ``sddot`` per cell; the duration is rounded up to a multiple of
-       ``dt`` (uniformly slowing the profile by < dt / T). The samples are then checked -- ``|qd|``
-       analytically and ``|qdd|`` by differences of ``qd`` and second differences of ``q`` -- and the
-       profile is uniformly slowed (``T -> c T``) until they meet the limits; this only corrects the
-       grid's discretisation error (usually no correction is needed).
+    1. Consecutive duplicate waypoints are dropped; the path is cut at every *reversal*, a waypoint
+       where it turns by more than 90 degrees (``REVERSAL_COS``; the arm stops there, as it must at a
+       true reversal).
+    2. Each piece is resampled so that no joint moves more than ``resample_step`` between knots
+       (original waypoints kept), and a natural cubic spline ``q(s)`` through its knots, ``s`` the
+       cumulative chord length, is its geometric path: C2, through every knot, close to the polyline
+       in between (its deviation grows with corner sharpness and is at most ~0.2 ``resample_step``;
+       0 on straight lines). Re-check the result with :func:`check_path` when clearance is tight.
+    3. Each piece gets the time-optimal parameterisation from rest to rest under ``|qd_j| <= v_j``
+       and ``|qdd_j| <= a_j`` by TOPP-RA (Pham & Pham 2018; ``toppra``) on a uniform grid in ``s``
+       (step ``grid_step``, default ``resample_step / 4``), constant ``sddot`` between grid points.
+    4. The pieces are played one after the other; the duration is rounded up to a multiple of ``dt``
+       (uniformly slowing the whole by < dt / T). The samples are then checked -- ``|qd|`` and
+       ``|qdd|`` by differences of ``qd`` and second differences of ``q`` -- and the trajectory is
+       uniformly slowed (``T -> c T``) until they meet the limits; this only corrects the grid's
+       discretisation error (TOPP-RA enforces the limits at the grid points).
 
     Straight segments get the time-optimal trapezoidal/triangular profile; reversals come to rest.
-    Measured on random paths: limits met to within 0.2 % at the samples (velocity ratio <= 0.999,
-    acceleration ratio <= 0.9995); a 1 rad out-and-back path at v = 1, a = 2 takes 3.2 s (optimum 3.0 s).
+    A 1 rad out-and-back path at v = 1, a = 2 takes 3.0 s, the optimum (the hand-written
+    reachability pass this replaced took 3.2 s); deterministic (no randomness, no time limits).
 
     Parameters
     ----------
@@ -638,8 +603,6 @@ def retime(
         ``t = dt * arange(m)``; ``q[0]`` and ``q[-1]`` are the path's endpoints exactly; ``qd[0]`` and
         ``qd[-1]`` are zero. A path with a single distinct waypoint gives ``m = 1``.
     """
-    from scipy.interpolate import CubicSpline
-
     path = np.atleast_2d(np.asarray(path, dtype=float))
     n, d = path.shape
     V = np.asarray(velocity_limits, dtype=float).ravel()
@@ -657,46 +620,28 @@ def retime(
     if len(pts) == 1:
         return np.zeros(1), path[:1].copy(), np.zeros((1, d))
 
-    knots = densify(pts, resample_step)
-    seg = np.linalg.norm(np.diff(knots, axis=0), axis=1)
-    s_knots = np.concatenate([[0.0], np.cumsum(seg)])
-    L = float(s_knots[-1])
-    spline = CubicSpline(s_knots, knots, bc_type="natural", axis=0)
-    d1, d2 = spline.derivative(1), spline.derivative(2)
-
-    h_target = resample_step / 4.0 if grid_step is None else float(grid_step)
-    K = max(20, int(math.ceil(L / h_target)))
-    s = np.linspace(0.0, L, K + 1)
-    h = L / K
-    a = d1(s)
-    b = d2(s)
-    eps = 1e-9
-    absa = np.abs(a)
-    with np.errstate(divide="ignore"):
-        x_vel = np.where(absa > eps, (V / np.maximum(absa, eps)) ** 2, np.inf).min(axis=1)
-    x_max = np.minimum(x_vel, _accel_mvc(a, b, A, eps))
-    x_max = np.where(np.isfinite(x_max), x_max, 1e12)
-
-    x = _speed_profile(a, b, A, h, x_max)
-    x[0] = 0.0
-    sd = np.sqrt(np.maximum(x, 0.0))
-    cell_dt = 2.0 * h / np.maximum(sd[:-1] + sd[1:], 1e-12)
-    t_grid = np.concatenate([[0.0], np.cumsum(cell_dt)])
-    sdd = (x[1:] - x[:-1]) / (2.0 * h)  # constant in each cell
-    T0 = float(t_grid[-1])
+    u = np.diff(pts, axis=0)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    cuts = [0, *(1 + np.flatnonzero(np.sum(u[:-1] * u[1:], axis=1) < REVERSAL_COS)), len(pts) - 1]
+    h = resample_step / 4.0 if grid_step is None else float(grid_step)
+    with _quiet_toppra():
+        pieces = [_toppra_piece(densify(pts[a:b + 1], resample_step), V, A, h) for a, b in zip(cuts[:-1], cuts[1:])]
+    durations = np.array([float(p.duration) for p in pieces])
+    starts = np.concatenate([[0.0], np.cumsum(durations)])
+    T0 = float(starts[-1])
 
     def sample(T: float):
         m = max(1, int(math.ceil(T / dt - 1e-9)))
-        T_out = m * dt
-        c = T_out / T0  # time stretch >= 1
+        c = m * dt / T0  # time stretch >= 1
         t = np.arange(m + 1) * dt
         tau = t / c
-        k = np.clip(np.searchsorted(t_grid, tau, side="right") - 1, 0, K - 1)
-        r = tau - t_grid[k]
-        s_t = np.clip(s[k] + sd[k] * r + 0.5 * sdd[k] * r * r, 0.0, L)
-        sd_t = np.maximum(sd[k] + sdd[k] * r, 0.0) / c
-        q = spline(s_t)
-        qd = d1(s_t) * sd_t[:, None]
+        k = np.clip(np.searchsorted(starts, tau, side="right") - 1, 0, len(pieces) - 1)
+        q, qd = np.empty((m + 1, d)), np.empty((m + 1, d))
+        for i, piece in enumerate(pieces):
+            at = k == i
+            if at.any():
+                r = np.clip(tau[at] - starts[i], 0.0, durations[i])
+                q[at], qd[at] = piece(r), piece(r, 1) / c
         q[0], q[-1] = path[0], path[-1]
         qd[0], qd[-1] = 0.0, 0.0
         return t, q, qd
