@@ -65,6 +65,34 @@ def test_quaternion_helpers_round_trip():
         assert abs(abs(np.dot(q, q2)) - 1.0) < 1e-12
 
 
+
+def test_quaternions_are_pybullets_convention():
+    """(x, y, z, w) as PyBullet: the matrices equal PyBullet's own to 1e-12, and those of the
+    hand-written formulas these helpers replaced (here as the reference); a quaternion comes back
+    with w >= 0, also at 180-degree turns."""
+    import pybullet as pb
+
+    def textbook(q):  # the replaced quat_to_matrix
+        x, y, z, w = q / np.linalg.norm(q)
+        return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+    rng = np.random.default_rng(3)
+    qs = list(rng.normal(size=(200, 4))) + [np.array(v, dtype=float) for v in
+                                             ([0, 0, 0, 1], [1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, -1],
+                                              [0.5, -0.5, 0.5, -0.5], [0, 1, 1, 0], [1e-9, 0, 0, 1])]
+    for q in qs:
+        q = q / np.linalg.norm(q)
+        R = quat_to_matrix(q)
+        np.testing.assert_allclose(R, np.reshape(pb.getMatrixFromQuaternion(q), (3, 3)), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(R, textbook(q), rtol=0, atol=1e-12)
+        back = matrix_to_quat(R)
+        assert back[3] >= 0.0
+        np.testing.assert_allclose(back, q if q[3] > 1e-12 else (q if np.dot(back, q) > 0 else -q), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(quat_to_matrix([0, 0, 0, 2.0]), np.eye(3), atol=1e-15)  # normalised first
+
+
 def test_jacobian_matches_finite_differences(robot):
     rng = np.random.default_rng(1)
     h = 1e-6

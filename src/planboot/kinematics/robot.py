@@ -18,72 +18,31 @@ import os
 from typing import Sequence
 
 import numpy as np
+from scipy.spatial.transform import Rotation
+
 from planboot._bullet import load_urdf, pybullet as pb
 
 from planboot.errors import ConfigError
 
-__all__ = ["RobotModel", "quat_to_matrix", "matrix_to_quat", "quat_multiply", "quat_conjugate"]
+__all__ = ["RobotModel", "quat_to_matrix", "matrix_to_quat"]
 
 _MOVABLE_TYPES = (pb.JOINT_REVOLUTE, pb.JOINT_PRISMATIC)
 
 
 # ----------------------------------------------------------------------------------------------
-# Small quaternion helpers (xyzw, as PyBullet), double precision, no allocation-heavy libraries.
+# Quaternions: scipy's Rotation, whose (x, y, z, w) order is PyBullet's (one convention in the package,
+# as in kinematics.object_model). Measured on scipy 1.17: 5-15x slower per call than the hand-written
+# formulas these replaced (78 against 14 us for a matrix, 375 against 25 us for a quaternion), so the
+# FK keeps its constant rotation precomputed (RobotModel.__init__) and converts one quaternion per call.
 # ----------------------------------------------------------------------------------------------
 def quat_to_matrix(q_xyzw) -> np.ndarray:
-    """Rotation matrix (3, 3) of a unit quaternion given as (x, y, z, w)."""
-    x, y, z, w = (float(v) for v in q_xyzw)
-    n = x * x + y * y + z * z + w * w
-    s = 2.0 / n if n > 0.0 else 0.0
-    xx, yy, zz = x * x * s, y * y * s, z * z * s
-    xy, xz, yz = x * y * s, x * z * s, y * z * s
-    wx, wy, wz = w * x * s, w * y * s, w * z * s
-    return np.array(
-        [
-            [1.0 - (yy + zz), xy - wz, xz + wy],
-            [xy + wz, 1.0 - (xx + zz), yz - wx],
-            [xz - wy, yz + wx, 1.0 - (xx + yy)],
-        ]
-    )
+    """Rotation matrix (3, 3) of a quaternion given as (x, y, z, w) (normalised first)."""
+    return Rotation.from_quat(np.asarray(q_xyzw, dtype=float).reshape(4)).as_matrix()
 
 
 def matrix_to_quat(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (x, y, z, w) of a rotation matrix, with w >= 0 (Shepperd's method)."""
-    R = np.asarray(R, dtype=float)
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    if tr > 0.0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = np.array([(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s])
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = np.array([0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s, (R[2, 1] - R[1, 2]) / s])
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        q = np.array([(R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s, (R[0, 2] - R[2, 0]) / s])
-    else:
-        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        q = np.array([(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s])
-    q /= np.linalg.norm(q)
-    return -q if q[3] < 0.0 else q
-
-
-def quat_multiply(a, b) -> np.ndarray:
-    """Hamilton product ``a * b`` of quaternions in (x, y, z, w) order."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ]
-    )
-
-
-def quat_conjugate(q) -> np.ndarray:
-    """Conjugate (inverse of a unit quaternion), (x, y, z, w) order."""
-    return np.array([-q[0], -q[1], -q[2], q[3]], dtype=float)
+    """Unit quaternion (x, y, z, w) of a rotation matrix, with w >= 0 (scipy's canonical form)."""
+    return Rotation.from_matrix(np.asarray(R, dtype=float).reshape(3, 3)).as_quat(canonical=True)
 
 
 def _resolve_urdf(urdf_path: str) -> str:
@@ -162,6 +121,7 @@ class RobotModel:
         dyn = pb.getDynamicsInfo(self.body, self.ee_link, physicsClientId=self.client)
         self._com_pos_in_link = np.array(dyn[3], dtype=float)
         self._com_orn_in_link = np.array(dyn[4], dtype=float)
+        self._R_link_com = quat_to_matrix(self._com_orn_in_link)  # constant: once, not in every FK call
         self._zeros = [0.0] * len(self._movable)
 
     # ------------------------------------------------------------------------------------------
@@ -235,9 +195,7 @@ class RobotModel:
         """Position (3,) and rotation matrix (3, 3) of the ee link frame at ``q`` (sets the joints)."""
         self.set_q(q)
         st = pb.getLinkState(self.body, self.ee_link, computeForwardKinematics=True, physicsClientId=self.client)
-        R_com = quat_to_matrix(st[1])
-        R_link_com = quat_to_matrix(self._com_orn_in_link)
-        R = R_com @ R_link_com.T
+        R = quat_to_matrix(st[1]) @ self._R_link_com.T
         p = np.asarray(st[0], dtype=float) - R @ self._com_pos_in_link
         return p, R
 
