@@ -1,10 +1,51 @@
 """planboot: bootstrapping motor skill learning with motion planning.
 
-Algorithm 2 of the paper (``planboot.planning.demos``) plans a kinematic demonstration; Algorithm 1
-(``planboot.experiments.ppb``) fits a policy to it and improves it by policy search.
+Algorithm 2 of the paper plans a kinematic demonstration with an off-the-shelf motion planner;
+Algorithm 1 fits a policy to it and improves it by policy search in simulation.
+
+The public API (documented in ``planboot.api``; stable across minor versions)::
+
+    load_task(task)                 a built-in name, a .toml path or a mapping -> TaskSpec
+    plan_demos(task)                Algorithm 2, each demo executed in the simulator -> DemoSet
+    make_env(task)                  the gymnasium env (the paper's units, or standard=True)
+    learn(task, init)               Algorithm 1 in this process, with a per-iteration callback
+    run_experiment(task, ...)       arms x seeds into a resumable run directory -> Run
+    open_run(path)                  a run directory read back: rows, summary, checkpoints, DataFrame
+    register_learner(name, cls)     a policy class and its search, for a task's ``policy = "name"``
+    register_search(name, factory)  a parameter search, for ``[search] algorithm = "name"``
+
+Importing planboot is cheap: the engines, torch and OMPL load when first used.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
+
+_API = {
+    "load_task": "planboot.api", "plan_demos": "planboot.api", "make_env": "planboot.api",
+    "learn": "planboot.api", "Learned": "planboot.api", "run_experiment": "planboot.api",
+    "open_run": "planboot.api", "Run": "planboot.api", "tasks": "planboot.api",
+    "register_learner": "planboot.registry", "register_search": "planboot.registry",
+    "Learner": "planboot.experiments.learners", "ParameterSearch": "planboot.experiments.learners",
+    "SearchContext": "planboot.experiments.learners", "IterationResult": "planboot.experiments.ppb",
+    "TaskSpec": "planboot.tasks.spec", "DemoSet": "planboot.planning.demos", "Demo": "planboot.planning.demos",
+    "PlanbootError": "planboot.errors", "TaskError": "planboot.errors", "PlanningError": "planboot.errors",
+    "ConfigError": "planboot.errors", "RunDirectoryError": "planboot.errors",
+}
+__all__ = sorted(_API)
+
+
+def __getattr__(name: str):
+    module = _API.get(name)
+    if module is None:
+        raise AttributeError(f"module 'planboot' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_API))
 
 
 def _register() -> None:

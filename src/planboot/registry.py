@@ -25,6 +25,16 @@ physics engine.
     ``[sim] engine`` -> the engine class (``sim.engine.make_engine`` builds it).
 ``SUITES``
     ``[suite] name`` -> the suite's adapter module (``planboot.suites``) and its pip extra.
+``SEARCHES``
+    ``[search] algorithm`` -> :class:`SearchEntry`: a search over a policy's parameter vector (the
+    DMP's), ask/tell (``experiments.learners.ParameterSearch``). PI²-CMA is the built-in one.
+
+Extension without forking: :func:`register_learner` adds a policy class with its search (a task
+file's ``policy = "name"`` picks it), :func:`register_search` a parameter search (``[search]
+algorithm = "name"``). Each may bring a settings dataclass: the task file's ``[name]`` table,
+validated like every other table. Installed packages do the same through the entry-point group
+``planboot.plugins`` (:data:`PLUGIN_GROUP`): each entry point names a function that registers, called
+once before the first task is loaded (:func:`load_plugins`).
 """
 
 from __future__ import annotations
@@ -51,16 +61,35 @@ DMP_FITS = MappingProxyType({"lwr": "LWR", "ridge": "ridge"})
 
 @dataclass(frozen=True)
 class PolicyEntry:
-    """One policy class and its search.
+    """One policy class and its search: a *learner* (the protocol is
+    ``experiments.learners.Learner``).
 
-    ``learner`` is ``"module:Class"``; ``fit_label(task_dict)`` names FitPolicy (it may depend on
-    the task, e.g. the DMP's ``dmp.fit``); ``search`` is the search from demonstrations and
-    ``random_search`` the one from a random policy."""
+    ``learner`` is the class or its ``"module:Class"`` path. ``fit_label(task_dict)`` (or a string)
+    names FitPolicy in labels (it may depend on the task, e.g. the DMP's ``dmp.fit``); ``search`` is
+    the search from demonstrations and ``random_search`` the one from a random policy. ``settings``:
+    a dataclass, the task file's ``[name]`` table (``TaskSpec.table(name)``), or None. ``searches``:
+    whether ``[search] algorithm`` may choose the learner's parameter search (``SEARCHES``)."""
 
-    learner: str
-    fit_label: Callable[[Mapping[str, Any]], str]
+    learner: Any
+    fit_label: Callable[[Mapping[str, Any]], str] | str
     search: str
     random_search: str
+    settings: type | None = None
+    searches: bool = False
+
+    def fit_name(self, d: Mapping[str, Any]) -> str:
+        return self.fit_label if isinstance(self.fit_label, str) else self.fit_label(d)
+
+
+@dataclass(frozen=True)
+class SearchEntry:
+    """A search over a policy's parameter vector: ``factory(theta0, blocks, context)`` returns an
+    ask/tell search (``experiments.learners.ParameterSearch``); ``label`` names it in labels;
+    ``settings`` is the dataclass of its ``[name]`` table, or None."""
+
+    factory: Any
+    label: str
+    settings: type | None = None
 
 
 def _dmp_fit(d: Mapping[str, Any]) -> str:
@@ -68,10 +97,151 @@ def _dmp_fit(d: Mapping[str, Any]) -> str:
     return DMP_FITS.get(fit, fit)
 
 
-POLICIES = MappingProxyType({
-    "dmp": PolicyEntry("planboot.experiments.learners:DMPLearner", _dmp_fit, "PI²-CMA", "PI²-CMA"),
-    "mlp": PolicyEntry("planboot.experiments.learners:MLPLearner", lambda d: "BC", "DAPG", "NPG"),
-})
+BUILTIN_POLICIES = ("dmp", "mlp")
+_POLICIES: dict[str, PolicyEntry] = {
+    "dmp": PolicyEntry("planboot.experiments.learners:DMPLearner", _dmp_fit, "PI²-CMA", "PI²-CMA", searches=True),
+    "mlp": PolicyEntry("planboot.experiments.learners:MLPLearner", "BC", "DAPG", "NPG"),
+}
+POLICIES = MappingProxyType(_POLICIES)
+DEFAULT_SEARCH = "pi2cma"  # [search] algorithm when a task file says none (for a learner that searches)
+_SEARCHES: dict[str, SearchEntry] = {"pi2cma": SearchEntry("planboot.experiments.learners:pi2cma_search", "PI²-CMA")}
+SEARCHES = MappingProxyType(_SEARCHES)
+# the task file's own tables: a plugin may not take one of these names for its settings
+RESERVED_TABLES = frozenset({"name", "path", "description", "env_id", "policy", "horizon", "robot", "object",
+                             "fixtures", "reward", "sim", "planning", "demos", "noise", "dmp", "mlp", "npg",
+                             "search", "pi2cma", "suite"})
+
+PLUGIN_GROUP = "planboot.plugins"
+_plugins_loaded = False
+
+
+def _check_name(kind: str, name: Any, taken: Mapping[str, Any], builtin) -> None:
+    from planboot.errors import ConfigError
+
+    if not isinstance(name, str) or not name.replace("-", "").replace("_", "").isalnum():
+        raise ConfigError(f"{kind} name", name, "letters, digits, '-' and '_'")
+    if name in builtin or name in RESERVED_TABLES:
+        raise ConfigError(f"{kind} name", name, f"a name other than the built-in ones ({', '.join(sorted(builtin))}) "
+                          "and the task file's tables")
+
+
+def _check_settings(kind: str, name: str, settings) -> None:
+    import dataclasses
+
+    from planboot.errors import ConfigError
+
+    if settings is not None and not (isinstance(settings, type) and dataclasses.is_dataclass(settings)
+                                     and settings.__dataclass_params__.frozen):
+        raise ConfigError(f"{kind} {name!r} settings", settings,
+                          "a frozen dataclass (@dataclass(frozen=True); its fields are the [name] table)")
+
+
+def register_learner(name: str, learner: Any, *, fit: Callable[[Mapping[str, Any]], str] | str = "fit",
+                     search: str = "search", random_search: str | None = None, settings: type | None = None,
+                     searches: bool = False) -> PolicyEntry:
+    """Add a learner (a policy class and its search) under ``name``: a task file's ``policy =
+    "name"`` then runs it everywhere planboot runs a policy (``planboot run``, ``reproduce``, the
+    Python API).
+
+    Parameters
+    ----------
+    name : str
+        The task file's ``policy``; letters, digits, ``-`` and ``_``, not a built-in one.
+    learner : type or str
+        A class ``learner(task, env)`` implementing ``experiments.learners.Learner``, or its
+        ``"module:Class"`` path (imported when first used, so also in worker processes).
+    fit, search, random_search : str
+        The words of its labels: ``"planner → {fit} → {search}"``, ``"random → {random_search}"``
+        (default ``search``). ``fit`` may be a function of the task's dict.
+    settings : dataclass type, optional
+        Its settings: the task file's ``[name]`` table, validated like every table (unknown keys and
+        wrong types are errors); the learner reads them as ``task.table(name)``.
+    searches : bool
+        Whether ``[search] algorithm`` may pick the learner's parameter search (``SEARCHES``).
+
+    Registering the same name again replaces the entry (re-running a notebook cell).
+    """
+    _check_name("learner", name, _POLICIES, BUILTIN_POLICIES)
+    _check_settings("learner", name, settings)
+    if not (isinstance(learner, str) and ":" in learner) and not callable(learner):
+        from planboot.errors import ConfigError
+
+        raise ConfigError(f"learner {name!r}", learner, "a class or a 'module:Class' path")
+    entry = PolicyEntry(learner, fit, search, random_search or search, settings, searches)
+    _POLICIES[name] = entry
+    return entry
+
+
+def register_search(name: str, factory: Any, *, label: str | None = None, settings: type | None = None) -> SearchEntry:
+    """Add a parameter search under ``name`` (``[search] algorithm = "name"``, for a learner that
+    searches over a parameter vector: the DMP's).
+
+    ``factory(theta0, blocks, context)`` (or its ``"module:function"`` path) returns an ask/tell
+    search, ``experiments.learners.ParameterSearch``; ``context`` is a
+    ``experiments.learners.SearchContext`` (rollouts per update, whether the policy was fitted to
+    demonstrations, the search's settings). ``label`` names it in labels (default ``name``);
+    ``settings`` is the dataclass of its ``[name]`` table.
+    """
+    _check_name("search", name, _SEARCHES, tuple(_SEARCHES) if name == DEFAULT_SEARCH else (DEFAULT_SEARCH,))
+    _check_settings("search", name, settings)
+    entry = SearchEntry(factory, label or name, settings)
+    _SEARCHES[name] = entry
+    return entry
+
+
+def unregister(name: str) -> None:
+    """Remove a registered learner or search (not a built-in one); what a test cleans up with."""
+    if name not in BUILTIN_POLICIES:
+        _POLICIES.pop(name, None)
+    if name != DEFAULT_SEARCH:
+        _SEARCHES.pop(name, None)
+
+
+def plugin_tables() -> dict[str, type]:
+    """The settings dataclass of every registered learner and search that has one, by table name."""
+    load_plugins()
+    out = {n: e.settings for n, e in _POLICIES.items() if e.settings is not None}
+    out.update({n: e.settings for n, e in _SEARCHES.items() if e.settings is not None})
+    return out
+
+
+def load_plugins() -> None:
+    """Call every ``planboot.plugins`` entry point's function once (installed plugins register
+    their learners and searches). A plugin that fails to load is an error naming it."""
+    global _plugins_loaded
+    if _plugins_loaded:
+        return
+    _plugins_loaded = True
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=PLUGIN_GROUP):
+        try:
+            hook = ep.load()
+            if callable(hook):
+                hook()
+        except Exception as e:  # a plugin's bug: one line naming it, not planboot's traceback
+            from planboot.errors import PlanbootError
+
+            raise PlanbootError(f"plugin {ep.name!r} ({ep.value}, entry point group {PLUGIN_GROUP}): "
+                                f"{type(e).__name__}: {e}") from e
+
+
+def plugin_entries(policy: str, search: str = "") -> dict:
+    """The registrations a task of ``policy`` and ``search`` algorithm needs, to send to worker
+    processes that did not run the user's registering code (``experiments.executors``)."""
+    out = {}
+    if policy not in BUILTIN_POLICIES and policy in _POLICIES:
+        out[("learner", policy)] = _POLICIES[policy]
+    if search and search != DEFAULT_SEARCH and search in _SEARCHES:
+        out[("search", search)] = _SEARCHES[search]
+    return out
+
+
+def install_entries(entries: Mapping) -> None:
+    """Register what :func:`plugin_entries` gave (in a worker process)."""
+    for (kind, name), entry in entries.items():
+        (_POLICIES if kind == "learner" else _SEARCHES)[name] = entry
+
 
 DEFAULT_ENGINE = "bullet"  # [sim] engine when a task file says none
 ENGINES = MappingProxyType({
@@ -90,9 +260,24 @@ def load(path: str) -> Any:
     return getattr(importlib.import_module(module), name)
 
 
+def resolve(obj: Any) -> Any:
+    """A registered class or function, or the one its ``"module:attribute"`` path names."""
+    return load(obj) if isinstance(obj, str) else obj
+
+
 def learner_class(policy: str) -> type:
     """The learner class of a task's ``policy`` (imports it: torch for the MLP)."""
-    return load(POLICIES[policy].learner)
+    load_plugins()
+    return resolve(POLICIES[policy].learner)
+
+
+def search_label(d: Mapping[str, Any], entry: PolicyEntry, random: bool) -> str:
+    """The search's name in labels: the learner's own, or ``[search] algorithm``'s."""
+    algorithm = (d.get("search") or {}).get("algorithm", "") if entry.searches else ""
+    if algorithm and algorithm != DEFAULT_SEARCH:
+        found = _SEARCHES.get(algorithm)
+        return found.label if found is not None else algorithm
+    return entry.random_search if random else entry.search
 
 
 SB3_LEARNER = "planboot.experiments.sb3:SB3Learner"
@@ -101,16 +286,20 @@ SB3_LEARNER = "planboot.experiments.sb3:SB3Learner"
 def method_label(task, init: str) -> str:
     """What an arm is, by policy class and initialisation: ``"planner → LWR → PI²-CMA"``,
     ``"random → NPG"`` etc., for a ``TaskSpec`` or its ``to_dict()`` (as a run directory's
-    config.json holds it); the init itself for an unknown init or policy."""
+    config.json holds it); the init itself for an unknown init, "init → policy" for a learner not
+    registered in this process."""
     if init in SB3_LABELS:
         return SB3_LABELS[init]
     d = task.to_dict() if hasattr(task, "to_dict") else task
-    entry = POLICIES.get(d.get("policy"))
-    if entry is None or init not in INITS:
+    if init not in INITS:
         return init
+    load_plugins()
+    entry = POLICIES.get(d.get("policy"))
+    if entry is None:  # a learner registered in another process (user code): named by its policy
+        return f"{init} → {d.get('policy')}"
     if init in FITTED:
-        return f"{init} → {entry.fit_label(d)} → {entry.search}"
-    return f"{init} → {entry.random_search}"
+        return f"{init} → {entry.fit_name(d)} → {search_label(d, entry, False)}"
+    return f"{init} → {search_label(d, entry, True)}"
 
 
 def method_labels(task) -> dict[str, str]:

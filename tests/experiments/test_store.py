@@ -65,6 +65,27 @@ def test_resume_ignores_versions_but_not_experiment(tmp_path):
     assert store.init(newer) is True
 
 
+def test_a_run_directory_of_the_old_search_layout_resumes(tmp_path):
+    """config.json written before [search] was split into budgets and [pi2cma] holds the same
+    experiment: it resumes (rows kept), and config.json is rewritten in today's layout; a real
+    difference is still refused."""
+    from planboot.tasks.spec import load_task
+
+    now = load_task("drawer").to_dict()
+    old = {k: v for k, v in now.items() if k != "pi2cma"}
+    old["search"] = {"iterations": 30, "rollouts": 10, **now["pi2cma"]}
+    (tmp_path / "config.json").write_text(json.dumps(_config(task=old)))
+    (tmp_path / "results.csv").write_text(HEADER + format_row(_row(0)))
+    store = RunStore(tmp_path)
+    assert store.init(_config(task=now)) is True
+    assert len(store.rows()) == 1
+    assert store.config()["experiment"]["task"]["pi2cma"] == now["pi2cma"]
+    assert store.config()["experiment"]["task"]["search"] == {"iterations": 30, "rollouts": 10, "algorithm": ""}
+    changed = {**now, "pi2cma": {**now["pi2cma"], "eliteness": 3.0}}
+    with pytest.raises(RunDirectoryError, match="pi2cma.eliteness"):
+        RunStore(tmp_path).init(_config(task=changed))
+
+
 @pytest.mark.parametrize("change", [{"seeds": 4}, {"inits": ["demo"]}, {"task": "door"}, {"extra": None}])
 def test_init_different_config_raises(tmp_path, change):
     store = RunStore(tmp_path)

@@ -15,7 +15,7 @@ from planboot.tasks.spec import TASK_DIR, TaskSpec, builtin_tasks, load_task
 DRAWER_TOML = TASK_DIR / "drawer.toml"
 DRAWER_URDF = TASK_DIR / "assets" / "drawer.urdf"
 DRAWER_TEXT = DRAWER_TOML.read_text()
-# the end of drawer.toml's last table ([search]): where an edit may start a table of its own
+# the end of drawer.toml's [search] table: where an edit may start a table of its own
 SEARCH_END = "rollouts = 10"
 
 
@@ -75,7 +75,7 @@ def test_drawer_loads_with_file_values():
     assert t.dmp.n_basis == 32
     assert t.search.iterations == 30 and t.search.rollouts == 10
     # defaults for keys the file leaves out
-    assert t.search.eliteness == 10.0
+    assert t.pi2cma.eliteness == 10.0 and t.search.algorithm == ""
     assert t.object.kind == "articulated" and t.fixtures == () and t.robot.tool == ""
     assert t.robot_urdf() == t.resolve("kuka_iiwa/model.urdf")
 
@@ -126,7 +126,9 @@ def test_to_dict_is_json_serialisable():
                         "bullet": {"joint_erp": 0.2}, "mujoco": {"collision": "mesh", "contact_timeconst": 0.02,
                                                                   "motor_impedance": 0.999}}
     assert set(d) == {"name", "path", "description", "env_id", "policy", "horizon", "robot", "object",
-                      "fixtures", "reward", "sim", "planning", "dmp", "search", "demos", "noise", "mlp", "npg", "suite"}
+                      "fixtures", "reward", "sim", "planning", "dmp", "search", "demos", "noise", "mlp", "npg", "suite",
+                      "pi2cma"}
+    assert d["search"] == {"iterations": 30, "rollouts": 10, "algorithm": ""}
 
 
 def test_errors_survive_pickling_across_processes():
@@ -232,14 +234,14 @@ BAD_VALUES = {
                     ["planning.planner", "'prm'", "'rrtconnect'", "'rrtstar'"]),
     "zero_rrtstar_iterations": (("ik_restarts = 10", "ik_restarts = 10\nrrtstar_iterations = 0"),
                                 ["planning.rrtstar_iterations", "positive"]),
-    "negative_ceiling": (("rollouts = 10", "rollouts = 10\ncovariance_ceiling = -1.0"),
-                         ["search.covariance_ceiling", ">= 0"]),
-    "ceiling_below_floor": (("rollouts = 10", "rollouts = 10\ncovariance_ceiling = 0.01"),
-                            ["search.covariance_ceiling", "0.01", "covariance_floor (0.05)"]),
-    "inf_ceiling": (("rollouts = 10", "rollouts = 10\ncovariance_ceiling = inf"),
-                    ["search.covariance_ceiling", "finite"]),
+    "negative_ceiling": (("[pi2cma]", "[pi2cma]\ncovariance_ceiling = -1.0"),
+                         ["pi2cma.covariance_ceiling", ">= 0"]),
+    "ceiling_below_floor": (("[pi2cma]", "[pi2cma]\ncovariance_ceiling = 0.01"),
+                            ["pi2cma.covariance_ceiling", "0.01", "covariance_floor (0.05)"]),
+    "inf_ceiling": (("[pi2cma]", "[pi2cma]\ncovariance_ceiling = inf"),
+                    ["pi2cma.covariance_ceiling", "finite"]),
     "negative_random_exploration": (("random_weight_std = 0.2 ", "random_weight_std = -0.1 "),
-                                    ["search.random_weight_std", ">= 0"]),
+                                    ["pi2cma.random_weight_std", ">= 0"]),
     "shared_not_bool": ((SEARCH_END, SEARCH_END + "\n[demos]\nshared = 1"), ["demos.shared", "true or false"]),
     "effort_limits_too_short": (("effort_limits = [176.0,", "effort_limits = ["), ["robot.effort_limits", "6 values"]),
     "zero_effort_limit": (("effort_limits = [176.0,", "effort_limits = [0.0,"), ["robot.effort_limits", "positive"]),
@@ -382,7 +384,7 @@ def test_effort_limits_default_from_the_urdf(tmp_path):
 def test_new_keys_default_to_the_papers_choices():
     t = load_task("drawer")
     assert t.dmp.fit == "lwr" and t.planning.planner == "rrtconnect" and not t.demos.shared
-    assert t.search.covariance_ceiling == 0.0  # none: the exploration may grow
+    assert t.pi2cma.covariance_ceiling == 0.0  # none: the exploration may grow
 
 
 def test_velocity_limits_required_when_the_urdf_has_none(tmp_path):
@@ -414,3 +416,32 @@ def test_a_free_object_takes_no_approach(tmp_path):
         tball = _edit(tball, f'"assets/{asset}.urdf"', f'"{(TASK_DIR / "assets" / f"{asset}.urdf").as_posix()}"')
     msg = load_error(tmp_path, _edit(tball, 'grasp_roll = "fixed"', 'approach = "auto"'))
     assert "object.approach" in msg and "object.axis" in msg
+
+
+def test_pi2cma_keys_moved_out_of_search_are_read_with_a_warning(tmp_path, caplog):
+    """Version 0.2 split [search] into the budgets and [pi2cma]: an old task file still loads (the
+    key read where it lives now, with a warning); both spellings at once is an error."""
+    old = _edit(DRAWER_TEXT, "rollouts = 10\n", "rollouts = 10\neliteness = 7.0\n")
+    path = tmp_path / "drawer.toml"
+    path.write_text(old.replace("assets/", str(DRAWER_URDF.parent) + "/"))
+    with caplog.at_level("WARNING", logger="planboot"):
+        t = load_task(path)
+    assert t.pi2cma.eliteness == 7.0 and t.pi2cma.random_weight_std == 0.2
+    assert "search.eliteness is deprecated" in caplog.text and "[pi2cma] eliteness" in caplog.text
+    both = _edit(old, "[pi2cma]\n", "[pi2cma]\neliteness = 8.0\n")
+    path.write_text(both.replace("assets/", str(DRAWER_URDF.parent) + "/"))
+    with pytest.raises(TaskError, match=r"search\.eliteness: given with pi2cma\.eliteness"):
+        load_task(path)
+
+
+def test_an_old_run_directory_task_dict_upgrades_to_todays(tmp_path):
+    """A config.json written before the split (the PI²-CMA keys in "search", no "pi2cma", no
+    "algorithm") upgrades to exactly what to_dict() gives today, so the run still resumes."""
+    from planboot.tasks.spec import upgrade_task_dict
+
+    now = load_task("drawer").to_dict()
+    old = {k: v for k, v in now.items() if k != "pi2cma"}
+    old["search"] = {"iterations": 30, "rollouts": 10, **now["pi2cma"]}
+    assert upgrade_task_dict(old)["search"] == now["search"]
+    assert upgrade_task_dict(old) == now
+    assert upgrade_task_dict(now) == now

@@ -51,6 +51,9 @@ class Job:
     seed: int
     iterations: int
     out: str
+    # the learners and searches registered in the submitting process that the task uses
+    # (registry.plugin_entries), registered again in the worker before it runs
+    plugins: tuple = ()
 
     @property
     def name(self) -> str:

@@ -1,7 +1,7 @@
 """Policy classes wired to their search algorithms, behind one small interface.
 
 A learner owns a policy and the search that improves it; ``experiments.ppb.run_ppb`` drives it
-through Algorithm 1 without knowing which it is:
+through Algorithm 1 without knowing which it is. The interface is :class:`Learner`:
 
 ``init_policy(init, demos, seed)``
     FitPolicy (``init="planner"``: from the planner's demos) or a random policy (``"random"``).
@@ -12,17 +12,22 @@ through Algorithm 1 without knowing which it is:
 ``state_dict()`` / ``load_state_dict()``
     Everything the next update depends on, as plain numpy arrays (npz checkpoints).
 
-Which learner a task's ``policy`` names, and the labels of each arm, are in ``planboot.registry``.
+Which learner a task's ``policy`` names, and the labels of each arm, are in ``planboot.registry``;
+``planboot.register_learner`` adds one from user code, ``planboot.register_search`` a parameter
+search for the DMP (:class:`ParameterSearch`, chosen by ``[search] algorithm``).
 
-``DMPLearner``: one DMP per joint (fitted by the task's ``dmp.fit``, LWR by default), PI²-CMA over
-weights, goals and τ; the same search from a random DMP, with its own initial exploration. ``MLPLearner``: a Gaussian MLP, behaviour-cloned on the demos' (state, action) pairs and
-improved by DAPG; NPG from a random MLP.
+``DMPLearner``: one DMP per joint (fitted by the task's ``dmp.fit``, LWR by default), a parameter
+search over weights, goals and τ (PI²-CMA by default); the same search from a random DMP, with its
+own initial exploration. ``MLPLearner``: a Gaussian MLP, behaviour-cloned on the demos' (state,
+action) pairs and improved by DAPG; NPG from a random MLP.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Callable, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -32,7 +37,9 @@ from planboot.experiments.rollouts import (
     EXPLORATION, POLICY_INIT, TORCH_INIT, Rollouts, generator, run_policy, track,
 )
 from planboot.policies.dmp import DMP, DMPConfig
-from planboot.registry import FITTED, learner_class, method_label, method_labels  # noqa: F401 (labels: re-exported)
+from planboot.registry import (  # noqa: F401 (labels: re-exported)
+    DEFAULT_SEARCH, FITTED, SEARCHES, learner_class, method_label, method_labels, resolve,
+)
 from planboot.search.pi2cma import PI2CMA, Block, PI2CMAConfig
 from planboot.sim.env import PlanbootEnv
 from planboot.tasks.spec import TaskSpec
@@ -41,8 +48,88 @@ if TYPE_CHECKING:
     from planboot.planning.demos import DemoSet
 
 
+@runtime_checkable
+class Learner(Protocol):
+    """A policy class and its search, as Algorithm 1 drives it (``experiments.ppb.run_ppb``).
+
+    A learner is constructed as ``Learner(task, env)`` (a :class:`~planboot.tasks.spec.TaskSpec`
+    and a :class:`~planboot.sim.env.PlanbootEnv`, whose actions are joint velocities in rad/s) and
+    registered with ``planboot.register_learner``. Every random draw must come from
+    ``experiments.rollouts.generator(seed, init, purpose, iteration)`` so that a run resumed from a
+    checkpoint continues exactly as an uninterrupted one.
+
+    Attributes
+    ----------
+    rollouts_per_update : int
+        Exploration episodes per update (the ``episodes`` column counts them).
+    """
+
+    rollouts_per_update: int
+
+    def init_policy(self, init: str, demos: "DemoSet | None", seed: int) -> None:
+        """FitPolicy from ``demos`` (``init`` in ``registry.FITTED``) or a random policy."""
+
+    def evaluate(self, on_step: Callable[[int], None] | None = None) -> Rollouts:
+        """One noise-free episode of the current policy."""
+
+    def update(self, seed: int, init: str, iteration: int) -> dict:
+        """Rollout + UpdatePolicy; returns the search's statistics (scalars go to updates/*.jsonl)."""
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """Everything the next update depends on, as numpy arrays."""
+
+    def load_state_dict(self, d: Mapping[str, np.ndarray]) -> None:
+        """Restore :meth:`state_dict`."""
+
+
+@runtime_checkable
+class ParameterSearch(Protocol):
+    """An ask/tell search over a policy's parameter vector θ (PI²-CMA; a plugin's CEM, ...).
+
+    ``mean`` is the current θ (what is evaluated); ``ask(rng)`` draws the (K, P) parameter vectors
+    of one update's exploration episodes; ``tell(thetas, costs)`` takes their (K, T) per-step
+    costs (the negated rewards) and moves the distribution, returning its statistics.
+    """
+
+    mean: np.ndarray
+
+    def ask(self, rng: np.random.Generator) -> np.ndarray: ...
+
+    def tell(self, thetas: np.ndarray, costs: np.ndarray) -> dict: ...
+
+    def state_dict(self) -> dict[str, np.ndarray]: ...
+
+    def load_state_dict(self, d: Mapping[str, np.ndarray]) -> None: ...
+
+
+@dataclass(frozen=True)
+class SearchContext:
+    """What a parameter search's factory is told (``registry.register_search``).
+
+    ``rollouts``: exploration episodes per update; ``fitted``: whether θ0 was fitted to
+    demonstrations (else it is a random policy's); ``settings``: the search's ``[name]`` table (its
+    dataclass; None for a search without one); ``task``: the whole task; ``exploration(std)``: the
+    initial per-block covariances the DMP learner gives PI²-CMA for a relative weight std (see
+    :meth:`DMPLearner.exploration`), for a search that wants the same scaling."""
+
+    rollouts: int
+    fitted: bool
+    settings: Any
+    task: TaskSpec
+    exploration: Callable[[float], tuple[list[Block], list[np.ndarray]]]
+
+
+def pi2cma_search(theta0: np.ndarray, blocks: Mapping[str, slice], context: SearchContext) -> PI2CMA:
+    """The built-in search: PI²-CMA with block-diagonal initial exploration (``[pi2cma]``)."""
+    s = context.task.pi2cma
+    blocks_, covs = context.exploration(s.weight_std if context.fitted else s.random_weight_std)
+    cfg = PI2CMAConfig(n_rollouts=context.rollouts, eliteness=s.eliteness, covariance_floor=s.covariance_floor,
+                       covariance_ceiling=s.covariance_ceiling or math.inf)  # 0: no ceiling
+    return PI2CMA(theta0, covs, blocks_, cfg)
+
+
 class DMPLearner:
-    """A DMP policy improved by PI²-CMA over its weights, goals and duration τ."""
+    """A DMP policy improved by a parameter search (PI²-CMA by default) over its weights, goals and τ."""
 
     def __init__(self, task: TaskSpec, env: PlanbootEnv):
         self.task = task
@@ -82,17 +169,26 @@ class DMPLearner:
             self.dmp = self.fit_policy(demos)
         else:
             self.dmp = self.random_policy(generator(seed, init, POLICY_INIT))
-        s = self.task.search
-        self.search = self.make_search(self.dmp, s.weight_std if init in FITTED else s.random_weight_std)
+        self.search = self.make_search(self.dmp, init in FITTED)
 
-    def make_search(self, dmp: DMP, weight_std: float) -> PI2CMA:
-        """PI²-CMA with block-diagonal initial exploration (weights per joint, goal, τ).
+    def make_search(self, dmp: DMP, fitted: bool):
+        """The task's ``[search] algorithm`` (PI²-CMA by default) over the DMP's parameters."""
+        name = self.task.search.algorithm or DEFAULT_SEARCH
+        entry = SEARCHES[name]
+        settings = self.task.table(name) if entry.settings is not None else None
+        context = SearchContext(self.task.search.rollouts, fitted, settings, self.task,
+                                lambda std: self.exploration(dmp, std))
+        return resolve(entry.factory)(dmp.get_params(), dmp.param_blocks(), context)
+
+    def exploration(self, dmp: DMP, weight_std: float) -> tuple[list[Block], list[np.ndarray]]:
+        """Block-diagonal initial exploration (weights per joint, goal, τ): the blocks and their covariances.
 
         Weight noise is ``weight_std · α_z β_z`` divided by each kernel's mean phase-weighted
         activation over the movement (normalised to 1 for the most active kernel), so that every
-        kernel moves the trajectory by a similar amount.
+        kernel moves the trajectory by a similar amount; the goal's is ``[pi2cma] goal_std``, τ's
+        ``tau_std`` × τ.
         """
-        s = self.task.search
+        s = self.task.pi2cma
         blocks, covs = [], []
         n_move = max(2, int(round(dmp.tau / self.dt)))
         act = dmp.basis_activation_over_time(self.dt, n_move).mean(axis=0)
@@ -108,9 +204,7 @@ class DMPLearner:
             elif name == "tau":
                 blocks.append(Block(name, sl, per_step=False))
                 covs.append(np.eye(1) * (s.tau_std * dmp.tau) ** 2)
-        cfg = PI2CMAConfig(n_rollouts=s.rollouts, eliteness=s.eliteness, covariance_floor=s.covariance_floor,
-                           covariance_ceiling=s.covariance_ceiling or math.inf)  # 0: no ceiling
-        return PI2CMA(dmp.get_params(), covs, blocks, cfg)
+        return blocks, covs
 
     # ---------------------------------------------------------------- Rollout / UpdatePolicy
     def rollout(self, thetas: np.ndarray, on_step=None) -> Rollouts:
@@ -246,4 +340,10 @@ def make_learner(task: TaskSpec, env: PlanbootEnv, init: str | None = None, sett
 
     if init in SB3_INITS:
         return load(SB3_LEARNER)(task, env, init, settings)
-    return learner_class(task.policy)(task, env)
+    learner = learner_class(task.policy)(task, env)
+    if not isinstance(learner, Learner):
+        missing = [m for m in ("rollouts_per_update", "init_policy", "evaluate", "update", "state_dict",
+                               "load_state_dict") if not hasattr(learner, m)]
+        raise ConfigError(f"learner {task.policy!r}", type(learner).__name__,
+                          f"a class with the Learner protocol (missing: {', '.join(missing)})")
+    return learner

@@ -152,6 +152,7 @@ def run_ppb(
     on_iteration: Callable[[IterationResult, dict], None] | None = None,
     on_update: Callable[[int, dict], None] | None = None,
     settings: dict | None = None,
+    on_learner: Callable[[object], None] | None = None,
 ) -> list[IterationResult]:
     """Algorithm 1 for one (init, seed): evaluate, then update, ``iterations`` times.
 
@@ -159,7 +160,8 @@ def run_ppb(
     (the state *before* the update that follows). ``resume()`` may return ``(iteration,
     checkpoint)`` of the last stored iteration: the run then redoes that iteration's update from the
     checkpoint and continues, without re-evaluating anything stored. ``settings``: an SB3 arm's
-    hyperparameters (``experiments.sb3``; default its current defaults).
+    hyperparameters (``experiments.sb3``; default its current defaults). ``on_learner(learner)``
+    is called once its policy is initialised (``planboot.learn`` hands it back).
     """
     if init not in INITS:
         raise ConfigError("init", init, f"one of {', '.join(INITS)}")
@@ -171,6 +173,8 @@ def run_ppb(
         learner = make_learner(task, env, init, settings)
         r_idle = idle_return(env)
         learner.init_policy(init, demos, seed)
+        if on_learner is not None:
+            on_learner(learner)
         per_update = learner.rollouts_per_update + 1  # exploration + one evaluation
         # the bootstrap's own simulator work: every demo executed to record it (kept or dropped); an
         # SB3 baseline counts the planner arm's (its budget grid: experiments.sb3)

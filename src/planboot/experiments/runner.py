@@ -24,7 +24,10 @@ from planboot.experiments.executors import Failure, Job, error_text, execute
 from planboot.experiments.ppb import run_ppb, success_criterion
 from planboot.experiments.store import RunStore, summarise
 from planboot.io import atomic_write_json
-from planboot.registry import DEFAULT_ENGINE, DEMO_SOURCE, INITS, RECORDED, SB3_INITS, method_label, method_labels
+from planboot.registry import (
+    DEFAULT_ENGINE, DEMO_SOURCE, INITS, RECORDED, SB3_INITS, install_entries, method_label, method_labels,
+    plugin_entries,
+)
 from planboot.tasks.spec import TaskSpec
 
 
@@ -164,6 +167,7 @@ def run_job(job: Job, on_row=None) -> int:
     from planboot.planning.robot_path import quiet_ompl
 
     quiet_ompl()  # a worker plans its seed's demos: OMPL's Info lines must not reach the terminal
+    install_entries(dict(job.plugins))
     return run_one(job.task, job.init, job.seed, job.iterations, job.out, on_row=on_row)
 
 
@@ -240,12 +244,12 @@ def _run_one_locked(task, init, seed, iterations, out, store, gui, on_row) -> in
 class Progress:
     """A one-line progress display on stderr (rewritten in place on a terminal)."""
 
-    def __init__(self, total: int, label: str, stream=sys.stderr):
+    def __init__(self, total: int, label: str, stream=None):
         self.total = total
         self.label = label
-        self.stream = stream
+        self.stream = sys.stderr if stream is None else stream  # (the stderr of now, not of import time)
         self.t0 = time.monotonic()
-        self.tty = stream.isatty()
+        self.tty = self.stream.isatty()
         self._last_print = -1.0
         self._last_n = -1
         self._w0: float | None = None
@@ -440,7 +444,9 @@ def jobs_of(exp: Experiment, out: Path, unplanned: dict[str, Exception] | None =
     :func:`start_run`), which do not run."""
     task = exp.resolved_task()
     unplanned = unplanned or {}
-    jobs = [Job(task, init, seed, exp.iterations, str(out)) for init in exp.inits for seed in exp.seeds_of(init)]
+    plugins = tuple(plugin_entries(task.policy, task.search.algorithm).items())
+    jobs = [Job(task, init, seed, exp.iterations, str(out), plugins) for init in exp.inits
+            for seed in exp.seeds_of(init)]
     return ([j for j in jobs if j.init not in unplanned],
             [Failure(j, error_text(unplanned[j.init]), 0, type(unplanned[j.init]).__name__) for j in jobs
              if j.init in unplanned])

@@ -135,6 +135,10 @@ class RunStore:
                 raise RunDirectoryError(f"--out: {str(cfg_path)!r} is not a readable run configuration; "
                                         "expected a new directory or an intact run directory") from None
             new = _normalise(config.get("experiment"))
+            if isinstance(old, dict) and _upgraded(old) != old:  # written by an older planboot: today's layout
+                old = _upgraded(old)
+                if old.get("experiment") == new:
+                    atomic_write_json(cfg_path, old)
             added = adds_arms(old.get("experiment") if isinstance(old, dict) else None, new)
             if added:  # the same experiment with more arms: theirs are added, the stored rows kept
                 old = {**old, "experiment": new}
@@ -337,6 +341,16 @@ def adds_arms(old, new) -> list[str]:
         if any(i in old_inits and i not in o for i in n):  # a stored arm's settings may not change
             return []
     return [i for i in new_inits if i not in old_inits]
+
+
+def _upgraded(config: dict) -> dict:
+    """A stored config.json with its task in today's layout (``tasks.spec.upgrade_task_dict``)."""
+    from planboot.tasks.spec import upgrade_task_dict
+
+    exp = config.get("experiment")
+    if not isinstance(exp, dict) or not isinstance(exp.get("task"), dict):
+        return config
+    return {**config, "experiment": {**exp, "task": upgrade_task_dict(exp["task"])}}
 
 
 def _first_difference(old, new, path: str = "") -> str:

@@ -18,6 +18,7 @@ import logging
 import math
 import sys
 import types
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, get_args, get_origin, get_type_hints
@@ -28,7 +29,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from planboot.errors import TaskError
-from planboot.registry import DEFAULT_ENGINE, DMP_FITS, ENGINES, POLICIES
+from planboot.registry import DEFAULT_ENGINE, DMP_FITS, ENGINES, POLICIES, SEARCHES, load_plugins
 
 log = logging.getLogger("planboot")
 
@@ -317,7 +318,21 @@ class NPGSpec:
 
 @dataclass(frozen=True)
 class SearchSpec:
-    """PI²-CMA budgets and initial exploration (see ``planboot.search.pi2cma``).
+    """``[search]``: the budgets of Algorithm 1, whatever the search. ``iterations`` policy updates
+    E, ``rollouts`` exploration episodes K per update. ``algorithm`` is the parameter search of a
+    learner that takes one (the DMP's: ``"pi2cma"``, the default, or one added with
+    ``planboot.register_search``); empty for the learner's own. Each algorithm's settings are its
+    own table (``[pi2cma]``, ``[npg]``, a plugin's ``[name]``)."""
+
+    iterations: int = 30
+    rollouts: int = 10
+    algorithm: str = ""
+
+
+@dataclass(frozen=True)
+class PI2CMASpec:
+    """``[pi2cma]``: PI²-CMA's eliteness, covariance bounds and initial exploration (see
+    ``planboot.search.pi2cma``).
 
     ``weight_std`` is relative to the forcing scale alpha_z*beta_z; it is divided by the basis
     functions' mean phase-weighted activation so that late basis functions explore as much as early
@@ -327,10 +342,10 @@ class SearchSpec:
     The covariance follows PI²-CMA's update, bounded in the initially whitened coordinates by
     ``covariance_floor`` and ``covariance_ceiling`` (fractions of the initial covariance). The
     ceiling's default, 0, means none: exploration may grow without bound, as in Stulp & Sigaud.
+
+    (Until version 0.2 these keys were in ``[search]``; they are still read there, with a warning.)
     """
 
-    iterations: int = 30
-    rollouts: int = 10
     eliteness: float = 10.0
     weight_std: float = 0.02
     goal_std: float = 0.05
@@ -382,7 +397,11 @@ class TaskSpec:
     mlp: MLPSpec = field(default_factory=MLPSpec)
     npg: NPGSpec = field(default_factory=NPGSpec)
     search: SearchSpec = field(default_factory=SearchSpec)
+    pi2cma: PI2CMASpec = field(default_factory=PI2CMASpec)
     suite: SuiteSpec = field(default_factory=SuiteSpec)
+    # the [name] tables of registered learners and searches (planboot.register_learner), as
+    # (name, settings dataclass) pairs: read them with table(name)
+    extensions: tuple[tuple[str, Any], ...] = ()
 
     @property
     def substeps(self) -> int:
@@ -419,9 +438,25 @@ class TaskSpec:
 
         return compose_tool(self.resolve(r.urdf), self.resolve(r.tool), r.tool_parent, r.tool_xyz, r.tool_rpy)
 
+    def table(self, name: str) -> Any:
+        """The settings of a registered learner or search: its ``[name]`` table as its dataclass
+        (the dataclass's defaults where the task file has none)."""
+        for n, v in self.extensions:
+            if n == name:
+                return v
+        from planboot.registry import plugin_tables
+
+        cls = plugin_tables().get(name)
+        if cls is None:
+            raise TaskError(f"{name}: no registered learner or search has a [{name}] table")
+        return cls()
+
     def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
+        ext = self.extensions
+        d = dataclasses.asdict(dataclasses.replace(self, extensions=()))
+        del d["extensions"]
         d["path"] = str(self.path)
+        d.update({name: dataclasses.asdict(v) for name, v in ext})  # as the task file writes them
         return d
 
 
@@ -432,15 +467,16 @@ class TaskSpec:
 _POSITIVE = {
     "horizon", "sim.physics_hz", "sim.control_hz", "planning.object_resolution",
     "planning.time_limit", "planning.velocity_scale", "dmp.n_basis", "dmp.random_tau",
-    "search.iterations", "search.rollouts", "search.eliteness", "demos.n",
+    "search.iterations", "search.rollouts", "pi2cma.eliteness", "demos.n",
     "mlp.bc_epochs", "mlp.bc_lr", "mlp.bc_batch_size", "mlp.random_action_scale", "npg.step_size",
     "npg.gamma", "npg.dapg_lambda1", "planning.rrtstar_iterations", "sim.mujoco.contact_timeconst",
 }
 _NON_NEGATIVE = {
     "reward.c", "reward.action_weight", "sim.tracking_gain", "planning.approach_distance",
     "planning.collision_margin", "planning.seed", "planning.ik_restarts",
-    "dmp.random_weight_std", "dmp.random_goal_std", "search.weight_std", "search.goal_std",
-    "search.tau_std", "search.covariance_floor", "search.covariance_ceiling", "search.random_weight_std", "demos.start_std", "demos.grasp_std",
+    "dmp.random_weight_std", "dmp.random_goal_std", "pi2cma.weight_std", "pi2cma.goal_std",
+    "pi2cma.tau_std", "pi2cma.covariance_floor", "pi2cma.covariance_ceiling", "pi2cma.random_weight_std",
+    "demos.start_std", "demos.grasp_std",
     "demos.min_progress", "npg.gae_lambda", "npg.dapg_lambda0",
     "noise.axis_std", "noise.origin_std", "noise.grasp_std", "noise.limits_std", "noise.seed",
 }
@@ -453,6 +489,9 @@ _LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3, "tool_xyz": 3, 
 # Keys that moved; the old spelling is read as the new one, with a warning (old task files and the
 # config.json of old run directories still load). Both spellings at once is an error.
 _MOVED = {("sim", "joint_erp"): ("bullet", "joint_erp")}
+# keys that moved to another top-level table (the search split of version 0.2): (table, key) -> table
+_MOVED_TABLE = {("search", k): "pi2cma" for k in ("eliteness", "weight_std", "goal_std", "tau_std",
+                                                    "covariance_floor", "covariance_ceiling", "random_weight_std")}
 
 
 def _convert(key: str, value: Any, hint: Any) -> Any:
@@ -513,21 +552,73 @@ def _moved_keys(data: dict, prefix: str) -> dict:
     return data
 
 
-def _build(cls: type, data: Any, prefix: str) -> Any:
+def _moved_tables(data: dict, warn: bool = True) -> dict:
+    """``data`` (a whole task) with the keys of ``_MOVED_TABLE`` put in the tables they live in now."""
+    for (table, key), dest in _MOVED_TABLE.items():
+        old = data.get(table)
+        if not isinstance(old, dict) or key not in old:
+            continue
+        inner = data.get(dest, {})
+        if not isinstance(inner, dict):
+            continue  # reported as "expected a table" by _build
+        if key in inner:
+            raise TaskError(f"{table}.{key}: given with {dest}.{key}; expected only [{dest}] {key} (its place "
+                            "since the search split)")
+        data = {**data, table: {k: v for k, v in old.items() if k != key}, dest: {**inner, key: old[key]}}
+        if warn:
+            log.warning("planboot: task key %s.%s is deprecated: write it as [%s] %s", table, key, dest, key)
+    return data
+
+
+def upgrade_task_dict(d: dict) -> dict:
+    """A stored task dict (a run directory's config.json) with moved keys where they live now, and
+    the tables of a newer version filled with their defaults: what ``TaskSpec.to_dict()`` of the
+    same task gives today, so that an old run directory still resumes. Silent."""
+    if not isinstance(d, dict):
+        return d
+    d = _moved_tables(d, warn=False)
+    if isinstance(d.get("search"), dict) and "pi2cma" in d and "algorithm" not in d["search"]:
+        d = {**d, "search": {**d["search"], "algorithm": ""}}
+    return d
+
+
+def _extension_tables(data: dict, policy: Any, algorithm: Any) -> tuple[tuple[str, Any], ...]:
+    """The registered learners' and searches' ``[name]`` tables of a task (built and validated like
+    the task's own), the active ones filled with their defaults when the file has none."""
+    from planboot.registry import plugin_tables
+
+    tables = plugin_tables()
+    out = []
+    active = {n for n in (policy, algorithm) if isinstance(n, str) and n in tables}  # (else: _build reports it)
+    for name in sorted(set(data) & set(tables) | active):
+        out.append((name, _build(tables[name], data.get(name, {}), name)))
+    return tuple(out)
+
+
+def _build(cls: type, data: Any, prefix: str, warn: bool = True) -> Any:
     if not isinstance(data, dict):
         raise TaskError(f"{prefix}: got {data!r}; expected a table")
     data = _moved_keys(data, prefix)
     kwargs = {}
     if cls is TaskSpec:
-        data = dict(data)
+        data = _moved_tables(dict(data), warn)
         kwargs["path"] = data.pop("path")
+        if "extensions" in data:
+            raise TaskError("extensions: unknown key; a registered learner's or search's settings are its own "
+                            "[name] table")
+        search = data.get("search")
+        ext = _extension_tables(data, data.get("policy"), search.get("algorithm") if isinstance(search, dict) else None)
+        data = {k: v for k, v in data.items() if k not in dict(ext)}
+        kwargs["extensions"] = ext
     hints = get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls) if f.name != "path"}
+    names = {f.name for f in dataclasses.fields(cls) if f.name not in ("path", "extensions")}
     unknown = sorted(set(data) - names)
     if unknown:
         name = unknown[0] if unknown[0].isprintable() else repr(unknown[0])  # a quoted key may hold a newline
         key = f"{prefix}.{name}" if prefix else name
-        raise TaskError(f"{key}: unknown key; accepted keys are {', '.join(sorted(names))}")
+        plugin = (f"; or the [{name}] table of a registered learner or search, and none is named {name!r}"
+                  if cls is TaskSpec and isinstance(data[unknown[0]], dict) else "")
+        raise TaskError(f"{key}: unknown key; accepted keys are {', '.join(sorted(names))}{plugin}")
     for name, value in data.items():
         key = f"{prefix}.{name}" if prefix else name
         hint = hints[name]
@@ -626,9 +717,33 @@ def with_robot_defaults(spec: TaskSpec) -> TaskSpec:
                                                                  acceleration_limits=acc, effort_limits=effort))
 
 
+def task_from_mapping(d: Mapping[str, Any]) -> TaskSpec:
+    """A task from a mapping of the task file's tables (``planboot.load_task`` of a dict). Its
+    relative paths are relative to ``d["path"]``'s directory when it has one (a ``to_dict()``), else
+    to the working directory; its name defaults to ``"task"``."""
+    def plain(v):  # a to_dict()'s tuples and nested mappings as TOML gives them: lists and dicts
+        if isinstance(v, Mapping):
+            return {k: plain(x) for k, x in v.items()}
+        return [plain(x) for x in v] if isinstance(v, (list, tuple)) else v
+
+    if not isinstance(d, Mapping):
+        raise TaskError(f"task: got {type(d).__name__}; expected a mapping of the task file's tables")
+    data = plain(d)
+    data.setdefault("name", "task")
+    if not isinstance(data["name"], str):
+        raise TaskError(f"name: got {data['name']!r}; expected a string")
+    data["path"] = Path(data["path"]) if "path" in data else Path.cwd() / f"{data['name']}.toml"
+    suite = _suite_of(data)
+    if suite is not None:
+        data = suite.fill(data)
+    spec = _build(TaskSpec, data, "")
+    validate_task(spec)
+    return with_robot_defaults(spec)
+
+
 def task_from_dict(d: dict[str, Any]) -> TaskSpec:
     """The spec of ``TaskSpec.to_dict()`` (e.g. a run directory's config.json), validated again."""
-    spec = _build(TaskSpec, {**d, "path": Path(d["path"])}, "")
+    spec = _build(TaskSpec, {**d, "path": Path(d["path"])}, "", warn=False)
     validate_task(spec)
     return with_robot_defaults(spec)
 
@@ -660,8 +775,17 @@ def validate_task(spec: TaskSpec) -> None:
     """Cross-field checks that need the assets: files exist, joints and links exist, limits hold."""
     from planboot.kinematics.urdf import UrdfError, parse_urdf
 
+    load_plugins()
     if spec.policy not in POLICIES:
-        raise TaskError(f"policy: got {spec.policy!r}; expected one of {', '.join(map(repr, POLICIES))}")
+        raise TaskError(f"policy: got {spec.policy!r}; expected one of {', '.join(map(repr, POLICIES))} (or a "
+                        "learner added with planboot.register_learner)")
+    algorithm = spec.search.algorithm
+    if algorithm and not POLICIES[spec.policy].searches:
+        raise TaskError(f"search.algorithm: got {algorithm!r}; policy {spec.policy!r} has its own search "
+                        f"({POLICIES[spec.policy].search}), expected none (\"\")")
+    if algorithm and algorithm not in SEARCHES:
+        raise TaskError(f"search.algorithm: got {algorithm!r}; expected one of {', '.join(map(repr, SEARCHES))} "
+                        "(or a search added with planboot.register_search)")
     choices = (("mlp.bc_loss", spec.mlp.bc_loss, ("mle", "mse")),
                ("npg.dapg_weighting", spec.npg.dapg_weighting, ("paper", "mjrl")),
                ("dmp.fit", spec.dmp.fit, tuple(DMP_FITS)),
@@ -676,9 +800,9 @@ def validate_task(spec: TaskSpec) -> None:
                        ("npg.dapg_lambda1", spec.npg.dapg_lambda1)):
         if value > 1:
             raise TaskError(f"{key}: got {value!r}; expected a value <= 1")
-    if 0 < spec.search.covariance_ceiling < spec.search.covariance_floor:
-        raise TaskError(f"search.covariance_ceiling: got {spec.search.covariance_ceiling!r}; expected 0 (none) or "
-                        f"a value >= search.covariance_floor ({spec.search.covariance_floor!r})")
+    if 0 < spec.pi2cma.covariance_ceiling < spec.pi2cma.covariance_floor:
+        raise TaskError(f"pi2cma.covariance_ceiling: got {spec.pi2cma.covariance_ceiling!r}; expected 0 (none) or "
+                        f"a value >= pi2cma.covariance_floor ({spec.pi2cma.covariance_floor!r})")
     if spec.suite.name:
         _validate_horizon(spec)
         from planboot import suites

@@ -1,0 +1,370 @@
+"""planboot's public Python API: what ``planboot/__init__.py`` exports.
+
+The command line is a thin layer over these functions; a script or a notebook uses them directly::
+
+    import planboot
+
+    task = planboot.load_task("drawer")
+    demos = planboot.plan_demos(task)              # Algorithm 2, executed in the simulator
+    learned = planboot.learn(task, "planner", demos=demos, iterations=5,
+                             callback=lambda r: print(r.iteration, r.normalized_return))
+    run = planboot.run_experiment(task, inits=["planner", "random"], seeds=3, out="runs/mine")
+    planboot.open_run("runs/mine").rows()
+
+Everything here is stable across minor versions; the modules below it (``planboot.experiments``,
+``planboot.planning`` ...) may change.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from os import PathLike
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from planboot.errors import ConfigError, RunDirectoryError, TaskError
+
+if TYPE_CHECKING:  # imported when used: torch and the engines load only when needed
+    from planboot.experiments.ppb import IterationResult
+    from planboot.planning.demos import DemoSet
+    from planboot.sim.env import PlanbootEnv, StandardEnv
+    from planboot.tasks.spec import TaskSpec
+
+
+# ---------------------------------------------------------------------------------------------- tasks
+def load_task(task: Any, *, engine: str | None = None) -> "TaskSpec":
+    """Load and validate a task.
+
+    Parameters
+    ----------
+    task : str, path-like, mapping or TaskSpec
+        A built-in task's name (``"drawer"``; ``planboot tasks`` lists them), the path of a task
+        ``.toml`` file, a mapping with the task file's tables (its relative paths are relative to
+        ``task["path"]``'s directory, or to the working directory without one), or a
+        :class:`~planboot.tasks.spec.TaskSpec` (returned as it is, or on another engine).
+    engine : {"bullet", "mujoco"}, optional
+        Simulate it on this engine instead of its ``[sim] engine``.
+
+    Returns
+    -------
+    TaskSpec
+        Frozen, validated; ``task.to_dict()`` is what a run directory's config.json records.
+
+    Raises
+    ------
+    TaskError
+        Naming the key, the value and what is accepted (unknown keys are errors).
+    """
+    from planboot.tasks.spec import TaskSpec, load_task as load_file, task_from_mapping, with_engine
+
+    if isinstance(task, TaskSpec):
+        spec = task
+    elif isinstance(task, Mapping):
+        spec = task_from_mapping(task)
+    elif isinstance(task, (str, PathLike)):
+        spec = load_file(task)
+    else:
+        raise TaskError(f"task: got {type(task).__name__}; expected a task name, a path to a .toml file, a mapping "
+                        "of its tables or a TaskSpec")
+    return with_engine(spec, engine)
+
+
+# ------------------------------------------------------------------------------------- Algorithm 2
+def plan_demos(task: Any, *, n: int | None = None, seed: int | None = None,
+               log: Callable[[str], None] | None = None) -> "DemoSet":
+    """Plan demonstrations (Algorithm 2) and execute each in the simulator.
+
+    Each demo plans a path in the object's configuration space (OMPL), estimates a grasp, maps the
+    object path to an end-effector path and solves a collision-checked joint path that follows it;
+    executing it records the (state, action) pairs that behaviour cloning fits. A demo whose
+    execution moves the object less than ``[demos] min_progress`` of its plan is dropped.
+
+    Parameters
+    ----------
+    task : task-like
+        See :func:`load_task`.
+    n : int, optional
+        Demonstrations to plan (default the task's ``[demos] n``).
+    seed : int, optional
+        The run seed whose demonstrations these are, as ``planboot run`` plans them for that seed
+        (default: the task's own ``[planning] seed``).
+    log : callable, optional
+        Receives one line per stage and demo (default: silent).
+
+    Returns
+    -------
+    DemoSet
+        ``demos`` (each a :class:`~planboot.planning.demos.Demo`: ``t``, ``q``, ``qd``, its object
+        path and a per-stage ``report``), ``obs``/``actions`` (the executed pairs) and a ``report``
+        of what was kept and dropped.
+
+    Raises
+    ------
+    PlanningError
+        With the stage that failed (``object_plan``, ``grasp``, ``robot_path``) when no demo survives.
+    """
+    from planboot.experiments.ppb import collect_demos
+    from planboot.experiments.runner import task_for_seed
+    from planboot.planning.robot_path import quiet_ompl
+
+    spec = load_task(task)
+    if n is not None:
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ConfigError("n", n, "an integer >= 1")
+        spec = dataclasses.replace(spec, demos=dataclasses.replace(spec.demos, n=n))
+    if seed is not None:
+        spec = task_for_seed(spec, seed)
+    quiet_ompl()
+    return collect_demos(spec, log=log or (lambda *a: None))
+
+
+# ----------------------------------------------------------------------------------------- envs
+def make_env(task: Any, *, standard: bool = False, engine: str | None = None) -> "PlanbootEnv | StandardEnv":
+    """A gymnasium env of the task.
+
+    Parameters
+    ----------
+    task : task-like
+        See :func:`load_task`.
+    standard : bool
+        False (default): the paper's units, :class:`~planboot.sim.env.PlanbootEnv` (actions are
+        joint velocities in rad/s, observations ``[q_R, q_O]``). True: gymnasium's conventions,
+        :class:`~planboot.sim.env.StandardEnv` (float32 actions in [-1, 1] scaled by the velocity
+        limits, episodes truncated at the horizon), what ``gymnasium.make("planboot/...")`` gives.
+    engine : str, optional
+        Another physics engine than the task's.
+
+    The env holds a physics engine: close it (or use it as a context manager).
+    """
+    from planboot.sim.env import PlanbootEnv, StandardEnv
+
+    spec = load_task(task, engine=engine)
+    return StandardEnv(spec) if standard else PlanbootEnv(spec)
+
+
+# ------------------------------------------------------------------------------------- Algorithm 1
+@dataclass
+class Learned:
+    """What :func:`learn` returns: one :class:`~planboot.experiments.ppb.IterationResult` per
+    evaluation (iteration 0 is the initial policy) and the learner, holding the final policy
+    (``learner.dmp`` for a DMP, ``learner.policy`` for an MLP) and its search."""
+
+    results: list
+    learner: Any
+
+    @property
+    def final(self) -> "IterationResult":
+        return self.results[-1]
+
+
+def learn(task: Any, init: str = "planner", *, seed: int = 0, iterations: int | None = None,
+          rollouts: int | None = None, demos: "DemoSet | None" = None,
+          callback: Callable[["IterationResult"], Any] | None = None,
+          log: Callable[[str], None] | None = None) -> Learned:
+    """Fit a policy and improve it by policy search (Algorithm 1), in this process.
+
+    Parameters
+    ----------
+    task : task-like
+        See :func:`load_task`; its ``policy`` picks the learner (``"dmp"``: LWR + PI²-CMA,
+        ``"mlp"``: BC + DAPG, or one added with :func:`planboot.register_learner`).
+    init : {"planner", "random"} or an SB3 arm ("ppo", "sac", "bc-ppo")
+        Fit the policy to demonstrations (``"planner"``), or start from a random one.
+    seed : int
+        Every random draw derives from it: the same seed gives the same numbers.
+    iterations, rollouts : int, optional
+        Policy updates E and exploration episodes K per update (default the task's ``[search]``).
+    demos : DemoSet, optional
+        The demonstrations to fit (default: :func:`plan_demos` for this seed, when ``init`` needs them).
+    callback : callable, optional
+        ``callback(result)`` after every evaluation, with its
+        :class:`~planboot.experiments.ppb.IterationResult` (``iteration``, ``episodes``,
+        ``normalized_return``, ``success``, ``object_final`` ...).
+    log : callable, optional
+        Planning's progress lines (default: silent).
+
+    Returns
+    -------
+    Learned
+        The results and the learner with the final policy.
+    """
+    from planboot.experiments.ppb import run_ppb
+    from planboot.registry import DEMO_SOURCE, INITS, RECORDED
+
+    spec = load_task(task)
+    if init not in INITS or init == RECORDED:
+        raise ConfigError("init", init, f"one of {', '.join(i for i in INITS if i != RECORDED)} "
+                          "(recorded demonstrations: pass demos= with init='planner')")
+    budgets = {}
+    for name, v in (("iterations", iterations), ("rollouts", rollouts)):
+        if v is not None:
+            if isinstance(v, bool) or not isinstance(v, int) or v < (2 if name == "rollouts" else 1):
+                raise ConfigError(name, v, f"an integer >= {2 if name == 'rollouts' else 1}")
+            budgets[name] = v
+    if budgets:
+        spec = dataclasses.replace(spec, search=dataclasses.replace(spec.search, **budgets))
+    if demos is None and init in DEMO_SOURCE:
+        demos = plan_demos(spec, seed=seed, log=log)
+    learner = []
+    results = run_ppb(spec, init, seed, spec.search.iterations, demos,
+                      on_iteration=(lambda res, ckpt: callback(res)) if callback is not None else None,
+                      on_learner=learner.append)
+    return Learned(results, learner[0])
+
+
+# ------------------------------------------------------------------------------------ experiments
+def run_experiment(task: Any, *, inits: Sequence[str] = ("planner", "random"), seeds: int = 3,
+                   iterations: int | None = None, rollouts: int | None = None,
+                   out: str | PathLike | None = None, workers: int = 1, executor: str | None = None,
+                   address: str | None = None, checkpoints: str | None = None,
+                   log: Callable[[str], None] | None = print) -> "Run":
+    """Run (or resume) an experiment into a run directory: what ``planboot run`` does.
+
+    Parameters
+    ----------
+    task : task-like
+        See :func:`load_task`.
+    inits : sequence of str
+        The arms: ``"planner"``, ``"random"``, ``"demo:FILE"`` (recorded demonstrations), and the
+        SB3 baselines ``"ppo"``, ``"sac"``, ``"bc-ppo"`` (the ``sb3`` extra).
+    seeds : int
+        Seeds 0..seeds-1 of every arm.
+    iterations, rollouts : int, optional
+        E and K (default the task's ``[search]``).
+    out : path, optional
+        The run directory (default ``runs/TASK_INITS_sN_iE_kK``). An existing one with the same
+        configuration resumes after its last stored iteration; a different one is refused.
+    workers, executor, address
+        Where the runs execute (``"serial"``, ``"process"``, ``"ray"``; see
+        ``planboot.experiments.executors``). The numbers are the same whichever runs them.
+    checkpoints : {"all", "last"}, optional
+        Keep every iteration's checkpoint (default for a new directory) or each run's newest.
+    log : callable or None
+        Receives progress lines (default ``print``; None: silent).
+
+    Returns
+    -------
+    Run
+        The run directory, read back (:func:`open_run`).
+    """
+    from planboot.experiments.runner import make_experiment, run_experiment as run
+
+    spec = load_task(task)
+    exp = make_experiment(spec, list(inits), seeds, iterations, rollouts)
+    res = run(exp, None if out is None else Path(out), workers=workers, executor=executor, address=address,
+              checkpoints=checkpoints, log=log or (lambda *a: None))
+    return open_run(res["out"])
+
+
+@dataclass(frozen=True)
+class Run:
+    """A run directory, read back as plain Python objects (:func:`open_run`).
+
+    Attributes
+    ----------
+    path : Path
+    config : dict
+        config.json: the resolved experiment (``experiment.task`` is the task's ``to_dict()``), the
+        versions it ran with, and which checkpoints it keeps.
+    """
+
+    path: Path
+    config: dict
+
+    @property
+    def task(self) -> "TaskSpec":
+        """The task as the run resolved it (validated again)."""
+        from planboot.tasks.spec import task_from_dict
+
+        return task_from_dict(self.config["experiment"]["task"])
+
+    @property
+    def inits(self) -> list[str]:
+        return list(self.config["experiment"]["inits"])
+
+    def seeds(self, init: str) -> list[int]:
+        """The seeds arm ``init`` runs."""
+        exp = self.config["experiment"]
+        return list((exp.get("arm_seeds") or {}).get(init, exp["seeds"]))
+
+    def rows(self, init: str | None = None, seed: int | None = None) -> list[dict]:
+        """results.csv as dicts (typed: ints, floats, bools), optionally of one arm and seed. A
+        malformed row is an error naming its line."""
+        from planboot.experiments.store import RunStore
+
+        return [r for r in RunStore(self.path).rows()
+                if (init is None or r["init"] == init) and (seed is None or r["seed"] == seed)]
+
+    def summary(self) -> dict:
+        """summary.json: per arm, iteration-0 and final normalised return with statistics (IQM and
+        its bootstrap CI, the tests against the planner arm, samples to 0.8, success)."""
+        path = self.path / "summary.json"
+        if not path.is_file():
+            raise RunDirectoryError(f"{str(path)!r}: no summary yet; expected a finished (or interrupted and "
+                                    "summarised) run")
+        return json.loads(path.read_text())
+
+    def updates(self, init: str, seed: int) -> list[dict]:
+        """updates/*.jsonl of one run: the search's statistics per update."""
+        from planboot.experiments.store import RunStore
+
+        return RunStore(self.path).updates(init, seed)
+
+    def checkpoint(self, init: str, seed: int, iteration: int | None = None) -> dict:
+        """The learner's state after ``iteration`` (default the newest stored), as numpy arrays
+        (``Learner.load_state_dict`` takes it)."""
+        from planboot.experiments.store import RunStore
+
+        store = RunStore(self.path)
+        if iteration is None:
+            done = store.completed(self.config["experiment"]["task"]["name"], init, seed)
+            if not done:
+                raise RunDirectoryError(f"{str(self.path)!r}: no stored iteration of {init} seed {seed}")
+            iteration = done[-1]["iteration"]
+        ckpt = store.load_checkpoint(init, seed, iteration)
+        if ckpt is None:
+            raise RunDirectoryError(f"{str(self.path)!r}: no checkpoint of {init} seed {seed} iteration {iteration} "
+                                    f"(kept: {store.keep})")
+        return ckpt
+
+    def to_dataframe(self):
+        """results.csv as a pandas DataFrame (the ``pandas`` extra), with a ``method`` column (each
+        arm's label)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ConfigError("to_dataframe", "pandas", "an installed pandas (pip install 'planboot[pandas]')") from None
+        from planboot.registry import method_label
+
+        rows = self.rows()
+        labels = {i: method_label(self.config["experiment"]["task"], i) for i in {r["init"] for r in rows}}
+        return pd.DataFrame([{**r, "method": labels[r["init"]]} for r in rows])
+
+
+def open_run(path: str | PathLike) -> Run:
+    """Read a run directory (``planboot run``'s ``--out``) back.
+
+    Raises
+    ------
+    RunDirectoryError
+        When ``path`` holds no readable config.json.
+    """
+    root = Path(path)
+    cfg = root / "config.json"
+    try:
+        config = json.loads(cfg.read_text())
+    except (OSError, ValueError):
+        raise RunDirectoryError(f"{str(root)!r}: not a run directory (no readable config.json)") from None
+    if not isinstance(config, dict) or not isinstance(config.get("experiment"), dict):
+        raise RunDirectoryError(f"{str(cfg)!r}: not a run configuration (no \"experiment\")")
+    return Run(root, config)
+
+
+def tasks() -> list[str]:
+    """The built-in tasks' names."""
+    from planboot.tasks.spec import builtin_tasks
+
+    return list(builtin_tasks())
