@@ -60,7 +60,9 @@ def test_low_modules_never_import_high_ones():
     high = ["planboot.sim", "planboot.planning", "planboot.experiments", "planboot.cli", "planboot.benchmarks"]
     assert _offending(_files_under(*LOW), high) == {}
     # the bottom: errors, io and the registry import nothing of planboot but errors
-    assert _offending(["planboot.io", "planboot.registry", "planboot.errors", "planboot.faults"], ["planboot"]) == {}
+    bottom = _offending(["planboot.io", "planboot.registry", "planboot.errors", "planboot.faults"], ["planboot"])
+    assert {m: [h for h in hits if not h.startswith("planboot.errors")] for m, hits in bottom.items()} == {
+        m: [] for m in bottom}
     # the task spec reads the registry's names, never the learners, torch or an engine
     assert "planboot.registry" in _imports(FILES["planboot.tasks.spec"])
     assert _offending(["planboot.tasks.spec"], ["torch", "pybullet", "planboot._bullet", "mujoco"]) == {}

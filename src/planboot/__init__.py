@@ -22,7 +22,7 @@ __version__ = "0.2.0"
 _API = {
     "load_task": "planboot.api", "plan_demos": "planboot.api", "make_env": "planboot.api",
     "learn": "planboot.api", "Learned": "planboot.api", "run_experiment": "planboot.api",
-    "open_run": "planboot.api", "Run": "planboot.api", "tasks": "planboot.api",
+    "open_run": "planboot.api", "Run": "planboot.api", "task_names": "planboot.api",
     "register_learner": "planboot.registry", "register_search": "planboot.registry",
     "Learner": "planboot.experiments.learners", "ParameterSearch": "planboot.experiments.learners",
     "SearchContext": "planboot.experiments.learners", "IterationResult": "planboot.experiments.ppb",

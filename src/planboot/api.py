@@ -142,7 +142,7 @@ def make_env(task: Any, *, standard: bool = False, engine: str | None = None) ->
     from planboot.sim.env import PlanbootEnv, StandardEnv
 
     spec = load_task(task, engine=engine)
-    return StandardEnv(spec) if standard else PlanbootEnv(spec)
+    return StandardEnv(PlanbootEnv(spec)) if standard else PlanbootEnv(spec)
 
 
 # ------------------------------------------------------------------------------------- Algorithm 1
@@ -157,7 +157,16 @@ class Learned:
 
     @property
     def final(self) -> "IterationResult":
+        """The last evaluation's result."""
         return self.results[-1]
+
+    @property
+    def policy(self) -> Any:
+        """The final policy: a :class:`~planboot.policies.dmp.DMP` (one per joint, with the
+        search's parameters) or a :class:`~planboot.policies.mlp.GaussianMLP`; a plugin learner's
+        ``current_policy()``, or None if it has none."""
+        current = getattr(self.learner, "current_policy", None)
+        return current() if callable(current) else None
 
 
 def learn(task: Any, init: str = "planner", *, seed: int = 0, iterations: int | None = None,
@@ -363,7 +372,7 @@ def open_run(path: str | PathLike) -> Run:
     return Run(root, config)
 
 
-def tasks() -> list[str]:
+def task_names() -> list[str]:
     """The built-in tasks' names."""
     from planboot.tasks.spec import builtin_tasks
 

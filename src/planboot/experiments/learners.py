@@ -223,6 +223,10 @@ class DMPLearner:
             faults += tr.fault is not None
         return Rollouts(costs, -costs.sum(axis=1), finals, left, faults)
 
+    def current_policy(self) -> DMP:
+        """The policy being evaluated: the DMP with the search's mean parameters."""
+        return self.dmp.with_params(self.search.mean)
+
     def evaluate(self, on_step=None) -> Rollouts:
         """One noise-free episode of the search mean; ``on_step(step)`` after each step."""
         return self.rollout(self.search.mean[None, :], on_step)
@@ -292,6 +296,10 @@ class MLPLearner:
             act_std = m.random_action_scale * self.env.velocity_limits
             self.policy.set_normalization(start, np.ones(obs_dim), np.zeros(self.env.n_joints), act_std)
             self.search = NPG(self.policy, NPGConfig(**common), value_generator=value_gen)
+
+    def current_policy(self):
+        """The Gaussian MLP being improved (``policies.mlp.GaussianMLP``)."""
+        return self.policy
 
     def evaluate(self, on_step=None) -> Rollouts:
         """One episode of the policy's mean action; ``on_step(step)`` after each step."""
