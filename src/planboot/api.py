@@ -229,7 +229,7 @@ def run_experiment(task: Any, *, inits: Sequence[str] = ("planner", "random"), s
                    iterations: int | None = None, rollouts: int | None = None,
                    out: str | PathLike | None = None, workers: int = 1, executor: str | None = None,
                    address: str | None = None, checkpoints: str | None = None,
-                   log: Callable[[str], None] | None = print) -> "Run":
+                   trackers: Sequence[str] | None = None, log: Callable[[str], None] | None = print) -> "Run":
     """Run (or resume) an experiment into a run directory: what ``planboot run`` does.
 
     Parameters
@@ -251,6 +251,8 @@ def run_experiment(task: Any, *, inits: Sequence[str] = ("planner", "random"), s
         ``planboot.experiments.executors``). The numbers are the same whichever runs them.
     checkpoints : {"all", "last"}, optional
         Keep every iteration's checkpoint (default for a new directory) or each run's newest.
+    trackers : sequence of {"tensorboard", "wandb"}, optional
+        Also log every row and update there (``planboot.experiments.tracking``; their extras).
     log : callable or None
         Receives progress lines (default ``print``; None: silent).
 
@@ -264,7 +266,7 @@ def run_experiment(task: Any, *, inits: Sequence[str] = ("planner", "random"), s
     spec = load_task(task)
     exp = make_experiment(spec, list(inits), seeds, iterations, rollouts)
     res = run(exp, None if out is None else Path(out), workers=workers, executor=executor, address=address,
-              checkpoints=checkpoints, log=log or (lambda *a: None))
+              checkpoints=checkpoints, trackers=trackers, log=log or (lambda *a: None))
     return open_run(res["out"])
 
 

@@ -169,6 +169,12 @@ def _budget_args(p, scope: str = "") -> None:
                    help="worker processes, or Ray tasks at once (default: number of cores)")
 
 
+def _log_arg(p) -> None:
+    p.add_argument("--log", default=None, metavar="TRACKERS",
+                   help="also log every row and update to tensorboard and/or wandb (comma-separated; their extras; "
+                        "'none' stops; default: the run directory's own choice, none for a new one)")
+
+
 def _executor_args(p) -> None:
     from planboot.experiments.executors import EXECUTORS
 
@@ -208,6 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
     rn.add_argument("--checkpoints", choices=("all", "last"), default=None,
                     help="keep every iteration's checkpoint (default for a new --out: any iteration's policy can be "
                          "rendered) or only each run's newest (what resume needs)")
+    _log_arg(rn)
     _engine_arg(rn)
 
     rp = sub.add_parser("reproduce", help="the paper's Figure 3: every task, planner vs random, many seeds")
@@ -230,6 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="output directory (default runs/reproduce, runs/reproduce_ENGINE with --engine)")
     rp.add_argument("--checkpoints", choices=("all", "last"), default="last",
                     help="keep every iteration's checkpoint or only each run's newest (default last: what resume needs)")
+    _log_arg(rp)
     _executor_args(rp)
     _engine_arg(rp, "each task file's [sim] engine")
 
@@ -349,10 +357,20 @@ def cmd_run(args) -> int:
     exp = make_experiment(task, args.init, args.seeds, args.iterations, args.rollouts)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     res = run_experiment(exp, args.out, workers=workers, gui=args.gui, executor=args.executor, address=args.address,
-                         checkpoints=args.checkpoints)
+                         checkpoints=args.checkpoints, trackers=_trackers(args))
     print(format_summary(res["summary"]))
     print(f"run directory: {res['out']} (results.csv, curves.png, summary.json, config.json, demos/, checkpoints/)")
     return 1 if res["failures"] else 0
+
+
+def _trackers(args):
+    """--log as the runner takes it: None (the run directory's own choice) or the trackers, checked
+    before anything runs."""
+    if args.log is None:
+        return None
+    from planboot.experiments.tracking import check_trackers
+
+    return list(check_trackers(args.log))
 
 
 def _check_address(args) -> None:
@@ -377,7 +395,7 @@ def cmd_reproduce(args) -> int:
         engine_class(name)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     summary = reproduce(plan, executor=args.executor or "process", workers=workers, address=args.address,
-                        checkpoints=args.checkpoints)
+                        checkpoints=args.checkpoints, trackers=_trackers(args))
     print(summary_markdown(summary), end="")
     print(f"wrote {plan.out}/figure3.png (.pdf), summary.md, summary.json and a run directory per task")
     return 1 if summary["failed"] else 0

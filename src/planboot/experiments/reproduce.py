@@ -122,11 +122,12 @@ def expected_seconds(plan: Plan, workers: int, done: int = 0) -> float:
 
 
 def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: str | None = None,
-              log=print, checkpoints: str | None = "last") -> dict:
+              log=print, checkpoints: str | None = "last", trackers=None) -> dict:
     """Run (or resume) every run of ``plan``; write the figure and the summaries; return the summary.
 
     ``checkpoints``: a reproduction keeps only each run's newest checkpoint by default (what resume
-    needs; 20 seeds of every iteration's would be hundreds of MB); "all" keeps every iteration's."""
+    needs; 20 seeds of every iteration's would be hundreds of MB); "all" keeps every iteration's.
+    ``trackers``: TensorBoard / W&B (``experiments.tracking``), default each run directory's own."""
     out = plan.out
     out.mkdir(parents=True, exist_ok=True)
     stores = [(e, RunStore(plan.run_dir(e))) for e in plan.experiments]
@@ -135,7 +136,7 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
             stack.enter_context(store.lock())
         jobs, unplanned = [], []
         for e, store in stores:
-            ready, failed = jobs_of(e, store.root, start_run(e, store, log, checkpoints))
+            ready, failed = jobs_of(e, store.root, start_run(e, store, log, checkpoints, trackers))
             jobs += ready
             unplanned += failed
         # longest runs first, so that no core idles at the end waiting for one long run

@@ -183,15 +183,29 @@ def run_one(task: TaskSpec, init: str, seed: int, iterations: int, out: str, gui
 
 
 def _run_one_locked(task, init, seed, iterations, out, store, gui, on_row) -> int:
-    from planboot.planning.demos import DemoSet
-    from planboot.sim.env import PlanbootEnv
-
     done = store.completed(task.name, init, seed)
     # a row lost or torn after its checkpoint was written (killed, power cut) comes back from it
     if store.restore_row(init, seed, done[-1]["iteration"] + 1 if done else 0):
         done = store.completed(task.name, init, seed)
-    if done and done[-1]["iteration"] >= iterations:
-        return 0
+    config = store.config()
+    tracker = None
+    if config.get("trackers"):  # --log: TensorBoard, W&B (experiments.tracking); copies stored rows first
+        from planboot.experiments.tracking import RunTracker
+
+        tracker = RunTracker(config["trackers"], store, task.name, init, seed)
+    try:
+        if done and done[-1]["iteration"] >= iterations:
+            return 0
+        return _run_from(task, init, seed, iterations, out, store, gui, on_row, done, config, tracker)
+    finally:
+        if tracker is not None:
+            tracker.close()
+
+
+def _run_from(task, init, seed, iterations, out, store, gui, on_row, done, config, tracker) -> int:
+    from planboot.planning.demos import DemoSet
+    from planboot.sim.env import PlanbootEnv
+
     root = demo_dir(out, task, init, seed)
     if DEMO_SOURCE.get(init) == "planner" and not task.demos.shared:
         with store.job_lock("demos", seed):  # the planner arm and bc-ppo share the seed's demos: planned once
@@ -220,16 +234,23 @@ def _run_one_locked(task, init, seed, iterations, out, store, gui, on_row) -> in
         }
         store.save_checkpoint(init, seed, res.iteration, ckpt, row=row)
         store.append(row)
+        if tracker is not None:
+            tracker.row(row)
         count += 1
         if on_row is not None:
             on_row()
 
+    def on_update(it, stats):
+        store.append_update(init, seed, it, stats)
+        if tracker is not None:
+            tracker.update(it, stats)
+
     env = PlanbootEnv(task, gui=gui) if gui else None
     try:
         # an SB3 arm runs with what config.json records for it (whatever this process's defaults are)
-        settings = (store.config().get("experiment", {}).get("sb3", {}).get(init) if init in SB3_INITS else None)
+        settings = (config.get("experiment", {}).get("sb3", {}).get(init) if init in SB3_INITS else None)
         run_ppb(task, init, seed, iterations, demos, env=env, resume=resume, on_iteration=on_iteration,
-                on_update=lambda it, stats: store.append_update(init, seed, it, stats), settings=settings)
+                on_update=on_update, settings=settings)
     finally:
         if env is not None:
             env.close()
@@ -373,12 +394,13 @@ def prepare_recorded_demos(exp: Experiment, out: Path, log=print) -> None:
 
 def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, gui: bool = False,
                    log=print, executor: str | None = None, address: str | None = None,
-                   checkpoints: str | None = None) -> dict:
+                   checkpoints: str | None = None, trackers=None) -> dict:
     """Run (or resume) every (init, seed) of ``exp`` into ``out``; returns the summary.
 
     ``executor`` (see ``experiments.executors``): default ``"process"`` with more than one worker,
     else ``"serial"``; ``gui`` runs serially in a PyBullet window. ``checkpoints`` (``store.CHECKPOINTS``):
     keep every iteration's or only the newest (default: "all" for a new directory, else its own choice).
+    ``trackers``: ``"tensorboard"``, ``"wandb"`` (``experiments.tracking``; default: the directory's own).
     """
     if workers < 1:
         raise ConfigError("--workers", workers, "an integer >= 1")
@@ -386,7 +408,7 @@ def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, g
     out = Path(out) if out is not None else default_out(exp)
     store = RunStore(out)
     with store.lock():
-        jobs, unplanned = jobs_of(exp, out, start_run(exp, store, log, checkpoints))
+        jobs, unplanned = jobs_of(exp, out, start_run(exp, store, log, checkpoints, trackers))
         progress = Progress(len(jobs) * (exp.iterations + 1), exp.task.name)
         poll = lambda: progress.update(count_rows([(exp, store)]))  # noqa: E731
         poll()
@@ -400,7 +422,8 @@ def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, g
         return finish_run(exp, store, unplanned + failures)
 
 
-def start_run(exp: Experiment, store: RunStore, log=print, checkpoints: str | None = None) -> dict[str, Exception]:
+def start_run(exp: Experiment, store: RunStore, log=print, checkpoints: str | None = None,
+              trackers=None) -> dict[str, Exception]:
     """Create or check the run directory and plan the demos once; ``checkpoints`` ("all", "last" or
     None: the directory's own choice, "all" for a new one) is what it keeps of each run's checkpoints.
 
@@ -414,8 +437,13 @@ def start_run(exp: Experiment, store: RunStore, log=print, checkpoints: str | No
 
     if checkpoints is not None and checkpoints not in CHECKPOINTS:
         raise ConfigError("--checkpoints", checkpoints, f"one of {', '.join(CHECKPOINTS)}")
+    if trackers is not None:
+        from planboot.experiments.tracking import check_trackers
+
+        trackers = list(check_trackers(trackers))
     config = {"experiment": exp.to_dict(), "versions": versions(),
-              **({"checkpoints": checkpoints} if checkpoints is not None else {})}
+              **({"checkpoints": checkpoints} if checkpoints is not None else {}),
+              **({"trackers": trackers} if trackers is not None else {})}
     if store.init(config):
         log(f"resuming {store.root}")
     unplanned = {}

@@ -149,9 +149,12 @@ class RunStore:
                     f"--out: {str(self.root)!r} holds a run with a different configuration ({where}); "
                     "expected a new --out directory, or the command that created it (which resumes it)"
                 )
-            keep = config.get("checkpoints")
-            if keep is not None and old.get("checkpoints", "all") != keep:  # the newest command's choice holds
-                atomic_write_json(cfg_path, {**old, "checkpoints": keep})
+            # what to keep and where to log are not the experiment: the newest command's choice holds
+            for key, default in (("checkpoints", "all"), ("trackers", [])):
+                want = config.get(key)
+                if want is not None and old.get(key, default) != want:
+                    old = {**old, key: want}
+                    atomic_write_json(cfg_path, old)
             self._keep = None
             self.repair()
             return True
