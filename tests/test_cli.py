@@ -275,8 +275,11 @@ def test_ctrl_c_to_the_whole_process_group_is_one_line_and_leaves_no_worker(tmp_
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 130
-    assert err.strip().splitlines() == [
-        "planboot: interrupted; completed iterations are kept, rerun the same command to resume"], err
+    # besides the progress display (one line per refresh when stderr is not a terminal; whether one
+    # is due before the interrupt depends on the machine's speed), exactly the one line
+    lines = [line for line in err.strip().splitlines() if not line.startswith("drawer [")]
+    assert lines == ["planboot: interrupted; completed iterations are kept, rerun the same command to resume"], err
+    assert "Traceback" not in err
     assert len(RunStore(out).rows()) >= 4
     for _ in range(50):  # the workers are gone too
         try:

@@ -135,6 +135,10 @@ class RunStore:
                 raise RunDirectoryError(f"--out: {str(cfg_path)!r} is not a readable run configuration; "
                                         "expected a new directory or an intact run directory") from None
             new = _normalise(config.get("experiment"))
+            if isinstance(old, dict) and _upgraded(old) != old:  # written by an older planboot: today's layout
+                old = _upgraded(old)
+                if old.get("experiment") == new:
+                    atomic_write_json(cfg_path, old)
             added = adds_arms(old.get("experiment") if isinstance(old, dict) else None, new)
             if added:  # the same experiment with more arms: theirs are added, the stored rows kept
                 old = {**old, "experiment": new}
@@ -145,9 +149,12 @@ class RunStore:
                     f"--out: {str(self.root)!r} holds a run with a different configuration ({where}); "
                     "expected a new --out directory, or the command that created it (which resumes it)"
                 )
-            keep = config.get("checkpoints")
-            if keep is not None and old.get("checkpoints", "all") != keep:  # the newest command's choice holds
-                atomic_write_json(cfg_path, {**old, "checkpoints": keep})
+            # what to keep and where to log are not the experiment: the newest command's choice holds
+            for key, default in (("checkpoints", "all"), ("trackers", [])):
+                want = config.get(key)
+                if want is not None and old.get(key, default) != want:
+                    old = {**old, key: want}
+                    atomic_write_json(cfg_path, old)
             self._keep = None
             self.repair()
             return True
@@ -337,6 +344,16 @@ def adds_arms(old, new) -> list[str]:
         if any(i in old_inits and i not in o for i in n):  # a stored arm's settings may not change
             return []
     return [i for i in new_inits if i not in old_inits]
+
+
+def _upgraded(config: dict) -> dict:
+    """A stored config.json with its task in today's layout (``tasks.spec.upgrade_task_dict``)."""
+    from planboot.tasks.spec import upgrade_task_dict
+
+    exp = config.get("experiment")
+    if not isinstance(exp, dict) or not isinstance(exp.get("task"), dict):
+        return config
+    return {**config, "experiment": {**exp, "task": upgrade_task_dict(exp["task"])}}
 
 
 def _first_difference(old, new, path: str = "") -> str:

@@ -195,7 +195,8 @@ class RobotModel:
         """Position (3,) and rotation matrix (3, 3) of the ee link frame at ``q`` (sets the joints)."""
         self.set_q(q)
         st = pb.getLinkState(self.body, self.ee_link, computeForwardKinematics=True, physicsClientId=self.client)
-        R = quat_to_matrix(st[1]) @ self._R_link_com.T
+        # PyBullet's own conversion (C): the hot path of IK, where scipy's per-call overhead costs 1.7x
+        R = np.asarray(pb.getMatrixFromQuaternion(st[1]), dtype=float).reshape(3, 3) @ self._R_link_com.T
         p = np.asarray(st[0], dtype=float) - R @ self._com_pos_in_link
         return p, R
 
