@@ -370,8 +370,8 @@ def test_default_run_directories_differ_by_overrides():
 
 @pytest.mark.parametrize("args, line", [
     (["run", "drawer", "--set", "search.rolouts=3"],
-     "planboot: error: search.rolouts: unknown key; accepted keys are covariance_ceiling, covariance_floor, eliteness, "
-     "goal_std, iterations, random_weight_std, rollouts, tau_std, weight_std (from --set search.rolouts=3)"),
+     "planboot: error: search.rolouts: unknown key; accepted keys are algorithm, iterations, rollouts "
+     "(from --set search.rolouts=3)"),
     (["run", "drawer", "--set", "search.rollouts=many"],
      "planboot: error: search.rollouts: got 'many'; expected an integer (from --set search.rollouts=many)"),
     (["plan", "drawer", "--set", "sim.mujoco.collision=boxes"],
@@ -385,7 +385,8 @@ def test_default_run_directories_differ_by_overrides():
      "sim.mujoco.collision=primitive (see planboot reproduce --help)"),
     (["reproduce", "--tasks", "drawer,tball", "--set", "serch.rollouts=3"],
      "planboot: error: serch: unknown key; accepted keys are demos, description, dmp, env_id, fixtures, horizon, "
-     "mlp, name, noise, npg, object, planning, policy, reward, robot, search, sim, suite (from --set serch.rollouts=3)"),
+     "mlp, name, noise, npg, object, pi2cma, planning, policy, reward, robot, search, sim, suite; or the [serch] "
+     "table of a registered learner or search, and none is named 'serch' (from --set serch.rollouts=3)"),
     (["ablate", "noise", "drawer", "--set", "noise.seed=2"],
      "planboot: error: --set: got 'noise.seed=2'; expected no noise.* key with ablate noise (the ablation sets "
      "[noise] itself)"),

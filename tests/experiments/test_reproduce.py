@@ -251,15 +251,15 @@ def test_quick_and_full_budgets():
 
 
 def test_overrides_are_set_in_every_task_and_recorded():
-    given = ["search.eliteness=5", "reward.c=50"]
+    given = ["pi2cma.eliteness=5", "reward.c=50"]
     plan = plan_reproduction(tasks=["drawer", "tball"], quick=True, overrides=given)
-    assert [(e.task.search.eliteness, e.task.reward.c, e.overrides) for e in plan.experiments] == \
+    assert [(e.task.pi2cma.eliteness, e.task.reward.c, e.overrides) for e in plan.experiments] == \
         [(5.0, 50.0, tuple(given))] * 2
     assert all(e.to_dict()["overrides"] == given for e in plan.experiments)
     # the rest as without them (the quick budgets too), and no "overrides" key without any
     plain = plan_reproduction(tasks=["drawer", "tball"], quick=True)
     assert [e.iterations for e in plan.experiments] == [e.iterations for e in plain.experiments]
-    assert all("overrides" not in e.to_dict() and e.task.search.eliteness == 10.0 for e in plain.experiments)
+    assert all("overrides" not in e.to_dict() and e.task.pi2cma.eliteness == 10.0 for e in plain.experiments)
 
 
 @pytest.mark.parametrize("args, words", [

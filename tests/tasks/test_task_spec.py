@@ -439,9 +439,9 @@ def test_overrides_are_read_as_toml_values_or_bare_words():
 
 def test_overrides_in_order_and_as_a_mapping():
     assert load_task("drawer", ["search.rollouts=3", "search.rollouts=7"]).search.rollouts == 7
-    t = load_task("drawer", {"search.rollouts": 4, "search.goal_std": "0.25", "demos.shared": True,
+    t = load_task("drawer", {"search.rollouts": 4, "pi2cma.goal_std": "0.25", "demos.shared": True,
                              "mlp.hidden": [8], "planning.planner": "rrtstar"})
-    assert (t.search.rollouts, t.search.goal_std, t.demos.shared, t.mlp.hidden, t.planning.planner) == \
+    assert (t.search.rollouts, t.pi2cma.goal_std, t.demos.shared, t.mlp.hidden, t.planning.planner) == \
         (4, 0.25, True, (8,), "rrtstar")
     from planboot.tasks.spec import apply_overrides
 
