@@ -356,8 +356,15 @@ def cmd_run(args) -> int:
 
 
 def _check_address(args) -> None:
-    if args.address is not None and args.executor != "ray":
+    """--address only with --executor ray, and a cluster that answers there: checked before the run
+    directory is written or anything planned (the executor connects later)."""
+    if args.address is None:
+        return
+    if args.executor != "ray":
         raise PlanbootError(f"--address: got {args.address!r}; expected it only with --executor ray")
+    from planboot.experiments.executors import check_address
+
+    check_address(args.address)
 
 
 def cmd_reproduce(args) -> int:

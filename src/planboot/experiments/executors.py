@@ -14,8 +14,16 @@ on.
 ``serial`` runs the jobs one after the other in this process. ``process`` (the default) runs them on
 a pool of ``workers`` local processes (spawned, so each has a fresh PyBullet and torch). ``ray`` submits
 them to a Ray cluster: ``address=None`` starts a local Ray instance for the duration of the call,
-``address="ray://host:10001"`` (or ``"auto"``) connects to a running cluster; every node must see the
-run directory at the same path (a shared filesystem).
+``address="ray://host:10001"`` (a Ray Client server: the ``ray[client]`` extra, as in ``planboot[ray]``),
+``"host:6379"`` (a head's GCS, from a node of the cluster) or ``"auto"`` (the cluster of ``RAY_ADDRESS``,
+else the one ``ray start`` left on this machine) connects to a running cluster. The jobs get the run
+directory as an absolute path: every node must see it at that path (a shared filesystem), and import
+the same planboot (the workers take the environment of ``ray start``, e.g. its ``PYTHONPATH``). An
+address that cannot be reached is a one-line :class:`~planboot.errors.ConfigError` within
+:data:`CONNECT_TIMEOUT` seconds: its host and port are tried with a plain TCP connection before Ray,
+whose client would retry for half a minute and whose core logs each attempt to stderr (kept off the
+terminal while Ray connects). A cluster of ``ray start`` (Ray >= 2.59) requires token authentication:
+this process needs ``RAY_AUTH_MODE=token`` and the cluster's token, and the line says so.
 
 Rollouts inside an update are not spread over workers. Measured on the 2-core development machine,
 one drawer update's 10 rollouts take 0.83 s in one process and 0.63 s split over two persistent
@@ -27,10 +35,14 @@ are fewer runs than cores.
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import multiprocessing as mp
 import os
 import signal
+import socket
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -40,6 +52,11 @@ from planboot.errors import ConfigError
 from planboot.tasks.spec import TaskSpec
 
 EXECUTORS = ("serial", "process", "ray")
+
+# seconds to wait for the TCP connection to a Ray cluster's address before calling it unreachable
+CONNECT_TIMEOUT = 5.0
+
+RAY_ADDRESSES = "the address of a running Ray cluster: ray://HEAD:10001 (its Ray Client server) or auto"
 
 
 @dataclass(frozen=True)
@@ -201,11 +218,12 @@ def _ray(run, jobs, workers, address, poll, retries, log) -> list[Failure]:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
                      configure_logging=False, runtime_env={"env_vars": {"RAY_USAGE_STATS_ENABLED": "0"}})
         else:
-            ray.init(address=address, log_to_driver=False, configure_logging=False)
+            connect_ray(ray, address)
         started = True
     # max_retries restarts a job whose worker process died; an exception the job raises is final
     remote = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=False)(run)
-    refs = {remote.remote(job): job for job in jobs}
+    # a worker's working directory is not this process's (a Ray Client's never is): absolute paths
+    refs = {remote.remote(dataclasses.replace(job, out=os.path.abspath(job.out))): job for job in jobs}
     failures = []
     try:
         pending = list(refs)
@@ -232,3 +250,122 @@ def _ray(run, jobs, workers, address, poll, retries, log) -> list[Failure]:
         if started:
             ray.shutdown()
     return failures
+
+
+def connect_ray(ray, address: str) -> None:
+    """``ray.init(address)``, or a one-line :class:`ConfigError` naming ``--address`` and why Ray is
+    not there (see the module docstring): the address is checked first (:func:`check_address`).
+
+    While Ray connects, file descriptor 2 goes to a temporary file: Ray's C++ core logs every retry
+    there (``gcs_client.cc: Failed to get cluster ID ...``), which the one line replaces. A cluster
+    that refuses this process's authentication (``ray start`` enables token authentication by
+    default since Ray 2.59, a client only with ``RAY_AUTH_MODE=token``) is named as such."""
+    check_address(address)
+    try:
+        with _stderr_to_file() as log, warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the client's "connection timed out" warning: said below, once
+            ray.init(address=address, log_to_driver=False, configure_logging=False)
+    except (ConnectionError, TimeoutError, RuntimeError, ValueError) as e:
+        ray.shutdown()
+        raise UnreachableAddress(address, _why_not_connected(address, e, "".join(log))) from None
+
+
+def _why_not_connected(address: str, e: Exception, log: str) -> str:
+    mode = os.environ.get("RAY_AUTH_MODE", "").lower()
+    token = ("set RAY_AUTH_MODE=token in this environment, with the cluster's token in RAY_AUTH_TOKEN or "
+             "~/.ray/auth_token (ray get-auth-token prints it)")
+    if "Unauthenticated" in log or "InvalidAuthToken" in log:
+        if mode == "token":
+            return "the cluster refused this process's authentication token: give it the cluster's (RAY_AUTH_TOKEN)"
+        return f"the cluster requires token authentication: {token}"
+    if address == "auto" and not os.environ.get("RAY_ADDRESS"):
+        return "no running Ray cluster found: RAY_ADDRESS is not set and ray start left none on this machine"
+    reason = " ".join(str(e).split())[:200] or type(e).__name__
+    if mode != "token":  # the Ray Client's timeout says nothing of why: the likeliest cause since Ray 2.59
+        reason += f"; if the cluster uses token authentication (ray start's default), {token}"
+    return reason
+
+
+@contextlib.contextmanager
+def _stderr_to_file():
+    """Send file descriptor 2 (C++ libraries write there directly) to a temporary file for the
+    duration; yields a list that receives the file's text afterwards."""
+    import tempfile
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    text: list[str] = []
+    with tempfile.TemporaryFile() as f:
+        os.dup2(f.fileno(), 2)
+        try:
+            yield text
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            f.seek(0)
+            text.append(f.read(1 << 20).decode(errors="replace"))
+
+
+def check_address(address: str) -> None:
+    """Fail fast, before anything is planned or written: a one-line :class:`ConfigError` if
+    ``address`` (or, for ``"auto"``, ``RAY_ADDRESS``) is not a Ray address, needs the Ray Client
+    that is not installed, or names a host and port that take no TCP connection
+    (:func:`check_reachable`). ``"auto"`` without ``RAY_ADDRESS`` is left to ``ray.init``."""
+    import importlib.util
+
+    target = (os.environ.get("RAY_ADDRESS") or None) if address == "auto" else address  # what Ray connects to
+    if target is None or target == "auto":
+        return
+    if target.startswith("ray://") and importlib.util.find_spec("grpc") is None:
+        raise ConfigError("--address", address, "Ray Client installed for a ray:// address: "
+                          "pip install 'planboot[ray]' (it installs ray[client])")
+    check_reachable(address, target)
+
+
+def check_reachable(address: str, target: str, timeout: float = CONNECT_TIMEOUT) -> None:
+    """Raise a one-line :class:`ConfigError` unless a TCP connection to ``target``'s host and port
+    (``ray://HOST[:PORT]``, port 10001 by default, or ``HOST:PORT``) opens within ``timeout`` seconds."""
+    from urllib.parse import urlsplit
+
+    client = target.startswith("ray://")
+    try:
+        parts = urlsplit(target if client else f"//{target}")
+        host, port = parts.hostname, parts.port or (10001 if client else None)
+    except ValueError:  # a port that is not a number in 0..65535
+        host = port = None
+    if not host or port is None:
+        raise ConfigError("--address", address, RAY_ADDRESSES) from None
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except (socket.gaierror, UnicodeError) as e:
+        raise UnreachableAddress(address, f"unknown host {host!r}: {getattr(e, 'strerror', None) or e}") from None
+    try:
+        family, kind, proto, _, sockaddr = infos[0]
+        with socket.socket(family, kind, proto) as sock:
+            sock.settimeout(timeout)
+            sock.connect(sockaddr)
+    except ConnectionRefusedError:
+        raise UnreachableAddress(address, f"{host}:{port} refused the connection") from None
+    except (socket.timeout, TimeoutError):
+        raise UnreachableAddress(address, f"no answer from {host}:{port} within {timeout:g} s") from None
+    except OSError as e:
+        raise UnreachableAddress(address, f"{host}:{port}: {e.strerror or e}") from None
+
+
+class UnreachableAddress(ConfigError):
+    """``--address`` names no Ray cluster that answers: the address, why, and what is accepted."""
+
+    def __init__(self, address: str, reason: str):
+        super().__init__("--address", address, RAY_ADDRESSES)
+        self.reason = reason
+        self.args = (f"--address: got {address!r}; cannot connect to a Ray cluster there ({reason}); "
+                     f"expected {RAY_ADDRESSES}",)
+
+    def __str__(self) -> str:
+        return self.args[0]
+
+    def __reduce__(self):
+        return type(self), (self.value, self.reason)
+
+
