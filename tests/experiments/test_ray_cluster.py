@@ -1,0 +1,178 @@
+"""The Ray executor on a running cluster (``ray start --head``, as the README's cluster instructions
+say): ``--address ray://HEAD:PORT`` (Ray Client) and ``--address auto`` give the rows of a serial
+run, and an address where no cluster answers is one line with exit status 2, at once."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+import planboot
+
+SRC = str(Path(planboot.__file__).resolve().parents[1])  # the planboot these tests import
+RUN = ["run", "drawer", "--init", "planner,random", "--seeds", "2", "--iterations", "1", "--rollouts", "2"]
+
+
+# the cluster's authentication token (ray start enables token authentication since Ray 2.59): its own,
+# not whatever ~/.ray/auth_token holds
+TOKEN = uuid.uuid4().hex + uuid.uuid4().hex
+AUTH = {"RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": TOKEN}
+
+
+def _env(**extra) -> dict:
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("DISPLAY", "WAYLAND_DISPLAY", "RAY_ADDRESS") and not k.startswith("RAY_AUTH")}
+    env["PYTHONPATH"] = os.pathsep.join([SRC, *filter(None, [os.environ.get("PYTHONPATH")])])
+    env["RAY_USAGE_STATS_ENABLED"] = "0"
+    return {**env, **extra}
+
+
+def _cli(*args, cwd, timeout=600, **env):
+    return subprocess.run([sys.executable, "-m", "planboot.cli", *args], capture_output=True, text=True,
+                          cwd=cwd, timeout=timeout, env=_env(**env))
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _listening(port: int) -> bool:
+    try:
+        socket.create_connection(("127.0.0.1", port), timeout=1.0).close()
+        return True
+    except OSError:
+        return False
+
+
+def _rows(out: Path) -> list[str]:
+    """results.csv's rows as written (workers append in any order: sorted)."""
+    lines = (out / "results.csv").read_text().splitlines()
+    assert lines[0].startswith("task,init,seed,iteration")
+    return sorted(lines[1:])
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """A one-node Ray cluster on 127.0.0.1 (2 CPUs) whose workers import this planboot; yields
+    (GCS port, Ray Client port). Started with ``--block`` in its own session, so that the teardown
+    stops exactly the processes it started (not every Ray on the machine, as ``ray stop`` would)."""
+    pytest.importorskip("ray")
+    pytest.importorskip("grpc")  # ray[client]
+    gcs, client = _free_port(), _free_port()
+    temp = tempfile.mkdtemp(prefix="pbray", dir="/tmp")  # short: Ray's socket paths must fit 107 bytes
+    log_path = tmp_path_factory.mktemp("ray") / "ray_start.log"
+    ray = str(Path(sys.executable).with_name("ray"))
+    with open(log_path, "w") as log:
+        head = subprocess.Popen(
+            [ray, "start", "--head", "--block", f"--port={gcs}", f"--ray-client-server-port={client}",
+             "--node-ip-address=127.0.0.1", "--num-cpus=2", "--disable-usage-stats", "--include-dashboard=false",
+             f"--temp-dir={temp}"],
+            env=_env(**AUTH), stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 180
+        while not (_listening(gcs) and _listening(client)):
+            if head.poll() is not None or time.monotonic() > deadline:
+                pytest.fail(f"ray start did not come up:\n{log_path.read_text()[-3000:]}")
+            time.sleep(0.5)
+        yield gcs, client
+    finally:
+        head.send_signal(signal.SIGTERM)  # --block: stops the node's processes and exits
+        try:
+            head.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            pass
+        try:  # whatever of its session is left (workers): only what this fixture started
+            os.killpg(head.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        head.wait()
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def serial_rows(tmp_path_factory):
+    out = tmp_path_factory.mktemp("serial") / "run"
+    r = _cli(*RUN, "--executor", "serial", "--out", str(out), cwd=out.parent)
+    assert r.returncode == 0, r.stderr
+    rows = _rows(out)
+    assert len(rows) == 2 * 2 * 2 and {row.split(",")[1] for row in rows} == {"planner", "random"}
+    return rows
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("how", ["ray://", "auto"])
+def test_a_running_cluster_gives_the_serial_rows(cluster, serial_rows, tmp_path, how):
+    gcs, client = cluster
+    if how == "ray://":  # Ray Client: its workers do not share this process's working directory
+        address, env = f"ray://127.0.0.1:{client}", {}
+    else:  # auto: the cluster of RAY_ADDRESS (not /tmp/ray's newest, which any other Ray may be)
+        address, env = "auto", {"RAY_ADDRESS": f"127.0.0.1:{gcs}"}
+    # a relative --out: the jobs must get it as an absolute path
+    r = _cli(*RUN, "--executor", "ray", "--address", address, "--workers", "2", "--out", "run", cwd=tmp_path,
+             **AUTH, **env)
+    assert r.returncode == 0, r.stderr
+    assert "Traceback" not in r.stderr
+    assert _rows(tmp_path / "run") == serial_rows
+    for init in ("planner", "random"):  # the workers wrote the final checkpoints there too
+        for seed in (0, 1):
+            assert (tmp_path / "run" / "checkpoints" / f"{init}_seed{seed}" / "iter_0001.npz").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("how", ["ray://", "auto"])
+def test_a_cluster_that_wants_a_token_is_named_in_one_line(cluster, tmp_path, how):
+    """Without RAY_AUTH_MODE=token, the cluster refuses the connection: one line that says what to set,
+    and none of the lines Ray's C++ core logs per retry (``gcs_client.cc: ... Unauthenticated``)."""
+    gcs, client = cluster
+    if how == "ray://":
+        address, env = f"ray://127.0.0.1:{client}", {}
+    else:
+        address, env = "auto", {"RAY_ADDRESS": f"127.0.0.1:{gcs}"}
+    r = _cli(*RUN, "--executor", "ray", "--address", address, "--out", str(tmp_path / "run"), cwd=tmp_path,
+             timeout=300, **env)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert lines[0].startswith(f"planboot: error: --address: got {address!r}; cannot connect to a Ray cluster there (")
+    assert "set RAY_AUTH_MODE=token in this environment, with the cluster's token in RAY_AUTH_TOKEN" in lines[0]
+    if how == "auto":  # the GCS says why (the Ray Client only times out)
+        assert "(the cluster requires token authentication: set RAY_AUTH_MODE=token" in lines[0]
+
+
+@pytest.mark.parametrize("address, env, reason", [
+    ("ray://127.0.0.1:{closed}", {}, "127.0.0.1:{closed} refused the connection"),
+    ("ray://nowhere.invalid:10001", {}, "unknown host 'nowhere.invalid'"),
+    ("auto", {"RAY_ADDRESS": "127.0.0.1:{closed}"}, "127.0.0.1:{closed} refused the connection"),
+    ("ray://127.0.0.1:notaport", {}, None),
+])
+def test_an_address_without_a_cluster_is_one_line_and_status_2(tmp_path, address, env, reason):
+    pytest.importorskip("grpc")  # ray[client]; else the line says to install it
+    closed = _free_port()
+    address = address.format(closed=closed)
+    env = {k: v.format(closed=closed) for k, v in env.items()}
+    t0 = time.monotonic()
+    r = _cli(*RUN, "--executor", "ray", "--address", address, "--out", str(tmp_path / "run"), cwd=tmp_path,
+             timeout=120, **env)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert lines[0].startswith(f"planboot: error: --address: got {address!r}; ")
+    assert lines[0].endswith("expected the address of a running Ray cluster: ray://HEAD:10001 (its Ray Client "
+                             "server) or auto")
+    if reason is not None:
+        assert f"cannot connect to a Ray cluster there ({reason.format(closed=closed)}" in lines[0]
+    assert r.stdout == ""
+    assert not (tmp_path / "run").exists()  # refused before the run directory is written
+    assert time.monotonic() - t0 < 60  # not Ray Client's half a minute of retries per address
