@@ -14,7 +14,14 @@ Layout::
       summary.json         the summary table
 
 Rows are appended with one ``write`` under an exclusive ``flock`` and then ``fsync``-ed, so parallel
-workers never interleave and a crash loses at most the row being written. Checkpoints and other
+workers never interleave and a crash loses at most the row being written.
+
+Every reader goes through :meth:`RunStore.rows`, which refuses a damaged file in one line naming it
+and the line (:class:`DamagedResults`) rather than skipping what it cannot read (a curve without that
+iteration, a summary over fewer seeds). Only a torn *last* line, a crash mid-append, is left out, and
+cut off on resume (:meth:`RunStore.repair`). On resume a malformed line is restored in place from its
+checkpoint, which carries its row (:meth:`RunStore.save_checkpoint`), if it has one; else the run is
+refused. See :func:`check_rows` for what makes a line malformed. Checkpoints and other
 files are written to a temporary name and renamed (atomic on POSIX). Checkpoints are ``.npz``
 archives of plain arrays (no pickles: loaded with ``allow_pickle=False``).
 """
@@ -63,6 +70,121 @@ def _fmt(v) -> str:
     if isinstance(v, (float, np.floating)):
         return repr(float(v))
     return str(v)
+
+
+class DamagedResults(RunDirectoryError):
+    """results.csv has a malformed line: names the file, the line and what to do about it."""
+
+
+def parse_row(line: str, expected: dict | None = None) -> dict:
+    """One results.csv line as a row; ``ValueError`` saying what is wrong with it.
+
+    A row has every column of :data:`COLUMNS`; ``seed``, ``iteration`` and ``episodes`` are whole
+    numbers (``episodes`` >= 1), ``return``, ``normalized_return`` and ``object_final`` numbers (a
+    diverged simulation writes ``nan`` or ``inf``: kept), ``success`` 0 or 1 and ``left_tee`` blank,
+    0 or 1. With ``expected`` (:meth:`RunStore._expected`: config.json's task, its inits and their
+    seeds, the iterations) the row must be of that task, one of those arms and seeds, and an
+    iteration in 0..iterations.
+    """
+    try:
+        vals = next(csv.reader([line], strict=True))
+    except (csv.Error, StopIteration) as e:
+        raise ValueError(f"not a CSV line: {e}") from None
+    if len(vals) != len(COLUMNS):
+        raise ValueError(f"{len(vals)} fields, expected {len(COLUMNS)}")
+    r = dict(zip(COLUMNS, vals))
+    for k in ("task", "init"):
+        if not r[k]:
+            raise ValueError(f"{k} is blank")
+    for k in ("seed", "iteration", "episodes"):
+        if not (r[k].isascii() and r[k].isdigit()):  # digits only: no sign, no blank, no 1e3
+            raise ValueError(f"{k} {_short(r[k])} is not a whole number >= 0")
+        r[k] = int(r[k])
+    if r["episodes"] < 1:
+        raise ValueError("episodes 0, expected >= 1")
+    for k in ("return", "normalized_return", "object_final"):
+        try:
+            r[k] = float(r[k])
+        except ValueError:
+            raise ValueError(f"{k} {_short(r[k])} is not a number") from None
+    if r["success"] not in ("0", "1"):
+        raise ValueError(f"success {_short(r['success'])} is not 0 or 1")
+    r["success"] = r["success"] == "1"
+    if r["left_tee"] not in ("", "0", "1"):
+        raise ValueError(f"left_tee {_short(r['left_tee'])} is not blank, 0 or 1")
+    r["left_tee"] = None if r["left_tee"] == "" else r["left_tee"] == "1"
+    if expected is not None:
+        if r["task"] != expected["task"]:
+            raise ValueError(f"task {_short(r['task'])}, but the run directory holds {expected['task']!r}")
+        if r["init"] not in expected["seeds"]:
+            raise ValueError(f"init {_short(r['init'])} is none of the run's {', '.join(expected['seeds'])}")
+        if r["seed"] not in expected["seeds"][r["init"]]:
+            raise ValueError(f"seed {r['seed']} is not one of the {r['init']} arm's seeds")
+        if r["iteration"] > expected["iterations"]:
+            raise ValueError(f"iteration {r['iteration']} beyond the run's {expected['iterations']}")
+    return r
+
+
+def check_rows(lines: list[str], expected: dict | None = None) -> tuple[list[tuple[int, dict]], list[tuple[int, str]]]:
+    """The rows of results.csv's complete ``lines`` (with their index), and the malformed lines
+    (index, why), in file order.
+
+    Malformed: the first line other than the header; a line :func:`parse_row` refuses; a row its
+    run (task, init, seed) already has, or older than the run's row before it (a run appends its
+    iterations in order); a run whose rows skip an iteration (iteration 0 included), named at the
+    row after the gap -- unless a malformed line lies in the gap (the row it held, presumably).
+    """
+    header = ",".join(COLUMNS) + "\n"
+    bad: list[tuple[int, str]] = []
+    rows: list[tuple[int, dict]] = []
+    if lines and lines[0] != header:
+        bad.append((0, f"the header is {_short(lines[0].rstrip())}, expected {header.strip()!r}"))
+    last: dict[tuple[str, str, int], tuple[int, int]] = {}  # run -> (iteration, line index) of its newest row
+    for i, line in enumerate(lines[1:], 1):
+        try:
+            r = parse_row(line, expected)
+        except ValueError as e:
+            bad.append((i, str(e)))
+            continue
+        run = (r["task"], r["init"], r["seed"])
+        prev = last.get(run)
+        if prev is not None and r["iteration"] <= prev[0]:
+            bad.append((i, f"iteration {r['iteration']} of {_run_name(run)} after its iteration {prev[0]} on "
+                           f"line {prev[1] + 1}"))
+            continue
+        if r["iteration"] != (prev[0] + 1 if prev else 0):
+            since = prev[1] if prev else 0
+            if not any(since < b < i for b, _ in bad):
+                bad.append((i, f"iteration {r['iteration']} of {_run_name(run)} follows "
+                               + (f"its iteration {prev[0]} on line {prev[1] + 1}" if prev else "no row of its run")
+                               + ": a row is missing"))
+        last[run] = (r["iteration"], i)
+        rows.append((i, r))
+    bad.sort()
+    return rows, bad
+
+
+def _lines(data: bytes) -> list[str]:
+    """results.csv's lines, each with its "\\n" (the last without one if torn): split at "\\n"
+    only, as rows are written, so that line numbers are the file's whatever bytes a damage left."""
+    parts = data.decode(errors="replace").split("\n")
+    return [p + "\n" for p in parts[:-1]] + ([parts[-1]] if parts[-1] else [])
+
+
+def _run_name(run: tuple[str, str, int]) -> str:
+    return f"{run[0]}/{run[1]}/seed {run[2]}"
+
+
+def _run_of(line: str) -> str | None:
+    """Which run a malformed line held, if its task, init and seed still read as such."""
+    vals = line.split(",")
+    if len(vals) >= 3 and vals[0] and vals[1] and vals[2].isascii() and vals[2].isdigit():
+        return _run_name((vals[0], vals[1], int(vals[2])))
+    return None
+
+
+def _short(v: str) -> str:
+    return repr(v if len(v) <= 40 else v[:37] + "...")
 
 
 class RunStore:
@@ -158,9 +280,12 @@ class RunStore:
         return False
 
     def repair(self) -> int:
-        """Cut a torn last line (a crash mid-write) off ``results.csv``; returns the bytes removed.
+        """Make ``results.csv`` whole before a resume; returns the bytes of a torn last line removed.
 
-        The row it held is recomputed on resume, since runs restart after their last complete row.
+        A torn last line (a crash mid-write) is cut off: its row is recomputed on resume, since runs
+        restart after their last complete row. A malformed line anywhere else (:func:`check_rows`) is
+        replaced by the row its checkpoint carries, the file rewritten atomically; one that no
+        checkpoint restores raises :class:`DamagedResults` (the file is left as it was).
         """
         if not self.results.exists():
             atomic_write_bytes(self.results, (",".join(COLUMNS) + "\n").encode())
@@ -174,11 +299,100 @@ class RunStore:
             if keep < size:
                 os.ftruncate(fd, keep)
                 os.fsync(fd)
+            lines = _lines(data[:keep])
+            _, bad = check_rows(lines, self._expected())
+            if bad:
+                self._restore_lines(lines, bad)
             return size - keep
         finally:
             fcntl.flock(fd, fcntl.LOCK_UN)
             os.close(fd)
 
+    def _restore_lines(self, lines: list[str], bad: list[tuple[int, str]]) -> None:
+        """Put each malformed line's row back from its checkpoint (see :meth:`repair`)."""
+        rows, _ = check_rows(lines, self._expected())
+        fix = self._restorable(lines, rows, [i for i, _ in bad])
+        unresolved = [(i, why) for i, why in bad if i not in fix]
+        if unresolved:
+            raise self._damaged(lines, *unresolved[0])
+        new = list(lines)
+        for i, row in fix.items():
+            new[i] = row
+        rows, still = check_rows(new, self._expected())
+        if still:  # the checkpoints' rows do not make it whole (a gap, an order no row explains)
+            raise self._damaged(new, *still[0])
+        atomic_write_bytes(self.results, "".join(new).encode())
+
+    def _restorable(self, lines: list[str], rows: list[tuple[int, dict]], bad: list[int]) -> dict[int, str]:
+        """Which malformed lines (indices into ``lines``) a checkpoint's row restores, and with what:
+        a row is a candidate for a line if no intact line holds it and the line lies between the
+        rows of its run before and after it (a run's rows are appended in iteration order). Lines
+        with exactly one candidate are matched, repeatedly; an ambiguous one is not restored."""
+        runs: dict[tuple[str, int], dict[int, int]] = {}  # (init, seed) -> iteration -> line index
+        for i, r in rows:
+            runs.setdefault((r["init"], r["seed"]), {})[r["iteration"]] = i
+        missing = []  # (line index bounds lo < i < hi, row text) of rows that checkpoints hold
+        for d in sorted((self.root / "checkpoints").glob("*_seed*")):
+            init, _, seed = d.name.rpartition("_seed")
+            if not seed.isdigit():
+                continue
+            have = runs.get((init, int(seed)), {})
+            for f in sorted(d.glob("iter_*.npz")):
+                try:
+                    it = int(f.stem[len("iter_"):])
+                except ValueError:
+                    continue
+                if it in have:
+                    continue
+                try:
+                    arrays = load_npz(f)
+                except _DAMAGED:
+                    continue
+                if _ROW_KEY not in arrays:
+                    continue
+                row = str(arrays[_ROW_KEY])
+                lo = max((i for k, i in have.items() if k < it), default=0)
+                hi = min((i for k, i in have.items() if k > it), default=len(lines))
+                missing.append((lo, hi, row))
+        cands = {b: [m for m in range(len(missing)) if missing[m][0] < b < missing[m][1]] for b in bad}
+        fix: dict[int, str] = {}
+        taken: set[int] = set()
+        # first the rows with a row of their run after them (certainly lost), then a run's next row (its
+        # checkpoint may simply be newer than its last appended row: restore_row appends that one)
+        for inner in (True, False):
+            progress = True
+            while progress:
+                progress = False
+                for b in bad:
+                    left = [m for m in cands[b] if m not in taken and (not inner or missing[m][1] < len(lines))]
+                    if b not in fix and len(left) == 1:
+                        fix[b] = missing[left[0]][2]
+                        taken.add(left[0])
+                        progress = True
+        return fix
+
+    def _expected(self) -> dict | None:
+        """What config.json says the rows may hold (see :func:`check_rows`), or None without one."""
+        try:
+            exp = json.loads((self.root / "config.json").read_text())["experiment"]
+            task = exp["task"]["name"] if isinstance(exp["task"], dict) else exp["task"]
+            inits = list(exp["inits"])
+            seeds = {i: set(exp.get("arm_seeds", {}).get(i, exp["seeds"])) for i in inits}
+            return {"task": str(task), "seeds": seeds, "iterations": int(exp["iterations"])}
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            return None
+
+    def _damaged(self, lines: list[str], index: int, why: str, resumable: bool = False) -> "DamagedResults":
+        run = _run_of(lines[index])
+        if resumable:
+            what = "rerun the command that wrote this run directory: it restores the row from its checkpoint"
+        else:
+            what = ("restore it from a backup or delete the run directory's rows of "
+                    + (run or "the run it belonged to"))
+        return DamagedResults(f"{self.results}: line {index + 1} is malformed ({why}); {what}")
+
+    def config(self) -> dict:
+        return json.loads((self.root / "config.json").read_text())
     def config(self) -> dict:
         return json.loads((self.root / "config.json").read_text())
 
@@ -187,27 +401,20 @@ class RunStore:
         append_line(self.results, format_row(row).encode())
 
     def rows(self) -> list[dict]:
-        """All complete rows (a truncated last line, e.g. after a power cut, is ignored)."""
+        """All complete rows (a torn last line, e.g. after a power cut, is left out). A malformed
+        line anywhere (:func:`check_rows`) raises :class:`DamagedResults` naming the file and the
+        line; nothing is modified (a resume restores the line: :meth:`repair`)."""
         if not self.results.exists():
             return []
-        text = self.results.read_text()
-        lines = text.splitlines(keepends=True)
-        out = []
-        for line in lines[1:]:
-            if not line.endswith("\n"):
-                break
-            vals = next(csv.reader([line]))
-            if len(vals) != len(COLUMNS):
-                continue
-            r = dict(zip(COLUMNS, vals))
-            for k in ("seed", "iteration", "episodes"):
-                r[k] = int(r[k])
-            for k in ("return", "normalized_return", "object_final"):
-                r[k] = float(r[k])
-            r["success"] = r["success"] == "1"
-            r["left_tee"] = None if r["left_tee"] == "" else r["left_tee"] == "1"
-            out.append(r)
-        return out
+        lines = _lines(self.results.read_bytes())
+        if lines and not lines[-1].endswith("\n"):
+            lines.pop()  # torn: being written, or cut off on resume
+        rows, bad = check_rows(lines, self._expected())
+        if bad:
+            i, why = bad[0]
+            resumable = i in self._restorable(lines, rows, [b for b, _ in bad])
+            raise self._damaged(lines, i, why, resumable=resumable)
+        return [r for _, r in rows]
 
     def completed(self, task: str, init: str, seed: int) -> list[dict]:
         return sorted(
