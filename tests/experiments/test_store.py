@@ -133,13 +133,14 @@ def test_format_row():
 def test_completed_filters_and_sorts(tmp_path):
     store = RunStore(tmp_path)
     store.init(_config())
-    for i in (2, 0, 1):
+    for i in range(3):  # two runs' rows interleaved, as parallel workers append them
         store.append(_row(i, seed=1))
-    store.append(_row(0, seed=0))
+        store.append(_row(i, seed=0))
     store.append(_row(0, init="random", seed=1))
     got = store.completed("drawer", "demo", 1)
     assert [r["iteration"] for r in got] == [0, 1, 2]
     assert all(r["seed"] == 1 and r["init"] == "demo" for r in got)
+    assert [r["iteration"] for r in store.completed("drawer", "random", 1)] == [0]
     assert store.completed("door", "demo", 1) == []
 
 
@@ -152,16 +153,6 @@ def test_truncated_last_line_is_ignored(tmp_path):
         f.write(format_row(_row(2))[:-12])  # power cut mid-write: no newline
     got = store.rows()
     assert [r["iteration"] for r in got] == [0, 1]
-
-
-def test_malformed_line_is_skipped(tmp_path):
-    store = RunStore(tmp_path)
-    store.init(_config())
-    store.append(_row(0))
-    with open(store.results, "a") as f:
-        f.write("drawer,demo,0\n")
-    store.append(_row(1))
-    assert [r["iteration"] for r in store.rows()] == [0, 1]
 
 
 def test_row_appended_after_truncated_line_survives(tmp_path):
@@ -280,7 +271,8 @@ def test_keep_last_checkpoint_only(tmp_path):
     assert store.load_checkpoint("demo", 0, 2) is None
     np.testing.assert_array_equal(store.load_checkpoint("demo", 0, 3)["x"], [3, 3])
     assert store.load_checkpoint("random", 1, 0) is not None  # other runs untouched
-    assert store.restore_row("demo", 0, 3) and [r["iteration"] for r in store.rows()] == [3]
+    assert store.restore_row("demo", 0, 3)  # the row it carries, as written
+    assert store.results.read_text() == HEADER + format_row(_row(3))
     # the default, and a directory that says nothing (written before the choice): every one kept
     other = RunStore(tmp_path / "b")
     other.init(_config())
@@ -378,9 +370,11 @@ def test_summarise_does_not_depend_on_the_order_of_the_rows():
 def test_summarise_round_trips_through_store(tmp_path):
     store = RunStore(tmp_path)
     store.init(_config())
-    for r in _summary_rows():
+    rows = _summary_rows()
+    rows.insert(-1, dict(_row(1, init="random", seed=0), normalized_return=0.1))  # a store's runs have every row
+    for r in rows:
         store.append(r)
-    assert summarise(store.rows()) == summarise(_summary_rows())
+    assert summarise(store.rows()) == summarise(rows)
 
 
 def test_summarise_reports_the_final_object_success_rate_and_method():
@@ -440,3 +434,176 @@ def test_a_damaged_checkpoint_is_named_in_one_line(tmp_path):
     msg = str(err.value)
     assert "\n" not in msg and "is damaged" in msg and str(path) in msg
     assert store.restore_row("planner", 0, 3) is False  # nothing restored from it either
+
+
+# ------------------------------------------------------------------ damaged rows
+
+
+def _run_config(**experiment) -> dict:
+    """A config.json as a run writes it: the task by name, the arms, their seeds, the iterations."""
+    exp = {"task": {"name": "drawer"}, "inits": ["planner", "random"], "seeds": [0, 1], "iterations": 5}
+    exp.update(experiment)
+    return {"experiment": exp, "versions": {"planboot": "0.1.0"}, "checkpoints": "all"}
+
+
+def _written_run(root: Path, iterations: int = 3) -> RunStore:
+    """A run directory as the runner leaves it: per iteration, the checkpoint (carrying its row), then
+    the row; the two runs' rows interleaved."""
+    store = RunStore(root)
+    store.init(_run_config())
+    for i in range(iterations):
+        for init in ("planner", "random"):
+            row = _row(i, init=init)
+            store.save_checkpoint(init, 0, i, {"mean": np.full(3, float(i))}, row=row)
+            store.append(row)
+    return store
+
+
+def _replace_line(path: Path, number: int, text: str) -> bytes:
+    lines = path.read_text().splitlines(keepends=True)
+    lines[number - 1] = text
+    path.write_text("".join(lines))
+    return path.read_bytes()
+
+
+@pytest.mark.parametrize("line, why", [
+    ("%%garbage%%\n", "1 fields, expected 10"),
+    ("drawer,planner,0,1,20,-999.6666666666666\n", "6 fields, expected 10"),
+    ("drawer,planner,0,1,20,-1.0x,0.5,0,0.1,\n", "return '-1.0x' is not a number"),
+    ("drawer,planner,0,-1,20,-1.0,0.5,0,0.1,\n", "iteration '-1' is not a whole number >= 0"),
+    ("drawer,planner,0,1,0,-1.0,0.5,0,0.1,\n", "episodes 0, expected >= 1"),
+    ("drawer,planner,0,1,20,-1.0,0.5,2,0.1,\n", "success '2' is not 0 or 1"),
+    ("drawer,planner,0,1,20,-1.0,0.5,0,0.1,x\n", "left_tee 'x' is not blank, 0 or 1"),
+    ("door,planner,0,1,20,-1.0,0.5,0,0.1,\n", "task 'door', but the run directory holds 'drawer'"),
+    ("drawer,ppo,0,1,20,-1.0,0.5,0,0.1,\n", "init 'ppo' is none of the run's planner, random"),
+    ("drawer,planner,7,1,20,-1.0,0.5,0,0.1,\n", "seed 7 is not one of the planner arm's seeds"),
+    ("drawer,planner,0,9,20,-1.0,0.5,0,0.1,\n", "iteration 9 beyond the run's 5"),
+    ("drawer,planner,0,0,1,-1000.0,0.0,1,0.0,\n", "iteration 0 of drawer/planner/seed 0 after its iteration 0 on line 2"),
+    ('drawer,"planner,0\n', "not a CSV line"),
+])
+def test_a_malformed_middle_line_is_refused_naming_the_file_and_line(tmp_path, line, why):
+    store = _written_run(tmp_path)
+    damaged = _replace_line(store.results, 4, line)  # planner's iteration 1, between intact rows
+    with pytest.raises(RunDirectoryError) as err:
+        store.rows()
+    msg = str(err.value)
+    assert msg.startswith(f"{store.results}: line 4 is malformed ({why}")
+    assert "\n" not in msg
+    # its checkpoint carries the row: a resume restores it, and the line says so
+    assert msg.endswith("; rerun the command that wrote this run directory: it restores the row from its checkpoint")
+    assert store.results.read_bytes() == damaged  # a reader changes nothing
+
+
+def test_a_missing_middle_row_is_refused_at_the_row_after_it(tmp_path):
+    store = _written_run(tmp_path)
+    lines = store.results.read_text().splitlines(keepends=True)
+    store.results.write_text("".join(lines[:3] + lines[4:]))  # planner's iteration 1 gone
+    with pytest.raises(RunDirectoryError) as err:
+        store.rows()
+    assert str(err.value) == (
+        f"{store.results}: line 5 is malformed (iteration 2 of drawer/planner/seed 0 follows its iteration 0 on "
+        "line 2: a row is missing); restore it from a backup or delete the run directory's rows of "
+        "drawer/planner/seed 0")
+
+
+def test_resume_restores_malformed_lines_in_place_from_their_checkpoints(tmp_path):
+    store = _written_run(tmp_path)
+    original = store.results.read_bytes()
+    _replace_line(store.results, 3, "%%garbage%%\n")  # random's iteration 0
+    _replace_line(store.results, 6, "drawer,planner,0,2,30,-99x\n")  # planner's iteration 2
+    with open(store.results, "a") as f:
+        f.write(format_row(_row(3))[:-7])  # and a torn last line: cut off, as before
+    assert RunStore(tmp_path).init(_run_config()) is True
+    assert store.results.read_bytes() == original
+    assert [(r["init"], r["iteration"]) for r in store.rows()] == [(i, k) for k in range(3) for i in ("planner", "random")]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoints", "config.json", "results.csv"]  # no temp file
+
+
+def test_a_lost_row_is_matched_before_a_newer_checkpoint_than_the_last_row(tmp_path):
+    # random is a row ahead; planner's iteration 2 was checkpointed but its row not yet appended (killed)
+    store = RunStore(tmp_path)
+    store.init(_run_config())
+    for init, i in [("planner", 0), ("random", 0), ("planner", 1), ("random", 1), ("random", 2), ("planner", 2)]:
+        store.save_checkpoint(init, 0, i, {"mean": np.zeros(1)}, row=_row(i, init=init))
+        if (init, i) != ("planner", 2):
+            store.append(_row(i, init=init))
+    original = store.results.read_bytes()
+    _replace_line(store.results, 5, "%%garbage%%\n")  # random's iteration 1 (planner's 2 would fit there too)
+    assert store.init(_run_config()) is True
+    assert store.results.read_bytes() == original
+    assert store.restore_row("planner", 0, 2)  # what the run does when it resumes
+    assert store.results.read_bytes() == original + format_row(_row(2, init="planner")).encode()
+
+
+def test_resume_refuses_a_malformed_line_that_no_checkpoint_restores(tmp_path):
+    store = _written_run(tmp_path)
+    damaged = _replace_line(store.results, 4, "drawer,planner,0,1,20,oops\n")
+    store.checkpoint_path("planner", 0, 1).unlink()
+    with pytest.raises(RunDirectoryError) as err:
+        RunStore(tmp_path).init(_run_config())
+    assert str(err.value) == (
+        f"{store.results}: line 4 is malformed (6 fields, expected 10); restore it from a backup or delete the "
+        "run directory's rows of drawer/planner/seed 0")
+    assert store.results.read_bytes() == damaged
+    with pytest.raises(RunDirectoryError, match="line 4 is malformed .*; restore it from a backup"):
+        store.rows()  # the reader says the same: no checkpoint to restore it from
+
+
+def test_with_only_the_newest_checkpoints_only_the_newest_rows_are_restored(tmp_path):
+    store = RunStore(tmp_path)
+    store.init({**_run_config(), "checkpoints": "last"})
+    for i in range(3):
+        row = _row(i, init="planner")
+        store.save_checkpoint("planner", 0, i, {"mean": np.zeros(1)}, row=row)
+        store.append(row)
+    original = store.results.read_bytes()
+    _replace_line(store.results, 4, "%%garbage%%\n")  # the newest row: its checkpoint is kept
+    assert store.init({**_run_config(), "checkpoints": "last"}) is True
+    assert store.results.read_bytes() == original
+    damaged = _replace_line(store.results, 3, "%%garbage%%\n")  # an older row: its checkpoint is gone
+    with pytest.raises(RunDirectoryError, match=r"line 3 is malformed \(1 fields, expected 10\); restore it from a "
+                                                r"backup or delete the run directory's rows of the run it belonged to"):
+        store.init({**_run_config(), "checkpoints": "last"})
+    assert store.results.read_bytes() == damaged
+
+
+def test_a_damaged_row_is_restored_on_resume_or_refused_and_plot_refuses_it(tmp_path):
+    """The command line: a rerun restores a garbage middle row byte for byte from its checkpoint;
+    without the checkpoint it refuses (one line, status 2, results.csv untouched), as plot does."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    args = ["run", "drawer", "--init", "planner,random", "--seeds", "1", "--iterations", "2", "--rollouts", "2",
+            "--workers", "1", "--checkpoints", "all", "--out", str(out)]
+
+    def cli(*a):
+        return subprocess.run([sys.executable, "-m", "planboot.cli", *a], capture_output=True, text=True,
+                              timeout=300, cwd=tmp_path)
+
+    r = cli(*args)
+    assert r.returncode == 0, r.stderr
+    results = out / "results.csv"
+    original = results.read_bytes()
+    assert len(original.splitlines()) == 1 + 2 * 3
+    line3 = results.read_text().splitlines()[2]  # a middle row
+    init, seed, it = line3.split(",")[1], int(line3.split(",")[2]), int(line3.split(",")[3])
+    _replace_line(results, 3, "%%garbage%%\n")
+    p = cli("plot", str(out))
+    assert p.returncode == 2 and p.stderr == (
+        f"planboot: error: {results}: line 3 is malformed (1 fields, expected 10); rerun the command that wrote "
+        "this run directory: it restores the row from its checkpoint\n")
+    r = cli(*args)
+    assert r.returncode == 0, r.stderr
+    assert results.read_bytes() == original  # restored in place, byte for byte
+    damaged = _replace_line(results, 3, "%%garbage%%\n")
+    RunStore(out).checkpoint_path(init, seed, it).unlink()
+    r = cli(*args)
+    line = (f"planboot: error: {results}: line 3 is malformed (1 fields, expected 10); restore it from a backup "
+            "or delete the run directory's rows of the run it belonged to\n")
+    assert r.returncode == 2 and r.stderr == line and "Traceback" not in r.stderr
+    assert results.read_bytes() == damaged
+    curves = (out / "curves.png").read_bytes()
+    p = cli("plot", str(out))
+    assert p.returncode == 2 and p.stderr == line
+    assert (out / "curves.png").read_bytes() == curves and results.read_bytes() == damaged
