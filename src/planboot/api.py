@@ -125,6 +125,8 @@ def plan_demos(task: Any, *, n: int | None = None, seed: int | None = None,
 def make_env(task: Any, *, standard: bool = False, engine: str | None = None) -> "PlanbootEnv | StandardEnv":
     """A gymnasium env of the task.
 
+    The env holds a physics engine: close it (or use it as a context manager).
+
     Parameters
     ----------
     task : task-like
@@ -136,8 +138,6 @@ def make_env(task: Any, *, standard: bool = False, engine: str | None = None) ->
         limits, episodes truncated at the horizon), what ``gymnasium.make("planboot/...")`` gives.
     engine : str, optional
         Another physics engine than the task's.
-
-    The env holds a physics engine: close it (or use it as a context manager).
     """
     from planboot.sim.env import PlanbootEnv, StandardEnv
 

@@ -143,6 +143,8 @@ def register_learner(name: str, learner: Any, *, fit: Callable[[Mapping[str, Any
     "name"`` then runs it everywhere planboot runs a policy (``planboot run``, ``reproduce``, the
     Python API).
 
+    Registering the same name again replaces the entry (re-running a notebook cell).
+
     Parameters
     ----------
     name : str
@@ -158,8 +160,6 @@ def register_learner(name: str, learner: Any, *, fit: Callable[[Mapping[str, Any
         wrong types are errors); the learner reads them as ``task.table(name)``.
     searches : bool
         Whether ``[search] algorithm`` may pick the learner's parameter search (``SEARCHES``).
-
-    Registering the same name again replaces the entry (re-running a notebook cell).
     """
     _check_name("learner", name, _POLICIES, BUILTIN_POLICIES)
     _check_settings("learner", name, settings)

@@ -271,7 +271,7 @@ class DMPSpec:
 
     The random arm's DMP starts at home with goal home + N(0, ``random_goal_std``²) per joint,
     duration ``random_tau`` and weights N(0, ``random_weight_std``²). The defaults are the best of a
-    sweep on the drawer (README, "The random baselines"; on the t-ball no setting touched the ball).
+    sweep on the drawer (docs/concepts.md, "The random baselines"; on the t-ball no setting touched the ball).
     """
 
     n_basis: int = 32
@@ -289,7 +289,7 @@ class MLPSpec:
     ``"mse"`` (the authors' code: MSE on normalised actions, log-std set to the demo actions' std).
     A random policy normalises observations around the start state (unit scale) and actions by
     ``random_action_scale`` × the velocity limits, with log-std ``random_init_log_std`` (the random
-    NPG arm's initial exploration, tuned separately: README, "the random baselines").
+    NPG arm's initial exploration, tuned separately: docs/concepts.md, "The random baselines").
     """
 
     hidden: tuple[int, ...] = (32, 32)
@@ -337,7 +337,7 @@ class PI2CMASpec:
     ``weight_std`` is relative to the forcing scale alpha_z*beta_z; it is divided by the basis
     functions' mean phase-weighted activation so that late basis functions explore as much as early
     ones (NOTES: the phase multiplies f). ``random_weight_std`` is the same for the random arm's
-    search (tuned separately: README, "the random baselines").
+    search (tuned separately: docs/concepts.md, "The random baselines").
 
     The covariance follows PI²-CMA's update, bounded in the initially whitened coordinates by
     ``covariance_floor`` and ``covariance_ceiling`` (fractions of the initial covariance). The
@@ -484,6 +484,22 @@ _NON_NEGATIVE = {
 # after hours of planning or rollouts. The CLI's --iterations and --rollouts use the same bounds.
 AT_MOST = {"search.iterations": 100_000, "search.rollouts": 10_000, "demos.n": 1_000, "dmp.n_basis": 1_000,
             "planning.ik_restarts": 1_000, "planning.rrtstar_iterations": 10_000_000, "mlp.bc_epochs": 100_000}
+# Checked by validate_task (after loading, as they depend on the registry or on other keys)
+_AT_MOST_ONE = ("npg.gamma", "npg.gae_lambda", "npg.dapg_lambda1")
+
+
+def choices() -> dict[str, tuple[str, ...]]:
+    """The keys whose value is one of a few names, and those names (registered ones included)."""
+    return {"mlp.bc_loss": ("mle", "mse"), "npg.dapg_weighting": ("paper", "mjrl"), "dmp.fit": tuple(DMP_FITS),
+            "planning.planner": ("rrtconnect", "rrtstar"), "sim.engine": tuple(ENGINES)}
+
+
+def _get(spec: Any, key: str) -> Any:
+    for part in key.split("."):
+        spec = getattr(spec, part)
+    return spec
+
+
 _LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3, "tool_xyz": 3, "tool_rpy": 3, "axis": 3,
             "grasp_rpy": 3}
 # Keys that moved; the old spelling is read as the new one, with a warning (old task files and the
@@ -786,18 +802,14 @@ def validate_task(spec: TaskSpec) -> None:
     if algorithm and algorithm not in SEARCHES:
         raise TaskError(f"search.algorithm: got {algorithm!r}; expected one of {', '.join(map(repr, SEARCHES))} "
                         "(or a search added with planboot.register_search)")
-    choices = (("mlp.bc_loss", spec.mlp.bc_loss, ("mle", "mse")),
-               ("npg.dapg_weighting", spec.npg.dapg_weighting, ("paper", "mjrl")),
-               ("dmp.fit", spec.dmp.fit, tuple(DMP_FITS)),
-               ("planning.planner", spec.planning.planner, ("rrtconnect", "rrtstar")),
-               ("sim.engine", spec.sim.engine, tuple(ENGINES)))
-    for key, value, accepted in choices:
+    for key, accepted in choices().items():
+        value = _get(spec, key)
         if value not in accepted:
             raise TaskError(f"{key}: got {value!r}; expected one of {', '.join(map(repr, accepted))}")
     if not spec.mlp.hidden or min(spec.mlp.hidden) < 1:
         raise TaskError(f"mlp.hidden: got {list(spec.mlp.hidden)!r}; expected positive layer sizes")
-    for key, value in (("npg.gamma", spec.npg.gamma), ("npg.gae_lambda", spec.npg.gae_lambda),
-                       ("npg.dapg_lambda1", spec.npg.dapg_lambda1)):
+    for key in _AT_MOST_ONE:
+        value = _get(spec, key)
         if value > 1:
             raise TaskError(f"{key}: got {value!r}; expected a value <= 1")
     if 0 < spec.pi2cma.covariance_ceiling < spec.pi2cma.covariance_floor:
