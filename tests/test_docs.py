@@ -1,0 +1,116 @@
+"""The documentation site: ``mkdocs build --strict`` passes (no broken link, no docstring mkdocstrings
+cannot read), its key pages are there, and the generated references cover the code: every task-file
+key of ``planboot.tasks.spec`` and every option of ``planboot.cli.build_parser()``."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+from typing import get_args, get_origin, get_type_hints
+
+import pytest
+
+from planboot import _docs
+from planboot.tasks import spec
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGES = ["index.html", "quickstart/index.html", "concepts/index.html", "tutorial/index.html",
+         "tasks/index.html", "run-directory/index.html", "reproduce/index.html", "engines/index.html",
+         "baselines/index.html", "reference/task-file/index.html", "reference/cli/index.html",
+         "reference/api/index.html", "RELIABILITY/index.html", "benchmarks/index.html",
+         "reproduction/summary/index.html", "layout/index.html"]
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("site")
+    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
+    proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(out)],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "WARNING" not in proc.stderr, proc.stderr
+    return out
+
+
+def test_the_site_builds_strictly_with_its_pages(site):
+    missing = [p for p in PAGES if not (site / p).is_file()]
+    assert missing == []
+    for image in ("drawer_curves.png", "reproduction/figure3.png", "ablation_drawer.png"):
+        assert (site / image).is_file()
+    assert not (site / "hooks.py").exists()
+
+
+def test_the_generated_pages_are_in_the_site(site):
+    task = (site / "reference/task-file/index.html").read_text()
+    assert "search.rollouts" in task and "sim.mujoco.motor_impedance" in task and "<!-- planboot:" not in task
+    cli = (site / "reference/cli/index.html").read_text()
+    assert "--engine" in cli and "planboot reproduce" in cli and "<!-- planboot:" not in cli
+    api = (site / "reference/api/index.html").read_text()
+    for name in ("planboot.api.learn", "planboot.api.run_experiment", "planboot.registry.register_learner",
+                 "planboot.experiments.learners.Learner", "planboot.experiments.learners.SearchContext"):
+        assert f'id="{name}"' in api, name
+    # BENCHMARKS.md is included whole (pymdownx.snippets), not linked
+    assert "rollout_speedup_2_workers" in (site / "benchmarks/index.html").read_text()
+
+
+def _fields(cls, prefix=""):
+    hints = get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        if cls is spec.TaskSpec and f.name in ("path", "extensions"):
+            continue
+        key = f"{prefix}.{f.name}" if prefix else f.name
+        hint = hints[f.name]
+        if dataclasses.is_dataclass(hint):
+            yield from _fields(hint, key)
+        elif get_origin(hint) is tuple and dataclasses.is_dataclass(get_args(hint)[0]):
+            yield from _fields(get_args(hint)[0], key)
+        else:
+            yield key
+
+
+def test_the_task_reference_covers_every_key_of_the_spec():
+    text = _docs.task_reference_markdown()
+    keys = list(_fields(spec.TaskSpec))
+    assert len(keys) > 90 and sorted(_docs.task_keys()) == sorted(keys)
+    documented = re.findall(r"^\| `([^`]+)` \|", text, re.M)
+    assert set(keys) <= set(documented)
+    rows = {m.group(1): m.group(2) for m in re.finditer(r"^\| `([^`]+)` \|.*\| ([^|\n]*) \|$", text, re.M)}
+    # the validation sets name real keys, and the reference states them
+    for key in spec._POSITIVE:
+        assert key in keys and "> 0" in rows[key], key
+    for key in spec._NON_NEGATIVE:
+        assert key in keys and "≥ 0" in rows[key], key
+    for key, bound in spec.AT_MOST.items():
+        assert key in keys and f"≤ {bound:,}".replace(",", " ") in rows[key], key
+    for key, accepted in spec.choices().items():
+        assert all(f'`"{a}"`' in rows[key] for a in accepted), key
+    # each table's docstring is there
+    for cls in (spec.RobotSpec, spec.SimSpec, spec.MujocoSimSpec, spec.SearchSpec, spec.PI2CMASpec, spec.NPGSpec):
+        assert cls.__doc__.strip().splitlines()[0] in text, cls
+    assert "## [sim.mujoco]" in text and "## [[fixtures]]" in text and "## [pi2cma]" in text
+
+
+def test_the_cli_reference_covers_every_command_and_option():
+    from planboot.cli import build_parser
+
+    text = _docs.cli_reference_markdown()
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, p in sub.choices.items():
+        assert f"### `planboot {name}`" in text, name
+        for action in p._actions:
+            for option in action.option_strings:
+                if option not in ("-h", "--help"):
+                    assert f"`{option}" in text, (name, option)
+
+
+def test_the_readme_links_to_pages_that_exist():
+    readme = (ROOT / "README.md").read_text()
+    links = re.findall(r"\]\(((?:docs/)?[^)#]+\.md)\)", readme)
+    assert len(links) >= 10
+    assert [link for link in links if not (ROOT / link).is_file()] == []
