@@ -278,6 +278,22 @@ def build_parser() -> argparse.ArgumentParser:
     _engine_arg(ab)
     _set_arg(ab, "the task file (not noise.*: the ablation sets it)")
 
+    sw = sub.add_parser("sweep", help="a parameter study on Ray Tune: a grid of task-file settings x seeds")
+    sw.add_argument("task", help="a built-in task name or a path to a task .toml file")
+    sw.add_argument("--grid", action="append", default=[], metavar="SECTION.KEY=V1,V2,...",
+                    help="a swept key and its values (repeatable: the grid is their product), e.g. "
+                         "--grid npg.dapg_lambda0=0,0.01,0.1 --grid search.rollouts=10,20")
+    sw.add_argument("--init", type=_inits, default=None,
+                    help="the arms of every point: comma-separated planner, random, ... (default planner)")
+    sw.add_argument("--seeds", type=_positive_int("--seeds"), default=3, help="seeds 0..N-1 of every point (default 3)")
+    _budget_args(sw)
+    sw.add_argument("--out", type=_path("--out"), default=None,
+                    help="the sweep's directory (default runs/sweep_TASK_HASH, HASH of the grid and settings)")
+    sw.add_argument("--address", default=None,
+                    help="a Ray cluster to run the trials on: ray://HEAD:10001 or auto (default: a local Ray instance)")
+    _engine_arg(sw)
+    _set_arg(sw, "the task file (under every point)")
+
     bn = sub.add_parser("bench", help="measure where the time goes (ratios measured side by side)")
     bn.add_argument("--json", type=_path("--json"), default=None, help="also write the figures to this JSON file")
     bn.add_argument("--quick", action="store_true", help="fewer repeats and rollouts (about a minute)")
@@ -439,6 +455,35 @@ def cmd_reproduce(args) -> int:
     return 1 if summary["failed"] else 0
 
 
+def cmd_sweep(args) -> int:
+    import hashlib
+    import json
+    import os
+
+    from planboot.experiments.sweep import parse_grid, plan_sweep, run_sweep, sweep_markdown
+
+    from importlib.util import find_spec
+
+    if find_spec("ray") is None or find_spec("pyarrow") is None:  # (not imported here: see ray_environment)
+        raise PlanbootError("sweep: Ray Tune is not installed; expected pip install -c constraints.txt -e '.[ray]'")
+    if args.address is not None:
+        from planboot.experiments.executors import check_address
+
+        check_address(args.address)
+    task = _task(args)
+    parse_grid(args.grid)  # (its one-line error before anything else)
+    key = json.dumps([args.grid, args.init, args.seeds, args.iterations, args.rollouts, task.to_dict()], sort_keys=True)
+    out = args.out if args.out is not None else (
+        Path("runs") / f"sweep_{task.name}_{hashlib.sha256(key.encode()).hexdigest()[:8]}")
+    sweep = plan_sweep(task, args.grid, args.init, args.seeds, args.iterations, args.rollouts, out)
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    rows = run_sweep(sweep, workers=workers, address=args.address)
+    print(sweep_markdown(sweep, rows), end="")
+    print(f"wrote {sweep.out}/sweep.png, sweep.md, sweep.csv, sweep.json and a run directory per point under "
+          f"{sweep.out}/trials/")
+    return 1 if any(r["failed"] or r["final_mean"] is None for r in rows) else 0
+
+
 def cmd_ablate(args) -> int:
     import os
 
@@ -539,7 +584,8 @@ def main(argv: list[str] | None = None) -> int:
     quiet_ompl()
     _interrupt_on_sigterm()
     handlers = {"tasks": cmd_tasks, "plan": cmd_plan, "run": cmd_run, "reproduce": cmd_reproduce,
-                "ablate": cmd_ablate, "bench": cmd_bench, "render": cmd_render, "plot": cmd_plot}
+                "ablate": cmd_ablate, "sweep": cmd_sweep, "bench": cmd_bench, "render": cmd_render,
+                "plot": cmd_plot}
     try:
         return handlers[args.command](args)
     except PlanbootError as e:

@@ -209,20 +209,22 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
         proc.join(timeout=10)
 
 
+def ray_environment(address: str | None) -> None:
+    """Set what Ray reads when it is imported (so before ``import ray``): no usage statistics, and,
+    for a local instance, token authentication said explicitly (``ray start``'s default since Ray
+    2.59; said, Ray does not print its line announcing it)."""
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    if address is None:
+        os.environ.setdefault("RAY_AUTH_MODE", "token")
+
+
 def _ray(run, jobs, workers, address, poll, retries, log) -> list[Failure]:
+    ray_environment(address)
     try:
         import ray
     except ImportError:
         raise ConfigError("--executor", "ray", "an installed Ray (pip install 'planboot[ray]')") from None
-    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-    started = False
-    if not ray.is_initialized():
-        if address is None:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
-                     configure_logging=False, runtime_env={"env_vars": {"RAY_USAGE_STATS_ENABLED": "0"}})
-        else:
-            connect_ray(ray, address)
-        started = True
+    started = start_ray(ray, workers, address)
     # max_retries restarts a job whose worker process died; an exception the job raises is final
     remote = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=False)(run)
     # a worker's working directory is not this process's (a Ray Client's never is): absolute paths
@@ -253,6 +255,22 @@ def _ray(run, jobs, workers, address, poll, retries, log) -> list[Failure]:
         if started:
             ray.shutdown()
     return failures
+
+
+def start_ray(ray, workers: int, address: str | None) -> bool:
+    """Connect to the cluster at ``address`` (:func:`connect_ray`), or start a local Ray instance of
+    ``workers`` CPUs for this process (quietly: no dashboard; see :func:`ray_environment`, which must
+    run before Ray is imported). Returns
+    whether this call started or connected it (then the caller shuts it down); False when Ray was
+    already initialised in this process."""
+    if ray.is_initialized():
+        return False
+    if address is None:
+        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
+                 configure_logging=False, runtime_env={"env_vars": {"RAY_USAGE_STATS_ENABLED": "0"}})
+    else:
+        connect_ray(ray, address)
+    return True
 
 
 def connect_ray(ray, address: str) -> None:

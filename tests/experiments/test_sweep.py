@@ -1,0 +1,104 @@
+"""planboot sweep: a grid of task-file settings x seeds on Ray Tune, each point a planboot run directory."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from planboot.cli import main
+from planboot.experiments.store import RunStore
+
+pytest.importorskip("ray.tune")
+
+SWEEP = ["sweep", "drawer", "--grid", "pi2cma.eliteness=5,10", "--seeds", "1", "--iterations", "1",
+         "--rollouts", "2"]
+
+
+def _cli(*args, env=None, **kw):
+    return subprocess.run([sys.executable, "-m", "planboot.cli", *args], capture_output=True, text=True,
+                          env={**os.environ, **(env or {})}, timeout=900, **kw)
+
+
+@pytest.mark.slow
+def test_a_sweep_is_planboot_runs_on_tune_and_resumes_without_recomputing(tmp_path):
+    """Two points on one worker; interrupted after the first finished, the rerun keeps it (its files
+    untouched) and runs the second; each point's numbers are `planboot run --set`'s."""
+    out = tmp_path / "sweep"
+    proc = subprocess.Popen([sys.executable, "-m", "planboot.cli", *SWEEP, "--workers", "1", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    first = None
+    try:
+        deadline = time.monotonic() + 600
+        while first is None:
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            done = [p for p in (out / "trials").glob("*") if (p / "summary.json").is_file()]
+            first = done[0] if done else None
+            time.sleep(0.5)
+        time.sleep(3)  # Tune records the trial's result
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    files = [first / "results.csv", *sorted((first / "checkpoints").rglob("*.npz"))]
+    kept = {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in files}
+    summary = (first / "summary.json").read_bytes()
+    res = _cli(*SWEEP, "--workers", "1", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    assert "resuming" in res.stdout
+    # nothing of the finished trial is computed again: its rows and checkpoints are untouched (Tune
+    # may start it again if the interrupt came before Tune recorded it; its run directory then
+    # resumes with nothing to do, and its summary is written again, the same)
+    for path, (data, mtime) in kept.items():
+        assert path.read_bytes() == data and path.stat().st_mtime_ns == mtime, path
+    assert (first / "summary.json").read_bytes() == summary
+    rows = json.loads((out / "sweep.json").read_text())["rows"]
+    assert [r["pi2cma.eliteness"] for r in rows] == ["5", "10"] and all(r["seeds"] == 1 for r in rows)
+    assert (out / "sweep.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "| 5 | planner → LWR → PI²-CMA | 1 |" in (out / "sweep.md").read_text()
+    for r in rows:  # each point is a planboot run directory with its overrides recorded...
+        trial = out / "trials" / f"eliteness={r['pi2cma.eliteness']}"
+        cfg = json.loads((trial / "config.json").read_text())["experiment"]
+        assert cfg["overrides"] == [f"pi2cma.eliteness={r['pi2cma.eliteness']}"]
+        assert cfg["task"]["pi2cma"]["eliteness"] == float(r["pi2cma.eliteness"])
+        final = [x for x in RunStore(trial).rows() if x["iteration"] == 1]
+        assert r["final_mean"] == pytest.approx(final[0]["normalized_return"], abs=1e-12)
+    # ... and its numbers are what planboot run with the same --set gives
+    assert main(["run", "drawer", "--init", "planner", "--seeds", "1", "--iterations", "1", "--rollouts", "2",
+                 "--set", "pi2cma.eliteness=10", "--workers", "1", "--out", str(tmp_path / "direct")]) == 0
+    direct = RunStore(tmp_path / "direct").rows()
+    assert direct == RunStore(out / "trials" / "eliteness=10").rows()
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--grid", "pi2cma.eliteness"], ["--grid", "'pi2cma.eliteness'", "KEY=V1,V2"]),
+    (["--grid", "pi2cma.eliteness=5,5"], ["--grid", "distinct values"]),
+    (["--grid", "pi2cma.eliteness=5", "--grid", "pi2cma.eliteness=6"], ["--grid", "given twice"]),
+    (["--grid", "pi2cma.elitness=5,10"], ["pi2cma.elitness: unknown key", "(from --set pi2cma.elitness=5)"]),
+    (["--grid", "search.rollouts=10,x"], ["search.rollouts: got 'x'; expected an integer"]),
+    ([], ["--grid", "at least one"]),
+])
+def test_bad_grids_are_one_line_before_anything_runs(tmp_path, capsys, args, words):
+    out = tmp_path / "s"
+    assert main(["sweep", "drawer", *args, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and all(w in err for w in words), err
+    assert not out.exists()
+
+
+def test_an_out_of_another_sweep_is_refused(tmp_path, capsys):
+    from planboot.experiments.sweep import plan_sweep
+    from planboot.tasks.spec import load_task
+
+    out = tmp_path / "s"
+    plan_sweep(load_task("drawer"), ["pi2cma.eliteness=5,10"], None, 1, 1, 2, out)
+    assert main(["sweep", "drawer", "--grid", "pi2cma.eliteness=5,20", "--seeds", "1", "--iterations", "1",
+                 "--rollouts", "2", "--out", str(out)]) == 2
+    assert "holds another sweep's configuration" in capsys.readouterr().err
