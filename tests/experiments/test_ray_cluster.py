@@ -130,6 +130,17 @@ def test_a_running_cluster_gives_the_serial_rows(cluster, serial_rows, tmp_path,
             assert (tmp_path / "run" / "checkpoints" / f"{init}_seed{seed}" / "iter_0001.npz").exists()
 
 
+def _address_error(tmp_path, address: str, env: dict, timeout: float) -> tuple[str, str]:
+    """``planboot run --executor ray --address ADDRESS``, which must fail: exit status 2, one line on
+    stderr and no traceback; returns the line and stdout."""
+    r = _cli(*RUN, "--executor", "ray", "--address", address, "--out", str(tmp_path / "run"), cwd=tmp_path,
+             timeout=timeout, **env)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    return lines[0], r.stdout
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("how", ["ray://", "auto"])
 def test_a_cluster_that_wants_a_token_is_named_in_one_line(cluster, tmp_path, how):
@@ -140,15 +151,11 @@ def test_a_cluster_that_wants_a_token_is_named_in_one_line(cluster, tmp_path, ho
         address, env = f"ray://127.0.0.1:{client}", {}
     else:
         address, env = "auto", {"RAY_ADDRESS": f"127.0.0.1:{gcs}"}
-    r = _cli(*RUN, "--executor", "ray", "--address", address, "--out", str(tmp_path / "run"), cwd=tmp_path,
-             timeout=300, **env)
-    assert r.returncode == 2, r.stderr
-    lines = r.stderr.splitlines()
-    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
-    assert lines[0].startswith(f"planboot: error: --address: got {address!r}; cannot connect to a Ray cluster there (")
-    assert "set RAY_AUTH_MODE=token in this environment, with the cluster's token in RAY_AUTH_TOKEN" in lines[0]
+    line, _ = _address_error(tmp_path, address, env, timeout=300)
+    assert line.startswith(f"planboot: error: --address: got {address!r}; cannot connect to a Ray cluster there (")
+    assert "set RAY_AUTH_MODE=token in this environment, with the cluster's token in RAY_AUTH_TOKEN" in line
     if how == "auto":  # the GCS says why (the Ray Client only times out)
-        assert "(the cluster requires token authentication: set RAY_AUTH_MODE=token" in lines[0]
+        assert "(the cluster requires token authentication: set RAY_AUTH_MODE=token" in line
 
 
 @pytest.mark.parametrize("address, env, reason", [
@@ -163,16 +170,12 @@ def test_an_address_without_a_cluster_is_one_line_and_status_2(tmp_path, address
     address = address.format(closed=closed)
     env = {k: v.format(closed=closed) for k, v in env.items()}
     t0 = time.monotonic()
-    r = _cli(*RUN, "--executor", "ray", "--address", address, "--out", str(tmp_path / "run"), cwd=tmp_path,
-             timeout=120, **env)
-    assert r.returncode == 2, r.stderr
-    lines = r.stderr.splitlines()
-    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
-    assert lines[0].startswith(f"planboot: error: --address: got {address!r}; ")
-    assert lines[0].endswith("expected the address of a running Ray cluster: ray://HEAD:10001 (its Ray Client "
-                             "server) or auto")
+    line, stdout = _address_error(tmp_path, address, env, timeout=120)
+    assert stdout == ""
+    assert line.startswith(f"planboot: error: --address: got {address!r}; ")
+    assert line.endswith("expected the address of a running Ray cluster: ray://HEAD:10001 (its Ray Client "
+                         "server) or auto")
     if reason is not None:
-        assert f"cannot connect to a Ray cluster there ({reason.format(closed=closed)}" in lines[0]
-    assert r.stdout == ""
+        assert f"cannot connect to a Ray cluster there ({reason.format(closed=closed)}" in line
     assert not (tmp_path / "run").exists()  # refused before the run directory is written
     assert time.monotonic() - t0 < 60  # not Ray Client's half a minute of retries per address
