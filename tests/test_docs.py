@@ -114,3 +114,30 @@ def test_the_readme_links_to_pages_that_exist():
     links = re.findall(r"\]\(((?:docs/)?[^)#]+\.md)\)", readme)
     assert len(links) >= 10
     assert [link for link in links if not (ROOT / link).is_file()] == []
+
+
+def test_the_tutorials_plugin_example_runs():
+    """The tutorial's CEM example, as printed, registers a search that a task file then runs."""
+    import re
+
+    import planboot
+    from planboot import registry
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "tutorial.md").read_text()
+    section = text[text.index("## Your own policy class or search"):]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    toml = re.search(r"```toml\n(\[search\].*?)```", section, re.S).group(1)
+    try:
+        exec(compile(code, "docs/tutorial.md", "exec"), {})
+        import tomllib
+
+        tables = tomllib.loads(toml)
+        task = planboot.load_task({**planboot.load_task("drawer").to_dict(), **tables})
+        assert task.search.algorithm == "cem" and task.table("cem").elite_fraction == 0.3
+        learned = planboot.learn(task, "planner", iterations=1, rollouts=3)
+        assert [r.iteration for r in learned.results] == [0, 1]
+        assert type(learned.learner.search).__name__ == "CEM"
+        assert planboot.learn(planboot.load_task("drawer"), "planner", iterations=1, rollouts=3).results[0] \
+            == learned.results[0]  # the same fitted DMP as PI²-CMA's arm
+    finally:
+        registry.unregister("cem")
