@@ -265,7 +265,7 @@ class MLPLearner:
         return g
 
     def init_policy(self, init: str, demos: "DemoSet | None", seed: int) -> None:
-        from planboot.policies.mlp import GaussianMLP, behaviour_clone
+        from planboot.policies.mlp import GaussianMLP
         from planboot.search.dapg import DAPG, DAPGConfig
         from planboot.search.npg import NPG, NPGConfig
 
@@ -277,25 +277,38 @@ class MLPLearner:
         one_blas_thread()  # numpy's too (planboot._threads)
         m, n = self.task.mlp, self.task.npg
         obs_dim = self.env.observation_space.shape[0]
-        log_std = m.init_log_std if init in FITTED else m.random_init_log_std
-        self.policy = GaussianMLP(obs_dim, self.env.n_joints, m.hidden, init_log_std=log_std,
-                                  min_log_std=m.min_log_std, generator=self._torch_generator(seed, init, 0))
         common = dict(step_size=n.step_size, gamma=n.gamma, gae_lambda=n.gae_lambda, min_log_std=m.min_log_std)
         value_gen = self._torch_generator(seed, init, 1)
         if init in FITTED:
-            if demos is None or len(demos.obs) == 0:
-                raise ConfigError("demos", 0, f"demonstration (state, action) pairs for init {init!r}")
-            self.bc_report = behaviour_clone(
-                self.policy, demos.obs, demos.actions, epochs=m.bc_epochs, batch_size=m.bc_batch_size,
-                lr=m.bc_lr, loss=m.bc_loss, generator=self._torch_generator(seed, init, 2),
-            )
+            self.policy, self.bc_report = self.behaviour_cloned(demos, seed, init)
             cfg = DAPGConfig(**common, lam0=n.dapg_lambda0, lam1=n.dapg_lambda1, weighting=n.dapg_weighting)
             self.search = DAPG(self.policy, demos.obs, demos.actions, cfg, value_generator=value_gen)
         else:
+            self.policy = GaussianMLP(obs_dim, self.env.n_joints, m.hidden, init_log_std=m.random_init_log_std,
+                                      min_log_std=m.min_log_std, generator=self._torch_generator(seed, init, 0))
             start = np.r_[np.asarray(self.task.robot.home, dtype=float), self.task.object.start]
             act_std = m.random_action_scale * self.env.velocity_limits
             self.policy.set_normalization(start, np.ones(obs_dim), np.zeros(self.env.n_joints), act_std)
             self.search = NPG(self.policy, NPGConfig(**common), value_generator=value_gen)
+
+    def behaviour_cloned(self, demos: "DemoSet | None", seed: int, init: str = "planner"):
+        """FitPolicy: a Gaussian MLP behaviour-cloned on the demos' (state, action) pairs, from
+        ``init``'s generators (the clone of the planner arm is the same whoever asks: DAPG's arm, or
+        ``planner → BC → SB3 PPO``); returns it and BC's report."""
+        from planboot.policies.mlp import GaussianMLP, behaviour_clone
+
+        import torch
+
+        torch.set_num_threads(1)  # (see init_policy)
+        if demos is None or len(demos.obs) == 0:
+            raise ConfigError("demos", 0, f"demonstration (state, action) pairs for init {init!r}")
+        m = self.task.mlp
+        policy = GaussianMLP(self.env.observation_space.shape[0], self.env.n_joints, m.hidden,
+                             init_log_std=m.init_log_std, min_log_std=m.min_log_std,
+                             generator=self._torch_generator(seed, init, 0))
+        report = behaviour_clone(policy, demos.obs, demos.actions, epochs=m.bc_epochs, batch_size=m.bc_batch_size,
+                                 lr=m.bc_lr, loss=m.bc_loss, generator=self._torch_generator(seed, init, 2))
+        return policy, report
 
     def current_policy(self):
         """The Gaussian MLP being improved (``policies.mlp.GaussianMLP``)."""

@@ -268,10 +268,7 @@ class SB3Learner:
 
         from planboot.experiments.learners import MLPLearner
 
-        clone = MLPLearner(self.task, self.env)
-        clone.init_policy("planner", demos, seed)
-        self.bc_report = clone.bc_report
-        mlp = clone.policy
+        mlp, self.bc_report = MLPLearner(self.task, self.env).behaviour_cloned(demos, seed, "planner")
         vlim = torch.as_tensor(self.env.velocity_limits, dtype=torch.float64)
         pol = self.model.policy
         linears = [m for m in pol.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)] + [pol.action_net]
