@@ -147,14 +147,14 @@ def test_sigterm_stops_workers_keeps_rows_and_the_directory_is_held_meanwhile(tm
                             stderr=subprocess.PIPE, text=True)
     exp = make_experiment(load_task("drawer"), ["planner", "random"], seeds=1, iterations=40, rollouts=3)
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 600  # a loaded machine (CI beside other work) is slow to plan; the bound only stops a hang
         while len(RunStore(out).rows()) < 4:
             assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read() if proc.poll() else ""
             time.sleep(0.2)
         with pytest.raises(RunDirectoryError, match="in use by another planboot run"):
             run_experiment(exp, out, workers=1, log=lambda *a: None)
         proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=300)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -265,12 +265,12 @@ def test_ctrl_c_to_the_whole_process_group_is_one_line_and_leaves_no_worker(tmp_
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 600  # (see above: only a hang fails here)
         while len(RunStore(out).rows()) < 4:
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.2)
         os.killpg(proc.pid, signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=300)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)

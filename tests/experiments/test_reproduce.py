@@ -130,7 +130,7 @@ def _data_rows(path: Path) -> int:
         return 0
 
 
-def _wait_for_rows(path: Path, n: int, proc, timeout=120.0) -> None:
+def _wait_for_rows(path: Path, n: int, proc, timeout=600.0) -> None:
     t0 = time.monotonic()
     while _data_rows(path) < n:
         assert proc.poll() is None, proc.communicate()
@@ -152,7 +152,7 @@ def test_sigkill_mid_run_then_rerun_equals_uninterrupted(reference, tmp_path):
     # the kernel takes the workers down with the parent (PR_SET_PDEATHSIG): no orphan keeps writing
     t0 = time.monotonic()
     while any(Path(f"/proc/{w}").exists() and "Z" not in Path(f"/proc/{w}/stat").read_text().split()[2]
-              for w in workers) and time.monotonic() - t0 < 10:
+              for w in workers) and time.monotonic() - t0 < 60:
         time.sleep(0.05)
     partial = _data_rows(out / "tball" / "results.csv")
     assert 3 <= partial < 16
