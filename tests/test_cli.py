@@ -147,7 +147,7 @@ def test_sigterm_stops_workers_keeps_rows_and_the_directory_is_held_meanwhile(tm
                             stderr=subprocess.PIPE, text=True)
     exp = make_experiment(load_task("drawer"), ["planner", "random"], seeds=1, iterations=40, rollouts=3)
     try:
-        deadline = time.monotonic() + 600  # a loaded machine (CI beside other work) is slow to plan; the bound only stops a hang
+        deadline = time.monotonic() + 600  # only a hang fails: a loaded machine plans slowly
         while len(RunStore(out).rows()) < 4:
             assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read() if proc.poll() else ""
             time.sleep(0.2)
