@@ -28,8 +28,8 @@ def test_ablation_writes_rows_plot_and_level_zero_is_the_exact_planner(tmp_path)
     rows = list(csv.DictReader(open(out / "ablation.csv")))
     assert [(r["level"], r["seed"]) for r in rows] == [("0.0", "0"), ("0.0", "1"), ("0.2", "0"), ("0.2", "1")]
     zero = [r for r in rows if r["level"] == "0.0"]
-    # no noise: both seeds clone the exact plan (the drawer's 0.676 at iteration 0, whatever the planning seed)
-    assert all(r["planned"] == "1" and abs(float(r["iteration0"]) - 0.676) < 0.005 for r in zero)
+    # no noise: both seeds clone the exact plan (the drawer's 0.690 at iteration 0 since toppra's retiming, whatever the planning seed)
+    assert all(r["planned"] == "1" and abs(float(r["iteration0"]) - 0.690) < 0.005 for r in zero)
     # 20 cm and 0.4 rad of error: the hook misses the handle; recorded, counted as 0, not a crash
     big = [r for r in rows if r["level"] == "0.2"]
     assert all(r["planned"] == "0" and float(r["iteration0"]) == 0.0 and r["error"] for r in big)
