@@ -21,7 +21,6 @@ nav:
       - planboot reproduce: reproduce.md
       - The 20-seed summary: reproduction/summary.md
       - How it was made: reproduction/COMMAND.md
-      - The SB3 arm's partial run: reproduction/partial/README.md
   - Engines and suites: engines.md
   - Against standard RL and noise: baselines.md
   - The random baselines' sweep: random_baselines.md
