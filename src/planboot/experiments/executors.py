@@ -214,7 +214,9 @@ def ray_environment(address: str | None) -> None:
     for a local instance, token authentication said explicitly (``ray start``'s default since Ray
     2.59; said, Ray does not print its line announcing it)."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-    if address is None:
+    # only before Ray is imported: an imported Ray has read its mode ("disabled" when unset), and a
+    # local instance started with another would refuse this very process
+    if address is None and "ray" not in sys.modules:
         os.environ.setdefault("RAY_AUTH_MODE", "token")
 
 
