@@ -129,6 +129,7 @@ def test_run_refuses_a_directory_of_another_configuration(tmp_path):
     assert (out / "results.csv").read_text() == before
 
 
+@pytest.mark.slow
 def test_sigterm_stops_workers_keeps_rows_and_the_directory_is_held_meanwhile(tmp_path):
     """A stopped run (SIGTERM, as Ctrl-C) exits 130 at once, keeps what it computed, and resumes to
     exactly one row per iteration; while it runs, a second run on the same directory is refused."""
@@ -247,6 +248,7 @@ def test_an_object_out_of_reach_or_in_the_way_is_named_by_the_planner(tmp_path, 
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_ctrl_c_to_the_whole_process_group_is_one_line_and_leaves_no_worker(tmp_path):
     """A terminal's Ctrl-C sends SIGINT to planboot and its pool workers at once: exit 130, one
     line, no traceback from any worker, completed rows kept, and no process of the group left."""

@@ -20,6 +20,7 @@ def test_mapping_of_a_level_to_the_model_errors():
     assert noise_at(microwave, 0.02, 0).limits_std == pytest.approx(ANGLE_PER_METRE * 0.02)  # revolute: rad
 
 
+@pytest.mark.slow
 def test_ablation_writes_rows_plot_and_level_zero_is_the_exact_planner(tmp_path):
     task = load_task("drawer")
     out = tmp_path / "ab"

@@ -103,6 +103,7 @@ def test_mlp_run_resumes_bit_identically(engine_task, engine_demos, init):
     assert resumed[0] == full[2]
 
 
+@pytest.mark.slow
 def test_mlp_results_do_not_depend_on_the_worker_count(engine_task, engine_demos, tmp_path):
     task, demos = engine_task, engine_demos
     from planboot.experiments.runner import make_experiment, run_experiment

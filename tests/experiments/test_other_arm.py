@@ -81,6 +81,7 @@ def test_planner_closes_the_door_partway_with_the_panda(task, demo, engine):
     assert rep["fraction_of_goal"] > 0.5
 
 
+@pytest.mark.slow
 def test_panda_learns_and_the_planner_init_is_ahead(task, engine, tmp_path):
     exp = make_experiment(with_engine(task, engine), ["planner", "random"], seeds=2, iterations=2, rollouts=4)
     run_experiment(exp, tmp_path / "run", workers=1, log=lambda *a: None)

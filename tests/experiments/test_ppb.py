@@ -51,6 +51,7 @@ def test_planner_ahead_of_random_and_search_improves(engine_task, engine_demos):
     assert max(r.normalized_return for r in planner[1:]) > planner[0].normalized_return
 
 
+@pytest.mark.slow
 def test_resume_equals_uninterrupted_and_workers_do_not_matter(engine_task, tmp_path):
     task = engine_task
     exp = make_experiment(task, ["planner", "random"], seeds=2, iterations=2, rollouts=3)

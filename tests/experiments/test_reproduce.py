@@ -81,6 +81,7 @@ def test_serial_run_is_complete_and_planner_ahead(reference):
     assert summary["statistics"]["ci_level"] == 0.95 and summary["tasks"]["tball"]["inits"] == ["planner", "random"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("executor", ["process", "ray"])
 def test_process_and_ray_give_the_serial_numbers(engine_reference, engine, tmp_path, executor, monkeypatch):
     if executor == "ray":
@@ -141,6 +142,7 @@ def _wait_for_rows(path: Path, n: int, proc, timeout=600.0) -> None:
 ARGS = ["reproduce", "--tasks", "tball", "--seeds", "2", "--iterations", "3", "--rollouts", "2", "--workers", "2"]
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_sigkill_mid_run_then_rerun_equals_uninterrupted(reference, tmp_path):
     out = tmp_path / "killed"
@@ -166,6 +168,7 @@ def test_sigkill_mid_run_then_rerun_equals_uninterrupted(reference, tmp_path):
     assert "resuming" in stdout
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_a_worker_that_dies_is_reported_and_its_run_restarted(reference, tmp_path):
     out = tmp_path / "worker_died"

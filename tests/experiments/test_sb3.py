@@ -43,6 +43,7 @@ def test_budget_grid_matches_the_planner_arm():
     assert method_label(task, "bc-ppo") == "planner → BC → SB3 PPO"
 
 
+@pytest.mark.slow
 def test_four_arms_compare_at_equal_episodes_and_resume_exactly(tmp_path, monkeypatch):
     # SAC learns after 200 random steps here (RL Zoo: 10 000), so that its updates and its replay
     # buffer are exercised and checkpointed in a budget of a few episodes; and on small networks
