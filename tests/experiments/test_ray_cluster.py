@@ -86,6 +86,14 @@ def cluster(tmp_path_factory):
             if head.poll() is not None or time.monotonic() > deadline:
                 pytest.fail(f"ray start did not come up:\n{log_path.read_text()[-3000:]}")
             time.sleep(0.5)
+        # a listening Ray Client port is not yet a client server that serves (on a loaded machine the
+        # first connection could time out): ready when a client has connected once
+        probe = ("import ray; ray.init(address='ray://127.0.0.1:%d', log_to_driver=False); ray.shutdown()" % client)
+        while subprocess.run([sys.executable, "-c", probe], env=_env(**AUTH), capture_output=True,
+                             timeout=300).returncode != 0:
+            if head.poll() is not None or time.monotonic() > deadline:
+                pytest.fail(f"ray start's client server did not serve:\n{log_path.read_text()[-3000:]}")
+            time.sleep(1.0)
         yield gcs, client
     finally:
         head.send_signal(signal.SIGTERM)  # --block: stops the node's processes and exits
