@@ -115,7 +115,7 @@ PLUGIN_GROUP = "planboot.plugins"
 _plugins_loaded = False
 
 
-def _check_name(kind: str, name: Any, taken: Mapping[str, Any], builtin) -> None:
+def _check_name(kind: str, name: Any, builtin) -> None:
     from planboot.errors import ConfigError
 
     if not isinstance(name, str) or not name.replace("-", "").replace("_", "").isalnum():
@@ -161,7 +161,7 @@ def register_learner(name: str, learner: Any, *, fit: Callable[[Mapping[str, Any
     searches : bool
         Whether ``[search] algorithm`` may pick the learner's parameter search (``SEARCHES``).
     """
-    _check_name("learner", name, _POLICIES, BUILTIN_POLICIES)
+    _check_name("learner", name, BUILTIN_POLICIES)
     _check_settings("learner", name, settings)
     if not (isinstance(learner, str) and ":" in learner) and not callable(learner):
         from planboot.errors import ConfigError
@@ -182,7 +182,7 @@ def register_search(name: str, factory: Any, *, label: str | None = None, settin
     demonstrations, the search's settings). ``label`` names it in labels (default ``name``);
     ``settings`` is the dataclass of its ``[name]`` table.
     """
-    _check_name("search", name, _SEARCHES, tuple(_SEARCHES) if name == DEFAULT_SEARCH else (DEFAULT_SEARCH,))
+    _check_name("search", name, (DEFAULT_SEARCH,))
     _check_settings("search", name, settings)
     entry = SearchEntry(factory, label or name, settings)
     _SEARCHES[name] = entry
