@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_json", "jsonable", "save_npz", "load_npz"]
+__all__ = ["atomic_new_path", "atomic_path", "atomic_write_bytes", "atomic_write_json", "jsonable", "save_npz", "load_npz"]
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
@@ -55,6 +55,35 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+@contextlib.contextmanager
+def atomic_new_path(path: str | Path) -> Iterator[Path]:
+    """A path that does not exist yet, with ``path``'s name, in a new hidden directory next to
+    ``path``: for a writer that creates its output itself and refuses an existing one (a bag writer;
+    one that makes a directory). Moved to ``path`` when the block ends normally (a file replaces an
+    old one; a directory takes only a path that is missing or an empty directory); the hidden
+    directory, and whatever the writer left in it, is removed however the block ends."""
+    import shutil
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp_dir = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
+    try:
+        tmp = tmp_dir / path.name
+        yield tmp
+        if tmp.is_dir():
+            fd = os.open(tmp, os.O_RDONLY)  # the directory's entries on disk before it is renamed
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        else:
+            with open(tmp, "rb+") as f:
+                os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        shutil.rmtree(tmp_dir, ignore_errors=True)
 
 
 def atomic_write_json(path: str | Path, obj) -> None:
