@@ -5,6 +5,8 @@
     planboot run TASK [...]              Algorithm 1: planner vs random init over seeds
     planboot reproduce [--quick] [...]   the paper's Figure 3: every task, both inits, many seeds
     planboot render DIR --seed S [...]   a video of a planner demo or a learned policy
+    planboot export DIR --format F --out OUT   a planner demo or a learned policy as a joint
+                                         trajectory for a robot (ROS 1 bag, ROS 2 MCAP bag, CSV, JSON)
 
     planboot plot DIR                    redraw DIR/curves.png from DIR/results.csv
 
@@ -77,6 +79,17 @@ def _path(name: str):
         return Path(text)
 
     return parse
+
+
+def _time_scale(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = None
+    if v is None or not 1.0 <= v <= 100.0:
+        raise argparse.ArgumentTypeError(f"--time-scale: got {text!r}; expected a number in 1..100 (how many times "
+                                         "slower than the simulated episode)")
+    return v
 
 
 def _inits(text: str) -> list[str]:
@@ -313,6 +326,23 @@ def build_parser() -> argparse.ArgumentParser:
     _set_arg(rd, "the run's task, to evaluate the stored policy in another world (not policy, dmp, mlp, demos, "
                  "planning, noise, name)")
 
+    ex = sub.add_parser("export", help="write a planner demo or a learned policy as a joint trajectory for a robot "
+                                       "(trajectory_msgs/JointTrajectory: ROS 1 bag, ROS 2 MCAP bag, CSV or JSON)")
+    ex.add_argument("dir", type=_path("dir"), help="a run directory (planboot run, or a task's under planboot reproduce)")
+    ex.add_argument("--seed", type=_seed_int("--seed"), default=0, help="the run's seed (default 0)")
+    ex.add_argument("--init", choices=INITS, default="planner", help="which arm (default planner)")
+    ex.add_argument("--iteration", type=_seed_int("--iteration"), default=None,
+                    help="the policy after this iteration (default: the newest stored with a checkpoint)")
+    ex.add_argument("--demo", action="store_true", help="export the planner's demonstration instead of a policy")
+    ex.add_argument("--format", choices=("bag", "mcap", "csv", "json"), required=True,
+                    help="bag: ROS 1 .bag; mcap: a ROS 2 bag (a directory) in MCAP storage; csv; json")
+    ex.add_argument("--out", type=_path("--out"), required=True,
+                    help="the file (.bag, .csv, .json), or for mcap the bag's directory (must not exist); a DMP "
+                         "policy's parameters go beside it as OUT.dmp.json")
+    ex.add_argument("--time-scale", type=_time_scale, default=1.0,
+                    help="play the trajectory this many times slower than simulated (1..100, default 1): the same "
+                         "path within the velocity and acceleration limits")
+
     pt = sub.add_parser("plot", help="redraw DIR/curves.png from DIR/results.csv")
     pt.add_argument("dir", type=_path("dir"))
     return ap
@@ -534,6 +564,15 @@ def cmd_render(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    from planboot.robot.export import export_run
+
+    paths, info = export_run(args.dir, fmt=args.format, out=args.out, seed=args.seed, init=args.init,
+                             iteration=args.iteration, demo=args.demo, time_scale=args.time_scale)
+    print(f"wrote {', '.join(str(p) for p in paths)} ({info})")
+    return 0
+
+
 def cmd_plot(args) -> int:
     from planboot.experiments.plots import curves
     from planboot.experiments.store import RunStore
@@ -585,7 +624,7 @@ def main(argv: list[str] | None = None) -> int:
     _interrupt_on_sigterm()
     handlers = {"tasks": cmd_tasks, "plan": cmd_plan, "run": cmd_run, "reproduce": cmd_reproduce,
                 "ablate": cmd_ablate, "sweep": cmd_sweep, "bench": cmd_bench, "render": cmd_render,
-                "plot": cmd_plot}
+                "export": cmd_export, "plot": cmd_plot}
     try:
         return handlers[args.command](args)
     except PlanbootError as e:

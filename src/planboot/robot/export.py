@@ -1,0 +1,457 @@
+"""Plans and policies out to a robot: one episode of a run directory as a ``trajectory_msgs/JointTrajectory``.
+
+``planboot export RUN_DIR`` replays, in the run's simulator, the episode ``planboot render`` would
+show (the planner's demonstration tracked by the tracking controller, or a stored policy's
+noise-free evaluation episode: :func:`planboot.experiments.render.stored_episode`) and writes what
+the arm did as one joint trajectory:
+
+* one point per control step and one for the state after the last step, ``t_i = i · dt · S``
+  (``dt = 1 / sim.control_hz``, ``S`` the ``--time-scale``, 1 by default);
+* positions: the executed arm configuration q_R(t_i), as the simulator reported it;
+* velocities: the central differences of those positions, ``(q_{i+1} - q_{i-1}) / (2 dt S)``,
+  with the arm at rest before the start (``q_{-1} = q_0``), and 0 at the last point (the
+  trajectory ends at rest, which ros2_control's joint_trajectory_controller demands by default).
+  They are the executed motion's, consistent with the positions, so a spline through the points
+  (what a joint_trajectory_controller interpolates) follows the executed path. In free motion
+  they equal the mean of the velocities commanded over the steps on either side to 1e-3 rad/s;
+  where the arm was blocked (pushing the drawer against its stop) they say it did not move, where
+  the command said it should (measured in docs/export.md). The CSV has the commanded velocities
+  too (``JOINT.command``);
+* no accelerations (the controller then interpolates cubic splines, not quintic ones from
+  accelerations that would only be finite differences of the above).
+
+Before anything is written the trajectory as sent is checked: every position within the joint's
+limits (``planning.model.arm_joints``, the URDF's), every velocity within ``robot.velocity_limits``
+and every acceleration, the finite difference ``(v_i - v_{i-1}) / (t_i - t_{i-1})`` (from rest
+before the first point), within ``robot.acceleration_limits``. A violation is refused in one line
+(:class:`TrajectoryLimitError`) naming the joint, the time, the value and the limit, and the
+smallest ``--time-scale`` that passes. For a DMP policy the DMP's parameters are written beside the
+trajectory, as ``OUT.dmp.json`` (:func:`dmp_export`), with what a runner on the robot needs to
+regenerate the desired trajectory from another start (``docs/export.md`` has a reference rollout
+in plain Python).
+
+Needs the ``robot`` extra (rosbags) for ``bag`` and ``mcap``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from planboot.errors import ConfigError, PlanbootError
+from planboot.sim.env import PlanbootEnv
+
+__all__ = ["FORMATS", "TOPIC", "JointTrajectory", "Replayed", "TrajectoryLimitError", "check_limits", "dmp_export",
+           "dmp_path", "episode_trajectory", "export_run", "read_trajectory", "replay", "trajectory_csv",
+           "trajectory_json"]
+
+FORMATS = ("bag", "mcap", "csv", "json")
+TOPIC = "/planboot/joint_trajectory"
+MSGTYPE = "trajectory_msgs/msg/JointTrajectory"
+ROSBAG2_VERSION = 8  # rosbags writes rosbag2 metadata version 8 (Iron) or 9 (Jazzy): the older one
+DMP_EXPORT_FORMAT = "planboot.dmp-export"
+DMP_EXPORT_VERSION = 1
+MAX_TIME_SCALE = 100.0
+_SUFFIX = {"bag": ".bag", "csv": ".csv", "json": ".json"}
+
+
+class TrajectoryLimitError(PlanbootError):
+    """The trajectory to export leaves a joint's position, velocity or acceleration limit."""
+
+
+@dataclass(frozen=True)
+class JointTrajectory:
+    """A ``trajectory_msgs/JointTrajectory`` in numbers: ``P`` points of ``d`` joints."""
+
+    joint_names: tuple[str, ...]
+    times: np.ndarray  # (P,) time_from_start, s
+    positions: np.ndarray  # (P, d)
+    velocities: np.ndarray  # (P, d)
+    commands: np.ndarray | None = None  # (P, d): the velocity commanded from each point to the next (CSV only)
+
+    def accelerations(self) -> np.ndarray:
+        """(P, d): ``(v_i - v_{i-1}) / (t_i - t_{i-1})``, with ``v_{-1} = 0`` one step before the
+        first point (the arm starts from rest)."""
+        dt = np.diff(self.times)
+        prev = np.vstack([np.zeros_like(self.velocities[:1]), self.velocities[:-1]])
+        steps = np.concatenate([dt[:1], dt])
+        return (self.velocities - prev) / steps[:, None]
+
+    def nanoseconds(self) -> list[int]:
+        """``time_from_start`` of each point in whole nanoseconds (rounded)."""
+        return [int(round(t * 1e9)) for t in self.times.tolist()]
+
+
+def episode_trajectory(joint_names, positions: np.ndarray, actions: np.ndarray, dt: float,
+                       time_scale: float = 1.0) -> JointTrajectory:
+    """The trajectory of an episode of ``N`` control steps: ``positions`` (N + 1, d) the arm's
+    configuration before each step and after the last, ``actions`` (N, d) the joint velocities
+    commanded over each step (clipped: what the arm was sent). Points at ``t_i = i · dt · S``
+    (``S = time_scale``); velocities the central differences of the positions,
+    ``(q_{i+1} - q_{i-1}) / (t_{i+1} - t_{i-1})``, the arm at rest before the start
+    (``q_{-1} = q_0``), and 0 at the last point (the trajectory ends at rest); ``commands`` the
+    commanded velocities divided by ``S`` (0 at the last point)."""
+    positions = np.asarray(positions, dtype=float)
+    actions = np.asarray(actions, dtype=float)
+    n, d = actions.shape
+    if positions.shape != (n + 1, d):
+        raise ValueError(f"positions {positions.shape}: expected ({n + 1}, {d}) for {n} actions")
+    step = dt * time_scale
+    padded = np.vstack([positions[:1], positions, positions[-1:]])  # at rest before and after
+    vel = (padded[2:] - padded[:-2]) / (2.0 * step)
+    vel[-1] = 0.0
+    commands = np.vstack([actions, np.zeros((1, d))]) / time_scale
+    return JointTrajectory(tuple(joint_names), np.arange(n + 1) * step, positions.copy(), vel, commands)
+
+
+def _needed_scale(ratio_v: float, ratio_a: float, scale: float) -> float:
+    """The smallest time scale (to 0.01, rounded up) at which velocities ``ratio_v`` and
+    accelerations ``ratio_a`` times their limits at ``scale`` come within them."""
+    need = scale * max(ratio_v, math.sqrt(ratio_a), 1.0)
+    s = math.ceil(need * 100.0 - 1e-9) / 100.0
+    return s + 0.01 if s <= need else s
+
+
+def check_limits(traj: JointTrajectory, lower, upper, velocity_limits, acceleration_limits,
+                 time_scale: float = 1.0) -> None:
+    """Refuse ``traj`` if a position leaves ``[lower, upper]`` (joints with ``lower < upper``), a
+    velocity ``velocity_limits`` or an acceleration (:meth:`JointTrajectory.accelerations`)
+    ``acceleration_limits``: a :class:`TrajectoryLimitError` of one line naming the worst point
+    (joint name and index, time, value, limit) of the positions if any is out, else of the velocities
+    or the accelerations, whichever needs the larger slow-down; how many points are beyond that limit
+    (and the other one); and the smallest ``--time-scale`` that passes the velocity and acceleration
+    checks (``time_scale``: the one ``traj`` was made with)."""
+    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    vlim, alim = np.asarray(velocity_limits, dtype=float), np.asarray(acceleration_limits, dtype=float)
+    names = traj.joint_names
+    d = len(names)
+    for what, arr in (("velocity_limits", vlim), ("acceleration_limits", alim)):
+        if arr.shape != (d,):
+            raise ConfigError(f"robot.{what}", arr.tolist(), f"{d} numbers, one per arm joint")
+    q, v, a = traj.positions, traj.velocities, traj.accelerations()
+    bounded = lower < upper
+    below = np.where(bounded, lower - q, 0.0)
+    above = np.where(bounded, q - upper, 0.0)
+    out = np.maximum(below, above)
+    if np.any(out > 0):
+        i, j = np.unravel_index(np.argmax(out), out.shape)
+        count = int(np.sum(np.any(out > 0, axis=1)))
+        raise TrajectoryLimitError(
+            f"export: joint {names[j]!r} (index {j}) at t = {traj.times[i]:.3f} s: position {q[i, j]:.6g} is outside "
+            f"its limits [{lower[j]:.6g}, {upper[j]:.6g}] (the URDF's) by {out[i, j]:.3g}"
+            f"{_worst_of(count)}; nothing written (no --time-scale changes a position)")
+    ratio_v = np.abs(v) / vlim
+    ratio_a = np.abs(a) / alim
+    rv, ra = float(ratio_v.max()), float(ratio_a.max())
+    if rv <= 1.0 and ra <= 1.0:
+        return
+    kinds = {"velocity": (ratio_v, v, vlim, "velocity_limits"),
+             "acceleration": (ratio_a, a, alim, "acceleration_limits")}
+    # name the kind that needs the larger slow-down (a velocity scales with 1/S, an acceleration 1/S²)
+    kind = "velocity" if rv >= math.sqrt(ra) else "acceleration"
+    other = "acceleration" if kind == "velocity" else "velocity"
+    ratio, arr, lim, key = kinds[kind]
+    i, j = np.unravel_index(np.argmax(ratio), ratio.shape)
+    count = int(np.sum(np.any(ratio > 1.0, axis=1)))
+    if kind == "velocity":
+        when = f"t = {traj.times[i]:.3f} s"
+    else:  # the change from the point before (or from rest, one step before the first)
+        before = traj.times[i - 1] if i else traj.times[0] - (traj.times[1] - traj.times[0])
+        when = f"t = {before:.3f}..{traj.times[i]:.3f} s"
+    also = int(np.sum(np.any(kinds[other][0] > 1.0, axis=1)))
+    also_text = f"; {also} points beyond robot.{kinds[other][3]} too" if also else ""
+    s = _needed_scale(rv, ra, time_scale)
+    raise TrajectoryLimitError(
+        f"export: joint {names[j]!r} (index {j}) at {when}: {kind} {arr[i, j]:.6g} exceeds robot.{key}[{j}] = "
+        f"{lim[j]:.6g}{_worst_of(count)}{also_text}; nothing written; --time-scale {s:.2f} passes every velocity "
+        f"and acceleration check (the same path, {s:.2f} times slower)")
+
+
+def _worst_of(count: int) -> str:
+    return f" (the worst of {count} points beyond it)" if count > 1 else ""
+
+
+class _RecordingEnv(PlanbootEnv):
+    """A :class:`PlanbootEnv` that keeps what its episodes did: per episode the arm's configuration
+    after reset and after each step, the (clipped) velocity commanded at each step, the rewards,
+    the object's value and a simulation fault. The same numbers as the env it extends."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.episodes: list[dict] = []
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = super().reset(seed=seed, options=options)
+        d = self.n_joints
+        self.episodes.append({"q": [obs[:d].copy()], "actions": [], "rewards": [], "q_object": [], "fault": None})
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        ep = self.episodes[-1]
+        ep["q"].append(obs[: self.n_joints].copy())
+        ep["actions"].append(np.array(info["action"], dtype=float))
+        ep["rewards"].append(float(reward))
+        ep["q_object"].append(float(obs[self.n_joints]))
+        if "fault" in info and ep["fault"] is None:
+            ep["fault"] = info["fault"]
+        return obs, reward, terminated, truncated, info
+
+
+@dataclass(frozen=True)
+class Replayed:
+    """The episode :func:`replay` executed: the arm's configuration before each step and after the
+    last (N + 1, d), the velocities commanded (N, d), the rewards and the object's value after each
+    step, the learner (None for a demonstration) and the episode (``render.StoredEpisode``)."""
+
+    joint_names: tuple[str, ...]
+    positions: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    q_object: np.ndarray
+    learner: object
+    episode: object
+
+    def trajectory(self, time_scale: float = 1.0) -> JointTrajectory:
+        """The episode as a joint trajectory (:func:`episode_trajectory`)."""
+        return episode_trajectory(self.joint_names, self.positions, self.actions, self.episode.task.control_dt,
+                                  time_scale)
+
+
+def replay(stored) -> Replayed:
+    """Execute ``stored`` (a :class:`~planboot.experiments.render.StoredEpisode`) once in its task's
+    simulator, recording it; a failed simulation is refused (nothing sensible to send a robot)."""
+    from planboot.planning.model import arm_joints
+
+    names, _, _ = arm_joints(stored.task)
+    with _RecordingEnv(stored.task) as env:
+        executed = stored.execute(env)
+        episodes = env.episodes
+    if len(episodes) != 1:  # evaluate() and demo_transitions() run one episode: anything else is a bug
+        raise RuntimeError(f"expected one episode to record, got {len(episodes)}")
+    ep = episodes[0]
+    if ep["fault"] is not None:
+        raise PlanbootError(f"export: the simulation of {stored.what} failed ({ep['fault']}); nothing written")
+    if len(names) != len(ep["q"][0]):
+        raise RuntimeError(f"{len(names)} arm joint names for {len(ep['q'][0])} joints")
+    return Replayed(tuple(names), np.array(ep["q"]), np.array(ep["actions"]), np.array(ep["rewards"]),
+                    np.array(ep["q_object"]), executed.learner, stored)
+
+
+# ------------------------------------------------------------------------------------------- DMP
+def dmp_path(out: str | Path) -> Path:
+    """Where the DMP's parameters go beside trajectory ``out``: ``OUT.dmp.json`` (the whole name,
+    suffix included: ``traj.bag`` -> ``traj.bag.dmp.json``; a ROS 2 bag directory ``traj`` ->
+    ``traj.dmp.json`` beside it)."""
+    out = Path(out)
+    return out.with_name(out.name + ".dmp.json")
+
+
+def dmp_export(dmp, task, joint_names, time_scale: float = 1.0, source: dict | None = None) -> dict:
+    """The JSON document of a DMP policy for a runner on the robot: ``dmp`` (:meth:`DMP.to_dict`:
+    weights, goal, start ``y0``, duration ``tau``, forcing amplitudes, the constants), the basis the
+    weights belong to (``centres``, ``widths``), how planboot rolled it out (``dt``, ``steps``, RK4
+    ``substeps`` per step), the tracking controller that executed it (gain, velocity limits), the
+    ``time_scale`` of the trajectory file written with it and where it came from."""
+    from planboot.policies.dmp import auto_substeps
+
+    dt = float(task.control_dt)
+    return {
+        "format": DMP_EXPORT_FORMAT,
+        "version": DMP_EXPORT_VERSION,
+        "joint_names": list(joint_names),
+        "dmp": dmp.to_dict(),
+        "basis": {"centres": dmp.centres.tolist(), "widths": dmp.widths.tolist()},
+        "rollout": {"dt": dt, "steps": int(task.n_steps), "substeps": auto_substeps(dt, dmp.config.max_step),
+                    "scheme": "classic RK4 from rest at y0, substeps equal steps per dt; phase in closed form"},
+        "controller": {"law": "a = clip(yd + k (y - q), -velocity_limits, velocity_limits)",
+                       "tracking_gain": float(task.sim.tracking_gain),
+                       "velocity_limits": [float(v) for v in task.robot.velocity_limits]},
+        "time_scale": float(time_scale),
+        "source": source or {},
+    }
+
+
+# ----------------------------------------------------------------------------------------- formats
+def _ros_messages(traj: JointTrajectory, typestore):
+    """The trajectory as a rosbags message of ``typestore``'s JointTrajectory."""
+    t = typestore.types
+    Time, Duration = t["builtin_interfaces/msg/Time"], t["builtin_interfaces/msg/Duration"]
+    Header, Point = t["std_msgs/msg/Header"], t["trajectory_msgs/msg/JointTrajectoryPoint"]
+    Traj = t[MSGTYPE]
+    header_fields = {"stamp": Time(sec=0, nanosec=0), "frame_id": ""}
+    if "seq" in Header.__dataclass_fields__:  # ROS 1
+        header_fields["seq"] = 0
+    empty = np.zeros(0, dtype=np.float64)
+    points = [Point(positions=np.ascontiguousarray(p, dtype=np.float64),
+                    velocities=np.ascontiguousarray(v, dtype=np.float64), accelerations=empty, effort=empty,
+                    time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000))
+              for p, v, ns in zip(traj.positions, traj.velocities, traj.nanoseconds())]
+    return Traj(header=Header(**header_fields), joint_names=list(traj.joint_names), points=points)
+
+
+def _write_bag(traj: JointTrajectory, path: Path, topic: str) -> None:
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    with Writer(path) as writer:
+        conn = writer.add_connection(topic, MSGTYPE, typestore=ts)
+        writer.write(conn, 0, ts.serialize_ros1(_ros_messages(traj, ts), MSGTYPE))
+
+
+def _write_mcap(traj: JointTrajectory, path: Path, topic: str) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    with Writer(path, version=ROSBAG2_VERSION, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection(topic, MSGTYPE, typestore=ts)
+        writer.write(conn, 0, ts.serialize_cdr(_ros_messages(traj, ts), MSGTYPE))
+
+
+def trajectory_json(traj: JointTrajectory) -> dict:
+    """The trajectory as the JSON object of a JointTrajectory message (ROS 2 field names)."""
+    points = [{"positions": p.tolist(), "velocities": v.tolist(), "accelerations": [], "effort": [],
+               "time_from_start": {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}}
+              for p, v, ns in zip(traj.positions, traj.velocities, traj.nanoseconds())]
+    return {"header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
+            "joint_names": list(traj.joint_names), "points": points}
+
+
+def trajectory_csv(traj: JointTrajectory) -> bytes:
+    """One row per point: ``t`` (s), then ``JOINT.position``, ``JOINT.velocity`` and (if the
+    trajectory has them) ``JOINT.command``, the velocity commanded from this point to the next, per
+    joint; floats written to round-trip exactly."""
+    names = traj.joint_names
+    cols = [traj.positions, traj.velocities] + ([traj.commands] if traj.commands is not None else [])
+    kinds = ["position", "velocity", "command"][: len(cols)]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["t", *(f"{n}.{k}" for k in kinds for n in names)])
+    for i, t in enumerate(traj.times.tolist()):
+        w.writerow([repr(t), *(repr(x) for c in cols for x in c[i].tolist())])
+    return buf.getvalue().encode()
+
+
+def read_trajectory(path: str | Path, fmt: str) -> JointTrajectory:
+    """Read back what :func:`export_run` wrote (the one message of a bag, or the CSV / JSON file)."""
+    import json
+
+    path = Path(path)
+    if fmt == "json":
+        doc = json.loads(path.read_text())
+        pts = doc["points"]
+        return JointTrajectory(tuple(doc["joint_names"]),
+                               np.array([p["time_from_start"]["sec"] + p["time_from_start"]["nanosec"] * 1e-9 for p in pts]),
+                               np.array([p["positions"] for p in pts]), np.array([p["velocities"] for p in pts]))
+    if fmt == "csv":
+        rows = list(csv.reader(path.read_text().splitlines()))
+        head, data = rows[0], np.array(rows[1:], dtype=float)
+        names = tuple(h[: -len(".position")] for h in head[1:] if h.endswith(".position"))
+        d = len(names)
+        return JointTrajectory(names, data[:, 0], data[:, 1:1 + d], data[:, 1 + d:1 + 2 * d],
+                               data[:, 1 + 2 * d:1 + 3 * d] if len(head) > 1 + 2 * d else None)
+    if fmt in ("bag", "mcap"):
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+
+        with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+            msgs = [reader.deserialize(raw, conn.msgtype) for conn, _, raw in reader.messages()]
+        if len(msgs) != 1:
+            raise ValueError(f"{path}: {len(msgs)} messages; expected the one planboot export writes")
+        m = msgs[0]
+        return JointTrajectory(tuple(m.joint_names),
+                               np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in m.points]),
+                               np.array([p.positions for p in m.points]), np.array([p.velocities for p in m.points]))
+    raise ConfigError("format", fmt, f"one of {', '.join(FORMATS)}")
+
+
+def _check_out(fmt: str, out: Path) -> None:
+    if fmt not in FORMATS:
+        raise ConfigError("--format", fmt, f"one of {', '.join(FORMATS)}")
+    if fmt == "mcap":
+        if out.suffix in (".mcap", ".bag", ".csv", ".json", ".db3"):
+            raise ConfigError("--out", str(out), "a directory name for the ROS 2 bag (it holds metadata.yaml and "
+                              f"{out.stem}.mcap), without a file suffix")
+        if out.exists() or out.is_symlink():
+            raise ConfigError("--out", str(out), "a path that does not exist yet (a ROS 2 bag is a directory: it is "
+                              "not overwritten)")
+    elif out.suffix != _SUFFIX[fmt]:
+        raise ConfigError("--out", str(out), f"a file name ending in {_SUFFIX[fmt]} for --format {fmt}")
+    if out.is_dir() and fmt != "mcap":
+        raise ConfigError("--out", str(out), "a file name, not a directory")
+
+
+def export_run(run_dir: str | Path, *, fmt: str, out: str | Path, seed: int = 0, init: str = "planner",
+               iteration: int | None = None, demo: bool = False, time_scale: float = 1.0,
+               topic: str = TOPIC) -> tuple[list[Path], str]:
+    """Write one episode of run directory ``run_dir`` (see the module docstring) to ``out`` in
+    format ``fmt`` (:data:`FORMATS`), and for a DMP policy its parameters to :func:`dmp_path`
+    (``out``). Returns the paths written and a sentence about them. Nothing is written if the
+    trajectory fails :func:`check_limits`; each file appears whole or not at all."""
+    from planboot.experiments.learners import DMPLearner
+    from planboot.experiments.render import stored_episode
+    from planboot.io import atomic_new_path, atomic_write_bytes, atomic_write_json
+    from planboot.planning.model import arm_joints
+
+    out = Path(out)
+    _check_out(fmt, out)
+    if isinstance(time_scale, bool) or not (1.0 <= float(time_scale) <= MAX_TIME_SCALE):
+        raise ConfigError("--time-scale", time_scale, f"a number in 1..{MAX_TIME_SCALE:g} (how many times slower "
+                          "than the simulated episode)")
+    if demo and iteration is not None:
+        raise ConfigError("--iteration", iteration, "no --iteration with --demo (the planner's demonstration is "
+                          "not a policy)")
+    if fmt in ("bag", "mcap"):
+        try:
+            import rosbags  # noqa: F401
+        except ImportError:
+            raise ConfigError("--format", fmt, "rosbags installed (pip install 'planboot[robot]'), or --format "
+                              "csv or json") from None
+    stored = stored_episode(run_dir, seed=seed, init=init, iteration=iteration, demo=demo)
+    rep = replay(stored)
+    task = stored.task
+    names, lower, upper = arm_joints(task)
+    traj = rep.trajectory(time_scale)
+    check_limits(traj, lower, upper, task.robot.velocity_limits, task.robot.acceleration_limits, time_scale)
+    doc = None
+    if not demo and isinstance(rep.learner, DMPLearner):
+        source = {"run_dir": str(Path(run_dir).resolve()), "task": task.name, "engine": task.sim.engine,
+                  "init": init, "seed": seed, "iteration": stored.iteration, "trajectory": out.name,
+                  "trajectory_format": fmt}
+        doc = dmp_export(rep.learner.current_policy(), task, names, time_scale, source)
+    side = dmp_path(out)
+    if fmt == "json":
+        atomic_write_json(out, trajectory_json(traj))
+    elif fmt == "csv":
+        atomic_write_bytes(out, trajectory_csv(traj))
+    else:
+        writer = _write_bag if fmt == "bag" else _write_mcap
+        with atomic_new_path(out) as tmp:
+            writer(traj, tmp, topic)
+    written = [out]
+    try:
+        if doc is not None:
+            atomic_write_json(side, doc)
+            written.append(side)
+        elif side.is_file():  # an earlier export's DMP beside this name would describe another trajectory
+            side.unlink()
+    except BaseException:  # the pair is written whole or not at all
+        if out.is_dir():
+            import shutil
+
+            shutil.rmtree(out, ignore_errors=True)
+        else:
+            out.unlink(missing_ok=True)
+        raise
+    n = len(traj.times)
+    what = (f"{stored.what}: {n} points of {len(names)} joints over {traj.times[-1]:.3f} s"
+            + (f" ({time_scale:g} times slower than simulated)" if time_scale != 1.0 else "")
+            + f"; object ended at {rep.q_object[-1]:.3f}; return {rep.rewards.sum():.6g}")
+    return written, what
