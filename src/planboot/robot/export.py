@@ -13,10 +13,10 @@ the arm did as one joint trajectory:
   trajectory ends at rest, which ros2_control's joint_trajectory_controller demands by default).
   They are the executed motion's, consistent with the positions, so a spline through the points
   (what a joint_trajectory_controller interpolates) follows the executed path. In free motion
-  they equal the mean of the velocities commanded over the steps on either side to 1e-3 rad/s;
-  where the arm was blocked (pushing the drawer against its stop) they say it did not move, where
-  the command said it should (measured in docs/export.md). The CSV has the commanded velocities
-  too (``JOINT.command``);
+  they equal the mean of the velocities commanded over the steps on either side (to 1e-3 rad/s
+  on PyBullet, 4e-2 on MuJoCo); where the arm could not follow (the motors' effort limits, the
+  drawer against its stop) they say what it did, where the command says what it was told
+  (measured in docs/export.md). The CSV has the commanded velocities too (``JOINT.command``);
 * no accelerations (the controller then interpolates cubic splines, not quintic ones from
   accelerations that would only be finite differences of the above).
 
