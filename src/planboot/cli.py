@@ -317,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--seed", type=_seed_int("--seed"), default=0, help="the run's seed (default 0)")
     rd.add_argument("--init", choices=INITS, default="planner", help="which arm (default planner)")
     rd.add_argument("--iteration", type=_seed_int("--iteration"), default=None,
-                    help="the policy after this iteration (default: the last stored)")
+                    help="the policy after this iteration (default: the newest stored with a checkpoint)")
     rd.add_argument("--demo", action="store_true", help="render the planner's demonstration instead of a policy")
     rd.add_argument("--out", type=_path("--out"), default=None, help="video file, .mp4 or .gif (default in DIR/videos/)")
     rd.add_argument("--fps", type=_positive_int("--fps"), default=30, help="frames per second (default 30)")

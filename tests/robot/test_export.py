@@ -275,6 +275,7 @@ def test_the_demo_is_the_execution_the_run_recorded(loose, tmp_path, capsys):
 
 
 def test_a_time_scale_stretches_time_and_divides_velocities(run_dir, episode1, scale, tmp_path, capsys):
+    """--time-scale S: the same positions, time_from_start times S, velocities divided by S."""
     out = tmp_path / "p.json"
     rc, stdout, err = cli(capsys, run_dir, "--format", "json", "--out", out, "--time-scale", scale)
     assert rc == 0, err
@@ -285,6 +286,10 @@ def test_a_time_scale_stretches_time_and_divides_velocities(run_dir, episode1, s
     assert np.allclose(got["velocities"] * scale, base.velocities, rtol=1e-14, atol=1e-15)
     assert f"({scale:g} times slower than simulated)" in stdout
     assert json.loads(ex.dmp_path(out).read_text())["time_scale"] == scale
+    # the episode is iteration 1's as results.csv scored it, and the message says so
+    row = RunStore(run_dir).completed("drawer", "planner", 0)[1]
+    assert float(-(-episode1.rewards).sum()) == row["return"] and episode1.q_object[-1] == row["object_final"]
+    assert f"object ended at {row['object_final']:.3f}; return {row['return']:.6g}" in stdout
 
 
 # ------------------------------------------------------------------------ the DMP and the docs

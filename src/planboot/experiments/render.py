@@ -193,7 +193,8 @@ def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", ite
                demo: bool = False, out: str | Path | None = None, fps: int = 30,
                size: tuple[int, int] = (480, 360), engine: str | None = None,
                overrides=()) -> tuple[Path, str]:
-    """Render one evaluation episode of (init, seed) after ``iteration`` (default: the last stored),
+    """Render one evaluation episode of (init, seed) after ``iteration`` (default: the newest stored
+    iteration whose checkpoint is on disk, normally the last),
     or with ``demo`` the planner's first demonstration (of ``seed``, unless the demos are shared),
     from run directory ``run_dir``, on the run's engine or on ``engine`` (the default file name
     then ends in ``_ENGINE``). ``overrides`` (``--set KEY=VALUE``) are set in the run's task before
