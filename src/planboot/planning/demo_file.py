@@ -152,12 +152,40 @@ def read_demo_file(path: str | Path, task):
     file, where and what is wrong, and what is accepted) for a wrong joint count, non-monotonic time,
     NaN or infinite values, positions outside the joint limits, or a malformed file.
     """
+    path = Path(path)
+    return demos_from_arrays(_read(path), task, f"demo file {str(path)!r}", {"source": str(path.resolve())})
+
+
+def demos_from_arrays(a: dict[str, np.ndarray], task, where: str, report: dict | None = None,
+                      row: str = "sample") -> list:
+    """The demonstrations of the arrays ``a`` (``t``, ``q`` and optionally ``qd``, ``q_object``,
+    ``demo``, as in a demo file) for ``task``'s arm, validated: the one check of every source of
+    recorded demonstrations (demo files, ROS bags in ``planboot.robot.bags``).
+
+    Each demonstration's time starts at 0; its velocities are ``qd``, else finite differences
+    (``np.gradient``) of ``q``; its object configuration ``q_object``, else the task's start.
+
+    Parameters
+    ----------
+    a:
+        the arrays, one row per sample.
+    task:
+        the task whose arm chain (``planning.model.arm_joints``: names, limits) the columns are.
+    where:
+        what the arrays came from, the start of every error (e.g. ``"demo file 'd.csv'"``).
+    report:
+        added to each ``Demo.report`` beside ``index`` and ``recorded`` (e.g. ``{"source": ...}``).
+    row:
+        what a row is called in errors ("sample"; "message" for a bag's messages).
+
+    Returns
+    -------
+    list of ``planning.demos.Demo``, one per demo id. Raises :class:`DemoFileError` (one line: ``where``,
+    the row, the joint and the value, and what is accepted).
+    """
     from planboot.planning.demos import Demo
     from planboot.planning.model import arm_joints
 
-    path = Path(path)
-    where = f"demo file {str(path)!r}"
-    a = _read(path)
     for k in ("t", "q"):
         if k not in a:
             raise DemoFileError(f"{where}: no {'time column t' if k == 't' else 'joint columns q0..q(n-1)'}; "
@@ -181,15 +209,16 @@ def read_demo_file(path: str | Path, task):
     for k, v in a.items():
         bad = np.argwhere(~np.isfinite(v))
         if len(bad):
-            row = int(bad[0][0])
-            raise DemoFileError(f"{where}: {k} of sample {row} is {v[tuple(bad[0])]!r}; expected finite numbers")
+            joint = f", joint {bad[0][1]} ({names[bad[0][1]]})" if v.ndim == 2 else ""
+            raise DemoFileError(f"{where}: {k} of {row} {int(bad[0][0])}{joint} is {v[tuple(bad[0])]!r}; "
+                                "expected finite numbers")
     ids = a.get("demo", np.zeros(len(t)))
     if np.any(ids != np.round(ids)):
         raise DemoFileError(f"{where}: demo ids must be whole numbers")
     out_of = np.argwhere((q < lo - 1e-6) | (q > hi + 1e-6))
     if len(out_of):
         s, j = (int(v) for v in out_of[0])
-        raise DemoFileError(f"{where}: sample {s}, joint {j} ({names[j]}) = {q[s, j]!r} is outside its limits "
+        raise DemoFileError(f"{where}: {row} {s}, joint {j} ({names[j]}) = {q[s, j]!r} is outside its limits "
                             f"[{lo[j]}, {hi[j]}]")
     demos = []
     starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
@@ -199,12 +228,12 @@ def read_demo_file(path: str | Path, task):
     for s, e in zip(starts, ends):
         tk = t[s:e]
         if len(tk) < 2:
-            raise DemoFileError(f"{where}: demo {int(ids[s])} has {len(tk)} sample; expected at least 2")
+            raise DemoFileError(f"{where}: demo {int(ids[s])} has {len(tk)} {row}; expected at least 2")
         with np.errstate(over="ignore"):  # t = [-1e308, 1e308]: an infinite step, refused below
             steps = np.diff(tk)
         if np.any(steps <= 0):
             i = int(np.flatnonzero(steps <= 0)[0])
-            raise DemoFileError(f"{where}: time is not increasing at sample {s + i + 1} (t = {tk[i + 1]!r} after "
+            raise DemoFileError(f"{where}: time is not increasing at {row} {s + i + 1} (t = {tk[i + 1]!r} after "
                                 f"{tk[i]!r}); expected strictly increasing time stamps")
         qk = q[s:e]
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
@@ -217,5 +246,5 @@ def read_demo_file(path: str | Path, task):
                                 "from 0 or non-finite velocities; expected time stamps of an ordinary scale (s)")
         qo = a["q_object"][s:e] if "q_object" in a else np.full(len(tk), task.object.start)
         demos.append(Demo(t0, qk, qdk, qo, np.array([]),
-                          {"source": str(path.resolve()), "index": int(ids[s]), "recorded": True}))
+                          {**(report or {}), "index": int(ids[s]), "recorded": True}))
     return demos
