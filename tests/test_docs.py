@@ -99,14 +99,24 @@ def test_the_cli_reference_covers_every_command_and_option():
     from planboot.cli import build_parser
 
     text = _docs.cli_reference_markdown()
-    parser = build_parser()
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    for name, p in sub.choices.items():
+
+    def commands(parser, prefix=""):  # a group's actions too: demo, demo import
+        sub = next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)), None)
+        for name, p in (sub.choices.items() if sub else ()):
+            yield prefix + name, p
+            yield from commands(p, f"{prefix}{name} ")
+
+    names = []
+    for name, p in commands(build_parser()):
+        names.append(name)
         assert f"### `planboot {name}`" in text, name
+        section = text[text.index(f"### `planboot {name}`"):]
+        section = section[:section.find("\n### ", 1) if "\n### " in section[1:] else len(section)]
         for action in p._actions:
             for option in action.option_strings:
                 if option not in ("-h", "--help"):
-                    assert f"`{option}" in text, (name, option)
+                    assert f"`{option}" in section, (name, option)
+    assert "demo import" in names
 
 
 def test_the_readme_links_to_pages_that_exist():

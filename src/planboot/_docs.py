@@ -136,11 +136,16 @@ def task_reference_markdown() -> str:
 
 
 # ------------------------------------------------------------------------------------------- CLI
-def _subcommands(parser: argparse.ArgumentParser) -> list[tuple[str, str, argparse.ArgumentParser]]:
+def _subcommands(parser: argparse.ArgumentParser, prefix: str = "") -> list[tuple[str, str, argparse.ArgumentParser]]:
+    """(name, help, parser) of every subcommand, a group's actions after it (``demo``, ``demo import``)."""
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
             helps = {a.dest: a.help or "" for a in action._choices_actions}
-            return [(name, helps.get(name, ""), p) for name, p in action.choices.items()]
+            out = []
+            for name, p in action.choices.items():
+                out.append((prefix + name, helps.get(name, ""), p))
+                out.extend(_subcommands(p, f"{prefix}{name} "))
+            return out
     return []
 
 

@@ -7,6 +7,7 @@
     planboot render DIR --seed S [...]   a video of a planner demo or a learned policy
 
     planboot plot DIR                    redraw DIR/curves.png from DIR/results.csv
+    planboot demo import BAG --out FILE  a ROS bag's joint states as a demo file (--init demo:FILE)
 
 ``--engine bullet|mujoco`` (plan, run, reproduce, ablate, render, bench) overrides the task file's
 ``[sim] engine``. ``--set SECTION.KEY=VALUE`` (plan, run, reproduce, ablate, render; repeatable)
@@ -33,7 +34,7 @@ class _Parser(argparse.ArgumentParser):
             head, rest = message.split(": ", 1)
             if rest.startswith(head.split()[-1].split("/")[0]):
                 message = rest
-        sys.stderr.write(f"planboot: error: {message} (see planboot {self.prog.split()[-1]} --help)\n"
+        sys.stderr.write(f"planboot: error: {message} (see planboot {' '.join(self.prog.split()[1:])} --help)\n"
                          if " " in self.prog else f"planboot: error: {message} (see planboot --help)\n")
         sys.exit(2)
 
@@ -75,6 +76,24 @@ def _path(name: str):
         if not text.strip():
             raise argparse.ArgumentTypeError(f"{name}: got {text!r}; expected a path")
         return Path(text)
+
+    return parse
+
+
+def _number(name: str, low: float, high: float, low_open: bool, unit: str):
+    """A float in [low, high] (``low_open``: (low, high]), finite."""
+    import math
+
+    what = f"a number of {unit} {'>' if low_open else '>='} {low:g} and <= {high:g}"
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: got {text!r}; expected {what}") from None
+        if not (math.isfinite(v) and (v > low if low_open else v >= low) and v <= high):
+            raise argparse.ArgumentTypeError(f"{name}: got {text!r}; expected {what}")
+        return v
 
     return parse
 
@@ -228,7 +247,8 @@ def build_parser() -> argparse.ArgumentParser:
     rn = sub.add_parser("run", help="plan, fit and improve policies; planner vs random init")
     rn.add_argument("task", help="a built-in task name or a path to a task .toml file")
     rn.add_argument("--init", type=_inits, default=None,
-                    help="comma-separated: planner, random, demo:FILE (recorded demonstrations; default planner,random)")
+                    help="comma-separated: planner, random, demo:FILE (recorded demonstrations: a demo file or a ROS bag; "
+                         "default planner,random)")
     rn.add_argument("--seeds", type=_positive_int("--seeds"), default=3, help="number of seeds, 0..N-1 (default 3)")
     _budget_args(rn)
     rn.add_argument("--out", type=_path("--out"), default=None, help="run directory (default under runs/)")
@@ -312,6 +332,33 @@ def build_parser() -> argparse.ArgumentParser:
     _engine_arg(rd, "the run's; another evaluates the stored policy on that engine")
     _set_arg(rd, "the run's task, to evaluate the stored policy in another world (not policy, dmp, mlp, demos, "
                  "planning, noise, name)")
+
+    dm = sub.add_parser("demo", help="recorded demonstrations: import a ROS bag as a demo file")
+    dsub = dm.add_subparsers(dest="action", metavar="ACTION", parser_class=_Parser,
+                             help="import: a ROS bag's joint states as a demo file")
+    dsub.required = True
+    im = dsub.add_parser("import", help="a ROS bag's sensor_msgs/JointState messages as a demo file for "
+                                         "--init demo:FILE (planboot.robot.bags)")
+    im.add_argument("bag", type=_path("bag"),
+                    help="a ROS 1 .bag file, a ROS 2 bag directory (with metadata.yaml), an .mcap or a .db3 file")
+    im.add_argument("--out", type=_path("--out"), required=True, metavar="FILE", help="the demo file to write: .csv or .npz")
+    im.add_argument("--topic", default="/joint_states", metavar="TOPIC",
+                    help="the arm's sensor_msgs/JointState topic (default /joint_states)")
+    im.add_argument("--task", default="drawer", metavar="TASK",
+                    help="the task whose arm the joints are mapped onto: a built-in task name or a path to a task "
+                         ".toml file (default drawer: the KUKA iiwa 7)")
+    im.add_argument("--object-topic", default=None, metavar="TOPIC",
+                    help="the object's configuration q_O: a std_msgs/Float64 or sensor_msgs/JointState topic "
+                         "(default: none, q_O is the task's start)")
+    im.add_argument("--object-joint", default=None, metavar="NAME",
+                    help="the object's joint in a JointState --object-topic (or in --topic without one)")
+    im.add_argument("--rate", type=_number("--rate", 0, 10_000, True, "Hz"), default=None, metavar="HZ",
+                    help="Hz of the resampled demonstration (default: the task's sim.control_hz)")
+    im.add_argument("--idle-threshold", type=_number("--idle-threshold", 0, 1.0, False, "rad"), default=1e-3, metavar="RAD",
+                    help="rad a joint must move for the arm to count as moving, for cutting idle time at the start "
+                         "and the end (default 0.001)")
+    im.add_argument("--keep-idle", action="store_true", help="keep the whole recording (no idle cut)")
+    _set_arg(im)
 
     pt = sub.add_parser("plot", help="redraw DIR/curves.png from DIR/results.csv")
     pt.add_argument("dir", type=_path("dir"))
@@ -564,6 +611,23 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_demo(args) -> int:
+    """``planboot demo import``: a ROS bag's demonstration written as a demo file, atomically."""
+    from planboot.planning.demo_file import write_demo_file
+    from planboot.robot.bags import import_bag, import_line
+    from planboot.tasks.spec import load_task
+
+    if args.out.suffix not in (".csv", ".npz"):
+        raise PlanbootError(f"--out: got {str(args.out)!r}; expected a file name ending in .csv or .npz")
+    task = load_task(args.task, args.set)
+    demos, report = import_bag(args.bag, task, topic=args.topic, object_topic=args.object_topic,
+                               object_joint=args.object_joint, rate=args.rate, idle_threshold=args.idle_threshold,
+                               keep_idle=args.keep_idle)
+    write_demo_file(args.out, demos)
+    print(f"{import_line(report)}; wrote {args.out}")
+    return 0
+
+
 def _interrupt_on_sigterm() -> None:
     """SIGTERM (a scheduler's or ``kill``'s stop) ends a run as Ctrl-C does: status 130, nothing lost."""
     import signal
@@ -585,7 +649,7 @@ def main(argv: list[str] | None = None) -> int:
     _interrupt_on_sigterm()
     handlers = {"tasks": cmd_tasks, "plan": cmd_plan, "run": cmd_run, "reproduce": cmd_reproduce,
                 "ablate": cmd_ablate, "sweep": cmd_sweep, "bench": cmd_bench, "render": cmd_render,
-                "plot": cmd_plot}
+                "plot": cmd_plot, "demo": cmd_demo}
     try:
         return handlers[args.command](args)
     except PlanbootError as e:
