@@ -81,16 +81,24 @@ def sb3_settings(task: TaskSpec, inits) -> dict:
 
 
 def _sha256(path: str) -> str:
+    """SHA-256 of a demo file; of a directory (a ROS 2 bag), of its files' relative paths and
+    contents in path order, so a resume sees any change to any of them."""
     import hashlib
 
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    path = Path(path)
+    if not path.is_dir():
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    h = hashlib.sha256()
+    for f in sorted(p for p in path.rglob("*") if p.is_file()):
+        h.update(f.relative_to(path).as_posix().encode() + b"\0" + hashlib.sha256(f.read_bytes()).digest())
+    return h.hexdigest()
 
 
 def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int = 3,
                     iterations: int | None = None, rollouts: int | None = None,
                     arm_seeds: dict[str, int] | None = None, overrides=()) -> Experiment:
-    """``inits``: "planner", "random", "demo:FILE" (recorded demonstrations, see
-    ``planning.demo_file``) and the SB3 baselines "ppo", "sac", "bc-ppo" (``experiments.sb3``);
+    """``inits``: "planner", "random", "demo:FILE" (recorded demonstrations: a demo file, see
+    ``planning.demo_file``, or a ROS bag, see ``robot.bags``) and the SB3 baselines "ppo", "sac", "bc-ppo" (``experiments.sb3``);
     default planner and random. ``arm_seeds``: init -> a number of seeds other than ``seeds``.
     ``overrides``: the ``--set`` texts ``task`` was loaded with (``load_task``), recorded in
     config.json and in the default run directory's name."""
@@ -101,12 +109,13 @@ def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int =
             if demo_file is not None:
                 raise ConfigError("--init", ",".join(inits), "at most one demo:FILE")
             demo_file = str(Path(i[5:]).resolve())
-            if not Path(demo_file).is_file():
-                raise ConfigError("--init", i, "demo:FILE with an existing .csv or .npz demo file")
+            if not Path(demo_file).exists():
+                raise ConfigError("--init", i, "demo:FILE with an existing .csv or .npz demo file or ROS bag "
+                                  "(.bag, .mcap, a ROS 2 bag directory)")
             inits[k] = "demo"
-            from planboot.planning.demo_file import read_demo_file
+            from planboot.robot.bags import read_demos
 
-            read_demo_file(demo_file, task)  # validated now, before anything is written
+            read_demos(demo_file, task)  # validated now, before anything is written
         elif i not in INITS or i == RECORDED:
             raise ConfigError("--init", i, f"a comma-separated list of {', '.join(x for x in INITS if x != RECORDED)} "
                               "and demo:FILE")
@@ -394,17 +403,20 @@ def prepare_demos(exp: Experiment, out: Path, log=print) -> None:
 
 
 def prepare_recorded_demos(exp: Experiment, out: Path, log=print) -> None:
-    """Read, validate and execute the recorded demonstrations once (``--init demo:FILE``)."""
+    """Read, validate and execute the recorded demonstrations once (``--init demo:FILE``: a demo
+    file, or a ROS bag imported with ``robot.bags``' defaults)."""
     from planboot.experiments.ppb import recorded_demos
-    from planboot.planning.demo_file import read_demo_file
     from planboot.planning.demos import DemoSet
+    from planboot.robot.bags import import_line, read_demos
 
     root = out / DEMO_DIRS["demo"]
     if DemoSet.exists(root):
         return
     task = exp.resolved_task()
-    demos = read_demo_file(exp.demo_file, task)
+    demos = read_demos(exp.demo_file, task)
     log(f"recorded demonstrations for {task.name}: {len(demos)} from {exp.demo_file}")
+    if "bag" in demos[0].report:  # a ROS bag, imported with the defaults: what the import did
+        log(f"  {import_line(demos[0].report['bag'])}")
     recorded_demos(task, demos, log).save(root)
 
 
