@@ -210,7 +210,7 @@ def demos_from_arrays(a: dict[str, np.ndarray], task, where: str, report: dict |
         bad = np.argwhere(~np.isfinite(v))
         if len(bad):
             joint = f", joint {bad[0][1]} ({names[bad[0][1]]})" if v.ndim == 2 else ""
-            raise DemoFileError(f"{where}: {k} of {row} {int(bad[0][0])}{joint} is {v[tuple(bad[0])]!r}; "
+            raise DemoFileError(f"{where}: {k} of {row} {int(bad[0][0])}{joint} is {float(v[tuple(bad[0])])!r}; "
                                 "expected finite numbers")
     ids = a.get("demo", np.zeros(len(t)))
     if np.any(ids != np.round(ids)):
@@ -218,7 +218,7 @@ def demos_from_arrays(a: dict[str, np.ndarray], task, where: str, report: dict |
     out_of = np.argwhere((q < lo - 1e-6) | (q > hi + 1e-6))
     if len(out_of):
         s, j = (int(v) for v in out_of[0])
-        raise DemoFileError(f"{where}: {row} {s}, joint {j} ({names[j]}) = {q[s, j]!r} is outside its limits "
+        raise DemoFileError(f"{where}: {row} {s}, joint {j} ({names[j]}) = {float(q[s, j])!r} is outside its limits "
                             f"[{lo[j]}, {hi[j]}]")
     demos = []
     starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
