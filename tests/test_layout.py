@@ -75,6 +75,13 @@ def test_nothing_above_the_engine_seam_imports_an_engine():
     assert _offending(above, engines) == {}
 
 
+def test_the_robot_bridge_is_above_the_planner():
+    """planboot.robot reads bags into planning's demos (robot.bags uses planning.demo_file's checks):
+    the planner and the low modules never import it back (an optional extra's package, and above them)."""
+    assert "planboot.planning.demo_file" in _imports(FILES["planboot.robot.bags"])
+    assert _offending(_files_under("planboot.planning", *LOW), ["planboot.robot"]) == {}
+
+
 def test_the_executors_do_not_import_the_runner():
     assert _offending(["planboot.experiments.executors"], ["planboot.experiments"]) == {}
 
