@@ -23,6 +23,10 @@ NPZ (``.npz``, no pickles): arrays ``t`` (m,), ``q`` (m, n), and optionally ``qd
 ``planboot plan TASK --export FILE`` writes the planner's demonstrations in this format, and
 ``--init demo:FILE`` reads it back, so the format round-trips exactly (floats are written with
 ``repr``).
+
+From a robot: ``planboot demo import BAG --out FILE`` (``planboot.robot.bags``) writes a ROS bag's
+recording in this format, resampled to the control rate; ``--init demo:BAG`` imports a bag directly.
+Both check the bag's positions with :func:`demos_from_arrays`, the checks of this format.
 """
 
 from __future__ import annotations
