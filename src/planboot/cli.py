@@ -247,8 +247,8 @@ def build_parser() -> argparse.ArgumentParser:
     rn = sub.add_parser("run", help="plan, fit and improve policies; planner vs random init")
     rn.add_argument("task", help="a built-in task name or a path to a task .toml file")
     rn.add_argument("--init", type=_inits, default=None,
-                    help="comma-separated: planner, random, demo:FILE (recorded demonstrations: a demo file or a ROS bag; "
-                         "default planner,random)")
+                    help="comma-separated: planner, random, demo:FILE (recorded demonstrations: a demo file or a "
+                         "ROS bag; default planner,random)")
     rn.add_argument("--seeds", type=_positive_int("--seeds"), default=3, help="number of seeds, 0..N-1 (default 3)")
     _budget_args(rn)
     rn.add_argument("--out", type=_path("--out"), default=None, help="run directory (default under runs/)")
@@ -341,7 +341,8 @@ def build_parser() -> argparse.ArgumentParser:
                                          "--init demo:FILE (planboot.robot.bags)")
     im.add_argument("bag", type=_path("bag"),
                     help="a ROS 1 .bag file, a ROS 2 bag directory (with metadata.yaml), an .mcap or a .db3 file")
-    im.add_argument("--out", type=_path("--out"), required=True, metavar="FILE", help="the demo file to write: .csv or .npz")
+    im.add_argument("--out", type=_path("--out"), required=True, metavar="FILE",
+                    help="the demo file to write: .csv or .npz")
     im.add_argument("--topic", default="/joint_states", metavar="TOPIC",
                     help="the arm's sensor_msgs/JointState topic (default /joint_states)")
     im.add_argument("--task", default="drawer", metavar="TASK",
@@ -354,7 +355,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the object's joint in a JointState --object-topic (or in --topic without one)")
     im.add_argument("--rate", type=_number("--rate", 0, 10_000, True, "Hz"), default=None, metavar="HZ",
                     help="Hz of the resampled demonstration (default: the task's sim.control_hz)")
-    im.add_argument("--idle-threshold", type=_number("--idle-threshold", 0, 1.0, False, "rad"), default=1e-3, metavar="RAD",
+    im.add_argument("--idle-threshold", type=_number("--idle-threshold", 0, 1.0, False, "rad"), default=1e-3,
+                    metavar="RAD",
                     help="rad a joint must move for the arm to count as moving, for cutting idle time at the start "
                          "and the end (default 0.001)")
     im.add_argument("--keep-idle", action="store_true", help="keep the whole recording (no idle cut)")

@@ -293,6 +293,18 @@ def _bad_bags(tmp_path):
         msgs[5]["stamp"], msgs[6]["stamp"] = msgs[6]["stamp"], msgs[5]["stamp"]
         return write_bag(tmp_path / "stamps", "sqlite3", {"/joint_states": ("sensor_msgs/msg/JointState", msgs)})
 
+    def damaged(kind, frac=None, flip=False):
+        """A bag of the known recording with its storage file cut to ``frac`` or 200 bytes flipped mid-file."""
+        bag = write_bag(tmp_path / f"damaged_{kind}{'.bag' if kind == 'bag' else ''}", kind,
+                        {"/joint_states": ("sensor_msgs/msg/JointState", joint_states(TIMES))})
+        f = bag if bag.is_file() else next(p for p in bag.iterdir() if p.suffix in (".db3", ".mcap"))
+        data = bytearray(f.read_bytes())
+        if flip:
+            mid = len(data) // 2
+            data[mid:mid + 200] = bytes(b ^ 0x5A for b in data[mid:mid + 200])
+        f.write_bytes(bytes(data[:int(len(data) * frac)] if frac else data))
+        return bag
+
     good = _small(tmp_path, topics={"/drawer/position": drawer_topic([0.0, 0.1]),
                                     "/drawer/joint_states": drawer_joint_topic([0.0, 0.1])})
     (tmp_path / "notes.bag").write_text("recorded on Tuesday\n")
@@ -324,7 +336,13 @@ def _bad_bags(tmp_path):
         "names without positions": (_small(tmp_path / "p", "bare-mcap", edit=_no_positions), [],
                                     ["message 4: 9 joint names and 0 positions", "one position per name"]),
         "one message": (_small(tmp_path / "o", n=1), [], ["1 message", "at least 2"]),
-        "never moves": (_small(tmp_path / "i", edit=_idle), [], ["no arm joint moves more than 0.001 rad", "--keep-idle"]),
+        "never moves": (_small(tmp_path / "i", edit=_idle), [],
+                        ["no arm joint moves more than 0.001 rad", "--keep-idle"]),
+        "cut ROS 1 bag": (damaged("bag", frac=0.9), [], ["not a readable ROS bag", "Bag index looks damaged",
+                                                         "rosbag reindex"]),
+        "cut sqlite3 file": (damaged("sqlite3", frac=0.99), [], ["not a readable ROS bag", "malformed"]),
+        "damaged message": (damaged("mcap", flip=True), [], ["of topic '/joint_states' is not a readable "
+                                                             "sensor_msgs/JointState", "intact bag"]),
         "not a bag": (tmp_path / "notes.bag", [], ["notes.bag", "not a readable ROS bag", "ROS 1 .bag"]),
         "no metadata": (tmp_path / "empty_dir", [], ["empty_dir", "without metadata.yaml"]),
         "not a bag name": (tmp_path / "d.txt", [], ["d.txt", "not a ROS bag", ".mcap"]),
@@ -344,7 +362,8 @@ def bad_bags(tmp_path_factory):
 
 FAULTS = ("missing topic", "wrong type", "missing object topic", "missing object joint", "which object joint",
           "missing joint", "non-monotonic", "nan", "limits", "names without positions", "one message", "never moves",
-          "not a bag", "no metadata", "not a bag name", "no such bag")
+          "cut ROS 1 bag", "cut sqlite3 file", "damaged message", "not a bag", "no metadata", "not a bag name",
+          "no such bag")
 
 
 @pytest.mark.parametrize("fault", FAULTS)

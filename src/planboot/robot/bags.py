@@ -115,8 +115,7 @@ def _messages(path: Path, wanted: dict[str, tuple[str, tuple[str, ...]]]) -> tup
         reader = AnyReader([path], default_typestore=default)
         reader.open()
     except Exception as e:  # rosbags' reader errors, a corrupt database or YAML, a short file ...
-        raise BagError(f"{where}: not a readable ROS bag ({type(e).__name__}: {_one_line(e)}); "
-                       f"expected {ACCEPTED}") from None
+        raise _unreadable(path, e) from None
     try:
         topics = {name: info.msgtype for name, info in reader.topics.items()}
         for topic, (option, accepted) in wanted.items():
@@ -127,16 +126,32 @@ def _messages(path: Path, wanted: dict[str, tuple[str, tuple[str, ...]]]) -> tup
                 raise BagError(f"{where}: topic {topic!r} ({option}) holds {_type_name(topics[topic])}; expected "
                                f"{' or '.join(_type_name(a) for a in accepted)}")
         out: dict[str, list] = {t: [] for t in wanted}
-        for conn, t, raw in reader.messages(connections=[c for c in reader.connections if c.topic in wanted]):
+        stream = reader.messages(connections=[c for c in reader.connections if c.topic in wanted])
+        while True:
+            try:
+                conn, t, raw = next(stream)
+            except StopIteration:
+                break
+            except Exception as e:  # a storage damaged past what opening it reads (a cut sqlite3 file)
+                raise _unreadable(path, e) from None
             try:
                 msg = reader.deserialize(raw, conn.msgtype)
             except Exception as e:
                 raise BagError(f"{where}: message {len(out[conn.topic])} of topic {conn.topic!r} is not a readable "
-                               f"{_type_name(conn.msgtype)} ({type(e).__name__}: {_one_line(e)})") from None
+                               f"{_type_name(conn.msgtype)} ({type(e).__name__}: {_one_line(e)}); expected an "
+                               "intact bag") from None
             out[conn.topic].append((int(t), msg))
         return out, {t: topics[t] for t in wanted}
     finally:
         reader.close()
+
+
+def _unreadable(path: Path, e: Exception) -> BagError:
+    """The one line for a bag rosbags cannot read, with its reason."""
+    hint = ("; a ROS 1 bag whose recording was cut short needs 'rosbag reindex' first"
+            if path.suffix == ".bag" and "index" in str(e).lower() else "")
+    return BagError(f"{_where(path)}: not a readable ROS bag ({type(e).__name__}: {_one_line(e)}); "
+                    f"expected {ACCEPTED}{hint}")
 
 
 def _times(received: np.ndarray, stamps: np.ndarray | None, where: str) -> tuple[np.ndarray, str]:
