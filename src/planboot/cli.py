@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 from planboot.errors import PlanbootError
@@ -60,6 +61,46 @@ def _int_in(name: str, low: int):
         return v
 
     return parse
+
+
+def _int_range(name: str, low: int, high: int):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: got {text!r}; expected a whole number in {low}..{high}") from None
+        if not low <= v <= high:
+            raise argparse.ArgumentTypeError(f"{name}: got {v}; expected a whole number in {low}..{high}")
+        return v
+
+    return parse
+
+
+def _float_range(name: str, low: float, high: float):
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            v = float("nan")
+        if not low <= v <= high:
+            raise argparse.ArgumentTypeError(f"{name}: got {text!r}; expected a number in [{low:g}, {high:g}]")
+        return v
+
+    return parse
+
+
+def _robot_address(text: str) -> str:
+    """``--robot``: ``sim`` or a robot-server's ``tcp://HOST:PORT[?timeout=S&retries=N]``."""
+    from planboot.errors import ConfigError
+    from planboot.robot.network import parse_address
+
+    if text == "sim":
+        return text
+    try:
+        parse_address(text)
+    except ConfigError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return text
 
 
 def _positive_int(name: str):
@@ -234,12 +275,39 @@ def build_parser() -> argparse.ArgumentParser:
     rn.add_argument("--out", type=_path("--out"), default=None, help="run directory (default under runs/)")
     _executor_args(rn)
     rn.add_argument("--gui", action="store_true", help="watch in a PyBullet window (runs serially)")
+    rn.add_argument("--robot", type=_robot_address, default=None,
+                    help="run every rollout on a robot: tcp://HOST:PORT of a planboot robot-server "
+                         "(?timeout=SECONDS&retries=N), or sim (the simulator behind the same interface); "
+                         "DMP arms only; one worker unless --workers says otherwise")
     rn.add_argument("--checkpoints", choices=("all", "last"), default=None,
                     help="keep every iteration's checkpoint (default for a new --out: any iteration's policy can be "
                          "rendered) or only each run's newest (what resume needs)")
     _log_arg(rn)
     _engine_arg(rn)
     _set_arg(rn)
+
+    rs = sub.add_parser("robot-server", help="serve a task's simulator as a robot over the network (a stand-in "
+                                             "robot for planboot run --robot)")
+    rs.add_argument("task", help="a built-in task name or a path to a task .toml file")
+    rs.add_argument("--host", default="127.0.0.1", help="the interface to listen on (default 127.0.0.1; * for all)")
+    rs.add_argument("--port", type=_int_range("--port", 0, 65535), default=5555,
+                    help="TCP port (default 5555; 0: any free port, printed)")
+    rs.add_argument("--latency", type=_float_range("--latency", 0.0, 10.0), default=0.0,
+                    help="seconds before every reply: the network and the robot's driver (default 0)")
+    rs.add_argument("--reset-time", type=_float_range("--reset-time", 0.0, 600.0), default=0.0,
+                    help="seconds an episode's reset takes (default 0)")
+    rs.add_argument("--object-delay", type=_int_range("--object-delay", 0, 1000), default=0,
+                    help="control steps by which the tracked q_O lags (default 0)")
+    rs.add_argument("--object-noise", type=_float_range("--object-noise", 0.0, 10.0), default=0.0,
+                    help="standard deviation of Gaussian noise on each tracked q_O (the object joint's units; default 0)")
+    rs.add_argument("--object-window", type=_int_range("--object-window", 1, 1000), default=1,
+                    help="the tracker's moving average over this many samples (default 1: none)")
+    rs.add_argument("--drop", type=_float_range("--drop", 0.0, 0.9), default=0.0,
+                    help="probability that a reply is lost (a flaky link; the client retries; default 0)")
+    rs.add_argument("--seed", type=_seed_int("--seed"), default=0,
+                    help="seed of the noise and the drops (drawn per command: a retried episode measures the same)")
+    _engine_arg(rs)
+    _set_arg(rs)
 
     rp = sub.add_parser("reproduce", help="the paper's Figure 3: every task, planner vs random, many seeds")
     rp.add_argument("--quick", action="store_true",
@@ -400,13 +468,54 @@ def cmd_run(args) -> int:
     _check_gui(args)
     _check_address(args)
     task = _task(args)
-    exp = make_experiment(task, args.init, args.seeds, args.iterations, args.rollouts, overrides=args.set)
-    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    if args.robot and args.gui:
+        raise PlanbootError("--gui: the rollouts run on --robot; expected one of --gui and --robot")
+    exp = make_experiment(task, args.init, args.seeds, args.iterations, args.rollouts, overrides=args.set,
+                          robot=args.robot)
+    # one robot runs one episode at a time: one worker unless asked (a robot-server serves several in turn)
+    workers = args.workers if args.workers is not None else (1 if args.robot else (os.cpu_count() or 1))
     res = run_experiment(exp, args.out, workers=workers, gui=args.gui, executor=args.executor, address=args.address,
                          checkpoints=args.checkpoints, trackers=_trackers(args))
     print(format_summary(res["summary"]))
     print(f"run directory: {res['out']} (results.csv, curves.png, summary.json, config.json, demos/, checkpoints/)")
     return 1 if res["failures"] else 0
+
+
+def cmd_robot_server(args) -> int:
+    from planboot.robot.interface import HardwareEffects, StandInRobot
+    from planboot.robot.network import RobotServer
+    from planboot.robot.safety import SafetyLimits
+
+    task = _task(args)
+    effects = HardwareEffects(args.latency, args.reset_time, args.object_delay, args.object_noise,
+                              args.object_window, args.drop, args.seed)
+    robot = StandInRobot(task, effects=effects)
+    t0 = time.monotonic()
+    last = [t0]
+
+    def on_episode(k, ep):
+        now = time.monotonic()
+        if now - last[0] >= 10.0 or k == 1:  # a line now and then, not one per episode
+            last[0] = now
+            print(f"robot-server: {k} episode{'s' if k > 1 else ''} served ({now - t0:.0f} s)", flush=True)
+
+    server = RobotServer(robot, f"tcp://{args.host}:{args.port}", effects, SafetyLimits.from_task(task), on_episode)
+    try:
+        endpoint = server.bind()
+        added = [text for on, text in (
+            (args.latency, f"latency {args.latency:g} s"), (args.reset_time, f"reset time {args.reset_time:g} s"),
+            (args.object_delay, f"q_O delay {args.object_delay} steps"), (args.object_noise, f"q_O noise {args.object_noise:g}"),
+            (args.object_window > 1, f"q_O moving average of {args.object_window}"), (args.drop, f"drop {args.drop:g}")) if on]
+        print(f"robot-server: serving {task.name} ({task.sim.engine}) on {endpoint}; "
+              f"{', '.join(added) if added else 'no added latency or tracker effects'}; Ctrl-C stops", flush=True)
+        server.serve()
+    except KeyboardInterrupt:
+        print(f"robot-server: stopped after {server.episodes} episode{'s' if server.episodes != 1 else ''}", flush=True)
+        return 0
+    finally:
+        server.close()
+        robot.close()
+    return 0
 
 
 def _trackers(args):
@@ -585,7 +694,7 @@ def main(argv: list[str] | None = None) -> int:
     _interrupt_on_sigterm()
     handlers = {"tasks": cmd_tasks, "plan": cmd_plan, "run": cmd_run, "reproduce": cmd_reproduce,
                 "ablate": cmd_ablate, "sweep": cmd_sweep, "bench": cmd_bench, "render": cmd_render,
-                "plot": cmd_plot}
+                "plot": cmd_plot, "robot-server": cmd_robot_server}
     try:
         return handlers[args.command](args)
     except PlanbootError as e:

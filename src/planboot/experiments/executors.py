@@ -71,6 +71,8 @@ class Job:
     # the learners and searches registered in the submitting process that the task uses
     # (registry.plugin_entries), registered again in the worker before it runs
     plugins: tuple = ()
+    # the robot the rollouts run on (``planboot run --robot``: robot.network.connect); None: the simulator
+    robot: str | None = None
 
     @property
     def name(self) -> str:

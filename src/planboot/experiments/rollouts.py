@@ -104,8 +104,12 @@ def track(env: PlanbootEnv, y: np.ndarray, yd: np.ndarray, gain: float, start: d
     """Track one desired joint trajectory (N, d) in ``env``: a_t = clip(ẏ(t) + k (y(t) − q_R(t))).
 
     The controller clips to the velocity limits itself, so the recorded actions are what the robot
-    was sent. ``start``: see :func:`run_policy`.
+    was sent. ``start``: see :func:`run_policy`. An env with ``track_episode`` (a robot,
+    ``planboot.robot.interface.RobotEnv``) is handed the whole trajectory: the robot runs the controller.
     """
+    episodic = getattr(env, "track_episode", None)  # a robot (planboot.robot.RobotEnv): one request per episode
+    if episodic is not None:
+        return episodic(y, yd, gain, start)
     lim = env.velocity_limits
     neg = -lim
     d = env.n_joints
@@ -127,6 +131,10 @@ def demo_transitions(env: PlanbootEnv, demo: "Demo", gain: float, on_step=None) 
 
 def idle_return(env: PlanbootEnv) -> float:
     """R_idle: return of the zero-velocity policy from the start (the normaliser)."""
+    episodic = getattr(env, "velocity_episode", None)  # a robot: the zero command as one episode
+    if episodic is not None:
+        # summed in order, as the loop below: the same float
+        return float(np.cumsum(episodic(np.zeros((env.max_steps, env.n_joints))).rewards)[-1])
     env.reset()
     zero = np.zeros(env.n_joints)
     total = 0.0

@@ -41,6 +41,7 @@ class Experiment:
     demo_file: str | None = None  # the recorded demonstrations of init "demo" (absolute path)
     arm_seeds: tuple[tuple[str, tuple[int, ...]], ...] = ()  # arms run on other seeds than ``seeds``
     overrides: tuple[str, ...] = ()  # the --set KEY=VALUE the task was loaded with, as given (already in ``task``)
+    robot: str | None = None  # the robot the rollouts run on (--robot tcp://HOST:PORT, or sim); None: the simulator
 
     def seeds_of(self, init: str) -> tuple[int, ...]:
         """The seeds arm ``init`` runs (``seeds`` unless ``arm_seeds`` says otherwise)."""
@@ -65,9 +66,20 @@ class Experiment:
             **({"arm_seeds": {i: list(s) for i, s in self.arm_seeds}} if self.arm_seeds else {}),
             # only when given: a run directory of before --set (no key) is the same configuration
             **({"overrides": list(self.overrides)} if self.overrides else {}),
+            # only when given: where the rollouts ran (the endpoint, not the client's timeouts)
+            **({"robot": robot_endpoint(self.robot)} if self.robot else {}),
             **({"sb3": sb3_settings(self.resolved_task(), sb3)} if (sb3 := [i for i in self.inits if i in SB3_INITS])
                else {}),
         }
+
+
+def robot_endpoint(address: str) -> str:
+    """What a run directory records of ``--robot``: ``sim``, or the robot's ``tcp://HOST:PORT``."""
+    if address == "sim":
+        return address
+    from planboot.robot.network import endpoint_of
+
+    return endpoint_of(address)
 
 
 def sb3_settings(task: TaskSpec, inits) -> dict:
@@ -88,12 +100,14 @@ def _sha256(path: str) -> str:
 
 def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int = 3,
                     iterations: int | None = None, rollouts: int | None = None,
-                    arm_seeds: dict[str, int] | None = None, overrides=()) -> Experiment:
+                    arm_seeds: dict[str, int] | None = None, overrides=(), robot: str | None = None) -> Experiment:
     """``inits``: "planner", "random", "demo:FILE" (recorded demonstrations, see
     ``planning.demo_file``) and the SB3 baselines "ppo", "sac", "bc-ppo" (``experiments.sb3``);
     default planner and random. ``arm_seeds``: init -> a number of seeds other than ``seeds``.
     ``overrides``: the ``--set`` texts ``task`` was loaded with (``load_task``), recorded in
-    config.json and in the default run directory's name."""
+    config.json and in the default run directory's name. ``robot``: run every rollout through a robot
+    (``tcp://HOST:PORT`` of a ``planboot robot-server``, or ``sim`` for the simulator behind the same
+    interface; ``planboot.robot``): DMP arms only."""
     inits = ["planner", "random"] if inits is None else list(inits)
     demo_file = None
     for k, i in enumerate(inits):
@@ -116,6 +130,8 @@ def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int =
             require_sb3(i)
     if len(set(inits)) != len(inits) or not inits:
         raise ConfigError("--init", ",".join(inits), "distinct initialisations, at least one")
+    if robot is not None:
+        check_robot_arms(task, inits, robot)
     for name, v in (("--seeds", seeds), ("--iterations", iterations), ("--rollouts", rollouts)):
         if v is not None and v < 1:
             raise ConfigError(name, v, "an integer >= 1")
@@ -136,7 +152,25 @@ def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int =
         rollouts=task.search.rollouts if rollouts is None else rollouts,
         demo_file=demo_file,
         overrides=override_texts(overrides),
+        robot=robot,
     )
+
+
+def check_robot_arms(task: TaskSpec, inits, robot: str) -> None:
+    """``--robot`` runs episodes the robot executes whole: a DMP (a trajectory it tracks) can, a
+    feedback policy that reads the state every step (an MLP, an SB3 arm) cannot. The address is
+    checked too (``robot.network.parse_address``)."""
+    if robot != "sim":
+        from planboot.robot.network import parse_address
+
+        parse_address(robot)
+    feedback = [i for i in inits if i in SB3_INITS]
+    if feedback:
+        raise ConfigError("--init", ",".join(inits), f"DMP arms only with --robot (planner, random, demo:FILE; "
+                          f"{feedback[0]} is a feedback policy the robot interface does not stream)")
+    if task.policy != "dmp":
+        raise ConfigError("policy", task.policy, "'dmp' with --robot (the robot executes whole trajectories; a "
+                          "feedback policy reads the state at every step)")
 
 
 def versions() -> dict:
@@ -166,10 +200,11 @@ def overrides_suffix(overrides) -> str:
 
 
 def default_out(exp: Experiment) -> Path:
-    """``runs/TASK_INITS_sN_iE_kK``, with ``_ENGINE`` after it for an engine other than the default
-    and ``_set-HASH`` for ``--set`` overrides (``overrides_suffix``)."""
+    """``runs/TASK_INITS_sN_iE_kK``, with ``_ENGINE`` after it for an engine other than the default,
+    ``_set-HASH`` for ``--set`` overrides (``overrides_suffix``) and ``_robot`` with ``--robot``."""
     engine = exp.task.sim.engine
-    suffix = (f"_{engine}" if engine != DEFAULT_ENGINE else "") + overrides_suffix(exp.overrides)
+    suffix = (f"_{engine}" if engine != DEFAULT_ENGINE else "") + overrides_suffix(exp.overrides) + (
+        "_robot" if exp.robot else "")
     return Path("runs") / f"{exp.task.name}_{'-'.join(exp.inits)}_s{len(exp.seeds)}_i{exp.iterations}_k{exp.rollouts}{suffix}"
 
 
@@ -184,21 +219,21 @@ def run_job(job: Job, on_row=None) -> int:
 
     quiet_ompl()  # a worker plans its seed's demos: OMPL's Info lines must not reach the terminal
     install_entries(dict(job.plugins))
-    return run_one(job.task, job.init, job.seed, job.iterations, job.out, on_row=on_row)
+    return run_one(job.task, job.init, job.seed, job.iterations, job.out, on_row=on_row, robot=job.robot)
 
 
 def run_one(task: TaskSpec, init: str, seed: int, iterations: int, out: str, gui: bool = False,
-            on_row=None) -> int:
+            on_row=None, robot: str | None = None) -> int:
     """Run or resume one (init, seed); returns the number of iterations evaluated in this call.
 
     ``on_row()`` is called after each stored iteration (the serial executor refreshes its progress
-    display with it)."""
+    display with it). ``robot``: the rollouts run on it (``Experiment.robot``)."""
     store = RunStore(out)
     with store.job_lock(init, seed):
-        return _run_one_locked(task, init, seed, iterations, out, store, gui, on_row)
+        return _run_one_locked(task, init, seed, iterations, out, store, gui, on_row, robot)
 
 
-def _run_one_locked(task, init, seed, iterations, out, store, gui, on_row) -> int:
+def _run_one_locked(task, init, seed, iterations, out, store, gui, on_row, robot=None) -> int:
     done = store.completed(task.name, init, seed)
     # a row lost or torn after its checkpoint was written (killed, power cut) comes back from it
     if store.restore_row(init, seed, done[-1]["iteration"] + 1 if done else 0):
@@ -212,13 +247,13 @@ def _run_one_locked(task, init, seed, iterations, out, store, gui, on_row) -> in
     try:
         if done and done[-1]["iteration"] >= iterations:
             return 0
-        return _run_from(task, init, seed, iterations, out, store, gui, on_row, done, config, tracker)
+        return _run_from(task, init, seed, iterations, out, store, gui, on_row, done, config, tracker, robot)
     finally:
         if tracker is not None:
             tracker.close()
 
 
-def _run_from(task, init, seed, iterations, out, store, gui, on_row, done, config, tracker) -> int:
+def _run_from(task, init, seed, iterations, out, store, gui, on_row, done, config, tracker, robot=None) -> int:
     from planboot.planning.demos import DemoSet
     from planboot.sim.env import PlanbootEnv
 
@@ -256,12 +291,25 @@ def _run_from(task, init, seed, iterations, out, store, gui, on_row, done, confi
         if on_row is not None:
             on_row()
 
+    robot_seen = [0, 0.0, 0.0, 0]  # a robot's episodes, robot time, wall time, refused, at the last update
+
     def on_update(it, stats):
+        if robot is not None:  # what the update cost on the robot (RobotEnv.stats), as a lab plans robot time
+            st = env.stats
+            now = [st.episodes, st.robot_seconds, st.wall_seconds, st.refused]
+            stats = {**stats, "robot_episodes": now[0] - robot_seen[0], "robot_seconds": now[1] - robot_seen[1],
+                     "robot_wall_seconds": now[2] - robot_seen[2], "robot_refused": now[3] - robot_seen[3]}
+            robot_seen[:] = now
         store.append_update(init, seed, it, stats)
         if tracker is not None:
             tracker.update(it, stats)
 
     env = PlanbootEnv(task, gui=gui) if gui else None
+    if robot is not None:
+        from planboot.robot.interface import RobotEnv
+        from planboot.robot.network import connect
+
+        env = RobotEnv(connect(robot, task), task)
     try:
         # an SB3 arm runs with what config.json records for it (whatever this process's defaults are)
         settings = (config.get("experiment", {}).get("sb3", {}).get(init) if init in SB3_INITS else None)
@@ -489,7 +537,7 @@ def jobs_of(exp: Experiment, out: Path, unplanned: dict[str, Exception] | None =
     task = exp.resolved_task()
     unplanned = unplanned or {}
     plugins = tuple(plugin_entries(task.policy, task.search.algorithm).items())
-    jobs = [Job(task, init, seed, exp.iterations, str(out), plugins) for init in exp.inits
+    jobs = [Job(task, init, seed, exp.iterations, str(out), plugins, exp.robot) for init in exp.inits
             for seed in exp.seeds_of(init)]
     return ([j for j in jobs if j.init not in unplanned],
             [Failure(j, error_text(unplanned[j.init]), 0, type(unplanned[j.init]).__name__) for j in jobs

@@ -378,6 +378,25 @@ class SuiteSpec:
 
 
 @dataclass(frozen=True)
+class SafetySpec:
+    """``[safety]``: what a command stream must respect before it is sent to a robot (``planboot run
+    --robot``, ``planboot robot-server``; ``planboot.robot.safety``): the joint position limits (the
+    URDF's), ``velocity_limits`` (rad/s per joint) and ``acceleration_limits`` (rad/s² per joint),
+    and, with ``workspace_min`` / ``workspace_max`` (m, world frame, ``[x, y, z]`` each; both or
+    neither), a box the end effector (``robot.ee_link``'s frame) must stay in at every commanded
+    position. Set them to your robot's hardware limits. Empty velocity or acceleration limits are
+    ``margin`` times ``robot.velocity_limits`` / ``robot.acceleration_limits``, the limits the
+    planner retimes its demos to (a fitted DMP overshoots those by 8-20 %, exploration by more:
+    ``docs/robot.md``)."""
+
+    velocity_limits: tuple[float, ...] = ()
+    acceleration_limits: tuple[float, ...] = ()
+    margin: float = 2.0
+    workspace_min: tuple[float, ...] = ()
+    workspace_max: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
 class TaskSpec:
     """A whole task; see the module docstring for the file format."""
 
@@ -401,6 +420,7 @@ class TaskSpec:
     search: SearchSpec = field(default_factory=SearchSpec)
     pi2cma: PI2CMASpec = field(default_factory=PI2CMASpec)
     suite: SuiteSpec = field(default_factory=SuiteSpec)
+    safety: SafetySpec = field(default_factory=SafetySpec)
     # the [name] tables of registered learners and searches (planboot.register_learner), as
     # (name, settings dataclass) pairs: read them with table(name)
     extensions: tuple[tuple[str, Any], ...] = ()
@@ -597,6 +617,8 @@ def upgrade_task_dict(d: dict) -> dict:
     d = _moved_tables(d, warn=False)
     if isinstance(d.get("search"), dict) and "pi2cma" in d and "algorithm" not in d["search"]:
         d = {**d, "search": {**d["search"], "algorithm": ""}}
+    if "safety" not in d and "robot" in d:  # [safety] (0.3): no workspace box, as before
+        d = {**d, "safety": dataclasses.asdict(SafetySpec())}
     return d
 
 
@@ -803,6 +825,30 @@ def _validate_horizon(spec: TaskSpec) -> None:
                         f"(control_dt = {spec.control_dt!r} s)")
 
 
+def _validate_safety(s: SafetySpec) -> None:
+    """[safety]: positive limits and margin; the workspace box: both corners or neither, three finite
+    numbers each, min < max. (The limits' lengths are checked against the arm where they are used.)"""
+    if not (math.isfinite(s.margin) and s.margin > 0):
+        raise TaskError(f"safety.margin: got {s.margin!r}; expected a number > 0 (a factor on the robot's limits)")
+    for key in ("velocity_limits", "acceleration_limits"):
+        v = getattr(s, key)
+        if any(not (math.isfinite(x) and x > 0) for x in v):
+            raise TaskError(f"safety.{key}: got {list(v)!r}; expected positive numbers, one per arm joint (or [] for "
+                            f"safety.margin x robot.{key})")
+    lo, hi = s.workspace_min, s.workspace_max
+    if not lo and not hi:
+        return
+    for key, v in (("safety.workspace_min", lo), ("safety.workspace_max", hi)):
+        if len(v) != 3 or not all(math.isfinite(x) for x in v):
+            raise TaskError(f"{key}: got {list(v)!r}; expected [x, y, z] in metres (with the other corner), "
+                            "or neither corner for no workspace box")
+    bad = [i for i in range(3) if not lo[i] < hi[i]]
+    if bad:
+        axis = "xyz"[bad[0]]
+        raise TaskError(f"safety.workspace_max: got {list(hi)!r}; expected each coordinate above workspace_min's "
+                        f"({list(lo)!r}; {axis} is not)")
+
+
 def validate_task(spec: TaskSpec) -> None:
     """Cross-field checks that need the assets: files exist, joints and links exist, limits hold."""
     from planboot.kinematics.urdf import UrdfError, parse_urdf
@@ -831,6 +877,7 @@ def validate_task(spec: TaskSpec) -> None:
     if 0 < spec.pi2cma.covariance_ceiling < spec.pi2cma.covariance_floor:
         raise TaskError(f"pi2cma.covariance_ceiling: got {spec.pi2cma.covariance_ceiling!r}; expected 0 (none) or "
                         f"a value >= pi2cma.covariance_floor ({spec.pi2cma.covariance_floor!r})")
+    _validate_safety(spec.safety)
     if spec.suite.name:
         _validate_horizon(spec)
         from planboot import suites

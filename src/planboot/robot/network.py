@@ -1,0 +1,328 @@
+"""The robot interface over the network, on ZeroMQ: ``planboot robot-server`` and its client.
+
+**Transport.** ZeroMQ request-reply over TCP: the client's REQ socket, the server's ROUTER socket
+(so that it can leave a request unanswered, as a lost reply would be). A message is a multipart
+message: a UTF-8 JSON header, then one frame per array (float64, little-endian, C order; the header
+lists each array's name and shape). Requests:
+
+``{"op": "info"}``
+    the server's :class:`~planboot.robot.interface.RobotInfo`.
+``{"op": "execute", "id": ID, "attempt": K, "gain": k, "arrays": [...]}`` + velocities [, positions] [, start]
+    one episode (:class:`~planboot.robot.interface.Command`); the reply's arrays are ``q_robot``,
+    ``q_object``, ``actions`` and its header ``n_valid``, ``fault``, ``left_rest``, ``success``, ``seconds``.
+
+A reply is ``{"ok": true, ...}`` or ``{"ok": false, "error": "one line"}`` (a refused command: bad
+shapes, non-finite values, a safety violation checked again on the robot's side).
+
+**Reliability** (the ZeroMQ guide's "lazy pirate" client): a request unanswered within the
+client's timeout is sent again on a new socket (a REQ socket cannot send twice), up to ``retries``
+times, then :class:`~planboot.robot.interface.RobotError`. The server keeps its last replies by
+request id, so a retried episode that the robot already executed is answered from them and not run
+twice; a restarted server runs it again. A reply never arrives half: ZeroMQ delivers whole
+messages or none. The episode whose connection dropped is retried, never half-stored: the learner
+sees only a whole episode or an error.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+import uuid
+from collections import OrderedDict
+from urllib.parse import parse_qs, urlsplit
+
+import numpy as np
+
+from planboot.errors import ConfigError
+from planboot.robot.interface import Command, Episode, HardwareEffects, RobotError, RobotInfo, RobotInterface
+
+log = logging.getLogger("planboot")
+DEFAULT_TIMEOUT = 60.0  # s a reply may take: an episode's reset and execution, and the network
+DEFAULT_RETRIES = 5
+REPLY_CACHE = 16  # replies the server keeps for retried requests
+
+
+def parse_address(text: str) -> tuple[str, float, int]:
+    """``tcp://HOST:PORT[?timeout=S&retries=N]`` as (the ZeroMQ endpoint, timeout s, retries);
+    :class:`ConfigError` naming ``--robot`` otherwise."""
+    accepted = "tcp://HOST:PORT (a planboot robot-server), optionally ?timeout=SECONDS&retries=N"
+    try:
+        u = urlsplit(text)
+        port = u.port
+    except ValueError:
+        raise ConfigError("--robot", text, accepted) from None
+    if u.scheme != "tcp" or not u.hostname or port is None or u.path not in ("", "/"):
+        raise ConfigError("--robot", text, accepted)
+    q = parse_qs(u.query, keep_blank_values=True)
+    unknown = set(q) - {"timeout", "retries"}
+    if unknown:
+        raise ConfigError("--robot", text, f"{accepted} (unknown option {sorted(unknown)[0]!r})")
+    try:
+        timeout = float(q["timeout"][-1]) if "timeout" in q else DEFAULT_TIMEOUT
+        retries = int(q["retries"][-1]) if "retries" in q else DEFAULT_RETRIES
+    except ValueError:
+        raise ConfigError("--robot", text, f"{accepted} (timeout a number of seconds, retries a whole number)") from None
+    if not (0 < timeout <= 3600) or not 0 <= retries <= 100:
+        raise ConfigError("--robot", text, f"{accepted} with 0 < timeout <= 3600 and 0 <= retries <= 100")
+    return f"tcp://{u.hostname}:{port}", timeout, retries
+
+
+def endpoint_of(text: str) -> str:
+    """The robot's endpoint without the client's options (what a run directory records)."""
+    return parse_address(text)[0]
+
+
+# ------------------------------------------------------------------------------------------------
+# Messages
+# ------------------------------------------------------------------------------------------------
+
+
+def _pack(header: dict, arrays: dict[str, np.ndarray]) -> list[bytes]:
+    header = {**header, "arrays": [[k, list(np.shape(a))] for k, a in arrays.items()]}
+    return [json.dumps(header).encode()] + [np.ascontiguousarray(a, dtype="<f8").tobytes() for a in arrays.values()]
+
+
+def _unpack(frames: list[bytes]) -> tuple[dict, dict[str, np.ndarray]]:
+    """Header and arrays of a message; ValueError for a malformed one."""
+    if not frames:
+        raise ValueError("an empty message")
+    try:
+        header = json.loads(frames[0].decode())
+    except (UnicodeDecodeError, ValueError):
+        raise ValueError("a header that is not JSON") from None
+    if not isinstance(header, dict):
+        raise ValueError("a header that is not a JSON object")
+    spec = header.get("arrays", [])
+    if not isinstance(spec, list) or len(spec) != len(frames) - 1:
+        raise ValueError(f"{len(frames) - 1} array frames for a header that lists {len(spec) if isinstance(spec, list) else '?'}")
+    arrays = {}
+    for (name, shape), buf in zip(spec, frames[1:]):
+        if not isinstance(shape, list) or not all(isinstance(s, int) and s >= 0 for s in shape):
+            raise ValueError(f"array {name!r} has shape {shape!r}")
+        if len(buf) != 8 * int(np.prod(shape, dtype=np.int64)):
+            raise ValueError(f"array {name!r}: {len(buf)} bytes for shape {shape}")
+        arrays[name] = np.frombuffer(buf, dtype="<f8").reshape(shape).astype(float)
+    return header, arrays
+
+
+# ------------------------------------------------------------------------------------------------
+# The client
+# ------------------------------------------------------------------------------------------------
+
+
+class RemoteRobot:
+    """A :class:`~planboot.robot.interface.RobotInterface` served by ``planboot robot-server`` at
+    ``address`` (``tcp://HOST:PORT[?timeout=S&retries=N]``)."""
+
+    def __init__(self, address: str):
+        import zmq
+
+        self.address = address
+        self.endpoint, self.timeout, self.retries = parse_address(address)
+        self._zmq = zmq
+        self._ctx = zmq.Context()
+        self._sock = None
+        self._info: RobotInfo | None = None
+        self.reconnects = 0
+
+    def _socket(self):
+        if self._sock is None:
+            zmq = self._zmq
+            self._sock = self._ctx.socket(zmq.REQ)
+            self._sock.setsockopt(zmq.LINGER, 0)
+            self._sock.connect(self.endpoint)
+        return self._sock
+
+    def _drop_socket(self) -> None:
+        if self._sock is not None:
+            self._sock.close(linger=0)
+            self._sock = None
+
+    def _request(self, header: dict, arrays: dict, timeout: float | None = None) -> tuple[dict, dict]:
+        what = header["op"]
+        timeout = self.timeout if timeout is None else timeout
+        for attempt in range(self.retries + 1):
+            sock = self._socket()
+            sock.send_multipart(_pack({**header, "attempt": attempt}, arrays))
+            if sock.poll(int(timeout * 1000)):
+                try:
+                    reply, out = _unpack(sock.recv_multipart())
+                except ValueError as e:
+                    raise RobotError(f"robot {self.endpoint}: a malformed reply to {what!r} ({e})") from None
+                if not reply.get("ok"):
+                    raise RobotError(f"robot {self.endpoint}: refused {what!r}: {reply.get('error', 'no reason given')}")
+                return reply, out
+            self._drop_socket()  # a REQ socket waits for its reply forever: start a new one
+            self.reconnects += 1
+            if attempt < self.retries:
+                log.warning("planboot: robot %s: no reply to %r in %.3g s (attempt %d of %d); reconnecting and "
+                            "sending it again", self.endpoint, what, timeout, attempt + 1, self.retries + 1)
+        raise RobotError(f"robot {self.endpoint}: no reply to {what!r} after {self.retries + 1} attempts of "
+                         f"{timeout:.3g} s each; expected a planboot robot-server there (is it running?)")
+
+    def info(self) -> RobotInfo:
+        if self._info is None:
+            reply, _ = self._request({"op": "info"}, {})
+            try:
+                self._info = RobotInfo.from_dict(reply["info"])
+            except (KeyError, TypeError) as e:
+                raise RobotError(f"robot {self.endpoint}: its info lacks {e}; expected a planboot robot-server") from None
+        return self._info
+
+    def execute(self, command: Command) -> Episode:
+        arrays = {"velocities": command.velocities}
+        if command.positions is not None:
+            arrays["positions"] = command.positions
+        if command.start is not None:
+            arrays["start"] = command.start
+        reply, a = self._request({"op": "execute", "id": uuid.uuid4().hex, "gain": float(command.gain)}, arrays)
+        try:
+            return Episode(a["q_robot"], a["q_object"], a["actions"], int(reply["n_valid"]), reply.get("fault"),
+                           reply.get("left_rest"), reply.get("success"), float(reply.get("seconds", 0.0)))
+        except (KeyError, TypeError, ValueError) as e:
+            raise RobotError(f"robot {self.endpoint}: an episode reply without {e}") from None
+
+    def close(self) -> None:
+        self._drop_socket()
+        self._ctx.term()
+
+
+# ------------------------------------------------------------------------------------------------
+# The server
+# ------------------------------------------------------------------------------------------------
+
+
+class RobotServer:
+    """Serves ``robot`` (one episode at a time, as a robot runs them) on ``endpoint``
+    (``tcp://HOST:PORT``; port 0 picks a free one: see :attr:`endpoint` after :meth:`bind`).
+
+    ``effects``: the latency before each reply and the reply losses of
+    :class:`~planboot.robot.interface.HardwareEffects` (the robot's own effects are the robot's:
+    :class:`~planboot.robot.interface.StandInRobot`). ``limits``: the safety limits checked again
+    before an episode runs (``robot.safety.SafetyLimits``; None: none)."""
+
+    def __init__(self, robot: RobotInterface, endpoint: str, effects: HardwareEffects = HardwareEffects(),
+                 limits=None, on_episode=None):
+        self.robot = robot
+        self.requested = endpoint
+        self.effects = effects
+        self.limits = limits
+        self.on_episode = on_episode
+        self._replies: OrderedDict[str, list[bytes]] = OrderedDict()
+        self.episodes = 0
+        self.dropped = 0
+        self._sock = None
+        self._ctx = None
+        self.endpoint = endpoint
+
+    def bind(self) -> str:
+        import zmq
+
+        self._ctx = zmq.Context()
+        self._sock = self._ctx.socket(zmq.ROUTER)
+        self._sock.setsockopt(zmq.LINGER, 0)
+        host, port = self.requested.rsplit(":", 1)
+        if port == "0":
+            port = self._sock.bind_to_random_port(host)
+            self.endpoint = f"{host}:{port}"
+        else:
+            try:
+                self._sock.bind(self.requested)
+            except zmq.ZMQError as e:
+                self.close()
+                raise RobotError(f"robot-server: cannot listen on {self.requested} ({e}); expected a free port") from None
+        return self.endpoint
+
+    def serve(self, stop=None, poll_ms: int = 100) -> None:
+        """Answer requests until ``stop`` (a ``threading.Event``) is set, or forever."""
+        if self._sock is None:
+            self.bind()
+        while stop is None or not stop.is_set():
+            if not self._sock.poll(poll_ms):
+                continue
+            frames = self._sock.recv_multipart()
+            ident, body = frames[0], frames[2:]  # ROUTER: identity, the REQ's empty delimiter, the message
+            reply = self._answer(body)
+            if reply is None:
+                continue
+            if self.effects.latency:
+                time.sleep(self.effects.latency)
+            self._sock.send_multipart([ident, b"", *reply])
+
+    def _answer(self, body: list[bytes]) -> list[bytes] | None:
+        try:
+            header, arrays = _unpack(body)
+        except ValueError as e:
+            return _pack({"ok": False, "error": f"a malformed request ({e})"}, {})
+        op = header.get("op")
+        if op == "info":
+            return _pack({"ok": True, "info": self.robot.info().to_dict()}, {})
+        if op != "execute":
+            return _pack({"ok": False, "error": f"op {op!r}; expected 'info' or 'execute'"}, {})
+        rid = str(header.get("id", ""))
+        reply = self._replies.get(rid)
+        if reply is None:  # (a retried request the robot already ran is answered from its reply)
+            reply = self._execute(header, arrays)
+        if self.effects.drop and self._dropped(header, arrays):
+            self.dropped += 1
+            return None
+        if rid:
+            self._replies[rid] = reply
+            while len(self._replies) > REPLY_CACHE:
+                self._replies.popitem(last=False)
+        return reply
+
+    def _dropped(self, header: dict, arrays: dict) -> bool:
+        """Whether this attempt's reply is lost: drawn from (seed, the command, the attempt)."""
+        c = Command(arrays.get("velocities", np.zeros(0)), arrays.get("positions"), float(header.get("gain", 0.0)),
+                    arrays.get("start"))
+        rng = self.effects.rng(c, 1 + int(header.get("attempt", 0)))
+        return bool(rng.random() < self.effects.drop)
+
+    def _execute(self, header: dict, arrays: dict) -> list[bytes]:
+        info = self.robot.info()
+        n, d = info.n_steps, len(info.joint_names)
+        v, y, start = arrays.get("velocities"), arrays.get("positions"), arrays.get("start")
+        shapes_ok = (v is not None and v.ndim == 2 and v.shape[1] == d and 1 <= len(v) <= n
+                     and (y is None or y.shape == v.shape) and (start is None or start.shape == (d,)))
+        if not shapes_ok:
+            return _pack({"ok": False, "error": f"command arrays {[(k, list(a.shape)) for k, a in arrays.items()]}; "
+                          f"expected velocities (at most {n}, {d}), positions of the same shape or none, start ({d},)"},
+                         {})
+        try:
+            gain = float(header.get("gain", 0.0))
+        except (TypeError, ValueError):
+            gain = float("nan")
+        if not np.isfinite(gain) or gain < 0:
+            return _pack({"ok": False, "error": f"gain {header.get('gain')!r}; expected a number >= 0"}, {})
+        command = Command(v, y, gain, start)
+        if self.limits is not None:
+            why = self.limits.violation(v, y, np.asarray(info.home if start is None else start, float))
+            if why is not None:
+                return _pack({"ok": False, "error": why}, {})
+        ep = self.robot.execute(command)
+        self.episodes += 1
+        if self.on_episode is not None:
+            self.on_episode(self.episodes, ep)
+        meta = {"ok": True, "n_valid": ep.n_valid, "fault": ep.fault, "left_rest": ep.left_rest,
+                "success": ep.success, "seconds": ep.seconds}
+        return _pack(meta, {"q_robot": ep.q_robot, "q_object": ep.q_object, "actions": ep.actions})
+
+    def close(self) -> None:
+        if self._sock is not None:
+            self._sock.close(linger=0)
+            self._sock = None
+        if self._ctx is not None:
+            self._ctx.term()
+            self._ctx = None
+
+
+def connect(address: str, task) -> "RobotInterface":
+    """The robot at ``address``: ``tcp://...`` a :class:`RemoteRobot`; ``sim`` the task's simulator in
+    this process (:class:`~planboot.robot.interface.SimRobot`: the interface without a network)."""
+    if address == "sim":
+        from planboot.robot.interface import SimRobot
+
+        return SimRobot(task)
+    return RemoteRobot(address)
