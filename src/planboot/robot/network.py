@@ -264,13 +264,13 @@ class RobotServer:
         reply = self._replies.get(rid)
         if reply is None:  # (a retried request the robot already ran is answered from its reply)
             reply = self._execute(header, arrays)
-        if self.effects.drop and self._dropped(header, arrays):
-            self.dropped += 1
-            return None
-        if rid:
+        if rid:  # kept before a loss: the retry of a lost reply gets it without running the episode again
             self._replies[rid] = reply
             while len(self._replies) > REPLY_CACHE:
                 self._replies.popitem(last=False)
+        if self.effects.drop and self._dropped(header, arrays):
+            self.dropped += 1
+            return None
         return reply
 
     def _dropped(self, header: dict, arrays: dict) -> bool:

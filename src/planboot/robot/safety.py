@@ -139,5 +139,8 @@ def _ee_position(task):
     from planboot.planning.model import make_planner_model
 
     model = make_planner_model(task)
-    robot = model.robot
-    return lambda q: np.asarray(robot.fk(q)[0], float)
+
+    def position(q, model=model):  # the closure keeps the model (and its physics client) alive
+        return np.asarray(model.robot.fk(q)[0], float)
+
+    return position

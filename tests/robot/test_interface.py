@@ -1,0 +1,257 @@
+"""The robot interface: the simulator behind it gives the simulator's numbers, a stand-in adds a
+tracker's effects as documented, the safety check stops what breaks a limit before it is sent, and
+the ZeroMQ transport delivers whole episodes through lost replies and a restarted server."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+pytest.importorskip("zmq")
+
+from planboot.errors import PlanbootError  # noqa: E402
+from planboot.experiments.rollouts import idle_return, track  # noqa: E402
+from planboot.robot.interface import (Command, HardwareEffects, RobotEnv, RobotError, SimRobot,  # noqa: E402
+                                      StandInRobot, tracked)
+from planboot.robot.network import RemoteRobot, RobotServer, parse_address  # noqa: E402
+from planboot.robot.safety import SafetyLimits  # noqa: E402
+from planboot.sim.env import PlanbootEnv  # noqa: E402
+from planboot.tasks.spec import load_task  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def task():
+    return load_task("drawer")
+
+
+@pytest.fixture(scope="module")
+def demo_trajectory(task):
+    """The planner's demo of the drawer (Algorithm 2) at the control rate: it opens the drawer."""
+    from planboot.experiments.ppb import collect_demos
+    from planboot.planning.robot_path import quiet_ompl
+
+    quiet_ompl()
+    demo = collect_demos(task, log=lambda *a: None).demos[0]
+    return demo.sample(np.arange(task.n_steps) * task.control_dt)
+
+
+def smooth_trajectory(task, amplitude=0.3, rate=2.0):
+    """A desired joint trajectory from home, at rest at t = 0, within every limit."""
+    n, d = task.n_steps, len(task.robot.home)
+    t = np.arange(n) * task.control_dt
+    y = np.asarray(task.robot.home) + amplitude * 0.5 * (1 - np.cos(rate * t))[:, None] * np.ones(d)
+    yd = amplitude * 0.5 * rate * np.sin(rate * t)[:, None] * np.ones(d)
+    return y, yd
+
+
+def test_the_simulator_behind_the_interface_gives_the_simulators_numbers(task, demo_trajectory):
+    y, yd = demo_trajectory
+    env = PlanbootEnv(task)
+    robot_env = RobotEnv(SimRobot(task), task)
+    try:
+        direct, through = track(env, y, yd, task.sim.tracking_gain), track(robot_env, y, yd, task.sim.tracking_gain)
+        for key in ("obs", "actions", "rewards", "q_object"):
+            assert np.array_equal(getattr(direct, key), getattr(through, key)), key
+        assert direct.q_object[-1] > 0.25  # the arm opened the drawer (goal 0.3 m): a non-trivial episode
+        assert idle_return(env) == idle_return(robot_env)
+        assert robot_env.stats.episodes == 2 and robot_env.stats.refused == 0
+    finally:
+        env.close()
+        robot_env.close()
+
+
+def test_a_trackers_delay_noise_and_moving_average():
+    q = np.linspace(0.0, 1.0, 11)
+    delayed = tracked(q, HardwareEffects(object_delay=3), np.random.default_rng(0))
+    assert np.array_equal(delayed, np.r_[[0.0] * 3, q[:8]])
+    smooth = tracked(q, HardwareEffects(object_window=3), np.random.default_rng(0))
+    assert np.allclose(smooth[2:], q[1:-1])  # a 3-sample trailing mean of a ramp lags it by one sample
+    assert np.isclose(smooth[0], q[0]) and np.isclose(smooth[1], q[:2].mean())
+    flat = np.zeros(20000)
+    noisy = tracked(flat, HardwareEffects(object_noise=0.01), np.random.default_rng(1))
+    averaged = tracked(flat, HardwareEffects(object_noise=0.01, object_window=4), np.random.default_rng(1))
+    assert abs(noisy.std() - 0.01) < 0.0005
+    assert abs(averaged[4:].std() - 0.01 / 2) < 0.0005  # the mean of 4 independent samples: sigma / 2
+
+
+def test_a_stand_ins_noise_is_the_same_for_the_same_command(task, demo_trajectory):
+    y, yd = demo_trajectory
+    effects = HardwareEffects(object_noise=0.002, object_window=5, object_delay=2, seed=7)
+    robot = StandInRobot(task, effects=effects)
+    clean = SimRobot(task)
+    try:
+        cmd = Command(yd, y, task.sim.tracking_gain)
+        a, b, truth = robot.execute(cmd), robot.execute(cmd), clean.execute(cmd)
+        assert np.array_equal(a.q_object, b.q_object)  # drawn from (seed, the command): a retry measures the same
+        assert np.array_equal(a.q_robot, truth.q_robot)  # the tracker's effects are on q_O only
+        err = a.q_object - tracked(truth.q_object, HardwareEffects(object_delay=2, object_window=5), None)
+        assert 0 < np.std(err) < 0.002  # noise, averaged over 5 samples
+        other = robot.execute(Command(yd, y, task.sim.tracking_gain * 0.5))
+        assert not np.array_equal(other.q_object - clean.execute(Command(yd, y, task.sim.tracking_gain * 0.5)).q_object,
+                                  a.q_object - truth.q_object)
+    finally:
+        robot.close()
+        clean.close()
+
+
+class CountingRobot:
+    """A robot that records what it was sent (and executes nothing)."""
+
+    def __init__(self, task):
+        self.sim = SimRobot(task)
+        self.sent = 0
+
+    def info(self):
+        return self.sim.info()
+
+    def execute(self, command):
+        self.sent += 1
+        return self.sim.execute(command)
+
+    def close(self):
+        self.sim.close()
+
+
+@pytest.mark.parametrize("limit", ["position", "velocity", "acceleration", "workspace"])
+def test_a_command_that_breaks_a_limit_is_not_sent(task, limit, caplog):
+    y, yd = smooth_trajectory(task)
+    j = 3
+    if limit == "position":
+        _, hi = SafetyLimits.from_task(task).lower, SafetyLimits.from_task(task).upper
+        y = y.copy()
+        y[100:, j] = hi[j] + 0.05
+        expect = "joint 3 (lbr_iiwa_joint_4) position"
+    elif limit == "velocity":
+        yd = yd.copy()
+        yd[120, j] = 10.0  # rad/s, far beyond 2 x 2.27
+        expect = "joint 3 (lbr_iiwa_joint_4) velocity 10.0000 rad/s at t = 2.000 s exceeds its limit 4.5400"
+    elif limit == "acceleration":
+        yd = yd.copy()
+        yd[60:, j] += 0.5  # a step of 0.5 rad/s in one 1/60 s step: about 30 rad/s²
+        expect = "acceleration 29.7595 rad/s² at t = 1.000 s exceeds its limit 10.0000 rad/s² ([safety] acceleration_limits)"
+    else:
+        task = load_task("drawer", ["safety.workspace_min=[-2,-2,0]", "safety.workspace_max=[2,2,0.6]"])
+        expect = "the end effector's z"
+    robot = CountingRobot(task)
+    env = RobotEnv(robot, task)
+    try:
+        with caplog.at_level("WARNING", logger="planboot"):
+            tr = track(env, y, yd, task.sim.tracking_gain)
+        if limit == "workspace":  # the iiwa's flange at home is 0.645 m up: a 0.6 m ceiling is broken from t = 0
+            assert ("z 0.6451 m at t = 0.000 s is outside the workspace box (workspace_max z = 0.6000 m, [safety])"
+                    in tr.fault)
+        assert expect in tr.fault, tr.fault
+        assert robot.sent == 0 and env.stats.refused == 1
+        assert np.all(tr.rewards == env.idle_reward) and tr.n_valid == 0  # scored as doing nothing
+        assert "the episode was not sent" in caplog.text and "\n" not in tr.fault
+        # the same stream within the limits is sent
+        ok = track(env, *smooth_trajectory(task), task.sim.tracking_gain) if limit != "workspace" else None
+        if ok is not None:
+            assert robot.sent == 1 and ok.fault is None
+    finally:
+        env.close()
+
+
+def test_the_safety_limits_come_from_the_task_file(task):
+    s = SafetyLimits.from_task(task)
+    assert np.allclose(s.velocity, 2.0 * np.asarray(task.robot.velocity_limits))  # margin 2 by default
+    assert np.allclose(s.acceleration, 2.0 * np.asarray(task.robot.acceleration_limits))
+    own = SafetyLimits.from_task(load_task("drawer", ["safety.acceleration_limits=[1,1,1,1,1,1,1]"]))
+    assert np.allclose(own.acceleration, 1.0) and np.allclose(own.velocity, s.velocity)
+    with pytest.raises(PlanbootError, match=r"safety.velocity_limits: got \[1.0, 1.0\]; expected 7 numbers"):
+        SafetyLimits.from_task(load_task("drawer", ["safety.velocity_limits=[1,1]"]))
+    with pytest.raises(PlanbootError, match="safety.margin: got -1.0"):
+        load_task("drawer", ["safety.margin=-1"])
+
+
+# ------------------------------------------------------------------------------------------------
+# over the network
+# ------------------------------------------------------------------------------------------------
+
+
+class Serving:
+    """A RobotServer on a free port in a thread."""
+
+    def __init__(self, robot, effects=HardwareEffects(), limits=None):
+        self.server = RobotServer(robot, "tcp://127.0.0.1:0", effects, limits)
+        self.endpoint = self.server.bind()
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self.server.serve, args=(self.stop, 20), daemon=True)
+        self.thread.start()
+
+    def close(self):
+        self.stop.set()
+        self.thread.join(5)
+        self.server.close()
+
+
+def test_an_episode_over_the_network_is_the_robots_episode(task, demo_trajectory):
+    y, yd = demo_trajectory
+    local = SimRobot(task)
+    serving = Serving(SimRobot(task))
+    remote = RemoteRobot(serving.endpoint)
+    try:
+        assert remote.info() == local.info()
+        cmd = Command(yd, y, task.sim.tracking_gain, np.asarray(task.robot.home))
+        a, b = remote.execute(cmd), local.execute(cmd)
+        for key in ("q_robot", "q_object", "actions"):
+            assert np.array_equal(getattr(a, key), getattr(b, key)), key
+        assert (a.n_valid, a.fault, a.left_rest) == (b.n_valid, b.fault, b.left_rest)
+        assert a.q_object[-1] > 0.25
+        with pytest.raises(RobotError, match=r"refused 'execute': command arrays \[\('velocities', \[5, 3\]\)\]"):
+            remote.execute(Command(np.zeros((5, 3))))
+    finally:
+        remote.close()
+        serving.close()
+        local.close()
+
+
+def test_lost_replies_are_retried_and_the_episode_is_whole(task, caplog):
+    y, yd = smooth_trajectory(task)
+    cmd = Command(yd, y, task.sim.tracking_gain)
+    sim = SimRobot(task)
+    truth = sim.execute(cmd)
+    robot = CountingRobot(task)
+    serving = Serving(robot, HardwareEffects(drop=0.6, seed=3))
+    remote = RemoteRobot(serving.endpoint + "?timeout=0.5&retries=30")
+    try:
+        with caplog.at_level("WARNING", logger="planboot"):
+            episodes = [remote.execute(cmd) for _ in range(3)]
+        assert serving.server.dropped >= 1 and remote.reconnects == serving.server.dropped
+        assert "reconnecting and sending it again" in caplog.text
+        for ep in episodes:
+            assert np.array_equal(ep.q_object, truth.q_object) and np.array_equal(ep.q_robot, truth.q_robot)
+        assert robot.sent == 3  # a retried request was answered from the reply the robot had: run once each
+    finally:
+        remote.close()
+        serving.close()
+        sim.close()
+
+
+def test_an_unreachable_robot_is_one_line():
+    remote = RemoteRobot("tcp://127.0.0.1:9?timeout=0.2&retries=1")
+    try:
+        with pytest.raises(RobotError) as e:
+            remote.info()
+        assert str(e.value) == ("robot tcp://127.0.0.1:9: no reply to 'info' after 2 attempts of 0.2 s each; "
+                                "expected a planboot robot-server there (is it running?)")
+    finally:
+        remote.close()
+
+
+def test_a_robot_serving_another_task_is_refused(task):
+    serving = Serving(SimRobot(load_task("microwave")))
+    try:
+        with pytest.raises(RobotError, match="robot: serves task 'microwave' .* expected 'drawer'"):
+            RobotEnv(RemoteRobot(serving.endpoint), task)
+    finally:
+        serving.close()
+
+
+@pytest.mark.parametrize("text", ["http://h:1", "tcp://h", "tcp://h:1/x", "tcp://h:1?timeout=0", "tcp://h:1?x=1",
+                                  "tcp://h:99999"])
+def test_bad_addresses_name_the_option(text):
+    with pytest.raises(PlanbootError, match=r"^--robot: got .*; expected tcp://HOST:PORT"):
+        parse_address(text)

@@ -1,0 +1,110 @@
+"""planboot robot-server and planboot run --robot, end to end in separate processes: learning through
+the network gives the rows of learning through the in-process interface, a server killed mid-run
+and restarted costs retries but no numbers, and the run directory says where it ran."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytest.importorskip("zmq")
+
+RUN = ["--init", "planner", "--seeds", "1", "--iterations", "2", "--rollouts", "3"]
+
+
+def cli(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "planboot.cli", *args], capture_output=True, text=True, **kw)
+
+
+def start_server(*args) -> tuple[subprocess.Popen, str]:
+    """A robot-server on a free port; returns it and its endpoint (from its first line)."""
+    proc = subprocess.Popen([sys.executable, "-m", "planboot.cli", "robot-server", "drawer", "--port", "0", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    line = proc.stdout.readline()
+    assert line.startswith("robot-server: serving drawer (bullet) on tcp://127.0.0.1:"), line + proc.stderr.read()
+    return proc, line.split(" on ")[1].split(";")[0]
+
+
+def stop(proc: subprocess.Popen) -> str:
+    proc.send_signal(signal.SIGTERM)
+    out, _ = proc.communicate(timeout=20)
+    return out
+
+
+def rows(run_dir) -> list[dict]:
+    with open(os.path.join(run_dir, "results.csv")) as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def in_process(tmp_path_factory):
+    """The same experiment through the interface without a network (--robot sim)."""
+    out = tmp_path_factory.mktemp("sim") / "run"
+    r = cli("run", "drawer", *RUN, "--robot", "sim", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def test_learning_through_a_robot_server_gives_the_in_process_rows(tmp_path, in_process):
+    server, endpoint = start_server("--latency", "0.002")
+    try:
+        out = tmp_path / "run"
+        r = cli("run", "drawer", *RUN, "--robot", endpoint, "--out", str(out))
+        assert r.returncode == 0, r.stderr
+    finally:
+        log = stop(server)
+    got, want = rows(out), rows(in_process)
+    assert got == want and len(got) == 3
+    assert float(got[-1]["normalized_return"]) > 0.6  # the planner's DMP opened the drawer on the robot
+    config = json.loads((out / "config.json").read_text())
+    assert config["experiment"]["robot"] == endpoint
+    updates = [json.loads(x) for x in (out / "updates" / "planner_seed0.jsonl").read_text().splitlines()]
+    # up to each update: R_idle, evaluation 0 and 3 rollouts; then evaluation 1 and 3 rollouts
+    assert [u["robot_episodes"] + u["robot_refused"] for u in updates] == [5, 4]
+    assert all(u["robot_wall_seconds"] >= u["robot_seconds"] > 0 for u in updates)
+    sent = sum(u["robot_episodes"] for u in updates) + 1  # and the last evaluation
+    assert f"stopped after {sent} episodes" in log
+    # resuming the directory without --robot would mix simulated rows into robot ones: refused
+    r = cli("run", "drawer", *RUN, "--out", str(out))
+    assert r.returncode == 2 and "different configuration (robot:" in r.stderr
+
+
+def test_a_server_killed_mid_run_costs_retries_not_numbers(tmp_path, in_process):
+    server, endpoint = start_server("--reset-time", "0.3")
+    port = endpoint.rsplit(":", 1)[1]
+    out = tmp_path / "run"
+    client = subprocess.Popen([sys.executable, "-m", "planboot.cli", "run", "drawer", *RUN, "--robot",
+                               f"{endpoint}?timeout=2&retries=30", "--out", str(out)],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(4.0)  # planning (about 2 s), then episodes of 0.3 s resets: kill it in the middle of one
+        server.kill()
+        server.wait()
+        time.sleep(1.0)
+        server = subprocess.Popen([sys.executable, "-m", "planboot.cli", "robot-server", "drawer", "--port", port],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        _, err = client.communicate(timeout=240)
+    finally:
+        if client.poll() is None:
+            client.kill()
+        stop(server)
+    assert client.returncode == 0, err
+    assert "reconnecting and sending it again" in err  # the dropped episode was retried
+    assert rows(out) == rows(in_process)
+
+
+def test_bad_robot_options_are_one_line(tmp_path):
+    r = cli("run", "drawer", "--robot", "tcp://127.0.0.1", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--robot: got 'tcp://127.0.0.1'" in r.stderr
+    r = cli("run", "drawer", "--robot", "sim", "--init", "planner,ppo", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and "DMP arms only with --robot" in r.stderr
+    r = cli("robot-server", "drawer", "--drop", "1.5")
+    assert r.returncode == 2 and "--drop: got '1.5'; expected a number in [0, 0.9]" in r.stderr
+    assert not (tmp_path / "x").exists()
