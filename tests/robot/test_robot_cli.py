@@ -108,3 +108,24 @@ def test_bad_robot_options_are_one_line(tmp_path):
     r = cli("robot-server", "drawer", "--drop", "1.5")
     assert r.returncode == 2 and "--drop: got '1.5'; expected a number in [0, 0.9]" in r.stderr
     assert not (tmp_path / "x").exists()
+
+
+def test_a_run_killed_mid_run_resumes_to_the_same_rows(tmp_path, in_process):
+    server, endpoint = start_server("--reset-time", "0.2")
+    out = tmp_path / "run"
+    args = [sys.executable, "-m", "planboot.cli", "run", "drawer", *RUN, "--robot", endpoint, "--out", str(out)]
+    try:
+        client = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not ((out / "results.csv").exists() and rows(out)):
+            time.sleep(0.05)
+        time.sleep(0.3)  # iteration 0 is stored; kill it during the next update's episodes
+        client.kill()
+        client.wait()
+        stored = rows(out)
+        assert 1 <= len(stored) < 3
+        r = subprocess.run(args, capture_output=True, text=True, timeout=240)
+        assert r.returncode == 0, r.stderr
+    finally:
+        stop(server)
+    assert rows(out) == rows(in_process)
