@@ -232,7 +232,8 @@ def run_experiment(task: Any, *, inits: Sequence[str] = ("planner", "random"), s
                    iterations: int | None = None, rollouts: int | None = None,
                    out: str | PathLike | None = None, workers: int = 1, executor: str | None = None,
                    address: str | None = None, checkpoints: str | None = None,
-                   trackers: Sequence[str] | None = None, log: Callable[[str], None] | None = print) -> "Run":
+                   trackers: Sequence[str] | None = None, robot: str | None = None,
+                   log: Callable[[str], None] | None = print) -> "Run":
     """Run (or resume) an experiment into a run directory: what ``planboot run`` does.
 
     Parameters
@@ -256,6 +257,10 @@ def run_experiment(task: Any, *, inits: Sequence[str] = ("planner", "random"), s
         Keep every iteration's checkpoint (default for a new directory) or each run's newest.
     trackers : sequence of {"tensorboard", "wandb"}, optional
         Also log every row and update there (``planboot.experiments.tracking``; their extras).
+    robot : str, optional
+        Run every rollout on a robot: ``"tcp://HOST:PORT"`` of a ``planboot robot-server`` (or any
+        server of its protocol, ``planboot.robot.network``), or ``"sim"`` (the simulator behind the
+        same interface). DMP arms only; see the page "Running on your robot".
     log : callable or None
         Receives progress lines (default ``print``; None: silent).
 
@@ -267,7 +272,7 @@ def run_experiment(task: Any, *, inits: Sequence[str] = ("planner", "random"), s
     from planboot.experiments.runner import make_experiment, run_experiment as run
 
     spec = load_task(task)
-    exp = make_experiment(spec, list(inits), seeds, iterations, rollouts)
+    exp = make_experiment(spec, list(inits), seeds, iterations, rollouts, robot=robot)
     res = run(exp, None if out is None else Path(out), workers=workers, executor=executor, address=address,
               checkpoints=checkpoints, trackers=trackers, log=log or (lambda *a: None))
     return open_run(res["out"])
