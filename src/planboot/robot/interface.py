@@ -365,7 +365,10 @@ class RobotEnv:
         if why is not None:
             self.stats.refused += 1
             self.stats.violations.append(why)
-            log.warning("planboot: %s; the episode was not sent (scored with the idle reward)", why)
+            # the first refusal is a warning; the rest are counted (each update's robot_refused) and logged at INFO
+            level = logging.WARNING if self.stats.refused == 1 else logging.INFO
+            log.log(level, "planboot: %s; the episode was not sent (scored with the idle reward)%s", why,
+                    "; further refusals are counted in updates/ (robot_refused)" if self.stats.refused == 1 else "")
             obs = np.tile(np.r_[q0, self.task.object.start], (n, 1))
             self.engine.episode = None
             return Trajectory(obs, np.zeros((n, d)), np.full(n, self.idle_reward),
