@@ -24,6 +24,11 @@ nav:
       - "The λ0 sweep (microwave)": sweeps/lambda0/sweep.md
   - Engines and suites: engines.md
   - Against standard RL and noise: baselines.md
+  - Running on your robot:
+      - The chain, and the robot interface: robot.md
+      - Demonstrations from ROS bags: bag_import.md
+      - Trajectories and DMPs out: export.md
+      - "The hardware protocol (stand-in robot)": hardware_protocol/README.md
   - The random baselines' sweep: random_baselines.md
   - Reference:
       - Task file: reference/task-file.md

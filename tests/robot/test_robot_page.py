@@ -1,0 +1,85 @@
+"""docs/robot.md ("Running on your robot"): every command of its bash blocks runs, in order, in a
+fresh directory, and does what the page says (a bag, a demo file, two arms compared, trajectories
+exported, learning through a robot-server in another process)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+import shlex
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("zmq")
+pytest.importorskip("rosbags")
+
+ROOT = Path(__file__).resolve().parents[2]
+PAGE = ROOT / "docs" / "robot.md"
+
+
+def page_commands() -> list[str]:
+    blocks = re.findall(r"```bash\n(.*?)```", PAGE.read_text(), re.S)
+    return [line.strip() for b in blocks for line in b.splitlines() if line.strip() and not line.startswith("#")]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def argv(command: str, port: int) -> list[str]:
+    words = shlex.split(command.replace("5555", str(port)))
+    if words[0] == "planboot":
+        return [sys.executable, "-m", "planboot.cli", *words[1:]]
+    assert words[0] == "python" and words[1].startswith("scripts/"), command
+    return [sys.executable, str(ROOT / words[1]), *words[2:]]
+
+
+def rows(path: Path) -> list[dict]:
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.slow
+def test_every_command_of_the_page_runs_in_order(tmp_path):
+    commands = page_commands()
+    assert any(c.startswith("planboot robot-server") and c.endswith("&") for c in commands)
+    assert any("--robot tcp://" in c for c in commands) and any(c.startswith("planboot export") for c in commands)
+    port = free_port()
+    servers = []
+    try:
+        for command in commands:
+            if command.endswith("&"):
+                proc = subprocess.Popen(argv(command[:-1], port), cwd=tmp_path, stdout=subprocess.PIPE,
+                                        stderr=subprocess.PIPE, text=True)
+                assert "serving microwave" in proc.stdout.readline(), proc.stderr.read()
+                servers.append(proc)
+                continue
+            r = subprocess.run(argv(command, port), cwd=tmp_path, capture_output=True, text=True, timeout=600)
+            assert r.returncode == 0, f"{command}\n{r.stdout}\n{r.stderr}"
+    finally:
+        for proc in servers:
+            proc.terminate()
+            proc.communicate(timeout=30)
+    # 1-2: the bag, imported as a demo file of the iiwa's 7 joints at 60 Hz
+    demo = rows(tmp_path / "teleop.csv")
+    assert len(demo) > 200 and float(demo[1]["t"]) == pytest.approx(1 / 60)
+    # 3-4: both arms learned in simulation, labelled as what they are
+    compare = rows(tmp_path / "compare" / "results.csv")
+    assert {r["init"] for r in compare} == {"planner", "demo"} and len(compare) == 6
+    summary = json.loads((tmp_path / "compare" / "summary.json").read_text())
+    assert "recorded demo → LWR → PI²-CMA" in json.dumps(summary, ensure_ascii=False)
+    # 5: the exports name the task's joints
+    trajectory = json.loads((tmp_path / "policy.json").read_text())
+    assert trajectory["joint_names"][0] == "lbr_iiwa_joint_1" and len(trajectory["points"]) == 300
+    # 6: learning through the network (a noisy tracker), recorded as such
+    on_robot = rows(tmp_path / "on_robot" / "results.csv")
+    assert len(on_robot) == 6
+    config = json.loads((tmp_path / "on_robot" / "config.json").read_text())
+    assert config["experiment"]["robot"] == f"tcp://127.0.0.1:{port}"
