@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import ast
 import csv
+import dataclasses
 import json
 import math
 import re
@@ -23,6 +24,7 @@ from planboot.experiments.store import RunStore
 from planboot.planning.model import arm_joints
 from planboot.policies.dmp import DMP
 from planboot.robot import export as ex
+from planboot.robot.safety import SafetyLimits
 from planboot.sim.env import PlanbootEnv
 from planboot.tasks.spec import task_from_dict
 
@@ -41,10 +43,11 @@ def cli(capsys, *args) -> tuple[int, str, str]:
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory) -> Path:
-    """A tiny drawer run: the planner arm, seed 0, iterations 0 and 1 (2 rollouts per update)."""
+    """A tiny drawer run: the planner arm, seed 0, iterations 0 and 1 (2 rollouts per update), with
+    ``[safety] margin = 1``: the hardware limits the export checks are the planner's own (5 rad/s²)."""
     out = tmp_path_factory.mktemp("export") / "run"
     assert main(["run", "drawer", "--seeds", "1", "--iterations", "1", "--rollouts", "2", "--init", "planner",
-                 "--out", str(out)]) == 0
+                 "--set", "safety.margin=1", "--out", str(out)]) == 0
     return out
 
 
@@ -147,8 +150,8 @@ def test_a_policy_beyond_the_limits_is_refused_in_one_line_and_passes_at_the_sca
     rc, out, err = cli(capsys, run_dir, "--format", "bag", "--out", tmp_path / "p.bag")
     assert rc == 2 and out == "" and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
     m = re.search(r"joint '(\w+)' \(index (\d)\) at t = ([\d.]+)\.\.([\d.]+) s: acceleration ([-\d.]+) exceeds "
-                  r"robot\.acceleration_limits\[(\d)\] = 5 \(the worst of (\d+) points beyond it\); "
-                  r"(\d+) points beyond robot.velocity_limits too; nothing written; --time-scale (\d\.\d\d) passes", err)
+                  r"\[safety\] acceleration_limits\[(\d)\] = 5 \(the worst of (\d+) points beyond it\); "
+                  r"(\d+) points beyond \[safety\] velocity_limits too; nothing written; --time-scale (\d\.\d\d) passes", err)
     assert m, err
     names = arm_joints(task)[0]
     j = int(m.group(2))
@@ -170,20 +173,25 @@ def test_a_policy_beyond_the_limits_is_refused_in_one_line_and_passes_at_the_sca
 
 
 def test_check_limits_names_the_joint_time_value_and_limit_of_each_kind(episode1, task):
-    """Positions against the URDF's limits, velocities against robot.velocity_limits (here halved),
-    accelerations against robot.acceleration_limits: the worst point is named."""
+    """Positions against the URDF's limits, velocities against [safety] velocity_limits (here the
+    robot's halved), accelerations against [safety] acceleration_limits: the worst point is named."""
     names, lower, upper = arm_joints(task)
+    base = SafetyLimits.from_task(task)
+
+    def lim(v, a):
+        return dataclasses.replace(base, velocity=np.asarray(v, float), acceleration=np.asarray(a, float))
+
     traj = episode1.trajectory()
     vlim = np.asarray(task.robot.velocity_limits)
     big = np.full(7, 1e6)
-    ex.check_limits(traj, lower, upper, vlim * 2, big)  # within: no error
+    ex.check_limits(traj, lim(vlim * 2, big))  # within: no error
     with pytest.raises(ex.TrajectoryLimitError) as e:
-        ex.check_limits(traj, lower, upper, vlim * 0.5, big)
+        ex.check_limits(traj, lim(vlim * 0.5, big))
     ratio = np.abs(traj.velocities) / (vlim * 0.5)
     i, j = np.unravel_index(np.argmax(ratio), ratio.shape)
     msg = str(e.value)
     assert (f"joint {names[j]!r} (index {j}) at t = {traj.times[i]:.3f} s: velocity {traj.velocities[i, j]:.6g} "
-            f"exceeds robot.velocity_limits[{j}] = {vlim[j] * 0.5:.6g}") in msg, msg
+            f"exceeds [safety] velocity_limits[{j}] = {vlim[j] * 0.5:.6g}") in msg, msg
     need = float(re.search(r"--time-scale (\d+\.\d\d)", msg).group(1))
     assert need == pytest.approx(ratio.max(), abs=0.011) and "\n" not in msg
     # a position outside its limits: no time scale helps
@@ -191,15 +199,20 @@ def test_check_limits_names_the_joint_time_value_and_limit_of_each_kind(episode1
     q[100, 2] = upper[2] + 0.01
     bad = ex.JointTrajectory(traj.joint_names, traj.times, q, traj.velocities)
     with pytest.raises(ex.TrajectoryLimitError) as e:
-        ex.check_limits(bad, lower, upper, big, big)
+        ex.check_limits(bad, lim(big, big))
     assert (f"joint {names[2]!r} (index 2) at t = {traj.times[100]:.3f} s: position {upper[2] + 0.01:.6g} is outside "
             f"its limits [{lower[2]:.6g}, {upper[2]:.6g}]") in str(e.value) and "no --time-scale" in str(e.value)
     # an acceleration from rest at the first point counts: v_0 / dt
     v = np.zeros_like(traj.velocities)
     v[0, 4] = 0.2
     with pytest.raises(ex.TrajectoryLimitError, match=r"index 4\) at t = -0\.017\.\.0\.000 s: acceleration 12 exceeds"):
-        ex.check_limits(ex.JointTrajectory(traj.joint_names, traj.times, traj.positions, v), lower, upper, big,
-                        np.full(7, 5.0))
+        ex.check_limits(ex.JointTrajectory(traj.joint_names, traj.times, traj.positions, v), lim(big, np.full(7, 5.0)))
+    # the end effector outside [safety]'s workspace box (the iiwa's flange starts 0.645 m up)
+    boxed = SafetyLimits.from_task(dataclasses.replace(task, safety=dataclasses.replace(
+        task.safety, workspace_min=(-2.0, -2.0, 0.0), workspace_max=(2.0, 2.0, 0.6))))
+    with pytest.raises(ex.TrajectoryLimitError, match=r"export: safety: the end effector's z 0\.6\d+ m at t = 0\.000 s "
+                       r"is outside the workspace box \(workspace_max z = 0\.6000 m, \[safety\]\); nothing written"):
+        ex.check_limits(traj, dataclasses.replace(boxed, velocity=big, acceleration=big))
 
 
 # --------------------------------------------------------------------------------- the formats

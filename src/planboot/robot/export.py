@@ -20,10 +20,13 @@ the arm did as one joint trajectory:
 * no accelerations (the controller then interpolates cubic splines, not quintic ones from
   accelerations that would only be finite differences of the above).
 
-Before anything is written the trajectory as sent is checked: every position within the joint's
-limits (``planning.model.arm_joints``, the URDF's), every velocity within ``robot.velocity_limits``
-and every acceleration, the finite difference ``(v_i - v_{i-1}) / (t_i - t_{i-1})`` (from rest
-before the first point), within ``robot.acceleration_limits``. A violation is refused in one line
+Before anything is written the trajectory as sent is checked against the hardware's limits, the
+ones every command sent to a robot is checked against (``robot.safety.SafetyLimits``, the task's
+``[safety]``): every position within the joint's limits (the URDF's), every velocity within
+``[safety] velocity_limits`` and every acceleration, the finite difference
+``(v_i - v_{i-1}) / (t_i - t_{i-1})`` (from rest before the first point), within ``[safety]
+acceleration_limits`` (both default to ``[safety] margin`` x the robot's planning limits), and the end
+effector within ``[safety]``'s workspace box if it has one. A violation is refused in one line
 (:class:`TrajectoryLimitError`) naming the joint, the time, the value and the limit, and the
 smallest ``--time-scale`` that passes. For a DMP policy the DMP's parameters are written beside the
 trajectory, as ``OUT.dmp.json`` (:func:`dmp_export`), with what a runner on the robot needs to
@@ -44,6 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from planboot.errors import ConfigError, PlanbootError
+from planboot.robot.safety import SafetyLimits
 from planboot.sim.env import PlanbootEnv
 
 __all__ = ["FORMATS", "TOPIC", "JointTrajectory", "Replayed", "TrajectoryLimitError", "check_limits", "dmp_export",
@@ -117,22 +121,23 @@ def _needed_scale(ratio_v: float, ratio_a: float, scale: float) -> float:
     return s + 0.01 if s <= need else s
 
 
-def check_limits(traj: JointTrajectory, lower, upper, velocity_limits, acceleration_limits,
-                 time_scale: float = 1.0) -> None:
-    """Refuse ``traj`` if a position leaves ``[lower, upper]`` (joints with ``lower < upper``), a
-    velocity ``velocity_limits`` or an acceleration (:meth:`JointTrajectory.accelerations`)
-    ``acceleration_limits``: a :class:`TrajectoryLimitError` of one line naming the worst point
+def check_limits(traj: JointTrajectory, limits, time_scale: float = 1.0) -> None:
+    """Refuse ``traj`` if it breaks the hardware's limits, ``limits`` (``robot.safety.SafetyLimits``:
+    the ones every command sent to a robot is checked against): a position leaves ``[lower, upper]``
+    (joints with ``lower < upper``), a velocity ``[safety] velocity_limits``, an acceleration
+    (:meth:`JointTrajectory.accelerations`) ``[safety] acceleration_limits``, or, with a workspace box,
+    the end effector leaves it: a :class:`TrajectoryLimitError` of one line naming the worst point
     (joint name and index, time, value, limit) of the positions if any is out, else of the velocities
     or the accelerations, whichever needs the larger slow-down; how many points are beyond that limit
     (and the other one); and the smallest ``--time-scale`` that passes the velocity and acceleration
     checks (``time_scale``: the one ``traj`` was made with)."""
-    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
-    vlim, alim = np.asarray(velocity_limits, dtype=float), np.asarray(acceleration_limits, dtype=float)
+    lower, upper = np.asarray(limits.lower, dtype=float), np.asarray(limits.upper, dtype=float)
+    vlim, alim = np.asarray(limits.velocity, dtype=float), np.asarray(limits.acceleration, dtype=float)
     names = traj.joint_names
     d = len(names)
     for what, arr in (("velocity_limits", vlim), ("acceleration_limits", alim)):
         if arr.shape != (d,):
-            raise ConfigError(f"robot.{what}", arr.tolist(), f"{d} numbers, one per arm joint")
+            raise ConfigError(f"safety.{what}", arr.tolist(), f"{d} numbers, one per arm joint")
     q, v, a = traj.positions, traj.velocities, traj.accelerations()
     bounded = lower < upper
     below = np.where(bounded, lower - q, 0.0)
@@ -149,6 +154,9 @@ def check_limits(traj: JointTrajectory, lower, upper, velocity_limits, accelerat
     ratio_a = np.abs(a) / alim
     rv, ra = float(ratio_v.max()), float(ratio_a.max())
     if rv <= 1.0 and ra <= 1.0:
+        why = limits.workspace_violation(q)
+        if why is not None:
+            raise TrajectoryLimitError(f"export: {why}; nothing written (no --time-scale moves the path)")
         return
     kinds = {"velocity": (ratio_v, v, vlim, "velocity_limits"),
              "acceleration": (ratio_a, a, alim, "acceleration_limits")}
@@ -164,10 +172,10 @@ def check_limits(traj: JointTrajectory, lower, upper, velocity_limits, accelerat
         before = traj.times[i - 1] if i else traj.times[0] - (traj.times[1] - traj.times[0])
         when = f"t = {before:.3f}..{traj.times[i]:.3f} s"
     also = int(np.sum(np.any(kinds[other][0] > 1.0, axis=1)))
-    also_text = f"; {also} points beyond robot.{kinds[other][3]} too" if also else ""
+    also_text = f"; {also} points beyond [safety] {kinds[other][3]} too" if also else ""
     s = _needed_scale(rv, ra, time_scale)
     raise TrajectoryLimitError(
-        f"export: joint {names[j]!r} (index {j}) at {when}: {kind} {arr[i, j]:.6g} exceeds robot.{key}[{j}] = "
+        f"export: joint {names[j]!r} (index {j}) at {when}: {kind} {arr[i, j]:.6g} exceeds [safety] {key}[{j}] = "
         f"{lim[j]:.6g}{_worst_of(count)}{also_text}; nothing written; --time-scale {s:.2f} passes every velocity "
         f"and acceleration check (the same path, {s:.2f} times slower)")
 
@@ -417,9 +425,9 @@ def export_run(run_dir: str | Path, *, fmt: str, out: str | Path, seed: int = 0,
     stored = stored_episode(run_dir, seed=seed, init=init, iteration=iteration, demo=demo)
     rep = replay(stored)
     task = stored.task
-    names, lower, upper = arm_joints(task)
+    names, _, _ = arm_joints(task)
     traj = rep.trajectory(time_scale)
-    check_limits(traj, lower, upper, task.robot.velocity_limits, task.robot.acceleration_limits, time_scale)
+    check_limits(traj, SafetyLimits.from_task(task), time_scale)
     doc = None
     if not demo and isinstance(rep.learner, DMPLearner):
         source = {"run_dir": str(Path(run_dir).resolve()), "task": task.name, "engine": task.sim.engine,

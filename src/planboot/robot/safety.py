@@ -115,6 +115,12 @@ class SafetyLimits:
             i, j = bad[0]
             return (f"safety: {self._joint(j)} acceleration {acc[i, j]:.4f} rad/s² at t = {i * self.dt:.3f} s "
                     f"exceeds its limit {self.acceleration[j]:.4f} rad/s² ([safety] acceleration_limits)")
+        return self.workspace_violation(y)
+
+    def workspace_violation(self, positions: np.ndarray) -> str | None:
+        """The first commanded position (N, d) whose end effector leaves the workspace box, in one
+        line; None if there is no box or every one is inside."""
+        y = np.asarray(positions, float)
         if self.fk is not None:
             for i in range(len(y)):
                 p = self.fk(y[i])
