@@ -41,6 +41,7 @@ nav:
 # hooks.py generates the reference pages; it is not a page itself
 exclude_docs: |
   hooks.py
+  hardware_protocol/summary.md
   __pycache__/
 
 hooks:

@@ -123,7 +123,8 @@ def main(argv=None) -> int:
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     lines = ["| task | arm | seeds | iteration 0 | final (it) | success | episodes sent / refused | "
              "wall s per update (stand-in) | s per update in real time |", "|---|---|---|---|---|---|---|---|---|"]
-    label = {"planner": "planner → DMP(10) → PI²-CMA", "demo": "synthetic teleop bag → DMP(10) → PI²-CMA"}
+    label = {"planner": "planner → LWR → PI²-CMA (DMP, 10 basis functions)",
+             "demo": "demo (the synthetic teleop bag) → LWR → PI²-CMA (DMP, 10 basis functions)"}
     for task, s in summary.items():
         for arm, a in s["arms"].items():
             lines.append(f"| {task} | {label.get(arm, arm)} | {a['seeds']} | {a['iteration0'][0]:.3f} ± "

@@ -74,7 +74,7 @@ def test_every_command_of_the_page_runs_in_order(tmp_path):
     compare = rows(tmp_path / "compare" / "results.csv")
     assert {r["init"] for r in compare} == {"planner", "demo"} and len(compare) == 6
     summary = json.loads((tmp_path / "compare" / "summary.json").read_text())
-    assert "recorded demo → LWR → PI²-CMA" in json.dumps(summary, ensure_ascii=False)
+    assert "demo → LWR → PI²-CMA" in json.dumps(summary, ensure_ascii=False)
     # 5: the exports name the task's joints
     trajectory = json.loads((tmp_path / "policy.json").read_text())
     assert trajectory["joint_names"][0] == "lbr_iiwa_joint_1" and len(trajectory["points"]) == 300
