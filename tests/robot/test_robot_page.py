@@ -77,7 +77,15 @@ def test_every_command_of_the_page_runs_in_order(tmp_path):
     assert "demo → LWR → PI²-CMA" in json.dumps(summary, ensure_ascii=False)
     # 5: the exports name the task's joints
     trajectory = json.loads((tmp_path / "policy.json").read_text())
-    assert trajectory["joint_names"][0] == "lbr_iiwa_joint_1" and len(trajectory["points"]) == 300
+    assert trajectory["joint_names"][0] == "lbr_iiwa_joint_1" and len(trajectory["points"]) == 301
+    last = trajectory["points"][-1]["time_from_start"]
+    assert last["sec"] + last["nanosec"] * 1e-9 == pytest.approx(1.5 * 5.0)  # --time-scale 1.5 of a 5 s episode
+    assert (tmp_path / "policy.json.dmp.json").is_file() and (tmp_path / "demo_trajectory").is_dir()
+    # the refusal the page shows is what the unscaled export says
+    shown = re.search(r"```text\n(planboot: error: export: .*?)\n```", PAGE.read_text()).group(1)
+    r = subprocess.run(argv("planboot export compare --seed 0 --format json --out unscaled.json", port), cwd=tmp_path,
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip() == shown and not (tmp_path / "unscaled.json").exists()
     # 6: learning through the network (a noisy tracker), recorded as such
     on_robot = rows(tmp_path / "on_robot" / "results.csv")
     assert len(on_robot) == 6
