@@ -255,3 +255,23 @@ def test_a_robot_serving_another_task_is_refused(task):
 def test_bad_addresses_name_the_option(text):
     with pytest.raises(PlanbootError, match=r"^--robot: got .*; expected tcp://HOST:PORT"):
         parse_address(text)
+
+
+def test_the_server_checks_the_safety_limits_again(task):
+    """A client that sends a violating stream anyway (its own limits looser, or none) is refused by
+    the robot's side before the robot moves."""
+    robot = CountingRobot(task)
+    serving = Serving(robot, limits=SafetyLimits.from_task(task))
+    remote = RemoteRobot(serving.endpoint)
+    try:
+        y, yd = smooth_trajectory(task)
+        yd = yd.copy()
+        yd[120, 3] = 10.0
+        with pytest.raises(RobotError, match=r"refused 'execute': safety: joint 3 \(lbr_iiwa_joint_4\) velocity 10\.0000"):
+            remote.execute(Command(yd, y, task.sim.tracking_gain))
+        assert robot.sent == 0
+        remote.execute(Command(*smooth_trajectory(task)[::-1], task.sim.tracking_gain))
+        assert robot.sent == 1
+    finally:
+        remote.close()
+        serving.close()
