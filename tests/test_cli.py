@@ -387,7 +387,7 @@ def test_default_run_directories_differ_by_overrides():
      "sim.mujoco.collision=primitive (see planboot reproduce --help)"),
     (["reproduce", "--tasks", "drawer,tball", "--set", "serch.rollouts=3"],
      "planboot: error: serch: unknown key; accepted keys are demos, description, dmp, env_id, fixtures, horizon, "
-     "mlp, name, noise, npg, object, pi2cma, planning, policy, reward, robot, search, sim, suite; or the [serch] "
+     "mlp, name, noise, npg, object, pi2cma, planning, policy, reward, robot, safety, search, sim, suite; or the [serch] "
      "table of a registered learner or search, and none is named 'serch' (from --set serch.rollouts=3)"),
     (["ablate", "noise", "drawer", "--set", "noise.seed=2"],
      "planboot: error: --set: got 'noise.seed=2'; expected no noise.* key with ablate noise (the ablation sets "

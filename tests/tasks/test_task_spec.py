@@ -126,7 +126,7 @@ def test_to_dict_is_json_serialisable():
                         "bullet": {"joint_erp": 0.2}, "mujoco": {"collision": "mesh", "contact_timeconst": 0.02,
                                                                   "motor_impedance": 0.999}}
     assert set(d) == {"name", "path", "description", "env_id", "policy", "horizon", "robot", "object",
-                      "fixtures", "reward", "sim", "planning", "dmp", "search", "demos", "noise", "mlp", "npg", "suite",
+                      "fixtures", "reward", "sim", "planning", "dmp", "search", "demos", "noise", "mlp", "npg", "suite", "safety",
                       "pi2cma"}
     assert d["search"] == {"iterations": 30, "rollouts": 10, "algorithm": ""}
 
