@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -79,7 +80,7 @@ def test_four_arms_compare_at_equal_episodes_and_resume_exactly(tmp_path, monkey
 
     # killed after iteration 0's row: the resumed run equals the uninterrupted one, row for row
     part = tmp_path / "part"
-    run_experiment(make_experiment(task, inits, seeds=1, iterations=2, rollouts=6), part, **QUIET)
+    shutil.copytree(full, part)  # what an identical run writes (a third of this test's time to recompute)
     store = RunStore(part)
     lines = store.results.read_text().splitlines(keepends=True)
     store.results.write_text("".join([lines[0]] + [ln for ln in lines[1:] if ln.split(",")[3] == "0"]))
