@@ -81,13 +81,14 @@ def test_a_server_killed_mid_run_costs_retries_not_numbers(tmp_path, in_process)
     port = endpoint.rsplit(":", 1)[1]
     out = tmp_path / "run"
     client = subprocess.Popen([sys.executable, "-m", "planboot.cli", "run", "drawer", *RUN, "--robot",
-                               f"{endpoint}?timeout=2&retries=30", "--out", str(out)],
+                               f"{endpoint}?timeout=1&retries=30", "--out", str(out)],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(4.0)  # planning (about 2 s), then episodes of 0.3 s resets: kill it in the middle of one
+        assert "1 episode served" in server.stdout.readline()  # after planning, R_idle has run
+        time.sleep(0.45)  # into the second episode's 0.3 s reset and execution: kill it there
         server.kill()
         server.wait()
-        time.sleep(1.0)
+        time.sleep(0.5)
         server = subprocess.Popen([sys.executable, "-m", "planboot.cli", "robot-server", "drawer", "--port", port],
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         _, err = client.communicate(timeout=240)
