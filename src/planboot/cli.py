@@ -52,18 +52,7 @@ def _max_count() -> dict[str, int]:
 
 
 def _int_in(name: str, low: int):
-    high = _max_count()[name]
-
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}: got {text!r}; expected a whole number in {low}..{high}") from None
-        if not low <= v <= high:
-            raise argparse.ArgumentTypeError(f"{name}: got {v}; expected a whole number in {low}..{high}")
-        return v
-
-    return parse
+    return _int_range(name, low, _max_count()[name])
 
 
 def _int_range(name: str, low: int, high: int):
@@ -74,19 +63,6 @@ def _int_range(name: str, low: int, high: int):
             raise argparse.ArgumentTypeError(f"{name}: got {text!r}; expected a whole number in {low}..{high}") from None
         if not low <= v <= high:
             raise argparse.ArgumentTypeError(f"{name}: got {v}; expected a whole number in {low}..{high}")
-        return v
-
-    return parse
-
-
-def _float_range(name: str, low: float, high: float):
-    def parse(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            v = float("nan")
-        if not low <= v <= high:
-            raise argparse.ArgumentTypeError(f"{name}: got {text!r}; expected a number in [{low:g}, {high:g}]")
         return v
 
     return parse
@@ -123,22 +99,11 @@ def _path(name: str):
     return parse
 
 
-def _time_scale(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = None
-    if v is None or not 1.0 <= v <= 100.0:
-        raise argparse.ArgumentTypeError(f"--time-scale: got {text!r}; expected a number in 1..100 (how many times "
-                                         "slower than the simulated episode)")
-    return v
-
-
-def _number(name: str, low: float, high: float, low_open: bool, unit: str):
+def _number(name: str, low: float, high: float, low_open: bool = False, unit: str = ""):
     """A float in [low, high] (``low_open``: (low, high]), finite."""
     import math
 
-    what = f"a number of {unit} {'>' if low_open else '>='} {low:g} and <= {high:g}"
+    what = f"a number{' of ' + unit if unit else ''} {'>' if low_open else '>='} {low:g} and <= {high:g}"
 
     def parse(text: str) -> float:
         try:
@@ -325,17 +290,17 @@ def build_parser() -> argparse.ArgumentParser:
     rs.add_argument("--host", default="127.0.0.1", help="the interface to listen on (default 127.0.0.1; * for all)")
     rs.add_argument("--port", type=_int_range("--port", 0, 65535), default=5555,
                     help="TCP port (default 5555; 0: any free port, printed)")
-    rs.add_argument("--latency", type=_float_range("--latency", 0.0, 10.0), default=0.0,
+    rs.add_argument("--latency", type=_number("--latency", 0.0, 10.0, unit="seconds"), default=0.0,
                     help="seconds before every reply: the network and the robot's driver (default 0)")
-    rs.add_argument("--reset-time", type=_float_range("--reset-time", 0.0, 600.0), default=0.0,
+    rs.add_argument("--reset-time", type=_number("--reset-time", 0.0, 600.0, unit="seconds"), default=0.0,
                     help="seconds an episode's reset takes (default 0)")
     rs.add_argument("--object-delay", type=_int_range("--object-delay", 0, 1000), default=0,
                     help="control steps by which the tracked q_O lags (default 0)")
-    rs.add_argument("--object-noise", type=_float_range("--object-noise", 0.0, 10.0), default=0.0,
+    rs.add_argument("--object-noise", type=_number("--object-noise", 0.0, 10.0, unit="the object joint's units"), default=0.0,
                     help="standard deviation of Gaussian noise on each tracked q_O (the object joint's units; default 0)")
     rs.add_argument("--object-window", type=_int_range("--object-window", 1, 1000), default=1,
                     help="the tracker's moving average over this many samples (default 1: none)")
-    rs.add_argument("--drop", type=_float_range("--drop", 0.0, 0.9), default=0.0,
+    rs.add_argument("--drop", type=_number("--drop", 0.0, 0.9), default=0.0,
                     help="probability that a reply is lost (a flaky link; the client retries; default 0)")
     rs.add_argument("--seed", type=_seed_int("--seed"), default=0,
                     help="seed of the noise and the drops (drawn per command: a retried episode measures the same)")
@@ -427,7 +392,7 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--out", type=_path("--out"), required=True,
                     help="the file (.bag, .csv, .json), or for mcap the bag's directory (must not exist); a DMP "
                          "policy's parameters go beside it as OUT.dmp.json")
-    ex.add_argument("--time-scale", type=_time_scale, default=1.0,
+    ex.add_argument("--time-scale", type=_number("--time-scale", 1.0, 100.0, unit="times slower than the simulated episode"), default=1.0,
                     help="play the trajectory this many times slower than simulated (1..100, default 1): the same "
                          "path within the velocity and acceleration limits")
 

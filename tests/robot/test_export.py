@@ -397,8 +397,8 @@ def test_a_failed_dmp_file_takes_the_trajectory_with_it(loose, tmp_path, monkeyp
     (["--format", "bag", "--out", "p.csv"], ["--out", "p.csv", "ending in .bag"]),
     (["--format", "mcap", "--out", "p.mcap"], ["--out", "p.mcap", "directory name"]),
     (["--demo", "--iteration", "1"], ["--iteration", "no --iteration with --demo"]),
-    (["--time-scale", "0.5"], ["--time-scale", "'0.5'", "1..100"]),
-    (["--time-scale", "fast"], ["--time-scale", "'fast'", "1..100"]),
+    (["--time-scale", "0.5"], ["--time-scale", "'0.5'", ">= 1 and <= 100"]),
+    (["--time-scale", "fast"], ["--time-scale", "'fast'", ">= 1 and <= 100"]),
 ])
 def test_bad_arguments_are_one_line_and_write_nothing(run_dir, args, words, tmp_path, capsys):
     full = [run_dir, *args]

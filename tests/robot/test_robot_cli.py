@@ -107,7 +107,7 @@ def test_bad_robot_options_are_one_line(tmp_path):
     r = cli("run", "drawer", "--robot", "sim", "--init", "planner,ppo", "--out", str(tmp_path / "x"))
     assert r.returncode == 2 and "DMP arms only with --robot" in r.stderr
     r = cli("robot-server", "drawer", "--drop", "1.5")
-    assert r.returncode == 2 and "--drop: got '1.5'; expected a number in [0, 0.9]" in r.stderr
+    assert r.returncode == 2 and "--drop: got '1.5'; expected a number >= 0 and <= 0.9" in r.stderr
     assert not (tmp_path / "x").exists()
 
 
