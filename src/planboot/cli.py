@@ -244,6 +244,18 @@ def _executor_args(p) -> None:
                    help="Ray cluster address (with --executor ray; default: start a local Ray instance)")
 
 
+def _stored_episode_args(p, verb: str) -> None:
+    """Which stored episode of a run directory (render, export: ``experiments.render.stored_episode``)."""
+    from planboot.registry import INITS
+
+    p.add_argument("dir", type=_path("dir"), help="a run directory (planboot run, or a task's under planboot reproduce)")
+    p.add_argument("--seed", type=_seed_int("--seed"), default=0, help="the run's seed (default 0)")
+    p.add_argument("--init", choices=INITS, default="planner", help="which arm (default planner)")
+    p.add_argument("--iteration", type=_seed_int("--iteration"), default=None,
+                   help="the policy after this iteration (default: the newest stored with a checkpoint)")
+    p.add_argument("--demo", action="store_true", help=f"{verb} the planner's demonstration instead of a policy")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from planboot.registry import INITS
 
@@ -366,12 +378,7 @@ def build_parser() -> argparse.ArgumentParser:
     _engine_arg(bn, "each task file's [sim] engine")
 
     rd = sub.add_parser("render", help="write a video of a planner demo or of a learned policy")
-    rd.add_argument("dir", type=_path("dir"), help="a run directory (planboot run, or a task's under planboot reproduce)")
-    rd.add_argument("--seed", type=_seed_int("--seed"), default=0, help="the run's seed (default 0)")
-    rd.add_argument("--init", choices=INITS, default="planner", help="which arm (default planner)")
-    rd.add_argument("--iteration", type=_seed_int("--iteration"), default=None,
-                    help="the policy after this iteration (default: the newest stored with a checkpoint)")
-    rd.add_argument("--demo", action="store_true", help="render the planner's demonstration instead of a policy")
+    _stored_episode_args(rd, "render")
     rd.add_argument("--out", type=_path("--out"), default=None, help="video file, .mp4 or .gif (default in DIR/videos/)")
     rd.add_argument("--fps", type=_positive_int("--fps"), default=30, help="frames per second (default 30)")
     rd.add_argument("--size", type=_size, default=(480, 360), help="WIDTHxHEIGHT (default 480x360)")
@@ -381,12 +388,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ex = sub.add_parser("export", help="write a planner demo or a learned policy as a joint trajectory for a robot "
                                        "(trajectory_msgs/JointTrajectory: ROS 1 bag, ROS 2 MCAP bag, CSV or JSON)")
-    ex.add_argument("dir", type=_path("dir"), help="a run directory (planboot run, or a task's under planboot reproduce)")
-    ex.add_argument("--seed", type=_seed_int("--seed"), default=0, help="the run's seed (default 0)")
-    ex.add_argument("--init", choices=INITS, default="planner", help="which arm (default planner)")
-    ex.add_argument("--iteration", type=_seed_int("--iteration"), default=None,
-                    help="the policy after this iteration (default: the newest stored with a checkpoint)")
-    ex.add_argument("--demo", action="store_true", help="export the planner's demonstration instead of a policy")
+    _stored_episode_args(ex, "export")
     ex.add_argument("--format", choices=("bag", "mcap", "csv", "json"), required=True,
                     help="bag: ROS 1 .bag; mcap: a ROS 2 bag (a directory) in MCAP storage; csv; json")
     ex.add_argument("--out", type=_path("--out"), required=True,
