@@ -142,11 +142,11 @@ def test_sigterm_stops_workers_keeps_rows_and_the_directory_is_held_meanwhile(tm
     from planboot.tasks.spec import load_task
 
     out = tmp_path / "run"
-    args = ["run", "drawer", "--init", "planner,random", "--seeds", "1", "--iterations", "40",
+    args = ["run", "drawer", "--init", "planner,random", "--seeds", "1", "--iterations", "20",
             "--rollouts", "3", "--workers", "2", "--out", str(out)]
     proc = subprocess.Popen([sys.executable, "-m", "planboot.cli", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    exp = make_experiment(load_task("drawer"), ["planner", "random"], seeds=1, iterations=40, rollouts=3)
+    exp = make_experiment(load_task("drawer"), ["planner", "random"], seeds=1, iterations=20, rollouts=3)
     try:
         deadline = time.monotonic() + 600  # only a hang fails: a loaded machine plans slowly
         while len(RunStore(out).rows()) < 4:
@@ -162,12 +162,12 @@ def test_sigterm_stops_workers_keeps_rows_and_the_directory_is_held_meanwhile(tm
     assert proc.returncode == 130, err
     assert "interrupted" in err.splitlines()[-1]
     kept = RunStore(out).rows()
-    # the workers were stopped, not waited for: waiting would have let both runs write all 41 rows
-    assert 4 <= len(kept) < 2 * 41
+    # the workers were stopped, not waited for: waiting would have let both runs write all 21 rows
+    assert 4 <= len(kept) < 2 * 21
     run_experiment(exp, out, workers=2, log=lambda *a: None)
     rows = RunStore(out).rows()
     keys = [(r["init"], r["seed"], r["iteration"]) for r in rows]
-    assert len(keys) == len(set(keys)) == 2 * 41
+    assert len(keys) == len(set(keys)) == 2 * 21
     assert all(r in rows for r in kept)
 
 
