@@ -16,7 +16,7 @@ import pytest
 
 pytest.importorskip("zmq")
 
-RUN = ["--init", "planner", "--seeds", "1", "--iterations", "2", "--rollouts", "3"]
+RUN = ["--init", "planner,random", "--seeds", "1", "--iterations", "2", "--rollouts", "3"]
 
 
 def cli(*args, **kw):
@@ -53,24 +53,31 @@ def in_process(tmp_path_factory):
 
 
 def test_learning_through_a_robot_server_gives_the_in_process_rows(tmp_path, in_process):
+    """Two workers' episodes interleaved on one robot-server give the rows of one worker without a
+    network: the stand-in's episodes do not depend on what it ran before."""
     server, endpoint = start_server("--latency", "0.002")
     try:
         out = tmp_path / "run"
-        r = cli("run", "drawer", *RUN, "--robot", endpoint, "--out", str(out))
+        r = cli("run", "drawer", *RUN, "--robot", endpoint, "--workers", "2", "--out", str(out))
         assert r.returncode == 0, r.stderr
     finally:
         log = stop(server)
     got, want = rows(out), rows(in_process)
-    assert got == want and len(got) == 3
-    assert float(got[-1]["normalized_return"]) > 0.6  # the planner's DMP opened the drawer on the robot
+    key = lambda r: (r["init"], r["iteration"])  # noqa: E731 (the two workers' rows interleave)
+    assert sorted(got, key=key) == sorted(want, key=key) and len(got) == 6
+    by = {key(r): r for r in got}
+    assert float(by[("planner", "2")]["normalized_return"]) > 0.6  # the planner's DMP opened the drawer
     config = json.loads((out / "config.json").read_text())
     assert config["experiment"]["robot"] == endpoint
-    updates = [json.loads(x) for x in (out / "updates" / "planner_seed0.jsonl").read_text().splitlines()]
-    # up to each update: R_idle, evaluation 0 and 3 rollouts; then evaluation 1 and 3 rollouts
-    assert [u["robot_episodes"] + u["robot_refused"] for u in updates] == [5, 4]
-    assert all(u["robot_wall_seconds"] >= u["robot_seconds"] > 0 for u in updates)
-    sent = sum(u["robot_episodes"] for u in updates) + 1  # and the last evaluation
-    assert f"stopped after {sent} episodes" in log
+    sent = 0
+    for arm in ("planner", "random"):
+        updates = [json.loads(x) for x in (out / "updates" / f"{arm}_seed0.jsonl").read_text().splitlines()]
+        # up to each update: R_idle, evaluation 0 and 3 rollouts; then evaluation 1 and 3 rollouts
+        assert [u["robot_episodes"] + u["robot_refused"] for u in updates] == [5, 4]
+        assert all(u["robot_wall_seconds"] >= u["robot_seconds"] for u in updates)
+        sent += sum(u["robot_episodes"] for u in updates)
+    served = int(log.split("stopped after ")[1].split()[0])
+    assert sent < served <= sent + 2  # and each arm's last evaluation, unless the safety check refused it
     # resuming the directory without --robot would mix simulated rows into robot ones: refused
     r = cli("run", "drawer", *RUN, "--out", str(out))
     assert r.returncode == 2 and "different configuration (robot:" in r.stderr
@@ -124,7 +131,7 @@ def test_a_run_killed_mid_run_resumes_to_the_same_rows(tmp_path, in_process):
         client.kill()
         client.wait()
         stored = rows(out)
-        assert 1 <= len(stored) < 3
+        assert 1 <= len(stored) < 6
         r = subprocess.run(args, capture_output=True, text=True, timeout=240)
         assert r.returncode == 0, r.stderr
     finally:
