@@ -17,7 +17,8 @@ FIGURES = {"engine_steps_per_s": 16699.4, "env_physics_steps_per_s": 13211.4, "e
            "mujoco_engine_steps_per_s": {"mesh": 69026.0, "primitive": 68569.0},
            "mujoco_vs_bullet_engine": {"mesh": 2.43, "primitive": 2.43},
            "mujoco_vs_bullet_env": {"drawer": {"mesh": 2.39, "primitive": 2.51}, "tball": {"mesh": 1.79, "primitive": 1.72}},
-           "mujoco_env_ratio": {"drawer": {"mesh": 0.88, "primitive": 0.69}, "tball": {"mesh": 0.9, "primitive": 0.9}}}
+           "mujoco_env_ratio": {"drawer": {"mesh": 0.88, "primitive": 0.69}, "tball": {"mesh": 0.9, "primitive": 0.9}},
+           "robot_local_vs_direct": 0.9975, "robot_tcp_vs_local": 1.0677}
 
 
 def test_table_compares_each_figure_with_its_target():
@@ -34,6 +35,7 @@ def test_table_compares_each_figure_with_its_target():
     assert row["mujoco_vs_bullet_env[drawer,primitive]"] == ["2.51", ">=", "2.5", "meets"]
     assert row["mujoco_env_ratio[drawer,primitive]"] == ["0.69", ">=", "0.7", "misses"]
     assert row["mujoco_env_ratio[tball,mesh]"] == ["0.90", ">=", "0.7", "meets"]
+    assert row["robot_local_vs_direct"] == ["0.998"] and row["robot_tcp_vs_local"] == ["1.068"]
 
 
 def test_table_says_n_a_without_mujoco():

@@ -49,6 +49,11 @@ medians of the repeats; a ratio is the median of the repeats' ratios (:func:`sid
     ``kitchen-microwave``) against the suite's env stepped bare with a zero action, env steps per
     second, interleaved, CPU time; and both rates (``kitchen_env_steps_per_s``,
     ``kitchen_suite_steps_per_s``). ``None`` with a note without gymnasium-robotics.
+``robot_local_vs_direct``, ``robot_tcp_vs_local``
+    The robot interface (``planboot.robot``): the drawer's planner demo tracked through ``RobotEnv``
+    over an in-process ``SimRobot`` against tracking it in the env directly, and through ``RobotEnv``
+    over ZeroMQ to a ``planboot robot-server`` in another process on localhost against in-process;
+    wall time, episode by episode in turn. ``None`` with ``robot_note`` without pyzmq.
 ``mujoco_breakdown`` (JSON only)
     Per task, where MuJoCo's time goes in one of those rollouts (:func:`mujoco_breakdown`): the
     cost of each stage of ``mj_step``, the solver's iterations and line-search evaluations,
@@ -451,6 +456,54 @@ def mujoco_vs_bullet(quick: bool, engine: str | None = None) -> dict:
     }
 
 
+def robot_overhead(quick: bool, engine: str | None = None) -> dict:
+    """The robot interface's cost: the drawer's planner demo tracked directly in the env, through
+    ``RobotEnv`` over an in-process ``SimRobot``, and through ``RobotEnv`` over ZeroMQ to a
+    ``planboot robot-server`` in another process on localhost, episode by episode in turn; wall time
+    (the client waits on the socket while the server simulates). ``None`` with a note without pyzmq."""
+    try:
+        import zmq  # noqa: F401
+    except ImportError as e:
+        return {"robot_local_vs_direct": None, "robot_tcp_vs_local": None, "robot_note": f"{type(e).__name__}: {e}"}
+    import subprocess
+    import sys
+
+    from planboot.experiments.ppb import collect_demos
+    from planboot.experiments.rollouts import track
+    from planboot.robot.interface import RobotEnv, SimRobot
+    from planboot.robot.network import RemoteRobot
+    from planboot.sim.env import PlanbootEnv
+
+    task = _task("drawer", engine)
+    demo = collect_demos(task, log=lambda *a: None).demos[0]
+    y, yd = demo.sample(np.arange(task.n_steps) * task.control_dt)
+    gain = task.sim.tracking_gain
+    server = subprocess.Popen([sys.executable, "-m", "planboot.cli", "robot-server", "drawer", "--port", "0",
+                               "--engine", task.sim.engine], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    direct, local, remote = PlanbootEnv(task), RobotEnv(SimRobot(task), task), None
+    try:
+        endpoint = server.stdout.readline().split(" on ")[1].split(";")[0]
+        remote = RobotEnv(RemoteRobot(endpoint), task)
+        ratios_local, ratios_tcp = [], []
+        for _ in range(3 if quick else 10):
+            t0 = time.perf_counter()
+            track(direct, y, yd, gain)
+            t1 = time.perf_counter()
+            track(local, y, yd, gain)
+            t2 = time.perf_counter()
+            track(remote, y, yd, gain)
+            t3 = time.perf_counter()
+            ratios_local.append((t2 - t1) / (t1 - t0))
+            ratios_tcp.append((t3 - t2) / (t2 - t1))
+    finally:
+        for env in (direct, local, remote):
+            if env is not None:
+                env.close()
+        server.terminate()
+        server.communicate(timeout=30)
+    return {"robot_local_vs_direct": statistics.median(ratios_local), "robot_tcp_vs_local": statistics.median(ratios_tcp)}
+
+
 def kitchen_env(quick: bool, engine: str | None = None) -> dict:
     """The kitchen wrapper's env steps per second against the suite's env stepped bare (zero
     action), episode by episode in turn, in CPU time (``CLOCK``)."""
@@ -499,7 +552,8 @@ def run(quick: bool = False, log=print, engine: str | None = None) -> dict:
     out = {"machine": {"python": platform.python_version(), "platform": platform.platform(),
                        "cpus": os.cpu_count(), "processor": platform.processor()}, "quick": quick,
            "engine": engine or _task("drawer", None).sim.engine}
-    for fn in (engine_and_env, mujoco_vs_bullet, rollout_speedup, plan_seconds, learning_overhead, kitchen_env):
+    for fn in (engine_and_env, mujoco_vs_bullet, rollout_speedup, plan_seconds, learning_overhead, kitchen_env,
+               robot_overhead):
         log(f"bench: {fn.__name__} ...")
         out.update(fn(quick, engine))
     log("bench: dmp_vs_movement_primitives ...")
@@ -534,6 +588,9 @@ def format_table(r: dict) -> str:
     rows += mujoco_rows(r)
     v = r.get("kitchen_env_ratio")
     rows.append(("kitchen_env_ratio", "n/a" if v is None else f"{v:.2f}", "", ""))
+    for key in ("robot_local_vs_direct", "robot_tcp_vs_local"):
+        v = r.get(key)
+        rows.append((key, "n/a" if v is None else f"{v:.3f}", "", ""))
     w = max(len(a) for a, *_ in rows)
     return "\n".join(f"{a:<{w}}  {b:>10}  {c:>8}  {d}" for a, b, c, d in rows)
 
