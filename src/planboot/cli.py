@@ -314,6 +314,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the tracker's moving average over this many samples (default 1: none)")
     rs.add_argument("--drop", type=_number("--drop", 0.0, 0.9), default=0.0,
                     help="probability that a reply is lost (a flaky link; the client retries; default 0)")
+    rs.add_argument("--real-time", action="store_true",
+                    help="pace every episode to the wall clock (its reset, then the horizon), as a robot runs it")
     rs.add_argument("--seed", type=_seed_int("--seed"), default=0,
                     help="seed of the noise and the drops (drawn per command: a retried episode measures the same)")
     _engine_arg(rs)
@@ -534,7 +536,7 @@ def cmd_robot_server(args) -> int:
 
     task = _task(args)
     effects = HardwareEffects(args.latency, args.reset_time, args.object_delay, args.object_noise,
-                              args.object_window, args.drop, args.seed)
+                              args.object_window, args.drop, args.seed, args.real_time)
     robot = StandInRobot(task, effects=effects)
     t0 = time.monotonic()
     last = [t0]
@@ -551,7 +553,8 @@ def cmd_robot_server(args) -> int:
         added = [text for on, text in (
             (args.latency, f"latency {args.latency:g} s"), (args.reset_time, f"reset time {args.reset_time:g} s"),
             (args.object_delay, f"q_O delay {args.object_delay} steps"), (args.object_noise, f"q_O noise {args.object_noise:g}"),
-            (args.object_window > 1, f"q_O moving average of {args.object_window}"), (args.drop, f"drop {args.drop:g}")) if on]
+            (args.object_window > 1, f"q_O moving average of {args.object_window}"), (args.drop, f"drop {args.drop:g}"),
+            (args.real_time, "real time")) if on]
         print(f"robot-server: serving {task.name} ({task.sim.engine}) on {endpoint}; "
               f"{', '.join(added) if added else 'no added latency or tracker effects'}; Ctrl-C stops", flush=True)
         server.serve()

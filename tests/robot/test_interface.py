@@ -276,3 +276,20 @@ def test_the_server_checks_the_safety_limits_again(task):
     finally:
         remote.close()
         serving.close()
+
+
+def test_a_real_time_stand_in_takes_the_episodes_time_and_measures_the_same():
+    """--real-time paces an episode to its reset plus its duration on the wall clock (a lower bound:
+    sleeping is all it adds), and changes no number."""
+    task = load_task("drawer", ["horizon=0.5"])
+    y, yd = smooth_trajectory(task)
+    cmd = Command(yd, y, task.sim.tracking_gain)
+    paced = StandInRobot(task, effects=HardwareEffects(reset_seconds=0.1, real_time=True))
+    plain = SimRobot(task)
+    try:
+        a, b = paced.execute(cmd), plain.execute(cmd)
+        assert a.seconds >= 0.1 + 0.5 and np.array_equal(a.q_robot, b.q_robot)
+        assert np.array_equal(a.q_object, b.q_object)
+    finally:
+        paced.close()
+        plain.close()

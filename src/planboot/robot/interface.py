@@ -198,7 +198,9 @@ class HardwareEffects:
     ``object_window``: the moving average over that many samples the tracker smooths it with (1: none),
     as the paper's AR-tag and OptiTrack estimates were; ``drop``: the probability that a reply is lost
     (a flaky link; the client retries). ``seed`` keys the noise and the drops: they are drawn from
-    (seed, the command's digest), so a retried or resumed episode measures the same numbers."""
+    (seed, the command's digest), so a retried or resumed episode measures the same numbers.
+    ``real_time``: an episode takes at least its reset time plus its duration on the wall clock, as
+    on a robot (to rehearse a lab's schedule; the numbers do not change)."""
 
     latency: float = 0.0
     reset_seconds: float = 0.0
@@ -207,6 +209,7 @@ class HardwareEffects:
     object_window: int = 1
     drop: float = 0.0
     seed: int = 0
+    real_time: bool = False  # pace each episode to the wall clock: its reset, then N control steps of 1/control_hz
 
     def rng(self, command: Command, purpose: int) -> np.random.Generator:
         """The generator of ``purpose`` (0 noise, 1 drops) for ``command``."""
@@ -254,6 +257,9 @@ class StandInRobot:
         ep = self.sim.execute(command)
         if e.object_delay or e.object_noise or e.object_window > 1:
             ep.q_object = tracked(ep.q_object, e, e.rng(command, 0))
+        if e.real_time:
+            due = t0 + e.reset_seconds + len(command.velocities) / self.sim.info().control_hz
+            time.sleep(max(0.0, due - time.perf_counter()))
         ep.seconds = time.perf_counter() - t0
         return ep
 
