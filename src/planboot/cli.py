@@ -10,9 +10,11 @@
 
     planboot plot DIR                    redraw DIR/curves.png from DIR/results.csv
     planboot demo import BAG --out FILE  a ROS bag's joint states as a demo file (--init demo:FILE)
+    planboot robot-server TASK [...]     a task's simulator served as a robot (for run --robot tcp://...)
 
-``--engine bullet|mujoco`` (plan, run, reproduce, ablate, render, bench) overrides the task file's
-``[sim] engine``. ``--set SECTION.KEY=VALUE`` (plan, run, reproduce, ablate, render; repeatable)
+``--engine bullet|mujoco`` (plan, run, reproduce, ablate, render, bench, robot-server) overrides the task file's
+``[sim] engine``. ``--set SECTION.KEY=VALUE`` (plan, run, reproduce, ablate, render, robot-server,
+demo import; repeatable)
 sets any key of the task file, as if the file said so (``tasks.spec.apply_overrides``): reproduce
 sets it in every task, render in the run's task; ``--engine`` goes after it.
 
