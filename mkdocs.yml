@@ -21,6 +21,7 @@ nav:
       - planboot reproduce: reproduce.md
       - The 20-seed summary: reproduction/summary.md
       - How it was made: reproduction/COMMAND.md
+      - "SB3 SAC, in progress": reproduction/sac_in_progress/README.md
       - "The λ0 sweep (microwave)": sweeps/lambda0/sweep.md
   - Engines and suites: engines.md
   - Against standard RL and noise: baselines.md
