@@ -293,3 +293,15 @@ def test_a_real_time_stand_in_takes_the_episodes_time_and_measures_the_same():
     finally:
         paced.close()
         plain.close()
+
+
+def test_a_workspace_violation_is_timed_by_the_streams_own_times():
+    """The box is broken from the 51st position on: at 50 control steps (0.833 s), or at the time the
+    caller gives that point (an export slowed down 2x: 1.667 s)."""
+    task = load_task("drawer", ["safety.workspace_min=[-2,-2,0]", "safety.workspace_max=[2,2,1.0]"])
+    limits = SafetyLimits.from_task(task)
+    y = np.tile(np.asarray(task.robot.home, float), (60, 1))
+    y[50:, [1, 3, 5]] = 0.0  # the arm straight up: the flange 1.26 m high
+    assert "at t = 0.833 s is outside the workspace box" in limits.workspace_violation(y)
+    assert "at t = 1.667 s" in limits.workspace_violation(y, 2 * np.arange(60) * task.control_dt)
+    assert limits.workspace_violation(y[:50]) is None

@@ -154,7 +154,7 @@ def check_limits(traj: JointTrajectory, limits, time_scale: float = 1.0) -> None
     ratio_a = np.abs(a) / alim
     rv, ra = float(ratio_v.max()), float(ratio_a.max())
     if rv <= 1.0 and ra <= 1.0:
-        why = limits.workspace_violation(q)
+        why = limits.workspace_violation(q, traj.times)  # the points' own times (a --time-scale stretches them)
         if why is not None:
             raise TrajectoryLimitError(f"export: {why}; nothing written (no --time-scale moves the path)")
         return

@@ -117,10 +117,12 @@ class SafetyLimits:
                     f"exceeds its limit {self.acceleration[j]:.4f} rad/s² ([safety] acceleration_limits)")
         return self.workspace_violation(y)
 
-    def workspace_violation(self, positions: np.ndarray) -> str | None:
+    def workspace_violation(self, positions: np.ndarray, times: np.ndarray | None = None) -> str | None:
         """The first commanded position (N, d) whose end effector leaves the workspace box, in one
-        line; None if there is no box or every one is inside."""
+        line; None if there is no box or every one is inside. ``times`` (N,): when each position is
+        commanded (default: one control step apart, from 0)."""
         y = np.asarray(positions, float)
+        times = np.arange(len(y)) * self.dt if times is None else np.asarray(times, float)
         if self.fk is not None:
             for i in range(len(y)):
                 p = self.fk(y[i])
@@ -129,7 +131,7 @@ class SafetyLimits:
                     k = int(out[0])
                     lim = self.workspace_min[k] if p[k] < self.workspace_min[k] else self.workspace_max[k]
                     key = "workspace_min" if p[k] < self.workspace_min[k] else "workspace_max"
-                    return (f"safety: the end effector's {'xyz'[k]} {p[k]:.4f} m at t = {i * self.dt:.3f} s is "
+                    return (f"safety: the end effector's {'xyz'[k]} {p[k]:.4f} m at t = {times[i]:.3f} s is "
                             f"outside the workspace box ({key} {'xyz'[k]} = {lim:.4f} m, [safety])")
         return None
 
