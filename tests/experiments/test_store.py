@@ -86,6 +86,29 @@ def test_a_run_directory_of_the_old_search_layout_resumes(tmp_path):
         RunStore(tmp_path).init(_config(task=changed))
 
 
+def test_a_run_directory_from_before_the_safety_table_resumes(tmp_path):
+    """config.json written before [safety] (0.3) has no "safety" in its task: it resumes, its rows
+    kept, and is rewritten with the table's defaults. The filled-in defaults are compared as JSON
+    (their tuples as lists): a tuple against the stored list once refused the resume with
+    'stored [], requested []'."""
+    from planboot.tasks.spec import load_task
+
+    now = load_task("drawer").to_dict()
+    old = {k: v for k, v in now.items() if k != "safety"}
+    (tmp_path / "config.json").write_text(json.dumps(_config(task=old)))
+    (tmp_path / "results.csv").write_text(HEADER + format_row(_row(0)) + format_row(_row(1)))
+    store = RunStore(tmp_path)
+    assert store.init(_config(task=now)) is True
+    assert len(store.rows()) == 2
+    stored = json.loads((tmp_path / "config.json").read_text())["experiment"]["task"]
+    assert stored["safety"] == json.loads(json.dumps(now["safety"]))
+    assert stored["safety"]["acceleration_limits"] == [] and stored["safety"]["margin"] == 2
+    assert RunStore(tmp_path).init(_config(task=now)) is True  # and again, from the rewritten file
+    changed = {**now, "safety": {**now["safety"], "margin": 3.0}}
+    with pytest.raises(RunDirectoryError, match="safety.margin"):
+        RunStore(tmp_path).init(_config(task=changed))
+
+
 @pytest.mark.parametrize("change", [{"seeds": 4}, {"inits": ["demo"]}, {"task": "door"}, {"extra": None}])
 def test_init_different_config_raises(tmp_path, change):
     store = RunStore(tmp_path)

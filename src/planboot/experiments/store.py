@@ -554,13 +554,14 @@ def adds_arms(old, new) -> list[str]:
 
 
 def _upgraded(config: dict) -> dict:
-    """A stored config.json with its task in today's layout (``tasks.spec.upgrade_task_dict``)."""
+    """A stored config.json with its task in today's layout (``tasks.spec.upgrade_task_dict``), as
+    JSON: the defaults it fills in hold tuples, which must compare equal to a request's lists."""
     from planboot.tasks.spec import upgrade_task_dict
 
     exp = config.get("experiment")
     if not isinstance(exp, dict) or not isinstance(exp.get("task"), dict):
         return config
-    return {**config, "experiment": {**exp, "task": upgrade_task_dict(exp["task"])}}
+    return {**config, "experiment": {**exp, "task": _normalise(upgrade_task_dict(exp["task"]))}}
 
 
 def _first_difference(old, new, path: str = "") -> str:
