@@ -253,6 +253,28 @@ def test_quick_and_full_budgets():
 
 
 
+def test_the_time_left_counts_each_arms_own_rows_left():
+    """On a resume the estimate is what is left of each run at its arm's cost: with every row stored
+    but SAC's, the estimate is SAC's, not a share of all iterations at the average cost (a resume of
+    the drawer + t-ball reproduction once said "about 6 min" with 2.4 h of SAC left)."""
+    from planboot.experiments.reproduce import expected_seconds, iteration_seconds
+
+    plan = plan_reproduction(tasks=["drawer"], seeds=2, baselines=["sac"], baseline_seeds=2)
+    (e,) = plan.experiments
+    rows = [{"task": "drawer", "init": i, "seed": s, "iteration": k}
+            for i, s in e.runs() for k in range(e.iterations + 1)]
+    fresh = expected_seconds(plan, 2)
+    assert fresh == pytest.approx(sum(iteration_seconds(e, i) * (e.iterations + 1) for i, _ in e.runs()) / 2)
+    assert expected_seconds(plan, 2, rows) == 0.0
+    sac = iteration_seconds(e, "sac")
+    assert sac > 5 * iteration_seconds(e, "planner")
+    # SAC's seed 0 done to iteration 9, seed 1 not started; everything else stored
+    left = [r for r in rows if r["init"] != "sac" or (r["seed"] == 0 and r["iteration"] < 10)]
+    want = sac * (e.iterations + 1 - 10 + e.iterations + 1) / 2
+    assert expected_seconds(plan, 2, left) == pytest.approx(max(want, sac * (e.iterations + 1)))
+    assert expected_seconds(plan, 1, left) == pytest.approx(sac * (2 * e.iterations + 2 - 10))
+
+
 def test_overrides_are_set_in_every_task_and_recorded():
     given = ["pi2cma.eliteness=5", "reward.c=50"]
     plan = plan_reproduction(tasks=["drawer", "tball"], quick=True, overrides=given)

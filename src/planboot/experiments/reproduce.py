@@ -27,7 +27,7 @@ from pathlib import Path
 from planboot.errors import ConfigError
 from planboot.experiments.executors import execute
 from planboot.experiments.runner import (
-    Experiment, Progress, count_rows, finish_run, jobs_of, make_experiment, plural, run_job, start_run, stored_rows,
+    Experiment, Progress, finish_run, jobs_of, make_experiment, plural, run_job, start_run, stored_rows,
 )
 from planboot.experiments.stats import REFERENCE, THRESHOLD, bootstrap_settings, compare_inits
 from planboot.experiments.store import RunStore
@@ -110,17 +110,23 @@ def plan_reproduction(tasks=None, seeds: int | None = None, quick: bool = False,
     return Plan(tuple(exps), Path(out))
 
 
-def expected_seconds(plan: Plan, workers: int, done: int = 0) -> float:
-    """Expected wall time from the measured per-iteration costs, spread over ``workers``."""
+def expected_seconds(plan: Plan, workers: int, rows=()) -> float:
+    """Expected wall time of what is left, from the measured per-iteration costs of each run's arm,
+    spread over ``workers``: each (task, init, seed) run's iterations without a stored row in
+    ``rows`` (``stored_rows``). Counting what is left per arm, not as a share of all iterations,
+    matters on a resume: the rows left are often one costly arm's (SAC's), not the average's."""
+    have: dict[tuple[str, str, int], int] = {}
+    for r in rows:
+        key = (r["task"], r["init"], r["seed"])
+        have[key] = have.get(key, 0) + 1
     work, longest = 0.0, 0.0
     for e in plan.experiments:
-        for init, _ in e.runs():
-            one = iteration_seconds(e, init) * (e.iterations + 1)
+        for init, seed in e.runs():
+            left = max(e.iterations + 1 - have.get((e.task.name, init, seed), 0), 0)
+            one = iteration_seconds(e, init) * left
             work += one
             longest = max(longest, one)
-    total_its = sum(len(e.runs()) * (e.iterations + 1) for e in plan.experiments)
-    work *= 1.0 - done / max(total_its, 1)
-    return max(work / workers, longest if done == 0 else 0.0)
+    return max(work / max(workers, 1), longest)
 
 
 def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: str | None = None,
@@ -145,9 +151,10 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
         per_it = {(e.task.name, init): iteration_seconds(e, init) for e in plan.experiments for init in e.inits}
         jobs.sort(key=lambda j: -per_it[(j.task.name, j.init)] * (j.iterations + 1))
         total = sum(len(e.runs()) * (e.iterations + 1) for e in plan.experiments)
-        done = count_rows(stores)
+        have = stored_rows(stores)
+        done = len(have)
         n_workers = workers if executor != "serial" else 1
-        eta = expected_seconds(plan, n_workers, done)
+        eta = expected_seconds(plan, n_workers, have)
         eta_text = f"{eta / 60:.0f} min" if eta >= 90 else f"{eta:.0f} s"
         budgets = ", ".join(f"{e.task.name} {plural(len(e.seeds), 'seed')} x {plural(e.iterations, 'iteration')}"
                             + "".join(f", {i} {len(s)}" for i, s in e.arm_seeds) for e in plan.experiments)
