@@ -154,6 +154,47 @@ def test_a_command_that_breaks_a_limit_is_not_sent(task, limit, caplog):
         env.close()
 
 
+def test_the_robots_check_and_the_exports_check_measure_the_same(task):
+    """One measurement (SafetyLimits.excess) behind both checks: a stream the robot's check refuses
+    is refused by the export's, for the same limit, and one it passes, passes; a joint whose URDF
+    bounds are lower = upper (a continuous joint's 0, 0) bounds no position in either."""
+    import dataclasses
+
+    from planboot.robot.export import JointTrajectory, TrajectoryLimitError, check_limits
+
+    limits = SafetyLimits.from_task(task)
+    y, yd = smooth_trajectory(task)
+    times = np.arange(len(y)) * task.control_dt
+    traj = JointTrajectory(limits.joint_names, times, y, yd)
+    assert limits.violation(yd, y) is None
+    check_limits(traj, limits)  # passes too
+    e = limits.excess(y, yd)
+    assert e.position.shape == y.shape and not e.over("position").any()
+    assert np.allclose(e.velocity, np.abs(yd) / limits.velocity)
+    assert np.allclose(e.accelerations, traj.accelerations())
+    for kind, change in (("position", lambda y, v: (y + np.r_[0, 0, 0, 3.0, 0, 0, 0], v)),
+                         ("velocity", lambda y, v: (y, v * 20)),
+                         ("acceleration", lambda y, v: (y, v + np.where(np.arange(len(v)) >= 60, 0.5, 0.0)[:, None]))):
+        y2, v2 = change(y, yd)
+        why = limits.violation(v2, y2)
+        assert why is not None and kind in why, (kind, why)
+        with pytest.raises(TrajectoryLimitError, match=kind):
+            check_limits(JointTrajectory(limits.joint_names, times, y2, v2), limits)
+        assert limits.excess(y2, v2).over(kind).any()
+    # joint 3 made continuous (0, 0 bounds): a position far from 0 is no violation in either
+    free = dataclasses.replace(limits, lower=np.where(np.arange(7) == 3, 0.0, limits.lower),
+                               upper=np.where(np.arange(7) == 3, 0.0, limits.upper))
+    y3 = y + np.r_[0, 0, 0, 3.0, 0, 0, 0]
+    assert limits.violation(yd, y3) is not None and free.violation(yd, y3) is None
+    check_limits(JointTrajectory(limits.joint_names, times, y3, yd), free)
+    # at a limit exactly (a clipped goal): rounding is absorbed, one step beyond is not
+    at = y.copy()
+    at[:, 0] = limits.upper[0]
+    assert limits.violation(yd, at) is None
+    at[5, 0] = limits.upper[0] + 1e-6
+    assert "above its upper limit" in limits.violation(yd, at)
+
+
 def test_the_safety_limits_come_from_the_task_file(task):
     s = SafetyLimits.from_task(task)
     assert np.allclose(s.velocity, 2.0 * np.asarray(task.robot.velocity_limits))  # margin 2 by default

@@ -80,11 +80,10 @@ class JointTrajectory:
 
     def accelerations(self) -> np.ndarray:
         """(P, d): ``(v_i - v_{i-1}) / (t_i - t_{i-1})``, with ``v_{-1} = 0`` one step before the
-        first point (the arm starts from rest)."""
-        dt = np.diff(self.times)
-        prev = np.vstack([np.zeros_like(self.velocities[:1]), self.velocities[:-1]])
-        steps = np.concatenate([dt[:1], dt])
-        return (self.velocities - prev) / steps[:, None]
+        first point (the arm starts from rest): ``robot.safety.accelerations``."""
+        from planboot.robot.safety import accelerations
+
+        return accelerations(self.velocities, self.times)
 
     def nanoseconds(self) -> list[int]:
         """``time_from_start`` of each point in whole nanoseconds (rounded)."""
@@ -138,40 +137,36 @@ def check_limits(traj: JointTrajectory, limits, time_scale: float = 1.0) -> None
     for what, arr in (("velocity_limits", vlim), ("acceleration_limits", alim)):
         if arr.shape != (d,):
             raise ConfigError(f"safety.{what}", arr.tolist(), f"{d} numbers, one per arm joint")
-    q, v, a = traj.positions, traj.velocities, traj.accelerations()
-    bounded = lower < upper
-    below = np.where(bounded, lower - q, 0.0)
-    above = np.where(bounded, q - upper, 0.0)
-    out = np.maximum(below, above)
-    if np.any(out > 0):
+    e = limits.excess(traj.positions, traj.velocities, traj.times)  # the measurement every check shares
+    q, v, a, out = e.positions, e.velocities, e.accelerations, e.position
+    if np.any(e.over("position")):
         i, j = np.unravel_index(np.argmax(out), out.shape)
-        count = int(np.sum(np.any(out > 0, axis=1)))
+        count = int(np.sum(np.any(e.over("position"), axis=1)))
         raise TrajectoryLimitError(
             f"export: joint {names[j]!r} (index {j}) at t = {traj.times[i]:.3f} s: position {q[i, j]:.6g} is outside "
             f"its limits [{lower[j]:.6g}, {upper[j]:.6g}] (the URDF's) by {out[i, j]:.3g}"
             f"{_worst_of(count)}; nothing written (no --time-scale changes a position)")
-    ratio_v = np.abs(v) / vlim
-    ratio_a = np.abs(a) / alim
+    ratio_v, ratio_a = e.velocity, e.acceleration
     rv, ra = float(ratio_v.max()), float(ratio_a.max())
-    if rv <= 1.0 and ra <= 1.0:
+    if not (np.any(e.over("velocity")) or np.any(e.over("acceleration"))):
         why = limits.workspace_violation(q, traj.times)  # the points' own times (a --time-scale stretches them)
         if why is not None:
             raise TrajectoryLimitError(f"export: {why}; nothing written (no --time-scale moves the path)")
         return
-    kinds = {"velocity": (ratio_v, v, vlim, "velocity_limits"),
-             "acceleration": (ratio_a, a, alim, "acceleration_limits")}
+    kinds = {"velocity": (ratio_v, v, vlim, "velocity_limits", e.over("velocity")),
+             "acceleration": (ratio_a, a, alim, "acceleration_limits", e.over("acceleration"))}
     # name the kind that needs the larger slow-down (a velocity scales with 1/S, an acceleration 1/S²)
     kind = "velocity" if rv >= math.sqrt(ra) else "acceleration"
     other = "acceleration" if kind == "velocity" else "velocity"
-    ratio, arr, lim, key = kinds[kind]
+    ratio, arr, lim, key, over = kinds[kind]
     i, j = np.unravel_index(np.argmax(ratio), ratio.shape)
-    count = int(np.sum(np.any(ratio > 1.0, axis=1)))
+    count = int(np.sum(np.any(over, axis=1)))
     if kind == "velocity":
         when = f"t = {traj.times[i]:.3f} s"
     else:  # the change from the point before (or from rest, one step before the first)
         before = traj.times[i - 1] if i else traj.times[0] - (traj.times[1] - traj.times[0])
         when = f"t = {before:.3f}..{traj.times[i]:.3f} s"
-    also = int(np.sum(np.any(kinds[other][0] > 1.0, axis=1)))
+    also = int(np.sum(np.any(kinds[other][4], axis=1)))
     also_text = f"; {also} points beyond [safety] {kinds[other][3]} too" if also else ""
     s = _needed_scale(rv, ra, time_scale)
     raise TrajectoryLimitError(

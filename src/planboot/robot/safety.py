@@ -4,7 +4,8 @@ Every episode sent to a robot (:class:`planboot.robot.interface.RobotEnv`, and a
 ``planboot robot-server`` on the robot's side) is checked first, at every control step ``i`` of
 the stream (``Command``: desired positions ``y_i`` and velocities ``ẏ_i``, or open-loop velocities):
 
-* **position**: ``lower_j <= y_ij <= upper_j``, the arm joints' limits (the URDF's);
+* **position**: ``lower_j <= y_ij <= upper_j``, the arm joints' limits (the URDF's), for every
+  joint with ``lower_j < upper_j`` (a continuous joint's ``0, 0`` bounds nothing);
 * **velocity**: ``|ẏ_ij| <= v_j``, ``[safety] velocity_limits`` (default ``margin`` x
   ``robot.velocity_limits``);
 * **acceleration**: ``|ẏ_(i+1)j - ẏ_ij| / dt <= a_j``, ``[safety] acceleration_limits`` (default
@@ -19,6 +20,11 @@ break a limit is penalised, never executed.
 
 A tolerance of ``TOLERANCE`` (relative) absorbs floating-point rounding at a limit that a stream
 meets exactly (a DMP's clipped goal, a velocity at its limit).
+
+The measurement (:meth:`SafetyLimits.excess`: how far every point goes beyond every limit) is the
+one thing both checks share: a command stream refused at its first violation (:meth:`violation`)
+and an exported trajectory refused with its worst point and the ``--time-scale`` that passes
+(``robot.export.check_limits``).
 """
 
 from __future__ import annotations
@@ -34,6 +40,38 @@ TOLERANCE = 1e-9
 
 class SafetyViolation(PlanbootError):
     """A command stream breaks a safety limit (the message says which, where and by how much)."""
+
+
+def accelerations(velocities: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """(N, d): ``(v_i - v_{i-1}) / (t_i - t_{i-1})``, the arm at rest (``v_{-1} = 0``) one step
+    (``t_1 - t_0``) before the first point."""
+    v = np.asarray(velocities, float)
+    t = np.asarray(times, float)
+    dt = np.diff(t)
+    steps = np.concatenate([dt[:1] if len(dt) else [1.0], dt])
+    return np.diff(np.vstack([np.zeros((1, v.shape[1])), v]), axis=0) / steps[:, None]
+
+
+@dataclass(frozen=True)
+class Excess:
+    """How far a stream of N points goes beyond an arm's limits, per point and joint (N, d):
+    ``position`` the radians (or metres) outside ``[lower, upper]`` (0 inside, and for a joint with
+    ``lower >= upper``, which bounds nothing), ``velocity`` and ``acceleration`` the ratios of their
+    magnitudes to the limits (a point breaks a limit where :meth:`over` says so)."""
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    position_tolerance: float
+
+    def over(self, kind: str) -> np.ndarray:
+        """(N, d) bool: where ``kind`` (position, velocity, acceleration) breaks its limit, beyond
+        the rounding ``TOLERANCE`` absorbs."""
+        x = getattr(self, kind)
+        return x > (self.position_tolerance if kind == "position" else 1.0 + TOLERANCE)
 
 
 @dataclass(frozen=True)
@@ -77,6 +115,20 @@ class SafetyLimits:
     def _joint(self, j: int) -> str:
         return f"joint {j} ({self.joint_names[j]})"
 
+    def excess(self, positions: np.ndarray, velocities: np.ndarray, times: np.ndarray | None = None) -> Excess:
+        """How far ``positions`` and ``velocities`` (N, d) go beyond these limits at ``times`` (N,)
+        (default: one control step apart from 0), accelerations from rest (:func:`accelerations`)."""
+        y, v = np.asarray(positions, float), np.asarray(velocities, float)
+        times = np.arange(len(v)) * self.dt if times is None else np.asarray(times, float)
+        a = accelerations(v, times)
+        lo, hi = np.asarray(self.lower, float), np.asarray(self.upper, float)
+        bounded = lo < hi
+        out = np.where(bounded, np.maximum(lo - y, y - hi), 0.0).clip(min=0.0)
+        scale = np.abs(np.concatenate([lo[bounded], hi[bounded]]))
+        tol = TOLERANCE * max(1.0, float(scale.max()) if scale.size else 1.0)
+        return Excess(y, v, a, out, np.abs(v) / np.asarray(self.velocity, float),
+                      np.abs(a) / np.asarray(self.acceleration, float), tol)
+
     def violation(self, velocities: np.ndarray, positions: np.ndarray | None = None,
                   start: np.ndarray | None = None) -> str | None:
         """The first limit the stream breaks, in one line, or None if it respects them all.
@@ -93,27 +145,23 @@ class SafetyLimits:
         if not (np.all(np.isfinite(v)) and np.all(np.isfinite(y))):
             i, j = np.argwhere(~(np.isfinite(v) & np.isfinite(y)))[0]
             return f"safety: {self._joint(j)} has a non-finite command at t = {i * self.dt:.3f} s"
-        tol = lambda lim: TOLERANCE * max(1.0, float(np.max(np.abs(lim))))  # noqa: E731
-        checks = (
-            ("position", y, self.lower, self.upper, "rad", "below its lower limit", "above its upper limit"),
-        )
-        for what, x, lo, hi, unit, below, above in checks:
-            bad = np.argwhere((x < lo - tol(lo)) | (x > hi + tol(hi)))
-            if len(bad):
-                i, j = bad[0]
-                side = (below, lo[j]) if x[i, j] < lo[j] else (above, hi[j])
-                return (f"safety: {self._joint(j)} {what} {x[i, j]:.4f} {unit} at t = {i * self.dt:.3f} s is "
-                        f"{side[0]} {side[1]:.4f} {unit}")
-        bad = np.argwhere(np.abs(v) > self.velocity + tol(self.velocity))
+        e = self.excess(y, v)
+        bad = np.argwhere(e.over("position"))
+        if len(bad):
+            i, j = bad[0]
+            side = ("below its lower limit", self.lower[j]) if y[i, j] < self.lower[j] else \
+                ("above its upper limit", self.upper[j])
+            return (f"safety: {self._joint(j)} position {y[i, j]:.4f} rad at t = {i * self.dt:.3f} s is "
+                    f"{side[0]} {side[1]:.4f} rad")
+        bad = np.argwhere(e.over("velocity"))
         if len(bad):
             i, j = bad[0]
             return (f"safety: {self._joint(j)} velocity {v[i, j]:.4f} rad/s at t = {i * self.dt:.3f} s exceeds its "
                     f"limit {self.velocity[j]:.4f} rad/s ([safety] velocity_limits)")
-        acc = np.diff(np.vstack([np.zeros((1, v.shape[1])), v]), axis=0) / self.dt
-        bad = np.argwhere(np.abs(acc) > self.acceleration + tol(self.acceleration))
+        bad = np.argwhere(e.over("acceleration"))
         if len(bad):
             i, j = bad[0]
-            return (f"safety: {self._joint(j)} acceleration {acc[i, j]:.4f} rad/s² at t = {i * self.dt:.3f} s "
+            return (f"safety: {self._joint(j)} acceleration {e.accelerations[i, j]:.4f} rad/s² at t = {i * self.dt:.3f} s "
                     f"exceeds its limit {self.acceleration[j]:.4f} rad/s² ([safety] acceleration_limits)")
         return self.workspace_violation(y)
 
