@@ -343,6 +343,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="output directory (default runs/reproduce, runs/reproduce_ENGINE with --engine)")
     rp.add_argument("--checkpoints", choices=("all", "last"), default="last",
                     help="keep every iteration's checkpoint or only each run's newest (default last: what resume needs)")
+    rp.add_argument("--report", action="store_true",
+                    help="run nothing: write summary.md/.json and figure3 from the rows --out already holds (arms "
+                         "with no rows listed as not run, unfinished runs listed)")
     _log_arg(rp)
     _executor_args(rp)
     _engine_arg(rp, "each task file's [sim] engine")
@@ -594,7 +597,7 @@ def _check_address(args) -> None:
 def cmd_reproduce(args) -> int:
     import os
 
-    from planboot.experiments.reproduce import plan_reproduction, reproduce, summary_markdown
+    from planboot.experiments.reproduce import plan_reproduction, report, reproduce, summary_markdown
     from planboot.experiments.runner import overrides_suffix
 
     from planboot.sim.engine import engine_class
@@ -607,6 +610,11 @@ def cmd_reproduce(args) -> int:
                              baseline_seeds=args.baseline_seeds, overrides=args.set)
     for name in sorted({e.task.sim.engine for e in plan.experiments}):
         engine_class(name)
+    if args.report:
+        summary = report(plan)
+        print(summary_markdown(summary), end="")
+        print(f"wrote {plan.out}/figure3.png (.pdf), summary.md and summary.json from the rows it holds (nothing run)")
+        return 0
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     summary = reproduce(plan, executor=args.executor or "process", workers=workers, address=args.address,
                         checkpoints=args.checkpoints, trackers=_trackers(args))

@@ -2,6 +2,7 @@
 isolated, the summaries carry the statistics of every arm (the statistics themselves:
 test_stats.py) and the figure has the paper's three panels."""
 
+import importlib.util
 import json
 import os
 import signal
@@ -273,6 +274,51 @@ def test_the_time_left_counts_each_arms_own_rows_left():
     want = sac * (e.iterations + 1 - 10 + e.iterations + 1) / 2
     assert expected_seconds(plan, 2, left) == pytest.approx(max(want, sac * (e.iterations + 1)))
     assert expected_seconds(plan, 1, left) == pytest.approx(sac * (2 * e.iterations + 2 - 10))
+
+
+def test_report_summarises_the_rows_a_run_holds_and_runs_nothing(reference, tmp_path, capsys):
+    """--report: the same summary as the run's from its complete rows; a run cut short listed as
+    incomplete; an arm the command adds listed as not run; config.json untouched; a different
+    experiment or no run directory refused in one line."""
+    import shutil
+
+    from planboot.cli import main
+    from planboot.errors import RunDirectoryError
+    from planboot.experiments.reproduce import report
+
+    src, summary = reference
+    out = tmp_path / "copy"
+    shutil.copytree(src, out)
+    (out / "summary.json").unlink()
+    config = (out / "tball" / "config.json").read_bytes()
+    again = report(plan_reproduction(out=out, **TINY), log=lambda *a: None)
+    assert again["incomplete"] == [] and json.loads((out / "summary.json").read_text()) == again
+    assert json.dumps(again["tasks"], sort_keys=True) == json.dumps(summary["tasks"], sort_keys=True)
+    # random's seed 1 stopped after iteration 1 (2 of 4 rows)
+    lines = (out / "tball" / "results.csv").read_text().splitlines(keepends=True)
+    keep = [ln for ln in lines if not (",random,1," in ln and int(ln.split(",")[3]) >= 2)]
+    assert len(keep) == len(lines) - 2
+    (out / "tball" / "results.csv").write_text("".join(keep))
+    part = report(plan_reproduction(out=out, **TINY), log=lambda *a: None)
+    assert part["incomplete"] == [{"task": "tball", "init": "random", "seed": 1, "rows": 2, "of": 4}]
+    arm = part["tasks"]["tball"]["arms"]["tball/random"]
+    seed0 = next(r for r in RunStore(out / "tball").rows() if (r["init"], r["seed"], r["iteration"]) == ("random", 0, 3))
+    assert arm["final_mean"] == pytest.approx(seed0["normalized_return"], rel=1e-12)  # seed 1 never got there
+    assert "- tball/random/seed 1: 2 of 4 rows" in (out / "summary.md").read_text()
+    assert (out / "tball" / "config.json").read_bytes() == config
+    # another experiment in the directory: refused, naming the difference
+    with pytest.raises(RunDirectoryError, match=r"--report: .* holds a different experiment \(iterations: stored 3, requested 4\)"):
+        report(plan_reproduction(out=out, **{**TINY, "iterations": 4}), log=lambda *a: None)
+    rc = main(["reproduce", "--tasks", "drawer", "--seeds", "2", "--report", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--report" in err and "drawer" in err and len(err.strip().splitlines()) == 1, err
+    assert not (out / "drawer").exists()
+    if importlib.util.find_spec("stable_baselines3") is not None:  # an arm the command adds: not run
+        added = report(plan_reproduction(out=out, baselines=["ppo"], baseline_seeds=1, **TINY), log=lambda *a: None)
+        assert {"task": "tball", "init": "ppo", "seed": 0, "rows": 0, "of": 4} in added["incomplete"]
+        assert "tball/ppo" not in added["tasks"]["tball"]["arms"]
+        assert "| tball | SB3 PPO" in (out / "summary.md").read_text() and "| 0 (not run) |" in (out / "summary.md").read_text()
+        assert (out / "tball" / "config.json").read_bytes() == config
 
 
 def test_overrides_are_set_in_every_task_and_recorded():

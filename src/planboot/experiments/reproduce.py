@@ -176,33 +176,79 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
         poll()
         failures = unplanned + execute(jobs, executor, run=run_job, workers=workers, address=address, poll=poll, log=log)
         progress.close()
-        per_task = {e.task.name: finish_run(e, store, failures) for e, store in stores}
-        rows = {e.task.name: [r for r in store.rows() if r["task"] == e.task.name] for e, store in stores}
-        summary = {
-            "tasks": {
-                e.task.name: {
-                    "policy": e.task.policy,
-                    "methods": {**method_labels(e.task), **{i: method_label(e.task, i) for i in e.inits}},
-                    "inits": list(e.inits),
-                    "seeds": len(e.seeds),
-                    "iterations": e.iterations,
-                    "rollouts": e.rollouts,
-                    "steps_per_episode": e.task.n_steps,
-                    "arms": per_task[e.task.name]["summary"],
-                    # planner vs random (the paper's comparison); every other arm's is its arm's "vs_planner"
-                    "final_test": compare_inits(rows[e.task.name], e.iterations),
-                }
-                for e in plan.experiments
-            },
-            "statistics": {**bootstrap_settings(), "threshold": THRESHOLD, "reference": REFERENCE},
-            "failed": [f.to_dict() for f in failures],
-            "executor": executor,
-            "workers": n_workers,
-        }
-        atomic_write_json(out / "summary.json", summary)
-        atomic_write_bytes(out / "summary.md", summary_markdown(summary).encode())
-        figure3(plan, rows, out / "figure3.png")
-        return summary
+        return write_summary(plan, stores, failures, executor, n_workers)
+
+
+def write_summary(plan: Plan, stores, failures=(), executor: str | None = None, workers: int | None = None) -> dict:
+    """Every task's summary.json and curves.png (``finish_run``), then the reproduction's
+    summary.json, summary.md and Figure 3 from the rows ``stores`` (experiment, store) hold; returns
+    the summary. ``incomplete`` lists each (task, init, seed) run with fewer rows than its
+    iterations + 1 (a failed run, or one of a run still under way, :func:`report`)."""
+    out = plan.out
+    per_task = {e.task.name: finish_run(e, store, failures) for e, store in stores}
+    rows = {e.task.name: [r for r in store.rows() if r["task"] == e.task.name] for e, store in stores}
+    incomplete = []
+    for e, _ in stores:
+        have: dict[tuple[str, int], int] = {}
+        for r in rows[e.task.name]:
+            if r["iteration"] <= e.iterations:
+                have[(r["init"], r["seed"])] = have.get((r["init"], r["seed"]), 0) + 1
+        incomplete += [{"task": e.task.name, "init": i, "seed": sd, "rows": have.get((i, sd), 0), "of": e.iterations + 1}
+                       for i, sd in e.runs() if have.get((i, sd), 0) < e.iterations + 1]
+    summary = {
+        "tasks": {
+            e.task.name: {
+                "policy": e.task.policy,
+                "methods": {**method_labels(e.task), **{i: method_label(e.task, i) for i in e.inits}},
+                "inits": list(e.inits),
+                "seeds": len(e.seeds),
+                "iterations": e.iterations,
+                "rollouts": e.rollouts,
+                "steps_per_episode": e.task.n_steps,
+                "arms": per_task[e.task.name]["summary"],
+                # planner vs random (the paper's comparison); every other arm's is its arm's "vs_planner"
+                "final_test": compare_inits(rows[e.task.name], e.iterations),
+            }
+            for e, _ in stores
+        },
+        "statistics": {**bootstrap_settings(), "threshold": THRESHOLD, "reference": REFERENCE},
+        "failed": [f.to_dict() for f in failures],
+        "incomplete": incomplete,
+        "executor": executor,
+        "workers": workers,
+    }
+    atomic_write_json(out / "summary.json", summary)
+    atomic_write_bytes(out / "summary.md", summary_markdown(summary).encode())
+    figure3(plan, rows, out / "figure3.png")
+    return summary
+
+
+def report(plan: Plan, log=print) -> dict:
+    """``planboot reproduce --report``: the summaries and Figure 3 of ``plan`` from the rows its run
+    directories already hold, running nothing (no demo is planned, no config.json changed).
+
+    Each task's run directory must hold this experiment, or one it adds arms to (an arm with no rows
+    is listed with 0 seeds: one reproduction's SAC arms can be reported beside another's, on the
+    tasks where they ran). Runs with missing rows are listed as ``incomplete`` (and said so in
+    summary.md); their seeds count only at the iterations they reached."""
+    from planboot.errors import RunDirectoryError
+
+    stores = [(e, RunStore(plan.run_dir(e))) for e in plan.experiments]
+    for e, store in stores:
+        if not (store.root / "config.json").exists():
+            raise ConfigError("--report", str(store.root), f"a run directory of this reproduction ({e.task.name} has "
+                                                           "none: run it first, without --report)")
+    with contextlib.ExitStack() as stack:
+        for e, store in stores:
+            stack.enter_context(store.lock())
+            why = store.mismatch({"experiment": e.to_dict()})
+            if why is not None:
+                raise RunDirectoryError(f"--report: {str(store.root)!r} holds a different experiment ({why}); "
+                                        "expected the command that created it, with --report")
+        summary = write_summary(plan, stores)
+    if summary["incomplete"]:
+        log(f"report: {len(summary['incomplete'])} runs incomplete (listed in summary.md)")
+    return summary
 
 
 # ------------------------------------------------------------------------------------------------
@@ -243,7 +289,7 @@ def summary_markdown(summary: dict) -> str:
             s = arms.get(f"{name}/{init}")
             label = (s or {}).get("method") or t["methods"].get(init, init)
             if s is None or "final_mean" not in s:
-                lines.append(f"| {name} | {label} | 0 | – | – | – | – | – | – | – | – | – |")
+                lines.append(f"| {name} | {label} | 0 (not run) | – | – | – | – | – | – | – | – | – |")
                 continue
             vs = s.get("vs_planner")
             lines.append(
@@ -255,6 +301,11 @@ def summary_markdown(summary: dict) -> str:
     if summary["failed"]:
         lines += ["", "Failed runs:", ""]
         lines += [f"- {f['task']}/{f['init']}/seed {f['seed']}: {f['error']}" for f in summary["failed"]]
+    if summary.get("incomplete"):
+        lines += ["", "Incomplete runs (rows of iterations 0.., of each run's iterations + 1; an arm's final "
+                  "columns count only its seeds that reached the final iteration):", ""]
+        lines += [f"- {r['task']}/{r['init']}/seed {r['seed']}: {r['rows']} of {r['of']} rows"
+                  for r in summary["incomplete"]]
     return "\n".join(lines) + "\n"
 
 

@@ -244,6 +244,20 @@ class RunStore:
             os.close(fd)
 
     # -------------------------------------------------------------- config
+    def mismatch(self, config: dict) -> str | None:
+        """Read-only: None if the stored experiment is ``config``'s, or one ``config`` only adds arms
+        to (what :meth:`init` would resume); else where they first differ."""
+        try:
+            old = json.loads((self.root / "config.json").read_text())
+        except (OSError, ValueError):
+            return "no readable config.json"
+        if not isinstance(old, dict):
+            return "no readable config.json"
+        old, new = _upgraded(old).get("experiment"), _normalise(config.get("experiment"))
+        if old == new or adds_arms(old, new):
+            return None
+        return _first_difference(old, new)
+
     def init(self, config: dict) -> bool:
         """Create the directory for ``config``, or check it matches an existing one.
 
