@@ -72,13 +72,17 @@ class PolicyEntry:
 
     learner: Any
     fit_label: Callable[[Mapping[str, Any]], str] | str
-    search: str
+    search: Callable[[Mapping[str, Any]], str] | str
     random_search: str
     settings: type | None = None
     searches: bool = False
 
     def fit_name(self, d: Mapping[str, Any]) -> str:
         return self.fit_label if isinstance(self.fit_label, str) else self.fit_label(d)
+
+    def search_name(self, d: Mapping[str, Any]) -> str:
+        """The search from demonstrations, as ``d`` (a task dict) sets it up."""
+        return self.search if isinstance(self.search, str) else self.search(d)
 
 
 @dataclass(frozen=True)
@@ -97,10 +101,17 @@ def _dmp_fit(d: Mapping[str, Any]) -> str:
     return DMP_FITS.get(fit, fit)
 
 
+def _mlp_search(d: Mapping[str, Any]) -> str:
+    """DAPG, or NPG when ``npg.dapg_lambda0 = 0``: no demonstration term, the plain natural gradient
+    from the cloned policy (a sweep's λ0 = 0 point is NPG, not DAPG)."""
+    lam0 = (d.get("npg") or {}).get("dapg_lambda0", 0.01)
+    return "NPG" if lam0 == 0 else "DAPG"
+
+
 BUILTIN_POLICIES = ("dmp", "mlp")
 _POLICIES: dict[str, PolicyEntry] = {
     "dmp": PolicyEntry("planboot.experiments.learners:DMPLearner", _dmp_fit, "PI²-CMA", "PI²-CMA", searches=True),
-    "mlp": PolicyEntry("planboot.experiments.learners:MLPLearner", "BC", "DAPG", "NPG"),
+    "mlp": PolicyEntry("planboot.experiments.learners:MLPLearner", "BC", _mlp_search, "NPG"),
 }
 POLICIES = MappingProxyType(_POLICIES)
 DEFAULT_SEARCH = "pi2cma"  # [search] algorithm when a task file says none (for a learner that searches)
@@ -277,7 +288,7 @@ def search_label(d: Mapping[str, Any], entry: PolicyEntry, random: bool) -> str:
     if algorithm and algorithm != DEFAULT_SEARCH:
         found = _SEARCHES.get(algorithm)
         return found.label if found is not None else algorithm
-    return entry.random_search if random else entry.search
+    return entry.random_search if random else entry.search_name(d)
 
 
 SB3_LEARNER = "planboot.experiments.sb3:SB3Learner"

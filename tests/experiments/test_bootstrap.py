@@ -79,6 +79,12 @@ def test_labels_name_the_fit_that_ran():
     assert method_label(ridge.to_dict(), "demo") == "demo → ridge → PI²-CMA"  # from a config.json
     assert method_label(ridge, "random") == "random → PI²-CMA"
     assert method_label(load_task("microwave"), "planner") == "planner → BC → DAPG"
+    # without the demonstration term (λ0 = 0) the search is NPG from the cloned policy, and says so
+    npg = load_task("microwave", ["npg.dapg_lambda0=0"])
+    assert method_label(npg, "planner") == "planner → BC → NPG"
+    assert method_label(npg.to_dict(), "demo") == "demo → BC → NPG"  # from a config.json
+    assert method_label(load_task("microwave", ["npg.dapg_lambda0=0.1"]), "planner") == "planner → BC → DAPG"
+    assert method_label(npg, "random") == "random → NPG"
 
 
 def test_the_learner_fits_with_the_tasks_fit(tmp_path):

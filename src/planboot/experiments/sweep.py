@@ -253,7 +253,8 @@ def plot_sweep(sweep: Sweep, rows: list[dict], path: Path) -> None:
             x = [_num(r[key]) if numeric else i for i, r in pts]
             y = [r["final_mean"] for _, r in pts]
             e = [r["final_se"] or 0.0 for _, r in pts]
-            label = pts[0][1]["method"] + "".join(f", {k.rsplit('.', 1)[-1]}={v}" for k, v in zip(others, gkey[1:]))
+            # each point's own method: along npg.dapg_lambda0 the λ0 = 0 point is NPG, the others DAPG
+            label = " / ".join(dict.fromkeys(r["method"] for _, r in pts)) + "".join(f", {k.rsplit('.', 1)[-1]}={v}" for k, v in zip(others, gkey[1:]))
             ax.errorbar(x, y, yerr=e, marker="o", capsize=3, label=label)
         if not numeric:
             ax.set_xticks(range(len(values)), values)
