@@ -42,6 +42,7 @@ nav:
 # hooks.py generates the reference pages; it is not a page itself
 exclude_docs: |
   hooks.py
+  griffe_roles.py
   hardware_protocol/summary.md
   __pycache__/
 
@@ -74,6 +75,8 @@ plugins:
           paths: [src]
           options:
             docstring_style: numpy
+            extensions:
+              - docs/griffe_roles.py:SphinxRoles
             show_source: false
             show_root_heading: true
             show_root_full_path: true

@@ -54,6 +54,10 @@ def test_the_generated_pages_are_in_the_site(site):
     for name in ("planboot.api.learn", "planboot.api.run_experiment", "planboot.registry.register_learner",
                  "planboot.experiments.learners.Learner", "planboot.experiments.learners.SearchContext"):
         assert f'id="{name}"' in api, name
+    # the docstrings' Sphinx roles are shown as code, not as ":class:`...`" (docs/griffe_roles.py)
+    roles = re.findall(r":(?:class|func|meth|attr|mod|exc):(?:`|<code>)", api)
+    assert roles == [] and "<code>TaskSpec</code>" in api
+    assert not (site / "griffe_roles.py").exists()
     # BENCHMARKS.md is included whole (pymdownx.snippets), not linked
     assert "rollout_speedup_2_workers" in (site / "benchmarks/index.html").read_text()
 
