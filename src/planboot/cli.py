@@ -376,6 +376,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the sweep's directory (default runs/sweep_TASK_HASH, HASH of the grid and settings)")
     sw.add_argument("--address", default=None,
                     help="a Ray cluster to run the trials on: ray://HEAD:10001 or auto (default: a local Ray instance)")
+    sw.add_argument("--checkpoints", choices=("all", "last"), default="last",
+                    help="each trial keeps every iteration's checkpoint or only each run's newest (default last)")
+    _log_arg(sw)
     _engine_arg(sw)
     _set_arg(sw, "the task file (under every point)")
 
@@ -643,7 +646,8 @@ def cmd_sweep(args) -> int:
     key = json.dumps([args.grid, args.init, args.seeds, args.iterations, args.rollouts, task.to_dict()], sort_keys=True)
     out = args.out if args.out is not None else (
         Path("runs") / f"sweep_{task.name}_{hashlib.sha256(key.encode()).hexdigest()[:8]}")
-    sweep = plan_sweep(task, args.grid, args.init, args.seeds, args.iterations, args.rollouts, out)
+    sweep = plan_sweep(task, args.grid, args.init, args.seeds, args.iterations, args.rollouts, out,
+                       checkpoints=args.checkpoints, trackers=_trackers(args))
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     rows = run_sweep(sweep, workers=workers, address=args.address)
     print(sweep_markdown(sweep, rows), end="")

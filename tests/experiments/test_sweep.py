@@ -102,3 +102,49 @@ def test_an_out_of_another_sweep_is_refused(tmp_path, capsys):
     assert main(["sweep", "drawer", "--grid", "pi2cma.eliteness=5,20", "--seeds", "1", "--iterations", "1",
                  "--rollouts", "2", "--out", str(out)]) == 2
     assert "holds another sweep's configuration" in capsys.readouterr().err
+
+
+def test_each_trial_keeps_and_logs_what_the_sweep_says(tmp_path, monkeypatch):
+    """--checkpoints and --log reach every trial's run_experiment (they are not the sweep: a resume
+    may change them); a bad value is refused before anything is written."""
+    from ray import tune
+
+    from planboot.errors import ConfigError
+    from planboot.experiments import runner, sweep as sw
+    from planboot.tasks.spec import load_task
+
+    seen = []
+    monkeypatch.setattr(runner, "run_experiment", lambda exp, out, **kw: seen.append((out, kw)) or
+                        {"failures": [], "summary": {}})
+    monkeypatch.setattr(tune, "report", lambda report: None)
+    plan = sw.plan_sweep(load_task("drawer"), ["pi2cma.eliteness=5,10"], None, 1, 1, 2, tmp_path / "a",
+                         checkpoints="all", trackers=["tensorboard"])
+    sw._trial({"point": [["pi2cma.eliteness", "10"]]}, plan)
+    assert seen[0][0] == tmp_path / "a" / "trials" / "eliteness=10"
+    assert seen[0][1]["checkpoints"] == "all" and seen[0][1]["trackers"] == ["tensorboard"]
+    default = sw.plan_sweep(load_task("drawer"), ["pi2cma.eliteness=5,10"], None, 1, 1, 2, tmp_path / "a")
+    sw._trial({"point": [["pi2cma.eliteness", "5"]]}, default)  # the same sweep: its own choices may change
+    assert seen[1][1]["checkpoints"] == "last" and seen[1][1]["trackers"] is None
+    with pytest.raises(ConfigError, match="--checkpoints"):
+        sw.plan_sweep(load_task("drawer"), ["pi2cma.eliteness=5,10"], None, 1, 1, 2, tmp_path / "b", checkpoints="some")
+    assert not (tmp_path / "b").exists()
+
+
+def test_a_sweep_directory_from_before_a_newer_task_table_resumes(tmp_path):
+    """The published λ0 sweep (sweep_config.json written before [safety]) is the same sweep today."""
+    import shutil
+    from pathlib import Path
+
+    from planboot.experiments.sweep import plan_sweep
+    from planboot.tasks.spec import load_task, with_engine
+
+    src = Path(__file__).resolve().parents[2] / "docs" / "sweeps" / "lambda0"
+    cfg = json.loads((src / "sweep_config.json").read_text())
+    assert "safety" not in cfg["task"]
+    shutil.copy2(src / "sweep_config.json", tmp_path / "sweep_config.json")
+    grid = [f"{k}={','.join(v)}" for k, v in cfg["grid"].items()]
+    task = with_engine(load_task("microwave"), "mujoco")
+    plan_sweep(task, grid, cfg["inits"], cfg["seeds"], cfg["iterations"], cfg["rollouts"], tmp_path)
+    assert json.loads((tmp_path / "sweep_config.json").read_text()) == cfg  # read, not rewritten
+    with pytest.raises(Exception, match="another sweep"):
+        plan_sweep(task, grid, cfg["inits"], cfg["seeds"], cfg["iterations"] + 1, cfg["rollouts"], tmp_path)

@@ -83,6 +83,8 @@ class Sweep:
     iterations: int | None
     rollouts: int | None
     out: Path
+    checkpoints: str = "last"  # each trial's: its newest only (what resume needs), or "all"
+    trackers: tuple[str, ...] | None = None  # each trial's --log (None: the trial directory's own choice)
 
     def trial_task(self, point) -> TaskSpec:
         return task_from_mapping(self.task.to_dict(), [f"{k}={v}" for k, v in point])
@@ -91,14 +93,25 @@ class Sweep:
         return self.out / "trials" / point_name(point)
 
 
-def plan_sweep(task: TaskSpec, grid_texts: list[str], inits, seeds: int, iterations, rollouts, out) -> Sweep:
+def plan_sweep(task: TaskSpec, grid_texts: list[str], inits, seeds: int, iterations, rollouts, out,
+               checkpoints: str = "last", trackers=None) -> Sweep:
     """Check everything before anything runs: the grid, each point's task (validated as a file, a
     bad value a one-line error naming it), the arms and budgets; and that ``out`` holds no other
-    sweep."""
+    sweep. ``checkpoints`` and ``trackers`` are each trial's (``run_experiment``'s): what it keeps and
+    where it also logs, not part of the sweep (a resume may change them)."""
     from planboot.experiments.runner import make_experiment
+    from planboot.experiments.store import CHECKPOINTS
+    from planboot.tasks.spec import upgrade_task_dict
 
+    if checkpoints not in CHECKPOINTS:
+        raise ConfigError("--checkpoints", checkpoints, f"one of {', '.join(CHECKPOINTS)}")
+    if trackers is not None:
+        from planboot.experiments.tracking import check_trackers
+
+        trackers = tuple(check_trackers(trackers))
     grid = parse_grid(grid_texts)
-    sweep = Sweep(task, grid, tuple(inits or ("planner",)), seeds, iterations, rollouts, Path(out).resolve())
+    sweep = Sweep(task, grid, tuple(inits or ("planner",)), seeds, iterations, rollouts, Path(out).resolve(),
+                  checkpoints, trackers)
     names = {}
     for point in grid.points():
         make_experiment(sweep.trial_task(point), list(sweep.inits), seeds, iterations, rollouts)
@@ -113,6 +126,8 @@ def plan_sweep(task: TaskSpec, grid_texts: list[str], inits, seeds: int, iterati
             old = json.loads(path.read_text())
         except ValueError:
             old = None
+        if isinstance(old, dict) and isinstance(old.get("task"), dict):  # written before a newer table: today's layout
+            old = {**old, "task": json.loads(json.dumps(upgrade_task_dict(old["task"])))}
         if old != json.loads(json.dumps(spec)):
             raise ConfigError("--out", str(sweep.out), "a new directory, or the one of this same sweep (it holds "
                               "another sweep's configuration)")
@@ -133,7 +148,8 @@ def _trial(config: dict, sweep: Sweep) -> None:
     exp = make_experiment(task, list(sweep.inits), sweep.seeds, sweep.iterations, sweep.rollouts,
                           overrides=[f"{k}={v}" for k, v in point])
     res = run_experiment(exp, sweep.trial_dir(point), workers=1, executor="serial", log=lambda *a: None,
-                         checkpoints="last")
+                         checkpoints=sweep.checkpoints,
+                         trackers=None if sweep.trackers is None else list(sweep.trackers))
     report = {"failures": len(res["failures"])}
     for arm in res["summary"].values():
         if "final_mean" in arm:
