@@ -9,6 +9,10 @@ every number and figure is computed from, and what ran); written: ``COMMAND.md``
 command, the engine and the wall time. ``tests/experiments/test_published_reproduction.py``
 recomputes the summary from the copied rows.
 
+With ``--readme README.md`` the results table between that file's ``<!-- reproduction-table -->``
+and ``<!-- /reproduction-table -->`` lines is replaced by the one generated from the copied
+summary (``experiments.reproduce.results_table``; a test checks that README.md holds it).
+
 With ``--partial`` the task directories' resume state is copied too (``checkpoints/``: each run's
 newest, see ``--checkpoints last``), so that a later session can finish the runs on a fresh clone:
 copy the directory back into ``runs/`` and rerun the command (demonstrations are re-planned, the
@@ -30,6 +34,7 @@ def main() -> None:
     ap.add_argument("--command", required=True, help="the exact command that produced RUN_DIR")
     ap.add_argument("--wall", default="", help="its wall time, in words")
     ap.add_argument("--partial", action="store_true", help="also the checkpoints, to resume from")
+    ap.add_argument("--readme", type=Path, default=None, help="write the results table into this README")
     args = ap.parse_args()
     src, dest = args.run_dir, args.dest
     summary = json.loads((src / "summary.json").read_text())
@@ -53,7 +58,22 @@ def main() -> None:
     lines += ["", "Every number in `summary.md`/`summary.json` is computed from the `results.csv` files here "
               "(a test recomputes them)."]
     (dest / "COMMAND.md").write_text("\n".join(lines) + "\n")
+    if args.readme is not None:
+        write_table(args.readme, summary)
     print(f"wrote {dest}")
+
+
+def write_table(readme: Path, summary: dict) -> None:
+    """Replace the lines between README's table markers by ``results_table(summary)``."""
+    from planboot.experiments.reproduce import results_table
+
+    text = readme.read_text()
+    start, end = "<!-- reproduction-table -->\n", "<!-- /reproduction-table -->\n"
+    if text.count(start) != 1 or text.count(end) != 1:
+        raise SystemExit(f"{readme}: expected one {start.strip()} and one {end.strip()} line")
+    head, rest = text.split(start)
+    _, tail = rest.split(end)
+    readme.write_text(head + start + results_table(summary) + end + tail)
 
 
 if __name__ == "__main__":

@@ -72,3 +72,18 @@ def test_the_summary_is_recomputed_from_the_committed_rows(published, name):
     line = next(ln for ln in (DOCS / "summary.md").read_text().splitlines()
                 if ln.startswith(f"| {name} | {planner['method']} |"))
     assert f"{planner['final_mean']:.3f} ± {planner['final_se']:.3f}" in line
+
+
+def test_the_readme_table_is_the_published_summarys(published):
+    """README.md's results table is generated from summary.json (scripts/publish_reproduction.py
+    --readme): every row, with the mean ± s.e. and the IQM [CI] each under its own header."""
+    from planboot.experiments.reproduce import results_table
+
+    readme = (DOCS.parents[1] / "README.md").read_text()
+    table = results_table(published)
+    assert f"<!-- reproduction-table -->\n{table}<!-- /reproduction-table -->\n" in readme
+    rows = [ln for ln in table.splitlines()[2:]]
+    assert len(rows) == sum(len(t["inits"]) for t in published["tasks"].values())
+    drawer = published["tasks"]["drawer"]["arms"]["drawer/random"]
+    line = next(ln for ln in rows if ln.startswith(f"| drawer | {drawer['method']} |"))
+    assert f"| {drawer['final_mean']:.3f} ± {drawer['final_se']:.3f} | {drawer['final_iqm']:.3f} [" in line

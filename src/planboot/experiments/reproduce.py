@@ -309,6 +309,37 @@ def summary_markdown(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def results_table(summary: dict) -> str:
+    """The README's results table: one row per arm of every task (the reference arm first), its
+    final normalised return as mean ± s.e. and as the interquartile mean with its bootstrap CI (two
+    statistics, each with its own spread), the success rate, and the reference arm against it:
+    P(reference > arm) and the Mann-Whitney p. An arm the experiment names but no run holds rows
+    for is "not run". ``scripts/publish_reproduction.py --readme`` writes it into README.md."""
+    st = summary.get("statistics") or {"ci_level": 0.95}
+    ref = st.get("reference", REFERENCE)
+    level = st["ci_level"]
+    lines = [f"| task | arm | seeds | final: mean ± s.e. | IQM [{level:.0%} CI] | success | P({ref} > arm) "
+             "| Mann-Whitney p |", "|---|---|---|---|---|---|---|---|"]
+    for name, t in summary["tasks"].items():
+        inits = list(t.get("inits") or [])
+        inits.sort(key=lambda i: i != ref)
+        for init in inits:
+            a = t["arms"].get(f"{name}/{init}")
+            label = (a or {}).get("method") or t["methods"].get(init, init)
+            if a is None or a.get("final_mean") is None:
+                lines.append(f"| {name} | {label} | 0 | not run | | | | |")
+                continue
+            vs = a.get("vs_planner") or {}
+            poi = "" if vs.get("p_improvement") is None else f"{vs['p_improvement']:.2f}"
+            mw = "" if vs.get("mannwhitney_p") is None else f"{vs['mannwhitney_p']:.2g}"
+            iqm = "–" if a.get("final_iqm_ci") is None else \
+                f"{a['final_iqm']:.3f} [{a['final_iqm_ci'][0]:.3f}, {a['final_iqm_ci'][1]:.3f}]"
+            seeds = f"{a['n_final']}" if a.get("n_final", a["seeds"]) == a["seeds"] else f"{a['n_final']} of {a['seeds']}"
+            lines.append(f"| {name} | {label} | {seeds} | {a['final_mean']:.3f} ± {a['final_se']:.3f} | {iqm} "
+                         f"| {a['final_success_rate']:.0%} | {poi} | {mw} |")
+    return "\n".join(lines) + "\n"
+
+
 def _iqm_cell(arm: dict) -> str:
     v, ci = arm.get("final_iqm"), arm.get("final_iqm_ci")
     return "–" if v is None or ci is None else f"{v:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]"
