@@ -9,9 +9,10 @@ every number and figure is computed from, and what ran); written: ``COMMAND.md``
 command, the engine and the wall time. ``tests/experiments/test_published_reproduction.py``
 recomputes the summary from the copied rows.
 
-With ``--readme README.md`` the results table between that file's ``<!-- reproduction-table -->``
-and ``<!-- /reproduction-table -->`` lines is replaced by the one generated from the copied
-summary (``experiments.reproduce.results_table``; a test checks that README.md holds it).
+With ``--readme README.md`` the results table between that file's ``<!-- MARKER -->`` and
+``<!-- /MARKER -->`` lines (``--marker``, default ``reproduction-table``) is replaced by the one
+generated from the copied summary (``experiments.reproduce.results_table``; a test checks that
+README.md holds it).
 
 With ``--partial`` the task directories' resume state is copied too (``checkpoints/``: each run's
 newest, see ``--checkpoints last``), so that a later session can finish the runs on a fresh clone:
@@ -35,6 +36,7 @@ def main() -> None:
     ap.add_argument("--wall", default="", help="its wall time, in words")
     ap.add_argument("--partial", action="store_true", help="also the checkpoints, to resume from")
     ap.add_argument("--readme", type=Path, default=None, help="write the results table into this README")
+    ap.add_argument("--marker", default="reproduction-table", help="the README's table markers' name")
     args = ap.parse_args()
     src, dest = args.run_dir, args.dest
     summary = json.loads((src / "summary.json").read_text())
@@ -59,16 +61,16 @@ def main() -> None:
               "(a test recomputes them)."]
     (dest / "COMMAND.md").write_text("\n".join(lines) + "\n")
     if args.readme is not None:
-        write_table(args.readme, summary)
+        write_table(args.readme, summary, args.marker)
     print(f"wrote {dest}")
 
 
-def write_table(readme: Path, summary: dict) -> None:
-    """Replace the lines between README's table markers by ``results_table(summary)``."""
+def write_table(readme: Path, summary: dict, marker: str = "reproduction-table") -> None:
+    """Replace the lines between README's ``marker`` lines by ``results_table(summary)``."""
     from planboot.experiments.reproduce import results_table
 
     text = readme.read_text()
-    start, end = "<!-- reproduction-table -->\n", "<!-- /reproduction-table -->\n"
+    start, end = f"<!-- {marker} -->\n", f"<!-- /{marker} -->\n"
     if text.count(start) != 1 or text.count(end) != 1:
         raise SystemExit(f"{readme}: expected one {start.strip()} and one {end.strip()} line")
     head, rest = text.split(start)
