@@ -140,3 +140,31 @@ def test_npg_update_survives_an_exploded_rollout(monkeypatch):
         for v in learner.state_dict().values():
             assert v.dtype.kind != "f" or np.all(np.isfinite(v))
         assert all(np.all(np.isfinite(t.detach().numpy())) for t in learner.policy.parameters())
+
+
+def test_a_failed_episode_scores_the_same_through_the_robot_interface(monkeypatch):
+    """The penalty has one rule (sim.env.score_failed_episode): the same simulation failure, at the
+    same step, gives the same rewards in a direct rollout and through RobotEnv(SimRobot)."""
+    pytest.importorskip("zmq")
+    from planboot.experiments.rollouts import track
+    from planboot.robot.interface import RobotEnv, SimRobot
+
+    task = load_task("drawer")
+    n, d = task.n_steps, len(task.robot.home)
+    yd = np.full((n, d), 0.05)  # a slow move: every sane step pays its action cost, unlike the idle reward
+    y = np.asarray(task.robot.home, float) + task.control_dt * np.cumsum(yd, axis=0)
+    _explode_on_call(monkeypatch, 41)  # World.step's 41st call: control step 40 of the episode
+    with PlanbootEnv(task) as env:
+        direct = track(env, y, yd, task.sim.tracking_gain)
+        idle = env.idle_reward
+    monkeypatch.undo()
+    _explode_on_call(monkeypatch, 41)
+    robot = RobotEnv(SimRobot(task), task)
+    try:
+        remote = track(robot, y, yd, task.sim.tracking_gain)
+    finally:
+        robot.close()
+    assert direct.n_valid == remote.n_valid == 41 and "non-finite" in direct.fault and "non-finite" in remote.fault
+    np.testing.assert_allclose(direct.rewards[40:], idle)
+    np.testing.assert_array_equal(remote.rewards, direct.rewards)
+    assert np.all(direct.rewards[:40] < idle)

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from planboot.registry import FITTED, INIT_STREAMS, INITS  # noqa: F401 (FITTED, INITS: re-exported)
-from planboot.sim.env import PlanbootEnv, is_success  # noqa: F401 (is_success: re-exported)
+from planboot.sim.env import PlanbootEnv, is_success, score_failed_episode  # noqa: F401 (is_success: re-exported)
 from planboot.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
@@ -90,8 +90,8 @@ def run_policy(env: PlanbootEnv, act, start: dict | None = None, n: int | None =
             on_step(i)
         if terminated:
             out.fault, out.n_valid = info["fault"], i + 1
-            out.obs[i + 1:], out.actions[i + 1:] = obs, 0.0
-            out.rewards[i + 1:], out.q_object[i + 1:] = env.idle_reward, obs[d]
+            out.obs[i + 1:], out.actions[i + 1:], out.q_object[i + 1:] = obs, 0.0, obs[d]
+            score_failed_episode(out.rewards, out.n_valid, env.idle_reward)
             log.warning("planboot: simulation failed at %s; the episode is scored with the idle "
                         "reward from there on", out.fault)
             break

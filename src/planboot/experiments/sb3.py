@@ -98,7 +98,8 @@ def ppo_n_steps(task: TaskSpec, target: int = 2048) -> int:
 class FixedLength(gym.Wrapper):
     """Every episode exactly the horizon long: after a failed simulation step (``terminated`` with
     ``info["fault"]``), the observation stays the last sane one and every remaining step gets the
-    env's idle reward, without stepping the simulation, until the horizon truncates the episode."""
+    env's idle reward, without stepping the simulation, until the horizon truncates the episode
+    (``sim.env.score_failed_episode``'s penalty, step by step)."""
 
     def __init__(self, env: gym.Env, n_steps: int, idle_reward: float):
         super().__init__(env)

@@ -363,7 +363,7 @@ class RobotEnv:
 
     def _episode(self, command: Command):
         from planboot.experiments.rollouts import Trajectory
-        from planboot.sim.env import task_reward
+        from planboot.sim.env import score_failed_episode, task_reward
 
         n, d = len(command.velocities), self.n_joints
         q0 = np.asarray(self.info.home if command.start is None else command.start, float)
@@ -392,7 +392,7 @@ class RobotEnv:
         q_after = ep.q_object[1:]
         rewards = task_reward(q_after, ep.actions, self.goal, self.c, self.action_weight)
         if ep.fault is not None:
-            rewards[ep.n_valid - 1:] = self.idle_reward
+            score_failed_episode(rewards, ep.n_valid, self.idle_reward)
             log.warning("planboot: the robot's episode failed at %s; it is scored with the idle reward from "
                         "there on", ep.fault)
         return Trajectory(obs, ep.actions.copy(), rewards, q_after.copy(), ep.left_rest, ep.fault, ep.n_valid)

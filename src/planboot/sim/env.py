@@ -55,6 +55,15 @@ def task_reward(q_object, action: np.ndarray, goal: float, c: float, action_weig
     return -c * err * err - action_weight * np.add.reduce(action * action, axis=-1)
 
 
+def score_failed_episode(rewards: np.ndarray, n_valid: int, idle_reward: float) -> None:
+    """The penalty of an episode whose simulation failed at step ``n_valid - 1`` (in place): that step
+    and every one after it score the idle reward, as if the arm had done nothing from there on
+    (``PlanbootEnv.step`` returns it for the failed step itself). ``experiments.rollouts.run_policy``,
+    a robot's failed episode (``robot.interface.RobotEnv``) and, step by step, the SB3 arms'
+    ``experiments.sb3.FixedLength`` score a failure this way."""
+    rewards[max(n_valid - 1, 0):] = idle_reward
+
+
 def is_success(q_final: float, task: TaskSpec) -> bool:
     """planboot's success criterion: the object ended within 10 % of the start-to-goal distance of its
     goal, ``|q_O* - q_O| <= 0.1 |q_O* - q_O,start|``."""
