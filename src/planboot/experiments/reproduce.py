@@ -112,15 +112,21 @@ def plan_reproduction(tasks=None, seeds: int | None = None, quick: bool = False,
     return Plan(tuple(exps), Path(out))
 
 
+def rows_per_run(rows) -> dict[tuple[str, str, int], int]:
+    """How many rows each (task, init, seed) run holds."""
+    have: dict[tuple[str, str, int], int] = {}
+    for r in rows:
+        key = (r["task"], r["init"], r["seed"])
+        have[key] = have.get(key, 0) + 1
+    return have
+
+
 def expected_seconds(plan: Plan, workers: int, rows=()) -> float:
     """Expected wall time of what is left, from the measured per-iteration costs of each run's arm,
     spread over ``workers``: each (task, init, seed) run's iterations without a stored row in
     ``rows`` (``stored_rows``). Counting what is left per arm, not as a share of all iterations,
     matters on a resume: the rows left are often one costly arm's (SAC's), not the average's."""
-    have: dict[tuple[str, str, int], int] = {}
-    for r in rows:
-        key = (r["task"], r["init"], r["seed"])
-        have[key] = have.get(key, 0) + 1
+    have = rows_per_run(rows)
     work, longest = 0.0, 0.0
     for e in plan.experiments:
         for init, seed in e.runs():
@@ -191,12 +197,10 @@ def write_summary(plan: Plan, stores, failures=(), executor: str | None = None, 
     rows = {e.task.name: [r for r in store.rows() if r["task"] == e.task.name] for e, store in stores}
     incomplete = []
     for e, _ in stores:
-        have: dict[tuple[str, int], int] = {}
-        for r in rows[e.task.name]:
-            if r["iteration"] <= e.iterations:
-                have[(r["init"], r["seed"])] = have.get((r["init"], r["seed"]), 0) + 1
-        incomplete += [{"task": e.task.name, "init": i, "seed": sd, "rows": have.get((i, sd), 0), "of": e.iterations + 1}
-                       for i, sd in e.runs() if have.get((i, sd), 0) < e.iterations + 1]
+        name, n = e.task.name, e.iterations + 1
+        have = rows_per_run(r for r in rows[name] if r["iteration"] <= e.iterations)
+        incomplete += [{"task": name, "init": i, "seed": sd, "rows": have.get((name, i, sd), 0), "of": n}
+                       for i, sd in e.runs() if have.get((name, i, sd), 0) < n]
     summary = {
         "tasks": {
             e.task.name: {
