@@ -95,3 +95,17 @@ def test_a_top_axis_in_env_steps_only_with_the_steps_per_episode(steps):
     if steps:
         assert ret.child_axes[0].get_xlabel() == "environment steps (thousands; 240 per episode)"
     plt.close(fig)
+
+
+def test_an_arm_whose_seeds_stop_early_says_how_many_the_last_iterations_mean_is_over():
+    """A run in progress (reproduce --report): ppo's seed 2 stopped after iteration 1, so its mean
+    at iterations 2-3 is over 2 seeds, and the legend says so."""
+    import matplotlib.pyplot as plt
+
+    rows = [r for r in _rows() if not (r["init"] == "ppo" and r["seed"] == 2 and r["iteration"] >= 2)]
+    fig = make_curves(rows)
+    ret = fig.axes[0]
+    texts = [t.get_text() for t in ret.get_legend().get_texts()] if ret.get_legend() else \
+        [line.get_label() for line in ret.get_lines() if not line.get_label().startswith("_")]
+    assert "ppo (n=3, 2 at the last iteration)" in texts and "planner (n=3)" in texts, texts
+    plt.close(fig)

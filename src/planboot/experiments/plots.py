@@ -102,10 +102,13 @@ def arm_series(rows: Iterable[dict], value: str = "normalized_return") -> dict[s
 def draw_arm(ax, s: ArmSeries, color, label: str) -> None:
     """One arm on ``ax`` against environment samples: each seed's trace thin and faint
     (alpha :data:`SEED_ALPHA`), the mean over seeds with a ± s.e. band; the legend entry is
-    ``"label (n=N)"``."""
+    ``"label (n=N)"``, or, for an arm whose seeds stop at different iterations (a run in progress),
+    ``"label (n=N, M at the last iteration)"``: the mean is over the seeds each iteration has."""
     for x, y in s.seeds.values():
         ax.plot(x, y, color=color, lw=0.7, alpha=SEED_ALPHA)
-    ax.plot(s.episodes, s.mean, color=color, lw=1.8, label=f"{label} (n={int(s.n.max())})")
+    n, last = int(s.n.max()), int(s.n[-1])
+    ax.plot(s.episodes, s.mean, color=color, lw=1.8,
+            label=f"{label} (n={n})" if last == n and int(s.n.min()) == n else f"{label} (n={n}, {last} at the last iteration)")
     ax.fill_between(s.episodes, s.mean - s.se, s.mean + s.se, color=color, alpha=0.25, lw=0)
 
 
