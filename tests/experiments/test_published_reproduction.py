@@ -87,3 +87,29 @@ def test_the_readme_table_is_the_published_summarys(published):
     drawer = published["tasks"]["drawer"]["arms"]["drawer/random"]
     line = next(ln for ln in rows if ln.startswith(f"| drawer | {drawer['method']} |"))
     assert f"| {drawer['final_mean']:.3f} ± {drawer['final_se']:.3f} | {drawer['final_iqm']:.3f} [" in line
+
+
+KITCHEN = DOCS.parent / "reproduction_kitchen"
+
+
+def test_the_kitchen_reproduction_is_recomputed_from_its_rows():
+    """docs/reproduction_kitchen/: FrankaKitchen's four tasks, every arm at 5 seeds of every
+    iteration, scored by the suite's own success; its summary recomputed from its rows, and the
+    README's kitchen table generated from it."""
+    from planboot.experiments.reproduce import SUITE_TASKS, results_table
+
+    pub = json.loads((KITCHEN / "summary.json").read_text())
+    assert set(pub["tasks"]) == set(SUITE_TASKS["kitchen"]) and pub["failed"] == [] and pub["incomplete"] == []
+    for name, t in pub["tasks"].items():
+        rows = [r for r in RunStore(KITCHEN / name).rows() if r["task"] == name]
+        assert t["inits"] == ["planner", "random", "ppo", "bc-ppo"]
+        for init in t["inits"]:
+            got = {(r["seed"], r["iteration"]) for r in rows if r["init"] == init}
+            assert got == {(s, i) for s in range(5) for i in range(t["iterations"] + 1)}, (name, init)
+        again = summarise(rows, iteration_final=t["iterations"], methods=t["methods"],
+                          steps_per_episode=t.get("steps_per_episode"))
+        for key, arm in again.items():
+            _same(arm, t["arms"][key], f"{name}:{key}")
+            assert "episode_task_completions" in t["arms"][key]["success_criterion"]
+    readme = (DOCS.parents[1] / "README.md").read_text()
+    assert f"<!-- kitchen-table -->\n{results_table(pub)}<!-- /kitchen-table -->\n" in readme
