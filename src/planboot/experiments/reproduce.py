@@ -56,9 +56,9 @@ SECONDS_PER_ITERATION_MUJOCO = {"drawer": 0.5, "microwave": 2.2, "microwave-near
 DEFAULT_SECONDS_PER_ITERATION = 3.0
 # an SB3 arm's cost is per environment step it trains on (one core, MuJoCo engine; SAC's 256 x 256
 # networks with one gradient step per environment step are by far the costliest). SAC's: measured
-# over 20 iterations of the drawer's and the t-ball's SAC runs on 2 workers (2026-12-21: 1450 s,
-# about 2970 steps an iteration): 0.049 s a step (an earlier 0.012, from a short run, was 4x low)
-SB3_SECONDS_PER_STEP = {"ppo": 0.0012, "bc-ppo": 0.0012, "sac": 0.049}
+# on 2 workers with nothing else running (2026-12-21, the drawer's and the t-ball's SAC runs:
+# 111.6k steps in 851 s of wall time), 0.015 s a step; with other work sharing the cores it was 0.049
+SB3_SECONDS_PER_STEP = {"ppo": 0.0012, "bc-ppo": 0.0012, "sac": 0.015}
 # --baselines: the SB3 arms a reproduction adds, each on BASELINE_SEEDS seeds (the issue: >= 5)
 BASELINE_SEEDS = 5
 
