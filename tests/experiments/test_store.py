@@ -109,6 +109,25 @@ def test_a_run_directory_from_before_the_safety_table_resumes(tmp_path):
         RunStore(tmp_path).init(_config(task=changed))
 
 
+def test_a_built_in_tasks_run_directory_resumes_from_another_checkout(tmp_path):
+    """A run directory of a built-in task, stored by planboot installed elsewhere (a committed run,
+    cloned to another path), resumes here: its task path is this installation's file. A task file of
+    the user's own at another path is still another experiment."""
+    from planboot.tasks.spec import load_task
+
+    now = load_task("drawer").to_dict()
+    there = {**now, "path": "/somewhere/else/src/planboot/tasks/drawer.toml"}
+    (tmp_path / "config.json").write_text(json.dumps(_config(task=there)))
+    (tmp_path / "results.csv").write_text(HEADER + format_row(_row(0)))
+    assert RunStore(tmp_path).init(_config(task=now)) is True
+    assert json.loads((tmp_path / "config.json").read_text())["experiment"]["task"]["path"] == now["path"]
+    own = tmp_path / "own"
+    (own / "config.json").parent.mkdir()
+    (own / "config.json").write_text(json.dumps(_config(task={**now, "path": "/somewhere/else/my_drawer.toml"})))
+    with pytest.raises(RunDirectoryError, match="task.path"):
+        RunStore(own).init(_config(task=now))
+
+
 @pytest.mark.parametrize("change", [{"seeds": 4}, {"inits": ["demo"]}, {"task": "door"}, {"extra": None}])
 def test_init_different_config_raises(tmp_path, change):
     store = RunStore(tmp_path)

@@ -22,7 +22,7 @@ import sys
 import types
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
+from pathlib import Path, PurePath
 from typing import Any, get_args, get_origin, get_type_hints
 
 if sys.version_info >= (3, 11):
@@ -619,7 +619,22 @@ def upgrade_task_dict(d: dict) -> dict:
         d = {**d, "search": {**d["search"], "algorithm": ""}}
     if "safety" not in d and "robot" in d:  # [safety] (0.3): no workspace box, as before
         d = {**d, "safety": dataclasses.asdict(SafetySpec())}
+    here = _builtin_path(d.get("path"))
+    if here is not None:  # a built-in task stored from another checkout or install: this one's file
+        d = {**d, "path": here}
     return d
+
+
+def _builtin_path(path) -> str | None:
+    """``.../planboot/tasks/NAME.toml`` (a built-in task file, wherever planboot was installed when it
+    was stored) as this installation's path of that file; None for any other path."""
+    if not isinstance(path, str):
+        return None
+    p = PurePath(path)
+    if p.suffix != ".toml" or p.parent.name != "tasks" or p.parent.parent.name != "planboot":
+        return None
+    mine = TASK_DIR / p.name
+    return str(mine) if mine.is_file() else None
 
 
 def _extension_tables(data: dict, policy: Any, algorithm: Any) -> tuple[tuple[str, Any], ...]:
