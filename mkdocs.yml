@@ -21,7 +21,6 @@ nav:
       - planboot reproduce: reproduce.md
       - The 20-seed summary: reproduction/summary.md
       - How it was made: reproduction/COMMAND.md
-      - "SB3 SAC, in progress": reproduction/sac_in_progress/README.md
       - "FrankaKitchen, 5 seeds": reproduction_kitchen/summary.md
       - "FrankaKitchen: how it was made": reproduction_kitchen/COMMAND.md
       - "The λ0 sweep (microwave)": sweeps/lambda0/sweep.md

@@ -54,7 +54,8 @@ def main() -> None:
             shutil.copytree(src / task / "checkpoints", dest / task / "checkpoints", dirs_exist_ok=True)
     lines = ["# How this reproduction was made", "", "```bash", args.command, "```", "",
              f"- engine: {', '.join(sorted(engines))}",
-             f"- executor: {summary.get('executor')}, {summary.get('workers')} workers"]
+             (f"- executor: {summary.get('executor')}, {summary.get('workers')} workers" if summary.get("executor")
+              else "- summary: `--report`, from the rows the commands above stored (it runs nothing)")]
     if args.wall:
         lines.append(f"- wall time: {args.wall}")
     lines += ["", "Every number in `summary.md`/`summary.json` is computed from the `results.csv` files here "

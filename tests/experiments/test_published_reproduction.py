@@ -54,6 +54,11 @@ def test_every_task_has_20_seeds_of_every_iteration_for_planner_and_random(publi
         cfg = json.loads((DOCS / name / "config.json").read_text())["experiment"]
         assert cfg["iterations"] == t["iterations"] and cfg["seeds"] == list(range(PAPER_SEEDS))
     assert published["failed"] == []
+    # what is not finished is said: only SB3 SAC runs (not run on the microwaves; the t-ball's last two)
+    assert {r["init"] for r in published["incomplete"]} <= {"sac"}
+    md = (DOCS / "summary.md").read_text()
+    for r in published["incomplete"]:
+        assert f"- {r['task']}/sac/seed {r['seed']}: {r['rows']} of {r['of']} rows" in md
     assert "```bash\nplanboot reproduce" in (DOCS / "COMMAND.md").read_text()
 
 

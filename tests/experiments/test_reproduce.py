@@ -305,6 +305,7 @@ def test_report_summarises_the_rows_a_run_holds_and_runs_nothing(reference, tmp_
     seed0 = next(r for r in RunStore(out / "tball").rows() if (r["init"], r["seed"], r["iteration"]) == ("random", 0, 3))
     assert arm["final_mean"] == pytest.approx(seed0["normalized_return"], rel=1e-12)  # seed 1 never got there
     assert "- tball/random/seed 1: 2 of 4 rows" in (out / "summary.md").read_text()
+    assert "| tball | random → PI²-CMA | 1 of 2 |" in (out / "summary.md").read_text()  # final columns: 1 seed
     assert (out / "tball" / "config.json").read_bytes() == config
     # another experiment in the directory: refused, naming the difference
     with pytest.raises(RunDirectoryError, match=r"--report: .* holds a different experiment \(iterations: stored 3, requested 4\)"):

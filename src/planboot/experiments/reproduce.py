@@ -298,8 +298,10 @@ def summary_markdown(summary: dict) -> str:
                 lines.append(f"| {name} | {label} | 0 (not run) | – | – | – | – | – | – | – | – | – |")
                 continue
             vs = s.get("vs_planner")
+            n = s.get("n_final", s["seeds"])
+            seeds = f"{s['seeds']}" if n == s["seeds"] else f"{n} of {s['seeds']}"  # some still running
             lines.append(
-                f"| {name} | {label} | {s['seeds']} | {s['iteration0_mean']:.3f} ± {s['iteration0_se']:.3f} "
+                f"| {name} | {label} | {seeds} | {s['iteration0_mean']:.3f} ± {s['iteration0_se']:.3f} "
                 f"| {s['final_mean']:.3f} ± {s['final_se']:.3f} (it {s['final_iteration']}) | {_iqm_cell(s)} "
                 f"| {s['iteration0_object_mean']:.3f} → {s['final_object_mean']:.3f} "
                 f"| {s['final_success_rate']:.0%} | {_samples_cell(s.get('samples_to_threshold'))} "
