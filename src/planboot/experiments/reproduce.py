@@ -298,10 +298,8 @@ def summary_markdown(summary: dict) -> str:
                 lines.append(f"| {name} | {label} | 0 (not run) | – | – | – | – | – | – | – | – | – |")
                 continue
             vs = s.get("vs_planner")
-            n = s.get("n_final", s["seeds"])
-            seeds = f"{s['seeds']}" if n == s["seeds"] else f"{n} of {s['seeds']}"  # some still running
             lines.append(
-                f"| {name} | {label} | {seeds} | {s['iteration0_mean']:.3f} ± {s['iteration0_se']:.3f} "
+                f"| {name} | {label} | {_seeds_cell(s)} | {s['iteration0_mean']:.3f} ± {s['iteration0_se']:.3f} "
                 f"| {s['final_mean']:.3f} ± {s['final_se']:.3f} (it {s['final_iteration']}) | {_iqm_cell(s)} "
                 f"| {s['iteration0_object_mean']:.3f} → {s['final_object_mean']:.3f} "
                 f"| {s['final_success_rate']:.0%} | {_samples_cell(s.get('samples_to_threshold'))} "
@@ -340,12 +338,16 @@ def results_table(summary: dict) -> str:
             vs = a.get("vs_planner") or {}
             poi = "" if vs.get("p_improvement") is None else f"{vs['p_improvement']:.2f}"
             mw = "" if vs.get("mannwhitney_p") is None else f"{vs['mannwhitney_p']:.2g}"
-            iqm = "–" if a.get("final_iqm_ci") is None else \
-                f"{a['final_iqm']:.3f} [{a['final_iqm_ci'][0]:.3f}, {a['final_iqm_ci'][1]:.3f}]"
-            seeds = f"{a['n_final']}" if a.get("n_final", a["seeds"]) == a["seeds"] else f"{a['n_final']} of {a['seeds']}"
-            lines.append(f"| {name} | {label} | {seeds} | {a['final_mean']:.3f} ± {a['final_se']:.3f} | {iqm} "
+            lines.append(f"| {name} | {label} | {_seeds_cell(a)} | {a['final_mean']:.3f} ± {a['final_se']:.3f} | {_iqm_cell(a)} "
                          f"| {a['final_success_rate']:.0%} | {poi} | {mw} |")
     return "\n".join(lines) + "\n"
+
+
+def _seeds_cell(arm: dict) -> str:
+    """``"5"``, or ``"3 of 5"`` when only 3 of the arm's seeds reached the final iteration (a run
+    still under way): the final columns are over those 3."""
+    n = arm.get("n_final", arm["seeds"])
+    return f"{arm['seeds']}" if n == arm["seeds"] else f"{n} of {arm['seeds']}"
 
 
 def _iqm_cell(arm: dict) -> str:
