@@ -76,7 +76,33 @@ def test_a_trackers_delay_noise_and_moving_average():
     assert abs(averaged[4:].std() - 0.01 / 2) < 0.0005  # the mean of 4 independent samples: sigma / 2
 
 
-def test_a_stand_ins_noise_is_the_same_for_the_same_command(task, demo_trajectory):
+@pytest.fixture(scope="module")
+def exact_task():
+    """The drawer with PyBullet's solver run to all its iterations: every episode a function of its
+    start and actions alone (``sim.bullet.solver_residual_threshold = 0``)."""
+    return load_task("drawer", ["sim.bullet.solver_residual_threshold=0"])
+
+
+def test_an_episode_repeats_bit_for_bit_with_the_full_solver(exact_task, demo_trajectory):
+    """The planner's drawer demo, executed three times in one world and once in a fresh one: the same
+    numbers every time (at PyBullet's default threshold the solver stops early and the second
+    execution can differ from the first by ~1e-6 rad, measured on this demo)."""
+    y, yd = demo_trajectory
+    robot, fresh = SimRobot(exact_task), SimRobot(exact_task)
+    try:
+        cmd = Command(yd, y, exact_task.sim.tracking_gain)
+        eps = [robot.execute(cmd) for _ in range(3)] + [fresh.execute(cmd)]
+        assert eps[0].q_object[-1] > 0.25  # the demo opens the drawer (its limit is 0.3)
+        for e in eps[1:]:
+            np.testing.assert_array_equal(e.q_robot, eps[0].q_robot)
+            np.testing.assert_array_equal(e.q_object, eps[0].q_object)
+    finally:
+        robot.close()
+        fresh.close()
+
+
+def test_a_stand_ins_noise_is_the_same_for_the_same_command(exact_task, demo_trajectory):
+    task = exact_task  # exactly repeatable physics: what differs between two executions is the tracker's
     y, yd = demo_trajectory
     effects = HardwareEffects(object_noise=0.002, object_window=5, object_delay=2, seed=7)
     robot = StandInRobot(task, effects=effects)

@@ -123,7 +123,7 @@ def test_to_dict_is_json_serialisable():
     assert d["robot"]["home"] == [0.0, 0.496, 0.0, -1.083, 0.0, 1.563, 0.0]
     assert d["object"]["goal"] == 0.30
     assert d["sim"] == {"physics_hz": 240.0, "control_hz": 60.0, "tracking_gain": 10.0, "engine": "bullet",
-                        "bullet": {"joint_erp": 0.2}, "mujoco": {"collision": "mesh", "contact_timeconst": 0.02,
+                        "bullet": {"joint_erp": 0.2, "solver_residual_threshold": 1e-7}, "mujoco": {"collision": "mesh", "contact_timeconst": 0.02,
                                                                   "motor_impedance": 0.999}}
     assert set(d) == {"name", "path", "description", "env_id", "policy", "horizon", "robot", "object",
                       "fixtures", "reward", "sim", "planning", "dmp", "search", "demos", "noise", "mlp", "npg", "suite", "safety",
@@ -200,6 +200,8 @@ BAD_VALUES = {
     "control_hz_above_physics": (("control_hz = 60.0", "control_hz = 480.0"), ["sim.control_hz"]),
     "zero_joint_erp": ((SEARCH_END, SEARCH_END + "\n[sim.bullet]\njoint_erp = 0.0"),
                        ["sim.bullet.joint_erp", "0.0", "(0, 1]"]),
+    "negative_solver_residual": ((SEARCH_END, SEARCH_END + "\n[sim.bullet]\nsolver_residual_threshold = -1e-7"),
+                                 ["sim.bullet.solver_residual_threshold", "-1e-07", "[0, 1)"]),
     "bad_engine": (('engine = "bullet"', 'engine = "ode"'), ["sim.engine", "'ode'", "'bullet'", "'mujoco'"]),
     "unknown_in_sim_bullet": ((SEARCH_END, SEARCH_END + "\n[sim.bullet]\nerp = 0.1"),
                               ["sim.bullet.erp", "unknown key", "joint_erp"]),
@@ -550,3 +552,8 @@ def test_an_old_run_directory_task_dict_upgrades_to_todays(tmp_path):
     assert upgrade_task_dict(old)["search"] == now["search"]
     assert upgrade_task_dict(old) == now
     assert upgrade_task_dict(now) == now
+    # before [sim.bullet] solver_residual_threshold: PyBullet's own 1e-7, which those runs used
+    older = {**now, "sim": {**now["sim"], "bullet": {"joint_erp": 0.2}}}
+    assert upgrade_task_dict(older) == now and now["sim"]["bullet"]["solver_residual_threshold"] == 1e-7
+    exact = load_task("drawer", ["sim.bullet.solver_residual_threshold=0"]).to_dict()
+    assert upgrade_task_dict(exact) == exact and exact["sim"]["bullet"]["solver_residual_threshold"] == 0

@@ -143,9 +143,17 @@ class BulletSimSpec:
     constraints (PyBullet's ``erp``, default 0.2). At the default a joint that hits its limit fast
     is pushed back out with more energy than it came in with: a door slammed at 5 rad/s rebounds
     1 rad. A small value (0.01) lets it stop dead against the limit, as a door against its frame.
+
+    ``solver_residual_threshold``: the constraint solver stops iterating once its residual is below
+    this (PyBullet's ``solverResidualThreshold``; default PyBullet's own, 1e-7). Stopping early makes
+    an episode depend a little on what the world ran before it: the drawer's demo executed twice in
+    one world differs by 1.9e-6 rad from the second step on (measured; a fresh world repeats the
+    first). ``0`` runs all of the solver's iterations every step: every episode is then a function of
+    its start and its actions alone, at about 1.3× the time per step (the drawer's demo).
     """
 
     joint_erp: float = 0.2
+    solver_residual_threshold: float = 1e-7
 
 
 @dataclass(frozen=True)
@@ -619,6 +627,10 @@ def upgrade_task_dict(d: dict) -> dict:
         d = {**d, "search": {**d["search"], "algorithm": ""}}
     if "safety" not in d and "robot" in d:  # [safety] (0.3): no workspace box, as before
         d = {**d, "safety": dataclasses.asdict(SafetySpec())}
+    sim = d.get("sim")
+    if isinstance(sim, dict) and isinstance(sim.get("bullet"), dict) and "solver_residual_threshold" not in sim["bullet"]:
+        # (0.3) PyBullet's own threshold, which every run before the key existed used
+        d = {**d, "sim": {**sim, "bullet": {**sim["bullet"], "solver_residual_threshold": 1e-7}}}
     here = _builtin_path(d.get("path"))
     if here is not None:  # a built-in task stored from another checkout or install: this one's file
         d = {**d, "path": here}
@@ -901,6 +913,9 @@ def validate_task(spec: TaskSpec) -> None:
         return
     if not 0 < spec.sim.bullet.joint_erp <= 1:
         raise TaskError(f"sim.bullet.joint_erp: got {spec.sim.bullet.joint_erp!r}; expected a value in (0, 1]")
+    if not 0 <= spec.sim.bullet.solver_residual_threshold < 1:
+        raise TaskError(f"sim.bullet.solver_residual_threshold: got {spec.sim.bullet.solver_residual_threshold!r}; "
+                        "expected a value in [0, 1) (0: every solver iteration, exactly repeatable episodes)")
     if spec.sim.mujoco.collision not in ("mesh", "primitive"):
         raise TaskError(f"sim.mujoco.collision: got {spec.sim.mujoco.collision!r}; expected 'mesh' (the URDF's "
                         "collision meshes) or 'primitive' (capsules fitted to them)")

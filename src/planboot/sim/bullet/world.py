@@ -8,7 +8,7 @@ PyBullet scene shares), and offers the few operations an environment needs: rese
 command joint velocities, step, read the state, render an image. The planner never sees this
 client: it works on its own kinematic model.
 
-Engine-specific settings: ``[sim.bullet]`` (``joint_erp``).
+Engine-specific settings: ``[sim.bullet]`` (``joint_erp``, ``solver_residual_threshold``).
 """
 
 from __future__ import annotations
@@ -53,6 +53,7 @@ class BulletEngine(BulletClient):
         p.setGravity(0, 0, -9.81, physicsClientId=c)
         p.setTimeStep(1.0 / task.sim.physics_hz, physicsClientId=c)
         p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, erp=task.sim.bullet.joint_erp,
+                                   solverResidualThreshold=task.sim.bullet.solver_residual_threshold,
                                    physicsClientId=c)
         self.floor = load_urdf(pybullet_data.getDataPath() + "/plane.urdf", key="plane.urdf", physicsClientId=c)
         r = task.robot
