@@ -4,7 +4,8 @@ The reference files (``tests/data/reference_rows/*.csv``) are the ``results.csv`
 ``planboot run TASK --init planner,random --seeds 1 --iterations 2 --rollouts 3 --executor serial``
 written at the branch point of issue 15, when the env still built PyBullet's ``World`` itself.
 Here the same experiment runs through ``make_engine`` (``[sim] engine = "bullet"``) and the rows
-must be the same text, every digit of every float: on the DMP tasks (numpy). The microwave's MLP runs
+must be the same text, every digit of every float: on the DMP tasks (numpy), against the reference
+rows of a machine of this kind (:func:`reference_dir`: numpy's BLAS kernels differ with the CPU). The microwave's MLP runs
 on torch, whose MKL picks its kernels by the CPU (AVX-512 on this machine's AMD EPYC, not on the one
 that wrote the reference; ``MKL_CBWR`` does not bring them together): its floats differ in the 12th
 digit at iteration 0, which the random arm's updates amplify to 1e-6 by iteration 2. There the
@@ -24,13 +25,24 @@ from planboot.tasks.spec import load_task
 REFERENCE = Path(__file__).resolve().parents[1] / "data" / "reference_rows"
 
 
+def reference_dir() -> Path:
+    """The reference rows of this machine's kind: numpy's BLAS (OpenBLAS, DYNAMIC_ARCH) picks its
+    kernels by the CPU, and an AVX-512 kernel's sums differ from an AVX2 one's in the last bit,
+    which the contact dynamics and the search amplify (iteration 2: 1-4 % on the drawer and the
+    t-ball). The files at the top were written on an AVX-512 machine; ``avx2/`` by the same command
+    at the same code on an AVX2-only machine (an AMD EPYC without AVX-512)."""
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    return REFERENCE if __cpu_features__.get("AVX512F") else REFERENCE / "avx2"
+
+
 @pytest.mark.parametrize("name", ["drawer", "tball", "microwave"])
 def test_rows_equal_the_branch_point_rows(name, tmp_path):
     task = load_task(name)
     assert task.sim.engine == "bullet"
     exp = make_experiment(task, ["planner", "random"], seeds=1, iterations=2, rollouts=3)
     run_experiment(exp, tmp_path, workers=1, executor="serial", log=lambda *a: None)
-    got, ref = (tmp_path / "results.csv").read_text(), (REFERENCE / f"{name}.csv").read_text()
+    got, ref = (tmp_path / "results.csv").read_text(), (reference_dir() / f"{name}.csv").read_text()
     if task.policy == "dmp":
         assert got == ref
         return
