@@ -107,7 +107,7 @@ def test_the_kitchen_reproduction_is_recomputed_from_its_rows():
     assert set(pub["tasks"]) == set(SUITE_TASKS["kitchen"]) and pub["failed"] == [] and pub["incomplete"] == []
     for name, t in pub["tasks"].items():
         rows = [r for r in RunStore(KITCHEN / name).rows() if r["task"] == name]
-        assert t["inits"] == ["planner", "random", "ppo", "bc-ppo"]
+        assert t["inits"] == ["planner", "random", "ppo", "bc-ppo", "sac"]
         for init in t["inits"]:
             got = {(r["seed"], r["iteration"]) for r in rows if r["init"] == init}
             assert got == {(s, i) for s in range(5) for i in range(t["iterations"] + 1)}, (name, init)
