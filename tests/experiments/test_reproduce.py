@@ -277,9 +277,9 @@ def test_the_time_left_counts_each_arms_own_rows_left():
 
 
 def test_report_summarises_the_rows_a_run_holds_and_runs_nothing(reference, tmp_path, capsys):
-    """--report: the same summary as the run's from its complete rows; a run cut short listed as
-    incomplete; an arm the command adds listed as not run; config.json untouched; a different
-    experiment or no run directory refused in one line."""
+    """--report: the same summary as the run's from its complete rows, also while a reproduction
+    holds the directory; a run cut short listed as incomplete; an arm the command adds listed as not
+    run; config.json untouched; a different experiment or no run directory refused in one line."""
     import shutil
 
     from planboot.cli import main
@@ -291,7 +291,8 @@ def test_report_summarises_the_rows_a_run_holds_and_runs_nothing(reference, tmp_
     shutil.copytree(src, out)
     (out / "summary.json").unlink()
     config = (out / "tball" / "config.json").read_bytes()
-    again = report(plan_reproduction(out=out, **TINY), log=lambda *a: None)
+    with RunStore(out / "tball").lock():  # a reproduction still running there: read, not refused
+        again = report(plan_reproduction(out=out, **TINY), log=lambda *a: None)
     assert again["incomplete"] == [] and json.loads((out / "summary.json").read_text()) == again
     assert json.dumps(again["tasks"], sort_keys=True) == json.dumps(summary["tasks"], sort_keys=True)
     # random's seed 1 stopped after iteration 1 (2 of 4 rows)

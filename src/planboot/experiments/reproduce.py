@@ -236,7 +236,11 @@ def report(plan: Plan, log=print) -> dict:
     Each task's run directory must hold this experiment, or one it adds arms to (an arm with no rows
     is listed with 0 seeds: one reproduction's SAC arms can be reported beside another's, on the
     tasks where they ran). Runs with missing rows are listed as ``incomplete`` (and said so in
-    summary.md); their seeds count only at the iterations they reached."""
+    summary.md); their seeds count only at the iterations they reached.
+
+    It takes no lock, so it reports a reproduction that is still running: it only reads the rows
+    (a row being appended is left out, :meth:`RunStore.rows`) and writes its files atomically; the
+    running reproduction writes them again when it ends."""
     from planboot.errors import RunDirectoryError
 
     stores = [(e, RunStore(plan.run_dir(e))) for e in plan.experiments]
@@ -244,14 +248,11 @@ def report(plan: Plan, log=print) -> dict:
         if not (store.root / "config.json").exists():
             raise ConfigError("--report", str(store.root), f"a run directory of this reproduction ({e.task.name} has "
                                                            "none: run it first, without --report)")
-    with contextlib.ExitStack() as stack:
-        for e, store in stores:
-            stack.enter_context(store.lock())
-            why = store.mismatch({"experiment": e.to_dict()})
-            if why is not None:
-                raise RunDirectoryError(f"--report: {str(store.root)!r} holds a different experiment ({why}); "
-                                        "expected the command that created it, with --report")
-        summary = write_summary(plan, stores)
+        why = store.mismatch({"experiment": e.to_dict()})
+        if why is not None:
+            raise RunDirectoryError(f"--report: {str(store.root)!r} holds a different experiment ({why}); "
+                                    "expected the command that created it, with --report")
+    summary = write_summary(plan, stores)
     if summary["incomplete"]:
         log(f"report: {len(summary['incomplete'])} runs incomplete (listed in summary.md)")
     return summary
