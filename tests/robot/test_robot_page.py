@@ -46,6 +46,18 @@ def rows(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+_NUMBER = re.compile(r"-?\d+\.\d+")
+
+
+def assert_same_message(got: str, shown: str) -> None:
+    """The same words and integers, and each decimal within 1 %: the learned policy's floats differ in
+    the last bits between CPUs (numpy's BLAS kernels, ``tests/sim/test_reference_rows.py``), which
+    the search amplifies (the page's -12.423 is -12.4198 on an AVX2-only machine)."""
+    assert _NUMBER.sub("#", got) == _NUMBER.sub("#", shown), (got, shown)
+    for a, b in zip(_NUMBER.findall(got), _NUMBER.findall(shown)):
+        assert float(a) == pytest.approx(float(b), rel=1e-2), (got, shown)
+
+
 @pytest.mark.slow
 def test_every_command_of_the_page_runs_in_order(tmp_path):
     commands = page_commands()
@@ -85,7 +97,8 @@ def test_every_command_of_the_page_runs_in_order(tmp_path):
     shown = re.search(r"```text\n(planboot: error: export: .*?)\n```", PAGE.read_text()).group(1)
     r = subprocess.run(argv("planboot export compare --seed 0 --format json --out unscaled.json", port), cwd=tmp_path,
                        capture_output=True, text=True)
-    assert r.returncode == 2 and r.stderr.strip() == shown and not (tmp_path / "unscaled.json").exists()
+    assert r.returncode == 2 and not (tmp_path / "unscaled.json").exists()
+    assert_same_message(r.stderr.strip(), shown)
     # 6: learning through the network (a noisy tracker), recorded as such
     on_robot = rows(tmp_path / "on_robot" / "results.csv")
     assert len(on_robot) == 6
