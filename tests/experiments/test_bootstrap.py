@@ -56,6 +56,19 @@ def test_the_bootstrap_is_counted(tball_run):
     assert all(p["episodes"] == 1 and p["kept"] == 1 and p["planning_seconds"] > 0.05 for p in boot["per_seed"])
     assert boot["planning_seconds_mean"] == pytest.approx(np.mean([p["planning_seconds"] for p in boot["per_seed"]]))
     assert "bootstrap" not in res["summary"]["tball/random"]
+    assert boot["missing"] == []
+    # a copy of the run directory without seed 1's demonstrations says so, and counts seed 0 only
+    import shutil
+
+    from planboot.experiments.runner import bootstrap_summary, demo_dir
+
+    copy = out.parent / "copy_without_demos"
+    shutil.copytree(out, copy)
+    task = _small("tball")
+    shutil.rmtree(demo_dir(copy, task, "planner", 1))
+    part = bootstrap_summary(copy, task, "planner", [0, 1])
+    assert part["missing"] == [1] and [p["seed"] for p in part["per_seed"]] == [0]
+    assert part["per_seed"][0] == boot["per_seed"][0]
 
 
 def test_shared_demos_plan_once_for_every_seed(tmp_path):

@@ -601,13 +601,16 @@ def bootstrap_summary(out: Path, task: TaskSpec, init: str, seeds) -> dict:
     """What the bootstrap of an arm fitted to demonstrations cost, per seed and on average: the
     planning wall time (Algorithm 2, all ``demos.n`` attempts; 0 for recorded demos) and the
     simulator episodes spent executing the demos (already in the ``episodes`` column), with how many
-    demos were kept and how far they moved the object when executed."""
+    demos were kept and how far they moved the object when executed. ``missing``: the seeds whose
+    demonstrations are not in the run directory (one copied without its ``demos/``, e.g. a published
+    reproduction's rows in a fresh checkout): what they cost is not known here, and not counted."""
     from planboot.planning.demos import DemoSet
 
-    per_seed, long = [], []
+    per_seed, long, missing = [], [], []
     for seed in seeds:
         root = demo_dir(out, task, init, seed)
         if not DemoSet.exists(root):
+            missing.append(int(seed))
             continue
         rep = json.loads((root / "report.json").read_text())
         moved = [e["executed_progress"] for e in rep["executed"] if e["demo"] in rep["kept"]]
@@ -617,7 +620,7 @@ def bootstrap_summary(out: Path, task: TaskSpec, init: str, seeds) -> dict:
                          "episodes": len(rep["executed"]), "planned": rep["planned"] or len(rep["executed"]), "kept": len(rep["kept"]),
                          "executed_progress_min": min(moved), "executed_progress_max": max(moved)})
     out_d = {"shared": bool(task.demos.shared) if init == "planner" else True, "per_seed": per_seed,
-             "horizon": task.horizon, "longer_than_horizon": long}
+             "horizon": task.horizon, "longer_than_horizon": long, "missing": missing}
     if per_seed:
         out_d["planning_seconds_mean"] = float(np.mean([p["planning_seconds"] for p in per_seed]))
         out_d["episodes_mean"] = float(np.mean([p["episodes"] for p in per_seed]))
