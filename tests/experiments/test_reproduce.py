@@ -190,7 +190,8 @@ def test_a_failing_run_is_isolated_and_listed(reference, tmp_path):
     exp = plan.experiments[0]
     store = RunStore(plan.run_dir(exp))
     start_run(exp, store, log=lambda *a: None)
-    # random seed 1 claims a stored iteration whose checkpoint does not exist: resuming it must fail
+    # random seed 1 claims a stored iteration whose checkpoint does not exist, with numbers the run does
+    # not give: recomputed from its start, it must fail on that row
     with open(store.results, "a") as f:
         f.write(format_row({"task": "tball", "init": "random", "seed": 1, "iteration": 0, "episodes": 1,
                             "return": -1.0, "normalized_return": 0.0, "success": False, "object_final": 0.0,
@@ -198,7 +199,8 @@ def test_a_failing_run_is_isolated_and_listed(reference, tmp_path):
     logs = []
     summary = reproduce(plan, executor="process", workers=2, log=logs.append)
     assert [(f["task"], f["init"], f["seed"]) for f in summary["failed"]] == [("tball", "random", 1)]
-    assert "checkpoint is missing" in summary["failed"][0]["error"]
+    err = summary["failed"][0]["error"]
+    assert "has rows but not its checkpoint" in err and "iteration 0's return came out" in err and "-1.0" in err, err
     assert any("run tball/random/seed 1 failed" in line for line in logs)
     # every other run completed, with the numbers of the uninterrupted reference
     ok = [r for r in _rows(out) if (r["init"], r["seed"]) != ("random", 1)]
@@ -207,6 +209,26 @@ def test_a_failing_run_is_isolated_and_listed(reference, tmp_path):
     arm = summary["tasks"]["tball"]["arms"]["tball/random"]
     assert arm["failed"][0]["seed"] == 1
     assert "tball/random/seed 1" in (out / "summary.md").read_text()
+
+
+def test_rows_without_their_checkpoint_are_recomputed_and_checked(reference, tmp_path):
+    """A run directory copied without checkpoints/ (published rows in a fresh checkout): finished runs
+    are kept as they are; a run cut short is recomputed from its start, its stored rows checked digit
+    for digit, and completed; the result is the uninterrupted reference's, with checkpoints again."""
+    import shutil
+
+    src, _ = reference
+    out = tmp_path / "copied"
+    shutil.copytree(src, out)
+    shutil.rmtree(out / "tball" / "checkpoints")
+    lines = (out / "tball" / "results.csv").read_text().splitlines(keepends=True)
+    keep = [ln for ln in lines if not (",planner,1," in ln and int(ln.split(",")[3]) >= 2)]  # 2 of its 4 rows
+    (out / "tball" / "results.csv").write_text("".join(keep))
+    summary = reproduce(plan_reproduction(out=out, **TINY), executor="serial", log=lambda *a: None)
+    assert summary["failed"] == [] and summary["incomplete"] == []
+    assert _rows(out) == _rows(reference[0])
+    assert (out / "tball" / "checkpoints" / "planner_seed1" / "iter_0003.npz").exists()
+    assert not (out / "tball" / "checkpoints" / "planner_seed0").exists()  # finished: not recomputed
 
 
 def test_figure_has_the_panels_of_figure_3_and_the_near_microwave(tmp_path):

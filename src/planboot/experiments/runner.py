@@ -273,12 +273,18 @@ def _run_from(task, init, seed, iterations, out, store, gui, on_row, done, confi
                 plan_demos(task_for_seed(task, seed), root, log=lambda *a: None)  # this seed's own (Algorithm 2)
     demos = DemoSet.load(root) if root is not None else None
 
+    last = done[-1]["iteration"] if done else None
+    # rows stored without the checkpoint to go on from (a run directory copied without its
+    # checkpoints/, e.g. from published results): the run is recomputed from its start, and each
+    # stored row must come out again, digit for digit (same seed, same numbers), before any is added
+    recheck = ({r["iteration"]: r for r in done}
+               if done and not store.checkpoint_path(init, seed, last).exists() else {})
+
     def resume():
-        if not done:
+        if not done or recheck:
             return None
-        last = done[-1]["iteration"]
         ckpt = store.load_checkpoint(init, seed, last)
-        if ckpt is None:
+        if ckpt is None:  # (removed since the check above)
             raise PlanbootError(f"run directory {out}: results for {init} seed {seed} reach iteration {last} "
                                 "but its checkpoint is missing")
         return last, ckpt
@@ -292,6 +298,13 @@ def _run_from(task, init, seed, iterations, out, store, gui, on_row, done, confi
             "episodes": res.episodes, "return": res.ret, "normalized_return": res.normalized_return,
             "success": res.success, "object_final": res.object_final, "left_tee": res.left_tee,
         }
+        if res.iteration in recheck:
+            _check_recomputed(out, row, recheck[res.iteration])
+            store.save_checkpoint(init, seed, res.iteration, ckpt, row=row)  # the resume state it lacked
+            count += 1
+            if on_row is not None:
+                on_row()
+            return
         store.save_checkpoint(init, seed, res.iteration, ckpt, row=row)
         store.append(row)
         if tracker is not None:
@@ -328,6 +341,22 @@ def _run_from(task, init, seed, iterations, out, store, gui, on_row, done, confi
         if env is not None:
             env.close()
     return count
+
+
+def _check_recomputed(out, row: dict, stored: dict) -> None:
+    """A stored row of a run recomputed from its start (its checkpoint missing) must come out again:
+    else the run stops, naming the first field that differs."""
+    from planboot.experiments.store import format_row, parse_row
+
+    again = parse_row(format_row(row).rstrip("\n"))
+    if format_row(again) == format_row(stored):
+        return
+    key = next(k for k in again if format_row({**stored, k: again[k]}) != format_row(stored))
+    raise PlanbootError(
+        f"run directory {out}: {row['init']} seed {row['seed']} has rows but not its checkpoint, so it was "
+        f"recomputed from its start, and iteration {row['iteration']}'s {key} came out {again[key]!r} where "
+        f"results.csv has {stored[key]!r}; expected the same numbers (the same code, on the same kind of machine): "
+        "delete that run's rows to start it afresh, or resume where its checkpoint is")
 
 
 # ------------------------------------------------------------------------------------------------
