@@ -284,7 +284,7 @@ def _run_from(task, init, seed, iterations, out, store, gui, on_row, done, confi
         if not done or recheck:
             return None
         ckpt = store.load_checkpoint(init, seed, last)
-        if ckpt is None:  # (removed since the check above)
+        if ckpt is None:  # deleted after the check above
             raise PlanbootError(f"run directory {out}: results for {init} seed {seed} reach iteration {last} "
                                 "but its checkpoint is missing")
         return last, ckpt
