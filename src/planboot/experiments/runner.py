@@ -344,17 +344,16 @@ def _run_from(task, init, seed, iterations, out, store, gui, on_row, done, confi
 
 
 def _check_recomputed(out, row: dict, stored: dict) -> None:
-    """A stored row of a run recomputed from its start (its checkpoint missing) must come out again:
-    else the run stops, naming the first field that differs."""
-    from planboot.experiments.store import format_row, parse_row
+    """A stored row of a run recomputed from its start (its checkpoint missing) must come out again,
+    as results.csv writes it: else the run stops, naming the first column that differs."""
+    from planboot.experiments.store import COLUMNS, format_row
 
-    again = parse_row(format_row(row).rstrip("\n"))
-    if format_row(again) == format_row(stored):
+    if format_row(row) == format_row(stored):
         return
-    key = next(k for k in again if format_row({**stored, k: again[k]}) != format_row(stored))
+    key = next(c for c in COLUMNS if format_row({**stored, c: row[c]}) != format_row(stored))
     raise PlanbootError(
         f"run directory {out}: {row['init']} seed {row['seed']} has rows but not its checkpoint, so it was "
-        f"recomputed from its start, and iteration {row['iteration']}'s {key} came out {again[key]!r} where "
+        f"recomputed from its start, and iteration {row['iteration']}'s {key} came out {row[key]!r} where "
         f"results.csv has {stored[key]!r}; expected the same numbers (the same code, on the same kind of machine): "
         "delete that run's rows to start it afresh, or resume where its checkpoint is")
 
