@@ -18,6 +18,16 @@ With ``--partial`` the task directories' resume state is copied too (``checkpoin
 newest, see ``--checkpoints last``), so that a later session can finish the runs on a fresh clone:
 copy the directory back into ``runs/`` and rerun the command (demonstrations are re-planned, the
 same ones: planning is seeded).
+
+Two things of a destination published before are kept, since a run directory resumed in a fresh
+checkout cannot rewrite them:
+
+- the ``bootstrap`` block of an arm fitted to demonstrations (planning seconds, demo executions per
+  seed) for the seeds the new summary lists as ``missing``: their demonstrations were planned in
+  the run that published the block and are not published themselves. The kept seeds are listed
+  under ``carried_over`` and the block's means are recomputed over all its seeds;
+- ``COMMAND.md``'s text below its ``<!-- notes -->`` line: what the generated lines cannot say
+  (which code computed which arms, what was resumed where).
 """
 
 from __future__ import annotations
@@ -26,6 +36,10 @@ import argparse
 import json
 import shutil
 from pathlib import Path
+
+import numpy as np
+
+NOTES = "<!-- notes -->"
 
 
 def main() -> None:
@@ -39,11 +53,19 @@ def main() -> None:
     ap.add_argument("--marker", default="reproduction-table", help="the README's table markers' name")
     args = ap.parse_args()
     src, dest = args.run_dir, args.dest
+    from planboot.io import atomic_write_json
+
     summary = json.loads((src / "summary.json").read_text())
+    old = json.loads((dest / "summary.json").read_text()) if (dest / "summary.json").exists() else None
+    notes = ""
+    if (dest / "COMMAND.md").exists() and NOTES in (dest / "COMMAND.md").read_text():
+        notes = (dest / "COMMAND.md").read_text().split(NOTES, 1)[1].strip("\n")
+    carried = carry_bootstrap(summary, old) if old is not None else {}
     dest.mkdir(parents=True, exist_ok=True)
-    for name in ("summary.md", "summary.json", "figure3.png", "figure3.pdf"):
+    for name in ("summary.md", "figure3.png", "figure3.pdf"):
         if (src / name).exists():
             shutil.copy2(src / name, dest / name)
+    atomic_write_json(dest / "summary.json", summary)
     engines = set()
     for task in summary["tasks"]:
         (dest / task).mkdir(exist_ok=True)
@@ -60,10 +82,40 @@ def main() -> None:
         lines.append(f"- wall time: {args.wall}")
     lines += ["", "Every number in `summary.md`/`summary.json` is computed from the `results.csv` files here "
               "(a test recomputes them)."]
+    if notes:
+        lines += ["", NOTES, "", notes]
     (dest / "COMMAND.md").write_text("\n".join(lines) + "\n")
     if args.readme is not None:
         write_table(args.readme, summary, args.marker)
+    for arm, seeds in carried.items():
+        print(f"{arm}: bootstrap of seeds {', '.join(map(str, seeds))} carried over from {dest / 'summary.json'}")
     print(f"wrote {dest}")
+
+
+def carry_bootstrap(summary: dict, old: dict) -> dict[str, list[int]]:
+    """Fill, in ``summary`` (in place), each arm's ``bootstrap`` block with ``old``'s entries for
+    the seeds it lists as ``missing`` (their demonstrations are not in the run directory). Returns
+    the seeds carried over, per arm; they are also listed in the block's ``carried_over``."""
+    carried = {}
+    for name, task in summary["tasks"].items():
+        for key, arm in task["arms"].items():
+            new = arm.get("bootstrap")
+            prev = ((old.get("tasks", {}).get(name) or {}).get("arms", {}).get(key) or {}).get("bootstrap")
+            if not new or not new.get("missing") or not prev:
+                continue
+            have = {p["seed"]: p for p in prev["per_seed"]}
+            seeds = [s for s in new["missing"] if s in have]
+            if not seeds:
+                continue
+            new["per_seed"] = sorted(new["per_seed"] + [have[s] for s in seeds], key=lambda p: p["seed"])
+            new["longer_than_horizon"] = new["longer_than_horizon"] + [
+                e for e in prev.get("longer_than_horizon", []) if any(e["demo"].endswith(f" of seed {s}") for s in seeds)]
+            new["missing"] = [s for s in new["missing"] if s not in have]
+            new["carried_over"] = seeds
+            new["planning_seconds_mean"] = float(np.mean([p["planning_seconds"] for p in new["per_seed"]]))
+            new["episodes_mean"] = float(np.mean([p["episodes"] for p in new["per_seed"]]))
+            carried[key] = seeds
+    return carried
 
 
 def write_table(readme: Path, summary: dict, marker: str = "reproduction-table") -> None:
