@@ -306,7 +306,7 @@ def test_report_summarises_the_rows_a_run_holds_and_runs_nothing(reference, tmp_
 
     from planboot.cli import main
     from planboot.errors import RunDirectoryError
-    from planboot.experiments.reproduce import report
+    from planboot.experiments.reproduce import report, results_table
 
     src, summary = reference
     out = tmp_path / "copy"
@@ -329,6 +329,13 @@ def test_report_summarises_the_rows_a_run_holds_and_runs_nothing(reference, tmp_
     assert arm["final_mean"] == pytest.approx(seed0["normalized_return"], rel=1e-12)  # seed 1 never got there
     assert "- tball/random/seed 1: 2 of 4 rows" in (out / "summary.md").read_text()
     assert "| tball | random → PI²-CMA | 1 of 2 |" in (out / "summary.md").read_text()  # final columns: 1 seed
+    # seed 1 not begun: its arm is still one of 2 seeds, not "1" (the seeds that have rows)
+    (out / "tball" / "results.csv").write_text("".join(ln for ln in lines if ",random,1," not in ln))
+    part = report(plan_reproduction(out=out, **TINY), log=lambda *a: None)
+    assert part["incomplete"] == [{"task": "tball", "init": "random", "seed": 1, "rows": 0, "of": 4}]
+    assert part["tasks"]["tball"]["arms"]["tball/random"]["seeds"] == 1
+    assert "| tball | random → PI²-CMA | 1 of 2 |" in (out / "summary.md").read_text()
+    assert "| tball | random → PI²-CMA | 1 of 2 |" in results_table(part)
     assert (out / "tball" / "config.json").read_bytes() == config
     # another experiment in the directory: refused, naming the difference
     with pytest.raises(RunDirectoryError, match=r"--report: .* holds a different experiment \(iterations: stored 3, requested 4\)"):

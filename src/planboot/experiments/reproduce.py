@@ -208,6 +208,8 @@ def write_summary(plan: Plan, stores, failures=(), executor: str | None = None, 
                 "methods": {**method_labels(e.task), **{i: method_label(e.task, i) for i in e.inits}},
                 "inits": list(e.inits),
                 "seeds": len(e.seeds),
+                # each arm's seeds as run (the SB3 arms have fewer): an unfinished arm's "n of m" cell
+                "arm_seeds": {i: sum(1 for j, _ in e.runs() if j == i) for i in e.inits},
                 "iterations": e.iterations,
                 "rollouts": e.rollouts,
                 "steps_per_episode": e.task.n_steps,
@@ -300,7 +302,7 @@ def summary_markdown(summary: dict) -> str:
                 continue
             vs = s.get("vs_planner")
             lines.append(
-                f"| {name} | {label} | {_seeds_cell(s)} | {s['iteration0_mean']:.3f} ± {s['iteration0_se']:.3f} "
+                f"| {name} | {label} | {_seeds_cell(s, t, init)} | {s['iteration0_mean']:.3f} ± {s['iteration0_se']:.3f} "
                 f"| {s['final_mean']:.3f} ± {s['final_se']:.3f} (it {s['final_iteration']}) | {_iqm_cell(s)} "
                 f"| {s['iteration0_object_mean']:.3f} → {s['final_object_mean']:.3f} "
                 f"| {s['final_success_rate']:.0%} | {_samples_cell(s.get('samples_to_threshold'))} "
@@ -339,16 +341,19 @@ def results_table(summary: dict) -> str:
             vs = a.get("vs_planner") or {}
             poi = "" if vs.get("p_improvement") is None else f"{vs['p_improvement']:.2f}"
             mw = "" if vs.get("mannwhitney_p") is None else f"{vs['mannwhitney_p']:.2g}"
-            lines.append(f"| {name} | {label} | {_seeds_cell(a)} | {a['final_mean']:.3f} ± {a['final_se']:.3f} | {_iqm_cell(a)} "
+            lines.append(f"| {name} | {label} | {_seeds_cell(a, t, init)} | {a['final_mean']:.3f} ± {a['final_se']:.3f} | {_iqm_cell(a)} "
                          f"| {a['final_success_rate']:.0%} | {poi} | {mw} |")
     return "\n".join(lines) + "\n"
 
 
-def _seeds_cell(arm: dict) -> str:
-    """``"5"``, or ``"3 of 5"`` when only 3 of the arm's seeds reached the final iteration (a run
-    still under way): the final columns are over those 3."""
+def _seeds_cell(arm: dict, task: dict, init: str) -> str:
+    """``"5"``, or ``"3 of 5"`` when only 3 of the arm's 5 seeds reached the final iteration (runs
+    still under way, or not begun): the final columns are over those 3. The 5 is the seeds the
+    experiment runs for the arm (``arm_seeds``), or, in a summary written before it was recorded,
+    the seeds that have rows."""
+    of = (task.get("arm_seeds") or {}).get(init, arm["seeds"])
     n = arm.get("n_final", arm["seeds"])
-    return f"{arm['seeds']}" if n == arm["seeds"] else f"{n} of {arm['seeds']}"
+    return f"{of}" if n == of else f"{n} of {of}"
 
 
 def _iqm_cell(arm: dict) -> str:
