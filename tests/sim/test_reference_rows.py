@@ -28,12 +28,17 @@ REFERENCE = Path(__file__).resolve().parents[1] / "data" / "reference_rows"
 def reference_dir() -> Path:
     """The reference rows of this machine's kind: numpy's BLAS (OpenBLAS, DYNAMIC_ARCH) picks its
     kernels by the CPU, and an AVX-512 kernel's sums differ from an AVX2 one's in the last bit,
-    which the contact dynamics and the search amplify (iteration 2: 1-4 % on the drawer and the
+    which the contact dynamics and the search amplify (iteration 2: 0.3-4 % on the drawer and the
     t-ball). The files at the top were written on an AVX-512 machine; ``avx2/`` by the same command
-    at the same code on an AVX2-only machine (an AMD EPYC without AVX-512)."""
-    from numpy._core._multiarray_umath import __cpu_features__
+    at the same code on an AVX2-only machine (an AMD EPYC without AVX-512). Which kind this machine
+    is, numpy's public dispatch report says: whether any of its loops runs on an AVX-512 target here
+    (``X86_V4`` and up; older releases name them ``AVX512F``, ``AVX512_SKX`` and the like). Not one
+    loop's: ``add`` has no AVX-512 target, and runs on ``X86_V3`` on either kind."""
+    from numpy.lib.introspect import opt_func_info
 
-    return REFERENCE if __cpu_features__.get("AVX512F") else REFERENCE / "avx2"
+    current = {v["current"] for f in opt_func_info().values() for v in f.values()}
+    avx512 = any(c.startswith(("X86_V4", "AVX512")) for c in current)
+    return REFERENCE if avx512 else REFERENCE / "avx2"
 
 
 @pytest.mark.parametrize("name", ["drawer", "tball", "microwave"])
