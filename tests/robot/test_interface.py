@@ -86,7 +86,8 @@ def exact_task():
 def test_an_episode_repeats_bit_for_bit_with_the_full_solver(exact_task, demo_trajectory):
     """The planner's drawer demo, executed three times in one world and once in a fresh one: the same
     numbers every time (at PyBullet's default threshold the solver stops early and the second
-    execution can differ from the first by ~1e-6 rad, measured on this demo)."""
+    execution can differ from the first by ~1e-6 rad, measured on this demo; not on every CPU, so
+    that the setting reaches PyBullet is checked apart, in tests/sim/test_engine_seam.py)."""
     y, yd = demo_trajectory
     robot, fresh = SimRobot(exact_task), SimRobot(exact_task)
     try:

@@ -216,6 +216,23 @@ def test_sim_bullet_joint_erp_is_read_and_the_old_key_is_an_alias(tmp_path, capl
     assert task_from_dict({**d, "sim": {**sim, "joint_erp": 0.01}}) == load_task("microwave")
 
 
+def test_sim_bullet_solver_residual_threshold_reaches_pybullet(monkeypatch):
+    """The setting is passed to PyBullet's solver (which does not report it back): each world
+    sets ``solverResidualThreshold`` to the task's value, PyBullet's own 1e-7 by default."""
+    from planboot.sim.bullet import world as world_module
+
+    real, sent = world_module.p.setPhysicsEngineParameter, []
+
+    def spy(**kw):
+        sent.append(kw.get("solverResidualThreshold"))
+        return real(**kw)
+
+    monkeypatch.setattr(world_module.p, "setPhysicsEngineParameter", spy)
+    for task in (load_task("drawer"), load_task("drawer", ["sim.bullet.solver_residual_threshold=0"])):
+        World(task).close()
+    assert sent == [1e-7, 0.0]
+
+
 def test_a_task_with_local_paths_loads_without_pybullet_data(tmp_path):
     """pybullet_data is where relative asset paths may point; a task whose paths are all absolute
     does not need it to load (assets are shared by every engine)."""
