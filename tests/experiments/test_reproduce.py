@@ -329,6 +329,8 @@ def test_report_summarises_the_rows_a_run_holds_and_runs_nothing(reference, tmp_
     assert arm["final_mean"] == pytest.approx(seed0["normalized_return"], rel=1e-12)  # seed 1 never got there
     assert "- tball/random/seed 1: 2 of 4 rows" in (out / "summary.md").read_text()
     assert "| tball | random → PI²-CMA | 1 of 2 |" in (out / "summary.md").read_text()  # final columns: 1 seed
+    line = next(ln for ln in (out / "summary.md").read_text().splitlines() if ln.startswith("| tball | random"))
+    assert "| 0/1 (+1 under way): not reached |" in line  # seed 1 is not known to miss 0.8
     # seed 1 not begun: its arm is still one of 2 seeds, not "1" (the seeds that have rows)
     (out / "tball" / "results.csv").write_text("".join(ln for ln in lines if ",random,1," not in ln))
     part = report(plan_reproduction(out=out, **TINY), log=lambda *a: None)
@@ -336,6 +338,13 @@ def test_report_summarises_the_rows_a_run_holds_and_runs_nothing(reference, tmp_
     assert part["tasks"]["tball"]["arms"]["tball/random"]["seeds"] == 1
     assert "| tball | random → PI²-CMA | 1 of 2 |" in (out / "summary.md").read_text()
     assert "| tball | random → PI²-CMA | 1 of 2 |" in results_table(part)
+    # no seed at the final iteration yet: said so, with no nan (the final columns have no seed)
+    (out / "tball" / "results.csv").write_text(
+        "".join(ln for ln in lines if not (",random," in ln and int(ln.split(",")[3]) >= 2)))
+    part = report(plan_reproduction(out=out, **TINY), log=lambda *a: None)
+    md = (out / "summary.md").read_text()
+    assert "| tball | random → PI²-CMA | 0 of 2 | " in md and "| no seed finished |" in md and "nan" not in md
+    assert "| tball | random → PI²-CMA | 0 of 2 | no seed finished |" in results_table(part)
     assert (out / "tball" / "config.json").read_bytes() == config
     # another experiment in the directory: refused, naming the difference
     with pytest.raises(RunDirectoryError, match=r"--report: .* holds a different experiment \(iterations: stored 3, requested 4\)"):

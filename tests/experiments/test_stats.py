@@ -171,6 +171,14 @@ def test_samples_to_threshold_counts_the_first_episodes_at_or_above_it():
     assert early["per_seed_episodes"] == {"0": None, "1": 15, "2": None} and early["median_episodes"] == 15.0
     assert "median_env_steps" not in early
     assert stats.samples_to_threshold(rows, threshold=0.95)["planner"]["reached"] == 0
+    # runs under way, to iteration 3: seed 3 stopped at iteration 1 below it (not known to miss it:
+    # pending, left out), seed 4 reached it at iteration 1 and stopped there (known: counted)
+    rows += [_row("planner", 3, it, v, episodes=5 + 10 * it) for it, v in enumerate((0.1, 0.5))]
+    rows += [_row("planner", 4, it, v, episodes=5 + 10 * it) for it, v in enumerate((0.3, 0.81))]
+    late = stats.samples_to_threshold(rows, iteration=3)["planner"]
+    assert late["per_seed_episodes"] == {"0": 25, "1": 15, "2": None, "4": 15}
+    assert (late["seeds"], late["reached"], late["pending"], late["median_episodes"]) == (4, 3, 1, 15.0)
+    assert stats.samples_to_threshold(rows)["planner"]["pending"] == 0  # without an iteration: every seed as it stands
 
 
 def test_success_rate_is_the_fraction_of_seeds():

@@ -300,6 +300,10 @@ def summary_markdown(summary: dict) -> str:
             if s is None or "final_mean" not in s:
                 lines.append(f"| {name} | {label} | 0 (not run) | – | – | – | – | – | – | – | – | – |")
                 continue
+            if not s.get("n_final", s["seeds"]):  # rows, but no seed at the final iteration yet
+                lines.append(f"| {name} | {label} | {_seeds_cell(s, t, init)} | {s['iteration0_mean']:.3f} ± "
+                             f"{s['iteration0_se']:.3f} | no seed finished | – | – | – | – | – | – | – |")
+                continue
             vs = s.get("vs_planner")
             lines.append(
                 f"| {name} | {label} | {_seeds_cell(s, t, init)} | {s['iteration0_mean']:.3f} ± {s['iteration0_se']:.3f} "
@@ -338,6 +342,9 @@ def results_table(summary: dict) -> str:
             if a is None or a.get("final_mean") is None:
                 lines.append(f"| {name} | {label} | 0 | not run | | | | |")
                 continue
+            if not a.get("n_final", a["seeds"]):  # rows, but no seed at the final iteration yet
+                lines.append(f"| {name} | {label} | {_seeds_cell(a, t, init)} | no seed finished | | | | |")
+                continue
             vs = a.get("vs_planner") or {}
             poi = "" if vs.get("p_improvement") is None else f"{vs['p_improvement']:.2f}"
             mw = "" if vs.get("mannwhitney_p") is None else f"{vs['mannwhitney_p']:.2g}"
@@ -362,10 +369,11 @@ def _iqm_cell(arm: dict) -> str:
 
 
 def _samples_cell(s: dict | None) -> str:
-    """``"3/3: 41 episodes (16.4k steps)"``, or ``"0/3: not reached"``."""
+    """``"3/3: 41 episodes (16.4k steps)"``, or ``"0/3: not reached"``; ``"2/2 (+1 under way): ..."``
+    with a seed whose run has not reached the threshold or the final iteration yet."""
     if not s:
         return "–"
-    head = f"{s['reached']}/{s['seeds']}"
+    head = f"{s['reached']}/{s['seeds']}" + (f" (+{s['pending']} under way)" if s.get("pending") else "")
     if s.get("median_episodes") is None:
         return f"{head}: not reached"
     steps = s.get("median_env_steps")

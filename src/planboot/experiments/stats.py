@@ -88,6 +88,11 @@ def samples_to_threshold(rows: Iterable[dict], threshold: float = THRESHOLD, ite
     None}, "median_episodes"}`` (the median over the seeds that reached it, None if none did) and,
     with ``steps_per_episode`` (the task's fixed horizon in control steps), ``"median_env_steps"``
     = ``median_episodes`` x ``steps_per_episode``.
+
+    With ``iteration``, a seed whose rows stop before it without reaching the threshold (a run
+    still under way) is not known to miss it: it is left out of ``seeds`` and
+    ``per_seed_episodes`` and counted in ``"pending"``, as the final columns count only the seeds
+    that reached the final iteration. A seed that reached the threshold before its rows stop counts.
     """
     by: dict[str, dict[int, list[dict]]] = {}
     for r in rows:
@@ -96,13 +101,17 @@ def samples_to_threshold(rows: Iterable[dict], threshold: float = THRESHOLD, ite
     out = {}
     for init, seeds in sorted(by.items()):
         first: dict[str, int | None] = {}
+        pending = 0
         for seed in sorted(seeds):
             hit = [r for r in sorted(seeds[seed], key=lambda r: r["iteration"]) if r["normalized_return"] >= threshold]
+            if not hit and iteration is not None and max(r["iteration"] for r in seeds[seed]) < iteration:
+                pending += 1
+                continue
             first[str(seed)] = int(hit[0]["episodes"]) if hit else None
         reached = [v for v in first.values() if v is not None]
         med = float(np.median(reached)) if reached else None
         out[init] = {"threshold": threshold, "seeds": len(first), "reached": len(reached),
-                     "per_seed_episodes": first, "median_episodes": med}
+                     "per_seed_episodes": first, "median_episodes": med, "pending": pending}
         if steps_per_episode is not None:
             out[init]["median_env_steps"] = None if med is None else med * steps_per_episode
     return out
@@ -292,7 +301,8 @@ def arm_statistics(rows: Iterable[dict], init: str, iteration: int, reference: s
         out["vs_planner"] = compare_inits(rows, iteration, reference, init, reps, seed, level)
     mine = [r for r in rows if r["init"] == init]
     out["samples_to_threshold"] = samples_to_threshold(mine, threshold, iteration, steps_per_episode).get(
-        init, {"threshold": threshold, "seeds": 0, "reached": 0, "per_seed_episodes": {}, "median_episodes": None})
+        init, {"threshold": threshold, "seeds": 0, "reached": 0, "per_seed_episodes": {}, "median_episodes": None,
+               "pending": 0})
     out["statistics"] = bootstrap_settings(reps, seed, level)
     return out
 
