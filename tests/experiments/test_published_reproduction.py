@@ -59,6 +59,8 @@ def test_every_task_has_20_seeds_of_every_iteration_for_planner_and_random(publi
     md = (DOCS / "summary.md").read_text()
     for r in published["incomplete"]:
         assert f"- {r['task']}/sac/seed {r['seed']}: {r['rows']} of {r['of']} rows" in md
+        held = [x for x in RunStore(DOCS / r["task"]).rows() if (x["init"], x["seed"]) == (r["init"], r["seed"])]
+        assert len(held) == r["rows"], r  # the rows results.csv holds, not more or fewer
     assert "```bash\nplanboot reproduce" in (DOCS / "COMMAND.md").read_text()
 
 
