@@ -37,8 +37,6 @@ import json
 import shutil
 from pathlib import Path
 
-import numpy as np
-
 NOTES = "<!-- notes -->"
 
 
@@ -96,6 +94,8 @@ def carry_bootstrap(summary: dict, old: dict) -> dict[str, list[int]]:
     """Fill, in ``summary`` (in place), each arm's ``bootstrap`` block with ``old``'s entries for
     the seeds it lists as ``missing`` (their demonstrations are not in the run directory). Returns
     the seeds carried over, per arm; they are also listed in the block's ``carried_over``."""
+    from planboot.experiments.runner import bootstrap_means
+
     carried = {}
     for name, task in summary["tasks"].items():
         for key, arm in task["arms"].items():
@@ -112,8 +112,7 @@ def carry_bootstrap(summary: dict, old: dict) -> dict[str, list[int]]:
                 e for e in prev.get("longer_than_horizon", []) if any(e["demo"].endswith(f" of seed {s}") for s in seeds)]
             new["missing"] = [s for s in new["missing"] if s not in have]
             new["carried_over"] = seeds
-            new["planning_seconds_mean"] = float(np.mean([p["planning_seconds"] for p in new["per_seed"]]))
-            new["episodes_mean"] = float(np.mean([p["episodes"] for p in new["per_seed"]]))
+            new.update(bootstrap_means(new["per_seed"]))
             carried[key] = seeds
     return carried
 

@@ -650,9 +650,14 @@ def bootstrap_summary(out: Path, task: TaskSpec, init: str, seeds) -> dict:
     out_d = {"shared": bool(task.demos.shared) if init == "planner" else True, "per_seed": per_seed,
              "horizon": task.horizon, "longer_than_horizon": long, "missing": missing}
     if per_seed:
-        out_d["planning_seconds_mean"] = float(np.mean([p["planning_seconds"] for p in per_seed]))
-        out_d["episodes_mean"] = float(np.mean([p["episodes"] for p in per_seed]))
+        out_d.update(bootstrap_means(per_seed))
     return out_d
+
+
+def bootstrap_means(per_seed: list[dict]) -> dict:
+    """A bootstrap block's averages over its ``per_seed`` entries: planning wall time and demo episodes."""
+    return {"planning_seconds_mean": float(np.mean([p["planning_seconds"] for p in per_seed])),
+            "episodes_mean": float(np.mean([p["episodes"] for p in per_seed]))}
 
 
 def format_summary(summary: dict) -> str:
