@@ -306,7 +306,7 @@ def test_report_summarises_the_rows_a_run_holds_and_runs_nothing(reference, tmp_
 
     from planboot.cli import main
     from planboot.errors import RunDirectoryError
-    from planboot.experiments.reproduce import report, results_table
+    from planboot.experiments.reproduce import report, results_table, summary_markdown
 
     src, summary = reference
     out = tmp_path / "copy"
@@ -345,6 +345,9 @@ def test_report_summarises_the_rows_a_run_holds_and_runs_nothing(reference, tmp_
     md = (out / "summary.md").read_text()
     assert "| tball | random → PI²-CMA | 0 of 2 | " in md and "| no seed finished |" in md and "nan" not in md
     assert "| tball | random → PI²-CMA | 0 of 2 | no seed finished |" in results_table(part)
+    # read back from summary.json (the unfinished arm's final mean is null there, nan in memory): the same tables
+    stored = json.loads((out / "summary.json").read_text())
+    assert results_table(stored) == results_table(part) and summary_markdown(stored) == md
     assert (out / "tball" / "config.json").read_bytes() == config
     # another experiment in the directory: refused, naming the difference
     with pytest.raises(RunDirectoryError, match=r"--report: .* holds a different experiment \(iterations: stored 3, requested 4\)"):
@@ -357,7 +360,8 @@ def test_report_summarises_the_rows_a_run_holds_and_runs_nothing(reference, tmp_
         added = report(plan_reproduction(out=out, baselines=["ppo"], baseline_seeds=1, **TINY), log=lambda *a: None)
         assert {"task": "tball", "init": "ppo", "seed": 0, "rows": 0, "of": 4} in added["incomplete"]
         assert "tball/ppo" not in added["tasks"]["tball"]["arms"]
-        assert "| tball | SB3 PPO" in (out / "summary.md").read_text() and "| 0 (not run) |" in (out / "summary.md").read_text()
+        assert "| tball | SB3 PPO (from scratch) | 0 of 1 (not run) | – |" in (out / "summary.md").read_text()
+        assert "| tball | SB3 PPO (from scratch) | 0 of 1 | not run |" in results_table(added)
         assert (out / "tball" / "config.json").read_bytes() == config
 
 

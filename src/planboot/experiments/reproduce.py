@@ -21,6 +21,7 @@ iteration; the results equal an uninterrupted run's, whatever the executor and w
 from __future__ import annotations
 
 import contextlib
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -297,10 +298,11 @@ def summary_markdown(summary: dict) -> str:
         for init in inits:
             s = arms.get(f"{name}/{init}")
             label = (s or {}).get("method") or t["methods"].get(init, init)
-            if s is None or "final_mean" not in s:
-                lines.append(f"| {name} | {label} | 0 (not run) | – | – | – | – | – | – | – | – | – |")
+            state = _arm_state(s)
+            if state == "not run":
+                lines.append(f"| {name} | {label} | {_seeds_cell(s, t, init)} (not run) | – | – | – | – | – | – | – | – | – |")
                 continue
-            if not s.get("n_final", s["seeds"]):  # rows, but no seed at the final iteration yet
+            if state == "no seed finished":
                 lines.append(f"| {name} | {label} | {_seeds_cell(s, t, init)} | {s['iteration0_mean']:.3f} ± "
                              f"{s['iteration0_se']:.3f} | no seed finished | – | – | – | – | – | – | – |")
                 continue
@@ -339,11 +341,9 @@ def results_table(summary: dict) -> str:
         for init in inits:
             a = t["arms"].get(f"{name}/{init}")
             label = (a or {}).get("method") or t["methods"].get(init, init)
-            if a is None or a.get("final_mean") is None:
-                lines.append(f"| {name} | {label} | 0 | not run | | | | |")
-                continue
-            if not a.get("n_final", a["seeds"]):  # rows, but no seed at the final iteration yet
-                lines.append(f"| {name} | {label} | {_seeds_cell(a, t, init)} | no seed finished | | | | |")
+            state = _arm_state(a)
+            if state != "finished":
+                lines.append(f"| {name} | {label} | {_seeds_cell(a, t, init)} | {state} | | | | |")
                 continue
             vs = a.get("vs_planner") or {}
             poi = "" if vs.get("p_improvement") is None else f"{vs['p_improvement']:.2f}"
@@ -353,13 +353,34 @@ def results_table(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _seeds_cell(arm: dict, task: dict, init: str) -> str:
+def _n_final(arm: dict | None) -> int:
+    """How many of the arm's seeds reached the final iteration (0 for an arm with no rows). A
+    summary written before ``n_final`` was recorded: all its seeds, if it has a final mean."""
+    if not arm or not arm.get("seeds"):
+        return 0
+    if "n_final" in arm:
+        return int(arm["n_final"])
+    m = arm.get("final_mean")
+    return arm["seeds"] if m is not None and math.isfinite(m) else 0
+
+
+def _arm_state(arm: dict | None) -> str:
+    """``"not run"`` (no rows), ``"no seed finished"`` (rows, but no seed at the final iteration
+    yet) or ``"finished"`` (a seed at the final iteration at least: the final columns are over those).
+    The same for a summary in memory (an unfinished arm's final mean is nan) and one read back from
+    JSON (there it is null)."""
+    if not arm or not arm.get("seeds"):
+        return "not run"
+    return "finished" if _n_final(arm) else "no seed finished"
+
+
+def _seeds_cell(arm: dict | None, task: dict, init: str) -> str:
     """``"5"``, or ``"3 of 5"`` when only 3 of the arm's 5 seeds reached the final iteration (runs
-    still under way, or not begun): the final columns are over those 3. The 5 is the seeds the
-    experiment runs for the arm (``arm_seeds``), or, in a summary written before it was recorded,
-    the seeds that have rows."""
-    of = (task.get("arm_seeds") or {}).get(init, arm["seeds"])
-    n = arm.get("n_final", arm["seeds"])
+    still under way, or not begun): the final columns are over those 3; ``"0 of 5"`` for an arm with
+    no rows. The 5 is the seeds the experiment runs for the arm (``arm_seeds``), or, in a summary
+    written before it was recorded, the seeds that have rows."""
+    n = _n_final(arm)
+    of = (task.get("arm_seeds") or {}).get(init, (arm or {}).get("seeds", 0))
     return f"{of}" if n == of else f"{n} of {of}"
 
 
