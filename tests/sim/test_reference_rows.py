@@ -58,3 +58,24 @@ def test_rows_equal_the_branch_point_rows(name, tmp_path):
         assert float(r["return"]) == pytest.approx(float(q["return"]), rel=1e-6)
         assert float(r["normalized_return"]) == pytest.approx(float(q["normalized_return"]), abs=1e-5)
         assert float(r["object_final"]) == pytest.approx(float(q["object_final"]), abs=1e-8)
+
+
+def test_reference_dir_follows_the_cpu(monkeypatch):
+    """The helper itself: an AVX-512 target in any of numpy's loops picks the top files, none picks
+    ``avx2/`` (whatever ``add`` says); on Linux, its answer agrees with the CPU's own flags; and the
+    two kinds hold the same tasks."""
+    import numpy.lib.introspect as introspect
+
+    def report(*targets):
+        return {f"f{i}": {"float64": {"current": t, "available": [t]}} for i, t in enumerate(targets)}
+
+    for targets, want in [(("X86_V3", "X86_V4"), REFERENCE), (("X86_V3", "AVX512_SKX"), REFERENCE),
+                          (("X86_V3", "X86_V2"), REFERENCE / "avx2"), ((), REFERENCE / "avx2")]:
+        monkeypatch.setattr(introspect, "opt_func_info", lambda *a, _r=report(*targets), **k: _r)
+        assert reference_dir() == want, targets
+    monkeypatch.undo()
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.exists():
+        flags = {w for ln in cpuinfo.read_text().splitlines() if ln.startswith("flags") for w in ln.split()}
+        assert reference_dir() == (REFERENCE if "avx512f" in flags else REFERENCE / "avx2")
+    assert sorted(p.name for p in REFERENCE.glob("*.csv")) == sorted(p.name for p in (REFERENCE / "avx2").glob("*.csv"))
