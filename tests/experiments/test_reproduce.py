@@ -224,9 +224,13 @@ def test_rows_without_their_checkpoint_are_recomputed_and_checked(reference, tmp
     lines = (out / "tball" / "results.csv").read_text().splitlines(keepends=True)
     keep = [ln for ln in lines if not (",planner,1," in ln and int(ln.split(",")[3]) >= 2)]  # 2 of its 4 rows
     (out / "tball" / "results.csv").write_text("".join(keep))
-    summary = reproduce(plan_reproduction(out=out, **TINY), executor="serial", log=lambda *a: None)
+    said = []
+    summary = reproduce(plan_reproduction(out=out, **TINY), executor="serial", log=said.append)
     assert summary["failed"] == [] and summary["incomplete"] == []
     assert _rows(out) == _rows(reference[0])
+    start = next(m for m in said if m.startswith("reproducing "))
+    assert ("2 of " in start and "(1 unfinished run without its checkpoint: recomputed from its start, "
+            "2 stored rows checked)" in start), start
     assert (out / "tball" / "checkpoints" / "planner_seed1" / "iter_0003.npz").exists()
     assert not (out / "tball" / "checkpoints" / "planner_seed0").exists()  # finished: not recomputed
 
@@ -296,6 +300,34 @@ def test_the_time_left_counts_each_arms_own_rows_left():
     want = sac * (e.iterations + 1 - 10 + e.iterations + 1) / 2
     assert expected_seconds(plan, 2, left) == pytest.approx(max(want, sac * (e.iterations + 1)))
     assert expected_seconds(plan, 1, left) == pytest.approx(sac * (2 * e.iterations + 2 - 10))
+
+
+def test_the_time_left_counts_a_run_without_its_checkpoint_whole(tmp_path):
+    """Rows copied without their checkpoints (published results in a fresh checkout) are recomputed
+    from the run's start: the estimate counts that run whole, and the log line says so (it once
+    said "about 172 min" for three rounds of 76-min SAC runs on 2 workers, counting 7 stored rows
+    of two restarted runs as done)."""
+    from planboot.experiments.reproduce import expected_seconds, iteration_seconds, restarted_runs
+
+    plan = plan_reproduction(tasks=["drawer"], seeds=1, baselines=["sac"], baseline_seeds=3, out=tmp_path)
+    (e,) = plan.experiments
+    store = RunStore(plan.run_dir(e))
+    # planner, random and SAC seed 0 finished (no checkpoints kept); SAC seed 1 at 10 rows with its
+    # checkpoint, seed 2 at 7 rows without
+    rows = ([{"task": "drawer", "init": i, "seed": s, "iteration": k} for i, s in e.runs()
+             if i != "sac" or s == 0 for k in range(e.iterations + 1)]
+            + [{"task": "drawer", "init": "sac", "seed": 1, "iteration": k} for k in range(10)]
+            + [{"task": "drawer", "init": "sac", "seed": 2, "iteration": k} for k in range(7)])
+    ckpt = store.checkpoint_path("sac", 1, 9)
+    ckpt.parent.mkdir(parents=True)
+    ckpt.write_bytes(b"")
+    assert restarted_runs([(e, store)], rows) == {("drawer", "sac", 2)}
+    sac = iteration_seconds(e, "sac")
+    n = e.iterations + 1
+    assert expected_seconds(plan, 1, rows, restarted_runs([(e, store)], rows)) == pytest.approx(sac * (n - 10 + n))
+    assert expected_seconds(plan, 1, rows) == pytest.approx(sac * (n - 10 + n - 7))  # without: 7 rows short
+    ckpt.unlink()  # now seed 1 restarts too
+    assert restarted_runs([(e, store)], rows) == {("drawer", "sac", 1), ("drawer", "sac", 2)}
 
 
 def test_report_summarises_the_rows_a_run_holds_and_runs_nothing(reference, tmp_path, capsys):

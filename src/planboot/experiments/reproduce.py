@@ -122,20 +122,41 @@ def rows_per_run(rows) -> dict[tuple[str, str, int], int]:
     return have
 
 
-def expected_seconds(plan: Plan, workers: int, rows=()) -> float:
+def expected_seconds(plan: Plan, workers: int, rows=(), restart=()) -> float:
     """Expected wall time of what is left, from the measured per-iteration costs of each run's arm,
     spread over ``workers``: each (task, init, seed) run's iterations without a stored row in
     ``rows`` (``stored_rows``). Counting what is left per arm, not as a share of all iterations,
-    matters on a resume: the rows left are often one costly arm's (SAC's), not the average's."""
+    matters on a resume: the rows left are often one costly arm's (SAC's), not the average's.
+    ``restart``: the unfinished runs that go again from their start (:func:`restarted_runs`: their
+    stored rows are recomputed and checked), counted whole."""
     have = rows_per_run(rows)
+    restart = set(restart)
     work, longest = 0.0, 0.0
     for e in plan.experiments:
         for init, seed in e.runs():
-            left = max(e.iterations + 1 - have.get((e.task.name, init, seed), 0), 0)
+            key = (e.task.name, init, seed)
+            left = e.iterations + 1 if key in restart else max(e.iterations + 1 - have.get(key, 0), 0)
             one = iteration_seconds(e, init) * left
             work += one
             longest = max(longest, one)
     return max(work / max(workers, 1), longest)
+
+
+def restarted_runs(stores, rows) -> set[tuple[str, str, int]]:
+    """The unfinished (task, init, seed) runs of ``stores`` (experiment, store) whose stored
+    ``rows`` lack the checkpoint of their last iteration (a run directory copied without its
+    ``checkpoints/``, e.g. from published results): a resume recomputes them from their start."""
+    last: dict[tuple[str, str, int], int] = {}
+    for r in rows:
+        key = (r["task"], r["init"], r["seed"])
+        last[key] = max(last.get(key, -1), r["iteration"])
+    out = set()
+    for e, store in stores:
+        for init, seed in e.runs():
+            it = last.get((e.task.name, init, seed))
+            if it is not None and it < e.iterations and not store.checkpoint_path(init, seed, it).exists():
+                out.add((e.task.name, init, seed))
+    return out
 
 
 def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: str | None = None,
@@ -163,13 +184,18 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
         have = stored_rows(stores)
         done = len(have)
         n_workers = workers if executor != "serial" else 1
-        eta = expected_seconds(plan, n_workers, have)
+        restart = restarted_runs(stores, have)
+        eta = expected_seconds(plan, n_workers, have, restart)
         eta_text = f"{eta / 60:.0f} min" if eta >= 90 else f"{eta:.0f} s"
         budgets = ", ".join(f"{e.task.name} {plural(len(e.seeds), 'seed')} x {plural(e.iterations, 'iteration')}"
                             + "".join(f", {i} {len(s)}" for i, s in e.arm_seeds) for e in plan.experiments)
         log(f"reproducing {', '.join(e.task.name for e in plan.experiments)}: {len(jobs)} runs ({budgets}), "
-            f"{total - done} of {total} iterations to go on {plural(n_workers, executor + ' worker')}; "
-            f"expected about {eta_text} (from measured per-iteration costs)")
+            f"{total - done} of {total} iterations to go on {plural(n_workers, executor + ' worker')}"
+            + (f" ({plural(len(restart), 'unfinished run')} without {'its' if len(restart) == 1 else 'their'} "
+               f"checkpoint: recomputed from {'its' if len(restart) == 1 else 'their'} start, "
+               f"{plural(sum(n for k, n in rows_per_run(have).items() if k in restart), 'stored row')} checked)"
+               if restart else "")
+            + f"; expected about {eta_text} (from measured per-iteration costs)")
         progress = Progress(total, "reproduce")
         finals = {(e.task.name, i, s): e.iterations for e in plan.experiments for i, s in e.runs()}
 
