@@ -14,8 +14,8 @@ With ``--readme README.md`` the results table between that file's ``<!-- MARKER 
 generated from the copied summary (``experiments.reproduce.results_table``; a test checks that
 README.md holds it).
 
-With ``--partial`` the task directories' resume state is copied too (``checkpoints/``: each run's
-newest, see ``--checkpoints last``), so that a later session can finish the runs on a fresh clone:
+With ``--partial`` the task directories' resume state is copied too (``checkpoints/``: each
+unfinished run's newest, see ``--checkpoints last``; finished runs need none), so that a later session can finish the runs on a fresh clone:
 copy the directory back into ``runs/`` and rerun the command (demonstrations are re-planned, the
 same ones: planning is seeded).
 
@@ -70,8 +70,8 @@ def main() -> None:
         for name in ("results.csv", "config.json"):
             shutil.copy2(src / task / name, dest / task / name)
         engines.add(json.loads((src / task / "config.json").read_text())["experiment"]["task"]["sim"]["engine"])
-        if args.partial and (src / task / "checkpoints").exists():
-            shutil.copytree(src / task / "checkpoints", dest / task / "checkpoints", dirs_exist_ok=True)
+        if args.partial:
+            copy_resume_state(src / task, dest / task, [r for r in summary.get("incomplete", []) if r["task"] == task])
     lines = ["# How this reproduction was made", "", "```bash", args.command, "```", "",
              f"- engine: {', '.join(sorted(engines))}",
              (f"- executor: {summary.get('executor')}, {summary.get('workers')} workers" if summary.get("executor")
@@ -88,6 +88,22 @@ def main() -> None:
     for arm, seeds in carried.items():
         print(f"{arm}: bootstrap of seeds {', '.join(map(str, seeds))} carried over from {dest / 'summary.json'}")
     print(f"wrote {dest}")
+
+
+def copy_resume_state(src: Path, dest: Path, unfinished: list[dict]) -> None:
+    """Copy, from task directory ``src`` to ``dest``, the checkpoint of each ``unfinished`` run
+    (the summary's ``incomplete`` entries) at its last stored row: what a resume goes on from.
+    Finished runs are skipped on a resume, so theirs are not copied (an SAC run's is 30 MB)."""
+    from planboot.experiments.store import RunStore
+
+    have, out = RunStore(src), RunStore(dest)
+    for r in unfinished:
+        last = max((x["iteration"] for x in have.rows() if (x["init"], x["seed"]) == (r["init"], r["seed"])), default=None)
+        if last is None or not have.checkpoint_path(r["init"], r["seed"], last).exists():
+            continue
+        to = out.checkpoint_path(r["init"], r["seed"], last)
+        to.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(have.checkpoint_path(r["init"], r["seed"], last), to)
 
 
 def carry_bootstrap(summary: dict, old: dict) -> dict[str, list[int]]:

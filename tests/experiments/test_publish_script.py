@@ -78,3 +78,26 @@ def test_a_first_publication_writes_the_run_directorys_summary_as_it_is(publish,
     publish.main()
     assert json.loads((dest / "summary.json").read_text()) == _summary(new)
     assert "<!-- notes -->" not in (dest / "COMMAND.md").read_text()
+
+
+def test_partial_copies_only_the_unfinished_runs_resume_state(publish, tmp_path, monkeypatch):
+    """--partial: the checkpoint each unfinished run resumes from (its last stored row's), not the
+    finished runs' (skipped on a resume) nor older ones."""
+    src = _run_dir(tmp_path / "run", None)
+    rows = ["task,init,seed,iteration,episodes,return,normalized_return,success,object_final,left_tee"]
+    rows += [f"drawer,{i},{s},{k},{k + 1},-1.0,0.5,0,0.1," for i, s, n in [("random", 0, 4), ("sac", 1, 2)] for k in range(n)]
+    (src / "drawer" / "results.csv").write_text("\n".join(rows) + "\n")
+    summary = json.loads((src / "summary.json").read_text())
+    summary["incomplete"] = [{"task": "drawer", "init": "sac", "seed": 1, "rows": 2, "of": 4},
+                             {"task": "drawer", "init": "sac", "seed": 2, "rows": 0, "of": 4}]
+    (src / "summary.json").write_text(json.dumps(summary))
+    for name in ("random_seed0/iter_0003.npz", "sac_seed1/iter_0000.npz", "sac_seed1/iter_0001.npz"):
+        (src / "drawer" / "checkpoints" / name).parent.mkdir(parents=True, exist_ok=True)
+        (src / "drawer" / "checkpoints" / name).write_bytes(name.encode())
+    dest = tmp_path / "published"
+    monkeypatch.setattr(sys, "argv", ["publish_reproduction.py", str(src), str(dest), "--partial",
+                                      "--command", "planboot reproduce --engine mujoco"])
+    publish.main()
+    got = sorted(p.relative_to(dest).as_posix() for p in (dest / "drawer").rglob("*.npz"))
+    assert got == ["drawer/checkpoints/sac_seed1/iter_0001.npz"]
+    assert (dest / got[0]).read_bytes() == b"sac_seed1/iter_0001.npz"
