@@ -229,7 +229,7 @@ def test_rows_without_their_checkpoint_are_recomputed_and_checked(reference, tmp
     assert summary["failed"] == [] and summary["incomplete"] == []
     assert _rows(out) == _rows(reference[0])
     start = next(m for m in said if m.startswith("reproducing "))
-    assert ("2 of " in start and "(1 unfinished run without its checkpoint: recomputed from its start, "
+    assert ("), 4 of " in start and "(1 unfinished run without its checkpoint: recomputed from its start, "
             "2 stored rows checked)" in start), start
     assert (out / "tball" / "checkpoints" / "planner_seed1" / "iter_0003.npz").exists()
     assert not (out / "tball" / "checkpoints" / "planner_seed0").exists()  # finished: not recomputed
@@ -307,7 +307,7 @@ def test_the_time_left_counts_a_run_without_its_checkpoint_whole(tmp_path):
     from the run's start: the estimate counts that run whole, and the log line says so (it once
     said "about 172 min" for three rounds of 76-min SAC runs on 2 workers, counting 7 stored rows
     of two restarted runs as done)."""
-    from planboot.experiments.reproduce import expected_seconds, iteration_seconds, restarted_runs
+    from planboot.experiments.reproduce import expected_seconds, iteration_seconds, restarted_runs, rows_done
 
     plan = plan_reproduction(tasks=["drawer"], seeds=1, baselines=["sac"], baseline_seeds=3, out=tmp_path)
     (e,) = plan.experiments
@@ -326,6 +326,13 @@ def test_the_time_left_counts_a_run_without_its_checkpoint_whole(tmp_path):
     n = e.iterations + 1
     assert expected_seconds(plan, 1, rows, restarted_runs([(e, store)], rows)) == pytest.approx(sac * (n - 10 + n))
     assert expected_seconds(plan, 1, rows) == pytest.approx(sac * (n - 10 + n - 7))  # without: 7 rows short
+    # progress counts seed 2's stored rows only as its recomputation reaches them (a checkpoint each)
+    restart = restarted_runs([(e, store)], rows)
+    assert len(rows_done([(e, store)], rows, restart)) == len(rows) - 7
+    ckpt2 = store.checkpoint_path("sac", 2, 3)
+    ckpt2.parent.mkdir(parents=True)
+    ckpt2.write_bytes(b"")
+    assert len(rows_done([(e, store)], rows, restart)) == len(rows) - 3
     ckpt.unlink()  # now seed 1 restarts too
     assert restarted_runs([(e, store)], rows) == {("drawer", "sac", 1), ("drawer", "sac", 2)}
 

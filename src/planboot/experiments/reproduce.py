@@ -159,6 +159,18 @@ def restarted_runs(stores, rows) -> set[tuple[str, str, int]]:
     return out
 
 
+def rows_done(stores, rows, restart) -> list[dict]:
+    """The stored ``rows`` that count as done for progress: all but those of a ``restart`` run
+    (:func:`restarted_runs`) that its recomputation has not reached yet (it writes a checkpoint at
+    each row that came out again, and newer rows only after them)."""
+    where = {(e.task.name, init, seed): store for e, store in stores for init, seed in e.runs()}
+    reached = {}
+    for key in restart:
+        newest = where[key].newest_checkpoint(key[1], key[2])
+        reached[key] = -1 if newest is None else newest
+    return [r for r in rows if (k := (r["task"], r["init"], r["seed"])) not in reached or r["iteration"] <= reached[k]]
+
+
 def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: str | None = None,
               log=print, checkpoints: str | None = "last", trackers=None) -> dict:
     """Run (or resume) every run of ``plan``; write the figure and the summaries; return the summary.
@@ -182,9 +194,9 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
         jobs.sort(key=lambda j: -per_it[(j.task.name, j.init)] * (j.iterations + 1))
         total = sum(len(e.runs()) * (e.iterations + 1) for e in plan.experiments)
         have = stored_rows(stores)
-        done = len(have)
-        n_workers = workers if executor != "serial" else 1
         restart = restarted_runs(stores, have)
+        done = len(rows_done(stores, have, restart))
+        n_workers = workers if executor != "serial" else 1
         eta = expected_seconds(plan, n_workers, have, restart)
         eta_text = f"{eta / 60:.0f} min" if eta >= 90 else f"{eta:.0f} s"
         budgets = ", ".join(f"{e.task.name} {plural(len(e.seeds), 'seed')} x {plural(e.iterations, 'iteration')}"
@@ -202,7 +214,7 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
         work = sum(per_it[(e.task.name, i)] * (e.iterations + 1) for e in plan.experiments for i, _ in e.runs())
 
         def poll():
-            mine = stored_rows(stores)
+            mine = rows_done(stores, stored_rows(stores), restart)
             finished = {(r["task"], r["init"], r["seed"]) for r in mine
                         if finals[(r["task"], r["init"], r["seed"])] == r["iteration"]}
             done_work = sum(per_it[(r["task"], r["init"])] for r in mine) / work

@@ -475,6 +475,11 @@ class RunStore:
     def checkpoint_path(self, init: str, seed: int, iteration: int) -> Path:
         return self.root / "checkpoints" / f"{init}_seed{seed}" / f"iter_{iteration:04d}.npz"
 
+    def newest_checkpoint(self, init: str, seed: int) -> int | None:
+        """The iteration of (init, seed)'s newest checkpoint on disk, or None."""
+        its = [int(f.stem[len("iter_"):]) for f in self.checkpoint_path(init, seed, 0).parent.glob("iter_*.npz")]
+        return max(its, default=None)
+
     def save_checkpoint(self, init: str, seed: int, iteration: int, arrays: dict, row: dict | None = None) -> None:
         """Write an iteration's checkpoint; ``row`` (its results.csv row) goes in it too, so that a
         row lost or torn after its checkpoint was written is restored from it (:meth:`restore_row`)."""
