@@ -41,11 +41,14 @@ nav:
   - Code layout and what is not here yet: layout.md
 
 # hooks.py generates the reference pages; it is not a page itself
+# checkpoints/: a reproduction published part-way (scripts/publish_reproduction.py --partial)
+# carries its unfinished runs' checkpoints to resume from; resume state, not pages
 exclude_docs: |
   hooks.py
   griffe_roles.py
   hardware_protocol/summary.md
   __pycache__/
+  checkpoints/
 
 hooks:
   - docs/hooks.py
