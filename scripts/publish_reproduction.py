@@ -97,8 +97,11 @@ def copy_resume_state(src: Path, dest: Path, unfinished: list[dict]) -> None:
     from planboot.experiments.store import RunStore
 
     have, out = RunStore(src), RunStore(dest)
+    last_of: dict[tuple[str, int], int] = {}
+    for x in have.rows() if unfinished else ():  # read once, not once per run
+        last_of[(x["init"], x["seed"])] = max(last_of.get((x["init"], x["seed"]), -1), x["iteration"])
     for r in unfinished:
-        last = max((x["iteration"] for x in have.rows() if (x["init"], x["seed"]) == (r["init"], r["seed"])), default=None)
+        last = last_of.get((r["init"], r["seed"]))
         if last is None or not have.checkpoint_path(r["init"], r["seed"], last).exists():
             continue
         to = out.checkpoint_path(r["init"], r["seed"], last)
