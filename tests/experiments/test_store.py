@@ -301,6 +301,20 @@ def test_checkpoint_overwrite_and_missing(tmp_path):
     assert store.load_checkpoint("demo", 1, 1) is None
 
 
+def test_a_run_restarts_when_its_last_rows_checkpoint_is_missing(tmp_path):
+    """The one rule for recomputing a run from its start, which the runner and the reproduction's
+    estimate share: rows stored, the checkpoint of the last one missing (an older one does not help:
+    the run cannot go on from there without repeating stored rows)."""
+    store = RunStore(tmp_path)
+    assert not store.restarts("demo", 0, None)  # no rows: a fresh start, not a restart
+    assert store.restarts("demo", 0, 3)  # rows copied without checkpoints/
+    store.save_checkpoint("demo", 0, 2, {"x": np.arange(3)})
+    assert store.restarts("demo", 0, 3)  # only an older checkpoint
+    store.save_checkpoint("demo", 0, 3, {"x": np.arange(3)})
+    assert not store.restarts("demo", 0, 3)  # goes on from iteration 3
+    assert store.restarts("demo", 1, 3)  # another seed's checkpoint is not this one's
+
+
 def test_added_arms_extend_the_run_directory(tmp_path):
     # the same experiment with more arms: accepted, config.json updated, the stored rows kept
     store = RunStore(tmp_path)

@@ -143,9 +143,8 @@ def expected_seconds(plan: Plan, workers: int, rows=(), restart=()) -> float:
 
 
 def restarted_runs(stores, rows) -> set[tuple[str, str, int]]:
-    """The unfinished (task, init, seed) runs of ``stores`` (experiment, store) whose stored
-    ``rows`` lack the checkpoint of their last iteration (a run directory copied without its
-    ``checkpoints/``, e.g. from published results): a resume recomputes them from their start."""
+    """The unfinished (task, init, seed) runs of ``stores`` (experiment, store) that a resume
+    recomputes from their start (:meth:`RunStore.restarts`, the runner's own rule)."""
     last: dict[tuple[str, str, int], int] = {}
     for r in rows:
         key = (r["task"], r["init"], r["seed"])
@@ -154,7 +153,7 @@ def restarted_runs(stores, rows) -> set[tuple[str, str, int]]:
     for e, store in stores:
         for init, seed in e.runs():
             it = last.get((e.task.name, init, seed))
-            if it is not None and it < e.iterations and not store.checkpoint_path(init, seed, it).exists():
+            if it is not None and it < e.iterations and store.restarts(init, seed, it):
                 out.add((e.task.name, init, seed))
     return out
 

@@ -277,8 +277,7 @@ def _run_from(task, init, seed, iterations, out, store, gui, on_row, done, confi
     # rows stored without the checkpoint to go on from (a run directory copied without its
     # checkpoints/, e.g. from published results): the run is recomputed from its start, and each
     # stored row must come out again, digit for digit (same seed, same numbers), before any is added
-    recheck = ({r["iteration"]: r for r in done}
-               if done and not store.checkpoint_path(init, seed, last).exists() else {})
+    recheck = {r["iteration"]: r for r in done} if store.restarts(init, seed, last) else {}
 
     def resume():
         if not done or recheck:

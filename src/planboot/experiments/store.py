@@ -475,6 +475,14 @@ class RunStore:
     def checkpoint_path(self, init: str, seed: int, iteration: int) -> Path:
         return self.root / "checkpoints" / f"{init}_seed{seed}" / f"iter_{iteration:04d}.npz"
 
+    def restarts(self, init: str, seed: int, last: int | None) -> bool:
+        """Whether resuming (init, seed), whose stored rows reach iteration ``last`` (None: no rows),
+        recomputes the run from its start: its rows are stored without the checkpoint of their last
+        iteration (a run directory copied without ``checkpoints/``, e.g. from published results).
+        The runner then checks each stored row as it comes out again; the reproduction's estimate
+        counts the run whole."""
+        return last is not None and not self.checkpoint_path(init, seed, last).exists()
+
     def newest_checkpoint(self, init: str, seed: int) -> int | None:
         """The iteration of (init, seed)'s newest checkpoint on disk, or None."""
         its = [int(f.stem[len("iter_"):]) for f in self.checkpoint_path(init, seed, 0).parent.glob("iter_*.npz")]
