@@ -66,8 +66,9 @@ def test_iqm_ci_contains_the_estimate_is_deterministic_and_leaves_numpys_global_
     # another bootstrap seed draws other resamples (the interval moves a little, the point does not)
     other = stats.iqm_ci(x, seed=1)
     assert other[0] == point and other != first
-    # one seed, or no spread: every resample is the same array, so the interval is the point
-    assert stats.iqm_ci([0.4]) == (0.4, 0.4, 0.4) and stats.iqm_ci([0.2, 0.2]) == (0.2, 0.2, 0.2)
+    # no spread: every resample is the same array, so the interval is the point; one seed: none
+    assert stats.iqm_ci([0.2, 0.2]) == (0.2, 0.2, 0.2)
+    assert stats.iqm_ci([0.4]) == (0.4, None, None)
     assert stats.iqm_ci([]) is None
 
 
@@ -85,6 +86,9 @@ def test_probability_of_improvement():
     assert p == pytest.approx(4.5 / 8, rel=1e-12) and 0.0 <= lo <= p <= hi <= 1.0
     assert stats.probability_of_improvement([1.0, 2.0, 3.0, 4.0], [2.0, 2.5]) == (p, lo, hi)
     assert stats.probability_of_improvement([], b) is None
+    # an arm of one seed: the point (rliable's), no interval
+    assert stats.probability_of_improvement(a, [0.9]) == (0.375, None, None)  # 0.95 above, 0.9 tied: 1.5 of 4
+    assert stats.probability_of_improvement([0.9], b) == (1.0, None, None)
 
 
 def test_the_resamples_are_scored_with_rliables_probability_of_improvement():
@@ -249,6 +253,25 @@ def test_format_summary_has_an_iqm_column():
     lo, hi = s["drawer/ppo"]["final_iqm_ci"]
     ppo = next(line for line in lines if line.startswith("drawer     ppo"))
     assert f"{s['drawer/ppo']['final_iqm']:.3f} [{lo:.3f}, {hi:.3f}]" in ppo
+
+
+def test_an_arm_of_one_seed_shows_its_estimates_without_an_interval():
+    """A bootstrap of one seed only returns that seed: the summaries print its IQM and P(planner >
+    arm) with "no CI", not a zero-width interval that reads as certainty."""
+    rows = [r for r in _three_arms() if r["init"] != "ppo" or r["seed"] == 0]
+    s = summarise(rows, iteration_final=2, steps_per_episode=50)
+    ppo = s["drawer/ppo"]
+    assert ppo["seeds"] == 1 and ppo["final_iqm_ci"] is None and ppo["vs_planner"]["p_improvement_ci"] is None
+    assert ppo["final_iqm"] == pytest.approx(FINAL["ppo"][0]) and ppo["vs_planner"]["p_improvement"] is not None
+    assert s["drawer/planner"]["final_iqm_ci"] is not None  # the other arms keep theirs
+    line = next(line for line in format_summary(s).splitlines() if line.startswith("drawer     ppo"))
+    assert f"{ppo['final_iqm']:.3f} (no CI: one seed)" in line
+    summary = {"tasks": {"drawer": {"methods": {}, "inits": ["planner", "random", "ppo"], "arms": s,
+                                    "final_test": stats.compare_inits(rows, 2)}},
+               "statistics": {**stats.bootstrap_settings(), "threshold": 0.8, "reference": "planner"}, "failed": []}
+    cells = next(line for line in summary_markdown(summary).splitlines() if line.startswith("| drawer | ppo")).split(" | ")
+    assert cells[5] == f"{ppo['final_iqm']:.3f} (no CI: one seed)"
+    assert cells[9] == f"{ppo['vs_planner']['p_improvement']:.2f} (no CI: one seed)"
 
 
 def _loaded_after(imports: str) -> list[str]:

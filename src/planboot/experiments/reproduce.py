@@ -30,7 +30,7 @@ from planboot.experiments.executors import execute
 from planboot.experiments.runner import (
     Experiment, Progress, finish_run, jobs_of, make_experiment, plural, run_job, start_run, stored_rows,
 )
-from planboot.experiments.stats import REFERENCE, THRESHOLD, bootstrap_settings, compare_inits
+from planboot.experiments.stats import REFERENCE, THRESHOLD, bootstrap_settings, compare_inits, estimate_text
 from planboot.experiments.store import RunStore
 from planboot.io import atomic_write_bytes, atomic_write_json
 from planboot.registry import method_label, method_labels
@@ -422,8 +422,7 @@ def _seeds_cell(arm: dict | None, task: dict, init: str) -> str:
 
 
 def _iqm_cell(arm: dict) -> str:
-    v, ci = arm.get("final_iqm"), arm.get("final_iqm_ci")
-    return "–" if v is None or ci is None else f"{v:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]"
+    return estimate_text(arm.get("final_iqm"), arm.get("final_iqm_ci"))
 
 
 def _samples_cell(s: dict | None) -> str:
@@ -439,12 +438,7 @@ def _samples_cell(s: dict | None) -> str:
 
 
 def _poi_cell(vs: dict | None) -> str:
-    if not vs:
-        return ""
-    if vs.get("p_improvement") is None:
-        return "–"
-    lo, hi = vs["p_improvement_ci"]
-    return f"{vs['p_improvement']:.2f} [{lo:.2f}, {hi:.2f}]"
+    return "" if not vs else estimate_text(vs.get("p_improvement"), vs.get("p_improvement_ci"), digits=2)
 
 
 def _welch_cell(vs: dict | None) -> str:

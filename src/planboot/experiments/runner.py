@@ -22,6 +22,7 @@ from planboot import __version__
 from planboot.errors import ConfigError, PlanbootError
 from planboot.experiments.executors import Failure, Job, error_text, execute
 from planboot.experiments.ppb import run_ppb, success_criterion
+from planboot.experiments.stats import estimate_text
 from planboot.experiments.store import RunStore, summarise
 from planboot.io import atomic_write_json
 from planboot.registry import (
@@ -675,10 +676,11 @@ def format_summary(summary: dict) -> str:
         if "final_mean" not in s:  # every seed of this arm failed
             lines.append(f"{s['task']:<10} {s.get('method', s['init']):<{w}} {0:>5}  (no completed run)")
             continue
+        iqm = estimate_text(s.get("final_iqm"), s.get("final_iqm_ci"))
         line = (
             f"{s['task']:<10} {s.get('method', s['init']):<{w}} {s['seeds']:>5}  "
             f"{s['iteration0_mean']:>8.3f} ± {s['iteration0_se']:<6.3f}  "
-            f"{s['final_mean']:>8.3f} ± {s['final_se']:<6.3f}  {_iqm_text(s):<24}  "
+            f"{s['final_mean']:>8.3f} ± {s['final_se']:<6.3f}  {iqm:<24}  "
             f"{s['iteration0_object_mean']:>7.3f} → {s['final_object_mean']:<6.3f} {s['final_success_rate']:>{len(head)}.0%}"
         )
         if free:
@@ -707,8 +709,3 @@ def format_summary(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def _iqm_text(arm: dict) -> str:
-    """``"0.812 [0.790, 0.840]"``: an arm's final IQM and its CI (summary keys ``final_iqm``,
-    ``final_iqm_ci``), "–" without them."""
-    v, ci = arm.get("final_iqm"), arm.get("final_iqm_ci")
-    return "–" if v is None or ci is None else f"{v:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]"

@@ -158,19 +158,22 @@ def iqm(scores) -> float | None:
 
 
 def iqm_ci(scores, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED,
-           level: float = CI_LEVEL) -> tuple[float, float, float] | None:
+           level: float = CI_LEVEL) -> tuple[float, float | None, float | None] | None:
     """``(iqm, low, high)``: the IQM of ``scores`` and its ``level`` percentile interval from
     ``rliable.library.get_interval_estimates`` (stratified bootstrap over seeds, ``reps``
     resamples, NumPy's global RNG seeded with ``seed`` for the call and restored after it).
 
-    When every score is the same (one seed, say) every resample is that array, so the interval is
-    the point itself: returned without resampling. None for no scores.
+    When every score is the same (seeds that all end at 1.0, say) every resample is that array, so
+    the interval is the point itself: returned without resampling. One score has no interval, since
+    each of its resamples is that one seed again: ``(iqm, None, None)``. None for no scores.
     """
     x = _column(scores)
     if x.size == 0:
         return None
     library, metrics = _rliable()
     point = float(metrics.aggregate_iqm(x))
+    if x.size == 1:
+        return point, None, None
     if np.ptp(x) == 0:
         return point, point, point
     with _global_numpy_seed(seed):
@@ -178,6 +181,22 @@ def iqm_ci(scores, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED,
                                                reps=reps, confidence_interval_size=level)
     lo, hi = np.asarray(ci["arm"], dtype=float).ravel()
     return point, float(lo), float(hi)
+
+
+def _interval(estimate) -> list[float] | None:
+    """The [low, high] of an :func:`iqm_ci` or :func:`probability_of_improvement` result for a
+    summary; None where it has none (no scores, or one seed)."""
+    return None if estimate is None or estimate[1] is None else list(estimate[1:])
+
+
+def estimate_text(value, interval, digits: int = 3) -> str:
+    """``"0.812 [0.790, 0.840]"``: a point estimate and its interval as the summaries print them;
+    ``"0.947 (no CI: one seed)"`` where the interval is undefined, "–" without an estimate."""
+    if value is None:
+        return "–"
+    if interval is None:
+        return f"{value:.{digits}f} (no CI: one seed)"
+    return f"{value:.{digits}f} [{interval[0]:.{digits}f}, {interval[1]:.{digits}f}]"
 
 
 def improvement_fraction(scores_x: np.ndarray, scores_y: np.ndarray) -> float:
@@ -194,7 +213,7 @@ def improvement_fraction(scores_x: np.ndarray, scores_y: np.ndarray) -> float:
 
 
 def probability_of_improvement(x, y, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED,
-                               level: float = CI_LEVEL) -> tuple[float, float, float] | None:
+                               level: float = CI_LEVEL) -> tuple[float, float | None, float | None] | None:
     """``(p, low, high)``: P(X > Y) + ½ P(X = Y) for a seed of arm ``x`` against a seed of arm
     ``y`` (the point: ``rliable.metrics.probability_of_improvement``), and its ``level`` percentile
     interval from ``rliable.library.get_interval_estimates`` with the two arms resampled
@@ -204,6 +223,7 @@ def probability_of_improvement(x, y, reps: int = BOOTSTRAP_REPS, seed: int = BOO
     identical arms.
 
     When neither arm varies every resample is the same pair, so the interval is the point itself.
+    An arm of one seed leaves no interval (its resamples are that seed again): ``(p, None, None)``.
     None if either arm has no scores.
     """
     a, b = _column(x), _column(y)
@@ -211,6 +231,8 @@ def probability_of_improvement(x, y, reps: int = BOOTSTRAP_REPS, seed: int = BOO
         return None
     library, metrics = _rliable()
     point = float(metrics.probability_of_improvement(a, b))
+    if a.size == 1 or b.size == 1:
+        return point, None, None
     if np.ptp(a) == 0 and np.ptp(b) == 0:
         return point, point, point
     with _global_numpy_seed(seed):
@@ -256,7 +278,7 @@ def compare_inits(rows: Iterable[dict], iteration: int, a: str = REFERENCE, b: s
     """Init ``a`` against init ``b`` on the normalised return at ``iteration`` (one value per seed):
     the arms' sizes and means, :func:`significance_tests` (Welch t, Mann-Whitney U; undefined → None and a
     note) and :func:`probability_of_improvement` P(a > b) with its CI (``p_improvement``,
-    ``p_improvement_ci`` = [low, high]; None if an arm has no seeds). See :func:`compare_arms`
+    ``p_improvement_ci`` = [low, high]; None if an arm has no seeds, the CI None if one has one). See :func:`compare_arms`
     for ``a`` against every other arm."""
     scores = final_scores(rows, iteration)
     x, y = scores.get(a, np.empty(0)), scores.get(b, np.empty(0))
@@ -264,7 +286,7 @@ def compare_inits(rows: Iterable[dict], iteration: int, a: str = REFERENCE, b: s
            "mean_a": _f(np.mean(x)) if len(x) else None, "mean_b": _f(np.mean(y)) if len(y) else None}
     out.update(significance_tests(x, y))
     poi = probability_of_improvement(x, y, reps, seed, level)
-    out.update(p_improvement=None if poi is None else poi[0], p_improvement_ci=None if poi is None else list(poi[1:]))
+    out.update(p_improvement=None if poi is None else poi[0], p_improvement_ci=_interval(poi))
     return out
 
 
@@ -285,7 +307,8 @@ def arm_statistics(rows: Iterable[dict], init: str, iteration: int, reference: s
                    reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED, level: float = CI_LEVEL) -> dict:
     """What a summary adds for arm ``init`` of one task's ``rows`` at its final ``iteration``:
 
-    - ``final_iqm`` and ``final_iqm_ci`` ([low, high]): :func:`iqm_ci` of the normalised return;
+    - ``final_iqm`` and ``final_iqm_ci`` ([low, high], None for one seed): :func:`iqm_ci` of the
+      normalised return;
     - ``vs_planner`` (only for an arm other than ``reference``, when the task has ``reference``
       rows): :func:`compare_inits` of ``reference`` against this arm, P(reference > arm) included;
     - ``samples_to_threshold``: :func:`samples_to_threshold` of this arm up to ``iteration``;
@@ -296,7 +319,7 @@ def arm_statistics(rows: Iterable[dict], init: str, iteration: int, reference: s
     rows = list(rows)
     scores = final_scores(rows, iteration).get(init, np.empty(0))
     est = iqm_ci(scores, reps, seed, level)
-    out = {"final_iqm": None if est is None else est[0], "final_iqm_ci": None if est is None else list(est[1:])}
+    out = {"final_iqm": None if est is None else est[0], "final_iqm_ci": _interval(est)}
     if init != reference and any(r["init"] == reference for r in rows):
         out["vs_planner"] = compare_inits(rows, iteration, reference, init, reps, seed, level)
     mine = [r for r in rows if r["init"] == init]
