@@ -32,3 +32,19 @@ def engine(request):
 
         pytest.importorskip("mujoco")
     return request.param
+
+
+# the test modules that start Ray (a local instance or a `ray start` cluster)
+RAY_MODULES = {"tests/experiments/test_ray_cluster.py", "tests/experiments/test_reproduce.py",
+               "tests/experiments/test_sweep.py", "tests/test_cli.py"}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Work units for pytest-xdist (README's ``-n auto --dist loadgroup``): a module's tests run on
+    one worker, so that its module fixtures (planned demos, reference runs) are built once, and the
+    modules that start Ray share one worker and run one after another. Two Ray instances on one
+    machine need not stay apart: ``ray.init()`` without an address joins the latest cluster started
+    there. Without xdist the marks do nothing."""
+    for item in items:
+        module = item.nodeid.split("::")[0]
+        item.add_marker(pytest.mark.xdist_group("ray" if module in RAY_MODULES else module))
