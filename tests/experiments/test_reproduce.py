@@ -333,6 +333,13 @@ def test_the_time_left_counts_a_run_without_its_checkpoint_whole(tmp_path):
     ckpt2.parent.mkdir(parents=True)
     ckpt2.write_bytes(b"")
     assert len(rows_done([(e, store)], rows, restart)) == len(rows) - 3
+    # a checkpoint left from before the recomputation began (--checkpoints all) says nothing of it
+    old = store.checkpoint_path("sac", 2, 5)
+    old.write_bytes(b"")
+    os.utime(old, (1.0e9, 1.0e9))
+    assert len(rows_done([(e, store)], rows, restart)) == len(rows) - 1  # taken at its word
+    began = ckpt2.stat().st_mtime
+    assert len(rows_done([(e, store)], rows, restart, began)) == len(rows) - 3  # only what came since
     ckpt.unlink()  # now seed 1 restarts too
     assert restarted_runs([(e, store)], rows) == {("drawer", "sac", 1), ("drawer", "sac", 2)}
 

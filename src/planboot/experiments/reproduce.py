@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -158,14 +159,16 @@ def restarted_runs(stores, rows) -> set[tuple[str, str, int]]:
     return out
 
 
-def rows_done(stores, rows, restart) -> list[dict]:
+def rows_done(stores, rows, restart, since: float | None = None) -> list[dict]:
     """The stored ``rows`` that count as done for progress: all but those of a ``restart`` run
     (:func:`restarted_runs`) that its recomputation has not reached yet (it writes a checkpoint at
-    each row that came out again, and newer rows only after them)."""
+    each row that came out again, and newer rows only after them). ``since``: when the
+    recomputation began; a checkpoint older than that (left from an earlier run, ``--checkpoints
+    all``) does not say how far it got."""
     where = {(e.task.name, init, seed): store for e, store in stores for init, seed in e.runs()}
     reached = {}
     for key in restart:
-        newest = where[key].newest_checkpoint(key[1], key[2])
+        newest = where[key].newest_checkpoint(key[1], key[2], since)
         reached[key] = -1 if newest is None else newest
     return [r for r in rows if (k := (r["task"], r["init"], r["seed"])) not in reached or r["iteration"] <= reached[k]]
 
@@ -194,7 +197,8 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
         total = sum(len(e.runs()) * (e.iterations + 1) for e in plan.experiments)
         have = stored_rows(stores)
         restart = restarted_runs(stores, have)
-        done = len(rows_done(stores, have, restart))
+        began = time.time()  # what a restarted run's recomputation writes from here on shows its progress
+        done = len(rows_done(stores, have, restart, began))
         n_workers = workers if executor != "serial" else 1
         eta = expected_seconds(plan, n_workers, have, restart)
         eta_text = f"{eta / 60:.0f} min" if eta >= 90 else f"{eta:.0f} s"
@@ -213,7 +217,7 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
         work = sum(per_it[(e.task.name, i)] * (e.iterations + 1) for e in plan.experiments for i, _ in e.runs())
 
         def poll():
-            mine = rows_done(stores, stored_rows(stores), restart)
+            mine = rows_done(stores, stored_rows(stores), restart, began)
             finished = {(r["task"], r["init"], r["seed"]) for r in mine
                         if finals[(r["task"], r["init"], r["seed"])] == r["iteration"]}
             done_work = sum(per_it[(r["task"], r["init"])] for r in mine) / work

@@ -33,6 +33,7 @@ import csv
 import fcntl
 import io
 import json
+import math
 import os
 import zipfile
 from collections.abc import Iterable
@@ -483,9 +484,11 @@ class RunStore:
         counts the run whole."""
         return last is not None and not self.checkpoint_path(init, seed, last).exists()
 
-    def newest_checkpoint(self, init: str, seed: int) -> int | None:
-        """The iteration of (init, seed)'s newest checkpoint on disk, or None."""
-        its = [int(f.stem[len("iter_"):]) for f in self.checkpoint_path(init, seed, 0).parent.glob("iter_*.npz")]
+    def newest_checkpoint(self, init: str, seed: int, since: float | None = None) -> int | None:
+        """The iteration of (init, seed)'s newest checkpoint on disk, or None; with ``since`` (a
+        ``time.time()``), only of those written since then."""
+        its = [int(f.stem[len("iter_"):]) for f in self.checkpoint_path(init, seed, 0).parent.glob("iter_*.npz")
+               if since is None or _mtime(f) >= since]
         return max(its, default=None)
 
     def save_checkpoint(self, init: str, seed: int, iteration: int, arrays: dict, row: dict | None = None) -> None:
@@ -690,6 +693,14 @@ def _scalars(stats: dict) -> dict:
 
 def _mean(x):
     return float(np.mean(x)) if len(x) else float("nan")
+
+
+def _mtime(path: Path) -> float:
+    """``path``'s modification time; -inf once it is gone (a checkpoint replaced meanwhile)."""
+    try:
+        return path.stat().st_mtime
+    except FileNotFoundError:
+        return -math.inf
 
 
 def _se(x):
