@@ -278,8 +278,8 @@ def compare_inits(rows: Iterable[dict], iteration: int, a: str = REFERENCE, b: s
     """Init ``a`` against init ``b`` on the normalised return at ``iteration`` (one value per seed):
     the arms' sizes and means, :func:`significance_tests` (Welch t, Mann-Whitney U; undefined → None and a
     note) and :func:`probability_of_improvement` P(a > b) with its CI (``p_improvement``,
-    ``p_improvement_ci`` = [low, high]; None if an arm has no seeds, the CI None if one has one). See :func:`compare_arms`
-    for ``a`` against every other arm."""
+    ``p_improvement_ci`` = [low, high]; both None if an arm has no seeds, the CI None if an arm has
+    one). See :func:`compare_arms` for ``a`` against every other arm."""
     scores = final_scores(rows, iteration)
     x, y = scores.get(a, np.empty(0)), scores.get(b, np.empty(0))
     out = {"iteration": iteration, "a": a, "b": b, "n_a": int(len(x)), "n_b": int(len(y)),
