@@ -40,9 +40,9 @@ RAY_MODULES = {"tests/experiments/test_ray_cluster.py", "tests/experiments/test_
 
 
 def pytest_collection_modifyitems(config, items):
-    """Work units for pytest-xdist (README's ``-n auto --dist loadgroup``): a module's tests run on
-    one worker, so that its module fixtures (planned demos, reference runs) are built once, and the
-    modules that start Ray share one worker and run one after another. Two Ray instances on one
+    """Work units for pytest-xdist (README's ``-n auto``, with pyproject's ``--dist loadgroup``): a
+    module's tests run on one worker, so that its module fixtures (planned demos, reference runs)
+    are built once, and the modules that start Ray share one worker and run one after another. Two Ray instances on one
     machine need not stay apart: ``ray.init()`` without an address joins the latest cluster started
     there. Without xdist the marks do nothing."""
     for item in items:
