@@ -15,6 +15,8 @@ bit for bit (``test_ppb``, ``test_microwave``: resume, executors and worker coun
 
 import csv
 import io
+import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -22,23 +24,29 @@ import pytest
 from planboot.experiments.runner import make_experiment, run_experiment
 from planboot.tasks.spec import load_task
 
+from cpu_kind import numpy_avx512, openblas_core
+
 REFERENCE = Path(__file__).resolve().parents[1] / "data" / "reference_rows"
 
 
-def reference_dir() -> Path:
-    """The reference rows of this machine's kind: numpy's BLAS (OpenBLAS, DYNAMIC_ARCH) picks its
-    kernels by the CPU, and an AVX-512 kernel's sums differ from an AVX2 one's in the last bit,
-    which the contact dynamics and the search amplify (iteration 2: 0.3-4 % on the drawer and the
-    t-ball). The files at the top were written on an AVX-512 machine; ``avx2/`` by the same command
-    at the same code on an AVX2-only machine (an AMD EPYC without AVX-512). Which kind this machine
-    is, numpy's public dispatch report says: whether any of its loops runs on an AVX-512 target here
-    (``X86_V4`` and up; older releases name them ``AVX512F``, ``AVX512_SKX`` and the like). Not one
-    loop's: ``add`` has no AVX-512 target, and runs on ``X86_V3`` on either kind."""
-    from numpy.lib.introspect import opt_func_info
+# (numpy's loops on AVX-512, OpenBLAS's kernel set) -> the reference rows written on that kind
+KINDS = {(True, "SkylakeX"): REFERENCE, (False, "Haswell"): REFERENCE / "avx2",
+         (True, "Haswell"): REFERENCE / "avx512-openblas-haswell"}
 
-    current = {v["current"] for f in opt_func_info().values() for v in f.values()}
-    avx512 = any(c.startswith(("X86_V4", "AVX512")) for c in current)
-    return REFERENCE if avx512 else REFERENCE / "avx2"
+
+def reference_dir() -> Path:
+    """The reference rows of this machine's kind. Two things pick the last bits of the DMP tasks'
+    floats, which the contact dynamics and the search amplify (iteration 2: 0.3-4 % on the drawer
+    and the t-ball): numpy's own loops, which dispatch on the CPU (:func:`numpy_avx512`), and numpy's
+    BLAS (OpenBLAS, DYNAMIC_ARCH), whose kernel set is the CPU's best unless ``OPENBLAS_CORETYPE``
+    names another (:func:`openblas_core`). The files at the top were written with both on AVX-512
+    (SkylakeX); ``avx2/`` on an AVX2-only machine (Haswell); ``avx512-openblas-haswell/`` on an
+    AVX-512 machine whose environment sets ``OPENBLAS_CORETYPE=Haswell``. Another kind has none:
+    the test skips, naming it."""
+    kind = (numpy_avx512(), openblas_core())
+    if kind not in KINDS:
+        pytest.skip(f"no reference rows for numpy AVX-512 = {kind[0]}, OpenBLAS {kind[1]}")
+    return KINDS[kind]
 
 
 @pytest.mark.parametrize("name", ["drawer", "tball", "microwave"])
@@ -61,21 +69,30 @@ def test_rows_equal_the_branch_point_rows(name, tmp_path):
 
 
 def test_reference_dir_follows_the_cpu(monkeypatch):
-    """The helper itself: an AVX-512 target in any of numpy's loops picks the top files, none picks
-    ``avx2/`` (whatever ``add`` says); on Linux, its answer agrees with the CPU's own flags; and the
-    two kinds hold the same tasks."""
+    """The helper itself: an AVX-512 target in any of numpy's loops and OpenBLAS's kernel set pick
+    the files (whatever ``add`` says); on Linux, numpy's answer agrees with the CPU's own flags; and
+    every kind holds the same tasks."""
     import numpy.lib.introspect as introspect
 
     def report(*targets):
         return {f"f{i}": {"float64": {"current": t, "available": [t]}} for i, t in enumerate(targets)}
 
-    for targets, want in [(("X86_V3", "X86_V4"), REFERENCE), (("X86_V3", "AVX512_SKX"), REFERENCE),
-                          (("X86_V3", "X86_V2"), REFERENCE / "avx2"), ((), REFERENCE / "avx2")]:
+    here = sys.modules[__name__]
+    for targets, core, want in [(("X86_V3", "X86_V4"), "SkylakeX", REFERENCE),
+                                (("X86_V3", "AVX512_SKX"), "SkylakeX", REFERENCE),
+                                (("X86_V3", "X86_V4"), "Haswell", REFERENCE / "avx512-openblas-haswell"),
+                                (("X86_V3", "X86_V2"), "Haswell", REFERENCE / "avx2"),
+                                ((), "Haswell", REFERENCE / "avx2")]:
         monkeypatch.setattr(introspect, "opt_func_info", lambda *a, _r=report(*targets), **k: _r)
-        assert reference_dir() == want, targets
+        monkeypatch.setattr(here, "openblas_core", lambda _c=core: _c)
+        assert reference_dir() == want, (targets, core)
     monkeypatch.undo()
     cpuinfo = Path("/proc/cpuinfo")
     if cpuinfo.exists():
         flags = {w for ln in cpuinfo.read_text().splitlines() if ln.startswith("flags") for w in ln.split()}
-        assert reference_dir() == (REFERENCE if "avx512f" in flags else REFERENCE / "avx2")
-    assert sorted(p.name for p in REFERENCE.glob("*.csv")) == sorted(p.name for p in (REFERENCE / "avx2").glob("*.csv"))
+        assert numpy_avx512() == ("avx512f" in flags)
+    core = os.environ.get("OPENBLAS_CORETYPE")
+    if core and openblas_core() is not None:
+        assert openblas_core().lower() == core.lower()
+    names = {d: sorted(p.name for p in d.glob("*.csv")) for d in KINDS.values()}
+    assert all(n == ["drawer.csv", "microwave.csv", "tball.csv"] for n in names.values()), names
