@@ -24,7 +24,7 @@ from planboot.experiments.store import RunStore
 from planboot.planning.model import arm_joints
 from planboot.policies.dmp import DMP
 from planboot.robot import export as ex
-from planboot.robot.safety import SafetyLimits
+from planboot.robot.safety import SafetyLimits, SafetyViolation
 from planboot.sim.env import PlanbootEnv
 from planboot.tasks.spec import task_from_dict
 
@@ -79,7 +79,7 @@ def episode1(run_dir):
 def scale(run_dir, tmp_path_factory):
     """The --time-scale that planboot export suggests for iteration 1 (refused at its own speed)."""
     out = tmp_path_factory.mktemp("scale") / "p.json"
-    with pytest.raises(ex.TrajectoryLimitError) as e:
+    with pytest.raises(SafetyViolation) as e:
         ex.export_run(run_dir, fmt="json", out=out)
     return float(re.search(r"--time-scale (\d+\.\d\d) passes", str(e.value)).group(1))
 
@@ -185,7 +185,7 @@ def test_check_limits_names_the_joint_time_value_and_limit_of_each_kind(episode1
     vlim = np.asarray(task.robot.velocity_limits)
     big = np.full(7, 1e6)
     ex.check_limits(traj, lim(vlim * 2, big))  # within: no error
-    with pytest.raises(ex.TrajectoryLimitError) as e:
+    with pytest.raises(SafetyViolation) as e:
         ex.check_limits(traj, lim(vlim * 0.5, big))
     ratio = np.abs(traj.velocities) / (vlim * 0.5)
     i, j = np.unravel_index(np.argmax(ratio), ratio.shape)
@@ -198,19 +198,19 @@ def test_check_limits_names_the_joint_time_value_and_limit_of_each_kind(episode1
     q = traj.positions.copy()
     q[100, 2] = upper[2] + 0.01
     bad = ex.JointTrajectory(traj.joint_names, traj.times, q, traj.velocities)
-    with pytest.raises(ex.TrajectoryLimitError) as e:
+    with pytest.raises(SafetyViolation) as e:
         ex.check_limits(bad, lim(big, big))
     assert (f"joint {names[2]!r} (index 2) at t = {traj.times[100]:.3f} s: position {upper[2] + 0.01:.6g} is outside "
             f"its limits [{lower[2]:.6g}, {upper[2]:.6g}]") in str(e.value) and "no --time-scale" in str(e.value)
     # an acceleration from rest at the first point counts: v_0 / dt
     v = np.zeros_like(traj.velocities)
     v[0, 4] = 0.2
-    with pytest.raises(ex.TrajectoryLimitError, match=r"index 4\) at t = -0\.017\.\.0\.000 s: acceleration 12 exceeds"):
+    with pytest.raises(SafetyViolation, match=r"index 4\) at t = -0\.017\.\.0\.000 s: acceleration 12 exceeds"):
         ex.check_limits(ex.JointTrajectory(traj.joint_names, traj.times, traj.positions, v), lim(big, np.full(7, 5.0)))
     # the end effector outside [safety]'s workspace box (the iiwa's flange starts 0.645 m up)
     boxed = SafetyLimits.from_task(dataclasses.replace(task, safety=dataclasses.replace(
         task.safety, workspace_min=(-2.0, -2.0, 0.0), workspace_max=(2.0, 2.0, 0.6))))
-    with pytest.raises(ex.TrajectoryLimitError, match=r"export: safety: the end effector's z 0\.6\d+ m at t = 0\.000 s "
+    with pytest.raises(SafetyViolation, match=r"export: safety: the end effector's z 0\.6\d+ m at t = 0\.000 s "
                        r"is outside the workspace box \(workspace_max z = 0\.6000 m, \[safety\]\); nothing written"):
         ex.check_limits(traj, dataclasses.replace(boxed, velocity=big, acceleration=big))
 

@@ -16,7 +16,7 @@ from planboot.experiments.rollouts import idle_return, track  # noqa: E402
 from planboot.robot.interface import (Command, HardwareEffects, RobotEnv, RobotError, SimRobot,  # noqa: E402
                                       StandInRobot, tracked)
 from planboot.robot.network import RemoteRobot, RobotServer, parse_address  # noqa: E402
-from planboot.robot.safety import SafetyLimits  # noqa: E402
+from planboot.robot.safety import SafetyLimits, SafetyViolation  # noqa: E402
 from planboot.sim.env import PlanbootEnv  # noqa: E402
 from planboot.tasks.spec import load_task  # noqa: E402
 
@@ -181,45 +181,62 @@ def test_a_command_that_breaks_a_limit_is_not_sent(task, limit, caplog):
         env.close()
 
 
-def test_the_robots_check_and_the_exports_check_measure_the_same(task):
-    """One measurement (SafetyLimits.excess) behind both checks: a stream the robot's check refuses
-    is refused by the export's, for the same limit, and one it passes, passes; a joint whose URDF
+def test_one_check_finds_every_violation_and_both_callers_report_from_it(task):
+    """SafetyLimits.violations is the one check: it lists every point beyond every limit (kind,
+    joint, step, time, value, limit, ratio); the robot refuses a stream with the first record, the
+    export with its worst, for the same limit; a stream it passes passes both; a joint whose URDF
     bounds are lower = upper (a continuous joint's 0, 0) bounds no position in either."""
     import dataclasses
 
-    from planboot.robot.export import JointTrajectory, TrajectoryLimitError, check_limits
+    from planboot.robot.export import JointTrajectory, check_limits
 
     limits = SafetyLimits.from_task(task)
     y, yd = smooth_trajectory(task)
     times = np.arange(len(y)) * task.control_dt
-    traj = JointTrajectory(limits.joint_names, times, y, yd)
-    assert limits.violation(yd, y) is None
-    check_limits(traj, limits)  # passes too
-    e = limits.excess(y, yd)
-    assert e.position.shape == y.shape and not e.over("position").any()
-    assert np.allclose(e.velocity, np.abs(yd) / limits.velocity)
-    assert np.allclose(e.accelerations, traj.accelerations())
+    assert limits.violations(yd, y) == []
+    check_limits(JointTrajectory(limits.joint_names, times, y, yd), limits)  # passes too
+    # every point beyond a velocity limit is listed, with its ratio, in step order
+    fast = yd * 20
+    found = [v for v in limits.violations(fast, y) if v.kind == "velocity"]
+    ratio = np.abs(fast) / limits.velocity
+    assert [(v.step, v.joint) for v in found] == [tuple(ij) for ij in np.argwhere(ratio > 1 + 1e-9)]
+    v = found[0]
+    i, j = v.step, v.joint
+    assert (v.name, v.time, v.value, v.limit) == (limits.joint_names[j], times[i], fast[i, j], limits.velocity[j])
+    assert v.ratio == pytest.approx(ratio[i, j], rel=1e-15) and v.excess == pytest.approx(abs(fast[i, j]) - v.limit)
     for kind, change in (("position", lambda y, v: (y + np.r_[0, 0, 0, 3.0, 0, 0, 0], v)),
                          ("velocity", lambda y, v: (y, v * 20)),
                          ("acceleration", lambda y, v: (y, v + np.where(np.arange(len(v)) >= 60, 0.5, 0.0)[:, None]))):
         y2, v2 = change(y, yd)
-        why = limits.violation(v2, y2)
-        assert why is not None and kind in why, (kind, why)
-        with pytest.raises(TrajectoryLimitError, match=kind):
+        found = limits.violations(v2, y2)
+        assert found and found[0].kind == kind and kind in str(found[0]), (kind, found[:1])
+        with pytest.raises(SafetyViolation, match=kind) as e:
             check_limits(JointTrajectory(limits.joint_names, times, y2, v2), limits)
-        assert limits.excess(y2, v2).over(kind).any()
+        assert e.value.violations == found  # the same records
+    # a non-finite command comes first, whatever else the stream breaks
+    nan = yd * 20
+    nan[7, 2] = np.nan
+    first = limits.violations(nan, y)[0]
+    assert (first.kind, first.step, first.joint) == ("finite", 7, 2) and str(first) == (
+        f"safety: joint 2 ({limits.joint_names[2]}) has a non-finite command at t = {7 * task.control_dt:.3f} s")
+    with pytest.raises(SafetyViolation, match=r"export: safety: joint 2 .* has a non-finite command"):
+        check_limits(JointTrajectory(limits.joint_names, times, y, nan), limits)
     # joint 3 made continuous (0, 0 bounds): a position far from 0 is no violation in either
     free = dataclasses.replace(limits, lower=np.where(np.arange(7) == 3, 0.0, limits.lower),
                                upper=np.where(np.arange(7) == 3, 0.0, limits.upper))
     y3 = y + np.r_[0, 0, 0, 3.0, 0, 0, 0]
-    assert limits.violation(yd, y3) is not None and free.violation(yd, y3) is None
+    assert limits.violations(yd, y3) and free.violations(yd, y3) == []
     check_limits(JointTrajectory(limits.joint_names, times, y3, yd), free)
     # at a limit exactly (a clipped goal): rounding is absorbed, one step beyond is not
     at = y.copy()
     at[:, 0] = limits.upper[0]
-    assert limits.violation(yd, at) is None
+    assert limits.violations(yd, at) == []
     at[5, 0] = limits.upper[0] + 1e-6
-    assert "above its upper limit" in limits.violation(yd, at)
+    assert [(v.kind, v.step, v.joint) for v in limits.violations(yd, at)] == [("position", 5, 0)]
+    assert "above its upper limit" in str(limits.violations(yd, at)[0])
+    # a stream of another shape than the arm's is a caller's error
+    with pytest.raises(ValueError, match=r"expected \(N, 7\)"):
+        limits.violations(yd[:, :6], y[:, :6])
 
 
 def test_the_safety_limits_come_from_the_task_file(task):
@@ -370,6 +387,9 @@ def test_a_workspace_violation_is_timed_by_the_streams_own_times():
     limits = SafetyLimits.from_task(task)
     y = np.tile(np.asarray(task.robot.home, float), (60, 1))
     y[50:, [1, 3, 5]] = 0.0  # the arm straight up: the flange 1.26 m high
-    assert "at t = 0.833 s is outside the workspace box" in limits.workspace_violation(y)
-    assert "at t = 1.667 s" in limits.workspace_violation(y, 2 * np.arange(60) * task.control_dt)
-    assert limits.workspace_violation(y[:50]) is None
+    v = np.zeros_like(y)
+    found = limits.violations(v, y)
+    assert found and {f.kind for f in found} == {"workspace"} and {f.step for f in found} == set(range(50, 60))
+    assert "at t = 0.833 s is outside the workspace box" in str(found[0])
+    assert "at t = 1.667 s" in str(limits.violations(v, y, times=2 * np.arange(60) * task.control_dt)[0])
+    assert limits.violations(v[:50], y[:50]) == []

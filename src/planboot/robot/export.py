@@ -26,8 +26,9 @@ ones every command sent to a robot is checked against (``robot.safety.SafetyLimi
 ``[safety] velocity_limits`` and every acceleration, the finite difference
 ``(v_i - v_{i-1}) / (t_i - t_{i-1})`` (from rest before the first point), within ``[safety]
 acceleration_limits`` (both default to ``[safety] margin`` x the robot's planning limits), and the end
-effector within ``[safety]``'s workspace box if it has one. A violation is refused in one line
-(:class:`TrajectoryLimitError`) naming the joint, the time, the value and the limit, and the
+effector within ``[safety]``'s workspace box if it has one (:meth:`SafetyLimits.violations
+<planboot.robot.safety.SafetyLimits.violations>`, the one check). A violation is refused in one line
+(:class:`~planboot.robot.safety.SafetyViolation`) naming the joint, the time, the value and the limit, and the
 smallest ``--time-scale`` that passes. For a DMP policy the DMP's parameters are written beside the
 trajectory, as ``OUT.dmp.json`` (:func:`dmp_export`), with what a runner on the robot needs to
 regenerate the desired trajectory from another start (``docs/export.md`` has a reference rollout
@@ -47,10 +48,10 @@ from pathlib import Path
 import numpy as np
 
 from planboot.errors import ConfigError, PlanbootError
-from planboot.robot.safety import SafetyLimits
+from planboot.robot.safety import SafetyLimits, SafetyViolation, accelerations
 from planboot.sim.env import PlanbootEnv
 
-__all__ = ["FORMATS", "TOPIC", "JointTrajectory", "Replayed", "TrajectoryLimitError", "check_limits", "dmp_export",
+__all__ = ["FORMATS", "TOPIC", "JointTrajectory", "Replayed", "check_limits", "dmp_export",
            "dmp_path", "episode_trajectory", "export_run", "read_trajectory", "replay", "trajectory_csv",
            "trajectory_json"]
 
@@ -62,10 +63,6 @@ DMP_EXPORT_FORMAT = "planboot.dmp-export"
 DMP_EXPORT_VERSION = 1
 MAX_TIME_SCALE = 100.0
 _SUFFIX = {"bag": ".bag", "csv": ".csv", "json": ".json"}
-
-
-class TrajectoryLimitError(PlanbootError):
-    """The trajectory to export leaves a joint's position, velocity or acceleration limit."""
 
 
 @dataclass(frozen=True)
@@ -81,8 +78,6 @@ class JointTrajectory:
     def accelerations(self) -> np.ndarray:
         """(P, d): ``(v_i - v_{i-1}) / (t_i - t_{i-1})``, with ``v_{-1} = 0`` one step before the
         first point (the arm starts from rest): ``robot.safety.accelerations``."""
-        from planboot.robot.safety import accelerations
-
         return accelerations(self.velocities, self.times)
 
     def nanoseconds(self) -> list[int]:
@@ -120,59 +115,57 @@ def _needed_scale(ratio_v: float, ratio_a: float, scale: float) -> float:
     return s + 0.01 if s <= need else s
 
 
-def check_limits(traj: JointTrajectory, limits, time_scale: float = 1.0) -> None:
-    """Refuse ``traj`` if it breaks the hardware's limits, ``limits`` (``robot.safety.SafetyLimits``:
-    the ones every command sent to a robot is checked against): a position leaves ``[lower, upper]``
-    (joints with ``lower < upper``), a velocity ``[safety] velocity_limits``, an acceleration
-    (:meth:`JointTrajectory.accelerations`) ``[safety] acceleration_limits``, or, with a workspace box,
-    the end effector leaves it: a :class:`TrajectoryLimitError` of one line naming the worst point
-    (joint name and index, time, value, limit) of the positions if any is out, else of the velocities
-    or the accelerations, whichever needs the larger slow-down; how many points are beyond that limit
-    (and the other one); and the smallest ``--time-scale`` that passes the velocity and acceleration
-    checks (``time_scale``: the one ``traj`` was made with)."""
-    lower, upper = np.asarray(limits.lower, dtype=float), np.asarray(limits.upper, dtype=float)
-    vlim, alim = np.asarray(limits.velocity, dtype=float), np.asarray(limits.acceleration, dtype=float)
-    names = traj.joint_names
-    d = len(names)
-    for what, arr in (("velocity_limits", vlim), ("acceleration_limits", alim)):
-        if arr.shape != (d,):
-            raise ConfigError(f"safety.{what}", arr.tolist(), f"{d} numbers, one per arm joint")
-    e = limits.excess(traj.positions, traj.velocities, traj.times)  # the measurement every check shares
-    q, v, a, out = e.positions, e.velocities, e.accelerations, e.position
-    if np.any(e.over("position")):
-        i, j = np.unravel_index(np.argmax(out), out.shape)
-        count = int(np.sum(np.any(e.over("position"), axis=1)))
-        raise TrajectoryLimitError(
-            f"export: joint {names[j]!r} (index {j}) at t = {traj.times[i]:.3f} s: position {q[i, j]:.6g} is outside "
-            f"its limits [{lower[j]:.6g}, {upper[j]:.6g}] (the URDF's) by {out[i, j]:.3g}"
-            f"{_worst_of(count)}; nothing written (no --time-scale changes a position)")
-    ratio_v, ratio_a = e.velocity, e.acceleration
-    rv, ra = float(ratio_v.max()), float(ratio_a.max())
-    if not (np.any(e.over("velocity")) or np.any(e.over("acceleration"))):
-        why = limits.workspace_violation(q, traj.times)  # the points' own times (a --time-scale stretches them)
-        if why is not None:
-            raise TrajectoryLimitError(f"export: {why}; nothing written (no --time-scale moves the path)")
+def check_limits(traj: JointTrajectory, limits: SafetyLimits, time_scale: float = 1.0) -> None:
+    """Refuse ``traj`` if it breaks the hardware's limits, ``limits`` (the ones every command sent to
+    a robot is checked against: :meth:`SafetyLimits.violations`, at the points' own times): a
+    :class:`~planboot.robot.safety.SafetyViolation` of one line naming the worst point (joint name
+    and index, time, value, limit) of the positions if any is out, else of the velocities or the
+    accelerations, whichever needs the larger slow-down; how many points are beyond that limit (and
+    the other one); and the smallest ``--time-scale`` that passes the velocity and acceleration
+    checks (``time_scale``: the one ``traj`` was made with). Else the first non-finite point, or the
+    first point whose end effector leaves the workspace box, which no time scale changes."""
+    found = limits.violations(traj.velocities, traj.positions, times=traj.times)
+    by: dict[str, list] = {}
+    for v in found:
+        by.setdefault(v.kind, []).append(v)
+    if "finite" in by:
+        raise SafetyViolation(f"export: {by['finite'][0]}; nothing written", found)
+    if "position" in by:
+        w = max(by["position"], key=lambda v: v.excess)  # the first of the worst
+        j = w.joint
+        raise SafetyViolation(
+            f"export: joint {w.name!r} (index {j}) at t = {w.time:.3f} s: position {w.value:.6g} is outside "
+            f"its limits [{limits.lower[j]:.6g}, {limits.upper[j]:.6g}] (the URDF's) by {w.excess:.3g}"
+            f"{_worst_of(_points(by['position']))}; nothing written (no --time-scale changes a position)", found)
+    if not ("velocity" in by or "acceleration" in by):
+        if "workspace" in by:
+            raise SafetyViolation(f"export: {by['workspace'][0]}; nothing written (no --time-scale moves the path)",
+                                  found)
         return
-    kinds = {"velocity": (ratio_v, v, vlim, "velocity_limits", e.over("velocity")),
-             "acceleration": (ratio_a, a, alim, "acceleration_limits", e.over("acceleration"))}
+    worst = {k: max(by.get(k, ()), key=lambda v: v.ratio, default=None) for k in ("velocity", "acceleration")}
+    rv, ra = (w.ratio if w is not None else 0.0 for w in worst.values())
     # name the kind that needs the larger slow-down (a velocity scales with 1/S, an acceleration 1/S²)
     kind = "velocity" if rv >= math.sqrt(ra) else "acceleration"
     other = "acceleration" if kind == "velocity" else "velocity"
-    ratio, arr, lim, key, over = kinds[kind]
-    i, j = np.unravel_index(np.argmax(ratio), ratio.shape)
-    count = int(np.sum(np.any(over, axis=1)))
+    w, i, j = worst[kind], worst[kind].step, worst[kind].joint
     if kind == "velocity":
-        when = f"t = {traj.times[i]:.3f} s"
+        when = f"t = {w.time:.3f} s"
     else:  # the change from the point before (or from rest, one step before the first)
         before = traj.times[i - 1] if i else traj.times[0] - (traj.times[1] - traj.times[0])
-        when = f"t = {before:.3f}..{traj.times[i]:.3f} s"
-    also = int(np.sum(np.any(kinds[other][4], axis=1)))
-    also_text = f"; {also} points beyond [safety] {kinds[other][3]} too" if also else ""
+        when = f"t = {before:.3f}..{w.time:.3f} s"
+    key = {"velocity": "velocity_limits", "acceleration": "acceleration_limits"}
+    also = _points(by.get(other, ()))
+    also_text = f"; {also} points beyond [safety] {key[other]} too" if also else ""
     s = _needed_scale(rv, ra, time_scale)
-    raise TrajectoryLimitError(
-        f"export: joint {names[j]!r} (index {j}) at {when}: {kind} {arr[i, j]:.6g} exceeds [safety] {key}[{j}] = "
-        f"{lim[j]:.6g}{_worst_of(count)}{also_text}; nothing written; --time-scale {s:.2f} passes every velocity "
-        f"and acceleration check (the same path, {s:.2f} times slower)")
+    raise SafetyViolation(
+        f"export: joint {w.name!r} (index {j}) at {when}: {kind} {w.value:.6g} exceeds [safety] {key[kind]}[{j}] = "
+        f"{w.limit:.6g}{_worst_of(_points(by[kind]))}{also_text}; nothing written; --time-scale {s:.2f} passes every "
+        f"velocity and acceleration check (the same path, {s:.2f} times slower)", found)
+
+
+def _points(violations) -> int:
+    """How many points (steps) ``violations`` are at."""
+    return len({v.step for v in violations})
 
 
 def _worst_of(count: int) -> str:

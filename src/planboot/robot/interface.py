@@ -367,8 +367,9 @@ class RobotEnv:
 
         n, d = len(command.velocities), self.n_joints
         q0 = np.asarray(self.info.home if command.start is None else command.start, float)
-        why = self.limits.violation(command.velocities, command.positions, q0)
-        if why is not None:
+        found = self.limits.violations(command.velocities, command.positions, start=q0)
+        if found:  # refused with its first violation
+            why = str(found[0])
             self.stats.refused += 1
             self.stats.violations.append(why)
             # the first refusal is a warning; the rest are counted (each update's robot_refused) and logged at INFO

@@ -298,9 +298,9 @@ class RobotServer:
             return _pack({"ok": False, "error": f"gain {header.get('gain')!r}; expected a number >= 0"}, {})
         command = Command(v, y, gain, start)
         if self.limits is not None:
-            why = self.limits.violation(v, y, np.asarray(info.home if start is None else start, float))
-            if why is not None:
-                return _pack({"ok": False, "error": why}, {})
+            found = self.limits.violations(v, y, start=np.asarray(info.home if start is None else start, float))
+            if found:  # refused with its first violation
+                return _pack({"ok": False, "error": str(found[0])}, {})
         ep = self.robot.execute(command)
         self.episodes += 1
         if self.on_episode is not None:

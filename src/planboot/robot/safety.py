@@ -13,33 +13,48 @@ the stream (``Command``: desired positions ``y_i`` and velocities ``ẏ_i``, or 
 * **workspace** (``[safety] workspace_min/max``, when given): the end effector's position
   ``p(y_i)`` (forward kinematics of the planner's robot model) inside the box.
 
-A violation is one line naming the check, the joint (or coordinate), the time, the value and the
-limit: :class:`SafetyViolation`. The episode is then not sent: the learner scores it as a failed
-episode (the idle reward from its start, ``experiments.rollouts``), so exploration that would
-break a limit is penalised, never executed.
+A **non-finite** command (NaN, infinity) at any step is a violation too.
+
+:meth:`SafetyLimits.violations` is the one check: it returns every violation, each a
+:class:`Violation` record (which limit, the joint, the step and its time, the value, the limit
+and, for a velocity or an acceleration, the ratio of the two), and each caller chooses how to
+report them. A robot refuses a stream with its first one, in one line (``str(violation)``), and
+the learner scores the episode as a failed one (the idle reward from its start,
+``experiments.rollouts``), so exploration that would break a limit is penalised, never executed
+(``robot.interface.RobotEnv``, ``robot.network.RobotServer``). An export refuses a trajectory with
+its worst point and the ``--time-scale`` that passes (``robot.export.check_limits``). Where a
+violation is raised, it is a :class:`SafetyViolation`, which carries the records.
 
 A tolerance of ``TOLERANCE`` (relative) absorbs floating-point rounding at a limit that a stream
 meets exactly (a DMP's clipped goal, a velocity at its limit).
-
-The measurement (:meth:`SafetyLimits.excess`: how far every point goes beyond every limit) is the
-one thing both checks share: a command stream refused at its first violation (:meth:`violation`)
-and an exported trajectory refused with its worst point and the ``--time-scale`` that passes
-(``robot.export.check_limits``).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from planboot.errors import PlanbootError
+from planboot.errors import ConfigError, PlanbootError
+from planboot.planning.model import arm_joints, make_planner_model
 
 TOLERANCE = 1e-9
+KINDS = ("finite", "position", "velocity", "acceleration", "workspace")  # the checks, in the order they are listed
+_SETTING = {"velocity": "velocity_limits", "acceleration": "acceleration_limits"}
+_UNIT = {"velocity": "rad/s", "acceleration": "rad/s²"}
 
 
 class SafetyViolation(PlanbootError):
-    """A command stream breaks a safety limit (the message says which, where and by how much)."""
+    """A stream (a command, or a trajectory to export) breaks a safety limit: the message says
+    which, where and by how much; ``violations`` holds every :class:`Violation` found."""
+
+    def __init__(self, message: str, violations: list[Violation] | tuple = ()):
+        super().__init__(message)
+        self.violations = list(violations)
+
+    def __reduce__(self):  # picklable: a worker process hands it back whole
+        return type(self), (str(self), self.violations)
 
 
 def accelerations(velocities: np.ndarray, times: np.ndarray) -> np.ndarray:
@@ -53,30 +68,69 @@ def accelerations(velocities: np.ndarray, times: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class Excess:
-    """How far a stream of N points goes beyond an arm's limits, per point and joint (N, d):
-    ``position`` the radians (or metres) outside ``[lower, upper]`` (0 inside, and for a joint with
-    ``lower >= upper``, which bounds nothing), ``velocity`` and ``acceleration`` the ratios of their
-    magnitudes to the limits (a point breaks a limit where :meth:`over` says so)."""
+class Violation:
+    """One point of a stream beyond one limit.
 
-    positions: np.ndarray
-    velocities: np.ndarray
-    accelerations: np.ndarray
-    position: np.ndarray
-    velocity: np.ndarray
-    acceleration: np.ndarray
-    position_tolerance: float
+    ``kind``: which limit (:data:`KINDS`): ``"finite"`` (a non-finite command), ``"position"``
+    (the URDF's bounds), ``"velocity"``, ``"acceleration"`` (``[safety] velocity_limits`` /
+    ``acceleration_limits``) or ``"workspace"`` (the end effector outside ``[safety]``'s box);
+    ``joint``: the joint's index, or for ``"workspace"`` the coordinate's (0, 1, 2: x, y, z);
+    ``name``: the joint's name (``"x"``, ``"y"`` or ``"z"``); ``step``: the point's index in the
+    stream; ``time``: when it is commanded, s; ``value``: the position (rad, or m for a prismatic
+    joint), velocity (/s), acceleration (/s²) or end-effector coordinate (m) there (the non-finite
+    number for ``"finite"``); ``limit``: the limit it breaks, the bound it is beyond for a position
+    or the workspace (``lower`` or ``upper``; ``workspace_min`` or ``workspace_max``), the largest
+    magnitude allowed for a velocity or an acceleration (NaN for ``"finite"``)."""
 
-    def over(self, kind: str) -> np.ndarray:
-        """(N, d) bool: where ``kind`` (position, velocity, acceleration) breaks its limit, beyond
-        the rounding ``TOLERANCE`` absorbs."""
-        x = getattr(self, kind)
-        return x > (self.position_tolerance if kind == "position" else 1.0 + TOLERANCE)
+    kind: str
+    joint: int
+    name: str
+    step: int
+    time: float
+    value: float
+    limit: float
+
+    @property
+    def ratio(self) -> float | None:
+        """``|value| / limit`` for a velocity or an acceleration (a replay ``S`` times slower
+        divides it by ``S`` or ``S²``); None for the others, which no time scale changes."""
+        return abs(self.value) / self.limit if self.kind in _SETTING else None
+
+    @property
+    def excess(self) -> float:
+        """How far beyond its limit ``value`` is, in its units (NaN for ``"finite"``)."""
+        return abs(self.value) - self.limit if self.kind in _SETTING else abs(self.value - self.limit)
+
+    @property
+    def below(self) -> bool:
+        """Whether a position or an end-effector coordinate is below its lower bound (else above)."""
+        return self.value < self.limit
+
+    def __str__(self) -> str:
+        """The violation in one line (what a robot refuses a stream with)."""
+        where = f"joint {self.joint} ({self.name})"
+        when = f"t = {self.time:.3f} s"
+        if self.kind == "finite":
+            return f"safety: {where} has a non-finite command at {when}"
+        if self.kind == "position":
+            side = "below its lower limit" if self.below else "above its upper limit"
+            return f"safety: {where} position {self.value:.4f} rad at {when} is {side} {self.limit:.4f} rad"
+        if self.kind == "workspace":
+            key = "workspace_min" if self.below else "workspace_max"
+            return (f"safety: the end effector's {self.name} {self.value:.4f} m at {when} is outside the workspace box "
+                    f"({key} {self.name} = {self.limit:.4f} m, [safety])")
+        unit = _UNIT[self.kind]
+        return (f"safety: {where} {self.kind} {self.value:.4f} {unit} at {when} exceeds its limit {self.limit:.4f} "
+                f"{unit} ([safety] {_SETTING[self.kind]})")
 
 
 @dataclass(frozen=True)
 class SafetyLimits:
-    """The limits of one arm; ``fk(q) -> (3,)`` the end effector's position (only with a box)."""
+    """The limits of one arm of ``d`` joints: ``lower``, ``upper``, ``velocity`` and
+    ``acceleration`` (d,) each, ``dt`` the control step, s; ``workspace_min`` / ``workspace_max``
+    (3,) the end effector's box, with ``fk(q) -> (3,)`` its position (both None: no box).
+    Constructing it checks these shapes (a :class:`~planboot.errors.ConfigError` naming the
+    ``[safety]`` key)."""
 
     joint_names: tuple[str, ...]
     lower: np.ndarray
@@ -88,112 +142,94 @@ class SafetyLimits:
     workspace_max: np.ndarray | None = None
     fk: object = None
 
+    def __post_init__(self):
+        d = len(self.joint_names)
+        for field, key, n, what in (("lower", "the arm's lower position limits", d, "one per arm joint"),
+                                    ("upper", "the arm's upper position limits", d, "one per arm joint"),
+                                    ("velocity", "safety.velocity_limits", d, "one per arm joint"),
+                                    ("acceleration", "safety.acceleration_limits", d, "one per arm joint"),
+                                    ("workspace_min", "safety.workspace_min", 3, "x, y, z"),
+                                    ("workspace_max", "safety.workspace_max", 3, "x, y, z")):
+            value = getattr(self, field)
+            if value is None and field.startswith("workspace"):
+                continue
+            arr = np.asarray(value, float)
+            if arr.shape != (n,):
+                raise ConfigError(key, arr.tolist(), f"{n} numbers, {what}"
+                                  + (f" ({', '.join(self.joint_names)})" if n == d and what.startswith("one") else ""))
+            object.__setattr__(self, field, arr)
+        if (self.workspace_min is None) != (self.workspace_max is None) or \
+                (self.workspace_min is not None and self.fk is None):
+            raise ConfigError("safety.workspace_min/max", [self.workspace_min, self.workspace_max],
+                              "both or neither, with the end effector's forward kinematics")
+
     @classmethod
-    def from_task(cls, task) -> "SafetyLimits":
+    def from_task(cls, task) -> SafetyLimits:
         """The task's limits: URDF position limits, ``robot.velocity_limits``,
         ``robot.acceleration_limits`` and ``[safety]``'s workspace box (FK on the planner's model)."""
-        from planboot.planning.model import arm_joints
-
-        from planboot.errors import TaskError
-
         names, lo, hi = arm_joints(task)
         s = task.safety
-        limits = {}
-        for key in ("velocity_limits", "acceleration_limits"):
-            v = np.asarray(getattr(s, key) or np.multiply(s.margin, getattr(task.robot, key)), float)
-            if v.shape != (len(names),):
-                raise TaskError(f"safety.{key}: got {list(getattr(s, key))!r}; expected {len(names)} numbers, one per "
-                                f"arm joint ({', '.join(names)})")
-            limits[key] = v
-        box = s.workspace_min and s.workspace_max
-        fk = _ee_position(task) if box else None
-        return cls(tuple(names), np.asarray(lo, float), np.asarray(hi, float),
-                   limits["velocity_limits"], limits["acceleration_limits"], float(task.control_dt),
-                   np.asarray(task.safety.workspace_min, float) if box else None,
-                   np.asarray(task.safety.workspace_max, float) if box else None, fk)
+        v, a = (getattr(s, key) or np.multiply(s.margin, getattr(task.robot, key))
+                for key in ("velocity_limits", "acceleration_limits"))
+        box = bool(s.workspace_min and s.workspace_max)
+        return cls(tuple(names), lo, hi, v, a, float(task.control_dt), s.workspace_min if box else None,
+                   s.workspace_max if box else None, _ee_position(task) if box else None)
 
-    def _joint(self, j: int) -> str:
-        return f"joint {j} ({self.joint_names[j]})"
-
-    def excess(self, positions: np.ndarray, velocities: np.ndarray, times: np.ndarray | None = None) -> Excess:
-        """How far ``positions`` and ``velocities`` (N, d) go beyond these limits at ``times`` (N,)
-        (default: one control step apart from 0), accelerations from rest (:func:`accelerations`)."""
-        y, v = np.asarray(positions, float), np.asarray(velocities, float)
-        times = np.arange(len(v)) * self.dt if times is None else np.asarray(times, float)
-        a = accelerations(v, times)
-        lo, hi = np.asarray(self.lower, float), np.asarray(self.upper, float)
-        bounded = lo < hi
-        out = np.where(bounded, np.maximum(lo - y, y - hi), 0.0).clip(min=0.0)
-        scale = np.abs(np.concatenate([lo[bounded], hi[bounded]]))
-        tol = TOLERANCE * max(1.0, float(scale.max()) if scale.size else 1.0)
-        return Excess(y, v, a, out, np.abs(v) / np.asarray(self.velocity, float),
-                      np.abs(a) / np.asarray(self.acceleration, float), tol)
-
-    def violation(self, velocities: np.ndarray, positions: np.ndarray | None = None,
-                  start: np.ndarray | None = None) -> str | None:
-        """The first limit the stream breaks, in one line, or None if it respects them all.
+    def violations(self, velocities: np.ndarray, positions: np.ndarray | None = None, *,
+                   start: np.ndarray | None = None, times: np.ndarray | None = None) -> list[Violation]:
+        """Every violation of these limits by a stream of N points, in the order of :data:`KINDS`,
+        and within a kind by step, then joint (the first is the one a robot refuses a stream with);
+        an empty list if the stream respects them all.
 
         ``velocities`` (N, d): the commanded (feed-forward) joint velocities, rad/s;
         ``positions`` (N, d): the desired positions (a trajectory), or None for open-loop velocities
-        from ``start`` (d,), whose positions are then their integral ``start + dt Σ ẏ``."""
+        from ``start`` (d,), whose positions are then their integral ``start + dt Σ ẏ``;
+        ``times`` (N,): when each point is commanded (default: one control step apart, from 0; an
+        export slowed down stretches them). Accelerations are from rest (:func:`accelerations`).
+        A stream of another shape is a ``ValueError``."""
+        d = len(self.joint_names)
         v = np.asarray(velocities, float)
+        if v.ndim != 2 or v.shape[1] != d:
+            raise ValueError(f"velocities {v.shape}: expected (N, {d}), one column per arm joint")
         if positions is None:
             if start is None:
                 raise ValueError("open-loop velocities need the start configuration")
+            if np.shape(start) != (d,):
+                raise ValueError(f"start {np.shape(start)}: expected ({d},)")
             positions = np.asarray(start, float) + self.dt * np.cumsum(v, axis=0)
         y = np.asarray(positions, float)
-        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(y))):
-            i, j = np.argwhere(~(np.isfinite(v) & np.isfinite(y)))[0]
-            return f"safety: {self._joint(j)} has a non-finite command at t = {i * self.dt:.3f} s"
-        e = self.excess(y, v)
-        bad = np.argwhere(e.over("position"))
-        if len(bad):
-            i, j = bad[0]
-            side = ("below its lower limit", self.lower[j]) if y[i, j] < self.lower[j] else \
-                ("above its upper limit", self.upper[j])
-            return (f"safety: {self._joint(j)} position {y[i, j]:.4f} rad at t = {i * self.dt:.3f} s is "
-                    f"{side[0]} {side[1]:.4f} rad")
-        bad = np.argwhere(e.over("velocity"))
-        if len(bad):
-            i, j = bad[0]
-            return (f"safety: {self._joint(j)} velocity {v[i, j]:.4f} rad/s at t = {i * self.dt:.3f} s exceeds its "
-                    f"limit {self.velocity[j]:.4f} rad/s ([safety] velocity_limits)")
-        bad = np.argwhere(e.over("acceleration"))
-        if len(bad):
-            i, j = bad[0]
-            return (f"safety: {self._joint(j)} acceleration {e.accelerations[i, j]:.4f} rad/s² at t = {i * self.dt:.3f} s "
-                    f"exceeds its limit {self.acceleration[j]:.4f} rad/s² ([safety] acceleration_limits)")
-        return self.workspace_violation(y)
-
-    def workspace_violation(self, positions: np.ndarray, times: np.ndarray | None = None) -> str | None:
-        """The first commanded position (N, d) whose end effector leaves the workspace box, in one
-        line; None if there is no box or every one is inside. ``times`` (N,): when each position is
-        commanded (default: one control step apart, from 0)."""
-        y = np.asarray(positions, float)
-        times = np.arange(len(y)) * self.dt if times is None else np.asarray(times, float)
+        t = np.arange(len(v)) * self.dt if times is None else np.asarray(times, float)
+        if y.shape != v.shape or t.shape != (len(v),):
+            raise ValueError(f"positions {y.shape}, times {t.shape}: expected {v.shape} and ({len(v)},)")
+        bounded = self.lower < self.upper
+        scale = np.abs(np.concatenate([self.lower[bounded], self.upper[bounded]]))
+        tol = TOLERANCE * max(1.0, float(scale.max()) if scale.size else 1.0)
+        finite = np.isfinite(v) & np.isfinite(y)
+        with np.errstate(invalid="ignore"):  # a non-finite command is its own violation, not a warning
+            a = accelerations(v, t)
+            out = np.where(bounded, np.maximum(self.lower - y, y - self.upper), 0.0)
+            over = {"position": out > tol, "velocity": np.abs(v) / self.velocity > 1.0 + TOLERANCE,
+                    "acceleration": np.abs(a) / self.acceleration > 1.0 + TOLERANCE}
+        found = [self._at("finite", i, j, t, v[i, j] if not np.isfinite(v[i, j]) else y[i, j], math.nan)
+                 for i, j in np.argwhere(~finite)]
+        found += [self._at("position", i, j, t, y[i, j], self.lower[j] if y[i, j] < self.lower[j] else self.upper[j])
+                  for i, j in np.argwhere(over["position"])]
+        for kind, x, lim in (("velocity", v, self.velocity), ("acceleration", a, self.acceleration)):
+            found += [self._at(kind, i, j, t, x[i, j], lim[j]) for i, j in np.argwhere(over[kind])]
         if self.fk is not None:
-            for i in range(len(y)):
+            for i in np.flatnonzero(finite.all(axis=1)):
                 p = self.fk(y[i])
-                out = np.flatnonzero((p < self.workspace_min) | (p > self.workspace_max))
-                if len(out):
-                    k = int(out[0])
+                for k in np.flatnonzero((p < self.workspace_min) | (p > self.workspace_max)):
                     lim = self.workspace_min[k] if p[k] < self.workspace_min[k] else self.workspace_max[k]
-                    key = "workspace_min" if p[k] < self.workspace_min[k] else "workspace_max"
-                    return (f"safety: the end effector's {'xyz'[k]} {p[k]:.4f} m at t = {times[i]:.3f} s is "
-                            f"outside the workspace box ({key} {'xyz'[k]} = {lim:.4f} m, [safety])")
-        return None
+                    found.append(Violation("workspace", int(k), "xyz"[k], int(i), float(t[i]), float(p[k]), float(lim)))
+        return found
 
-    def check(self, velocities, positions=None, start=None) -> None:
-        """:meth:`violation`, raised as :class:`SafetyViolation`."""
-        why = self.violation(velocities, positions, start)
-        if why is not None:
-            raise SafetyViolation(why)
+    def _at(self, kind: str, i, j, t: np.ndarray, value, limit) -> Violation:
+        return Violation(kind, int(j), self.joint_names[j], int(i), float(t[i]), float(value), float(limit))
 
 
 def _ee_position(task):
     """``q -> (3,)`` the end effector's position on the planner's model of ``task`` (built once)."""
-    from planboot.planning.model import make_planner_model
-
     model = make_planner_model(task)
 
     def position(q, model=model):  # the closure keeps the model (and its physics client) alive
