@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from planboot.experiments.stats import standard_error
+
 ROOT = Path(__file__).resolve().parents[1]
 # the tracker: (noise sd in the object joint's units, moving-average window, delay in control steps)
 TRACKER = {"microwave": (0.02, 5, 2), "tball": (0.005, 5, 2)}  # 1.1 degrees of door angle; 5 mm of ball travel
@@ -71,9 +73,8 @@ def summarise(run: Path, task: str, rollouts: int, horizon: float, reset: float)
         wall = np.array([u["robot_wall_seconds"] for u in updates])
         refused = sum(u["robot_refused"] for u in updates)
         sent = sum(u["robot_episodes"] for u in updates)
-        se = lambda a: float(a.std(ddof=1) / np.sqrt(len(a))) if len(a) > 1 else 0.0  # noqa: E731
-        out[arm] = {"seeds": len(final), "iterations": last, "iteration0": [float(first.mean()), se(first)],
-                    "final": [float(final.mean()), se(final)], "success": float(success.mean()),
+        out[arm] = {"seeds": len(final), "iterations": last, "iteration0": [float(first.mean()), standard_error(first)],
+                    "final": [float(final.mean()), standard_error(final)], "success": float(success.mean()),
                     "episodes_sent": sent, "episodes_refused": refused,
                     "wall_seconds_per_update": float(wall.mean()) if len(wall) else None,
                     "real_time_seconds_per_update": (rollouts + 1) * (horizon + reset)}

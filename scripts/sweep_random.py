@@ -27,6 +27,7 @@ import numpy as np
 
 from planboot.experiments.executors import execute
 from planboot.experiments.runner import Experiment, jobs_of, start_run
+from planboot.experiments.stats import standard_error
 from planboot.experiments.store import RunStore
 from planboot.planning.robot_path import quiet_ompl
 from planboot.tasks.spec import load_task
@@ -81,9 +82,8 @@ def main() -> None:
         best = [max(r["normalized_return"] for r in rows if r["seed"] == s) for s in range(args.seeds)]
         start = base.object.start
         moved = sum(any(abs(r["object_final"] - start) > 1e-3 for r in rows if r["seed"] == s) for s in range(args.seeds))
-        se = lambda v: float(np.std(v, ddof=1) / np.sqrt(len(v))) if len(v) > 1 else 0.0  # noqa: E731
         out_rows.append({**values, "seeds": args.seeds, "iterations": its,
-                         "final_mean": float(np.mean(final)), "final_se": se(final),
+                         "final_mean": float(np.mean(final)), "final_se": standard_error(final),
                          "best_mean": float(np.mean(best)), "seeds_moved_object": moved})
     with open(args.out / "sweep.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(out_rows[0]))

@@ -15,7 +15,8 @@ import pytest
 
 from planboot.experiments.reproduce import PAPER_SEEDS, TASKS
 from planboot.experiments.stats import compare_inits
-from planboot.experiments.store import RunStore, summarise
+from planboot.experiments.stats import summarise
+from planboot.experiments.store import RunStore
 
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "reproduction"
 

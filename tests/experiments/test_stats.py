@@ -11,12 +11,14 @@ import sys
 
 import numpy as np
 import pytest
-from scipy.stats import t as student, trim_mean
+from scipy.stats import sem, trim_mean
+from scipy.stats import t as student
 
 from planboot.experiments import stats
+from planboot.experiments.ablation import _summary as ablation_summary
+from planboot.experiments.plots import mean_se
 from planboot.experiments.reproduce import summary_markdown
 from planboot.experiments.runner import format_summary
-from planboot.experiments.store import summarise
 
 
 def _row(init: str, seed: int, iteration: int, value: float, episodes: int | None = None,
@@ -194,9 +196,26 @@ def test_success_rate_is_the_fraction_of_seeds():
 # ------------------------------------------------------------------ the summaries
 
 
+def test_one_standard_error_behind_the_summary_the_ablation_and_the_curves():
+    """The sample standard deviation over sqrt(n) (scipy's sem), 0 without spread to measure; the
+    summary's, an ablation level's and a curve's s.e. are all that number."""
+    x = [0.2, 0.5, 0.9, 0.4]
+    assert stats.standard_error(x) == pytest.approx(sem(x), rel=1e-12)
+    assert stats.standard_error(x) == pytest.approx(0.1471960, abs=1e-7)
+    assert stats.standard_error([0.7]) == 0.0 and stats.standard_error([]) == 0.0
+    assert stats.standard_error(np.array(x)) == stats.standard_error(x)
+    rows = [{"task": "drawer", "init": "demo", "seed": s, "iteration": 0, "normalized_return": v, "object_final": v,
+             "success": False, "episodes": 1} for s, v in enumerate(x)]
+    assert stats.summarise(rows)["drawer/demo"]["final_se"] == stats.standard_error(x)
+    level = [{"level": 0.0, "planned": True, "iteration0": v, "final": v, "object0": v, "object_final": v} for v in x]
+    assert ablation_summary(level, [0.0], 1)["levels"][0]["final_se"] == stats.standard_error(x)
+    _, _, se, _ = mean_se({0: dict(enumerate(x)), 1: {0: 1.0}})
+    assert list(se) == [stats.standard_error(x), 0.0]
+
+
 def test_summarise_adds_the_statistics_to_every_arm_deterministically():
     rows = _three_arms()
-    s = summarise(rows, iteration_final=2, steps_per_episode=50)
+    s = stats.summarise(rows, iteration_final=2, steps_per_episode=50)
     assert sorted(s) == ["drawer/planner", "drawer/ppo", "drawer/random"]
     for init, finals in FINAL.items():
         arm = s[f"drawer/{init}"]
@@ -217,13 +236,14 @@ def test_summarise_adds_the_statistics_to_every_arm_deterministically():
     assert s["drawer/planner"]["final_success_rate"] == 0.75  # 0.9, 0.85, 0.95 above 0.75; 0.7 not
     # the same rows give the same summary.json bytes
     a = json.dumps(s, sort_keys=True, allow_nan=False)
-    assert a == json.dumps(summarise(list(reversed(rows)), iteration_final=2, steps_per_episode=50),
+    assert a == json.dumps(stats.summarise(list(reversed(rows)), iteration_final=2, steps_per_episode=50),
                            sort_keys=True, allow_nan=False)
 
 
 def test_summary_markdown_lists_every_arm_and_says_what_the_columns_are():
     rows = _three_arms()
-    arms = summarise(rows, iteration_final=2, methods={"planner": "planner → LWR → PI²-CMA"}, steps_per_episode=50)
+    arms = stats.summarise(rows, iteration_final=2, methods={"planner": "planner → LWR → PI²-CMA"},
+                           steps_per_episode=50)
     summary = {"tasks": {"drawer": {"methods": {"planner": "planner → LWR → PI²-CMA", "random": "random → PI²-CMA"},
                                     "inits": ["planner", "random", "ppo"], "arms": arms,
                                     "final_test": stats.compare_inits(rows, 2)}},
@@ -246,7 +266,7 @@ def test_summary_markdown_lists_every_arm_and_says_what_the_columns_are():
 
 
 def test_format_summary_has_an_iqm_column():
-    s = summarise(_three_arms(), iteration_final=2)
+    s = stats.summarise(_three_arms(), iteration_final=2)
     text = format_summary(s)
     head, *lines = text.splitlines()
     assert "IQM [95% CI]" in head
@@ -259,7 +279,7 @@ def test_an_arm_of_one_seed_shows_its_estimates_without_an_interval():
     """A bootstrap of one seed only returns that seed: the summaries print its IQM and P(planner >
     arm) with "no CI", not a zero-width interval that reads as certainty."""
     rows = [r for r in _three_arms() if r["init"] != "ppo" or r["seed"] == 0]
-    s = summarise(rows, iteration_final=2, steps_per_episode=50)
+    s = stats.summarise(rows, iteration_final=2, steps_per_episode=50)
     ppo = s["drawer/ppo"]
     assert ppo["seeds"] == 1 and ppo["final_iqm_ci"] is None and ppo["vs_planner"]["p_improvement_ci"] is None
     assert ppo["final_iqm"] == pytest.approx(FINAL["ppo"][0]) and ppo["vs_planner"]["p_improvement"] is not None

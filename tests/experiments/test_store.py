@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from planboot.errors import PlanbootError, RunDirectoryError
-from planboot.experiments.store import COLUMNS, RunStore, format_row, summarise
+from planboot.experiments.stats import summarise
+from planboot.experiments.store import COLUMNS, RunStore, format_row
 
 HEADER = "task,init,seed,iteration,episodes,return,normalized_return,success,object_final,left_tee\n"
 

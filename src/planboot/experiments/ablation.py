@@ -27,6 +27,7 @@ import numpy as np
 from planboot.errors import ConfigError, PlanningError
 from planboot.experiments.executors import execute
 from planboot.experiments.runner import Experiment, Progress, count_rows, finish_run, jobs_of, run_job, start_run
+from planboot.experiments.stats import standard_error
 from planboot.experiments.store import RunStore
 from planboot.io import atomic_write_bytes, atomic_write_json
 from planboot.kinematics.object_model import ObjectModel
@@ -133,7 +134,7 @@ def _summary(rows, levels, iterations) -> dict:
             v = np.array([r[key] for r in rs], dtype=float)
             v = v[np.isfinite(v)]
             entry[f"{key}_mean"] = float(v.mean()) if len(v) else None
-            entry[f"{key}_se"] = float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else 0.0
+            entry[f"{key}_se"] = standard_error(v)
         out["levels"].append(entry)
     return out
 

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from planboot.experiments.stats import standard_error
+
 
 def object_axis(task: dict) -> tuple[str, float]:
     """Label and goal of the object panel, from a task's dict form (``TaskSpec.to_dict()``, or the
@@ -50,12 +52,13 @@ def colors_of(inits: Iterable[str]) -> dict[str, str]:
 
 
 def mean_se(per_iteration: dict[int, dict[int, float]]):
-    """``(iterations, mean, s.e., n)`` over seeds of ``{iteration: {seed: value}}``."""
+    """``(iterations, mean, s.e., n)`` over seeds of ``{iteration: {seed: value}}`` (s.e.:
+    ``stats.standard_error``)."""
     its = sorted(per_iteration)
     vals = [list(per_iteration[i].values()) for i in its]
     mean = np.array([np.mean(v) for v in vals])
     n = np.array([len(v) for v in vals])
-    se = np.array([np.std(v, ddof=1) / np.sqrt(len(v)) if len(v) > 1 else 0.0 for v in vals])
+    se = np.array([standard_error(v) for v in vals])
     return its, mean, se, n
 
 

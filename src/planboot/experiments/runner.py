@@ -22,8 +22,8 @@ from planboot import __version__
 from planboot.errors import ConfigError, PlanbootError
 from planboot.experiments.executors import Failure, Job, error_text, execute
 from planboot.experiments.ppb import run_ppb, success_criterion
-from planboot.experiments.stats import estimate_text
-from planboot.experiments.store import RunStore, summarise
+from planboot.experiments.stats import estimate_text, summarise
+from planboot.experiments.store import RunStore
 from planboot.io import atomic_write_json
 from planboot.registry import (
     DEFAULT_ENGINE, DEMO_SOURCE, INITS, RECORDED, SB3_INITS, install_entries, method_label, method_labels,

@@ -25,7 +25,10 @@ What is computed, and by which library function:
   simulator episodes, the planner's demo executions included) whose evaluation reached it, how
   many seeds reached it, and the median over those that did (:func:`samples_to_threshold`);
 - **success rate**: the fraction of seeds whose evaluation succeeded (the ``success`` column: a
-  suite task's own criterion, else q_O within 10 % of the goal) (:func:`success_rate`).
+  suite task's own criterion, else q_O within 10 % of the goal) (:func:`success_rate`);
+- **mean ± standard error** over seeds (:func:`standard_error`: the sample standard deviation over
+  √n), what every summary, ablation and curve reports;
+- **a run's summary** (summary.json's ``arms``): all of the above per (task, arm) (:func:`summarise`).
 
 **The bootstrap is deterministic.** rliable 1.2 draws its resampling indices from NumPy's *global*
 legacy RNG (``np.random.choice`` in ``StratifiedBootstrap.update_indices``; its ``random_state``
@@ -71,6 +74,16 @@ def final_scores(rows: Iterable[dict], iteration: int, metric: str = "normalized
         if r["iteration"] == iteration:
             by.setdefault(r["init"], {})[r["seed"]] = float(r[metric])
     return {init: np.array([v[s] for s in sorted(v)], dtype=float) for init, v in sorted(by.items())}
+
+
+def standard_error(x) -> float:
+    """The standard error of the mean of ``x``: the sample standard deviation (``ddof=1``) over
+    ``sqrt(len(x))``; 0 for fewer than two values (no spread to measure)."""
+    return float(np.std(x, ddof=1) / np.sqrt(len(x))) if len(x) > 1 else 0.0
+
+
+def _mean(x) -> float:
+    return float(np.mean(x)) if len(x) else float("nan")
 
 
 def success_rate(rows: Iterable[dict], iteration: int) -> dict[str, float]:
@@ -298,7 +311,7 @@ def compare_arms(rows: Iterable[dict], iteration: int, reference: str = REFERENC
 
 
 # ------------------------------------------------------------------------------------------------
-# One arm's summary
+# One arm's summary, and a run's
 # ------------------------------------------------------------------------------------------------
 
 
@@ -327,6 +340,56 @@ def arm_statistics(rows: Iterable[dict], init: str, iteration: int, reference: s
         init, {"threshold": threshold, "seeds": 0, "reached": 0, "per_seed_episodes": {}, "median_episodes": None,
                "pending": 0})
     out["statistics"] = bootstrap_settings(reps, seed, level)
+    return out
+
+
+def summarise(rows: Iterable[dict], iteration_final: int | None = None,
+              methods: dict[str, str] | None = None, steps_per_episode: dict[str, int] | int | None = None) -> dict:
+    """Per (task, init): iteration-0 and final normalised return, mean ± standard error over seeds
+    (:func:`standard_error`),
+    where the object ended at the final iteration (mean over seeds) and the success rate there;
+    and the statistics of :func:`arm_statistics` at the final iteration: the IQM
+    with its bootstrap CI, the planner against this arm (P(planner > arm) with its CI, Welch t,
+    Mann-Whitney U) and the episodes each seed took to a normalised return of 0.8.
+    ``methods`` maps an init to what the arm is (``"planner → BC → DAPG"``); ``steps_per_episode``
+    (a task's fixed horizon in control steps, or a dict of them by task) adds env steps to the
+    samples-to-0.8 counts."""
+    rows = list(rows)
+    by: dict[tuple[str, str], dict[int, dict[int, dict]]] = {}
+    per_task: dict[str, list[dict]] = {}
+    for r in rows:
+        by.setdefault((r["task"], r["init"]), {}).setdefault(r["seed"], {})[r["iteration"]] = r
+        per_task.setdefault(r["task"], []).append(r)
+    out = {}
+    for (task, init), seeds in sorted(by.items()):
+        # in seed order, whatever order the rows came in (workers append in any order): the same sums
+        seeds = {k: seeds[k] for k in sorted(seeds)}
+        last = iteration_final if iteration_final is not None else max(max(s) for s in seeds.values())
+        first = [s[0]["normalized_return"] for s in seeds.values() if 0 in s]
+        final = [s[last]["normalized_return"] for s in seeds.values() if last in s]
+        obj = [s[last]["object_final"] for s in seeds.values() if last in s]
+        obj0 = [s[0]["object_final"] for s in seeds.values() if 0 in s]
+        tee0 = [s[0]["left_tee"] for s in seeds.values() if 0 in s and s[0].get("left_tee") is not None]
+        tee = [s[last]["left_tee"] for s in seeds.values() if last in s and s[last].get("left_tee") is not None]
+        out[f"{task}/{init}"] = {
+            "task": task,
+            "init": init,
+            "method": (methods or {}).get(init, init),
+            "seeds": len(seeds),
+            "final_iteration": last,
+            "iteration0_mean": _mean(first),
+            "iteration0_se": standard_error(first),
+            "final_mean": _mean(final),
+            "final_se": standard_error(final),
+            "n_final": len(final),
+            "iteration0_object_mean": _mean(obj0),
+            "final_object_mean": _mean(obj),
+            "iteration0_left_tee_rate": _mean([float(v) for v in tee0]) if tee0 else None,
+            "final_left_tee_rate": _mean([float(v) for v in tee]) if tee else None,
+            "final_success_rate": _mean([float(s[last]["success"]) for s in seeds.values() if last in s]),
+        }
+        steps = steps_per_episode.get(task) if isinstance(steps_per_episode, dict) else steps_per_episode
+        out[f"{task}/{init}"].update(arm_statistics(per_task[task], init, last, steps_per_episode=steps))
     return out
 
 

@@ -11,7 +11,7 @@ Layout::
                            iteration's, or only the newest: config.json's ``"checkpoints"``, see
                            :data:`CHECKPOINTS`)
       curves.png           normalised return vs iteration, mean ± s.e. per init
-      summary.json         the summary table
+      summary.json         the summary table (``experiments.stats.summarise``)
 
 Rows are appended with one ``write`` under an exclusive ``flock`` and then ``fsync``-ed, so parallel
 workers never interleave and a crash loses at most the row being written.
@@ -36,7 +36,6 @@ import json
 import math
 import os
 import zipfile
-from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -415,8 +414,6 @@ class RunStore:
 
     def config(self) -> dict:
         return json.loads((self.root / "config.json").read_text())
-    def config(self) -> dict:
-        return json.loads((self.root / "config.json").read_text())
 
     # -------------------------------------------------------------- results
     def append(self, row: dict) -> None:
@@ -609,57 +606,6 @@ def _normalise(obj):
     return json.loads(json.dumps(obj, sort_keys=True, default=_jsonable))
 
 
-def summarise(rows: Iterable[dict], iteration_final: int | None = None,
-              methods: dict[str, str] | None = None, steps_per_episode: dict[str, int] | int | None = None) -> dict:
-    """Per (task, init): iteration-0 and final normalised return, mean ± standard error over seeds,
-    where the object ended at the final iteration (mean over seeds) and the success rate there;
-    and the statistics of ``experiments.stats.arm_statistics`` at the final iteration: the IQM
-    with its bootstrap CI, the planner against this arm (P(planner > arm) with its CI, Welch t,
-    Mann-Whitney U) and the episodes each seed took to a normalised return of 0.8.
-    ``methods`` maps an init to what the arm is (``"planner → BC → DAPG"``); ``steps_per_episode``
-    (a task's fixed horizon in control steps, or a dict of them by task) adds env steps to the
-    samples-to-0.8 counts."""
-    from planboot.experiments.stats import arm_statistics
-
-    rows = list(rows)
-    by: dict[tuple[str, str], dict[int, dict[int, dict]]] = {}
-    per_task: dict[str, list[dict]] = {}
-    for r in rows:
-        by.setdefault((r["task"], r["init"]), {}).setdefault(r["seed"], {})[r["iteration"]] = r
-        per_task.setdefault(r["task"], []).append(r)
-    out = {}
-    for (task, init), seeds in sorted(by.items()):
-        # in seed order, whatever order the rows came in (workers append in any order): the same sums
-        seeds = {k: seeds[k] for k in sorted(seeds)}
-        last = iteration_final if iteration_final is not None else max(max(s) for s in seeds.values())
-        first = [s[0]["normalized_return"] for s in seeds.values() if 0 in s]
-        final = [s[last]["normalized_return"] for s in seeds.values() if last in s]
-        obj = [s[last]["object_final"] for s in seeds.values() if last in s]
-        obj0 = [s[0]["object_final"] for s in seeds.values() if 0 in s]
-        tee0 = [s[0]["left_tee"] for s in seeds.values() if 0 in s and s[0].get("left_tee") is not None]
-        tee = [s[last]["left_tee"] for s in seeds.values() if last in s and s[last].get("left_tee") is not None]
-        out[f"{task}/{init}"] = {
-            "task": task,
-            "init": init,
-            "method": (methods or {}).get(init, init),
-            "seeds": len(seeds),
-            "final_iteration": last,
-            "iteration0_mean": _mean(first),
-            "iteration0_se": _se(first),
-            "final_mean": _mean(final),
-            "final_se": _se(final),
-            "n_final": len(final),
-            "iteration0_object_mean": _mean(obj0),
-            "final_object_mean": _mean(obj),
-            "iteration0_left_tee_rate": _mean([float(v) for v in tee0]) if tee0 else None,
-            "final_left_tee_rate": _mean([float(v) for v in tee]) if tee else None,
-            "final_success_rate": _mean([float(s[last]["success"]) for s in seeds.values() if last in s]),
-        }
-        steps = steps_per_episode.get(task) if isinstance(steps_per_episode, dict) else steps_per_episode
-        out[f"{task}/{init}"].update(arm_statistics(per_task[task], init, last, steps_per_episode=steps))
-    return out
-
-
 def _scalar(v):
     """A JSON scalar for ``v`` (non-finite floats become None), or ``_SKIP``."""
     if isinstance(v, (bool, np.bool_)):
@@ -691,17 +637,9 @@ def _scalars(stats: dict) -> dict:
     return out
 
 
-def _mean(x):
-    return float(np.mean(x)) if len(x) else float("nan")
-
-
 def _mtime(path: Path) -> float:
     """``path``'s modification time; -inf once it is gone (a checkpoint replaced meanwhile)."""
     try:
         return path.stat().st_mtime
     except FileNotFoundError:
         return -math.inf
-
-
-def _se(x):
-    return float(np.std(x, ddof=1) / np.sqrt(len(x))) if len(x) > 1 else 0.0
