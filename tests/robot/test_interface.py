@@ -4,6 +4,8 @@ the ZeroMQ transport delivers whole episodes through lost replies and a restarte
 
 from __future__ import annotations
 
+import dataclasses
+import pickle
 import threading
 
 import numpy as np
@@ -15,6 +17,7 @@ from planboot.errors import PlanbootError  # noqa: E402
 from planboot.experiments.rollouts import idle_return, track  # noqa: E402
 from planboot.robot.interface import (Command, HardwareEffects, RobotEnv, RobotError, SimRobot,  # noqa: E402
                                       StandInRobot, tracked)
+from planboot.robot.export import JointTrajectory, check_limits  # noqa: E402
 from planboot.robot.network import RemoteRobot, RobotServer, parse_address  # noqa: E402
 from planboot.robot.safety import SafetyLimits, SafetyViolation  # noqa: E402
 from planboot.sim.env import PlanbootEnv  # noqa: E402
@@ -186,9 +189,6 @@ def test_one_check_finds_every_violation_and_both_callers_report_from_it(task):
     joint, step, time, value, limit, ratio); the robot refuses a stream with the first record, the
     export with its worst, for the same limit; a stream it passes passes both; a joint whose URDF
     bounds are lower = upper (a continuous joint's 0, 0) bounds no position in either."""
-    import dataclasses
-
-    from planboot.robot.export import JointTrajectory, check_limits
 
     limits = SafetyLimits.from_task(task)
     y, yd = smooth_trajectory(task)
@@ -213,6 +213,8 @@ def test_one_check_finds_every_violation_and_both_callers_report_from_it(task):
         with pytest.raises(SafetyViolation, match=kind) as e:
             check_limits(JointTrajectory(limits.joint_names, times, y2, v2), limits)
         assert e.value.violations == found  # the same records
+        again = pickle.loads(pickle.dumps(e.value))  # whole from a worker process
+        assert str(again) == str(e.value) and again.violations == found
     # a non-finite command comes first, whatever else the stream breaks
     nan = yd * 20
     nan[7, 2] = np.nan
@@ -249,6 +251,11 @@ def test_the_safety_limits_come_from_the_task_file(task):
         SafetyLimits.from_task(load_task("drawer", ["safety.velocity_limits=[1,1]"]))
     with pytest.raises(PlanbootError, match="safety.margin: got -1.0"):
         load_task("drawer", ["safety.margin=-1"])
+    # the one shape check: limits built in code are checked as the task's are
+    with pytest.raises(PlanbootError, match=r"safety.acceleration_limits: got \[1.0, 2.0\]; expected 7 numbers, one "
+                       r"per arm joint \(lbr_iiwa_joint_1, "):
+        dataclasses.replace(s, acceleration=[1, 2])
+    assert dataclasses.replace(s, velocity=[1] * 7).velocity.dtype == float
 
 
 # ------------------------------------------------------------------------------------------------

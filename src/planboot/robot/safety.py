@@ -144,24 +144,24 @@ class SafetyLimits:
 
     def __post_init__(self):
         d = len(self.joint_names)
-        for field, key, n, what in (("lower", "the arm's lower position limits", d, "one per arm joint"),
-                                    ("upper", "the arm's upper position limits", d, "one per arm joint"),
-                                    ("velocity", "safety.velocity_limits", d, "one per arm joint"),
-                                    ("acceleration", "safety.acceleration_limits", d, "one per arm joint"),
-                                    ("workspace_min", "safety.workspace_min", 3, "x, y, z"),
-                                    ("workspace_max", "safety.workspace_max", 3, "x, y, z")):
-            value = getattr(self, field)
-            if value is None and field.startswith("workspace"):
+        joints = f"{d} numbers, one per arm joint ({', '.join(self.joint_names)})"
+        for name, key, n, expected in (("lower", "the arm's lower position limits", d, joints),
+                                       ("upper", "the arm's upper position limits", d, joints),
+                                       ("velocity", "safety.velocity_limits", d, joints),
+                                       ("acceleration", "safety.acceleration_limits", d, joints),
+                                       ("workspace_min", "safety.workspace_min", 3, "3 numbers (x, y, z)"),
+                                       ("workspace_max", "safety.workspace_max", 3, "3 numbers (x, y, z)")):
+            value = getattr(self, name)
+            if value is None and name.startswith("workspace"):
                 continue
             arr = np.asarray(value, float)
             if arr.shape != (n,):
-                raise ConfigError(key, arr.tolist(), f"{n} numbers, {what}"
-                                  + (f" ({', '.join(self.joint_names)})" if n == d and what.startswith("one") else ""))
-            object.__setattr__(self, field, arr)
-        if (self.workspace_min is None) != (self.workspace_max is None) or \
-                (self.workspace_min is not None and self.fk is None):
+                raise ConfigError(key, arr.tolist(), expected)
+            object.__setattr__(self, name, arr)  # frozen: the arrays as floats, once
+        if (self.workspace_min is None) != (self.workspace_max is None) or (
+                self.workspace_min is not None and self.fk is None):
             raise ConfigError("safety.workspace_min/max", [self.workspace_min, self.workspace_max],
-                              "both or neither, with the end effector's forward kinematics")
+                              "both or neither, with the end effector's forward kinematics (fk)")
 
     @classmethod
     def from_task(cls, task) -> SafetyLimits:
