@@ -84,15 +84,20 @@ def test_the_task_reference_covers_every_key_of_the_spec():
     documented = re.findall(r"^\| `([^`]+)` \|", text, re.M)
     assert set(keys) <= set(documented)
     rows = {m.group(1): m.group(2) for m in re.finditer(r"^\| `([^`]+)` \|.*\| ([^|\n]*) \|$", text, re.M)}
-    # the validation sets name real keys, and the reference states them
-    for key in spec._POSITIVE:
-        assert key in keys and "> 0" in rows[key], key
-    for key in spec._NON_NEGATIVE:
-        assert key in keys and "≥ 0" in rows[key], key
-    for key, bound in spec.AT_MOST.items():
-        assert key in keys and f"≤ {bound:,}".replace(",", " ") in rows[key], key
+    # the checks each field declares (spec.FIELD_CHECKS), and the reference states them
+    declared = {key: f.metadata for key, f, _ in spec.task_fields()}
+    assert sorted(declared) == sorted(keys)
+    for key, checks in declared.items():
+        assert ("> 0" in rows[key]) == bool(checks.get("positive")), key
+        assert ("≥ 0" in rows[key]) == bool(checks.get("non_negative")), key
+        assert ("numbers" in rows[key]) == ("length" in checks), key
+    for key, bound in spec.AT_MOST.items():  # a count with its thousands apart, a number as it is
+        assert (f"≤ {bound:,}".replace(",", " ") if isinstance(bound, int) else f"≤ {bound:g}") in rows[key], key
+    assert spec.AT_MOST["search.rollouts"] == 10_000 and "≤ 10 000" in rows["search.rollouts"]
+    assert spec.AT_MOST["npg.gamma"] == 1 and "≤ 1" in rows["npg.gamma"]
     for key, accepted in spec.choices().items():
         assert all(f'`"{a}"`' in rows[key] for a in accepted), key
+    assert '`"rrtstar"`' in rows["planning.planner"] and '`"primitive"`' in rows["sim.mujoco.collision"]
     # each table's docstring is there
     for cls in (spec.RobotSpec, spec.SimSpec, spec.MujocoSimSpec, spec.SearchSpec, spec.PI2CMASpec, spec.NPGSpec):
         assert cls.__doc__.strip().splitlines()[0] in text, cls

@@ -37,10 +37,16 @@ def _files_under(*prefixes: str) -> list[str]:
     return sorted(m for m in FILES if any(m == p or m.startswith(p + ".") for p in prefixes))
 
 
+# a subsystem's settings (its task-file table and its names) is low wherever the subsystem is: it
+# imports only the bottom (errors, io, registry), so the task spec assembles it without the subsystem
+SETTINGS = sorted(m for m in FILES if m.endswith(".settings"))
+
+
 def _offending(modules, forbidden) -> dict[str, list[str]]:
     bad = {}
     for m in modules:
-        hits = sorted(i for i in _imports(FILES[m]) if any(i == f or i.startswith(f + ".") for f in forbidden))
+        hits = sorted(i for i in _imports(FILES[m]) if any(i == f or i.startswith(f + ".") for f in forbidden)
+                      and not any(i == s or i.startswith(s + ".") for s in SETTINGS))
         if hits:
             bad[m] = hits
     return bad
@@ -66,6 +72,14 @@ def test_low_modules_never_import_high_ones():
     # the task spec reads the registry's names, never the learners, torch or an engine
     assert "planboot.registry" in _imports(FILES["planboot.tasks.spec"])
     assert _offending(["planboot.tasks.spec"], ["torch", "pybullet", "planboot._bullet", "mujoco"]) == {}
+
+
+def test_the_settings_modules_import_only_the_bottom():
+    assert {"planboot.planning.settings", "planboot.sim.settings", "planboot.robot.settings"} <= set(SETTINGS)
+    for m in SETTINGS:
+        ours = {i for i in _imports(FILES[m]) if i.startswith("planboot")}
+        assert {i.rsplit(".", 1)[0] if i not in FILES else i for i in ours} <= {"planboot.errors", "planboot.io",
+                                                                                "planboot.registry"}, m
 
 
 def test_nothing_above_the_engine_seam_imports_an_engine():

@@ -1,7 +1,7 @@
 """The documentation site's generated pages (``docs/hooks.py`` puts them in place).
 
-``task_reference_markdown()`` is the task-file reference, read from the dataclasses of
-``planboot.tasks.spec`` and its validation sets; ``cli_reference_markdown()`` is the command-line
+``task_reference_markdown()`` is the task-file reference, read from the dataclasses that
+``planboot.tasks.spec`` assembles and the checks their fields declare (``spec.FIELD_CHECKS``); ``cli_reference_markdown()`` is the command-line
 reference, read from ``planboot.cli.build_parser()``. Generated, so neither can drift from the code.
 """
 
@@ -12,6 +12,10 @@ import dataclasses
 import inspect
 import types
 from typing import Any, get_args, get_origin, get_type_hints
+
+from planboot.cli import build_parser
+from planboot.registry import POLICIES, SEARCHES
+from planboot.tasks.spec import TaskSpec, task_fields
 
 TASK_MARKER = "<!-- planboot:task-reference -->"
 CLI_MARKER = "<!-- planboot:cli-reference -->"
@@ -47,26 +51,27 @@ def _default(f: dataclasses.Field) -> str:
     return "required"
 
 
-def _constraints(key: str, name: str) -> str:
-    from planboot.registry import POLICIES, SEARCHES
-    from planboot.tasks import spec
+def bound_text(bound: int | float) -> str:
+    """``≤ 100 000`` (a count, its thousands apart) or ``≤ 1`` (a number)."""
+    return f"≤ {bound:,}".replace(",", " ") if isinstance(bound, int) else f"≤ {bound:g}"
 
+
+def _constraints(key: str, f: dataclasses.Field) -> str:
+    """What the field's metadata (``tasks.spec.FIELD_CHECKS``) and the registry accept, in words."""
+    checks = f.metadata
     out = []
-    if key in spec._POSITIVE:
+    if checks.get("positive"):
         out.append("> 0")
-    if key in spec._NON_NEGATIVE:
+    if checks.get("non_negative"):
         out.append("≥ 0")
-    if key in spec._AT_MOST_ONE:
-        out.append("≤ 1")
-    if key in spec.AT_MOST:
-        out.append(f"≤ {spec.AT_MOST[key]:,}".replace(",", " "))
-    if name in spec._LENGTHS:
-        out.append(f"{spec._LENGTHS[name]} numbers")
-    accepted = dict(spec.choices())
-    accepted["policy"] = tuple(POLICIES)
-    accepted["search.algorithm"] = ("",) + tuple(SEARCHES)
-    if key in accepted:
-        out.append("one of " + ", ".join(f"`{_toml(v)}`" for v in accepted[key]))
+    if "at_most" in checks:
+        out.append(bound_text(checks["at_most"]))
+    if "length" in checks:
+        out.append(f"{checks['length']} numbers")
+    accepted = {"policy": tuple(POLICIES), "search.algorithm": ("",) + tuple(SEARCHES)}
+    names = checks.get("one_of", accepted.get(key))
+    if names is not None:
+        out.append("one of " + ", ".join(f"`{_toml(v)}`" for v in names))
     return "; ".join(out)
 
 
@@ -89,31 +94,17 @@ def _tables(cls: type, prefix: str, array: bool = False):
 
 def task_keys() -> list[str]:
     """Every key a task file may hold, dotted (``search.rollouts``), as the reference lists them."""
-    from planboot.tasks.spec import TaskSpec
-
-    keys = []
-    for prefix, cls, _ in _tables(TaskSpec, ""):
-        hints = get_type_hints(cls)
-        for f in dataclasses.fields(cls):
-            if cls is TaskSpec and f.name in ("path", "extensions"):
-                continue
-            hint = hints[f.name]
-            if not dataclasses.is_dataclass(hint) and not (get_origin(hint) is tuple
-                                                          and dataclasses.is_dataclass(get_args(hint)[0])):
-                keys.append(f"{prefix}.{f.name}" if prefix else f.name)
-    return keys
+    return [key for key, _, _ in task_fields()]
 
 
 def task_reference_markdown() -> str:
     """The task-file reference: per table, its docstring and a table of key | type | default |
     constraints, generated from ``planboot.tasks.spec``."""
-    from planboot.tasks.spec import TaskSpec
-
     parts = []
     for prefix, cls, array in _tables(TaskSpec, ""):
         title = "Top level" if not prefix else (f"[[{prefix}]]" if array else f"[{prefix}]")
         parts.append(f"## {title}\n")
-        parts.append(f"`{cls.__name__}` (`planboot.tasks.spec.{cls.__name__}`)\n")
+        parts.append(f"`{cls.__name__}` (`{cls.__module__}.{cls.__qualname__}`)\n")
         doc = inspect.getdoc(cls)
         if doc and not doc.startswith(f"{cls.__name__}("):  # not dataclass's generated signature
             parts.append(doc.strip() + "\n")
@@ -130,7 +121,7 @@ def task_reference_markdown() -> str:
                 kind, default = f"array of tables `[[{key}]]`", "`[]`"
             else:
                 kind, default = _type_name(hint), _default(f)
-            rows.append(f"| `{key}` | {_cell(kind)} | {_cell(default)} | {_cell(_constraints(key, f.name))} |")
+            rows.append(f"| `{key}` | {_cell(kind)} | {_cell(default)} | {_cell(_constraints(key, f))} |")
         parts.append("\n".join(rows) + "\n")
     return "\n".join(parts)
 
@@ -172,8 +163,6 @@ def _wide(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 def cli_reference_markdown() -> str:
     """Every ``planboot`` subcommand with its usage and options, generated from
     ``planboot.cli.build_parser()``."""
-    from planboot.cli import build_parser
-
     parser = _wide(build_parser())
     parts = ["```text\n" + parser.format_usage().strip() + "\n```\n"]
     for name, help_, sub in _subcommands(parser):

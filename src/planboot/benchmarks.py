@@ -71,6 +71,8 @@ from pathlib import Path
 
 import numpy as np
 
+from planboot.sim.settings import COLLISIONS
+
 TASKS = ("drawer", "microwave", "tball")
 
 
@@ -260,7 +262,6 @@ def dmp_vs_movement_primitives(quick: bool) -> dict:
 # ---------------------------------------------------------------------------- MuJoCo and PyBullet
 
 MUJOCO_TASKS = ("drawer", "tball")
-COLLISIONS = ("mesh", "primitive")
 MUJOCO_KEYS = ("mujoco_engine_steps_per_s", "mujoco_vs_bullet_engine", "mujoco_vs_bullet_env", "mujoco_env_ratio")
 # The side by side counts this thread's CPU time: on a shared machine the time the process waits for a
 # core is not its own, and it falls on either engine at random. Measured (three runs of each at a load

@@ -55,8 +55,9 @@ INIT_STREAMS = MappingProxyType({"planner": 0, "random": 1, "demo": 0, "ppo": 2,
 SB3_LABELS = MappingProxyType({"ppo": "SB3 PPO (from scratch)", "sac": "SB3 SAC (from scratch)",
                                "bc-ppo": "planner → BC → SB3 PPO"})
 
-# [dmp] fit -> its name in labels ("planner → LWR → PI²-CMA")
-DMP_FITS = MappingProxyType({"lwr": "LWR", "ridge": "ridge"})
+# a [dmp] fit (policies.settings.FIT_METHODS) whose name in labels is not the fit's own: "planner →
+# LWR → PI²-CMA", "planner → ridge → PI²-CMA"
+_FIT_LABELS = MappingProxyType({"lwr": "LWR"})
 
 
 @dataclass(frozen=True)
@@ -98,7 +99,7 @@ class SearchEntry:
 
 def _dmp_fit(d: Mapping[str, Any]) -> str:
     fit = d.get("dmp", {}).get("fit", "lwr")
-    return DMP_FITS.get(fit, fit)
+    return _FIT_LABELS.get(fit, fit)
 
 
 def _mlp_search(d: Mapping[str, Any]) -> str:

@@ -557,3 +557,77 @@ def test_an_old_run_directory_task_dict_upgrades_to_todays(tmp_path):
     assert upgrade_task_dict(older) == now and now["sim"]["bullet"]["solver_residual_threshold"] == 1e-7
     exact = load_task("drawer", ["sim.bullet.solver_residual_threshold=0"]).to_dict()
     assert upgrade_task_dict(exact) == exact and exact["sim"]["bullet"]["solver_residual_threshold"] == 0
+
+
+# ------------------------------------------------------------------ each table's owner
+
+
+def test_fields_declare_only_known_checks_and_the_choices_are_their_owners():
+    """A field's metadata holds only the checks the loader applies (a misspelt one would check
+    nothing), and every choice list is the constant its owner reads: the planner's, the DMP's, the
+    cloning's, DAPG's and the MuJoCo engine's names are each written once."""
+    from planboot import benchmarks
+    from planboot.planning import robot_path, settings as planning
+    from planboot.policies import dmp, mlp, settings as policies
+    from planboot.search import dapg, settings as search
+    from planboot.sim import settings as sim
+    from planboot.tasks import spec
+
+    used = {check for _, f, _ in spec.task_fields() for check in f.metadata}
+    assert used == set(spec.FIELD_CHECKS)
+    chosen = spec.choices()
+    assert chosen["planning.planner"] == planning.PLANNERS and robot_path._PLANNERS is planning.PLANNERS
+    assert chosen["dmp.fit"] == policies.FIT_METHODS and dmp.FIT_METHODS is policies.FIT_METHODS
+    assert chosen["mlp.bc_loss"] == policies.BC_LOSSES and mlp.BC_LOSSES is policies.BC_LOSSES
+    assert chosen["npg.dapg_weighting"] == search.WEIGHTINGS and dapg.WEIGHTINGS is search.WEIGHTINGS
+    assert chosen["sim.mujoco.collision"] == tuple(sim.COLLISIONS) and benchmarks.COLLISIONS is sim.COLLISIONS
+    # the owners refuse what the task file refuses, in their own words
+    with pytest.raises(PlanbootError, match=r"fit_method: got 'gmr'; expected one of \('lwr', 'ridge'\)"):
+        dmp.DMPConfig(fit_method="gmr")
+    with pytest.raises(PlanbootError, match=r"weighting: got 'max'; expected 'paper' or 'mjrl'"):
+        dapg.DAPGConfig(weighting="max")
+
+
+def test_a_table_checks_itself_with_its_prefix():
+    """The settings dataclasses' own checks name the dotted key they are given (the spec assembles
+    them under their tables)."""
+    from planboot.robot.settings import SafetySpec
+    from planboot.search.settings import PI2CMASpec
+    from planboot.sim.settings import MujocoSimSpec, SimSpec
+
+    with pytest.raises(TaskError, match=r"^safety\.workspace_max: got \[1\.0, 1\.0, 0\.0\]; expected each coordinate "
+                                        r"above workspace_min's \(\[0\.0, 0\.0, 0\.0\]; z is not\)$"):
+        SafetySpec(workspace_min=(0.0, 0.0, 0.0), workspace_max=(1.0, 1.0, 0.0)).check("safety")
+    with pytest.raises(TaskError, match=r"^pi2cma\.covariance_ceiling: got 0\.01; expected 0 \(none\) or a value >= "
+                                        r"pi2cma\.covariance_floor \(0\.05\)$"):
+        PI2CMASpec(covariance_ceiling=0.01).check("pi2cma")
+    SimSpec(physics_hz=100.0, control_hz=50.0).check("sim")  # the default 0.02 s: two steps at 100 Hz
+    with pytest.raises(TaskError, match=r"^sim\.mujoco\.contact_timeconst: got 0\.01; expected at least two physics "
+                                        r"steps \(0\.02 s\)"):
+        SimSpec(physics_hz=100.0, control_hz=50.0, mujoco=MujocoSimSpec(contact_timeconst=0.01)).check("sim")
+    with pytest.raises(TaskError, match=r"^sim\.control_hz: got 30\.0; expected physics_hz / control_hz to be a whole"):
+        SimSpec(physics_hz=100.0, control_hz=30.0).check("sim")
+
+
+def test_a_plugins_table_declares_its_checks_as_the_task_files_do():
+    import dataclasses
+
+    from planboot import registry
+
+    @dataclasses.dataclass(frozen=True)
+    class Settings:
+        population: int = dataclasses.field(default=8, metadata={"positive": True, "at_most": 64})
+        mode: str = dataclasses.field(default="a", metadata={"one_of": ("a", "b")})
+
+    registry.register_search("checked-search", lambda *a: None, settings=Settings)
+    try:
+        base = load_task("drawer").to_dict()
+        assert load_task({**base, "checked-search": {"population": 64}}).table("checked-search").population == 64
+        for table, message in (({"population": 0}, "checked-search.population: got 0; expected a positive number"),
+                               ({"population": 65}, "checked-search.population: got 65; expected at most 64"),
+                               ({"mode": "c"}, "checked-search.mode: got 'c'; expected one of 'a', 'b'")):
+            with pytest.raises(TaskError) as err:
+                load_task({**base, "checked-search": table})
+            assert str(err.value) == message
+    finally:
+        registry.unregister("checked-search")

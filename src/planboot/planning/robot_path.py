@@ -48,11 +48,10 @@ from planboot.kinematics.ik import solve_ik
 from planboot.kinematics.robot import RobotModel
 from planboot.planning.collision import check_path
 from planboot.planning.model import PlannerModel
+from planboot.planning.settings import PLANNERS as _PLANNERS
 
 __all__ = ["quiet_ompl", "plan_joint_path", "densify", "FollowResult", "follow_pose_path", "retime", "RobotPath",
            "Reach", "reach_grasp", "robot_path", "ArmReach", "arm_reach"]
-
-_PLANNERS = ("rrtconnect", "rrtstar")
 
 
 def densify(path, max_segment: float) -> np.ndarray:

@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from planboot.errors import ConfigError
+from planboot.policies.settings import FIT_METHODS
 
 __all__ = [
     "DMPConfig",
@@ -62,7 +63,6 @@ __all__ = [
     "auto_substeps",
 ]
 
-_FIT_METHODS = ("ridge", "lwr")
 _DERIVATIVE_METHODS = ("spline", "gradient")
 _DICT_FORMAT = "planboot.dmp"
 _DICT_VERSION = 1
@@ -132,8 +132,8 @@ class DMPConfig:
         _check_real("regularization", self.regularization)
         if not float(self.regularization) >= 0.0:
             raise ConfigError("regularization", self.regularization, "a finite number >= 0")
-        if self.fit_method not in _FIT_METHODS:
-            raise ConfigError("fit_method", self.fit_method, f"one of {_FIT_METHODS}")
+        if self.fit_method not in FIT_METHODS:
+            raise ConfigError("fit_method", self.fit_method, f"one of {FIT_METHODS}")
 
 
 def _check_real(name: str, value: Any) -> None:
@@ -401,7 +401,7 @@ def fit_weights(
         den = np.einsum("t,tb,td->db", q, psi, s**2)
         den = den + regularization * den.mean(axis=1, keepdims=True)
         return num / den
-    raise ConfigError("fit_method", method, f"one of {_FIT_METHODS}")
+    raise ConfigError("fit_method", method, f"one of {FIT_METHODS}")
 
 
 def auto_substeps(dt: float, max_step: float) -> int:

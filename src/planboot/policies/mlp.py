@@ -69,6 +69,7 @@ import numpy as np
 import torch
 
 from planboot.errors import ConfigError
+from planboot.policies.settings import BC_LOSSES
 
 __all__ = [
     "GaussianMLP",
@@ -482,8 +483,8 @@ def behaviour_clone(
         :math:`-\log\pi(a \mid s)` over all demo pairs, ``nll_before`` measured after the
         normalisation is set and before the first step).
     """
-    if loss not in ("mle", "mse"):
-        raise ConfigError("loss", loss, "'mle' or 'mse'")
+    if loss not in BC_LOSSES:
+        raise ConfigError("loss", loss, " or ".join(map(repr, BC_LOSSES)))
     if not isinstance(epochs, (int, np.integer)) or epochs < 0:
         raise ConfigError("epochs", epochs, "a non-negative integer")
     if not isinstance(batch_size, (int, np.integer)) or batch_size < 1:

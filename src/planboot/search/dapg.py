@@ -57,10 +57,9 @@ import torch
 from planboot.errors import ConfigError
 from planboot.policies.mlp import DTYPE, GaussianMLP
 from planboot.search.npg import NPG, NPGConfig, _is_real, flat_grad
+from planboot.search.settings import WEIGHTINGS
 
 __all__ = ["DAPGConfig", "DAPG", "demo_weight"]
-
-WEIGHTINGS = ("paper", "mjrl")
 
 
 @dataclass(frozen=True)
@@ -78,7 +77,7 @@ class DAPGConfig(NPGConfig):
         if not (_is_real(self.lam1) and 0 <= float(self.lam1) <= 1):
             raise ConfigError("lam1", self.lam1, "a float in [0, 1]")
         if self.weighting not in WEIGHTINGS:
-            raise ConfigError("weighting", self.weighting, "'paper' or 'mjrl'")
+            raise ConfigError("weighting", self.weighting, " or ".join(map(repr, WEIGHTINGS)))
 
 
 def demo_weight(config: DAPGConfig, k: int, advantages: np.ndarray) -> float:

@@ -5,10 +5,18 @@ the reward constants, the simulation rates and the budgets of planning and learn
 of the paper are task files shipped with the package (``planboot/tasks/*.toml``); a user's own task
 is a TOML file with the same schema, given by path.
 
-Every table maps onto a frozen dataclass below. Unknown keys, wrong types, non-finite numbers and
-missing files are errors (:class:`planboot.errors.TaskError`) naming the key; nothing is ignored.
-Lengths are metres, angles radians, times seconds. Paths are absolute, relative to the task file,
-or relative to ``pybullet_data``.
+Every table maps onto a frozen dataclass. The task's own tables are below (the robot, the object,
+the fixtures, the search's budgets); each subsystem owns the dataclass of its table and its checks,
+and this module only assembles them: ``[sim]`` and ``[reward]`` are ``planboot.sim.settings``'s,
+``[planning]``, ``[demos]`` and ``[noise]`` ``planboot.planning.settings``'s, ``[dmp]`` and ``[mlp]``
+``planboot.policies.settings``'s, ``[npg]`` and ``[pi2cma]`` ``planboot.search.settings``'s,
+``[safety]`` ``planboot.robot.settings``'s. A field declares its simple checks in its metadata
+(:data:`FIELD_CHECKS`); a table's ``check(prefix)`` method does the rest.
+
+Unknown keys, wrong types, non-finite numbers and missing files are errors
+(:class:`planboot.errors.TaskError`) naming the key; nothing is ignored. Lengths are metres, angles
+radians, times seconds. Paths are absolute, relative to the task file, or relative to
+``pybullet_data``.
 """
 
 from __future__ import annotations
@@ -20,10 +28,13 @@ import logging
 import math
 import sys
 import types
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path, PurePath
+from types import MappingProxyType
 from typing import Any, get_args, get_origin, get_type_hints
+
+import pybullet_data
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -31,11 +42,44 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from planboot.errors import TaskError
-from planboot.registry import DEFAULT_ENGINE, DMP_FITS, ENGINES, POLICIES, SEARCHES, load_plugins
+from planboot.kinematics.urdf import Urdf, UrdfError, compose_tool, parse_urdf
+from planboot.planning.settings import DemoSpec, NoiseSpec, PlanningSpec
+from planboot.policies.settings import DMPSpec, MLPSpec
+from planboot.registry import ENGINES, POLICIES, SEARCHES, load_plugins, plugin_tables
+from planboot.robot.settings import SafetySpec
+from planboot.search.settings import NPGSpec, PI2CMASpec
+from planboot.sim.settings import BulletSimSpec, MujocoSimSpec, RewardSpec, SimSpec
+
+__all__ = [  # the settings dataclasses are read from here too, wherever they live
+    "TASK_DIR", "FIELD_CHECKS", "TaskSpec", "RobotSpec", "ObjectSpec", "FixtureSpec", "SearchSpec", "SuiteSpec",
+    "RewardSpec", "SimSpec", "BulletSimSpec", "MujocoSimSpec", "PlanningSpec", "DemoSpec", "NoiseSpec", "DMPSpec",
+    "MLPSpec", "NPGSpec", "PI2CMASpec", "SafetySpec", "load_task", "task_from_mapping", "task_from_dict",
+    "validate_task", "with_robot_defaults", "with_engine", "builtin_tasks", "upgrade_task_dict", "choices",
+    "AT_MOST", "apply_overrides", "parse_override", "override_texts", "blamed_on_overrides",
+]
 
 log = logging.getLogger("planboot")
 
 TASK_DIR = Path(__file__).resolve().parent
+
+# What a settings field may declare in its ``metadata`` (``dataclasses.field(metadata={...})``),
+# checked as its table is read (``_build``, each error one line naming the dotted key) and stated in
+# the task-file reference (``planboot._docs``). The settings modules write these keys as plain
+# strings (they import nothing of this module); tests/tasks checks that no other key is used.
+FIELD_CHECKS = {
+    "positive": "a number > 0",
+    "non_negative": "a number >= 0",
+    "at_most": "a number <= N (counts: a typo with extra digits is caught at load time, not after hours "
+               "of planning or rollouts)",
+    "length": "a list of exactly N numbers",
+    "one_of": "one of these names (a mapping: name -> what it means, said in the message)",
+}
+_XYZ = {"length": 3}
+# object.kind -> the object's virtual joint (ObjectSpec)
+OBJECT_KINDS = ("articulated", "free")
+# object.grasp_roll -> how the tool may turn about the approach axis (planning.robot_path)
+GRASP_ROLLS = MappingProxyType({"free": "the roll about the approach axis is left to the arm",
+                               "fixed": "the grasp frame's x axis is held"})
 
 
 @dataclass(frozen=True)
@@ -59,17 +103,49 @@ class RobotSpec:
 
     urdf: str = "kuka_iiwa/model.urdf"
     ee_link: str = "lbr_iiwa_link_7"
-    base_position: tuple[float, ...] = (0.0, 0.0, 0.0)
-    base_rpy: tuple[float, ...] = (0.0, 0.0, 0.0)
-    tool_offset: tuple[float, ...] = (0.0, 0.0, 0.0)
+    base_position: tuple[float, ...] = field(default=(0.0, 0.0, 0.0), metadata=_XYZ)
+    base_rpy: tuple[float, ...] = field(default=(0.0, 0.0, 0.0), metadata=_XYZ)
+    tool_offset: tuple[float, ...] = field(default=(0.0, 0.0, 0.0), metadata=_XYZ)
     tool: str = ""
     tool_parent: str = ""
-    tool_xyz: tuple[float, ...] = (0.0, 0.0, 0.0)
-    tool_rpy: tuple[float, ...] = (0.0, 0.0, 0.0)
+    tool_xyz: tuple[float, ...] = field(default=(0.0, 0.0, 0.0), metadata=_XYZ)
+    tool_rpy: tuple[float, ...] = field(default=(0.0, 0.0, 0.0), metadata=_XYZ)
     home: tuple[float, ...] = ()
     velocity_limits: tuple[float, ...] = ()
     acceleration_limits: tuple[float, ...] = ()
     effort_limits: tuple[float, ...] = ()
+
+    def check(self, prefix: str, urdf: Urdf) -> None:
+        """The arm against ``urdf``, its URDF as loaded (with the tool composed in, if any): the
+        end-effector link, a chain of 6 or 7 movable joints, one value per arm joint in each given
+        list (positive limits, ``home`` within the joints' limits), and limits the URDF gives for
+        the lists left out."""
+        if self.ee_link not in urdf.links:
+            raise TaskError(f"{prefix}.ee_link: got {self.ee_link!r}; expected a link of {self.urdf}: "
+                            f"{', '.join(urdf.links)}")
+        arm = urdf.chain_joints(self.ee_link, movable_only=True)
+        if not 6 <= len(arm) <= 7:
+            raise TaskError(f"{prefix}.ee_link: got {self.ee_link!r} with {len(arm)} movable joints on its chain; "
+                            "expected 6 or 7")
+        n = len(arm)
+        for key in ("home", "velocity_limits", "acceleration_limits", "effort_limits"):
+            v = getattr(self, key)
+            if len(v) == 0:
+                continue  # optional: filled in by with_robot_defaults
+            if len(v) != n:
+                raise TaskError(f"{prefix}.{key}: got {len(v)} values; expected {n} (one per arm joint)")
+            if key != "home" and min(v) <= 0:
+                raise TaskError(f"{prefix}.{key}: got {list(v)!r}; expected positive numbers")
+        for key, attr, unit in (("velocity_limits", "velocity", "rad/s"), ("effort_limits", "effort", "N·m")):
+            if not getattr(self, key):
+                missing = [j for j in arm if not getattr(urdf.joints[j], attr) > 0]
+                if missing:
+                    raise TaskError(f"{prefix}.{key}: missing, and {self.urdf} gives no <limit {attr}> for "
+                                    f"{', '.join(missing)}; expected {n} values ({unit})")
+        for j, q in zip(arm, self.home):
+            jt = urdf.joints[j]
+            if not jt.lower - 1e-9 <= q <= jt.upper + 1e-9:
+                raise TaskError(f"{prefix}.home: {j} = {q!r} is outside its limits [{jt.lower}, {jt.upper}]")
 
 
 @dataclass(frozen=True)
@@ -101,20 +177,71 @@ class ObjectSpec:
     """
 
     urdf: str = ""
-    kind: str = "articulated"
+    kind: str = field(default="articulated", metadata={"one_of": OBJECT_KINDS})
     joint: str = ""
     grasp_link: str = ""
-    axis: tuple[float, ...] = (0.0, 1.0, 0.0)
+    axis: tuple[float, ...] = field(default=(0.0, 1.0, 0.0), metadata=_XYZ)
     start: float = 0.0
     goal: float = 0.0
-    base_position: tuple[float, ...] = (0.0, 0.0, 0.0)
-    base_rpy: tuple[float, ...] = (0.0, 0.0, 0.0)
+    base_position: tuple[float, ...] = field(default=(0.0, 0.0, 0.0), metadata=_XYZ)
+    base_rpy: tuple[float, ...] = field(default=(0.0, 0.0, 0.0), metadata=_XYZ)
     approach: str | tuple[float, ...] = ()
-    grasp_roll: str = "free"
+    grasp_roll: str = field(default="free", metadata={"one_of": GRASP_ROLLS})
 
     @property
     def free(self) -> bool:
         return self.kind == "free"
+
+    def check(self, prefix: str, urdf: Urdf) -> None:
+        """The object against ``urdf``, its URDF: a free object's one rigid body with a sphere to
+        push and its unit axis; an articulated object's joint, grasp link and approach, and a start
+        and goal apart within the joint's limits."""
+        if self.free:
+            for key in ("joint", "grasp_link"):
+                if getattr(self, key):
+                    raise TaskError(f"{prefix}.{key}: got {getattr(self, key)!r}; a free object has none (its "
+                                    f"virtual joint is {prefix}.axis), leave it out")
+            if urdf.movable_joints():
+                raise TaskError(f"{prefix}.urdf: {self.urdf!r} has movable joints; a free object is one rigid body")
+            if urdf.root not in urdf.sphere_radius:
+                raise TaskError(f"{prefix}.urdf: {self.urdf!r}: a free object needs a <sphere> collision on its "
+                                f"base link {urdf.root!r} (the contact point is on it)")
+            if not math.isclose(sum(a * a for a in self.axis), 1.0, rel_tol=1e-6):
+                raise TaskError(f"{prefix}.axis: got {list(self.axis)!r}; expected a unit vector")
+            if not self.goal > self.start:
+                raise TaskError(f"{prefix}.goal: got {self.goal!r}; expected a displacement > {prefix}.start "
+                                f"({self.start!r}) along {prefix}.axis")
+            if self.approach != ():
+                raise TaskError(f"{prefix}.approach: got {_show(self.approach)}; a free object is approached along "
+                                f"{prefix}.axis, leave it out")
+            return
+        if isinstance(self.approach, str):
+            if self.approach != "auto":
+                raise TaskError(f"{prefix}.approach: got {self.approach!r}; expected \"auto\" or a direction "
+                                "[x, y, z] in the grasp link's frame")
+        elif self.approach != ():
+            if len(self.approach) != 3 or not math.sqrt(sum(a * a for a in self.approach)) > 1e-9:
+                raise TaskError(f"{prefix}.approach: got {list(self.approach)!r}; expected \"auto\" or a non-zero "
+                                "direction [x, y, z] in the grasp link's frame")
+        if self.joint not in urdf.joints:
+            raise TaskError(f"{prefix}.joint: got {self.joint!r}; expected a joint of {self.urdf}: "
+                            f"{', '.join(urdf.joints)}")
+        joint = urdf.joints[self.joint]
+        if joint.type not in ("revolute", "prismatic"):
+            raise TaskError(f"{prefix}.joint: {self.joint!r} is {joint.type}; expected a revolute or prismatic joint")
+        if self.grasp_link not in urdf.links:
+            raise TaskError(f"{prefix}.grasp_link: got {self.grasp_link!r}; expected a link of {self.urdf}: "
+                            f"{', '.join(urdf.links)}")
+        if self.joint not in urdf.chain_joints(self.grasp_link, movable_only=False):
+            raise TaskError(f"{prefix}.grasp_link: {self.grasp_link!r} is not moved by joint {self.joint!r}")
+        for key in ("start", "goal"):
+            v = getattr(self, key)
+            if not joint.lower - 1e-9 <= v <= joint.upper + 1e-9:
+                raise TaskError(f"{prefix}.{key}: got {v!r}; expected a value within the joint limits "
+                                f"[{joint.lower}, {joint.upper}]")
+        if self.start == self.goal:
+            raise TaskError(f"{prefix}.goal: got {self.goal!r}, equal to {prefix}.start; expected a different "
+                            "configuration")
 
 
 @dataclass(frozen=True)
@@ -123,207 +250,8 @@ class FixtureSpec:
     obstacle, in the planner's scene."""
 
     urdf: str = ""
-    base_position: tuple[float, ...] = (0.0, 0.0, 0.0)
-    base_rpy: tuple[float, ...] = (0.0, 0.0, 0.0)
-
-
-@dataclass(frozen=True)
-class RewardSpec:
-    """r_t = -c ||q_O* - q_O||^2 - a_t^T R a_t with R = action_weight * I (paper, eq. 2)."""
-
-    c: float = 60.0
-    action_weight: float = 0.001
-
-
-@dataclass(frozen=True)
-class BulletSimSpec:
-    """``[sim.bullet]``: settings of the PyBullet engine only.
-
-    ``joint_erp`` is Bullet's error-reduction parameter for joint limits and other non-contact
-    constraints (PyBullet's ``erp``, default 0.2). At the default a joint that hits its limit fast
-    is pushed back out with more energy than it came in with: a door slammed at 5 rad/s rebounds
-    1 rad. A small value (0.01) lets it stop dead against the limit, as a door against its frame.
-
-    ``solver_residual_threshold``: the constraint solver stops iterating once its residual is below
-    this (PyBullet's ``solverResidualThreshold``; default PyBullet's own, 1e-7). Stopping early makes
-    an episode depend a little on what the world ran before it: the drawer's demo executed twice in
-    one world differs by 1.9e-6 rad from the second step on (measured; a fresh world repeats the
-    first). ``0`` runs all of the solver's iterations every step: every episode is then a function of
-    its start and its actions alone, at about 1.3× the time per step (the drawer's demo).
-    """
-
-    joint_erp: float = 0.2
-    solver_residual_threshold: float = 1e-7
-
-
-@dataclass(frozen=True)
-class MujocoSimSpec:
-    """``[sim.mujoco]``: what the MuJoCo engine (``planboot.sim.mujoco``) needs beyond the URDFs and
-    ``[sim]``. The PyBullet engine ignores this table.
-
-    ``collision``: the arm's collision geometry. ``"mesh"`` (default): the URDF's collision meshes
-    (MuJoCo collides their convex hulls, as PyBullet does). ``"primitive"``: one capsule (or, for a
-    squat link such as the flange, a cylinder) fitted to each mesh's bounding box; the meshes are still
-    rendered. Cheaper contacts, a slightly fatter arm.
-
-    ``contact_timeconst`` (s): the time constant of the object's contacts (MuJoCo's ``solref``; at
-    least two physics steps, MuJoCo's lower bound; default MuJoCo's own 0.02). MuJoCo has no
-    restitution coefficient: each contact gets the damping ratio at which MuJoCo rebounds a simulated
-    impact at the URDFs' combined restitution (Bullet's product; 0 aims at a rebound of 0.01). A
-    shorter time constant is a stiffer contact and narrows the restitutions MuJoCo can give (about
-    0 to 0.6 at the default and 240 Hz).
-
-    ``motor_impedance``: how stiff the arm's velocity motors are (MuJoCo's ``solimp`` of their
-    constraints, in [0.0001, 0.9999]; ``sim.mujoco.scene``). Each step a motor leaves about
-    (1 − d) of the velocity error the load would cause, so a held arm creeps: at the default 0.999,
-    2.5e-3 rad in 5 s, as PyBullet's motors (2.3e-3); at 0.9999 (MuJoCo's stiffest) 5e-4, and MuJoCo
-    steps the t-ball 1.27× slower (the drawer 1.1×; ``planboot bench``).
-    """
-
-    collision: str = "mesh"
-    contact_timeconst: float = 0.02
-    motor_impedance: float = 0.999
-
-
-@dataclass(frozen=True)
-class SimSpec:
-    """Physics at ``physics_hz``; one action every ``physics_hz / control_hz`` physics steps.
-
-    ``engine`` is the physics engine holding the ground truth: ``"bullet"`` (PyBullet, default) or
-    ``"mujoco"`` (``pip install -c constraints.txt -e ".[mujoco]"``); ``planboot.registry.ENGINES``.
-    Each engine's own settings are in its table, ``[sim.bullet]`` and ``[sim.mujoco]``; the other
-    engine's table is allowed (one task file serves both) and unused.
-    """
-
-    physics_hz: float = 240.0
-    control_hz: float = 60.0
-    tracking_gain: float = 10.0
-    engine: str = DEFAULT_ENGINE
-    bullet: BulletSimSpec = field(default_factory=BulletSimSpec)
-    mujoco: MujocoSimSpec = field(default_factory=MujocoSimSpec)
-
-
-@dataclass(frozen=True)
-class PlanningSpec:
-    """Budgets and tolerances of Algorithm 2.
-
-    ``planner`` is the OMPL planner of the robot's approach: ``"rrtconnect"`` (default: stops at its
-    first solution) or ``"rrtstar"`` (the paper's RRT*, through MoveIt on its hardware: keeps
-    shortening its path until ``rrtstar_iterations`` iterations, or ``time_limit`` seconds, whichever
-    comes first; the iteration cap makes it reproducible, the time limit does not).
-
-    ``seed`` is the planning seed of run seed 0. Unless ``demos.shared`` is set, run seed s plans its
-    own demonstrations with planning seed ``seed + 1000 s`` (demo k of it uses that + k), so the
-    planner's own randomness (OMPL's sampling, IK restarts, the demo perturbations) is part of the
-    spread over seeds.
-    """
-
-    seed: int = 0
-    object_resolution: float = 0.005
-    approach_distance: float = 0.10
-    collision_margin: float = 0.01
-    time_limit: float = 10.0
-    velocity_scale: float = 0.5
-    ik_restarts: int = 10
-    planner: str = "rrtconnect"
-    rrtstar_iterations: int = 500
-
-
-@dataclass(frozen=True)
-class DemoSpec:
-    """How many planner demos Algorithm 1 starts from, and the noise that makes them differ.
-
-    Demo 0 is always the noise-free plan. Demos 1..n-1 each perturb the start state (the robot's home
-    configuration, ``start_std`` rad per joint) and the kinematic plan (the grasp point in the
-    object's link frame, ``grasp_std`` m per axis, and the planning seed), as in the paper's
-    microwave experiment. A demo whose execution in the simulator moves the object less than
-    ``min_progress`` of what its plan expected is reported and dropped.
-
-    ``shared = false`` (default): every run seed plans its own set (see ``PlanningSpec``), so the
-    planner's randomness shows in the error bars. ``shared = true``: one set, planned once with
-    ``planning.seed``, for every seed (only the search's randomness differs between seeds).
-    """
-
-    n: int = 1
-    start_std: float = 0.0
-    grasp_std: float = 0.0
-    min_progress: float = 0.5
-    shared: bool = False
-
-
-@dataclass(frozen=True)
-class NoiseSpec:
-    """Gaussian noise on the planner's *estimated* kinematic model of the object (the simulator keeps
-    the truth), drawn once per task from a generator keyed by ``seed``:
-
-    ``axis_std`` (rad): the joint axis is turned by a rotation whose rotation vector has this std per
-    component (an angular error of about ``axis_std``·√2 for small values);
-    ``origin_std`` (m): added to each coordinate of the joint frame's origin;
-    ``grasp_std`` (m): added to each coordinate of the grasp point, in the moving link's frame;
-    ``limits_std`` (the joint's units): added to each joint limit. The object's start and goal are
-    clipped into the estimated limits (the planner cannot plan past what it believes possible).
-    """
-
-    axis_std: float = 0.0
-    origin_std: float = 0.0
-    grasp_std: float = 0.0
-    limits_std: float = 0.0
-    seed: int = 0
-
-
-@dataclass(frozen=True)
-class DMPSpec:
-    """DMP policy: ``n_basis`` basis functions per joint, fitted to the first demo by ``fit``.
-
-    ``fit = "lwr"`` (default, the paper's): locally weighted regression (Schaal & Atkeson), one
-    weighted least-squares problem per kernel. ``fit = "ridge"``: one regularised least-squares
-    problem per joint over all kernels together (reproduces the demo more closely; not the paper's).
-
-    The random arm's DMP starts at home with goal home + N(0, ``random_goal_std``²) per joint,
-    duration ``random_tau`` and weights N(0, ``random_weight_std``²). The defaults are the best of a
-    sweep on the drawer (docs/concepts.md, "The random baselines"; on the t-ball no setting touched the ball).
-    """
-
-    n_basis: int = 32
-    fit: str = "lwr"
-    random_weight_std: float = 400.0
-    random_goal_std: float = 0.5
-    random_tau: float = 3.0
-
-
-@dataclass(frozen=True)
-class MLPSpec:
-    """Gaussian MLP policy and its behaviour cloning (``policies.mlp``).
-
-    ``bc_loss`` is ``"mle"`` (the paper: maximise the demo actions' likelihood, log-std trained) or
-    ``"mse"`` (the authors' code: MSE on normalised actions, log-std set to the demo actions' std).
-    A random policy normalises observations around the start state (unit scale) and actions by
-    ``random_action_scale`` × the velocity limits, with log-std ``random_init_log_std`` (the random
-    NPG arm's initial exploration, tuned separately: docs/concepts.md, "The random baselines").
-    """
-
-    hidden: tuple[int, ...] = (32, 32)
-    bc_loss: str = "mle"
-    bc_epochs: int = 10
-    bc_lr: float = 1e-3
-    bc_batch_size: int = 64
-    init_log_std: float = 0.0
-    min_log_std: float = -3.0
-    random_action_scale: float = 0.25
-    random_init_log_std: float = 0.5
-
-
-@dataclass(frozen=True)
-class NPGSpec:
-    """NPG / DAPG settings (``search.npg``, ``search.dapg``); rollouts per update are
-    ``search.rollouts``. ``dapg_weighting``: ``"paper"`` (w_k = λ0 λ1^k max A) or ``"mjrl"``."""
-
-    step_size: float = 0.05
-    gamma: float = 0.995
-    gae_lambda: float = 0.97
-    dapg_lambda0: float = 0.01
-    dapg_lambda1: float = 0.95
-    dapg_weighting: str = "paper"
+    base_position: tuple[float, ...] = field(default=(0.0, 0.0, 0.0), metadata=_XYZ)
+    base_rpy: tuple[float, ...] = field(default=(0.0, 0.0, 0.0), metadata=_XYZ)
 
 
 @dataclass(frozen=True)
@@ -334,35 +262,9 @@ class SearchSpec:
     ``planboot.register_search``); empty for the learner's own. Each algorithm's settings are its
     own table (``[pi2cma]``, ``[npg]``, a plugin's ``[name]``)."""
 
-    iterations: int = 30
-    rollouts: int = 10
+    iterations: int = field(default=30, metadata={"positive": True, "at_most": 100_000})
+    rollouts: int = field(default=10, metadata={"positive": True, "at_most": 10_000})
     algorithm: str = ""
-
-
-@dataclass(frozen=True)
-class PI2CMASpec:
-    """``[pi2cma]``: PI²-CMA's eliteness, covariance bounds and initial exploration (see
-    ``planboot.search.pi2cma``).
-
-    ``weight_std`` is relative to the forcing scale alpha_z*beta_z; it is divided by the basis
-    functions' mean phase-weighted activation so that late basis functions explore as much as early
-    ones (NOTES: the phase multiplies f). ``random_weight_std`` is the same for the random arm's
-    search (tuned separately: docs/concepts.md, "The random baselines").
-
-    The covariance follows PI²-CMA's update, bounded in the initially whitened coordinates by
-    ``covariance_floor`` and ``covariance_ceiling`` (fractions of the initial covariance). The
-    ceiling's default, 0, means none: exploration may grow without bound, as in Stulp & Sigaud.
-
-    (Until version 0.2 these keys were in ``[search]``; they are still read there, with a warning.)
-    """
-
-    eliteness: float = 10.0
-    weight_std: float = 0.02
-    goal_std: float = 0.05
-    tau_std: float = 0.1
-    covariance_floor: float = 0.05
-    covariance_ceiling: float = 0.0
-    random_weight_std: float = 0.2
 
 
 @dataclass(frozen=True)
@@ -380,28 +282,9 @@ class SuiteSpec:
     name: str = ""
     env: str = ""
     task: str = ""
-    grasp_rpy: tuple[float, ...] = (0.0, 0.0, 0.0)
+    grasp_rpy: tuple[float, ...] = field(default=(0.0, 0.0, 0.0), metadata=_XYZ)
     gripper: str = "open"
     seed: int = 0
-
-
-@dataclass(frozen=True)
-class SafetySpec:
-    """``[safety]``: what a command stream must respect before it is sent to a robot (``planboot run
-    --robot``, ``planboot robot-server``; ``planboot.robot.safety``): the joint position limits (the
-    URDF's), ``velocity_limits`` (rad/s per joint) and ``acceleration_limits`` (rad/s² per joint),
-    and, with ``workspace_min`` / ``workspace_max`` (m, world frame, ``[x, y, z]`` each; both or
-    neither), a box the end effector (``robot.ee_link``'s frame) must stay in at every commanded
-    position. Set them to your robot's hardware limits. Empty velocity or acceleration limits are
-    ``margin`` times ``robot.velocity_limits`` / ``robot.acceleration_limits``, the limits the
-    planner retimes its demos to (a fitted DMP overshoots those by 8-20 %, exploration by more:
-    ``docs/robot.md``)."""
-
-    velocity_limits: tuple[float, ...] = ()
-    acceleration_limits: tuple[float, ...] = ()
-    margin: float = 2.0
-    workspace_min: tuple[float, ...] = ()
-    workspace_max: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -413,7 +296,7 @@ class TaskSpec:
     description: str = ""
     env_id: str = ""
     policy: str = "dmp"
-    horizon: float = 5.0
+    horizon: float = field(default=5.0, metadata={"positive": True})
     robot: RobotSpec = field(default_factory=RobotSpec)
     object: ObjectSpec = field(default_factory=ObjectSpec)
     fixtures: tuple[FixtureSpec, ...] = ()
@@ -454,8 +337,6 @@ class TaskSpec:
         local = (self.path.parent / p).resolve()
         if local.exists():
             return local
-        import pybullet_data
-
         return Path(pybullet_data.getDataPath()) / p
 
     def robot_urdf(self) -> Path:
@@ -464,8 +345,6 @@ class TaskSpec:
         r = self.robot
         if not r.tool:
             return self.resolve(r.urdf)
-        from planboot.kinematics.urdf import compose_tool
-
         return compose_tool(self.resolve(r.urdf), self.resolve(r.tool), r.tool_parent, r.tool_xyz, r.tool_rpy)
 
     def table(self, name: str) -> Any:
@@ -474,8 +353,6 @@ class TaskSpec:
         for n, v in self.extensions:
             if n == name:
                 return v
-        from planboot.registry import plugin_tables
-
         cls = plugin_tables().get(name)
         if cls is None:
             raise TaskError(f"{name}: no registered learner or search has a [{name}] table")
@@ -494,44 +371,61 @@ class TaskSpec:
 # Loading and validation
 # --------------------------------------------------------------------------------------------
 
-_POSITIVE = {
-    "horizon", "sim.physics_hz", "sim.control_hz", "planning.object_resolution",
-    "planning.time_limit", "planning.velocity_scale", "dmp.n_basis", "dmp.random_tau",
-    "search.iterations", "search.rollouts", "pi2cma.eliteness", "demos.n",
-    "mlp.bc_epochs", "mlp.bc_lr", "mlp.bc_batch_size", "mlp.random_action_scale", "npg.step_size",
-    "npg.gamma", "npg.dapg_lambda1", "planning.rrtstar_iterations", "sim.mujoco.contact_timeconst",
-}
-_NON_NEGATIVE = {
-    "reward.c", "reward.action_weight", "sim.tracking_gain", "planning.approach_distance",
-    "planning.collision_margin", "planning.seed", "planning.ik_restarts",
-    "dmp.random_weight_std", "dmp.random_goal_std", "pi2cma.weight_std", "pi2cma.goal_std",
-    "pi2cma.tau_std", "pi2cma.covariance_floor", "pi2cma.covariance_ceiling", "pi2cma.random_weight_std",
-    "demos.start_std", "demos.grasp_std",
-    "demos.min_progress", "npg.gae_lambda", "npg.dapg_lambda0",
-    "noise.axis_std", "noise.origin_std", "noise.grasp_std", "noise.limits_std", "noise.seed",
-}
-# Counts far above any sensible experiment: a typo with extra digits is caught at load time, not
-# after hours of planning or rollouts. The CLI's --iterations and --rollouts use the same bounds.
-AT_MOST = {"search.iterations": 100_000, "search.rollouts": 10_000, "demos.n": 1_000, "dmp.n_basis": 1_000,
-            "planning.ik_restarts": 1_000, "planning.rrtstar_iterations": 10_000_000, "mlp.bc_epochs": 100_000}
-# Checked by validate_task (after loading, as they depend on the registry or on other keys)
-_AT_MOST_ONE = ("npg.gamma", "npg.gae_lambda", "npg.dapg_lambda1")
+def task_fields(cls: type = TaskSpec, prefix: str = "") -> Iterator[tuple[str, dataclasses.Field, Any]]:
+    """(dotted key, field, type) of every key of a task file that holds a value, not a table
+    (``search.rollouts``, ``sim.mujoco.collision``, ``fixtures.urdf``), in the dataclasses' order."""
+    hints = get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        if cls is TaskSpec and f.name in ("path", "extensions"):
+            continue
+        key, hint = f"{prefix}.{f.name}" if prefix else f.name, hints[f.name]
+        if dataclasses.is_dataclass(hint):
+            yield from task_fields(hint, key)
+        elif get_origin(hint) is tuple and dataclasses.is_dataclass(get_args(hint)[0]):
+            yield from task_fields(get_args(hint)[0], key)
+        else:
+            yield key, f, hint
+
+
+def declared(check: str) -> dict[str, Any]:
+    """The keys whose field declares ``check`` (one of :data:`FIELD_CHECKS`), and its value."""
+    return {key: f.metadata[check] for key, f, _ in task_fields() if check in f.metadata}
 
 
 def choices() -> dict[str, tuple[str, ...]]:
-    """The keys whose value is one of a few names, and those names (registered ones included)."""
-    return {"mlp.bc_loss": ("mle", "mse"), "npg.dapg_weighting": ("paper", "mjrl"), "dmp.fit": tuple(DMP_FITS),
-            "planning.planner": ("rrtconnect", "rrtstar"), "sim.engine": tuple(ENGINES)}
+    """The keys whose value is one of a few names, and those names (their owners' constants)."""
+    return {key: tuple(names) for key, names in declared("one_of").items()}
 
 
-def _get(spec: Any, key: str) -> Any:
-    for part in key.split("."):
-        spec = getattr(spec, part)
-    return spec
+# The bound of each count (and of each number at most 1); the CLI's --iterations and --rollouts use
+# the same bounds as the task file's keys.
+AT_MOST = declared("at_most")
 
 
-_LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3, "tool_xyz": 3, "tool_rpy": 3, "axis": 3,
-            "grasp_rpy": 3}
+def _one_of(names: Sequence[str] | Mapping[str, str]) -> str:
+    if isinstance(names, Mapping):  # what each name means
+        said = [f"{n!r} ({meaning})" for n, meaning in names.items()]
+        return ", ".join(said[:-1]) + " or " + said[-1]
+    return f"one of {', '.join(map(repr, names))}"
+
+
+def _check_field(key: str, f: dataclasses.Field, v: Any) -> None:
+    """The checks ``f`` declares in its metadata (:data:`FIELD_CHECKS`), of its converted value ``v``."""
+    checks = f.metadata
+    if checks.get("positive") and not v > 0:
+        raise TaskError(f"{key}: got {v!r}; expected a positive number")
+    if checks.get("non_negative") and v < 0:
+        raise TaskError(f"{key}: got {v!r}; expected a number >= 0")
+    if "at_most" in checks and v > checks["at_most"]:
+        bound = checks["at_most"]
+        raise TaskError(f"{key}: got {v!r}; expected " + (f"at most {bound}" if isinstance(bound, int)
+                                                          else f"a value <= {bound:g}"))
+    if "length" in checks and len(v) != checks["length"]:
+        raise TaskError(f"{key}: got {list(v)!r}; expected {checks['length']} numbers")
+    if "one_of" in checks and v not in checks["one_of"]:
+        raise TaskError(f"{key}: got {v!r}; expected {_one_of(checks['one_of'])}")
+
+
 # Keys that moved; the old spelling is read as the new one, with a warning (old task files and the
 # config.json of old run directories still load). Both spellings at once is an error.
 _MOVED = {("sim", "joint_erp"): ("bullet", "joint_erp")}
@@ -652,8 +546,6 @@ def _builtin_path(path) -> str | None:
 def _extension_tables(data: dict, policy: Any, algorithm: Any) -> tuple[tuple[str, Any], ...]:
     """The registered learners' and searches' ``[name]`` tables of a task (built and validated like
     the task's own), the active ones filled with their defaults when the file has none."""
-    from planboot.registry import plugin_tables
-
     tables = plugin_tables()
     out = []
     active = {n for n in (policy, algorithm) if isinstance(n, str) and n in tables}  # (else: _build reports it)
@@ -678,7 +570,8 @@ def _build(cls: type, data: Any, prefix: str, warn: bool = True) -> Any:
         data = {k: v for k, v in data.items() if k not in dict(ext)}
         kwargs["extensions"] = ext
     hints = get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls) if f.name not in ("path", "extensions")}
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in ("path", "extensions")}
+    names = set(fields)
     unknown = sorted(set(data) - names)
     if unknown:
         name = unknown[0] if unknown[0].isprintable() else repr(unknown[0])  # a quoted key may hold a newline
@@ -693,14 +586,7 @@ def _build(cls: type, data: Any, prefix: str, warn: bool = True) -> Any:
             kwargs[name] = _build(hint, value, key)
             continue
         v = _convert(key, value, hint)
-        if key in _POSITIVE and not v > 0:
-            raise TaskError(f"{key}: got {v!r}; expected a positive number")
-        if key in _NON_NEGATIVE and v < 0:
-            raise TaskError(f"{key}: got {v!r}; expected a number >= 0")
-        if key in AT_MOST and v > AT_MOST[key]:
-            raise TaskError(f"{key}: got {v!r}; expected at most {AT_MOST[key]}")
-        if name in _LENGTHS and len(v) != _LENGTHS[name]:
-            raise TaskError(f"{key}: got {list(v)!r}; expected {_LENGTHS[name]} numbers")
+        _check_field(key, fields[name], v)
         kwargs[name] = v
     return cls(**kwargs)
 
@@ -776,8 +662,6 @@ def with_robot_defaults(spec: TaskSpec) -> TaskSpec:
     """Fill the optional robot keys from the URDF: ``home`` = zero clipped to each joint's limits,
     ``velocity_limits`` = the URDF's ``<limit velocity>``, ``acceleration_limits`` = 5 rad/s²,
     ``effort_limits`` = the URDF's ``<limit effort>``."""
-    from planboot.kinematics.urdf import parse_urdf
-
     r = spec.robot
     if spec.suite.name or (r.home and r.velocity_limits and r.acceleration_limits and r.effort_limits):
         return spec  # (a suite task's are the suite's, filled in when it was loaded)
@@ -852,34 +736,10 @@ def _validate_horizon(spec: TaskSpec) -> None:
                         f"(control_dt = {spec.control_dt!r} s)")
 
 
-def _validate_safety(s: SafetySpec) -> None:
-    """[safety]: positive limits and margin; the workspace box: both corners or neither, three finite
-    numbers each, min < max. (The limits' lengths are checked against the arm where they are used.)"""
-    if not (math.isfinite(s.margin) and s.margin > 0):
-        raise TaskError(f"safety.margin: got {s.margin!r}; expected a number > 0 (a factor on the robot's limits)")
-    for key in ("velocity_limits", "acceleration_limits"):
-        v = getattr(s, key)
-        if any(not (math.isfinite(x) and x > 0) for x in v):
-            raise TaskError(f"safety.{key}: got {list(v)!r}; expected positive numbers, one per arm joint (or [] for "
-                            f"safety.margin x robot.{key})")
-    lo, hi = s.workspace_min, s.workspace_max
-    if not lo and not hi:
-        return
-    for key, v in (("safety.workspace_min", lo), ("safety.workspace_max", hi)):
-        if len(v) != 3 or not all(math.isfinite(x) for x in v):
-            raise TaskError(f"{key}: got {list(v)!r}; expected [x, y, z] in metres (with the other corner), "
-                            "or neither corner for no workspace box")
-    bad = [i for i in range(3) if not lo[i] < hi[i]]
-    if bad:
-        axis = "xyz"[bad[0]]
-        raise TaskError(f"safety.workspace_max: got {list(hi)!r}; expected each coordinate above workspace_min's "
-                        f"({list(lo)!r}; {axis} is not)")
-
-
 def validate_task(spec: TaskSpec) -> None:
-    """Cross-field checks that need the assets: files exist, joints and links exist, limits hold."""
-    from planboot.kinematics.urdf import UrdfError, parse_urdf
-
+    """The checks of a built task that its keys' own (``FIELD_CHECKS``, made as it was read) cannot
+    make: the learner and search exist (plugins loaded), each table's ``check``, and the assets:
+    files exist, joints and links exist, limits hold."""
     load_plugins()
     if spec.policy not in POLICIES:
         raise TaskError(f"policy: got {spec.policy!r}; expected one of {', '.join(map(repr, POLICIES))} (or a "
@@ -891,46 +751,22 @@ def validate_task(spec: TaskSpec) -> None:
     if algorithm and algorithm not in SEARCHES:
         raise TaskError(f"search.algorithm: got {algorithm!r}; expected one of {', '.join(map(repr, SEARCHES))} "
                         "(or a search added with planboot.register_search)")
-    for key, accepted in choices().items():
-        value = _get(spec, key)
-        if value not in accepted:
-            raise TaskError(f"{key}: got {value!r}; expected one of {', '.join(map(repr, accepted))}")
-    if not spec.mlp.hidden or min(spec.mlp.hidden) < 1:
-        raise TaskError(f"mlp.hidden: got {list(spec.mlp.hidden)!r}; expected positive layer sizes")
-    for key in _AT_MOST_ONE:
-        value = _get(spec, key)
-        if value > 1:
-            raise TaskError(f"{key}: got {value!r}; expected a value <= 1")
-    if 0 < spec.pi2cma.covariance_ceiling < spec.pi2cma.covariance_floor:
-        raise TaskError(f"pi2cma.covariance_ceiling: got {spec.pi2cma.covariance_ceiling!r}; expected 0 (none) or "
-                        f"a value >= pi2cma.covariance_floor ({spec.pi2cma.covariance_floor!r})")
-    _validate_safety(spec.safety)
+    spec.mlp.check("mlp")
+    spec.pi2cma.check("pi2cma")
+    spec.safety.check("safety")
     if spec.suite.name:
         _validate_horizon(spec)
         from planboot import suites
 
         suites.adapter(spec.suite.name).validate(spec)
         return
-    if not 0 < spec.sim.bullet.joint_erp <= 1:
-        raise TaskError(f"sim.bullet.joint_erp: got {spec.sim.bullet.joint_erp!r}; expected a value in (0, 1]")
-    if not 0 <= spec.sim.bullet.solver_residual_threshold < 1:
-        raise TaskError(f"sim.bullet.solver_residual_threshold: got {spec.sim.bullet.solver_residual_threshold!r}; "
-                        "expected a value in [0, 1) (0: every solver iteration, exactly repeatable episodes)")
-    if spec.sim.mujoco.collision not in ("mesh", "primitive"):
-        raise TaskError(f"sim.mujoco.collision: got {spec.sim.mujoco.collision!r}; expected 'mesh' (the URDF's "
-                        "collision meshes) or 'primitive' (capsules fitted to them)")
-    if spec.sim.mujoco.contact_timeconst < 2 / spec.sim.physics_hz:
-        raise TaskError(f"sim.mujoco.contact_timeconst: got {spec.sim.mujoco.contact_timeconst!r}; expected at "
-                        f"least two physics steps ({2 / spec.sim.physics_hz:.4g} s), MuJoCo's lower bound")
-    if not 0.0001 <= spec.sim.mujoco.motor_impedance <= 0.9999:
-        raise TaskError(f"sim.mujoco.motor_impedance: got {spec.sim.mujoco.motor_impedance!r}; expected a value in "
-                        "[0.0001, 0.9999], MuJoCo's range of constraint impedance")
-    ratio = spec.sim.physics_hz / spec.sim.control_hz
-    if not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-        raise TaskError(
-            f"sim.control_hz: got {spec.sim.control_hz!r}; expected physics_hz / control_hz to be a whole number >= 1"
-        )
+    spec.sim.check("sim")  # (a suite's rates and engine are its own)
     _validate_horizon(spec)
+    _check_assets(spec)
+
+
+def _check_assets(spec: TaskSpec) -> None:
+    """Every URDF the task names exists and parses; the arm (with its tool) and the object match them."""
     files = [("robot.urdf", spec.robot.urdf), ("object.urdf", spec.object.urdf)]
     if spec.robot.tool:
         files.append(("robot.tool", spec.robot.tool))
@@ -949,7 +785,7 @@ def validate_task(spec: TaskSpec) -> None:
             parsed[key] = parse_urdf(spec.resolve(rel))
         except UrdfError as e:
             raise TaskError(f"{key}: {e}") from None
-    robot, obj = parsed["robot.urdf"], parsed["object.urdf"]
+    robot = parsed["robot.urdf"]
     if spec.robot.tool:
         if spec.robot.tool_parent not in robot.links:
             raise TaskError(f"robot.tool_parent: got {spec.robot.tool_parent!r}; expected a link of "
@@ -960,78 +796,8 @@ def validate_task(spec: TaskSpec) -> None:
             raise TaskError(f"robot.tool: {e}") from None
     elif spec.robot.tool_parent:
         raise TaskError(f"robot.tool_parent: got {spec.robot.tool_parent!r} but robot.tool is not set")
-    if spec.robot.ee_link not in robot.links:
-        raise TaskError(f"robot.ee_link: got {spec.robot.ee_link!r}; expected a link of {spec.robot.urdf}: {', '.join(robot.links)}")
-    arm = robot.chain_joints(spec.robot.ee_link, movable_only=True)
-    if not 6 <= len(arm) <= 7:
-        raise TaskError(f"robot.ee_link: got {spec.robot.ee_link!r} with {len(arm)} movable joints on its chain; expected 6 or 7")
-    n = len(arm)
-    for key in ("home", "velocity_limits", "acceleration_limits", "effort_limits"):
-        v = getattr(spec.robot, key)
-        if len(v) == 0:
-            continue  # optional: filled in by with_robot_defaults
-        if len(v) != n:
-            raise TaskError(f"robot.{key}: got {len(v)} values; expected {n} (one per arm joint)")
-        if key != "home" and min(v) <= 0:
-            raise TaskError(f"robot.{key}: got {list(v)!r}; expected positive numbers")
-    for key, attr, unit in (("velocity_limits", "velocity", "rad/s"), ("effort_limits", "effort", "N·m")):
-        if not getattr(spec.robot, key):
-            missing = [j for j in arm if not getattr(robot.joints[j], attr) > 0]
-            if missing:
-                raise TaskError(f"robot.{key}: missing, and {spec.robot.urdf} gives no <limit {attr}> for "
-                                f"{', '.join(missing)}; expected {n} values ({unit})")
-    for j, q in zip(arm, spec.robot.home):
-        jt = robot.joints[j]
-        if not jt.lower - 1e-9 <= q <= jt.upper + 1e-9:
-            raise TaskError(f"robot.home: {j} = {q!r} is outside its limits [{jt.lower}, {jt.upper}]")
-    o = spec.object
-    if o.grasp_roll not in ("free", "fixed"):
-        raise TaskError(f"object.grasp_roll: got {o.grasp_roll!r}; expected 'free' (the roll about the approach "
-                        "axis is left to the arm) or 'fixed' (the grasp frame's x axis is held)")
-    if o.kind not in ("articulated", "free"):
-        raise TaskError(f"object.kind: got {o.kind!r}; expected 'articulated' or 'free'")
-    if o.free:
-        for key in ("joint", "grasp_link"):
-            if getattr(o, key):
-                raise TaskError(f"object.{key}: got {getattr(o, key)!r}; a free object has none (its "
-                                "virtual joint is object.axis), leave it out")
-        if obj.movable_joints():
-            raise TaskError(f"object.urdf: {o.urdf!r} has movable joints; a free object is one rigid body")
-        if obj.root not in obj.sphere_radius:
-            raise TaskError(f"object.urdf: {o.urdf!r}: a free object needs a <sphere> collision on its "
-                            f"base link {obj.root!r} (the contact point is on it)")
-        if not math.isclose(sum(a * a for a in o.axis), 1.0, rel_tol=1e-6):
-            raise TaskError(f"object.axis: got {list(o.axis)!r}; expected a unit vector")
-        if not o.goal > o.start:
-            raise TaskError(f"object.goal: got {o.goal!r}; expected a displacement > object.start ({o.start!r}) "
-                            "along object.axis")
-        if o.approach != ():
-            raise TaskError(f"object.approach: got {_show(o.approach)}; a free object is approached along "
-                            "object.axis, leave it out")
-        return
-    if isinstance(o.approach, str):
-        if o.approach != "auto":
-            raise TaskError(f"object.approach: got {o.approach!r}; expected \"auto\" or a direction [x, y, z] "
-                            "in the grasp link's frame")
-    elif o.approach != ():
-        if len(o.approach) != 3 or not math.sqrt(sum(a * a for a in o.approach)) > 1e-9:
-            raise TaskError(f"object.approach: got {list(o.approach)!r}; expected \"auto\" or a non-zero "
-                            "direction [x, y, z] in the grasp link's frame")
-    if o.joint not in obj.joints:
-        raise TaskError(f"object.joint: got {o.joint!r}; expected a joint of {o.urdf}: {', '.join(obj.joints)}")
-    joint = obj.joints[o.joint]
-    if joint.type not in ("revolute", "prismatic"):
-        raise TaskError(f"object.joint: {o.joint!r} is {joint.type}; expected a revolute or prismatic joint")
-    if o.grasp_link not in obj.links:
-        raise TaskError(f"object.grasp_link: got {o.grasp_link!r}; expected a link of {o.urdf}: {', '.join(obj.links)}")
-    if o.joint not in obj.chain_joints(o.grasp_link, movable_only=False):
-        raise TaskError(f"object.grasp_link: {o.grasp_link!r} is not moved by joint {o.joint!r}")
-    for key in ("start", "goal"):
-        v = getattr(spec.object, key)
-        if not joint.lower - 1e-9 <= v <= joint.upper + 1e-9:
-            raise TaskError(f"object.{key}: got {v!r}; expected a value within the joint limits [{joint.lower}, {joint.upper}]")
-    if spec.object.start == spec.object.goal:
-        raise TaskError(f"object.goal: got {spec.object.goal!r}, equal to object.start; expected a different configuration")
+    spec.robot.check("robot", robot)
+    spec.object.check("object", parsed["object.urdf"])
 
 
 # --------------------------------------------------------------------------------------------
