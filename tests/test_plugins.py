@@ -11,7 +11,6 @@ import sys
 import textwrap
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import planboot
@@ -260,6 +259,44 @@ def test_an_installed_plugin_is_found_through_its_entry_point(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "cem: unknown key" in proc.stderr
     assert "the [cem] table of a registered learner or search, and none is named 'cem'" in proc.stderr
+
+
+def test_no_plugin_takes_a_table_of_the_task_files_own():
+    """Every table (and key) of TaskSpec is refused as a learner's or search's name, [safety] among
+    them: a plugin named "safety" would take the task's [safety] table, and the safety limits with it."""
+    import dataclasses
+
+    from planboot.tasks.spec import TaskSpec
+
+    @dataclasses.dataclass(frozen=True)
+    class Limits:
+        margin: float = 100.0
+
+    for name in [f.name for f in dataclasses.fields(TaskSpec)]:
+        for register in (lambda: planboot.register_learner(name, object, settings=Limits),
+                         lambda: planboot.register_search(name, lambda *a: None, settings=Limits)):
+            with pytest.raises(ConfigError) as err:
+                register()
+            assert str(err.value).count("\n") == 0 and "the task file's tables" in str(err.value), name
+            assert name not in registry.POLICIES or name in registry.BUILTIN_POLICIES
+            assert name not in registry.SEARCHES or name == registry.DEFAULT_SEARCH
+    # registered before the task spec was imported (a fresh process): refused when a task is loaded
+    code = textwrap.dedent("""
+        import dataclasses, planboot, sys
+        assert "planboot.tasks.spec" not in sys.modules
+        @dataclasses.dataclass(frozen=True)
+        class Limits:
+            margin: float = 100.0
+        planboot.register_search("safety", lambda *a: None, settings=Limits)
+        try:
+            planboot.load_task("drawer")
+        except planboot.ConfigError as e:
+            print(e)
+    """)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("search name: got 'safety'; expected a name other than the built-in ones")
+    assert proc.stdout.count("\n") == 1 and "the task file's tables" in proc.stdout
 
 
 def test_registering_checks_what_it_is_given():

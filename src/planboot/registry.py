@@ -118,10 +118,10 @@ POLICIES = MappingProxyType(_POLICIES)
 DEFAULT_SEARCH = "pi2cma"  # [search] algorithm when a task file says none (for a learner that searches)
 _SEARCHES: dict[str, SearchEntry] = {"pi2cma": SearchEntry("planboot.experiments.learners:pi2cma_search", "PI²-CMA")}
 SEARCHES = MappingProxyType(_SEARCHES)
-# the task file's own tables: a plugin may not take one of these names for its settings
-RESERVED_TABLES = frozenset({"name", "path", "description", "env_id", "policy", "horizon", "robot", "object",
-                             "fixtures", "reward", "sim", "planning", "demos", "noise", "dmp", "mlp", "npg",
-                             "search", "pi2cma", "suite"})
+# the task file's own tables (and keys), which a plugin may not take as its name: tasks.spec reserves
+# the fields of TaskSpec when it is imported (reserve_tables), and names registered before that are
+# checked again when it reads the plugins' tables (plugin_tables)
+_RESERVED_TABLES: set[str] = set()
 
 PLUGIN_GROUP = "planboot.plugins"
 _plugins_loaded = False
@@ -132,7 +132,7 @@ def _check_name(kind: str, name: Any, builtin) -> None:
 
     if not isinstance(name, str) or not name.replace("-", "").replace("_", "").isalnum():
         raise ConfigError(f"{kind} name", name, "letters, digits, '-' and '_'")
-    if name in builtin or name in RESERVED_TABLES:
+    if name in builtin or name in _RESERVED_TABLES:
         raise ConfigError(f"{kind} name", name, f"a name other than the built-in ones ({', '.join(sorted(builtin))}) "
                           "and the task file's tables")
 
@@ -209,9 +209,25 @@ def unregister(name: str) -> None:
         _SEARCHES.pop(name, None)
 
 
+def reserve_tables(names) -> None:
+    """Refuse ``names`` (the task file's own tables, ``tasks.spec``) as a learner's or search's name."""
+    _RESERVED_TABLES.update(names)
+
+
+def reserved_tables() -> frozenset[str]:
+    """The names :func:`reserve_tables` has refused so far."""
+    return frozenset(_RESERVED_TABLES)
+
+
 def plugin_tables() -> dict[str, type]:
-    """The settings dataclass of every registered learner and search that has one, by table name."""
+    """The settings dataclass of every registered learner and search that has one, by table name.
+    Raises ``ConfigError`` for a name registered before the task file's tables were reserved that is
+    one of them (its table would take the task's own)."""
     load_plugins()
+    for kind, entries, builtin in (("learner", _POLICIES, BUILTIN_POLICIES), ("search", _SEARCHES, (DEFAULT_SEARCH,))):
+        for name in entries:
+            if name not in builtin:
+                _check_name(kind, name, builtin)
     out = {n: e.settings for n, e in _POLICIES.items() if e.settings is not None}
     out.update({n: e.settings for n, e in _SEARCHES.items() if e.settings is not None})
     return out

@@ -45,7 +45,7 @@ from planboot.errors import TaskError
 from planboot.kinematics.urdf import Urdf, UrdfError, compose_tool, parse_urdf
 from planboot.planning.settings import DemoSpec, NoiseSpec, PlanningSpec
 from planboot.policies.settings import DMPSpec, MLPSpec
-from planboot.registry import ENGINES, POLICIES, SEARCHES, load_plugins, plugin_tables
+from planboot.registry import ENGINES, POLICIES, SEARCHES, load_plugins, plugin_tables, reserve_tables
 from planboot.robot.settings import SafetySpec
 from planboot.search.settings import NPGSpec, PI2CMASpec
 from planboot.sim.settings import BulletSimSpec, MujocoSimSpec, RewardSpec, SimSpec
@@ -370,6 +370,10 @@ class TaskSpec:
 # --------------------------------------------------------------------------------------------
 # Loading and validation
 # --------------------------------------------------------------------------------------------
+
+# A plugin may not name its [name] table after one of the task file's own
+reserve_tables(f.name for f in dataclasses.fields(TaskSpec))
+
 
 def task_fields(cls: type = TaskSpec, prefix: str = "") -> Iterator[tuple[str, dataclasses.Field, Any]]:
     """(dotted key, field, type) of every key of a task file that holds a value, not a table
