@@ -1,8 +1,9 @@
 """The documentation site's generated pages (``docs/hooks.py`` puts them in place).
 
 ``task_reference_markdown()`` is the task-file reference, read from the dataclasses that
-``planboot.tasks.spec`` assembles and the checks their fields declare (``spec.FIELD_CHECKS``); ``cli_reference_markdown()`` is the command-line
-reference, read from ``planboot.cli.build_parser()``. Generated, so neither can drift from the code.
+``planboot.tasks.spec`` assembles and the checks their fields declare (``spec.FIELD_CHECKS``);
+``cli_reference_markdown()`` is the command-line reference, read from ``planboot.cli.build_parser()``.
+Generated, so neither can drift from the code.
 """
 
 from __future__ import annotations

@@ -160,7 +160,9 @@ def register_learner(name: str, learner: Any, *, fit: Callable[[Mapping[str, Any
     Parameters
     ----------
     name : str
-        The task file's ``policy``; letters, digits, ``-`` and ``_``, not a built-in one.
+        The task file's ``policy``; letters, digits, ``-`` and ``_``, neither a built-in one nor
+        one of the task file's own tables (``robot``, ``safety``, ...: its ``[name]`` table would
+        take theirs).
     learner : type or str
         A class ``learner(task, env)`` implementing ``experiments.learners.Learner``, or its
         ``"module:Class"`` path (imported when first used, so also in worker processes).
@@ -192,7 +194,8 @@ def register_search(name: str, factory: Any, *, label: str | None = None, settin
     search, ``experiments.learners.ParameterSearch``; ``context`` is a
     ``experiments.learners.SearchContext`` (rollouts per update, whether the policy was fitted to
     demonstrations, the search's settings). ``label`` names it in labels (default ``name``);
-    ``settings`` is the dataclass of its ``[name]`` table.
+    ``settings`` is the dataclass of its ``[name]`` table. ``name`` is refused as ``register_learner``
+    refuses one.
     """
     _check_name("search", name, (DEFAULT_SEARCH,))
     _check_settings("search", name, settings)

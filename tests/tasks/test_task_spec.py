@@ -613,6 +613,7 @@ def test_a_plugins_table_declares_its_checks_as_the_task_files_do():
     import dataclasses
 
     from planboot import registry
+    from planboot.tasks.spec import task_from_mapping
 
     @dataclasses.dataclass(frozen=True)
     class Settings:
@@ -622,12 +623,13 @@ def test_a_plugins_table_declares_its_checks_as_the_task_files_do():
     registry.register_search("checked-search", lambda *a: None, settings=Settings)
     try:
         base = load_task("drawer").to_dict()
-        assert load_task({**base, "checked-search": {"population": 64}}).table("checked-search").population == 64
+        loaded = task_from_mapping({**base, "checked-search": {"population": 64}})
+        assert loaded.table("checked-search").population == 64
         for table, message in (({"population": 0}, "checked-search.population: got 0; expected a positive number"),
                                ({"population": 65}, "checked-search.population: got 65; expected at most 64"),
                                ({"mode": "c"}, "checked-search.mode: got 'c'; expected one of 'a', 'b'")):
             with pytest.raises(TaskError) as err:
-                load_task({**base, "checked-search": table})
+                task_from_mapping({**base, "checked-search": table})
             assert str(err.value) == message
     finally:
         registry.unregister("checked-search")

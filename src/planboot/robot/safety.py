@@ -100,7 +100,7 @@ class SafetyLimits:
         s = task.safety
         limits = {}
         for key in ("velocity_limits", "acceleration_limits"):
-            v = np.asarray(getattr(s, key) or np.multiply(s.margin, getattr(task.robot, key)), float)
+            v = np.asarray(s.joint_limits(key, getattr(task.robot, key)), float)
             if v.shape != (len(names),):
                 raise TaskError(f"safety.{key}: got {list(getattr(s, key))!r}; expected {len(names)} numbers, one per "
                                 f"arm joint ({', '.join(names)})")

@@ -8,6 +8,7 @@ assembles it without importing the robot bridge or its optional dependencies.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from planboot.errors import TaskError
@@ -30,6 +31,11 @@ class SafetySpec:
     margin: float = 2.0
     workspace_min: tuple[float, ...] = ()
     workspace_max: tuple[float, ...] = ()
+
+    def joint_limits(self, key: str, robot: Sequence[float]) -> tuple[float, ...]:
+        """``velocity_limits`` or ``acceleration_limits`` (``key``) as given, or, empty, ``margin``
+        times ``robot``, the robot's own (``robot.velocity_limits``, ``robot.acceleration_limits``)."""
+        return tuple(getattr(self, key)) or tuple(self.margin * float(x) for x in robot)
 
     def check(self, prefix: str) -> None:
         """Positive limits and margin; the workspace box: both corners or neither, three finite

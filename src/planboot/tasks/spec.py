@@ -409,7 +409,7 @@ AT_MOST = declared("at_most")
 def _one_of(names: Sequence[str] | Mapping[str, str]) -> str:
     if isinstance(names, Mapping):  # what each name means
         said = [f"{n!r} ({meaning})" for n, meaning in names.items()]
-        return ", ".join(said[:-1]) + " or " + said[-1]
+        return " or ".join([", ".join(said[:-1]), said[-1]] if len(said) > 1 else said)
     return f"one of {', '.join(map(repr, names))}"
 
 
