@@ -55,8 +55,9 @@ INIT_STREAMS = MappingProxyType({"planner": 0, "random": 1, "demo": 0, "ppo": 2,
 SB3_LABELS = MappingProxyType({"ppo": "SB3 PPO (from scratch)", "sac": "SB3 SAC (from scratch)",
                                "bc-ppo": "planner → BC → SB3 PPO"})
 
-# [dmp] fit -> its name in labels ("planner → LWR → PI²-CMA")
-DMP_FITS = MappingProxyType({"lwr": "LWR", "ridge": "ridge"})
+# a [dmp] fit (policies.settings.FIT_METHODS) whose name in labels is not the fit's own: "planner →
+# LWR → PI²-CMA", "planner → ridge → PI²-CMA"
+_FIT_LABELS = MappingProxyType({"lwr": "LWR"})
 
 
 @dataclass(frozen=True)
@@ -98,7 +99,7 @@ class SearchEntry:
 
 def _dmp_fit(d: Mapping[str, Any]) -> str:
     fit = d.get("dmp", {}).get("fit", "lwr")
-    return DMP_FITS.get(fit, fit)
+    return _FIT_LABELS.get(fit, fit)
 
 
 def _mlp_search(d: Mapping[str, Any]) -> str:
@@ -117,10 +118,10 @@ POLICIES = MappingProxyType(_POLICIES)
 DEFAULT_SEARCH = "pi2cma"  # [search] algorithm when a task file says none (for a learner that searches)
 _SEARCHES: dict[str, SearchEntry] = {"pi2cma": SearchEntry("planboot.experiments.learners:pi2cma_search", "PI²-CMA")}
 SEARCHES = MappingProxyType(_SEARCHES)
-# the task file's own tables: a plugin may not take one of these names for its settings
-RESERVED_TABLES = frozenset({"name", "path", "description", "env_id", "policy", "horizon", "robot", "object",
-                             "fixtures", "reward", "sim", "planning", "demos", "noise", "dmp", "mlp", "npg",
-                             "search", "pi2cma", "suite"})
+# the task file's own tables (and keys), which a plugin may not take as its name: tasks.spec reserves
+# the fields of TaskSpec when it is imported (reserve_tables), and names registered before that are
+# checked again when it reads the plugins' tables (plugin_tables)
+_RESERVED_TABLES: set[str] = set()
 
 PLUGIN_GROUP = "planboot.plugins"
 _plugins_loaded = False
@@ -131,7 +132,7 @@ def _check_name(kind: str, name: Any, builtin) -> None:
 
     if not isinstance(name, str) or not name.replace("-", "").replace("_", "").isalnum():
         raise ConfigError(f"{kind} name", name, "letters, digits, '-' and '_'")
-    if name in builtin or name in RESERVED_TABLES:
+    if name in builtin or name in _RESERVED_TABLES:
         raise ConfigError(f"{kind} name", name, f"a name other than the built-in ones ({', '.join(sorted(builtin))}) "
                           "and the task file's tables")
 
@@ -159,7 +160,9 @@ def register_learner(name: str, learner: Any, *, fit: Callable[[Mapping[str, Any
     Parameters
     ----------
     name : str
-        The task file's ``policy``; letters, digits, ``-`` and ``_``, not a built-in one.
+        The task file's ``policy``; letters, digits, ``-`` and ``_``, neither a built-in one nor
+        one of the task file's own tables (``robot``, ``safety``, ...: its ``[name]`` table would
+        take theirs).
     learner : type or str
         A class ``learner(task, env)`` implementing ``experiments.learners.Learner``, or its
         ``"module:Class"`` path (imported when first used, so also in worker processes).
@@ -191,7 +194,8 @@ def register_search(name: str, factory: Any, *, label: str | None = None, settin
     search, ``experiments.learners.ParameterSearch``; ``context`` is a
     ``experiments.learners.SearchContext`` (rollouts per update, whether the policy was fitted to
     demonstrations, the search's settings). ``label`` names it in labels (default ``name``);
-    ``settings`` is the dataclass of its ``[name]`` table.
+    ``settings`` is the dataclass of its ``[name]`` table. ``name`` is refused as ``register_learner``
+    refuses one.
     """
     _check_name("search", name, (DEFAULT_SEARCH,))
     _check_settings("search", name, settings)
@@ -208,9 +212,25 @@ def unregister(name: str) -> None:
         _SEARCHES.pop(name, None)
 
 
+def reserve_tables(names) -> None:
+    """Refuse ``names`` (the task file's own tables, ``tasks.spec``) as a learner's or search's name."""
+    _RESERVED_TABLES.update(names)
+
+
+def reserved_tables() -> frozenset[str]:
+    """The names :func:`reserve_tables` has refused so far."""
+    return frozenset(_RESERVED_TABLES)
+
+
 def plugin_tables() -> dict[str, type]:
-    """The settings dataclass of every registered learner and search that has one, by table name."""
+    """The settings dataclass of every registered learner and search that has one, by table name.
+    Raises ``ConfigError`` for a name registered before the task file's tables were reserved that is
+    one of them (its table would take the task's own)."""
     load_plugins()
+    for kind, entries, builtin in (("learner", _POLICIES, BUILTIN_POLICIES), ("search", _SEARCHES, (DEFAULT_SEARCH,))):
+        for name in entries:
+            if name not in builtin:
+                _check_name(kind, name, builtin)
     out = {n: e.settings for n, e in _POLICIES.items() if e.settings is not None}
     out.update({n: e.settings for n, e in _SEARCHES.items() if e.settings is not None})
     return out

@@ -169,7 +169,7 @@ class SafetyLimits:
         ``robot.acceleration_limits`` and ``[safety]``'s workspace box (FK on the planner's model)."""
         names, lo, hi = arm_joints(task)
         s = task.safety
-        v, a = (getattr(s, key) or np.multiply(s.margin, getattr(task.robot, key))
+        v, a = (np.asarray(s.joint_limits(key, getattr(task.robot, key)), float)
                 for key in ("velocity_limits", "acceleration_limits"))
         box = bool(s.workspace_min and s.workspace_max)
         return cls(tuple(names), lo, hi, v, a, float(task.control_dt), s.workspace_min if box else None,
