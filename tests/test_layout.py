@@ -1,16 +1,53 @@
-"""The house's dependency directions (DESIGN.md): low modules never import high ones, the planner
-never imports the simulator, nothing above the engine seam imports an engine, and there is one
-place for atomic writes and one registry of names. Read from the source (every import, including
-those inside functions), so a function-local import cannot hide a wrong direction."""
+"""The house's dependency directions (DESIGN.md), read from the source.
+
+Every ``import`` of a planboot file counts, the function-local ones included (so a function-local
+import cannot hide a wrong direction or a circle), and those under ``if TYPE_CHECKING:`` too
+(``TYPE_ONLY_IMPORTS_COUNT``). An import names one file: ``from planboot.a import b`` is the file ``planboot/a/b.py``
+when there is one, else ``planboot/a/__init__.py``; the parent packages' ``__init__`` files that
+Python also runs are not edges (a package re-exporting its own modules is not a circle). Names
+resolved from strings (``importlib``, the registry's ``"module:attr"`` entries) are not imports.
+
+The checks are transitive: a module may not *reach* a forbidden one through any chain of imports.
+``LAYERS`` and ``APART`` below are the whole rule; each failure lists every offending edge, chain or
+circle.
+"""
 
 from __future__ import annotations
 
 import ast
+import fnmatch
+from functools import cache
 from pathlib import Path
 
 import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "planboot"
+ROOT = "planboot"
+
+# Bottom to top. A module may import modules of its own row or of rows below it, never above.
+# An entry names a module and every module under it (``planboot.sim`` is the package and its
+# files); a wildcard entry matches by ``fnmatch``. A module belongs to the longest entry matching it
+# (``planboot.planning.settings`` to ``planboot.*.settings``, not to ``planboot.planning``); the
+# entry ``planboot`` is the package's ``__init__`` only.
+LAYERS = [
+    ("bottom", ["planboot.errors", "planboot.io", "planboot.registry", "planboot.faults", "planboot._threads"]),
+    ("settings", ["planboot.*.settings"]),  # a subsystem's settings dataclass and its checks
+    ("low", ["planboot.tasks", "planboot.kinematics", "planboot.policies", "planboot.search"]),
+    ("engines and planner", ["planboot.sim", "planboot._bullet", "planboot.planning"]),
+    ("suites", ["planboot.suites"]),  # build engines and planner models
+    ("robot and experiments", ["planboot.robot", "planboot.experiments"]),
+    ("top", ["planboot.api", "planboot.cli", "planboot.benchmarks", "planboot.envs", "planboot._docs", ROOT]),
+]
+
+# An import under ``if TYPE_CHECKING:`` never runs, but a lower module naming a higher one's type
+# depends on it all the same (and such imports closed the circle suites <-> tasks.spec): they count.
+TYPE_ONLY_IMPORTS_COUNT = True
+
+# (a, b): a module under a must not reach one under b, although their rows allow it.
+APART = [
+    ("planboot.planning", "planboot.sim"),  # the planner imports nothing of the simulator
+    ("planboot.robot", "planboot.experiments"),  # the robot bridge is below the experiments
+]
 
 
 def _module(path: Path) -> str:
@@ -18,78 +55,228 @@ def _module(path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-def _imports(path: Path) -> set[str]:
-    """Every module ``path`` imports anywhere in it (``from a.b import c`` counts as a.b and a.b.c)."""
+FILES = {_module(p): p for p in sorted(SRC.rglob("*.py"))}
+
+
+def _package(module: str) -> str:
+    return module if FILES[module].name == "__init__.py" else module.rpartition(".")[0]
+
+
+def _type_checking_nodes(tree: ast.AST) -> set[int]:
+    """The ids of the nodes under ``if TYPE_CHECKING:`` (not run)."""
     out = set()
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            out.add(node.module)
-            out.update(f"{node.module}.{a.name}" for a in node.names)
-        elif isinstance(node, ast.Import):
-            out.update(a.name for a in node.names)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            for child in node.body:
+                out.update(id(n) for n in ast.walk(child))
     return out
 
 
-FILES = {_module(p): p for p in SRC.rglob("*.py")}
+@cache
+def _statements(module: str) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """Every import in ``module``, anywhere in it: ``(base, names)`` for ``from base import names``
+    (relative ones resolved), ``(name, ())`` for ``import name``."""
+    tree = ast.parse(FILES[module].read_text())
+    skip = set() if TYPE_ONLY_IMPORTS_COUNT else _type_checking_nodes(tree)
+    out = []
+    for node in ast.walk(tree):
+        if id(node) in skip:
+            continue
+        if isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                pkg = _package(module).split(".")
+                pkg = pkg[: len(pkg) - node.level + 1]
+                base = ".".join(pkg + ([base] if base else []))
+            out.append((base, tuple(a.name for a in node.names)))
+        elif isinstance(node, ast.Import):
+            out.extend((a.name, ()) for a in node.names)
+    return tuple(out)
 
 
-def _files_under(*prefixes: str) -> list[str]:
-    return sorted(m for m in FILES if any(m == p or m.startswith(p + ".") for p in prefixes))
+@cache
+def _imports(module: str) -> frozenset[str]:
+    """Every module name ``module`` imports, third-party ones included (``from a.b import c``
+    counts as a.b and a.b.c)."""
+    return frozenset(n for base, names in _statements(module) for n in (base, *(f"{base}.{a}" for a in names)))
 
 
-def _offending(modules, forbidden) -> dict[str, list[str]]:
-    bad = {}
-    for m in modules:
-        hits = sorted(i for i in _imports(FILES[m]) if any(i == f or i.startswith(f + ".") for f in forbidden))
-        if hits:
-            bad[m] = hits
-    return bad
+@cache
+def _edges(module: str) -> frozenset[str]:
+    """The planboot files ``module`` imports: ``from a import b`` is the file a.b if there is one,
+    else the file a."""
+    out = set()
+    for base, names in _statements(module):
+        if not (base == ROOT or base.startswith(ROOT + ".")):
+            continue
+        for name in names or ("",):
+            target = f"{base}.{name}" if f"{base}.{name}" in FILES else base
+            while target not in FILES:  # import planboot.a.b.name_of_no_file: its nearest file
+                target = target.rpartition(".")[0]
+            out.add(target)
+    out.discard(module)
+    return frozenset(out)
 
 
-def test_the_planner_imports_nothing_of_the_simulator():
-    planning = _files_under("planboot.planning")
-    assert "planboot.planning.model" in planning and "planboot.planning.scene" in planning
-    assert _offending(planning, ["planboot.sim", "planboot.experiments"]) == {}
+def _path(source: str, goal) -> list[str] | None:
+    """A shortest chain of imports from ``source`` to a module for which ``goal`` holds."""
+    back, frontier = {source: None}, [source]
+    while frontier:
+        nxt = []
+        for m in frontier:
+            for t in sorted(_edges(m)):
+                if t in back:
+                    continue
+                back[t] = m
+                if goal(t):
+                    chain = [t]
+                    while back[chain[-1]] is not None:
+                        chain.append(back[chain[-1]])
+                    return chain[::-1]
+                nxt.append(t)
+        frontier = nxt
+    return None
 
 
-LOW = ["planboot.errors", "planboot.io", "planboot.registry", "planboot.faults", "planboot._bullet", "planboot.tasks",
-       "planboot.kinematics", "planboot.policies", "planboot.search"]
+def _under(module: str, entry: str) -> bool:
+    if entry == ROOT:
+        return module == ROOT
+    return any(fnmatch.fnmatchcase(module, p) for p in (entry, entry + ".*"))
 
 
-def test_low_modules_never_import_high_ones():
-    high = ["planboot.sim", "planboot.planning", "planboot.experiments", "planboot.cli", "planboot.benchmarks"]
-    assert _offending(_files_under(*LOW), high) == {}
-    # the bottom: errors, io and the registry import nothing of planboot but errors
-    bottom = _offending(["planboot.io", "planboot.registry", "planboot.errors", "planboot.faults"], ["planboot"])
-    assert {m: [h for h in hits if not h.startswith("planboot.errors")] for m, hits in bottom.items()} == {
-        m: [] for m in bottom}
-    # the task spec reads the registry's names, never the learners, torch or an engine
-    assert "planboot.registry" in _imports(FILES["planboot.tasks.spec"])
-    assert _offending(["planboot.tasks.spec"], ["torch", "pybullet", "planboot._bullet", "mujoco"]) == {}
+def _entry(module: str) -> str | None:
+    """The longest LAYERS entry that holds ``module``."""
+    hits = [e for _, entries in LAYERS for e in entries if _under(module, e)]
+    return max(hits, key=lambda e: (e.count("."), "*" not in e), default=None)
+
+
+RANK = {e: i for i, (_, entries) in enumerate(LAYERS) for e in entries}
+
+
+def _rank(module: str) -> int:
+    return RANK[_entry(module)]
+
+
+def _chain(chain: list[str]) -> str:
+    return " -> ".join(chain)
+
+
+def test_every_module_has_a_row():
+    unplaced = sorted(m for m in FILES if _entry(m) is None)
+    assert not unplaced, "modules in no row of LAYERS:\n  " + "\n  ".join(unplaced)
+    unused = sorted(e for _, entries in LAYERS for e in entries
+                    if "*" not in e and not any(_entry(m) == e for m in FILES))  # a pattern may wait for its files
+    assert not unused, "LAYERS entries that hold no module:\n  " + "\n  ".join(unused)
+    assert {"planboot.suites.kitchen", "planboot.robot.bags", "planboot.sim.mujoco.engine"} <= set(FILES)
+
+
+def test_no_import_goes_up_a_layer():
+    """Every edge: from a module to one of its own row or below (the direct cause of every chain
+    that the transitive test below reports)."""
+    bad = [f"{m} ({LAYERS[_rank(m)][0]}) imports {t} ({LAYERS[_rank(t)][0]})"
+           for m in sorted(FILES) for t in sorted(_edges(m)) if _rank(t) > _rank(m)]
+    assert not bad, f"{len(bad)} imports go up a layer:\n  " + "\n  ".join(bad)
+
+
+def test_no_module_reaches_a_higher_layer():
+    """Transitively: the shortest chain from each module to the first module above its row."""
+    bad = []
+    for m in sorted(FILES):
+        chain = _path(m, lambda t, r=_rank(m): _rank(t) > r)
+        if chain:
+            bad.append(f"{_chain(chain)}  ({LAYERS[_rank(m)][0]} reaches {LAYERS[_rank(chain[-1])][0]})")
+    assert not bad, f"{len(bad)} modules reach a higher layer:\n  " + "\n  ".join(bad)
+
+
+@pytest.mark.parametrize(("low", "high"), APART, ids=[f"{a}-{b}" for a, b in APART])
+def test_apart(low, high):
+    bad = []
+    for m in sorted(FILES):
+        if _under(m, low):
+            chain = _path(m, lambda t: _under(t, high))
+            if chain:
+                bad.append(_chain(chain))
+    assert not bad, f"{len(bad)} modules of {low} reach {high}:\n  " + "\n  ".join(bad)
+
+
+def _cycles() -> list[list[str]]:
+    """The strongly connected components of more than one file (Tarjan), each sorted."""
+    index, low, stack, on, comps = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(_edges(v)):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                comps.append(sorted(comp))
+
+    for v in sorted(FILES):
+        if v not in index:
+            visit(v)
+    return sorted(comps)
+
+
+def test_no_import_circle():
+    """The module-level graph of planboot's files, function-local imports included, has no circle."""
+    lines = []
+    for comp in _cycles():
+        first = comp[0]  # one shortest circle through the component's first file
+        back = min(([first] + (_path(s, lambda t, f=first: t == f) or [s]) for s in sorted(_edges(first))
+                    if s in comp), key=len)
+        lines.append(f"{len(comp)} files: {', '.join(comp)}\n    e.g. {_chain(back)}")
+    assert not lines, f"{len(lines)} import circles:\n  " + "\n  ".join(lines)
+
+
+def test_the_planner_model_and_the_io_imports_are_there():
+    """The tests above see the graph (a parser that found no imports would pass them)."""
+    assert "planboot.registry" in _edges("planboot.tasks.spec")
+    assert "planboot.planning.demo_file" in _edges("planboot.robot.bags")
+    assert "planboot.errors" in _edges("planboot.registry")  # function-local imports are seen
+    assert _path("planboot.cli", lambda t: t == "planboot.errors") is not None
+
+
+def test_the_task_spec_imports_no_heavy_dependency():
+    """The task spec reads the registry's names, never the learners, torch or an engine."""
+    chain = _path("planboot.tasks.spec", lambda t: any(
+        i == h or i.startswith(h + ".") for i in _imports(t) for h in ("torch", "pybullet", "mujoco")))
+    assert chain is None, _chain(chain)
+    assert not {i for i in _imports("planboot.tasks.spec") if i.split(".")[0] in ("torch", "pybullet", "mujoco")}
 
 
 def test_nothing_above_the_engine_seam_imports_an_engine():
     above = ["planboot.sim.env", "planboot.sim.engine", "planboot.envs", "planboot.benchmarks", "planboot.cli",
-             *_files_under("planboot.experiments")]
-    engines = ["planboot.sim.bullet", "planboot.sim.mujoco", "planboot._bullet", "pybullet", "pybullet_data", "mujoco"]
-    assert _offending(above, engines) == {}
-
-
-def test_the_robot_bridge_is_above_the_planner():
-    """planboot.robot reads bags into planning's demos (robot.bags uses planning.demo_file's checks):
-    the planner and the low modules never import it back (an optional extra's package, and above them)."""
-    assert "planboot.planning.demo_file" in _imports(FILES["planboot.robot.bags"])
-    assert _offending(_files_under("planboot.planning", *LOW), ["planboot.robot"]) == {}
+             *sorted(m for m in FILES if _under(m, "planboot.experiments"))]
+    engines = ["planboot.sim.bullet", "planboot.sim.mujoco", "planboot._bullet"]
+    third = ("pybullet", "pybullet_data", "mujoco")
+    bad = {m: sorted({t for t in _edges(m) if any(_under(t, e) for e in engines)}
+                     | {i for i in _imports(m) if i.split(".")[0] in third})
+           for m in above}
+    assert {m: v for m, v in bad.items() if v} == {}
 
 
 def test_the_executors_do_not_import_the_runner():
-    assert _offending(["planboot.experiments.executors"], ["planboot.experiments"]) == {}
+    chain = _path("planboot.experiments.executors", lambda t: _under(t, "planboot.experiments"))
+    assert chain is None, _chain(chain)
 
 
 @pytest.mark.parametrize("module", ["planboot.planning.demos", "planboot.planning.demo_file",
                                     "planboot.kinematics.urdf", "planboot.experiments.store"])
 def test_files_are_written_through_the_io_module(module):
-    assert "planboot.io" in _imports(FILES[module])
+    assert "planboot.io" in _edges(module)
 
 
 def test_one_atomic_write():
