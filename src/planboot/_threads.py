@@ -1,4 +1,4 @@
-"""numpy's BLAS on one thread, as the learners keep torch (``torch.set_num_threads(1)``).
+"""numpy's BLAS and torch on one thread while the learners work, and put back afterwards.
 
 The learners' linear algebra is small: PI²-CMA eigendecomposes one 32 x 32 covariance per DMP weight
 block twice an update (:func:`planboot.search.pi2cma._sqrt_psd`, ``clamp_covariance``), the NPG
@@ -12,6 +12,16 @@ this small one thread and two give the same bits (``tests/test_threads.py`` chec
 runs were all equal, and the stored reference rows and recorded updates of every task on both
 engines are reproduced bit for bit).
 
+torch's networks are as small (two hidden layers of 64): one intra-op thread is faster than several,
+and it keeps every reduction in one order, so the numbers do not depend on how many cores the
+machine (or worker) has.
+
+The learners call :func:`one_torch_thread` and :func:`one_blas_thread` before they fit anything.
+Inside :func:`restored_threads` (what :func:`planboot.learn` runs its learner in), each count is
+recorded the first time it is set and put back when the block ends, so a script's or a notebook's
+process keeps the threads it had. Outside one (planboot's own processes: the command line, the
+experiment runner's workers, the benchmarks) the counts stay at one.
+
 Best effort: numpy's wheels bundle OpenBLAS with its ``set_num_threads`` exported under a prefixed
 name, which :func:`one_blas_thread` looks up next to numpy; a numpy built on another BLAS (MKL,
 Accelerate, a system OpenBLAS) is left as it is.
@@ -19,15 +29,18 @@ Accelerate, a system OpenBLAS) is left as it is.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import glob
 import os
+from collections.abc import Callable, Iterator
 
 _SETTERS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads",
             "openblas_set_num_threads64_", "openblas_set_num_threads")
 _GETTERS = ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads",
             "openblas_get_num_threads64_", "openblas_get_num_threads")
 _lib: ctypes.CDLL | None | bool = False  # False: not looked up yet; None: not found
+_SCOPES: list[dict[str, int]] = []  # the open restored_threads blocks: the counts each found, by library
 
 
 def _numpy_openblas() -> ctypes.CDLL | None:
@@ -77,6 +90,42 @@ def set_blas_threads(n: int) -> bool:
     return False
 
 
+def _remember(library: str, count: Callable[[], int | None]) -> None:
+    """Record ``library``'s thread count in the innermost open :func:`restored_threads`, unless it has one."""
+    if _SCOPES and library not in _SCOPES[-1]:
+        n = count()
+        if n is not None:
+            _SCOPES[-1][library] = n
+
+
 def one_blas_thread() -> bool:
     """:func:`set_blas_threads` (1): what the learners call before they search."""
+    _remember("blas", blas_threads)
     return set_blas_threads(1)
+
+
+def one_torch_thread() -> None:
+    """``torch.set_num_threads(1)``: what the learners of torch networks call before they fit."""
+    import torch  # optional heavy dependency: only the torch learners call this
+
+    _remember("torch", torch.get_num_threads)
+    torch.set_num_threads(1)
+
+
+@contextlib.contextmanager
+def restored_threads() -> Iterator[None]:
+    """Put back, when the block ends, the thread counts that :func:`one_torch_thread` and
+    :func:`one_blas_thread` change inside it (torch's only if torch was imported then). Blocks
+    nest; the counts are the process's, so two threads learning at once share them."""
+    found: dict[str, int] = {}
+    _SCOPES.append(found)
+    try:
+        yield
+    finally:
+        _SCOPES.pop()
+        if "blas" in found:
+            set_blas_threads(found["blas"])
+        if "torch" in found:
+            import torch  # imported already: it was found
+
+            torch.set_num_threads(found["torch"])

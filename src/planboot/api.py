@@ -25,6 +25,7 @@ from os import PathLike
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from planboot._threads import restored_threads
 from planboot.errors import ConfigError, RunDirectoryError, TaskError
 
 if TYPE_CHECKING:  # imported when used: torch and the engines load only when needed
@@ -202,6 +203,12 @@ def learn(task: Any, init: str = "planner", *, seed: int = 0, iterations: int | 
     -------
     Learned
         The results and the learner with the final policy.
+
+    Notes
+    -----
+    While it learns, torch and numpy's BLAS run on one thread (``planboot._threads``: the networks
+    and matrices are small); their thread counts are put back when it returns, so the callback runs
+    on one thread, and the returned learner's policy on the process's own counts.
     """
     from planboot.experiments.ppb import run_ppb
     from planboot.registry import DEMO_SOURCE, INITS, RECORDED
@@ -221,9 +228,10 @@ def learn(task: Any, init: str = "planner", *, seed: int = 0, iterations: int | 
     if demos is None and init in DEMO_SOURCE:
         demos = plan_demos(spec, seed=seed, log=log)
     learner = []
-    results = run_ppb(spec, init, seed, spec.search.iterations, demos,
-                      on_iteration=(lambda res, ckpt: callback(res)) if callback is not None else None,
-                      on_learner=learner.append)
+    with restored_threads():  # the learners' one torch and one BLAS thread, for this call only
+        results = run_ppb(spec, init, seed, spec.search.iterations, demos,
+                          on_iteration=(lambda res, ckpt: callback(res)) if callback is not None else None,
+                          on_learner=learner.append)
     return Learned(results, learner[0])
 
 

@@ -4,19 +4,20 @@ executed from planner demos, rendering, determinism."""
 from __future__ import annotations
 
 import dataclasses
+import os
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 
-import planboot.sim.mujoco  # noqa: F401  (chooses MuJoCo's headless GL back end before mujoco is imported)
+import planboot.sim.mujoco  # noqa: F401  (imports mujoco with its headless GL back end)
 
 pytest.importorskip("mujoco")
 
 from planboot.planning.demos import initial_mp_demos  # noqa: E402
 from planboot.sim.engine import Engine  # noqa: E402
-from planboot.sim.mujoco import MujocoEngine  # noqa: E402
+from planboot.sim.mujoco import MujocoEngine, gl  # noqa: E402
 from planboot.tasks.spec import load_task  # noqa: E402
 from planboot.errors import TaskError  # noqa: E402
 
@@ -309,6 +310,44 @@ def test_no_renderer_is_one_line_naming_the_fix():
             "try:\n    e.camera_image()\nexcept Exception as x:\n    print(type(x).__name__, '|', x)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120).stdout
     assert out.startswith("MujocoUnavailable |") and "libosmesa6" in out and len(out.strip().splitlines()) == 1
+
+
+def _in_a_fresh_process(code: str, **env: str | None) -> str:
+    environ = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    environ.update({k: v for k, v in env.items() if v is not None})
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=environ)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.strip().splitlines()[-1]
+
+
+_ENVIRON = ("import os\n"
+            "def gl_vars():\n"
+            "    return {k: os.environ.get(k) for k in ('MUJOCO_GL', 'PYOPENGL_PLATFORM')}\n"
+            "before = gl_vars()\n")
+
+
+def test_importing_the_engine_leaves_a_users_gl_choice_and_the_environment_as_they_were():
+    code = _ENVIRON + ("import planboot.sim.mujoco\n"
+                       "from planboot.sim.mujoco import gl\n"
+                       "import sys\n"
+                       "print(before == gl_vars(), before['MUJOCO_GL'], gl.BACKEND, 'mujoco' in sys.modules)\n")
+    assert _in_a_fresh_process(code, MUJOCO_GL="egl") == "True egl egl True"
+    assert _in_a_fresh_process(code, MUJOCO_GL="disable") == "True disable disable True"
+
+
+def test_the_headless_back_end_is_set_for_mujocos_import_only_and_renders():
+    """With MUJOCO_GL unset, planboot imports mujoco with OSMesa (or EGL) and puts os.environ back:
+    the image still renders, and a child process sees the user's environment."""
+    code = _ENVIRON + ("from planboot.sim.mujoco import MujocoEngine, gl\n"
+                       "from planboot.tasks.spec import load_task\n"
+                       "e = MujocoEngine(load_task('drawer'))\n"
+                       "img = e.camera_image(width=80, height=60)\n"
+                       "e.close()\n"
+                       "print(before == gl_vars(), before['MUJOCO_GL'], gl.BACKEND, img.std() > 10)\n")
+    chosen = "osmesa" if gl._library("OSMesa") else "egl" if gl._library("EGL") else None
+    if chosen is None:
+        pytest.skip("no OSMesa or EGL library to render with")
+    assert _in_a_fresh_process(code) == f"True None {chosen} True"
 
 
 def test_same_commands_give_bit_identical_states(drawer):

@@ -48,6 +48,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
+from planboot._threads import restored_threads
 from planboot.errors import ConfigError
 from planboot.tasks.spec import TaskSpec
 
@@ -127,6 +128,7 @@ def error_text(e: BaseException) -> str:
     return f"{type(e).__name__}: {e}"
 
 
+@restored_threads()  # this process's: the learners' one torch and one BLAS thread are put back after
 def _serial(run, jobs, poll, log) -> list[Failure]:
     failures = []
     for job in jobs:

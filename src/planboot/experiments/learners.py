@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any, Callable, Protocol, runtime_checkable
 
 import numpy as np
 
-from planboot._threads import one_blas_thread
+from planboot._threads import one_blas_thread, one_torch_thread
 from planboot.errors import ConfigError
 from planboot.experiments.rollouts import (
     EXPLORATION, POLICY_INIT, TORCH_INIT, Rollouts, generator, run_policy, track,
@@ -269,11 +269,9 @@ class MLPLearner:
         from planboot.search.dapg import DAPG, DAPGConfig
         from planboot.search.npg import NPG, NPGConfig
 
-        import torch
-
         # The networks are tiny: one thread is faster than several, and it keeps every reduction in
         # one order, so the numbers do not depend on how many cores the machine (or worker) has.
-        torch.set_num_threads(1)
+        one_torch_thread()
         one_blas_thread()  # numpy's too (planboot._threads)
         m, n = self.task.mlp, self.task.npg
         obs_dim = self.env.observation_space.shape[0]
@@ -297,9 +295,7 @@ class MLPLearner:
         ``planner → BC → SB3 PPO``); returns it and BC's report."""
         from planboot.policies.mlp import GaussianMLP, behaviour_clone
 
-        import torch
-
-        torch.set_num_threads(1)  # (see init_policy)
+        one_torch_thread()  # (see init_policy)
         if demos is None or len(demos.obs) == 0:
             raise ConfigError("demos", 0, f"demonstration (state, action) pairs for init {init!r}")
         m = self.task.mlp

@@ -208,14 +208,13 @@ class SB3Learner:
 
     # ---------------------------------------------------------------- FitPolicy
     def init_policy(self, init: str, demos: "DemoSet | None", seed: int) -> None:
-        import torch
         from stable_baselines3.common.monitor import Monitor
         from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-        from planboot._threads import one_blas_thread
+        from planboot._threads import one_blas_thread, one_torch_thread
         from planboot.sim.env import StandardEnv
 
-        torch.set_num_threads(1)  # tiny networks: one thread, one order of every reduction
+        one_torch_thread()  # tiny networks: one thread, one order of every reduction
         one_blas_thread()
         if self.from_demos and (demos is None or len(demos.obs) == 0):
             raise ConfigError("demos", 0, f"demonstration (state, action) pairs for init {init!r}")

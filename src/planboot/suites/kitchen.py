@@ -56,7 +56,7 @@ def _gym():
     (``planboot.sim.mujoco``), before gymnasium-robotics imports mujoco."""
     import gymnasium
 
-    import planboot.sim.mujoco  # noqa: F401  (configure_gl)
+    import planboot.sim.mujoco  # noqa: F401  (imports mujoco with the headless GL back end)
 
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         import gymnasium_robotics

@@ -10,11 +10,11 @@ AttributeErrors from MuJoCo's destructors, so every open set is closed at interp
 from __future__ import annotations
 
 import atexit
-import os
 import weakref
 
 import numpy as np
 
+from planboot.sim.mujoco import gl
 from planboot.sim.mujoco.gl import MujocoUnavailable, import_mujoco, render_hint
 
 mujoco = import_mujoco()
@@ -39,12 +39,9 @@ class Renderers:
               pitch: float) -> np.ndarray:
         """An RGB image (height, width, 3) uint8 of ``data``; :class:`MujocoUnavailable` (one line
         naming the fix) when MuJoCo cannot render here."""
-        if os.environ.get("MUJOCO_GL", "") in ("disable", "disabled", "off", "false", "0") \
-                or not hasattr(mujoco, "GLContext"):
-            from planboot.sim.mujoco import gl
-
+        if gl.rendering_disabled() or not hasattr(mujoco, "GLContext"):
             why = "no OSMesa or EGL library was found" if gl.CHOSE_DISABLE else \
-                f"MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} disables it"
+                f"MUJOCO_GL={gl.BACKEND!r} disables it"
             raise MujocoUnavailable(f"MuJoCo cannot render: {why}; {render_hint()}")
         key = (int(width), int(height))
         renderer = self._by_size.get(key)
