@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from planboot.experiments.learners import DMPLearner, method_label
-from planboot.experiments.runner import SEED_STRIDE, make_experiment, run_experiment, task_for_seed
+from planboot.experiments.runner import SEED_STRIDE, demo_dir, make_experiment, run_experiment, task_for_seed
 from planboot.experiments.store import RunStore
 from planboot.planning.demos import DemoSet
 from planboot.sim.env import PlanbootEnv
@@ -53,14 +53,16 @@ def test_the_bootstrap_is_counted(tball_run):
         assert rows[("random", seed, 0)]["episodes"] == 1 and rows[("random", seed, 1)]["episodes"] == 4
     boot = json.loads((out / "summary.json").read_text())["tball/planner"]["bootstrap"]
     assert boot["shared"] is False and [p["seed"] for p in boot["per_seed"]] == [0, 1]
-    assert all(p["episodes"] == 1 and p["kept"] == 1 and p["planning_seconds"] > 0.05 for p in boot["per_seed"])
+    for p in boot["per_seed"]:  # the planning time each seed's own demonstration set recorded
+        planned = DemoSet.load(demo_dir(out, _small("tball"), "planner", p["seed"]))
+        assert p["episodes"] == 1 and p["kept"] == 1 and p["planning_seconds"] == planned.report["planning_seconds"] > 0
     assert boot["planning_seconds_mean"] == pytest.approx(np.mean([p["planning_seconds"] for p in boot["per_seed"]]))
     assert "bootstrap" not in res["summary"]["tball/random"]
     assert boot["missing"] == []
     # a copy of the run directory without seed 1's demonstrations says so, and counts seed 0 only
     import shutil
 
-    from planboot.experiments.runner import bootstrap_summary, demo_dir
+    from planboot.experiments.runner import bootstrap_summary
 
     copy = out.parent / "copy_without_demos"
     shutil.copytree(out, copy)

@@ -9,7 +9,6 @@ give back that trajectory, on the task's control rate, with the idle periods cut
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -411,10 +410,10 @@ def test_init_demo_bag_runs_the_recorded_arm_and_resumes(tmp_path, capsys):
     out = tmp_path / "run"
     args = ["run", "drawer", "--init", f"demo:{bag}", "--seeds", "1", "--iterations", "1", "--rollouts", "2",
             "--workers", "1", "--out", out]
-    start = time.monotonic()
     status, stdout, err = run(capsys, *args)
     assert status == 0, err
-    assert time.monotonic() - start < 30
+    # the recorded arm plans nothing: its one set of demonstrations is the import
+    assert sorted(p.name for p in out.iterdir() if p.name.startswith("demos")) == ["demos_recorded"]
     assert "imported 117 samples at 60 Hz" in stdout  # the import's line, in the run's log
     ds = DemoSet.load(out / "demos_recorded")
     assert ds.report["source"] == str(bag.resolve()) and ds.demos[0].report["bag"]["topic"] == "/joint_states"

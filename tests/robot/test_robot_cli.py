@@ -32,6 +32,19 @@ def start_server(*args) -> tuple[subprocess.Popen, str]:
     return proc, line.split(" on ")[1].split(";")[0]
 
 
+def serve_again(port: str) -> subprocess.Popen:
+    """A robot-server on the port of one just killed, once it serves there (its first line; a server
+    that found the port not yet free exits, and is started again)."""
+    errors = []
+    for _ in range(20):
+        proc = subprocess.Popen([sys.executable, "-m", "planboot.cli", "robot-server", "drawer", "--port", port],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        if proc.stdout.readline().startswith("robot-server: serving drawer"):
+            return proc
+        errors.append(proc.communicate(timeout=20)[1])
+    raise AssertionError("no robot-server could serve on port " + port + ":\n" + "".join(errors))
+
+
 def stop(proc: subprocess.Popen) -> str:
     proc.send_signal(signal.SIGTERM)
     out, _ = proc.communicate(timeout=20)
@@ -91,13 +104,12 @@ def test_a_server_killed_mid_run_costs_retries_not_numbers(tmp_path, in_process)
                                f"{endpoint}?timeout=1&retries=30", "--out", str(out)],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        assert "1 episode served" in server.stdout.readline()  # after planning, R_idle has run
-        time.sleep(0.45)  # into the second episode's 0.3 s reset and execution: kill it there
+        # after planning, R_idle has run: the line is printed before its reply is sent, so the kill
+        # loses that reply or the next episode's request (the client has episodes left either way)
+        assert "1 episode served" in server.stdout.readline()
         server.kill()
         server.wait()
-        time.sleep(0.5)
-        server = subprocess.Popen([sys.executable, "-m", "planboot.cli", "robot-server", "drawer", "--port", port],
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        server = serve_again(port)
         _, err = client.communicate(timeout=240)
     finally:
         if client.poll() is None:
@@ -124,10 +136,11 @@ def test_a_run_killed_mid_run_resumes_to_the_same_rows(tmp_path, in_process):
     args = [sys.executable, "-m", "planboot.cli", "run", "drawer", *RUN, "--robot", endpoint, "--out", str(out)]
     try:
         client = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and not ((out / "results.csv").exists() and rows(out)):
-            time.sleep(0.05)
-        time.sleep(0.3)  # iteration 0 is stored; kill it during the next update's episodes
+        # the first row is stored (after its checkpoint): kill the run in the update that follows it
+        # (3 episodes of at least 0.2 s reset each)
+        while client.poll() is None and not ((out / "results.csv").exists() and rows(out)):
+            time.sleep(0.05)  # polling the run directory, not waiting for time to pass
+        assert client.poll() is None, client.stderr.read()
         client.kill()
         client.wait()
         stored = rows(out)
