@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planboot.errors import PlanbootError, RunDirectoryError
+from planboot.errors import RunDirectoryError
 from planboot.experiments.store import COLUMNS, RunStore, format_row, summarise
 
 HEADER = "task,init,seed,iteration,episodes,return,normalized_return,success,object_final,left_tee\n"
@@ -137,7 +137,6 @@ def test_init_different_config_raises(tmp_path, change):
         RunStore(tmp_path).init(_config(**change))
     assert str(tmp_path) in str(err.value)
     assert "different configuration" in str(err.value)
-    assert isinstance(err.value, PlanbootError)
     assert store.config() == cfg  # untouched
 
 

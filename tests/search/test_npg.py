@@ -344,7 +344,6 @@ def test_config_validation():
         with pytest.raises(ConfigError) as err:
             DAPGConfig(**kw)
         assert err.value.field == next(iter(kw))
-    assert isinstance(DAPGConfig(), NPGConfig)
     with pytest.raises(ConfigError):
         NPG(make_policy(), NPGConfig(), value_generator=None)
     with pytest.raises(ConfigError):

@@ -161,8 +161,10 @@ def test_gym_make_passes_the_engine_through():
     finally:
         e.close()
     if _mujoco_installed():
+        from planboot.sim.mujoco import MujocoEngine  # optional: mujoco
+
         e = gym.make("planboot/DrawerOpen-v0", engine="mujoco")
-        assert e.unwrapped.task.sim.engine == "mujoco" and isinstance(e.unwrapped.env.engine, Engine)
+        assert e.unwrapped.task.sim.engine == "mujoco" and type(e.unwrapped.env.engine) is MujocoEngine
         e.close()
     else:
         with pytest.raises(TaskError, match=r"\.\[mujoco\]"):

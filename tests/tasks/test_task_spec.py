@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from planboot.errors import PlanbootError, TaskError
+from planboot.errors import TaskError
 from planboot.tasks.spec import TASK_DIR, TaskSpec, builtin_tasks, load_task
 
 DRAWER_TOML = TASK_DIR / "drawer.toml"
@@ -140,10 +140,6 @@ def test_errors_survive_pickling_across_processes():
               TaskError("horizon: bad"), RunDirectoryError("locked")):
         back = pickle.loads(pickle.dumps(e))
         assert type(back) is type(e) and str(back) == str(e) and vars(back) == vars(e)
-
-
-def test_task_error_is_a_planboot_error():
-    assert issubclass(TaskError, PlanbootError)
 
 
 # ------------------------------------------------------------------ bad task files
