@@ -56,10 +56,17 @@ def _numbers(v):
     return [x for per in v.values() for x in _numbers(per)] if isinstance(v, dict) else [v]
 
 
-def test_mujoco_keys_measured_side_by_side():
-    """The MuJoCo keys of ``planboot bench --quick`` (the part that measures them): each one there,
-    per collision kind (and task), a positive finite number (their size is the benchmark's business)."""
+def test_mujoco_keys_measured_side_by_side(monkeypatch):
+    """The MuJoCo keys of ``planboot bench --quick`` (the part that measures them), on one rollout
+    measured once: each one there, per collision kind (and task), and each the relation of the
+    measured times it stands for (their size is the benchmark's business). The engine's step runs
+    inside the env's and the env's inside the rollout, so their rates are in that order on any
+    machine."""
     pytest.importorskip("mujoco")
+    from planboot.tasks.spec import load_task
+
+    measure = benchmarks.side_by_side
+    monkeypatch.setattr(benchmarks, "side_by_side", lambda name, rollouts, repeats: measure(name, 1, 1))
     r = benchmarks.mujoco_vs_bullet(quick=True)
     for key in benchmarks.MUJOCO_KEYS:
         v = r[key]
@@ -68,11 +75,26 @@ def test_mujoco_keys_measured_side_by_side():
         if key in ("mujoco_vs_bullet_env", "mujoco_env_ratio"):
             assert set(v) == set(benchmarks.MUJOCO_TASKS), key
         assert all(math.isfinite(x) and x > 0 for x in _numbers(v)), (key, v)
-    assert 0 < r["mujoco_env_ratio"]["drawer"]["mesh"] <= 1
+    for name, detail in r["mujoco_side_by_side"].items():
+        task = load_task(name)
+        assert detail["rollouts"] == 1 and detail["physics_steps"] == task.n_steps * task.substeps
+        bullet = detail["bullet"]
+        for label in ("bullet", *benchmarks.COLLISIONS):
+            d = detail[label]
+            assert d["engine_steps_per_s"] >= d["env_physics_steps_per_s"] >= d["rollout_physics_steps_per_s"], label
+            assert d["env_ratio"] == pytest.approx(d["env_physics_steps_per_s"] / d["engine_steps_per_s"])
+        for c in benchmarks.COLLISIONS:  # one repeat: the ratio of the two engines' rates
+            assert r["mujoco_env_ratio"][name][c] == detail[c]["env_ratio"]
+            assert r["mujoco_vs_bullet_env"][name][c] == pytest.approx(
+                detail[c]["env_physics_steps_per_s"] / bullet["env_physics_steps_per_s"])
+    for c in benchmarks.COLLISIONS:
+        drawer = r["mujoco_side_by_side"]["drawer"]
+        assert r["mujoco_engine_steps_per_s"][c] == drawer[c]["engine_steps_per_s"]
+        assert r["mujoco_vs_bullet_engine"][c] == pytest.approx(
+            drawer[c]["engine_steps_per_s"] / drawer["bullet"]["engine_steps_per_s"])
     b = r["mujoco_breakdown"]["tball"]
     assert b["constraint_rows_per_step"] > 0 and b["solver_iterations_per_step"] > 0
     assert b["us_per_step"]["mj_step"] > 0 and b["us_per_step"]["constraint solver"] > 0
-    assert set(r["mujoco_side_by_side"]["drawer"]["mesh"]) >= {"vs_bullet_rollout", "rollout_ratio"}
 
 
 def test_bench_json_must_be_a_json_file(tmp_path):
@@ -86,8 +108,7 @@ def test_kitchen_wrapper_measured_against_the_bare_suite_env():
     from planboot.benchmarks import kitchen_env
 
     r = kitchen_env(quick=True)
-    # both rates positive and finite; the wrapper does the suite's step and more, so it is not
-    # faster than the bare env by more than the noise of a shared machine
+    # both rates positive and finite, and the ratio is theirs (its size is the benchmark's business)
     assert math.isfinite(r["kitchen_env_steps_per_s"]) and r["kitchen_env_steps_per_s"] > 0
     assert math.isfinite(r["kitchen_suite_steps_per_s"]) and r["kitchen_suite_steps_per_s"] > 0
-    assert 0 < r["kitchen_env_ratio"] < 1.5
+    assert r["kitchen_env_ratio"] == pytest.approx(r["kitchen_env_steps_per_s"] / r["kitchen_suite_steps_per_s"])
