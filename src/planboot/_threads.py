@@ -12,7 +12,7 @@ this small one thread and two give the same bits (``tests/test_threads.py`` chec
 runs were all equal, and the stored reference rows and recorded updates of every task on both
 engines are reproduced bit for bit).
 
-torch's networks are as small (two hidden layers of 64): one intra-op thread is faster than several,
+The learners' torch networks are small too: one intra-op thread is faster than several,
 and it keeps every reduction in one order, so the numbers do not depend on how many cores the
 machine (or worker) has.
 
@@ -115,8 +115,9 @@ def one_torch_thread() -> None:
 @contextlib.contextmanager
 def restored_threads() -> Iterator[None]:
     """Put back, when the block ends, the thread counts that :func:`one_torch_thread` and
-    :func:`one_blas_thread` change inside it (torch's only if torch was imported then). Blocks
-    nest; the counts are the process's, so two threads learning at once share them."""
+    :func:`one_blas_thread` change inside it (each as it was before its first change there; a
+    count nothing changed is left alone). Blocks nest; the counts are the process's, so two Python
+    threads learning at once share them."""
     found: dict[str, int] = {}
     _SCOPES.append(found)
     try:
