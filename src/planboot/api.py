@@ -111,7 +111,7 @@ def plan_demos(task: Any, *, n: int | None = None, seed: int | None = None,
     """
     from planboot.experiments.ppb import collect_demos
     from planboot.experiments.runner import task_for_seed
-    from planboot.planning.robot_path import quiet_ompl
+    from planboot.planning.ompl_planner import quiet_ompl
 
     spec = load_task(task)
     if n is not None:

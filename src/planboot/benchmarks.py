@@ -148,7 +148,7 @@ _WORKER = {}
 def _init_worker(task_name: str, engine: str | None = None) -> None:
     from planboot.experiments.learners import DMPLearner
     from planboot.experiments.ppb import collect_demos
-    from planboot.planning.robot_path import quiet_ompl
+    from planboot.planning.ompl_planner import quiet_ompl
     from planboot.sim.env import PlanbootEnv
 
     quiet_ompl()  # a spawned worker starts with OMPL's chatty default, as the CLI does

@@ -777,7 +777,7 @@ def _interrupt_on_sigterm() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from planboot.planning.robot_path import quiet_ompl
+    from planboot.planning.ompl_planner import quiet_ompl
 
     quiet_ompl()
     _interrupt_on_sigterm()

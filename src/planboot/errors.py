@@ -7,6 +7,8 @@ else is a bug and keeps its traceback.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 
 class PlanbootError(Exception):
     """Base class of every error planboot raises on purpose."""
@@ -29,6 +31,23 @@ class TaskError(PlanbootError):
     """A task file or its assets are invalid."""
 
 
+@dataclass(frozen=True)
+class Diagnosis:
+    """Why a planning stage failed, as data a caller can act on without reading the message.
+
+    Attributes
+    ----------
+    short:
+        The reason in a few words (what ``approach = "auto"`` lists for a direction it rejects),
+        e.g. ``"unreachable (closest: 3.2 cm and 1.0° off)"``.
+    far:
+        The point the robot had to reach lies beyond (or at the very edge of) the arm's reach.
+    """
+
+    short: str
+    far: bool = False
+
+
 class PlanningError(PlanbootError):
     """A stage of Algorithm 2 failed.
 
@@ -38,15 +57,19 @@ class PlanningError(PlanbootError):
         One of ``"object_plan"``, ``"estimate_grasp"``, ``"grasp_path"``, ``"robot_path"``.
     message:
         What went wrong, in words a user can act on.
+    diagnosis:
+        The same as data (:class:`Diagnosis`), where the stage knows it (the robot's reach of the
+        grasp), else ``None``. Kept through pickling, so a worker process hands it back whole.
     """
 
-    def __init__(self, stage: str, message: str):
+    def __init__(self, stage: str, message: str, diagnosis: Diagnosis | None = None):
         self.stage = stage
         self.reason = message
+        self.diagnosis = diagnosis
         super().__init__(f"planning stage {stage!r} failed: {message}")
 
     def __reduce__(self):  # picklable: a seed's run plans in a worker process and may raise it there
-        return type(self), (self.stage, self.reason)
+        return type(self), (self.stage, self.reason, self.diagnosis)
 
 
 class RunDirectoryError(PlanbootError):

@@ -6,6 +6,7 @@ failures that say which problem they are and what to change. The objects are mad
 from __future__ import annotations
 
 import math
+import pickle
 
 import numpy as np
 import pybullet_data
@@ -163,6 +164,11 @@ def test_unreachable_says_how_close_it_got_and_how_far_the_arm_reaches(tmp, door
     assert msg.startswith("unreachable: no IK solution within the joint limits for the pre-grasp")
     assert "closest:" in msg and "m from the robot's base" in msg and "'lbr_iiwa_joint_2', which reaches 0.95 m" in msg
     assert msg.endswith("move the object (or robot.base_position) nearer the robot") and "\n" not in msg
+    # the diagnosis is data, and a worker process hands it back whole (pickled, as executors do)
+    diagnosis = err.value.diagnosis
+    assert diagnosis.far and diagnosis.short.startswith("unreachable (closest: ") and diagnosis.short.endswith("° off)")
+    back = pickle.loads(pickle.dumps(err.value))
+    assert type(back) is PlanningError and back.diagnosis == diagnosis and str(back) == str(err.value)
 
 
 def test_blocked_names_which_links_touch_which_and_by_how_much(tmp, door):

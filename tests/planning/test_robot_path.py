@@ -14,7 +14,9 @@ import pytest
 from planboot.errors import ConfigError, PlanningError
 from planboot.kinematics.robot import RobotModel
 from planboot.planning.collision import check_path, make_validity_fn
-from planboot.planning.robot_path import densify, follow_pose_path, plan_joint_path, retime
+from planboot.planning.ik_follower import follow_pose_path
+from planboot.planning.ompl_planner import PlannerSettings, plan_joint_path
+from planboot.planning.retime import densify, retime
 
 Q_START = np.array([-1.0, 0.7, 0.0, -1.2, 0.0, 0.8, 0.0])
 Q_GOAL = np.array([1.0, 0.7, 0.0, -1.2, 0.0, 0.8, 0.0])
@@ -31,7 +33,9 @@ def build_scene():
 
 
 def plan_reference(robot, is_valid, seed=SEED, **kw):
-    return plan_joint_path(is_valid, Q_START, [Q_GOAL], robot.lower, robot.upper, seed=seed, **kw)
+    """The reference problem's plan (a ``JointPlan``) with ``PlannerSettings(**kw)``."""
+    return plan_joint_path(is_valid, Q_START, [Q_GOAL], robot.lower, robot.upper, seed=seed,
+                           settings=PlannerSettings(**kw))
 
 
 def path_hash(path: np.ndarray) -> str:
@@ -53,11 +57,12 @@ def scene():
 def test_plan_around_box(scene):
     cid, robot, box, is_valid, exact = scene
     assert not check_path(exact, np.vstack([Q_START, Q_GOAL]), 0.01)[0]  # the box is in the way
-    info = {}
-    path = plan_reference(robot, is_valid, info=info)
+    plan = plan_reference(robot, is_valid)
+    path = plan.path
     # measured: planning ~0.01-0.03 s, simplification ~0.1-0.2 s, 2-4 k validity checks, 40-60 rows
-    assert not info["straight_line"]
-    assert info["planning_time"] < 5.0
+    assert not plan.straight_line and plan.planner == "RRTConnect" and plan.goal_index == 0
+    assert plan.planning_time < 5.0
+    assert plan.path_length == pytest.approx(float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))))
     np.testing.assert_allclose(path[0], Q_START, atol=1e-6)
     np.testing.assert_allclose(path[-1], Q_GOAL, atol=1e-6)
     assert np.all(path >= robot.lower) and np.all(path <= robot.upper)
@@ -68,9 +73,9 @@ def test_plan_around_box(scene):
 
 def test_same_seed_same_path_in_process(scene):
     cid, robot, box, is_valid, exact = scene
-    a = plan_reference(robot, is_valid, seed=SEED)
-    other = plan_reference(robot, is_valid, seed=SEED + 1)  # OMPL has drawn numbers in between
-    b = plan_reference(robot, is_valid, seed=SEED)
+    a = plan_reference(robot, is_valid, seed=SEED).path
+    other = plan_reference(robot, is_valid, seed=SEED + 1).path  # OMPL has drawn numbers in between
+    b = plan_reference(robot, is_valid, seed=SEED).path
     np.testing.assert_array_equal(a, b)
     assert a.shape != other.shape or not np.array_equal(a, other)
 
@@ -78,7 +83,7 @@ def test_same_seed_same_path_in_process(scene):
 def test_same_seed_same_path_across_processes(scene):
     """Cross-process determinism HOLDS (RRTConnect, solution before the time limit)."""
     cid, robot, box, is_valid, exact = scene
-    here = path_hash(plan_reference(robot, is_valid))
+    here = path_hash(plan_reference(robot, is_valid).path)
     env = dict(os.environ)
     src = os.path.join(os.path.dirname(__file__), "..", "..", "src")
     env["PYTHONPATH"] = os.path.abspath(src) + os.pathsep + env.get("PYTHONPATH", "")
@@ -93,15 +98,15 @@ def test_same_seed_same_path_across_processes(scene):
 def test_rrtstar_with_iteration_budget_is_deterministic(scene):
     cid, robot, box, is_valid, exact = scene
     kw = dict(planner="rrtstar", planner_range=1.0, max_planner_iterations=100, time_limit=30.0)
-    info = {}
-    a = plan_reference(robot, is_valid, info=info, **kw)
-    b = plan_reference(robot, is_valid, **kw)
+    plan = plan_reference(robot, is_valid, **kw)
+    a = plan.path
+    b = plan_reference(robot, is_valid, **kw).path
     np.testing.assert_array_equal(a, b)
     np.testing.assert_allclose(a[-1], Q_GOAL, atol=1e-6)
     assert check_path(exact, a, 0.005) == (True, None)
     # measured (range 1 rad, 100 iterations): 0.2-0.45 s, 7 k validity checks, path length 2.6-3.7 rad
     # after simplification (RRTConnect: 3.9-4.5 rad); 2 of 6 seeds find no solution in 100 iterations
-    assert info["planner_iterations"] == 101
+    assert plan.planner_iterations == 101 and plan.planner == "RRTstar"
 
 
 def test_goal_in_collision_raises_with_stage(scene):
@@ -122,21 +127,19 @@ def test_several_goals_reaches_a_valid_one(scene):
     cid, robot, box, is_valid, exact = scene
     q_in_box = Q_GOAL.copy()
     q_in_box[0] = 0.0
-    info = {}
-    path = plan_joint_path(
-        is_valid, Q_START, [q_in_box, Q_GOAL], robot.lower, robot.upper, seed=1, info=info
-    )
-    assert info["goal_index"] == 1
-    np.testing.assert_allclose(path[-1], Q_GOAL, atol=1e-6)
+    plan = plan_joint_path(is_valid, Q_START, [q_in_box, Q_GOAL], robot.lower, robot.upper, seed=1)
+    assert plan.goal_index == 1
+    np.testing.assert_allclose(plan.path[-1], Q_GOAL, atol=1e-6)
 
 
 def test_straight_line_when_free(scene):
     cid, robot, box, is_valid, exact = scene
     q_a = np.array([-1.0, 0.3, 0.0, -0.5, 0.0, 0.5, 0.0])
     q_b = np.array([-0.6, 0.2, 0.3, -0.7, 0.1, 0.4, 0.2])
-    info = {}
-    path = plan_joint_path(is_valid, q_a, [q_b], robot.lower, robot.upper, seed=0, max_segment=0.02, info=info)
-    assert info["straight_line"]
+    plan = plan_joint_path(is_valid, q_a, [q_b], robot.lower, robot.upper, seed=0,
+                           settings=PlannerSettings(max_segment=0.02))
+    path = plan.path
+    assert plan.straight_line and plan.planner == "straight line" and plan.ompl_seed is None
     assert np.max(np.abs(np.diff(path, axis=0))) <= 0.02 + 1e-12
     np.testing.assert_array_equal(path[0], q_a)
     np.testing.assert_array_equal(path[-1], q_b)
@@ -150,14 +153,17 @@ def test_unreachable_goal_times_out():
 
     lower, upper = -np.ones(3) * 2, np.ones(3) * 2
     with pytest.raises(PlanningError) as err:
-        plan_joint_path(wall, [-1.0, 0, 0], [[1.0, 0, 0]], lower, upper, seed=0, time_limit=0.3, stage="object_plan")
+        plan_joint_path(wall, [-1.0, 0, 0], [[1.0, 0, 0]], lower, upper, seed=0,
+                        settings=PlannerSettings(time_limit=0.3), stage="object_plan")
     assert err.value.stage == "object_plan"
     assert "time limit" in str(err.value)
 
 
-def test_bad_planner_name():
-    with pytest.raises(ConfigError):
-        plan_joint_path(lambda q: True, [0.0], [[1.0]], [-2.0], [2.0], seed=0, planner="prm")
+def test_bad_settings_are_refused_when_made():
+    with pytest.raises(ConfigError, match="planner: got 'prm'"):
+        PlannerSettings(planner="prm")
+    with pytest.raises(ConfigError, match="planner_range"):
+        PlannerSettings(planner_range=0.0)
 
 
 def test_exception_in_validity_fn_propagates_out_of_ompl():
@@ -174,7 +180,7 @@ def test_exception_in_validity_fn_propagates_out_of_ompl():
 
     lower, upper = -np.ones(3) * 2, np.ones(3) * 2
     with pytest.raises(Boom):
-        plan_joint_path(wall_then_boom, [-1.0, 0, 0], [[1.0, 0, 0]], lower, upper, seed=0, time_limit=5.0)
+        plan_joint_path(wall_then_boom, [-1.0, 0, 0], [[1.0, 0, 0]], lower, upper, seed=0)
     assert calls[0] == 501
 
 
@@ -346,4 +352,4 @@ if __name__ == "__main__":
     # Used by test_same_seed_same_path_across_processes: plan once in a fresh process, print the hash.
     _cid, _robot, _box = build_scene()
     _valid = make_validity_fn(_cid, _robot, [_box], margin=0.01)
-    print("PATHHASH " + path_hash(plan_reference(_robot, _valid)))
+    print("PATHHASH " + path_hash(plan_reference(_robot, _valid).path))

@@ -30,7 +30,7 @@ def task():
 def demo_trajectory(task):
     """The planner's demo of the drawer (Algorithm 2) at the control rate: it opens the drawer."""
     from planboot.experiments.ppb import collect_demos
-    from planboot.planning.robot_path import quiet_ompl
+    from planboot.planning.ompl_planner import quiet_ompl
 
     quiet_ompl()
     demo = collect_demos(task, log=lambda *a: None).demos[0]

@@ -225,7 +225,7 @@ def default_out(exp: Experiment) -> Path:
 
 def run_job(job: Job, on_row=None) -> int:
     """Run or resume one job of the executors (in whatever process); returns the iterations evaluated."""
-    from planboot.planning.robot_path import quiet_ompl
+    from planboot.planning.ompl_planner import quiet_ompl
 
     quiet_ompl()  # a worker plans its seed's demos: OMPL's Info lines must not reach the terminal
     install_entries(dict(job.plugins))

@@ -5,7 +5,8 @@
     eepath <- GraspPath(T_O, C_O, f_O, g)       ee_path.grasp_path
     T_R    <- MotionPlanner(C_R, eepath, f_R⁻¹) robot_path.robot_path (approach + IK follower + retiming)
 
-Each stage is timed and reported. The result is a :class:`Demo`: plain data (time stamps, joint
+With ``object.approach = "auto"`` EstimateGrasp plans each candidate direction as far as the follow
+(:func:`choose_approach`, here because it runs stages 2 to 4 together). Each stage is timed and reported. The result is a :class:`Demo`: plain data (time stamps, joint
 positions and velocities, the object path it was planned for, and the per-stage report), saved as an
 ``.npz`` of arrays plus a ``.json`` report.
 """
@@ -20,14 +21,15 @@ from pathlib import Path
 
 import numpy as np
 
-from planboot.errors import PlanningError
+from planboot.errors import Diagnosis, PlanningError
 from planboot.io import atomic_write_json, load_npz, save_npz
 from planboot.kinematics.object_model import ObjectModel
+from planboot.planning.diagnosis import none_reaches
 from planboot.planning.ee_path import grasp_path
-from planboot.planning.grasp import choose_approach, estimate_grasp
-from planboot.planning.object_plan import object_plan
-from planboot.planning.robot_path import robot_path
+from planboot.planning.grasp import Grasp, approach_candidates, estimate_grasp
 from planboot.planning.model import arm_joints, make_planner_model
+from planboot.planning.object_plan import object_plan
+from planboot.planning.robot_path import REACH_SLACK, Reach, near_the_furthest, reach_grasp, robot_path, validity_fns
 from planboot.tasks.spec import TaskSpec
 
 
@@ -80,6 +82,77 @@ class Demo:
         return cls(a["t"], a["q"], a["qd"], a["object_q"], a["object_plan"], report)
 
 
+@dataclass
+class ApproachChoice:
+    """What :func:`choose_approach` found: the winning grasp, its reach (to be reused by
+    ``robot_path``) and one record per candidate."""
+
+    grasp: Grasp
+    reach: Reach
+    candidates: list[dict]
+    seconds: float
+
+
+def choose_approach(scene, task, model: ObjectModel, object_path, eepath_of, *, seed: int,
+                    ik_reference=None) -> ApproachChoice:
+    """``approach = "auto"``: EstimateGrasp's choice among ``grasp.approach_candidates``.
+
+    Each candidate is planned as far as ``robot_path`` goes before the approach motion (pre-grasp IK,
+    the move in, the follow along the grasp path), with the generator a fixed approach would get, so
+    the winner's demo is exactly the one its direction written into the task file gives. The winner
+    is the candidate with a reachable, collision-free pre-grasp whose follow gets furthest along the
+    grasp path; among those within ``REACH_SLACK`` of the furthest, the one whose pre-grasp is
+    nearest the start (``ik_reference``, default home) in joint space, and then the earlier
+    candidate. Every candidate's record says how far it got, or why it failed, and why it lost.
+
+    Raises PlanningError(stage="estimate_grasp") when no candidate reaches its grasp, with the
+    reason of each.
+    """
+    t0 = time.perf_counter()
+    fns = validity_fns(scene, task)
+    reference = np.asarray(task.robot.home if ik_reference is None else ik_reference, dtype=float)
+    records, reached = [], []
+    for label, direction in approach_candidates(model, task.robot.base_position):
+        g = estimate_grasp(model, task.planning.approach_distance, approach=direction, label=label)
+        rec = {"approach": label, "direction": [float(v) for v in direction]}
+        try:
+            reach = reach_grasp(scene, task, model, g, object_path, eepath_of(g), rng=np.random.default_rng([seed, 2]),
+                                ik_reference=ik_reference, validity=fns)
+        except PlanningError as e:
+            diag = e.diagnosis or Diagnosis(e.reason)
+            rec.update(reached_fraction=0.0, error=e.reason, short=diag.short, far=diag.far)
+            records.append(rec)
+            continue
+        rec.update(reached_fraction=float(reach.follow.reached_fraction), stop_reason=reach.follow.stop_reason,
+                   reached_waypoints=int(reach.follow.n_reached),
+                   pregrasp_distance=float(np.linalg.norm(reach.q_pre - reference)))
+        records.append(rec)
+        reached.append((g, reach, rec))
+    if not reached:
+        raise PlanningError("estimate_grasp", none_reaches(task, records))
+    # Furthest along the grasp path wins. Within REACH_SLACK of the furthest, as among one direction's
+    # pre-grasp configurations, the nearer pre-grasp (joint space, from the reference) wins: less
+    # motion to get there (e.g. a hook entered from above by an arm that starts pointing down, not
+    # from below, when both follow the whole path).
+    near = near_the_furthest([rec["reached_waypoints"] for _, _, rec in reached],
+                             len(eepath_of(reached[0][0]).positions))
+    g, reach, winner = min((c for c, ok in zip(reached, near) if ok), key=lambda c: c[2]["pregrasp_distance"])
+    behind = [id(rec) for (_, _, rec), ok in zip(reached, near) if not ok]
+    for r in records:
+        if r is winner:
+            r["chosen"] = True
+        elif "error" in r:
+            r["lost"] = r["short"]  # unreachable, blocked, the move in ended early: and the main reason
+        elif id(r) in behind:
+            r["lost"] = (f"followed {100 * r['reached_fraction']:.0f}% of the grasp path ({r['stop_reason']}), "
+                         f"{winner['approach']} {100 * winner['reached_fraction']:.0f}%")
+        else:
+            r["lost"] = (f"followed {100 * r['reached_fraction']:.0f}% of the grasp path, within "
+                         f"{100 * REACH_SLACK:.0f}% of the furthest, but its pre-grasp is {r['pregrasp_distance']:.2f} "
+                         f"rad from the start, {winner['approach']}'s {winner['pregrasp_distance']:.2f}")
+    return ApproachChoice(g, reach, records, time.perf_counter() - t0)
+
+
 def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel | None = None,
                     ik_reference: np.ndarray | None = None, approach=None) -> Demo:
     """Algorithm 2 for ``task`` with the planner's object ``model`` (default: from the task's URDF).
@@ -90,7 +163,7 @@ def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel 
     ``"auto"``.
 
     With ``approach = "auto"`` the estimate_grasp stage plans each candidate direction up to the
-    follow (``grasp.choose_approach``) and its report lists them (``candidates``: how far each got,
+    follow (:func:`choose_approach`) and its report lists them (``candidates``: how far each got,
     or why it failed, and why it lost).
 
     Raises

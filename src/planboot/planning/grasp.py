@@ -7,7 +7,7 @@ direction at the grasp:
 
 * by default the grasp link's +z;
 * ``object.approach = [x, y, z]``: that direction in the grasp link's frame;
-* ``object.approach = "auto"``: :func:`choose_approach` tries the grasp link's ±x, ±y and ±z and the
+* ``object.approach = "auto"``: ``planning.demos.choose_approach`` tries the grasp link's ±x, ±y and ±z and the
   horizontal direction from the robot's base to the grasp point, and keeps the one whose pre-grasp
   is reachable and collision-free and whose follow gets furthest along the grasp path. This is the
   paper's "choosing a part semantically" without a hand-made frame: the part (the grasp point) is
@@ -19,12 +19,10 @@ the object's motion.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from planboot.errors import PlanningError
 from planboot.kinematics.object_model import ObjectModel
 
 Z = np.array([0.0, 0.0, 1.0])
@@ -110,83 +108,3 @@ def approach_candidates(model: ObjectModel, robot_base) -> list[tuple[str, np.nd
         if all(float(np.dot(local, a)) < np.cos(np.deg2rad(10.0)) for _, a in out + axes):
             out.append(("base", local))
     return out + axes
-
-
-@dataclass
-class ApproachChoice:
-    """What :func:`choose_approach` found: the winning grasp, its reach (to be reused by
-    ``robot_path``) and one record per candidate."""
-
-    grasp: Grasp
-    reach: object
-    candidates: list[dict]
-    seconds: float
-
-
-def choose_approach(scene, task, model: ObjectModel, object_path, eepath_of, *, seed: int,
-                    ik_reference=None) -> ApproachChoice:
-    """``approach = "auto"``: EstimateGrasp's choice among :func:`approach_candidates`.
-
-    Each candidate is planned as far as ``robot_path`` goes before the approach motion (pre-grasp IK,
-    the move in, the follow along the grasp path), with the generator a fixed approach would get, so
-    the winner's demo is exactly the one its direction written into the task file gives. The winner
-    is the candidate with a reachable, collision-free pre-grasp whose follow gets furthest along the
-    grasp path; among those within ``REACH_SLACK`` of the furthest, the one whose pre-grasp is
-    nearest the start (``ik_reference``, default home) in joint space, and then the earlier
-    candidate. Every candidate's record says how far it got, or why it failed, and why it lost.
-
-    Raises PlanningError(stage="estimate_grasp") when no candidate reaches its grasp, with the
-    reason of each.
-    """
-    from planboot.planning.robot_path import REACH_SLACK, reach_grasp, validity_fns
-
-    t0 = time.perf_counter()
-    fns = validity_fns(scene, task)
-    reference = np.asarray(task.robot.home if ik_reference is None else ik_reference, dtype=float)
-    records, reached = [], []
-    for label, direction in approach_candidates(model, task.robot.base_position):
-        g = estimate_grasp(model, task.planning.approach_distance, approach=direction, label=label)
-        rec = {"approach": label, "direction": [float(v) for v in direction]}
-        try:
-            reach = reach_grasp(scene, task, model, g, object_path, eepath_of(g), rng=np.random.default_rng([seed, 2]),
-                                ik_reference=ik_reference, validity=fns)
-        except PlanningError as e:
-            rec.update(reached_fraction=0.0, error=e.reason, short=getattr(e, "short", e.reason),
-                       far=bool(getattr(e, "far", False)))
-            records.append(rec)
-            continue
-        rec.update(reached_fraction=float(reach.follow.reached_fraction), stop_reason=reach.follow.stop_reason,
-                   reached_waypoints=int(reach.follow.n_reached),
-                   pregrasp_distance=float(np.linalg.norm(reach.q_pre - reference)))
-        records.append(rec)
-        reached.append((g, reach, rec))
-    if not reached:
-        from planboot.planning.robot_path import fix_hint
-
-        why = "; ".join(f"{r['approach']}: {r['short']}" for r in records)
-        hint = fix_hint(task, far=any(r["far"] for r in records)).replace("object.approach (to a direction other than "
-                                                                           "auto's) or ", "")
-        raise PlanningError("estimate_grasp", f'approach = "auto": none of the {len(records)} directions reaches '
-                            f"the grasp: {why}: {hint}")
-    # Furthest along the grasp path wins. Within REACH_SLACK of the furthest, as among one direction's
-    # pre-grasp configurations, the nearer pre-grasp (joint space, from the reference) wins: less
-    # motion to get there (e.g. a hook entered from above by an arm that starts pointing down, not
-    # from below, when both follow the whole path).
-    best_n = max(rec["reached_waypoints"] for _, _, rec in reached)
-    slack = int(np.ceil(REACH_SLACK * len(eepath_of(reached[0][0]).positions)))
-    near = [c for c in reached if c[2]["reached_waypoints"] >= best_n - slack]
-    g, reach, winner = min(near, key=lambda c: c[2]["pregrasp_distance"])
-    for r in records:
-        if r is winner:
-            r["chosen"] = True
-        elif "error" in r:
-            r["lost"] = r["short"]  # unreachable, blocked, the move in ended early: and the main reason
-        elif r["reached_waypoints"] < best_n - slack:
-            r["lost"] = (f"followed {100 * r['reached_fraction']:.0f}% of the grasp path ({r['stop_reason']}), "
-                         f"{winner['approach']} {100 * winner['reached_fraction']:.0f}%")
-        else:
-            r["lost"] = (f"followed {100 * r['reached_fraction']:.0f}% of the grasp path, within "
-                         f"{100 * REACH_SLACK:.0f}% of the furthest, but its pre-grasp is {r['pregrasp_distance']:.2f} "
-                         f"rad from the start, {winner['approach']}'s {winner['pregrasp_distance']:.2f}")
-    return ApproachChoice(g, reach, records, time.perf_counter() - t0)
-

@@ -15,7 +15,7 @@ import numpy as np
 
 from planboot.errors import PlanningError
 from planboot.kinematics.object_model import ObjectModel
-from planboot.planning.robot_path import plan_joint_path
+from planboot.planning.ompl_planner import PlannerSettings, plan_joint_path
 
 
 def object_plan(
@@ -42,16 +42,8 @@ def object_plan(
     lo = np.array([model.lower])
     hi = np.array([model.upper])
     valid = (lambda q: bool(model.in_limits(float(q[0])))) if is_valid is None else is_valid
-    path = plan_joint_path(
-        valid,
-        np.array([model.start]),
-        [np.array([model.goal])],
-        lo,
-        hi,
-        seed=seed,
-        time_limit=time_limit,
-        max_segment=resolution,
-        stage="object_plan",
-        try_straight_line=False,  # plan with OMPL even where the segment is obviously free
-    )
-    return path[:, 0]
+    settings = PlannerSettings(time_limit=time_limit, max_segment=resolution,
+                               try_straight_line=False)  # plan with OMPL even where the segment is obviously free
+    plan = plan_joint_path(valid, np.array([model.start]), [np.array([model.goal])], lo, hi, seed=seed,
+                           settings=settings, stage="object_plan")
+    return plan.path[:, 0]

@@ -304,11 +304,11 @@ def arm_joint_names(task) -> list[str]:
 
 
 def arm_reach(task):
-    """The Franka's reach (``planning.robot_path.ArmReach``): from its second joint's anchor, the
+    """The Franka's reach (``planning.reach.ArmReach``): from its second joint's anchor, the
     lengths between successive joint anchors at the zero configuration, to the end-effector site."""
     import mujoco
 
-    from planboot.planning.robot_path import ArmReach
+    from planboot.planning.reach import ArmReach
 
     m = planner_mjmodel(task.suite.env)
     d = mujoco.MjData(m)
