@@ -39,6 +39,8 @@ import numpy as np
 
 from planboot.errors import PlanbootError
 from planboot.io import atomic_write_bytes, save_npz
+from planboot.planning.demos import Demo
+from planboot.planning.model import arm_joints
 
 
 class DemoFileError(PlanbootError):
@@ -187,9 +189,6 @@ def demos_from_arrays(a: dict[str, np.ndarray], task, where: str, report: dict |
     list of ``planning.demos.Demo``, one per demo id. Raises :class:`DemoFileError` (one line: ``where``,
     the row, the joint and the value, and what is accepted).
     """
-    from planboot.planning.demos import Demo
-    from planboot.planning.model import arm_joints
-
     for k in ("t", "q"):
         if k not in a:
             raise DemoFileError(f"{where}: no {'time column t' if k == 't' else 'joint columns q0..q(n-1)'}; "
