@@ -123,6 +123,12 @@ class RobotModel:
         self._com_orn_in_link = np.array(dyn[4], dtype=float)
         self._R_link_com = quat_to_matrix(self._com_orn_in_link)  # constant: once, not in every FK call
         self._zeros = [0.0] * len(self._movable)
+        # calculateJacobian answers in the base's frame, not the world's (measured: with the base turned
+        # 1.3 rad about z its columns are off by up to 1 against finite differences of fk, and turned by
+        # R_base they agree to 3e-10). The base is fixed, so R_base is a constant; an unturned base keeps
+        # PyBullet's numbers exactly as they are (no product with the identity).
+        R_base = quat_to_matrix(pb.getBasePositionAndOrientation(self.body, physicsClientId=self.client)[1])
+        self._R_base = None if np.array_equal(R_base, np.eye(3)) else R_base
 
     # ------------------------------------------------------------------------------------------
     @classmethod
@@ -210,7 +216,8 @@ class RobotModel:
         return p, matrix_to_quat(R)
 
     def jacobian(self, q) -> np.ndarray:
-        """Geometric Jacobian (6, n) at the ee link frame origin: rows [linear; angular], world frame.
+        """Geometric Jacobian (6, n) at the ee link frame origin: rows [linear; angular], world frame
+        (PyBullet's, turned from the base's frame into the world's when the base is turned).
 
         ``calculateJacobian`` needs positions for every movable joint of the body; joints that are not
         arm joints (e.g. gripper fingers) take their current positions in the kinematics client. Its
@@ -228,4 +235,6 @@ class RobotModel:
             self.body, self.ee_link, [0.0, 0.0, 0.0], all_q, self._zeros, self._zeros, physicsClientId=self.client
         )
         J = np.vstack([np.asarray(lin, dtype=float), np.asarray(ang, dtype=float)])
+        if self._R_base is not None:  # from the base's frame to the world's (see __init__)
+            J = np.vstack([self._R_base @ J[:3], self._R_base @ J[3:]])
         return J[:, self._arm_columns]
