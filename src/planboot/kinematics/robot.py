@@ -10,6 +10,18 @@ Precision note
 frame (outputs 0 and 1) and the inertial offset (outputs 2 and 3) in double precision. :meth:`RobotModel.fk`
 therefore rebuilds the link frame in double precision as ``T_world_com @ inv(T_link_com)``, which makes
 finite-difference checks of the Jacobian possible to ~1e-8.
+
+Why PyBullet, although ``kinematics.urdf`` parses URDFs itself
+--------------------------------------------------------------
+The planner's collision queries (``planning.scene``: ``getClosestPoints`` between the robot's links and
+the scene) need the robot's body in a PyBullet client at ``q``, so the client stays whatever computes
+the FK. FK and Jacobians could come from the parse (a numpy chain of the URDF's joint origins and
+axes): measured against this class on the KUKA, the Panda and the xArm6, 200 random configurations
+each, positions agree to 9e-16 m, rotations and Jacobians to 1.2e-15. That is not bit-identical, and
+the IK, the planned demos and the policy search downstream carry the difference: the drawer's and the
+t-ball's reference rows (``tests/sim/test_reference_rows.py``) moved in the 12th to 9th significant
+digit (t-ball's iteration 1 return -119309.78613 -> -119309.78639). So PyBullet computes them, and
+numbers stay as they are.
 """
 
 from __future__ import annotations
