@@ -84,7 +84,8 @@ def _read(path: Path) -> dict[str, np.ndarray]:
             raise DemoFileError(f"{where}: not a readable .npz archive ({type(e).__name__}: {msg})") from None
         unknown = sorted(set(arrays) - {"t", "q", "qd", "q_object", "demo"})
         if unknown:
-            raise DemoFileError(f"{where}: unknown array {unknown[0]!r}; expected t, q and optionally qd, q_object, demo")
+            raise DemoFileError(f"{where}: unknown array {unknown[0]!r}; "
+                                "expected t, q and optionally qd, q_object, demo")
         for k, v in arrays.items():
             if v.dtype.kind not in "fiu":
                 raise DemoFileError(f"{where}: array {k!r} has dtype {v.dtype}; expected numbers")
@@ -228,7 +229,7 @@ def demos_from_arrays(a: dict[str, np.ndarray], task, where: str, report: dict |
     ends = np.r_[starts[1:], len(t)]
     if len(set(ids[starts].tolist())) != len(starts):
         raise DemoFileError(f"{where}: the rows of a demonstration must be contiguous (demo id repeats later)")
-    for s, e in zip(starts, ends):
+    for s, e in zip(starts, ends, strict=True):
         tk = t[s:e]
         if len(tk) < 2:
             raise DemoFileError(f"{where}: demo {int(ids[s])} has {len(tk)} {row}; expected at least 2")

@@ -6,9 +6,10 @@
     T_R    <- MotionPlanner(C_R, eepath, f_R⁻¹) robot_path.robot_path (approach + IK follower + retiming)
 
 With ``object.approach = "auto"`` EstimateGrasp plans each candidate direction as far as the follow
-(:func:`choose_approach`, here because it runs stages 2 to 4 together). Each stage is timed and reported. The result is a :class:`Demo`: plain data (time stamps, joint
-positions and velocities, the object path it was planned for, and the per-stage report), saved as an
-``.npz`` of arrays plus a ``.json`` report.
+(:func:`choose_approach`: it is here, where the stages are put together, because it runs stage 2
+through the reach of stage 4). Each stage is timed and reported. The result is a :class:`Demo`:
+plain data (time stamps, joint positions and velocities, the object path it was planned for, and
+the per-stage report), saved as an ``.npz`` of arrays plus a ``.json`` report.
 """
 
 from __future__ import annotations
@@ -65,7 +66,8 @@ class Demo:
     def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Joint positions and velocities at ``times`` (linear interpolation; held at the ends)."""
         q = np.stack([np.interp(times, self.t, self.q[:, j]) for j in range(self.q.shape[1])], axis=1)
-        qd = np.stack([np.interp(times, self.t, self.qd[:, j], left=0.0, right=0.0) for j in range(self.q.shape[1])], axis=1)
+        qd = np.stack([np.interp(times, self.t, self.qd[:, j], left=0.0, right=0.0) for j in range(self.q.shape[1])],
+                      axis=1)
         return q, qd
 
     def save(self, stem: str | Path) -> None:
@@ -136,8 +138,9 @@ def choose_approach(scene, task, model: ObjectModel, object_path, eepath_of, *, 
     # from below, when both follow the whole path).
     near = near_the_furthest([rec["reached_waypoints"] for _, _, rec in reached],
                              len(eepath_of(reached[0][0]).positions))
-    g, reach, winner = min((c for c, ok in zip(reached, near) if ok), key=lambda c: c[2]["pregrasp_distance"])
-    behind = [id(rec) for (_, _, rec), ok in zip(reached, near) if not ok]
+    g, reach, winner = min((c for c, ok in zip(reached, near, strict=True) if ok),
+                           key=lambda c: c[2]["pregrasp_distance"])
+    behind = [id(rec) for (_, _, rec), ok in zip(reached, near, strict=True) if not ok]
     for r in records:
         if r is winner:
             r["chosen"] = True

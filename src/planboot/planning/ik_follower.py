@@ -80,11 +80,11 @@ def follow_pose_path(
     Each pose is solved from the previous solution (the first from ``q_init``). A solution is accepted
     when IK succeeds, no joint moves more than ``max_joint_jump`` (rad) from the previous solution
     (not checked for the first pose, whose reference ``q_init`` is only a seed -- get there with
-    :func:`plan_joint_path`) and ``is_valid`` (if given) accepts it. Otherwise up to
+    :func:`planboot.planning.ompl_planner.plan_joint_path`) and ``is_valid`` (if given) accepts it. Otherwise up to
     ``perturbation_retries`` more attempts start from the previous solution plus Gaussian noise of
     std ``perturbation_scale`` rad drawn from ``rng``. The follower stops at the first pose that
     cannot be followed and reports how far it got; only the motion *between* waypoints is not
-    collision-checked (use :func:`check_path` on ``result.q`` if the poses are far apart).
+    collision-checked (use :func:`planboot.planning.collision.check_path` on ``result.q`` if the poses are far apart).
 
     ``ik_kwargs`` go to :func:`solve_ik` (e.g. ``position_tolerance``, ``max_iterations``, and
     ``free_axis``/``point`` for a 5-D task with a free roll: ``positions`` are then where ``point``
@@ -102,7 +102,8 @@ def follow_pose_path(
     n = positions.shape[0]
     if positions.shape != (n, 3) or orientations.shape != (n, 4) or n == 0:
         raise ConfigError(
-            "positions/orientations_xyzw", (positions.shape, orientations.shape), "arrays of shape (n, 3) and (n, 4), n >= 1"
+            "positions/orientations_xyzw", (positions.shape, orientations.shape),
+            "arrays of shape (n, 3) and (n, 4), n >= 1",
         )
     if max_joint_jump <= 0.0:
         raise ConfigError("max_joint_jump", max_joint_jump, "a positive joint step in radians")

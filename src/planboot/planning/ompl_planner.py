@@ -236,10 +236,12 @@ def plan_joint_path(
                  simplified_states=None)
 
     if not is_valid(q_start):
-        raise PlanningError(stage, f"start configuration is invalid (out of limits or in collision): {q_start.round(4).tolist()}")
+        raise PlanningError(stage, "start configuration is invalid (out of limits or in collision): "
+                                   f"{q_start.round(4).tolist()}")
     valid_goals = [i for i, g in enumerate(goals) if is_valid(g)]
     if not valid_goals:
-        raise PlanningError(stage, f"all {len(goals)} goal configuration(s) are invalid (out of limits or in collision)")
+        raise PlanningError(stage,
+                            f"all {len(goals)} goal configuration(s) are invalid (out of limits or in collision)")
 
     def finish(path: np.ndarray, goal_index: int) -> JointPlan:
         path = densify(path, settings.max_segment)
@@ -250,7 +252,8 @@ def plan_joint_path(
             raise PlanningError(
                 stage,
                 f"path re-check failed: state near waypoint {bad} of {len(path)} is in collision at "
-                f"resolution {settings.check_resolution} rad (plan with a larger collision margin or finer motion_resolution)",
+                f"resolution {settings.check_resolution} rad (plan with a larger collision margin or finer "
+                "motion_resolution)",
             )
         return JointPlan(path=path, goal_index=goal_index,
                          path_length=float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))), **stats)

@@ -30,7 +30,7 @@ def densify(path, max_segment: float) -> np.ndarray:
     if path.shape[0] < 2:
         return path.copy()
     out = [path[:1]]
-    for a, b in zip(path[:-1], path[1:]):
+    for a, b in zip(path[:-1], path[1:], strict=True):
         n = max(1, int(math.ceil(float(np.max(np.abs(b - a))) / max_segment - 1e-9)))
         f = (np.arange(1, n + 1) / n)[:, None]
         seg = a + (b - a) * f
@@ -104,7 +104,7 @@ def retime(
        (original waypoints kept), and a natural cubic spline ``q(s)`` through its knots, ``s`` the
        cumulative chord length, is its geometric path: C2, through every knot, close to the polyline
        in between (its deviation grows with corner sharpness and is at most ~0.2 ``resample_step``;
-       0 on straight lines). Re-check the result with :func:`check_path` when clearance is tight.
+       0 on straight lines). Re-check the result with ``planning.collision.check_path`` when clearance is tight.
     3. Each piece gets the time-optimal parameterisation from rest to rest under ``|qd_j| <= v_j``
        and ``|qdd_j| <= a_j`` by TOPP-RA (Pham & Pham 2018; ``toppra``) on a uniform grid in ``s``
        (step ``grid_step``, default ``resample_step / 4``), constant ``sddot`` between grid points.
@@ -155,7 +155,8 @@ def retime(
     cuts = [0, *(1 + np.flatnonzero(np.sum(u[:-1] * u[1:], axis=1) < REVERSAL_COS)), len(pts) - 1]
     h = resample_step / 4.0 if grid_step is None else float(grid_step)
     with _quiet_toppra():
-        pieces = [_toppra_piece(densify(pts[a:b + 1], resample_step), V, A, h) for a, b in zip(cuts[:-1], cuts[1:])]
+        pieces = [_toppra_piece(densify(pts[a:b + 1], resample_step), V, A, h)
+                  for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
     durations = np.array([float(p.duration) for p in pieces])
     starts = np.concatenate([[0.0], np.cumsum(durations)])
     T0 = float(starts[-1])

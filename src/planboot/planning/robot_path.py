@@ -125,7 +125,7 @@ def reach_grasp(scene, task, model, grasp, object_path, eepath, *, rng: np.rando
     # nearest the reference, so that demos planned from nearby starts use the same arm configuration
     # (demos that switch between configurations give behaviour cloning contradictory labels).
     near = near_the_furthest([f.n_reached for _, _, f in tried], len(eepath.positions))
-    q_pre, desc, fol = next(c for c, ok in zip(tried, near) if ok)
+    q_pre, desc, fol = next(c for c, ok in zip(tried, near, strict=True) if ok)
     report["pregrasp_q"] = q_pre.tolist()
     n = fol.n_reached
     report["reached_fraction"] = float(fol.reached_fraction)
