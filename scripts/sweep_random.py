@@ -29,7 +29,7 @@ from planboot.experiments.executors import execute
 from planboot.experiments.runner import Experiment, jobs_of, start_run
 from planboot.experiments.stats import standard_error
 from planboot.experiments.store import RunStore
-from planboot.planning.robot_path import quiet_ompl
+from planboot.planning.ompl_planner import quiet_ompl
 from planboot.tasks.spec import load_task
 
 GRIDS = {

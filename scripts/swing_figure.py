@@ -21,7 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from planboot.experiments.render import render_run  # noqa: E402
-from planboot.planning.robot_path import quiet_ompl  # noqa: E402
+from planboot.planning.ompl_planner import quiet_ompl  # noqa: E402
 
 TIMES = (0.5, 1.0, 1.5, 2.0, 2.5, 3.5)  # s into the episode
 FPS = 30

@@ -123,7 +123,7 @@ def main(argv=None) -> int:
     from planboot.experiments.ppb import collect_demos
     from planboot.experiments.rollouts import track
     from planboot.planning.model import arm_joints
-    from planboot.planning.robot_path import quiet_ompl
+    from planboot.planning.ompl_planner import quiet_ompl
     from planboot.sim.env import PlanbootEnv
     from planboot.tasks.spec import load_task
 

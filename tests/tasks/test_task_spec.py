@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from planboot.errors import TaskError
+from planboot.errors import PlanbootError, TaskError
 from planboot.tasks.spec import TASK_DIR, TaskSpec, builtin_tasks, load_task
 
 DRAWER_TOML = TASK_DIR / "drawer.toml"
@@ -563,7 +563,7 @@ def test_fields_declare_only_known_checks_and_the_choices_are_their_owners():
     nothing), and every choice list is the constant its owner reads: the planner's, the DMP's, the
     cloning's, DAPG's and the MuJoCo engine's names are each written once."""
     from planboot import benchmarks
-    from planboot.planning import robot_path, settings as planning
+    from planboot.planning import ompl_planner, settings as planning
     from planboot.policies import dmp, mlp, settings as policies
     from planboot.search import dapg, settings as search
     from planboot.sim import settings as sim
@@ -572,7 +572,7 @@ def test_fields_declare_only_known_checks_and_the_choices_are_their_owners():
     used = {check for _, f, _ in spec.task_fields() for check in f.metadata}
     assert used == set(spec.FIELD_CHECKS)
     chosen = spec.choices()
-    assert chosen["planning.planner"] == planning.PLANNERS and robot_path._PLANNERS is planning.PLANNERS
+    assert chosen["planning.planner"] == planning.PLANNERS and ompl_planner.PLANNERS is planning.PLANNERS
     assert chosen["dmp.fit"] == policies.FIT_METHODS and dmp.FIT_METHODS is policies.FIT_METHODS
     assert chosen["mlp.bc_loss"] == policies.BC_LOSSES and mlp.BC_LOSSES is policies.BC_LOSSES
     assert chosen["npg.dapg_weighting"] == search.WEIGHTINGS and dapg.WEIGHTINGS is search.WEIGHTINGS
