@@ -707,7 +707,7 @@ def cmd_render(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from planboot.robot.export import export_run
+    from planboot.experiments.export import export_run
 
     paths, info = export_run(args.dir, fmt=args.format, out=args.out, seed=args.seed, init=args.init,
                              iteration=args.iteration, demo=args.demo, time_scale=args.time_scale)

@@ -33,15 +33,14 @@ import numpy as np
 
 from planboot._threads import one_blas_thread
 from planboot.errors import ConfigError
-from planboot.experiments.rollouts import (
-    EXPLORATION, POLICY_INIT, TORCH_INIT, Rollouts, generator, run_policy, track,
-)
+from planboot.experiments.rollouts import EXPLORATION, POLICY_INIT, TORCH_INIT, Rollouts, generator
 from planboot.policies.dmp import DMP, DMPConfig
 from planboot.registry import (  # noqa: F401 (labels: re-exported)
     DEFAULT_SEARCH, FITTED, SEARCHES, learner_class, method_label, method_labels, resolve,
 )
 from planboot.search.pi2cma import PI2CMA, Block, PI2CMAConfig
 from planboot.sim.env import PlanbootEnv
+from planboot.sim.episode import EpisodicEnv, FaultPenalty, run_policy
 from planboot.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
@@ -53,7 +52,9 @@ class Learner(Protocol):
     """A policy class and its search, as Algorithm 1 drives it (``experiments.ppb.run_ppb``).
 
     A learner is constructed as ``Learner(task, env)`` (a :class:`~planboot.tasks.spec.TaskSpec`
-    and a :class:`~planboot.sim.env.PlanbootEnv`, whose actions are joint velocities in rad/s) and
+    and a :class:`~planboot.sim.env.PlanbootEnv`, whose actions are joint velocities in rad/s; a
+    learner of whole trajectories, as the DMP's, also runs on any
+    :class:`~planboot.sim.episode.EpisodicEnv`, a robot's) and
     registered with ``planboot.register_learner``. Every random draw must come from
     ``experiments.rollouts.generator(seed, init, purpose, iteration)`` so that a run resumed from a
     checkpoint continues exactly as an uninterrupted one.
@@ -131,7 +132,7 @@ def pi2cma_search(theta0: np.ndarray, blocks: Mapping[str, slice], context: Sear
 class DMPLearner:
     """A DMP policy improved by a parameter search (PI²-CMA by default) over its weights, goals and τ."""
 
-    def __init__(self, task: TaskSpec, env: PlanbootEnv):
+    def __init__(self, task: TaskSpec, env: EpisodicEnv):
         self.task = task
         self.env = env
         self.config = DMPConfig(n_basis=task.dmp.n_basis, fit_method=task.dmp.fit)
@@ -208,20 +209,21 @@ class DMPLearner:
 
     # ---------------------------------------------------------------- Rollout / UpdatePolicy
     def rollout(self, thetas: np.ndarray, on_step=None) -> Rollouts:
-        """Execute K parameter vectors (K, P) in the env, one after the other."""
+        """Execute K parameter vectors (K, P) in the env, one after the other (``env.run_trajectory``)."""
         thetas = np.atleast_2d(thetas)
         y, yd, _ = self.dmp.rollout_params(thetas, self.dt, self.n_steps)
         k = len(thetas)
         costs = np.empty((k, self.n_steps))
         finals = np.empty(k)
-        left, faults = [], 0
+        left, success, faults = [], [], 0
         for i in range(k):
-            tr = track(self.env, y[i], yd[i], self.gain, on_step=on_step)
+            tr = self.env.run_trajectory(y[i], yd[i], self.gain, on_step=on_step)
             costs[i] = -tr.rewards
             finals[i] = tr.q_object[-1]
             left.append(tr.left_rest)
+            success.append(tr.success)
             faults += tr.fault is not None
-        return Rollouts(costs, -costs.sum(axis=1), finals, left, faults)
+        return Rollouts(costs, -costs.sum(axis=1), finals, left, success, faults)
 
     def current_policy(self) -> DMP:
         """The policy being evaluated: the DMP with the search's mean parameters."""
@@ -319,7 +321,7 @@ class MLPLearner:
         actor = self.policy.rollout_actor()
         tr = run_policy(self.env, lambda obs, i: actor.mean_action(obs), on_step=on_step)
         return Rollouts(-tr.rewards[None, :], np.array([tr.rewards.sum()]), np.array([tr.q_object[-1]]),
-                        [tr.left_rest])
+                        [tr.left_rest], [tr.success])
 
     def update(self, seed: int, init: str, iteration: int) -> dict:
         rng = generator(seed, init, EXPLORATION, iteration)
@@ -335,10 +337,8 @@ class MLPLearner:
             if m == len(tr.rewards):
                 paths.append({"observations": tr.obs, "actions": tr.actions, "rewards": tr.rewards})
             else:  # a failed simulation: the path ends there, its last reward carrying the penalty
-                rewards = tr.rewards[:m].copy()
-                rewards[-1] += tr.rewards[m:].sum()
-                paths.append({"observations": tr.obs[:m], "actions": tr.actions[:m], "rewards": rewards,
-                              "t_frac": np.arange(m) / len(tr.rewards)})
+                paths.append({"observations": tr.obs[:m], "actions": tr.actions[:m],
+                              "rewards": FaultPenalty.fold(tr.rewards, m), "t_frac": np.arange(m) / len(tr.rewards)})
             faults += tr.fault is not None
         stats = self.search.update(paths)
         stats["faults"] = faults

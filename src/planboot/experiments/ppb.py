@@ -29,7 +29,7 @@ from planboot.experiments.learners import make_learner
 from planboot.experiments.rollouts import demo_transitions, idle_return, normalized_return, progress
 from planboot.planning.demos import DemoSet, initial_mp_demos
 from planboot.registry import DEMO_SOURCE, FITTED, INITS
-from planboot.sim.env import PlanbootEnv, task_success
+from planboot.sim.env import PlanbootEnv
 from planboot.tasks.spec import TaskSpec
 
 
@@ -115,13 +115,6 @@ def bootstrap_episodes(demos: DemoSet | None) -> int:
     return 0 if demos is None else len(demos.report.get("executed", []))
 
 
-def success_of(env: PlanbootEnv, task: TaskSpec, q_final: float) -> bool:
-    """Whether the episode just run in ``env`` succeeded: a suite's own criterion where the task is a
-    suite's (its engine's ``success()``, e.g. FrankaKitchen's ``episode_task_completions``), else
-    planboot's (``sim.env.is_success``: within 10 % of the goal at the end), as ``sim.env.task_success``."""
-    return task_success(env.engine, task, q_final)
-
-
 def success_criterion(task: TaskSpec) -> str:
     """What the ``success`` column means for ``task``, in words (summary.json, the printed table)."""
     if task.suite.name:
@@ -194,7 +187,7 @@ def run_ppb(
             ev = learner.evaluate()
             ret, q_final = float(ev.returns[0]), float(ev.object_final[0])
             res = IterationResult(it, bootstrap + it * per_update + 1, ret, normalized_return(ret, r_idle),
-                                  success_of(env, task, q_final), q_final, ev.left_rest[0])
+                                  ev.success[0], q_final, ev.left_rest[0])
             results.append(res)
             if on_iteration is not None:
                 on_iteration(res, learner.state_dict())

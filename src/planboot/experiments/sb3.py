@@ -13,11 +13,11 @@ iteration ``i`` compares arms at equal ``episodes``:
   bootstrap (the planner arm's own demos of the same seed, and the same BC fit: its row 0 is the
   planner arm's clone);
 * each row is one deterministic episode (the policy's mean action) in the paper's units, scored as
-  every arm is (``rollouts.run_policy``), in a separate env: evaluation never trains.
+  every arm is (``sim.episode.run_policy``), in a separate env: evaluation never trains.
 
 Every episode of training is exactly ``T`` steps long: a failed simulation step
 (``PlanbootEnv``'s fault) leaves the state frozen with the idle reward to the horizon, the penalty
-the other arms get (``rollouts.run_policy``). So rows fall on episode boundaries, and a checkpoint
+the other arms get (``sim.episode.FaultPenalty``, step by step: :class:`FixedLength`). So rows fall on episode boundaries, and a checkpoint
 (the model's and optimisers' tensors, the replay buffer, VecNormalize's statistics, the global
 random states SB3 draws from, the counters) resumes a killed run exactly where an uninterrupted one
 would be: same seed, same numbers. PPO learns in rollouts of ``n_steps``: it is rounded to whole
@@ -40,9 +40,10 @@ import gymnasium as gym
 import numpy as np
 
 from planboot.errors import ConfigError
-from planboot.experiments.rollouts import POLICY_INIT, Rollouts, generator, run_policy
+from planboot.experiments.rollouts import POLICY_INIT, Rollouts, generator
 from planboot.registry import SB3_INITS
 from planboot.sim.env import PlanbootEnv
+from planboot.sim.episode import FaultPenalty, run_policy
 from planboot.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
@@ -96,14 +97,15 @@ def ppo_n_steps(task: TaskSpec, target: int = 2048) -> int:
 
 
 class FixedLength(gym.Wrapper):
-    """Every episode exactly the horizon long: after a failed simulation step (``terminated`` with
-    ``info["fault"]``), the observation stays the last sane one and every remaining step gets the
-    env's idle reward, without stepping the simulation, until the horizon truncates the episode
-    (``sim.env.score_failed_episode``'s penalty, step by step)."""
+    """Every episode exactly ``n_steps`` long: after a failed simulation step (``terminated`` with
+    ``info["fault"]``), the observation stays the last sane one and every remaining step gets
+    ``penalty.step_reward`` (:class:`~planboot.sim.episode.FaultPenalty`: the failed step got it from
+    the env), without stepping the simulation, until the horizon truncates the episode: the rewards
+    of a whole episode scored by ``penalty.score``, step by step."""
 
-    def __init__(self, env: gym.Env, n_steps: int, idle_reward: float):
+    def __init__(self, env: gym.Env, n_steps: int, penalty: FaultPenalty):
         super().__init__(env)
-        self.n_steps, self.idle_reward = int(n_steps), float(idle_reward)
+        self.n_steps, self.penalty = int(n_steps), penalty
         self._t, self._frozen = 0, None
 
     def reset(self, **kwargs):
@@ -114,7 +116,8 @@ class FixedLength(gym.Wrapper):
         self._t += 1
         end = self._t >= self.n_steps
         if self._frozen is not None:
-            return self._frozen, self.idle_reward, False, end, {"success": False, "is_success": False, "padded": True}
+            return (self._frozen, self.penalty.step_reward, False, end,
+                    {"success": False, "is_success": False, "padded": True})
         obs, reward, terminated, truncated, info = self.env.step(action)
         if terminated and "fault" in info:
             self._frozen = obs
@@ -224,7 +227,7 @@ class SB3Learner:
 
         def make():
             inner = PlanbootEnv(task)
-            return Monitor(FixedLength(StandardEnv(inner), task.n_steps, inner.idle_reward))
+            return Monitor(FixedLength(StandardEnv(inner), task.n_steps, inner.penalty))
 
         venv = DummyVecEnv([make])
         hp = self.hp
@@ -315,7 +318,7 @@ class SB3Learner:
 
         tr = run_policy(self.env, act, on_step=on_step)
         return Rollouts(-tr.rewards[None, :], np.array([tr.rewards.sum()]), np.array([tr.q_object[-1]]),
-                        [tr.left_rest])
+                        [tr.left_rest], [tr.success])
 
     def update(self, seed: int, init: str, iteration: int) -> dict:
         self._row = iteration + 1

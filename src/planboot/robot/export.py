@@ -1,9 +1,10 @@
 """Plans and policies out to a robot: one episode of a run directory as a ``trajectory_msgs/JointTrajectory``.
 
-``planboot export RUN_DIR`` replays, in the run's simulator, the episode ``planboot render`` would
-show (the planner's demonstration tracked by the tracking controller, or a stored policy's
-noise-free evaluation episode: :func:`planboot.experiments.render.stored_episode`) and writes what
-the arm did as one joint trajectory:
+``planboot export RUN_DIR`` (:func:`planboot.experiments.export.export_run`, which reads the run
+directory) replays, in the run's simulator, the episode ``planboot render`` would show (the
+planner's demonstration tracked by the tracking controller, or a stored policy's noise-free
+evaluation episode: :func:`planboot.experiments.render.stored_episode`; here :func:`replay`) and
+writes what the arm did as one joint trajectory (:func:`write_export`):
 
 * one point per control step and one for the state after the last step, ``t_i = i · dt · S``
   (``dt = 1 / sim.control_hz``, ``S`` the ``--time-scale``, 1 by default);
@@ -40,19 +41,24 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from planboot.errors import ConfigError, PlanbootError
-from planboot.robot.safety import SafetyLimits
-from planboot.sim.env import PlanbootEnv
+from planboot.io import atomic_new_path, atomic_write_bytes, atomic_write_json
+from planboot.planning.model import arm_joints
+from planboot.policies.dmp import auto_substeps
+from planboot.robot.safety import SafetyLimits, accelerations
+from planboot.sim.env import RecordingEnv
 
-__all__ = ["FORMATS", "TOPIC", "JointTrajectory", "Replayed", "TrajectoryLimitError", "check_limits", "dmp_export",
-           "dmp_path", "episode_trajectory", "export_run", "read_trajectory", "replay", "trajectory_csv",
-           "trajectory_json"]
+__all__ = ["FORMATS", "TOPIC", "JointTrajectory", "Replayed", "TrajectoryLimitError", "check_limits", "check_request",
+           "dmp_export", "dmp_path", "episode_trajectory", "read_trajectory", "replay", "trajectory_csv",
+           "trajectory_json", "write_export"]
 
 FORMATS = ("bag", "mcap", "csv", "json")
 TOPIC = "/planboot/joint_trajectory"
@@ -81,8 +87,6 @@ class JointTrajectory:
     def accelerations(self) -> np.ndarray:
         """(P, d): ``(v_i - v_{i-1}) / (t_i - t_{i-1})``, with ``v_{-1} = 0`` one step before the
         first point (the arm starts from rest): ``robot.safety.accelerations``."""
-        from planboot.robot.safety import accelerations
-
         return accelerations(self.velocities, self.times)
 
     def nanoseconds(self) -> list[int]:
@@ -179,33 +183,6 @@ def _worst_of(count: int) -> str:
     return f" (the worst of {count} points beyond it)" if count > 1 else ""
 
 
-class _RecordingEnv(PlanbootEnv):
-    """A :class:`PlanbootEnv` that keeps what its episodes did: per episode the arm's configuration
-    after reset and after each step, the (clipped) velocity commanded at each step, the rewards,
-    the object's value and a simulation fault. The same numbers as the env it extends."""
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.episodes: list[dict] = []
-
-    def reset(self, *, seed=None, options=None):
-        obs, info = super().reset(seed=seed, options=options)
-        d = self.n_joints
-        self.episodes.append({"q": [obs[:d].copy()], "actions": [], "rewards": [], "q_object": [], "fault": None})
-        return obs, info
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = super().step(action)
-        ep = self.episodes[-1]
-        ep["q"].append(obs[: self.n_joints].copy())
-        ep["actions"].append(np.array(info["action"], dtype=float))
-        ep["rewards"].append(float(reward))
-        ep["q_object"].append(float(obs[self.n_joints]))
-        if "fault" in info and ep["fault"] is None:
-            ep["fault"] = info["fault"]
-        return obs, reward, terminated, truncated, info
-
-
 @dataclass(frozen=True)
 class Replayed:
     """The episode :func:`replay` executed: the arm's configuration before each step and after the
@@ -227,23 +204,23 @@ class Replayed:
 
 
 def replay(stored) -> Replayed:
-    """Execute ``stored`` (a :class:`~planboot.experiments.render.StoredEpisode`) once in its task's
-    simulator, recording it; a failed simulation is refused (nothing sensible to send a robot)."""
-    from planboot.planning.model import arm_joints
-
+    """Execute ``stored`` (an episode a run directory stores, ``experiments.render.StoredEpisode``:
+    its ``task``, ``what`` and ``execute(env)``) once in its task's simulator, recording it
+    (:class:`~planboot.sim.env.RecordingEnv`); a failed simulation is refused (nothing sensible to
+    send a robot)."""
     names, _, _ = arm_joints(stored.task)
-    with _RecordingEnv(stored.task) as env:
+    with RecordingEnv(stored.task) as env:
         executed = stored.execute(env)
-        episodes = env.episodes
-    if len(episodes) != 1:  # evaluate() and demo_transitions() run one episode: anything else is a bug
-        raise RuntimeError(f"expected one episode to record, got {len(episodes)}")
-    ep = episodes[0]
-    if ep["fault"] is not None:
-        raise PlanbootError(f"export: the simulation of {stored.what} failed ({ep['fault']}); nothing written")
-    if len(names) != len(ep["q"][0]):
-        raise RuntimeError(f"{len(names)} arm joint names for {len(ep['q'][0])} joints")
-    return Replayed(tuple(names), np.array(ep["q"]), np.array(ep["actions"]), np.array(ep["rewards"]),
-                    np.array(ep["q_object"]), executed.learner, stored)
+        recordings = env.recordings
+    if len(recordings) != 1:  # evaluate() and demo_transitions() run one episode: anything else is a bug
+        raise RuntimeError(f"expected one episode to record, got {len(recordings)}")
+    rec = recordings[0]
+    if rec.fault is not None:
+        raise PlanbootError(f"export: the simulation of {stored.what} failed ({rec.fault}); nothing written")
+    if len(names) != len(rec.positions[0]):
+        raise RuntimeError(f"{len(names)} arm joint names for {len(rec.positions[0])} joints")
+    return Replayed(tuple(names), np.array(rec.positions), np.array(rec.sent), np.array(rec.rewards),
+                    np.array(rec.q_object[1:]), executed.learner, stored)
 
 
 # ------------------------------------------------------------------------------------------- DMP
@@ -261,8 +238,6 @@ def dmp_export(dmp, task, joint_names, time_scale: float = 1.0, source: dict | N
     weights belong to (``centres``, ``widths``), how planboot rolled it out (``dt``, ``steps``, RK4
     ``substeps`` per step), the tracking controller that executed it (gain, velocity limits), the
     ``time_scale`` of the trajectory file written with it and where it came from."""
-    from planboot.policies.dmp import auto_substeps
-
     dt = float(task.control_dt)
     return {
         "format": DMP_EXPORT_FORMAT,
@@ -343,9 +318,7 @@ def trajectory_csv(traj: JointTrajectory) -> bytes:
 
 
 def read_trajectory(path: str | Path, fmt: str) -> JointTrajectory:
-    """Read back what :func:`export_run` wrote (the one message of a bag, or the CSV / JSON file)."""
-    import json
-
+    """Read back what :func:`write_export` wrote (the one message of a bag, or the CSV / JSON file)."""
     path = Path(path)
     if fmt == "json":
         doc = json.loads(path.read_text())
@@ -391,44 +364,39 @@ def _check_out(fmt: str, out: Path) -> None:
         raise ConfigError("--out", str(out), "a file name, not a directory")
 
 
-def export_run(run_dir: str | Path, *, fmt: str, out: str | Path, seed: int = 0, init: str = "planner",
-               iteration: int | None = None, demo: bool = False, time_scale: float = 1.0,
-               topic: str = TOPIC) -> tuple[list[Path], str]:
-    """Write one episode of run directory ``run_dir`` (see the module docstring) to ``out`` in
-    format ``fmt`` (:data:`FORMATS`), and for a DMP policy its parameters to :func:`dmp_path`
-    (``out``). Returns the paths written and a sentence about them. Nothing is written if the
-    trajectory fails :func:`check_limits`; each file appears whole or not at all."""
-    from planboot.experiments.learners import DMPLearner
-    from planboot.experiments.render import stored_episode
-    from planboot.io import atomic_new_path, atomic_write_bytes, atomic_write_json
-    from planboot.planning.model import arm_joints
-
+def check_request(fmt: str, out: str | Path, time_scale: float) -> Path:
+    """Refuse (:class:`~planboot.errors.ConfigError`) an export to ``out`` in ``fmt`` at
+    ``time_scale`` before anything is executed: a format of :data:`FORMATS` and an ``out`` that suits
+    it, a time scale in 1..``MAX_TIME_SCALE``, rosbags installed for ``bag`` and ``mcap``. Returns
+    ``out`` as a Path."""
     out = Path(out)
     _check_out(fmt, out)
     if isinstance(time_scale, bool) or not (1.0 <= float(time_scale) <= MAX_TIME_SCALE):
         raise ConfigError("--time-scale", time_scale, f"a number in 1..{MAX_TIME_SCALE:g} (how many times slower "
                           "than the simulated episode)")
-    if demo and iteration is not None:
-        raise ConfigError("--iteration", iteration, "no --iteration with --demo (the planner's demonstration is "
-                          "not a policy)")
     if fmt in ("bag", "mcap"):
         try:
-            import rosbags  # noqa: F401
+            import rosbags  # noqa: F401  (optional: the robot extra; only its presence is checked here)
         except ImportError:
             raise ConfigError("--format", fmt, "rosbags installed (pip install 'planboot[robot]'), or --format "
                               "csv or json") from None
-    stored = stored_episode(run_dir, seed=seed, init=init, iteration=iteration, demo=demo)
-    rep = replay(stored)
-    task = stored.task
-    names, _, _ = arm_joints(task)
+    return out
+
+
+def write_export(rep: Replayed, *, fmt: str, out: str | Path, time_scale: float = 1.0, topic: str = TOPIC,
+                 dmp=None, source: dict | None = None) -> tuple[list[Path], str]:
+    """Write the replayed episode ``rep`` (:func:`replay`) to ``out`` in format ``fmt``
+    (:data:`FORMATS`; checked by :func:`check_request`) at ``time_scale``, and, with ``dmp`` (the
+    policy that ran, a ``policies.dmp.DMP``), its parameters to :func:`dmp_path` (``out``)
+    (:func:`dmp_export`, with ``source``). Returns the paths written and a sentence about them.
+    Nothing is written if the trajectory fails :func:`check_limits`; each file appears whole or not
+    at all (an earlier export's DMP beside ``out`` is removed when there is none)."""
+    out = Path(out)
+    task = rep.episode.task
+    names = rep.joint_names
     traj = rep.trajectory(time_scale)
     check_limits(traj, SafetyLimits.from_task(task), time_scale)
-    doc = None
-    if not demo and isinstance(rep.learner, DMPLearner):
-        source = {"run_dir": str(Path(run_dir).resolve()), "task": task.name, "engine": task.sim.engine,
-                  "init": init, "seed": seed, "iteration": stored.iteration, "trajectory": out.name,
-                  "trajectory_format": fmt}
-        doc = dmp_export(rep.learner.current_policy(), task, names, time_scale, source)
+    doc = None if dmp is None else dmp_export(dmp, task, names, time_scale, source)
     side = dmp_path(out)
     if fmt == "json":
         atomic_write_json(out, trajectory_json(traj))
@@ -447,14 +415,12 @@ def export_run(run_dir: str | Path, *, fmt: str, out: str | Path, seed: int = 0,
             side.unlink()
     except BaseException:  # the pair is written whole or not at all
         if out.is_dir():
-            import shutil
-
             shutil.rmtree(out, ignore_errors=True)
         else:
             out.unlink(missing_ok=True)
         raise
     n = len(traj.times)
-    what = (f"{stored.what}: {n} points of {len(names)} joints over {traj.times[-1]:.3f} s"
+    what = (f"{rep.episode.what}: {n} points of {len(names)} joints over {traj.times[-1]:.3f} s"
             + (f" ({time_scale:g} times slower than simulated)" if time_scale != 1.0 else "")
             + f"; object ended at {rep.q_object[-1]:.3f}; return {rep.rewards.sum():.6g}")
     return written, what

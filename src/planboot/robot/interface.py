@@ -15,9 +15,10 @@ Implementations of :class:`RobotInterface`:
   q_O with a moving average, the time a reset takes): what ``planboot robot-server`` serves;
 * ``planboot.robot.network.RemoteRobot``: a client of ``planboot robot-server`` over ZeroMQ.
 
-:class:`RobotEnv` turns any of them into what planboot's learners step: the env attributes they
-read, and episode-level rollouts (``experiments.rollouts.track`` and ``idle_return`` hand whole
-episodes to it). Before an episode is sent its stream is checked against the task's safety limits
+:class:`RobotEnv` turns any of them into an :class:`~planboot.sim.episode.EpisodicEnv`, what
+planboot's DMP learner runs its episodes in (``run_trajectory``, ``run_velocities``): each episode
+one request, returned as a :class:`~planboot.sim.episode.Trajectory` with the task's rewards and
+success. Before an episode is sent its stream is checked against the task's safety limits
 (``robot.safety``); a violating one is not sent and scores as a failed episode.
 """
 
@@ -33,6 +34,10 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from planboot.errors import PlanbootError
+from planboot.planning.model import arm_joints
+from planboot.robot.safety import SafetyLimits
+from planboot.sim.env import RecordingEnv, is_success, task_reward
+from planboot.sim.episode import FaultPenalty, Trajectory, idle_reward
 
 log = logging.getLogger("planboot")
 PROTOCOL = 1  # the version of the episode protocol (interface and network)
@@ -131,8 +136,6 @@ def task_digest(task) -> str:
 
 def robot_info(task) -> RobotInfo:
     """The :class:`RobotInfo` of a robot serving ``task``."""
-    from planboot.planning.model import arm_joints
-
     names, lo, hi = arm_joints(task)
     return RobotInfo(task.name, task_digest(task), tuple(names), float(task.sim.control_hz), int(task.n_steps),
                      tuple(map(float, lo)), tuple(map(float, hi)), tuple(map(float, task.robot.velocity_limits)),
@@ -145,16 +148,15 @@ def robot_info(task) -> RobotInfo:
 
 
 class SimRobot:
-    """The task's simulator (:class:`~planboot.sim.env.PlanbootEnv`) behind the robot interface.
+    """The task's simulator (a :class:`~planboot.sim.env.RecordingEnv`) behind the robot interface.
 
-    A trajectory is tracked with ``experiments.rollouts.track``'s controller, open-loop velocities
-    are sent as they are (the env clips them to the velocity limits): the same numbers as a
-    simulated rollout."""
+    A trajectory is tracked with the tracking controller (``env.run_trajectory``), open-loop
+    velocities are sent as they are (``env.run_velocities``; the env clips them to the velocity
+    limits): the same numbers as a simulated rollout. The measurements are the env's recording of
+    the episode."""
 
     def __init__(self, task, engine: str | None = None):
-        from planboot.sim.env import PlanbootEnv
-
-        self.env = PlanbootEnv(task, engine=engine)
+        self.env = RecordingEnv(task, engine=engine)
         self.task = self.env.task
         self._info = robot_info(self.task)
 
@@ -162,24 +164,24 @@ class SimRobot:
         return self._info
 
     def execute(self, command: Command) -> Episode:
-        from planboot.experiments.rollouts import run_policy
-
-        env, d = self.env, self.env.n_joints
+        env = self.env
         t0 = time.perf_counter()
         v = np.asarray(command.velocities, float)
         n = len(v)
         start = None if command.start is None else {"q_robot": np.asarray(command.start, float)}
         if command.positions is None:
-            act = lambda obs, i: v[i]  # noqa: E731
+            tr = env.run_velocities(v, start)
         else:
-            y, k, lim = np.asarray(command.positions, float), float(command.gain), env.velocity_limits
-            neg = -lim
-            act = lambda obs, i: np.minimum(np.maximum(v[i] + k * (y[i] - obs[:d]), neg), lim)  # noqa: E731
-        tr = run_policy(env, act, start, n)
-        q = np.vstack([tr.obs[:, :d], env._last_obs[None, :d]])  # the last sane state, after the last step
-        q_o = np.concatenate([tr.obs[:1, d], tr.q_object])
-        sent = np.minimum(np.maximum(tr.actions, -env.velocity_limits), env.velocity_limits)
-        sent[tr.n_valid:] = 0.0
+            tr = env.run_trajectory(np.asarray(command.positions, float), v, float(command.gain), start)
+        rec = env.recordings[-1]
+        env.recordings.clear()
+        m = len(rec.sent)  # steps simulated; after a fault the rest repeat the last sane state, sent 0
+        q = np.array(rec.positions + rec.positions[-1:] * (n - m))
+        q_o = np.array(rec.q_object + rec.q_object[-1:] * (n - m))
+        sent = np.zeros((n, env.n_joints))
+        sent[:m] = rec.sent
+        # the robot's own criterion is its engine's (a suite's), None for planboot's: the robot does
+        # not know the task's goal (RobotEnv judges planboot's on the q_O it measured)
         return Episode(q, q_o, sent, int(tr.n_valid), tr.fault, tr.left_rest, env.engine.success(),
                        time.perf_counter() - t0)
 
@@ -272,20 +274,6 @@ class StandInRobot:
 # ------------------------------------------------------------------------------------------------
 
 
-class _LastEpisode:
-    """The ``engine`` face of a :class:`RobotEnv` for what reads it after an episode (the success
-    criterion, a free object off its support): the last episode's answers."""
-
-    def __init__(self):
-        self.episode: Episode | None = None
-
-    def success(self) -> bool | None:
-        return None if self.episode is None else self.episode.success
-
-    def object_left_rest(self) -> bool | None:
-        return None if self.episode is None else self.episode.left_rest
-
-
 @dataclass
 class RobotStats:
     """Counts and wall time of a :class:`RobotEnv`'s episodes (sent and refused by the safety check)."""
@@ -298,25 +286,24 @@ class RobotStats:
 
 
 class RobotEnv:
-    """A :class:`RobotInterface` as the env of a learner (the attributes a DMP learner and
-    ``experiments.ppb`` read), with episode-level rollouts:
+    """A :class:`RobotInterface` as an :class:`~planboot.sim.episode.EpisodicEnv` (what the DMP
+    learner and ``experiments.ppb`` run their episodes in):
 
-    * :meth:`track_episode` sends a desired trajectory, :meth:`velocity_episode` open-loop velocities;
-      both return an ``experiments.rollouts.Trajectory`` with the task's rewards computed here from the
-      measured q_O and the velocities sent (``sim.env.task_reward``), and the documented fault
-      penalty (the idle reward from a fault on);
+    * :meth:`run_trajectory` sends a desired trajectory, :meth:`run_velocities` open-loop velocities;
+      both return a :class:`~planboot.sim.episode.Trajectory` with the task's rewards computed here
+      from the measured q_O and the velocities sent (``sim.env.task_reward``), the documented fault
+      penalty (:class:`~planboot.sim.episode.FaultPenalty`: the idle reward from a fault on), and the
+      episode's success: the robot's own criterion if it has one (``Episode.success``), else
+      planboot's (``sim.env.is_success``) on the last q_O measured;
     * every stream is checked against ``limits`` (``robot.safety.SafetyLimits``; default the
       task's) before it is sent; a violating one is not sent: it scores as a fault from its first
       step (the idle reward throughout), and the violation is logged as a warning.
 
     A feedback policy that needs the state at every step (the MLP and SB3 arms) cannot run through
-    it: :meth:`step` raises :class:`RobotError`.
+    it: a robot is not stepped (``experiments.runner`` refuses such arms with ``--robot``).
     """
 
     def __init__(self, robot: RobotInterface, task, limits=None):
-        from planboot.robot.safety import SafetyLimits
-        import gymnasium as gym
-
         self.robot = robot
         self.task = task
         info = robot.info()
@@ -326,45 +313,35 @@ class RobotEnv:
             raise RobotError(f"robot: serves task {info.task!r} (digest {info.task_digest}); expected "
                              f"{task.name!r} (digest {task_digest(task)}): start planboot robot-server with this task")
         self.info = info
-        d = len(info.joint_names)
-        self.n_joints = d
+        self.n_joints = len(info.joint_names)
         self.velocity_limits = np.asarray(task.robot.velocity_limits, float)
         self.dt = task.control_dt
         self.max_steps = task.n_steps
         self.goal, self.c = float(task.object.goal), float(task.reward.c)
         self.action_weight = float(task.reward.action_weight)
-        self.idle_reward = -self.c * (self.goal - float(task.object.start)) ** 2
-        self.action_space = gym.spaces.Box(-self.velocity_limits, self.velocity_limits, dtype=np.float64)
-        self.observation_space = gym.spaces.Box(np.full(d + 1, -np.inf), np.full(d + 1, np.inf), dtype=np.float64)
+        self.idle_reward = idle_reward(task)
+        self.penalty = FaultPenalty(self.idle_reward)
         self.limits = SafetyLimits.from_task(task) if limits is None else limits
-        self.engine = _LastEpisode()
         self.stats = RobotStats()
 
     def world_limits(self) -> tuple[np.ndarray, np.ndarray]:
         return np.asarray(self.info.lower, float), np.asarray(self.info.upper, float)
 
-    def reset(self, *, seed=None, options=None):
-        raise RobotError("robot: a policy that reads the state at every step (an MLP or SB3 arm) cannot run "
-                         "through the robot interface; expected a DMP arm (planner, random, demo)")
-
-    step = reset
-
     def close(self) -> None:
         self.robot.close()
 
     # ------------------------------------------------------------------------------------------
-    def track_episode(self, y: np.ndarray, yd: np.ndarray, gain: float, start: dict | None = None):
-        """Execute the desired trajectory (N, d) on the robot (see the class docstring)."""
+    def run_trajectory(self, y: np.ndarray, yd: np.ndarray, gain: float, start: dict | None = None,
+                       on_step=None) -> Trajectory:
+        """Execute the desired trajectory (N, d) on the robot (see the class docstring). ``on_step``
+        is not called: the episode is one request."""
         return self._episode(Command(np.asarray(yd, float), np.asarray(y, float), float(gain), _start(start)))
 
-    def velocity_episode(self, velocities: np.ndarray, start: dict | None = None):
-        """Execute open-loop joint velocities (N, d) on the robot."""
+    def run_velocities(self, velocities: np.ndarray, start: dict | None = None, on_step=None) -> Trajectory:
+        """Execute open-loop joint velocities (N, d) on the robot (``on_step``: as :meth:`run_trajectory`)."""
         return self._episode(Command(np.asarray(velocities, float), None, 0.0, _start(start)))
 
-    def _episode(self, command: Command):
-        from planboot.experiments.rollouts import Trajectory
-        from planboot.sim.env import score_failed_episode, task_reward
-
+    def _episode(self, command: Command) -> Trajectory:
         n, d = len(command.velocities), self.n_joints
         q0 = np.asarray(self.info.home if command.start is None else command.start, float)
         why = self.limits.violation(command.velocities, command.positions, q0)
@@ -375,10 +352,12 @@ class RobotEnv:
             level = logging.WARNING if self.stats.refused == 1 else logging.INFO
             log.log(level, "planboot: %s; the episode was not sent (scored with the idle reward)%s", why,
                     "; further refusals are counted in updates/ (robot_refused)" if self.stats.refused == 1 else "")
-            obs = np.tile(np.r_[q0, self.task.object.start], (n, 1))
-            self.engine.episode = None
-            return Trajectory(obs, np.zeros((n, d)), np.full(n, self.idle_reward),
-                              np.full(n, float(self.task.object.start)), None, why, 0)
+            q_start = float(self.task.object.start)
+            obs = np.tile(np.r_[q0, q_start], (n, 1))
+            rewards = np.empty(n)
+            self.penalty.score(rewards, 0)  # nothing executed: a failure at the first step
+            return Trajectory(obs, np.zeros((n, d)), rewards, np.full(n, q_start), None, why, 0,
+                              bool(is_success(q_start, self.task)))
         t0 = time.perf_counter()
         ep = self.robot.execute(command)
         self.stats.wall_seconds += time.perf_counter() - t0
@@ -387,15 +366,16 @@ class RobotEnv:
         if ep.q_robot.shape != (n + 1, d) or ep.q_object.shape != (n + 1,) or ep.actions.shape != (n, d):
             raise RobotError(f"robot: returned an episode of shapes q_R {ep.q_robot.shape}, q_O {ep.q_object.shape}, "
                              f"actions {ep.actions.shape}; expected ({n + 1}, {d}), ({n + 1},), ({n}, {d})")
-        self.engine.episode = ep
         obs = np.column_stack([ep.q_robot[:n], ep.q_object[:n]])
         q_after = ep.q_object[1:]
         rewards = task_reward(q_after, ep.actions, self.goal, self.c, self.action_weight)
         if ep.fault is not None:
-            score_failed_episode(rewards, ep.n_valid, self.idle_reward)
+            self.penalty.score(rewards, ep.n_valid)
             log.warning("planboot: the robot's episode failed at %s; it is scored with the idle reward from "
                         "there on", ep.fault)
-        return Trajectory(obs, ep.actions.copy(), rewards, q_after.copy(), ep.left_rest, ep.fault, ep.n_valid)
+        q_final = float(ep.q_object[-1])
+        success = bool(is_success(q_final, self.task)) if ep.success is None else bool(ep.success)
+        return Trajectory(obs, ep.actions.copy(), rewards, q_after.copy(), ep.left_rest, ep.fault, ep.n_valid, success)
 
 
 def _start(start: dict | None) -> np.ndarray | None:

@@ -35,7 +35,9 @@ from urllib.parse import parse_qs, urlsplit
 import numpy as np
 
 from planboot.errors import ConfigError
-from planboot.robot.interface import Command, Episode, HardwareEffects, RobotError, RobotInfo, RobotInterface
+from planboot.robot.interface import (
+    Command, Episode, HardwareEffects, RobotError, RobotInfo, RobotInterface, SimRobot,
+)
 
 log = logging.getLogger("planboot")
 DEFAULT_TIMEOUT = 60.0  # s a reply may take: an episode's reset and execution, and the network
@@ -322,7 +324,5 @@ def connect(address: str, task) -> "RobotInterface":
     """The robot at ``address``: ``tcp://...`` a :class:`RemoteRobot`; ``sim`` the task's simulator in
     this process (:class:`~planboot.robot.interface.SimRobot`: the interface without a network)."""
     if address == "sim":
-        from planboot.robot.interface import SimRobot
-
         return SimRobot(task)
     return RemoteRobot(address)

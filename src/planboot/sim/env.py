@@ -24,15 +24,24 @@ so ``reset(seed=...)`` is deterministic; the seed only seeds ``self.np_random`` 
 its limit, the object's value outside the engine's ``object_sane_range()``, or a free object ejected
 or fallen through the floor: ``object_escaped()``) ends the episode: ``step`` returns ``terminated=True``, the last sane
 observation, ``info["fault"]`` saying what failed, and the idle reward ``-c (q_O* - q_O,start)^2``
-for the step. :func:`planboot.experiments.rollouts.run_policy` scores every remaining step of the
-horizon with that same idle reward (the documented penalty: the rest of the episode counts as doing
-nothing, normalised return 0 from the fault on) and logs a warning. The next ``reset`` rebuilds
-the engine, so no state of the failed step survives into the next episode.
+for the step. :func:`planboot.sim.episode.run_policy` scores every remaining step of the
+horizon with that same idle reward (:class:`~planboot.sim.episode.FaultPenalty`, the documented
+penalty: the rest of the episode counts as doing nothing, normalised return 0 from the fault on)
+and logs a warning. The next ``reset`` rebuilds the engine, so no state of the failed step survives
+into the next episode.
+
+``PlanbootEnv`` is an :class:`~planboot.sim.episode.EpisodicEnv`: :meth:`PlanbootEnv.run_trajectory`
+and :meth:`PlanbootEnv.run_velocities` run whole episodes and return each one's
+:class:`~planboot.sim.episode.Trajectory` (rewards, success, left-rest, failure). Every ``step``'s
+``info["success"]`` is :func:`task_success` on the state it returns (what the episode scores if it
+ends there). :class:`RecordingEnv` keeps what its episodes did (``robot.interface.SimRobot``'s
+measurements, ``robot.export.replay``'s trajectory).
 """
 
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
@@ -40,6 +49,7 @@ import numpy as np
 
 from planboot.errors import ConfigError
 from planboot.sim.engine import Engine, make_engine
+from planboot.sim.episode import FaultPenalty, Trajectory, idle_reward, run_policy, tracking_controller
 from planboot.tasks.spec import TaskSpec, load_task, with_engine
 
 log = logging.getLogger("planboot")
@@ -53,15 +63,6 @@ def task_reward(q_object, action: np.ndarray, goal: float, c: float, action_weig
     ``action`` (a float for a scalar ``q_object`` and one action: what ``PlanbootEnv.step`` returns)."""
     err = goal - q_object
     return -c * err * err - action_weight * np.add.reduce(action * action, axis=-1)
-
-
-def score_failed_episode(rewards: np.ndarray, n_valid: int, idle_reward: float) -> None:
-    """The penalty of an episode whose simulation failed at step ``n_valid - 1`` (in place): that step
-    and every one after it score the idle reward, as if the arm had done nothing from there on
-    (``PlanbootEnv.step`` returns it for the failed step itself). ``experiments.rollouts.run_policy``,
-    a robot's failed episode (``robot.interface.RobotEnv``) and, step by step, the SB3 arms'
-    ``experiments.sb3.FixedLength`` score a failure this way."""
-    rewards[max(n_valid - 1, 0):] = idle_reward
 
 
 def is_success(q_final: float, task: TaskSpec) -> bool:
@@ -82,7 +83,8 @@ def task_success(engine: Engine, task: TaskSpec, q_object: float) -> bool:
 class PlanbootEnv(gym.Env):
     """The task's MDP. ``task`` is a :class:`TaskSpec` or the name/path of a task file; ``engine``
     (``"bullet"``, ``"mujoco"``) overrides its ``[sim] engine``. ``self.engine`` is the
-    :class:`~planboot.sim.engine.Engine` (``make_engine``); nothing here knows which one it is."""
+    :class:`~planboot.sim.engine.Engine` (``make_engine``); nothing here knows which one it is.
+    ``penalty`` is the task's :class:`~planboot.sim.episode.FaultPenalty`, ``idle_reward`` its reward."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
@@ -112,7 +114,8 @@ class PlanbootEnv(gym.Env):
         self._set_sane_bounds()
         self._last_obs = self._observe()
         self._faulted = False
-        self.idle_reward = -self.c * (self.goal - float(self.task.object.start)) ** 2
+        self.idle_reward = idle_reward(self.task)
+        self.penalty = FaultPenalty(self.idle_reward)
 
     def _set_sane_bounds(self) -> None:
         """(low, high) per observation entry beyond which the simulation has failed, as floats."""
@@ -182,12 +185,27 @@ class PlanbootEnv(gym.Env):
         if fault is not None:
             self._faulted = True
             obs = self._last_obs
-            return obs, self.idle_reward, True, truncated, {"q_object": obs[self.n_joints], "action": a,
-                                                            "fault": f"step {self._t - 1}: {fault}"}
+            q_o = obs[self.n_joints]
+            return obs, self.penalty.step_reward, True, truncated, {
+                "q_object": q_o, "action": a, "fault": f"step {self._t - 1}: {fault}",
+                "success": task_success(engine, self.task, float(q_o))}
         self._last_obs = obs
         # on q_O as a Python float: the same IEEE operations as on numpy's scalar, without its overhead
         reward = float(task_reward(self._q_object, a, self.goal, self.c, self.action_weight))
-        return obs, reward, False, truncated, {"q_object": obs[self.n_joints], "action": a}
+        return obs, reward, False, truncated, {"q_object": obs[self.n_joints], "action": a,
+                                               "success": task_success(engine, self.task, self._q_object)}
+
+    # the EpisodicEnv protocol (planboot.sim.episode)
+    def run_trajectory(self, y: np.ndarray, yd: np.ndarray, gain: float, start: dict | None = None,
+                       on_step=None) -> Trajectory:
+        """Track the desired trajectory (N, d) for N steps (:func:`~planboot.sim.episode.tracking_controller`,
+        clipped to the velocity limits: the actions recorded are what the arm was sent)."""
+        return run_policy(self, tracking_controller(y, yd, gain, self.velocity_limits), start, len(y), on_step)
+
+    def run_velocities(self, velocities: np.ndarray, start: dict | None = None, on_step=None) -> Trajectory:
+        """Send the open-loop joint velocities (N, d) for N steps (``step`` clips them)."""
+        v = np.asarray(velocities, dtype=float)
+        return run_policy(self, lambda obs, i: v[i], start, len(v), on_step)
 
     @property
     def world(self) -> Engine:
@@ -203,6 +221,47 @@ class PlanbootEnv(gym.Env):
 
     def close(self):
         self.engine.close()
+
+
+@dataclass
+class Recording:
+    """What one episode of a :class:`RecordingEnv` did, up to its end or its failed step (then
+    ``fault`` says what failed, and the failed step's entries are the last sane state's)."""
+
+    positions: list = field(default_factory=list)  # q_R after reset and after each step: (d,) each
+    q_object: list = field(default_factory=list)  # q_O after reset and after each step
+    sent: list = field(default_factory=list)  # the joint velocities applied at each step (clipped): (d,) each
+    rewards: list = field(default_factory=list)  # the reward of each step
+    fault: str | None = None
+
+
+class RecordingEnv(PlanbootEnv):
+    """A :class:`PlanbootEnv` that keeps what its episodes did, one :class:`Recording` per ``reset``
+    appended to ``recordings`` (a reader takes them off it): the arm's configuration and the object's
+    value after reset and after each step, the velocity applied at each step (``info["action"]``:
+    clipped to the velocity limits), the rewards and a simulation fault. The same numbers as the env
+    it extends."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.recordings: list[Recording] = []
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = super().reset(seed=seed, options=options)
+        d = self.n_joints
+        self.recordings.append(Recording([obs[:d].copy()], [float(obs[d])]))
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        rec = self.recordings[-1]
+        rec.positions.append(obs[: self.n_joints].copy())
+        rec.q_object.append(float(obs[self.n_joints]))
+        rec.sent.append(np.array(info["action"], dtype=float))
+        rec.rewards.append(float(reward))
+        if "fault" in info and rec.fault is None:
+            rec.fault = info["fault"]
+        return obs, reward, terminated, truncated, info
 
 
 def observation_bounds(env: PlanbootEnv) -> tuple[np.ndarray, np.ndarray]:
@@ -276,22 +335,20 @@ class StandardEnv(gym.Env):
         np.maximum(out, self._low, out=out)
         return np.minimum(out, self._high, out=out)
 
-    def _with_success(self, info: dict) -> dict:
-        info["success"] = info["is_success"] = task_success(self.env.engine, self.task, float(info["q_object"]))
-        return info
-
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """The wrapped env's reset (same ``options``), its observation as float32."""
         super().reset(seed=seed)
         obs, info = self.env.reset(seed=seed, options=options)
-        return self._observation(obs), self._with_success(info)
+        info["success"] = info["is_success"] = task_success(self.env.engine, self.task, float(info["q_object"]))
+        return self._observation(obs), info
 
     def step(self, action):
         """One control step with ``clip(action, -1, 1) * velocity_limits`` rad/s."""
         qd = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
         qd *= self.velocity_limits
         obs, reward, terminated, truncated, info = self.env.step(qd)
-        return self._observation(obs), reward, terminated, truncated, self._with_success(info)
+        info["is_success"] = info["success"]  # the wrapped env's (task_success on the state returned)
+        return self._observation(obs), reward, terminated, truncated, info
 
     def render(self):
         return self.env.render()
