@@ -115,7 +115,7 @@ PLUGIN = textwrap.dedent('''
             trs = [self._episode(t) for t in thetas]
             costs = np.stack([-t.rewards for t in trs])
             return Rollouts(costs, -costs.sum(axis=1), np.array([t.q_object[-1] for t in trs]),
-                            [t.left_rest for t in trs])
+                            [t.left_rest for t in trs], [t.success for t in trs])
 
         def evaluate(self, on_step=None):
             return self._rollouts(self.search.mean[None, :])

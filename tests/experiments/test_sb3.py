@@ -125,3 +125,46 @@ def test_missing_sb3_is_named_in_one_line(monkeypatch):
     with pytest.raises(ConfigError) as e:
         make_experiment(load_task("drawer"), ["planner", "sac"])
     assert "\n" not in str(e.value) and '.[sb3]' in str(e.value) and "sac" in str(e.value)
+
+
+def test_fixed_length_scores_a_failed_episode_as_every_arm_does(monkeypatch):
+    """FixedLength: after a failed step the episode goes on to the horizon, frozen, without stepping
+    the simulation, each step scored by the task's FaultPenalty: the same rewards as run_policy's
+    scored episode (the other arms'), so a training episode is always the horizon long."""
+    from planboot._bullet import pybullet as p
+    from planboot.sim.bullet import World
+    from planboot.sim.env import PlanbootEnv, StandardEnv
+    from planboot.sim.episode import run_policy
+
+    calls = [0]
+    original = World.step
+
+    def step(self, n=1):  # NaN in the arm's state on the 41st call: control step 40
+        calls[0] += 1
+        original(self, n)
+        if calls[0] == 41:
+            p.resetJointState(self.robot, self.arm_joints[1], float("nan"), 0.0, physicsClientId=self.client)
+
+    monkeypatch.setattr(World, "step", step)
+    task = load_task("drawer")
+    with PlanbootEnv(task) as inner:
+        env = sb3mod.FixedLength(StandardEnv(inner), task.n_steps, inner.penalty)
+        obs, _ = env.reset()
+        rewards, frozen = [], None
+        for t in range(task.n_steps):
+            o, r, terminated, truncated, info = env.step(np.zeros(7, dtype=np.float32))
+            rewards.append(r)
+            assert not terminated and truncated == (t == task.n_steps - 1)
+            if t == 40:
+                assert "fault" in info
+                frozen = o
+            elif t > 40:
+                assert info["padded"] and not info["success"]
+                np.testing.assert_array_equal(o, frozen)
+        assert calls[0] == 41  # nothing was simulated after the failed step
+    calls[0] = 0
+    with PlanbootEnv(task) as env:
+        scored = run_policy(env, lambda obs, i: np.zeros(7))
+    assert scored.n_valid == 41
+    np.testing.assert_array_equal(np.array(rewards), scored.rewards)
+    assert np.all(scored.rewards[40:] == env.penalty.step_reward)

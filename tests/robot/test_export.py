@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from planboot.cli import main
+from planboot.experiments.export import export_run
 from planboot.experiments.render import stored_episode
 from planboot.experiments.store import RunStore
 from planboot.planning.model import arm_joints
@@ -80,7 +81,7 @@ def scale(run_dir, tmp_path_factory):
     """The --time-scale that planboot export suggests for iteration 1 (refused at its own speed)."""
     out = tmp_path_factory.mktemp("scale") / "p.json"
     with pytest.raises(ex.TrajectoryLimitError) as e:
-        ex.export_run(run_dir, fmt="json", out=out)
+        export_run(run_dir, fmt="json", out=out)
     return float(re.search(r"--time-scale (\d+\.\d\d) passes", str(e.value)).group(1))
 
 
@@ -369,23 +370,21 @@ def test_a_writer_that_fails_leaves_nothing_behind(loose, fmt, name, tmp_path, m
 
     monkeypatch.setattr(ex, f"_write_{fmt}", half)
     with pytest.raises(OSError):
-        ex.export_run(loose, fmt=fmt, out=tmp_path / name, iteration=0)
+        export_run(loose, fmt=fmt, out=tmp_path / name, iteration=0)
     assert list(tmp_path.iterdir()) == []
 
 
 def test_a_failed_dmp_file_takes_the_trajectory_with_it(loose, tmp_path, monkeypatch):
-    import planboot.io as pio
-
-    real = pio.atomic_write_json
+    real = ex.atomic_write_json
 
     def fail_on_dmp(path, obj):
         if str(path).endswith(".dmp.json"):
             raise OSError(28, "No space left on device")
         real(path, obj)
 
-    monkeypatch.setattr(pio, "atomic_write_json", fail_on_dmp)
+    monkeypatch.setattr(ex, "atomic_write_json", fail_on_dmp)
     with pytest.raises(OSError):
-        ex.export_run(loose, fmt="json", out=tmp_path / "p.json", iteration=0)
+        export_run(loose, fmt="json", out=tmp_path / "p.json", iteration=0)
     assert list(tmp_path.iterdir()) == []
 
 

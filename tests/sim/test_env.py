@@ -375,3 +375,71 @@ def test_velocity_motors_apply_at_most_the_effort_limits():
         assert np.max(np.abs(w.robot_q() - HOME)) > 0.2  # measured 0.66 rad in 0.5 s
     finally:
         w.close()
+
+
+# ------------------------------------------------------------------ the episodic env (sim.episode)
+
+
+def test_an_episode_returns_its_rewards_success_and_left_rest_together(engine):
+    """PlanbootEnv is an EpisodicEnv: run_velocities / run_trajectory return the episode whole, its
+    success judged at its end (task_success on the last state), the same numbers as stepping it."""
+    from planboot.sim.env import task_success
+    from planboot.sim.episode import EpisodicEnv, run_policy
+
+    with PlanbootEnv("drawer", engine=engine) as env:
+        assert isinstance(env, EpisodicEnv)
+        v = _random_actions(env.max_steps, seed=5, scale=0.2)
+        tr = env.run_velocities(v)
+        stepped = run_policy(env, lambda obs, i: v[i])
+        for key in ("obs", "actions", "rewards", "q_object"):
+            np.testing.assert_array_equal(getattr(tr, key), getattr(stepped, key))
+        assert tr.success is task_success(env.engine, env.task, float(tr.q_object[-1])) is False
+        assert tr.left_rest is None and tr.fault is None and tr.n_valid == env.max_steps
+        # a trajectory to track: the desired one is the drawer's goal reached in the first step
+        home = np.asarray(env.task.robot.home)
+        y = np.tile(home, (env.max_steps, 1))
+        done = env.run_trajectory(y, np.zeros_like(y), env.task.sim.tracking_gain, start={"q_object": 0.3})
+        assert done.success is True and abs(done.q_object[-1] - 0.3) < 0.03
+
+
+def test_every_step_says_whether_the_episode_would_succeed_there():
+    with PlanbootEnv("drawer") as env:
+        env.reset(options={"q_object": 0.29})
+        assert env.step(np.zeros(7))[4]["success"] is True
+        env.reset()
+        assert env.step(np.zeros(7))[4]["success"] is False
+
+
+def test_the_actions_recorded_are_the_policys_and_the_reward_is_on_the_clipped_ones():
+    """Trajectory.actions holds what the policy gave (a policy gradient needs it); the env applies
+    and rewards the clipped velocity, which RecordingEnv records as ``sent``."""
+    from planboot.sim.env import RecordingEnv
+    from planboot.sim.episode import run_policy
+
+    big = 10.0 * LIMITS * np.array([1, -1, 1, -1, 1, -1, 1])
+    with RecordingEnv("drawer") as env:
+        tr = run_policy(env, lambda obs, i: big, n=3)
+        rec = env.recordings.pop()
+    np.testing.assert_array_equal(tr.actions, np.tile(big, (3, 1)))
+    np.testing.assert_array_equal(np.array(rec.sent), np.tile(LIMITS * np.sign(big), (3, 1)))
+    np.testing.assert_array_equal(np.array(rec.rewards), tr.rewards)
+    for i in range(3):
+        assert abs(tr.rewards[i] - _reward(tr.q_object[i], rec.sent[i])) < 1e-12
+    # the recording: the arm after reset and after each step, the object likewise
+    np.testing.assert_array_equal(np.array(rec.positions[:3]), tr.obs[:, :7])
+    np.testing.assert_array_equal(np.array(rec.q_object[1:]), tr.q_object)
+
+
+def test_the_fault_penalty_is_one_rule_in_three_shapes():
+    from planboot.sim.episode import FaultPenalty, idle_reward
+
+    task = load_task("drawer")
+    p = FaultPenalty(idle_reward(task))
+    assert p.step_reward == -60.0 * 0.30**2  # -c (q_O* - q_O,start)^2
+    r = np.arange(1.0, 7.0)
+    p.score(r, 3)  # failed at step 2: it and every step after it score the idle reward
+    np.testing.assert_array_equal(r, [1.0, 2.0] + [p.step_reward] * 4)
+    np.testing.assert_array_equal(FaultPenalty.fold(r, 3), [1.0, 2.0, 4 * p.step_reward])
+    refused = np.empty(4)
+    p.score(refused, 0)  # nothing executed
+    np.testing.assert_array_equal(refused, p.step_reward)
