@@ -373,3 +373,60 @@ def test_a_workspace_violation_is_timed_by_the_streams_own_times():
     assert "at t = 0.833 s is outside the workspace box" in limits.workspace_violation(y)
     assert "at t = 1.667 s" in limits.workspace_violation(y, 2 * np.arange(60) * task.control_dt)
     assert limits.workspace_violation(y[:50]) is None
+
+
+def test_a_robots_episode_returns_its_success_judged_on_what_was_measured(task, demo_trajectory):
+    """RobotEnv is an EpisodicEnv: an episode's Trajectory carries its success, the simulator's
+    through SimRobot; a robot without a criterion of its own is judged by planboot's on the q_O it
+    measured (a tracker that lags the whole episode reports the drawer shut: no success)."""
+    from planboot.sim.episode import EpisodicEnv
+
+    y, yd = demo_trajectory
+    k = task.sim.tracking_gain
+    with PlanbootEnv(task) as env:
+        direct = env.run_trajectory(y, yd, k)
+    assert direct.success is True
+    for robot, success in ((SimRobot(task), True),
+                           (StandInRobot(task, effects=HardwareEffects(object_delay=task.n_steps + 1)), False)):
+        robot_env = RobotEnv(robot, task)
+        try:
+            assert isinstance(robot_env, EpisodicEnv)
+            through = robot_env.run_trajectory(y, yd, k)
+            assert through.success is success and through.left_rest is None and through.fault is None
+        finally:
+            robot_env.close()
+
+
+def test_the_simulator_robot_measures_a_failed_episode_from_the_envs_recording(task, monkeypatch):
+    """SimRobot's Episode after a fault at step 40: q_R and q_O repeat the last sane state from
+    there on, the velocities sent are 0 after the failed step, the failure is named; before it, the
+    measurements are the simulated episode's."""
+    from planboot._bullet import pybullet as p
+    from planboot.sim.bullet import World
+
+    calls = [0]
+    original = World.step
+
+    def step(self, n=1):
+        calls[0] += 1
+        original(self, n)
+        if calls[0] == 41:
+            p.resetJointState(self.robot, self.arm_joints[1], float("nan"), 0.0, physicsClientId=self.client)
+
+    y, yd = smooth_trajectory(task)
+    with PlanbootEnv(task) as env:
+        direct = env.run_trajectory(y, yd, task.sim.tracking_gain)
+    monkeypatch.setattr(World, "step", step)
+    robot = SimRobot(task)
+    try:
+        ep = robot.execute(Command(yd, y, task.sim.tracking_gain))
+    finally:
+        robot.close()
+    n = task.n_steps
+    assert ep.n_valid == 41 and "non-finite" in ep.fault
+    assert ep.q_robot.shape == (n + 1, 7) and ep.q_object.shape == (n + 1,) and ep.actions.shape == (n, 7)
+    np.testing.assert_array_equal(ep.q_robot[:41], direct.obs[:41, :7])
+    np.testing.assert_array_equal(ep.q_robot[41:], np.tile(ep.q_robot[40], (n - 40, 1)))
+    np.testing.assert_array_equal(ep.q_object[41:], ep.q_object[40])
+    np.testing.assert_array_equal(ep.actions[:41], direct.actions[:41])  # the controller clips: what was sent
+    assert np.all(ep.actions[41:] == 0.0)
