@@ -71,7 +71,8 @@ class Learner(Protocol):
         """FitPolicy from ``demos`` (``init`` in ``registry.FITTED``) or a random policy."""
 
     def evaluate(self, on_step: Callable[[int], None] | None = None) -> Rollouts:
-        """One noise-free episode of the current policy."""
+        """One noise-free episode of the current policy (its ``success``: the episode's
+        ``Trajectory.success``, what the ``success`` column records)."""
 
     def update(self, seed: int, init: str, iteration: int) -> dict:
         """Rollout + UpdatePolicy; returns the search's statistics (scalars go to updates/*.jsonl)."""

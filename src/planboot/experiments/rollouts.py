@@ -10,7 +10,6 @@ steps the env (``sim.episode.run_policy``, re-exported here with ``Trajectory``)
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -23,8 +22,6 @@ from planboot.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
     from planboot.planning.demos import Demo
-
-log = logging.getLogger("planboot")
 
 # The inits, which are fitted to demonstrations, and each one's random-number stream are in
 # planboot.registry. An arm fitted to recorded demonstrations ("demo", from --init demo:FILE) draws

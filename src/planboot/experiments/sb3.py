@@ -17,8 +17,8 @@ iteration ``i`` compares arms at equal ``episodes``:
 
 Every episode of training is exactly ``T`` steps long: a failed simulation step
 (``PlanbootEnv``'s fault) leaves the state frozen with the idle reward to the horizon, the penalty
-the other arms get (``sim.episode.FaultPenalty``, step by step: :class:`FixedLength`). So rows fall on episode boundaries, and a checkpoint
-(the model's and optimisers' tensors, the replay buffer, VecNormalize's statistics, the global
+the other arms get (``sim.episode.FaultPenalty``, step by step: :class:`FixedLength`). So rows
+fall on episode boundaries, and a checkpoint (the model's and optimisers' tensors, the replay buffer, VecNormalize's statistics, the global
 random states SB3 draws from, the counters) resumes a killed run exactly where an uninterrupted one
 would be: same seed, same numbers. PPO learns in rollouts of ``n_steps``: it is rounded to whole
 episodes (the steps of a rollout then end with an episode), and a row's policy is the last one

@@ -3,7 +3,7 @@
 An episode is one request: *reset to the start, execute a command stream at the control rate,
 return what was measured*. A :class:`Command` is either a desired joint trajectory ``y(t), ẏ(t)``
 (tracked on the robot by ``a_t = clip(ẏ_t + k (y_t - q_R,t))``, the controller of
-``experiments.rollouts.track``; what a DMP policy sends) or open-loop joint velocities. The robot
+``sim.episode.tracking_controller``; what a DMP policy sends) or open-loop joint velocities. The robot
 returns an :class:`Episode`: ``q_R`` and ``q_O`` at the start and after every control step, and
 the joint velocities its motors were sent. The robot computes no reward: it does not know the task's
 goal. ``q_O`` may come from an external tracker (the paper: AR tags, OptiTrack), noisy and late.

@@ -300,10 +300,10 @@ class StandardEnv(gym.Env):
       it, or a start state put outside by ``reset(options=...)``.
     * **Reward**: the wrapped env's, in the paper's units, ``-c (q_O* - q_O)^2 - w ||a||^2`` with
       ``a`` in rad/s (the penalty is on the velocity sent, not on the normalised action).
-    * **Info**: the wrapped env's (``q_object``; ``action``, the rad/s sent; ``fault``) plus
-      ``success`` and ``is_success`` (the same bool) on every ``reset`` and ``step``:
-      :func:`task_success` (a suite's own criterion, else planboot's :func:`is_success` on the
-      current q_O: what the episode would score if it ended now).
+    * **Info**: the wrapped env's (``q_object``; ``action``, the rad/s sent; ``fault``;
+      ``success``) plus ``is_success`` (the same bool as ``success``), on every ``reset`` and
+      ``step``: :func:`task_success` (a suite's own criterion, else planboot's :func:`is_success` on
+      the current q_O: what the episode would score if it ended now).
     * **Episodes** end ``truncated`` at ``task.n_steps`` (the wrapped env's own horizon; the
       registered ids also set ``max_episode_steps`` to it) or ``terminated`` by a failed step.
 
