@@ -143,7 +143,7 @@ def test_npg_update_survives_an_exploded_rollout(monkeypatch):
 
 
 def test_a_failed_episode_scores_the_same_through_the_robot_interface(monkeypatch):
-    """The penalty has one rule (sim.env.score_failed_episode): the same simulation failure, at the
+    """The penalty has one rule (sim.episode.FaultPenalty): the same simulation failure, at the
     same step, gives the same rewards in a direct rollout and through RobotEnv(SimRobot)."""
     pytest.importorskip("zmq")
     from planboot.experiments.rollouts import track
