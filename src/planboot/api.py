@@ -142,10 +142,12 @@ def make_env(task: Any, *, standard: bool = False, engine: str | None = None) ->
     engine : str, optional
         Another physics engine than the task's.
     """
-    from planboot.sim.env import PlanbootEnv, StandardEnv
+    from planboot import suites
+    from planboot.sim.env import StandardEnv
 
     spec = load_task(task, engine=engine)
-    return StandardEnv(PlanbootEnv(spec)) if standard else PlanbootEnv(spec)
+    env = suites.make_env(spec)
+    return StandardEnv(env) if standard else env
 
 
 # ------------------------------------------------------------------------------------- Algorithm 1

@@ -514,10 +514,10 @@ def kitchen_env(quick: bool, engine: str | None = None) -> dict:
         task = load_task("kitchen-microwave")
     except Exception as e:  # gymnasium-robotics (or mujoco) missing: the key says so
         return {"kitchen_env_ratio": None, "kitchen_note": f"{type(e).__name__}: {e}"}
-    from planboot.sim.env import PlanbootEnv
+    from planboot import suites
 
-    env = PlanbootEnv(task)
-    bare = kitchen.make_suite_env(task.suite, task.n_steps + 1)
+    env = suites.make_env(task)
+    bare = kitchen.bare_env(task)
     zero7, zero9 = np.zeros(7), np.zeros(9)
     n = task.n_steps
     ours, theirs = [], []

@@ -443,12 +443,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_tasks(args) -> int:
+    from planboot import suites
     from planboot.tasks.spec import builtin_tasks, load_task
 
     tasks = {name: load_task(name) for name in builtin_tasks()}
     w = max(len(n) for n in tasks)
     for name, t in tasks.items():
-        where = t.env_id or (f"{t.suite.env}: {t.suite.task!r}" if t.suite.name else "")
+        where = t.env_id or suites.of(t).source(t)
         print(f"{name:<{w}} {where:<33} {t.policy:<4} {t.description}")
     return 0
 
@@ -456,6 +457,7 @@ def cmd_tasks(args) -> int:
 def cmd_plan(args) -> int:
     import numpy as np
 
+    from planboot import suites
     from planboot.experiments.rollouts import replay_demo
     from planboot.planning.demos import initial_mp_demo
 
@@ -466,7 +468,7 @@ def cmd_plan(args) -> int:
     from planboot.experiments.runner import overrides_suffix
 
     out = args.out if args.out is not None else Path("runs") / f"plan_{task.name}{overrides_suffix(args.set)}"
-    demo = initial_mp_demo(task, seed=args.seed)
+    demo = initial_mp_demo(task, seed=args.seed, world=suites.of(task))
     demo.save(out / "demo_0")
     for name, st in demo.report["stages"].items():
         print(f"{name:<15} {st['seconds']:7.3f} s")

@@ -1,8 +1,9 @@
 """Gymnasium registration of the shipped tasks (no simulator is imported until an env is made).
 
-Every id builds ``sim.env.make_standard_env(task=...)``: a :class:`~planboot.sim.env.StandardEnv`
-(actions in [-1, 1], float32 observations in finite bounds, ``info["is_success"]``) around the
-task's :class:`~planboot.sim.env.PlanbootEnv`. ``engine="bullet" | "mujoco"`` chooses the engine of
+Every id builds :func:`make_env` (``task=...``): ``sim.env.make_standard_env``, a
+:class:`~planboot.sim.env.StandardEnv` (actions in [-1, 1], float32 observations in finite bounds,
+``info["is_success"]``) around the task's :class:`~planboot.sim.env.PlanbootEnv` on its suite's
+engine (``planboot.suites``). ``engine="bullet" | "mujoco"`` chooses the engine of
 planboot's own tasks; the kitchen ids step FrankaKitchen-v1 itself (extra ``kitchen``: gymnasium-
 robotics, imported only when one is made).
 """
@@ -40,5 +41,20 @@ def register_envs() -> None:
 
     for env_id, task in ENV_IDS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point="planboot.sim.env:make_standard_env", kwargs={"task": task},
+            gym.register(id=env_id, entry_point="planboot.envs:make_env", kwargs={"task": task},
                          max_episode_steps=EPISODE_STEPS[task])
+
+
+def make_env(task="drawer", engine: str | None = None, render_mode: str | None = None, action_dtype="float32",
+             **kw):
+    """The entry point of every registered id: ``sim.env.make_standard_env`` of ``task`` (a spec, or a
+    task's name or path) on its suite's engine (``planboot.suites.of(task).make_engine``); ``engine``
+    overrides a planboot task's ``[sim] engine``."""
+    # imported when an env is made: registering the ids imports no simulator
+    from planboot import suites
+    from planboot.sim.env import make_standard_env
+    from planboot.tasks.spec import TaskSpec, load_task, with_engine
+
+    spec = with_engine(task if isinstance(task, TaskSpec) else load_task(task), engine)
+    return make_standard_env(spec, engine=suites.of(spec).make_engine, render_mode=render_mode,
+                             action_dtype=action_dtype, **kw)

@@ -24,7 +24,8 @@ physics engine.
 ``ENGINES``
     ``[sim] engine`` -> the engine class (``sim.engine.make_engine`` builds it).
 ``SUITES``
-    ``[suite] name`` -> the suite's adapter module (``planboot.suites``) and its pip extra.
+    ``[suite] name`` -> the suite's class (a ``planboot.suites.Suite``) and its pip extra;
+    :func:`suite` makes it.
 ``SEARCHES``
     ``[search] algorithm`` -> :class:`SearchEntry`: a search over a policy's parameter vector (the
     DMP's), ask/tell (``experiments.learners.ParameterSearch``). PI²-CMA is the built-in one.
@@ -39,6 +40,7 @@ once before the first task is loaded (:func:`load_plugins`).
 
 from __future__ import annotations
 
+import functools
 import importlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -261,8 +263,38 @@ ENGINES = MappingProxyType({
 })
 # what to install for an engine that is not a core dependency: pip's extra of planboot
 ENGINE_EXTRAS = MappingProxyType({"mujoco": "mujoco"})
-# [suite] name -> (its adapter module, the pip extra that installs the suite); see planboot.suites
-SUITES = MappingProxyType({"kitchen": ("planboot.suites.kitchen", "kitchen")})
+# [suite] name -> (its class, a ``planboot.suites.Suite``, or the class's "module:Class" path; the pip
+# extra that installs the suite, or None). Adding a suite is its module and one line here.
+_SUITES: dict[str, tuple[Any, str | None]] = {
+    "kitchen": ("planboot.suites.kitchen:KitchenSuite", "kitchen"),
+}
+SUITES = MappingProxyType(_SUITES)
+
+
+def suite(name: str) -> Any:
+    """The suite a task file's ``[suite] name`` names (``SUITES``): its class, imported and made once
+    per process. What the task loader asks for a suite's settings table, its defaults and its checks
+    (``tasks.spec``, as it asks for a plugin's table), and what ``planboot.suites.of`` returns.
+
+    Raises :class:`~planboot.errors.TaskError` for a name not in ``SUITES``, and for a suite whose
+    package is not installed, with the command that installs it."""
+    from planboot.errors import TaskError  # (the bottom's one import of planboot, as in _check_name)
+
+    if not isinstance(name, str) or name not in _SUITES:
+        raise TaskError(f"suite.name: got {name!r}; expected one of {', '.join(_SUITES)}")
+    cls, extra = _SUITES[name]
+    try:
+        return _suite_instance(cls)
+    except ModuleNotFoundError as e:
+        if (e.name or "").startswith("planboot"):
+            raise
+        how = f'pip install -c constraints.txt -e ".[{extra}]"' if extra else "install it"
+        raise TaskError(f"suite.name: {name!r} needs {e.name!r}, which is not installed; {how}") from None
+
+
+@functools.lru_cache(maxsize=None)
+def _suite_instance(cls: Any) -> Any:
+    return resolve(cls)()
 
 
 def load(path: str) -> Any:

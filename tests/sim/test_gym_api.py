@@ -42,7 +42,7 @@ def _checked(env_id: str, full: bool = True, **kw) -> None:
 def test_every_shipped_task_is_registered_with_its_horizon():
     for env_id, task in ENV_IDS.items():
         spec = gym.spec(env_id)
-        assert spec.entry_point == "planboot.sim.env:make_standard_env" and spec.kwargs == {"task": task}
+        assert spec.entry_point == "planboot.envs:make_env" and spec.kwargs == {"task": task}
         assert spec.max_episode_steps == EPISODE_STEPS[task]
     for env_id, task in ENV_IDS.items():
         t = load_task(task)

@@ -24,19 +24,19 @@ from pathlib import Path
 
 import numpy as np
 
+from planboot import suites
 from planboot.errors import ConfigError, PlanningError
 from planboot.experiments.executors import execute
 from planboot.experiments.runner import Experiment, Progress, count_rows, finish_run, jobs_of, run_job, start_run
 from planboot.experiments.store import RunStore
 from planboot.io import atomic_write_bytes, atomic_write_json
-from planboot.kinematics.object_model import ObjectModel
 from planboot.tasks.spec import NoiseSpec, TaskSpec, override_texts
 
 ANGLE_PER_METRE = 2.0  # rad of angular σ per metre of positional σ
 
 
 def noise_at(task: TaskSpec, level: float, seed: int) -> NoiseSpec:
-    revolute = ObjectModel.from_task(task).joint_type == "revolute"
+    revolute = suites.of(task).object_model(task).joint_type == "revolute"
     ang = ANGLE_PER_METRE * level
     return NoiseSpec(axis_std=ang, origin_std=level, grasp_std=level, limits_std=ang if revolute else level, seed=seed)
 

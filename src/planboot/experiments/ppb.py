@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planboot import suites
 from planboot.errors import ConfigError, PlanningError
 from planboot.experiments.learners import make_learner
 from planboot.experiments.rollouts import demo_transitions, idle_return, normalized_return, progress
@@ -38,11 +39,11 @@ def collect_demos(task: TaskSpec, log=print) -> DemoSet:
     simulator, keep those that move the object at least ``min_progress`` of what their plan expected.
     """
     t0 = time.perf_counter()
-    demos, failures = initial_mp_demos(task, log=log)
+    demos, failures = initial_mp_demos(task, log=log, world=suites.of(task))
     planning_seconds = time.perf_counter() - t0
     kept, obs, acts, episode, executed = [], [], [], [], []
     dropped = [{"demo": f["demo"], "reason": f["error"]} for f in failures]
-    with PlanbootEnv(task) as env:
+    with suites.make_env(task) as env:
         for demo in demos:
             tr = demo_transitions(env, demo, task.sim.tracking_gain)
             planned = progress(demo.report["object_reached"], task)
@@ -93,7 +94,7 @@ def recorded_demos(task: TaskSpec, demos: list, log=print) -> DemoSet:
     from its own first configuration, as the planner's are, and all kept (a recording is what it is;
     how far each moved the object is reported)."""
     obs, acts, episode, executed = [], [], [], []
-    with PlanbootEnv(task) as env:
+    with suites.make_env(task) as env:
         for k, demo in enumerate(demos):
             tr = demo_transitions(env, demo, task.sim.tracking_gain)
             got = progress(float(tr.q_object[-1]), task)
@@ -124,9 +125,7 @@ def success_of(env: PlanbootEnv, task: TaskSpec, q_final: float) -> bool:
 
 def success_criterion(task: TaskSpec) -> str:
     """What the ``success`` column means for ``task``, in words (summary.json, the printed table)."""
-    if task.suite.name:
-        return f"suite: {task.suite.env}'s own, {task.suite.task!r} in info['episode_task_completions']"
-    return "planboot: q_O within 10 % of the start-to-goal distance of the goal at the end"
+    return suites.of(task).success_criterion(task)
 
 
 @dataclass
@@ -168,7 +167,7 @@ def run_ppb(
     if init in DEMO_SOURCE and demos is None:
         raise ConfigError("demos", None, f"demonstrations for init {init!r}")
     own_env = env is None
-    env = PlanbootEnv(task) if env is None else env
+    env = suites.make_env(task) if env is None else env
     try:
         learner = make_learner(task, env, init, settings)
         r_idle = idle_return(env)

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from planboot import suites
 from planboot.errors import ConfigError, RunDirectoryError
 from planboot.io import atomic_path
 
@@ -202,8 +203,6 @@ def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", ite
     another world (a longer horizon, another contact model). They may not change what the stored
     policy and demonstrations are (``RENDER_FIXED``). The episode is found and executed by
     :func:`stored_episode` (``planboot export`` replays the same one)."""
-    from planboot.sim.env import PlanbootEnv
-
     st = stored_episode(run_dir, seed=seed, init=init, iteration=iteration, demo=demo, engine=engine,
                         overrides=overrides)
     task = st.task
@@ -212,7 +211,7 @@ def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", ite
         raise ConfigError("--out", str(out), "a file name ending in .mp4 or .gif")
     w, h = size
     frames: list[np.ndarray] = []
-    with PlanbootEnv(task) as env:
+    with suites.make_env(task) as env:
         every = max(1, int(round(task.sim.control_hz / fps)))
         target = _target(task)
         reach = np.linalg.norm(np.subtract(_object_position(task), task.robot.base_position))
@@ -230,12 +229,8 @@ def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", ite
 
 def _object_position(task) -> np.ndarray:
     """Where the object is: its base, or for a suite's task (whose object is a joint of the suite's
-    scene) its grasp point at the start."""
-    if task.suite.name:
-        from planboot.kinematics.object_model import ObjectModel
-
-        return ObjectModel.from_task(task).fk([task.object.start])[0][0]
-    return np.asarray(task.object.base_position, dtype=float)
+    scene) its grasp point at the start (``Suite.object_position``)."""
+    return suites.of(task).object_position(task)
 
 
 def _target(task) -> list[float]:

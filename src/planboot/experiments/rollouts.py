@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from planboot import suites
 from planboot.registry import FITTED, INIT_STREAMS, INITS  # noqa: F401 (FITTED, INITS: re-exported)
 from planboot.sim.env import PlanbootEnv, is_success, score_failed_episode  # noqa: F401 (is_success: re-exported)
 from planboot.tasks.spec import TaskSpec
@@ -160,7 +161,7 @@ def replay_demo(task: TaskSpec, demo: "Demo", gui: bool = False) -> dict:
     The demo is sampled at the control rate and tracked from its own start state for the whole
     horizon (the robot holds the demo's last configuration afterwards).
     """
-    env = PlanbootEnv(task, gui=gui)
+    env = PlanbootEnv(task, gui=gui, engine=suites.of(task).make_engine)
     try:
         r_idle = idle_return(env)
         tr = demo_transitions(env, demo, task.sim.tracking_gain)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from planboot import __version__
+from planboot import suites
 from planboot.errors import ConfigError, PlanbootError
 from planboot.experiments.executors import Failure, Job, error_text, execute
 from planboot.experiments.ppb import run_ppb, success_criterion
@@ -265,7 +266,6 @@ def _run_one_locked(task, init, seed, iterations, out, store, gui, on_row, robot
 
 def _run_from(task, init, seed, iterations, out, store, gui, on_row, done, config, tracker, robot=None) -> int:
     from planboot.planning.demos import DemoSet
-    from planboot.sim.env import PlanbootEnv
 
     root = demo_dir(out, task, init, seed)
     if DEMO_SOURCE.get(init) == "planner" and not task.demos.shared:
@@ -326,7 +326,7 @@ def _run_from(task, init, seed, iterations, out, store, gui, on_row, done, confi
         if tracker is not None:
             tracker.update(it, stats)
 
-    env = PlanbootEnv(task, gui=gui) if gui else None
+    env = suites.make_env(task, gui=gui) if gui else None
     if robot is not None:
         from planboot.robot.interface import RobotEnv
         from planboot.robot.network import connect

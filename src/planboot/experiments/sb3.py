@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING
 import gymnasium as gym
 import numpy as np
 
+from planboot import suites
 from planboot.errors import ConfigError
 from planboot.experiments.rollouts import POLICY_INIT, Rollouts, generator, run_policy
 from planboot.registry import SB3_INITS
@@ -223,7 +224,7 @@ class SB3Learner:
         task = self.task
 
         def make():
-            inner = PlanbootEnv(task)
+            inner = suites.make_env(task)
             return Monitor(FixedLength(StandardEnv(inner), task.n_steps, inner.idle_reward))
 
         venv = DummyVecEnv([make])

@@ -74,11 +74,12 @@ class ObjectModel:
 
     @classmethod
     def from_task(cls, task: TaskSpec) -> "ObjectModel":
-        if task.suite.name:  # a suite's object: its kinematics come from the suite's loaded model
-            from planboot import suites
-
-            return suites.of(task).object_model(task)
+        """The exact kinematics of a planboot task's object, from its URDF (a suite's task: its
+        suite's ``object_model``, from the suite's model)."""
         o = task.object
+        if not o.urdf:
+            raise TaskError(f"object.urdf: task {task.name!r} has none, its object is a joint of its suite's "
+                            "model; its kinematics are the suite's (planboot.suites.of(task).object_model)")
         urdf = parse_urdf(task.resolve(o.urdf))
         if o.free:
             if urdf.root not in urdf.sphere_radius:
@@ -168,9 +169,10 @@ class ObjectModel:
                        start=float(np.clip(self.start, lower, upper)), goal=float(np.clip(self.goal, lower, upper)))
 
     @classmethod
-    def estimated(cls, task: TaskSpec) -> "ObjectModel":
-        """What the planner believes: the task's model with the task's ``[noise]`` (none by default)."""
-        model = cls.from_task(task)
+    def estimated(cls, task: TaskSpec, exact: "ObjectModel | None" = None) -> "ObjectModel":
+        """What the planner believes: the task's exact model (``exact``, default :meth:`from_task`;
+        a suite's task: its suite's ``object_model``) with the task's ``[noise]`` (none by default)."""
+        model = cls.from_task(task) if exact is None else exact
         n = task.noise
         if not (n.axis_std or n.origin_std or n.grasp_std or n.limits_std):
             return model

@@ -149,7 +149,7 @@ def _is_float(v: str) -> bool:
         return False
 
 
-def read_demo_file(path: str | Path, task):
+def read_demo_file(path: str | Path, task, *, joints=None):
     """The demonstrations in ``path`` for ``task``'s arm, validated (see the module docstring).
 
     Returns a list of ``planning.demos.Demo``. Raises :class:`DemoFileError` (one line naming the
@@ -157,11 +157,12 @@ def read_demo_file(path: str | Path, task):
     NaN or infinite values, positions outside the joint limits, or a malformed file.
     """
     path = Path(path)
-    return demos_from_arrays(_read(path), task, f"demo file {str(path)!r}", {"source": str(path.resolve())})
+    return demos_from_arrays(_read(path), task, f"demo file {str(path)!r}", {"source": str(path.resolve())},
+                             joints=joints)
 
 
 def demos_from_arrays(a: dict[str, np.ndarray], task, where: str, report: dict | None = None,
-                      row: str = "sample") -> list:
+                      row: str = "sample", *, joints=None) -> list:
     """The demonstrations of the arrays ``a`` (``t``, ``q`` and optionally ``qd``, ``q_object``,
     ``demo``, as in a demo file) for ``task``'s arm, validated: the one check of every source of
     recorded demonstrations (demo files, ROS bags in ``planboot.robot.bags``).
@@ -181,6 +182,9 @@ def demos_from_arrays(a: dict[str, np.ndarray], task, where: str, report: dict |
         added to each ``Demo.report`` beside ``index`` and ``recorded`` (e.g. ``{"source": ...}``).
     row:
         what a row is called in errors ("sample"; "message" for a bag's messages).
+    joints:
+        the arm's (names, lower, upper): default ``planning.model.arm_joints(task)``, a planboot
+        task's URDF; a suite's task: its suite's (``planboot.suites.of(task).arm_joints(task)``).
 
     Returns
     -------
@@ -202,11 +206,11 @@ def demos_from_arrays(a: dict[str, np.ndarray], task, where: str, report: dict |
     for k in ("q_object", "demo"):
         if k in a and a[k].shape != t.shape:
             raise DemoFileError(f"{where}: {k} has shape {a[k].shape}; expected {t.shape}, one value per sample")
-    names, lo, hi = arm_joints(task)
+    names, lo, hi = arm_joints(task) if joints is None else joints
     n = len(names)
     if q.shape[1] != n:
         raise DemoFileError(f"{where}: {q.shape[1]} joint columns; expected {n}, the arm joints of "
-                            f"{task.robot.urdf or task.suite.env} ({', '.join(names)})")
+                            f"{task.robot.urdf or f'task {task.name!r}'} ({', '.join(names)})")
     qd = a.get("qd")
     if qd is not None and qd.shape != q.shape:
         raise DemoFileError(f"{where}: {qd.shape[-1] if qd.ndim == 2 else qd.shape} velocity columns; expected {n}")

@@ -27,7 +27,7 @@ from planboot.planning.ee_path import grasp_path
 from planboot.planning.grasp import choose_approach, estimate_grasp
 from planboot.planning.object_plan import object_plan
 from planboot.planning.robot_path import robot_path
-from planboot.planning.model import arm_joints, make_planner_model
+from planboot.planning.model import URDF, PlannerWorld
 from planboot.tasks.spec import TaskSpec
 
 
@@ -81,8 +81,12 @@ class Demo:
 
 
 def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel | None = None,
-                    ik_reference: np.ndarray | None = None, approach=None) -> Demo:
-    """Algorithm 2 for ``task`` with the planner's object ``model`` (default: from the task's URDF).
+                    ik_reference: np.ndarray | None = None, approach=None, *, world: PlannerWorld = URDF) -> Demo:
+    """Algorithm 2 for ``task`` with the planner's object ``model`` (default: ``world``'s estimate).
+
+    ``world`` builds the planner's model and knows the object's kinematics (``planning.model.
+    PlannerWorld``): planboot's own, from the task's URDFs, by default; a suite's task is planned in
+    its suite's (``world=planboot.suites.of(task)``).
 
     ``seed`` (default ``task.planning.seed``) drives OMPL and the IK restarts. ``ik_reference``
     (default: home) seeds the pre-grasp IK (see ``robot_path.robot_path``). ``approach`` (default:
@@ -100,7 +104,7 @@ def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel 
     """
     seed = task.planning.seed if seed is None else int(seed)
     rng = np.random.default_rng([seed, 2])
-    model = ObjectModel.estimated(task) if model is None else model
+    model = ObjectModel.estimated(task, world.object_model(task)) if model is None else model
     report: dict = {"seed": seed, "stages": {}}
     stages = report["stages"]
     approach = task.object.approach if approach is None else approach
@@ -111,7 +115,7 @@ def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel 
     stages["object_plan"] = {"seconds": time.perf_counter() - t0, "waypoints": len(T_O),
                              "start": float(T_O[0]), "end": float(T_O[-1])}
 
-    scene = make_planner_model(task, model) if approach == "auto" else None
+    scene = world.planner_model(task, model) if approach == "auto" else None
     try:
         t0 = time.perf_counter()
         reach, choice = None, None
@@ -138,7 +142,7 @@ def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel 
 
         t0 = time.perf_counter()
         if scene is None:
-            own = make_planner_model(task, model)
+            own = world.planner_model(task, model)
             try:
                 rp = robot_path(own, task, model, g, T_O, eepath, rng=rng, seed=seed, ik_reference=ik_reference)
             finally:
@@ -165,8 +169,9 @@ def chosen_approach(demo: Demo) -> tuple[str, list[float]]:
     return st["approach_label"], st["approach"]
 
 
-def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
-    """Algorithm 1, lines 2-4: D <- InitialMPDemos(...) ∪ D, ``task.demos.n`` times.
+def initial_mp_demos(task: TaskSpec, log=None, *, world: PlannerWorld = URDF) -> tuple[list[Demo], list[dict]]:
+    """Algorithm 1, lines 2-4: D <- InitialMPDemos(...) ∪ D, ``task.demos.n`` times, each planned in
+    ``world`` (see :func:`initial_mp_demo`).
 
     Demo 0 is the noise-free plan. Demo k > 0 perturbs the start state (robot home + N(0,
     start_std²) per joint, clipped to the joint limits) and the kinematic plan (the grasp point in
@@ -181,12 +186,12 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
     failure of a perturbed problem is reported and dropped, not fatal, unless no demo is left).
     """
     spec = task.demos
-    base_model = ObjectModel.estimated(task)
+    base_model = ObjectModel.estimated(task, world.object_model(task))
     demos, failures = [], []
     first_error: PlanningError | None = None
     home = np.asarray(task.robot.home, dtype=float)
     if spec.n > 1:
-        _, lo, hi = arm_joints(task)
+        _, lo, hi = world.arm_joints(task)
     reference, approach = None, None
     for k in range(spec.n):
         rng = np.random.default_rng([task.planning.seed, 3, k])
@@ -203,7 +208,7 @@ def initial_mp_demos(task: TaskSpec, log=None) -> tuple[list[Demo], list[dict]]:
             noise = {"start": (start - home).tolist(), "grasp": d_grasp.tolist()}
         try:
             demo = initial_mp_demo(t_k, seed=task.planning.seed + k, model=model, ik_reference=reference,
-                                   approach=approach)
+                                   approach=approach, world=world)
         except PlanningError as e:
             first_error = first_error or e
             failures.append({"demo": k, "stage": e.stage, "error": str(e), "noise": noise})

@@ -4,22 +4,30 @@ The planner never sees the engine (the ground truth, ``sim``). It plans on its o
 robot's kinematics (the robot knows itself) and the fixtures and object at their *estimated*
 placement, for forward kinematics, Jacobians and collision queries. :class:`PlannerModel` is the
 whole of that interface as ``planning.robot_path``, ``planning.grasp`` and ``kinematics.ik`` use
-it; :func:`make_planner_model` builds the task's. Its one implementation for URDF tasks is PyBullet's
-(``planning.scene.PlanningScene``: a DIRECT client of its own, never stepped); a suite's task is
-planned on MuJoCo's (``planning.mujoco_scene.MujocoScene``, on a copy of the suite's model).
+it; :func:`make_planner_model` builds a planboot task's (URDFs): PyBullet's
+(``planning.scene.PlanningScene``: a DIRECT client of its own, never stepped). A suite's task is
+planned on MuJoCo's (``planning.mujoco_scene.MujocoScene``, on a copy of the suite's model), which
+its suite builds (``planboot.suites``).
+
+:class:`PlannerWorld` is what the planner asks of whoever knows the task's world: its model, its
+object's kinematics and its arm's joints. The planner's functions take one (``world=``;
+``planning.demos``); :data:`URDF` is planboot's own (URDF files), the default, and a suite
+(``planboot.suites.Suite``, which sits above the planner and is never imported here) is another.
 
 Units: radians (metres for a prismatic joint), metres; quaternions (x, y, z, w).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from planboot.kinematics.object_model import ObjectModel
-    from planboot.tasks.spec import TaskSpec
+from planboot.errors import TaskError
+from planboot.kinematics.object_model import ObjectModel
+from planboot.kinematics.urdf import parse_urdf
+from planboot.planning.reach import ArmReach
+from planboot.tasks.spec import TaskSpec
 
 # One contact of a collision query: (robot link, other body, its link, signed distance in m; < 0 is
 # penetration). The ids are the model's own; only the model turns them into words (contact_words).
@@ -89,38 +97,71 @@ class PlannerModel(Protocol):
     def contact_words(self, contact: Contact) -> str:
         """One contact in words: ``'lbr_iiwa_link_7' penetrates 'microwave' link 'door' by 1.2 cm``."""
 
+    def arm_reach(self) -> ArmReach:
+        """The arm's reach (shoulder, its joint, how far the tool point gets from it), measured on
+        this model's robot (the planner's diagnostics: ``planning.robot_path``)."""
+
     def close(self) -> None:
         """Release the model's resources."""
 
 
-def make_planner_model(task: "TaskSpec", estimate: "ObjectModel | None" = None) -> PlannerModel:
-    """The planner's model of ``task``, with the object where ``estimate`` (default: the task's
-    exact model) puts it. PyBullet's, whichever engine simulates the task: the planner's model
-    does not depend on the engine. A suite's task (``[suite]``) is planned on a copy of the suite's
-    own MuJoCo model (``planning.mujoco_scene``, built by its adapter, ``planboot.suites``)."""
-    if task.suite.name:
-        from planboot import suites
+def _urdf_only(task: TaskSpec, what: str) -> None:
+    """A suite's task (no robot URDF: its robot is the suite's model) asked of planboot's own models."""
+    if not task.robot.urdf:
+        raise TaskError(f"robot.urdf: task {task.name!r} has none, its robot is its suite's; {what} is the "
+                        "suite's (planboot.suites.of(task), passed to the planner as world=)")
 
-        return suites.of(task).planner_model(task, estimate)
-    from planboot.planning.scene import PlanningScene  # the implementation, only when one is made
+
+def make_planner_model(task: TaskSpec, estimate: ObjectModel | None = None) -> PlannerModel:
+    """The planner's model of a planboot task (URDFs), with the object where ``estimate`` (default:
+    the task's exact model) puts it. PyBullet's, whichever engine simulates the task: the planner's
+    model does not depend on the engine. (A suite's task: its suite's ``planner_model``.)"""
+    _urdf_only(task, "its planner model")
+    from planboot.planning.scene import PlanningScene  # optional: pybullet, only when a model is made
 
     return PlanningScene(task, estimate)
 
 
-def arm_joints(task: "TaskSpec") -> tuple[list[str], np.ndarray, np.ndarray]:
-    """The arm joints' names and (lower, upper) position limits, from the robot's URDF (or, for a
-    suite's task, the suite's model), without building a model."""
-    if task.suite.name:
-        from planboot import suites
-
-        a = suites.of(task)
-        return a.arm_joint_names(task), *a.arm_limits(task)
-    from planboot.kinematics.urdf import parse_urdf
-
+def arm_joints(task: TaskSpec) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """The arm joints' names and (lower, upper) position limits, from the robot's URDF, without
+    building a model. (A suite's task: its suite's ``arm_joints``.)"""
+    _urdf_only(task, "its arm")
     urdf = parse_urdf(task.robot_urdf())
     names = urdf.chain_joints(task.robot.ee_link)
     return (names, np.array([urdf.joints[n].lower for n in names]),
             np.array([urdf.joints[n].upper for n in names]))
 
 
-__all__ = ["ArmKinematics", "CollisionCheck", "Contact", "PlannerModel", "arm_joints", "make_planner_model"]
+@runtime_checkable
+class PlannerWorld(Protocol):
+    """What the planner asks of whoever knows the task's world (a ``planboot.suites.Suite``)."""
+
+    def planner_model(self, task: TaskSpec, estimate: ObjectModel | None = None) -> PlannerModel:
+        """The planner's model of ``task``, the object where ``estimate`` puts it."""
+
+    def object_model(self, task: TaskSpec) -> ObjectModel:
+        """The object's exact kinematics."""
+
+    def arm_joints(self, task: TaskSpec) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """The arm joints' names and (lower, upper) position limits."""
+
+
+class UrdfWorld:
+    """planboot's own tasks, from their URDF files: :func:`make_planner_model`,
+    ``ObjectModel.from_task``, :func:`arm_joints`."""
+
+    def planner_model(self, task: TaskSpec, estimate: ObjectModel | None = None) -> PlannerModel:
+        return make_planner_model(task, estimate)
+
+    def object_model(self, task: TaskSpec) -> ObjectModel:
+        return ObjectModel.from_task(task)
+
+    def arm_joints(self, task: TaskSpec) -> tuple[list[str], np.ndarray, np.ndarray]:
+        return arm_joints(task)
+
+
+URDF = UrdfWorld()  # the planner's default world
+
+
+__all__ = ["ArmKinematics", "ArmReach", "CollisionCheck", "Contact", "PlannerModel", "PlannerWorld", "URDF",
+           "UrdfWorld", "arm_joints", "make_planner_model"]

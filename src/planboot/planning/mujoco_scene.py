@@ -5,7 +5,7 @@ forward kinematics and Jacobians come from MuJoCo itself (``mj_kinematics``, ``m
 ``mj_jacSite``), collision queries from its collision detection (``mj_collision``) with the
 planner's clearance as the robot geoms' contact margin, against every other geom of the scene that
 the model lets the robot collide with (its own ``contype`` / ``conaffinity``). Nothing here is ever
-stepped. Used by the suite adapters (``planboot.suites``), whose scenes are MJCF files.
+stepped. Built by the suites (``planboot.suites``), whose scenes are MJCF files.
 
 Units: radians (metres for a prismatic joint), metres; quaternions (x, y, z, w), as everywhere in
 the planner.
@@ -20,6 +20,7 @@ import numpy as np
 
 from planboot.errors import TaskError
 from planboot.kinematics.robot import matrix_to_quat
+from planboot.planning.reach import ArmReach
 
 _BODY, _JOINT, _SITE, _GEOM = (mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_SITE,
                                mujoco.mjtObj.mjOBJ_GEOM)
@@ -140,11 +141,13 @@ class MujocoScene:
     checked), ``object_joint`` the object's joint (q_O), ``hand_bodies`` the robot bodies allowed to
     touch the object's moving part along the grasp path. ``estimate`` (an ``ObjectModel``) places
     the object where the planner believes it is: its joint frame's error against ``truth`` moves the
-    object's parent body in this copy."""
+    object's parent body in this copy. ``tool_offset``: the tool point in the ``ee_site`` frame
+    (``robot.tool_offset``), for :meth:`arm_reach`."""
 
     def __init__(self, model: mujoco.MjModel, *, arm_joints, ee_site: str, robot_root: str, object_joint: str,
-                 hand_bodies=(), qpos0=None, estimate=None, truth=None):
+                 hand_bodies=(), qpos0=None, estimate=None, truth=None, tool_offset=(0.0, 0.0, 0.0)):
         self.model = model
+        self.tool_offset = np.asarray(tool_offset, dtype=float)
         self.data = mujoco.MjData(model)
         if qpos0 is not None:
             self.data.qpos[:] = qpos0
@@ -199,6 +202,19 @@ class MujocoScene:
             probe = _Check(self, margin, frozenset(), frozenset())
             ignored = frozenset((a, b) for a, b, _, _ in probe.collisions(reference_q) if b in self.robot_bodies)
         return _Check(self, margin, ignored, allowed)
+
+    def arm_reach(self) -> ArmReach:
+        """The arm's reach, from its second joint's anchor (the shoulder): the lengths between
+        successive joint anchors at the model's zero configuration, to the end-effector site, and the
+        tool offset."""
+        m = self.model
+        d = mujoco.MjData(m)  # the zero configuration, not the planner's state
+        mujoco.mj_kinematics(m, d)
+        ids = [name_id(m, _JOINT, n, "robot.joints") for n in self.robot.joint_names]
+        anchors = [d.xanchor[j].copy() for j in ids[1:]]
+        pts = anchors + [d.site_xpos[self.robot.site].copy()]
+        reach = sum(float(np.linalg.norm(b - a)) for a, b in zip(pts, pts[1:]))
+        return ArmReach(anchors[0], self.robot.joint_names[1], reach + float(np.linalg.norm(self.tool_offset)))
 
     def contact_words(self, contact) -> str:
         a, b, _, dist = contact

@@ -48,6 +48,7 @@ from planboot.kinematics.ik import solve_ik
 from planboot.kinematics.robot import RobotModel
 from planboot.planning.collision import check_path
 from planboot.planning.model import PlannerModel
+from planboot.planning.reach import ArmReach, arm_reach
 
 __all__ = ["quiet_ompl", "plan_joint_path", "densify", "FollowResult", "follow_pose_path", "retime", "RobotPath",
            "Reach", "reach_grasp", "robot_path", "ArmReach", "arm_reach"]
@@ -680,53 +681,6 @@ class RobotPath:
 REACH_SLACK = 0.1  # fraction of the grasp path a nearer-home pre-grasp may fall short of the best
 
 
-@dataclass(frozen=True)
-class ArmReach:
-    """Where the arm's reach is measured from and how far it goes (:func:`arm_reach`)."""
-
-    shoulder: np.ndarray  # world position of the shoulder joint's origin
-    joint: str  # the shoulder joint's name
-    reach: float  # m: the tool point is never farther than this from the shoulder
-
-
-def arm_reach(task) -> ArmReach:
-    """The arm's reach: the *shoulder* is the origin of the last movable joint on the chain whose
-    origin lies on the axes of every movable joint before it (so it stays put whatever those do: the
-    KUKA's, the Panda's and the xArm6's second joint). The reach is how far the tool point can be from
-    it at most, the arm stretched straight: the offsets between successive joint origins after it,
-    the travel of any prismatic joint, and the tool offset."""
-    if task.suite.name:  # a suite's robot: measured on the suite's model
-        from planboot import suites
-
-        return suites.of(task).arm_reach(task)
-    from planboot.kinematics.object_model import transform
-    from planboot.kinematics.urdf import parse_urdf
-
-    urdf = parse_urdf(task.robot_urdf())
-    chain = [urdf.joints[n] for n in urdf.chain_joints(task.robot.ee_link, movable_only=False)]
-    T = transform(task.robot.base_position, task.robot.base_rpy)
-    axes, shoulder, k_sh = [], None, -1
-    for k, j in enumerate(chain):  # joint frames at the zero configuration
-        T = T @ transform(j.xyz, j.rpy)
-        if not j.movable:
-            continue
-        o = T[:3, 3]
-        on_axes = all(np.linalg.norm(np.cross(o - p, a)) < 1e-6 for p, a in axes)
-        if shoulder is not None and not on_axes:
-            break
-        if j.type == "prismatic":
-            if shoulder is None:
-                shoulder, k_sh = (o.copy(), j.name), k
-            break
-        shoulder, k_sh = (o.copy(), j.name), k
-        axes.append((o.copy(), T[:3, :3] @ j.axis))
-    reach = sum(float(np.linalg.norm(j.xyz)) + (max(abs(j.lower), abs(j.upper)) if j.type == "prismatic" else 0.0)
-                for j in chain[k_sh + 1:])
-    if chain[k_sh].type == "prismatic":
-        reach += max(abs(chain[k_sh].lower), abs(chain[k_sh].upper))
-    return ArmReach(shoulder[0], shoulder[1], reach + float(np.linalg.norm(task.robot.tool_offset)))
-
-
 def ik_task(task) -> dict:
     """The IK's task for ``object.grasp_roll``: ``{}`` (6-D, "fixed") or the 5-D task of a free roll,
     the tool point on the grasp point and the tool's z axis along the approach (``solve_ik``'s
@@ -798,11 +752,11 @@ def fix_hint(task, *, far: bool, angle_only: bool = False) -> str:
     return f"move the object, or change {approach + ' or ' if approach else ''}robot.tool_offset{roll}"
 
 
-def _where(task, point) -> tuple[str, bool]:
+def _where(scene, task, point) -> tuple[str, bool]:
     """'1.12 m from the robot's base, 0.99 m from its shoulder 'j2' (the arm reaches 0.95 m from
     there)', and whether the point is beyond (or at the very edge of) that reach."""
     base = float(np.linalg.norm(np.asarray(point) - np.asarray(task.robot.base_position, dtype=float)))
-    r = arm_reach(task)
+    r = scene.arm_reach()
     dist = float(np.linalg.norm(np.asarray(point) - r.shoulder))
     return (f"{base:.2f} m from the robot's base and {dist:.2f} m from its shoulder {r.joint!r}, which reaches "
             f"{r.reach:.2f} m at most"), dist > 0.97 * r.reach
@@ -829,7 +783,7 @@ def unreachable_or_blocked(scene, task, search: PregraspSearch, position, validi
     """Why no pre-grasp configuration was found: one line that names the likely fix, a short form
     (``approach = "auto"`` lists it for each direction it rejects), and whether it is out of reach."""
     at = np.round(np.asarray(position), 3).tolist()
-    where, far = _where(task, position)
+    where, far = _where(scene, task, position)
     if search.solutions == 0:
         c = search.closest
         close = (f" (closest: {100 * c.position_error:.1f} cm and {np.degrees(c.rotation_error):.1f}° off)"
@@ -849,7 +803,7 @@ def follow_words(scene, task, fol, targets, what: str, total: str = "") -> tuple
     head = f"{what} ended at {100 * fol.reached_fraction:.0f}%{total} ({fol.stop_reason})"
     short = f"{what} ended at {100 * fol.reached_fraction:.0f}% ({fol.stop_reason})"
     i = d.get("pose", fol.n_reached)
-    where, far = _where(task, targets[min(i, len(targets) - 1)])
+    where, far = _where(scene, task, targets[min(i, len(targets) - 1)])
     if fol.stop_reason == "ik_failed":
         close = (f" (closest: {100 * d['position_error']:.1f} cm and {np.degrees(d['rotation_error']):.1f}° off)"
                  if "position_error" in d else "")

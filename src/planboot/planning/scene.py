@@ -17,6 +17,7 @@ from planboot._bullet.objects import load_fixtures, load_object
 from planboot.kinematics.object_model import ObjectModel, pose_of, transform
 from planboot.kinematics.robot import RobotModel
 from planboot.planning.collision import ANY_LINK, contact_words, make_validity_fn
+from planboot.planning.reach import ArmReach, arm_reach
 from planboot.tasks.spec import TaskSpec
 
 
@@ -64,6 +65,10 @@ class PlanningScene(BulletClient):
         allowed = [(ANY_LINK, self.object, link) for link in self.moving_object_links()] if touch_object else ()
         return make_validity_fn(self.client, self.robot, self.obstacles, margin=margin, reference_q=reference_q,
                                 allowed=allowed)
+
+    def arm_reach(self) -> ArmReach:
+        """The URDF arm's reach (``planning.reach.arm_reach``)."""
+        return arm_reach(self.task)
 
     def contact_words(self, contact) -> str:
         return contact_words(self.client, self.robot.body, contact)

@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from planboot import suites
 from planboot.planning.demo_file import DemoFileError, demos_from_arrays, read_demo_file
 
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
@@ -72,7 +73,7 @@ def read_demos(path: str | Path, task) -> list:
     demo file (``planning.demo_file.read_demo_file``). The one reader behind ``--init demo:FILE``."""
     if is_bag(path):
         return import_bag(path, task)[0]
-    return read_demo_file(path, task)
+    return read_demo_file(path, task, joints=suites.of(task).arm_joints(task))
 
 
 def _where(path: Path) -> str:
@@ -338,8 +339,6 @@ def import_bag(path: str | Path, task, topic: str = DEFAULT_TOPIC, object_topic:
     samples, the arm joints mapped, the other joints ignored, where velocities and q_O came from.
     Raises :class:`BagError` (one line) for a bag that is not one or holds no such demonstration.
     """
-    from planboot.planning.model import arm_joints
-
     path = Path(path)
     rate = float(task.sim.control_hz if rate is None else rate)
     if not (math.isfinite(rate) and rate > 0):
@@ -356,11 +355,14 @@ def import_bag(path: str | Path, task, topic: str = DEFAULT_TOPIC, object_topic:
     if len(msgs[topic]) < 2:
         raise BagError(f"{where}: {len(msgs[topic])} message{'' if len(msgs[topic]) == 1 else 's'}; "
                        "expected at least 2 sensor_msgs/JointState messages")
-    arm, _, _ = arm_joints(task)
-    js = joint_series(msgs[topic], arm, where, robot=str(task.robot.urdf or task.suite.env))
+    suite = suites.of(task)
+    joints = suite.arm_joints(task)
+    arm = joints[0]
+    js = joint_series(msgs[topic], arm, where, robot=str(task.robot.urdf or suite.source(task)))
     t_ns, q, qd = js["t"], js["q"], js["qd"]
     rel = (t_ns - t_ns[0]) / 1e9
-    demos_from_arrays({"t": rel, "q": q, **({"qd": qd} if qd is not None else {})}, task, where, row="message")
+    demos_from_arrays({"t": rel, "q": q, **({"qd": qd} if qd is not None else {})}, task, where, row="message",
+                      joints=joints)
     if keep_idle:
         i0, i1 = 0, len(q) - 1
     else:
@@ -394,7 +396,7 @@ def import_bag(path: str | Path, task, topic: str = DEFAULT_TOPIC, object_topic:
         "rate": rate, "samples": len(grid), "joints": list(arm), "ignored": js["ignored"],
         "velocities": "recorded" if qd is not None else "finite differences", "object": obj,
     }
-    demos = demos_from_arrays(arrays, task, where, {"source": str(path.resolve()), "bag": report})
+    demos = demos_from_arrays(arrays, task, where, {"source": str(path.resolve()), "bag": report}, joints=joints)
     return demos, report
 
 

@@ -46,6 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
+from planboot import suites
 from planboot.errors import ConfigError, PlanbootError
 from planboot.robot.safety import SafetyLimits
 from planboot.sim.env import PlanbootEnv
@@ -229,10 +230,8 @@ class Replayed:
 def replay(stored) -> Replayed:
     """Execute ``stored`` (a :class:`~planboot.experiments.render.StoredEpisode`) once in its task's
     simulator, recording it; a failed simulation is refused (nothing sensible to send a robot)."""
-    from planboot.planning.model import arm_joints
-
-    names, _, _ = arm_joints(stored.task)
-    with _RecordingEnv(stored.task) as env:
+    names, _, _ = suites.of(stored.task).arm_joints(stored.task)
+    with _RecordingEnv(stored.task, engine=suites.of(stored.task).make_engine) as env:
         executed = stored.execute(env)
         episodes = env.episodes
     if len(episodes) != 1:  # evaluate() and demo_transitions() run one episode: anything else is a bug
@@ -401,8 +400,6 @@ def export_run(run_dir: str | Path, *, fmt: str, out: str | Path, seed: int = 0,
     from planboot.experiments.learners import DMPLearner
     from planboot.experiments.render import stored_episode
     from planboot.io import atomic_new_path, atomic_write_bytes, atomic_write_json
-    from planboot.planning.model import arm_joints
-
     out = Path(out)
     _check_out(fmt, out)
     if isinstance(time_scale, bool) or not (1.0 <= float(time_scale) <= MAX_TIME_SCALE):
@@ -420,7 +417,7 @@ def export_run(run_dir: str | Path, *, fmt: str, out: str | Path, seed: int = 0,
     stored = stored_episode(run_dir, seed=seed, init=init, iteration=iteration, demo=demo)
     rep = replay(stored)
     task = stored.task
-    names, _, _ = arm_joints(task)
+    names, _, _ = suites.of(task).arm_joints(task)
     traj = rep.trajectory(time_scale)
     check_limits(traj, SafetyLimits.from_task(task), time_scale)
     doc = None

@@ -131,9 +131,9 @@ def task_digest(task) -> str:
 
 def robot_info(task) -> RobotInfo:
     """The :class:`RobotInfo` of a robot serving ``task``."""
-    from planboot.planning.model import arm_joints
+    from planboot import suites  # (as the module's other planboot imports: function-local, for now)
 
-    names, lo, hi = arm_joints(task)
+    names, lo, hi = suites.of(task).arm_joints(task)
     return RobotInfo(task.name, task_digest(task), tuple(names), float(task.sim.control_hz), int(task.n_steps),
                      tuple(map(float, lo)), tuple(map(float, hi)), tuple(map(float, task.robot.velocity_limits)),
                      tuple(map(float, task.robot.home)))
@@ -152,9 +152,9 @@ class SimRobot:
     simulated rollout."""
 
     def __init__(self, task, engine: str | None = None):
-        from planboot.sim.env import PlanbootEnv
+        from planboot import suites  # (as the module's other planboot imports: function-local, for now)
 
-        self.env = PlanbootEnv(task, engine=engine)
+        self.env = suites.make_env(task, engine=engine)
         self.task = self.env.task
         self._info = robot_info(self.task)
 

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planboot import suites
 from planboot.errors import PlanbootError
 
 TOLERANCE = 1e-9
@@ -92,11 +93,9 @@ class SafetyLimits:
     def from_task(cls, task) -> "SafetyLimits":
         """The task's limits: URDF position limits, ``robot.velocity_limits``,
         ``robot.acceleration_limits`` and ``[safety]``'s workspace box (FK on the planner's model)."""
-        from planboot.planning.model import arm_joints
-
         from planboot.errors import TaskError
 
-        names, lo, hi = arm_joints(task)
+        names, lo, hi = suites.of(task).arm_joints(task)
         s = task.safety
         limits = {}
         for key in ("velocity_limits", "acceleration_limits"):
@@ -192,9 +191,7 @@ class SafetyLimits:
 
 def _ee_position(task):
     """``q -> (3,)`` the end effector's position on the planner's model of ``task`` (built once)."""
-    from planboot.planning.model import make_planner_model
-
-    model = make_planner_model(task)
+    model = suites.of(task).planner_model(task)
 
     def position(q, model=model):  # the closure keeps the model (and its physics client) alive
         return np.asarray(model.robot.fk(q)[0], float)

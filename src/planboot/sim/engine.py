@@ -6,7 +6,8 @@ fixtures and the object, stepped at ``task.sim.physics_hz``. :class:`Engine` is 
 seam (``sim.env``, ``experiments``) imports an engine's package; the planner never sees an engine
 (it has its own model of the scene, ``planning.model``). The engines are named in
 ``planboot.registry.ENGINES`` (name -> class, imported when one is made); an engine's own settings
-are its table of the task file (``[sim.bullet]``, ``[sim.mujoco]``).
+are its table of the task file (``[sim.bullet]``, ``[sim.mujoco]``). A suite's task has its suite's
+engine (``planboot.suites``, above this seam), handed down as an :data:`EngineFactory`.
 
 Units: radians (metres for a prismatic joint), rad/s, seconds; q_O in the object joint's own units
 (or, for a free object, metres along its axis from its rest pose).
@@ -15,6 +16,7 @@ Units: radians (metres for a prismatic joint), rad/s, seconds; q_O in the object
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
@@ -98,11 +100,16 @@ def engine_class(name: str) -> type:
 
 
 def make_engine(task: "TaskSpec", *, gui: bool = False) -> Engine:
-    """The engine ``task.sim.engine`` names (``registry.ENGINES``), holding the task's scene at its
-    start state. A suite's task (``[suite]``) is stepped in the suite's own env, behind this
-    protocol (its adapter's engine, ``planboot.suites``)."""
-    if task.suite.name:
-        from planboot import suites
-
-        return suites.of(task).make_engine(task, gui=gui)
+    """The engine ``task.sim.engine`` names (``registry.ENGINES``), holding a planboot task's scene
+    (its URDFs) at its start state. A suite's task is stepped in the suite's own env, behind this
+    protocol: its engine is its suite's (``planboot.suites.of(task).make_engine``), which
+    ``sim.env.PlanbootEnv`` takes as ``engine=``."""
+    if not task.robot.urdf:
+        raise TaskError(f"robot.urdf: task {task.name!r} has none, its scene is its suite's; its engine is the "
+                        "suite's: PlanbootEnv(task, engine=planboot.suites.of(task).make_engine), or "
+                        "planboot.suites.make_env(task)")
     return engine_class(task.sim.engine)(task, gui=gui)
+
+
+# what builds a task's engine: make_engine, or a suite's (planboot.suites.base.Suite.make_engine)
+EngineFactory = Callable[..., Engine]

@@ -39,7 +39,7 @@ import gymnasium as gym
 import numpy as np
 
 from planboot.errors import ConfigError
-from planboot.sim.engine import Engine, make_engine
+from planboot.sim.engine import Engine, EngineFactory, make_engine
 from planboot.tasks.spec import TaskSpec, load_task, with_engine
 
 log = logging.getLogger("planboot")
@@ -80,17 +80,20 @@ def task_success(engine: Engine, task: TaskSpec, q_object: float) -> bool:
 
 
 class PlanbootEnv(gym.Env):
-    """The task's MDP. ``task`` is a :class:`TaskSpec` or the name/path of a task file; ``engine``
-    (``"bullet"``, ``"mujoco"``) overrides its ``[sim] engine``. ``self.engine`` is the
-    :class:`~planboot.sim.engine.Engine` (``make_engine``); nothing here knows which one it is."""
+    """The task's MDP. ``task`` is a :class:`TaskSpec` or the name/path of a task file. ``engine``:
+    a name (``"bullet"``, ``"mujoco"``) overrides a planboot task's ``[sim] engine``; a factory
+    ``engine(task, gui=...)`` builds the engine instead (a suite's task: its suite's,
+    ``planboot.suites.of(task).make_engine``), again after a failed step. ``self.engine`` is the
+    :class:`~planboot.sim.engine.Engine`; nothing here knows which one it is."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
     def __init__(self, task: TaskSpec | str = "drawer", gui: bool = False, render_mode: str | None = None,
-                 engine: str | None = None):
+                 engine: str | EngineFactory | None = None):
         task = task if isinstance(task, TaskSpec) else load_task(task)
-        self.task = with_engine(task, engine)
-        self.engine: Engine = make_engine(self.task, gui=gui)
+        self._make_engine: EngineFactory = engine if callable(engine) else make_engine
+        self.task = task if callable(engine) else with_engine(task, engine)
+        self.engine: Engine = self._make_engine(self.task, gui=gui)
         self.render_mode = render_mode
         n = self.engine.n_joints
         self.n_joints = n
@@ -159,7 +162,7 @@ class PlanbootEnv(gym.Env):
             raise ValueError(f"reset options: unknown keys {sorted(unknown)}; accepted: q_robot, q_object")
         if self._faulted:  # nothing of a failed simulation step may leak into this episode
             self.engine.close()
-            self.engine = make_engine(self.task, gui=self._gui)
+            self.engine = self._make_engine(self.task, gui=self._gui)
             self._faulted = False
         self.engine.reset(options.get("q_robot"), options.get("q_object"))
         self._t = 0
@@ -302,7 +305,7 @@ class StandardEnv(gym.Env):
             self.env.close()
 
 
-def make_standard_env(task: TaskSpec | str = "drawer", engine: str | None = None,
+def make_standard_env(task: TaskSpec | str = "drawer", engine: str | EngineFactory | None = None,
                       render_mode: str | None = None, action_dtype="float32", **kw) -> StandardEnv:
     """``StandardEnv(PlanbootEnv(task, engine=engine, render_mode=render_mode, **kw), action_dtype)``:
     the entry point of every registered id (``planboot.envs``). ``action_dtype`` is checked before

@@ -65,7 +65,7 @@ def _gym():
 
 
 def make_suite_env(suite, max_steps: int):
-    """The suite's env for ``suite`` (a ``SuiteSpec``): the task alone, no termination on completion
+    """The suite's env for ``suite`` (its ``KitchenSettings``): the task alone, no termination on completion
     (planboot's episodes have a fixed horizon), completions still recorded."""
     gym = _gym()
     try:
@@ -73,6 +73,11 @@ def make_suite_env(suite, max_steps: int):
                         max_episode_steps=max(1, int(max_steps)), disable_env_checker=True)
     except ValueError as e:
         raise TaskError(f"suite.task: got {suite.task!r}; {e}") from None
+
+
+def bare_env(task):
+    """The suite's env of ``task`` as the suite makes it, for an episode of the task's horizon."""
+    return make_suite_env(task.suite.settings, task.n_steps + 1)
 
 
 @dataclass(frozen=True)
@@ -133,7 +138,7 @@ def _loaded(env_id: str):
 
 
 @dataclass(frozen=True)
-class _Suite:  # what make_suite_env needs, before a SuiteSpec exists
+class _Suite:  # what make_suite_env needs, before a task's KitchenSettings exist
     env: str
     task: str
 
@@ -196,7 +201,9 @@ def fill(data: dict) -> dict:
 
 def validate(spec) -> None:
     """The kitchen's checks of a loaded task (after ``fill``)."""
-    s, o, r = spec.suite, spec.object, spec.robot
+    s, o, r = spec.suite.settings, spec.object, spec.robot
+    if len(s.grasp_rpy) != 3:
+        raise TaskError(f"suite.grasp_rpy: got {list(s.grasp_rpy)!r}; expected 3 numbers")
     f = facts(s.env)
     if s.task not in f.goals:
         raise TaskError(f"suite.task: got {s.task!r}; expected one of {', '.join(map(repr, f.goals))}")
@@ -253,8 +260,8 @@ def object_model(task):
 
     from planboot.kinematics.object_model import ObjectModel, transform
 
-    f = facts(task.suite.env)
-    m = planner_mjmodel(task.suite.env)
+    f = facts(task.suite.settings.env)
+    m = planner_mjmodel(task.suite.settings.env)
     d = mujoco.MjData(m)
     d.qpos[:] = f.init_qpos
     kind, adr, lo, hi = f.joints[task.object.joint]
@@ -268,7 +275,7 @@ def object_model(task):
     site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, task.object.grasp_link)
     T_site = np.eye(4)
     T_site[:3, :3], T_site[:3, 3] = d.site_xmat[site].reshape(3, 3), d.site_xpos[site]
-    T_grasp = np.linalg.inv(T_joint) @ T_site @ transform((0.0, 0.0, 0.0), task.suite.grasp_rpy)
+    T_grasp = np.linalg.inv(T_joint) @ T_site @ transform((0.0, 0.0, 0.0), task.suite.settings.grasp_rpy)
     axis = np.asarray(m.jnt_axis[j], dtype=float)
     return ObjectModel(joint_type=kind, axis=axis / np.linalg.norm(axis), T_world_joint=T_joint,
                        T_joint_grasp=T_grasp, lower=lo, upper=hi, start=task.object.start, goal=task.object.goal)
@@ -279,13 +286,13 @@ def planner_model(task, estimate=None):
     home and the object at its start, placed where ``estimate`` believes it."""
     from planboot.planning.mujoco_scene import MujocoScene
 
-    f = facts(task.suite.env)
+    f = facts(task.suite.settings.env)
     qpos = f.init_qpos.copy()
     qpos[f.joints[task.object.joint][1]] = task.object.start
     truth = object_model(task) if estimate is not None else None
-    scene = MujocoScene(planner_mjmodel(task.suite.env), arm_joints=ARM_JOINTS, ee_site=task.robot.ee_link,
+    scene = MujocoScene(planner_mjmodel(task.suite.settings.env), arm_joints=ARM_JOINTS, ee_site=task.robot.ee_link,
                         robot_root=ROBOT_ROOT, object_joint=task.object.joint, hand_bodies=HAND, qpos0=qpos,
-                        estimate=estimate, truth=truth)
+                        estimate=estimate, truth=truth, tool_offset=task.robot.tool_offset)
     scene.robot.set_q(task.robot.home)
     return scene
 
@@ -296,29 +303,7 @@ def arm_limits_of(f: Facts) -> tuple[np.ndarray, np.ndarray]:
 
 def arm_limits(task) -> tuple[np.ndarray, np.ndarray]:
     """(lower, upper) of the arm joints in the suite's model."""
-    return arm_limits_of(facts(task.suite.env))
-
-
-def arm_joint_names(task) -> list[str]:
-    return list(ARM_JOINTS)
-
-
-def arm_reach(task):
-    """The Franka's reach (``planning.robot_path.ArmReach``): from its second joint's anchor, the
-    lengths between successive joint anchors at the zero configuration, to the end-effector site."""
-    import mujoco
-
-    from planboot.planning.robot_path import ArmReach
-
-    m = planner_mjmodel(task.suite.env)
-    d = mujoco.MjData(m)
-    mujoco.mj_kinematics(m, d)
-    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in ARM_JOINTS]
-    anchors = [d.xanchor[j].copy() for j in ids[1:]]
-    site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, task.robot.ee_link)
-    pts = anchors + [d.site_xpos[site].copy()]
-    reach = sum(float(np.linalg.norm(b - a)) for a, b in zip(pts, pts[1:]))
-    return ArmReach(anchors[0], ARM_JOINTS[1], reach + float(np.linalg.norm(task.robot.tool_offset)))
+    return arm_limits_of(facts(task.suite.settings.env))
 
 
 # --------------------------------------------------------------------------------------------
@@ -333,9 +318,9 @@ class KitchenEngine:
         if gui:
             raise TaskError("gui: the kitchen suite's env is run headless here; render with `planboot render`")
         self.task = task
-        f = facts(task.suite.env)
+        f = facts(task.suite.settings.env)
         self.n_joints = len(ARM_JOINTS)
-        self.env = make_suite_env(task.suite, task.n_steps + 1)
+        self.env = make_suite_env(task.suite.settings, task.n_steps + 1)
         u = self.env.unwrapped
         self._robot_env = u.robot_env
         self._init = f.init_qpos.copy()
@@ -345,7 +330,7 @@ class KitchenEngine:
         _, _, lo, hi = f.joints[task.object.joint]
         self._range = (lo, hi)
         self._action = np.zeros(9)
-        self._reflex = task.suite.gripper == "reflex"
+        self._reflex = task.suite.settings.gripper == "reflex"
         import mujoco
 
         m = u.model
@@ -368,11 +353,11 @@ class KitchenEngine:
             init[self._arm_adr] = np.asarray(q_robot, dtype=float)
         init[self._obj_adr] = self.task.object.start if q_object is None else float(q_object)
         self._robot_env.init_qpos = init  # the suite's own reset puts it there
-        obs, info = self.env.reset(seed=int(self.task.suite.seed))
+        obs, info = self.env.reset(seed=int(self.task.suite.settings.seed))
         self._obs = obs["observation"]
         self._done = list(info.get("episode_task_completions", []))
         self._action[:7] = 0.0
-        self._action[7:] = GRIPPER[self.task.suite.gripper]
+        self._action[7:] = GRIPPER[self.task.suite.settings.gripper]
         self._t = 0
         self.closed_at = None
 
@@ -402,7 +387,7 @@ class KitchenEngine:
 
     def success(self) -> bool:
         """The suite's own success: its bookkeeping has recorded the task complete this episode."""
-        return self.task.suite.task in self._done
+        return self.task.suite.settings.task in self._done
 
     def object_left_rest(self):
         return None
@@ -434,5 +419,64 @@ def make_engine(task, gui: bool = False) -> KitchenEngine:
     return KitchenEngine(task, gui=gui)
 
 
-__all__ = ["ENV_ID", "KitchenEngine", "fill", "validate", "object_model", "planner_model", "make_engine",
-           "arm_limits", "arm_reach", "facts"]
+# --------------------------------------------------------------------------------------------
+# The suite: its [suite] keys and its Suite (planboot.suites.base)
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class KitchenSettings:
+    """A kitchen task's ``[suite]`` keys (besides ``name = "kitchen"``): ``env`` is the suite's
+    gymnasium id, ``task`` its name of the task (its ``tasks_to_complete`` entry). The object is a
+    joint of the suite's model (``object.joint``) and its grasp point a site (``object.grasp_link``);
+    the grasp frame is that site's frame turned by ``grasp_rpy`` (the approach is its +z unless
+    ``object.approach`` says otherwise, and a ``"fixed"`` roll holds its x axis). ``gripper``: what the
+    fingers do, ``"open"`` (held open, so a handle between them is hooked), ``"closed"`` or
+    ``"reflex"`` (see the module docstring). ``seed`` seeds the suite env's reset (its observation
+    noise), the same every episode."""
+
+    env: str = ENV_ID
+    task: str = ""
+    grasp_rpy: tuple[float, ...] = (0.0, 0.0, 0.0)
+    gripper: str = "open"
+    seed: int = 0
+
+
+class KitchenSuite:
+    """FrankaKitchen-v1 (gymnasium-robotics) as a ``planboot.suites.base.Suite``."""
+
+    name = "kitchen"
+    settings = KitchenSettings
+
+    def complete(self, data: dict) -> dict:
+        return fill(data)
+
+    def validate(self, task) -> None:
+        validate(task)
+
+    def make_engine(self, task, *, gui: bool = False) -> KitchenEngine:
+        return KitchenEngine(task, gui=gui)
+
+    def planner_model(self, task, estimate=None):
+        return planner_model(task, estimate)
+
+    def object_model(self, task):
+        return object_model(task)
+
+    def arm_joints(self, task) -> tuple[list[str], np.ndarray, np.ndarray]:
+        return list(ARM_JOINTS), *arm_limits(task)
+
+    def success_criterion(self, task) -> str:
+        s = task.suite.settings
+        return f"suite: {s.env}'s own, {s.task!r} in info['episode_task_completions']"
+
+    def source(self, task) -> str:
+        s = task.suite.settings
+        return f"{s.env}: {s.task!r}"
+
+    def object_position(self, task) -> np.ndarray:
+        """The grasp point at the start (the object is a joint of the suite's scene)."""
+        return object_model(task).fk([task.object.start])[0][0]
+
+
+__all__ = ["ENV_ID", "KitchenEngine", "bare_env", "KitchenSettings", "KitchenSuite", "fill", "validate", "object_model",
+           "planner_model", "make_engine", "arm_limits", "facts"]

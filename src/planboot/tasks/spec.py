@@ -30,6 +30,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+from planboot import registry
 from planboot.errors import TaskError
 from planboot.registry import DEFAULT_ENGINE, DMP_FITS, ENGINES, POLICIES, SEARCHES, load_plugins
 
@@ -368,21 +369,13 @@ class PI2CMASpec:
 @dataclass(frozen=True)
 class SuiteSpec:
     """``[suite]``: the task is another benchmark suite's (``planboot.suites``), run in the suite's own
-    env and scored by its own success. ``name`` is the suite (``"kitchen"``: gymnasium-robotics'
-    FrankaKitchen; empty: a planboot task of URDFs), ``env`` its gymnasium id, ``task`` the suite's
-    name of the task (its ``tasks_to_complete`` entry). The object is a joint of the suite's model
-    (``object.joint``) and its grasp point a site (``object.grasp_link``); the grasp frame is that
-    site's frame turned by ``grasp_rpy`` (the approach is its +z unless ``object.approach`` says
-    otherwise, and a ``"fixed"`` roll holds its x axis). ``gripper``: what the fingers do, ``"open"``
-    (held open, so a handle between them is hooked) or ``"closed"``. ``seed`` seeds the suite env's
-    reset (its observation noise), the same every episode."""
+    env and scored by its own success. ``name`` is the suite (a name of ``registry.SUITES``; empty:
+    a planboot task of URDFs); the table's other keys are the suite's own, ``settings``: an instance
+    of the suite's settings dataclass (``Suite.settings``), read like a plugin's table (None for a
+    task of no suite, or a suite without settings)."""
 
     name: str = ""
-    env: str = ""
-    task: str = ""
-    grasp_rpy: tuple[float, ...] = (0.0, 0.0, 0.0)
-    gripper: str = "open"
-    seed: int = 0
+    settings: Any = None
 
 
 @dataclass(frozen=True)
@@ -486,6 +479,8 @@ class TaskSpec:
         d = dataclasses.asdict(dataclasses.replace(self, extensions=()))
         del d["extensions"]
         d["path"] = str(self.path)
+        d["suite"] = {"name": self.suite.name, **(dataclasses.asdict(self.suite.settings)  # as the task file writes it
+                                                  if self.suite.settings is not None else {})}
         d.update({name: dataclasses.asdict(v) for name, v in ext})  # as the task file writes them
         return d
 
@@ -530,8 +525,7 @@ def _get(spec: Any, key: str) -> Any:
     return spec
 
 
-_LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3, "tool_xyz": 3, "tool_rpy": 3, "axis": 3,
-            "grasp_rpy": 3}
+_LENGTHS = {"base_position": 3, "base_rpy": 3, "tool_offset": 3, "tool_xyz": 3, "tool_rpy": 3, "axis": 3}
 # Keys that moved; the old spelling is read as the new one, with a warning (old task files and the
 # config.json of old run directories still load). Both spellings at once is an error.
 _MOVED = {("sim", "joint_erp"): ("bullet", "joint_erp")}
@@ -625,6 +619,9 @@ def upgrade_task_dict(d: dict) -> dict:
     d = _moved_tables(d, warn=False)
     if isinstance(d.get("search"), dict) and "pi2cma" in d and "algorithm" not in d["search"]:
         d = {**d, "search": {**d["search"], "algorithm": ""}}
+    suite = d.get("suite")
+    if isinstance(suite, dict) and suite.get("name", "") == "" and set(suite) > {"name"}:
+        d = {**d, "suite": _own_suite_table(suite)}
     if "safety" not in d and "robot" in d:  # [safety] (0.3): no workspace box, as before
         d = {**d, "safety": dataclasses.asdict(SafetySpec())}
     sim = d.get("sim")
@@ -677,6 +674,8 @@ def _build(cls: type, data: Any, prefix: str, warn: bool = True) -> Any:
         ext = _extension_tables(data, data.get("policy"), search.get("algorithm") if isinstance(search, dict) else None)
         data = {k: v for k, v in data.items() if k not in dict(ext)}
         kwargs["extensions"] = ext
+        if "suite" in data:
+            kwargs["suite"] = _build_suite(data.pop("suite"))
     hints = get_type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls) if f.name not in ("path", "extensions")}
     unknown = sorted(set(data) - names)
@@ -703,6 +702,41 @@ def _build(cls: type, data: Any, prefix: str, warn: bool = True) -> Any:
             raise TaskError(f"{key}: got {list(v)!r}; expected {_LENGTHS[name]} numbers")
         kwargs[name] = v
     return cls(**kwargs)
+
+
+# the [suite] table every task's config.json held before the suite seam (the kitchen's keys, at
+# their defaults, in a task of no suite): read as no table
+_OWN_SUITE_BEFORE = {"env": "", "task": "", "grasp_rpy": [0.0, 0.0, 0.0], "gripper": "open", "seed": 0}
+
+
+def _own_suite_table(table: dict) -> dict:
+    """A no-suite ``[suite]`` table without the keys a config.json of before the suite seam gave it."""
+    old = {k: v for k, v in table.items() if k != "name"}
+    if all(k in _OWN_SUITE_BEFORE and v == _OWN_SUITE_BEFORE[k] for k, v in
+           ((k, list(v) if isinstance(v, tuple) else v) for k, v in old.items())):
+        return {k: v for k, v in table.items() if k == "name"}
+    return table
+
+
+def _build_suite(data: Any) -> SuiteSpec:
+    """``[suite]``: ``name``, and the named suite's own keys built as its settings dataclass (as a
+    plugin's table is; ``registry.suite``)."""
+    if not isinstance(data, dict):
+        raise TaskError(f"suite: got {data!r}; expected a table")
+    data = _own_suite_table(data)
+    name = data.get("name", "")
+    if not isinstance(name, str):
+        raise TaskError(f"suite.name: got {name!r}; expected a string")
+    rest = {k: v for k, v in data.items() if k != "name"}
+    cls = registry.suite(name).settings if name else None
+    if cls is None:
+        if rest:
+            key = sorted(rest)[0]
+            raise TaskError(f"suite.{key if key.isprintable() else repr(key)}: unknown key; "
+                            + (f"suite {name!r} has no settings (accepted: name)" if name
+                               else "a task of no suite has none but name (accepted: name)"))
+        return SuiteSpec(name)
+    return SuiteSpec(name, _build(cls, rest, "suite"))
 
 
 def _show(v) -> str:
@@ -746,14 +780,15 @@ def load_task(name_or_path: str | Path, overrides: Mapping[str, Any] | Sequence[
     with blamed_on_overrides(given, lambda: load_task(name_or_path)):
         suite = _suite_of(data)
         if suite is not None:  # the suite decides the robot, the scene and the rates (planboot.suites)
-            data = suite.fill(data)
+            data = suite.complete(data)
         spec = _build(TaskSpec, data, "")
         validate_task(spec)
         return with_robot_defaults(spec)
 
 
 def _suite_of(data: dict):
-    """The adapter of a task file's ``[suite]`` table (``planboot.suites``), None without one."""
+    """The suite a task file's ``[suite]`` table names (``registry.suite``: its settings, its
+    ``complete`` and ``validate``), None without one."""
     table = data.get("suite")
     if table is None:
         return None
@@ -762,11 +797,7 @@ def _suite_of(data: dict):
     name = table.get("name", "")
     if not isinstance(name, str):
         raise TaskError(f"suite.name: got {name!r}; expected a string")
-    if not name:
-        return None
-    from planboot import suites
-
-    return suites.adapter(name)
+    return registry.suite(name) if name else None
 
 
 DEFAULT_ACCELERATION = 5.0  # rad/s² per joint when the task file gives none
@@ -812,7 +843,7 @@ def task_from_mapping(d: Mapping[str, Any], overrides: Mapping[str, Any] | Seque
         data["path"] = Path(data["path"]) if "path" in data else Path.cwd() / f"{data['name']}.toml"
         suite = _suite_of(data)
         if suite is not None:
-            data = suite.fill(data)
+            data = suite.complete(data)
         spec = _build(TaskSpec, data, "")
         validate_task(spec)
         return with_robot_defaults(spec)
@@ -841,7 +872,7 @@ def with_engine(spec: TaskSpec, engine: str | None) -> TaskSpec:
         raise TaskError(f"engine: got {engine!r}; expected one of {', '.join(ENGINES)}")
     if spec.suite.name:
         raise TaskError(f"engine: got {engine!r}; task {spec.name!r} runs in its suite's own env "
-                        f"({spec.suite.env}, on {spec.sim.engine})")
+                        f"(suite {spec.suite.name!r}, on {spec.sim.engine})")
     return dataclasses.replace(spec, sim=dataclasses.replace(spec.sim, engine=engine))
 
 
@@ -905,11 +936,9 @@ def validate_task(spec: TaskSpec) -> None:
         raise TaskError(f"pi2cma.covariance_ceiling: got {spec.pi2cma.covariance_ceiling!r}; expected 0 (none) or "
                         f"a value >= pi2cma.covariance_floor ({spec.pi2cma.covariance_floor!r})")
     _validate_safety(spec.safety)
-    if spec.suite.name:
+    if spec.suite.name:  # the suite's scene: its own checks (registry.suite)
         _validate_horizon(spec)
-        from planboot import suites
-
-        suites.adapter(spec.suite.name).validate(spec)
+        registry.suite(spec.suite.name).validate(spec)
         return
     if not 0 < spec.sim.bullet.joint_erp <= 1:
         raise TaskError(f"sim.bullet.joint_erp: got {spec.sim.bullet.joint_erp!r}; expected a value in (0, 1]")

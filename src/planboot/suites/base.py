@@ -1,0 +1,88 @@
+"""The suite seam: what a suite provides, so that nothing outside ``planboot.suites`` asks which one it is.
+
+A *suite* is where a task's world comes from: planboot's own URDF tasks (``suites.own``, the default)
+or another benchmark suite's env and model (``suites.kitchen``: gymnasium-robotics' FrankaKitchen).
+:class:`Suite` is the whole interface; ``planboot.suites.of(task)`` returns the task's.
+
+It sits above the simulator and the planner: a suite *builds* engines (``sim.engine.Engine``) and
+planner models (``planning.model.PlannerModel``), and the modules below never import it. They are
+handed what they need instead: ``sim.env.PlanbootEnv(task, engine=suite.make_engine)`` (an engine
+factory, used again to rebuild the engine after a failed step), and the planner's functions
+(``planning.demos.initial_mp_demos(task, world=suite)``) a ``planning.model.PlannerWorld``, the part
+of this protocol that the planner uses. The task loader (``tasks.spec``) asks the registry for a
+named suite (``registry.suite``) for the three things it needs while a task file is read: the suite's
+settings table (``settings``), the task file completed with what the suite decides (``complete``) and
+the suite's checks (``validate``), as it asks for a plugin's table.
+
+A suite's own keys are its settings: the ``[suite]`` table of a task file is ``name`` (which suite)
+and the fields of the suite's ``settings`` dataclass, read as a plugin's table is (unknown keys,
+wrong types and wrong lengths are one-line errors naming the key), then checked by its
+``validate``; a task reads them as ``task.suite.settings``.
+
+Adding a suite is one module with a class that implements :class:`Suite`, and one line in
+``registry.SUITES`` (name -> the class's ``"module:Class"`` path and its pip extra).
+
+Units: radians (metres for a prismatic joint), metres, as everywhere.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from planboot.kinematics.object_model import ObjectModel
+    from planboot.planning.model import PlannerModel
+    from planboot.sim.engine import Engine
+    from planboot.tasks.spec import TaskSpec
+
+
+@runtime_checkable
+class Suite(Protocol):
+    """Where a task's world comes from: its task-file keys, its engine, its planner's model, its
+    object's kinematics, its robot's joints and its success criterion."""
+
+    name: str  # the task file's [suite] name ("" for planboot's own tasks)
+    settings: type | None  # the frozen dataclass of its [suite] keys besides name (None: it has none)
+
+    # -- the task file (tasks.spec asks these, through registry.suite) --
+    def complete(self, data: dict[str, Any]) -> dict[str, Any]:
+        """A task file's tables (as TOML reads them, overrides set) with what the suite decides filled
+        in: its robot (home, limits, base), its rates, its engine. A key that names what the suite
+        owns is a one-line :class:`~planboot.errors.TaskError` naming it."""
+
+    def validate(self, task: "TaskSpec") -> None:
+        """The suite's checks of a loaded task (its settings, the object's joint and grasp in its
+        model, the robot's start within its limits): one-line errors naming field, value and what is
+        accepted."""
+
+    # -- the simulator --
+    def make_engine(self, task: "TaskSpec", *, gui: bool = False) -> "Engine":
+        """The task's ground truth at its start state (``sim.env.PlanbootEnv``'s ``engine=``)."""
+
+    # -- the planner (planning.model.PlannerWorld) --
+    def planner_model(self, task: "TaskSpec", estimate: "ObjectModel | None" = None) -> "PlannerModel":
+        """The planner's model of the task, the object where ``estimate`` (default: the exact model)
+        puts it. Its ``arm_reach()`` is the arm's reach (the planner's diagnostics)."""
+
+    def object_model(self, task: "TaskSpec") -> "ObjectModel":
+        """The object's exact kinematics (``[noise]`` perturbs them: ``ObjectModel.estimated``)."""
+
+    def arm_joints(self, task: "TaskSpec") -> tuple[list[str], np.ndarray, np.ndarray]:
+        """The arm joints' names and (lower, upper) position limits, without building a model."""
+
+    # -- words --
+    def success_criterion(self, task: "TaskSpec") -> str:
+        """What an episode's ``success`` means for the task (summary.json, the printed table): for a
+        suite with a criterion of its own, words that start with ``"suite"``."""
+
+    def source(self, task: "TaskSpec") -> str:
+        """Where the task's robot and scene come from, in a few words (``planboot list``, errors):
+        the suite's env and task, or ``""`` for planboot's own (its URDFs say it)."""
+
+    def object_position(self, task: "TaskSpec") -> np.ndarray:
+        """(3,) a world point at the object, what a camera looks at (``planboot render``)."""
+
+
+__all__ = ["Suite"]

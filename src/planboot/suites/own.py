@@ -1,0 +1,63 @@
+"""planboot's own tasks as a :class:`~planboot.suites.base.Suite`: the default one, of every task file
+without a ``[suite]`` table.
+
+Its world is the task file's URDFs: the engine ``[sim] engine`` names (``sim.engine.make_engine``:
+PyBullet or MuJoCo), the planner's PyBullet model (``planning.model.make_planner_model``), the
+object's kinematics from its URDF (``kinematics.object_model.ObjectModel.from_task``) and the arm's
+joints from the robot's (``planning.model.arm_joints``); its success is planboot's criterion on q_O.
+Its task file is checked by the task loader itself (``tasks.spec.validate_task``: the URDFs, their
+joints and links), so :meth:`OwnSuite.complete` and :meth:`OwnSuite.validate` add nothing.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from planboot.kinematics.object_model import ObjectModel
+from planboot.planning.model import PlannerModel, arm_joints, make_planner_model
+from planboot.sim.engine import Engine, make_engine
+from planboot.tasks.spec import TaskSpec
+
+SUCCESS = "planboot: q_O within 10 % of the start-to-goal distance of the goal at the end"
+
+
+class OwnSuite:
+    """planboot's own tasks (URDF files): the default :class:`~planboot.suites.base.Suite`."""
+
+    name = ""
+    settings = None
+
+    def complete(self, data: dict[str, Any]) -> dict[str, Any]:
+        return data
+
+    def validate(self, task: TaskSpec) -> None:
+        return None
+
+    def make_engine(self, task: TaskSpec, *, gui: bool = False) -> Engine:
+        return make_engine(task, gui=gui)
+
+    def planner_model(self, task: TaskSpec, estimate: ObjectModel | None = None) -> PlannerModel:
+        return make_planner_model(task, estimate)
+
+    def object_model(self, task: TaskSpec) -> ObjectModel:
+        return ObjectModel.from_task(task)
+
+    def arm_joints(self, task: TaskSpec) -> tuple[list[str], np.ndarray, np.ndarray]:
+        return arm_joints(task)
+
+    def success_criterion(self, task: TaskSpec) -> str:
+        return SUCCESS
+
+    def source(self, task: TaskSpec) -> str:
+        return ""
+
+    def object_position(self, task: TaskSpec) -> np.ndarray:
+        """The object's base."""
+        return np.asarray(task.object.base_position, dtype=float)
+
+
+OWN = OwnSuite()
+
+__all__ = ["OWN", "OwnSuite", "SUCCESS"]
