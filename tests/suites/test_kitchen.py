@@ -219,7 +219,7 @@ def test_a_kitchen_task_built_the_wrong_way_says_how_in_one_line(microwave):
     """Below the suites, nothing knows the kitchen: planboot's own engines, planner model, object
     kinematics and arm refuse its task, each naming the suite's way (the engine factory, world=)."""
     for build, words in ((lambda: PlanbootEnv(microwave), "engine=planboot.suites.of(task).make_engine"),
-                         (lambda: PlanbootEnv(microwave, engine="mujoco"), "runs in its suite's own env"),
+                         (lambda: PlanbootEnv(microwave, engine="bullet"), "runs in its suite's own env"),
                          (lambda: make_planner_model(microwave), "world="),
                          (lambda: arm_joints(microwave), "world="),
                          (lambda: ObjectModel.from_task(microwave), "planboot.suites.of(task).object_model"),

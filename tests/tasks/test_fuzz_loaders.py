@@ -500,12 +500,12 @@ _WORKER = textwrap.dedent("""
     os.dup2(null, 1)  # PyBullet's C++ prints on the process's stdout and stderr
     os.dup2(null, 2)
     from planboot.errors import PlanbootError
-    from planboot.sim.env import PlanbootEnv
+    from planboot.suites import make_env  # PlanbootEnv on the task's suite's engine
     from planboot.tasks.spec import load_task
     out.write("ready\\n"); out.flush()
     for line in sys.stdin:
         try:
-            env = PlanbootEnv(load_task(line.rstrip("\\n")))
+            env = make_env(load_task(line.rstrip("\\n")))
             env.close()
             r = {"ok": True}
         except PlanbootError as e:

@@ -79,7 +79,8 @@ class ObjectModel:
         o = task.object
         if not o.urdf:
             raise TaskError(f"object.urdf: task {task.name!r} has none, its object is a joint of its suite's "
-                            "model; its kinematics are the suite's (planboot.suites.of(task).object_model)")
+                            "model; its kinematics are the suite's (planboot.suites.of(task).object_model; the planner takes "
+                            "the suite as world=)")
         urdf = parse_urdf(task.resolve(o.urdf))
         if o.free:
             if urdf.root not in urdf.sphere_radius:
