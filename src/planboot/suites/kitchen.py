@@ -25,6 +25,9 @@ an episode. Every contact is the suite's physics.
 The planner's model is a copy of the env's ``MjModel`` (``planning.mujoco_scene.MujocoScene``): FK
 and Jacobians of the ``end_effector`` site from MuJoCo, collisions from MuJoCo's collision detection
 against the whole kitchen; the hand and fingers may touch the moving part along the grasp path.
+
+:class:`KitchenSuite` is all of it as a ``planboot.suites.base.Suite`` (``registry.SUITES["kitchen"]``);
+a task's ``[suite]`` keys besides ``name`` are :class:`KitchenSettings` (``task.suite.settings``).
 """
 
 from __future__ import annotations
