@@ -49,8 +49,10 @@ class Suite(Protocol):
     # -- the task file (tasks.spec asks these, through registry.suite) --
     def complete(self, data: dict[str, Any]) -> dict[str, Any]:
         """A task file's tables (as TOML reads them, overrides set) with what the suite decides filled
-        in: its robot (home, limits, base), its rates, its engine. A key that names what the suite
-        owns is a one-line :class:`~planboot.errors.TaskError` naming it."""
+        in: its robot (home, limits, base), its rates, its engine. It gives the robot all of ``home``,
+        ``velocity_limits``, ``acceleration_limits`` and ``effort_limits`` (the loader fills only a
+        URDF robot's from its file). A key that names what the suite owns is a one-line
+        :class:`~planboot.errors.TaskError` naming it."""
 
     def validate(self, task: "TaskSpec") -> None:
         """The suite's checks of a loaded task (its settings, the object's joint and grasp in its

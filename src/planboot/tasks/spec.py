@@ -810,8 +810,8 @@ def with_robot_defaults(spec: TaskSpec) -> TaskSpec:
     from planboot.kinematics.urdf import parse_urdf
 
     r = spec.robot
-    if spec.suite.name or (r.home and r.velocity_limits and r.acceleration_limits and r.effort_limits):
-        return spec  # (a suite task's are the suite's, filled in when it was loaded)
+    if r.home and r.velocity_limits and r.acceleration_limits and r.effort_limits:
+        return spec  # (a suite task's are the suite's, filled in by its Suite.complete when it was loaded)
     urdf = parse_urdf(spec.robot_urdf())
     joints = [urdf.joints[j] for j in urdf.chain_joints(r.ee_link)]
     home = r.home or tuple(float(min(max(0.0, j.lower), j.upper)) for j in joints)
