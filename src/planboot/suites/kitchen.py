@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planboot.errors import TaskError
+from planboot.kinematics.object_model import ObjectModel, transform
 
 ENV_ID = "FrankaKitchen-v1"
 ARM_JOINTS = tuple(f"robot:panda0_joint{i}" for i in range(1, 8))
@@ -57,12 +58,12 @@ def _gym():
     """gymnasium with gymnasium-robotics' envs registered (its import prints a notice about Adroit
     envs on stdout: kept off the user's terminal). MuJoCo's headless GL back end is chosen first
     (``planboot.sim.mujoco``), before gymnasium-robotics imports mujoco."""
-    import gymnasium
+    import gymnasium  # optional: the kitchen extra (gymnasium-robotics), imported when a kitchen env is made
 
-    import planboot.sim.mujoco  # noqa: F401  (configure_gl)
+    import planboot.sim.mujoco  # noqa: F401  (configure_gl; optional: mujoco)
 
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        import gymnasium_robotics
+        import gymnasium_robotics  # optional: the kitchen extra
     gymnasium.register_envs(gymnasium_robotics)
     return gymnasium
 
@@ -106,7 +107,7 @@ def facts(env_id: str = ENV_ID) -> Facts:
 @functools.lru_cache(maxsize=2)
 def _loaded(env_id: str):
     """(``Facts``, a copy of the suite env's ``MjModel``), from one env made and closed here."""
-    import mujoco
+    import mujoco  # optional: mujoco
 
     if env_id != ENV_ID:
         raise TaskError(f"suite.env: got {env_id!r}; expected {ENV_ID!r}")
@@ -114,7 +115,7 @@ def _loaded(env_id: str):
     try:
         u = env.unwrapped
         m, d = u.model, u.data
-        from gymnasium_robotics.envs.franka_kitchen import kitchen_env as ke
+        from gymnasium_robotics.envs.franka_kitchen import kitchen_env as ke  # optional: the kitchen extra
 
         mujoco.mj_forward(m, d)
         kinds = {int(mujoco.mjtJoint.mjJNT_HINGE): "revolute", int(mujoco.mjtJoint.mjJNT_SLIDE): "prismatic"}
@@ -259,9 +260,7 @@ def object_model(task):
     type, axis and frame in the world, its limits, and the grasp frame (``object.grasp_link``, a
     site, turned by ``suite.grasp_rpy``) in the joint's moving frame (a ``kinematics.object_model.
     ObjectModel``)."""
-    import mujoco
-
-    from planboot.kinematics.object_model import ObjectModel, transform
+    import mujoco  # optional: mujoco
 
     f = facts(task.suite.settings.env)
     m = planner_mjmodel(task.suite.settings.env)
@@ -287,7 +286,7 @@ def object_model(task):
 def planner_model(task, estimate=None):
     """The planner's MuJoCo model of the kitchen (``planning.mujoco_scene.MujocoScene``), the arm at
     home and the object at its start, placed where ``estimate`` believes it."""
-    from planboot.planning.mujoco_scene import MujocoScene
+    from planboot.planning.mujoco_scene import MujocoScene  # optional: mujoco (imported by it)
 
     f = facts(task.suite.settings.env)
     qpos = f.init_qpos.copy()
@@ -334,7 +333,7 @@ class KitchenEngine:
         self._range = (lo, hi)
         self._action = np.zeros(9)
         self._reflex = task.suite.settings.gripper == "reflex"
-        import mujoco
+        import mujoco  # optional: mujoco
 
         m = u.model
         self._data = u.data
@@ -344,7 +343,7 @@ class KitchenEngine:
         self.closed_at: int | None = None  # the step at which the reflex closed the fingers
         self._obs = None
         self._done: list = []
-        from planboot.sim.mujoco.render import Renderers
+        from planboot.sim.mujoco.render import Renderers  # optional: mujoco (imported by it)
 
         self._renderers = Renderers(u.model)
         self.reset()
