@@ -32,8 +32,10 @@ ROOT = "planboot"
 LAYERS = [
     ("bottom", ["planboot.errors", "planboot.io", "planboot.registry", "planboot.faults", "planboot._threads"]),
     ("settings", ["planboot.*.settings"]),  # a subsystem's settings dataclass and its checks
-    ("low", ["planboot.tasks", "planboot.kinematics", "planboot.policies", "planboot.search"]),
-    ("engines and planner", ["planboot.sim", "planboot._bullet", "planboot.planning"]),
+    # _bullet: the PyBullet client helpers (quiet import, URDF loading), which the planner's
+    # kinematics (kinematics.robot: FK and Jacobians on a PyBullet body) and the engine share
+    ("low", ["planboot.tasks", "planboot.kinematics", "planboot.policies", "planboot.search", "planboot._bullet"]),
+    ("engines and planner", ["planboot.sim", "planboot.planning"]),
     ("suites", ["planboot.suites"]),  # build engines and planner models
     ("robot and experiments", ["planboot.robot", "planboot.experiments"]),
     ("top", ["planboot.api", "planboot.cli", "planboot.benchmarks", "planboot.envs", "planboot._docs", ROOT]),

@@ -13,7 +13,6 @@ import numpy as np
 
 from planboot.errors import Diagnosis, PlanningError
 from planboot.planning.ik_follower import FollowResult, PregraspSearch
-from planboot.planning.reach import arm_reach
 
 __all__ = ["fix_hint", "roll_hint", "closest_words", "where", "contacts", "unreachable_or_blocked", "follow_words",
            "failure", "none_reaches"]
@@ -46,11 +45,12 @@ def fix_hint(task, *, far: bool, angle_only: bool = False) -> str:
     return f"move the object, or change {approach + ' or ' if approach else ''}robot.tool_offset{roll}"
 
 
-def where(task, point) -> tuple[str, bool]:
+def where(scene, task, point) -> tuple[str, bool]:
     """'1.12 m from the robot's base, 0.99 m from its shoulder 'j2' (the arm reaches 0.95 m from
-    there)', and whether the point is beyond (or at the very edge of) that reach."""
+    there)', and whether the point is beyond (or at the very edge of) that reach (the planner's
+    model measures it: ``PlannerModel.arm_reach``)."""
     base = float(np.linalg.norm(np.asarray(point) - np.asarray(task.robot.base_position, dtype=float)))
-    r = arm_reach(task)
+    r = scene.arm_reach()
     dist = float(np.linalg.norm(np.asarray(point) - r.shoulder))
     return (f"{base:.2f} m from the robot's base and {dist:.2f} m from its shoulder {r.joint!r}, which reaches "
             f"{r.reach:.2f} m at most"), dist > 0.97 * r.reach
@@ -77,7 +77,7 @@ def unreachable_or_blocked(scene, task, search: PregraspSearch, position, validi
     """Why no pre-grasp configuration was found: one line that names the likely fix, a short form
     (``approach = "auto"`` lists it for each direction it rejects), and whether it is out of reach."""
     at = np.round(np.asarray(position), 3).tolist()
-    place, far = where(task, position)
+    place, far = where(scene, task, position)
     if search.solutions == 0:
         c = search.closest
         close, angle_only = closest_words(c.position_error, c.rotation_error, far) if c is not None else ("", False)
@@ -95,7 +95,7 @@ def follow_words(scene, task, fol: FollowResult, targets, what: str, total: str 
     head = f"{what} ended at {100 * fol.reached_fraction:.0f}%{total} ({fol.stop_reason})"
     short = f"{what} ended at {100 * fol.reached_fraction:.0f}% ({fol.stop_reason})"
     i = d.get("pose", fol.n_reached)
-    place, far = where(task, targets[min(i, len(targets) - 1)])
+    place, far = where(scene, task, targets[min(i, len(targets) - 1)])
     if fol.stop_reason == "ik_failed":
         close, angle_only = (closest_words(d["position_error"], d["rotation_error"], far) if "position_error" in d
                              else ("", False))

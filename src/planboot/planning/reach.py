@@ -1,8 +1,9 @@
-"""The arm's reach: where it is measured from (the shoulder) and how far the tool point can get.
+"""The arm's reach, for the planner's diagnostics ("0.99 m from its shoulder 'j2', which reaches 0.95 m
+at most"): :class:`ArmReach`, what ``planning.model.PlannerModel.arm_reach`` returns, and
+:func:`arm_reach`, a URDF arm's (``planning.scene.PlanningScene``'s). A suite's model measures its
+own (``planning.mujoco_scene.MujocoScene.arm_reach``).
 
-:func:`arm_reach` reads it from the robot's URDF (or, for a suite's robot, from the suite's model).
-The diagnostics (:mod:`planboot.planning.diagnosis`) compare a point's distance from the shoulder
-with it, to tell "out of reach" from "within reach but not along this approach".
+Units: metres.
 """
 
 from __future__ import annotations
@@ -13,29 +14,24 @@ import numpy as np
 
 from planboot.kinematics.object_model import transform
 from planboot.kinematics.urdf import parse_urdf
-
-__all__ = ["ArmReach", "arm_reach"]
+from planboot.tasks.spec import TaskSpec
 
 
 @dataclass(frozen=True)
 class ArmReach:
-    """Where the arm's reach is measured from and how far it goes (:func:`arm_reach`)."""
+    """Where the arm's reach is measured from and how far it goes."""
 
     shoulder: np.ndarray  # world position of the shoulder joint's origin
     joint: str  # the shoulder joint's name
     reach: float  # m: the tool point is never farther than this from the shoulder
 
 
-def arm_reach(task) -> ArmReach:
+def arm_reach(task: TaskSpec) -> ArmReach:
     """The arm's reach: the *shoulder* is the origin of the last movable joint on the chain whose
     origin lies on the axes of every movable joint before it (so it stays put whatever those do: the
     KUKA's, the Panda's and the xArm6's second joint). The reach is how far the tool point can be from
     it at most, the arm stretched straight: the offsets between successive joint origins after it,
     the travel of any prismatic joint, and the tool offset."""
-    if task.suite.name:  # a suite's robot: measured on the suite's model
-        from planboot import suites
-
-        return suites.of(task).arm_reach(task)
     urdf = parse_urdf(task.robot_urdf())
     chain = [urdf.joints[n] for n in urdf.chain_joints(task.robot.ee_link, movable_only=False)]
     T = transform(task.robot.base_position, task.robot.base_rpy)
@@ -59,3 +55,6 @@ def arm_reach(task) -> ArmReach:
     if chain[k_sh].type == "prismatic":
         reach += max(abs(chain[k_sh].lower), abs(chain[k_sh].upper))
     return ArmReach(shoulder[0], shoulder[1], reach + float(np.linalg.norm(task.robot.tool_offset)))
+
+
+__all__ = ["ArmReach", "arm_reach"]

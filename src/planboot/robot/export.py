@@ -50,9 +50,9 @@ from pathlib import Path
 
 import numpy as np
 
+from planboot import suites
 from planboot.errors import ConfigError, PlanbootError
 from planboot.io import atomic_new_path, atomic_write_bytes, atomic_write_json
-from planboot.planning.model import arm_joints
 from planboot.policies.dmp import auto_substeps
 from planboot.robot.safety import SafetyLimits, SafetyViolation, accelerations
 from planboot.sim.env import RecordingEnv
@@ -203,8 +203,8 @@ def replay(stored) -> Replayed:
     its ``task``, ``what`` and ``execute(env)``) once in its task's simulator, recording it
     (:class:`~planboot.sim.env.RecordingEnv`); a failed simulation is refused (nothing sensible to
     send a robot)."""
-    names, _, _ = arm_joints(stored.task)
-    with RecordingEnv(stored.task) as env:
+    names, _, _ = suites.of(stored.task).arm_joints(stored.task)
+    with suites.make_env(stored.task, cls=RecordingEnv) as env:
         executed = stored.execute(env)
         recordings = env.recordings
     if len(recordings) != 1:  # evaluate() and demo_transitions() run one episode: anything else is a bug

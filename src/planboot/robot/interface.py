@@ -33,8 +33,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from planboot import suites
 from planboot.errors import PlanbootError
-from planboot.planning.model import arm_joints
 from planboot.robot.safety import SafetyLimits
 from planboot.sim.env import RecordingEnv, is_success, task_reward
 from planboot.sim.episode import FaultPenalty, Trajectory, idle_reward
@@ -136,7 +136,7 @@ def task_digest(task) -> str:
 
 def robot_info(task) -> RobotInfo:
     """The :class:`RobotInfo` of a robot serving ``task``."""
-    names, lo, hi = arm_joints(task)
+    names, lo, hi = suites.of(task).arm_joints(task)
     return RobotInfo(task.name, task_digest(task), tuple(names), float(task.sim.control_hz), int(task.n_steps),
                      tuple(map(float, lo)), tuple(map(float, hi)), tuple(map(float, task.robot.velocity_limits)),
                      tuple(map(float, task.robot.home)))
@@ -156,7 +156,7 @@ class SimRobot:
     the episode."""
 
     def __init__(self, task, engine: str | None = None):
-        self.env = RecordingEnv(task, engine=engine)
+        self.env = suites.make_env(task, engine=engine, cls=RecordingEnv)
         self.task = self.env.task
         self._info = robot_info(self.task)
 

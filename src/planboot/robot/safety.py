@@ -36,8 +36,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planboot import suites
 from planboot.errors import ConfigError, PlanbootError
-from planboot.planning.model import arm_joints, make_planner_model
 
 TOLERANCE = 1e-9
 KINDS = ("finite", "position", "velocity", "acceleration", "workspace")  # the checks, in the order they are listed
@@ -167,7 +167,7 @@ class SafetyLimits:
     def from_task(cls, task) -> SafetyLimits:
         """The task's limits: URDF position limits, ``robot.velocity_limits``,
         ``robot.acceleration_limits`` and ``[safety]``'s workspace box (FK on the planner's model)."""
-        names, lo, hi = arm_joints(task)
+        names, lo, hi = suites.of(task).arm_joints(task)
         s = task.safety
         v, a = (np.asarray(s.joint_limits(key, getattr(task.robot, key)), float)
                 for key in ("velocity_limits", "acceleration_limits"))
@@ -230,7 +230,7 @@ class SafetyLimits:
 
 def _ee_position(task):
     """``q -> (3,)`` the end effector's position on the planner's model of ``task`` (built once)."""
-    model = make_planner_model(task)
+    model = suites.of(task).planner_model(task)
 
     def position(q, model=model):  # the closure keeps the model (and its physics client) alive
         return np.asarray(model.robot.fk(q)[0], float)

@@ -41,6 +41,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+from planboot import registry
 from planboot.errors import TaskError
 from planboot.kinematics.urdf import Urdf, UrdfError, compose_tool, parse_urdf
 from planboot.planning.settings import DemoSpec, NoiseSpec, PlanningSpec
@@ -270,21 +271,13 @@ class SearchSpec:
 @dataclass(frozen=True)
 class SuiteSpec:
     """``[suite]``: the task is another benchmark suite's (``planboot.suites``), run in the suite's own
-    env and scored by its own success. ``name`` is the suite (``"kitchen"``: gymnasium-robotics'
-    FrankaKitchen; empty: a planboot task of URDFs), ``env`` its gymnasium id, ``task`` the suite's
-    name of the task (its ``tasks_to_complete`` entry). The object is a joint of the suite's model
-    (``object.joint``) and its grasp point a site (``object.grasp_link``); the grasp frame is that
-    site's frame turned by ``grasp_rpy`` (the approach is its +z unless ``object.approach`` says
-    otherwise, and a ``"fixed"`` roll holds its x axis). ``gripper``: what the fingers do, ``"open"``
-    (held open, so a handle between them is hooked) or ``"closed"``. ``seed`` seeds the suite env's
-    reset (its observation noise), the same every episode."""
+    env and scored by its own success. ``name`` is the suite (a name of ``registry.SUITES``; empty:
+    a planboot task of URDFs); the table's other keys are the suite's own, ``settings``: an instance
+    of the suite's settings dataclass (``Suite.settings``), read like a plugin's table (None for a
+    task of no suite, or a suite without settings)."""
 
     name: str = ""
-    env: str = ""
-    task: str = ""
-    grasp_rpy: tuple[float, ...] = field(default=(0.0, 0.0, 0.0), metadata=_XYZ)
-    gripper: str = "open"
-    seed: int = 0
+    settings: Any = None
 
 
 @dataclass(frozen=True)
@@ -363,6 +356,8 @@ class TaskSpec:
         d = dataclasses.asdict(dataclasses.replace(self, extensions=()))
         del d["extensions"]
         d["path"] = str(self.path)
+        d["suite"] = {"name": self.suite.name, **(dataclasses.asdict(self.suite.settings)  # as the task file writes it
+                                                  if self.suite.settings is not None else {})}
         d.update({name: dataclasses.asdict(v) for name, v in ext})  # as the task file writes them
         return d
 
@@ -523,6 +518,9 @@ def upgrade_task_dict(d: dict) -> dict:
     d = _moved_tables(d, warn=False)
     if isinstance(d.get("search"), dict) and "pi2cma" in d and "algorithm" not in d["search"]:
         d = {**d, "search": {**d["search"], "algorithm": ""}}
+    suite = d.get("suite")
+    if isinstance(suite, dict) and suite.get("name", "") == "" and set(suite) > {"name"}:
+        d = {**d, "suite": _own_suite_table(suite)}
     if "safety" not in d and "robot" in d:  # [safety] (0.3): no workspace box, as before
         d = {**d, "safety": dataclasses.asdict(SafetySpec())}
     sim = d.get("sim")
@@ -573,6 +571,8 @@ def _build(cls: type, data: Any, prefix: str, warn: bool = True) -> Any:
         ext = _extension_tables(data, data.get("policy"), search.get("algorithm") if isinstance(search, dict) else None)
         data = {k: v for k, v in data.items() if k not in dict(ext)}
         kwargs["extensions"] = ext
+        if "suite" in data:
+            kwargs["suite"] = _build_suite(data.pop("suite"))
     hints = get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in ("path", "extensions")}
     names = set(fields)
@@ -593,6 +593,41 @@ def _build(cls: type, data: Any, prefix: str, warn: bool = True) -> Any:
         _check_field(key, fields[name], v)
         kwargs[name] = v
     return cls(**kwargs)
+
+
+# the [suite] table every task's config.json held before the suite seam (the kitchen's keys, at
+# their defaults, in a task of no suite): read as no table
+_OWN_SUITE_BEFORE = {"env": "", "task": "", "grasp_rpy": [0.0, 0.0, 0.0], "gripper": "open", "seed": 0}
+
+
+def _own_suite_table(table: dict) -> dict:
+    """A no-suite ``[suite]`` table without the keys a config.json of before the suite seam gave it."""
+    old = {k: v for k, v in table.items() if k != "name"}
+    if all(k in _OWN_SUITE_BEFORE and v == _OWN_SUITE_BEFORE[k] for k, v in
+           ((k, list(v) if isinstance(v, tuple) else v) for k, v in old.items())):
+        return {k: v for k, v in table.items() if k == "name"}
+    return table
+
+
+def _build_suite(data: Any) -> SuiteSpec:
+    """``[suite]``: ``name``, and the named suite's own keys built as its settings dataclass (as a
+    plugin's table is; ``registry.suite``)."""
+    if not isinstance(data, dict):
+        raise TaskError(f"suite: got {data!r}; expected a table")
+    data = _own_suite_table(data)
+    name = data.get("name", "")
+    if not isinstance(name, str):
+        raise TaskError(f"suite.name: got {name!r}; expected a string")
+    rest = {k: v for k, v in data.items() if k != "name"}
+    cls = registry.suite(name).settings if name else None
+    if cls is None:
+        if rest:
+            key = sorted(rest)[0]
+            raise TaskError(f"suite.{key if key.isprintable() else repr(key)}: unknown key; "
+                            + (f"suite {name!r} has no settings (accepted: name)" if name
+                               else "a task of no suite has none but name (accepted: name)"))
+        return SuiteSpec(name)
+    return SuiteSpec(name, _build(cls, rest, "suite"))
 
 
 def _show(v) -> str:
@@ -636,14 +671,15 @@ def load_task(name_or_path: str | Path, overrides: Mapping[str, Any] | Sequence[
     with blamed_on_overrides(given, lambda: load_task(name_or_path)):
         suite = _suite_of(data)
         if suite is not None:  # the suite decides the robot, the scene and the rates (planboot.suites)
-            data = suite.fill(data)
+            data = suite.complete(data)
         spec = _build(TaskSpec, data, "")
         validate_task(spec)
         return with_robot_defaults(spec)
 
 
 def _suite_of(data: dict):
-    """The adapter of a task file's ``[suite]`` table (``planboot.suites``), None without one."""
+    """The suite a task file's ``[suite]`` table names (``registry.suite``: its settings, its
+    ``complete`` and ``validate``), None without one."""
     table = data.get("suite")
     if table is None:
         return None
@@ -652,11 +688,7 @@ def _suite_of(data: dict):
     name = table.get("name", "")
     if not isinstance(name, str):
         raise TaskError(f"suite.name: got {name!r}; expected a string")
-    if not name:
-        return None
-    from planboot import suites
-
-    return suites.adapter(name)
+    return registry.suite(name) if name else None
 
 
 DEFAULT_ACCELERATION = 5.0  # rad/s² per joint when the task file gives none
@@ -667,8 +699,8 @@ def with_robot_defaults(spec: TaskSpec) -> TaskSpec:
     ``velocity_limits`` = the URDF's ``<limit velocity>``, ``acceleration_limits`` = 5 rad/s²,
     ``effort_limits`` = the URDF's ``<limit effort>``."""
     r = spec.robot
-    if spec.suite.name or (r.home and r.velocity_limits and r.acceleration_limits and r.effort_limits):
-        return spec  # (a suite task's are the suite's, filled in when it was loaded)
+    if r.home and r.velocity_limits and r.acceleration_limits and r.effort_limits:
+        return spec  # (a suite task's are the suite's, filled in by its Suite.complete when it was loaded)
     urdf = parse_urdf(spec.robot_urdf())
     joints = [urdf.joints[j] for j in urdf.chain_joints(r.ee_link)]
     home = r.home or tuple(float(min(max(0.0, j.lower), j.upper)) for j in joints)
@@ -700,7 +732,7 @@ def task_from_mapping(d: Mapping[str, Any], overrides: Mapping[str, Any] | Seque
         data["path"] = Path(data["path"]) if "path" in data else Path.cwd() / f"{data['name']}.toml"
         suite = _suite_of(data)
         if suite is not None:
-            data = suite.fill(data)
+            data = suite.complete(data)
         spec = _build(TaskSpec, data, "")
         validate_task(spec)
         return with_robot_defaults(spec)
@@ -729,7 +761,7 @@ def with_engine(spec: TaskSpec, engine: str | None) -> TaskSpec:
         raise TaskError(f"engine: got {engine!r}; expected one of {', '.join(ENGINES)}")
     if spec.suite.name:
         raise TaskError(f"engine: got {engine!r}; task {spec.name!r} runs in its suite's own env "
-                        f"({spec.suite.env}, on {spec.sim.engine})")
+                        f"(suite {spec.suite.name!r}, on {spec.sim.engine})")
     return dataclasses.replace(spec, sim=dataclasses.replace(spec.sim, engine=engine))
 
 
@@ -758,11 +790,9 @@ def validate_task(spec: TaskSpec) -> None:
     spec.mlp.check("mlp")
     spec.pi2cma.check("pi2cma")
     spec.safety.check("safety")
-    if spec.suite.name:
+    if spec.suite.name:  # the suite's scene: its own checks (registry.suite)
         _validate_horizon(spec)
-        from planboot import suites
-
-        suites.adapter(spec.suite.name).validate(spec)
+        registry.suite(spec.suite.name).validate(spec)
         return
     spec.sim.check("sim")  # (a suite's rates and engine are its own)
     _validate_horizon(spec)
