@@ -187,3 +187,47 @@ def test_an_address_without_a_cluster_is_one_line_and_status_2(tmp_path, address
         assert f"cannot connect to a Ray cluster there ({reason.format(closed=closed)}" in line
     assert not (tmp_path / "run").exists()  # refused before the run directory is written
     assert time.monotonic() - t0 < 60  # not Ray Client's half a minute of retries per address
+
+
+@pytest.fixture
+def stale_record():
+    """A Ray temporary directory (``RAY_TMPDIR``) whose ``ray/ray_current_cluster``, the record ``ray start``
+    leaves of the cluster it started, names one that has stopped (127.0.0.1:1, where nothing listens):
+    what ``ray.init()`` without an address would join. Its own directory, not the machine's /tmp/ray; short,
+    as Ray's socket paths must fit 107 bytes. Yields the environment that points Ray at it."""
+    temp = tempfile.mkdtemp(prefix="pbstale", dir="/tmp")
+    record = Path(temp) / "ray" / "ray_current_cluster"
+    record.parent.mkdir()
+    record.write_text("127.0.0.1:1")
+    try:
+        yield {"RAY_TMPDIR": temp}
+        assert record.read_text() == "127.0.0.1:1"  # planboot's own instance neither joined nor replaced it
+    finally:
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+@pytest.mark.slow
+def test_without_an_address_the_ray_executor_starts_its_own_instance(stale_record, serial_rows, tmp_path):
+    """``--executor ray`` without ``--address`` on a machine whose last cluster has stopped: planboot starts
+    a local Ray instance of its own (it joined the stopped one before: "ValueError: When connecting to an
+    existing cluster, num_cpus and num_gpus must not be provided") and gives the serial rows."""
+    r = _cli(*RUN, "--executor", "ray", "--workers", "2", "--out", "run", cwd=tmp_path, **stale_record)
+    assert r.returncode == 0, r.stderr
+    assert "Traceback" not in r.stderr
+    assert _rows(tmp_path / "run") == serial_rows
+
+
+@pytest.mark.slow
+def test_without_an_address_a_sweep_starts_its_own_instance(stale_record, tmp_path):
+    """``planboot sweep`` (Ray Tune) without ``--address`` beside the same stale record: its own local
+    instance, and the trial's rows are a serial ``planboot run --set``'s."""
+    point = ["--seeds", "1", "--iterations", "1", "--rollouts", "2"]
+    r = _cli("sweep", "drawer", "--grid", "pi2cma.eliteness=10", *point, "--workers", "1", "--out", "sweep",
+             cwd=tmp_path, **stale_record)
+    assert r.returncode == 0, r.stderr
+    assert "Traceback" not in r.stderr
+    d = _cli("run", "drawer", "--init", "planner", *point, "--set", "pi2cma.eliteness=10", "--executor", "serial",
+             "--out", "direct", cwd=tmp_path)
+    assert d.returncode == 0, d.stderr
+    rows = _rows(tmp_path / "direct")
+    assert len(rows) == 2 and _rows(tmp_path / "sweep" / "trials" / "eliteness=10") == rows

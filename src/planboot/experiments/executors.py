@@ -13,7 +13,10 @@ on.
 
 ``serial`` runs the jobs one after the other in this process. ``process`` (the default) runs them on
 a pool of ``workers`` local processes (spawned, so each has a fresh PyBullet and torch). ``ray`` submits
-them to a Ray cluster: ``address=None`` starts a local Ray instance for the duration of the call,
+them to a Ray cluster: ``address=None`` starts a local Ray instance of this process's own for the
+duration of the call (whatever else runs on the machine: not the cluster ``ray start`` started
+last, nor ``RAY_ADDRESS``'s), with what Ray reads set in ``os.environ`` only meanwhile
+(:func:`ray_environment`),
 ``address="ray://host:10001"`` (a Ray Client server: the ``ray[client]`` extra, as in ``planboot[ray]``),
 ``"host:6379"`` (a head's GCS, from a node of the cluster) or ``"auto"`` (the cluster of ``RAY_ADDRESS``,
 else the one ``ray start`` left on this machine) connects to a running cluster. The jobs get the run
@@ -36,17 +39,21 @@ are fewer runs than cores.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import dataclasses
+import importlib.util
 import multiprocessing as mp
 import os
 import signal
 import socket
 import sys
+import tempfile
 import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
+from urllib.parse import urlsplit
 
 from planboot.errors import ConfigError
 from planboot.tasks.spec import TaskSpec
@@ -144,8 +151,6 @@ def _die_with_parent() -> None:
     dies (even by SIGKILL), so no orphan keeps computing a run that a rerun also computes."""
     if sys.platform.startswith("linux"):
         try:
-            import ctypes
-
             PR_SET_PDEATHSIG = 1
             ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
         except OSError:  # pragma: no cover - no libc: the per-run lock still prevents double writes
@@ -211,67 +216,102 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
         proc.join(timeout=10)
 
 
-def ray_environment(address: str | None) -> None:
-    """Set what Ray reads when it is imported (so before ``import ray``): no usage statistics, and,
-    for a local instance, token authentication said explicitly (``ray start``'s default since Ray
-    2.59; said, Ray does not print its line announcing it)."""
-    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-    # only before Ray is imported: an imported Ray has read its mode ("disabled" when unset), and a
-    # local instance started with another would refuse this very process
-    if address is None and "ray" not in sys.modules:
-        os.environ.setdefault("RAY_AUTH_MODE", "token")
+# what planboot sets in os.environ while Ray works for it (each only where the user set nothing):
+# no usage statistics; and, for a local instance started by a process that has not imported Ray yet,
+# token authentication said explicitly (see ray_environment)
+RAY_ENV = {"RAY_USAGE_STATS_ENABLED": "0"}
+RAY_LOCAL_ENV = {"RAY_AUTH_MODE": "token"}
+
+
+@contextlib.contextmanager
+def ray_environment(address: str | None, extra: dict[str, str] | None = None):
+    """For the duration, set what Ray reads (so enter before ``import ray``): :data:`RAY_ENV`, and,
+    for a local instance (``address=None``), :data:`RAY_LOCAL_ENV`, then ``extra`` (a caller's: Tune's
+    ``RAY_AIR_NEW_OUTPUT``), each only where the environment has no value. Afterwards each of these
+    names has its value from before again, also where Ray set it while it started (a local
+    ``ray.init`` sets ``RAY_AUTH_MODE`` and ``RAY_USAGE_STATS_ENABLED`` itself): the process is left
+    as it was found.
+
+    ``RAY_AUTH_MODE=token`` is ``ray.init``'s own default for a local instance since Ray 2.59; said,
+    Ray does not print its line announcing it. It is set only before Ray is imported: an imported
+    Ray has read its mode, and a local instance started with another would refuse this very process
+    (an imported Ray sets the mode itself, with that line)."""
+    env = {**RAY_ENV, **(RAY_LOCAL_ENV if address is None and "ray" not in sys.modules else {}), **(extra or {})}
+    saved = {name: os.environ.get(name) for name in env}
+    for name, value in env.items():
+        os.environ.setdefault(name, value)
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+@contextlib.contextmanager
+def ray_session(workers: int, address: str | None, extra_env: dict[str, str] | None = None):
+    """Ray for the duration, in :func:`ray_environment`: yields the ``ray`` module, started or connected
+    by :func:`start_ray` (and shut down afterwards if this call started it), or raises a one-line
+    :class:`ConfigError` when Ray is not installed."""
+    with ray_environment(address, extra_env):
+        try:
+            import ray  # optional: the ray extra (planboot[ray]), imported after ray_environment set its variables
+        except ImportError:
+            raise ConfigError("--executor", "ray", "an installed Ray (pip install 'planboot[ray]')") from None
+        started = start_ray(ray, workers, address)
+        try:
+            yield ray
+        finally:
+            if started:
+                ray.shutdown()
 
 
 def _ray(run, jobs, workers, address, poll, retries, log) -> list[Failure]:
-    ray_environment(address)
-    try:
-        import ray
-    except ImportError:
-        raise ConfigError("--executor", "ray", "an installed Ray (pip install 'planboot[ray]')") from None
-    started = start_ray(ray, workers, address)
-    # max_retries restarts a job whose worker process died; an exception the job raises is final
-    remote = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=False)(run)
-    # a worker's working directory is not this process's (a Ray Client's never is): absolute paths
-    refs = {remote.remote(dataclasses.replace(job, out=os.path.abspath(job.out))): job for job in jobs}
-    failures = []
-    try:
-        pending = list(refs)
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1, timeout=1.0)
-            for ref in done:
-                try:
-                    ray.get(ref)
-                except ray.exceptions.RayTaskError as e:
-                    job = refs[ref]
-                    cause = e.cause if getattr(e, "cause", None) is not None else e
-                    failures.append(Failure(job, error_text(cause), 1, type(cause).__name__))
-                    log(f"run {job.name} failed: {error_text(cause)}")
-                except ray.exceptions.RayError as e:  # worker or node died, retries exhausted
-                    job = refs[ref]
-                    failures.append(Failure(job, error_text(e).splitlines()[0], retries + 1))
-                    log(f"run {job.name} failed: {error_text(e).splitlines()[0]}")
-            poll()
-    except BaseException:
-        for ref in refs:
-            ray.cancel(ref, force=True)
-        raise
-    finally:
-        if started:
-            ray.shutdown()
+    with ray_session(workers, address) as ray:
+        # max_retries restarts a job whose worker process died; an exception the job raises is final
+        remote = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=False)(run)
+        # a worker's working directory is not this process's (a Ray Client's never is): absolute paths
+        refs = {remote.remote(dataclasses.replace(job, out=os.path.abspath(job.out))): job for job in jobs}
+        failures = []
+        try:
+            pending = list(refs)
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1, timeout=1.0)
+                for ref in done:
+                    try:
+                        ray.get(ref)
+                    except ray.exceptions.RayTaskError as e:
+                        job = refs[ref]
+                        cause = e.cause if getattr(e, "cause", None) is not None else e
+                        failures.append(Failure(job, error_text(cause), 1, type(cause).__name__))
+                        log(f"run {job.name} failed: {error_text(cause)}")
+                    except ray.exceptions.RayError as e:  # worker or node died, retries exhausted
+                        job = refs[ref]
+                        failures.append(Failure(job, error_text(e).splitlines()[0], retries + 1))
+                        log(f"run {job.name} failed: {error_text(e).splitlines()[0]}")
+                poll()
+        except BaseException:
+            for ref in refs:
+                ray.cancel(ref, force=True)
+            raise
     return failures
 
 
 def start_ray(ray, workers: int, address: str | None) -> bool:
-    """Connect to the cluster at ``address`` (:func:`connect_ray`), or start a local Ray instance of
-    ``workers`` CPUs for this process (quietly: no dashboard; see :func:`ray_environment`, which must
-    run before Ray is imported). Returns
-    whether this call started or connected it (then the caller shuts it down); False when Ray was
-    already initialised in this process."""
+    """Connect to the cluster at ``address`` (:func:`connect_ray`), or, for ``address=None``, start a
+    local Ray instance of ``workers`` CPUs for this process: its own (``address="local"``), never the
+    cluster that ``RAY_ADDRESS`` or ``ray start``'s record in Ray's temporary directory
+    (``ray_current_cluster``, left behind when that cluster stops) names, which ``ray.init()`` would
+    join; quietly (no dashboard; see :func:`ray_environment`, which must be entered before Ray is
+    imported). Returns whether this call started or connected it (then the caller shuts it down);
+    False when Ray was already initialised in this process."""
     if ray.is_initialized():
         return False
     if address is None:
-        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
-                 configure_logging=False, runtime_env={"env_vars": {"RAY_USAGE_STATS_ENABLED": "0"}})
+        ray.init(address="local", num_cpus=workers, include_dashboard=False, log_to_driver=False,
+                 configure_logging=False, runtime_env={"env_vars": dict(RAY_ENV)})
     else:
         connect_ray(ray, address)
     return True
@@ -315,8 +355,6 @@ def _why_not_connected(address: str, e: Exception, log: str) -> str:
 def _stderr_to_file():
     """Send file descriptor 2 (C++ libraries write there directly) to a temporary file for the
     duration; yields a list that receives the file's text afterwards."""
-    import tempfile
-
     sys.stderr.flush()
     saved = os.dup(2)
     text: list[str] = []
@@ -337,8 +375,6 @@ def check_address(address: str) -> None:
     ``address`` (or, for ``"auto"``, ``RAY_ADDRESS``) is not a Ray address, needs the Ray Client
     that is not installed, or names a host and port that take no TCP connection
     (:func:`check_reachable`). ``"auto"`` without ``RAY_ADDRESS`` is left to ``ray.init``."""
-    import importlib.util
-
     target = (os.environ.get("RAY_ADDRESS") or None) if address == "auto" else address  # what Ray connects to
     if target is None or target == "auto":
         return
@@ -351,8 +387,6 @@ def check_address(address: str) -> None:
 def check_reachable(address: str, target: str, timeout: float = CONNECT_TIMEOUT) -> None:
     """Raise a one-line :class:`ConfigError` unless a TCP connection to ``target``'s host and port
     (``ray://HOST[:PORT]``, port 10001 by default, or ``HOST:PORT``) opens within ``timeout`` seconds."""
-    from urllib.parse import urlsplit
-
     client = target.startswith("ray://")
     try:
         parts = urlsplit(target if client else f"//{target}")

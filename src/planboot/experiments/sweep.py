@@ -24,12 +24,15 @@ import io
 import itertools
 import json
 import math
-import os
 from pathlib import Path
 
 from planboot.errors import ConfigError
+from planboot.experiments.executors import ray_session
+from planboot.experiments.runner import make_experiment, run_experiment
+from planboot.experiments.store import CHECKPOINTS
+from planboot.experiments.tracking import check_trackers
 from planboot.io import atomic_write_bytes, atomic_write_json
-from planboot.tasks.spec import TaskSpec, parse_override, task_from_mapping
+from planboot.tasks.spec import TaskSpec, parse_override, task_from_mapping, upgrade_task_dict
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,15 +102,9 @@ def plan_sweep(task: TaskSpec, grid_texts: list[str], inits, seeds: int, iterati
     bad value a one-line error naming it), the arms and budgets; and that ``out`` holds no other
     sweep. ``checkpoints`` and ``trackers`` are each trial's (``run_experiment``'s): what it keeps and
     where it also logs, not part of the sweep (a resume may change them)."""
-    from planboot.experiments.runner import make_experiment
-    from planboot.experiments.store import CHECKPOINTS
-    from planboot.tasks.spec import upgrade_task_dict
-
     if checkpoints not in CHECKPOINTS:
         raise ConfigError("--checkpoints", checkpoints, f"one of {', '.join(CHECKPOINTS)}")
     if trackers is not None:
-        from planboot.experiments.tracking import check_trackers
-
         trackers = tuple(check_trackers(trackers))
     grid = parse_grid(grid_texts)
     sweep = Sweep(task, grid, tuple(inits or ("planner",)), seeds, iterations, rollouts, Path(out).resolve(),
@@ -139,9 +136,7 @@ def plan_sweep(task: TaskSpec, grid_texts: list[str], inits, seeds: int, iterati
 
 def _trial(config: dict, sweep: Sweep) -> None:
     """One Tune trial: the point's experiment into its run directory (resumes), then its report."""
-    from ray import tune
-
-    from planboot.experiments.runner import make_experiment, run_experiment
+    from ray import tune  # optional: ray[tune]; this runs in a Tune trial
 
     point = tuple(tuple(p) for p in config["point"])
     task = sweep.trial_task(point)
@@ -160,15 +155,11 @@ def _trial(config: dict, sweep: Sweep) -> None:
 
 def run_sweep(sweep: Sweep, workers: int = 1, address: str | None = None, log=print) -> list[dict]:
     """Run (or resume) the sweep on Ray Tune; write the table and the plot; return the rows."""
-    from planboot.experiments.executors import ray_environment, start_ray
+    # Tune's older progress output (read when the sweep runs: its newer one prints a table per
+    # trial), set only while Ray works for the sweep, as what ray_session sets
+    with ray_session(workers, address, extra_env={"RAY_AIR_NEW_OUTPUT": "0"}):
+        from ray import tune  # optional: ray[tune], imported inside ray_session's environment
 
-    ray_environment(address)
-    import ray
-    from ray import tune
-
-    os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
-    started = start_ray(ray, workers, address)
-    try:
         trainable = tune.with_resources(tune.with_parameters(_trial, sweep=sweep), {"cpu": 1})
         path = sweep.out / "tune"
         points = [list(map(list, p)) for p in sweep.grid.points()]
@@ -184,9 +175,6 @@ def run_sweep(sweep: Sweep, workers: int = 1, address: str | None = None, log=pr
         log(f"sweep: {len(points)} points x {sweep.seeds} seeds of {', '.join(sweep.inits)} on Ray Tune, "
             f"{workers} at once; trial run directories under {sweep.out / 'trials'}")
         tuner.fit()
-    finally:
-        if started:
-            ray.shutdown()
     rows = sweep_rows(sweep)
     write_outputs(sweep, rows)
     return rows
@@ -247,7 +235,7 @@ def write_outputs(sweep: Sweep, rows: list[dict]) -> None:
 def plot_sweep(sweep: Sweep, rows: list[dict], path: Path) -> None:
     """Final normalised return (mean ± s.e.) against each swept parameter: one panel per key, one
     line per (arm, values of the other keys). Numeric values on a linear axis, others categorical."""
-    import matplotlib
+    import matplotlib  # heavy, and only for the plot: its file back end chosen before pyplot is imported
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
