@@ -89,8 +89,11 @@ def test_process_and_ray_give_the_serial_numbers(engine_reference, engine, tmp_p
         pytest.importorskip("ray")
         monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
     out = tmp_path / executor
+    environ = dict(os.environ)
     summary = reproduce(plan_reproduction(out=out, engine=engine, **TINY), executor=executor, workers=2,
                         log=lambda *a: None)
+    # the process's environment as it was: what planboot set for Ray, and Ray for itself, undone
+    assert dict(os.environ) == environ
     ref_out, ref_summary = engine_reference
     for d in (out, ref_out):  # both ran on the engine asked for
         assert RunStore(d / "tball").config()["experiment"]["task"]["sim"]["engine"] == engine

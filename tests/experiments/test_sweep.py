@@ -4,17 +4,22 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
 from planboot.cli import main
+from planboot.errors import ConfigError
+from planboot.experiments import sweep as sw
 from planboot.experiments.store import RunStore
+from planboot.tasks.spec import load_task, with_engine
 
-pytest.importorskip("ray.tune")
+tune = pytest.importorskip("ray.tune")
 
 SWEEP = ["sweep", "drawer", "--grid", "pi2cma.eliteness=5,10", "--seeds", "1", "--iterations", "1",
          "--rollouts", "2"]
@@ -25,6 +30,17 @@ def _cli(*args, env=None, **kw):
                           env={**os.environ, **(env or {})}, timeout=900, **kw)
 
 
+def _until(condition, proc, timeout=600.0):
+    """Poll ``condition()`` until it returns a true value, and return that; fail if ``proc`` ends first
+    (or after ``timeout`` seconds: a hung sweep, not a slow machine)."""
+    deadline = time.monotonic() + timeout
+    while not (value := condition()):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the sweep made no progress"
+        time.sleep(0.1)
+    return value
+
+
 @pytest.mark.slow
 def test_a_sweep_is_planboot_runs_on_tune_and_resumes_without_recomputing(tmp_path):
     """Two points on one worker; interrupted after the first finished, the rerun keeps it (its files
@@ -33,15 +49,11 @@ def test_a_sweep_is_planboot_runs_on_tune_and_resumes_without_recomputing(tmp_pa
     proc = subprocess.Popen([sys.executable, "-m", "planboot.cli", *SWEEP, "--workers", "1", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    first = None
     try:
-        deadline = time.monotonic() + 600
-        while first is None:
-            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
-            done = [p for p in (out / "trials").glob("*") if (p / "summary.json").is_file()]
-            first = done[0] if done else None
-            time.sleep(0.5)
-        time.sleep(3)  # Tune records the trial's result
+        first = _until(lambda: next((p for p in (out / "trials").glob("*") if (p / "summary.json").is_file()), None),
+                       proc)
+        # Tune has recorded the first trial as finished when it starts the second: one worker of one CPU
+        _until(lambda: len(list((out / "trials").glob("*"))) == 2, proc)
         os.killpg(proc.pid, signal.SIGINT)
         proc.communicate(timeout=120)
     finally:
@@ -94,11 +106,8 @@ def test_bad_grids_are_one_line_before_anything_runs(tmp_path, capsys, args, wor
 
 
 def test_an_out_of_another_sweep_is_refused(tmp_path, capsys):
-    from planboot.experiments.sweep import plan_sweep
-    from planboot.tasks.spec import load_task
-
     out = tmp_path / "s"
-    plan_sweep(load_task("drawer"), ["pi2cma.eliteness=5,10"], None, 1, 1, 2, out)
+    sw.plan_sweep(load_task("drawer"), ["pi2cma.eliteness=5,10"], None, 1, 1, 2, out)
     assert main(["sweep", "drawer", "--grid", "pi2cma.eliteness=5,20", "--seeds", "1", "--iterations", "1",
                  "--rollouts", "2", "--out", str(out)]) == 2
     assert "holds another sweep's configuration" in capsys.readouterr().err
@@ -107,14 +116,8 @@ def test_an_out_of_another_sweep_is_refused(tmp_path, capsys):
 def test_each_trial_keeps_and_logs_what_the_sweep_says(tmp_path, monkeypatch):
     """--checkpoints and --log reach every trial's run_experiment (they are not the sweep: a resume
     may change them); a bad value is refused before anything is written."""
-    from ray import tune
-
-    from planboot.errors import ConfigError
-    from planboot.experiments import runner, sweep as sw
-    from planboot.tasks.spec import load_task
-
     seen = []
-    monkeypatch.setattr(runner, "run_experiment", lambda exp, out, **kw: seen.append((out, kw)) or
+    monkeypatch.setattr(sw, "run_experiment", lambda exp, out, **kw: seen.append((out, kw)) or
                         {"failures": [], "summary": {}})
     monkeypatch.setattr(tune, "report", lambda report: None)
     plan = sw.plan_sweep(load_task("drawer"), ["pi2cma.eliteness=5,10"], None, 1, 1, 2, tmp_path / "a",
@@ -132,19 +135,13 @@ def test_each_trial_keeps_and_logs_what_the_sweep_says(tmp_path, monkeypatch):
 
 def test_a_sweep_directory_from_before_a_newer_task_table_resumes(tmp_path):
     """The published λ0 sweep (sweep_config.json written before [safety]) is the same sweep today."""
-    import shutil
-    from pathlib import Path
-
-    from planboot.experiments.sweep import plan_sweep
-    from planboot.tasks.spec import load_task, with_engine
-
     src = Path(__file__).resolve().parents[2] / "docs" / "sweeps" / "lambda0"
     cfg = json.loads((src / "sweep_config.json").read_text())
     assert "safety" not in cfg["task"]
     shutil.copy2(src / "sweep_config.json", tmp_path / "sweep_config.json")
     grid = [f"{k}={','.join(v)}" for k, v in cfg["grid"].items()]
     task = with_engine(load_task("microwave"), "mujoco")
-    plan_sweep(task, grid, cfg["inits"], cfg["seeds"], cfg["iterations"], cfg["rollouts"], tmp_path)
+    sw.plan_sweep(task, grid, cfg["inits"], cfg["seeds"], cfg["iterations"], cfg["rollouts"], tmp_path)
     assert json.loads((tmp_path / "sweep_config.json").read_text()) == cfg  # read, not rewritten
     with pytest.raises(Exception, match="another sweep"):
-        plan_sweep(task, grid, cfg["inits"], cfg["seeds"], cfg["iterations"] + 1, cfg["rollouts"], tmp_path)
+        sw.plan_sweep(task, grid, cfg["inits"], cfg["seeds"], cfg["iterations"] + 1, cfg["rollouts"], tmp_path)

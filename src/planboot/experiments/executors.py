@@ -221,6 +221,9 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
 # token authentication said explicitly (see ray_environment)
 RAY_ENV = {"RAY_USAGE_STATS_ENABLED": "0"}
 RAY_LOCAL_ENV = {"RAY_AUTH_MODE": "token"}
+# what Ray itself sets in this process's os.environ (Ray 2.60): ray.init, the debugger hook that
+# breakpoint() calls; import ray, its client mode (read at import only; "0" is its default)
+RAY_SETS = ("PYTHONBREAKPOINT", "RAY_CLIENT_MODE")
 
 
 @contextlib.contextmanager
@@ -228,18 +231,21 @@ def ray_environment(address: str | None, extra: dict[str, str] | None = None):
     """For the duration, set what Ray reads (so enter before ``import ray``): :data:`RAY_ENV`, and,
     for a local instance (``address=None``), :data:`RAY_LOCAL_ENV`, then ``extra`` (a caller's: Tune's
     ``RAY_AIR_NEW_OUTPUT``), each only where the environment has no value. Afterwards each of these
-    names has its value from before again, also where Ray set it while it started (a local
-    ``ray.init`` sets ``RAY_AUTH_MODE`` and ``RAY_USAGE_STATS_ENABLED`` itself): the process is left
-    as it was found.
+    names, and each of :data:`RAY_SETS`, has its value from before again, also where Ray set it
+    while it started (a local ``ray.init`` sets ``RAY_AUTH_MODE`` and ``RAY_USAGE_STATS_ENABLED``
+    itself, and every ``ray.init`` the ``PYTHONBREAKPOINT`` of Ray's debugger): the process's
+    environment is left as it was found.
 
     ``RAY_AUTH_MODE=token`` is ``ray.init``'s own default for a local instance since Ray 2.59; said,
     Ray does not print its line announcing it. It is set only before Ray is imported: an imported
-    Ray has read its mode, and a local instance started with another would refuse this very process
-    (an imported Ray sets the mode itself, with that line)."""
-    env = {**RAY_ENV, **(RAY_LOCAL_ENV if address is None and "ray" not in sys.modules else {}), **(extra or {})}
-    saved = {name: os.environ.get(name) for name in env}
+    Ray has read its mode, and a local instance started with another would refuse this very process.
+    Where Ray is imported already (the second local instance of a process, or a caller's ``import
+    ray``), Ray sets the mode itself and prints that line (a warning on stderr)."""
+    env = {**RAY_ENV, **(RAY_LOCAL_ENV if address is None else {}), **(extra or {})}
+    saved = {name: os.environ.get(name) for name in (*env, *RAY_SETS)}
     for name, value in env.items():
-        os.environ.setdefault(name, value)
+        if not (name in RAY_LOCAL_ENV and "ray" in sys.modules):
+            os.environ.setdefault(name, value)
     try:
         yield
     finally:
