@@ -1,6 +1,8 @@
 """The Ray executor on a running cluster (``ray start --head``, as the README's cluster instructions
 say): ``--address ray://HEAD:PORT`` (Ray Client) and ``--address auto`` give the rows of a serial
-run, and an address where no cluster answers is one line with exit status 2, at once."""
+run, and an address where no cluster answers is one line with exit status 2, before Ray is imported.
+Without ``--address``, ``--executor ray`` and ``planboot sweep`` start a local instance of their own,
+whatever cluster ``ray start`` left a record of."""
 
 from __future__ import annotations
 
@@ -138,11 +140,17 @@ def test_a_running_cluster_gives_the_serial_rows(cluster, serial_rows, tmp_path,
             assert (tmp_path / "run" / "checkpoints" / f"{init}_seed{seed}" / "iter_0001.npz").exists()
 
 
-def _address_error(tmp_path, address: str, env: dict, timeout: float) -> tuple[str, str]:
+# planboot's command line, and on exit whether it imported Ray
+CLI_SAYING_IF_RAY = ("import atexit, runpy, sys; atexit.register(lambda: print('ray imported: %s' % ('ray' in "
+                     "sys.modules))); sys.argv[0] = 'planboot'; runpy.run_module('planboot.cli', run_name='__main__')")
+
+
+def _address_error(tmp_path, address: str, env: dict, timeout: float, cli=("-m", "planboot.cli")) -> tuple[str, str]:
     """``planboot run --executor ray --address ADDRESS``, which must fail: exit status 2, one line on
     stderr and no traceback; returns the line and stdout."""
-    r = _cli(*RUN, "--executor", "ray", "--address", address, "--out", str(tmp_path / "run"), cwd=tmp_path,
-             timeout=timeout, **env)
+    r = subprocess.run([sys.executable, *cli, *RUN, "--executor", "ray", "--address", address, "--out",
+                        str(tmp_path / "run")], capture_output=True, text=True, cwd=tmp_path, timeout=timeout,
+                       env=_env(**env))
     assert r.returncode == 2, r.stderr
     lines = r.stderr.splitlines()
     assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
@@ -177,16 +185,15 @@ def test_an_address_without_a_cluster_is_one_line_and_status_2(tmp_path, address
     closed = _free_port()
     address = address.format(closed=closed)
     env = {k: v.format(closed=closed) for k, v in env.items()}
-    t0 = time.monotonic()
-    line, stdout = _address_error(tmp_path, address, env, timeout=120)
-    assert stdout == ""
+    line, stdout = _address_error(tmp_path, address, env, timeout=120, cli=("-c", CLI_SAYING_IF_RAY))
+    # refused before Ray is imported: not after the Ray Client's half a minute of retries per address
+    assert stdout == "ray imported: False\n"
     assert line.startswith(f"planboot: error: --address: got {address!r}; ")
     assert line.endswith("expected the address of a running Ray cluster: ray://HEAD:10001 (its Ray Client "
                          "server) or auto")
     if reason is not None:
         assert f"cannot connect to a Ray cluster there ({reason.format(closed=closed)}" in line
     assert not (tmp_path / "run").exists()  # refused before the run directory is written
-    assert time.monotonic() - t0 < 60  # not Ray Client's half a minute of retries per address
 
 
 @pytest.fixture
@@ -207,11 +214,15 @@ def stale_record():
 
 
 @pytest.mark.slow
-def test_without_an_address_the_ray_executor_starts_its_own_instance(stale_record, serial_rows, tmp_path):
+@pytest.mark.parametrize("named_by", ["ray_current_cluster", "RAY_ADDRESS"])
+def test_without_an_address_the_ray_executor_starts_its_own_instance(stale_record, serial_rows, tmp_path,
+                                                                      named_by):
     """``--executor ray`` without ``--address`` on a machine whose last cluster has stopped: planboot starts
     a local Ray instance of its own (it joined the stopped one before: "ValueError: When connecting to an
-    existing cluster, num_cpus and num_gpus must not be provided") and gives the serial rows."""
-    r = _cli(*RUN, "--executor", "ray", "--workers", "2", "--out", "run", cwd=tmp_path, **stale_record)
+    existing cluster, num_cpus and num_gpus must not be provided") and gives the serial rows. The same
+    where ``RAY_ADDRESS`` names the stopped cluster (that is for ``--address auto``)."""
+    env = {**stale_record, **({"RAY_ADDRESS": "127.0.0.1:1"} if named_by == "RAY_ADDRESS" else {})}
+    r = _cli(*RUN, "--executor", "ray", "--workers", "2", "--out", "run", cwd=tmp_path, **env)
     assert r.returncode == 0, r.stderr
     assert "Traceback" not in r.stderr
     assert _rows(tmp_path / "run") == serial_rows
