@@ -61,7 +61,7 @@ def _diff(want, got, path: str, out: list[str]) -> None:
         if not isinstance(got, list) or len(got) != len(want):
             out.append(f"{path}: {got!r} published, {list(want)!r} recomputed")
             return
-        for i, (x, y) in enumerate(zip(want, got)):
+        for i, (x, y) in enumerate(zip(want, got, strict=True)):
             _diff(x, y, f"{path}[{i}]", out)
     elif isinstance(want, float) and math.isnan(want):
         if not (got is None or (isinstance(got, float) and math.isnan(got))):
@@ -272,7 +272,8 @@ def test_the_untouched_copy_has_no_problem(copy):
 def test_a_hand_edited_table_cell_is_reported(copy, where):
     root, readme = copy
     path = readme if where == "README.md" else root / "summary.md"
-    arm = json.loads((root / "summary.json").read_text())["tasks"]["kitchen-microwave"]["arms"]["kitchen-microwave/planner"]
+    task = json.loads((root / "summary.json").read_text())["tasks"]["kitchen-microwave"]
+    arm = task["arms"]["kitchen-microwave/planner"]
     cell = f"{arm['final_mean']:.3f} ± {arm['final_se']:.3f}"
     text = path.read_text()
     assert text.count(cell) == 1
@@ -314,8 +315,10 @@ def test_a_dropped_arm_and_an_extra_field_are_reported(copy):
     summary["tasks"]["kitchen-slide-cabinet"]["arms"]["kitchen-slide-cabinet/ppo"]["final_median"] = 0.5
     _republish(root, readme, summary)
     problems = _problems(root, readme)
-    assert "summary.json:tasks.kitchen-hinge-cabinet.arms: ['kitchen-hinge-cabinet/sac'] recomputed but not published" in problems
-    assert "summary.json:tasks.kitchen-slide-cabinet.arms.kitchen-slide-cabinet/ppo: ['final_median'] published but not recomputed" in problems
+    assert ("summary.json:tasks.kitchen-hinge-cabinet.arms: ['kitchen-hinge-cabinet/sac'] recomputed "
+            "but not published") in problems
+    assert ("summary.json:tasks.kitchen-slide-cabinet.arms.kitchen-slide-cabinet/ppo: ['final_median'] published "
+            "but not recomputed") in problems
 
 
 def test_a_bootstrap_block_at_odds_with_the_rows_is_reported(copy):
@@ -326,5 +329,6 @@ def test_a_bootstrap_block_at_odds_with_the_rows_is_reported(copy):
     block["episodes_mean"] = 1.2
     _republish(root, readme, summary)
     problems = _problems(root, readme)
-    assert sum("bootstrap.per_seed[seed 2].episodes: 2 published" in p for p in problems) == 2, problems  # planner, bc-ppo
+    # reported twice: the planner arm's iteration-0 row and bc-ppo's (which clones the same demos) count 1
+    assert sum("bootstrap.per_seed[seed 2].episodes: 2 published" in p for p in problems) == 2, problems
     assert problems == [p for p in problems if "bootstrap" in p]
