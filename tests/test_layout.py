@@ -195,7 +195,8 @@ def test_apart(low, high):
     bad = []
     for m in sorted(FILES):
         if _under(m, low):
-            chain = _path(m, lambda t: _under(t, high))
+            # a subsystem's settings module is below both (the settings row): reaching it is no contact
+            chain = _path(m, lambda t: _under(t, high) and LAYERS[_rank(t)][0] != "settings")
             if chain:
                 bad.append(_chain(chain))
     assert not bad, f"{len(bad)} modules of {low} reach {high}:\n  " + "\n  ".join(bad)
