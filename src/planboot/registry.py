@@ -286,6 +286,7 @@ ENGINE_EXTRAS = MappingProxyType({"mujoco": "mujoco"})
 # [suite] name -> (its class, a ``planboot.suites.Suite``, or the class's "module:Class" path; the pip
 # extra that installs the suite, or None). Adding a suite is its module and one line here.
 _SUITES: dict[str, tuple[Any, str | None]] = {
+    "": ("planboot.suites.own:OwnSuite", None),  # planboot's own tasks: a task file without [suite]
     "kitchen": ("planboot.suites.kitchen:KitchenSuite", "kitchen"),
 }
 SUITES = MappingProxyType(_SUITES)
@@ -301,7 +302,7 @@ def suite(name: str) -> Any:
     from planboot.errors import TaskError  # (the bottom's one import of planboot, as in _check_name)
 
     if not isinstance(name, str) or name not in _SUITES:
-        raise TaskError(f"suite.name: got {name!r}; expected one of {', '.join(_SUITES)}")
+        raise TaskError(f"suite.name: got {name!r}; expected one of {', '.join(n for n in _SUITES if n)}")
     cls, extra = _SUITES[name]
     try:
         return _suite_instance(cls)

@@ -15,7 +15,7 @@ from planboot import registry, suites
 from planboot.errors import TaskError
 from planboot.sim.engine import Engine
 from planboot.sim.env import PlanbootEnv
-from planboot.suites.own import OWN
+from planboot.suites.own import OWN, OwnSuite
 from planboot.tasks.spec import load_task, task_from_dict, upgrade_task_dict, with_engine
 
 SRC = Path(__file__).resolve().parents[2] / "src" / "planboot"
@@ -97,6 +97,9 @@ class SlideSuite:
     def validate(self, task):
         if task.suite.settings.stiffness > 2:
             raise TaskError(f"suite.stiffness: got {task.suite.settings.stiffness!r}; expected at most 2")
+
+    def check_engine(self, task, engine):  # it runs only in its own env
+        raise TaskError(f"engine: got {engine!r}; task {task.name!r} runs in its suite's own env")
 
     def make_engine(self, task, *, gui=False):
         return SlideEngine(task, gui)
@@ -195,7 +198,8 @@ def test_the_engine_factory_rebuilds_the_suites_engine_after_a_fault(slide):
 
 def test_planboots_own_tasks_are_the_default_suite():
     t = load_task("drawer")
-    assert suites.of(t) is OWN and isinstance(OWN, suites.Suite) and t.suite.settings is None
+    assert type(suites.of(t)) is OwnSuite and suites.of(t) is suites.named("") and isinstance(OWN, suites.Suite)
+    assert t.suite.settings is None
     assert t.to_dict()["suite"] == {"name": ""}
     assert OWN.success_criterion(t).startswith("planboot: q_O within 10 %")
     assert OWN.source(t) == "" and list(OWN.object_position(t)) == list(t.object.base_position)

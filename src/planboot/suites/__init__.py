@@ -30,14 +30,13 @@ from __future__ import annotations
 from planboot import registry
 from planboot.sim.env import PlanbootEnv
 from planboot.suites.base import Suite
-from planboot.suites.own import OWN
 from planboot.tasks.spec import TaskSpec, load_task, with_engine
 
 
 def named(name: str) -> Suite:
     """The suite ``[suite] name`` names: planboot's own for ``""``, else ``registry.SUITES``'s (a
     :class:`~planboot.errors.TaskError` for an unknown or uninstalled one)."""
-    return OWN if name == "" else registry.suite(name)
+    return registry.suite(name)
 
 
 def of(task: TaskSpec) -> Suite:

@@ -56,8 +56,12 @@ class Suite(Protocol):
 
     def validate(self, task: "TaskSpec") -> None:
         """The suite's checks of a loaded task (its settings, the object's joint and grasp in its
-        model, the robot's start within its limits): one-line errors naming field, value and what is
-        accepted."""
+        model, the robot's start within its limits, the horizon: ``tasks.spec.validate_horizon``):
+        one-line errors naming field, value and what is accepted."""
+
+    def check_engine(self, task: "TaskSpec", engine: str) -> None:
+        """Refuse (a one-line :class:`~planboot.errors.TaskError`) simulating ``task`` on ``engine``
+        (``--engine``, one of ``registry.ENGINES``) where the suite runs only in its own env."""
 
     # -- the simulator --
     def make_engine(self, task: "TaskSpec", *, gui: bool = False) -> "Engine":

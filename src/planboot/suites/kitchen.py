@@ -42,6 +42,7 @@ import numpy as np
 
 from planboot.errors import TaskError
 from planboot.kinematics.object_model import ObjectModel, transform
+from planboot.tasks.spec import validate_horizon
 
 ENV_ID = "FrankaKitchen-v1"
 ARM_JOINTS = tuple(f"robot:panda0_joint{i}" for i in range(1, 8))
@@ -453,7 +454,12 @@ class KitchenSuite:
         return fill(data)
 
     def validate(self, task) -> None:
+        validate_horizon(task)
         validate(task)
+
+    def check_engine(self, task, engine: str) -> None:
+        raise TaskError(f"engine: got {engine!r}; task {task.name!r} runs in its suite's own env "
+                        f"(suite {task.suite.name!r}, on {task.sim.engine})")
 
     def make_engine(self, task, *, gui: bool = False) -> KitchenEngine:
         return KitchenEngine(task, gui=gui)

@@ -5,20 +5,23 @@ Its world is the task file's URDFs: the engine ``[sim] engine`` names (``sim.eng
 PyBullet or MuJoCo), the planner's PyBullet model (``planning.model.make_planner_model``), the
 object's kinematics from its URDF (``kinematics.object_model.ObjectModel.from_task``) and the arm's
 joints from the robot's (``planning.model.arm_joints``); its success is planboot's criterion on q_O.
-Its task file is checked by the task loader itself (``tasks.spec.validate_task``: the URDFs, their
-joints and links), so :meth:`OwnSuite.complete` and :meth:`OwnSuite.validate` add nothing.
+Its task file is checked by the spec's URDF checks (``tasks.spec.validate_urdf_task``: the rates, the
+horizon, the URDFs, their joints and links); :meth:`OwnSuite.complete` adds nothing, and it runs on
+every engine.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from planboot.kinematics.object_model import ObjectModel
-from planboot.planning.model import PlannerModel, arm_joints, make_planner_model
 from planboot.sim.engine import Engine, make_engine
-from planboot.tasks.spec import TaskSpec
+from planboot.tasks.spec import TaskSpec, validate_urdf_task
+
+if TYPE_CHECKING:
+    from planboot.planning.model import PlannerModel
 
 SUCCESS = "planboot: q_O within 10 % of the start-to-goal distance of the goal at the end"
 
@@ -33,18 +36,25 @@ class OwnSuite:
         return data
 
     def validate(self, task: TaskSpec) -> None:
-        return None
+        validate_urdf_task(task)
+
+    def check_engine(self, task: TaskSpec, engine: str) -> None:
+        return None  # any engine of registry.ENGINES
 
     def make_engine(self, task: TaskSpec, *, gui: bool = False) -> Engine:
         return make_engine(task, gui=gui)
 
-    def planner_model(self, task: TaskSpec, estimate: ObjectModel | None = None) -> PlannerModel:
+    def planner_model(self, task: TaskSpec, estimate: ObjectModel | None = None) -> "PlannerModel":
+        from planboot.planning.model import make_planner_model  # heavy: PyBullet (a task loads without it)
+
         return make_planner_model(task, estimate)
 
     def object_model(self, task: TaskSpec) -> ObjectModel:
         return ObjectModel.from_task(task)
 
     def arm_joints(self, task: TaskSpec) -> tuple[list[str], np.ndarray, np.ndarray]:
+        from planboot.planning.model import arm_joints  # heavy: PyBullet (a task loads without it)
+
         return arm_joints(task)
 
     def success_criterion(self, task: TaskSpec) -> str:

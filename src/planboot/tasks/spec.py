@@ -34,7 +34,6 @@ from pathlib import Path, PurePath
 from types import MappingProxyType
 from typing import Any, get_args, get_origin, get_type_hints
 
-import pybullet_data
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -330,6 +329,8 @@ class TaskSpec:
         local = (self.path.parent / p).resolve()
         if local.exists():
             return local
+        import pybullet_data  # optional here: only a path relative to it needs it
+
         return Path(pybullet_data.getDataPath()) / p
 
     def robot_urdf(self) -> Path:
@@ -619,7 +620,7 @@ def _build_suite(data: Any) -> SuiteSpec:
     if not isinstance(name, str):
         raise TaskError(f"suite.name: got {name!r}; expected a string")
     rest = {k: v for k, v in data.items() if k != "name"}
-    cls = registry.suite(name).settings if name else None
+    cls = registry.suite(name).settings
     if cls is None:
         if rest:
             key = sorted(rest)[0]
@@ -669,9 +670,7 @@ def load_task(name_or_path: str | Path, overrides: Mapping[str, Any] | Sequence[
     data = apply_overrides(data, given)
     data["path"] = path.resolve()
     with blamed_on_overrides(given, lambda: load_task(name_or_path)):
-        suite = _suite_of(data)
-        if suite is not None:  # the suite decides the robot, the scene and the rates (planboot.suites)
-            data = suite.complete(data)
+        data = _suite_of(data).complete(data)  # what the suite decides: the robot, the scene, the rates
         spec = _build(TaskSpec, data, "")
         validate_task(spec)
         return with_robot_defaults(spec)
@@ -679,16 +678,14 @@ def load_task(name_or_path: str | Path, overrides: Mapping[str, Any] | Sequence[
 
 def _suite_of(data: dict):
     """The suite a task file's ``[suite]`` table names (``registry.suite``: its settings, its
-    ``complete`` and ``validate``), None without one."""
-    table = data.get("suite")
-    if table is None:
-        return None
+    ``complete``, ``check_engine`` and ``validate``); planboot's own (``""``) without one."""
+    table = data.get("suite", {})
     if not isinstance(table, dict):
         raise TaskError(f"suite: got {table!r}; expected a table")
     name = table.get("name", "")
     if not isinstance(name, str):
         raise TaskError(f"suite.name: got {name!r}; expected a string")
-    return registry.suite(name) if name else None
+    return registry.suite(name)
 
 
 DEFAULT_ACCELERATION = 5.0  # rad/s² per joint when the task file gives none
@@ -730,9 +727,7 @@ def task_from_mapping(d: Mapping[str, Any], overrides: Mapping[str, Any] | Seque
         if not isinstance(data["name"], str):
             raise TaskError(f"name: got {data['name']!r}; expected a string")
         data["path"] = Path(data["path"]) if "path" in data else Path.cwd() / f"{data['name']}.toml"
-        suite = _suite_of(data)
-        if suite is not None:
-            data = suite.complete(data)
+        data = _suite_of(data).complete(data)
         spec = _build(TaskSpec, data, "")
         validate_task(spec)
         return with_robot_defaults(spec)
@@ -759,13 +754,12 @@ def with_engine(spec: TaskSpec, engine: str | None) -> TaskSpec:
         return spec
     if engine not in ENGINES:
         raise TaskError(f"engine: got {engine!r}; expected one of {', '.join(ENGINES)}")
-    if spec.suite.name:
-        raise TaskError(f"engine: got {engine!r}; task {spec.name!r} runs in its suite's own env "
-                        f"(suite {spec.suite.name!r}, on {spec.sim.engine})")
+    registry.suite(spec.suite.name).check_engine(spec, engine)
     return dataclasses.replace(spec, sim=dataclasses.replace(spec.sim, engine=engine))
 
 
-def _validate_horizon(spec: TaskSpec) -> None:
+def validate_horizon(spec: TaskSpec) -> None:
+    """The horizon is a whole number of control steps, at least one (every suite's check)."""
     steps = spec.horizon / spec.control_dt
     if not math.isfinite(steps) or round(steps) < 1:
         raise TaskError(f"horizon: got {spec.horizon!r}; expected a finite number of control steps, at least one "
@@ -790,16 +784,18 @@ def validate_task(spec: TaskSpec) -> None:
     spec.mlp.check("mlp")
     spec.pi2cma.check("pi2cma")
     spec.safety.check("safety")
-    if spec.suite.name:  # the suite's scene: its own checks (registry.suite)
-        _validate_horizon(spec)
-        registry.suite(spec.suite.name).validate(spec)
-        return
-    spec.sim.check("sim")  # (a suite's rates and engine are its own)
-    _validate_horizon(spec)
-    _check_assets(spec)
+    registry.suite(spec.suite.name).validate(spec)  # the scene's checks: its suite's (own: validate_urdf_task)
 
 
-def _check_assets(spec: TaskSpec) -> None:
+def validate_urdf_task(spec: TaskSpec) -> None:
+    """The checks of a task of planboot's own (URDF files; ``suites.own.OwnSuite.validate``): the
+    simulator's rates, the horizon, and the assets (:func:`check_assets`)."""
+    spec.sim.check("sim")
+    validate_horizon(spec)
+    check_assets(spec)
+
+
+def check_assets(spec: TaskSpec) -> None:
     """Every URDF the task names exists and parses; the arm (with its tool) and the object match them."""
     files = [("robot.urdf", spec.robot.urdf), ("object.urdf", spec.object.urdf)]
     if spec.robot.tool:
