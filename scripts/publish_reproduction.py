@@ -37,6 +37,11 @@ import json
 import shutil
 from pathlib import Path
 
+from planboot.experiments.report import bootstrap_means
+from planboot.experiments.reproduce import results_table
+from planboot.experiments.store import RunStore
+from planboot.io import atomic_write_json
+
 NOTES = "<!-- notes -->"
 
 
@@ -51,8 +56,6 @@ def main() -> None:
     ap.add_argument("--marker", default="reproduction-table", help="the README's table markers' name")
     args = ap.parse_args()
     src, dest = args.run_dir, args.dest
-    from planboot.io import atomic_write_json
-
     summary = json.loads((src / "summary.json").read_text())
     old = json.loads((dest / "summary.json").read_text()) if (dest / "summary.json").exists() else None
     notes = ""
@@ -94,8 +97,6 @@ def copy_resume_state(src: Path, dest: Path, unfinished: list[dict]) -> None:
     """Copy, from task directory ``src`` to ``dest``, the checkpoint of each ``unfinished`` run
     (the summary's ``incomplete`` entries) at its last stored row: what a resume goes on from.
     Finished runs are skipped on a resume, so theirs are not copied (an SAC run's is 30 MB)."""
-    from planboot.experiments.store import RunStore
-
     have, out = RunStore(src), RunStore(dest)
     last_of: dict[tuple[str, int], int] = {}
     for x in have.rows() if unfinished else ():  # read once, not once per run
@@ -113,8 +114,6 @@ def carry_bootstrap(summary: dict, old: dict) -> dict[str, list[int]]:
     """Fill, in ``summary`` (in place), each arm's ``bootstrap`` block with ``old``'s entries for
     the seeds it lists as ``missing`` (their demonstrations are not in the run directory). Returns
     the seeds carried over, per arm; they are also listed in the block's ``carried_over``."""
-    from planboot.experiments.runner import bootstrap_means
-
     carried = {}
     for name, task in summary["tasks"].items():
         for key, arm in task["arms"].items():
@@ -138,8 +137,6 @@ def carry_bootstrap(summary: dict, old: dict) -> dict[str, list[int]]:
 
 def write_table(readme: Path, summary: dict, marker: str = "reproduction-table") -> None:
     """Replace the lines between README's ``marker`` lines by ``results_table(summary)``."""
-    from planboot.experiments.reproduce import results_table
-
     text = readme.read_text()
     start, end = f"<!-- {marker} -->\n", f"<!-- /{marker} -->\n"
     if text.count(start) != 1 or text.count(end) != 1:

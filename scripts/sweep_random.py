@@ -26,7 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from planboot.experiments.executors import execute
-from planboot.experiments.runner import Experiment, jobs_of, start_run
+from planboot.experiments.run_config import Experiment
+from planboot.experiments.runner import jobs_of, start_run
 from planboot.experiments.store import RunStore
 from planboot.planning.robot_path import quiet_ompl
 from planboot.tasks.spec import load_task

@@ -2,8 +2,8 @@
 
 import io
 
-from planboot.experiments import runner
-from planboot.experiments.runner import Progress
+from planboot.experiments import progress
+from planboot.experiments.progress import Progress
 
 
 class Clock:
@@ -16,7 +16,7 @@ class Clock:
 
 def test_eta_uses_the_work_done_not_the_iteration_count(monkeypatch):
     clock = Clock()
-    monkeypatch.setattr(runner.time, "monotonic", clock)
+    monkeypatch.setattr(progress.time, "monotonic", clock)
     out = io.StringIO()
     p = Progress(100, "reproduce", stream=out)
     p.update(0, "runs 0/4 done", work_done=0.0)
@@ -30,7 +30,7 @@ def test_eta_uses_the_work_done_not_the_iteration_count(monkeypatch):
 
 def test_a_resumed_display_counts_from_where_it_started(monkeypatch):
     clock = Clock()
-    monkeypatch.setattr(runner.time, "monotonic", clock)
+    monkeypatch.setattr(progress.time, "monotonic", clock)
     out = io.StringIO()
     p = Progress(10, "drawer", stream=out)
     p.update(5)  # half was done before this process started

@@ -28,9 +28,11 @@ from pathlib import Path
 
 from planboot.errors import ConfigError
 from planboot.experiments.executors import execute
-from planboot.experiments.runner import (
-    Experiment, Progress, finish_run, jobs_of, make_experiment, plural, run_job, start_run, stored_rows,
-)
+from planboot.experiments.jobs import run_job
+from planboot.experiments.progress import Progress, plural, stored_rows
+from planboot.experiments.report import finish_run
+from planboot.experiments.run_config import Experiment, make_experiment
+from planboot.experiments.runner import jobs_of, start_run
 from planboot.experiments.stats import REFERENCE, THRESHOLD, bootstrap_settings, compare_inits, estimate_text
 from planboot.experiments.store import RunStore
 from planboot.io import atomic_write_bytes, atomic_write_json

@@ -1,0 +1,98 @@
+"""The demonstrations of a run directory: where each arm's live, which planning seed each run seed
+plans with, planning them (Algorithm 2) or reading recorded ones, and the lines that report them.
+
+A fitted arm's :class:`~planboot.planning.demos.DemoSet` is planned (or read) once and saved in the
+run directory, so a resumed run fits the same demonstrations again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from planboot.experiments.ppb import collect_demos, horizon_line, recorded_demos
+from planboot.experiments.run_config import Experiment
+from planboot.planning.demos import DemoSet
+from planboot.registry import DEMO_SOURCE
+from planboot.robot.bags import import_line, read_demos
+from planboot.tasks.spec import TaskSpec
+
+
+DEMO_DIRS = {"planner": "demos", "demo": "demos_recorded"}  # where each fitted arm's DemoSet lives
+SEED_STRIDE = 1000  # planning seeds of run seed s: planning.seed + SEED_STRIDE s + k (k < demos.n <= 1000)
+
+
+def demo_dir(out: str | Path, task: TaskSpec, init: str, seed: int) -> Path | None:
+    """Where the demonstrations of (init, seed) live in run directory ``out``: ``demos/seed_<s>/``
+    for the planner arm (each seed plans its own), ``demos/`` when ``demos.shared`` is set,
+    ``demos_recorded/`` for recorded ones (``--init demo:FILE``); None for an arm without demos."""
+    source = DEMO_SOURCE.get(init)  # bc-ppo clones the planner arm's demos
+    if source is None:
+        return None
+    root = Path(out) / DEMO_DIRS[source]
+    return root / f"seed_{seed}" if source == "planner" and not task.demos.shared else root
+
+
+def task_for_seed(task: TaskSpec, seed: int) -> TaskSpec:
+    """The task as run seed ``seed``'s planner sees it: planning seed ``planning.seed + 1000 seed``
+    (unchanged for seed 0, and for every seed when ``demos.shared`` is set)."""
+    if task.demos.shared or seed == 0:
+        return task
+    return dataclasses.replace(task, planning=dataclasses.replace(
+        task.planning, seed=task.planning.seed + SEED_STRIDE * int(seed)))
+
+
+def plan_demos(task: TaskSpec, root: Path, log=print) -> DemoSet:
+    """Algorithm 2, ``task.demos.n`` times, each demo executed in the simulator (``ppb.collect_demos``);
+    saved into ``root`` (its ``report.json``, written last, marks the set complete)."""
+    ds = collect_demos(task, log=log)
+    ds.save(root)
+    return ds
+
+
+def demo_lines(ds: DemoSet, label: str = "") -> list[str]:
+    """What planning and executing a DemoSet gave, one line per kept demo (``plan`` and ``run`` print it)."""
+    lines = []
+    for demo, ex in zip(ds.demos, (e for e in ds.report["executed"] if e["demo"] in ds.report["kept"])):
+        st = demo.report["stages"]
+        lines.append(f"  {label}demo {demo.report['index']}: " + ", ".join(f"{k} {v['seconds']:.2f}s" for k, v in st.items())
+                     + f"; reached {100 * demo.report['reached_fraction']:.0f}% of the object path"
+                     f" ({demo.report['stop_reason']}), {demo.duration:.2f}s long;"
+                     f" executed: object {100 * ex['executed_progress']:.0f}% of the way")
+    if ds.report["dropped"]:
+        lines.append(f"  {label}kept {len(ds.demos)} of {ds.report['planned']} demonstrations")
+    diagnosed = [d for d in ds.demos if d.report.get("diagnosis")]
+    if diagnosed:  # why the first of them stopped short, and what to change (the others stop alike)
+        d = diagnosed[0]
+        lines.append(f"  {label}demo {d.report['index']}: {d.report['diagnosis']}")
+    warn = horizon_line(ds.report.get("longer_than_horizon", []), ds.report.get("horizon", 0.0), label)
+    if warn:
+        lines.append(f"  {warn}")
+    return lines
+
+
+def prepare_demos(exp: Experiment, out: Path, log=print) -> None:
+    """With ``demos.shared``: plan and execute the demonstrations once, for every seed, and keep them
+    in the run directory. (Otherwise each seed's run plans its own: ``jobs.run_one``.)"""
+    task = exp.resolved_task()
+    root = demo_dir(out, task, "planner", 0)
+    if DemoSet.exists(root):
+        return
+    log(f"planning {task.demos.n} demonstration{'s' if task.demos.n > 1 else ''} for {task.name}, shared by "
+        "every seed (Algorithm 2) ...")
+    for line in demo_lines(plan_demos(task, root, log=log)):
+        log(line)
+
+
+def prepare_recorded_demos(exp: Experiment, out: Path, log=print) -> None:
+    """Read, validate and execute the recorded demonstrations once (``--init demo:FILE``: a demo
+    file, or a ROS bag imported with ``robot.bags``' defaults)."""
+    root = out / DEMO_DIRS["demo"]
+    if DemoSet.exists(root):
+        return
+    task = exp.resolved_task()
+    demos = read_demos(exp.demo_file, task)
+    log(f"recorded demonstrations for {task.name}: {len(demos)} from {exp.demo_file}")
+    if "bag" in demos[0].report:  # a ROS bag, imported with the defaults: what the import did
+        log(f"  {import_line(demos[0].report['bag'])}")
+    recorded_demos(task, demos, log).save(root)
