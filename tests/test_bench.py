@@ -91,3 +91,43 @@ def test_kitchen_wrapper_measured_against_the_bare_suite_env():
     assert math.isfinite(r["kitchen_env_steps_per_s"]) and r["kitchen_env_steps_per_s"] > 0
     assert math.isfinite(r["kitchen_suite_steps_per_s"]) and r["kitchen_suite_steps_per_s"] > 0
     assert 0 < r["kitchen_env_ratio"] < 1.5
+
+
+class _Env:
+    def __init__(self, task, closed):
+        self.closed = closed
+
+    def close(self):
+        self.closed.append(True)
+
+
+class _FailingFit:
+    def __init__(self, task, env):
+        pass
+
+    def init_policy(self, init, demos, seed):
+        raise RuntimeError("the fit failed")
+
+
+def test_the_shared_set_up_closes_its_env_whatever_happens(monkeypatch):
+    """planner_learner (every rollout figure's set-up) closes the env when the fit fails, when the
+    measurement fails, and when it ends."""
+    closed = []
+    monkeypatch.setattr(benchmarks, "PlanbootEnv", lambda task: _Env(task, closed))
+    with pytest.raises(RuntimeError, match="the fit failed"):
+        with benchmarks.planner_learner("task", demos=[], make=_FailingFit):
+            pass
+    assert closed == [True]
+
+    class Fit(_FailingFit):
+        def init_policy(self, init, demos, seed):
+            assert (init, demos, seed) == ("planner", ["d"], 0)
+
+    with pytest.raises(ZeroDivisionError):
+        with benchmarks.planner_learner("task", demos=["d"], make=Fit) as (learner, env):
+            assert isinstance(learner, Fit) and env.closed is closed and closed == [True]
+            1 / 0
+    assert closed == [True, True]
+    with benchmarks.planner_learner("task", demos=["d"], make=Fit):
+        pass
+    assert closed == [True, True, True]

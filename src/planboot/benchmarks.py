@@ -62,14 +62,35 @@ medians of the repeats; a ratio is the median of the repeats' ratios (:func:`sid
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import json
 import multiprocessing as mp
+import os
 import platform
 import statistics
+import subprocess
+import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
+
+from planboot.errors import TaskError
+from planboot.experiments.learners import DMPLearner, make_learner
+from planboot.experiments.ppb import collect_demos
+from planboot.experiments.rollouts import EXPLORATION, generator, track
+from planboot.io import atomic_write_json
+from planboot.planning.demos import initial_mp_demo, initial_mp_demos
+from planboot.planning.robot_path import quiet_ompl
+from planboot.policies.dmp import DMP, DMPConfig
+from planboot.robot.interface import RobotEnv, SimRobot
+from planboot.robot.network import RemoteRobot
+from planboot.sim.engine import engine_class, make_engine
+from planboot.sim.env import PlanbootEnv
+from planboot.suites import kitchen
+from planboot.tasks.spec import load_task, with_engine
 
 TASKS = ("drawer", "microwave", "tball")
 
@@ -102,41 +123,45 @@ class StepTimer:
 
 
 def _task(name: str, engine: str | None):
-    from planboot.tasks.spec import load_task, with_engine
-
     return with_engine(load_task(name), engine)
+
+
+@contextlib.contextmanager
+def planner_learner(task, demos=None, make=DMPLearner) -> Iterator[tuple]:
+    """The set-up every rollout figure shares: ``task``'s env and a learner (``make(task, env)``:
+    a ``DMPLearner`` by default) fitted to its planner demos (``demos``, or planned and executed
+    now), yielded as ``(learner, env)``; the env is closed on leaving, whatever happened."""
+    demos = collect_demos(task, log=lambda *a: None) if demos is None else demos
+    env = PlanbootEnv(task)
+    try:
+        learner = make(task, env)
+        learner.init_policy("planner", demos, 0)
+        yield learner, env
+    finally:
+        env.close()
 
 
 def engine_and_env(quick: bool, engine: str | None = None) -> dict:
     """DMP rollouts in the drawer env, with the time inside the engine's ``step`` measured in the same
     rollouts: the engine's limit for exactly these states (the arm moving, the hook in contact)."""
-    from planboot.experiments.learners import DMPLearner
-    from planboot.experiments.ppb import collect_demos
-    from planboot.experiments.rollouts import EXPLORATION, generator
-    from planboot.sim.env import PlanbootEnv
-
     task = _task("drawer", engine)
-    demos = collect_demos(task, log=lambda *a: None)
-    env = PlanbootEnv(task)
-    learner = DMPLearner(task, env)
-    learner.init_policy("planner", demos, 0)
-    thetas = learner.search.ask(generator(0, "planner", EXPLORATION, 0))[: 3 if quick else 10]
-    n_phys = len(thetas) * task.n_steps * task.substeps
-    timer = StepTimer(env.engine)
-    learner.rollout(thetas[:1])  # warm-up
-    totals, insides = [], []
-    for _ in range(3 if quick else 5):
-        timer.seconds = 0.0
+    with planner_learner(task) as (learner, env):
+        thetas = learner.search.ask(generator(0, "planner", EXPLORATION, 0))[: 3 if quick else 10]
+        n_phys = len(thetas) * task.n_steps * task.substeps
+        timer = StepTimer(env.engine)
+        learner.rollout(thetas[:1])  # warm-up
+        totals, insides = [], []
+        for _ in range(3 if quick else 5):
+            timer.seconds = 0.0
+            t = time.perf_counter()
+            learner.rollout(thetas)
+            totals.append(time.perf_counter() - t)
+            insides.append(timer.seconds)
+        # context: the same scene idle (no motion, no contact) is cheaper to step
+        env.engine.reset()
         t = time.perf_counter()
-        learner.rollout(thetas)
-        totals.append(time.perf_counter() - t)
-        insides.append(timer.seconds)
-    # context: the same scene idle (no motion, no contact) is cheaper to step
-    env.engine.reset()
-    t = time.perf_counter()
-    timer._step(n_phys)  # the engine's own step, unwrapped
-    idle = n_phys / (time.perf_counter() - t)
-    env.close()
+        timer._step(n_phys)  # the engine's own step, unwrapped
+        idle = n_phys / (time.perf_counter() - t)
     total, engine = statistics.median(totals), statistics.median(insides)
     return {"engine_steps_per_s": n_phys / engine, "env_physics_steps_per_s": n_phys / total,
             "env_ratio": engine / total, "engine_idle_scene_steps_per_s": idle}
@@ -146,17 +171,11 @@ _WORKER = {}
 
 
 def _init_worker(task_name: str, engine: str | None = None) -> None:
-    from planboot.experiments.learners import DMPLearner
-    from planboot.experiments.ppb import collect_demos
-    from planboot.planning.robot_path import quiet_ompl
-    from planboot.sim.env import PlanbootEnv
-
+    """A pool worker's learner, kept (and its env closed) until the worker exits."""
     quiet_ompl()  # a spawned worker starts with OMPL's chatty default, as the CLI does
-    task = _task(task_name, engine)
-    env = PlanbootEnv(task)
-    learner = DMPLearner(task, env)
-    learner.init_policy("planner", collect_demos(task, log=lambda *a: None), 0)
-    _WORKER["learner"] = learner
+    stack = contextlib.ExitStack()
+    _WORKER["learner"], _ = stack.enter_context(planner_learner(_task(task_name, engine)))
+    _WORKER["stack"] = stack
 
 
 def _rollout_costs(thetas):
@@ -164,13 +183,10 @@ def _rollout_costs(thetas):
 
 
 def rollout_speedup(quick: bool, engine: str | None = None) -> dict:
-    from planboot.experiments.rollouts import EXPLORATION, generator
-
-    _init_worker("drawer", engine)
-    learner = _WORKER["learner"]
-    thetas = learner.search.ask(generator(0, "planner", EXPLORATION, 0))
     reps = 2 if quick else 5
-    serial = _timed(lambda: _rollout_costs(thetas), reps)
+    with planner_learner(_task("drawer", engine)) as (learner, _):
+        thetas = learner.search.ask(generator(0, "planner", EXPLORATION, 0))
+        serial = _timed(lambda: learner.rollout(thetas).costs, reps)
     ctx = mp.get_context("spawn")
     with ctx.Pool(2, initializer=_init_worker, initargs=("drawer", engine)) as pool:
         half = len(thetas) // 2
@@ -181,9 +197,6 @@ def rollout_speedup(quick: bool, engine: str | None = None) -> dict:
 
 def plan_seconds(quick: bool, engine: str | None = None) -> dict:
     """(The planner's model does not depend on the engine.)"""
-    from planboot.planning.demos import initial_mp_demo
-    from planboot.tasks.spec import load_task
-
     out = {}
     for name in TASKS:
         task = load_task(name)
@@ -193,39 +206,28 @@ def plan_seconds(quick: bool, engine: str | None = None) -> dict:
 
 def learning_overhead(quick: bool, engine: str | None = None) -> dict:
     """Fraction of one update's wall time spent outside the engine's step, per task."""
-    import dataclasses
-
-    from planboot.experiments.learners import make_learner
-    from planboot.experiments.ppb import collect_demos
-    from planboot.sim.env import PlanbootEnv
-
     out = {}
     for name in TASKS:
         task = _task(name, engine)
         if quick:
             task = dataclasses.replace(task, search=dataclasses.replace(task.search, rollouts=4))
-        demos = collect_demos(task, log=lambda *a: None)
-        env = PlanbootEnv(task)
-        learner = make_learner(task, env)
-        learner.init_policy("planner", demos, 0)
-        timer = StepTimer(env.engine)
-        learner.update(0, "planner", 0)  # warm-up (first-call costs)
-        timer.seconds = 0.0
-        t = time.perf_counter()
-        learner.update(0, "planner", 1)
-        total = time.perf_counter() - t
+        with planner_learner(task, make=make_learner) as (learner, env):
+            timer = StepTimer(env.engine)
+            learner.update(0, "planner", 0)  # warm-up (first-call costs)
+            timer.seconds = 0.0
+            t = time.perf_counter()
+            learner.update(0, "planner", 1)
+            total = time.perf_counter() - t
         out[name] = 1.0 - timer.seconds / total
-        env.close()
     return {"learning_overhead_fraction": out}
 
 
 def dmp_vs_movement_primitives(quick: bool) -> dict:
     try:
-        from movement_primitives.dmp import DMP as MPDMP
+        from movement_primitives.dmp import DMP as MPDMP  # optional: the bench extra
     except ImportError:
         return {"dmp_vs_movement_primitives": None,
                 "dmp_vs_movement_primitives_note": "movement_primitives not installed (pip install 'planboot[bench]')"}
-    from planboot.policies.dmp import DMP, DMPConfig
 
     rng = np.random.default_rng(0)
     d, k, dt, n = 7, 20, 1.0 / 60.0, 300
@@ -273,10 +275,6 @@ CLOCK = time.thread_time
 
 def with_collision(task, collision: str):
     """``task`` on MuJoCo with ``[sim.mujoco] collision = collision``."""
-    import dataclasses
-
-    from planboot.tasks.spec import with_engine
-
     task = with_engine(task, "mujoco")
     return dataclasses.replace(task, sim=dataclasses.replace(
         task.sim, mujoco=dataclasses.replace(task.sim.mujoco, collision=collision)))
@@ -284,9 +282,6 @@ def with_collision(task, collision: str):
 
 def mujoco_unavailable() -> str | None:
     """Why the MuJoCo engine cannot be built here (its one-line install hint), or None."""
-    from planboot.errors import TaskError
-    from planboot.sim.engine import engine_class
-
     try:
         engine_class("mujoco")
     except TaskError as e:
@@ -324,20 +319,13 @@ def side_by_side(task_name: str, rollouts: int, repeats: int) -> dict:
     the tracking controller, as ``env_ratio`` counts it). A repeat sums them over the rollouts. Per
     config the medians of the repeats, and per MuJoCo config the median of the repeats'
     PyBullet-over-MuJoCo ratios of each."""
-    from planboot.experiments.learners import DMPLearner
-    from planboot.experiments.ppb import collect_demos
-    from planboot.experiments.rollouts import EXPLORATION, generator
-    from planboot.sim.env import PlanbootEnv
-
     task = _task(task_name, "bullet")
     demos = collect_demos(task, log=lambda *a: None)
     configs = {"bullet": task, **{c: with_collision(task, c) for c in COLLISIONS}}
     runs = {}
-    try:
+    with contextlib.ExitStack() as stack:  # every env closed, whatever happens
         for label, t in configs.items():
-            env = PlanbootEnv(t)
-            learner = DMPLearner(t, env)
-            learner.init_policy("planner", demos, 0)
+            learner, env = stack.enter_context(planner_learner(t, demos))
             # the engine's step inside the env's: the env's timers include the engine's
             timers = (StepTimer(env.engine, CLOCK), CallTimer(env, "step", CLOCK), CallTimer(env, "reset", CLOCK))
             runs[label] = (learner, timers, env)
@@ -364,9 +352,6 @@ def side_by_side(task_name: str, rollouts: int, repeats: int) -> dict:
                 times[label]["rollout"].append(rollout[label])
                 times[label]["engine"].append(engine.seconds)
                 times[label]["env"].append(step.seconds + reset.seconds)
-    finally:
-        for _, _, env in runs.values():
-            env.close()
 
     out = {"rollouts": len(thetas), "repeats": repeats, "physics_steps": n_phys}
     for label, t in times.items():
@@ -384,33 +369,16 @@ def side_by_side(task_name: str, rollouts: int, repeats: int) -> dict:
 def mujoco_breakdown(task_name: str, collision: str = "mesh") -> dict:
     """Where MuJoCo's time goes in one of the task's DMP rollouts (the first PI²-CMA sample): the
     MuJoCo engine's own breakdown (``MujocoEngine.breakdown``, ``planboot.sim.mujoco.profile``)."""
-    from planboot.experiments.learners import DMPLearner
-    from planboot.experiments.ppb import collect_demos
-    from planboot.experiments.rollouts import EXPLORATION, generator
-    from planboot.sim.env import PlanbootEnv
-
     task = _task(task_name, "bullet")
-    demos = collect_demos(task, log=lambda *a: None)
-    t = with_collision(task, collision)
-    env = PlanbootEnv(t)
-    try:
-        learner = DMPLearner(t, env)
-        learner.init_policy("planner", demos, 0)
+    demos = collect_demos(task, log=lambda *a: None)  # planned and executed on PyBullet, as side_by_side's
+    with planner_learner(with_collision(task, collision), demos) as (learner, env):
         theta = learner.search.ask(generator(0, "planner", EXPLORATION, 0))[:1]
-        out = {"collision": collision, **env.engine.breakdown(lambda: learner.rollout(theta))}
-    finally:
-        env.close()
-    return out
+        return {"collision": collision, **env.engine.breakdown(lambda: learner.rollout(theta))}
 
 
 def demo_outcomes(tasks=TASKS) -> dict:
     """Each task's noise-free planner demo tracked on PyBullet and on MuJoCo (each collision kind):
     q_O at the end (README, "Two engines"), and for a free object whether it left its rest."""
-    import dataclasses
-
-    from planboot.planning.demos import initial_mp_demos
-    from planboot.sim.engine import make_engine
-
     out = {}
     for name in tasks:
         task = _task(name, "bullet")
@@ -462,28 +430,23 @@ def robot_overhead(quick: bool, engine: str | None = None) -> dict:
     ``planboot robot-server`` in another process on localhost, episode by episode in turn; wall time
     (the client waits on the socket while the server simulates). ``None`` with a note without pyzmq."""
     try:
-        import zmq  # noqa: F401
+        import zmq  # noqa: F401  (optional: the robot extra; only whether it is there)
     except ImportError as e:
         return {"robot_local_vs_direct": None, "robot_tcp_vs_local": None, "robot_note": f"{type(e).__name__}: {e}"}
-    import subprocess
-    import sys
-
-    from planboot.experiments.ppb import collect_demos
-    from planboot.experiments.rollouts import track
-    from planboot.robot.interface import RobotEnv, SimRobot
-    from planboot.robot.network import RemoteRobot
-    from planboot.sim.env import PlanbootEnv
-
     task = _task("drawer", engine)
     demo = collect_demos(task, log=lambda *a: None).demos[0]
     y, yd = demo.sample(np.arange(task.n_steps) * task.control_dt)
     gain = task.sim.tracking_gain
-    server = subprocess.Popen([sys.executable, "-m", "planboot.cli", "robot-server", "drawer", "--port", "0",
-                               "--engine", task.sim.engine], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    direct, local, remote = PlanbootEnv(task), RobotEnv(SimRobot(task), task), None
-    try:
+    with contextlib.ExitStack() as stack:  # the server stopped and every env closed, whatever happens
+        server = subprocess.Popen([sys.executable, "-m", "planboot.cli", "robot-server", "drawer", "--port", "0",
+                                   "--engine", task.sim.engine], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                  text=True)
+        stack.callback(server.communicate, timeout=30)
+        stack.callback(server.terminate)
+        direct = stack.enter_context(contextlib.closing(PlanbootEnv(task)))
+        local = stack.enter_context(contextlib.closing(RobotEnv(SimRobot(task), task)))
         endpoint = server.stdout.readline().split(" on ")[1].split(";")[0]
-        remote = RobotEnv(RemoteRobot(endpoint), task)
+        remote = stack.enter_context(contextlib.closing(RobotEnv(RemoteRobot(endpoint), task)))
         ratios_local, ratios_tcp = [], []
         for _ in range(3 if quick else 10):
             t0 = time.perf_counter()
@@ -495,12 +458,6 @@ def robot_overhead(quick: bool, engine: str | None = None) -> dict:
             t3 = time.perf_counter()
             ratios_local.append((t2 - t1) / (t1 - t0))
             ratios_tcp.append((t3 - t2) / (t2 - t1))
-    finally:
-        for env in (direct, local, remote):
-            if env is not None:
-                env.close()
-        server.terminate()
-        server.communicate(timeout=30)
     return {"robot_local_vs_direct": statistics.median(ratios_local), "robot_tcp_vs_local": statistics.median(ratios_tcp)}
 
 
@@ -508,20 +465,14 @@ def kitchen_env(quick: bool, engine: str | None = None) -> dict:
     """The kitchen wrapper's env steps per second against the suite's env stepped bare (zero
     action), episode by episode in turn, in CPU time (``CLOCK``)."""
     try:
-        from planboot.suites import kitchen
-        from planboot.tasks.spec import load_task
-
         task = load_task("kitchen-microwave")
     except Exception as e:  # gymnasium-robotics (or mujoco) missing: the key says so
         return {"kitchen_env_ratio": None, "kitchen_note": f"{type(e).__name__}: {e}"}
-    from planboot.sim.env import PlanbootEnv
-
-    env = PlanbootEnv(task)
-    bare = kitchen.make_suite_env(task.suite, task.n_steps + 1)
     zero7, zero9 = np.zeros(7), np.zeros(9)
     n = task.n_steps
     ours, theirs = [], []
-    try:
+    with contextlib.closing(PlanbootEnv(task)) as env, \
+            contextlib.closing(kitchen.make_suite_env(task.suite, task.n_steps + 1)) as bare:
         for _ in range(2 if quick else 5):
             t = CLOCK()
             env.reset()
@@ -533,9 +484,6 @@ def kitchen_env(quick: bool, engine: str | None = None) -> dict:
             for _ in range(n):
                 bare.step(zero9)
             theirs.append(n / (CLOCK() - t))
-    finally:
-        env.close()
-        bare.close()
     a, b = statistics.median(ours), statistics.median(theirs)
     return {"kitchen_env_ratio": a / b, "kitchen_env_steps_per_s": a, "kitchen_suite_steps_per_s": b}
 
@@ -547,8 +495,6 @@ TARGETS = {"env_ratio": 0.7, "rollout_speedup_2_workers": 1.7, "plan_seconds": 1
 
 def run(quick: bool = False, log=print, engine: str | None = None) -> dict:
     """Every figure; ``engine`` overrides each task's ``[sim] engine``."""
-    import os
-
     out = {"machine": {"python": platform.python_version(), "platform": platform.platform(),
                        "cpus": os.cpu_count(), "processor": platform.processor()}, "quick": quick,
            "engine": engine or _task("drawer", None).sim.engine}
@@ -615,7 +561,6 @@ def mujoco_rows(r: dict) -> list[tuple[str, str, str, str]]:
 
 
 def write_json(r: dict, path: str | Path) -> None:
-    from planboot.io import atomic_write_json
-
+    """The figures as JSON at ``path`` (atomically), read back to check they parse."""
     atomic_write_json(Path(path), r)
     json.loads(Path(path).read_text())
