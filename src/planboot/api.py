@@ -25,17 +25,29 @@ from os import PathLike
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from planboot.errors import ConfigError, RunDirectoryError, TaskError
+from planboot.errors import ConfigError, PlanbootError, RunDirectoryError, TaskError
+from planboot.experiments.plots import curves, object_axis
+from planboot.experiments.rollouts import replay_demo
+from planboot.experiments.run_config import make_experiment, plan_out
+from planboot.experiments.store import RunStore
+from planboot.planning.demo_file import DemoFileError, write_demo_file
+from planboot.registry import DEMO_SOURCE, INITS, RECORDED, method_label
+from planboot.sim.engine import engine_class
+from planboot.sim.env import PlanbootEnv, StandardEnv
+from planboot.tasks.spec import (
+    TaskSpec, builtin_tasks, load_task as load_file, task_from_dict, task_from_mapping, with_engine,
+)
 
-if TYPE_CHECKING:  # imported when used: torch and the engines load only when needed
+# The planner's modules (Algorithm 2, and Algorithm 1 and the runner, which plan demos) load PyBullet
+# and SciPy: each function that needs them imports them (``# heavy: the planner``), so that
+# ``import planboot`` and ``load_task`` load no engine (tests/test_api.py checks it).
+if TYPE_CHECKING:
     from planboot.experiments.ppb import IterationResult
-    from planboot.planning.demos import DemoSet
-    from planboot.sim.env import PlanbootEnv, StandardEnv
-    from planboot.tasks.spec import TaskSpec
+    from planboot.planning.demos import Demo, DemoSet
 
 
 # ---------------------------------------------------------------------------------------------- tasks
-def load_task(task: Any, *, overrides: Sequence[str] | Mapping[str, Any] = (), engine: str | None = None) -> "TaskSpec":
+def load_task(task: Any, *, overrides: Sequence[str] | Mapping[str, Any] = (), engine: str | None = None) -> TaskSpec:
     """Load and validate a task.
 
     Parameters
@@ -61,8 +73,6 @@ def load_task(task: Any, *, overrides: Sequence[str] | Mapping[str, Any] = (), e
     TaskError
         Naming the key, the value and what is accepted (unknown keys are errors).
     """
-    from planboot.tasks.spec import TaskSpec, load_task as load_file, task_from_dict, task_from_mapping, with_engine
-
     if isinstance(task, TaskSpec):
         spec = task_from_dict(task.to_dict(), overrides) if overrides else task
     elif isinstance(task, Mapping):
@@ -77,7 +87,7 @@ def load_task(task: Any, *, overrides: Sequence[str] | Mapping[str, Any] = (), e
 
 # ------------------------------------------------------------------------------------- Algorithm 2
 def plan_demos(task: Any, *, n: int | None = None, seed: int | None = None,
-               log: Callable[[str], None] | None = None) -> "DemoSet":
+               log: Callable[[str], None] | None = None) -> DemoSet:
     """Plan demonstrations (Algorithm 2) and execute each in the simulator.
 
     Each demo plans a path in the object's configuration space (OMPL), estimates a grasp, maps the
@@ -109,9 +119,9 @@ def plan_demos(task: Any, *, n: int | None = None, seed: int | None = None,
     PlanningError
         With the stage that failed (``object_plan``, ``grasp``, ``robot_path``) when no demo survives.
     """
-    from planboot.experiments.ppb import collect_demos
-    from planboot.experiments.runner import task_for_seed
-    from planboot.planning.robot_path import quiet_ompl
+    from planboot.experiments.demo_prep import task_for_seed  # heavy: the planner
+    from planboot.experiments.ppb import collect_demos  # heavy: the planner
+    from planboot.planning.robot_path import quiet_ompl  # heavy: the planner
 
     spec = load_task(task)
     if n is not None:
@@ -124,8 +134,96 @@ def plan_demos(task: Any, *, n: int | None = None, seed: int | None = None,
     return collect_demos(spec, log=log or (lambda *a: None))
 
 
+@dataclass(frozen=True)
+class PlannedDemo:
+    """What :func:`plan_demo` returns: the demonstration, what replaying it did, and where it went.
+
+    Attributes
+    ----------
+    task : TaskSpec
+        The task as planned (its overrides and engine applied).
+    demo : Demo
+        The planned demonstration (``demo.report``: each stage's time and outcome, how much of the
+        object path the robot path reached and why it stopped, a ``diagnosis`` when it stopped short).
+    replay : dict
+        The demo executed in the simulator by contact alone (``experiments.rollouts.replay_demo``):
+        ``object_final``, ``fraction_of_goal``, ``object_max_fraction``, ``normalized_return`` ...
+    path : Path
+        The directory it was saved in (``demo_0.npz`` and ``demo_0.json``).
+    horizon_warning : str
+        A line saying the demo is longer than the task's horizon (its tail is never executed), or "".
+    exported : list of Demo
+        The demonstrations written to ``export`` (none without it).
+    """
+
+    task: TaskSpec
+    demo: Demo
+    replay: dict
+    path: Path
+    horizon_warning: str = ""
+    exported: list = dataclasses.field(default_factory=list)
+
+
+def plan_demo(task: Any, *, overrides: Sequence[str] = (), engine: str | None = None, seed: int | None = None,
+              out: str | PathLike | None = None, gui: bool = False, export: str | PathLike | None = None,
+              log: Callable[[str], None] | None = None) -> PlannedDemo:
+    """Plan one demonstration (Algorithm 2), save it and replay it in the simulator: what
+    ``planboot plan`` does.
+
+    Parameters
+    ----------
+    task : task-like
+        See :func:`load_task`; its engine must be installed.
+    overrides, engine
+        As :func:`load_task` takes them (``planboot plan --set``, ``--engine``).
+    seed : int, optional
+        The planning seed (default the task's ``[planning] seed``).
+    out : path, optional
+        The directory to save ``demo_0.npz`` and ``demo_0.json`` in (default ``runs/plan_TASK``,
+        with ``_set-HASH`` for overrides).
+    gui : bool
+        Watch the replay in a PyBullet window.
+    export : path, optional
+        Also write a demo file (``.csv`` or ``.npz``, for ``--init demo:FILE``) of the demonstrations
+        a run's planner arm starts from: all ``[demos] n`` of them as kept after execution
+        (:func:`plan_demos`), or this demo alone when ``n`` is 1 or ``seed`` is given.
+    log : callable, optional
+        Planning's progress lines for the export's demonstrations (default: silent).
+
+    Returns
+    -------
+    PlannedDemo
+
+    Raises
+    ------
+    PlanningError
+        With the stage that failed and why (e.g. an object out of the robot's reach).
+    """
+    from planboot.experiments.ppb import collect_demos, horizon_line, longer_than_horizon  # heavy: the planner
+    from planboot.planning.demos import initial_mp_demo  # heavy: the planner
+    from planboot.planning.robot_path import quiet_ompl  # heavy: the planner
+
+    if export is not None and Path(export).suffix not in (".csv", ".npz"):
+        raise DemoFileError(f"--export: got {str(export)!r}; expected a file name ending in .csv or .npz")
+    spec = load_task(task, overrides=overrides, engine=engine)
+    engine_class(spec.sim.engine)
+    root = Path(out) if out is not None else plan_out(spec, overrides)
+    quiet_ompl()
+    demo = initial_mp_demo(spec, seed=seed)
+    demo.save(root / "demo_0")
+    warning = horizon_line(longer_than_horizon([demo], spec.horizon), spec.horizon)
+    replay = replay_demo(spec, demo, gui=gui)
+    exported = []
+    if export is not None:
+        # the demos a run's planner arm starts from: all demos.n of them, as kept after execution
+        exported = ([demo] if spec.demos.n == 1 or seed is not None
+                    else collect_demos(spec, log=log or (lambda *a: None)).demos)
+        write_demo_file(export, exported)
+    return PlannedDemo(spec, demo, replay, root, warning or "", exported)
+
+
 # ----------------------------------------------------------------------------------------- envs
-def make_env(task: Any, *, standard: bool = False, engine: str | None = None) -> "PlanbootEnv | StandardEnv":
+def make_env(task: Any, *, standard: bool = False, engine: str | None = None) -> PlanbootEnv | StandardEnv:
     """A gymnasium env of the task.
 
     The env holds a physics engine: close it (or use it as a context manager).
@@ -142,8 +240,6 @@ def make_env(task: Any, *, standard: bool = False, engine: str | None = None) ->
     engine : str, optional
         Another physics engine than the task's.
     """
-    from planboot.sim.env import PlanbootEnv, StandardEnv
-
     spec = load_task(task, engine=engine)
     return StandardEnv(PlanbootEnv(spec)) if standard else PlanbootEnv(spec)
 
@@ -159,7 +255,7 @@ class Learned:
     learner: Any
 
     @property
-    def final(self) -> "IterationResult":
+    def final(self) -> IterationResult:
         """The last evaluation's result."""
         return self.results[-1]
 
@@ -173,8 +269,8 @@ class Learned:
 
 
 def learn(task: Any, init: str = "planner", *, seed: int = 0, iterations: int | None = None,
-          rollouts: int | None = None, demos: "DemoSet | None" = None,
-          callback: Callable[["IterationResult"], Any] | None = None,
+          rollouts: int | None = None, demos: DemoSet | None = None,
+          callback: Callable[[IterationResult], Any] | None = None,
           log: Callable[[str], None] | None = None) -> Learned:
     """Fit a policy and improve it by policy search (Algorithm 1), in this process.
 
@@ -203,8 +299,7 @@ def learn(task: Any, init: str = "planner", *, seed: int = 0, iterations: int | 
     Learned
         The results and the learner with the final policy.
     """
-    from planboot.experiments.ppb import run_ppb
-    from planboot.registry import DEMO_SOURCE, INITS, RECORDED
+    from planboot.experiments.ppb import run_ppb  # heavy: the planner (Algorithm 1 plans its demos)
 
     spec = load_task(task)
     if init not in INITS or init == RECORDED:
@@ -228,21 +323,22 @@ def learn(task: Any, init: str = "planner", *, seed: int = 0, iterations: int | 
 
 
 # ------------------------------------------------------------------------------------ experiments
-def run_experiment(task: Any, *, inits: Sequence[str] = ("planner", "random"), seeds: int = 3,
+def run_experiment(task: Any, *, inits: Sequence[str] | None = ("planner", "random"), seeds: int = 3,
                    iterations: int | None = None, rollouts: int | None = None,
                    out: str | PathLike | None = None, workers: int = 1, executor: str | None = None,
                    address: str | None = None, checkpoints: str | None = None,
                    trackers: Sequence[str] | None = None, robot: str | None = None,
-                   log: Callable[[str], None] | None = print) -> "Run":
+                   overrides: Sequence[str] = (), engine: str | None = None, gui: bool = False,
+                   log: Callable[[str], None] | None = print) -> Run:
     """Run (or resume) an experiment into a run directory: what ``planboot run`` does.
 
     Parameters
     ----------
     task : task-like
-        See :func:`load_task`.
+        See :func:`load_task`; its engine must be installed (checked before anything is written).
     inits : sequence of str
         The arms: ``"planner"``, ``"random"``, ``"demo:FILE"`` (recorded demonstrations), and the
-        SB3 baselines ``"ppo"``, ``"sac"``, ``"bc-ppo"`` (the ``sb3`` extra).
+        SB3 baselines ``"ppo"``, ``"sac"``, ``"bc-ppo"`` (the ``sb3`` extra); None: planner and random.
     seeds : int
         Seeds 0..seeds-1 of every arm.
     iterations, rollouts : int, optional
@@ -261,20 +357,34 @@ def run_experiment(task: Any, *, inits: Sequence[str] = ("planner", "random"), s
         Run every rollout on a robot: ``"tcp://HOST:PORT"`` of a ``planboot robot-server`` (or any
         server of its protocol, ``planboot.robot.network``), or ``"sim"`` (the simulator behind the
         same interface). DMP arms only; see the page "Running on your robot".
+    overrides : sequence of str, optional
+        ``"section.key=value"`` settings (``planboot run --set``), applied as :func:`load_task`
+        applies them, and recorded as given: in config.json and in the default run directory's name
+        (``_set-`` and a hash), so other overrides are another configuration.
+    engine : {"bullet", "mujoco"}, optional
+        Simulate on this engine instead of the task's ``[sim] engine`` (after ``overrides``).
+    gui : bool
+        Watch the runs in a PyBullet window, one after another in this process (not with ``robot``).
     log : callable or None
         Receives progress lines (default ``print``; None: silent).
 
     Returns
     -------
     Run
-        The run directory, read back (:func:`open_run`).
+        The run directory, read back (:func:`open_run`); :meth:`Run.failures` lists the runs that
+        failed (the others complete).
     """
-    from planboot.experiments.runner import make_experiment, run_experiment as run
+    from planboot.experiments import runner  # heavy: the planner (the runner plans the demos)
 
-    spec = load_task(task)
-    exp = make_experiment(spec, list(inits), seeds, iterations, rollouts, robot=robot)
-    res = run(exp, None if out is None else Path(out), workers=workers, executor=executor, address=address,
-              checkpoints=checkpoints, trackers=trackers, log=log or (lambda *a: None))
+    spec = load_task(task, overrides=overrides, engine=engine)
+    engine_class(spec.sim.engine)  # one line now, not a failure in every worker
+    if robot and gui:
+        raise PlanbootError("--gui: the rollouts run on --robot; expected one of --gui and --robot")
+    exp = make_experiment(spec, None if inits is None else list(inits), seeds, iterations, rollouts,
+                          overrides=overrides, robot=robot)
+    res = runner.run_experiment(exp, None if out is None else Path(out), workers=workers, gui=gui, executor=executor,
+                                address=address, checkpoints=checkpoints, trackers=trackers,
+                                log=log or (lambda *a: None))
     return open_run(res["out"])
 
 
@@ -294,10 +404,8 @@ class Run:
     config: dict
 
     @property
-    def task(self) -> "TaskSpec":
+    def task(self) -> TaskSpec:
         """The task as the run resolved it (validated again)."""
-        from planboot.tasks.spec import task_from_dict
-
         return task_from_dict(self.config["experiment"]["task"])
 
     @property
@@ -312,8 +420,6 @@ class Run:
     def rows(self, init: str | None = None, seed: int | None = None) -> list[dict]:
         """results.csv as dicts (typed: ints, floats, bools), optionally of one arm and seed. A
         malformed row is an error naming its line."""
-        from planboot.experiments.store import RunStore
-
         return [r for r in RunStore(self.path).rows()
                 if (init is None or r["init"] == init) and (seed is None or r["seed"] == seed)]
 
@@ -326,17 +432,19 @@ class Run:
                                     "summarised) run")
         return json.loads(path.read_text())
 
+    def failures(self) -> list[dict]:
+        """The runs that failed, from summary.json (:meth:`summary`): per failed (arm, seed) its
+        ``init``, ``seed``, ``error`` (one line: the exception's class and message), ``kind`` (the
+        exception's class) and ``attempts``. Empty when every run completed."""
+        return [{"init": arm["init"], **f} for arm in self.summary().values() for f in arm.get("failed", [])]
+
     def updates(self, init: str, seed: int) -> list[dict]:
         """updates/*.jsonl of one run: the search's statistics per update."""
-        from planboot.experiments.store import RunStore
-
         return RunStore(self.path).updates(init, seed)
 
     def checkpoint(self, init: str, seed: int, iteration: int | None = None) -> dict:
         """The learner's state after ``iteration`` (default the newest stored), as numpy arrays
         (``Learner.load_state_dict`` takes it)."""
-        from planboot.experiments.store import RunStore
-
         store = RunStore(self.path)
         if iteration is None:
             done = store.completed(self.config["experiment"]["task"]["name"], init, seed)
@@ -353,11 +461,9 @@ class Run:
         """results.csv as a pandas DataFrame (the ``pandas`` extra), with a ``method`` column (each
         arm's label)."""
         try:
-            import pandas as pd
+            import pandas as pd  # optional: the pandas extra
         except ImportError:
             raise ConfigError("to_dataframe", "pandas", "an installed pandas (pip install 'planboot[pandas]')") from None
-        from planboot.registry import method_label
-
         rows = self.rows()
         labels = {i: method_label(self.config["experiment"]["task"], i) for i in {r["init"] for r in rows}}
         return pd.DataFrame([{**r, "method": labels[r["init"]]} for r in rows])
@@ -382,8 +488,38 @@ def open_run(path: str | PathLike) -> Run:
     return Run(root, config)
 
 
+def plot_run(path: str | PathLike) -> Path:
+    """Redraw a run directory's curves.png from its results.csv (``planboot plot``), its arms named
+    by method and its object panel labelled from config.json (plain labels without one).
+
+    Returns
+    -------
+    Path
+        The figure written.
+
+    Raises
+    ------
+    RunDirectoryError
+        When ``path`` has no results.csv, or no rows in it yet.
+    """
+    root = Path(path)
+    store = RunStore(root)
+    if not store.results.exists():
+        raise RunDirectoryError(f"dir: {str(root)!r} has no results.csv; expected a run directory")
+    rows = store.rows()
+    if not rows:
+        raise RunDirectoryError(f"dir: {str(root / 'results.csv')!r} has no rows yet")
+    labels, label, goal, steps = None, None, None, None
+    try:  # name the arms by method, the object panel and the steps per episode, from the run's config
+        task = json.loads((root / "config.json").read_text())["experiment"]["task"]
+        labels = {r["init"]: method_label(task, r["init"]) for r in rows}
+        label, goal = object_axis(task)
+        steps = task_from_dict(task).n_steps
+    except (OSError, KeyError, TypeError, ValueError, PlanbootError):
+        pass
+    return curves(rows, root / "curves.png", labels=labels, object_label=label, goal=goal, steps_per_episode=steps)
+
+
 def task_names() -> list[str]:
     """The built-in tasks' names."""
-    from planboot.tasks.spec import builtin_tasks
-
     return list(builtin_tasks())

@@ -25,11 +25,34 @@ status 2; an interrupted run (Ctrl-C) exits with status 130 and keeps every comp
 from __future__ import annotations
 
 import argparse
+import math
+import os
+import signal
 import sys
 import time
+from importlib.util import find_spec
 from pathlib import Path
 
-from planboot.errors import PlanbootError
+from planboot import api
+from planboot.errors import ConfigError, PlanbootError, TaskError
+from planboot.experiments.executors import EXECUTORS, check_address
+from planboot.experiments.render import render_run
+from planboot.experiments.run_config import ablation_out, reproduction_out, sweep_out
+from planboot.experiments.sweep import parse_grid, plan_sweep, run_sweep, sweep_markdown
+from planboot.experiments.tracking import check_trackers
+from planboot.planning.demo_file import write_demo_file
+from planboot.registry import ENGINES, INITS, RECORDED, SB3_INITS
+from planboot.robot.bags import import_bag, import_line
+from planboot.robot.export import export_run
+from planboot.robot.interface import HardwareEffects, StandInRobot
+from planboot.robot.network import RobotServer, parse_address
+from planboot.robot.safety import SafetyLimits
+from planboot.sim.engine import engine_class
+from planboot.tasks.spec import AT_MOST, parse_override
+
+# The modules of the planner (and those that plan: the runner's report, reproduce, ablate, bench) load
+# PyBullet and SciPy, about 1.5 s: the commands that need them import them (``# heavy: the planner``),
+# so that ``planboot --help`` and a bad argument answer at once (api keeps them lazy likewise).
 
 
 class _Parser(argparse.ArgumentParser):
@@ -47,8 +70,7 @@ class _Parser(argparse.ArgumentParser):
 # Upper bounds of the counts: far above any sensible experiment, low enough that a typo (an extra
 # digit or three) is caught before anything is allocated or written.
 def _max_count() -> dict[str, int]:
-    from planboot.tasks.spec import AT_MOST  # a task file's own bounds, for the options that override it
-
+    # a task file's own bounds (AT_MOST), for the options that override it
     return {"--seeds": 10_000, "--baseline-seeds": 10_000, "--iterations": AT_MOST["search.iterations"], "--rollouts": AT_MOST["search.rollouts"],
             "--workers": 1024, "--fps": 240, "--seed": 2**31 - 1, "--iteration": AT_MOST["search.iterations"]}
 
@@ -72,9 +94,6 @@ def _int_range(name: str, low: int, high: int):
 
 def _robot_address(text: str) -> str:
     """``--robot``: ``sim`` or a robot-server's ``tcp://HOST:PORT[?timeout=S&retries=N]``."""
-    from planboot.errors import ConfigError
-    from planboot.robot.network import parse_address
-
     if text == "sim":
         return text
     try:
@@ -103,8 +122,6 @@ def _path(name: str):
 
 def _number(name: str, low: float, high: float, low_open: bool = False, unit: str = ""):
     """A float in [low, high] (``low_open``: (low, high]), finite."""
-    import math
-
     what = f"a number{' of ' + unit if unit else ''} {'>' if low_open else '>='} {low:g} and <= {high:g}"
 
     def parse(text: str) -> float:
@@ -120,8 +137,6 @@ def _number(name: str, low: float, high: float, low_open: bool = False, unit: st
 
 
 def _inits(text: str) -> list[str]:
-    from planboot.registry import INITS, RECORDED
-
     vals = [t.strip() for t in text.split(",") if t.strip()]
     bad = [v for v in vals if (v not in INITS or v == RECORDED) and not (v.startswith(f"{RECORDED}:") and len(v) > 5)]
     if bad or not vals:
@@ -133,8 +148,6 @@ def _inits(text: str) -> list[str]:
 
 
 def _engine(text: str) -> str:
-    from planboot.registry import ENGINES
-
     if text not in ENGINES:
         raise argparse.ArgumentTypeError(f"--engine: got {text!r}; expected one of {', '.join(ENGINES)}")
     return text
@@ -147,9 +160,6 @@ def _engine_arg(p, what: str = "the task file's [sim] engine") -> None:
 
 def _override(text: str) -> str:
     """A ``--set`` value of the form SECTION.KEY=VALUE (its key and value are checked with the task)."""
-    from planboot.errors import TaskError
-    from planboot.tasks.spec import parse_override
-
     try:
         parse_override(text)
     except TaskError as e:
@@ -166,19 +176,9 @@ def _set_arg(p, where: str = "the task file") -> None:
 def _task(args):
     """The task of ``args.task`` with ``args.set``'s overrides, on ``args.engine`` (if given), its
     engine checked to be installed."""
-    from planboot.sim.engine import engine_class
-    from planboot.tasks.spec import load_task, with_engine
-
-    task = with_engine(load_task(args.task, getattr(args, "set", ())), getattr(args, "engine", None))
+    task = api.load_task(args.task, overrides=getattr(args, "set", ()), engine=getattr(args, "engine", None))
     engine_class(task.sim.engine)  # one line now, not a failure in every worker
     return task
-
-
-def _engine_suffix(engine: str | None) -> str:
-    """What a default output directory adds for an engine other than the default one."""
-    from planboot.registry import DEFAULT_ENGINE
-
-    return f"_{engine}" if engine not in (None, DEFAULT_ENGINE) else ""
 
 
 def _tasks(text: str) -> list[str]:
@@ -189,8 +189,6 @@ def _tasks(text: str) -> list[str]:
 
 
 def _baselines(text: str) -> tuple[str, ...]:
-    from planboot.registry import SB3_INITS
-
     vals = [t.strip() for t in text.split(",") if t.strip()]
     bad = [v for v in vals if v not in SB3_INITS]
     if not vals or bad or len(set(vals)) != len(vals):
@@ -200,8 +198,6 @@ def _baselines(text: str) -> tuple[str, ...]:
 
 
 def _levels(text: str) -> list[float]:
-    import math
-
     try:
         vals = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
@@ -238,8 +234,6 @@ def _log_arg(p) -> None:
 
 
 def _executor_args(p) -> None:
-    from planboot.experiments.executors import EXECUTORS
-
     p.add_argument("--executor", choices=EXECUTORS, default=None,
                    help="where runs execute: serial, process (local pool, the default) or ray")
     p.add_argument("--address", default=None,
@@ -248,8 +242,6 @@ def _executor_args(p) -> None:
 
 def _stored_episode_args(p, verb: str) -> None:
     """Which stored episode of a run directory (render, export: ``experiments.render.stored_episode``)."""
-    from planboot.registry import INITS
-
     p.add_argument("dir", type=_path("dir"), help="a run directory (planboot run, or a task's under planboot reproduce)")
     p.add_argument("--seed", type=_seed_int("--seed"), default=0, help="the run's seed (default 0)")
     p.add_argument("--init", choices=INITS, default="planner", help="which arm (default planner)")
@@ -259,8 +251,6 @@ def _stored_episode_args(p, verb: str) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from planboot.registry import INITS
-
     ap = _Parser(prog="planboot", description="Bootstrapping motor skill learning with motion planning.")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
@@ -443,9 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_tasks(args) -> int:
-    from planboot.tasks.spec import builtin_tasks, load_task
-
-    tasks = {name: load_task(name) for name in builtin_tasks()}
+    tasks = {name: api.load_task(name) for name in api.task_names()}
     w = max(len(n) for n in tasks)
     for name, t in tasks.items():
         where = t.env_id or (f"{t.suite.env}: {t.suite.task!r}" if t.suite.name else "")
@@ -454,23 +442,12 @@ def cmd_tasks(args) -> int:
 
 
 def cmd_plan(args) -> int:
-    import numpy as np
-
-    from planboot.experiments.rollouts import replay_demo
-    from planboot.planning.demos import initial_mp_demo
-
     _check_gui(args)
-    task = _task(args)
-    if args.export is not None and args.export.suffix not in (".csv", ".npz"):
-        raise PlanbootError(f"--export: got {str(args.export)!r}; expected a file name ending in .csv or .npz")
-    from planboot.experiments.runner import overrides_suffix
-
-    out = args.out if args.out is not None else Path("runs") / f"plan_{task.name}{overrides_suffix(args.set)}"
-    demo = initial_mp_demo(task, seed=args.seed)
-    demo.save(out / "demo_0")
-    for name, st in demo.report["stages"].items():
+    res = api.plan_demo(args.task, overrides=args.set, engine=args.engine, seed=args.seed, out=args.out,
+                        gui=args.gui, export=args.export, log=print)
+    demo, r = res.demo, res.demo.report
+    for name, st in r["stages"].items():
         print(f"{name:<15} {st['seconds']:7.3f} s")
-    r = demo.report
     print(f"robot path: reached {100 * r['reached_fraction']:.0f}% of the object path ({r['stop_reason']}); "
           f"demo {demo.duration:.2f} s, {len(demo.t)} samples")
     grasp = r["stages"]["estimate_grasp"]
@@ -479,33 +456,21 @@ def cmd_plan(args) -> int:
               "link's frame; " + "; ".join(f"{c['approach']} {c['lost']}" for c in grasp["candidates"] if "lost" in c))
     if r.get("diagnosis"):
         print(f"robot path: {r['diagnosis']}")
-    from planboot.experiments.ppb import horizon_line, longer_than_horizon
-
-    warn = horizon_line(longer_than_horizon([demo], task.horizon), task.horizon)
-    if warn:
-        print(warn)
-    rep = replay_demo(task, demo, gui=args.gui)
-    o = task.object
+    if res.horizon_warning:
+        print(res.horizon_warning)
+    rep, o = res.replay, res.task.object
     print(f"replay: object moved {rep['object_final'] - o.start:+.3f} (goal {o.goal - o.start:+.3f}, "
           f"{100 * rep['fraction_of_goal']:.0f}% of the way; max {rep['object_max_fraction'] * 100:.0f}%), "
           f"normalised return {rep['normalized_return']:.3f}")
-    print(f"saved {out / 'demo_0.npz'} and {out / 'demo_0.json'}")
+    print(f"saved {res.path / 'demo_0.npz'} and {res.path / 'demo_0.json'}")
     if args.export is not None:
-        from planboot.experiments.ppb import collect_demos
-        from planboot.planning.demo_file import write_demo_file
-
-        # the demos a run's planner arm starts from: all task.demos.n of them, as kept after execution
-        demos = [demo] if task.demos.n == 1 or args.seed is not None else collect_demos(task, log=print).demos
-        write_demo_file(args.export, demos)
-        print(f"exported {len(demos)} demonstration{'s' if len(demos) > 1 else ''} to {args.export}")
-    del np
+        n = len(res.exported)
+        print(f"exported {n} demonstration{'s' if n > 1 else ''} to {args.export}")
     return 0
 
 
 def _check_gui(args) -> None:
     """--gui opens a PyBullet window in this process: it needs a display and the serial executor."""
-    import os
-
     if not args.gui:
         return
     if getattr(args, "executor", None) not in (None, "serial"):
@@ -517,31 +482,22 @@ def _check_gui(args) -> None:
 
 
 def cmd_run(args) -> int:
-    import os
-
-    from planboot.experiments.runner import format_summary, make_experiment, run_experiment
+    from planboot.experiments.report import format_summary  # heavy: the planner
 
     _check_gui(args)
     _check_address(args)
-    task = _task(args)
-    if args.robot and args.gui:
-        raise PlanbootError("--gui: the rollouts run on --robot; expected one of --gui and --robot")
-    exp = make_experiment(task, args.init, args.seeds, args.iterations, args.rollouts, overrides=args.set,
-                          robot=args.robot)
     # one robot runs one episode at a time: one worker unless asked (a robot-server serves several in turn)
     workers = args.workers if args.workers is not None else (1 if args.robot else (os.cpu_count() or 1))
-    res = run_experiment(exp, args.out, workers=workers, gui=args.gui, executor=args.executor, address=args.address,
-                         checkpoints=args.checkpoints, trackers=_trackers(args))
-    print(format_summary(res["summary"]))
-    print(f"run directory: {res['out']} (results.csv, curves.png, summary.json, config.json, demos/, checkpoints/)")
-    return 1 if res["failures"] else 0
+    run = api.run_experiment(args.task, inits=args.init, seeds=args.seeds, iterations=args.iterations,
+                             rollouts=args.rollouts, out=args.out, workers=workers, executor=args.executor,
+                             address=args.address, checkpoints=args.checkpoints, trackers=_trackers(args),
+                             robot=args.robot, overrides=args.set, engine=args.engine, gui=args.gui)
+    print(format_summary(run.summary()))
+    print(f"run directory: {run.path} (results.csv, curves.png, summary.json, config.json, demos/, checkpoints/)")
+    return 1 if run.failures() else 0
 
 
 def cmd_robot_server(args) -> int:
-    from planboot.robot.interface import HardwareEffects, StandInRobot
-    from planboot.robot.network import RobotServer
-    from planboot.robot.safety import SafetyLimits
-
     task = _task(args)
     effects = HardwareEffects(args.latency, args.reset_time, args.object_delay, args.object_noise,
                               args.object_window, args.drop, args.seed, args.real_time)
@@ -580,8 +536,6 @@ def _trackers(args):
     before anything runs."""
     if args.log is None:
         return None
-    from planboot.experiments.tracking import check_trackers
-
     return list(check_trackers(args.log))
 
 
@@ -592,22 +546,14 @@ def _check_address(args) -> None:
         return
     if args.executor != "ray":
         raise PlanbootError(f"--address: got {args.address!r}; expected it only with --executor ray")
-    from planboot.experiments.executors import check_address
-
     check_address(args.address)
 
 
 def cmd_reproduce(args) -> int:
-    import os
-
-    from planboot.experiments.reproduce import plan_reproduction, report, reproduce, summary_markdown
-    from planboot.experiments.runner import overrides_suffix
-
-    from planboot.sim.engine import engine_class
+    from planboot.experiments.reproduce import plan_reproduction, report, reproduce, summary_markdown  # heavy: the planner
 
     _check_address(args)
-    name = "reproduce" + (f"_{args.suite}" if args.suite else "") + _engine_suffix(args.engine) + overrides_suffix(args.set)
-    out = args.out if args.out is not None else Path("runs") / name
+    out = args.out if args.out is not None else reproduction_out(args.suite, args.engine, args.set)
     plan = plan_reproduction(args.tasks or None, args.seeds, args.quick, args.iterations, args.rollouts, out,
                              engine=args.engine, suite=args.suite, baselines=args.baselines,
                              baseline_seeds=args.baseline_seeds, overrides=args.set)
@@ -627,25 +573,14 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    import hashlib
-    import json
-    import os
-
-    from planboot.experiments.sweep import parse_grid, plan_sweep, run_sweep, sweep_markdown
-
-    from importlib.util import find_spec
-
     if find_spec("ray") is None or find_spec("pyarrow") is None:  # (not imported here: see ray_environment)
         raise PlanbootError("sweep: Ray Tune is not installed; expected pip install -c constraints.txt -e '.[ray]'")
     if args.address is not None:
-        from planboot.experiments.executors import check_address
-
         check_address(args.address)
     task = _task(args)
     parse_grid(args.grid)  # (its one-line error before anything else)
-    key = json.dumps([args.grid, args.init, args.seeds, args.iterations, args.rollouts, task.to_dict()], sort_keys=True)
-    out = args.out if args.out is not None else (
-        Path("runs") / f"sweep_{task.name}_{hashlib.sha256(key.encode()).hexdigest()[:8]}")
+    out = args.out if args.out is not None else sweep_out(task, args.grid, args.init, args.seeds, args.iterations,
+                                                          args.rollouts)
     sweep = plan_sweep(task, args.grid, args.init, args.seeds, args.iterations, args.rollouts, out,
                        checkpoints=args.checkpoints, trackers=_trackers(args))
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
@@ -657,15 +592,11 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_ablate(args) -> int:
-    import os
-
-    from planboot.experiments.ablation import ablate_noise
-    from planboot.experiments.runner import overrides_suffix
+    from planboot.experiments.ablation import ablate_noise  # heavy: the planner
 
     _check_address(args)
     task = _task(args)
-    out = args.out if args.out is not None else (
-        Path("runs") / f"ablate_noise_{task.name}{_engine_suffix(task.sim.engine)}{overrides_suffix(args.set)}")
+    out = args.out if args.out is not None else ablation_out(task, args.set)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     summary = ablate_noise(task, args.levels, args.seeds, args.iterations, args.rollouts, out,
                            executor=args.executor or "process", workers=workers, address=args.address,
@@ -680,13 +611,11 @@ def cmd_ablate(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from planboot import benchmarks
+    from planboot import benchmarks  # heavy: the planner
 
     if args.json is not None and args.json.suffix != ".json":
         raise PlanbootError(f"--json: got {str(args.json)!r}; expected a file name ending in .json")
     if args.engine is not None:
-        from planboot.sim.engine import engine_class
-
         engine_class(args.engine)
     r = benchmarks.run(quick=args.quick, log=lambda m: print(m, file=sys.stderr), engine=args.engine)
     print(benchmarks.format_table(r))
@@ -697,8 +626,6 @@ def cmd_bench(args) -> int:
 
 
 def cmd_render(args) -> int:
-    from planboot.experiments.render import render_run
-
     path, info = render_run(args.dir, seed=args.seed, init=args.init, iteration=args.iteration,
                             demo=args.demo, out=args.out, fps=args.fps, size=args.size, engine=args.engine,
                             overrides=args.set)
@@ -707,8 +634,6 @@ def cmd_render(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from planboot.robot.export import export_run
-
     paths, info = export_run(args.dir, fmt=args.format, out=args.out, seed=args.seed, init=args.init,
                              iteration=args.iteration, demo=args.demo, time_scale=args.time_scale)
     print(f"wrote {', '.join(str(p) for p in paths)} ({info})")
@@ -716,44 +641,15 @@ def cmd_export(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from planboot.experiments.plots import curves
-    from planboot.experiments.store import RunStore
-
-    store = RunStore(args.dir)
-    if not store.results.exists():
-        raise PlanbootError(f"dir: {str(args.dir)!r} has no results.csv; expected a run directory")
-    rows = store.rows()
-    if not rows:
-        raise PlanbootError(f"dir: {str(args.dir / 'results.csv')!r} has no rows yet")
-    labels, label, goal, steps = None, None, None, None
-    try:  # name the arms by method, the object panel and the steps per episode, from the run's config
-        import json
-
-        from planboot.registry import method_label
-        from planboot.experiments.plots import object_axis
-        from planboot.tasks.spec import task_from_dict
-
-        task = json.loads((Path(args.dir) / "config.json").read_text())["experiment"]["task"]
-        labels = {r["init"]: method_label(task, r["init"]) for r in rows}
-        label, goal = object_axis(task)
-        steps = task_from_dict(task).n_steps
-    except (OSError, KeyError, TypeError, ValueError, PlanbootError):
-        pass
-    path = curves(rows, Path(args.dir) / "curves.png", labels=labels, object_label=label, goal=goal,
-                  steps_per_episode=steps)
-    print(f"wrote {path}")
+    print(f"wrote {api.plot_run(args.dir)}")
     return 0
 
 
 def cmd_demo(args) -> int:
     """``planboot demo import``: a ROS bag's demonstration written as a demo file, atomically."""
-    from planboot.planning.demo_file import write_demo_file
-    from planboot.robot.bags import import_bag, import_line
-    from planboot.tasks.spec import load_task
-
     if args.out.suffix not in (".csv", ".npz"):
         raise PlanbootError(f"--out: got {str(args.out)!r}; expected a file name ending in .csv or .npz")
-    task = load_task(args.task, args.set)
+    task = api.load_task(args.task, overrides=args.set)
     demos, report = import_bag(args.bag, task, topic=args.topic, object_topic=args.object_topic,
                                object_joint=args.object_joint, rate=args.rate, idle_threshold=args.idle_threshold,
                                keep_idle=args.keep_idle)
@@ -764,8 +660,6 @@ def cmd_demo(args) -> int:
 
 def _interrupt_on_sigterm() -> None:
     """SIGTERM (a scheduler's or ``kill``'s stop) ends a run as Ctrl-C does: status 130, nothing lost."""
-    import signal
-
     def handler(signum, frame):
         raise KeyboardInterrupt
 
@@ -777,7 +671,7 @@ def _interrupt_on_sigterm() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from planboot.planning.robot_path import quiet_ompl
+    from planboot.planning.robot_path import quiet_ompl  # heavy: the planner (after parsing: --help answers at once)
 
     quiet_ompl()
     _interrupt_on_sigterm()

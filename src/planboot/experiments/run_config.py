@@ -19,7 +19,6 @@ from pathlib import Path
 
 import gymnasium
 import numpy as np
-import scipy
 
 from planboot import __version__
 from planboot.errors import ConfigError
@@ -174,7 +173,7 @@ def versions() -> dict:
         "python": sys.version.split()[0],
         "platform": platform.platform(),
         "numpy": np.__version__,
-        "scipy": scipy.__version__,
+        "scipy": version("scipy"),  # (the installed distribution's: importing scipy here would cost ~0.5 s)
         "gymnasium": gymnasium.__version__,
         "pybullet": version("pybullet"),
         "ompl": version("ompl"),
