@@ -70,6 +70,25 @@ def test_a_run_directory_reads_back(tmp_path):
         again.checkpoint("planner", 0, 7)
     with pytest.raises(RunDirectoryError, match="not a run directory"):
         planboot.open_run(tmp_path)
+    assert run.failures() == []
+    (tmp_path / "r" / "curves.png").unlink()
+    assert planboot.plot_run(tmp_path / "r") == tmp_path / "r" / "curves.png"  # what planboot plot redraws
+    assert (tmp_path / "r" / "curves.png").stat().st_size > 0
+    with pytest.raises(RunDirectoryError, match="has no results.csv; expected a run directory"):
+        planboot.plot_run(tmp_path)
+
+
+def test_the_failed_runs_are_read_from_the_summary(tmp_path):
+    """Run.failures: what planboot run's exit status 1 is decided on, per failed (arm, seed)."""
+    import json
+
+    (tmp_path / "config.json").write_text(json.dumps({"experiment": {"inits": ["planner", "random"]}}))
+    failed = {"seed": 1, "error": "PlanningError: planning stage 'object_plan' failed: time limit reached",
+              "kind": "PlanningError", "attempts": 1}
+    (tmp_path / "summary.json").write_text(json.dumps({
+        "drawer/planner": {"task": "drawer", "init": "planner", "seeds": 1, "failed": [failed]},
+        "drawer/random": {"task": "drawer", "init": "random", "seeds": 2}}))
+    assert planboot.open_run(tmp_path).failures() == [{"init": "planner", **failed}]
 
 
 def test_load_task_takes_a_name_a_path_a_mapping_or_a_spec(tmp_path):

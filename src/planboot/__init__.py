@@ -7,10 +7,13 @@ The public API (documented in ``planboot.api``; stable across minor versions)::
 
     load_task(task)                 a built-in name, a .toml path or a mapping -> TaskSpec
     plan_demos(task)                Algorithm 2, each demo executed in the simulator -> DemoSet
+    plan_demo(task)                 one demo planned, saved and replayed (planboot plan) -> PlannedDemo
+    import_demo(bag, out)           a ROS bag's demonstration as a demo file (planboot demo import)
     make_env(task)                  the gymnasium env (the paper's units, or standard=True)
     learn(task, init)               Algorithm 1 in this process, with a per-iteration callback
     run_experiment(task, ...)       arms x seeds into a resumable run directory -> Run
     open_run(path)                  a run directory read back: rows, summary, checkpoints, DataFrame
+    plot_run(path)                  its curves.png redrawn from results.csv (planboot plot)
     register_learner(name, cls)     a policy class and its search, for a task's ``policy = "name"``
     register_search(name, factory)  a parameter search, for ``[search] algorithm = "name"``
 
@@ -23,6 +26,8 @@ _API = {
     "load_task": "planboot.api", "plan_demos": "planboot.api", "make_env": "planboot.api",
     "learn": "planboot.api", "Learned": "planboot.api", "run_experiment": "planboot.api",
     "open_run": "planboot.api", "Run": "planboot.api", "task_names": "planboot.api",
+    "plan_demo": "planboot.api", "PlannedDemo": "planboot.api", "plot_run": "planboot.api",
+    "import_demo": "planboot.api",
     "register_learner": "planboot.registry", "register_search": "planboot.registry",
     "Learner": "planboot.experiments.learners", "ParameterSearch": "planboot.experiments.learners",
     "SearchContext": "planboot.experiments.learners", "IterationResult": "planboot.experiments.ppb",

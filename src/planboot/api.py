@@ -32,6 +32,7 @@ from planboot.experiments.run_config import make_experiment, plan_out
 from planboot.experiments.store import RunStore
 from planboot.planning.demo_file import DemoFileError, write_demo_file
 from planboot.registry import DEMO_SOURCE, INITS, RECORDED, method_label
+from planboot.robot.bags import DEFAULT_TOPIC, IDLE_THRESHOLD, import_bag
 from planboot.sim.engine import engine_class
 from planboot.sim.env import PlanbootEnv, StandardEnv
 from planboot.tasks.spec import (
@@ -220,6 +221,45 @@ def plan_demo(task: Any, *, overrides: Sequence[str] = (), engine: str | None = 
                     else collect_demos(spec, log=log or (lambda *a: None)).demos)
         write_demo_file(export, exported)
     return PlannedDemo(spec, demo, replay, root, warning or "", exported)
+
+
+def import_demo(bag: str | PathLike, out: str | PathLike, task: Any = "drawer", *, overrides: Sequence[str] = (),
+                topic: str = DEFAULT_TOPIC, object_topic: str | None = None, object_joint: str | None = None,
+                rate: float | None = None, idle_threshold: float = IDLE_THRESHOLD,
+                keep_idle: bool = False) -> dict:
+    """A ROS bag's recorded demonstration written as a demo file (``planboot demo import``), for
+    ``--init demo:FILE`` or ``run_experiment(inits=["demo:FILE"])``.
+
+    Parameters
+    ----------
+    bag : path
+        A ROS 1 ``.bag`` file, a ROS 2 bag directory (with metadata.yaml), an ``.mcap`` or a ``.db3`` file.
+    out : path
+        The demo file to write, atomically: ``.csv`` or ``.npz``.
+    task : task-like
+        The task whose arm the joints are mapped onto and checked against (see :func:`load_task`;
+        default the drawer's KUKA iiwa 7); ``overrides`` as :func:`load_task` takes them.
+    topic, object_topic, object_joint, rate, idle_threshold, keep_idle
+        What to read and how to resample and cut it: see ``planboot.robot.bags.import_bag``.
+
+    Returns
+    -------
+    dict
+        The import's report (``planboot.robot.bags.import_line`` words it): the topic, messages,
+        durations before and after the idle cut, rate, samples, the joints mapped and ignored.
+
+    Raises
+    ------
+    BagError
+        One line, for a bag that is not one or holds no such demonstration.
+    """
+    if Path(out).suffix not in (".csv", ".npz"):
+        raise DemoFileError(f"--out: got {str(out)!r}; expected a file name ending in .csv or .npz")
+    spec = load_task(task, overrides=overrides)
+    demos, report = import_bag(bag, spec, topic=topic, object_topic=object_topic, object_joint=object_joint,
+                               rate=rate, idle_threshold=idle_threshold, keep_idle=keep_idle)
+    write_demo_file(out, demos)
+    return report
 
 
 # ----------------------------------------------------------------------------------------- envs

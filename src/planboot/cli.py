@@ -40,9 +40,8 @@ from planboot.experiments.render import render_run
 from planboot.experiments.run_config import ablation_out, reproduction_out, sweep_out
 from planboot.experiments.sweep import parse_grid, plan_sweep, run_sweep, sweep_markdown
 from planboot.experiments.tracking import check_trackers
-from planboot.planning.demo_file import write_demo_file
 from planboot.registry import ENGINES, INITS, RECORDED, SB3_INITS
-from planboot.robot.bags import import_bag, import_line
+from planboot.robot.bags import import_line
 from planboot.robot.export import export_run
 from planboot.robot.interface import HardwareEffects, StandInRobot
 from planboot.robot.network import RobotServer, parse_address
@@ -647,13 +646,9 @@ def cmd_plot(args) -> int:
 
 def cmd_demo(args) -> int:
     """``planboot demo import``: a ROS bag's demonstration written as a demo file, atomically."""
-    if args.out.suffix not in (".csv", ".npz"):
-        raise PlanbootError(f"--out: got {str(args.out)!r}; expected a file name ending in .csv or .npz")
-    task = api.load_task(args.task, overrides=args.set)
-    demos, report = import_bag(args.bag, task, topic=args.topic, object_topic=args.object_topic,
-                               object_joint=args.object_joint, rate=args.rate, idle_threshold=args.idle_threshold,
-                               keep_idle=args.keep_idle)
-    write_demo_file(args.out, demos)
+    report = api.import_demo(args.bag, args.out, args.task, overrides=args.set, topic=args.topic,
+                             object_topic=args.object_topic, object_joint=args.object_joint, rate=args.rate,
+                             idle_threshold=args.idle_threshold, keep_idle=args.keep_idle)
     print(f"{import_line(report)}; wrote {args.out}")
     return 0
 
