@@ -40,7 +40,7 @@ from planboot.tasks.spec import (
 )
 
 # The planner's modules (Algorithm 2, and Algorithm 1 and the runner, which plan demos) load PyBullet
-# and SciPy: each function that needs them imports them (``# heavy: the planner``), so that
+# and SciPy: each function that needs them imports them (``# heavy: pybullet, scipy (the planner)``), so that
 # ``import planboot`` and ``load_task`` load no engine (tests/test_api.py checks it).
 if TYPE_CHECKING:
     from planboot.experiments.ppb import IterationResult
@@ -120,9 +120,9 @@ def plan_demos(task: Any, *, n: int | None = None, seed: int | None = None,
     PlanningError
         With the stage that failed (``object_plan``, ``grasp``, ``robot_path``) when no demo survives.
     """
-    from planboot.experiments.demo_prep import task_for_seed  # heavy: the planner
-    from planboot.experiments.ppb import collect_demos  # heavy: the planner
-    from planboot.planning.robot_path import quiet_ompl  # heavy: the planner
+    from planboot.experiments.demo_prep import task_for_seed  # heavy: pybullet, scipy (the planner)
+    from planboot.experiments.ppb import collect_demos  # heavy: pybullet, scipy (the planner)
+    from planboot.planning.robot_path import quiet_ompl  # heavy: pybullet, scipy (the planner)
 
     spec = load_task(task)
     if n is not None:
@@ -200,9 +200,9 @@ def plan_demo(task: Any, *, overrides: Sequence[str] = (), engine: str | None = 
     PlanningError
         With the stage that failed and why (e.g. an object out of the robot's reach).
     """
-    from planboot.experiments.ppb import collect_demos, horizon_line, longer_than_horizon  # heavy: the planner
-    from planboot.planning.demos import initial_mp_demo  # heavy: the planner
-    from planboot.planning.robot_path import quiet_ompl  # heavy: the planner
+    from planboot.experiments.ppb import collect_demos, horizon_line, longer_than_horizon  # heavy: pybullet, scipy (the planner)
+    from planboot.planning.demos import initial_mp_demo  # heavy: pybullet, scipy (the planner)
+    from planboot.planning.robot_path import quiet_ompl  # heavy: pybullet, scipy (the planner)
 
     if export is not None and Path(export).suffix not in (".csv", ".npz"):
         raise DemoFileError(f"--export: got {str(export)!r}; expected a file name ending in .csv or .npz")
@@ -339,7 +339,7 @@ def learn(task: Any, init: str = "planner", *, seed: int = 0, iterations: int | 
     Learned
         The results and the learner with the final policy.
     """
-    from planboot.experiments.ppb import run_ppb  # heavy: the planner (Algorithm 1 plans its demos)
+    from planboot.experiments.ppb import run_ppb  # heavy: pybullet, scipy (the planner) (Algorithm 1 plans its demos)
 
     spec = load_task(task)
     if init not in INITS or init == RECORDED:
@@ -414,7 +414,7 @@ def run_experiment(task: Any, *, inits: Sequence[str] | None = ("planner", "rand
         The run directory, read back (:func:`open_run`); :meth:`Run.failures` lists the runs that
         failed (the others complete).
     """
-    from planboot.experiments import runner  # heavy: the planner (the runner plans the demos)
+    from planboot.experiments import runner  # heavy: pybullet, scipy (the planner) (the runner plans the demos)
 
     spec = load_task(task, overrides=overrides, engine=engine)
     engine_class(spec.sim.engine)  # one line now, not a failure in every worker

@@ -50,7 +50,7 @@ from planboot.sim.engine import engine_class
 from planboot.tasks.spec import AT_MOST, parse_override
 
 # The modules of the planner (and those that plan: the runner's report, reproduce, ablate, bench) load
-# PyBullet and SciPy, about 1.5 s: the commands that need them import them (``# heavy: the planner``),
+# PyBullet and SciPy, about 1.5 s: the commands that need them import them (``# heavy: pybullet, scipy (the planner)``),
 # so that ``planboot --help`` and a bad argument answer at once (api keeps them lazy likewise).
 
 
@@ -481,7 +481,7 @@ def _check_gui(args) -> None:
 
 
 def cmd_run(args) -> int:
-    from planboot.experiments.report import format_summary  # heavy: the planner
+    from planboot.experiments.report import format_summary  # heavy: pybullet, scipy (the planner)
 
     _check_gui(args)
     _check_address(args)
@@ -549,7 +549,7 @@ def _check_address(args) -> None:
 
 
 def cmd_reproduce(args) -> int:
-    from planboot.experiments.reproduce import plan_reproduction, report, reproduce, summary_markdown  # heavy: the planner
+    from planboot.experiments.reproduce import plan_reproduction, report, reproduce, summary_markdown  # heavy: pybullet, scipy (the planner)
 
     _check_address(args)
     out = args.out if args.out is not None else reproduction_out(args.suite, args.engine, args.set)
@@ -591,7 +591,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_ablate(args) -> int:
-    from planboot.experiments.ablation import ablate_noise  # heavy: the planner
+    from planboot.experiments.ablation import ablate_noise  # heavy: pybullet, scipy (the planner)
 
     _check_address(args)
     task = _task(args)
@@ -610,7 +610,7 @@ def cmd_ablate(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from planboot import benchmarks  # heavy: the planner
+    from planboot import benchmarks  # heavy: pybullet, scipy (the planner)
 
     if args.json is not None and args.json.suffix != ".json":
         raise PlanbootError(f"--json: got {str(args.json)!r}; expected a file name ending in .json")
@@ -666,7 +666,7 @@ def _interrupt_on_sigterm() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from planboot.planning.robot_path import quiet_ompl  # heavy: the planner (after parsing: --help answers at once)
+    from planboot.planning.robot_path import quiet_ompl  # heavy: pybullet, scipy (the planner) (after parsing: --help answers at once)
 
     quiet_ompl()
     _interrupt_on_sigterm()
