@@ -370,6 +370,27 @@ def test_default_run_directories_differ_by_overrides():
     assert overrides_suffix(["search.rollouts=3"]) == overrides_suffix(("search.rollouts=3",))  # stable
 
 
+def test_default_directories_of_plan_reproduce_ablate_and_sweep():
+    """The names a resumed command looks for its directory under (run_config, as the CLI had them)."""
+    import hashlib
+    import json
+    from pathlib import Path
+
+    from planboot.experiments.run_config import ablation_out, overrides_suffix, plan_out, reproduction_out, sweep_out
+    from planboot.tasks.spec import load_task, with_engine
+
+    t, s = load_task("drawer"), ["search.rollouts=3"]
+    assert plan_out(t) == Path("runs/plan_drawer") and plan_out(t, s) == Path(f"runs/plan_drawer{overrides_suffix(s)}")
+    assert reproduction_out() == reproduction_out(None, "bullet") == Path("runs/reproduce")
+    assert reproduction_out("kitchen", "mujoco", s) == Path(f"runs/reproduce_kitchen_mujoco{overrides_suffix(s)}")
+    assert ablation_out(t) == Path("runs/ablate_noise_drawer")
+    assert ablation_out(with_engine(t, "mujoco"), s) == Path(f"runs/ablate_noise_drawer_mujoco{overrides_suffix(s)}")
+    grid = ["pi2cma.eliteness=5,10"]
+    key = json.dumps([grid, None, 3, None, 2, t.to_dict()], sort_keys=True)
+    assert sweep_out(t, grid, None, 3, None, 2) == Path(f"runs/sweep_drawer_{hashlib.sha256(key.encode()).hexdigest()[:8]}")
+    assert sweep_out(t, grid, ["planner"], 3, None, 2) != sweep_out(t, grid, None, 3, None, 2)
+
+
 @pytest.mark.parametrize("args, line", [
     (["run", "drawer", "--set", "search.rolouts=3"],
      "planboot: error: search.rolouts: unknown key; accepted keys are algorithm, iterations, rollouts "

@@ -9,6 +9,7 @@ The public API (documented in ``planboot.api``; stable across minor versions)::
     plan_demos(task)                Algorithm 2, each demo executed in the simulator -> DemoSet
     plan_demo(task)                 one demo planned, saved and replayed (planboot plan) -> PlannedDemo
     import_demo(bag, out)           a ROS bag's demonstration as a demo file (planboot demo import)
+    robot_server(task)              the simulator served as a robot, a context manager (planboot robot-server)
     make_env(task)                  the gymnasium env (the paper's units, or standard=True)
     learn(task, init)               Algorithm 1 in this process, with a per-iteration callback
     run_experiment(task, ...)       arms x seeds into a resumable run directory -> Run
@@ -27,7 +28,7 @@ _API = {
     "learn": "planboot.api", "Learned": "planboot.api", "run_experiment": "planboot.api",
     "open_run": "planboot.api", "Run": "planboot.api", "task_names": "planboot.api",
     "plan_demo": "planboot.api", "PlannedDemo": "planboot.api", "plot_run": "planboot.api",
-    "import_demo": "planboot.api",
+    "import_demo": "planboot.api", "robot_server": "planboot.api",
     "register_learner": "planboot.registry", "register_search": "planboot.registry",
     "Learner": "planboot.experiments.learners", "ParameterSearch": "planboot.experiments.learners",
     "SearchContext": "planboot.experiments.learners", "IterationResult": "planboot.experiments.ppb",

@@ -17,9 +17,10 @@ Everything here is stable across minor versions; the modules below it (``planboo
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from os import PathLike
 from pathlib import Path
@@ -33,6 +34,9 @@ from planboot.experiments.store import RunStore
 from planboot.planning.demo_file import DemoFileError, write_demo_file
 from planboot.registry import DEMO_SOURCE, INITS, RECORDED, method_label
 from planboot.robot.bags import DEFAULT_TOPIC, IDLE_THRESHOLD, import_bag
+from planboot.robot.interface import HardwareEffects, StandInRobot
+from planboot.robot.network import RobotServer
+from planboot.robot.safety import SafetyLimits
 from planboot.sim.engine import engine_class
 from planboot.sim.env import PlanbootEnv, StandardEnv
 from planboot.tasks.spec import (
@@ -40,7 +44,7 @@ from planboot.tasks.spec import (
 )
 
 # The planner's modules (Algorithm 2, and Algorithm 1 and the runner, which plan demos) load PyBullet
-# and SciPy: each function that needs them imports them (``# heavy: pybullet, scipy (the planner)``), so that
+# and SciPy: each function that needs them imports them ("# heavy: pybullet, scipy"), so that
 # ``import planboot`` and ``load_task`` load no engine (tests/test_api.py checks it).
 if TYPE_CHECKING:
     from planboot.experiments.ppb import IterationResult
@@ -200,7 +204,8 @@ def plan_demo(task: Any, *, overrides: Sequence[str] = (), engine: str | None = 
     PlanningError
         With the stage that failed and why (e.g. an object out of the robot's reach).
     """
-    from planboot.experiments.ppb import collect_demos, horizon_line, longer_than_horizon  # heavy: pybullet, scipy (the planner)
+    # heavy: pybullet, scipy (the planner)
+    from planboot.experiments.ppb import collect_demos, horizon_line, longer_than_horizon
     from planboot.planning.demos import initial_mp_demo  # heavy: pybullet, scipy (the planner)
     from planboot.planning.robot_path import quiet_ompl  # heavy: pybullet, scipy (the planner)
 
@@ -558,6 +563,42 @@ def plot_run(path: str | PathLike) -> Path:
     except (OSError, KeyError, TypeError, ValueError, PlanbootError):
         pass
     return curves(rows, root / "curves.png", labels=labels, object_label=label, goal=goal, steps_per_episode=steps)
+
+
+@contextlib.contextmanager
+def robot_server(task: Any, *, host: str = "127.0.0.1", port: int = 5555, effects: HardwareEffects | None = None,
+                 on_episode: Callable[[int, Any], Any] | None = None) -> Iterator[RobotServer]:
+    """A task's simulator served as a robot over the network (``planboot robot-server``): a
+    stand-in robot for ``run_experiment(robot="tcp://HOST:PORT")``.
+
+    A context manager: the server is bound on entering (``server.endpoint`` is where it listens),
+    answers requests while ``server.serve()`` runs (until interrupted, or its ``stop`` event is
+    set), and is closed with its simulator on leaving, whatever happened.
+
+    Parameters
+    ----------
+    task : task-like
+        See :func:`load_task`.
+    host, port
+        The interface and the TCP port to listen on (``"*"``: every interface; port 0: any free one).
+    effects : HardwareEffects, optional
+        What a real robot adds to each episode: latency, reset time, a lagging and noisy object
+        tracker, lost replies, wall-clock pacing (default: none).
+    on_episode : callable, optional
+        ``on_episode(k, episode)`` after the k-th episode served (``planboot.robot.interface.Episode``).
+    """
+    spec = load_task(task)
+    effects = HardwareEffects() if effects is None else effects
+    robot = StandInRobot(spec, effects=effects)
+    try:
+        server = RobotServer(robot, f"tcp://{host}:{port}", effects, SafetyLimits.from_task(spec), on_episode)
+        try:
+            server.bind()
+            yield server
+        finally:
+            server.close()
+    finally:
+        robot.close()
 
 
 def task_names() -> list[str]:

@@ -18,6 +18,10 @@ demo import; repeatable)
 sets any key of the task file, as if the file said so (``tasks.spec.apply_overrides``): reproduce
 sets it in every task, render in the run's task; ``--engine`` goes after it.
 
+Each command parses its arguments and prints; the work is ``planboot.api``'s (tasks, plan, run, plot,
+demo import, robot-server) or, for reproduce, ablate, sweep, render, export and bench, their modules'
+entry points.
+
 A user error (bad argument, bad task file, a planning failure) prints one line and exits with
 status 2; an interrupted run (Ctrl-C) exits with status 130 and keeps every completed iteration.
 """
@@ -43,15 +47,14 @@ from planboot.experiments.tracking import check_trackers
 from planboot.registry import ENGINES, INITS, RECORDED, SB3_INITS
 from planboot.robot.bags import import_line
 from planboot.robot.export import export_run
-from planboot.robot.interface import HardwareEffects, StandInRobot
-from planboot.robot.network import RobotServer, parse_address
-from planboot.robot.safety import SafetyLimits
+from planboot.robot.interface import HardwareEffects
+from planboot.robot.network import parse_address
 from planboot.sim.engine import engine_class
 from planboot.tasks.spec import AT_MOST, parse_override
 
-# The modules of the planner (and those that plan: the runner's report, reproduce, ablate, bench) load
-# PyBullet and SciPy, about 1.5 s: the commands that need them import them (``# heavy: pybullet, scipy (the planner)``),
-# so that ``planboot --help`` and a bad argument answer at once (api keeps them lazy likewise).
+# The planner's modules (and those that plan: the runner's report, reproduce, ablate, bench) load
+# PyBullet and SciPy, about 1.5 s: the commands that need them import them ("# heavy: pybullet, scipy"),
+# so that ``planboot --help`` and a bad argument answer at once (planboot.api keeps them lazy likewise).
 
 
 class _Parser(argparse.ArgumentParser):
@@ -500,7 +503,6 @@ def cmd_robot_server(args) -> int:
     task = _task(args)
     effects = HardwareEffects(args.latency, args.reset_time, args.object_delay, args.object_noise,
                               args.object_window, args.drop, args.seed, args.real_time)
-    robot = StandInRobot(task, effects=effects)
     t0 = time.monotonic()
     last = [t0]
 
@@ -510,23 +512,19 @@ def cmd_robot_server(args) -> int:
             last[0] = now
             print(f"robot-server: {k} episode{'s' if k > 1 else ''} served ({now - t0:.0f} s)", flush=True)
 
-    server = RobotServer(robot, f"tcp://{args.host}:{args.port}", effects, SafetyLimits.from_task(task), on_episode)
-    try:
-        endpoint = server.bind()
+    with api.robot_server(task, host=args.host, port=args.port, effects=effects, on_episode=on_episode) as server:
         added = [text for on, text in (
             (args.latency, f"latency {args.latency:g} s"), (args.reset_time, f"reset time {args.reset_time:g} s"),
             (args.object_delay, f"q_O delay {args.object_delay} steps"), (args.object_noise, f"q_O noise {args.object_noise:g}"),
             (args.object_window > 1, f"q_O moving average of {args.object_window}"), (args.drop, f"drop {args.drop:g}"),
             (args.real_time, "real time")) if on]
-        print(f"robot-server: serving {task.name} ({task.sim.engine}) on {endpoint}; "
+        print(f"robot-server: serving {task.name} ({task.sim.engine}) on {server.endpoint}; "
               f"{', '.join(added) if added else 'no added latency or tracker effects'}; Ctrl-C stops", flush=True)
-        server.serve()
-    except KeyboardInterrupt:
-        print(f"robot-server: stopped after {server.episodes} episode{'s' if server.episodes != 1 else ''}", flush=True)
-        return 0
-    finally:
-        server.close()
-        robot.close()
+        try:
+            server.serve()
+        except KeyboardInterrupt:
+            n = server.episodes
+            print(f"robot-server: stopped after {n} episode{'s' if n != 1 else ''}", flush=True)
     return 0
 
 
@@ -549,7 +547,8 @@ def _check_address(args) -> None:
 
 
 def cmd_reproduce(args) -> int:
-    from planboot.experiments.reproduce import plan_reproduction, report, reproduce, summary_markdown  # heavy: pybullet, scipy (the planner)
+    # heavy: pybullet, scipy (the planner)
+    from planboot.experiments.reproduce import plan_reproduction, report, reproduce, summary_markdown
 
     _check_address(args)
     out = args.out if args.out is not None else reproduction_out(args.suite, args.engine, args.set)
@@ -666,7 +665,8 @@ def _interrupt_on_sigterm() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from planboot.planning.robot_path import quiet_ompl  # heavy: pybullet, scipy (the planner) (after parsing: --help answers at once)
+    # heavy: pybullet, scipy (the planner); after parsing, so that --help and bad arguments answer at once
+    from planboot.planning.robot_path import quiet_ompl
 
     quiet_ompl()
     _interrupt_on_sigterm()
