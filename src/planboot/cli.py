@@ -518,9 +518,9 @@ def cmd_robot_server(args) -> int:
             (args.object_delay, f"q_O delay {args.object_delay} steps"), (args.object_noise, f"q_O noise {args.object_noise:g}"),
             (args.object_window > 1, f"q_O moving average of {args.object_window}"), (args.drop, f"drop {args.drop:g}"),
             (args.real_time, "real time")) if on]
-        print(f"robot-server: serving {task.name} ({task.sim.engine}) on {server.endpoint}; "
-              f"{', '.join(added) if added else 'no added latency or tracker effects'}; Ctrl-C stops", flush=True)
-        try:
+        try:  # (from here on, a Ctrl-C or SIGTERM is the way to stop)
+            print(f"robot-server: serving {task.name} ({task.sim.engine}) on {server.endpoint}; "
+                  f"{', '.join(added) if added else 'no added latency or tracker effects'}; Ctrl-C stops", flush=True)
             server.serve()
         except KeyboardInterrupt:
             n = server.episodes
