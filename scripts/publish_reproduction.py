@@ -75,14 +75,27 @@ def main() -> None:
         engines.add(json.loads((src / task / "config.json").read_text())["experiment"]["task"]["sim"]["engine"])
         if args.partial:
             copy_resume_state(src / task, dest / task, [r for r in summary.get("incomplete", []) if r["task"] == task])
-    lines = ["# How this reproduction was made", "", "```bash", args.command, "```", "",
-             f"- engine: {', '.join(sorted(engines))}",
-             (f"- executor: {summary.get('executor')}, {summary.get('workers')} workers" if summary.get("executor")
-              else "- summary: `--report`, from the rows the commands above stored (it runs nothing)")]
+    lines = [
+        "# How this reproduction was made",
+        "",
+        "```bash",
+        args.command,
+        "```",
+        "",
+        f"- engine: {', '.join(sorted(engines))}",
+        (
+            f"- executor: {summary.get('executor')}, {summary.get('workers')} workers"
+            if summary.get("executor")
+            else "- summary: `--report`, from the rows the commands above stored (it runs nothing)"
+        ),
+    ]
     if args.wall:
         lines.append(f"- wall time: {args.wall}")
-    lines += ["", "Every number in `summary.md`/`summary.json` is computed from the `results.csv` files here "
-              "(a test recomputes them)."]
+    lines += [
+        "",
+        "Every number in `summary.md`/`summary.json` is computed from the `results.csv` files here "
+        "(a test recomputes them).",
+    ]
     if notes:
         lines += ["", NOTES, "", notes]
     (dest / "COMMAND.md").write_text("\n".join(lines) + "\n")
@@ -127,7 +140,10 @@ def carry_bootstrap(summary: dict, old: dict) -> dict[str, list[int]]:
                 continue
             new["per_seed"] = sorted(new["per_seed"] + [have[s] for s in seeds], key=lambda p: p["seed"])
             new["longer_than_horizon"] = new["longer_than_horizon"] + [
-                e for e in prev.get("longer_than_horizon", []) if any(e["demo"].endswith(f" of seed {s}") for s in seeds)]
+                e
+                for e in prev.get("longer_than_horizon", [])
+                if any(e["demo"].endswith(f" of seed {s}") for s in seeds)
+            ]
             new["missing"] = [s for s in new["missing"] if s not in have]
             new["carried_over"] = seeds
             new.update(bootstrap_means(new["per_seed"]))

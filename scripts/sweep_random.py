@@ -53,8 +53,13 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--iterations", type=int, default=None)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    ap.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
-                    help="the values of one swept key instead of the default grid's")
+    ap.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2,...",
+        help="the values of one swept key instead of the default grid's",
+    )
     args = ap.parse_args()
     quiet_ompl()
     base = load_task(args.task)
@@ -82,10 +87,20 @@ def main() -> None:
         final = [r["normalized_return"] for r in rows if r["iteration"] == its]
         best = [max(r["normalized_return"] for r in rows if r["seed"] == s) for s in range(args.seeds)]
         start = base.object.start
-        moved = sum(any(abs(r["object_final"] - start) > 1e-3 for r in rows if r["seed"] == s) for s in range(args.seeds))
-        out_rows.append({**values, "seeds": args.seeds, "iterations": its,
-                         "final_mean": float(np.mean(final)), "final_se": standard_error(final),
-                         "best_mean": float(np.mean(best)), "seeds_moved_object": moved})
+        moved = sum(
+            any(abs(r["object_final"] - start) > 1e-3 for r in rows if r["seed"] == s) for s in range(args.seeds)
+        )
+        out_rows.append(
+            {
+                **values,
+                "seeds": args.seeds,
+                "iterations": its,
+                "final_mean": float(np.mean(final)),
+                "final_se": standard_error(final),
+                "best_mean": float(np.mean(best)),
+                "seeds_moved_object": moved,
+            }
+        )
     with open(args.out / "sweep.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(out_rows[0]))
         w.writeheader()

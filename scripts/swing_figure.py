@@ -32,8 +32,12 @@ def main() -> None:
     ap.add_argument("run_dir", type=Path)
     ap.add_argument("out", type=Path)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--times", type=lambda v: tuple(float(x) for x in v.split(",")), default=TIMES,
-                    help="comma-separated seconds into the episode (default 0.5,1,1.5,2,2.5,3.5)")
+    ap.add_argument(
+        "--times",
+        type=lambda v: tuple(float(x) for x in v.split(",")),
+        default=TIMES,
+        help="comma-separated seconds into the episode (default 0.5,1,1.5,2,2.5,3.5)",
+    )
     args = ap.parse_args()
     times = args.times
     quiet_ompl()
@@ -41,8 +45,10 @@ def main() -> None:
         demo, _ = render_run(args.run_dir, seed=args.seed, demo=True, out=Path(tmp) / "demo.mp4", fps=FPS)
         swing, info = render_run(args.run_dir, seed=args.seed, out=Path(tmp) / "swing.mp4", fps=FPS)
         fps = float(info.split(" fps")[0].rsplit(" at ", 1)[1])  # the video's rate: the task's control rate at most
-        rows = [(f"planner demo (seed {args.seed})", iio.imread(demo)),
-                (f"seed {args.seed} after {info.split('iteration ')[1].split(';')[0]} updates", iio.imread(swing))]
+        rows = [
+            (f"planner demo (seed {args.seed})", iio.imread(demo)),
+            (f"seed {args.seed} after {info.split('iteration ')[1].split(';')[0]} updates", iio.imread(swing)),
+        ]
     fig, axes = plt.subplots(2, len(times), figsize=(2.1 * len(times), 3.6), dpi=100)
     for r, (label, frames) in enumerate(rows):
         for c, t in enumerate(times):

@@ -61,8 +61,10 @@ def write_bag(path: Path, t, q, names, q_object, object_joint: str, provenance: 
     Header = ts.types["std_msgs/msg/Header"]
     Time = ts.types["builtin_interfaces/msg/Time"]
     String = ts.types["std_msgs/msg/String"]
-    stamps = np.arange(t[0], t[-1], 1.0 / rate) + rng.normal(0.0, 0.001, int(np.ceil((t[-1] - t[0]) * rate)))[
-        : len(np.arange(t[0], t[-1], 1.0 / rate))]
+    stamps = (
+        np.arange(t[0], t[-1], 1.0 / rate)
+        + rng.normal(0.0, 0.001, int(np.ceil((t[-1] - t[0]) * rate)))[: len(np.arange(t[0], t[-1], 1.0 / rate))]
+    )
     stamps = np.sort(np.clip(stamps, t[0], t[-1]))
     t0_ns = 1_766_000_000 * 10**9  # a wall-clock epoch, as a robot's stamps are
     order = list(range(len(names)))[::-1]
@@ -93,13 +95,22 @@ def write_bag(path: Path, t, q, names, q_object, object_joint: str, provenance: 
             ns = t0_ns + int(round(s * 1e9))
             pos = [float(np.interp(s, t, q[:, j])) for j in order] + [0.04, 0.04]
             vel = [float(np.interp(s, t, qd[:, j])) for j in order] + [0.0, 0.0]
-            msg = JointState(header=header(ns, k), name=[names[j] for j in order] + fingers,
-                             position=np.array(pos), velocity=np.array(vel), effort=np.zeros(0))
+            msg = JointState(
+                header=header(ns, k),
+                name=[names[j] for j in order] + fingers,
+                position=np.array(pos),
+                velocity=np.array(vel),
+                effort=np.zeros(0),
+            )
             writer.write(js, ns, ser(msg, JointState.__msgtype__))
             if k % 2 == 0:  # the tracker at half the rate
-                o = JointState(header=header(ns, k // 2), name=[object_joint],
-                               position=np.array([float(np.interp(s, t[1:], q_object))]), velocity=np.zeros(0),
-                               effort=np.zeros(0))
+                o = JointState(
+                    header=header(ns, k // 2),
+                    name=[object_joint],
+                    position=np.array([float(np.interp(s, t[1:], q_object))]),
+                    velocity=np.zeros(0),
+                    effort=np.zeros(0),
+                )
                 writer.write(ob, ns, ser(o, JointState.__msgtype__))
 
 
@@ -129,8 +140,11 @@ def main(argv=None) -> int:
 
     quiet_ompl()
     task = load_task(args.task, args.set)
-    task = dataclasses.replace(task, demos=dataclasses.replace(task.demos, n=1),
-                               planning=dataclasses.replace(task.planning, seed=task.planning.seed + args.seed))
+    task = dataclasses.replace(
+        task,
+        demos=dataclasses.replace(task.demos, n=1),
+        planning=dataclasses.replace(task.planning, seed=task.planning.seed + args.seed),
+    )
     demo = collect_demos(task, log=lambda *a: None).demos[0]
     rng = np.random.default_rng([args.seed, 7])
     y, yd = teleop_motion(demo, task.control_dt, args.time_scale, args.deviation, args.idle, rng)
@@ -140,15 +154,23 @@ def main(argv=None) -> int:
         q = np.vstack([tr.obs[:, :d], env._last_obs[None, :d]])
     t = np.arange(len(q)) * task.control_dt
     names, _, _ = arm_joints(task)
-    provenance = {"made_by": "scripts/synthetic_teleop.py (not a human demonstration)", "task": task.name,
-                  "path": f"the planner's demo, planning seed {task.planning.seed}", "time_scale": args.time_scale,
-                  "deviation_rad_rms": args.deviation, "idle_s": args.idle, "rate_hz": args.rate,
-                  "executed_in": f"simulation ({task.sim.engine}), by contact",
-                  "object_final": float(tr.q_object[-1])}
+    provenance = {
+        "made_by": "scripts/synthetic_teleop.py (not a human demonstration)",
+        "task": task.name,
+        "path": f"the planner's demo, planning seed {task.planning.seed}",
+        "time_scale": args.time_scale,
+        "deviation_rad_rms": args.deviation,
+        "idle_s": args.idle,
+        "rate_hz": args.rate,
+        "executed_in": f"simulation ({task.sim.engine}), by contact",
+        "object_final": float(tr.q_object[-1]),
+    }
     write_bag(args.out, t, q, names, tr.q_object, task.object.joint, provenance, args.rate, rng)
-    print(f"wrote {args.out}: {t[-1]:.2f} s of /joint_states at {args.rate:g} Hz ({args.time_scale:g}x the plan's "
-          f"{demo.duration:.2f} s, {args.deviation:g} rad RMS off its path); the object ended at "
-          f"{tr.q_object[-1]:.3f} (goal {task.object.goal:g})")
+    print(
+        f"wrote {args.out}: {t[-1]:.2f} s of /joint_states at {args.rate:g} Hz ({args.time_scale:g}x the plan's "
+        f"{demo.duration:.2f} s, {args.deviation:g} rad RMS off its path); the object ended at "
+        f"{tr.q_object[-1]:.3f} (goal {task.object.goal:g})"
+    )
     return 0
 
 

@@ -43,8 +43,11 @@ def engine(request):
 # the test modules that start Ray (a local instance or a `ray start` cluster), in process or in a
 # planboot subprocess: the Ray group (one xdist worker, one after another). A test elsewhere that
 # starts Ray fails (_ray_only_in_its_group).
-RAY_MODULES = {"tests/experiments/test_ray_cluster.py", "tests/experiments/test_reproduce.py",
-               "tests/experiments/test_sweep.py"}
+RAY_MODULES = {
+    "tests/experiments/test_ray_cluster.py",
+    "tests/experiments/test_reproduce.py",
+    "tests/experiments/test_sweep.py",
+}
 
 
 def pytest_configure(config):
@@ -87,8 +90,10 @@ def _ray_only_in_its_group(request):
         pytest.fail(f"{request.node.nodeid} initialised Ray: its module belongs in conftest.RAY_MODULES")
     new = _ray_sessions() - before
     if new:
-        pytest.fail(f"{request.node.nodeid} started Ray ({', '.join(sorted(new))} in RAY_TMPDIR): its module belongs "
-                    f"in conftest.RAY_MODULES")
+        pytest.fail(
+            f"{request.node.nodeid} started Ray ({', '.join(sorted(new))} in RAY_TMPDIR): its module belongs "
+            f"in conftest.RAY_MODULES"
+        )
 
 
 def pytest_collection_modifyitems(config, items):

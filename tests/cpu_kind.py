@@ -34,5 +34,3 @@ def numpy_avx512() -> bool:
     Not one loop's: ``add`` has no AVX-512 target, and runs on ``X86_V3`` on either kind."""
     current = {v["current"] for f in introspect.opt_func_info().values() for v in f.values()}
     return any(c.startswith(("X86_V4", "AVX512")) for c in current)
-
-

@@ -13,8 +13,10 @@ SOLID = '<inertial><origin xyz="{c}"/><mass value="{m}"/><inertia ixx="{i}" iyy=
 
 
 def _box(xyz: str, size: str) -> str:
-    return (f'<visual><origin xyz="{xyz}"/><geometry><box size="{size}"/></geometry></visual>'
-            f'<collision><origin xyz="{xyz}"/><geometry><box size="{size}"/></geometry></collision>')
+    return (
+        f'<visual><origin xyz="{xyz}"/><geometry><box size="{size}"/></geometry></visual>'
+        f'<collision><origin xyz="{xyz}"/><geometry><box size="{size}"/></geometry></collision>'
+    )
 
 
 def door_urdf(grasp_rpy: str = "0 0 0") -> str:
@@ -95,19 +97,38 @@ def drawer_urdf() -> str:
 
 # The arms of pybullet_data, as a task file names them: (robot table, the door's placement for it)
 ARMS = {
-    "kuka": ('urdf = "kuka_iiwa/model.urdf"\nee_link = "lbr_iiwa_link_7"\ntool_offset = [0.0, 0.0, 0.045]\n'
-             "home = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]\n"
-             "velocity_limits = [1.71, 1.71, 1.75, 2.27, 2.44, 3.14, 3.14]\n", "[1.05, 0.45, 0.0]"),
-    "panda": ('urdf = "franka_panda/panda.urdf"\nee_link = "panda_hand"\ntool_offset = [0.0, 0.0, 0.11]\n'
-              "home = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]\n", "[0.95, 0.45, 0.0]"),
-    "xarm6": ('urdf = "xarm/xarm6_robot.urdf"\nee_link = "link6"\ntool_offset = [0.0, 0.0, 0.02]\n'
-              "home = [0.0, -0.5, -0.5, 0.0, 1.0, 0.0]\n", "[0.85, 0.45, 0.0]"),
+    "kuka": (
+        'urdf = "kuka_iiwa/model.urdf"\nee_link = "lbr_iiwa_link_7"\ntool_offset = [0.0, 0.0, 0.045]\n'
+        "home = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]\n"
+        "velocity_limits = [1.71, 1.71, 1.75, 2.27, 2.44, 3.14, 3.14]\n",
+        "[1.05, 0.45, 0.0]",
+    ),
+    "panda": (
+        'urdf = "franka_panda/panda.urdf"\nee_link = "panda_hand"\ntool_offset = [0.0, 0.0, 0.11]\n'
+        "home = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]\n",
+        "[0.95, 0.45, 0.0]",
+    ),
+    "xarm6": (
+        'urdf = "xarm/xarm6_robot.urdf"\nee_link = "link6"\ntool_offset = [0.0, 0.0, 0.02]\n'
+        "home = [0.0, -0.5, -0.5, 0.0, 1.0, 0.0]\n",
+        "[0.85, 0.45, 0.0]",
+    ),
 }
 
 
-def task_text(urdf: Path, *, arm: str = "kuka", joint: str = "hinge", start: float = 1.5708, goal: float = 0.0,
-              base_position: str | None = None, approach: str = '"auto"', horizon: float = 5.0,
-              extra_object: str = "", extra: str = "") -> str:
+def task_text(
+    urdf: Path,
+    *,
+    arm: str = "kuka",
+    joint: str = "hinge",
+    start: float = 1.5708,
+    goal: float = 0.0,
+    base_position: str | None = None,
+    approach: str = '"auto"',
+    horizon: float = 5.0,
+    extra_object: str = "",
+    extra: str = "",
+) -> str:
     robot, placement = ARMS[arm]
     return f"""name = "{arm}-{urdf.stem}"
 policy = "dmp"

@@ -21,7 +21,7 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 def readme_python() -> str:
     """The first ```python block of the README's "From Python" section."""
     text = README.read_text()
-    section = text[text.index("## From Python"):]
+    section = text[text.index("## From Python") :]
     section = section[: section.index("\n## ", 1)]
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
 
@@ -41,8 +41,9 @@ def test_the_readme_python_section_runs_and_agrees_with_the_run_directory(tmp_pa
     # learn() in this process and the run directory's seed 0 are the same computation: same numbers
     rows = run.rows("planner", 0)
     assert [r["iteration"] for r in rows] == [0, 1, 2, 3]
-    np.testing.assert_allclose([r.normalized_return for r in learned.results],
-                               [r["normalized_return"] for r in rows], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        [r.normalized_return for r in learned.results], [r["normalized_return"] for r in rows], rtol=0, atol=1e-12
+    )
     assert [r.episodes for r in learned.results] == [r["episodes"] for r in rows]
     assert learned.policy.goal.shape == (7,)
     # the final policy is the search's mean, not the fitted DMP it started from
@@ -54,13 +55,15 @@ def test_the_readme_python_section_runs_and_agrees_with_the_run_directory(tmp_pa
 
 
 def test_a_run_directory_reads_back(tmp_path):
-    run = planboot.run_experiment("drawer", inits=["planner"], seeds=1, iterations=1, rollouts=2,
-                                  out=tmp_path / "r", log=None)
+    run = planboot.run_experiment(
+        "drawer", inits=["planner"], seeds=1, iterations=1, rollouts=2, out=tmp_path / "r", log=None
+    )
     again = planboot.open_run(tmp_path / "r")
     assert again.rows() == run.rows() and len(run.rows()) == 2
     assert again.inits == ["planner"] and again.seeds("planner") == [0]
-    assert again.task == planboot.load_task({**planboot.load_task("drawer").to_dict(),
-                                             "search": {"iterations": 1, "rollouts": 2, "algorithm": ""}})
+    assert again.task == planboot.load_task(
+        {**planboot.load_task("drawer").to_dict(), "search": {"iterations": 1, "rollouts": 2, "algorithm": ""}}
+    )
     newest, first = again.checkpoint("planner", 0), again.checkpoint("planner", 0, 0)
     assert set(newest) == set(first) and "mean" in newest
     assert len(again.updates("planner", 0)) == 1
@@ -83,11 +86,20 @@ def test_the_failed_runs_are_read_from_the_summary(tmp_path):
     import json
 
     (tmp_path / "config.json").write_text(json.dumps({"experiment": {"inits": ["planner", "random"]}}))
-    failed = {"seed": 1, "error": "PlanningError: planning stage 'object_plan' failed: time limit reached",
-              "kind": "PlanningError", "attempts": 1}
-    (tmp_path / "summary.json").write_text(json.dumps({
-        "drawer/planner": {"task": "drawer", "init": "planner", "seeds": 1, "failed": [failed]},
-        "drawer/random": {"task": "drawer", "init": "random", "seeds": 2}}))
+    failed = {
+        "seed": 1,
+        "error": "PlanningError: planning stage 'object_plan' failed: time limit reached",
+        "kind": "PlanningError",
+        "attempts": 1,
+    }
+    (tmp_path / "summary.json").write_text(
+        json.dumps(
+            {
+                "drawer/planner": {"task": "drawer", "init": "planner", "seeds": 1, "failed": [failed]},
+                "drawer/random": {"task": "drawer", "init": "random", "seeds": 2},
+            }
+        )
+    )
     assert planboot.open_run(tmp_path).failures() == [{"init": "planner", **failed}]
 
 
@@ -136,8 +148,16 @@ def test_every_public_name_resolves_and_is_documented():
     for name in planboot.__all__:
         obj = getattr(planboot, name)
         assert inspect.getdoc(obj), name
-    for fn in (planboot.load_task, planboot.plan_demos, planboot.make_env, planboot.learn,
-               planboot.run_experiment, planboot.open_run, planboot.register_learner, planboot.register_search):
+    for fn in (
+        planboot.load_task,
+        planboot.plan_demos,
+        planboot.make_env,
+        planboot.learn,
+        planboot.run_experiment,
+        planboot.open_run,
+        planboot.register_learner,
+        planboot.register_search,
+    ):
         doc = inspect.getdoc(fn)
         assert "Parameters" in doc or "``" in doc, fn.__name__
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
@@ -145,7 +165,9 @@ def test_every_public_name_resolves_and_is_documented():
 
 
 def test_importing_planboot_loads_no_engine_and_no_torch():
-    code = ("import sys, planboot; planboot.load_task('drawer'); "
-            "print(sorted(m for m in ('torch', 'pybullet', 'mujoco', 'ompl') if m in sys.modules))")
+    code = (
+        "import sys, planboot; planboot.load_task('drawer'); "
+        "print(sorted(m for m in ('torch', 'pybullet', 'mujoco', 'ompl') if m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

@@ -10,15 +10,21 @@ import pytest
 from planboot import benchmarks
 from planboot.benchmarks import format_table
 
-FIGURES = {"engine_steps_per_s": 16699.4, "env_physics_steps_per_s": 13211.4, "env_ratio": 0.7911,
-           "rollout_speedup_2_workers": 1.66, "plan_seconds": {"drawer": 0.44, "microwave": 1.17, "tball": 1.43},
-           "learning_overhead_fraction": {"drawer": 0.173, "microwave": 0.578, "tball": 0.266},
-           "dmp_vs_movement_primitives": None,
-           "mujoco_engine_steps_per_s": {"mesh": 69026.0, "primitive": 68569.0},
-           "mujoco_vs_bullet_engine": {"mesh": 2.43, "primitive": 2.43},
-           "mujoco_vs_bullet_env": {"drawer": {"mesh": 2.39, "primitive": 2.51}, "tball": {"mesh": 1.79, "primitive": 1.72}},
-           "mujoco_env_ratio": {"drawer": {"mesh": 0.88, "primitive": 0.69}, "tball": {"mesh": 0.9, "primitive": 0.9}},
-           "robot_local_vs_direct": 0.9975, "robot_tcp_vs_local": 1.0677}
+FIGURES = {
+    "engine_steps_per_s": 16699.4,
+    "env_physics_steps_per_s": 13211.4,
+    "env_ratio": 0.7911,
+    "rollout_speedup_2_workers": 1.66,
+    "plan_seconds": {"drawer": 0.44, "microwave": 1.17, "tball": 1.43},
+    "learning_overhead_fraction": {"drawer": 0.173, "microwave": 0.578, "tball": 0.266},
+    "dmp_vs_movement_primitives": None,
+    "mujoco_engine_steps_per_s": {"mesh": 69026.0, "primitive": 68569.0},
+    "mujoco_vs_bullet_engine": {"mesh": 2.43, "primitive": 2.43},
+    "mujoco_vs_bullet_env": {"drawer": {"mesh": 2.39, "primitive": 2.51}, "tball": {"mesh": 1.79, "primitive": 1.72}},
+    "mujoco_env_ratio": {"drawer": {"mesh": 0.88, "primitive": 0.69}, "tball": {"mesh": 0.9, "primitive": 0.9}},
+    "robot_local_vs_direct": 0.9975,
+    "robot_tcp_vs_local": 1.0677,
+}
 
 
 def test_table_compares_each_figure_with_its_target():
@@ -86,20 +92,26 @@ def test_mujoco_keys_measured_side_by_side(monkeypatch):
         for c in benchmarks.COLLISIONS:  # one repeat: the ratio of the two engines' rates
             assert r["mujoco_env_ratio"][name][c] == detail[c]["env_ratio"]
             assert r["mujoco_vs_bullet_env"][name][c] == pytest.approx(
-                detail[c]["env_physics_steps_per_s"] / bullet["env_physics_steps_per_s"])
+                detail[c]["env_physics_steps_per_s"] / bullet["env_physics_steps_per_s"]
+            )
     for c in benchmarks.COLLISIONS:
         drawer = r["mujoco_side_by_side"]["drawer"]
         assert r["mujoco_engine_steps_per_s"][c] == drawer[c]["engine_steps_per_s"]
         assert r["mujoco_vs_bullet_engine"][c] == pytest.approx(
-            drawer[c]["engine_steps_per_s"] / drawer["bullet"]["engine_steps_per_s"])
+            drawer[c]["engine_steps_per_s"] / drawer["bullet"]["engine_steps_per_s"]
+        )
     b = r["mujoco_breakdown"]["tball"]
     assert b["constraint_rows_per_step"] > 0 and b["solver_iterations_per_step"] > 0
     assert b["us_per_step"]["mj_step"] > 0 and b["us_per_step"]["constraint solver"] > 0
 
 
 def test_bench_json_must_be_a_json_file(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "planboot.cli", "bench", "--json", str(tmp_path / "b.txt")],
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "planboot.cli", "bench", "--json", str(tmp_path / "b.txt")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2 and "--json" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "b.txt").exists()
 
@@ -147,7 +159,7 @@ def test_the_shared_set_up_closes_its_env_whatever_happens(monkeypatch):
     with pytest.raises(ZeroDivisionError):
         with benchmarks.planner_learner("task", demos=["d"], make=Fit) as (learner, env):
             assert isinstance(learner, Fit) and env.closed is closed and closed == [True]
-            1 / 0
+            raise ZeroDivisionError("the measurement failed")
     assert closed == [True, True]
     with benchmarks.planner_learner("task", demos=["d"], make=Fit):
         pass

@@ -12,8 +12,9 @@ def run_cli(*args, cwd=None):
     import os
 
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}  # headless
-    return subprocess.run([sys.executable, "-m", "planboot.cli", *args], capture_output=True, text=True,
-                          cwd=cwd, timeout=300, env=env)
+    return subprocess.run(
+        [sys.executable, "-m", "planboot.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=300, env=env
+    )
 
 
 def test_tasks_lists_drawer(capsys):
@@ -114,16 +115,44 @@ def test_plan_saves_and_replays(tmp_path):
 
 def test_run_refuses_a_directory_of_another_configuration(tmp_path):
     out = tmp_path / "run"
-    r = run_cli("run", "drawer", "--init", "random", "--seeds", "1", "--iterations", "1", "--rollouts", "2",
-                "--workers", "1", "--out", str(out))
+    r = run_cli(
+        "run",
+        "drawer",
+        "--init",
+        "random",
+        "--seeds",
+        "1",
+        "--iterations",
+        "1",
+        "--rollouts",
+        "2",
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+    )
     assert r.returncode == 0, r.stderr
     assert "random" in r.stdout and (out / "curves.png").exists()
     rows = (out / "results.csv").read_text().splitlines()
     assert rows[0] == "task,init,seed,iteration,episodes,return,normalized_return,success,object_final,left_tee"
     assert len(rows) == 3
     before = (out / "results.csv").read_text()
-    r = run_cli("run", "drawer", "--init", "random", "--seeds", "1", "--iterations", "2", "--rollouts", "2",
-                "--workers", "1", "--out", str(out))
+    r = run_cli(
+        "run",
+        "drawer",
+        "--init",
+        "random",
+        "--seeds",
+        "1",
+        "--iterations",
+        "2",
+        "--rollouts",
+        "2",
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+    )
     assert r.returncode == 2
     assert "different configuration" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert (out / "results.csv").read_text() == before
@@ -142,10 +171,25 @@ def test_sigterm_stops_workers_keeps_rows_and_the_directory_is_held_meanwhile(tm
     from planboot.tasks.spec import load_task
 
     out = tmp_path / "run"
-    args = ["run", "drawer", "--init", "planner,random", "--seeds", "1", "--iterations", "20",
-            "--rollouts", "3", "--workers", "2", "--out", str(out)]
-    proc = subprocess.Popen([sys.executable, "-m", "planboot.cli", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    args = [
+        "run",
+        "drawer",
+        "--init",
+        "planner,random",
+        "--seeds",
+        "1",
+        "--iterations",
+        "20",
+        "--rollouts",
+        "3",
+        "--workers",
+        "2",
+        "--out",
+        str(out),
+    ]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "planboot.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     exp = make_experiment(load_task("drawer"), ["planner", "random"], seeds=1, iterations=20, rollouts=3)
     try:
         deadline = time.monotonic() + 600  # only a hang fails: a loaded machine plans slowly
@@ -199,8 +243,20 @@ def test_planner_time_limit_fails_its_seeds_and_the_other_arm_goes_on(tmp_path, 
     task = tmp_path / "hurried.toml"
     task.write_text(text)
     out = tmp_path / "run"
-    r = run_cli("run", str(task), "--seeds", "2", "--iterations", "1", "--rollouts", "2", "--executor", executor,
-                "--out", str(out))
+    r = run_cli(
+        "run",
+        str(task),
+        "--seeds",
+        "2",
+        "--iterations",
+        "1",
+        "--rollouts",
+        "2",
+        "--executor",
+        executor,
+        "--out",
+        str(out),
+    )
     assert r.returncode == 1, r.stderr
     assert "planning stage 'object_plan' failed: time limit reached" in r.stdout
     summary = json.loads((out / "summary.json").read_text())
@@ -232,14 +288,23 @@ def _drawer_variant(tmp_path, robot_base=None, object_base=None):
     return path
 
 
-@pytest.mark.parametrize("where, needle", [
-    ({"robot_base": [3.0, 0.0, 0.0]}, "unreachable: no IK solution within the joint limits for the pre-grasp (tool point "
-                                      "at [0.755, 0.0, 0.42]) (closest: 142.4 cm and 7.1° off), 2.28 m from the robot's "
-                                      "base and 2.25 m from its shoulder 'lbr_iiwa_joint_2', which reaches 0.95 m at most: "
-                                      "move the object (or robot.base_position) nearer the robot"),
-    ({"object_base": [0.1, 0.0, 0.0]}, "the home configuration [0.0, 0.496, 0.0, -1.083, 0.0, 1.563, 0.0] is in "
-                                       "collision (margin 0.01 m): 'lbr_iiwa_link_2' penetrates 'drawer_cabinet'"),
-])
+@pytest.mark.parametrize(
+    "where, needle",
+    [
+        (
+            {"robot_base": [3.0, 0.0, 0.0]},
+            "unreachable: no IK solution within the joint limits for the pre-grasp (tool point "
+            "at [0.755, 0.0, 0.42]) (closest: 142.4 cm and 7.1° off), 2.28 m from the robot's "
+            "base and 2.25 m from its shoulder 'lbr_iiwa_joint_2', which reaches 0.95 m at most: "
+            "move the object (or robot.base_position) nearer the robot",
+        ),
+        (
+            {"object_base": [0.1, 0.0, 0.0]},
+            "the home configuration [0.0, 0.496, 0.0, -1.083, 0.0, 1.563, 0.0] is in "
+            "collision (margin 0.01 m): 'lbr_iiwa_link_2' penetrates 'drawer_cabinet'",
+        ),
+    ],
+)
 def test_an_object_out_of_reach_or_in_the_way_is_named_by_the_planner(tmp_path, where, needle):
     task = _drawer_variant(tmp_path, **where)
     r = run_cli("plan", str(task), "--out", str(tmp_path / "out"), cwd=tmp_path)
@@ -262,10 +327,30 @@ def test_ctrl_c_to_the_whole_process_group_is_one_line_and_leaves_no_worker(tmp_
     # started as a terminal starts it, with SIGINT's default action: an ignored SIGINT is inherited
     # across exec, and something earlier in a full test session leaves it ignored in pytest's process
     # (then the run ignores Ctrl-C, as any Unix program started that way does, and finishes with 0)
-    proc = subprocess.Popen([sys.executable, "-m", "planboot.cli", "run", "drawer", "--seeds", "2", "--iterations",
-                             "30", "--rollouts", "3", "--workers", "2", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "planboot.cli",
+            "run",
+            "drawer",
+            "--seeds",
+            "2",
+            "--iterations",
+            "30",
+            "--rollouts",
+            "3",
+            "--workers",
+            "2",
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     try:
         deadline = time.monotonic() + 600  # (see above: only a hang fails here)
         while len(RunStore(out).rows()) < 4:
@@ -314,13 +399,41 @@ def test_engine_of_the_task_file_and_its_override(tmp_path):
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and ".[mujoco]" in r.stderr
         assert not (tmp_path / "run").exists()
     out = tmp_path / "run_bullet"
-    r = run_cli("run", str(tmp_path / "mj.toml"), "--engine", "bullet", "--init", "random", "--seeds", "1",
-                "--iterations", "1", "--rollouts", "2", "--out", str(out), cwd=tmp_path)
+    r = run_cli(
+        "run",
+        str(tmp_path / "mj.toml"),
+        "--engine",
+        "bullet",
+        "--init",
+        "random",
+        "--seeds",
+        "1",
+        "--iterations",
+        "1",
+        "--rollouts",
+        "2",
+        "--out",
+        str(out),
+        cwd=tmp_path,
+    )
     assert r.returncode == 0, r.stderr
     assert json.loads((out / "config.json").read_text())["experiment"]["task"]["sim"]["engine"] == "bullet"
     if mujoco:
-        r = run_cli("run", str(tmp_path / "mj.toml"), "--init", "random", "--seeds", "1", "--iterations", "1",
-                    "--rollouts", "2", "--out", str(out), cwd=tmp_path)
+        r = run_cli(
+            "run",
+            str(tmp_path / "mj.toml"),
+            "--init",
+            "random",
+            "--seeds",
+            "1",
+            "--iterations",
+            "1",
+            "--rollouts",
+            "2",
+            "--out",
+            str(out),
+            cwd=tmp_path,
+        )
         assert r.returncode == 2 and "different configuration (task.sim.engine" in r.stderr, r.stderr
 
 
@@ -331,20 +444,36 @@ def test_set_is_recorded_and_other_overrides_are_another_configuration(tmp_path)
 
     out = tmp_path / "run"
     given = ["--set", "search.rollouts=3", "--set", "npg.dapg_lambda0=0.1"]
-    base = ["run", "drawer", "--init", "random", "--seeds", "1", "--iterations", "1", "--workers", "1",
-            "--out", str(out)]
+    base = [
+        "run",
+        "drawer",
+        "--init",
+        "random",
+        "--seeds",
+        "1",
+        "--iterations",
+        "1",
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+    ]
     r = run_cli(*base, *given)
     assert r.returncode == 0, r.stderr
     exp = json.loads((out / "config.json").read_text())["experiment"]
     assert exp["rollouts"] == 3 and exp["task"]["search"]["rollouts"] == 3
-    assert exp["task"]["npg"]["dapg_lambda0"] == 0.1 and exp["task"]["npg"]["dapg_lambda1"] == 0.95  # the rest: defaults
+    assert (
+        exp["task"]["npg"]["dapg_lambda0"] == 0.1 and exp["task"]["npg"]["dapg_lambda1"] == 0.95
+    )  # the rest: defaults
     assert exp["overrides"] == ["search.rollouts=3", "npg.dapg_lambda0=0.1"]
     before = (out / "results.csv").read_text()
     assert len(before.splitlines()) == 3  # header, iterations 0 and 1
-    for other in (["--set", "search.rollouts=4", "--set", "npg.dapg_lambda0=0.1"],
-                  # the same resolved task without that --set, or in another order: another configuration
-                  ["--rollouts", "3", "--set", "npg.dapg_lambda0=0.1"],
-                  ["--set", "npg.dapg_lambda0=0.1", "--set", "search.rollouts=3"]):
+    for other in (
+        ["--set", "search.rollouts=4", "--set", "npg.dapg_lambda0=0.1"],
+        # the same resolved task without that --set, or in another order: another configuration
+        ["--rollouts", "3", "--set", "npg.dapg_lambda0=0.1"],
+        ["--set", "npg.dapg_lambda0=0.1", "--set", "search.rollouts=3"],
+    ):
         r = run_cli(*base, *other)
         assert r.returncode == 2, r.stderr
         assert len(r.stderr.strip().splitlines()) == 1 and "different configuration (overrides: stored" in r.stderr
@@ -360,10 +489,17 @@ def test_default_run_directories_differ_by_overrides():
     t = load_task("drawer")
     plain = default_out(make_experiment(t, ["random"], 1))
     assert plain.name == "drawer_random_s1_i30_k10"
-    a = default_out(make_experiment(load_task("drawer", ["search.rollouts=3"]), ["random"], 1,
-                                    overrides=["search.rollouts=3"]))
-    b = default_out(make_experiment(load_task("drawer", ["search.rollouts=3", "reward.c=50"]), ["random"], 1,
-                                    overrides=["search.rollouts=3", "reward.c=50"]))
+    a = default_out(
+        make_experiment(load_task("drawer", ["search.rollouts=3"]), ["random"], 1, overrides=["search.rollouts=3"])
+    )
+    b = default_out(
+        make_experiment(
+            load_task("drawer", ["search.rollouts=3", "reward.c=50"]),
+            ["random"],
+            1,
+            overrides=["search.rollouts=3", "reward.c=50"],
+        )
+    )
     assert a.name == f"drawer_random_s1_i30_k3{overrides_suffix(['search.rollouts=3'])}"
     assert len({plain, a, b}) == 3 and a.name.startswith("drawer_random_s1_i30_k3_set-")
     assert len(overrides_suffix(["x=1"])) == len("_set-") + 8 and overrides_suffix([]) == ""
@@ -387,36 +523,57 @@ def test_default_directories_of_plan_reproduce_ablate_and_sweep():
     assert ablation_out(with_engine(t, "mujoco"), s) == Path(f"runs/ablate_noise_drawer_mujoco{overrides_suffix(s)}")
     grid = ["pi2cma.eliteness=5,10"]
     key = json.dumps([grid, None, 3, None, 2, t.to_dict()], sort_keys=True)
-    assert sweep_out(t, grid, None, 3, None, 2) == Path(f"runs/sweep_drawer_{hashlib.sha256(key.encode()).hexdigest()[:8]}")
+    assert sweep_out(t, grid, None, 3, None, 2) == Path(
+        f"runs/sweep_drawer_{hashlib.sha256(key.encode()).hexdigest()[:8]}"
+    )
     assert sweep_out(t, grid, ["planner"], 3, None, 2) != sweep_out(t, grid, None, 3, None, 2)
 
 
-@pytest.mark.parametrize("args, line", [
-    (["run", "drawer", "--set", "search.rolouts=3"],
-     "planboot: error: search.rolouts: unknown key; accepted keys are algorithm, iterations, rollouts "
-     "(from --set search.rolouts=3)"),
-    (["run", "drawer", "--set", "search.rollouts=many"],
-     "planboot: error: search.rollouts: got 'many'; expected an integer (from --set search.rollouts=many)"),
-    (["plan", "drawer", "--set", "sim.mujoco.collision=boxes"],
-     "planboot: error: sim.mujoco.collision: got 'boxes'; expected 'mesh' (the URDF's collision meshes) or "
-     "'primitive' (capsules fitted to them) (from --set sim.mujoco.collision=boxes)"),
-    (["run", "drawer", "--set", "rollouts"],
-     "planboot: error: --set: got 'rollouts'; expected SECTION.KEY=VALUE, e.g. search.rollouts=3 or "
-     "sim.mujoco.collision=primitive (see planboot run --help)"),
-    (["reproduce", "--tasks", "drawer", "--set", "=3"],
-     "planboot: error: --set: got '=3'; expected SECTION.KEY=VALUE, e.g. search.rollouts=3 or "
-     "sim.mujoco.collision=primitive (see planboot reproduce --help)"),
-    (["reproduce", "--tasks", "drawer,tball", "--set", "serch.rollouts=3"],
-     "planboot: error: serch: unknown key; accepted keys are demos, description, dmp, env_id, fixtures, horizon, "
-     "mlp, name, noise, npg, object, pi2cma, planning, policy, reward, robot, safety, search, sim, suite; or the [serch] "
-     "table of a registered learner or search, and none is named 'serch' (from --set serch.rollouts=3)"),
-    (["ablate", "noise", "drawer", "--set", "noise.seed=2"],
-     "planboot: error: --set: got 'noise.seed=2'; expected no noise.* key with ablate noise (the ablation sets "
-     "[noise] itself)"),
-    (["plan", "drawer", "--set", "fixtures.urdf=t.urdf"],
-     "planboot: error: --set: got 'fixtures.urdf=t.urdf'; fixtures is an array of tables ([[fixtures]]), which "
-     "--set cannot change (edit the task file)"),
-])
+@pytest.mark.parametrize(
+    "args, line",
+    [
+        (
+            ["run", "drawer", "--set", "search.rolouts=3"],
+            "planboot: error: search.rolouts: unknown key; accepted keys are algorithm, iterations, rollouts "
+            "(from --set search.rolouts=3)",
+        ),
+        (
+            ["run", "drawer", "--set", "search.rollouts=many"],
+            "planboot: error: search.rollouts: got 'many'; expected an integer (from --set search.rollouts=many)",
+        ),
+        (
+            ["plan", "drawer", "--set", "sim.mujoco.collision=boxes"],
+            "planboot: error: sim.mujoco.collision: got 'boxes'; expected 'mesh' (the URDF's collision meshes) or "
+            "'primitive' (capsules fitted to them) (from --set sim.mujoco.collision=boxes)",
+        ),
+        (
+            ["run", "drawer", "--set", "rollouts"],
+            "planboot: error: --set: got 'rollouts'; expected SECTION.KEY=VALUE, e.g. search.rollouts=3 or "
+            "sim.mujoco.collision=primitive (see planboot run --help)",
+        ),
+        (
+            ["reproduce", "--tasks", "drawer", "--set", "=3"],
+            "planboot: error: --set: got '=3'; expected SECTION.KEY=VALUE, e.g. search.rollouts=3 or "
+            "sim.mujoco.collision=primitive (see planboot reproduce --help)",
+        ),
+        (
+            ["reproduce", "--tasks", "drawer,tball", "--set", "serch.rollouts=3"],
+            "planboot: error: serch: unknown key; accepted keys are demos, description, dmp, env_id, fixtures, horizon, "
+            "mlp, name, noise, npg, object, pi2cma, planning, policy, reward, robot, safety, search, sim, suite; or the [serch] "
+            "table of a registered learner or search, and none is named 'serch' (from --set serch.rollouts=3)",
+        ),
+        (
+            ["ablate", "noise", "drawer", "--set", "noise.seed=2"],
+            "planboot: error: --set: got 'noise.seed=2'; expected no noise.* key with ablate noise (the ablation sets "
+            "[noise] itself)",
+        ),
+        (
+            ["plan", "drawer", "--set", "fixtures.urdf=t.urdf"],
+            "planboot: error: --set: got 'fixtures.urdf=t.urdf'; fixtures is an array of tables ([[fixtures]]), which "
+            "--set cannot change (edit the task file)",
+        ),
+    ],
+)
 def test_bad_set_one_line_exit_2(args, line, tmp_path):
     r = run_cli(*args, cwd=tmp_path)
     assert r.returncode == 2 and r.stderr.strip() == line, r.stderr

@@ -19,19 +19,38 @@ from planboot import _docs
 from planboot.tasks import spec
 
 ROOT = Path(__file__).resolve().parents[1]
-PAGES = ["index.html", "quickstart/index.html", "concepts/index.html", "tutorial/index.html",
-         "tasks/index.html", "run-directory/index.html", "reproduce/index.html", "engines/index.html",
-         "baselines/index.html", "reference/task-file/index.html", "reference/cli/index.html",
-         "reference/api/index.html", "RELIABILITY/index.html", "benchmarks/index.html",
-         "reproduction/summary/index.html", "layout/index.html"]
+PAGES = [
+    "index.html",
+    "quickstart/index.html",
+    "concepts/index.html",
+    "tutorial/index.html",
+    "tasks/index.html",
+    "run-directory/index.html",
+    "reproduce/index.html",
+    "engines/index.html",
+    "baselines/index.html",
+    "reference/task-file/index.html",
+    "reference/cli/index.html",
+    "reference/api/index.html",
+    "RELIABILITY/index.html",
+    "benchmarks/index.html",
+    "reproduction/summary/index.html",
+    "layout/index.html",
+]
 
 
 @pytest.fixture(scope="module")
 def site(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("site")
     env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
-    proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(out)],
-                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(out)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "WARNING" not in proc.stderr, proc.stderr
     return out
@@ -51,8 +70,13 @@ def test_the_generated_pages_are_in_the_site(site):
     cli = (site / "reference/cli/index.html").read_text()
     assert "--engine" in cli and "planboot reproduce" in cli and "<!-- planboot:" not in cli
     api = (site / "reference/api/index.html").read_text()
-    for name in ("planboot.api.learn", "planboot.api.run_experiment", "planboot.registry.register_learner",
-                 "planboot.experiments.learners.Learner", "planboot.experiments.learners.SearchContext"):
+    for name in (
+        "planboot.api.learn",
+        "planboot.api.run_experiment",
+        "planboot.registry.register_learner",
+        "planboot.experiments.learners.Learner",
+        "planboot.experiments.learners.SearchContext",
+    ):
         assert f'id="{name}"' in api, name
     # the docstrings' Sphinx roles are shown as code, not as ":class:`...`" (docs/griffe_roles.py)
     roles = re.findall(r":(?:class|func|meth|attr|mod|exc):(?:`|<code>)", api)
@@ -111,7 +135,7 @@ def test_the_cli_reference_covers_every_command_and_option():
 
     def commands(parser, prefix=""):  # a group's actions too: demo, demo import
         sub = next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)), None)
-        for name, p in (sub.choices.items() if sub else ()):
+        for name, p in sub.choices.items() if sub else ():
             yield prefix + name, p
             yield from commands(p, f"{prefix}{name} ")
 
@@ -119,8 +143,8 @@ def test_the_cli_reference_covers_every_command_and_option():
     for name, p in commands(build_parser()):
         names.append(name)
         assert f"### `planboot {name}`" in text, name
-        section = text[text.index(f"### `planboot {name}`"):]
-        section = section[:section.find("\n### ", 1) if "\n### " in section[1:] else len(section)]
+        section = text[text.index(f"### `planboot {name}`") :]
+        section = section[: section.find("\n### ", 1) if "\n### " in section[1:] else len(section)]
         for action in p._actions:
             for option in action.option_strings:
                 if option not in ("-h", "--help"):
@@ -143,7 +167,7 @@ def test_the_tutorials_plugin_example_runs():
     from planboot import registry
 
     text = (Path(__file__).resolve().parents[1] / "docs" / "tutorial.md").read_text()
-    section = text[text.index("## Your own policy class or search"):]
+    section = text[text.index("## Your own policy class or search") :]
     code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
     toml = re.search(r"```toml\n(\[search\].*?)```", section, re.S).group(1)
     try:
@@ -156,7 +180,9 @@ def test_the_tutorials_plugin_example_runs():
         learned = planboot.learn(task, "planner", iterations=1, rollouts=3)
         assert [r.iteration for r in learned.results] == [0, 1]
         assert type(learned.learner.search).__name__ == "CEM"
-        assert planboot.learn(planboot.load_task("drawer"), "planner", iterations=1, rollouts=3).results[0] \
-            == learned.results[0]  # the same fitted DMP as PI²-CMA's arm
+        assert (
+            planboot.learn(planboot.load_task("drawer"), "planner", iterations=1, rollouts=3).results[0]
+            == learned.results[0]
+        )  # the same fitted DMP as PI²-CMA's arm
     finally:
         registry.unregister("cem")

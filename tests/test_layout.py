@@ -166,8 +166,9 @@ def _chain(chain: list[str]) -> str:
 def test_every_module_has_a_row():
     unplaced = sorted(m for m in FILES if _entry(m) is None)
     assert not unplaced, "modules in no row of LAYERS:\n  " + "\n  ".join(unplaced)
-    unused = sorted(e for _, entries in LAYERS for e in entries
-                    if "*" not in e and not any(_entry(m) == e for m in FILES))  # a pattern may wait for its files
+    unused = sorted(
+        e for _, entries in LAYERS for e in entries if "*" not in e and not any(_entry(m) == e for m in FILES)
+    )  # a pattern may wait for its files
     assert not unused, "LAYERS entries that hold no module:\n  " + "\n  ".join(unused)
     assert {"planboot.suites.kitchen", "planboot.robot.bags", "planboot.sim.mujoco.engine"} <= set(FILES)
 
@@ -175,8 +176,12 @@ def test_every_module_has_a_row():
 def test_no_import_goes_up_a_layer():
     """Every edge: from a module to one of its own row or below (the direct cause of every chain
     that the transitive test below reports)."""
-    bad = [f"{m} ({LAYERS[_rank(m)][0]}) imports {t} ({LAYERS[_rank(t)][0]})"
-           for m in sorted(FILES) for t in sorted(_edges(m)) if _rank(t) > _rank(m)]
+    bad = [
+        f"{m} ({LAYERS[_rank(m)][0]}) imports {t} ({LAYERS[_rank(t)][0]})"
+        for m in sorted(FILES)
+        for t in sorted(_edges(m))
+        if _rank(t) > _rank(m)
+    ]
     assert not bad, f"{len(bad)} imports go up a layer:\n  " + "\n  ".join(bad)
 
 
@@ -184,7 +189,7 @@ def test_no_module_reaches_a_higher_layer():
     """Transitively: the shortest chain from each module to the first module above its row."""
     bad = []
     for m in sorted(FILES):
-        chain = _path(m, lambda t, r=_rank(m): _rank(t) > r)
+        chain = _path(m, lambda t, r=_rank(m): _rank(t) > r)  # noqa: B008 (m's rank, bound now)
         if chain:
             bad.append(f"{_chain(chain)}  ({LAYERS[_rank(m)][0]} reaches {LAYERS[_rank(chain[-1])][0]})")
     assert not bad, f"{len(bad)} modules reach a higher layer:\n  " + "\n  ".join(bad)
@@ -238,8 +243,10 @@ def test_no_import_circle():
     lines = []
     for comp in _cycles():
         first = comp[0]  # one shortest circle through the component's first file
-        back = min(([first] + (_path(s, lambda t, f=first: t == f) or [s]) for s in sorted(_edges(first))
-                    if s in comp), key=len)
+        back = min(
+            ([first] + (_path(s, lambda t, f=first: t == f) or [s]) for s in sorted(_edges(first)) if s in comp),
+            key=len,
+        )
         lines.append(f"{len(comp)} files: {', '.join(comp)}\n    e.g. {_chain(back)}")
     assert not lines, f"{len(lines)} import circles:\n  " + "\n  ".join(lines)
 
@@ -254,20 +261,32 @@ def test_the_planner_model_and_the_io_imports_are_there():
 
 def test_the_task_spec_imports_no_heavy_dependency():
     """The task spec reads the registry's names, never the learners, torch or an engine."""
-    chain = _path("planboot.tasks.spec", lambda t: any(
-        i == h or i.startswith(h + ".") for i in _imports(t) for h in ("torch", "pybullet", "mujoco")))
+    chain = _path(
+        "planboot.tasks.spec",
+        lambda t: any(i == h or i.startswith(h + ".") for i in _imports(t) for h in ("torch", "pybullet", "mujoco")),
+    )
     assert chain is None, _chain(chain)
     assert not {i for i in _imports("planboot.tasks.spec") if i.split(".")[0] in ("torch", "pybullet", "mujoco")}
 
 
 def test_nothing_above_the_engine_seam_imports_an_engine():
-    above = ["planboot.sim.env", "planboot.sim.engine", "planboot.envs", "planboot.benchmarks", "planboot.cli",
-             *sorted(m for m in FILES if _under(m, "planboot.experiments"))]
+    above = [
+        "planboot.sim.env",
+        "planboot.sim.engine",
+        "planboot.envs",
+        "planboot.benchmarks",
+        "planboot.cli",
+        *sorted(m for m in FILES if _under(m, "planboot.experiments")),
+    ]
     engines = ["planboot.sim.bullet", "planboot.sim.mujoco", "planboot._bullet"]
     third = ("pybullet", "pybullet_data", "mujoco")
-    bad = {m: sorted({t for t in _edges(m) if any(_under(t, e) for e in engines)}
-                     | {i for i in _imports(m) if i.split(".")[0] in third})
-           for m in above}
+    bad = {
+        m: sorted(
+            {t for t in _edges(m) if any(_under(t, e) for e in engines)}
+            | {i for i in _imports(m) if i.split(".")[0] in third}
+        )
+        for m in above
+    }
     assert {m: v for m, v in bad.items() if v} == {}
 
 
@@ -276,15 +295,24 @@ def test_the_executors_do_not_import_the_runner():
     assert chain is None, _chain(chain)
 
 
-@pytest.mark.parametrize("module", ["planboot.planning.demos", "planboot.planning.demo_file",
-                                    "planboot.kinematics.urdf", "planboot.experiments.store"])
+@pytest.mark.parametrize(
+    "module",
+    [
+        "planboot.planning.demos",
+        "planboot.planning.demo_file",
+        "planboot.kinematics.urdf",
+        "planboot.experiments.store",
+    ],
+)
 def test_files_are_written_through_the_io_module(module):
     assert "planboot.io" in _edges(module)
 
 
 def test_one_atomic_write():
     """Only planboot.io makes temporary files and renames them into place."""
-    writers = {m for m, p in FILES.items() if any(w in p.read_text() for w in ("mkstemp", "os.replace(", ".replace(path)"))}
+    writers = {
+        m for m, p in FILES.items() if any(w in p.read_text() for w in ("mkstemp", "os.replace(", ".replace(path)"))
+    }
     assert writers == {"planboot.io"}
 
 
@@ -299,10 +327,15 @@ def test_one_registry_of_policies_and_inits():
     assert rollouts.INITS is registry.INITS and rollouts.FITTED is registry.FITTED
     assert learners.method_label is registry.method_label
     assert spec.POLICIES is registry.POLICIES and spec.ENGINES is registry.ENGINES
-    for m in ("planboot.experiments.learners", "planboot.experiments.rollouts", "planboot.experiments.runner",
-              "planboot.tasks.spec", "planboot.cli"):
+    for m in (
+        "planboot.experiments.learners",
+        "planboot.experiments.rollouts",
+        "planboot.experiments.runner",
+        "planboot.tasks.spec",
+        "planboot.cli",
+    ):
         text = FILES[m].read_text()
-        assert '("dmp", "mlp")' not in text and '_INIT_IDS' not in text and 'INITS = (' not in text, m
+        assert '("dmp", "mlp")' not in text and "_INIT_IDS" not in text and "INITS = (" not in text, m
 
 
 def test_the_planners_model_and_the_engine_are_their_protocols():

@@ -167,7 +167,7 @@ def test_a_registered_search_runs_through_planboot_run(plugin, tmp_path, capsys)
     """[search] algorithm = "cem" with its [cem] table: the DMP fitted as for PI²-CMA (the same
     iteration-0 row), CEM's own statistics in updates/, its state in the checkpoints, its name in
     the labels; and a rerun after deleting the last row resumes to the same numbers."""
-    cem = _task_file(tmp_path, '\n[cem]\nelite_fraction = 0.34\n')
+    cem = _task_file(tmp_path, "\n[cem]\nelite_fraction = 0.34\n")
     cem.write_text(cem.read_text().replace("[search]\n", '[search]\nalgorithm = "cem"\n'))
     assert planboot.load_task(cem).table("cem").elite_fraction == 0.34
     out = tmp_path / "cem"
@@ -187,8 +187,7 @@ def test_a_registered_search_runs_through_planboot_run(plugin, tmp_path, capsys)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["drawer/planner"]["method"] == "planner → LWR → CEM"
     config = json.loads((out / "config.json").read_text())
-    assert config["experiment"]["task"]["cem"] == {"elite_fraction": 0.34, "weight_std": 0.02,
-                                                   "random_weight_std": 0.2}
+    assert config["experiment"]["task"]["cem"] == {"elite_fraction": 0.34, "weight_std": 0.02, "random_weight_std": 0.2}
     # resume: drop the last row; the rerun recomputes it from iteration 1's checkpoint, identically
     text = (out / "results.csv").read_text().splitlines(keepends=True)
     (out / "results.csv").write_text("".join(text[:-1]))
@@ -197,10 +196,10 @@ def test_a_registered_search_runs_through_planboot_run(plugin, tmp_path, capsys)
 
 
 def test_a_plugin_table_is_validated_like_the_task_file(plugin, tmp_path):
-    bad = _task_file(tmp_path, '\n[cem]\nelite_fraction = 2.0\n')
+    bad = _task_file(tmp_path, "\n[cem]\nelite_fraction = 2.0\n")
     with pytest.raises(TaskError, match=r"cem\.elite_fraction: got 2\.0"):
         planboot.load_task(bad)
-    unknown = _task_file(tmp_path, '\n[cem]\nelites = 2\n')
+    unknown = _task_file(tmp_path, "\n[cem]\nelites = 2\n")
     with pytest.raises(TaskError, match=r"cem\.elites: unknown key; accepted keys are elite_fraction"):
         planboot.load_task(unknown)
     typo = _task_file(tmp_path, "")
@@ -246,16 +245,43 @@ def test_an_installed_plugin_is_found_through_its_entry_point(tmp_path):
     task.write_text(task.read_text().replace("[search]\n", '[search]\nalgorithm = "cem"\n'))
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")])}
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "planboot.cli", "run", str(task), "--init", "planner",
-                           "--out", str(out), "--seeds", "1", "--iterations", "1", "--rollouts", "2",
-                           "--workers", "1"], capture_output=True, text=True, env=env, timeout=600)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "planboot.cli",
+            "run",
+            str(task),
+            "--init",
+            "planner",
+            "--out",
+            str(out),
+            "--seeds",
+            "1",
+            "--iterations",
+            "1",
+            "--rollouts",
+            "2",
+            "--workers",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "planner → LWR → CEM" in proc.stdout
     assert [r["iteration"] for r in RunStore(out).rows()] == [0, 1]
     # without the plugin on the path, the same task file is refused in one line naming the key
     bare = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    proc = subprocess.run([sys.executable, "-m", "planboot.cli", "run", str(task), "--out", str(tmp_path / "x")],
-                          capture_output=True, text=True, env=bare, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-m", "planboot.cli", "run", str(task), "--out", str(tmp_path / "x")],
+        capture_output=True,
+        text=True,
+        env=bare,
+        timeout=300,
+    )
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "cem: unknown key" in proc.stderr
     assert "the [cem] table of a registered learner or search, and none is named 'cem'" in proc.stderr
@@ -273,8 +299,10 @@ def test_no_plugin_takes_a_table_of_the_task_files_own():
         margin: float = 100.0
 
     for name in [f.name for f in dataclasses.fields(TaskSpec)]:
-        for register in (lambda: planboot.register_learner(name, object, settings=Limits),
-                         lambda: planboot.register_search(name, lambda *a: None, settings=Limits)):
+        for register in (
+            lambda name=name: planboot.register_learner(name, object, settings=Limits),
+            lambda name=name: planboot.register_search(name, lambda *a: None, settings=Limits),
+        ):
             with pytest.raises(ConfigError) as err:
                 register()
             assert str(err.value).count("\n") == 0 and "the task file's tables" in str(err.value), name

@@ -83,8 +83,13 @@ def test_learn_leaves_the_threads_as_it_found_them(restore_blas_threads, policy)
     set_blas_threads(2)
     inside = []
     try:
-        learned = planboot.learn(task, "random", iterations=1, rollouts=2,
-                                 callback=lambda r: inside.append((torch.get_num_threads(), blas_threads())))
+        learned = planboot.learn(
+            task,
+            "random",
+            iterations=1,
+            rollouts=2,
+            callback=lambda r: inside.append((torch.get_num_threads(), blas_threads())),
+        )
         assert [r.iteration for r in learned.results] == [0, 1]
         assert inside[0][1] == 1 and (policy == "dmp" or inside[0][0] == 1)  # the learners' counts inside
         assert (torch.get_num_threads(), blas_threads()) == (2, 2)
@@ -103,8 +108,9 @@ def test_a_serial_experiment_leaves_the_threads_as_it_found_them(restore_blas_th
     torch.set_num_threads(2)
     set_blas_threads(2)
     try:
-        run = planboot.run_experiment(task, inits=["random"], seeds=1, iterations=1, rollouts=2,
-                                      out=tmp_path / "run", executor="serial", log=None)
+        run = planboot.run_experiment(
+            task, inits=["random"], seeds=1, iterations=1, rollouts=2, out=tmp_path / "run", executor="serial", log=None
+        )
         assert [r["iteration"] for r in run.rows("random", 0)] == [0, 1]
         assert (torch.get_num_threads(), blas_threads()) == (2, 2)
     finally:

@@ -21,20 +21,39 @@ The public API (documented in ``planboot.api``; stable across minor versions)::
 Importing planboot is cheap: the engines, torch and OMPL load when first used.
 """
 
-__version__ = "0.2.0"
+from importlib.metadata import version as _version
+
+__version__ = _version("planboot")  # pyproject.toml's, as installed: the one place it is written
 
 _API = {
-    "load_task": "planboot.api", "plan_demos": "planboot.api", "make_env": "planboot.api",
-    "learn": "planboot.api", "Learned": "planboot.api", "run_experiment": "planboot.api",
-    "open_run": "planboot.api", "Run": "planboot.api", "task_names": "planboot.api",
-    "plan_demo": "planboot.api", "PlannedDemo": "planboot.api", "plot_run": "planboot.api",
-    "import_demo": "planboot.api", "robot_server": "planboot.api",
-    "register_learner": "planboot.registry", "register_search": "planboot.registry",
-    "Learner": "planboot.experiments.learners", "ParameterSearch": "planboot.experiments.learners",
-    "SearchContext": "planboot.experiments.learners", "IterationResult": "planboot.experiments.ppb",
-    "TaskSpec": "planboot.tasks.spec", "DemoSet": "planboot.planning.demos", "Demo": "planboot.planning.demos",
-    "PlanbootError": "planboot.errors", "TaskError": "planboot.errors", "PlanningError": "planboot.errors",
-    "ConfigError": "planboot.errors", "RunDirectoryError": "planboot.errors",
+    "load_task": "planboot.api",
+    "plan_demos": "planboot.api",
+    "make_env": "planboot.api",
+    "learn": "planboot.api",
+    "Learned": "planboot.api",
+    "run_experiment": "planboot.api",
+    "open_run": "planboot.api",
+    "Run": "planboot.api",
+    "task_names": "planboot.api",
+    "plan_demo": "planboot.api",
+    "PlannedDemo": "planboot.api",
+    "plot_run": "planboot.api",
+    "import_demo": "planboot.api",
+    "robot_server": "planboot.api",
+    "register_learner": "planboot.registry",
+    "register_search": "planboot.registry",
+    "Learner": "planboot.experiments.learners",
+    "ParameterSearch": "planboot.experiments.learners",
+    "SearchContext": "planboot.experiments.learners",
+    "IterationResult": "planboot.experiments.ppb",
+    "TaskSpec": "planboot.tasks.spec",
+    "DemoSet": "planboot.planning.demos",
+    "Demo": "planboot.planning.demos",
+    "PlanbootError": "planboot.errors",
+    "TaskError": "planboot.errors",
+    "PlanningError": "planboot.errors",
+    "ConfigError": "planboot.errors",
+    "RunDirectoryError": "planboot.errors",
 }
 __all__ = sorted(_API)
 

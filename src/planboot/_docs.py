@@ -31,7 +31,9 @@ def _type_name(hint: Any) -> str:
         if dataclasses.is_dataclass(inner):
             return "array of tables"
         return f"list of {_type_name(inner)}"
-    return {str: "string", int: "integer", float: "number", bool: "boolean"}.get(hint, getattr(hint, "__name__", str(hint)))
+    return {str: "string", int: "integer", float: "number", bool: "boolean"}.get(
+        hint, getattr(hint, "__name__", str(hint))
+    )
 
 
 def _toml(value: Any) -> str:
@@ -146,7 +148,8 @@ def _option_row(action: argparse.Action) -> str:
         name = ", ".join(action.option_strings)
         if action.nargs != 0:
             metavar = action.metavar or (
-                "{" + ",".join(map(str, action.choices)) + "}" if action.choices else action.dest.upper())
+                "{" + ",".join(map(str, action.choices)) + "}" if action.choices else action.dest.upper()
+            )
             name += f" {metavar}"
     else:
         name = action.metavar or action.dest

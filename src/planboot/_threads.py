@@ -35,10 +35,18 @@ import glob
 import os
 from collections.abc import Callable, Iterator
 
-_SETTERS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads",
-            "openblas_set_num_threads64_", "openblas_set_num_threads")
-_GETTERS = ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads",
-            "openblas_get_num_threads64_", "openblas_get_num_threads")
+_SETTERS = (
+    "scipy_openblas_set_num_threads64_",
+    "scipy_openblas_set_num_threads",
+    "openblas_set_num_threads64_",
+    "openblas_set_num_threads",
+)
+_GETTERS = (
+    "scipy_openblas_get_num_threads64_",
+    "scipy_openblas_get_num_threads",
+    "openblas_get_num_threads64_",
+    "openblas_get_num_threads",
+)
 _lib: ctypes.CDLL | None | bool = False  # False: not looked up yet; None: not found
 _SCOPES: list[dict[str, int]] = []  # the open restored_threads blocks: the counts each found, by library
 
@@ -48,13 +56,14 @@ def _numpy_openblas() -> ctypes.CDLL | None:
     global _lib
     if _lib is False:
         import numpy as np
-
         import numpy.linalg  # noqa: F401 (numpy's BLAS is loaded by the time this returns)
 
         here = os.path.dirname(np.__file__)
         _lib = None
-        for pattern in (os.path.join(here, os.pardir, "numpy.libs", "*openblas*"),
-                        os.path.join(here, ".dylibs", "*openblas*")):
+        for pattern in (
+            os.path.join(here, os.pardir, "numpy.libs", "*openblas*"),
+            os.path.join(here, ".dylibs", "*openblas*"),
+        ):
             for path in sorted(glob.glob(pattern)):
                 try:
                     lib = ctypes.CDLL(path)  # already loaded: the same library, not a second copy

@@ -42,8 +42,13 @@ from planboot.robot.safety import SafetyLimits
 from planboot.sim.engine import engine_class
 from planboot.sim.env import PlanbootEnv, StandardEnv
 from planboot.tasks.spec import (
-    TaskSpec, builtin_tasks, load_task as load_file, task_from_dict, task_from_mapping, with_engine,
+    TaskSpec,
+    builtin_tasks,
+    task_from_dict,
+    task_from_mapping,
+    with_engine,
 )
+from planboot.tasks.spec import load_task as load_file
 
 # The planner's modules (Algorithm 2, and Algorithm 1 and the runner, which plan demos) load PyBullet
 # and SciPy: each function that needs them imports them ("# heavy: pybullet, scipy"), so that
@@ -87,14 +92,17 @@ def load_task(task: Any, *, overrides: Sequence[str] | Mapping[str, Any] = (), e
     elif isinstance(task, (str, PathLike)):
         spec = load_file(task, overrides)
     else:
-        raise TaskError(f"task: got {type(task).__name__}; expected a task name, a path to a .toml file, a mapping "
-                        "of its tables or a TaskSpec")
+        raise TaskError(
+            f"task: got {type(task).__name__}; expected a task name, a path to a .toml file, a mapping "
+            "of its tables or a TaskSpec"
+        )
     return with_engine(spec, engine)
 
 
 # ------------------------------------------------------------------------------------- Algorithm 2
-def plan_demos(task: Any, *, n: int | None = None, seed: int | None = None,
-               log: Callable[[str], None] | None = None) -> DemoSet:
+def plan_demos(
+    task: Any, *, n: int | None = None, seed: int | None = None, log: Callable[[str], None] | None = None
+) -> DemoSet:
     """Plan demonstrations (Algorithm 2) and execute each in the simulator.
 
     Each demo plans a path in the object's configuration space (OMPL), estimates a grasp, maps the
@@ -171,9 +179,17 @@ class PlannedDemo:
     exported: list = dataclasses.field(default_factory=list)
 
 
-def plan_demo(task: Any, *, overrides: Sequence[str] = (), engine: str | None = None, seed: int | None = None,
-              out: str | PathLike | None = None, gui: bool = False, export: str | PathLike | None = None,
-              log: Callable[[str], None] | None = None) -> PlannedDemo:
+def plan_demo(
+    task: Any,
+    *,
+    overrides: Sequence[str] = (),
+    engine: str | None = None,
+    seed: int | None = None,
+    out: str | PathLike | None = None,
+    gui: bool = False,
+    export: str | PathLike | None = None,
+    log: Callable[[str], None] | None = None,
+) -> PlannedDemo:
     """Plan one demonstration (Algorithm 2), save it and replay it in the simulator: what
     ``planboot plan`` does.
 
@@ -224,16 +240,26 @@ def plan_demo(task: Any, *, overrides: Sequence[str] = (), engine: str | None = 
     exported = []
     if export is not None:
         # the demos a run's planner arm starts from: all demos.n of them, as kept after execution
-        exported = ([demo] if spec.demos.n == 1 or seed is not None
-                    else collect_demos(spec, log=log or (lambda *a: None)).demos)
+        exported = (
+            [demo] if spec.demos.n == 1 or seed is not None else collect_demos(spec, log=log or (lambda *a: None)).demos
+        )
         write_demo_file(export, exported)
     return PlannedDemo(spec, demo, replay, root, warning or "", exported)
 
 
-def import_demo(bag: str | PathLike, out: str | PathLike, task: Any = "drawer", *, overrides: Sequence[str] = (),
-                topic: str = DEFAULT_TOPIC, object_topic: str | None = None, object_joint: str | None = None,
-                rate: float | None = None, idle_threshold: float = IDLE_THRESHOLD,
-                keep_idle: bool = False) -> dict:
+def import_demo(
+    bag: str | PathLike,
+    out: str | PathLike,
+    task: Any = "drawer",
+    *,
+    overrides: Sequence[str] = (),
+    topic: str = DEFAULT_TOPIC,
+    object_topic: str | None = None,
+    object_joint: str | None = None,
+    rate: float | None = None,
+    idle_threshold: float = IDLE_THRESHOLD,
+    keep_idle: bool = False,
+) -> dict:
     """A ROS bag's recorded demonstration written as a demo file (``planboot demo import``), for
     ``--init demo:FILE`` or ``run_experiment(inits=["demo:FILE"])``.
 
@@ -263,8 +289,16 @@ def import_demo(bag: str | PathLike, out: str | PathLike, task: Any = "drawer", 
     if Path(out).suffix not in (".csv", ".npz"):
         raise DemoFileError(f"--out: got {str(out)!r}; expected a file name ending in .csv or .npz")
     spec = load_task(task, overrides=overrides)
-    demos, report = import_bag(bag, spec, topic=topic, object_topic=object_topic, object_joint=object_joint,
-                               rate=rate, idle_threshold=idle_threshold, keep_idle=keep_idle)
+    demos, report = import_bag(
+        bag,
+        spec,
+        topic=topic,
+        object_topic=object_topic,
+        object_joint=object_joint,
+        rate=rate,
+        idle_threshold=idle_threshold,
+        keep_idle=keep_idle,
+    )
     write_demo_file(out, demos)
     return report
 
@@ -316,10 +350,17 @@ class Learned:
         return current() if callable(current) else None
 
 
-def learn(task: Any, init: str = "planner", *, seed: int = 0, iterations: int | None = None,
-          rollouts: int | None = None, demos: DemoSet | None = None,
-          callback: Callable[[IterationResult], Any] | None = None,
-          log: Callable[[str], None] | None = None) -> Learned:
+def learn(
+    task: Any,
+    init: str = "planner",
+    *,
+    seed: int = 0,
+    iterations: int | None = None,
+    rollouts: int | None = None,
+    demos: DemoSet | None = None,
+    callback: Callable[[IterationResult], Any] | None = None,
+    log: Callable[[str], None] | None = None,
+) -> Learned:
     """Fit a policy and improve it by policy search (Algorithm 1), in this process.
 
     Parameters
@@ -357,8 +398,12 @@ def learn(task: Any, init: str = "planner", *, seed: int = 0, iterations: int | 
 
     spec = load_task(task)
     if init not in INITS or init == RECORDED:
-        raise ConfigError("init", init, f"one of {', '.join(i for i in INITS if i != RECORDED)} "
-                          "(recorded demonstrations: pass demos= with init='planner')")
+        raise ConfigError(
+            "init",
+            init,
+            f"one of {', '.join(i for i in INITS if i != RECORDED)} "
+            "(recorded demonstrations: pass demos= with init='planner')",
+        )
     budgets = {}
     for name, v in (("iterations", iterations), ("rollouts", rollouts)):
         if v is not None:
@@ -371,20 +416,38 @@ def learn(task: Any, init: str = "planner", *, seed: int = 0, iterations: int | 
         demos = plan_demos(spec, seed=seed, log=log)
     learner = []
     with restored_threads():  # the learners' one torch and one BLAS thread, for this call only
-        results = run_ppb(spec, init, seed, spec.search.iterations, demos,
-                          on_iteration=(lambda res, ckpt: callback(res)) if callback is not None else None,
-                          on_learner=learner.append)
+        results = run_ppb(
+            spec,
+            init,
+            seed,
+            spec.search.iterations,
+            demos,
+            on_iteration=(lambda res, ckpt: callback(res)) if callback is not None else None,
+            on_learner=learner.append,
+        )
     return Learned(results, learner[0])
 
 
 # ------------------------------------------------------------------------------------ experiments
-def run_experiment(task: Any, *, inits: Sequence[str] | None = ("planner", "random"), seeds: int = 3,
-                   iterations: int | None = None, rollouts: int | None = None,
-                   out: str | PathLike | None = None, workers: int = 1, executor: str | None = None,
-                   address: str | None = None, checkpoints: str | None = None,
-                   trackers: Sequence[str] | None = None, robot: str | None = None,
-                   overrides: Sequence[str] = (), engine: str | None = None, gui: bool = False,
-                   log: Callable[[str], None] | None = print) -> Run:
+def run_experiment(
+    task: Any,
+    *,
+    inits: Sequence[str] | None = ("planner", "random"),
+    seeds: int = 3,
+    iterations: int | None = None,
+    rollouts: int | None = None,
+    out: str | PathLike | None = None,
+    workers: int = 1,
+    executor: str | None = None,
+    address: str | None = None,
+    checkpoints: str | None = None,
+    trackers: Sequence[str] | None = None,
+    robot: str | None = None,
+    overrides: Sequence[str] = (),
+    engine: str | None = None,
+    gui: bool = False,
+    log: Callable[[str], None] | None = print,
+) -> Run:
     """Run (or resume) an experiment into a run directory: what ``planboot run`` does.
 
     Parameters
@@ -435,11 +498,20 @@ def run_experiment(task: Any, *, inits: Sequence[str] | None = ("planner", "rand
     engine_class(spec.sim.engine)  # one line now, not a failure in every worker
     if robot and gui:
         raise PlanbootError("--gui: the rollouts run on --robot; expected one of --gui and --robot")
-    exp = make_experiment(spec, None if inits is None else list(inits), seeds, iterations, rollouts,
-                          overrides=overrides, robot=robot)
-    res = runner.run_experiment(exp, None if out is None else Path(out), workers=workers, gui=gui, executor=executor,
-                                address=address, checkpoints=checkpoints, trackers=trackers,
-                                log=log or (lambda *a: None))
+    exp = make_experiment(
+        spec, None if inits is None else list(inits), seeds, iterations, rollouts, overrides=overrides, robot=robot
+    )
+    res = runner.run_experiment(
+        exp,
+        None if out is None else Path(out),
+        workers=workers,
+        gui=gui,
+        executor=executor,
+        address=address,
+        checkpoints=checkpoints,
+        trackers=trackers,
+        log=log or (lambda *a: None),
+    )
     return open_run(res["out"])
 
 
@@ -475,16 +547,20 @@ class Run:
     def rows(self, init: str | None = None, seed: int | None = None) -> list[dict]:
         """results.csv as dicts (typed: ints, floats, bools), optionally of one arm and seed. A
         malformed row is an error naming its line."""
-        return [r for r in RunStore(self.path).rows()
-                if (init is None or r["init"] == init) and (seed is None or r["seed"] == seed)]
+        return [
+            r
+            for r in RunStore(self.path).rows()
+            if (init is None or r["init"] == init) and (seed is None or r["seed"] == seed)
+        ]
 
     def summary(self) -> dict:
         """summary.json: per arm, iteration-0 and final normalised return with statistics (IQM and
         its bootstrap CI, the tests against the planner arm, samples to 0.8, success)."""
         path = self.path / "summary.json"
         if not path.is_file():
-            raise RunDirectoryError(f"{str(path)!r}: no summary yet; expected a finished (or interrupted and "
-                                    "summarised) run")
+            raise RunDirectoryError(
+                f"{str(path)!r}: no summary yet; expected a finished (or interrupted and summarised) run"
+            )
         return json.loads(path.read_text())
 
     def failures(self) -> list[dict]:
@@ -508,8 +584,9 @@ class Run:
             iteration = done[-1]["iteration"]
         ckpt = store.load_checkpoint(init, seed, iteration)
         if ckpt is None:
-            raise RunDirectoryError(f"{str(self.path)!r}: no checkpoint of {init} seed {seed} iteration {iteration} "
-                                    f"(kept: {store.keep})")
+            raise RunDirectoryError(
+                f"{str(self.path)!r}: no checkpoint of {init} seed {seed} iteration {iteration} (kept: {store.keep})"
+            )
         return ckpt
 
     def to_dataframe(self):
@@ -518,7 +595,9 @@ class Run:
         try:
             import pandas as pd  # optional: the pandas extra
         except ImportError:
-            raise ConfigError("to_dataframe", "pandas", "an installed pandas (pip install 'planboot[pandas]')") from None
+            raise ConfigError(
+                "to_dataframe", "pandas", "an installed pandas (pip install 'planboot[pandas]')"
+            ) from None
         rows = self.rows()
         labels = {i: method_label(self.config["experiment"]["task"], i) for i in {r["init"] for r in rows}}
         return pd.DataFrame([{**r, "method": labels[r["init"]]} for r in rows])
@@ -539,7 +618,7 @@ def open_run(path: str | PathLike) -> Run:
     except (OSError, ValueError):
         raise RunDirectoryError(f"{str(root)!r}: not a run directory (no readable config.json)") from None
     if not isinstance(config, dict) or not isinstance(config.get("experiment"), dict):
-        raise RunDirectoryError(f"{str(cfg)!r}: not a run configuration (no \"experiment\")")
+        raise RunDirectoryError(f'{str(cfg)!r}: not a run configuration (no "experiment")')
     return Run(root, config)
 
 
@@ -576,8 +655,14 @@ def plot_run(path: str | PathLike) -> Path:
 
 
 @contextlib.contextmanager
-def robot_server(task: Any, *, host: str = "127.0.0.1", port: int = 5555, effects: HardwareEffects | None = None,
-                 on_episode: Callable[[int, Any], Any] | None = None) -> Iterator[RobotServer]:
+def robot_server(
+    task: Any,
+    *,
+    host: str = "127.0.0.1",
+    port: int = 5555,
+    effects: HardwareEffects | None = None,
+    on_episode: Callable[[int, Any], Any] | None = None,
+) -> Iterator[RobotServer]:
     """A task's simulator served as a robot over the network (``planboot robot-server``): a
     stand-in robot for ``run_experiment(robot="tcp://HOST:PORT")``.
 

@@ -165,8 +165,12 @@ def engine_and_env(quick: bool, engine: str | None = None) -> dict:
         timer._step(n_phys)  # the engine's own step, unwrapped
         idle = n_phys / (time.perf_counter() - t)
     total, engine = statistics.median(totals), statistics.median(insides)
-    return {"engine_steps_per_s": n_phys / engine, "env_physics_steps_per_s": n_phys / total,
-            "env_ratio": engine / total, "engine_idle_scene_steps_per_s": idle}
+    return {
+        "engine_steps_per_s": n_phys / engine,
+        "env_physics_steps_per_s": n_phys / total,
+        "env_ratio": engine / total,
+        "engine_idle_scene_steps_per_s": idle,
+    }
 
 
 _WORKER = {}
@@ -202,7 +206,7 @@ def plan_seconds(quick: bool, engine: str | None = None) -> dict:
     out = {}
     for name in TASKS:
         task = load_task(name)
-        out[name] = _timed(lambda: initial_mp_demo(task), 1 if quick else 3)
+        out[name] = _timed(lambda t=task: initial_mp_demo(t), 1 if quick else 3)
     return {"plan_seconds": out}
 
 
@@ -228,8 +232,10 @@ def dmp_vs_movement_primitives(quick: bool) -> dict:
     try:
         from movement_primitives.dmp import DMP as MPDMP  # optional: the bench extra
     except ImportError:
-        return {"dmp_vs_movement_primitives": None,
-                "dmp_vs_movement_primitives_note": "movement_primitives not installed (pip install 'planboot[bench]')"}
+        return {
+            "dmp_vs_movement_primitives": None,
+            "dmp_vs_movement_primitives_note": "movement_primitives not installed (pip install 'planboot[bench]')",
+        }
 
     rng = np.random.default_rng(0)
     d, k, dt, n = 7, 20, 1.0 / 60.0, 300
@@ -257,8 +263,11 @@ def dmp_vs_movement_primitives(quick: bool) -> dict:
     for _ in range(reps):
         a.append(_timed(planboot_batched, 1))
         b.append(_timed(loop_mp, 1))
-    return {"dmp_vs_movement_primitives": statistics.median(b) / statistics.median(a),
-            "dmp_planboot_s": statistics.median(a), "dmp_movement_primitives_s": statistics.median(b)}
+    return {
+        "dmp_vs_movement_primitives": statistics.median(b) / statistics.median(a),
+        "dmp_planboot_s": statistics.median(a),
+        "dmp_movement_primitives_s": statistics.median(b),
+    }
 
 
 # ---------------------------------------------------------------------------- MuJoCo and PyBullet
@@ -277,8 +286,9 @@ CLOCK = time.thread_time
 def with_collision(task, collision: str):
     """``task`` on MuJoCo with ``[sim.mujoco] collision = collision``."""
     task = with_engine(task, "mujoco")
-    return dataclasses.replace(task, sim=dataclasses.replace(
-        task.sim, mujoco=dataclasses.replace(task.sim.mujoco, collision=collision)))
+    return dataclasses.replace(
+        task, sim=dataclasses.replace(task.sim, mujoco=dataclasses.replace(task.sim.mujoco, collision=collision))
+    )
 
 
 def mujoco_unavailable() -> str | None:
@@ -345,7 +355,7 @@ def side_by_side(task_name: str, rollouts: int, repeats: int) -> dict:
                 k = (r * len(thetas) + i) % len(labels)
                 for label in labels[k:] + labels[:k]:
                     t0 = CLOCK()
-                    ro = runs[label][0].rollout(thetas[i:i + 1])
+                    ro = runs[label][0].rollout(thetas[i : i + 1])
                     rollout[label] += CLOCK() - t0
                     if r == 0:
                         finals[label].append(float(ro.object_final[0]))
@@ -357,9 +367,14 @@ def side_by_side(task_name: str, rollouts: int, repeats: int) -> dict:
     out = {"rollouts": len(thetas), "repeats": repeats, "physics_steps": n_phys}
     for label, t in times.items():
         med = {key: statistics.median(v) for key, v in t.items()}
-        row = {"engine_steps_per_s": n_phys / med["engine"], "env_physics_steps_per_s": n_phys / med["env"],
-               "rollout_physics_steps_per_s": n_phys / med["rollout"], "env_ratio": med["engine"] / med["env"],
-               "rollout_ratio": med["engine"] / med["rollout"], "mean_final_q_object": float(np.mean(finals[label]))}
+        row = {
+            "engine_steps_per_s": n_phys / med["engine"],
+            "env_physics_steps_per_s": n_phys / med["env"],
+            "rollout_physics_steps_per_s": n_phys / med["rollout"],
+            "env_ratio": med["engine"] / med["env"],
+            "rollout_ratio": med["engine"] / med["rollout"],
+            "mean_final_q_object": float(np.mean(finals[label])),
+        }
         if label != "bullet":
             for key in ("engine", "env", "rollout"):
                 row[f"vs_bullet_{key}"] = statistics.median(b / m for b, m in zip(times["bullet"][key], t[key]))
@@ -439,9 +454,22 @@ def robot_overhead(quick: bool, engine: str | None = None) -> dict:
     y, yd = demo.sample(np.arange(task.n_steps) * task.control_dt)
     gain = task.sim.tracking_gain
     with contextlib.ExitStack() as stack:  # the server stopped and every env closed, whatever happens
-        server = subprocess.Popen([sys.executable, "-m", "planboot.cli", "robot-server", "drawer", "--port", "0",
-                                   "--engine", task.sim.engine], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                  text=True)
+        server = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "planboot.cli",
+                "robot-server",
+                "drawer",
+                "--port",
+                "0",
+                "--engine",
+                task.sim.engine,
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+        )
         stack.callback(server.communicate, timeout=30)
         stack.callback(server.terminate)
         direct = stack.enter_context(contextlib.closing(PlanbootEnv(task)))
@@ -459,7 +487,10 @@ def robot_overhead(quick: bool, engine: str | None = None) -> dict:
             t3 = time.perf_counter()
             ratios_local.append((t2 - t1) / (t1 - t0))
             ratios_tcp.append((t3 - t2) / (t2 - t1))
-    return {"robot_local_vs_direct": statistics.median(ratios_local), "robot_tcp_vs_local": statistics.median(ratios_tcp)}
+    return {
+        "robot_local_vs_direct": statistics.median(ratios_local),
+        "robot_tcp_vs_local": statistics.median(ratios_tcp),
+    }
 
 
 def kitchen_env(quick: bool, engine: str | None = None) -> dict:
@@ -488,18 +519,38 @@ def kitchen_env(quick: bool, engine: str | None = None) -> dict:
     return {"kitchen_env_ratio": a / b, "kitchen_env_steps_per_s": a, "kitchen_suite_steps_per_s": b}
 
 
-TARGETS = {"env_ratio": 0.7, "rollout_speedup_2_workers": 1.7, "plan_seconds": 1.0,
-           "learning_overhead_fraction": 0.10, "dmp_vs_movement_primitives": 5.0,
-           "mujoco_vs_bullet_env": 2.5, "mujoco_env_ratio": 0.7}
+TARGETS = {
+    "env_ratio": 0.7,
+    "rollout_speedup_2_workers": 1.7,
+    "plan_seconds": 1.0,
+    "learning_overhead_fraction": 0.10,
+    "dmp_vs_movement_primitives": 5.0,
+    "mujoco_vs_bullet_env": 2.5,
+    "mujoco_env_ratio": 0.7,
+}
 
 
 def run(quick: bool = False, log=print, engine: str | None = None) -> dict:
     """Every figure; ``engine`` overrides each task's ``[sim] engine``."""
-    out = {"machine": {"python": platform.python_version(), "platform": platform.platform(),
-                       "cpus": os.cpu_count(), "processor": platform.processor()}, "quick": quick,
-           "engine": engine or _task("drawer", None).sim.engine}
-    for fn in (engine_and_env, mujoco_vs_bullet, rollout_speedup, plan_seconds, learning_overhead, kitchen_env,
-               robot_overhead):
+    out = {
+        "machine": {
+            "python": platform.python_version(),
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+            "processor": platform.processor(),
+        },
+        "quick": quick,
+        "engine": engine or _task("drawer", None).sim.engine,
+    }
+    for fn in (
+        engine_and_env,
+        mujoco_vs_bullet,
+        rollout_speedup,
+        plan_seconds,
+        learning_overhead,
+        kitchen_env,
+        robot_overhead,
+    ):
         log(f"bench: {fn.__name__} ...")
         out.update(fn(quick, engine))
     log("bench: dmp_vs_movement_primitives ...")
@@ -520,15 +571,25 @@ def format_table(r: dict) -> str:
         ("engine_steps_per_s", f"{r['engine_steps_per_s']:.0f}", "", ""),
         ("env_physics_steps_per_s", f"{r['env_physics_steps_per_s']:.0f}", "", ""),
         ("env_ratio", f"{r['env_ratio']:.2f}", ">= 0.7", ok(r["env_ratio"], 0.7)),
-        ("rollout_speedup_2_workers", f"{r['rollout_speedup_2_workers']:.2f}", ">= 1.7",
-         ok(r["rollout_speedup_2_workers"], 1.7)),
+        (
+            "rollout_speedup_2_workers",
+            f"{r['rollout_speedup_2_workers']:.2f}",
+            ">= 1.7",
+            ok(r["rollout_speedup_2_workers"], 1.7),
+        ),
     ]
     for name, v in r["plan_seconds"].items():
         rows.append((f"plan_seconds[{name}]", f"{v:.2f}", "<= 1.0", ok(v, 1.0, smaller=True)))
     for name, v in r["learning_overhead_fraction"].items():
         tgt = "<= 0.10" if name != "microwave" else "(MLP)"
-        rows.append((f"learning_overhead_fraction[{name}]", f"{v:.3f}", tgt,
-                     ok(v, 0.10, smaller=True) if name != "microwave" else ""))
+        rows.append(
+            (
+                f"learning_overhead_fraction[{name}]",
+                f"{v:.3f}",
+                tgt,
+                ok(v, 0.10, smaller=True) if name != "microwave" else "",
+            )
+        )
     v = r["dmp_vs_movement_primitives"]
     rows.append(("dmp_vs_movement_primitives", "n/a" if v is None else f"{v:.1f}", ">= 5", ok(v, 5.0)))
     rows += mujoco_rows(r)
@@ -544,9 +605,12 @@ def format_table(r: dict) -> str:
 def mujoco_rows(r: dict) -> list[tuple[str, str, str, str]]:
     """The MuJoCo keys' rows: one per collision kind (and task), ``n/a`` when MuJoCo is missing."""
     rows = []
-    specs = (("mujoco_engine_steps_per_s", "{:.0f}", None), ("mujoco_vs_bullet_engine", "{:.2f}", None),
-             ("mujoco_vs_bullet_env", "{:.2f}", TARGETS["mujoco_vs_bullet_env"]),
-             ("mujoco_env_ratio", "{:.2f}", TARGETS["mujoco_env_ratio"]))
+    specs = (
+        ("mujoco_engine_steps_per_s", "{:.0f}", None),
+        ("mujoco_vs_bullet_engine", "{:.2f}", None),
+        ("mujoco_vs_bullet_env", "{:.2f}", TARGETS["mujoco_vs_bullet_env"]),
+        ("mujoco_env_ratio", "{:.2f}", TARGETS["mujoco_env_ratio"]),
+    )
     for key, fmt, target in specs:
         v = r.get(key)
         if v is None:
@@ -555,8 +619,14 @@ def mujoco_rows(r: dict) -> list[tuple[str, str, str, str]]:
         per_task = isinstance(next(iter(v.values())), dict)  # {task: {collision: x}} or {collision: x}
         flat = {f"{task},{c}": x for task, per in v.items() for c, x in per.items()} if per_task else v
         for label, x in flat.items():
-            rows.append((f"{key}[{label}]", fmt.format(x), "" if target is None else f">= {target}",
-                         "" if target is None else meets(x, target)))
+            rows.append(
+                (
+                    f"{key}[{label}]",
+                    fmt.format(x),
+                    "" if target is None else f">= {target}",
+                    "" if target is None else meets(x, target),
+                )
+            )
     return rows
 
 

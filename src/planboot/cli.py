@@ -40,13 +40,13 @@ from pathlib import Path
 from planboot import api, suites
 from planboot.errors import ConfigError, PlanbootError, TaskError
 from planboot.experiments.executors import EXECUTORS, check_address
+from planboot.experiments.export import export_run
 from planboot.experiments.render import render_run
 from planboot.experiments.run_config import ablation_out, reproduction_out, sweep_out
 from planboot.experiments.sweep import parse_grid, plan_sweep, run_sweep, sweep_markdown
 from planboot.experiments.tracking import check_trackers
 from planboot.registry import ENGINES, INITS, RECORDED, SB3_INITS
 from planboot.robot.bags import import_line
-from planboot.experiments.export import export_run
 from planboot.robot.interface import HardwareEffects
 from planboot.robot.network import parse_address
 from planboot.sim.engine import engine_class
@@ -64,8 +64,11 @@ class _Parser(argparse.ArgumentParser):
             head, rest = message.split(": ", 1)
             if rest.startswith(head.split()[-1].split("/")[0]):
                 message = rest
-        sys.stderr.write(f"planboot: error: {message} (see planboot {' '.join(self.prog.split()[1:])} --help)\n"
-                         if " " in self.prog else f"planboot: error: {message} (see planboot --help)\n")
+        sys.stderr.write(
+            f"planboot: error: {message} (see planboot {' '.join(self.prog.split()[1:])} --help)\n"
+            if " " in self.prog
+            else f"planboot: error: {message} (see planboot --help)\n"
+        )
         sys.exit(2)
 
 
@@ -73,8 +76,16 @@ class _Parser(argparse.ArgumentParser):
 # digit or three) is caught before anything is allocated or written.
 def _max_count() -> dict[str, int]:
     # a task file's own bounds (AT_MOST), for the options that override it
-    return {"--seeds": 10_000, "--baseline-seeds": 10_000, "--iterations": AT_MOST["search.iterations"], "--rollouts": AT_MOST["search.rollouts"],
-            "--workers": 1024, "--fps": 240, "--seed": 2**31 - 1, "--iteration": AT_MOST["search.iterations"]}
+    return {
+        "--seeds": 10_000,
+        "--baseline-seeds": 10_000,
+        "--iterations": AT_MOST["search.iterations"],
+        "--rollouts": AT_MOST["search.rollouts"],
+        "--workers": 1024,
+        "--fps": 240,
+        "--seed": 2**31 - 1,
+        "--iteration": AT_MOST["search.iterations"],
+    }
 
 
 def _int_in(name: str, low: int):
@@ -86,7 +97,9 @@ def _int_range(name: str, low: int, high: int):
         try:
             v = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}: got {text!r}; expected a whole number in {low}..{high}") from None
+            raise argparse.ArgumentTypeError(
+                f"{name}: got {text!r}; expected a whole number in {low}..{high}"
+            ) from None
         if not low <= v <= high:
             raise argparse.ArgumentTypeError(f"{name}: got {v}; expected a whole number in {low}..{high}")
         return v
@@ -142,8 +155,9 @@ def _inits(text: str) -> list[str]:
     vals = [t.strip() for t in text.split(",") if t.strip()]
     bad = [v for v in vals if (v not in INITS or v == RECORDED) and not (v.startswith(f"{RECORDED}:") and len(v) > 5)]
     if bad or not vals:
-        raise argparse.ArgumentTypeError(f"--init: got {text!r}; expected a comma-separated list of planner, "
-                                         "random and demo:FILE")
+        raise argparse.ArgumentTypeError(
+            f"--init: got {text!r}; expected a comma-separated list of planner, random and demo:FILE"
+        )
     if len(set(vals)) != len(vals):
         raise argparse.ArgumentTypeError(f"--init: got {text!r}; expected each initialisation once")
     return vals
@@ -156,8 +170,7 @@ def _engine(text: str) -> str:
 
 
 def _engine_arg(p, what: str = "the task file's [sim] engine") -> None:
-    p.add_argument("--engine", type=_engine, default=None,
-                   help=f"physics engine: bullet or mujoco (default: {what})")
+    p.add_argument("--engine", type=_engine, default=None, help=f"physics engine: bullet or mujoco (default: {what})")
 
 
 def _override(text: str) -> str:
@@ -170,9 +183,15 @@ def _override(text: str) -> str:
 
 
 def _set_arg(p, where: str = "the task file") -> None:
-    p.add_argument("--set", type=_override, action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help=f"set a key of {where} (repeatable; a TOML value, or a bare word: --set search.rollouts=3 "
-                        "--set sim.mujoco.collision=primitive --set mlp.hidden=[64,64])")
+    p.add_argument(
+        "--set",
+        type=_override,
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help=f"set a key of {where} (repeatable; a TOML value, or a bare word: --set search.rollouts=3 "
+        "--set sim.mujoco.collision=primitive --set mlp.hidden=[64,64])",
+    )
 
 
 def _task(args):
@@ -194,8 +213,9 @@ def _baselines(text: str) -> tuple[str, ...]:
     vals = [t.strip() for t in text.split(",") if t.strip()]
     bad = [v for v in vals if v not in SB3_INITS]
     if not vals or bad or len(set(vals)) != len(vals):
-        raise argparse.ArgumentTypeError(f"--baselines: got {text!r}; expected a comma-separated list of distinct "
-                                         f"{', '.join(SB3_INITS)}")
+        raise argparse.ArgumentTypeError(
+            f"--baselines: got {text!r}; expected a comma-separated list of distinct {', '.join(SB3_INITS)}"
+        )
     return tuple(vals)
 
 
@@ -203,7 +223,9 @@ def _levels(text: str) -> list[float]:
     try:
         vals = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--levels: got {text!r}; expected comma-separated numbers >= 0 (metres)") from None
+        raise argparse.ArgumentTypeError(
+            f"--levels: got {text!r}; expected comma-separated numbers >= 0 (metres)"
+        ) from None
     if not vals or any(not math.isfinite(v) or v < 0 for v in vals) or len(set(vals)) != len(vals):
         raise argparse.ArgumentTypeError(f"--levels: got {text!r}; expected distinct numbers >= 0 (metres)")
     return vals
@@ -221,34 +243,61 @@ def _size(text: str) -> tuple[int, int]:
 
 def _budget_args(p, scope: str = "") -> None:
     """--iterations, --rollouts and --workers, the same for every command that runs experiments."""
-    p.add_argument("--iterations", type=_positive_int("--iterations"), default=None,
-                   help=f"policy updates E per run (default: the task file's{scope})")
-    p.add_argument("--rollouts", type=_positive_int("--rollouts"), default=None,
-                   help=f"exploration rollouts K per update (default: the task file's{scope})")
-    p.add_argument("--workers", type=_positive_int("--workers"), default=None,
-                   help="worker processes, or Ray tasks at once (default: number of cores)")
+    p.add_argument(
+        "--iterations",
+        type=_positive_int("--iterations"),
+        default=None,
+        help=f"policy updates E per run (default: the task file's{scope})",
+    )
+    p.add_argument(
+        "--rollouts",
+        type=_positive_int("--rollouts"),
+        default=None,
+        help=f"exploration rollouts K per update (default: the task file's{scope})",
+    )
+    p.add_argument(
+        "--workers",
+        type=_positive_int("--workers"),
+        default=None,
+        help="worker processes, or Ray tasks at once (default: number of cores)",
+    )
 
 
 def _log_arg(p) -> None:
-    p.add_argument("--log", default=None, metavar="TRACKERS",
-                   help="also log every row and update to tensorboard and/or wandb (comma-separated; their extras; "
-                        "'none' stops; default: the run directory's own choice, none for a new one)")
+    p.add_argument(
+        "--log",
+        default=None,
+        metavar="TRACKERS",
+        help="also log every row and update to tensorboard and/or wandb (comma-separated; their extras; "
+        "'none' stops; default: the run directory's own choice, none for a new one)",
+    )
 
 
 def _executor_args(p) -> None:
-    p.add_argument("--executor", choices=EXECUTORS, default=None,
-                   help="where runs execute: serial, process (local pool, the default) or ray")
-    p.add_argument("--address", default=None,
-                   help="Ray cluster address (with --executor ray; default: start a local Ray instance)")
+    p.add_argument(
+        "--executor",
+        choices=EXECUTORS,
+        default=None,
+        help="where runs execute: serial, process (local pool, the default) or ray",
+    )
+    p.add_argument(
+        "--address", default=None, help="Ray cluster address (with --executor ray; default: start a local Ray instance)"
+    )
 
 
 def _stored_episode_args(p, verb: str) -> None:
     """Which stored episode of a run directory (render, export: ``experiments.render.stored_episode``)."""
-    p.add_argument("dir", type=_path("dir"), help="a run directory (planboot run, or a task's under planboot reproduce)")
+    p.add_argument(
+        "dir", type=_path("dir"), help="a run directory (planboot run, or a task's under planboot reproduce)"
+    )
     p.add_argument("--seed", type=_seed_int("--seed"), default=0, help="the run's seed (default 0)")
     p.add_argument("--init", choices=INITS, default="planner", help="which arm (default planner)")
-    p.add_argument("--iteration", type=_seed_int("--iteration"), default=None,
-                   help="the policy after this iteration (default: the newest stored with a checkpoint)")
+    p.add_argument(
+        "--iteration",
+        type=_seed_int("--iteration"),
+        default=None,
+        help="the policy after this iteration (default: the newest stored with a checkpoint)",
+    )
     p.add_argument("--demo", action="store_true", help=f"{verb} the planner's demonstration instead of a policy")
 
 
@@ -266,78 +315,164 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--gui", action="store_true", help="watch the replay in a PyBullet window")
     _engine_arg(pl)
     _set_arg(pl)
-    pl.add_argument("--export", type=_path("--export"), default=None,
-                    help="also write the task's planner demos as a demo file (.csv or .npz) for --init demo:FILE")
+    pl.add_argument(
+        "--export",
+        type=_path("--export"),
+        default=None,
+        help="also write the task's planner demos as a demo file (.csv or .npz) for --init demo:FILE",
+    )
 
     rn = sub.add_parser("run", help="plan, fit and improve policies; planner vs random init")
     rn.add_argument("task", help="a built-in task name or a path to a task .toml file")
-    rn.add_argument("--init", type=_inits, default=None,
-                    help="comma-separated: planner, random, demo:FILE (recorded demonstrations: a demo file or a "
-                         "ROS bag; default planner,random)")
+    rn.add_argument(
+        "--init",
+        type=_inits,
+        default=None,
+        help="comma-separated: planner, random, demo:FILE (recorded demonstrations: a demo file or a "
+        "ROS bag; default planner,random)",
+    )
     rn.add_argument("--seeds", type=_positive_int("--seeds"), default=3, help="number of seeds, 0..N-1 (default 3)")
     _budget_args(rn)
     rn.add_argument("--out", type=_path("--out"), default=None, help="run directory (default under runs/)")
     _executor_args(rn)
     rn.add_argument("--gui", action="store_true", help="watch in a PyBullet window (runs serially)")
-    rn.add_argument("--robot", type=_robot_address, default=None,
-                    help="run every rollout on a robot: tcp://HOST:PORT of a planboot robot-server "
-                         "(?timeout=SECONDS&retries=N), or sim (the simulator behind the same interface); "
-                         "DMP arms only; one worker unless --workers says otherwise")
-    rn.add_argument("--checkpoints", choices=("all", "last"), default=None,
-                    help="keep every iteration's checkpoint (default for a new --out: any iteration's policy can be "
-                         "rendered) or only each run's newest (what resume needs)")
+    rn.add_argument(
+        "--robot",
+        type=_robot_address,
+        default=None,
+        help="run every rollout on a robot: tcp://HOST:PORT of a planboot robot-server "
+        "(?timeout=SECONDS&retries=N), or sim (the simulator behind the same interface); "
+        "DMP arms only; one worker unless --workers says otherwise",
+    )
+    rn.add_argument(
+        "--checkpoints",
+        choices=("all", "last"),
+        default=None,
+        help="keep every iteration's checkpoint (default for a new --out: any iteration's policy can be "
+        "rendered) or only each run's newest (what resume needs)",
+    )
     _log_arg(rn)
     _engine_arg(rn)
     _set_arg(rn)
 
-    rs = sub.add_parser("robot-server", help="serve a task's simulator as a robot over the network (a stand-in "
-                                             "robot for planboot run --robot)")
+    rs = sub.add_parser(
+        "robot-server",
+        help="serve a task's simulator as a robot over the network (a stand-in robot for planboot run --robot)",
+    )
     rs.add_argument("task", help="a built-in task name or a path to a task .toml file")
     rs.add_argument("--host", default="127.0.0.1", help="the interface to listen on (default 127.0.0.1; * for all)")
-    rs.add_argument("--port", type=_int_range("--port", 0, 65535), default=5555,
-                    help="TCP port (default 5555; 0: any free port, printed)")
-    rs.add_argument("--latency", type=_number("--latency", 0.0, 10.0, unit="seconds"), default=0.0,
-                    help="seconds before every reply: the network and the robot's driver (default 0)")
-    rs.add_argument("--reset-time", type=_number("--reset-time", 0.0, 600.0, unit="seconds"), default=0.0,
-                    help="seconds an episode's reset takes (default 0)")
-    rs.add_argument("--object-delay", type=_int_range("--object-delay", 0, 1000), default=0,
-                    help="control steps by which the tracked q_O lags (default 0)")
-    rs.add_argument("--object-noise", type=_number("--object-noise", 0.0, 10.0, unit="the object joint's units"), default=0.0,
-                    help="standard deviation of Gaussian noise on each tracked q_O (the object joint's units; default 0)")
-    rs.add_argument("--object-window", type=_int_range("--object-window", 1, 1000), default=1,
-                    help="the tracker's moving average over this many samples (default 1: none)")
-    rs.add_argument("--drop", type=_number("--drop", 0.0, 0.9), default=0.0,
-                    help="probability that a reply is lost (a flaky link; the client retries; default 0)")
-    rs.add_argument("--real-time", action="store_true",
-                    help="pace every episode to the wall clock (its reset, then the horizon), as a robot runs it")
-    rs.add_argument("--seed", type=_seed_int("--seed"), default=0,
-                    help="seed of the noise and the drops (drawn per command: a retried episode measures the same)")
+    rs.add_argument(
+        "--port",
+        type=_int_range("--port", 0, 65535),
+        default=5555,
+        help="TCP port (default 5555; 0: any free port, printed)",
+    )
+    rs.add_argument(
+        "--latency",
+        type=_number("--latency", 0.0, 10.0, unit="seconds"),
+        default=0.0,
+        help="seconds before every reply: the network and the robot's driver (default 0)",
+    )
+    rs.add_argument(
+        "--reset-time",
+        type=_number("--reset-time", 0.0, 600.0, unit="seconds"),
+        default=0.0,
+        help="seconds an episode's reset takes (default 0)",
+    )
+    rs.add_argument(
+        "--object-delay",
+        type=_int_range("--object-delay", 0, 1000),
+        default=0,
+        help="control steps by which the tracked q_O lags (default 0)",
+    )
+    rs.add_argument(
+        "--object-noise",
+        type=_number("--object-noise", 0.0, 10.0, unit="the object joint's units"),
+        default=0.0,
+        help="standard deviation of Gaussian noise on each tracked q_O (the object joint's units; default 0)",
+    )
+    rs.add_argument(
+        "--object-window",
+        type=_int_range("--object-window", 1, 1000),
+        default=1,
+        help="the tracker's moving average over this many samples (default 1: none)",
+    )
+    rs.add_argument(
+        "--drop",
+        type=_number("--drop", 0.0, 0.9),
+        default=0.0,
+        help="probability that a reply is lost (a flaky link; the client retries; default 0)",
+    )
+    rs.add_argument(
+        "--real-time",
+        action="store_true",
+        help="pace every episode to the wall clock (its reset, then the horizon), as a robot runs it",
+    )
+    rs.add_argument(
+        "--seed",
+        type=_seed_int("--seed"),
+        default=0,
+        help="seed of the noise and the drops (drawn per command: a retried episode measures the same)",
+    )
     _engine_arg(rs)
     _set_arg(rs)
 
     rp = sub.add_parser("reproduce", help="the paper's Figure 3: every task, planner vs random, many seeds")
-    rp.add_argument("--quick", action="store_true",
-                    help="3 seeds and shorter searches (about 6.5 minutes on 2 cores, 4.5 on MuJoCo) instead of 20 seeds")
-    rp.add_argument("--seeds", type=_positive_int("--seeds"), default=None,
-                    help="number of seeds, 0..N-1 (default 20; 3 with --quick)")
-    rp.add_argument("--tasks", type=_tasks, default=None,
-                    help="comma-separated (default microwave,microwave-near,drawer,tball, or the --suite's)")
-    rp.add_argument("--baselines", type=_baselines, default=(),
-                    help="SB3 arms to add beside planner and random: a comma-separated list of ppo, sac, bc-ppo "
-                         "(the sb3 extra)")
-    rp.add_argument("--baseline-seeds", type=_positive_int("--baseline-seeds"), default=None,
-                    help="seeds of each --baselines arm (default 5, at most --seeds)")
-    rp.add_argument("--suite", choices=("kitchen",), default=None,
-                    help="a benchmark suite's tasks instead: kitchen (FrankaKitchen's microwave, slide cabinet, "
-                         "hinge cabinet, light switch)")
+    rp.add_argument(
+        "--quick",
+        action="store_true",
+        help="3 seeds and shorter searches (about 6.5 minutes on 2 cores, 4.5 on MuJoCo) instead of 20 seeds",
+    )
+    rp.add_argument(
+        "--seeds",
+        type=_positive_int("--seeds"),
+        default=None,
+        help="number of seeds, 0..N-1 (default 20; 3 with --quick)",
+    )
+    rp.add_argument(
+        "--tasks",
+        type=_tasks,
+        default=None,
+        help="comma-separated (default microwave,microwave-near,drawer,tball, or the --suite's)",
+    )
+    rp.add_argument(
+        "--baselines",
+        type=_baselines,
+        default=(),
+        help="SB3 arms to add beside planner and random: a comma-separated list of ppo, sac, bc-ppo (the sb3 extra)",
+    )
+    rp.add_argument(
+        "--baseline-seeds",
+        type=_positive_int("--baseline-seeds"),
+        default=None,
+        help="seeds of each --baselines arm (default 5, at most --seeds)",
+    )
+    rp.add_argument(
+        "--suite",
+        choices=("kitchen",),
+        default=None,
+        help="a benchmark suite's tasks instead: kitchen (FrankaKitchen's microwave, slide cabinet, "
+        "hinge cabinet, light switch)",
+    )
     _budget_args(rp, " of every task; fewer with --quick")
-    rp.add_argument("--out", type=_path("--out"), default=None,
-                    help="output directory (default runs/reproduce, runs/reproduce_ENGINE with --engine)")
-    rp.add_argument("--checkpoints", choices=("all", "last"), default="last",
-                    help="keep every iteration's checkpoint or only each run's newest (default last: what resume needs)")
-    rp.add_argument("--report", action="store_true",
-                    help="run nothing: write summary.md/.json and figure3 from the rows --out already holds (arms "
-                         "with no rows listed as not run, unfinished runs listed)")
+    rp.add_argument(
+        "--out",
+        type=_path("--out"),
+        default=None,
+        help="output directory (default runs/reproduce, runs/reproduce_ENGINE with --engine)",
+    )
+    rp.add_argument(
+        "--checkpoints",
+        choices=("all", "last"),
+        default="last",
+        help="keep every iteration's checkpoint or only each run's newest (default last: what resume needs)",
+    )
+    rp.add_argument(
+        "--report",
+        action="store_true",
+        help="run nothing: write summary.md/.json and figure3 from the rows --out already holds (arms "
+        "with no rows listed as not run, unfinished runs listed)",
+    )
     _log_arg(rp)
     _executor_args(rp)
     _engine_arg(rp, "each task file's [sim] engine")
@@ -346,30 +481,58 @@ def build_parser() -> argparse.ArgumentParser:
     ab = sub.add_parser("ablate", help="the planner init against the error of the kinematic estimate")
     ab.add_argument("what", choices=("noise",), help="what to ablate (noise: Gaussian errors of the object model)")
     ab.add_argument("task", help="a built-in task name or a path to a task .toml file")
-    ab.add_argument("--levels", type=_levels, default=[0.0, 0.01, 0.02, 0.05],
-                    help="comma-separated noise σ in metres (angles 2σ rad; default 0,0.01,0.02,0.05)")
-    ab.add_argument("--seeds", type=_positive_int("--seeds"), default=3, help="seeds (model draws) per level (default 3)")
+    ab.add_argument(
+        "--levels",
+        type=_levels,
+        default=[0.0, 0.01, 0.02, 0.05],
+        help="comma-separated noise σ in metres (angles 2σ rad; default 0,0.01,0.02,0.05)",
+    )
+    ab.add_argument(
+        "--seeds", type=_positive_int("--seeds"), default=3, help="seeds (model draws) per level (default 3)"
+    )
     _budget_args(ab)
-    ab.add_argument("--out", type=_path("--out"), default=None, help="output directory (default runs/ablate_noise_TASK)")
+    ab.add_argument(
+        "--out", type=_path("--out"), default=None, help="output directory (default runs/ablate_noise_TASK)"
+    )
     _executor_args(ab)
     _engine_arg(ab)
     _set_arg(ab, "the task file (not noise.*: the ablation sets it)")
 
     sw = sub.add_parser("sweep", help="a parameter study on Ray Tune: a grid of task-file settings x seeds")
     sw.add_argument("task", help="a built-in task name or a path to a task .toml file")
-    sw.add_argument("--grid", action="append", default=[], metavar="SECTION.KEY=V1,V2,...",
-                    help="a swept key and its values (repeatable: the grid is their product), e.g. "
-                         "--grid npg.dapg_lambda0=0,0.01,0.1 --grid search.rollouts=10,20")
-    sw.add_argument("--init", type=_inits, default=None,
-                    help="the arms of every point: comma-separated planner, random, ... (default planner)")
+    sw.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=V1,V2,...",
+        help="a swept key and its values (repeatable: the grid is their product), e.g. "
+        "--grid npg.dapg_lambda0=0,0.01,0.1 --grid search.rollouts=10,20",
+    )
+    sw.add_argument(
+        "--init",
+        type=_inits,
+        default=None,
+        help="the arms of every point: comma-separated planner, random, ... (default planner)",
+    )
     sw.add_argument("--seeds", type=_positive_int("--seeds"), default=3, help="seeds 0..N-1 of every point (default 3)")
     _budget_args(sw)
-    sw.add_argument("--out", type=_path("--out"), default=None,
-                    help="the sweep's directory (default runs/sweep_TASK_HASH, HASH of the grid and settings)")
-    sw.add_argument("--address", default=None,
-                    help="a Ray cluster to run the trials on: ray://HEAD:10001 or auto (default: a local Ray instance)")
-    sw.add_argument("--checkpoints", choices=("all", "last"), default="last",
-                    help="each trial keeps every iteration's checkpoint or only each run's newest (default last)")
+    sw.add_argument(
+        "--out",
+        type=_path("--out"),
+        default=None,
+        help="the sweep's directory (default runs/sweep_TASK_HASH, HASH of the grid and settings)",
+    )
+    sw.add_argument(
+        "--address",
+        default=None,
+        help="a Ray cluster to run the trials on: ray://HEAD:10001 or auto (default: a local Ray instance)",
+    )
+    sw.add_argument(
+        "--checkpoints",
+        choices=("all", "last"),
+        default="last",
+        help="each trial keeps every iteration's checkpoint or only each run's newest (default last)",
+    )
     _log_arg(sw)
     _engine_arg(sw)
     _set_arg(sw, "the task file (under every point)")
@@ -381,51 +544,103 @@ def build_parser() -> argparse.ArgumentParser:
 
     rd = sub.add_parser("render", help="write a video of a planner demo or of a learned policy")
     _stored_episode_args(rd, "render")
-    rd.add_argument("--out", type=_path("--out"), default=None, help="video file, .mp4 or .gif (default in DIR/videos/)")
+    rd.add_argument(
+        "--out", type=_path("--out"), default=None, help="video file, .mp4 or .gif (default in DIR/videos/)"
+    )
     rd.add_argument("--fps", type=_positive_int("--fps"), default=30, help="frames per second (default 30)")
     rd.add_argument("--size", type=_size, default=(480, 360), help="WIDTHxHEIGHT (default 480x360)")
     _engine_arg(rd, "the run's; another evaluates the stored policy on that engine")
-    _set_arg(rd, "the run's task, to evaluate the stored policy in another world (not policy, dmp, mlp, demos, "
-                 "planning, noise, name)")
+    _set_arg(
+        rd,
+        "the run's task, to evaluate the stored policy in another world (not policy, dmp, mlp, demos, "
+        "planning, noise, name)",
+    )
 
-    ex = sub.add_parser("export", help="write a planner demo or a learned policy as a joint trajectory for a robot "
-                                       "(trajectory_msgs/JointTrajectory: ROS 1 bag, ROS 2 MCAP bag, CSV or JSON)")
+    ex = sub.add_parser(
+        "export",
+        help="write a planner demo or a learned policy as a joint trajectory for a robot "
+        "(trajectory_msgs/JointTrajectory: ROS 1 bag, ROS 2 MCAP bag, CSV or JSON)",
+    )
     _stored_episode_args(ex, "export")
-    ex.add_argument("--format", choices=("bag", "mcap", "csv", "json"), required=True,
-                    help="bag: ROS 1 .bag; mcap: a ROS 2 bag (a directory) in MCAP storage; csv; json")
-    ex.add_argument("--out", type=_path("--out"), required=True,
-                    help="the file (.bag, .csv, .json), or for mcap the bag's directory (must not exist); a DMP "
-                         "policy's parameters go beside it as OUT.dmp.json")
-    ex.add_argument("--time-scale", type=_number("--time-scale", 1.0, 100.0, unit="times slower than the simulated episode"), default=1.0,
-                    help="play the trajectory this many times slower than simulated (1..100, default 1): the same "
-                         "path within the velocity and acceleration limits")
+    ex.add_argument(
+        "--format",
+        choices=("bag", "mcap", "csv", "json"),
+        required=True,
+        help="bag: ROS 1 .bag; mcap: a ROS 2 bag (a directory) in MCAP storage; csv; json",
+    )
+    ex.add_argument(
+        "--out",
+        type=_path("--out"),
+        required=True,
+        help="the file (.bag, .csv, .json), or for mcap the bag's directory (must not exist); a DMP "
+        "policy's parameters go beside it as OUT.dmp.json",
+    )
+    ex.add_argument(
+        "--time-scale",
+        type=_number("--time-scale", 1.0, 100.0, unit="times slower than the simulated episode"),
+        default=1.0,
+        help="play the trajectory this many times slower than simulated (1..100, default 1): the same "
+        "path within the velocity and acceleration limits",
+    )
 
     dm = sub.add_parser("demo", help="recorded demonstrations: import a ROS bag as a demo file")
-    dsub = dm.add_subparsers(dest="action", metavar="ACTION", parser_class=_Parser,
-                             help="import: a ROS bag's joint states as a demo file")
+    dsub = dm.add_subparsers(
+        dest="action", metavar="ACTION", parser_class=_Parser, help="import: a ROS bag's joint states as a demo file"
+    )
     dsub.required = True
-    im = dsub.add_parser("import", help="a ROS bag's sensor_msgs/JointState messages as a demo file for "
-                                         "--init demo:FILE (planboot.robot.bags)")
-    im.add_argument("bag", type=_path("bag"),
-                    help="a ROS 1 .bag file, a ROS 2 bag directory (with metadata.yaml), an .mcap or a .db3 file")
-    im.add_argument("--out", type=_path("--out"), required=True, metavar="FILE",
-                    help="the demo file to write: .csv or .npz")
-    im.add_argument("--topic", default="/joint_states", metavar="TOPIC",
-                    help="the arm's sensor_msgs/JointState topic (default /joint_states)")
-    im.add_argument("--task", default="drawer", metavar="TASK",
-                    help="the task whose arm the joints are mapped onto: a built-in task name or a path to a task "
-                         ".toml file (default drawer: the KUKA iiwa 7)")
-    im.add_argument("--object-topic", default=None, metavar="TOPIC",
-                    help="the object's configuration q_O: a std_msgs/Float64 or sensor_msgs/JointState topic "
-                         "(default: none, q_O is the task's start)")
-    im.add_argument("--object-joint", default=None, metavar="NAME",
-                    help="the object's joint in a JointState --object-topic (or in --topic without one)")
-    im.add_argument("--rate", type=_number("--rate", 0, 10_000, True, "Hz"), default=None, metavar="HZ",
-                    help="Hz of the resampled demonstration (default: the task's sim.control_hz)")
-    im.add_argument("--idle-threshold", type=_number("--idle-threshold", 0, 1.0, False, "rad"), default=1e-3,
-                    metavar="RAD",
-                    help="rad a joint must move for the arm to count as moving, for cutting idle time at the start "
-                         "and the end (default 0.001)")
+    im = dsub.add_parser(
+        "import",
+        help="a ROS bag's sensor_msgs/JointState messages as a demo file for --init demo:FILE (planboot.robot.bags)",
+    )
+    im.add_argument(
+        "bag",
+        type=_path("bag"),
+        help="a ROS 1 .bag file, a ROS 2 bag directory (with metadata.yaml), an .mcap or a .db3 file",
+    )
+    im.add_argument(
+        "--out", type=_path("--out"), required=True, metavar="FILE", help="the demo file to write: .csv or .npz"
+    )
+    im.add_argument(
+        "--topic",
+        default="/joint_states",
+        metavar="TOPIC",
+        help="the arm's sensor_msgs/JointState topic (default /joint_states)",
+    )
+    im.add_argument(
+        "--task",
+        default="drawer",
+        metavar="TASK",
+        help="the task whose arm the joints are mapped onto: a built-in task name or a path to a task "
+        ".toml file (default drawer: the KUKA iiwa 7)",
+    )
+    im.add_argument(
+        "--object-topic",
+        default=None,
+        metavar="TOPIC",
+        help="the object's configuration q_O: a std_msgs/Float64 or sensor_msgs/JointState topic "
+        "(default: none, q_O is the task's start)",
+    )
+    im.add_argument(
+        "--object-joint",
+        default=None,
+        metavar="NAME",
+        help="the object's joint in a JointState --object-topic (or in --topic without one)",
+    )
+    im.add_argument(
+        "--rate",
+        type=_number("--rate", 0, 10_000, True, "Hz"),
+        default=None,
+        metavar="HZ",
+        help="Hz of the resampled demonstration (default: the task's sim.control_hz)",
+    )
+    im.add_argument(
+        "--idle-threshold",
+        type=_number("--idle-threshold", 0, 1.0, False, "rad"),
+        default=1e-3,
+        metavar="RAD",
+        help="rad a joint must move for the arm to count as moving, for cutting idle time at the start "
+        "and the end (default 0.001)",
+    )
     im.add_argument("--keep-idle", action="store_true", help="keep the whole recording (no idle cut)")
     _set_arg(im)
 
@@ -445,25 +660,39 @@ def cmd_tasks(args) -> int:
 
 def cmd_plan(args) -> int:
     _check_gui(args)
-    res = api.plan_demo(args.task, overrides=args.set, engine=args.engine, seed=args.seed, out=args.out,
-                        gui=args.gui, export=args.export, log=print)
+    res = api.plan_demo(
+        args.task,
+        overrides=args.set,
+        engine=args.engine,
+        seed=args.seed,
+        out=args.out,
+        gui=args.gui,
+        export=args.export,
+        log=print,
+    )
     demo, r = res.demo, res.demo.report
     for name, st in r["stages"].items():
         print(f"{name:<15} {st['seconds']:7.3f} s")
-    print(f"robot path: reached {100 * r['reached_fraction']:.0f}% of the object path ({r['stop_reason']}); "
-          f"demo {demo.duration:.2f} s, {len(demo.t)} samples")
+    print(
+        f"robot path: reached {100 * r['reached_fraction']:.0f}% of the object path ({r['stop_reason']}); "
+        f"demo {demo.duration:.2f} s, {len(demo.t)} samples"
+    )
     grasp = r["stages"]["estimate_grasp"]
     if "candidates" in grasp:  # approach = "auto": what was tried, and why each lost
-        print(f"approach (auto): {grasp['approach_label']} = {[round(v, 3) for v in grasp['approach']]} in the grasp "
-              "link's frame; " + "; ".join(f"{c['approach']} {c['lost']}" for c in grasp["candidates"] if "lost" in c))
+        print(
+            f"approach (auto): {grasp['approach_label']} = {[round(v, 3) for v in grasp['approach']]} in the grasp "
+            "link's frame; " + "; ".join(f"{c['approach']} {c['lost']}" for c in grasp["candidates"] if "lost" in c)
+        )
     if r.get("diagnosis"):
         print(f"robot path: {r['diagnosis']}")
     if res.horizon_warning:
         print(res.horizon_warning)
     rep, o = res.replay, res.task.object
-    print(f"replay: object moved {rep['object_final'] - o.start:+.3f} (goal {o.goal - o.start:+.3f}, "
-          f"{100 * rep['fraction_of_goal']:.0f}% of the way; max {rep['object_max_fraction'] * 100:.0f}%), "
-          f"normalised return {rep['normalized_return']:.3f}")
+    print(
+        f"replay: object moved {rep['object_final'] - o.start:+.3f} (goal {o.goal - o.start:+.3f}, "
+        f"{100 * rep['fraction_of_goal']:.0f}% of the way; max {rep['object_max_fraction'] * 100:.0f}%), "
+        f"normalised return {rep['normalized_return']:.3f}"
+    )
     print(f"saved {res.path / 'demo_0.npz'} and {res.path / 'demo_0.json'}")
     if args.export is not None:
         n = len(res.exported)
@@ -476,11 +705,15 @@ def _check_gui(args) -> None:
     if not args.gui:
         return
     if getattr(args, "executor", None) not in (None, "serial"):
-        raise PlanbootError(f"--gui: got it with --executor {args.executor}; expected --gui alone (it runs "
-                            "serially in this process) or no --gui")
+        raise PlanbootError(
+            f"--gui: got it with --executor {args.executor}; expected --gui alone (it runs "
+            "serially in this process) or no --gui"
+        )
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise PlanbootError("--gui: no display (DISPLAY is not set); expected a desktop session, or no --gui "
-                            "(planboot render writes a video headless)")
+        raise PlanbootError(
+            "--gui: no display (DISPLAY is not set); expected a desktop session, or no --gui "
+            "(planboot render writes a video headless)"
+        )
 
 
 def cmd_run(args) -> int:
@@ -490,10 +723,23 @@ def cmd_run(args) -> int:
     _check_address(args)
     # one robot runs one episode at a time: one worker unless asked (a robot-server serves several in turn)
     workers = args.workers if args.workers is not None else (1 if args.robot else (os.cpu_count() or 1))
-    run = api.run_experiment(args.task, inits=args.init, seeds=args.seeds, iterations=args.iterations,
-                             rollouts=args.rollouts, out=args.out, workers=workers, executor=args.executor,
-                             address=args.address, checkpoints=args.checkpoints, trackers=_trackers(args),
-                             robot=args.robot, overrides=args.set, engine=args.engine, gui=args.gui)
+    run = api.run_experiment(
+        args.task,
+        inits=args.init,
+        seeds=args.seeds,
+        iterations=args.iterations,
+        rollouts=args.rollouts,
+        out=args.out,
+        workers=workers,
+        executor=args.executor,
+        address=args.address,
+        checkpoints=args.checkpoints,
+        trackers=_trackers(args),
+        robot=args.robot,
+        overrides=args.set,
+        engine=args.engine,
+        gui=args.gui,
+    )
     print(format_summary(run.summary()))
     print(f"run directory: {run.path} (results.csv, curves.png, summary.json, config.json, demos/, checkpoints/)")
     return 1 if run.failures() else 0
@@ -501,8 +747,16 @@ def cmd_run(args) -> int:
 
 def cmd_robot_server(args) -> int:
     task = _task(args)
-    effects = HardwareEffects(args.latency, args.reset_time, args.object_delay, args.object_noise,
-                              args.object_window, args.drop, args.seed, args.real_time)
+    effects = HardwareEffects(
+        args.latency,
+        args.reset_time,
+        args.object_delay,
+        args.object_noise,
+        args.object_window,
+        args.drop,
+        args.seed,
+        args.real_time,
+    )
     t0 = time.monotonic()
     last = [t0]
 
@@ -513,14 +767,25 @@ def cmd_robot_server(args) -> int:
             print(f"robot-server: {k} episode{'s' if k > 1 else ''} served ({now - t0:.0f} s)", flush=True)
 
     with api.robot_server(task, host=args.host, port=args.port, effects=effects, on_episode=on_episode) as server:
-        added = [text for on, text in (
-            (args.latency, f"latency {args.latency:g} s"), (args.reset_time, f"reset time {args.reset_time:g} s"),
-            (args.object_delay, f"q_O delay {args.object_delay} steps"), (args.object_noise, f"q_O noise {args.object_noise:g}"),
-            (args.object_window > 1, f"q_O moving average of {args.object_window}"), (args.drop, f"drop {args.drop:g}"),
-            (args.real_time, "real time")) if on]
+        added = [
+            text
+            for on, text in (
+                (args.latency, f"latency {args.latency:g} s"),
+                (args.reset_time, f"reset time {args.reset_time:g} s"),
+                (args.object_delay, f"q_O delay {args.object_delay} steps"),
+                (args.object_noise, f"q_O noise {args.object_noise:g}"),
+                (args.object_window > 1, f"q_O moving average of {args.object_window}"),
+                (args.drop, f"drop {args.drop:g}"),
+                (args.real_time, "real time"),
+            )
+            if on
+        ]
         try:  # (from here on, a Ctrl-C or SIGTERM is the way to stop)
-            print(f"robot-server: serving {task.name} ({task.sim.engine}) on {server.endpoint}; "
-                  f"{', '.join(added) if added else 'no added latency or tracker effects'}; Ctrl-C stops", flush=True)
+            print(
+                f"robot-server: serving {task.name} ({task.sim.engine}) on {server.endpoint}; "
+                f"{', '.join(added) if added else 'no added latency or tracker effects'}; Ctrl-C stops",
+                flush=True,
+            )
             server.serve()
         except KeyboardInterrupt:
             n = server.episodes
@@ -552,9 +817,19 @@ def cmd_reproduce(args) -> int:
 
     _check_address(args)
     out = args.out if args.out is not None else reproduction_out(args.suite, args.engine, args.set)
-    plan = plan_reproduction(args.tasks or None, args.seeds, args.quick, args.iterations, args.rollouts, out,
-                             engine=args.engine, suite=args.suite, baselines=args.baselines,
-                             baseline_seeds=args.baseline_seeds, overrides=args.set)
+    plan = plan_reproduction(
+        args.tasks or None,
+        args.seeds,
+        args.quick,
+        args.iterations,
+        args.rollouts,
+        out,
+        engine=args.engine,
+        suite=args.suite,
+        baselines=args.baselines,
+        baseline_seeds=args.baseline_seeds,
+        overrides=args.set,
+    )
     for name in sorted({e.task.sim.engine for e in plan.experiments}):
         engine_class(name)
     if args.report:
@@ -563,8 +838,14 @@ def cmd_reproduce(args) -> int:
         print(f"wrote {plan.out}/figure3.png (.pdf), summary.md and summary.json from the rows it holds (nothing run)")
         return 0
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    summary = reproduce(plan, executor=args.executor or "process", workers=workers, address=args.address,
-                        checkpoints=args.checkpoints, trackers=_trackers(args))
+    summary = reproduce(
+        plan,
+        executor=args.executor or "process",
+        workers=workers,
+        address=args.address,
+        checkpoints=args.checkpoints,
+        trackers=_trackers(args),
+    )
     print(summary_markdown(summary), end="")
     print(f"wrote {plan.out}/figure3.png (.pdf), summary.md, summary.json and a run directory per task")
     return 1 if summary["failed"] else 0
@@ -577,15 +858,29 @@ def cmd_sweep(args) -> int:
         check_address(args.address)
     task = _task(args)
     parse_grid(args.grid)  # (its one-line error before anything else)
-    out = args.out if args.out is not None else sweep_out(task, args.grid, args.init, args.seeds, args.iterations,
-                                                          args.rollouts)
-    sweep = plan_sweep(task, args.grid, args.init, args.seeds, args.iterations, args.rollouts, out,
-                       checkpoints=args.checkpoints, trackers=_trackers(args))
+    out = (
+        args.out
+        if args.out is not None
+        else sweep_out(task, args.grid, args.init, args.seeds, args.iterations, args.rollouts)
+    )
+    sweep = plan_sweep(
+        task,
+        args.grid,
+        args.init,
+        args.seeds,
+        args.iterations,
+        args.rollouts,
+        out,
+        checkpoints=args.checkpoints,
+        trackers=_trackers(args),
+    )
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     rows = run_sweep(sweep, workers=workers, address=args.address)
     print(sweep_markdown(sweep, rows), end="")
-    print(f"wrote {sweep.out}/sweep.png, sweep.md, sweep.csv, sweep.json and a run directory per point under "
-          f"{sweep.out}/trials/")
+    print(
+        f"wrote {sweep.out}/sweep.png, sweep.md, sweep.csv, sweep.json and a run directory per point under "
+        f"{sweep.out}/trials/"
+    )
     return 1 if any(r["failed"] or r["final_mean"] is None for r in rows) else 0
 
 
@@ -596,14 +891,25 @@ def cmd_ablate(args) -> int:
     task = _task(args)
     out = args.out if args.out is not None else ablation_out(task, args.set)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    summary = ablate_noise(task, args.levels, args.seeds, args.iterations, args.rollouts, out,
-                           executor=args.executor or "process", workers=workers, address=args.address,
-                           overrides=args.set)
+    summary = ablate_noise(
+        task,
+        args.levels,
+        args.seeds,
+        args.iterations,
+        args.rollouts,
+        out,
+        executor=args.executor or "process",
+        workers=workers,
+        address=args.address,
+        overrides=args.set,
+    )
     print(f"{'noise σ (m)':>11} {'planned':>8} {'iteration 0':>17} {'final':>17}   (normalised return, mean ± s.e.)")
     for e in summary["levels"]:
         f = lambda m, se: "nan" if m is None else f"{m:8.3f} ± {se:<6.3f}"  # noqa: E731
-        print(f"{e['level']:>11g} {e['planned']:>4}/{e['seeds']:<3} {f(e['iteration0_mean'], e['iteration0_se']):>17} "
-              f"{f(e['final_mean'], e['final_se']):>17}")
+        print(
+            f"{e['level']:>11g} {e['planned']:>4}/{e['seeds']:<3} {f(e['iteration0_mean'], e['iteration0_se']):>17} "
+            f"{f(e['final_mean'], e['final_se']):>17}"
+        )
     print(f"wrote {out}/ablation.png, ablation.csv, summary.json and a run directory per level and seed")
     return 1 if summary["failed_runs"] else 0
 
@@ -624,16 +930,33 @@ def cmd_bench(args) -> int:
 
 
 def cmd_render(args) -> int:
-    path, info = render_run(args.dir, seed=args.seed, init=args.init, iteration=args.iteration,
-                            demo=args.demo, out=args.out, fps=args.fps, size=args.size, engine=args.engine,
-                            overrides=args.set)
+    path, info = render_run(
+        args.dir,
+        seed=args.seed,
+        init=args.init,
+        iteration=args.iteration,
+        demo=args.demo,
+        out=args.out,
+        fps=args.fps,
+        size=args.size,
+        engine=args.engine,
+        overrides=args.set,
+    )
     print(f"wrote {path} ({info})")
     return 0
 
 
 def cmd_export(args) -> int:
-    paths, info = export_run(args.dir, fmt=args.format, out=args.out, seed=args.seed, init=args.init,
-                             iteration=args.iteration, demo=args.demo, time_scale=args.time_scale)
+    paths, info = export_run(
+        args.dir,
+        fmt=args.format,
+        out=args.out,
+        seed=args.seed,
+        init=args.init,
+        iteration=args.iteration,
+        demo=args.demo,
+        time_scale=args.time_scale,
+    )
     print(f"wrote {', '.join(str(p) for p in paths)} ({info})")
     return 0
 
@@ -645,15 +968,25 @@ def cmd_plot(args) -> int:
 
 def cmd_demo(args) -> int:
     """``planboot demo import``: a ROS bag's demonstration written as a demo file, atomically."""
-    report = api.import_demo(args.bag, args.out, args.task, overrides=args.set, topic=args.topic,
-                             object_topic=args.object_topic, object_joint=args.object_joint, rate=args.rate,
-                             idle_threshold=args.idle_threshold, keep_idle=args.keep_idle)
+    report = api.import_demo(
+        args.bag,
+        args.out,
+        args.task,
+        overrides=args.set,
+        topic=args.topic,
+        object_topic=args.object_topic,
+        object_joint=args.object_joint,
+        rate=args.rate,
+        idle_threshold=args.idle_threshold,
+        keep_idle=args.keep_idle,
+    )
     print(f"{import_line(report)}; wrote {args.out}")
     return 0
 
 
 def _interrupt_on_sigterm() -> None:
     """SIGTERM (a scheduler's or ``kill``'s stop) ends a run as Ctrl-C does: status 130, nothing lost."""
+
     def handler(signum, frame):
         raise KeyboardInterrupt
 
@@ -670,9 +1003,20 @@ def main(argv: list[str] | None = None) -> int:
 
     quiet_ompl()
     _interrupt_on_sigterm()
-    handlers = {"tasks": cmd_tasks, "plan": cmd_plan, "run": cmd_run, "reproduce": cmd_reproduce,
-                "ablate": cmd_ablate, "sweep": cmd_sweep, "bench": cmd_bench, "render": cmd_render,
-                "export": cmd_export, "plot": cmd_plot, "demo": cmd_demo, "robot-server": cmd_robot_server}
+    handlers = {
+        "tasks": cmd_tasks,
+        "plan": cmd_plan,
+        "run": cmd_run,
+        "reproduce": cmd_reproduce,
+        "ablate": cmd_ablate,
+        "sweep": cmd_sweep,
+        "bench": cmd_bench,
+        "render": cmd_render,
+        "export": cmd_export,
+        "plot": cmd_plot,
+        "demo": cmd_demo,
+        "robot-server": cmd_robot_server,
+    }
     try:
         return handlers[args.command](args)
     except PlanbootError as e:

@@ -41,12 +41,15 @@ def register_envs() -> None:
 
     for env_id, task in ENV_IDS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point="planboot.envs:make_env", kwargs={"task": task},
-                         max_episode_steps=EPISODE_STEPS[task])
+            gym.register(
+                id=env_id,
+                entry_point="planboot.envs:make_env",
+                kwargs={"task": task},
+                max_episode_steps=EPISODE_STEPS[task],
+            )
 
 
-def make_env(task="drawer", engine: str | None = None, render_mode: str | None = None, action_dtype="float32",
-             **kw):
+def make_env(task="drawer", engine: str | None = None, render_mode: str | None = None, action_dtype="float32", **kw):
     """The entry point of every registered id: ``sim.env.make_standard_env`` of ``task`` (a spec, or a
     task's name or path) on its suite's engine (``planboot.suites.of(task).make_engine``); ``engine``
     overrides a planboot task's ``[sim] engine``."""
@@ -56,5 +59,6 @@ def make_env(task="drawer", engine: str | None = None, render_mode: str | None =
     from planboot.tasks.spec import TaskSpec, load_task, with_engine
 
     spec = with_engine(task if isinstance(task, TaskSpec) else load_task(task), engine)
-    return make_standard_env(spec, engine=suites.of(spec).make_engine, render_mode=render_mode,
-                             action_dtype=action_dtype, **kw)
+    return make_standard_env(
+        spec, engine=suites.of(spec).make_engine, render_mode=render_mode, action_dtype=action_dtype, **kw
+    )

@@ -18,7 +18,7 @@ def free_body_escape(position, rest, radius: float) -> str | None:
     rx, ry, rz = rest
     d2 = (x - rx) ** 2 + (y - ry) ** 2 + (z - rz) ** 2
     if not d2 <= ESCAPE_DISTANCE**2:  # NaN too
-        return f"the object was ejected ({d2 ** 0.5:.3g} m from its rest position)"
+        return f"the object was ejected ({d2**0.5:.3g} m from its rest position)"
     if z < -(radius + FLOOR_TOLERANCE):
         return f"the object fell through the floor (z = {z:.3g} m)"
     return None

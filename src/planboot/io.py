@@ -20,7 +20,15 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_new_path", "atomic_path", "atomic_write_bytes", "atomic_write_json", "jsonable", "save_npz", "load_npz"]
+__all__ = [
+    "atomic_new_path",
+    "atomic_path",
+    "atomic_write_bytes",
+    "atomic_write_json",
+    "jsonable",
+    "save_npz",
+    "load_npz",
+]
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:

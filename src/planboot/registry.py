@@ -54,8 +54,9 @@ RECORDED = "demo"
 DEMO_SOURCE = MappingProxyType({"planner": "planner", "demo": "demo", "bc-ppo": "planner"})
 INIT_STREAMS = MappingProxyType({"planner": 0, "random": 1, "demo": 0, "ppo": 2, "sac": 3, "bc-ppo": 4})
 # the SB3 arms' labels: what ran, whatever the task's policy class
-SB3_LABELS = MappingProxyType({"ppo": "SB3 PPO (from scratch)", "sac": "SB3 SAC (from scratch)",
-                               "bc-ppo": "planner → BC → SB3 PPO"})
+SB3_LABELS = MappingProxyType(
+    {"ppo": "SB3 PPO (from scratch)", "sac": "SB3 SAC (from scratch)", "bc-ppo": "planner → BC → SB3 PPO"}
+)
 
 # a [dmp] fit (policies.settings.FIT_METHODS) whose name in labels is not the fit's own: "planner →
 # LWR → PI²-CMA", "planner → ridge → PI²-CMA"
@@ -135,8 +136,11 @@ def _check_name(kind: str, name: Any, builtin) -> None:
     if not isinstance(name, str) or not name.replace("-", "").replace("_", "").isalnum():
         raise ConfigError(f"{kind} name", name, "letters, digits, '-' and '_'")
     if name in builtin or name in _RESERVED_TABLES:
-        raise ConfigError(f"{kind} name", name, f"a name other than the built-in ones ({', '.join(sorted(builtin))}) "
-                          "and the task file's tables")
+        raise ConfigError(
+            f"{kind} name",
+            name,
+            f"a name other than the built-in ones ({', '.join(sorted(builtin))}) and the task file's tables",
+        )
 
 
 def _check_settings(kind: str, name: str, settings) -> None:
@@ -144,15 +148,26 @@ def _check_settings(kind: str, name: str, settings) -> None:
 
     from planboot.errors import ConfigError
 
-    if settings is not None and not (isinstance(settings, type) and dataclasses.is_dataclass(settings)
-                                     and settings.__dataclass_params__.frozen):
-        raise ConfigError(f"{kind} {name!r} settings", settings,
-                          "a frozen dataclass (@dataclass(frozen=True); its fields are the [name] table)")
+    if settings is not None and not (
+        isinstance(settings, type) and dataclasses.is_dataclass(settings) and settings.__dataclass_params__.frozen
+    ):
+        raise ConfigError(
+            f"{kind} {name!r} settings",
+            settings,
+            "a frozen dataclass (@dataclass(frozen=True); its fields are the [name] table)",
+        )
 
 
-def register_learner(name: str, learner: Any, *, fit: Callable[[Mapping[str, Any]], str] | str = "fit",
-                     search: str = "search", random_search: str | None = None, settings: type | None = None,
-                     searches: bool = False) -> PolicyEntry:
+def register_learner(
+    name: str,
+    learner: Any,
+    *,
+    fit: Callable[[Mapping[str, Any]], str] | str = "fit",
+    search: str = "search",
+    random_search: str | None = None,
+    settings: type | None = None,
+    searches: bool = False,
+) -> PolicyEntry:
     """Add a learner (a policy class and its search) under ``name``: a task file's ``policy =
     "name"`` then runs it everywhere planboot runs a policy (``planboot run``, ``reproduce``, the
     Python API).
@@ -255,8 +270,9 @@ def load_plugins() -> None:
         except Exception as e:  # a plugin's bug: one line naming it, not planboot's traceback
             from planboot.errors import PlanbootError
 
-            raise PlanbootError(f"plugin {ep.name!r} ({ep.value}, entry point group {PLUGIN_GROUP}): "
-                                f"{type(e).__name__}: {e}") from e
+            raise PlanbootError(
+                f"plugin {ep.name!r} ({ep.value}, entry point group {PLUGIN_GROUP}): {type(e).__name__}: {e}"
+            ) from e
 
 
 def plugin_entries(policy: str, search: str = "") -> dict:
@@ -277,10 +293,12 @@ def install_entries(entries: Mapping) -> None:
 
 
 DEFAULT_ENGINE = "bullet"  # [sim] engine when a task file says none
-ENGINES = MappingProxyType({
-    "bullet": "planboot.sim.bullet:BulletEngine",
-    "mujoco": "planboot.sim.mujoco:MujocoEngine",
-})
+ENGINES = MappingProxyType(
+    {
+        "bullet": "planboot.sim.bullet:BulletEngine",
+        "mujoco": "planboot.sim.mujoco:MujocoEngine",
+    }
+)
 # what to install for an engine that is not a core dependency: pip's extra of planboot
 ENGINE_EXTRAS = MappingProxyType({"mujoco": "mujoco"})
 # [suite] name -> (its class, a ``planboot.suites.Suite``, or the class's "module:Class" path; the pip
@@ -313,7 +331,7 @@ def suite(name: str) -> Any:
         raise TaskError(f"suite.name: {name!r} needs {e.name!r}, which is not installed; {how}") from None
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _suite_instance(cls: Any) -> Any:
     return resolve(cls)()
 

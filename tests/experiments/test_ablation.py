@@ -24,8 +24,9 @@ def test_mapping_of_a_level_to_the_model_errors():
 def test_ablation_writes_rows_plot_and_level_zero_is_the_exact_planner(tmp_path):
     task = load_task("drawer")
     out = tmp_path / "ab"
-    summary = ablate_noise(task, [0.0, 0.2], seeds=2, iterations=1, rollouts=2, out=out, executor="serial",
-                           log=lambda *a: None)
+    summary = ablate_noise(
+        task, [0.0, 0.2], seeds=2, iterations=1, rollouts=2, out=out, executor="serial", log=lambda *a: None
+    )
     rows = list(csv.DictReader(open(out / "ablation.csv")))
     assert [(r["level"], r["seed"]) for r in rows] == [("0.0", "0"), ("0.0", "1"), ("0.2", "0"), ("0.2", "1")]
     zero = [r for r in rows if r["level"] == "0.0"]
@@ -43,14 +44,21 @@ def test_ablation_writes_rows_plot_and_level_zero_is_the_exact_planner(tmp_path)
     assert run.config()["experiment"]["task"]["noise"]["seed"] == 1
 
 
-@pytest.mark.parametrize("args, words", [
-    (["--levels", "0,-0.1"], ["--levels", "-0.1", ">= 0"]),
-    (["--levels", "a"], ["--levels", "'a'"]),
-    (["--levels", "0,0"], ["--levels", "distinct"]),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--levels", "0,-0.1"], ["--levels", "-0.1", ">= 0"]),
+        (["--levels", "a"], ["--levels", "'a'"]),
+        (["--levels", "0,0"], ["--levels", "distinct"]),
+    ],
+)
 def test_bad_levels_get_one_line(tmp_path, args, words):
-    r = subprocess.run([sys.executable, "-m", "planboot.cli", "ablate", "noise", "drawer", *args,
-                        "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "planboot.cli", "ablate", "noise", "drawer", *args, "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2 and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert all(w in r.stderr for w in words), r.stderr
     assert not (tmp_path / "o").exists()

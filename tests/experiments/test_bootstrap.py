@@ -17,8 +17,9 @@ from planboot.tasks.spec import load_task
 
 def _small(name, **demos):
     t = load_task(name)
-    return dataclasses.replace(t, search=dataclasses.replace(t.search, rollouts=2),
-                               demos=dataclasses.replace(t.demos, **demos))
+    return dataclasses.replace(
+        t, search=dataclasses.replace(t.search, rollouts=2), demos=dataclasses.replace(t.demos, **demos)
+    )
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,6 @@
 partway, a behaviour-cloned MLP ahead of a random one, DAPG steps of the size asked for, and runs
 that resume bit for bit."""
 
-
 import numpy as np
 import pytest
 
@@ -10,7 +9,6 @@ from planboot.experiments.learners import MLPLearner
 from planboot.experiments.ppb import run_ppb
 from planboot.experiments.rollouts import progress, replay_demo
 from planboot.sim.env import PlanbootEnv
-
 
 TASK = "microwave"  # the conftest fixture `task` loads it with 4 rollouts per update
 
@@ -106,10 +104,10 @@ def test_mlp_run_resumes_bit_identically(engine_task, engine_demos, init):
 @pytest.mark.slow
 def test_mlp_results_do_not_depend_on_the_worker_count(engine_task, engine_demos, tmp_path):
     task, demos = engine_task, engine_demos
+    import dataclasses
+
     from planboot.experiments.runner import make_experiment, run_experiment
     from planboot.experiments.store import RunStore
-
-    import dataclasses
 
     # one set of demos for both seeds, planned once (demos.shared): this test is about learning
     shared = dataclasses.replace(task, demos=dataclasses.replace(task.demos, shared=True))

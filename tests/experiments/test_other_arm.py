@@ -23,7 +23,7 @@ tool_offset = [0.0, 0.0, 0.11]     # 1 cm behind the fingertips
 home = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
 
 [object]
-urdf = "{(TASK_DIR / 'assets' / 'microwave.urdf').as_posix()}"
+urdf = "{(TASK_DIR / "assets" / "microwave.urdf").as_posix()}"
 base_position = [0.95, -0.45, 0.0]
 joint = "door_hinge"
 grasp_link = "handle_grasp"
@@ -35,11 +35,13 @@ joint_erp = 0.01
 """
 
 
-XARM6 = (PANDA.replace('urdf = "franka_panda/panda.urdf"', 'urdf = "xarm/xarm6_robot.urdf"')
-         .replace('ee_link = "panda_hand"', 'ee_link = "link6"')
-         .replace("tool_offset = [0.0, 0.0, 0.11]     # 1 cm behind the fingertips", "tool_offset = [0.0, 0.0, 0.02]")
-         .replace("home = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]", "home = [0.0, -0.5, -0.5, 0.0, 1.0, 0.0]")
-         .replace("base_position = [0.95, -0.45, 0.0]", "base_position = [0.85, -0.45, 0.0]"))
+XARM6 = (
+    PANDA.replace('urdf = "franka_panda/panda.urdf"', 'urdf = "xarm/xarm6_robot.urdf"')
+    .replace('ee_link = "panda_hand"', 'ee_link = "link6"')
+    .replace("tool_offset = [0.0, 0.0, 0.11]     # 1 cm behind the fingertips", "tool_offset = [0.0, 0.0, 0.02]")
+    .replace("home = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]", "home = [0.0, -0.5, -0.5, 0.0, 1.0, 0.0]")
+    .replace("base_position = [0.95, -0.45, 0.0]", "base_position = [0.85, -0.45, 0.0]")
+)
 ARMS = {"panda": (PANDA, 7, 2), "xarm6": (XARM6, 6, 0)}
 
 

@@ -4,9 +4,9 @@ it plans and learns, and a demo longer than the horizon is said to be so."""
 
 from __future__ import annotations
 
+import own_objects as oo
 import pytest
 
-import own_objects as oo
 from planboot.experiments.ppb import collect_demos
 from planboot.experiments.runner import demo_lines, format_summary, make_experiment, run_experiment
 from planboot.experiments.store import RunStore

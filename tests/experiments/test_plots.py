@@ -26,10 +26,21 @@ def _rows():
     per iteration, random 3, ppo 10; the planner's seeds s succeed from iteration 3 - s."""
     start = {"planner": lambda s: 5 + s, "random": lambda s: 1, "ppo": lambda s: 1}
     per = {"planner": 3, "random": 3, "ppo": 10}
-    return [{"task": "tball", "init": init, "seed": s, "iteration": i, "episodes": start[init](s) + per[init] * i,
-             "normalized_return": 0.1 * i * (init == "planner") + 0.02 * s, "success": init == "planner" and i >= 3 - s,
-             "object_final": 0.2 + 0.3 * i * (init == "planner") + 0.01 * s}
-            for init in ARMS for s in range(3) for i in range(4)]
+    return [
+        {
+            "task": "tball",
+            "init": init,
+            "seed": s,
+            "iteration": i,
+            "episodes": start[init](s) + per[init] * i,
+            "normalized_return": 0.1 * i * (init == "planner") + 0.02 * s,
+            "success": init == "planner" and i >= 3 - s,
+            "object_final": 0.2 + 0.3 * i * (init == "planner") + 0.01 * s,
+        }
+        for init in ARMS
+        for s in range(3)
+        for i in range(4)
+    ]
 
 
 def test_object_panel_adds_a_column_and_the_file_is_written_atomically(tmp_path):
@@ -73,7 +84,11 @@ def test_each_arm_is_drawn_against_its_own_samples_with_its_seeds_and_its_succes
     # the object panel: the mean object_final per arm, the goal line; the legend in the slot under it
     assert np.allclose(_mean_line(obj, "planner").get_ydata(), [0.21, 0.51, 0.81, 1.11])
     assert [t.get_text() for t in legend_slot.get_legend().get_texts()] == [
-        "planner → LWR → PI²-CMA (n=3)", "ppo (n=3)", "random (n=3)", "goal q_O* = 3"]
+        "planner → LWR → PI²-CMA (n=3)",
+        "ppo (n=3)",
+        "random (n=3)",
+        "goal q_O* = 3",
+    ]
     assert not legend_slot.axison
     plt.close(fig)
 
@@ -105,7 +120,10 @@ def test_an_arm_whose_seeds_stop_early_says_how_many_the_last_iterations_mean_is
     rows = [r for r in _rows() if not (r["init"] == "ppo" and r["seed"] == 2 and r["iteration"] >= 2)]
     fig = make_curves(rows)
     ret = fig.axes[0]
-    texts = [t.get_text() for t in ret.get_legend().get_texts()] if ret.get_legend() else \
-        [line.get_label() for line in ret.get_lines() if not line.get_label().startswith("_")]
+    texts = (
+        [t.get_text() for t in ret.get_legend().get_texts()]
+        if ret.get_legend()
+        else [line.get_label() for line in ret.get_lines() if not line.get_label().startswith("_")]
+    )
     assert "ppo (n=3, 2 at the last iteration)" in texts and "planner (n=3)" in texts, texts
     plt.close(fig)

@@ -1,7 +1,6 @@
 """Algorithm 1 end to end with tiny budgets: the planner init is ahead, search improves it, and the
 numbers do not depend on interruption or worker count."""
 
-
 import numpy as np
 import pytest
 
@@ -11,7 +10,6 @@ from planboot.experiments.rollouts import idle_return, normalized_return
 from planboot.experiments.runner import make_experiment, run_experiment
 from planboot.experiments.store import RunStore
 from planboot.sim.env import PlanbootEnv
-
 
 TASK = "drawer"  # the conftest fixture `task` loads it with 4 rollouts per update
 

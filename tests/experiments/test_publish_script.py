@@ -22,8 +22,16 @@ def publish():
 
 
 def _seed(seed, seconds, episodes=10):
-    return {"seed": seed, "planning_seed": seed, "planning_seconds": seconds, "episodes": episodes,
-            "planned": 10, "kept": 10, "executed_progress_min": 0.8, "executed_progress_max": 0.9}
+    return {
+        "seed": seed,
+        "planning_seed": seed,
+        "planning_seconds": seconds,
+        "episodes": episodes,
+        "planned": 10,
+        "kept": 10,
+        "executed_progress_min": 0.8,
+        "executed_progress_max": 0.9,
+    }
 
 
 def _summary(bootstrap):
@@ -43,18 +51,43 @@ def _run_dir(root: Path, bootstrap) -> Path:
 def test_missing_seeds_keep_the_published_bootstrap_and_command_md_keeps_its_notes(publish, tmp_path, monkeypatch):
     dest = tmp_path / "published"
     dest.mkdir()
-    old = {"per_seed": [_seed(0, 10.0, 12), _seed(1, 20.0), _seed(2, 30.0)], "shared": False, "horizon": 5.0,
-           "longer_than_horizon": [{"demo": "demo 3 of seed 0", "seconds": 5.5},
-                                   {"demo": "demo 1 of seed 1", "seconds": 5.2}],
-           "planning_seconds_mean": 20.0, "episodes_mean": 32 / 3}
+    old = {
+        "per_seed": [_seed(0, 10.0, 12), _seed(1, 20.0), _seed(2, 30.0)],
+        "shared": False,
+        "horizon": 5.0,
+        "longer_than_horizon": [
+            {"demo": "demo 3 of seed 0", "seconds": 5.5},
+            {"demo": "demo 1 of seed 1", "seconds": 5.2},
+        ],
+        "planning_seconds_mean": 20.0,
+        "episodes_mean": 32 / 3,
+    }
     (dest / "summary.json").write_text(json.dumps(_summary(old)))
     (dest / "COMMAND.md").write_text("# old\n\ngenerated lines\n\n<!-- notes -->\n\nWhich code computed which arms.\n")
     # seed 1's demos are in the resumed run directory (it re-planned them): its new block wins there
-    new = {"per_seed": [_seed(1, 25.0)], "shared": False, "horizon": 5.0, "longer_than_horizon": [],
-           "missing": [0, 2, 3], "planning_seconds_mean": 25.0, "episodes_mean": 10.0}
+    new = {
+        "per_seed": [_seed(1, 25.0)],
+        "shared": False,
+        "horizon": 5.0,
+        "longer_than_horizon": [],
+        "missing": [0, 2, 3],
+        "planning_seconds_mean": 25.0,
+        "episodes_mean": 10.0,
+    }
     src = _run_dir(tmp_path / "run", new)
-    monkeypatch.setattr(sys, "argv", ["publish_reproduction.py", str(src), str(dest),
-                                      "--command", "planboot reproduce --engine mujoco", "--wall", "1 h"])
+    monkeypatch.setattr(
+        sys,
+        "argv",
+        [
+            "publish_reproduction.py",
+            str(src),
+            str(dest),
+            "--command",
+            "planboot reproduce --engine mujoco",
+            "--wall",
+            "1 h",
+        ],
+    )
     publish.main()
 
     got = json.loads((dest / "summary.json").read_text())["tasks"]["drawer"]["arms"]["drawer/planner"]["bootstrap"]
@@ -70,11 +103,20 @@ def test_missing_seeds_keep_the_published_bootstrap_and_command_md_keeps_its_not
 
 
 def test_a_first_publication_writes_the_run_directorys_summary_as_it_is(publish, tmp_path, monkeypatch):
-    new = {"per_seed": [_seed(0, 7.0)], "shared": False, "horizon": 5.0, "longer_than_horizon": [],
-           "missing": [], "planning_seconds_mean": 7.0, "episodes_mean": 10.0}
+    new = {
+        "per_seed": [_seed(0, 7.0)],
+        "shared": False,
+        "horizon": 5.0,
+        "longer_than_horizon": [],
+        "missing": [],
+        "planning_seconds_mean": 7.0,
+        "episodes_mean": 10.0,
+    }
     src = _run_dir(tmp_path / "run", new)
     dest = tmp_path / "published"
-    monkeypatch.setattr(sys, "argv", ["publish_reproduction.py", str(src), str(dest), "--command", "planboot reproduce"])
+    monkeypatch.setattr(
+        sys, "argv", ["publish_reproduction.py", str(src), str(dest), "--command", "planboot reproduce"]
+    )
     publish.main()
     assert json.loads((dest / "summary.json").read_text()) == _summary(new)
     assert "<!-- notes -->" not in (dest / "COMMAND.md").read_text()
@@ -85,18 +127,32 @@ def test_partial_copies_only_the_unfinished_runs_resume_state(publish, tmp_path,
     finished runs' (skipped on a resume) nor older ones."""
     src = _run_dir(tmp_path / "run", None)
     rows = ["task,init,seed,iteration,episodes,return,normalized_return,success,object_final,left_tee"]
-    rows += [f"drawer,{i},{s},{k},{k + 1},-1.0,0.5,0,0.1," for i, s, n in [("random", 0, 4), ("sac", 1, 2)] for k in range(n)]
+    rows += [
+        f"drawer,{i},{s},{k},{k + 1},-1.0,0.5,0,0.1," for i, s, n in [("random", 0, 4), ("sac", 1, 2)] for k in range(n)
+    ]
     (src / "drawer" / "results.csv").write_text("\n".join(rows) + "\n")
     summary = json.loads((src / "summary.json").read_text())
-    summary["incomplete"] = [{"task": "drawer", "init": "sac", "seed": 1, "rows": 2, "of": 4},
-                             {"task": "drawer", "init": "sac", "seed": 2, "rows": 0, "of": 4}]
+    summary["incomplete"] = [
+        {"task": "drawer", "init": "sac", "seed": 1, "rows": 2, "of": 4},
+        {"task": "drawer", "init": "sac", "seed": 2, "rows": 0, "of": 4},
+    ]
     (src / "summary.json").write_text(json.dumps(summary))
     for name in ("random_seed0/iter_0003.npz", "sac_seed1/iter_0000.npz", "sac_seed1/iter_0001.npz"):
         (src / "drawer" / "checkpoints" / name).parent.mkdir(parents=True, exist_ok=True)
         (src / "drawer" / "checkpoints" / name).write_bytes(name.encode())
     dest = tmp_path / "published"
-    monkeypatch.setattr(sys, "argv", ["publish_reproduction.py", str(src), str(dest), "--partial",
-                                      "--command", "planboot reproduce --engine mujoco"])
+    monkeypatch.setattr(
+        sys,
+        "argv",
+        [
+            "publish_reproduction.py",
+            str(src),
+            str(dest),
+            "--partial",
+            "--command",
+            "planboot reproduce --engine mujoco",
+        ],
+    )
     publish.main()
     got = sorted(p.relative_to(dest).as_posix() for p in (dest / "drawer").rglob("*.npz"))
     assert got == ["drawer/checkpoints/sac_seed1/iter_0001.npz"]

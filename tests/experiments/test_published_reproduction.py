@@ -39,8 +39,10 @@ DOCS = REPO / "docs" / "reproduction"
 KITCHEN = REPO / "docs" / "reproduction_kitchen"
 README = REPO / "README.md"
 # each published reproduction: its directory, its tasks in the order it ran them (summary.md's), its README markers
-PUBLISHED = {"reproduction": (DOCS, TASKS, "reproduction-table"),
-             "kitchen": (KITCHEN, SUITE_TASKS["kitchen"], "kitchen-table")}
+PUBLISHED = {
+    "reproduction": (DOCS, TASKS, "reproduction-table"),
+    "kitchen": (KITCHEN, SUITE_TASKS["kitchen"], "kitchen-table"),
+}
 
 
 def _diff(want, got, path: str, out: list[str]) -> None:
@@ -103,11 +105,14 @@ def _bootstrap_problems(block: dict, exp: dict, task: dict, rows: list[dict], in
             out.append(f"{where}: kept {p['kept']} of {p['planned']} published, demos.n = {task['demos']['n']}")
         for arm in (init, "bc-ppo"):
             if (arm, s) in first and first[(arm, s)] != p["episodes"] + 1:
-                out.append(f"{where}.episodes: {p['episodes']} published, {arm}'s iteration-0 row counts "
-                           f"{first[(arm, s)]} (the demo executions and one evaluation episode)")
+                out.append(
+                    f"{where}.episodes: {p['episodes']} published, {arm}'s iteration-0 row counts "
+                    f"{first[(arm, s)]} (the demo executions and one evaluation episode)"
+                )
     if per_seed:
-        _diff(bootstrap_means(per_seed), {k: block.get(k) for k in ("planning_seconds_mean", "episodes_mean")},
-              path, out)
+        _diff(
+            bootstrap_means(per_seed), {k: block.get(k) for k in ("planning_seconds_mean", "episodes_mean")}, path, out
+        )
     for e in block.get("longer_than_horizon", []):
         m = re.fullmatch(r"\d+ of seed (\d+)", e["demo"])
         if m is None or int(m.group(1)) not in listed or not e["duration"] > task["horizon"]:
@@ -143,8 +148,12 @@ def recompute(root: Path, tasks, published: dict) -> tuple[dict, list[str]]:
                     problems += _bootstrap_problems(block, exp, td, rows, init, f"summary.json:{key}.bootstrap")
                     arms[key]["bootstrap"] = block
         have = Counter((r["init"], r["seed"]) for r in rows if r["iteration"] <= exp["iterations"])
-        incomplete += [{"task": name, "init": i, "seed": s, "rows": have[(i, s)], "of": exp["iterations"] + 1}
-                       for i in inits for s in seeds_of[i] if have[(i, s)] < exp["iterations"] + 1]
+        incomplete += [
+            {"task": name, "init": i, "seed": s, "rows": have[(i, s)], "of": exp["iterations"] + 1}
+            for i in inits
+            for s in seeds_of[i]
+            if have[(i, s)] < exp["iterations"] + 1
+        ]
         out_tasks[name] = {
             "policy": td["policy"],
             "methods": {**method_labels(td), **{i: method_label(td, i) for i in inits}},
@@ -160,17 +169,21 @@ def recompute(root: Path, tasks, published: dict) -> tuple[dict, list[str]]:
     # how the summary was computed: only COMMAND.md says (a --report summary ran nothing: no executor)
     command = (root / "COMMAND.md").read_text()
     executor, workers = published.get("executor"), published.get("workers")
-    said = ("- summary: `--report`" if executor is None else f"- executor: {executor}, {workers} workers")
+    said = "- summary: `--report`" if executor is None else f"- executor: {executor}, {workers} workers"
     if f"\n{said}" not in command:
         problems.append(f"COMMAND.md: no {said!r} line (summary.json's executor {executor!r}, workers {workers!r})")
     if f"\n- engine: {', '.join(sorted(engines))}\n" not in command:
         problems.append(f"COMMAND.md: no '- engine: {', '.join(sorted(engines))}' line (the runs' config.json)")
     if "```bash\nplanboot reproduce" not in command:
         problems.append("COMMAND.md: no planboot reproduce command")
-    summary = {"tasks": out_tasks,
-               "statistics": {**bootstrap_settings(), "threshold": THRESHOLD, "reference": REFERENCE},
-               "failed": [],  # a --report summary has none; a run that failed is in incomplete
-               "incomplete": incomplete, "executor": executor, "workers": workers}
+    summary = {
+        "tasks": out_tasks,
+        "statistics": {**bootstrap_settings(), "threshold": THRESHOLD, "reference": REFERENCE},
+        "failed": [],  # a --report summary has none; a run that failed is in incomplete
+        "incomplete": incomplete,
+        "executor": executor,
+        "workers": workers,
+    }
     return summary, problems
 
 
@@ -196,8 +209,10 @@ def published_problems(root: Path, tasks, readme: Path | None = None, marker: st
         table = results_table(json.loads(json.dumps(want, sort_keys=True)))  # as published: summary.json's order
         if got != table:
             wrong = sorted(set((got or "").splitlines()) ^ set(table.splitlines()))
-            problems.append(f"{readme.name}: the {marker} block differs from the recomputed summary's table: "
-                            + " / ".join(wrong[:4]))
+            problems.append(
+                f"{readme.name}: the {marker} block differs from the recomputed summary's table: "
+                + " / ".join(wrong[:4])
+            )
     return problems
 
 
@@ -288,8 +303,10 @@ def test_a_hand_edited_summary_number_is_reported_even_where_the_tables_agree(co
     summary["tasks"]["kitchen-microwave"]["arms"]["kitchen-microwave/planner"]["final_mean"] += 0.01
     _republish(root, readme, summary)
     problems = _problems(root, readme)
-    assert any(p.startswith("summary.json:tasks.kitchen-microwave.arms.kitchen-microwave/planner.final_mean:")
-               for p in problems), problems
+    assert any(
+        p.startswith("summary.json:tasks.kitchen-microwave.arms.kitchen-microwave/planner.final_mean:")
+        for p in problems
+    ), problems
 
 
 def test_a_swapped_label_is_reported_even_where_every_published_file_agrees(copy):
@@ -303,8 +320,12 @@ def test_a_swapped_label_is_reported_even_where_every_published_file_agrees(copy
     t["methods"]["planner"], t["methods"]["random"] = t["methods"]["random"], t["methods"]["planner"]
     _republish(root, readme, summary)
     problems = _problems(root, readme)
-    for key in ("arms.kitchen-light-switch/planner.method", "arms.kitchen-light-switch/random.method",
-                "methods.planner", "methods.random"):
+    for key in (
+        "arms.kitchen-light-switch/planner.method",
+        "arms.kitchen-light-switch/random.method",
+        "methods.planner",
+        "methods.random",
+    ):
         assert any(p.startswith(f"summary.json:tasks.kitchen-light-switch.{key}:") for p in problems), (key, problems)
 
 
@@ -315,10 +336,13 @@ def test_a_dropped_arm_and_an_extra_field_are_reported(copy):
     summary["tasks"]["kitchen-slide-cabinet"]["arms"]["kitchen-slide-cabinet/ppo"]["final_median"] = 0.5
     _republish(root, readme, summary)
     problems = _problems(root, readme)
-    assert ("summary.json:tasks.kitchen-hinge-cabinet.arms: ['kitchen-hinge-cabinet/sac'] recomputed "
-            "but not published") in problems
-    assert ("summary.json:tasks.kitchen-slide-cabinet.arms.kitchen-slide-cabinet/ppo: ['final_median'] published "
-            "but not recomputed") in problems
+    assert (
+        "summary.json:tasks.kitchen-hinge-cabinet.arms: ['kitchen-hinge-cabinet/sac'] recomputed but not published"
+    ) in problems
+    assert (
+        "summary.json:tasks.kitchen-slide-cabinet.arms.kitchen-slide-cabinet/ppo: ['final_median'] published "
+        "but not recomputed"
+    ) in problems
 
 
 def test_a_bootstrap_block_at_odds_with_the_rows_is_reported(copy):

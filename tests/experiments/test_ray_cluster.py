@@ -32,16 +32,25 @@ AUTH = {"RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": TOKEN}
 
 
 def _env(**extra) -> dict:
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("DISPLAY", "WAYLAND_DISPLAY", "RAY_ADDRESS") and not k.startswith("RAY_AUTH")}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("DISPLAY", "WAYLAND_DISPLAY", "RAY_ADDRESS") and not k.startswith("RAY_AUTH")
+    }
     env["PYTHONPATH"] = os.pathsep.join([SRC, *filter(None, [os.environ.get("PYTHONPATH")])])
     env["RAY_USAGE_STATS_ENABLED"] = "0"
     return {**env, **extra}
 
 
 def _cli(*args, cwd, timeout=600, **env):
-    return subprocess.run([sys.executable, "-m", "planboot.cli", *args], capture_output=True, text=True,
-                          cwd=cwd, timeout=timeout, env=_env(**env))
+    return subprocess.run(
+        [sys.executable, "-m", "planboot.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=timeout,
+        env=_env(**env),
+    )
 
 
 def _free_port() -> int:
@@ -78,10 +87,24 @@ def cluster(tmp_path_factory):
     ray = str(Path(sys.executable).with_name("ray"))
     with open(log_path, "w") as log:
         head = subprocess.Popen(
-            [ray, "start", "--head", "--block", f"--port={gcs}", f"--ray-client-server-port={client}",
-             "--node-ip-address=127.0.0.1", "--num-cpus=2", "--disable-usage-stats", "--include-dashboard=false",
-             f"--temp-dir={temp}"],
-            env=_env(**AUTH), stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+            [
+                ray,
+                "start",
+                "--head",
+                "--block",
+                f"--port={gcs}",
+                f"--ray-client-server-port={client}",
+                "--node-ip-address=127.0.0.1",
+                "--num-cpus=2",
+                "--disable-usage-stats",
+                "--include-dashboard=false",
+                f"--temp-dir={temp}",
+            ],
+            env=_env(**AUTH),
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
     try:
         deadline = time.monotonic() + 180
         while not (_listening(gcs) and _listening(client)):
@@ -90,9 +113,11 @@ def cluster(tmp_path_factory):
             time.sleep(0.5)
         # a listening Ray Client port is not yet a client server that serves (on a loaded machine the
         # first connection could time out): ready when a client has connected once
-        probe = ("import ray; ray.init(address='ray://127.0.0.1:%d', log_to_driver=False); ray.shutdown()" % client)
-        while subprocess.run([sys.executable, "-c", probe], env=_env(**AUTH), capture_output=True,
-                             timeout=300).returncode != 0:
+        probe = f"import ray; ray.init(address='ray://127.0.0.1:{client}', log_to_driver=False); ray.shutdown()"
+        while (
+            subprocess.run([sys.executable, "-c", probe], env=_env(**AUTH), capture_output=True, timeout=300).returncode
+            != 0
+        ):
             if head.poll() is not None or time.monotonic() > deadline:
                 pytest.fail(f"ray start's client server did not serve:\n{log_path.read_text()[-3000:]}")
             time.sleep(1.0)
@@ -130,8 +155,9 @@ def test_a_running_cluster_gives_the_serial_rows(cluster, serial_rows, tmp_path,
     else:  # auto: the cluster of RAY_ADDRESS (not /tmp/ray's newest, which any other Ray may be)
         address, env = "auto", {"RAY_ADDRESS": f"127.0.0.1:{gcs}"}
     # a relative --out: the jobs must get it as an absolute path
-    r = _cli(*RUN, "--executor", "ray", "--address", address, "--workers", "2", "--out", "run", cwd=tmp_path,
-             **AUTH, **env)
+    r = _cli(
+        *RUN, "--executor", "ray", "--address", address, "--workers", "2", "--out", "run", cwd=tmp_path, **AUTH, **env
+    )
     assert r.returncode == 0, r.stderr
     assert "Traceback" not in r.stderr
     assert _rows(tmp_path / "run") == serial_rows
@@ -141,16 +167,23 @@ def test_a_running_cluster_gives_the_serial_rows(cluster, serial_rows, tmp_path,
 
 
 # planboot's command line, and on exit whether it imported Ray
-CLI_SAYING_IF_RAY = ("import atexit, runpy, sys; atexit.register(lambda: print('ray imported: %s' % ('ray' in "
-                     "sys.modules))); sys.argv[0] = 'planboot'; runpy.run_module('planboot.cli', run_name='__main__')")
+CLI_SAYING_IF_RAY = (
+    "import atexit, runpy, sys; atexit.register(lambda: print('ray imported: %s' % ('ray' in "
+    "sys.modules))); sys.argv[0] = 'planboot'; runpy.run_module('planboot.cli', run_name='__main__')"
+)
 
 
 def _address_error(tmp_path, address: str, env: dict, timeout: float, cli=("-m", "planboot.cli")) -> tuple[str, str]:
     """``planboot run --executor ray --address ADDRESS``, which must fail: exit status 2, one line on
     stderr and no traceback; returns the line and stdout."""
-    r = subprocess.run([sys.executable, *cli, *RUN, "--executor", "ray", "--address", address, "--out",
-                        str(tmp_path / "run")], capture_output=True, text=True, cwd=tmp_path, timeout=timeout,
-                       env=_env(**env))
+    r = subprocess.run(
+        [sys.executable, *cli, *RUN, "--executor", "ray", "--address", address, "--out", str(tmp_path / "run")],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=timeout,
+        env=_env(**env),
+    )
     assert r.returncode == 2, r.stderr
     lines = r.stderr.splitlines()
     assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
@@ -174,12 +207,15 @@ def test_a_cluster_that_wants_a_token_is_named_in_one_line(cluster, tmp_path, ho
         assert "(the cluster requires token authentication: set RAY_AUTH_MODE=token" in line
 
 
-@pytest.mark.parametrize("address, env, reason", [
-    ("ray://127.0.0.1:{closed}", {}, "127.0.0.1:{closed} refused the connection"),
-    ("ray://nowhere.invalid:10001", {}, "unknown host 'nowhere.invalid'"),
-    ("auto", {"RAY_ADDRESS": "127.0.0.1:{closed}"}, "127.0.0.1:{closed} refused the connection"),
-    ("ray://127.0.0.1:notaport", {}, None),
-])
+@pytest.mark.parametrize(
+    "address, env, reason",
+    [
+        ("ray://127.0.0.1:{closed}", {}, "127.0.0.1:{closed} refused the connection"),
+        ("ray://nowhere.invalid:10001", {}, "unknown host 'nowhere.invalid'"),
+        ("auto", {"RAY_ADDRESS": "127.0.0.1:{closed}"}, "127.0.0.1:{closed} refused the connection"),
+        ("ray://127.0.0.1:notaport", {}, None),
+    ],
+)
 def test_an_address_without_a_cluster_is_one_line_and_status_2(tmp_path, address, env, reason):
     pytest.importorskip("grpc")  # ray[client]; else the line says to install it
     closed = _free_port()
@@ -189,8 +225,9 @@ def test_an_address_without_a_cluster_is_one_line_and_status_2(tmp_path, address
     # refused before Ray is imported: not after the Ray Client's half a minute of retries per address
     assert stdout == "ray imported: False\n"
     assert line.startswith(f"planboot: error: --address: got {address!r}; ")
-    assert line.endswith("expected the address of a running Ray cluster: ray://HEAD:10001 (its Ray Client "
-                         "server) or auto")
+    assert line.endswith(
+        "expected the address of a running Ray cluster: ray://HEAD:10001 (its Ray Client server) or auto"
+    )
     if reason is not None:
         assert f"cannot connect to a Ray cluster there ({reason.format(closed=closed)}" in line
     assert not (tmp_path / "run").exists()  # refused before the run directory is written
@@ -215,8 +252,7 @@ def stale_record():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("named_by", ["ray_current_cluster", "RAY_ADDRESS"])
-def test_without_an_address_the_ray_executor_starts_its_own_instance(stale_record, serial_rows, tmp_path,
-                                                                      named_by):
+def test_without_an_address_the_ray_executor_starts_its_own_instance(stale_record, serial_rows, tmp_path, named_by):
     """``--executor ray`` without ``--address`` on a machine whose last cluster has stopped: planboot starts
     a local Ray instance of its own (it joined the stopped one before: "ValueError: When connecting to an
     existing cluster, num_cpus and num_gpus must not be provided") and gives the serial rows. The same
@@ -233,12 +269,35 @@ def test_without_an_address_a_sweep_starts_its_own_instance(stale_record, tmp_pa
     """``planboot sweep`` (Ray Tune) without ``--address`` beside the same stale record: its own local
     instance, and the trial's rows are a serial ``planboot run --set``'s."""
     point = ["--seeds", "1", "--iterations", "1", "--rollouts", "2"]
-    r = _cli("sweep", "drawer", "--grid", "pi2cma.eliteness=10", *point, "--workers", "1", "--out", "sweep",
-             cwd=tmp_path, **stale_record)
+    r = _cli(
+        "sweep",
+        "drawer",
+        "--grid",
+        "pi2cma.eliteness=10",
+        *point,
+        "--workers",
+        "1",
+        "--out",
+        "sweep",
+        cwd=tmp_path,
+        **stale_record,
+    )
     assert r.returncode == 0, r.stderr
     assert "Traceback" not in r.stderr
-    d = _cli("run", "drawer", "--init", "planner", *point, "--set", "pi2cma.eliteness=10", "--executor", "serial",
-             "--out", "direct", cwd=tmp_path)
+    d = _cli(
+        "run",
+        "drawer",
+        "--init",
+        "planner",
+        *point,
+        "--set",
+        "pi2cma.eliteness=10",
+        "--executor",
+        "serial",
+        "--out",
+        "direct",
+        cwd=tmp_path,
+    )
     assert d.returncode == 0, d.stderr
     rows = _rows(tmp_path / "direct")
     assert len(rows) == 2 and _rows(tmp_path / "sweep" / "trials" / "eliteness=10") == rows

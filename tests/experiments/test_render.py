@@ -43,23 +43,31 @@ def test_demo_gif_and_default_path(run_dir):
     assert "planner demo 0 of seed 0" in info and not list((run_dir / "videos").glob(".*"))
 
 
-@pytest.mark.parametrize("args, words", [
-    (["--seed", "5"], ["--init/--seed", "planner/5"]),
-    (["--iteration", "9"], ["--iteration", "9", "0..1"]),
-    (["--out", "x.avi"], ["--out", ".mp4 or .gif"]),
-    (["--size", "10x10"], ["--size", "16..4096"]),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--seed", "5"], ["--init/--seed", "planner/5"]),
+        (["--iteration", "9"], ["--iteration", "9", "0..1"]),
+        (["--out", "x.avi"], ["--out", ".mp4 or .gif"]),
+        (["--size", "10x10"], ["--size", "16..4096"]),
+    ],
+)
 def test_bad_render_arguments_get_one_line(run_dir, args, words):
-    r = subprocess.run([sys.executable, "-m", "planboot.cli", "render", str(run_dir), *args],
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "planboot.cli", "render", str(run_dir), *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2 and "Traceback" not in r.stderr
     line = r.stderr.strip()
     assert len(line.splitlines()) == 1 and all(w in line for w in words), line
 
 
 def test_render_of_a_directory_that_is_not_a_run(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "planboot.cli", "render", str(tmp_path)], capture_output=True,
-                       text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "planboot.cli", "render", str(tmp_path)], capture_output=True, text=True, timeout=60
+    )
     assert r.returncode == 2 and "no config.json" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 

@@ -90,8 +90,9 @@ def test_process_and_ray_give_the_serial_numbers(engine_reference, engine, tmp_p
         monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
     out = tmp_path / executor
     environ = dict(os.environ)
-    summary = reproduce(plan_reproduction(out=out, engine=engine, **TINY), executor=executor, workers=2,
-                        log=lambda *a: None)
+    summary = reproduce(
+        plan_reproduction(out=out, engine=engine, **TINY), executor=executor, workers=2, log=lambda *a: None
+    )
     # the process's environment as it was: what planboot set for Ray, and Ray for itself, undone
     assert dict(os.environ) == environ
     ref_out, ref_summary = engine_reference
@@ -112,8 +113,9 @@ def _without_clocks(d):
 
 
 def _cli(*args, **kw):
-    return subprocess.Popen([sys.executable, "-m", "planboot.cli", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "planboot.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw
+    )
 
 
 def _children(pid: int) -> list[int]:
@@ -157,8 +159,10 @@ def test_sigkill_mid_run_then_rerun_equals_uninterrupted(reference, tmp_path):
     proc.communicate()
     # the kernel takes the workers down with the parent (PR_SET_PDEATHSIG): no orphan keeps writing
     t0 = time.monotonic()
-    while any(Path(f"/proc/{w}").exists() and "Z" not in Path(f"/proc/{w}/stat").read_text().split()[2]
-              for w in workers) and time.monotonic() - t0 < 60:
+    while (
+        any(Path(f"/proc/{w}").exists() and "Z" not in Path(f"/proc/{w}/stat").read_text().split()[2] for w in workers)
+        and time.monotonic() - t0 < 60
+    ):
         time.sleep(0.05)
     partial = _data_rows(out / "tball" / "results.csv")
     assert 3 <= partial < 16
@@ -196,9 +200,22 @@ def test_a_failing_run_is_isolated_and_listed(reference, tmp_path):
     # random seed 1 claims a stored iteration whose checkpoint does not exist, with numbers the run does
     # not give: recomputed from its start, it must fail on that row
     with open(store.results, "a") as f:
-        f.write(format_row({"task": "tball", "init": "random", "seed": 1, "iteration": 0, "episodes": 1,
-                            "return": -1.0, "normalized_return": 0.0, "success": False, "object_final": 0.0,
-                            "left_tee": False}))
+        f.write(
+            format_row(
+                {
+                    "task": "tball",
+                    "init": "random",
+                    "seed": 1,
+                    "iteration": 0,
+                    "episodes": 1,
+                    "return": -1.0,
+                    "normalized_return": 0.0,
+                    "success": False,
+                    "object_final": 0.0,
+                    "left_tee": False,
+                }
+            )
+        )
     logs = []
     summary = reproduce(plan, executor="process", workers=2, log=logs.append)
     assert [(f["task"], f["init"], f["seed"]) for f in summary["failed"]] == [("tball", "random", 1)]
@@ -232,8 +249,10 @@ def test_rows_without_their_checkpoint_are_recomputed_and_checked(reference, tmp
     assert summary["failed"] == [] and summary["incomplete"] == []
     assert _rows(out) == _rows(reference[0])
     start = next(m for m in said if m.startswith("reproducing "))
-    assert ("), 4 of " in start and "(1 unfinished run without its checkpoint: recomputed from its start, "
-            "2 stored rows checked)" in start), start
+    assert (
+        "), 4 of " in start
+        and "(1 unfinished run without its checkpoint: recomputed from its start, 2 stored rows checked)" in start
+    ), start
     assert (out / "tball" / "checkpoints" / "planner_seed1" / "iter_0003.npz").exists()
     assert not (out / "tball" / "checkpoints" / "planner_seed0").exists()  # finished: not recomputed
 
@@ -242,16 +261,28 @@ def test_figure_has_the_panels_of_figure_3_and_the_near_microwave(tmp_path):
     plan = plan_reproduction(seeds=2, iterations=3, out=tmp_path)
     rows = {}
     for e in plan.experiments:  # the planner starts after 5 + seed demo episodes; both spend 3 per iteration
-        rows[e.task.name] = [{"task": e.task.name, "init": init, "seed": s, "iteration": i,
-                              "episodes": (5 + s if init == "planner" else 1) + 3 * i,
-                              "success": init == "planner" and i >= 2 + s,
-                              "normalized_return": (0.5 + 0.1 * i if init == "planner" else 0.01 * i) + 0.01 * s}
-                             for init in ("planner", "random") for s in (0, 1) for i in range(4)]
+        rows[e.task.name] = [
+            {
+                "task": e.task.name,
+                "init": init,
+                "seed": s,
+                "iteration": i,
+                "episodes": (5 + s if init == "planner" else 1) + 3 * i,
+                "success": init == "planner" and i >= 2 + s,
+                "normalized_return": (0.5 + 0.1 * i if init == "planner" else 0.01 * i) + 0.01 * s,
+            }
+            for init in ("planner", "random")
+            for s in (0, 1)
+            for i in range(4)
+        ]
     fig = make_figure3(plan, rows)
     assert len(fig.axes) == 8  # a return panel per task, its success rate under it
-    assert [a.get_title() for a in fig.axes[:4]] == ["a) microwave closing (MLP)",
-                                                     "a') microwave closing, arm 10 cm from the handle (MLP)",
-                                                     "b) drawer opening (DMP)", "c) t-ball (DMP)"]
+    assert [a.get_title() for a in fig.axes[:4]] == [
+        "a) microwave closing (MLP)",
+        "a') microwave closing, arm 10 cm from the handle (MLP)",
+        "b) drawer opening (DMP)",
+        "c) t-ball (DMP)",
+    ]
     # per arm: two seed traces and the mean, against the arm's own mean episodes
     assert all(len(a.get_lines()) == 2 * 3 for a in fig.axes[:4])
     means = {line.get_label(): line for line in fig.axes[3].get_lines() if not line.get_label().startswith("_")}
@@ -271,16 +302,24 @@ def test_quick_and_full_budgets():
     assert [e.task.name for e in quick.experiments] == ["microwave", "microwave-near", "drawer", "tball"]
     assert all(len(e.seeds) == 3 and e.inits == ("planner", "random") for e in quick.experiments)
     assert {e.task.name: e.iterations for e in quick.experiments} == {
-        k: v for k, v in QUICK_ITERATIONS.items() if not k.startswith("kitchen-")}
+        k: v for k, v in QUICK_ITERATIONS.items() if not k.startswith("kitchen-")
+    }
     kitchen = plan_reproduction(quick=True, suite="kitchen")
-    assert [e.task.name for e in kitchen.experiments] == ["kitchen-microwave", "kitchen-slide-cabinet",
-                                                          "kitchen-hinge-cabinet", "kitchen-light-switch"]
+    assert [e.task.name for e in kitchen.experiments] == [
+        "kitchen-microwave",
+        "kitchen-slide-cabinet",
+        "kitchen-hinge-cabinet",
+        "kitchen-light-switch",
+    ]
     assert all(e.iterations == 10 and len(e.seeds) == 3 for e in kitchen.experiments)
     full = plan_reproduction()
     assert all(len(e.seeds) == 20 for e in full.experiments)
     assert {e.task.name: (e.iterations, e.rollouts) for e in full.experiments} == {
-        "microwave": (20, 40), "microwave-near": (20, 40), "drawer": (30, 10), "tball": (30, 10)}
-
+        "microwave": (20, 40),
+        "microwave-near": (20, 40),
+        "drawer": (30, 10),
+        "tball": (30, 10),
+    }
 
 
 def test_the_time_left_counts_each_arms_own_rows_left():
@@ -291,8 +330,9 @@ def test_the_time_left_counts_each_arms_own_rows_left():
 
     plan = plan_reproduction(tasks=["drawer"], seeds=2, baselines=["sac"], baseline_seeds=2)
     (e,) = plan.experiments
-    rows = [{"task": "drawer", "init": i, "seed": s, "iteration": k}
-            for i, s in e.runs() for k in range(e.iterations + 1)]
+    rows = [
+        {"task": "drawer", "init": i, "seed": s, "iteration": k} for i, s in e.runs() for k in range(e.iterations + 1)
+    ]
     fresh = expected_seconds(plan, 2)
     assert fresh == pytest.approx(sum(iteration_seconds(e, i) * (e.iterations + 1) for i, _ in e.runs()) / 2)
     assert expected_seconds(plan, 2, rows) == 0.0
@@ -317,10 +357,16 @@ def test_the_time_left_counts_a_run_without_its_checkpoint_whole(tmp_path):
     store = RunStore(plan.run_dir(e))
     # planner, random and SAC seed 0 finished (no checkpoints kept); SAC seed 1 at 10 rows with its
     # checkpoint, seed 2 at 7 rows without
-    rows = ([{"task": "drawer", "init": i, "seed": s, "iteration": k} for i, s in e.runs()
-             if i != "sac" or s == 0 for k in range(e.iterations + 1)]
-            + [{"task": "drawer", "init": "sac", "seed": 1, "iteration": k} for k in range(10)]
-            + [{"task": "drawer", "init": "sac", "seed": 2, "iteration": k} for k in range(7)])
+    rows = (
+        [
+            {"task": "drawer", "init": i, "seed": s, "iteration": k}
+            for i, s in e.runs()
+            if i != "sac" or s == 0
+            for k in range(e.iterations + 1)
+        ]
+        + [{"task": "drawer", "init": "sac", "seed": 1, "iteration": k} for k in range(10)]
+        + [{"task": "drawer", "init": "sac", "seed": 2, "iteration": k} for k in range(7)]
+    )
     ckpt = store.checkpoint_path("sac", 1, 9)
     ckpt.parent.mkdir(parents=True)
     ckpt.write_bytes(b"")
@@ -374,7 +420,9 @@ def test_report_summarises_the_rows_a_run_holds_and_runs_nothing(reference, tmp_
     part = report(plan_reproduction(out=out, **TINY), log=lambda *a: None)
     assert part["incomplete"] == [{"task": "tball", "init": "random", "seed": 1, "rows": 2, "of": 4}]
     arm = part["tasks"]["tball"]["arms"]["tball/random"]
-    seed0 = next(r for r in RunStore(out / "tball").rows() if (r["init"], r["seed"], r["iteration"]) == ("random", 0, 3))
+    seed0 = next(
+        r for r in RunStore(out / "tball").rows() if (r["init"], r["seed"], r["iteration"]) == ("random", 0, 3)
+    )
     assert arm["final_mean"] == pytest.approx(seed0["normalized_return"], rel=1e-12)  # seed 1 never got there
     assert "- tball/random/seed 1: 2 of 4 rows" in (out / "summary.md").read_text()
     assert "| tball | random → PI²-CMA | 1 of 2 |" in (out / "summary.md").read_text()  # final columns: 1 seed
@@ -389,7 +437,8 @@ def test_report_summarises_the_rows_a_run_holds_and_runs_nothing(reference, tmp_
     assert "| tball | random → PI²-CMA | 1 of 2 |" in results_table(part)
     # no seed at the final iteration yet: said so, with no nan (the final columns have no seed)
     (out / "tball" / "results.csv").write_text(
-        "".join(ln for ln in lines if not (",random," in ln and int(ln.split(",")[3]) >= 2)))
+        "".join(ln for ln in lines if not (",random," in ln and int(ln.split(",")[3]) >= 2))
+    )
     part = report(plan_reproduction(out=out, **TINY), log=lambda *a: None)
     md = (out / "summary.md").read_text()
     assert "| tball | random → PI²-CMA | 0 of 2 | " in md and "| no seed finished |" in md and "nan" not in md
@@ -399,7 +448,9 @@ def test_report_summarises_the_rows_a_run_holds_and_runs_nothing(reference, tmp_
     assert results_table(stored) == results_table(part) and summary_markdown(stored) == md
     assert (out / "tball" / "config.json").read_bytes() == config
     # another experiment in the directory: refused, naming the difference
-    with pytest.raises(RunDirectoryError, match=r"--report: .* holds a different experiment \(iterations: stored 3, requested 4\)"):
+    with pytest.raises(
+        RunDirectoryError, match=r"--report: .* holds a different experiment \(iterations: stored 3, requested 4\)"
+    ):
         report(plan_reproduction(out=out, **{**TINY, "iterations": 4}), log=lambda *a: None)
     rc = main(["reproduce", "--tasks", "drawer", "--seeds", "2", "--report", "--out", str(out)])
     err = capsys.readouterr().err
@@ -417,8 +468,9 @@ def test_report_summarises_the_rows_a_run_holds_and_runs_nothing(reference, tmp_
 def test_overrides_are_set_in_every_task_and_recorded():
     given = ["pi2cma.eliteness=5", "reward.c=50"]
     plan = plan_reproduction(tasks=["drawer", "tball"], quick=True, overrides=given)
-    assert [(e.task.pi2cma.eliteness, e.task.reward.c, e.overrides) for e in plan.experiments] == \
-        [(5.0, 50.0, tuple(given))] * 2
+    assert [(e.task.pi2cma.eliteness, e.task.reward.c, e.overrides) for e in plan.experiments] == [
+        (5.0, 50.0, tuple(given))
+    ] * 2
     assert all(e.to_dict()["overrides"] == given for e in plan.experiments)
     # the rest as without them (the quick budgets too), and no "overrides" key without any
     plain = plan_reproduction(tasks=["drawer", "tball"], quick=True)
@@ -426,17 +478,24 @@ def test_overrides_are_set_in_every_task_and_recorded():
     assert all("overrides" not in e.to_dict() and e.task.pi2cma.eliteness == 10.0 for e in plain.experiments)
 
 
-@pytest.mark.parametrize("args, words", [
-    (["--tasks", "drawer,drawer"], ["--tasks", "each task once"]),
-    (["--tasks", "nosuch"], ["task", "nosuch"]),
-    (["--suite", "kitchen", "--engine", "bullet"], ["engine", "'bullet'", "suite's own env"]),
-    (["--seeds", "0"], ["--seeds", "0"]),
-    (["--executor", "slurm"], ["--executor", "slurm"]),
-    (["--address", "ray://x:1"], ["--address", "--executor ray"]),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--tasks", "drawer,drawer"], ["--tasks", "each task once"]),
+        (["--tasks", "nosuch"], ["task", "nosuch"]),
+        (["--suite", "kitchen", "--engine", "bullet"], ["engine", "'bullet'", "suite's own env"]),
+        (["--seeds", "0"], ["--seeds", "0"]),
+        (["--executor", "slurm"], ["--executor", "slurm"]),
+        (["--address", "ray://x:1"], ["--address", "--executor ray"]),
+    ],
+)
 def test_bad_reproduce_arguments_get_one_line(tmp_path, args, words):
-    r = subprocess.run([sys.executable, "-m", "planboot.cli", "reproduce", *args, "--out", str(tmp_path / "o")],
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "planboot.cli", "reproduce", *args, "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2 and r.stdout == ""
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr

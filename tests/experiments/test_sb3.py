@@ -49,8 +49,11 @@ def test_four_arms_compare_at_equal_episodes_and_resume_exactly(tmp_path, monkey
     # SAC learns after 200 random steps here (RL Zoo: 10 000), so that its updates and its replay
     # buffer are exercised and checkpointed in a budget of a few episodes; and on small networks
     # (RL Zoo: 256 x 256, batch 256, about 10 ms an update on one core): this tests the mechanics
-    monkeypatch.setitem(sb3mod.HYPERPARAMETERS, "sac", {**sb3mod.HYPERPARAMETERS["sac"], "learning_starts": 200,
-                                                         "net_arch": [32, 32], "batch_size": 32})
+    monkeypatch.setitem(
+        sb3mod.HYPERPARAMETERS,
+        "sac",
+        {**sb3mod.HYPERPARAMETERS["sac"], "learning_starts": 200, "net_arch": [32, 32], "batch_size": 32},
+    )
     task = load_task("drawer")
     inits = ["planner", "random", "ppo", "sac"]
     exp = make_experiment(task, inits, seeds=1, iterations=2, rollouts=6)
@@ -61,7 +64,12 @@ def test_four_arms_compare_at_equal_episodes_and_resume_exactly(tmp_path, monkey
     assert len(rows) == 4 * 3
     by = {(r["init"], r["iteration"]): r for r in rows}
     for it in range(3):  # the planner arm's episodes at every row, demo execution included
-        assert by[("ppo", it)]["episodes"] == by[("sac", it)]["episodes"] == by[("planner", it)]["episodes"] == 1 + 7 * it + 1
+        assert (
+            by[("ppo", it)]["episodes"]
+            == by[("sac", it)]["episodes"]
+            == by[("planner", it)]["episodes"]
+            == 1 + 7 * it + 1
+        )
         assert by[("random", it)]["episodes"] == 7 * it + 1
     cfg = json.loads((full / "config.json").read_text())["experiment"]
     assert cfg["sb3"]["ppo"]["n_steps"] == 2100 and cfg["sb3"]["sac"]["learning_starts"] == 200
@@ -124,7 +132,7 @@ def test_missing_sb3_is_named_in_one_line(monkeypatch):
 
     with pytest.raises(ConfigError) as e:
         make_experiment(load_task("drawer"), ["planner", "sac"])
-    assert "\n" not in str(e.value) and '.[sb3]' in str(e.value) and "sac" in str(e.value)
+    assert "\n" not in str(e.value) and ".[sb3]" in str(e.value) and "sac" in str(e.value)
 
 
 def test_fixed_length_scores_a_failed_episode_as_every_arm_does(monkeypatch):

@@ -21,11 +21,27 @@ from planboot.experiments.reproduce import summary_markdown
 from planboot.experiments.runner import format_summary
 
 
-def _row(init: str, seed: int, iteration: int, value: float, episodes: int | None = None,
-         success: bool = False, task: str = "drawer") -> dict:
-    return {"task": task, "init": init, "seed": seed, "iteration": iteration,
-            "episodes": 11 * iteration + 1 if episodes is None else episodes, "return": -100.0 * (1 - value),
-            "normalized_return": value, "success": success, "object_final": 0.1 * value, "left_tee": None}
+def _row(
+    init: str,
+    seed: int,
+    iteration: int,
+    value: float,
+    episodes: int | None = None,
+    success: bool = False,
+    task: str = "drawer",
+) -> dict:
+    return {
+        "task": task,
+        "init": init,
+        "seed": seed,
+        "iteration": iteration,
+        "episodes": 11 * iteration + 1 if episodes is None else episodes,
+        "return": -100.0 * (1 - value),
+        "normalized_return": value,
+        "success": success,
+        "object_final": 0.1 * value,
+        "left_tee": None,
+    }
 
 
 # three arms, 4 seeds, iterations 0..2; the planner's final scores all above the others'
@@ -204,8 +220,19 @@ def test_one_standard_error_behind_the_summary_the_ablation_and_the_curves():
     assert stats.standard_error(x) == pytest.approx(0.1471960, abs=1e-7)
     assert stats.standard_error([0.7]) == 0.0 and stats.standard_error([]) == 0.0
     assert stats.standard_error(np.array(x)) == stats.standard_error(x)
-    rows = [{"task": "drawer", "init": "demo", "seed": s, "iteration": 0, "normalized_return": v, "object_final": v,
-             "success": False, "episodes": 1} for s, v in enumerate(x)]
+    rows = [
+        {
+            "task": "drawer",
+            "init": "demo",
+            "seed": s,
+            "iteration": 0,
+            "normalized_return": v,
+            "object_final": v,
+            "success": False,
+            "episodes": 1,
+        }
+        for s, v in enumerate(x)
+    ]
     assert stats.summarise(rows)["drawer/demo"]["final_se"] == stats.standard_error(x)
     level = [{"level": 0.0, "planned": True, "iteration0": v, "final": v, "object0": v, "object_final": v} for v in x]
     assert ablation_summary(level, [0.0], 1)["levels"][0]["final_se"] == stats.standard_error(x)
@@ -222,8 +249,12 @@ def test_summarise_adds_the_statistics_to_every_arm_deterministically():
         assert arm["final_iqm"] == pytest.approx(trim_mean(finals, 0.25), rel=1e-12)
         lo, hi = arm["final_iqm_ci"]
         assert min(finals) <= lo <= arm["final_iqm"] <= hi <= max(finals)
-        assert arm["statistics"] == {"ci_level": 0.95, "bootstrap_reps": 2000, "bootstrap_seed": 0,
-                                     "interval": "percentile, rliable stratified bootstrap over seeds"}
+        assert arm["statistics"] == {
+            "ci_level": 0.95,
+            "bootstrap_reps": 2000,
+            "bootstrap_seed": 0,
+            "interval": "percentile, rliable stratified bootstrap over seeds",
+        }
     assert "vs_planner" not in s["drawer/planner"]
     assert s["drawer/random"]["vs_planner"]["p_improvement"] == 1.0
     assert s["drawer/ppo"]["vs_planner"]["p_improvement"] == pytest.approx(15 / 16, rel=1e-12)
@@ -236,19 +267,28 @@ def test_summarise_adds_the_statistics_to_every_arm_deterministically():
     assert s["drawer/planner"]["final_success_rate"] == 0.75  # 0.9, 0.85, 0.95 above 0.75; 0.7 not
     # the same rows give the same summary.json bytes
     a = json.dumps(s, sort_keys=True, allow_nan=False)
-    assert a == json.dumps(stats.summarise(list(reversed(rows)), iteration_final=2, steps_per_episode=50),
-                           sort_keys=True, allow_nan=False)
+    assert a == json.dumps(
+        stats.summarise(list(reversed(rows)), iteration_final=2, steps_per_episode=50), sort_keys=True, allow_nan=False
+    )
 
 
 def test_summary_markdown_lists_every_arm_and_says_what_the_columns_are():
     rows = _three_arms()
-    arms = stats.summarise(rows, iteration_final=2, methods={"planner": "planner → LWR → PI²-CMA"},
-                           steps_per_episode=50)
-    summary = {"tasks": {"drawer": {"methods": {"planner": "planner → LWR → PI²-CMA", "random": "random → PI²-CMA"},
-                                    "inits": ["planner", "random", "ppo"], "arms": arms,
-                                    "final_test": stats.compare_inits(rows, 2)}},
-               "statistics": {**stats.bootstrap_settings(), "threshold": 0.8, "reference": "planner"},
-               "failed": []}
+    arms = stats.summarise(
+        rows, iteration_final=2, methods={"planner": "planner → LWR → PI²-CMA"}, steps_per_episode=50
+    )
+    summary = {
+        "tasks": {
+            "drawer": {
+                "methods": {"planner": "planner → LWR → PI²-CMA", "random": "random → PI²-CMA"},
+                "inits": ["planner", "random", "ppo"],
+                "arms": arms,
+                "final_test": stats.compare_inits(rows, 2),
+            }
+        },
+        "statistics": {**stats.bootstrap_settings(), "threshold": 0.8, "reference": "planner"},
+        "failed": [],
+    }
     md = summary_markdown(summary)
     table = [line for line in md.splitlines() if line.startswith("| drawer |")]
     assert [line.split(" | ")[1] for line in table] == ["planner → LWR → PI²-CMA", "random", "ppo"]
@@ -286,17 +326,30 @@ def test_an_arm_of_one_seed_shows_its_estimates_without_an_interval():
     assert s["drawer/planner"]["final_iqm_ci"] is not None  # the other arms keep theirs
     line = next(line for line in format_summary(s).splitlines() if line.startswith("drawer     ppo"))
     assert f"{ppo['final_iqm']:.3f} (no CI: one seed)" in line
-    summary = {"tasks": {"drawer": {"methods": {}, "inits": ["planner", "random", "ppo"], "arms": s,
-                                    "final_test": stats.compare_inits(rows, 2)}},
-               "statistics": {**stats.bootstrap_settings(), "threshold": 0.8, "reference": "planner"}, "failed": []}
-    cells = next(line for line in summary_markdown(summary).splitlines() if line.startswith("| drawer | ppo")).split(" | ")
+    summary = {
+        "tasks": {
+            "drawer": {
+                "methods": {},
+                "inits": ["planner", "random", "ppo"],
+                "arms": s,
+                "final_test": stats.compare_inits(rows, 2),
+            }
+        },
+        "statistics": {**stats.bootstrap_settings(), "threshold": 0.8, "reference": "planner"},
+        "failed": [],
+    }
+    cells = next(line for line in summary_markdown(summary).splitlines() if line.startswith("| drawer | ppo")).split(
+        " | "
+    )
     assert cells[5] == f"{ppo['final_iqm']:.3f} (no CI: one seed)"
     assert cells[9] == f"{ppo['vs_planner']['p_improvement']:.2f} (no CI: one seed)"
 
 
 def _loaded_after(imports: str) -> list[str]:
-    code = (f"import sys, json, {imports}; "
-            "print(json.dumps(sorted(m for m in ('scipy', 'rliable', 'arch', 'matplotlib') if m in sys.modules)))")
+    code = (
+        f"import sys, json, {imports}; "
+        "print(json.dumps(sorted(m for m in ('scipy', 'rliable', 'arch', 'matplotlib') if m in sys.modules)))"
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout.strip().splitlines()[-1])

@@ -25,8 +25,14 @@ def _config(**experiment):
 
 def _row(i: int, init: str = "demo", seed: int = 0, task: str = "drawer") -> dict:
     return {
-        "task": task, "init": init, "seed": seed, "iteration": i, "episodes": 10 * (i + 1),
-        "return": -1000.0 + i / 3, "normalized_return": i / 7, "success": i % 2 == 0,
+        "task": task,
+        "init": init,
+        "seed": seed,
+        "iteration": i,
+        "episodes": 10 * (i + 1),
+        "return": -1000.0 + i / 3,
+        "normalized_return": i / 7,
+        "success": i % 2 == 0,
         "object_final": 0.25 * i / 200,
         "left_tee": (i % 3 == 0) if task == "tball" else None,
     }
@@ -161,9 +167,20 @@ def test_append_rows_round_trip_with_types(tmp_path):
     store = RunStore(tmp_path)
     store.init(_config())
     rows = [_row(i) for i in range(5)]
-    rows.append({"task": "drawer", "init": "a,b \"q\"", "seed": np.int64(7), "iteration": 0, "episodes": 1,
-                 "return": np.float32(0.1), "normalized_return": float("nan"), "success": np.bool_(True),
-                 "object_final": float("-inf"), "left_tee": np.bool_(True)})
+    rows.append(
+        {
+            "task": "drawer",
+            "init": 'a,b "q"',
+            "seed": np.int64(7),
+            "iteration": 0,
+            "episodes": 1,
+            "return": np.float32(0.1),
+            "normalized_return": float("nan"),
+            "success": np.bool_(True),
+            "object_final": float("-inf"),
+            "left_tee": np.bool_(True),
+        }
+    )
     rows += [_row(i, task="tball") for i in range(3)]
     for r in rows:
         store.append(r)
@@ -325,16 +342,27 @@ def test_added_arms_extend_the_run_directory(tmp_path):
     assert json.loads((tmp_path / "config.json").read_text())["experiment"]["inits"] == ["demo", "random", "ppo"]
     assert len(store.rows()) == 1
     # ... but a stored arm's settings, its seeds, or anything else may not change
-    for bad in (_config(inits=["demo", "random", "ppo"], arm_seeds={"ppo": [0]}, sb3={"ppo": {"n_steps": 2100}}),
-                _config(inits=["demo", "random", "ppo"], arm_seeds={"ppo": [0, 1]}, sb3={"ppo": {"n_steps": 64}}),
-                _config(inits=["demo", "random", "ppo", "sac"], arm_seeds={"ppo": [0, 1], "random": [0]},
-                        sb3={"ppo": {"n_steps": 2100}}),
-                _config(inits=["demo", "random", "ppo", "sac"], iterations=31, arm_seeds={"ppo": [0, 1]},
-                        sb3={"ppo": {"n_steps": 2100}}),
-                _config(inits=["demo"], arm_seeds={"ppo": [0, 1]}, sb3={"ppo": {"n_steps": 2100}})):
+    for bad in (
+        _config(inits=["demo", "random", "ppo"], arm_seeds={"ppo": [0]}, sb3={"ppo": {"n_steps": 2100}}),
+        _config(inits=["demo", "random", "ppo"], arm_seeds={"ppo": [0, 1]}, sb3={"ppo": {"n_steps": 64}}),
+        _config(
+            inits=["demo", "random", "ppo", "sac"],
+            arm_seeds={"ppo": [0, 1], "random": [0]},
+            sb3={"ppo": {"n_steps": 2100}},
+        ),
+        _config(
+            inits=["demo", "random", "ppo", "sac"],
+            iterations=31,
+            arm_seeds={"ppo": [0, 1]},
+            sb3={"ppo": {"n_steps": 2100}},
+        ),
+        _config(inits=["demo"], arm_seeds={"ppo": [0, 1]}, sb3={"ppo": {"n_steps": 2100}}),
+    ):
         with pytest.raises(RunDirectoryError, match="different configuration"):
             RunStore(tmp_path).init(bad)
-    assert json.loads((tmp_path / "config.json").read_text())["experiment"] == json.loads(json.dumps(more["experiment"]))
+    assert json.loads((tmp_path / "config.json").read_text())["experiment"] == json.loads(
+        json.dumps(more["experiment"])
+    )
 
 
 def test_keep_last_checkpoint_only(tmp_path):
@@ -439,7 +467,9 @@ def test_summarise_with_explicit_final_iteration():
 
 def test_summarise_does_not_depend_on_the_order_of_the_rows():
     # workers append rows in any order; sums over seeds in that order differ in the last bit
-    rows = [dict(_row(i, seed=s), normalized_return=v * i / 2) for s, v in enumerate([0.9, 0.85, 0.95, 0.7]) for i in (0, 2)]
+    rows = [
+        dict(_row(i, seed=s), normalized_return=v * i / 2) for s, v in enumerate([0.9, 0.85, 0.95, 0.7]) for i in (0, 2)
+    ]
     forward, backward = summarise(rows), summarise(rows[::-1])
     assert forward == backward and forward["drawer/demo"]["final_mean"] == np.mean([0.9, 0.85, 0.95, 0.7])
 
@@ -484,8 +514,15 @@ def test_summarise_reports_left_tee_rates_and_iteration0_object_of_a_free_object
 
 def test_update_records_keep_scalars_drop_arrays_and_count_a_redone_update_once(tmp_path):
     store = RunStore(tmp_path)
-    stats = {"kl": np.float64(0.024), "skipped": np.bool_(False), "n": np.int64(3), "gx": float("nan"),
-             "weights": np.ones(10), "sigma": {"goal": 0.1, "tau": np.float32(0.5)}, "reason": None}
+    stats = {
+        "kl": np.float64(0.024),
+        "skipped": np.bool_(False),
+        "n": np.int64(3),
+        "gx": float("nan"),
+        "weights": np.ones(10),
+        "sigma": {"goal": 0.1, "tau": np.float32(0.5)},
+        "reason": None,
+    }
     store.append_update("planner", 0, 0, stats)
     store.append_update("planner", 0, 1, dict(stats, kl=0.03))
     store.append_update("planner", 0, 1, dict(stats, kl=0.03))  # redone on resume
@@ -493,8 +530,15 @@ def test_update_records_keep_scalars_drop_arrays_and_count_a_redone_update_once(
         f.write('{"iteration": 2, "kl"')  # torn last line
     ups = store.updates("planner", 0)
     assert [u["iteration"] for u in ups] == [0, 1]
-    assert ups[0] == {"iteration": 0, "kl": 0.024, "skipped": False, "n": 3, "gx": None,
-                      "sigma": {"goal": 0.1, "tau": 0.5}, "reason": None}
+    assert ups[0] == {
+        "iteration": 0,
+        "kl": 0.024,
+        "skipped": False,
+        "n": 3,
+        "gx": None,
+        "sigma": {"goal": 0.1, "tau": 0.5},
+        "reason": None,
+    }
     assert ups[1]["kl"] == 0.03
     assert store.updates("random", 0) == []
 
@@ -543,21 +587,27 @@ def _replace_line(path: Path, number: int, text: str) -> bytes:
     return path.read_bytes()
 
 
-@pytest.mark.parametrize("line, why", [
-    ("%%garbage%%\n", "1 fields, expected 10"),
-    ("drawer,planner,0,1,20,-999.6666666666666\n", "6 fields, expected 10"),
-    ("drawer,planner,0,1,20,-1.0x,0.5,0,0.1,\n", "return '-1.0x' is not a number"),
-    ("drawer,planner,0,-1,20,-1.0,0.5,0,0.1,\n", "iteration '-1' is not a whole number >= 0"),
-    ("drawer,planner,0,1,0,-1.0,0.5,0,0.1,\n", "episodes 0, expected >= 1"),
-    ("drawer,planner,0,1,20,-1.0,0.5,2,0.1,\n", "success '2' is not 0 or 1"),
-    ("drawer,planner,0,1,20,-1.0,0.5,0,0.1,x\n", "left_tee 'x' is not blank, 0 or 1"),
-    ("door,planner,0,1,20,-1.0,0.5,0,0.1,\n", "task 'door', but the run directory holds 'drawer'"),
-    ("drawer,ppo,0,1,20,-1.0,0.5,0,0.1,\n", "init 'ppo' is none of the run's planner, random"),
-    ("drawer,planner,7,1,20,-1.0,0.5,0,0.1,\n", "seed 7 is not one of the planner arm's seeds"),
-    ("drawer,planner,0,9,20,-1.0,0.5,0,0.1,\n", "iteration 9 beyond the run's 5"),
-    ("drawer,planner,0,0,1,-1000.0,0.0,1,0.0,\n", "iteration 0 of drawer/planner/seed 0 after its iteration 0 on line 2"),
-    ('drawer,"planner,0\n', "not a CSV line"),
-])
+@pytest.mark.parametrize(
+    "line, why",
+    [
+        ("%%garbage%%\n", "1 fields, expected 10"),
+        ("drawer,planner,0,1,20,-999.6666666666666\n", "6 fields, expected 10"),
+        ("drawer,planner,0,1,20,-1.0x,0.5,0,0.1,\n", "return '-1.0x' is not a number"),
+        ("drawer,planner,0,-1,20,-1.0,0.5,0,0.1,\n", "iteration '-1' is not a whole number >= 0"),
+        ("drawer,planner,0,1,0,-1.0,0.5,0,0.1,\n", "episodes 0, expected >= 1"),
+        ("drawer,planner,0,1,20,-1.0,0.5,2,0.1,\n", "success '2' is not 0 or 1"),
+        ("drawer,planner,0,1,20,-1.0,0.5,0,0.1,x\n", "left_tee 'x' is not blank, 0 or 1"),
+        ("door,planner,0,1,20,-1.0,0.5,0,0.1,\n", "task 'door', but the run directory holds 'drawer'"),
+        ("drawer,ppo,0,1,20,-1.0,0.5,0,0.1,\n", "init 'ppo' is none of the run's planner, random"),
+        ("drawer,planner,7,1,20,-1.0,0.5,0,0.1,\n", "seed 7 is not one of the planner arm's seeds"),
+        ("drawer,planner,0,9,20,-1.0,0.5,0,0.1,\n", "iteration 9 beyond the run's 5"),
+        (
+            "drawer,planner,0,0,1,-1000.0,0.0,1,0.0,\n",
+            "iteration 0 of drawer/planner/seed 0 after its iteration 0 on line 2",
+        ),
+        ('drawer,"planner,0\n', "not a CSV line"),
+    ],
+)
 def test_a_malformed_middle_line_is_refused_naming_the_file_and_line(tmp_path, line, why):
     store = _written_run(tmp_path)
     damaged = _replace_line(store.results, 4, line)  # planner's iteration 1, between intact rows
@@ -580,7 +630,8 @@ def test_a_missing_middle_row_is_refused_at_the_row_after_it(tmp_path):
     assert str(err.value) == (
         f"{store.results}: line 5 is malformed (iteration 2 of drawer/planner/seed 0 follows its iteration 0 on "
         "line 2: a row is missing); restore it from a backup or delete the run directory's rows of "
-        "drawer/planner/seed 0")
+        "drawer/planner/seed 0"
+    )
 
 
 def test_resume_restores_malformed_lines_in_place_from_their_checkpoints(tmp_path):
@@ -592,7 +643,9 @@ def test_resume_restores_malformed_lines_in_place_from_their_checkpoints(tmp_pat
         f.write(format_row(_row(3))[:-7])  # and a torn last line: cut off, as before
     assert RunStore(tmp_path).init(_run_config()) is True
     assert store.results.read_bytes() == original
-    assert [(r["init"], r["iteration"]) for r in store.rows()] == [(i, k) for k in range(3) for i in ("planner", "random")]
+    assert [(r["init"], r["iteration"]) for r in store.rows()] == [
+        (i, k) for k in range(3) for i in ("planner", "random")
+    ]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoints", "config.json", "results.csv"]  # no temp file
 
 
@@ -620,7 +673,8 @@ def test_resume_refuses_a_malformed_line_that_no_checkpoint_restores(tmp_path):
         RunStore(tmp_path).init(_run_config())
     assert str(err.value) == (
         f"{store.results}: line 4 is malformed (6 fields, expected 10); restore it from a backup or delete the "
-        "run directory's rows of drawer/planner/seed 0")
+        "run directory's rows of drawer/planner/seed 0"
+    )
     assert store.results.read_bytes() == damaged
     with pytest.raises(RunDirectoryError, match="line 4 is malformed .*; restore it from a backup"):
         store.rows()  # the reader says the same: no checkpoint to restore it from
@@ -638,8 +692,11 @@ def test_with_only_the_newest_checkpoints_only_the_newest_rows_are_restored(tmp_
     assert store.init({**_run_config(), "checkpoints": "last"}) is True
     assert store.results.read_bytes() == original
     damaged = _replace_line(store.results, 3, "%%garbage%%\n")  # an older row: its checkpoint is gone
-    with pytest.raises(RunDirectoryError, match=r"line 3 is malformed \(1 fields, expected 10\); restore it from a "
-                                                r"backup or delete the run directory's rows of the run it belonged to"):
+    with pytest.raises(
+        RunDirectoryError,
+        match=r"line 3 is malformed \(1 fields, expected 10\); restore it from a "
+        r"backup or delete the run directory's rows of the run it belonged to",
+    ):
         store.init({**_run_config(), "checkpoints": "last"})
     assert store.results.read_bytes() == damaged
 
@@ -651,12 +708,29 @@ def test_a_damaged_row_is_restored_on_resume_or_refused_and_plot_refuses_it(tmp_
     import sys
 
     out = tmp_path / "run"
-    args = ["run", "drawer", "--init", "planner,random", "--seeds", "1", "--iterations", "2", "--rollouts", "2",
-            "--workers", "1", "--checkpoints", "all", "--out", str(out)]
+    args = [
+        "run",
+        "drawer",
+        "--init",
+        "planner,random",
+        "--seeds",
+        "1",
+        "--iterations",
+        "2",
+        "--rollouts",
+        "2",
+        "--workers",
+        "1",
+        "--checkpoints",
+        "all",
+        "--out",
+        str(out),
+    ]
 
     def cli(*a):
-        return subprocess.run([sys.executable, "-m", "planboot.cli", *a], capture_output=True, text=True,
-                              timeout=300, cwd=tmp_path)
+        return subprocess.run(
+            [sys.executable, "-m", "planboot.cli", *a], capture_output=True, text=True, timeout=300, cwd=tmp_path
+        )
 
     r = cli(*args)
     assert r.returncode == 0, r.stderr
@@ -669,15 +743,18 @@ def test_a_damaged_row_is_restored_on_resume_or_refused_and_plot_refuses_it(tmp_
     p = cli("plot", str(out))
     assert p.returncode == 2 and p.stderr == (
         f"planboot: error: {results}: line 3 is malformed (1 fields, expected 10); rerun the command that wrote "
-        "this run directory: it restores the row from its checkpoint\n")
+        "this run directory: it restores the row from its checkpoint\n"
+    )
     r = cli(*args)
     assert r.returncode == 0, r.stderr
     assert results.read_bytes() == original  # restored in place, byte for byte
     damaged = _replace_line(results, 3, "%%garbage%%\n")
     RunStore(out).checkpoint_path(init, seed, it).unlink()
     r = cli(*args)
-    line = (f"planboot: error: {results}: line 3 is malformed (1 fields, expected 10); restore it from a backup "
-            "or delete the run directory's rows of the run it belonged to\n")
+    line = (
+        f"planboot: error: {results}: line 3 is malformed (1 fields, expected 10); restore it from a backup "
+        "or delete the run directory's rows of the run it belonged to\n"
+    )
     assert r.returncode == 2 and r.stderr == line and "Traceback" not in r.stderr
     assert results.read_bytes() == damaged
     curves = (out / "curves.png").read_bytes()

@@ -21,13 +21,18 @@ from planboot.tasks.spec import load_task, with_engine
 
 tune = pytest.importorskip("ray.tune")
 
-SWEEP = ["sweep", "drawer", "--grid", "pi2cma.eliteness=5,10", "--seeds", "1", "--iterations", "1",
-         "--rollouts", "2"]
+SWEEP = ["sweep", "drawer", "--grid", "pi2cma.eliteness=5,10", "--seeds", "1", "--iterations", "1", "--rollouts", "2"]
 
 
 def _cli(*args, env=None, **kw):
-    return subprocess.run([sys.executable, "-m", "planboot.cli", *args], capture_output=True, text=True,
-                          env={**os.environ, **(env or {})}, timeout=900, **kw)
+    return subprocess.run(
+        [sys.executable, "-m", "planboot.cli", *args],
+        capture_output=True,
+        text=True,
+        env={**os.environ, **(env or {})},
+        timeout=900,
+        **kw,
+    )
 
 
 def _until(condition, proc, timeout=600.0):
@@ -46,12 +51,18 @@ def test_a_sweep_is_planboot_runs_on_tune_and_resumes_without_recomputing(tmp_pa
     """Two points on one worker; interrupted after the first finished, the rerun keeps it (its files
     untouched) and runs the second; each point's numbers are `planboot run --set`'s."""
     out = tmp_path / "sweep"
-    proc = subprocess.Popen([sys.executable, "-m", "planboot.cli", *SWEEP, "--workers", "1", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "planboot.cli", *SWEEP, "--workers", "1", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     try:
-        first = _until(lambda: next((p for p in (out / "trials").glob("*") if (p / "summary.json").is_file()), None),
-                       proc)
+        first = _until(
+            lambda: next((p for p in (out / "trials").glob("*") if (p / "summary.json").is_file()), None), proc
+        )
         # Tune has recorded the first trial as finished when it starts the second: one worker of one CPU
         _until(lambda: len(list((out / "trials").glob("*"))) == 2, proc)
         os.killpg(proc.pid, signal.SIGINT)
@@ -83,20 +94,44 @@ def test_a_sweep_is_planboot_runs_on_tune_and_resumes_without_recomputing(tmp_pa
         final = [x for x in RunStore(trial).rows() if x["iteration"] == 1]
         assert r["final_mean"] == pytest.approx(final[0]["normalized_return"], abs=1e-12)
     # ... and its numbers are what planboot run with the same --set gives
-    assert main(["run", "drawer", "--init", "planner", "--seeds", "1", "--iterations", "1", "--rollouts", "2",
-                 "--set", "pi2cma.eliteness=10", "--workers", "1", "--out", str(tmp_path / "direct")]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "drawer",
+                "--init",
+                "planner",
+                "--seeds",
+                "1",
+                "--iterations",
+                "1",
+                "--rollouts",
+                "2",
+                "--set",
+                "pi2cma.eliteness=10",
+                "--workers",
+                "1",
+                "--out",
+                str(tmp_path / "direct"),
+            ]
+        )
+        == 0
+    )
     direct = RunStore(tmp_path / "direct").rows()
     assert direct == RunStore(out / "trials" / "eliteness=10").rows()
 
 
-@pytest.mark.parametrize("args, words", [
-    (["--grid", "pi2cma.eliteness"], ["--grid", "'pi2cma.eliteness'", "KEY=V1,V2"]),
-    (["--grid", "pi2cma.eliteness=5,5"], ["--grid", "distinct values"]),
-    (["--grid", "pi2cma.eliteness=5", "--grid", "pi2cma.eliteness=6"], ["--grid", "given twice"]),
-    (["--grid", "pi2cma.elitness=5,10"], ["pi2cma.elitness: unknown key", "(from --set pi2cma.elitness=5)"]),
-    (["--grid", "search.rollouts=10,x"], ["search.rollouts: got 'x'; expected an integer"]),
-    ([], ["--grid", "at least one"]),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--grid", "pi2cma.eliteness"], ["--grid", "'pi2cma.eliteness'", "KEY=V1,V2"]),
+        (["--grid", "pi2cma.eliteness=5,5"], ["--grid", "distinct values"]),
+        (["--grid", "pi2cma.eliteness=5", "--grid", "pi2cma.eliteness=6"], ["--grid", "given twice"]),
+        (["--grid", "pi2cma.elitness=5,10"], ["pi2cma.elitness: unknown key", "(from --set pi2cma.elitness=5)"]),
+        (["--grid", "search.rollouts=10,x"], ["search.rollouts: got 'x'; expected an integer"]),
+        ([], ["--grid", "at least one"]),
+    ],
+)
 def test_bad_grids_are_one_line_before_anything_runs(tmp_path, capsys, args, words):
     out = tmp_path / "s"
     assert main(["sweep", "drawer", *args, "--out", str(out)]) == 2
@@ -108,8 +143,25 @@ def test_bad_grids_are_one_line_before_anything_runs(tmp_path, capsys, args, wor
 def test_an_out_of_another_sweep_is_refused(tmp_path, capsys):
     out = tmp_path / "s"
     sw.plan_sweep(load_task("drawer"), ["pi2cma.eliteness=5,10"], None, 1, 1, 2, out)
-    assert main(["sweep", "drawer", "--grid", "pi2cma.eliteness=5,20", "--seeds", "1", "--iterations", "1",
-                 "--rollouts", "2", "--out", str(out)]) == 2
+    assert (
+        main(
+            [
+                "sweep",
+                "drawer",
+                "--grid",
+                "pi2cma.eliteness=5,20",
+                "--seeds",
+                "1",
+                "--iterations",
+                "1",
+                "--rollouts",
+                "2",
+                "--out",
+                str(out),
+            ]
+        )
+        == 2
+    )
     assert "holds another sweep's configuration" in capsys.readouterr().err
 
 
@@ -117,11 +169,21 @@ def test_each_trial_keeps_and_logs_what_the_sweep_says(tmp_path, monkeypatch):
     """--checkpoints and --log reach every trial's run_experiment (they are not the sweep: a resume
     may change them); a bad value is refused before anything is written."""
     seen = []
-    monkeypatch.setattr(sw, "run_experiment", lambda exp, out, **kw: seen.append((out, kw)) or
-                        {"failures": [], "summary": {}})
+    monkeypatch.setattr(
+        sw, "run_experiment", lambda exp, out, **kw: seen.append((out, kw)) or {"failures": [], "summary": {}}
+    )
     monkeypatch.setattr(tune, "report", lambda report: None)
-    plan = sw.plan_sweep(load_task("drawer"), ["pi2cma.eliteness=5,10"], None, 1, 1, 2, tmp_path / "a",
-                         checkpoints="all", trackers=["tensorboard"])
+    plan = sw.plan_sweep(
+        load_task("drawer"),
+        ["pi2cma.eliteness=5,10"],
+        None,
+        1,
+        1,
+        2,
+        tmp_path / "a",
+        checkpoints="all",
+        trackers=["tensorboard"],
+    )
     sw._trial({"point": [["pi2cma.eliteness", "10"]]}, plan)
     assert seen[0][0] == tmp_path / "a" / "trials" / "eliteness=10"
     assert seen[0][1]["checkpoints"] == "all" and seen[0][1]["trackers"] == ["tensorboard"]

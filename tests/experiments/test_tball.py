@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from planboot._bullet import pybullet as pb
+from planboot._bullet import rpy_to_quat
 from planboot.errors import TaskError
 from planboot.experiments.ppb import run_ppb
 from planboot.experiments.rollouts import replay_demo
@@ -15,9 +16,8 @@ from planboot.kinematics.object_model import ObjectModel
 from planboot.kinematics.robot import RobotModel
 from planboot.kinematics.urdf import UrdfError, compose_tool, parse_urdf
 from planboot.planning.demos import initial_mp_demo
-from planboot.sim.env import PlanbootEnv
-from planboot._bullet import rpy_to_quat
 from planboot.sim.bullet import World
+from planboot.sim.env import PlanbootEnv
 from planboot.tasks.spec import TASK_DIR, load_task
 
 ASSETS = TASK_DIR / "assets"
@@ -79,11 +79,13 @@ def test_free_object_state_is_the_displacement_along_the_axis(task):
         assert w.obj.position() == pytest.approx([0.75, 0.2, 0.45], abs=1e-12)
         assert w.object_q() == pytest.approx(0.4, abs=1e-12) and w.object_left_rest() is True
         # sideways and vertical motion is not q_O; leaving the tee is measured in 3-D
-        pb.resetBasePositionAndOrientation(w.object, [0.75 + 0.5 * RADIUS, -0.2, 0.45 + 0.5 * RADIUS],
-                                           [0, 0, 0, 1], physicsClientId=w.client)
+        pb.resetBasePositionAndOrientation(
+            w.object, [0.75 + 0.5 * RADIUS, -0.2, 0.45 + 0.5 * RADIUS], [0, 0, 0, 1], physicsClientId=w.client
+        )
         assert w.object_q() == pytest.approx(0.0, abs=1e-12) and w.object_left_rest() is False
-        pb.resetBasePositionAndOrientation(w.object, [0.75, -0.2 - 1.1 * RADIUS, 0.45], [0, 0, 0, 1],
-                                           physicsClientId=w.client)
+        pb.resetBasePositionAndOrientation(
+            w.object, [0.75, -0.2 - 1.1 * RADIUS, 0.45], [0, 0, 0, 1], physicsClientId=w.client
+        )
         assert w.object_q() == pytest.approx(-1.1 * RADIUS) and w.object_left_rest() is True
         pb.resetBaseVelocity(w.object, [0.3, -1.5, 2.0], [0, 0, 0], physicsClientId=w.client)
         assert w.state().qd_object == pytest.approx(-1.5)
@@ -110,8 +112,7 @@ def test_virtual_joint_fk_agrees_with_the_simulated_ball(task):
             np.testing.assert_allclose(R[:, 0], [1.0, 0.0, 0.0], atol=1e-12)  # face's long side horizontal
             # the planner's contact point touches the simulated ball's surface
             probe = pb.createCollisionShape(pb.GEOM_SPHERE, radius=1e-3, physicsClientId=w.client)
-            body = pb.createMultiBody(0.0, probe, basePosition=list(p_model - 1e-3 * R[:, 2]),
-                                      physicsClientId=w.client)
+            body = pb.createMultiBody(0.0, probe, basePosition=list(p_model - 1e-3 * R[:, 2]), physicsClientId=w.client)
             d = min(c[8] for c in pb.getClosestPoints(body, w.object, 0.01, physicsClientId=w.client))
             assert abs(d) < 1e-4
             pb.removeBody(body, physicsClientId=w.client)
@@ -131,8 +132,9 @@ def test_paddle_face_fk_of_the_planner_agrees_with_the_simulator(task):
                 p_sim, quat_sim = w.link_pose(w.robot, w.ee_link)
                 p_mod, R_mod = model.fk_matrix(q)
                 np.testing.assert_allclose(p_mod, p_sim, atol=1e-5)
-                np.testing.assert_allclose(R_mod, np.asarray(pb.getMatrixFromQuaternion(quat_sim)).reshape(3, 3),
-                                           atol=1e-5)
+                np.testing.assert_allclose(
+                    R_mod, np.asarray(pb.getMatrixFromQuaternion(quat_sim)).reshape(3, 3), atol=1e-5
+                )
         finally:
             pb.disconnect(c)
 
@@ -215,15 +217,21 @@ def test_compose_tool_makes_mesh_paths_absolute_and_refuses_bad_mounts(tmp_path,
         compose_tool(arm, arm, "lbr_iiwa_link_7", cache_dir=tmp_path)
 
 
-@pytest.mark.parametrize("edit, words", [
-    (("axis = [0.0, 1.0, 0.0]", "axis = [0.0, 2.0, 0.0]"), ["object.axis", "unit vector"]),
-    (("goal = 3.0 ", "goal = -1.0 "), ["object.goal", "-1.0"]),
-    (('kind = "free"', 'kind = "free"\njoint = "slide"'), ["object.joint", "free object"]),
-    (('urdf = "assets/ball.urdf"', 'urdf = "assets/drawer.urdf"'), ["object.urdf", "movable joints"]),
-    (('urdf = "assets/ball.urdf"', 'urdf = "assets/tee.urdf"'), ["object.urdf", "sphere"]),
-    (('tool_parent = "lbr_iiwa_link_7"', 'tool_parent = "lbr_iiwa_link_9"'), ["robot.tool_parent", "lbr_iiwa_link_9"]),
-    (('ee_link = "paddle_face"', 'ee_link = "bat_tip"'), ["robot.ee_link", "bat_tip"]),
-])
+@pytest.mark.parametrize(
+    "edit, words",
+    [
+        (("axis = [0.0, 1.0, 0.0]", "axis = [0.0, 2.0, 0.0]"), ["object.axis", "unit vector"]),
+        (("goal = 3.0 ", "goal = -1.0 "), ["object.goal", "-1.0"]),
+        (('kind = "free"', 'kind = "free"\njoint = "slide"'), ["object.joint", "free object"]),
+        (('urdf = "assets/ball.urdf"', 'urdf = "assets/drawer.urdf"'), ["object.urdf", "movable joints"]),
+        (('urdf = "assets/ball.urdf"', 'urdf = "assets/tee.urdf"'), ["object.urdf", "sphere"]),
+        (
+            ('tool_parent = "lbr_iiwa_link_7"', 'tool_parent = "lbr_iiwa_link_9"'),
+            ["robot.tool_parent", "lbr_iiwa_link_9"],
+        ),
+        (('ee_link = "paddle_face"', 'ee_link = "bat_tip"'), ["robot.ee_link", "bat_tip"]),
+    ],
+)
 def test_bad_free_object_and_tool_settings_are_named(tmp_path, edit, words):
     text = (TASK_DIR / "tball.toml").read_text()
     assert text.count(edit[0]) == 1

@@ -54,8 +54,9 @@ def test_logging_added_to_an_existing_run_copies_what_is_stored(tmp_path):
     assert (out / "results.csv").read_bytes() == before
     tb = _scalars(out / "logs" / "tensorboard" / "planner_seed0")
     assert [s for s, _ in tb["eval/normalized_return"]] == [0, 1, 2]
-    assert [s for s, _ in tb["search/" + next(k for k in RunStore(out).updates("planner", 0)[0]
-                                               if k != "iteration")]] == [0, 1]
+    assert [
+        s for s, _ in tb["search/" + next(k for k in RunStore(out).updates("planner", 0)[0] if k != "iteration")]
+    ] == [0, 1]
 
 
 def test_a_resumed_run_logs_each_update_once(tmp_path):
@@ -86,8 +87,13 @@ def test_wandb_offline_run_per_arm_and_seed(tmp_path):
     pytest.importorskip("wandb")
     out = tmp_path / "run"
     env = {**os.environ, "WANDB_MODE": "offline", "WANDB_DISABLE_GIT": "true"}
-    proc = subprocess.run([sys.executable, "-m", "planboot.cli", "run", "drawer", *TINY, "--out", str(out),
-                           "--log", "wandb"], capture_output=True, text=True, env=env, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "-m", "planboot.cli", "run", "drawer", *TINY, "--out", str(out), "--log", "wandb"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.splitlines() + proc.stderr.splitlines()
     assert not [line for line in lines if line.lower().startswith("wandb")]  # its banner stays quiet

@@ -6,9 +6,9 @@ import dataclasses
 import numpy as np
 import pytest
 
+from planboot._bullet import pybullet as pb
 from planboot.experiments.rollouts import replay_demo
 from planboot.kinematics.object_model import ObjectModel
-from planboot._bullet import pybullet as pb
 from planboot.planning.demos import initial_mp_demo
 from planboot.planning.scene import PlanningScene
 from planboot.sim.bullet import World
@@ -66,14 +66,18 @@ def test_planner_plans_on_the_estimate_and_the_simulator_keeps_the_truth(task):
     offset = est.T_world_joint[:3, 3] - ObjectModel.from_task(task).T_world_joint[:3, 3]
     demo, clean = initial_mp_demo(noisy), initial_mp_demo(task)
     # the planned grasp path is shifted by exactly the origin error (a pure translation of the model)
-    got = np.subtract(demo.report["stages"]["grasp_path"]["start_position"],
-                      clean.report["stages"]["grasp_path"]["start_position"])
+    got = np.subtract(
+        demo.report["stages"]["grasp_path"]["start_position"], clean.report["stages"]["grasp_path"]["start_position"]
+    )
     np.testing.assert_allclose(got, offset, atol=1e-12)
     assert np.linalg.norm(offset) > 0.005
     # the planner's collision scene puts the handle where the estimate says; the simulator does not
     with PlanningScene(noisy, est) as scene, World(noisy) as world:
-        got_scene = np.asarray(pb.getLinkState(scene.object, world.grasp_link, computeForwardKinematics=True,
-                                               physicsClientId=scene.client)[4])
+        got_scene = np.asarray(
+            pb.getLinkState(
+                scene.object, world.grasp_link, computeForwardKinematics=True, physicsClientId=scene.client
+            )[4]
+        )
         truth = world.link_pose(world.object, world.grasp_link)[0]
         np.testing.assert_allclose(got_scene - truth, offset, atol=1e-6)
         np.testing.assert_allclose(truth, ObjectModel.from_task(task).fk(task.object.start)[0][0], atol=1e-5)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,8 +20,10 @@ ROT_TOL = 1e-5  # rad
 
 
 def _inertial(mass="0.5", xyz="0.03 -0.02 0.05", rpy="0.2 0.1 -0.3"):
-    return (f'<inertial><origin xyz="{xyz}" rpy="{rpy}"/><mass value="{mass}"/>'
-            '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.03"/></inertial>')
+    return (
+        f'<inertial><origin xyz="{xyz}" rpy="{rpy}"/><mass value="{mass}"/>'
+        '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.03"/></inertial>'
+    )
 
 
 # A hinged door: base -> fixed mount (with yaw) -> post -> revolute hinge (tilted origin, oblique
@@ -160,8 +161,11 @@ def test_door_model_fields(door_task):
     assert m.joint_type == "revolute"
     np.testing.assert_allclose(m.axis, [0.0, 0.6, 0.8], atol=1e-15)
     assert (m.lower, m.upper, m.start, m.goal) == (-1.2, 1.5, 0.0, 1.0)
-    T_expect = (transform([1.2, -0.3, 0.15], [0.05, -0.1, 0.7]) @ transform([0.1, -0.2, 0.3], [0, 0, 0.3])
-                @ transform([0.05, 0.02, 0.4], [0.1, -0.2, 0.3]))
+    T_expect = (
+        transform([1.2, -0.3, 0.15], [0.05, -0.1, 0.7])
+        @ transform([0.1, -0.2, 0.3], [0, 0, 0.3])
+        @ transform([0.05, 0.02, 0.4], [0.1, -0.2, 0.3])
+    )
     np.testing.assert_allclose(m.T_world_joint, T_expect, atol=1e-12)
 
 
@@ -194,7 +198,7 @@ def test_pose_of_and_transform_round_trip():
     np.testing.assert_array_equal(pos, [0.1, -0.2, 0.3])
     np.testing.assert_allclose(Rotation.from_quat(quat).as_matrix(), T[:3, :3], atol=1e-14)
     # URDF rpy is fixed-axis: R = Rz(yaw) Ry(pitch) Rx(roll)
-    R = (Rotation.from_rotvec([0, 0, 0.6]) * Rotation.from_rotvec([0, -0.5, 0]) * Rotation.from_rotvec([0.4, 0, 0]))
+    R = Rotation.from_rotvec([0, 0, 0.6]) * Rotation.from_rotvec([0, -0.5, 0]) * Rotation.from_rotvec([0.4, 0, 0])
     np.testing.assert_allclose(T[:3, :3], R.as_matrix(), atol=1e-14)
 
 

@@ -65,7 +65,6 @@ def test_quaternion_helpers_round_trip():
         assert abs(abs(np.dot(q, q2)) - 1.0) < 1e-12
 
 
-
 def test_quaternions_are_pybullets_convention():
     """(x, y, z, w) as PyBullet: the matrices equal PyBullet's own to 1e-12, and those of the
     hand-written formulas these helpers replaced (here as the reference); a quaternion comes back
@@ -74,14 +73,28 @@ def test_quaternions_are_pybullets_convention():
 
     def textbook(q):  # the replaced quat_to_matrix
         x, y, z, w = q / np.linalg.norm(q)
-        return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+        return np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+            ]
+        )
 
     rng = np.random.default_rng(3)
-    qs = list(rng.normal(size=(200, 4))) + [np.array(v, dtype=float) for v in
-                                             ([0, 0, 0, 1], [1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, -1],
-                                              [0.5, -0.5, 0.5, -0.5], [0, 1, 1, 0], [1e-9, 0, 0, 1])]
+    qs = list(rng.normal(size=(200, 4))) + [
+        np.array(v, dtype=float)
+        for v in (
+            [0, 0, 0, 1],
+            [1, 0, 0, 0],
+            [0, 1, 0, 0],
+            [0, 0, 1, 0],
+            [0, 0, 0, -1],
+            [0.5, -0.5, 0.5, -0.5],
+            [0, 1, 1, 0],
+            [1e-9, 0, 0, 1],
+        )
+    ]
     for q in qs:
         q = q / np.linalg.norm(q)
         R = quat_to_matrix(q)
@@ -220,8 +233,9 @@ def test_ik_gives_up_early_on_unreachable_targets_only(robot, monkeypatch):
 def test_free_roll_ik_meets_the_axis_and_the_tool_point_and_leaves_the_roll_free(robot):
     """5-D IK: the tool point on target and the link's z axis along the target's, whatever the roll.
     A target whose orientation is rolled about z by any angle is the same 5-D task."""
-    from planboot.kinematics.ik import axis_error_vector
     from scipy.spatial.transform import Rotation
+
+    from planboot.kinematics.ik import axis_error_vector
 
     tool = np.array([0.0, 0.03, 0.045])  # off the axis: the link origin's target depends on the roll
     qs, targets = _targets(robot, 30, seed=5)
@@ -246,8 +260,9 @@ def test_free_roll_ik_meets_the_axis_and_the_tool_point_and_leaves_the_roll_free
 
 
 def test_axis_error_vector_is_the_smallest_rotation():
-    from planboot.kinematics.ik import axis_error_vector
     from scipy.spatial.transform import Rotation
+
+    from planboot.kinematics.ik import axis_error_vector
 
     a, b = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
     w = axis_error_vector(b, a)

@@ -121,6 +121,7 @@ def test_check_path(world):
     path = np.vstack([np.zeros(7), REACH, FOLDED])
     ok, bad = check_path(is_valid, path, 0.01)
     assert not ok and bad == 1
+
     # a fake validity function that rejects joint 0 in (0.5, 0.6): caught between waypoints only densely
     def slab(q):
         return not (0.5 < q[0] < 0.6)

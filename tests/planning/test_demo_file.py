@@ -41,20 +41,27 @@ def test_minimal_csv_without_velocities_gets_finite_differences(task, tmp_path):
     assert d.t[0] == 0.0 and np.all(d.object_q == task.object.start)
 
 
-@pytest.mark.parametrize("header, rows, words", [
-    (["t", *Q[:6]], [[0.0, *HOME[:6]], [0.1, *HOME[:6]]], ["6 joint columns", "expected 7", "lbr_iiwa_joint_1"]),
-    (["t", *Q], [[0.0, *HOME], [0.2, *HOME], [0.1, *HOME]], ["not increasing", "sample 2", "0.1"]),
-    (["t", *Q], [[0.0, *HOME], [0.0, *HOME]], ["not increasing"]),
-    (["t", *Q], [[0.0, *HOME], [0.1, "nan", *HOME[1:]]], ["q of sample 1", "nan", "finite"]),
-    (["t", *Q], [[0.0, *HOME], [0.1, 0.0, 3.0, *HOME[2:]]], ["sample 1, joint 1", "lbr_iiwa_joint_2", "3.0", "limits"]),
-    (["t", *Q], [[0.0, *HOME], [0.1, "x", *HOME[1:]]], ["line 3", "'x'", "numbers"]),
-    (["t", *Q], [[0.0, *HOME], [0.1, *HOME[:6]]], ["line 3", "7 values", "expected 8"]),
-    (["time", *Q], [[0.0, *HOME]], ["unknown column 'time'"]),
-    (["t", "q0", "q2"], [[0.0, 0.0, 0.0]], ["q0..q1 without gaps"]),
-    (["t", *Q], [], ["no samples"]),
-    (["t", *Q], [[0.0, *HOME]], ["demo 0 has 1 sample"]),
-    (["demo", "t", *Q], [[0, 0.0, *HOME], [1, 0.0, *HOME], [0, 0.1, *HOME]], ["contiguous"]),
-])
+@pytest.mark.parametrize(
+    "header, rows, words",
+    [
+        (["t", *Q[:6]], [[0.0, *HOME[:6]], [0.1, *HOME[:6]]], ["6 joint columns", "expected 7", "lbr_iiwa_joint_1"]),
+        (["t", *Q], [[0.0, *HOME], [0.2, *HOME], [0.1, *HOME]], ["not increasing", "sample 2", "0.1"]),
+        (["t", *Q], [[0.0, *HOME], [0.0, *HOME]], ["not increasing"]),
+        (["t", *Q], [[0.0, *HOME], [0.1, "nan", *HOME[1:]]], ["q of sample 1", "nan", "finite"]),
+        (
+            ["t", *Q],
+            [[0.0, *HOME], [0.1, 0.0, 3.0, *HOME[2:]]],
+            ["sample 1, joint 1", "lbr_iiwa_joint_2", "3.0", "limits"],
+        ),
+        (["t", *Q], [[0.0, *HOME], [0.1, "x", *HOME[1:]]], ["line 3", "'x'", "numbers"]),
+        (["t", *Q], [[0.0, *HOME], [0.1, *HOME[:6]]], ["line 3", "7 values", "expected 8"]),
+        (["time", *Q], [[0.0, *HOME]], ["unknown column 'time'"]),
+        (["t", "q0", "q2"], [[0.0, 0.0, 0.0]], ["q0..q1 without gaps"]),
+        (["t", *Q], [], ["no samples"]),
+        (["t", *Q], [[0.0, *HOME]], ["demo 0 has 1 sample"]),
+        (["demo", "t", *Q], [[0, 0.0, *HOME], [1, 0.0, *HOME], [0, 0.1, *HOME]], ["contiguous"]),
+    ],
+)
 def test_bad_demo_files_are_named_in_one_line(task, tmp_path, header, rows, words):
     with pytest.raises(DemoFileError) as err:
         read_demo_file(_csv(tmp_path, header, rows), task)
@@ -80,8 +87,22 @@ def test_bad_npz_and_extension(task, tmp_path):
 
 def test_exported_planner_demo_fed_back_reproduces_the_planner_arm(tmp_path):
     export = tmp_path / "drawer_demo.npz"
-    r = subprocess.run([sys.executable, "-m", "planboot.cli", "plan", "drawer", "--out", str(tmp_path / "plan"),
-                        "--export", str(export)], capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "planboot.cli",
+            "plan",
+            "drawer",
+            "--out",
+            str(tmp_path / "plan"),
+            "--export",
+            str(export),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     assert "exported 1 demonstration" in r.stdout
     task = load_task("drawer")
@@ -98,14 +119,18 @@ def test_exported_planner_demo_fed_back_reproduces_the_planner_arm(tmp_path):
     assert (tmp_path / "run" / "demos_recorded" / "report.json").exists()
 
 
-@pytest.mark.parametrize("args, words", [
-    (["run", "drawer", "--init", "demo:/no/such.csv"], ["--init", "demo:/no/such.csv", "existing"]),
-    (["run", "drawer", "--init", "demo:"], ["--init", "demo:FILE"]),
-    (["plan", "drawer", "--export", "x.txt"], ["--export", "x.txt", ".csv or .npz"]),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["run", "drawer", "--init", "demo:/no/such.csv"], ["--init", "demo:/no/such.csv", "existing"]),
+        (["run", "drawer", "--init", "demo:"], ["--init", "demo:FILE"]),
+        (["plan", "drawer", "--export", "x.txt"], ["--export", "x.txt", ".csv or .npz"]),
+    ],
+)
 def test_cli_demo_arguments_get_one_line(tmp_path, args, words):
-    r = subprocess.run([sys.executable, "-m", "planboot.cli", *args], capture_output=True, text=True, timeout=60,
-                       cwd=tmp_path)
+    r = subprocess.run(
+        [sys.executable, "-m", "planboot.cli", *args], capture_output=True, text=True, timeout=60, cwd=tmp_path
+    )
     assert r.returncode == 2 and "Traceback" not in r.stderr
     line = r.stderr.strip()
     assert len(line.splitlines()) == 1 and all(w in line for w in words), line
@@ -114,9 +139,26 @@ def test_cli_demo_arguments_get_one_line(tmp_path, args, words):
 
 def test_bad_demo_file_in_a_run_is_one_line_and_runs_nothing(tmp_path):
     bad = _csv(tmp_path, ["t", *Q[:6]], [[0.0, *HOME[:6]], [0.1, *HOME[:6]]], name="bad.csv")
-    r = subprocess.run([sys.executable, "-m", "planboot.cli", "run", "drawer", "--init", f"planner,demo:{bad}",
-                        "--seeds", "1", "--iterations", "1", "--out", str(tmp_path / "o")],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "planboot.cli",
+            "run",
+            "drawer",
+            "--init",
+            f"planner,demo:{bad}",
+            "--seeds",
+            "1",
+            "--iterations",
+            "1",
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "6 joint columns" in r.stderr
     assert not (tmp_path / "o").exists()  # refused before anything was planned or written

@@ -61,10 +61,14 @@ def test_path_is_collision_free_when_rechecked_densely(demo, task):
     """Before the tool reaches the handle nothing touches (1 cm margin less 5 mm retiming slack);
     while pulling, only the object's moving links may be touched."""
     with PlanningScene(task) as scene:
-        strict = make_validity_fn(scene.client, scene.robot, [scene.floor, scene.object], margin=0.005,
-                                  reference_q=np.array(task.robot.home))
+        strict = make_validity_fn(
+            scene.client, scene.robot, [scene.floor, scene.object], margin=0.005, reference_q=np.array(task.robot.home)
+        )
         pushing = make_validity_fn(
-            scene.client, scene.robot, [scene.floor, scene.object], margin=0.005,
+            scene.client,
+            scene.robot,
+            [scene.floor, scene.object],
+            margin=0.005,
             reference_q=np.array(task.robot.home),
             allowed=[(ANY_LINK, scene.object, l) for l in scene.moving_object_links()],
         )
@@ -108,8 +112,9 @@ def test_when_every_demo_fails_the_error_is_the_first_ones_in_one_line(task):
     from planboot.errors import PlanningError
     from planboot.planning.demos import initial_mp_demos
 
-    t = dataclasses.replace(task, planning=dataclasses.replace(task.planning, time_limit=1e-9),
-                            demos=dataclasses.replace(task.demos, n=3))
+    t = dataclasses.replace(
+        task, planning=dataclasses.replace(task.planning, time_limit=1e-9), demos=dataclasses.replace(task.demos, n=3)
+    )
     with pytest.raises(PlanningError) as err:
         initial_mp_demos(t)
     msg = str(err.value)

@@ -9,10 +9,10 @@ import math
 import pickle
 
 import numpy as np
+import own_objects as oo
 import pybullet_data
 import pytest
 
-import own_objects as oo
 from planboot.errors import PlanningError
 from planboot.experiments.rollouts import replay_demo
 from planboot.kinematics.object_model import ObjectModel
@@ -125,8 +125,11 @@ def _short_wrist_xarm(tmp) -> str:
     text = (root / "xarm6_robot.urdf").read_text().replace("package://", f"{root.as_posix()}/")
     old = '<limit effort="20.0" lower="-6.28318530718" upper="6.28318530718" velocity="3.14"/>'
     assert text.count(old) == 1
-    return oo.write(tmp, "xarm6_short_wrist.urdf", text.replace(old, '<limit effort="20.0" lower="-0.6" upper="0.6" '
-                                                                    'velocity="3.14"/>')).as_posix()
+    return oo.write(
+        tmp,
+        "xarm6_short_wrist.urdf",
+        text.replace(old, '<limit effort="20.0" lower="-0.6" upper="0.6" velocity="3.14"/>'),
+    ).as_posix()
 
 
 @pytest.mark.parametrize("roll_deg", [120, 300])
@@ -138,8 +141,11 @@ def test_a_pose_feasible_only_at_the_other_roll_plans_with_free_roll(tmp, roll_d
 
     def task(roll):
         text = oo.task_text(door, arm="xarm6", approach="[1.0, 0.0, 0.0]", extra_object=f'grasp_roll = "{roll}"\n')
-        return load_task(oo.write(tmp, f"xarm_{roll_deg}_{roll}.toml",
-                                  text.replace('urdf = "xarm/xarm6_robot.urdf"', f'urdf = "{robot}"')))
+        return load_task(
+            oo.write(
+                tmp, f"xarm_{roll_deg}_{roll}.toml", text.replace('urdf = "xarm/xarm6_robot.urdf"', f'urdf = "{robot}"')
+            )
+        )
 
     free = initial_mp_demo(task("free"))
     assert free.report["reached_fraction"] > 0.5  # measured 64 % at every roll

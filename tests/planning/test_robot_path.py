@@ -34,8 +34,9 @@ def build_scene():
 
 def plan_reference(robot, is_valid, seed=SEED, **kw):
     """The reference problem's plan (a ``JointPlan``) with ``PlannerSettings(**kw)``."""
-    return plan_joint_path(is_valid, Q_START, [Q_GOAL], robot.lower, robot.upper, seed=seed,
-                           settings=PlannerSettings(**kw))
+    return plan_joint_path(
+        is_valid, Q_START, [Q_GOAL], robot.lower, robot.upper, seed=seed, settings=PlannerSettings(**kw)
+    )
 
 
 def path_hash(path: np.ndarray) -> str:
@@ -136,8 +137,9 @@ def test_straight_line_when_free(scene):
     cid, robot, box, is_valid, exact = scene
     q_a = np.array([-1.0, 0.3, 0.0, -0.5, 0.0, 0.5, 0.0])
     q_b = np.array([-0.6, 0.2, 0.3, -0.7, 0.1, 0.4, 0.2])
-    plan = plan_joint_path(is_valid, q_a, [q_b], robot.lower, robot.upper, seed=0,
-                           settings=PlannerSettings(max_segment=0.02))
+    plan = plan_joint_path(
+        is_valid, q_a, [q_b], robot.lower, robot.upper, seed=0, settings=PlannerSettings(max_segment=0.02)
+    )
     path = plan.path
     assert plan.straight_line and plan.planner == "straight line" and plan.ompl_seed is None
     assert np.max(np.abs(np.diff(path, axis=0))) <= 0.02 + 1e-12
@@ -153,8 +155,16 @@ def test_unreachable_goal_times_out():
 
     lower, upper = -np.ones(3) * 2, np.ones(3) * 2
     with pytest.raises(PlanningError) as err:
-        plan_joint_path(wall, [-1.0, 0, 0], [[1.0, 0, 0]], lower, upper, seed=0,
-                        settings=PlannerSettings(time_limit=0.3), stage="object_plan")
+        plan_joint_path(
+            wall,
+            [-1.0, 0, 0],
+            [[1.0, 0, 0]],
+            lower,
+            upper,
+            seed=0,
+            settings=PlannerSettings(time_limit=0.3),
+            stage="object_plan",
+        )
     assert err.value.stage == "object_plan"
     assert "time limit" in str(err.value)
 
@@ -257,7 +267,9 @@ def _check_retimed(path, t, q, qd, V, A, dt):
     np.testing.assert_array_equal(qd[0], 0.0)
     np.testing.assert_array_equal(qd[-1], 0.0)
     v_ratio = max(np.max(np.abs(qd) / V), np.max(np.abs(np.diff(q, axis=0)) / dt / V))
-    a_ratio = max(np.max(np.abs(q[2:] - 2 * q[1:-1] + q[:-2]) / dt**2 / A), np.max(np.abs(np.diff(qd, axis=0)) / dt / A))
+    a_ratio = max(
+        np.max(np.abs(q[2:] - 2 * q[1:-1] + q[:-2]) / dt**2 / A), np.max(np.abs(np.diff(qd, axis=0)) / dt / A)
+    )
     # the limits hold at the samples (TOPP-RA enforces them at its grid points, retime's last check at
     # the samples); measured <= 0.999 of the limits
     assert v_ratio <= 1.0 + 1e-6
@@ -311,7 +323,6 @@ def test_retime_reversal_comes_to_rest_and_edge_cases():
     assert t1.shape == (1,) and np.array_equal(q1[0], [0.5, 0.5]) and np.all(qd1 == 0)
     with pytest.raises(ConfigError):
         retime(path, [1.0, 0.0], A, dt)
-
 
 
 def test_retime_is_deterministic_and_quiet(caplog):

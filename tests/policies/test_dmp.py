@@ -12,12 +12,12 @@ from planboot.errors import ConfigError
 from planboot.policies.dmp import (
     DMP,
     DMPConfig,
+    _rk4_step,
+    forcing_term,
     kernel_centres,
     kernel_widths,
     normalized_basis,
 )
-from planboot.policies.dmp import _rk4_step, forcing_term
-
 
 # ------------------------------------------------------------------------------------------------
 # demonstrations
@@ -41,9 +41,7 @@ def seven_joint_demo(duration: float, hz: float) -> tuple[np.ndarray, np.ndarray
         reach = rng.uniform(-1.0, 1.0)
         wiggle = rng.uniform(-0.4, 0.4)
         cols.append(
-            start
-            + reach * _min_jerk(s)
-            + wiggle * np.sin(np.pi * s) ** 2 * np.sin(2 * np.pi * s * (d % 3 + 1))
+            start + reach * _min_jerk(s) + wiggle * np.sin(np.pi * s) ** 2 * np.sin(2 * np.pi * s * (d % 3 + 1))
         )
     cols[3] = 0.3 + 0.5 * np.sin(np.pi * s) ** 4
     return t, np.stack(cols, axis=1)
@@ -318,8 +316,7 @@ def test_integrate_equals_plain_rk4_stepping():
             np.testing.assert_allclose(ydd[:, 0], (u(0.0) - c.alpha_z * c.beta_z * yy) * inv_tau**2)
         for sub in range(substeps):
             t0 = i * dt + sub * h
-            yy, zz = _rk4_step(yy, zz, (u(t0), u(t0 + h / 2), u(t0 + h)), inv_tau, h,
-                               c.alpha_z, c.beta_z)
+            yy, zz = _rk4_step(yy, zz, (u(t0), u(t0 + h / 2), u(t0 + h)), inv_tau, h, c.alpha_z, c.beta_z)
     assert np.max(np.abs(y - ref_y.transpose(1, 0, 2))) < 1e-12 * max(1.0, np.abs(ref_y).max())
 
 
@@ -390,8 +387,11 @@ def test_rollout_params_matches_rollout_and_clips_tau():
     tau = thetas[:, -1].copy()
     tau[1] = dmp.config.tau_min
     Y2 = dmp.rollout(
-        1.0 / 60.0, 150, weights=thetas[:, : D * B].reshape(K, D, B),
-        goal=thetas[:, D * B : D * B + D], tau=tau,
+        1.0 / 60.0,
+        150,
+        weights=thetas[:, : D * B].reshape(K, D, B),
+        goal=thetas[:, D * B : D * B + D],
+        tau=tau,
     )[0]
     np.testing.assert_array_equal(Y, Y2)
     assert np.all(np.isfinite(Y))
@@ -484,9 +484,7 @@ def test_cross_check_movement_primitives():
     # every joint moves start -> goal so that its (g - y0) scaling is well-posed
     y = np.stack([0.2 + 0.8 * _min_jerk(s), -0.5 - 0.6 * _min_jerk(s) ** 2], axis=1)
     ours = DMP.fit(t, y).rollout(1.0 / hz, t.size)[0][0]
-    theirs_dmp = mp_dmp.DMP(
-        n_dims=2, execution_time=duration, dt=1.0 / hz, n_weights_per_dim=32, int_dt=1e-3
-    )
+    theirs_dmp = mp_dmp.DMP(n_dims=2, execution_time=duration, dt=1.0 / hz, n_weights_per_dim=32, int_dt=1e-3)
     theirs_dmp.imitate(t, y)
     theirs_dmp.configure(start_y=y[0], goal_y=y[-1])
     try:

@@ -83,9 +83,7 @@ def test_forward_log_prob_and_distribution_match_the_equations():
     assert pol.mean_action(s[0]).shape == (ACT,)
     lp = -0.5 * ((a - mu) / np.exp(ls)) ** 2 - ls - 0.5 * math.log(2 * math.pi)
     np.testing.assert_allclose(pol.log_prob(s, a).detach().numpy(), lp.sum(axis=1), rtol=1e-12)
-    ref = torch.distributions.Normal(torch.as_tensor(mu), torch.as_tensor(np.exp(ls))).log_prob(
-        torch.as_tensor(a)
-    )
+    ref = torch.distributions.Normal(torch.as_tensor(mu), torch.as_tensor(np.exp(ls))).log_prob(torch.as_tensor(a))
     np.testing.assert_allclose(pol.log_prob(s, a).detach().numpy(), ref.sum(-1).numpy(), rtol=1e-12)
     scale = pol.distribution(s).scale.detach().numpy()
     np.testing.assert_allclose(scale, np.tile(np.exp(ls), (7, 1)), rtol=1e-15)
@@ -156,9 +154,7 @@ def test_bc_mse_fits_mean_and_sets_log_std_from_action_std():
     mse_before = float(np.mean((ref.mean_action(obs) - acts) ** 2))
 
     pol = make_policy(0)
-    rep = behaviour_clone(
-        pol, obs, acts, epochs=30, lr=1e-2, loss="mse", generator=tg(1)
-    )
+    rep = behaviour_clone(pol, obs, acts, epochs=30, lr=1e-2, loss="mse", generator=tg(1))
     mse_after = float(np.mean((pol.mean_action(obs) - acts) ** 2))
     # measured: before 0.276 (~ the action variance: the initial mean is ~m_a), after 0.0030
     # (demo seeds 0-4: after/before 0.004-0.011)
@@ -264,7 +260,13 @@ def test_construction_and_bc_are_deterministic_and_ignore_the_global_rng():
         pol = make_policy(7)
         init = pol.get_flat_params()
         rep = behaviour_clone(
-            pol, obs, acts, epochs=3, batch_size=32, lr=1e-2, loss=loss,
+            pol,
+            obs,
+            acts,
+            epochs=3,
+            batch_size=32,
+            lr=1e-2,
+            loss=loss,
             generator=tg(11),
         )
         assert torch.equal(torch.get_rng_state(), state)

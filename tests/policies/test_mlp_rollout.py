@@ -14,7 +14,7 @@ import torch
 
 from planboot.experiments.learners import MLPLearner
 from planboot.experiments.rollouts import EXPLORATION, generator
-from planboot.policies.mlp import DTYPE, GaussianMLP, RolloutActor, behaviour_clone
+from planboot.policies.mlp import GaussianMLP, RolloutActor, behaviour_clone
 from planboot.search.npg import NPG, NPGConfig
 
 
@@ -29,8 +29,12 @@ def trained_like(obs_dim=8, act_dim=7, hidden=(32, 32), seed=0, log_std=None):
     flat = rng.normal(size=pol.n_params) * 0.5
     flat[-act_dim:] = rng.uniform(-3.5, 0.5, act_dim) if log_std is None else log_std  # some below the floor
     pol.set_flat_params(flat)
-    pol.set_normalization(rng.normal(size=obs_dim), rng.uniform(0.1, 3.0, obs_dim),
-                          rng.normal(size=act_dim), rng.uniform(0.1, 3.0, act_dim))
+    pol.set_normalization(
+        rng.normal(size=obs_dim),
+        rng.uniform(0.1, 3.0, obs_dim),
+        rng.normal(size=act_dim),
+        rng.uniform(0.1, 3.0, act_dim),
+    )
     return pol
 
 
@@ -54,8 +58,9 @@ def torch_sample(pol, obs, rng):
     return (m + np.exp(log_std.numpy()) * rng.standard_normal(m.shape))[0]
 
 
-@pytest.mark.parametrize("obs_dim,act_dim,hidden", [(8, 7, (32, 32)), (4, 2, (16,)), (11, 3, (64, 64, 64)),
-                                                     (1, 1, (5, 6))])
+@pytest.mark.parametrize(
+    "obs_dim,act_dim,hidden", [(8, 7, (32, 32)), (4, 2, (16,)), (11, 3, (64, 64, 64)), (1, 1, (5, 6))]
+)
 def test_actor_mean_and_sample_are_the_forward_pass_bit_for_bit(obs_dim, act_dim, hidden):
     pol = trained_like(obs_dim, act_dim, hidden)
     actor = pol.rollout_actor()

@@ -9,14 +9,14 @@ give back that trajectory, on the task's control rate, with the idle periods cut
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 
 pytest.importorskip("rosbags")
 
 from rosbags.rosbag1 import Writer as Writer1  # noqa: E402
-from rosbags.rosbag2 import StoragePlugin, Writer as Writer2  # noqa: E402
+from rosbags.rosbag2 import StoragePlugin  # noqa: E402
+from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 from planboot import cli  # noqa: E402
@@ -75,8 +75,15 @@ def joint_states(times, *, velocities=True, stamps=True, seed=1, edit=None):
         if edit is not None:
             names, pos = edit(k, names, pos)
         ns = T0 + round(t * 1e9)
-        out.append({"stamp": ns if stamps else 0, "received": ns + LATENCY, "name": names, "position": pos,
-                    "velocity": vel if velocities else np.array([])})
+        out.append(
+            {
+                "stamp": ns if stamps else 0,
+                "received": ns + LATENCY,
+                "name": names,
+                "position": pos,
+                "velocity": vel if velocities else np.array([]),
+            }
+        )
     return out
 
 
@@ -92,11 +99,18 @@ def write_bag(path, kind, topics):
         stamp = T["builtin_interfaces/msg/Time"](sec=m["stamp"] // 10**9, nanosec=m["stamp"] % 10**9)
         hdr = T["std_msgs/msg/Header"]
         header = hdr(seq=0, stamp=stamp, frame_id="") if kind == "bag" else hdr(stamp=stamp, frame_id="")
-        return T[msgtype](header=header, name=list(m["name"]), position=np.asarray(m["position"], dtype=float),
-                          velocity=np.asarray(m["velocity"], dtype=float), effort=np.array([], dtype=float))
+        return T[msgtype](
+            header=header,
+            name=list(m["name"]),
+            position=np.asarray(m["position"], dtype=float),
+            velocity=np.asarray(m["velocity"], dtype=float),
+            effort=np.array([], dtype=float),
+        )
 
-    rows = sorted(((m["received"], topic, msgtype, m) for topic, (msgtype, msgs) in topics.items() for m in msgs),
-                  key=lambda r: r[0])
+    rows = sorted(
+        ((m["received"], topic, msgtype, m) for topic, (msgtype, msgs) in topics.items() for m in msgs),
+        key=lambda r: r[0],
+    )
     if kind == "bag":
         with Writer1(path) as w:
             conns = {t: w.add_connection(t, mt, typestore=ts) for t, (mt, _) in topics.items()}
@@ -122,8 +136,15 @@ def drawer_topic(times_s):
 def drawer_joint_topic(times_s):
     """The object as a JointState of two joints (the slide and a distractor), header-stamped."""
     return "sensor_msgs/msg/JointState", [
-        {"stamp": T0 + round(t * 1e9), "received": T0 + round(t * 1e9) + LATENCY, "name": ["handle", "drawer_slide"],
-         "position": np.array([-1.0, drawer([t])[0]]), "velocity": np.array([])} for t in times_s]
+        {
+            "stamp": T0 + round(t * 1e9),
+            "received": T0 + round(t * 1e9) + LATENCY,
+            "name": ["handle", "drawer_slide"],
+            "position": np.array([-1.0, drawer([t])[0]]),
+            "velocity": np.array([]),
+        }
+        for t in times_s
+    ]
 
 
 def run(capsys, *args):
@@ -143,17 +164,24 @@ def bags(tmp_path_factory):
     the ROS 1 bag carries the object as a JointState joint, the others as a Float64."""
     root = tmp_path_factory.mktemp("bags")
     arm = ("sensor_msgs/msg/JointState", joint_states(TIMES))
-    out = {"bag": write_bag(root / "demo.bag", "bag", {"/joint_states": arm,
-                                                        "/drawer/joint_states": drawer_joint_topic(OBJECT_TIMES)})}
+    out = {
+        "bag": write_bag(
+            root / "demo.bag", "bag", {"/joint_states": arm, "/drawer/joint_states": drawer_joint_topic(OBJECT_TIMES)}
+        )
+    }
     for kind in ("sqlite3", "mcap", "bare-mcap"):
-        out[kind] = write_bag(root / f"demo_{kind}", kind, {"/joint_states": arm,
-                                                           "/drawer/position": drawer_topic(OBJECT_TIMES)})
+        out[kind] = write_bag(
+            root / f"demo_{kind}", kind, {"/joint_states": arm, "/drawer/position": drawer_topic(OBJECT_TIMES)}
+        )
     return out
 
 
 def object_args(kind):
-    return (["--object-topic", "/drawer/joint_states", "--object-joint", "drawer_slide"] if kind == "bag"
-            else ["--object-topic", "/drawer/position"])
+    return (
+        ["--object-topic", "/drawer/joint_states", "--object-joint", "drawer_slide"]
+        if kind == "bag"
+        else ["--object-topic", "/drawer/position"]
+    )
 
 
 def test_import_gives_back_the_known_trajectory_on_the_control_rate(bags, tmp_path, capsys):
@@ -208,9 +236,11 @@ def test_every_bag_format_gives_the_same_file(bags, tmp_path, capsys):
 def test_without_velocities_or_stamps_receive_times_and_finite_differences(tmp_path, capsys):
     """No velocities and zero header stamps: the receive times (here the true times + 2 ms) and
     np.gradient; --keep-idle keeps the whole recording, --rate 100 resamples at 100 Hz."""
-    bag = write_bag(tmp_path / "plain", "bare-mcap",
-                    {"/joint_states": ("sensor_msgs/msg/JointState",
-                                       joint_states(TIMES, velocities=False, stamps=False))})
+    bag = write_bag(
+        tmp_path / "plain",
+        "bare-mcap",
+        {"/joint_states": ("sensor_msgs/msg/JointState", joint_states(TIMES, velocities=False, stamps=False))},
+    )
     out = tmp_path / "plain.csv"
     status, stdout, err = run(capsys, "demo", "import", bag, "--out", out, "--keep-idle", "--rate", "100")
     assert status == 0, err
@@ -234,13 +264,15 @@ def test_without_velocities_or_stamps_receive_times_and_finite_differences(tmp_p
 def test_object_joint_in_the_arm_topic(tmp_path, capsys):
     """--object-joint without --object-topic: the object's joint among the arm's (as a simulator or a
     robot with an instrumented drawer publishes it); q_O = seconds since the first message, exactly."""
+
     def with_slide(k, names, pos):
         return [*names, "drawer_slide"], np.r_[pos, k * 0.01]
 
     bag = _small(tmp_path, "sqlite3", edit=with_slide)
     out = tmp_path / "d.npz"
-    status, stdout, err = run(capsys, "demo", "import", bag, "--out", out, "--object-joint", "drawer_slide",
-                              "--keep-idle", "--rate", "50")
+    status, stdout, err = run(
+        capsys, "demo", "import", bag, "--out", out, "--object-joint", "drawer_slide", "--keep-idle", "--rate", "50"
+    )
     assert status == 0, err
     assert "ignored drawer_slide, finger_joint_1, finger_joint_2" in stdout
     assert "q_object from /joint_states[drawer_slide] (12 messages)" in stdout
@@ -287,6 +319,7 @@ def _idle(k, names, pos):
 
 def _bad_bags(tmp_path):
     """(bag, extra args, words the one line must hold) for each fault."""
+
     def shuffled_stamps():
         msgs = joint_states(IDLE_START + 0.2 + np.arange(12) * 0.01)
         msgs[5]["stamp"], msgs[6]["stamp"] = msgs[6]["stamp"], msgs[5]["stamp"]
@@ -294,54 +327,107 @@ def _bad_bags(tmp_path):
 
     def damaged(kind, frac=None, flip=False):
         """A bag of the known recording with its storage file cut to ``frac`` or 200 bytes flipped mid-file."""
-        bag = write_bag(tmp_path / f"damaged_{kind}{'.bag' if kind == 'bag' else ''}", kind,
-                        {"/joint_states": ("sensor_msgs/msg/JointState", joint_states(TIMES))})
+        bag = write_bag(
+            tmp_path / f"damaged_{kind}{'.bag' if kind == 'bag' else ''}",
+            kind,
+            {"/joint_states": ("sensor_msgs/msg/JointState", joint_states(TIMES))},
+        )
         f = bag if bag.is_file() else next(p for p in bag.iterdir() if p.suffix in (".db3", ".mcap"))
         data = bytearray(f.read_bytes())
         if flip:
             mid = len(data) // 2
-            data[mid:mid + 200] = bytes(b ^ 0x5A for b in data[mid:mid + 200])
-        f.write_bytes(bytes(data[:int(len(data) * frac)] if frac else data))
+            data[mid : mid + 200] = bytes(b ^ 0x5A for b in data[mid : mid + 200])
+        f.write_bytes(bytes(data[: int(len(data) * frac)] if frac else data))
         return bag
 
-    good = _small(tmp_path, topics={"/drawer/position": drawer_topic([0.0, 0.1]),
-                                    "/drawer/joint_states": drawer_joint_topic([0.0, 0.1])})
+    good = _small(
+        tmp_path,
+        topics={"/drawer/position": drawer_topic([0.0, 0.1]), "/drawer/joint_states": drawer_joint_topic([0.0, 0.1])},
+    )
     (tmp_path / "notes.bag").write_text("recorded on Tuesday\n")
     (tmp_path / "empty_dir").mkdir()
     (tmp_path / "d.txt").write_text("t,q0\n")
     s5, s6 = T0 + round((IDLE_START + 0.2 + 0.05) * 1e9), T0 + round((IDLE_START + 0.2 + 0.06) * 1e9)
     return {
-        "missing topic": (good, ["--topic", "/joint_state"],
-                          ["no topic '/joint_state' (--topic)", "/joint_states (sensor_msgs/JointState)",
-                           "/drawer/position (std_msgs/Float64)"]),
-        "wrong type": (good, ["--topic", "/drawer/position"], ["'/drawer/position' (--topic) holds std_msgs/Float64",
-                                                                "expected sensor_msgs/JointState"]),
-        "missing object topic": (good, ["--object-topic", "/drawer"], ["no topic '/drawer' (--object-topic)",
-                                                                                 "/drawer/position"]),
-        "missing object joint": (good, ["--object-topic", "/drawer/joint_states", "--object-joint", "lid"],
-                                 ["'/drawer/joint_states', message 0", "no position of joint 'lid' (--object-joint)",
-                                  "handle, drawer_slide"]),
-        "which object joint": (good, ["--object-topic", "/drawer/joint_states"],
-                               ["message 0: 2 positions (joints handle, drawer_slide)", "--object-joint NAME"]),
-        "missing joint": (_small(tmp_path / "j", "mcap", edit=_drop_joint_4), [],
-                          ["message 0", "no joint lbr_iiwa_joint_4", "lbr_iiwa_joint_1", "finger_joint_1"]),
-        "non-monotonic": (shuffled_stamps(), [],
-                          ["header.stamp of message 6", f"{s5 // 10**9}.{s5 % 10**9:09d} after "
-                           f"{s6 // 10**9}.{s6 % 10**9:09d}", "strictly increasing"]),
-        "nan": (_small(tmp_path / "n", edit=_nan_in_joint_3), [],
-                ["q of message 7, joint 2 (lbr_iiwa_joint_3) is nan", "finite"]),
-        "limits": (_small(tmp_path / "l", edit=_beyond_limit), [],
-                   ["message 3, joint 1 (lbr_iiwa_joint_2) = 2.5", "outside its limits"]),
-        "names without positions": (_small(tmp_path / "p", "bare-mcap", edit=_no_positions), [],
-                                    ["message 4: 9 joint names and 0 positions", "one position per name"]),
+        "missing topic": (
+            good,
+            ["--topic", "/joint_state"],
+            [
+                "no topic '/joint_state' (--topic)",
+                "/joint_states (sensor_msgs/JointState)",
+                "/drawer/position (std_msgs/Float64)",
+            ],
+        ),
+        "wrong type": (
+            good,
+            ["--topic", "/drawer/position"],
+            ["'/drawer/position' (--topic) holds std_msgs/Float64", "expected sensor_msgs/JointState"],
+        ),
+        "missing object topic": (
+            good,
+            ["--object-topic", "/drawer"],
+            ["no topic '/drawer' (--object-topic)", "/drawer/position"],
+        ),
+        "missing object joint": (
+            good,
+            ["--object-topic", "/drawer/joint_states", "--object-joint", "lid"],
+            [
+                "'/drawer/joint_states', message 0",
+                "no position of joint 'lid' (--object-joint)",
+                "handle, drawer_slide",
+            ],
+        ),
+        "which object joint": (
+            good,
+            ["--object-topic", "/drawer/joint_states"],
+            ["message 0: 2 positions (joints handle, drawer_slide)", "--object-joint NAME"],
+        ),
+        "missing joint": (
+            _small(tmp_path / "j", "mcap", edit=_drop_joint_4),
+            [],
+            ["message 0", "no joint lbr_iiwa_joint_4", "lbr_iiwa_joint_1", "finger_joint_1"],
+        ),
+        "non-monotonic": (
+            shuffled_stamps(),
+            [],
+            [
+                "header.stamp of message 6",
+                f"{s5 // 10**9}.{s5 % 10**9:09d} after {s6 // 10**9}.{s6 % 10**9:09d}",
+                "strictly increasing",
+            ],
+        ),
+        "nan": (
+            _small(tmp_path / "n", edit=_nan_in_joint_3),
+            [],
+            ["q of message 7, joint 2 (lbr_iiwa_joint_3) is nan", "finite"],
+        ),
+        "limits": (
+            _small(tmp_path / "l", edit=_beyond_limit),
+            [],
+            ["message 3, joint 1 (lbr_iiwa_joint_2) = 2.5", "outside its limits"],
+        ),
+        "names without positions": (
+            _small(tmp_path / "p", "bare-mcap", edit=_no_positions),
+            [],
+            ["message 4: 9 joint names and 0 positions", "one position per name"],
+        ),
         "one message": (_small(tmp_path / "o", n=1), [], ["1 message", "at least 2"]),
-        "never moves": (_small(tmp_path / "i", edit=_idle), [],
-                        ["no arm joint moves more than 0.001 rad", "--keep-idle"]),
-        "cut ROS 1 bag": (damaged("bag", frac=0.9), [], ["not a readable ROS bag", "Bag index looks damaged",
-                                                         "rosbag reindex"]),
+        "never moves": (
+            _small(tmp_path / "i", edit=_idle),
+            [],
+            ["no arm joint moves more than 0.001 rad", "--keep-idle"],
+        ),
+        "cut ROS 1 bag": (
+            damaged("bag", frac=0.9),
+            [],
+            ["not a readable ROS bag", "Bag index looks damaged", "rosbag reindex"],
+        ),
         "cut sqlite3 file": (damaged("sqlite3", frac=0.99), [], ["not a readable ROS bag", "malformed"]),
-        "damaged message": (damaged("mcap", flip=True), [], ["of topic '/joint_states' is not a readable "
-                                                             "sensor_msgs/JointState", "intact bag"]),
+        "damaged message": (
+            damaged("mcap", flip=True),
+            [],
+            ["of topic '/joint_states' is not a readable sensor_msgs/JointState", "intact bag"],
+        ),
         "not a bag": (tmp_path / "notes.bag", [], ["notes.bag", "not a readable ROS bag", "ROS 1 .bag"]),
         "no metadata": (tmp_path / "empty_dir", [], ["empty_dir", "without metadata.yaml"]),
         "not a bag name": (tmp_path / "d.txt", [], ["d.txt", "not a ROS bag", ".mcap"]),
@@ -359,10 +445,27 @@ def bad_bags(tmp_path_factory):
     return faults
 
 
-FAULTS = ("missing topic", "wrong type", "missing object topic", "missing object joint", "which object joint",
-          "missing joint", "non-monotonic", "nan", "limits", "names without positions", "one message", "never moves",
-          "cut ROS 1 bag", "cut sqlite3 file", "damaged message", "not a bag", "no metadata", "not a bag name",
-          "no such bag")
+FAULTS = (
+    "missing topic",
+    "wrong type",
+    "missing object topic",
+    "missing object joint",
+    "which object joint",
+    "missing joint",
+    "non-monotonic",
+    "nan",
+    "limits",
+    "names without positions",
+    "one message",
+    "never moves",
+    "cut ROS 1 bag",
+    "cut sqlite3 file",
+    "damaged message",
+    "not a bag",
+    "no metadata",
+    "not a bag name",
+    "no such bag",
+)
 
 
 @pytest.mark.parametrize("fault", FAULTS)
@@ -378,14 +481,17 @@ def test_a_bad_bag_is_one_line_exit_2_and_no_file(bad_bags, tmp_path, capsys, fa
     assert not out.exists() and list(tmp_path.iterdir()) == []  # nothing written, not even a temporary file
 
 
-@pytest.mark.parametrize("args, words", [
-    (["--out", "demo.txt"], ["--out", "demo.txt", ".csv or .npz"]),
-    (["--out", "d.csv", "--rate", "0"], ["--rate", "'0'", "> 0"]),
-    (["--out", "d.csv", "--rate", "nan"], ["--rate", "'nan'"]),
-    (["--out", "d.csv", "--idle-threshold", "-1"], ["--idle-threshold", "'-1'", ">= 0"]),
-    (["--out", "d.csv", "--task", "no-such-task"], ["no-such-task"]),
-    ([], ["--out"]),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--out", "demo.txt"], ["--out", "demo.txt", ".csv or .npz"]),
+        (["--out", "d.csv", "--rate", "0"], ["--rate", "'0'", "> 0"]),
+        (["--out", "d.csv", "--rate", "nan"], ["--rate", "'nan'"]),
+        (["--out", "d.csv", "--idle-threshold", "-1"], ["--idle-threshold", "'-1'", ">= 0"]),
+        (["--out", "d.csv", "--task", "no-such-task"], ["no-such-task"]),
+        ([], ["--out"]),
+    ],
+)
 def test_bad_options_are_one_line_exit_2(bad_bags, tmp_path, capsys, monkeypatch, args, words):
     monkeypatch.chdir(tmp_path)
     with pytest.raises(SystemExit) as exit_:  # argparse's refusals exit; the rest return 2
@@ -408,8 +514,22 @@ def test_init_demo_bag_runs_the_recorded_arm_and_resumes(tmp_path, capsys):
     arm = ("sensor_msgs/msg/JointState", joint_states(TIMES))
     bag = write_bag(tmp_path / "bag", "mcap", {"/joint_states": arm})
     out = tmp_path / "run"
-    args = ["run", "drawer", "--init", f"demo:{bag}", "--seeds", "1", "--iterations", "1", "--rollouts", "2",
-            "--workers", "1", "--out", out]
+    args = [
+        "run",
+        "drawer",
+        "--init",
+        f"demo:{bag}",
+        "--seeds",
+        "1",
+        "--iterations",
+        "1",
+        "--rollouts",
+        "2",
+        "--workers",
+        "1",
+        "--out",
+        out,
+    ]
     status, stdout, err = run(capsys, *args)
     assert status == 0, err
     # the recorded arm plans nothing: its one set of demonstrations is the import

@@ -47,8 +47,27 @@ def run_dir(tmp_path_factory) -> Path:
     """A tiny drawer run: the planner arm, seed 0, iterations 0 and 1 (2 rollouts per update), with
     ``[safety] margin = 1``: the hardware limits the export checks are the planner's own (5 rad/s²)."""
     out = tmp_path_factory.mktemp("export") / "run"
-    assert main(["run", "drawer", "--seeds", "1", "--iterations", "1", "--rollouts", "2", "--init", "planner",
-                 "--set", "safety.margin=1", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "drawer",
+                "--seeds",
+                "1",
+                "--iterations",
+                "1",
+                "--rollouts",
+                "2",
+                "--init",
+                "planner",
+                "--set",
+                "safety.margin=1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     return out
 
 
@@ -120,39 +139,52 @@ def _read(path: Path, fmt: str) -> dict:
         assert doc["header"] == {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""}
         pts = doc["points"]
         assert all(p["accelerations"] == [] and p["effort"] == [] for p in pts)
-        return {"joint_names": doc["joint_names"],
-                "ns": [p["time_from_start"]["sec"] * 10**9 + p["time_from_start"]["nanosec"] for p in pts],
-                "positions": np.array([p["positions"] for p in pts]),
-                "velocities": np.array([p["velocities"] for p in pts])}
+        return {
+            "joint_names": doc["joint_names"],
+            "ns": [p["time_from_start"]["sec"] * 10**9 + p["time_from_start"]["nanosec"] for p in pts],
+            "positions": np.array([p["positions"] for p in pts]),
+            "velocities": np.array([p["velocities"] for p in pts]),
+        }
     else:
         rows = list(csv.reader(path.read_text().splitlines()))
         head, data = rows[0], np.array(rows[1:], dtype=float)
         names = [h.removesuffix(".position") for h in head if h.endswith(".position")]
         d = len(names)
         assert head == ["t", *(f"{n}.{k}" for k in ("position", "velocity", "command") for n in names)]
-        return {"joint_names": names, "t": data[:, 0], "positions": data[:, 1:1 + d],
-                "velocities": data[:, 1 + d:1 + 2 * d], "commands": data[:, 1 + 2 * d:]}
+        return {
+            "joint_names": names,
+            "t": data[:, 0],
+            "positions": data[:, 1 : 1 + d],
+            "velocities": data[:, 1 + d : 1 + 2 * d],
+            "commands": data[:, 1 + 2 * d :],
+        }
     assert len(msgs) == 1
     m = msgs[0]
     assert m.header.stamp.sec == 0 and m.header.stamp.nanosec == 0
     assert all(len(p.accelerations) == 0 and len(p.effort) == 0 for p in m.points)
-    return {"joint_names": list(m.joint_names),
-            "ns": [p.time_from_start.sec * 10**9 + p.time_from_start.nanosec for p in m.points],
-            "positions": np.array([p.positions for p in m.points]),
-            "velocities": np.array([p.velocities for p in m.points])}
+    return {
+        "joint_names": list(m.joint_names),
+        "ns": [p.time_from_start.sec * 10**9 + p.time_from_start.nanosec for p in m.points],
+        "positions": np.array([p.positions for p in m.points]),
+        "velocities": np.array([p.velocities for p in m.points]),
+    }
 
 
 # ------------------------------------------------------------------------------ the limit checks
 def test_a_policy_beyond_the_limits_is_refused_in_one_line_and_passes_at_the_scale_it_names(
-        run_dir, task, episode1, tmp_path, capsys):
+    run_dir, task, episode1, tmp_path, capsys
+):
     """The drawer policy after one update asks for 1.7 times the 5 rad/s² acceleration limit (and
     its executed velocity exceeds the velocity limit by 3e-5): refused, nothing written; the time
     scale the message names passes, and 0.01 less does not."""
     rc, out, err = cli(capsys, run_dir, "--format", "bag", "--out", tmp_path / "p.bag")
     assert rc == 2 and out == "" and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
-    m = re.search(r"joint '(\w+)' \(index (\d)\) at t = ([\d.]+)\.\.([\d.]+) s: acceleration ([-\d.]+) exceeds "
-                  r"\[safety\] acceleration_limits\[(\d)\] = 5 \(the worst of (\d+) points beyond it\); "
-                  r"(\d+) points beyond \[safety\] velocity_limits too; nothing written; --time-scale (\d\.\d\d) passes", err)
+    m = re.search(
+        r"joint '(\w+)' \(index (\d)\) at t = ([\d.]+)\.\.([\d.]+) s: acceleration ([-\d.]+) exceeds "
+        r"\[safety\] acceleration_limits\[(\d)\] = 5 \(the worst of (\d+) points beyond it\); "
+        r"(\d+) points beyond \[safety\] velocity_limits too; nothing written; --time-scale (\d\.\d\d) passes",
+        err,
+    )
     assert m, err
     names = arm_joints(task)[0]
     j = int(m.group(2))
@@ -191,8 +223,10 @@ def test_check_limits_names_the_joint_time_value_and_limit_of_each_kind(episode1
     ratio = np.abs(traj.velocities) / (vlim * 0.5)
     i, j = np.unravel_index(np.argmax(ratio), ratio.shape)
     msg = str(e.value)
-    assert (f"joint {names[j]!r} (index {j}) at t = {traj.times[i]:.3f} s: velocity {traj.velocities[i, j]:.6g} "
-            f"exceeds [safety] velocity_limits[{j}] = {vlim[j] * 0.5:.6g}") in msg, msg
+    assert (
+        f"joint {names[j]!r} (index {j}) at t = {traj.times[i]:.3f} s: velocity {traj.velocities[i, j]:.6g} "
+        f"exceeds [safety] velocity_limits[{j}] = {vlim[j] * 0.5:.6g}"
+    ) in msg, msg
     need = float(re.search(r"--time-scale (\d+\.\d\d)", msg).group(1))
     assert need == pytest.approx(ratio.max(), abs=0.011) and "\n" not in msg
     # a position outside its limits: no time scale helps
@@ -201,18 +235,27 @@ def test_check_limits_names_the_joint_time_value_and_limit_of_each_kind(episode1
     bad = ex.JointTrajectory(traj.joint_names, traj.times, q, traj.velocities)
     with pytest.raises(SafetyViolation) as e:
         ex.check_limits(bad, lim(big, big))
-    assert (f"joint {names[2]!r} (index 2) at t = {traj.times[100]:.3f} s: position {upper[2] + 0.01:.6g} is outside "
-            f"its limits [{lower[2]:.6g}, {upper[2]:.6g}]") in str(e.value) and "no --time-scale" in str(e.value)
+    assert (
+        f"joint {names[2]!r} (index 2) at t = {traj.times[100]:.3f} s: position {upper[2] + 0.01:.6g} is outside "
+        f"its limits [{lower[2]:.6g}, {upper[2]:.6g}]"
+    ) in str(e.value) and "no --time-scale" in str(e.value)
     # an acceleration from rest at the first point counts: v_0 / dt
     v = np.zeros_like(traj.velocities)
     v[0, 4] = 0.2
     with pytest.raises(SafetyViolation, match=r"index 4\) at t = -0\.017\.\.0\.000 s: acceleration 12 exceeds"):
         ex.check_limits(ex.JointTrajectory(traj.joint_names, traj.times, traj.positions, v), lim(big, np.full(7, 5.0)))
     # the end effector outside [safety]'s workspace box (the iiwa's flange starts 0.645 m up)
-    boxed = SafetyLimits.from_task(dataclasses.replace(task, safety=dataclasses.replace(
-        task.safety, workspace_min=(-2.0, -2.0, 0.0), workspace_max=(2.0, 2.0, 0.6))))
-    with pytest.raises(SafetyViolation, match=r"export: safety: the end effector's z 0\.6\d+ m at t = 0\.000 s "
-                       r"is outside the workspace box \(workspace_max z = 0\.6000 m, \[safety\]\); nothing written"):
+    boxed = SafetyLimits.from_task(
+        dataclasses.replace(
+            task,
+            safety=dataclasses.replace(task.safety, workspace_min=(-2.0, -2.0, 0.0), workspace_max=(2.0, 2.0, 0.6)),
+        )
+    )
+    with pytest.raises(
+        SafetyViolation,
+        match=r"export: safety: the end effector's z 0\.6\d+ m at t = 0\.000 s "
+        r"is outside the workspace box \(workspace_max z = 0\.6000 m, \[safety\]\); nothing written",
+    ):
         ex.check_limits(traj, dataclasses.replace(boxed, velocity=big, acceleration=big))
 
 
@@ -313,17 +356,21 @@ def _reference_rollout():
     blocks = re.findall(r"```python\n(.*?)```", DOCS.read_text(), re.S)
     code = [b for b in blocks if "def dmp_rollout(" in b]
     assert len(code) == 1
-    imported = {a.name for node in ast.walk(ast.parse(code[0])) if isinstance(node, (ast.Import, ast.ImportFrom))
-                for a in node.names} | {node.module for node in ast.walk(ast.parse(code[0]))
-                                        if isinstance(node, ast.ImportFrom)}
+    imported = {
+        a.name
+        for node in ast.walk(ast.parse(code[0]))
+        if isinstance(node, (ast.Import, ast.ImportFrom))
+        for a in node.names
+    } | {node.module for node in ast.walk(ast.parse(code[0])) if isinstance(node, ast.ImportFrom)}
     assert imported == {"math"}
     namespace: dict = {}
     exec(compile(code[0], str(DOCS), "exec"), namespace)
     return namespace["dmp_rollout"]
 
 
-def test_the_dmp_json_and_the_docs_reference_rollout_reproduce_planboot_s_dmp(run_dir, episode1, scale, tmp_path,
-                                                                            capsys):
+def test_the_dmp_json_and_the_docs_reference_rollout_reproduce_planboot_s_dmp(
+    run_dir, episode1, scale, tmp_path, capsys
+):
     """OUT.dmp.json holds the evaluated DMP (DMP.from_dict reads it; its rollout is the policy's
     rollout_params of the search mean) and the rollout settings; the docs' dependency-free
     dmp_rollout reproduces planboot's rollout to 1e-9 (measured: about 1e-13) from the stored
@@ -336,18 +383,23 @@ def test_the_dmp_json_and_the_docs_reference_rollout_reproduce_planboot_s_dmp(ru
     assert doc["rollout"] == {**doc["rollout"], "dt": 1 / 60, "steps": 300, "substeps": 4}
     assert doc["controller"]["tracking_gain"] == 10.0 and doc["source"]["iteration"] == 1
     dmp = DMP.from_dict(doc["dmp"])
-    assert len(doc["basis"]["centres"]) == len(doc["basis"]["widths"]) == 32 and np.array_equal(
-        doc["basis"]["centres"], dmp.centres) and np.array_equal(doc["basis"]["widths"], dmp.widths)
+    assert (
+        len(doc["basis"]["centres"]) == len(doc["basis"]["widths"]) == 32
+        and np.array_equal(doc["basis"]["centres"], dmp.centres)
+        and np.array_equal(doc["basis"]["widths"], dmp.widths)
+    )
     learner = episode1.learner
     evaluated = learner.dmp.rollout_params(learner.search.mean, learner.dt, learner.n_steps)
     own = dmp.rollout(doc["rollout"]["dt"], doc["rollout"]["steps"])
     for a, b in zip(own, evaluated):
         assert np.array_equal(a, b)  # the file's DMP is the evaluated policy, bit for bit
     dmp_rollout = _reference_rollout()
-    moved = (np.asarray(doc["dmp"]["y0"]) + [0.1, -0.05, 0.08, 0.2, -0.1, 0.05, -0.2])
-    cases = [({}, own),
-             ({"y0": moved.tolist()}, dmp.rollout(1 / 60, 300, y0=moved)),
-             ({"time_scale": 1.5}, dmp.rollout(1 / 60, 450, tau=1.5 * dmp.tau))]
+    moved = np.asarray(doc["dmp"]["y0"]) + [0.1, -0.05, 0.08, 0.2, -0.1, 0.05, -0.2]
+    cases = [
+        ({}, own),
+        ({"y0": moved.tolist()}, dmp.rollout(1 / 60, 300, y0=moved)),
+        ({"time_scale": 1.5}, dmp.rollout(1 / 60, 450, tau=1.5 * dmp.tau)),
+    ]
     for kwargs, want in cases:
         got = dmp_rollout(doc, **kwargs)
         for g, w in zip(got, want):
@@ -388,17 +440,20 @@ def test_a_failed_dmp_file_takes_the_trajectory_with_it(loose, tmp_path, monkeyp
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("args, words", [
-    (["--seed", "5"], ["--init/--seed", "'planner/5'", "a seed of [0]"]),
-    (["--init", "random"], ["--init/--seed", "'random/0'", "an init of ['planner']"]),
-    (["--iteration", "9"], ["--iteration", "9", "an iteration in 0..1"]),
-    (["--format", "xml"], ["--format", "'xml'", "'bag', 'mcap', 'csv', 'json'"]),
-    (["--format", "bag", "--out", "p.csv"], ["--out", "p.csv", "ending in .bag"]),
-    (["--format", "mcap", "--out", "p.mcap"], ["--out", "p.mcap", "directory name"]),
-    (["--demo", "--iteration", "1"], ["--iteration", "no --iteration with --demo"]),
-    (["--time-scale", "0.5"], ["--time-scale", "'0.5'", ">= 1 and <= 100"]),
-    (["--time-scale", "fast"], ["--time-scale", "'fast'", ">= 1 and <= 100"]),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--seed", "5"], ["--init/--seed", "'planner/5'", "a seed of [0]"]),
+        (["--init", "random"], ["--init/--seed", "'random/0'", "an init of ['planner']"]),
+        (["--iteration", "9"], ["--iteration", "9", "an iteration in 0..1"]),
+        (["--format", "xml"], ["--format", "'xml'", "'bag', 'mcap', 'csv', 'json'"]),
+        (["--format", "bag", "--out", "p.csv"], ["--out", "p.csv", "ending in .bag"]),
+        (["--format", "mcap", "--out", "p.mcap"], ["--out", "p.mcap", "directory name"]),
+        (["--demo", "--iteration", "1"], ["--iteration", "no --iteration with --demo"]),
+        (["--time-scale", "0.5"], ["--time-scale", "'0.5'", ">= 1 and <= 100"]),
+        (["--time-scale", "fast"], ["--time-scale", "'fast'", ">= 1 and <= 100"]),
+    ],
+)
 def test_bad_arguments_are_one_line_and_write_nothing(run_dir, args, words, tmp_path, capsys):
     full = [run_dir, *args]
     if "--format" not in args:
@@ -428,8 +483,22 @@ def test_an_existing_bag_directory_and_a_missing_checkpoint_are_refused(run_dir,
 
 
 def test_a_directory_that_is_not_a_run_is_one_line_from_the_command(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "planboot.cli", "export", str(tmp_path), "--format", "csv", "--out",
-                        str(tmp_path / "p.csv")], capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "planboot.cli",
+            "export",
+            str(tmp_path),
+            "--format",
+            "csv",
+            "--out",
+            str(tmp_path / "p.csv"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "no config.json" in r.stderr
     assert list(tmp_path.iterdir()) == []

@@ -15,9 +15,8 @@ pytest.importorskip("zmq")
 
 from planboot.errors import PlanbootError  # noqa: E402
 from planboot.experiments.rollouts import idle_return, track  # noqa: E402
-from planboot.robot.interface import (Command, HardwareEffects, RobotEnv, RobotError, SimRobot,  # noqa: E402
-                                      StandInRobot, tracked)
 from planboot.robot.export import JointTrajectory, check_limits  # noqa: E402
+from planboot.robot.interface import Command, HardwareEffects, RobotEnv, RobotError, SimRobot, StandInRobot, tracked  # noqa: E402
 from planboot.robot.network import RemoteRobot, RobotServer, parse_address  # noqa: E402
 from planboot.robot.safety import SafetyLimits, SafetyViolation  # noqa: E402
 from planboot.sim.env import PlanbootEnv  # noqa: E402
@@ -119,8 +118,10 @@ def test_a_stand_ins_noise_is_the_same_for_the_same_command(exact_task, demo_tra
         err = a.q_object - tracked(truth.q_object, HardwareEffects(object_delay=2, object_window=5), None)
         assert 0 < np.std(err) < 0.002  # noise, averaged over 5 samples
         other = robot.execute(Command(yd, y, task.sim.tracking_gain * 0.5))
-        assert not np.array_equal(other.q_object - clean.execute(Command(yd, y, task.sim.tracking_gain * 0.5)).q_object,
-                                  a.q_object - truth.q_object)
+        assert not np.array_equal(
+            other.q_object - clean.execute(Command(yd, y, task.sim.tracking_gain * 0.5)).q_object,
+            a.q_object - truth.q_object,
+        )
     finally:
         robot.close()
         clean.close()
@@ -160,7 +161,9 @@ def test_a_command_that_breaks_a_limit_is_not_sent(task, limit, caplog):
     elif limit == "acceleration":
         yd = yd.copy()
         yd[60:, j] += 0.5  # a step of 0.5 rad/s in one 1/60 s step: about 30 rad/s²
-        expect = "acceleration 29.7595 rad/s² at t = 1.000 s exceeds its limit 10.0000 rad/s² ([safety] acceleration_limits)"
+        expect = (
+            "acceleration 29.7595 rad/s² at t = 1.000 s exceeds its limit 10.0000 rad/s² ([safety] acceleration_limits)"
+        )
     else:
         task = load_task("drawer", ["safety.workspace_min=[-2,-2,0]", "safety.workspace_max=[2,2,0.6]"])
         expect = "the end effector's z"
@@ -170,8 +173,10 @@ def test_a_command_that_breaks_a_limit_is_not_sent(task, limit, caplog):
         with caplog.at_level("WARNING", logger="planboot"):
             tr = track(env, y, yd, task.sim.tracking_gain)
         if limit == "workspace":  # the iiwa's flange at home is 0.645 m up: a 0.6 m ceiling is broken from t = 0
-            assert ("z 0.6451 m at t = 0.000 s is outside the workspace box (workspace_max z = 0.6000 m, [safety])"
-                    in tr.fault)
+            assert (
+                "z 0.6451 m at t = 0.000 s is outside the workspace box (workspace_max z = 0.6000 m, [safety])"
+                in tr.fault
+            )
         assert expect in tr.fault, tr.fault
         assert robot.sent == 0 and env.stats.refused == 1
         assert np.all(tr.rewards == env.idle_reward) and tr.n_valid == 0  # scored as doing nothing
@@ -204,9 +209,11 @@ def test_one_check_finds_every_violation_and_both_callers_report_from_it(task):
     i, j = v.step, v.joint
     assert (v.name, v.time, v.value, v.limit) == (limits.joint_names[j], times[i], fast[i, j], limits.velocity[j])
     assert v.ratio == pytest.approx(ratio[i, j], rel=1e-15) and v.excess == pytest.approx(abs(fast[i, j]) - v.limit)
-    for kind, change in (("position", lambda y, v: (y + np.r_[0, 0, 0, 3.0, 0, 0, 0], v)),
-                         ("velocity", lambda y, v: (y, v * 20)),
-                         ("acceleration", lambda y, v: (y, v + np.where(np.arange(len(v)) >= 60, 0.5, 0.0)[:, None]))):
+    for kind, change in (
+        ("position", lambda y, v: (y + np.r_[0, 0, 0, 3.0, 0, 0, 0], v)),
+        ("velocity", lambda y, v: (y, v * 20)),
+        ("acceleration", lambda y, v: (y, v + np.where(np.arange(len(v)) >= 60, 0.5, 0.0)[:, None])),
+    ):
         y2, v2 = change(y, yd)
         found = limits.violations(v2, y2)
         assert found and found[0].kind == kind and kind in str(found[0]), (kind, found[:1])
@@ -220,12 +227,16 @@ def test_one_check_finds_every_violation_and_both_callers_report_from_it(task):
     nan[7, 2] = np.nan
     first = limits.violations(nan, y)[0]
     assert (first.kind, first.step, first.joint) == ("finite", 7, 2) and str(first) == (
-        f"safety: joint 2 ({limits.joint_names[2]}) has a non-finite command at t = {7 * task.control_dt:.3f} s")
+        f"safety: joint 2 ({limits.joint_names[2]}) has a non-finite command at t = {7 * task.control_dt:.3f} s"
+    )
     with pytest.raises(SafetyViolation, match=r"export: safety: joint 2 .* has a non-finite command"):
         check_limits(JointTrajectory(limits.joint_names, times, y, nan), limits)
     # joint 3 made continuous (0, 0 bounds): a position far from 0 is no violation in either
-    free = dataclasses.replace(limits, lower=np.where(np.arange(7) == 3, 0.0, limits.lower),
-                               upper=np.where(np.arange(7) == 3, 0.0, limits.upper))
+    free = dataclasses.replace(
+        limits,
+        lower=np.where(np.arange(7) == 3, 0.0, limits.lower),
+        upper=np.where(np.arange(7) == 3, 0.0, limits.upper),
+    )
     y3 = y + np.r_[0, 0, 0, 3.0, 0, 0, 0]
     assert limits.violations(yd, y3) and free.violations(yd, y3) == []
     check_limits(JointTrajectory(limits.joint_names, times, y3, yd), free)
@@ -252,8 +263,11 @@ def test_the_safety_limits_come_from_the_task_file(task):
     with pytest.raises(PlanbootError, match="safety.margin: got -1.0"):
         load_task("drawer", ["safety.margin=-1"])
     # the one shape check: limits built in code are checked as the task's are
-    with pytest.raises(PlanbootError, match=r"safety.acceleration_limits: got \[1.0, 2.0\]; expected 7 numbers, one "
-                       r"per arm joint \(lbr_iiwa_joint_1, "):
+    with pytest.raises(
+        PlanbootError,
+        match=r"safety.acceleration_limits: got \[1.0, 2.0\]; expected 7 numbers, one "
+        r"per arm joint \(lbr_iiwa_joint_1, ",
+    ):
         dataclasses.replace(s, acceleration=[1, 2])
     assert dataclasses.replace(s, velocity=[1] * 7).velocity.dtype == float
 
@@ -328,8 +342,10 @@ def test_an_unreachable_robot_is_one_line():
     try:
         with pytest.raises(RobotError) as e:
             remote.info()
-        assert str(e.value) == ("robot tcp://127.0.0.1:9: no reply to 'info' after 2 attempts of 0.2 s each; "
-                                "expected a planboot robot-server there (is it running?)")
+        assert str(e.value) == (
+            "robot tcp://127.0.0.1:9: no reply to 'info' after 2 attempts of 0.2 s each; "
+            "expected a planboot robot-server there (is it running?)"
+        )
     finally:
         remote.close()
 
@@ -343,8 +359,9 @@ def test_a_robot_serving_another_task_is_refused(task):
         serving.close()
 
 
-@pytest.mark.parametrize("text", ["http://h:1", "tcp://h", "tcp://h:1/x", "tcp://h:1?timeout=0", "tcp://h:1?x=1",
-                                  "tcp://h:99999"])
+@pytest.mark.parametrize(
+    "text", ["http://h:1", "tcp://h", "tcp://h:1/x", "tcp://h:1?timeout=0", "tcp://h:1?x=1", "tcp://h:99999"]
+)
 def test_bad_addresses_name_the_option(text):
     with pytest.raises(PlanbootError, match=r"^--robot: got .*; expected tcp://HOST:PORT"):
         parse_address(text)
@@ -360,7 +377,9 @@ def test_the_server_checks_the_safety_limits_again(task):
         y, yd = smooth_trajectory(task)
         yd = yd.copy()
         yd[120, 3] = 10.0
-        with pytest.raises(RobotError, match=r"refused 'execute': safety: joint 3 \(lbr_iiwa_joint_4\) velocity 10\.0000"):
+        with pytest.raises(
+            RobotError, match=r"refused 'execute': safety: joint 3 \(lbr_iiwa_joint_4\) velocity 10\.0000"
+        ):
             remote.execute(Command(yd, y, task.sim.tracking_gain))
         assert robot.sent == 0
         remote.execute(Command(*smooth_trajectory(task)[::-1], task.sim.tracking_gain))
@@ -413,8 +432,10 @@ def test_a_robots_episode_returns_its_success_judged_on_what_was_measured(task, 
     with PlanbootEnv(task) as env:
         direct = env.run_trajectory(y, yd, k)
     assert direct.success is True
-    for robot, success in ((SimRobot(task), True),
-                           (StandInRobot(task, effects=HardwareEffects(object_delay=task.n_steps + 1)), False)):
+    for robot, success in (
+        (SimRobot(task), True),
+        (StandInRobot(task, effects=HardwareEffects(object_delay=task.n_steps + 1)), False),
+    ):
         robot_env = RobotEnv(robot, task)
         try:
             assert isinstance(robot_env, EpisodicEnv)

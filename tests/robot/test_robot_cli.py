@@ -25,8 +25,12 @@ def cli(*args, **kw):
 
 def start_server(*args) -> tuple[subprocess.Popen, str]:
     """A robot-server on a free port; returns it and its endpoint (from its first line)."""
-    proc = subprocess.Popen([sys.executable, "-m", "planboot.cli", "robot-server", "drawer", "--port", "0", *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "planboot.cli", "robot-server", "drawer", "--port", "0", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     line = proc.stdout.readline()
     assert line.startswith("robot-server: serving drawer (bullet) on tcp://127.0.0.1:"), line + proc.stderr.read()
     return proc, line.split(" on ")[1].split(";")[0]
@@ -37,8 +41,12 @@ def serve_again(port: str) -> subprocess.Popen:
     that found the port not yet free exits, and is started again)."""
     errors = []
     for _ in range(20):
-        proc = subprocess.Popen([sys.executable, "-m", "planboot.cli", "robot-server", "drawer", "--port", port],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "planboot.cli", "robot-server", "drawer", "--port", port],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         if proc.stdout.readline().startswith("robot-server: serving drawer"):
             return proc
         errors.append(proc.communicate(timeout=20)[1])
@@ -100,9 +108,23 @@ def test_a_server_killed_mid_run_costs_retries_not_numbers(tmp_path, in_process)
     server, endpoint = start_server("--reset-time", "0.3")
     port = endpoint.rsplit(":", 1)[1]
     out = tmp_path / "run"
-    client = subprocess.Popen([sys.executable, "-m", "planboot.cli", "run", "drawer", *RUN, "--robot",
-                               f"{endpoint}?timeout=1&retries=30", "--out", str(out)],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    client = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "planboot.cli",
+            "run",
+            "drawer",
+            *RUN,
+            "--robot",
+            f"{endpoint}?timeout=1&retries=30",
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         # after planning, R_idle has run: the line is printed before its reply is sent, so the kill
         # loses that reply or the next episode's request (the client has episodes left either way)

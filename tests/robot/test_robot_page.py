@@ -77,8 +77,9 @@ def test_every_command_of_the_page_runs_in_order(tmp_path):
     try:
         for command in commands:
             if command.endswith("&"):
-                proc = subprocess.Popen(argv(command[:-1], port), cwd=tmp_path, stdout=subprocess.PIPE,
-                                        stderr=subprocess.PIPE, text=True)
+                proc = subprocess.Popen(
+                    argv(command[:-1], port), cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+                )
                 assert "serving microwave" in proc.stdout.readline(), proc.stderr.read()
                 servers.append(proc)
                 continue
@@ -104,8 +105,12 @@ def test_every_command_of_the_page_runs_in_order(tmp_path):
     assert (tmp_path / "policy.json.dmp.json").is_file() and (tmp_path / "demo_trajectory").is_dir()
     # the refusal the page shows is what the unscaled export says
     shown = re.search(r"```text\n(planboot: error: export: .*?)\n```", PAGE.read_text()).group(1)
-    r = subprocess.run(argv("planboot export compare --seed 0 --format json --out unscaled.json", port), cwd=tmp_path,
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        argv("planboot export compare --seed 0 --format json --out unscaled.json", port),
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2 and not (tmp_path / "unscaled.json").exists()
     assert_same_message(r.stderr.strip(), shown)
     # 6: learning through the network (a noisy tracker), recorded as such

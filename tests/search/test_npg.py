@@ -496,8 +496,10 @@ def test_dapg_with_lam0_zero_is_exactly_npg_and_lam0_positive_differs():
     def run(cls, cfg):
         pol = make_policy(3)
         gen = tg(4)
-        algo = NPG(pol, cfg, value_generator=gen) if cls is NPG else DAPG(
-            pol, demo_obs, demo_acts, cfg, value_generator=gen
+        algo = (
+            NPG(pol, cfg, value_generator=gen)
+            if cls is NPG
+            else DAPG(pol, demo_obs, demo_acts, cfg, value_generator=gen)
         )
         nll0 = float(-pol.log_prob(demo_obs, demo_acts).detach().mean())
         stats = [algo.update(paths) for paths in batches]
@@ -557,9 +559,7 @@ def system_rollouts(act_fn, system, n, rng):
         s = s @ A.T + a @ B.T + 0.01 * rng.normal(size=s.shape)
     O, U, R = np.stack(O, 1), np.stack(U, 1), np.stack(R, 1)
     tf = np.arange(SYS_T) / SYS_T
-    return [
-        {"observations": O[i], "actions": U[i], "rewards": R[i], "t_frac": tf} for i in range(n)
-    ]
+    return [{"observations": O[i], "actions": U[i], "rewards": R[i], "t_frac": tf} for i in range(n)]
 
 
 class _MeasuringDAPG(DAPG):
@@ -640,8 +640,7 @@ def test_one_short_trajectory_leaves_every_parameter_finite(T):
             stats = search.update(paths)
             assert math.isfinite(stats["kl"]) and math.isfinite(stats["alpha"])
         assert torch.all(torch.isfinite(pol.get_flat_params())), make
-        assert all(torch.all(torch.isfinite(t)) for t in search.state_dict().values()
-                   if t.is_floating_point()), make
+        assert all(torch.all(torch.isfinite(t)) for t in search.state_dict().values() if t.is_floating_point()), make
         # and the policy still acts
         assert np.all(np.isfinite(pol.mean_action(np.zeros(OBS))))
 

@@ -122,9 +122,7 @@ def test_collapse_identity_matches_explicit_per_time_step_updates():
     np.testing.assert_allclose(opt.block_covariance("shape"), cov_avg[:4, :4], rtol=0, atol=1e-12)
     # total-cost block: the update of step 0 only (PI^BB)
     np.testing.assert_allclose(opt.mean[4:], mean_steps[0, 4:], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(
-        opt.block_covariance("goal"), cov_steps[0, 4:, 4:], rtol=0, atol=1e-12
-    )
+    np.testing.assert_allclose(opt.block_covariance("goal"), cov_steps[0, 4:, 4:], rtol=0, atol=1e-12)
     # and the pure function agrees too
     m, c = update_gaussian(x, rollout_weights(p, True), mean)
     np.testing.assert_allclose(m, mean_avg, rtol=0, atol=1e-12)
@@ -227,8 +225,9 @@ def test_covariance_grows_where_the_landscape_needs_it():
     sigma0 = 0.01
 
     def run(seed, ceiling):
-        o = PI2CMA(np.zeros(P), np.eye(P) * sigma0**2, one_block(),
-                   PI2CMAConfig(n_rollouts=K, covariance_ceiling=ceiling))
+        o = PI2CMA(
+            np.zeros(P), np.eye(P) * sigma0**2, one_block(), PI2CMAConfig(n_rollouts=K, covariance_ceiling=ceiling)
+        )
         rng = np.random.default_rng(seed)
         grown = 0.0
         for _ in range(30):
@@ -305,8 +304,7 @@ def test_nan_and_inf_costs_get_near_zero_weight():
 def test_zero_variance_blocks_are_frozen():
     mean = np.arange(6.0)
     cov = [np.eye(3), np.zeros((2, 2)), np.zeros((1, 1))]
-    blocks = [Block("w", slice(0, 3), True), Block("goal", slice(3, 5), False),
-              Block("tau", slice(5, 6), False)]
+    blocks = [Block("w", slice(0, 3), True), Block("goal", slice(3, 5), False), Block("tau", slice(5, 6), False)]
     opt = PI2CMA(mean, cov, blocks)
     rng = np.random.default_rng(0)
     for _ in range(5):
@@ -435,6 +433,7 @@ def test_constructor_validation():
 
 def test_via_point_task_on_a_dmp():
     from planboot.policies.dmp import DMP, DMPConfig
+
     dmp = DMP.zeros(np.zeros(2), np.ones(2), 1.0, DMPConfig(n_basis=10))
     dt, n_steps, i_via = 0.01, 100, 50  # y(t = 0.5 s) is sample 50
     via = np.array([0.2, 0.8])

@@ -205,7 +205,9 @@ def test_sim_bullet_joint_erp_is_read_and_the_old_key_is_an_alias(tmp_path, capl
     assert load_task("drawer").sim.bullet.joint_erp == 0.2  # Bullet's default
     new = load_task(_microwave_text(tmp_path, "joint_erp = 0.01", "joint_erp = 0.2"))
     assert new.sim.bullet.joint_erp == 0.2
-    assert _slam(new, 5.0) > 0.5 and abs(_slam(load_task("microwave"), 5.0)) < 0.02  # the engine uses it: Bullet's default ERP throws the door back open
+    assert (
+        _slam(new, 5.0) > 0.5 and abs(_slam(load_task("microwave"), 5.0)) < 0.02
+    )  # the engine uses it: Bullet's default ERP throws the door back open
     with caplog.at_level(logging.WARNING, logger="planboot"):
         old = load_task(_microwave_text(tmp_path, "[sim.bullet]\njoint_erp = 0.01", "joint_erp = 0.05"))
     assert old.sim.bullet.joint_erp == 0.05
@@ -245,10 +247,12 @@ def test_a_task_with_local_paths_loads_without_pybullet_data(tmp_path):
     text = text.replace('urdf = "kuka_iiwa/model.urdf"', f'urdf = "{data}/kuka_iiwa/model.urdf"')
     path = tmp_path / "local.toml"
     path.write_text(text)
-    code = ("import sys; sys.modules['pybullet_data'] = None; sys.modules['pybullet'] = None\n"
-            "from planboot.tasks.spec import load_task\n"
-            f"t = load_task({str(path)!r})\n"
-            "assert t.sim.engine == 'bullet' and 'torch' not in sys.modules\n"
-            "print('ok')")
+    code = (
+        "import sys; sys.modules['pybullet_data'] = None; sys.modules['pybullet'] = None\n"
+        "from planboot.tasks.spec import load_task\n"
+        f"t = load_task({str(path)!r})\n"
+        "assert t.sim.engine == 'bullet' and 'torch' not in sys.modules\n"
+        "print('ok')"
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr

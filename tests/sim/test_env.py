@@ -12,8 +12,8 @@ import pybullet as pb
 import pytest
 
 import planboot  # noqa: F401  (registers the envs)
-from planboot.sim.env import PlanbootEnv, task_reward
 from planboot.sim.bullet import World
+from planboot.sim.env import PlanbootEnv, task_reward
 from planboot.tasks.spec import TASK_DIR, load_task
 
 DRAWER_TOML = TASK_DIR / "drawer.toml"
@@ -103,8 +103,9 @@ def test_register_is_idempotent():
 def test_task_reward_vectorised():
     q = np.array([0.0, 0.1, 0.25])
     a = np.array([[0.0, 0.0], [1.0, 2.0], [3.0, 0.0]])
-    np.testing.assert_allclose(task_reward(q, a, 0.25, 60.0, 0.001),
-                               [-3.75, -60 * 0.0225 - 0.005, -0.009], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        task_reward(q, a, 0.25, 60.0, 0.001), [-3.75, -60 * 0.0225 - 0.005, -0.009], rtol=0, atol=1e-12
+    )
 
 
 # ------------------------------------------------------------------ reward
@@ -278,8 +279,9 @@ def _push(w: World, force_x: float, steps: int) -> float:
     drawer = w.object_links["drawer"]
     for _ in range(steps):
         pos, _ = w.link_pose(w.object, drawer)
-        pb.applyExternalForce(w.object, drawer, [force_x, 0.0, 0.0], pos.tolist(), pb.WORLD_FRAME,
-                              physicsClientId=w.client)
+        pb.applyExternalForce(
+            w.object, drawer, [force_x, 0.0, 0.0], pos.tolist(), pb.WORLD_FRAME, physicsClientId=w.client
+        )
         w.step()
     return w.object_q()
 
@@ -323,8 +325,13 @@ def test_link_pose_of_base_is_urdf_frame(drawer_world):
 
 def test_link_pose_of_shifted_rotated_robot_base(tmp_path):
     # the robot's base link_0 has an offset inertial origin too; place it shifted and yawed
-    path = _tmp_task(tmp_path, ("base_position = [0.0, 0.0, 0.0]\nbase_rpy = [0.0, 0.0, 0.0]\nhome",
-                                "base_position = [0.1, -0.2, 0.05]\nbase_rpy = [0.0, 0.0, 0.5]\nhome"))
+    path = _tmp_task(
+        tmp_path,
+        (
+            "base_position = [0.0, 0.0, 0.0]\nbase_rpy = [0.0, 0.0, 0.0]\nhome",
+            "base_position = [0.1, -0.2, 0.05]\nbase_rpy = [0.0, 0.0, 0.5]\nhome",
+        ),
+    )
     w = World(load_task(path))
     try:
         pos, quat = w.link_pose(w.robot, -1)

@@ -9,9 +9,9 @@ import pytest
 
 from planboot._bullet import pybullet as p
 from planboot.experiments.learners import make_learner
-from planboot.experiments.rollouts import generator, run_policy, EXPLORATION
-from planboot.sim.env import PlanbootEnv
+from planboot.experiments.rollouts import EXPLORATION, generator, run_policy
 from planboot.sim.bullet import World
+from planboot.sim.env import PlanbootEnv
 from planboot.tasks.spec import load_task
 
 
@@ -25,14 +25,22 @@ def _place_ball(env, position):
     p.resetBasePositionAndOrientation(w.object, position, [0, 0, 0, 1], physicsClientId=w.client)
 
 
-@pytest.mark.parametrize("task_name, corrupt, says", [
-    ("drawer", lambda env: _corrupt_robot(env, float("nan")), "non-finite"),
-    ("drawer", lambda env: _corrupt_robot(env, env.engine.joint_limits()[1][2] + 1.0), "arm joint 2"),
-    ("drawer", lambda env: p.resetJointState(env.engine.object, env.engine.obj.joint, 5.0, 0.0,
-                                             physicsClientId=env.engine.client), "far outside its range"),
-    ("tball", lambda env: _place_ball(env, [0.0, 80.0, 1.0]), "ejected"),
-    ("tball", lambda env: _place_ball(env, [0.75, 0.0, -2.0]), "fell through the floor"),
-])
+@pytest.mark.parametrize(
+    "task_name, corrupt, says",
+    [
+        ("drawer", lambda env: _corrupt_robot(env, float("nan")), "non-finite"),
+        ("drawer", lambda env: _corrupt_robot(env, env.engine.joint_limits()[1][2] + 1.0), "arm joint 2"),
+        (
+            "drawer",
+            lambda env: p.resetJointState(
+                env.engine.object, env.engine.obj.joint, 5.0, 0.0, physicsClientId=env.engine.client
+            ),
+            "far outside its range",
+        ),
+        ("tball", lambda env: _place_ball(env, [0.0, 80.0, 1.0]), "ejected"),
+        ("tball", lambda env: _place_ball(env, [0.75, 0.0, -2.0]), "fell through the floor"),
+    ],
+)
 def test_a_failed_step_ends_the_episode_with_the_idle_reward(task_name, corrupt, says):
     with PlanbootEnv(task_name) as env:
         start, _ = env.reset()
@@ -55,6 +63,7 @@ def test_a_failed_step_ends_the_episode_with_the_idle_reward(task_name, corrupt,
 
 def test_run_policy_scores_the_rest_of_the_horizon_and_logs(caplog):
     with PlanbootEnv("drawer") as env:
+
         def act(obs, i):
             if i == 10:
                 _corrupt_robot(env, float("inf"))
@@ -111,8 +120,7 @@ def test_pi2cma_update_survives_an_exploded_rollout(monkeypatch):
         assert ro.costs[1, 38] != pytest.approx(-env.idle_reward)  # before it: the real cost
         assert np.all(np.isfinite(ro.costs))
         learner.search.tell(thetas, ro.costs)
-        assert all(np.all(np.isfinite(v)) for k, v in learner.search.state_dict().items()
-                   if v.dtype.kind == "f")
+        assert all(np.all(np.isfinite(v)) for k, v in learner.search.state_dict().items() if v.dtype.kind == "f")
         # learning goes on: the next update has no fault and finite parameters
         monkeypatch.undo()
         stats = learner.update(0, "planner", 1)

@@ -22,6 +22,8 @@ from planboot.tasks.spec import load_task
 
 OWN = [i for i, t in ENV_IDS.items() if not t.startswith("kitchen-")]
 KITCHEN = [i for i, t in ENV_IDS.items() if t.startswith("kitchen-")]
+
+
 def _checked(env_id: str, full: bool = True, **kw) -> None:
     """gym.make, then gymnasium's env checker on its unwrapped env (the one it is meant for: gym.make
     adds TimeLimit, OrderEnforcing and PassiveEnvChecker) and SB3's on what gym.make returned, every
@@ -51,8 +53,10 @@ def test_every_shipped_task_is_registered_with_its_horizon():
 
 
 def test_registering_imports_no_simulator():
-    code = ("import sys, gymnasium, planboot; assert 'planboot/KitchenMicrowave-v0' in gymnasium.registry; "
-            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('pybullet', 'mujoco', 'gymnasium_robotics')))")
+    code = (
+        "import sys, gymnasium, planboot; assert 'planboot/KitchenMicrowave-v0' in gymnasium.registry; "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('pybullet', 'mujoco', 'gymnasium_robotics')))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
 
@@ -80,8 +84,12 @@ def test_the_normalised_action_is_the_clipped_fraction_of_the_velocity_limit(eng
         obs_raw, _ = raw.reset(seed=0)
         assert obs.dtype == np.float32 and np.array_equal(obs, obs_raw.astype(np.float32))
         mixed = np.array([-3.0, -1.0, -0.5, 0.0, 0.25, 1.0, 2.0])
-        for a, rad_s in [(np.ones(7), lim), (np.full(7, 2.0), lim), (-np.ones(7), -lim),
-                         (mixed, np.clip(mixed, -1, 1) * lim)]:
+        for a, rad_s in [
+            (np.ones(7), lim),
+            (np.full(7, 2.0), lim),
+            (-np.ones(7), -lim),
+            (mixed, np.clip(mixed, -1, 1) * lim),
+        ]:
             for _ in range(3):
                 obs, r, term, trunc, info = std.step(a.astype(np.float32))
                 obs_raw, r_raw, term_raw, trunc_raw, _ = raw.step(rad_s)

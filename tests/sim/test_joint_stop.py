@@ -26,7 +26,7 @@ def slam(task, speed):
 def test_slammed_door_stays_shut(speed):
     q = slam(load_task("microwave"), speed)
     assert q.min() > -0.05  # the limit holds
-    assert q[np.argmin(q):].max() < 0.02  # and the door does not rebound
+    assert q[np.argmin(q) :].max() < 0.02  # and the door does not rebound
     assert abs(q[-1]) < 0.02
 
 

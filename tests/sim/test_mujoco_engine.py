@@ -15,17 +15,19 @@ import planboot.sim.mujoco  # noqa: F401  (imports mujoco with its headless GL b
 
 pytest.importorskip("mujoco")
 
+from planboot.errors import TaskError  # noqa: E402
 from planboot.planning.demos import initial_mp_demos  # noqa: E402
 from planboot.sim.engine import Engine  # noqa: E402
 from planboot.sim.mujoco import MujocoEngine, gl  # noqa: E402
 from planboot.tasks.spec import load_task  # noqa: E402
-from planboot.errors import TaskError  # noqa: E402
 
 HOME = np.array([0.0, 0.496, 0.0, -1.083, 0.0, 1.563, 0.0])  # drawer.toml: the arm out, flange down
 
 
 def with_sim(task, **mujoco):
-    return dataclasses.replace(task, sim=dataclasses.replace(task.sim, mujoco=dataclasses.replace(task.sim.mujoco, **mujoco)))
+    return dataclasses.replace(
+        task, sim=dataclasses.replace(task.sim, mujoco=dataclasses.replace(task.sim.mujoco, **mujoco))
+    )
 
 
 def with_effort(task, effort):
@@ -74,8 +76,9 @@ def test_engine_satisfies_the_protocol(engine, drawer):
     assert isinstance(engine, Engine)
     assert engine.task is drawer and engine.n_joints == 7
     lower, upper = engine.joint_limits()
-    np.testing.assert_allclose(upper, [2.96705972839, 2.09439510239, 2.96705972839, 2.09439510239,
-                                       2.96705972839, 2.09439510239, 3.05432619099])
+    np.testing.assert_allclose(
+        upper, [2.96705972839, 2.09439510239, 2.96705972839, 2.09439510239, 2.96705972839, 2.09439510239, 3.05432619099]
+    )
     np.testing.assert_allclose(lower, -upper)
     assert engine.object_sane_range() == pytest.approx((-0.3, 0.6))  # [0, 0.3] widened by its length
     assert engine.object_left_rest() is None and engine.object_escaped() is None
@@ -261,8 +264,9 @@ goal = 0.0
 """
 
 
-@pytest.mark.parametrize("urdf, ee, n, held", [("franka_panda/panda.urdf", "panda_hand", 7, 2),
-                                                ("xarm/xarm6_robot.urdf", "link6", 6, 0)])
+@pytest.mark.parametrize(
+    "urdf, ee, n, held", [("franka_panda/panda.urdf", "panda_hand", 7, 2), ("xarm/xarm6_robot.urdf", "link6", 6, 0)]
+)
 def test_other_arms_from_a_task_file(tmp_path, urdf, ee, n, held):
     """The Panda's fingers are held where they are; the xArm6's URDF inertia, which MuJoCo refuses as
     it is, is balanced."""
@@ -286,7 +290,8 @@ def test_other_arms_from_a_task_file(tmp_path, urdf, ee, n, held):
 
 def test_unknown_collision_kind_is_a_task_error(tmp_path):
     text = (load_task("drawer").path.read_text() + '\n[sim.mujoco]\ncollision = "hull"\n').replace(
-        'urdf = "assets/drawer.urdf"', f'urdf = "{load_task("drawer").path.parent / "assets/drawer.urdf"}"')
+        'urdf = "assets/drawer.urdf"', f'urdf = "{load_task("drawer").path.parent / "assets/drawer.urdf"}"'
+    )
     path = tmp_path / "t.toml"
     path.write_text(text)
     with pytest.raises(TaskError, match="sim.mujoco.collision"):
@@ -303,11 +308,13 @@ def test_camera_image_is_a_non_blank_rgb_image(engine):
 
 
 def test_no_renderer_is_one_line_naming_the_fix():
-    code = ("import os; os.environ['MUJOCO_GL'] = 'disable'\n"
-            "from planboot.sim.mujoco import MujocoEngine\n"
-            "from planboot.tasks.spec import load_task\n"
-            "e = MujocoEngine(load_task('drawer'))\n"
-            "try:\n    e.camera_image()\nexcept Exception as x:\n    print(type(x).__name__, '|', x)\n")
+    code = (
+        "import os; os.environ['MUJOCO_GL'] = 'disable'\n"
+        "from planboot.sim.mujoco import MujocoEngine\n"
+        "from planboot.tasks.spec import load_task\n"
+        "e = MujocoEngine(load_task('drawer'))\n"
+        "try:\n    e.camera_image()\nexcept Exception as x:\n    print(type(x).__name__, '|', x)\n"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120).stdout
     assert out.startswith("MujocoUnavailable |") and "libosmesa6" in out and len(out.strip().splitlines()) == 1
 
@@ -320,17 +327,21 @@ def _in_a_fresh_process(code: str, **env: str | None) -> str:
     return out.stdout.strip().splitlines()[-1]
 
 
-_ENVIRON = ("import os\n"
-            "def gl_vars():\n"
-            "    return {k: os.environ.get(k) for k in ('MUJOCO_GL', 'PYOPENGL_PLATFORM')}\n"
-            "before = gl_vars()\n")
+_ENVIRON = (
+    "import os\n"
+    "def gl_vars():\n"
+    "    return {k: os.environ.get(k) for k in ('MUJOCO_GL', 'PYOPENGL_PLATFORM')}\n"
+    "before = gl_vars()\n"
+)
 
 
 def test_importing_the_engine_leaves_a_users_gl_choice_and_the_environment_as_they_were():
-    code = _ENVIRON + ("import planboot.sim.mujoco\n"
-                       "from planboot.sim.mujoco import gl\n"
-                       "import sys\n"
-                       "print(before == gl_vars(), before['MUJOCO_GL'], gl.BACKEND, 'mujoco' in sys.modules)\n")
+    code = _ENVIRON + (
+        "import planboot.sim.mujoco\n"
+        "from planboot.sim.mujoco import gl\n"
+        "import sys\n"
+        "print(before == gl_vars(), before['MUJOCO_GL'], gl.BACKEND, 'mujoco' in sys.modules)\n"
+    )
     assert _in_a_fresh_process(code, MUJOCO_GL="egl") == "True egl egl True"
     assert _in_a_fresh_process(code, MUJOCO_GL="disable") == "True disable disable True"
 
@@ -338,12 +349,14 @@ def test_importing_the_engine_leaves_a_users_gl_choice_and_the_environment_as_th
 def test_the_headless_back_end_is_set_for_mujocos_import_only_and_renders():
     """With MUJOCO_GL unset, planboot imports mujoco with OSMesa (or EGL) and puts os.environ back:
     the image still renders, and a child process sees the user's environment."""
-    code = _ENVIRON + ("from planboot.sim.mujoco import MujocoEngine, gl\n"
-                       "from planboot.tasks.spec import load_task\n"
-                       "e = MujocoEngine(load_task('drawer'))\n"
-                       "img = e.camera_image(width=80, height=60)\n"
-                       "e.close()\n"
-                       "print(before == gl_vars(), before['MUJOCO_GL'], gl.BACKEND, img.std() > 10)\n")
+    code = _ENVIRON + (
+        "from planboot.sim.mujoco import MujocoEngine, gl\n"
+        "from planboot.tasks.spec import load_task\n"
+        "e = MujocoEngine(load_task('drawer'))\n"
+        "img = e.camera_image(width=80, height=60)\n"
+        "e.close()\n"
+        "print(before == gl_vars(), before['MUJOCO_GL'], gl.BACKEND, img.std() > 10)\n"
+    )
     chosen = "osmesa" if gl._library("OSMesa") else "egl" if gl._library("EGL") else None
     if chosen is None:
         pytest.skip("no OSMesa or EGL library to render with")

@@ -20,18 +20,20 @@ import sys
 from pathlib import Path
 
 import pytest
+from cpu_kind import numpy_avx512, openblas_core
 
 from planboot.experiments.runner import make_experiment, run_experiment
 from planboot.tasks.spec import load_task
-
-from cpu_kind import numpy_avx512, openblas_core
 
 REFERENCE = Path(__file__).resolve().parents[1] / "data" / "reference_rows"
 
 
 # (numpy's loops on AVX-512, OpenBLAS's kernel set) -> the reference rows written on that kind
-KINDS = {(True, "SkylakeX"): REFERENCE, (False, "Haswell"): REFERENCE / "avx2",
-         (True, "Haswell"): REFERENCE / "avx512-openblas-haswell"}
+KINDS = {
+    (True, "SkylakeX"): REFERENCE,
+    (False, "Haswell"): REFERENCE / "avx2",
+    (True, "Haswell"): REFERENCE / "avx512-openblas-haswell",
+}
 
 
 def reference_dir() -> Path:
@@ -60,8 +62,9 @@ def test_rows_equal_the_branch_point_rows(name, tmp_path):
         assert got == ref
         return
     rows, refs = [list(csv.DictReader(io.StringIO(t))) for t in (got, ref)]
-    assert [(r["init"], r["seed"], r["iteration"], r["episodes"], r["success"]) for r in rows] == \
-           [(r["init"], r["seed"], r["iteration"], r["episodes"], r["success"]) for r in refs]
+    assert [(r["init"], r["seed"], r["iteration"], r["episodes"], r["success"]) for r in rows] == [
+        (r["init"], r["seed"], r["iteration"], r["episodes"], r["success"]) for r in refs
+    ]
     for r, q in zip(rows, refs):
         assert float(r["return"]) == pytest.approx(float(q["return"]), rel=1e-6)
         assert float(r["normalized_return"]) == pytest.approx(float(q["normalized_return"]), abs=1e-5)
@@ -78,12 +81,14 @@ def test_reference_dir_follows_the_cpu(monkeypatch):
         return {f"f{i}": {"float64": {"current": t, "available": [t]}} for i, t in enumerate(targets)}
 
     here = sys.modules[__name__]
-    for targets, core, want in [(("X86_V3", "X86_V4"), "SkylakeX", REFERENCE),
-                                (("X86_V3", "AVX512_SKX"), "SkylakeX", REFERENCE),
-                                (("X86_V3", "X86_V4"), "Haswell", REFERENCE / "avx512-openblas-haswell"),
-                                (("X86_V3", "X86_V2"), "Haswell", REFERENCE / "avx2"),
-                                ((), "Haswell", REFERENCE / "avx2")]:
-        monkeypatch.setattr(introspect, "opt_func_info", lambda *a, _r=report(*targets), **k: _r)
+    for targets, core, want in [
+        (("X86_V3", "X86_V4"), "SkylakeX", REFERENCE),
+        (("X86_V3", "AVX512_SKX"), "SkylakeX", REFERENCE),
+        (("X86_V3", "X86_V4"), "Haswell", REFERENCE / "avx512-openblas-haswell"),
+        (("X86_V3", "X86_V2"), "Haswell", REFERENCE / "avx2"),
+        ((), "Haswell", REFERENCE / "avx2"),
+    ]:
+        monkeypatch.setattr(introspect, "opt_func_info", lambda *a, _r=report(*targets), **k: _r)  # noqa: B008
         monkeypatch.setattr(here, "openblas_core", lambda _c=core: _c)
         assert reference_dir() == want, (targets, core)
     monkeypatch.undo()

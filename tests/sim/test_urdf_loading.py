@@ -8,7 +8,8 @@ import logging
 import pytest
 
 import planboot._bullet as bullet
-from planboot._bullet import bullet_messages, load_urdf, pybullet as pb
+from planboot._bullet import bullet_messages, load_urdf
+from planboot._bullet import pybullet as pb
 from planboot.kinematics.urdf import with_massless_frames
 
 BODY = '<inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1"/></inertial>'
@@ -24,8 +25,10 @@ DOOR = f"""<?xml version="1.0"?>
   <link name="knob"/>
 </robot>
 """
-GRASP = '<joint name="grasp_mount" type="fixed"><parent link="leaf"/><child link="handle_grasp"/>' \
-        '<origin xyz="0.35 -0.05 0"/></joint><link name="handle_grasp"/>'
+GRASP = (
+    '<joint name="grasp_mount" type="fixed"><parent link="leaf"/><child link="handle_grasp"/>'
+    '<origin xyz="0.35 -0.05 0"/></joint><link name="handle_grasp"/>'
+)
 
 
 @pytest.fixture
@@ -48,8 +51,10 @@ def _fresh_warnings(monkeypatch):
 
 
 def _links(client, body):
-    return {pb.getJointInfo(body, j, physicsClientId=client)[12].decode(): j
-            for j in range(pb.getNumJoints(body, physicsClientId=client))}
+    return {
+        pb.getJointInfo(body, j, physicsClientId=client)[12].decode(): j
+        for j in range(pb.getNumJoints(body, physicsClientId=client))
+    }
 
 
 def test_a_frame_link_is_massless_and_a_movable_link_without_inertial_is_named(door, client, capfd, caplog):
@@ -107,10 +112,12 @@ def test_with_massless_frames_leaves_a_complete_urdf_alone_and_keeps_meshes_find
 
 
 def test_bullet_messages_pairs_a_warning_with_its_link_and_keeps_the_rest_one_line():
-    text = ("b3Warning[examples/Importers/ImportURDFDemo/BulletUrdfImporter.cpp,126]:\nNo inertial data for link, "
-            "using mass=1, localinertiadiagonal = 1,1,1, identity local inertial frame"
-            "b3Warning[examples/Importers/ImportURDFDemo/BulletUrdfImporter.cpp,126]:\nknob"
-            "b3Printf: something else\nwith a second line")
+    text = (
+        "b3Warning[examples/Importers/ImportURDFDemo/BulletUrdfImporter.cpp,126]:\nNo inertial data for link, "
+        "using mass=1, localinertiadiagonal = 1,1,1, identity local inertial frame"
+        "b3Warning[examples/Importers/ImportURDFDemo/BulletUrdfImporter.cpp,126]:\nknob"
+        "b3Printf: something else\nwith a second line"
+    )
     lines = bullet_messages(text, "/some/where/door.urdf")
     assert len(lines) == 2
     assert "door.urdf link 'knob'" in lines[0] and "1 kg" in lines[0]
@@ -122,8 +129,10 @@ def test_a_urdf_pybullet_refuses_is_still_one_task_error(tmp_path, client):
     from planboot.errors import TaskError
 
     bad = tmp_path / "bad.urdf"
-    bad.write_text("<robot name='x'><link name='a'><visual><geometry><mesh filename='none.obj'/></geometry>"
-                   "</visual></link></robot>")
+    bad.write_text(
+        "<robot name='x'><link name='a'><visual><geometry><mesh filename='none.obj'/></geometry>"
+        "</visual></link></robot>"
+    )
     with pytest.raises(TaskError) as err:
         load_urdf(bad, key="object.urdf", useFixedBase=True, physicsClientId=client)
     assert "object.urdf" in str(err.value) and "\n" not in str(err.value)

@@ -4,12 +4,11 @@ the suite's scene, the demos executed in the suite's env, and its own success bo
 import dataclasses
 import json
 
-import planboot.sim.mujoco  # noqa: F401  (headless GL back end, before mujoco is imported)
-
 import mujoco
 import numpy as np
 import pytest
 
+import planboot.sim.mujoco  # noqa: F401  (headless GL back end, before mujoco is imported)
 from planboot import suites
 from planboot.errors import TaskError
 from planboot.kinematics.object_model import ObjectModel
@@ -54,21 +53,35 @@ def test_the_kitchen_tasks_are_built_in_and_take_the_suites_robot_and_rates():
         assert task_from_dict(d) == t  # the run directory's config.json
 
 
-@pytest.mark.parametrize("edit, words", [
-    (lambda s: s.replace('task = "microwave"', 'task = "oven"'), "suite.task: got 'oven'"),
-    (lambda s: s.replace('joint = "microwave"', 'joint = "microwav"'), "object.joint: got 'microwav'"),
-    (lambda s: s.replace('joint = "microwave"', 'joint = "slide_cabinet"'), "not a joint of suite task 'microwave'"),
-    (lambda s: s.replace('grasp_link = "microhandle_site"', 'grasp_link = "handle"'), "object.grasp_link: got 'handle'"),
-    (lambda s: s.replace('gripper = "reflex"', 'gripper = "grab"'), "suite.gripper: got 'grab'"),
-    (lambda s: s.replace('[robot]', '[robot]\nurdf = "kuka_iiwa/model.urdf"'), "robot.urdf: a kitchen task's"),
-    (lambda s: s.replace('[sim]', '[sim]\nphysics_hz = 500.0'), "sim.physics_hz: a kitchen task's rates"),
-    (lambda s: s.replace('[sim]', '[sim]\nengine = "bullet"'), "sim.engine: got 'bullet'"),
-    (lambda s: s.replace('goal = -0.75', 'goal = -3.0'), "object.goal: got -3.0; expected a value within"),
-    (lambda s: s.replace('env = "FrankaKitchen-v1"', 'env = "FrankaKitchen-v0"'), "suite.env: got 'FrankaKitchen-v0'"),
-    (lambda s: s.replace('grasp_rpy = [-1.5708, -1.5708, 0.0]', 'grasp_rpy = [0.0]'), "suite.grasp_rpy: got [0.0]"),
-    (lambda s: s.replace('[robot]', '[robot]\nhome = [9.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0]'),
-     "robot.home: robot:panda0_joint1 = 9.0 is outside its limits"),
-])
+@pytest.mark.parametrize(
+    "edit, words",
+    [
+        (lambda s: s.replace('task = "microwave"', 'task = "oven"'), "suite.task: got 'oven'"),
+        (lambda s: s.replace('joint = "microwave"', 'joint = "microwav"'), "object.joint: got 'microwav'"),
+        (
+            lambda s: s.replace('joint = "microwave"', 'joint = "slide_cabinet"'),
+            "not a joint of suite task 'microwave'",
+        ),
+        (
+            lambda s: s.replace('grasp_link = "microhandle_site"', 'grasp_link = "handle"'),
+            "object.grasp_link: got 'handle'",
+        ),
+        (lambda s: s.replace('gripper = "reflex"', 'gripper = "grab"'), "suite.gripper: got 'grab'"),
+        (lambda s: s.replace("[robot]", '[robot]\nurdf = "kuka_iiwa/model.urdf"'), "robot.urdf: a kitchen task's"),
+        (lambda s: s.replace("[sim]", "[sim]\nphysics_hz = 500.0"), "sim.physics_hz: a kitchen task's rates"),
+        (lambda s: s.replace("[sim]", '[sim]\nengine = "bullet"'), "sim.engine: got 'bullet'"),
+        (lambda s: s.replace("goal = -0.75", "goal = -3.0"), "object.goal: got -3.0; expected a value within"),
+        (
+            lambda s: s.replace('env = "FrankaKitchen-v1"', 'env = "FrankaKitchen-v0"'),
+            "suite.env: got 'FrankaKitchen-v0'",
+        ),
+        (lambda s: s.replace("grasp_rpy = [-1.5708, -1.5708, 0.0]", "grasp_rpy = [0.0]"), "suite.grasp_rpy: got [0.0]"),
+        (
+            lambda s: s.replace("[robot]", "[robot]\nhome = [9.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0]"),
+            "robot.home: robot:panda0_joint1 = 9.0 is outside its limits",
+        ),
+    ],
+)
 def test_bad_kitchen_keys_are_named(tmp_path, edit, words):
     text = builtin_tasks()["kitchen-microwave"].read_text()
     bad = edit(text)
@@ -184,8 +197,7 @@ def test_success_is_the_suites_own_bookkeeping():
 def test_a_tiny_run_learns_from_the_plan_and_random_does_not_move_the_door(tmp_path):
     from planboot.experiments.runner import make_experiment, run_experiment
 
-    exp = make_experiment(load_task("kitchen-slide-cabinet"), ["planner", "random"], seeds=1, iterations=2,
-                          rollouts=4)
+    exp = make_experiment(load_task("kitchen-slide-cabinet"), ["planner", "random"], seeds=1, iterations=2, rollouts=4)
     summary = run_experiment(exp, tmp_path / "run", log=lambda *a: None)["summary"]
     p, r = summary["kitchen-slide-cabinet/planner"], summary["kitchen-slide-cabinet/random"]
     assert p["success_criterion"].startswith("suite: FrankaKitchen-v1's own")
@@ -218,20 +230,23 @@ def test_a_camera_image_of_the_suites_scene(microwave):
 def test_a_kitchen_task_built_the_wrong_way_says_how_in_one_line(microwave):
     """Below the suites, nothing knows the kitchen: planboot's own engines, planner model, object
     kinematics and arm refuse its task, each naming the suite's way (the engine factory, world=)."""
-    for build, words in ((lambda: PlanbootEnv(microwave), "engine=planboot.suites.of(task).make_engine"),
-                         (lambda: PlanbootEnv(microwave, engine="bullet"), "runs in its suite's own env"),
-                         (lambda: make_planner_model(microwave), "world="),
-                         (lambda: arm_joints(microwave), "world="),
-                         (lambda: ObjectModel.from_task(microwave), "planboot.suites.of(task).object_model"),
-                         (lambda: initial_mp_demo(microwave), "world=")):
+    for build, words in (
+        (lambda: PlanbootEnv(microwave), "engine=planboot.suites.of(task).make_engine"),
+        (lambda: PlanbootEnv(microwave, engine="bullet"), "runs in its suite's own env"),
+        (lambda: make_planner_model(microwave), "world="),
+        (lambda: arm_joints(microwave), "world="),
+        (lambda: ObjectModel.from_task(microwave), "planboot.suites.of(task).object_model"),
+        (lambda: initial_mp_demo(microwave), "world="),
+    ):
         with pytest.raises(TaskError) as e:
             build()
         assert words in str(e.value) and "\n" not in str(e.value)
 
 
 def test_the_suites_words_and_reach(microwave):
-    assert SUITE.success_criterion(microwave) == ("suite: FrankaKitchen-v1's own, 'microwave' in "
-                                                  "info['episode_task_completions']")
+    assert SUITE.success_criterion(microwave) == (
+        "suite: FrankaKitchen-v1's own, 'microwave' in info['episode_task_completions']"
+    )
     assert SUITE.source(microwave) == "FrankaKitchen-v1: 'microwave'"
     assert np.allclose(SUITE.object_position(microwave), SUITE.object_model(microwave).fk([0.0])[0][0])
     scene = SUITE.planner_model(microwave)

@@ -23,6 +23,7 @@ SRC = Path(__file__).resolve().parents[2] / "src" / "planboot"
 
 # ------------------------------------------------------------------ a whole suite, in a few lines
 
+
 @dataclasses.dataclass(frozen=True)
 class SlideSettings:
     stiffness: float = 1.0
@@ -89,8 +90,9 @@ class SlideSuite:
         robot = dict(data.get("robot", {}))
         if "urdf" in robot:
             raise TaskError("robot.urdf: a slide task's robot is the suite's; leave it out")
-        robot.update(urdf="", home=[0.0] * 7, velocity_limits=[1.0] * 7, acceleration_limits=[5.0] * 7,
-                     effort_limits=[10.0] * 7)
+        robot.update(
+            urdf="", home=[0.0] * 7, velocity_limits=[1.0] * 7, acceleration_limits=[5.0] * 7, effort_limits=[10.0] * 7
+        )
         data.update(robot=robot, sim={**data.get("sim", {}), "physics_hz": 10.0, "control_hz": 10.0})
         return data
 
@@ -128,8 +130,9 @@ def slide(monkeypatch, tmp_path):
     """The registry line, and nothing else: the suite is then a task file's [suite] name."""
     monkeypatch.setitem(registry._SUITES, "slide", (SlideSuite, None))
     p = tmp_path / "slide.toml"
-    p.write_text('horizon = 1.0\n[suite]\nname = "slide"\nstiffness = 0.5\n[object]\njoint = "slide"\n'
-                 'start = 0.0\ngoal = 1.0\n')
+    p.write_text(
+        'horizon = 1.0\n[suite]\nname = "slide"\nstiffness = 0.5\n[object]\njoint = "slide"\nstart = 0.0\ngoal = 1.0\n'
+    )
     return p
 
 
@@ -152,14 +155,28 @@ def test_a_suite_is_one_class_and_one_registry_line(slide):
     assert success_criterion(t) == "suite: the slide's own, q_O >= 0.4"
 
 
-@pytest.mark.parametrize("edit, words", [
-    (lambda s: s.replace("stiffness = 0.5", "stiffness = 5.0"), "suite.stiffness: got 5.0; expected at most 2"),
-    (lambda s: s.replace("stiffness = 0.5", 'stiffness = "stiff"'), "suite.stiffness: got 'stiff'; expected a number"),
-    (lambda s: s.replace("stiffness = 0.5", "colour = 1"), "suite.colour: unknown key; accepted keys are label, "
-                                                          "stiffness"),
-    (lambda s: s.replace("[object]", '[robot]\nurdf = "kuka_iiwa/model.urdf"\n[object]'), "robot.urdf: a slide task's"),
-    (lambda s: s.replace('name = "slide"', 'name = "slyde"'), "suite.name: got 'slyde'; expected one of kitchen, slide"),
-])
+@pytest.mark.parametrize(
+    "edit, words",
+    [
+        (lambda s: s.replace("stiffness = 0.5", "stiffness = 5.0"), "suite.stiffness: got 5.0; expected at most 2"),
+        (
+            lambda s: s.replace("stiffness = 0.5", 'stiffness = "stiff"'),
+            "suite.stiffness: got 'stiff'; expected a number",
+        ),
+        (
+            lambda s: s.replace("stiffness = 0.5", "colour = 1"),
+            "suite.colour: unknown key; accepted keys are label, stiffness",
+        ),
+        (
+            lambda s: s.replace("[object]", '[robot]\nurdf = "kuka_iiwa/model.urdf"\n[object]'),
+            "robot.urdf: a slide task's",
+        ),
+        (
+            lambda s: s.replace('name = "slide"', 'name = "slyde"'),
+            "suite.name: got 'slyde'; expected one of kitchen, slide",
+        ),
+    ],
+)
 def test_a_suites_settings_are_checked_like_a_plugins_table(slide, edit, words):
     bad = edit(slide.read_text())
     slide.write_text(bad)
@@ -196,6 +213,7 @@ def test_the_engine_factory_rebuilds_the_suites_engine_after_a_fault(slide):
 
 # ------------------------------------------------------------------ planboot's own tasks are a suite
 
+
 def test_planboots_own_tasks_are_the_default_suite():
     t = load_task("drawer")
     assert type(suites.of(t)) is OwnSuite and suites.of(t) is suites.named("") and isinstance(OWN, suites.Suite)
@@ -216,8 +234,10 @@ def test_planboots_own_tasks_are_the_default_suite():
 def test_a_config_json_of_before_the_suite_seam_still_loads():
     """Every task's config.json held the kitchen's keys at their defaults: read as no [suite] table."""
     t = load_task("drawer")
-    old = {**json.loads(json.dumps(t.to_dict())), "suite": {"name": "", "env": "", "task": "", "grasp_rpy": [0.0, 0.0, 0.0],
-                                    "gripper": "open", "seed": 0}}
+    old = {
+        **json.loads(json.dumps(t.to_dict())),
+        "suite": {"name": "", "env": "", "task": "", "grasp_rpy": [0.0, 0.0, 0.0], "gripper": "open", "seed": 0},
+    }
     assert task_from_dict(old) == t
     assert upgrade_task_dict(old)["suite"] == {"name": ""}
     with pytest.raises(TaskError, match=r"suite\.gripper: unknown key; a task of no suite has none but name"):
@@ -241,16 +261,24 @@ def _imports(path: Path) -> set[str]:
 
 
 def test_nothing_below_the_suites_imports_them():
-    bad = {str(p.relative_to(SRC)): sorted(i for i in _imports(p) if i == "planboot.suites"
-                                           or i.startswith("planboot.suites."))
-           for sub in BELOW for p in (SRC / sub).rglob("*.py")}
+    bad = {
+        str(p.relative_to(SRC)): sorted(
+            i for i in _imports(p) if i == "planboot.suites" or i.startswith("planboot.suites.")
+        )
+        for sub in BELOW
+        for p in (SRC / sub).rglob("*.py")
+    }
     assert {k: v for k, v in bad.items() if v} == {}
 
 
 def test_no_module_outside_the_suites_asks_which_suite_a_task_is():
     """Only the suites read a task's [suite] table (and the loader that builds it, tasks.spec)."""
     attr = re.compile(r"\b(?!registry\b|args\b)\w+\.suite\b")
-    hits = [f"{p.relative_to(SRC)}:{i}: {line.strip()}"
-            for p in SRC.rglob("*.py") if "suites" not in p.relative_to(SRC).parts and p != SRC / "tasks" / "spec.py"
-            for i, line in enumerate(p.read_text().splitlines(), 1) if attr.search(line)]
+    hits = [
+        f"{p.relative_to(SRC)}:{i}: {line.strip()}"
+        for p in SRC.rglob("*.py")
+        if "suites" not in p.relative_to(SRC).parts and p != SRC / "tasks" / "spec.py"
+        for i, line in enumerate(p.read_text().splitlines(), 1)
+        if attr.search(line)
+    ]
     assert hits == []

@@ -59,9 +59,17 @@ DEMO_EXAMPLES = 200  # each of: CSV tables, NPZ archives of random arrays, near-
 # plus test_every_single_edit, exhaustive rather than sampled: every key of each built-in task deleted,
 # every value replaced by each edge case of its kind (SINGLE_EDITS below counts them)
 
-FUZZ = settings(derandomize=True, deadline=None, database=None,
-                suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow,
-                                       HealthCheck.filter_too_much, HealthCheck.data_too_large])
+FUZZ = settings(
+    derandomize=True,
+    deadline=None,
+    database=None,
+    suppress_health_check=[
+        HealthCheck.function_scoped_fixture,
+        HealthCheck.too_slow,
+        HealthCheck.filter_too_much,
+        HealthCheck.data_too_large,
+    ],
+)
 
 
 def fuzz(n: int):
@@ -235,11 +243,35 @@ def test_builtin_tasks_load_and_are_valid():
 # ------------------------------------------------------------------ task files: mutated dicts
 
 FLOAT_EDGES = [math.nan, math.inf, -math.inf, 1e308, -1e308, -0.0, 0.0, 5e-324, 1e-300, 2.5, -1.0]
-INT_EDGES = [10**400, -10**400, 2**63, -2**63 - 1, 2**64, 0, -1, 1]
+INT_EDGES = [10**400, -(10**400), 2**63, -(2**63) - 1, 2**64, 0, -1, 1]
 
-keys = st.one_of(st.text(max_size=12), st.sampled_from(
-    ["path", "name", "urdf", "joint", "goal", "start", "c", "hidden", "tool", "kind", "n", "seed", "robot",
-     "object", "fixtures", "joint_erp", "a\nb", "", " ", "ünïcode"]))
+keys = st.one_of(
+    st.text(max_size=12),
+    st.sampled_from(
+        [
+            "path",
+            "name",
+            "urdf",
+            "joint",
+            "goal",
+            "start",
+            "c",
+            "hidden",
+            "tool",
+            "kind",
+            "n",
+            "seed",
+            "robot",
+            "object",
+            "fixtures",
+            "joint_erp",
+            "a\nb",
+            "",
+            " ",
+            "ünïcode",
+        ]
+    ),
+)
 scalars = st.one_of(
     st.text(max_size=20),
     st.integers(),
@@ -248,11 +280,17 @@ scalars = st.one_of(
     st.sampled_from(FLOAT_EDGES),
     st.booleans(),
 )
-values = st.recursive(scalars, lambda inner: st.one_of(st.lists(inner, max_size=4),
-                                                       st.dictionaries(keys, inner, max_size=3)), max_leaves=8)
+values = st.recursive(
+    scalars,
+    lambda inner: st.one_of(st.lists(inner, max_size=4), st.dictionaries(keys, inner, max_size=3)),
+    max_leaves=8,
+)
 # the edge cases on their own, so that a single replacement hits them often
-edge_values = st.sampled_from(FLOAT_EDGES + INT_EDGES + ["", "x", "x" * 300, "a\x00b", "../" * 100, True, False, [], {},
-                                                        [1, "a", 2.5, True], [[0.0]]])
+edge_values = st.sampled_from(
+    FLOAT_EDGES
+    + INT_EDGES
+    + ["", "x", "x" * 300, "a\x00b", "../" * 100, True, False, [], {}, [1, "a", 2.5, True], [[0.0]]]
+)
 
 
 def _paths(node, prefix=()):
@@ -292,9 +330,14 @@ def mutated_tasks(draw):
         elif op == "replace":
             _at(d, path[:-1])[path[-1]] = draw(st.one_of(edge_values, values))
         elif op == "nudge":
-            _at(d, path[:-1])[path[-1]] = draw(st.one_of(
-                st.floats(-10, 10), st.integers(-3, 3), st.just(node * draw(st.sampled_from([-1, 0.5, 2, 10]))),
-                st.sampled_from(FLOAT_EDGES)))
+            _at(d, path[:-1])[path[-1]] = draw(
+                st.one_of(
+                    st.floats(-10, 10),
+                    st.integers(-3, 3),
+                    st.just(node * draw(st.sampled_from([-1, 0.5, 2, 10]))),
+                    st.sampled_from(FLOAT_EDGES),
+                )
+            )
         elif isinstance(node, dict):
             node[draw(keys)] = draw(values)
         else:
@@ -328,8 +371,9 @@ def _single_edit_paths(base: dict) -> list:
     return [p for p in _paths(base) if p and not (isinstance(p[-1], int) and p[-1] > 0)]
 
 
-SINGLE_EDITS = {name: sum(1 + len(edge_sweep(_at(BUILTIN[name], p))) for p in _single_edit_paths(BUILTIN[name]))
-                for name in TASKS}
+SINGLE_EDITS = {
+    name: sum(1 + len(edge_sweep(_at(BUILTIN[name], p))) for p in _single_edit_paths(BUILTIN[name])) for name in TASKS
+}
 
 
 @pytest.mark.parametrize("name", TASKS)
@@ -356,10 +400,53 @@ def test_toml_writer_round_trips(d):
 
 # ------------------------------------------------------------------ task files: raw text and bytes
 
-TOML_TOKENS = ["[robot]", "[object]", "[sim]", "[[fixtures]]", "[[fixtures]]\nurdf = ", "[a.b]", "[", "]", "{",
-               "}", "=", " = ", '"', "'", "'''", '"""', ",", ".", "\n", "\n", "#", "x", "name", "horizon", "urdf",
-               "1", "-1", "1e400", "inf", "nan", "-0.0", "0x1f", "1979-05-27", "true", "\\", "\\u0000", "[[", "]]",
-               "a.b.c", "[1, [2, [3]]]", "{a = {b = 1}}", "\u00e9", "\x00", "\r", "\t"]
+TOML_TOKENS = [
+    "[robot]",
+    "[object]",
+    "[sim]",
+    "[[fixtures]]",
+    "[[fixtures]]\nurdf = ",
+    "[a.b]",
+    "[",
+    "]",
+    "{",
+    "}",
+    "=",
+    " = ",
+    '"',
+    "'",
+    "'''",
+    '"""',
+    ",",
+    ".",
+    "\n",
+    "\n",
+    "#",
+    "x",
+    "name",
+    "horizon",
+    "urdf",
+    "1",
+    "-1",
+    "1e400",
+    "inf",
+    "nan",
+    "-0.0",
+    "0x1f",
+    "1979-05-27",
+    "true",
+    "\\",
+    "\\u0000",
+    "[[",
+    "]]",
+    "a.b.c",
+    "[1, [2, [3]]]",
+    "{a = {b = 1}}",
+    "\u00e9",
+    "\x00",
+    "\r",
+    "\t",
+]
 
 
 @fuzz(TOML_TEXT_EXAMPLES)
@@ -389,11 +476,14 @@ def test_truncated_builtin_text(name, cut, tail):
 
 
 @fuzz(TOML_TEXT_EXAMPLES)
-@given(data=st.one_of(
-    st.binary(max_size=200),
-    st.tuples(st.sampled_from(TASKS), st.floats(0, 1), st.binary(min_size=1, max_size=8)).map(
-        lambda t: (lambda b: b[: int(t[1] * len(b))] + t[2] + b[int(t[1] * len(b)):])(BUILTIN_TEXT[t[0]].encode())),
-))
+@given(
+    data=st.one_of(
+        st.binary(max_size=200),
+        st.tuples(st.sampled_from(TASKS), st.floats(0, 1), st.binary(min_size=1, max_size=8)).map(
+            lambda t: (lambda b: b[: int(t[1] * len(b))] + t[2] + b[int(t[1] * len(b)) :])(BUILTIN_TEXT[t[0]].encode())
+        ),
+    )
+)
 @example(data=b'description = "caf\xe9"\n')
 @example(data=b"\xef\xbb\xbfname = 'bom'\n")
 @example(data=b"\xff\xfen\x00a\x00m\x00e\x00")
@@ -424,21 +514,37 @@ def task_error(name: str, *edits: tuple[str, str], tmp: Path) -> str:
 TASK_REGRESSIONS = {
     # OverflowError: math.isfinite(10**400)
     "huge_int_for_float": ("drawer", [("horizon = 5.0", "horizon = " + "1" + "0" * 400)], ["horizon", "finite"]),
-    "huge_int_in_list": ("drawer", [("tool_offset = [0.0, 0.0, 0.045]", "tool_offset = [0.0, 0.0, -1" + "0" * 400 + "]")],
-                         ["robot.tool_offset[2]", "finite"]),
+    "huge_int_in_list": (
+        "drawer",
+        [("tool_offset = [0.0, 0.0, 0.045]", "tool_offset = [0.0, 0.0, -1" + "0" * 400 + "]")],
+        ["robot.tool_offset[2]", "finite"],
+    ),
     # OverflowError: round(inf) of physics_hz / control_hz
-    "rate_ratio_overflows": ("drawer", [("physics_hz = 240.0", "physics_hz = 1e308"), ("control_hz = 60.0", "control_hz = 1e-10")],
-                             ["sim.control_hz", "whole number"]),
+    "rate_ratio_overflows": (
+        "drawer",
+        [("physics_hz = 240.0", "physics_hz = 1e308"), ("control_hz = 60.0", "control_hz = 1e-10")],
+        ["sim.control_hz", "whole number"],
+    ),
     # loaded, then OverflowError in TaskSpec.n_steps (PlanbootEnv's constructor)
     "horizon_overflows_steps": ("drawer", [("horizon = 5.0", "horizon = 1e308")], ["horizon", "control step"]),
     "horizon_below_one_step": ("drawer", [("horizon = 5.0", "horizon = 1e-9")], ["horizon", "at least one"]),
     # OSError [Errno 36] File name too long, from Path.is_file / Path.exists
-    "urdf_name_too_long": ("drawer", [('urdf = "kuka_iiwa/model.urdf"', 'urdf = "' + "x" * 300 + '.urdf"')],
-                           ["robot.urdf", "not found"]),
-    "tool_name_too_long": ("tball", [(f'tool = "{(ASSETS / "paddle.urdf").as_posix()}"', 'tool = "' + "y" * 5000 + '"')],
-                           ["robot.tool", "not found"]),
+    "urdf_name_too_long": (
+        "drawer",
+        [('urdf = "kuka_iiwa/model.urdf"', 'urdf = "' + "x" * 300 + '.urdf"')],
+        ["robot.urdf", "not found"],
+    ),
+    "tool_name_too_long": (
+        "tball",
+        [(f'tool = "{(ASSETS / "paddle.urdf").as_posix()}"', 'tool = "' + "y" * 5000 + '"')],
+        ["robot.tool", "not found"],
+    ),
     # ValueError: embedded null byte, from Path.resolve
-    "urdf_with_nul": ("microwave", [('urdf = "kuka_iiwa/model.urdf"', 'urdf = "kuka\\u0000.urdf"')], ["robot.urdf", "not found"]),
+    "urdf_with_nul": (
+        "microwave",
+        [('urdf = "kuka_iiwa/model.urdf"', 'urdf = "kuka\\u0000.urdf"')],
+        ["robot.urdf", "not found"],
+    ),
     # a quoted key holding a newline made the unknown-key message two lines
     "newline_in_unknown_key": ("drawer", [("[sim]\n", '[sim]\n"physics\\nhz" = 240.0\n')], ["sim.", "unknown key"]),
 }
@@ -482,8 +588,7 @@ OBJECT_CASES = [
 ]
 
 
-@pytest.mark.parametrize("name, key, value, words", OBJECT_CASES,
-                         ids=[f"{c[0]}-{c[1]}-{c[2]}" for c in OBJECT_CASES])
+@pytest.mark.parametrize("name, key, value, words", OBJECT_CASES, ids=[f"{c[0]}-{c[1]}-{c[2]}" for c in OBJECT_CASES])
 def test_object_start_goal_and_joint(tmp_path, name, key, value, words):
     line = _obj_line(name, key)
     msg = task_error(name, (line, f"{key} = {value}"), tmp=tmp_path)
@@ -526,8 +631,14 @@ class EnvWorker:
         self.proc = None
 
     def _start(self):
-        self.proc = subprocess.Popen([sys.executable, "-c", _WORKER], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.DEVNULL, text=True, bufsize=1)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", _WORKER],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+            bufsize=1,
+        )
         assert self._readline() == "ready\n"
 
     def _readline(self) -> str:
@@ -571,19 +682,40 @@ def check_env(worker: EnvWorker, task_path: Path) -> dict:
     return r
 
 
-
 # ------------------------------------------------------------------ URDF fuzzing
 
-NAME_POOL = ["base", "cabinet", "drawer", "handle", "handle_grasp", "door", "ball", "paddle_handle", "paddle_blade",
-             "paddle_face", "drawer_slide", "door_hinge", "handle_mount", "a", "b", "", " ", "a b", "x\ny", "\u00e4",
-             "lbr_iiwa_link_7"]
+NAME_POOL = [
+    "base",
+    "cabinet",
+    "drawer",
+    "handle",
+    "handle_grasp",
+    "door",
+    "ball",
+    "paddle_handle",
+    "paddle_blade",
+    "paddle_face",
+    "drawer_slide",
+    "door_hinge",
+    "handle_mount",
+    "a",
+    "b",
+    "",
+    " ",
+    "a b",
+    "x\ny",
+    "\u00e4",
+    "lbr_iiwa_link_7",
+]
 NUMBER_TEXT = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True).map(repr),
     st.sampled_from(["nan", "inf", "-inf", "1e400", "abc", "", "1 2", "0x10", "-0", "1,5", " 0.3 ", "1_0"]),
     st.integers(-5, 5).map(str),
 )
-TRIPLE_TEXT = st.one_of(st.lists(NUMBER_TEXT, min_size=0, max_size=4).map(" ".join),
-                        st.sampled_from(["0 0 1", "1 0 0", "0 0 0", "nan 0 1", "1e300 1e300 0"]))
+TRIPLE_TEXT = st.one_of(
+    st.lists(NUMBER_TEXT, min_size=0, max_size=4).map(" ".join),
+    st.sampled_from(["0 0 1", "1 0 0", "0 0 0", "nan 0 1", "1e300 1e300 0"]),
+)
 names = st.one_of(st.sampled_from(NAME_POOL), st.text(max_size=6))
 
 
@@ -631,11 +763,31 @@ def urdf_trees(draw):
     return _xml(root)
 
 
-KINEMATIC_TAGS = {"link", "joint", "parent", "child", "limit", "axis", "origin", "dynamics", "inertial", "visual",
-                  "collision", "material"}
-KINEMATIC_ATTRS = {"link": ["name"], "joint": ["name", "type"], "parent": ["link"], "child": ["link"],
-                   "limit": ["lower", "upper", "velocity"], "axis": ["xyz"], "origin": ["xyz", "rpy"],
-                   "dynamics": ["damping", "friction"], "sphere": ["radius"]}
+KINEMATIC_TAGS = {
+    "link",
+    "joint",
+    "parent",
+    "child",
+    "limit",
+    "axis",
+    "origin",
+    "dynamics",
+    "inertial",
+    "visual",
+    "collision",
+    "material",
+}
+KINEMATIC_ATTRS = {
+    "link": ["name"],
+    "joint": ["name", "type"],
+    "parent": ["link"],
+    "child": ["link"],
+    "limit": ["lower", "upper", "velocity"],
+    "axis": ["xyz"],
+    "origin": ["xyz", "rpy"],
+    "dynamics": ["damping", "friction"],
+    "sphere": ["radius"],
+}
 
 
 def _parents(root: ET.Element) -> dict:
@@ -742,11 +894,38 @@ def test_truncated_asset_urdfs(slot, cut, tail):
 
 
 @fuzz(URDF_EXAMPLES)
-@given(slot=slots, urdf=st.one_of(st.text(max_size=200), st.binary(max_size=200), st.none(),
-                                  st.lists(st.sampled_from(["<robot", ">", "</robot>", "<link", ' name="a"', "/>",
-                                                            "<joint", ' type="fixed"', "<parent", ' link="a"',
-                                                            "<!--", "-->", "<?xml", "?>", "&amp;", "&x;", "\x00"]),
-                                           max_size=30).map("".join)))
+@given(
+    slot=slots,
+    urdf=st.one_of(
+        st.text(max_size=200),
+        st.binary(max_size=200),
+        st.none(),
+        st.lists(
+            st.sampled_from(
+                [
+                    "<robot",
+                    ">",
+                    "</robot>",
+                    "<link",
+                    ' name="a"',
+                    "/>",
+                    "<joint",
+                    ' type="fixed"',
+                    "<parent",
+                    ' link="a"',
+                    "<!--",
+                    "-->",
+                    "<?xml",
+                    "?>",
+                    "&amp;",
+                    "&x;",
+                    "\x00",
+                ]
+            ),
+            max_size=30,
+        ).map("".join),
+    ),
+)
 @example(slot="drawer.object", urdf=None)  # no such file
 @example(slot="drawer.object", urdf='<?xml version="1.0" encoding="foo"?><robot name="r"/>')  # was LookupError
 @example(slot="tball.tool", urdf='<?xml version="1.0" encoding="shift_jis"?><robot name="r"/>')  # was ValueError
@@ -773,43 +952,104 @@ URDF_REGRESSIONS = {
     # parents, a repeated joint name, an empty joint name) or raised pybullet.error "Cannot load URDF
     # file." (a repeated link name, an unknown joint type, no robot name)
     "two_roots": ("drawer.object", _drawer(("</robot>", '<link name="stray"/></robot>')), ["2 root links", "stray"]),
-    "two_parents": ("drawer.object", _drawer(("</robot>", '<joint name="extra" type="fixed"><parent link="cabinet"/>'
-                                                          '<child link="handle"/></joint></robot>')),
-                    ["'handle'", "'handle_mount'", "'extra'", "tree"]),
-    "repeated_joint_name": ("drawer.object", _drawer(("</robot>", _SLIDE_XML + "\n</robot>")), ["'drawer_slide'", "twice"]),
-    "empty_joint_name": ("drawer.object", _drawer((GRASP_MOUNT, '<joint name="" type="fixed">')), ["joint ''", "non-empty"]),
-    "repeated_link_name": ("drawer.object", _drawer(("</robot>", '<link name="drawer"/></robot>')), ["'drawer'", "twice"]),
+    "two_parents": (
+        "drawer.object",
+        _drawer(
+            (
+                "</robot>",
+                '<joint name="extra" type="fixed"><parent link="cabinet"/><child link="handle"/></joint></robot>',
+            )
+        ),
+        ["'handle'", "'handle_mount'", "'extra'", "tree"],
+    ),
+    "repeated_joint_name": (
+        "drawer.object",
+        _drawer(("</robot>", _SLIDE_XML + "\n</robot>")),
+        ["'drawer_slide'", "twice"],
+    ),
+    "empty_joint_name": (
+        "drawer.object",
+        _drawer((GRASP_MOUNT, '<joint name="" type="fixed">')),
+        ["joint ''", "non-empty"],
+    ),
+    "repeated_link_name": (
+        "drawer.object",
+        _drawer(("</robot>", '<link name="drawer"/></robot>')),
+        ["'drawer'", "twice"],
+    ),
     # refused before, but by a later check (object.grasp_link); PyBullet fails on an empty link name
-    "empty_link_name": ("drawer.object", _drawer(('<link name="handle_grasp">', '<link name="">'),
-                                                 ('<child link="handle_grasp"/>', '<child link=""/>')), ["link name ''"]),
-    "unknown_joint_type": ("drawer.object", _drawer((GRASP_MOUNT, '<joint name="grasp_mount" type="welded">')),
-                           ["'welded'", "fixed"]),
+    "empty_link_name": (
+        "drawer.object",
+        _drawer(('<link name="handle_grasp">', '<link name="">'), ('<child link="handle_grasp"/>', '<child link=""/>')),
+        ["link name ''"],
+    ),
+    "unknown_joint_type": (
+        "drawer.object",
+        _drawer((GRASP_MOUNT, '<joint name="grasp_mount" type="welded">')),
+        ["'welded'", "fixed"],
+    ),
     "robot_without_name": ("drawer.object", _drawer(('<robot name="drawer_cabinet">', "<robot>")), ["<robot>", "name"]),
     # refused before in a two-line message (the link names are listed in it)
-    "newline_in_link_name": ("drawer.object", _drawer(('<link name="handle_grasp">', '<link name="handle&#10;grasp">'),
-                                                      ('<child link="handle_grasp"/>', '<child link="handle&#10;grasp"/>')),
-                             ["printable"]),
+    "newline_in_link_name": (
+        "drawer.object",
+        _drawer(
+            ('<link name="handle_grasp">', '<link name="handle&#10;grasp">'),
+            ('<child link="handle_grasp"/>', '<child link="handle&#10;grasp"/>'),
+        ),
+        ["printable"],
+    ),
     # a cycle: hung in chain_joints (articulated object) ...
-    "cycle": ("drawer.object", _drawer(("</robot>", '<joint name="back" type="fixed"><parent link="handle_grasp"/>'
-                                                    '<child link="cabinet"/></joint></robot>')), ["cycle", "tree"]),
+    "cycle": (
+        "drawer.object",
+        _drawer(
+            (
+                "</robot>",
+                '<joint name="back" type="fixed"><parent link="handle_grasp"/><child link="cabinet"/></joint></robot>',
+            )
+        ),
+        ["cycle", "tree"],
+    ),
     # ... or raised IndexError in Urdf.root (a free object, a tool)
-    "cycle_in_ball": ("tball.object", '<robot name="b"><link name="a"/><link name="b"/>'
-                                      '<joint name="j" type="fixed"><parent link="a"/><child link="b"/></joint>'
-                                      '<joint name="k" type="fixed"><parent link="b"/><child link="a"/></joint></robot>',
-                      ["no root link", "cycle"]),
-    "cycle_in_tool": ("tball.tool", (ASSETS / "paddle.urdf").read_text().replace(
-        "</robot>", '<joint name="loop" type="fixed"><parent link="paddle_face"/><child link="paddle_handle"/></joint></robot>'),
-        ["robot.tool", "tree"]),
+    "cycle_in_ball": (
+        "tball.object",
+        '<robot name="b"><link name="a"/><link name="b"/>'
+        '<joint name="j" type="fixed"><parent link="a"/><child link="b"/></joint>'
+        '<joint name="k" type="fixed"><parent link="b"/><child link="a"/></joint></robot>',
+        ["no root link", "cycle"],
+    ),
+    "cycle_in_tool": (
+        "tball.tool",
+        (ASSETS / "paddle.urdf")
+        .read_text()
+        .replace(
+            "</robot>",
+            '<joint name="loop" type="fixed"><parent link="paddle_face"/><child link="paddle_handle"/></joint></robot>',
+        ),
+        ["robot.tool", "tree"],
+    ),
     # LookupError "unknown encoding" and ValueError "multi-byte encodings are not supported", from expat
     "encoding_unknown": ("drawer.object", '<?xml version="1.0" encoding="foo"?><robot name="r"/>', ["malformed XML"]),
-    "encoding_multibyte": ("tball.fixture", '<?xml version="1.0" encoding="shift_jis"?><robot name="r"/>', ["malformed XML"]),
+    "encoding_multibyte": (
+        "tball.fixture",
+        '<?xml version="1.0" encoding="shift_jis"?><robot name="r"/>',
+        ["malformed XML"],
+    ),
     # refused before too (the brief's cases: bad limits, unknown links)
-    "lower_above_upper": ("drawer.object", _drawer(('lower="0.0" upper="0.30"', 'lower="0.5" upper="0.30"')),
-                          ["lower limit 0.5 > upper limit 0.3"]),
-    "nan_limit": ("microwave.object", (ASSETS / "microwave.urdf").read_text().replace('upper="1.5708"', 'upper="nan"'),
-                  ["upper", "finite"]),
-    "joint_to_unknown_link": ("drawer.object", _drawer(('<child link="drawer"/>', '<child link="drawerr"/>')),
-                              ["'drawerr'", "not defined"]),
+    "lower_above_upper": (
+        "drawer.object",
+        _drawer(('lower="0.0" upper="0.30"', 'lower="0.5" upper="0.30"')),
+        ["lower limit 0.5 > upper limit 0.3"],
+    ),
+    "nan_limit": (
+        "microwave.object",
+        (ASSETS / "microwave.urdf").read_text().replace('upper="1.5708"', 'upper="nan"'),
+        ["upper", "finite"],
+    ),
+    "joint_to_unknown_link": (
+        "drawer.object",
+        _drawer(('<child link="drawer"/>', '<child link="drawerr"/>')),
+        ["'drawerr'", "not defined"],
+    ),
 }
 
 
@@ -827,8 +1067,11 @@ def test_urdf_regressions(case, tmp_path):
 # ------------------------------------------------------------------ accepted URDFs into the simulator
 
 FINITE = st.floats(-3, 3, allow_nan=False).map(repr)
-DIRECTION = st.lists(st.floats(-1, 1), min_size=3, max_size=3).filter(lambda v: sum(x * x for x in v) > 1e-6).map(
-    lambda v: " ".join(map(repr, v)))
+DIRECTION = (
+    st.lists(st.floats(-1, 1), min_size=3, max_size=3)
+    .filter(lambda v: sum(x * x for x in v) > 1e-6)
+    .map(lambda v: " ".join(map(repr, v)))
+)
 
 
 @st.composite
@@ -877,7 +1120,8 @@ def mildly_mutated_assets(draw, asset: str):
                 parents[e].remove(e)
         elif op == "radius" and root.findall("link/collision/geometry/sphere"):
             draw(st.sampled_from(root.findall("link/collision/geometry/sphere"))).set(
-                "radius", repr(draw(st.floats(0.01, 0.2))))
+                "radius", repr(draw(st.floats(0.01, 0.2)))
+            )
     return _xml(root)
 
 
@@ -897,14 +1141,25 @@ def test_env_worker_builds_the_builtin_tasks(env_worker):
 # Geometry and inertia: PyBullet refuses these ("Cannot load URDF file", after printing its own
 # errors), so kinematics.urdf checks them at load time and names the link and the element.
 GEOMETRY_ERRORS = {
-    "empty_geometry": (('<geometry><box size="0.02 0.42 0.17"/></geometry>', "<geometry></geometry>"),
-                       "expected exactly one of box"),
-    "cylinder_without_length": (('<geometry><box size="0.02 0.42 0.17"/></geometry>',
-                                 '<geometry><cylinder radius="0.1"/></geometry>'), "cylinder length: missing"),
-    "missing_mesh": (('<geometry><box size="0.02 0.42 0.17"/></geometry>',
-                      '<geometry><mesh filename="no_such_mesh.obj"/></geometry>'), "file 'no_such_mesh.obj' not found"),
-    "inertial_without_inertia": (('<inertia ixx="0.0342" ixy="0" ixz="0" iyy="0.0264" iyz="0" izz="0.0510"/>', ""),
-                                 "no <inertia>"),
+    "empty_geometry": (
+        ('<geometry><box size="0.02 0.42 0.17"/></geometry>', "<geometry></geometry>"),
+        "expected exactly one of box",
+    ),
+    "cylinder_without_length": (
+        ('<geometry><box size="0.02 0.42 0.17"/></geometry>', '<geometry><cylinder radius="0.1"/></geometry>'),
+        "cylinder length: missing",
+    ),
+    "missing_mesh": (
+        (
+            '<geometry><box size="0.02 0.42 0.17"/></geometry>',
+            '<geometry><mesh filename="no_such_mesh.obj"/></geometry>',
+        ),
+        "file 'no_such_mesh.obj' not found",
+    ),
+    "inertial_without_inertia": (
+        ('<inertia ixx="0.0342" ixy="0" ixz="0" iyy="0.0264" iyz="0" izz="0.0510"/>', ""),
+        "no <inertia>",
+    ),
     "negative_box": (('<box size="0.02 0.42 0.17"/>', '<box size="0.02 -0.42 0.17"/>'), "expected numbers >= 0"),
 }
 
@@ -956,8 +1211,11 @@ def read_or_error(path: Path):
     return demos
 
 
-COLUMN_POOL = (["t", "demo", "q_object", "time", "q", "qd", "q-1", "q²", "q٣", "q07", "qd²", "qd00", " t", "t ", "",
-                "Q0", "t,q0"] + [f"q{i}" for i in range(9)] + [f"qd{i}" for i in range(9)])
+COLUMN_POOL = (
+    ["t", "demo", "q_object", "time", "q", "qd", "q-1", "q²", "q٣", "q07", "qd²", "qd00", " t", "t ", "", "Q0", "t,q0"]
+    + [f"q{i}" for i in range(9)]
+    + [f"qd{i}" for i in range(9)]
+)
 CELL = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True).map(repr),
     st.floats(-3, 3).map(repr),
@@ -1007,17 +1265,23 @@ def near_valid_demos(draw):
     """Mostly well-formed demos (t, q within limits, optional qd, q_object, demo), then 0-2 defects."""
     m = draw(st.integers(0, 8))
     t0 = draw(st.sampled_from([0.0, 1.0, -5.0, 1e9, -1e20, -1e308, 1e300]))
-    step = draw(st.sampled_from([st.floats(1e-3, 1.0)] * 2 + [st.sampled_from([5e-324, 1e-310, 1e-300]),
-                                                            st.sampled_from([1e300, 1e308])]))
+    step = draw(
+        st.sampled_from(
+            [st.floats(1e-3, 1.0)] * 2 + [st.sampled_from([5e-324, 1e-310, 1e-300]), st.sampled_from([1e300, 1e308])]
+        )
+    )
     steps = draw(st.lists(step, min_size=m, max_size=m))
     with np.errstate(over="ignore"):
         t = t0 + np.cumsum(np.r_[0.0, steps[:-1]]) if m else np.zeros(0)
-    q = LOWER + (UPPER - LOWER) * np.array(draw(st.lists(
-        st.lists(st.floats(0, 1), min_size=N, max_size=N), min_size=m, max_size=m)) or np.zeros((0, N)))
+    q = LOWER + (UPPER - LOWER) * np.array(
+        draw(st.lists(st.lists(st.floats(0, 1), min_size=N, max_size=N), min_size=m, max_size=m)) or np.zeros((0, N))
+    )
     arrays = {"t": t, "q": q.reshape(m, N)}
     if draw(st.integers(0, 2)) == 0:
-        arrays["qd"] = np.array(draw(st.lists(st.lists(st.floats(-3, 3), min_size=N, max_size=N),
-                                              min_size=m, max_size=m)) or np.zeros((0, N))).reshape(m, N)
+        arrays["qd"] = np.array(
+            draw(st.lists(st.lists(st.floats(-3, 3), min_size=N, max_size=N), min_size=m, max_size=m))
+            or np.zeros((0, N))
+        ).reshape(m, N)
     if draw(st.booleans()):
         arrays["q_object"] = np.linspace(0, 0.3, m)
     if draw(st.booleans()):
@@ -1025,8 +1289,11 @@ def near_valid_demos(draw):
     for _ in range(draw(st.integers(0, 2))):
         k = draw(st.sampled_from(sorted(arrays)))
         a = arrays[k]
-        defect = draw(st.sampled_from(["nan", "inf", "outside", "reverse", "drop_column", "extra_column",
-                                       "drop_row", "zero_d", "delete"]))
+        defect = draw(
+            st.sampled_from(
+                ["nan", "inf", "outside", "reverse", "drop_column", "extra_column", "drop_row", "zero_d", "delete"]
+            )
+        )
         if defect in ("nan", "inf", "outside", "reverse") and a.size:
             a = a.copy()
             idx = tuple(draw(st.integers(0, s - 1)) for s in a.shape)
@@ -1068,13 +1335,33 @@ def savez_bytes(arrays: dict) -> bytes:
     return buf.getvalue()
 
 
-DTYPES = st.sampled_from([np.float64, np.float32, np.float16, np.int64, np.int8, np.uint64, np.bool_,
-                          np.complex128, "U3", "S2", "M8[s]", "m8[s]", [("a", "f8"), ("b", "i4")]])
+DTYPES = st.sampled_from(
+    [
+        np.float64,
+        np.float32,
+        np.float16,
+        np.int64,
+        np.int8,
+        np.uint64,
+        np.bool_,
+        np.complex128,
+        "U3",
+        "S2",
+        "M8[s]",
+        "m8[s]",
+        [("a", "f8"), ("b", "i4")],
+    ]
+)
 npz_arrays = st.dictionaries(
-    st.one_of(st.sampled_from(["t", "q", "qd", "q_object", "demo"]), st.text(min_size=1, max_size=5).filter(
-        lambda s: "/" not in s and "\x00" not in s and s not in ("file", "allow_pickle"))),
+    st.one_of(
+        st.sampled_from(["t", "q", "qd", "q_object", "demo"]),
+        st.text(min_size=1, max_size=5).filter(
+            lambda s: "/" not in s and "\x00" not in s and s not in ("file", "allow_pickle")
+        ),
+    ),
     DTYPES.flatmap(lambda dt: hnp.arrays(dt, hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=8))),
-    max_size=5)
+    max_size=5,
+)
 
 
 def _big_header_npz() -> bytes:
@@ -1132,22 +1419,29 @@ def test_npz_arrays(arrays):
 @fuzz(DEMO_EXAMPLES)
 @given(arrays=near_valid_demos(), fmt=st.sampled_from([".npz", ".csv"]))
 @example(arrays={"t": np.array([-1e308, 1e308]), "q": np.zeros((2, N))}, fmt=".npz")  # was accepted: t = [0, inf]
-@example(arrays={"t": np.array([0.0, 5e-324]), "q": np.c_[np.zeros((2, 1)), [[0.0], [0.1]], np.zeros((2, N - 2))]},
-         fmt=".csv")  # was accepted: qd = 0.1 / 5e-324 = inf
-@example(arrays={"t": np.array([-1e20, 1.0, 1.0000000000000002]), "q": np.zeros((3, N))},
-         fmt=".npz")  # was accepted: t - t[0] = [0, 1e20, 1e20], not increasing
+@example(
+    arrays={"t": np.array([0.0, 5e-324]), "q": np.c_[np.zeros((2, 1)), [[0.0], [0.1]], np.zeros((2, N - 2))]},
+    fmt=".csv",
+)  # was accepted: qd = 0.1 / 5e-324 = inf
+@example(
+    arrays={"t": np.array([-1e20, 1.0, 1.0000000000000002]), "q": np.zeros((3, N))}, fmt=".npz"
+)  # was accepted: t - t[0] = [0, 1e20, 1e20], not increasing
 def test_near_valid_demos(arrays, fmt):
     data = savez_bytes(arrays) if fmt == ".npz" else as_csv(arrays)
     check_demo_bytes(fmt, data)
 
 
 @fuzz(DEMO_EXAMPLES)
-@given(data=st.one_of(
-    st.binary(max_size=300),
-    st.tuples(npz_arrays.map(savez_bytes), st.floats(0, 1)).map(lambda t: t[0][: int(t[1] * len(t[0]))]),
-    st.dictionaries(st.sampled_from(["t.npy", "q.npy", "t", "q", "x/y.npy", "demo.npy"]), st.binary(max_size=64),
-                    max_size=3).map(_zip),
-), suffix=st.sampled_from([".npz", ".csv"]))
+@given(
+    data=st.one_of(
+        st.binary(max_size=300),
+        st.tuples(npz_arrays.map(savez_bytes), st.floats(0, 1)).map(lambda t: t[0][: int(t[1] * len(t[0]))]),
+        st.dictionaries(
+            st.sampled_from(["t.npy", "q.npy", "t", "q", "x/y.npy", "demo.npy"]), st.binary(max_size=64), max_size=3
+        ).map(_zip),
+    ),
+    suffix=st.sampled_from([".npz", ".csv"]),
+)
 @example(data=_big_header_npz(), suffix=".npz")  # was a three-line message (numpy's header-size error)
 @example(data=pickle.dumps({"t": np.arange(3.0), "q": np.zeros((3, N))}), suffix=".npz")
 @example(data=_zip({"t.npy": _npy(np.array([object()], dtype=object)), "q.npy": _npy(np.zeros((1, N)))}), suffix=".npz")

@@ -90,8 +90,10 @@ def bullet_messages(text: str, urdf: str) -> list[str]:
     while i < len(parts):
         msg = parts[i]
         if msg.startswith("No inertial data for link") and i + 1 < len(parts):
-            out.append(f"URDF {name} link {parts[i + 1]!r} has no <inertial> and is not on a fixed joint: PyBullet "
-                       "gives it a mass of 1 kg (add an <inertial> with its real mass to the link)")
+            out.append(
+                f"URDF {name} link {parts[i + 1]!r} has no <inertial> and is not on a fixed joint: PyBullet "
+                "gives it a mass of 1 kg (add an <inertial> with its real mass to the link)"
+            )
             i += 2
             continue
         out.append(f"URDF {name}: PyBullet says: {msg}")

@@ -12,11 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from planboot._bullet import joint_index_map, load_urdf, rpy_to_quat
+from planboot._bullet import pybullet as p
 from planboot.faults import ESCAPE_DISTANCE, free_body_escape
-from planboot._bullet import joint_index_map, load_urdf, pybullet as p, rpy_to_quat
 from planboot.kinematics.urdf import parse_urdf
-
-
 
 
 class JointObject:
@@ -37,8 +36,10 @@ class JointObject:
     def moving_links(self) -> list[int]:
         """Links moved by the joint (its child and the child's descendants)."""
         c = self.client
-        parents = {j: p.getJointInfo(self.body, j, physicsClientId=c)[16]
-                   for j in range(p.getNumJoints(self.body, physicsClientId=c))}
+        parents = {
+            j: p.getJointInfo(self.body, j, physicsClientId=c)[16]
+            for j in range(p.getNumJoints(self.body, physicsClientId=c))
+        }
         out = []
         for link in parents:
             l = link
@@ -127,13 +128,20 @@ def load_object(client: int, task, *, simulate: bool, base_pose=None):
     """
     o = task.object
     position, quat = (list(o.base_position), rpy_to_quat(o.base_rpy)) if base_pose is None else base_pose
-    body = load_urdf(task.resolve(o.urdf), list(position), list(quat), key="object.urdf",
-                     useFixedBase=not (o.free and simulate), physicsClientId=client)
+    body = load_urdf(
+        task.resolve(o.urdf),
+        list(position),
+        list(quat),
+        key="object.urdf",
+        useFixedBase=not (o.free and simulate),
+        physicsClientId=client,
+    )
     urdf = parse_urdf(task.resolve(o.urdf))
     if o.free:
         R = np.asarray(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
-        handle = FreeObject(client, body, position, quat, R @ np.asarray(o.axis, dtype=float),
-                            urdf.sphere_radius[urdf.root])
+        handle = FreeObject(
+            client, body, position, quat, R @ np.asarray(o.axis, dtype=float), urdf.sphere_radius[urdf.root]
+        )
     else:
         joints, _ = joint_index_map(client, body)
         handle = JointObject(client, body, joints[o.joint])
@@ -142,5 +150,14 @@ def load_object(client: int, task, *, simulate: bool, base_pose=None):
 
 def load_fixtures(client: int, task) -> list[int]:
     """The task's static bodies (fixed base)."""
-    return [load_urdf(task.resolve(f.urdf), list(f.base_position), list(rpy_to_quat(f.base_rpy)),
-                      key="fixtures.urdf", useFixedBase=True, physicsClientId=client) for f in task.fixtures]
+    return [
+        load_urdf(
+            task.resolve(f.urdf),
+            list(f.base_position),
+            list(rpy_to_quat(f.base_rpy)),
+            key="fixtures.urdf",
+            useFixedBase=True,
+            physicsClientId=client,
+        )
+        for f in task.fixtures
+    ]

@@ -42,9 +42,19 @@ def noise_at(task: TaskSpec, level: float, seed: int) -> NoiseSpec:
     return NoiseSpec(axis_std=ang, origin_std=level, grasp_std=level, limits_std=ang if revolute else level, seed=seed)
 
 
-def ablate_noise(task: TaskSpec, levels, seeds: int = 3, iterations: int | None = None, rollouts: int | None = None,
-                 out: str | Path = "runs/ablate_noise", executor: str = "process", workers: int = 1,
-                 address: str | None = None, log=print, overrides=()) -> dict:
+def ablate_noise(
+    task: TaskSpec,
+    levels,
+    seeds: int = 3,
+    iterations: int | None = None,
+    rollouts: int | None = None,
+    out: str | Path = "runs/ablate_noise",
+    executor: str = "process",
+    workers: int = 1,
+    address: str | None = None,
+    log=print,
+    overrides=(),
+) -> dict:
     """The planner arm of ``task`` at each noise level in ``levels`` (m; angles ``ANGLE_PER_METRE``
     times that), ``seeds`` model draws each; ``overrides``: the ``--set`` texts ``task`` was loaded
     with (recorded in each run's config.json; they may not set ``noise``, which the ablation sets)."""
@@ -66,8 +76,11 @@ def ablate_noise(task: TaskSpec, levels, seeds: int = 3, iterations: int | None 
     with contextlib.ExitStack() as stack:
         for level in levels:
             for k in range(seeds):
-                t = dataclasses.replace(task, noise=noise_at(task, level, k),
-                                        search=dataclasses.replace(task.search, iterations=iterations, rollouts=rollouts))
+                t = dataclasses.replace(
+                    task,
+                    noise=noise_at(task, level, k),
+                    search=dataclasses.replace(task.search, iterations=iterations, rollouts=rollouts),
+                )
                 exp = Experiment(t, ("planner",), (k,), iterations, rollouts, overrides=override_texts(overrides))
                 store = RunStore(out / f"level_{level:g}" / f"seed_{k}")
                 stack.enter_context(store.lock())
@@ -80,11 +93,15 @@ def ablate_noise(task: TaskSpec, levels, seeds: int = 3, iterations: int | None 
                 stores.append((exp, store))
         jobs = [j for _, _, exp, store in cells for j in jobs_of(exp, store.root)[0]]
         total = len(jobs) * (iterations + 1)
-        log(f"noise ablation of {task.name}: levels {', '.join(f'{v:g}' for v in levels)} m x {seeds} seeds, "
-            f"{len(jobs)} runs of {iterations} updates")
+        log(
+            f"noise ablation of {task.name}: levels {', '.join(f'{v:g}' for v in levels)} m x {seeds} seeds, "
+            f"{len(jobs)} runs of {iterations} updates"
+        )
         progress = Progress(total, "ablate")
         poll = lambda: progress.update(count_rows(stores))  # noqa: E731
-        failures = execute(jobs, executor, run=run_job, workers=workers, address=address, poll=poll, log=lambda *a: None)
+        failures = execute(
+            jobs, executor, run=run_job, workers=workers, address=address, poll=poll, log=lambda *a: None
+        )
         progress.close()
         # a run whose own planning failed (each seed plans its demos in its run): no demonstration
         by_dir = {f.job.out: f for f in failures}
@@ -101,15 +118,31 @@ def ablate_noise(task: TaskSpec, levels, seeds: int = 3, iterations: int | None 
         for level, k, exp, store in cells:
             finish_run(exp, store, failures)
             done = {r["iteration"]: r for r in store.completed(task.name, "planner", k)}
-            rows.append({"level": level, "seed": k, "planned": True,
-                         "iteration0": done.get(0, {}).get("normalized_return", float("nan")),
-                         "final": done.get(iterations, {}).get("normalized_return", float("nan")),
-                         "object0": done.get(0, {}).get("object_final", float("nan")),
-                         "object_final": done.get(iterations, {}).get("object_final", float("nan")),
-                         "error": ""})
+            rows.append(
+                {
+                    "level": level,
+                    "seed": k,
+                    "planned": True,
+                    "iteration0": done.get(0, {}).get("normalized_return", float("nan")),
+                    "final": done.get(iterations, {}).get("normalized_return", float("nan")),
+                    "object0": done.get(0, {}).get("object_final", float("nan")),
+                    "object_final": done.get(iterations, {}).get("object_final", float("nan")),
+                    "error": "",
+                }
+            )
         for (level, k), err in failed_plans.items():
-            rows.append({"level": level, "seed": k, "planned": False, "iteration0": 0.0, "final": 0.0,
-                         "object0": task.object.start, "object_final": task.object.start, "error": err})
+            rows.append(
+                {
+                    "level": level,
+                    "seed": k,
+                    "planned": False,
+                    "iteration0": 0.0,
+                    "final": 0.0,
+                    "object0": task.object.start,
+                    "object_final": task.object.start,
+                    "error": err,
+                }
+            )
         rows.sort(key=lambda r: (r["level"], r["seed"]))
         summary = _summary(rows, levels, iterations)
         summary["failed_runs"] = [f.to_dict() for f in failures]
@@ -124,9 +157,16 @@ def ablate_noise(task: TaskSpec, levels, seeds: int = 3, iterations: int | None 
 
 
 def _summary(rows, levels, iterations) -> dict:
-    out = {"levels": [], "iterations": iterations, "mapping": {
-        "origin_std_m": "level", "grasp_std_m": "level", "axis_std_rad": f"{ANGLE_PER_METRE} * level",
-        "limits_std": f"level (prismatic, m) or {ANGLE_PER_METRE} * level (revolute, rad)"}}
+    out = {
+        "levels": [],
+        "iterations": iterations,
+        "mapping": {
+            "origin_std_m": "level",
+            "grasp_std_m": "level",
+            "axis_std_rad": f"{ANGLE_PER_METRE} * level",
+            "limits_std": f"level (prismatic, m) or {ANGLE_PER_METRE} * level (revolute, rad)",
+        },
+    }
     for level in levels:
         rs = [r for r in rows if r["level"] == level]
         entry = {"level": level, "seeds": len(rs), "planned": sum(r["planned"] for r in rs)}
@@ -147,15 +187,25 @@ def plot_ablation(summary: dict, path: Path, name: str) -> Path:
 
     lv = [e["level"] for e in summary["levels"]]
     fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
-    for key, label, c in (("iteration0", "iteration 0 (the cloned plan)", "tab:gray"),
-                          ("final", f"after {summary['iterations']} updates", "tab:blue")):
+    for key, label, c in (
+        ("iteration0", "iteration 0 (the cloned plan)", "tab:gray"),
+        ("final", f"after {summary['iterations']} updates", "tab:blue"),
+    ):
         m = np.array([e[f"{key}_mean"] if e[f"{key}_mean"] is not None else np.nan for e in summary["levels"]])
         se = np.array([e[f"{key}_se"] for e in summary["levels"]])
         ax.errorbar(lv, m, yerr=se, marker="o", capsize=3, color=c, label=label)
     for e in summary["levels"]:
         if e["planned"] < e["seeds"]:
-            ax.annotate(f"{e['planned']}/{e['seeds']} planned", (e["level"], 0), fontsize=7, ha="left",
-                        va="bottom", rotation=90, xytext=(3, 4), textcoords="offset points")
+            ax.annotate(
+                f"{e['planned']}/{e['seeds']} planned",
+                (e["level"], 0),
+                fontsize=7,
+                ha="left",
+                va="bottom",
+                rotation=90,
+                xytext=(3, 4),
+                textcoords="offset points",
+            )
     ax.set_xlabel(f"kinematic-model noise σ (m; angles {ANGLE_PER_METRE:g}·σ rad)")
     ax.set_ylabel("normalised return  1 - R / R_idle")
     ax.set_title(f"{name}: planner init vs error of the kinematic estimate")

@@ -17,7 +17,6 @@ from planboot.registry import DEMO_SOURCE
 from planboot.robot.bags import import_line, read_demos
 from planboot.tasks.spec import TaskSpec
 
-
 DEMO_DIRS = {"planner": "demos", "demo": "demos_recorded"}  # where each fitted arm's DemoSet lives
 SEED_STRIDE = 1000  # planning seeds of run seed s: planning.seed + SEED_STRIDE s + k (k < demos.n <= 1000)
 
@@ -38,8 +37,9 @@ def task_for_seed(task: TaskSpec, seed: int) -> TaskSpec:
     (unchanged for seed 0, and for every seed when ``demos.shared`` is set)."""
     if task.demos.shared or seed == 0:
         return task
-    return dataclasses.replace(task, planning=dataclasses.replace(
-        task.planning, seed=task.planning.seed + SEED_STRIDE * int(seed)))
+    return dataclasses.replace(
+        task, planning=dataclasses.replace(task.planning, seed=task.planning.seed + SEED_STRIDE * int(seed))
+    )
 
 
 def plan_demos(task: TaskSpec, root: Path, log=print) -> DemoSet:
@@ -55,10 +55,13 @@ def demo_lines(ds: DemoSet, label: str = "") -> list[str]:
     lines = []
     for demo, ex in zip(ds.demos, (e for e in ds.report["executed"] if e["demo"] in ds.report["kept"])):
         st = demo.report["stages"]
-        lines.append(f"  {label}demo {demo.report['index']}: " + ", ".join(f"{k} {v['seconds']:.2f}s" for k, v in st.items())
-                     + f"; reached {100 * demo.report['reached_fraction']:.0f}% of the object path"
-                     f" ({demo.report['stop_reason']}), {demo.duration:.2f}s long;"
-                     f" executed: object {100 * ex['executed_progress']:.0f}% of the way")
+        lines.append(
+            f"  {label}demo {demo.report['index']}: "
+            + ", ".join(f"{k} {v['seconds']:.2f}s" for k, v in st.items())
+            + f"; reached {100 * demo.report['reached_fraction']:.0f}% of the object path"
+            f" ({demo.report['stop_reason']}), {demo.duration:.2f}s long;"
+            f" executed: object {100 * ex['executed_progress']:.0f}% of the way"
+        )
     if ds.report["dropped"]:
         lines.append(f"  {label}kept {len(ds.demos)} of {ds.report['planned']} demonstrations")
     diagnosed = [d for d in ds.demos if d.report.get("diagnosis")]
@@ -78,8 +81,10 @@ def prepare_demos(exp: Experiment, out: Path, log=print) -> None:
     root = demo_dir(out, task, "planner", 0)
     if DemoSet.exists(root):
         return
-    log(f"planning {task.demos.n} demonstration{'s' if task.demos.n > 1 else ''} for {task.name}, shared by "
-        "every seed (Algorithm 2) ...")
+    log(
+        f"planning {task.demos.n} demonstration{'s' if task.demos.n > 1 else ''} for {task.name}, shared by "
+        "every seed (Algorithm 2) ..."
+    )
     for line in demo_lines(plan_demos(task, root, log=log)):
         log(line)
 

@@ -95,8 +95,14 @@ class Failure:
     kind: str = ""  # the class name of what the run raised ("PlanningError", ...); "" if its worker died
 
     def to_dict(self) -> dict:
-        return {"task": self.job.task.name, "init": self.job.init, "seed": self.job.seed,
-                "error": self.error, "kind": self.kind, "attempts": self.attempts}
+        return {
+            "task": self.job.task.name,
+            "init": self.job.init,
+            "seed": self.job.seed,
+            "error": self.error,
+            "kind": self.kind,
+            "attempts": self.attempts,
+        }
 
 
 # What runs a job, in whatever process: ``run(job, on_row=None)`` runs or resumes it and returns the
@@ -105,9 +111,17 @@ class Failure:
 RunJob = Callable[..., int]
 
 
-def execute(jobs: Sequence[Job], executor: str = "process", *, run: RunJob, workers: int = 1,
-            address: str | None = None, poll: Callable[[], None] = lambda: None, retries: int = 1,
-            log=print) -> list[Failure]:
+def execute(
+    jobs: Sequence[Job],
+    executor: str = "process",
+    *,
+    run: RunJob,
+    workers: int = 1,
+    address: str | None = None,
+    poll: Callable[[], None] = lambda: None,
+    retries: int = 1,
+    log=print,
+) -> list[Failure]:
     """Run every job with ``run`` (see :data:`RunJob`); returns the jobs that failed (empty when
     all completed).
 
@@ -198,8 +212,10 @@ def _process(run, jobs, workers, poll, retries, log) -> list[Failure]:
         todo = []
         for job in broken:  # a worker died (killed, out of memory): every run it took down restarts
             if attempts[job] <= retries:
-                log(f"run {job.name}: its worker process died; restarting it from its last stored "
-                    f"iteration (attempt {attempts[job] + 1} of {retries + 1})")
+                log(
+                    f"run {job.name}: its worker process died; restarting it from its last stored "
+                    f"iteration (attempt {attempts[job] + 1} of {retries + 1})"
+                )
                 todo.append(job)
             else:
                 failures.append(Failure(job, "its worker process died", attempts[job]))
@@ -318,8 +334,14 @@ def start_ray(ray, workers: int, address: str | None) -> bool:
     if ray.is_initialized():
         return False
     if address is None:
-        ray.init(address="local", num_cpus=workers, include_dashboard=False, log_to_driver=False,
-                 configure_logging=False, runtime_env={"env_vars": dict(RAY_ENV)})
+        ray.init(
+            address="local",
+            num_cpus=workers,
+            include_dashboard=False,
+            log_to_driver=False,
+            configure_logging=False,
+            runtime_env={"env_vars": dict(RAY_ENV)},
+        )
     else:
         connect_ray(ray, address)
     return True
@@ -345,8 +367,10 @@ def connect_ray(ray, address: str) -> None:
 
 def _why_not_connected(address: str, e: Exception, log: str) -> str:
     mode = os.environ.get("RAY_AUTH_MODE", "").lower()
-    token = ("set RAY_AUTH_MODE=token in this environment, with the cluster's token in RAY_AUTH_TOKEN or "
-             "~/.ray/auth_token (ray get-auth-token prints it)")
+    token = (
+        "set RAY_AUTH_MODE=token in this environment, with the cluster's token in RAY_AUTH_TOKEN or "
+        "~/.ray/auth_token (ray get-auth-token prints it)"
+    )
     if "Unauthenticated" in log or "InvalidAuthToken" in log:
         if mode == "token":
             return "the cluster refused this process's authentication token: give it the cluster's (RAY_AUTH_TOKEN)"
@@ -387,8 +411,11 @@ def check_address(address: str) -> None:
     if target is None or target == "auto":
         return
     if target.startswith("ray://") and importlib.util.find_spec("grpc") is None:
-        raise ConfigError("--address", address, "Ray Client installed for a ray:// address: "
-                          "pip install 'planboot[ray]' (it installs ray[client])")
+        raise ConfigError(
+            "--address",
+            address,
+            "Ray Client installed for a ray:// address: pip install 'planboot[ray]' (it installs ray[client])",
+        )
     check_reachable(address, target)
 
 
@@ -414,7 +441,7 @@ def check_reachable(address: str, target: str, timeout: float = CONNECT_TIMEOUT)
             sock.connect(sockaddr)
     except ConnectionRefusedError:
         raise UnreachableAddress(address, f"{host}:{port} refused the connection") from None
-    except (socket.timeout, TimeoutError):
+    except TimeoutError:
         raise UnreachableAddress(address, f"no answer from {host}:{port} within {timeout:g} s") from None
     except OSError as e:
         raise UnreachableAddress(address, f"{host}:{port}: {e.strerror or e}") from None
@@ -426,13 +453,12 @@ class UnreachableAddress(ConfigError):
     def __init__(self, address: str, reason: str):
         super().__init__("--address", address, RAY_ADDRESSES)
         self.reason = reason
-        self.args = (f"--address: got {address!r}; cannot connect to a Ray cluster there ({reason}); "
-                     f"expected {RAY_ADDRESSES}",)
+        self.args = (
+            f"--address: got {address!r}; cannot connect to a Ray cluster there ({reason}); expected {RAY_ADDRESSES}",
+        )
 
     def __str__(self) -> str:
         return self.args[0]
 
     def __reduce__(self):
         return type(self), (self.value, self.reason)
-
-

@@ -18,24 +18,41 @@ from planboot.robot.export import TOPIC, check_request, replay, write_export
 __all__ = ["export_run"]
 
 
-def export_run(run_dir: str | Path, *, fmt: str, out: str | Path, seed: int = 0, init: str = "planner",
-               iteration: int | None = None, demo: bool = False, time_scale: float = 1.0,
-               topic: str = TOPIC) -> tuple[list[Path], str]:
+def export_run(
+    run_dir: str | Path,
+    *,
+    fmt: str,
+    out: str | Path,
+    seed: int = 0,
+    init: str = "planner",
+    iteration: int | None = None,
+    demo: bool = False,
+    time_scale: float = 1.0,
+    topic: str = TOPIC,
+) -> tuple[list[Path], str]:
     """Write one episode of run directory ``run_dir`` (see :mod:`planboot.robot.export`) to ``out``
     in format ``fmt`` (``robot.export.FORMATS``), and for a DMP policy its parameters to
     ``robot.export.dmp_path(out)``. Returns the paths written and a sentence about them. Nothing is
     written if the trajectory fails ``robot.export.check_limits``; each file appears whole or not at all."""
     out = check_request(fmt, out, time_scale)
     if demo and iteration is not None:
-        raise ConfigError("--iteration", iteration, "no --iteration with --demo (the planner's demonstration is "
-                          "not a policy)")
+        raise ConfigError(
+            "--iteration", iteration, "no --iteration with --demo (the planner's demonstration is not a policy)"
+        )
     stored = stored_episode(run_dir, seed=seed, init=init, iteration=iteration, demo=demo)
     rep = replay(stored)
     dmp = source = None
     if not demo and isinstance(rep.learner, DMPLearner):
         task = stored.task
         dmp = rep.learner.current_policy()
-        source = {"run_dir": str(Path(run_dir).resolve()), "task": task.name, "engine": task.sim.engine,
-                  "init": init, "seed": seed, "iteration": stored.iteration, "trajectory": out.name,
-                  "trajectory_format": fmt}
+        source = {
+            "run_dir": str(Path(run_dir).resolve()),
+            "task": task.name,
+            "engine": task.sim.engine,
+            "init": init,
+            "seed": seed,
+            "iteration": stored.iteration,
+            "trajectory": out.name,
+            "trajectory_format": fmt,
+        }
     return write_export(rep, fmt=fmt, out=out, time_scale=time_scale, topic=topic, dmp=dmp, source=source)

@@ -33,8 +33,16 @@ def run_job(job: Job, on_row=None) -> int:
     return run_one(job.task, job.init, job.seed, job.iterations, job.out, on_row=on_row, robot=job.robot)
 
 
-def run_one(task: TaskSpec, init: str, seed: int, iterations: int, out: str, gui: bool = False,
-            on_row=None, robot: str | None = None) -> int:
+def run_one(
+    task: TaskSpec,
+    init: str,
+    seed: int,
+    iterations: int,
+    out: str,
+    gui: bool = False,
+    on_row=None,
+    robot: str | None = None,
+) -> int:
     """Run or resume one (init, seed); returns the number of iterations evaluated in this call.
 
     ``on_row()`` is called after each stored iteration (the serial executor refreshes its progress
@@ -103,8 +111,10 @@ def _run_from(run: JobRun) -> int:
             return None
         ckpt = store.load_checkpoint(init, seed, last)
         if ckpt is None:  # deleted after the check above
-            raise PlanbootError(f"run directory {out}: results for {init} seed {seed} reach iteration {last} "
-                                "but its checkpoint is missing")
+            raise PlanbootError(
+                f"run directory {out}: results for {init} seed {seed} reach iteration {last} "
+                "but its checkpoint is missing"
+            )
         return last, ckpt
 
     count = 0
@@ -112,9 +122,16 @@ def _run_from(run: JobRun) -> int:
     def on_iteration(res, ckpt):
         nonlocal count
         row = {
-            "task": task.name, "init": init, "seed": seed, "iteration": res.iteration,
-            "episodes": res.episodes, "return": res.ret, "normalized_return": res.normalized_return,
-            "success": res.success, "object_final": res.object_final, "left_tee": res.left_tee,
+            "task": task.name,
+            "init": init,
+            "seed": seed,
+            "iteration": res.iteration,
+            "episodes": res.episodes,
+            "return": res.ret,
+            "normalized_return": res.normalized_return,
+            "success": res.success,
+            "object_final": res.object_final,
+            "left_tee": res.left_tee,
         }
         if res.iteration in recheck:
             _check_recomputed(out, row, recheck[res.iteration])
@@ -137,8 +154,13 @@ def _run_from(run: JobRun) -> int:
         if run.robot is not None:  # what the update cost on the robot (RobotEnv.stats), as a lab plans robot time
             st = env.stats
             now = [st.episodes, st.robot_seconds, st.wall_seconds, st.refused]
-            stats = {**stats, "robot_episodes": now[0] - robot_seen[0], "robot_seconds": now[1] - robot_seen[1],
-                     "robot_wall_seconds": now[2] - robot_seen[2], "robot_refused": now[3] - robot_seen[3]}
+            stats = {
+                **stats,
+                "robot_episodes": now[0] - robot_seen[0],
+                "robot_seconds": now[1] - robot_seen[1],
+                "robot_wall_seconds": now[2] - robot_seen[2],
+                "robot_refused": now[3] - robot_seen[3],
+            }
             robot_seen[:] = now
         store.append_update(init, seed, it, stats)
         if run.tracker is not None:
@@ -149,9 +171,19 @@ def _run_from(run: JobRun) -> int:
         env = RobotEnv(connect(run.robot, task), task)
     try:
         # an SB3 arm runs with what config.json records for it (whatever this process's defaults are)
-        settings = (run.config.get("experiment", {}).get("sb3", {}).get(init) if init in SB3_INITS else None)
-        run_ppb(task, init, seed, run.iterations, demos, env=env, resume=resume, on_iteration=on_iteration,
-                on_update=on_update, settings=settings)
+        settings = run.config.get("experiment", {}).get("sb3", {}).get(init) if init in SB3_INITS else None
+        run_ppb(
+            task,
+            init,
+            seed,
+            run.iterations,
+            demos,
+            env=env,
+            resume=resume,
+            on_iteration=on_iteration,
+            on_update=on_update,
+            settings=settings,
+        )
     finally:
         if env is not None:
             env.close()
@@ -168,4 +200,5 @@ def _check_recomputed(out, row: dict, stored: dict) -> None:
         f"run directory {out}: {row['init']} seed {row['seed']} has rows but not its checkpoint, so it was "
         f"recomputed from its start, and iteration {row['iteration']}'s {key} came out {row[key]!r} where "
         f"results.csv has {stored[key]!r}; expected the same numbers (the same code, on the same kind of machine): "
-        "delete that run's rows to start it afresh, or resume where its checkpoint is")
+        "delete that run's rows to start it afresh, or resume where its checkpoint is"
+    )

@@ -25,9 +25,9 @@ action) pairs and improved by DAPG; NPG from a random MLP.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -36,7 +36,13 @@ from planboot.errors import ConfigError
 from planboot.experiments.rollouts import EXPLORATION, POLICY_INIT, TORCH_INIT, Rollouts, generator
 from planboot.policies.dmp import DMP, DMPConfig
 from planboot.registry import (  # noqa: F401 (labels: re-exported)
-    DEFAULT_SEARCH, FITTED, SEARCHES, learner_class, method_label, method_labels, resolve,
+    DEFAULT_SEARCH,
+    FITTED,
+    SEARCHES,
+    learner_class,
+    method_label,
+    method_labels,
+    resolve,
 )
 from planboot.search.pi2cma import PI2CMA, Block, PI2CMAConfig
 from planboot.sim.env import PlanbootEnv
@@ -67,7 +73,7 @@ class Learner(Protocol):
 
     rollouts_per_update: int
 
-    def init_policy(self, init: str, demos: "DemoSet | None", seed: int) -> None:
+    def init_policy(self, init: str, demos: DemoSet | None, seed: int) -> None:
         """FitPolicy from ``demos`` (``init`` in ``registry.FITTED``) or a random policy."""
 
     def evaluate(self, on_step: Callable[[int], None] | None = None) -> Rollouts:
@@ -125,8 +131,12 @@ def pi2cma_search(theta0: np.ndarray, blocks: Mapping[str, slice], context: Sear
     """The built-in search: PI²-CMA with block-diagonal initial exploration (``[pi2cma]``)."""
     s = context.task.pi2cma
     blocks_, covs = context.exploration(s.weight_std if context.fitted else s.random_weight_std)
-    cfg = PI2CMAConfig(n_rollouts=context.rollouts, eliteness=s.eliteness, covariance_floor=s.covariance_floor,
-                       covariance_ceiling=s.covariance_ceiling or math.inf)  # 0: no ceiling
+    cfg = PI2CMAConfig(
+        n_rollouts=context.rollouts,
+        eliteness=s.eliteness,
+        covariance_floor=s.covariance_floor,
+        covariance_ceiling=s.covariance_ceiling or math.inf,
+    )  # 0: no ceiling
     return PI2CMA(theta0, covs, blocks_, cfg)
 
 
@@ -145,7 +155,7 @@ class DMPLearner:
         self.search: PI2CMA | None = None
 
     # ---------------------------------------------------------------- FitPolicy
-    def fit_policy(self, demos: "DemoSet") -> DMP:
+    def fit_policy(self, demos: DemoSet) -> DMP:
         """One DMP per joint fitted to the first demonstration (the paper: LWR, a single demo)."""
         if not demos.demos:
             raise ConfigError("demos", 0, "at least one demonstration")
@@ -165,7 +175,7 @@ class DMPLearner:
         theta[: w.size] = w.ravel()
         return dmp.with_params(theta)
 
-    def init_policy(self, init: str, demos: "DemoSet | None", seed: int) -> None:
+    def init_policy(self, init: str, demos: DemoSet | None, seed: int) -> None:
         one_blas_thread()  # PI²-CMA's matrices are 32 x 32: a second BLAS thread only waits (planboot._threads)
         if init in FITTED:
             self.dmp = self.fit_policy(demos)
@@ -178,8 +188,9 @@ class DMPLearner:
         name = self.task.search.algorithm or DEFAULT_SEARCH
         entry = SEARCHES[name]
         settings = self.task.table(name) if entry.settings is not None else None
-        context = SearchContext(self.task.search.rollouts, fitted, settings, self.task,
-                                lambda std: self.exploration(dmp, std))
+        context = SearchContext(
+            self.task.search.rollouts, fitted, settings, self.task, lambda std: self.exploration(dmp, std)
+        )
         return resolve(entry.factory)(dmp.get_params(), dmp.param_blocks(), context)
 
     def exploration(self, dmp: DMP, weight_std: float) -> tuple[list[Block], list[np.ndarray]]:
@@ -267,7 +278,7 @@ class MLPLearner:
         g.manual_seed(int(generator(seed, init, TORCH_INIT, which).integers(2**62)))
         return g
 
-    def init_policy(self, init: str, demos: "DemoSet | None", seed: int) -> None:
+    def init_policy(self, init: str, demos: DemoSet | None, seed: int) -> None:
         from planboot.policies.mlp import GaussianMLP
         from planboot.search.dapg import DAPG, DAPGConfig
         from planboot.search.npg import NPG, NPGConfig
@@ -285,14 +296,20 @@ class MLPLearner:
             cfg = DAPGConfig(**common, lam0=n.dapg_lambda0, lam1=n.dapg_lambda1, weighting=n.dapg_weighting)
             self.search = DAPG(self.policy, demos.obs, demos.actions, cfg, value_generator=value_gen)
         else:
-            self.policy = GaussianMLP(obs_dim, self.env.n_joints, m.hidden, init_log_std=m.random_init_log_std,
-                                      min_log_std=m.min_log_std, generator=self._torch_generator(seed, init, 0))
+            self.policy = GaussianMLP(
+                obs_dim,
+                self.env.n_joints,
+                m.hidden,
+                init_log_std=m.random_init_log_std,
+                min_log_std=m.min_log_std,
+                generator=self._torch_generator(seed, init, 0),
+            )
             start = np.r_[np.asarray(self.task.robot.home, dtype=float), self.task.object.start]
             act_std = m.random_action_scale * self.env.velocity_limits
             self.policy.set_normalization(start, np.ones(obs_dim), np.zeros(self.env.n_joints), act_std)
             self.search = NPG(self.policy, NPGConfig(**common), value_generator=value_gen)
 
-    def behaviour_cloned(self, demos: "DemoSet | None", seed: int, init: str = "planner"):
+    def behaviour_cloned(self, demos: DemoSet | None, seed: int, init: str = "planner"):
         """FitPolicy: a Gaussian MLP behaviour-cloned on the demos' (state, action) pairs, from
         ``init``'s generators (the clone of the planner arm is the same whoever asks: DAPG's arm, or
         ``planner → BC → SB3 PPO``); returns it and BC's report."""
@@ -302,11 +319,24 @@ class MLPLearner:
         if demos is None or len(demos.obs) == 0:
             raise ConfigError("demos", 0, f"demonstration (state, action) pairs for init {init!r}")
         m = self.task.mlp
-        policy = GaussianMLP(self.env.observation_space.shape[0], self.env.n_joints, m.hidden,
-                             init_log_std=m.init_log_std, min_log_std=m.min_log_std,
-                             generator=self._torch_generator(seed, init, 0))
-        report = behaviour_clone(policy, demos.obs, demos.actions, epochs=m.bc_epochs, batch_size=m.bc_batch_size,
-                                 lr=m.bc_lr, loss=m.bc_loss, generator=self._torch_generator(seed, init, 2))
+        policy = GaussianMLP(
+            self.env.observation_space.shape[0],
+            self.env.n_joints,
+            m.hidden,
+            init_log_std=m.init_log_std,
+            min_log_std=m.min_log_std,
+            generator=self._torch_generator(seed, init, 0),
+        )
+        report = behaviour_clone(
+            policy,
+            demos.obs,
+            demos.actions,
+            epochs=m.bc_epochs,
+            batch_size=m.bc_batch_size,
+            lr=m.bc_lr,
+            loss=m.bc_loss,
+            generator=self._torch_generator(seed, init, 2),
+        )
         return policy, report
 
     def current_policy(self):
@@ -317,8 +347,13 @@ class MLPLearner:
         """One episode of the policy's mean action; ``on_step(step)`` after each step."""
         actor = self.policy.rollout_actor()
         tr = run_policy(self.env, lambda obs, i: actor.mean_action(obs), on_step=on_step)
-        return Rollouts(-tr.rewards[None, :], np.array([tr.rewards.sum()]), np.array([tr.q_object[-1]]),
-                        [tr.left_rest], [tr.success])
+        return Rollouts(
+            -tr.rewards[None, :],
+            np.array([tr.rewards.sum()]),
+            np.array([tr.q_object[-1]]),
+            [tr.left_rest],
+            [tr.success],
+        )
 
     def update(self, seed: int, init: str, iteration: int) -> dict:
         rng = generator(seed, init, EXPLORATION, iteration)
@@ -329,13 +364,19 @@ class MLPLearner:
             # per-call overhead (the same numbers); asked for per episode, it is the cached one
             # while the parameters are unchanged and a fresh one after they changed.
             sample = self.policy.rollout_actor().sample
-            tr = run_policy(self.env, lambda obs, i: sample(obs, rng))
+            tr = run_policy(self.env, lambda obs, i, sample=sample: sample(obs, rng))
             m = tr.n_valid
             if m == len(tr.rewards):
                 paths.append({"observations": tr.obs, "actions": tr.actions, "rewards": tr.rewards})
             else:  # a failed simulation: the path ends there, its last reward carrying the penalty
-                paths.append({"observations": tr.obs[:m], "actions": tr.actions[:m],
-                              "rewards": FaultPenalty.fold(tr.rewards, m), "t_frac": np.arange(m) / len(tr.rewards)})
+                paths.append(
+                    {
+                        "observations": tr.obs[:m],
+                        "actions": tr.actions[:m],
+                        "rewards": FaultPenalty.fold(tr.rewards, m),
+                        "t_frac": np.arange(m) / len(tr.rewards),
+                    }
+                )
             faults += tr.fault is not None
         stats = self.search.update(paths)
         stats["faults"] = faults
@@ -360,8 +401,14 @@ def make_learner(task: TaskSpec, env: PlanbootEnv, init: str | None = None, sett
         return load(SB3_LEARNER)(task, env, init, settings)
     learner = learner_class(task.policy)(task, env)
     if not isinstance(learner, Learner):
-        missing = [m for m in ("rollouts_per_update", "init_policy", "evaluate", "update", "state_dict",
-                               "load_state_dict") if not hasattr(learner, m)]
-        raise ConfigError(f"learner {task.policy!r}", type(learner).__name__,
-                          f"a class with the Learner protocol (missing: {', '.join(missing)})")
+        missing = [
+            m
+            for m in ("rollouts_per_update", "init_policy", "evaluate", "update", "state_dict", "load_state_dict")
+            if not hasattr(learner, m)
+        ]
+        raise ConfigError(
+            f"learner {task.policy!r}",
+            type(learner).__name__,
+            f"a class with the Learner protocol (missing: {', '.join(missing)})",
+        )
     return learner

@@ -37,8 +37,14 @@ def save_figure(fig, *paths: str | Path) -> list[Path]:
 
 
 # one colour per arm, the same in every figure; an arm not listed gets the next of SPARE_COLORS
-COLORS = {"planner": "tab:blue", "random": "tab:red", "demo": "tab:green",
-          "ppo": "tab:orange", "sac": "tab:purple", "bc-ppo": "tab:brown"}
+COLORS = {
+    "planner": "tab:blue",
+    "random": "tab:red",
+    "demo": "tab:green",
+    "ppo": "tab:orange",
+    "sac": "tab:purple",
+    "bc-ppo": "tab:brown",
+}
 SPARE_COLORS = ("tab:olive", "tab:cyan", "tab:pink", "tab:gray")
 SEED_ALPHA = 0.25  # the per-seed traces under each arm's mean ± s.e.
 
@@ -97,8 +103,9 @@ def arm_series(rows: Iterable[dict], value: str = "normalized_return") -> dict[s
                 seeds.setdefault(seed, ([], []))
                 seeds[seed][0].append(float(r["episodes"]))
                 seeds[seed][1].append(float(r[value]))
-        out[init] = ArmSeries(np.array(its), eps, mean, se, n, ok,
-                              {s: (np.array(x), np.array(y)) for s, (x, y) in sorted(seeds.items())})
+        out[init] = ArmSeries(
+            np.array(its), eps, mean, se, n, ok, {s: (np.array(x), np.array(y)) for s, (x, y) in sorted(seeds.items())}
+        )
     return out
 
 
@@ -110,8 +117,15 @@ def draw_arm(ax, s: ArmSeries, color, label: str) -> None:
     for x, y in s.seeds.values():
         ax.plot(x, y, color=color, lw=0.7, alpha=SEED_ALPHA)
     n, last = int(s.n.max()), int(s.n[-1])
-    ax.plot(s.episodes, s.mean, color=color, lw=1.8,
-            label=f"{label} (n={n})" if last == n and int(s.n.min()) == n else f"{label} (n={n}, {last} at the last iteration)")
+    ax.plot(
+        s.episodes,
+        s.mean,
+        color=color,
+        lw=1.8,
+        label=f"{label} (n={n})"
+        if last == n and int(s.n.min()) == n
+        else f"{label} (n={n}, {last} at the last iteration)",
+    )
     ax.fill_between(s.episodes, s.mean - s.se, s.mean + s.se, color=color, alpha=0.25, lw=0)
 
 
@@ -138,9 +152,14 @@ def samples_axes(ax, ax_success, steps_per_episode: int | None = None) -> None:
         sec.set_xlabel(f"environment steps (thousands; {steps_per_episode} per episode)")
 
 
-def make_curves(rows: Iterable[dict], title: str | None = None, labels: dict[str, str] | None = None,
-                object_label: str | None = None, goal: float | None = None,
-                steps_per_episode: int | None = None):
+def make_curves(
+    rows: Iterable[dict],
+    title: str | None = None,
+    labels: dict[str, str] | None = None,
+    object_label: str | None = None,
+    goal: float | None = None,
+    steps_per_episode: int | None = None,
+):
     """The figure of :func:`curves`, not yet saved."""
     import matplotlib
 
@@ -152,15 +171,17 @@ def make_curves(rows: Iterable[dict], title: str | None = None, labels: dict[str
     ret = arm_series(rows)
     colors = colors_of(ret)
     ncols = 2 if object_label else 1
-    fig, axes = plt.subplots(2, ncols, figsize=(6 * ncols, 6), dpi=120, squeeze=False, sharex="col",
-                             gridspec_kw={"height_ratios": (3, 1.2)})
+    fig, axes = plt.subplots(
+        2, ncols, figsize=(6 * ncols, 6), dpi=120, squeeze=False, sharex="col", gridspec_kw={"height_ratios": (3, 1.2)}
+    )
     name = lambda init: (labels or {}).get(init, init)  # noqa: E731
     for init, s in ret.items():
         draw_arm(axes[0][0], s, colors[init], name(init))
         draw_success(axes[1][0], s, colors[init])
     axes[0][0].set_ylabel("normalised return  1 - R / R_idle")
-    axes[0][0].set_title(title or f"{', '.join(tasks)}: normalised return, mean ± s.e. over seeds (thin: each seed)",
-                         fontsize=10)
+    axes[0][0].set_title(
+        title or f"{', '.join(tasks)}: normalised return, mean ± s.e. over seeds (thin: each seed)", fontsize=10
+    )
     samples_axes(axes[0][0], axes[1][0], steps_per_episode)
     if object_label:
         for init, s in arm_series(rows, "object_final").items():
@@ -185,9 +206,15 @@ def make_curves(rows: Iterable[dict], title: str | None = None, labels: dict[str
     return fig
 
 
-def curves(rows: Iterable[dict], path: str | Path, title: str | None = None,
-           labels: dict[str, str] | None = None, object_label: str | None = None,
-           goal: float | None = None, steps_per_episode: int | None = None) -> Path:
+def curves(
+    rows: Iterable[dict],
+    path: str | Path,
+    title: str | None = None,
+    labels: dict[str, str] | None = None,
+    object_label: str | None = None,
+    goal: float | None = None,
+    steps_per_episode: int | None = None,
+) -> Path:
     """A run's curves.png: normalised return against environment samples (each arm against its
     own mean ``episodes`` per iteration), mean ± standard error over seeds with each seed's trace
     thin beneath, one colour per init (``labels`` names each init in the legend, e.g.

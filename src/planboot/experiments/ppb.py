@@ -18,8 +18,8 @@ the executor or worker count.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,12 +48,19 @@ def collect_demos(task: TaskSpec, log=print) -> DemoSet:
             tr = demo_transitions(env, demo, task.sim.tracking_gain)
             planned = progress(demo.report["object_reached"], task)
             got = progress(float(tr.q_object[-1]), task)
-            row = {"demo": demo.report["index"], "planned_progress": planned, "executed_progress": got,
-                   "return": float(tr.rewards.sum()), "duration": demo.duration}
+            row = {
+                "demo": demo.report["index"],
+                "planned_progress": planned,
+                "executed_progress": got,
+                "return": float(tr.rewards.sum()),
+                "duration": demo.duration,
+            }
             executed.append(row)
             if planned <= 0 or got < task.demos.min_progress * planned:
-                reason = (f"executed, it moved the object {100 * got:.0f}% of the way; its plan expected "
-                          f"{100 * planned:.0f}% (min_progress {task.demos.min_progress})")
+                reason = (
+                    f"executed, it moved the object {100 * got:.0f}% of the way; its plan expected "
+                    f"{100 * planned:.0f}% (min_progress {task.demos.min_progress})"
+                )
                 dropped.append({"demo": demo.report["index"], "reason": reason})
                 log(f"  demo {demo.report['index']}: dropped ({reason})")
                 continue
@@ -63,17 +70,27 @@ def collect_demos(task: TaskSpec, log=print) -> DemoSet:
             kept.append(demo)
     if not kept:
         raise PlanningError("robot_path", f"no demonstration survived execution: {dropped[0]['reason']}")
-    report = {"planned": task.demos.n, "kept": [d.report["index"] for d in kept], "dropped": dropped,
-              "executed": executed, "planning_seconds": planning_seconds, "planning_seed": task.planning.seed,
-              "horizon": task.horizon, "longer_than_horizon": longer_than_horizon(demos, task.horizon)}
+    report = {
+        "planned": task.demos.n,
+        "kept": [d.report["index"] for d in kept],
+        "dropped": dropped,
+        "executed": executed,
+        "planning_seconds": planning_seconds,
+        "planning_seed": task.planning.seed,
+        "horizon": task.horizon,
+        "longer_than_horizon": longer_than_horizon(demos, task.horizon),
+    }
     return DemoSet(kept, np.concatenate(obs), np.concatenate(acts), np.concatenate(episode), report)
 
 
 def longer_than_horizon(demos, horizon: float) -> list[dict]:
     """The demos that do not fit in an episode: ``{"demo", "duration"}`` for each one longer than
     ``horizon`` (s). Executed in an episode (and cloned), such a demo is cut off at the horizon."""
-    return [{"demo": int(d.report.get("index", k)), "duration": float(d.duration)}
-            for k, d in enumerate(demos) if d.duration > horizon + 1e-9]
+    return [
+        {"demo": int(d.report.get("index", k)), "duration": float(d.duration)}
+        for k, d in enumerate(demos)
+        if d.duration > horizon + 1e-9
+    ]
 
 
 def horizon_line(long: list[dict], horizon: float, label: str = "") -> str | None:
@@ -83,10 +100,13 @@ def horizon_line(long: list[dict], horizon: float, label: str = "") -> str | Non
         return None
     worst = max(long, key=lambda e: e["duration"])
     which = ", ".join(f"{label}demo {e['demo']} {e['duration']:.2f} s" for e in long[:4]) + (
-        f" and {len(long) - 4} more" if len(long) > 4 else "")
-    return (f"warning: planned demo{'s' if len(long) > 1 else ''} longer than the task's horizon ({horizon:.2f} s): "
-            f"{which}; an episode executes only the first {100 * horizon / worst['duration']:.0f}% of the longest "
-            f"(lengthen horizon in the task file, or raise planning.velocity_scale)")
+        f" and {len(long) - 4} more" if len(long) > 4 else ""
+    )
+    return (
+        f"warning: planned demo{'s' if len(long) > 1 else ''} longer than the task's horizon ({horizon:.2f} s): "
+        f"{which}; an episode executes only the first {100 * horizon / worst['duration']:.0f}% of the longest "
+        f"(lengthen horizon in the task file, or raise planning.velocity_scale)"
+    )
 
 
 def recorded_demos(task: TaskSpec, demos: list, log=print) -> DemoSet:
@@ -98,15 +118,22 @@ def recorded_demos(task: TaskSpec, demos: list, log=print) -> DemoSet:
         for k, demo in enumerate(demos):
             tr = demo_transitions(env, demo, task.sim.tracking_gain)
             got = progress(float(tr.q_object[-1]), task)
-            executed.append({"demo": k, "executed_progress": got, "return": float(tr.rewards.sum()),
-                             "duration": demo.duration})
+            executed.append(
+                {"demo": k, "executed_progress": got, "return": float(tr.rewards.sum()), "duration": demo.duration}
+            )
             log(f"  recorded demo {k}: {demo.duration:.2f}s long; executed: object {100 * got:.0f}% of the way")
             obs.append(tr.obs)
             acts.append(tr.actions)
             episode.append(np.full(len(tr.obs), k))
-    report = {"source": demos[0].report.get("source"), "planned": 0, "kept": list(range(len(demos))),
-              "dropped": [], "executed": executed, "horizon": task.horizon,
-              "longer_than_horizon": longer_than_horizon(demos, task.horizon)}
+    report = {
+        "source": demos[0].report.get("source"),
+        "planned": 0,
+        "kept": list(range(len(demos))),
+        "dropped": [],
+        "executed": executed,
+        "horizon": task.horizon,
+        "longer_than_horizon": longer_than_horizon(demos, task.horizon),
+    }
     return DemoSet(list(demos), np.concatenate(obs), np.concatenate(acts), np.concatenate(episode), report)
 
 
@@ -185,8 +212,15 @@ def run_ppb(
         for it in range(start, iterations + 1):
             ev = learner.evaluate()
             ret, q_final = float(ev.returns[0]), float(ev.object_final[0])
-            res = IterationResult(it, bootstrap + it * per_update + 1, ret, normalized_return(ret, r_idle),
-                                  ev.success[0], q_final, ev.left_rest[0])
+            res = IterationResult(
+                it,
+                bootstrap + it * per_update + 1,
+                ret,
+                normalized_return(ret, r_idle),
+                ev.success[0],
+                q_final,
+                ev.left_rest[0],
+            )
             results.append(res)
             if on_iteration is not None:
                 on_iteration(res, learner.state_dict())

@@ -61,8 +61,15 @@ def plural(k: int, word: str) -> str:
 
 def stored_rows(runs) -> list[dict]:
     """The stored rows that belong to the given (experiment, store) pairs (what progress counts)."""
-    return [r for exp, store in runs for r in store.rows() if r["task"] == exp.task.name
-            and r["init"] in exp.inits and r["seed"] in exp.seeds_of(r["init"]) and r["iteration"] <= exp.iterations]
+    return [
+        r
+        for exp, store in runs
+        for r in store.rows()
+        if r["task"] == exp.task.name
+        and r["init"] in exp.inits
+        and r["seed"] in exp.seeds_of(r["init"])
+        and r["iteration"] <= exp.iterations
+    ]
 
 
 def count_rows(runs) -> int:

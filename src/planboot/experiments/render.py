@@ -99,9 +99,17 @@ class StoredEpisode:
         return Executed(float(ev.object_final[0]), learner)
 
 
-def stored_episode(run_dir: str | Path, *, seed: int = 0, init: str = "planner", iteration: int | None = None,
-                   demo: bool = False, engine: str | None = None, overrides=(),
-                   fixed: tuple[str, ...] = RENDER_FIXED) -> StoredEpisode:
+def stored_episode(
+    run_dir: str | Path,
+    *,
+    seed: int = 0,
+    init: str = "planner",
+    iteration: int | None = None,
+    demo: bool = False,
+    engine: str | None = None,
+    overrides=(),
+    fixed: tuple[str, ...] = RENDER_FIXED,
+) -> StoredEpisode:
     """Find in run directory ``run_dir`` the episode to replay: with ``demo`` the planner's first
     demonstration (of ``seed``, unless the demos are shared); else the policy of (``init``,
     ``seed``) after ``iteration`` (default: the newest stored iteration whose checkpoint is on disk),
@@ -121,14 +129,19 @@ def stored_episode(run_dir: str | Path, *, seed: int = 0, init: str = "planner",
     try:
         exp = json.loads(cfg_path.read_text())["experiment"]
     except (OSError, ValueError, KeyError, TypeError):
-        raise RunDirectoryError(f"dir: {str(cfg_path)!r} is not a run configuration; expected the "
-                                "config.json planboot run wrote") from None
+        raise RunDirectoryError(
+            f"dir: {str(cfg_path)!r} is not a run configuration; expected the config.json planboot run wrote"
+        ) from None
     given = override_texts(overrides)
     for text in given:
         top = text.split("=", 1)[0].split(".")[0].strip()
         if top in fixed:
-            raise ConfigError("--set", text, f"a key of the world the policy is evaluated in, not of "
-                              f"{', '.join(fixed)} (those are the stored policy's and demonstrations')")
+            raise ConfigError(
+                "--set",
+                text,
+                f"a key of the world the policy is evaluated in, not of "
+                f"{', '.join(fixed)} (those are the stored policy's and demonstrations')",
+            )
     run_task = task_from_dict(exp["task"])
     # the run's files are found under its own spec (same name, same dirs): only the simulated world changes
     task = with_engine(task_from_dict(exp["task"], given) if given else run_task, engine)
@@ -137,17 +150,22 @@ def stored_episode(run_dir: str | Path, *, seed: int = 0, init: str = "planner",
     if demo:
         demos_root = demo_dir(run_dir, run_task, "planner", seed)
         if not DemoSet.exists(demos_root):
-            raise RunDirectoryError(f"--demo: {str(run_dir)!r} holds no planner demonstrations"
-                                    + ("" if task.demos.shared else f" for seed {seed}"))
+            raise RunDirectoryError(
+                f"--demo: {str(run_dir)!r} holds no planner demonstrations"
+                + ("" if task.demos.shared else f" for seed {seed}")
+            )
         what = f"planner demo 0 of seed {seed}" if not task.demos.shared else "planner demo 0"
         stem = (f"demo_0_seed{seed}" if not task.demos.shared else "demo_0") + other
         st = StoredEpisode(**common, iteration=None, what=what, stem=stem, demos_root=demos_root)
     else:
         seeds = list((exp.get("arm_seeds") or {}).get(init, exp["seeds"])) if init in exp["inits"] else []
         if init not in exp["inits"] or seed not in seeds:
-            raise ConfigError("--init/--seed", f"{init}/{seed}",
-                              f"an init of {exp['inits']} and a seed of "
-                              f"{seeds if init in exp['inits'] else exp['seeds']} (the run's)")
+            raise ConfigError(
+                "--init/--seed",
+                f"{init}/{seed}",
+                f"an init of {exp['inits']} and a seed of "
+                f"{seeds if init in exp['inits'] else exp['seeds']} (the run's)",
+            )
         store = RunStore(run_dir)
         done = store.completed(run_task.name, init, seed)
         if not done:
@@ -157,19 +175,32 @@ def stored_episode(run_dir: str | Path, *, seed: int = 0, init: str = "planner",
         if iteration is None:
             iteration = kept[-1] if kept else last
         if not 0 <= iteration <= last:
-            raise ConfigError("--iteration", iteration, f"an iteration in 0..{last} (stored for {init} seed {seed}"
-                              + (f"; checkpoints of {_ranges(kept)})" if kept != list(range(last + 1)) else ")"))
+            raise ConfigError(
+                "--iteration",
+                iteration,
+                f"an iteration in 0..{last} (stored for {init} seed {seed}"
+                + (f"; checkpoints of {_ranges(kept)})" if kept != list(range(last + 1)) else ")"),
+            )
         ckpt = store.load_checkpoint(init, seed, iteration)
         if ckpt is None:
             have = f"checkpoints of iterations {_ranges(kept)}" if kept else "no checkpoint"
-            why = ("; the run keeps only each run's newest checkpoint (--checkpoints last)"
-                   if store.keep == "last" else "")
-            raise RunDirectoryError(f"--iteration: the checkpoint of {init} seed {seed} iteration {iteration} is "
-                                    f"missing; {init} seed {seed} has {have}{why}")
+            why = (
+                "; the run keeps only each run's newest checkpoint (--checkpoints last)" if store.keep == "last" else ""
+            )
+            raise RunDirectoryError(
+                f"--iteration: the checkpoint of {init} seed {seed} iteration {iteration} is "
+                f"missing; {init} seed {seed} has {have}{why}"
+            )
         settings = (exp.get("sb3") or {}).get(init) if init in SB3_INITS else None
-        st = StoredEpisode(**common, iteration=iteration, what=f"{init} seed {seed}, policy after iteration {iteration}",
-                           stem=f"{init}_seed{seed}_iter{iteration}{other}", demos_root=demo_dir(run_dir, run_task, init, seed),
-                           checkpoint=ckpt, settings=settings)
+        st = StoredEpisode(
+            **common,
+            iteration=iteration,
+            what=f"{init} seed {seed}, policy after iteration {iteration}",
+            stem=f"{init}_seed{seed}_iter{iteration}{other}",
+            demos_root=demo_dir(run_dir, run_task, init, seed),
+            checkpoint=ckpt,
+            settings=settings,
+        )
     what = st.what
     if task.sim.engine != run_task.sim.engine:
         what += f", on {task.sim.engine} (the run's engine: {run_task.sim.engine})"
@@ -181,8 +212,9 @@ def stored_episode(run_dir: str | Path, *, seed: int = 0, init: str = "planner",
 def _ranges(values: list[int]) -> str:
     """``[0, 1, 2, 5]`` as ``0..2, 5``."""
     out: list[str] = []
+    prev = None
     for v in values:
-        if out and v == prev + 1:
+        if prev is not None and v == prev + 1:
             out[-1] = f"{out[-1].split('..')[0]}..{v}"
         else:
             out.append(str(v))
@@ -190,10 +222,19 @@ def _ranges(values: list[int]) -> str:
     return ", ".join(out) or "none"
 
 
-def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", iteration: int | None = None,
-               demo: bool = False, out: str | Path | None = None, fps: int = 30,
-               size: tuple[int, int] = (480, 360), engine: str | None = None,
-               overrides=()) -> tuple[Path, str]:
+def render_run(
+    run_dir: str | Path,
+    *,
+    seed: int = 0,
+    init: str = "planner",
+    iteration: int | None = None,
+    demo: bool = False,
+    out: str | Path | None = None,
+    fps: int = 30,
+    size: tuple[int, int] = (480, 360),
+    engine: str | None = None,
+    overrides=(),
+) -> tuple[Path, str]:
     """Render one evaluation episode of (init, seed) after ``iteration`` (default: the newest stored
     iteration whose checkpoint is on disk, normally the last),
     or with ``demo`` the planner's first demonstration (of ``seed``, unless the demos are shared),
@@ -203,8 +244,9 @@ def render_run(run_dir: str | Path, *, seed: int = 0, init: str = "planner", ite
     another world (a longer horizon, another contact model). They may not change what the stored
     policy and demonstrations are (``RENDER_FIXED``). The episode is found and executed by
     :func:`stored_episode` (``planboot export`` replays the same one)."""
-    st = stored_episode(run_dir, seed=seed, init=init, iteration=iteration, demo=demo, engine=engine,
-                        overrides=overrides)
+    st = stored_episode(
+        run_dir, seed=seed, init=init, iteration=iteration, demo=demo, engine=engine, overrides=overrides
+    )
     task = st.task
     out = Path(out) if out is not None else st.run_dir / "videos" / f"{st.stem}.mp4"
     if out.suffix not in (".mp4", ".gif"):

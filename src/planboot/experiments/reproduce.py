@@ -43,13 +43,19 @@ from planboot.tasks.spec import load_task, with_engine
 TASKS = ("microwave", "microwave-near", "drawer", "tball")
 PAPER_SEEDS = 20
 # --suite NAME: a benchmark suite's tasks instead (planboot.suites; README, "Suite tasks")
-SUITE_TASKS = {"kitchen": ("kitchen-microwave", "kitchen-slide-cabinet", "kitchen-hinge-cabinet",
-                           "kitchen-light-switch")}
+SUITE_TASKS = {
+    "kitchen": ("kitchen-microwave", "kitchen-slide-cabinet", "kitchen-hinge-cabinet", "kitchen-light-switch")
+}
 
 # --quick: 3 seeds and shorter searches, about 6.5 minutes on 2 cores, 4.5 on MuJoCo (measured: README).
 QUICK_SEEDS = 3
-QUICK_ITERATIONS = {"drawer": 20, "microwave": 15, "microwave-near": 15, "tball": 30,
-                    **{name: 10 for name in SUITE_TASKS["kitchen"]}}
+QUICK_ITERATIONS = {
+    "drawer": 20,
+    "microwave": 15,
+    "microwave-near": 15,
+    "tball": 30,
+    **{name: 10 for name in SUITE_TASKS["kitchen"]},
+}
 
 # Wall seconds per iteration of one run on one core of the development machine (2-core, shared),
 # measured from full `planboot run` runs: (run time × cores) / (runs × (iterations + 1)). Used only
@@ -67,7 +73,7 @@ SB3_SECONDS_PER_STEP = {"ppo": 0.0012, "bc-ppo": 0.0012, "sac": 0.015}
 BASELINE_SEEDS = 5
 
 
-def iteration_seconds(e: "Experiment", init: str) -> float:
+def iteration_seconds(e: Experiment, init: str) -> float:
     """Expected seconds of one iteration of one (init, seed) run of ``e`` on one core."""
     if init in SB3_SECONDS_PER_STEP:
         return SB3_SECONDS_PER_STEP[init] * (e.rollouts + 1) * e.task.n_steps
@@ -85,11 +91,19 @@ class Plan:
         return self.out / exp.task.name
 
 
-def plan_reproduction(tasks=None, seeds: int | None = None, quick: bool = False,
-                      iterations: int | None = None, rollouts: int | None = None,
-                      out: str | Path = "runs/reproduce", engine: str | None = None,
-                      suite: str | None = None, baselines=(), baseline_seeds: int | None = None,
-                      overrides=()) -> Plan:
+def plan_reproduction(
+    tasks=None,
+    seeds: int | None = None,
+    quick: bool = False,
+    iterations: int | None = None,
+    rollouts: int | None = None,
+    out: str | Path = "runs/reproduce",
+    engine: str | None = None,
+    suite: str | None = None,
+    baselines=(),
+    baseline_seeds: int | None = None,
+    overrides=(),
+) -> Plan:
     """The experiments of a reproduction (validated; nothing is run or written); ``engine``
     overrides every task's ``[sim] engine``; ``suite`` (``SUITE_TASKS``) picks a suite's tasks
     when ``tasks`` is None; ``baselines`` (SB3 arms: ppo, sac, bc-ppo) are added to planner and
@@ -108,8 +122,17 @@ def plan_reproduction(tasks=None, seeds: int | None = None, quick: bool = False,
         task = with_engine(load_task(name, overrides), engine)
         its = iterations if iterations is not None else (QUICK_ITERATIONS.get(task.name) if quick else None)
         base = baseline_seeds if baseline_seeds is not None else min(BASELINE_SEEDS, seeds)
-        exps.append(make_experiment(task, ["planner", "random", *baselines], seeds, its, rollouts,
-                                    arm_seeds={b: base for b in baselines}, overrides=overrides))
+        exps.append(
+            make_experiment(
+                task,
+                ["planner", "random", *baselines],
+                seeds,
+                its,
+                rollouts,
+                arm_seeds={b: base for b in baselines},
+                overrides=overrides,
+            )
+        )
     names = [e.task.name for e in exps]
     if len(set(names)) != len(names):
         raise ConfigError("--tasks", ",".join(tasks), "tasks with distinct names")
@@ -175,8 +198,15 @@ def rows_done(stores, rows, restart, since: float | None = None) -> list[dict]:
     return [r for r in rows if (k := (r["task"], r["init"], r["seed"])) not in reached or r["iteration"] <= reached[k]]
 
 
-def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: str | None = None,
-              log=print, checkpoints: str | None = "last", trackers=None) -> dict:
+def reproduce(
+    plan: Plan,
+    executor: str = "process",
+    workers: int = 1,
+    address: str | None = None,
+    log=print,
+    checkpoints: str | None = "last",
+    trackers=None,
+) -> dict:
     """Run (or resume) every run of ``plan``; write the figure and the summaries; return the summary.
 
     ``checkpoints``: a reproduction keeps only each run's newest checkpoint by default (what resume
@@ -204,15 +234,23 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
         n_workers = workers if executor != "serial" else 1
         eta = expected_seconds(plan, n_workers, have, restart)
         eta_text = f"{eta / 60:.0f} min" if eta >= 90 else f"{eta:.0f} s"
-        budgets = ", ".join(f"{e.task.name} {plural(len(e.seeds), 'seed')} x {plural(e.iterations, 'iteration')}"
-                            + "".join(f", {i} {len(s)}" for i, s in e.arm_seeds) for e in plan.experiments)
-        log(f"reproducing {', '.join(e.task.name for e in plan.experiments)}: {len(jobs)} runs ({budgets}), "
+        budgets = ", ".join(
+            f"{e.task.name} {plural(len(e.seeds), 'seed')} x {plural(e.iterations, 'iteration')}"
+            + "".join(f", {i} {len(s)}" for i, s in e.arm_seeds)
+            for e in plan.experiments
+        )
+        log(
+            f"reproducing {', '.join(e.task.name for e in plan.experiments)}: {len(jobs)} runs ({budgets}), "
             f"{total - done} of {total} iterations to go on {plural(n_workers, executor + ' worker')}"
-            + (f" ({plural(len(restart), 'unfinished run')} without {'its' if len(restart) == 1 else 'their'} "
-               f"checkpoint: recomputed from {'its' if len(restart) == 1 else 'their'} start, "
-               f"{plural(sum(n for k, n in rows_per_run(have).items() if k in restart), 'stored row')} checked)"
-               if restart else "")
-            + f"; expected about {eta_text} (from measured per-iteration costs)")
+            + (
+                f" ({plural(len(restart), 'unfinished run')} without {'its' if len(restart) == 1 else 'their'} "
+                f"checkpoint: recomputed from {'its' if len(restart) == 1 else 'their'} start, "
+                f"{plural(sum(n for k, n in rows_per_run(have).items() if k in restart), 'stored row')} checked)"
+                if restart
+                else ""
+            )
+            + f"; expected about {eta_text} (from measured per-iteration costs)"
+        )
         progress = Progress(total, "reproduce")
         finals = {(e.task.name, i, s): e.iterations for e in plan.experiments for i, s in e.runs()}
 
@@ -220,13 +258,18 @@ def reproduce(plan: Plan, executor: str = "process", workers: int = 1, address: 
 
         def poll():
             mine = rows_done(stores, stored_rows(stores), restart, began)
-            finished = {(r["task"], r["init"], r["seed"]) for r in mine
-                        if finals[(r["task"], r["init"], r["seed"])] == r["iteration"]}
+            finished = {
+                (r["task"], r["init"], r["seed"])
+                for r in mine
+                if finals[(r["task"], r["init"], r["seed"])] == r["iteration"]
+            }
             done_work = sum(per_it[(r["task"], r["init"])] for r in mine) / work
             progress.update(len(mine), f"runs {len(finished)}/{len(jobs)} done", work_done=done_work)
 
         poll()
-        failures = unplanned + execute(jobs, executor, run=run_job, workers=workers, address=address, poll=poll, log=log)
+        failures = unplanned + execute(
+            jobs, executor, run=run_job, workers=workers, address=address, poll=poll, log=log
+        )
         progress.close()
         return write_summary(plan, stores, failures, executor, n_workers)
 
@@ -243,8 +286,11 @@ def write_summary(plan: Plan, stores, failures=(), executor: str | None = None, 
     for e, _ in stores:
         name, n = e.task.name, e.iterations + 1
         have = rows_per_run(r for r in rows[name] if r["iteration"] <= e.iterations)
-        incomplete += [{"task": name, "init": i, "seed": sd, "rows": have.get((name, i, sd), 0), "of": n}
-                       for i, sd in e.runs() if have.get((name, i, sd), 0) < n]
+        incomplete += [
+            {"task": name, "init": i, "seed": sd, "rows": have.get((name, i, sd), 0), "of": n}
+            for i, sd in e.runs()
+            if have.get((name, i, sd), 0) < n
+        ]
     summary = {
         "tasks": {
             e.task.name: {
@@ -292,12 +338,17 @@ def report(plan: Plan, log=print) -> dict:
     stores = [(e, RunStore(plan.run_dir(e))) for e in plan.experiments]
     for e, store in stores:
         if not (store.root / "config.json").exists():
-            raise ConfigError("--report", str(store.root), f"a run directory of this reproduction ({e.task.name} has "
-                                                           "none: run it first, without --report)")
+            raise ConfigError(
+                "--report",
+                str(store.root),
+                f"a run directory of this reproduction ({e.task.name} has none: run it first, without --report)",
+            )
         why = store.mismatch({"experiment": e.to_dict()})
         if why is not None:
-            raise RunDirectoryError(f"--report: {str(store.root)!r} holds a different experiment ({why}); "
-                                    "expected the command that created it, with --report")
+            raise RunDirectoryError(
+                f"--report: {str(store.root)!r} holds a different experiment ({why}); "
+                "expected the command that created it, with --report"
+            )
     summary = write_summary(plan, stores)
     if summary["incomplete"]:
         log(f"report: {len(summary['incomplete'])} runs incomplete (listed in summary.md)")
@@ -315,24 +366,28 @@ def summary_markdown(summary: dict) -> str:
     st = summary.get("statistics") or {**bootstrap_settings(), "threshold": THRESHOLD, "reference": REFERENCE}
     level, reps, seed, thr = st["ci_level"], st["bootstrap_reps"], st["bootstrap_seed"], st["threshold"]
     ref = st.get("reference", REFERENCE)
-    lines = [f"# planboot reproduction: {ref} against every other initialisation", "",
-             "Columns: **seeds**; **iteration 0** and **final**: normalised return 1 − R/R_idle, mean ± s.e. "
-             f"over seeds; **IQM [{level:.0%} CI]**: interquartile mean of the final normalised return over seeds "
-             f"(rliable `aggregate_iqm`) with its {level:.0%} percentile interval from rliable's stratified "
-             f"bootstrap over seeds ({reps} resamples, NumPy seed {seed}); **object 0 → final**: q_O at the end "
-             "of the evaluation episode (mean); **success**: fraction of seeds successful at the final "
-             "iteration (a suite's task: the suite's own criterion, e.g. FrankaKitchen's "
-             f"episode_task_completions; else q_O within 10 % of the goal); **samples to {thr:g}**: seeds whose "
-             f"evaluation reached a normalised return of {thr:g}, and the median over them of the simulator "
-             "episodes spent by then (the `episodes` column: the planner's demo executions included; env "
-             f"steps = episodes × the task's steps per episode); **P({ref} > arm) [{level:.0%} CI]**: "
-             "probability of improvement (rliable `probability_of_improvement`, each arm resampled "
-             f"independently, same bootstrap); **Welch t (df), p** and **Mann-Whitney U, p**: two-sided "
-             f"tests of {ref} against the arm at the final iteration (scipy `ttest_ind(equal_var=False)`, "
-             "`mannwhitneyu`; U is the planner's). \"–\": undefined (fewer than two seeds, or no variance).", "",
-             f"| task | method | seeds | iteration 0 | final | IQM [{level:.0%} CI] | object 0 → final | success "
-             f"| samples to {thr:g} | P({ref} > arm) [{level:.0%} CI] | Welch t (df), p | Mann-Whitney U, p |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"# planboot reproduction: {ref} against every other initialisation",
+        "",
+        "Columns: **seeds**; **iteration 0** and **final**: normalised return 1 − R/R_idle, mean ± s.e. "
+        f"over seeds; **IQM [{level:.0%} CI]**: interquartile mean of the final normalised return over seeds "
+        f"(rliable `aggregate_iqm`) with its {level:.0%} percentile interval from rliable's stratified "
+        f"bootstrap over seeds ({reps} resamples, NumPy seed {seed}); **object 0 → final**: q_O at the end "
+        "of the evaluation episode (mean); **success**: fraction of seeds successful at the final "
+        "iteration (a suite's task: the suite's own criterion, e.g. FrankaKitchen's "
+        f"episode_task_completions; else q_O within 10 % of the goal); **samples to {thr:g}**: seeds whose "
+        f"evaluation reached a normalised return of {thr:g}, and the median over them of the simulator "
+        "episodes spent by then (the `episodes` column: the planner's demo executions included; env "
+        f"steps = episodes × the task's steps per episode); **P({ref} > arm) [{level:.0%} CI]**: "
+        "probability of improvement (rliable `probability_of_improvement`, each arm resampled "
+        f"independently, same bootstrap); **Welch t (df), p** and **Mann-Whitney U, p**: two-sided "
+        f"tests of {ref} against the arm at the final iteration (scipy `ttest_ind(equal_var=False)`, "
+        '`mannwhitneyu`; U is the planner\'s). "–": undefined (fewer than two seeds, or no variance).',
+        "",
+        f"| task | method | seeds | iteration 0 | final | IQM [{level:.0%} CI] | object 0 → final | success "
+        f"| samples to {thr:g} | P({ref} > arm) [{level:.0%} CI] | Welch t (df), p | Mann-Whitney U, p |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, t in summary["tasks"].items():
         arms = t["arms"]
         inits = list(t.get("inits") or [])
@@ -343,11 +398,15 @@ def summary_markdown(summary: dict) -> str:
             label = (s or {}).get("method") or t["methods"].get(init, init)
             state = _arm_state(s)
             if state == "not run":
-                lines.append(f"| {name} | {label} | {_seeds_cell(s, t, init)} (not run) | – | – | – | – | – | – | – | – | – |")
+                lines.append(
+                    f"| {name} | {label} | {_seeds_cell(s, t, init)} (not run) | – | – | – | – | – | – | – | – | – |"
+                )
                 continue
             if state == "no seed finished":
-                lines.append(f"| {name} | {label} | {_seeds_cell(s, t, init)} | {s['iteration0_mean']:.3f} ± "
-                             f"{s['iteration0_se']:.3f} | no seed finished | – | – | – | – | – | – | – |")
+                lines.append(
+                    f"| {name} | {label} | {_seeds_cell(s, t, init)} | {s['iteration0_mean']:.3f} ± "
+                    f"{s['iteration0_se']:.3f} | no seed finished | – | – | – | – | – | – | – |"
+                )
                 continue
             vs = s.get("vs_planner")
             lines.append(
@@ -355,15 +414,21 @@ def summary_markdown(summary: dict) -> str:
                 f"| {s['final_mean']:.3f} ± {s['final_se']:.3f} (it {s['final_iteration']}) | {_iqm_cell(s)} "
                 f"| {s['iteration0_object_mean']:.3f} → {s['final_object_mean']:.3f} "
                 f"| {s['final_success_rate']:.0%} | {_samples_cell(s.get('samples_to_threshold'))} "
-                f"| {_poi_cell(vs)} | {_welch_cell(vs)} | {_mwu_cell(vs)} |")
+                f"| {_poi_cell(vs)} | {_welch_cell(vs)} | {_mwu_cell(vs)} |"
+            )
     if summary["failed"]:
         lines += ["", "Failed runs:", ""]
         lines += [f"- {f['task']}/{f['init']}/seed {f['seed']}: {f['error']}" for f in summary["failed"]]
     if summary.get("incomplete"):
-        lines += ["", "Incomplete runs (rows of iterations 0.., of each run's iterations + 1; an arm's final "
-                  "columns count only its seeds that reached the final iteration):", ""]
-        lines += [f"- {r['task']}/{r['init']}/seed {r['seed']}: {r['rows']} of {r['of']} rows"
-                  for r in summary["incomplete"]]
+        lines += [
+            "",
+            "Incomplete runs (rows of iterations 0.., of each run's iterations + 1; an arm's final "
+            "columns count only its seeds that reached the final iteration):",
+            "",
+        ]
+        lines += [
+            f"- {r['task']}/{r['init']}/seed {r['seed']}: {r['rows']} of {r['of']} rows" for r in summary["incomplete"]
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -376,8 +441,11 @@ def results_table(summary: dict) -> str:
     st = summary.get("statistics") or {"ci_level": 0.95}
     ref = st.get("reference", REFERENCE)
     level = st["ci_level"]
-    lines = [f"| task | arm | seeds | final: mean ± s.e. | IQM [{level:.0%} CI] | success | P({ref} > arm) "
-             "| Mann-Whitney p |", "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"| task | arm | seeds | final: mean ± s.e. | IQM [{level:.0%} CI] | success | P({ref} > arm) "
+        "| Mann-Whitney p |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for name, t in summary["tasks"].items():
         inits = list(t.get("inits") or [])
         inits.sort(key=lambda i: i != ref)
@@ -391,8 +459,10 @@ def results_table(summary: dict) -> str:
             vs = a.get("vs_planner") or {}
             poi = "" if vs.get("p_improvement") is None else f"{vs['p_improvement']:.2f}"
             mw = "" if vs.get("mannwhitney_p") is None else f"{vs['mannwhitney_p']:.2g}"
-            lines.append(f"| {name} | {label} | {_seeds_cell(a, t, init)} | {a['final_mean']:.3f} ± {a['final_se']:.3f} | {_iqm_cell(a)} "
-                         f"| {a['final_success_rate']:.0%} | {poi} | {mw} |")
+            lines.append(
+                f"| {name} | {label} | {_seeds_cell(a, t, init)} | {a['final_mean']:.3f} ± {a['final_se']:.3f} | {_iqm_cell(a)} "
+                f"| {a['final_success_rate']:.0%} | {poi} | {mw} |"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -463,8 +533,12 @@ def _mwu_cell(vs: dict | None) -> str:
 # Figure 3
 # ------------------------------------------------------------------------------------------------
 
-PANEL_TITLES = {"microwave": "a) microwave closing (MLP)", "drawer": "b) drawer opening (DMP)",
-                "tball": "c) t-ball (DMP)", "microwave-near": "a') microwave closing, arm 10 cm from the handle (MLP)"}
+PANEL_TITLES = {
+    "microwave": "a) microwave closing (MLP)",
+    "drawer": "b) drawer opening (DMP)",
+    "tball": "c) t-ball (DMP)",
+    "microwave-near": "a') microwave closing, arm 10 cm from the handle (MLP)",
+}
 
 
 def make_figure3(plan: Plan, rows: dict[str, list[dict]]):
@@ -483,8 +557,15 @@ def make_figure3(plan: Plan, rows: dict[str, list[dict]]):
     from planboot.experiments.plots import arm_series, colors_of, draw_arm, draw_success, samples_axes
 
     exps = plan.experiments
-    fig, axes = plt.subplots(2, len(exps), figsize=(5 * len(exps), 5.8), dpi=120, squeeze=False, sharex="col",
-                             gridspec_kw={"height_ratios": (3, 1.2)})
+    fig, axes = plt.subplots(
+        2,
+        len(exps),
+        figsize=(5 * len(exps), 5.8),
+        dpi=120,
+        squeeze=False,
+        sharex="col",
+        gridspec_kw={"height_ratios": (3, 1.2)},
+    )
     for k, e in enumerate(exps):
         name = e.task.name
         ax, ax_ok = axes[0][k], axes[1][k]

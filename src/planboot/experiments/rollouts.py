@@ -53,8 +53,9 @@ class Rollouts:
     faults: int = 0  # episodes whose simulation failed (scored with the penalty, sim.episode.FaultPenalty)
 
 
-def track(env: EpisodicEnv, y: np.ndarray, yd: np.ndarray, gain: float, start: dict | None = None,
-          on_step=None) -> Trajectory:
+def track(
+    env: EpisodicEnv, y: np.ndarray, yd: np.ndarray, gain: float, start: dict | None = None, on_step=None
+) -> Trajectory:
     """Track one desired joint trajectory (N, d) in ``env``: a_t = clip(ẏ(t) + k (y(t) − q_R(t)))
     (``env.run_trajectory``: in the simulator, or on a robot that runs the controller itself).
 
@@ -64,7 +65,7 @@ def track(env: EpisodicEnv, y: np.ndarray, yd: np.ndarray, gain: float, start: d
     return env.run_trajectory(y, yd, gain, start, on_step)
 
 
-def demo_transitions(env: EpisodicEnv, demo: "Demo", gain: float, on_step=None) -> Trajectory:
+def demo_transitions(env: EpisodicEnv, demo: Demo, gain: float, on_step=None) -> Trajectory:
     """Execute a demo in the simulator from its own start state and record (state, action) pairs.
 
     The demo is sampled at the control rate over the env's horizon and tracked with the same
@@ -93,7 +94,7 @@ def progress(q_object: float, task: TaskSpec) -> float:
     return (q_object - o.start) / (o.goal - o.start)
 
 
-def replay_demo(task: TaskSpec, demo: "Demo", gui: bool = False) -> dict:
+def replay_demo(task: TaskSpec, demo: Demo, gui: bool = False) -> dict:
     """Execute a demo in the simulator with the env's tracking controller, by contact alone.
 
     The demo is sampled at the control rate and tracked from its own start state for the whole

@@ -20,7 +20,6 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 
-from planboot import __version__
 from planboot.errors import ConfigError
 from planboot.experiments.sb3 import hyperparameters, require_sb3
 from planboot.registry import DEFAULT_ENGINE, INITS, RECORDED, SB3_INITS
@@ -66,8 +65,11 @@ class Experiment:
             **({"overrides": list(self.overrides)} if self.overrides else {}),
             # only when given: where the rollouts ran (the endpoint, not the client's timeouts)
             **({"robot": robot_endpoint(self.robot)} if self.robot else {}),
-            **({"sb3": sb3_settings(self.resolved_task(), sb3)} if (sb3 := [i for i in self.inits if i in SB3_INITS])
-               else {}),
+            **(
+                {"sb3": sb3_settings(self.resolved_task(), sb3)}
+                if (sb3 := [i for i in self.inits if i in SB3_INITS])
+                else {}
+            ),
         }
 
 
@@ -80,8 +82,10 @@ def robot_endpoint(address: str) -> str:
 
 def sb3_settings(task: TaskSpec, inits) -> dict:
     """What each SB3 arm runs with (config.json): its hyperparameters and the library's version."""
-    return {i: {"algorithm": SB3_INITS[i][0], "stable_baselines3": version("stable-baselines3"),
-                **hyperparameters(task, i)} for i in inits}
+    return {
+        i: {"algorithm": SB3_INITS[i][0], "stable_baselines3": version("stable-baselines3"), **hyperparameters(task, i)}
+        for i in inits
+    }
 
 
 def _sha256(path: str) -> str:
@@ -96,9 +100,16 @@ def _sha256(path: str) -> str:
     return h.hexdigest()
 
 
-def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int = 3,
-                    iterations: int | None = None, rollouts: int | None = None,
-                    arm_seeds: dict[str, int] | None = None, overrides=(), robot: str | None = None) -> Experiment:
+def make_experiment(
+    task: TaskSpec,
+    inits: list[str] | None = None,
+    seeds: int = 3,
+    iterations: int | None = None,
+    rollouts: int | None = None,
+    arm_seeds: dict[str, int] | None = None,
+    overrides=(),
+    robot: str | None = None,
+) -> Experiment:
     """``inits``: "planner", "random", "demo:FILE" (recorded demonstrations: a demo file, see
     ``planning.demo_file``, or a ROS bag, see ``robot.bags``) and the SB3 baselines "ppo", "sac", "bc-ppo" (``experiments.sb3``);
     default planner and random. ``arm_seeds``: init -> a number of seeds other than ``seeds``.
@@ -114,13 +125,17 @@ def make_experiment(task: TaskSpec, inits: list[str] | None = None, seeds: int =
                 raise ConfigError("--init", ",".join(inits), "at most one demo:FILE")
             demo_file = str(Path(i[5:]).resolve())
             if not Path(demo_file).exists():
-                raise ConfigError("--init", i, "demo:FILE with an existing .csv or .npz demo file or ROS bag "
-                                  "(.bag, .mcap, a ROS 2 bag directory)")
+                raise ConfigError(
+                    "--init",
+                    i,
+                    "demo:FILE with an existing .csv or .npz demo file or ROS bag (.bag, .mcap, a ROS 2 bag directory)",
+                )
             inits[k] = "demo"
             read_demos(demo_file, task)  # validated now, before anything is written
         elif i not in INITS or i == RECORDED:
-            raise ConfigError("--init", i, f"a comma-separated list of {', '.join(x for x in INITS if x != RECORDED)} "
-                              "and demo:FILE")
+            raise ConfigError(
+                "--init", i, f"a comma-separated list of {', '.join(x for x in INITS if x != RECORDED)} and demo:FILE"
+            )
         elif i in SB3_INITS:
             require_sb3(i)
     if len(set(inits)) != len(inits) or not inits:
@@ -159,17 +174,25 @@ def check_robot_arms(task: TaskSpec, inits, robot: str) -> None:
         parse_address(robot)
     feedback = [i for i in inits if i in SB3_INITS]
     if feedback:
-        raise ConfigError("--init", ",".join(inits), f"DMP arms only with --robot (planner, random, demo:FILE; "
-                          f"{feedback[0]} is a feedback policy the robot interface does not stream)")
+        raise ConfigError(
+            "--init",
+            ",".join(inits),
+            f"DMP arms only with --robot (planner, random, demo:FILE; "
+            f"{feedback[0]} is a feedback policy the robot interface does not stream)",
+        )
     if task.policy != "dmp":
-        raise ConfigError("policy", task.policy, "'dmp' with --robot (the robot executes whole trajectories; a "
-                          "feedback policy reads the state at every step)")
+        raise ConfigError(
+            "policy",
+            task.policy,
+            "'dmp' with --robot (the robot executes whole trajectories; a "
+            "feedback policy reads the state at every step)",
+        )
 
 
 def versions() -> dict:
     """The versions an experiment ran with (config.json's ``versions``)."""
     return {
-        "planboot": __version__,
+        "planboot": version("planboot"),
         "python": sys.version.split()[0],
         "platform": platform.platform(),
         "numpy": np.__version__,
@@ -197,8 +220,10 @@ def default_out(exp: Experiment) -> Path:
     """``runs/TASK_INITS_sN_iE_kK``, with ``_ENGINE`` after it for an engine other than the default,
     ``_set-HASH`` for ``--set`` overrides (``overrides_suffix``) and ``_robot`` with ``--robot``."""
     suffix = engine_suffix(exp.task.sim.engine) + overrides_suffix(exp.overrides) + ("_robot" if exp.robot else "")
-    return Path("runs") / f"{exp.task.name}_{'-'.join(exp.inits)}_s{len(exp.seeds)}_i{exp.iterations}_k{exp.rollouts}{suffix}"
-
+    return (
+        Path("runs")
+        / f"{exp.task.name}_{'-'.join(exp.inits)}_s{len(exp.seeds)}_i{exp.iterations}_k{exp.rollouts}{suffix}"
+    )
 
 
 def plan_out(task: TaskSpec, overrides=()) -> Path:
@@ -209,8 +234,9 @@ def plan_out(task: TaskSpec, overrides=()) -> Path:
 def reproduction_out(suite: str | None = None, engine: str | None = None, overrides=()) -> Path:
     """``planboot reproduce``'s default directory: ``runs/reproduce``, with ``_SUITE`` for a suite's
     tasks, ``_ENGINE`` for an engine other than the default and ``_set-HASH`` for overrides."""
-    return Path("runs") / ("reproduce" + (f"_{suite}" if suite else "") + engine_suffix(engine)
-                           + overrides_suffix(overrides))
+    return Path("runs") / (
+        "reproduce" + (f"_{suite}" if suite else "") + engine_suffix(engine) + overrides_suffix(overrides)
+    )
 
 
 def ablation_out(task: TaskSpec, overrides=()) -> Path:

@@ -27,7 +27,12 @@ from pathlib import Path
 
 from planboot.errors import ConfigError, PlanningError
 from planboot.experiments.demo_prep import (
-    SEED_STRIDE, demo_dir, demo_lines, prepare_demos, prepare_recorded_demos, task_for_seed,
+    SEED_STRIDE,
+    demo_dir,
+    demo_lines,
+    prepare_demos,
+    prepare_recorded_demos,
+    task_for_seed,
 )
 from planboot.experiments.executors import Failure, Job, error_text, execute
 from planboot.experiments.jobs import run_job, run_one
@@ -39,17 +44,39 @@ from planboot.experiments.tracking import check_trackers
 from planboot.registry import DEMO_SOURCE, plugin_entries
 
 __all__ = [
-    "run_experiment", "start_run", "jobs_of",  # this module's own
+    "run_experiment",
+    "start_run",
+    "jobs_of",  # this module's own
     # its neighbours' that callers (tests, ablation, render, sweep) import from here, as before the split
-    "Experiment", "make_experiment", "default_out", "overrides_suffix", "run_job", "run_one", "Progress",
-    "count_rows", "finish_run", "format_summary", "bootstrap_summary", "SEED_STRIDE", "demo_dir", "demo_lines",
+    "Experiment",
+    "make_experiment",
+    "default_out",
+    "overrides_suffix",
+    "run_job",
+    "run_one",
+    "Progress",
+    "count_rows",
+    "finish_run",
+    "format_summary",
+    "bootstrap_summary",
+    "SEED_STRIDE",
+    "demo_dir",
+    "demo_lines",
     "task_for_seed",
 ]
 
 
-def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, gui: bool = False,
-                   log=print, executor: str | None = None, address: str | None = None,
-                   checkpoints: str | None = None, trackers=None) -> dict:
+def run_experiment(
+    exp: Experiment,
+    out: Path | None = None,
+    workers: int = 1,
+    gui: bool = False,
+    log=print,
+    executor: str | None = None,
+    address: str | None = None,
+    checkpoints: str | None = None,
+    trackers=None,
+) -> dict:
     """Run (or resume) every (init, seed) of ``exp`` into ``out``; returns the summary.
 
     ``executor`` (see ``experiments.executors``): default ``"process"`` with more than one worker,
@@ -77,8 +104,9 @@ def run_experiment(exp: Experiment, out: Path | None = None, workers: int = 1, g
         return finish_run(exp, store, unplanned + failures)
 
 
-def start_run(exp: Experiment, store: RunStore, log=print, checkpoints: str | None = None,
-              trackers=None) -> dict[str, Exception]:
+def start_run(
+    exp: Experiment, store: RunStore, log=print, checkpoints: str | None = None, trackers=None
+) -> dict[str, Exception]:
     """Create or check the run directory and plan the demos once; ``checkpoints`` ("all", "last" or
     None: the directory's own choice, "all" for a new one) is what it keeps of each run's checkpoints.
 
@@ -90,16 +118,21 @@ def start_run(exp: Experiment, store: RunStore, log=print, checkpoints: str | No
         raise ConfigError("--checkpoints", checkpoints, f"one of {', '.join(CHECKPOINTS)}")
     if trackers is not None:
         trackers = list(check_trackers(trackers))
-    config = {"experiment": exp.to_dict(), "versions": versions(),
-              **({"checkpoints": checkpoints} if checkpoints is not None else {}),
-              **({"trackers": trackers} if trackers is not None else {})}
+    config = {
+        "experiment": exp.to_dict(),
+        "versions": versions(),
+        **({"checkpoints": checkpoints} if checkpoints is not None else {}),
+        **({"trackers": trackers} if trackers is not None else {}),
+    }
     if store.init(config):
         log(f"resuming {store.root}")
     unplanned = {}
     planned = [i for i in exp.inits if DEMO_SOURCE.get(i) == "planner"]
     if planned and not exp.task.demos.shared:
-        log(f"{exp.task.name}: each seed plans its own {plural(exp.task.demos.n, 'demonstration')} "
-            "(Algorithm 2) in its run")
+        log(
+            f"{exp.task.name}: each seed plans its own {plural(exp.task.demos.n, 'demonstration')} "
+            "(Algorithm 2) in its run"
+        )
     elif planned:
         try:
             prepare_demos(exp, store.root, log)
@@ -111,14 +144,24 @@ def start_run(exp: Experiment, store: RunStore, log=print, checkpoints: str | No
     return unplanned
 
 
-def jobs_of(exp: Experiment, out: Path, unplanned: dict[str, Exception] | None = None) -> tuple[list[Job], list[Failure]]:
+def jobs_of(
+    exp: Experiment, out: Path, unplanned: dict[str, Exception] | None = None
+) -> tuple[list[Job], list[Failure]]:
     """The experiment's (init, seed) runs, and the failures of the arms in ``unplanned`` (from
     :func:`start_run`), which do not run."""
     task = exp.resolved_task()
     unplanned = unplanned or {}
     plugins = tuple(plugin_entries(task.policy, task.search.algorithm).items())
-    jobs = [Job(task, init, seed, exp.iterations, str(out), plugins, exp.robot) for init in exp.inits
-            for seed in exp.seeds_of(init)]
-    return ([j for j in jobs if j.init not in unplanned],
-            [Failure(j, error_text(unplanned[j.init]), 0, type(unplanned[j.init]).__name__) for j in jobs
-             if j.init in unplanned])
+    jobs = [
+        Job(task, init, seed, exp.iterations, str(out), plugins, exp.robot)
+        for init in exp.inits
+        for seed in exp.seeds_of(init)
+    ]
+    return (
+        [j for j in jobs if j.init not in unplanned],
+        [
+            Failure(j, error_text(unplanned[j.init]), 0, type(unplanned[j.init]).__name__)
+            for j in jobs
+            if j.init in unplanned
+        ],
+    )

@@ -55,20 +55,58 @@ if TYPE_CHECKING:
 # defaults. The values below are what SB3 2.x defaults to, written out so that config.json says
 # exactly what ran. ``n_steps_target``: PPO's n_steps before rounding to whole episodes.
 HYPERPARAMETERS = {
-    "ppo": {"policy": "MlpPolicy", "normalize": True, "n_steps_target": 2048, "batch_size": 64, "n_epochs": 10,
-            "learning_rate": 3e-4, "gamma": 0.99, "gae_lambda": 0.95, "clip_range": 0.2, "ent_coef": 0.0,
-            "vf_coef": 0.5, "max_grad_norm": 0.5, "net_arch": {"pi": [64, 64], "vf": [64, 64]},
-            "activation": "tanh", "log_std_init": 0.0},
-    "sac": {"policy": "MlpPolicy", "normalize": False, "learning_starts": 10000, "buffer_size": 1_000_000,
-            "batch_size": 256, "learning_rate": 3e-4, "gamma": 0.99, "tau": 0.005, "train_freq": 1,
-            "gradient_steps": 1, "ent_coef": "auto", "net_arch": [256, 256], "activation": "relu"},
+    "ppo": {
+        "policy": "MlpPolicy",
+        "normalize": True,
+        "n_steps_target": 2048,
+        "batch_size": 64,
+        "n_epochs": 10,
+        "learning_rate": 3e-4,
+        "gamma": 0.99,
+        "gae_lambda": 0.95,
+        "clip_range": 0.2,
+        "ent_coef": 0.0,
+        "vf_coef": 0.5,
+        "max_grad_norm": 0.5,
+        "net_arch": {"pi": [64, 64], "vf": [64, 64]},
+        "activation": "tanh",
+        "log_std_init": 0.0,
+    },
+    "sac": {
+        "policy": "MlpPolicy",
+        "normalize": False,
+        "learning_starts": 10000,
+        "buffer_size": 1_000_000,
+        "batch_size": 256,
+        "learning_rate": 3e-4,
+        "gamma": 0.99,
+        "tau": 0.005,
+        "train_freq": 1,
+        "gradient_steps": 1,
+        "ent_coef": "auto",
+        "net_arch": [256, 256],
+        "activation": "relu",
+    },
     # planner → BC → PPO: PPO's settings, its actor the task's cloned MLP ([mlp] hidden, tanh, the
     # clone's log std); observations are not normalised by VecNormalize (the clone has its own
     # normalisation, folded into its first layer); rewards are, as for PPO
-    "bc-ppo": {"policy": "MlpPolicy", "normalize": "reward", "n_steps_target": 2048, "batch_size": 64,
-               "n_epochs": 10, "learning_rate": 3e-4, "gamma": 0.99, "gae_lambda": 0.95, "clip_range": 0.2,
-               "ent_coef": 0.0, "vf_coef": 0.5, "max_grad_norm": 0.5, "net_arch": {"pi": "[mlp] hidden", "vf": [64, 64]},
-               "activation": "tanh", "log_std_init": "the clone's"},
+    "bc-ppo": {
+        "policy": "MlpPolicy",
+        "normalize": "reward",
+        "n_steps_target": 2048,
+        "batch_size": 64,
+        "n_epochs": 10,
+        "learning_rate": 3e-4,
+        "gamma": 0.99,
+        "gae_lambda": 0.95,
+        "clip_range": 0.2,
+        "ent_coef": 0.0,
+        "vf_coef": 0.5,
+        "max_grad_norm": 0.5,
+        "net_arch": {"pi": "[mlp] hidden", "vf": [64, 64]},
+        "activation": "tanh",
+        "log_std_init": "the clone's",
+    },
 }
 SB3_EXTRA = 'pip install -c constraints.txt -e ".[sb3]"'
 
@@ -78,8 +116,9 @@ def require_sb3(init: str) -> None:
     try:
         import stable_baselines3  # noqa: F401
     except ImportError:
-        raise ConfigError("--init", init, f"an init whose library is installed: {init} needs Stable-Baselines3 "
-                          f"({SB3_EXTRA})") from None
+        raise ConfigError(
+            "--init", init, f"an init whose library is installed: {init} needs Stable-Baselines3 ({SB3_EXTRA})"
+        ) from None
 
 
 def hyperparameters(task: TaskSpec, init: str) -> dict:
@@ -117,8 +156,13 @@ class FixedLength(gym.Wrapper):
         self._t += 1
         end = self._t >= self.n_steps
         if self._frozen is not None:
-            return (self._frozen, self.penalty.step_reward, False, end,
-                    {"success": False, "is_success": False, "padded": True})
+            return (
+                self._frozen,
+                self.penalty.step_reward,
+                False,
+                end,
+                {"success": False, "is_success": False, "padded": True},
+            )
         obs, reward, terminated, truncated, info = self.env.step(action)
         if terminated and "fault" in info:
             self._frozen = obs
@@ -159,9 +203,11 @@ def _global_random_state() -> dict:
     import torch
 
     kind, keys, pos, has_gauss, gauss = np.random.get_state()
-    return {"torch": torch.get_rng_state(),
-            "numpy": {"keys": keys.tolist(), "pos": int(pos), "has_gauss": int(has_gauss), "gauss": float(gauss)},
-            "python": [random.getstate()[0], list(random.getstate()[1]), random.getstate()[2]]}
+    return {
+        "torch": torch.get_rng_state(),
+        "numpy": {"keys": keys.tolist(), "pos": int(pos), "has_gauss": int(has_gauss), "gauss": float(gauss)},
+        "python": [random.getstate()[0], list(random.getstate()[1]), random.getstate()[2]],
+    }
 
 
 def _set_global_random_state(state: dict) -> None:
@@ -194,7 +240,7 @@ class SB3Learner:
         self._random_state: dict | None = None
 
     # ---------------------------------------------------------------- the budget grid
-    def bootstrap_episodes(self, demos: "DemoSet | None") -> int:
+    def bootstrap_episodes(self, demos: DemoSet | None) -> int:
         """The episodes counted before the first update: the planner arm's (its demos executed)."""
         from planboot.experiments.ppb import bootstrap_episodes
 
@@ -211,7 +257,7 @@ class SB3Learner:
         return steps
 
     # ---------------------------------------------------------------- FitPolicy
-    def init_policy(self, init: str, demos: "DemoSet | None", seed: int) -> None:
+    def init_policy(self, init: str, demos: DemoSet | None, seed: int) -> None:
         from stable_baselines3.common.monitor import Monitor
         from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
@@ -245,26 +291,49 @@ class SB3Learner:
 
     def _build(self, venv, seed: int):
         import torch
-
         from stable_baselines3 import PPO, SAC
 
         hp = self.hp
         act = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[hp["activation"]]
         if self.algo == "SAC":
-            return SAC(hp["policy"], venv, learning_rate=hp["learning_rate"], buffer_size=hp["buffer_size"],
-                       learning_starts=hp["learning_starts"], batch_size=hp["batch_size"], tau=hp["tau"],
-                       gamma=hp["gamma"], train_freq=hp["train_freq"], gradient_steps=hp["gradient_steps"],
-                       ent_coef=hp["ent_coef"], policy_kwargs={"net_arch": hp["net_arch"], "activation_fn": act},
-                       seed=seed, device="cpu", verbose=0)
+            return SAC(
+                hp["policy"],
+                venv,
+                learning_rate=hp["learning_rate"],
+                buffer_size=hp["buffer_size"],
+                learning_starts=hp["learning_starts"],
+                batch_size=hp["batch_size"],
+                tau=hp["tau"],
+                gamma=hp["gamma"],
+                train_freq=hp["train_freq"],
+                gradient_steps=hp["gradient_steps"],
+                ent_coef=hp["ent_coef"],
+                policy_kwargs={"net_arch": hp["net_arch"], "activation_fn": act},
+                seed=seed,
+                device="cpu",
+                verbose=0,
+            )
         log_std = hp["log_std_init"] if isinstance(hp["log_std_init"], float) else 0.0
-        return PPO(hp["policy"], venv, learning_rate=hp["learning_rate"], n_steps=hp["n_steps"],
-                   batch_size=hp["batch_size"], n_epochs=hp["n_epochs"], gamma=hp["gamma"],
-                   gae_lambda=hp["gae_lambda"], clip_range=hp["clip_range"], ent_coef=hp["ent_coef"],
-                   vf_coef=hp["vf_coef"], max_grad_norm=hp["max_grad_norm"],
-                   policy_kwargs={"net_arch": hp["net_arch"], "activation_fn": act, "log_std_init": log_std},
-                   seed=seed, device="cpu", verbose=0)
+        return PPO(
+            hp["policy"],
+            venv,
+            learning_rate=hp["learning_rate"],
+            n_steps=hp["n_steps"],
+            batch_size=hp["batch_size"],
+            n_epochs=hp["n_epochs"],
+            gamma=hp["gamma"],
+            gae_lambda=hp["gae_lambda"],
+            clip_range=hp["clip_range"],
+            ent_coef=hp["ent_coef"],
+            vf_coef=hp["vf_coef"],
+            max_grad_norm=hp["max_grad_norm"],
+            policy_kwargs={"net_arch": hp["net_arch"], "activation_fn": act, "log_std_init": log_std},
+            seed=seed,
+            device="cpu",
+            verbose=0,
+        )
 
-    def _load_clone(self, demos: "DemoSet", seed: int) -> None:
+    def _load_clone(self, demos: DemoSet, seed: int) -> None:
         """BC as the planner arm's MLP does it (the same generators: the same clone), then its
         weights into PPO's actor: the clone's observation normalisation folded into the first layer,
         its output scaled to normalised actions (a / velocity limit), its log std likewise."""
@@ -300,8 +369,12 @@ class SB3Learner:
             self.model.learn(total_timesteps=todo, reset_num_timesteps=False, progress_bar=False)
             self._random_state = _global_random_state()
         # (no wall time: an update's record is the same numbers in a resumed run)
-        return {"timesteps": int(self.model.num_timesteps), "budget": int(target), "trained": max(int(todo), 0),
-                "sb3_updates": int(getattr(self.model, "_n_updates", 0))}
+        return {
+            "timesteps": int(self.model.num_timesteps),
+            "budget": int(target),
+            "trained": max(int(todo), 0),
+            "sb3_updates": int(getattr(self.model, "_n_updates", 0)),
+        }
 
     def evaluate(self, on_step=None) -> Rollouts:
         """The row's policy (trained to its budget first), one episode of its mean action."""
@@ -317,8 +390,13 @@ class SB3Learner:
             return np.clip(np.asarray(a, dtype=float), -1.0, 1.0) * vlim
 
         tr = run_policy(self.env, act, on_step=on_step)
-        return Rollouts(-tr.rewards[None, :], np.array([tr.rewards.sum()]), np.array([tr.q_object[-1]]),
-                        [tr.left_rest], [tr.success])
+        return Rollouts(
+            -tr.rewards[None, :],
+            np.array([tr.rewards.sum()]),
+            np.array([tr.q_object[-1]]),
+            [tr.left_rest],
+            [tr.success],
+        )
 
     def update(self, seed: int, init: str, iteration: int) -> dict:
         self._row = iteration + 1
@@ -327,11 +405,19 @@ class SB3Learner:
     # ---------------------------------------------------------------- checkpoints
     def state_dict(self) -> dict[str, np.ndarray]:
         m = self.model
-        d = {"params": _pack(m.get_parameters()),
-             "random_state": _pack(self._random_state),
-             "counters": _json({"num_timesteps": int(m.num_timesteps), "n_updates": int(m._n_updates),
-                                "episode_num": int(m._episode_num), "row": self._row,
-                                "action_space_rng": m.action_space.np_random.bit_generator.state})}
+        d = {
+            "params": _pack(m.get_parameters()),
+            "random_state": _pack(self._random_state),
+            "counters": _json(
+                {
+                    "num_timesteps": int(m.num_timesteps),
+                    "n_updates": int(m._n_updates),
+                    "episode_num": int(m._episode_num),
+                    "row": self._row,
+                    "action_space_rng": m.action_space.np_random.bit_generator.state,
+                }
+            ),
+        }
         if m._last_obs is not None:  # None before the first learn() (a row-0 budget of no whole rollout)
             d["last_obs"] = np.asarray(m._last_obs)
             d["last_episode_starts"] = np.asarray(m._last_episode_starts)
@@ -360,8 +446,12 @@ class SB3Learner:
             raise ConfigError("checkpoint", "last_obs", "the env's start state (a checkpoint at an episode boundary)")
         m.set_parameters(_unpack(d["params"]), exact_match=True, device="cpu")
         c = _unjson(d["counters"])
-        m.num_timesteps, m._n_updates, m._episode_num, self._row = (c["num_timesteps"], c["n_updates"],
-                                                                     c["episode_num"], c["row"])
+        m.num_timesteps, m._n_updates, m._episode_num, self._row = (
+            c["num_timesteps"],
+            c["n_updates"],
+            c["episode_num"],
+            c["row"],
+        )
         m.action_space.np_random.bit_generator.state = c["action_space_rng"]
         if "last_obs" in d:
             m._last_obs = np.asarray(d["last_obs"]).copy()
@@ -385,8 +475,7 @@ class SB3Learner:
                 flat = np.asarray(d[f"vn_{k}"], dtype=np.float64)
                 size = int(np.prod(np.shape(rms.mean)))
                 rms.mean = flat[:size].reshape(np.shape(rms.mean)).copy()
-                rms.var = flat[size:2 * size].reshape(np.shape(rms.var)).copy()
+                rms.var = flat[size : 2 * size].reshape(np.shape(rms.var)).copy()
                 rms.count = float(flat[-1])
             if "last_original_obs" in d:
                 m._last_original_obs = np.asarray(d["last_original_obs"]).copy()
-

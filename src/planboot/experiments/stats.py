@@ -58,8 +58,12 @@ THRESHOLD = 0.8  # the normalised return that "samples to threshold" counts to
 
 def bootstrap_settings(reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED, level: float = CI_LEVEL) -> dict:
     """How the intervals were computed, for a summary to say so."""
-    return {"ci_level": level, "bootstrap_reps": reps, "bootstrap_seed": seed,
-            "interval": "percentile, rliable stratified bootstrap over seeds"}
+    return {
+        "ci_level": level,
+        "bootstrap_reps": reps,
+        "bootstrap_seed": seed,
+        "interval": "percentile, rliable stratified bootstrap over seeds",
+    }
 
 
 # ------------------------------------------------------------------------------------------------
@@ -91,8 +95,12 @@ def success_rate(rows: Iterable[dict], iteration: int) -> dict[str, float]:
     return {init: float(np.mean(v)) for init, v in final_scores(rows, iteration, "success").items() if len(v)}
 
 
-def samples_to_threshold(rows: Iterable[dict], threshold: float = THRESHOLD, iteration: int | None = None,
-                         steps_per_episode: int | None = None) -> dict[str, dict]:
+def samples_to_threshold(
+    rows: Iterable[dict],
+    threshold: float = THRESHOLD,
+    iteration: int | None = None,
+    steps_per_episode: int | None = None,
+) -> dict[str, dict]:
     """Per init: how many simulator episodes each seed spent before its evaluation first reached a
     normalised return of ``threshold`` (the ``episodes`` value of the first such row, in iteration
     order, up to ``iteration`` if given).
@@ -123,8 +131,14 @@ def samples_to_threshold(rows: Iterable[dict], threshold: float = THRESHOLD, ite
             first[str(seed)] = int(hit[0]["episodes"]) if hit else None
         reached = [v for v in first.values() if v is not None]
         med = float(np.median(reached)) if reached else None
-        out[init] = {"threshold": threshold, "seeds": len(first), "reached": len(reached),
-                     "per_seed_episodes": first, "median_episodes": med, "pending": pending}
+        out[init] = {
+            "threshold": threshold,
+            "seeds": len(first),
+            "reached": len(reached),
+            "per_seed_episodes": first,
+            "median_episodes": med,
+            "pending": pending,
+        }
         if steps_per_episode is not None:
             out[init]["median_env_steps"] = None if med is None else med * steps_per_episode
     return out
@@ -170,8 +184,9 @@ def iqm(scores) -> float | None:
     return float(metrics.aggregate_iqm(_column(scores)))
 
 
-def iqm_ci(scores, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED,
-           level: float = CI_LEVEL) -> tuple[float, float | None, float | None] | None:
+def iqm_ci(
+    scores, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED, level: float = CI_LEVEL
+) -> tuple[float, float | None, float | None] | None:
     """``(iqm, low, high)``: the IQM of ``scores`` and its ``level`` percentile interval from
     ``rliable.library.get_interval_estimates`` (stratified bootstrap over seeds, ``reps``
     resamples, NumPy's global RNG seeded with ``seed`` for the call and restored after it).
@@ -190,8 +205,9 @@ def iqm_ci(scores, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED,
     if np.ptp(x) == 0:
         return point, point, point
     with _global_numpy_seed(seed):
-        _, ci = library.get_interval_estimates({"arm": x}, lambda s: np.array([metrics.aggregate_iqm(s)]),
-                                               reps=reps, confidence_interval_size=level)
+        _, ci = library.get_interval_estimates(
+            {"arm": x}, lambda s: np.array([metrics.aggregate_iqm(s)]), reps=reps, confidence_interval_size=level
+        )
     lo, hi = np.asarray(ci["arm"], dtype=float).ravel()
     return point, float(lo), float(hi)
 
@@ -225,8 +241,9 @@ def improvement_fraction(scores_x: np.ndarray, scores_y: np.ndarray) -> float:
     return float(np.mean((above + 0.5 * ties) / (x.shape[0] * y.shape[0])))
 
 
-def probability_of_improvement(x, y, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED,
-                               level: float = CI_LEVEL) -> tuple[float, float | None, float | None] | None:
+def probability_of_improvement(
+    x, y, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED, level: float = CI_LEVEL
+) -> tuple[float, float | None, float | None] | None:
     """``(p, low, high)``: P(X > Y) + ½ P(X = Y) for a seed of arm ``x`` against a seed of arm
     ``y`` (the point: ``rliable.metrics.probability_of_improvement``), and its ``level`` percentile
     interval from ``rliable.library.get_interval_estimates`` with the two arms resampled
@@ -249,8 +266,12 @@ def probability_of_improvement(x, y, reps: int = BOOTSTRAP_REPS, seed: int = BOO
     if np.ptp(a) == 0 and np.ptp(b) == 0:
         return point, point, point
     with _global_numpy_seed(seed):
-        _, ci = library.get_interval_estimates({"pair": [a, b]}, lambda u, v: np.array([improvement_fraction(u, v)]),
-                                               reps=reps, confidence_interval_size=level)
+        _, ci = library.get_interval_estimates(
+            {"pair": [a, b]},
+            lambda u, v: np.array([improvement_fraction(u, v)]),
+            reps=reps,
+            confidence_interval_size=level,
+        )
     lo, hi = np.asarray(ci["pair"], dtype=float).ravel()
     return point, float(lo), float(hi)
 
@@ -273,8 +294,14 @@ def significance_tests(x, y) -> dict:
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     out: dict = {}
     if len(x) < 2 or len(y) < 2:
-        out.update(welch_t=None, welch_df=None, welch_p=None, mannwhitney_u=None, mannwhitney_p=None,
-                   note="fewer than two seeds in an arm")
+        out.update(
+            welch_t=None,
+            welch_df=None,
+            welch_p=None,
+            mannwhitney_u=None,
+            mannwhitney_p=None,
+            note="fewer than two seeds in an arm",
+        )
         return out
     if np.var(x, ddof=1) + np.var(y, ddof=1) > 0:
         t = sps.ttest_ind(x, y, equal_var=False)
@@ -286,8 +313,15 @@ def significance_tests(x, y) -> dict:
     return out
 
 
-def compare_inits(rows: Iterable[dict], iteration: int, a: str = REFERENCE, b: str = "random",
-                  reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED, level: float = CI_LEVEL) -> dict:
+def compare_inits(
+    rows: Iterable[dict],
+    iteration: int,
+    a: str = REFERENCE,
+    b: str = "random",
+    reps: int = BOOTSTRAP_REPS,
+    seed: int = BOOTSTRAP_SEED,
+    level: float = CI_LEVEL,
+) -> dict:
     """Init ``a`` against init ``b`` on the normalised return at ``iteration`` (one value per seed):
     the arms' sizes and means, :func:`significance_tests` (Welch t, Mann-Whitney U; undefined → None and a
     note) and :func:`probability_of_improvement` P(a > b) with its CI (``p_improvement``,
@@ -295,8 +329,15 @@ def compare_inits(rows: Iterable[dict], iteration: int, a: str = REFERENCE, b: s
     one). See :func:`compare_arms` for ``a`` against every other arm."""
     scores = final_scores(rows, iteration)
     x, y = scores.get(a, np.empty(0)), scores.get(b, np.empty(0))
-    out = {"iteration": iteration, "a": a, "b": b, "n_a": int(len(x)), "n_b": int(len(y)),
-           "mean_a": _f(np.mean(x)) if len(x) else None, "mean_b": _f(np.mean(y)) if len(y) else None}
+    out = {
+        "iteration": iteration,
+        "a": a,
+        "b": b,
+        "n_a": int(len(x)),
+        "n_b": int(len(y)),
+        "mean_a": _f(np.mean(x)) if len(x) else None,
+        "mean_b": _f(np.mean(y)) if len(y) else None,
+    }
     out.update(significance_tests(x, y))
     poi = probability_of_improvement(x, y, reps, seed, level)
     out.update(p_improvement=None if poi is None else poi[0], p_improvement_ci=_interval(poi))
@@ -315,9 +356,17 @@ def compare_arms(rows: Iterable[dict], iteration: int, reference: str = REFERENC
 # ------------------------------------------------------------------------------------------------
 
 
-def arm_statistics(rows: Iterable[dict], init: str, iteration: int, reference: str = REFERENCE,
-                   steps_per_episode: int | None = None, threshold: float = THRESHOLD,
-                   reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED, level: float = CI_LEVEL) -> dict:
+def arm_statistics(
+    rows: Iterable[dict],
+    init: str,
+    iteration: int,
+    reference: str = REFERENCE,
+    steps_per_episode: int | None = None,
+    threshold: float = THRESHOLD,
+    reps: int = BOOTSTRAP_REPS,
+    seed: int = BOOTSTRAP_SEED,
+    level: float = CI_LEVEL,
+) -> dict:
     """What a summary adds for arm ``init`` of one task's ``rows`` at its final ``iteration``:
 
     - ``final_iqm`` and ``final_iqm_ci`` ([low, high], None for one seed): :func:`iqm_ci` of the
@@ -337,14 +386,26 @@ def arm_statistics(rows: Iterable[dict], init: str, iteration: int, reference: s
         out["vs_planner"] = compare_inits(rows, iteration, reference, init, reps, seed, level)
     mine = [r for r in rows if r["init"] == init]
     out["samples_to_threshold"] = samples_to_threshold(mine, threshold, iteration, steps_per_episode).get(
-        init, {"threshold": threshold, "seeds": 0, "reached": 0, "per_seed_episodes": {}, "median_episodes": None,
-               "pending": 0})
+        init,
+        {
+            "threshold": threshold,
+            "seeds": 0,
+            "reached": 0,
+            "per_seed_episodes": {},
+            "median_episodes": None,
+            "pending": 0,
+        },
+    )
     out["statistics"] = bootstrap_settings(reps, seed, level)
     return out
 
 
-def summarise(rows: Iterable[dict], iteration_final: int | None = None,
-              methods: dict[str, str] | None = None, steps_per_episode: dict[str, int] | int | None = None) -> dict:
+def summarise(
+    rows: Iterable[dict],
+    iteration_final: int | None = None,
+    methods: dict[str, str] | None = None,
+    steps_per_episode: dict[str, int] | int | None = None,
+) -> dict:
     """Per (task, init): iteration-0 and final normalised return, mean ± standard error over seeds
     (:func:`standard_error`),
     where the object ended at the final iteration (mean over seeds) and the success rate there;

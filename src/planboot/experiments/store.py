@@ -41,10 +41,21 @@ from pathlib import Path
 import numpy as np
 
 from planboot.errors import RunDirectoryError
-from planboot.io import atomic_write_bytes, atomic_write_json, jsonable as _jsonable, load_npz, save_npz
+from planboot.io import atomic_write_bytes, atomic_write_json, load_npz, save_npz
+from planboot.io import jsonable as _jsonable
 
-COLUMNS = ["task", "init", "seed", "iteration", "episodes", "return", "normalized_return", "success", "object_final",
-           "left_tee"]
+COLUMNS = [
+    "task",
+    "init",
+    "seed",
+    "iteration",
+    "episodes",
+    "return",
+    "normalized_return",
+    "success",
+    "object_final",
+    "left_tee",
+]
 
 
 # config.json's "checkpoints": which to keep of each (init, seed). "all": every iteration's (any stored
@@ -149,15 +160,25 @@ def check_rows(lines: list[str], expected: dict | None = None) -> tuple[list[tup
         run = (r["task"], r["init"], r["seed"])
         prev = last.get(run)
         if prev is not None and r["iteration"] <= prev[0]:
-            bad.append((i, f"iteration {r['iteration']} of {_run_name(run)} after its iteration {prev[0]} on "
-                           f"line {prev[1] + 1}"))
+            bad.append(
+                (
+                    i,
+                    f"iteration {r['iteration']} of {_run_name(run)} after its iteration {prev[0]} on "
+                    f"line {prev[1] + 1}",
+                )
+            )
             continue
         if r["iteration"] != (prev[0] + 1 if prev else 0):
             since = prev[1] if prev else 0
             if not any(since < b < i for b, _ in bad):
-                bad.append((i, f"iteration {r['iteration']} of {_run_name(run)} follows "
-                               + (f"its iteration {prev[0]} on line {prev[1] + 1}" if prev else "no row of its run")
-                               + ": a row is missing"))
+                bad.append(
+                    (
+                        i,
+                        f"iteration {r['iteration']} of {_run_name(run)} follows "
+                        + (f"its iteration {prev[0]} on line {prev[1] + 1}" if prev else "no row of its run")
+                        + ": a row is missing",
+                    )
+                )
         last[run] = (r["iteration"], i)
         rows.append((i, r))
     bad.sort()
@@ -268,8 +289,10 @@ class RunStore:
             try:
                 old = json.loads(cfg_path.read_text())
             except (OSError, ValueError):
-                raise RunDirectoryError(f"--out: {str(cfg_path)!r} is not a readable run configuration; "
-                                        "expected a new directory or an intact run directory") from None
+                raise RunDirectoryError(
+                    f"--out: {str(cfg_path)!r} is not a readable run configuration; "
+                    "expected a new directory or an intact run directory"
+                ) from None
             new = _normalise(config.get("experiment"))
             if isinstance(old, dict) and _upgraded(old) != old:  # written by an older planboot: today's layout
                 old = _upgraded(old)
@@ -360,7 +383,7 @@ class RunStore:
             have = runs.get((init, int(seed)), {})
             for f in sorted(d.glob("iter_*.npz")):
                 try:
-                    it = int(f.stem[len("iter_"):])
+                    it = int(f.stem[len("iter_") :])
                 except ValueError:
                     continue
                 if it in have:
@@ -403,13 +426,12 @@ class RunStore:
         except (OSError, ValueError, KeyError, TypeError, AttributeError):
             return None
 
-    def _damaged(self, lines: list[str], index: int, why: str, resumable: bool = False) -> "DamagedResults":
+    def _damaged(self, lines: list[str], index: int, why: str, resumable: bool = False) -> DamagedResults:
         run = _run_of(lines[index])
         if resumable:
             what = "rerun the command that wrote this run directory: it restores the row from its checkpoint"
         else:
-            what = ("restore it from a backup or delete the run directory's rows of "
-                    + (run or "the run it belonged to"))
+            what = "restore it from a backup or delete the run directory's rows of " + (run or "the run it belonged to")
         return DamagedResults(f"{self.results}: line {index + 1} is malformed ({why}); {what}")
 
     def config(self) -> dict:
@@ -484,8 +506,11 @@ class RunStore:
     def newest_checkpoint(self, init: str, seed: int, since: float | None = None) -> int | None:
         """The iteration of (init, seed)'s newest checkpoint on disk, or None; with ``since`` (a
         ``time.time()``), only of those written since then."""
-        its = [int(f.stem[len("iter_"):]) for f in self.checkpoint_path(init, seed, 0).parent.glob("iter_*.npz")
-               if since is None or _mtime(f) >= since]
+        its = [
+            int(f.stem[len("iter_") :])
+            for f in self.checkpoint_path(init, seed, 0).parent.glob("iter_*.npz")
+            if since is None or _mtime(f) >= since
+        ]
         return max(its, default=None)
 
     def save_checkpoint(self, init: str, seed: int, iteration: int, arrays: dict, row: dict | None = None) -> None:
@@ -508,8 +533,10 @@ class RunStore:
             arrays = load_npz(path)
         except _DAMAGED as e:  # written atomically: damaged later
             msg = " ".join(str(e).split())
-            raise RunDirectoryError(f"checkpoint {str(path)!r} is damaged ({type(e).__name__}: {msg}); expected "
-                                    "the file planboot wrote (restore it, or start a new --out directory)") from None
+            raise RunDirectoryError(
+                f"checkpoint {str(path)!r} is damaged ({type(e).__name__}: {msg}); expected "
+                "the file planboot wrote (restore it, or start a new --out directory)"
+            ) from None
         arrays.pop(_ROW_KEY, None)
         return arrays
 
@@ -597,7 +624,7 @@ def _first_difference(old, new, path: str = "") -> str:
         for k in sorted(set(old) | set(new), key=str):
             if old.get(k) != new.get(k):
                 return _first_difference(old.get(k), new.get(k), f"{path}.{k}" if path else str(k))
-    short = lambda v: (s if len(s := json.dumps(v)) <= 40 else s[:37] + "...")  # noqa: E731
+    short = lambda v: s if len(s := json.dumps(v)) <= 40 else s[:37] + "..."  # noqa: E731
     return f"{path or 'configuration'}: stored {short(old)}, requested {short(new)}"
 
 

@@ -57,7 +57,9 @@ def parse_grid(texts: list[str]) -> Grid:
         key, sep, rest = text.partition("=")
         vals = tuple(v.strip() for v in rest.split(",")) if sep else ()
         if not sep or not key.strip() or not vals or any(not v for v in vals):
-            raise ConfigError("--grid", text, "KEY=V1,V2,... with at least one value (e.g. npg.dapg_lambda0=0,0.01,0.1)")
+            raise ConfigError(
+                "--grid", text, "KEY=V1,V2,... with at least one value (e.g. npg.dapg_lambda0=0,0.01,0.1)"
+            )
         key = key.strip()
         parse_override(f"{key}={vals[0]}")  # the key's syntax, as --set checks it
         if key in keys:
@@ -96,8 +98,17 @@ class Sweep:
         return self.out / "trials" / point_name(point)
 
 
-def plan_sweep(task: TaskSpec, grid_texts: list[str], inits, seeds: int, iterations, rollouts, out,
-               checkpoints: str = "last", trackers=None) -> Sweep:
+def plan_sweep(
+    task: TaskSpec,
+    grid_texts: list[str],
+    inits,
+    seeds: int,
+    iterations,
+    rollouts,
+    out,
+    checkpoints: str = "last",
+    trackers=None,
+) -> Sweep:
     """Check everything before anything runs: the grid, each point's task (validated as a file, a
     bad value a one-line error naming it), the arms and budgets; and that ``out`` holds no other
     sweep. ``checkpoints`` and ``trackers`` are each trial's (``run_experiment``'s): what it keeps and
@@ -107,16 +118,31 @@ def plan_sweep(task: TaskSpec, grid_texts: list[str], inits, seeds: int, iterati
     if trackers is not None:
         trackers = tuple(check_trackers(trackers))
     grid = parse_grid(grid_texts)
-    sweep = Sweep(task, grid, tuple(inits or ("planner",)), seeds, iterations, rollouts, Path(out).resolve(),
-                  checkpoints, trackers)
+    sweep = Sweep(
+        task,
+        grid,
+        tuple(inits or ("planner",)),
+        seeds,
+        iterations,
+        rollouts,
+        Path(out).resolve(),
+        checkpoints,
+        trackers,
+    )
     names = {}
     for point in grid.points():
         make_experiment(sweep.trial_task(point), list(sweep.inits), seeds, iterations, rollouts)
         names.setdefault(point_name(point), point)
     if len(names) != len(grid.points()):  # (distinct values make distinct names; a guard all the same)
         raise ConfigError("--grid", grid_texts, "points with distinct names")
-    spec = {"task": task.to_dict(), "grid": {k: list(v) for k, v in zip(grid.keys, grid.values)},
-            "inits": list(sweep.inits), "seeds": seeds, "iterations": iterations, "rollouts": rollouts}
+    spec = {
+        "task": task.to_dict(),
+        "grid": {k: list(v) for k, v in zip(grid.keys, grid.values)},
+        "inits": list(sweep.inits),
+        "seeds": seeds,
+        "iterations": iterations,
+        "rollouts": rollouts,
+    }
     path = sweep.out / "sweep_config.json"
     if path.exists():
         try:
@@ -126,8 +152,11 @@ def plan_sweep(task: TaskSpec, grid_texts: list[str], inits, seeds: int, iterati
         if isinstance(old, dict) and isinstance(old.get("task"), dict):  # written before a newer table: today's layout
             old = {**old, "task": json.loads(json.dumps(upgrade_task_dict(old["task"])))}
         if old != json.loads(json.dumps(spec)):
-            raise ConfigError("--out", str(sweep.out), "a new directory, or the one of this same sweep (it holds "
-                              "another sweep's configuration)")
+            raise ConfigError(
+                "--out",
+                str(sweep.out),
+                "a new directory, or the one of this same sweep (it holds another sweep's configuration)",
+            )
     else:
         sweep.out.mkdir(parents=True, exist_ok=True)
         atomic_write_json(path, spec)
@@ -140,11 +169,18 @@ def _trial(config: dict, sweep: Sweep) -> None:
 
     point = tuple(tuple(p) for p in config["point"])
     task = sweep.trial_task(point)
-    exp = make_experiment(task, list(sweep.inits), sweep.seeds, sweep.iterations, sweep.rollouts,
-                          overrides=[f"{k}={v}" for k, v in point])
-    res = run_experiment(exp, sweep.trial_dir(point), workers=1, executor="serial", log=lambda *a: None,
-                         checkpoints=sweep.checkpoints,
-                         trackers=None if sweep.trackers is None else list(sweep.trackers))
+    exp = make_experiment(
+        task, list(sweep.inits), sweep.seeds, sweep.iterations, sweep.rollouts, overrides=[f"{k}={v}" for k, v in point]
+    )
+    res = run_experiment(
+        exp,
+        sweep.trial_dir(point),
+        workers=1,
+        executor="serial",
+        log=lambda *a: None,
+        checkpoints=sweep.checkpoints,
+        trackers=None if sweep.trackers is None else list(sweep.trackers),
+    )
     report = {"failures": len(res["failures"])}
     for arm in res["summary"].values():
         if "final_mean" in arm:
@@ -168,12 +204,20 @@ def run_sweep(sweep: Sweep, workers: int = 1, address: str | None = None, log=pr
             tuner = tune.Tuner.restore(str(path), trainable=trainable, resume_errored=True, restart_errored=False)
         else:
             tuner = tune.Tuner(
-                trainable, param_space={"point": tune.grid_search(points)},
+                trainable,
+                param_space={"point": tune.grid_search(points)},
                 tune_config=tune.TuneConfig(max_concurrent_trials=workers),
-                run_config=tune.RunConfig(name="tune", storage_path=str(sweep.out), verbose=0,
-                                          failure_config=tune.FailureConfig(max_failures=1)))
-        log(f"sweep: {len(points)} points x {sweep.seeds} seeds of {', '.join(sweep.inits)} on Ray Tune, "
-            f"{workers} at once; trial run directories under {sweep.out / 'trials'}")
+                run_config=tune.RunConfig(
+                    name="tune",
+                    storage_path=str(sweep.out),
+                    verbose=0,
+                    failure_config=tune.FailureConfig(max_failures=1),
+                ),
+            )
+        log(
+            f"sweep: {len(points)} points x {sweep.seeds} seeds of {', '.join(sweep.inits)} on Ray Tune, "
+            f"{workers} at once; trial run directories under {sweep.out / 'trials'}"
+        )
         tuner.fit()
     rows = sweep_rows(sweep)
     write_outputs(sweep, rows)
@@ -189,11 +233,20 @@ def sweep_rows(sweep: Sweep) -> list[dict]:
         summary = json.loads(path.read_text()) if path.is_file() else {}
         for init in sweep.inits:
             arm = summary.get(f"{sweep.task.name}/{init}", {})
-            rows.append({**dict(point), "init": init, "method": arm.get("method", init),
-                         "seeds": arm.get("seeds", 0), "final_iteration": arm.get("final_iteration"),
-                         "final_mean": arm.get("final_mean"), "final_se": arm.get("final_se"),
-                         "final_success_rate": arm.get("final_success_rate"),
-                         "failed": len(arm.get("failed", [])), "run_dir": str(sweep.trial_dir(point))})
+            rows.append(
+                {
+                    **dict(point),
+                    "init": init,
+                    "method": arm.get("method", init),
+                    "seeds": arm.get("seeds", 0),
+                    "final_iteration": arm.get("final_iteration"),
+                    "final_mean": arm.get("final_mean"),
+                    "final_se": arm.get("final_se"),
+                    "final_success_rate": arm.get("final_success_rate"),
+                    "failed": len(arm.get("failed", [])),
+                    "run_dir": str(sweep.trial_dir(point)),
+                }
+            )
     return rows
 
 
@@ -213,22 +266,36 @@ def sweep_markdown(sweep: Sweep, rows: list[dict]) -> str:
         fm = "—" if r["final_mean"] is None else f"{r['final_mean']:.3f} ± {r['final_se'] or 0:.3f}"
         sr = "—" if r["final_success_rate"] is None else f"{100 * r['final_success_rate']:.0f}%"
         lines.append("| " + " | ".join([*(str(r[k]) for k in keys), r["method"], str(r["seeds"]), fm, sr]) + " |")
-    return (f"{sweep.task.name}: final normalised return at iteration {rows[0]['final_iteration'] if rows else '?'}, "
-            f"mean ± standard error over seeds 0..{sweep.seeds - 1}\n\n" + "\n".join(lines) + "\n")
+    return (
+        f"{sweep.task.name}: final normalised return at iteration {rows[0]['final_iteration'] if rows else '?'}, "
+        f"mean ± standard error over seeds 0..{sweep.seeds - 1}\n\n" + "\n".join(lines) + "\n"
+    )
 
 
 def write_outputs(sweep: Sweep, rows: list[dict]) -> None:
     """sweep.csv, sweep.md, sweep.json and sweep.png in the sweep's directory (atomically)."""
-    cols = [*sweep.grid.keys, "init", "method", "seeds", "final_iteration", "final_mean", "final_se",
-            "final_success_rate", "failed", "run_dir"]
+    cols = [
+        *sweep.grid.keys,
+        "init",
+        "method",
+        "seeds",
+        "final_iteration",
+        "final_mean",
+        "final_se",
+        "final_success_rate",
+        "failed",
+        "run_dir",
+    ]
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
     w.writeheader()
     w.writerows(rows)
     atomic_write_bytes(sweep.out / "sweep.csv", buf.getvalue().encode())
     atomic_write_bytes(sweep.out / "sweep.md", sweep_markdown(sweep, rows).encode())
-    atomic_write_json(sweep.out / "sweep.json", {"task": sweep.task.name, "grid": dict(zip(sweep.grid.keys,
-                                                 map(list, sweep.grid.values))), "rows": rows})
+    atomic_write_json(
+        sweep.out / "sweep.json",
+        {"task": sweep.task.name, "grid": dict(zip(sweep.grid.keys, map(list, sweep.grid.values))), "rows": rows},
+    )
     plot_sweep(sweep, rows, sweep.out / "sweep.png")
 
 
@@ -258,7 +325,9 @@ def plot_sweep(sweep: Sweep, rows: list[dict], path: Path) -> None:
             y = [r["final_mean"] for _, r in pts]
             e = [r["final_se"] or 0.0 for _, r in pts]
             # each point's own method: along npg.dapg_lambda0 the λ0 = 0 point is NPG, the others DAPG
-            label = " / ".join(dict.fromkeys(r["method"] for _, r in pts)) + "".join(f", {k.rsplit('.', 1)[-1]}={v}" for k, v in zip(others, gkey[1:]))
+            label = " / ".join(dict.fromkeys(r["method"] for _, r in pts)) + "".join(
+                f", {k.rsplit('.', 1)[-1]}={v}" for k, v in zip(others, gkey[1:])
+            )
             ax.errorbar(x, y, yerr=e, marker="o", capsize=3, label=label)
         if not numeric:
             ax.set_xticks(range(len(values)), values)

@@ -115,10 +115,17 @@ class _Wandb:
         self.new = not (d / "wandb").exists() or not any((d / "wandb").glob(f"*{self._id(root, task, init, seed)}*"))
         d.mkdir(parents=True, exist_ok=True)
         self.run = wandb.init(
-            project=os.environ.get("WANDB_PROJECT", "planboot"), group=f"{task}/{init}", name=f"{task}/{init}/seed {seed}",
-            id=self._id(root, task, init, seed), resume="allow", dir=str(d), mode=os.environ.get("WANDB_MODE", "offline"),
-            config={"task": task, "init": init, "seed": seed, "experiment": config}, reinit="create_new",
-            settings=wandb.Settings(silent=True, console="off"))
+            project=os.environ.get("WANDB_PROJECT", "planboot"),
+            group=f"{task}/{init}",
+            name=f"{task}/{init}/seed {seed}",
+            id=self._id(root, task, init, seed),
+            resume="allow",
+            dir=str(d),
+            mode=os.environ.get("WANDB_MODE", "offline"),
+            config={"task": task, "init": init, "seed": seed, "experiment": config},
+            reinit="create_new",
+            settings=wandb.Settings(silent=True, console="off"),
+        )
         self.step = -1
 
     @staticmethod
@@ -146,14 +153,19 @@ class RunTracker:
         self.logged_updates = {u["iteration"] for u in store.updates(init, seed)}
         config = store.config().get("experiment", {})
         for n in names:
-            b = _TensorBoard(store.root, init, seed) if n == "tensorboard" else _Wandb(store.root, task, init, seed, config)
+            b = (
+                _TensorBoard(store.root, init, seed)
+                if n == "tensorboard"
+                else _Wandb(store.root, task, init, seed, config)
+            )
             if b.new:  # rows stored before this tracker existed: copied first (nothing is lost)
                 updates = {u["iteration"]: u for u in store.updates(init, seed)}
                 for row in store.completed(task, init, seed):
                     b.row(row)
                     if row["iteration"] in updates:
-                        b.update(row["iteration"], {k: v for k, v in updates[row["iteration"]].items()
-                                                    if k != "iteration"})
+                        b.update(
+                            row["iteration"], {k: v for k, v in updates[row["iteration"]].items() if k != "iteration"}
+                        )
             self.backends.append(b)
 
     def row(self, row: dict) -> None:

@@ -98,8 +98,9 @@ def _perpendicular_basis(axis: np.ndarray) -> np.ndarray:
     return np.column_stack([u, np.cross(axis, u)])
 
 
-def _dls_attempt(robot, p_target, R_target, q0, max_iterations, pos_tol, rot_tol, damping, max_step,
-                 free_axis=None, point=None):
+def _dls_attempt(
+    robot, p_target, R_target, q0, max_iterations, pos_tol, rot_tol, damping, max_step, free_axis=None, point=None
+):
     lower, upper = robot.lower, robot.upper
     q = np.clip(np.asarray(q0, dtype=float), lower, upper)
     lam2 = damping * damping
@@ -234,8 +235,17 @@ def solve_ik(
     for attempt in range(restarts + 1):
         q0 = starts[0] if attempt == 0 else rng.uniform(robot.lower, robot.upper)
         res, its, ok = _dls_attempt(
-            robot, p_target, R_target, q0, max_iterations, position_tolerance, rotation_tolerance, damping, max_step,
-            free_axis, point,
+            robot,
+            p_target,
+            R_target,
+            q0,
+            max_iterations,
+            position_tolerance,
+            rotation_tolerance,
+            damping,
+            max_step,
+            free_axis,
+            point,
         )
         total += its
         if best is None or res[0] < best[0]:

@@ -73,14 +73,16 @@ class ObjectModel:
     surface_grasp: bool = False  # the grasp frame is on the object's surface: the tool touches it there
 
     @classmethod
-    def from_task(cls, task: TaskSpec) -> "ObjectModel":
+    def from_task(cls, task: TaskSpec) -> ObjectModel:
         """The exact kinematics of a planboot task's object, from its URDF (a suite's task: its
         suite's ``object_model``, from the suite's model)."""
         o = task.object
         if not o.urdf:
-            raise TaskError(f"object.urdf: task {task.name!r} has none, its object is a joint of its suite's "
-                            "model; its kinematics are the suite's (planboot.suites.of(task).object_model; the planner takes "
-                            "the suite as world=)")
+            raise TaskError(
+                f"object.urdf: task {task.name!r} has none, its object is a joint of its suite's "
+                "model; its kinematics are the suite's (planboot.suites.of(task).object_model; the planner takes "
+                "the suite as world=)"
+            )
         urdf = parse_urdf(task.resolve(o.urdf))
         if o.free:
             if urdf.root not in urdf.sphere_radius:
@@ -146,8 +148,15 @@ class ObjectModel:
         """Grasp-frame positions (n, 3) and quaternions xyzw (n, 4) for joint values q (n,)."""
         return pose_of(self.grasp_transforms(q))
 
-    def perturbed(self, rng: np.random.Generator, *, axis_std: float = 0.0, origin_std: float = 0.0,
-                  grasp_std: float = 0.0, limits_std: float = 0.0) -> "ObjectModel":
+    def perturbed(
+        self,
+        rng: np.random.Generator,
+        *,
+        axis_std: float = 0.0,
+        origin_std: float = 0.0,
+        grasp_std: float = 0.0,
+        limits_std: float = 0.0,
+    ) -> ObjectModel:
         """This model with Gaussian errors (see ``tasks.spec.NoiseSpec`` for each term's meaning).
 
         The draws are made in a fixed order (axis, origin, grasp, limits) whatever the stds, so a
@@ -165,23 +174,35 @@ class ObjectModel:
         lower, upper = self.lower + d_limits[0], self.upper + d_limits[1]
         if not lower < upper:
             lower, upper = sorted((lower, upper))
-        return replace(self, axis=axis / np.linalg.norm(axis), T_world_joint=T_joint, T_joint_grasp=T_grasp,
-                       lower=float(lower), upper=float(upper),
-                       start=float(np.clip(self.start, lower, upper)), goal=float(np.clip(self.goal, lower, upper)))
+        return replace(
+            self,
+            axis=axis / np.linalg.norm(axis),
+            T_world_joint=T_joint,
+            T_joint_grasp=T_grasp,
+            lower=float(lower),
+            upper=float(upper),
+            start=float(np.clip(self.start, lower, upper)),
+            goal=float(np.clip(self.goal, lower, upper)),
+        )
 
     @classmethod
-    def estimated(cls, task: TaskSpec, exact: "ObjectModel | None" = None) -> "ObjectModel":
+    def estimated(cls, task: TaskSpec, exact: ObjectModel | None = None) -> ObjectModel:
         """What the planner believes: the task's exact model (``exact``, default :meth:`from_task`;
         a suite's task: its suite's ``object_model``) with the task's ``[noise]`` (none by default)."""
         model = cls.from_task(task) if exact is None else exact
         n = task.noise
         if not (n.axis_std or n.origin_std or n.grasp_std or n.limits_std):
             return model
-        return model.perturbed(np.random.default_rng([n.seed, 4]), axis_std=n.axis_std, origin_std=n.origin_std,
-                               grasp_std=n.grasp_std, limits_std=n.limits_std)
+        return model.perturbed(
+            np.random.default_rng([n.seed, 4]),
+            axis_std=n.axis_std,
+            origin_std=n.origin_std,
+            grasp_std=n.grasp_std,
+            limits_std=n.limits_std,
+        )
 
     def in_limits(self, q: float) -> bool:
         return self.lower - 1e-12 <= q <= self.upper + 1e-12
 
-    def with_(self, **changes) -> "ObjectModel":
+    def with_(self, **changes) -> ObjectModel:
         return replace(self, **changes)

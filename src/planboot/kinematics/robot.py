@@ -27,13 +27,13 @@ numbers stay as they are.
 from __future__ import annotations
 
 import os
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from planboot._bullet import load_urdf, pybullet as pb
-
+from planboot._bullet import load_urdf
+from planboot._bullet import pybullet as pb
 from planboot.errors import ConfigError
 
 __all__ = ["RobotModel", "quat_to_matrix", "matrix_to_quat"]
@@ -151,7 +151,7 @@ class RobotModel:
         base_position=(0.0, 0.0, 0.0),
         base_orientation_xyzw=(0.0, 0.0, 0.0, 1.0),
         ee_link_name: str = "lbr_iiwa_link_7",
-    ) -> "RobotModel":
+    ) -> RobotModel:
         """Load a URDF with a fixed base into ``client`` and build the model of the arm.
 
         ``urdf_path`` may be a path to a file or a path relative to ``pybullet_data`` (e.g.

@@ -24,7 +24,15 @@ class UrdfError(TaskError):
     """A URDF file is missing, malformed or inconsistent."""
 
 
-JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar", "spherical")  # spherical: PyBullet's
+JOINT_TYPES = (
+    "revolute",
+    "continuous",
+    "prismatic",
+    "fixed",
+    "floating",
+    "planar",
+    "spherical",
+)  # spherical: PyBullet's
 
 
 @dataclass(frozen=True)
@@ -98,8 +106,14 @@ def _floats(text: str | None, n: int, default: float | None, where: str) -> np.n
 
 
 # The shapes PyBullet's URDF loader knows, with their required attributes (positive numbers; box: 3)
-_SHAPES = {"box": ("size",), "cylinder": ("radius", "length"), "capsule": ("radius", "length"),
-           "sphere": ("radius",), "mesh": (), "plane": ()}
+_SHAPES = {
+    "box": ("size",),
+    "cylinder": ("radius", "length"),
+    "capsule": ("radius", "length"),
+    "sphere": ("radius",),
+    "mesh": (),
+    "plane": (),
+}
 
 
 def _check_link_body(path: Path, link) -> None:
@@ -138,7 +152,7 @@ def _check_link_body(path: Path, link) -> None:
         where = f"URDF {path.name} link {name!r} <inertial>"
         mass = inertial.find("mass")
         if mass is None:
-            raise UrdfError(f"{where}: no <mass>; expected <mass value=\"...\"/>")
+            raise UrdfError(f'{where}: no <mass>; expected <mass value="..."/>')
         if not float(_floats(mass.get("value"), 1, None, f"{where} mass")[0]) >= 0:
             raise UrdfError(f"{where} mass: got {mass.get('value')!r}; expected a number >= 0")
         inertia = inertial.find("inertia")
@@ -160,7 +174,7 @@ def parse_urdf(path: str | Path) -> Urdf:
     if root.tag != "robot":
         raise UrdfError(f"URDF {str(path)!r}: root element is <{root.tag}>; expected <robot>")
     if root.get("name") is None:
-        raise UrdfError(f"URDF {str(path)!r}: <robot> has no name; expected <robot name=\"...\">")
+        raise UrdfError(f'URDF {str(path)!r}: <robot> has no name; expected <robot name="...">')
     links = [l.get("name") for l in root.findall("link")]
     if not links or any(l is None for l in links):
         raise UrdfError(f"URDF {str(path)!r}: expected named <link> elements")
@@ -242,16 +256,22 @@ def parse_urdf(path: str | Path) -> Urdf:
     parent_of: dict[str, str] = {}
     for j in urdf.joints.values():
         if j.child in parent_of:
-            raise UrdfError(f"URDF {path.name}: link {j.child!r} is the child of joints {parent_of[j.child]!r} "
-                            f"and {j.name!r}; expected a tree (one parent joint per link)")
+            raise UrdfError(
+                f"URDF {path.name}: link {j.child!r} is the child of joints {parent_of[j.child]!r} "
+                f"and {j.name!r}; expected a tree (one parent joint per link)"
+            )
         parent_of[j.child] = j.name
     roots = [l for l in links if l not in parent_of]
     if not roots:
-        raise UrdfError(f"URDF {path.name}: no root link, every link is the child of a joint (the joints form "
-                        "a cycle); expected a tree")
+        raise UrdfError(
+            f"URDF {path.name}: no root link, every link is the child of a joint (the joints form "
+            "a cycle); expected a tree"
+        )
     if len(roots) > 1:
-        raise UrdfError(f"URDF {path.name}: {len(roots)} root links {roots}; expected one, the other links "
-                        "children of joints (a tree)")
+        raise UrdfError(
+            f"URDF {path.name}: {len(roots)} root links {roots}; expected one, the other links "
+            "children of joints (a tree)"
+        )
     reached, todo = set(roots), list(roots)
     while todo:
         l = todo.pop()
@@ -261,8 +281,10 @@ def parse_urdf(path: str | Path) -> Urdf:
                 todo.append(j.child)
     if len(reached) != len(links):
         loop = next(l for l in links if l not in reached)
-        raise UrdfError(f"URDF {path.name}: link {loop!r} is not connected to the root link {roots[0]!r} "
-                        "(its joints form a cycle); expected a tree")
+        raise UrdfError(
+            f"URDF {path.name}: link {loop!r} is not connected to the root link {roots[0]!r} "
+            "(its joints form a cycle); expected a tree"
+        )
     return urdf
 
 
@@ -275,7 +297,7 @@ def _absolute_meshes(root: ET.Element, base: Path) -> None:
         if not name or os.path.isabs(name):
             continue
         if name.startswith("package://"):
-            rest = name[len("package://"):]
+            rest = name[len("package://") :]
             found = next((d / rest for d in (base, *base.parents) if (d / rest).is_file()), None)
             if found is not None:
                 el.set("filename", str(found.resolve()))
@@ -322,8 +344,11 @@ def with_massless_frames(path: str | Path, fixed_base: bool = True, cache_dir: s
     """
     path = Path(path)
     root = ET.parse(path).getroot()
-    on_fixed = {j.find("child").get("link") for j in root.findall("joint")
-                if j.get("type") == "fixed" and j.find("child") is not None}
+    on_fixed = {
+        j.find("child").get("link")
+        for j in root.findall("joint")
+        if j.get("type") == "fixed" and j.find("child") is not None
+    }
     children = {j.find("child").get("link") for j in root.findall("joint") if j.find("child") is not None}
     massless, unmassed = [], []
     for link in root.findall("link"):
@@ -345,8 +370,14 @@ def with_massless_frames(path: str | Path, fixed_base: bool = True, cache_dir: s
     return MassFix(out, tuple(massless), tuple(unmassed))
 
 
-def compose_tool(arm: str | Path, tool: str | Path, parent_link: str, xyz=(0.0, 0.0, 0.0),
-                 rpy=(0.0, 0.0, 0.0), cache_dir: str | Path | None = None) -> Path:
+def compose_tool(
+    arm: str | Path,
+    tool: str | Path,
+    parent_link: str,
+    xyz=(0.0, 0.0, 0.0),
+    rpy=(0.0, 0.0, 0.0),
+    cache_dir: str | Path | None = None,
+) -> Path:
     """One URDF of ``arm`` with ``tool``'s links fixed to ``parent_link`` at (xyz, rpy).
 
     The tool's root link becomes the child of a fixed joint ``<tool name>_mount``. Mesh paths are
@@ -374,6 +405,5 @@ def compose_tool(arm: str | Path, tool: str | Path, parent_link: str, xyz=(0.0, 
     mount = ET.SubElement(a, "joint", name=f"{tool_urdf.name}_mount", type="fixed")
     ET.SubElement(mount, "parent", link=parent_link)
     ET.SubElement(mount, "child", link=tool_urdf.root)
-    ET.SubElement(mount, "origin", xyz=" ".join(repr(float(v)) for v in xyz),
-                  rpy=" ".join(repr(float(v)) for v in rpy))
+    ET.SubElement(mount, "origin", xyz=" ".join(repr(float(v)) for v in xyz), rpy=" ".join(repr(float(v)) for v in rpy))
     return _cache_file(ET.tostring(a, encoding="unicode").encode(), f"{arm.stem}+{tool.stem}", cache_dir)

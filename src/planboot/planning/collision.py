@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import itertools
 import math
-from typing import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
-from planboot._bullet import pybullet as pb
 
+from planboot._bullet import pybullet as pb
 from planboot.errors import ConfigError
 from planboot.kinematics.robot import RobotModel
 
@@ -58,9 +58,7 @@ def self_collision_pairs(robot: RobotModel, *, reference_q=None, margin: float =
                 continue
             if above[a] == above[b]:
                 continue
-            pts = pb.getClosestPoints(
-                robot.body, robot.body, max(margin, 0.0), a, b, physicsClientId=robot.client
-            )
+            pts = pb.getClosestPoints(robot.body, robot.body, max(margin, 0.0), a, b, physicsClientId=robot.client)
             if pts:
                 continue
             pairs.append((a, b))
@@ -216,8 +214,11 @@ def contact_words(client: int, robot_body: int, hit) -> str:
     ``'lbr_iiwa_link_5' is 0.4 cm from 'plane' link 'planeLink'`` (inside the clearance margin)."""
     a, b, c, d = hit
     verb = f"penetrates {{}} by {100 * -d:.1f} cm" if d < 0 else f"is {100 * d:.1f} cm from {{}}"
-    other = f"{_body_name(client, b)!r} link {_link_name(client, b, c)!r}" if b != robot_body else \
-        f"its own link {_link_name(client, b, c)!r}"
+    other = (
+        f"{_body_name(client, b)!r} link {_link_name(client, b, c)!r}"
+        if b != robot_body
+        else f"its own link {_link_name(client, b, c)!r}"
+    )
     return f"{_link_name(client, robot_body, a)!r} " + verb.format(other)
 
 
@@ -231,9 +232,7 @@ def _link_name(client: int, body: int, link: int) -> str:
     return pb.getJointInfo(body, link, physicsClientId=client)[12].decode()
 
 
-def check_path(
-    validity_fn: Callable[[np.ndarray], bool], path, resolution: float = 0.01
-) -> tuple[bool, int | None]:
+def check_path(validity_fn: Callable[[np.ndarray], bool], path, resolution: float = 0.01) -> tuple[bool, int | None]:
     """Re-check a joint path densely by linear interpolation between its waypoints.
 
     Each segment ``path[i] -> path[i+1]`` is checked at ``ceil(max_j |dq_j| / resolution)`` evenly

@@ -65,8 +65,15 @@ def write_demo_file(path: str | Path, demos, joint_names: list[str] | None = Non
     w = csv.writer(out, lineterminator="\n")
     w.writerow(["demo", "t", *[f"q{i}" for i in range(n)], *[f"qd{i}" for i in range(n)], "q_object"])
     for k in range(len(t)):
-        w.writerow([int(ids[k]), repr(float(t[k])), *(repr(float(v)) for v in q[k]), *(repr(float(v)) for v in qd[k]),
-                    repr(float(qo[k]))])
+        w.writerow(
+            [
+                int(ids[k]),
+                repr(float(t[k])),
+                *(repr(float(v)) for v in q[k]),
+                *(repr(float(v)) for v in qd[k]),
+                repr(float(qo[k])),
+            ]
+        )
     atomic_write_bytes(path, out.getvalue().encode())
     return path
 
@@ -84,8 +91,9 @@ def _read(path: Path) -> dict[str, np.ndarray]:
             raise DemoFileError(f"{where}: not a readable .npz archive ({type(e).__name__}: {msg})") from None
         unknown = sorted(set(arrays) - {"t", "q", "qd", "q_object", "demo"})
         if unknown:
-            raise DemoFileError(f"{where}: unknown array {unknown[0]!r}; "
-                                "expected t, q and optionally qd, q_object, demo")
+            raise DemoFileError(
+                f"{where}: unknown array {unknown[0]!r}; expected t, q and optionally qd, q_object, demo"
+            )
         for k, v in arrays.items():
             if v.dtype.kind not in "fiu":
                 raise DemoFileError(f"{where}: array {k!r} has dtype {v.dtype}; expected numbers")
@@ -121,8 +129,10 @@ def _read(path: Path) -> dict[str, np.ndarray]:
     qds = sorted((h for h in header if h.startswith("qd") and _digits(h[2:])), key=lambda h: int(h[2:]))
     unknown = [h for h in header if h not in ("t", "demo", "q_object") and h not in qs and h not in qds]
     if unknown:
-        raise DemoFileError(f"{where}: unknown column {unknown[0]!r}; expected t, q0..q(n-1) and optionally "
-                            "qd0..qd(n-1), q_object, demo")
+        raise DemoFileError(
+            f"{where}: unknown column {unknown[0]!r}; expected t, q0..q(n-1) and optionally "
+            "qd0..qd(n-1), q_object, demo"
+        )
     out = {}
     if "t" in cols:
         out["t"] = cols["t"]
@@ -160,12 +170,14 @@ def read_demo_file(path: str | Path, task, *, joints=None):
     NaN or infinite values, positions outside the joint limits, or a malformed file.
     """
     path = Path(path)
-    return demos_from_arrays(_read(path), task, f"demo file {str(path)!r}", {"source": str(path.resolve())},
-                             joints=joints)
+    return demos_from_arrays(
+        _read(path), task, f"demo file {str(path)!r}", {"source": str(path.resolve())}, joints=joints
+    )
 
 
-def demos_from_arrays(a: dict[str, np.ndarray], task, where: str, report: dict | None = None,
-                      row: str = "sample", *, joints=None) -> list:
+def demos_from_arrays(
+    a: dict[str, np.ndarray], task, where: str, report: dict | None = None, row: str = "sample", *, joints=None
+) -> list:
     """The demonstrations of the arrays ``a`` (``t``, ``q`` and optionally ``qd``, ``q_object``,
     ``demo``, as in a demo file) for ``task``'s arm, validated: the one check of every source of
     recorded demonstrations (demo files, ROS bags in ``planboot.robot.bags``).
@@ -196,8 +208,9 @@ def demos_from_arrays(a: dict[str, np.ndarray], task, where: str, report: dict |
     """
     for k in ("t", "q"):
         if k not in a:
-            raise DemoFileError(f"{where}: no {'time column t' if k == 't' else 'joint columns q0..q(n-1)'}; "
-                                "expected t and q0..q(n-1)")
+            raise DemoFileError(
+                f"{where}: no {'time column t' if k == 't' else 'joint columns q0..q(n-1)'}; expected t and q0..q(n-1)"
+            )
     t, q = a["t"], a["q"]
     if t.ndim != 1 or q.ndim != 2 or len(q) != len(t):
         raise DemoFileError(f"{where}: t has shape {t.shape} and q {q.shape}; expected (m,) and (m, n)")
@@ -209,8 +222,10 @@ def demos_from_arrays(a: dict[str, np.ndarray], task, where: str, report: dict |
     names, lo, hi = arm_joints(task) if joints is None else joints
     n = len(names)
     if q.shape[1] != n:
-        raise DemoFileError(f"{where}: {q.shape[1]} joint columns; expected {n}, the arm joints of "
-                            f"{task.robot.urdf or f'task {task.name!r}'} ({', '.join(names)})")
+        raise DemoFileError(
+            f"{where}: {q.shape[1]} joint columns; expected {n}, the arm joints of "
+            f"{task.robot.urdf or f'task {task.name!r}'} ({', '.join(names)})"
+        )
     qd = a.get("qd")
     if qd is not None and qd.shape != q.shape:
         raise DemoFileError(f"{where}: {qd.shape[-1] if qd.ndim == 2 else qd.shape} velocity columns; expected {n}")
@@ -218,16 +233,18 @@ def demos_from_arrays(a: dict[str, np.ndarray], task, where: str, report: dict |
         bad = np.argwhere(~np.isfinite(v))
         if len(bad):
             joint = f", joint {bad[0][1]} ({names[bad[0][1]]})" if v.ndim == 2 else ""
-            raise DemoFileError(f"{where}: {k} of {row} {int(bad[0][0])}{joint} is {float(v[tuple(bad[0])])!r}; "
-                                "expected finite numbers")
+            raise DemoFileError(
+                f"{where}: {k} of {row} {int(bad[0][0])}{joint} is {float(v[tuple(bad[0])])!r}; expected finite numbers"
+            )
     ids = a.get("demo", np.zeros(len(t)))
     if np.any(ids != np.round(ids)):
         raise DemoFileError(f"{where}: demo ids must be whole numbers")
     out_of = np.argwhere((q < lo - 1e-6) | (q > hi + 1e-6))
     if len(out_of):
         s, j = (int(v) for v in out_of[0])
-        raise DemoFileError(f"{where}: {row} {s}, joint {j} ({names[j]}) = {float(q[s, j])!r} is outside its limits "
-                            f"[{lo[j]}, {hi[j]}]")
+        raise DemoFileError(
+            f"{where}: {row} {s}, joint {j} ({names[j]}) = {float(q[s, j])!r} is outside its limits [{lo[j]}, {hi[j]}]"
+        )
     demos = []
     starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
     ends = np.r_[starts[1:], len(t)]
@@ -241,18 +258,21 @@ def demos_from_arrays(a: dict[str, np.ndarray], task, where: str, report: dict |
             steps = np.diff(tk)
         if np.any(steps <= 0):
             i = int(np.flatnonzero(steps <= 0)[0])
-            raise DemoFileError(f"{where}: time is not increasing at {row} {s + i + 1} (t = {tk[i + 1]!r} after "
-                                f"{tk[i]!r}); expected strictly increasing time stamps")
+            raise DemoFileError(
+                f"{where}: time is not increasing at {row} {s + i + 1} (t = {tk[i + 1]!r} after "
+                f"{tk[i]!r}); expected strictly increasing time stamps"
+            )
         qk = q[s:e]
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
             qdk = qd[s:e] if qd is not None else np.gradient(qk, tk, axis=0)
             t0 = tk - tk[0]  # times of extreme scale overflow, or round to equal values, here
             sane = np.all(np.isfinite(t0)) and np.all(np.diff(t0) > 0) and np.all(np.isfinite(qdk))
         if not sane:
-            raise DemoFileError(f"{where}: demo {int(ids[s])}: time stamps {float(tk[0])!r} .. {float(tk[-1])!r} "
-                                f"(smallest step {float(steps.min())!r} s) give non-finite or non-increasing times "
-                                "from 0 or non-finite velocities; expected time stamps of an ordinary scale (s)")
+            raise DemoFileError(
+                f"{where}: demo {int(ids[s])}: time stamps {float(tk[0])!r} .. {float(tk[-1])!r} "
+                f"(smallest step {float(steps.min())!r} s) give non-finite or non-increasing times "
+                "from 0 or non-finite velocities; expected time stamps of an ordinary scale (s)"
+            )
         qo = a["q_object"][s:e] if "q_object" in a else np.full(len(tk), task.object.start)
-        demos.append(Demo(t0, qk, qdk, qo, np.array([]),
-                          {**(report or {}), "index": int(ids[s]), "recorded": True}))
+        demos.append(Demo(t0, qk, qdk, qo, np.array([]), {**(report or {}), "index": int(ids[s]), "recorded": True}))
     return demos

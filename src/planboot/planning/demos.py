@@ -66,18 +66,21 @@ class Demo:
     def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Joint positions and velocities at ``times`` (linear interpolation; held at the ends)."""
         q = np.stack([np.interp(times, self.t, self.q[:, j]) for j in range(self.q.shape[1])], axis=1)
-        qd = np.stack([np.interp(times, self.t, self.qd[:, j], left=0.0, right=0.0) for j in range(self.q.shape[1])],
-                      axis=1)
+        qd = np.stack(
+            [np.interp(times, self.t, self.qd[:, j], left=0.0, right=0.0) for j in range(self.q.shape[1])], axis=1
+        )
         return q, qd
 
     def save(self, stem: str | Path) -> None:
         stem = Path(stem)
-        save_npz(stem.with_suffix(".npz"), {"t": self.t, "q": self.q, "qd": self.qd,
-                                              "object_q": self.object_q, "object_plan": self.object_plan})
+        save_npz(
+            stem.with_suffix(".npz"),
+            {"t": self.t, "q": self.q, "qd": self.qd, "object_q": self.object_q, "object_plan": self.object_plan},
+        )
         atomic_write_json(stem.with_suffix(".json"), self.report)
 
     @classmethod
-    def load(cls, stem: str | Path) -> "Demo":
+    def load(cls, stem: str | Path) -> Demo:
         stem = Path(stem)
         a = load_npz(stem.with_suffix(".npz"))
         report = json.loads(stem.with_suffix(".json").read_text()) if stem.with_suffix(".json").exists() else {}
@@ -95,8 +98,9 @@ class ApproachChoice:
     seconds: float
 
 
-def choose_approach(scene, task, model: ObjectModel, object_path, eepath_of, *, seed: int,
-                    ik_reference=None) -> ApproachChoice:
+def choose_approach(
+    scene, task, model: ObjectModel, object_path, eepath_of, *, seed: int, ik_reference=None
+) -> ApproachChoice:
     """``approach = "auto"``: EstimateGrasp's choice among ``grasp.approach_candidates``.
 
     Each candidate is planned as far as ``robot_path`` goes before the approach motion (pre-grasp IK,
@@ -118,16 +122,28 @@ def choose_approach(scene, task, model: ObjectModel, object_path, eepath_of, *, 
         g = estimate_grasp(model, task.planning.approach_distance, approach=direction, label=label)
         rec = {"approach": label, "direction": [float(v) for v in direction]}
         try:
-            reach = reach_grasp(scene, task, model, g, object_path, eepath_of(g), rng=np.random.default_rng([seed, 2]),
-                                ik_reference=ik_reference, validity=fns)
+            reach = reach_grasp(
+                scene,
+                task,
+                model,
+                g,
+                object_path,
+                eepath_of(g),
+                rng=np.random.default_rng([seed, 2]),
+                ik_reference=ik_reference,
+                validity=fns,
+            )
         except PlanningError as e:
             diag = e.diagnosis or Diagnosis(e.reason)
             rec.update(reached_fraction=0.0, error=e.reason, short=diag.short, far=diag.far)
             records.append(rec)
             continue
-        rec.update(reached_fraction=float(reach.follow.reached_fraction), stop_reason=reach.follow.stop_reason,
-                   reached_waypoints=int(reach.follow.n_reached),
-                   pregrasp_distance=float(np.linalg.norm(reach.q_pre - reference)))
+        rec.update(
+            reached_fraction=float(reach.follow.reached_fraction),
+            stop_reason=reach.follow.stop_reason,
+            reached_waypoints=int(reach.follow.n_reached),
+            pregrasp_distance=float(np.linalg.norm(reach.q_pre - reference)),
+        )
         records.append(rec)
         reached.append((g, reach, rec))
     if not reached:
@@ -136,10 +152,12 @@ def choose_approach(scene, task, model: ObjectModel, object_path, eepath_of, *, 
     # pre-grasp configurations, the nearer pre-grasp (joint space, from the reference) wins: less
     # motion to get there (e.g. a hook entered from above by an arm that starts pointing down, not
     # from below, when both follow the whole path).
-    near = near_the_furthest([rec["reached_waypoints"] for _, _, rec in reached],
-                             len(eepath_of(reached[0][0]).positions))
-    g, reach, winner = min((c for c, ok in zip(reached, near, strict=True) if ok),
-                           key=lambda c: c[2]["pregrasp_distance"])
+    near = near_the_furthest(
+        [rec["reached_waypoints"] for _, _, rec in reached], len(eepath_of(reached[0][0]).positions)
+    )
+    g, reach, winner = min(
+        (c for c, ok in zip(reached, near, strict=True) if ok), key=lambda c: c[2]["pregrasp_distance"]
+    )
     behind = [id(rec) for (_, _, rec), ok in zip(reached, near, strict=True) if not ok]
     for r in records:
         if r is winner:
@@ -147,17 +165,28 @@ def choose_approach(scene, task, model: ObjectModel, object_path, eepath_of, *, 
         elif "error" in r:
             r["lost"] = r["short"]  # unreachable, blocked, the move in ended early: and the main reason
         elif id(r) in behind:
-            r["lost"] = (f"followed {100 * r['reached_fraction']:.0f}% of the grasp path ({r['stop_reason']}), "
-                         f"{winner['approach']} {100 * winner['reached_fraction']:.0f}%")
+            r["lost"] = (
+                f"followed {100 * r['reached_fraction']:.0f}% of the grasp path ({r['stop_reason']}), "
+                f"{winner['approach']} {100 * winner['reached_fraction']:.0f}%"
+            )
         else:
-            r["lost"] = (f"followed {100 * r['reached_fraction']:.0f}% of the grasp path, within "
-                         f"{100 * REACH_SLACK:.0f}% of the furthest, but its pre-grasp is {r['pregrasp_distance']:.2f} "
-                         f"rad from the start, {winner['approach']}'s {winner['pregrasp_distance']:.2f}")
+            r["lost"] = (
+                f"followed {100 * r['reached_fraction']:.0f}% of the grasp path, within "
+                f"{100 * REACH_SLACK:.0f}% of the furthest, but its pre-grasp is {r['pregrasp_distance']:.2f} "
+                f"rad from the start, {winner['approach']}'s {winner['pregrasp_distance']:.2f}"
+            )
     return ApproachChoice(g, reach, records, time.perf_counter() - t0)
 
 
-def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel | None = None,
-                    ik_reference: np.ndarray | None = None, approach=None, *, world: PlannerWorld = URDF) -> Demo:
+def initial_mp_demo(
+    task: TaskSpec,
+    seed: int | None = None,
+    model: ObjectModel | None = None,
+    ik_reference: np.ndarray | None = None,
+    approach=None,
+    *,
+    world: PlannerWorld = URDF,
+) -> Demo:
     """Algorithm 2 for ``task`` with the planner's object ``model`` (default: ``world``'s estimate).
 
     ``world`` builds the planner's model and knows the object's kinematics (``planning.model.
@@ -186,35 +215,50 @@ def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel 
     approach = task.object.approach if approach is None else approach
 
     t0 = time.perf_counter()
-    T_O = object_plan(model, resolution=task.planning.object_resolution, seed=seed,
-                      time_limit=task.planning.time_limit)
-    stages["object_plan"] = {"seconds": time.perf_counter() - t0, "waypoints": len(T_O),
-                             "start": float(T_O[0]), "end": float(T_O[-1])}
+    T_O = object_plan(model, resolution=task.planning.object_resolution, seed=seed, time_limit=task.planning.time_limit)
+    stages["object_plan"] = {
+        "seconds": time.perf_counter() - t0,
+        "waypoints": len(T_O),
+        "start": float(T_O[0]),
+        "end": float(T_O[-1]),
+    }
 
     scene = world.planner_model(task, model) if approach == "auto" else None
     try:
         t0 = time.perf_counter()
         reach, choice = None, None
         if approach == "auto":
-            choice = choose_approach(scene, task, model, T_O,
-                                     lambda g: grasp_path(T_O, model, g, task.robot.tool_offset),
-                                     seed=seed, ik_reference=ik_reference)
+            choice = choose_approach(
+                scene,
+                task,
+                model,
+                T_O,
+                lambda g: grasp_path(T_O, model, g, task.robot.tool_offset),
+                seed=seed,
+                ik_reference=ik_reference,
+            )
             g, reach = choice.grasp, choice.reach
         elif isinstance(approach, tuple) and len(approach) == 2 and isinstance(approach[0], str):
             g = estimate_grasp(model, task.planning.approach_distance, approach=approach[1], label=approach[0])
         else:
             g = estimate_grasp(model, task.planning.approach_distance, approach=approach or None)
-        stages["estimate_grasp"] = {"seconds": time.perf_counter() - t0,
-                                    "grasp_in_link": g.T_local[:3, 3].tolist(),
-                                    "approach": g.approach.tolist(), "approach_label": g.label}
+        stages["estimate_grasp"] = {
+            "seconds": time.perf_counter() - t0,
+            "grasp_in_link": g.T_local[:3, 3].tolist(),
+            "approach": g.approach.tolist(),
+            "approach_label": g.label,
+        }
         if choice is not None:
             stages["estimate_grasp"]["candidates"] = choice.candidates
 
         t0 = time.perf_counter()
         eepath = grasp_path(T_O, model, g, task.robot.tool_offset)
-        stages["grasp_path"] = {"seconds": time.perf_counter() - t0, "poses": len(eepath),
-                                "start_position": eepath.positions[0].tolist(),
-                                "end_position": eepath.positions[-1].tolist()}
+        stages["grasp_path"] = {
+            "seconds": time.perf_counter() - t0,
+            "poses": len(eepath),
+            "start_position": eepath.positions[0].tolist(),
+            "end_position": eepath.positions[-1].tolist(),
+        }
 
         t0 = time.perf_counter()
         if scene is None:
@@ -224,8 +268,9 @@ def initial_mp_demo(task: TaskSpec, seed: int | None = None, model: ObjectModel 
             finally:
                 own.close()
         else:
-            rp = robot_path(scene, task, model, g, T_O, eepath, rng=rng, seed=seed, ik_reference=ik_reference,
-                            reach=reach)
+            rp = robot_path(
+                scene, task, model, g, T_O, eepath, rng=rng, seed=seed, ik_reference=ik_reference, reach=reach
+            )
         stages["robot_path"] = {"seconds": time.perf_counter() - t0, **rp.report}
     finally:
         if scene is not None:
@@ -283,8 +328,9 @@ def initial_mp_demos(task: TaskSpec, log=None, *, world: PlannerWorld = URDF) ->
             model = base_model.with_(T_joint_grasp=T)
             noise = {"start": (start - home).tolist(), "grasp": d_grasp.tolist()}
         try:
-            demo = initial_mp_demo(t_k, seed=task.planning.seed + k, model=model, ik_reference=reference,
-                                   approach=approach, world=world)
+            demo = initial_mp_demo(
+                t_k, seed=task.planning.seed + k, model=model, ik_reference=reference, approach=approach, world=world
+            )
         except PlanningError as e:
             first_error = first_error or e
             failures.append({"demo": k, "stage": e.stage, "error": str(e), "noise": noise})
@@ -300,8 +346,10 @@ def initial_mp_demos(task: TaskSpec, log=None, *, world: PlannerWorld = URDF) ->
         demos.append(demo)
     if not demos:
         n = len(failures)
-        raise PlanningError(first_error.stage, first_error.reason if n == 1 else
-                            f"{first_error.reason} (the other {n - 1} demonstrations failed too)")
+        raise PlanningError(
+            first_error.stage,
+            first_error.reason if n == 1 else f"{first_error.reason} (the other {n - 1} demonstrations failed too)",
+        )
     return demos, failures
 
 
@@ -336,7 +384,7 @@ class DemoSet:
         atomic_write_json(root / "report.json", self.report)  # written last: marks the set complete
 
     @classmethod
-    def load(cls, root: str | Path) -> "DemoSet":
+    def load(cls, root: str | Path) -> DemoSet:
         root = Path(root)
         report = json.loads((root / "report.json").read_text())
         demos = [Demo.load(root / f"demo_{i}") for i in range(len(report["kept"]))]

@@ -14,8 +14,17 @@ import numpy as np
 from planboot.errors import Diagnosis, PlanningError
 from planboot.planning.ik_follower import FollowResult, PregraspSearch
 
-__all__ = ["fix_hint", "roll_hint", "closest_words", "where", "contacts", "unreachable_or_blocked", "follow_words",
-           "failure", "none_reaches"]
+__all__ = [
+    "fix_hint",
+    "roll_hint",
+    "closest_words",
+    "where",
+    "contacts",
+    "unreachable_or_blocked",
+    "follow_words",
+    "failure",
+    "none_reaches",
+]
 
 
 def roll_hint(task) -> str:
@@ -34,8 +43,13 @@ def fix_hint(task, *, far: bool, angle_only: bool = False) -> str:
     """The change most likely to help, in the task file's words (a free object has no
     ``object.approach``: it is approached along its axis)."""
     roll = roll_hint(task)
-    approach = ("" if task.object.free else 'object.approach (or "auto")' if task.object.approach != "auto"
-                else "object.approach (to a direction other than auto's)")
+    approach = (
+        ""
+        if task.object.free
+        else 'object.approach (or "auto")'
+        if task.object.approach != "auto"
+        else "object.approach (to a direction other than auto's)"
+    )
     if far:
         return "move the object (or robot.base_position) nearer the robot"
     if angle_only and approach:
@@ -52,8 +66,10 @@ def where(scene, task, point) -> tuple[str, bool]:
     base = float(np.linalg.norm(np.asarray(point) - np.asarray(task.robot.base_position, dtype=float)))
     r = scene.arm_reach()
     dist = float(np.linalg.norm(np.asarray(point) - r.shoulder))
-    return (f"{base:.2f} m from the robot's base and {dist:.2f} m from its shoulder {r.joint!r}, which reaches "
-            f"{r.reach:.2f} m at most"), dist > 0.97 * r.reach
+    return (
+        f"{base:.2f} m from the robot's base and {dist:.2f} m from its shoulder {r.joint!r}, which reaches "
+        f"{r.reach:.2f} m at most"
+    ), dist > 0.97 * r.reach
 
 
 def contacts(scene, validity, qs, limit: int = 3) -> str:
@@ -67,8 +83,10 @@ def contacts(scene, validity, qs, limit: int = 3) -> str:
         for key, d in seen.items():
             pairs.setdefault(key, []).append(d)
     ranked = sorted(pairs.items(), key=lambda kv: (-len(kv[1]), min(kv[1])))
-    words = [scene.contact_words((*key, min(ds)))
-             + (f" (in {len(ds)} of {len(qs)})" if len(qs) > 1 else "") for key, ds in ranked[:limit]]
+    words = [
+        scene.contact_words((*key, min(ds))) + (f" (in {len(ds)} of {len(qs)})" if len(qs) > 1 else "")
+        for key, ds in ranked[:limit]
+    ]
     more = f" and {len(ranked) - limit} more" if len(ranked) > limit else ""
     return "; ".join(words) + more if words else "no contact"
 
@@ -81,11 +99,19 @@ def unreachable_or_blocked(scene, task, search: PregraspSearch, position, validi
     if search.solutions == 0:
         c = search.closest
         close, angle_only = closest_words(c.position_error, c.rotation_error, far) if c is not None else ("", False)
-        return (f"unreachable: no IK solution within the joint limits for the pre-grasp (tool point at {at}){close}, "
-                f"{place}: " + fix_hint(task, far=far, angle_only=angle_only), f"unreachable{close}", far)
-    return (f"blocked: {search.solutions} IK solution{'s' if search.solutions > 1 else ''} reach the pre-grasp (tool "
-            f"point at {at}) but every one collides: {contacts(scene, validity, search.blocked)}: "
-            + fix_hint(task, far=False), f"blocked ({contacts(scene, validity, search.blocked, limit=1)})", False)
+        return (
+            f"unreachable: no IK solution within the joint limits for the pre-grasp (tool point at {at}){close}, "
+            f"{place}: " + fix_hint(task, far=far, angle_only=angle_only),
+            f"unreachable{close}",
+            far,
+        )
+    return (
+        f"blocked: {search.solutions} IK solution{'s' if search.solutions > 1 else ''} reach the pre-grasp (tool "
+        f"point at {at}) but every one collides: {contacts(scene, validity, search.blocked)}: "
+        + fix_hint(task, far=False),
+        f"blocked ({contacts(scene, validity, search.blocked, limit=1)})",
+        False,
+    )
 
 
 def follow_words(scene, task, fol: FollowResult, targets, what: str, total: str = "") -> tuple[str, str]:
@@ -97,18 +123,25 @@ def follow_words(scene, task, fol: FollowResult, targets, what: str, total: str 
     i = d.get("pose", fol.n_reached)
     place, far = where(scene, task, targets[min(i, len(targets) - 1)])
     if fol.stop_reason == "ik_failed":
-        close, angle_only = (closest_words(d["position_error"], d["rotation_error"], far) if "position_error" in d
-                             else ("", False))
-        return (f"{head}: no IK solution within the joint limits for the next pose{close}, its tool point {place}: "
-                + fix_hint(task, far=far, angle_only=angle_only), short)
+        close, angle_only = (
+            closest_words(d["position_error"], d["rotation_error"], far) if "position_error" in d else ("", False)
+        )
+        return (
+            f"{head}: no IK solution within the joint limits for the next pose{close}, its tool point {place}: "
+            + fix_hint(task, far=far, angle_only=angle_only),
+            short,
+        )
     if fol.stop_reason == "joint_jump":
         name = scene.robot.joint_names[d["joint"]] if "joint" in d else "a joint"
         roll = roll_hint(task)
         change = "move the object" if task.object.free else 'change object.approach (or "auto") or move the object'
         if task.object.approach == "auto":
             change = "move the object, or write another object.approach than auto's"
-        return (f"{head}: the next pose needs {name!r} to turn {d.get('jump', float('nan')):.2f} rad at once (a joint "
-                f"limit or a singularity is in the way): {change}{roll}", short)
+        return (
+            f"{head}: the next pose needs {name!r} to turn {d.get('jump', float('nan')):.2f} rad at once (a joint "
+            f"limit or a singularity is in the way): {change}{roll}",
+            short,
+        )
     if fol.stop_reason == "collision":
         hits = sorted(d.get("collisions", []), key=lambda h: h[3])[:3]
         words = "; ".join(scene.contact_words(h) for h in hits) or "a contact"
@@ -127,6 +160,7 @@ def none_reaches(task, records: list[dict]) -> str:
     reason (``records``: ``approach``, ``short``, ``far``), and the hint without the approach (auto
     has tried them)."""
     why = "; ".join(f"{r['approach']}: {r['short']}" for r in records)
-    hint = fix_hint(task, far=any(r["far"] for r in records)).replace("object.approach (to a direction other than "
-                                                                       "auto's) or ", "")
+    hint = fix_hint(task, far=any(r["far"] for r in records)).replace(
+        "object.approach (to a direction other than auto's) or ", ""
+    )
     return f'approach = "auto": none of the {len(records)} directions reaches the grasp: {why}: {hint}'

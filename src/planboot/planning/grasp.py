@@ -84,8 +84,9 @@ def estimate_grasp(model: ObjectModel, approach_distance: float, approach=None, 
         T[:3, :3] = T[:3, :3] @ align_z(a)
     if label is None:
         label = "+z" if np.array_equal(a, Z) else _vector_label(a)
-    return Grasp(T_local=T, approach=a, approach_distance=float(approach_distance),
-                 contact=model.surface_grasp, label=label)
+    return Grasp(
+        T_local=T, approach=a, approach_distance=float(approach_distance), contact=model.surface_grasp, label=label
+    )
 
 
 def _vector_label(a: np.ndarray) -> str:
@@ -101,8 +102,13 @@ def approach_candidates(model: ObjectModel, robot_base) -> list[tuple[str, np.nd
     out = [("+z", Z.copy())]
     d = T[:3, 3] - np.asarray(robot_base, dtype=float)
     d[2] = 0.0
-    axes = [("+x", np.array([1.0, 0.0, 0.0])), ("-x", np.array([-1.0, 0.0, 0.0])),
-            ("+y", np.array([0.0, 1.0, 0.0])), ("-y", np.array([0.0, -1.0, 0.0])), ("-z", -Z)]
+    axes = [
+        ("+x", np.array([1.0, 0.0, 0.0])),
+        ("-x", np.array([-1.0, 0.0, 0.0])),
+        ("+y", np.array([0.0, 1.0, 0.0])),
+        ("-y", np.array([0.0, -1.0, 0.0])),
+        ("-z", -Z),
+    ]
     if np.linalg.norm(d) > 1e-6:
         local = T[:3, :3].T @ (d / np.linalg.norm(d))
         if all(float(np.dot(local, a)) < np.cos(np.deg2rad(10.0)) for _, a in out + axes):

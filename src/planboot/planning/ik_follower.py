@@ -10,8 +10,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -20,15 +20,24 @@ from planboot.errors import ConfigError, PlanningError
 from planboot.kinematics.ik import IKResult, solve_ik
 from planboot.kinematics.robot import RobotModel
 
-__all__ = ["FollowResult", "follow_pose_path", "PregraspSearch", "pregrasp_candidates", "ik_task", "ik_targets",
-           "nearer"]
+__all__ = [
+    "FollowResult",
+    "follow_pose_path",
+    "PregraspSearch",
+    "pregrasp_candidates",
+    "ik_task",
+    "ik_targets",
+    "nearer",
+]
 
 
 def nearer(res: IKResult, closest: IKResult | None) -> IKResult:
     """Of a failed IK attempt ``res`` and the nearest one so far, the nearer to its pose: 1 mm of
     position error weighs as 0.01 rad of rotation error."""
-    if closest is None or (res.position_error / 1e-3 + res.rotation_error / 0.01
-                           < closest.position_error / 1e-3 + closest.rotation_error / 0.01):
+    if closest is None or (
+        res.position_error / 1e-3 + res.rotation_error / 0.01
+        < closest.position_error / 1e-3 + closest.rotation_error / 0.01
+    ):
         return res
     return closest
 
@@ -102,7 +111,8 @@ def follow_pose_path(
     n = positions.shape[0]
     if positions.shape != (n, 3) or orientations.shape != (n, 4) or n == 0:
         raise ConfigError(
-            "positions/orientations_xyzw", (positions.shape, orientations.shape),
+            "positions/orientations_xyzw",
+            (positions.shape, orientations.shape),
             "arrays of shape (n, 3) and (n, 4), n >= 1",
         )
     if max_joint_jump <= 0.0:
@@ -223,8 +233,9 @@ class PregraspSearch:
     closest: object | None
 
 
-def pregrasp_candidates(robot, position, orientation, home, is_valid, *, rng, restarts, n_candidates=4,
-                         ik: dict | None = None) -> PregraspSearch:
+def pregrasp_candidates(
+    robot, position, orientation, home, is_valid, *, rng, restarts, n_candidates=4, ik: dict | None = None
+) -> PregraspSearch:
     """Collision-free IK solutions for the pre-grasp pose: the one nearest ``home`` (the IK's first
     seed) first, then others."""
     out, blocked, closest, solutions = [], [], None, 0

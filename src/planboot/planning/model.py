@@ -86,8 +86,9 @@ class PlannerModel(Protocol):
     def set_object(self, q: float) -> None:
         """Put the (estimated) object at configuration ``q``."""
 
-    def validity_fn(self, *, margin: float, reference_q: np.ndarray | None = None,
-                    touch_object: bool = False) -> CollisionCheck:
+    def validity_fn(
+        self, *, margin: float, reference_q: np.ndarray | None = None, touch_object: bool = False
+    ) -> CollisionCheck:
         """A collision check built once (self-collision pairs, obstacles, margin) for any planner.
 
         ``touch_object``: the robot may touch the object's moving links (pushing it along the grasp
@@ -108,8 +109,10 @@ class PlannerModel(Protocol):
 def _urdf_only(task: TaskSpec, what: str) -> None:
     """A suite's task (no robot URDF: its robot is the suite's model) asked of planboot's own models."""
     if not task.robot.urdf:
-        raise TaskError(f"robot.urdf: task {task.name!r} has none, its robot is its suite's; {what} is the "
-                        "suite's (planboot.suites.of(task), passed to the planner as world=)")
+        raise TaskError(
+            f"robot.urdf: task {task.name!r} has none, its robot is its suite's; {what} is the "
+            "suite's (planboot.suites.of(task), passed to the planner as world=)"
+        )
 
 
 def make_planner_model(task: TaskSpec, estimate: ObjectModel | None = None) -> PlannerModel:
@@ -128,8 +131,7 @@ def arm_joints(task: TaskSpec) -> tuple[list[str], np.ndarray, np.ndarray]:
     _urdf_only(task, "its arm")
     urdf = parse_urdf(task.robot_urdf())
     names = urdf.chain_joints(task.robot.ee_link)
-    return (names, np.array([urdf.joints[n].lower for n in names]),
-            np.array([urdf.joints[n].upper for n in names]))
+    return (names, np.array([urdf.joints[n].lower for n in names]), np.array([urdf.joints[n].upper for n in names]))
 
 
 @runtime_checkable
@@ -163,5 +165,15 @@ class UrdfWorld:
 URDF = UrdfWorld()  # the planner's default world
 
 
-__all__ = ["ArmKinematics", "ArmReach", "CollisionCheck", "Contact", "PlannerModel", "PlannerWorld", "URDF",
-           "UrdfWorld", "arm_joints", "make_planner_model"]
+__all__ = [
+    "ArmKinematics",
+    "ArmReach",
+    "CollisionCheck",
+    "Contact",
+    "PlannerModel",
+    "PlannerWorld",
+    "URDF",
+    "UrdfWorld",
+    "arm_joints",
+    "make_planner_model",
+]

@@ -22,8 +22,12 @@ from planboot.errors import TaskError
 from planboot.kinematics.robot import matrix_to_quat
 from planboot.planning.reach import ArmReach
 
-_BODY, _JOINT, _SITE, _GEOM = (mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_SITE,
-                               mujoco.mjtObj.mjOBJ_GEOM)
+_BODY, _JOINT, _SITE, _GEOM = (
+    mujoco.mjtObj.mjOBJ_BODY,
+    mujoco.mjtObj.mjOBJ_JOINT,
+    mujoco.mjtObj.mjOBJ_SITE,
+    mujoco.mjtObj.mjOBJ_GEOM,
+)
 
 
 def name_id(model: mujoco.MjModel, kind, name: str, key: str) -> int:
@@ -97,7 +101,7 @@ class MujocoArm:
 class _Check:
     """``planning.model.CollisionCheck`` over a :class:`MujocoScene`."""
 
-    scene: "MujocoScene"
+    scene: MujocoScene
     margin: float
     ignored: frozenset  # (robot body, other body) pairs ignored (robot-robot pairs touching at the reference)
     allowed: frozenset  # (robot body, other body) pairs allowed to touch (the hand on the moving part)
@@ -144,8 +148,20 @@ class MujocoScene:
     object's parent body in this copy. ``tool_offset``: the tool point in the ``ee_site`` frame
     (``robot.tool_offset``), for :meth:`arm_reach`."""
 
-    def __init__(self, model: mujoco.MjModel, *, arm_joints, ee_site: str, robot_root: str, object_joint: str,
-                 hand_bodies=(), qpos0=None, estimate=None, truth=None, tool_offset=(0.0, 0.0, 0.0)):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        *,
+        arm_joints,
+        ee_site: str,
+        robot_root: str,
+        object_joint: str,
+        hand_bodies=(),
+        qpos0=None,
+        estimate=None,
+        truth=None,
+        tool_offset=(0.0, 0.0, 0.0),
+    ):
         self.model = model
         self.tool_offset = np.asarray(tool_offset, dtype=float)
         self.data = mujoco.MjData(model)
@@ -155,17 +171,21 @@ class MujocoScene:
         root = name_id(model, _BODY, robot_root, "robot root")
         self.robot_bodies = subtree(model, root)
         arm_bodies = {int(model.jnt_bodyid[mujoco.mj_name2id(model, _JOINT, n)]) for n in arm_joints}
-        self.moving_robot = frozenset(b for b in self.robot_bodies
-                                      if any(a in self._ancestors(b) for a in arm_bodies))
+        self.moving_robot = frozenset(b for b in self.robot_bodies if any(a in self._ancestors(b) for a in arm_bodies))
         self.robot_geoms = np.array([g for g in range(model.ngeom) if model.geom_bodyid[g] in self.robot_bodies])
         j = name_id(model, _JOINT, object_joint, "object.joint")
         self.object_qadr = int(model.jnt_qposadr[j])
         self.object_moving = subtree(model, int(model.jnt_bodyid[j]))
         self.hand = frozenset(name_id(model, _BODY, n, "hand body") for n in hand_bodies)
-        if estimate is not None and truth is not None and not np.array_equal(estimate.T_world_joint,
-                                                                               truth.T_world_joint):
-            self._move_object(int(model.body_parentid[model.jnt_bodyid[j]]),
-                              estimate.T_world_joint @ np.linalg.inv(truth.T_world_joint))
+        if (
+            estimate is not None
+            and truth is not None
+            and not np.array_equal(estimate.T_world_joint, truth.T_world_joint)
+        ):
+            self._move_object(
+                int(model.body_parentid[model.jnt_bodyid[j]]),
+                estimate.T_world_joint @ np.linalg.inv(truth.T_world_joint),
+            )
         mujoco.mj_kinematics(model, self.data)
 
     def _ancestors(self, b: int) -> set[int]:
@@ -218,8 +238,11 @@ class MujocoScene:
 
     def contact_words(self, contact) -> str:
         a, b, _, dist = contact
-        how = f"penetrates {body_name(self.model, b)!r} by {-dist * 100:.1f} cm" if dist < 0 else \
-            f"is {dist * 100:.1f} cm from {body_name(self.model, b)!r} (closer than the margin)"
+        how = (
+            f"penetrates {body_name(self.model, b)!r} by {-dist * 100:.1f} cm"
+            if dist < 0
+            else f"is {dist * 100:.1f} cm from {body_name(self.model, b)!r} (closer than the margin)"
+        )
         return f"{body_name(self.model, a)!r} {how}"
 
     def close(self) -> None:

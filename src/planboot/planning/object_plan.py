@@ -42,8 +42,17 @@ def object_plan(
     lo = np.array([model.lower])
     hi = np.array([model.upper])
     valid = (lambda q: bool(model.in_limits(float(q[0])))) if is_valid is None else is_valid
-    settings = PlannerSettings(time_limit=time_limit, max_segment=resolution,
-                               try_straight_line=False)  # plan with OMPL even where the segment is obviously free
-    plan = plan_joint_path(valid, np.array([model.start]), [np.array([model.goal])], lo, hi, seed=seed,
-                           settings=settings, stage="object_plan")
+    settings = PlannerSettings(
+        time_limit=time_limit, max_segment=resolution, try_straight_line=False
+    )  # plan with OMPL even where the segment is obviously free
+    plan = plan_joint_path(
+        valid,
+        np.array([model.start]),
+        [np.array([model.goal])],
+        lo,
+        hi,
+        seed=seed,
+        settings=settings,
+        stage="object_plan",
+    )
     return plan.path[:, 0]

@@ -33,8 +33,8 @@ OMPL prints "Info:" lines to stdout while planning; this module leaves OMPL's gl
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -44,6 +44,7 @@ from planboot.planning.retime import densify
 from planboot.planning.settings import PLANNERS  # the owner's names, read by the task spec too
 
 __all__ = ["PLANNERS", "PlannerSettings", "JointPlan", "plan_joint_path", "quiet_ompl"]
+
 
 @dataclass(frozen=True)
 class PlannerSettings:
@@ -169,7 +170,6 @@ def _set_ompl_seed(ou, seed: int) -> int:
     return ompl_seed
 
 
-
 def plan_joint_path(
     is_valid: Callable[[np.ndarray], bool],
     q_start,
@@ -228,17 +228,27 @@ def plan_joint_path(
     for g in goals:
         if g.size != d:
             raise ConfigError("q_goals", g.tolist(), f"configurations of {d} joints")
-    stats = dict(straight_line=False, planning_time=0.0, simplification_time=0.0, validity_checks=0,
-                 planner="straight line", planner_iterations=0, ompl_seed=None, raw_states=None,
-                 simplified_states=None)
+    stats = dict(
+        straight_line=False,
+        planning_time=0.0,
+        simplification_time=0.0,
+        validity_checks=0,
+        planner="straight line",
+        planner_iterations=0,
+        ompl_seed=None,
+        raw_states=None,
+        simplified_states=None,
+    )
 
     if not is_valid(q_start):
-        raise PlanningError(stage, "start configuration is invalid (out of limits or in collision): "
-                                   f"{q_start.round(4).tolist()}")
+        raise PlanningError(
+            stage, f"start configuration is invalid (out of limits or in collision): {q_start.round(4).tolist()}"
+        )
     valid_goals = [i for i, g in enumerate(goals) if is_valid(g)]
     if not valid_goals:
-        raise PlanningError(stage,
-                            f"all {len(goals)} goal configuration(s) are invalid (out of limits or in collision)")
+        raise PlanningError(
+            stage, f"all {len(goals)} goal configuration(s) are invalid (out of limits or in collision)"
+        )
 
     def finish(path: np.ndarray, goal_index: int) -> JointPlan:
         path = densify(path, settings.max_segment)
@@ -252,8 +262,12 @@ def plan_joint_path(
                 f"resolution {settings.check_resolution} rad (plan with a larger collision margin or finer "
                 "motion_resolution)",
             )
-        return JointPlan(path=path, goal_index=goal_index,
-                         path_length=float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))), **stats)
+        return JointPlan(
+            path=path,
+            goal_index=goal_index,
+            path_length=float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))),
+            **stats,
+        )
 
     if settings.try_straight_line:
         order = sorted(valid_goals, key=lambda i: float(np.max(np.abs(goals[i] - q_start))))

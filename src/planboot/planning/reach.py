@@ -50,8 +50,10 @@ def arm_reach(task: TaskSpec) -> ArmReach:
             break
         shoulder, k_sh = (o.copy(), j.name), k
         axes.append((o.copy(), T[:3, :3] @ j.axis))
-    reach = sum(float(np.linalg.norm(j.xyz)) + (max(abs(j.lower), abs(j.upper)) if j.type == "prismatic" else 0.0)
-                for j in chain[k_sh + 1:])
+    reach = sum(
+        float(np.linalg.norm(j.xyz)) + (max(abs(j.lower), abs(j.upper)) if j.type == "prismatic" else 0.0)
+        for j in chain[k_sh + 1 :]
+    )
     if chain[k_sh].type == "prismatic":
         reach += max(abs(chain[k_sh].lower), abs(chain[k_sh].upper))
     return ArmReach(shoulder[0], shoulder[1], reach + float(np.linalg.norm(task.robot.tool_offset)))

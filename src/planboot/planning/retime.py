@@ -72,14 +72,20 @@ def _toppra_piece(knots: np.ndarray, V: np.ndarray, A: np.ndarray, grid_step: fl
     L = float(s_knots[-1])
     path = toppra.SplineInterpolator(s_knots, knots, bc_type="natural")
     grid = np.linspace(0.0, L, max(20, int(math.ceil(L / grid_step))) + 1)
-    constraints = [toppra.constraint.JointVelocityConstraint(np.c_[-V, V]),
-                   toppra.constraint.JointAccelerationConstraint(np.c_[-A, A])]
-    algo = toppra.algorithm.TOPPRA(constraints, path, gridpoints=grid, solver_wrapper="seidel",
-                                   parametrizer="ParametrizeConstAccel")
+    constraints = [
+        toppra.constraint.JointVelocityConstraint(np.c_[-V, V]),
+        toppra.constraint.JointAccelerationConstraint(np.c_[-A, A]),
+    ]
+    algo = toppra.algorithm.TOPPRA(
+        constraints, path, gridpoints=grid, solver_wrapper="seidel", parametrizer="ParametrizeConstAccel"
+    )
     traj = algo.compute_trajectory(0.0, 0.0)
     if traj is None:
-        raise PlanningError("robot_path", f"toppra found no time parameterisation of the joint path "
-                                          f"({algo.problem_data.return_code}); the path may be degenerate")
+        raise PlanningError(
+            "robot_path",
+            f"toppra found no time parameterisation of the joint path "
+            f"({algo.problem_data.return_code}); the path may be degenerate",
+        )
     return traj
 
 
@@ -155,8 +161,10 @@ def retime(
     cuts = [0, *(1 + np.flatnonzero(np.sum(u[:-1] * u[1:], axis=1) < REVERSAL_COS)), len(pts) - 1]
     h = resample_step / 4.0 if grid_step is None else float(grid_step)
     with _quiet_toppra():
-        pieces = [_toppra_piece(densify(pts[a:b + 1], resample_step), V, A, h)
-                  for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+        pieces = [
+            _toppra_piece(densify(pts[a : b + 1], resample_step), V, A, h)
+            for a, b in zip(cuts[:-1], cuts[1:], strict=True)
+        ]
     durations = np.array([float(p.duration) for p in pieces])
     starts = np.concatenate([[0.0], np.cumsum(durations)])
     T0 = float(starts[-1])

@@ -12,8 +12,8 @@ directions, :func:`planboot.planning.demos.choose_approach`).
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -56,8 +56,10 @@ def validity_fns(scene: PlannerModel, task):
     planning margin) and ``pushing`` (the robot may touch the object's moving links)."""
     home = np.asarray(task.robot.home, dtype=float)
     margin = task.planning.collision_margin
-    return (scene.validity_fn(margin=margin, reference_q=home),
-            scene.validity_fn(margin=margin, reference_q=home, touch_object=True))
+    return (
+        scene.validity_fn(margin=margin, reference_q=home),
+        scene.validity_fn(margin=margin, reference_q=home, touch_object=True),
+    )
 
 
 @dataclass
@@ -71,8 +73,18 @@ class Reach:
     report: dict
 
 
-def reach_grasp(scene, task, model, grasp, object_path, eepath, *, rng: np.random.Generator,
-                ik_reference: np.ndarray | None = None, validity=None) -> Reach:
+def reach_grasp(
+    scene,
+    task,
+    model,
+    grasp,
+    object_path,
+    eepath,
+    *,
+    rng: np.random.Generator,
+    ik_reference: np.ndarray | None = None,
+    validity=None,
+) -> Reach:
     """Steps 1-2 of :func:`robot_path`: pre-grasp IK, the move in, the follow along the grasp path.
 
     Raises PlanningError(stage="robot_path") that says which problem it is: *unreachable* (no IK
@@ -91,8 +103,9 @@ def reach_grasp(scene, task, model, grasp, object_path, eepath, *, rng: np.rando
     appr_targets = ik_targets(appr, ik)
     t0 = time.perf_counter()
     reference = home if ik_reference is None else np.asarray(ik_reference, dtype=float)
-    search = pregrasp_candidates(robot, appr_targets[0], appr.orientations[0], reference, strict,
-                                 rng=rng, restarts=pl.ik_restarts, ik=ik)
+    search = pregrasp_candidates(
+        robot, appr_targets[0], appr.orientations[0], reference, strict, rng=rng, restarts=pl.ik_restarts, ik=ik
+    )
     candidates = search.candidates
     report["pregrasp_candidates"] = len(candidates)
     report["ik_seconds"] = time.perf_counter() - t0
@@ -103,8 +116,9 @@ def reach_grasp(scene, task, model, grasp, object_path, eepath, *, rng: np.rando
     t0 = time.perf_counter()
     path_targets = ik_targets(eepath, ik)
     for q_pre in candidates:  # nearest the reference first
-        desc = follow_pose_path(robot, appr_targets, appr.orientations, q_pre, rng=rng,
-                                is_valid=pushing if grasp.contact else strict, **ik)
+        desc = follow_pose_path(
+            robot, appr_targets, appr.orientations, q_pre, rng=rng, is_valid=pushing if grasp.contact else strict, **ik
+        )
         if desc.stop_reason != "complete":
             stuck.append(desc)
             continue
@@ -116,10 +130,17 @@ def reach_grasp(scene, task, model, grasp, object_path, eepath, *, rng: np.rando
     if not tried:
         worst = max(stuck, key=lambda f: f.n_reached)
         tool_at = ik_targets(appr, tool)
-        raise failure(*follow_words(
-            scene, task, worst, tool_at, "the move in",
-            f" of the straight {100 * grasp.approach_distance:.0f} cm from the pre-grasp in to the grasp at "
-            f"{np.round(tool_at[-1], 3).tolist()}"))
+        raise failure(
+            *follow_words(
+                scene,
+                task,
+                worst,
+                tool_at,
+                "the move in",
+                f" of the straight {100 * grasp.approach_distance:.0f} cm from the pre-grasp in to the grasp at "
+                f"{np.round(tool_at[-1], 3).tolist()}",
+            )
+        )
     # The arm is redundant: several pre-grasp configurations (elbow up/down, wrist flipped) may each
     # follow most of the grasp path. Of those within REACH_SLACK of the furthest reach, take the one
     # nearest the reference, so that demos planned from nearby starts use the same arm configuration
@@ -133,15 +154,34 @@ def reach_grasp(scene, task, model, grasp, object_path, eepath, *, rng: np.rando
     report["reached_waypoints"] = int(n)
     report["object_reached"] = float(object_path[max(n - 1, 0)])
     if fol.stop_reason != "complete":
-        report["stop_detail"] = {k: (v if not isinstance(v, list) else [list(map(float, c)) for c in v])
-                                 for k, v in (fol.stop_detail or {}).items()}
-        report["diagnosis"] = follow_words(scene, task, fol, ik_targets(eepath, tool), "the follow",
-                                           f" of the grasp path, at q_O = {object_path[max(n - 1, 0)]:.3g}")[0]
+        report["stop_detail"] = {
+            k: (v if not isinstance(v, list) else [list(map(float, c)) for c in v])
+            for k, v in (fol.stop_detail or {}).items()
+        }
+        report["diagnosis"] = follow_words(
+            scene,
+            task,
+            fol,
+            ik_targets(eepath, tool),
+            "the follow",
+            f" of the grasp path, at q_O = {object_path[max(n - 1, 0)]:.3g}",
+        )[0]
     return Reach(q_pre, desc, fol, report)
 
 
-def robot_path(scene, task, model, grasp, object_path, eepath, *, rng: np.random.Generator, seed: int,
-               ik_reference: np.ndarray | None = None, reach: Reach | None = None) -> RobotPath:
+def robot_path(
+    scene,
+    task,
+    model,
+    grasp,
+    object_path,
+    eepath,
+    *,
+    rng: np.random.Generator,
+    seed: int,
+    ik_reference: np.ndarray | None = None,
+    reach: Reach | None = None,
+) -> RobotPath:
     """Stage 4 of Algorithm 2: a joint path that reaches the grasp and follows the grasp path.
 
     1. *Pre-grasp*: IK (damped least squares, restarts) for the grasp pose at the object's start,
@@ -174,19 +214,36 @@ def robot_path(scene, task, model, grasp, object_path, eepath, *, rng: np.random
     scene.set_object(model.start)
     strict, pushing = validity_fns(scene, task)
     if not strict(home):
-        raise PlanningError("robot_path", f"the home configuration {home.round(3).tolist()} is in collision "
-                            f"(margin {pl.collision_margin} m): {strict.describe(home)}")
+        raise PlanningError(
+            "robot_path",
+            f"the home configuration {home.round(3).tolist()} is in collision "
+            f"(margin {pl.collision_margin} m): {strict.describe(home)}",
+        )
     if reach is None:
-        reach = reach_grasp(scene, task, model, grasp, object_path, eepath, rng=rng, ik_reference=ik_reference,
-                            validity=(strict, pushing))
+        reach = reach_grasp(
+            scene,
+            task,
+            model,
+            grasp,
+            object_path,
+            eepath,
+            rng=rng,
+            ik_reference=ik_reference,
+            validity=(strict, pushing),
+        )
     report = dict(reach.report)
     q_pre, desc, fol = reach.q_pre, reach.descend, reach.follow
     n = fol.n_reached
     t0 = time.perf_counter()
-    settings = PlannerSettings(time_limit=pl.time_limit, planner=pl.planner, try_straight_line=False,
-                               max_planner_iterations=pl.rrtstar_iterations if pl.planner == "rrtstar" else None)
-    plan = plan_joint_path(strict, home, [q_pre], robot.lower, robot.upper, seed=seed, settings=settings,
-                           stage="robot_path")
+    settings = PlannerSettings(
+        time_limit=pl.time_limit,
+        planner=pl.planner,
+        try_straight_line=False,
+        max_planner_iterations=pl.rrtstar_iterations if pl.planner == "rrtstar" else None,
+    )
+    plan = plan_joint_path(
+        strict, home, [q_pre], robot.lower, robot.upper, seed=seed, settings=settings, stage="robot_path"
+    )
     approach = plan.path
     report["approach_seconds"] = time.perf_counter() - t0
     report["approach_waypoints"] = len(approach)

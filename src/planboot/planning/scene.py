@@ -12,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pybullet_data
 
-from planboot._bullet import BulletClient, load_urdf, pybullet as p, rpy_to_quat
+from planboot._bullet import BulletClient, load_urdf, rpy_to_quat
+from planboot._bullet import pybullet as p
 from planboot._bullet.objects import load_fixtures, load_object
 from planboot.kinematics.object_model import ObjectModel, pose_of, transform
 from planboot.kinematics.robot import RobotModel
@@ -34,9 +35,7 @@ class PlanningScene(BulletClient):
         c = self.client
         self.floor = load_urdf(pybullet_data.getDataPath() + "/plane.urdf", key="plane.urdf", physicsClientId=c)
         r = task.robot
-        self.robot = RobotModel.load(
-            c, str(task.robot_urdf()), r.base_position, rpy_to_quat(r.base_rpy), r.ee_link
-        )
+        self.robot = RobotModel.load(c, str(task.robot_urdf()), r.base_position, rpy_to_quat(r.base_rpy), r.ee_link)
         self.fixtures = load_fixtures(c, task)
         base_pose = None
         truth = ObjectModel.from_task(task) if model is not None else None
@@ -63,8 +62,9 @@ class PlanningScene(BulletClient):
         """``planning.collision.make_validity_fn`` over this scene's obstacles (see
         :meth:`PlannerModel.validity_fn <planboot.planning.model.PlannerModel.validity_fn>`)."""
         allowed = [(ANY_LINK, self.object, link) for link in self.moving_object_links()] if touch_object else ()
-        return make_validity_fn(self.client, self.robot, self.obstacles, margin=margin, reference_q=reference_q,
-                                allowed=allowed)
+        return make_validity_fn(
+            self.client, self.robot, self.obstacles, margin=margin, reference_q=reference_q, allowed=allowed
+        )
 
     def arm_reach(self) -> ArmReach:
         """The URDF arm's reach (``planning.reach.arm_reach``)."""

@@ -285,9 +285,7 @@ def forcing_term(
     return np.asarray(amplitude, dtype=float) * x[..., None] * weighted
 
 
-def demo_derivatives(
-    t: np.ndarray, y: np.ndarray, method: str = "spline"
-) -> tuple[np.ndarray, np.ndarray]:
+def demo_derivatives(t: np.ndarray, y: np.ndarray, method: str = "spline") -> tuple[np.ndarray, np.ndarray]:
     """Velocity and acceleration of a sampled demonstration.
 
     Parameters
@@ -390,9 +388,7 @@ def fit_weights(
         phi = normalized_basis(x, centres, widths)  # (T, B)
         gram = np.einsum("t,tb,tc->bc", q * x**2, phi, phi)  # (B, B), without amplitude
         diag_scale = amplitude**2 * np.trace(gram) / n_basis  # (D,) mean diagonal of each Gram
-        lhs = amplitude[:, None, None] ** 2 * gram + (regularization * diag_scale)[
-            :, None, None
-        ] * np.eye(n_basis)
+        lhs = amplitude[:, None, None] ** 2 * gram + (regularization * diag_scale)[:, None, None] * np.eye(n_basis)
         rhs = np.einsum("t,td,tb->db", q, s * f_target, phi)  # (D, B)
         return np.linalg.solve(lhs, rhs[..., None])[..., 0]
     if method == "lwr":
@@ -410,7 +406,12 @@ def auto_substeps(dt: float, max_step: float) -> int:
 
 
 def _rk4_step(
-    y: np.ndarray, z: np.ndarray, u: tuple, inv_tau: np.ndarray, h: float, alpha_z: float,
+    y: np.ndarray,
+    z: np.ndarray,
+    u: tuple,
+    inv_tau: np.ndarray,
+    h: float,
+    alpha_z: float,
     beta_z: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     r"""One classic RK4 step of :math:`\dot y = z/\tau`, :math:`\dot z = (u - \alpha_z\beta_z y -
@@ -432,9 +433,7 @@ def _rk4_step(
     )
 
 
-def _rk4_linear_map(
-    inv_tau: np.ndarray, h: float, alpha_z: float, beta_z: float
-) -> tuple[np.ndarray, np.ndarray]:
+def _rk4_linear_map(inv_tau: np.ndarray, h: float, alpha_z: float, beta_z: float) -> tuple[np.ndarray, np.ndarray]:
     r"""The RK4 step as the linear map it is: ``(y', z') = M (y, z) + G u``.
 
     The DMP's transformation system is linear in its state and in the input :math:`u = \alpha_z
@@ -450,8 +449,10 @@ def _rk4_linear_map(
     """
     one, zero = np.ones_like(inv_tau), np.zeros_like(inv_tau)
     no_input = (zero, zero, zero)
-    columns = [_rk4_step(one, zero, no_input, inv_tau, h, alpha_z, beta_z),
-               _rk4_step(zero, one, no_input, inv_tau, h, alpha_z, beta_z)]
+    columns = [
+        _rk4_step(one, zero, no_input, inv_tau, h, alpha_z, beta_z),
+        _rk4_step(zero, one, no_input, inv_tau, h, alpha_z, beta_z),
+    ]
     M = np.array([[columns[0][0], columns[1][0]], [columns[0][1], columns[1][1]]])
     stages = []
     for j in range(3):
@@ -527,7 +528,7 @@ def integrate(
     C = np.zeros((2, 2 * substeps + 1, n_samples))
     carry = np.broadcast_to(np.eye(2)[:, :, None], M.shape)
     for m in reversed(range(substeps)):  # carry = M^(S-1-m)
-        C[:, 2 * m: 2 * m + 3] += np.einsum("ijk,jlk->ilk", carry, G)
+        C[:, 2 * m : 2 * m + 3] += np.einsum("ijk,jlk->ilk", carry, G)
         carry = np.einsum("ijk,jlk->ilk", carry, M)
     m_yy, m_yz, m_zy, m_zz = (carry[i, j][:, None] for i in range(2) for j in range(2))  # M^S, (K, 1)
     C = C[:, :, :, None, None]  # (2, 2S + 1, K, 1, 1): broadcast over time and joints
@@ -562,7 +563,7 @@ def integrate(
         p_y = np.zeros((n_samples, n, n_dims))
         p_z = np.zeros_like(p_y)
         for j in range(2 * substeps + 1):
-            u_j = u[:, j: j + n * half_per_step: half_per_step]
+            u_j = u[:, j : j + n * half_per_step : half_per_step]
             p_y += C[0, j] * u_j
             p_z += C[1, j] * u_j
 
@@ -635,9 +636,7 @@ class DMP:
             raise ConfigError("goal", goal.shape, f"a finite array of shape ({n_dims},)")
         weights = np.asarray(weights, dtype=float)
         if weights.shape != (n_dims, config.n_basis) or not np.all(np.isfinite(weights)):
-            raise ConfigError(
-                "weights", weights.shape, f"a finite array of shape ({n_dims}, {config.n_basis})"
-            )
+            raise ConfigError("weights", weights.shape, f"a finite array of shape ({n_dims}, {config.n_basis})")
         amplitude = np.asarray(amplitude, dtype=float)
         if amplitude.shape != (n_dims,) or not np.all(np.isfinite(amplitude)):
             raise ConfigError("amplitude", amplitude.shape, f"a finite array of shape ({n_dims},)")
@@ -659,7 +658,7 @@ class DMP:
         y: np.ndarray,
         config: DMPConfig = DMPConfig(),
         derivatives: str = "spline",
-    ) -> "DMP":
+    ) -> DMP:
         """Fit a DMP to one demonstration.
 
         ``y0 = y[0]``, ``goal = y[-1]``, ``tau = t[-1] - t[0]``, ``amplitude = max(y) - min(y)`` per
@@ -700,21 +699,34 @@ class DMP:
         centres = kernel_centres(config.n_basis, config.alpha_x)
         widths = kernel_widths(centres, config.overlap)
         weights = fit_weights(
-            t, y, yd, ydd, goal, tau, amplitude, centres, widths,
-            config.alpha_z, config.beta_z, config.alpha_x, config.regularization,
+            t,
+            y,
+            yd,
+            ydd,
+            goal,
+            tau,
+            amplitude,
+            centres,
+            widths,
+            config.alpha_z,
+            config.beta_z,
+            config.alpha_x,
+            config.regularization,
             config.fit_method,
         )
         return cls(config, y0, goal, tau, weights, amplitude)
 
     @classmethod
-    def zeros(
-        cls, y0: np.ndarray, goal: np.ndarray, tau: float, config: DMPConfig = DMPConfig()
-    ) -> "DMP":
+    def zeros(cls, y0: np.ndarray, goal: np.ndarray, tau: float, config: DMPConfig = DMPConfig()) -> DMP:
         """A DMP with zero weights and unit amplitude (a plain critically damped reach)."""
         y0 = np.atleast_1d(np.asarray(y0, dtype=float))
         return cls(
-            config, y0, np.atleast_1d(goal), tau,
-            np.zeros((y0.size, config.n_basis)), np.ones(y0.size),
+            config,
+            y0,
+            np.atleast_1d(goal),
+            tau,
+            np.zeros((y0.size, config.n_basis)),
+            np.ones(y0.size),
         )
 
     # ---------------------------------------------------------------- properties
@@ -841,8 +853,19 @@ class DMP:
             raise ConfigError("substeps", substeps, "an integer >= 1")
         c = self.config
         return integrate(
-            y_start, g, s, w, self.amplitude, self._centres, self._widths,
-            c.alpha_z, c.beta_z, c.alpha_x, float(dt), n_steps, int(substeps),
+            y_start,
+            g,
+            s,
+            w,
+            self.amplitude,
+            self._centres,
+            self._widths,
+            c.alpha_z,
+            c.beta_z,
+            c.alpha_x,
+            float(dt),
+            n_steps,
+            int(substeps),
         )
 
     # ---------------------------------------------------------------- parameter vector
@@ -874,7 +897,7 @@ class DMP:
         tau = np.maximum(thetas[:, -1], self.config.tau_min)
         return weights, goal, tau
 
-    def with_params(self, theta: np.ndarray) -> "DMP":
+    def with_params(self, theta: np.ndarray) -> DMP:
         """New DMP with parameters from a flat vector (length ``D*B + D + 1``).
 
         Same ``y0``, amplitude and config. ``tau`` is clipped up to ``config.tau_min``.
@@ -914,7 +937,7 @@ class DMP:
         }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "DMP":
+    def from_dict(cls, d: dict) -> DMP:
         """Inverse of :meth:`to_dict`."""
         if not isinstance(d, dict):
             raise ConfigError("dmp", type(d).__name__, "a dict produced by DMP.to_dict")

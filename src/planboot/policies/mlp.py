@@ -139,7 +139,7 @@ class RolloutActor:
     Not thread-safe (the buffers are shared between calls): one actor per thread.
     """
 
-    def __init__(self, policy: "GaussianMLP", key: tuple = ()):
+    def __init__(self, policy: GaussianMLP, key: tuple = ()):
         self.key = key
         self.obs_dim, self.act_dim = policy.obs_dim, policy.act_dim
         with torch.no_grad():
@@ -271,8 +271,7 @@ class GaussianMLP(torch.nn.Module):
         am = np.asarray(act_mean, dtype=np.float64).reshape(-1)
         if om.shape != (self.obs_dim,) or am.shape != (self.act_dim,):
             raise ValueError(
-                f"normalisation shapes: obs {om.shape}, act {am.shape}; expected "
-                f"({self.obs_dim},), ({self.act_dim},)"
+                f"normalisation shapes: obs {om.shape}, act {am.shape}; expected ({self.obs_dim},), ({self.act_dim},)"
             )
         if not (np.all(np.isfinite(om)) and np.all(np.isfinite(am))):
             raise ValueError("normalisation means must be finite")
@@ -344,16 +343,22 @@ class GaussianMLP(torch.nn.Module):
         object; a ``.data`` swap the storage. (An in-place change made through ``.data`` is invisible
         to torch's version counter: call :meth:`invalidate_rollout_actor` after one.)
         """
-        tensors = (*self.weights._parameters.values(), *self.biases._parameters.values(),
-                   self._parameters["log_std"], *self._buffers.values())
+        tensors = (
+            *self.weights._parameters.values(),
+            *self.biases._parameters.values(),
+            self._parameters["log_std"],
+            *self._buffers.values(),
+        )
         return tuple((t, t._version, t.data_ptr()) for t in tensors)
 
     def rollout_actor(self) -> RolloutActor:
         """A :class:`RolloutActor` for the current parameters (the cached one while they are unchanged)."""
         key = self._state_key()
         actor = self.__dict__.get("_actor")  # (absent in a policy pickled before the actor existed)
-        if actor is None or len(actor.key) != len(key) or any(
-            old[0] is not new[0] or old[1:] != new[1:] for old, new in zip(actor.key, key)
+        if (
+            actor is None
+            or len(actor.key) != len(key)
+            or any(old[0] is not new[0] or old[1:] != new[1:] for old, new in zip(actor.key, key))
         ):
             actor = self._actor = RolloutActor(self, key)
         return actor

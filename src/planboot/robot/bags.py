@@ -52,8 +52,22 @@ DEFAULT_TOPIC = "/joint_states"
 IDLE_THRESHOLD = 1e-3  # rad
 MAX_SAMPLES = 10_000_000  # of the resampled demonstration: far above any demo, below a MemoryError
 
-__all__ = ["BagError", "DEFAULT_TOPIC", "IDLE_THRESHOLD", "JOINT_STATE", "FLOAT64", "idle_span", "import_bag",
-           "import_line", "is_bag", "joint_series", "object_series", "read_demos", "resample", "uniform_grid"]
+__all__ = [
+    "BagError",
+    "DEFAULT_TOPIC",
+    "IDLE_THRESHOLD",
+    "JOINT_STATE",
+    "FLOAT64",
+    "idle_span",
+    "import_bag",
+    "import_line",
+    "is_bag",
+    "joint_series",
+    "object_series",
+    "read_demos",
+    "resample",
+    "uniform_grid",
+]
 
 
 class BagError(DemoFileError):
@@ -109,8 +123,10 @@ def _messages(path: Path, wanted: dict[str, tuple[str, tuple[str, ...]]]) -> tup
         from rosbags.highlevel import AnyReader
         from rosbags.typesys import Stores, get_typestore
     except ImportError:
-        raise BagError(f"{where}: reading ROS bags needs the robot extra (rosbags); expected "
-                       "pip install -c constraints.txt -e '.[robot]'") from None
+        raise BagError(
+            f"{where}: reading ROS bags needs the robot extra (rosbags); expected "
+            "pip install -c constraints.txt -e '.[robot]'"
+        ) from None
     default = get_typestore(Stores.ROS1_NOETIC if path.suffix == ".bag" else Stores.ROS2_HUMBLE)
     try:
         reader = AnyReader([path], default_typestore=default)
@@ -124,8 +140,10 @@ def _messages(path: Path, wanted: dict[str, tuple[str, tuple[str, ...]]]) -> tup
                 have = ", ".join(f"{t} ({_type_name(m)})" for t, m in sorted(topics.items())) or "none"
                 raise BagError(f"{where}: no topic {topic!r} ({option}); expected one of the bag's topics: {have}")
             if topics[topic] not in accepted:
-                raise BagError(f"{where}: topic {topic!r} ({option}) holds {_type_name(topics[topic])}; expected "
-                               f"{' or '.join(_type_name(a) for a in accepted)}")
+                raise BagError(
+                    f"{where}: topic {topic!r} ({option}) holds {_type_name(topics[topic])}; expected "
+                    f"{' or '.join(_type_name(a) for a in accepted)}"
+                )
         out: dict[str, list] = {t: [] for t in wanted}
         stream = reader.messages(connections=[c for c in reader.connections if c.topic in wanted])
         while True:
@@ -138,9 +156,11 @@ def _messages(path: Path, wanted: dict[str, tuple[str, tuple[str, ...]]]) -> tup
             try:
                 msg = reader.deserialize(raw, conn.msgtype)
             except Exception as e:
-                raise BagError(f"{where}: message {len(out[conn.topic])} of topic {conn.topic!r} is not a readable "
-                               f"{_type_name(conn.msgtype)} ({type(e).__name__}: {_one_line(e)}); expected an "
-                               "intact bag") from None
+                raise BagError(
+                    f"{where}: message {len(out[conn.topic])} of topic {conn.topic!r} is not a readable "
+                    f"{_type_name(conn.msgtype)} ({type(e).__name__}: {_one_line(e)}); expected an "
+                    "intact bag"
+                ) from None
             out[conn.topic].append((int(t), msg))
         return out, {t: topics[t] for t in wanted}
     finally:
@@ -149,10 +169,14 @@ def _messages(path: Path, wanted: dict[str, tuple[str, tuple[str, ...]]]) -> tup
 
 def _unreadable(path: Path, e: Exception) -> BagError:
     """The one line for a bag rosbags cannot read, with its reason."""
-    hint = ("; a ROS 1 bag whose recording was cut short needs 'rosbag reindex' first"
-            if path.suffix == ".bag" and "index" in str(e).lower() else "")
-    return BagError(f"{_where(path)}: not a readable ROS bag ({type(e).__name__}: {_one_line(e)}); "
-                    f"expected {ACCEPTED}{hint}")
+    hint = (
+        "; a ROS 1 bag whose recording was cut short needs 'rosbag reindex' first"
+        if path.suffix == ".bag" and "index" in str(e).lower()
+        else ""
+    )
+    return BagError(
+        f"{_where(path)}: not a readable ROS bag ({type(e).__name__}: {_one_line(e)}); expected {ACCEPTED}{hint}"
+    )
 
 
 def _times(received: np.ndarray, stamps: np.ndarray | None, where: str) -> tuple[np.ndarray, str]:
@@ -163,8 +187,10 @@ def _times(received: np.ndarray, stamps: np.ndarray | None, where: str) -> tuple
     back = np.flatnonzero(np.diff(t) <= 0)
     if len(back):
         i = int(back[0]) + 1
-        raise BagError(f"{where}: {clock} of message {i} is {_stamp(int(t[i]))} after {_stamp(int(t[i - 1]))} "
-                       f"(message {i - 1}); expected strictly increasing time stamps")
+        raise BagError(
+            f"{where}: {clock} of message {i} is {_stamp(int(t[i]))} after {_stamp(int(t[i - 1]))} "
+            f"(message {i - 1}); expected strictly increasing time stamps"
+        )
     return t, clock
 
 
@@ -199,15 +225,19 @@ def joint_series(messages: list, arm: list[str], where: str, robot: str = "the r
     for i, (t, msg) in enumerate(messages):
         names, pos = list(msg.name), np.asarray(msg.position, dtype=float)
         if len(pos) != len(names):
-            raise BagError(f"{where}, message {i}: {len(names)} joint names and {len(pos)} positions; "
-                           "expected one position per name")
+            raise BagError(
+                f"{where}, message {i}: {len(names)} joint names and {len(pos)} positions; "
+                "expected one position per name"
+            )
         index = {}
         for k, name in enumerate(names):
             index.setdefault(name, k)
         missing = [a for a in arm if a not in index]
         if missing:
-            raise BagError(f"{where}, message {i}: no joint {', '.join(missing)}; expected the {n} arm joints of "
-                           f"{robot} ({', '.join(arm)}) among the message's joints: {', '.join(names) or 'none'}")
+            raise BagError(
+                f"{where}, message {i}: no joint {', '.join(missing)}; expected the {n} arm joints of "
+                f"{robot} ({', '.join(arm)}) among the message's joints: {', '.join(names) or 'none'}"
+            )
         cols = [index[a] for a in arm]
         q[i] = pos[cols]
         vel = np.asarray(msg.velocity, dtype=float)
@@ -218,8 +248,7 @@ def joint_series(messages: list, arm: list[str], where: str, robot: str = "the r
         seen.update(names)
         received[i], stamps[i] = t, _header_ns(msg)
     times, clock = _times(received, stamps, where)
-    return {"t": times, "clock": clock, "q": q, "qd": qd if velocities else None,
-            "ignored": sorted(seen - set(arm))}
+    return {"t": times, "clock": clock, "q": q, "qd": qd if velocities else None, "ignored": sorted(seen - set(arm))}
 
 
 def object_series(messages: list, msgtype: str, joint: str | None, where: str) -> dict:
@@ -255,12 +284,16 @@ def object_series(messages: list, msgtype: str, joint: str | None, where: str) -
             continue
         names, pos = list(msg.name), np.asarray(msg.position, dtype=float)
         if joint is None and len(pos) != 1:
-            raise BagError(f"{where}, message {i}: {len(pos)} positions (joints {', '.join(names) or 'none'}); "
-                           "expected one, or --object-joint NAME to choose")
+            raise BagError(
+                f"{where}, message {i}: {len(pos)} positions (joints {', '.join(names) or 'none'}); "
+                "expected one, or --object-joint NAME to choose"
+            )
         if joint is not None:
             if joint not in names or len(pos) != len(names):
-                raise BagError(f"{where}, message {i}: no position of joint {joint!r} (--object-joint); expected "
-                               f"one of the message's joints: {', '.join(names) or 'none'}")
+                raise BagError(
+                    f"{where}, message {i}: no position of joint {joint!r} (--object-joint); expected "
+                    f"one of the message's joints: {', '.join(names) or 'none'}"
+                )
             q[i] = pos[names.index(joint)]
         else:
             q[i] = pos[0]
@@ -308,9 +341,16 @@ def resample(t: np.ndarray, q: np.ndarray, qd: np.ndarray | None, rate: float):
     return grid, qg, qdg
 
 
-def import_bag(path: str | Path, task, topic: str = DEFAULT_TOPIC, object_topic: str | None = None,
-               object_joint: str | None = None, rate: float | None = None,
-               idle_threshold: float = IDLE_THRESHOLD, keep_idle: bool = False) -> tuple[list, dict]:
+def import_bag(
+    path: str | Path,
+    task,
+    topic: str = DEFAULT_TOPIC,
+    object_topic: str | None = None,
+    object_joint: str | None = None,
+    rate: float | None = None,
+    idle_threshold: float = IDLE_THRESHOLD,
+    keep_idle: bool = False,
+) -> tuple[list, dict]:
     """One demonstration of ``task``'s arm from the ROS bag ``path`` (the steps of the module docstring).
 
     Parameters
@@ -353,48 +393,72 @@ def import_bag(path: str | Path, task, topic: str = DEFAULT_TOPIC, object_topic:
     msgs, types = _messages(path, wanted)
     where = f"{_where(path)} topic {topic!r}"
     if len(msgs[topic]) < 2:
-        raise BagError(f"{where}: {len(msgs[topic])} message{'' if len(msgs[topic]) == 1 else 's'}; "
-                       "expected at least 2 sensor_msgs/JointState messages")
+        raise BagError(
+            f"{where}: {len(msgs[topic])} message{'' if len(msgs[topic]) == 1 else 's'}; "
+            "expected at least 2 sensor_msgs/JointState messages"
+        )
     suite = suites.of(task)
     joints = suite.arm_joints(task)
     arm = joints[0]
     js = joint_series(msgs[topic], arm, where, robot=str(task.robot.urdf or suite.source(task)))
     t_ns, q, qd = js["t"], js["q"], js["qd"]
     rel = (t_ns - t_ns[0]) / 1e9
-    demos_from_arrays({"t": rel, "q": q, **({"qd": qd} if qd is not None else {})}, task, where, row="message",
-                      joints=joints)
+    demos_from_arrays(
+        {"t": rel, "q": q, **({"qd": qd} if qd is not None else {})}, task, where, row="message", joints=joints
+    )
     if keep_idle:
         i0, i1 = 0, len(q) - 1
     else:
         span = idle_span(q, idle_threshold)
         if span is None:
-            raise BagError(f"{where}: no arm joint moves more than {idle_threshold:g} rad from its first position "
-                           f"in {len(q)} messages ({rel[-1]:.3f} s); expected a recording in which the arm moves "
-                           "(or a smaller --idle-threshold, or --keep-idle)")
+            raise BagError(
+                f"{where}: no arm joint moves more than {idle_threshold:g} rad from its first position "
+                f"in {len(q)} messages ({rel[-1]:.3f} s); expected a recording in which the arm moves "
+                "(or a smaller --idle-threshold, or --keep-idle)"
+            )
         i0, i1 = span
-    t_kept = (t_ns[i0:i1 + 1] - t_ns[i0]) / 1e9
+    t_kept = (t_ns[i0 : i1 + 1] - t_ns[i0]) / 1e9
     samples = math.ceil(t_kept[-1] * rate - 1e-9) + 1
     if samples > MAX_SAMPLES:
-        raise BagError(f"{where}: {t_kept[-1]:.1f} s at --rate {rate:g} Hz would be {samples} samples; expected "
-                       f"at most {MAX_SAMPLES} (a lower --rate)")
-    grid, qg, qdg = resample(t_kept, q[i0:i1 + 1], None if qd is None else qd[i0:i1 + 1], rate)
+        raise BagError(
+            f"{where}: {t_kept[-1]:.1f} s at --rate {rate:g} Hz would be {samples} samples; expected "
+            f"at most {MAX_SAMPLES} (a lower --rate)"
+        )
+    grid, qg, qdg = resample(t_kept, q[i0 : i1 + 1], None if qd is None else qd[i0 : i1 + 1], rate)
     arrays = {"t": grid, "q": qg, "qd": qdg}
     obj = None
     if object_topic is not None:
         owhere = f"{_where(path)} topic {object_topic!r}"
         if object_topic == topic and object_joint is None:
-            raise BagError(f"{owhere}: the arm's topic as --object-topic; expected another topic, or "
-                           "--object-joint NAME for the object's joint in it")
+            raise BagError(
+                f"{owhere}: the arm's topic as --object-topic; expected another topic, or "
+                "--object-joint NAME for the object's joint in it"
+            )
         os_ = object_series(msgs[object_topic], types[object_topic], object_joint, owhere)
         arrays["q_object"] = np.interp(grid, (os_["t"] - t_ns[i0]) / 1e9, os_["q"])
-        obj = {"topic": object_topic, "joint": object_joint, "type": _type_name(types[object_topic]),
-               "messages": len(os_["q"]), "clock": os_["clock"]}
+        obj = {
+            "topic": object_topic,
+            "joint": object_joint,
+            "type": _type_name(types[object_topic]),
+            "messages": len(os_["q"]),
+            "clock": os_["clock"],
+        }
     report = {
-        "bag": str(path), "topic": topic, "messages": len(q), "clock": js["clock"],
-        "duration_recorded": float(rel[-1]), "cut_start": float(rel[i0]), "cut_end": float(rel[-1] - rel[i1]),
-        "idle_threshold": None if keep_idle else float(idle_threshold), "duration": float(grid[-1]),
-        "rate": rate, "samples": len(grid), "joints": list(arm), "ignored": js["ignored"],
-        "velocities": "recorded" if qd is not None else "finite differences", "object": obj,
+        "bag": str(path),
+        "topic": topic,
+        "messages": len(q),
+        "clock": js["clock"],
+        "duration_recorded": float(rel[-1]),
+        "cut_start": float(rel[i0]),
+        "cut_end": float(rel[-1] - rel[i1]),
+        "idle_threshold": None if keep_idle else float(idle_threshold),
+        "duration": float(grid[-1]),
+        "rate": rate,
+        "samples": len(grid),
+        "joints": list(arm),
+        "ignored": js["ignored"],
+        "velocities": "recorded" if qd is not None else "finite differences",
+        "object": obj,
     }
     demos = demos_from_arrays(arrays, task, where, {"source": str(path.resolve()), "bag": report}, joints=joints)
     return demos, report
@@ -403,13 +467,21 @@ def import_bag(path: str | Path, task, topic: str = DEFAULT_TOPIC, object_topic:
 def import_line(report: dict) -> str:
     """What an import gave, in one line (``planboot demo import`` and ``--init demo:BAG`` print it)."""
     r = report
-    cut = ("idle kept (--keep-idle)" if r["idle_threshold"] is None else
-           f"cut {r['cut_start']:.3f} s idle at the start and {r['cut_end']:.3f} s at the end "
-           f"(threshold {r['idle_threshold']:g} rad)")
+    cut = (
+        "idle kept (--keep-idle)"
+        if r["idle_threshold"] is None
+        else f"cut {r['cut_start']:.3f} s idle at the start and {r['cut_end']:.3f} s at the end "
+        f"(threshold {r['idle_threshold']:g} rad)"
+    )
     o = r["object"]
-    obj = ("q_object: the task's start" if o is None else
-           f"q_object from {o['topic']}{'[' + o['joint'] + ']' if o['joint'] else ''} ({o['messages']} messages)")
+    obj = (
+        "q_object: the task's start"
+        if o is None
+        else f"q_object from {o['topic']}{'[' + o['joint'] + ']' if o['joint'] else ''} ({o['messages']} messages)"
+    )
     ignored = f"; ignored {', '.join(r['ignored'])}" if r["ignored"] else ""
-    return (f"imported {r['samples']} samples at {r['rate']:g} Hz ({r['duration']:.3f} s) from {r['messages']} "
-            f"messages of {r['topic']} ({r['duration_recorded']:.3f} s, {r['clock']}); {cut}; arm joints "
-            f"{', '.join(r['joints'])}{ignored}; velocities {r['velocities']}; {obj}")
+    return (
+        f"imported {r['samples']} samples at {r['rate']:g} Hz ({r['duration']:.3f} s) from {r['messages']} "
+        f"messages of {r['topic']} ({r['duration_recorded']:.3f} s, {r['clock']}); {cut}; arm joints "
+        f"{', '.join(r['joints'])}{ignored}; velocities {r['velocities']}; {obj}"
+    )

@@ -57,9 +57,22 @@ from planboot.policies.dmp import auto_substeps
 from planboot.robot.safety import SafetyLimits, SafetyViolation, accelerations
 from planboot.sim.env import RecordingEnv
 
-__all__ = ["FORMATS", "TOPIC", "JointTrajectory", "Replayed", "check_limits", "check_request",
-           "dmp_export", "dmp_path", "episode_trajectory", "read_trajectory", "replay", "trajectory_csv",
-           "trajectory_json", "write_export"]
+__all__ = [
+    "FORMATS",
+    "TOPIC",
+    "JointTrajectory",
+    "Replayed",
+    "check_limits",
+    "check_request",
+    "dmp_export",
+    "dmp_path",
+    "episode_trajectory",
+    "read_trajectory",
+    "replay",
+    "trajectory_csv",
+    "trajectory_json",
+    "write_export",
+]
 
 FORMATS = ("bag", "mcap", "csv", "json")
 TOPIC = "/planboot/joint_trajectory"
@@ -91,8 +104,9 @@ class JointTrajectory:
         return [int(round(t * 1e9)) for t in self.times.tolist()]
 
 
-def episode_trajectory(joint_names, positions: np.ndarray, actions: np.ndarray, dt: float,
-                       time_scale: float = 1.0) -> JointTrajectory:
+def episode_trajectory(
+    joint_names, positions: np.ndarray, actions: np.ndarray, dt: float, time_scale: float = 1.0
+) -> JointTrajectory:
     """The trajectory of an episode of ``N`` control steps: ``positions`` (N + 1, d) the arm's
     configuration before each step and after the last, ``actions`` (N, d) the joint velocities
     commanded over each step (clipped: what the arm was sent). Points at ``t_i = i · dt · S``
@@ -142,11 +156,14 @@ def check_limits(traj: JointTrajectory, limits: SafetyLimits, time_scale: float 
         raise SafetyViolation(
             f"export: joint {w.name!r} (index {j}) at t = {w.time:.3f} s: position {w.value:.6g} is outside "
             f"its limits [{limits.lower[j]:.6g}, {limits.upper[j]:.6g}] (the URDF's) by {w.excess:.3g}"
-            f"{_worst_of(_points(by['position']))}; nothing written (no --time-scale changes a position)", found)
+            f"{_worst_of(_points(by['position']))}; nothing written (no --time-scale changes a position)",
+            found,
+        )
     if not ("velocity" in by or "acceleration" in by):
         if "workspace" in by:
-            raise SafetyViolation(f"export: {by['workspace'][0]}; nothing written (no --time-scale moves the path)",
-                                  found)
+            raise SafetyViolation(
+                f"export: {by['workspace'][0]}; nothing written (no --time-scale moves the path)", found
+            )
         return
     worst = {k: max(by.get(k, ()), key=lambda v: v.ratio, default=None) for k in ("velocity", "acceleration")}
     rv, ra = (w.ratio if w is not None else 0.0 for w in worst.values())
@@ -166,7 +183,9 @@ def check_limits(traj: JointTrajectory, limits: SafetyLimits, time_scale: float 
     raise SafetyViolation(
         f"export: joint {w.name!r} (index {j}) at {when}: {kind} {w.value:.6g} exceeds [safety] {key[kind]}[{j}] = "
         f"{w.limit:.6g}{_worst_of(_points(by[kind]))}{also_text}; nothing written; --time-scale {s:.2f} passes every "
-        f"velocity and acceleration check (the same path, {s:.2f} times slower)", found)
+        f"velocity and acceleration check (the same path, {s:.2f} times slower)",
+        found,
+    )
 
 
 def _points(violations) -> int:
@@ -194,8 +213,9 @@ class Replayed:
 
     def trajectory(self, time_scale: float = 1.0) -> JointTrajectory:
         """The episode as a joint trajectory (:func:`episode_trajectory`)."""
-        return episode_trajectory(self.joint_names, self.positions, self.actions, self.episode.task.control_dt,
-                                  time_scale)
+        return episode_trajectory(
+            self.joint_names, self.positions, self.actions, self.episode.task.control_dt, time_scale
+        )
 
 
 def replay(stored) -> Replayed:
@@ -214,8 +234,15 @@ def replay(stored) -> Replayed:
         raise PlanbootError(f"export: the simulation of {stored.what} failed ({rec.fault}); nothing written")
     if len(names) != len(rec.positions[0]):
         raise RuntimeError(f"{len(names)} arm joint names for {len(rec.positions[0])} joints")
-    return Replayed(tuple(names), np.array(rec.positions), np.array(rec.sent), np.array(rec.rewards),
-                    np.array(rec.q_object[1:]), executed.learner, stored)
+    return Replayed(
+        tuple(names),
+        np.array(rec.positions),
+        np.array(rec.sent),
+        np.array(rec.rewards),
+        np.array(rec.q_object[1:]),
+        executed.learner,
+        stored,
+    )
 
 
 # ------------------------------------------------------------------------------------------- DMP
@@ -240,11 +267,17 @@ def dmp_export(dmp, task, joint_names, time_scale: float = 1.0, source: dict | N
         "joint_names": list(joint_names),
         "dmp": dmp.to_dict(),
         "basis": {"centres": dmp.centres.tolist(), "widths": dmp.widths.tolist()},
-        "rollout": {"dt": dt, "steps": int(task.n_steps), "substeps": auto_substeps(dt, dmp.config.max_step),
-                    "scheme": "classic RK4 from rest at y0, substeps equal steps per dt; phase in closed form"},
-        "controller": {"law": "a = clip(yd + k (y - q), -velocity_limits, velocity_limits)",
-                       "tracking_gain": float(task.sim.tracking_gain),
-                       "velocity_limits": [float(v) for v in task.robot.velocity_limits]},
+        "rollout": {
+            "dt": dt,
+            "steps": int(task.n_steps),
+            "substeps": auto_substeps(dt, dmp.config.max_step),
+            "scheme": "classic RK4 from rest at y0, substeps equal steps per dt; phase in closed form",
+        },
+        "controller": {
+            "law": "a = clip(yd + k (y - q), -velocity_limits, velocity_limits)",
+            "tracking_gain": float(task.sim.tracking_gain),
+            "velocity_limits": [float(v) for v in task.robot.velocity_limits],
+        },
         "time_scale": float(time_scale),
         "source": source or {},
     }
@@ -261,10 +294,16 @@ def _ros_messages(traj: JointTrajectory, typestore):
     if "seq" in Header.__dataclass_fields__:  # ROS 1
         header_fields["seq"] = 0
     empty = np.zeros(0, dtype=np.float64)
-    points = [Point(positions=np.ascontiguousarray(p, dtype=np.float64),
-                    velocities=np.ascontiguousarray(v, dtype=np.float64), accelerations=empty, effort=empty,
-                    time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000))
-              for p, v, ns in zip(traj.positions, traj.velocities, traj.nanoseconds())]
+    points = [
+        Point(
+            positions=np.ascontiguousarray(p, dtype=np.float64),
+            velocities=np.ascontiguousarray(v, dtype=np.float64),
+            accelerations=empty,
+            effort=empty,
+            time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000),
+        )
+        for p, v, ns in zip(traj.positions, traj.velocities, traj.nanoseconds())
+    ]
     return Traj(header=Header(**header_fields), joint_names=list(traj.joint_names), points=points)
 
 
@@ -290,11 +329,21 @@ def _write_mcap(traj: JointTrajectory, path: Path, topic: str) -> None:
 
 def trajectory_json(traj: JointTrajectory) -> dict:
     """The trajectory as the JSON object of a JointTrajectory message (ROS 2 field names)."""
-    points = [{"positions": p.tolist(), "velocities": v.tolist(), "accelerations": [], "effort": [],
-               "time_from_start": {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}}
-              for p, v, ns in zip(traj.positions, traj.velocities, traj.nanoseconds())]
-    return {"header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
-            "joint_names": list(traj.joint_names), "points": points}
+    points = [
+        {
+            "positions": p.tolist(),
+            "velocities": v.tolist(),
+            "accelerations": [],
+            "effort": [],
+            "time_from_start": {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000},
+        }
+        for p, v, ns in zip(traj.positions, traj.velocities, traj.nanoseconds())
+    ]
+    return {
+        "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
+        "joint_names": list(traj.joint_names),
+        "points": points,
+    }
 
 
 def trajectory_csv(traj: JointTrajectory) -> bytes:
@@ -318,16 +367,24 @@ def read_trajectory(path: str | Path, fmt: str) -> JointTrajectory:
     if fmt == "json":
         doc = json.loads(path.read_text())
         pts = doc["points"]
-        return JointTrajectory(tuple(doc["joint_names"]),
-                               np.array([p["time_from_start"]["sec"] + p["time_from_start"]["nanosec"] * 1e-9 for p in pts]),
-                               np.array([p["positions"] for p in pts]), np.array([p["velocities"] for p in pts]))
+        return JointTrajectory(
+            tuple(doc["joint_names"]),
+            np.array([p["time_from_start"]["sec"] + p["time_from_start"]["nanosec"] * 1e-9 for p in pts]),
+            np.array([p["positions"] for p in pts]),
+            np.array([p["velocities"] for p in pts]),
+        )
     if fmt == "csv":
         rows = list(csv.reader(path.read_text().splitlines()))
         head, data = rows[0], np.array(rows[1:], dtype=float)
         names = tuple(h[: -len(".position")] for h in head[1:] if h.endswith(".position"))
         d = len(names)
-        return JointTrajectory(names, data[:, 0], data[:, 1:1 + d], data[:, 1 + d:1 + 2 * d],
-                               data[:, 1 + 2 * d:1 + 3 * d] if len(head) > 1 + 2 * d else None)
+        return JointTrajectory(
+            names,
+            data[:, 0],
+            data[:, 1 : 1 + d],
+            data[:, 1 + d : 1 + 2 * d],
+            data[:, 1 + 2 * d : 1 + 3 * d] if len(head) > 1 + 2 * d else None,
+        )
     if fmt in ("bag", "mcap"):
         from rosbags.highlevel import AnyReader
         from rosbags.typesys import Stores, get_typestore
@@ -337,9 +394,12 @@ def read_trajectory(path: str | Path, fmt: str) -> JointTrajectory:
         if len(msgs) != 1:
             raise ValueError(f"{path}: {len(msgs)} messages; expected the one planboot export writes")
         m = msgs[0]
-        return JointTrajectory(tuple(m.joint_names),
-                               np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in m.points]),
-                               np.array([p.positions for p in m.points]), np.array([p.velocities for p in m.points]))
+        return JointTrajectory(
+            tuple(m.joint_names),
+            np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in m.points]),
+            np.array([p.positions for p in m.points]),
+            np.array([p.velocities for p in m.points]),
+        )
     raise ConfigError("format", fmt, f"one of {', '.join(FORMATS)}")
 
 
@@ -348,11 +408,16 @@ def _check_out(fmt: str, out: Path) -> None:
         raise ConfigError("--format", fmt, f"one of {', '.join(FORMATS)}")
     if fmt == "mcap":
         if out.suffix in (".mcap", ".bag", ".csv", ".json", ".db3"):
-            raise ConfigError("--out", str(out), "a directory name for the ROS 2 bag (it holds metadata.yaml and "
-                              f"{out.stem}.mcap), without a file suffix")
+            raise ConfigError(
+                "--out",
+                str(out),
+                "a directory name for the ROS 2 bag (it holds metadata.yaml and "
+                f"{out.stem}.mcap), without a file suffix",
+            )
         if out.exists() or out.is_symlink():
-            raise ConfigError("--out", str(out), "a path that does not exist yet (a ROS 2 bag is a directory: it is "
-                              "not overwritten)")
+            raise ConfigError(
+                "--out", str(out), "a path that does not exist yet (a ROS 2 bag is a directory: it is not overwritten)"
+            )
     elif out.suffix != _SUFFIX[fmt]:
         raise ConfigError("--out", str(out), f"a file name ending in {_SUFFIX[fmt]} for --format {fmt}")
     if out.is_dir() and fmt != "mcap":
@@ -367,19 +432,31 @@ def check_request(fmt: str, out: str | Path, time_scale: float) -> Path:
     out = Path(out)
     _check_out(fmt, out)
     if isinstance(time_scale, bool) or not (1.0 <= float(time_scale) <= MAX_TIME_SCALE):
-        raise ConfigError("--time-scale", time_scale, f"a number in 1..{MAX_TIME_SCALE:g} (how many times slower "
-                          "than the simulated episode)")
+        raise ConfigError(
+            "--time-scale",
+            time_scale,
+            f"a number in 1..{MAX_TIME_SCALE:g} (how many times slower than the simulated episode)",
+        )
     if fmt in ("bag", "mcap"):
         try:
             import rosbags  # noqa: F401  (optional: the robot extra; only its presence is checked here)
         except ImportError:
-            raise ConfigError("--format", fmt, "rosbags installed (pip install 'planboot[robot]'), or --format "
-                              "csv or json") from None
+            raise ConfigError(
+                "--format", fmt, "rosbags installed (pip install 'planboot[robot]'), or --format csv or json"
+            ) from None
     return out
 
 
-def write_export(rep: Replayed, *, fmt: str, out: str | Path, time_scale: float = 1.0, topic: str = TOPIC,
-                 dmp=None, source: dict | None = None) -> tuple[list[Path], str]:
+def write_export(
+    rep: Replayed,
+    *,
+    fmt: str,
+    out: str | Path,
+    time_scale: float = 1.0,
+    topic: str = TOPIC,
+    dmp=None,
+    source: dict | None = None,
+) -> tuple[list[Path], str]:
     """Write the replayed episode ``rep`` (:func:`replay`) to ``out`` in format ``fmt``
     (:data:`FORMATS`; checked by :func:`check_request`) at ``time_scale``, and, with ``dmp`` (the
     policy that ran, a ``policies.dmp.DMP``), its parameters to :func:`dmp_path` (``out``)
@@ -415,7 +492,9 @@ def write_export(rep: Replayed, *, fmt: str, out: str | Path, time_scale: float 
             out.unlink(missing_ok=True)
         raise
     n = len(traj.times)
-    what = (f"{rep.episode.what}: {n} points of {len(names)} joints over {traj.times[-1]:.3f} s"
-            + (f" ({time_scale:g} times slower than simulated)" if time_scale != 1.0 else "")
-            + f"; object ended at {rep.q_object[-1]:.3f}; return {rep.rewards.sum():.6g}")
+    what = (
+        f"{rep.episode.what}: {n} points of {len(names)} joints over {traj.times[-1]:.3f} s"
+        + (f" ({time_scale:g} times slower than simulated)" if time_scale != 1.0 else "")
+        + f"; object ended at {rep.q_object[-1]:.3f}; return {rep.rewards.sum():.6g}"
+    )
     return written, what

@@ -66,7 +66,7 @@ class RobotInfo:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "RobotInfo":
+    def from_dict(cls, d: dict) -> RobotInfo:
         return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
 
 
@@ -127,19 +127,33 @@ class RobotInterface(Protocol):
 def task_digest(task) -> str:
     """SHA-256 (16 hex digits) of what client and robot must agree on: the arm, the control loop,
     the object's start and goal and the reward. A robot serving another task refuses the client."""
-    keys = {"robot": task.robot.urdf, "ee_link": task.robot.ee_link, "home": list(task.robot.home),
-            "velocity_limits": list(task.robot.velocity_limits), "control_hz": task.sim.control_hz,
-            "n_steps": task.n_steps, "object": [task.object.start, task.object.goal],
-            "reward": [task.reward.c, task.reward.action_weight]}
+    keys = {
+        "robot": task.robot.urdf,
+        "ee_link": task.robot.ee_link,
+        "home": list(task.robot.home),
+        "velocity_limits": list(task.robot.velocity_limits),
+        "control_hz": task.sim.control_hz,
+        "n_steps": task.n_steps,
+        "object": [task.object.start, task.object.goal],
+        "reward": [task.reward.c, task.reward.action_weight],
+    }
     return hashlib.sha256(json.dumps(keys, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def robot_info(task) -> RobotInfo:
     """The :class:`RobotInfo` of a robot serving ``task``."""
     names, lo, hi = suites.of(task).arm_joints(task)
-    return RobotInfo(task.name, task_digest(task), tuple(names), float(task.sim.control_hz), int(task.n_steps),
-                     tuple(map(float, lo)), tuple(map(float, hi)), tuple(map(float, task.robot.velocity_limits)),
-                     tuple(map(float, task.robot.home)))
+    return RobotInfo(
+        task.name,
+        task_digest(task),
+        tuple(names),
+        float(task.sim.control_hz),
+        int(task.n_steps),
+        tuple(map(float, lo)),
+        tuple(map(float, hi)),
+        tuple(map(float, task.robot.velocity_limits)),
+        tuple(map(float, task.robot.home)),
+    )
 
 
 # ------------------------------------------------------------------------------------------------
@@ -182,8 +196,9 @@ class SimRobot:
         sent[:m] = rec.sent
         # the robot's own criterion is its engine's (a suite's), None for planboot's: the robot does
         # not know the task's goal (RobotEnv judges planboot's on the q_O it measured)
-        return Episode(q, q_o, sent, int(tr.n_valid), tr.fault, tr.left_rest, env.engine.success(),
-                       time.perf_counter() - t0)
+        return Episode(
+            q, q_o, sent, int(tr.n_valid), tr.fault, tr.left_rest, env.engine.success(), time.perf_counter() - t0
+        )
 
     def close(self) -> None:
         self.env.close()
@@ -310,8 +325,10 @@ class RobotEnv:
         if info.protocol != PROTOCOL:
             raise RobotError(f"robot: speaks protocol {info.protocol}; expected {PROTOCOL}")
         if info.task_digest != task_digest(task):
-            raise RobotError(f"robot: serves task {info.task!r} (digest {info.task_digest}); expected "
-                             f"{task.name!r} (digest {task_digest(task)}): start planboot robot-server with this task")
+            raise RobotError(
+                f"robot: serves task {info.task!r} (digest {info.task_digest}); expected "
+                f"{task.name!r} (digest {task_digest(task)}): start planboot robot-server with this task"
+            )
         self.info = info
         self.n_joints = len(info.joint_names)
         self.velocity_limits = np.asarray(task.robot.velocity_limits, float)
@@ -331,8 +348,9 @@ class RobotEnv:
         self.robot.close()
 
     # ------------------------------------------------------------------------------------------
-    def run_trajectory(self, y: np.ndarray, yd: np.ndarray, gain: float, start: dict | None = None,
-                       on_step=None) -> Trajectory:
+    def run_trajectory(
+        self, y: np.ndarray, yd: np.ndarray, gain: float, start: dict | None = None, on_step=None
+    ) -> Trajectory:
         """Execute the desired trajectory (N, d) on the robot (see the class docstring). ``on_step``
         is not called: the episode is one request."""
         return self._episode(Command(np.asarray(yd, float), np.asarray(y, float), float(gain), _start(start)))
@@ -351,29 +369,37 @@ class RobotEnv:
             self.stats.violations.append(why)
             # the first refusal is a warning; the rest are counted (each update's robot_refused) and logged at INFO
             level = logging.WARNING if self.stats.refused == 1 else logging.INFO
-            log.log(level, "planboot: %s; the episode was not sent (scored with the idle reward)%s", why,
-                    "; further refusals are counted in updates/ (robot_refused)" if self.stats.refused == 1 else "")
+            log.log(
+                level,
+                "planboot: %s; the episode was not sent (scored with the idle reward)%s",
+                why,
+                "; further refusals are counted in updates/ (robot_refused)" if self.stats.refused == 1 else "",
+            )
             q_start = float(self.task.object.start)
             obs = np.tile(np.r_[q0, q_start], (n, 1))
             rewards = np.empty(n)
             self.penalty.score(rewards, 0)  # nothing executed: a failure at the first step
-            return Trajectory(obs, np.zeros((n, d)), rewards, np.full(n, q_start), None, why, 0,
-                              bool(is_success(q_start, self.task)))
+            return Trajectory(
+                obs, np.zeros((n, d)), rewards, np.full(n, q_start), None, why, 0, bool(is_success(q_start, self.task))
+            )
         t0 = time.perf_counter()
         ep = self.robot.execute(command)
         self.stats.wall_seconds += time.perf_counter() - t0
         self.stats.robot_seconds += ep.seconds
         self.stats.episodes += 1
         if ep.q_robot.shape != (n + 1, d) or ep.q_object.shape != (n + 1,) or ep.actions.shape != (n, d):
-            raise RobotError(f"robot: returned an episode of shapes q_R {ep.q_robot.shape}, q_O {ep.q_object.shape}, "
-                             f"actions {ep.actions.shape}; expected ({n + 1}, {d}), ({n + 1},), ({n}, {d})")
+            raise RobotError(
+                f"robot: returned an episode of shapes q_R {ep.q_robot.shape}, q_O {ep.q_object.shape}, "
+                f"actions {ep.actions.shape}; expected ({n + 1}, {d}), ({n + 1},), ({n}, {d})"
+            )
         obs = np.column_stack([ep.q_robot[:n], ep.q_object[:n]])
         q_after = ep.q_object[1:]
         rewards = task_reward(q_after, ep.actions, self.goal, self.c, self.action_weight)
         if ep.fault is not None:
             self.penalty.score(rewards, ep.n_valid)
-            log.warning("planboot: the robot's episode failed at %s; it is scored with the idle reward from "
-                        "there on", ep.fault)
+            log.warning(
+                "planboot: the robot's episode failed at %s; it is scored with the idle reward from there on", ep.fault
+            )
         q_final = float(ep.q_object[-1])
         success = bool(is_success(q_final, self.task)) if ep.success is None else bool(ep.success)
         return Trajectory(obs, ep.actions.copy(), rewards, q_after.copy(), ep.left_rest, ep.fault, ep.n_valid, success)
@@ -384,6 +410,8 @@ def _start(start: dict | None) -> np.ndarray | None:
         return None
     unknown = set(start) - {"q_robot"}
     if unknown:
-        raise RobotError(f"robot: reset option {sorted(unknown)[0]!r}; a robot is reset to a joint configuration "
-                         "(q_robot) only; the object starts where it is")
+        raise RobotError(
+            f"robot: reset option {sorted(unknown)[0]!r}; a robot is reset to a joint configuration "
+            "(q_robot) only; the object starts where it is"
+        )
     return np.asarray(start["q_robot"], float)

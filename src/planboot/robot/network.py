@@ -36,7 +36,13 @@ import numpy as np
 
 from planboot.errors import ConfigError
 from planboot.robot.interface import (
-    Command, Episode, HardwareEffects, RobotError, RobotInfo, RobotInterface, SimRobot,
+    Command,
+    Episode,
+    HardwareEffects,
+    RobotError,
+    RobotInfo,
+    RobotInterface,
+    SimRobot,
 )
 
 log = logging.getLogger("planboot")
@@ -64,7 +70,9 @@ def parse_address(text: str) -> tuple[str, float, int]:
         timeout = float(q["timeout"][-1]) if "timeout" in q else DEFAULT_TIMEOUT
         retries = int(q["retries"][-1]) if "retries" in q else DEFAULT_RETRIES
     except ValueError:
-        raise ConfigError("--robot", text, f"{accepted} (timeout a number of seconds, retries a whole number)") from None
+        raise ConfigError(
+            "--robot", text, f"{accepted} (timeout a number of seconds, retries a whole number)"
+        ) from None
     if not (0 < timeout <= 3600) or not 0 <= retries <= 100:
         raise ConfigError("--robot", text, f"{accepted} with 0 < timeout <= 3600 and 0 <= retries <= 100")
     return f"tcp://{u.hostname}:{port}", timeout, retries
@@ -97,7 +105,9 @@ def _unpack(frames: list[bytes]) -> tuple[dict, dict[str, np.ndarray]]:
         raise ValueError("a header that is not a JSON object")
     spec = header.get("arrays", [])
     if not isinstance(spec, list) or len(spec) != len(frames) - 1:
-        raise ValueError(f"{len(frames) - 1} array frames for a header that lists {len(spec) if isinstance(spec, list) else '?'}")
+        raise ValueError(
+            f"{len(frames) - 1} array frames for a header that lists {len(spec) if isinstance(spec, list) else '?'}"
+        )
     arrays = {}
     for (name, shape), buf in zip(spec, frames[1:]):
         if not isinstance(shape, list) or not all(isinstance(s, int) and s >= 0 for s in shape):
@@ -153,15 +163,26 @@ class RemoteRobot:
                 except ValueError as e:
                     raise RobotError(f"robot {self.endpoint}: a malformed reply to {what!r} ({e})") from None
                 if not reply.get("ok"):
-                    raise RobotError(f"robot {self.endpoint}: refused {what!r}: {reply.get('error', 'no reason given')}")
+                    raise RobotError(
+                        f"robot {self.endpoint}: refused {what!r}: {reply.get('error', 'no reason given')}"
+                    )
                 return reply, out
             self._drop_socket()  # a REQ socket waits for its reply forever: start a new one
             self.reconnects += 1
             if attempt < self.retries:
-                log.warning("planboot: robot %s: no reply to %r in %.3g s (attempt %d of %d); reconnecting and "
-                            "sending it again", self.endpoint, what, timeout, attempt + 1, self.retries + 1)
-        raise RobotError(f"robot {self.endpoint}: no reply to {what!r} after {self.retries + 1} attempts of "
-                         f"{timeout:.3g} s each; expected a planboot robot-server there (is it running?)")
+                log.warning(
+                    "planboot: robot %s: no reply to %r in %.3g s (attempt %d of %d); reconnecting and "
+                    "sending it again",
+                    self.endpoint,
+                    what,
+                    timeout,
+                    attempt + 1,
+                    self.retries + 1,
+                )
+        raise RobotError(
+            f"robot {self.endpoint}: no reply to {what!r} after {self.retries + 1} attempts of "
+            f"{timeout:.3g} s each; expected a planboot robot-server there (is it running?)"
+        )
 
     def info(self) -> RobotInfo:
         if self._info is None:
@@ -169,7 +190,9 @@ class RemoteRobot:
             try:
                 self._info = RobotInfo.from_dict(reply["info"])
             except (KeyError, TypeError) as e:
-                raise RobotError(f"robot {self.endpoint}: its info lacks {e}; expected a planboot robot-server") from None
+                raise RobotError(
+                    f"robot {self.endpoint}: its info lacks {e}; expected a planboot robot-server"
+                ) from None
         return self._info
 
     def execute(self, command: Command) -> Episode:
@@ -180,8 +203,16 @@ class RemoteRobot:
             arrays["start"] = command.start
         reply, a = self._request({"op": "execute", "id": uuid.uuid4().hex, "gain": float(command.gain)}, arrays)
         try:
-            return Episode(a["q_robot"], a["q_object"], a["actions"], int(reply["n_valid"]), reply.get("fault"),
-                           reply.get("left_rest"), reply.get("success"), float(reply.get("seconds", 0.0)))
+            return Episode(
+                a["q_robot"],
+                a["q_object"],
+                a["actions"],
+                int(reply["n_valid"]),
+                reply.get("fault"),
+                reply.get("left_rest"),
+                reply.get("success"),
+                float(reply.get("seconds", 0.0)),
+            )
         except (KeyError, TypeError, ValueError) as e:
             raise RobotError(f"robot {self.endpoint}: an episode reply without {e}") from None
 
@@ -204,8 +235,14 @@ class RobotServer:
     :class:`~planboot.robot.interface.StandInRobot`). ``limits``: the safety limits checked again
     before an episode runs (``robot.safety.SafetyLimits``; None: none)."""
 
-    def __init__(self, robot: RobotInterface, endpoint: str, effects: HardwareEffects = HardwareEffects(),
-                 limits=None, on_episode=None):
+    def __init__(
+        self,
+        robot: RobotInterface,
+        endpoint: str,
+        effects: HardwareEffects = HardwareEffects(),
+        limits=None,
+        on_episode=None,
+    ):
         self.robot = robot
         self.requested = endpoint
         self.effects = effects
@@ -233,7 +270,9 @@ class RobotServer:
                 self._sock.bind(self.requested)
             except zmq.ZMQError as e:
                 self.close()
-                raise RobotError(f"robot-server: cannot listen on {self.requested} ({e}); expected a free port") from None
+                raise RobotError(
+                    f"robot-server: cannot listen on {self.requested} ({e}); expected a free port"
+                ) from None
         return self.endpoint
 
     def serve(self, stop=None, poll_ms: int = 100) -> None:
@@ -277,8 +316,12 @@ class RobotServer:
 
     def _dropped(self, header: dict, arrays: dict) -> bool:
         """Whether this attempt's reply is lost: drawn from (seed, the command, the attempt)."""
-        c = Command(arrays.get("velocities", np.zeros(0)), arrays.get("positions"), float(header.get("gain", 0.0)),
-                    arrays.get("start"))
+        c = Command(
+            arrays.get("velocities", np.zeros(0)),
+            arrays.get("positions"),
+            float(header.get("gain", 0.0)),
+            arrays.get("start"),
+        )
         rng = self.effects.rng(c, 1 + int(header.get("attempt", 0)))
         return bool(rng.random() < self.effects.drop)
 
@@ -286,12 +329,23 @@ class RobotServer:
         info = self.robot.info()
         n, d = info.n_steps, len(info.joint_names)
         v, y, start = arrays.get("velocities"), arrays.get("positions"), arrays.get("start")
-        shapes_ok = (v is not None and v.ndim == 2 and v.shape[1] == d and 1 <= len(v) <= n
-                     and (y is None or y.shape == v.shape) and (start is None or start.shape == (d,)))
+        shapes_ok = (
+            v is not None
+            and v.ndim == 2
+            and v.shape[1] == d
+            and 1 <= len(v) <= n
+            and (y is None or y.shape == v.shape)
+            and (start is None or start.shape == (d,))
+        )
         if not shapes_ok:
-            return _pack({"ok": False, "error": f"command arrays {[(k, list(a.shape)) for k, a in arrays.items()]}; "
-                          f"expected velocities (at most {n}, {d}), positions of the same shape or none, start ({d},)"},
-                         {})
+            return _pack(
+                {
+                    "ok": False,
+                    "error": f"command arrays {[(k, list(a.shape)) for k, a in arrays.items()]}; "
+                    f"expected velocities (at most {n}, {d}), positions of the same shape or none, start ({d},)",
+                },
+                {},
+            )
         try:
             gain = float(header.get("gain", 0.0))
         except (TypeError, ValueError):
@@ -307,8 +361,14 @@ class RobotServer:
         self.episodes += 1
         if self.on_episode is not None:
             self.on_episode(self.episodes, ep)
-        meta = {"ok": True, "n_valid": ep.n_valid, "fault": ep.fault, "left_rest": ep.left_rest,
-                "success": ep.success, "seconds": ep.seconds}
+        meta = {
+            "ok": True,
+            "n_valid": ep.n_valid,
+            "fault": ep.fault,
+            "left_rest": ep.left_rest,
+            "success": ep.success,
+            "seconds": ep.seconds,
+        }
         return _pack(meta, {"q_robot": ep.q_robot, "q_object": ep.q_object, "actions": ep.actions})
 
     def close(self) -> None:
@@ -320,7 +380,7 @@ class RobotServer:
             self._ctx = None
 
 
-def connect(address: str, task) -> "RobotInterface":
+def connect(address: str, task) -> RobotInterface:
     """The robot at ``address``: ``tcp://...`` a :class:`RemoteRobot`; ``sim`` the task's simulator in
     this process (:class:`~planboot.robot.interface.SimRobot`: the interface without a network)."""
     if address == "sim":

@@ -117,11 +117,15 @@ class Violation:
             return f"safety: {where} position {self.value:.4f} rad at {when} is {side} {self.limit:.4f} rad"
         if self.kind == "workspace":
             key = "workspace_min" if self.below else "workspace_max"
-            return (f"safety: the end effector's {self.name} {self.value:.4f} m at {when} is outside the workspace box "
-                    f"({key} {self.name} = {self.limit:.4f} m, [safety])")
+            return (
+                f"safety: the end effector's {self.name} {self.value:.4f} m at {when} is outside the workspace box "
+                f"({key} {self.name} = {self.limit:.4f} m, [safety])"
+            )
         unit = _UNIT[self.kind]
-        return (f"safety: {where} {self.kind} {self.value:.4f} {unit} at {when} exceeds its limit {self.limit:.4f} "
-                f"{unit} ([safety] {_SETTING[self.kind]})")
+        return (
+            f"safety: {where} {self.kind} {self.value:.4f} {unit} at {when} exceeds its limit {self.limit:.4f} "
+            f"{unit} ([safety] {_SETTING[self.kind]})"
+        )
 
 
 @dataclass(frozen=True)
@@ -145,12 +149,14 @@ class SafetyLimits:
     def __post_init__(self):
         d = len(self.joint_names)
         joints = f"{d} numbers, one per arm joint ({', '.join(self.joint_names)})"
-        for name, key, n, expected in (("lower", "the arm's lower position limits", d, joints),
-                                       ("upper", "the arm's upper position limits", d, joints),
-                                       ("velocity", "safety.velocity_limits", d, joints),
-                                       ("acceleration", "safety.acceleration_limits", d, joints),
-                                       ("workspace_min", "safety.workspace_min", 3, "3 numbers (x, y, z)"),
-                                       ("workspace_max", "safety.workspace_max", 3, "3 numbers (x, y, z)")):
+        for name, key, n, expected in (
+            ("lower", "the arm's lower position limits", d, joints),
+            ("upper", "the arm's upper position limits", d, joints),
+            ("velocity", "safety.velocity_limits", d, joints),
+            ("acceleration", "safety.acceleration_limits", d, joints),
+            ("workspace_min", "safety.workspace_min", 3, "3 numbers (x, y, z)"),
+            ("workspace_max", "safety.workspace_max", 3, "3 numbers (x, y, z)"),
+        ):
             value = getattr(self, name)
             if value is None and name.startswith("workspace"):
                 continue
@@ -159,9 +165,13 @@ class SafetyLimits:
                 raise ConfigError(key, arr.tolist(), expected)
             object.__setattr__(self, name, arr)  # frozen: the arrays as floats, once
         if (self.workspace_min is None) != (self.workspace_max is None) or (
-                self.workspace_min is not None and self.fk is None):
-            raise ConfigError("safety.workspace_min/max", [self.workspace_min, self.workspace_max],
-                              "both or neither, with the end effector's forward kinematics (fk)")
+            self.workspace_min is not None and self.fk is None
+        ):
+            raise ConfigError(
+                "safety.workspace_min/max",
+                [self.workspace_min, self.workspace_max],
+                "both or neither, with the end effector's forward kinematics (fk)",
+            )
 
     @classmethod
     def from_task(cls, task) -> SafetyLimits:
@@ -169,14 +179,31 @@ class SafetyLimits:
         ``robot.acceleration_limits`` and ``[safety]``'s workspace box (FK on the planner's model)."""
         names, lo, hi = suites.of(task).arm_joints(task)
         s = task.safety
-        v, a = (np.asarray(s.joint_limits(key, getattr(task.robot, key)), float)
-                for key in ("velocity_limits", "acceleration_limits"))
+        v, a = (
+            np.asarray(s.joint_limits(key, getattr(task.robot, key)), float)
+            for key in ("velocity_limits", "acceleration_limits")
+        )
         box = bool(s.workspace_min and s.workspace_max)
-        return cls(tuple(names), lo, hi, v, a, float(task.control_dt), s.workspace_min if box else None,
-                   s.workspace_max if box else None, _ee_position(task) if box else None)
+        return cls(
+            tuple(names),
+            lo,
+            hi,
+            v,
+            a,
+            float(task.control_dt),
+            s.workspace_min if box else None,
+            s.workspace_max if box else None,
+            _ee_position(task) if box else None,
+        )
 
-    def violations(self, velocities: np.ndarray, positions: np.ndarray | None = None, *,
-                   start: np.ndarray | None = None, times: np.ndarray | None = None) -> list[Violation]:
+    def violations(
+        self,
+        velocities: np.ndarray,
+        positions: np.ndarray | None = None,
+        *,
+        start: np.ndarray | None = None,
+        times: np.ndarray | None = None,
+    ) -> list[Violation]:
         """Every violation of these limits by a stream of N points, in the order of :data:`KINDS`,
         and within a kind by step, then joint (the first is the one a robot refuses a stream with);
         an empty list if the stream respects them all.
@@ -208,12 +235,19 @@ class SafetyLimits:
         with np.errstate(invalid="ignore"):  # a non-finite command is its own violation, not a warning
             a = accelerations(v, t)
             out = np.where(bounded, np.maximum(self.lower - y, y - self.upper), 0.0)
-            over = {"position": out > tol, "velocity": np.abs(v) / self.velocity > 1.0 + TOLERANCE,
-                    "acceleration": np.abs(a) / self.acceleration > 1.0 + TOLERANCE}
-        found = [self._at("finite", i, j, t, v[i, j] if not np.isfinite(v[i, j]) else y[i, j], math.nan)
-                 for i, j in np.argwhere(~finite)]
-        found += [self._at("position", i, j, t, y[i, j], self.lower[j] if y[i, j] < self.lower[j] else self.upper[j])
-                  for i, j in np.argwhere(over["position"])]
+            over = {
+                "position": out > tol,
+                "velocity": np.abs(v) / self.velocity > 1.0 + TOLERANCE,
+                "acceleration": np.abs(a) / self.acceleration > 1.0 + TOLERANCE,
+            }
+        found = [
+            self._at("finite", i, j, t, v[i, j] if not np.isfinite(v[i, j]) else y[i, j], math.nan)
+            for i, j in np.argwhere(~finite)
+        ]
+        found += [
+            self._at("position", i, j, t, y[i, j], self.lower[j] if y[i, j] < self.lower[j] else self.upper[j])
+            for i, j in np.argwhere(over["position"])
+        ]
         for kind, x, lim in (("velocity", v, self.velocity), ("acceleration", a, self.acceleration)):
             found += [self._at(kind, i, j, t, x[i, j], lim[j]) for i, j in np.argwhere(over[kind])]
         if self.fk is not None:

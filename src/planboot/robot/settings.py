@@ -42,21 +42,28 @@ class SafetySpec:
         numbers each, min < max. (The limits' lengths are checked against the arm where they are
         used, ``SafetyLimits.from_task``.)"""
         if not (math.isfinite(self.margin) and self.margin > 0):
-            raise TaskError(f"{prefix}.margin: got {self.margin!r}; expected a number > 0 (a factor on the robot's "
-                            "limits)")
+            raise TaskError(
+                f"{prefix}.margin: got {self.margin!r}; expected a number > 0 (a factor on the robot's limits)"
+            )
         for key in ("velocity_limits", "acceleration_limits"):
             v = getattr(self, key)
             if any(not (math.isfinite(x) and x > 0) for x in v):
-                raise TaskError(f"{prefix}.{key}: got {list(v)!r}; expected positive numbers, one per arm joint (or [] "
-                                f"for {prefix}.margin x robot.{key})")
+                raise TaskError(
+                    f"{prefix}.{key}: got {list(v)!r}; expected positive numbers, one per arm joint (or [] "
+                    f"for {prefix}.margin x robot.{key})"
+                )
         lo, hi = self.workspace_min, self.workspace_max
         if not lo and not hi:
             return
         for key, v in (("workspace_min", lo), ("workspace_max", hi)):
             if len(v) != 3 or not all(math.isfinite(x) for x in v):
-                raise TaskError(f"{prefix}.{key}: got {list(v)!r}; expected [x, y, z] in metres (with the other "
-                                "corner), or neither corner for no workspace box")
+                raise TaskError(
+                    f"{prefix}.{key}: got {list(v)!r}; expected [x, y, z] in metres (with the other "
+                    "corner), or neither corner for no workspace box"
+                )
         bad = [i for i in range(3) if not lo[i] < hi[i]]
         if bad:
-            raise TaskError(f"{prefix}.workspace_max: got {list(hi)!r}; expected each coordinate above "
-                            f"workspace_min's ({list(lo)!r}; {'xyz'[bad[0]]} is not)")
+            raise TaskError(
+                f"{prefix}.workspace_max: got {list(hi)!r}; expected each coordinate above "
+                f"workspace_min's ({list(lo)!r}; {'xyz'[bad[0]]} is not)"
+            )

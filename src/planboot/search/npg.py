@@ -190,9 +190,7 @@ def flat_grad(
         retain_graph=retain_graph or create_graph,
         allow_unused=True,
     )
-    return torch.cat(
-        [(torch.zeros_like(p) if g is None else g).reshape(-1) for g, p in zip(grads, params)]
-    )
+    return torch.cat([(torch.zeros_like(p) if g is None else g).reshape(-1) for g, p in zip(grads, params)])
 
 
 def diag_gaussian_kl(
@@ -218,18 +216,14 @@ def policy_dist_params(policy: GaussianMLP, obs: Any) -> tuple[torch.Tensor, tor
     return mean.detach().clone(), log_std.detach().clone()
 
 
-def mean_kl(
-    policy_old_dist_params: tuple[torch.Tensor, torch.Tensor], policy: GaussianMLP, obs: Any
-) -> torch.Tensor:
+def mean_kl(policy_old_dist_params: tuple[torch.Tensor, torch.Tensor], policy: GaussianMLP, obs: Any) -> torch.Tensor:
     r""":math:`\frac1N\sum_i KL(\pi_{old}(\cdot|s_i) \| \pi_\theta(\cdot|s_i))` (differentiable in θ)."""
     m0, ls0 = policy_old_dist_params
     m1, ls1 = policy(obs)
     return diag_gaussian_kl(m0.detach(), ls0.detach(), m1, ls1).mean()
 
 
-def make_fvp(
-    policy: GaussianMLP, obs: Any, damping: float = 1e-4
-) -> Callable[[torch.Tensor], torch.Tensor]:
+def make_fvp(policy: GaussianMLP, obs: Any, damping: float = 1e-4) -> Callable[[torch.Tensor], torch.Tensor]:
     r"""Fisher-vector-product closure at the policy's *current* parameters :math:`\theta_{old}`.
 
     The gradient of the mean KL (zero in value, but with its graph) is built once; each call does
@@ -250,9 +244,7 @@ def make_fvp(
     return fvp
 
 
-def fisher_vector_product(
-    policy: GaussianMLP, obs: Any, v: torch.Tensor, damping: float = 1e-4
-) -> torch.Tensor:
+def fisher_vector_product(policy: GaussianMLP, obs: Any, v: torch.Tensor, damping: float = 1e-4) -> torch.Tensor:
     r""":math:`\nabla^2_\theta \overline{KL}(\pi_{old}\|\pi_\theta)|_{\theta=\theta_{old}}\, v +
     \text{damping}\, v` by double back-propagation, with :math:`\theta_{old}` the current
     parameters."""
@@ -311,8 +303,14 @@ class _Adam:
     ``tests/search/test_npg.py`` checks that both give the same parameters bit for bit.
     """
 
-    def __init__(self, params: Sequence[torch.Tensor], lr: float, weight_decay: float = 0.0,
-                 betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8):
+    def __init__(
+        self,
+        params: Sequence[torch.Tensor],
+        lr: float,
+        weight_decay: float = 0.0,
+        betas: tuple[float, float] = (0.9, 0.999),
+        eps: float = 1e-8,
+    ):
         self.params = list(params)
         self.lr, self.weight_decay, self.eps = float(lr), float(weight_decay), float(eps)
         self.beta1, self.beta2 = float(betas[0]), float(betas[1])
@@ -543,9 +541,7 @@ class NPGConfig:
             if not (_is_int(v) and v >= lo):
                 raise ConfigError(name, v, f"an integer >= {lo}")
         vh = self.value_hidden
-        if not (
-            isinstance(vh, tuple) and len(vh) >= 1 and all(_is_int(h) and h >= 1 for h in vh)
-        ):
+        if not (isinstance(vh, tuple) and len(vh) >= 1 and all(_is_int(h) and h >= 1 for h in vh)):
             raise ConfigError("value_hidden", vh, "a non-empty tuple of positive integers")
 
 
@@ -700,9 +696,7 @@ class NPG:
                     pol.project_log_std(cfg.min_log_std)
                     with torch.no_grad():
                         kl = float(mean_kl(old_dist, pol, obs_t))
-                        surr_after = float(
-                            torch.mean(torch.exp(pol.log_prob(obs_t, act_t) - logp_old) * adv_t)
-                        )
+                        surr_after = float(torch.mean(torch.exp(pol.log_prob(obs_t, act_t) - logp_old) * adv_t))
                     if not (math.isfinite(kl) and math.isfinite(surr_after)):
                         pol.set_flat_params(theta_old)
                         reason = "non-finite KL or surrogate after the step (step undone)"
@@ -711,9 +705,7 @@ class NPG:
             stats["skipped"] = True
             stats["reason"] = reason
             alpha = 0.0
-        stats.update(
-            {"alpha": alpha, "gFg": gx, "kl": kl, "surrogate_after": surr_after}
-        )
+        stats.update({"alpha": alpha, "gFg": gx, "kl": kl, "surrogate_after": surr_after})
 
         # 8: value baseline after the policy step, on Monte-Carlo returns
         vstats = self.baseline.fit(obs, tfrac, returns)
@@ -735,7 +727,5 @@ class NPG:
     def load_state_dict(self, sd: Mapping[str, torch.Tensor]) -> None:
         """Restore what :meth:`state_dict` saved (the policy and generator objects are reused)."""
         self.policy.load_state_dict({k[7:]: v for k, v in sd.items() if k.startswith("policy.")})
-        self.baseline.load_state_dict(
-            {k[9:]: v for k, v in sd.items() if k.startswith("baseline.")}
-        )
+        self.baseline.load_state_dict({k[9:]: v for k, v in sd.items() if k.startswith("baseline.")})
         self.n_updates = int(sd["n_updates"])

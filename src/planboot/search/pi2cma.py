@@ -138,14 +138,10 @@ class PI2CMAConfig:
             raise ConfigError("eliteness", h, "a finite number > 0")
         lo = self.covariance_floor
         if not _is_real(lo) or not math.isfinite(lo) or lo < 0:
-            raise ConfigError(
-                "covariance_floor", lo, "a finite number >= 0 (fraction of the initial)"
-            )
+            raise ConfigError("covariance_floor", lo, "a finite number >= 0 (fraction of the initial)")
         hi = self.covariance_ceiling
         if not _is_real(hi) or math.isnan(hi) or hi <= 0:
-            raise ConfigError(
-                "covariance_ceiling", hi, "a number > 0 or inf (fraction of the initial)"
-            )
+            raise ConfigError("covariance_ceiling", hi, "a number > 0 or inf (fraction of the initial)")
         if lo > hi:
             raise ConfigError("covariance_floor", lo, f"a value <= covariance_ceiling ({hi!r})")
         if not isinstance(self.adapt_covariance, (bool, np.bool_)):
@@ -607,9 +603,7 @@ class PI2CMA:
                 lr = float(cfg.covariance_learning_rate)
                 if lr < 1.0:
                     cov = (1.0 - lr) * self._cov[j] + lr * cov
-                self._cov[j] = clamp_covariance(
-                    cov, d0, cfg.covariance_floor, cfg.covariance_ceiling
-                )
+                self._cov[j] = clamp_covariance(cov, d0, cfg.covariance_floor, cfg.covariance_ceiling)
         self.mean = new_mean
         self.n_updates += 1
         return self._info(True, w_step, w_total, p, c, valid, n_invalid)
@@ -642,9 +636,7 @@ class PI2CMA:
             "mean": self.mean.copy(),
             "n_updates": np.array(self.n_updates, dtype=np.int64),
             "block_names": np.array([b.name for b in self.blocks], dtype=str),
-            "block_bounds": np.array(
-                [[b.index.start, b.index.stop] for b in self.blocks], dtype=np.int64
-            ),
+            "block_bounds": np.array([[b.index.start, b.index.stop] for b in self.blocks], dtype=np.int64),
         }
         for b, c, c0 in zip(self.blocks, self._cov, self._initial_cov):
             d[f"covariance.{b.name}"] = c.copy()
@@ -658,8 +650,7 @@ class PI2CMA:
         mine = [b.name for b in self.blocks]
         my_bounds = [[b.index.start, b.index.stop] for b in self.blocks]
         if names != mine or bounds != my_bounds:
-            raise ValueError(f"state has blocks {list(zip(names, bounds))}, optimiser has "
-                             f"{list(zip(mine, my_bounds))}")
+            raise ValueError(f"state has blocks {list(zip(names, bounds))}, optimiser has {list(zip(mine, my_bounds))}")
         mean = np.array(d["mean"], dtype=float)
         if mean.shape != (self.n_params,) or not np.all(np.isfinite(mean)):
             raise ValueError(f"state mean must be finite with shape ({self.n_params},)")
@@ -669,8 +660,7 @@ class PI2CMA:
             c0 = np.array(d[f"initial_covariance.{b.name}"], dtype=float)
             for arr in (c, c0):
                 if arr.shape != (b.size, b.size) or not np.all(np.isfinite(arr)):
-                    raise ValueError(f"state covariance of block {b.name!r} must be finite "
-                                     f"({b.size}, {b.size})")
+                    raise ValueError(f"state covariance of block {b.name!r} must be finite ({b.size}, {b.size})")
             cov.append(c)
             cov0.append(c0)
         self.mean = mean
@@ -700,21 +690,25 @@ def _normalise_blocks(blocks: Sequence[Block], n_params: int) -> list[Block]:
             raise ConfigError(f"blocks[{b.name}].index", b.index, "a slice")
         start, stop, step = b.index.indices(n_params)
         if step != 1 or stop <= start:
-            raise ConfigError(
-                f"blocks[{b.name}].index", b.index, f"a non-empty step-1 slice of [0, {n_params})"
-            )
+            raise ConfigError(f"blocks[{b.name}].index", b.index, f"a non-empty step-1 slice of [0, {n_params})")
         if not isinstance(b.per_step, (bool, np.bool_)):
             raise ConfigError(f"blocks[{b.name}].per_step", b.per_step, "True or False")
         out.append(Block(b.name, slice(start, stop), bool(b.per_step)))
     pos = 0
     for b in sorted(out, key=lambda b: b.index.start):
         if b.index.start != pos:
-            raise ConfigError("blocks", [(x.name, x.index.start, x.index.stop) for x in out],
-                              f"slices that tile [0, {n_params}) with no gap or overlap")
+            raise ConfigError(
+                "blocks",
+                [(x.name, x.index.start, x.index.stop) for x in out],
+                f"slices that tile [0, {n_params}) with no gap or overlap",
+            )
         pos = b.index.stop
     if pos != n_params:
-        raise ConfigError("blocks", [(x.name, x.index.start, x.index.stop) for x in out],
-                          f"slices that tile [0, {n_params}) with no gap or overlap")
+        raise ConfigError(
+            "blocks",
+            [(x.name, x.index.start, x.index.stop) for x in out],
+            f"slices that tile [0, {n_params}) with no gap or overlap",
+        )
     return out
 
 
@@ -723,9 +717,7 @@ def _as_block_matrix(c: object, n: int, name: str) -> np.ndarray:
     if a.ndim == 1 and a.shape == (n,):
         a = np.diag(a)
     if a.shape != (n, n):
-        raise ConfigError(
-            f"covariance[{name}]", f"shape {a.shape}", f"({n}, {n}) matrix or ({n},) variances"
-        )
+        raise ConfigError(f"covariance[{name}]", f"shape {a.shape}", f"({n}, {n}) matrix or ({n},) variances")
     if not np.all(np.isfinite(a)):
         raise ConfigError(f"covariance[{name}]", "non-finite entries", "finite values")
     scale = max(float(np.max(np.abs(a))), np.finfo(float).tiny)
@@ -737,14 +729,18 @@ def _as_block_matrix(c: object, n: int, name: str) -> np.ndarray:
         raise ConfigError(f"covariance[{name}]", "negative variances", "variances >= 0")
     frozen = d <= 0
     if np.any(a[frozen, :] != 0) or np.any(a[:, frozen] != 0):
-        raise ConfigError(f"covariance[{name}]", "non-zero covariance of a zero-variance parameter",
-                          "zero rows/columns for parameters with zero variance")
+        raise ConfigError(
+            f"covariance[{name}]",
+            "non-zero covariance of a zero-variance parameter",
+            "zero rows/columns for parameters with zero variance",
+        )
     if np.any(~frozen):
         act = ~frozen
         lam = np.linalg.eigvalsh(a[np.ix_(act, act)])
         if lam[0] < -1e-10 * max(lam[-1], 0.0):
             raise ConfigError(
-                f"covariance[{name}]", f"min eigenvalue {lam[0]:.3g}",
+                f"covariance[{name}]",
+                f"min eigenvalue {lam[0]:.3g}",
                 "a positive semi-definite matrix",
             )
     return a
@@ -755,15 +751,11 @@ def _split_covariance(covariance, blocks: list[Block], n_params: int) -> list[np
         missing = [b.name for b in blocks if b.name not in covariance]
         extra = [k for k in covariance if k not in {b.name for b in blocks}]
         if missing or extra:
-            raise ConfigError(
-                "covariance", sorted(covariance), f"one entry per block {[b.name for b in blocks]}"
-            )
+            raise ConfigError("covariance", sorted(covariance), f"one entry per block {[b.name for b in blocks]}")
         return [_as_block_matrix(covariance[b.name], b.size, b.name) for b in blocks]
     if isinstance(covariance, (list, tuple)):
         if len(covariance) != len(blocks):
-            raise ConfigError(
-                "covariance", f"{len(covariance)} matrices", f"{len(blocks)} (one per block)"
-            )
+            raise ConfigError("covariance", f"{len(covariance)} matrices", f"{len(blocks)} (one per block)")
         return [_as_block_matrix(c, b.size, b.name) for c, b in zip(covariance, blocks)]
     a = np.array(covariance, dtype=float)
     if a.ndim == 1:
@@ -771,14 +763,10 @@ def _split_covariance(covariance, blocks: list[Block], n_params: int) -> list[np
             raise ConfigError("covariance", f"shape {a.shape}", f"({n_params},) variances")
         return [_as_block_matrix(a[b.index], b.size, b.name) for b in blocks]
     if a.shape != (n_params, n_params):
-        raise ConfigError(
-            "covariance", f"shape {a.shape}", f"({n_params}, {n_params}) block-diagonal matrix"
-        )
+        raise ConfigError("covariance", f"shape {a.shape}", f"({n_params}, {n_params}) block-diagonal matrix")
     mask = np.ones_like(a, dtype=bool)
     for b in blocks:
         mask[b.index, b.index] = False
     if np.any(a[mask] != 0):
-        raise ConfigError(
-            "covariance", "non-zero entries between blocks", "a block-diagonal matrix"
-        )
+        raise ConfigError("covariance", "non-zero entries between blocks", "a block-diagonal matrix")
     return [_as_block_matrix(a[b.index, b.index], b.size, b.name) for b in blocks]

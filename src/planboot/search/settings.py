@@ -56,5 +56,7 @@ class PI2CMASpec:
 
     def check(self, prefix: str) -> None:
         if 0 < self.covariance_ceiling < self.covariance_floor:
-            raise TaskError(f"{prefix}.covariance_ceiling: got {self.covariance_ceiling!r}; expected 0 (none) or "
-                            f"a value >= {prefix}.covariance_floor ({self.covariance_floor!r})")
+            raise TaskError(
+                f"{prefix}.covariance_ceiling: got {self.covariance_ceiling!r}; expected 0 (none) or "
+                f"a value >= {prefix}.covariance_floor ({self.covariance_floor!r})"
+            )

@@ -34,7 +34,7 @@ ENGINES = tuple(registry.ENGINES)  # names accepted by [sim] engine; each is a p
 class Engine(Protocol):
     """The ground-truth simulation of a task, as the env uses it."""
 
-    task: "TaskSpec"
+    task: TaskSpec
     n_joints: int  # arm joints: the chain from the base to robot.ee_link
 
     def reset(self, q_robot: np.ndarray | None = None, q_object: float | None = None) -> None:
@@ -70,8 +70,15 @@ class Engine(Protocol):
     def object_escaped(self) -> str | None:
         """What went wrong if a free object was ejected or fell through the floor, else None."""
 
-    def camera_image(self, width: int = 480, height: int = 360, target=None, distance: float = 1.6,
-                     yaw: float = 50.0, pitch: float = -30.0) -> np.ndarray:
+    def camera_image(
+        self,
+        width: int = 480,
+        height: int = 360,
+        target=None,
+        distance: float = 1.6,
+        yaw: float = 50.0,
+        pitch: float = -30.0,
+    ) -> np.ndarray:
         """An RGB image (height, width, 3) uint8, rendered headless."""
 
     def close(self) -> None:
@@ -99,15 +106,17 @@ def engine_class(name: str) -> type:
     return getattr(mod, attr)
 
 
-def make_engine(task: "TaskSpec", *, gui: bool = False) -> Engine:
+def make_engine(task: TaskSpec, *, gui: bool = False) -> Engine:
     """The engine ``task.sim.engine`` names (``registry.ENGINES``), holding a planboot task's scene
     (its URDFs) at its start state. A suite's task is stepped in the suite's own env, behind this
     protocol: its engine is its suite's (``planboot.suites.of(task).make_engine``), which
     ``sim.env.PlanbootEnv`` takes as ``engine=``."""
     if not task.robot.urdf:
-        raise TaskError(f"robot.urdf: task {task.name!r} has none, its scene is its suite's; its engine is the "
-                        "suite's: PlanbootEnv(task, engine=planboot.suites.of(task).make_engine), or "
-                        "planboot.suites.make_env(task)")
+        raise TaskError(
+            f"robot.urdf: task {task.name!r} has none, its scene is its suite's; its engine is the "
+            "suite's: PlanbootEnv(task, engine=planboot.suites.of(task).make_engine), or "
+            "planboot.suites.make_env(task)"
+        )
     return engine_class(task.sim.engine)(task, gui=gui)
 
 

@@ -90,8 +90,13 @@ class PlanbootEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
-    def __init__(self, task: TaskSpec | str = "drawer", gui: bool = False, render_mode: str | None = None,
-                 engine: str | EngineFactory | None = None):
+    def __init__(
+        self,
+        task: TaskSpec | str = "drawer",
+        gui: bool = False,
+        render_mode: str | None = None,
+        engine: str | EngineFactory | None = None,
+    ):
         task = task if isinstance(task, TaskSpec) else load_task(task)
         self._make_engine: EngineFactory = engine if callable(engine) else make_engine
         self.task = task if callable(engine) else with_engine(task, engine)
@@ -123,8 +128,10 @@ class PlanbootEnv(gym.Env):
     def _set_sane_bounds(self) -> None:
         """(low, high) per observation entry beyond which the simulation has failed, as floats."""
         lower, upper = self.engine.joint_limits()
-        arm = [(lo - JOINT_MARGIN, hi + JOINT_MARGIN) if lo < hi else (-np.inf, np.inf)
-               for lo, hi in zip(lower.tolist(), upper.tolist())]
+        arm = [
+            (lo - JOINT_MARGIN, hi + JOINT_MARGIN) if lo < hi else (-np.inf, np.inf)
+            for lo, hi in zip(lower.tolist(), upper.tolist())
+        ]
         self._sane = arm + [self.engine.object_sane_range()]
         self._sane_low, self._sane_high = [lo for lo, _ in self._sane], [hi for _, hi in self._sane]
 
@@ -189,18 +196,33 @@ class PlanbootEnv(gym.Env):
             self._faulted = True
             obs = self._last_obs
             q_o = obs[self.n_joints]
-            return obs, self.penalty.step_reward, True, truncated, {
-                "q_object": q_o, "action": a, "fault": f"step {self._t - 1}: {fault}",
-                "success": task_success(engine, self.task, float(q_o))}
+            return (
+                obs,
+                self.penalty.step_reward,
+                True,
+                truncated,
+                {
+                    "q_object": q_o,
+                    "action": a,
+                    "fault": f"step {self._t - 1}: {fault}",
+                    "success": task_success(engine, self.task, float(q_o)),
+                },
+            )
         self._last_obs = obs
         # on q_O as a Python float: the same IEEE operations as on numpy's scalar, without its overhead
         reward = float(task_reward(self._q_object, a, self.goal, self.c, self.action_weight))
-        return obs, reward, False, truncated, {"q_object": obs[self.n_joints], "action": a,
-                                               "success": task_success(engine, self.task, self._q_object)}
+        return (
+            obs,
+            reward,
+            False,
+            truncated,
+            {"q_object": obs[self.n_joints], "action": a, "success": task_success(engine, self.task, self._q_object)},
+        )
 
     # the EpisodicEnv protocol (planboot.sim.episode)
-    def run_trajectory(self, y: np.ndarray, yd: np.ndarray, gain: float, start: dict | None = None,
-                       on_step=None) -> Trajectory:
+    def run_trajectory(
+        self, y: np.ndarray, yd: np.ndarray, gain: float, start: dict | None = None, on_step=None
+    ) -> Trajectory:
         """Track the desired trajectory (N, d) for N steps (:func:`~planboot.sim.episode.tracking_controller`,
         clipped to the velocity limits: the actions recorded are what the arm was sent)."""
         return run_policy(self, tracking_controller(y, yd, gain, self.velocity_limits), start, len(y), on_step)
@@ -327,8 +349,7 @@ class StandardEnv(gym.Env):
         self.velocity_limits.flags.writeable = False
         self.action_space = gym.spaces.Box(-1.0, 1.0, (env.n_joints,), dtype=dtype)
         low, high = observation_bounds(env)
-        self.observation_space = gym.spaces.Box(low.astype(np.float32), high.astype(np.float32),
-                                                dtype=np.float32)
+        self.observation_space = gym.spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         self._low, self._high = self.observation_space.low.copy(), self.observation_space.high.copy()
         self._closed = False
 
@@ -362,8 +383,13 @@ class StandardEnv(gym.Env):
             self.env.close()
 
 
-def make_standard_env(task: TaskSpec | str = "drawer", engine: str | EngineFactory | None = None,
-                      render_mode: str | None = None, action_dtype="float32", **kw) -> StandardEnv:
+def make_standard_env(
+    task: TaskSpec | str = "drawer",
+    engine: str | EngineFactory | None = None,
+    render_mode: str | None = None,
+    action_dtype="float32",
+    **kw,
+) -> StandardEnv:
     """``StandardEnv(PlanbootEnv(task, engine=engine, render_mode=render_mode, **kw), action_dtype)``:
     the entry point of every registered id (``planboot.envs``). ``action_dtype`` is checked before
     the engine is built (:class:`~planboot.errors.ConfigError` for one not in ``ACTION_DTYPES``)."""

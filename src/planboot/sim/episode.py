@@ -18,8 +18,9 @@ it, and the protocol an env implements to run whole episodes.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -29,7 +30,7 @@ if TYPE_CHECKING:
 log = logging.getLogger("planboot")
 
 
-def idle_reward(task: "TaskSpec") -> float:
+def idle_reward(task: TaskSpec) -> float:
     """The reward of a step that does nothing with the object at its start, ``-c (q_O* - q_O,start)²``
     (no action cost): what every step of the zero-velocity policy scores while the object stays put,
     and what :class:`FaultPenalty` scores a failed step and each one after it."""
@@ -51,7 +52,7 @@ class FaultPenalty:
     def score(self, rewards: np.ndarray, n_valid: int) -> None:
         """Score ``rewards`` (the episode's, in place) of an episode that failed at step ``n_valid - 1``
         (``n_valid = 0``: nothing was executed)."""
-        rewards[max(n_valid - 1, 0):] = self.step_reward
+        rewards[max(n_valid - 1, 0) :] = self.step_reward
 
     @staticmethod
     def fold(rewards: np.ndarray, n_valid: int) -> np.ndarray:
@@ -105,7 +106,7 @@ class EpisodicEnv(Protocol):
         :func:`idle_reward` of the task (the normaliser ``R_idle`` is ``max_steps`` of it).
     """
 
-    task: "TaskSpec"
+    task: TaskSpec
     n_joints: int
     max_steps: int
     dt: float
@@ -115,13 +116,20 @@ class EpisodicEnv(Protocol):
     def world_limits(self) -> tuple[np.ndarray, np.ndarray]:
         """(lower, upper) position limits of the arm joints."""
 
-    def run_trajectory(self, y: np.ndarray, yd: np.ndarray, gain: float, start: dict | None = None,
-                       on_step: Callable[[int], None] | None = None) -> Trajectory:
+    def run_trajectory(
+        self,
+        y: np.ndarray,
+        yd: np.ndarray,
+        gain: float,
+        start: dict | None = None,
+        on_step: Callable[[int], None] | None = None,
+    ) -> Trajectory:
         """Track the desired trajectory ``y``, ``yd`` (N, d) for N steps with
         ``a_t = clip(yd_t + gain (y_t - q_R,t))`` (:func:`tracking_controller`)."""
 
-    def run_velocities(self, velocities: np.ndarray, start: dict | None = None,
-                       on_step: Callable[[int], None] | None = None) -> Trajectory:
+    def run_velocities(
+        self, velocities: np.ndarray, start: dict | None = None, on_step: Callable[[int], None] | None = None
+    ) -> Trajectory:
         """Send the open-loop joint velocities (N, d) for N steps (clipped to the velocity limits)."""
 
     def close(self) -> None:
@@ -173,10 +181,11 @@ def run_policy(env, act, start: dict | None = None, n: int | None = None, on_ste
             on_step(i)
         if terminated:
             out.fault, out.n_valid = info["fault"], i + 1
-            out.obs[i + 1:], out.actions[i + 1:], out.q_object[i + 1:] = obs, 0.0, obs[d]
+            out.obs[i + 1 :], out.actions[i + 1 :], out.q_object[i + 1 :] = obs, 0.0, obs[d]
             FaultPenalty(env.idle_reward).score(out.rewards, out.n_valid)
-            log.warning("planboot: simulation failed at %s; the episode is scored with the idle "
-                        "reward from there on", out.fault)
+            log.warning(
+                "planboot: simulation failed at %s; the episode is scored with the idle reward from there on", out.fault
+            )
             break
     out.success = info.get("success")
     out.left_rest = env.engine.object_left_rest()

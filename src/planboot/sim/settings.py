@@ -52,8 +52,10 @@ class BulletSimSpec:
         if not 0 < self.joint_erp <= 1:
             raise TaskError(f"{prefix}.joint_erp: got {self.joint_erp!r}; expected a value in (0, 1]")
         if not 0 <= self.solver_residual_threshold < 1:
-            raise TaskError(f"{prefix}.solver_residual_threshold: got {self.solver_residual_threshold!r}; "
-                            "expected a value in [0, 1) (0: every solver iteration, exactly repeatable episodes)")
+            raise TaskError(
+                f"{prefix}.solver_residual_threshold: got {self.solver_residual_threshold!r}; "
+                "expected a value in [0, 1) (0: every solver iteration, exactly repeatable episodes)"
+            )
 
 
 @dataclass(frozen=True)
@@ -87,11 +89,15 @@ class MujocoSimSpec:
     def check(self, prefix: str, physics_hz: float) -> None:
         """The checks that need the physics rate (``[sim] physics_hz``) or a range of MuJoCo's."""
         if self.contact_timeconst < 2 / physics_hz:
-            raise TaskError(f"{prefix}.contact_timeconst: got {self.contact_timeconst!r}; expected at "
-                            f"least two physics steps ({2 / physics_hz:.4g} s), MuJoCo's lower bound")
+            raise TaskError(
+                f"{prefix}.contact_timeconst: got {self.contact_timeconst!r}; expected at "
+                f"least two physics steps ({2 / physics_hz:.4g} s), MuJoCo's lower bound"
+            )
         if not 0.0001 <= self.motor_impedance <= 0.9999:
-            raise TaskError(f"{prefix}.motor_impedance: got {self.motor_impedance!r}; expected a value in "
-                            "[0.0001, 0.9999], MuJoCo's range of constraint impedance")
+            raise TaskError(
+                f"{prefix}.motor_impedance: got {self.motor_impedance!r}; expected a value in "
+                "[0.0001, 0.9999], MuJoCo's range of constraint impedance"
+            )
 
 
 @dataclass(frozen=True)
@@ -117,5 +123,7 @@ class SimSpec:
         self.mujoco.check(f"{prefix}.mujoco", self.physics_hz)
         ratio = self.physics_hz / self.control_hz
         if not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise TaskError(f"{prefix}.control_hz: got {self.control_hz!r}; expected physics_hz / control_hz to be "
-                            "a whole number >= 1")
+            raise TaskError(
+                f"{prefix}.control_hz: got {self.control_hz!r}; expected physics_hz / control_hz to be "
+                "a whole number >= 1"
+            )

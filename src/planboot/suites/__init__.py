@@ -44,8 +44,9 @@ def of(task: TaskSpec) -> Suite:
     return named(task.suite.name)
 
 
-def make_env(task: TaskSpec | str = "drawer", *, engine: str | None = None, cls: type[PlanbootEnv] = PlanbootEnv,
-             **kw) -> PlanbootEnv:
+def make_env(
+    task: TaskSpec | str = "drawer", *, engine: str | None = None, cls: type[PlanbootEnv] = PlanbootEnv, **kw
+) -> PlanbootEnv:
     """``PlanbootEnv`` (or its subclass ``cls``, e.g. ``sim.env.RecordingEnv``) of ``task`` (a spec,
     or a task's name or path) on its suite's engine; ``engine`` (``"bullet"``, ``"mujoco"``)
     overrides a planboot task's ``[sim] engine`` (a suite's task refuses another engine); ``kw`` are

@@ -54,40 +54,40 @@ class Suite(Protocol):
         URDF robot's from its file). A key that names what the suite owns is a one-line
         :class:`~planboot.errors.TaskError` naming it."""
 
-    def validate(self, task: "TaskSpec") -> None:
+    def validate(self, task: TaskSpec) -> None:
         """The suite's checks of a loaded task (its settings, the object's joint and grasp in its
         model, the robot's start within its limits, the horizon: ``tasks.spec.validate_horizon``):
         one-line errors naming field, value and what is accepted."""
 
-    def check_engine(self, task: "TaskSpec", engine: str) -> None:
+    def check_engine(self, task: TaskSpec, engine: str) -> None:
         """Refuse (a one-line :class:`~planboot.errors.TaskError`) simulating ``task`` on ``engine``
         (``--engine``, one of ``registry.ENGINES``) where the suite runs only in its own env."""
 
     # -- the simulator --
-    def make_engine(self, task: "TaskSpec", *, gui: bool = False) -> "Engine":
+    def make_engine(self, task: TaskSpec, *, gui: bool = False) -> Engine:
         """The task's ground truth at its start state (``sim.env.PlanbootEnv``'s ``engine=``)."""
 
     # -- the planner (planning.model.PlannerWorld) --
-    def planner_model(self, task: "TaskSpec", estimate: "ObjectModel | None" = None) -> "PlannerModel":
+    def planner_model(self, task: TaskSpec, estimate: ObjectModel | None = None) -> PlannerModel:
         """The planner's model of the task, the object where ``estimate`` (default: the exact model)
         puts it. Its ``arm_reach()`` is the arm's reach (the planner's diagnostics)."""
 
-    def object_model(self, task: "TaskSpec") -> "ObjectModel":
+    def object_model(self, task: TaskSpec) -> ObjectModel:
         """The object's exact kinematics (``[noise]`` perturbs them: ``ObjectModel.estimated``)."""
 
-    def arm_joints(self, task: "TaskSpec") -> tuple[list[str], np.ndarray, np.ndarray]:
+    def arm_joints(self, task: TaskSpec) -> tuple[list[str], np.ndarray, np.ndarray]:
         """The arm joints' names and (lower, upper) position limits, without building a model."""
 
     # -- words --
-    def success_criterion(self, task: "TaskSpec") -> str:
+    def success_criterion(self, task: TaskSpec) -> str:
         """What an episode's ``success`` means for the task (summary.json, the printed table): for a
         suite with a criterion of its own, words that start with ``"suite"``."""
 
-    def source(self, task: "TaskSpec") -> str:
+    def source(self, task: TaskSpec) -> str:
         """Where the task's robot and scene come from, in a few words (``planboot list``, errors):
         the suite's env and task, or ``""`` for planboot's own (its URDFs say it)."""
 
-    def object_position(self, task: "TaskSpec") -> np.ndarray:
+    def object_position(self, task: TaskSpec) -> np.ndarray:
         """(3,) a world point at the object, what a camera looks at (``planboot render``)."""
 
 

@@ -74,8 +74,13 @@ def make_suite_env(suite, max_steps: int):
     (planboot's episodes have a fixed horizon), completions still recorded."""
     gym = _gym()
     try:
-        return gym.make(suite.env, tasks_to_complete=[suite.task], terminate_on_tasks_completed=False,
-                        max_episode_steps=max(1, int(max_steps)), disable_env_checker=True)
+        return gym.make(
+            suite.env,
+            tasks_to_complete=[suite.task],
+            terminate_on_tasks_completed=False,
+            max_episode_steps=max(1, int(max_steps)),
+            disable_env_checker=True,
+        )
     except ValueError as e:
         raise TaskError(f"suite.task: got {suite.task!r}; {e}") from None
 
@@ -123,8 +128,12 @@ def _loaded(env_id: str):
         joints = {}
         for j in range(m.njnt):
             name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j)
-            joints[name] = (kinds.get(int(m.jnt_type[j]), "other"), int(m.jnt_qposadr[j]),
-                            float(m.jnt_range[j][0]), float(m.jnt_range[j][1]))
+            joints[name] = (
+                kinds.get(int(m.jnt_type[j]), "other"),
+                int(m.jnt_qposadr[j]),
+                float(m.jnt_range[j][0]),
+                float(m.jnt_range[j][1]),
+            )
         act = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"panda0_joint{i}") for i in range(1, 8)]
         root = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, ROBOT_ROOT)
         return Facts(
@@ -180,14 +189,18 @@ def fill(data: dict) -> dict:
         t = _table(data, table)
         for k in keys:
             if k in t:
-                raise TaskError(f"{table}.{k}: a kitchen task's {'scene and robot are' if table != 'sim' else 'rates are'} "
-                                f"the suite's ({suite['env']}); leave it out")
+                raise TaskError(
+                    f"{table}.{k}: a kitchen task's {'scene and robot are' if table != 'sim' else 'rates are'} "
+                    f"the suite's ({suite['env']}); leave it out"
+                )
     if "fixtures" in data:
         raise TaskError(f"fixtures: a kitchen task's scene is the suite's ({suite['env']}); leave it out")
     sim = _table(data, "sim")
     if sim.get("engine", "mujoco") != "mujoco":
-        raise TaskError(f"sim.engine: got {sim['engine']!r}; a kitchen task runs on the suite's own MuJoCo env "
-                        "(expected 'mujoco' or nothing)")
+        raise TaskError(
+            f"sim.engine: got {sim['engine']!r}; a kitchen task runs on the suite's own MuJoCo env "
+            "(expected 'mujoco' or nothing)"
+        )
     sim.update(engine="mujoco", physics_hz=f.control_hz, control_hz=f.control_hz)
     robot = _table(data, "robot")
     robot.update(urdf="", base_position=list(f.base))
@@ -213,21 +226,28 @@ def validate(spec) -> None:
     if s.task not in f.goals:
         raise TaskError(f"suite.task: got {s.task!r}; expected one of {', '.join(map(repr, f.goals))}")
     if s.gripper not in GRIPPER:
-        raise TaskError(f"suite.gripper: got {s.gripper!r}; expected 'open' (fingers held open), 'closed' "
-                        f"(held shut) or 'reflex' (closed once the tool point is within {GRASP_RADIUS} m of the grasp site)")
+        raise TaskError(
+            f"suite.gripper: got {s.gripper!r}; expected 'open' (fingers held open), 'closed' "
+            f"(held shut) or 'reflex' (closed once the tool point is within {GRASP_RADIUS} m of the grasp site)"
+        )
     if o.joint not in f.joints:
-        movable = [n for n, (k, *_) in f.joints.items() if k != "other" and n not in ARM_JOINTS
-                   and not n.startswith("robot:")]
+        movable = [
+            n for n, (k, *_) in f.joints.items() if k != "other" and n not in ARM_JOINTS and not n.startswith("robot:")
+        ]
         raise TaskError(f"object.joint: got {o.joint!r}; expected a joint of the kitchen: {', '.join(movable)}")
     kind, adr, lo, hi = f.joints[o.joint]
     if kind not in ("revolute", "prismatic") or o.joint.startswith("robot:"):
         raise TaskError(f"object.joint: {o.joint!r} is not a revolute or prismatic joint of the scene")
     if adr not in set(f.task_indices[s.task].tolist()):
-        raise TaskError(f"object.joint: {o.joint!r} is not a joint of suite task {s.task!r} (its joints' qpos "
-                        f"indices are {f.task_indices[s.task].tolist()})")
+        raise TaskError(
+            f"object.joint: {o.joint!r} is not a joint of suite task {s.task!r} (its joints' qpos "
+            f"indices are {f.task_indices[s.task].tolist()})"
+        )
     if o.grasp_link not in f.sites:
-        raise TaskError(f"object.grasp_link: got {o.grasp_link!r}; expected a site of the kitchen: "
-                        f"{', '.join(x for x in f.sites if x)}")
+        raise TaskError(
+            f"object.grasp_link: got {o.grasp_link!r}; expected a site of the kitchen: "
+            f"{', '.join(x for x in f.sites if x)}"
+        )
     if r.ee_link not in f.sites:
         raise TaskError(f"robot.ee_link: got {r.ee_link!r}; expected a site of the kitchen (the hand's is {EE_SITE!r})")
     for key in ("start", "goal"):
@@ -237,11 +257,15 @@ def validate(spec) -> None:
     if o.start == o.goal:
         raise TaskError(f"object.goal: got {o.goal!r}, equal to object.start; expected a different configuration")
     if isinstance(o.approach, str):
-        raise TaskError(f"object.approach: got {o.approach!r}; a kitchen task takes a direction [x, y, z] in the "
-                        "grasp frame (suite.grasp_rpy turns the site's frame into it), or nothing (its +z)")
+        raise TaskError(
+            f"object.approach: got {o.approach!r}; a kitchen task takes a direction [x, y, z] in the "
+            "grasp frame (suite.grasp_rpy turns the site's frame into it), or nothing (its +z)"
+        )
     for key in ("home", "velocity_limits", "acceleration_limits", "effort_limits"):
         if len(getattr(r, key)) != len(ARM_JOINTS):
-            raise TaskError(f"robot.{key}: got {len(getattr(r, key))} values; expected {len(ARM_JOINTS)} (one per arm joint)")
+            raise TaskError(
+                f"robot.{key}: got {len(getattr(r, key))} values; expected {len(ARM_JOINTS)} (one per arm joint)"
+            )
     for name, q, a, b in zip(ARM_JOINTS, r.home, *arm_limits_of(f)):
         if not a - 1e-9 <= q <= b + 1e-9:
             raise TaskError(f"robot.home: {name} = {q!r} is outside its limits [{a}, {b}]")
@@ -250,6 +274,7 @@ def validate(spec) -> None:
 # --------------------------------------------------------------------------------------------
 # The planner's side: the object's kinematic estimate, the robot and the scene
 # --------------------------------------------------------------------------------------------
+
 
 def planner_mjmodel(env_id: str = ENV_ID):
     """A fresh copy of the suite's model, the planner's own (never the env's)."""
@@ -280,8 +305,16 @@ def object_model(task):
     T_site[:3, :3], T_site[:3, 3] = d.site_xmat[site].reshape(3, 3), d.site_xpos[site]
     T_grasp = np.linalg.inv(T_joint) @ T_site @ transform((0.0, 0.0, 0.0), task.suite.settings.grasp_rpy)
     axis = np.asarray(m.jnt_axis[j], dtype=float)
-    return ObjectModel(joint_type=kind, axis=axis / np.linalg.norm(axis), T_world_joint=T_joint,
-                       T_joint_grasp=T_grasp, lower=lo, upper=hi, start=task.object.start, goal=task.object.goal)
+    return ObjectModel(
+        joint_type=kind,
+        axis=axis / np.linalg.norm(axis),
+        T_world_joint=T_joint,
+        T_joint_grasp=T_grasp,
+        lower=lo,
+        upper=hi,
+        start=task.object.start,
+        goal=task.object.goal,
+    )
 
 
 def planner_model(task, estimate=None):
@@ -293,9 +326,18 @@ def planner_model(task, estimate=None):
     qpos = f.init_qpos.copy()
     qpos[f.joints[task.object.joint][1]] = task.object.start
     truth = object_model(task) if estimate is not None else None
-    scene = MujocoScene(planner_mjmodel(task.suite.settings.env), arm_joints=ARM_JOINTS, ee_site=task.robot.ee_link,
-                        robot_root=ROBOT_ROOT, object_joint=task.object.joint, hand_bodies=HAND, qpos0=qpos,
-                        estimate=estimate, truth=truth, tool_offset=task.robot.tool_offset)
+    scene = MujocoScene(
+        planner_mjmodel(task.suite.settings.env),
+        arm_joints=ARM_JOINTS,
+        ee_site=task.robot.ee_link,
+        robot_root=ROBOT_ROOT,
+        object_joint=task.object.joint,
+        hand_bodies=HAND,
+        qpos0=qpos,
+        estimate=estimate,
+        truth=truth,
+        tool_offset=task.robot.tool_offset,
+    )
     scene.robot.set_q(task.robot.home)
     return scene
 
@@ -312,6 +354,7 @@ def arm_limits(task) -> tuple[np.ndarray, np.ndarray]:
 # --------------------------------------------------------------------------------------------
 # The engine: the suite's env behind planboot's Engine protocol
 # --------------------------------------------------------------------------------------------
+
 
 class KitchenEngine:
     """The suite's env as a ``sim.engine.Engine``: one ``step`` is one step of the suite's env (its
@@ -406,8 +449,15 @@ class KitchenEngine:
     def object_escaped(self):
         return None
 
-    def camera_image(self, width: int = 480, height: int = 360, target=None, distance: float = 2.2,
-                     yaw: float = -20.0, pitch: float = -30.0) -> np.ndarray:
+    def camera_image(
+        self,
+        width: int = 480,
+        height: int = 360,
+        target=None,
+        distance: float = 2.2,
+        yaw: float = -20.0,
+        pitch: float = -30.0,
+    ) -> np.ndarray:
         """An RGB image of the suite's scene, headless (``sim.mujoco.render`` on the env's model)."""
         target = [-0.3, 0.5, 2.1] if target is None else list(target)
         return self._renderers.image(self.env.unwrapped.data, width, height, target, distance, yaw, pitch)
@@ -425,6 +475,7 @@ def make_engine(task, gui: bool = False) -> KitchenEngine:
 # --------------------------------------------------------------------------------------------
 # The suite: its [suite] keys and its Suite (planboot.suites.base)
 # --------------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class KitchenSettings:
@@ -458,8 +509,10 @@ class KitchenSuite:
         validate(task)
 
     def check_engine(self, task, engine: str) -> None:
-        raise TaskError(f"engine: got {engine!r}; task {task.name!r} runs in its suite's own env "
-                        f"(suite {task.suite.name!r}, on {task.sim.engine})")
+        raise TaskError(
+            f"engine: got {engine!r}; task {task.name!r} runs in its suite's own env "
+            f"(suite {task.suite.name!r}, on {task.sim.engine})"
+        )
 
     def make_engine(self, task, *, gui: bool = False) -> KitchenEngine:
         return KitchenEngine(task, gui=gui)
@@ -486,5 +539,17 @@ class KitchenSuite:
         return object_model(task).fk([task.object.start])[0][0]
 
 
-__all__ = ["ENV_ID", "KitchenEngine", "bare_env", "KitchenSettings", "KitchenSuite", "fill", "validate", "object_model",
-           "planner_model", "make_engine", "arm_limits", "facts"]
+__all__ = [
+    "ENV_ID",
+    "KitchenEngine",
+    "bare_env",
+    "KitchenSettings",
+    "KitchenSuite",
+    "fill",
+    "validate",
+    "object_model",
+    "planner_model",
+    "make_engine",
+    "arm_limits",
+    "facts",
+]

@@ -44,7 +44,7 @@ class OwnSuite:
     def make_engine(self, task: TaskSpec, *, gui: bool = False) -> Engine:
         return make_engine(task, gui=gui)
 
-    def planner_model(self, task: TaskSpec, estimate: ObjectModel | None = None) -> "PlannerModel":
+    def planner_model(self, task: TaskSpec, estimate: ObjectModel | None = None) -> PlannerModel:
         from planboot.planning.model import make_planner_model  # heavy: PyBullet (a task loads without it)
 
         return make_planner_model(task, estimate)

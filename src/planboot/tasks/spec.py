@@ -34,7 +34,6 @@ from pathlib import Path, PurePath
 from types import MappingProxyType
 from typing import Any, get_args, get_origin, get_type_hints
 
-
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
@@ -51,11 +50,40 @@ from planboot.search.settings import NPGSpec, PI2CMASpec
 from planboot.sim.settings import BulletSimSpec, MujocoSimSpec, RewardSpec, SimSpec
 
 __all__ = [  # the settings dataclasses are read from here too, wherever they live
-    "TASK_DIR", "FIELD_CHECKS", "TaskSpec", "RobotSpec", "ObjectSpec", "FixtureSpec", "SearchSpec", "SuiteSpec",
-    "RewardSpec", "SimSpec", "BulletSimSpec", "MujocoSimSpec", "PlanningSpec", "DemoSpec", "NoiseSpec", "DMPSpec",
-    "MLPSpec", "NPGSpec", "PI2CMASpec", "SafetySpec", "load_task", "task_from_mapping", "task_from_dict",
-    "validate_task", "with_robot_defaults", "with_engine", "builtin_tasks", "upgrade_task_dict", "choices",
-    "AT_MOST", "apply_overrides", "parse_override", "override_texts", "blamed_on_overrides",
+    "TASK_DIR",
+    "FIELD_CHECKS",
+    "TaskSpec",
+    "RobotSpec",
+    "ObjectSpec",
+    "FixtureSpec",
+    "SearchSpec",
+    "SuiteSpec",
+    "RewardSpec",
+    "SimSpec",
+    "BulletSimSpec",
+    "MujocoSimSpec",
+    "PlanningSpec",
+    "DemoSpec",
+    "NoiseSpec",
+    "DMPSpec",
+    "MLPSpec",
+    "NPGSpec",
+    "PI2CMASpec",
+    "SafetySpec",
+    "load_task",
+    "task_from_mapping",
+    "task_from_dict",
+    "validate_task",
+    "with_robot_defaults",
+    "with_engine",
+    "builtin_tasks",
+    "upgrade_task_dict",
+    "choices",
+    "AT_MOST",
+    "apply_overrides",
+    "parse_override",
+    "override_texts",
+    "blamed_on_overrides",
 ]
 
 log = logging.getLogger("planboot")
@@ -70,7 +98,7 @@ FIELD_CHECKS = {
     "positive": "a number > 0",
     "non_negative": "a number >= 0",
     "at_most": "a number <= N (counts: a typo with extra digits is caught at load time, not after hours "
-               "of planning or rollouts)",
+    "of planning or rollouts)",
     "length": "a list of exactly N numbers",
     "one_of": "one of these names (a mapping: name -> what it means, said in the message)",
 }
@@ -78,8 +106,9 @@ _XYZ = {"length": 3}
 # object.kind -> the object's virtual joint (ObjectSpec)
 OBJECT_KINDS = ("articulated", "free")
 # object.grasp_roll -> how the tool may turn about the approach axis (planning.robot_path)
-GRASP_ROLLS = MappingProxyType({"free": "the roll about the approach axis is left to the arm",
-                               "fixed": "the grasp frame's x axis is held"})
+GRASP_ROLLS = MappingProxyType(
+    {"free": "the roll about the approach axis is left to the arm", "fixed": "the grasp frame's x axis is held"}
+)
 
 
 @dataclass(frozen=True)
@@ -121,12 +150,14 @@ class RobotSpec:
         list (positive limits, ``home`` within the joints' limits), and limits the URDF gives for
         the lists left out."""
         if self.ee_link not in urdf.links:
-            raise TaskError(f"{prefix}.ee_link: got {self.ee_link!r}; expected a link of {self.urdf}: "
-                            f"{', '.join(urdf.links)}")
+            raise TaskError(
+                f"{prefix}.ee_link: got {self.ee_link!r}; expected a link of {self.urdf}: {', '.join(urdf.links)}"
+            )
         arm = urdf.chain_joints(self.ee_link, movable_only=True)
         if not 6 <= len(arm) <= 7:
-            raise TaskError(f"{prefix}.ee_link: got {self.ee_link!r} with {len(arm)} movable joints on its chain; "
-                            "expected 6 or 7")
+            raise TaskError(
+                f"{prefix}.ee_link: got {self.ee_link!r} with {len(arm)} movable joints on its chain; expected 6 or 7"
+            )
         n = len(arm)
         for key in ("home", "velocity_limits", "acceleration_limits", "effort_limits"):
             v = getattr(self, key)
@@ -140,8 +171,10 @@ class RobotSpec:
             if not getattr(self, key):
                 missing = [j for j in arm if not getattr(urdf.joints[j], attr) > 0]
                 if missing:
-                    raise TaskError(f"{prefix}.{key}: missing, and {self.urdf} gives no <limit {attr}> for "
-                                    f"{', '.join(missing)}; expected {n} values ({unit})")
+                    raise TaskError(
+                        f"{prefix}.{key}: missing, and {self.urdf} gives no <limit {attr}> for "
+                        f"{', '.join(missing)}; expected {n} values ({unit})"
+                    )
         for j, q in zip(arm, self.home):
             jt = urdf.joints[j]
             if not jt.lower - 1e-9 <= q <= jt.upper + 1e-9:
@@ -199,49 +232,66 @@ class ObjectSpec:
         if self.free:
             for key in ("joint", "grasp_link"):
                 if getattr(self, key):
-                    raise TaskError(f"{prefix}.{key}: got {getattr(self, key)!r}; a free object has none (its "
-                                    f"virtual joint is {prefix}.axis), leave it out")
+                    raise TaskError(
+                        f"{prefix}.{key}: got {getattr(self, key)!r}; a free object has none (its "
+                        f"virtual joint is {prefix}.axis), leave it out"
+                    )
             if urdf.movable_joints():
                 raise TaskError(f"{prefix}.urdf: {self.urdf!r} has movable joints; a free object is one rigid body")
             if urdf.root not in urdf.sphere_radius:
-                raise TaskError(f"{prefix}.urdf: {self.urdf!r}: a free object needs a <sphere> collision on its "
-                                f"base link {urdf.root!r} (the contact point is on it)")
+                raise TaskError(
+                    f"{prefix}.urdf: {self.urdf!r}: a free object needs a <sphere> collision on its "
+                    f"base link {urdf.root!r} (the contact point is on it)"
+                )
             if not math.isclose(sum(a * a for a in self.axis), 1.0, rel_tol=1e-6):
                 raise TaskError(f"{prefix}.axis: got {list(self.axis)!r}; expected a unit vector")
             if not self.goal > self.start:
-                raise TaskError(f"{prefix}.goal: got {self.goal!r}; expected a displacement > {prefix}.start "
-                                f"({self.start!r}) along {prefix}.axis")
+                raise TaskError(
+                    f"{prefix}.goal: got {self.goal!r}; expected a displacement > {prefix}.start "
+                    f"({self.start!r}) along {prefix}.axis"
+                )
             if self.approach != ():
-                raise TaskError(f"{prefix}.approach: got {_show(self.approach)}; a free object is approached along "
-                                f"{prefix}.axis, leave it out")
+                raise TaskError(
+                    f"{prefix}.approach: got {_show(self.approach)}; a free object is approached along "
+                    f"{prefix}.axis, leave it out"
+                )
             return
         if isinstance(self.approach, str):
             if self.approach != "auto":
-                raise TaskError(f"{prefix}.approach: got {self.approach!r}; expected \"auto\" or a direction "
-                                "[x, y, z] in the grasp link's frame")
+                raise TaskError(
+                    f'{prefix}.approach: got {self.approach!r}; expected "auto" or a direction '
+                    "[x, y, z] in the grasp link's frame"
+                )
         elif self.approach != ():
             if len(self.approach) != 3 or not math.sqrt(sum(a * a for a in self.approach)) > 1e-9:
-                raise TaskError(f"{prefix}.approach: got {list(self.approach)!r}; expected \"auto\" or a non-zero "
-                                "direction [x, y, z] in the grasp link's frame")
+                raise TaskError(
+                    f'{prefix}.approach: got {list(self.approach)!r}; expected "auto" or a non-zero '
+                    "direction [x, y, z] in the grasp link's frame"
+                )
         if self.joint not in urdf.joints:
-            raise TaskError(f"{prefix}.joint: got {self.joint!r}; expected a joint of {self.urdf}: "
-                            f"{', '.join(urdf.joints)}")
+            raise TaskError(
+                f"{prefix}.joint: got {self.joint!r}; expected a joint of {self.urdf}: {', '.join(urdf.joints)}"
+            )
         joint = urdf.joints[self.joint]
         if joint.type not in ("revolute", "prismatic"):
             raise TaskError(f"{prefix}.joint: {self.joint!r} is {joint.type}; expected a revolute or prismatic joint")
         if self.grasp_link not in urdf.links:
-            raise TaskError(f"{prefix}.grasp_link: got {self.grasp_link!r}; expected a link of {self.urdf}: "
-                            f"{', '.join(urdf.links)}")
+            raise TaskError(
+                f"{prefix}.grasp_link: got {self.grasp_link!r}; expected a link of {self.urdf}: {', '.join(urdf.links)}"
+            )
         if self.joint not in urdf.chain_joints(self.grasp_link, movable_only=False):
             raise TaskError(f"{prefix}.grasp_link: {self.grasp_link!r} is not moved by joint {self.joint!r}")
         for key in ("start", "goal"):
             v = getattr(self, key)
             if not joint.lower - 1e-9 <= v <= joint.upper + 1e-9:
-                raise TaskError(f"{prefix}.{key}: got {v!r}; expected a value within the joint limits "
-                                f"[{joint.lower}, {joint.upper}]")
+                raise TaskError(
+                    f"{prefix}.{key}: got {v!r}; expected a value within the joint limits "
+                    f"[{joint.lower}, {joint.upper}]"
+                )
         if self.start == self.goal:
-            raise TaskError(f"{prefix}.goal: got {self.goal!r}, equal to {prefix}.start; expected a different "
-                            "configuration")
+            raise TaskError(
+                f"{prefix}.goal: got {self.goal!r}, equal to {prefix}.start; expected a different configuration"
+            )
 
 
 @dataclass(frozen=True)
@@ -357,8 +407,14 @@ class TaskSpec:
         d = dataclasses.asdict(dataclasses.replace(self, extensions=()))
         del d["extensions"]
         d["path"] = str(self.path)
-        d["suite"] = {"name": self.suite.name, **(dataclasses.asdict(self.suite.settings)  # as the task file writes it
-                                                  if self.suite.settings is not None else {})}
+        d["suite"] = {
+            "name": self.suite.name,
+            **(
+                dataclasses.asdict(self.suite.settings)  # as the task file writes it
+                if self.suite.settings is not None
+                else {}
+            ),
+        }
         d.update({name: dataclasses.asdict(v) for name, v in ext})  # as the task file writes them
         return d
 
@@ -418,8 +474,9 @@ def _check_field(key: str, f: dataclasses.Field, v: Any) -> None:
         raise TaskError(f"{key}: got {v!r}; expected a number >= 0")
     if "at_most" in checks and v > checks["at_most"]:
         bound = checks["at_most"]
-        raise TaskError(f"{key}: got {v!r}; expected " + (f"at most {bound}" if isinstance(bound, int)
-                                                          else f"a value <= {bound:g}"))
+        raise TaskError(
+            f"{key}: got {v!r}; expected " + (f"at most {bound}" if isinstance(bound, int) else f"a value <= {bound:g}")
+        )
     if "length" in checks and len(v) != checks["length"]:
         raise TaskError(f"{key}: got {list(v)!r}; expected {checks['length']} numbers")
     if "one_of" in checks and v not in checks["one_of"]:
@@ -430,8 +487,18 @@ def _check_field(key: str, f: dataclasses.Field, v: Any) -> None:
 # config.json of old run directories still load). Both spellings at once is an error.
 _MOVED = {("sim", "joint_erp"): ("bullet", "joint_erp")}
 # keys that moved to another top-level table (the search split of version 0.2): (table, key) -> table
-_MOVED_TABLE = {("search", k): "pi2cma" for k in ("eliteness", "weight_std", "goal_std", "tau_std",
-                                                    "covariance_floor", "covariance_ceiling", "random_weight_std")}
+_MOVED_TABLE = {
+    ("search", k): "pi2cma"
+    for k in (
+        "eliteness",
+        "weight_std",
+        "goal_std",
+        "tau_std",
+        "covariance_floor",
+        "covariance_ceiling",
+        "random_weight_std",
+    )
+}
 
 
 def _convert(key: str, value: Any, hint: Any) -> Any:
@@ -485,8 +552,10 @@ def _moved_keys(data: dict, prefix: str) -> dict:
         inner = data.get(sub, {})
         if isinstance(inner, dict):
             if new in inner:
-                raise TaskError(f"{prefix}.{old}: given with {prefix}.{sub}.{new}; expected only "
-                                f"[{prefix}.{sub}] {new} (the key's place since the engine seam)")
+                raise TaskError(
+                    f"{prefix}.{old}: given with {prefix}.{sub}.{new}; expected only "
+                    f"[{prefix}.{sub}] {new} (the key's place since the engine seam)"
+                )
             data[sub] = {**inner, new: value}
         log.warning("planboot: task key %s.%s is deprecated: write it as [%s.%s] %s", prefix, old, prefix, sub, new)
     return data
@@ -502,8 +571,10 @@ def _moved_tables(data: dict, warn: bool = True) -> dict:
         if not isinstance(inner, dict):
             continue  # reported as "expected a table" by _build
         if key in inner:
-            raise TaskError(f"{table}.{key}: given with {dest}.{key}; expected only [{dest}] {key} (its place "
-                            "since the search split)")
+            raise TaskError(
+                f"{table}.{key}: given with {dest}.{key}; expected only [{dest}] {key} (its place "
+                "since the search split)"
+            )
         data = {**data, table: {k: v for k, v in old.items() if k != key}, dest: {**inner, key: old[key]}}
         if warn:
             log.warning("planboot: task key %s.%s is deprecated: write it as [%s] %s", table, key, dest, key)
@@ -525,7 +596,11 @@ def upgrade_task_dict(d: dict) -> dict:
     if "safety" not in d and "robot" in d:  # [safety] (0.3): no workspace box, as before
         d = {**d, "safety": dataclasses.asdict(SafetySpec())}
     sim = d.get("sim")
-    if isinstance(sim, dict) and isinstance(sim.get("bullet"), dict) and "solver_residual_threshold" not in sim["bullet"]:
+    if (
+        isinstance(sim, dict)
+        and isinstance(sim.get("bullet"), dict)
+        and "solver_residual_threshold" not in sim["bullet"]
+    ):
         # (0.3) PyBullet's own threshold, which every run before the key existed used
         d = {**d, "sim": {**sim, "bullet": {**sim["bullet"], "solver_residual_threshold": 1e-7}}}
     here = _builtin_path(d.get("path"))
@@ -566,8 +641,9 @@ def _build(cls: type, data: Any, prefix: str, warn: bool = True) -> Any:
         data = _moved_tables(dict(data), warn)
         kwargs["path"] = data.pop("path")
         if "extensions" in data:
-            raise TaskError("extensions: unknown key; a registered learner's or search's settings are its own "
-                            "[name] table")
+            raise TaskError(
+                "extensions: unknown key; a registered learner's or search's settings are its own [name] table"
+            )
         search = data.get("search")
         ext = _extension_tables(data, data.get("policy"), search.get("algorithm") if isinstance(search, dict) else None)
         data = {k: v for k, v in data.items() if k not in dict(ext)}
@@ -581,8 +657,11 @@ def _build(cls: type, data: Any, prefix: str, warn: bool = True) -> Any:
     if unknown:
         name = unknown[0] if unknown[0].isprintable() else repr(unknown[0])  # a quoted key may hold a newline
         key = f"{prefix}.{name}" if prefix else name
-        plugin = (f"; or the [{name}] table of a registered learner or search, and none is named {name!r}"
-                  if cls is TaskSpec and isinstance(data[unknown[0]], dict) else "")
+        plugin = (
+            f"; or the [{name}] table of a registered learner or search, and none is named {name!r}"
+            if cls is TaskSpec and isinstance(data[unknown[0]], dict)
+            else ""
+        )
         raise TaskError(f"{key}: unknown key; accepted keys are {', '.join(sorted(names))}{plugin}")
     for name, value in data.items():
         key = f"{prefix}.{name}" if prefix else name
@@ -604,8 +683,10 @@ _OWN_SUITE_BEFORE = {"env": "", "task": "", "grasp_rpy": [0.0, 0.0, 0.0], "gripp
 def _own_suite_table(table: dict) -> dict:
     """A no-suite ``[suite]`` table without the keys a config.json of before the suite seam gave it."""
     old = {k: v for k, v in table.items() if k != "name"}
-    if all(k in _OWN_SUITE_BEFORE and v == _OWN_SUITE_BEFORE[k] for k, v in
-           ((k, list(v) if isinstance(v, tuple) else v) for k, v in old.items())):
+    if all(
+        k in _OWN_SUITE_BEFORE and v == _OWN_SUITE_BEFORE[k]
+        for k, v in ((k, list(v) if isinstance(v, tuple) else v) for k, v in old.items())
+    ):
         return {k: v for k, v in table.items() if k == "name"}
     return table
 
@@ -624,9 +705,14 @@ def _build_suite(data: Any) -> SuiteSpec:
     if cls is None:
         if rest:
             key = sorted(rest)[0]
-            raise TaskError(f"suite.{key if key.isprintable() else repr(key)}: unknown key; "
-                            + (f"suite {name!r} has no settings (accepted: name)" if name
-                               else "a task of no suite has none but name (accepted: name)"))
+            raise TaskError(
+                f"suite.{key if key.isprintable() else repr(key)}: unknown key; "
+                + (
+                    f"suite {name!r} has no settings (accepted: name)"
+                    if name
+                    else "a task of no suite has none but name (accepted: name)"
+                )
+            )
         return SuiteSpec(name)
     return SuiteSpec(name, _build(cls, rest, "suite"))
 
@@ -704,8 +790,10 @@ def with_robot_defaults(spec: TaskSpec) -> TaskSpec:
     vel = r.velocity_limits or tuple(float(j.velocity) for j in joints)
     acc = r.acceleration_limits or (DEFAULT_ACCELERATION,) * len(joints)
     effort = r.effort_limits or tuple(float(j.effort) for j in joints)
-    return dataclasses.replace(spec, robot=dataclasses.replace(r, home=home, velocity_limits=vel,
-                                                                 acceleration_limits=acc, effort_limits=effort))
+    return dataclasses.replace(
+        spec,
+        robot=dataclasses.replace(r, home=home, velocity_limits=vel, acceleration_limits=acc, effort_limits=effort),
+    )
 
 
 def task_from_mapping(d: Mapping[str, Any], overrides: Mapping[str, Any] | Sequence[str] = ()) -> TaskSpec:
@@ -713,6 +801,7 @@ def task_from_mapping(d: Mapping[str, Any], overrides: Mapping[str, Any] | Seque
     ``overrides`` (as in ``load_task``) set in it. Its relative paths are relative to ``d["path"]``'s
     directory when it has one (a ``to_dict()``), else to the working directory; its name defaults
     to ``"task"``."""
+
     def plain(v):  # a to_dict()'s tuples and nested mappings as TOML gives them: lists and dicts
         if isinstance(v, Mapping):
             return {k: plain(x) for k, x in v.items()}
@@ -744,8 +833,6 @@ def task_from_dict(d: dict[str, Any], overrides: Mapping[str, Any] | Sequence[st
         return with_robot_defaults(spec)
 
 
-
-
 def with_engine(spec: TaskSpec, engine: str | None) -> TaskSpec:
     """``spec`` simulated by ``engine`` (``--engine``, a gymnasium kwarg) instead of its ``[sim]
     engine``; ``None`` leaves it. A different engine is a different configuration (the run
@@ -762,8 +849,10 @@ def validate_horizon(spec: TaskSpec) -> None:
     """The horizon is a whole number of control steps, at least one (every suite's check)."""
     steps = spec.horizon / spec.control_dt
     if not math.isfinite(steps) or round(steps) < 1:
-        raise TaskError(f"horizon: got {spec.horizon!r}; expected a finite number of control steps, at least one "
-                        f"(control_dt = {spec.control_dt!r} s)")
+        raise TaskError(
+            f"horizon: got {spec.horizon!r}; expected a finite number of control steps, at least one "
+            f"(control_dt = {spec.control_dt!r} s)"
+        )
 
 
 def validate_task(spec: TaskSpec) -> None:
@@ -772,15 +861,21 @@ def validate_task(spec: TaskSpec) -> None:
     files exist, joints and links exist, limits hold."""
     load_plugins()
     if spec.policy not in POLICIES:
-        raise TaskError(f"policy: got {spec.policy!r}; expected one of {', '.join(map(repr, POLICIES))} (or a "
-                        "learner added with planboot.register_learner)")
+        raise TaskError(
+            f"policy: got {spec.policy!r}; expected one of {', '.join(map(repr, POLICIES))} (or a "
+            "learner added with planboot.register_learner)"
+        )
     algorithm = spec.search.algorithm
     if algorithm and not POLICIES[spec.policy].searches:
-        raise TaskError(f"search.algorithm: got {algorithm!r}; policy {spec.policy!r} has its own search "
-                        f"({POLICIES[spec.policy].search}), expected none (\"\")")
+        raise TaskError(
+            f"search.algorithm: got {algorithm!r}; policy {spec.policy!r} has its own search "
+            f'({POLICIES[spec.policy].search}), expected none ("")'
+        )
     if algorithm and algorithm not in SEARCHES:
-        raise TaskError(f"search.algorithm: got {algorithm!r}; expected one of {', '.join(map(repr, SEARCHES))} "
-                        "(or a search added with planboot.register_search)")
+        raise TaskError(
+            f"search.algorithm: got {algorithm!r}; expected one of {', '.join(map(repr, SEARCHES))} "
+            "(or a search added with planboot.register_search)"
+        )
     spec.mlp.check("mlp")
     spec.pi2cma.check("pi2cma")
     spec.safety.check("safety")
@@ -818,8 +913,10 @@ def check_assets(spec: TaskSpec) -> None:
     robot = parsed["robot.urdf"]
     if spec.robot.tool:
         if spec.robot.tool_parent not in robot.links:
-            raise TaskError(f"robot.tool_parent: got {spec.robot.tool_parent!r}; expected a link of "
-                            f"{spec.robot.urdf}: {', '.join(robot.links)}")
+            raise TaskError(
+                f"robot.tool_parent: got {spec.robot.tool_parent!r}; expected a link of "
+                f"{spec.robot.urdf}: {', '.join(robot.links)}"
+            )
         try:
             robot = parse_urdf(spec.robot_urdf())
         except UrdfError as e:
@@ -867,8 +964,10 @@ def parse_override(text: str) -> tuple[str, Any]:
     # one TOML value, or else the text itself ("1\nname = x" is not one value but two keys)
     value = parsed["v"] if set(parsed) == {"v"} else raw.strip()
     if isinstance(value, dict):
-        raise TaskError(f"--set: got {text!r}; expected a value, not a table (set its keys one at a time, "
-                        f"{'.'.join(parts)}.KEY=VALUE)")
+        raise TaskError(
+            f"--set: got {text!r}; expected a value, not a table (set its keys one at a time, "
+            f"{'.'.join(parts)}.KEY=VALUE)"
+        )
     return ".".join(parts), value
 
 
@@ -886,10 +985,12 @@ def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any] | Sequenc
         cls: Any = TaskSpec
         for depth, part in enumerate(parts):
             hint = get_type_hints(cls).get(part) if cls is not None else None
-            where = ".".join(parts[:depth + 1])
+            where = ".".join(parts[: depth + 1])
             if get_origin(hint) is tuple and dataclasses.is_dataclass(get_args(hint)[0]):
-                raise TaskError(f"--set: got {text!r}; {where} is an array of tables ([[{where}]]), which --set "
-                                "cannot change (edit the task file)")
+                raise TaskError(
+                    f"--set: got {text!r}; {where} is an array of tables ([[{where}]]), which --set "
+                    "cannot change (edit the task file)"
+                )
             if hint is not None and not dataclasses.is_dataclass(hint) and depth < len(parts) - 1:
                 raise TaskError(f"--set: got {text!r}; {where} is a value, not a table (expected {where}=VALUE)")
             cls = hint if dataclasses.is_dataclass(hint) else None  # unknown keys: _build names them

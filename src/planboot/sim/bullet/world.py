@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet_data
 
-from planboot._bullet import BulletClient, joint_index_map, load_urdf, pybullet as p, rpy_to_quat
+from planboot._bullet import BulletClient, joint_index_map, load_urdf, rpy_to_quat
+from planboot._bullet import pybullet as p
 from planboot._bullet.objects import load_fixtures, load_object
 from planboot.kinematics.urdf import parse_urdf
 from planboot.tasks.spec import TaskSpec
@@ -52,14 +53,23 @@ class BulletEngine(BulletClient):
         p.resetSimulation(physicsClientId=c)
         p.setGravity(0, 0, -9.81, physicsClientId=c)
         p.setTimeStep(1.0 / task.sim.physics_hz, physicsClientId=c)
-        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, erp=task.sim.bullet.joint_erp,
-                                   solverResidualThreshold=task.sim.bullet.solver_residual_threshold,
-                                   physicsClientId=c)
+        p.setPhysicsEngineParameter(
+            deterministicOverlappingPairs=1,
+            erp=task.sim.bullet.joint_erp,
+            solverResidualThreshold=task.sim.bullet.solver_residual_threshold,
+            physicsClientId=c,
+        )
         self.floor = load_urdf(pybullet_data.getDataPath() + "/plane.urdf", key="plane.urdf", physicsClientId=c)
         r = task.robot
         robot_urdf = task.robot_urdf()
-        self.robot = load_urdf(robot_urdf, list(r.base_position), list(rpy_to_quat(r.base_rpy)),
-                               key="robot.urdf", useFixedBase=True, physicsClientId=c)
+        self.robot = load_urdf(
+            robot_urdf,
+            list(r.base_position),
+            list(rpy_to_quat(r.base_rpy)),
+            key="robot.urdf",
+            useFixedBase=True,
+            physicsClientId=c,
+        )
         self.fixtures = load_fixtures(c, task)
         self.object, self.obj = load_object(c, task, simulate=True)
         rj, rl = joint_index_map(c, self.robot)
@@ -77,8 +87,7 @@ class BulletEngine(BulletClient):
         self.held_joints = [
             j
             for j in range(p.getNumJoints(self.robot, physicsClientId=c))
-            if j not in self.arm_joints
-            and p.getJointInfo(self.robot, j, physicsClientId=c)[2] != p.JOINT_FIXED
+            if j not in self.arm_joints and p.getJointInfo(self.robot, j, physicsClientId=c)[2] != p.JOINT_FIXED
         ]
         o = task.object
         if not o.free:
@@ -90,8 +99,12 @@ class BulletEngine(BulletClient):
             p.changeDynamics(self.object, self.obj.joint, jointDamping=joint.damping, physicsClientId=c)
             for j in range(p.getNumJoints(self.object, physicsClientId=c)):
                 p.setJointMotorControl2(
-                    self.object, j, p.VELOCITY_CONTROL, targetVelocity=0.0,
-                    force=joint.friction if j == self.obj.joint else 0.0, physicsClientId=c,
+                    self.object,
+                    j,
+                    p.VELOCITY_CONTROL,
+                    targetVelocity=0.0,
+                    force=joint.friction if j == self.obj.joint else 0.0,
+                    physicsClientId=c,
                 )
                 p.changeDynamics(self.object, j, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
         else:
@@ -116,17 +129,25 @@ class BulletEngine(BulletClient):
             p.resetJointState(self.robot, j, float(q), 0.0, physicsClientId=c)
         self.obj.set(q_object)
         for j in self.held_joints:
-            p.setJointMotorControl2(self.robot, j, p.POSITION_CONTROL,
-                                    targetPosition=p.getJointState(self.robot, j, physicsClientId=c)[0],
-                                    physicsClientId=c)
+            p.setJointMotorControl2(
+                self.robot,
+                j,
+                p.POSITION_CONTROL,
+                targetPosition=p.getJointState(self.robot, j, physicsClientId=c)[0],
+                physicsClientId=c,
+            )
         self.command_velocity(np.zeros(len(self.arm_joints)))
 
     def command_velocity(self, qd: np.ndarray) -> None:
         """Joint-velocity command for the arm, tracked by PyBullet's velocity motors, each applying at
         most its joint's ``robot.effort_limits`` torque."""
         p.setJointMotorControlArray(
-            self.robot, self.arm_joints, p.VELOCITY_CONTROL,
-            targetVelocities=qd.tolist(), forces=self._effort, physicsClientId=self.client,
+            self.robot,
+            self.arm_joints,
+            p.VELOCITY_CONTROL,
+            targetVelocities=qd.tolist(),
+            forces=self._effort,
+            physicsClientId=self.client,
         )
 
     def step(self, n: int = 1) -> None:
@@ -183,16 +204,21 @@ class BulletEngine(BulletClient):
         return p.getContactPoints(self.robot, self.object, physicsClientId=self.client)
 
     # ------------------------------------------------------------------ images
-    def camera_image(self, width: int = 480, height: int = 360, target=None, distance: float = 1.6,
-                     yaw: float = 50.0, pitch: float = -30.0) -> np.ndarray:
+    def camera_image(
+        self,
+        width: int = 480,
+        height: int = 360,
+        target=None,
+        distance: float = 1.6,
+        yaw: float = 50.0,
+        pitch: float = -30.0,
+    ) -> np.ndarray:
         """An RGB image (H, W, 3) from TinyRenderer (works headless)."""
         target = list(self.task.object.base_position) if target is None else list(target)
         target[2] = max(target[2], 0.3)
-        view = p.computeViewMatrixFromYawPitchRoll(target, distance, yaw, pitch, 0, 2,
-                                                   physicsClientId=self.client)
+        view = p.computeViewMatrixFromYawPitchRoll(target, distance, yaw, pitch, 0, 2, physicsClientId=self.client)
         proj = p.computeProjectionMatrixFOV(60, width / height, 0.05, 10.0, physicsClientId=self.client)
-        img = p.getCameraImage(width, height, view, proj, renderer=p.ER_TINY_RENDERER,
-                               physicsClientId=self.client)
+        img = p.getCameraImage(width, height, view, proj, renderer=p.ER_TINY_RENDERER, physicsClientId=self.client)
         return np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))[:, :, :3]
 
 

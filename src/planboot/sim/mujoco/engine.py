@@ -45,8 +45,10 @@ class MujocoEngine:
 
     def __init__(self, task: TaskSpec, gui: bool = False):
         if gui:
-            raise MujocoUnavailable("the MuJoCo engine has no GUI here; run headless (gui=False) and use "
-                                    "camera_image or planboot's rendering")
+            raise MujocoUnavailable(
+                "the MuJoCo engine has no GUI here; run headless (gui=False) and use "
+                "camera_image or planboot's rendering"
+            )
         self.task = task
         self.scene = build_scene(task)
         m = self.model = self.scene.model
@@ -73,8 +75,8 @@ class MujocoEngine:
             j = int(m.body_jntadr[body.id])
             self._obj_qadr = int(m.jnt_qposadr[j])
             self._obj_vadr = int(m.jnt_dofadr[j])
-            self._pos = d.qpos[self._obj_qadr:self._obj_qadr + 3]  # views: the body frame's position
-            self._quat = d.qpos[self._obj_qadr + 3:self._obj_qadr + 7]
+            self._pos = d.qpos[self._obj_qadr : self._obj_qadr + 3]  # views: the body frame's position
+            self._quat = d.qpos[self._obj_qadr + 3 : self._obj_qadr + 7]
             ipos = np.asarray(m.body_ipos[body.id], dtype=float)
             self._ipos = ipos if np.any(ipos) else None  # the centre of mass in the body frame
             rest_quat = quat_wxyz(o.base_rpy)
@@ -184,7 +186,7 @@ class MujocoEngine:
         """q̇_O (not part of the protocol)."""
         if not self._free:
             return float(self.data.qvel[self._obj_vadr])
-        return float(self.data.qvel[self._obj_vadr:self._obj_vadr + 3] @ self.axis)
+        return float(self.data.qvel[self._obj_vadr : self._obj_vadr + 3] @ self.axis)
 
     def object_left_rest(self) -> bool | None:
         if not self._free:
@@ -220,8 +222,15 @@ class MujocoEngine:
         return free_body_escape(self._last, self._rest_t, self.radius)
 
     # ------------------------------------------------------------------ images
-    def camera_image(self, width: int = 480, height: int = 360, target=None, distance: float = 1.6,
-                     yaw: float = 50.0, pitch: float = -30.0) -> np.ndarray:
+    def camera_image(
+        self,
+        width: int = 480,
+        height: int = 360,
+        target=None,
+        distance: float = 1.6,
+        yaw: float = 50.0,
+        pitch: float = -30.0,
+    ) -> np.ndarray:
         """An RGB image (height, width, 3) uint8 from MuJoCo's renderer, headless (OSMesa or EGL),
         seen as PyBullet's ``computeViewMatrixFromYawPitchRoll(target, distance, yaw, pitch)`` sees
         the scene (MuJoCo's azimuth is PyBullet's yaw + 90°), with PyBullet's 60° field of view."""

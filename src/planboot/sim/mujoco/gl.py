@@ -19,8 +19,10 @@ from collections.abc import Iterator
 
 from planboot.errors import PlanbootError
 
-INSTALL_HINT = ("install OSMesa (Debian/Ubuntu: apt-get install libosmesa6) and run with "
-                "MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa (planboot chooses it when MUJOCO_GL is unset)")
+INSTALL_HINT = (
+    "install OSMesa (Debian/Ubuntu: apt-get install libosmesa6) and run with "
+    "MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa (planboot chooses it when MUJOCO_GL is unset)"
+)
 DISABLED = ("disable", "disabled", "off", "false", "0")  # MUJOCO_GL values that turn rendering off
 
 
@@ -74,9 +76,11 @@ def gl_environment(gl: str) -> Iterator[None]:
 def render_hint() -> str:
     """What to do when MuJoCo cannot render."""
     if IMPORTED_FIRST:
-        return ("mujoco was imported before planboot.sim.mujoco with MUJOCO_GL unset, so it chose a "
-                "windowed back end: set MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa, or import "
-                "planboot.sim.mujoco first; " + INSTALL_HINT)
+        return (
+            "mujoco was imported before planboot.sim.mujoco with MUJOCO_GL unset, so it chose a "
+            "windowed back end: set MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa, or import "
+            "planboot.sim.mujoco first; " + INSTALL_HINT
+        )
     return INSTALL_HINT
 
 
@@ -95,12 +99,16 @@ def import_mujoco():
             import mujoco  # optional: the mujoco extra; imported here so that the back end is chosen first
     except ImportError as e:
         if getattr(e, "name", None) == "mujoco":
-            raise MujocoUnavailable('the MuJoCo engine needs the mujoco package: pip install "planboot[mujoco]"') from None
-        raise MujocoUnavailable(f"import mujoco failed with MUJOCO_GL={gl!r} "
-                                f"({type(e).__name__}: {e}); {INSTALL_HINT}") from None
+            raise MujocoUnavailable(
+                'the MuJoCo engine needs the mujoco package: pip install "planboot[mujoco]"'
+            ) from None
+        raise MujocoUnavailable(
+            f"import mujoco failed with MUJOCO_GL={gl!r} ({type(e).__name__}: {e}); {INSTALL_HINT}"
+        ) from None
     except (AttributeError, RuntimeError, OSError) as e:  # PyOpenGL without its library, a bad MUJOCO_GL
-        raise MujocoUnavailable(f"import mujoco failed with MUJOCO_GL={gl!r} "
-                                f"({type(e).__name__}: {e}); {INSTALL_HINT}") from None
+        raise MujocoUnavailable(
+            f"import mujoco failed with MUJOCO_GL={gl!r} ({type(e).__name__}: {e}); {INSTALL_HINT}"
+        ) from None
     BACKEND, CHOSE_DISABLE = gl, gl == "disable" and not os.environ.get("MUJOCO_GL")
     return mujoco
 

@@ -23,8 +23,7 @@ def breakdown(engine, run, every: int = 7) -> dict:
     charges a preemption to whichever stage it falls in.
     """
     m, d = engine.model, engine.data
-    counts = {"solver_iterations": 0, "line_search_evaluations": 0, "constraint_rows": 0, "islands": 0,
-              "contacts": 0}
+    counts = {"solver_iterations": 0, "line_search_evaluations": 0, "constraint_rows": 0, "islands": 0, "contacts": 0}
     pairs: dict[str, int] = {}
     states = []
     steps = 0
@@ -35,8 +34,9 @@ def breakdown(engine, run, every: int = 7) -> dict:
         nonlocal steps
         for _ in range(n):
             if steps % every == 0:
-                states.append((d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy(), d.qacc_warmstart.copy(),
-                               d.time))
+                states.append(
+                    (d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy(), d.qacc_warmstart.copy(), d.time)
+                )
             step(1)
             steps += 1
             for island in range(max(int(d.nisland), 1)):
@@ -46,7 +46,7 @@ def breakdown(engine, run, every: int = 7) -> dict:
             counts["constraint_rows"] += int(d.nefc)
             counts["islands"] += int(d.nisland)
             counts["contacts"] += int(d.ncon)
-            for c in d.contact[:d.ncon] if d.ncon else ():
+            for c in d.contact[: d.ncon] if d.ncon else ():
                 key = f"{m.geom(int(c.geom1)).name} ~ {m.geom(int(c.geom2)).name}"
                 pairs[key] = pairs.get(key, 0) + 1
 
@@ -56,18 +56,29 @@ def breakdown(engine, run, every: int = 7) -> dict:
     finally:
         engine.step = step
     skip = mujoco.mjtStage
-    calls = {"step": lambda: mujoco.mj_step(m, d), "forward": lambda: mujoco.mj_forward(m, d),
-             "skip_position": lambda: mujoco.mj_forwardSkip(m, d, skip.mjSTAGE_POS, 0),
-             "skip_velocity": lambda: mujoco.mj_forwardSkip(m, d, skip.mjSTAGE_VEL, 0),
-             "collision": lambda: mujoco.mj_collision(m, d), "solver": lambda: mujoco.mj_fwdConstraint(m, d),
-             "nothing": lambda: None}
+    calls = {
+        "step": lambda: mujoco.mj_step(m, d),
+        "forward": lambda: mujoco.mj_forward(m, d),
+        "skip_position": lambda: mujoco.mj_forwardSkip(m, d, skip.mjSTAGE_POS, 0),
+        "skip_velocity": lambda: mujoco.mj_forwardSkip(m, d, skip.mjSTAGE_VEL, 0),
+        "collision": lambda: mujoco.mj_collision(m, d),
+        "solver": lambda: mujoco.mj_fwdConstraint(m, d),
+        "nothing": lambda: None,
+    }
     cost = dict.fromkeys(calls, 0.0)
     clock = time.perf_counter
     for qpos, qvel, act, ctrl, warm, when in states:
         for key, fn in calls.items():
             best = math.inf
             for _ in range(5):
-                d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:], d.qacc_warmstart[:], d.time = qpos, qvel, act, ctrl, warm, when
+                d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:], d.qacc_warmstart[:], d.time = (
+                    qpos,
+                    qvel,
+                    act,
+                    ctrl,
+                    warm,
+                    when,
+                )
                 mujoco.mj_forward(m, d)
                 t0 = clock()
                 fn()
@@ -75,12 +86,18 @@ def breakdown(engine, run, every: int = 7) -> dict:
             cost[key] += best
     engine.reset()  # the replays left the last state anywhere
     us = {key: 1e6 * (v - cost["nothing"]) / max(len(states), 1) for key, v in cost.items()}
-    stages = {"position": us["forward"] - us["skip_position"], "of which collision": us["collision"],
-              "velocity": us["skip_position"] - us["skip_velocity"],
-              "actuation and acceleration": us["skip_velocity"] - us["solver"], "constraint solver": us["solver"],
-              "integration": us["step"] - us["forward"]}
+    stages = {
+        "position": us["forward"] - us["skip_position"],
+        "of which collision": us["collision"],
+        "velocity": us["skip_position"] - us["skip_velocity"],
+        "actuation and acceleration": us["skip_velocity"] - us["solver"],
+        "constraint solver": us["solver"],
+        "integration": us["step"] - us["forward"],
+    }
     n = max(steps, 1)
-    return {"us_per_step": {"mj_step": us["step"], **stages},
-            **{f"{key}_per_step": v / n for key, v in counts.items()},
-            "contacts_per_step_by_pair": {k: v / n for k, v in sorted(pairs.items(), key=lambda kv: -kv[1])},
-            "model": {"nv": int(m.nv), "nbody": int(m.nbody), "ngeom": int(m.ngeom), "explicit_pairs": int(m.npair)}}
+    return {
+        "us_per_step": {"mj_step": us["step"], **stages},
+        **{f"{key}_per_step": v / n for key, v in counts.items()},
+        "contacts_per_step_by_pair": {k: v / n for k, v in sorted(pairs.items(), key=lambda kv: -kv[1])},
+        "model": {"nv": int(m.nv), "nbody": int(m.nbody), "ngeom": int(m.ngeom), "explicit_pairs": int(m.npair)},
+    }

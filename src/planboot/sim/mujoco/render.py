@@ -19,7 +19,7 @@ from planboot.sim.mujoco.gl import MujocoUnavailable, import_mujoco, render_hint
 
 mujoco = import_mujoco()
 
-_OPEN: "weakref.WeakSet[Renderers]" = weakref.WeakSet()
+_OPEN: weakref.WeakSet[Renderers] = weakref.WeakSet()
 
 
 @atexit.register
@@ -35,13 +35,11 @@ class Renderers:
         self.model = model
         self._by_size: dict[tuple[int, int], object] = {}
 
-    def image(self, data, width: int, height: int, target, distance: float, yaw: float,
-              pitch: float) -> np.ndarray:
+    def image(self, data, width: int, height: int, target, distance: float, yaw: float, pitch: float) -> np.ndarray:
         """An RGB image (height, width, 3) uint8 of ``data``; :class:`MujocoUnavailable` (one line
         naming the fix) when MuJoCo cannot render here."""
         if gl.rendering_disabled() or not hasattr(mujoco, "GLContext"):
-            why = "no OSMesa or EGL library was found" if gl.CHOSE_DISABLE else \
-                f"MUJOCO_GL={gl.BACKEND!r} disables it"
+            why = "no OSMesa or EGL library was found" if gl.CHOSE_DISABLE else f"MUJOCO_GL={gl.BACKEND!r} disables it"
             raise MujocoUnavailable(f"MuJoCo cannot render: {why}; {render_hint()}")
         key = (int(width), int(height))
         renderer = self._by_size.get(key)

@@ -104,10 +104,12 @@ class Contact:
 def combine(a: Contact, b: Contact) -> Contact:
     """Bullet's combination of two colliders' parameters (``btManifoldResult::calculateCombined*``)."""
     clamp = lambda v: min(max(v, -10.0), 10.0)  # noqa: E731 - Bullet's MAX_FRICTION
-    return Contact(lateral=clamp(a.lateral * b.lateral),
-                   rolling=clamp(a.rolling * b.lateral + b.rolling * a.lateral),
-                   spinning=clamp(a.spinning * b.lateral + b.spinning * a.lateral),
-                   restitution=a.restitution * b.restitution)
+    return Contact(
+        lateral=clamp(a.lateral * b.lateral),
+        rolling=clamp(a.rolling * b.lateral + b.rolling * a.lateral),
+        spinning=clamp(a.spinning * b.lateral + b.spinning * a.lateral),
+        restitution=a.restitution * b.restitution,
+    )
 
 
 def _condim(c: Contact) -> int:
@@ -130,7 +132,7 @@ def rebound(dampratio: float, timeconst: float, timestep: float) -> float:
           <geom name="ball" type="sphere" size="0.045" mass="0.17" contype="0" conaffinity="0"/></body>
       </worldbody>
       <contact><pair geom1="ball" geom2="wall" condim="1" solref="{timeconst!r} {dampratio!r}"
-        solimp="{' '.join(map(repr, CONTACT_SOLIMP))}"/></contact></mujoco>"""
+        solimp="{" ".join(map(repr, CONTACT_SOLIMP))}"/></contact></mujoco>"""
     m = mujoco.MjModel.from_xml_string(xml)
     d = mujoco.MjData(m)
     d.qvel[2] = -IMPACT_SPEED
@@ -192,9 +194,13 @@ def read_urdf(path: Path) -> tuple[ET.Element, UrdfInfo]:
         name = link.get("name")
         c = link.find("contact")
         if c is not None:
-            get = lambda tag, d: _float(c.find(tag), default=d) if c.find(tag) is not None else d  # noqa: E731
-            info.contact[name] = Contact(get("lateral_friction", BULLET_FRICTION), get("rolling_friction", 0.0),
-                                         get("spinning_friction", 0.0), get("restitution", 0.0))
+            get = lambda tag, d, c=c: _float(c.find(tag), default=d) if c.find(tag) is not None else d  # noqa: E731
+            info.contact[name] = Contact(
+                get("lateral_friction", BULLET_FRICTION),
+                get("rolling_friction", 0.0),
+                get("spinning_friction", 0.0),
+                get("restitution", 0.0),
+            )
         # a collision element takes the colour of the visual at its place when the link has as many
         # of each (boxes drawn as they collide), else the first visual's
         visuals = link.findall("visual")
@@ -204,7 +210,11 @@ def read_urdf(path: Path) -> tuple[ET.Element, UrdfInfo]:
             rgba = None
             if mat is not None:
                 col = mat.find("color")
-                rgba = tuple(float(v) for v in col.get("rgba").split()) if col is not None else colours.get(mat.get("name"))
+                rgba = (
+                    tuple(float(v) for v in col.get("rgba").split())
+                    if col is not None
+                    else colours.get(mat.get("name"))
+                )
             rgbas.append(rgba if rgba is not None and len(rgba) == 4 else None)
         n = len(link.findall("collision"))
         if rgbas and any(r is not None for r in rgbas):
@@ -220,8 +230,15 @@ def urdf_spec(path: Path) -> tuple[mujoco.MjSpec, UrdfInfo]:
     for el in root.findall("mujoco"):
         root.remove(el)
     mj = ET.SubElement(root, "mujoco")
-    ET.SubElement(mj, "compiler", strippath="false", discardvisual="true", fusestatic="false",
-                  inertiafromgeom="false", balanceinertia="true")
+    ET.SubElement(
+        mj,
+        "compiler",
+        strippath="false",
+        discardvisual="true",
+        fusestatic="false",
+        inertiafromgeom="false",
+        balanceinertia="true",
+    )
     try:
         spec = mujoco.MjSpec.from_string(ET.tostring(root, encoding="unicode"))
     except ValueError as e:
@@ -252,15 +269,17 @@ def fit_primitives(path: Path) -> dict[str, tuple]:
     spec, _ = urdf_spec(path)
     model = spec.compile()
     out = {}
-    turn = {0: np.array([math.sqrt(0.5), 0.0, math.sqrt(0.5), 0.0]),  # z onto x (about y)
-            1: np.array([math.sqrt(0.5), -math.sqrt(0.5), 0.0, 0.0]),  # z onto y (about x)
-            2: np.array([1.0, 0.0, 0.0, 0.0])}
+    turn = {
+        0: np.array([math.sqrt(0.5), 0.0, math.sqrt(0.5), 0.0]),  # z onto x (about y)
+        1: np.array([math.sqrt(0.5), -math.sqrt(0.5), 0.0, 0.0]),  # z onto y (about x)
+        2: np.array([1.0, 0.0, 0.0, 0.0]),
+    }
     for g in range(model.ngeom):
         if model.geom_type[g] != mujoco.mjtGeom.mjGEOM_MESH:
             continue
         mesh = model.geom_dataid[g]
         start = model.mesh_vertadr[mesh]
-        v = model.mesh_vert[start:start + model.mesh_vertnum[mesh]]
+        v = model.mesh_vert[start : start + model.mesh_vertnum[mesh]]
         lo, hi = v.min(axis=0), v.max(axis=0)
         centre, half = (lo + hi) / 2, (hi - lo) / 2
         order = np.argsort(half)  # shortest, middle, longest
@@ -306,13 +325,22 @@ def _attach(spec: mujoco.MjSpec, path: Path, prefix: str, position, rpy, *, free
     static_links = set()
     if not free:
         urdf = parse_urdf(path)
-        static_links = {link for link in urdf.links
-                        if all(urdf.joints[j].type == "fixed" for j in urdf.chain_joints(link, movable_only=False))}
+        static_links = {
+            link
+            for link in urdf.links
+            if all(urdf.joints[j].type == "fixed" for j in urdf.chain_joints(link, movable_only=False))
+        }
     if free:
         body.add_freejoint()
     attached = frame.attach_body(body, prefix, "")
-    return Part(prefix, info, list(geom_link), geom_link, attached.name,
-                {g for g, link in geom_link.items() if link in static_links})
+    return Part(
+        prefix,
+        info,
+        list(geom_link),
+        geom_link,
+        attached.name,
+        {g for g, link in geom_link.items() if link in static_links},
+    )
 
 
 @dataclass
@@ -362,16 +390,36 @@ def build_scene(task) -> Scene:
     floor_contact = next(iter(plane_info.contact.values()), Contact())
     # rendered as PyBullet's: a checkered floor (1 m squares) under a light sky; the plane collides
     # everywhere, its size is only what is drawn
-    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
-                     rgb1=[0.95, 0.95, 0.97], rgb2=[0.75, 0.8, 0.9], width=64, height=64)
-    spec.add_texture(name="checker", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-                     rgb1=[0.94, 0.94, 0.94], rgb2=[0.63, 0.73, 0.89], width=512, height=512)
+    spec.add_texture(
+        name="sky",
+        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+        rgb1=[0.95, 0.95, 0.97],
+        rgb2=[0.75, 0.8, 0.9],
+        width=64,
+        height=64,
+    )
+    spec.add_texture(
+        name="checker",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        rgb1=[0.94, 0.94, 0.94],
+        rgb2=[0.63, 0.73, 0.89],
+        width=512,
+        height=512,
+    )
     floor_material = spec.add_material(name="floor", texrepeat=[0.5, 0.5], texuniform=True)
     textures = list(floor_material.textures)  # a copy: assigned back whole
     textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "checker"
     floor_material.textures = textures
-    floor = spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[30, 30, 0.05],
-                                    material="floor", contype=STATIC, conaffinity=0)
+    floor = spec.worldbody.add_geom(
+        name="floor",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[30, 30, 0.05],
+        material="floor",
+        contype=STATIC,
+        conaffinity=0,
+    )
     floor.friction = [floor_contact.lateral, max(floor_contact.spinning, 0.0), max(floor_contact.rolling, 0.0)]
     statics = [("floor", floor_contact)]  # (geom, its contact parameters): all welded to the world
 
@@ -388,13 +436,22 @@ def build_scene(task) -> Scene:
         g.contype, g.conaffinity = ROBOT, STATIC
         c = robot.info.contact.get(robot.geom_link[name], Contact())
         g.friction = [c.lateral, c.spinning, c.rolling]
-        fit = primitives.get(name[len(robot.prefix):])
+        fit = primitives.get(name[len(robot.prefix) :])
         if fit is not None:
             # the mesh stays, to be rendered (no contact); the primitive collides instead (not rendered)
             kind, size, pos, quat = fit
-            prim = g.parent.add_geom(name=name + "/primitive", type=kind, size=size, pos=pos, quat=quat,
-                                     contype=ROBOT, conaffinity=STATIC, group=3, friction=g.friction,
-                                     rgba=g.rgba)
+            prim = g.parent.add_geom(
+                name=name + "/primitive",
+                type=kind,
+                size=size,
+                pos=pos,
+                quat=quat,
+                contype=ROBOT,
+                conaffinity=STATIC,
+                group=3,
+                friction=g.friction,
+                rgba=g.rgba,
+            )
             robot.geoms[robot.geoms.index(name)] = prim.name
             robot.geom_link[prim.name] = robot.geom_link[name]
             if name in robot.static:
@@ -419,8 +476,10 @@ def build_scene(task) -> Scene:
     robot_contact = robot_contacts.pop() if len(robot_contacts) == 1 else None  # one for every link
     partners = [(name, c, True) for name, c in statics]
     if robot_contact is None:
-        partners += [(name, robot.info.contact.get(robot.geom_link[name], Contact()), name in robot.static)
-                     for name in robot.geoms]
+        partners += [
+            (name, robot.info.contact.get(robot.geom_link[name], Contact()), name in robot.static)
+            for name in robot.geoms
+        ]
     dampratio = lambda e: restitution_dampratio(e, mjs.contact_timeconst, spec.option.timestep)  # noqa: E731
     n_pairs = 0
     for name in obj.geoms:
@@ -441,9 +500,14 @@ def build_scene(task) -> Scene:
             if other_static and name in obj.static:
                 continue  # both welded to the world (the cabinet on the floor): MuJoCo's own rule
             c = combine(a, b)
-            spec.add_pair(name=f"{name}~{other}", geomname1=name, geomname2=other, condim=_condim(c),
-                          friction=[c.lateral, c.lateral, c.spinning, c.rolling, c.rolling],
-                          solref=[mjs.contact_timeconst, dampratio(c.restitution)])
+            spec.add_pair(
+                name=f"{name}~{other}",
+                geomname1=name,
+                geomname2=other,
+                condim=_condim(c),
+                friction=[c.lateral, c.lateral, c.spinning, c.rolling, c.rolling],
+                solref=[mjs.contact_timeconst, dampratio(c.restitution)],
+            )
             n_pairs += 1
 
     # the arm's velocity motors: constraints, as PyBullet's (see motor_joints); holds on other joints
@@ -452,8 +516,12 @@ def build_scene(task) -> Scene:
     for name, e in zip(arm, effort):
         drv = spec.worldbody.add_body(name=f"motor/{name}", mass=1.0, inertia=[1.0, 1.0, 1.0], explicitinertial=True)
         drv.add_joint(name=f"motor/{name}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], armature=MOTOR_ARMATURE)
-        t = spec.add_tendon(name=f"motor/{name}", frictionloss=float(e), solref_friction=[timeconst, 1.0],
-                            solimp_friction=[mjs.motor_impedance, mjs.motor_impedance, 0.001, 0.5, 2.0])
+        t = spec.add_tendon(
+            name=f"motor/{name}",
+            frictionloss=float(e),
+            solref_friction=[timeconst, 1.0],
+            solimp_friction=[mjs.motor_impedance, mjs.motor_impedance, 0.001, 0.5, 2.0],
+        )
         t.wrap_joint("robot/" + name, 1.0)
         t.wrap_joint(f"motor/{name}", -1.0)
     for name in held:
@@ -481,5 +549,12 @@ def build_scene(task) -> Scene:
     if model.nv > n_drv:
         driver_diag = MOTOR_ARMATURE + 1.0  # armature + the driver body's unit inertia about its axis
         model.stat.meaninertia = (model.stat.meaninertia * model.nv - n_drv * driver_diag) / (model.nv - n_drv)
-    return Scene(model, ["robot/" + j for j in arm], [f"motor/{j}" for j in arm], ["robot/" + j for j in held],
-                 None if o.free else "object/" + o.joint, obj.root_body, n_pairs)
+    return Scene(
+        model,
+        ["robot/" + j for j in arm],
+        [f"motor/{j}" for j in arm],
+        ["robot/" + j for j in held],
+        None if o.free else "object/" + o.joint,
+        obj.root_body,
+        n_pairs,
+    )
