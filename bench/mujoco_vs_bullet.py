@@ -20,7 +20,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--quick", action="store_true", help="3 rollouts, 3 repeats")
     ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = ap.parse_args(argv)
-    from planboot.planning.robot_path import quiet_ompl
+    from planboot.planning.ompl_planner import quiet_ompl
 
     quiet_ompl()
     r = benchmarks.mujoco_vs_bullet(args.quick)

@@ -55,7 +55,7 @@ from planboot.tasks.spec import load_task as load_file
 # ``import planboot`` and ``load_task`` load no engine (tests/test_api.py checks it).
 if TYPE_CHECKING:
     from planboot.experiments.ppb import IterationResult
-    from planboot.planning.demos import Demo, DemoSet
+    from planboot.planning.demo import Demo, DemoSet
 
 
 # ---------------------------------------------------------------------------------------------- tasks
@@ -125,7 +125,7 @@ def plan_demos(
     Returns
     -------
     DemoSet
-        ``demos`` (each a :class:`~planboot.planning.demos.Demo`: ``t``, ``q``, ``qd``, its object
+        ``demos`` (each a :class:`~planboot.planning.demo.Demo`: ``t``, ``q``, ``qd``, its object
         path and a per-stage ``report``), ``obs``/``actions`` (the executed pairs) and a ``report``
         of what was kept and dropped.
 
@@ -225,7 +225,7 @@ def plan_demo(
     # heavy: pybullet, scipy (the planner)
     from planboot.experiments.ppb import collect_demos, horizon_line, longer_than_horizon
     from planboot.planning.demos import initial_mp_demo  # heavy: pybullet, scipy (the planner)
-    from planboot.planning.robot_path import quiet_ompl  # heavy: pybullet, scipy (the planner)
+    from planboot.planning.ompl_planner import quiet_ompl  # heavy: pybullet, scipy (the planner)
 
     if export is not None and Path(export).suffix not in (".csv", ".npz"):
         raise DemoFileError(f"--export: got {str(export)!r}; expected a file name ending in .csv or .npz")

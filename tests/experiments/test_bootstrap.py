@@ -10,7 +10,7 @@ import pytest
 from planboot.experiments.learners import DMPLearner, method_label
 from planboot.experiments.runner import SEED_STRIDE, demo_dir, make_experiment, run_experiment, task_for_seed
 from planboot.experiments.store import RunStore
-from planboot.planning.demos import DemoSet
+from planboot.planning.demo import DemoSet
 from planboot.sim.env import PlanbootEnv
 from planboot.tasks.spec import load_task
 

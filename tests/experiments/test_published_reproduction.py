@@ -26,9 +26,10 @@ from pathlib import Path
 
 import pytest
 
+from planboot.experiments.demo_prep import SEED_STRIDE
 from planboot.experiments.ppb import success_criterion
+from planboot.experiments.report import bootstrap_means
 from planboot.experiments.reproduce import PAPER_SEEDS, SUITE_TASKS, TASKS, results_table, summary_markdown
-from planboot.experiments.runner import SEED_STRIDE, bootstrap_means
 from planboot.experiments.stats import REFERENCE, THRESHOLD, bootstrap_settings, compare_inits, summarise
 from planboot.experiments.store import RunStore
 from planboot.registry import method_label, method_labels

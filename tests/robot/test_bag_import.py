@@ -509,7 +509,7 @@ def test_init_demo_bag_runs_the_recorded_arm_and_resumes(tmp_path, capsys):
     another configuration (the directory's files are hashed)."""
     import shutil
 
-    from planboot.planning.demos import DemoSet
+    from planboot.planning.demo import DemoSet
 
     arm = ("sensor_msgs/msg/JointState", joint_states(TIMES))
     bag = write_bag(tmp_path / "bag", "mcap", {"/joint_states": arm})

@@ -1,7 +1,7 @@
 """The demonstrations of a run directory: where each arm's live, which planning seed each run seed
 plans with, planning them (Algorithm 2) or reading recorded ones, and the lines that report them.
 
-A fitted arm's :class:`~planboot.planning.demos.DemoSet` is planned (or read) once and saved in the
+A fitted arm's :class:`~planboot.planning.demo.DemoSet` is planned (or read) once and saved in the
 run directory, so a resumed run fits the same demonstrations again.
 """
 
@@ -12,7 +12,7 @@ from pathlib import Path
 
 from planboot.experiments.ppb import collect_demos, horizon_line, recorded_demos
 from planboot.experiments.run_config import Experiment
-from planboot.planning.demos import DemoSet
+from planboot.planning.demo import DemoSet
 from planboot.registry import DEMO_SOURCE
 from planboot.robot.bags import import_line, read_demos
 from planboot.tasks.spec import TaskSpec

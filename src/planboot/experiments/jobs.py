@@ -18,7 +18,7 @@ from planboot.experiments.executors import Job
 from planboot.experiments.ppb import run_ppb
 from planboot.experiments.store import COLUMNS, RunStore, format_row
 from planboot.experiments.tracking import RunTracker
-from planboot.planning.demos import DemoSet
+from planboot.planning.demo import DemoSet
 from planboot.planning.ompl_planner import quiet_ompl
 from planboot.registry import DEMO_SOURCE, SB3_INITS, install_entries
 from planboot.robot.interface import RobotEnv

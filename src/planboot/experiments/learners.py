@@ -50,7 +50,7 @@ from planboot.sim.episode import EpisodicEnv, FaultPenalty, run_policy
 from planboot.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
-    from planboot.planning.demos import DemoSet
+    from planboot.planning.demo import DemoSet
 
 
 @runtime_checkable

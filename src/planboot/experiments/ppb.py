@@ -28,7 +28,8 @@ from planboot import suites
 from planboot.errors import ConfigError, PlanningError
 from planboot.experiments.learners import make_learner
 from planboot.experiments.rollouts import demo_transitions, idle_return, normalized_return, progress
-from planboot.planning.demos import DemoSet, initial_mp_demos
+from planboot.planning.demo import DemoSet
+from planboot.planning.demos import initial_mp_demos
 from planboot.registry import DEMO_SOURCE, FITTED, INITS
 from planboot.sim.env import PlanbootEnv
 from planboot.tasks.spec import TaskSpec

@@ -85,7 +85,7 @@ class StoredEpisode:
         (``Learner.evaluate``) from the task's start, exactly as the run evaluated it."""
         from planboot.experiments.learners import make_learner
         from planboot.experiments.rollouts import demo_transitions
-        from planboot.planning.demos import DemoSet
+        from planboot.planning.demo import DemoSet
 
         if self.demo:
             ds = DemoSet.load(self.demos_root)
@@ -118,7 +118,7 @@ def stored_episode(
     missing is a :class:`~planboot.errors.PlanbootError` of one line saying what the run holds."""
     from planboot.experiments.runner import demo_dir, overrides_suffix
     from planboot.experiments.store import RunStore
-    from planboot.planning.demos import DemoSet
+    from planboot.planning.demo import DemoSet
     from planboot.registry import SB3_INITS
     from planboot.tasks.spec import override_texts, task_from_dict, with_engine
 

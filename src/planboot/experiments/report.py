@@ -16,7 +16,7 @@ from planboot.experiments.run_config import Experiment
 from planboot.experiments.stats import estimate_text, summarise
 from planboot.experiments.store import RunStore
 from planboot.io import atomic_write_json
-from planboot.planning.demos import DemoSet
+from planboot.planning.demo import DemoSet
 from planboot.registry import method_label, method_labels
 from planboot.tasks.spec import TaskSpec
 

@@ -22,7 +22,7 @@ from planboot.sim.episode import EpisodicEnv, Trajectory, run_policy  # noqa: F4
 from planboot.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
-    from planboot.planning.demos import Demo
+    from planboot.planning.demo import Demo
 
 # The inits, which are fitted to demonstrations, and each one's random-number stream are in
 # planboot.registry. An arm fitted to recorded demonstrations ("demo", from --init demo:FILE) draws

@@ -48,7 +48,7 @@ from planboot.sim.episode import FaultPenalty, run_policy
 from planboot.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
-    from planboot.planning.demos import DemoSet
+    from planboot.planning.demo import DemoSet
 
 # RL Zoo (rl-baselines3-zoo hyperparams/*.yml, the MuJoCo entries): PPO normalises observations and
 # rewards (VecNormalize) on SB3's defaults; SAC starts learning after 10 000 random steps on SB3's

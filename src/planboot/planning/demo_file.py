@@ -39,7 +39,7 @@ import numpy as np
 
 from planboot.errors import PlanbootError
 from planboot.io import atomic_write_bytes, save_npz
-from planboot.planning.demos import Demo
+from planboot.planning.demo import Demo
 from planboot.planning.model import arm_joints
 
 
@@ -48,7 +48,7 @@ class DemoFileError(PlanbootError):
 
 
 def write_demo_file(path: str | Path, demos, joint_names: list[str] | None = None) -> Path:
-    """Write demos (``planning.demos.Demo``: t, q, qd, object_q) to ``path`` (.csv or .npz), atomically."""
+    """Write demos (``planning.demo.Demo``: t, q, qd, object_q) to ``path`` (.csv or .npz), atomically."""
     path = Path(path)
     if path.suffix not in (".csv", ".npz"):
         raise DemoFileError(f"--export: got {str(path)!r}; expected a file name ending in .csv or .npz")
@@ -165,7 +165,7 @@ def _is_float(v: str) -> bool:
 def read_demo_file(path: str | Path, task, *, joints=None):
     """The demonstrations in ``path`` for ``task``'s arm, validated (see the module docstring).
 
-    Returns a list of ``planning.demos.Demo``. Raises :class:`DemoFileError` (one line naming the
+    Returns a list of ``planning.demo.Demo``. Raises :class:`DemoFileError` (one line naming the
     file, where and what is wrong, and what is accepted) for a wrong joint count, non-monotonic time,
     NaN or infinite values, positions outside the joint limits, or a malformed file.
     """
@@ -203,7 +203,7 @@ def demos_from_arrays(
 
     Returns
     -------
-    list of ``planning.demos.Demo``, one per demo id. Raises :class:`DemoFileError` (one line: ``where``,
+    list of ``planning.demo.Demo``, one per demo id. Raises :class:`DemoFileError` (one line: ``where``,
     the row, the joint and the value, and what is accepted).
     """
     for k in ("t", "q"):

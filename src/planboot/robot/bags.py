@@ -373,7 +373,7 @@ def import_bag(
 
     Returns
     -------
-    ([``planning.demos.Demo``], report): the demonstration (t from 0 at ``rate``, q, qd, q_O; its
+    ([``planning.demo.Demo``], report): the demonstration (t from 0 at ``rate``, q, qd, q_O; its
     report holds ``source`` and the import's report under ``bag``) and the report: the bag, topic,
     messages, clock, durations before and after the cut (s), what was cut at each end (s), rate,
     samples, the arm joints mapped, the other joints ignored, where velocities and q_O came from.
