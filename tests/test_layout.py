@@ -298,7 +298,7 @@ def test_the_executors_do_not_import_the_runner():
 @pytest.mark.parametrize(
     "module",
     [
-        "planboot.planning.demos",
+        "planboot.planning.demo",
         "planboot.planning.demo_file",
         "planboot.kinematics.urdf",
         "planboot.experiments.store",
