@@ -30,7 +30,17 @@ ROOT = "planboot"
 # (``planboot.planning.settings`` to ``planboot.*.settings``, not to ``planboot.planning``); the
 # entry ``planboot`` is the package's ``__init__`` only.
 LAYERS = [
-    ("bottom", ["planboot.errors", "planboot.io", "planboot.registry", "planboot.faults", "planboot._threads"]),
+    (
+        "bottom",
+        [
+            "planboot.errors",
+            "planboot.io",
+            "planboot.registry",
+            "planboot.faults",
+            "planboot._threads",
+            "planboot._environ",
+        ],
+    ),
     ("settings", ["planboot.*.settings"]),  # a subsystem's settings dataclass and its checks
     # _bullet: the PyBullet client helpers (quiet import, URDF loading), which the planner's
     # kinematics (kinematics.robot: FK and Jacobians on a PyBullet body) and the engine share

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pybullet as pb
 import pytest
+from finite_differences import numeric_jacobian
 
 from planboot.errors import ConfigError
 from planboot.kinematics.ik import rotation_error_vector, solve_ik
@@ -108,22 +109,12 @@ def test_quaternions_are_pybullets_convention():
 
 def test_jacobian_matches_finite_differences(robot):
     rng = np.random.default_rng(1)
-    h = 1e-6
     worst_lin = worst_ang = 0.0
     for _ in range(10):
         q = rng.uniform(robot.lower, robot.upper)
         J = robot.jacobian(q)
         assert J.shape == (6, 7)
-        _, R0 = robot.fk_matrix(q)
-        Jn = np.zeros((6, 7))
-        for i in range(7):
-            dq = np.zeros(7)
-            dq[i] = h
-            pp, Rp = robot.fk_matrix(q + dq)
-            pm, Rm = robot.fk_matrix(q - dq)
-            Jn[:3, i] = (pp - pm) / (2 * h)
-            W = (Rp - Rm) / (2 * h) @ R0.T  # skew-symmetric angular-velocity matrix
-            Jn[3:, i] = [W[2, 1], W[0, 2], W[1, 0]]
+        Jn = numeric_jacobian(robot, q)
         worst_lin = max(worst_lin, np.abs(J[:3] - Jn[:3]).max())
         worst_ang = max(worst_ang, np.abs(J[3:] - Jn[3:]).max())
     # measured: ~1e-9 for both

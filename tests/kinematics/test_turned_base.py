@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pybullet as pb
 import pytest
+from finite_differences import numeric_jacobian
 from scipy.spatial.transform import Rotation
 
 from planboot.kinematics.ik import solve_ik
@@ -26,17 +27,7 @@ def robot():
 
 def test_jacobian_of_a_turned_base_is_in_the_world_frame(robot):
     q = np.array([0.3, 0.5, -0.2, -1.0, 0.4, 0.7, 0.1])
-    h = 1e-6
-    _, R0 = robot.fk_matrix(q)
-    Jn = np.zeros((6, 7))
-    for i in range(7):
-        dq = np.zeros(7)
-        dq[i] = h
-        pp, Rp = robot.fk_matrix(q + dq)
-        pm, Rm = robot.fk_matrix(q - dq)
-        Jn[:3, i] = (pp - pm) / (2 * h)
-        W = (Rp - Rm) / (2 * h) @ R0.T
-        Jn[3:, i] = [W[2, 1], W[0, 2], W[1, 0]]
+    Jn = numeric_jacobian(robot, q)
     # measured: 3e-10 (PyBullet's base-frame answer was off by up to 1.04)
     np.testing.assert_allclose(robot.jacobian(q), Jn, atol=1e-6)
 

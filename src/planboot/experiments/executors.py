@@ -55,6 +55,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from urllib.parse import urlsplit
 
+from planboot._environ import restored_environ
 from planboot._threads import restored_threads
 from planboot.errors import ConfigError
 from planboot.tasks.spec import TaskSpec
@@ -260,18 +261,11 @@ def ray_environment(address: str | None, extra: dict[str, str] | None = None):
     Where Ray is imported already (the second local instance of a process, or a caller's ``import
     ray``), Ray sets the mode itself and prints that line (a warning on stderr)."""
     env = {**RAY_ENV, **(RAY_LOCAL_ENV if address is None else {}), **(extra or {})}
-    saved = {name: os.environ.get(name) for name in (*env, *RAY_SETS)}
-    for name, value in env.items():
-        if not (name in RAY_LOCAL_ENV and "ray" in sys.modules):
-            os.environ.setdefault(name, value)
-    try:
+    with restored_environ((*env, *RAY_SETS)):
+        for name, value in env.items():
+            if not (name in RAY_LOCAL_ENV and "ray" in sys.modules):
+                os.environ.setdefault(name, value)
         yield
-    finally:
-        for name, value in saved.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
 
 
 @contextlib.contextmanager

@@ -17,6 +17,7 @@ import os
 import sys
 from collections.abc import Iterator
 
+from planboot._environ import restored_environ
 from planboot.errors import PlanbootError
 
 INSTALL_HINT = (
@@ -58,19 +59,11 @@ def choose_gl() -> str:
 def gl_environment(gl: str) -> Iterator[None]:
     """``MUJOCO_GL=gl`` (and ``PYOPENGL_PLATFORM=gl`` for osmesa and egl, unless set) inside the
     block; ``os.environ``'s two variables as they were after it."""
-    keys = ("MUJOCO_GL", "PYOPENGL_PLATFORM")
-    before = {k: os.environ.get(k) for k in keys}
-    os.environ["MUJOCO_GL"] = gl
-    if gl in ("osmesa", "egl"):
-        os.environ.setdefault("PYOPENGL_PLATFORM", gl)
-    try:
+    with restored_environ(("MUJOCO_GL", "PYOPENGL_PLATFORM")):
+        os.environ["MUJOCO_GL"] = gl
+        if gl in ("osmesa", "egl"):
+            os.environ.setdefault("PYOPENGL_PLATFORM", gl)
         yield
-    finally:
-        for k, v in before.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
 
 
 def render_hint() -> str:
