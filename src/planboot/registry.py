@@ -1,7 +1,7 @@
 """The names planboot accepts, in one place: policy classes, initialisations and physics engines.
 
-Low on purpose: it imports nothing of planboot (classes are named by import path and imported only
-when asked for), so the task-file validation (``tasks.spec``), the learners, the labels of plots
+Low on purpose: it imports nothing of planboot but :mod:`planboot.errors` (classes are named by import path and
+imported only when asked for), so the task-file validation (``tasks.spec``), the learners, the labels of plots
 and summaries, the runner and the CLI all read the same tables without importing torch or a
 physics engine.
 
@@ -40,12 +40,15 @@ once before the first task is loaded (:func:`load_plugins`).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import importlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any
+
+from planboot.errors import ConfigError, PlanbootError, TaskError
 
 SB3_INITS = MappingProxyType({"ppo": ("PPO", False), "sac": ("SAC", False), "bc-ppo": ("PPO", True)})
 INITS = ("planner", "random", "demo", *SB3_INITS)
@@ -131,8 +134,6 @@ _plugins_loaded = False
 
 
 def _check_name(kind: str, name: Any, builtin) -> None:
-    from planboot.errors import ConfigError
-
     if not isinstance(name, str) or not name.replace("-", "").replace("_", "").isalnum():
         raise ConfigError(f"{kind} name", name, "letters, digits, '-' and '_'")
     if name in builtin or name in _RESERVED_TABLES:
@@ -144,10 +145,6 @@ def _check_name(kind: str, name: Any, builtin) -> None:
 
 
 def _check_settings(kind: str, name: str, settings) -> None:
-    import dataclasses
-
-    from planboot.errors import ConfigError
-
     if settings is not None and not (
         isinstance(settings, type) and dataclasses.is_dataclass(settings) and settings.__dataclass_params__.frozen
     ):
@@ -195,8 +192,6 @@ def register_learner(
     _check_name("learner", name, BUILTIN_POLICIES)
     _check_settings("learner", name, settings)
     if not (isinstance(learner, str) and ":" in learner) and not callable(learner):
-        from planboot.errors import ConfigError
-
         raise ConfigError(f"learner {name!r}", learner, "a class or a 'module:Class' path")
     entry = PolicyEntry(learner, fit, search, random_search or search, settings, searches)
     _POLICIES[name] = entry
@@ -268,8 +263,6 @@ def load_plugins() -> None:
             if callable(hook):
                 hook()
         except Exception as e:  # a plugin's bug: one line naming it, not planboot's traceback
-            from planboot.errors import PlanbootError
-
             raise PlanbootError(
                 f"plugin {ep.name!r} ({ep.value}, entry point group {PLUGIN_GROUP}): {type(e).__name__}: {e}"
             ) from e
@@ -317,8 +310,6 @@ def suite(name: str) -> Any:
 
     Raises :class:`~planboot.errors.TaskError` for a name not in ``SUITES``, and for a suite whose
     package is not installed, with the command that installs it."""
-    from planboot.errors import TaskError  # (the bottom's one import of planboot, as in _check_name)
-
     if not isinstance(name, str) or name not in _SUITES:
         raise TaskError(f"suite.name: got {name!r}; expected one of {', '.join(n for n in _SUITES if n)}")
     cls, extra = _SUITES[name]
