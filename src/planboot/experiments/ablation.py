@@ -27,6 +27,7 @@ import numpy as np
 from planboot import suites
 from planboot.errors import ConfigError, PlanningError
 from planboot.experiments.executors import execute
+from planboot.experiments.plots import save_figure
 from planboot.experiments.runner import Experiment, Progress, count_rows, finish_run, jobs_of, run_job, start_run
 from planboot.experiments.stats import standard_error
 from planboot.experiments.store import RunStore
@@ -212,6 +213,4 @@ def plot_ablation(summary: dict, path: Path, name: str) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(loc="best")
     fig.tight_layout()
-    from planboot.experiments.plots import save_figure
-
     return save_figure(fig, path)[0]

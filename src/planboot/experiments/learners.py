@@ -38,8 +38,11 @@ from planboot.policies.dmp import DMP, DMPConfig
 from planboot.registry import (  # noqa: F401 (labels: re-exported)
     DEFAULT_SEARCH,
     FITTED,
+    SB3_INITS,
+    SB3_LEARNER,
     SEARCHES,
     learner_class,
+    load,
     method_label,
     method_labels,
     resolve,
@@ -395,8 +398,6 @@ def make_learner(task: TaskSpec, env: PlanbootEnv, init: str | None = None, sett
     """The learner of arm ``init``: an SB3 baseline's (``registry.SB3_INITS``; ``settings``: its
     hyperparameters as the run's config.json records them), else the task's policy class's
     (``registry.POLICIES``)."""
-    from planboot.registry import SB3_INITS, SB3_LEARNER, load
-
     if init in SB3_INITS:
         return load(SB3_LEARNER)(task, env, init, settings)
     learner = learner_class(task.policy)(task, env)

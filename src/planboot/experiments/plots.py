@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from planboot.experiments.stats import standard_error
+from planboot.io import atomic_path
 
 
 def object_axis(task: dict) -> tuple[str, float]:
@@ -24,8 +25,6 @@ def object_axis(task: dict) -> tuple[str, float]:
 def save_figure(fig, *paths: str | Path) -> list[Path]:
     """Save ``fig`` to each path (the format from its suffix) atomically, then close it."""
     import matplotlib.pyplot as plt
-
-    from planboot.io import atomic_path
 
     written = []
     for path in map(Path, paths):

@@ -18,7 +18,14 @@ import numpy as np
 
 from planboot import suites
 from planboot.errors import ConfigError, RunDirectoryError
+from planboot.experiments.learners import make_learner
+from planboot.experiments.rollouts import demo_transitions
+from planboot.experiments.runner import demo_dir, overrides_suffix
+from planboot.experiments.store import RunStore
 from planboot.io import atomic_path
+from planboot.planning.demo import DemoSet
+from planboot.registry import SB3_INITS
+from planboot.tasks.spec import override_texts, task_from_dict, with_engine
 
 
 def _writer_args(path: Path, fps: int) -> dict:
@@ -83,10 +90,6 @@ class StoredEpisode:
         ``on_step(step)`` after each control step: the demo tracked from its own start state by the
         tracking controller (``rollouts.demo_transitions``), or the stored policy's evaluation
         (``Learner.evaluate``) from the task's start, exactly as the run evaluated it."""
-        from planboot.experiments.learners import make_learner
-        from planboot.experiments.rollouts import demo_transitions
-        from planboot.planning.demo import DemoSet
-
         if self.demo:
             ds = DemoSet.load(self.demos_root)
             tr = demo_transitions(env, ds.demos[0], self.task.sim.tracking_gain, on_step=on_step)
@@ -116,12 +119,6 @@ def stored_episode(
     its checkpoint loaded. ``engine`` / ``overrides`` (``--set KEY=VALUE``) change the world it is
     executed in, not what was stored: a key whose top level is in ``fixed`` is refused. Anything
     missing is a :class:`~planboot.errors.PlanbootError` of one line saying what the run holds."""
-    from planboot.experiments.runner import demo_dir, overrides_suffix
-    from planboot.experiments.store import RunStore
-    from planboot.planning.demo import DemoSet
-    from planboot.registry import SB3_INITS
-    from planboot.tasks.spec import override_texts, task_from_dict, with_engine
-
     run_dir = Path(run_dir)
     cfg_path = run_dir / "config.json"
     if not cfg_path.is_file():

@@ -26,9 +26,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from planboot.errors import ConfigError
+from planboot.errors import ConfigError, RunDirectoryError
 from planboot.experiments.executors import execute
 from planboot.experiments.jobs import run_job
+from planboot.experiments.plots import arm_series, colors_of, draw_arm, draw_success, samples_axes, save_figure
 from planboot.experiments.progress import Progress, plural, stored_rows
 from planboot.experiments.report import finish_run
 from planboot.experiments.run_config import Experiment, make_experiment
@@ -333,8 +334,6 @@ def report(plan: Plan, log=print) -> dict:
     It takes no lock, so it reports a reproduction that is still running: it only reads the rows
     (a row being appended is left out, :meth:`RunStore.rows`) and writes its files atomically; the
     running reproduction writes them again when it ends."""
-    from planboot.errors import RunDirectoryError
-
     stores = [(e, RunStore(plan.run_dir(e))) for e in plan.experiments]
     for e, store in stores:
         if not (store.root / "config.json").exists():
@@ -554,8 +553,6 @@ def make_figure3(plan: Plan, rows: dict[str, list[dict]]):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from planboot.experiments.plots import arm_series, colors_of, draw_arm, draw_success, samples_axes
-
     exps = plan.experiments
     fig, axes = plt.subplots(
         2,
@@ -585,7 +582,5 @@ def make_figure3(plan: Plan, rows: dict[str, list[dict]]):
 
 def figure3(plan: Plan, rows: dict[str, list[dict]], path: str | Path) -> list[Path]:
     """Write ``path`` (.png) and the same figure as .pdf, atomically; returns both paths."""
-    from planboot.experiments.plots import save_figure
-
     path = Path(path)
     return save_figure(make_figure3(plan, rows), path, path.with_suffix(".pdf"))

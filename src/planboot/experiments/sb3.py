@@ -40,10 +40,12 @@ import gymnasium as gym
 import numpy as np
 
 from planboot import suites
+from planboot._threads import one_blas_thread, one_torch_thread
 from planboot.errors import ConfigError
+from planboot.experiments.learners import MLPLearner
 from planboot.experiments.rollouts import POLICY_INIT, Rollouts, generator
 from planboot.registry import SB3_INITS
-from planboot.sim.env import PlanbootEnv
+from planboot.sim.env import PlanbootEnv, StandardEnv
 from planboot.sim.episode import FaultPenalty, run_policy
 from planboot.tasks.spec import TaskSpec
 
@@ -261,9 +263,6 @@ class SB3Learner:
         from stable_baselines3.common.monitor import Monitor
         from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-        from planboot._threads import one_blas_thread, one_torch_thread
-        from planboot.sim.env import StandardEnv
-
         one_torch_thread()  # tiny networks: one thread, one order of every reduction
         one_blas_thread()
         if self.from_demos and (demos is None or len(demos.obs) == 0):
@@ -338,8 +337,6 @@ class SB3Learner:
         weights into PPO's actor: the clone's observation normalisation folded into the first layer,
         its output scaled to normalised actions (a / velocity limit), its log std likewise."""
         import torch
-
-        from planboot.experiments.learners import MLPLearner
 
         mlp, self.bc_report = MLPLearner(self.task, self.env).behaviour_cloned(demos, seed, "planner")
         vlim = torch.as_tensor(self.env.velocity_limits, dtype=torch.float64)

@@ -43,6 +43,7 @@ import numpy as np
 from planboot.errors import RunDirectoryError
 from planboot.io import atomic_write_bytes, atomic_write_json, load_npz, save_npz
 from planboot.io import jsonable as _jsonable
+from planboot.tasks.spec import upgrade_task_dict
 
 COLUMNS = [
     "task",
@@ -610,8 +611,6 @@ def adds_arms(old, new) -> list[str]:
 def _upgraded(config: dict) -> dict:
     """A stored config.json with its task in today's layout (``tasks.spec.upgrade_task_dict``), as
     JSON: the defaults it fills in hold tuples, which must compare equal to a request's lists."""
-    from planboot.tasks.spec import upgrade_task_dict
-
     exp = config.get("experiment")
     if not isinstance(exp, dict) or not isinstance(exp.get("task"), dict):
         return config
