@@ -50,9 +50,10 @@ from planboot.tasks.spec import (
 )
 from planboot.tasks.spec import load_task as load_file
 
-# The planner's modules (Algorithm 2, and Algorithm 1 and the runner, which plan demos) load PyBullet
-# and SciPy: each function that needs them imports them ("# heavy: pybullet, scipy"), so that
-# ``import planboot`` and ``load_task`` load no engine (tests/test_api.py checks it).
+# The planner's modules (Algorithm 2, and Algorithm 1 and the runner, which plan demos) load PyBullet:
+# each function that needs them imports them ("# heavy: pybullet"), so that ``import planboot`` and
+# ``load_task`` load no engine (tests/test_api.py checks it). (SciPy is loaded all the same, through
+# ``robot.bags`` -> ``planning.demo_file`` -> ``kinematics.object_model``.)
 if TYPE_CHECKING:
     from planboot.experiments.ppb import IterationResult
     from planboot.planning.demo import Demo, DemoSet
@@ -134,9 +135,9 @@ def plan_demos(
     PlanningError
         With the stage that failed (``object_plan``, ``grasp``, ``robot_path``) when no demo survives.
     """
-    from planboot.experiments.demo_prep import task_for_seed  # heavy: pybullet, scipy (the planner)
-    from planboot.experiments.ppb import collect_demos  # heavy: pybullet, scipy (the planner)
-    from planboot.planning.ompl_planner import quiet_ompl  # heavy: pybullet, scipy (the planner)
+    from planboot.experiments.demo_prep import task_for_seed  # heavy: pybullet (the planner)
+    from planboot.experiments.ppb import collect_demos  # heavy: pybullet (the planner)
+    from planboot.planning.ompl_planner import quiet_ompl  # heavy: pybullet (the planner)
 
     spec = load_task(task)
     if n is not None:
@@ -222,10 +223,9 @@ def plan_demo(
     PlanningError
         With the stage that failed and why (e.g. an object out of the robot's reach).
     """
-    # heavy: pybullet, scipy (the planner)
-    from planboot.experiments.ppb import collect_demos, horizon_line, longer_than_horizon
-    from planboot.planning.demos import initial_mp_demo  # heavy: pybullet, scipy (the planner)
-    from planboot.planning.ompl_planner import quiet_ompl  # heavy: pybullet, scipy (the planner)
+    from planboot.experiments.ppb import collect_demos, horizon_line, longer_than_horizon  # heavy: pybullet
+    from planboot.planning.demos import initial_mp_demo  # heavy: pybullet (the planner)
+    from planboot.planning.ompl_planner import quiet_ompl  # heavy: pybullet (the planner)
 
     if export is not None and Path(export).suffix not in (".csv", ".npz"):
         raise DemoFileError(f"--export: got {str(export)!r}; expected a file name ending in .csv or .npz")
@@ -394,7 +394,7 @@ def learn(
     and matrices are small); their thread counts are put back when it returns, so the callback runs
     on one thread, and the returned learner's policy on the process's own counts.
     """
-    from planboot.experiments.ppb import run_ppb  # heavy: pybullet, scipy (the planner) (Algorithm 1 plans its demos)
+    from planboot.experiments.ppb import run_ppb  # heavy: pybullet (Algorithm 1 plans its demos)
 
     spec = load_task(task)
     if init not in INITS or init == RECORDED:
@@ -492,7 +492,7 @@ def run_experiment(
         The run directory, read back (:func:`open_run`); :meth:`Run.failures` lists the runs that
         failed (the others complete).
     """
-    from planboot.experiments import runner  # heavy: pybullet, scipy (the planner) (the runner plans the demos)
+    from planboot.experiments import runner  # heavy: pybullet (the runner plans the demos)
 
     spec = load_task(task, overrides=overrides, engine=engine)
     engine_class(spec.sim.engine)  # one line now, not a failure in every worker

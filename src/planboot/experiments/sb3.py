@@ -244,7 +244,7 @@ class SB3Learner:
     # ---------------------------------------------------------------- the budget grid
     def bootstrap_episodes(self, demos: DemoSet | None) -> int:
         """The episodes counted before the first update: the planner arm's (its demos executed)."""
-        from planboot.experiments.ppb import bootstrap_episodes
+        from planboot.experiments.ppb import bootstrap_episodes  # heavy: pybullet (the planner; api imports sb3)
 
         return bootstrap_episodes(demos) if self.from_demos else int(self.task.demos.n)
 
