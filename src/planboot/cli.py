@@ -37,14 +37,18 @@ import time
 from importlib.util import find_spec
 from pathlib import Path
 
-from planboot import api, suites
+from planboot import api, benchmarks, suites
 from planboot.errors import ConfigError, PlanbootError, TaskError
+from planboot.experiments.ablation import ablate_noise
 from planboot.experiments.executors import EXECUTORS, check_address
 from planboot.experiments.export import export_run
 from planboot.experiments.render import render_run
+from planboot.experiments.report import format_summary
+from planboot.experiments.reproduce import plan_reproduction, report, reproduce, summary_markdown
 from planboot.experiments.run_config import ablation_out, reproduction_out, sweep_out
 from planboot.experiments.sweep import parse_grid, plan_sweep, run_sweep, sweep_markdown
 from planboot.experiments.tracking import check_trackers
+from planboot.planning.ompl_planner import quiet_ompl
 from planboot.registry import ENGINES, INITS, RECORDED, SB3_INITS
 from planboot.robot.bags import import_line
 from planboot.robot.interface import HardwareEffects
@@ -717,8 +721,6 @@ def _check_gui(args) -> None:
 
 
 def cmd_run(args) -> int:
-    from planboot.experiments.report import format_summary  # heavy: pybullet, scipy (the planner)
-
     _check_gui(args)
     _check_address(args)
     # one robot runs one episode at a time: one worker unless asked (a robot-server serves several in turn)
@@ -812,9 +814,6 @@ def _check_address(args) -> None:
 
 
 def cmd_reproduce(args) -> int:
-    # heavy: pybullet, scipy (the planner)
-    from planboot.experiments.reproduce import plan_reproduction, report, reproduce, summary_markdown
-
     _check_address(args)
     out = args.out if args.out is not None else reproduction_out(args.suite, args.engine, args.set)
     plan = plan_reproduction(
@@ -885,8 +884,6 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_ablate(args) -> int:
-    from planboot.experiments.ablation import ablate_noise  # heavy: pybullet, scipy (the planner)
-
     _check_address(args)
     task = _task(args)
     out = args.out if args.out is not None else ablation_out(task, args.set)
@@ -915,8 +912,6 @@ def cmd_ablate(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from planboot import benchmarks  # heavy: pybullet, scipy (the planner)
-
     if args.json is not None and args.json.suffix != ".json":
         raise PlanbootError(f"--json: got {str(args.json)!r}; expected a file name ending in .json")
     if args.engine is not None:
@@ -998,9 +993,6 @@ def _interrupt_on_sigterm() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    # heavy: pybullet, scipy (the planner); after parsing, so that --help and bad arguments answer at once
-    from planboot.planning.ompl_planner import quiet_ompl
-
     quiet_ompl()
     _interrupt_on_sigterm()
     handlers = {

@@ -12,16 +12,14 @@ every engine.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from planboot.kinematics.object_model import ObjectModel
+from planboot.planning.model import PlannerModel, arm_joints, make_planner_model
 from planboot.sim.engine import Engine, make_engine
 from planboot.tasks.spec import TaskSpec, validate_urdf_task
-
-if TYPE_CHECKING:
-    from planboot.planning.model import PlannerModel
 
 SUCCESS = "planboot: q_O within 10 % of the start-to-goal distance of the goal at the end"
 
@@ -45,16 +43,12 @@ class OwnSuite:
         return make_engine(task, gui=gui)
 
     def planner_model(self, task: TaskSpec, estimate: ObjectModel | None = None) -> PlannerModel:
-        from planboot.planning.model import make_planner_model  # heavy: PyBullet (a task loads without it)
-
         return make_planner_model(task, estimate)
 
     def object_model(self, task: TaskSpec) -> ObjectModel:
         return ObjectModel.from_task(task)
 
     def arm_joints(self, task: TaskSpec) -> tuple[list[str], np.ndarray, np.ndarray]:
-        from planboot.planning.model import arm_joints  # heavy: PyBullet (a task loads without it)
-
         return arm_joints(task)
 
     def success_criterion(self, task: TaskSpec) -> str:

@@ -14,7 +14,9 @@ from __future__ import annotations
 import numpy as np
 
 from planboot.faults import ESCAPE_DISTANCE, free_body_escape
+from planboot.kinematics.urdf import parse_urdf
 from planboot.sim.mujoco.gl import MujocoUnavailable, import_mujoco
+from planboot.sim.mujoco.profile import breakdown
 from planboot.sim.mujoco.render import Renderers
 from planboot.sim.mujoco.scene import build_scene, quat_wxyz
 from planboot.tasks.spec import TaskSpec
@@ -88,8 +90,6 @@ class MujocoEngine:
             self.rest = frame + (R @ ipos if self._ipos is not None else 0.0)  # the centre of mass at rest
             self.axis = R @ np.asarray(o.axis, dtype=float)
             self.axis /= np.linalg.norm(self.axis)
-            from planboot.kinematics.urdf import parse_urdf
-
             urdf = parse_urdf(task.resolve(o.urdf))
             self.radius = float(urdf.sphere_radius[urdf.root])
             self._last = tuple(self.rest.tolist())
@@ -201,8 +201,6 @@ class MujocoEngine:
     def breakdown(self, run, every: int = 7) -> dict:
         """Where MuJoCo's time goes while ``run()`` steps this engine (not part of the protocol;
         ``planboot bench`` uses it): ``planboot.sim.mujoco.profile.breakdown``. Resets the engine."""
-        from planboot.sim.mujoco.profile import breakdown
-
         return breakdown(self, run, every)
 
     def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
