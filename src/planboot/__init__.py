@@ -23,6 +23,8 @@ Importing planboot is cheap: the engines, torch and OMPL load when first used.
 
 from importlib.metadata import version as _version
 
+from planboot.envs import register_envs as _register_envs
+
 __version__ = _version("planboot")  # pyproject.toml's, as installed: the one place it is written
 
 _API = {
@@ -59,6 +61,8 @@ __all__ = sorted(_API)
 
 
 def __getattr__(name: str):
+    # lazy on purpose: ``import planboot`` stays cheap (no engine, torch or OMPL, and no task code, which a
+    # plugin registered first must precede), each name's module imported when the name is first used
     module = _API.get(name)
     if module is None:
         raise AttributeError(f"module 'planboot' has no attribute {name!r}")
@@ -73,12 +77,5 @@ def __dir__():
     return sorted(set(globals()) | set(_API))
 
 
-def _register() -> None:
-    try:
-        from planboot.envs import register_envs
-    except ImportError:  # pragma: no cover - gymnasium missing
-        return
-    register_envs()
-
-
-_register()
+# the gymnasium ids planboot/...-v0 (envs.py: imports gymnasium, and no simulator or task code)
+_register_envs()

@@ -53,10 +53,11 @@ def make_env(task="drawer", engine: str | None = None, render_mode: str | None =
     """The entry point of every registered id: ``sim.env.make_standard_env`` of ``task`` (a spec, or a
     task's name or path) on its suite's engine (``planboot.suites.of(task).make_engine``); ``engine``
     overrides a planboot task's ``[sim] engine``."""
-    # imported when an env is made: registering the ids imports no simulator
-    from planboot import suites
-    from planboot.sim.env import make_standard_env
-    from planboot.tasks.spec import TaskSpec, load_task, with_engine
+    # imported when an env is made, not by ``import planboot`` (which registers the ids): the task
+    # code (tasks.spec) must load after a plugin registered before it (tests/test_plugins.py)
+    from planboot import suites  # deferred: tasks.spec (see above)
+    from planboot.sim.env import make_standard_env  # deferred: tasks.spec
+    from planboot.tasks.spec import TaskSpec, load_task, with_engine  # deferred: tasks.spec
 
     spec = with_engine(task if isinstance(task, TaskSpec) else load_task(task), engine)
     return make_standard_env(

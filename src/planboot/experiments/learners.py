@@ -282,9 +282,9 @@ class MLPLearner:
         return g
 
     def init_policy(self, init: str, demos: DemoSet | None, seed: int) -> None:
-        from planboot.policies.mlp import GaussianMLP
-        from planboot.search.dapg import DAPG, DAPGConfig
-        from planboot.search.npg import NPG, NPGConfig
+        from planboot.policies.mlp import GaussianMLP  # heavy: torch
+        from planboot.search.dapg import DAPG, DAPGConfig  # heavy: torch
+        from planboot.search.npg import NPG, NPGConfig  # heavy: torch
 
         # The networks are tiny: one thread is faster than several, and it keeps every reduction in
         # one order, so the numbers do not depend on how many cores the machine (or worker) has.
@@ -316,7 +316,7 @@ class MLPLearner:
         """FitPolicy: a Gaussian MLP behaviour-cloned on the demos' (state, action) pairs, from
         ``init``'s generators (the clone of the planner arm is the same whoever asks: DAPG's arm, or
         ``planner → BC → SB3 PPO``); returns it and BC's report."""
-        from planboot.policies.mlp import GaussianMLP, behaviour_clone
+        from planboot.policies.mlp import GaussianMLP, behaviour_clone  # heavy: torch
 
         one_torch_thread()  # (see init_policy)
         if demos is None or len(demos.obs) == 0:

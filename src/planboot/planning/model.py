@@ -120,7 +120,7 @@ def make_planner_model(task: TaskSpec, estimate: ObjectModel | None = None) -> P
     the task's exact model) puts it. PyBullet's, whichever engine simulates the task: the planner's
     model does not depend on the engine. (A suite's task: its suite's ``planner_model``.)"""
     _urdf_only(task, "its planner model")
-    from planboot.planning.scene import PlanningScene  # optional: pybullet, only when a model is made
+    from planboot.planning.scene import PlanningScene  # heavy: pybullet, only when a model is made
 
     return PlanningScene(task, estimate)
 

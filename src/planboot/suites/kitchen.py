@@ -61,7 +61,7 @@ def _gym():
     (``planboot.sim.mujoco``), before gymnasium-robotics imports mujoco."""
     import gymnasium  # optional: the kitchen extra (gymnasium-robotics), imported when a kitchen env is made
 
-    import planboot.sim.mujoco  # noqa: F401  (imports mujoco with the headless GL back end)
+    import planboot.sim.mujoco  # noqa: F401  optional: mujoco (imported with the headless GL back end)
 
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         import gymnasium_robotics  # optional: the kitchen extra

@@ -28,7 +28,7 @@ def __getattr__(name: str):
     # imported on first use, so that importing this package (which only imports mujoco with its GL
     # back end) works where mujoco is not installed, and the failure is the engine's one-line error
     if name == "MujocoEngine":
-        from planboot.sim.mujoco.engine import MujocoEngine
+        from planboot.sim.mujoco.engine import MujocoEngine  # optional: mujoco
 
         return MujocoEngine
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
