@@ -38,8 +38,11 @@ from planboot.policies.dmp import DMP, DMPConfig
 from planboot.registry import (  # noqa: F401 (labels: re-exported)
     DEFAULT_SEARCH,
     FITTED,
+    SB3_INITS,
+    SB3_LEARNER,
     SEARCHES,
     learner_class,
+    load,
     method_label,
     method_labels,
     resolve,
@@ -279,9 +282,9 @@ class MLPLearner:
         return g
 
     def init_policy(self, init: str, demos: DemoSet | None, seed: int) -> None:
-        from planboot.policies.mlp import GaussianMLP
-        from planboot.search.dapg import DAPG, DAPGConfig
-        from planboot.search.npg import NPG, NPGConfig
+        from planboot.policies.mlp import GaussianMLP  # heavy: torch
+        from planboot.search.dapg import DAPG, DAPGConfig  # heavy: torch
+        from planboot.search.npg import NPG, NPGConfig  # heavy: torch
 
         # The networks are tiny: one thread is faster than several, and it keeps every reduction in
         # one order, so the numbers do not depend on how many cores the machine (or worker) has.
@@ -313,7 +316,7 @@ class MLPLearner:
         """FitPolicy: a Gaussian MLP behaviour-cloned on the demos' (state, action) pairs, from
         ``init``'s generators (the clone of the planner arm is the same whoever asks: DAPG's arm, or
         ``planner → BC → SB3 PPO``); returns it and BC's report."""
-        from planboot.policies.mlp import GaussianMLP, behaviour_clone
+        from planboot.policies.mlp import GaussianMLP, behaviour_clone  # heavy: torch
 
         one_torch_thread()  # (see init_policy)
         if demos is None or len(demos.obs) == 0:
@@ -395,8 +398,6 @@ def make_learner(task: TaskSpec, env: PlanbootEnv, init: str | None = None, sett
     """The learner of arm ``init``: an SB3 baseline's (``registry.SB3_INITS``; ``settings``: its
     hyperparameters as the run's config.json records them), else the task's policy class's
     (``registry.POLICIES``)."""
-    from planboot.registry import SB3_INITS, SB3_LEARNER, load
-
     if init in SB3_INITS:
         return load(SB3_LEARNER)(task, env, init, settings)
     learner = learner_class(task.policy)(task, env)

@@ -40,10 +40,12 @@ import gymnasium as gym
 import numpy as np
 
 from planboot import suites
+from planboot._threads import one_blas_thread, one_torch_thread
 from planboot.errors import ConfigError
+from planboot.experiments.learners import MLPLearner
 from planboot.experiments.rollouts import POLICY_INIT, Rollouts, generator
 from planboot.registry import SB3_INITS
-from planboot.sim.env import PlanbootEnv
+from planboot.sim.env import PlanbootEnv, StandardEnv
 from planboot.sim.episode import FaultPenalty, run_policy
 from planboot.tasks.spec import TaskSpec
 
@@ -242,7 +244,7 @@ class SB3Learner:
     # ---------------------------------------------------------------- the budget grid
     def bootstrap_episodes(self, demos: DemoSet | None) -> int:
         """The episodes counted before the first update: the planner arm's (its demos executed)."""
-        from planboot.experiments.ppb import bootstrap_episodes
+        from planboot.experiments.ppb import bootstrap_episodes  # heavy: pybullet (the planner; api imports sb3)
 
         return bootstrap_episodes(demos) if self.from_demos else int(self.task.demos.n)
 
@@ -260,9 +262,6 @@ class SB3Learner:
     def init_policy(self, init: str, demos: DemoSet | None, seed: int) -> None:
         from stable_baselines3.common.monitor import Monitor
         from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
-
-        from planboot._threads import one_blas_thread, one_torch_thread
-        from planboot.sim.env import StandardEnv
 
         one_torch_thread()  # tiny networks: one thread, one order of every reduction
         one_blas_thread()
@@ -338,8 +337,6 @@ class SB3Learner:
         weights into PPO's actor: the clone's observation normalisation folded into the first layer,
         its output scaled to normalised actions (a / velocity limit), its log std likewise."""
         import torch
-
-        from planboot.experiments.learners import MLPLearner
 
         mlp, self.bc_report = MLPLearner(self.task, self.env).behaviour_cloned(demos, seed, "planner")
         vlim = torch.as_tensor(self.env.velocity_limits, dtype=torch.float64)
