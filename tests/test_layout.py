@@ -39,6 +39,7 @@ LAYERS = [
             "planboot.faults",
             "planboot._threads",
             "planboot._environ",
+            "planboot.cpu_kind",
         ],
     ),
     ("settings", ["planboot.*.settings"]),  # a subsystem's settings dataclass and its checks

@@ -14,7 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from planboot.cpu_kind import cpu_kind
 from planboot.experiments.reproduce import QUICK_ITERATIONS, figure3, make_figure3, plan_reproduction, reproduce
+from planboot.experiments.run_config import git_state, versions
 from planboot.experiments.runner import start_run
 from planboot.experiments.store import RunStore, format_row
 
@@ -80,6 +82,15 @@ def test_serial_run_is_complete_and_planner_ahead(reference):
     assert "vs_planner" not in arms["tball/planner"]
     assert summary["tasks"]["tball"]["final_test"]["p_improvement"] == vs["p_improvement"]
     assert summary["statistics"]["ci_level"] == 0.95 and summary["tasks"]["tball"]["inits"] == ["planner", "random"]
+
+
+def test_each_run_directory_records_what_computed_it(reference):
+    """A reproduction's run directories carry config.json's provenance like planboot run's: the
+    versions, the checkout's commit and dirty flag, the CPU kind."""
+    out, _ = reference
+    cfg = json.loads((out / "tball" / "config.json").read_text())
+    assert cfg["provenance"]["git"] == git_state() and cfg["provenance"]["cpu"] == cpu_kind()
+    assert cfg["versions"] == versions()
 
 
 @pytest.mark.slow

@@ -9,17 +9,20 @@ and the ``*_suffix`` functions name the default run directories of every command
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import hashlib
 import json
 import platform
+import subprocess
 import sys
 from dataclasses import dataclass
-from importlib.metadata import version
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import gymnasium
 import numpy as np
 
+from planboot.cpu_kind import cpu_kind
 from planboot.errors import ConfigError
 from planboot.experiments.sb3 import hyperparameters, require_sb3
 from planboot.registry import DEFAULT_ENGINE, INITS, RECORDED, SB3_INITS
@@ -190,7 +193,9 @@ def check_robot_arms(task: TaskSpec, inits, robot: str) -> None:
 
 
 def versions() -> dict:
-    """The versions an experiment ran with (config.json's ``versions``)."""
+    """The versions an experiment ran with (config.json's ``versions``): those of the optional
+    packages (the MuJoCo engine, torch, Stable-Baselines3, Gymnasium-Robotics) None where not
+    installed, read from the installed distributions without importing them."""
     return {
         "planboot": version("planboot"),
         "python": sys.version.split()[0],
@@ -200,7 +205,62 @@ def versions() -> dict:
         "gymnasium": gymnasium.__version__,
         "pybullet": version("pybullet"),
         "ompl": version("ompl"),
+        **{key: _installed(dist) for key, dist in OPTIONAL_DISTRIBUTIONS.items()},
     }
+
+
+# config.json's ``versions`` key -> the distribution whose version it records, None where not installed
+OPTIONAL_DISTRIBUTIONS = {
+    "mujoco": "mujoco",
+    "torch": "torch",
+    "stable_baselines3": "stable-baselines3",
+    "gymnasium_robotics": "gymnasium-robotics",
+}
+
+
+def _installed(dist: str) -> str | None:
+    try:
+        return version(dist)
+    except PackageNotFoundError:
+        return None
+
+
+def provenance() -> dict:
+    """What computes this session's rows beyond the versions (config.json's ``provenance``, and each
+    entry of ``resumed``): the UTC time it started, the git checkout planboot runs from
+    (:func:`git_state`) and the CPU kind (``planboot.cpu_kind``: same seed, same numbers holds on one
+    kind)."""
+    return {
+        "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "git": git_state(),
+        "cpu": cpu_kind(),
+    }
+
+
+def git_state(package_dir: Path | None = None, timeout: float = 5.0) -> dict | None:
+    """``{"commit": SHA, "dirty": bool}`` of the git checkout planboot is imported from, ``dirty``
+    when ``git status --porcelain`` lists any change or untracked file (not ignored ones); None when
+    planboot does not run from a checkout (an installed wheel, no git, git too slow). Never raises:
+    a run does not fail over its record. The checkout is the one whose ``src/planboot`` is
+    ``package_dir`` (default: this package's), so a wheel installed inside another project's checkout
+    records None, not that project's commit."""
+    pkg = (package_dir or Path(__file__).resolve().parents[1]).resolve()
+
+    def git(*args) -> str:
+        done = subprocess.run(
+            ["git", "-C", str(pkg), *args], capture_output=True, text=True, timeout=timeout, check=True
+        )
+        return done.stdout
+
+    try:
+        top = Path(git("rev-parse", "--show-toplevel").strip()).resolve()
+        if (top / "src" / pkg.name).resolve() != pkg:
+            return None
+        commit = git("rev-parse", "HEAD").strip()
+        dirty = bool(git("status", "--porcelain").strip())
+    except (OSError, subprocess.SubprocessError, ValueError):
+        return None
+    return {"commit": commit, "dirty": dirty}
 
 
 def overrides_suffix(overrides) -> str:

@@ -38,7 +38,14 @@ from planboot.experiments.executors import Failure, Job, error_text, execute
 from planboot.experiments.jobs import run_job, run_one
 from planboot.experiments.progress import Progress, count_rows, plural
 from planboot.experiments.report import bootstrap_summary, finish_run, format_summary
-from planboot.experiments.run_config import Experiment, default_out, make_experiment, overrides_suffix, versions
+from planboot.experiments.run_config import (
+    Experiment,
+    default_out,
+    make_experiment,
+    overrides_suffix,
+    provenance,
+    versions,
+)
 from planboot.experiments.store import CHECKPOINTS, RunStore
 from planboot.experiments.tracking import check_trackers
 from planboot.registry import DEMO_SOURCE, plugin_entries
@@ -121,6 +128,7 @@ def start_run(
     config = {
         "experiment": exp.to_dict(),
         "versions": versions(),
+        "provenance": provenance(),
         **({"checkpoints": checkpoints} if checkpoints is not None else {}),
         **({"trackers": trackers} if trackers is not None else {}),
     }

@@ -315,6 +315,12 @@ class RunStore:
                 if want is not None and old.get(key, default) != want:
                     old = {**old, key: want}
                     atomic_write_json(cfg_path, old)
+            # who computes the rows this session adds: appended, never compared (a directory written
+            # before config.json recorded provenance resumes as any other)
+            if config.get("provenance") is not None:
+                session = {"versions": config.get("versions"), **config["provenance"]}
+                old = {**old, "resumed": [*old.get("resumed", []), session]}
+                atomic_write_json(cfg_path, old)
             self._keep = None
             self.repair()
             return True
