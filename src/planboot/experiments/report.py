@@ -25,14 +25,11 @@ def finish_run(exp: Experiment, store: RunStore, failures=()) -> dict:
     """Write the run's summary.json (failed runs included) and curves.png; returns both."""
     task = exp.resolved_task()
     rows = [r for r in store.rows() if r["task"] == task.name]
-    # every arm named, whatever arms exist (method_label gives an unknown init back as itself)
+    summary = rows_summary(task, exp.inits, exp.iterations, rows)
     methods = {
         **method_labels(task),
         **{i: method_label(task, i) for i in sorted({*exp.inits, *(r["init"] for r in rows)})},
     }
-    summary = summarise(rows, iteration_final=exp.iterations, methods=methods, steps_per_episode=task.n_steps)
-    for arm in summary.values():
-        arm["success_criterion"] = success_criterion(task)
     # in (init, seed) order, whatever order the workers finished in: the same summary from any executor
     failed = sorted(
         (f.to_dict() for f in failures if f.job.task.name == task.name), key=lambda f: (f["init"], f["seed"])
@@ -61,6 +58,21 @@ def finish_run(exp: Experiment, store: RunStore, failures=()) -> dict:
             steps_per_episode=task.n_steps,
         )
     return {"out": str(store.root), "summary": summary, "failures": failed}
+
+
+def rows_summary(task: TaskSpec, inits, iterations: int, rows: list[dict]) -> dict:
+    """summary.json as the rows alone give it (no failures, no bootstrap block: those need the
+    run's failures and its demonstrations): per arm its method, statistics and success criterion.
+    ``rows``: the task's rows of results.csv."""
+    # every arm named, whatever arms exist (method_label gives an unknown init back as itself)
+    methods = {
+        **method_labels(task),
+        **{i: method_label(task, i) for i in sorted({*inits, *(r["init"] for r in rows)})},
+    }
+    summary = summarise(rows, iteration_final=iterations, methods=methods, steps_per_episode=task.n_steps)
+    for arm in summary.values():
+        arm["success_criterion"] = success_criterion(task)
+    return summary
 
 
 def bootstrap_summary(out: Path, task: TaskSpec, init: str, seeds) -> dict:
