@@ -21,8 +21,14 @@ REPO = Path(__file__).resolve().parents[2]
 SCRIPT = REPO / "scripts" / "publish_run.py"
 STORE = REPO / "docs" / "runs"
 DOCS = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]
-# the drawer's first command, on the two CPU kinds docs/tasks.md shows side by side
-EXPECTED = {"drawer-avx512-openblas-haswell", "drawer-avx512-openblas-skylakex"}
+# the drawer's first command, on the two CPU kinds docs/tasks.md shows side by side, and the
+# microwave's and the t-ball's runs of docs/tasks.md
+EXPECTED = {
+    "drawer-avx512-openblas-haswell",
+    "drawer-avx512-openblas-skylakex",
+    "microwave-avx512-openblas-haswell",
+    "tball-avx512-openblas-haswell",
+}
 
 
 def _load():
