@@ -37,18 +37,11 @@ import time
 from importlib.util import find_spec
 from pathlib import Path
 
-from planboot import api, benchmarks, suites
+from planboot import api, suites
 from planboot.errors import ConfigError, PlanbootError, TaskError
-from planboot.experiments.ablation import ablate_noise
 from planboot.experiments.executors import EXECUTORS, check_address
-from planboot.experiments.export import export_run
-from planboot.experiments.render import render_run
-from planboot.experiments.report import format_summary
-from planboot.experiments.reproduce import plan_reproduction, report, reproduce, summary_markdown
 from planboot.experiments.run_config import ablation_out, reproduction_out, sweep_out
-from planboot.experiments.sweep import parse_grid, plan_sweep, run_sweep, sweep_markdown
 from planboot.experiments.tracking import check_trackers
-from planboot.planning.ompl_planner import quiet_ompl
 from planboot.registry import ENGINES, INITS, RECORDED, SB3_INITS
 from planboot.robot.bags import import_line
 from planboot.robot.interface import HardwareEffects
@@ -721,6 +714,8 @@ def _check_gui(args) -> None:
 
 
 def cmd_run(args) -> int:
+    from planboot.experiments.report import format_summary  # heavy: the planner (pybullet, scipy)
+
     _check_gui(args)
     _check_address(args)
     # one robot runs one episode at a time: one worker unless asked (a robot-server serves several in turn)
@@ -814,6 +809,13 @@ def _check_address(args) -> None:
 
 
 def cmd_reproduce(args) -> int:
+    from planboot.experiments.reproduce import (  # heavy: the planner (pybullet, scipy)
+        plan_reproduction,
+        report,
+        reproduce,
+        summary_markdown,
+    )
+
     _check_address(args)
     out = args.out if args.out is not None else reproduction_out(args.suite, args.engine, args.set)
     plan = plan_reproduction(
@@ -851,6 +853,13 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_sweep(args) -> int:
+    from planboot.experiments.sweep import (  # heavy: the planner (pybullet, scipy)
+        parse_grid,
+        plan_sweep,
+        run_sweep,
+        sweep_markdown,
+    )
+
     if find_spec("ray") is None or find_spec("pyarrow") is None:  # (not imported here: see ray_environment)
         raise PlanbootError("sweep: Ray Tune is not installed; expected pip install -c constraints.txt -e '.[ray]'")
     if args.address is not None:
@@ -884,6 +893,8 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_ablate(args) -> int:
+    from planboot.experiments.ablation import ablate_noise  # heavy: the planner (pybullet, scipy)
+
     _check_address(args)
     task = _task(args)
     out = args.out if args.out is not None else ablation_out(task, args.set)
@@ -912,6 +923,8 @@ def cmd_ablate(args) -> int:
 
 
 def cmd_bench(args) -> int:
+    from planboot import benchmarks  # heavy: the planner (pybullet, scipy)
+
     if args.json is not None and args.json.suffix != ".json":
         raise PlanbootError(f"--json: got {str(args.json)!r}; expected a file name ending in .json")
     if args.engine is not None:
@@ -925,6 +938,8 @@ def cmd_bench(args) -> int:
 
 
 def cmd_render(args) -> int:
+    from planboot.experiments.render import render_run  # heavy: the planner (pybullet, scipy)
+
     path, info = render_run(
         args.dir,
         seed=args.seed,
@@ -942,6 +957,8 @@ def cmd_render(args) -> int:
 
 
 def cmd_export(args) -> int:
+    from planboot.experiments.export import export_run  # heavy: the planner (pybullet, scipy)
+
     paths, info = export_run(
         args.dir,
         fmt=args.format,
@@ -993,6 +1010,9 @@ def _interrupt_on_sigterm() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    # after parsing, so that --help and a bad argument answer at once
+    from planboot.planning.ompl_planner import quiet_ompl  # heavy: the planner (pybullet, scipy)
+
     quiet_ompl()
     _interrupt_on_sigterm()
     handlers = {

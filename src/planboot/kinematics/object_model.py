@@ -24,24 +24,31 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from planboot.errors import TaskError
 from planboot.kinematics.urdf import parse_urdf
 from planboot.tasks.spec import TaskSpec
 
 
+def _rotation():
+    """scipy's ``Rotation``, imported when first used: ``scipy.spatial`` costs about 0.4 s to import,
+    which ``planboot --help`` and loading a task need not pay."""
+    from scipy.spatial.transform import Rotation  # heavy: scipy.spatial
+
+    return Rotation
+
+
 def transform(xyz, rpy=(0.0, 0.0, 0.0)) -> np.ndarray:
     """Homogeneous transform of a URDF origin (rpy = fixed-axis roll, pitch, yaw)."""
     T = np.eye(4)
-    T[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
+    T[:3, :3] = _rotation().from_euler("xyz", rpy).as_matrix()
     T[:3, 3] = xyz
     return T
 
 
 def pose_of(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(position, quaternion xyzw) of homogeneous transform(s) ``T`` (..., 4, 4)."""
-    return T[..., :3, 3].copy(), Rotation.from_matrix(T[..., :3, :3]).as_quat()
+    return T[..., :3, 3].copy(), _rotation().from_matrix(T[..., :3, :3]).as_quat()
 
 
 def contact_frame(axis: np.ndarray, radius: float, up: np.ndarray) -> np.ndarray:
@@ -137,7 +144,7 @@ class ObjectModel:
         if self.joint_type == "prismatic":
             M[:, :3, 3] = q[:, None] * self.axis
         else:
-            M[:, :3, :3] = Rotation.from_rotvec(q[:, None] * self.axis).as_matrix()
+            M[:, :3, :3] = _rotation().from_rotvec(q[:, None] * self.axis).as_matrix()
         return M
 
     def grasp_transforms(self, q) -> np.ndarray:
@@ -166,7 +173,7 @@ class ObjectModel:
         d_origin = rng.normal(0.0, 1.0, 3) * origin_std
         d_grasp = rng.normal(0.0, 1.0, 3) * grasp_std
         d_limits = rng.normal(0.0, 1.0, 2) * limits_std
-        axis = Rotation.from_rotvec(d_axis).apply(self.axis)
+        axis = _rotation().from_rotvec(d_axis).apply(self.axis)
         T_joint = self.T_world_joint.copy()
         T_joint[:3, 3] += d_origin
         T_grasp = self.T_joint_grasp.copy()
