@@ -4,11 +4,13 @@ the suite's scene, the demos executed in the suite's env, and its own success bo
 import dataclasses
 import json
 
+import planboot.sim.mujoco  # noqa: F401  (headless GL back end, before mujoco is imported)
+
+# isort: split
 import mujoco
 import numpy as np
 import pytest
 
-import planboot.sim.mujoco  # noqa: F401  (headless GL back end, before mujoco is imported)
 from planboot import suites
 from planboot.errors import TaskError
 from planboot.kinematics.object_model import ObjectModel
