@@ -16,16 +16,17 @@ from typing import Any
 
 import numpy as np
 
-from planboot.kinematics.object_model import ObjectModel
-from planboot.planning.model import PlannerModel, arm_joints, make_planner_model
+from planboot.planning.model import UrdfWorld
 from planboot.sim.engine import Engine, make_engine
 from planboot.tasks.spec import TaskSpec, validate_urdf_task
 
 SUCCESS = "planboot: q_O within 10 % of the start-to-goal distance of the goal at the end"
 
 
-class OwnSuite:
-    """planboot's own tasks (URDF files): the default :class:`~planboot.suites.base.Suite`."""
+class OwnSuite(UrdfWorld):
+    """planboot's own tasks (URDF files): the default :class:`~planboot.suites.base.Suite`. Its
+    planner's world (the planner's model, the object's kinematics, the arm's joints) is the
+    planner's own default, ``planning.model.UrdfWorld``."""
 
     name = ""
     settings = None
@@ -41,15 +42,6 @@ class OwnSuite:
 
     def make_engine(self, task: TaskSpec, *, gui: bool = False) -> Engine:
         return make_engine(task, gui=gui)
-
-    def planner_model(self, task: TaskSpec, estimate: ObjectModel | None = None) -> PlannerModel:
-        return make_planner_model(task, estimate)
-
-    def object_model(self, task: TaskSpec) -> ObjectModel:
-        return ObjectModel.from_task(task)
-
-    def arm_joints(self, task: TaskSpec) -> tuple[list[str], np.ndarray, np.ndarray]:
-        return arm_joints(task)
 
     def success_criterion(self, task: TaskSpec) -> str:
         return SUCCESS
