@@ -4,8 +4,10 @@ set ``OPENBLAS_CORETYPE``)."""
 
 import numpy as np
 import pytest
+from scipy.interpolate import make_interp_spline
 
 from planboot import exact
+from planboot.policies.dmp import _interp_spline
 
 
 @pytest.mark.parametrize("n, rank", [(1, 1), (2, 2), (7, 7), (32, 3), (33, 33)])
@@ -59,3 +61,15 @@ def test_matmul_and_norm_agree_with_numpy(sa, sb):
     assert exact.norm(b) == pytest.approx(np.linalg.norm(b), rel=1e-15)
     # summed in index order: with these values the order is visible in the result
     assert float(exact.matmul(np.array([1e16, 1.0, -1e16]), np.ones(3))) == 0.0
+
+
+@pytest.mark.parametrize("n", [3, 4, 5, 6, 40])
+def test_interp_spline_is_scipys_spline(n):
+    rng = np.random.default_rng(n)
+    t = np.cumsum(rng.uniform(0.5, 1.5, n))
+    y = rng.standard_normal((n, 3))
+    k = 5 if n >= 6 else min(3, n - 1)
+    ours, theirs = _interp_spline(t, y, k), make_interp_spline(t, y, k=k, axis=0)
+    assert np.array_equal(ours.t, theirs.t)
+    assert np.allclose(ours.c, theirs.c, rtol=1e-10, atol=1e-12)
+    assert np.allclose(ours(t), y, atol=1e-12)

@@ -241,7 +241,8 @@ def test_covariance_grows_where_the_landscape_needs_it():
 
     free = [run(s, np.inf) for s in range(8)]
     capped = [run(s, 1.0) for s in range(8)]
-    # measured: the variance grew 490-11000x in every seed; travel 0.28-4.2 against 0.18-0.23 capped
+    # measured (planboot.exact: Cholesky samples, BLAS-free clamp): the variance grew 250-7700x in every
+    # seed, travel 0.20-4.3 against 0.16-0.28 capped (with LAPACK's eigh: 490-11000x, 0.28-4.2 against 0.18-0.23)
     assert min(g for _, g in free) > 100
     assert max(g for _, g in capped) <= 1.0 + 1e-9
     assert np.mean([t for t, _ in free]) > 3 * np.mean([t for t, _ in capped])

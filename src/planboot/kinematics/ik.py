@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planboot import exact
 from planboot.errors import ConfigError
 from planboot.kinematics.robot import RobotModel, quat_to_matrix
 
@@ -50,7 +51,7 @@ class IKResult:
 
 def rotation_error_vector(R_target: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Rotation vector ``w`` (world frame) with ``exp([w]) R = R_target``; ``|w|`` is the angle."""
-    E = R_target @ R.T
+    E = exact.matmul(R_target, R.T)
     cos = np.clip((np.trace(E) - 1.0) * 0.5, -1.0, 1.0)
     angle = float(np.arccos(cos))
     v = np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
@@ -62,7 +63,7 @@ def rotation_error_vector(R_target: np.ndarray, R: np.ndarray) -> np.ndarray:
         axis = np.sqrt(np.clip(np.diag(B), 0.0, None))
         k = int(np.argmax(axis))
         axis = B[k] / max(axis[k], 1e-12)
-        axis /= np.linalg.norm(axis)
+        axis /= exact.norm(axis)
         return angle * axis
     return angle / (2.0 * np.sin(angle)) * v
 
@@ -80,21 +81,21 @@ def axis_error_vector(a_target: np.ndarray, a: np.ndarray) -> np.ndarray:
     """Rotation vector (world frame) of the smallest rotation taking unit vector ``a`` to ``a_target``;
     its norm is the angle between them."""
     c = np.cross(a, a_target)
-    s, d = float(np.linalg.norm(c)), float(np.dot(a, a_target))
+    s, d = float(exact.norm(c)), float(exact.matmul(a, a_target))
     angle = float(np.arctan2(s, d))
     if s < 1e-12:
         if d > 0.0:
             return np.zeros(3)
         # opposite: turn about any axis perpendicular to a
         p = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
-        return angle * p / np.linalg.norm(p)
+        return angle * p / exact.norm(p)
     return angle * c / s
 
 
 def _perpendicular_basis(axis: np.ndarray) -> np.ndarray:
     """(3, 2): two unit vectors completing ``axis`` to an orthonormal frame."""
     u = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
-    u /= np.linalg.norm(u)
+    u /= exact.norm(u)
     return np.column_stack([u, np.cross(axis, u)])
 
 
@@ -107,20 +108,20 @@ def _dls_attempt(robot, p_target, R_target, q0, max_iterations, pos_tol, rot_tol
     checkpoint = np.inf
     it = 0
     if free_axis is not None:
-        a_target = R_target @ free_axis  # the direction the link's free_axis must point in (world)
+        a_target = exact.matmul(R_target, free_axis)  # the direction the link's free_axis must point in (world)
         perp = _perpendicular_basis(free_axis)  # link-frame directions whose rotation matters
     rows = 6 if free_axis is None else 5
     for it in range(1, max_iterations + 1):
         p, R = robot.fk_matrix(q)
         if point is not None:
-            arm = R @ point
+            arm = exact.matmul(R, point)
             p = p + arm
         e_pos = p_target - p
         if free_axis is None:
             e_rot = rotation_error_vector(R_target, R)
         else:
-            e_rot = axis_error_vector(a_target, R @ free_axis)
-        pe, re = float(np.linalg.norm(e_pos)), float(np.linalg.norm(e_rot))
+            e_rot = axis_error_vector(a_target, exact.matmul(R, free_axis))
+        pe, re = float(exact.norm(e_pos)), float(exact.norm(e_rot))
         score = pe / pos_tol + re / rot_tol
         if best is None or score < best[0]:
             best = (score, q.copy(), pe, re)
@@ -134,20 +135,20 @@ def _dls_attempt(robot, p_target, R_target, q0, max_iterations, pos_tol, rot_tol
             checkpoint = best[0]
         J = robot.jacobian(q)
         if point is not None:  # velocity of the point: v + w x arm = v - [arm]x w
-            J = np.vstack([J[:3] - _skew(arm) @ J[3:], J[3:]])
+            J = np.vstack([J[:3] - exact.matmul(_skew(arm), J[3:]), J[3:]])
         if free_axis is None:
             err = np.concatenate([e_pos, e_rot])
         else:  # 5-D: the rotation about the free axis is left out of the task
-            B = R @ perp
-            J = np.vstack([J[:3], B.T @ J[3:]])
-            err = np.concatenate([e_pos, B.T @ e_rot])
-        dq = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(rows), err)
+            B = exact.matmul(R, perp)
+            J = np.vstack([J[:3], exact.matmul(B.T, J[3:])])
+            err = np.concatenate([e_pos, exact.matmul(B.T, e_rot)])
+        dq = exact.matmul(J.T, exact.solve_spd(exact.matmul(J, J.T) + lam2 * np.eye(rows), err))
         # Joints pinned at a limit and pushed outwards: drop them and re-solve with the others.
         pinned = ((q <= lower + 1e-12) & (dq < 0.0)) | ((q >= upper - 1e-12) & (dq > 0.0))
         if pinned.any() and not pinned.all():
             Jf = J[:, ~pinned]
             dq = np.zeros_like(q)
-            dq[~pinned] = Jf.T @ np.linalg.solve(Jf @ Jf.T + lam2 * np.eye(rows), err)
+            dq[~pinned] = exact.matmul(Jf.T, exact.solve_spd(exact.matmul(Jf, Jf.T) + lam2 * np.eye(rows), err))
         m = float(np.max(np.abs(dq)))
         if m > max_step:
             dq *= max_step / m
@@ -222,7 +223,7 @@ def solve_ik(
     R_target = quat_to_matrix(np.asarray(target_orientation_xyzw, dtype=float).reshape(4))
     if free_axis is not None:
         free_axis = np.asarray(free_axis, dtype=float).reshape(3)
-        n = float(np.linalg.norm(free_axis))
+        n = float(exact.norm(free_axis))
         if not n > 1e-9:
             raise ConfigError("free_axis", free_axis.tolist(), "a non-zero direction in the link frame, or None")
         free_axis = free_axis / n

@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from planboot import exact
 from planboot.errors import ConfigError
 from planboot.policies.settings import FIT_METHODS
 
@@ -281,7 +282,8 @@ def forcing_term(
     """
     x = np.asarray(x, dtype=float)
     phi = normalized_basis(x, centres, widths)
-    weighted = (np.asarray(weights, dtype=float) @ phi[..., None])[..., 0]
+    # einsum (not BLAS's @): its bits do not depend on the CPU's BLAS kernels (planboot.exact)
+    weighted = np.einsum("...db,...b->...d", np.asarray(weights, dtype=float), phi)
     return np.asarray(amplitude, dtype=float) * x[..., None] * weighted
 
 
@@ -307,16 +309,51 @@ def demo_derivatives(
         Both shape ``(T, D)``.
     """
     if method == "spline":
-        from scipy.interpolate import make_interp_spline
-
         k = 5 if t.size >= 6 else min(3, t.size - 1)
-        spline = make_interp_spline(t, y, k=k, axis=0)
+        spline = _interp_spline(np.asarray(t, dtype=float), np.asarray(y, dtype=float), k)
         return spline.derivative(1)(t), spline.derivative(2)(t)
     if method == "gradient":
         yd = np.gradient(y, t, axis=0, edge_order=2)
         ydd = np.gradient(yd, t, axis=0, edge_order=2)
         return yd, ydd
     raise ConfigError("derivatives", method, f"one of {_DERIVATIVE_METHODS}")
+
+
+def _interp_spline(x: np.ndarray, y: np.ndarray, k: int):
+    """The interpolating spline of degree ``k`` through ``(x, y)`` with not-a-knot ends: the spline
+    ``scipy.interpolate.make_interp_spline(x, y, k)`` builds, to round-off, but solved without LAPACK.
+
+    scipy solves the collocation system with LAPACK's banded ``gbsv``, whose BLAS kernels (scipy's
+    OpenBLAS, picked by the CPU) change its last bits (``bench/blas_kernels.py``). The collocation
+    matrix of B-splines at sites satisfying Schoenberg-Whitney is totally positive, so Gaussian
+    elimination without pivoting is stable (de Boor, *A Practical Guide to Splines*, XIII); here it
+    runs over the band in a fixed order, with numpy's element-wise operations only.
+    """
+    from scipy.interpolate import BSpline  # scipy is imported only where splines are built
+
+    if k % 2 == 1:  # the knots of scipy's _not_a_knot
+        inner = x[(k + 1) // 2: x.size - (k + 1) // 2]
+    else:
+        inner = ((x[1:] + x[:-1]) / 2)[k // 2: x.size - 1 - k // 2]
+    knots = np.r_[(x[0],) * (k + 1), inner, (x[-1],) * (k + 1)]
+    a = BSpline.design_matrix(x, knots, k).toarray()  # (n, n), banded
+    n = x.size
+    rows, cols = np.nonzero(a)
+    lower, upper = int(np.max(rows - cols)), int(np.max(cols - rows))
+    c = np.array(y, dtype=float, copy=True).reshape(n, -1)
+    for i in range(n):  # forward elimination within the band
+        end = min(n, i + upper + 1)
+        for r in range(i + 1, min(n, i + lower + 1)):
+            if a[r, i] != 0.0:
+                f = a[r, i] / a[i, i]
+                a[r, i:end] = a[r, i:end] - f * a[i, i:end]
+                c[r] = c[r] - f * c[i]
+    for i in reversed(range(n)):  # back substitution, each sum in index order
+        s = c[i]
+        for j in range(i + 1, min(n, i + upper + 1)):
+            s = s - a[i, j] * c[j]
+        c[i] = s / a[i, i]
+    return BSpline(knots, c.reshape((n,) + y.shape[1:]), k, axis=0)
 
 
 def _time_weights(t: np.ndarray) -> np.ndarray:
@@ -394,7 +431,7 @@ def fit_weights(
             :, None, None
         ] * np.eye(n_basis)
         rhs = np.einsum("t,td,tb->db", q, s * f_target, phi)  # (D, B)
-        return np.linalg.solve(lhs, rhs[..., None])[..., 0]
+        return np.stack([exact.solve_spd(lhs_d, rhs_d) for lhs_d, rhs_d in zip(lhs, rhs, strict=True)])
     if method == "lwr":
         psi = np.exp(-widths * (x[:, None] - centres) ** 2)  # (T, B)
         num = np.einsum("t,tb,td->db", q, psi, s * f_target)
@@ -552,7 +589,7 @@ def integrate(
         t_half = np.arange(j0, j1 + 1) * (0.5 * h)  # (J,)
         x = np.exp(-alpha_x * inv_tau[:, None] * t_half)  # (K, J)
         psi, total = kernel_activations(x, centres, widths)  # (K, J, B), (K, J, 1)
-        u = np.matmul(psi, weights_t)  # (K, J, D): sum_b psi_b w_b, normalised next
+        u = np.einsum("kjb,kbd->kjd", psi, weights_t)  # (K, J, D): sum_b psi_b w_b, normalised next; not BLAS
         u *= (x[..., None] / total) * amplitude
         u += spring
         u_out[:, i:i_end] = u[:, :-1:half_per_step]

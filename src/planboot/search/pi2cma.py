@@ -71,6 +71,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planboot import exact
 from planboot.errors import ConfigError
 
 __all__ = [
@@ -286,7 +287,7 @@ def rollout_weights(probabilities: np.ndarray, per_step: bool) -> np.ndarray:
     p = np.asarray(probabilities, dtype=float)
     if p.ndim != 2:
         raise ValueError(f"probabilities must be (K, N); got shape {p.shape}")
-    w = p @ time_weights(p.shape[1]) if per_step else p[:, 0].copy()
+    w = exact.matmul(p, time_weights(p.shape[1])) if per_step else p[:, 0].copy()
     return w / w.sum()
 
 
@@ -325,10 +326,10 @@ def update_gaussian(
     w = np.asarray(weights, dtype=float)
     m = np.asarray(mean, dtype=float)
     eps = x - m
-    mean_new = m + w @ eps
+    mean_new = m + exact.matmul(w, eps)
     if not adapt_covariance:
         return mean_new, None
-    cov = (eps * w[:, None]).T @ eps
+    cov = exact.matmul((eps * w[:, None]).T, eps)
     return mean_new, 0.5 * (cov + cov.T)
 
 
@@ -337,6 +338,7 @@ def clamp_covariance(
     initial_diagonal: np.ndarray,
     floor: float,
     ceiling: float,
+    factor: np.ndarray | None = None,
 ) -> np.ndarray:
     r"""Clamp a covariance between fractions of the initial one, in initially-whitened coordinates.
 
@@ -356,6 +358,14 @@ def clamp_covariance(
         (n,) diagonal of the initial covariance, >= 0.
     floor, ceiling:
         Bounds on the whitened eigenvalues, 0 <= floor <= ceiling.
+    factor:
+        Optional (K, n) F with ``covariance`` = :math:`F^T F` (the K weighted samples of
+        :func:`update_gaussian`). Then W = :math:`G^T G` has rank <= K, and its eigenvectors of
+        non-zero eigenvalue are :math:`G^T q / \sqrt{\mu}` for the eigenpairs (μ, q) of the K × K
+        matrix :math:`G G^T`, so that
+        :math:`\operatorname{clip}(W) = z I + \sum (\operatorname{clip}(\mu) - z)/\mu\; G^T q q^T G`
+        with z the clipped 0: the same matrix, from an eigendecomposition of K × K instead of
+        n × n (``planboot.exact.eigh``'s cost grows with n³ in Python-level rounds).
 
     Returns
     -------
@@ -369,11 +379,20 @@ def clamp_covariance(
     if not np.any(active):
         return out
     s = np.sqrt(d0[active])
-    w = c[np.ix_(active, active)] / np.outer(s, s)
-    w = 0.5 * (w + w.T)
-    lam, vec = np.linalg.eigh(w)
-    lam = np.clip(lam, floor, ceiling)
-    w = (vec * lam) @ vec.T
+    if factor is not None:
+        g = np.asarray(factor, dtype=float)[:, active] / s  # (K, n_active), W = G^T G
+        mu, q = exact.eigh(exact.matmul(g, g.T))
+        keep = mu > np.finfo(float).eps * g.shape[0] * max(float(mu[-1]), 0.0)
+        y = exact.matmul(g.T, q[:, keep])  # (n_active, r): sqrt(mu) times W's eigenvectors
+        z = float(np.clip(0.0, floor, ceiling))  # what the null space's eigenvalues clip to
+        coef = (np.clip(mu[keep], floor, ceiling) - z) / mu[keep]
+        w = exact.matmul(y * coef, y.T) + z * np.eye(s.size)
+    else:
+        w = c[np.ix_(active, active)] / np.outer(s, s)
+        w = 0.5 * (w + w.T)
+        lam, vec = exact.eigh(w)
+        lam = np.clip(lam, floor, ceiling)
+        w = exact.matmul(vec * lam, vec.T)
     sub = w * np.outer(s, s)
     out[np.ix_(active, active)] = 0.5 * (sub + sub.T)
     return out
@@ -404,9 +423,17 @@ def sanitize_costs(costs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _sqrt_psd(cov: np.ndarray) -> np.ndarray:
-    """A with A Aᵀ = cov, for a symmetric PSD cov (eigen-decomposition, so singular cov is fine)."""
-    lam, vec = np.linalg.eigh(0.5 * (cov + cov.T))
-    return vec * np.sqrt(np.clip(lam, 0.0, None))
+    """A with A Aᵀ = cov, for a symmetric PSD cov: the Cholesky factor of the rows and columns of
+    positive variance, or, where that is singular, an eigen-decomposition (so singular cov is fine)."""
+    cov = 0.5 * (cov + cov.T)
+    act = np.diag(cov) > 0
+    out = np.zeros_like(cov)
+    try:
+        out[np.ix_(act, act)] = exact.cholesky(cov[np.ix_(act, act)])
+        return out
+    except np.linalg.LinAlgError:
+        lam, vec = exact.eigh(cov)
+        return vec * np.sqrt(np.clip(lam, 0.0, None))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -539,7 +566,7 @@ class PI2CMA:
             if not np.any(d0 > 0):
                 continue
             a = _sqrt_psd(c)
-            eps = z[:, b.index] @ a.T
+            eps = exact.matmul(z[:, b.index], a.T)
             eps[:, d0 <= 0] = 0.0
             out[:, b.index] += eps
         return out
@@ -605,10 +632,13 @@ class PI2CMA:
             new_mean[b.index] = m_new
             if cov is not None:
                 lr = float(cfg.covariance_learning_rate)
+                factor = None  # cov = F^T F, rank <= K (see clamp_covariance)
                 if lr < 1.0:
                     cov = (1.0 - lr) * self._cov[j] + lr * cov
+                else:
+                    factor = np.sqrt(w)[:, None] * (x[:, b.index] - m_old)
                 self._cov[j] = clamp_covariance(
-                    cov, d0, cfg.covariance_floor, cfg.covariance_ceiling
+                    cov, d0, cfg.covariance_floor, cfg.covariance_ceiling, factor
                 )
         self.mean = new_mean
         self.n_updates += 1
