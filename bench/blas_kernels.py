@@ -11,8 +11,9 @@ on the same inputs: numpy/scipy operations, ``planboot.exact``'s, and the ``resu
 ``planboot run TASK --init planner,random --seeds 1 --iterations 2 --rollouts 3 --executor serial``
 for the drawer and the t-ball (``tests/sim/test_reference_rows.py``). ``--numpy-x86-v3`` adds two
 children whose numpy loops are kept off their AVX-512 targets (``NPY_DISABLE_CPU_FEATURES``), which
-is what numpy runs on an AVX2-only CPU: their ``exp``, ``log``, ``expm1`` and ``power`` differ from
-the AVX-512 targets' in the last bit, and the rows with them.
+is what numpy runs on an AVX2-only CPU: their ``exp``, ``log``, ``expm1`` (and ``arccos``, ``power``...)
+differ from the AVX-512 targets' in the last bit; the DMP path uses ``planboot.exact.exp`` and
+libm's scalar ``math.acos``/``atan2``/``sin`` instead, so the rows do not.
 
 The cost is measured in this process, side by side and interleaved: the search's update (PI²-CMA
 ``ask`` + ``tell`` on the drawer's blocks), a DMP fit, a DMP rollout and an IK solve, each with
@@ -93,6 +94,7 @@ def op_hashes() -> dict[str, str]:
     x = np.linspace(-5.0, 5.0, 10001)
     for f in ("exp", "log", "expm1", "sin", "cos"):
         out[f"numpy  {f} (own loop)"] = _h(getattr(np, f)(np.abs(x) if f == "log" else x))
+    out["exact  exp"] = _h(exact.exp(x))
     t = np.cumsum(rng.uniform(0.5, 1.5, 499)) / 240.0
     y = np.cumsum(rng.standard_normal((499, 7)), axis=0) / 100.0
     out["scipy  make_interp_spline k=5"] = _h(make_interp_spline(t, y, k=5).c)
@@ -145,6 +147,7 @@ class _numpy_back:
     matmul = staticmethod(np.matmul)
     eigh = staticmethod(np.linalg.eigh)
     cholesky = staticmethod(np.linalg.cholesky)
+    exp = staticmethod(np.exp)
     solve_spd = staticmethod(np.linalg.solve)
     norm = staticmethod(lambda x: float(np.linalg.norm(x)))
 
@@ -223,7 +226,7 @@ def cost(repeats: int) -> list[tuple[str, float, float]]:
                  [(dmp, "exact", _numpy_back),
                   (dmp, "_interp_spline", lambda x, yy, k: make_interp_spline(x, yy, k=k, axis=0))])
 
-    # a DMP rollout: einsum (now) against BLAS's batched matmul, at the rollout's shapes
+    # a DMP rollout: einsum and exact.exp (now) against BLAS's batched matmul and numpy's exp
     d = dmp.DMP.fit(t, y)
     for k in (1, 4):
         w = d.weights + 1e-3 * rng.standard_normal((k,) + d.weights.shape)
@@ -241,7 +244,7 @@ def cost(repeats: int) -> list[tuple[str, float, float]]:
                     return (ops[0] @ ops[1][..., None])[..., 0]
                 return np.einsum(spec, *ops, **kw)
 
-        side_by_side(f"DMP.rollout, K={k}, 600 steps", roll, [(dmp, "np", _np_matmul())])
+        side_by_side(f"DMP.rollout, K={k}, 600 steps", roll, [(dmp, "np", _np_matmul()), (dmp, "exact", _numpy_back)])
 
     # the IK's damped least squares (6 x 7): one step's solve
     j = rng.standard_normal((6, 7))

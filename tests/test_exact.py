@@ -73,3 +73,14 @@ def test_interp_spline_is_scipys_spline(n):
     assert np.array_equal(ours.t, theirs.t)
     assert np.allclose(ours.c, theirs.c, rtol=1e-10, atol=1e-12)
     assert np.allclose(ours(t), y, atol=1e-12)
+
+
+def test_exp_is_numpys_to_one_ulp_and_keeps_the_special_values():
+    x = np.linspace(-745.0, 709.0, 300001)
+    got, want = exact.exp(x), np.exp(x)
+    assert np.max(np.abs(got - want) / np.spacing(want)) <= 1.0
+    special = np.array([np.inf, -np.inf, 0.0, -0.0, 709.79, -745.2, 1e300, -1e300])
+    assert exact.exp(special).tolist() == np.exp(special).tolist()
+    assert np.isnan(exact.exp(np.array([np.nan])))[0]
+    out = np.empty(3)
+    assert exact.exp(np.array([0.0, 1.0, -1.0]), out=out) is out and out[0] == 1.0

@@ -174,3 +174,39 @@ def norm(x: np.ndarray) -> float:
     for v in np.asarray(x, dtype=float).ravel().tolist():
         s = s + v * v
     return math.sqrt(s)
+
+
+_LN2_HI = 6.93147180369123816490e-01  # fdlibm's split of ln 2: _LN2_HI * k is exact for |k| < 2**11
+_LN2_LO = 1.90821492927058770002e-10
+_INV_LN2 = 1.44269504088896338700e00
+# Taylor coefficients 1/j!, j = 13..0, for Horner's scheme on |r| <= ln2 / 2 (truncation < 2e-17)
+_EXP_COEF = [1.0 / math.factorial(j) for j in range(13, -1, -1)]
+
+
+def exp(x, out: np.ndarray | None = None) -> np.ndarray:
+    """``numpy.exp`` to within 2 ulp, from ``+``, ``*``, ``rint`` and ``ldexp`` alone.
+
+    numpy's own ``exp`` loop dispatches on the CPU: its AVX-512 target and its AVX2 one round
+    differently in the last bit (``bench/blas_kernels.py``). Here :math:`e^x = 2^k e^r` with
+    :math:`k = \\operatorname{rint}(x / \\ln 2)`, :math:`r = x - k \\ln 2` in two parts (Cody & Waite),
+    and :math:`e^r` by Horner's scheme on its Taylor polynomial of degree 13: every operation is
+    IEEE 754's correctly rounded one (``ldexp`` is exact), the same bits on every CPU. ``x`` below
+    -745 gives 0, above 709.78 inf; NaN stays NaN."""
+    x = np.asarray(x, dtype=float)
+    xc = np.clip(x, -1100.0, 1100.0)  # e^-1100 = 0 and e^1100 = inf in doubles, as for +-inf
+    k = np.rint(xc * _INV_LN2)
+    k[np.isnan(k)] = 0.0
+    r = (xc - k * _LN2_HI) - k * _LN2_LO
+    p = np.full_like(r, _EXP_COEF[0])
+    for c in _EXP_COEF[1:]:
+        p *= r
+        p += c
+    # 2**k in two factors, so that neither over- nor underflows on its own (k in [-1587, 1587])
+    k1 = np.floor(k / 2.0)
+    with np.errstate(over="ignore", under="ignore"):
+        res = np.ldexp(np.ldexp(p, k1.astype(np.int32)), (k - k1).astype(np.int32))
+    res = np.where(np.isnan(x), x, res)
+    if out is not None:
+        out[...] = res
+        return out
+    return res

@@ -22,6 +22,7 @@ and the solver then does not spend joint motion on a roll nobody asked for.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,7 +54,7 @@ def rotation_error_vector(R_target: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Rotation vector ``w`` (world frame) with ``exp([w]) R = R_target``; ``|w|`` is the angle."""
     E = exact.matmul(R_target, R.T)
     cos = np.clip((np.trace(E) - 1.0) * 0.5, -1.0, 1.0)
-    angle = float(np.arccos(cos))
+    angle = math.acos(float(cos))  # libm's, not numpy's loop (which dispatches on the CPU)
     v = np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
     if angle < 1e-7:
         return 0.5 * v
@@ -65,7 +66,7 @@ def rotation_error_vector(R_target: np.ndarray, R: np.ndarray) -> np.ndarray:
         axis = B[k] / max(axis[k], 1e-12)
         axis /= exact.norm(axis)
         return angle * axis
-    return angle / (2.0 * np.sin(angle)) * v
+    return angle / (2.0 * math.sin(angle)) * v
 
 
 # An attempt gives up early when its best tolerance-weighted error has not fallen by STALL_PROGRESS
@@ -82,7 +83,7 @@ def axis_error_vector(a_target: np.ndarray, a: np.ndarray) -> np.ndarray:
     its norm is the angle between them."""
     c = np.cross(a, a_target)
     s, d = float(exact.norm(c)), float(exact.matmul(a, a_target))
-    angle = float(np.arctan2(s, d))
+    angle = math.atan2(s, d)
     if s < 1e-12:
         if d > 0.0:
             return np.zeros(3)

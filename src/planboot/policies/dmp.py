@@ -170,7 +170,7 @@ def phase(t: np.ndarray, tau: np.ndarray | float, alpha_x: float) -> np.ndarray:
     numpy.ndarray
         Phase in ``(0, 1]`` for ``t >= 0``, of the broadcast shape of ``t`` and ``tau``.
     """
-    return np.exp(-alpha_x * np.asarray(t, dtype=float) / np.asarray(tau, dtype=float))
+    return exact.exp(-alpha_x * np.asarray(t, dtype=float) / np.asarray(tau, dtype=float))
 
 
 def kernel_centres(n_basis: int, alpha_x: float) -> np.ndarray:
@@ -186,7 +186,7 @@ def kernel_centres(n_basis: int, alpha_x: float) -> np.ndarray:
     """
     if n_basis == 1:
         return np.ones(1)
-    return np.exp(-alpha_x * np.linspace(0.0, 1.0, n_basis))
+    return exact.exp(-alpha_x * np.linspace(0.0, 1.0, n_basis))
 
 
 def kernel_widths(centres: np.ndarray, overlap: float) -> np.ndarray:
@@ -220,14 +220,14 @@ def kernel_activations(x: np.ndarray, centres: np.ndarray, widths: np.ndarray) -
     psi = np.subtract(x, centres)
     np.square(psi, out=psi)
     psi *= -widths
-    np.exp(psi, out=psi)
+    exact.exp(psi, out=psi)
     total = psi.sum(axis=-1, keepdims=True)
     bad = ~(total > _TINY_SUM)
     if bad.any():
         rows = np.nonzero(bad[..., 0])
         lp = -widths * (x[rows] - centres) ** 2
         lp -= lp.max(axis=-1, keepdims=True)
-        psi[rows] = np.exp(lp)
+        psi[rows] = exact.exp(lp)
         total[rows] = psi[rows].sum(axis=-1, keepdims=True)
     return psi, total
 
@@ -433,7 +433,7 @@ def fit_weights(
         rhs = np.einsum("t,td,tb->db", q, s * f_target, phi)  # (D, B)
         return np.stack([exact.solve_spd(lhs_d, rhs_d) for lhs_d, rhs_d in zip(lhs, rhs, strict=True)])
     if method == "lwr":
-        psi = np.exp(-widths * (x[:, None] - centres) ** 2)  # (T, B)
+        psi = exact.exp(-widths * (x[:, None] - centres) ** 2)  # (T, B)
         num = np.einsum("t,tb,td->db", q, psi, s * f_target)
         den = np.einsum("t,tb,td->db", q, psi, s**2)
         den = den + regularization * den.mean(axis=1, keepdims=True)
@@ -587,7 +587,7 @@ def integrate(
         # first sample of the next chunk (the last step of a chunk integrates up to it)
         j0, j1 = i * half_per_step, i_end * half_per_step
         t_half = np.arange(j0, j1 + 1) * (0.5 * h)  # (J,)
-        x = np.exp(-alpha_x * inv_tau[:, None] * t_half)  # (K, J)
+        x = exact.exp(-alpha_x * inv_tau[:, None] * t_half)  # (K, J)
         psi, total = kernel_activations(x, centres, widths)  # (K, J, B), (K, J, 1)
         u = np.einsum("kjb,kbd->kjd", psi, weights_t)  # (K, J, D): sum_b psi_b w_b, normalised next; not BLAS
         u *= (x[..., None] / total) * amplitude

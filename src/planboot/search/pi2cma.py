@@ -251,7 +251,7 @@ def pi2_probabilities(costs_to_go: np.ndarray, eliteness: float = 10.0) -> np.nd
     flat = span <= 0.0
     safe = np.where(flat, 1.0, span)
     x = np.where(flat, 0.0, (s - lo) / safe)  # in [0, 1]; 0 everywhere on flat columns
-    e = np.exp(-float(eliteness) * x)  # best rollout has e == 1, so the sum is >= 1
+    e = exact.exp(-float(eliteness) * x)  # best rollout has e == 1, so the sum is >= 1
     return e / e.sum(axis=0, keepdims=True)
 
 
