@@ -104,7 +104,7 @@ def op_hashes() -> dict[str, str]:
 
 def row_hashes(tasks=("drawer", "tball")) -> dict[str, str]:
     from planboot.experiments.runner import make_experiment, run_experiment
-    from planboot.planning.robot_path import quiet_ompl
+    from planboot.planning.ompl_planner import quiet_ompl
     from planboot.tasks.spec import load_task
 
     quiet_ompl()
