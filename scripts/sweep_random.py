@@ -1,24 +1,26 @@
-"""The random baselines' exploration, swept: README, "The random baselines".
+"""The random baselines' exploration, swept: docs/random_baselines.md.
 
     python scripts/sweep_random.py drawer OUT [--seeds 2] [--iterations 15]
     python scripts/sweep_random.py tball OUT
     python scripts/sweep_random.py microwave OUT [--iterations 20]
     python scripts/sweep_random.py drawer OUT --grid dmp.random_weight_std=400,1000,2500
 
-DMP tasks: a grid over the random arm's initial exploration σ (``search.random_weight_std``,
-relative to the forcing scale, as the planner arm's ``search.weight_std``) and the random DMP's
+DMP tasks: a grid over the random arm's initial exploration σ (``pi2cma.random_weight_std``,
+relative to the forcing scale, as the planner arm's ``pi2cma.weight_std``) and the random DMP's
 weight scale (``dmp.random_weight_std``). MLP tasks: random NPG's initial log-std
-(``mlp.random_init_log_std``). Every cell is ``planboot run``'s random arm, seeds 0..N-1, in its own
-run directory ``OUT/<key>=<value>,.../`` (resumable); all cells go into one queue on one process
-pool. Writes ``OUT/sweep.csv`` (one row per cell: mean ± s.e. over seeds of the final normalised
-return, the best during the search, and how many seeds ever moved the object) and prints it.
+(``mlp.random_init_log_std``). Every cell is ``planboot run TASK --init random --seeds N
+--iterations E --set KEY=V ...`` (the keys set as ``--set`` does, recorded in its config.json), in
+its own run directory ``OUT/<key>=<value>,.../`` (resumable); all cells go into one queue on one
+process pool. Writes ``OUT/sweep.csv`` (one row per cell: mean ± s.e. over seeds of the final
+normalised return, the best during the search, and how many seeds ever moved the object) and prints
+it; ``scripts/publish_sweep.py`` publishes the cells' table from their run directories. A ``--grid``
+key replaces the default grid's key of that name and adds any other.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
-import dataclasses
 import itertools
 import os
 from pathlib import Path
@@ -26,24 +28,27 @@ from pathlib import Path
 import numpy as np
 
 from planboot.experiments.executors import execute
+from planboot.experiments.report import finish_run
 from planboot.experiments.run_config import Experiment
-from planboot.experiments.runner import jobs_of, start_run
+from planboot.experiments.runner import jobs_of, run_job, start_run
 from planboot.experiments.stats import standard_error
 from planboot.experiments.store import RunStore
 from planboot.planning.ompl_planner import quiet_ompl
 from planboot.tasks.spec import load_task
 
 GRIDS = {
-    "dmp": {"search.random_weight_std": [0.02, 0.05, 0.1, 0.2], "dmp.random_weight_std": [10.0, 50.0, 150.0, 400.0]},
+    "dmp": {"pi2cma.random_weight_std": [0.02, 0.05, 0.1, 0.2], "dmp.random_weight_std": [10.0, 50.0, 150.0, 400.0]},
     "mlp": {"mlp.random_init_log_std": [-1.0, -0.5, 0.0, 0.5]},
 }
 
 
-def with_values(task, values: dict):
-    for key, v in values.items():
-        table, name = key.split(".")
-        task = dataclasses.replace(task, **{table: dataclasses.replace(getattr(task, table), **{name: v})})
-    return task
+def cell_experiment(name: str, values: dict, seeds: int, iterations: int | None) -> Experiment:
+    """The random arm of ``planboot run NAME --init random --seeds SEEDS --iterations E --set K=V ...``
+    for the cell ``values`` ({key: value}); E is the task file's ``[search] iterations`` when None."""
+    overrides = tuple(f"{k}={v:g}" for k, v in values.items())
+    task = load_task(name, overrides)
+    its = iterations or task.search.iterations
+    return Experiment(task, ("random",), tuple(range(seeds)), its, task.search.rollouts, overrides=overrides)
 
 
 def main() -> None:
@@ -68,21 +73,21 @@ def main() -> None:
         key, values = g.split("=", 1)
         grid[key] = [float(v) for v in values.split(",")]
     its = args.iterations or base.search.iterations
-    cells, jobs = [], []
+    cells, exps, jobs = [], [], []
     for combo in itertools.product(*grid.values()):
         values = dict(zip(grid, combo))
-        task = with_values(base, values)
-        task = dataclasses.replace(task, search=dataclasses.replace(task.search, iterations=its))
-        exp = Experiment(task, ("random",), tuple(range(args.seeds)), its, task.search.rollouts)
+        exp = cell_experiment(args.task, values, args.seeds, its)
         store = RunStore(args.out / ",".join(f"{k}={v:g}" for k, v in values.items()))
-        start_run(exp, store, log=lambda *a: None)
+        start_run(exp, store, log=lambda *a: None, checkpoints="last")
         cells.append((values, store))
+        exps.append(exp)
         jobs += jobs_of(exp, store.root)[0]
-    failures = execute(jobs, "process", workers=args.workers)
+    failures = execute(jobs, "process", run=run_job, workers=args.workers, log=lambda *a: None)
     for f in failures:
-        print("FAILED", f.job.name, f.job.out, f.error)
+        print("FAILED", f.job.init, f.job.seed, f.job.out, f.error)
     out_rows = []
-    for values, store in cells:
+    for (values, store), exp in zip(cells, exps):
+        finish_run(exp, store, [f for f in failures if Path(f.job.out) == store.root])
         rows = store.rows()
         final = [r["normalized_return"] for r in rows if r["iteration"] == its]
         best = [max(r["normalized_return"] for r in rows if r["seed"] == s) for s in range(args.seeds)]
