@@ -6,7 +6,6 @@ file's settings today. A hand-edited cell, an edited stored row or a moved defau
 
 from __future__ import annotations
 
-import csv
 import importlib.util
 import re
 import shutil
@@ -38,10 +37,12 @@ def published_blocks() -> list[str]:
     return [n for n in names if (STORE / n).is_dir() and publish.cells(STORE / n)]
 
 
-def block_problems(text: str, name: str, stored: Path) -> list[str]:
-    problems = [
-        f"{c.name}/summary.json: {p}" for c in publish.cells(stored) for p in publish.publish_run.summary_problems(c)
-    ]
+def block_problems(text: str, name: str, stored: Path, summaries: bool = True) -> list[str]:
+    """What is wrong with the block ``name`` of a document's ``text``, generated from ``stored``: []
+    when it is what ``scripts/publish_sweep.py`` writes from it and (``summaries``) each stored
+    summary.json is what its cell's rows give (recomputing them costs a bootstrap per cell)."""
+    cells = publish.cells(stored) if summaries else []
+    problems = [f"{c.name}/summary.json: {p}" for c in cells for p in publish.publish_run.summary_problems(c)]
     got, want = publish.current_block(text, name), publish.block(stored)
     if got is None:
         problems.append(f"no single <!-- {name} --> ... <!-- /{name} --> pair")
@@ -78,7 +79,7 @@ def copy(tmp_path):
     stored = tmp_path / name
     shutil.copytree(STORE / name, stored)
     text = publish.replace_block(DOC.read_text(), name, publish.block(stored))  # its line names the copy
-    assert block_problems(text, name, stored) == []
+    assert block_problems(text, name, stored, summaries=False) == []
     return text, name, stored
 
 
@@ -87,22 +88,24 @@ def test_a_hand_edited_cell_is_reported(copy):
     body = publish.current_block(text, name)
     cell = re.search(r"\d\.\d{3} ± \d\.\d{3}", body).group()
     edited = cell[:4] + str((int(cell[4]) + 1) % 10) + cell[5:]
-    assert block_problems(text.replace(body, body.replace(cell, edited, 1)), name, stored)
+    assert block_problems(text.replace(body, body.replace(cell, edited, 1)), name, stored, summaries=False)
 
 
 def test_an_edited_stored_row_is_reported(copy):
+    """A final row's normalised return edited in a stored results.csv: the table is not what it gives."""
     text, name, stored = copy
     cell = publish.cells(stored)[0]
-    with open(cell / "results.csv", newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    last = max(int(r["iteration"]) for r in rows)
-    row = next(r for r in rows if int(r["iteration"]) == last)
-    row["normalized_return"] = str(float(row["normalized_return"]) + 0.01)
-    with open(cell / "results.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    assert block_problems(text, name, stored)
+    lines = (cell / "results.csv").read_text().splitlines(keepends=True)
+    head = lines[0].rstrip("\n").split(",")
+    col, it = head.index("normalized_return"), head.index("iteration")
+    last = max(int(line.split(",")[it]) for line in lines[1:])
+    i = next(i for i, line in enumerate(lines) if i and int(line.split(",")[it]) == last)
+    fields = lines[i].rstrip("\n").split(",")
+    fields[col] = repr(float(fields[col]) + 0.01)
+    lines[i] = ",".join(fields) + "\n"
+    (cell / "results.csv").write_text("".join(lines))
+    assert block_problems(text, name, stored, summaries=False)
+    assert publish.publish_run.summary_problems(cell)
 
 
 def test_a_moved_default_moves_the_mark(copy, monkeypatch):
@@ -112,7 +115,7 @@ def test_a_moved_default_moves_the_mark(copy, monkeypatch):
     monkeypatch.setattr(
         publish, "load_task", lambda n, o=(): real(n, o) if o else real(n, ["dmp.random_goal_std=0.77"])
     )
-    assert block_problems(text, name, stored)
+    assert block_problems(text, name, stored, summaries=False)
 
 
 def _sweep_random():
