@@ -28,8 +28,9 @@ class DMPSpec:
     problem per joint over all kernels together (reproduces the demo more closely; not the paper's).
 
     The random arm's DMP starts at home with goal home + N(0, ``random_goal_std``²) per joint,
-    duration ``random_tau`` and weights N(0, ``random_weight_std``²). The defaults are the best of a
-    sweep on the drawer (docs/concepts.md, "The random baselines"; on the t-ball no setting touched the ball).
+    duration ``random_tau`` and weights N(0, ``random_weight_std``²). The defaults were the best of a
+    sweep on the drawer before toppra's retiming; today's sweep (docs/random_baselines.md) has a goal
+    std of 0.2 ahead of them, not significant at its 2 seeds, and on the t-ball no setting touched the ball.
     """
 
     n_basis: int = field(default=32, metadata={"positive": True, "at_most": 1_000})
