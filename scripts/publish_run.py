@@ -75,7 +75,7 @@ def regenerated_summary(stored: Path) -> dict:
     failed seeds of the stored summary.json; in summary.json's key order (sorted), the order
     ``planboot run`` prints."""
     exp = json.loads((stored / "config.json").read_text())["experiment"]
-    task = task_from_dict(exp["task"])
+    task = stored_task(exp["task"])
     rows = [r for r in RunStore(stored).rows() if r["task"] == task.name]
     summary = rows_summary(task, exp["inits"], exp["iterations"], rows)
     published = json.loads((stored / "summary.json").read_text())
@@ -85,6 +85,18 @@ def regenerated_summary(stored: Path) -> dict:
                 summary.setdefault(key, {k: arm[k] for k in ("task", "init", "method", "seeds") if k in arm})
                 summary[key][field] = arm[field]
     return json.loads(json.dumps(summary, sort_keys=True, default=jsonable))
+
+
+def stored_task(d: dict):
+    """The task of a stored config.json's ``experiment.task``. Its ``path``, the task file of the
+    checkout that ran it, is where its assets are found; where that file is gone (a removed worktree,
+    another machine) a built-in task's assets are those of this package's task file of its name."""
+    if not Path(d["path"]).is_file():
+        try:
+            d = {**d, "path": str(load_task(d["name"]).path)}
+        except TaskError:  # not a task of the package: validating it names the missing file
+            pass
+    return task_from_dict(d)
 
 
 def summary_problems(stored: Path) -> list[str]:

@@ -18,7 +18,7 @@ SCRIPT = REPO / "scripts" / "publish_dmp_fit.py"
 STORE = REPO / "docs" / "runs"
 # each ridge run of the table and the LWR run of docs/tasks.md it is set beside
 PAIRS = {
-    "drawer-ridge-avx512-openblas-haswell": "drawer-avx512-openblas-haswell",
+    "drawer-ridge-avx512-openblas-haswell": "drawer",
     "tball-ridge-avx512-openblas-haswell": "tball-avx512-openblas-haswell",
 }
 

@@ -21,17 +21,20 @@ REPO = Path(__file__).resolve().parents[2]
 SCRIPT = REPO / "scripts" / "publish_run.py"
 STORE = REPO / "docs" / "runs"
 DOCS = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]
-# the drawer's first command, on the two CPU kinds docs/tasks.md shows side by side, and the
-# microwave's and the t-ball's runs of docs/tasks.md, and the ridge arms of docs/concepts.md's DMP fit
-# (whose LWR rows are tasks.md's drawer and t-ball runs)
+# the drawer's first command, the microwave's and the t-ball's runs of docs/tasks.md, and the ridge
+# arms of docs/concepts.md's DMP fit (whose LWR rows are tasks.md's drawer and t-ball runs); the DMP
+# tasks' names carry no CPU kind (their numbers hold on every kind), the microwave's does (torch's MKL)
 EXPECTED = {
-    "drawer-avx512-openblas-haswell",
-    "drawer-avx512-openblas-skylakex",
+    "drawer",
     "drawer-ridge-avx512-openblas-haswell",
     "microwave-avx512-openblas-haswell",
     "tball-avx512-openblas-haswell",
     "tball-ridge-avx512-openblas-haswell",
 }
+# stored and not published: the same command as a published run, on another CPU kind, whose rows
+# must be the published run's (the proof that the published table holds on both kinds)
+OTHER_KIND = {"drawer-openblas-skylakex": "drawer"}
+DRAWER = "planboot run drawer --init planner,random --seeds 3 --iterations 30 --rollouts 10"
 
 
 def _load():
@@ -78,29 +81,50 @@ def test_every_published_run_block_is_what_its_stored_run_gives(doc, name):
 
 def test_each_stored_run_is_published_once_and_holds_only_what_its_table_needs():
     names = [n for _, n in BLOCKS]
-    assert EXPECTED <= set(names) and len(names) == len(set(names))
-    assert sorted(p.name for p in STORE.iterdir()) == sorted(names)
-    for name in names:
+    assert EXPECTED <= set(names) and len(names) == len(set(names)) and not set(OTHER_KIND) & set(names)
+    assert sorted(p.name for p in STORE.iterdir()) == sorted(names + list(OTHER_KIND))
+    for name in names + list(OTHER_KIND):
         assert sorted(p.name for p in (STORE / name).iterdir()) == sorted(publish.STORED), name
+        assert publish.summary_problems(STORE / name) == [], name
 
 
-def test_the_drawer_tables_name_their_command_and_their_kinds():
+def test_the_drawer_table_names_its_command_its_commit_and_its_kind():
     text = (REPO / "docs" / "tasks.md").read_text()
-    cmd = "planboot run drawer --init planner,random --seeds 3 --iterations 30 --rollouts 10"
-    for name, kind in [
-        ("drawer-avx512-openblas-haswell", "numpy AVX-512, OpenBLAS Haswell"),
-        ("drawer-avx512-openblas-skylakex", "numpy AVX-512, OpenBLAS SkylakeX"),
-    ]:
-        body = publish.current_block(text, name)
-        assert f"Command: `{cmd}`" in body and f"CPU kind: {kind};" in body, name
-        cfg = json.loads((STORE / name / "config.json").read_text())
-        assert cfg["provenance"]["git"]["commit"][:10] in body and not cfg["provenance"]["git"]["dirty"]
+    body = publish.current_block(text, "drawer")
+    cfg = json.loads((STORE / "drawer" / "config.json").read_text())
+    kind = publish.kind_label(cfg["provenance"]["cpu"])
+    assert f"Command: `{DRAWER}`" in body and f"CPU kind: {kind};" in body
+    assert cfg["provenance"]["git"]["commit"][:10] in body and not cfg["provenance"]["git"]["dirty"]
+
+
+@pytest.mark.parametrize(("other", "name"), OTHER_KIND.items())
+def test_a_dmp_table_is_the_same_on_another_cpu_kind(other, name):
+    """The other kind's run of the same command, at the same clean commit, gave the same rows digit for
+    digit (in the order its workers finished them), and so the same table (but the planning wall time
+    in its demonstrations line)."""
+    a, b = STORE / name, STORE / other
+    ca, cb = (json.loads((d / "config.json").read_text()) for d in (a, b))
+    assert publish.command(ca) == publish.command(cb) == DRAWER
+    for c in (ca, cb):
+        c["experiment"]["task"].pop("path", None)  # the task file's path: the checkout it ran in
+    assert ca["experiment"] == cb["experiment"] and ca["versions"] == cb["versions"]
+    assert ca["provenance"]["git"] == cb["provenance"]["git"] and not ca["provenance"]["git"]["dirty"]
+    assert not ca.get("resumed") and not cb.get("resumed")
+    assert ca["provenance"]["cpu"] != cb["provenance"]["cpu"]
+    rows = [(d / "results.csv").read_text().splitlines() for d in (a, b)]
+    assert rows[0][0] == rows[1][0] and sorted(rows[0][1:]) == sorted(rows[1][1:]) and len(rows[0]) == 187
+
+    def table(stored):
+        lines = publish.block(stored).splitlines()[:-1]  # the provenance line names the kind and the directory
+        return [re.sub(r"planning \d+\.\d s", "planning _ s", line) for line in lines]
+
+    assert table(a) == table(b)
 
 
 @pytest.fixture
 def copy(tmp_path):
     """A copy of the drawer's stored run and of tasks.md, to edit."""
-    name = "drawer-avx512-openblas-haswell"
+    name = "drawer"
     stored = tmp_path / name
     shutil.copytree(STORE / name, stored)
     text = (REPO / "docs" / "tasks.md").read_text()
@@ -134,9 +158,21 @@ def test_an_edited_stored_row_or_summary_is_reported(copy):
     assert block_problems(text, name, stored)
 
 
+def test_a_stored_run_whose_checkout_is_gone_is_regenerated(tmp_path):
+    """config.json names the task file of the checkout that ran it; where that checkout is gone (a
+    removed worktree, a fresh clone elsewhere) the built-in task's assets are this package's."""
+    stored = tmp_path / "drawer"
+    shutil.copytree(STORE / "drawer", stored)
+    cfg = json.loads((stored / "config.json").read_text())
+    cfg["experiment"]["task"]["path"] = str(tmp_path / "gone" / "src" / "planboot" / "tasks" / "drawer.toml")
+    (stored / "config.json").write_text(json.dumps(cfg))
+    assert publish.summary_problems(stored) == []
+    assert publish.regenerated_summary(stored) == publish.regenerated_summary(STORE / "drawer")
+
+
 def test_the_command_is_reconstructed_from_config_json():
-    cfg = json.loads((STORE / "drawer-avx512-openblas-haswell" / "config.json").read_text())
-    assert publish.command(cfg) == "planboot run drawer --init planner,random --seeds 3 --iterations 30 --rollouts 10"
+    cfg = json.loads((STORE / "drawer" / "config.json").read_text())
+    assert publish.command(cfg) == DRAWER
     exp = dict(cfg["experiment"], overrides=["pi2cma.sigma=0.5"], inits=["random"], seeds=[0])
     exp["task"] = dict(exp["task"], sim=dict(exp["task"]["sim"], engine="mujoco"))
     assert publish.command({"experiment": exp}) == (
