@@ -21,16 +21,9 @@ REPO = Path(__file__).resolve().parents[2]
 SCRIPT = REPO / "scripts" / "publish_run.py"
 STORE = REPO / "docs" / "runs"
 DOCS = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]
-# the drawer's first command, the microwave's and the t-ball's runs of docs/tasks.md, and the ridge
-# arms of docs/concepts.md's DMP fit (whose LWR rows are tasks.md's drawer and t-ball runs); the DMP
-# tasks' names carry no CPU kind (their numbers hold on every kind), the microwave's does (torch's MKL)
-EXPECTED = {
-    "drawer",
-    "drawer-ridge-avx512-openblas-haswell",
-    "microwave-avx512-openblas-haswell",
-    "tball-avx512-openblas-haswell",
-    "tball-ridge-avx512-openblas-haswell",
-}
+# the drawer's first command and the microwave's run of docs/tasks.md; a DMP task's name carries no
+# CPU kind (its numbers hold on every kind), the microwave's does (torch's MKL)
+EXPECTED = {"drawer", "microwave-avx512-openblas-haswell"}
 # stored and not published: the same command as a published run, on another CPU kind, whose rows
 # must be the published run's (the proof that the published table holds on both kinds)
 OTHER_KIND = {"drawer-openblas-skylakex": "drawer"}
