@@ -21,9 +21,9 @@ REPO = Path(__file__).resolve().parents[2]
 SCRIPT = REPO / "scripts" / "publish_run.py"
 STORE = REPO / "docs" / "runs"
 DOCS = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]
-# the drawer's first command and the microwave's run of docs/tasks.md; a DMP task's name carries no
-# CPU kind (its numbers hold on every kind), the microwave's does (torch's MKL)
-EXPECTED = {"drawer", "microwave-avx512-openblas-haswell"}
+# the drawer's first command of docs/tasks.md; a DMP task's block name carries no CPU kind (its
+# numbers hold on every kind), an MLP task's carries its kind (torch's MKL)
+EXPECTED = {"drawer"}
 # stored and not published: the same command as a published run, on another CPU kind, whose rows
 # must be the published run's (the proof that the published table holds on both kinds)
 OTHER_KIND = {"drawer-openblas-skylakex": "drawer"}
