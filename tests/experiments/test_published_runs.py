@@ -23,14 +23,17 @@ STORE = REPO / "docs" / "runs"
 DOCS = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]
 # the drawer's first command, on the two CPU kinds docs/tasks.md shows side by side, and the
 # microwave's and the t-ball's runs of docs/tasks.md, and the ridge arms of docs/concepts.md's DMP fit
-# (whose LWR rows are tasks.md's drawer and t-ball runs)
+# (whose LWR rows are tasks.md's drawer and t-ball runs), and docs/engines.md's first learning runs on MuJoCo
 EXPECTED = {
     "drawer-avx512-openblas-haswell",
     "drawer-avx512-openblas-skylakex",
     "drawer-ridge-avx512-openblas-haswell",
+    "drawer-mujoco",
     "microwave-avx512-openblas-haswell",
+    "microwave-mujoco",
     "tball-avx512-openblas-haswell",
     "tball-ridge-avx512-openblas-haswell",
+    "tball-mujoco",
 }
 
 
