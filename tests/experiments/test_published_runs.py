@@ -21,10 +21,10 @@ REPO = Path(__file__).resolve().parents[2]
 SCRIPT = REPO / "scripts" / "publish_run.py"
 STORE = REPO / "docs" / "runs"
 DOCS = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]
-# the drawer's first command of docs/tasks.md, and docs/engines.md's first learning runs on MuJoCo; a
-# DMP task's block name carries no CPU kind (its numbers hold on every kind), an MLP task's carries
-# its kind (torch's MKL) unless it names its engine's run on this machine's kind only
-EXPECTED = {"drawer", "drawer-mujoco", "microwave-mujoco", "tball-mujoco"}
+# docs/tasks.md's runs (the drawer's first command, the t-ball's), docs/concepts.md's ridge-fit planner
+# arms and docs/engines.md's first learning runs on MuJoCo; a DMP task's numbers hold on every CPU
+# kind, an MLP task's (the microwaves) on the kind its provenance line names (torch's MKL)
+EXPECTED = {"drawer", "drawer-mujoco", "drawer-ridge", "microwave-mujoco", "tball", "tball-mujoco", "tball-ridge"}
 # stored and not published: the same command as a published run, on another CPU kind, whose rows
 # must be the published run's (the proof that the published table holds on both kinds)
 OTHER_KIND = {"drawer-openblas-skylakex": "drawer"}
