@@ -78,7 +78,12 @@ def regenerated_summary(stored: Path) -> dict:
     task = task_from_dict(exp["task"])
     rows = [r for r in RunStore(stored).rows() if r["task"] == task.name]
     summary = rows_summary(task, exp["inits"], exp["iterations"], rows)
-    published = json.loads((stored / "summary.json").read_text())
+    return carried(summary, json.loads((stored / "summary.json").read_text()))
+
+
+def carried(summary: dict, published: dict) -> dict:
+    """``summary`` (a run's summary.json as its rows give it) with ``CARRIED`` of the ``published``
+    one, as JSON (sorted keys)."""
     for key, arm in published.items():
         for field in CARRIED:
             if field in arm:
@@ -89,7 +94,11 @@ def regenerated_summary(stored: Path) -> dict:
 
 def summary_problems(stored: Path) -> list[str]:
     """Where the stored summary.json differs from what its rows give (:func:`regenerated_summary`)."""
-    want, got = regenerated_summary(stored), json.loads((stored / "summary.json").read_text())
+    return summary_diff(regenerated_summary(stored), json.loads((stored / "summary.json").read_text()))
+
+
+def summary_diff(want: dict, got: dict) -> list[str]:
+    """Where run summary ``got`` (stored) differs from ``want`` (what the rows give), arm by arm, field by field."""
     out = []
     for key in sorted(set(want) | set(got)):
         a, b = want.get(key), got.get(key)
@@ -134,8 +143,10 @@ def sessions(config: dict) -> list[dict]:
     return [s for s in [first, *config.get("resumed", [])] if s is not None]
 
 
-def provenance_line(config: dict, stored: Path) -> str:
-    """The line under a table: the command, the commit(s) and the CPU kind(s), the stored run."""
+def provenance_line(config: dict, stored: Path, cmd: str | None = None, script: str = "scripts/publish_run.py") -> str:
+    """The line under a table: the command (``cmd``, default the ``planboot run`` command of
+    ``config``), the commit(s) and the CPU kind(s) of ``config``'s sessions, the stored directory
+    and the ``script`` that wrote it."""
     runs = sessions(config)
     commits = []
     for s in runs:
@@ -150,8 +161,8 @@ def provenance_line(config: dict, stored: Path) -> str:
     where = stored.resolve()
     where = where.relative_to(REPO).as_posix() if where.is_relative_to(REPO) else where.as_posix()
     return (
-        f"Command: `{command(config)}`; commit {', then '.join(commits) or 'not recorded'}; "
-        f"CPU kind: {' and '.join(kinds) or 'not recorded'}; generated from `{where}/` by `scripts/publish_run.py`."
+        f"Command: `{command(config) if cmd is None else cmd}`; commit {', then '.join(commits) or 'not recorded'}; "
+        f"CPU kind: {' and '.join(kinds) or 'not recorded'}; generated from `{where}/` by `{script}`."
     )
 
 

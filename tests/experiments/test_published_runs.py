@@ -45,11 +45,12 @@ publish = _load()
 
 
 def published_blocks() -> list[tuple[Path, str]]:
-    """Every (document, block name) whose name is a stored run directory's."""
+    """Every (document, block name) whose name is a stored run directory's (one with a config.json;
+    the reproductions and ablations stored beside them are their scripts' and tests')."""
     out = []
     for doc in DOCS:
         for name in re.findall(r"^<!-- ([\w.-]+) -->$", doc.read_text(), flags=re.M):
-            if (STORE / name).is_dir():
+            if (STORE / name / "config.json").is_file():
                 out.append((doc, name))
     return out
 
@@ -79,7 +80,7 @@ def test_every_published_run_block_is_what_its_stored_run_gives(doc, name):
 def test_each_stored_run_is_published_once_and_holds_only_what_its_table_needs():
     names = [n for _, n in BLOCKS]
     assert EXPECTED <= set(names) and len(names) == len(set(names))
-    assert sorted(p.name for p in STORE.iterdir()) == sorted(names)
+    assert sorted(p.name for p in STORE.iterdir() if (p / "config.json").is_file()) == sorted(names)
     for name in names:
         assert sorted(p.name for p in (STORE / name).iterdir()) == sorted(publish.STORED), name
 
