@@ -25,6 +25,7 @@ import shlex
 import shutil
 from pathlib import Path
 
+import planboot.tasks
 from planboot.cpu_kind import kind_label
 from planboot.errors import TaskError
 from planboot.experiments.report import format_summary, rows_summary
@@ -75,10 +76,21 @@ def regenerated_summary(stored: Path) -> dict:
     failed seeds of the stored summary.json; in summary.json's key order (sorted), the order
     ``planboot run`` prints."""
     exp = json.loads((stored / "config.json").read_text())["experiment"]
-    task = task_from_dict(exp["task"])
+    task = task_from_dict(here(exp["task"]))
     rows = [r for r in RunStore(stored).rows() if r["task"] == task.name]
     summary = rows_summary(task, exp["inits"], exp["iterations"], rows)
     return carried(summary, json.loads((stored / "summary.json").read_text()))
+
+
+def here(task: dict) -> dict:
+    """A config.json's task, its task file's path (recorded where the run ran: another checkout,
+    or another machine's) moved to the package's file of that name in this checkout if the
+    recorded one is gone: the path only locates the task's URDF files, which are the package's."""
+    recorded = Path(task["path"])
+    local = Path(planboot.tasks.__file__).parent / recorded.name
+    if recorded.exists() or not local.exists() or recorded.parent.name != "tasks":
+        return task
+    return {**task, "path": str(local)}
 
 
 def carried(summary: dict, published: dict) -> dict:
