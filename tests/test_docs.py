@@ -59,7 +59,7 @@ def site(tmp_path_factory) -> Path:
 def test_the_site_builds_strictly_with_its_pages(site):
     missing = [p for p in PAGES if not (site / p).is_file()]
     assert missing == []
-    for image in ("drawer_curves.png", "reproduction/figure3.png", "ablation_drawer.png"):
+    for image in ("drawer_curves.png", "reproduction/figure3.png", "tball_swing.png"):
         assert (site / image).is_file()
     assert not (site / "hooks.py").exists()
 
