@@ -418,7 +418,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument(
         "--quick",
         action="store_true",
-        help="3 seeds and shorter searches (about 6.5 minutes on 2 cores, 4.5 on MuJoCo) instead of 20 seeds",
+        help="3 seeds and shorter searches instead of 20 seeds",
     )
     rp.add_argument(
         "--seeds",

@@ -48,7 +48,7 @@ SUITE_TASKS = {
     "kitchen": ("kitchen-microwave", "kitchen-slide-cabinet", "kitchen-hinge-cabinet", "kitchen-light-switch")
 }
 
-# --quick: 3 seeds and shorter searches, about 6.5 minutes on 2 cores, 4.5 on MuJoCo (measured: README).
+# --quick: 3 seeds and shorter searches.
 QUICK_SEEDS = 3
 QUICK_ITERATIONS = {
     "drawer": 20,
