@@ -27,7 +27,12 @@ checkout cannot rewrite them:
   the run that published the block and are not published themselves. The kept seeds are listed
   under ``carried_over`` and the block's means are recomputed over all its seeds;
 - ``COMMAND.md``'s text below its ``<!-- notes -->`` line: what the generated lines cannot say
-  (which code computed which arms, what was resumed where).
+  (why an arm was carried, what was resumed where and how long it took).
+
+Which code computed which arms is generated (``computed_by``): from each task's ``config.json``, the
+session that created the run and every resume (``provenance``, ``resumed``: the commit, its dirty
+flag, the CPU kind, the versions) and the arms carried from an earlier publication
+(``carried_arms``, written by ``scripts/carry_arms.py``).
 """
 
 from __future__ import annotations
@@ -37,8 +42,9 @@ import json
 import shutil
 from pathlib import Path
 
+from planboot.cpu_kind import kind_label
 from planboot.experiments.report import bootstrap_means
-from planboot.experiments.reproduce import results_table
+from planboot.experiments.reproduce import SUITE_TASKS, TASKS, results_table, summary_markdown
 from planboot.experiments.store import RunStore
 from planboot.io import atomic_write_json
 
@@ -63,16 +69,23 @@ def main() -> None:
         notes = (dest / "COMMAND.md").read_text().split(NOTES, 1)[1].strip("\n")
     carried = carry_bootstrap(summary, old) if old is not None else {}
     dest.mkdir(parents=True, exist_ok=True)
-    for name in ("summary.md", "figure3.png", "figure3.pdf"):
+    for name in ("figure3.png", "figure3.pdf"):
         if (src / name).exists():
-            shutil.copy2(src / name, dest / name)
+            _copy(src / name, dest / name)
     atomic_write_json(dest / "summary.json", summary)
-    engines = set()
+    # written from the summary as published (with any bootstrap carried over), not copied; in the
+    # order reproduce runs the tasks (summary.json's keys are sorted)
+    order = [t for names in (TASKS, *SUITE_TASKS.values()) for t in names]
+    rank = lambda t: order.index(t) if t in order else len(order)  # noqa: E731
+    ordered = {**summary, "tasks": {t: summary["tasks"][t] for t in sorted(summary["tasks"], key=rank)}}
+    (dest / "summary.md").write_text(summary_markdown(ordered))
+    engines, configs = set(), {}
     for task in summary["tasks"]:
         (dest / task).mkdir(exist_ok=True)
         for name in ("results.csv", "config.json"):
-            shutil.copy2(src / task / name, dest / task / name)
-        engines.add(json.loads((src / task / "config.json").read_text())["experiment"]["task"]["sim"]["engine"])
+            _copy(src / task / name, dest / task / name)
+        configs[task] = json.loads((src / task / "config.json").read_text())
+        engines.add(configs[task]["experiment"]["task"]["sim"]["engine"])
         if args.partial:
             copy_resume_state(src / task, dest / task, [r for r in summary.get("incomplete", []) if r["task"] == task])
     lines = [
@@ -95,6 +108,8 @@ def main() -> None:
         "",
         "Every number in `summary.md`/`summary.json` is computed from the `results.csv` files here "
         "(a test recomputes them).",
+        "",
+        *computed_by(configs),
     ]
     if notes:
         lines += ["", NOTES, "", notes]
@@ -104,6 +119,62 @@ def main() -> None:
     for arm, seeds in carried.items():
         print(f"{arm}: bootstrap of seeds {', '.join(map(str, seeds))} carried over from {dest / 'summary.json'}")
     print(f"wrote {dest}")
+
+
+def _copy(a: Path, b: Path) -> None:
+    """Copy ``a`` to ``b``, unless they are one file (publishing a destination in place regenerates
+    its COMMAND.md and README table from what it holds)."""
+    if not (b.exists() and a.resolve() == b.resolve()):
+        shutil.copy2(a, b)
+
+
+# the versions COMMAND.md names, in this order (config.json's ``versions`` holds more)
+VERSIONS = ("planboot", "mujoco", "pybullet", "torch", "stable_baselines3", "gymnasium_robotics", "numpy")
+
+
+def computed_by(configs: dict[str, dict]) -> list[str]:
+    """COMMAND.md's generated account of which code computed which arms: one bullet per group of
+    arms that the same sessions computed, with the tasks it covers, from the tasks' ``config.json``
+    (``configs``: task -> config). ``tests/experiments/test_published_reproduction.py`` checks that
+    COMMAND.md holds exactly these lines."""
+    groups: dict[tuple[str, str], list[str]] = {}
+    for task, cfg in configs.items():
+        carried = cfg.get("carried_arms") or {}
+        own = [i for i in cfg["experiment"]["inits"] if i not in carried]
+        first = cfg.get("provenance")
+        runs = [{**first, "versions": cfg.get("versions")}] if first is not None else []
+        runs += cfg.get("resumed", [])
+        text = "; then resumed by ".join(_session(r) for r in runs) or "not recorded"
+        groups.setdefault((", ".join(own), text), []).append(task)
+        by_source: dict[str, list[str]] = {}
+        for arm, c in carried.items():
+            prov = c.get("provenance")
+            # a config.json older than provenance records only the versions of the session that created
+            # the directory, not of the one that added this arm: those are not named as this arm's
+            how = (
+                _session({**prov, "versions": c.get("versions")})
+                if prov
+                else "commit and versions not recorded (computed before runs recorded their provenance: see the notes)"
+            )
+            where = str(c["from"]).replace(task, "<task>")
+            by_source.setdefault(f"carried from `{where}/` by `scripts/carry_arms.py`; {how}", []).append(arm)
+        for text, arms in by_source.items():
+            groups.setdefault((", ".join(arms), text), []).append(task)
+    lines = ["## Which code computed which arms", "", "Generated from each task's `config.json`:", ""]
+    for (arms, text), tasks in groups.items():
+        lines.append(f"- {arms} ({', '.join(tasks)}): {text}")
+    return lines
+
+
+def _session(s: dict) -> str:
+    git = s.get("git")
+    commit = "no checkout" if git is None else f"commit `{git['commit'][:10]}`" + (" (dirty)" if git["dirty"] else "")
+    return f"{commit}, CPU kind {kind_label(s['cpu'])}, started {s.get('started', '?')}; {_versions(s.get('versions'))}"
+
+
+def _versions(v: dict | None) -> str:
+    v = v or {}
+    return ", ".join(f"{k.replace('_', '-')} {v[k]}" for k in VERSIONS if k in v) or "versions not recorded"
 
 
 def copy_resume_state(src: Path, dest: Path, unfinished: list[dict]) -> None:

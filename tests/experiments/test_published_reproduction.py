@@ -17,6 +17,7 @@ table cell, a swapped label, a missing arm and an extra field.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import re
@@ -36,6 +37,16 @@ from planboot.registry import method_label, method_labels
 from planboot.tasks.spec import task_from_dict
 
 REPO = Path(__file__).resolve().parents[2]
+
+
+def _script(name: str):
+    spec = importlib.util.spec_from_file_location(name, REPO / "scripts" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+PUBLISH = _script("publish_reproduction")  # COMMAND.md's generated lines
 DOCS = REPO / "docs" / "reproduction"
 KITCHEN = REPO / "docs" / "reproduction_kitchen"
 README = REPO / "README.md"
@@ -125,9 +136,10 @@ def recompute(root: Path, tasks, published: dict) -> tuple[dict, list[str]]:
     """The summary.json of the reproduction in ``root`` (tasks in the order it ran them), as
     ``reproduce.write_summary`` computes it, from each task's results.csv and config.json; with the
     problems found in what it takes from ``published`` (its bootstrap blocks, its executor)."""
-    problems, out_tasks, incomplete, engines = [], {}, [], set()
+    problems, out_tasks, incomplete, engines, configs = [], {}, [], set(), {}
     for name in tasks:
-        exp = json.loads((root / name / "config.json").read_text())["experiment"]
+        configs[name] = json.loads((root / name / "config.json").read_text())
+        exp = configs[name]["experiment"]
         td = exp["task"]
         task = task_from_dict(td)
         engines.add(td["sim"]["engine"])
@@ -177,6 +189,10 @@ def recompute(root: Path, tasks, published: dict) -> tuple[dict, list[str]]:
         problems.append(f"COMMAND.md: no '- engine: {', '.join(sorted(engines))}' line (the runs' config.json)")
     if "```bash\nplanboot reproduce" not in command:
         problems.append("COMMAND.md: no planboot reproduce command")
+    # which code computed which arms: generated from the config.json files (their provenance)
+    computed = "\n".join(PUBLISH.computed_by(configs)) + "\n"
+    if computed not in command.split(PUBLISH.NOTES, 1)[0]:
+        problems.append("COMMAND.md: its account of which code computed which arms is not what config.json gives")
     summary = {
         "tasks": out_tasks,
         "statistics": {**bootstrap_settings(), "threshold": THRESHOLD, "reference": REFERENCE},
@@ -357,3 +373,26 @@ def test_a_bootstrap_block_at_odds_with_the_rows_is_reported(copy):
     # reported twice: the planner arm's iteration-0 row and bc-ppo's (which clones the same demos) count 1
     assert sum("bootstrap.per_seed[seed 2].episodes: 2 published" in p for p in problems) == 2, problems
     assert problems == [p for p in problems if "bootstrap" in p]
+
+
+def test_commandmd_names_what_each_config_json_records(copy):
+    """COMMAND.md's account of which code computed which arms is regenerated from the config.json
+    files: a commit typed into it, or a config.json whose provenance it does not name, is reported."""
+    root, readme = copy
+    command = root / "COMMAND.md"
+    text = command.read_text()
+    generated = "\n".join(
+        PUBLISH.computed_by({t: json.loads((root / t / "config.json").read_text()) for t in SUITE_TASKS["kitchen"]})
+    )
+    assert generated in text and "## Which code computed which arms" in generated
+    command.write_text(text.replace(generated, generated.replace("not recorded", "commit `0123456789`", 1)))
+    assert any("which code computed which arms" in p for p in _problems(root, readme))
+    command.write_text(text)
+    cfg_path = root / SUITE_TASKS["kitchen"][0] / "config.json"
+    cfg = json.loads(cfg_path.read_text())
+    cfg["provenance"] = {
+        "git": {"commit": "f" * 40, "dirty": True},
+        "cpu": {"numpy_avx512": False, "openblas": "Haswell"},
+    }
+    cfg_path.write_text(json.dumps(cfg))
+    assert any("which code computed which arms" in p for p in _problems(root, readme))

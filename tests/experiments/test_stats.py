@@ -360,3 +360,69 @@ def test_importing_the_statistics_stays_light():
     # nor do the store, the runner and the reproduction pull in rliable or matplotlib
     loaded = _loaded_after("planboot.experiments.store, planboot.experiments.runner, planboot.experiments.reproduce")
     assert "rliable" not in loaded and "arch" not in loaded and "matplotlib" not in loaded
+
+
+@pytest.mark.parametrize(
+    ("vs", "words"),
+    [
+        # both tests under 0.05: the higher mean is better, whichever arm it is
+        (
+            {"welch_p": 0.01, "mannwhitney_p": 0.02, "p_improvement_ci": [0.3, 0.9], "mean_a": 0.9, "mean_b": 0.5},
+            "planner better",
+        ),
+        (
+            {"welch_p": 0.01, "mannwhitney_p": 0.02, "p_improvement_ci": [0.1, 0.6], "mean_a": 0.5, "mean_b": 0.9},
+            "ppo better",
+        ),
+        # one test alone is not enough (docs/baselines.md's old "beats" on Mann-Whitney alone)
+        (
+            {
+                "welch_p": 0.075,
+                "mannwhitney_p": 0.019,
+                "p_improvement_ci": [0.0, 0.51],
+                "mean_a": 0.861,
+                "mean_b": 0.884,
+            },
+            "ppo ahead, n.s.",
+        ),
+        # a P(improvement) interval that excludes 0.5 is, either way
+        (
+            {
+                "welch_p": 0.28,
+                "mannwhitney_p": 0.0031,
+                "p_improvement_ci": [0.76, 1.0],
+                "mean_a": 0.914,
+                "mean_b": 0.804,
+            },
+            "planner better",
+        ),
+        (
+            {
+                "welch_p": 0.094,
+                "mannwhitney_p": 0.00072,
+                "p_improvement_ci": [0.0, 0.17],
+                "mean_a": 0.926,
+                "mean_b": 0.947,
+            },
+            "ppo better",
+        ),
+        # neither: ahead in the mean, or level where the printed means agree
+        (
+            {
+                "welch_p": 0.33,
+                "mannwhitney_p": 0.083,
+                "p_improvement_ci": [0.38, 1.0],
+                "mean_a": 0.914,
+                "mean_b": 0.712,
+            },
+            "planner ahead, n.s.",
+        ),
+        (
+            {"welch_p": None, "mannwhitney_p": None, "p_improvement_ci": [0.5, 0.5], "mean_a": -1e-9, "mean_b": 2e-9},
+            "level",
+        ),
+        ({"mean_a": None, "mean_b": 0.5}, ""),
+    ],
+)
+def test_verdict_is_the_docs_rule_for_beats(vs, words):
+    assert stats.verdict({"a": "planner", "b": "ppo", **vs}) == words

@@ -34,7 +34,14 @@ from planboot.experiments.progress import Progress, plural, stored_rows
 from planboot.experiments.report import finish_run
 from planboot.experiments.run_config import Experiment, make_experiment
 from planboot.experiments.runner import jobs_of, start_run
-from planboot.experiments.stats import REFERENCE, THRESHOLD, bootstrap_settings, compare_inits, estimate_text
+from planboot.experiments.stats import (
+    REFERENCE,
+    THRESHOLD,
+    bootstrap_settings,
+    compare_inits,
+    estimate_text,
+    verdict,
+)
 from planboot.experiments.store import RunStore
 from planboot.io import atomic_write_bytes, atomic_write_json
 from planboot.registry import method_label, method_labels
@@ -365,6 +372,9 @@ def summary_markdown(summary: dict) -> str:
     st = summary.get("statistics") or {**bootstrap_settings(), "threshold": THRESHOLD, "reference": REFERENCE}
     level, reps, seed, thr = st["ci_level"], st["bootstrap_reps"], st["bootstrap_seed"], st["threshold"]
     ref = st.get("reference", REFERENCE)
+    # the success criteria the arms record (summary.json's ``success_criterion``), each named once
+    named = [a.get("success_criterion") for t in summary["tasks"].values() for a in t["arms"].values()]
+    criteria = "; ".join(dict.fromkeys(c for c in named if c)) or "not recorded"
     lines = [
         f"# planboot reproduction: {ref} against every other initialisation",
         "",
@@ -373,8 +383,7 @@ def summary_markdown(summary: dict) -> str:
         f"(rliable `aggregate_iqm`) with its {level:.0%} percentile interval from rliable's stratified "
         f"bootstrap over seeds ({reps} resamples, NumPy seed {seed}); **object 0 → final**: q_O at the end "
         "of the evaluation episode (mean); **success**: fraction of seeds successful at the final "
-        "iteration (a suite's task: the suite's own criterion, e.g. FrankaKitchen's "
-        f"episode_task_completions; else q_O within 10 % of the goal); **samples to {thr:g}**: seeds whose "
+        f"iteration, by the task's own criterion ({criteria}); **samples to {thr:g}**: seeds whose "
         f"evaluation reached a normalised return of {thr:g}, and the median over them of the simulator "
         "episodes spent by then (the `episodes` column: the planner's demo executions included; env "
         f"steps = episodes × the task's steps per episode); **P({ref} > arm) [{level:.0%} CI]**: "
@@ -435,15 +444,16 @@ def results_table(summary: dict) -> str:
     """The README's results table: one row per arm of every task (the reference arm first), its
     final normalised return as mean ± s.e. and as the interquartile mean with its bootstrap CI (two
     statistics, each with its own spread), the success rate, and the reference arm against it:
-    P(reference > arm) and the Mann-Whitney p. An arm the experiment names but no run holds rows
+    P(reference > arm) with its interval, the Welch and Mann-Whitney p, and the comparison in words
+    (``stats.verdict``: "planner better", "arm ahead, n.s.", "level"...). An arm the experiment names but no run holds rows
     for is "not run". ``scripts/publish_reproduction.py --readme`` writes it into README.md."""
     st = summary.get("statistics") or {"ci_level": 0.95}
     ref = st.get("reference", REFERENCE)
     level = st["ci_level"]
     lines = [
-        f"| task | arm | seeds | final: mean ± s.e. | IQM [{level:.0%} CI] | success | P({ref} > arm) "
-        "| Mann-Whitney p |",
-        "|---|---|---|---|---|---|---|---|",
+        f"| task | arm | seeds | final: mean ± s.e. | IQM [{level:.0%} CI] | success "
+        f"| P({ref} > arm) [{level:.0%} CI] | Welch p | Mann-Whitney p | {ref} against arm |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, t in summary["tasks"].items():
         inits = list(t.get("inits") or [])
@@ -453,14 +463,20 @@ def results_table(summary: dict) -> str:
             label = (a or {}).get("method") or t["methods"].get(init, init)
             state = _arm_state(a)
             if state != "finished":
-                lines.append(f"| {name} | {label} | {_seeds_cell(a, t, init)} | {state} | | | | |")
+                lines.append(f"| {name} | {label} | {_seeds_cell(a, t, init)} | {state} | | | | | | |")
                 continue
             vs = a.get("vs_planner") or {}
-            poi = "" if vs.get("p_improvement") is None else f"{vs['p_improvement']:.2f}"
+            poi = (
+                ""
+                if vs.get("p_improvement") is None
+                else estimate_text(vs["p_improvement"], vs.get("p_improvement_ci"), 2)
+            )
+            welch = "" if vs.get("welch_p") is None else f"{vs['welch_p']:.2g}"
             mw = "" if vs.get("mannwhitney_p") is None else f"{vs['mannwhitney_p']:.2g}"
+            words = verdict(vs).replace(f"{init} ", "arm ", 1) if vs else ""
             lines.append(
                 f"| {name} | {label} | {_seeds_cell(a, t, init)} | {a['final_mean']:.3f} ± {a['final_se']:.3f} | {_iqm_cell(a)} "
-                f"| {a['final_success_rate']:.0%} | {poi} | {mw} |"
+                f"| {a['final_success_rate']:.0%} | {poi} | {welch} | {mw} | {words} |"
             )
     return "\n".join(lines) + "\n"
 

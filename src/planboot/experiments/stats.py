@@ -313,6 +313,31 @@ def significance_tests(x, y) -> dict:
     return out
 
 
+ALPHA = 0.05  # the level of both two-sided tests in ``verdict``
+
+
+def verdict(vs: dict, alpha: float = ALPHA) -> str:
+    """A comparison (``compare_arms``'s entry: arm ``a`` against arm ``b``) in words, by the rule
+    the docs hold every claim to: one arm is *better* when both two-sided tests (Welch and
+    Mann-Whitney) give p < ``alpha`` or the P(a > b) interval excludes 0.5, at the seeds run; else
+    the arm with the higher mean is *ahead, n.s.* (not significant at those seeds), or the two are
+    *level* where their means agree to the three digits the tables print. Returns e.g.
+    ``"planner better"``, ``"bc-ppo ahead, n.s."``, ``"level"``; "" where the comparison has no
+    means (an arm with no final rows)."""
+    a, b, ma, mb = vs.get("a"), vs.get("b"), vs.get("mean_a"), vs.get("mean_b")
+    if ma is None or mb is None:
+        return ""
+    ci = vs.get("p_improvement_ci")
+    welch, mw = vs.get("welch_p"), vs.get("mannwhitney_p")
+    if ci is not None and (ci[0] > 0.5 or ci[1] < 0.5):
+        return f"{a if ci[0] > 0.5 else b} better"
+    if welch is not None and mw is not None and welch < alpha and mw < alpha:
+        return f"{a if ma > mb else b} better"
+    if round(ma, 3) == round(mb, 3):
+        return "level"
+    return f"{a if ma > mb else b} ahead, n.s."
+
+
 def compare_inits(
     rows: Iterable[dict],
     iteration: int,

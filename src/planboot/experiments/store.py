@@ -275,7 +275,7 @@ class RunStore:
             return "no readable config.json"
         if not isinstance(old, dict):
             return "no readable config.json"
-        old, new = _upgraded(old).get("experiment"), _normalise(config.get("experiment"))
+        old, new = upgraded_config(old).get("experiment"), _normalise(config.get("experiment"))
         if old == new or adds_arms(old, new):
             return None
         return _first_difference(old, new)
@@ -295,8 +295,8 @@ class RunStore:
                     "expected a new directory or an intact run directory"
                 ) from None
             new = _normalise(config.get("experiment"))
-            if isinstance(old, dict) and _upgraded(old) != old:  # written by an older planboot: today's layout
-                old = _upgraded(old)
+            if isinstance(old, dict) and upgraded_config(old) != old:  # written by an older planboot: today's layout
+                old = upgraded_config(old)
                 if old.get("experiment") == new:
                     atomic_write_json(cfg_path, old)
             added = adds_arms(old.get("experiment") if isinstance(old, dict) else None, new)
@@ -614,7 +614,7 @@ def adds_arms(old, new) -> list[str]:
     return [i for i in new_inits if i not in old_inits]
 
 
-def _upgraded(config: dict) -> dict:
+def upgraded_config(config: dict) -> dict:
     """A stored config.json with its task in today's layout (``tasks.spec.upgrade_task_dict``), as
     JSON: the defaults it fills in hold tuples, which must compare equal to a request's lists."""
     exp = config.get("experiment")
