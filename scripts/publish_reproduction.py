@@ -138,14 +138,16 @@ def computed_by(configs: dict[str, dict]) -> list[str]:
     (``configs``: task -> config). ``tests/experiments/test_published_reproduction.py`` checks that
     COMMAND.md holds exactly these lines."""
     groups: dict[tuple[str, str], list[str]] = {}
+    started: dict[tuple[str, str], list[str]] = {}  # when each group's sessions began (per task directory)
     for task, cfg in configs.items():
         carried = cfg.get("carried_arms") or {}
         own = [i for i in cfg["experiment"]["inits"] if i not in carried]
         first = cfg.get("provenance")
         runs = [{**first, "versions": cfg.get("versions")}] if first is not None else []
         runs += cfg.get("resumed", [])
-        text = "; then resumed by ".join(_session(r) for r in runs) or "not recorded"
-        groups.setdefault((", ".join(own), text), []).append(task)
+        key = (", ".join(own), "; then resumed by ".join(_session(r) for r in runs) or "not recorded")
+        groups.setdefault(key, []).append(task)
+        started.setdefault(key, []).extend(str(r["started"]) for r in runs[:1] if r.get("started"))
         by_source: dict[str, list[str]] = {}
         for arm, c in carried.items():
             prov = c.get("provenance")
@@ -161,15 +163,21 @@ def computed_by(configs: dict[str, dict]) -> list[str]:
         for text, arms in by_source.items():
             groups.setdefault((", ".join(arms), text), []).append(task)
     lines = ["## Which code computed which arms", "", "Generated from each task's `config.json`:", ""]
-    for (arms, text), tasks in groups.items():
-        lines.append(f"- {arms} ({', '.join(tasks)}): {text}")
+    for key, tasks in groups.items():
+        when = sorted(started.get(key, []))
+        began = (
+            ""
+            if not when
+            else f"; first session started {when[0]}" + (f" to {when[-1]}" if when[-1] != when[0] else "")
+        )
+        lines.append(f"- {key[0]} ({', '.join(tasks)}): {key[1]}{began}")
     return lines
 
 
 def _session(s: dict) -> str:
     git = s.get("git")
     commit = "no checkout" if git is None else f"commit `{git['commit'][:10]}`" + (" (dirty)" if git["dirty"] else "")
-    return f"{commit}, CPU kind {kind_label(s['cpu'])}, started {s.get('started', '?')}; {_versions(s.get('versions'))}"
+    return f"{commit}, CPU kind {kind_label(s['cpu'])}; {_versions(s.get('versions'))}"
 
 
 def _versions(v: dict | None) -> str:
