@@ -91,9 +91,12 @@ def rows(source: Path = SOURCE) -> list[str]:
 def provenance_line(source: Path = SOURCE) -> str:
     """The line under the table: the source, the commit(s) and the CPU kind(s) its runs record."""
     summary = json.loads((source / "summary.json").read_text())
-    commits, kinds = [], []
+    commits, kinds, unrecorded = [], [], set()
     for name in sorted(summary["tasks"]):
-        for s in publish_run.sessions(json.loads((source / name / "config.json").read_text())):
+        cfg = json.loads((source / name / "config.json").read_text())
+        # arms carried from an earlier publication (scripts/carry_arms.py) with no provenance of their own
+        unrecorded |= {a for a, c in (cfg.get("carried_arms") or {}).items() if not c.get("provenance")}
+        for s in publish_run.sessions(cfg):
             git = s.get("git")
             text = "no checkout" if git is None else f"`{git['commit'][:10]}`" + (" (dirty)" if git["dirty"] else "")
             for value, seen in ((text, commits), (kind_label(s["cpu"]), kinds)):
@@ -101,6 +104,8 @@ def provenance_line(source: Path = SOURCE) -> str:
                     seen.append(value)
     where = source.resolve()
     where = where.relative_to(REPO).as_posix() if where.is_relative_to(REPO) else where.as_posix()
+    if unrecorded and commits:
+        commits[-1] += f" (the arms {', '.join(sorted(unrecorded))}: not recorded, carried)"
     return (
         f"Commands: `{where}/COMMAND.md`; commit {', '.join(commits) or 'not recorded in its config.json files'}; "
         f"CPU kind: {' and '.join(kinds) or 'not recorded'}; generated from `{where}/` (summary.json, each task's "
