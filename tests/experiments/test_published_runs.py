@@ -24,7 +24,16 @@ DOCS = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]
 # docs/tasks.md's runs (the drawer's first command, the t-ball's), docs/concepts.md's ridge-fit planner
 # arms and docs/engines.md's first learning runs on MuJoCo; a DMP task's numbers hold on every CPU
 # kind, an MLP task's (the microwaves) on the kind its provenance line names (torch's MKL)
-EXPECTED = {"drawer", "drawer-mujoco", "drawer-ridge", "microwave-mujoco", "tball", "tball-mujoco", "tball-ridge"}
+EXPECTED = {
+    "drawer",
+    "drawer-mujoco",
+    "drawer-ridge",
+    "microwave-avx512-openblas-haswell",
+    "microwave-mujoco",
+    "tball",
+    "tball-mujoco",
+    "tball-ridge",
+}
 # stored and not published: the same command as a published run, on another CPU kind, whose rows
 # must be the published run's (the proof that the published table holds on both kinds)
 OTHER_KIND = {"drawer-openblas-skylakex": "drawer"}
