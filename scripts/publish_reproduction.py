@@ -73,12 +73,14 @@ def main() -> None:
         if (src / name).exists():
             _copy(src / name, dest / name)
     atomic_write_json(dest / "summary.json", summary)
-    # written from the summary as published (with any bootstrap carried over), not copied; in the
-    # order reproduce runs the tasks (summary.json's keys are sorted)
-    order = [t for names in (TASKS, *SUITE_TASKS.values()) for t in names]
-    rank = lambda t: order.index(t) if t in order else len(order)  # noqa: E731
-    ordered = {**summary, "tasks": {t: summary["tasks"][t] for t in sorted(summary["tasks"], key=rank)}}
-    (dest / "summary.md").write_text(summary_markdown(ordered))
+    if not (src / "summary.md").exists() or (src / "summary.md").resolve() == (dest / "summary.md").resolve():
+        # published in place: written from the summary, in the order reproduce runs the tasks
+        # (summary.json's keys are sorted); summary.md shows no bootstrap block, so a carried one
+        # does not change it
+        ordered = {**summary, "tasks": {t: summary["tasks"][t] for t in sorted(summary["tasks"], key=_rank)}}
+        (dest / "summary.md").write_text(summary_markdown(ordered))
+    else:  # reproduce wrote it from this very summary
+        shutil.copy2(src / "summary.md", dest / "summary.md")
     engines, configs = set(), {}
     for task in summary["tasks"]:
         (dest / task).mkdir(exist_ok=True)
@@ -121,6 +123,12 @@ def main() -> None:
     print(f"wrote {dest}")
 
 
+def _rank(task: str) -> int:
+    """Where ``task`` comes in the order reproduce runs the tasks (the suites' after the paper's)."""
+    order = [t for names in (TASKS, *SUITE_TASKS.values()) for t in names]
+    return order.index(task) if task in order else len(order)
+
+
 def _copy(a: Path, b: Path) -> None:
     """Copy ``a`` to ``b``, unless they are one file (publishing a destination in place regenerates
     its COMMAND.md and README table from what it holds)."""
@@ -139,9 +147,10 @@ def computed_by(configs: dict[str, dict]) -> list[str]:
     COMMAND.md holds exactly these lines."""
     groups: dict[tuple[str, str], list[str]] = {}
     started: dict[tuple[str, str], list[str]] = {}  # when each group's sessions began (per task directory)
-    for task, cfg in configs.items():
+    for task in sorted(configs, key=_rank):  # the same lines whatever order the caller read them in
+        cfg = configs[task]
         carried = cfg.get("carried_arms") or {}
-        own = [i for i in cfg["experiment"]["inits"] if i not in carried]
+        own = [i for i in cfg.get("experiment", {}).get("inits", []) if i not in carried]
         first = cfg.get("provenance")
         runs = [{**first, "versions": cfg.get("versions")}] if first is not None else []
         runs += cfg.get("resumed", [])

@@ -36,7 +36,8 @@ def dirs(tmp_path):
     cfg = json.loads((pub / "config.json").read_text())
     exp = {k: v for k, v in cfg["experiment"].items() if k not in ("arm_seeds", "sb3")}
     exp["inits"] = ["planner", "random"]
-    (run / "config.json").write_text(json.dumps({**cfg, "experiment": exp}))
+    mine = {k: v for k, v in cfg.items() if k != "carried_arms"}  # what the re-run itself records
+    (run / "config.json").write_text(json.dumps({**mine, "experiment": exp}))
     lines = (pub / "results.csv").read_text().splitlines(keepends=True)
     (run / "results.csv").write_text("".join(ln for ln in lines if ln.split(",")[1] not in ARMS))
     return pub, run

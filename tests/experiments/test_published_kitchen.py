@@ -96,4 +96,4 @@ def test_an_edited_stored_number_or_provenance_changes_the_block(copy):
         "cpu": {"numpy_avx512": False, "openblas": "Haswell"},
     }
     (source / "kitchen-microwave" / "config.json").write_text(json.dumps(config))
-    assert "commit `0123456789` (dirty)" in publish.block(source)
+    assert "`0123456789` (dirty)" in publish.block(source)

@@ -29,6 +29,7 @@ EXPECTED = {
     "drawer-mujoco",
     "drawer-ridge",
     "microwave-avx512-openblas-haswell",
+    "microwave-near-avx512-openblas-haswell",
     "microwave-mujoco",
     "tball",
     "tball-mujoco",
