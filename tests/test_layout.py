@@ -40,6 +40,7 @@ LAYERS = [
             "planboot._threads",
             "planboot._environ",
             "planboot.cpu_kind",
+            "planboot.exact",  # fixed-order numerics of the DMP path (numpy only)
         ],
     ),
     ("settings", ["planboot.*.settings"]),  # a subsystem's settings dataclass and its checks
