@@ -95,6 +95,85 @@ def drawer_urdf() -> str:
 """
 
 
+def bar_door_urdf(bar_rpy: str = "0 0 0") -> str:
+    """:func:`door_urdf`'s cupboard with a plain handle link instead of a hand-made grasp frame: the
+    link ``handle`` *is* a solid bar (4 x 3 x 20 cm, on the door's front face near its free edge),
+    its origin the bar's centre and its frame the identity. ``bar_rpy`` turns the bar's geometry in
+    that frame (a handle modelled askew of its link's axes: its faces lie between them)."""
+    return f"""<?xml version="1.0"?>
+<robot name="cupboard">
+  <link name="cabinet">
+    {SOLID.format(c="0.2 0 0.3", m=15.0, i=0.5)}
+    {_box("0.2 0 0.125", "0.4 0.5 0.25")}
+    {_box("0.39 0 0.4", "0.02 0.5 0.3")}
+    {_box("0.2 0 0.54", "0.4 0.5 0.02")}
+    {_box("0.2 0 0.26", "0.4 0.5 0.02")}
+    {_box("0.2 0.24 0.4", "0.4 0.02 0.3")}
+    {_box("0.2 -0.24 0.4", "0.4 0.02 0.3")}
+  </link>
+  <joint name="hinge" type="revolute">
+    <parent link="cabinet"/><child link="door"/>
+    <origin xyz="-0.016 -0.25 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="0" upper="1.5708" effort="50" velocity="6"/>
+    <dynamics damping="0.02" friction="0.05"/>
+  </joint>
+  <link name="door">
+    {SOLID.format(c="0 0.25 0.4", m=1.8, i=0.03)}
+    {_box("0 0.25 0.4", "0.03 0.5 0.3")}
+  </link>
+  <joint name="handle_mount" type="fixed">
+    <parent link="door"/><child link="handle"/>
+    <origin xyz="-0.035 0.45 0.4"/>
+  </joint>
+  <link name="handle">
+    {SOLID.format(c="0 0 0", m=0.15, i=0.0005)}
+    {_box("0 0 0", "0.04 0.03 0.2").replace('xyz="0 0 0"', f'xyz="0 0 0" rpy="{bar_rpy}"')}
+  </link>
+</robot>
+"""
+
+
+def bar_drawer_urdf() -> str:
+    """:func:`drawer_urdf`'s chest with a plain handle link instead of a hand-made grasp frame: the
+    link ``handle`` *is* the hook's solid bar (2 x 24 x 10 cm, 15 cm in front of the drawer's front on
+    two standoffs that belong to the drawer), its origin the bar's centre and its frame the
+    identity."""
+    return f"""<?xml version="1.0"?>
+<robot name="chest">
+  <link name="chest">
+    {SOLID.format(c="0.2 0 0.2", m=30.0, i=1.0)}
+    {_box("0.2 0 0.13", "0.4 0.5 0.26")}
+    {_box("0.2 0 0.46", "0.4 0.5 0.08")}
+    {_box("0.2 0.235 0.34", "0.4 0.03 0.16")}
+    {_box("0.2 -0.235 0.34", "0.4 0.03 0.16")}
+    {_box("0.39 0 0.34", "0.02 0.44 0.16")}
+  </link>
+  <joint name="slide" type="prismatic">
+    <parent link="chest"/><child link="drawer"/>
+    <axis xyz="-1 0 0"/>
+    <limit lower="0" upper="0.25" effort="200" velocity="2"/>
+    <dynamics damping="4" friction="2"/>
+  </joint>
+  <link name="drawer">
+    {SOLID.format(c="0.15 0 0.3", m=2.0, i=0.03)}
+    {_box("-0.01 0 0.34", "0.02 0.42 0.15")}
+    {_box("0.18 0 0.27", "0.36 0.42 0.01")}
+    {_box("-0.095 0.11 0.34", "0.15 0.02 0.06")}
+    {_box("-0.095 -0.11 0.34", "0.15 0.02 0.06")}
+  </link>
+  <joint name="handle_mount" type="fixed">
+    <parent link="drawer"/><child link="handle"/>
+    <origin xyz="-0.18 0 0.34"/>
+  </joint>
+  <link name="handle">
+    {SOLID.format(c="0 0 0", m=0.2, i=0.001)}
+    {_box("0 0 0", "0.02 0.24 0.10")}
+  </link>
+</robot>
+"""
+
+
 # The arms of pybullet_data, as a task file names them: (robot table, the door's placement for it)
 ARMS = {
     "kuka": (
@@ -128,6 +207,7 @@ def task_text(
     horizon: float = 5.0,
     extra_object: str = "",
     extra: str = "",
+    grasp_link: str = "handle_grasp",
 ) -> str:
     robot, placement = ARMS[arm]
     return f"""name = "{arm}-{urdf.stem}"
@@ -140,7 +220,7 @@ horizon = {horizon}
 urdf = "{urdf.as_posix()}"
 base_position = {base_position or placement}
 joint = "{joint}"
-grasp_link = "handle_grasp"
+grasp_link = "{grasp_link}"
 approach = {approach}
 start = {start}
 goal = {goal}

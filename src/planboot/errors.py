@@ -42,10 +42,16 @@ class Diagnosis:
         e.g. ``"unreachable (closest: 3.2 cm and 1.0° off)"``.
     far:
         The point the robot had to reach lies beyond (or at the very edge of) the arm's reach.
+    near:
+        How near the failed reach came, to rank failures (``approach = "auto"`` refines around the
+        nearest): the move in's reached fraction (0 to 1); 0 when every pre-grasp solution collides;
+        minus the closest IK attempt's error (1 per cm plus 1 per 10°) when it is unreachable;
+        ``-inf`` when there was nothing to reach (the grasp has no point along this approach).
     """
 
     short: str
     far: bool = False
+    near: float = 0.0
 
 
 class PlanningError(PlanbootError):

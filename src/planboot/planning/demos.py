@@ -24,8 +24,8 @@ from planboot.errors import Diagnosis, PlanningError
 from planboot.kinematics.object_model import ObjectModel
 from planboot.planning.demo import Demo  # the plain data Algorithm 2 returns
 from planboot.planning.diagnosis import none_reaches
-from planboot.planning.ee_path import grasp_path
-from planboot.planning.grasp import Grasp, approach_candidates, estimate_grasp
+from planboot.planning.ee_path import grasp_path, grasp_transforms
+from planboot.planning.grasp import Grasp, _vector_label, approach_candidates, around, estimate_grasp, grasp_surface
 from planboot.planning.model import URDF, PlannerWorld
 from planboot.planning.object_plan import object_plan
 from planboot.planning.robot_path import REACH_SLACK, Reach, near_the_furthest, reach_grasp, robot_path, validity_fns
@@ -43,10 +43,15 @@ class ApproachChoice:
     seconds: float
 
 
+GIVE_UP = (4, 0.02)  # a direction's pre-grasp search stops after 4 starts without a solution, if 2 cm off
+REFINE_BEST = 3  # the best directions refined locally, 15° around each; then the best of all, 7.5° around
+REFINE_ANGLES = (15.0, 7.5)  # degrees
+
+
 def choose_approach(
-    scene, task, model: ObjectModel, object_path, eepath_of, *, seed: int, ik_reference=None
+    scene, task, model: ObjectModel, object_path, eepath_of, *, seed: int, ik_reference=None, surface=None
 ) -> ApproachChoice:
-    """``approach = "auto"``: EstimateGrasp's choice among ``grasp.approach_candidates``.
+    """``approach = "auto"``: EstimateGrasp's choice among ``grasp.approach_candidates``, refined.
 
     Each candidate is planned as far as ``robot_path`` goes before the approach motion (pre-grasp IK,
     the move in, the follow along the grasp path), with the generator a fixed approach would get, so
@@ -56,17 +61,28 @@ def choose_approach(
     nearest the start (``ik_reference``, default home) in joint space, and then the earlier
     candidate. Every candidate's record says how far it got, or why it failed, and why it lost.
 
+    Unless the winner follows the whole grasp path, the search is refined locally
+    (:data:`REFINE_ANGLES`): 4 directions 15° around each of the :data:`REFINE_BEST` best candidates
+    (the furthest followers first, then the failures that came nearest, ``errors.Diagnosis.near``),
+    then 4 directions 7.5° around the best of all; a direction within 3° of one already tried is
+    not tried again. ``surface`` (``grasp.grasp_surface``) puts each direction's grasp point on the
+    part's surface.
+
     Raises PlanningError(stage="estimate_grasp") when no candidate reaches its grasp, with the
     reason of each.
     """
     t0 = time.perf_counter()
     fns = validity_fns(scene, task)
     reference = np.asarray(task.robot.home if ik_reference is None else ik_reference, dtype=float)
-    records, reached = [], []
-    for label, direction in approach_candidates(model, task.robot.base_position):
-        g = estimate_grasp(model, task.planning.approach_distance, approach=direction, label=label)
+    records, reached, stops_beyond = [], [], []
+    n_poses = len(object_path)
+
+    def attempt(label, direction):
         rec = {"approach": label, "direction": [float(v) for v in direction]}
+        records.append(rec)
         try:
+            g = estimate_grasp(model, task.planning.approach_distance, approach=direction, label=label, surface=surface)
+            out_of_reach(scene, task, model, g)
             reach = reach_grasp(
                 scene,
                 task,
@@ -77,20 +93,40 @@ def choose_approach(
                 rng=np.random.default_rng([seed, 2]),
                 ik_reference=ik_reference,
                 validity=fns,
+                give_up=GIVE_UP,
             )
         except PlanningError as e:
             diag = e.diagnosis or Diagnosis(e.reason)
-            rec.update(reached_fraction=0.0, error=e.reason, short=diag.short, far=diag.far)
-            records.append(rec)
-            continue
+            rec.update(reached_fraction=0.0, error=e.reason, short=diag.short, far=diag.far, near=diag.near)
+            return
         rec.update(
             reached_fraction=float(reach.follow.reached_fraction),
             stop_reason=reach.follow.stop_reason,
             reached_waypoints=int(reach.follow.n_reached),
             pregrasp_distance=float(np.linalg.norm(reach.q_pre - reference)),
         )
-        records.append(rec)
         reached.append((g, reach, rec))
+        if reach.beyond_reach:
+            stops_beyond.append(rec)
+
+    def rank(rec):  # best first: furthest follow (then nearest pre-grasp), then the nearest failure
+        if "error" in rec:
+            return (0, rec["near"], 0.0)
+        return (1, rec["reached_waypoints"], -rec["pregrasp_distance"])
+
+    for label, direction in approach_candidates(model, task.robot.base_position):
+        attempt(label, direction)
+    for k, angle in enumerate(REFINE_ANGLES):
+        best = sorted(records, key=rank, reverse=True)
+        if "error" not in best[0] and (best[0]["reached_waypoints"] >= n_poses or best[0] in stops_beyond):
+            break  # the best follows the whole path, or stops where the arm's reach ends: no turn helps
+        best = best[: REFINE_BEST if k == 0 else 1]
+        for rec in best:
+            if rec.get("near") == -np.inf:
+                continue
+            for d in around(rec["direction"], np.deg2rad(angle)):
+                if all(float(np.dot(d, r["direction"])) < np.cos(np.deg2rad(3.0)) for r in records):
+                    attempt(_vector_label(d), d)
     if not reached:
         raise PlanningError("estimate_grasp", none_reaches(task, records))
     # Furthest along the grasp path wins. Within REACH_SLACK of the furthest, as among one direction's
@@ -105,6 +141,7 @@ def choose_approach(
     )
     behind = [id(rec) for (_, _, rec), ok in zip(reached, near, strict=True) if not ok]
     for r in records:
+        r.pop("near", None)
         if r is winner:
             r["chosen"] = True
         elif "error" in r:
@@ -121,6 +158,18 @@ def choose_approach(
                 f"rad from the start, {winner['approach']}'s {winner['pregrasp_distance']:.2f}"
             )
     return ApproachChoice(g, reach, records, time.perf_counter() - t0)
+
+
+def out_of_reach(scene, task, model: ObjectModel, g: Grasp) -> None:
+    """Raise the robot_path stage's "unreachable" when the pre-grasp's tool point lies beyond the
+    arm's stretched reach (no IK can find it: ``approach = "auto"`` need not try)."""
+    T = grasp_transforms(np.array([model.start]), model, g)[0]
+    point = T[:3, 3] - g.approach_distance * T[:3, 2]  # the tool point at the pre-grasp
+    r = scene.arm_reach()
+    dist = float(np.linalg.norm(point - r.shoulder))
+    if dist > r.reach:
+        short = f"unreachable (the pre-grasp's tool point is {dist:.2f} m from the shoulder, the arm reaches {r.reach:.2f} m)"
+        raise PlanningError("robot_path", short, Diagnosis(short, far=True, near=-(dist - r.reach) / 0.01))
 
 
 def initial_mp_demo(
@@ -168,10 +217,11 @@ def initial_mp_demo(
         "end": float(T_O[-1]),
     }
 
-    scene = world.planner_model(task, model) if approach == "auto" else None
+    scene = world.planner_model(task, model)
     try:
         t0 = time.perf_counter()
         reach, choice = None, None
+        surface = grasp_surface(scene, task, model)
         if approach == "auto":
             choice = choose_approach(
                 scene,
@@ -181,18 +231,23 @@ def initial_mp_demo(
                 lambda g: grasp_path(T_O, model, g, task.robot.tool_offset),
                 seed=seed,
                 ik_reference=ik_reference,
+                surface=surface,
             )
             g, reach = choice.grasp, choice.reach
         elif isinstance(approach, tuple) and len(approach) == 2 and isinstance(approach[0], str):
-            g = estimate_grasp(model, task.planning.approach_distance, approach=approach[1], label=approach[0])
+            g = estimate_grasp(
+                model, task.planning.approach_distance, approach=approach[1], label=approach[0], surface=surface
+            )
         else:
-            g = estimate_grasp(model, task.planning.approach_distance, approach=approach or None)
+            g = estimate_grasp(model, task.planning.approach_distance, approach=approach or None, surface=surface)
         stages["estimate_grasp"] = {
             "seconds": time.perf_counter() - t0,
             "grasp_in_link": g.T_local[:3, 3].tolist(),
             "approach": g.approach.tolist(),
             "approach_label": g.label,
         }
+        if surface is not None:
+            stages["estimate_grasp"]["grasp_point"] = surface_words(surface, g)
         if choice is not None:
             stages["estimate_grasp"]["candidates"] = choice.candidates
 
@@ -206,20 +261,10 @@ def initial_mp_demo(
         }
 
         t0 = time.perf_counter()
-        if scene is None:
-            own = world.planner_model(task, model)
-            try:
-                rp = robot_path(own, task, model, g, T_O, eepath, rng=rng, seed=seed, ik_reference=ik_reference)
-            finally:
-                own.close()
-        else:
-            rp = robot_path(
-                scene, task, model, g, T_O, eepath, rng=rng, seed=seed, ik_reference=ik_reference, reach=reach
-            )
+        rp = robot_path(scene, task, model, g, T_O, eepath, rng=rng, seed=seed, ik_reference=ik_reference, reach=reach)
         stages["robot_path"] = {"seconds": time.perf_counter() - t0, **rp.report}
     finally:
-        if scene is not None:
-            scene.close()
+        scene.close()
     report["seconds"] = sum(s["seconds"] for s in stages.values())
     report["reached_fraction"] = rp.report["reached_fraction"]
     report["stop_reason"] = rp.report["stop_reason"]
@@ -227,6 +272,23 @@ def initial_mp_demo(
         report["diagnosis"] = rp.report["diagnosis"]
     report["object_reached"] = float(rp.object_q[-1])
     return Demo(rp.t, rp.q, rp.qd, rp.object_q, T_O, report)
+
+
+def surface_words(surface, g: Grasp) -> dict:
+    """The report of a surface grasp point: how it was found and where (the grasp link's frame)."""
+    if surface.face is None:
+        return {
+            "rule": "straddle",
+            "opening": float(surface.tool.opening),
+            "fingers_across": (g.T_local[:3, :3] @ surface.tool.finger_axis).tolist(),
+        }
+    return {
+        "rule": "pushed face",
+        "motion": surface.motion.tolist(),
+        "face_point": surface.face[0].tolist(),
+        "face_normal": surface.face[1].tolist(),
+        "tool_half_widths": surface.tool.half_widths.tolist(),
+    }
 
 
 def chosen_approach(demo: Demo) -> tuple[str, list[float]]:

@@ -23,6 +23,7 @@ __all__ = [
     "unreachable_or_blocked",
     "follow_words",
     "failure",
+    "nearness",
     "none_reaches",
 ]
 
@@ -149,10 +150,20 @@ def follow_words(scene, task, fol: FollowResult, targets, what: str, total: str 
     return head, short
 
 
-def failure(message: str, short: str, far: bool = False) -> PlanningError:
+def failure(message: str, short: str, far: bool = False, near: float = 0.0) -> PlanningError:
     """The stage's error: ``message`` for the user, ``short`` (what ``approach = "auto"`` says of a
-    direction it rejects) and ``far`` (the point is beyond the arm's reach) as its diagnosis."""
-    return PlanningError("robot_path", message, Diagnosis(short, far))
+    direction it rejects), ``far`` (the point is beyond the arm's reach) and ``near`` (how near it
+    came, ``errors.Diagnosis``) as its diagnosis."""
+    return PlanningError("robot_path", message, Diagnosis(short, far, near))
+
+
+def nearness(search: PregraspSearch) -> float:
+    """``Diagnosis.near`` of a pre-grasp search that found no candidate: 0 when solutions exist but
+    collide, otherwise minus the closest attempt's error (1 per cm plus 1 per 10°)."""
+    c = search.closest
+    if search.solutions or c is None:
+        return 0.0 if search.solutions else -np.inf
+    return -(c.position_error / 0.01 + np.degrees(c.rotation_error) / 10.0)
 
 
 def none_reaches(task, records: list[dict]) -> str:

@@ -204,11 +204,12 @@ def follow_pose_path(
     )
 
 
-def ik_task(task) -> dict:
-    """The IK's task for ``object.grasp_roll``: ``{}`` (6-D, "fixed") or the 5-D task of a free roll,
-    the tool point on the grasp point and the tool's z axis along the approach (``solve_ik``'s
-    ``free_axis`` and ``point``)."""
-    if task.object.grasp_roll == "free":
+def ik_task(task, fixed_roll: bool = False) -> dict:
+    """The IK's task for ``object.grasp_roll``: ``{}`` (6-D, "fixed", or ``fixed_roll``: a grasp that
+    holds its roll, ``planning.grasp.Grasp.fixed_roll``) or the 5-D task of a free roll, the tool
+    point on the grasp point and the tool's z axis along the approach (``solve_ik``'s ``free_axis``
+    and ``point``)."""
+    if task.object.grasp_roll == "free" and not fixed_roll:
         return {"free_axis": np.array([0.0, 0.0, 1.0]), "point": np.asarray(task.robot.tool_offset, dtype=float)}
     return {}
 
@@ -234,13 +235,27 @@ class PregraspSearch:
 
 
 def pregrasp_candidates(
-    robot, position, orientation, home, is_valid, *, rng, restarts, n_candidates=4, ik: dict | None = None
+    robot,
+    position,
+    orientation,
+    home,
+    is_valid,
+    *,
+    rng,
+    restarts,
+    n_candidates=4,
+    ik: dict | None = None,
+    give_up: tuple[int, float] | None = None,
 ) -> PregraspSearch:
     """Collision-free IK solutions for the pre-grasp pose: the one nearest ``home`` (the IK's first
-    seed) first, then others."""
+    seed) first, then others. ``give_up = (n, d)``: stop after ``n`` starts that found no solution
+    at all while the closest attempt is still more than ``d`` m off (``approach = "auto"``'s
+    directions that are plainly out of reach; the search is otherwise the same, draw for draw)."""
     out, blocked, closest, solutions = [], [], None, 0
     starts = [home] + [rng.uniform(robot.lower, robot.upper) for _ in range(3 * n_candidates)]
-    for q0 in starts:
+    for k, q0 in enumerate(starts):
+        if give_up is not None and k >= give_up[0] and solutions == 0 and closest.position_error > give_up[1]:
+            break
         res = solve_ik(robot, position, orientation, q0, rng=rng, restarts=restarts, **(ik or {}))
         if not res.success:
             closest = nearer(res, closest)

@@ -26,6 +26,7 @@ import numpy as np
 from planboot.errors import TaskError
 from planboot.kinematics.object_model import ObjectModel
 from planboot.kinematics.urdf import parse_urdf
+from planboot.planning.part import LinkGeometry, ToolShape  # light: PyBullet only when queried
 from planboot.planning.reach import ArmReach
 from planboot.tasks.spec import TaskSpec
 
@@ -97,6 +98,14 @@ class PlannerModel(Protocol):
 
     def contact_words(self, contact: Contact) -> str:
         """One contact in words: ``'lbr_iiwa_link_7' penetrates 'microwave' link 'door' by 1.2 cm``."""
+
+    def grasp_part(self) -> LinkGeometry | None:
+        """The grasp link's collision geometry for distance queries in its own frame
+        (``planning.part.LinkGeometry``), or None when it has none (a frame, a site): what
+        ``object.grasp_point = "surface"`` finds the grasp point on."""
+
+    def tool_shape(self) -> ToolShape:
+        """The tool's half-width at the tool point and its fingers' opening (``planning.part``)."""
 
     def arm_reach(self) -> ArmReach:
         """The arm's reach (shoulder, its joint, how far the tool point gets from it), measured on

@@ -20,6 +20,7 @@ import numpy as np
 
 from planboot.errors import TaskError
 from planboot.kinematics.robot import matrix_to_quat
+from planboot.planning.part import N_SIDES, ToolShape
 from planboot.planning.reach import ArmReach
 
 _BODY, _JOINT, _SITE, _GEOM = (
@@ -222,6 +223,15 @@ class MujocoScene:
             probe = _Check(self, margin, frozenset(), frozenset())
             ignored = frozenset((a, b) for a, b, _, _ in probe.collisions(reference_q) if b in self.robot_bodies)
         return _Check(self, margin, ignored, allowed)
+
+    def grasp_part(self) -> None:
+        """None: a suite's grasp link is a site (a frame), with no geometry of its own, so the grasp
+        point is its origin (``object.grasp_point``)."""
+        return None
+
+    def tool_shape(self) -> ToolShape:
+        """Not measured here (only a surface grasp asks, and a site has none): a point."""
+        return ToolShape(np.zeros(N_SIDES))
 
     def arm_reach(self) -> ArmReach:
         """The arm's reach, from its second joint's anchor (the shoulder): the lengths between

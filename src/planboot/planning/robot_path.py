@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planboot.errors import PlanningError
-from planboot.planning.diagnosis import failure, follow_words, unreachable_or_blocked
+from planboot.planning.diagnosis import failure, follow_words, nearness, unreachable_or_blocked, where
 from planboot.planning.ee_path import approach_path
 from planboot.planning.ik_follower import FollowResult, follow_pose_path, ik_targets, ik_task, pregrasp_candidates
 from planboot.planning.model import PlannerModel
@@ -71,6 +71,7 @@ class Reach:
     descend: FollowResult
     follow: FollowResult
     report: dict
+    beyond_reach: bool = False  # the follow stopped where the tool point leaves the arm's reach
 
 
 def reach_grasp(
@@ -84,6 +85,7 @@ def reach_grasp(
     rng: np.random.Generator,
     ik_reference: np.ndarray | None = None,
     validity=None,
+    give_up: tuple[int, float] | None = None,
 ) -> Reach:
     """Steps 1-2 of :func:`robot_path`: pre-grasp IK, the move in, the follow along the grasp path.
 
@@ -97,21 +99,31 @@ def reach_grasp(
     home = np.asarray(task.robot.home, dtype=float)
     scene.set_object(model.start)
     strict, pushing = validity if validity is not None else validity_fns(scene, task)
-    ik = ik_task(task)
-    report: dict = {"grasp_roll": task.object.grasp_roll}
+    ik = ik_task(task, fixed_roll=grasp.fixed_roll)
+    report: dict = {"grasp_roll": "fixed" if grasp.fixed_roll else task.object.grasp_roll}
     appr = approach_path(model.start, model, grasp, task.robot.tool_offset, step=0.005)
     appr_targets = ik_targets(appr, ik)
     t0 = time.perf_counter()
     reference = home if ik_reference is None else np.asarray(ik_reference, dtype=float)
     search = pregrasp_candidates(
-        robot, appr_targets[0], appr.orientations[0], reference, strict, rng=rng, restarts=pl.ik_restarts, ik=ik
+        robot,
+        appr_targets[0],
+        appr.orientations[0],
+        reference,
+        strict,
+        rng=rng,
+        restarts=pl.ik_restarts,
+        ik=ik,
+        give_up=give_up,
     )
     candidates = search.candidates
     report["pregrasp_candidates"] = len(candidates)
     report["ik_seconds"] = time.perf_counter() - t0
     tool = {"point": np.asarray(task.robot.tool_offset, dtype=float)}  # messages say where the tool point is
     if not candidates:
-        raise failure(*unreachable_or_blocked(scene, task, search, ik_targets(appr, tool)[0], strict))
+        raise failure(
+            *unreachable_or_blocked(scene, task, search, ik_targets(appr, tool)[0], strict), near=nearness(search)
+        )
     tried, stuck = [], []
     t0 = time.perf_counter()
     path_targets = ik_targets(eepath, ik)
@@ -139,7 +151,8 @@ def reach_grasp(
                 "the move in",
                 f" of the straight {100 * grasp.approach_distance:.0f} cm from the pre-grasp in to the grasp at "
                 f"{np.round(tool_at[-1], 3).tolist()}",
-            )
+            ),
+            near=worst.reached_fraction,
         )
     # The arm is redundant: several pre-grasp configurations (elbow up/down, wrist flipped) may each
     # follow most of the grasp path. Of those within REACH_SLACK of the furthest reach, take the one
@@ -153,7 +166,10 @@ def reach_grasp(
     report["stop_reason"] = fol.stop_reason
     report["reached_waypoints"] = int(n)
     report["object_reached"] = float(object_path[max(n - 1, 0)])
+    beyond = False
     if fol.stop_reason != "complete":
+        tool_path = ik_targets(eepath, tool)
+        beyond = where(scene, task, tool_path[min(n, len(tool_path) - 1)])[1]
         report["stop_detail"] = {
             k: (v if not isinstance(v, list) else [list(map(float, c)) for c in v])
             for k, v in (fol.stop_detail or {}).items()
@@ -166,7 +182,7 @@ def reach_grasp(
             "the follow",
             f" of the grasp path, at q_O = {object_path[max(n - 1, 0)]:.3g}",
         )[0]
-    return Reach(q_pre, desc, fol, report)
+    return Reach(q_pre, desc, fol, report, beyond)
 
 
 def robot_path(

@@ -12,12 +12,13 @@ from __future__ import annotations
 import numpy as np
 import pybullet_data
 
-from planboot._bullet import BulletClient, load_urdf, rpy_to_quat
+from planboot._bullet import BulletClient, joint_index_map, load_urdf, rpy_to_quat
 from planboot._bullet import pybullet as p
 from planboot._bullet.objects import load_fixtures, load_object
 from planboot.kinematics.object_model import ObjectModel, pose_of, transform
 from planboot.kinematics.robot import RobotModel
 from planboot.planning.collision import ANY_LINK, contact_words, make_validity_fn
+from planboot.planning.part import LinkGeometry, ToolShape, tool_shape
 from planboot.planning.reach import ArmReach, arm_reach
 from planboot.tasks.spec import TaskSpec
 
@@ -65,6 +66,20 @@ class PlanningScene(BulletClient):
         return make_validity_fn(
             self.client, self.robot, self.obstacles, margin=margin, reference_q=reference_q, allowed=allowed
         )
+
+    def grasp_part(self) -> LinkGeometry | None:
+        """The grasp link's collision geometry in its own frame (``planning.part``), or None when it
+        has none (a frame-only link) or the object is free."""
+        if self.task.object.free:
+            return None
+        link = joint_index_map(self.client, self.object)[1][self.task.object.grasp_link]
+        if not p.getCollisionShapeData(self.object, link, physicsClientId=self.client):
+            return None
+        return LinkGeometry(self.client, self.object, [link], link)
+
+    def tool_shape(self) -> ToolShape:
+        """The tool's half-width at the tool point and its fingers (``planning.part.tool_shape``)."""
+        return tool_shape(self.client, self.robot, self.task.robot.tool_offset)
 
     def arm_reach(self) -> ArmReach:
         """The URDF arm's reach (``planning.reach.arm_reach``)."""

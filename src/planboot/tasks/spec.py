@@ -105,6 +105,13 @@ FIELD_CHECKS = {
 _XYZ = {"length": 3}
 # object.kind -> the object's virtual joint (ObjectSpec)
 OBJECT_KINDS = ("articulated", "free")
+# object.grasp_point -> where the grasp point is (planning.grasp)
+GRASP_POINTS = MappingProxyType(
+    {
+        "surface": "on the grasp link's collision geometry, per approach (its origin when it has none)",
+        "origin": "the grasp link's origin, whatever the approach",
+    }
+)
 # object.grasp_roll -> how the tool may turn about the approach axis (planning.robot_path)
 GRASP_ROLLS = MappingProxyType(
     {"free": "the roll about the approach axis is left to the arm", "fixed": "the grasp frame's x axis is held"}
@@ -192,10 +199,21 @@ class ObjectSpec:
     * ``approach`` left out (or ``[]``): the grasp link's +z;
     * ``approach = [x, y, z]``: that direction in the grasp link's frame (normalised); the grasp frame
       is turned by the smallest rotation that takes its +z there;
-    * ``approach = "auto"``: EstimateGrasp tries the grasp link's ±x, ±y and ±z and the horizontal
+    * ``approach = "auto"``: EstimateGrasp tries 26 directions over the sphere in the grasp link's
+      frame (±x, ±y, ±z, the 12 between two axes and the 8 between three) and the horizontal
       direction from the robot's base to the grasp point, and keeps the one whose pre-grasp is
-      reachable and collision-free and whose follow gets furthest along the grasp path (the demo's
-      report lists every candidate and why it lost).
+      reachable and collision-free and whose follow gets furthest along the grasp path; unless that
+      one follows the whole path, it then tries 4 directions 15° around each of the best 3 and 4
+      directions 7.5° around the best of all (the demo's report lists every candidate and why it
+      lost).
+
+    ``grasp_point`` is where the grasp point is: ``"surface"`` (default) on the grasp link's
+    collision geometry, found per approach direction: a tool that pushes (a bare flange, a hook,
+    fingers held shut) touches the face the object's motion pushes against, backed off by the
+    planning margin; open fingers straddle the part across a width that fits their opening
+    (``planning.grasp``). A grasp link with no collision geometry (a frame-only link, as the
+    built-in tasks' hand-made frames are) uses its origin. ``"origin"``: the grasp link's origin,
+    whatever the approach.
 
     ``grasp_roll`` is how the tool may turn about that approach axis: ``"free"`` (default) solves the
     pre-grasp IK and the follower as a 5-D task (tool point plus approach axis; the roll is whatever
@@ -220,6 +238,7 @@ class ObjectSpec:
     base_rpy: tuple[float, ...] = field(default=(0.0, 0.0, 0.0), metadata=_XYZ)
     approach: str | tuple[float, ...] = ()
     grasp_roll: str = field(default="free", metadata={"one_of": GRASP_ROLLS})
+    grasp_point: str = field(default="surface", metadata={"one_of": GRASP_POINTS})
 
     @property
     def free(self) -> bool:
@@ -254,6 +273,11 @@ class ObjectSpec:
                 raise TaskError(
                     f"{prefix}.approach: got {_show(self.approach)}; a free object is approached along "
                     f"{prefix}.axis, leave it out"
+                )
+            if self.grasp_point != "surface":
+                raise TaskError(
+                    f"{prefix}.grasp_point: got {self.grasp_point!r}; a free object's contact point is on its "
+                    "sphere, leave it out"
                 )
             return
         if isinstance(self.approach, str):
