@@ -193,8 +193,9 @@ class ObjectSpec:
     """The object and the task on it: move its configuration q_O from ``start`` to ``goal``.
 
     ``kind = "articulated"`` (default): a fixed-base URDF; q_O is the value of ``joint`` (revolute or
-    prismatic), and ``grasp_link``'s frame origin is the grasp point. The tool's z axis is aligned
-    with the approach direction at the grasp, and the tool moves along it into the grasp:
+    prismatic), and ``grasp_link`` is the part to grasp (``grasp_point`` below says where on it). The
+    tool's z axis is aligned with the approach direction at the grasp, and the tool moves along it
+    into the grasp:
 
     * ``approach`` left out (or ``[]``): the grasp link's +z;
     * ``approach = [x, y, z]``: that direction in the grasp link's frame (normalised); the grasp frame
@@ -203,9 +204,9 @@ class ObjectSpec:
       frame (±x, ±y, ±z, the 12 between two axes and the 8 between three) and the horizontal
       direction from the robot's base to the grasp point, and keeps the one whose pre-grasp is
       reachable and collision-free and whose follow gets furthest along the grasp path; unless that
-      one follows the whole path, it then tries 4 directions 15° around each of the best 3 and 4
-      directions 7.5° around the best of all (the demo's report lists every candidate and why it
-      lost).
+      one follows the whole path or stops where the tool point leaves the arm's reach, it then
+      tries 4 directions 15° around each of the best 3 and 4 directions 7.5° around the best of
+      all (the demo's report lists every candidate and why it lost).
 
     ``grasp_point`` is where the grasp point is: ``"surface"`` (default) on the grasp link's
     collision geometry, found per approach direction: a tool that pushes (a bare flange, a hook,
