@@ -122,8 +122,8 @@ def choose_approach(
             break  # the best follows the whole path, or stops where the arm's reach ends: no turn helps
         best = best[: REFINE_BEST if k == 0 else 1]
         for rec in best:
-            if rec.get("near") == -np.inf:
-                continue
+            if rec.get("near") == -np.inf or rec.get("far"):
+                continue  # nothing to reach along it, or out of the arm's reach: no turn helps
             for d in around(rec["direction"], np.deg2rad(angle)):
                 if all(float(np.dot(d, r["direction"])) < np.cos(np.deg2rad(3.0)) for r in records):
                     attempt(_vector_label(d), d)
@@ -168,8 +168,13 @@ def out_of_reach(scene, task, model: ObjectModel, g: Grasp) -> None:
     r = scene.arm_reach()
     dist = float(np.linalg.norm(point - r.shoulder))
     if dist > r.reach:
-        short = f"unreachable (the pre-grasp's tool point is {dist:.2f} m from the shoulder, the arm reaches {r.reach:.2f} m)"
-        raise PlanningError("robot_path", short, Diagnosis(short, far=True, near=-(dist - r.reach) / 0.01))
+        short = "unreachable (its pre-grasp is beyond the stretched arm's reach)"
+        raise PlanningError(
+            "robot_path",
+            f"{short}: the pre-grasp's tool point is {dist:.2f} m from the shoulder {r.joint!r}, which reaches "
+            f"{r.reach:.2f} m at most",
+            Diagnosis(short, far=True, near=-(dist - r.reach) / 0.01),
+        )
 
 
 def initial_mp_demo(

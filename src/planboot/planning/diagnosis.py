@@ -168,9 +168,12 @@ def nearness(search: PregraspSearch) -> float:
 
 def none_reaches(task, records: list[dict]) -> str:
     """``approach = "auto"``'s message when no direction reaches the grasp: each direction's short
-    reason (``records``: ``approach``, ``short``, ``far``), and the hint without the approach (auto
-    has tried them)."""
-    why = "; ".join(f"{r['approach']}: {r['short']}" for r in records)
+    reason (``records``: ``approach``, ``short``, ``far``; the directions that failed for the same
+    reason together), and the hint without the approach (auto has tried them)."""
+    grouped: dict[str, list[str]] = {}  # directions that failed for the same reason, in one entry
+    for r in records:
+        grouped.setdefault(r["short"], []).append(r["approach"])
+    why = "; ".join(f"{', '.join(labels)}: {short}" for short, labels in grouped.items())
     hint = fix_hint(task, far=any(r["far"] for r in records)).replace(
         "object.approach (to a direction other than auto's) or ", ""
     )
