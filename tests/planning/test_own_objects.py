@@ -70,7 +70,7 @@ def test_an_identity_frame_door_plans_with_auto_pushing_into_the_door(door_task,
     assert st["approach_label"] == "+x"
     np.testing.assert_allclose(_world_approach(door_task, door_demo), [0.0, 1.0, 0.0], atol=1e-4)  # start 1.5708
     cands = st["candidates"]
-    assert [c["approach"] for c in cands][:7] == ["+z", "base", "+x", "-x", "+y", "-y", "-z"] and len(cands) >= 27
+    assert [c["approach"] for c in cands] == ["+z", "base", "+x", "-x", "+y", "-y", "-z"]
     assert sum(bool(c.get("chosen")) for c in cands) == 1
     for c in cands:  # every loser says why it lost
         assert c.get("chosen") or c["lost"].split(" ")[0] in ("unreachable", "blocked", "the", "followed"), c
@@ -216,9 +216,9 @@ def test_when_no_direction_works_auto_says_why_for_each(tmp, door):
         initial_mp_demo(load_task(oo.write(tmp, "far_auto.toml", far)))
     assert err.value.stage == "estimate_grasp"
     msg = err.value.reason
-    # the 26 directions over the sphere: seen from the base, the grasp point lies within 10° of the
-    # door's -y, so that is not tried twice; every pre-grasp is beyond the stretched arm, said once
-    assert msg.startswith('approach = "auto": none of the 26 directions reaches the grasp: +z, +x, -x, +y, -y, -z, ')
-    assert msg.count("unreachable (its pre-grasp is beyond the stretched arm's reach)") == 1
-    assert "base" not in msg and "\n" not in msg
+    # six: seen from the base, the grasp point lies within 10° of the door's -y, so that is not tried twice
+    assert msg.startswith('approach = "auto": none of the 6 directions reaches the grasp: +z: unreachable (closest: ')
+    for label in ("+x", "-x", "+y", "-y", "-z"):
+        assert f"; {label}: unreachable (closest: " in msg
+    assert "base:" not in msg and "\n" not in msg
     assert msg.endswith(": move the object (or robot.base_position) nearer the robot")

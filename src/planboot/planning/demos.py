@@ -44,6 +44,8 @@ class ApproachChoice:
 
 
 GIVE_UP = (4, 0.02)  # a direction's pre-grasp search stops after 4 starts without a solution, if 2 cm off
+# a grasp link's origin (object.grasp_point = "origin", or no geometry): the directions auto tried before
+ORIGIN_DIRECTIONS = ("+z", "base", "+x", "-x", "+y", "-y", "-z")
 REFINE_BEST = 3  # the best directions refined locally, 15° around each; then the best of all, 7.5° around
 REFINE_ANGLES = (15.0, 7.5)  # degrees
 
@@ -61,12 +63,18 @@ def choose_approach(
     nearest the start (``ik_reference``, default home) in joint space, and then the earlier
     candidate. Every candidate's record says how far it got, or why it failed, and why it lost.
 
-    Unless the winner follows the whole grasp path, the search is refined locally
+    With a surface grasp point (``surface``, ``grasp.grasp_surface``) the candidates are all of
+    ``grasp.approach_candidates`` (the 26 directions over the sphere and the base's horizontal); a
+    direction whose pre-grasp lies beyond the stretched arm is rejected without an IK search
+    (:func:`out_of_reach`), one whose pre-grasp search finds no solution in :data:`GIVE_UP` starts
+    while still 2 cm off gives up; and unless the winner follows the whole grasp path, the search is
+    refined locally
     (:data:`REFINE_ANGLES`): 4 directions 15° around each of the :data:`REFINE_BEST` best candidates
     (the furthest followers first, then the failures that came nearest, ``errors.Diagnosis.near``),
     then 4 directions 7.5° around the best of all; a direction within 3° of one already tried is
-    not tried again. ``surface`` (``grasp.grasp_surface``) puts each direction's grasp point on the
-    part's surface.
+    not tried again; the refinement stops where the best stops only because the tool point leaves
+    the arm's reach. With the grasp link's origin (``surface`` None) the candidates are today's
+    seven (:data:`ORIGIN_DIRECTIONS`), searched as before.
 
     Raises PlanningError(stage="estimate_grasp") when no candidate reaches its grasp, with the
     reason of each.
@@ -82,7 +90,8 @@ def choose_approach(
         records.append(rec)
         try:
             g = estimate_grasp(model, task.planning.approach_distance, approach=direction, label=label, surface=surface)
-            out_of_reach(scene, task, model, g)
+            if surface is not None:
+                out_of_reach(scene, task, model, g)
             reach = reach_grasp(
                 scene,
                 task,
@@ -93,7 +102,7 @@ def choose_approach(
                 rng=np.random.default_rng([seed, 2]),
                 ik_reference=ik_reference,
                 validity=fns,
-                give_up=GIVE_UP,
+                give_up=GIVE_UP if surface is not None else None,
             )
         except PlanningError as e:
             diag = e.diagnosis or Diagnosis(e.reason)
@@ -114,9 +123,12 @@ def choose_approach(
             return (0, rec["near"], 0.0)
         return (1, rec["reached_waypoints"], -rec["pregrasp_distance"])
 
-    for label, direction in approach_candidates(model, task.robot.base_position):
+    candidates = approach_candidates(model, task.robot.base_position)
+    if surface is None:  # the grasp link's origin: today's seven directions, as before
+        candidates = [c for c in candidates if c[0] in ORIGIN_DIRECTIONS]
+    for label, direction in candidates:
         attempt(label, direction)
-    for k, angle in enumerate(REFINE_ANGLES):
+    for k, angle in enumerate(REFINE_ANGLES if surface is not None else ()):
         best = sorted(records, key=rank, reverse=True)
         if "error" not in best[0] and (best[0]["reached_waypoints"] >= n_poses or best[0] in stops_beyond):
             break  # the best follows the whole path, or stops where the arm's reach ends: no turn helps
@@ -128,7 +140,7 @@ def choose_approach(
                 if all(float(np.dot(d, r["direction"])) < np.cos(np.deg2rad(3.0)) for r in records):
                     attempt(_vector_label(d), d)
     if not reached:
-        raise PlanningError("estimate_grasp", none_reaches(task, records))
+        raise PlanningError("estimate_grasp", none_reaches(task, records, group=surface is not None))
     # Furthest along the grasp path wins. Within REACH_SLACK of the furthest, as among one direction's
     # pre-grasp configurations, the nearer pre-grasp (joint space, from the reference) wins: less
     # motion to get there (e.g. a hook entered from above by an arm that starts pointing down, not

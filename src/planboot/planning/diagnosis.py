@@ -166,14 +166,14 @@ def nearness(search: PregraspSearch) -> float:
     return -(c.position_error / 0.01 + np.degrees(c.rotation_error) / 10.0)
 
 
-def none_reaches(task, records: list[dict]) -> str:
+def none_reaches(task, records: list[dict], group: bool = False) -> str:
     """``approach = "auto"``'s message when no direction reaches the grasp: each direction's short
-    reason (``records``: ``approach``, ``short``, ``far``; the directions that failed for the same
-    reason together), and the hint without the approach (auto has tried them)."""
-    grouped: dict[str, list[str]] = {}  # directions that failed for the same reason, in one entry
-    for r in records:
-        grouped.setdefault(r["short"], []).append(r["approach"])
-    why = "; ".join(f"{', '.join(labels)}: {short}" for short, labels in grouped.items())
+    reason (``records``: ``approach``, ``short``, ``far``; with ``group``, the directions that
+    failed for the same reason together), and the hint without the approach (auto has tried them)."""
+    grouped: dict = {}  # with group: the directions that failed for the same reason, in one entry
+    for k, r in enumerate(records):
+        grouped.setdefault(r["short"] if group else k, (r["short"], []))[1].append(r["approach"])
+    why = "; ".join(f"{', '.join(labels)}: {short}" for short, labels in grouped.values())
     hint = fix_hint(task, far=any(r["far"] for r in records)).replace(
         "object.approach (to a direction other than auto's) or ", ""
     )

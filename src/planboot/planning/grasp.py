@@ -7,9 +7,11 @@ direction at the grasp:
 
 * by default the grasp link's +z;
 * ``object.approach = [x, y, z]``: that direction in the grasp link's frame;
-* ``object.approach = "auto"``: ``planning.demos.choose_approach`` tries the grasp link's ±x, ±y and ±z and the
-  horizontal direction from the robot's base to the grasp point, and keeps the one whose pre-grasp
-  is reachable and collision-free and whose follow gets furthest along the grasp path. This is the
+* ``object.approach = "auto"``: ``planning.demos.choose_approach`` tries the 26 directions of
+  :func:`sphere_directions` (with a grasp link's origin as the grasp point: its ±x, ±y and ±z only)
+  and the horizontal direction from the robot's base to the grasp point, and keeps the one whose
+  pre-grasp is reachable and collision-free and whose follow gets furthest along the grasp path,
+  refining the best locally (:func:`around`). This is the
   paper's "choosing a part semantically" without a hand-made frame: the part (the grasp point) is
   given, the direction is found.
 

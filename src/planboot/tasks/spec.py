@@ -206,7 +206,9 @@ class ObjectSpec:
       reachable and collision-free and whose follow gets furthest along the grasp path; unless that
       one follows the whole path or stops where the tool point leaves the arm's reach, it then
       tries 4 directions 15° around each of the best 3 and 4 directions 7.5° around the best of
-      all (the demo's report lists every candidate and why it lost).
+      all (the demo's report lists every candidate and why it lost). With the grasp link's origin
+      as the grasp point (``grasp_point = "origin"``, or a link without geometry) it tries the
+      grasp link's ±x, ±y and ±z and the base's horizontal only, as it always did.
 
     ``grasp_point`` is where the grasp point is: ``"surface"`` (default) on the grasp link's
     collision geometry, found per approach direction: a tool that pushes (a bare flange, a hook,
