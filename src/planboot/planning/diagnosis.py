@@ -23,6 +23,7 @@ __all__ = [
     "unreachable_or_blocked",
     "follow_words",
     "failure",
+    "nearness",
     "none_reaches",
 ]
 
@@ -149,17 +150,30 @@ def follow_words(scene, task, fol: FollowResult, targets, what: str, total: str 
     return head, short
 
 
-def failure(message: str, short: str, far: bool = False) -> PlanningError:
+def failure(message: str, short: str, far: bool = False, near: float = 0.0) -> PlanningError:
     """The stage's error: ``message`` for the user, ``short`` (what ``approach = "auto"`` says of a
-    direction it rejects) and ``far`` (the point is beyond the arm's reach) as its diagnosis."""
-    return PlanningError("robot_path", message, Diagnosis(short, far))
+    direction it rejects), ``far`` (the point is beyond the arm's reach) and ``near`` (how near it
+    came, ``errors.Diagnosis``) as its diagnosis."""
+    return PlanningError("robot_path", message, Diagnosis(short, far, near))
 
 
-def none_reaches(task, records: list[dict]) -> str:
+def nearness(search: PregraspSearch) -> float:
+    """``Diagnosis.near`` of a pre-grasp search that found no candidate: 0 when solutions exist but
+    collide, otherwise minus the closest attempt's error (1 per cm plus 1 per 10°)."""
+    c = search.closest
+    if search.solutions or c is None:
+        return 0.0 if search.solutions else -np.inf
+    return -(c.position_error / 0.01 + np.degrees(c.rotation_error) / 10.0)
+
+
+def none_reaches(task, records: list[dict], group: bool = False) -> str:
     """``approach = "auto"``'s message when no direction reaches the grasp: each direction's short
-    reason (``records``: ``approach``, ``short``, ``far``), and the hint without the approach (auto
-    has tried them)."""
-    why = "; ".join(f"{r['approach']}: {r['short']}" for r in records)
+    reason (``records``: ``approach``, ``short``, ``far``; with ``group``, the directions that
+    failed for the same reason together), and the hint without the approach (auto has tried them)."""
+    grouped: dict = {}  # with group: the directions that failed for the same reason, in one entry
+    for k, r in enumerate(records):
+        grouped.setdefault(r["short"] if group else k, (r["short"], []))[1].append(r["approach"])
+    why = "; ".join(f"{', '.join(labels)}: {short}" for short, labels in grouped.values())
     hint = fix_hint(task, far=any(r["far"] for r in records)).replace(
         "object.approach (to a direction other than auto's) or ", ""
     )
