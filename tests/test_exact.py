@@ -80,7 +80,9 @@ def test_exp_is_numpys_to_one_ulp_and_keeps_the_special_values():
     got, want = exact.exp(x), np.exp(x)
     assert np.max(np.abs(got - want) / np.spacing(want)) <= 1.0
     special = np.array([np.inf, -np.inf, 0.0, -0.0, 709.79, -745.2, 1e300, -1e300])
-    assert exact.exp(special).tolist() == np.exp(special).tolist()
+    with np.errstate(over="ignore"):  # numpy warns on its own overflow to inf, which is the answer
+        want = np.exp(special)
+    assert exact.exp(special).tolist() == want.tolist()
     assert np.isnan(exact.exp(np.array([np.nan])))[0]
     out = np.empty(3)
     assert exact.exp(np.array([0.0, 1.0, -1.0]), out=out) is out and out[0] == 1.0
