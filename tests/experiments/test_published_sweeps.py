@@ -18,7 +18,7 @@ SCRIPT = REPO / "scripts" / "publish_sweep.py"
 STORE = REPO / "docs" / "sweeps"
 DOC = REPO / "docs" / "random_baselines.md"
 # the sweeps docs/random_baselines.md publishes (the MLP task's digits are its CPU kind's)
-EXPECTED = {"random-drawer", "random-tball"}
+EXPECTED = {"random-drawer", "random-microwave-avx512-openblas-haswell", "random-tball"}
 
 
 def _load():
