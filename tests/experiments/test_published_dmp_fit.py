@@ -13,7 +13,7 @@ import pytest
 
 from planboot.cpu_kind import cpu_kind, kind_label
 from planboot.io import jsonable
-from planboot.tasks.spec import load_task
+from planboot.tasks.spec import load_task, upgrade_task_dict
 
 REPO = Path(__file__).resolve().parents[2]
 SCRIPT = REPO / "scripts" / "publish_dmp_fit.py"
@@ -49,7 +49,8 @@ def test_the_fit_table_is_what_the_script_computes_on_its_cpu_kind():
 
 def test_the_drawer_row_is_the_published_drawer_runs_task():
     assert publish.TASKS["drawer"] == "drawer"
-    stored = json.loads((STORE / "drawer" / "config.json").read_text())["experiment"]["task"]
+    # read as every stored run is (the keys of a newer version filled in as the run had them)
+    stored = upgrade_task_dict(json.loads((STORE / "drawer" / "config.json").read_text())["experiment"]["task"])
     built = json.loads(json.dumps(load_task("drawer").to_dict(), default=jsonable))
     for task in (stored, built):  # the task file's path: the checkout it ran in
         task.pop("path")

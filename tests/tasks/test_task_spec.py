@@ -706,6 +706,13 @@ def test_an_old_run_directory_task_dict_upgrades_to_todays(tmp_path):
     assert upgrade_task_dict(older) == now and now["sim"]["bullet"]["solver_residual_threshold"] == 1e-7
     exact = load_task("drawer", ["sim.bullet.solver_residual_threshold=0"]).to_dict()
     assert upgrade_task_dict(exact) == exact and exact["sim"]["bullet"]["solver_residual_threshold"] == 0
+    # before [object] grasp_point (issue 33): every run aimed at the grasp link's origin, which the
+    # built-in tasks still say; a free object's contact point was on its surface
+    for name, want in (("drawer", "origin"), ("microwave", "origin"), ("tball", "surface")):
+        task = load_task(name).to_dict()
+        assert task["object"]["grasp_point"] == want
+        before = {**task, "object": {k: v for k, v in task["object"].items() if k != "grasp_point"}}
+        assert upgrade_task_dict(before) == task
 
 
 # ------------------------------------------------------------------ each table's owner

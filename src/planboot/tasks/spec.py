@@ -630,6 +630,11 @@ def upgrade_task_dict(d: dict) -> dict:
     ):
         # (0.3) PyBullet's own threshold, which every run before the key existed used
         d = {**d, "sim": {**sim, "bullet": {**sim["bullet"], "solver_residual_threshold": 1e-7}}}
+    obj = d.get("object")
+    if isinstance(obj, dict) and "grasp_point" not in obj:
+        # (issue 33) every run before the key existed aimed at the grasp link's origin; a free object's
+        # contact point was (and is) on its surface
+        d = {**d, "object": {**obj, "grasp_point": "surface" if obj.get("kind") == "free" else "origin"}}
     here = _builtin_path(d.get("path"))
     if here is not None:  # a built-in task stored from another checkout or install: this one's file
         d = {**d, "path": here}
