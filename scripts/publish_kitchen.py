@@ -21,7 +21,6 @@ import importlib.util
 import json
 from pathlib import Path
 
-from planboot.cpu_kind import kind_label
 from planboot.experiments.reproduce import SUITE_TASKS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -91,19 +90,14 @@ def rows(source: Path = SOURCE) -> list[str]:
 def provenance_line(source: Path = SOURCE) -> str:
     """The line under the table: the source, the commit(s) and the CPU kind(s) its runs record."""
     summary = json.loads((source / "summary.json").read_text())
-    commits, kinds, unrecorded = [], [], set()
+    runs, unrecorded = [], set()
     for name in sorted(summary["tasks"]):
         cfg = json.loads((source / name / "config.json").read_text())
         # arms carried from an earlier publication (scripts/carry_arms.py) with no provenance of their own
         unrecorded |= {a for a, c in (cfg.get("carried_arms") or {}).items() if not c.get("provenance")}
-        for s in publish_run.sessions(cfg):
-            git = s.get("git")
-            text = "no checkout" if git is None else f"`{git['commit'][:10]}`" + (" (dirty)" if git["dirty"] else "")
-            for value, seen in ((text, commits), (kind_label(s["cpu"]), kinds)):
-                if value not in seen:
-                    seen.append(value)
-    where = source.resolve()
-    where = where.relative_to(REPO).as_posix() if where.is_relative_to(REPO) else where.as_posix()
+        runs += publish_run.sessions(cfg)
+    commits, kinds = publish_run.commits_and_kinds(runs)
+    where = publish_run.repo_relative(source)
     if unrecorded and commits:
         commits[-1] += f" (the arms {', '.join(sorted(unrecorded))}: not recorded, carried)"
     return (

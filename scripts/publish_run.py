@@ -155,23 +155,32 @@ def sessions(config: dict) -> list[dict]:
     return [s for s in [first, *config.get("resumed", [])] if s is not None]
 
 
+def commits_and_kinds(runs: list[dict]) -> tuple[list[str], list[str]]:
+    r"""The distinct commits (``\`sha\``` with " (dirty)", or "no checkout") and CPU kinds (in words)
+    of ``runs`` (provenance sessions, :func:`sessions`), in the order they first appear."""
+    commits: list[str] = []
+    kinds: list[str] = []
+    for s in runs:
+        git = s.get("git")
+        text = "no checkout" if git is None else f"`{git['commit'][:10]}`" + (" (dirty)" if git["dirty"] else "")
+        for value, seen in ((text, commits), (kind_label(s["cpu"]), kinds)):
+            if value not in seen:
+                seen.append(value)
+    return commits, kinds
+
+
+def repo_relative(path: Path) -> str:
+    """``path`` relative to the repository where it lies inside it (as the lines under tables name it)."""
+    where = path.resolve()
+    return where.relative_to(REPO).as_posix() if where.is_relative_to(REPO) else where.as_posix()
+
+
 def provenance_line(config: dict, stored: Path, cmd: str | None = None, script: str = "scripts/publish_run.py") -> str:
     """The line under a table: the command (``cmd``, default the ``planboot run`` command of
     ``config``), the commit(s) and the CPU kind(s) of ``config``'s sessions, the stored directory
     and the ``script`` that wrote it."""
-    runs = sessions(config)
-    commits = []
-    for s in runs:
-        git = s.get("git")
-        text = "no checkout" if git is None else f"`{git['commit'][:10]}`" + (" (dirty)" if git["dirty"] else "")
-        if text not in commits:
-            commits.append(text)
-    kinds = []
-    for s in runs:
-        if kind_label(s["cpu"]) not in kinds:
-            kinds.append(kind_label(s["cpu"]))
-    where = stored.resolve()
-    where = where.relative_to(REPO).as_posix() if where.is_relative_to(REPO) else where.as_posix()
+    commits, kinds = commits_and_kinds(sessions(config))
+    where = repo_relative(stored)
     return (
         f"Command: `{command(config) if cmd is None else cmd}`; commit {', then '.join(commits) or 'not recorded'}; "
         f"CPU kind: {' and '.join(kinds) or 'not recorded'}; generated from `{where}/` by `{script}`."

@@ -26,7 +26,6 @@ from pathlib import Path
 
 import numpy as np
 
-from planboot.cpu_kind import kind_label
 from planboot.experiments.stats import standard_error
 from planboot.experiments.store import RunStore
 from planboot.tasks.spec import load_task, task_from_dict
@@ -130,17 +129,8 @@ def provenance_line(stored: Path) -> str:
     cmd = publish_run.command({"experiment": dict(first["experiment"], overrides=[])})
     keys = list(dict.fromkeys(k for c in configs for k in overrides(c)))
     sets = " ".join(f"--set {k}=V" for k in keys)
-    commits, kinds = [], []
-    for config in configs:
-        for s in publish_run.sessions(config):
-            git = s.get("git")
-            text = "no checkout" if git is None else f"`{git['commit'][:10]}`" + (" (dirty)" if git["dirty"] else "")
-            if text not in commits:
-                commits.append(text)
-            if kind_label(s["cpu"]) not in kinds:
-                kinds.append(kind_label(s["cpu"]))
-    where = stored.resolve()
-    where = where.relative_to(REPO).as_posix() if where.is_relative_to(REPO) else where.as_posix()
+    commits, kinds = publish_run.commits_and_kinds([r for c in configs for r in publish_run.sessions(c)])
+    where = publish_run.repo_relative(stored)
     return (
         f"Each row: `{cmd} {sets}` with the row's values (run by `scripts/sweep_random.py`); "
         f"commit {', '.join(commits) or 'not recorded'}; CPU kind: {' and '.join(kinds) or 'not recorded'}; "
