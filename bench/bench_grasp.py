@@ -28,30 +28,11 @@ import own_objects as oo  # noqa: E402  (the test fixtures' objects)
 from planboot.planning import demos  # noqa: E402
 from planboot.tasks.spec import load_task  # noqa: E402
 
-DRAWER_AT = {"kuka": "[0.85, 0.0, 0.0]", "panda": "[0.75, 0.0, 0.0]", "xarm6": "[0.7, 0.0, 0.0]"}
 SIX = {"+z", "base", "+x", "-x", "+y", "-y", "-z"}  # today's candidates
-FAST = "[planning]\nobject_resolution = 0.02\nik_restarts = 3\n"
 
 
 def task_for(tmp: Path, arm: str, kind: str, fast: bool):
-    extra = FAST if fast else ""
-    if kind == "door":
-        urdf = oo.write(tmp, "bar_door.urdf", oo.bar_door_urdf())
-        text = oo.task_text(urdf, arm=arm, grasp_link="handle", horizon=6.0, extra=extra)
-    else:
-        urdf = oo.write(tmp, "bar_drawer.urdf", oo.bar_drawer_urdf())
-        text = oo.task_text(
-            urdf,
-            arm=arm,
-            grasp_link="handle",
-            joint="slide",
-            start=0.0,
-            goal=0.25,
-            base_position=DRAWER_AT[arm],
-            horizon=6.0,
-            extra=extra,
-        )
-    return load_task(oo.write(tmp, f"{arm}_{kind}.toml", text))
+    return load_task(oo.bar_task_file(tmp, arm, kind, extra=oo.FAST_PLANNING if fast else ""))
 
 
 def plan(task, six: bool) -> dict:

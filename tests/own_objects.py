@@ -234,3 +234,31 @@ def write(tmp: Path, name: str, text: str) -> Path:
     path = tmp / name
     path.write_text(text)
     return path
+
+
+# where each arm's base stands from the bar drawer, and the coarser planning a user short of time sets
+BAR_DRAWER_AT = {"kuka": "[0.85, 0.0, 0.0]", "panda": "[0.75, 0.0, 0.0]", "xarm6": "[0.7, 0.0, 0.0]"}
+FAST_PLANNING = "[planning]\nobject_resolution = 0.02\nik_restarts = 3\n"
+
+
+def bar_task_file(tmp: Path, arm: str, kind: str, extra: str = "") -> Path:
+    """The task file of a plain solid-bar handle (the identity frame at the bar's centre, no
+    hand-made grasp frame) on a door (``kind = "door"``) or a drawer, for ``arm``: issue 33's fixtures,
+    shared by ``tests/experiments/test_bar_handles.py`` and ``bench/bench_grasp.py``."""
+    if kind == "door":
+        urdf = write(tmp, "bar_door.urdf", bar_door_urdf())
+        text = task_text(urdf, arm=arm, grasp_link="handle", horizon=6.0, extra=extra)
+    else:
+        urdf = write(tmp, "bar_drawer.urdf", bar_drawer_urdf())
+        text = task_text(
+            urdf,
+            arm=arm,
+            grasp_link="handle",
+            joint="slide",
+            start=0.0,
+            goal=0.25,
+            base_position=BAR_DRAWER_AT[arm],
+            horizon=6.0,
+            extra=extra,
+        )
+    return write(tmp, f"{arm}_{kind}.toml", text)

@@ -16,29 +16,11 @@ from planboot.experiments.runner import make_experiment, run_experiment
 from planboot.experiments.store import RunStore
 from planboot.tasks.spec import load_task, with_engine
 
-FAST = "[planning]\nobject_resolution = 0.02\nik_restarts = 3\n"
 AXES = {"+x", "-x", "+y", "-y", "+z", "-z"}
-DRAWER_AT = {"kuka": "[0.85, 0.0, 0.0]", "panda": "[0.75, 0.0, 0.0]", "xarm6": "[0.7, 0.0, 0.0]"}
 
 
 def bar_task(tmp, arm: str, kind: str):
-    if kind == "door":
-        urdf = oo.write(tmp, "bar_door.urdf", oo.bar_door_urdf())
-        text = oo.task_text(urdf, arm=arm, grasp_link="handle", horizon=6.0, extra=FAST)
-    else:
-        urdf = oo.write(tmp, "bar_drawer.urdf", oo.bar_drawer_urdf())
-        text = oo.task_text(
-            urdf,
-            arm=arm,
-            grasp_link="handle",
-            joint="slide",
-            start=0.0,
-            goal=0.25,
-            base_position=DRAWER_AT[arm],
-            horizon=6.0,
-            extra=FAST,
-        )
-    task = load_task(oo.write(tmp, f"{arm}_{kind}.toml", text))
+    task = load_task(oo.bar_task_file(tmp, arm, kind, extra=oo.FAST_PLANNING))
     assert task.object.approach == "auto" and task.object.grasp_point == "surface"
     return task
 

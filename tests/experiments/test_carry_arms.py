@@ -3,27 +3,19 @@ other arms, only where the experiments agree, and only whole runs."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import shutil
 from pathlib import Path
 
 import pytest
+from repo_scripts import load_script
 
 REPO = Path(__file__).resolve().parents[2]
-SCRIPT = REPO / "scripts" / "carry_arms.py"
 PUBLISHED = REPO / "docs" / "reproduction" / "drawer"
 ARMS = ["ppo", "bc-ppo", "sac"]
 
 
-def _load():
-    spec = importlib.util.spec_from_file_location("carry_arms", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-carry_arms = _load()
+carry_arms = load_script("carry_arms")
 
 
 @pytest.fixture

@@ -3,22 +3,17 @@ resumed in a fresh checkout (without its demonstrations) is published over it.""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import sys
 from pathlib import Path
 
 import pytest
-
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "publish_reproduction.py"
+from repo_scripts import load_script
 
 
 @pytest.fixture(scope="module")
 def publish():
-    spec = importlib.util.spec_from_file_location("publish_reproduction", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("publish_reproduction")
 
 
 def _seed(seed, seconds, episodes=10):

@@ -6,30 +6,22 @@ names a clean commit and a CPU kind. A hand-edited cell or verdict fails."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 import shutil
 from pathlib import Path
 
 import pytest
+from repo_scripts import load_script
 
 from planboot import benchmarks
 
 REPO = Path(__file__).resolve().parents[2]
-SCRIPT = REPO / "scripts" / "publish_benchmarks.py"
 STORE = REPO / "bench" / "results"
 DOC = REPO / "BENCHMARKS.md"
 
 
-def _load():
-    spec = importlib.util.spec_from_file_location("publish_benchmarks", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-publish = _load()
+publish = load_script("publish_benchmarks")
 
 
 problems = publish.problems

@@ -4,30 +4,22 @@ of docs/tasks.md's published drawer run, so its seed 0 planned the table's demo.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 from pathlib import Path
 
 import pytest
+from repo_scripts import load_script
 
 from planboot.cpu_kind import cpu_kind, kind_label
 from planboot.io import jsonable
 from planboot.tasks.spec import load_task, upgrade_task_dict
 
 REPO = Path(__file__).resolve().parents[2]
-SCRIPT = REPO / "scripts" / "publish_dmp_fit.py"
 STORE = REPO / "docs" / "runs"
 
 
-def _load():
-    spec = importlib.util.spec_from_file_location("publish_dmp_fit", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-publish = _load()
+publish = load_script("publish_dmp_fit")
 
 
 def published() -> str:

@@ -5,27 +5,19 @@ from its rows): a hand-edited cell, a swapped label or an edited stored number f
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 import shutil
 from pathlib import Path
 
 import pytest
+from repo_scripts import load_script
 
 REPO = Path(__file__).resolve().parents[2]
-SCRIPT = REPO / "scripts" / "publish_kitchen.py"
 DOC = REPO / "docs" / "engines.md"
 
 
-def _load():
-    spec = importlib.util.spec_from_file_location("publish_kitchen", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-publish = _load()
+publish = load_script("publish_kitchen")
 
 
 def published(text: str) -> str | None:

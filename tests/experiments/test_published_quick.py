@@ -8,30 +8,22 @@ label, an edited stored number or an edited row is reported."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 from pathlib import Path
 
 import pytest
+from repo_scripts import load_script
 
 from planboot.cpu_kind import kind_label
 from planboot.experiments.reproduce import plan_reproduction, reproduce
 
 REPO = Path(__file__).resolve().parents[2]
-SCRIPT = REPO / "scripts" / "publish_quick.py"
 STORE = REPO / "docs" / "runs"
 DOCS = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]
 
 
-def _load():
-    spec = importlib.util.spec_from_file_location("publish_quick", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-publish = _load()
+publish = load_script("publish_quick")
 
 
 def published_blocks() -> list[tuple[Path, str]]:

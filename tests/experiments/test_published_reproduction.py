@@ -17,7 +17,6 @@ table cell, a swapped label, a missing arm and an extra field.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import re
@@ -26,6 +25,7 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
+from repo_scripts import load_script
 
 from planboot.experiments.demo_prep import SEED_STRIDE
 from planboot.experiments.ppb import success_criterion
@@ -39,14 +39,7 @@ from planboot.tasks.spec import task_from_dict
 REPO = Path(__file__).resolve().parents[2]
 
 
-def _script(name: str):
-    spec = importlib.util.spec_from_file_location(name, REPO / "scripts" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-PUBLISH = _script("publish_reproduction")  # COMMAND.md's generated lines
+PUBLISH = load_script("publish_reproduction")  # COMMAND.md's generated lines
 DOCS = REPO / "docs" / "reproduction"
 KITCHEN = REPO / "docs" / "reproduction_kitchen"
 README = REPO / "README.md"

@@ -6,19 +6,18 @@ or an edited stored number fails."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 import shutil
 from pathlib import Path
 
 import pytest
+from repo_scripts import load_script
 
 from planboot.experiments.runner import make_experiment, run_experiment
 from planboot.tasks.spec import load_task
 
 REPO = Path(__file__).resolve().parents[2]
-SCRIPT = REPO / "scripts" / "publish_run.py"
 STORE = REPO / "docs" / "runs"
 DOCS = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]
 # docs/tasks.md's runs (the drawer's first command, the t-ball's), docs/concepts.md's ridge-fit planner
@@ -41,14 +40,7 @@ OTHER_KIND = {"drawer-openblas-skylakex": "drawer"}
 DRAWER = "planboot run drawer --init planner,random --seeds 3 --iterations 30 --rollouts 10"
 
 
-def _load():
-    spec = importlib.util.spec_from_file_location("publish_run", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-publish = _load()
+publish = load_script("publish_run")
 
 
 def published_blocks() -> list[tuple[Path, str]]:

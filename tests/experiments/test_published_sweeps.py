@@ -6,29 +6,21 @@ file's settings today. A hand-edited cell, an edited stored row or a moved defau
 
 from __future__ import annotations
 
-import importlib.util
 import re
 import shutil
 from pathlib import Path
 
 import pytest
+from repo_scripts import load_script
 
 REPO = Path(__file__).resolve().parents[2]
-SCRIPT = REPO / "scripts" / "publish_sweep.py"
 STORE = REPO / "docs" / "sweeps"
 DOC = REPO / "docs" / "random_baselines.md"
 # the sweeps docs/random_baselines.md publishes (the MLP task's digits are its CPU kind's)
 EXPECTED = {"random-drawer", "random-microwave-avx512-openblas-haswell", "random-tball"}
 
 
-def _load():
-    spec = importlib.util.spec_from_file_location("publish_sweep", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-publish = _load()
+publish = load_script("publish_sweep")
 
 
 def published_blocks() -> list[str]:
@@ -119,10 +111,7 @@ def test_a_moved_default_moves_the_mark(copy, monkeypatch):
 
 
 def _sweep_random():
-    spec = importlib.util.spec_from_file_location("sweep_random", REPO / "scripts" / "sweep_random.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("sweep_random")
 
 
 def test_a_sweep_cell_is_planboot_runs_random_arm_with_its_keys_set():
