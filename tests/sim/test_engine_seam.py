@@ -118,6 +118,9 @@ class KinematicEngine:
     def camera_image(self, width=480, height=360, target=None, distance=1.6, yaw=50.0, pitch=-30.0):
         return np.zeros((height, width, 3), np.uint8)
 
+    def place(self, task):  # no scene to move
+        self.task = task
+
     def close(self):
         self.closed = True
 

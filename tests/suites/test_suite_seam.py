@@ -77,6 +77,9 @@ class SlideEngine:
     def camera_image(self, width=480, height=360, target=None, distance=1.6, yaw=50.0, pitch=-30.0):
         return np.zeros((height, width, 3), np.uint8)
 
+    def place(self, task):  # a slide that does not move
+        self.task = task
+
     def close(self):
         pass
 

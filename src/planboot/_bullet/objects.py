@@ -78,11 +78,16 @@ class FreeObject:
 
     def __init__(self, client: int, body: int, rest_position, rest_orientation, axis, radius: float):
         self.client, self.body = client, body
+        self.radius = float(radius)
+        self._zero = [0.0, 0.0, 0.0]
+        self.place(rest_position, rest_orientation, axis)
+
+    def place(self, rest_position, rest_orientation, axis) -> None:
+        """A new rest pose and axis (world frame), from which :meth:`q` is measured and to which
+        :meth:`set` puts the body (the engine's ``place``); the body itself is not moved."""
         self.rest = np.asarray(rest_position, dtype=float)
         self.rest_orientation = list(rest_orientation)
         self.axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
-        self.radius = float(radius)
-        self._zero = [0.0, 0.0, 0.0]
         self._rest = tuple(self.rest.tolist())
         self._last = self._rest
 
@@ -119,6 +124,12 @@ class FreeObject:
         return free_body_escape(self._last, self._rest, self.radius)
 
 
+def free_axis(axis, quat) -> np.ndarray:
+    """A free object's ``axis`` (in its ``base_rpy`` frame, ``quat`` xyzw) in the world frame."""
+    R = np.asarray(p.getMatrixFromQuaternion(list(quat))).reshape(3, 3)
+    return R @ np.asarray(axis, dtype=float)
+
+
 def load_object(client: int, task, *, simulate: bool, base_pose=None):
     """Load the task's object into ``client``; returns (body id, handle).
 
@@ -138,10 +149,7 @@ def load_object(client: int, task, *, simulate: bool, base_pose=None):
     )
     urdf = parse_urdf(task.resolve(o.urdf))
     if o.free:
-        R = np.asarray(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
-        handle = FreeObject(
-            client, body, position, quat, R @ np.asarray(o.axis, dtype=float), urdf.sphere_radius[urdf.root]
-        )
+        handle = FreeObject(client, body, position, quat, free_axis(o.axis, quat), urdf.sphere_radius[urdf.root])
     else:
         joints, _ = joint_index_map(client, body)
         handle = JointObject(client, body, joints[o.joint])

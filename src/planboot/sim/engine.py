@@ -41,6 +41,13 @@ class Engine(Protocol):
         """Robot and object at rest in the given configuration (defaults: robot.home, object.start),
         and a zero velocity command."""
 
+    def place(self, task: TaskSpec) -> None:
+        """Move the object (its base; a free object's rest pose) and the fixtures to where ``task`` puts
+        them (the engine's own task with only object.base_position / object.base_rpy and
+        fixtures[i].base_position / base_rpy changed), without rebuilding the world; the next
+        ``reset()`` starts the episode there. ``task``'s robot, object model and fixtures' URDFs
+        are the engine's own (not checked). ``task`` becomes the engine's ``task``."""
+
     def command_velocity(self, qd: np.ndarray) -> None:
         """Joint-velocity command for the arm (already clipped by the caller), followed by force-limited
         motors applying at most ``robot.effort_limits``; held until the next command."""

@@ -393,6 +393,14 @@ class KitchenEngine:
         self.reset()
 
     # -- the protocol --
+
+    def place(self, task) -> None:
+        """The kitchen's scene does not vary: its objects stand where the suite's env puts them."""
+        raise TaskError(
+            f"variation: task {task.name!r} is a kitchen task, whose scene does not vary; "
+            "expected a planboot task (drawer, microwave, tball, or a task file of one)"
+        )
+
     def reset(self, q_robot=None, q_object=None) -> None:
         init = self._init.copy()
         if q_robot is not None:

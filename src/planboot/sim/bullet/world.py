@@ -13,6 +13,7 @@ Engine-specific settings: ``[sim.bullet]`` (``joint_erp``, ``solver_residual_thr
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,7 +21,7 @@ import pybullet_data
 
 from planboot._bullet import BulletClient, joint_index_map, load_urdf, rpy_to_quat
 from planboot._bullet import pybullet as p
-from planboot._bullet.objects import load_fixtures, load_object
+from planboot._bullet.objects import free_axis, load_fixtures, load_object
 from planboot.kinematics.urdf import parse_urdf
 from planboot.tasks.spec import TaskSpec
 
@@ -138,6 +139,40 @@ class BulletEngine(BulletClient):
             )
         self.command_velocity(np.zeros(len(self.arm_joints)))
 
+    def place(self, task: TaskSpec) -> None:
+        """Move the object's base and the fixtures to ``task``'s poses (``resetBasePositionAndOrientation``,
+        which moves a fixed base as well: PyBullet updates its links and collision shapes at once);
+        a free object's rest pose and axis follow. ``task`` becomes :attr:`task`: ``reset`` reads
+        its ``object.start``, rendering its ``object.base_position``."""
+        o = task.object
+        quat = rpy_to_quat(o.base_rpy)
+        if o.free:
+            # the body is placed by its rest pose (FreeObject.set): its centre of mass, as loaded
+            self.obj.place(list(o.base_position), quat, free_axis(o.axis, quat))
+            self.obj.set(o.start)
+        else:
+            self._move_base(self.object, o.base_position, quat)
+        for body, f in zip(self.fixtures, task.fixtures):
+            self._move_base(body, f.base_position, rpy_to_quat(f.base_rpy))
+        self.task = task
+
+    def _move_base(self, body: int, position, quat) -> None:
+        """Put ``body``'s base link frame (the URDF's, as ``loadURDF`` places it) at (position, quat).
+
+        PyBullet's base pose is its inertial frame's: the link frame composed with the URDF's
+        ``<inertial><origin>``, computed here in double precision as ``loadURDF`` computes it (so
+        that the base lands on the very bits a fresh load gives; ``p.multiplyTransforms`` rounds to
+        float32). An inertial frame turned against its link (``rpy``) is composed by quaternion
+        product, to round-off."""
+        c = self.client
+        dyn = p.getDynamicsInfo(body, -1, physicsClientId=c)
+        ipos, iorn = dyn[3], dyn[4]
+        M = _bt_matrix(quat)
+        pos = [M[i][0] * ipos[0] + M[i][1] * ipos[1] + M[i][2] * ipos[2] + float(position[i]) for i in range(3)]
+        # loadURDF keeps the base's rotation as a matrix and reads its quaternion back from it
+        orn = _bt_rotation(M) if tuple(iorn) == (0.0, 0.0, 0.0, 1.0) else _quat_mul(quat, iorn)
+        p.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=c)
+
     def command_velocity(self, qd: np.ndarray) -> None:
         """Joint-velocity command for the arm, tracked by PyBullet's velocity motors, each applying at
         most its joint's ``robot.effort_limits`` torque."""
@@ -220,6 +255,57 @@ class BulletEngine(BulletClient):
         proj = p.computeProjectionMatrixFOV(60, width / height, 0.05, 10.0, physicsClientId=self.client)
         img = p.getCameraImage(width, height, view, proj, renderer=p.ER_TINY_RENDERER, physicsClientId=self.client)
         return np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))[:, :, :3]
+
+
+def _bt_matrix(quat) -> list[list[float]]:
+    """The rotation matrix of quaternion ``quat`` (x, y, z, w) as Bullet's ``btMatrix3x3::setRotation``
+    computes it (double precision, in its order of operations)."""
+    x, y, z, w = (float(v) for v in quat)
+    s = 2.0 / (x * x + y * y + z * z + w * w)
+    xs, ys, zs = x * s, y * s, z * s
+    wx, wy, wz = w * xs, w * ys, w * zs
+    xx, xy, xz = x * xs, x * ys, x * zs
+    yy, yz, zz = y * ys, y * zs, z * zs
+    return [
+        [1.0 - (yy + zz), xy - wz, xz + wy],
+        [xy + wz, 1.0 - (xx + zz), yz - wx],
+        [xz - wy, yz + wx, 1.0 - (xx + yy)],
+    ]
+
+
+def _bt_rotation(m) -> list[float]:
+    """The quaternion (x, y, z, w) of rotation matrix ``m`` as ``btMatrix3x3::getRotation`` reads it."""
+    trace = m[0][0] + m[1][1] + m[2][2]
+    q = [0.0, 0.0, 0.0, 0.0]
+    if trace > 0.0:
+        s = math.sqrt(trace + 1.0)
+        q[3] = s * 0.5
+        s = 0.5 / s
+        q[0] = (m[2][1] - m[1][2]) * s
+        q[1] = (m[0][2] - m[2][0]) * s
+        q[2] = (m[1][0] - m[0][1]) * s
+    else:
+        i = (2 if m[1][1] < m[2][2] else 1) if m[0][0] < m[1][1] else (2 if m[0][0] < m[2][2] else 0)
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = math.sqrt(m[i][i] - m[j][j] - m[k][k] + 1.0)
+        q[i] = s * 0.5
+        s = 0.5 / s
+        q[3] = (m[k][j] - m[j][k]) * s
+        q[j] = (m[j][i] + m[i][j]) * s
+        q[k] = (m[k][i] + m[i][k]) * s
+    return q
+
+
+def _quat_mul(a, b) -> list[float]:
+    """The product a * b of quaternions (x, y, z, w)."""
+    ax, ay, az, aw = (float(v) for v in a)
+    bx, by, bz, bw = (float(v) for v in b)
+    return [
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by + ay * bw + az * bx - ax * bz,
+        aw * bz + az * bw + ax * by - ay * bx,
+        aw * bw - ax * bx - ay * by - az * bz,
+    ]
 
 
 World = BulletEngine  # the name before the engine seam (issue 15)

@@ -18,7 +18,7 @@ from planboot.kinematics.urdf import parse_urdf
 from planboot.sim.mujoco.gl import MujocoUnavailable, import_mujoco
 from planboot.sim.mujoco.profile import breakdown
 from planboot.sim.mujoco.render import Renderers
-from planboot.sim.mujoco.scene import build_scene, quat_wxyz
+from planboot.sim.mujoco.scene import build_scene, quat_wxyz, without_drivers_inertia
 from planboot.tasks.spec import TaskSpec
 
 mujoco = import_mujoco()
@@ -81,19 +81,9 @@ class MujocoEngine:
             self._quat = d.qpos[self._obj_qadr + 3 : self._obj_qadr + 7]
             ipos = np.asarray(m.body_ipos[body.id], dtype=float)
             self._ipos = ipos if np.any(ipos) else None  # the centre of mass in the body frame
-            rest_quat = quat_wxyz(o.base_rpy)
-            R = np.empty(9)
-            mujoco.mju_quat2Mat(R, rest_quat)
-            R = R.reshape(3, 3)
-            frame = np.asarray(o.base_position, dtype=float)
-            self._rest_frame, self._rest_quat = frame, rest_quat
-            self.rest = frame + (R @ ipos if self._ipos is not None else 0.0)  # the centre of mass at rest
-            self.axis = R @ np.asarray(o.axis, dtype=float)
-            self.axis /= np.linalg.norm(self.axis)
+            self._set_rest(o)
             urdf = parse_urdf(task.resolve(o.urdf))
             self.radius = float(urdf.sphere_radius[urdf.root])
-            self._last = tuple(self.rest.tolist())
-            self._rest_t = self._last
             self._obj_range = (-ESCAPE_DISTANCE, ESCAPE_DISTANCE)
         else:
             j = m.joint(self.scene.object_joint).id
@@ -105,10 +95,57 @@ class MujocoEngine:
                 self._obj_range = (lower - margin, upper + margin)
             else:
                 self._obj_range = (-np.inf, np.inf)
+        # the bodies place() moves: the object's root (an articulated object's is welded to the world,
+        # fusestatic off) and each fixture's; the URDF's root link is its body's frame (urdf_spec)
+        self._object_body = m.body(self.scene.object_body).id
+        self._fixture_bodies = [m.body(name).id for name in self.scene.fixture_bodies]
         self.home = np.asarray(task.robot.home, dtype=float)
         self._renderers = Renderers(self.model)
         self._camera = None
         self.reset()
+
+    def _set_rest(self, o) -> None:
+        """A free object's rest pose and axis from ``o`` (the task's object): its body frame, its
+        centre of mass (what q_O is measured from) and its axis, in the world frame."""
+        rest_quat = quat_wxyz(o.base_rpy)
+        R = np.empty(9)
+        mujoco.mju_quat2Mat(R, rest_quat)
+        R = R.reshape(3, 3)
+        frame = np.asarray(o.base_position, dtype=float)
+        self._rest_frame, self._rest_quat = frame, rest_quat
+        self.rest = frame + (R @ self._ipos if self._ipos is not None else 0.0)  # the centre of mass at rest
+        self.axis = R @ np.asarray(o.axis, dtype=float)
+        self.axis /= np.linalg.norm(self.axis)
+        self._last = tuple(self.rest.tolist())
+        self._rest_t = self._last
+
+    def place(self, task: TaskSpec) -> None:
+        """Move the object's root body and each fixture's to ``task``'s poses (``model.body_pos`` /
+        ``body_quat``, as the compiler sets them from the task file; a static body's world pose is
+        computed from them at every ``mj_kinematics``), followed by ``mj_forward``; a free object's
+        rest pose (its free joint's ``qpos0`` too) follows. ``task`` becomes :attr:`task`."""
+        m, d = self.model, self.data
+        o = task.object
+        self._move_body(self._object_body, o.base_position, o.base_rpy)
+        if self._free:
+            self._set_rest(o)
+            m.qpos0[self._obj_qadr : self._obj_qadr + 3] = self._rest_frame
+            m.qpos0[self._obj_qadr + 3 : self._obj_qadr + 7] = self._rest_quat
+            m.qpos_spring[self._obj_qadr : self._obj_qadr + 7] = m.qpos0[self._obj_qadr : self._obj_qadr + 7]
+            self._pos[:] = self._rest_frame
+            self._quat[:] = self._rest_quat
+        for body, f in zip(self._fixture_bodies, task.fixtures):
+            self._move_body(body, f.base_position, f.base_rpy)
+        self.task = task
+        # the constants the compiler derives at qpos0 (body and dof invweight0, which scale the
+        # constraints' regularisation; dof_M0, dof_length), as a fresh build of ``task`` has them
+        mujoco.mj_setConst(m, d)
+        without_drivers_inertia(m, len(self.scene.motor_joints))
+        mujoco.mj_forward(m, d)
+
+    def _move_body(self, body: int, position, rpy) -> None:
+        self.model.body_pos[body] = position
+        self.model.body_quat[body] = quat_wxyz(rpy)
 
     # ------------------------------------------------------------------ state
     def reset(self, q_robot=None, q_object: float | None = None) -> None:

@@ -354,6 +354,16 @@ class Scene:
     object_joint: str | None  # None: a free object
     object_body: str
     n_object_pairs: int
+    fixture_bodies: list[str] = field(default_factory=list)  # each fixture's root body, in task order
+
+
+def without_drivers_inertia(model: mujoco.MjModel, n_drivers: int) -> None:
+    """Take the motors' ``n_drivers`` drivers out of ``model.stat.meaninertia`` (as the compiler, or
+    ``mj_setConst``, computed it at qpos0). The solver's tolerance is relative to the mean diagonal
+    inertia: the drivers' would make it 1e7 times too large and stop the solver before it starts."""
+    if model.nv > n_drivers:
+        driver_diag = MOTOR_ARMATURE + 1.0  # armature + the driver body's unit inertia about its axis
+        model.stat.meaninertia = (model.stat.meaninertia * model.nv - n_drivers * driver_diag) / (model.nv - n_drivers)
 
 
 def build_scene(task) -> Scene:
@@ -460,8 +470,10 @@ def build_scene(task) -> Scene:
             g.group = 1
 
     # fixtures: static
+    fixture_bodies = []
     for i, f in enumerate(task.fixtures):
         part = _attach(spec, Path(task.resolve(f.urdf)), f"fixture{i}/", f.base_position, f.base_rpy)
+        fixture_bodies.append(part.root_body)
         for name in part.geoms:
             g = spec.geom(name)
             g.contype, g.conaffinity = STATIC, 0
@@ -543,12 +555,7 @@ def build_scene(task) -> Scene:
         model = spec.compile()
     except ValueError as e:
         raise TaskError(f"MuJoCo cannot compile the task's scene: {e}") from None
-    # The solver's tolerance is relative to the mean diagonal inertia (stat.meaninertia, at qpos0):
-    # the drivers' would make it 1e7 times too large and stop the solver before it starts.
-    n_drv = len(arm)
-    if model.nv > n_drv:
-        driver_diag = MOTOR_ARMATURE + 1.0  # armature + the driver body's unit inertia about its axis
-        model.stat.meaninertia = (model.stat.meaninertia * model.nv - n_drv * driver_diag) / (model.nv - n_drv)
+    without_drivers_inertia(model, len(arm))
     return Scene(
         model,
         ["robot/" + j for j in arm],
@@ -557,4 +564,5 @@ def build_scene(task) -> Scene:
         None if o.free else "object/" + o.joint,
         obj.root_body,
         n_pairs,
+        fixture_bodies,
     )
