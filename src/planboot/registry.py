@@ -51,11 +51,17 @@ from typing import Any
 from planboot.errors import ConfigError, PlanbootError, TaskError
 
 SB3_INITS = MappingProxyType({"ppo": ("PPO", False), "sac": ("SAC", False), "bc-ppo": ("PPO", True)})
-INITS = ("planner", "random", "demo", *SB3_INITS)
-FITTED = ("planner", "demo")
+INITS = ("planner", "random", "demo", *SB3_INITS, "planner-fixed", "replan")
+FITTED = ("planner", "demo", "planner-fixed")
 RECORDED = "demo"
-DEMO_SOURCE = MappingProxyType({"planner": "planner", "demo": "demo", "bc-ppo": "planner"})
-INIT_STREAMS = MappingProxyType({"planner": 0, "random": 1, "demo": 0, "ppo": 2, "sac": 3, "bc-ppo": 4})
+# the arms of a varied task only (tasks.variation): the paper's method on the nominal scene alone,
+# evaluated on varied ones; and the planner alone, planning every evaluation scene (no learning)
+VARIED_ONLY = ("planner-fixed", "replan")
+EVALUATION_ONLY = ("replan",)  # arms with no search: one row, iteration 0
+DEMO_SOURCE = MappingProxyType({"planner": "planner", "demo": "demo", "bc-ppo": "planner", "planner-fixed": "planner"})
+INIT_STREAMS = MappingProxyType(
+    {"planner": 0, "random": 1, "demo": 0, "ppo": 2, "sac": 3, "bc-ppo": 4, "planner-fixed": 0, "replan": 5}
+)
 # the SB3 arms' labels: what ran, whatever the task's policy class
 SB3_LABELS = MappingProxyType(
     {"ppo": "SB3 PPO (from scratch)", "sac": "SB3 SAC (from scratch)", "bc-ppo": "planner → BC → SB3 PPO"}
@@ -83,6 +89,8 @@ class PolicyEntry:
     random_search: str
     settings: type | None = None
     searches: bool = False
+    # the learner of a varied task's planner and random arms (tasks.variation), if not ``learner``
+    contextual: Any = None
 
     def fit_name(self, d: Mapping[str, Any]) -> str:
         return self.fit_label if isinstance(self.fit_label, str) else self.fit_label(d)
@@ -117,7 +125,14 @@ def _mlp_search(d: Mapping[str, Any]) -> str:
 
 BUILTIN_POLICIES = ("dmp", "mlp")
 _POLICIES: dict[str, PolicyEntry] = {
-    "dmp": PolicyEntry("planboot.experiments.learners:DMPLearner", _dmp_fit, "PI²-CMA", "PI²-CMA", searches=True),
+    "dmp": PolicyEntry(
+        "planboot.experiments.learners:DMPLearner",
+        _dmp_fit,
+        "PI²-CMA",
+        "PI²-CMA",
+        searches=True,
+        contextual="planboot.experiments.learners:ContextualDMPLearner",
+    ),
     "mlp": PolicyEntry("planboot.experiments.learners:MLPLearner", "BC", _mlp_search, "NPG"),
 }
 POLICIES = MappingProxyType(_POLICIES)
@@ -370,9 +385,29 @@ def method_label(task, init: str) -> str:
     entry = POLICIES.get(d.get("policy"))
     if entry is None:  # a learner registered in another process (user code): named by its policy
         return f"{init} → {d.get('policy')}"
+    if varied(d):  # a skill over scene contexts (tasks.variation)
+        fit = entry.fit_name(d)
+        if init == "replan":
+            return f"replan → {fit} per scene (no learning)"
+        if init == "planner-fixed":
+            return f"planner, nominal scene → {fit} → {search_label(d, entry, False)}"
+        if d.get("policy") == "dmp":
+            per = "" if init == "random" else f" → {fit} per context + linear map"
+            return f"{init}{per} → contextual PI²-CMA"
+        if init in FITTED:
+            return f"{init} → {fit} (all contexts) → {search_label(d, entry, False)}"
+        return f"{init} → {search_label(d, entry, True)}"
     if init in FITTED:
         return f"{init} → {entry.fit_name(d)} → {search_label(d, entry, False)}"
     return f"{init} → {search_label(d, entry, True)}"
+
+
+def varied(d: Mapping[str, Any]) -> bool:
+    """Whether a task's ``to_dict()`` (a config.json's task) varies its scene: a ``[variation]`` range
+    wider than a point (``tasks.variation``)."""
+    v = d.get("variation") or {}
+    pairs = [*(v.get("object_position") or ()), v.get("object_yaw") or (), v.get("object_start") or ()]
+    return any(len(r) == 2 and r[1] > r[0] for r in pairs) or any(w > 0 for w in v.get("robot_home") or ())
 
 
 def method_labels(task) -> dict[str, str]:

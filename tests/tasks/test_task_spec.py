@@ -152,6 +152,7 @@ def test_to_dict_is_json_serialisable():
         "suite",
         "safety",
         "pi2cma",
+        "variation",
     }
     assert d["search"] == {"iterations": 30, "rollouts": 10, "algorithm": ""}
 

@@ -24,6 +24,7 @@ action) pairs and improved by DAPG; NPG from a random MLP.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -33,23 +34,28 @@ import numpy as np
 
 from planboot._threads import one_blas_thread, one_torch_thread
 from planboot.errors import ConfigError
-from planboot.experiments.rollouts import EXPLORATION, POLICY_INIT, TORCH_INIT, Rollouts, generator
+from planboot.experiments.rollouts import CONTEXTS, EXPLORATION, POLICY_INIT, TORCH_INIT, Rollouts, generator
+from planboot.policies.contextual import ContextMap
 from planboot.policies.dmp import DMP, DMPConfig
 from planboot.registry import (  # noqa: F401 (labels: re-exported)
     DEFAULT_SEARCH,
     FITTED,
+    POLICIES,
     SB3_INITS,
     SB3_LEARNER,
     SEARCHES,
+    VARIED_ONLY,
     learner_class,
     load,
     method_label,
     method_labels,
     resolve,
 )
+from planboot.search.contextual import ContextualPI2CMA
 from planboot.search.pi2cma import PI2CMA, Block, PI2CMAConfig
 from planboot.sim.env import PlanbootEnv
 from planboot.sim.episode import EpisodicEnv, FaultPenalty, run_policy
+from planboot.tasks import variation
 from planboot.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
@@ -79,9 +85,10 @@ class Learner(Protocol):
     def init_policy(self, init: str, demos: DemoSet | None, seed: int) -> None:
         """FitPolicy from ``demos`` (``init`` in ``registry.FITTED``) or a random policy."""
 
-    def evaluate(self, on_step: Callable[[int], None] | None = None) -> Rollouts:
+    def evaluate(self, on_step: Callable[[int], None] | None = None, contexts: list | None = None) -> Rollouts:
         """One noise-free episode of the current policy (its ``success``: the episode's
-        ``Trajectory.success``, what the ``success`` column records)."""
+        ``Trajectory.success``, what the ``success`` column records); with ``contexts`` (a varied
+        task's, ``tasks.variation``), one in each of those scenes."""
 
     def update(self, seed: int, init: str, iteration: int) -> dict:
         """Rollout + UpdatePolicy; returns the search's statistics (scalars go to updates/*.jsonl)."""
@@ -159,10 +166,13 @@ class DMPLearner:
 
     # ---------------------------------------------------------------- FitPolicy
     def fit_policy(self, demos: DemoSet) -> DMP:
-        """One DMP per joint fitted to the first demonstration (the paper: LWR, a single demo)."""
+        """One DMP per joint fitted to the first demonstration (the paper: LWR, a single demo; of a
+        varied task's, the task file's own scene's)."""
         if not demos.demos:
             raise ConfigError("demos", 0, "at least one demonstration")
         demo = demos.demos[0]
+        if demo.report.get("context_index", 0) != 0:
+            raise ConfigError("demos", "no demonstration of the task file's own scene", "the nominal scene's demo")
         return DMP.fit(demo.t - demo.t[0], demo.q, self.config)
 
     def random_policy(self, rng: np.random.Generator) -> DMP:
@@ -223,8 +233,9 @@ class DMPLearner:
         return blocks, covs
 
     # ---------------------------------------------------------------- Rollout / UpdatePolicy
-    def rollout(self, thetas: np.ndarray, on_step=None) -> Rollouts:
-        """Execute K parameter vectors (K, P) in the env, one after the other (``env.run_trajectory``)."""
+    def rollout(self, thetas: np.ndarray, on_step=None, contexts: list | None = None) -> Rollouts:
+        """Execute K parameter vectors (K, P) in the env, one after the other (``env.run_trajectory``),
+        each in its scene of ``contexts`` (K of them; None: the task file's own scene)."""
         thetas = np.atleast_2d(thetas)
         y, yd, _ = self.dmp.rollout_params(thetas, self.dt, self.n_steps)
         k = len(thetas)
@@ -232,7 +243,8 @@ class DMPLearner:
         finals = np.empty(k)
         left, success, faults = [], [], 0
         for i in range(k):
-            tr = self.env.run_trajectory(y[i], yd[i], self.gain, on_step=on_step)
+            start = None if contexts is None else {"context": contexts[i]}
+            tr = self.env.run_trajectory(y[i], yd[i], self.gain, start, on_step=on_step)
             costs[i] = -tr.rewards
             finals[i] = tr.q_object[-1]
             left.append(tr.left_rest)
@@ -244,9 +256,12 @@ class DMPLearner:
         """The policy being evaluated: the DMP with the search's mean parameters."""
         return self.dmp.with_params(self.search.mean)
 
-    def evaluate(self, on_step=None) -> Rollouts:
-        """One noise-free episode of the search mean; ``on_step(step)`` after each step."""
-        return self.rollout(self.search.mean[None, :], on_step)
+    def evaluate(self, on_step=None, contexts: list | None = None) -> Rollouts:
+        """One noise-free episode of the search mean (in each of ``contexts``); ``on_step(step)``
+        after each step."""
+        if contexts is None:
+            return self.rollout(self.search.mean[None, :], on_step)
+        return self.rollout(np.repeat(self.search.mean[None, :], len(contexts), axis=0), on_step, contexts)
 
     def update(self, seed: int, init: str, iteration: int) -> dict:
         thetas = self.search.ask(generator(seed, init, EXPLORATION, iteration))
@@ -263,8 +278,79 @@ class DMPLearner:
         self.search.load_state_dict(d)
 
 
+class ContextualDMPLearner(DMPLearner):
+    """A DMP whose parameters are a linear map of the scene's context (``policies.contextual``),
+    improved by contextual PI²-CMA (``search.contextual``), each exploration rollout in a fresh
+    context: the learner of a varied task's ``planner`` and ``random`` arms (``policy = "dmp"``).
+
+    FitPolicy fits one DMP per kept demonstration (one per planned scene), all with the first's
+    forcing amplitudes (so that a weight means the same in each), and regresses their parameters on
+    the scenes' features; the random arm's map starts as one random DMP with zero slopes."""
+
+    def init_policy(self, init: str, demos: DemoSet | None, seed: int) -> None:
+        one_blas_thread()
+        v = self.task.variation
+        slots = variation.feature_slots(v)
+        low, high = np.array([s[2] for s in slots]), np.array([s[3] for s in slots])
+        if init in FITTED:
+            if not demos.demos:
+                raise ConfigError("demos", 0, "at least one demonstration")
+            fits = [DMP.fit(d.t - d.t[0], d.q, self.config) for d in demos.demos]
+            base = fits[0]
+            thetas = np.array([self._in_amplitude(f, base.amplitude).get_params() for f in fits])
+            feats = np.array([variation.features(v, d.report.get("context") or {}) for d in demos.demos])
+            cmap = ContextMap.for_ranges(base.get_params(), low, high).fit(thetas, feats)
+        else:
+            base = self.random_policy(generator(seed, init, POLICY_INIT))
+            cmap = ContextMap.for_ranges(base.get_params(), low, high)
+        self.dmp = base
+        inner = self.make_search(base, init in FITTED)
+        if not isinstance(inner, PI2CMA):
+            raise ConfigError(
+                "search.algorithm", self.task.search.algorithm, "pi2cma (a varied task's DMP: contextual PI²-CMA)"
+            )
+        self.search = ContextualPI2CMA(cmap, inner)
+
+    @staticmethod
+    def _in_amplitude(dmp: DMP, amplitude: np.ndarray) -> DMP:
+        """The same DMP with forcing amplitudes ``amplitude`` (its weights rescaled: the same forcing term)."""
+        w = dmp.weights * (dmp.amplitude / amplitude)[:, None]
+        return DMP(dmp.config, dmp.y0, dmp.goal, dmp.tau, w, amplitude)
+
+    def context_features(self, contexts: list) -> np.ndarray:
+        """(K, n) the features of K contexts (``tasks.variation.features``)."""
+        return np.array([variation.features(self.task.variation, c) for c in contexts])
+
+    def current_policy(self) -> DMP:
+        """The DMP of the task file's own scene."""
+        nominal = variation.nominal(self.task.variation, self.task)
+        return self.dmp.with_params(self.search.map.params(self.context_features([nominal]))[0])
+
+    def evaluate(self, on_step=None, contexts: list | None = None) -> Rollouts:
+        """One noise-free episode of θ(c) in each of ``contexts`` (default: the task file's scene)."""
+        contexts = [variation.nominal(self.task.variation, self.task)] if contexts is None else contexts
+        return self.rollout(self.search.map.params(self.context_features(contexts)), on_step, contexts)
+
+    def update(self, seed: int, init: str, iteration: int) -> dict:
+        """Rollout in K fresh contexts (drawn from the run seed) + contextual PI²-CMA's update."""
+        k = self.search.n_rollouts
+        contexts = variation.draw_many(self.task.variation, generator(seed, init, CONTEXTS, iteration), k)
+        phi = self.search.map.features(self.context_features(contexts))
+        thetas = self.search.ask(generator(seed, init, EXPLORATION, iteration), phi)
+        ro = self.rollout(thetas, contexts=contexts)
+        stats = self.search.tell(thetas, phi, ro.costs)
+        stats["faults"] = ro.faults
+        return stats
+
+
 class MLPLearner:
-    """A Gaussian MLP: BC on the demos then DAPG (planner init), or NPG from random (random init)."""
+    """A Gaussian MLP: BC on the demos then DAPG (planner init), or NPG from random (random init).
+
+    On a varied task (``tasks.variation``) the scene's features end the observation, and each
+    exploration episode runs in a fresh scene drawn from the run seed (``varied_rollouts``; the
+    ``planner-fixed`` arm, the paper's method on the task file's scene, stays in that scene)."""
+
+    varied_rollouts = False  # exploration episodes each in a fresh scene (set by init_policy)
 
     def __init__(self, task: TaskSpec, env: PlanbootEnv):
         self.task = task
@@ -291,6 +377,7 @@ class MLPLearner:
         one_torch_thread()
         one_blas_thread()  # numpy's too (planboot._threads)
         m, n = self.task.mlp, self.task.npg
+        self.varied_rollouts = self.task.variation.varied and init != "planner-fixed"
         obs_dim = self.env.observation_space.shape[0]
         common = dict(step_size=n.step_size, gamma=n.gamma, gae_lambda=n.gae_lambda, min_log_std=m.min_log_std)
         value_gen = self._torch_generator(seed, init, 1)
@@ -307,9 +394,14 @@ class MLPLearner:
                 min_log_std=m.min_log_std,
                 generator=self._torch_generator(seed, init, 0),
             )
-            start = np.r_[np.asarray(self.task.robot.home, dtype=float), self.task.object.start]
+            # a varied task's context features: centred and scaled by their ranges (tasks.variation)
+            slots = variation.feature_slots(self.task.variation)
+            centre = [0.5 * (lo + hi) for _, _, lo, hi in slots]
+            half = [max(0.5 * (hi - lo), 1e-9) for _, _, lo, hi in slots]
+            start = np.r_[np.asarray(self.task.robot.home, dtype=float), self.task.object.start, centre]
+            std = np.r_[np.ones(obs_dim - len(slots)), half]
             act_std = m.random_action_scale * self.env.velocity_limits
-            self.policy.set_normalization(start, np.ones(obs_dim), np.zeros(self.env.n_joints), act_std)
+            self.policy.set_normalization(start, std, np.zeros(self.env.n_joints), act_std)
             self.search = NPG(self.policy, NPGConfig(**common), value_generator=value_gen)
 
     def behaviour_cloned(self, demos: DemoSet | None, seed: int, init: str = "planner"):
@@ -346,28 +438,38 @@ class MLPLearner:
         """The Gaussian MLP being improved (``policies.mlp.GaussianMLP``)."""
         return self.policy
 
-    def evaluate(self, on_step=None) -> Rollouts:
-        """One episode of the policy's mean action; ``on_step(step)`` after each step."""
+    def evaluate(self, on_step=None, contexts: list | None = None) -> Rollouts:
+        """One episode of the policy's mean action (in each of ``contexts``, a varied task's scenes:
+        their features end the observation); ``on_step(step)`` after each step."""
         actor = self.policy.rollout_actor()
-        tr = run_policy(self.env, lambda obs, i: actor.mean_action(obs), on_step=on_step)
+        starts = [None] if contexts is None else [{"context": c} for c in contexts]
+        trs = [run_policy(self.env, lambda obs, i: actor.mean_action(obs), st, on_step=on_step) for st in starts]
         return Rollouts(
-            -tr.rewards[None, :],
-            np.array([tr.rewards.sum()]),
-            np.array([tr.q_object[-1]]),
-            [tr.left_rest],
-            [tr.success],
+            np.array([-tr.rewards for tr in trs]),
+            np.array([tr.rewards.sum() for tr in trs]),
+            np.array([tr.q_object[-1] for tr in trs]),
+            [tr.left_rest for tr in trs],
+            [tr.success for tr in trs],
         )
 
     def update(self, seed: int, init: str, iteration: int) -> dict:
         rng = generator(seed, init, EXPLORATION, iteration)
+        contexts = (
+            variation.draw_many(
+                self.task.variation, generator(seed, init, CONTEXTS, iteration), self.rollouts_per_update
+            )
+            if self.varied_rollouts
+            else [None] * self.rollouts_per_update
+        )
         paths, faults = [], 0
-        for _ in range(self.rollouts_per_update):
+        for ctx in contexts:
             # every episode runs the whole horizon, so NPG's default time feature t / T is exact.
             # The actor is the policy's forward pass for one observation without the module's
             # per-call overhead (the same numbers); asked for per episode, it is the cached one
             # while the parameters are unchanged and a fresh one after they changed.
             sample = self.policy.rollout_actor().sample
-            tr = run_policy(self.env, lambda obs, i, sample=sample: sample(obs, rng))
+            start = None if ctx is None else {"context": ctx}
+            tr = run_policy(self.env, lambda obs, i, sample=sample: sample(obs, rng), start)
             m = tr.n_valid
             if m == len(tr.rewards):
                 paths.append({"observations": tr.obs, "actions": tr.actions, "rewards": tr.rewards})
@@ -394,13 +496,100 @@ class MLPLearner:
         self.search.load_state_dict({k: torch.as_tensor(v) for k, v in d.items()})
 
 
+class ReplanLearner:
+    """The planner alone (the ``replan`` arm of a varied task): no learning. Every evaluation scene
+    is planned anew (Algorithm 2 on the planner's model moved there, the run seed's planning seed)
+    and its first demo executed: as a DMP fitted to it (``policy = "dmp"``: what the planner arm
+    starts from) or, for another policy class, tracked by the tracking controller (what BC clones).
+    A scene that cannot be planned is an episode of standing still. The planning time of each
+    episode is in its ``Rollouts.planning_seconds``."""
+
+    rollouts_per_update = 0
+
+    def __init__(self, task: TaskSpec, env: EpisodicEnv):
+        self.task = task
+        self.env = env
+        self.seed = 0
+
+    def init_policy(self, init: str, demos: DemoSet | None, seed: int) -> None:
+        one_blas_thread()
+        self.seed = seed
+
+    def episode(self, ctx: dict, on_step=None):
+        """(trajectory, planning seconds) of one scene."""
+        import time
+
+        from planboot import suites
+        from planboot.errors import PlanningError
+        from planboot.experiments.rollouts import demo_transitions
+        from planboot.planning.demos import initial_mp_demos
+
+        seeded = dataclasses.replace(
+            self.task, planning=dataclasses.replace(self.task.planning, seed=self.task.planning.seed + 1000 * self.seed)
+        )
+        t0 = time.perf_counter()
+        try:
+            demos, _ = initial_mp_demos(
+                variation.task_at(dataclasses.replace(seeded, demos=dataclasses.replace(seeded.demos, n=1)), ctx),
+                log=None,
+                world=suites.of(self.task),
+            )
+        except PlanningError:
+            demos = []
+        seconds = time.perf_counter() - t0
+        start = {"context": ctx}
+        if not demos:
+            return self.env.run_velocities(np.zeros((self.env.max_steps, self.env.n_joints)), start, on_step), seconds
+        demo = demos[0]
+        if self.task.policy == "dmp":
+            dmp = DMP.fit(
+                demo.t - demo.t[0], demo.q, DMPConfig(n_basis=self.task.dmp.n_basis, fit_method=self.task.dmp.fit)
+            )
+            y, yd, _ = dmp.rollout_params(dmp.get_params()[None, :], self.task.control_dt, self.task.n_steps)
+            return self.env.run_trajectory(y[0], yd[0], self.task.sim.tracking_gain, start, on_step), seconds
+        demo.report["context"] = ctx
+        return demo_transitions(self.env, demo, self.task.sim.tracking_gain, on_step), seconds
+
+    def evaluate(self, on_step=None, contexts: list | None = None) -> Rollouts:
+        """One planned episode in each of ``contexts`` (default: the task file's scene)."""
+        contexts = [variation.nominal(self.task.variation, self.task)] if contexts is None else contexts
+        trs, seconds = zip(*(self.episode(c, on_step) for c in contexts))
+        return Rollouts(
+            np.array([-t.rewards for t in trs]),
+            np.array([t.rewards.sum() for t in trs]),
+            np.array([t.q_object[-1] for t in trs]),
+            [t.left_rest for t in trs],
+            [t.success for t in trs],
+            sum(t.fault is not None for t in trs),
+            list(seconds),
+        )
+
+    def update(self, seed: int, init: str, iteration: int) -> dict:
+        raise ConfigError("replan", "an update", "no updates: the replan arm plans every scene and does not learn")
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        return {"seed": np.array(self.seed)}
+
+    def load_state_dict(self, d) -> None:
+        self.seed = int(np.asarray(d["seed"]))
+
+
 def make_learner(task: TaskSpec, env: PlanbootEnv, init: str | None = None, settings: dict | None = None):
     """The learner of arm ``init``: an SB3 baseline's (``registry.SB3_INITS``; ``settings``: its
-    hyperparameters as the run's config.json records them), else the task's policy class's
-    (``registry.POLICIES``)."""
+    hyperparameters as the run's config.json records them); a varied task's (``tasks.variation``)
+    ``replan`` arm's; else the task's policy class's (``registry.POLICIES``: its ``contextual``
+    learner for a varied task's planner and random arms, where it has one)."""
     if init in SB3_INITS:
         return load(SB3_LEARNER)(task, env, init, settings)
-    learner = learner_class(task.policy)(task, env)
+    if init in VARIED_ONLY and not task.variation.varied:
+        raise ConfigError("init", init, "an arm of a task with [variation] (a task of one scene has planner, random)")
+    if init == "replan":
+        return ReplanLearner(task, env)
+    entry = POLICIES.get(task.policy)
+    if task.variation.varied and init != "planner-fixed" and entry is not None and entry.contextual is not None:
+        learner = resolve(entry.contextual)(task, env)
+    else:
+        learner = learner_class(task.policy)(task, env)
     if not isinstance(learner, Learner):
         missing = [
             m

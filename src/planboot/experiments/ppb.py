@@ -32,23 +32,67 @@ from planboot.planning.demo import DemoSet
 from planboot.planning.demos import initial_mp_demos
 from planboot.registry import DEMO_SOURCE, FITTED, INITS
 from planboot.sim.env import PlanbootEnv
+from planboot.tasks import variation
 from planboot.tasks.spec import TaskSpec
+
+CONTEXT_STREAM = 0xC0  # the training contexts' generator key: [planning seed, CONTEXT_STREAM]
+
+
+def training_contexts(task: TaskSpec) -> list[dict] | None:
+    """The scenes Algorithm 2 plans on for a varied task (``[demos] contexts = M``): the task file's
+    own first, then M - 1 drawn from the planning seed (each run seed has its own: ``task_for_seed``);
+    None for a task of one scene (or ``contexts = 0``)."""
+    m = task.demos.contexts
+    if not task.variation.varied or m == 0:
+        return None
+    rng = np.random.default_rng([int(task.planning.seed), CONTEXT_STREAM])
+    return [variation.nominal(task.variation, task), *variation.draw_many(task.variation, rng, m - 1)]
+
+
+def plan_in_contexts(task: TaskSpec, contexts: list[dict] | None, log=print) -> tuple[list, list, list[float]]:
+    """Algorithm 2 in each context (None: the task's own scene, once): the planned demos (each
+    ``report["context"]`` and ``report["context_index"]`` say where), the failures, and the planning
+    seconds of each context."""
+    world = suites.of(task)
+    if contexts is None:
+        t0 = time.perf_counter()
+        demos, failures = initial_mp_demos(task, log=log, world=world)
+        return demos, failures, [time.perf_counter() - t0]
+    demos, failures, seconds = [], [], []
+    n = task.demos.n
+    for m, ctx in enumerate(contexts):
+        t0 = time.perf_counter()
+        try:  # every scene's pre-grasp IK seeded by the first scene's: one arm configuration for all
+            got, failed = initial_mp_demos(
+                variation.task_at(task, ctx), log=log, world=world, reference_demo=demos[0] if demos else None
+            )
+        except PlanningError as e:  # no demo of this scene: the others may do
+            got, failed = [], [{"demo": 0, "stage": e.stage, "error": str(e)}]
+        seconds.append(time.perf_counter() - t0)
+        for d in got:
+            d.report.update(context=ctx, context_index=m, index=m * n + int(d.report["index"]))
+            demos.append(d)
+        failures += [{**f, "demo": m * n + int(f["demo"]), "context_index": m} for f in failed]
+    if not demos:
+        raise PlanningError(failures[0]["stage"], f"no scene could be planned: {failures[0]['error']}")
+    return demos, failures, seconds
 
 
 def collect_demos(task: TaskSpec, log=print) -> DemoSet:
-    """Algorithm 1, lines 2-4, plus execution: plan ``task.demos.n`` demos, execute each in the
-    simulator, keep those that move the object at least ``min_progress`` of what their plan expected.
-    """
-    t0 = time.perf_counter()
-    demos, failures = initial_mp_demos(task, log=log, world=suites.of(task))
-    planning_seconds = time.perf_counter() - t0
+    """Algorithm 1, lines 2-4, plus execution: plan ``task.demos.n`` demos (in each training scene of
+    a varied task: :func:`training_contexts`), execute each in the simulator (in its scene), keep
+    those that move the object at least ``min_progress`` of what their plan expected."""
+    contexts = training_contexts(task)
+    demos, failures, seconds = plan_in_contexts(task, contexts, log)
+    planning_seconds = float(sum(seconds))
     kept, obs, acts, episode, executed = [], [], [], [], []
     dropped = [{"demo": f["demo"], "reason": f["error"]} for f in failures]
     with suites.make_env(task) as env:
         for demo in demos:
             tr = demo_transitions(env, demo, task.sim.tracking_gain)
-            planned = progress(demo.report["object_reached"], task)
-            got = progress(float(tr.q_object[-1]), task)
+            scene = variation.task_at(task, demo.report.get("context") or {})
+            planned = progress(demo.report["object_reached"], scene)
+            got = progress(float(tr.q_object[-1]), scene)
             row = {
                 "demo": demo.report["index"],
                 "planned_progress": planned,
@@ -56,6 +100,8 @@ def collect_demos(task: TaskSpec, log=print) -> DemoSet:
                 "return": float(tr.rewards.sum()),
                 "duration": demo.duration,
             }
+            if contexts is not None:
+                row["context_index"] = demo.report["context_index"]
             executed.append(row)
             if planned <= 0 or got < task.demos.min_progress * planned:
                 reason = (
@@ -64,6 +110,11 @@ def collect_demos(task: TaskSpec, log=print) -> DemoSet:
                 )
                 dropped.append({"demo": demo.report["index"], "reason": reason})
                 log(f"  demo {demo.report['index']}: dropped ({reason})")
+                continue
+            other = other_configuration(demo, kept[0] if kept else None) if contexts is not None else None
+            if other is not None:
+                dropped.append({"demo": demo.report["index"], "reason": other})
+                log(f"  demo {demo.report['index']}: dropped ({other})")
                 continue
             obs.append(tr.obs)
             acts.append(tr.actions)
@@ -78,10 +129,32 @@ def collect_demos(task: TaskSpec, log=print) -> DemoSet:
         "executed": executed,
         "planning_seconds": planning_seconds,
         "planning_seed": task.planning.seed,
+        **({} if contexts is None else {"contexts": contexts, "context_planning_seconds": seconds}),
         "horizon": task.horizon,
         "longer_than_horizon": longer_than_horizon(demos, task.horizon),
     }
     return DemoSet(kept, np.concatenate(obs), np.concatenate(acts), np.concatenate(episode), report)
+
+
+CONFIGURATION_SWITCH = 1.0  # rad: a pre-grasp this far from the first scene's (any joint) is another arm configuration
+
+
+def other_configuration(demo, first) -> str | None:
+    """Why a varied task's demo is not one of its skill's (None if it is): its pre-grasp configuration
+    is more than ``CONFIGURATION_SWITCH`` from the first kept demo's on some joint, another solution
+    of the arm's inverse kinematics (elbow or wrist flipped). A linear map over the scene (the
+    contextual DMP) cannot blend two configurations, and behaviour cloning gets contradictory labels."""
+    if first is None:
+        return None
+    a = np.asarray(demo.report["stages"]["robot_path"]["pregrasp_q"])
+    b = np.asarray(first.report["stages"]["robot_path"]["pregrasp_q"])
+    j = int(np.argmax(np.abs(a - b)))
+    if abs(a[j] - b[j]) <= CONFIGURATION_SWITCH:
+        return None
+    return (
+        f"planned in another arm configuration than the first scene's (pre-grasp joint {j} at {a[j]:.2f} rad, "
+        f"{b[j]:.2f} in the first): one skill cannot blend two"
+    )
 
 
 def longer_than_horizon(demos, horizon: float) -> list[dict]:
@@ -160,6 +233,30 @@ class IterationResult:
     left_tee: bool | None = None  # a free object left its rest support (t-ball); None: articulated
 
 
+def curve_contexts(task: TaskSpec) -> list[dict] | None:
+    """The scenes every row of a varied task's run evaluates on (the first ``[variation]
+    curve_contexts`` of the evaluation set, ``tasks.variation.evaluation_contexts``); None for a
+    task of one scene."""
+    v = task.variation
+    return variation.evaluation_contexts(v, v.curve_contexts) if v.varied else None
+
+
+def contexts_result(ev, iteration: int, episodes: int, r_idle: float) -> IterationResult:
+    """A row of a varied task: the means over the evaluation scenes (the return, the normalised
+    return, the object's final value), ``success`` the fraction that succeeded, ``left_tee`` whether
+    any free object left its rest."""
+    left = [x for x in ev.left_rest if x is not None]
+    return IterationResult(
+        iteration,
+        episodes,
+        float(np.mean(ev.returns)),
+        float(np.mean([normalized_return(float(r), r_idle) for r in ev.returns])),
+        float(np.mean([bool(s) for s in ev.success])),
+        float(np.mean(ev.object_final)),
+        bool(any(left)) if left else None,
+    )
+
+
 def run_ppb(
     task: TaskSpec,
     init: str,
@@ -192,10 +289,15 @@ def run_ppb(
     try:
         learner = make_learner(task, env, init, settings)
         r_idle = idle_return(env)
+        if init == "planner-fixed":  # the paper's method on the task file's own scene: its demos only
+            demos = demos.in_context(0)
         learner.init_policy(init, demos, seed)
         if on_learner is not None:
             on_learner(learner)
-        per_update = learner.rollouts_per_update + 1  # exploration + one evaluation
+        # a varied task's row evaluates on a fixed set of scenes, the same at every iteration
+        curve = curve_contexts(task)
+        n_eval = 1 if curve is None else len(curve)
+        per_update = learner.rollouts_per_update + n_eval  # exploration + the evaluation
         # the bootstrap's own simulator work: every demo executed to record it (kept or dropped); an
         # SB3 baseline counts the planner arm's (its budget grid: experiments.sb3)
         counted = getattr(learner, "bootstrap_episodes", None)
@@ -211,17 +313,22 @@ def run_ppb(
             start = last + 1
         results: list[IterationResult] = []
         for it in range(start, iterations + 1):
-            ev = learner.evaluate()
-            ret, q_final = float(ev.returns[0]), float(ev.object_final[0])
-            res = IterationResult(
-                it,
-                bootstrap + it * per_update + 1,
-                ret,
-                normalized_return(ret, r_idle),
-                ev.success[0],
-                q_final,
-                ev.left_rest[0],
-            )
+            if curve is None:
+                ev = learner.evaluate()
+                ret, q_final = float(ev.returns[0]), float(ev.object_final[0])
+                res = IterationResult(
+                    it,
+                    bootstrap + it * per_update + 1,
+                    ret,
+                    normalized_return(ret, r_idle),
+                    ev.success[0],
+                    q_final,
+                    ev.left_rest[0],
+                )
+            else:
+                res = contexts_result(
+                    learner.evaluate(contexts=curve), it, bootstrap + it * per_update + n_eval, r_idle
+                )
             results.append(res)
             if on_iteration is not None:
                 on_iteration(res, learner.state_dict())

@@ -29,7 +29,7 @@ if TYPE_CHECKING:
 # the planner arm's random numbers: the two differ only in their demonstrations (common random
 # numbers), so a demo file exported by `planboot plan` and fed back reproduces the planner arm exactly.
 # what a generator is for (the third element of its key)
-POLICY_INIT, EXPLORATION, TORCH_INIT = 0, 1, 2
+POLICY_INIT, EXPLORATION, TORCH_INIT, CONTEXTS = 0, 1, 2, 3
 
 
 def generator(seed: int, init: str, purpose: int, iteration: int = 0) -> np.random.Generator:
@@ -51,6 +51,7 @@ class Rollouts:
     left_rest: list  # (K,) a free object left its rest support (the ball the tee); None if articulated
     success: list  # (K,) each episode's success (Trajectory.success: the task's criterion at its end)
     faults: int = 0  # episodes whose simulation failed (scored with the penalty, sim.episode.FaultPenalty)
+    planning_seconds: list | None = None  # (K,) planning before each episode (the replan arm's), s
 
 
 def track(
@@ -73,7 +74,10 @@ def demo_transitions(env: EpisodicEnv, demo: Demo, gain: float, on_step=None) ->
     """
     times = np.arange(env.max_steps) * env.dt
     y, yd = demo.sample(times)
-    return track(env, y, yd, gain, start={"q_robot": demo.q[0]}, on_step=on_step)
+    start = {"q_robot": demo.q[0]}
+    if demo.report.get("context") is not None:  # planned in a varied task's scene: executed there
+        start["context"] = demo.report["context"]
+    return track(env, y, yd, gain, start=start, on_step=on_step)
 
 
 def idle_return(env: EpisodicEnv) -> float:

@@ -48,7 +48,7 @@ from planboot.experiments.run_config import (
 )
 from planboot.experiments.store import CHECKPOINTS, RunStore
 from planboot.experiments.tracking import check_trackers
-from planboot.registry import DEMO_SOURCE, plugin_entries
+from planboot.registry import DEMO_SOURCE, EVALUATION_ONLY, plugin_entries
 
 __all__ = [
     "run_experiment",
@@ -161,7 +161,7 @@ def jobs_of(
     unplanned = unplanned or {}
     plugins = tuple(plugin_entries(task.policy, task.search.algorithm).items())
     jobs = [
-        Job(task, init, seed, exp.iterations, str(out), plugins, exp.robot)
+        Job(task, init, seed, 0 if init in EVALUATION_ONLY else exp.iterations, str(out), plugins, exp.robot)
         for init in exp.inits
         for seed in exp.seeds_of(init)
     ]

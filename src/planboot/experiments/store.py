@@ -93,7 +93,8 @@ def parse_row(line: str, expected: dict | None = None) -> dict:
 
     A row has every column of :data:`COLUMNS`; ``seed``, ``iteration`` and ``episodes`` are whole
     numbers (``episodes`` >= 1), ``return``, ``normalized_return`` and ``object_final`` numbers (a
-    diverged simulation writes ``nan`` or ``inf``: kept), ``success`` 0 or 1 and ``left_tee`` blank,
+    diverged simulation writes ``nan`` or ``inf``: kept), ``success`` 0 or 1 (a varied task's: the
+    fraction of its evaluation scenes, in [0, 1]) and ``left_tee`` blank,
     0 or 1. With ``expected`` (:meth:`RunStore._expected`: config.json's task, its inits and their
     seeds, the iterations) the row must be of that task, one of those arms and seeds, and an
     iteration in 0..iterations.
@@ -119,9 +120,16 @@ def parse_row(line: str, expected: dict | None = None) -> dict:
             r[k] = float(r[k])
         except ValueError:
             raise ValueError(f"{k} {_short(r[k])} is not a number") from None
-    if r["success"] not in ("0", "1"):
-        raise ValueError(f"success {_short(r['success'])} is not 0 or 1")
-    r["success"] = r["success"] == "1"
+    if r["success"] in ("0", "1"):
+        r["success"] = r["success"] == "1"
+    else:  # a varied task's row: the fraction of its evaluation scenes that succeeded
+        try:
+            frac = float(r["success"])
+        except ValueError:
+            frac = math.nan
+        if not 0.0 <= frac <= 1.0:
+            raise ValueError(f"success {_short(r['success'])} is not 0 or 1 (or a fraction in [0, 1])")
+        r["success"] = frac
     if r["left_tee"] not in ("", "0", "1"):
         raise ValueError(f"left_tee {_short(r['left_tee'])} is not blank, 0 or 1")
     r["left_tee"] = None if r["left_tee"] == "" else r["left_tee"] == "1"

@@ -112,5 +112,25 @@ class DemoSet:
     def exists(root: str | Path) -> bool:
         return (Path(root) / "report.json").exists()
 
+    def in_context(self, index: int) -> DemoSet:
+        """The demos planned in training scene ``index`` of a varied task (``report["context_index"]``;
+        a demo of a task of one scene is in scene 0), their pairs, and the executions of that scene
+        in ``report["executed"]`` (what the ``episodes`` column counts)."""
+        keep = [k for k, d in enumerate(self.demos) if d.report.get("context_index", 0) == index]
+        rows = np.isin(self.episode, keep)
+        renumber = {k: i for i, k in enumerate(keep)}
+        report = {
+            **self.report,
+            "kept": [self.report["kept"][k] for k in keep],
+            "executed": [e for e in self.report.get("executed", []) if e.get("context_index", 0) == index],
+        }
+        return DemoSet(
+            [self.demos[k] for k in keep],
+            self.obs[rows],
+            self.actions[rows],
+            np.array([renumber[int(e)] for e in self.episode[rows]], dtype=self.episode.dtype),
+            report,
+        )
+
 
 __all__ = ["Demo", "DemoSet"]

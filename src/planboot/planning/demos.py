@@ -314,7 +314,9 @@ def chosen_approach(demo: Demo) -> tuple[str, list[float]]:
     return st["approach_label"], st["approach"]
 
 
-def initial_mp_demos(task: TaskSpec, log=None, *, world: PlannerWorld = URDF) -> tuple[list[Demo], list[dict]]:
+def initial_mp_demos(
+    task: TaskSpec, log=None, *, world: PlannerWorld = URDF, reference_demo: Demo | None = None
+) -> tuple[list[Demo], list[dict]]:
     """Algorithm 1, lines 2-4: D <- InitialMPDemos(...) ∪ D, ``task.demos.n`` times, each planned in
     ``world`` (see :func:`initial_mp_demo`).
 
@@ -325,7 +327,9 @@ def initial_mp_demos(task: TaskSpec, log=None, *, world: PlannerWorld = URDF) ->
     Later demos seed their pre-grasp IK with the first planned demo's pre-grasp configuration (demo
     0's unless it failed), so that all demos use the same arm configuration (elbow, wrist) and
     behaviour cloning gets consistent labels; with ``approach = "auto"`` they also reuse its
-    approach direction instead of choosing again.
+    approach direction instead of choosing again. ``reference_demo``: a demo planned before (another
+    scene's, for a varied task) that every demo, the first too, takes its pre-grasp configuration
+    and approach from instead.
 
     Returns the demos that could be planned and a report for each one that could not (a planning
     failure of a perturbed problem is reported and dropped, not fatal, unless no demo is left).
@@ -338,6 +342,9 @@ def initial_mp_demos(task: TaskSpec, log=None, *, world: PlannerWorld = URDF) ->
     if spec.n > 1:
         _, lo, hi = world.arm_joints(task)
     reference, approach = None, None
+    if reference_demo is not None:
+        reference = np.asarray(reference_demo.report["stages"]["robot_path"]["pregrasp_q"])
+        approach = chosen_approach(reference_demo) if task.object.approach == "auto" else None
     for k in range(spec.n):
         rng = np.random.default_rng([task.planning.seed, 3, k])
         t_k, model = task, base_model

@@ -55,6 +55,11 @@ class DemoSpec:
     ``shared = false`` (default): every run seed plans its own set (see ``PlanningSpec``), so the
     planner's randomness shows in the error bars. ``shared = true``: one set, planned once with
     ``planning.seed``, for every seed (only the search's randomness differs between seeds).
+
+    ``contexts = M`` (a task with ``[variation]``): Algorithm 2 runs on M training scenes, ``n``
+    demos each, on the planner's model moved to each: the task file's own scene first, then M - 1
+    contexts drawn from the planning seed (``experiments.ppb.training_contexts``). 0 (default):
+    the task file's scene only.
     """
 
     n: int = field(default=1, metadata={"positive": True, "at_most": 1_000})
@@ -62,6 +67,7 @@ class DemoSpec:
     grasp_std: float = field(default=0.0, metadata={"non_negative": True})
     min_progress: float = field(default=0.5, metadata={"non_negative": True})
     shared: bool = False
+    contexts: int = field(default=0, metadata={"non_negative": True, "at_most": 1_000})
 
 
 @dataclass(frozen=True)

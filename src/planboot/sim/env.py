@@ -50,6 +50,7 @@ import numpy as np
 from planboot.errors import ConfigError
 from planboot.sim.engine import Engine, EngineFactory, make_engine
 from planboot.sim.episode import FaultPenalty, Trajectory, idle_reward, run_policy, tracking_controller
+from planboot.tasks import variation
 from planboot.tasks.spec import TaskSpec, load_task, with_engine
 
 log = logging.getLogger("planboot")
@@ -107,8 +108,14 @@ class PlanbootEnv(gym.Env):
         self.velocity_limits = np.asarray(self.task.robot.velocity_limits, dtype=float)
         self.action_space = gym.spaces.Box(-self.velocity_limits, self.velocity_limits, dtype=np.float64)
         self._neg_limits = -self.velocity_limits
-        lo = np.full(n + 1, -np.inf)
-        hi = np.full(n + 1, np.inf)
+        # a varied task's scene context (tasks.variation): its features end every observation
+        self.variation = self.task.variation
+        self.n_context = len(variation.feature_slots(self.variation))
+        self.context: dict = variation.nominal(self.variation, self.task)
+        self.scene: TaskSpec = self.task  # the task in the current episode's context
+        self._placed: TaskSpec = self.task  # where the engine's object and fixtures are
+        lo = np.full(n + 1 + self.n_context, -np.inf)
+        hi = np.full(n + 1 + self.n_context, np.inf)
         self.observation_space = gym.spaces.Box(lo, hi, dtype=np.float64)
         self.goal = float(self.task.object.goal)
         self.c = float(self.task.reward.c)
@@ -117,7 +124,8 @@ class PlanbootEnv(gym.Env):
         self.dt = self.task.control_dt
         self.max_steps = self.task.n_steps
         self._t = 0
-        self._obs = np.zeros(n + 1)
+        self._obs = np.zeros(n + 1 + self.n_context)
+        self._obs[n + 1 :] = variation.features(self.variation, self.context)
         self._gui = gui
         self._set_sane_bounds()
         self._last_obs = self._observe()
@@ -132,7 +140,7 @@ class PlanbootEnv(gym.Env):
             (lo - JOINT_MARGIN, hi + JOINT_MARGIN) if lo < hi else (-np.inf, np.inf)
             for lo, hi in zip(lower.tolist(), upper.tolist())
         ]
-        self._sane = arm + [self.engine.object_sane_range()]
+        self._sane = arm + [self.engine.object_sane_range()] + [(-np.inf, np.inf)] * self.n_context
         self._sane_low, self._sane_high = [lo for lo, _ in self._sane], [hi for _, hi in self._sane]
 
     def _fault(self, obs: np.ndarray) -> str | None:
@@ -160,25 +168,53 @@ class PlanbootEnv(gym.Env):
         return obs.copy()
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        """Start an episode at the task's fixed start state.
+        """Start an episode at the task's start state, in the task file's own scene.
 
-        ``options={"q_robot": q, "q_object": v}`` starts elsewhere instead (used to execute demos
-        planned from perturbed start states); learning always uses the fixed start.
+        ``options={"context": ctx}`` starts it in the scene of context ``ctx`` (``tasks.variation``:
+        the object and fixtures moved and turned, the robot's home and the object's start offset;
+        its features end every observation of the episode); a varied task's learners always say
+        which. ``options={"q_robot": q, "q_object": v}`` starts elsewhere (used to execute demos
+        planned from perturbed start states).
         """
         super().reset(seed=seed)
         options = options or {}
-        unknown = set(options) - {"q_robot", "q_object"}
+        unknown = set(options) - {"q_robot", "q_object", "context"}
         if unknown:
-            raise ValueError(f"reset options: unknown keys {sorted(unknown)}; accepted: q_robot, q_object")
+            raise ValueError(f"reset options: unknown keys {sorted(unknown)}; accepted: q_robot, q_object, context")
         if self._faulted:  # nothing of a failed simulation step may leak into this episode
             self.engine.close()
             self.engine = self._make_engine(self.task, gui=self._gui)
+            self._placed = self.task
             self._faulted = False
-        self.engine.reset(options.get("q_robot"), options.get("q_object"))
+        self._enter_context(options.get("context"))
+        q_robot, q_object = options.get("q_robot"), options.get("q_object")
+        if self.scene is not self.task:
+            q_robot = self.scene.robot.home if q_robot is None else q_robot
+            q_object = self.scene.object.start if q_object is None else q_object
+        self.engine.reset(q_robot, q_object)
         self._t = 0
         obs = self._observe()
         self._last_obs = obs
         return obs, {"q_object": obs[self.n_joints]}
+
+    def _enter_context(self, ctx: dict | None) -> None:
+        """Make ``ctx`` (None: the nominal scene) the episode's: its scene, its features in the
+        observation, the idle reward of its start, and the engine's object where it puts it."""
+        ctx = variation.nominal(self.variation, self.task) if ctx is None else dict(ctx)
+        if ctx == self.context and self.scene is self._placed:
+            return
+        self.context = ctx
+        self.scene = variation.task_at(self.task, ctx)
+        self._obs[self.n_joints + 1 :] = variation.features(self.variation, ctx)
+        if (self.scene.object.base_position, self.scene.object.base_rpy, self.scene.fixtures) != (
+            self._placed.object.base_position,
+            self._placed.object.base_rpy,
+            self._placed.fixtures,
+        ):
+            self.engine.place(self.scene)
+            self._placed = self.scene
+        self.idle_reward = idle_reward(self.scene)
+        self.penalty = FaultPenalty(self.idle_reward)
 
     def step(self, action):
         # np.minimum(np.maximum()) is np.clip without its dispatch overhead (same numbers; bench: env_ratio),
@@ -205,7 +241,7 @@ class PlanbootEnv(gym.Env):
                     "q_object": q_o,
                     "action": a,
                     "fault": f"step {self._t - 1}: {fault}",
-                    "success": task_success(engine, self.task, float(q_o)),
+                    "success": task_success(engine, self.scene, float(q_o)),
                 },
             )
         self._last_obs = obs
@@ -216,7 +252,7 @@ class PlanbootEnv(gym.Env):
             reward,
             False,
             truncated,
-            {"q_object": obs[self.n_joints], "action": a, "success": task_success(engine, self.task, self._q_object)},
+            {"q_object": obs[self.n_joints], "action": a, "success": task_success(engine, self.scene, self._q_object)},
         )
 
     # the EpisodicEnv protocol (planboot.sim.episode)
@@ -360,10 +396,16 @@ class StandardEnv(gym.Env):
         return np.minimum(out, self._high, out=out)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        """The wrapped env's reset (same ``options``), its observation as float32."""
+        """The wrapped env's reset (same ``options``), its observation as float32. A varied task's
+        episode without ``options["context"]`` draws its context from ``self.np_random`` (seeded by
+        ``reset(seed=...)``: the same seed, the same sequence of scenes); ``info["context"]`` is it."""
         super().reset(seed=seed)
+        options = dict(options or {})
+        if self.env.n_context and "context" not in options:
+            options["context"] = variation.draw(self.env.variation, self.np_random)
         obs, info = self.env.reset(seed=seed, options=options)
-        info["success"] = info["is_success"] = task_success(self.env.engine, self.task, float(info["q_object"]))
+        info["context"] = self.env.context
+        info["success"] = info["is_success"] = task_success(self.env.engine, self.env.scene, float(info["q_object"]))
         return self._observation(obs), info
 
     def step(self, action):

@@ -48,6 +48,7 @@ from planboot.registry import ENGINES, POLICIES, SEARCHES, load_plugins, plugin_
 from planboot.robot.settings import SafetySpec
 from planboot.search.settings import NPGSpec, PI2CMASpec
 from planboot.sim.settings import BulletSimSpec, MujocoSimSpec, RewardSpec, SimSpec
+from planboot.tasks.variation import VariationSpec
 
 __all__ = [  # the settings dataclasses are read from here too, wherever they live
     "TASK_DIR",
@@ -70,6 +71,7 @@ __all__ = [  # the settings dataclasses are read from here too, wherever they li
     "NPGSpec",
     "PI2CMASpec",
     "SafetySpec",
+    "VariationSpec",
     "load_task",
     "task_from_mapping",
     "task_from_dict",
@@ -381,6 +383,7 @@ class TaskSpec:
     pi2cma: PI2CMASpec = field(default_factory=PI2CMASpec)
     suite: SuiteSpec = field(default_factory=SuiteSpec)
     safety: SafetySpec = field(default_factory=SafetySpec)
+    variation: VariationSpec = field(default_factory=VariationSpec)  # scenes that vary per episode
     # the [name] tables of registered learners and searches (planboot.register_learner), as
     # (name, settings dataclass) pairs: read them with table(name)
     extensions: tuple[tuple[str, Any], ...] = ()
@@ -911,6 +914,7 @@ def validate_task(spec: TaskSpec) -> None:
     spec.mlp.check("mlp")
     spec.pi2cma.check("pi2cma")
     spec.safety.check("safety")
+    spec.variation.check("variation", spec)
     registry.suite(spec.suite.name).validate(spec)  # the scene's checks: its suite's (own: validate_urdf_task)
 
 
