@@ -641,6 +641,27 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--keep-idle", action="store_true", help="keep the whole recording (no idle cut)")
     _set_arg(im)
 
+    ev = sub.add_parser(
+        "evaluate",
+        help="a varied task's final policies on scenes they never trained on (writes DIR/evaluation.json)",
+    )
+    ev.add_argument("dir", type=_path("dir"), help="the run directory")
+    ev.add_argument(
+        "--contexts",
+        type=_contexts,
+        default=None,
+        help="N scenes drawn from the task's ranges with --seed, or FILE.json: a list of contexts, each an "
+        'object of [variation] keys, e.g. {"object_position": [0.1, -0.1, 0.0], "object_yaw": 0.3} '
+        "(default: the task's variation.final_contexts, drawn)",
+    )
+    ev.add_argument(
+        "--seed",
+        type=_seed_int("--seed"),
+        default=1,
+        help="the evaluation seed of drawn contexts (default 1; the run's own final evaluation uses 0)",
+    )
+    _set_arg(ev, "the task's [variation] ranges (variation.KEY only): contexts outside them are flagged")
+
     pt = sub.add_parser("plot", help="redraw DIR/curves.png from DIR/results.csv")
     pt.add_argument("dir", type=_path("dir"))
     return ap
@@ -738,6 +759,13 @@ def cmd_run(args) -> int:
         gui=args.gui,
     )
     print(format_summary(run.summary()))
+    if not run.failures():  # a varied task: every arm's final policy on the held-out scenes
+        from planboot.experiments.evaluate import final_evaluation, format_evaluation, run_dir_task
+        from planboot.registry import method_labels
+
+        ev = final_evaluation(run.path)
+        if ev is not None:
+            print(format_evaluation(ev, method_labels(run_dir_task(run.path))))
     print(f"run directory: {run.path} (results.csv, curves.png, summary.json, config.json, demos/, checkpoints/)")
     return 1 if run.failures() else 0
 
@@ -973,6 +1001,37 @@ def cmd_export(args) -> int:
     return 0
 
 
+def _contexts(text: str):
+    """``--contexts``: a whole number > 0 (contexts drawn), or a path to a JSON file."""
+    if text.strip().isdigit():
+        n = int(text)
+        if n < 1:
+            raise argparse.ArgumentTypeError(f"--contexts: got {text!r}; expected a number of scenes >= 1 or FILE.json")
+        return n
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"--contexts: got {text!r}; expected a number of scenes or FILE.json")
+    return Path(text)
+
+
+def cmd_evaluate(args) -> int:
+    from planboot.experiments.evaluate import evaluate_run, format_evaluation, read_contexts, run_dir_task  # heavy
+    from planboot.registry import method_labels
+    from planboot.tasks import variation
+
+    task = run_dir_task(args.dir, args.set)
+    if isinstance(args.contexts, Path):
+        contexts = read_contexts(args.contexts, task)
+        source = f"from {args.contexts}"
+    else:
+        n = args.contexts or task.variation.final_contexts
+        contexts = variation.evaluation_contexts(task.variation, n, args.seed)
+        source = f"{n} drawn from the task's ranges with evaluation seed {args.seed}"
+    ev = evaluate_run(args.dir, contexts, source=source, overrides=args.set)
+    print(format_evaluation(ev, method_labels(task)))
+    print(f"wrote {Path(args.dir) / 'evaluation.json'}")
+    return 0
+
+
 def cmd_plot(args) -> int:
     print(f"wrote {api.plot_run(args.dir)}")
     return 0
@@ -1026,6 +1085,7 @@ def main(argv: list[str] | None = None) -> int:
         "render": cmd_render,
         "export": cmd_export,
         "plot": cmd_plot,
+        "evaluate": cmd_evaluate,
         "demo": cmd_demo,
         "robot-server": cmd_robot_server,
     }

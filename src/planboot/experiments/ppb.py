@@ -123,7 +123,7 @@ def collect_demos(task: TaskSpec, log=print) -> DemoSet:
     if not kept:
         raise PlanningError("robot_path", f"no demonstration survived execution: {dropped[0]['reason']}")
     report = {
-        "planned": task.demos.n,
+        "planned": task.demos.n * (1 if contexts is None else len(contexts)),
         "kept": [d.report["index"] for d in kept],
         "dropped": dropped,
         "executed": executed,

@@ -138,8 +138,13 @@ def start_run(
     planned = [i for i in exp.inits if DEMO_SOURCE.get(i) == "planner"]
     if planned and not exp.task.demos.shared:
         log(
-            f"{exp.task.name}: each seed plans its own {plural(exp.task.demos.n, 'demonstration')} "
-            "(Algorithm 2) in its run"
+            f"{exp.task.name}: each seed plans its own {plural(exp.task.demos.n, 'demonstration')}"
+            + (
+                f" in each of {exp.task.demos.contexts} scenes"
+                if exp.task.variation.varied and exp.task.demos.contexts
+                else ""
+            )
+            + " (Algorithm 2) in its run"
         )
     elif planned:
         try:

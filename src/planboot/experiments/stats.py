@@ -49,6 +49,8 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from planboot.registry import EVALUATION_ONLY
+
 REFERENCE = "planner"  # the arm every other arm is compared with
 BOOTSTRAP_REPS = 2000  # bootstrap resamples per interval (rliable's README uses 2000 for P(improvement))
 BOOTSTRAP_SEED = 0  # NumPy global seed for each interval (see the module docstring)
@@ -407,7 +409,7 @@ def arm_statistics(
     scores = final_scores(rows, iteration).get(init, np.empty(0))
     est = iqm_ci(scores, reps, seed, level)
     out = {"final_iqm": None if est is None else est[0], "final_iqm_ci": _interval(est)}
-    if init != reference and any(r["init"] == reference for r in rows):
+    if init != reference and init not in EVALUATION_ONLY and any(r["init"] == reference for r in rows):
         out["vs_planner"] = compare_inits(rows, iteration, reference, init, reps, seed, level)
     mine = [r for r in rows if r["init"] == init]
     out["samples_to_threshold"] = samples_to_threshold(mine, threshold, iteration, steps_per_episode).get(
@@ -451,6 +453,8 @@ def summarise(
         # in seed order, whatever order the rows came in (workers append in any order): the same sums
         seeds = {k: seeds[k] for k in sorted(seeds)}
         last = iteration_final if iteration_final is not None else max(max(s) for s in seeds.values())
+        if init in EVALUATION_ONLY:  # an arm with no search (replan): its one row is its final
+            last = 0
         first = [s[0]["normalized_return"] for s in seeds.values() if 0 in s]
         final = [s[last]["normalized_return"] for s in seeds.values() if last in s]
         obj = [s[last]["object_final"] for s in seeds.values() if last in s]
