@@ -559,7 +559,7 @@ def test_default_directories_of_plan_reproduce_ablate_and_sweep():
         (
             ["reproduce", "--tasks", "drawer,tball", "--set", "serch.rollouts=3"],
             "planboot: error: serch: unknown key; accepted keys are demos, description, dmp, env_id, fixtures, horizon, "
-            "mlp, name, noise, npg, object, pi2cma, planning, policy, reward, robot, safety, search, sim, suite; or the [serch] "
+            "mlp, name, noise, npg, object, pi2cma, planning, policy, reward, robot, safety, search, sim, suite, variation; or the [serch] "
             "table of a registered learner or search, and none is named 'serch' (from --set serch.rollouts=3)",
         ),
         (
