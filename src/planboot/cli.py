@@ -45,7 +45,7 @@ from planboot.experiments.tracking import check_trackers
 from planboot.registry import ENGINES, INITS, RECORDED, SB3_INITS
 from planboot.robot.bags import import_line
 from planboot.robot.interface import HardwareEffects
-from planboot.robot.network import parse_address
+from planboot.robot.network import check_reachable, parse_address
 from planboot.sim.engine import engine_class
 from planboot.tasks.spec import AT_MOST, parse_override
 
@@ -105,7 +105,8 @@ def _int_range(name: str, low: int, high: int):
 
 
 def _robot_address(text: str) -> str:
-    """``--robot``: ``sim`` or a robot-server's ``tcp://HOST:PORT[?timeout=S&retries=N]``."""
+    """``--robot``: ``sim`` or a robot-server's
+    ``tcp://HOST:PORT[?timeout=S&retries=N&handshake=S&handshake_retries=N]``."""
     if text == "sim":
         return text
     try:
@@ -338,7 +339,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=_robot_address,
         default=None,
         help="run every rollout on a robot: tcp://HOST:PORT of a planboot robot-server "
-        "(?timeout=SECONDS&retries=N), or sim (the simulator behind the same interface); "
+        "(?timeout=SECONDS&retries=N&handshake=SECONDS&handshake_retries=N: a reply's and the first "
+        "connection's timeouts and retries), or sim (the simulator behind the same interface); "
         "DMP arms only; one worker unless --workers says otherwise",
     )
     rn.add_argument(
@@ -726,6 +728,8 @@ def cmd_run(args) -> int:
         seeds=args.seeds,
         iterations=args.iterations,
         rollouts=args.rollouts,
+    if args.robot is not None:  # the handshake, before anything is planned or written: a wrong address in seconds
+        check_reachable(args.robot)
         out=args.out,
         workers=workers,
         executor=args.executor,

@@ -338,13 +338,14 @@ def test_lost_replies_are_retried_and_the_episode_is_whole(task, caplog):
 
 
 def test_an_unreachable_robot_is_one_line():
-    remote = RemoteRobot("tcp://127.0.0.1:9?timeout=0.2&retries=1")
+    remote = RemoteRobot("tcp://127.0.0.1:9?timeout=0.2&retries=1&handshake=0.2&handshake_retries=1")
     try:
         with pytest.raises(RobotError) as e:
             remote.info()
         assert str(e.value) == (
-            "robot tcp://127.0.0.1:9: no reply to 'info' after 2 attempts of 0.2 s each; "
-            "expected a planboot robot-server there (is it running?)"
+            "robot tcp://127.0.0.1:9: no answer to the connection handshake after 2 attempts of 0.2 s each; "
+            "check that planboot robot-server is running on that host and port (its --host and --port) and "
+            "that this machine reaches it (the address, a firewall)"
         )
     finally:
         remote.close()

@@ -14,6 +14,11 @@ lists each array's name and shape). Requests:
 A reply is ``{"ok": true, ...}`` or ``{"ok": false, "error": "one line"}`` (a refused command: bad
 shapes, non-finite values, a safety violation checked again on the robot's side).
 
+**Two timeouts.** A client's first request waits for the connection's handshake (ZeroMQ's own,
+which a server completes even while its robot runs an episode): ``handshake`` s (default 5), on a
+new socket each of ``handshake_retries + 1`` attempts (default 2), then one line naming the address
+and what to check (:meth:`RemoteRobot.connect`). Every request then waits for its reply as follows.
+
 **Reliability** (the ZeroMQ guide's "lazy pirate" client): a request unanswered within the
 client's timeout is sent again on a new socket (a REQ socket cannot send twice), up to ``retries``
 times, then :class:`~planboot.robot.interface.RobotError`. The server keeps its last replies by
@@ -48,13 +53,26 @@ from planboot.robot.interface import (
 log = logging.getLogger("planboot")
 DEFAULT_TIMEOUT = 60.0  # s a reply may take: an episode's reset and execution, and the network
 DEFAULT_RETRIES = 5
+HANDSHAKE_TIMEOUT = 5.0  # s the first connection may take: a server that is there answers at once
+HANDSHAKE_RETRIES = 1
 REPLY_CACHE = 16  # replies the server keeps for retried requests
 
 
 def parse_address(text: str) -> tuple[str, float, int]:
-    """``tcp://HOST:PORT[?timeout=S&retries=N]`` as (the ZeroMQ endpoint, timeout s, retries);
-    :class:`ConfigError` naming ``--robot`` otherwise."""
-    accepted = "tcp://HOST:PORT (a planboot robot-server), optionally ?timeout=SECONDS&retries=N"
+    """``tcp://HOST:PORT[?timeout=S&retries=N&handshake=S&handshake_retries=N]`` as (the ZeroMQ
+    endpoint, timeout s, retries); :class:`ConfigError` naming ``--robot`` otherwise."""
+    o = address_options(text)
+    return o["endpoint"], o["timeout"], o["retries"]
+
+
+def address_options(text: str) -> dict:
+    """Every part of a robot address: ``endpoint``, ``timeout`` and ``retries`` (a request's reply),
+    ``handshake`` and ``handshake_retries`` (the first connection's: :meth:`RemoteRobot.connect`);
+    :class:`ConfigError` naming ``--robot`` for a bad one."""
+    accepted = (
+        "tcp://HOST:PORT (a planboot robot-server), optionally "
+        "?timeout=SECONDS&retries=N&handshake=SECONDS&handshake_retries=N"
+    )
     try:
         u = urlsplit(text)
         port = u.port
@@ -63,19 +81,30 @@ def parse_address(text: str) -> tuple[str, float, int]:
     if u.scheme != "tcp" or not u.hostname or port is None or u.path not in ("", "/"):
         raise ConfigError("--robot", text, accepted)
     q = parse_qs(u.query, keep_blank_values=True)
-    unknown = set(q) - {"timeout", "retries"}
+    defaults = {
+        "timeout": DEFAULT_TIMEOUT,
+        "retries": DEFAULT_RETRIES,
+        "handshake": HANDSHAKE_TIMEOUT,
+        "handshake_retries": HANDSHAKE_RETRIES,
+    }
+    unknown = set(q) - set(defaults)
     if unknown:
         raise ConfigError("--robot", text, f"{accepted} (unknown option {sorted(unknown)[0]!r})")
     try:
-        timeout = float(q["timeout"][-1]) if "timeout" in q else DEFAULT_TIMEOUT
-        retries = int(q["retries"][-1]) if "retries" in q else DEFAULT_RETRIES
+        o = {k: type(v)(q[k][-1]) if k in q else v for k, v in defaults.items()}
     except ValueError:
         raise ConfigError(
-            "--robot", text, f"{accepted} (timeout a number of seconds, retries a whole number)"
+            "--robot", text, f"{accepted} (timeout and handshake a number of seconds, retries a whole number)"
         ) from None
-    if not (0 < timeout <= 3600) or not 0 <= retries <= 100:
-        raise ConfigError("--robot", text, f"{accepted} with 0 < timeout <= 3600 and 0 <= retries <= 100")
-    return f"tcp://{u.hostname}:{port}", timeout, retries
+    if not all(0 < o[k] <= 3600 for k in ("timeout", "handshake")) or not all(
+        0 <= o[k] <= 100 for k in ("retries", "handshake_retries")
+    ):
+        raise ConfigError(
+            "--robot",
+            text,
+            f"{accepted} with 0 < timeout, handshake <= 3600 and 0 <= retries, handshake_retries <= 100",
+        )
+    return {"endpoint": f"tcp://{u.hostname}:{port}", **o}
 
 
 def endpoint_of(text: str) -> str:
@@ -125,18 +154,65 @@ def _unpack(frames: list[bytes]) -> tuple[dict, dict[str, np.ndarray]]:
 
 class RemoteRobot:
     """A :class:`~planboot.robot.interface.RobotInterface` served by ``planboot robot-server`` at
-    ``address`` (``tcp://HOST:PORT[?timeout=S&retries=N]``)."""
+    ``address`` (``tcp://HOST:PORT[?timeout=S&retries=N&handshake=S&handshake_retries=N]``).
+
+    Two timeouts: the first request waits for the connection's handshake (:meth:`connect`:
+    ``handshake`` s, ``handshake_retries`` more times), then every request for its reply
+    (``timeout`` s, ``retries`` more times)."""
 
     def __init__(self, address: str):
         import zmq
 
         self.address = address
         self.endpoint, self.timeout, self.retries = parse_address(address)
+        o = address_options(address)
+        self.handshake, self.handshake_retries = o["handshake"], o["handshake_retries"]
         self._zmq = zmq
         self._ctx = zmq.Context()
         self._sock = None
         self._info: RobotInfo | None = None
         self.reconnects = 0
+        self.handshake_attempts = 0
+        self._connected = False
+
+    def connect(self) -> None:
+        """The handshake: wait until a ZeroMQ peer at the endpoint has completed the connection's
+        handshake (ZMTP; a server's I/O thread answers it even while its robot runs an episode),
+        at most ``handshake`` s, on a new socket each of ``handshake_retries + 1`` attempts; then
+        :class:`RobotError` in one line naming the address and what to check. Nothing listening
+        there, a host that does not answer, or something that is not ZeroMQ: the same line, in
+        seconds instead of the ``timeout`` × ``retries`` of a request. Once connected, a no-op."""
+        if self._connected:
+            return
+        zmq = self._zmq
+        for attempt in range(self.handshake_retries + 1):
+            self.handshake_attempts += 1
+            sock = self._ctx.socket(zmq.REQ)
+            sock.setsockopt(zmq.LINGER, 0)
+            monitor = sock.get_monitor_socket(zmq.EVENT_HANDSHAKE_SUCCEEDED)
+            try:
+                sock.connect(self.endpoint)
+                answered = bool(monitor.poll(int(self.handshake * 1000)))
+            finally:
+                sock.disable_monitor()
+                monitor.close(linger=0)
+            if answered:
+                self._drop_socket()
+                self._sock, self._connected = sock, True
+                return
+            sock.close(linger=0)
+            log.info(
+                "planboot: robot %s: no handshake in %.3g s (attempt %d of %d)",
+                self.endpoint,
+                self.handshake,
+                attempt + 1,
+                self.handshake_retries + 1,
+            )
+        raise RobotError(
+            f"robot {self.endpoint}: no answer to the connection handshake after {self.handshake_retries + 1} "
+            f"attempts of {self.handshake:.3g} s each; check that planboot robot-server is running on that "
+            "host and port (its --host and --port) and that this machine reaches it (the address, a firewall)"
+        )
 
     def _socket(self):
         if self._sock is None:
@@ -154,6 +230,7 @@ class RemoteRobot:
     def _request(self, header: dict, arrays: dict, timeout: float | None = None) -> tuple[dict, dict]:
         what = header["op"]
         timeout = self.timeout if timeout is None else timeout
+        self.connect()
         for attempt in range(self.retries + 1):
             sock = self._socket()
             sock.send_multipart(_pack({**header, "attempt": attempt}, arrays))
@@ -378,6 +455,18 @@ class RobotServer:
         if self._ctx is not None:
             self._ctx.term()
             self._ctx = None
+
+
+def check_reachable(address: str) -> None:
+    """The handshake alone (:meth:`RemoteRobot.connect`; ``sim``: nothing to reach): what ``planboot
+    run --robot`` checks before anything is planned or written."""
+    if address == "sim":
+        return
+    robot = RemoteRobot(address)
+    try:
+        robot.connect()
+    finally:
+        robot.close()
 
 
 def connect(address: str, task) -> RobotInterface:
