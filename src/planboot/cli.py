@@ -405,7 +405,15 @@ def build_parser() -> argparse.ArgumentParser:
     rs.add_argument(
         "--real-time",
         action="store_true",
-        help="pace every episode to the wall clock (its reset, then the horizon), as a robot runs it",
+        help="pace the control loop to the wall clock: every control step takes at least 1/control_hz, "
+        "as on a robot (the numbers do not change)",
+    )
+    rs.add_argument(
+        "--latency-steps",
+        type=_int_range("--latency-steps", 0, 1000),
+        default=0,
+        help="actuation latency: a command reaches the motors this many control steps late (default 0; "
+        "fewer than the task's steps per episode)",
     )
     rs.add_argument(
         "--seed",
@@ -720,6 +728,8 @@ def cmd_run(args) -> int:
 
     _check_gui(args)
     _check_address(args)
+    if args.robot is not None:  # the handshake, before anything is planned or written: a wrong address in seconds
+        check_reachable(args.robot)
     # one robot runs one episode at a time: one worker unless asked (a robot-server serves several in turn)
     workers = args.workers if args.workers is not None else (1 if args.robot else (os.cpu_count() or 1))
     run = api.run_experiment(
@@ -728,8 +738,6 @@ def cmd_run(args) -> int:
         seeds=args.seeds,
         iterations=args.iterations,
         rollouts=args.rollouts,
-    if args.robot is not None:  # the handshake, before anything is planned or written: a wrong address in seconds
-        check_reachable(args.robot)
         out=args.out,
         workers=workers,
         executor=args.executor,
@@ -757,7 +765,13 @@ def cmd_robot_server(args) -> int:
         args.drop,
         args.seed,
         args.real_time,
+        args.latency_steps,
     )
+    if args.latency_steps >= task.n_steps:
+        raise PlanbootError(
+            f"--latency-steps: got {args.latency_steps}; expected fewer than the task's {task.n_steps} control "
+            "steps per episode (else no command reaches the motors)"
+        )
     t0 = time.monotonic()
     last = [t0]
 
@@ -777,7 +791,8 @@ def cmd_robot_server(args) -> int:
                 (args.object_noise, f"q_O noise {args.object_noise:g}"),
                 (args.object_window > 1, f"q_O moving average of {args.object_window}"),
                 (args.drop, f"drop {args.drop:g}"),
-                (args.real_time, "real time"),
+                (args.real_time, "real time (each control step at least 1/control_hz)"),
+                (args.latency_steps, f"actuation latency {args.latency_steps} steps"),
             )
             if on
         ]

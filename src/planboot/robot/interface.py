@@ -28,6 +28,7 @@ import hashlib
 import json
 import logging
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -169,8 +170,8 @@ class SimRobot:
     limits): the same numbers as a simulated rollout. The measurements are the env's recording of
     the episode."""
 
-    def __init__(self, task, engine: str | None = None):
-        self.env = suites.make_env(task, engine=engine, cls=RecordingEnv)
+    def __init__(self, task, engine: str | None = None, cls: type[RecordingEnv] = RecordingEnv):
+        self.env = suites.make_env(task, engine=engine, cls=cls)
         self.task = self.env.task
         self._info = robot_info(self.task)
 
@@ -216,8 +217,13 @@ class HardwareEffects:
     as the paper's AR-tag and OptiTrack estimates were; ``drop``: the probability that a reply is lost
     (a flaky link; the client retries). ``seed`` keys the noise and the drops: they are drawn from
     (seed, the command's digest), so a retried or resumed episode measures the same numbers.
-    ``real_time``: an episode takes at least its reset time plus its duration on the wall clock, as
-    on a robot (to rehearse a lab's schedule; the numbers do not change)."""
+    ``real_time``: every control step takes at least 1/control_hz of wall time, as a robot's control
+    loop runs (to rehearse a lab's schedule; the numbers do not change). ``latency_steps``: the
+    actuation latency, in control steps: the velocity commanded at step i reaches the motors at step
+    i + latency_steps, and they hold still (0) before the first arrives; the last latency_steps
+    commands of an episode are never applied. A tracked trajectory's controller then corrects
+    errors it measured latency_steps steps ago, as on a robot with a slow driver (the numbers do
+    change: :class:`ActuatedEnv`)."""
 
     latency: float = 0.0
     reset_seconds: float = 0.0
@@ -226,7 +232,8 @@ class HardwareEffects:
     object_window: int = 1
     drop: float = 0.0
     seed: int = 0
-    real_time: bool = False  # pace each episode to the wall clock: its reset, then N control steps of 1/control_hz
+    real_time: bool = False  # pace the control loop to the wall clock: each step at least 1/control_hz
+    latency_steps: int = 0  # control steps between a command and the motors applying it
 
     def rng(self, command: Command, purpose: int) -> np.random.Generator:
         """The generator of ``purpose`` (0 noise, 1 drops) for ``command``."""
@@ -255,29 +262,68 @@ def tracked(q_object: np.ndarray, effects: HardwareEffects, rng: np.random.Gener
     return q
 
 
-class StandInRobot:
-    """A robot to test against: a :class:`SimRobot` with :class:`HardwareEffects`."""
+class ActuatedEnv(RecordingEnv):
+    """A :class:`~planboot.sim.env.RecordingEnv` with a robot's control loop effects
+    (:class:`HardwareEffects`' ``latency_steps`` and ``real_time``): the action given to step i is
+    applied at step i + ``latency_steps`` (before that, 0: the motors hold; the recording's ``sent``
+    is what was applied), and with ``step_seconds`` > 0 every step lasts at least that long on
+    ``clock``, waiting with ``sleep`` for the rest. The defaults (0, 0) are the env it extends."""
 
-    def __init__(self, task, engine: str | None = None, effects: HardwareEffects = HardwareEffects()):
-        self.sim = SimRobot(task, engine)
+    latency_steps = 0
+    step_seconds = 0.0
+    clock = staticmethod(time.perf_counter)
+    sleep = staticmethod(time.sleep)
+
+    def reset(self, *, seed=None, options=None):
+        self._pending = deque()  # commands on their way to the motors
+        return super().reset(seed=seed, options=options)
+
+    def step(self, action):
+        began = self.clock() if self.step_seconds else 0.0
+        if self.latency_steps:
+            self._pending.append(np.array(action, dtype=float))
+            action = self._pending.popleft() if len(self._pending) > self.latency_steps else np.zeros(self.n_joints)
+        out = super().step(action)
+        if self.step_seconds:
+            rest = began + self.step_seconds - self.clock()
+            if rest > 0:
+                self.sleep(rest)
+        return out
+
+
+class StandInRobot:
+    """A robot to test against: a :class:`SimRobot` with :class:`HardwareEffects`. ``clock`` and
+    ``sleep`` are the wall clock's (tests give their own)."""
+
+    def __init__(
+        self,
+        task,
+        engine: str | None = None,
+        effects: HardwareEffects = HardwareEffects(),
+        clock=time.perf_counter,
+        sleep=time.sleep,
+    ):
+        self.sim = SimRobot(task, engine, cls=ActuatedEnv)
         self.effects = effects
         self.task = self.sim.task
+        self.clock, self.sleep = clock, sleep
+        env = self.sim.env
+        env.latency_steps = int(effects.latency_steps)
+        env.step_seconds = 1.0 / self.sim.info().control_hz if effects.real_time else 0.0
+        env.clock, env.sleep = clock, sleep
 
     def info(self) -> RobotInfo:
         return self.sim.info()
 
     def execute(self, command: Command) -> Episode:
         e = self.effects
-        t0 = time.perf_counter()
+        t0 = self.clock()
         if e.reset_seconds:
-            time.sleep(e.reset_seconds)
-        ep = self.sim.execute(command)
+            self.sleep(e.reset_seconds)
+        ep = self.sim.execute(command)  # (its env applies the latency and paces the steps)
         if e.object_delay or e.object_noise or e.object_window > 1:
             ep.q_object = tracked(ep.q_object, e, e.rng(command, 0))
-        if e.real_time:
-            due = t0 + e.reset_seconds + len(command.velocities) / self.sim.info().control_hz
-            time.sleep(max(0.0, due - time.perf_counter()))
-        ep.seconds = time.perf_counter() - t0
+        ep.seconds = self.clock() - t0
         return ep
 
     def close(self) -> None:
