@@ -100,6 +100,7 @@ def evaluate_run(run_dir: str | Path, contexts: list[dict], *, source: str, over
     ``overrides`` (``--set variation.KEY=...``) only widen or narrow the ranges the contexts are
     flagged against."""
     run_dir = Path(run_dir)
+    prov = provenance()  # the code that evaluates, as it is when the evaluation starts
     task = run_dir_task(run_dir, overrides)
     exp = json.loads((run_dir / "config.json").read_text())["experiment"]
     key = contexts_key(contexts)
@@ -128,7 +129,7 @@ def evaluate_run(run_dir: str | Path, contexts: list[dict], *, source: str, over
         "in_range": [variation.in_range(task.variation, c) for c in contexts],
         "episodes": episodes,
         "summary": summarise(episodes),
-        "provenance": provenance(),
+        "provenance": prov,
     }
     atomic_write_json(run_dir / "evaluation.json", out)
     return out
