@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -215,7 +216,9 @@ def summarise(episodes: dict[str, dict[str, list[dict]]]) -> dict[str, dict]:
             continue
         x, y = ref, per_seed_success[init]
         vs = {"a": REFERENCE, "b": init, "mean_a": float(np.mean(x)), "mean_b": float(np.mean(y))}
-        vs.update(significance_tests(x, y))
+        with warnings.catch_warnings():  # seeds that all score alike: scipy's precision note, not a result
+            warnings.simplefilter("ignore", RuntimeWarning)
+            vs.update(significance_tests(x, y))
         poi = probability_of_improvement(x, y)
         vs["p_improvement"] = None if poi is None else poi[0]
         vs["p_improvement_ci"] = None if poi is None or poi[1] is None else [poi[1], poi[2]]
