@@ -404,7 +404,8 @@ class StandardEnv(gym.Env):
         if self.env.n_context and "context" not in options:
             options["context"] = variation.draw(self.env.variation, self.np_random)
         obs, info = self.env.reset(seed=seed, options=options)
-        info["context"] = self.env.context
+        if self.env.n_context:
+            info["context"] = {k: list(v) if isinstance(v, list) else v for k, v in self.env.context.items()}
         info["success"] = info["is_success"] = task_success(self.env.engine, self.env.scene, float(info["q_object"]))
         return self._observation(obs), info
 
