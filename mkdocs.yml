@@ -24,6 +24,7 @@ nav:
       - "FrankaKitchen, 5 seeds": reproduction_kitchen/summary.md
       - "FrankaKitchen: how it was made": reproduction_kitchen/COMMAND.md
       - "The λ0 sweep (microwave)": sweeps/lambda0/sweep.md
+  - Scenes that vary: varied.md
   - Engines and suites: engines.md
   - Against standard RL and noise: baselines.md
   - Running on your robot:

@@ -29,6 +29,7 @@ PAGES = [
     "reproduce/index.html",
     "engines/index.html",
     "baselines/index.html",
+    "varied/index.html",
     "reference/task-file/index.html",
     "reference/cli/index.html",
     "reference/api/index.html",

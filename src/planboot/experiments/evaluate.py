@@ -110,7 +110,11 @@ def evaluate_run(run_dir: str | Path, contexts: list[dict], *, source: str, over
     for init, seed in arms:
         path = root / f"{init}_seed{seed}.json"
         if path.is_file():
-            rows = json.loads(path.read_text())["episodes"]
+            # stored episodes, flagged against this evaluation's ranges (--set variation.* may differ)
+            rows = [
+                {**e, "in_range": variation.in_range(task.variation, e["context"])}
+                for e in json.loads(path.read_text())["episodes"]
+            ]
         else:
             log(f"evaluating {init} seed {seed} on {len(contexts)} scenes ...")
             try:
