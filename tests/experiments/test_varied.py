@@ -259,11 +259,17 @@ def test_a_varied_run_resumes_bit_for_bit_with_other_workers(run, tmp_path):
     for ckpt in (part / "checkpoints").rglob("*.npz"):
         if ckpt.name != "iter_0000.npz":
             ckpt.unlink()
+    for ups in (part / "updates").glob("*.jsonl"):  # the update records of iteration 0 only
+        ups.write_text(
+            "".join(line for line in ups.read_text().splitlines(keepends=True) if json.loads(line)["iteration"] == 0)
+        )
+    assert not list(part.rglob("iter_0001.npz"))
     exp = make_experiment(TASK, ["planner", "planner-fixed"], seeds=1, iterations=1, rollouts=3)
     run_experiment(exp, part, workers=2, log=QUIET)
     # the same rows (the order of the lines is the order the arms finished in: 2 workers, either)
     assert sorted(store.results.read_text().splitlines()) == sorted(RunStore(run).results.read_text().splitlines())
     assert len(store.rows()) == 4
+    assert len(list(part.rglob("iter_0001.npz"))) == 2  # iteration 1 recomputed, not restored
     for init in ("planner", "planner-fixed"):
         assert store.updates(init, 0) == RunStore(run).updates(init, 0)
         assert [u["iteration"] for u in store.updates(init, 0)] == [0]
