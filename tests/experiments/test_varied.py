@@ -287,3 +287,25 @@ def test_the_replan_arm_is_one_row_and_reports_its_planning_time(tmp_path):
     assert s["planning_seconds_per_episode"] > 0
     assert s["success"] == 1.0
     assert ev["episodes"]["replan"]["0"][0]["planning_seconds"] == s["planning_seconds_per_episode"]
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="experiments/evaluate.py reuses evaluation/<key>/<init>_seed<seed>.json whatever iteration's "
+    "policy it holds: an evaluation of a partial run is still returned after the run resumed and finished",
+)
+def test_an_evaluation_after_the_run_resumed_evaluates_the_final_policy(run, tmp_path):
+    part = tmp_path / "part"
+    shutil.copytree(run, part, ignore=shutil.ignore_patterns("evaluation*"))
+    store = RunStore(part)
+    lines = store.results.read_text().splitlines(keepends=True)
+    store.results.write_text("".join([lines[0]] + [line for line in lines[1:] if line.split(",")[3] == "0"]))
+    for ckpt in (part / "checkpoints").rglob("iter_0001.npz"):
+        ckpt.unlink()
+    contexts = variation.evaluation_contexts(TASK.variation, 1, 3)
+    early = evaluate_run(part, contexts, source="test", log=QUIET)
+    assert early["episodes"]["planner"]["0"][0]["iteration"] == 0  # the partial run's policy
+    exp = make_experiment(TASK, ["planner", "planner-fixed"], seeds=1, iterations=1, rollouts=3)
+    run_experiment(exp, part, workers=1, log=QUIET)
+    late = evaluate_run(part, contexts, source="test", log=QUIET)
+    assert late["episodes"]["planner"]["0"][0]["iteration"] == 1  # fails: the stored iteration-0 episodes
