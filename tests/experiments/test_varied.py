@@ -289,11 +289,6 @@ def test_the_replan_arm_is_one_row_and_reports_its_planning_time(tmp_path):
     assert ev["episodes"]["replan"]["0"][0]["planning_seconds"] == s["planning_seconds_per_episode"]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="experiments/evaluate.py reuses evaluation/<key>/<init>_seed<seed>.json whatever iteration's "
-    "policy it holds: an evaluation of a partial run is still returned after the run resumed and finished",
-)
 def test_an_evaluation_after_the_run_resumed_evaluates_the_final_policy(run, tmp_path):
     part = tmp_path / "part"
     shutil.copytree(run, part, ignore=shutil.ignore_patterns("evaluation*"))

@@ -12,7 +12,8 @@ restored exactly as ``planboot render`` does) in a list of evaluation contexts:
 
 Each (init, seed) is one file ``evaluation/<key>/<init>_seed<seed>.json`` (written atomically as it
 finishes, ``<key>`` a digest of the contexts), so an interrupted evaluation resumes where it
-stopped and evaluates nothing twice; ``evaluation.json`` (also atomic) holds the contexts, every
+stopped and evaluates nothing twice (a file of an earlier iteration's policy, evaluated before the
+run resumed, is evaluated again); ``evaluation.json`` (also atomic) holds the contexts, every
 episode and the summary of the last evaluation, and :func:`format_evaluation` prints it.
 
 The summary, per arm: the success rate (the fraction of the seeds' episodes that succeeded, and the
@@ -36,6 +37,7 @@ from planboot.experiments.learners import make_learner
 from planboot.experiments.rollouts import idle_return, normalized_return
 from planboot.experiments.run_config import provenance
 from planboot.experiments.stats import probability_of_improvement, significance_tests, verdict
+from planboot.experiments.store import RunStore
 from planboot.io import atomic_write_json
 from planboot.planning.demo import DemoSet
 from planboot.tasks import variation
@@ -109,14 +111,15 @@ def evaluate_run(run_dir: str | Path, contexts: list[dict], *, source: str, over
     arm_seeds = exp.get("arm_seeds") or {}
     arms = [(init, int(s)) for init in exp["inits"] for s in arm_seeds.get(init, exp["seeds"])]
     episodes: dict[str, dict[str, list[dict]]] = {}
+    store = RunStore(run_dir)
     for init, seed in arms:
         path = root / f"{init}_seed{seed}.json"
-        if path.is_file():
+        done = store.completed(task.name, init, seed)
+        last = done[-1]["iteration"] if done else None
+        stored = json.loads(path.read_text())["episodes"] if path.is_file() else None
+        if stored and stored[0].get("iteration") == last:  # the arm's final policy, evaluated before
             # stored episodes, flagged against this evaluation's ranges (--set variation.* may differ)
-            rows = [
-                {**e, "in_range": variation.in_range(task.variation, e["context"])}
-                for e in json.loads(path.read_text())["episodes"]
-            ]
+            rows = [{**e, "in_range": variation.in_range(task.variation, e["context"])} for e in stored]
         else:
             log(f"evaluating {init} seed {seed} on {len(contexts)} scenes ...")
             try:
