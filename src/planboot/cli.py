@@ -561,15 +561,16 @@ def build_parser() -> argparse.ArgumentParser:
     _stored_episode_args(ex, "export")
     ex.add_argument(
         "--format",
-        choices=("bag", "mcap", "csv", "json"),
+        choices=("bag", "mcap", "csv", "json", "onnx"),
         required=True,
-        help="bag: ROS 1 .bag; mcap: a ROS 2 bag (a directory) in MCAP storage; csv; json",
+        help="bag: ROS 1 .bag; mcap: a ROS 2 bag (a directory) in MCAP storage; csv; json; onnx: an MLP or "
+        "SB3 arm's policy itself (OUT.onnx, its document beside it as OUT.onnx.json; docs/robot.md)",
     )
     ex.add_argument(
         "--out",
         type=_path("--out"),
         required=True,
-        help="the file (.bag, .csv, .json), or for mcap the bag's directory (must not exist); a DMP "
+        help="the file (.bag, .csv, .json, .onnx), or for mcap the bag's directory (must not exist); a DMP "
         "policy's parameters go beside it as OUT.dmp.json",
     )
     ex.add_argument(

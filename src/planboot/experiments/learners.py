@@ -49,7 +49,8 @@ from planboot.registry import (  # noqa: F401 (labels: re-exported)
 )
 from planboot.search.pi2cma import PI2CMA, Block, PI2CMAConfig
 from planboot.sim.env import PlanbootEnv
-from planboot.sim.episode import EpisodicEnv, FaultPenalty, run_policy
+from planboot.robot.feedback import MLPFeedback, run_feedback
+from planboot.sim.episode import EpisodicEnv, FaultPenalty
 from planboot.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
@@ -346,10 +347,13 @@ class MLPLearner:
         """The Gaussian MLP being improved (``policies.mlp.GaussianMLP``)."""
         return self.policy
 
+    def feedback_policy(self):
+        """The policy as it is now, for an env to run (``robot.feedback``: on a robot, exported)."""
+        return MLPFeedback(self.policy)
+
     def evaluate(self, on_step=None) -> Rollouts:
         """One episode of the policy's mean action; ``on_step(step)`` after each step."""
-        actor = self.policy.rollout_actor()
-        tr = run_policy(self.env, lambda obs, i: actor.mean_action(obs), on_step=on_step)
+        tr = run_feedback(self.env, self.feedback_policy(), on_step=on_step)
         return Rollouts(
             -tr.rewards[None, :],
             np.array([tr.rewards.sum()]),
@@ -366,8 +370,8 @@ class MLPLearner:
             # The actor is the policy's forward pass for one observation without the module's
             # per-call overhead (the same numbers); asked for per episode, it is the cached one
             # while the parameters are unchanged and a fresh one after they changed.
-            sample = self.policy.rollout_actor().sample
-            tr = run_policy(self.env, lambda obs, i, sample=sample: sample(obs, rng))
+            # (a robot runs the exported policy on the noise drawn from rng: robot.feedback.run_feedback)
+            tr = run_feedback(self.env, self.feedback_policy(), rng)
             m = tr.n_valid
             if m == len(tr.rewards):
                 paths.append({"observations": tr.obs, "actions": tr.actions, "rewards": tr.rewards})

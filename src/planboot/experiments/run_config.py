@@ -17,6 +17,7 @@ import subprocess
 import sys
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
+from importlib.util import find_spec
 from pathlib import Path
 
 import gymnasium
@@ -119,7 +120,7 @@ def make_experiment(
     ``overrides``: the ``--set`` texts ``task`` was loaded with (``load_task``), recorded in
     config.json and in the default run directory's name. ``robot``: run every rollout through a robot
     (``tcp://HOST:PORT`` of a ``planboot robot-server``, or ``sim`` for the simulator behind the same
-    interface; ``planboot.robot``): DMP arms only."""
+    interface; ``planboot.robot``): a feedback policy runs there as its exported ONNX graph."""
     inits = ["planner", "random"] if inits is None else list(inits)
     demo_file = None
     for k, i in enumerate(inits):
@@ -170,26 +171,22 @@ def make_experiment(
 
 
 def check_robot_arms(task: TaskSpec, inits, robot: str) -> None:
-    """``--robot`` runs episodes the robot executes whole: a DMP (a trajectory it tracks) can, a
-    feedback policy that reads the state every step (an MLP, an SB3 arm) cannot. The address is
-    checked too (``robot.network.parse_address``)."""
+    """``--robot`` runs a DMP's episodes as trajectories the robot tracks, and a feedback policy's
+    (an MLP, an SB3 arm's actor) as the exported policy the robot runs in its own control loop
+    (``robot.feedback``), which needs the robot extra's ONNX packages. The address is checked too
+    (``robot.network.parse_address``)."""
     if robot != "sim":
         parse_address(robot)
-    feedback = [i for i in inits if i in SB3_INITS]
+    feedback = [i for i in inits if i in SB3_INITS] + ([] if task.policy == "dmp" else [f"policy {task.policy}"])
     if feedback:
-        raise ConfigError(
-            "--init",
-            ",".join(inits),
-            f"DMP arms only with --robot (planner, random, demo:FILE; "
-            f"{feedback[0]} is a feedback policy the robot interface does not stream)",
-        )
-    if task.policy != "dmp":
-        raise ConfigError(
-            "policy",
-            task.policy,
-            "'dmp' with --robot (the robot executes whole trajectories; a "
-            "feedback policy reads the state at every step)",
-        )
+        for module in ("onnx", "onnxscript", "onnxruntime"):
+            if find_spec(module) is None:
+                raise ConfigError(
+                    "--robot",
+                    robot,
+                    f"{module} installed for {feedback[0]} (a feedback policy runs on the robot as an ONNX "
+                    "graph: pip install 'planboot[robot]'), or DMP arms only",
+                )
 
 
 def versions() -> dict:
@@ -215,6 +212,7 @@ OPTIONAL_DISTRIBUTIONS = {
     "torch": "torch",
     "stable_baselines3": "stable-baselines3",
     "gymnasium_robotics": "gymnasium-robotics",
+    "onnxruntime": "onnxruntime",  # what runs a feedback policy on a robot (--robot: robot.feedback)
 }
 
 

@@ -13,7 +13,9 @@ iteration ``i`` compares arms at equal ``episodes``:
   bootstrap (the planner arm's own demos of the same seed, and the same BC fit: its row 0 is the
   planner arm's clone);
 * each row is one deterministic episode (the policy's mean action) in the paper's units, scored as
-  every arm is (``sim.episode.run_policy``), in a separate env: evaluation never trains.
+  every arm is (``sim.episode.run_policy``, or on a robot ``robot.feedback.run_feedback``), in a
+  separate env: evaluation never trains. With ``--robot`` only these evaluation episodes run on the
+  robot: SB3 trains in its own simulated env (its algorithms step an env themselves).
 
 Every episode of training is exactly ``T`` steps long: a failed simulation step
 (``PlanbootEnv``'s fault) leaves the state frozen with the idle reward to the horizon, the penalty
@@ -46,7 +48,8 @@ from planboot.experiments.learners import MLPLearner
 from planboot.experiments.rollouts import POLICY_INIT, Rollouts, generator
 from planboot.registry import SB3_INITS
 from planboot.sim.env import PlanbootEnv, StandardEnv
-from planboot.sim.episode import FaultPenalty, run_policy
+from planboot.robot.feedback import SB3Feedback, run_feedback
+from planboot.sim.episode import FaultPenalty
 from planboot.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
@@ -376,17 +379,7 @@ class SB3Learner:
     def evaluate(self, on_step=None) -> Rollouts:
         """The row's policy (trained to its budget first), one episode of its mean action."""
         self._train_to(self._row)
-        model, vlim = self.model, self.env.velocity_limits
-        norm = self.venv if self.hp["normalize"] is True else None
-
-        def act(obs, i):
-            o = obs.astype(np.float32)
-            if norm is not None:
-                o = norm.normalize_obs(o)
-            a, _ = model.predict(o, deterministic=True)
-            return np.clip(np.asarray(a, dtype=float), -1.0, 1.0) * vlim
-
-        tr = run_policy(self.env, act, on_step=on_step)
+        tr = run_feedback(self.env, self.feedback_policy(), on_step=on_step)
         return Rollouts(
             -tr.rewards[None, :],
             np.array([tr.rewards.sum()]),
@@ -394,6 +387,10 @@ class SB3Learner:
             [tr.left_rest],
             [tr.success],
         )
+
+    def feedback_policy(self) -> SB3Feedback:
+        """The row's actor as the evaluation runs it (``robot.feedback.SB3Feedback``: on a robot, exported)."""
+        return SB3Feedback(self.model, self.venv if self.hp["normalize"] is True else None, self.env.velocity_limits)
 
     def update(self, seed: int, init: str, iteration: int) -> dict:
         self._row = iteration + 1

@@ -74,14 +74,15 @@ __all__ = [
     "write_export",
 ]
 
-FORMATS = ("bag", "mcap", "csv", "json")
+TRAJECTORY_FORMATS = ("bag", "mcap", "csv", "json")
+FORMATS = (*TRAJECTORY_FORMATS, "onnx")  # onnx: a feedback policy itself (robot.feedback), not a trajectory
 TOPIC = "/planboot/joint_trajectory"
 MSGTYPE = "trajectory_msgs/msg/JointTrajectory"
 ROSBAG2_VERSION = 8  # rosbags writes rosbag2 metadata version 8 (Iron) or 9 (Jazzy): the older one
 DMP_EXPORT_FORMAT = "planboot.dmp-export"
 DMP_EXPORT_VERSION = 1
 MAX_TIME_SCALE = 100.0
-_SUFFIX = {"bag": ".bag", "csv": ".csv", "json": ".json"}
+_SUFFIX = {"bag": ".bag", "csv": ".csv", "json": ".json", "onnx": ".onnx"}
 
 
 @dataclass(frozen=True)
@@ -400,7 +401,7 @@ def read_trajectory(path: str | Path, fmt: str) -> JointTrajectory:
             np.array([p.positions for p in m.points]),
             np.array([p.velocities for p in m.points]),
         )
-    raise ConfigError("format", fmt, f"one of {', '.join(FORMATS)}")
+    raise ConfigError("format", fmt, f"one of {', '.join(TRAJECTORY_FORMATS)}")
 
 
 def _check_out(fmt: str, out: Path) -> None:
@@ -431,6 +432,19 @@ def check_request(fmt: str, out: str | Path, time_scale: float) -> Path:
     ``out`` as a Path."""
     out = Path(out)
     _check_out(fmt, out)
+    if fmt == "onnx":
+        if time_scale != 1.0:
+            raise ConfigError(
+                "--time-scale", time_scale, "1 with --format onnx (a feedback policy acts at the control rate)"
+            )
+        for module in ("onnx", "onnxscript"):
+            try:
+                __import__(module)
+            except ImportError:
+                raise ConfigError(
+                    "--format", fmt, f"{module} installed (pip install 'planboot[robot]'), or a trajectory format"
+                ) from None
+        return out
     if isinstance(time_scale, bool) or not (1.0 <= float(time_scale) <= MAX_TIME_SCALE):
         raise ConfigError(
             "--time-scale",
@@ -445,6 +459,27 @@ def check_request(fmt: str, out: str | Path, time_scale: float) -> Path:
                 "--format", fmt, "rosbags installed (pip install 'planboot[robot]'), or --format csv or json"
             ) from None
     return out
+
+
+def policy_doc_path(out: str | Path) -> Path:
+    """Where an ONNX policy's document goes beside it: ``OUT.json`` (``policy.onnx`` ->
+    ``policy.onnx.json``)."""
+    out = Path(out)
+    return out.with_name(out.name + ".json")
+
+
+def write_policy(exported, out: str | Path) -> list[Path]:
+    """Write an exported feedback policy (``robot.feedback.ExportedPolicy``): the graph to ``out``
+    and its document to :func:`policy_doc_path` (``out``), the pair whole or not at all."""
+    out = Path(out)
+    side = policy_doc_path(out)
+    atomic_write_bytes(out, exported.onnx)
+    try:
+        atomic_write_json(side, exported.doc)
+    except BaseException:
+        out.unlink(missing_ok=True)
+        raise
+    return [out, side]
 
 
 def write_export(

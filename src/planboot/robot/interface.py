@@ -15,6 +15,10 @@ Implementations of :class:`RobotInterface`:
   q_O with a moving average, the time a reset takes): what ``planboot robot-server`` serves;
 * ``planboot.robot.network.RemoteRobot``: a client of ``planboot robot-server`` over ZeroMQ.
 
+A robot runs a feedback policy too (``run_feedback``): it is sent the exported policy
+(``robot.feedback.ExportedPolicy``, an ONNX graph and its document) and, per episode, the
+exploration noise, and runs the policy in its own control loop on what it measures.
+
 :class:`RobotEnv` turns any of them into an :class:`~planboot.sim.episode.EpisodicEnv`, what
 planboot's DMP learner runs its episodes in (``run_trajectory``, ``run_velocities``): each episode
 one request, returned as a :class:`~planboot.sim.episode.Trajectory` with the task's rewards and
@@ -31,13 +35,14 @@ import time
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
+import gymnasium as gym
 import numpy as np
 
 from planboot import suites
 from planboot.errors import PlanbootError
 from planboot.robot.safety import SafetyLimits
 from planboot.sim.env import RecordingEnv, is_success, task_reward
-from planboot.sim.episode import FaultPenalty, Trajectory, idle_reward
+from planboot.sim.episode import FaultPenalty, Trajectory, idle_reward, run_policy
 
 log = logging.getLogger("planboot")
 PROTOCOL = 1  # the version of the episode protocol (interface and network)
@@ -108,6 +113,7 @@ class Episode:
     left_rest: bool | None = None
     success: bool | None = None
     seconds: float = 0.0
+    policy_actions: np.ndarray | None = None  # (N, d) a feedback policy's own actions (before the clip)
 
 
 @runtime_checkable
@@ -119,6 +125,11 @@ class RobotInterface(Protocol):
 
     def execute(self, command: Command) -> Episode:
         """Reset to ``command.start`` (default home), execute the stream, return the measurements."""
+
+    # A robot that runs feedback policies also has
+    # ``run_feedback(policy: ExportedPolicy, noise: ndarray (N, d) | None, start: ndarray (d,) | None) -> Episode``:
+    # reset, then at each control step act on what it measures (robot.feedback.OnnxActor.act), the
+    # episode's ``policy_actions`` the policy's actions (SimRobot.run_feedback).
 
     def close(self) -> None:
         """Release the connection or the simulator."""
@@ -173,6 +184,7 @@ class SimRobot:
         self.env = suites.make_env(task, engine=engine, cls=RecordingEnv)
         self.task = self.env.task
         self._info = robot_info(self.task)
+        self._actor = (None, None)  # (digest, robot.feedback.OnnxActor) of the last feedback policy run
 
     def info(self) -> RobotInfo:
         return self._info
@@ -187,6 +199,11 @@ class SimRobot:
             tr = env.run_velocities(v, start)
         else:
             tr = env.run_trajectory(np.asarray(command.positions, float), v, float(command.gain), start)
+        return self._measured(tr, n, t0)
+
+    def _measured(self, tr: Trajectory, n: int, t0: float) -> Episode:
+        """The :class:`Episode` of the env's last recording (``tr`` its trajectory, ``n`` steps)."""
+        env = self.env
         rec = env.recordings[-1]
         env.recordings.clear()
         m = len(rec.sent)  # steps simulated; after a fault the rest repeat the last sane state, sent 0
@@ -199,6 +216,47 @@ class SimRobot:
         return Episode(
             q, q_o, sent, int(tr.n_valid), tr.fault, tr.left_rest, env.engine.success(), time.perf_counter() - t0
         )
+
+    def run_feedback(self, policy, noise=None, start=None, observe=None) -> Episode:
+        """Run the exported feedback policy ``policy`` (``robot.feedback.ExportedPolicy``) for an
+        episode of the task's steps from ``start`` (default home): at step ``t`` the action is
+        ``mean(obs_t) + std ⊙ noise[t]`` (``noise`` (N, d), None: the mean; ``robot.feedback.OnnxActor``),
+        applied as the env applies every action (clipped to the velocity limits). ``observe(obs, t)``:
+        what the policy is shown of the state (default: the state itself). The episode's
+        ``policy_actions`` are the policy's actions, its ``actions`` what the arm was sent."""
+        from planboot.robot.feedback import OnnxActor  # onnxruntime: the robot extra
+
+        env = self.env
+        n, d = self.task.n_steps, env.n_joints
+        digest = policy.digest
+        if self._actor[0] != digest:
+            doc_task = policy.doc.get("task_digest")
+            if doc_task != self._info.task_digest:
+                raise RobotError(
+                    f"robot: a policy exported for task digest {doc_task!r}; this robot serves "
+                    f"{self._info.task!r} (digest {self._info.task_digest})"
+                )
+            self._actor = (digest, OnnxActor(policy, d + 1, d))
+        actor = self._actor[1]
+        if noise is not None:
+            noise = np.asarray(noise, float)
+            if noise.shape != (n, d) or actor.std is None:
+                raise RobotError(
+                    f"robot: exploration noise of shape {noise.shape} for a policy with"
+                    f"{'out' if actor.std is None else ''} an exploration std; expected ({n}, {d}) and a std"
+                )
+        t0 = time.perf_counter()
+        seen = (lambda obs, i: obs) if observe is None else observe
+        act = actor.act
+        if noise is None:
+            policy_act = lambda obs, i: act(seen(obs, i), None)  # noqa: E731
+        else:
+            policy_act = lambda obs, i: act(seen(obs, i), noise[i])  # noqa: E731
+        opts = None if start is None else {"q_robot": np.asarray(start, float)}
+        tr = run_policy(env, policy_act, opts, n)
+        ep = self._measured(tr, n, t0)
+        ep.policy_actions = tr.actions.copy()
+        return ep
 
     def close(self) -> None:
         self.env.close()
@@ -230,10 +288,24 @@ class HardwareEffects:
 
     def rng(self, command: Command, purpose: int) -> np.random.Generator:
         """The generator of ``purpose`` (0 noise, 1 drops) for ``command``."""
-        return np.random.default_rng([self.seed, purpose, *np.frombuffer(bytes.fromhex(command.digest()[:32]), "<u4")])
+        return self.rng_of(command.digest(), purpose)
+
+    def rng_of(self, digest: str, purpose: int) -> np.random.Generator:
+        """The generator of ``purpose`` for a request of SHA-256 ``digest`` (hex): a command's, or a
+        feedback episode's (:func:`feedback_digest`)."""
+        return np.random.default_rng([self.seed, purpose, *np.frombuffer(bytes.fromhex(digest[:32]), "<u4")])
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
+
+
+def feedback_digest(policy_digest: str, noise: np.ndarray | None, start: np.ndarray | None) -> str:
+    """SHA-256 of a feedback episode's request (the policy's digest, its noise and start): the same
+    episode, the same digest (what a stand-in keys its tracker noise and its drops by)."""
+    h = hashlib.sha256(policy_digest.encode())
+    for a in (noise, start):
+        h.update(b"-" if a is None else np.ascontiguousarray(a, dtype="<f8").tobytes())
+    return h.hexdigest()
 
 
 def tracked(q_object: np.ndarray, effects: HardwareEffects, rng: np.random.Generator) -> np.ndarray:
@@ -280,6 +352,35 @@ class StandInRobot:
         ep.seconds = time.perf_counter() - t0
         return ep
 
+    def run_feedback(self, policy, noise=None, start=None) -> Episode:
+        """:meth:`SimRobot.run_feedback` with the effects: the policy is shown the tracker's q_O
+        (:func:`tracked` of the true q_O up to each step: delayed, noisy and smoothed, as a real
+        sensor reports it), and the episode's ``q_object`` is that tracked series."""
+        e = self.effects
+        t0 = time.perf_counter()
+        if e.reset_seconds:
+            time.sleep(e.reset_seconds)
+        observe = None
+        if e.object_delay or e.object_noise or e.object_window > 1:
+            key = feedback_digest(policy.digest, noise, start)
+            d = len(self.sim.info().joint_names)
+            truth: list[float] = []
+
+            def observe(obs, i):
+                truth.append(float(obs[d]))  # the true q_O after i steps; the tracker's is causal
+                seen = obs.copy()
+                seen[d] = tracked(np.array(truth), e, e.rng_of(key, 0))[-1]
+                return seen
+
+        ep = self.sim.run_feedback(policy, noise, start, observe)
+        if observe is not None:
+            ep.q_object = tracked(ep.q_object, e, e.rng_of(key, 0))
+        if e.real_time:
+            due = t0 + e.reset_seconds + self.sim.task.n_steps / self.sim.info().control_hz
+            time.sleep(max(0.0, due - time.perf_counter()))
+        ep.seconds = time.perf_counter() - t0
+        return ep
+
     def close(self) -> None:
         self.sim.close()
 
@@ -314,8 +415,11 @@ class RobotEnv:
       task's) before it is sent; a violating one is not sent: it scores as a fault from its first
       step (the idle reward throughout), and the violation is logged as a warning.
 
-    A feedback policy that needs the state at every step (the MLP and SB3 arms) cannot run through
-    it: a robot is not stepped (``experiments.runner`` refuses such arms with ``--robot``).
+    * :meth:`run_feedback` runs a feedback policy (the MLP and SB3 arms, through
+      ``robot.feedback.run_feedback``) on the robot: the policy is exported once
+      (``robot.feedback.export_policy``, again whenever it changed) and sent with each episode's
+      exploration noise; the robot runs it in its own control loop. Its stream is not known in
+      advance, so nothing is refused: the robot's controller limits it.
     """
 
     def __init__(self, robot: RobotInterface, task, limits=None):
@@ -340,6 +444,9 @@ class RobotEnv:
         self.penalty = FaultPenalty(self.idle_reward)
         self.limits = SafetyLimits.from_task(task) if limits is None else limits
         self.stats = RobotStats()
+        d = self.n_joints  # what a feedback policy observes: [q_R, q_O] (PlanbootEnv's observation)
+        self.observation_space = gym.spaces.Box(np.full(d + 1, -np.inf), np.full(d + 1, np.inf), dtype=np.float64)
+        self._exported = (None, None)  # (the policy's key, its robot.feedback.ExportedPolicy)
 
     def world_limits(self) -> tuple[np.ndarray, np.ndarray]:
         return np.asarray(self.info.lower, float), np.asarray(self.info.upper, float)
@@ -384,6 +491,11 @@ class RobotEnv:
             )
         t0 = time.perf_counter()
         ep = self.robot.execute(command)
+        return self._trajectory(ep, n, d, t0)
+
+    def _trajectory(self, ep: Episode, n: int, d: int, t0: float, actions: np.ndarray | None = None) -> Trajectory:
+        """The :class:`Trajectory` of the robot's episode ``ep`` of ``n`` steps (``actions``: the
+        policy's, default what the arm was sent), counted in :attr:`stats`."""
         self.stats.wall_seconds += time.perf_counter() - t0
         self.stats.robot_seconds += ep.seconds
         self.stats.episodes += 1
@@ -402,7 +514,41 @@ class RobotEnv:
             )
         q_final = float(ep.q_object[-1])
         success = bool(is_success(q_final, self.task)) if ep.success is None else bool(ep.success)
-        return Trajectory(obs, ep.actions.copy(), rewards, q_after.copy(), ep.left_rest, ep.fault, ep.n_valid, success)
+        actions = ep.actions if actions is None else actions
+        return Trajectory(obs, actions.copy(), rewards, q_after.copy(), ep.left_rest, ep.fault, ep.n_valid, success)
+
+    def run_feedback(self, policy, rng: np.random.Generator | None = None) -> Trajectory:
+        """One episode of the feedback policy ``policy`` (``robot.feedback.FeedbackPolicy``) on the
+        robot from its home: its mean (``rng`` None), or its Gaussian's samples with the noise
+        drawn from ``rng`` as a stepped episode draws it (``robot.feedback.draw_noise``). The
+        trajectory's observations are what the robot measured (what the policy acted on), its
+        actions the policy's (as ``sim.episode.run_policy`` records them), its rewards computed
+        here from the measured q_O and the velocities sent, as for every episode."""
+        from planboot.robot.feedback import draw_noise, export_policy, used_noise
+
+        run = getattr(self.robot, "run_feedback", None)
+        if run is None:
+            raise RobotError(f"robot: {type(self.robot).__name__} does not run feedback policies")
+        key, exported = self._exported
+        if key is None or key != policy.key():
+            exported = export_policy(policy, self.task)
+            self._exported = (policy.key(), exported)
+        n, d = self.max_steps, self.n_joints
+        noise = state = None
+        if rng is not None:
+            if policy.std is None:
+                raise RobotError(f"robot: a {policy.kind} policy has no exploration noise of its own to sample")
+            noise, state = draw_noise(rng, n, d)
+        t0 = time.perf_counter()
+        ep = run(exported, noise, None)
+        if ep.policy_actions is None or np.shape(ep.policy_actions) != (n, d):
+            raise RobotError(
+                f"robot: a feedback episode's policy actions of shape {np.shape(ep.policy_actions)}; expected ({n}, {d})"
+            )
+        tr = self._trajectory(ep, n, d, t0, ep.policy_actions)
+        if state is not None and tr.n_valid < n:
+            used_noise(rng, state, tr.n_valid, d)
+        return tr
 
 
 def _start(start: dict | None) -> np.ndarray | None:

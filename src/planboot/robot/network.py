@@ -3,13 +3,21 @@
 **Transport.** ZeroMQ request-reply over TCP: the client's REQ socket, the server's ROUTER socket
 (so that it can leave a request unanswered, as a lost reply would be). A message is a multipart
 message: a UTF-8 JSON header, then one frame per array (float64, little-endian, C order; the header
-lists each array's name and shape). Requests:
+lists each array's name and shape, and a third element ``"u1"`` for raw bytes). Requests:
 
 ``{"op": "info"}``
     the server's :class:`~planboot.robot.interface.RobotInfo`.
 ``{"op": "execute", "id": ID, "attempt": K, "gain": k, "arrays": [...]}`` + velocities [, positions] [, start]
     one episode (:class:`~planboot.robot.interface.Command`); the reply's arrays are ``q_robot``,
     ``q_object``, ``actions`` and its header ``n_valid``, ``fault``, ``left_rest``, ``success``, ``seconds``.
+
+``{"op": "policy", "digest": D, "doc": {...}, "arrays": [["onnx", [n], "u1"]]}`` + the graph's bytes
+    a feedback policy (``robot.feedback.ExportedPolicy``: its ONNX graph and its JSON document);
+    the server keeps the last ``POLICIES`` by digest (the SHA-256 it checks again).
+``{"op": "run_policy", "id": ID, "attempt": K, "policy": D, "arrays": [...]}`` [+ noise (N, d)] [+ start (d,)]
+    one episode of policy ``D`` in the robot's control loop (``run_feedback``); the reply is an
+    episode's, with ``policy_actions`` too. A server that does not hold ``D`` (a restarted one)
+    answers ``{"ok": true, "need": "policy"}``: the client sends the policy and asks again.
 
 A reply is ``{"ok": true, ...}`` or ``{"ok": false, "error": "one line"}`` (a refused command: bad
 shapes, non-finite values, a safety violation checked again on the robot's side).
@@ -34,7 +42,7 @@ from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 
-from planboot.errors import ConfigError
+from planboot.errors import ConfigError, PlanbootError
 from planboot.robot.interface import (
     Command,
     Episode,
@@ -43,12 +51,14 @@ from planboot.robot.interface import (
     RobotInfo,
     RobotInterface,
     SimRobot,
+    feedback_digest,
 )
 
 log = logging.getLogger("planboot")
 DEFAULT_TIMEOUT = 60.0  # s a reply may take: an episode's reset and execution, and the network
 DEFAULT_RETRIES = 5
 REPLY_CACHE = 16  # replies the server keeps for retried requests
+POLICIES = 4  # feedback policies the server keeps (by digest)
 
 
 def parse_address(text: str) -> tuple[str, float, int]:
@@ -88,9 +98,13 @@ def endpoint_of(text: str) -> str:
 # ------------------------------------------------------------------------------------------------
 
 
-def _pack(header: dict, arrays: dict[str, np.ndarray]) -> list[bytes]:
-    header = {**header, "arrays": [[k, list(np.shape(a))] for k, a in arrays.items()]}
-    return [json.dumps(header).encode()] + [np.ascontiguousarray(a, dtype="<f8").tobytes() for a in arrays.values()]
+def _pack(header: dict, arrays: dict[str, np.ndarray | bytes]) -> list[bytes]:
+    """A message: ``arrays`` of floats go as float64, ``bytes`` as they are (listed with ``"u1"``)."""
+    spec = [[k, [len(a)], "u1"] if isinstance(a, bytes) else [k, list(np.shape(a))] for k, a in arrays.items()]
+    header = {**header, "arrays": spec}
+    return [json.dumps(header).encode()] + [
+        a if isinstance(a, bytes) else np.ascontiguousarray(a, dtype="<f8").tobytes() for a in arrays.values()
+    ]
 
 
 def _unpack(frames: list[bytes]) -> tuple[dict, dict[str, np.ndarray]]:
@@ -109,9 +123,17 @@ def _unpack(frames: list[bytes]) -> tuple[dict, dict[str, np.ndarray]]:
             f"{len(frames) - 1} array frames for a header that lists {len(spec) if isinstance(spec, list) else '?'}"
         )
     arrays = {}
-    for (name, shape), buf in zip(spec, frames[1:]):
+    for entry, buf in zip(spec, frames[1:]):
+        if not isinstance(entry, list) or len(entry) not in (2, 3):
+            raise ValueError(f"array entry {entry!r}")
+        name, shape = entry[:2]
         if not isinstance(shape, list) or not all(isinstance(s, int) and s >= 0 for s in shape):
             raise ValueError(f"array {name!r} has shape {shape!r}")
+        if len(entry) == 3:
+            if entry[2] != "u1" or len(shape) != 1 or len(buf) != shape[0]:
+                raise ValueError(f"bytes {name!r}: {len(buf)} bytes for {entry[1:]!r}")
+            arrays[name] = bytes(buf)
+            continue
         if len(buf) != 8 * int(np.prod(shape, dtype=np.int64)):
             raise ValueError(f"array {name!r}: {len(buf)} bytes for shape {shape}")
         arrays[name] = np.frombuffer(buf, dtype="<f8").reshape(shape).astype(float)
@@ -137,6 +159,7 @@ class RemoteRobot:
         self._sock = None
         self._info: RobotInfo | None = None
         self.reconnects = 0
+        self._policy_sent: str | None = None  # the digest of the feedback policy the server was sent last
 
     def _socket(self):
         if self._sock is None:
@@ -216,6 +239,42 @@ class RemoteRobot:
         except (KeyError, TypeError, ValueError) as e:
             raise RobotError(f"robot {self.endpoint}: an episode reply without {e}") from None
 
+    def run_feedback(self, policy, noise=None, start=None) -> Episode:
+        """One episode of feedback policy ``policy`` (``robot.feedback.ExportedPolicy``) in the
+        server's control loop (``SimRobot.run_feedback``); the policy is sent first if the server
+        does not hold it (the first episode of a policy, or a restarted server)."""
+        arrays = {}
+        if noise is not None:
+            arrays["noise"] = noise
+        if start is not None:
+            arrays["start"] = start
+        header = {"op": "run_policy", "id": uuid.uuid4().hex, "policy": policy.digest}
+        for _ in range(3):
+            if self._policy_sent != policy.digest:
+                self._request({"op": "policy", "digest": policy.digest, "doc": policy.doc}, {"onnx": policy.onnx})
+                self._policy_sent = policy.digest
+            reply, a = self._request(header, arrays)
+            if reply.get("need") != "policy":
+                break
+            self._policy_sent = None  # a server that lost it (restarted): send it again
+        else:
+            raise RobotError(f"robot {self.endpoint}: asked for the policy again after it was sent twice")
+        try:
+            ep = Episode(
+                a["q_robot"],
+                a["q_object"],
+                a["actions"],
+                int(reply["n_valid"]),
+                reply.get("fault"),
+                reply.get("left_rest"),
+                reply.get("success"),
+                float(reply.get("seconds", 0.0)),
+                a["policy_actions"],
+            )
+        except (KeyError, TypeError, ValueError) as e:
+            raise RobotError(f"robot {self.endpoint}: an episode reply without {e}") from None
+        return ep
+
     def close(self) -> None:
         self._drop_socket()
         self._ctx.term()
@@ -249,6 +308,7 @@ class RobotServer:
         self.limits = limits
         self.on_episode = on_episode
         self._replies: OrderedDict[str, list[bytes]] = OrderedDict()
+        self._policies: OrderedDict[str, object] = OrderedDict()  # digest: robot.feedback.ExportedPolicy
         self.episodes = 0
         self.dropped = 0
         self._sock = None
@@ -299,11 +359,19 @@ class RobotServer:
         op = header.get("op")
         if op == "info":
             return _pack({"ok": True, "info": self.robot.info().to_dict()}, {})
-        if op != "execute":
-            return _pack({"ok": False, "error": f"op {op!r}; expected 'info' or 'execute'"}, {})
+        if op == "policy":
+            return self._load_policy(header, arrays)
+        if any(isinstance(a, bytes) for a in arrays.values()):
+            return _pack({"ok": False, "error": f"raw bytes in a request {op!r}; expected float64 arrays"}, {})
+        if op not in ("execute", "run_policy"):
+            return _pack({"ok": False, "error": f"op {op!r}; expected 'info', 'execute', 'policy' or 'run_policy'"}, {})
         rid = str(header.get("id", ""))
         reply = self._replies.get(rid)
-        if reply is None:  # (a retried request the robot already ran is answered from its reply)
+        if reply is None and op == "run_policy":
+            if str(header.get("policy")) not in self._policies:  # not kept: a retry must ask again
+                return _pack({"ok": True, "need": "policy"}, {})
+            reply = self._run_policy(header, arrays)
+        elif reply is None:  # (a retried request the robot already ran is answered from its reply)
             reply = self._execute(header, arrays)
         if rid:  # kept before a loss: the retry of a lost reply gets it without running the episode again
             self._replies[rid] = reply
@@ -316,6 +384,10 @@ class RobotServer:
 
     def _dropped(self, header: dict, arrays: dict) -> bool:
         """Whether this attempt's reply is lost: drawn from (seed, the command, the attempt)."""
+        attempt = 1 + int(header.get("attempt", 0))
+        if header.get("op") == "run_policy":
+            key = feedback_digest(str(header.get("policy")), arrays.get("noise"), arrays.get("start"))
+            return bool(self.effects.rng_of(key, attempt).random() < self.effects.drop)
         c = Command(
             arrays.get("velocities", np.zeros(0)),
             arrays.get("positions"),
@@ -324,6 +396,57 @@ class RobotServer:
         )
         rng = self.effects.rng(c, 1 + int(header.get("attempt", 0)))
         return bool(rng.random() < self.effects.drop)
+
+    def _load_policy(self, header: dict, arrays: dict) -> list[bytes]:
+        from planboot.robot.feedback import ExportedPolicy
+
+        onnx, doc, digest = arrays.get("onnx"), header.get("doc"), header.get("digest")
+        if not isinstance(onnx, bytes) or not isinstance(doc, dict):
+            return _pack({"ok": False, "error": "a policy without its ONNX bytes (onnx, u1) and its document (doc)"}, {})
+        policy = ExportedPolicy(onnx, doc)
+        if policy.digest != digest:
+            return _pack({"ok": False, "error": f"a policy whose digest is {policy.digest[:16]}, not {str(digest)[:16]}"}, {})
+        self._policies[digest] = policy
+        self._policies.move_to_end(digest)
+        while len(self._policies) > POLICIES:
+            self._policies.popitem(last=False)
+        return _pack({"ok": True, "policy": digest}, {})
+
+    def _run_policy(self, header: dict, arrays: dict) -> list[bytes]:
+        info = self.robot.info()
+        n, d = info.n_steps, len(info.joint_names)
+        noise, start = arrays.get("noise"), arrays.get("start")
+        if (noise is not None and noise.shape != (n, d)) or (start is not None and start.shape != (d,)):
+            return _pack(
+                {
+                    "ok": False,
+                    "error": f"feedback arrays {[(k, list(a.shape)) for k, a in arrays.items()]}; "
+                    f"expected noise ({n}, {d}) or none, start ({d},) or none",
+                },
+                {},
+            )
+        run = getattr(self.robot, "run_feedback", None)
+        if run is None:
+            return _pack({"ok": False, "error": "this robot does not run feedback policies"}, {})
+        try:
+            ep = run(self._policies[str(header["policy"])], noise, start)
+        except PlanbootError as e:  # a policy this robot cannot run: one line
+            return _pack({"ok": False, "error": str(e)}, {})
+        return self._episode_reply(ep, {"policy_actions": ep.policy_actions})
+
+    def _episode_reply(self, ep: Episode, extra: dict) -> list[bytes]:
+        self.episodes += 1
+        if self.on_episode is not None:
+            self.on_episode(self.episodes, ep)
+        meta = {
+            "ok": True,
+            "n_valid": ep.n_valid,
+            "fault": ep.fault,
+            "left_rest": ep.left_rest,
+            "success": ep.success,
+            "seconds": ep.seconds,
+        }
+        return _pack(meta, {"q_robot": ep.q_robot, "q_object": ep.q_object, "actions": ep.actions, **extra})
 
     def _execute(self, header: dict, arrays: dict) -> list[bytes]:
         info = self.robot.info()
