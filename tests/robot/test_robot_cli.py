@@ -1,6 +1,7 @@
 """planboot robot-server and planboot run --robot, end to end in separate processes: learning through
 the network gives the rows of learning through the in-process interface, a server killed mid-run
-and restarted costs retries but no numbers, and the run directory says where it ran."""
+and restarted costs retries but no numbers, and the run directory says where it ran; the same for
+a feedback policy (the microwave's MLP, planner -> BC -> DAPG), which the server runs itself."""
 
 from __future__ import annotations
 
@@ -23,31 +24,31 @@ def cli(*args, **kw):
     return subprocess.run([sys.executable, "-m", "planboot.cli", *args], capture_output=True, text=True, **kw)
 
 
-def start_server(*args) -> tuple[subprocess.Popen, str]:
+def start_server(*args, task: str = "drawer") -> tuple[subprocess.Popen, str]:
     """A robot-server on a free port; returns it and its endpoint (from its first line)."""
     proc = subprocess.Popen(
-        [sys.executable, "-m", "planboot.cli", "robot-server", "drawer", "--port", "0", *args],
+        [sys.executable, "-m", "planboot.cli", "robot-server", task, "--port", "0", *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
     line = proc.stdout.readline()
-    assert line.startswith("robot-server: serving drawer (bullet) on tcp://127.0.0.1:"), line + proc.stderr.read()
+    assert line.startswith(f"robot-server: serving {task} (bullet) on tcp://127.0.0.1:"), line + proc.stderr.read()
     return proc, line.split(" on ")[1].split(";")[0]
 
 
-def serve_again(port: str) -> subprocess.Popen:
+def serve_again(port: str, task: str = "drawer") -> subprocess.Popen:
     """A robot-server on the port of one just killed, once it serves there (its first line; a server
     that found the port not yet free exits, and is started again)."""
     errors = []
     for _ in range(20):
         proc = subprocess.Popen(
-            [sys.executable, "-m", "planboot.cli", "robot-server", "drawer", "--port", port],
+            [sys.executable, "-m", "planboot.cli", "robot-server", task, "--port", port],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
         )
-        if proc.stdout.readline().startswith("robot-server: serving drawer"):
+        if proc.stdout.readline().startswith(f"robot-server: serving {task}"):
             return proc
         errors.append(proc.communicate(timeout=20)[1])
     raise AssertionError("no robot-server could serve on port " + port + ":\n" + "".join(errors))
@@ -145,8 +146,6 @@ def test_a_server_killed_mid_run_costs_retries_not_numbers(tmp_path, in_process)
 def test_bad_robot_options_are_one_line(tmp_path):
     r = cli("run", "drawer", "--robot", "tcp://127.0.0.1", "--out", str(tmp_path / "x"))
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--robot: got 'tcp://127.0.0.1'" in r.stderr
-    r = cli("run", "drawer", "--robot", "sim", "--init", "planner,ppo", "--out", str(tmp_path / "x"))
-    assert r.returncode == 2 and "DMP arms only with --robot" in r.stderr
     r = cli("robot-server", "drawer", "--drop", "1.5")
     assert r.returncode == 2 and "--drop: got '1.5'; expected a number >= 0 and <= 0.9" in r.stderr
     assert not (tmp_path / "x").exists()
@@ -172,3 +171,70 @@ def test_a_run_killed_mid_run_resumes_to_the_same_rows(tmp_path, in_process):
     finally:
         stop(server)
     assert rows(out) == rows(in_process)
+
+
+# ------------------------------------------------------------------------------------------------
+# a feedback policy: the server runs the exported MLP in its own control loop
+# ------------------------------------------------------------------------------------------------
+
+MLP_RUN = ["--init", "planner", "--seeds", "1", "--iterations", "2", "--rollouts", "2"]
+
+
+@pytest.fixture(scope="module")
+def mlp_in_process(tmp_path_factory):
+    """The microwave's DAPG arm through the interface without a network (--robot sim)."""
+    pytest.importorskip("onnxruntime")
+    pytest.importorskip("onnxscript")
+    out = tmp_path_factory.mktemp("mlp_sim") / "run"
+    r = cli("run", "microwave", *MLP_RUN, "--robot", "sim", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+@pytest.mark.slow
+def test_an_mlp_learning_through_a_robot_server_gives_the_in_process_rows(tmp_path, mlp_in_process):
+    server, endpoint = start_server(task="microwave")
+    try:
+        out = tmp_path / "run"
+        r = cli("run", "microwave", *MLP_RUN, "--robot", endpoint, "--out", str(out))
+        assert r.returncode == 0, r.stderr
+    finally:
+        log = stop(server)
+    got = rows(out)
+    assert got == rows(mlp_in_process) and len(got) == 3
+    updates = [json.loads(x) for x in (out / "updates" / "planner_seed0.jsonl").read_text().splitlines()]
+    # R_idle, evaluation 0 and 2 rollouts; then evaluation 1 and 2 rollouts (the demos were planned
+    # and executed in simulation): a feedback policy's episodes are never refused
+    assert [(u["robot_episodes"], u["robot_refused"]) for u in updates] == [(4, 0), (3, 0)]
+    assert int(log.split("stopped after ")[1].split()[0]) == 4 + 3 + 1  # and the last evaluation
+
+
+@pytest.mark.slow
+def test_an_mlp_server_killed_mid_iteration_costs_retries_not_rows(tmp_path, mlp_in_process):
+    server, endpoint = start_server("--reset-time", "0.3", task="microwave")
+    port = endpoint.rsplit(":", 1)[1]
+    out = tmp_path / "run"
+    args = [sys.executable, "-m", "planboot.cli", "run", "microwave", *MLP_RUN]
+    client = subprocess.Popen(
+        [*args, "--robot", f"{endpoint}?timeout=3&retries=30", "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        # row 0 is stored after evaluation 0, whose policy the server holds; kill it in the update that
+        # follows (2 rollouts of at least 0.3 s reset each): the restarted one must be sent it again
+        while client.poll() is None and not ((out / "results.csv").exists() and rows(out)):
+            time.sleep(0.05)  # polling the run directory, not waiting for time to pass
+        assert client.poll() is None, client.stderr.read()
+        server.kill()
+        server.wait()
+        server = serve_again(port, task="microwave")
+        _, err = client.communicate(timeout=240)
+    finally:
+        if client.poll() is None:
+            client.kill()
+        stop(server)
+    assert client.returncode == 0, err
+    assert "reconnecting and sending it again" in err
+    assert rows(out) == rows(mlp_in_process)

@@ -44,7 +44,9 @@ def export_run(
         )
     if fmt == "onnx" and demo:
         raise ConfigError(
-            "--demo", "set", "a learned feedback policy with --format onnx (a demonstration is a trajectory: bag, mcap, csv or json)"
+            "--demo",
+            "set",
+            "a learned feedback policy with --format onnx (a demonstration is a trajectory: bag, mcap, csv or json)",
         )
     stored = stored_episode(run_dir, seed=seed, init=init, iteration=iteration, demo=demo)
     if fmt == "onnx":
@@ -83,7 +85,9 @@ def _export_onnx(run_dir, stored, out: Path, init: str, seed: int) -> tuple[list
     rep = replay(stored)
     make = getattr(rep.learner, "feedback_policy", None)
     if make is None:
-        raise ConfigError("--format", "onnx", f"a feedback policy; {init}'s learner {type(rep.learner).__name__} has none")
+        raise ConfigError(
+            "--format", "onnx", f"a feedback policy; {init}'s learner {type(rep.learner).__name__} has none"
+        )
     source = {
         "run_dir": str(Path(run_dir).resolve()),
         "task": task.name,

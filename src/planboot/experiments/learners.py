@@ -47,9 +47,9 @@ from planboot.registry import (  # noqa: F401 (labels: re-exported)
     method_labels,
     resolve,
 )
+from planboot.robot.feedback import MLPFeedback, run_feedback
 from planboot.search.pi2cma import PI2CMA, Block, PI2CMAConfig
 from planboot.sim.env import PlanbootEnv
-from planboot.robot.feedback import MLPFeedback, run_feedback
 from planboot.sim.episode import EpisodicEnv, FaultPenalty
 from planboot.tasks.spec import TaskSpec
 

@@ -47,8 +47,8 @@ from planboot.errors import ConfigError
 from planboot.experiments.learners import MLPLearner
 from planboot.experiments.rollouts import POLICY_INIT, Rollouts, generator
 from planboot.registry import SB3_INITS
-from planboot.sim.env import PlanbootEnv, StandardEnv
 from planboot.robot.feedback import SB3Feedback, run_feedback
+from planboot.sim.env import PlanbootEnv, StandardEnv
 from planboot.sim.episode import FaultPenalty
 from planboot.tasks.spec import TaskSpec
 

@@ -31,16 +31,16 @@ where drawing ``m`` steps' noise leaves it, as a stepped simulation would.
 
 from __future__ import annotations
 
-import hashlib
-import json
+import weakref
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from planboot import suites
-from planboot.errors import ConfigError, PlanbootError
+from planboot.errors import ConfigError
+from planboot.robot.interface import task_digest
+from planboot.robot.onnx_policy import FORMAT, INPUT, OUTPUT, VERSION, ExportedPolicy, OnnxActor
 from planboot.robot.safety import SafetyLimits
 from planboot.sim.episode import Trajectory, run_policy
 
@@ -56,11 +56,10 @@ __all__ = [
     "export_policy",
     "policy_document",
     "run_feedback",
+    "used_noise",
 ]
 
-FORMAT = "planboot.onnx-policy"
-VERSION = 1
-INPUT, OUTPUT = "obs", "action"
+_EXPORTED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # env: (policy key, ExportedPolicy) sent last
 
 
 @runtime_checkable
@@ -86,26 +85,6 @@ class FeedbackPolicy(Protocol):
     def key(self) -> object: ...
 
     def describe(self) -> dict: ...
-
-
-@dataclass(frozen=True)
-class ExportedPolicy:
-    """A feedback policy as a robot gets it: ``onnx`` (the graph's bytes) and ``doc`` (its JSON
-    document, :func:`policy_document`). ``digest``: SHA-256 of both (the bytes, then the document's
-    canonical JSON), what a robot keeps it by."""
-
-    onnx: bytes
-    doc: dict
-
-    @property
-    def digest(self) -> str:
-        h = hashlib.sha256(self.onnx)
-        h.update(json.dumps(self.doc, sort_keys=True).encode())
-        return h.hexdigest()
-
-    def std(self) -> np.ndarray | None:
-        s = self.doc.get("exploration", {}).get("std")
-        return None if s is None else np.asarray(s, float)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -300,8 +279,6 @@ def onnx_bytes(policy: FeedbackPolicy, obs_dim: int) -> bytes:
 
 def policy_document(policy: FeedbackPolicy, task, source: dict | None = None) -> dict:
     """The JSON document beside the graph (see the module docstring)."""
-    from planboot.robot.interface import task_digest
-
     names, _, _ = suites.of(task).arm_joints(task)
     limits = SafetyLimits.from_task(task)
     std = policy.std
@@ -362,46 +339,6 @@ def export_policy(policy: FeedbackPolicy, task, source: dict | None = None) -> E
 # ------------------------------------------------------------------------------------------------
 
 
-class OnnxActor:
-    """An exported policy run by ``onnxruntime`` (one thread), one observation at a time:
-    :meth:`act` ``(obs, z)`` is ``mean(obs) + std ⊙ z`` (``z`` None: the mean)."""
-
-    def __init__(self, policy: ExportedPolicy, obs_dim: int, act_dim: int):
-        try:
-            import onnxruntime as ort
-        except ImportError:
-            raise PlanbootError("robot: onnxruntime is not installed (pip install 'planboot[robot]')") from None
-        doc = policy.doc
-        if doc.get("format") != FORMAT or doc.get("version") != VERSION:
-            raise PlanbootError(
-                f"robot: a policy document of format {doc.get('format')!r} version {doc.get('version')!r}; "
-                f"expected {FORMAT!r} version {VERSION}"
-            )
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = 1
-        opts.inter_op_num_threads = 1
-        try:
-            self.session = ort.InferenceSession(policy.onnx, opts, providers=["CPUExecutionProvider"])
-        except Exception as e:  # onnxruntime raises its own exception kinds
-            raise PlanbootError(f"robot: the policy's ONNX graph does not load ({str(e).splitlines()[0]})") from None
-        self.std = policy.std()
-        if self.std is not None and self.std.shape != (act_dim,):
-            raise PlanbootError(f"robot: exploration std of shape {self.std.shape}; expected ({act_dim},)")
-        self.obs_dim, self.act_dim = obs_dim, act_dim
-        self._x = np.zeros((1, obs_dim))
-        out = self.mean(self._x[0])
-        if out.shape != (act_dim,):
-            raise PlanbootError(f"robot: the policy's action has shape {out.shape}; expected ({act_dim},)")
-
-    def mean(self, obs: np.ndarray) -> np.ndarray:
-        self._x[0] = obs
-        return np.asarray(self.session.run(None, {INPUT: self._x})[0][0], dtype=float)
-
-    def act(self, obs: np.ndarray, z: np.ndarray | None) -> np.ndarray:
-        a = self.mean(obs)
-        return a if z is None else a + self.std * z
-
-
 def draw_noise(rng: np.random.Generator, n: int, d: int) -> tuple[np.ndarray, dict]:
     """An episode's noise ``z`` (n, d), the draws a stepped episode makes one step after another
     (``rng.standard_normal(d)`` at each), and the generator's state before them (:func:`used_noise`)."""
@@ -420,10 +357,25 @@ def run_feedback(env, policy: FeedbackPolicy, rng: np.random.Generator | None = 
     """One episode of the feedback policy ``policy`` in ``env`` from the task's start: its mean
     action (``rng`` None) or the Gaussian's samples with noise from ``rng``.
 
-    An env that runs an episode whole (a robot: ``robot.interface.RobotEnv.run_feedback``) is sent
-    the exported policy and the episode's noise; a stepped env (the simulator) is stepped with the
-    policy's own actor (``sim.episode.run_policy``: the numbers of a run without a robot)."""
-    whole = getattr(env, "run_feedback", None)
-    if whole is not None:
-        return whole(policy, rng)
-    return run_policy(env, policy.act(rng), on_step=on_step)
+    An env that runs an episode whole (a robot: ``robot.interface.RobotEnv.run_exported``) is sent
+    the exported policy (exported again only when the policy changed: :meth:`FeedbackPolicy.key`)
+    and the episode's noise (:func:`draw_noise`), and ``rng`` is left where a stepped episode
+    leaves it (:func:`used_noise`); a stepped env (the simulator) is stepped with the policy's own
+    actor (``sim.episode.run_policy``: the numbers of a run without a robot)."""
+    run = getattr(env, "run_exported", None)
+    if run is None:
+        return run_policy(env, policy.act(rng), on_step=on_step)
+    key, exported = _EXPORTED.get(env, (None, None))
+    if key is None or key != policy.key():
+        exported = export_policy(policy, env.task)
+        _EXPORTED[env] = (policy.key(), exported)
+    n, d = env.max_steps, env.n_joints
+    noise = state = None
+    if rng is not None:
+        if policy.std is None:
+            raise ConfigError("exploration", policy.kind, "a Gaussian policy (its std) to sample on a robot")
+        noise, state = draw_noise(rng, n, d)
+    tr = run(exported, noise)
+    if state is not None and tr.n_valid < n:
+        used_noise(rng, state, tr.n_valid, d)
+    return tr

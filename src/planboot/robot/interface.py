@@ -16,7 +16,7 @@ Implementations of :class:`RobotInterface`:
 * ``planboot.robot.network.RemoteRobot``: a client of ``planboot robot-server`` over ZeroMQ.
 
 A robot runs a feedback policy too (``run_feedback``): it is sent the exported policy
-(``robot.feedback.ExportedPolicy``, an ONNX graph and its document) and, per episode, the
+(``robot.onnx_policy.ExportedPolicy``, an ONNX graph and its document) and, per episode, the
 exploration noise, and runs the policy in its own control loop on what it measures.
 
 :class:`RobotEnv` turns any of them into an :class:`~planboot.sim.episode.EpisodicEnv`, what
@@ -128,7 +128,7 @@ class RobotInterface(Protocol):
 
     # A robot that runs feedback policies also has
     # ``run_feedback(policy: ExportedPolicy, noise: ndarray (N, d) | None, start: ndarray (d,) | None) -> Episode``:
-    # reset, then at each control step act on what it measures (robot.feedback.OnnxActor.act), the
+    # reset, then at each control step act on what it measures (robot.onnx_policy.OnnxActor.act), the
     # episode's ``policy_actions`` the policy's actions (SimRobot.run_feedback).
 
     def close(self) -> None:
@@ -184,7 +184,7 @@ class SimRobot:
         self.env = suites.make_env(task, engine=engine, cls=RecordingEnv)
         self.task = self.env.task
         self._info = robot_info(self.task)
-        self._actor = (None, None)  # (digest, robot.feedback.OnnxActor) of the last feedback policy run
+        self._actor = (None, None)  # (digest, robot.onnx_policy.OnnxActor) of the last feedback policy run
 
     def info(self) -> RobotInfo:
         return self._info
@@ -218,13 +218,13 @@ class SimRobot:
         )
 
     def run_feedback(self, policy, noise=None, start=None, observe=None) -> Episode:
-        """Run the exported feedback policy ``policy`` (``robot.feedback.ExportedPolicy``) for an
+        """Run the exported feedback policy ``policy`` (``robot.onnx_policy.ExportedPolicy``) for an
         episode of the task's steps from ``start`` (default home): at step ``t`` the action is
-        ``mean(obs_t) + std ⊙ noise[t]`` (``noise`` (N, d), None: the mean; ``robot.feedback.OnnxActor``),
+        ``mean(obs_t) + std ⊙ noise[t]`` (``noise`` (N, d), None: the mean; ``robot.onnx_policy.OnnxActor``),
         applied as the env applies every action (clipped to the velocity limits). ``observe(obs, t)``:
         what the policy is shown of the state (default: the state itself). The episode's
         ``policy_actions`` are the policy's actions, its ``actions`` what the arm was sent."""
-        from planboot.robot.feedback import OnnxActor  # onnxruntime: the robot extra
+        from planboot.robot.onnx_policy import OnnxActor  # onnxruntime: the robot extra
 
         env = self.env
         n, d = self.task.n_steps, env.n_joints
@@ -415,11 +415,10 @@ class RobotEnv:
       task's) before it is sent; a violating one is not sent: it scores as a fault from its first
       step (the idle reward throughout), and the violation is logged as a warning.
 
-    * :meth:`run_feedback` runs a feedback policy (the MLP and SB3 arms, through
-      ``robot.feedback.run_feedback``) on the robot: the policy is exported once
-      (``robot.feedback.export_policy``, again whenever it changed) and sent with each episode's
-      exploration noise; the robot runs it in its own control loop. Its stream is not known in
-      advance, so nothing is refused: the robot's controller limits it.
+    * :meth:`run_exported` runs a feedback policy (the MLP and SB3 arms, through
+      ``robot.feedback.run_feedback``, which exports it when it changed) on the robot with an
+      episode's exploration noise; the robot runs it in its own control loop. Its stream is not
+      known in advance, so nothing is refused: the robot's controller limits it.
     """
 
     def __init__(self, robot: RobotInterface, task, limits=None):
@@ -446,7 +445,6 @@ class RobotEnv:
         self.stats = RobotStats()
         d = self.n_joints  # what a feedback policy observes: [q_R, q_O] (PlanbootEnv's observation)
         self.observation_space = gym.spaces.Box(np.full(d + 1, -np.inf), np.full(d + 1, np.inf), dtype=np.float64)
-        self._exported = (None, None)  # (the policy's key, its robot.feedback.ExportedPolicy)
 
     def world_limits(self) -> tuple[np.ndarray, np.ndarray]:
         return np.asarray(self.info.lower, float), np.asarray(self.info.upper, float)
@@ -517,38 +515,24 @@ class RobotEnv:
         actions = ep.actions if actions is None else actions
         return Trajectory(obs, actions.copy(), rewards, q_after.copy(), ep.left_rest, ep.fault, ep.n_valid, success)
 
-    def run_feedback(self, policy, rng: np.random.Generator | None = None) -> Trajectory:
-        """One episode of the feedback policy ``policy`` (``robot.feedback.FeedbackPolicy``) on the
-        robot from its home: its mean (``rng`` None), or its Gaussian's samples with the noise
-        drawn from ``rng`` as a stepped episode draws it (``robot.feedback.draw_noise``). The
-        trajectory's observations are what the robot measured (what the policy acted on), its
-        actions the policy's (as ``sim.episode.run_policy`` records them), its rewards computed
-        here from the measured q_O and the velocities sent, as for every episode."""
-        from planboot.robot.feedback import draw_noise, export_policy, used_noise
-
+    def run_exported(self, policy, noise: np.ndarray | None = None) -> Trajectory:
+        """One episode of the exported feedback policy ``policy`` (``robot.onnx_policy.ExportedPolicy``)
+        on the robot from its home, with the exploration noise ``noise`` (N, d) (None: its mean):
+        what ``robot.feedback.run_feedback`` sends. The trajectory's observations are what the robot
+        measured (what the policy acted on), its actions the policy's (as ``sim.episode.run_policy``
+        records them), its rewards computed here from the measured q_O and the velocities sent, as
+        for every episode."""
         run = getattr(self.robot, "run_feedback", None)
         if run is None:
             raise RobotError(f"robot: {type(self.robot).__name__} does not run feedback policies")
-        key, exported = self._exported
-        if key is None or key != policy.key():
-            exported = export_policy(policy, self.task)
-            self._exported = (policy.key(), exported)
         n, d = self.max_steps, self.n_joints
-        noise = state = None
-        if rng is not None:
-            if policy.std is None:
-                raise RobotError(f"robot: a {policy.kind} policy has no exploration noise of its own to sample")
-            noise, state = draw_noise(rng, n, d)
         t0 = time.perf_counter()
-        ep = run(exported, noise, None)
+        ep = run(policy, noise, None)
         if ep.policy_actions is None or np.shape(ep.policy_actions) != (n, d):
             raise RobotError(
                 f"robot: a feedback episode's policy actions of shape {np.shape(ep.policy_actions)}; expected ({n}, {d})"
             )
-        tr = self._trajectory(ep, n, d, t0, ep.policy_actions)
-        if state is not None and tr.n_valid < n:
-            used_noise(rng, state, tr.n_valid, d)
-        return tr
+        return self._trajectory(ep, n, d, t0, ep.policy_actions)
 
 
 def _start(start: dict | None) -> np.ndarray | None:

@@ -12,7 +12,7 @@ lists each array's name and shape, and a third element ``"u1"`` for raw bytes). 
     ``q_object``, ``actions`` and its header ``n_valid``, ``fault``, ``left_rest``, ``success``, ``seconds``.
 
 ``{"op": "policy", "digest": D, "doc": {...}, "arrays": [["onnx", [n], "u1"]]}`` + the graph's bytes
-    a feedback policy (``robot.feedback.ExportedPolicy``: its ONNX graph and its JSON document);
+    a feedback policy (``robot.onnx_policy.ExportedPolicy``: its ONNX graph and its JSON document);
     the server keeps the last ``POLICIES`` by digest (the SHA-256 it checks again).
 ``{"op": "run_policy", "id": ID, "attempt": K, "policy": D, "arrays": [...]}`` [+ noise (N, d)] [+ start (d,)]
     one episode of policy ``D`` in the robot's control loop (``run_feedback``); the reply is an
@@ -240,7 +240,7 @@ class RemoteRobot:
             raise RobotError(f"robot {self.endpoint}: an episode reply without {e}") from None
 
     def run_feedback(self, policy, noise=None, start=None) -> Episode:
-        """One episode of feedback policy ``policy`` (``robot.feedback.ExportedPolicy``) in the
+        """One episode of feedback policy ``policy`` (``robot.onnx_policy.ExportedPolicy``) in the
         server's control loop (``SimRobot.run_feedback``); the policy is sent first if the server
         does not hold it (the first episode of a policy, or a restarted server)."""
         arrays = {}
@@ -308,7 +308,7 @@ class RobotServer:
         self.limits = limits
         self.on_episode = on_episode
         self._replies: OrderedDict[str, list[bytes]] = OrderedDict()
-        self._policies: OrderedDict[str, object] = OrderedDict()  # digest: robot.feedback.ExportedPolicy
+        self._policies: OrderedDict[str, object] = OrderedDict()  # digest: robot.onnx_policy.ExportedPolicy
         self.episodes = 0
         self.dropped = 0
         self._sock = None
@@ -398,14 +398,18 @@ class RobotServer:
         return bool(rng.random() < self.effects.drop)
 
     def _load_policy(self, header: dict, arrays: dict) -> list[bytes]:
-        from planboot.robot.feedback import ExportedPolicy
+        from planboot.robot.onnx_policy import ExportedPolicy
 
         onnx, doc, digest = arrays.get("onnx"), header.get("doc"), header.get("digest")
         if not isinstance(onnx, bytes) or not isinstance(doc, dict):
-            return _pack({"ok": False, "error": "a policy without its ONNX bytes (onnx, u1) and its document (doc)"}, {})
+            return _pack(
+                {"ok": False, "error": "a policy without its ONNX bytes (onnx, u1) and its document (doc)"}, {}
+            )
         policy = ExportedPolicy(onnx, doc)
         if policy.digest != digest:
-            return _pack({"ok": False, "error": f"a policy whose digest is {policy.digest[:16]}, not {str(digest)[:16]}"}, {})
+            return _pack(
+                {"ok": False, "error": f"a policy whose digest is {policy.digest[:16]}, not {str(digest)[:16]}"}, {}
+            )
         self._policies[digest] = policy
         self._policies.move_to_end(digest)
         while len(self._policies) > POLICIES:
