@@ -18,6 +18,8 @@ from cpu_kind import numpy_avx512, openblas_core
 
 pytest.importorskip("zmq")
 pytest.importorskip("rosbags")
+pytest.importorskip("onnxruntime")  # the page exports a feedback policy as ONNX
+pytest.importorskip("onnxscript")
 
 ROOT = Path(__file__).resolve().parents[2]
 PAGE = ROOT / "docs" / "robot.md"
@@ -116,5 +118,9 @@ def test_every_command_of_the_page_runs_in_order(tmp_path):
     # 6: learning through the network (a noisy tracker), recorded as such
     on_robot = rows(tmp_path / "on_robot" / "results.csv")
     assert len(on_robot) == 6
+    # a feedback policy learned through the same stand-in, and exported as ONNX with its document
+    assert len(rows(tmp_path / "mlp_on_robot" / "results.csv")) == 2
+    doc = json.loads((tmp_path / "policy.onnx.json").read_text())
+    assert doc["format"] == "planboot.onnx-policy" and doc["policy"] == "mlp" and (tmp_path / "policy.onnx").is_file()
     config = json.loads((tmp_path / "on_robot" / "config.json").read_text())
     assert config["experiment"]["robot"] == f"tcp://127.0.0.1:{port}"
