@@ -339,7 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="run every rollout on a robot: tcp://HOST:PORT of a planboot robot-server "
         "(?timeout=SECONDS&retries=N), or sim (the simulator behind the same interface); "
-        "DMP arms only; one worker unless --workers says otherwise",
+        "an MLP or SB3 arm runs there as its exported ONNX policy; one worker unless --workers says otherwise",
     )
     rn.add_argument(
         "--checkpoints",
@@ -556,7 +556,7 @@ def build_parser() -> argparse.ArgumentParser:
     ex = sub.add_parser(
         "export",
         help="write a planner demo or a learned policy as a joint trajectory for a robot "
-        "(trajectory_msgs/JointTrajectory: ROS 1 bag, ROS 2 MCAP bag, CSV or JSON)",
+        "(trajectory_msgs/JointTrajectory: ROS 1 bag, ROS 2 MCAP bag, CSV or JSON), or a feedback policy as ONNX",
     )
     _stored_episode_args(ex, "export")
     ex.add_argument(

@@ -273,3 +273,14 @@ def test_a_robot_refuses_a_policy_of_another_task(exported, task):
             robot.run_feedback(bad)
     finally:
         robot.close()
+
+
+def test_a_feedback_arm_without_the_onnx_packages_is_refused_before_it_runs(monkeypatch):
+    from planboot.errors import ConfigError
+    from planboot.experiments import run_config
+
+    real = run_config.find_spec
+    monkeypatch.setattr(run_config, "find_spec", lambda m: None if m == "onnxruntime" else real(m))
+    with pytest.raises(ConfigError, match=r"--robot: got 'sim'; expected onnxruntime installed for policy mlp"):
+        run_config.check_robot_arms(load_task("microwave"), ["planner"], "sim")
+    run_config.check_robot_arms(load_task("drawer"), ["planner"], "sim")  # a DMP needs none of them
