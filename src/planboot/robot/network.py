@@ -420,12 +420,14 @@ class RobotServer:
         info = self.robot.info()
         n, d = info.n_steps, len(info.joint_names)
         noise, start = arrays.get("noise"), arrays.get("start")
-        if (noise is not None and noise.shape != (n, d)) or (start is not None and start.shape != (d,)):
+        if (noise is not None and (noise.shape != (n, d) or not np.all(np.isfinite(noise)))) or (
+            start is not None and start.shape != (d,)
+        ):
             return _pack(
                 {
                     "ok": False,
                     "error": f"feedback arrays {[(k, list(a.shape)) for k, a in arrays.items()]}; "
-                    f"expected noise ({n}, {d}) or none, start ({d},) or none",
+                    f"expected finite noise ({n}, {d}) or none, start ({d},) or none",
                 },
                 {},
             )
@@ -439,6 +441,7 @@ class RobotServer:
         return self._episode_reply(ep, {"policy_actions": ep.policy_actions})
 
     def _episode_reply(self, ep: Episode, extra: dict) -> list[bytes]:
+        """The reply of the robot's episode ``ep`` (``extra``: arrays beside the measurements), counted."""
         self.episodes += 1
         if self.on_episode is not None:
             self.on_episode(self.episodes, ep)
@@ -484,19 +487,7 @@ class RobotServer:
             found = self.limits.violations(v, y, start=np.asarray(info.home if start is None else start, float))
             if found:  # refused with its first violation
                 return _pack({"ok": False, "error": str(found[0])}, {})
-        ep = self.robot.execute(command)
-        self.episodes += 1
-        if self.on_episode is not None:
-            self.on_episode(self.episodes, ep)
-        meta = {
-            "ok": True,
-            "n_valid": ep.n_valid,
-            "fault": ep.fault,
-            "left_rest": ep.left_rest,
-            "success": ep.success,
-            "seconds": ep.seconds,
-        }
-        return _pack(meta, {"q_robot": ep.q_robot, "q_object": ep.q_object, "actions": ep.actions})
+        return self._episode_reply(self.robot.execute(command), {})
 
     def close(self) -> None:
         if self._sock is not None:
