@@ -474,7 +474,8 @@ def run_experiment(
     robot : str, optional
         Run every rollout on a robot: ``"tcp://HOST:PORT"`` of a ``planboot robot-server`` (or any
         server of its protocol, ``planboot.robot.network``), or ``"sim"`` (the simulator behind the
-        same interface). DMP arms only; see the page "Running on your robot".
+        same interface). A feedback policy (an MLP or SB3 arm) runs there as its exported ONNX
+        graph (``planboot.robot.feedback``); see the page "Running on your robot".
     overrides : sequence of str, optional
         ``"section.key=value"`` settings (``planboot run --set``), applied as :func:`load_task`
         applies them, and recorded as given: in config.json and in the default run directory's name
