@@ -341,7 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="run every rollout on a robot: tcp://HOST:PORT of a planboot robot-server "
         "(?timeout=SECONDS&retries=N&handshake=SECONDS&handshake_retries=N: a reply's and the first "
         "connection's timeouts and retries), or sim (the simulator behind the same interface); "
-        "DMP arms only; one worker unless --workers says otherwise",
+        "an MLP or SB3 arm runs there as its exported ONNX policy; one worker unless --workers says otherwise",
     )
     rn.add_argument(
         "--checkpoints",
@@ -566,20 +566,21 @@ def build_parser() -> argparse.ArgumentParser:
     ex = sub.add_parser(
         "export",
         help="write a planner demo or a learned policy as a joint trajectory for a robot "
-        "(trajectory_msgs/JointTrajectory: ROS 1 bag, ROS 2 MCAP bag, CSV or JSON)",
+        "(trajectory_msgs/JointTrajectory: ROS 1 bag, ROS 2 MCAP bag, CSV or JSON), or a feedback policy as ONNX",
     )
     _stored_episode_args(ex, "export")
     ex.add_argument(
         "--format",
-        choices=("bag", "mcap", "csv", "json"),
+        choices=("bag", "mcap", "csv", "json", "onnx"),
         required=True,
-        help="bag: ROS 1 .bag; mcap: a ROS 2 bag (a directory) in MCAP storage; csv; json",
+        help="bag: ROS 1 .bag; mcap: a ROS 2 bag (a directory) in MCAP storage; csv; json; onnx: an MLP or "
+        "SB3 arm's policy itself (OUT.onnx, its document beside it as OUT.onnx.json; docs/robot.md)",
     )
     ex.add_argument(
         "--out",
         type=_path("--out"),
         required=True,
-        help="the file (.bag, .csv, .json), or for mcap the bag's directory (must not exist); a DMP "
+        help="the file (.bag, .csv, .json, .onnx), or for mcap the bag's directory (must not exist); a DMP "
         "policy's parameters go beside it as OUT.dmp.json",
     )
     ex.add_argument(

@@ -51,10 +51,11 @@ from planboot.registry import (  # noqa: F401 (labels: re-exported)
     method_labels,
     resolve,
 )
+from planboot.robot.feedback import MLPFeedback, run_feedback
 from planboot.search.contextual import ContextualPI2CMA
 from planboot.search.pi2cma import PI2CMA, Block, PI2CMAConfig
 from planboot.sim.env import PlanbootEnv
-from planboot.sim.episode import EpisodicEnv, FaultPenalty, run_policy
+from planboot.sim.episode import EpisodicEnv, FaultPenalty
 from planboot.tasks import variation
 from planboot.tasks.spec import TaskSpec
 
@@ -438,12 +439,15 @@ class MLPLearner:
         """The Gaussian MLP being improved (``policies.mlp.GaussianMLP``)."""
         return self.policy
 
+    def feedback_policy(self):
+        """The policy as it is now, for an env to run (``robot.feedback``: on a robot, exported)."""
+        return MLPFeedback(self.policy)
+
     def evaluate(self, on_step=None, contexts: list | None = None) -> Rollouts:
         """One episode of the policy's mean action (in each of ``contexts``, a varied task's scenes:
         their features end the observation); ``on_step(step)`` after each step."""
-        actor = self.policy.rollout_actor()
         starts = [None] if contexts is None else [{"context": c} for c in contexts]
-        trs = [run_policy(self.env, lambda obs, i: actor.mean_action(obs), st, on_step=on_step) for st in starts]
+        trs = [run_feedback(self.env, self.feedback_policy(), on_step=on_step, start=st) for st in starts]
         return Rollouts(
             np.array([-tr.rewards for tr in trs]),
             np.array([tr.rewards.sum() for tr in trs]),
@@ -467,9 +471,9 @@ class MLPLearner:
             # The actor is the policy's forward pass for one observation without the module's
             # per-call overhead (the same numbers); asked for per episode, it is the cached one
             # while the parameters are unchanged and a fresh one after they changed.
-            sample = self.policy.rollout_actor().sample
+            # (a robot runs the exported policy on the noise drawn from rng: robot.feedback.run_feedback)
             start = None if ctx is None else {"context": ctx}
-            tr = run_policy(self.env, lambda obs, i, sample=sample: sample(obs, rng), start)
+            tr = run_feedback(self.env, self.feedback_policy(), rng, start=start)
             m = tr.n_valid
             if m == len(tr.rewards):
                 paths.append({"observations": tr.obs, "actions": tr.actions, "rewards": tr.rewards})
