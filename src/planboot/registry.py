@@ -387,8 +387,9 @@ def method_label(task, init: str) -> str:
         return f"{init} → {d.get('policy')}"
     if varied(d):  # a skill over scene contexts (tasks.variation)
         fit = entry.fit_name(d)
-        if init == "replan":
-            return f"replan → {fit} per scene (no learning)"
+        if init == "replan":  # experiments.learners.ReplanLearner: a DMP fitted, else the demo tracked
+            what = fit if d.get("policy") == "dmp" else "demo tracked"
+            return f"replan → {what} per scene (no learning)"
         if init == "planner-fixed":
             return f"planner, nominal scene → {fit} → {search_label(d, entry, False)}"
         if d.get("policy") == "dmp":
