@@ -40,7 +40,7 @@ def test_a_hand_edited_cell_fails(name, tmp_path):
     """The stored evaluation is what the table reads: change one episode's success and the block changes."""
     dest = tmp_path / name
     dest.mkdir()
-    for f in ("config.json", "results.csv"):
+    for f in ("config.json", "results.csv", "summary.json"):
         (dest / f).write_bytes((STORE / name / f).read_bytes())
     ev = json.loads((STORE / name / "evaluation.json").read_text())
     seeds = ev["episodes"]["planner"]
