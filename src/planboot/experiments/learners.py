@@ -47,9 +47,11 @@ from planboot.registry import (  # noqa: F401 (labels: re-exported)
     method_labels,
     resolve,
 )
+from planboot.robot.export import executed_violations
+from planboot.robot.safety import SafetyLimits, accelerations, stretch
 from planboot.search.pi2cma import PI2CMA, Block, PI2CMAConfig
-from planboot.sim.env import PlanbootEnv
-from planboot.sim.episode import EpisodicEnv, FaultPenalty, run_policy
+from planboot.sim.env import PlanbootEnv, is_success
+from planboot.sim.episode import EpisodicEnv, FaultPenalty, Trajectory, run_policy
 from planboot.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
@@ -143,6 +145,31 @@ def pi2cma_search(theta0: np.ndarray, blocks: Mapping[str, slice], context: Sear
     return PI2CMA(theta0, covs, blocks_, cfg)
 
 
+def reflex(tr: Trajectory, limits: SafetyLimits, task: TaskSpec, penalty: FaultPenalty) -> bool:
+    """``[safety] learning``'s rule for the **executed** motion, a robot's reflex: where the arm's
+    measured motion (``tr``'s ``q_R`` before each step and after the last, as ``planboot export``
+    makes it a trajectory that ends at rest: ``robot.export.executed_violations``) first breaks
+    ``limits`` at point ``p`` (a contact that stops the arm at once, an end still moving), the
+    episode stops there: step ``min(p, N - 1)`` and every one after it score
+    ``penalty`` (``sim.episode.FaultPenalty``), the object stays where it was, ``fault`` says why.
+    An episode that failed already is left as it is. Returns whether the reflex fired (``tr``
+    changed in place)."""
+    if tr.fault is not None or tr.obs is None:
+        return False
+    n, d = len(tr.rewards), limits.lower.shape[0]
+    final = tr.obs[-1, :d] if tr.q_robot_final is None else tr.q_robot_final
+    found = executed_violations(limits, np.vstack([tr.obs[:, :d], final[None, :]]), task.control_dt)
+    if not found:
+        return False
+    first = min(found, key=lambda v: (v.step, v.joint))
+    m = min(first.step + 1, n)  # steps up to the one that made the point, which scores the penalty
+    penalty.score(tr.rewards, m)
+    tr.q_object[m:] = tr.q_object[m - 1]
+    tr.fault, tr.n_valid = f"step {m - 1}: the reflex: {first}", m
+    tr.success = bool(is_success(float(tr.q_object[-1]), task))
+    return True
+
+
 class DMPLearner:
     """A DMP policy improved by a parameter search (PI²-CMA by default) over its weights, goals and τ."""
 
@@ -156,6 +183,8 @@ class DMPLearner:
         self.rollouts_per_update = task.search.rollouts
         self.dmp: DMP | None = None
         self.search: PI2CMA | None = None
+        # [safety] learning: the limits every rollout's stream is made to pass (within_limits)
+        self.limits = SafetyLimits.from_task(task) if task.safety.learning else None
 
     # ---------------------------------------------------------------- FitPolicy
     def fit_policy(self, demos: DemoSet) -> DMP:
@@ -224,25 +253,88 @@ class DMPLearner:
 
     # ---------------------------------------------------------------- Rollout / UpdatePolicy
     def rollout(self, thetas: np.ndarray, on_step=None) -> Rollouts:
-        """Execute K parameter vectors (K, P) in the env, one after the other (``env.run_trajectory``)."""
-        thetas = np.atleast_2d(thetas)
+        """Execute K parameter vectors (K, P) in the env, one after the other (``env.run_trajectory``);
+        with ``[safety] learning`` each as :meth:`within_limits` makes it."""
+        return self._run(thetas, on_step)[0]
+
+    def within_limits(self, thetas: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
+        """``[safety] learning``'s rule for a DMP, the **τ stretch**: each parameter vector of
+        ``thetas`` (K, P) with its duration τ (clipped up to ``tau_min``, as every rollout clips it)
+        multiplied by the smallest factor ``s >= 1`` whose stream (the desired positions and
+        velocities over the horizon) passes the task's ``[safety]`` limits
+        (``robot.safety.stretch``); the shape is kept. Returns the executed vectors, the factors (K,)
+        and, per vector, the violations left when no factor up to ``robot.safety.MAX_STRETCH``
+        passes (then it is refused: not executed, scored by ``FaultPenalty`` from its first step).
+
+        **Written back**: :meth:`update` tells the search the executed vectors (stretched τ), not
+        the ones it drew, so its mean's τ moves to where the movements are feasible; the mean is
+        executed through the same rule (:meth:`evaluate`, :meth:`current_policy`: what is exported)."""
+        thetas = np.array(np.atleast_2d(thetas), dtype=float)
+        k = len(thetas)
+        scales, left = np.ones(k), [[] for _ in range(k)]
+        if self.limits is None:
+            return thetas, scales, left
+        thetas[:, -1] = np.maximum(thetas[:, -1], self.config.tau_min)
+        for i in range(k):
+
+            def stream(factors, theta=thetas[i]):
+                batch = np.repeat(theta[None, :], len(factors), axis=0)
+                batch[:, -1] = theta[-1] * factors
+                y, yd, _ = self.dmp.rollout_params(batch, self.dt, self.n_steps)
+                return y, yd
+
+            scales[i], left[i] = stretch(self.limits, stream)
+            thetas[i, -1] *= scales[i]
+        return thetas, scales, left
+
+    def _run(self, thetas: np.ndarray, on_step=None) -> tuple[Rollouts, np.ndarray, dict]:
+        """:meth:`rollout`, with the vectors executed and, with ``[safety] learning``, the
+        statistics of the rule (``safety_*``: rollouts stretched and refused, the largest factor,
+        the streams' peak velocity and acceleration over their limits)."""
+        thetas, scales, left = self.within_limits(thetas)
         y, yd, _ = self.dmp.rollout_params(thetas, self.dt, self.n_steps)
         k = len(thetas)
         costs = np.empty((k, self.n_steps))
         finals = np.empty(k)
-        left, success, faults = [], [], 0
+        left_rest, success, faults, reflexes = [], [], 0, 0
         for i in range(k):
-            tr = self.env.run_trajectory(y[i], yd[i], self.gain, on_step=on_step)
+            if left[i]:  # refused: nothing executed, the idle reward throughout (as a robot refuses it)
+                rewards = np.empty(self.n_steps)
+                FaultPenalty(self.env.idle_reward).score(rewards, 0)
+                start = float(self.task.object.start)
+                tr = Trajectory(None, None, rewards, np.full(self.n_steps, start), None, str(left[i][0]), 0)
+                tr.success = bool(is_success(start, self.task))
+            else:
+                tr = self.env.run_trajectory(y[i], yd[i], self.gain, on_step=on_step)
+                faults += tr.fault is not None
+                if self.limits is not None:
+                    reflexes += reflex(tr, self.limits, self.task, FaultPenalty(self.env.idle_reward))
             costs[i] = -tr.rewards
             finals[i] = tr.q_object[-1]
-            left.append(tr.left_rest)
+            left_rest.append(tr.left_rest)
             success.append(tr.success)
-            faults += tr.fault is not None
-        return Rollouts(costs, -costs.sum(axis=1), finals, left, success, faults)
+        stats = {}
+        if self.limits is not None:
+            limiter = getattr(self.env, "limiter", None)  # the simulator's (a robot limits on its side)
+            stats = limiter.take_counts() if limiter is not None else {}
+            lim = self.limits
+            times = np.arange(self.n_steps) * self.dt
+            stats |= {
+                "safety_scaled": int(np.sum(scales > 1.0)),
+                "safety_refused": int(sum(bool(f) for f in left)),
+                "safety_reflex": reflexes,
+                "safety_scale_max": float(scales.max()),
+                "safety_peak_velocity": float(max(np.max(np.abs(v) / lim.velocity) for v in yd)),
+                "safety_peak_acceleration": float(
+                    max(np.max(np.abs(accelerations(v, times)) / lim.acceleration) for v in yd)
+                ),
+            }
+        return Rollouts(costs, -costs.sum(axis=1), finals, left_rest, success, faults), thetas, stats
 
     def current_policy(self) -> DMP:
-        """The policy being evaluated: the DMP with the search's mean parameters."""
-        return self.dmp.with_params(self.search.mean)
+        """The policy being evaluated: the DMP with the search's mean parameters (with ``[safety]
+        learning``, as executed: its τ stretched, :meth:`within_limits`)."""
+        return self.dmp.with_params(self.within_limits(self.search.mean)[0][0])
 
     def evaluate(self, on_step=None) -> Rollouts:
         """One noise-free episode of the search mean; ``on_step(step)`` after each step."""
@@ -250,9 +342,10 @@ class DMPLearner:
 
     def update(self, seed: int, init: str, iteration: int) -> dict:
         thetas = self.search.ask(generator(seed, init, EXPLORATION, iteration))
-        ro = self.rollout(thetas)
-        stats = self.search.tell(thetas, ro.costs)
+        ro, executed, safety = self._run(thetas)
+        stats = self.search.tell(executed, ro.costs)
         stats["faults"] = ro.faults
+        stats.update(safety)
         return stats
 
     # ---------------------------------------------------------------- checkpoints
@@ -273,6 +366,8 @@ class MLPLearner:
         self.policy = None
         self.search = None
         self.bc_report: dict = {}
+        # [safety] learning: the executed motion's reflex (reflex); the env rate-limits the commands
+        self.limits = SafetyLimits.from_task(task) if task.safety.learning else None
 
     def _torch_generator(self, seed: int, init: str, which: int):
         import torch
@@ -350,6 +445,8 @@ class MLPLearner:
         """One episode of the policy's mean action; ``on_step(step)`` after each step."""
         actor = self.policy.rollout_actor()
         tr = run_policy(self.env, lambda obs, i: actor.mean_action(obs), on_step=on_step)
+        if self.limits is not None:
+            reflex(tr, self.limits, self.task, self.env.penalty)
         return Rollouts(
             -tr.rewards[None, :],
             np.array([tr.rewards.sum()]),
@@ -360,7 +457,10 @@ class MLPLearner:
 
     def update(self, seed: int, init: str, iteration: int) -> dict:
         rng = generator(seed, init, EXPLORATION, iteration)
-        paths, faults = [], 0
+        paths, faults, reflexes = [], 0, 0
+        limiter = self.env.limiter  # [safety] learning's rate limiter (sim.limits), or None
+        if limiter is not None:
+            limiter.take_counts()  # count this update's episodes only
         for _ in range(self.rollouts_per_update):
             # every episode runs the whole horizon, so NPG's default time feature t / T is exact.
             # The actor is the policy's forward pass for one observation without the module's
@@ -368,6 +468,9 @@ class MLPLearner:
             # while the parameters are unchanged and a fresh one after they changed.
             sample = self.policy.rollout_actor().sample
             tr = run_policy(self.env, lambda obs, i, sample=sample: sample(obs, rng))
+            faults += tr.fault is not None
+            if self.limits is not None:
+                reflexes += reflex(tr, self.limits, self.task, self.env.penalty)
             m = tr.n_valid
             if m == len(tr.rewards):
                 paths.append({"observations": tr.obs, "actions": tr.actions, "rewards": tr.rewards})
@@ -380,9 +483,11 @@ class MLPLearner:
                         "t_frac": np.arange(m) / len(tr.rewards),
                     }
                 )
-            faults += tr.fault is not None
         stats = self.search.update(paths)
         stats["faults"] = faults
+        if limiter is not None:
+            stats.update(limiter.take_counts())
+            stats["safety_reflex"] = reflexes
         return stats
 
     def state_dict(self) -> dict[str, np.ndarray]:

@@ -67,6 +67,7 @@ __all__ = [
     "dmp_export",
     "dmp_path",
     "episode_trajectory",
+    "executed_violations",
     "read_trajectory",
     "replay",
     "trajectory_csv",
@@ -125,6 +126,17 @@ def episode_trajectory(
     vel[-1] = 0.0
     commands = np.vstack([actions, np.zeros((1, d))]) / time_scale
     return JointTrajectory(tuple(joint_names), np.arange(n + 1) * step, positions.copy(), vel, commands)
+
+
+def executed_violations(limits: SafetyLimits, positions: np.ndarray, dt: float) -> list:
+    """What :func:`check_limits` finds in an executed motion: ``positions`` (N + 1, d), the arm
+    before each of N control steps of ``dt`` and after the last, as :func:`episode_trajectory`
+    makes it a trajectory (central differences, at rest before the start and at the end), checked by
+    :meth:`SafetyLimits.violations` at the points' times (``[safety] learning``'s reflex,
+    ``experiments.learners.reflex``)."""
+    q = np.asarray(positions, dtype=float)
+    traj = episode_trajectory(limits.joint_names, q, np.zeros((len(q) - 1, q.shape[1])), dt)
+    return limits.violations(traj.velocities, traj.positions, times=traj.times)
 
 
 def _needed_scale(ratio_v: float, ratio_a: float, scale: float) -> float:

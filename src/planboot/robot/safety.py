@@ -27,6 +27,22 @@ violation is raised, it is a :class:`SafetyViolation`, which carries the records
 
 A tolerance of ``TOLERANCE`` (relative) absorbs floating-point rounding at a limit that a stream
 meets exactly (a DMP's clipped goal, a velocity at its limit).
+
+**Learning within the limits** (``[safety] learning = true``; ``docs/robot.md``). The same check
+decides what runs, instead of refusing it:
+
+* a stream whose time can be stretched (a DMP's: its duration τ) is stretched by the smallest
+  factor ``s >= 1`` whose stream passes :meth:`SafetyLimits.violations` (:func:`stretch`: a
+  geometric grid from 1 to ``MAX_STRETCH``, then bisection between the last failing and the first
+  passing point until they are within ``STRETCH_TOLERANCE`` of each other, relative; the passing
+  end is returned). Stretching τ keeps the DMP's path exactly (its velocity scales by ``1/s``, its
+  acceleration by ``1/s²``); over the fixed horizon the stretched stream covers less of it;
+* a feedback policy's commands go through :class:`RateLimiter` (``planboot.sim.limits``, re-exported
+  here), which bounds each command's velocity and its change from the one before;
+* what no stretch within ``MAX_STRETCH`` makes pass (a path out of the joints' limits or the
+  workspace box over the whole stretched stream, a non-finite command) is refused as today: not
+  executed, scored by ``sim.episode.FaultPenalty`` from its first step, counted in the update's
+  ``safety_refused``.
 """
 
 from __future__ import annotations
@@ -38,6 +54,7 @@ import numpy as np
 
 from planboot import suites
 from planboot.errors import ConfigError, PlanbootError
+from planboot.sim.limits import RateLimiter, rate_limiter  # noqa: F401 (re-exported: the feedback loops' limiter)
 
 TOLERANCE = 1e-9
 KINDS = ("finite", "position", "velocity", "acceleration", "workspace")  # the checks, in the order they are listed
@@ -260,6 +277,52 @@ class SafetyLimits:
 
     def _at(self, kind: str, i, j, t: np.ndarray, value, limit) -> Violation:
         return Violation(kind, int(j), self.joint_names[j], int(i), float(t[i]), float(value), float(limit))
+
+
+MAX_STRETCH = 10.0  # the largest factor stretch() puts on a stream's time
+STRETCH_TOLERANCE = 1e-3  # stretch()'s bisection ends with its bracket this close, relative
+_GRID = 25  # stretch()'s geometric grid over [1, MAX_STRETCH]: neighbours 10 % apart
+
+
+def stretch(
+    limits: SafetyLimits,
+    stream,
+    *,
+    max_scale: float = MAX_STRETCH,
+    tolerance: float = STRETCH_TOLERANCE,
+) -> tuple[float, list[Violation]]:
+    """The smallest factor ``s`` in ``[1, max_scale]`` on a stream's time whose stream passes
+    ``limits`` (:meth:`SafetyLimits.violations`: every kind), and the violations at ``s`` (empty
+    unless none passes: then ``s = max_scale``).
+
+    ``stream(scales)`` gives the stream at each factor of ``scales`` (M,): ``(positions,
+    velocities)``, (M, N, d) each (a DMP's rollouts at durations ``s τ``). The search: 1 if it
+    passes; else a geometric grid of ``_GRID`` factors from 1 to ``max_scale`` in one call, its first
+    passing factor ``hi`` and the one before ``lo``; then bisection (geometric mean) of ``[lo, hi]``
+    until ``hi / lo <= 1 + tolerance``; ``hi`` is returned. A stream's feasibility grows with ``s``
+    (its velocities fall as ``1/s``, its accelerations as ``1/s²``, and it covers less of its path),
+    so ``hi`` is the smallest passing factor to ``tolerance``."""
+
+    def check(scales) -> list[list[Violation]]:
+        y, yd = stream(np.asarray(scales, float))
+        return [limits.violations(v, p) for p, v in zip(y, yd)]
+
+    found = check([1.0])[0]
+    if not found:
+        return 1.0, []
+    grid = np.geomspace(1.0, max_scale, _GRID)
+    at = check(grid[1:])
+    passing = [i for i, f in enumerate(at) if not f]
+    if not passing:
+        return float(max_scale), at[-1]
+    lo, hi = float(grid[passing[0]]), float(grid[passing[0] + 1])
+    while hi / lo > 1.0 + tolerance:
+        mid = math.sqrt(lo * hi)
+        if check([mid])[0]:
+            lo = mid
+        else:
+            hi = mid
+    return hi, []
 
 
 def _ee_position(task):

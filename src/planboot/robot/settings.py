@@ -24,13 +24,21 @@ class SafetySpec:
     position. Set them to your robot's hardware limits. Empty velocity or acceleration limits are
     ``margin`` times ``robot.velocity_limits`` / ``robot.acceleration_limits``, the limits the
     planner retimes its demos to (a fitted DMP overshoots those by 8-20 %, exploration by more:
-    ``docs/robot.md``)."""
+    ``docs/robot.md``).
+
+    ``learning`` (default false: the paper's numbers stay the paper's) makes these limits part of
+    every policy's execution, in simulation and on a robot alike (``docs/robot.md``, "Learning
+    within the limits"): a DMP's τ is stretched to the smallest value whose stream passes them
+    (``robot.safety.stretch``, in ``experiments.learners.DMPLearner``), and every command the
+    simulator sends goes through a rate limiter on velocity and acceleration
+    (``sim.limits.RateLimiter``), what a feedback policy learns through."""
 
     velocity_limits: tuple[float, ...] = ()
     acceleration_limits: tuple[float, ...] = ()
     margin: float = 2.0
     workspace_min: tuple[float, ...] = ()
     workspace_max: tuple[float, ...] = ()
+    learning: bool = False
 
     def joint_limits(self, key: str, robot: Sequence[float]) -> tuple[float, ...]:
         """``velocity_limits`` or ``acceleration_limits`` (``key``) as given, or, empty, ``margin``

@@ -50,6 +50,7 @@ import numpy as np
 from planboot.errors import ConfigError
 from planboot.sim.engine import Engine, EngineFactory, make_engine
 from planboot.sim.episode import FaultPenalty, Trajectory, idle_reward, run_policy, tracking_controller
+from planboot.sim.limits import rate_limiter
 from planboot.tasks.spec import TaskSpec, load_task, with_engine
 
 log = logging.getLogger("planboot")
@@ -124,6 +125,10 @@ class PlanbootEnv(gym.Env):
         self._faulted = False
         self.idle_reward = idle_reward(self.task)
         self.penalty = FaultPenalty(self.idle_reward)
+        # [safety] learning = true: every command sent goes through the robot controller's rate limiter
+        self.limiter = rate_limiter(self.task)
+        if self.limiter is not None and len(self.limiter.velocity) != n:
+            raise ConfigError("safety.velocity_limits/acceleration_limits", len(self.limiter.velocity), f"{n} limits")
 
     def _set_sane_bounds(self) -> None:
         """(low, high) per observation entry beyond which the simulation has failed, as floats."""
@@ -175,6 +180,8 @@ class PlanbootEnv(gym.Env):
             self.engine = self._make_engine(self.task, gui=self._gui)
             self._faulted = False
         self.engine.reset(options.get("q_robot"), options.get("q_object"))
+        if self.limiter is not None:
+            self.limiter.reset()
         self._t = 0
         obs = self._observe()
         self._last_obs = obs
@@ -185,6 +192,8 @@ class PlanbootEnv(gym.Env):
         # the second in place in the first's new array
         a = np.maximum(np.asarray(action, dtype=float), self._neg_limits)
         np.minimum(a, self.velocity_limits, out=a)
+        if self.limiter is not None:  # [safety] learning: a robot controller's rate limiter (sim.limits)
+            a = self.limiter(a)
         engine = self.engine
         engine.command_velocity(a)
         engine.step(self.substeps)

@@ -81,6 +81,7 @@ class Trajectory:
     fault: str | None = None  # the simulation failed (see PlanbootEnv): what, and at which step
     n_valid: int | None = None  # steps actually simulated (N unless there was a fault)
     success: bool | None = None  # the task's success criterion at the end (None: the env reports none)
+    q_robot_final: np.ndarray | None = None  # (d,) the arm after the last step (run_policy's; None: not reported)
 
 
 @runtime_checkable
@@ -189,4 +190,5 @@ def run_policy(env, act, start: dict | None = None, n: int | None = None, on_ste
             break
     out.success = info.get("success")
     out.left_rest = env.engine.object_left_rest()
+    out.q_robot_final = np.array(obs[:d], dtype=float)
     return out

@@ -622,6 +622,8 @@ def upgrade_task_dict(d: dict) -> dict:
         d = {**d, "suite": _own_suite_table(suite)}
     if "safety" not in d and "robot" in d:  # [safety] (0.3): no workspace box, as before
         d = {**d, "safety": dataclasses.asdict(SafetySpec())}
+    if isinstance(d.get("safety"), dict) and "learning" not in d["safety"]:  # (issue 36) limits not learned in
+        d = {**d, "safety": {**d["safety"], "learning": False}}
     sim = d.get("sim")
     if (
         isinstance(sim, dict)
