@@ -359,6 +359,8 @@ class DMPLearner:
 class MLPLearner:
     """A Gaussian MLP: BC on the demos then DAPG (planner init), or NPG from random (random init)."""
 
+    limits: SafetyLimits | None = None  # [safety] learning's limits (the reflex); None: not learned within them
+
     def __init__(self, task: TaskSpec, env: PlanbootEnv):
         self.task = task
         self.env = env
@@ -458,7 +460,7 @@ class MLPLearner:
     def update(self, seed: int, init: str, iteration: int) -> dict:
         rng = generator(seed, init, EXPLORATION, iteration)
         paths, faults, reflexes = [], 0, 0
-        limiter = self.env.limiter  # [safety] learning's rate limiter (sim.limits), or None
+        limiter = getattr(self.env, "limiter", None)  # [safety] learning's rate limiter (sim.limits), or None
         if limiter is not None:
             limiter.take_counts()  # count this update's episodes only
         for _ in range(self.rollouts_per_update):
