@@ -402,7 +402,9 @@ class RobotEnv:
             )
         q_final = float(ep.q_object[-1])
         success = bool(is_success(q_final, self.task)) if ep.success is None else bool(ep.success)
-        return Trajectory(obs, ep.actions.copy(), rewards, q_after.copy(), ep.left_rest, ep.fault, ep.n_valid, success)
+        return Trajectory(
+            obs, ep.actions.copy(), rewards, q_after.copy(), ep.left_rest, ep.fault, ep.n_valid, success, ep.q_robot[n]
+        )
 
 
 def _start(start: dict | None) -> np.ndarray | None:
