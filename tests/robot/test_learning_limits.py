@@ -17,7 +17,7 @@ from planboot.experiments.export import export_run
 from planboot.experiments.learners import DMPLearner
 from planboot.io import jsonable
 from planboot.policies.dmp import DMP, DMPConfig
-from planboot.robot.safety import STRETCH_TOLERANCE, RateLimiter, SafetyLimits, accelerations, stretch
+from planboot.robot.safety import HEADROOM, STRETCH_TOLERANCE, RateLimiter, SafetyLimits, accelerations, stretch
 from planboot.sim.env import PlanbootEnv
 from planboot.tasks.spec import load_task, task_from_dict, upgrade_task_dict
 
@@ -48,7 +48,7 @@ def _stream(lrn, theta):
 
 def test_the_stretched_stream_passes_and_keeps_the_shape_and_one_percent_faster_fails(learner):
     theta = learner.dmp.get_params()
-    lim = learner.limits
+    lim = learner.limits.scaled(HEADROOM)  # the stretch keeps 10 % below [safety]'s limits, as the rate limiter
     assert lim.violations(*_stream(learner, theta)[::-1])  # too fast at its own τ
     (executed,), (s,), (left,) = learner.within_limits(theta)
     assert left == [] and 1.5 < s < 10.0
@@ -121,7 +121,7 @@ def test_the_env_sends_what_the_limiter_lets_through_only_when_learning(task):
     with PlanbootEnv(task) as env:
         env.reset()
         _, _, _, _, info = env.step(np.full(7, 100.0))
-        assert np.allclose(info["action"], 5.0 / 60.0)  # from rest: one step of the acceleration limit
+        assert np.allclose(info["action"], HEADROOM * 5.0 / 60.0)  # from rest: one step of the acceleration limit
     with PlanbootEnv(load_task("drawer")) as env:
         assert env.limiter is None
         env.reset()
@@ -150,8 +150,21 @@ def test_a_tiny_learning_run_executes_every_rollout_and_its_final_policy_exports
     assert len(lines) == 3
     assert [d["safety_refused"] for d in lines] == [0, 0, 0]  # no rollout refused
     assert sum(d["safety_scaled"] for d in lines) > 0  # the fitted DMP is too fast at margin 1: stretched
-    assert all(d["safety_peak_acceleration"] <= 1.0 + 1e-9 and d["safety_peak_velocity"] <= 1.0 for d in lines)
+    assert all(
+        d["safety_peak_acceleration"] <= HEADROOM + 1e-9 and d["safety_peak_velocity"] <= HEADROOM for d in lines
+    )
     paths, what = export_run(tiny, fmt="json", out=tmp_path / "p.json")  # no --time-scale: passes
     assert "iteration 3" in what and len(paths) == 2
     doc = json.loads(paths[1].read_text())
     assert doc["time_scale"] == 1.0
+
+
+@pytest.mark.slow
+def test_through_the_robot_interface_nothing_is_refused_and_the_rows_are_the_simulated_ones(tiny, tmp_path):
+    out = tmp_path / "robot"
+    args = ["run", "drawer", "--init", "planner", "--seeds", "1", "--iterations", "3", "--rollouts", "4"]
+    assert main([*args, *sum((["--set", s] for s in LEARNING), []), "--robot", "sim", "--out", str(out)]) == 0
+    lines = [json.loads(x) for x in (out / "updates" / "planner_seed0.jsonl").read_text().splitlines()]
+    assert [d["robot_refused"] for d in lines] == [0, 0, 0] and all(d["robot_episodes"] > 0 for d in lines)
+    rows = [(r.split(",")[:8]) for r in (out / "results.csv").read_text().splitlines()]
+    assert rows == [(r.split(",")[:8]) for r in (tiny / "results.csv").read_text().splitlines()]

@@ -48,7 +48,7 @@ from planboot.registry import (  # noqa: F401 (labels: re-exported)
     resolve,
 )
 from planboot.robot.export import executed_violations
-from planboot.robot.safety import SafetyLimits, accelerations, stretch
+from planboot.robot.safety import HEADROOM, SafetyLimits, accelerations, stretch
 from planboot.search.pi2cma import PI2CMA, Block, PI2CMAConfig
 from planboot.sim.env import PlanbootEnv, is_success
 from planboot.sim.episode import EpisodicEnv, FaultPenalty, Trajectory, run_policy
@@ -261,7 +261,8 @@ class DMPLearner:
         """``[safety] learning``'s rule for a DMP, the **τ stretch**: each parameter vector of
         ``thetas`` (K, P) with its duration τ (clipped up to ``tau_min``, as every rollout clips it)
         multiplied by the smallest factor ``s >= 1`` whose stream (the desired positions and
-        velocities over the horizon) passes the task's ``[safety]`` limits
+        velocities over the horizon) passes the task's ``[safety]`` limits, its velocity and
+        acceleration limits times ``HEADROOM`` (0.9, the rate limiter's: ``sim.limits``)
         (``robot.safety.stretch``); the shape is kept. Returns the executed vectors, the factors (K,)
         and, per vector, the violations left when no factor up to ``robot.safety.MAX_STRETCH``
         passes (then it is refused: not executed, scored by ``FaultPenalty`` from its first step).
@@ -283,7 +284,7 @@ class DMPLearner:
                 y, yd, _ = self.dmp.rollout_params(batch, self.dt, self.n_steps)
                 return y, yd
 
-            scales[i], left[i] = stretch(self.limits, stream)
+            scales[i], left[i] = stretch(self.limits.scaled(HEADROOM), stream)
             thetas[i, -1] *= scales[i]
         return thetas, scales, left
 

@@ -32,13 +32,17 @@ meets exactly (a DMP's clipped goal, a velocity at its limit).
 decides what runs, instead of refusing it:
 
 * a stream whose time can be stretched (a DMP's: its duration τ) is stretched by the smallest
-  factor ``s >= 1`` whose stream passes :meth:`SafetyLimits.violations` (:func:`stretch`: a
+  factor ``s >= 1`` whose stream passes :meth:`SafetyLimits.violations` with ``HEADROOM`` (0.9)
+  times the velocity and acceleration limits (:meth:`SafetyLimits.scaled`; :func:`stretch`: a
   geometric grid from 1 to ``MAX_STRETCH``, then bisection between the last failing and the first
   passing point until they are within ``STRETCH_TOLERANCE`` of each other, relative; the passing
   end is returned). Stretching τ keeps the DMP's path exactly (its velocity scales by ``1/s``, its
   acceleration by ``1/s²``); over the fixed horizon the stretched stream covers less of it;
 * a feedback policy's commands go through :class:`RateLimiter` (``planboot.sim.limits``, re-exported
-  here), which bounds each command's velocity and its change from the one before;
+  here), which bounds each command's velocity and its change from the one before (to ``HEADROOM``
+  times the limits in the simulator);
+* the executed motion is checked against the limits themselves: where it breaks them (a contact
+  that stops the arm at once), a robot's reflex stops the episode (``experiments.learners.reflex``);
 * what no stretch within ``MAX_STRETCH`` makes pass (a path out of the joints' limits or the
   workspace box over the whole stretched stream, a non-finite command) is refused as today: not
   executed, scored by ``sim.episode.FaultPenalty`` from its first step, counted in the update's
@@ -47,6 +51,7 @@ decides what runs, instead of refusing it:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -54,7 +59,7 @@ import numpy as np
 
 from planboot import suites
 from planboot.errors import ConfigError, PlanbootError
-from planboot.sim.limits import RateLimiter, rate_limiter  # noqa: F401 (re-exported: the feedback loops' limiter)
+from planboot.sim.limits import HEADROOM, RateLimiter, rate_limiter  # noqa: F401 (re-exported: the feedback loops')
 
 TOLERANCE = 1e-9
 KINDS = ("finite", "position", "velocity", "acceleration", "workspace")  # the checks, in the order they are listed
@@ -212,6 +217,10 @@ class SafetyLimits:
             s.workspace_max if box else None,
             _ee_position(task) if box else None,
         )
+
+    def scaled(self, factor: float) -> SafetyLimits:
+        """These limits with the velocity and acceleration limits times ``factor`` (the rest the same)."""
+        return dataclasses.replace(self, velocity=self.velocity * factor, acceleration=self.acceleration * factor)
 
     def violations(
         self,

@@ -15,7 +15,10 @@ sent is within ``V`` and differs from the one before (from rest, for the first) 
 stream that passes them already goes through unchanged (the limiter is then the identity).
 
 ``PlanbootEnv`` puts one in front of its engine when the task says ``[safety] learning = true``
-(:func:`rate_limiter`), so what BC, NPG / DAPG and SB3 learn through is what runs; the
+(:func:`rate_limiter`), at ``HEADROOM`` times the ``[safety]`` limits: the commands keep 10 % below
+the limits the executed motion is checked against (``experiments.learners.reflex``), which absorbs
+what the arm adds to its commands (its motors' lag; a few tenths of a per cent where the commands
+are at the limit). So what BC, NPG / DAPG and SB3 learn through is what runs; the
 robot-server's feedback loop uses the same class (``planboot.robot.safety`` re-exports it). It
 counts what it changed (:meth:`RateLimiter.take_counts`: the updates' ``safety_limited`` and
 ``safety_limited_steps``).
@@ -26,6 +29,8 @@ Low on purpose: it imports numpy only, so that the simulator and the robot bridg
 from __future__ import annotations
 
 import numpy as np
+
+HEADROOM = 0.9  # the commands' limits, a fraction of [safety]'s (the DMP's τ stretch targets the same)
 
 
 class RateLimiter:
@@ -78,10 +83,10 @@ class RateLimiter:
 
 
 def rate_limiter(task) -> RateLimiter | None:
-    """The task's limiter with ``[safety] learning = true`` (its ``[safety]`` velocity and
-    acceleration limits, the control step), else None."""
+    """The task's limiter with ``[safety] learning = true`` (``HEADROOM`` times its ``[safety]``
+    velocity and acceleration limits, the control step), else None."""
     s = task.safety
     if not s.learning:
         return None
     v, a = (s.joint_limits(key, getattr(task.robot, key)) for key in ("velocity_limits", "acceleration_limits"))
-    return RateLimiter(v, a, float(task.control_dt))
+    return RateLimiter(HEADROOM * np.asarray(v, float), HEADROOM * np.asarray(a, float), float(task.control_dt))
