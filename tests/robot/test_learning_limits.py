@@ -168,3 +168,39 @@ def test_through_the_robot_interface_nothing_is_refused_and_the_rows_are_the_sim
     assert [d["robot_refused"] for d in lines] == [0, 0, 0] and all(d["robot_episodes"] > 0 for d in lines)
     rows = [(r.split(",")[:8]) for r in (out / "results.csv").read_text().splitlines()]
     assert rows == [(r.split(",")[:8]) for r in (tiny / "results.csv").read_text().splitlines()]
+
+
+def _boxed(lrn, x_max):
+    """``lrn``'s limits with a workspace box whose x is at most ``x_max`` (a toy forward kinematics:
+    the first three joints' positions are the end effector's x, y, z)."""
+    lim = lrn.limits
+    big = np.full(3, 1e3)
+    return SafetyLimits(
+        lim.joint_names, lim.lower, lim.upper, lim.velocity, lim.acceleration, lim.dt,
+        -big, np.array([x_max, 1e3, 1e3]), lambda q: np.asarray(q[:3], float),
+    )  # fmt: skip
+
+
+def test_a_dmp_path_out_of_the_workspace_box_is_refused_before_it_runs(learner, monkeypatch):
+    slow = learner.dmp.get_params()
+    slow[-1] *= 20.0  # within every velocity and acceleration limit
+    y, _ = _stream(learner, slow)
+    monkeypatch.setattr(learner, "limits", _boxed(learner, float(y[5, 0])))  # joint 0 leaves it after step 5
+    (_,), (s,), (left,) = learner.within_limits(slow)
+    assert s == 10.0 and left and left[0].kind == "workspace" and left[0].name == "x"
+
+
+def test_a_motion_out_of_the_workspace_box_is_stopped_by_the_reflex_where_it_leaves(learner, task):
+    from planboot.experiments.learners import reflex
+    from planboot.sim.episode import FaultPenalty, Trajectory
+
+    n, d = 60, 7
+    q = np.zeros((n, d))
+    q[:, 0] = np.linspace(0.0, 0.05, n)  # slow: within every limit; x passes 0.03 at step 36
+    tr = Trajectory(np.column_stack([q, np.zeros(n)]), np.zeros((n, d)), np.full(n, -1.0), np.linspace(0, 0.1, n))
+    tr.q_robot_final = q[-1]
+    assert reflex(tr, _boxed(learner, 0.03), task, FaultPenalty(-7.0))
+    first = int(np.argmax(q[:, 0] > 0.03))
+    assert tr.n_valid == first + 1 and "workspace" in tr.fault
+    assert np.all(tr.rewards[:first] == -1.0) and np.all(tr.rewards[first:] == -7.0)
+    assert np.all(tr.q_object[first:] == tr.q_object[first])

@@ -20,6 +20,12 @@ search for the DMP (:class:`ParameterSearch`, chosen by ``[search] algorithm``).
 search over weights, goals and τ (PI²-CMA by default); the same search from a random DMP, with its
 own initial exploration. ``MLPLearner``: a Gaussian MLP, behaviour-cloned on the demos' (state,
 action) pairs and improved by DAPG; NPG from a random MLP.
+
+With ``[safety] learning = true`` both learn within the hardware's limits (``docs/robot.md``,
+"Learning within the limits"): the DMP's rollouts are τ-stretched to pass ``[safety]``
+(:meth:`DMPLearner.within_limits`; the stretched τ is written back into what the search is told),
+the simulator rate-limits every command (``sim.limits``), and an executed motion that breaks the
+limits is stopped by :func:`reflex`; each update's statistics count them (``safety_*``).
 """
 
 from __future__ import annotations

@@ -30,6 +30,10 @@ penalty: the rest of the episode counts as doing nothing, normalised return 0 fr
 and logs a warning. The next ``reset`` rebuilds the engine, so no state of the failed step survives
 into the next episode.
 
+With ``[safety] learning = true`` every action passes, after the clip, through a robot
+controller's rate limiter on velocity and acceleration (:class:`~planboot.sim.limits.RateLimiter`,
+``self.limiter``; None otherwise): what is applied, rewarded and recorded is what it lets through.
+
 ``PlanbootEnv`` is an :class:`~planboot.sim.episode.EpisodicEnv`: :meth:`PlanbootEnv.run_trajectory`
 and :meth:`PlanbootEnv.run_velocities` run whole episodes and return each one's
 :class:`~planboot.sim.episode.Trajectory` (rewards, success, left-rest, failure). Every ``step``'s
