@@ -1,10 +1,12 @@
 """Publish "Learning within the limits" (docs/robot.md): runs with ``[safety] learning = true`` at
 ``[safety] margin = 1`` beside the unconstrained published runs of the same tasks.
 
-    python scripts/publish_learning.py measure TASK LEARNED_RUN UNCONSTRAINED_RUN --published BLOCK
+    python scripts/publish_learning.py measure TASK=LEARNED_RUN,UNCONSTRAINED_RUN,BLOCK [...]
     python scripts/publish_learning.py write
 
-``measure`` copies the learned run's ``config.json``, ``results.csv`` and ``summary.json`` (small
+``measure`` (each task given as its name, the learned run's directory, the unconstrained run's
+directory and the published block; the checkout's state is recorded once, before anything is
+written) copies the learned run's ``config.json``, ``results.csv`` and ``summary.json`` (small
 text: no demonstrations, no checkpoints) to ``docs/learning/TASK/`` and writes there
 ``measured.json``, what the rows do not give:
 
@@ -105,10 +107,9 @@ def rows_of(results: Path, seeds) -> dict:
     return last
 
 
-def measure(task: str, learned: Path, unconstrained: Path, published: str) -> Path:
-    from planboot.cpu_kind import cpu_kind
-    from planboot.experiments.run_config import git_state
-
+def measure(task: str, learned: Path, unconstrained: Path, published: str, state: dict) -> Path:
+    """Store ``task``'s learned run and what :func:`final_episode` and :func:`update_counts` give;
+    ``state``: the checkout and CPU kind measuring (``{"git": ..., "cpu": ...}``)."""
     pub = RUNS / published
     seeds = json.loads((learned / "config.json").read_text())["experiment"]["seeds"]
     want, got = rows_of(pub / "results.csv", seeds), rows_of(unconstrained / "results.csv", seeds)
@@ -127,7 +128,7 @@ def measure(task: str, learned: Path, unconstrained: Path, published: str) -> Pa
         "learned": {str(s): final_episode(learned, s) for s in seeds},
         "unconstrained": {str(s): final_episode(unconstrained, s, [f"safety.margin={MARGIN:g}"]) for s in seeds},
         "counts": update_counts(learned),
-        "measured": {"git": git_state(), "cpu": cpu_kind()},
+        "measured": state,
     }
     (dest / "measured.json").write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
     return dest
@@ -257,17 +258,32 @@ def write() -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
-    m = sub.add_parser("measure", help="store a learned run and measure both runs' final policies")
-    m.add_argument("task", choices=TASKS)
-    m.add_argument("learned", type=Path, help="the run directory with [safety] learning = true (checkpoints kept)")
-    m.add_argument("unconstrained", type=Path, help="the published run's directory, with its checkpoints")
-    m.add_argument("--published", required=True, help="the published run's block (docs/runs/BLOCK/)")
+    m = sub.add_parser("measure", help="store learned runs and measure both runs' final policies")
+    m.add_argument(
+        "specs",
+        nargs="+",
+        metavar="TASK=LEARNED_RUN,UNCONSTRAINED_RUN,BLOCK",
+        help="a task, its run with [safety] learning = true (checkpoints kept), the published run's "
+        "directory with its checkpoints, and that run's block (docs/runs/BLOCK/)",
+    )
     sub.add_parser("write", help="regenerate the documents' blocks from docs/learning/")
     args = ap.parse_args()
-    if args.cmd == "measure":
-        print(f"stored {measure(args.task, args.learned, args.unconstrained, args.published)}")
-    else:
+    if args.cmd == "write":
         write()
+        return
+    specs = []
+    for text in args.specs:
+        task, _, rest = text.partition("=")
+        parts = rest.split(",")
+        if task not in TASKS or len(parts) != 3:
+            ap.error(f"measure: {text!r}: expected TASK=LEARNED_RUN,UNCONSTRAINED_RUN,BLOCK with TASK one of {TASKS}")
+        specs.append((task, Path(parts[0]), Path(parts[1]), parts[2]))
+    from planboot.cpu_kind import cpu_kind
+    from planboot.experiments.run_config import git_state
+
+    state = {"git": git_state(), "cpu": cpu_kind()}  # before anything is written
+    for task, learned, unconstrained, published in specs:
+        print(f"stored {measure(task, learned, unconstrained, published, state)}")
 
 
 if __name__ == "__main__":
