@@ -204,3 +204,22 @@ def test_a_motion_out_of_the_workspace_box_is_stopped_by_the_reflex_where_it_lea
     assert tr.n_valid == first + 1 and "workspace" in tr.fault
     assert np.all(tr.rewards[:first] == -1.0) and np.all(tr.rewards[first:] == -7.0)
     assert np.all(tr.q_object[first:] == tr.q_object[first])
+
+
+def test_with_a_horizon_the_limiter_brings_the_arm_to_rest_by_the_end():
+    v_lim, a_lim, dt, n = np.array([1.0]), np.array([5.0]), 1 / 60, 120
+    lim = SafetyLimits(("a",), np.array([-1e3]), np.array([1e3]), v_lim, a_lim, dt)
+    rl = RateLimiter(v_lim, a_lim, dt, horizon=n)
+    out = np.array([rl(a) for a in np.full((n, 1), 10.0)])  # full speed to the end
+    assert out[-1, 0] == 0.0 and out[-2, 0] == pytest.approx(5.0 / 60)  # at rest at the end
+    assert lim.violations(out, start=np.zeros(1)) == []
+    # as export writes the motion (central differences, then a point at rest): within the limit too
+    mid = np.vstack([(out[:1]) / 2, (out[1:] + out[:-1]) / 2, np.zeros((1, 1))])
+    assert lim.violations(mid, start=np.zeros(1)) == []
+    # a stream that stops within the limits already goes through unchanged
+    t = np.arange(n) * dt
+    smooth = (0.5 * np.sin(np.pi * t / t[-1]) ** 2)[:, None]
+    smooth[-1] = 0.0  # at rest at its last command
+    assert lim.violations(smooth, start=np.zeros(1)) == []
+    rl.reset()
+    assert np.array_equal(np.array([rl(a) for a in smooth]), smooth)
