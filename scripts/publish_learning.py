@@ -153,7 +153,11 @@ def _verdict(episodes) -> str:
         return f"**passes**, {n} of {n}"
     scales = [float(m.group(1)) for e in episodes if (m := re.search(r"--time-scale (\d+\.\d\d) passes", e["export"]))]
     text = f"passes {ok} of {n}; refused {n - ok}"
-    return text + (f" (`--time-scale` {_range(scales)})" if scales else "")
+    if not scales:
+        return text + " (no `--time-scale` passes: a position beyond a joint's limits)"
+    rest = n - ok - len(scales)
+    unmoved = f"; {rest} that no `--time-scale` passes: a position beyond a joint's limits" if rest else ""
+    return text + f" (`--time-scale` {_range(scales)}{' for ' + str(len(scales)) if rest else ''}{unmoved})"
 
 
 def _count(counts: dict, key: str) -> str:
