@@ -178,3 +178,26 @@ def test_the_kitchen_scene_does_not_vary():
             e.place(task)
     finally:
         e.close()
+
+
+def test_an_episode_does_not_depend_on_the_scenes_placed_before():
+    """PyBullet keeps collision-detection state across a moved body (scene A then B gave another
+    episode in B than B alone: drawer-varied's draws 6 and 7 of default_rng(0)); its place()
+    rebuilds, so the episode in a scene is the same whatever came before."""
+    from planboot.sim.env import PlanbootEnv
+    from planboot.tasks import variation
+
+    task = load_task("drawer-varied")
+    ctxs = variation.draw_many(task.variation, np.random.default_rng(0), 8)
+    acts = np.random.default_rng(1).uniform(-1, 1, (300, 7))
+
+    def episode(env, ctx):
+        obs, _ = env.reset(options={"context": ctx})
+        out = [obs]
+        for a in acts:
+            out.append(env.step(a)[0])
+        return np.array(out)
+
+    with PlanbootEnv(task) as after, PlanbootEnv(task) as alone:
+        episode(after, ctxs[6])
+        assert np.array_equal(episode(after, ctxs[7]), episode(alone, ctxs[7]))

@@ -20,6 +20,12 @@ search for the DMP (:class:`ParameterSearch`, chosen by ``[search] algorithm``).
 search over weights, goals and τ (PI²-CMA by default); the same search from a random DMP, with its
 own initial exploration. ``MLPLearner``: a Gaussian MLP, behaviour-cloned on the demos' (state,
 action) pairs and improved by DAPG; NPG from a random MLP.
+
+With ``[safety] learning = true`` both learn within the hardware's limits (``docs/robot.md``,
+"Learning within the limits"): the DMP's rollouts are τ-stretched to pass ``[safety]``
+(:meth:`DMPLearner.within_limits`; the stretched τ is written back into what the search is told),
+the simulator rate-limits every command (``sim.limits``), and an executed motion that breaks the
+limits is stopped by :func:`reflex`; each update's statistics count them (``safety_*``).
 """
 
 from __future__ import annotations
@@ -51,11 +57,13 @@ from planboot.registry import (  # noqa: F401 (labels: re-exported)
     method_labels,
     resolve,
 )
+from planboot.robot.export import executed_violations
 from planboot.robot.feedback import MLPFeedback, run_feedback
+from planboot.robot.safety import HEADROOM, SafetyLimits, accelerations, stretch
 from planboot.search.contextual import ContextualPI2CMA
 from planboot.search.pi2cma import PI2CMA, Block, PI2CMAConfig
-from planboot.sim.env import PlanbootEnv
-from planboot.sim.episode import EpisodicEnv, FaultPenalty
+from planboot.sim.env import PlanbootEnv, is_success
+from planboot.sim.episode import EpisodicEnv, FaultPenalty, Trajectory
 from planboot.tasks import variation
 from planboot.tasks.spec import TaskSpec
 
@@ -151,6 +159,31 @@ def pi2cma_search(theta0: np.ndarray, blocks: Mapping[str, slice], context: Sear
     return PI2CMA(theta0, covs, blocks_, cfg)
 
 
+def reflex(tr: Trajectory, limits: SafetyLimits, task: TaskSpec, penalty: FaultPenalty) -> bool:
+    """``[safety] learning``'s rule for the **executed** motion, a robot's reflex: where the arm's
+    measured motion (``tr``'s ``q_R`` before each step and after the last, as ``planboot export``
+    makes it a trajectory that ends at rest: ``robot.export.executed_violations``) first breaks
+    ``limits`` at point ``p`` (a contact that stops the arm at once, an end still moving), the
+    episode stops there: step ``min(p, N - 1)`` and every one after it score
+    ``penalty`` (``sim.episode.FaultPenalty``), the object stays where it was, ``fault`` says why.
+    An episode that failed already is left as it is. Returns whether the reflex fired (``tr``
+    changed in place)."""
+    if tr.fault is not None or tr.obs is None:
+        return False
+    n, d = len(tr.rewards), limits.lower.shape[0]
+    final = tr.obs[-1, :d] if tr.q_robot_final is None else tr.q_robot_final
+    found = executed_violations(limits, np.vstack([tr.obs[:, :d], final[None, :]]), task.control_dt)
+    if not found:
+        return False
+    first = min(found, key=lambda v: (v.step, v.joint))
+    m = min(first.step + 1, n)  # steps up to the one that made the point, which scores the penalty
+    penalty.score(tr.rewards, m)
+    tr.q_object[m:] = tr.q_object[m - 1]
+    tr.fault, tr.n_valid = f"step {m - 1}: the reflex: {first}", m
+    tr.success = bool(is_success(float(tr.q_object[-1]), task))
+    return True
+
+
 class DMPLearner:
     """A DMP policy improved by a parameter search (PI²-CMA by default) over its weights, goals and τ."""
 
@@ -164,6 +197,8 @@ class DMPLearner:
         self.rollouts_per_update = task.search.rollouts
         self.dmp: DMP | None = None
         self.search: PI2CMA | None = None
+        # [safety] learning: the limits every rollout's stream is made to pass (within_limits)
+        self.limits = SafetyLimits.from_task(task) if task.safety.learning else None
 
     # ---------------------------------------------------------------- FitPolicy
     def fit_policy(self, demos: DemoSet) -> DMP:
@@ -236,26 +271,90 @@ class DMPLearner:
     # ---------------------------------------------------------------- Rollout / UpdatePolicy
     def rollout(self, thetas: np.ndarray, on_step=None, contexts: list | None = None) -> Rollouts:
         """Execute K parameter vectors (K, P) in the env, one after the other (``env.run_trajectory``),
-        each in its scene of ``contexts`` (K of them; None: the task file's own scene)."""
-        thetas = np.atleast_2d(thetas)
+        each in its scene of ``contexts`` (K of them; None: the task file's own scene); with
+        ``[safety] learning`` each as :meth:`within_limits` makes it."""
+        return self._run(thetas, on_step, contexts)[0]
+
+    def within_limits(self, thetas: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
+        """``[safety] learning``'s rule for a DMP, the **τ stretch**: each parameter vector of
+        ``thetas`` (K, P) with its duration τ (clipped up to ``tau_min``, as every rollout clips it)
+        multiplied by the smallest factor ``s >= 1`` whose stream (the desired positions and
+        velocities over the horizon) passes the task's ``[safety]`` limits, its velocity and
+        acceleration limits times ``HEADROOM`` (0.9, the rate limiter's: ``sim.limits``)
+        (``robot.safety.stretch``); the shape is kept. Returns the executed vectors, the factors (K,)
+        and, per vector, the violations left when no factor up to ``robot.safety.MAX_STRETCH``
+        passes (then it is refused: not executed, scored by ``FaultPenalty`` from its first step).
+
+        **Written back**: :meth:`update` tells the search the executed vectors (stretched τ), not
+        the ones it drew, so its mean's τ moves to where the movements are feasible; the mean is
+        executed through the same rule (:meth:`evaluate`, :meth:`current_policy`: what is exported)."""
+        thetas = np.array(np.atleast_2d(thetas), dtype=float)
+        k = len(thetas)
+        scales, left = np.ones(k), [[] for _ in range(k)]
+        if self.limits is None:
+            return thetas, scales, left
+        thetas[:, -1] = np.maximum(thetas[:, -1], self.config.tau_min)
+        for i in range(k):
+
+            def stream(factors, theta=thetas[i]):
+                batch = np.repeat(theta[None, :], len(factors), axis=0)
+                batch[:, -1] = theta[-1] * factors
+                y, yd, _ = self.dmp.rollout_params(batch, self.dt, self.n_steps)
+                return y, yd
+
+            scales[i], left[i] = stretch(self.limits.scaled(HEADROOM), stream)
+            thetas[i, -1] *= scales[i]
+        return thetas, scales, left
+
+    def _run(self, thetas: np.ndarray, on_step=None, contexts: list | None = None) -> tuple[Rollouts, np.ndarray, dict]:
+        """:meth:`rollout`, with the vectors executed and, with ``[safety] learning``, the
+        statistics of the rule (``safety_*``: rollouts stretched and refused, the largest factor,
+        the streams' peak velocity and acceleration over their limits)."""
+        thetas, scales, left = self.within_limits(thetas)
         y, yd, _ = self.dmp.rollout_params(thetas, self.dt, self.n_steps)
         k = len(thetas)
         costs = np.empty((k, self.n_steps))
         finals = np.empty(k)
-        left, success, faults = [], [], 0
+        left_rest, success, faults, reflexes = [], [], 0, 0
         for i in range(k):
-            start = None if contexts is None else {"context": contexts[i]}
-            tr = self.env.run_trajectory(y[i], yd[i], self.gain, start, on_step=on_step)
+            if left[i]:  # refused: nothing executed, the idle reward throughout (as a robot refuses it)
+                rewards = np.empty(self.n_steps)
+                FaultPenalty(self.env.idle_reward).score(rewards, 0)
+                start = float(self.task.object.start)
+                tr = Trajectory(None, None, rewards, np.full(self.n_steps, start), None, str(left[i][0]), 0)
+                tr.success = bool(is_success(start, self.task))
+            else:
+                start = None if contexts is None else {"context": contexts[i]}
+                tr = self.env.run_trajectory(y[i], yd[i], self.gain, start, on_step=on_step)
+                faults += tr.fault is not None
+                if self.limits is not None:
+                    reflexes += reflex(tr, self.limits, self.task, FaultPenalty(self.env.idle_reward))
             costs[i] = -tr.rewards
             finals[i] = tr.q_object[-1]
-            left.append(tr.left_rest)
+            left_rest.append(tr.left_rest)
             success.append(tr.success)
-            faults += tr.fault is not None
-        return Rollouts(costs, -costs.sum(axis=1), finals, left, success, faults)
+        stats = {}
+        if self.limits is not None:
+            limiter = getattr(self.env, "limiter", None)  # the simulator's (a robot limits on its side)
+            stats = limiter.take_counts() if limiter is not None else {}
+            lim = self.limits
+            times = np.arange(self.n_steps) * self.dt
+            stats |= {
+                "safety_scaled": int(np.sum(scales > 1.0)),
+                "safety_refused": int(sum(bool(f) for f in left)),
+                "safety_reflex": reflexes,
+                "safety_scale_max": float(scales.max()),
+                "safety_peak_velocity": float(max(np.max(np.abs(v) / lim.velocity) for v in yd)),
+                "safety_peak_acceleration": float(
+                    max(np.max(np.abs(accelerations(v, times)) / lim.acceleration) for v in yd)
+                ),
+            }
+        return Rollouts(costs, -costs.sum(axis=1), finals, left_rest, success, faults), thetas, stats
 
     def current_policy(self) -> DMP:
-        """The policy being evaluated: the DMP with the search's mean parameters."""
-        return self.dmp.with_params(self.search.mean)
+        """The policy being evaluated: the DMP with the search's mean parameters (with ``[safety]
+        learning``, as executed: its τ stretched, :meth:`within_limits`)."""
+        return self.dmp.with_params(self.within_limits(self.search.mean)[0][0])
 
     def evaluate(self, on_step=None, contexts: list | None = None) -> Rollouts:
         """One noise-free episode of the search mean (in each of ``contexts``); ``on_step(step)``
@@ -266,9 +365,10 @@ class DMPLearner:
 
     def update(self, seed: int, init: str, iteration: int) -> dict:
         thetas = self.search.ask(generator(seed, init, EXPLORATION, iteration))
-        ro = self.rollout(thetas)
-        stats = self.search.tell(thetas, ro.costs)
+        ro, executed, safety = self._run(thetas)
+        stats = self.search.tell(executed, ro.costs)
         stats["faults"] = ro.faults
+        stats.update(safety)
         return stats
 
     # ---------------------------------------------------------------- checkpoints
@@ -353,6 +453,8 @@ class MLPLearner:
 
     varied_rollouts = False  # exploration episodes each in a fresh scene (set by init_policy)
 
+    limits: SafetyLimits | None = None  # [safety] learning's limits (the reflex); None: not learned within them
+
     def __init__(self, task: TaskSpec, env: PlanbootEnv):
         self.task = task
         self.env = env
@@ -360,6 +462,8 @@ class MLPLearner:
         self.policy = None
         self.search = None
         self.bc_report: dict = {}
+        # [safety] learning: the executed motion's reflex (reflex); the env rate-limits the commands
+        self.limits = SafetyLimits.from_task(task) if task.safety.learning else None
 
     def _torch_generator(self, seed: int, init: str, which: int):
         import torch
@@ -447,7 +551,12 @@ class MLPLearner:
         """One episode of the policy's mean action (in each of ``contexts``, a varied task's scenes:
         their features end the observation); ``on_step(step)`` after each step."""
         starts = [None] if contexts is None else [{"context": c} for c in contexts]
-        trs = [run_feedback(self.env, self.feedback_policy(), on_step=on_step, start=st) for st in starts]
+        trs = []
+        for st in starts:
+            tr = run_feedback(self.env, self.feedback_policy(), on_step=on_step, start=st)
+            if self.limits is not None:
+                reflex(tr, self.limits, self.task, self.env.penalty)
+            trs.append(tr)
         return Rollouts(
             np.array([-tr.rewards for tr in trs]),
             np.array([tr.rewards.sum() for tr in trs]),
@@ -465,7 +574,10 @@ class MLPLearner:
             if self.varied_rollouts
             else [None] * self.rollouts_per_update
         )
-        paths, faults = [], 0
+        paths, faults, reflexes = [], 0, 0
+        limiter = getattr(self.env, "limiter", None)  # [safety] learning's rate limiter (sim.limits), or None
+        if limiter is not None:
+            limiter.take_counts()  # count this update's episodes only
         for ctx in contexts:
             # every episode runs the whole horizon, so NPG's default time feature t / T is exact.
             # The actor is the policy's forward pass for one observation without the module's
@@ -474,6 +586,9 @@ class MLPLearner:
             # (a robot runs the exported policy on the noise drawn from rng: robot.feedback.run_feedback)
             start = None if ctx is None else {"context": ctx}
             tr = run_feedback(self.env, self.feedback_policy(), rng, start=start)
+            faults += tr.fault is not None
+            if self.limits is not None:
+                reflexes += reflex(tr, self.limits, self.task, self.env.penalty)
             m = tr.n_valid
             if m == len(tr.rewards):
                 paths.append({"observations": tr.obs, "actions": tr.actions, "rewards": tr.rewards})
@@ -486,9 +601,11 @@ class MLPLearner:
                         "t_frac": np.arange(m) / len(tr.rewards),
                     }
                 )
-            faults += tr.fault is not None
         stats = self.search.update(paths)
         stats["faults"] = faults
+        if limiter is not None:
+            stats.update(limiter.take_counts())
+            stats["safety_reflex"] = reflexes
         return stats
 
     def state_dict(self) -> dict[str, np.ndarray]:

@@ -559,7 +559,9 @@ class RobotEnv:
         q_final = float(ep.q_object[-1])
         success = bool(is_success(q_final, self.task)) if ep.success is None else bool(ep.success)
         actions = ep.actions if actions is None else actions
-        return Trajectory(obs, actions.copy(), rewards, q_after.copy(), ep.left_rest, ep.fault, ep.n_valid, success)
+        return Trajectory(
+            obs, actions.copy(), rewards, q_after.copy(), ep.left_rest, ep.fault, ep.n_valid, success, ep.q_robot[n]
+        )
 
     def run_exported(self, policy, noise: np.ndarray | None = None) -> Trajectory:
         """One episode of the exported feedback policy ``policy`` (``robot.onnx_policy.ExportedPolicy``)

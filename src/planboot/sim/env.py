@@ -30,6 +30,10 @@ penalty: the rest of the episode counts as doing nothing, normalised return 0 fr
 and logs a warning. The next ``reset`` rebuilds the engine, so no state of the failed step survives
 into the next episode.
 
+With ``[safety] learning = true`` every action passes, after the clip, through a robot
+controller's rate limiter on velocity and acceleration (:class:`~planboot.sim.limits.RateLimiter`,
+``self.limiter``; None otherwise): what is applied, rewarded and recorded is what it lets through.
+
 ``PlanbootEnv`` is an :class:`~planboot.sim.episode.EpisodicEnv`: :meth:`PlanbootEnv.run_trajectory`
 and :meth:`PlanbootEnv.run_velocities` run whole episodes and return each one's
 :class:`~planboot.sim.episode.Trajectory` (rewards, success, left-rest, failure). Every ``step``'s
@@ -50,6 +54,7 @@ import numpy as np
 from planboot.errors import ConfigError
 from planboot.sim.engine import Engine, EngineFactory, make_engine
 from planboot.sim.episode import FaultPenalty, Trajectory, idle_reward, run_policy, tracking_controller
+from planboot.sim.limits import rate_limiter
 from planboot.tasks import variation
 from planboot.tasks.spec import TaskSpec, load_task, with_engine
 
@@ -132,6 +137,10 @@ class PlanbootEnv(gym.Env):
         self._faulted = False
         self.idle_reward = idle_reward(self.task)
         self.penalty = FaultPenalty(self.idle_reward)
+        # [safety] learning = true: every command sent goes through the robot controller's rate limiter
+        self.limiter = rate_limiter(self.task)
+        if self.limiter is not None and len(self.limiter.velocity) != n:
+            raise ConfigError("safety.velocity_limits/acceleration_limits", len(self.limiter.velocity), f"{n} limits")
 
     def _set_sane_bounds(self) -> None:
         """(low, high) per observation entry beyond which the simulation has failed, as floats."""
@@ -192,6 +201,8 @@ class PlanbootEnv(gym.Env):
             q_robot = self.scene.robot.home if q_robot is None else q_robot
             q_object = self.scene.object.start if q_object is None else q_object
         self.engine.reset(q_robot, q_object)
+        if self.limiter is not None:
+            self.limiter.reset()
         self._t = 0
         obs = self._observe()
         self._last_obs = obs
@@ -221,6 +232,8 @@ class PlanbootEnv(gym.Env):
         # the second in place in the first's new array
         a = np.maximum(np.asarray(action, dtype=float), self._neg_limits)
         np.minimum(a, self.velocity_limits, out=a)
+        if self.limiter is not None:  # [safety] learning: a robot controller's rate limiter (sim.limits)
+            a = self.limiter(a)
         engine = self.engine
         engine.command_velocity(a)
         engine.step(self.substeps)

@@ -49,6 +49,7 @@ class BulletEngine(BulletClient):
 
     def __init__(self, task: TaskSpec, gui: bool = False):
         self.task = task
+        self._gui = gui
         self.client = p.connect(p.GUI if gui else p.DIRECT)
         c = self.client
         p.resetSimulation(physicsClientId=c)
@@ -140,10 +141,33 @@ class BulletEngine(BulletClient):
         self.command_velocity(np.zeros(len(self.arm_joints)))
 
     def place(self, task: TaskSpec) -> None:
+        """The world of ``task``'s poses, rebuilt (a new PyBullet client loading every body there):
+        exactly the engine a fresh build of ``task`` gives. ``task`` becomes :attr:`task`.
+
+        Why not move the bodies (:meth:`move`, ``resetBasePositionAndOrientation``): the episodes
+        that follow then depend on where the bodies were placed before. Placing scene A and then B
+        gives an episode in B that differs from placing B directly (in about 1 of 11 pairs of
+        drawer-varied's scenes, by up to 0.05 rad in the observations), although every base, link
+        pose and AABB is bit for bit the same: state inside Bullet's collision detection keeps the
+        history. A run resumed, or an evaluation, would then not repeat an uninterrupted run's
+        numbers. MuJoCo's ``place`` moves its bodies (its model holds no such state)."""
+        same = (
+            task.object.base_position == self.task.object.base_position
+            and task.object.base_rpy == self.task.object.base_rpy
+            and task.fixtures == self.task.fixtures
+        )
+        if same:
+            self.task = task
+            return
+        p.disconnect(physicsClientId=self.client)
+        self.__init__(task, self._gui)
+
+    def move(self, task: TaskSpec) -> None:
         """Move the object's base and the fixtures to ``task``'s poses (``resetBasePositionAndOrientation``,
         which moves a fixed base as well: PyBullet updates its links and collision shapes at once);
         a free object's rest pose and axis follow. ``task`` becomes :attr:`task`: ``reset`` reads
-        its ``object.start``, rendering its ``object.base_position``."""
+        its ``object.start``, rendering its ``object.base_position``. Faster than :meth:`place`, but
+        what follows depends on earlier placements (see there): for inspection, not for episodes."""
         o = task.object
         quat = rpy_to_quat(o.base_rpy)
         if o.free:
