@@ -5,15 +5,22 @@ What a researcher would otherwise run, on the same MDP (the registered env's con
 horizon) and at the same sample budget as the planner arm, so that a row of ``results.csv`` at
 iteration ``i`` compares arms at equal ``episodes``:
 
-* the planner arm has spent ``E(i) = B + i (K + 1) + 1`` episodes at row ``i`` (``B`` demos executed,
-  ``K`` exploration episodes and one evaluation per update);
+* the planner arm has spent ``E(i) = B + i (K + V) + V`` episodes at row ``i`` (``B`` demos executed,
+  ``K`` exploration episodes and ``V`` evaluation episodes per update: one, or a varied task's
+  ``[variation] curve_contexts``, ``experiments.ppb.run_ppb``'s count);
 * ``ppo`` and ``sac`` have trained on at most ``E(i) × T`` environment steps there (``T`` the steps
-  of an episode; ``B`` is the task's nominal ``demos.n``, which the planner arm reaches when every
-  demo is planned), ``bc-ppo`` on at most ``(E(i) − B) × T``, its demos' execution being its
-  bootstrap (the planner arm's own demos of the same seed, and the same BC fit: its row 0 is the
-  planner arm's clone);
+  of an episode; ``B`` is the task's nominal ``demos.n`` in each of its training scenes, ``[demos]
+  contexts`` of a varied task, which the planner arm reaches when every demo is planned), ``bc-ppo``
+  on at most ``(E(i) − B) × T``, its demos' execution being its bootstrap (the planner arm's own
+  demos of the same seed, and the same BC fit: its row 0 is the planner arm's clone);
 * each row is one deterministic episode (the policy's mean action) in the paper's units, scored as
-  every arm is (``sim.episode.run_policy``), in a separate env: evaluation never trains.
+  every arm is (``sim.episode.run_policy``), in a separate env: evaluation never trains; a varied
+  task's row is one such episode in each of its curve scenes (reset options ``{"context": c}``).
+
+On a varied task (``tasks.variation``) the training env (``sim.env.StandardEnv``) draws each
+episode's scene from its own ``np_random``, which SB3 seeds at its first reset from the arm's seed
+(derived from the run seed: never OS entropy); the scene's features end every observation the policy
+trains on. A checkpoint holds that generator's state and the scene of the episode under way.
 
 Every episode of training is exactly ``T`` steps long: a failed simulation step
 (``PlanbootEnv``'s fault) leaves the state frozen with the idle reward to the horizon, the penalty
@@ -233,6 +240,11 @@ class SB3Learner:
         self.task, self.env, self.init = task, env, init
         self.algo, self.from_demos = SB3_INITS[init]
         self.rollouts_per_update = task.search.rollouts
+        # evaluation episodes per row: run_ppb's (one, or a varied task's curve scenes)
+        from planboot.experiments.ppb import curve_contexts  # heavy: pybullet (the planner; api imports sb3)
+
+        curve = curve_contexts(task)
+        self.evaluations_per_row = 1 if curve is None else len(curve)
         # what the run directory's config.json says this arm runs with (else today's defaults)
         self.hp = dict(settings) if settings is not None else hyperparameters(task, init)
         self.model = None
@@ -243,14 +255,18 @@ class SB3Learner:
 
     # ---------------------------------------------------------------- the budget grid
     def bootstrap_episodes(self, demos: DemoSet | None) -> int:
-        """The episodes counted before the first update: the planner arm's (its demos executed)."""
-        from planboot.experiments.ppb import bootstrap_episodes  # heavy: pybullet (the planner; api imports sb3)
+        """The episodes counted before the first update: the planner arm's (its demos executed; from
+        scratch, every demo it plans: ``demos.n`` in each training scene)."""
+        from planboot.experiments.ppb import bootstrap_episodes, training_contexts  # heavy: pybullet
 
-        return bootstrap_episodes(demos) if self.from_demos else int(self.task.demos.n)
+        if self.from_demos:
+            return bootstrap_episodes(demos)
+        return int(self.task.demos.n) * len(training_contexts(self.task) or [None])
 
     def budget(self, row: int) -> int:
         """Environment steps the policy of row ``row`` may have trained on."""
-        episodes = self._boot + row * (self.rollouts_per_update + 1) + 1
+        v = self.evaluations_per_row
+        episodes = self._boot + row * (self.rollouts_per_update + v) + v
         if self.from_demos:
             episodes -= self._boot
         steps = episodes * self.task.n_steps
@@ -373,8 +389,9 @@ class SB3Learner:
             "sb3_updates": int(getattr(self.model, "_n_updates", 0)),
         }
 
-    def evaluate(self, on_step=None) -> Rollouts:
-        """The row's policy (trained to its budget first), one episode of its mean action."""
+    def evaluate(self, on_step=None, contexts: list | None = None) -> Rollouts:
+        """The row's policy (trained to its budget first), one episode of its mean action (in each
+        of ``contexts``, a varied task's scenes; default the task file's own)."""
         self._train_to(self._row)
         model, vlim = self.model, self.env.velocity_limits
         norm = self.venv if self.hp["normalize"] is True else None
@@ -386,13 +403,14 @@ class SB3Learner:
             a, _ = model.predict(o, deterministic=True)
             return np.clip(np.asarray(a, dtype=float), -1.0, 1.0) * vlim
 
-        tr = run_policy(self.env, act, on_step=on_step)
+        starts = [None] if contexts is None else [{"context": c} for c in contexts]
+        trs = [run_policy(self.env, act, st, on_step=on_step) for st in starts]
         return Rollouts(
-            -tr.rewards[None, :],
-            np.array([tr.rewards.sum()]),
-            np.array([tr.q_object[-1]]),
-            [tr.left_rest],
-            [tr.success],
+            np.array([-tr.rewards for tr in trs]),
+            np.array([tr.rewards.sum() for tr in trs]),
+            np.array([tr.q_object[-1] for tr in trs]),
+            [tr.left_rest for tr in trs],
+            [tr.success for tr in trs],
         )
 
     def update(self, seed: int, init: str, iteration: int) -> dict:
@@ -400,6 +418,13 @@ class SB3Learner:
         return self._train_to(self._row)
 
     # ---------------------------------------------------------------- checkpoints
+    def training_env(self) -> StandardEnv:
+        """The training env under SB3's wrappers (VecNormalize, DummyVecEnv, Monitor, FixedLength)."""
+        venv = self.venv
+        while hasattr(venv, "venv"):
+            venv = venv.venv
+        return venv.envs[0].unwrapped
+
     def state_dict(self) -> dict[str, np.ndarray]:
         m = self.model
         d = {
@@ -418,6 +443,9 @@ class SB3Learner:
         if m._last_obs is not None:  # None before the first learn() (a row-0 budget of no whole rollout)
             d["last_obs"] = np.asarray(m._last_obs)
             d["last_episode_starts"] = np.asarray(m._last_episode_starts)
+            env = self.training_env()
+            if env.env.n_context:  # a varied task: the scene of the episode under way, and the scenes' generator
+                d["train_env"] = _json({"context": env.env.context, "np_random": env.np_random.bit_generator.state})
         if self.algo == "SAC":
             d["log_ent_coef"] = _pack(m.log_ent_coef.detach().clone())
             rb = m.replay_buffer
@@ -438,7 +466,14 @@ class SB3Learner:
         import torch
 
         m = self.model
+        env_state = _unjson(d["train_env"]) if "train_env" in d else None
+        if env_state is not None:  # the episode under way in its scene (not one drawn anew)
+            self.venv.set_options({"context": env_state["context"]})
         obs = self.venv.reset()  # the env at an episode's start, where every checkpoint is
+        if env_state is not None:  # the next episodes' scenes, as the uninterrupted run draws them
+            self.training_env().np_random.bit_generator.state = env_state["np_random"]
+        elif "last_obs" not in d:  # learn()'s first reset is then the seeded one, as in the uninterrupted run
+            self.venv.seed(m.seed)
         if "last_obs" in d and not self.hp["normalize"] and not np.array_equal(obs, np.asarray(d["last_obs"])):
             raise ConfigError("checkpoint", "last_obs", "the env's start state (a checkpoint at an episode boundary)")
         m.set_parameters(_unpack(d["params"]), exact_match=True, device="cpu")
