@@ -82,6 +82,7 @@ def _max_count() -> dict[str, int]:
         "--fps": 240,
         "--seed": 2**31 - 1,
         "--iteration": AT_MOST["search.iterations"],
+        "--contexts": AT_MOST["variation.final_contexts"],
     }
 
 
@@ -443,6 +444,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=_positive_int("--baseline-seeds"),
         default=None,
         help="seeds of each --baselines arm (default 5, at most --seeds)",
+    )
+    rp.add_argument(
+        "--contexts",
+        type=_positive_int("--contexts"),
+        default=None,
+        help="held-out scenes a varied task's final policies are evaluated on, drawn with evaluation seed 0 "
+        "(default each task's [variation] final_contexts)",
     )
     rp.add_argument(
         "--suite",
@@ -858,6 +866,7 @@ def cmd_reproduce(args) -> int:
         baselines=args.baselines,
         baseline_seeds=args.baseline_seeds,
         overrides=args.set,
+        contexts=args.contexts,
     )
     for name in sorted({e.task.sim.engine for e in plan.experiments}):
         engine_class(name)

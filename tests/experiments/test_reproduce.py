@@ -498,6 +498,8 @@ def test_overrides_are_set_in_every_task_and_recorded():
         (["--seeds", "0"], ["--seeds", "0"]),
         (["--executor", "slurm"], ["--executor", "slurm"]),
         (["--address", "ray://x:1"], ["--address", "--executor ray"]),
+        (["--tasks", "drawer", "--contexts", "3"], ["--contexts", "3", "[variation]"]),
+        (["--tasks", "drawer-varied", "--contexts", "0"], ["--contexts", "got 0", "1..100000"]),
     ],
 )
 def test_bad_reproduce_arguments_get_one_line(tmp_path, args, words):

@@ -134,17 +134,23 @@ def evaluate_run(run_dir: str | Path, contexts: list[dict], *, source: str, over
     return out
 
 
-def final_evaluation(run_dir: str | Path, log=print) -> dict | None:
+def final_evaluation(run_dir: str | Path, log=print, n: int | None = None) -> dict | None:
     """What ``planboot run`` does at the end of a varied task's run: every arm's final policy on the
-    task's ``[variation] final_contexts`` scenes, drawn with evaluation seed 0 (the first
-    ``curve_contexts`` of them are the scenes of every row); None for a task of one scene."""
+    task's ``[variation] final_contexts`` scenes (or ``n``: ``planboot reproduce --contexts``), drawn
+    with evaluation seed 0 (the first ``curve_contexts`` of them are the scenes of every row); None
+    for a task of one scene."""
     exp = json.loads((Path(run_dir) / "config.json").read_text())["experiment"]
     task = run_task(exp)
     if not task.variation.varied:
         return None
-    n = task.variation.final_contexts
-    contexts = variation.evaluation_contexts(task.variation, n, 0)
-    return evaluate_run(run_dir, contexts, source=f"the run's {n} final scenes, evaluation seed 0", log=log)
+    contexts = final_contexts(task, n)
+    return evaluate_run(run_dir, contexts, source=f"the run's {len(contexts)} final scenes, evaluation seed 0", log=log)
+
+
+def final_contexts(task: TaskSpec, n: int | None = None) -> list[dict]:
+    """The scenes of :func:`final_evaluation`: ``n`` (default ``[variation] final_contexts``) drawn
+    with evaluation seed 0."""
+    return variation.evaluation_contexts(task.variation, task.variation.final_contexts if n is None else int(n), 0)
 
 
 def run_dir_task(run_dir: str | Path, overrides=()) -> TaskSpec:
@@ -253,4 +259,12 @@ def format_evaluation(ev: dict, labels: dict[str, str] | None = None) -> str:
     return "\n".join([head, *rows])
 
 
-__all__ = ["contexts_key", "evaluate_run", "final_evaluation", "format_evaluation", "read_contexts", "summarise"]
+__all__ = [
+    "contexts_key",
+    "evaluate_run",
+    "final_contexts",
+    "final_evaluation",
+    "format_evaluation",
+    "read_contexts",
+    "summarise",
+]

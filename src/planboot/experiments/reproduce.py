@@ -14,6 +14,16 @@ end. It writes::
                          P(planner > arm) with its CI, two-sided Welch t-test and Mann-Whitney U test
                          (``experiments.stats``)
 
+A task with ``[variation]`` (``tasks.variation``: drawer-varied, microwave-varied, tball-varied)
+runs its own arms, planner, planner-fixed, replan and random (``VARIED_ARMS``; replan plans every
+scene and learns nothing: one row), and after its runs each arm's final policy is evaluated on held-out
+scenes (``experiments.evaluate.final_evaluation``: ``contexts`` of them, default the task's
+``[variation] final_contexts``, evaluation seed 0; ``OUT/<task>/evaluation.json``). summary.json's
+``held_out`` and summary.md's second table hold it: per arm the success rate over the seeds'
+episodes, the mean normalised return with its 95 % t interval, the object's final value, the
+replan arm's planning seconds per episode, and the planner against each arm on the per-seed
+success rates.
+
 Rerunning the same command on the same OUT resumes every unfinished run after its last stored
 iteration; the results equal an uninterrupted run's, whatever the executor and worker count.
 """
@@ -21,6 +31,7 @@ iteration; the results equal an uninterrupted run's, whatever the executor and w
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import time
 from dataclasses import dataclass
@@ -29,7 +40,15 @@ from pathlib import Path
 from planboot.errors import ConfigError, RunDirectoryError
 from planboot.experiments.executors import execute
 from planboot.experiments.jobs import run_job
-from planboot.experiments.plots import arm_series, colors_of, draw_arm, draw_success, samples_axes, save_figure
+from planboot.experiments.plots import (
+    arm_series,
+    colors_of,
+    draw_arm,
+    draw_success,
+    object_axis,
+    samples_axes,
+    save_figure,
+)
 from planboot.experiments.progress import Progress, plural, stored_rows
 from planboot.experiments.report import finish_run
 from planboot.experiments.run_config import Experiment, make_experiment
@@ -44,7 +63,7 @@ from planboot.experiments.stats import (
 )
 from planboot.experiments.store import RunStore
 from planboot.io import atomic_write_bytes, atomic_write_json
-from planboot.registry import method_label, method_labels
+from planboot.registry import EVALUATION_ONLY, VARIED_ONLY, method_label, method_labels
 from planboot.tasks.spec import load_task, with_engine
 
 # Figure 3's panels a, b, c, and the microwave from its first placement (the arm 10 cm from the handle)
@@ -62,6 +81,9 @@ QUICK_ITERATIONS = {
     "microwave": 15,
     "microwave-near": 15,
     "tball": 30,
+    "drawer-varied": 20,
+    "microwave-varied": 15,
+    "tball-varied": 30,
     **{name: 10 for name in SUITE_TASKS["kitchen"]},
 }
 
@@ -77,12 +99,31 @@ DEFAULT_SECONDS_PER_ITERATION = 3.0
 # on 2 workers with nothing else running (2026-12-21, the drawer's and the t-ball's SAC runs:
 # 111.6k steps in 851 s of wall time), 0.015 s a step; with other work sharing the cores it was 0.049
 SB3_SECONDS_PER_STEP = {"ppo": 0.0012, "bc-ppo": 0.0012, "sac": 0.015}
+# the replan arm plans Algorithm 2 in each scene it is evaluated in (about a second each, issue 34;
+# not measured here) and runs one episode there: its one row's cost is this per curve scene
+REPLAN_SECONDS_PER_SCENE = 2.0
+# the arms of a task with [variation] (tasks.variation): the planner's, the paper's method on the
+# task file's scene alone (planner-fixed), the planner alone in every scene (replan), random
+VARIED_ARMS = ("planner", *VARIED_ONLY, "random")
 # --baselines: the SB3 arms a reproduction adds, each on BASELINE_SEEDS seeds (the issue: >= 5)
 BASELINE_SEEDS = 5
 
 
+def arms_of(task) -> tuple[str, ...]:
+    """The arms a reproduction runs on ``task`` beside its ``--baselines``: planner and random, and
+    a varied task's ``VARIED_ARMS``."""
+    return VARIED_ARMS if task.variation.varied else ("planner", "random")
+
+
+def run_iterations(e: Experiment, init: str) -> int:
+    """The last iteration of an (init, seed) run of ``e``: 0 for an arm with no search (replan)."""
+    return 0 if init in EVALUATION_ONLY else e.iterations
+
+
 def iteration_seconds(e: Experiment, init: str) -> float:
     """Expected seconds of one iteration of one (init, seed) run of ``e`` on one core."""
+    if init in EVALUATION_ONLY:
+        return REPLAN_SECONDS_PER_SCENE * e.task.variation.curve_contexts
     if init in SB3_SECONDS_PER_STEP:
         return SB3_SECONDS_PER_STEP[init] * (e.rollouts + 1) * e.task.n_steps
     table = SECONDS_PER_ITERATION_MUJOCO if e.task.sim.engine == "mujoco" else SECONDS_PER_ITERATION
@@ -94,6 +135,7 @@ def iteration_seconds(e: Experiment, init: str) -> float:
 class Plan:
     experiments: tuple[Experiment, ...]
     out: Path
+    contexts: int | None = None  # held-out scenes of a varied task's final evaluation (None: its final_contexts)
 
     def run_dir(self, exp: Experiment) -> Path:
         return self.out / exp.task.name
@@ -111,12 +153,15 @@ def plan_reproduction(
     baselines=(),
     baseline_seeds: int | None = None,
     overrides=(),
+    contexts: int | None = None,
 ) -> Plan:
     """The experiments of a reproduction (validated; nothing is run or written); ``engine``
     overrides every task's ``[sim] engine``; ``suite`` (``SUITE_TASKS``) picks a suite's tasks
     when ``tasks`` is None; ``baselines`` (SB3 arms: ppo, sac, bc-ppo) are added to planner and
     random, each on ``baseline_seeds`` seeds (default ``BASELINE_SEEDS``, at most ``seeds``).
-    ``overrides`` (``--set KEY=VALUE``) are set in every task (``load_task``), before ``engine``."""
+    ``overrides`` (``--set KEY=VALUE``) are set in every task (``load_task``), before ``engine``.
+    A varied task runs ``VARIED_ARMS`` (:func:`arms_of`); ``contexts``: the held-out scenes its final
+    policies are evaluated on (default its ``[variation] final_contexts``)."""
     if suite is not None and suite not in SUITE_TASKS:
         raise ConfigError("--suite", suite, f"one of {', '.join(SUITE_TASKS)}")
     tasks = list((SUITE_TASKS[suite] if suite else TASKS) if tasks is None else tasks)
@@ -133,7 +178,7 @@ def plan_reproduction(
         exps.append(
             make_experiment(
                 task,
-                ["planner", "random", *baselines],
+                [*arms_of(task), *baselines],
                 seeds,
                 its,
                 rollouts,
@@ -144,7 +189,11 @@ def plan_reproduction(
     names = [e.task.name for e in exps]
     if len(set(names)) != len(names):
         raise ConfigError("--tasks", ",".join(tasks), "tasks with distinct names")
-    return Plan(tuple(exps), Path(out))
+    if contexts is not None and not any(e.task.variation.varied for e in exps):
+        raise ConfigError("--contexts", contexts, "a reproduction with a task of [variation] (drawer-varied, ...)")
+    if contexts is not None and (not isinstance(contexts, int) or contexts < 1):
+        raise ConfigError("--contexts", contexts, "an integer >= 1")
+    return Plan(tuple(exps), Path(out), contexts)
 
 
 def rows_per_run(rows) -> dict[tuple[str, str, int], int]:
@@ -169,7 +218,8 @@ def expected_seconds(plan: Plan, workers: int, rows=(), restart=()) -> float:
     for e in plan.experiments:
         for init, seed in e.runs():
             key = (e.task.name, init, seed)
-            left = e.iterations + 1 if key in restart else max(e.iterations + 1 - have.get(key, 0), 0)
+            n = run_iterations(e, init) + 1
+            left = n if key in restart else max(n - have.get(key, 0), 0)
             one = iteration_seconds(e, init) * left
             work += one
             longest = max(longest, one)
@@ -187,7 +237,7 @@ def restarted_runs(stores, rows) -> set[tuple[str, str, int]]:
     for e, store in stores:
         for init, seed in e.runs():
             it = last.get((e.task.name, init, seed))
-            if it is not None and it < e.iterations and store.restarts(init, seed, it):
+            if it is not None and it < run_iterations(e, init) and store.restarts(init, seed, it):
                 out.add((e.task.name, init, seed))
     return out
 
@@ -234,7 +284,7 @@ def reproduce(
         # longest runs first, so that no core idles at the end waiting for one long run
         per_it = {(e.task.name, init): iteration_seconds(e, init) for e in plan.experiments for init in e.inits}
         jobs.sort(key=lambda j: -per_it[(j.task.name, j.init)] * (j.iterations + 1))
-        total = sum(len(e.runs()) * (e.iterations + 1) for e in plan.experiments)
+        total = sum(run_iterations(e, i) + 1 for e in plan.experiments for i, _ in e.runs())
         have = stored_rows(stores)
         restart = restarted_runs(stores, have)
         began = time.time()  # what a restarted run's recomputation writes from here on shows its progress
@@ -260,9 +310,9 @@ def reproduce(
             + f"; expected about {eta_text} (from measured per-iteration costs)"
         )
         progress = Progress(total, "reproduce")
-        finals = {(e.task.name, i, s): e.iterations for e in plan.experiments for i, s in e.runs()}
+        finals = {(e.task.name, i, s): run_iterations(e, i) for e in plan.experiments for i, s in e.runs()}
 
-        work = sum(per_it[(e.task.name, i)] * (e.iterations + 1) for e in plan.experiments for i, _ in e.runs())
+        work = sum(per_it[(e.task.name, i)] * (run_iterations(e, i) + 1) for e in plan.experiments for i, _ in e.runs())
 
         def poll():
             mine = rows_done(stores, stored_rows(stores), restart, began)
@@ -279,26 +329,41 @@ def reproduce(
             jobs, executor, run=run_job, workers=workers, address=address, poll=poll, log=log
         )
         progress.close()
-        return write_summary(plan, stores, failures, executor, n_workers)
+        return write_summary(plan, stores, failures, executor, n_workers, evaluate=True, log=log)
 
 
-def write_summary(plan: Plan, stores, failures=(), executor: str | None = None, workers: int | None = None) -> dict:
+def write_summary(
+    plan: Plan,
+    stores,
+    failures=(),
+    executor: str | None = None,
+    workers: int | None = None,
+    evaluate: bool = False,
+    log=print,
+) -> dict:
     """Every task's summary.json and curves.png (``finish_run``), then the reproduction's
     summary.json, summary.md and Figure 3 from the rows ``stores`` (experiment, store) hold; returns
     the summary. ``incomplete`` lists each (task, init, seed) run with fewer rows than its
-    iterations + 1 (a failed run, or one of a run still under way, :func:`report`)."""
+    iterations + 1 (a failed run, or one of a run still under way, :func:`report`). ``evaluate``:
+    evaluate a varied task's final policies on the held-out scenes (:func:`held_out`), else report
+    the evaluation its run directory holds."""
     out = plan.out
     per_task = {e.task.name: finish_run(e, store, failures) for e, store in stores}
     rows = {e.task.name: [r for r in store.rows() if r["task"] == e.task.name] for e, store in stores}
     incomplete = []
     for e, _ in stores:
-        name, n = e.task.name, e.iterations + 1
+        name = e.task.name
         have = rows_per_run(r for r in rows[name] if r["iteration"] <= e.iterations)
         incomplete += [
-            {"task": name, "init": i, "seed": sd, "rows": have.get((name, i, sd), 0), "of": n}
+            {"task": name, "init": i, "seed": sd, "rows": have.get((name, i, sd), 0), "of": run_iterations(e, i) + 1}
             for i, sd in e.runs()
-            if have.get((name, i, sd), 0) < n
+            if have.get((name, i, sd), 0) < run_iterations(e, i) + 1
         ]
+    held = {
+        e.task.name: held_out(plan, e, store, [r for r in incomplete if r["task"] == e.task.name], evaluate, log)
+        for e, store in stores
+        if e.task.variation.varied
+    }
     summary = {
         "tasks": {
             e.task.name: {
@@ -314,6 +379,7 @@ def write_summary(plan: Plan, stores, failures=(), executor: str | None = None, 
                 "arms": per_task[e.task.name]["summary"],
                 # planner vs random (the paper's comparison); every other arm's is its arm's "vs_planner"
                 "final_test": compare_inits(rows[e.task.name], e.iterations),
+                **({"held_out": held[e.task.name]} if e.task.name in held else {}),
             }
             for e, _ in stores
         },
@@ -355,10 +421,33 @@ def report(plan: Plan, log=print) -> dict:
                 f"--report: {str(store.root)!r} holds a different experiment ({why}); "
                 "expected the command that created it, with --report"
             )
-    summary = write_summary(plan, stores)
+    summary = write_summary(plan, stores, log=log)
     if summary["incomplete"]:
         log(f"report: {len(summary['incomplete'])} runs incomplete (listed in summary.md)")
     return summary
+
+
+def held_out(plan: Plan, e: Experiment, store: RunStore, incomplete: list[dict], evaluate: bool, log=print) -> dict:
+    """summary.json's ``held_out`` of a varied task: its final policies on ``plan.contexts`` held-out
+    scenes (``experiments.evaluate.final_evaluation``; each (init, seed) evaluated once, kept under
+    the run directory's ``evaluation/``), or, with ``evaluate`` false (``--report``), the evaluation
+    of those scenes its run directory holds. Not evaluated while a run is incomplete (a policy not
+    final yet): ``pending`` says why."""
+    from planboot.experiments.evaluate import contexts_key, final_contexts, final_evaluation  # heavy: learners
+
+    contexts = final_contexts(e.task, plan.contexts)
+    head = {"contexts": len(contexts), "contexts_key": contexts_key(contexts), "evaluation_seed": 0}
+    if incomplete:
+        return {**head, "pending": f"{plural(len(incomplete), 'run')} incomplete: final policies not all stored"}
+    if evaluate:
+        ev = final_evaluation(store.root, log=log, n=len(contexts))
+    else:
+        path = store.root / "evaluation.json"
+        ev = json.loads(path.read_text()) if path.is_file() else None
+        if ev is None or ev.get("contexts_key") != head["contexts_key"]:
+            return {**head, "pending": "not evaluated on these scenes (run the reproduction without --report)"}
+    label, _ = object_axis(e.task.to_dict())
+    return {**head, "contexts_source": ev["contexts_source"], "object": label, "arms": ev["summary"]}
 
 
 # ------------------------------------------------------------------------------------------------
@@ -424,6 +513,7 @@ def summary_markdown(summary: dict) -> str:
                 f"| {s['final_success_rate']:.0%} | {_samples_cell(s.get('samples_to_threshold'))} "
                 f"| {_poi_cell(vs)} | {_welch_cell(vs)} | {_mwu_cell(vs)} |"
             )
+    lines += held_out_markdown(summary)
     if summary["failed"]:
         lines += ["", "Failed runs:", ""]
         lines += [f"- {f['task']}/{f['init']}/seed {f['seed']}: {f['error']}" for f in summary["failed"]]
@@ -438,6 +528,50 @@ def summary_markdown(summary: dict) -> str:
             f"- {r['task']}/{r['init']}/seed {r['seed']}: {r['rows']} of {r['of']} rows" for r in summary["incomplete"]
         ]
     return "\n".join(lines) + "\n"
+
+
+def held_out_markdown(summary: dict) -> list[str]:
+    """summary.md's lines for the varied tasks' held-out evaluation (none without a varied task)."""
+    held = {name: t["held_out"] for name, t in summary["tasks"].items() if "held_out" in t}
+    if not held:
+        return []
+    lines = [
+        "",
+        "## Held-out scenes",
+        "",
+        "Each arm's final policy (its last stored iteration) in scenes drawn from the task's `[variation]` "
+        "ranges with evaluation seed 0, which no training draw uses (`planboot evaluate`): one episode "
+        "per scene and seed. Columns: **success**: fraction of all the seeds' episodes that succeeded; "
+        "**normalised return [95% CI]**: mean over seeds of each seed's mean, with its t interval; "
+        "**object**: the object's final value (mean over episodes; for a free object, the distance it "
+        "travelled); **planning s/episode**: Algorithm 2 before each episode (replan only); **planner "
+        "against arm**: Welch and Mann-Whitney on the per-seed success rates (`stats.verdict`).",
+        "",
+        "| task | method | seeds | scenes | success | normalised return [95% CI] | object | planning s/episode "
+        "| Welch p | Mann-Whitney p | planner against arm |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, h in held.items():
+        t = summary["tasks"][name]
+        if "pending" in h:
+            lines.append(f"| {name} | (all) | | {h['contexts']} | {h['pending']} | | | | | | |")
+            continue
+        for init, a in h["arms"].items():
+            label = t["methods"].get(init, init)
+            ci = a.get("normalized_return_ci")
+            ret = f"{a['normalized_return']:.3f}" + (f" [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else "")
+            plan = a.get("planning_seconds_per_episode")
+            vs = a.get("against_planner") or {}
+            welch = "" if vs.get("welch_p") is None else f"{vs['welch_p']:.2g}"
+            mw = "" if vs.get("mannwhitney_p") is None else f"{vs['mannwhitney_p']:.2g}"
+            words = vs["verdict"].replace(f"{init} ", "arm ", 1) if vs.get("verdict") else ""
+            lines.append(
+                f"| {name} | {label} | {a['seeds']} | {h['contexts']} | {a['success']:.0%} | {ret} "
+                f"| {a['object_final']:.3f} | {'' if plan is None else f'{plan:.2f}'} | {welch} | {mw} | {words} |"
+            )
+        lines.append("")
+        lines.append(f"{name}: object = {h['object']}; scenes: {h['contexts_source']}.")
+    return lines
 
 
 def results_table(summary: dict) -> str:
