@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from planboot.cpu_kind import cpu_kind
-from planboot.experiments.reproduce import QUICK_ITERATIONS, figure3, make_figure3, plan_reproduction, reproduce
+from planboot.experiments.reproduce import QUICK_ITERATIONS, TASKS, figure3, make_figure3, plan_reproduction, reproduce
 from planboot.experiments.run_config import git_state, versions
 from planboot.experiments.runner import start_run
 from planboot.experiments.store import RunStore, format_row
@@ -313,7 +313,7 @@ def test_quick_and_full_budgets():
     assert [e.task.name for e in quick.experiments] == ["microwave", "microwave-near", "drawer", "tball"]
     assert all(len(e.seeds) == 3 and e.inits == ("planner", "random") for e in quick.experiments)
     assert {e.task.name: e.iterations for e in quick.experiments} == {
-        k: v for k, v in QUICK_ITERATIONS.items() if not k.startswith("kitchen-")
+        k: v for k, v in QUICK_ITERATIONS.items() if k in TASKS
     }
     kitchen = plan_reproduction(quick=True, suite="kitchen")
     assert [e.task.name for e in kitchen.experiments] == [

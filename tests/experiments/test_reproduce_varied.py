@@ -27,6 +27,8 @@ def test_a_varied_task_runs_its_arms_and_the_held_out_contexts_are_planned():
     assert plain.inits == ("planner", "random", "ppo")
     assert plan.contexts == 7 and len(final_contexts(varied.task, plan.contexts)) == 7
     assert [run_iterations(varied, i) for i in varied.inits] == [1, 1, 0, 1, 1]  # replan: one row, no search
+    quick = plan_reproduction(tasks=["drawer-varied", "microwave-varied", "tball-varied"], quick=True)
+    assert [(len(e.seeds), e.iterations) for e in quick.experiments] == [(3, 20), (3, 15), (3, 30)]
 
 
 @pytest.mark.slow

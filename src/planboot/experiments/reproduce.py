@@ -115,6 +115,12 @@ def arms_of(task) -> tuple[str, ...]:
     return VARIED_ARMS if task.variation.varied else ("planner", "random")
 
 
+def task_method_labels(task) -> dict[str, str]:
+    """The label of every init ``task`` can run (``method_labels``; a task of one scene has no
+    planner-fixed or replan arm)."""
+    return {i: m for i, m in method_labels(task).items() if task.variation.varied or i not in VARIED_ONLY}
+
+
 def run_iterations(e: Experiment, init: str) -> int:
     """The last iteration of an (init, seed) run of ``e``: 0 for an arm with no search (replan)."""
     return 0 if init in EVALUATION_ONLY else e.iterations
@@ -368,7 +374,7 @@ def write_summary(
         "tasks": {
             e.task.name: {
                 "policy": e.task.policy,
-                "methods": {**method_labels(e.task), **{i: method_label(e.task, i) for i in e.inits}},
+                "methods": {**task_method_labels(e.task), **{i: method_label(e.task, i) for i in e.inits}},
                 "inits": list(e.inits),
                 "seeds": len(e.seeds),
                 # each arm's seeds as run (the SB3 arms have fewer): an unfinished arm's "n of m" cell
