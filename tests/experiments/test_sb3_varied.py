@@ -44,7 +44,7 @@ def test_budget_grid_counts_the_planner_arms_episodes_on_a_varied_task():
 
 def test_the_policy_trains_on_the_features_of_the_drawn_scenes_and_rows_use_the_curve_scenes():
     task = load_task("drawer-varied", SMALL)
-    hp = {**sb3mod.hyperparameters(task, "sac"), "learning_starts": 100_000, "buffer_size": 10_000}
+    hp = {**sb3mod.hyperparameters(task, "sac"), "learning_starts": 100_000, "buffer_size": 20_000}
     with PlanbootEnv(task) as env:
         learner = sb3mod.SB3Learner(task, env, "sac", hp)
         learner.init_policy("sac", None, seed=3)
@@ -73,6 +73,19 @@ def test_the_policy_trains_on_the_features_of_the_drawn_scenes_and_rows_use_the_
         ev = learner.evaluate(on_step=lambda i: scenes.append(env.context) if i == 0 else None, contexts=curve)
         assert scenes == curve and len(ev.returns) == len(ev.success) == len(ev.object_final) == 2
         assert learner.model.num_timesteps == n_eps * t  # evaluation never trains
+
+        # resumed from the checkpoint: the episode under way restored in its scene (SB3's last
+        # observation is checked against the env's reset), and the generator of the next scenes
+        with PlanbootEnv(task) as env2:
+            resumed = sb3mod.SB3Learner(task, env2, "sac", hp)
+            resumed.init_policy("sac", None, seed=3)
+            resumed.load_state_dict(ckpt)
+            env_a, env_b = learner.training_env(), resumed.training_env()
+            assert env_b.env.context == env_a.env.context == under_way
+            assert env_b.np_random.bit_generator.state == env_a.np_random.bit_generator.state
+            assert np.array_equal(resumed.model._last_obs, learner.model._last_obs)
+            nxt = [variation.draw(task.variation, e.np_random) for e in (env_a, env_b)]
+            assert nxt[0] == nxt[1] == variation.draw(task.variation, rng)
 
 
 @pytest.mark.slow
