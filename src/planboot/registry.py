@@ -412,5 +412,7 @@ def varied(d: Mapping[str, Any]) -> bool:
 
 
 def method_labels(task) -> dict[str, str]:
-    """The label of every init (see :func:`method_label`)."""
-    return {init: method_label(task, init) for init in INITS}
+    """The label of every init the task can run (see :func:`method_label`): a task of one scene has
+    no ``VARIED_ONLY`` arms."""
+    d = task.to_dict() if hasattr(task, "to_dict") else task
+    return {init: method_label(d, init) for init in INITS if init not in VARIED_ONLY or varied(d)}
