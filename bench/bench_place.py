@@ -5,7 +5,9 @@ building the engine of the moved task (``make_engine``, then ``close`` of the on
 
 For each engine and task, the two are measured side by side in this process, in turn, on the same
 sequence of moved scenes (offsets up to 0.05 m in x and y and 0.2 rad in yaw, drawn from seed 0).
-It prints the median thread CPU time of each (ms) and their ratio, rebuild / place. No number is
+It prints the median thread CPU time of each (ms) and their ratio, rebuild / place (PyBullet's
+place rebuilds its world, for episodes that do not depend on earlier placements: about 1 there;
+MuJoCo's moves the bodies). No number is
 asserted and nothing is written: the table is printed. The ratio is the figure to read; the
 absolute times follow the machine's load.
 """
