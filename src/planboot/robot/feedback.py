@@ -274,7 +274,15 @@ def onnx_bytes(policy: FeedbackPolicy, obs_dim: int) -> bytes:
     finally:
         for name, level in levels.items():
             logging.getLogger(name).setLevel(level)
-    return program.model_proto.SerializeToString()
+    proto = program.model_proto
+    # the exporter annotates each node with where it came from (stack traces: this checkout's paths
+    # and line numbers); the graph a robot runs is the same without them, and its bytes then depend
+    # on the policy alone
+    for graph in (proto.graph, *(f for f in proto.functions)):
+        for node in graph.node:
+            node.doc_string = ""
+            del node.metadata_props[:]
+    return proto.SerializeToString()
 
 
 def policy_document(policy: FeedbackPolicy, task, source: dict | None = None) -> dict:

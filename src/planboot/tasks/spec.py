@@ -640,6 +640,11 @@ def upgrade_task_dict(d: dict) -> dict:
         # (issue 33) every run before the key existed aimed at the grasp link's origin; a free object's
         # contact point was (and is) on its surface
         d = {**d, "object": {**obj, "grasp_point": "surface" if obj.get("kind") == "free" else "origin"}}
+    demos = d.get("demos")
+    if isinstance(demos, dict) and "contexts" not in demos:  # (issue 34) one scene planned, as before
+        d = {**d, "demos": {**demos, "contexts": 0}}
+    if "variation" not in d and "robot" in d:  # (issue 34) no [variation]: one scene, as before
+        d = {**d, "variation": json.loads(json.dumps(dataclasses.asdict(VariationSpec())))}
     here = _builtin_path(d.get("path"))
     if here is not None:  # a built-in task stored from another checkout or install: this one's file
         d = {**d, "path": here}
