@@ -299,6 +299,7 @@ ENGINE_EXTRAS = MappingProxyType({"mujoco": "mujoco"})
 _SUITES: dict[str, tuple[Any, str | None]] = {
     "": ("planboot.suites.own:OwnSuite", None),  # planboot's own tasks: a task file without [suite]
     "kitchen": ("planboot.suites.kitchen:KitchenSuite", "kitchen"),
+    "metaworld": ("planboot.suites.metaworld:MetaWorldSuite", "metaworld"),
 }
 SUITES = MappingProxyType(_SUITES)
 

@@ -173,7 +173,7 @@ def test_a_suite_is_one_class_and_one_registry_line(slide):
         ),
         (
             lambda s: s.replace('name = "slide"', 'name = "slyde"'),
-            "suite.name: got 'slyde'; expected one of kitchen, slide",
+            "suite.name: got 'slyde'; expected one of kitchen, metaworld, slide",
         ),
     ],
 )

@@ -26,6 +26,7 @@ from planboot.planning.demo import Demo  # the plain data Algorithm 2 returns
 from planboot.planning.diagnosis import none_reaches
 from planboot.planning.ee_path import grasp_path, grasp_transforms
 from planboot.planning.grasp import Grasp, _vector_label, approach_candidates, around, estimate_grasp, grasp_surface
+from planboot.planning.hand_path import hand_path
 from planboot.planning.model import URDF, PlannerWorld
 from planboot.planning.object_plan import object_plan
 from planboot.planning.robot_path import REACH_SLACK, Reach, near_the_furthest, reach_grasp, robot_path, validity_fns
@@ -42,6 +43,9 @@ class ApproachChoice:
     candidates: list[dict]
     seconds: float
 
+
+# robot.action -> stage 4: an arm's joint path (IK follower), or a hand-commanded robot's hand path
+ROBOT_PATHS = {"joint_velocity": robot_path, "hand_velocity": hand_path}
 
 GIVE_UP = (4, 0.02)  # a direction's pre-grasp search stops after 4 starts without a solution, if 2 cm off
 # a grasp link's origin (object.grasp_point = "origin", or no geometry): the directions auto tried before
@@ -278,7 +282,9 @@ def initial_mp_demo(
         }
 
         t0 = time.perf_counter()
-        rp = robot_path(scene, task, model, g, T_O, eepath, rng=rng, seed=seed, ik_reference=ik_reference, reach=reach)
+        rp = ROBOT_PATHS[task.robot.action](
+            scene, task, model, g, T_O, eepath, rng=rng, seed=seed, ik_reference=ik_reference, reach=reach
+        )
         stages["robot_path"] = {"seconds": time.perf_counter() - t0, **rp.report}
     finally:
         scene.close()

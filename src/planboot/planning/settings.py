@@ -16,6 +16,15 @@ from dataclasses import dataclass, field
 PLANNERS = ("rrtconnect", "rrtstar")
 
 
+# planning.gripper -> the gripper in a hand-commanded robot's plan (planning.hand_path; a joint-commanded
+# arm's fingers are its suite's: the kitchen's suite.gripper)
+GRIPPER_PLANS = {
+    "open": "open all along (a handle between the fingers is hooked or pushed)",
+    "closed": "closed all along (a blunt pusher)",
+    "grasp": "open on the approach, closed at the grasp and along the grasp path",
+}
+
+
 @dataclass(frozen=True)
 class PlanningSpec:
     """Budgets and tolerances of Algorithm 2.
@@ -40,6 +49,7 @@ class PlanningSpec:
     ik_restarts: int = field(default=10, metadata={"non_negative": True, "at_most": 1_000})
     planner: str = field(default="rrtconnect", metadata={"one_of": PLANNERS})
     rrtstar_iterations: int = field(default=500, metadata={"positive": True, "at_most": 10_000_000})
+    gripper: str = field(default="open", metadata={"one_of": GRIPPER_PLANS})
 
 
 @dataclass(frozen=True)

@@ -261,6 +261,10 @@ def validate(spec) -> None:
             f"object.approach: got {o.approach!r}; a kitchen task takes a direction [x, y, z] in the "
             "grasp frame (suite.grasp_rpy turns the site's frame into it), or nothing (its +z)"
         )
+    if r.action != "joint_velocity":
+        raise TaskError(
+            f"robot.action: got {r.action!r}; the kitchen's Franka is commanded by its joints, expected 'joint_velocity'"
+        )
     for key in ("home", "velocity_limits", "acceleration_limits", "effort_limits"):
         if len(getattr(r, key)) != len(ARM_JOINTS):
             raise TaskError(

@@ -116,6 +116,13 @@ GRASP_POINTS = MappingProxyType(
 GRASP_ROLLS = MappingProxyType(
     {"free": "the roll about the approach axis is left to the arm", "fixed": "the grasp frame's x axis is held"}
 )
+# robot.action -> what the robot is commanded by (the env's action, the planner's robot path stage)
+ROBOT_ACTIONS = MappingProxyType(
+    {
+        "joint_velocity": "arm joint velocities (a URDF arm, the kitchen's Franka)",
+        "hand_velocity": "the hand's velocity in m/s and a gripper command (a Cartesian hand: Meta-World's Sawyer)",
+    }
+)
 
 
 @dataclass(frozen=True)
@@ -150,12 +157,18 @@ class RobotSpec:
     velocity_limits: tuple[float, ...] = ()
     acceleration_limits: tuple[float, ...] = ()
     effort_limits: tuple[float, ...] = ()
+    action: str = field(default="joint_velocity", metadata={"one_of": ROBOT_ACTIONS})
 
     def check(self, prefix: str, urdf: Urdf) -> None:
         """The arm against ``urdf``, its URDF as loaded (with the tool composed in, if any): the
         end-effector link, a chain of 6 or 7 movable joints, one value per arm joint in each given
         list (positive limits, ``home`` within the joints' limits), and limits the URDF gives for
-        the lists left out."""
+        the lists left out. A URDF arm is commanded by its joints (``action = "joint_velocity"``)."""
+        if self.action != "joint_velocity":
+            raise TaskError(
+                f"{prefix}.action: got {self.action!r}; a URDF arm ({self.urdf}) is commanded by its joints, "
+                "expected 'joint_velocity' (a hand-commanded robot is a suite's: metaworld)"
+            )
         if self.ee_link not in urdf.links:
             raise TaskError(
                 f"{prefix}.ee_link: got {self.ee_link!r}; expected a link of {self.urdf}: {', '.join(urdf.links)}"
