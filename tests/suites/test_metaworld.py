@@ -1,0 +1,210 @@
+"""Meta-World v3's tasks through the suite's own env: the task files, the adapter's reading of the
+suite's model, the hand-commanded robot's plan executed in the suite's env, its own success, the
+scripted expert recorded as a demonstration, and a task file of the documented form."""
+
+import dataclasses
+
+import pytest
+
+pytest.importorskip("metaworld")  # the metaworld extra (in the test extra); skipped cleanly without it
+
+import planboot.sim.mujoco  # noqa: F401, E402  (headless GL back end, before mujoco is imported)
+
+# isort: split
+import numpy as np  # noqa: E402
+
+from planboot import suites  # noqa: E402
+from planboot.errors import TaskError  # noqa: E402
+from planboot.experiments.rollouts import demo_transitions, progress  # noqa: E402
+from planboot.planning.demos import initial_mp_demo  # noqa: E402
+from planboot.suites import metaworld as mw  # noqa: E402
+from planboot.tasks.spec import builtin_tasks, load_task  # noqa: E402
+
+BUILT_IN = {  # task -> (joint kind, axis in the world, grasp element kind)
+    "metaworld-drawer-open": ("prismatic", [0, 1, 0], "body"),
+    "metaworld-door-open": ("revolute", [0, 0, 1], "geom"),
+    "metaworld-window-open": ("prismatic", [1, 0, 0], "site"),
+    "metaworld-faucet-open": ("revolute", [0, 0, 1], "site"),
+    "metaworld-lever-pull": ("revolute", [1, 0, 0], "site"),
+    "metaworld-handle-pull": ("prismatic", [0, 0, 1], "site"),
+}
+
+DRAWER_CLOSE = """
+name = "mw-drawer-close"
+horizon = 3.0
+
+[suite]
+name = "metaworld"
+env = "drawer-close-v3"
+grasp_offset = [0.0, -0.185, 0.005]
+
+[object]
+joint = "goal_slidey"
+grasp_link = "drawer_link"
+goal = 0.0
+approach = [0.0, 1.0, 0.0]
+
+[planning]
+gripper = "closed"
+collision_margin = 0.0
+
+[search]
+iterations = 2
+rollouts = 4
+"""
+
+
+@pytest.fixture(scope="module")
+def drawer():
+    return load_task("metaworld-drawer-open")
+
+
+@pytest.fixture(scope="module")
+def drawer_demo(drawer):
+    return initial_mp_demo(drawer, world=suites.of(drawer))
+
+
+@pytest.fixture(scope="module")
+def drawer_run(drawer, drawer_demo):
+    with suites.make_env(drawer) as env:
+        return demo_transitions(env, drawer_demo, drawer.sim.tracking_gain)
+
+
+def test_the_built_in_tasks_take_the_suites_hand_and_rates():
+    assert set(BUILT_IN) <= set(builtin_tasks())
+    for name in BUILT_IN:
+        t = load_task(name)
+        assert t.robot.action == "hand_velocity"
+        assert t.sim.physics_hz == t.sim.control_hz == 80.0  # 2.5 ms x 5 substeps
+        assert t.robot.velocity_limits == (0.8, 0.8, 0.8, mw.GRIPPER_RATE)  # 1 cm per step
+        assert t.n_steps <= 500  # the suite's truncation
+        assert t.robot.home[3] == -1.0  # the suite's reset opens the gripper
+
+
+@pytest.mark.parametrize("name", sorted(BUILT_IN))
+def test_the_adapter_reads_the_joint_and_grasp_of_each_built_in_task(name):
+    import mujoco
+
+    task = load_task(name)
+    kind, axis, element = BUILT_IN[name]
+    model = suites.of(task).object_model(task)
+    assert model.joint_type == kind
+    assert np.allclose(np.abs(model.T_world_joint[:3, :3] @ model.axis), axis, atol=1e-6)
+    f = mw.facts_of(task.suite.settings)
+    assert mw.grasp_element(f, task.object.grasp_link)[0] == element
+    # the grasp point at the start is the grasp element's origin plus the offset, as the env has them
+    with suites.make_env(task) as env:
+        u = env.engine.u
+        k, i = mw.grasp_element(f, task.object.grasp_link)
+        T = mw._frame(k, i, u.data)
+        want = T[:3, 3] + T[:3, :3] @ np.asarray(task.suite.settings.grasp_offset)
+        got = model.fk([task.object.start])[0][0]
+        assert np.linalg.norm(got - want) < 2e-3  # the object's start pose settles by < 2 mm at reset
+        name_of = mujoco.mj_id2name(
+            u.model,
+            mujoco.mjtObj.mjOBJ_JOINT,
+            int(np.flatnonzero(u.model.jnt_qposadr == f.joints[mw.object_joint(f, task.object.joint)][1])[0]),
+        )
+        assert name_of == (task.object.joint if mw.object_joint(f, task.object.joint) == task.object.joint else None)
+
+
+def test_the_hand_path_reaches_the_handle_in_the_suites_env(drawer, drawer_demo, drawer_run):
+    rp = drawer_demo.report["stages"]["robot_path"]
+    assert rp["reached_fraction"] == 1.0 and rp["stop_reason"] == "complete"
+    grasp = suites.of(drawer).object_model(drawer).fk([drawer.object.start])[0][0]
+    tool = drawer_run.obs[:, :3] + np.asarray(drawer.robot.tool_offset)
+    first_move = int(np.flatnonzero(np.abs(drawer_run.q_object - drawer.object.start) > 1e-3)[0])
+    # the suite's tool point is at the handle (within 1.5 cm) when the drawer starts to move
+    assert np.min(np.linalg.norm(tool[: first_move + 1] - grasp, axis=1)) < 0.015
+
+
+def test_an_executed_demo_moves_the_object_and_the_suite_says_success(drawer, drawer_run):
+    assert progress(float(drawer_run.q_object[-1]), drawer) > 0.8
+    assert drawer_run.success is True
+
+
+def test_the_success_reported_is_the_suites_own_on_the_same_actions(drawer, drawer_run):
+    """The demo's velocities, sent to the suite's env stepped bare as its normalised action, give the
+    same object path and the same success flag the wrapped env reported."""
+    e = mw.bare_env(drawer)
+    try:
+        e.reset()
+        u = e.unwrapped
+        adr = mw.facts_of(drawer.suite.settings).joints["goal_slidey"][1]
+        g, qo, ever = -1.0, [], False
+        for a in drawer_run.actions:
+            g = min(max(g + a[3] * u.dt, -1.0), 1.0)
+            _, _, _, _, info = e.step(np.r_[a[:3] * u.dt / mw.ACTION_SCALE, g])
+            qo.append(float(u.data.qpos[adr]))
+            ever = ever or bool(info["success"])
+    finally:
+        e.close()
+    assert np.allclose(qo, drawer_run.q_object, atol=1e-9)
+    assert ever is drawer_run.success
+
+
+def test_the_expert_arm_records_the_scripted_policys_episode_exactly(drawer):
+    demo = mw.record_expert(drawer)
+    assert demo.report["success"] is True  # the scripted policy solves the variant
+    assert len(demo.t) == drawer.n_steps + 1
+    with suites.make_env(drawer) as env:
+        tr = demo_transitions(env, demo, drawer.sim.tracking_gain)
+    # executed by the tracking controller, the recording replays its own episode
+    assert np.array_equal(tr.q_object, demo.object_q[1:])
+    assert np.array_equal(tr.obs[:, :4], demo.q[:-1])
+    assert tr.success is True
+    assert mw.expert_ceiling(drawer)["success"] is True
+
+
+def test_a_task_file_of_the_documented_form_plans_and_runs_a_task_not_built_in(tmp_path):
+    path = tmp_path / "mw-drawer-close.toml"
+    path.write_text(DRAWER_CLOSE)
+    task = load_task(path)
+    assert task.object.start == pytest.approx(-0.15, abs=1e-3)  # the suite's start
+    demo = initial_mp_demo(task, world=suites.of(task))
+    assert demo.report["stages"]["robot_path"]["reached_fraction"] == 1.0
+    with suites.make_env(task) as env:
+        tr = demo_transitions(env, demo, task.sim.tracking_gain)
+    assert progress(float(tr.q_object[-1]), task) > 0.5
+
+
+@pytest.mark.parametrize(
+    "edit, words",
+    [
+        (lambda s: s.replace('"drawer-close-v3"', '"drawer-closed-v3"'), "suite.env: got 'drawer-closed-v3'; expected"),
+        (
+            lambda s: s.replace('env = "drawer-close-v3"', 'env = "drawer-close-v3"\nvariant = 50'),
+            "suite.variant: got 50",
+        ),
+        (lambda s: s.replace('"goal_slidey"', '"goal_slide"'), "object.joint: got 'goal_slide'; expected a joint of"),
+        (lambda s: s.replace('"drawer_link"', '"drawer_lnk"'), "object.grasp_link: got 'drawer_lnk'"),
+        (lambda s: s.replace("[0.0, 1.0, 0.0]", '"auto"'), "object.approach: got 'auto'"),
+        (lambda s: s + '\n[robot]\naction = "joint_velocity"\n', "robot.action: got 'joint_velocity'"),
+        (lambda s: s.replace('gripper = "closed"', 'gripper = "shut"'), "planning.gripper: got 'shut'"),
+        (lambda s: s.replace("horizon = 3.0", "horizon = 7.0"), "the suite truncates at 500"),
+        (lambda s: s + "\n[sim]\ncontrol_hz = 100\n", "sim.control_hz: a Meta-World task's rates are the suite's"),
+    ],
+)
+def test_every_key_of_the_documented_form_is_checked_with_one_line(tmp_path, edit, words):
+    path = tmp_path / "bad.toml"
+    path.write_text(edit(DRAWER_CLOSE))
+    with pytest.raises(TaskError) as e:
+        load_task(path)
+    assert words in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_urdf_arm_refuses_the_hand_action():
+    with pytest.raises(TaskError, match="robot.action: got 'hand_velocity'; a URDF arm"):
+        load_task("drawer", ['robot.action="hand_velocity"'])
+
+
+@pytest.mark.slow
+def test_a_tiny_run_has_the_planner_ahead_of_random(drawer):
+    from planboot.experiments.ppb import collect_demos, run_ppb
+
+    task = dataclasses.replace(drawer, search=dataclasses.replace(drawer.search, iterations=2, rollouts=4))
+    demos = collect_demos(task, log=lambda *a: None)
+    planner = run_ppb(task, "planner", 0, 2, demos)
+    random = run_ppb(task, "random", 0, 2, None)
+    assert planner[0].success and planner[-1].success  # the suite's success from the demo on
+    assert planner[-1].normalized_return > random[-1].normalized_return + 0.2
