@@ -126,6 +126,16 @@ def test_kitchen_wrapper_measured_against_the_bare_suite_env():
     assert r["kitchen_env_ratio"] == pytest.approx(r["kitchen_env_steps_per_s"] / r["kitchen_suite_steps_per_s"])
 
 
+def test_metaworld_wrapper_measured_against_the_bare_suite_env():
+    pytest.importorskip("metaworld")
+    from planboot.benchmarks import metaworld_env
+
+    r = metaworld_env(quick=True)
+    assert math.isfinite(r["metaworld_env_steps_per_s"]) and r["metaworld_env_steps_per_s"] > 0
+    assert math.isfinite(r["metaworld_suite_steps_per_s"]) and r["metaworld_suite_steps_per_s"] > 0
+    assert r["metaworld_env_ratio"] == pytest.approx(r["metaworld_env_steps_per_s"] / r["metaworld_suite_steps_per_s"])
+
+
 class _Env:
     def __init__(self, task, closed):
         self.closed = closed

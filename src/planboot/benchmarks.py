@@ -49,6 +49,12 @@ medians of the repeats; a ratio is the median of the repeats' ratios (:func:`sid
     ``kitchen-microwave``) against the suite's env stepped bare with a zero action, env steps per
     second, interleaved, CPU time; and both rates (``kitchen_env_steps_per_s``,
     ``kitchen_suite_steps_per_s``). ``None`` with a note without gymnasium-robotics.
+``metaworld_env_ratio``
+    The Meta-World wrapper (``suites.metaworld``: planboot's env over the suite's own env,
+    ``metaworld-drawer-open``, a hand-commanded robot) against the suite's env stepped bare with a
+    zero action, env steps per second, interleaved, CPU time; and both rates
+    (``metaworld_env_steps_per_s``, ``metaworld_suite_steps_per_s``). ``None`` with a note without
+    metaworld.
 ``robot_local_vs_direct``, ``robot_tcp_vs_local``
     The robot interface (``planboot.robot``): the drawer's planner demo tracked through ``RobotEnv``
     over an in-process ``SimRobot`` against tracking it in the env directly, and through ``RobotEnv``
@@ -519,6 +525,34 @@ def kitchen_env(quick: bool, engine: str | None = None) -> dict:
     return {"kitchen_env_ratio": a / b, "kitchen_env_steps_per_s": a, "kitchen_suite_steps_per_s": b}
 
 
+def metaworld_env(quick: bool, engine: str | None = None) -> dict:
+    """The Meta-World wrapper's env steps per second against the suite's env stepped bare (zero
+    action), episode by episode in turn, in CPU time (``CLOCK``)."""
+    try:
+        from planboot.suites import metaworld
+
+        task = load_task("metaworld-drawer-open")
+    except Exception as e:  # metaworld (or mujoco) missing: the key says so
+        return {"metaworld_env_ratio": None, "metaworld_note": f"{type(e).__name__}: {e}"}
+    n = task.n_steps
+    zero = np.zeros(4)
+    ours, theirs = [], []
+    with contextlib.closing(suites.make_env(task)) as env, contextlib.closing(metaworld.bare_env(task)) as bare:
+        for _ in range(2 if quick else 5):
+            t = CLOCK()
+            env.reset()
+            for _ in range(n):
+                env.step(zero)
+            ours.append(n / (CLOCK() - t))
+            t = CLOCK()
+            bare.reset()
+            for _ in range(n):
+                bare.step(zero)
+            theirs.append(n / (CLOCK() - t))
+    a, b = statistics.median(ours), statistics.median(theirs)
+    return {"metaworld_env_ratio": a / b, "metaworld_env_steps_per_s": a, "metaworld_suite_steps_per_s": b}
+
+
 TARGETS = {
     "env_ratio": 0.7,
     "rollout_speedup_2_workers": 1.7,
@@ -549,6 +583,7 @@ def run(quick: bool = False, log=print, engine: str | None = None) -> dict:
         plan_seconds,
         learning_overhead,
         kitchen_env,
+        metaworld_env,
         robot_overhead,
     ):
         log(f"bench: {fn.__name__} ...")
@@ -595,6 +630,8 @@ def format_table(r: dict) -> str:
     rows += mujoco_rows(r)
     v = r.get("kitchen_env_ratio")
     rows.append(("kitchen_env_ratio", "n/a" if v is None else f"{v:.2f}", "", ""))
+    v = r.get("metaworld_env_ratio")
+    rows.append(("metaworld_env_ratio", "n/a" if v is None else f"{v:.2f}", "", ""))
     for key in ("robot_local_vs_direct", "robot_tcp_vs_local"):
         v = r.get(key)
         rows.append((key, "n/a" if v is None else f"{v:.3f}", "", ""))
