@@ -16,6 +16,7 @@ import numpy as np  # noqa: E402
 from planboot import suites  # noqa: E402
 from planboot.errors import TaskError  # noqa: E402
 from planboot.experiments.rollouts import demo_transitions, progress  # noqa: E402
+from planboot.kinematics.object_model import ObjectModel  # noqa: E402
 from planboot.planning.demos import initial_mp_demo  # noqa: E402
 from planboot.suites import metaworld as mw  # noqa: E402
 from planboot.tasks.spec import builtin_tasks, load_task  # noqa: E402
@@ -208,3 +209,15 @@ def test_a_tiny_run_has_the_planner_ahead_of_random(drawer):
     random = run_ppb(task, "random", 0, 2, None)
     assert planner[0].success and planner[-1].success  # the suite's success from the demo on
     assert planner[-1].normalized_return > random[-1].normalized_return + 0.2
+
+
+def test_noise_perturbs_the_planners_estimate_from_the_suites_model(drawer, drawer_demo):
+    noisy = load_task("metaworld-drawer-open", ["noise.origin_std=0.01", "noise.seed=3"])
+    exact = suites.of(drawer).object_model(drawer)
+    estimate = ObjectModel.estimated(noisy, exact)
+    shift = estimate.T_world_joint[:3, 3] - exact.T_world_joint[:3, 3]
+    assert 0 < np.linalg.norm(shift) < 0.05
+    demo = initial_mp_demo(noisy, world=suites.of(noisy))
+    # the planned hand starts the grasp path where the estimate puts the handle: shifted by the error
+    grasp0 = np.asarray(drawer_demo.report["stages"]["grasp_path"]["start_position"])
+    assert np.allclose(np.asarray(demo.report["stages"]["grasp_path"]["start_position"]) - grasp0, shift, atol=1e-9)

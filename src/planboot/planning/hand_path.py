@@ -13,8 +13,9 @@ path through the object's forward kinematics); then :func:`hand_path`:
 2. *The move in*: a straight line along the approach (``object.approach``, in the grasp frame) from
    the pre-grasp, ``planning.approach_distance`` back, to the grasp; the hand may touch the moving
    part on it.
-3. *The approach*: OMPL (``planning.planner``) in the hand's position space from the start (``robot.home``)
-   to the pre-grasp, against the whole scene with the planning margin, re-checked densely.
+3. *The approach*: from the start (``robot.home``) to the pre-grasp in the hand's position space,
+   against the whole scene with the planning margin: the straight line when its dense check passes,
+   else OMPL (``planning.planner``), re-checked densely (``ompl_planner.plan_joint_path``).
 4. *The gripper* (``planning.gripper``): ``"open"`` or ``"closed"`` all along, or ``"grasp"``: open
    on the approach and the move in, closed at the grasp (the hand holds still while it closes), closed
    along the grasp path.
