@@ -150,7 +150,7 @@ def _absolute_assets(d: dict) -> dict:
             table[key] = (TASK_DIR / table[key]).resolve().as_posix()
 
     fix(d["object"], "urdf")
-    fix(d["robot"], "tool")
+    fix(d.get("robot", {}), "tool")  # a Meta-World task file has no [robot] table
     for f in d.get("fixtures", []):
         fix(f, "urdf")
     return d
@@ -192,7 +192,9 @@ def check_valid_spec(spec, round_trip: bool = True) -> None:
     assert math.isfinite(spec.control_dt) and spec.control_dt > 0
     assert isinstance(spec.n_steps, int) and spec.n_steps >= 1
     r = spec.robot
-    assert 6 <= len(r.home) <= 7 and len(r.velocity_limits) == len(r.home) == len(r.acceleration_limits)
+    # an arm's 6 or 7 joints; a hand-commanded robot's x, y, z and gripper
+    assert len(r.home) == 4 if r.action == "hand_velocity" else 6 <= len(r.home) <= 7
+    assert len(r.velocity_limits) == len(r.home) == len(r.acceleration_limits)
     assert min(r.velocity_limits) > 0 and min(r.acceleration_limits) > 0
     assert spec.object.kind in ("articulated", "free") and spec.object.start != spec.object.goal
     if spec.suite.name:  # a suite's task: its scene is the suite's model, no URDF

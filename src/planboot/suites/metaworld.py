@@ -233,10 +233,12 @@ def _settings_of(suite: dict) -> MetaWorldSettings:
     names = env_names()
     if not isinstance(env, str) or env not in names:
         raise TaskError(f"suite.env: got {env!r}; expected a Meta-World v3 task name: {', '.join(names)}")
-    for key, top in (("seed", None), ("variant", N_VARIANTS)):
+    for key, top, what in (
+        ("seed", 2**32, "a whole number in [0, 2**32 - 1] (numpy's legacy seeding, which MT1 uses)"),
+        ("variant", N_VARIANTS, f"a whole number in [0, {N_VARIANTS - 1}] (MT1's variants)"),
+    ):
         v = suite.get(key, 0)
-        if not isinstance(v, int) or isinstance(v, bool) or v < 0 or (top is not None and v >= top):
-            what = "a whole number >= 0" if top is None else f"a whole number in [0, {top - 1}] (MT1's variants)"
+        if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v < top:
             raise TaskError(f"suite.{key}: got {v!r}; expected {what}")
     return MetaWorldSettings(env=env, seed=suite.get("seed", 0), variant=suite.get("variant", 0))
 
