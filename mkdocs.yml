@@ -25,6 +25,9 @@ nav:
       - "FrankaKitchen: how it was made": reproduction_kitchen/COMMAND.md
       - "The λ0 sweep (microwave)": sweeps/lambda0/sweep.md
   - Engines and suites: engines.md
+  - Meta-World:
+      - "Meta-World v3: a Cartesian hand": metaworld.md
+      - "Meta-World: how it was made": metaworld_runs/COMMAND.md
   - Against standard RL and noise: baselines.md
   - Running on your robot:
       - The chain, and the robot interface: robot.md
