@@ -28,6 +28,7 @@ PAGES = [
     "run-directory/index.html",
     "reproduce/index.html",
     "engines/index.html",
+    "metaworld/index.html",
     "baselines/index.html",
     "reference/task-file/index.html",
     "reference/cli/index.html",

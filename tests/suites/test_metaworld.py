@@ -199,7 +199,6 @@ def test_a_urdf_arm_refuses_the_hand_action():
         load_task("drawer", ['robot.action="hand_velocity"'])
 
 
-@pytest.mark.slow
 def test_a_tiny_run_has_the_planner_ahead_of_random(drawer):
     from planboot.experiments.ppb import collect_demos, run_ppb
 
@@ -221,3 +220,13 @@ def test_noise_perturbs_the_planners_estimate_from_the_suites_model(drawer, draw
     # the planned hand starts the grasp path where the estimate puts the handle: shifted by the error
     grasp0 = np.asarray(drawer_demo.report["stages"]["grasp_path"]["start_position"])
     assert np.allclose(np.asarray(demo.report["stages"]["grasp_path"]["start_position"]) - grasp0, shift, atol=1e-9)
+
+
+def test_the_mlp_takes_the_same_state_and_action(drawer):
+    from planboot.experiments.ppb import collect_demos, run_ppb
+
+    task = dataclasses.replace(drawer, policy="mlp")
+    demos = collect_demos(task, log=lambda *a: None)
+    assert demos.obs.shape[1] == 5 and demos.actions.shape[1] == 4  # [x, y, z, g, q_O] -> [v, ġ]
+    res = run_ppb(task, "planner", 0, 1, demos)
+    assert [r.iteration for r in res] == [0, 1] and all(np.isfinite(r.normalized_return) for r in res)

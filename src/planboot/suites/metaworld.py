@@ -61,6 +61,7 @@ import contextlib
 import copy
 import functools
 import io
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -105,8 +106,6 @@ def make_suite_env(env: str, seed: int, variant: int, max_steps: int | None = No
     """The suite's env of task ``env`` as its README makes it, pinned to variant ``variant`` of the
     50 that MT1 draws from ``seed`` (its task sampling on reset switched off)."""
     gym = _gym()
-    import warnings
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # gymnasium's passive checker on the suite's observation box
         e = gym.make(ENV_ID, env_name=env, seed=int(seed), disable_env_checker=True)
@@ -443,11 +442,12 @@ class MetaWorldEngine:
         self.n_joints = 4
         self.env = make_suite_env(s.env, s.seed, s.variant)
         u = self.u = self.env.unwrapped
-        self._dt = float(u.dt)
+        self.dt = float(u.dt)  # s: one control step, the suite's
         self._obj_adr = f.joints[object_joint(f, task.object.joint)][1]
         self._range = joint_range(task)
         self._action = np.zeros(4)
         self._g = OPEN
+        self._rate = 0.0  # 1/s: the gripper command's rate, held until the next command
         self._hand_init = np.array(u.hand_init_pos, dtype=float)
         self._home = np.asarray(task.robot.home, dtype=float)
         self._mj = mujoco
@@ -478,18 +478,21 @@ class MetaWorldEngine:
 
     def command_velocity(self, qd) -> None:
         qd = np.asarray(qd, dtype=float)
-        self._action[:3] = qd[:3] * (self._dt / ACTION_SCALE)
+        self._action[:3] = qd[:3] * (self.dt / ACTION_SCALE)
         self._rate = float(qd[3])
 
     def step(self, n: int = 1) -> None:
         for _ in range(int(n)):
-            self._g = min(max(self._g + self._rate * self._dt, -1.0), 1.0)
+            self._g = min(max(self._g + self._rate * self.dt, -1.0), 1.0)
             self._action[3] = self._g
             self.obs, _, _, _, info = self.env.step(self._action)
             self._success = self._success or bool(info["success"])
             self._t += 1
 
-    _rate = 0.0
+    @property
+    def gripper(self) -> float:
+        """The gripper command now (-1 open, +1 closed)."""
+        return self._g
 
     def robot_q(self) -> np.ndarray:
         return np.r_[self.obs[:3], self._g]
@@ -546,8 +549,8 @@ def expert_action(engine: MetaWorldEngine, a) -> np.ndarray:
     three move the hand at, and the rate that takes the gripper command to its fourth in one step
     (within the rate limit)."""
     a = np.clip(np.asarray(a, dtype=float), -1.0, 1.0)
-    dt = engine._dt
-    rate = np.clip((a[3] - engine._g) / dt, -GRIPPER_RATE, GRIPPER_RATE)
+    dt = engine.dt
+    rate = np.clip((a[3] - engine.gripper) / dt, -GRIPPER_RATE, GRIPPER_RATE)
     return np.r_[a[:3] * (ACTION_SCALE / dt), rate]
 
 
@@ -562,7 +565,8 @@ def record_expert(task):
 
     policy = scripted_policy(task.suite.settings.env)
     env = PlanbootEnv(task, engine=make_engine)
-    try:
+    with contextlib.closing(env), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the scripted policies' "Constant(s) may be too high" (they clip)
         obs, _ = env.reset()
         q, qd, qo, rewards = [obs[:4].copy()], [], [float(obs[4])], []
         success = False
@@ -586,8 +590,6 @@ def record_expert(task):
             "recorded": True,
         }
         return Demo(t, np.array(q), np.array(qd), np.array(qo), np.array([]), report)
-    finally:
-        env.close()
 
 
 def expert_ceiling(task) -> dict:
@@ -596,7 +598,8 @@ def expert_ceiling(task) -> dict:
     s = task.suite.settings
     policy = scripted_policy(s.env)
     e = make_suite_env(s.env, s.seed, s.variant)
-    try:
+    with contextlib.closing(e), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the scripted policies' "Constant(s) may be too high" (they clip)
         obs, _ = e.reset()
         first = None
         for i in range(task.n_steps):
@@ -604,8 +607,6 @@ def expert_ceiling(task) -> dict:
             if info["success"] and first is None:
                 first = i
         return {"success": first is not None, "first_success_step": first, "steps": task.n_steps}
-    finally:
-        e.close()
 
 
 def make_engine(task, gui: bool = False) -> MetaWorldEngine:
