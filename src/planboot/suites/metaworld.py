@@ -94,6 +94,14 @@ def _gym():
     return gymnasium
 
 
+def _mujoco():
+    """mujoco, imported after ``planboot.sim.mujoco`` has chosen the headless GL back end (``_gym``)."""
+    _gym()
+    import mujoco  # optional: mujoco
+
+    return mujoco
+
+
 def env_names() -> tuple[str, ...]:
     """The suite's v3 task names."""
     _gym()
@@ -136,7 +144,7 @@ class Facts:
 @functools.lru_cache(maxsize=8)
 def _loaded(env: str, seed: int, variant: int):
     """(``Facts``, a copy of the suite env's ``MjModel``) of a variant, from one env made and closed here."""
-    import mujoco  # optional: mujoco
+    mujoco = _mujoco()
 
     e = make_suite_env(env, seed, variant)
     try:
@@ -365,7 +373,7 @@ def object_model(task) -> ObjectModel:
     """The task joint's kinematics as the loaded model gives them at the variant's start state: its
     type, axis and frame in the world, its limits, and the grasp frame (``object.grasp_link``'s
     frame, its origin moved by ``suite.grasp_offset`` in it) in the joint's moving frame."""
-    import mujoco  # optional: mujoco
+    mujoco = _mujoco()
 
     s = task.suite.settings
     f = facts_of(s)
@@ -396,10 +404,10 @@ def object_model(task) -> ObjectModel:
 def planner_model(task, estimate=None):
     """The planner's model of the scene (``planning.hand_scene.HandScene``): the hand at its start,
     the object at its start, placed where ``estimate`` believes it."""
+    s = task.suite.settings
+    f = facts_of(s)  # first: it imports mujoco after planboot.sim.mujoco has chosen the GL back end
     from planboot.planning.hand_scene import HandScene  # optional: mujoco (imported by it)
 
-    s = task.suite.settings
-    f = facts_of(s)
     m = planner_mjmodel(s)
     kind, adr, _, _, body = f.joints[object_joint(f, task.object.joint)]
     qpos = f.qpos0.copy()
@@ -434,7 +442,7 @@ class MetaWorldEngine:
     def __init__(self, task, gui: bool = False):
         if gui:
             raise TaskError("gui: the Meta-World suite's env is run headless here; render with `planboot render`")
-        import mujoco  # optional: mujoco
+        mujoco = _mujoco()
 
         self.task = task
         s = task.suite.settings
@@ -681,9 +689,10 @@ class MetaWorldSuite:
         return object_model(task)
 
     def arm_joints(self, task) -> tuple[list[str], np.ndarray, np.ndarray]:
+        f = facts_of(task.suite.settings)  # first: mujoco imported after planboot.sim.mujoco
         from planboot.planning.hand_scene import HAND_JOINTS  # optional: mujoco (imported by it)
 
-        return list(HAND_JOINTS), *hand_limits(facts_of(task.suite.settings))
+        return list(HAND_JOINTS), *hand_limits(f)
 
     def success_criterion(self, task) -> str:
         return f"suite: Meta-World's own, info['success'] of {task.suite.settings.env} at some step of the episode"
