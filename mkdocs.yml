@@ -26,6 +26,9 @@ nav:
       - "The λ0 sweep (microwave)": sweeps/lambda0/sweep.md
   - Scenes that vary: varied.md
   - Engines and suites: engines.md
+  - Meta-World:
+      - "Meta-World v3: a Cartesian hand": metaworld.md
+      - "Meta-World: how it was made": metaworld_runs/COMMAND.md
   - Against standard RL and noise: baselines.md
   - Running on your robot:
       - The chain, and the robot interface: robot.md
