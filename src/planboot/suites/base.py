@@ -91,4 +91,15 @@ class Suite(Protocol):
         """(3,) a world point at the object, what a camera looks at (``planboot render``)."""
 
 
-__all__ = ["Suite"]
+def own_env_only(task: TaskSpec, engine: str):
+    """``Suite.check_engine`` of a suite that runs only in its own env (the kitchen, Meta-World): the
+    one-line refusal of any ``--engine``."""
+    from planboot.errors import TaskError
+
+    raise TaskError(
+        f"engine: got {engine!r}; task {task.name!r} runs in its suite's own env "
+        f"(suite {task.suite.name!r}, on {task.sim.engine})"
+    )
+
+
+__all__ = ["Suite", "own_env_only"]

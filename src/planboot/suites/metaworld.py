@@ -68,6 +68,7 @@ import numpy as np
 
 from planboot.errors import TaskError
 from planboot.kinematics.object_model import ObjectModel, transform
+from planboot.suites.base import own_env_only
 from planboot.tasks.spec import validate_horizon
 
 ENV_ID = "Meta-World/MT1"
@@ -682,10 +683,7 @@ class MetaWorldSuite:
         validate(task)
 
     def check_engine(self, task, engine: str) -> None:
-        raise TaskError(
-            f"engine: got {engine!r}; task {task.name!r} runs in its suite's own env "
-            f"(suite {task.suite.name!r}, on {task.sim.engine})"
-        )
+        own_env_only(task, engine)
 
     def make_engine(self, task, *, gui: bool = False) -> MetaWorldEngine:
         return MetaWorldEngine(task, gui=gui)
