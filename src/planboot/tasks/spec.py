@@ -653,6 +653,12 @@ def upgrade_task_dict(d: dict) -> dict:
         # (issue 33) every run before the key existed aimed at the grasp link's origin; a free object's
         # contact point was (and is) on its surface
         d = {**d, "object": {**obj, "grasp_point": "surface" if obj.get("kind") == "free" else "origin"}}
+    robot = d.get("robot")
+    if isinstance(robot, dict) and "action" not in robot:  # (issue 35) every robot before it was joint-commanded
+        d = {**d, "robot": {**robot, "action": "joint_velocity"}}
+    planning = d.get("planning")
+    if isinstance(planning, dict) and "gripper" not in planning:  # (issue 35) no gripper planned: open, as before
+        d = {**d, "planning": {**planning, "gripper": "open"}}
     demos = d.get("demos")
     if isinstance(demos, dict) and "contexts" not in demos:  # (issue 34) one scene planned, as before
         d = {**d, "demos": {**demos, "contexts": 0}}
@@ -880,7 +886,8 @@ def task_from_mapping(d: Mapping[str, Any], overrides: Mapping[str, Any] | Seque
 def task_from_dict(d: dict[str, Any], overrides: Mapping[str, Any] | Sequence[str] = ()) -> TaskSpec:
     """The spec of ``TaskSpec.to_dict()`` (e.g. a run directory's config.json), validated again, with
     ``overrides`` (as in ``load_task``) set in it. Keys that moved since it was written are read
-    where they live now, silently."""
+    where they live now, silently, and a built-in task's file is this installation's (``upgrade_task_dict``)."""
+    d = upgrade_task_dict(d)
     given = override_texts(overrides)
     with blamed_on_overrides(given, lambda: task_from_dict(d)):
         spec = _build(TaskSpec, {**apply_overrides(d, given), "path": Path(d["path"])}, "", warn=False)
