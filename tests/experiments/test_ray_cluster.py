@@ -100,7 +100,10 @@ def cluster(tmp_path_factory):
                 "--include-dashboard=false",
                 f"--temp-dir={temp}",
             ],
-            env=_env(**AUTH),
+            # the head's Ray Client proxy starts a server per client and waits for its channel
+            # (Ray's default 30 s): on a loaded CI machine that start took longer once ("Initialization
+            # failure from server"); the wait is the cluster's, not what planboot tells its users
+            env=_env(**AUTH, RAY_CLIENT_SERVER_CHECK_CHANNEL_TIMEOUT_S="180"),
             stdout=log,
             stderr=subprocess.STDOUT,
             start_new_session=True,
