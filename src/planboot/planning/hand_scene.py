@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from planboot.planning.mujoco_scene import body_name, subtree
+from planboot.planning.mujoco_scene import body_name, move_to_estimate, subtree
 from planboot.planning.part import N_SIDES, ToolShape
 from planboot.planning.reach import ArmReach
 
@@ -146,36 +146,13 @@ class HandScene:
         self.object_qadr = int(object_qadr)
         self.object_moving = subtree(model, int(object_body))
         self.robot = HandPoint(lower, upper, tool_offset, np.r_[self.hand0, -1.0])
-        if (
-            estimate is not None
-            and truth is not None
-            and not np.array_equal(estimate.T_world_joint, truth.T_world_joint)
-        ):
-            self._move_object(
-                int(model.body_parentid[object_body]), estimate.T_world_joint @ np.linalg.inv(truth.T_world_joint)
-            )
+        move_to_estimate(model, self.data, int(object_body), estimate, truth)
         self._object_q = float(self.qpos0[self.object_qadr])
         self._kinematics()
 
     def _kinematics(self) -> None:
         mujoco.mj_kinematics(self.model, self.data)
         self._geom_xpos0 = self.data.geom_xpos[self.hand_geoms].copy()
-
-    def _move_object(self, body: int, delta: np.ndarray) -> None:
-        """Move ``body`` (and what it carries) by the world transform ``delta``."""
-        from scipy.spatial.transform import Rotation
-
-        m, d = self.model, self.data
-        mujoco.mj_kinematics(m, d)
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = d.xmat[body].reshape(3, 3), d.xpos[body]
-        P = np.eye(4)
-        parent = int(m.body_parentid[body])
-        P[:3, :3], P[:3, 3] = d.xmat[parent].reshape(3, 3), d.xpos[parent]
-        local = np.linalg.inv(P) @ delta @ T
-        m.body_pos[body] = local[:3, 3]
-        x, y, z, w = Rotation.from_matrix(local[:3, :3]).as_quat()
-        m.body_quat[body] = (w, x, y, z)
 
     def place_hand(self, p) -> None:
         """The hand's geoms translated so that the hand is at ``p`` (the scene as it is)."""

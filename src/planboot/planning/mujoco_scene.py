@@ -54,6 +54,34 @@ def subtree(model: mujoco.MjModel, root: int) -> frozenset[int]:
     return frozenset(out)
 
 
+def move_body(model, data, body: int, delta: np.ndarray) -> None:
+    """Move ``body`` of ``model`` (and what it carries) by the world transform ``delta`` (4 x 4): its
+    ``body_pos`` / ``body_quat`` in its parent's frame, from ``data``'s kinematics."""
+    from scipy.spatial.transform import Rotation
+
+    mujoco.mj_kinematics(model, data)
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = data.xmat[body].reshape(3, 3), data.xpos[body]
+    P = np.eye(4)
+    parent = int(model.body_parentid[body])
+    P[:3, :3], P[:3, 3] = data.xmat[parent].reshape(3, 3), data.xpos[parent]
+    local = np.linalg.inv(P) @ delta @ T
+    model.body_pos[body] = local[:3, 3]
+    x, y, z, w = Rotation.from_matrix(local[:3, :3]).as_quat()
+    model.body_quat[body] = (w, x, y, z)
+
+
+def move_to_estimate(model, data, joint_body: int, estimate, truth) -> None:
+    """The planner's copy of a suite's model with the object where its estimate puts it: the body
+    that carries the object's joint (the parent of ``joint_body``) moved from the exact model's joint
+    frame (``truth``) to the estimate's; nothing when the two agree (or either is None)."""
+    if estimate is None or truth is None or np.array_equal(estimate.T_world_joint, truth.T_world_joint):
+        return
+    move_body(
+        model, data, int(model.body_parentid[joint_body]), estimate.T_world_joint @ np.linalg.inv(truth.T_world_joint)
+    )
+
+
 class MujocoArm:
     """The arm as the IK and the path planner use it (``planning.model.ArmKinematics``): the joints
     ``joint_names`` of ``model``, and the frame of site ``ee_site`` as the end effector."""
@@ -178,15 +206,7 @@ class MujocoScene:
         self.object_qadr = int(model.jnt_qposadr[j])
         self.object_moving = subtree(model, int(model.jnt_bodyid[j]))
         self.hand = frozenset(name_id(model, _BODY, n, "hand body") for n in hand_bodies)
-        if (
-            estimate is not None
-            and truth is not None
-            and not np.array_equal(estimate.T_world_joint, truth.T_world_joint)
-        ):
-            self._move_object(
-                int(model.body_parentid[model.jnt_bodyid[j]]),
-                estimate.T_world_joint @ np.linalg.inv(truth.T_world_joint),
-            )
+        move_to_estimate(model, self.data, int(model.jnt_bodyid[j]), estimate, truth)
         mujoco.mj_kinematics(model, self.data)
 
     def _ancestors(self, b: int) -> set[int]:
@@ -195,22 +215,6 @@ class MujocoScene:
             b = int(self.model.body_parentid[b])
             out.add(b)
         return out
-
-    def _move_object(self, body: int, delta: np.ndarray) -> None:
-        """Move ``body`` (and what it carries) by the world transform ``delta``."""
-        from scipy.spatial.transform import Rotation
-
-        m, d = self.model, self.data
-        mujoco.mj_kinematics(m, d)
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = d.xmat[body].reshape(3, 3), d.xpos[body]
-        P = np.eye(4)
-        parent = int(m.body_parentid[body])
-        P[:3, :3], P[:3, 3] = d.xmat[parent].reshape(3, 3), d.xpos[parent]
-        local = np.linalg.inv(P) @ delta @ T
-        m.body_pos[body] = local[:3, 3]
-        x, y, z, w = Rotation.from_matrix(local[:3, :3]).as_quat()
-        m.body_quat[body] = (w, x, y, z)
 
     def set_object(self, q: float) -> None:
         self.data.qpos[self.object_qadr] = float(q)
