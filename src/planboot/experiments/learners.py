@@ -642,12 +642,11 @@ class ReplanLearner:
 
         from planboot import suites
         from planboot.errors import PlanningError
+        from planboot.experiments.demo_prep import task_for_seed  # (it imports ppb, which imports this module)
         from planboot.experiments.rollouts import demo_transitions
         from planboot.planning.demos import initial_mp_demos
 
-        seeded = dataclasses.replace(
-            self.task, planning=dataclasses.replace(self.task.planning, seed=self.task.planning.seed + 1000 * self.seed)
-        )
+        seeded = task_for_seed(self.task, self.seed)  # the run seed's planning seed, as the planner arm's
         t0 = time.perf_counter()
         try:
             demos, _ = initial_mp_demos(
