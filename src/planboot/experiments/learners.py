@@ -438,9 +438,11 @@ class ContextualDMPLearner(DMPLearner):
         contexts = variation.draw_many(self.task.variation, generator(seed, init, CONTEXTS, iteration), k)
         phi = self.search.map.features(self.context_features(contexts))
         thetas = self.search.ask(generator(seed, init, EXPLORATION, iteration), phi)
-        ro = self.rollout(thetas, contexts=contexts)
-        stats = self.search.tell(thetas, phi, ro.costs)
+        # what ran (with [safety] learning: τ stretched, DMPLearner.within_limits) is what the search is told
+        ro, executed, safety = self._run(thetas, contexts=contexts)
+        stats = self.search.tell(executed, phi, ro.costs)
         stats["faults"] = ro.faults
+        stats.update(safety)
         return stats
 
 
