@@ -7,10 +7,10 @@ run directory, so a resumed run fits the same demonstrations again.
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 from planboot.experiments.ppb import collect_demos, horizon_line, recorded_demos
+from planboot.experiments.rollouts import SEED_STRIDE, task_for_seed  # noqa: F401 (re-exported: the runner, jobs)
 from planboot.experiments.run_config import Experiment
 from planboot.planning.demo import DemoSet
 from planboot.registry import DEMO_SOURCE
@@ -18,7 +18,6 @@ from planboot.robot.bags import import_line, read_demos
 from planboot.tasks.spec import TaskSpec
 
 DEMO_DIRS = {"planner": "demos", "demo": "demos_recorded"}  # where each fitted arm's DemoSet lives
-SEED_STRIDE = 1000  # planning seeds of run seed s: planning.seed + SEED_STRIDE s + k (k < demos.n <= 1000)
 
 
 def demo_dir(out: str | Path, task: TaskSpec, init: str, seed: int) -> Path | None:
@@ -30,16 +29,6 @@ def demo_dir(out: str | Path, task: TaskSpec, init: str, seed: int) -> Path | No
         return None
     root = Path(out) / DEMO_DIRS[source]
     return root / f"seed_{seed}" if source == "planner" and not task.demos.shared else root
-
-
-def task_for_seed(task: TaskSpec, seed: int) -> TaskSpec:
-    """The task as run seed ``seed``'s planner sees it: planning seed ``planning.seed + 1000 seed``
-    (unchanged for seed 0, and for every seed when ``demos.shared`` is set)."""
-    if task.demos.shared or seed == 0:
-        return task
-    return dataclasses.replace(
-        task, planning=dataclasses.replace(task.planning, seed=task.planning.seed + SEED_STRIDE * int(seed))
-    )
 
 
 def plan_demos(task: TaskSpec, root: Path, log=print) -> DemoSet:

@@ -40,7 +40,15 @@ import numpy as np
 
 from planboot._threads import one_blas_thread, one_torch_thread
 from planboot.errors import ConfigError
-from planboot.experiments.rollouts import CONTEXTS, EXPLORATION, POLICY_INIT, TORCH_INIT, Rollouts, generator
+from planboot.experiments.rollouts import (
+    CONTEXTS,
+    EXPLORATION,
+    POLICY_INIT,
+    TORCH_INIT,
+    Rollouts,
+    generator,
+    task_for_seed,
+)
 from planboot.policies.contextual import ContextMap
 from planboot.policies.dmp import DMP, DMPConfig
 from planboot.registry import (  # noqa: F401 (labels: re-exported)
@@ -644,7 +652,6 @@ class ReplanLearner:
 
         from planboot import suites
         from planboot.errors import PlanningError
-        from planboot.experiments.demo_prep import task_for_seed  # (it imports ppb, which imports this module)
         from planboot.experiments.rollouts import demo_transitions
         from planboot.planning.demos import initial_mp_demos
 

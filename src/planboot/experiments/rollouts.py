@@ -10,6 +10,7 @@ steps the env (``sim.episode.run_policy``, re-exported here with ``Trajectory``)
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -39,6 +40,19 @@ def generator(seed: int, init: str, purpose: int, iteration: int = 0) -> np.rand
     an uninterrupted run draws there, whatever process it runs in.
     """
     return np.random.default_rng([int(seed), INIT_STREAMS[init], purpose, int(iteration)])
+
+
+SEED_STRIDE = 1000  # planning seeds of run seed s: planning.seed + SEED_STRIDE s + k (k < demos.n <= 1000)
+
+
+def task_for_seed(task: TaskSpec, seed: int) -> TaskSpec:
+    """The task as run seed ``seed``'s planner sees it: planning seed ``planning.seed + 1000 seed``
+    (unchanged for seed 0, and for every seed when ``demos.shared`` is set)."""
+    if task.demos.shared or seed == 0:
+        return task
+    return dataclasses.replace(
+        task, planning=dataclasses.replace(task.planning, seed=task.planning.seed + SEED_STRIDE * int(seed))
+    )
 
 
 @dataclass
