@@ -304,3 +304,73 @@ def test_without_an_address_a_sweep_starts_its_own_instance(stale_record, tmp_pa
     assert d.returncode == 0, d.stderr
     rows = _rows(tmp_path / "direct")
     assert len(rows) == 2 and _rows(tmp_path / "sweep" / "trials" / "eliteness=10") == rows
+
+
+class _FlakyClientServer:
+    """A stand-in for the ``ray`` module whose ``init`` fails as a loaded head's Ray Client proxy does
+    when the server it starts for this client dies (the first ``failures`` times), then connects."""
+
+    SERVER_SAID = (
+        "Initialization failure from server:\nTraceback (most recent call last):\n"
+        '  File "proxier.py", line 772, in Datapath\n    raise RuntimeError(\n'
+        "RuntimeError: Starting Ray client server failed. See ray_client_server_23000.err for detailed logs."
+    )
+
+    def __init__(self, failures: int):
+        self.failures, self.inits, self.shutdowns = failures, 0, 0
+
+    def init(self, **kwargs):
+        self.inits += 1
+        if self.inits <= self.failures:
+            raise ConnectionAbortedError(self.SERVER_SAID)
+
+    def shutdown(self):
+        self.shutdowns += 1
+
+
+@pytest.fixture
+def listening_port():
+    with socket.socket() as s:  # check_reachable's TCP connection must open
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        yield s.getsockname()[1]
+
+
+@pytest.mark.parametrize("failures", [1, 2])
+def test_a_client_server_that_did_not_start_is_tried_again(monkeypatch, listening_port, failures):
+    from planboot.experiments import executors
+
+    monkeypatch.setattr(executors.time, "sleep", lambda s: None)
+    ray = _FlakyClientServer(failures)
+    executors.connect_ray(ray, f"ray://127.0.0.1:{listening_port}")
+    assert (ray.inits, ray.shutdowns) == (failures + 1, failures)
+
+
+def test_a_client_server_that_never_starts_is_one_line_naming_its_log(monkeypatch, listening_port):
+    from planboot.experiments import executors
+
+    monkeypatch.setattr(executors.time, "sleep", lambda s: None)
+    ray = _FlakyClientServer(failures=99)
+    address = f"ray://127.0.0.1:{listening_port}"
+    with pytest.raises(executors.UnreachableAddress) as e:
+        executors.connect_ray(ray, address)
+    assert ray.inits == executors.CLIENT_START_ATTEMPTS == 3
+    line = str(e.value)
+    assert "\n" not in line and "Traceback" not in line
+    assert line.startswith(f"--address: got {address!r}; cannot connect to a Ray cluster there (the cluster accepted")
+    assert "(RuntimeError: Starting Ray client server failed. See ray_client_server_23000.err" in line
+    assert "see ray_client_server_*.err in the head's Ray logs" in line
+
+
+def test_a_refusal_of_another_kind_is_not_tried_again(monkeypatch, listening_port):
+    from planboot.experiments import executors
+
+    class Refusing(_FlakyClientServer):
+        def init(self, **kwargs):
+            self.inits += 1
+            raise ConnectionError("ray client connection timeout")
+
+    ray = Refusing(0)
+    with pytest.raises(executors.UnreachableAddress, match="ray client connection timeout"):
+        executors.connect_ray(ray, f"ray://127.0.0.1:{listening_port}")
+    assert ray.inits == 1

@@ -48,6 +48,7 @@ import signal
 import socket
 import sys
 import tempfile
+import time
 import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -64,6 +65,9 @@ EXECUTORS = ("serial", "process", "ray")
 
 # seconds to wait for the TCP connection to a Ray cluster's address before calling it unreachable
 CONNECT_TIMEOUT = 5.0
+# a Ray Client connection the cluster's proxy accepted but whose server (one process per client,
+# started by the head) did not start: tried this many times in all, a second more apart each time
+CLIENT_START_ATTEMPTS = 3
 
 RAY_ADDRESSES = "the address of a running Ray cluster: ray://HEAD:10001 (its Ray Client server) or auto"
 
@@ -350,13 +354,25 @@ def connect_ray(ray, address: str) -> None:
     that refuses this process's authentication (``ray start`` enables token authentication by
     default since Ray 2.59, a client only with ``RAY_AUTH_MODE=token``) is named as such."""
     check_address(address)
-    try:
-        with _stderr_to_file() as log, warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # the client's "connection timed out" warning: said below, once
-            ray.init(address=address, log_to_driver=False, configure_logging=False)
-    except (ConnectionError, TimeoutError, RuntimeError, ValueError) as e:
-        ray.shutdown()
-        raise UnreachableAddress(address, _why_not_connected(address, e, "".join(log))) from None
+    for attempt in range(1, CLIENT_START_ATTEMPTS + 1):
+        try:
+            with _stderr_to_file() as log, warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # the client's "connection timed out" warning: said below, once
+                ray.init(address=address, log_to_driver=False, configure_logging=False)
+            return
+        except (ConnectionError, TimeoutError, RuntimeError, ValueError) as e:
+            ray.shutdown()
+            if attempt < CLIENT_START_ATTEMPTS and _server_not_started(e):
+                time.sleep(float(attempt))
+                continue
+            raise UnreachableAddress(address, _why_not_connected(address, e, "".join(log))) from None
+
+
+def _server_not_started(e: Exception) -> bool:
+    """Whether a Ray Client connection failed on the cluster's side after it was accepted: the head's
+    proxy starts a server process per client, and on a loaded head that start can fail once and
+    succeed the next time (seen on a 2-core CI machine). Another connection is worth trying."""
+    return isinstance(e, ConnectionAbortedError) and "Initialization failure from server" in str(e)
 
 
 def _why_not_connected(address: str, e: Exception, log: str) -> str:
@@ -371,6 +387,12 @@ def _why_not_connected(address: str, e: Exception, log: str) -> str:
         return f"the cluster requires token authentication: {token}"
     if address == "auto" and not os.environ.get("RAY_ADDRESS"):
         return "no running Ray cluster found: RAY_ADDRESS is not set and ray start left none on this machine"
+    if _server_not_started(e):  # the server's traceback: its last line says what failed
+        lines = [line.strip() for line in str(e).splitlines() if line.strip()]
+        return (
+            f"the cluster accepted the connection but could not start its Ray Client server for it, "
+            f"{CLIENT_START_ATTEMPTS} times ({lines[-1][:200]}); see ray_client_server_*.err in the head's Ray logs"
+        )
     reason = " ".join(str(e).split())[:200] or type(e).__name__
     if mode != "token":  # the Ray Client's timeout says nothing of why: the likeliest cause since Ray 2.59
         reason += f"; if the cluster uses token authentication (ray start's default), {token}"
