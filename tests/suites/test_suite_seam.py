@@ -16,7 +16,7 @@ from planboot.errors import TaskError
 from planboot.sim.engine import Engine
 from planboot.sim.env import PlanbootEnv
 from planboot.suites.own import OWN, OwnSuite
-from planboot.tasks.spec import load_task, task_from_dict, upgrade_task_dict, with_engine
+from planboot.tasks.spec import builtin_tasks, load_task, task_from_dict, upgrade_task_dict, with_engine
 
 SRC = Path(__file__).resolve().parents[2] / "src" / "planboot"
 
@@ -285,3 +285,31 @@ def test_no_module_outside_the_suites_asks_which_suite_a_task_is():
         if attr.search(line)
     ]
     assert hits == []
+
+
+@pytest.mark.parametrize("name", sorted(n for n in builtin_tasks() if n.startswith(("kitchen-", "metaworld-"))))
+def test_a_suite_task_is_read_back_from_its_run_directory(name):
+    """``planboot run`` reads the task back from config.json at its end (the final evaluation of a varied
+    task): a suite's filled-in keys (its robot, its rates) must not read as the user's there."""
+    from planboot.experiments.evaluate import run_task
+
+    task = load_task(name)
+    exp = json.loads(json.dumps({"task": task.to_dict()}))  # as config.json holds it
+    assert run_task(exp) == task
+
+
+def test_planboot_run_of_a_suite_task_ends_with_status_0(tmp_path):
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "-m", "planboot.cli", "run", "metaworld-drawer-open", "--init", "planner", "--seeds", "1"]
+        + ["--iterations", "1", "--rollouts", "2", "--executor", "serial", "--out", str(tmp_path / "run")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    rows = (tmp_path / "run" / "results.csv").read_text().splitlines()[1:]
+    assert [row.split(",")[:4] for row in rows] == [["metaworld-drawer-open", "planner", "0", str(i)] for i in (0, 1)]
+    assert all(row.split(",")[7] == "1" for row in rows)  # the planner's demo reaches the suite's success

@@ -179,7 +179,7 @@ def run_dir_task(run_dir: str | Path, overrides=()) -> TaskSpec:
 
 def run_task(exp: dict, overrides=()) -> TaskSpec:
     """The run's task as config.json's experiment holds it, with ``--set variation.*`` overrides (only those)."""
-    from planboot.tasks.spec import override_texts, task_from_mapping
+    from planboot.tasks.spec import override_texts, task_from_dict
 
     texts = override_texts(overrides)
     for t in texts:
@@ -187,7 +187,7 @@ def run_task(exp: dict, overrides=()) -> TaskSpec:
             raise ConfigError(
                 "--set", t, "variation.KEY=VALUE (evaluate changes only the ranges contexts are flagged against)"
             )
-    return task_from_mapping(exp["task"], texts)
+    return task_from_dict(exp["task"], texts)
 
 
 def _t_interval(x: np.ndarray) -> list[float] | None:
