@@ -230,3 +230,73 @@ def test_the_mlp_takes_the_same_state_and_action(drawer):
     assert demos.obs.shape[1] == 5 and demos.actions.shape[1] == 4  # [x, y, z, g, q_O] -> [v, ġ]
     res = run_ppb(task, "planner", 0, 1, demos)
     assert [r.iteration for r in res] == [0, 1] and all(np.isfinite(r.normalized_return) for r in res)
+
+
+# ------------------------------------------------------------------ scenes of the suite's own randomisation
+
+
+@pytest.fixture(scope="module")
+def door_varied():
+    return load_task("metaworld-door-open", ["variation.suite=true"])
+
+
+def test_suite_variation_is_the_envs_own_randomisation_as_offsets_of_the_object(door_varied):
+    from planboot.tasks import variation
+
+    e = mw.make_suite_env("door-open-v3", 0, 0)
+    try:
+        e.reset()
+        u = e.unwrapped
+        space, rv = u._random_reset_space, np.array(u._last_rand_vec)
+    finally:
+        e.close()
+    assert door_varied.object.base_position == pytest.approx(rv, abs=0)  # the variant's object
+    assert np.array(door_varied.variation.object_position) == pytest.approx(
+        np.c_[space.low - rv, space.high - rv], abs=1e-15
+    )
+    assert variation.feature_names(door_varied.variation) == ["object_position.x", "object_position.y"]  # z is fixed
+
+
+def test_a_drawn_scene_is_where_the_suite_puts_it_in_the_env_and_in_the_planners_model(door_varied):
+    from planboot.tasks import variation
+
+    ctx = variation.evaluation_contexts(door_varied.variation, 2, 0)[1]
+    offset = np.array(ctx["object_position"])
+    scene = variation.task_at(door_varied, ctx)
+    with suites.make_env(door_varied) as env:
+        env.reset(options={"context": ctx})
+        placed = np.array(env.engine.u.obj_init_pos)
+        assert placed == pytest.approx(np.array(door_varied.object.base_position) + offset, abs=1e-12)
+        env.reset()  # the nominal scene again
+        assert np.array(env.engine.u.obj_init_pos) == pytest.approx(door_varied.object.base_position, abs=1e-12)
+    world = suites.of(door_varied)
+    moved = world.object_model(scene).T_world_joint[:3, 3] - world.object_model(door_varied).T_world_joint[:3, 3]
+    assert moved == pytest.approx(offset, abs=1e-9)  # the door's hinge moves with the suite's placement
+
+
+def test_a_plan_in_a_drawn_scene_opens_the_drawer_there_and_not_in_the_nominal_scene():
+    from planboot.tasks import variation
+
+    task = load_task("metaworld-drawer-open", ["variation.suite=true"])
+    ctx = {"object_position": [0.08, 0.0, 0.0]}  # 7 cm to the side of variant 0's drawer
+    scene = variation.task_at(task, ctx)
+    demo = initial_mp_demo(scene, world=suites.of(scene))
+    with suites.make_env(task) as env:
+        there = demo_transitions(env, demo, task.sim.tracking_gain)  # no context in its report: the nominal scene
+        demo.report["context"] = ctx
+        moved = demo_transitions(env, demo, task.sim.tracking_gain)
+    assert progress(float(moved.q_object[-1]), scene) > 0.8
+    assert progress(float(there.q_object[-1]), task) < 0.2  # the hand closes on air beside the nominal drawer
+
+
+@pytest.mark.parametrize(
+    "name, sets, words",
+    [
+        ("metaworld-drawer-open", ["variation.object_yaw=[0.0, 0.1]"], "variation.object_yaw: a Meta-World task's"),
+        ("drawer", ["variation.suite=true"], "variation.suite: got true; task 'drawer''s suite draws no scenes"),
+    ],
+)
+def test_scene_keys_of_the_wrong_kind_are_one_line(name, sets, words):
+    with pytest.raises(TaskError) as e:
+        load_task(name, sets)
+    assert words in str(e.value) and "\n" not in str(e.value)

@@ -87,6 +87,7 @@ class SlideEngine:
 class SlideSuite:
     name = "slide"
     settings = SlideSettings
+    draws_scenes = False
 
     def complete(self, data):
         data = dict(data)

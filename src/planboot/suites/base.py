@@ -45,6 +45,9 @@ class Suite(Protocol):
 
     name: str  # the task file's [suite] name ("" for planboot's own tasks)
     settings: type | None  # the frozen dataclass of its [suite] keys besides name (None: it has none)
+    # whether it draws scenes of its own: ``[variation] suite = true`` takes a fresh one per episode
+    # (its ``complete`` writes the ranges of its randomisation into the table); else that key is refused
+    draws_scenes: bool
 
     # -- the task file (tasks.spec asks these, through registry.suite) --
     def complete(self, data: dict[str, Any]) -> dict[str, Any]:

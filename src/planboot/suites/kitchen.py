@@ -513,6 +513,7 @@ class KitchenSuite:
 
     name = "kitchen"
     settings = KitchenSettings
+    draws_scenes = False
 
     def complete(self, data: dict) -> dict:
         return fill(data)

@@ -111,17 +111,31 @@ def env_names() -> tuple[str, ...]:
     return tuple(metaworld.ALL_V3_ENVIRONMENTS)
 
 
-def make_suite_env(env: str, seed: int, variant: int, max_steps: int | None = None):
+def make_suite_env(env: str, seed: int, variant: int, rand_vec=None):
     """The suite's env of task ``env`` as its README makes it, pinned to variant ``variant`` of the
-    50 that MT1 draws from ``seed`` (its task sampling on reset switched off)."""
+    50 that MT1 draws from ``seed`` (its task sampling on reset switched off), or to that variant
+    with its object placed by ``rand_vec`` instead (:func:`with_rand_vec`)."""
     gym = _gym()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # gymnasium's passive checker on the suite's observation box
         e = gym.make(ENV_ID, env_name=env, seed=int(seed), disable_env_checker=True)
     tasks = e.get_wrapper_attr("tasks")
     e.get_wrapper_attr("toggle_sample_tasks_on_reset")(False)
-    e.unwrapped.set_task(tasks[int(variant)])
+    task = tasks[int(variant)]
+    e.unwrapped.set_task(task if rand_vec is None else with_rand_vec(task, rand_vec))
     return e
+
+
+def with_rand_vec(task, rand_vec):
+    """The suite's task ``task`` (a ``metaworld.Task``) with its random vector replaced: the vector its
+    env's ``reset`` places the scene by (for the single-joint articulated v3 tasks: the object's
+    position, 3 values drawn uniformly in the env's ``_random_reset_space``). The task's other data
+    (its observability) is kept."""
+    import pickle
+
+    data = pickle.loads(task.data)  # the suite's own Task data (pickled by metaworld itself)
+    data["rand_vec"] = np.asarray(rand_vec, dtype=float)
+    return type(task)(env_name=task.env_name, data=pickle.dumps(data))
 
 
 @dataclass(frozen=True)
@@ -129,6 +143,8 @@ class Facts:
     """What the loaded suite model says at a variant's start state (read once per process)."""
 
     qpos0: np.ndarray
+    rand_vec: np.ndarray  # the variant's random vector: where the suite's reset placed the object
+    reset_space: tuple[np.ndarray, np.ndarray]  # (low, high) of the env's randomisation of rand_vec
     hand0: np.ndarray  # (3,) the hand's position (obs[:3]) after the suite's reset
     mocap_offset: np.ndarray  # (3,) the mocap's position less the hand's, after reset
     tcp_offset: np.ndarray  # (3,) the suite's tool point (between the finger pads) less the hand's
@@ -142,12 +158,13 @@ class Facts:
     geoms: dict
 
 
-@functools.lru_cache(maxsize=8)
-def _loaded(env: str, seed: int, variant: int):
-    """(``Facts``, a copy of the suite env's ``MjModel``) of a variant, from one env made and closed here."""
+@functools.lru_cache(maxsize=64)
+def _loaded(env: str, seed: int, variant: int, rand_vec: tuple | None = None):
+    """(``Facts``, a copy of the suite env's ``MjModel``) of a variant (its object placed by
+    ``rand_vec``, if given), from one env made and closed here."""
     mujoco = _mujoco()
 
-    e = make_suite_env(env, seed, variant)
+    e = make_suite_env(env, seed, variant, rand_vec)
     try:
         obs, _ = e.reset()
         u = e.unwrapped
@@ -173,8 +190,11 @@ def _loaded(env: str, seed: int, variant: int):
         offset = np.array(d.mocap_pos[0], dtype=float) - hand0
         lo = np.asarray(u.mocap_low, dtype=float) - offset - BOX_SLACK
         hi = np.asarray(u.mocap_high, dtype=float) - offset + BOX_SLACK
+        space = u._random_reset_space
         return Facts(
             qpos0=np.array(d.qpos, dtype=float),
+            rand_vec=np.array(u._last_rand_vec, dtype=float),
+            reset_space=(np.array(space.low, dtype=float), np.array(space.high, dtype=float)),
             hand0=hand0,
             mocap_offset=offset,
             tcp_offset=np.array(u.tcp_center, dtype=float) - hand0,
@@ -192,12 +212,29 @@ def _loaded(env: str, seed: int, variant: int):
 
 
 def facts_of(settings) -> Facts:
+    """The facts of the settings' variant as the suite places it."""
     return _loaded(settings.env, int(settings.seed), int(settings.variant))[0]
 
 
-def planner_mjmodel(settings):
-    """A fresh copy of the suite's model, the planner's own (never the env's)."""
-    return copy.deepcopy(_loaded(settings.env, int(settings.seed), int(settings.variant))[1])
+def scene_rand_vec(task) -> tuple | None:
+    """The random vector of the task's scene: its object's position (``object.base_position``, which
+    ``fill`` sets to the variant's and ``tasks.variation.task_at`` moves), or None where that is the
+    variant's own."""
+    s = task.suite.settings
+    rv = tuple(float(x) for x in task.object.base_position)
+    return None if np.array_equal(rv, facts_of(s).rand_vec) else rv
+
+
+def scene_facts(task) -> Facts:
+    """The facts of the task's scene (:func:`scene_rand_vec`)."""
+    s = task.suite.settings
+    return _loaded(s.env, int(s.seed), int(s.variant), scene_rand_vec(task))[0]
+
+
+def planner_mjmodel(task):
+    """A fresh copy of the suite's model in the task's scene, the planner's own (never the env's)."""
+    s = task.suite.settings
+    return copy.deepcopy(_loaded(s.env, int(s.seed), int(s.variant), scene_rand_vec(task))[1])
 
 
 def object_joint(f: Facts, name: str) -> str | None:
@@ -223,7 +260,7 @@ def grasp_element(f: Facts, name: str) -> tuple[str, int] | None:
 
 _NOT_HERE = {
     "robot": ("urdf", "tool", "tool_parent", "tool_xyz", "tool_rpy", "base_position", "base_rpy"),
-    "object": ("urdf", "kind", "axis", "base_position", "base_rpy"),
+    "object": ("urdf", "kind", "axis", "base_position", "base_rpy"),  # base_position: the suite's (fill)
     "sim": ("physics_hz", "control_hz"),
 }
 
@@ -290,8 +327,34 @@ def fill(data: dict) -> dict:
     key = object_joint(f, obj["joint"]) if isinstance(obj.get("joint"), str) else None
     if key is not None and "start" not in obj:
         obj["start"] = float(f.qpos0[f.joints[key][1]])
+    obj["base_position"] = [float(v) for v in f.rand_vec]  # where the suite put the object (the scene's context)
     data.update(suite=suite, sim=sim, robot=robot, object=obj)
+    if "variation" in data:
+        data["variation"] = _suite_variation(_table(data, "variation"), s, f)
     return data
+
+
+def _suite_variation(var: dict, s: MetaWorldSettings, f: Facts) -> dict:
+    """``[variation]`` of a Meta-World task: ``suite = true`` (a fresh scene of the suite's own
+    randomisation per episode) becomes the ranges of that randomisation, as offsets of the object's
+    position from the variant's (``object_position``; the env draws its random vector uniformly in
+    its ``_random_reset_space``); planboot's own ranges are refused (the scene is the suite's)."""
+    own = [k for k in ("object_position", "object_yaw", "robot_home", "object_start") if k in var]
+    if own:
+        raise TaskError(
+            f"variation.{own[0]}: a Meta-World task's scenes are the suite's own randomisation ({s.env}); "
+            "expected suite = true (with curve_contexts, final_contexts) instead"
+        )
+    if var.get("suite") is not True:
+        return var
+    lo, hi = f.reset_space
+    if len(f.rand_vec) != 3:
+        raise TaskError(
+            f"variation.suite: {s.env}'s randomisation draws {len(f.rand_vec)} values (its object's position and "
+            "more); expected a task whose random vector is its object's position (3 values)"
+        )
+    var["object_position"] = [[float(a - r), float(b - r)] for a, b, r in zip(lo, hi, f.rand_vec)]
+    return var
 
 
 def validate(spec) -> None:
@@ -377,8 +440,8 @@ def object_model(task) -> ObjectModel:
     mujoco = _mujoco()
 
     s = task.suite.settings
-    f = facts_of(s)
-    m = planner_mjmodel(s)
+    f = scene_facts(task)
+    m = planner_mjmodel(task)
     d = mujoco.MjData(m)
     d.qpos[:] = f.qpos0
     key = object_joint(f, task.object.joint)
@@ -405,11 +468,10 @@ def object_model(task) -> ObjectModel:
 def planner_model(task, estimate=None):
     """The planner's model of the scene (``planning.hand_scene.HandScene``): the hand at its start,
     the object at its start, placed where ``estimate`` believes it."""
-    s = task.suite.settings
-    f = facts_of(s)  # first: it imports mujoco after planboot.sim.mujoco has chosen the GL back end
+    f = scene_facts(task)  # first: it imports mujoco after planboot.sim.mujoco has chosen the GL back end
     from planboot.planning.hand_scene import HandScene  # optional: mujoco (imported by it)
 
-    m = planner_mjmodel(s)
+    m = planner_mjmodel(task)
     kind, adr, _, _, body = f.joints[object_joint(f, task.object.joint)]
     qpos = f.qpos0.copy()
     qpos[adr] = task.object.start
@@ -463,6 +525,8 @@ class MetaWorldEngine:
         from planboot.sim.mujoco.render import Renderers  # optional: mujoco (imported by it)
 
         self._renderers = Renderers(u.model)
+        if scene_rand_vec(task) is not None:
+            self.place(task)
         self.reset()
 
     # -- the protocol --
@@ -520,12 +584,12 @@ class MetaWorldEngine:
         return hand_limits(self._f)
 
     def place(self, task) -> None:
-        """A planboot ``[variation]`` does not move a Meta-World scene: its variants are the suite's own
-        (``set_task``; per-episode variants are not built yet)."""
-        raise TaskError(
-            f"variation: task {task.name!r} is a Meta-World task, whose scene is the suite's variant; "
-            "expected a planboot task (drawer, microwave, tball, or a task file of one)"
-        )
+        """Put the object where ``task``'s scene has it (``[variation] suite = true``: a scene of the
+        suite's own randomisation), as the suite does: its variant's task with the object's position
+        as the random vector (``set_task``), which the next ``reset`` places the scene by."""
+        s = task.suite.settings
+        tasks = self.env.get_wrapper_attr("tasks")
+        self.u.set_task(with_rand_vec(tasks[int(s.variant)], task.object.base_position))
 
     def object_sane_range(self) -> tuple[float, float]:
         lo, hi = self._range
@@ -614,7 +678,7 @@ def expert_ceiling(task) -> dict:
     for the task's horizon: its success (``info["success"]`` at some step) and the first step of it."""
     s = task.suite.settings
     policy = scripted_policy(s.env)
-    e = make_suite_env(s.env, s.seed, s.variant)
+    e = make_suite_env(s.env, s.seed, s.variant, scene_rand_vec(task))
     with contextlib.closing(e), warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the scripted policies' "Constant(s) may be too high" (they clip)
         obs, _ = e.reset()
@@ -672,6 +736,7 @@ class MetaWorldSuite:
 
     name = "metaworld"
     settings = MetaWorldSettings
+    draws_scenes = True  # [variation] suite = true: the env's own randomisation of the object's position
 
     def complete(self, data: dict) -> dict:
         return fill(data)

@@ -30,6 +30,7 @@ class OwnSuite(UrdfWorld):
 
     name = ""
     settings = None
+    draws_scenes = False
 
     def complete(self, data: dict[str, Any]) -> dict[str, Any]:
         return data

@@ -941,6 +941,11 @@ def validate_task(spec: TaskSpec) -> None:
     spec.mlp.check("mlp")
     spec.pi2cma.check("pi2cma")
     spec.safety.check("safety")
+    if spec.variation.suite and not registry.suite(spec.suite.name).draws_scenes:
+        raise TaskError(
+            f"variation.suite: got true; task {spec.name!r}'s suite draws no scenes of its own (Meta-World's "
+            "does); expected false, or planboot's ranges (object_position, object_yaw, robot_home, object_start)"
+        )
     spec.variation.check("variation", spec)
     registry.suite(spec.suite.name).validate(spec)  # the scene's checks: its suite's (own: validate_urdf_task)
 

@@ -62,6 +62,9 @@ class VariationSpec:
     object_yaw: tuple[float, ...] = ()
     robot_home: tuple[float, ...] = ()
     object_start: tuple[float, ...] = ()
+    # a fresh scene of the suite's own randomisation per episode (a suite that draws scenes: its
+    # ``complete`` writes that randomisation's ranges into the keys above, e.g. Meta-World's object position)
+    suite: bool = False
     # evaluation (planboot run): the contexts of each iteration's row (the first of the final set),
     # and of the final policies' evaluation (evaluation.json), drawn with EVALUATION_SEED
     curve_contexts: int = field(default=5, metadata={"positive": True, "at_most": 10_000})
