@@ -66,6 +66,10 @@ def test_tasks_lists_drawer(capsys):
         (["run", "drawer", "--out", ""], "--out: got ''; expected a path"),
         (["plot", ""], "dir: got ''"),
         (["run", "drawer", "--init", "demo:"], "--init: got 'demo:'"),
+        (
+            ["run", "drawer", "--init", "planner,expert"],
+            "--init: got 'expert'; expected an arm of a task whose suite has an expert of its own (Meta-World)",
+        ),
         (["reproduce", "--tasks", "drawer,drawer"], "expected each task once"),
         # --engine: an unknown name, on every command that takes it
         (["run", "drawer", "--engine", "ode"], "--engine: got 'ode'; expected one of bullet, mujoco"),

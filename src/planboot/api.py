@@ -34,7 +34,7 @@ from planboot.experiments.rollouts import replay_demo
 from planboot.experiments.run_config import make_experiment, plan_out
 from planboot.experiments.store import RunStore
 from planboot.planning.demo_file import DemoFileError, write_demo_file
-from planboot.registry import DEMO_SOURCE, INITS, RECORDED, method_label
+from planboot.registry import DEMO_SOURCE, EXPERT, INITS, RECORDED, method_label
 from planboot.robot.bags import DEFAULT_TOPIC, IDLE_THRESHOLD, import_bag
 from planboot.robot.interface import HardwareEffects, StandInRobot
 from planboot.robot.network import RobotServer
@@ -368,8 +368,9 @@ def learn(
     task : task-like
         See :func:`load_task`; its ``policy`` picks the learner (``"dmp"``: LWR + PI²-CMA,
         ``"mlp"``: BC + DAPG, or one added with :func:`planboot.register_learner`).
-    init : {"planner", "random"} or an SB3 arm ("ppo", "sac", "bc-ppo")
-        Fit the policy to demonstrations (``"planner"``), or start from a random one.
+    init : {"planner", "random", "expert"} or an SB3 arm ("ppo", "sac", "bc-ppo")
+        Fit the policy to demonstrations (``"planner"``; ``"expert"``: the suite's own expert's,
+        recorded, as Meta-World's scripted policies), or start from a random one.
     seed : int
         Every random draw derives from it: the same seed gives the same numbers.
     iterations, rollouts : int, optional
@@ -412,7 +413,11 @@ def learn(
             budgets[name] = v
     if budgets:
         spec = dataclasses.replace(spec, search=dataclasses.replace(spec.search, **budgets))
-    if demos is None and init in DEMO_SOURCE:
+    if demos is None and init == EXPERT:  # the suite's own expert, recorded (Meta-World's scripted policies)
+        from planboot.experiments.demo_prep import expert_demos
+
+        demos = expert_demos(spec, log=log or (lambda *a: None))
+    elif demos is None and init in DEMO_SOURCE:
         demos = plan_demos(spec, seed=seed, log=log)
     learner = []
     with restored_threads():  # the learners' one torch and one BLAS thread, for this call only

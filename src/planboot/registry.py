@@ -10,8 +10,9 @@ physics engine.
     its search, ``experiments.learners``) and the words the labels are made of.
 ``INITS`` / ``FITTED`` / ``RECORDED``
     the arms of an experiment (``--init``): planner demonstrations, a random policy, recorded
-    demonstrations (``--init demo:FILE``), and the Stable-Baselines3 baselines; ``FITTED`` are the
-    arms of the task's own policy class that are fitted to demonstrations.
+    demonstrations (``--init demo:FILE``), the suite's own expert recorded (``expert``: Meta-World's
+    scripted policies, ``Suite.expert_demo``), and the Stable-Baselines3 baselines; ``FITTED`` are
+    the arms of the task's own policy class that are fitted to demonstrations.
 ``SB3_INITS``
     the Stable-Baselines3 arms (``experiments.sb3``): init -> (algorithm, whether it starts from the
     planner's demonstrations).
@@ -51,16 +52,29 @@ from typing import Any
 from planboot.errors import ConfigError, PlanbootError, TaskError
 
 SB3_INITS = MappingProxyType({"ppo": ("PPO", False), "sac": ("SAC", False), "bc-ppo": ("PPO", True)})
-INITS = ("planner", "random", "demo", *SB3_INITS, "planner-fixed", "replan")
-FITTED = ("planner", "demo", "planner-fixed")
+INITS = ("planner", "random", "demo", *SB3_INITS, "planner-fixed", "replan", "expert")
+FITTED = ("planner", "demo", "planner-fixed", "expert")
+EXPERT = "expert"  # the suite's own expert, recorded in the task's scenes (experiments.demo_prep.expert_demos)
 RECORDED = "demo"
 # the arms of a varied task only (tasks.variation): the paper's method on the nominal scene alone,
 # evaluated on varied ones; and the planner alone, planning every evaluation scene (no learning)
 VARIED_ONLY = ("planner-fixed", "replan")
 EVALUATION_ONLY = ("replan",)  # arms with no search: one row, iteration 0
-DEMO_SOURCE = MappingProxyType({"planner": "planner", "demo": "demo", "bc-ppo": "planner", "planner-fixed": "planner"})
+DEMO_SOURCE = MappingProxyType(
+    {"planner": "planner", "demo": "demo", "bc-ppo": "planner", "planner-fixed": "planner", "expert": "expert"}
+)
 INIT_STREAMS = MappingProxyType(
-    {"planner": 0, "random": 1, "demo": 0, "ppo": 2, "sac": 3, "bc-ppo": 4, "planner-fixed": 0, "replan": 5}
+    {
+        "planner": 0,
+        "random": 1,
+        "demo": 0,
+        "ppo": 2,
+        "sac": 3,
+        "bc-ppo": 4,
+        "planner-fixed": 0,
+        "replan": 5,
+        "expert": 0,
+    }
 )
 # the SB3 arms' labels: what ran, whatever the task's policy class
 SB3_LABELS = MappingProxyType(

@@ -209,6 +209,27 @@ def test_success_rate_is_the_fraction_of_seeds():
     assert stats.success_rate(rows, 3) == {"planner": pytest.approx(2 / 3, rel=1e-12), "sac": 0.0}
 
 
+def test_episodes_to_success_rate_is_the_first_iteration_where_enough_seeds_succeed():
+    # 5 seeds; successes per iteration 0..3: 1, 3, 4, 5 of 5 -> 80 % first at iteration 2
+    succ = {0: (0,), 1: (0, 1, 2), 2: (0, 1, 2, 3), 3: (0, 1, 2, 3, 4)}
+    rows = [
+        _row("expert", sd, it, 0.5, episodes=1 + 11 * it + sd, success=sd in succ[it])
+        for sd in range(5)
+        for it in range(4)
+    ]
+    rows += [_row("random", sd, it, 0.1, success=sd == 0) for sd in range(5) for it in range(4)]
+    e = stats.episodes_to_success_rate(rows)
+    assert e["expert"] == {"rate": 0.8, "seeds": 5, "iteration": 2, "episodes": 25.0}  # median of 23..27
+    assert e["random"]["iteration"] is None and e["random"]["episodes"] is None  # 1 of 5: never
+    assert stats.episodes_to_success_rate(rows, rate=1.0)["expert"]["iteration"] == 3
+    assert stats.episodes_to_success_rate(rows, iteration=1)["expert"]["iteration"] is None
+    # an iteration some seed has not reached yet is not counted (a run under way)
+    partial = [r for r in rows if not (r["init"] == "expert" and r["seed"] == 4 and r["iteration"] >= 2)]
+    assert stats.episodes_to_success_rate(partial)["expert"]["iteration"] is None
+    summary = stats.summarise(rows, iteration_final=3)
+    assert summary["drawer/expert"]["episodes_to_success_rate"] == e["expert"]
+
+
 # ------------------------------------------------------------------ the summaries
 
 

@@ -300,3 +300,27 @@ def test_scene_keys_of_the_wrong_kind_are_one_line(name, sets, words):
     with pytest.raises(TaskError) as e:
         load_task(name, sets)
     assert words in str(e.value) and "\n" not in str(e.value)
+
+
+# ------------------------------------------------------------------ the expert arm (--init expert)
+
+
+def test_the_expert_arm_fits_the_scripted_policys_recording_and_reports_its_ceiling(drawer, tmp_path):
+    import json
+
+    from planboot.experiments.runner import make_experiment, run_experiment
+    from planboot.planning.demo import DemoSet
+
+    exp = make_experiment(drawer, ["expert", "random"], seeds=1, iterations=1, rollouts=2)
+    run_experiment(exp, out=tmp_path / "run", executor="serial", log=lambda *a: None)
+    ds = DemoSet.load(tmp_path / "run" / "demos_expert")
+    recorded = mw.record_expert(drawer)
+    assert np.array_equal(ds.demos[0].q, recorded.q) and np.array_equal(ds.demos[0].qd, recorded.qd)
+    assert ds.report["expert"]["source"] == "metaworld.policies: SawyerDrawerOpenV3Policy"
+    assert ds.report["expert"]["recorded_success"] == [True]
+    assert ds.report["expert"]["ceiling"][0]["success"] is True
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    arm = summary["metaworld-drawer-open/expert"]
+    assert arm["method"] == "expert → LWR → PI²-CMA"
+    assert arm["bootstrap"]["expert"] == ds.report["expert"]
+    assert arm["final_success_rate"] == 1.0 and summary["metaworld-drawer-open/random"]["final_success_rate"] == 0.0

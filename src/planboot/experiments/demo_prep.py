@@ -9,21 +9,24 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from planboot.experiments.ppb import collect_demos, horizon_line, recorded_demos
+from planboot import suites
+from planboot.experiments.ppb import collect_demos, horizon_line, recorded_demos, training_contexts
 from planboot.experiments.rollouts import SEED_STRIDE, task_for_seed  # noqa: F401 (re-exported: the runner, jobs)
 from planboot.experiments.run_config import Experiment
 from planboot.planning.demo import DemoSet
 from planboot.registry import DEMO_SOURCE
 from planboot.robot.bags import import_line, read_demos
+from planboot.tasks import variation
 from planboot.tasks.spec import TaskSpec
 
-DEMO_DIRS = {"planner": "demos", "demo": "demos_recorded"}  # where each fitted arm's DemoSet lives
+DEMO_DIRS = {"planner": "demos", "demo": "demos_recorded", "expert": "demos_expert"}  # each fitted arm's DemoSet
 
 
 def demo_dir(out: str | Path, task: TaskSpec, init: str, seed: int) -> Path | None:
     """Where the demonstrations of (init, seed) live in run directory ``out``: ``demos/seed_<s>/``
     for the planner arm (each seed plans its own), ``demos/`` when ``demos.shared`` is set,
-    ``demos_recorded/`` for recorded ones (``--init demo:FILE``); None for an arm without demos."""
+    ``demos_recorded/`` for recorded ones (``--init demo:FILE``), ``demos_expert/`` for the suite's
+    expert's (``--init expert``); None for an arm without demos."""
     source = DEMO_SOURCE.get(init)  # bc-ppo clones the planner arm's demos
     if source is None:
         return None
@@ -90,3 +93,37 @@ def prepare_recorded_demos(exp: Experiment, out: Path, log=print) -> None:
     if "bag" in demos[0].report:  # a ROS bag, imported with the defaults: what the import did
         log(f"  {import_line(demos[0].report['bag'])}")
     recorded_demos(task, demos, log).save(root)
+
+
+def expert_demos(task: TaskSpec, log=print) -> DemoSet:
+    """The suite's own expert (``Suite.expert_demo``: Meta-World's scripted policy) recorded in the
+    task's scene, or in each scene Algorithm 2 plans on for a varied task (``ppb.training_contexts``,
+    drawn with the task's planning seed: one set for every run seed), each demo's report saying
+    its scene; then executed as recorded demonstrations are (``ppb.recorded_demos``)."""
+    world = suites.of(task)
+    contexts = training_contexts(task)
+    demos = []
+    for m, ctx in enumerate([None] if contexts is None else contexts):
+        demo = world.expert_demo(task if ctx is None else variation.task_at(task, ctx))
+        if ctx is not None:
+            demo.report.update(context=ctx, context_index=m)
+        demos.append(demo)
+    ok = sum(bool(d.report.get("success")) for d in demos)
+    log(
+        f"expert demonstrations for {task.name}: {world.expert_source(task)}, recorded in "
+        f"{len(demos)} scene{'s' if len(demos) > 1 else ''} ({ok} reached the suite's success)"
+    )
+    ds = recorded_demos(task, demos, log)
+    ds.report["expert"] = {  # what the expert did in each scene: recorded here, and alone on the suite's env
+        "source": world.expert_source(task),
+        "recorded_success": [bool(d.report.get("success")) for d in demos],
+        "ceiling": [d.report.get("ceiling") for d in demos],
+    }
+    return ds
+
+
+def prepare_expert_demos(exp: Experiment, out: Path, log=print) -> None:
+    """Record and execute the suite's expert's demonstrations once (``--init expert``), for every seed."""
+    root = out / DEMO_DIRS["expert"]
+    if not DemoSet.exists(root):
+        expert_demos(exp.resolved_task(), log).save(root)

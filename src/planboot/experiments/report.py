@@ -42,7 +42,7 @@ def finish_run(exp: Experiment, store: RunStore, failures=()) -> dict:
         arm.setdefault("failed", []).append(
             {"seed": f["seed"], "error": f["error"], "kind": f["kind"], "attempts": f["attempts"]}
         )
-    for init in ("planner", "demo"):
+    for init in ("planner", "demo", "expert"):
         arm = summary.get(f"{task.name}/{init}")
         if arm is not None and init in exp.inits:
             arm["bootstrap"] = bootstrap_summary(store.root, task, init, exp.seeds)
@@ -82,7 +82,7 @@ def bootstrap_summary(out: Path, task: TaskSpec, init: str, seeds) -> dict:
     demos were kept and how far they moved the object when executed. ``missing``: the seeds whose
     demonstrations are not in the run directory (one copied without its ``demos/``, e.g. a published
     reproduction's rows in a fresh checkout): what they cost is not known here, and not counted."""
-    per_seed, long, missing = [], [], []
+    per_seed, long, missing, expert = [], [], [], None
     for seed in seeds:
         root = demo_dir(out, task, init, seed)
         if not DemoSet.exists(root):
@@ -91,6 +91,7 @@ def bootstrap_summary(out: Path, task: TaskSpec, init: str, seeds) -> dict:
         rep = json.loads((root / "report.json").read_text())
         moved = [e["executed_progress"] for e in rep["executed"] if e["demo"] in rep["kept"]]
         long += [{**e, "demo": f"{e['demo']} of seed {seed}"} for e in rep.get("longer_than_horizon", [])]
+        expert = rep.get("expert", expert)
         per_seed.append(
             {
                 "seed": int(seed),
@@ -109,6 +110,7 @@ def bootstrap_summary(out: Path, task: TaskSpec, init: str, seeds) -> dict:
         "horizon": task.horizon,
         "longer_than_horizon": long,
         "missing": missing,
+        **({"expert": expert} if expert is not None else {}),
     }
     if per_seed:
         out_d.update(bootstrap_means(per_seed))

@@ -23,10 +23,11 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 
+from planboot import suites
 from planboot.cpu_kind import cpu_kind
 from planboot.errors import ConfigError
 from planboot.experiments.sb3 import hyperparameters, require_sb3
-from planboot.registry import DEFAULT_ENGINE, INITS, RECORDED, SB3_INITS
+from planboot.registry import DEFAULT_ENGINE, EXPERT, INITS, RECORDED, SB3_INITS
 from planboot.robot.bags import read_demos
 from planboot.robot.network import endpoint_of, parse_address
 from planboot.tasks.spec import TaskSpec, override_texts
@@ -142,6 +143,12 @@ def make_experiment(
             )
         elif i in SB3_INITS:
             require_sb3(i)
+        elif i == EXPERT and suites.of(task).expert_source(task) is None:
+            raise ConfigError(
+                "--init",
+                i,
+                f"an arm of a task whose suite has an expert of its own (Meta-World); {task.name!r} has none",
+            )
     if len(set(inits)) != len(inits) or not inits:
         raise ConfigError("--init", ",".join(inits), "distinct initialisations, at least one")
     if robot is not None:

@@ -31,6 +31,7 @@ from planboot.experiments.demo_prep import (
     demo_dir,
     demo_lines,
     prepare_demos,
+    prepare_expert_demos,
     prepare_recorded_demos,
     task_for_seed,
 )
@@ -48,7 +49,7 @@ from planboot.experiments.run_config import (
 )
 from planboot.experiments.store import CHECKPOINTS, RunStore
 from planboot.experiments.tracking import check_trackers
-from planboot.registry import DEMO_SOURCE, EVALUATION_ONLY, plugin_entries
+from planboot.registry import DEMO_SOURCE, EVALUATION_ONLY, EXPERT, plugin_entries
 
 __all__ = [
     "run_experiment",
@@ -154,6 +155,8 @@ def start_run(
             log(f"{exp.task.name}: no planner demonstration, its {len(exp.seeds)} seed(s) fail: {e}")
     if "demo" in exp.inits:
         prepare_recorded_demos(exp, store.root, log)
+    if EXPERT in exp.inits:
+        prepare_expert_demos(exp, store.root, log)
     return unplanned
 
 

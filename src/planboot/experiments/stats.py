@@ -146,6 +146,40 @@ def samples_to_threshold(
     return out
 
 
+SUCCESS_RATE = 0.8  # the success rate over seeds that "episodes to success" counts to
+
+
+def episodes_to_success_rate(rows: Iterable[dict], rate: float = SUCCESS_RATE, iteration: int | None = None) -> dict:
+    """Per init: the first iteration (up to ``iteration`` if given) at which the fraction of the
+    arm's seeds whose evaluation succeeded (``success``) is at least ``rate``, counted over the
+    iterations every seed of the arm has reached, and the episodes spent by then (the median over
+    seeds of that row's ``episodes``): ``{"rate", "seeds", "iteration", "episodes"}``, the last two
+    None where the arm never got there. The success counterpart of :func:`samples_to_threshold`
+    (the paper's robot results are success rates)."""
+    by: dict[str, dict[int, dict[int, dict]]] = {}
+    for r in rows:
+        if iteration is None or r["iteration"] <= iteration:
+            by.setdefault(r["init"], {}).setdefault(r["iteration"], {})[r["seed"]] = r
+    out = {}
+    for init, its in sorted(by.items()):
+        seeds = sorted({sd for per in its.values() for sd in per})
+        hit = None
+        for it in sorted(its):
+            per = its[it]
+            if len(per) < len(seeds):  # a seed has not reached this iteration yet
+                break
+            if np.mean([float(per[sd]["success"]) for sd in seeds]) >= rate - 1e-12:
+                hit = it
+                break
+        out[init] = {
+            "rate": rate,
+            "seeds": len(seeds),
+            "iteration": hit,
+            "episodes": None if hit is None else float(np.median([its[hit][sd]["episodes"] for sd in seeds])),
+        }
+    return out
+
+
 # ------------------------------------------------------------------------------------------------
 # rliable: IQM and probability of improvement with bootstrap CIs
 # ------------------------------------------------------------------------------------------------
@@ -401,6 +435,7 @@ def arm_statistics(
     - ``vs_planner`` (only for an arm other than ``reference``, when the task has ``reference``
       rows): :func:`compare_inits` of ``reference`` against this arm, P(reference > arm) included;
     - ``samples_to_threshold``: :func:`samples_to_threshold` of this arm up to ``iteration``;
+    - ``episodes_to_success_rate``: :func:`episodes_to_success_rate` of this arm up to ``iteration``;
     - ``statistics``: :func:`bootstrap_settings` (CI level, bootstrap reps and seed).
 
     (The success rate is the summary's ``final_success_rate``, :func:`success_rate`.)
@@ -422,6 +457,9 @@ def arm_statistics(
             "median_episodes": None,
             "pending": 0,
         },
+    )
+    out["episodes_to_success_rate"] = episodes_to_success_rate(mine, SUCCESS_RATE, iteration).get(
+        init, {"rate": SUCCESS_RATE, "seeds": 0, "iteration": None, "episodes": None}
     )
     out["statistics"] = bootstrap_settings(reps, seed, level)
     return out

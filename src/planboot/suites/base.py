@@ -33,6 +33,7 @@ import numpy as np
 
 if TYPE_CHECKING:
     from planboot.kinematics.object_model import ObjectModel
+    from planboot.planning.demo import Demo
     from planboot.planning.model import PlannerModel
     from planboot.sim.engine import Engine
     from planboot.tasks.spec import TaskSpec
@@ -93,6 +94,30 @@ class Suite(Protocol):
     def object_position(self, task: TaskSpec) -> np.ndarray:
         """(3,) a world point at the object, what a camera looks at (``planboot render``)."""
 
+    # -- the expert arm (``--init expert``: experiments.demo_prep.expert_demos) --
+    def expert_source(self, task: TaskSpec) -> str | None:
+        """What the suite's own expert for the task is, in a few words (a scripted policy), or None
+        where the suite has none (then ``--init expert`` is refused)."""
+
+    def expert_demo(self, task: TaskSpec) -> Demo:
+        """The expert's episode in ``task``'s scene, recorded as a demonstration
+        (``planning.demo.Demo``, in the env the learners use); its report says the episode's success
+        and the expert's own, on the suite's env stepped bare (``"ceiling"``)."""
+
+
+class NoExpert:
+    """The expert methods of a suite without an expert of its own (planboot's tasks, the kitchen)."""
+
+    def expert_source(self, task: TaskSpec) -> None:
+        return None
+
+    def expert_demo(self, task: TaskSpec) -> Demo:
+        from planboot.errors import ConfigError
+
+        raise ConfigError(
+            "--init", "expert", f"an arm of a suite with experts of its own (Meta-World); {task.name!r} has none"
+        )
+
 
 def own_env_only(task: TaskSpec, engine: str):
     """``Suite.check_engine`` of a suite that runs only in its own env (the kitchen, Meta-World): the
@@ -105,4 +130,4 @@ def own_env_only(task: TaskSpec, engine: str):
     )
 
 
-__all__ = ["Suite", "own_env_only"]
+__all__ = ["NoExpert", "Suite", "own_env_only"]

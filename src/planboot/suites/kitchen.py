@@ -42,7 +42,7 @@ import numpy as np
 
 from planboot.errors import TaskError
 from planboot.kinematics.object_model import ObjectModel, transform
-from planboot.suites.base import own_env_only
+from planboot.suites.base import NoExpert, own_env_only
 from planboot.tasks.spec import validate_horizon
 
 ENV_ID = "FrankaKitchen-v1"
@@ -508,7 +508,7 @@ class KitchenSettings:
     seed: int = 0
 
 
-class KitchenSuite:
+class KitchenSuite(NoExpert):
     """FrankaKitchen-v1 (gymnasium-robotics) as a ``planboot.suites.base.Suite``."""
 
     name = "kitchen"

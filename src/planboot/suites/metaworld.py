@@ -775,6 +775,17 @@ class MetaWorldSuite:
     def object_position(self, task) -> np.ndarray:
         return object_model(task).fk([task.object.start])[0][0]
 
+    def expert_source(self, task) -> str:
+        s = task.suite.settings
+        return f"metaworld.policies: {type(scripted_policy(s.env)).__name__}"
+
+    def expert_demo(self, task):
+        """:func:`record_expert` in the task's scene, with the scripted policy's own success on the
+        suite's env stepped bare there (:func:`expert_ceiling`) as ``report["ceiling"]``."""
+        demo = record_expert(task)
+        demo.report["ceiling"] = expert_ceiling(task)
+        return demo
+
 
 __all__ = [
     "MetaWorldEngine",

@@ -18,12 +18,13 @@ import numpy as np
 
 from planboot.planning.model import UrdfWorld
 from planboot.sim.engine import Engine, make_engine
+from planboot.suites.base import NoExpert
 from planboot.tasks.spec import TaskSpec, validate_urdf_task
 
 SUCCESS = "planboot: q_O within 10 % of the start-to-goal distance of the goal at the end"
 
 
-class OwnSuite(UrdfWorld):
+class OwnSuite(UrdfWorld, NoExpert):
     """planboot's own tasks (URDF files): the default :class:`~planboot.suites.base.Suite`. Its
     planner's world (the planner's model, the object's kinematics, the arm's joints) is the
     planner's own default, ``planning.model.UrdfWorld``."""
