@@ -20,7 +20,8 @@ paper's. A context is plain data, a dict of the drawn values by key (JSON as wri
   same seed, same contexts); :func:`nominal` is the task file's own scene (all offsets 0).
 * :func:`features` is the context as the policies observe it: the drawn values of the ranges that
   are not a single point, in a fixed order (:func:`feature_names`), appended to the observation of
-  the MLP and SB3 policies and regressed on by the contextual DMP.
+  the MLP and SB3 policies and regressed on by the contextual DMP; :func:`context_of` is its
+  inverse (a demo file's context columns, ``planning.demo_file``).
 * :func:`task_at` is the task in that context: the object's base (and every fixture, which moves
   with the object as one rigid scene) moved and turned, the robot's home and the object's start
   offset. The planner plans on it (Algorithm 2 per context); the engine moves to it without
@@ -210,6 +211,26 @@ def features(v: VariationSpec, ctx: Mapping[str, Any]) -> np.ndarray:
     return np.asarray(out, dtype=float)
 
 
+def context_of(v: VariationSpec, task: TaskSpec, feats) -> dict[str, Any]:
+    """The context whose :func:`features` are ``feats`` (n_features values in :func:`feature_slots`'
+    order), the inverse of :func:`features`: the task file's scene (:func:`nominal`) with each
+    varied value set (``object_position[i]``, ``object_yaw``, ``object_start``, ``robot_home[j]``);
+    what a demo file's context columns (``planning.demo_file``) are read into."""
+    slots = feature_slots(v)
+    feats = [float(x) for x in np.asarray(feats, dtype=float).reshape(-1)]
+    if len(feats) != len(slots):
+        raise ValueError(
+            f"context_of: got {len(feats)} features; expected {len(slots)} ({', '.join(feature_names(v))})"
+        )
+    ctx = nominal(v, task)
+    for (key, i, _, _), x in zip(slots, feats):
+        if i is None:
+            ctx[key] = x
+        else:
+            ctx[key][i] = x
+    return ctx
+
+
 def in_range(v: VariationSpec, ctx: Mapping[str, Any], tol: float = 1e-12) -> bool:
     """Whether every value of ``ctx`` lies in the task's ranges (a key the task does not vary: only
     its nominal value is in range)."""
@@ -312,6 +333,7 @@ def scene_only(task: TaskSpec) -> TaskSpec:
 __all__ = [
     "KEYS",
     "VariationSpec",
+    "context_of",
     "draw",
     "draw_many",
     "evaluation_contexts",
