@@ -210,7 +210,9 @@ def plan_demo(
     export : path, optional
         Also write a demo file (``.csv`` or ``.npz``, for ``--init demo:FILE``) of the demonstrations
         a run's planner arm starts from: all ``[demos] n`` of them as kept after execution
-        (:func:`plan_demos`), or this demo alone when ``n`` is 1 or ``seed`` is given.
+        (:func:`plan_demos`; a varied task's in each of its ``[demos] contexts`` training scenes,
+        with the scenes' context columns), or this demo alone when ``n`` is 1 (one scene) or
+        ``seed`` is given.
     log : callable, optional
         Planning's progress lines for the export's demonstrations (default: silent).
 
@@ -223,7 +225,12 @@ def plan_demo(
     PlanningError
         With the stage that failed and why (e.g. an object out of the robot's reach).
     """
-    from planboot.experiments.ppb import collect_demos, horizon_line, longer_than_horizon  # heavy: pybullet
+    from planboot.experiments.ppb import (  # heavy: pybullet
+        collect_demos,
+        horizon_line,
+        longer_than_horizon,
+        training_contexts,
+    )
     from planboot.planning.demos import initial_mp_demo  # heavy: pybullet (the planner)
     from planboot.planning.ompl_planner import quiet_ompl  # heavy: pybullet (the planner)
 
@@ -239,11 +246,11 @@ def plan_demo(
     replay = replay_demo(spec, demo, gui=gui)
     exported = []
     if export is not None:
-        # the demos a run's planner arm starts from: all demos.n of them, as kept after execution
-        exported = (
-            [demo] if spec.demos.n == 1 or seed is not None else collect_demos(spec, log=log or (lambda *a: None)).demos
-        )
-        write_demo_file(export, exported)
+        # the demos a run's planner arm starts from: all demos.n of them (in every training scene of
+        # a varied task), as kept after execution; a varied task's with their scenes' context columns
+        alone = seed is not None or (spec.demos.n == 1 and training_contexts(spec) is None)
+        exported = [demo] if alone else collect_demos(spec, log=log or (lambda *a: None)).demos
+        write_demo_file(export, exported, task=spec)
     return PlannedDemo(spec, demo, replay, root, warning or "", exported)
 
 

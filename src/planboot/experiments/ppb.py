@@ -186,15 +186,23 @@ def horizon_line(long: list[dict], horizon: float, label: str = "") -> str | Non
 def recorded_demos(task: TaskSpec, demos: list, log=print) -> DemoSet:
     """A DemoSet of recorded demonstrations (``--init demo:FILE``): each executed in the simulator
     from its own first configuration, as the planner's are, and all kept (a recording is what it is;
-    how far each moved the object is reported)."""
+    how far each moved the object is reported). On a varied task each is executed in its scene
+    (``report["context"]``, a demo file's context columns; else the task file's), its progress is
+    measured there, its ``executed`` row says its ``context_index``, and the report lists the
+    ``contexts`` (by context index), as ``collect_demos``' does."""
     obs, acts, episode, executed = [], [], [], []
+    varied = task.variation.varied
+    scenes: dict[int, dict] = {}
     with suites.make_env(task) as env:
         for k, demo in enumerate(demos):
             tr = demo_transitions(env, demo, task.sim.tracking_gain)
-            got = progress(float(tr.q_object[-1]), task)
-            executed.append(
-                {"demo": k, "executed_progress": got, "return": float(tr.rewards.sum()), "duration": demo.duration}
-            )
+            ctx = demo.report.get("context") or variation.nominal(task.variation, task)
+            got = progress(float(tr.q_object[-1]), variation.task_at(task, ctx))
+            row = {"demo": k, "executed_progress": got, "return": float(tr.rewards.sum()), "duration": demo.duration}
+            if varied:
+                row["context_index"] = int(demo.report.get("context_index", 0))
+                scenes.setdefault(row["context_index"], ctx)
+            executed.append(row)
             log(f"  recorded demo {k}: {demo.duration:.2f}s long; executed: object {100 * got:.0f}% of the way")
             obs.append(tr.obs)
             acts.append(tr.actions)
@@ -205,6 +213,7 @@ def recorded_demos(task: TaskSpec, demos: list, log=print) -> DemoSet:
         "kept": list(range(len(demos))),
         "dropped": [],
         "executed": executed,
+        **({"contexts": [scenes[i] for i in sorted(scenes)]} if varied else {}),
         "horizon": task.horizon,
         "longer_than_horizon": longer_than_horizon(demos, task.horizon),
     }
