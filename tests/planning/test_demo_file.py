@@ -1,6 +1,8 @@
 """Demo files (--init demo:FILE, plan --export): exact round trips, one-line errors for bad files,
-and an exported planner demo fed back reproduces the planner arm."""
+an exported planner demo fed back reproduces the planner arm, and a varied task's context columns
+(each demonstration's scene) read back exactly or refused in one line."""
 
+import dataclasses
 import subprocess
 import sys
 
@@ -9,7 +11,9 @@ import pytest
 
 from planboot.experiments.runner import make_experiment, run_experiment
 from planboot.experiments.store import RunStore
+from planboot.planning.demo import Demo
 from planboot.planning.demo_file import DemoFileError, read_demo_file, write_demo_file
+from planboot.tasks import variation
 from planboot.tasks.spec import load_task
 
 
@@ -162,3 +166,163 @@ def test_bad_demo_file_in_a_run_is_one_line_and_runs_nothing(tmp_path):
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "6 joint columns" in r.stderr
     assert not (tmp_path / "o").exists()  # refused before anything was planned or written
+
+
+# ------------------------------------------------------------------------------------------------
+# Context columns: a varied task's demonstrations, each in its own scene
+# ------------------------------------------------------------------------------------------------
+VARIED = load_task("drawer-varied")  # varies object_position.x, object_position.y, object_yaw
+# every key varied: robot_home per joint, object_start (the drawer's ranges otherwise)
+WIDE = dataclasses.replace(
+    VARIED,
+    variation=dataclasses.replace(VARIED.variation, robot_home=(0.05,) * 7, object_start=(0.0, 0.05)),
+)
+XYYAW = ["object_position.x", "object_position.y", "object_yaw"]
+
+
+def _demos(contexts):
+    t = np.arange(4) * 0.1
+    q = np.array(HOME) + 0.01 * np.arange(4)[:, None]
+    return [Demo(t, q, np.full_like(q, 0.1), np.zeros(4), np.array([]), {"context": c}) for c in contexts]
+
+
+@pytest.mark.parametrize("ext", [".csv", ".npz"])
+def test_context_columns_round_trip_exactly(tmp_path, ext):
+    """write_demo_file(task=) writes each demo's scene; read back, each demo has that context (dict
+    for dict: the values the task does not vary at the task file's) and the index of its scene among
+    the file's distinct scenes (a scene repeated: the same index)."""
+    v = WIDE.variation
+    drawn = variation.draw_many(v, np.random.default_rng(3), 2)
+    contexts = [drawn[0], drawn[1], drawn[0]]
+    path = write_demo_file(tmp_path / f"d{ext}", _demos(contexts), task=WIDE)
+    back = read_demo_file(path, WIDE)
+    assert [d.report["context"] for d in back] == contexts
+    assert [d.report["context_index"] for d in back] == [0, 1, 0]
+    assert [d.report["index"] for d in back] == [0, 1, 2]
+    if ext == ".csv":
+        header = path.read_text().splitlines()[0].split(",")
+        assert header[-len(variation.feature_names(v)) :] == variation.feature_names(v)
+        assert variation.feature_names(v)[:4] == [*XYYAW, "object_start"] and header[-1] == "robot_home.6"
+    # contexts= in place of the demos' own: the same file
+    again = write_demo_file(tmp_path / f"e{ext}", _demos([{}, {}, {}]), task=WIDE, contexts=contexts)
+    assert [d.report["context"] for d in read_demo_file(again, WIDE)] == contexts
+
+
+def test_a_varied_task_without_context_columns_is_the_task_files_scene(tmp_path):
+    back = read_demo_file(write_demo_file(tmp_path / "d.csv", _demos([None, None])), VARIED)
+    nominal = variation.nominal(VARIED.variation, VARIED)
+    assert [d.report["context"] for d in back] == [nominal, nominal]
+    assert [d.report["context_index"] for d in back] == [0, 0]
+    # a task of one scene: no context in the report (as before)
+    assert "context" not in read_demo_file(tmp_path / "d.csv", load_task("drawer"))[0].report
+
+
+def test_write_demo_file_without_a_varied_task_writes_no_context_columns(tmp_path):
+    ctx = {"object_position": [0.01, 0.0, 0.0], "object_yaw": 0.1}
+    path = write_demo_file(tmp_path / "d.csv", _demos([ctx]))
+    header = ["demo", "t", *Q, *(f"qd{i}" for i in range(7)), "q_object"]
+    assert path.read_text().splitlines()[0].split(",") == header  # as before: no task, no context columns
+    with pytest.raises(ValueError, match="2 contexts for 1 demos"):
+        write_demo_file(tmp_path / "e.csv", _demos([ctx]), task=VARIED, contexts=[ctx, ctx])
+
+
+def _rows(ctx_values, demo_ids=(0, 0)):
+    """Two samples per demo id, each row with its context values (one list per row)."""
+    return [[d, 0.1 * (k % 2), *HOME, *c] for k, (d, c) in enumerate(zip(demo_ids, ctx_values))]
+
+
+@pytest.mark.parametrize(
+    "task, columns, rows, words",
+    [
+        (  # some of the task's context columns without the others
+            VARIED,
+            XYYAW[:2],
+            _rows([[0.0, 0.0], [0.0, 0.0]]),
+            [
+                "no context column 'object_yaw'",
+                "expected all of object_position.x, object_position.y, object_yaw",
+                "or none",
+            ],
+        ),
+        (  # a value the task does not vary (a point range, or not in the table)
+            VARIED,
+            [*XYYAW, "object_position.z"],
+            _rows([[0.0, 0.0, 0.0, 0.01]] * 2),
+            [
+                "context column 'object_position.z'",
+                "not a value task 'drawer-varied' varies",
+                "accepted context columns: object_position.x, object_position.y, object_yaw",
+            ],
+        ),
+        (
+            VARIED,
+            [*XYYAW, "robot_home.3"],
+            _rows([[0.0, 0.0, 0.0, 0.01]] * 2),
+            ["'robot_home.3'", "accepted context columns: object_position.x, object_position.y, object_yaw"],
+        ),
+        (  # a scene that changes within a demonstration
+            VARIED,
+            XYYAW,
+            _rows([[0.0, 0.0, 0.1], [0.0, 0.0, 0.2]]),
+            [
+                "demo 0: object_yaw changes within the demonstration",
+                "0.1 at sample 0",
+                "0.2 at sample 1",
+                "one value per demonstration",
+            ],
+        ),
+        (  # outside the task's ranges: the demo, the column, the value, the range
+            VARIED,
+            XYYAW,
+            _rows([[0.0, 0.0, 0.0]] * 2 + [[0.05, 0.0, 0.0]] * 2, demo_ids=(0, 0, 1, 1)),
+            ["demo 1: object_position.x = 0.05", "outside the task's range [-0.06, 0.02]", "drawer-varied"],
+        ),
+        (
+            WIDE,
+            [*XYYAW, "object_start", *(f"robot_home.{j}" for j in range(7))],
+            _rows([[0.0, 0.0, 0.0, 0.0, 0, 0, 0, -0.06, 0, 0, 0]] * 2),
+            ["demo 0: robot_home.3 = -0.06", "[-0.05, 0.05]"],
+        ),
+        (
+            VARIED,
+            XYYAW,
+            _rows([[0.0, 0.0, 0.0], [0.0, 0.0, "nan"]]),
+            ["object_yaw of sample 1 is nan", "finite"],
+        ),
+        (  # a task of one scene takes no context columns
+            load_task("drawer"),
+            ["object_yaw"],
+            _rows([[0.0], [0.0]]),
+            ["context column 'object_yaw'", "task 'drawer' is one scene", "expected no context columns"],
+        ),
+        (  # an unknown column of a varied task: the accepted ones include its context columns
+            VARIED,
+            ["object_pose"],
+            _rows([[0.0], [0.0]]),
+            [
+                "unknown column 'object_pose'",
+                "and the context columns object_position.x, object_position.y, object_yaw",
+            ],
+        ),
+    ],
+)
+def test_bad_context_columns_are_named_in_one_line(tmp_path, task, columns, rows, words):
+    with pytest.raises(DemoFileError) as err:
+        read_demo_file(_csv(tmp_path, ["demo", "t", *Q, *columns], rows), task)
+    msg = str(err.value)
+    assert len(msg.splitlines()) == 1 and "d.csv" in msg
+    for w in words:
+        assert w in msg, msg
+
+
+def test_bad_context_arrays_of_an_npz(tmp_path):
+    t, q = np.arange(3) * 0.1, np.tile(HOME, (3, 1))
+    np.savez(tmp_path / "a.npz", t=t, q=q, **{"object_position.x": np.zeros(3), "object_position.y": np.zeros(3)})
+    with pytest.raises(DemoFileError, match="no context column 'object_yaw'"):
+        read_demo_file(tmp_path / "a.npz", VARIED)
+    np.savez(tmp_path / "b.npz", t=t, q=q, object_yaw=np.zeros(2))
+    with pytest.raises(DemoFileError, match=r"object_yaw has shape \(2,\); expected \(3,\)"):
+        read_demo_file(tmp_path / "b.npz", VARIED)
+    np.savez(tmp_path / "c.npz", t=t, q=q, yaw=np.zeros(3))
+    with pytest.raises(DemoFileError, match="unknown array 'yaw'.*context arrays object_position.x"):
+        read_demo_file(tmp_path / "c.npz", VARIED)
