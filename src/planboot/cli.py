@@ -464,10 +464,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rp.add_argument(
         "--suite",
-        choices=("kitchen",),
+        choices=("kitchen", "metaworld"),
         default=None,
         help="a benchmark suite's tasks instead: kitchen (FrankaKitchen's microwave, slide cabinet, "
-        "hinge cabinet, light switch)",
+        "hinge cabinet, light switch) or metaworld (Meta-World v3's drawer-open, door-open, window-open, "
+        "faucet-open, lever-pull, handle-pull, with the expert arm: its scripted policies)",
     )
     _budget_args(rp, " of every task; fewer with --quick")
     rp.add_argument(

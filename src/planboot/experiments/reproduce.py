@@ -14,6 +14,11 @@ end. It writes::
                          P(planner > arm) with its CI, two-sided Welch t-test and Mann-Whitney U test
                          (``experiments.stats``)
 
+``--suite NAME`` reproduces a benchmark suite's tasks instead (``SUITE_TASKS``: the kitchen's four,
+Meta-World's six). A task whose suite has an expert of its own (Meta-World's scripted policies) adds
+the ``expert`` arm: that expert recorded in the task's scenes, fitted and searched as the planner's
+demonstrations are.
+
 A task with ``[variation]`` (``tasks.variation``: drawer-varied, microwave-varied, tball-varied)
 runs its own arms, planner, planner-fixed, replan and random (``VARIED_ARMS``; replan plans every
 scene and learns nothing: one row), and after its runs each arm's final policy is evaluated on held-out
@@ -37,6 +42,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from planboot import suites
 from planboot.errors import ConfigError, RunDirectoryError
 from planboot.experiments.executors import execute
 from planboot.experiments.jobs import run_job
@@ -63,7 +69,7 @@ from planboot.experiments.stats import (
 )
 from planboot.experiments.store import RunStore
 from planboot.io import atomic_write_bytes, atomic_write_json
-from planboot.registry import EVALUATION_ONLY, VARIED_ONLY, method_label, method_labels
+from planboot.registry import EVALUATION_ONLY, EXPERT, VARIED_ONLY, method_label, method_labels
 from planboot.tasks.spec import load_task, with_engine
 
 # Figure 3's panels a, b, c, and the microwave from its first placement (the arm 10 cm from the handle)
@@ -71,7 +77,15 @@ TASKS = ("microwave", "microwave-near", "drawer", "tball")
 PAPER_SEEDS = 20
 # --suite NAME: a benchmark suite's tasks instead (planboot.suites; README, "Suite tasks")
 SUITE_TASKS = {
-    "kitchen": ("kitchen-microwave", "kitchen-slide-cabinet", "kitchen-hinge-cabinet", "kitchen-light-switch")
+    "kitchen": ("kitchen-microwave", "kitchen-slide-cabinet", "kitchen-hinge-cabinet", "kitchen-light-switch"),
+    "metaworld": (
+        "metaworld-drawer-open",
+        "metaworld-door-open",
+        "metaworld-window-open",
+        "metaworld-faucet-open",
+        "metaworld-lever-pull",
+        "metaworld-handle-pull",
+    ),
 }
 
 # --quick: 3 seeds and shorter searches.
@@ -85,6 +99,7 @@ QUICK_ITERATIONS = {
     "microwave-varied": 15,
     "tball-varied": 30,
     **{name: 10 for name in SUITE_TASKS["kitchen"]},
+    **{name: 5 for name in SUITE_TASKS["metaworld"]},
 }
 
 # Wall seconds per iteration of one run on one core of the development machine (2-core, shared),
@@ -92,7 +107,14 @@ QUICK_ITERATIONS = {
 # to print the expected time before a reproduction starts; the progress display measures its own.
 SECONDS_PER_ITERATION = {"drawer": 2.0, "microwave": 6.3, "microwave-near": 6.3, "tball": 1.1}
 # the same on MuJoCo, from the 20-seed reproduction (docs/reproduction: its stretches without other work)
-SECONDS_PER_ITERATION_MUJOCO = {"drawer": 0.5, "microwave": 2.2, "microwave-near": 2.2, "tball": 0.4}
+SECONDS_PER_ITERATION_MUJOCO = {
+    "drawer": 0.5,
+    "microwave": 2.2,
+    "microwave-near": 2.2,
+    "tball": 0.4,
+    # Meta-World's env, 11 episodes of 320 steps (from the 5-seed fixed-scene runs, 2026-12-24)
+    **{name: 0.9 for name in SUITE_TASKS["metaworld"]},
+}
 DEFAULT_SECONDS_PER_ITERATION = 3.0
 # an SB3 arm's cost is per environment step it trains on (one core, MuJoCo engine; SAC's 256 x 256
 # networks with one gradient step per environment step are by far the costliest). SAC's: measured
@@ -110,9 +132,11 @@ BASELINE_SEEDS = 5
 
 
 def arms_of(task) -> tuple[str, ...]:
-    """The arms a reproduction runs on ``task`` beside its ``--baselines``: planner and random, and
-    a varied task's ``VARIED_ARMS``."""
-    return VARIED_ARMS if task.variation.varied else ("planner", "random")
+    """The arms a reproduction runs on ``task`` beside its ``--baselines``: planner and random (a
+    varied task's ``VARIED_ARMS``), and the suite's own expert where it has one (Meta-World's
+    scripted policies: ``expert``)."""
+    arms = VARIED_ARMS if task.variation.varied else ("planner", "random")
+    return (*arms, EXPERT) if suites.of(task).expert_source(task) is not None else arms
 
 
 def run_iterations(e: Experiment, init: str) -> int:
