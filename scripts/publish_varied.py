@@ -105,14 +105,15 @@ def block(stored: Path) -> str:
     task = config["experiment"]["task"]
     rows = RunStore(stored).rows()
     summary = summarise(ev["episodes"])
-    boot = (
-        json.loads((stored / "summary.json").read_text()).get(f"{task['name']}/{REFERENCE}", {}).get("bootstrap") or {}
-    )
+    ref = json.loads((stored / "summary.json").read_text()).get(f"{task['name']}/{REFERENCE}", {})
+    boot = ref.get("bootstrap") or {}
+    # a suite's own success criterion (Meta-World's info["success"]) is named in the header, as planboot's is not
+    whose = " (the suite's own)" if str(ref.get("success_criterion", "")).startswith("suite") else ""
     planning = boot.get("planning_seconds_mean")
     free = task["object"].get("kind") == "free"
     obj = "ball's distance (m)" if free else "object's final q_O"
     out = [
-        f"| method | seeds | held-out success | normalised return [95% CI] | {obj} | episodes to 80% of final "
+        f"| method | seeds | held-out success{whose} | normalised return [95% CI] | {obj} | episodes to 80% of final "
         "success (median) | planning s per episode | against planner |",
         "|---|---|---|---|---|---|---|---|",
     ]
@@ -146,7 +147,14 @@ def block(stored: Path) -> str:
         f"The planner arm planned Algorithm 2 in M = {demos['contexts']} scenes per seed ({demos['n']} "
         f"demo{'s' if demos['n'] > 1 else ''} each; a human would have to demonstrate those {demos['contexts']} "
         "scenes); planner-fixed used the task file's scene's demo of the same set, replan planned each held-out "
-        "scene itself. `episodes` counts the demos' executions, each update's rollouts and the "
+        "scene itself"
+        + (
+            f"; expert fitted the suite's scripted policy recorded in {demos['contexts']} scenes (the planning seed's "
+            "draw, one set for every seed)"
+            if "expert" in config["experiment"]["inits"]
+            else ""
+        )
+        + ". `episodes` counts the demos' executions, each update's rollouts and the "
         f"{task['variation']['curve_contexts']} scenes every row evaluates on.",
         "",
         publish_run.provenance_line(config, stored, script="scripts/publish_varied.py"),

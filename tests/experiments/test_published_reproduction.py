@@ -42,11 +42,13 @@ REPO = Path(__file__).resolve().parents[2]
 PUBLISH = load_script("publish_reproduction")  # COMMAND.md's generated lines
 DOCS = REPO / "docs" / "reproduction"
 KITCHEN = REPO / "docs" / "reproduction_kitchen"
+METAWORLD = REPO / "docs" / "reproduction_metaworld"
 README = REPO / "README.md"
 # each published reproduction: its directory, its tasks in the order it ran them (summary.md's), its README markers
 PUBLISHED = {
     "reproduction": (DOCS, TASKS, "reproduction-table"),
     "kitchen": (KITCHEN, SUITE_TASKS["kitchen"], "kitchen-table"),
+    **({"metaworld": (METAWORLD, SUITE_TASKS["metaworld"], "metaworld-table")} if METAWORLD.is_dir() else {}),
 }
 
 
@@ -103,7 +105,8 @@ def _bootstrap_problems(block: dict, exp: dict, task: dict, rows: list[dict], in
     first = {(r["init"], r["seed"]): r["episodes"] for r in rows if r["iteration"] == 0}
     for p in per_seed:
         s, where = p["seed"], f"{path}.per_seed[seed {p['seed']}]"
-        want = task["planning"]["seed"] + (0 if shared else SEED_STRIDE * s)
+        # a recorded arm's demos (demo:FILE, the suite's expert) are not planned: no planning seed
+        want = None if init in ("demo", "expert") else task["planning"]["seed"] + (0 if shared else SEED_STRIDE * s)
         if p["planning_seed"] != want:
             out.append(f"{where}.planning_seed: {p['planning_seed']} published, {want} from config.json")
         if p["planned"] != task["demos"]["n"] or not 0 < p["kept"] <= p["planned"]:
@@ -144,7 +147,7 @@ def recompute(root: Path, tasks, published: dict) -> tuple[dict, list[str]]:
         for arm in arms.values():
             arm["success_criterion"] = success_criterion(task)
         pub_arms = ((published.get("tasks") or {}).get(name) or {}).get("arms") or {}
-        for init in ("planner", "demo"):
+        for init in ("planner", "demo", "expert"):
             key = f"{name}/{init}"
             if key in arms and init in inits:
                 block = (pub_arms.get(key) or {}).get("bootstrap")

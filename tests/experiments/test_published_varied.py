@@ -1,5 +1,5 @@
-"""The varied tasks' published tables (docs/varied.md) are what scripts/publish_varied.py writes
-from the stored runs under docs/varied/, and a hand-edited cell fails."""
+"""The varied tasks' published tables (docs/varied.md, and Meta-World's in docs/metaworld.md) are what
+scripts/publish_varied.py writes from the stored runs under docs/varied/, and a hand-edited cell fails."""
 
 from __future__ import annotations
 
@@ -13,25 +13,42 @@ from tests.repo_scripts import load_script
 
 REPO = Path(__file__).resolve().parents[2]
 STORE = REPO / "docs" / "varied"
-DOC = REPO / "docs" / "varied.md"
-EXPECTED = {"drawer-varied", "tball-varied", "microwave-varied"}
+DOCS = (REPO / "docs" / "varied.md", REPO / "docs" / "metaworld.md")
+EXPECTED = {
+    "drawer-varied",
+    "tball-varied",
+    "microwave-varied",
+    *(
+        f"metaworld-{t}-varied"
+        for t in ("drawer-open", "door-open", "window-open", "faucet-open", "lever-pull", "handle-pull")
+    ),
+}
 
 publish = load_script("publish_varied")
 
 
 def blocks() -> list[str]:
-    return re.findall(r"^<!-- varied-([\w.-]+) -->$", DOC.read_text(), flags=re.M) if DOC.is_file() else []
+    return [
+        n
+        for doc in DOCS
+        if doc.is_file()
+        for n in re.findall(r"^<!-- varied-([\w.-]+) -->$", doc.read_text(), flags=re.M)
+    ]
+
+
+def doc_of(name: str) -> Path:
+    return next(d for d in DOCS if f"<!-- varied-{name} -->" in d.read_text())
 
 
 def test_every_stored_varied_run_is_published_and_only_those():
     stored = {p.parent.name for p in STORE.glob("*/evaluation.json")}
-    assert set(blocks()) == stored
+    assert sorted(blocks()) == sorted(stored)  # each once, in one document
     assert stored <= EXPECTED
 
 
 @pytest.mark.parametrize("name", blocks())
 def test_each_block_is_what_its_stored_run_gives(name):
-    got = publish.publish_run.current_block(DOC.read_text(), f"varied-{name}")
+    got = publish.publish_run.current_block(doc_of(name).read_text(), f"varied-{name}")
     assert got == publish.block(STORE / name)
 
 

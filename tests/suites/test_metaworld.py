@@ -324,3 +324,21 @@ def test_the_expert_arm_fits_the_scripted_policys_recording_and_reports_its_ceil
     assert arm["method"] == "expert → LWR → PI²-CMA"
     assert arm["bootstrap"]["expert"] == ds.report["expert"]
     assert arm["final_success_rate"] == 1.0 and summary["metaworld-drawer-open/random"]["final_success_rate"] == 0.0
+
+
+def test_the_expert_of_a_varied_task_is_recorded_in_each_training_scene():
+    from planboot.experiments.demo_prep import expert_demos
+    from planboot.experiments.ppb import training_contexts
+
+    task = load_task("metaworld-window-open", ["variation.suite=true", "demos.contexts=2"])
+    ds = expert_demos(task, log=lambda *a: None)
+    contexts = training_contexts(task)
+    assert [d.report["context"] for d in ds.demos] == contexts and ds.report["contexts"] == contexts
+    assert [e["context_index"] for e in ds.report["executed"]] == [0, 1]
+    assert ds.report["expert"]["recorded_success"] == [True, True]
+    assert all(e["executed_progress"] > 0.9 for e in ds.report["executed"])  # each replayed in its own scene
+    # the hand went where that scene's window is: the recordings differ by the scene's offset
+    dx = contexts[1]["object_position"][0] - contexts[0]["object_position"][0]
+    assert abs(dx) > 0.01
+    moved = ds.demos[1].q[:, 0].max() - ds.demos[0].q[:, 0].max()
+    assert moved == pytest.approx(dx, abs=0.02)
