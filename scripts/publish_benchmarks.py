@@ -186,6 +186,7 @@ def figures_rows(r: dict) -> list[tuple[str, str, str, str]]:
             for c, x in per.items():
                 rows.append((f"`{key}[{task},{c}]`", _fmt(x, ".2f"), *_target(key, x)))
     rows.append(("`kitchen_env_ratio`", _fmt(r.get("kitchen_env_ratio"), ".2f"), "", ""))
+    rows.append(("`metaworld_env_ratio`", _fmt(r.get("metaworld_env_ratio"), ".2f"), "", ""))
     for key in ("robot_local_vs_direct", "robot_tcp_vs_local"):
         rows.append((f"`{key}`", _fmt(r.get(key), ".3f"), "", ""))
     return rows
@@ -225,6 +226,13 @@ def parts_block(stored: Path) -> str:
             (
                 "kitchen env steps/s: planboot's / the suite's bare",
                 f"{r['kitchen_env_steps_per_s']:.0f} / {r['kitchen_suite_steps_per_s']:.0f}",
+            )
+        )
+    if r.get("metaworld_env_ratio") is not None:
+        rows.append(
+            (
+                "Meta-World env steps/s: planboot's / the suite's bare",
+                f"{r['metaworld_env_steps_per_s']:.0f} / {r['metaworld_suite_steps_per_s']:.0f}",
             )
         )
     for task, d in (r.get("mujoco_side_by_side") or {}).items():
