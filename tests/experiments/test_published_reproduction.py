@@ -48,7 +48,7 @@ README = REPO / "README.md"
 PUBLISHED = {
     "reproduction": (DOCS, TASKS, "reproduction-table"),
     "kitchen": (KITCHEN, SUITE_TASKS["kitchen"], "kitchen-table"),
-    **({"metaworld": (METAWORLD, SUITE_TASKS["metaworld"], "metaworld-table")} if METAWORLD.is_dir() else {}),
+    "metaworld": (METAWORLD, SUITE_TASKS["metaworld"], "metaworld-table"),
 }
 
 
@@ -262,6 +262,23 @@ def test_the_kitchen_has_5_seeds_of_every_iteration_for_every_arm():
             got = {(r["seed"], r["iteration"]) for r in rows if r["init"] == init}
             assert got == {(s, i) for s in range(5) for i in range(t["iterations"] + 1)}, (name, init)
             assert "episode_task_completions" in t["arms"][f"{name}/{init}"]["success_criterion"]
+
+
+def test_metaworld_has_5_seeds_of_every_iteration_for_planner_random_and_expert_and_3_of_ppo():
+    """Meta-World's six tasks: planner, random and the expert arm at 5 seeds, SB3 PPO from scratch at
+    3, every iteration, scored by the suite's own success; the expert's ceiling is recorded."""
+    pub = json.loads((METAWORLD / "summary.json").read_text())
+    assert set(pub["tasks"]) == set(SUITE_TASKS["metaworld"]) and pub["failed"] == [] and pub["incomplete"] == []
+    for name, t in pub["tasks"].items():
+        rows = [r for r in RunStore(METAWORLD / name).rows() if r["task"] == name]
+        assert t["inits"] == ["planner", "random", "expert", "ppo"]
+        for init in t["inits"]:
+            n = 3 if init == "ppo" else 5
+            got = {(r["seed"], r["iteration"]) for r in rows if r["init"] == init}
+            assert got == {(s, i) for s in range(n) for i in range(t["iterations"] + 1)}, (name, init)
+            assert "info['success']" in t["arms"][f"{name}/{init}"]["success_criterion"]
+        expert = t["arms"][f"{name}/expert"]["bootstrap"]["expert"]
+        assert expert["source"].startswith("metaworld.policies: ") and len(expert["ceiling"]) == 1
 
 
 # ------------------------------------------------------------------------------------------------

@@ -215,6 +215,7 @@ class LinearEnv:
     n_joints = 7
     max_steps = 12
     idle_reward = -1.0
+    limiter = None
 
     class engine:
         @staticmethod

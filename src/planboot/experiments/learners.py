@@ -343,7 +343,7 @@ class DMPLearner:
             success.append(tr.success)
         stats = {}
         if self.limits is not None:
-            limiter = getattr(self.env, "limiter", None)  # the simulator's (a robot limits on its side)
+            limiter = self.env.limiter  # the simulator's (a robot limits on its side: None)
             stats = limiter.take_counts() if limiter is not None else {}
             lim = self.limits
             times = np.arange(self.n_steps) * self.dt
@@ -585,7 +585,7 @@ class MLPLearner:
             else [None] * self.rollouts_per_update
         )
         paths, faults, reflexes = [], 0, 0
-        limiter = getattr(self.env, "limiter", None)  # [safety] learning's rate limiter (sim.limits), or None
+        limiter = self.env.limiter  # [safety] learning's rate limiter (sim.limits), or None
         if limiter is not None:
             limiter.take_counts()  # count this update's episodes only
         for ctx in contexts:

@@ -488,6 +488,7 @@ class RobotEnv:
         self.idle_reward = idle_reward(task)
         self.penalty = FaultPenalty(self.idle_reward)
         self.limits = SafetyLimits.from_task(task) if limits is None else limits
+        self.limiter = None  # the robot's controller limits what it runs (EpisodicEnv.limiter)
         self.stats = RobotStats()
         d = self.n_joints  # what a feedback policy observes: [q_R, q_O] (PlanbootEnv's observation)
         self.observation_space = gym.spaces.Box(np.full(d + 1, -np.inf), np.full(d + 1, np.inf), dtype=np.float64)

@@ -20,7 +20,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -105,6 +105,9 @@ class EpisodicEnv(Protocol):
         (d,) rad/s: what every command is clipped to.
     idle_reward : float
         :func:`idle_reward` of the task (the normaliser ``R_idle`` is ``max_steps`` of it).
+    limiter : sim.limits.RateLimiter or None
+        ``[safety] learning``'s rate limiter, applied to every command the env sends (its counts
+        are the learners' statistics), or None: no limiter here (a robot limits on its own side).
     """
 
     task: TaskSpec
@@ -113,6 +116,7 @@ class EpisodicEnv(Protocol):
     dt: float
     velocity_limits: np.ndarray
     idle_reward: float
+    limiter: Any
 
     def world_limits(self) -> tuple[np.ndarray, np.ndarray]:
         """(lower, upper) position limits of the arm joints."""
