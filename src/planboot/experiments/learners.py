@@ -192,13 +192,18 @@ def reflex(tr: Trajectory, limits: SafetyLimits, task: TaskSpec, penalty: FaultP
     return True
 
 
+def dmp_config(task: TaskSpec) -> DMPConfig:
+    """The DMP of a task's ``[dmp]`` table (its basis count and fit): what every learner that fits one uses."""
+    return DMPConfig(n_basis=task.dmp.n_basis, fit_method=task.dmp.fit)
+
+
 class DMPLearner:
     """A DMP policy improved by a parameter search (PI²-CMA by default) over its weights, goals and τ."""
 
     def __init__(self, task: TaskSpec, env: EpisodicEnv):
         self.task = task
         self.env = env
-        self.config = DMPConfig(n_basis=task.dmp.n_basis, fit_method=task.dmp.fit)
+        self.config = dmp_config(task)
         self.dt = task.control_dt
         self.n_steps = task.n_steps
         self.gain = task.sim.tracking_gain
@@ -671,9 +676,7 @@ class ReplanLearner:
             return self.env.run_velocities(np.zeros((self.env.max_steps, self.env.n_joints)), start, on_step), seconds
         demo = demos[0]
         if self.task.policy == "dmp":
-            dmp = DMP.fit(
-                demo.t - demo.t[0], demo.q, DMPConfig(n_basis=self.task.dmp.n_basis, fit_method=self.task.dmp.fit)
-            )
+            dmp = DMP.fit(demo.t - demo.t[0], demo.q, dmp_config(self.task))
             y, yd, _ = dmp.rollout_params(dmp.get_params()[None, :], self.task.control_dt, self.task.n_steps)
             return self.env.run_trajectory(y[0], yd[0], self.task.sim.tracking_gain, start, on_step), seconds
         demo.report["context"] = ctx
