@@ -19,7 +19,8 @@ its summary.json from the rows beside it) and writes two blocks into DOC (defaul
   (the ``expert`` arm: a scripted policy's recording through the same fit and search). Per task: the
   scripted policy's own success (recorded in the wrapped env / on the suite's env stepped bare, the
   ceiling) and how far its recording moved the object when executed; per arm the final suite
-  success, the episodes to an 80 % success rate over seeds (``episodes_to_success_rate``) and the
+  success, the episodes to an 80 % success rate over seeds (``experiments.stats.episodes_to_success_rate``
+  of the rows) and the
   final IQM [95 % CI]; P(planner > expert) with its CI and the verdict.
 
 Under each table one line names the commands (``COMMAND.md``), the commit(s) and the CPU kind(s)
@@ -35,7 +36,7 @@ import json
 from pathlib import Path
 
 from planboot.experiments.reproduce import SUITE_TASKS
-from planboot.experiments.stats import estimate_text, verdict
+from planboot.experiments.stats import episodes_to_success_rate, estimate_text, verdict
 from planboot.experiments.store import RunStore
 
 REPO = Path(__file__).resolve().parents[1]
@@ -153,8 +154,8 @@ def expert_rows(source: Path = SOURCE) -> list[str]:
         executed = [s["executed_progress_min"] for s in e["bootstrap"]["per_seed"]]
         executed += [s["executed_progress_max"] for s in e["bootstrap"]["per_seed"]]
 
-        def to80(arm):
-            r = arm["episodes_to_success_rate"]
+        def to80(init, arm):
+            r = episodes_to_success_rate(rows, iteration=arm["final_iteration"])[init]
             return "not reached" if r["episodes"] is None else f"{r['episodes']:g} (it {r['iteration']})"
 
         (pw, pn), (ew, en) = (
@@ -173,7 +174,7 @@ def expert_rows(source: Path = SOURCE) -> list[str]:
                     f"{'yes' if all(rec['recorded_success']) else 'no'} / {bare}",
                     _percent_range(executed),
                     f"{pw}/{pn} / {ew}/{en}",
-                    f"{to80(p)} / {to80(e)}",
+                    f"{to80(REFERENCE, p)} / {to80('expert', e)}",
                     _iqm(p),
                     _iqm(e),
                     poi,

@@ -428,6 +428,7 @@ def varied(d: Mapping[str, Any]) -> bool:
 
 def method_labels(task) -> dict[str, str]:
     """The label of every init the task can run (see :func:`method_label`): a task of one scene has
-    no ``VARIED_ONLY`` arms."""
+    no ``VARIED_ONLY`` arms, and ``EXPERT`` is left to the summaries that ran it (only a suite with
+    an expert of its own runs it, which this table, below the suites, cannot ask)."""
     d = task.to_dict() if hasattr(task, "to_dict") else task
-    return {init: method_label(d, init) for init in INITS if init not in VARIED_ONLY or varied(d)}
+    return {init: method_label(d, init) for init in INITS if (init not in VARIED_ONLY or varied(d)) and init != EXPERT}

@@ -226,8 +226,6 @@ def test_episodes_to_success_rate_is_the_first_iteration_where_enough_seeds_succ
     # an iteration some seed has not reached yet is not counted (a run under way)
     partial = [r for r in rows if not (r["init"] == "expert" and r["seed"] == 4 and r["iteration"] >= 2)]
     assert stats.episodes_to_success_rate(partial)["expert"]["iteration"] is None
-    summary = stats.summarise(rows, iteration_final=3)
-    assert summary["drawer/expert"]["episodes_to_success_rate"] == e["expert"]
 
 
 # ------------------------------------------------------------------ the summaries

@@ -435,7 +435,6 @@ def arm_statistics(
     - ``vs_planner`` (only for an arm other than ``reference``, when the task has ``reference``
       rows): :func:`compare_inits` of ``reference`` against this arm, P(reference > arm) included;
     - ``samples_to_threshold``: :func:`samples_to_threshold` of this arm up to ``iteration``;
-    - ``episodes_to_success_rate``: :func:`episodes_to_success_rate` of this arm up to ``iteration``;
     - ``statistics``: :func:`bootstrap_settings` (CI level, bootstrap reps and seed).
 
     (The success rate is the summary's ``final_success_rate``, :func:`success_rate`.)
@@ -457,9 +456,6 @@ def arm_statistics(
             "median_episodes": None,
             "pending": 0,
         },
-    )
-    out["episodes_to_success_rate"] = episodes_to_success_rate(mine, SUCCESS_RATE, iteration).get(
-        init, {"rate": SUCCESS_RATE, "seeds": 0, "iteration": None, "episodes": None}
     )
     out["statistics"] = bootstrap_settings(reps, seed, level)
     return out
