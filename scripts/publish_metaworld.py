@@ -127,6 +127,12 @@ def fixed_rows(source: Path = SOURCE) -> list[str]:
     return out
 
 
+def to80(rows: list[dict], init: str, arm: dict) -> str:
+    """The episodes to an 80 % success rate over the arm's seeds (by its final iteration), and when."""
+    r = episodes_to_success_rate(rows, iteration=arm["final_iteration"])[init]
+    return "not reached" if r["episodes"] is None else f"{r['episodes']:g} (it {r['iteration']})"
+
+
 def expert_rows(source: Path = SOURCE) -> list[str]:
     """The planner-against-expert table's lines (header included)."""
     summary, tasks = _load(source)
@@ -154,10 +160,6 @@ def expert_rows(source: Path = SOURCE) -> list[str]:
         executed = [s["executed_progress_min"] for s in e["bootstrap"]["per_seed"]]
         executed += [s["executed_progress_max"] for s in e["bootstrap"]["per_seed"]]
 
-        def to80(init, arm):
-            r = episodes_to_success_rate(rows, iteration=arm["final_iteration"])[init]
-            return "not reached" if r["episodes"] is None else f"{r['episodes']:g} (it {r['iteration']})"
-
         (pw, pn), (ew, en) = (
             successes(rows, REFERENCE, p["final_iteration"]),
             successes(rows, "expert", e["final_iteration"]),
@@ -174,7 +176,7 @@ def expert_rows(source: Path = SOURCE) -> list[str]:
                     f"{'yes' if all(rec['recorded_success']) else 'no'} / {bare}",
                     _percent_range(executed),
                     f"{pw}/{pn} / {ew}/{en}",
-                    f"{to80(REFERENCE, p)} / {to80('expert', e)}",
+                    f"{to80(rows, REFERENCE, p)} / {to80(rows, 'expert', e)}",
                     _iqm(p),
                     _iqm(e),
                     poi,
