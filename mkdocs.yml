@@ -28,7 +28,8 @@ nav:
   - Engines and suites: engines.md
   - Meta-World:
       - "Meta-World v3: a Cartesian hand": metaworld.md
-      - "Meta-World: how it was made": metaworld_runs/COMMAND.md
+      - "Meta-World: how it was made": reproduction_metaworld/COMMAND.md
+      - "Meta-World: summary": reproduction_metaworld/summary.md
   - Against standard RL and noise: baselines.md
   - Running on your robot:
       - The chain, and the robot interface: robot.md

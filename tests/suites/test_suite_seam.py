@@ -15,6 +15,7 @@ from planboot import registry, suites
 from planboot.errors import TaskError
 from planboot.sim.engine import Engine
 from planboot.sim.env import PlanbootEnv
+from planboot.suites.base import NoExpert
 from planboot.suites.own import OWN, OwnSuite
 from planboot.tasks.spec import builtin_tasks, load_task, task_from_dict, upgrade_task_dict, with_engine
 
@@ -84,7 +85,7 @@ class SlideEngine:
         pass
 
 
-class SlideSuite:
+class SlideSuite(NoExpert):
     name = "slide"
     settings = SlideSettings
     draws_scenes = False

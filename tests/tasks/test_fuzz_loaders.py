@@ -288,11 +288,14 @@ values = st.recursive(
     max_leaves=8,
 )
 # the edge cases on their own, so that a single replacement hits them often
+# a fresh copy per draw: the lists and dicts among them are edited in place by later edits of the
+# same case, and a shared one would carry those edits into the next case (hypothesis then finds its
+# data generation inconsistent between a case and its replay)
 edge_values = st.sampled_from(
     FLOAT_EDGES
     + INT_EDGES
     + ["", "x", "x" * 300, "a\x00b", "../" * 100, True, False, [], {}, [1, "a", 2.5, True], [[0.0]]]
-)
+).map(copy.deepcopy)
 
 
 def _paths(node, prefix=()):

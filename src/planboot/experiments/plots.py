@@ -43,9 +43,9 @@ COLORS = {
     "ppo": "tab:orange",
     "sac": "tab:purple",
     "bc-ppo": "tab:brown",
-    "expert": "tab:green",  # a recorded demonstration's arm, as "demo"
+    "expert": "tab:olive",
 }
-SPARE_COLORS = ("tab:olive", "tab:cyan", "tab:pink", "tab:gray")
+SPARE_COLORS = ("tab:cyan", "tab:pink", "tab:gray")
 SEED_ALPHA = 0.25  # the per-seed traces under each arm's mean ± s.e.
 
 
