@@ -74,69 +74,104 @@ def _rows(out: Path) -> list[str]:
     return sorted(lines[1:])
 
 
+class _Head:
+    """One ``ray start --head --block`` in its own session, and how to stop exactly it."""
+
+    def __init__(self, log_dir: Path):
+        self.gcs, self.client = _free_port(), _free_port()
+        self.temp = tempfile.mkdtemp(prefix="pbray", dir="/tmp")  # short: Ray's socket paths must fit 107 bytes
+        self.log_path = log_dir / f"ray_start_{self.gcs}.log"
+        ray = str(Path(sys.executable).with_name("ray"))
+        with open(self.log_path, "w") as log:
+            self.proc = subprocess.Popen(
+                [
+                    ray,
+                    "start",
+                    "--head",
+                    "--block",
+                    f"--port={self.gcs}",
+                    f"--ray-client-server-port={self.client}",
+                    "--node-ip-address=127.0.0.1",
+                    "--num-cpus=2",
+                    "--disable-usage-stats",
+                    "--include-dashboard=false",
+                    f"--temp-dir={self.temp}",
+                ],
+                # the head's Ray Client proxy starts a server per client and waits for its channel
+                # (Ray's default 30 s): on a loaded CI machine that start took longer once ("Initialization
+                # failure from server"); the wait is the cluster's, not what planboot tells its users
+                env=_env(**AUTH, RAY_CLIENT_SERVER_CHECK_CHANNEL_TIMEOUT_S="180"),
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
+
+    def serving(self, seconds: float) -> str | None:
+        """None once the head's GCS and Ray Client ports listen and a client has connected once (a
+        listening Ray Client port is not yet a server that serves: on a loaded machine the first
+        connections failed); else what went wrong, with the head's and the client servers' logs."""
+        deadline = time.monotonic() + seconds
+        while not (_listening(self.gcs) and _listening(self.client)):
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                return "ray start did not come up"
+            time.sleep(0.5)
+        probe = f"import ray; ray.init(address='ray://127.0.0.1:{self.client}', log_to_driver=False); ray.shutdown()"
+        said = ""
+        while time.monotonic() < deadline and self.proc.poll() is None:
+            left = max(deadline - time.monotonic(), 5.0)
+            try:
+                r = subprocess.run([sys.executable, "-c", probe], env=_env(**AUTH), capture_output=True, timeout=left)
+            except subprocess.TimeoutExpired:
+                said = "a client's ray.init did not return"
+                break
+            if r.returncode == 0:
+                return None
+            said = r.stderr[-1500:]
+            time.sleep(1.0)
+        logs = sorted(Path(self.temp).glob("session_*/logs/ray_client_server*.err"))
+        servers = "".join(f"\n--- {p.name}:\n{p.read_text(errors='replace')[-800:]}" for p in logs[-3:])
+        return (
+            f"ray start's client server did not serve:\n{self.log_path.read_text()[-1500:]}\n"
+            f"--- the last client said:\n{said}{servers}"
+        )
+
+    def stop(self) -> None:
+        self.proc.send_signal(signal.SIGTERM)  # --block: stops the node's processes and exits
+        try:
+            self.proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            pass
+        try:  # whatever of its session is left (workers): only what this head started
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        self.proc.wait()
+        shutil.rmtree(self.temp, ignore_errors=True)
+
+
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
     """A one-node Ray cluster on 127.0.0.1 (2 CPUs) whose workers import this planboot; yields
     (GCS port, Ray Client port). Started with ``--block`` in its own session, so that the teardown
-    stops exactly the processes it started (not every Ray on the machine, as ``ray stop`` would)."""
+    stops exactly the processes it started (not every Ray on the machine, as ``ray stop`` would).
+    A head whose Ray Client server does not serve within 150 s (seen once on a loaded 2-core CI
+    machine, where a fresh head then served at once) is stopped and started again, once."""
     pytest.importorskip("ray")
     pytest.importorskip("grpc")  # ray[client]
-    gcs, client = _free_port(), _free_port()
-    temp = tempfile.mkdtemp(prefix="pbray", dir="/tmp")  # short: Ray's socket paths must fit 107 bytes
-    log_path = tmp_path_factory.mktemp("ray") / "ray_start.log"
-    ray = str(Path(sys.executable).with_name("ray"))
-    with open(log_path, "w") as log:
-        head = subprocess.Popen(
-            [
-                ray,
-                "start",
-                "--head",
-                "--block",
-                f"--port={gcs}",
-                f"--ray-client-server-port={client}",
-                "--node-ip-address=127.0.0.1",
-                "--num-cpus=2",
-                "--disable-usage-stats",
-                "--include-dashboard=false",
-                f"--temp-dir={temp}",
-            ],
-            # the head's Ray Client proxy starts a server per client and waits for its channel
-            # (Ray's default 30 s): on a loaded CI machine that start took longer once ("Initialization
-            # failure from server"); the wait is the cluster's, not what planboot tells its users
-            env=_env(**AUTH, RAY_CLIENT_SERVER_CHECK_CHANNEL_TIMEOUT_S="180"),
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
+    log_dir = tmp_path_factory.mktemp("ray")
+    why = None
+    for _ in range(2):
+        head = _Head(log_dir)
+        why = head.serving(150.0)
+        if why is None:
+            break
+        head.stop()
+    else:
+        pytest.fail(why)
     try:
-        deadline = time.monotonic() + 180
-        while not (_listening(gcs) and _listening(client)):
-            if head.poll() is not None or time.monotonic() > deadline:
-                pytest.fail(f"ray start did not come up:\n{log_path.read_text()[-3000:]}")
-            time.sleep(0.5)
-        # a listening Ray Client port is not yet a client server that serves (on a loaded machine the
-        # first connection could time out): ready when a client has connected once
-        probe = f"import ray; ray.init(address='ray://127.0.0.1:{client}', log_to_driver=False); ray.shutdown()"
-        while (
-            subprocess.run([sys.executable, "-c", probe], env=_env(**AUTH), capture_output=True, timeout=300).returncode
-            != 0
-        ):
-            if head.poll() is not None or time.monotonic() > deadline:
-                pytest.fail(f"ray start's client server did not serve:\n{log_path.read_text()[-3000:]}")
-            time.sleep(1.0)
-        yield gcs, client
+        yield head.gcs, head.client
     finally:
-        head.send_signal(signal.SIGTERM)  # --block: stops the node's processes and exits
-        try:
-            head.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            pass
-        try:  # whatever of its session is left (workers): only what this fixture started
-            os.killpg(head.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        head.wait()
-        shutil.rmtree(temp, ignore_errors=True)
+        head.stop()
 
 
 @pytest.fixture(scope="module")
