@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planboot.experiments.demo_prep import demo_dir
+from planboot.experiments.demo_prep import DEMO_DIRS, demo_dir
 from planboot.experiments.plots import curves, object_axis
 from planboot.experiments.ppb import horizon_line, success_criterion
 from planboot.experiments.run_config import Experiment
@@ -42,7 +42,7 @@ def finish_run(exp: Experiment, store: RunStore, failures=()) -> dict:
         arm.setdefault("failed", []).append(
             {"seed": f["seed"], "error": f["error"], "kind": f["kind"], "attempts": f["attempts"]}
         )
-    for init in ("planner", "demo", "expert"):
+    for init in DEMO_DIRS:  # each arm whose demos are its own (planned, recorded or the suite's expert's)
         arm = summary.get(f"{task.name}/{init}")
         if arm is not None and init in exp.inits:
             arm["bootstrap"] = bootstrap_summary(store.root, task, init, exp.seeds)
